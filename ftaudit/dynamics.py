@@ -1,0 +1,325 @@
+"""Expected joint torques and base F/T wrench from the inverse dynamic model (DOMAIN.md §2, §3).
+
+Sign conventions (say them in every report):
+
+- ``F`` (external) = wrench exerted BY the environment ON the robot, ``[f; mu]``.
+- ``tau`` = what a joint torque sensor reads: torque transmitted from the drive to the link.
+- ``base`` = wrench exerted BY the robot ON its mount, in the sensor frame ``F_b``, about the
+  sensor origin: eq. (3)/(4), ``f_b = -R_0^b f_1``,
+  ``u_b = -R_0^b (u_1 + ((R_0^b)^T r_b0^b) x f_1)``, with ``f_1, u_1`` what the root's child
+  links receive across their joints (in ``F_0``).
+  With these, ``dtau = -J^T F`` (eq. 5) and ``dF_base = +[f; mu + O_e x f]`` (eq. 6).
+
+The fixed base link's own weight is NOT in ``base``: it is constant, so it is part of the base
+sensor's tare. Both the reference loop (sum of ``data.f`` over the root's children, the report's
+``f_1``) and the batched free-flyer path (root body with zero inertia) follow this choice.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ftaudit.errors import ModelError
+from ftaudit.model import RobotModel, _frame_id
+
+__all__ = [
+    "Expected",
+    "contact_effect",
+    "expected_wrenches",
+    "expected_wrenches_reference",
+    "frame_positions",
+    "rnea_with_contacts",
+]
+
+CHUNK = 65536  # samples per batched call: bounds the temporary (nq + 7, CHUNK) arrays
+
+
+@dataclass(frozen=True)
+class Expected:
+    """What the model expects the sensors to read.
+
+    tau: (N, dof) N m (N for prismatic joints), joint torques in model joint order.
+    base: (N, 6) ``[fx fy fz mx my mz]`` N, N m: wrench BY the robot ON its mount, in the sensor
+    frame ``F_b`` about the sensor origin.
+    """
+
+    tau: np.ndarray
+    base: np.ndarray
+
+
+def expected_wrenches(
+    robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray, *, threads: int = 2
+) -> Expected:
+    """Batched RNEA for joint torques and base wrench (free-flyer model, ``pin.rneaInParallel``).
+
+    q, v, a: (N, dof) rad, rad/s, rad/s^2 (m, m/s, m/s^2 for prismatic joints), model order.
+    The root joint is a free flyer at identity with zero velocity and acceleration: its 6 torque
+    components are the wrench the mount exerts on the robot in ``F_0`` (LOCAL = ``F_0`` at
+    identity); its negation is the robot-on-mount wrench, then moved into ``F_b``.
+    """
+    q, v, a = _check_motion(robot, q, v, a)
+    if not isinstance(threads, int) or threads < 1:
+        raise ModelError(f"threads must be a positive integer, found {threads!r}")
+    n, dof = q.shape
+    tau = np.empty((n, dof))
+    wrench0 = np.empty((n, 6))
+    if n:
+        ff = _free_flyer(robot.pin_model)
+        pool = pin.ModelPool(ff, threads)
+        for start in range(0, n, CHUNK):
+            stop = min(start + CHUNK, n)
+            m = stop - start
+            # (m, nq) C arrays, passed transposed: (nq, m) column-major, one sample per column.
+            Q = np.zeros((m, dof + 7))
+            Q[:, 6] = 1.0  # identity quaternion (x, y, z, w)
+            Q[:, 7:] = q[start:stop]
+            V = np.zeros((m, dof + 6))
+            V[:, 6:] = v[start:stop]
+            A = np.zeros((m, dof + 6))
+            A[:, 6:] = a[start:stop]
+            try:
+                T = np.asarray(pin.rneaInParallel(threads, pool, Q.T, V.T, A.T))
+            except (ValueError, RuntimeError) as err:
+                raise ModelError(f"batched RNEA failed for {robot.name}: {err}") from err
+            tau[start:stop] = T[6:].T
+            wrench0[start:stop] = -T[:6].T
+    return Expected(tau=tau, base=_to_sensor(wrench0, robot.sensor_pose))
+
+
+def expected_wrenches_reference(
+    robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray
+) -> Expected:
+    """Plain loop: ``pin.rnea`` per sample, base from ``liMi.act(data.f)`` of the root's children.
+
+    The reference for :func:`expected_wrenches`; same units and conventions.
+    """
+    return _rnea_loop(robot, *_check_motion(robot, q, v, a), contacts=())
+
+
+def rnea_with_contacts(
+    robot: RobotModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    contacts: Sequence[tuple[str, np.ndarray, np.ndarray]],
+) -> Expected:
+    """What the sensors read with external wrenches acting: RNEA with ``fext`` (simulation truth).
+
+    contacts: (frame, point, F) with point (3,) m in the frame's local coordinates and F (N, 6)
+    (or (6,)) ``[f; mu]`` BY the environment ON the robot, in ``F_0`` axes, moment about the
+    point. Each becomes ``fext`` in its parent joint's LOCAL frame; ``tau`` then includes
+    ``-J^T F`` and ``base`` the transmitted external wrench, as real sensors would see them.
+    """
+    q, v, a = _check_motion(robot, q, v, a)
+    model = robot.pin_model
+    n = q.shape[0]
+    resolved = []
+    for frame, point, F in contacts:
+        fid = _frame_id(model, frame, robot.name)
+        resolved.append((fid, _check_point(point), _check_wrench(F, n)))
+    return _rnea_loop(robot, q, v, a, contacts=resolved)
+
+
+def contact_effect(
+    robot: RobotModel, q: np.ndarray, frame: str, point: np.ndarray, F: np.ndarray
+) -> Expected:
+    """Direct transfer of an external wrench to both sensor layouts, eq. (5)/(6).
+
+    F: (N, 6) or (6,) ``[f; mu]`` BY the environment ON the robot, ``F_0`` axes, moment about
+    ``point`` ((3,) m in the local coordinates of ``frame``).
+    ``tau = -J_p(q)^T F`` with ``J_p`` the geometric Jacobian of the contact point
+    (LOCAL_WORLD_ALIGNED: linear velocity of the point, angular velocity, ``F_0`` axes);
+    ``base = [f; mu + p x f]`` (p the contact point in ``F_0``) moved into ``F_b``.
+    Joints distal to the contact link get zero.
+    """
+    q = _check_q(robot, q)
+    model = robot.pin_model
+    n, dof = q.shape
+    fid = _frame_id(model, frame, robot.name)
+    point = _check_point(point)
+    F = _check_wrench(F, n)
+    jid = model.frames[fid].parentJoint
+    local = model.frames[fid].placement.act(point)  # contact point in the parent joint's frame
+    tau = np.zeros((n, dof))
+    if jid == 0:
+        p = np.broadcast_to(local, (n, 3))
+    else:
+        # Only the joints supporting the contact link respond (their columns of J).
+        cols = [model.joints[j].idx_v for j in model.supports[jid] if j > 0]
+        data = model.createData()
+        p = np.empty((n, 3))
+        for start in range(0, n, CHUNK):
+            stop = min(start + CHUNK, n)
+            J = np.empty((stop - start, 6, len(cols)))
+            for k in range(start, stop):
+                pin.computeJointJacobians(model, data, q[k])  # WORLD Jacobians, refreshes oMi
+                J[k - start] = data.J[:, cols]
+                p[k] = data.oMi[jid].act(local)
+            w = _about_origin(F[start:stop], p[start:stop])
+            # J_p^T F = J_0^T [f; mu + p x f], J_0 the WORLD (F_0 origin) Jacobian.
+            tau[start:stop, cols] = -np.einsum("kij,ki->kj", J, w)
+    return Expected(tau=tau, base=_to_sensor(_about_origin(F, p), robot.sensor_pose))
+
+
+def frame_positions(robot: RobotModel, q: np.ndarray, frame: str) -> np.ndarray:
+    """Origin of ``frame`` in ``F_0`` for each sample: (N, 3) m."""
+    q = _check_q(robot, q)
+    model = robot.pin_model
+    fid = _frame_id(model, frame, robot.name)
+    data = model.createData()
+    out = np.empty((q.shape[0], 3))
+    for k in range(q.shape[0]):
+        pin.forwardKinematics(model, data, q[k])
+        out[k] = pin.updateFramePlacement(model, data, fid).translation
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def _rnea_loop(
+    robot: RobotModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    contacts: Sequence[tuple[int, np.ndarray, np.ndarray]],
+) -> Expected:
+    model = robot.pin_model
+    data = model.createData()
+    n, dof = q.shape
+    children = [j for j in range(1, model.njoints) if model.parents[j] == 0]
+    tau = np.empty((n, dof))
+    wrench0 = np.zeros((n, 6))
+    fext_local = _fext_local(model, data, q, contacts, wrench0)
+    fext = [pin.Force.Zero() for _ in range(model.njoints)]
+    for k in range(n):
+        try:
+            if fext_local:
+                for jid, w in fext_local.items():
+                    fext[jid] = pin.Force(w[k])
+                tau[k] = pin.rnea(model, data, q[k], v[k], a[k], fext)
+            else:
+                tau[k] = pin.rnea(model, data, q[k], v[k], a[k])
+        except (ValueError, RuntimeError) as err:
+            raise ModelError(f"RNEA failed for {robot.name} at sample {k}: {err}") from err
+        f1 = pin.Force.Zero()
+        for j in children:
+            f1 = f1 + data.liMi[j].act(data.f[j])  # what the root's children receive, in F_0
+        wrench0[k] -= f1.vector
+    return Expected(tau=tau, base=_to_sensor(wrench0, robot.sensor_pose))
+
+
+def _fext_local(
+    model: Any,
+    data: Any,
+    q: np.ndarray,
+    contacts: Sequence[tuple[int, np.ndarray, np.ndarray]],
+    wrench0: np.ndarray,
+) -> dict[int, np.ndarray]:
+    """External wrenches per joint, (N, 6) in the joint's LOCAL frame about its origin.
+
+    Contacts on the fixed base link (joint 0) go straight to the mount: added to ``wrench0``.
+    """
+    n = q.shape[0]
+    joints = sorted({model.frames[fid].parentJoint for fid, _, _ in contacts} - {0})
+    R = {j: np.empty((n, 3, 3)) for j in joints}
+    t = {j: np.empty((n, 3)) for j in joints}
+    if joints:
+        for k in range(n):
+            pin.forwardKinematics(model, data, q[k])  # rnea does not refresh oMi
+            for j in joints:
+                R[j][k] = data.oMi[j].rotation
+                t[j][k] = data.oMi[j].translation
+    out: dict[int, np.ndarray] = {}
+    for fid, point, F in contacts:
+        jid = model.frames[fid].parentJoint
+        local = model.frames[fid].placement.act(point)
+        if jid == 0:
+            wrench0 += _about_origin(F, np.broadcast_to(local, (n, 3)))
+            continue
+        p = np.einsum("kij,j->ki", R[jid], local) + t[jid]
+        w = _about_origin(F, p)
+        # actInv of the joint placement: f_j = R^T f, n_j = R^T (n_0 - t x f).
+        f = np.einsum("kji,kj->ki", R[jid], w[:, :3])
+        m = np.einsum("kji,kj->ki", R[jid], w[:, 3:] - np.cross(t[jid], w[:, :3]))
+        out[jid] = out.get(jid, 0.0) + np.hstack([f, m])
+    return out
+
+
+def _about_origin(F: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Wrenches ``[f; mu]`` (N, 6) at points p (N, 3), moved to the F_0 origin (eq. 6)."""
+    return np.hstack([F[:, :3], F[:, 3:] + np.cross(p, F[:, :3])])
+
+
+def _free_flyer(model: Any) -> Any:
+    """Copy of a fixed-base model under a free-flyer root joint whose body has zero inertia."""
+    ff = pin.Model()
+    ff.name = model.name
+    ff.gravity = model.gravity
+    root = ff.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "ftaudit_root")
+    index = {0: root}
+    for j in range(1, model.njoints):
+        jid = ff.addJoint(
+            index[model.parents[j]], model.joints[j], model.jointPlacements[j], model.names[j]
+        )
+        ff.appendBodyToJoint(jid, model.inertias[j], pin.SE3.Identity())
+        index[j] = jid
+    return ff
+
+
+def _to_sensor(wrench0: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Wrenches (N, 6) in F_0 about its origin -> F_b about the sensor origin, ``T = T_0^b``."""
+    R, r = T[:3, :3], T[:3, 3]
+    f = wrench0[:, :3] @ R.T
+    m = wrench0[:, 3:] @ R.T + np.cross(r, f)
+    return np.ascontiguousarray(np.hstack([f, m]))
+
+
+def _as_samples(x: Any, width: int, what: str, robot: RobotModel) -> np.ndarray:
+    arr = np.array(x, dtype=np.float64, order="C", copy=True)
+    if arr.ndim == 1 and arr.shape[0] == width:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != width:
+        raise ModelError(
+            f"{what} must have shape (N, {width}) for {robot.name}, found {np.shape(x)}"
+        )
+    return arr
+
+
+def _check_q(robot: RobotModel, q: Any) -> np.ndarray:
+    return _as_samples(q, robot.dof, "q", robot)
+
+
+def _check_motion(
+    robot: RobotModel, q: Any, v: Any, a: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    q = _as_samples(q, robot.dof, "q", robot)
+    v = _as_samples(v, robot.dof, "v", robot)
+    a = _as_samples(a, robot.dof, "a", robot)
+    if not q.shape[0] == v.shape[0] == a.shape[0]:
+        raise ModelError(
+            f"q, v, a must have the same number of samples, found {q.shape[0]}, {v.shape[0]}, "
+            f"{a.shape[0]}"
+        )
+    return q, v, a
+
+
+def _check_point(point: Any) -> np.ndarray:
+    p = np.asarray(point, dtype=np.float64)
+    if p.shape != (3,):
+        raise ModelError(f"contact point must have shape (3,), found {p.shape}")
+    return p.copy()
+
+
+def _check_wrench(F: Any, n: int) -> np.ndarray:
+    arr = np.asarray(F, dtype=np.float64)
+    if arr.shape == (6,):
+        return np.broadcast_to(arr, (n, 6))
+    if arr.shape != (n, 6):
+        raise ModelError(f"contact wrench F must have shape ({n}, 6) or (6,), found {arr.shape}")
+    return arr

@@ -1,0 +1,665 @@
+"""Robot models: built-in arms, URDF files or text, and Denavit–Hartenberg tables.
+
+The model is a fixed-base ``pinocchio.Model``; pinocchio lives only here and in ``dynamics``.
+Frames: ``F_0`` is the model's root (the URDF root link, or DH frame 0); ``F_b`` is the base F/T
+sensor frame, and ``sensor_pose`` = ``T_0^b`` is the pose of ``F_0`` in ``F_b`` (DOMAIN.md §2).
+
+Built-in robots (URDFs of example-robot-data, and the packaged LWA 4D):
+
+=======  ===  ==========================  ============================================
+name     dof  EE frame                    notes
+=======  ===  ==========================  ============================================
+panda    7    ``panda_hand``              finger joints locked at 0 (hand on flange)
+ur3      6    ``tool0``                   ur_description ``ur3_robot.urdf``
+ur5      6    ``tool0``                   ur_description ``ur5_robot.urdf``
+ur10     6    ``tool0``                   ur_description ``ur10_robot.urdf``
+kinova   6    ``j2s6s200_end_effector``   the j2s6s200 (6-DOF) shipped by e-r-d 6.0,
+                                          fingers are fixed joints there
+xarm7    7    ``link_eef``                xarm_description ``xarm7.urdf``
+z1       6    ``gripperStator``           gripper joint locked at 0
+lwa4d    7    ``arm_ee_link``             ftaudit/robots/lwa4d.urdf, approximate inertia
+=======  ===  ==========================  ============================================
+
+DH tables (TOML, see :func:`load_dh_table` for the format) use standard (distal, Craig's
+"classic") or modified (proximal, Craig) Denavit–Hartenberg parameters, chosen by the required
+``convention`` key.
+
+URDF joints of type ``continuous`` are read as ``revolute`` (joint angle q in rad, not the
+(cos, sin) pair pinocchio would use), so that every model joint has one q, one v and one tau.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import importlib.metadata
+import math
+import re
+import tomllib
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ftaudit.errors import ModelError
+
+__all__ = [
+    "ModelSource",
+    "Payload",
+    "RobotModel",
+    "RobotSpec",
+    "builtin_robots",
+    "effort_limits",
+    "load_robot",
+    "lwa4d_dh_path",
+    "lwa4d_urdf_path",
+    "map_joints",
+    "middle_link_frame",
+    "position_limits",
+    "velocity_limits",
+]
+
+GRAVITY = 9.81  # m/s^2, the magnitude used for DH tables without a ``gravity`` key
+
+
+class ModelSource(enum.Enum):
+    """Where a robot model came from."""
+
+    BUILTIN = "builtin"
+    URDF = "urdf"
+    LOG = "log"
+    DH = "dh"
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid payload on the EE frame.
+
+    mass: kg; com: (3,) m in the EE frame; inertia: (3, 3) kg m^2 about the COM, EE-frame axes.
+    """
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """What the user asked for: exactly one of ``name``, ``urdf_path``, ``urdf_text``, ``dh_path``.
+
+    ee_frame: frame name (default: the robot's documented EE, else the last frame of the chain).
+    locked_joints: joint name -> locked value (rad or m); merged over a built-in's defaults.
+    sensor_pose: (4, 4) ``T_0^b``, pose of the robot base frame ``F_0`` in the sensor frame ``F_b``.
+    """
+
+    name: str | None = None
+    urdf_path: Path | None = None
+    urdf_text: str | None = None
+    dh_path: Path | None = None
+    ee_frame: str | None = None
+    locked_joints: Mapping[str, float] = field(default_factory=dict)
+    payload: Payload | None = None
+    sensor_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+
+@dataclass(frozen=True)
+class RobotModel:
+    """A loaded robot: joints in model (q) order, EE frame, sensor pose and the pinocchio model.
+
+    ``pin_model`` is a fixed-base ``pinocchio.Model`` with locked joints removed and the payload
+    merged into the EE's parent body; only ``model`` and ``dynamics`` touch it.
+    """
+
+    name: str
+    source: ModelSource
+    joint_names: tuple[str, ...]
+    ee_frame: str
+    approximate_inertia: bool
+    sensor_pose: np.ndarray
+    urdf: str | None
+    pin_model: Any = field(repr=False, compare=False)
+
+    @property
+    def dof(self) -> int:
+        """Number of actuated (unlocked) joints."""
+        return len(self.joint_names)
+
+
+@dataclass(frozen=True)
+class _Builtin:
+    urdf: str  # path below example-robot-data's robots/ folder, or "ftaudit:<file>"
+    ee_frame: str
+    locked: Mapping[str, float] = field(default_factory=dict)
+    approximate: bool = False
+
+
+_BUILTINS: dict[str, _Builtin] = {
+    "panda": _Builtin(
+        "panda_description/urdf/panda.urdf",
+        "panda_hand",
+        {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0},
+    ),
+    "ur3": _Builtin("ur_description/urdf/ur3_robot.urdf", "tool0"),
+    "ur5": _Builtin("ur_description/urdf/ur5_robot.urdf", "tool0"),
+    "ur10": _Builtin("ur_description/urdf/ur10_robot.urdf", "tool0"),
+    "kinova": _Builtin("kinova_description/robots/kinova.urdf", "j2s6s200_end_effector"),
+    "xarm7": _Builtin("xarm_description/urdf/xarm7.urdf", "link_eef"),
+    "z1": _Builtin("z1_description/urdf/z1.urdf", "gripperStator", {"jointGripper": 0.0}),
+    "lwa4d": _Builtin("ftaudit:lwa4d.urdf", "arm_ee_link", approximate=True),
+}
+
+
+def builtin_robots() -> tuple[str, ...]:
+    """Names accepted by ``RobotSpec(name=...)``."""
+    return tuple(_BUILTINS)
+
+
+def lwa4d_urdf_path() -> Path:
+    """The packaged URDF of the SCHUNK LWA 4D (approximate inertias)."""
+    return _package_file("lwa4d.urdf")
+
+
+def lwa4d_dh_path() -> Path:
+    """The packaged standard-DH table of the SCHUNK LWA 4D, equivalent to its URDF."""
+    return _package_file("lwa4d_dh.toml")
+
+
+def _package_file(name: str) -> Path:
+    return Path(str(resources.files("ftaudit").joinpath("robots", name)))
+
+
+@functools.lru_cache(maxsize=1)
+def _erd_robots_dir() -> Path:
+    """example-robot-data's ``robots/`` folder, found from the installed distribution's files."""
+    marker = "share/example-robot-data/robots/"
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as err:
+        raise ModelError(
+            "built-in robots need the 'example-robot-data' package, which is not installed; "
+            "install it or load the robot from a URDF file"
+        ) from err
+    for f in dist.files or ():
+        s = f.as_posix()
+        i = s.find(marker)
+        if i >= 0:
+            return Path(str(dist.locate_file(s[: i + len(marker)])))
+    raise ModelError(
+        f"example-robot-data {dist.version} has no '{marker}' folder; "
+        "load the robot from a URDF file instead"
+    )
+
+
+def load_robot(spec: RobotSpec) -> RobotModel:
+    """Build the fixed-base model a spec asks for: source, locked joints, EE, payload, pose."""
+    given = {
+        k: getattr(spec, k)
+        for k in ("name", "urdf_path", "urdf_text", "dh_path")
+        if getattr(spec, k) is not None
+    }
+    if len(given) != 1:
+        raise ModelError(
+            "a robot spec needs exactly one of name, urdf_path, urdf_text, dh_path; "
+            f"got {sorted(given) or 'none'}"
+        )
+    sensor_pose = _check_pose(spec.sensor_pose)
+    locked: dict[str, float] = {}
+    default_ee: str | None = None
+    approximate = False
+    urdf: str | None = None
+    if spec.name is not None:
+        source = ModelSource.BUILTIN
+        builtin = _BUILTINS.get(spec.name)
+        if builtin is None:
+            raise ModelError(
+                f"unknown robot '{spec.name}'; built-in robots: {list(builtin_robots())}; "
+                "or give a URDF file or a DH table"
+            )
+        if builtin.urdf.startswith("ftaudit:"):
+            path = _package_file(builtin.urdf.removeprefix("ftaudit:"))
+        else:
+            path = _erd_robots_dir() / builtin.urdf
+        urdf = _read_text(path, "URDF")
+        model = _model_from_urdf(urdf, path.name)
+        name = spec.name
+        locked.update(builtin.locked)
+        default_ee = builtin.ee_frame
+        approximate = builtin.approximate
+    elif spec.urdf_path is not None:
+        source = ModelSource.URDF
+        path = Path(spec.urdf_path)
+        urdf = _read_text(path, "URDF")
+        model = _model_from_urdf(urdf, path.name)
+        name = model.name or path.stem
+    elif spec.urdf_text is not None:
+        source = ModelSource.LOG
+        urdf = spec.urdf_text
+        model = _model_from_urdf(urdf, "the URDF text (robot_description)")
+        name = model.name or "robot"
+    else:
+        assert spec.dh_path is not None
+        source = ModelSource.DH
+        model, name, default_ee, approximate = load_dh_table(Path(spec.dh_path))
+
+    locked.update({str(k): float(v) for k, v in spec.locked_joints.items()})
+    if locked:
+        model = _lock_joints(model, locked, name)
+    _check_joints(model, name)
+    ee = spec.ee_frame or default_ee or _default_ee(model)
+    ee_id = _frame_id(model, ee, name)
+    if spec.payload is not None:
+        _add_payload(model, ee_id, spec.payload, name)
+    approximate = approximate or _placeholder_inertias(model)
+    return RobotModel(
+        name=name,
+        source=source,
+        joint_names=tuple(model.names[1:]),
+        ee_frame=ee,
+        approximate_inertia=approximate,
+        sensor_pose=sensor_pose,
+        urdf=urdf,
+        pin_model=model,
+    )
+
+
+def map_joints(
+    robot: RobotModel, log_names: Sequence[str], mapping: Mapping[str, str] | None = None
+) -> np.ndarray:
+    """Column index of each model joint in a log: ``log[:, idx[k]]`` holds model joint ``k``.
+
+    mapping: log name -> model name, for logs whose names differ. Log joints that match no model
+    joint (unknown, or locked in the model) are ignored, but every model joint must be found.
+    Returns an int64 array (dof,).
+    """
+    mapping = mapping or {}
+    log_names = list(log_names)
+    column: dict[str, int] = {}
+    for i, log_name in enumerate(log_names):
+        model_name = mapping.get(log_name, log_name)
+        if model_name in column:
+            raise ModelError(
+                f"log joints '{log_names[column[model_name]]}' and '{log_name}' both map to "
+                f"model joint '{model_name}' of {robot.name}; fix the joint mapping"
+            )
+        column[model_name] = i
+    missing = [j for j in robot.joint_names if j not in column]
+    if missing:
+        unused = [k for k in mapping if k not in log_names]
+        hint = f"; mapping keys not in the log: {unused}" if unused else ""
+        raise ModelError(
+            f"model joints of {robot.name} not found in the log: {missing}; "
+            f"model joints: {list(robot.joint_names)}; log joints: {log_names}{hint}; "
+            "map log names to model names with a joint mapping"
+        )
+    return np.array([column[j] for j in robot.joint_names], dtype=np.int64)
+
+
+def position_limits(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """Joint position limits (lower, upper), (dof,) rad or m; +-inf where the joint has none."""
+    lo = np.array(robot.pin_model.lowerPositionLimit, dtype=np.float64)
+    hi = np.array(robot.pin_model.upperPositionLimit, dtype=np.float64)
+    none = (np.abs(lo) >= 1e8) | (np.abs(hi) >= 1e8) | (lo >= hi)
+    return np.where(none, -np.inf, lo), np.where(none, np.inf, hi)
+
+
+def velocity_limits(robot: RobotModel) -> np.ndarray:
+    """Joint speed limits, (dof,) rad/s or m/s; inf where the description gives none (0)."""
+    v = np.array(robot.pin_model.velocityLimit, dtype=np.float64)
+    return np.where(v > 0, v, np.inf)
+
+
+def effort_limits(robot: RobotModel) -> np.ndarray:
+    """Joint effort limits, (dof,) N m or N; inf where the description gives none (0)."""
+    e = np.array(robot.pin_model.effortLimit, dtype=np.float64)
+    return np.where(e > 0, e, np.inf)
+
+
+def middle_link_frame(robot: RobotModel) -> str:
+    """A body frame half-way along the chain (on joint ceil(dof/2)), for mid-link contacts."""
+    model = robot.pin_model
+    jid = (robot.dof + 1) // 2
+    frames = [f for f in model.frames if f.parentJoint == jid]
+    bodies = [f for f in frames if f.type == pin.FrameType.BODY]
+    return (bodies or frames)[0].name
+
+
+# --------------------------------------------------------------------------------------------
+# URDF
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise ModelError(f"{what} file '{path}' does not exist") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise ModelError(f"cannot read {what} file '{path}': {err}") from err
+
+
+def _model_from_urdf(text: str, origin: str) -> Any:
+    """Check a URDF's structure (for a useful message), then let pinocchio build it."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as err:
+        raise ModelError(f"{origin} is not valid XML: {err}") from err
+    if root.tag != "robot":
+        raise ModelError(f"{origin} is not a URDF: root element is <{root.tag}>, not <robot>")
+    links = {link.get("name") for link in root.findall("link")}
+    if not links:
+        raise ModelError(f"{origin} has no <link> elements")
+    for joint in root.findall("joint"):
+        jname, jtype = joint.get("name"), joint.get("type")
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            raise ModelError(f"{origin}: joint '{jname}' lacks a <parent> or <child> element")
+        for end in (parent.get("link"), child.get("link")):
+            if end not in links:
+                raise ModelError(f"{origin}: joint '{jname}' refers to unknown link '{end}'")
+        if jtype in ("floating", "planar"):
+            raise ModelError(
+                f"{origin}: joint '{jname}' is {jtype}; ftaudit models fixed-base arms only, "
+                "remove the joint (or the mobile base) from the URDF"
+            )
+        if jtype == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
+            limit.set("lower", "-1e9")  # a continuous joint has no position limits
+            limit.set("upper", "1e9")
+        elif jtype in ("revolute", "prismatic") and joint.find("limit") is None:
+            raise ModelError(f"{origin}: {jtype} joint '{jname}' has no <limit> element")
+        elif jtype not in ("revolute", "prismatic", "fixed"):
+            raise ModelError(f"{origin}: joint '{jname}' has unknown type '{jtype}'")
+    try:
+        return pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
+    except (ValueError, RuntimeError) as err:
+        raise ModelError(f"{origin}: pinocchio cannot build a model from it: {err}") from err
+
+
+# --------------------------------------------------------------------------------------------
+# DH tables
+
+_PI_EXPR = re.compile(  # "[-][k*]pi[/m]"
+    r"^\s*([+-])?\s*(\d+(?:\.\d*)?|\.\d+)?\s*\*?\s*pi\s*(?:/\s*(\d+(?:\.\d*)?))?\s*$"
+)
+
+
+def load_dh_table(path: Path) -> tuple[Any, str, str, bool]:
+    """Build a pinocchio model from a DH table (TOML). Returns (model, name, ee_frame, approximate).
+
+    Format::
+
+        name = "myarm"                 # optional, default: the file stem
+        convention = "standard"        # required: "standard" (distal) or "modified" (proximal)
+        gravity = [0, 0, -9.81]        # optional, m/s^2 in F_0
+        approximate_inertia = false    # optional: mark the inertias as placeholders
+        [[joint]]                      # one per joint i = 1..n, base to tip; holds link i too
+        name = "joint_1"               # optional, default "joint_<i>"
+        link = "link_1"                # optional name of DH frame i (a BODY frame), "link_<i>"
+        type = "revolute"              # "revolute" | "prismatic"
+        d = 0.24                       # m
+        theta = 0.0                    # rad, offset added to q_i (revolute)
+        a = 0.0                        # m
+        alpha = "-pi/2"                # rad; angles may be numbers or "[-][k*]pi[/m]" strings
+        lower = -3.1                   # optional limits, effort, velocity
+        mass = 3.6                     # kg, link i
+        com = [0, 0.075, 0]            # m, link i's COM in DH frame i
+        inertia = [ixx, iyy, izz, ixy, ixz, iyz]   # kg m^2 about the COM, DH frame i axes
+        [tool]                         # optional: EE frame relative to DH frame n
+        name = "tool"
+        xyz = [0, 0, 0]
+        rpy = [0, 0, 0]                # rad, URDF convention (R = Rz(y) Ry(p) Rx(r))
+
+    Standard DH (frame i at the distal end of link i, joint i turns about z_{i-1}):
+    ``T_i^{i-1} = Rz(theta_i + q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``.
+    Modified DH (frame i on joint i's axis): ``T_i^{i-1} = Rx(alpha_i) Tx(a_i) Rz(theta_i + q_i)
+    Tz(d_i)``, i.e. row i holds Craig's ``alpha_{i-1}, a_{i-1}, theta_i, d_i``.
+    A prismatic joint adds q_i to d_i instead. Frame 0 is the robot base frame F_0.
+    """
+    fname = path.name
+    text = _read_text(path, "DH table")
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ModelError(f"DH table '{fname}' is not valid TOML: {err}") from err
+
+    def bad(msg: str) -> ModelError:
+        return ModelError(f"DH table '{fname}': {msg}")
+
+    convention = table.get("convention")
+    if convention not in ("standard", "modified"):
+        raise bad(f'\'convention\' must be "standard" or "modified", found {convention!r}')
+    rows = table.get("joint")
+    if not isinstance(rows, list) or not rows:
+        raise bad("no [[joint]] rows; each row needs d, theta, a, alpha, type, mass, com, inertia")
+    name = str(table.get("name", path.stem))
+    model = pin.Model()
+    model.name = name
+    gravity = _vector(table.get("gravity", [0.0, 0.0, -GRAVITY]), 3, "gravity", bad)
+    model.gravity = pin.Motion(gravity, np.zeros(3))
+
+    parent = 0
+    prev = pin.SE3.Identity()  # standard DH: frame i-1 relative to the parent joint's frame
+    for i, row in enumerate(rows, start=1):
+        where = f"joint row {i}"
+        if not isinstance(row, dict):
+            raise bad(f"{where} is not a table")
+        jname = str(row.get("name", f"joint_{i}"))
+        jtype = row.get("type")
+        if jtype not in ("revolute", "prismatic"):
+            raise bad(
+                f'{where} (\'{jname}\'): type must be "revolute" or "prismatic", found {jtype!r}'
+            )
+        d, theta, a, alpha = (
+            _angle(row, k, f"{where} ('{jname}')", bad) for k in ("d", "theta", "a", "alpha")
+        )
+        mass = _angle(row, "mass", f"{where} ('{jname}')", bad)
+        if mass < 0:
+            raise bad(f"{where} ('{jname}'): mass must be >= 0, found {mass}")
+        com = _vector(row.get("com"), 3, f"{where} ('{jname}') com", bad)
+        ixx, iyy, izz, ixy, ixz, iyz = _vector(
+            row.get("inertia"), 6, f"{where} ('{jname}') inertia", bad
+        )
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if np.linalg.eigvalsh(inertia).min() < -1e-12:
+            raise bad(f"{where} ('{jname}'): inertia is not positive semi-definite")
+        body = pin.Inertia(mass, com, inertia)
+        rz = pin.SE3(_rot("z", theta), np.zeros(3))
+        tz = pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
+        tx = pin.SE3(np.eye(3), np.array([a, 0.0, 0.0]))
+        rx = pin.SE3(_rot("x", alpha), np.zeros(3))
+        if convention == "standard":
+            placement = prev  # joint i turns about z_{i-1}
+            link = rz * tz * tx * rx  # DH frame i in joint i's frame
+        else:
+            placement = rx * tx * rz * tz  # joint i's frame = DH frame i
+            link = pin.SE3.Identity()
+        jmodel = pin.JointModelRZ() if jtype == "revolute" else pin.JointModelPZ()
+        limits = [
+            _angle(row, k, f"{where} ('{jname}')", bad, default)
+            for k, default in (("effort", 0.0), ("velocity", 0.0), ("lower", -1e9), ("upper", 1e9))
+        ]
+        try:
+            jid = model.addJoint(
+                parent,
+                jmodel,
+                placement,
+                jname,
+                np.array([limits[0]]),
+                np.array([limits[1]]),
+                np.array([limits[2]]),
+                np.array([limits[3]]),
+            )
+            model.appendBodyToJoint(jid, link.act(body), pin.SE3.Identity())
+            model.addJointFrame(jid, -1)
+            model.addBodyFrame(str(row.get("link", f"link_{i}")), jid, link, -1)
+        except (ValueError, RuntimeError) as err:
+            raise bad(f"{where} ('{jname}'): pinocchio rejected it: {err}") from err
+        parent, prev = jid, link
+
+    tool = table.get("tool", {})
+    if not isinstance(tool, dict):
+        raise bad("[tool] must be a table with name, xyz, rpy")
+    xyz = _vector(tool.get("xyz", [0.0, 0.0, 0.0]), 3, "tool xyz", bad)
+    rpy = _vector(tool.get("rpy", [0.0, 0.0, 0.0]), 3, "tool rpy", bad)
+    tool_name = str(tool.get("name", "tool"))
+    tool_pose = prev * pin.SE3(pin.rpy.rpyToMatrix(*rpy), xyz)
+    try:
+        model.addFrame(pin.Frame(tool_name, parent, tool_pose, pin.FrameType.OP_FRAME))
+    except (ValueError, RuntimeError) as err:
+        raise bad(f"tool frame '{tool_name}': pinocchio rejected it: {err}") from err
+    return model, name, tool_name, bool(table.get("approximate_inertia", False))
+
+
+def _angle(row: dict, key: str, where: str, bad: Any, default: float | None = None) -> float:
+    """A number, or a "[-][k*]pi[/m]" string."""
+    value = row.get(key, default)
+    if value is None:
+        raise bad(f"{where}: missing '{key}'")
+    if isinstance(value, bool):
+        raise bad(f"{where}: '{key}' must be a number, found {value!r}")
+    number: float | None = None
+    if isinstance(value, int | float):
+        number = float(value)
+    elif isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            m = _PI_EXPR.match(value)
+            if m and float(m.group(3) or 1.0) != 0:
+                sign = -1.0 if m.group(1) == "-" else 1.0
+                number = sign * float(m.group(2) or 1.0) * math.pi / float(m.group(3) or 1.0)
+    if number is not None and math.isfinite(number):
+        return number
+    raise bad(f"{where}: '{key}' must be a number or like \"-pi/2\", found {value!r}")
+
+
+def _vector(value: Any, n: int, what: str, bad: Any) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = np.empty(0)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise bad(f"{what} must be a list of {n} finite numbers, found {value!r}")
+    return arr
+
+
+def _rot(axis: str, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    if axis == "x":
+        return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+# --------------------------------------------------------------------------------------------
+# Model editing and checks
+
+
+def _lock_joints(model: Any, locked: Mapping[str, float], name: str) -> Any:
+    q_ref = pin.neutral(model)
+    ids = []
+    for jname, value in locked.items():
+        if not model.existJointName(jname):
+            raise ModelError(
+                f"cannot lock joint '{jname}': {name} has no such joint; "
+                f"joints: {list(model.names[1:])}"
+            )
+        jid = model.getJointId(jname)
+        joint = model.joints[jid]
+        if joint.nq != 1:
+            raise ModelError(
+                f"cannot lock joint '{jname}' of {name}: it has {joint.nq} coordinates"
+            )
+        q_ref[joint.idx_q] = value
+        ids.append(jid)
+    try:
+        return pin.buildReducedModel(model, ids, q_ref)
+    except (ValueError, RuntimeError) as err:
+        raise ModelError(f"cannot lock joints {list(locked)} of {name}: {err}") from err
+
+
+def _check_joints(model: Any, name: str) -> None:
+    if model.njoints < 2:
+        raise ModelError(f"{name} has no movable joints")
+    for jid in range(1, model.njoints):
+        joint = model.joints[jid]
+        if joint.nq != 1 or joint.nv != 1:
+            raise ModelError(
+                f"joint '{model.names[jid]}' of {name} is a {joint.shortname()} with "
+                f"nq={joint.nq}, nv={joint.nv}; ftaudit supports 1-DOF joints only"
+            )
+
+
+def _default_ee(model: Any) -> str:
+    """The last BODY (else any) frame on the last joint: the tip of a serial chain."""
+    tip = model.njoints - 1
+    frames = [f for f in model.frames if f.parentJoint == tip]
+    bodies = [f for f in frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
+    return (bodies or frames)[-1].name
+
+
+def _frame_id(model: Any, frame: str, name: str) -> int:
+    """Index of a frame by name; a BODY/OP frame wins over a JOINT frame of the same name."""
+    matches = [i for i, f in enumerate(model.frames) if f.name == frame]
+    if not matches:
+        names = [f.name for f in model.frames if f.type != pin.FrameType.JOINT]
+        raise ModelError(f"{name} has no frame '{frame}'; frames: {names}")
+    rank = {pin.FrameType.BODY: 0, pin.FrameType.OP_FRAME: 1, pin.FrameType.FIXED_JOINT: 2}
+    return min(matches, key=lambda i: (rank.get(model.frames[i].type, 3), i))
+
+
+def _add_payload(model: Any, ee_id: int, payload: Payload, name: str) -> None:
+    """Merge the payload into the EE's parent body, at the EE frame placement."""
+    mass = float(payload.mass)
+    com = np.asarray(payload.com, dtype=np.float64)
+    inertia = np.asarray(payload.inertia, dtype=np.float64)
+    if not (math.isfinite(mass) and mass >= 0):
+        raise ModelError(f"payload mass must be a finite number >= 0 kg, found {payload.mass}")
+    if com.shape != (3,) or inertia.shape != (3, 3):
+        raise ModelError(
+            f"payload com must be (3,) and inertia (3, 3); found {com.shape} and {inertia.shape}"
+        )
+    if not (np.all(np.isfinite(com)) and np.all(np.isfinite(inertia))):
+        raise ModelError("payload com and inertia must be finite")
+    symmetric = np.allclose(inertia, inertia.T, atol=1e-12)
+    if not symmetric or np.linalg.eigvalsh(inertia).min() < -1e-12:
+        raise ModelError("payload inertia must be symmetric positive semi-definite (kg m^2)")
+    frame = model.frames[ee_id]
+    if frame.parentJoint == 0:
+        raise ModelError(
+            f"EE frame '{frame.name}' of {name} is on the fixed base; no payload there"
+        )
+    body = pin.Inertia(mass, com, inertia)
+    jid = frame.parentJoint
+    model.inertias[jid] = model.inertias[jid] + frame.placement.act(body)
+
+
+def _placeholder_inertias(model: Any) -> bool:
+    """True when all moving bodies carry the same mass (a typical placeholder description)."""
+    masses = [model.inertias[j].mass for j in range(1, model.njoints)]
+    return len(masses) >= 2 and max(masses) - min(masses) <= 1e-9 * max(1.0, max(masses))
+
+
+def _check_pose(pose: Any) -> np.ndarray:
+    try:
+        T = np.array(pose, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ModelError(f"sensor_pose must be a 4x4 homogeneous transform: {err}") from err
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ModelError(f"sensor_pose must be a finite 4x4 transform, found shape {T.shape}")
+    R = T[:3, :3]
+    if (
+        not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9)
+        or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+        or np.linalg.det(R) < 0
+    ):
+        raise ModelError(
+            "sensor_pose must be a homogeneous transform (rotation with det +1, last row 0 0 0 1)"
+        )
+    return np.ascontiguousarray(T)

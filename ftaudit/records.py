@@ -1,0 +1,135 @@
+"""The records that flow between stages: frozen dataclasses of numpy arrays.
+
+Time is int64 nanoseconds. ``log_ns`` is the time the recorder received the message (bag/MCAP log
+time); ``header_ns`` is the message's own ``header.stamp`` (sensor clock), equal to ``log_ns`` for
+messages without a header. Forces are N, moments N m, angles rad, lengths m.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+class LogFormat(enum.Enum):
+    """Container formats ftaudit reads and writes."""
+
+    ROS1_BAG = "ros1"  # ROS 1 .bag
+    ROS2_SQLITE3 = "ros2-sqlite3"  # rosbag2 folder (or bare .db3) with sqlite3 storage
+    ROS2_MCAP = "ros2-mcap"  # rosbag2 folder (or bare .mcap) with mcap storage, cdr messages
+    MCAP_ROS1 = "mcap-ros1"  # plain .mcap with ros1 message encoding
+    CSV = "csv"  # table export, see ftaudit.ingest.table
+    PARQUET = "parquet"  # table export, see ftaudit.ingest.table
+
+    @property
+    def is_table(self) -> bool:
+        return self in (LogFormat.CSV, LogFormat.PARQUET)
+
+
+class Severity(enum.Enum):
+    """How much a finding matters."""
+
+    INFO = "info"
+    WARNING = "warning"
+    ERROR = "error"
+
+
+@dataclass(frozen=True)
+class Finding:
+    """Something a stage noticed that the user should know; bad samples are findings, not errors."""
+
+    id: str
+    severity: Severity
+    message: str
+
+    def as_dict(self) -> dict[str, str]:
+        return {"id": self.id, "severity": self.severity.value, "message": self.message}
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a log: its type, message count, and rate (Hz, from log time).
+
+    ``decodable`` is False when ftaudit has no definition for the type (then ``reason`` says why).
+    """
+
+    name: str
+    type: str
+    count: int
+    rate_hz: float | None
+    decodable: bool = True
+    reason: str = ""
+
+    def as_dict(self) -> dict[str, object]:
+        return {"type": self.type, "count": self.count, "rate_hz": self.rate_hz}
+
+
+@dataclass(frozen=True)
+class LogIndex:
+    """What ``inspect`` sees without decoding: format, topics, time span (log time, ns)."""
+
+    path: Path
+    format: LogFormat
+    topics: dict[str, TopicInfo]
+    t0_ns: int | None
+    t1_ns: int | None
+    findings: tuple[Finding, ...] = ()
+
+    @property
+    def message_count(self) -> int:
+        return sum(t.count for t in self.topics.values())
+
+
+@dataclass(frozen=True)
+class JointStream:
+    """``sensor_msgs/JointState`` samples of one topic, columnar.
+
+    names: joint names as logged (columns of the arrays), length n.
+    log_ns, header_ns: (N,) int64.
+    position (rad or m), velocity (rad/s or m/s), effort (N m or N): (N, n) float64, NaN where a
+    message did not carry the field or the joint.
+    """
+
+    topic: str
+    names: tuple[str, ...]
+    log_ns: np.ndarray
+    header_ns: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.log_ns.shape[0])
+
+
+@dataclass(frozen=True)
+class WrenchStream:
+    """``geometry_msgs/WrenchStamped`` (or bare ``Wrench``) samples of one topic, columnar.
+
+    wrench: (N, 6) float64, ``[fx, fy, fz, mx, my, mz]`` in N and N m, in ``frame_id``.
+    For bare ``Wrench`` messages ``stamped`` is False, ``frame_id`` is "" and header_ns == log_ns.
+    """
+
+    topic: str
+    frame_id: str
+    log_ns: np.ndarray
+    header_ns: np.ndarray
+    wrench: np.ndarray
+    stamped: bool = True
+
+    def __len__(self) -> int:
+        return int(self.log_ns.shape[0])
+
+
+@dataclass(frozen=True)
+class Log:
+    """Everything ftaudit decoded from one log; no per-message Python objects remain."""
+
+    index: LogIndex
+    joints: dict[str, JointStream] = field(default_factory=dict)
+    wrenches: dict[str, WrenchStream] = field(default_factory=dict)
+    robot_description: str | None = None
+    findings: tuple[Finding, ...] = ()
