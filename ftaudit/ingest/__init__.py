@@ -1,0 +1,103 @@
+"""Read robot logs into columnar records, and write them (for tests and exports).
+
+Reads ROS 1 bags, rosbag2 bags (sqlite3 or mcap storage; folders with metadata.yaml, folders of
+bare storage files, or a bare storage file), plain MCAP files with ROS 2 (cdr) or ROS 1 message
+encoding, and CSV/Parquet tables (convention in ``ftaudit.ingest.table``). Decodes
+``sensor_msgs/JointState``, ``geometry_msgs/WrenchStamped`` and ``Wrench``, and the URDF on
+``*robot_description`` (``std_msgs/String``); every other topic is only counted. rosbags and mcap
+are used only inside this package; errors they raise on bad input leave as ``InputError``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+from pathlib import Path
+
+from ftaudit.errors import InputError
+from ftaudit.ingest.columns import Collectors
+from ftaudit.ingest.formats import Span, detect_format, make_index, parts
+from ftaudit.ingest.write import write_log
+from ftaudit.records import Finding, Log, LogFormat, LogIndex
+
+__all__ = ["detect_format", "inspect_log", "load_log", "write_log"]
+
+
+def _is_mcap_file(path: Path) -> bool:
+    return path.is_file() and path.suffix == ".mcap"
+
+
+def _check_part(path: Path, fmt: LogFormat) -> None:
+    """rosbags picks the storage by suffix; a bare sqlite file must be named ``.db3``."""
+    if fmt is LogFormat.ROS2_SQLITE3 and path.is_file() and path.suffix != ".db3":
+        raise InputError(
+            f"cannot read {str(path)!r}: a bare rosbag2 sqlite3 storage file must end in .db3"
+        )
+
+
+def _scan(path: Path, fmt: LogFormat) -> LogIndex:
+    from ftaudit.ingest.mcapfile import scan_mcap
+    from ftaudit.ingest.rosbag import scan_bag
+
+    spans: dict[str, Span] = {}
+    findings: list[Finding] = []
+    for part in parts(path):
+        _check_part(part, fmt)
+        found, notes = scan_mcap(part) if _is_mcap_file(part) else scan_bag(part, fmt)
+        findings += notes
+        for topic, span in found.items():
+            if topic in spans:
+                spans[topic].merge(span)
+            else:
+                spans[topic] = span
+    return make_index(path, fmt, spans, findings)
+
+
+def inspect_log(path: Path) -> LogIndex:
+    """Topics, types, counts, rates and time span of a log, without decoding payloads."""
+    path = Path(path)
+    fmt = detect_format(path)
+    if fmt.is_table:
+        from ftaudit.ingest.table import inspect_table
+
+        return inspect_table(path, fmt)
+    return _scan(path, fmt)
+
+
+def load_log(path: Path, *, topics: Collection[str] | None = None) -> Log:
+    """Decode the joint, wrench and robot-description topics of a log (only ``topics`` if given).
+
+    Raises InputError when a topic in ``topics`` is not in the log.
+    """
+    from ftaudit.ingest.mcapfile import collect_mcap
+    from ftaudit.ingest.rosbag import collect_bag
+
+    path = Path(path)
+    fmt = detect_format(path)
+    wanted = None if topics is None else frozenset(topics)
+    if fmt.is_table:
+        from ftaudit.ingest.table import load_table
+
+        log = load_table(path, fmt, wanted)
+    else:
+        index = _scan(path, fmt)
+        if wanted is not None:
+            _check_topics(path, index, wanted)
+        collectors = Collectors()
+        findings = list(index.findings)
+        for part in parts(path):
+            if _is_mcap_file(part):
+                findings += collect_mcap(part, wanted, collectors)
+            else:
+                findings += collect_bag(part, fmt, wanted, collectors)
+        joints, wrenches, description, found = collectors.finish()
+        log = Log(index, joints, wrenches, description, (*dict.fromkeys(findings), *found))
+    if wanted is not None:
+        _check_topics(path, log.index, wanted)
+    return log
+
+
+def _check_topics(path: Path, index: LogIndex, wanted: frozenset[str]) -> None:
+    if missing := sorted(wanted - set(index.topics)):
+        raise InputError(
+            f"topic(s) {missing} not in {path.name!r}; topics there: {sorted(index.topics)}"
+        )

@@ -1,0 +1,267 @@
+"""Turn decoded messages into columnar numpy arrays, one collector per topic.
+
+A collector receives ``(log_ns, message)`` pairs, where ``message`` is a rosbags message object
+(ROS 1 and ROS 2 decode to the same field names: ``header.stamp.sec``/``nanosec``), writes the
+numbers into preallocated arrays that grow geometrically, and keeps nothing per message.
+``finish`` returns the project's record and the findings it made (length mismatches, frame
+changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ftaudit.records import Finding, JointStream, Severity, WrenchStream
+
+JOINT_STATE = "sensor_msgs/msg/JointState"
+WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
+WRENCH = "geometry_msgs/msg/Wrench"
+STRING = "std_msgs/msg/String"
+DECODED_TYPES = frozenset({JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING})
+
+_FIELDS = ("position", "velocity", "effort")
+
+
+def is_description_topic(topic: str) -> bool:
+    """True for topics that carry the URDF (``/robot_description`` or ``*robot_description``)."""
+    return topic.endswith("robot_description")
+
+
+def wanted(topic: str, msgtype: str) -> bool:
+    """True when ftaudit decodes messages of this topic and type."""
+    if msgtype == STRING:
+        return is_description_topic(topic)
+    return msgtype in DECODED_TYPES
+
+
+class _Times:
+    """Growable int64 log and header time columns."""
+
+    def __init__(self, capacity: int) -> None:
+        self.n = 0
+        self.log_ns = np.empty(max(capacity, 16), dtype=np.int64)
+        self.header_ns = np.empty_like(self.log_ns)
+
+    def _grow(self) -> None:
+        cap = 2 * self.log_ns.shape[0]
+        self.log_ns = np.resize(self.log_ns, cap)
+        self.header_ns = np.resize(self.header_ns, cap)
+
+    def order(self) -> np.ndarray | None:
+        """Stable permutation that sorts by log time, or None when already sorted."""
+        log_ns = self.log_ns[: self.n]
+        if self.n < 2 or bool(np.all(log_ns[1:] >= log_ns[:-1])):
+            return None
+        return np.argsort(log_ns, kind="stable")
+
+
+class JointCollector(_Times):
+    """Collects ``sensor_msgs/JointState`` into (N, n) position/velocity/effort arrays.
+
+    Joints are the union of the names seen, in first-seen order; values are mapped by name. A
+    field that is empty in a message is NaN; a field whose length differs from the message's name
+    list is NaN too and counted as a length mismatch.
+    """
+
+    def __init__(self, topic: str, capacity: int = 0) -> None:
+        super().__init__(capacity)
+        self.topic = topic
+        self.columns: dict[str, int] = {}
+        self.data = [self._nan_block(self.log_ns.shape[0], 0) for _ in _FIELDS]
+        self.mismatch = [0, 0, 0]
+        self.duplicates = 0
+        self._last_names: list[str] | None = None
+        self._last_idx: Any = None
+
+    @staticmethod
+    def _nan_block(rows: int, cols: int) -> np.ndarray:
+        return np.full((rows, cols), np.nan)
+
+    def _grow(self) -> None:
+        super()._grow()
+        rows = self.log_ns.shape[0]
+        for k, arr in enumerate(self.data):
+            grown = self._nan_block(rows, arr.shape[1])
+            grown[: arr.shape[0]] = arr
+            self.data[k] = grown
+
+    def _index(self, names: list[str]) -> Any:
+        if names == self._last_names:
+            return self._last_idx
+        if len(set(names)) != len(names):
+            self.duplicates += 1
+        new = [x for x in dict.fromkeys(names) if x not in self.columns]
+        if new:
+            for x in new:
+                self.columns[x] = len(self.columns)
+            width = len(self.columns)
+            for k, arr in enumerate(self.data):
+                grown = self._nan_block(arr.shape[0], width)
+                grown[:, : arr.shape[1]] = arr
+                self.data[k] = grown
+        idx: Any = [self.columns[x] for x in names]
+        # A contiguous run of columns lets numpy write with a slice instead of fancy indexing.
+        if idx and idx == list(range(idx[0], idx[0] + len(idx))):
+            idx = slice(idx[0], idx[0] + len(idx))
+        self._last_names = list(names)
+        self._last_idx = idx
+        return idx
+
+    def add(self, log_ns: int, msg: Any) -> None:
+        """Add one decoded JointState received at ``log_ns``."""
+        if self.n == self.log_ns.shape[0]:
+            self._grow()
+        i = self.n
+        stamp = msg.header.stamp
+        self.log_ns[i] = log_ns
+        self.header_ns[i] = stamp.sec * 1_000_000_000 + stamp.nanosec
+        names = msg.name
+        idx = self._index(names)
+        n = len(names)
+        for k, values in enumerate((msg.position, msg.velocity, msg.effort)):
+            m = len(values)
+            if m == n and n:
+                self.data[k][i, idx] = values
+            elif m:
+                self.mismatch[k] += 1
+        self.n = i + 1
+
+    def finish(self) -> tuple[JointStream, list[Finding]]:
+        """Return the stream and its findings."""
+        n = self.n
+        order = self.order()
+        arrays = [self.log_ns[:n], self.header_ns[:n], *(x[:n] for x in self.data)]
+        arrays = [x[order] if order is not None else x.copy() for x in arrays]
+        findings = []
+        if any(self.mismatch):
+            counts = ", ".join(f"{f} {c}" for f, c in zip(_FIELDS, self.mismatch, strict=True) if c)
+            findings.append(
+                Finding(
+                    "ingest.length_mismatch",
+                    Severity.WARNING,
+                    f"topic {self.topic!r}: {sum(self.mismatch)} message field(s) whose length "
+                    f"differs from the name list ({counts}); those values are NaN",
+                )
+            )
+        if self.duplicates:
+            findings.append(
+                Finding(
+                    "ingest.duplicate_joint_names",
+                    Severity.WARNING,
+                    f"topic {self.topic!r}: joint names repeat within a message; "
+                    "the last value of each name is kept",
+                )
+            )
+        stream = JointStream(
+            topic=self.topic,
+            names=tuple(self.columns),
+            log_ns=arrays[0],
+            header_ns=arrays[1],
+            position=arrays[2],
+            velocity=arrays[3],
+            effort=arrays[4],
+        )
+        return stream, findings
+
+
+class WrenchCollector(_Times):
+    """Collects ``geometry_msgs/WrenchStamped`` or bare ``Wrench`` into an (N, 6) array."""
+
+    def __init__(self, topic: str, stamped: bool, capacity: int = 0) -> None:
+        super().__init__(capacity)
+        self.topic = topic
+        self.stamped = stamped
+        self.wrench = np.empty((self.log_ns.shape[0], 6))
+        self.frames: dict[str, int] = {}
+
+    def _grow(self) -> None:
+        super()._grow()
+        self.wrench = np.resize(self.wrench, (self.log_ns.shape[0], 6))
+
+    def add(self, log_ns: int, msg: Any) -> None:
+        """Add one decoded (stamped) wrench received at ``log_ns``."""
+        if self.n == self.log_ns.shape[0]:
+            self._grow()
+        i = self.n
+        self.log_ns[i] = log_ns
+        if self.stamped:
+            header = msg.header
+            self.header_ns[i] = header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+            frame = header.frame_id
+            self.frames[frame] = self.frames.get(frame, 0) + 1
+            msg = msg.wrench
+        else:
+            self.header_ns[i] = log_ns
+        f, t = msg.force, msg.torque
+        self.wrench[i] = (f.x, f.y, f.z, t.x, t.y, t.z)
+        self.n = i + 1
+
+    def finish(self) -> tuple[WrenchStream, list[Finding]]:
+        """Return the stream and its findings; ``frame_id`` is the first frame seen."""
+        n = self.n
+        order = self.order()
+        arrays = [self.log_ns[:n], self.header_ns[:n], self.wrench[:n]]
+        arrays = [x[order] if order is not None else x.copy() for x in arrays]
+        findings = []
+        if len(self.frames) > 1:
+            seen = ", ".join(f"{k!r} ({v})" for k, v in self.frames.items())
+            findings.append(
+                Finding(
+                    "ingest.frame_change",
+                    Severity.WARNING,
+                    f"topic {self.topic!r}: frame_id changes between messages: {seen}; "
+                    f"the stream is labelled with the first, {next(iter(self.frames))!r}",
+                )
+            )
+        stream = WrenchStream(
+            topic=self.topic,
+            frame_id=next(iter(self.frames), ""),
+            log_ns=arrays[0],
+            header_ns=arrays[1],
+            wrench=arrays[2],
+            stamped=self.stamped,
+        )
+        return stream, findings
+
+
+class Collectors:
+    """One collector per decoded topic, plus the robot description."""
+
+    def __init__(self) -> None:
+        self.joints: dict[str, JointCollector] = {}
+        self.wrenches: dict[str, WrenchCollector] = {}
+        self.description: tuple[int, str] | None = None
+
+    def sink(self, topic: str, msgtype: str, capacity: int = 0) -> Any:
+        """Return ``add(log_ns, msg)`` for a topic of a decoded type."""
+        if msgtype == JOINT_STATE:
+            if topic not in self.joints:
+                self.joints[topic] = JointCollector(topic, capacity)
+            return self.joints[topic].add
+        if msgtype in (WRENCH_STAMPED, WRENCH):
+            if topic not in self.wrenches:
+                self.wrenches[topic] = WrenchCollector(topic, msgtype == WRENCH_STAMPED, capacity)
+            return self.wrenches[topic].add
+        return self._add_description
+
+    def _add_description(self, log_ns: int, msg: Any) -> None:
+        if self.description is None or log_ns >= self.description[0]:
+            self.description = (log_ns, msg.data)
+
+    def finish(
+        self,
+    ) -> tuple[dict[str, JointStream], dict[str, WrenchStream], str | None, list[Finding]]:
+        """Build all streams; returns joints, wrenches, robot description, findings."""
+        findings: list[Finding] = []
+        joints = {}
+        for topic, jc in self.joints.items():
+            joints[topic], found = jc.finish()
+            findings += found
+        wrenches = {}
+        for topic, wc in self.wrenches.items():
+            wrenches[topic], found = wc.finish()
+            findings += found
+        description = self.description[1] if self.description else None
+        return joints, wrenches, description, findings

@@ -1,0 +1,234 @@
+"""Which container a path holds, judged from its magic bytes and layout, plus shared helpers."""
+
+from __future__ import annotations
+
+import lzma
+import sqlite3
+import struct
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from ftaudit.errors import InputError
+from ftaudit.records import Finding, LogFormat, LogIndex, TopicInfo
+
+BAG_MAGIC = b"#ROSBAG V"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+SQLITE_MAGIC = b"SQLite format 3\x00"
+PARQUET_MAGIC = b"PAR1"
+EXPECTED = "expected .bag, .mcap, .db3, .csv, .parquet or a folder with metadata.yaml"
+
+
+def _library_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions the readers' libraries raise on bad input; wrapped into InputError."""
+    from mcap.exceptions import McapError
+    from rosbags.highlevel.anyreader import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag1 import WriterError as Writer1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+    from rosbags.rosbag2 import WriterError as Writer2Error
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
+    errors: list[type[BaseException]] = [
+        McapError, AnyReaderError, Reader1Error, Writer1Error, Reader2Error, Writer2Error,
+        SerdeError, TypesysError, OSError, EOFError, struct.error, ValueError, KeyError,
+        IndexError, AssertionError, sqlite3.Error, zlib.error, lzma.LZMAError,
+    ]  # fmt: skip
+    try:
+        import apsw
+
+        errors.append(apsw.Error)
+    except ImportError:  # pragma: no cover - rosbags depends on apsw
+        pass
+    try:
+        import zstandard
+
+        errors.append(zstandard.ZstdError)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        from backports import zstd
+
+        errors.append(zstd.ZstdError)
+    except ImportError:  # pragma: no cover
+        pass
+    return tuple(errors)
+
+
+LIBRARY_ERRORS = _library_errors()
+
+
+def describe(err: BaseException) -> str:
+    """First line of a library exception, for a one-line InputError."""
+    text = " ".join(str(x) for x in err.args) if err.args else ""
+    text = text.strip().splitlines()[0] if text.strip() else type(err).__name__
+    return text
+
+
+def cannot_read(path: Path, why: str) -> InputError:
+    """InputError with the one-line shape ``cannot read 'x': why``."""
+    return InputError(f"cannot read {str(path)!r}: {why}")
+
+
+def rate_hz(count: int, t_first: int | None, t_last: int | None) -> float | None:
+    """Mean rate (count - 1) / (t_last - t_first) in Hz; None for fewer than two samples."""
+    if count < 2 or t_first is None or t_last is None or t_last <= t_first:
+        return None
+    return (count - 1) / ((t_last - t_first) * 1e-9)
+
+
+@dataclass
+class Span:
+    """What an index says of one topic: type, count, first and last log time (ns)."""
+
+    type: str
+    count: int = 0
+    first: int | None = None
+    last: int | None = None
+    reason: str = ""
+
+    def add(self, count: int, first: int | None, last: int | None) -> None:
+        """Add ``count`` messages spanning ``first``..``last``."""
+        if not count or first is None or last is None:
+            return
+        self.count += count
+        self.first = first if self.first is None else min(self.first, first)
+        self.last = last if self.last is None else max(self.last, last)
+
+    def merge(self, other: Span) -> None:
+        """Fold in the same topic from another file of a split log."""
+        self.add(other.count, other.first, other.last)
+        if other.type != self.type:
+            self.type = "|".join(dict.fromkeys([*self.type.split("|"), other.type]))
+        if other.reason and other.reason not in self.reason:
+            self.reason = "; ".join(x for x in (self.reason, other.reason) if x)
+
+
+def make_index(
+    path: Path, fmt: LogFormat, spans: dict[str, Span], findings: Sequence[Finding] = ()
+) -> LogIndex:
+    """LogIndex from per-topic spans; t0/t1 over all topics."""
+    topics = {
+        name: TopicInfo(
+            name=name,
+            type=s.type,
+            count=s.count,
+            rate_hz=rate_hz(s.count, s.first, s.last),
+            decodable=not s.reason,
+            reason=s.reason,
+        )
+        for name, s in spans.items()
+    }
+    firsts = [s.first for s in spans.values() if s.first is not None]
+    lasts = [s.last for s in spans.values() if s.last is not None]
+    return LogIndex(
+        path=path,
+        format=fmt,
+        topics=topics,
+        t0_ns=min(firsts) if firsts else None,
+        t1_ns=max(lasts) if lasts else None,
+        findings=tuple(findings),
+    )
+
+
+def _head(path: Path, size: int = 16) -> bytes:
+    try:
+        with path.open("rb") as f:
+            return f.read(size)
+    except PermissionError as err:
+        raise cannot_read(path, "permission denied") from err
+    except OSError as err:
+        raise cannot_read(path, err.strerror or describe(err)) from err
+
+
+def storage_files(folder: Path) -> list[Path]:
+    """rosbag2 storage files directly inside ``folder``."""
+    try:
+        return sorted(p for p in folder.iterdir() if p.suffix in (".db3", ".mcap") and p.is_file())
+    except PermissionError as err:
+        raise cannot_read(folder, "permission denied") from err
+
+
+def parts(path: Path) -> list[Path]:
+    """The files to read for ``path``: itself, or a folder's storage files without metadata.yaml."""
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        return storage_files(path)
+    return [path]
+
+
+def _folder_format(path: Path) -> LogFormat:
+    meta = path / "metadata.yaml"
+    if not meta.is_file():
+        found = storage_files(path)
+        if not found:
+            raise cannot_read(
+                path,
+                "folder has neither a metadata.yaml nor .db3/.mcap storage files (not a "
+                "rosbag2 bag)",
+            )
+        if len({p.suffix for p in found}) > 1:
+            raise cannot_read(
+                path,
+                f"folder has no metadata.yaml and mixes storage kinds: {[p.name for p in found]}",
+            )
+        return detect_format(found[0])
+    from ruamel.yaml import YAML
+    from ruamel.yaml.error import YAMLError
+
+    try:
+        data = YAML(typ="safe").load(meta.read_text())
+        info = data["rosbag2_bagfile_information"]
+        storage = str(info.get("storage_identifier", "")).lower()
+        files = [str(x) for x in info.get("relative_file_paths", [])]
+    except PermissionError as err:
+        raise cannot_read(meta, "permission denied") from err
+    except (OSError, YAMLError, KeyError, TypeError, AttributeError) as err:
+        raise cannot_read(meta, f"not a rosbag2 metadata file ({describe(err)})") from err
+    if storage == "sqlite3" or (not storage and any(".db3" in f for f in files)):
+        return LogFormat.ROS2_SQLITE3
+    if storage == "mcap" or (not storage and any(".mcap" in f for f in files)):
+        return LogFormat.ROS2_MCAP
+    raise cannot_read(
+        path, f"rosbag2 storage {storage!r} is not supported (expected sqlite3 or mcap)"
+    )
+
+
+def detect_format(path: Path) -> LogFormat:
+    """The container format of ``path``; raises InputError when it is none ftaudit reads."""
+    path = Path(path)
+    try:
+        exists = path.exists()
+    except OSError as err:  # pragma: no cover - e.g. name too long
+        raise cannot_read(path, describe(err)) from err
+    if not exists:
+        raise cannot_read(path, "no such file or folder")
+    if path.is_dir():
+        return _folder_format(path)
+    suffix = path.suffix.lower()
+    head = _head(path)
+    if not head:
+        raise cannot_read(path, f"the file is empty ({EXPECTED})")
+    if suffix == ".csv":
+        return LogFormat.CSV
+    if head.startswith(BAG_MAGIC):
+        return LogFormat.ROS1_BAG
+    if head.startswith(MCAP_MAGIC):
+        from ftaudit.ingest.mcapfile import mcap_format
+
+        return mcap_format(path)
+    if head.startswith(SQLITE_MAGIC):
+        return LogFormat.ROS2_SQLITE3
+    if head.startswith(PARQUET_MAGIC):
+        return LogFormat.PARQUET
+    kinds = {
+        ".bag": "not a ROS 1 bag (it does not start with '#ROSBAG V2.0')",
+        ".mcap": "not an MCAP file (bad magic bytes)",
+        ".db3": "not a sqlite3 database",
+        ".parquet": "not a Parquet file (bad magic bytes)",
+    }
+    raise cannot_read(
+        path,
+        kinds.get(suffix, "not a ROS 1 bag, rosbag2 folder, MCAP or table") + f" ({EXPECTED})",
+    )

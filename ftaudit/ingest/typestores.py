@@ -1,0 +1,120 @@
+"""Message definitions: which types of a log ftaudit can decode, and the decoder for each.
+
+Definitions come from the log itself (rosbag1 connection headers, rosbag2 type descriptions,
+MCAP schemas), else from rosbags' default typestores (ROS 2 latest for CDR, Noetic for ROS 1).
+Each distinct definition text gets its own typestore, so a log may carry types whose definitions
+clash with the defaults or with each other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg
+from rosbags.typesys import get_typestore as _get_typestore
+from rosbags.typesys.msg import normalize_msgtype
+from rosbags.typesys.store import Typestore
+
+CDR = "cdr"
+ROS1 = "ros1"
+_IDL_SEP = "=" * 80 + "\n"
+
+
+def normalize_type(name: str) -> str:
+    """ROS 2 style type name: ``sensor_msgs/JointState`` -> ``sensor_msgs/msg/JointState``."""
+    if name.count("/") != 1:
+        return name
+    return normalize_msgtype(name)
+
+
+@dataclass(frozen=True)
+class Decoder:
+    """How to turn one connection's raw bytes into a message object (or why it cannot)."""
+
+    msgtype: str
+    deserialize: Callable[[bytes | memoryview], Any] | None
+    reason: str = ""
+
+    @property
+    def decodable(self) -> bool:
+        return self.deserialize is not None
+
+
+class TypeResolver:
+    """Builds and caches one typestore per definition text; makes a Decoder per connection."""
+
+    def __init__(self) -> None:
+        self._defaults: dict[str, Typestore] = {}
+        self._stores: dict[tuple[str, str, str], Typestore | str] = {}
+
+    def _default(self, encoding: str) -> Typestore:
+        if encoding not in self._defaults:
+            store = Stores.ROS1_NOETIC if encoding == ROS1 else Stores.LATEST
+            self._defaults[encoding] = _get_typestore(store)
+        return self._defaults[encoding]
+
+    def _from_definition(self, msgtype: str, fmt: str, text: str) -> Typestore | str:
+        key = (msgtype, fmt, text)
+        if key not in self._stores:
+            try:
+                if fmt == "idl":
+                    typs: dict[str, Any] = {}
+                    if text.startswith(f"{_IDL_SEP}IDL: "):
+                        for part in text.split(_IDL_SEP)[1:]:
+                            typs.update(get_types_from_idl(part.split("\n", 1)[1]))
+                    else:
+                        typs.update(get_types_from_idl(text))
+                else:
+                    typs = dict(get_types_from_msg(text, msgtype))
+                store = _get_typestore(Stores.EMPTY)
+                store.register(typs)
+                self._stores[key] = store
+            except (TypesysError, ValueError, IndexError, KeyError, AssertionError) as err:
+                detail = str(err).splitlines()[0] if str(err) else type(err).__name__
+                self._stores[key] = f"its {fmt} definition in the log does not parse: {detail}"
+        return self._stores[key]
+
+    def decoder(self, msgtype: str, encoding: str, fmt: str = "", text: str = "") -> Decoder:
+        """Decoder for ``msgtype`` serialized as ``encoding`` ("cdr" or "ros1").
+
+        ``fmt`` is "msg" or "idl" when the log carries the definition ``text``, else "".
+        """
+        if encoding not in (CDR, ROS1):
+            return Decoder(msgtype, None, f"message encoding {encoding!r} is not cdr or ros1")
+        store: Typestore | str
+        if fmt and text.strip():
+            store = self._from_definition(msgtype, fmt, text)
+        else:
+            store = self._default(encoding)
+            if msgtype not in store.types:
+                origin = "ROS 1 Noetic" if encoding == ROS1 else "ROS 2 latest"
+                return Decoder(
+                    msgtype,
+                    None,
+                    f"no definition of {msgtype!r} in the log and none in rosbags' "
+                    f"{origin} typestore",
+                )
+        if isinstance(store, str):
+            # An unparsable definition of a standard type: trust rosbags' default definition.
+            if msgtype in self._default(encoding).types:
+                store = self._default(encoding)
+            else:
+                return Decoder(msgtype, None, store)
+        if msgtype not in store.types:
+            return Decoder(msgtype, None, f"the log's definition does not define {msgtype!r}")
+        ts = store
+        if encoding == ROS1:
+            return Decoder(msgtype, lambda raw: ts.deserialize_ros1(raw, msgtype))
+        return Decoder(msgtype, lambda raw: ts.deserialize_cdr(raw, msgtype))
+
+
+def ros1_store() -> Typestore:
+    """A fresh ROS 1 Noetic typestore (for writing)."""
+    return _get_typestore(Stores.ROS1_NOETIC)
+
+
+def ros2_store() -> Typestore:
+    """A fresh ROS 2 typestore, latest distribution (for writing)."""
+    return _get_typestore(Stores.LATEST)

@@ -1,0 +1,244 @@
+"""Write streams as real logs: rosbags writers for bags, the mcap writer for plain MCAP files.
+
+Every message is written with its stream's ``log_ns`` as the log time and ``header_ns`` as the
+header stamp, so both round-trip exactly. Messages of all topics are interleaved in log-time
+order. A field (position, velocity, effort) that is NaN for every sample of a stream is written
+as an empty array, as a driver that does not publish it would.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
+from rosbags.typesys.msg import denormalize_msgtype
+from rosbags.typesys.store import Typestore
+
+from ftaudit.errors import InputError, ReportError
+from ftaudit.ingest.columns import JOINT_STATE, STRING, WRENCH, WRENCH_STAMPED
+from ftaudit.ingest.formats import LIBRARY_ERRORS, describe
+from ftaudit.ingest.table import write_table
+from ftaudit.ingest.typestores import ros1_store, ros2_store
+from ftaudit.records import JointStream, LogFormat, WrenchStream
+
+_NS = 1_000_000_000
+
+
+@dataclass(frozen=True)
+class _Series:
+    """One topic to write: its type, log times and a generator of message objects."""
+
+    topic: str
+    msgtype: str
+    log_ns: np.ndarray
+    messages: Callable[[Typestore, bool], Iterator[Any]]
+
+
+def _stamps(header_ns: np.ndarray) -> tuple[list[int], list[int]]:
+    ns = np.asarray(header_ns, dtype=np.int64)
+    return (ns // _NS).tolist(), (ns % _NS).tolist()
+
+
+def _joint_series(js: JointStream) -> _Series:
+    n = len(js)
+
+    def messages(store: Typestore, ros1: bool) -> Iterator[Any]:
+        js_t = store.types[JOINT_STATE]
+        header_t = store.types["std_msgs/msg/Header"]
+        time_t = store.types["builtin_interfaces/msg/Time"]
+        names = list(js.names)
+        empty = np.empty(0, dtype=np.float64)
+        fields = []
+        for arr in (js.position, js.velocity, js.effort):
+            arr = np.ascontiguousarray(arr, dtype=np.float64)
+            fields.append(None if np.isnan(arr).all() else arr)
+        sec, nsec = _stamps(js.header_ns)
+        for i in range(n):
+            stamp = time_t(sec=sec[i], nanosec=nsec[i])
+            header = header_t(seq=i, stamp=stamp, frame_id="") if ros1 else header_t(stamp, "")
+            yield js_t(
+                header=header,
+                name=names,
+                position=empty if fields[0] is None else fields[0][i],
+                velocity=empty if fields[1] is None else fields[1][i],
+                effort=empty if fields[2] is None else fields[2][i],
+            )
+
+    return _Series(js.topic, JOINT_STATE, np.asarray(js.log_ns, dtype=np.int64), messages)
+
+
+def _wrench_series(ws: WrenchStream) -> _Series:
+    def messages(store: Typestore, ros1: bool) -> Iterator[Any]:
+        vec_t = store.types["geometry_msgs/msg/Vector3"]
+        wrench_t = store.types[WRENCH]
+        values = np.asarray(ws.wrench, dtype=np.float64).tolist()
+        if not ws.stamped:
+            for row in values:
+                yield wrench_t(force=vec_t(*row[:3]), torque=vec_t(*row[3:]))
+            return
+        stamped_t = store.types[WRENCH_STAMPED]
+        header_t = store.types["std_msgs/msg/Header"]
+        time_t = store.types["builtin_interfaces/msg/Time"]
+        sec, nsec = _stamps(ws.header_ns)
+        frame = ws.frame_id
+        for i, row in enumerate(values):
+            stamp = time_t(sec=sec[i], nanosec=nsec[i])
+            header = (
+                header_t(seq=i, stamp=stamp, frame_id=frame) if ros1 else header_t(stamp, frame)
+            )
+            yield stamped_t(
+                header=header,
+                wrench=wrench_t(force=vec_t(*row[:3]), torque=vec_t(*row[3:])),
+            )
+
+    msgtype = WRENCH_STAMPED if ws.stamped else WRENCH
+    return _Series(ws.topic, msgtype, np.asarray(ws.log_ns, dtype=np.int64), messages)
+
+
+def _string_series(topic: str, text: str, t_ns: int) -> _Series:
+    def messages(store: Typestore, ros1: bool) -> Iterator[Any]:
+        yield store.types[STRING](data=text)
+
+    return _Series(topic, STRING, np.array([t_ns], dtype=np.int64), messages)
+
+
+def _check(path: Path, joints: Sequence[JointStream], wrenches: Sequence[WrenchStream]) -> None:
+    topics = [s.topic for s in (*joints, *wrenches)]
+    if dupes := sorted({t for t in topics if topics.count(t) > 1}):
+        raise InputError(f"cannot write {str(path)!r}: topics given more than once: {dupes}")
+    for js in joints:
+        shape = (len(js), len(js.names))
+        for name in ("header_ns",):
+            if getattr(js, name).shape != js.log_ns.shape:
+                raise InputError(f"cannot write {str(path)!r}: {js.topic!r} {name} shape mismatch")
+        for name in ("position", "velocity", "effort"):
+            if getattr(js, name).shape != shape:
+                raise InputError(
+                    f"cannot write {str(path)!r}: {js.topic!r} {name} has shape "
+                    f"{getattr(js, name).shape}, expected {shape}"
+                )
+    for ws in wrenches:
+        if ws.wrench.shape != (len(ws), 6) or ws.header_ns.shape != ws.log_ns.shape:
+            raise InputError(
+                f"cannot write {str(path)!r}: {ws.topic!r} wrench has shape {ws.wrench.shape}, "
+                f"expected ({len(ws)}, 6)"
+            )
+
+
+def _interleave(series: Sequence[_Series]) -> Iterator[tuple[int, int]]:
+    """(series index, log_ns) in log-time order; each series keeps its own message order."""
+    if not series:
+        return
+    sid = np.concatenate([np.full(len(s.log_ns), k, dtype=np.int64) for k, s in enumerate(series)])
+    times = np.concatenate([s.log_ns for s in series])
+    order = np.argsort(times, kind="stable")
+    positions = [0] * len(series)
+    for k in sid[order].tolist():
+        i = positions[k]
+        positions[k] = i + 1
+        yield k, int(series[k].log_ns[i])
+
+
+def _write_bag1(path: Path, series: Sequence[_Series]) -> None:
+    store = ros1_store()
+    with Writer1(path) as writer:
+        conns = [writer.add_connection(s.topic, s.msgtype, typestore=store) for s in series]
+        gens = [s.messages(store, True) for s in series]
+        serialize = store.serialize_ros1
+        for k, t in _interleave(series):
+            writer.write(conns[k], t, serialize(next(gens[k]), series[k].msgtype))
+
+
+def _write_bag2(path: Path, series: Sequence[_Series], plugin: StoragePlugin) -> None:
+    store = ros2_store()
+    with Writer2(path, version=Writer2.VERSION_LATEST, storage_plugin=plugin) as writer:
+        conns = [writer.add_connection(s.topic, s.msgtype, typestore=store) for s in series]
+        gens = [s.messages(store, False) for s in series]
+        serialize = store.serialize_cdr
+        for k, t in _interleave(series):
+            writer.write(conns[k], t, serialize(next(gens[k]), series[k].msgtype))
+
+
+def _write_mcap(path: Path, series: Sequence[_Series], ros1: bool) -> None:
+    store = ros1_store() if ros1 else ros2_store()
+    with path.open("wb") as f:
+        writer = McapWriter(f, chunk_size=4 * 1024 * 1024, compression=CompressionType.LZ4)
+        writer.start(profile="ros1" if ros1 else "ros2", library="ftaudit")
+        schema_ids: dict[str, int] = {}
+        channels = []
+        for s in series:
+            if s.msgtype not in schema_ids:
+                if ros1:
+                    text, _ = store.generate_msgdef(s.msgtype, ros_version=1)
+                    name, encoding = denormalize_msgtype(s.msgtype), "ros1msg"
+                else:
+                    text, _ = store.generate_msgdef(s.msgtype, ros_version=2)
+                    name, encoding = s.msgtype, "ros2msg"
+                schema_ids[s.msgtype] = writer.register_schema(name, encoding, text.encode())
+            channels.append(
+                writer.register_channel(
+                    topic=s.topic,
+                    message_encoding="ros1" if ros1 else "cdr",
+                    schema_id=schema_ids[s.msgtype],
+                )
+            )
+        gens = [s.messages(store, ros1) for s in series]
+        serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+        sequence = [0] * len(series)
+        for k, t in _interleave(series):
+            data = serialize(next(gens[k]), series[k].msgtype)
+            writer.add_message(channels[k], t, bytes(data), t, sequence[k])
+            sequence[k] += 1
+        writer.finish()
+
+
+def write_log(
+    path: Path,
+    fmt: LogFormat,
+    *,
+    joints: Sequence[JointStream] = (),
+    wrenches: Sequence[WrenchStream] = (),
+    robot_description: str | None = None,
+    description_topic: str = "/robot_description",
+    description_ns: int | None = None,
+) -> None:
+    """Write streams (and a URDF as one ``std_msgs/String``) to ``path`` in format ``fmt``.
+
+    ROS1_BAG: a ``.bag`` file. ROS2_SQLITE3: a rosbag2 folder. ROS2_MCAP: a rosbag2 folder when
+    ``path`` has no suffix, else a bare ``.mcap`` with cdr messages. MCAP_ROS1: a ``.mcap`` with
+    ros1 messages. CSV/PARQUET: a table (see ``ftaudit.ingest.table``; no robot description).
+    Raises InputError for streams the format cannot hold, ReportError when the file cannot be
+    written (for example because it exists already).
+    """
+    path = Path(path)
+    _check(path, joints, wrenches)
+    if fmt.is_table:
+        write_table(path, fmt, joints, wrenches)
+        return
+    series = [*map(_joint_series, joints), *map(_wrench_series, wrenches)]
+    if robot_description is not None:
+        if description_ns is None:
+            starts = [int(s.log_ns.min()) for s in series if s.log_ns.size]
+            description_ns = min(starts) if starts else 0
+        series.insert(0, _string_series(description_topic, robot_description, description_ns))
+    if path.exists():
+        raise ReportError(f"cannot write {str(path)!r}: it exists already, not overwriting")
+    try:
+        if fmt is LogFormat.ROS1_BAG:
+            _write_bag1(path, series)
+        elif fmt is LogFormat.ROS2_SQLITE3:
+            _write_bag2(path, series, StoragePlugin.SQLITE3)
+        elif fmt is LogFormat.ROS2_MCAP and not path.suffix:
+            _write_bag2(path, series, StoragePlugin.MCAP)
+        else:
+            _write_mcap(path, series, ros1=fmt is LogFormat.MCAP_ROS1)
+    except LIBRARY_ERRORS as err:
+        raise ReportError(f"cannot write {str(path)!r}: {describe(err)}") from err

@@ -1,0 +1,363 @@
+"""ftaudit.ingest: round trips through every format with real writers, odd messages, errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.typesys import Stores, get_typestore
+
+from ftaudit.errors import InputError
+from ftaudit.ingest import detect_format, inspect_log, load_log, write_log
+from ftaudit.records import JointStream, LogFormat, Severity, WrenchStream
+
+N = 2000
+T0 = 1_700_000_000_123_456_789
+NAMES = tuple(f"panda_joint{i}" for i in range(1, 8))
+URDF = '<robot name="panda"><link name="base"/></robot>'
+
+BAG_FORMATS = [
+    (LogFormat.ROS1_BAG, "log.bag"),
+    (LogFormat.ROS2_SQLITE3, "bag_sqlite3"),
+    (LogFormat.ROS2_MCAP, "bag_mcap"),
+    (LogFormat.ROS2_MCAP, "log.mcap"),
+    (LogFormat.MCAP_ROS1, "ros1.mcap"),
+]
+
+
+def make_streams(seed: int = 0, *, one_clock: bool = False) -> tuple[JointStream, WrenchStream]:
+    """7-joint JointStream at 1 kHz and a WrenchStamped stream at 500 Hz, seeded."""
+    rng = np.random.default_rng(seed)
+    log_ns = T0 + np.arange(N, dtype=np.int64) * 1_000_000 + rng.integers(0, 50_000, N)
+    header_ns = log_ns if one_clock else log_ns - 300_000 - rng.integers(0, 100_000, N)
+    js = JointStream(
+        topic="/joint_states",
+        names=NAMES,
+        log_ns=log_ns,
+        header_ns=header_ns.copy(),
+        position=rng.uniform(-np.pi, np.pi, (N, 7)),
+        velocity=rng.normal(0.0, 1.0, (N, 7)),
+        effort=rng.normal(0.0, 20.0, (N, 7)),
+    )
+    if one_clock:
+        w_log = log_ns.copy()
+        w_header = w_log
+        topic = "/base_wrench"
+        frame = ""
+    else:
+        w_log = T0 + 123_000 + np.arange(N // 2, dtype=np.int64) * 2_000_000
+        w_header = w_log - 1_500_000
+        topic = "/ft_sensor/wrench"
+        frame = "ft_link"
+    ws = WrenchStream(
+        topic=topic,
+        frame_id=frame,
+        log_ns=w_log,
+        header_ns=w_header.copy(),
+        wrench=rng.normal(0.0, 5.0, (w_log.size, 6)),
+    )
+    return js, ws
+
+
+def assert_joint_equal(got: JointStream, want: JointStream) -> None:
+    assert got.topic == want.topic
+    assert got.names == want.names
+    for name in ("log_ns", "header_ns"):
+        assert getattr(got, name).dtype == np.int64
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+    for name in ("position", "velocity", "effort"):
+        assert getattr(got, name).dtype == np.float64
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+
+
+def assert_wrench_equal(got: WrenchStream, want: WrenchStream) -> None:
+    assert (got.topic, got.frame_id, got.stamped) == (want.topic, want.frame_id, want.stamped)
+    np.testing.assert_array_equal(got.log_ns, want.log_ns)
+    np.testing.assert_array_equal(got.header_ns, want.header_ns)
+    np.testing.assert_array_equal(got.wrench, want.wrench)
+
+
+@pytest.mark.parametrize(("fmt", "name"), BAG_FORMATS, ids=[n for _, n in BAG_FORMATS])
+def test_round_trip(tmp_path: Path, fmt: LogFormat, name: str) -> None:
+    """write_log -> load_log is exact: floats, both clocks, names, frame, URDF; index correct."""
+    js, ws = make_streams()
+    path = tmp_path / name
+    write_log(path, fmt, joints=[js], wrenches=[ws], robot_description=URDF)
+
+    assert detect_format(path) is fmt
+    index = inspect_log(path)
+    assert index.format is fmt
+    assert set(index.topics) == {"/joint_states", "/ft_sensor/wrench", "/robot_description"}
+    joints = index.topics["/joint_states"]
+    assert (joints.type, joints.count, joints.decodable) == ("sensor_msgs/msg/JointState", N, True)
+    span_s = (js.log_ns[-1] - js.log_ns[0]) * 1e-9
+    assert joints.rate_hz == pytest.approx((N - 1) / span_s, rel=1e-12)
+    wrench = index.topics["/ft_sensor/wrench"]
+    assert (wrench.type, wrench.count) == ("geometry_msgs/msg/WrenchStamped", N // 2)
+    assert wrench.rate_hz == pytest.approx(500.0, rel=1e-12)
+    description = index.topics["/robot_description"]
+    assert (description.type, description.count, description.rate_hz) == (
+        "std_msgs/msg/String",
+        1,
+        None,
+    )
+    assert index.t0_ns == min(js.log_ns[0], ws.log_ns[0])
+    assert index.t1_ns == max(js.log_ns[-1], ws.log_ns[-1])
+    assert index.message_count == N + N // 2 + 1
+
+    log = load_log(path)
+    assert log.index == index
+    assert log.findings == ()
+    assert set(log.joints) == {"/joint_states"}
+    assert set(log.wrenches) == {"/ft_sensor/wrench"}
+    assert_joint_equal(log.joints["/joint_states"], js)
+    assert_wrench_equal(log.wrenches["/ft_sensor/wrench"], ws)
+    assert log.robot_description == URDF
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.CSV, LogFormat.PARQUET], ids=["csv", "parquet"])
+def test_table_round_trip(tmp_path: Path, fmt: LogFormat) -> None:
+    """Tables keep one clock per row; values round-trip exactly (CSV with 17 digits)."""
+    js, ws = make_streams(one_clock=True)
+    js = JointStream(
+        js.topic, js.names, js.log_ns, js.header_ns, js.position, js.velocity, js.effort
+    )
+    path = tmp_path / f"log.{fmt.value}"
+    write_log(path, fmt, joints=[js], wrenches=[ws])
+    assert detect_format(path) is fmt
+    index = inspect_log(path)
+    assert {k: v.count for k, v in index.topics.items()} == {"/joint_states": N, "/base_wrench": N}
+    log = load_log(path)
+    assert_joint_equal(log.joints["/joint_states"], js)
+    assert_wrench_equal(log.wrenches["/base_wrench"], ws)
+    assert log.robot_description is None
+
+
+def test_table_float_seconds_and_subsets(tmp_path: Path) -> None:
+    """``time`` in seconds, joints with only some of pos/vel/eff, no wrench columns."""
+    path = tmp_path / "export.csv"
+    path.write_text("time,a_pos,b_pos,a_vel,note\n0.5,1.0,2.0,3.0,x\n0.501,1.5,2.5,,y\n")
+    log = load_log(path)
+    js = log.joints["/joint_states"]
+    assert js.names == ("a", "b")
+    np.testing.assert_array_equal(js.log_ns, [500_000_000, 501_000_000])
+    np.testing.assert_array_equal(js.position, [[1.0, 2.0], [1.5, 2.5]])
+    np.testing.assert_array_equal(js.velocity, [[3.0, np.nan], [np.nan, np.nan]])
+    assert np.isnan(js.effort).all()
+    assert log.wrenches == {}
+
+
+def test_table_errors(tmp_path: Path) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_text("stamp,a_pos\n1,2\n")
+    with pytest.raises(InputError, match=r"no time column.*\['stamp', 'a_pos'\]"):
+        inspect_log(path)
+    path.write_text("t_ns,base_fx,base_fy\n1,2,3\n")
+    with pytest.raises(InputError, match="all six or none"):
+        load_log(path)
+    js, ws = make_streams()
+    js2 = JointStream("/other", *[getattr(js, f) for f in ("names", "log_ns", "header_ns",
+                      "position", "velocity", "effort")])  # fmt: skip
+    with pytest.raises(InputError, match="one joint stream"):
+        write_log(tmp_path / "two.csv", LogFormat.CSV, joints=[js, js2])
+    with pytest.raises(InputError, match=r"one clock|one time column"):
+        write_log(tmp_path / "clocks.csv", LogFormat.CSV, joints=[js], wrenches=[ws])
+
+
+def test_bare_wrench_and_topic_filter(tmp_path: Path) -> None:
+    """Bare ``geometry_msgs/Wrench``: stamped False, header == log time; ``topics`` filters."""
+    js, ws = make_streams(1)
+    bare = WrenchStream("/wrench_raw", "", ws.log_ns, ws.log_ns, ws.wrench, stamped=False)
+    path = tmp_path / "bare"
+    write_log(path, LogFormat.ROS2_MCAP, joints=[js], wrenches=[bare])
+    assert inspect_log(path).topics["/wrench_raw"].type == "geometry_msgs/msg/Wrench"
+    log = load_log(path, topics=["/wrench_raw"])
+    assert log.joints == {}
+    assert_wrench_equal(log.wrenches["/wrench_raw"], bare)
+    with pytest.raises(InputError, match=r"\['/nope'\] not in 'bare'.*'/joint_states'"):
+        load_log(path, topics=["/nope"])
+
+
+def _write_odd_bag(path: Path) -> None:
+    """JointStates with empty velocity, a changing name order, a new joint and bad lengths."""
+    store = get_typestore(Stores.ROS1_NOETIC)
+    joint_state = store.types["sensor_msgs/msg/JointState"]
+    header = store.types["std_msgs/msg/Header"]
+    time = store.types["builtin_interfaces/msg/Time"]
+    wrench_stamped = store.types["geometry_msgs/msg/WrenchStamped"]
+    wrench = store.types["geometry_msgs/msg/Wrench"]
+    vector = store.types["geometry_msgs/msg/Vector3"]
+
+    def arr(*values: float) -> np.ndarray:
+        return np.array(values, dtype=np.float64)
+
+    messages = [
+        (["a", "b"], arr(1, 2), arr(), arr(10, 20)),
+        (["b", "a"], arr(4, 3), arr(), arr(40, 30)),
+        (["a", "b", "c"], arr(5, 6, 7), arr(0.5, 0.6, 0.7), arr(50, 60, 70)),
+        (["a", "b"], arr(8), arr(), arr(80, 90)),  # position too short
+        (["c", "a"], arr(9, 8), arr(1, 2, 3), arr()),  # velocity too long
+    ]
+    with Writer1(path) as writer:
+        conn = writer.add_connection("/joint_states", joint_state.__msgtype__, typestore=store)
+        ft = writer.add_connection("/ft", wrench_stamped.__msgtype__, typestore=store)
+        for i, (names, pos, vel, eff) in enumerate(messages):
+            stamp = time(sec=100 + i, nanosec=999_999_999)
+            msg = joint_state(header(i, stamp, ""), names, pos, vel, eff)
+            t = 200 * 10**9 + i * 10**6
+            writer.write(conn, t, store.serialize_ros1(msg, joint_state.__msgtype__))
+            frame = "ft_a" if i < 3 else "ft_b"
+            msg = wrench_stamped(header(i, stamp, frame), wrench(vector(i, 0, 0), vector(0, 0, -i)))
+            writer.write(ft, t + 1, store.serialize_ros1(msg, wrench_stamped.__msgtype__))
+
+
+def test_odd_joint_states(tmp_path: Path) -> None:
+    """Map by name (union, first-seen order), NaN for empty/mismatched fields, findings."""
+    path = tmp_path / "odd.bag"
+    _write_odd_bag(path)
+    log = load_log(path)
+    js = log.joints["/joint_states"]
+    nan = np.nan
+    assert js.names == ("a", "b", "c")
+    np.testing.assert_array_equal(js.log_ns, 200 * 10**9 + np.arange(5) * 10**6)
+    np.testing.assert_array_equal(js.header_ns, (100 + np.arange(5)) * 10**9 + 999_999_999)
+    np.testing.assert_array_equal(
+        js.position, [[1, 2, nan], [3, 4, nan], [5, 6, 7], [nan, nan, nan], [8, nan, 9]]
+    )
+    np.testing.assert_array_equal(
+        js.velocity, [[nan] * 3, [nan] * 3, [0.5, 0.6, 0.7], [nan] * 3, [nan] * 3]
+    )
+    np.testing.assert_array_equal(
+        js.effort, [[10, 20, nan], [30, 40, nan], [50, 60, 70], [80, 90, nan], [nan] * 3]
+    )
+    ws = log.wrenches["/ft"]
+    assert ws.frame_id == "ft_a"
+    np.testing.assert_array_equal(ws.wrench[:, 0], np.arange(5))
+    np.testing.assert_array_equal(ws.wrench[:, 5], -np.arange(5))
+    by_id = {f.id: f for f in log.findings}
+    assert set(by_id) == {"ingest.length_mismatch", "ingest.frame_change"}
+    mismatch = by_id["ingest.length_mismatch"]
+    assert mismatch.severity is Severity.WARNING
+    assert "2 message field(s)" in mismatch.message
+    assert "position 1" in mismatch.message and "velocity 1" in mismatch.message
+    assert "'ft_b'" in by_id["ingest.frame_change"].message
+
+
+def test_mcap_mixed_encodings(tmp_path: Path) -> None:
+    """A plain MCAP with one ros1 and two cdr channels: format by majority of messages (2000
+    ros1 vs 1001 cdr), yet every channel decoded by its own encoding."""
+    from mcap.writer import Writer
+
+    js, ws = make_streams(2)
+    ros1_path, cdr_path = tmp_path / "r1.mcap", tmp_path / "r2.mcap"
+    write_log(ros1_path, LogFormat.MCAP_ROS1, joints=[js])
+    write_log(cdr_path, LogFormat.ROS2_MCAP, wrenches=[ws], robot_description=URDF)
+    from mcap.reader import make_reader
+
+    mixed = tmp_path / "mixed.mcap"
+    with mixed.open("wb") as out:
+        writer = Writer(out)
+        writer.start(profile="", library="test")
+        for src in (ros1_path, cdr_path):
+            with src.open("rb") as f:
+                reader = make_reader(f)
+                ids: dict[int, int] = {}
+                for schema, channel, message in reader.iter_messages():
+                    if channel.id not in ids:
+                        assert schema is not None
+                        sid = writer.register_schema(schema.name, schema.encoding, schema.data)
+                        ids[channel.id] = writer.register_channel(
+                            channel.topic, channel.message_encoding, sid
+                        )
+                    writer.add_message(
+                        ids[channel.id], message.log_time, message.data, message.publish_time
+                    )
+        writer.finish()
+    assert detect_format(mixed) is LogFormat.MCAP_ROS1
+    log = load_log(mixed)
+    assert_joint_equal(log.joints["/joint_states"], js)
+    assert_wrench_equal(log.wrenches["/ft_sensor/wrench"], ws)
+    assert log.robot_description == URDF
+
+
+def test_empty_logs(tmp_path: Path) -> None:
+    """A log without messages gives an index with zero counts (the CLI decides it is an error)."""
+    for fmt, name in BAG_FORMATS:
+        path = tmp_path / name
+        write_log(path, fmt)
+        index = inspect_log(path)
+        assert (index.message_count, index.t0_ns, index.t1_ns) == (0, None, None), name
+        log = load_log(path)
+        assert (log.joints, log.wrenches, log.robot_description) == ({}, {}, None)
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "match"),
+    [
+        ("missing.bag", None, "no such file or folder"),
+        ("empty.bag", b"", "the file is empty"),
+        ("empty.mcap", b"", "the file is empty"),
+        ("notes.bag", b"hello, this is text\n", "not a ROS 1 bag"),
+        ("notes.mcap", b"hello, this is text\n", "not an MCAP file"),
+        ("notes.txt", b"hello, this is text\n", "not a ROS 1 bag, rosbag2 folder, MCAP or table"),
+        ("garbage.parquet", b"not parquet at all", "not a Parquet file"),
+        ("empty.csv", b"", "the file is empty"),
+    ],
+)
+def test_unreadable_files(tmp_path: Path, name: str, content: bytes | None, match: str) -> None:
+    path = tmp_path / name
+    if content is not None:
+        path.write_bytes(content)
+    for call in (detect_format, inspect_log, load_log):
+        with pytest.raises(InputError, match=match) as info:
+            call(path)  # type: ignore[operator]
+        message = str(info.value)
+        assert message.startswith(f"cannot read {str(path)!r}: ")
+        assert "\n" not in message
+
+
+def test_folder_without_bag(tmp_path: Path) -> None:
+    (tmp_path / "readme.txt").write_text("nothing here")
+    with pytest.raises(InputError, match=r"neither a metadata\.yaml nor \.db3/\.mcap"):
+        inspect_log(tmp_path)
+
+
+@pytest.mark.parametrize(("fmt", "name"), [BAG_FORMATS[0], BAG_FORMATS[3], BAG_FORMATS[4]])
+def test_truncated(tmp_path: Path, fmt: LogFormat, name: str) -> None:
+    """A file cut in half raises InputError (library exception chained), never a raw one."""
+    js, ws = make_streams(3)
+    path = tmp_path / name
+    write_log(path, fmt, joints=[js], wrenches=[ws])
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match="truncated/corrupt") as info:
+        load_log(path)
+    assert info.value.__cause__ is not None
+    assert "\n" not in str(info.value)
+
+
+def test_unreadable_permissions(tmp_path: Path) -> None:
+    import os
+
+    js, _ = make_streams(4)
+    path = tmp_path / "locked.mcap"
+    write_log(path, LogFormat.ROS2_MCAP, joints=[js])
+    path.chmod(0)
+    try:
+        if os.access(path, os.R_OK):
+            pytest.skip("running as a user that ignores file permissions")
+        with pytest.raises(InputError, match="permission denied"):
+            inspect_log(path)
+    finally:
+        path.chmod(0o644)
+
+
+def test_write_refuses_existing(tmp_path: Path) -> None:
+    from ftaudit.errors import ReportError
+
+    path = tmp_path / "log.bag"
+    path.write_bytes(b"")
+    with pytest.raises(ReportError, match="exists already"):
+        write_log(path, LogFormat.ROS1_BAG, joints=[make_streams()[0]])
