@@ -154,6 +154,11 @@ _BUILTINS: dict[str, _Builtin] = {
 }
 
 
+APPROXIMATE_MARKER = "INERTIAS ARE APPROXIMATE"
+"""A URDF whose text holds this phrase (as ftaudit's lwa4d.urdf does, also when it is recorded on
+/robot_description by a simulated log) is reported as having approximate inertias."""
+
+
 def builtin_robots() -> tuple[str, ...]:
     """Names accepted by ``RobotSpec(name=...)``."""
     return tuple(_BUILTINS)
@@ -254,7 +259,11 @@ def load_robot(spec: RobotSpec) -> RobotModel:
     ee_id = _frame_id(model, ee, name)
     if spec.payload is not None:
         _add_payload(model, ee_id, spec.payload, name)
-    approximate = approximate or _placeholder_inertias(model)
+    approximate = (
+        approximate
+        or _placeholder_inertias(model)
+        or (urdf is not None and APPROXIMATE_MARKER in urdf)
+    )
     return RobotModel(
         name=name,
         source=source,
