@@ -123,7 +123,7 @@ class CellConfig:
     source: Path | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        """The resolved configuration as plain JSON-able data (for the report's reproduction block)."""
+        """The resolved configuration as plain JSON data (the report's reproduction block)."""
         return _plain(self)
 
 
@@ -159,7 +159,16 @@ def _plain(obj: Any) -> Any:
 
 
 _SECTIONS: dict[str, set[str]] = {
-    "robot": {"name", "urdf", "dh", "from_log", "ee_frame", "locked_joints", "joint_map", "payload"},
+    "robot": {
+        "name",
+        "urdf",
+        "dh",
+        "from_log",
+        "ee_frame",
+        "locked_joints",
+        "joint_map",
+        "payload",
+    },
     "sensors": {"joints", "base"},
     "alignment": {f.name for f in fields(AlignmentConfig)},
 }
@@ -201,7 +210,9 @@ def _vector(value: Any, n: int, where: str, path: Path) -> tuple[float, ...]:
         or len(value) != n
         or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
     ):
-        raise ConfigError(f"cell file '{path}': {where} must be a list of {n} numbers, found {value!r}")
+        raise ConfigError(
+            f"cell file '{path}': {where} must be a list of {n} numbers, found {value!r}"
+        )
     return tuple(float(x) for x in value)
 
 
@@ -238,7 +249,9 @@ def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
         locked_joints={
             str(k): float(v) for k, v in _table(robot_raw, "locked_joints", "robot", path).items()
         },
-        joint_map={str(k): str(v) for k, v in _table(robot_raw, "joint_map", "robot", path).items()},
+        joint_map={
+            str(k): str(v) for k, v in _table(robot_raw, "joint_map", "robot", path).items()
+        },
         payload=payload,
     )
     sensors = _table(raw, "sensors", "sensors", path)

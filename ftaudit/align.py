@@ -1,0 +1,398 @@
+"""Alignment: one uniform time grid for all streams, stamp health, clock offset, accelerations.
+
+The grid is the joint stream's clock: uniform at its nominal period (median of positive stamp
+differences, whole ns), from its first to its last stamp. Streams are linearly interpolated onto it;
+a grid sample is *valid* only when every stream it draws from has real samples around it (no gap
+longer than ``gap_factor`` nominal periods, no NaN). Invalid samples stay in the arrays (masked),
+so nothing is dropped without being counted.
+
+Accelerations (DOMAIN.md section 4) are estimated with a centred Savitzky-Golay derivative: a
+least-squares polynomial of order p over a window of w samples, differentiated at its centre.
+A causal filter of the same window would lag by (w-1)/2 samples; evaluating the fit at the
+window's centre (offline, zero phase) compensates that lag exactly, so the estimate has no delay
+and only the amplitude response of the filter (flat to well above the motion band for p >= 3) and
+the noise of the input enter the residual. With velocities logged, a = d/dt v (one derivative);
+with positions only, v and a are the first and second derivatives of q.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from ftaudit.config import AlignmentConfig, TimeSource
+from ftaudit.errors import AnalysisError
+from ftaudit.records import Finding, JointStream, Severity, WrenchStream
+
+
+@dataclass(frozen=True)
+class Gap:
+    """A stretch without samples in one stream: start relative to the grid's t0 (s), length (s)."""
+
+    topic: str
+    start_s: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class StreamTiming:
+    """Health of one stream's stamps.
+
+    rate_hz: nominal rate from the median positive stamp difference. duplicates: samples whose stamp
+    equals the previous one (the first is kept; later ones are counted, not used). out_of_order:
+    stamps earlier than their predecessor (re-sorted). jumps: steps of header-minus-log time larger
+    than 10 nominal periods (a clock that jumped, not a recorder gap). header_minus_log_s: median of
+    header stamp minus log time (s).
+    """
+
+    topic: str
+    count: int
+    time_source: TimeSource
+    rate_hz: float
+    duplicates: int
+    out_of_order: int
+    jumps: int
+    nan_samples: int
+    gaps: tuple[Gap, ...]
+    header_minus_log_s: float
+
+
+@dataclass(frozen=True)
+class JointGrid:
+    """Joint stream on the common grid, in model joint order.
+
+    t_ns: (M,) int64 grid times (joint clock). q (rad), v (rad/s), a (rad/s^2), tau (N m; None when
+    the log has no efforts): (M, dof). valid: (M,) bool. v_estimated: True when v came from q.
+    """
+
+    t_ns: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    tau: np.ndarray | None
+    valid: np.ndarray
+    v_estimated: bool
+    accel_window: int
+    timing: StreamTiming
+
+    @property
+    def period_ns(self) -> int:
+        return int(self.t_ns[1] - self.t_ns[0]) if self.t_ns.size > 1 else 0
+
+
+@dataclass(frozen=True)
+class ClockOffset:
+    """Offset of the F/T clock relative to the joint clock (s): ft_stamp = joint_time + offset_s.
+
+    estimated_s: least-squares estimate (None when not estimated); applied_s: what was used;
+    method: how it was obtained.
+    """
+
+    estimated_s: float | None
+    applied_s: float
+    method: str
+
+
+@dataclass(frozen=True)
+class WrenchGrid:
+    """Base wrench on the common grid: (M, 6) N / N m in the sensor frame, and its validity."""
+
+    wrench: np.ndarray
+    valid: np.ndarray
+    timing: StreamTiming
+    offset: ClockOffset
+
+
+@dataclass(frozen=True)
+class _Stamps:
+    order: np.ndarray  # indices of the kept samples, in time order
+    t_ns: np.ndarray  # their times
+    timing: StreamTiming
+
+
+def _analyse_stamps(
+    topic: str, log_ns: np.ndarray, header_ns: np.ndarray, source: TimeSource, nan_rows: np.ndarray
+) -> tuple[_Stamps, list[Finding]]:
+    findings: list[Finding] = []
+    use_header = source is TimeSource.HEADER
+    if use_header and (header_ns.size == 0 or not np.any(header_ns)):
+        findings.append(
+            Finding(
+                "align.no_header_stamps",
+                Severity.WARNING,
+                f"{topic}: header stamps are all zero; using log (recorder) time instead",
+            )
+        )
+        use_header = False
+    t = header_ns if use_header else log_ns
+    used = TimeSource.HEADER if use_header else TimeSource.LOG
+    n = t.size
+    out_of_order = int(np.count_nonzero(np.diff(t) < 0))
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    keep = np.ones(n, dtype=bool)
+    keep[1:] = ts[1:] != ts[:-1]
+    duplicates = int(n - np.count_nonzero(keep))
+    keep &= ~nan_rows[order]
+    order = order[keep]
+    ts = ts[keep]
+    if ts.size < 2:
+        raise AnalysisError(
+            f"stream '{topic}' has {ts.size} usable sample(s) after removing duplicates and NaN; "
+            "need at least 2"
+        )
+    dt = np.diff(ts)
+    period = float(np.median(dt))
+    skew = (header_ns - log_ns)[order]
+    jumps = int(np.count_nonzero(np.abs(np.diff(skew)) > 10 * period)) if use_header else 0
+    timing = StreamTiming(
+        topic=topic,
+        count=n,
+        time_source=used,
+        rate_hz=1e9 / period,
+        duplicates=duplicates,
+        out_of_order=out_of_order,
+        jumps=jumps,
+        nan_samples=int(np.count_nonzero(nan_rows)),
+        gaps=(),
+        header_minus_log_s=float(np.median(header_ns - log_ns)) * 1e-9,
+    )
+    for count, what in (
+        (duplicates, "duplicate stamps (later copies not used)"),
+        (out_of_order, "out-of-order stamps (re-sorted)"),
+        (jumps, "clock jumps (header time stepped against log time)"),
+        (timing.nan_samples, "samples with NaN (not used; interpolated over or masked)"),
+    ):
+        if count:
+            findings.append(Finding("align.stamps", Severity.WARNING, f"{topic}: {count} {what}"))
+    return _Stamps(order=order, t_ns=ts, timing=timing), findings
+
+
+def _gaps(topic: str, ts: np.ndarray, period: float, factor: float, t0: int) -> tuple[Gap, ...]:
+    dt = np.diff(ts)
+    idx = np.flatnonzero(dt > factor * period)
+    return tuple(Gap(topic, (int(ts[i]) - t0) * 1e-9, float(dt[i]) * 1e-9) for i in idx)
+
+
+def _interval_valid(ts: np.ndarray, grid: np.ndarray, max_dt: float) -> np.ndarray:
+    """True where the grid time lies inside [ts[0], ts[-1]] in an interval no longer than max_dt."""
+    j = np.searchsorted(ts, grid, side="right")
+    inside = (grid >= ts[0]) & (grid <= ts[-1])
+    j = np.clip(j, 1, ts.size - 1)
+    span = ts[j] - ts[j - 1]
+    exact = ts[np.clip(j - 1, 0, ts.size - 1)] == grid
+    return inside & ((span <= max_dt) | exact)
+
+
+def _interp(ts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Linear interpolation of each column; times relative to ts[0] in float64 seconds."""
+    x = (ts - ts[0]).astype(np.float64)
+    g = (grid - ts[0]).astype(np.float64)
+    out = np.empty((grid.size, values.shape[1]))
+    for k in range(values.shape[1]):
+        out[:, k] = np.interp(g, x, values[:, k])
+    return out
+
+
+def savgol_window(rate_hz: float, window_s: float, polyorder: int) -> int:
+    """Odd window length in samples for a window of about window_s seconds."""
+    w = round(window_s * rate_hz)
+    w = max(w, polyorder + 2)
+    return w if w % 2 else w + 1
+
+
+def align_joints(
+    stream: JointStream, idx: np.ndarray, cfg: AlignmentConfig
+) -> tuple[JointGrid, list[Finding]]:
+    """Put the joint stream (columns ``idx``, model order) on a uniform grid and estimate a."""
+    pos = stream.position[:, idx]
+    vel = stream.velocity[:, idx]
+    eff = stream.effort[:, idx]
+    has_v = bool(np.all(np.isfinite(vel).any(axis=0))) and np.isfinite(vel).mean() > 0.5
+    has_tau = bool(np.isfinite(eff).any())
+    bad = ~np.isfinite(pos).all(axis=1)
+    if has_v:
+        bad |= ~np.isfinite(vel).all(axis=1)
+    if has_tau:
+        bad |= ~np.isfinite(eff).all(axis=1)
+    stamps, findings = _analyse_stamps(
+        stream.topic, stream.log_ns, stream.header_ns, cfg.time_source, bad
+    )
+    ts = stamps.t_ns
+    period_ns = max(1, round(1e9 / stamps.timing.rate_hz))
+    m = int((ts[-1] - ts[0]) // period_ns) + 1
+    grid = ts[0] + np.arange(m, dtype=np.int64) * period_ns
+    gaps = _gaps(stream.topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
+    timing = _with_gaps(stamps.timing, gaps)
+    if gaps:
+        total = sum(g.duration_s for g in gaps)
+        findings.append(
+            Finding(
+                "align.gaps",
+                Severity.WARNING,
+                f"{stream.topic}: {len(gaps)} gap(s) longer than {cfg.gap_factor:g} periods, "
+                f"{total:.3f} s in all (masked, not analysed)",
+            )
+        )
+    valid = _interval_valid(ts, grid, cfg.gap_factor * period_ns)
+    o = stamps.order
+    q = _interp(ts, pos[o], grid)
+    rate = 1e9 / period_ns
+    w = savgol_window(rate, cfg.accel_window_s, cfg.accel_polyorder)
+    if m < w:
+        raise AnalysisError(
+            f"joint stream '{stream.topic}' has {m} grid samples, fewer than the acceleration "
+            f"window of {w} samples ({cfg.accel_window_s} s); record longer or set "
+            "[alignment] accel_window_s"
+        )
+    dt = period_ns * 1e-9
+    if has_v:
+        v = _interp(ts, vel[o], grid)
+        a = savgol_filter(v, w, cfg.accel_polyorder, deriv=1, delta=dt, axis=0, mode="interp")
+    else:
+        findings.append(
+            Finding(
+                "align.velocity_from_position",
+                Severity.INFO,
+                f"{stream.topic}: no velocities logged; v and a estimated from positions",
+            )
+        )
+        v = savgol_filter(q, w, cfg.accel_polyorder, deriv=1, delta=dt, axis=0, mode="interp")
+        a = savgol_filter(q, w, cfg.accel_polyorder, deriv=2, delta=dt, axis=0, mode="interp")
+    # The derivative window must not straddle a gap: widen the invalid mask by half a window.
+    valid = _erode(valid, w // 2)
+    tau = _interp(ts, eff[o], grid) if has_tau else None
+    return (
+        JointGrid(
+            t_ns=grid,
+            q=q,
+            v=v,
+            a=a,
+            tau=tau,
+            valid=valid,
+            v_estimated=not has_v,
+            accel_window=w,
+            timing=timing,
+        ),
+        findings,
+    )
+
+
+def _erode(valid: np.ndarray, half: int) -> np.ndarray:
+    """Mark invalid every sample within ``half`` samples of an invalid one."""
+    if half <= 0 or valid.all():
+        return valid.copy()
+    bad = (~valid).astype(np.int64)
+    c = np.concatenate(([0], np.cumsum(bad)))
+    n = valid.size
+    lo = np.clip(np.arange(n) - half, 0, n)
+    hi = np.clip(np.arange(n) + half + 1, 0, n)
+    return (c[hi] - c[lo]) == 0
+
+
+def _with_gaps(t: StreamTiming, gaps: tuple[Gap, ...]) -> StreamTiming:
+    return StreamTiming(
+        topic=t.topic,
+        count=t.count,
+        time_source=t.time_source,
+        rate_hz=t.rate_hz,
+        duplicates=t.duplicates,
+        out_of_order=t.out_of_order,
+        jumps=t.jumps,
+        nan_samples=t.nan_samples,
+        gaps=gaps,
+        header_minus_log_s=t.header_minus_log_s,
+    )
+
+
+def _wrench_stamps(stream: WrenchStream, cfg: AlignmentConfig) -> tuple[_Stamps, list[Finding]]:
+    bad = ~np.isfinite(stream.wrench).all(axis=1)
+    source = cfg.time_source if stream.stamped else TimeSource.LOG
+    return _analyse_stamps(stream.topic, stream.log_ns, stream.header_ns, source, bad)
+
+
+def estimate_clock_offset(
+    joints: JointGrid,
+    predicted: np.ndarray,
+    stream: WrenchStream,
+    cfg: AlignmentConfig,
+    max_samples: int = 200_000,
+) -> float:
+    """Least-squares offset (s) of the F/T clock against the joint clock.
+
+    Minimises, over the lag d, the sum over channels of the variance of
+    ``W(t + d) - W_pred(t)`` (each channel normalised by the spread of the prediction), first on a
+    grid of whole periods within +-max_clock_offset_s, then by the vertex of the parabola through
+    the best lag and its neighbours (the cost is quadratic in d near its minimum).
+    """
+    stamps, _ = _wrench_stamps(stream, cfg)
+    ts = stamps.t_ns
+    w = stream.wrench[stamps.order]
+    period = joints.period_ns
+    max_lag = round(cfg.max_clock_offset_s * 1e9 / period)
+    use = joints.valid.copy()
+    stride = max(1, int(np.count_nonzero(use)) // max_samples)
+    sel = np.flatnonzero(use)[::stride]
+    pred = predicted[sel]
+    scale = pred.std(axis=0)
+    chans = np.flatnonzero(scale > 1e-9 * max(float(scale.max()), 1e-300))
+    if chans.size == 0 or sel.size < 10:
+        raise AnalysisError(
+            "cannot estimate the F/T clock offset: the predicted base wrench does not vary; "
+            "set [alignment] clock_offset_s"
+        )
+    pred = (pred[:, chans] - pred[:, chans].mean(axis=0)) / scale[chans]
+    lags = np.arange(-max_lag, max_lag + 1)
+    cost = np.full(lags.size, np.inf)
+    x = (ts - ts[0]).astype(np.float64)
+    for i, lag in enumerate(lags):
+        g = (joints.t_ns[sel] + lag * period - ts[0]).astype(np.float64)
+        inside = (g >= 0) & (g <= x[-1])
+        if inside.sum() < 10:
+            continue
+        meas = np.column_stack([np.interp(g[inside], x, w[:, c]) for c in chans])
+        r = (meas - meas.mean(axis=0)) / scale[chans] - (pred[inside] - pred[inside].mean(axis=0))
+        cost[i] = float(np.mean(r**2))
+    if not np.isfinite(cost).any():
+        raise AnalysisError("cannot estimate the F/T clock offset: the streams do not overlap")
+    b = int(np.argmin(cost))
+    frac = 0.0
+    if 0 < b < lags.size - 1 and np.isfinite(cost[b - 1]) and np.isfinite(cost[b + 1]):
+        c0, c1, c2 = cost[b - 1], cost[b], cost[b + 1]
+        den = c0 - 2 * c1 + c2
+        if den > 0:
+            frac = 0.5 * (c0 - c2) / den
+    return float((lags[b] + frac) * period * 1e-9)
+
+
+def resample_wrench(
+    stream: WrenchStream, joints: JointGrid, offset: ClockOffset, cfg: AlignmentConfig
+) -> tuple[WrenchGrid, list[Finding]]:
+    """Interpolate the wrench at ``t + offset`` (F/T clock) for every grid time t."""
+    stamps, findings = _wrench_stamps(stream, cfg)
+    ts = stamps.t_ns
+    off_ns = round(offset.applied_s * 1e9)
+    target = joints.t_ns + off_ns
+    period = 1e9 / stamps.timing.rate_hz
+    gaps = _gaps(stream.topic, ts, period, cfg.gap_factor, int(joints.t_ns[0]))
+    timing = _with_gaps(stamps.timing, gaps)
+    if gaps:
+        total = sum(g.duration_s for g in gaps)
+        findings.append(
+            Finding(
+                "align.gaps",
+                Severity.WARNING,
+                f"{stream.topic}: {len(gaps)} gap(s) longer than {cfg.gap_factor:g} periods, "
+                f"{total:.3f} s in all (masked, not analysed)",
+            )
+        )
+    valid = _interval_valid(ts, target, cfg.gap_factor * period)
+    if not valid.any():
+        raise AnalysisError(
+            f"wrench stream '{stream.topic}' does not overlap the joint stream in time "
+            f"(after a clock offset of {offset.applied_s * 1e3:.3f} ms)"
+        )
+    wrench = _interp(ts, stream.wrench[stamps.order], target)
+    return WrenchGrid(wrench=wrench, valid=valid, timing=timing, offset=offset), findings

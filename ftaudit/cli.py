@@ -1,0 +1,302 @@
+"""Command line: parses arguments, calls the pipeline, turns FtauditError into one line + exit code.
+
+Exit codes: 0 success; 1 other ftaudit error; 2 bad usage or cell file; 3 unreadable, empty or
+unsuitable log (missing topic); 4 robot model problem (unknown robot, joint names that do not
+match); 5 the data cannot support the analysis; 6 an output cannot be written.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+
+from ftaudit import __version__
+from ftaudit.errors import ConfigError, FtauditError
+
+app = typer.Typer(
+    name="ftaudit",
+    help="Audit force/torque collision detection of a cobot from its logs "
+    "(ROS 1 bags, ROS 2 bags, MCAP, CSV/Parquet).",
+    no_args_is_help=True,
+    add_completion=True,
+    pretty_exceptions_enable=False,
+)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _guard(fn: F) -> F:
+    """Known errors become one line on stderr and the error class's exit code."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except FtauditError as err:
+            typer.echo(f"ftaudit: error: {err}", err=True)
+            raise typer.Exit(err.exit_code) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _say(quiet: bool) -> Callable[[str], None]:
+    def say(msg: str) -> None:
+        if not quiet and sys.stderr.isatty():
+            typer.echo(f"ftaudit: {msg} ...", err=True)
+
+    return say
+
+
+@app.command()
+@_guard
+def inspect(
+    log: Annotated[
+        Path, typer.Argument(help="Log: .bag, .mcap, .db3, rosbag2 folder, .csv, .parquet")
+    ],
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
+) -> None:
+    """List the topics of a log: types, message counts, rates, time span.
+
+    Example: ftaudit inspect datasets/demo.mcap --json
+    """
+    from ftaudit import ingest
+    from ftaudit.pipeline import index_summary
+
+    index = ingest.inspect_log(log)
+    info = index_summary(index)
+    undecodable = {n: t.reason for n, t in sorted(index.topics.items()) if not t.decodable}
+    if as_json:
+        out = {"path": str(log), "format": index.format.value, **info, "undecodable": undecodable}
+        out["findings"] = [f.as_dict() for f in index.findings]
+        typer.echo(json.dumps(out, indent=2))
+        return
+    typer.echo(f"{log}  format: {index.format.value}  duration: {info['duration_s']:.3f} s")
+    width = max([len(n) for n in index.topics] + [5])
+    typer.echo(f"{'topic':<{width}}  {'type':<36} {'count':>9} {'rate [Hz]':>10}")
+    for name, t in sorted(index.topics.items()):
+        rate = f"{t.rate_hz:10.2f}" if t.rate_hz is not None else f"{'-':>10}"
+        typer.echo(f"{name:<{width}}  {t.type:<36} {t.count:>9} {rate}")
+    for name, reason in undecodable.items():
+        typer.echo(f"cannot decode {name}: {reason}")
+    for f in index.findings:
+        typer.echo(f"{f.severity.value}: {f.message}")
+
+
+@app.command()
+@_guard
+def analyze(
+    log: Annotated[Path, typer.Argument(help="Log to analyse")],
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="Cell file (TOML)")] = None,
+    robot: Annotated[
+        str | None,
+        typer.Option(help="Built-in robot name, a URDF file, a DH table (.toml), or 'log'"),
+    ] = None,
+    joint_topic: Annotated[str | None, typer.Option(help="JointState topic")] = None,
+    base_topic: Annotated[str | None, typer.Option(help="Base F/T wrench topic")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON")] = False,
+) -> None:
+    """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
+    report.html.
+
+    Example: ftaudit analyze datasets/demo.mcap -o reports/demo
+    """
+    from ftaudit import export, pipeline, report
+    from ftaudit.config import load_config, with_overrides
+
+    cfg = with_overrides(
+        load_config(config), robot=robot, joint_topic=joint_topic, base_topic=base_topic
+    )
+    out_dir = out if out is not None else Path("reports") / _stem(log)
+    result = pipeline.analyze(log, cfg, progress=_say(quiet))
+    summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
+    figures = _figures(result)
+    export.write_residuals(out_dir / "residuals.parquet", result.residuals)
+    export.write_summary(out_dir / "summary.json", summary)
+    report.write_report(out_dir / "report.html", summary, figures)
+    if as_json:
+        typer.echo(json.dumps(summary, indent=2))
+    elif not quiet:
+        _print_result(summary, out_dir)
+
+
+def _figures(result: Any) -> dict[str, str]:
+    from ftaudit import report
+
+    t_s = (result.grid.t_ns - result.grid.t_ns[0]) * 1e-9
+    figs = {"motion": report.motion_figure(t_s, result.grid.q, result.robot.joint_names)}
+    res = result.residuals
+    if res.joints is not None:
+        figs["joints"] = report.fit_figure(t_s, res.joints, "Joint torques")
+    if res.base is not None:
+        figs["base"] = report.fit_figure(t_s, res.base, "Base wrench")
+    return figs
+
+
+def _stem(log: Path) -> str:
+    return log.name.split(".")[0] or "log"
+
+
+def _print_result(s: dict[str, Any], out_dir: Path) -> None:
+    typer.echo(
+        f"robot {s['robot']['name']} ({s['robot']['dof']} DOF, {s['robot']['source']}); "
+        f"{s['log']['duration_s']:.2f} s of log, {s['alignment']['grid']['samples']} samples"
+    )
+    fit = s["model_fit"]
+    if fit["joints"]:
+        rms = ", ".join(f"{x:.3g}" for x in fit["joints"]["rms"] if x is not None)
+        typer.echo(f"joint torque residual RMS [N m]: {rms}")
+    if fit["base"]:
+        rms = ", ".join(f"{x:.3g}" for x in fit["base"]["rms"] if x is not None)
+        typer.echo(f"base wrench residual RMS [N, N, N, N m, N m, N m]: {rms}")
+        off = s["alignment"]["clock_offset_s"]
+        typer.echo(f"F/T clock offset: {off * 1e3:+.3f} ms")
+    for f in s["findings"]:
+        typer.echo(f"{f['severity']}: {f['message']}")
+    typer.echo(f"wrote {out_dir / 'report.html'}, summary.json, residuals.parquet")
+
+
+@app.command()
+@_guard
+def simulate(
+    out: Annotated[
+        Path, typer.Argument(help="Output log path (.mcap, .bag, folder, .csv, .parquet)")
+    ],
+    fmt: Annotated[
+        str | None,
+        typer.Option(
+            "--format", help="ros1 | ros2-sqlite3 | ros2-mcap | mcap-ros1 | csv | parquet"
+        ),
+    ] = None,
+    robot: Annotated[str, typer.Option(help="Built-in robot")] = "lwa4d",
+    duration: Annotated[float, typer.Option(help="Duration [s]")] = 10.0,
+    rate: Annotated[float, typer.Option(help="Joint (and F/T) sample rate [Hz]")] = 1000.0,
+    base_rate: Annotated[float | None, typer.Option(help="F/T sample rate [Hz]")] = None,
+    seed: Annotated[int, typer.Option(help="Random seed")] = 0,
+    noise: Annotated[str, typer.Option(help="Sensor model: realistic | none")] = "realistic",
+    contact: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="FRAME:START_S:DURATION_S:FX,FY,FZ[:half-sine|clamp|step] (repeatable; "
+            "FRAME 'ee' = end effector)"
+        ),
+    ] = None,
+    no_contacts: Annotated[bool, typer.Option(help="No contact events")] = False,
+    ee_wrench: Annotated[
+        str | None, typer.Option(help="Report's sinusoidal EE wrench amplitudes 'F_N,M_Nm'")
+    ] = None,
+    layout: Annotated[str, typer.Option(help="Sensors: both | joints | base")] = "both",
+    clock_offset_ms: Annotated[float, typer.Option(help="F/T clock offset [ms]")] = 2.0,
+    no_velocity: Annotated[bool, typer.Option(help="Log positions only")] = False,
+) -> None:
+    """Write a synthetic log with ground truth (<out>.truth.npz/.json).
+
+    Example: ftaudit simulate datasets/demo.mcap --duration 10 --seed 1
+    """
+    from ftaudit import model
+    from ftaudit import simulate as sim
+    from ftaudit.records import LogFormat
+
+    fmt_value = _format_for(out, fmt)
+    if noise not in ("realistic", "none"):
+        raise ConfigError(f"--noise must be 'realistic' or 'none', found '{noise}'")
+    if layout not in ("both", "joints", "base"):
+        raise ConfigError(f"--layout must be both, joints or base, found '{layout}'")
+    real = noise == "realistic"
+    amp = (0.0, 0.0)
+    if ee_wrench:
+        try:
+            fa, ma = (float(x) for x in ee_wrench.split(","))
+        except ValueError as err:
+            raise ConfigError(f"--ee-wrench expects 'F,M' (N, N m), found '{ee_wrench}'") from err
+        amp = (fa, ma)
+    cfg = sim.SimConfig(
+        robot=robot,
+        duration_s=duration,
+        rate_hz=rate,
+        base_rate_hz=base_rate,
+        seed=seed,
+        joints_present=layout in ("both", "joints"),
+        base_present=layout in ("both", "base"),
+        velocity_logged=not no_velocity,
+        ee_wrench=amp,
+        joint_noise=sim.REALISTIC_JOINT_NOISE if real else sim.SensorNoise(),
+        base_force_noise=sim.REALISTIC_FORCE_NOISE if real else sim.SensorNoise(),
+        base_moment_noise=sim.REALISTIC_MOMENT_NOISE if real else sim.SensorNoise(),
+        clock_offset_s=clock_offset_ms * 1e-3,
+    )
+    if no_contacts:
+        contacts: tuple[sim.Contact, ...] = ()
+    elif contact:
+        contacts = sim.resolve_frames(cfg, [sim.parse_contact(c) for c in contact])
+    else:
+        r = model.load_robot(model.RobotSpec(name=robot))
+        contacts = sim.default_contacts(cfg, r.ee_frame, model.middle_link_frame(r))
+    cfg = sim.SimConfig(**{**sim.asdict_shallow(cfg), "contacts": contacts})
+    result = sim.simulate(cfg)
+    truth = sim.write_simulation(result, out, LogFormat(fmt_value), cfg)
+    n = len(result.joints) + (len(result.base) if result.base is not None else 0)
+    typer.echo(f"wrote {out} ({fmt_value}, {n} messages, {duration:g} s) and {truth}")
+
+
+_SUFFIX_FORMATS = {
+    ".bag": "ros1",
+    ".mcap": "ros2-mcap",
+    ".db3": "ros2-sqlite3",
+    ".csv": "csv",
+    ".parquet": "parquet",
+}
+
+
+def _format_for(out: Path, fmt: str | None) -> str:
+    from ftaudit.records import LogFormat
+
+    valid = [f.value for f in LogFormat]
+    if fmt is not None:
+        if fmt not in valid:
+            raise ConfigError(f"--format must be one of {valid}, found '{fmt}'")
+        return fmt
+    if out.suffix in _SUFFIX_FORMATS:
+        return _SUFFIX_FORMATS[out.suffix]
+    if out.suffix == "":
+        return "ros2-sqlite3"
+    raise ConfigError(f"cannot tell the format of '{out}' from its suffix; pass --format ({valid})")
+
+
+@app.command()
+def robots() -> None:
+    """List the built-in robot models.
+
+    Example: ftaudit robots
+    """
+    from ftaudit import model
+
+    for name in model.builtin_robots():
+        typer.echo(name)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"ftaudit {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Show the version")
+    ] = False,
+) -> None:
+    """ftaudit: force/torque collision-detection audit."""
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app()

@@ -1,0 +1,54 @@
+"""Machine-readable outputs: summary.json and residuals.parquet, written atomically.
+
+``residuals.parquet`` columns: ``t_ns`` (int64, joint clock, ns), then per channel
+``<ch>_meas``, ``<ch>_pred``, ``<ch>_res`` (float64; N m for joints named by the model's joint
+names, N / N m for ``base_fx .. base_mz`` in the sensor frame, robot-on-mount convention), and the
+validity masks ``valid_joints`` / ``valid_base`` (bool; False in gaps, near NaN, outside a
+stream).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from ftaudit.errors import ReportError
+from ftaudit.residuals import Residuals, residual_columns
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through a temporary file in the same folder, then rename it into place."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+    except OSError as err:
+        raise ReportError(f"cannot write into '{path.parent}': {err.strerror}") from err
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        os.replace(tmp_path, path)
+    except OSError as err:
+        tmp_path.unlink(missing_ok=True)
+        raise ReportError(f"cannot write '{path}': {err.strerror or err}") from err
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def write_summary(path: Path, summary: dict[str, Any]) -> None:
+    """summary.json, UTF-8, NaN-free (None where a number is undefined)."""
+    text = json.dumps(summary, indent=2, allow_nan=False) + "\n"
+    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def write_residuals(path: Path, res: Residuals) -> None:
+    """residuals.parquet (columns in the module docstring)."""
+    frame = pd.DataFrame(residual_columns(res))
+    atomic_write(path, lambda p: frame.to_parquet(p, index=False))

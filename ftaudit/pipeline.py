@@ -1,0 +1,369 @@
+"""The one place that wires the stages: ingest -> align -> model/dynamics -> residuals -> report."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ftaudit import __version__, align, dynamics, ingest, model, residuals
+from ftaudit.config import CellConfig, RobotConfig
+from ftaudit.errors import InputError, ModelError
+from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
+
+SCHEMA = "ftaudit.summary/1"
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class InputFile:
+    """One input file: path, SHA-256 of its bytes, and the log format it was read as."""
+
+    path: str
+    sha256: str
+    format: str
+
+
+@dataclass(frozen=True)
+class Analysis:
+    """Everything one ``analyze`` run produced, stage by stage."""
+
+    config: CellConfig
+    inputs: tuple[InputFile, ...]
+    log: Log
+    robot: model.RobotModel
+    joint_topic: str
+    base_topic: str | None
+    base_frame: str | None
+    grid: align.JointGrid
+    base_grid: align.WrenchGrid | None
+    residuals: residuals.Residuals
+    fit_joints: residuals.ChannelFit | None
+    fit_base: residuals.ChannelFit | None
+    findings: tuple[Finding, ...]
+    stage_seconds: dict[str, float] = field(default_factory=dict)
+
+
+def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    out = []
+    for f in files:
+        h = hashlib.sha256()
+        with f.open("rb") as fh:
+            for block in iter(lambda fh=fh: fh.read(1 << 20), b""):
+                h.update(block)
+        out.append(InputFile(str(f), h.hexdigest(), fmt))
+    return tuple(out)
+
+
+def pick_topic(
+    kind: str, wanted: str | None, candidates: list[str], log_path: Path, section: str
+) -> str | None:
+    """The topic to use for one stream kind: the configured one, or the only candidate."""
+    if wanted is not None:
+        if wanted not in candidates:
+            raise InputError(
+                f"topic '{wanted}' not in {log_path.name}; {kind} topics there: {candidates}; "
+                f"set [{section}] topic"
+            )
+        return wanted
+    if len(candidates) > 1:
+        raise InputError(
+            f"{log_path.name} has several {kind} topics {candidates}; "
+            f"name one with [{section}] topic in the cell file"
+        )
+    return candidates[0] if candidates else None
+
+
+def robot_spec(cfg: RobotConfig, log: Log, sensor_pose: np.ndarray) -> model.RobotSpec:
+    """The model source: the configured one, else the URDF recorded in the log."""
+    payload = None
+    if cfg.payload is not None:
+        payload = model.Payload(
+            mass=cfg.payload.mass,
+            com=np.asarray(cfg.payload.com, dtype=float),
+            inertia=cfg.payload.inertia_matrix(),
+        )
+    common: dict[str, Any] = {
+        "ee_frame": cfg.ee_frame,
+        "locked_joints": dict(cfg.locked_joints),
+        "payload": payload,
+        "sensor_pose": sensor_pose,
+    }
+    if cfg.name:
+        return model.RobotSpec(name=cfg.name, **common)
+    if cfg.urdf:
+        return model.RobotSpec(urdf_path=cfg.urdf, **common)
+    if cfg.dh:
+        return model.RobotSpec(dh_path=cfg.dh, **common)
+    if log.robot_description:
+        return model.RobotSpec(urdf_text=log.robot_description, **common)
+    if cfg.from_log:
+        raise ModelError(
+            f"{log.index.path.name} has no /robot_description; pass --robot NAME|FILE.urdf "
+            f"(built-in robots: {', '.join(model.builtin_robots())})"
+        )
+    names = ", ".join(model.builtin_robots())
+    raise ModelError(
+        f"no robot model: {log.index.path.name} has no /robot_description and none was given; "
+        f"pass --robot NAME|FILE.urdf|DH.toml (built-in robots: {names})"
+    )
+
+
+def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStream | None]:
+    path = log.index.path
+    joint_topic = pick_topic(
+        "JointState", cfg.joints.topic, sorted(log.joints), path, "sensors.joints"
+    )
+    if joint_topic is None:
+        raise InputError(
+            f"{path.name} has no sensor_msgs/JointState topic; topics there: "
+            f"{sorted(log.index.topics)}; ftaudit needs the joint motion"
+        )
+    base_topic = pick_topic("wrench", cfg.base.topic, sorted(log.wrenches), path, "sensors.base")
+    return log.joints[joint_topic], (log.wrenches[base_topic] if base_topic else None)
+
+
+def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> Analysis:
+    """Run the spine on one log: read, align, model, expected wrenches, residuals, fit."""
+    say = progress or (lambda _s: None)
+    seconds: dict[str, float] = {}
+    t = time.perf_counter()
+    say(f"reading {path}")
+    log = ingest.load_log(path)
+    if log.index.message_count == 0:
+        raise InputError(f"{path} holds no messages; record joint states (and wrenches) first")
+    inputs = _hash_inputs(path, log.index.format.value)
+    seconds["read"] = time.perf_counter() - t
+    findings: list[Finding] = list(log.index.findings) + list(log.findings)
+    js, ws = _select_streams(log, cfg)
+
+    t = time.perf_counter()
+    robot = model.load_robot(robot_spec(cfg.robot, log, cfg.base.pose()))
+    idx = model.map_joints(robot, js.names, cfg.robot.joint_map)
+    if robot.approximate_inertia:
+        findings.append(
+            Finding(
+                "model.approximate_inertia",
+                Severity.WARNING,
+                f"robot '{robot.name}' uses approximate link inertias; expected torques and base "
+                "wrench carry model error; give measured inertias (URDF or DH file) for real cells",
+            )
+        )
+    seconds["model"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    say("aligning streams")
+    grid, f = align.align_joints(js, idx, cfg.alignment)
+    findings += f
+    seconds["align"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    say(f"expected wrenches for {grid.t_ns.size} samples")
+    expected = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
+    seconds["dynamics"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    base_grid = None
+    if ws is not None:
+        estimated = None
+        if cfg.alignment.clock_offset_s is None:
+            estimated = align.estimate_clock_offset(grid, expected.base, ws, cfg.alignment)
+            offset = align.ClockOffset(estimated, estimated, "least squares against the model")
+        else:
+            offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
+        base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment)
+        findings += f
+        if abs(offset.applied_s) > 0.5 / grid.timing.rate_hz:
+            findings.append(
+                Finding(
+                    "align.clock_offset",
+                    Severity.INFO,
+                    f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms against the joint "
+                    f"clock ({offset.method}); compensated",
+                )
+            )
+    res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid)
+    fit_j = residuals.fit_statistics(res.joints) if res.joints is not None else None
+    fit_b = residuals.fit_statistics(res.base) if res.base is not None else None
+    findings += fit_findings(fit_j, "joints") + fit_findings(fit_b, "base")
+    if res.joints is None:
+        findings.append(
+            Finding(
+                "sensors.no_joint_torques",
+                Severity.INFO,
+                f"{js.topic} carries no efforts: no joint torque sensor layout",
+            )
+        )
+    seconds["residuals"] = time.perf_counter() - t
+    return Analysis(
+        config=cfg,
+        inputs=inputs,
+        log=log,
+        robot=robot,
+        joint_topic=js.topic,
+        base_topic=ws.topic if ws else None,
+        base_frame=ws.frame_id if ws else None,
+        grid=grid,
+        base_grid=base_grid,
+        residuals=res,
+        fit_joints=fit_j,
+        fit_base=fit_b,
+        findings=tuple(findings),
+        stage_seconds=seconds,
+    )
+
+
+def fit_findings(fit: residuals.ChannelFit | None, layout: str) -> list[Finding]:
+    """Warn about channels whose motion the model explains poorly."""
+    if fit is None or fit.samples == 0:
+        return []
+    out = []
+    for ch, unit, ex, rms, sd in zip(
+        fit.channels, fit.units, fit.explained, fit.rms, fit.meas_std, strict=True
+    ):
+        if np.isfinite(ex) and ex < 0.9 and sd > 10 * max(rms * 0.1, 1e-12):
+            out.append(
+                Finding(
+                    f"model_fit.{layout}",
+                    Severity.WARNING,
+                    f"{ch}: the model explains {100 * ex:.1f} % of the measured variance "
+                    f"(residual RMS {rms:.4g} {unit}, signal std {sd:.4g} {unit}); check the "
+                    "model, payload and sensor pose",
+                )
+            )
+    return out
+
+
+def versions() -> dict[str, str]:
+    """Versions of ftaudit, Python and the libraries that shape its numbers."""
+    out = {"ftaudit": __version__, "python": platform.python_version()}
+    for dist in (
+        "numpy",
+        "scipy",
+        "pandas",
+        "rosbags",
+        "mcap",
+        "mcap-ros2-support",
+        "pin",
+        "example-robot-data",
+        "filterpy",
+        "matplotlib",
+        "jinja2",
+        "typer",
+    ):
+        try:
+            out[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            out[dist] = "absent"
+    return out
+
+
+def index_summary(index: LogIndex) -> dict[str, Any]:
+    """The ``log`` object of summary.json (also what ``inspect --json`` prints)."""
+    t0, t1 = index.t0_ns, index.t1_ns
+    return {
+        "t0_ns": t0,
+        "duration_s": (t1 - t0) * 1e-9 if t0 is not None and t1 is not None else 0.0,
+        "topics": {name: info.as_dict() for name, info in sorted(index.topics.items())},
+    }
+
+
+def _fit_dict(fit: residuals.ChannelFit | None) -> dict[str, Any] | None:
+    if fit is None:
+        return None
+    return {
+        "channels": list(fit.channels),
+        "units": list(fit.units),
+        "samples": fit.samples,
+        "rms": _floats(fit.rms),
+        "mean": _floats(fit.mean),
+        "max_abs": _floats(fit.max_abs),
+        "meas_std": _floats(fit.meas_std),
+        "explained": _floats(fit.explained),
+    }
+
+
+def _floats(a: np.ndarray) -> list[float | None]:
+    return [float(x) if np.isfinite(x) else None for x in np.asarray(a, dtype=float)]
+
+
+def _timing_dict(t: align.StreamTiming) -> dict[str, Any]:
+    return {
+        "topic": t.topic,
+        "count": t.count,
+        "time_source": t.time_source.value,
+        "rate_hz": t.rate_hz,
+        "duplicates": t.duplicates,
+        "out_of_order": t.out_of_order,
+        "jumps": t.jumps,
+        "nan_samples": t.nan_samples,
+        "gaps": len(t.gaps),
+        "header_minus_log_s": t.header_minus_log_s,
+    }
+
+
+def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
+    """The machine-readable summary (summary.json, schema ``ftaudit.summary/1``)."""
+    gaps = list(a.grid.timing.gaps) + (list(a.base_grid.timing.gaps) if a.base_grid else [])
+    offset = a.base_grid.offset if a.base_grid else None
+    streams = [a.grid.timing] + ([a.base_grid.timing] if a.base_grid else [])
+    return {
+        "schema": SCHEMA,
+        "ftaudit_version": __version__,
+        "inputs": [{"path": i.path, "sha256": i.sha256, "format": i.format} for i in a.inputs],
+        "log": index_summary(a.log.index),
+        "robot": {
+            "name": a.robot.name,
+            "source": a.robot.source.value,
+            "dof": a.robot.dof,
+            "joints": list(a.robot.joint_names),
+            "ee_frame": a.robot.ee_frame,
+            "approximate_inertia": a.robot.approximate_inertia,
+        },
+        "sensors": {
+            "joints": {
+                "present": a.residuals.joints is not None,
+                "topic": a.joint_topic,
+            },
+            "base": {
+                "present": a.residuals.base is not None,
+                "topic": a.base_topic,
+                "frame": a.base_frame,
+                "pose_T0b": a.robot.sensor_pose.tolist(),
+            },
+        },
+        "alignment": {
+            "clock_offset_s": offset.applied_s if offset else None,
+            "clock_offset_estimated_s": offset.estimated_s if offset else None,
+            "clock_offset_method": offset.method if offset else None,
+            "gaps": [
+                {"topic": g.topic, "start_s": g.start_s, "duration_s": g.duration_s} for g in gaps
+            ],
+            "grid": {
+                "rate_hz": 1e9 / a.grid.period_ns if a.grid.period_ns else None,
+                "samples": int(a.grid.t_ns.size),
+                "valid_fraction": float(a.grid.valid.mean()) if a.grid.valid.size else 0.0,
+            },
+            "streams": [_timing_dict(s) for s in streams],
+            "acceleration": {
+                "method": "centred Savitzky-Golay derivative (zero phase, lag-free)",
+                "source": "position" if a.grid.v_estimated else "velocity",
+                "window_samples": a.grid.accel_window,
+                "polyorder": a.config.alignment.accel_polyorder,
+            },
+        },
+        "model_fit": {"joints": _fit_dict(a.fit_joints), "base": _fit_dict(a.fit_base)},
+        "findings": [f.as_dict() for f in a.findings],
+        "config": a.config.as_dict(),
+        "versions": versions(),
+        "command": argv,
+        "stage_seconds": a.stage_seconds,
+    }

@@ -1,0 +1,131 @@
+"""Residuals of eq. (7)/(8) and the model-fit statistics.
+
+``dtau = tau_meas - tau_comp`` (7) and ``dW = W_meas - W_comp`` (8), with ``*_comp`` from the model
+at zero external wrench. With ftaudit's sign conventions (DOMAIN.md section 2) an external wrench F
+on the robot gives ``dtau = -J^T F`` and ``dW_base = +[f; mu + O_e x f]`` in the sensor frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftaudit.align import JointGrid, WrenchGrid
+from ftaudit.dynamics import Expected
+
+BASE_CHANNELS = ("base_fx", "base_fy", "base_fz", "base_mx", "base_my", "base_mz")
+BASE_UNITS = ("N", "N", "N", "N m", "N m", "N m")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Measured, predicted and residual arrays of one sensor layout on the grid.
+
+    channels: channel names; units: per channel; meas, pred, res: (M, m); valid: (M,) bool.
+    """
+
+    channels: tuple[str, ...]
+    units: tuple[str, ...]
+    meas: np.ndarray
+    pred: np.ndarray
+    res: np.ndarray
+    valid: np.ndarray
+
+
+@dataclass(frozen=True)
+class Residuals:
+    """Residuals of both layouts on the common grid ``t_ns`` (M,) int64; absent layouts are None."""
+
+    t_ns: np.ndarray
+    joints: Layout | None
+    base: Layout | None
+
+
+@dataclass(frozen=True)
+class ChannelFit:
+    """Fit of one layout, per channel, over valid samples (units of the channel).
+
+    rms: RMS of the residual after removing its mean (the offset is a sensor bias, not model
+    error); mean: that mean; max_abs: largest |residual - mean|; meas_std: spread of the measured
+    signal; explained: 1 - var(res)/var(meas), the share of the signal the model explains.
+    """
+
+    channels: tuple[str, ...]
+    units: tuple[str, ...]
+    samples: int
+    rms: np.ndarray
+    mean: np.ndarray
+    max_abs: np.ndarray
+    meas_std: np.ndarray
+    explained: np.ndarray
+
+
+def compute_residuals(
+    grid: JointGrid,
+    expected: Expected,
+    joint_names: tuple[str, ...],
+    base: WrenchGrid | None,
+) -> Residuals:
+    """Residuals (7) and (8) for the layouts present in the log."""
+    joints = None
+    if grid.tau is not None:
+        joints = Layout(
+            channels=joint_names,
+            units=("N m",) * len(joint_names),
+            meas=grid.tau,
+            pred=expected.tau,
+            res=grid.tau - expected.tau,
+            valid=grid.valid,
+        )
+    base_layout = None
+    if base is not None:
+        base_layout = Layout(
+            channels=BASE_CHANNELS,
+            units=BASE_UNITS,
+            meas=base.wrench,
+            pred=expected.base,
+            res=base.wrench - expected.base,
+            valid=grid.valid & base.valid,
+        )
+    return Residuals(t_ns=grid.t_ns, joints=joints, base=base_layout)
+
+
+def fit_statistics(layout: Layout) -> ChannelFit:
+    """Per-channel fit statistics of one layout over its valid samples."""
+    r = layout.res[layout.valid]
+    m = layout.meas[layout.valid]
+    if r.shape[0] == 0:
+        nan = np.full(len(layout.channels), np.nan)
+        return ChannelFit(layout.channels, layout.units, 0, nan, nan, nan, nan, nan)
+    mean = r.mean(axis=0)
+    centred = r - mean
+    rms = np.sqrt(np.mean(centred**2, axis=0))
+    meas_std = m.std(axis=0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        explained = np.where(meas_std > 0, 1.0 - rms**2 / meas_std**2, np.nan)
+    return ChannelFit(
+        channels=layout.channels,
+        units=layout.units,
+        samples=int(r.shape[0]),
+        rms=rms,
+        mean=mean,
+        max_abs=np.abs(centred).max(axis=0),
+        meas_std=meas_std,
+        explained=explained,
+    )
+
+
+def residual_columns(res: Residuals) -> dict[str, np.ndarray]:
+    """Columns of residuals.parquet: t_ns, then <ch>_meas, <ch>_pred, <ch>_res per channel, and
+    ``valid_joints`` / ``valid_base`` masks."""
+    cols: dict[str, np.ndarray] = {"t_ns": res.t_ns}
+    for name, layout in (("joints", res.joints), ("base", res.base)):
+        if layout is None:
+            continue
+        for k, ch in enumerate(layout.channels):
+            cols[f"{ch}_meas"] = layout.meas[:, k]
+            cols[f"{ch}_pred"] = layout.pred[:, k]
+            cols[f"{ch}_res"] = layout.res[:, k]
+        cols[f"valid_{name}"] = layout.valid
+    return cols

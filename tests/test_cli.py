@@ -1,0 +1,218 @@
+"""The command line with typer's CliRunner: each command, and each error class's line and code."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from ftaudit import ingest
+from ftaudit import simulate as sim
+from ftaudit.cli import app
+from ftaudit.records import JointStream, LogFormat, WrenchStream
+
+from .conftest import noisy_config
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("cli") / "demo.mcap"
+    cfg = noisy_config(duration_s=4.0)
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_MCAP, cfg)
+    return path
+
+
+def _error_line(result) -> str:
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("ftaudit: error: ")
+    assert "Traceback" not in result.output
+    return lines[0]
+
+
+def test_analyze_writes_outputs(demo, tmp_path):
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["schema"] == "ftaudit.summary/1"
+    assert summary["robot"]["name"] == "lwa4d"
+    assert summary["robot"]["source"] == "log"  # the URDF recorded on /robot_description
+    assert summary["sensors"]["joints"]["present"] and summary["sensors"]["base"]["present"]
+    assert summary["sensors"]["base"]["frame"] == sim.BASE_FRAME
+    assert len(summary["model_fit"]["joints"]["rms"]) == 7
+    assert len(summary["model_fit"]["base"]["rms"]) == 6
+    assert abs(summary["alignment"]["clock_offset_s"] - 0.002) < 2e-4
+    frame = pd.read_parquet(out / "residuals.parquet")
+    assert len(frame) == summary["alignment"]["grid"]["samples"]
+    for ch in [*summary["robot"]["joints"], "base_fx", "base_mz"]:
+        for suffix in ("meas", "pred", "res"):
+            assert f"{ch}_{suffix}" in frame.columns
+    np.testing.assert_allclose(
+        frame["base_fz_res"], frame["base_fz_meas"] - frame["base_fz_pred"], rtol=0, atol=1e-12
+    )
+    html = (out / "report.html").read_text()
+    assert "Model fit" in html and "data:image/png;base64," in html
+    assert "approximate" in html
+
+
+def test_inspect_json_matches_summary_topics(demo, tmp_path):
+    out = tmp_path / "o"
+    assert runner.invoke(app, ["analyze", str(demo), "-o", str(out), "-q"]).exit_code == 0
+    r = runner.invoke(app, ["inspect", str(demo), "--json"])
+    assert r.exit_code == 0, r.output
+    info = json.loads(r.stdout)
+    summary = json.loads((out / "summary.json").read_text())
+    assert info["topics"] == summary["log"]["topics"]
+    assert info["topics"]["/joint_states"]["count"] == 4000
+    assert info["topics"]["/robot_description"]["count"] == 1
+
+
+def test_inspect_text(demo):
+    r = runner.invoke(app, ["inspect", str(demo)])
+    assert r.exit_code == 0
+    assert "/ft_base/wrench" in r.stdout and "sensor_msgs/msg/JointState" in r.stdout
+
+
+def test_missing_topic_lists_candidates(demo, tmp_path):
+    r = runner.invoke(app, ["analyze", str(demo), "--base-topic", "/ft", "-o", str(tmp_path / "x")])
+    assert r.exit_code == 3
+    line = _error_line(r)
+    assert "'/ft'" in line and "/ft_base/wrench" in line and "[sensors.base]" in line
+    assert not (tmp_path / "x").exists()  # nothing half-written
+
+
+def test_ambiguous_topics_ask_for_the_cell_file(tmp_path):
+    cfg = noisy_config(duration_s=1.0)
+    res = sim.simulate(cfg)
+    assert res.base is not None
+    second = replace(res.base, topic="/ft_other/wrench")
+    path = tmp_path / "two.mcap"
+    ingest.write_log(path, LogFormat.ROS2_MCAP, joints=[res.joints], wrenches=[res.base, second])
+    r = runner.invoke(app, ["analyze", str(path), "--robot", "lwa4d", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 3
+    line = _error_line(r)
+    assert "/ft_other/wrench" in line and "/ft_base/wrench" in line
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[robot]\nname = "lwa4d"\n[sensors.base]\ntopic = "/ft_other/wrench"\n')
+    r = runner.invoke(app, ["analyze", str(path), "-c", str(cell), "-o", str(tmp_path / "o"), "-q"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["sensors"]["base"]["topic"] == "/ft_other/wrench"
+
+
+def test_joint_names_that_do_not_match(tmp_path):
+    cfg = noisy_config(duration_s=1.0)
+    res = sim.simulate(cfg)
+    js = res.joints
+    renamed = JointStream(
+        topic=js.topic,
+        names=tuple(f"axis{i}" for i in range(len(js.names))),
+        log_ns=js.log_ns,
+        header_ns=js.header_ns,
+        position=js.position,
+        velocity=js.velocity,
+        effort=js.effort,
+    )
+    path = tmp_path / "renamed.bag"
+    ingest.write_log(path, LogFormat.ROS1_BAG, joints=[renamed], wrenches=[res.base])
+    r = runner.invoke(app, ["analyze", str(path), "--robot", "lwa4d", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 4
+    line = _error_line(r)
+    assert "axis0" in line and js.names[0] in line
+
+
+def test_unknown_robot(demo, tmp_path):
+    r = runner.invoke(app, ["analyze", str(demo), "--robot", "r2d2", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 4
+    line = _error_line(r)
+    assert "r2d2" in line and "lwa4d" in line and "panda" in line
+
+
+def test_unreadable_file(tmp_path):
+    bad = tmp_path / "junk.mcap"
+    bad.write_bytes(b"this is not an mcap file at all")
+    r = runner.invoke(app, ["analyze", str(bad), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 3
+    assert "junk.mcap" in _error_line(r)
+    r = runner.invoke(app, ["analyze", str(tmp_path / "missing.bag"), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 3
+    assert "missing.bag" in _error_line(r)
+    assert not (tmp_path / "o").exists()
+
+
+def test_empty_log(tmp_path):
+    path = tmp_path / "empty.mcap"
+    ingest.write_log(path, LogFormat.ROS2_MCAP)
+    r = runner.invoke(app, ["analyze", str(path), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 3
+    assert "no messages" in _error_line(r)
+
+
+def test_no_joint_states(tmp_path):
+    cfg = noisy_config(duration_s=1.0)
+    res = sim.simulate(cfg)
+    assert res.base is not None
+    path = tmp_path / "ft_only.mcap"
+    ingest.write_log(path, LogFormat.ROS2_MCAP, wrenches=[res.base])
+    r = runner.invoke(app, ["analyze", str(path), "--robot", "lwa4d", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 3
+    assert "JointState" in _error_line(r)
+
+
+def test_bad_config(demo, tmp_path):
+    cell = tmp_path / "cell.toml"
+    cell.write_text("[robot]\nname = 'lwa4d'\nmass = 3\n")
+    r = runner.invoke(app, ["analyze", str(demo), "-c", str(cell), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "unknown key" in _error_line(r)
+    cell.write_text("[robot\n")
+    r = runner.invoke(app, ["analyze", str(demo), "-c", str(cell), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    assert "not valid TOML" in _error_line(r)
+
+
+def test_table_input_needs_a_robot(tmp_path):
+    cfg = noisy_config(duration_s=1.0)
+    path = tmp_path / "t.csv"
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.CSV, cfg)
+    r = runner.invoke(app, ["analyze", str(path), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 4
+    assert "--robot" in _error_line(r)
+    r = runner.invoke(app, ["analyze", str(path), "--robot", "lwa4d", "-o", str(tmp_path / "o")])
+    assert r.exit_code == 0, r.output
+
+
+def test_simulate_command_is_deterministic(tmp_path):
+    a, b = tmp_path / "a.bag", tmp_path / "b.bag"
+    for p in (a, b):
+        r = runner.invoke(app, ["simulate", str(p), "--duration", "1", "--seed", "5"])
+        assert r.exit_code == 0, r.output
+    la, lb = ingest.load_log(a), ingest.load_log(b)
+    np.testing.assert_array_equal(
+        la.joints["/joint_states"].effort, lb.joints["/joint_states"].effort
+    )
+    wa: WrenchStream = la.wrenches[sim.BASE_TOPIC]
+    np.testing.assert_array_equal(wa.wrench, lb.wrenches[sim.BASE_TOPIC].wrench)
+    assert (tmp_path / "a.bag.truth.npz").exists() and (tmp_path / "a.bag.truth.json").exists()
+    assert la.robot_description and "<robot" in la.robot_description
+
+
+def test_simulate_bad_contact(tmp_path):
+    r = runner.invoke(app, ["simulate", str(tmp_path / "x.mcap"), "--contact", "ee:1:2"])
+    assert r.exit_code == 2
+    assert "FRAME:START_S" in _error_line(r)
+
+
+def test_robots_and_version():
+    r = runner.invoke(app, ["robots"])
+    assert r.exit_code == 0 and "lwa4d" in r.stdout.split()
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0 and r.stdout.startswith("ftaudit ")

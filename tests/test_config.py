@@ -1,0 +1,107 @@
+"""The cell file: defaults, TOML parsing, validation, CLI overrides."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftaudit.config import CellConfig, TimeSource, load_config, pose_matrix, with_overrides
+from ftaudit.errors import ConfigError
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "cell.toml"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_defaults():
+    cfg = load_config(None)
+    assert cfg == CellConfig()
+    assert cfg.alignment.time_source is TimeSource.HEADER
+    assert cfg.alignment.clock_offset_s is None
+    np.testing.assert_array_equal(cfg.base.pose(), np.eye(4))
+
+
+def test_full_file(tmp_path):
+    p = _write(
+        tmp_path,
+        """
+[robot]
+urdf = "arm.urdf"
+ee_frame = "tool0"
+locked_joints = { finger = 0.01 }
+joint_map = { "a/j1" = "j1" }
+[robot.payload]
+mass = 1.5
+com = [0, 0, 0.05]
+inertia = [0.01, 0.02, 0.03, 0.001, 0.0, 0.0]
+[sensors.joints]
+topic = "/js"
+[sensors.base]
+topic = "/ft"
+xyz = [0.0, 0.0, 0.1]
+rpy = [0.0, 0.0, 1.5707963267948966]
+[alignment]
+time_source = "log"
+clock_offset_s = 0.001
+""",
+    )
+    cfg = load_config(p)
+    assert cfg.robot.urdf == tmp_path / "arm.urdf"  # relative to the cell file
+    assert cfg.robot.locked_joints == {"finger": 0.01}
+    assert cfg.robot.joint_map == {"a/j1": "j1"}
+    assert cfg.robot.payload is not None
+    assert cfg.robot.payload.inertia_matrix()[0, 1] == 0.001
+    assert cfg.joints.topic == "/js" and cfg.base.topic == "/ft"
+    assert cfg.alignment.time_source is TimeSource.LOG
+    assert cfg.alignment.clock_offset_s == 0.001
+    T = cfg.base.pose()
+    np.testing.assert_allclose(T[:3, :3] @ [1, 0, 0], [0, 1, 0], atol=1e-15)
+    assert T[2, 3] == 0.1
+    d = cfg.as_dict()
+    assert d["alignment"]["time_source"] == "log" and d["robot"]["urdf"].endswith("arm.urdf")
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[robot]\nname = 'x'\nurdf = 'y.urdf'\n", "only one model source"),
+        ("[robot]\nnmae = 'x'\n", "unknown key"),
+        ("[sensors.base]\nxyz = [0, 0]\n", "list of 3 numbers"),
+        ("[alignment]\ngap_factor = 0.5\n", "gap_factor"),
+        ("[alignment]\ntime_source = 'gps'\n", "time_source"),
+        ("[robot.payload]\nmass = -1\n", "mass"),
+        ("robot = 3\n", "must be a table"),
+        ("[robot\n", "not valid TOML"),
+    ],
+)
+def test_bad_files(tmp_path, text, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config(_write(tmp_path, text))
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_overrides():
+    cfg = with_overrides(CellConfig(), robot="panda", base_topic="/ft")
+    assert cfg.robot.name == "panda" and cfg.base.topic == "/ft"
+    assert with_overrides(cfg, robot="a.urdf").robot.urdf == Path("a.urdf")
+    assert with_overrides(cfg, robot="a.toml").robot.dh == Path("a.toml")
+    assert with_overrides(cfg, robot="log").robot.from_log
+
+
+def test_pose_matrix_is_urdf_rpy():
+    """R = Rz(yaw) Ry(pitch) Rx(roll): roll then pitch then yaw about fixed axes."""
+    T = pose_matrix((1, 2, 3), (0.3, -0.2, 0.7))
+    r, p, y = 0.3, -0.2, 0.7
+    rx = np.array([[1, 0, 0], [0, np.cos(r), -np.sin(r)], [0, np.sin(r), np.cos(r)]])
+    ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
+    rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
+    np.testing.assert_allclose(T[:3, :3], rz @ ry @ rx, atol=1e-15)
+    np.testing.assert_array_equal(T[:3, 3], [1, 2, 3])
