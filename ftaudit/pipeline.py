@@ -221,22 +221,33 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     )
 
 
+GAIN_WARNING = 0.05
+CORR_WARNING = 0.8
+
+
 def fit_findings(fit: residuals.ChannelFit | None, layout: str) -> list[Finding]:
-    """Warn about channels whose motion the model explains poorly."""
+    """Warn about channels whose residual follows the prediction: a model (not sensor) error.
+
+    A channel is flagged when the residual's regression gain on the prediction exceeds
+    GAIN_WARNING (5 %) and their correlation exceeds CORR_WARNING (0.8): a model error then
+    dominates the residual. Lower correlations are shown in the report but not claimed: over a
+    few cycles of slow motion, contacts and drift correlate with the prediction by chance (on the
+    10 s demo log, with the exact model, up to |r| = 0.5).
+    """
     if fit is None or fit.samples == 0:
         return []
     out = []
-    for ch, unit, ex, rms, sd in zip(
-        fit.channels, fit.units, fit.explained, fit.rms, fit.meas_std, strict=True
+    for ch, unit, gain, corr, sd in zip(
+        fit.channels, fit.units, fit.gain, fit.corr, fit.pred_std, strict=True
     ):
-        if np.isfinite(ex) and ex < 0.9 and sd > 10 * max(rms * 0.1, 1e-12):
+        if np.isfinite(gain) and abs(gain) > GAIN_WARNING and abs(corr) > CORR_WARNING:
             out.append(
                 Finding(
                     f"model_fit.{layout}",
                     Severity.WARNING,
-                    f"{ch}: the model explains {100 * ex:.1f} % of the measured variance "
-                    f"(residual RMS {rms:.4g} {unit}, signal std {sd:.4g} {unit}); check the "
-                    "model, payload and sensor pose",
+                    f"{ch}: the residual follows the prediction with gain {100 * gain:+.1f} % "
+                    f"(correlation {corr:+.2f}, predicted motion-induced std {sd:.4g} {unit}); "
+                    "the model's masses, inertias, payload or sensor pose are likely off",
                 )
             )
     return out
@@ -288,6 +299,9 @@ def _fit_dict(fit: residuals.ChannelFit | None) -> dict[str, Any] | None:
         "max_abs": _floats(fit.max_abs),
         "meas_std": _floats(fit.meas_std),
         "explained": _floats(fit.explained),
+        "pred_std": _floats(fit.pred_std),
+        "gain": _floats(fit.gain),
+        "corr": _floats(fit.corr),
     }
 
 

@@ -48,7 +48,12 @@ class ChannelFit:
 
     rms: RMS of the residual after removing its mean (the offset is a sensor bias, not model
     error); mean: that mean; max_abs: largest |residual - mean|; meas_std: spread of the measured
-    signal; explained: 1 - var(res)/var(meas), the share of the signal the model explains.
+    signal; explained: 1 - var(res)/var(meas), the share of the signal the model explains;
+    pred_std: spread of the prediction; gain: least-squares slope of the residual on the centred
+    prediction (``res ~ gain * pred``: a gain of 0.1 means the sensor reads 10 % more motion-
+    induced torque/force than the model predicts, as a wrong mass or inertia would cause);
+    corr: the correlation of residual and prediction. Contacts, noise and drift are uncorrelated
+    with the prediction and leave the gain near 0; model error is not.
     """
 
     channels: tuple[str, ...]
@@ -59,6 +64,9 @@ class ChannelFit:
     max_abs: np.ndarray
     meas_std: np.ndarray
     explained: np.ndarray
+    pred_std: np.ndarray
+    gain: np.ndarray
+    corr: np.ndarray
 
 
 def compute_residuals(
@@ -97,13 +105,19 @@ def fit_statistics(layout: Layout) -> ChannelFit:
     m = layout.meas[layout.valid]
     if r.shape[0] == 0:
         nan = np.full(len(layout.channels), np.nan)
-        return ChannelFit(layout.channels, layout.units, 0, nan, nan, nan, nan, nan)
+        return ChannelFit(layout.channels, layout.units, 0, *([nan] * 8))
     mean = r.mean(axis=0)
     centred = r - mean
     rms = np.sqrt(np.mean(centred**2, axis=0))
     meas_std = m.std(axis=0)
+    p = layout.pred[layout.valid]
+    pc = p - p.mean(axis=0)
+    pred_var = np.mean(pc**2, axis=0)
+    cov = np.mean(pc * centred, axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         explained = np.where(meas_std > 0, 1.0 - rms**2 / meas_std**2, np.nan)
+        gain = np.where(pred_var > 0, cov / pred_var, np.nan)
+        corr = np.where((pred_var > 0) & (rms > 0), cov / np.sqrt(pred_var) / rms, np.nan)
     return ChannelFit(
         channels=layout.channels,
         units=layout.units,
@@ -113,6 +127,9 @@ def fit_statistics(layout: Layout) -> ChannelFit:
         max_abs=np.abs(centred).max(axis=0),
         meas_std=meas_std,
         explained=explained,
+        pred_std=np.sqrt(pred_var),
+        gain=gain,
+        corr=corr,
     )
 
 
