@@ -87,12 +87,13 @@ class ClockOffset:
     """Offset of the F/T clock relative to the joint clock (s): ft_stamp = joint_time + offset_s.
 
     estimated_s: least-squares estimate (None when not estimated); applied_s: what was used;
-    method: how it was obtained.
+    method: how it was obtained; stderr_s: standard error of the estimate (white-residual model).
     """
 
     estimated_s: float | None
     applied_s: float
     method: str
+    stderr_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -313,58 +314,92 @@ def _wrench_stamps(stream: WrenchStream, cfg: AlignmentConfig) -> tuple[_Stamps,
     return _analyse_stamps(stream.topic, stream.log_ns, stream.header_ns, source, bad)
 
 
+CONTACT_MARGIN_S = 0.1
+
+
+def _robust_scale(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column median and robust standard deviation (1.4826 MAD)."""
+    med = np.median(r, axis=0)
+    return med, 1.4826 * np.median(np.abs(r - med), axis=0)
+
+
 def estimate_clock_offset(
     joints: JointGrid,
     predicted: np.ndarray,
     stream: WrenchStream,
     cfg: AlignmentConfig,
     max_samples: int = 200_000,
-) -> float:
-    """Least-squares offset (s) of the F/T clock against the joint clock.
+) -> tuple[float, float]:
+    """Weighted least-squares offset (s) of the F/T clock against the joint clock, and its
+    standard error.
 
-    Minimises, over the lag d, the sum over channels of the variance of
-    ``W(t + d) - W_pred(t)`` (each channel normalised by the spread of the prediction), first on a
-    grid of whole periods within +-max_clock_offset_s, then by the vertex of the parabola through
-    the best lag and its neighbours (the cost is quadratic in d near its minimum).
+    The residual ``r_c(t; d) = W_c(t + d) - W_pred,c(t)`` (centred) of each channel c is weighted
+    by its robust scale ``s_c`` (1.4826 MAD), the maximum-likelihood weighting for white residuals:
+    a channel carries offset information in proportion to ``(dW_pred/dt)^2 / s_c^2``. Contacts are
+    not model, so samples beyond 4 s_c in any channel, and CONTACT_MARGIN_S around them (the
+    rise and fall of a contact below that level), are left out. The cost ``c(d)`` = mean of
+    ``(r/s)^2`` is minimised on whole periods within +-max_clock_offset_s, the mask and scales are
+    re-estimated at the best lag and the search repeated once; the vertex of the parabola through
+    the best lag and its neighbours refines it (c is quadratic in d near its minimum).
+    Standard error: with curvature ``kappa = (c(-1) - 2 c(0) + c(1)) / 2`` per period^2 over
+    M = samples x channels terms, ``sqrt(c_min / (M kappa))`` periods (white residuals; drift
+    makes the true error larger).
     """
     stamps, _ = _wrench_stamps(stream, cfg)
     ts = stamps.t_ns
     w = stream.wrench[stamps.order]
     period = joints.period_ns
     max_lag = round(cfg.max_clock_offset_s * 1e9 / period)
-    use = joints.valid.copy()
-    stride = max(1, int(np.count_nonzero(use)) // max_samples)
-    sel = np.flatnonzero(use)[::stride]
+    stride = max(1, int(np.count_nonzero(joints.valid)) // max_samples)
+    sel = np.flatnonzero(joints.valid)[::stride]
     pred = predicted[sel]
-    scale = pred.std(axis=0)
-    chans = np.flatnonzero(scale > 1e-9 * max(float(scale.max()), 1e-300))
-    if chans.size == 0 or sel.size < 10:
-        raise AnalysisError(
-            "cannot estimate the F/T clock offset: the predicted base wrench does not vary; "
-            "set [alignment] clock_offset_s"
-        )
-    pred = (pred[:, chans] - pred[:, chans].mean(axis=0)) / scale[chans]
-    lags = np.arange(-max_lag, max_lag + 1)
-    cost = np.full(lags.size, np.inf)
     x = (ts - ts[0]).astype(np.float64)
-    for i, lag in enumerate(lags):
+    lags = np.arange(-max_lag, max_lag + 1)
+    margin = round(CONTACT_MARGIN_S * 1e9 / (period * stride))
+
+    def residual(lag: int) -> tuple[np.ndarray, np.ndarray]:
         g = (joints.t_ns[sel] + lag * period - ts[0]).astype(np.float64)
         inside = (g >= 0) & (g <= x[-1])
-        if inside.sum() < 10:
-            continue
-        meas = np.column_stack([np.interp(g[inside], x, w[:, c]) for c in chans])
-        r = (meas - meas.mean(axis=0)) / scale[chans] - (pred[inside] - pred[inside].mean(axis=0))
-        cost[i] = float(np.mean(r**2))
-    if not np.isfinite(cost).any():
+        meas = np.column_stack([np.interp(g, x, w[:, c]) for c in range(6)])
+        return meas - pred, inside
+
+    def scales_and_mask(r: np.ndarray, inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        med, sc = _robust_scale(r[inside])
+        sc = np.maximum(sc, 1e-12 * max(float(sc.max()), 1e-300))
+        ok = inside & np.all(np.abs(r - med) <= 4 * sc, axis=1)
+        return sc, _erode(ok, margin)
+
+    def cost_at(lag: int, sc: np.ndarray, keep: np.ndarray) -> float:
+        r, inside = residual(lag)
+        use = keep & inside
+        if use.sum() < 10:
+            return float("inf")
+        z = r[use] / sc
+        return float(np.mean((z - z.mean(axis=0)) ** 2))
+
+    r0, inside0 = residual(0)
+    if inside0.sum() < 10:
         raise AnalysisError("cannot estimate the F/T clock offset: the streams do not overlap")
-    b = int(np.argmin(cost))
+    sc, keep = scales_and_mask(r0, inside0)
+    for attempt in range(2):
+        cost = np.array([cost_at(int(lag), sc, keep) for lag in lags])
+        if not np.isfinite(cost).any():
+            raise AnalysisError("cannot estimate the F/T clock offset: the streams do not overlap")
+        b = int(np.argmin(cost))
+        if attempt == 0:
+            sc, keep = scales_and_mask(*residual(int(lags[b])))
     frac = 0.0
+    stderr = float("inf")
     if 0 < b < lags.size - 1 and np.isfinite(cost[b - 1]) and np.isfinite(cost[b + 1]):
         c0, c1, c2 = cost[b - 1], cost[b], cost[b + 1]
         den = c0 - 2 * c1 + c2
         if den > 0:
             frac = 0.5 * (c0 - c2) / den
-    return float((lags[b] + frac) * period * 1e-9)
+            kappa = den / 2
+            c_min = c1 - kappa * frac**2
+            terms = int(keep.sum()) * 6
+            stderr = float(np.sqrt(max(c_min, 0.0) / (terms * kappa))) * period * 1e-9
+    return float((lags[b] + frac) * period * 1e-9), stderr
 
 
 def resample_wrench(

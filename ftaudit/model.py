@@ -159,6 +159,25 @@ APPROXIMATE_MARKER = "INERTIAS ARE APPROXIMATE"
 /robot_description by a simulated log) is reported as having approximate inertias."""
 
 
+@functools.lru_cache(maxsize=1)
+def _builtin_joint_sets() -> dict[tuple[str, ...], str]:
+    """Joint names (model order, nothing locked) of each built-in URDF -> built-in name."""
+    out: dict[tuple[str, ...], str] = {}
+    for name, b in _BUILTINS.items():
+        if b.urdf.startswith("ftaudit:"):
+            path = _package_file(b.urdf.removeprefix("ftaudit:"))
+        else:
+            path = _erd_robots_dir() / b.urdf
+        m = _model_from_urdf(_read_text(path, "URDF"), path.name)
+        out.setdefault(tuple(m.names[1:]), name)
+    return out
+
+
+def _matching_builtin(joint_names: tuple[str, ...]) -> str | None:
+    """The built-in robot whose URDF has exactly these joints, if any."""
+    return _builtin_joint_sets().get(joint_names)
+
+
 def builtin_robots() -> tuple[str, ...]:
     """Names accepted by ``RobotSpec(name=...)``."""
     return tuple(_BUILTINS)
@@ -250,6 +269,13 @@ def load_robot(spec: RobotSpec) -> RobotModel:
         assert spec.dh_path is not None
         source = ModelSource.DH
         model, name, default_ee, approximate = load_dh_table(Path(spec.dh_path))
+    if source in (ModelSource.URDF, ModelSource.LOG):
+        twin = _matching_builtin(tuple(model.names[1:]))
+        if twin is not None:
+            # A URDF with a built-in's joints (e.g. a panda's, recorded by robot_state_publisher)
+            # gets that built-in's defaults: its locked fingers and its EE frame.
+            locked.update(_BUILTINS[twin].locked)
+            default_ee = _BUILTINS[twin].ee_frame
 
     locked.update({str(k): float(v) for k, v in spec.locked_joints.items()})
     if locked:

@@ -175,8 +175,10 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     if ws is not None:
         estimated = None
         if cfg.alignment.clock_offset_s is None:
-            estimated = align.estimate_clock_offset(grid, expected.base, ws, cfg.alignment)
-            offset = align.ClockOffset(estimated, estimated, "least squares against the model")
+            estimated, stderr = align.estimate_clock_offset(grid, expected.base, ws, cfg.alignment)
+            offset = align.ClockOffset(
+                estimated, estimated, "least squares against the model", stderr
+            )
         else:
             offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
         base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment)
@@ -186,8 +188,9 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
                 Finding(
                     "align.clock_offset",
                     Severity.INFO,
-                    f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms against the joint "
-                    f"clock ({offset.method}); compensated",
+                    f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms"
+                    f"{_pm_ms(offset.stderr_s)} against the joint clock ({offset.method}); "
+                    "compensated",
                 )
             )
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid)
@@ -223,6 +226,10 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
 
 GAIN_WARNING = 0.05
 CORR_WARNING = 0.8
+
+
+def _pm_ms(stderr_s: float | None) -> str:
+    return f" ± {stderr_s * 1e3:.3f}" if stderr_s is not None and np.isfinite(stderr_s) else ""
 
 
 def fit_findings(fit: residuals.ChannelFit | None, layout: str) -> list[Finding]:
@@ -305,6 +312,10 @@ def _fit_dict(fit: residuals.ChannelFit | None) -> dict[str, Any] | None:
     }
 
 
+def _finite(x: float | None) -> float | None:
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
 def _floats(a: np.ndarray) -> list[float | None]:
     return [float(x) if np.isfinite(x) else None for x in np.asarray(a, dtype=float)]
 
@@ -358,6 +369,7 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
             "clock_offset_s": offset.applied_s if offset else None,
             "clock_offset_estimated_s": offset.estimated_s if offset else None,
             "clock_offset_method": offset.method if offset else None,
+            "clock_offset_stderr_s": _finite(offset.stderr_s) if offset else None,
             "gaps": [
                 {"topic": g.topic, "start_s": g.start_s, "duration_s": g.duration_s} for g in gaps
             ],

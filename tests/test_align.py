@@ -103,8 +103,10 @@ def test_clock_offset_recovered(noisy):
     grid, _ = align.align_joints(js, np.arange(len(js.names)), CFG)
     exp = dynamics.expected_wrenches(noisy.robot, grid.q, grid.v, grid.a)
     assert noisy.base is not None
-    est = align.estimate_clock_offset(grid, exp.base, noisy.base, CFG)
+    est, stderr = align.estimate_clock_offset(grid, exp.base, noisy.base, CFG)
     assert est == pytest.approx(0.002, abs=1e-4)
+    assert 0 < stderr < 1e-4
+    assert abs(est - 0.002) < 5 * stderr + 2e-5
 
 
 def test_acceleration_from_positions_only(identity_sim):
@@ -156,3 +158,17 @@ def test_model_joint_order_mapping(identity_sim):
     g2, _ = align.align_joints(rev, model.map_joints(robot, rev.names), CFG)
     np.testing.assert_array_equal(g1.q, g2.q)
     np.testing.assert_array_equal(g1.a, g2.a)
+
+
+@pytest.mark.parametrize("robot", ["panda", "ur5", "kinova"])
+def test_clock_offset_is_not_biased_by_contacts(robot):
+    """Contacts are not model: with a bump and a clamp in the log, the 2 ms offset is still
+    recovered (weighting by residual scale, contact samples and their edges masked)."""
+    res = sim.simulate(noisy_config(robot=robot, duration_s=4.0))
+    js = res.joints
+    grid, _ = align.align_joints(js, model.map_joints(res.robot, js.names), CFG)
+    exp = dynamics.expected_wrenches(res.robot, grid.q, grid.v, grid.a)
+    assert res.base is not None and res.truth.contact_active.mean() > 0.1
+    est, stderr = align.estimate_clock_offset(grid, exp.base, res.base, CFG)
+    assert est == pytest.approx(0.002, abs=2e-4)
+    assert stderr < 2e-4

@@ -79,11 +79,16 @@ def expected_count(path: Path) -> int:
     return _raw_count(path)
 
 
+def _conformance_messages(path: Path) -> list[dict]:
+    """The Message records of a conformance file, from its upstream .json listing."""
+    records = json.loads(path.with_suffix(".json").read_text())["records"]
+    return [r for r in records if r["type"] == "Message"]
+
+
 @pytest.mark.parametrize("path", _conformance(), ids=_rel)
 def test_mcap_conformance(path: Path) -> None:
     """Every conformance file is read and every Message record of its .json is counted."""
-    records = json.loads(path.with_suffix(".json").read_text())["records"]
-    messages = [r for r in records if r["type"] == "Message"]
+    messages = _conformance_messages(path)
     index = inspect_log(path)
     assert index.message_count == len(messages)
     if messages:
@@ -130,3 +135,23 @@ def test_file_compressed_zstd() -> None:
     else:
         assert index.message_count == _metadata_count(folder)
         assert index.message_count > 0
+
+
+@pytest.mark.parametrize("path", [*_conformance(), *_bags()], ids=_rel)
+def test_inspect_command_on_fixture(path: Path) -> None:
+    """`ftaudit inspect --json` lists every fixture with the right total, never a traceback."""
+    from typer.testing import CliRunner
+
+    from ftaudit.cli import app
+
+    result = CliRunner().invoke(app, ["inspect", str(path), "--json"])
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.output
+    assert result.exit_code == 0, result.stderr
+    info = json.loads(result.stdout)
+    if path.is_relative_to(FIXTURES / "mcap_conformance"):
+        expected = len(_conformance_messages(path))
+    else:
+        expected = expected_count(path)
+    assert sum(t["count"] for t in info["topics"].values()) == expected
+    for topic, reason in info["undecodable"].items():
+        assert topic in info["topics"] and reason

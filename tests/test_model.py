@@ -419,3 +419,18 @@ def test_limits_and_middle_link() -> None:
     )
     lo, hi = position_limits(load_robot(RobotSpec(urdf_text=text)))
     assert lo[0] == -np.inf and hi[0] == np.inf
+
+
+@pytest.mark.parametrize(
+    ("name", "dof", "ee"), [("panda", 7, "panda_hand"), ("z1", 6, "gripperStator")]
+)
+def test_urdf_of_a_builtin_gets_its_defaults(name: str, dof: int, ee: str) -> None:
+    """A built-in's URDF recorded in a log locks the same fingers and picks the same EE."""
+    builtin = load_robot(RobotSpec(name=name))
+    assert builtin.urdf is not None
+    from_log = load_robot(RobotSpec(urdf_text=builtin.urdf))
+    assert from_log.dof == dof and from_log.joint_names == builtin.joint_names
+    assert from_log.ee_frame == ee
+    # an explicit EE still wins
+    other = load_robot(RobotSpec(urdf_text=builtin.urdf, ee_frame=builtin.joint_names[-1]))
+    assert other.ee_frame == builtin.joint_names[-1]
