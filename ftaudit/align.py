@@ -184,7 +184,7 @@ def _interval_valid(ts: np.ndarray, grid: np.ndarray, max_dt: float) -> np.ndarr
     j = np.clip(j, 1, ts.size - 1)
     span = ts[j] - ts[j - 1]
     exact = ts[np.clip(j - 1, 0, ts.size - 1)] == grid
-    return inside & ((span <= max_dt) | exact)
+    return np.asarray(inside & ((span <= max_dt) | exact))
 
 
 def _interp(ts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
@@ -290,7 +290,7 @@ def _erode(valid: np.ndarray, half: int) -> np.ndarray:
     n = valid.size
     lo = np.clip(np.arange(n) - half, 0, n)
     hi = np.clip(np.arange(n) + half + 1, 0, n)
-    return (c[hi] - c[lo]) == 0
+    return np.asarray((c[hi] - c[lo]) == 0)
 
 
 def _with_gaps(t: StreamTiming, gaps: tuple[Gap, ...]) -> StreamTiming:
@@ -353,15 +353,17 @@ def estimate_clock_offset(
     stride = max(1, int(np.count_nonzero(joints.valid)) // max_samples)
     sel = np.flatnonzero(joints.valid)[::stride]
     pred = predicted[sel]
-    x = (ts - ts[0]).astype(np.float64)
     lags = np.arange(-max_lag, max_lag + 1)
     margin = round(CONTACT_MARGIN_S * 1e9 / (period * stride))
+    # Lags are whole grid periods: interpolate once on the grid extended by max_lag each side,
+    # then every lag is an index shift.
+    ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
+    meas_ext = _interp(ts, w, ext)
+    inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
 
     def residual(lag: int) -> tuple[np.ndarray, np.ndarray]:
-        g = (joints.t_ns[sel] + lag * period - ts[0]).astype(np.float64)
-        inside = (g >= 0) & (g <= x[-1])
-        meas = np.column_stack([np.interp(g, x, w[:, c]) for c in range(6)])
-        return meas - pred, inside
+        idx = sel + lag + max_lag
+        return meas_ext[idx] - pred, inside_ext[idx]
 
     def scales_and_mask(r: np.ndarray, inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         med, sc = _robust_scale(r[inside])

@@ -7,6 +7,7 @@ match); 5 the data cannot support the analysis; 6 an output cannot be written.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import sys
@@ -239,7 +240,7 @@ def simulate(
     else:
         r = model.load_robot(model.RobotSpec(name=robot))
         contacts = sim.default_contacts(cfg, r.ee_frame, model.middle_link_frame(r))
-    cfg = sim.SimConfig(**{**sim.asdict_shallow(cfg), "contacts": contacts})
+    cfg = dataclasses.replace(cfg, contacts=contacts)
     result = sim.simulate(cfg)
     truth = sim.write_simulation(result, out, LogFormat(fmt_value), cfg)
     n = len(result.joints) + (len(result.base) if result.base is not None else 0)

@@ -124,7 +124,8 @@ class CellConfig:
 
     def as_dict(self) -> dict[str, Any]:
         """The resolved configuration as plain JSON data (the report's reproduction block)."""
-        return _plain(self)
+        out: dict[str, Any] = _plain(self)
+        return out
 
 
 def pose_matrix(xyz: tuple[float, float, float], rpy: tuple[float, float, float]) -> np.ndarray:

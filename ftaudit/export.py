@@ -49,10 +49,15 @@ def _umask() -> int:
     return mask
 
 
+def write_text(path: Path, text: str) -> None:
+    """Write UTF-8 text (for atomic_write)."""
+    path.write_text(text, encoding="utf-8")
+
+
 def write_summary(path: Path, summary: dict[str, Any]) -> None:
     """summary.json, UTF-8, NaN-free (None where a number is undefined)."""
     text = json.dumps(summary, indent=2, allow_nan=False) + "\n"
-    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+    atomic_write(path, lambda p: write_text(p, text))
 
 
 def write_residuals(path: Path, res: Residuals) -> None:

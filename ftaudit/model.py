@@ -360,7 +360,7 @@ def middle_link_frame(robot: RobotModel) -> str:
     jid = (robot.dof + 1) // 2
     frames = [f for f in model.frames if f.parentJoint == jid]
     bodies = [f for f in frames if f.type == pin.FrameType.BODY]
-    return (bodies or frames)[0].name
+    return str((bodies or frames)[0].name)
 
 
 # --------------------------------------------------------------------------------------------
@@ -552,7 +552,9 @@ def load_dh_table(path: Path) -> tuple[Any, str, str, bool]:
     return model, name, tool_name, bool(table.get("approximate_inertia", False))
 
 
-def _angle(row: dict, key: str, where: str, bad: Any, default: float | None = None) -> float:
+def _angle(
+    row: dict[str, Any], key: str, where: str, bad: Any, default: float | None = None
+) -> float:
     """A number, or a "[-][k*]pi[/m]" string."""
     value = row.get(key, default)
     if value is None:
@@ -636,7 +638,7 @@ def _default_ee(model: Any) -> str:
     tip = model.njoints - 1
     frames = [f for f in model.frames if f.parentJoint == tip]
     bodies = [f for f in frames if f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)]
-    return (bodies or frames)[-1].name
+    return str((bodies or frames)[-1].name)
 
 
 def _frame_id(model: Any, frame: str, name: str) -> int:

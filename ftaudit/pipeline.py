@@ -17,6 +17,7 @@ from ftaudit import __version__, align, dynamics, ingest, model, residuals
 from ftaudit.config import CellConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
+from ftaudit.residuals import ChannelFit, Residuals
 
 SCHEMA = "ftaudit.summary/1"
 Progress = Callable[[str], None]
@@ -44,9 +45,9 @@ class Analysis:
     base_frame: str | None
     grid: align.JointGrid
     base_grid: align.WrenchGrid | None
-    residuals: residuals.Residuals
-    fit_joints: residuals.ChannelFit | None
-    fit_base: residuals.ChannelFit | None
+    residuals: Residuals
+    fit_joints: ChannelFit | None
+    fit_base: ChannelFit | None
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -57,7 +58,7 @@ def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
     for f in files:
         h = hashlib.sha256()
         with f.open("rb") as fh:
-            for block in iter(lambda fh=fh: fh.read(1 << 20), b""):
+            while block := fh.read(1 << 20):
                 h.update(block)
         out.append(InputFile(str(f), h.hexdigest(), fmt))
     return tuple(out)
@@ -232,7 +233,7 @@ def _pm_ms(stderr_s: float | None) -> str:
     return f" ± {stderr_s * 1e3:.3f}" if stderr_s is not None and np.isfinite(stderr_s) else ""
 
 
-def fit_findings(fit: residuals.ChannelFit | None, layout: str) -> list[Finding]:
+def fit_findings(fit: ChannelFit | None, layout: str) -> list[Finding]:
     """Warn about channels whose residual follows the prediction: a model (not sensor) error.
 
     A channel is flagged when the residual's regression gain on the prediction exceeds
@@ -294,7 +295,7 @@ def index_summary(index: LogIndex) -> dict[str, Any]:
     }
 
 
-def _fit_dict(fit: residuals.ChannelFit | None) -> dict[str, Any] | None:
+def _fit_dict(fit: ChannelFit | None) -> dict[str, Any] | None:
     if fit is None:
         return None
     return {

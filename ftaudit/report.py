@@ -19,7 +19,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
-from ftaudit.export import atomic_write
+from ftaudit.export import atomic_write, write_text
 from ftaudit.residuals import Layout
 
 PLOT_POINTS = 2000
@@ -113,4 +113,4 @@ def render_html(summary: dict[str, Any], figures: dict[str, str]) -> str:
 def write_report(path: Path, summary: dict[str, Any], figures: dict[str, str]) -> None:
     """Write report.html atomically."""
     html = render_html(summary, figures)
-    atomic_write(path, lambda p: p.write_text(html, encoding="utf-8"))
+    atomic_write(path, lambda p: write_text(p, html))

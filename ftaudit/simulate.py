@@ -133,12 +133,12 @@ class Truth:
 
     def save(self, path: Path, cfg: SimConfig) -> None:
         """Write ``path`` (.npz arrays) and ``path`` with .json (the configuration)."""
-        np.savez_compressed(
-            path,
-            **{k: v for k, v in asdict_shallow(self).items() if isinstance(v, np.ndarray)},
-            joint_names=np.array(self.joint_names),
-            load_frames=np.array(self.load_frames, dtype=str),
-        )
+        arrays: dict[str, np.ndarray] = {
+            k: v for k, v in asdict_shallow(self).items() if isinstance(v, np.ndarray)
+        }
+        arrays["joint_names"] = np.array(self.joint_names)
+        arrays["load_frames"] = np.array(self.load_frames, dtype=str)
+        np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
         meta = _jsonable(asdict(cfg))
         path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
 
@@ -212,7 +212,7 @@ def _sensor(
     rng: np.random.Generator, clean: np.ndarray, noise: SensorNoise, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     n, m = clean.shape
-    bias = rng.normal(0.0, noise.bias_std, m) if noise.bias_std > 0 else np.zeros(m)
+    bias = np.asarray(rng.normal(0.0, noise.bias_std, m) if noise.bias_std > 0 else np.zeros(m))
     y = clean + bias
     if noise.drift > 0:
         y = y + np.cumsum(rng.normal(0.0, noise.drift * np.sqrt(dt), (n, m)), axis=0)
@@ -383,7 +383,8 @@ def parse_contact(text: str) -> Contact:
         ) from err
     if len(force) != 3 or dur <= 0:
         raise ConfigError(f"contact '{text}': need 3 force components and a duration > 0")
-    return Contact(parts[0], start, dur, force, profile=profile)  # type: ignore[arg-type]
+    fx, fy, fz = force
+    return Contact(parts[0], start, dur, (fx, fy, fz), profile=profile)
 
 
 def resolve_frames(cfg: SimConfig, contacts: Sequence[Contact]) -> tuple[Contact, ...]:

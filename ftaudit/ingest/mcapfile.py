@@ -186,7 +186,7 @@ def _fallback(path: Path, err: BaseException) -> bool:
     """Whether to retry with rosbags' own MCAP reader after the mcap library failed."""
     try:
         return _ros2_profile(path)
-    except (InputError, *LIBRARY_ERRORS):
+    except (InputError, *LIBRARY_ERRORS):  # type: ignore[misc]  # a runtime-built tuple
         raise _wrap(path, err) from err
 
 

@@ -57,7 +57,7 @@ def _time_ns(path: Path, df: pd.DataFrame) -> np.ndarray:
                 if name == "t_ns":
                     if not pd.api.types.is_integer_dtype(col):
                         raise ValueError(f"dtype {col.dtype}")
-                    return col.to_numpy(dtype=np.int64)
+                    return np.asarray(col.to_numpy(dtype=np.int64))
                 seconds = col.to_numpy(dtype=np.float64)
             except (ValueError, TypeError) as err:
                 raise cannot_read(
@@ -65,7 +65,7 @@ def _time_ns(path: Path, df: pd.DataFrame) -> np.ndarray:
                 ) from err
             if np.isnan(seconds).any():
                 raise cannot_read(path, f"time column {name!r} has empty cells")
-            return np.round(seconds * 1e9).astype(np.int64)
+            return np.asarray(np.round(seconds * 1e9).astype(np.int64))
     raise cannot_read(
         path,
         f"no time column: expected 't_ns' (int64 ns) or 'time'/'t' (s); "

@@ -111,7 +111,8 @@ def _string_series(topic: str, text: str, t_ns: int) -> _Series:
 
 
 def _check(path: Path, joints: Sequence[JointStream], wrenches: Sequence[WrenchStream]) -> None:
-    topics = [s.topic for s in (*joints, *wrenches)]
+    streams: list[JointStream | WrenchStream] = [*joints, *wrenches]
+    topics = [s.topic for s in streams]
     if dupes := sorted({t for t in topics if topics.count(t) > 1}):
         raise InputError(f"cannot write {str(path)!r}: topics given more than once: {dupes}")
     for js in joints:
@@ -197,7 +198,7 @@ def _write_mcap(path: Path, series: Sequence[_Series], ros1: bool) -> None:
             data = serialize(next(gens[k]), series[k].msgtype)
             writer.add_message(channels[k], t, bytes(data), t, sequence[k])
             sequence[k] += 1
-        writer.finish()
+        writer.finish()  # type: ignore[no-untyped-call]  # mcap's Writer is untyped
 
 
 def write_log(
