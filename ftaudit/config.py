@@ -29,6 +29,19 @@ A cell file (all sections optional)::
     time_source = "header"     # "header" (message stamps) or "log" (recorder time)
     clock_offset_s = 0.0       # fix the F/T clock offset (s) instead of estimating it
 
+    [filter]                   # residual Kalman filter; noise is estimated from the log unless set
+    ext_time_constant_s = 0.005
+    drift_time_s = 600.0
+    [filter.base]
+    noise_std = [0.3, 0.3, 0.3, 0.02, 0.02, 0.02]   # N, N m (one value or one per channel)
+    bias_rw = 0.01             # unit/sqrt(s)
+    drift_rw = 1e-5            # unit/s/sqrt(s)
+
+    [detection]
+    false_alarms_per_hour = 1.0
+    detection_probability = 0.99
+    windows_s = [0.005, 0.02, 0.1, 0.5, 2.0]
+
 Only TOML is parsed (tomllib); nothing is evaluated.
 """
 
@@ -113,6 +126,40 @@ class AlignmentConfig:
 
 
 @dataclass(frozen=True)
+class LayoutNoiseConfig:
+    """Noise of one layout's residual, overriding the estimate from the log (one value for all
+    channels, or one per channel). noise_std: white measurement noise sigma (channel unit);
+    bias_rw: bias random-walk intensity sqrt(q_b) (unit/sqrt(s)); drift_rw: drift-rate
+    random-walk intensity sqrt(q_d) (unit/s/sqrt(s))."""
+
+    noise_std: tuple[float, ...] | None = None
+    bias_rw: tuple[float, ...] | None = None
+    drift_rw: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """The residual Kalman filter (ftaudit.kalman) and its noise model."""
+
+    joints: LayoutNoiseConfig = field(default_factory=LayoutNoiseConfig)
+    base: LayoutNoiseConfig = field(default_factory=LayoutNoiseConfig)
+    ext_time_constant_s: float = 0.005  # time constant of the external-effect estimate in events
+    drift_time_s: float = 600.0  # default q_d = q_b / drift_time_s^2
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    """Collision detection on the filter's innovations (ftaudit.events)."""
+
+    false_alarms_per_hour: float = 1.0
+    detection_probability: float = 0.99
+    windows_s: tuple[float, ...] = (0.005, 0.02, 0.1, 0.5, 2.0)
+    release_probability: float = 0.99  # an event ends when the statistic is below this quantile
+    margin_s: float = 0.02  # the bias stays frozen this long around each event
+    passes: int = 4
+
+
+@dataclass(frozen=True)
 class CellConfig:
     """The whole resolved configuration of one analysis."""
 
@@ -120,6 +167,8 @@ class CellConfig:
     joints: JointSensorConfig = field(default_factory=JointSensorConfig)
     base: BaseSensorConfig = field(default_factory=BaseSensorConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    detection: DetectionConfig = field(default_factory=DetectionConfig)
     source: Path | None = None
 
     def as_dict(self) -> dict[str, Any]:
@@ -172,6 +221,8 @@ _SECTIONS: dict[str, set[str]] = {
     },
     "sensors": {"joints", "base"},
     "alignment": {f.name for f in fields(AlignmentConfig)},
+    "filter": {"joints", "base", "ext_time_constant_s", "drift_time_s"},
+    "detection": {f.name for f in fields(DetectionConfig)},
 }
 
 
@@ -281,13 +332,85 @@ def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
     except TypeError as err:
         raise ConfigError(f"cell file '{path}': [alignment]: {err}") from err
     validate_alignment(alignment, f"cell file '{path}'")
+    filt = _filter_config(_table(raw, "filter", "filter", path), path)
+    detection = _detection_config(_table(raw, "detection", "detection", path), path)
     return CellConfig(
         robot=robot,
         joints=JointSensorConfig(topic=_opt_str(joints_raw, "topic", "sensors.joints", path)),
         base=base,
         alignment=alignment,
+        filter=filt,
+        detection=detection,
         source=path,
     )
+
+
+def _numbers(value: Any, where: str, path: Path) -> tuple[float, ...]:
+    items = value if isinstance(value, list) else [value]
+    if not items or not all(
+        isinstance(x, int | float) and not isinstance(x, bool) and x > 0 for x in items
+    ):
+        raise ConfigError(
+            f"cell file '{path}': {where} must be a positive number or a list of them, "
+            f"found {value!r}"
+        )
+    return tuple(float(x) for x in items)
+
+
+def _positive(data: Mapping[str, Any], key: str, where: str, path: Path, default: float) -> float:
+    value = data.get(key, default)
+    if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
+        raise ConfigError(f"cell file '{path}': {where}.{key} must be a number > 0")
+    return float(value)
+
+
+def _filter_config(raw: Mapping[str, Any], path: Path) -> FilterConfig:
+    _check_keys("filter", raw, _SECTIONS["filter"], path)
+    layouts = {}
+    for name in ("joints", "base"):
+        t = _table(raw, name, f"filter.{name}", path)
+        keys = {f.name for f in fields(LayoutNoiseConfig)}
+        _check_keys(f"filter.{name}", t, keys, path)
+        layouts[name] = LayoutNoiseConfig(
+            **{k: _numbers(t[k], f"filter.{name}.{k}", path) for k in keys if k in t}
+        )
+    d = FilterConfig()
+    return FilterConfig(
+        joints=layouts["joints"],
+        base=layouts["base"],
+        ext_time_constant_s=_positive(
+            raw, "ext_time_constant_s", "filter", path, d.ext_time_constant_s
+        ),
+        drift_time_s=_positive(raw, "drift_time_s", "filter", path, d.drift_time_s),
+    )
+
+
+def _detection_config(raw: Mapping[str, Any], path: Path) -> DetectionConfig:
+    _check_keys("detection", raw, _SECTIONS["detection"], path)
+    d = DetectionConfig()
+    out = DetectionConfig(
+        false_alarms_per_hour=_positive(
+            raw, "false_alarms_per_hour", "detection", path, d.false_alarms_per_hour
+        ),
+        detection_probability=_positive(
+            raw, "detection_probability", "detection", path, d.detection_probability
+        ),
+        windows_s=_numbers(raw["windows_s"], "detection.windows_s", path)
+        if "windows_s" in raw
+        else d.windows_s,
+        release_probability=_positive(
+            raw, "release_probability", "detection", path, d.release_probability
+        ),
+        margin_s=float(raw.get("margin_s", d.margin_s)),
+        passes=int(raw.get("passes", d.passes)),
+    )
+    if not (0 < out.detection_probability < 1 and 0 < out.release_probability < 1):
+        raise ConfigError(
+            f"cell file '{path}': detection probabilities must lie strictly between 0 and 1"
+        )
+    if out.margin_s < 0 or out.passes < 1:
+        raise ConfigError(f"cell file '{path}': detection.margin_s >= 0 and passes >= 1")
+    return out
 
 
 def validate_alignment(cfg: AlignmentConfig, where: str) -> None:

@@ -125,6 +125,41 @@ def rnea_with_contacts(
     return _rnea_loop(robot, q, v, a, contacts=resolved)
 
 
+def point_jacobians(
+    robot: RobotModel, q: np.ndarray, frame: str, point: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Geometric Jacobians of a point on a link, and the point's positions.
+
+    Returns ``J`` (N, 6, dof): ``[v_p; omega] = J qdot`` with ``v_p`` the velocity of the point,
+    ``F_0`` axes (LOCAL_WORLD_ALIGNED), so that ``tau = -J^T F`` for a wrench F at the point
+    (eq. 5); and ``p`` (N, 3) m, the point in ``F_0``. ``point`` is in the local coordinates of
+    ``frame``. Columns of joints that do not support the link are zero.
+    """
+    q = _check_q(robot, q)
+    model = robot.pin_model
+    n, dof = q.shape
+    fid = _frame_id(model, frame, robot.name)
+    point = _check_point(point)
+    jid = model.frames[fid].parentJoint
+    local = model.frames[fid].placement.act(point)
+    J = np.zeros((n, 6, dof))
+    p = np.empty((n, 3))
+    if jid == 0:
+        p[:] = local
+        return J, p
+    data = model.createData()
+    for k in range(n):
+        pin.computeJointJacobians(model, data, q[k])  # WORLD Jacobians, refreshes oMi
+        p[k] = data.oMi[jid].act(local)
+        J[k] = data.J
+    for j in range(1, model.njoints):
+        if j not in model.supports[jid]:
+            J[:, :, model.joints[j].idx_v] = 0.0
+    # WORLD Jacobian gives the twist at the F_0 origin; at p: v_p = v_0 + omega x p.
+    J[:, :3, :] += np.cross(J[:, 3:, :], p[:, :, None], axis=1)
+    return J, p
+
+
 def contact_effect(
     robot: RobotModel, q: np.ndarray, frame: str, point: np.ndarray, F: np.ndarray
 ) -> Expected:

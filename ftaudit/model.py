@@ -354,13 +354,20 @@ def effort_limits(robot: RobotModel) -> np.ndarray:
     return np.where(e > 0, e, np.inf)
 
 
+def link_frames(robot: RobotModel) -> tuple[str, ...]:
+    """The body frame of the link each joint moves, in joint (q) order."""
+    model = robot.pin_model
+    out = []
+    for jid in range(1, robot.dof + 1):
+        frames = [f for f in model.frames if f.parentJoint == jid]
+        bodies = [f for f in frames if f.type == pin.FrameType.BODY]
+        out.append(str((bodies or frames)[0].name))
+    return tuple(out)
+
+
 def middle_link_frame(robot: RobotModel) -> str:
     """A body frame half-way along the chain (on joint ceil(dof/2)), for mid-link contacts."""
-    model = robot.pin_model
-    jid = (robot.dof + 1) // 2
-    frames = [f for f in model.frames if f.parentJoint == jid]
-    bodies = [f for f in frames if f.type == pin.FrameType.BODY]
-    return str((bodies or frames)[0].name)
+    return link_frames(robot)[(robot.dof + 1) // 2 - 1]
 
 
 # --------------------------------------------------------------------------------------------

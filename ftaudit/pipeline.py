@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ftaudit import __version__, align, dynamics, ingest, model, residuals
+from ftaudit import __version__, align, dynamics, events, ingest, model, residuals
 from ftaudit.config import CellConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
@@ -48,6 +48,7 @@ class Analysis:
     residuals: Residuals
     fit_joints: ChannelFit | None
     fit_base: ChannelFit | None
+    events: events.EventAnalysis
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -207,6 +208,14 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
             )
         )
     seconds["residuals"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    say("filtering residuals and detecting events")
+    ev, f = events.analyse_events(
+        res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection
+    )
+    findings += f
+    seconds["filter"] = time.perf_counter() - t
     return Analysis(
         config=cfg,
         inputs=inputs,
@@ -220,6 +229,7 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
         residuals=res,
         fit_joints=fit_j,
         fit_base=fit_b,
+        events=ev,
         findings=tuple(findings),
         stage_seconds=seconds,
     )
@@ -313,6 +323,58 @@ def _fit_dict(fit: ChannelFit | None) -> dict[str, Any] | None:
     }
 
 
+def _event_dict(e: events.Event) -> dict[str, Any]:
+    return {
+        "t_start_s": e.t_start_s,
+        "t_end_s": e.t_end_s,
+        "layouts": list(e.layouts),
+        "detectors": list(e.detectors),
+        "peak_force_N": _finite(e.peak_force_N),
+        "peak_force_by_layout_N": {k: _finite(v) for k, v in e.peak_force_by_layout.items()},
+        "peak_residual": e.peak_residual,
+        "link_hint": e.link_hint,
+        "link_hint_detail": e.link_hint_detail,
+        "peak_statistic_ratio": e.peak_T_ratio,
+        "false_alarm_probability": e.false_alarm_probability,
+    }
+
+
+def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
+    th = ev.thresholds
+    out: dict[str, Any] = {}
+    for name, f in ev.filters.items():
+        c = ev.consistency[name]
+        last = f.run.b.shape[0] - 1
+        out[name] = {
+            "channels": list(f.layout.channels),
+            "units": list(f.layout.units),
+            "bias": _floats(f.run.b[last]) if last >= 0 else [],
+            "bias_std": _floats(np.sqrt(f.run.var_b[last])) if last >= 0 else [],
+            "drift_per_hour": _floats(3600 * f.run.d[last]) if last >= 0 else [],
+            "noise_std": _floats(f.noise.sigma),
+            "bias_rw_per_sqrt_s": _floats(f.noise.bias_rw),
+            "drift_rw": _floats(f.noise.drift_rw),
+            "noise_source": f.noise.source,
+            "nis_mean": _finite(c.nis_mean),
+            "nis_dof": c.dof,
+            "nis_bounds": [_finite(c.bounds[0]), _finite(c.bounds[1])],
+            "nis_samples": c.samples,
+            "nis_exceed_fraction_99": _finite(c.exceed_fraction),
+            "consistent": c.consistent,
+        }
+    out["threshold"] = {
+        "windows_samples": list(th.windows),
+        "alpha_per_test": th.alpha,
+        "dof": th.dof,
+        "alarm": {k: _floats(v) for k, v in th.on.items()},
+        "release": {k: _floats(v) for k, v in th.off.items()},
+    }
+    out["false_alarms_per_hour"] = cfg.detection.false_alarms_per_hour
+    out["passes"] = ev.passes
+    out["event_samples"] = int(ev.mask.sum())
+    return out
+
+
 def _finite(x: float | None) -> float | None:
     return float(x) if x is not None and np.isfinite(x) else None
 
@@ -388,6 +450,8 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
             },
         },
         "model_fit": {"joints": _fit_dict(a.fit_joints), "base": _fit_dict(a.fit_base)},
+        "events": [_event_dict(e) for e in a.events.events],
+        "filter": _filter_dict(a.events, a.config),
         "findings": [f.as_dict() for f in a.findings],
         "config": a.config.as_dict(),
         "versions": versions(),

@@ -38,6 +38,7 @@ class Profile(enum.Enum):
     HALF_SINE = "half-sine"  # a transient bump: F sin(pi s / T)
     CLAMP = "clamp"  # a slowly building quasi-static clamp: linear ramp to F over T/2, then hold
     STEP = "step"  # on at full force for T
+    RAMP = "ramp"  # linear from 0 to F over T, then released
 
 
 @dataclass(frozen=True)
@@ -124,8 +125,8 @@ class Truth:
     tau_ext: np.ndarray  # (N, dof) N m, part of tau_clean due to contacts/EE wrench
     base_ext: np.ndarray  # (N, 6) part of base_clean due to contacts/EE wrench
     contact_active: np.ndarray  # (N,) bool
-    joint_bias: np.ndarray  # (dof,) N m constant offsets
-    base_bias: np.ndarray  # (6,) constant offsets
+    joint_offset: np.ndarray  # (N, dof) N m, slow sensor error: constant bias + random-walk drift
+    base_offset: np.ndarray  # (N, 6) the same for the base sensor (sensor frame)
     joint_names: tuple[str, ...]
     load_frames: tuple[str, ...]  # frame of each applied load (EE wrench, contacts)
     load_points: np.ndarray  # (K, 3) m, application points in the frames' local coordinates
@@ -203,6 +204,8 @@ def _profile(c: Contact, t: np.ndarray) -> np.ndarray:
         g = np.sin(np.pi * s)
     elif c.profile is Profile.CLAMP:
         g = np.minimum(2 * s, 1.0)
+    elif c.profile is Profile.RAMP:
+        g = s
     else:
         g = np.ones_like(s)
     return np.where(inside, g, 0.0)
@@ -211,18 +214,20 @@ def _profile(c: Contact, t: np.ndarray) -> np.ndarray:
 def _sensor(
     rng: np.random.Generator, clean: np.ndarray, noise: SensorNoise, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
+    """Readings and the slow sensor error (bias + drift, (N, m)) of one channel group."""
     n, m = clean.shape
     bias = np.asarray(rng.normal(0.0, noise.bias_std, m) if noise.bias_std > 0 else np.zeros(m))
-    y = clean + bias
+    offset = np.broadcast_to(bias, (n, m)).copy()
     if noise.drift > 0:
-        y = y + np.cumsum(rng.normal(0.0, noise.drift * np.sqrt(dt), (n, m)), axis=0)
+        offset += np.cumsum(rng.normal(0.0, noise.drift * np.sqrt(dt), (n, m)), axis=0)
+    y = clean + offset
     if noise.white > 0:
         y = y + rng.normal(0.0, noise.white, (n, m))
     if noise.quantum > 0:
         y = np.round(y / noise.quantum) * noise.quantum
     if np.isfinite(noise.range):
         y = np.clip(y, -noise.range, noise.range)
-    return y, bias
+    return y, offset
 
 
 def simulate(cfg: SimConfig) -> SimResult:
@@ -267,9 +272,9 @@ def simulate(cfg: SimConfig) -> SimResult:
         tau_clean[idx] = loaded.tau
         base_clean[idx] = loaded.base
     dt = period_ns * 1e-9
-    tau_meas, joint_bias = _sensor(rng, tau_clean, cfg.joint_noise, dt)
-    f_meas, f_bias = _sensor(rng, base_clean[:, :3], cfg.base_force_noise, dt)
-    m_meas, m_bias = _sensor(rng, base_clean[:, 3:], cfg.base_moment_noise, dt)
+    tau_meas, joint_offset = _sensor(rng, tau_clean, cfg.joint_noise, dt)
+    f_meas, f_offset = _sensor(rng, base_clean[:, :3], cfg.base_force_noise, dt)
+    m_meas, m_offset = _sensor(rng, base_clean[:, 3:], cfg.base_moment_noise, dt)
     # JointState is always recorded (q, v); efforts only when joint torque sensors exist.
     joints = JointStream(
         topic=JOINT_TOPIC,
@@ -311,8 +316,8 @@ def simulate(cfg: SimConfig) -> SimResult:
         tau_ext=ext_tau,
         base_ext=ext_base,
         contact_active=active,
-        joint_bias=joint_bias,
-        base_bias=np.r_[f_bias, m_bias],
+        joint_offset=joint_offset,
+        base_offset=np.column_stack([f_offset, m_offset]),
         joint_names=robot.joint_names,
         load_frames=tuple(f for f, _, _ in loads),
         load_points=np.array([p for _, p, _ in loads]).reshape(len(loads), 3),

@@ -183,3 +183,24 @@ def test_frame_positions_shape() -> None:
     p = frame_positions(robot, np.zeros((4, 7)), "arm_ee_link")
     assert p.shape == (4, 3)
     np.testing.assert_allclose(p[:, 2], 0.9734, atol=1e-12)
+
+
+def test_point_jacobians_give_the_contact_effect() -> None:
+    """tau = -J_p^T F with J_p from point_jacobians equals contact_effect (eq. 5); p is the point
+    in F_0; joints that do not support the link have zero columns."""
+    from ftaudit.dynamics import contact_effect, point_jacobians
+    from ftaudit.model import RobotSpec, link_frames, load_robot
+
+    robot = load_robot(RobotSpec(name="lwa4d"))
+    rng = np.random.default_rng(4)
+    q = rng.uniform(-1, 1, (5, robot.dof))
+    F = rng.normal(0, 10, (5, 6))
+    for point in (np.zeros(3), np.array([0.01, -0.02, 0.05])):
+        for frame in (link_frames(robot)[3], robot.ee_frame):
+            J, p = point_jacobians(robot, q, frame, point)
+            direct = contact_effect(robot, q, frame, point, F)
+            np.testing.assert_allclose(-np.einsum("kij,ki->kj", J, F), direct.tau, atol=1e-12)
+            if not point.any():
+                np.testing.assert_allclose(p, frame_positions(robot, q, frame), atol=1e-12)
+    J, _ = point_jacobians(robot, q, link_frames(robot)[1], np.zeros(3))
+    assert np.all(J[:, :, 2:] == 0)

@@ -1,0 +1,725 @@
+"""Collision events: noise from the log, detection on the filter's innovations, event attributes,
+and the filter's consistency (DOMAIN.md sections 5-7).
+
+Noise (per channel, from the residual itself; the cell file may override it):
+
+- white noise ``sigma^2 = (1.4826 MAD(diff z))^2 / 2``: first differences cancel bias, drift and
+  the slow part of contacts and model error; the MAD ignores contact edges;
+- bias random walk ``q_b``: from the overlapping Allan variance of block means over T = 0.5 ..
+  30 s (blocks needing four per log), taken robustly (``AVAR = (1.4826 MAD(diff of means))^2 / 2``
+  over contact-free samples): a random walk of intensity q gives ``AVAR(T) = q T / 3`` and white
+  noise ``sigma^2 / n``, so ``q_b(T) = 3 (AVAR(T) - sigma^2 / n) / T``; the largest over T is kept
+  (drift that the bias does not track makes long windows alarm, and slow model error is better
+  tracked as bias than claimed as contact), floored at ``(1e-3 sigma)^2 / s``;
+- drift-rate random walk ``q_d = q_b / drift_time_s^2``; external effect during events: the
+  random-walk intensity that gives the e-estimate a time constant ``ext_time_constant_s``.
+
+Detection runs offline, in passes: filter with the current event mask (bias frozen inside),
+test the quiet innovation ``nu_q = z - b_pred`` (normalised by its variance ``S_q``) with a
+multi-scale GLR for a mean shift, ``T_w(k) = sum_c (sum_{window of w ending at k} nu_q/sqrt(S_q))^2
+/ w``, chi-square with m degrees of freedom under no contact. Every sample, every window and every
+detector (joints, base, and both fused) is one test; the per-test false-alarm probability is the
+budget divided by their number per hour (a union bound: the false-alarm rate stays below
+``false_alarms_per_hour`` whatever the overlap of the windows). An event starts where the
+maximum-likelihood change point before the first alarm lies and ends at the change point after
+the statistic falls back below its ``release_probability`` quantile (hysteresis). The new mask
+is filtered again until it no longer changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.stats import chi2, ncx2
+
+from ftaudit import dynamics, kalman, model
+from ftaudit.config import DetectionConfig, FilterConfig, LayoutNoiseConfig
+from ftaudit.records import Finding, Severity
+from ftaudit.residuals import Layout, Residuals
+
+BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
+SIGNIFICANT_Z = 5.0  # a channel responds to an event when its mean innovation is this many sigma
+CONSISTENCY_TOLERANCE = 0.1  # |mean NIS / m - 1| accepted beyond the chi-square bounds
+
+
+@dataclass(frozen=True)
+class Noise:
+    """The noise model of one layout, per channel: sigma (unit), bias_rw (unit/sqrt s),
+    drift_rw (unit/s/sqrt s), and where each came from ("log" or "cell file")."""
+
+    sigma: np.ndarray
+    bias_rw: np.ndarray
+    drift_rw: np.ndarray
+    source: dict[str, str]
+
+
+def _mad_sigma(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return float("nan")
+    return float(1.4826 * np.median(np.abs(x - np.median(x))))
+
+
+def estimate_noise(z: np.ndarray, valid: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """White-noise sigma and bias random-walk intensity sqrt(q_b) per channel from a residual."""
+    m = z.shape[1]
+    zz = np.where(valid[:, None], z, np.nan)
+    d = np.diff(zz, axis=0)
+    sigma = np.array([_mad_sigma(d[:, c]) for c in range(m)]) / np.sqrt(2.0)
+    sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
+    q_b = (1e-3 * sigma) ** 2
+    M = z.shape[0]
+    zero = np.where(valid[:, None] & np.isfinite(z), z, 0.0)
+    C = np.zeros((M + 1, m))
+    np.cumsum(zero, axis=0, out=C[1:])
+    cv = np.zeros(M + 1)
+    np.cumsum(valid & np.isfinite(z).all(axis=1), out=cv[1:])
+    for block_s in BLOCKS_S:
+        n = round(block_s / dt)
+        if n < 2 or M < 4 * n:
+            continue
+        k = np.arange(n, M - n + 1, max(1, n // 20))
+        cnt_a, cnt_b = cv[k] - cv[k - n], cv[k + n] - cv[k]
+        full = (cnt_a >= 0.9 * n) & (cnt_b >= 0.9 * n)
+        if full.sum() < 8:
+            continue
+        k, cnt_a, cnt_b = k[full], cnt_a[full, None], cnt_b[full, None]
+        inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
+        avar = np.array([_mad_sigma(inc[:, c]) for c in range(m)]) ** 2 / 2
+        est = 3 * (avar - sigma**2 / n) / block_s
+        q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
+    return sigma, np.sqrt(q_b)
+
+
+def _override(est: np.ndarray, given: tuple[float, ...] | None, what: str) -> np.ndarray:
+    if given is None:
+        return est
+    if len(given) == 1:
+        return np.full(est.shape, given[0])
+    if len(given) != est.size:
+        from ftaudit.errors import ConfigError
+
+        raise ConfigError(f"[filter] {what} has {len(given)} values; the layout has {est.size}")
+    return np.asarray(given, dtype=float)
+
+
+def noise_model(
+    z: np.ndarray, valid: np.ndarray, dt: float, given: LayoutNoiseConfig, fcfg: FilterConfig
+) -> Noise:
+    """The layout's noise: estimated from the log, each part overridable by the cell file."""
+    sigma, bias_rw = estimate_noise(z, valid, dt)
+    sigma = _override(sigma, given.noise_std, "noise_std")
+    bias_rw = _override(bias_rw, given.bias_rw, "bias_rw")
+    drift_rw = _override(bias_rw / fcfg.drift_time_s, given.drift_rw, "drift_rw")
+    src = {
+        k: ("cell file" if getattr(given, k) is not None else "log")
+        for k in ("noise_std", "bias_rw", "drift_rw")
+    }
+    return Noise(sigma=sigma, bias_rw=bias_rw, drift_rw=drift_rw, source=src)
+
+
+def filter_params(
+    z: np.ndarray, valid: np.ndarray, dt: float, noise: Noise, fcfg: FilterConfig
+) -> kalman.FilterParams:
+    """Kalman parameters from the noise model; b0 is the median of the first valid second."""
+    R = noise.sigma**2
+    q_b = noise.bias_rw**2
+    q_d = noise.drift_rw**2
+    # e-filter during events: steady-state gain K = dt / tau for a random walk seen in white
+    # noise of variance R needs q_e dt / R = K^2 / (1 - K).
+    K = min(dt / fcfg.ext_time_constant_s, 0.99)
+    q_e = R * K**2 / (1 - K) / dt
+    first = z[valid][: max(1, round(1.0 / dt))]
+    b0 = np.median(first, axis=0) if first.size else np.zeros(z.shape[1])
+    n0 = max(first.shape[0], 1)
+    p0_b = np.pi / 2 * R / n0 + q_b * 1.0
+    p0_d = (3 * noise.sigma / fcfg.drift_time_s) ** 2 + q_d * 1.0
+    spread = np.array([_mad_sigma(z[valid][:, c]) for c in range(z.shape[1])])
+    p0_e = (10 * np.fmax(spread, noise.sigma)) ** 2
+    return kalman.FilterParams(
+        R=R, q_b=q_b, q_d=q_d, q_e=q_e, p0_b=p0_b, p0_d=p0_d, p0_e=p0_e, b0=b0
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# detection
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Per detector: degrees of freedom and, per window, the alarm and release levels of T_w."""
+
+    windows: tuple[int, ...]  # samples
+    alpha: float  # per-test false-alarm probability
+    dof: dict[str, int]
+    on: dict[str, np.ndarray]
+    off: dict[str, np.ndarray]
+
+
+def thresholds(
+    dof: dict[str, int], rate_hz: float, windows_s: tuple[float, ...], cfg: DetectionConfig
+) -> Thresholds:
+    """Alarm levels from the false-alarm budget (union bound over samples, windows, detectors)."""
+    windows = tuple(sorted({max(1, round(w * rate_hz)) for w in windows_s}))
+    tests_per_hour = 3600.0 * rate_hz * len(windows) * len(dof)
+    alpha = cfg.false_alarms_per_hour / tests_per_hour
+    on = {d: np.full(len(windows), chi2.isf(alpha, m)) for d, m in dof.items()}
+    off = {d: np.full(len(windows), chi2.ppf(cfg.release_probability, m)) for d, m in dof.items()}
+    return Thresholds(windows=windows, alpha=alpha, dof=dict(dof), on=on, off=off)
+
+
+def normalised_innovations(run: kalman.FilterRun, valid: np.ndarray) -> np.ndarray:
+    """nu_q / sqrt(S_q), 0 where the sample is not valid."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = run.nu_q / np.sqrt(run.S_q)
+    return np.where(valid[:, None] & np.isfinite(w), w, 0.0)
+
+
+def window_statistic(w: np.ndarray, valid: np.ndarray, n: int) -> np.ndarray:
+    """GLR of a mean shift over the window of n samples ending at each k: chi-square(m) under H0.
+
+    ``T(k) = sum_c (sum_window w_c)^2 / n_valid``; 0 where fewer than half the window is valid.
+    """
+    M = w.shape[0]
+    C = np.zeros((M + 1, w.shape[1]))
+    np.cumsum(w, axis=0, out=C[1:])
+    cv = np.zeros(M + 1)
+    np.cumsum(valid, out=cv[1:])
+    k = np.arange(M)
+    lo = np.maximum(k + 1 - n, 0)
+    s = C[k + 1] - C[lo]
+    cnt = cv[k + 1] - cv[lo]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        T = np.sum(s**2, axis=1) / cnt
+    return np.where(cnt >= max(1, n // 2), T, 0.0)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Inclusive index ranges of the True runs of a boolean array."""
+    if not mask.any():
+        return []
+    d = np.diff(np.r_[0, mask.astype(np.int8), 0])
+    starts = np.flatnonzero(d == 1)
+    ends = np.flatnonzero(d == -1) - 1
+    return list(zip(starts.tolist(), ends.tolist(), strict=True))
+
+
+def _change_start(C: np.ndarray, lo: int, k: int) -> int:
+    """Maximum-likelihood start tau in [lo, k] of a mean shift lasting to k (GLR on cumsums)."""
+    tau = np.arange(lo, k + 1)
+    s = C[k + 1] - C[tau]
+    L = np.sum(s**2, axis=1) / (k + 1 - tau)
+    return int(tau[np.argmax(L)])
+
+
+def _change_end(C: np.ndarray, start: int, lo: int, hi: int) -> int:
+    """Maximum-likelihood end tau in [lo, hi] of a mean shift that began at start."""
+    tau = np.arange(max(lo, start), hi + 1)
+    s = C[tau + 1] - C[start]
+    L = np.sum(s**2, axis=1) / (tau + 1 - start)
+    return int(tau[np.argmax(L)])
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detector's finding: sample range [start, end], the peak statistic and its window."""
+
+    detector: str
+    start: int
+    end: int
+    peak_T: float
+    window: int
+
+
+def detect(
+    name: str, w: np.ndarray, valid: np.ndarray, th: Thresholds
+) -> tuple[list[Detection], np.ndarray]:
+    """Events seen by one detector, and its largest statistic over windows per sample."""
+    M = w.shape[0]
+    C = np.zeros((M + 1, w.shape[1]))
+    np.cumsum(w, axis=0, out=C[1:])
+    found: list[Detection] = []
+    t_max = np.zeros(M)
+    for i, n in enumerate(th.windows):
+        T = window_statistic(w, valid, n)
+        np.maximum(t_max, T / th.on[name][i], out=t_max)
+        on = T > th.on[name][i]
+        if not on.any():
+            continue
+        for k1, k2 in _runs(T > th.off[name][i]):
+            alarms = np.flatnonzero(on[k1 : k2 + 1])
+            if alarms.size == 0:
+                continue
+            first = k1 + int(alarms[0])
+            start = _change_start(C, max(0, k1 - n + 1), first)
+            end = _change_end(C, start, max(start, k2 - n + 1), k2)
+            found.append(Detection(name, start, end, float(T[k1 : k2 + 1].max()), n))
+    return found, t_max
+
+
+def merge(detections: list[Detection], gap: int) -> list[list[Detection]]:
+    """Group detections into events.
+
+    Short windows localise, long windows detect weak sustained contacts: a detection defines
+    an event's extent only when no shorter window's detection overlaps it (a 2 s window that
+    saw two contacts must not join them); detections of one window size that overlap (or lie
+    within ``gap`` samples) join. Every detection whose centre lies in an event is attributed
+    to it (which detectors saw it).
+    """
+    accepted: list[Detection] = []
+    for d in sorted(detections, key=lambda d: (d.window, d.start)):
+        if not any(
+            d.start <= a.end + gap and a.start <= d.end + gap
+            for a in accepted
+            if a.window < d.window
+        ):
+            accepted.append(d)
+    spans: list[list[int]] = []
+    for d in sorted(accepted, key=lambda d: d.start):
+        if spans and d.start <= spans[-1][1] + gap:
+            spans[-1][1] = max(spans[-1][1], d.end)
+        else:
+            spans.append([d.start, d.end])
+    groups: list[list[Detection]] = [[] for _ in spans]
+    for d in detections:
+        c = (d.start + d.end) // 2
+        for g, (s, e) in zip(groups, spans, strict=True):
+            if s - gap <= c <= e + gap:
+                g.append(d)
+                break
+    for g, (s, e) in zip(groups, spans, strict=True):
+        for d in accepted:
+            if s <= d.start and d.end <= e and d not in g:
+                g.append(d)
+    return [g for g in groups if g]
+
+
+def extent(group: list[Detection]) -> tuple[int, int]:
+    """Start and end sample of an event: from its shortest-window detections."""
+    w = min(d.window for d in group)
+    core = [d for d in group if d.window == w]
+    return min(d.start for d in core), max(d.end for d in core)
+
+
+def event_mask(groups: list[list[Detection]], M: int, margin: int) -> np.ndarray:
+    """Samples inside an event, widened by ``margin`` (the bias stays frozen there)."""
+    mask = np.zeros(M, dtype=bool)
+    for g in groups:
+        s, e = extent(g)
+        mask[max(0, s - margin) : min(M, e + margin + 1)] = True
+    return mask
+
+
+# ------------------------------------------------------------------------------------------
+# the whole stage
+
+
+@dataclass(frozen=True)
+class LayoutFilter:
+    """Filter results of one layout on the grid (arrays (M, m), channel units)."""
+
+    name: str
+    layout: Layout
+    noise: Noise
+    params: kalman.FilterParams
+    run: kalman.FilterRun
+
+
+@dataclass(frozen=True)
+class Consistency:
+    """NIS of one layout's contact-free samples against its chi-square bounds."""
+
+    samples: int
+    dof: int
+    nis_mean: float
+    bounds: tuple[float, float]  # 99 % two-sided bounds of the mean NIS for this many samples
+    exceed_fraction: float  # share of samples with NIS above the 99 % quantile (expect 0.01)
+    consistent: bool
+
+
+@dataclass(frozen=True)
+class Event:
+    """One collision event (times in s from the grid start; forces N; see summary.json)."""
+
+    start: int
+    end: int
+    t_start_s: float
+    t_end_s: float
+    layouts: tuple[str, ...]
+    detectors: tuple[str, ...]
+    peak_force_N: float | None
+    peak_force_by_layout: dict[str, float]
+    peak_residual: dict[str, dict[str, Any]]
+    link_hint: str | None
+    link_hint_detail: dict[str, Any]
+    peak_T_ratio: float  # largest statistic / alarm level
+    false_alarm_probability: float  # of an event this strong anywhere in this log, if no contact
+
+
+@dataclass(frozen=True)
+class EventAnalysis:
+    """Filters, events, thresholds, per-sample detection statistic and consistency."""
+
+    filters: dict[str, LayoutFilter]
+    events: tuple[Event, ...]
+    mask: np.ndarray  # (M,) bool, event samples including the freeze margin
+    thresholds: Thresholds
+    statistic: dict[str, np.ndarray]  # per detector (M,): max over windows of T_w / alarm level
+    consistency: dict[str, Consistency]
+    passes: int
+
+
+def _layouts(res: Residuals) -> dict[str, Layout]:
+    out = {}
+    if res.joints is not None:
+        out["joints"] = res.joints
+    if res.base is not None:
+        out["base"] = res.base
+    return out
+
+
+def analyse_events(
+    res: Residuals,
+    robot: model.RobotModel,
+    q: np.ndarray,
+    dt: float,
+    fcfg: FilterConfig,
+    dcfg: DetectionConfig,
+) -> tuple[EventAnalysis, list[Finding]]:
+    """Filter both layouts, detect events in passes, and describe each event."""
+    layouts = _layouts(res)
+    M = res.t_ns.size
+    dof = {name: len(lay.channels) for name, lay in layouts.items()}
+    if len(layouts) > 1:
+        dof["fused"] = sum(dof.values())
+    th = thresholds(dof, 1.0 / dt, dcfg.windows_s, dcfg)
+    margin = round(dcfg.margin_s / dt)
+    mask = np.zeros(M, dtype=bool)
+    passes = 0
+    for attempt in range(1, dcfg.passes + 1):
+        passes = attempt
+        # noise from the contact-free samples found so far (all samples in the first pass)
+        noise = {
+            name: noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg)
+            for name, lay in layouts.items()
+        }
+        params = {
+            name: filter_params(lay.res, lay.valid & ~mask, dt, noise[name], fcfg)
+            for name, lay in layouts.items()
+        }
+        runs = {
+            name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
+            for name, lay in layouts.items()
+        }
+        w = {name: normalised_innovations(runs[name], lay.valid) for name, lay in layouts.items()}
+        v = {name: lay.valid for name, lay in layouts.items()}
+        if "fused" in dof:
+            w["fused"] = np.hstack([w["joints"], w["base"]])
+            v["fused"] = v["joints"] & v["base"]
+        found: list[Detection] = []
+        stat: dict[str, np.ndarray] = {}
+        for name in dof:
+            d, stat[name] = detect(name, w[name], v[name], th)
+            found += d
+        groups = merge(found, margin)
+        new_mask = event_mask(groups, M, margin)
+        if np.array_equal(new_mask, mask):
+            break
+        mask = new_mask
+    else:
+        # not converged: the reported filter must be the one run with the reported mask
+        runs = {
+            name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
+            for name, lay in layouts.items()
+        }
+    filters = {
+        name: LayoutFilter(name, lay, noise[name], params[name], runs[name])
+        for name, lay in layouts.items()
+    }
+    t0 = res.t_ns[0] if M else 0
+    events = tuple(_describe(g, filters, robot, q, res.t_ns, t0, th, M) for g in groups)
+    consistency = {name: _consistency(f, mask, th) for name, f in filters.items()}
+    findings = _findings(consistency, events, passes, dcfg)
+    return (
+        EventAnalysis(
+            filters=filters,
+            events=events,
+            mask=mask,
+            thresholds=th,
+            statistic=stat,
+            consistency=consistency,
+            passes=passes,
+        ),
+        findings,
+    )
+
+
+def _consistency(f: LayoutFilter, mask: np.ndarray, th: Thresholds) -> Consistency:
+    """NIS = sum_c nu_c^2 / S_c on valid samples outside events (DOMAIN.md section 6)."""
+    quiet = f.layout.valid & ~mask
+    with np.errstate(invalid="ignore"):
+        nis = np.sum(f.run.nu**2 / f.run.S, axis=1)
+    nis = nis[quiet & np.isfinite(nis)]
+    m = f.run.nu.shape[1]
+    n = nis.size
+    if n == 0:
+        return Consistency(0, m, float("nan"), (float("nan"), float("nan")), float("nan"), True)
+    lo, hi = chi2.ppf([0.005, 0.995], n * m) / n
+    mean = float(nis.mean())
+    ok = bool(lo <= mean <= hi or abs(mean / m - 1) <= CONSISTENCY_TOLERANCE)
+    exceed = float(np.mean(nis > chi2.ppf(0.99, m)))
+    return Consistency(n, m, mean, (float(lo), float(hi)), exceed, ok)
+
+
+def _findings(
+    consistency: dict[str, Consistency],
+    events: tuple[Event, ...],
+    passes: int,
+    cfg: DetectionConfig,
+) -> list[Finding]:
+    out = []
+    for name, c in consistency.items():
+        if not c.consistent:
+            out.append(
+                Finding(
+                    f"filter.{name}.inconsistent",
+                    Severity.WARNING,
+                    f"{name} filter is inconsistent: mean NIS {c.nis_mean:.3g} on "
+                    f"{c.samples} contact-free samples, expected {c.dof} (99 % bounds "
+                    f"{c.bounds[0]:.3g}..{c.bounds[1]:.3g}); the residual is not white noise "
+                    "around a slow bias: model error or wrong noise; events may be false or "
+                    "missed; set [filter] noise in the cell file or fix the model",
+                )
+            )
+    if passes == cfg.passes and passes > 1:
+        out.append(
+            Finding(
+                "events.not_converged",
+                Severity.INFO,
+                f"event masks still changed after {passes} detection passes",
+            )
+        )
+    if events:
+        out.append(
+            Finding(
+                "events.found",
+                Severity.WARNING,
+                f"{len(events)} collision event(s); largest estimated force "
+                f"{max((e.peak_force_N or 0.0) for e in events):.1f} N",
+            )
+        )
+    return out
+
+
+def _responding(f: LayoutFilter, s: int, e: int) -> np.ndarray:
+    """z-score of each channel's mean quiet innovation over the event."""
+    nu = f.run.nu_q[s : e + 1]
+    S = f.run.S_q[s : e + 1]
+    ok = np.isfinite(nu) & np.isfinite(S)
+    num = np.where(ok, nu, 0.0).sum(axis=0)
+    den = np.sqrt(np.where(ok, S, 0.0).sum(axis=0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, np.abs(num) / den, 0.0)
+
+
+def _peak_residual(f: LayoutFilter, s: int, e: int) -> dict[str, Any]:
+    nu = np.abs(np.nan_to_num(f.run.nu_q[s : e + 1]))
+    k, c = np.unravel_index(int(np.argmax(nu)), nu.shape)
+    return {
+        "channel": f.layout.channels[c],
+        "value": float(f.run.nu_q[s + k, c]),
+        "unit": f.layout.units[c],
+    }
+
+
+def _joint_force(
+    f: LayoutFilter, robot: model.RobotModel, q: np.ndarray, s: int, e: int, z: np.ndarray
+) -> tuple[float | None, str | None]:
+    """Peak force (N) via the pseudo-inverse of J_v^T at the most distal responding link."""
+    resp = np.flatnonzero(z > SIGNIFICANT_Z)
+    if resp.size == 0:
+        return None, None
+    k = int(resp.max())  # most distal responding joint (0-based)
+    link = model.link_frames(robot)[k]
+    idx = np.unique(np.linspace(s, e, min(e - s + 1, 200)).astype(int))
+    J, _ = dynamics.point_jacobians(robot, q[idx], link, np.zeros(3))
+    ext = f.run.e[idx]
+    best = 0.0
+    for i in range(idx.size):
+        # tau_ext = -J_v^T f for a pure force at the link origin: f = -pinv(J_v^T) tau_ext
+        Jt = J[i, :3, : k + 1].T
+        force = -np.linalg.pinv(Jt) @ ext[i, : k + 1]
+        best = max(best, float(np.linalg.norm(force)))
+    return best, link
+
+
+def _base_line(
+    f: LayoutFilter, robot: model.RobotModel, q: np.ndarray, s: int, e: int
+) -> tuple[float, dict[str, Any]]:
+    """Peak force (N) and the line of action of the estimated base wrench, in F_0."""
+    ext = f.run.e[s : e + 1]
+    norms = np.linalg.norm(ext[:, :3], axis=1)
+    k = int(np.argmax(norms))
+    fb, mub = ext[k, :3], ext[k, 3:]
+    T = robot.sensor_pose
+    R, r = T[:3, :3], T[:3, 3]
+    f0 = R.T @ fb
+    mu0 = R.T @ (mub - np.cross(r, fb))  # moment about the F_0 origin
+    info: dict[str, Any] = {"force_N": f0.tolist()}
+    nf = float(np.linalg.norm(f0))
+    if nf > 0:
+        p0 = np.cross(f0, mu0) / nf**2  # point of the line closest to the F_0 origin
+        u = f0 / nf
+        info.update(point_m=p0.tolist(), direction=u.tolist(), free_moment_Nm=float(mu0 @ u))
+        links = model.link_frames(robot)
+        dist = []
+        for link in links:
+            p = dynamics.frame_positions(robot, q[s + k : s + k + 1], link)[0]
+            d = p - p0
+            dist.append(float(np.linalg.norm(d - (d @ u) * u)))
+        j = int(np.argmin(dist))
+        info.update(nearest_link=links[j], distance_m=dist[j])
+    return float(norms[k]), info
+
+
+def _describe(
+    group: list[Detection],
+    filters: dict[str, LayoutFilter],
+    robot: model.RobotModel,
+    q: np.ndarray,
+    t_ns: np.ndarray,
+    t0: int,
+    th: Thresholds,
+    M: int,
+) -> Event:
+    s, e = extent(group)
+    detectors = tuple(sorted({d.detector for d in group}))
+    layouts = tuple(x for x in ("joints", "base") if x in detectors) or ("fused",)
+    by_layout: dict[str, float] = {}
+    residual: dict[str, dict[str, Any]] = {}
+    detail: dict[str, Any] = {}
+    hint = None
+    if "joints" in filters:
+        fj = filters["joints"]
+        z = _responding(fj, s, e)
+        force, link = _joint_force(fj, robot, q, s, e, z)
+        residual["joints"] = _peak_residual(fj, s, e)
+        if force is not None:
+            by_layout["joints"] = force
+            detail["joints"] = {"most_distal_responding_link": link}
+            hint = link
+    if "base" in filters:
+        fb = filters["base"]
+        force_b, info = _base_line(fb, robot, q, s, e)
+        by_layout["base"] = force_b
+        residual["base"] = _peak_residual(fb, s, e)
+        detail["base"] = info
+        if hint is None:
+            hint = info.get("nearest_link")
+    peak = by_layout.get("base", by_layout.get("joints"))
+    ratio = max(d.peak_T / th.on[d.detector][th.windows.index(d.window)] for d in group)
+    best = max(group, key=lambda d: d.peak_T / th.on[d.detector][th.windows.index(d.window)])
+    tests = M * len(th.windows) * len(th.dof)
+    p = float(min(1.0, chi2.sf(best.peak_T, th.dof[best.detector]) * tests))
+    return Event(
+        start=s,
+        end=e,
+        t_start_s=float(t_ns[s] - t0) * 1e-9,
+        t_end_s=float(t_ns[e] - t0) * 1e-9,
+        layouts=layouts,
+        detectors=detectors,
+        peak_force_N=peak,
+        peak_force_by_layout=by_layout,
+        peak_residual=residual,
+        link_hint=hint,
+        link_hint_detail=detail,
+        peak_T_ratio=float(ratio),
+        false_alarm_probability=p,
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# the smallest force a detector sees (DOMAIN.md section 7)
+
+
+def noncentrality(gamma: float, m: int, p_detect: float) -> float:
+    """lambda0: the noncentrality at which P(chi2_m(lambda) > gamma) = p_detect."""
+
+    def f(lam: float) -> float:
+        return float(ncx2.sf(gamma, m, lam)) - p_detect
+
+    hi = 1.0
+    while f(hi) < 0:
+        hi *= 2
+    return float(brentq(f, 0.0 if f(1e-12) < 0 else 1e-12, hi))
+
+
+def minimum_detectable_force(
+    H: np.ndarray, sigma: np.ndarray, window: int, gamma: float, p_detect: float
+) -> np.ndarray:
+    """Smallest constant force (N) detected with probability p_detect by a window of n samples.
+
+    H: (N, m, 3) residual per newton of a force in each of 3 directions (for joints ``-J_v^T``,
+    for the base the transport into the sensor frame); sigma: (m,) white-noise sigma per channel.
+    For a unit direction u the GLR's noncentrality is ``n F^2 u^T H^T R^-1 H u``, so
+    ``F_min(u) = sqrt(lambda0 / (n u^T H^T R^-1 H u))``; returned for the worst direction (the
+    smallest eigenvalue), (N,) N, inf where a direction is unseen.
+    """
+    m = sigma.size
+    lam0 = noncentrality(gamma, m, p_detect)
+    Hn = H / sigma[None, :, None]
+    info = np.einsum("kmi,kmj->kij", Hn, Hn) * window
+    ev = np.linalg.eigvalsh(info)[:, 0]
+    with np.errstate(divide="ignore"):
+        return np.where(ev > 0, np.sqrt(lam0 / np.maximum(ev, 1e-300)), np.inf)
+
+
+def bias_time_constant(R: np.ndarray, q_b: np.ndarray, dt: float) -> np.ndarray:
+    """Time constant (s) with which the steady-state bias filter absorbs a step, per channel.
+
+    For a random walk of intensity q_b seen in white noise of variance R the steady-state gain
+    is ``K = (-q dt + sqrt(q^2 dt^2 + 4 q dt R)) / (2 R)`` (scalar Riccati fixed point); a step
+    decays from the innovation as ``(1 - K)^k``, i.e. with ``tau = -dt / ln(1 - K)``.
+    """
+    qd = q_b * dt
+    K = (-qd + np.sqrt(qd**2 + 4 * qd * R)) / (2 * R)
+    with np.errstate(divide="ignore"):
+        return np.where(K > 0, -dt / np.log1p(-K), np.inf)
+
+
+def force_detectability(
+    H_dir: np.ndarray,
+    sigma: np.ndarray,
+    tau_b: np.ndarray,
+    dt: float,
+    windows: tuple[int, ...],
+    gamma: np.ndarray,
+    p_detect: float,
+    duration_s: float,
+) -> np.ndarray:
+    """Smallest constant force (N) in a given direction that a detector sees with p_detect.
+
+    H_dir: (N, m) residual per newton (``H u``); sigma: (m,) white noise; tau_b: (m,) bias time
+    constant (s). A step of force F lasting at least the window leaves in the quiet innovation
+    ``F (H u)_c exp(-t / tau_c)`` (the bias filter absorbs it), whose window mean over n samples
+    is attenuated by ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality
+    is ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
+    The result is the minimum over the windows not longer than the contact. (N,) N, inf where
+    the direction is unseen.
+    """
+    best = np.full(H_dir.shape[0], np.inf)
+    for i, n in enumerate(windows):
+        T = n * dt
+        if T > duration_s + 1e-12:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = np.where(np.isfinite(tau_b), tau_b / T * -np.expm1(-T / tau_b), 1.0)
+        lam0 = noncentrality(float(gamma[i]), sigma.size, p_detect)
+        g = n * np.sum((a * H_dir / sigma) ** 2, axis=1)
+        with np.errstate(divide="ignore"):
+            f = np.where(g > 0, np.sqrt(lam0 / np.maximum(g, 1e-300)), np.inf)
+        best = np.minimum(best, f)
+    return best

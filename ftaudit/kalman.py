@@ -1,0 +1,359 @@
+"""Residual Kalman filter: external effect, sensor bias and bias drift per channel (DOMAIN.md §6).
+
+Every channel ``c`` of the residual (eq. 7/8, channel unit ``u``: N, N m or Nm) is filtered on its
+own with the state ``x = [e, b, d]``: ``e`` the external effect (contact) [u], ``b`` the sensor
+bias [u], ``d`` the bias drift rate [u/s]. The measurement is ``z_k = e + b + v``,
+``v ~ N(0, R)``. Sample period ``dt`` [s].
+
+Predict (k > 0; at k = 0, ``x = [0, b0, 0]``, ``P = diag(0, p0_b, p0_d)`` and no predict)::
+
+    x <- F x,   P <- F P F^T + Q,      F = [[1, 0, 0],
+                                            [0, 1, dt],
+                                            [0, 0, 1]]
+
+    Q_bb = q_b dt + q_d dt^3 / 3,   Q_bd = Q_db = q_d dt^2 / 2,   Q_dd = q_d dt,
+    Q_ee = q_e dt while an event is active, else 0;  all other entries 0.
+
+``Q_bb, Q_bd, Q_dd`` are the exact discretisation of a bias driven by white noise of intensity
+``q_b`` [u^2/s] plus an integrated drift rate driven by white noise of intensity ``q_d``
+[u^2/s^3]; ``q_e`` [u^2/s] lets the external effect wander while a contact lasts.
+
+Mode rules (applied after the predict, before the update):
+
+- no event at k: ``x_e = 0`` and row and column 0 of ``P`` are 0. Outside a contact there is
+  nothing external to estimate, and ``e`` and ``b`` are not separable from one sensor at one pose
+  (§6): they separate only by time scale and contact-free intervals. Pinning ``e`` says that every
+  contact-free sample is information about the bias alone.
+- event starts at k (k = 0 or no event at k-1): ``x_e = 0``, ``P_ee = p0_e``,
+  ``P_eb = P_ed = 0``.
+
+Quiet innovation, recorded at every sample before any update (predicted ``b``, ``P``)::
+
+    nu_q = z_k - x_b,   S_q = P_bb + R
+
+Update (skipped, ``nu = S = NaN``, when the sample is not valid or ``z_k`` is not finite), Joseph
+form as in filterpy, ``K = P H^T / S``, ``P <- (I - K H) P (I - K H)^T + K R K^T``:
+
+- no event: ``H = [1, 1, 0]``, measurement variance ``R``. With ``e`` pinned this is the
+  ``(b, d)`` update with ``h = [1, 0]``: ``nu = z - x_b``, ``S = P_bb + R``,
+  ``k_b = P_bb / S``, ``k_d = P_bd / S``, ``x_b += k_b nu``, ``x_d += k_d nu`` and::
+
+      P_bb <- (1 - k_b)^2 P_bb + k_b^2 R
+      P_bd <- (1 - k_b) (P_bd - k_d P_bb) + k_b k_d R
+      P_dd <- P_dd - 2 k_d P_bd + k_d^2 (P_bb + R)
+
+- event: ``H = [1, 0, 0]`` on the measurement ``z - x_b`` with variance ``R' = R + P_bb``
+  (predicted ``x_b``, ``P_bb``): ``nu = z - x_b - x_e``, ``S = P_ee + R'``, ``K = P_ee / S``,
+  ``x_e += K nu``, ``P_ee <- (1 - K)^2 P_ee + K^2 R'``. Because ``P_eb = P_ed = 0`` the gain on
+  ``b`` and ``d`` is exactly zero: the bias is frozen during an event and moves only by the
+  predict (``b_k = b_{k-1} + dt d_{k-1}``, ``d`` constant) while its variance grows. Otherwise a
+  slowly building clamp would be absorbed as "drift" and never seen (§6).
+
+Since ``e`` never correlates with ``(b, d)``, the fast path carries ``(x_e, P_ee)`` and
+``(x_b, x_d, P_bb, P_bd, P_dd)`` as scalars and evaluates the formulas above; it equals the filterpy
+reference (:func:`run_filter_reference`) to rounding (tested to 1e-9 relative).
+
+filterpy and numba are imported here and nowhere else in ftaudit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from ftaudit.errors import AnalysisError
+
+__all__ = ["FilterParams", "FilterRun", "run_filter", "run_filter_reference"]
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _njit(func: _F) -> _F:
+    """``numba.njit(cache=True)`` with the signature kept for mypy (numba ships no stubs)."""
+    return cast(_F, numba.njit(cache=True, nogil=True)(func))
+
+
+@dataclass(frozen=True)
+class FilterParams:
+    """Per-channel filter parameters, each a ``(m,)`` float64 array (``u`` = channel unit).
+
+    R     measurement noise variance of the residual [u^2], > 0
+    q_b   bias random-walk intensity [u^2/s], >= 0
+    q_d   drift-rate random-walk intensity [u^2/s^3], >= 0
+    q_e   external-effect random-walk intensity during events [u^2/s], >= 0
+    p0_b  initial bias variance [u^2], >= 0
+    p0_d  initial drift-rate variance [u^2/s^2], >= 0
+    p0_e  variance of ``e`` at the start of each event [u^2], >= 0
+    b0    initial bias estimate [u]
+    """
+
+    R: np.ndarray
+    q_b: np.ndarray
+    q_d: np.ndarray
+    q_e: np.ndarray
+    p0_b: np.ndarray
+    p0_d: np.ndarray
+    p0_e: np.ndarray
+    b0: np.ndarray
+
+
+@dataclass(frozen=True)
+class FilterRun:
+    """Filter outputs, each ``(M, m)`` float64 (sample x channel, ``u`` = channel unit).
+
+    e, b, d                 posterior external effect [u], bias [u], drift rate [u/s]
+    var_e, var_b, var_d     their posterior variances [u^2], [u^2], [u^2/s^2]
+    cov_bd                  posterior covariance of b and d [u^2/s]
+    nu_q, S_q               quiet innovation ``z - b`` (predicted b) [u] and its variance [u^2]
+    nu, S                   innovation of the update and its variance; NaN where no update
+    """
+
+    e: np.ndarray
+    b: np.ndarray
+    d: np.ndarray
+    var_e: np.ndarray
+    var_b: np.ndarray
+    var_d: np.ndarray
+    cov_bd: np.ndarray
+    nu_q: np.ndarray
+    S_q: np.ndarray
+    nu: np.ndarray
+    S: np.ndarray
+
+
+_OUTPUTS = tuple(f.name for f in fields(FilterRun))
+_PARAMS = tuple(f.name for f in fields(FilterParams))
+
+
+def _validated(
+    z: np.ndarray, event: np.ndarray, valid: np.ndarray, dt: float, params: FilterParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, dict[str, np.ndarray]]:
+    """Check shapes and values; return C-contiguous float64/bool copies-or-views."""
+    z = np.asarray(z)
+    if z.ndim != 2:
+        raise AnalysisError(
+            f"filter input z must be 2-D (samples, channels); found shape {z.shape}; "
+            "pass one column per residual channel"
+        )
+    if not (np.issubdtype(z.dtype, np.floating) or np.issubdtype(z.dtype, np.integer)):
+        raise AnalysisError(f"filter input z must be numeric; found dtype {z.dtype}")
+    M, m = z.shape
+    masks = {}
+    for name, arr in (("event", event), ("valid", valid)):
+        a = np.asarray(arr)
+        if a.shape != (M,):
+            raise AnalysisError(
+                f"filter mask {name!r} must have shape ({M},) to match z {z.shape}; found {a.shape}"
+            )
+        if a.dtype != np.bool_:
+            raise AnalysisError(
+                f"filter mask {name!r} must be a bool array; found dtype {a.dtype}; "
+                "convert it with an explicit comparison"
+            )
+        masks[name] = np.ascontiguousarray(a)
+    dt_f = float(dt)
+    if not (np.isfinite(dt_f) and dt_f > 0.0):
+        raise AnalysisError(f"filter sample period dt must be a finite number > 0 s; found {dt}")
+    p: dict[str, np.ndarray] = {}
+    for name in _PARAMS:
+        a = np.asarray(getattr(params, name), dtype=np.float64)
+        if a.shape != (m,):
+            raise AnalysisError(
+                f"filter parameter {name!r} must have shape ({m},), one value per channel of z "
+                f"{z.shape}; found {a.shape}"
+            )
+        if not np.all(np.isfinite(a)):
+            raise AnalysisError(f"filter parameter {name!r} must be finite; found {a.tolist()}")
+        if name == "R" and np.any(a <= 0.0):
+            bad = np.flatnonzero(a <= 0.0).tolist()
+            raise AnalysisError(
+                f"filter parameter 'R' must be > 0 (measurement variance); channels {bad} are "
+                f"{a[bad].tolist()}; estimate R from a contact-free interval"
+            )
+        if name != "b0" and name != "R" and np.any(a < 0.0):
+            bad = np.flatnonzero(a < 0.0).tolist()
+            raise AnalysisError(
+                f"filter parameter {name!r} must be >= 0 (a variance or intensity); channels "
+                f"{bad} are {a[bad].tolist()}"
+            )
+        p[name] = np.ascontiguousarray(a)
+    zf = np.ascontiguousarray(z, dtype=np.float64)
+    return zf, masks["event"], masks["valid"], dt_f, p
+
+
+def _as_run(out: np.ndarray) -> FilterRun:
+    return FilterRun(**{name: out[i] for i, name in enumerate(_OUTPUTS)})
+
+
+@_njit
+def _filter_kernel(
+    z: np.ndarray,
+    event: np.ndarray,
+    valid: np.ndarray,
+    dt: float,
+    R_: np.ndarray,
+    q_b: np.ndarray,
+    q_d: np.ndarray,
+    q_e: np.ndarray,
+    p0_b: np.ndarray,
+    p0_d: np.ndarray,
+    p0_e: np.ndarray,
+    b0: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Closed-form 3x3 filter of the module docstring; writes ``out[11, M, m]`` in place.
+
+    Samples outer, channels inner, so each output row is written once and contiguously; the
+    per-channel state lives in small arrays.
+    """
+    M, m = z.shape
+    nan = np.nan
+    qbb = q_b * dt + q_d * dt * dt * dt / 3.0
+    qbd = q_d * dt * dt / 2.0
+    qdd = q_d * dt
+    qee = q_e * dt
+    xe = np.zeros(m)
+    xb = b0.copy()
+    xd = np.zeros(m)
+    pee = np.zeros(m)
+    pbb = p0_b.copy()
+    pbd = np.zeros(m)
+    pdd = p0_d.copy()
+    for k in range(M):
+        ev = event[k]
+        start = ev and (k == 0 or not event[k - 1])
+        ok = valid[k]
+        for c in range(m):
+            R = R_[c]
+            if k > 0:
+                xb[c] = xb[c] + dt * xd[c]
+                pbb[c] = pbb[c] + dt * pbd[c] + dt * (pbd[c] + dt * pdd[c]) + qbb[c]
+                pbd[c] = pbd[c] + dt * pdd[c] + qbd[c]
+                pdd[c] = pdd[c] + qdd[c]
+                if ev:
+                    pee[c] = pee[c] + qee[c]
+            if not ev:
+                xe[c] = 0.0
+                pee[c] = 0.0
+            elif start:
+                xe[c] = 0.0
+                pee[c] = p0_e[c]
+            zk = z[k, c]
+            out[7, k, c] = zk - xb[c]
+            out[8, k, c] = pbb[c] + R
+            if not ok or not np.isfinite(zk):
+                out[9, k, c] = nan
+                out[10, k, c] = nan
+            elif not ev:
+                Pbb = pbb[c]
+                Pbd = pbd[c]
+                y = zk - xb[c]
+                S = Pbb + R
+                kb = Pbb / S
+                kd = Pbd / S
+                xb[c] = xb[c] + kb * y
+                xd[c] = xd[c] + kd * y
+                a = 1.0 - kb
+                pbb[c] = a * a * Pbb + kb * kb * R
+                pbd[c] = a * (Pbd - kd * Pbb) + kb * kd * R
+                pdd[c] = pdd[c] - 2.0 * kd * Pbd + kd * kd * S
+                out[9, k, c] = y
+                out[10, k, c] = S
+            else:
+                Rp = R + pbb[c]
+                Pee = pee[c]
+                y = (zk - xb[c]) - xe[c]
+                S = Pee + Rp
+                K = Pee / S
+                xe[c] = xe[c] + K * y
+                a = 1.0 - K
+                pee[c] = a * a * Pee + K * K * Rp
+                out[9, k, c] = y
+                out[10, k, c] = S
+            out[0, k, c] = xe[c]
+            out[1, k, c] = xb[c]
+            out[2, k, c] = xd[c]
+            out[3, k, c] = pee[c]
+            out[4, k, c] = pbb[c]
+            out[5, k, c] = pdd[c]
+            out[6, k, c] = pbd[c]
+
+
+def run_filter(
+    z: np.ndarray, event: np.ndarray, valid: np.ndarray, dt: float, params: FilterParams
+) -> FilterRun:
+    """Filter residuals ``z`` (M, m) [u] with the e/b/d model of the module docstring (fast path).
+
+    ``event`` (M,) bool marks samples where a collision event is active, ``valid`` (M,) bool
+    samples that may update the filter, ``dt`` the sample period [s]. Compiled with numba
+    (``cache=True``): the first call of a fresh install compiles (about a second), later processes
+    load the cached machine code.
+    """
+    zf, ev, va, dt_f, p = _validated(z, event, valid, dt, params)
+    M, m = zf.shape
+    out = np.empty((len(_OUTPUTS), M, m), dtype=np.float64)
+    if M and m:
+        _filter_kernel(
+            zf, ev, va, dt_f,
+            p["R"], p["q_b"], p["q_d"], p["q_e"], p["p0_b"], p["p0_d"], p["p0_e"], p["b0"],
+            out,
+        )  # fmt: skip
+    return _as_run(out)
+
+
+def run_filter_reference(
+    z: np.ndarray, event: np.ndarray, valid: np.ndarray, dt: float, params: FilterParams
+) -> FilterRun:
+    """Same filter as :func:`run_filter`, one filterpy ``KalmanFilter`` per channel (slow loop)."""
+    zf, ev, va, dt_f, p = _validated(z, event, valid, dt, params)
+    M, m = zf.shape
+    out = np.empty((len(_OUTPUTS), M, m), dtype=np.float64)
+    F = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, dt_f], [0.0, 0.0, 1.0]])
+    H_quiet = np.array([[1.0, 1.0, 0.0]])
+    H_event = np.array([[1.0, 0.0, 0.0]])
+    for c in range(m):
+        R = float(p["R"][c])
+        q_b, q_d, q_e = float(p["q_b"][c]), float(p["q_d"][c]), float(p["q_e"][c])
+        Q_quiet = np.zeros((3, 3))
+        Q_quiet[1, 1] = q_b * dt_f + q_d * dt_f**3 / 3.0
+        Q_quiet[1, 2] = Q_quiet[2, 1] = q_d * dt_f**2 / 2.0
+        Q_quiet[2, 2] = q_d * dt_f
+        Q_event = Q_quiet.copy()
+        Q_event[0, 0] = q_e * dt_f
+        kf = KalmanFilter(dim_x=3, dim_z=1)
+        for k in range(M):
+            if k == 0:
+                kf.x = np.array([[0.0], [float(p["b0"][c])], [0.0]])
+                kf.P = np.diag([0.0, float(p["p0_b"][c]), float(p["p0_d"][c])])
+            else:
+                kf.predict(F=F, Q=Q_event if ev[k] else Q_quiet)
+            if not ev[k] or k == 0 or not ev[k - 1]:
+                kf.x[0, 0] = 0.0
+                kf.P[0, :] = 0.0
+                kf.P[:, 0] = 0.0
+                if ev[k]:
+                    kf.P[0, 0] = float(p["p0_e"][c])
+            zk = float(zf[k, c])
+            xb = float(kf.x[1, 0])
+            out[7, k, c] = zk - xb
+            out[8, k, c] = kf.P[1, 1] + R
+            if not va[k] or not np.isfinite(zk):
+                out[9, k, c] = out[10, k, c] = np.nan
+            else:
+                if ev[k]:
+                    kf.update(np.array([[zk - xb]]), R=R + float(kf.P[1, 1]), H=H_event)
+                else:
+                    kf.update(np.array([[zk]]), R=R, H=H_quiet)
+                out[9, k, c] = kf.y[0, 0]
+                out[10, k, c] = kf.S[0, 0]
+            out[0:3, k, c] = kf.x[:, 0]
+            out[3, k, c] = kf.P[0, 0]
+            out[4, k, c] = kf.P[1, 1]
+            out[5, k, c] = kf.P[2, 2]
+            out[6, k, c] = kf.P[1, 2]
+    return _as_run(out)
