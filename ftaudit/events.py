@@ -3,8 +3,11 @@ and the filter's consistency (DOMAIN.md sections 5-7).
 
 Noise (per channel, from the residual itself; the cell file may override it):
 
-- white noise ``sigma^2 = (1.4826 MAD(diff z))^2 / 2``: first differences cancel bias, drift and
-  the slow part of contacts and model error; the MAD ignores contact edges;
+- measurement noise ``sigma^2 = n AVAR(n)`` at n = 10 ms of samples: the robust overlapping Allan
+  variance of block means (below) times the block length. For white noise it equals the sample
+  variance; for noise correlated over a few samples (a sensor's internal low-pass filter, or the
+  interpolation that compensates a sub-sample F/T clock offset) it is the long-run variance,
+  which is what the detector's window sums see (first differences would underestimate it);
 - bias random walk ``q_b``: from the overlapping Allan variance of block means over T = 0.5 ..
   30 s (blocks needing four per log), taken robustly (``AVAR = (1.4826 MAD(diff of means))^2 / 2``
   over contact-free samples): a random walk of intensity q gives ``AVAR(T) = q T / 3`` and white
@@ -41,6 +44,8 @@ from ftaudit.records import Finding, Severity
 from ftaudit.residuals import Layout, Residuals
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
+NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
+MIN_QUIET_BLOCKS = 100  # 1 s of contact-free data at least for the consistency verdict
 SIGNIFICANT_Z = 5.0  # a channel responds to an event when its mean innovation is this many sigma
 CONSISTENCY_TOLERANCE = 0.1  # |mean NIS / m - 1| accepted beyond the chi-square bounds
 
@@ -63,32 +68,42 @@ def _mad_sigma(x: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(x - np.median(x))))
 
 
+def _allan(C: np.ndarray, cv: np.ndarray, n: int, M: int) -> np.ndarray | None:
+    """Robust overlapping Allan variance of block means of n samples, per channel."""
+    if n < 1 or M < 4 * n:
+        return None
+    k = np.arange(n, M - n + 1, max(1, n // 20))
+    cnt_a, cnt_b = cv[k] - cv[k - n], cv[k + n] - cv[k]
+    full = (cnt_a >= 0.9 * n) & (cnt_b >= 0.9 * n)
+    if full.sum() < 8:
+        return None
+    k, cnt_a, cnt_b = k[full], cnt_a[full, None], cnt_b[full, None]
+    inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
+    return np.array([_mad_sigma(inc[:, c]) for c in range(C.shape[1])]) ** 2 / 2
+
+
 def estimate_noise(z: np.ndarray, valid: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """White-noise sigma and bias random-walk intensity sqrt(q_b) per channel from a residual."""
-    m = z.shape[1]
-    zz = np.where(valid[:, None], z, np.nan)
-    d = np.diff(zz, axis=0)
-    sigma = np.array([_mad_sigma(d[:, c]) for c in range(m)]) / np.sqrt(2.0)
-    sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
-    q_b = (1e-3 * sigma) ** 2
-    M = z.shape[0]
-    zero = np.where(valid[:, None] & np.isfinite(z), z, 0.0)
+    """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel."""
+    M, m = z.shape
+    ok = valid & np.isfinite(z).all(axis=1)
+    zero = np.where(ok[:, None], z, 0.0)
     C = np.zeros((M + 1, m))
     np.cumsum(zero, axis=0, out=C[1:])
     cv = np.zeros(M + 1)
-    np.cumsum(valid & np.isfinite(z).all(axis=1), out=cv[1:])
+    np.cumsum(ok, out=cv[1:])
+    n0 = max(2, round(NOISE_BLOCK_S / dt))
+    avar0 = _allan(C, cv, n0, M)
+    if avar0 is None:
+        avar0 = _allan(C, cv, 1, M)
+        n0 = 1
+    sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
+    sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
+    q_b = (1e-3 * sigma) ** 2
     for block_s in BLOCKS_S:
         n = round(block_s / dt)
-        if n < 2 or M < 4 * n:
+        avar = _allan(C, cv, n, M)
+        if avar is None or n < 2:
             continue
-        k = np.arange(n, M - n + 1, max(1, n // 20))
-        cnt_a, cnt_b = cv[k] - cv[k - n], cv[k + n] - cv[k]
-        full = (cnt_a >= 0.9 * n) & (cnt_b >= 0.9 * n)
-        if full.sum() < 8:
-            continue
-        k, cnt_a, cnt_b = k[full], cnt_a[full, None], cnt_b[full, None]
-        inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
-        avar = np.array([_mad_sigma(inc[:, c]) for c in range(m)]) ** 2 / 2
         est = 3 * (avar - sigma**2 / n) / block_s
         q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
     return sigma, np.sqrt(q_b)
@@ -260,55 +275,93 @@ def detect(
     return found, t_max
 
 
-def merge(detections: list[Detection], gap: int) -> list[list[Detection]]:
-    """Group detections into events.
+def partition(C: np.ndarray, lo: int, hi: int, beta: float) -> list[tuple[int, int]]:
+    """Optimal partition of [lo, hi] into quiet and mean-shift segments.
 
-    Short windows localise, long windows detect weak sustained contacts: a detection defines
-    an event's extent only when no shorter window's detection overlaps it (a 2 s window that
-    saw two contacts must not join them); detections of one window size that overlap (or lie
-    within ``gap`` samples) join. Every detection whose centre lies in an event is attributed
-    to it (which detectors saw it).
+    Dynamic programming (Jackson et al. 2005, "optimal partitioning") on the cumulative
+    normalised innovations: a quiet segment costs 0, a shifted one ``beta - GLR`` (the GLR of its
+    mean shift, chi-square(m) under no contact), so a shift is declared only where its GLR beats
+    the alarm level ``beta``, and two contacts with a quiet stretch between them stay two. It runs
+    on blocks (at most 2000 per region); the boundaries are then refined to the sample by the
+    maximum-likelihood change points around each block edge. Returns the shifted segments.
     """
-    accepted: list[Detection] = []
-    for d in sorted(detections, key=lambda d: (d.window, d.start)):
-        if not any(
-            d.start <= a.end + gap and a.start <= d.end + gap
-            for a in accepted
-            if a.window < d.window
-        ):
-            accepted.append(d)
-    spans: list[list[int]] = []
-    for d in sorted(accepted, key=lambda d: d.start):
-        if spans and d.start <= spans[-1][1] + gap:
-            spans[-1][1] = max(spans[-1][1], d.end)
+    n = hi - lo + 1
+    bs = max(1, -(-n // 2000))
+    edges = np.r_[np.arange(lo, hi + 1, bs), hi + 1]
+    Cb = C[edges]
+    nb = edges.size - 1
+    F = np.zeros(nb + 1)
+    prev = np.zeros(nb + 1, dtype=np.int64)
+    shift = np.zeros(nb + 1, dtype=bool)
+    for t in range(1, nb + 1):
+        d = Cb[t] - Cb[:t]
+        L = np.sum(d**2, axis=1) / (edges[t] - edges[:t])
+        cost = F[:t] + np.minimum(0.0, beta - L)
+        j = int(np.argmin(cost))
+        F[t], prev[t], shift[t] = cost[j], j, beta - L[j] < 0
+    segs: list[tuple[int, int]] = []
+    t = nb
+    while t > 0:
+        j = int(prev[t])
+        if shift[t]:
+            segs.append((int(edges[j]), int(edges[t]) - 1))
+        t = j
+    segs.reverse()
+    out = []
+    for s0, e0 in segs:
+        s1 = _change_start(C, max(lo, s0 - bs), min(e0, s0 + bs)) if bs > 1 else s0
+        e1 = _change_end(C, s1, max(s1, e0 - bs), min(hi, e0 + bs)) if bs > 1 else e0
+        out.append((s1, e1))
+    return out
+
+
+def group_events(
+    detections: list[Detection],
+    C: dict[str, np.ndarray],
+    th: Thresholds,
+    gap: int,
+) -> list[tuple[int, int, list[Detection]]]:
+    """Events from detections: overlapping detections (any window, any detector) form a region;
+    within it, the optimal partition of the cumulative normalised innovations of the region's
+    most significant detector gives the segments (so a long window that saw two contacts does
+    not join them, and short windows that fire on noise inside a weak contact do not split it);
+    segments closer than ``gap`` are one event (a ramp is several mean-shift segments back to
+    back).
+    Every detection whose centre lies in an event is attributed to it."""
+    regions: list[list[Detection]] = []
+    for d in sorted(detections, key=lambda d: d.start):
+        if regions and d.start <= max(x.end for x in regions[-1]) + gap:
+            regions[-1].append(d)
         else:
-            spans.append([d.start, d.end])
-    groups: list[list[Detection]] = [[] for _ in spans]
-    for d in detections:
-        c = (d.start + d.end) // 2
-        for g, (s, e) in zip(groups, spans, strict=True):
-            if s - gap <= c <= e + gap:
-                g.append(d)
-                break
-    for g, (s, e) in zip(groups, spans, strict=True):
-        for d in accepted:
-            if s <= d.start and d.end <= e and d not in g:
-                g.append(d)
-    return [g for g in groups if g]
+            regions.append([d])
+    out: list[tuple[int, int, list[Detection]]] = []
+    for region in regions:
+
+        def significance(d: Detection) -> float:
+            return d.peak_T / float(th.on[d.detector][th.windows.index(d.window)])
+
+        lead = max(region, key=significance)
+        lo = min(d.start for d in region)
+        hi = max(d.end for d in region)
+        gamma = float(th.on[lead.detector][0])
+        segs = partition(C[lead.detector], lo, hi, gamma) or [(lead.start, lead.end)]
+        # a contact whose force varies is several mean-shift segments back to back: one event
+        joined: list[list[int]] = []
+        for s, e in segs:
+            if joined and s <= joined[-1][1] + gap:
+                joined[-1][1] = e
+            else:
+                joined.append([s, e])
+        for s, e in joined:
+            members = [x for x in region if s - gap <= (x.start + x.end) // 2 <= e + gap]
+            out.append((s, e, members or [lead]))
+    return out
 
 
-def extent(group: list[Detection]) -> tuple[int, int]:
-    """Start and end sample of an event: from its shortest-window detections."""
-    w = min(d.window for d in group)
-    core = [d for d in group if d.window == w]
-    return min(d.start for d in core), max(d.end for d in core)
-
-
-def event_mask(groups: list[list[Detection]], M: int, margin: int) -> np.ndarray:
+def event_mask(spans: list[tuple[int, int, list[Detection]]], M: int, margin: int) -> np.ndarray:
     """Samples inside an event, widened by ``margin`` (the bias stays frozen there)."""
     mask = np.zeros(M, dtype=bool)
-    for g in groups:
-        s, e = extent(g)
+    for s, e, _ in spans:
         mask[max(0, s - margin) : min(M, e + margin + 1)] = True
     return mask
 
@@ -332,12 +385,13 @@ class LayoutFilter:
 class Consistency:
     """NIS of one layout's contact-free samples against its chi-square bounds."""
 
-    samples: int
+    samples: int  # 10 ms blocks of contact-free data
     dof: int
     nis_mean: float
-    bounds: tuple[float, float]  # 99 % two-sided bounds of the mean NIS for this many samples
-    exceed_fraction: float  # share of samples with NIS above the 99 % quantile (expect 0.01)
+    bounds: tuple[float, float]  # 99 % two-sided bounds of the mean NIS for this many blocks
+    exceed_fraction: float  # share of blocks with NIS above the 99 % quantile (expect 0.01)
     consistent: bool
+    basis: str  # which blocks: "contact-free", or all of them when too few are
 
 
 @dataclass(frozen=True)
@@ -421,10 +475,13 @@ def analyse_events(
             v["fused"] = v["joints"] & v["base"]
         found: list[Detection] = []
         stat: dict[str, np.ndarray] = {}
+        C: dict[str, np.ndarray] = {}
         for name in dof:
             d, stat[name] = detect(name, w[name], v[name], th)
             found += d
-        groups = merge(found, margin)
+            C[name] = np.zeros((M + 1, w[name].shape[1]))
+            np.cumsum(w[name], axis=0, out=C[name][1:])
+        groups = group_events(found, C, th, margin)
         new_mask = event_mask(groups, M, margin)
         if np.array_equal(new_mask, mask):
             break
@@ -440,8 +497,8 @@ def analyse_events(
         for name, lay in layouts.items()
     }
     t0 = res.t_ns[0] if M else 0
-    events = tuple(_describe(g, filters, robot, q, res.t_ns, t0, th, M) for g in groups)
-    consistency = {name: _consistency(f, mask, th) for name, f in filters.items()}
+    events = tuple(_describe(s, e, g, filters, robot, q, res.t_ns, t0, th, M) for s, e, g in groups)
+    consistency = {name: _consistency(f, mask, th, dt) for name, f in filters.items()}
     findings = _findings(consistency, events, passes, dcfg)
     return (
         EventAnalysis(
@@ -457,21 +514,44 @@ def analyse_events(
     )
 
 
-def _consistency(f: LayoutFilter, mask: np.ndarray, th: Thresholds) -> Consistency:
-    """NIS = sum_c nu_c^2 / S_c on valid samples outside events (DOMAIN.md section 6)."""
+def _consistency(f: LayoutFilter, mask: np.ndarray, th: Thresholds, dt: float) -> Consistency:
+    """NIS on contact-free data against its chi-square bounds (DOMAIN.md section 6).
+
+    The normalised innovations ``nu / sqrt(S)`` are summed over blocks of NOISE_BLOCK_S (10 ms)
+    and divided by sqrt(block length): for a consistent filter each block's NIS,
+    ``sum_c (block sum)^2 / n``, is chi-square(m), whether the noise is white or correlated over
+    a few samples (as the noise model assumes); blocks touching an event or an invalid sample
+    are left out.
+    """
+    n = max(1, round(NOISE_BLOCK_S / dt))
     quiet = f.layout.valid & ~mask
-    with np.errstate(invalid="ignore"):
-        nis = np.sum(f.run.nu**2 / f.run.S, axis=1)
-    nis = nis[quiet & np.isfinite(nis)]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = f.run.nu / np.sqrt(f.run.S)
+    good = quiet & np.isfinite(w).all(axis=1)
+    nb = w.shape[0] // n
+    wb = np.where(good[:, None], w, 0.0)[: nb * n].reshape(nb, n, -1).sum(axis=1) / np.sqrt(n)
+    full = good[: nb * n].reshape(nb, n).all(axis=1)
+    nis = np.sum(wb**2, axis=1)[full]
     m = f.run.nu.shape[1]
+    basis = "contact-free"
+    if nis.size < MIN_QUIET_BLOCKS:
+        # events cover (nearly) the whole log: judge on every valid block instead, which is
+        # itself a sign that the noise model is wrong
+        every = f.layout.valid & np.isfinite(w).all(axis=1)
+        wb = np.where(every[:, None], w, 0.0)[: nb * n].reshape(nb, n, -1).sum(axis=1)
+        full = every[: nb * n].reshape(nb, n).all(axis=1)
+        nis = np.sum((wb / np.sqrt(n)) ** 2, axis=1)[full]
+        basis = "all (too little contact-free data)"
     n = nis.size
     if n == 0:
-        return Consistency(0, m, float("nan"), (float("nan"), float("nan")), float("nan"), True)
+        nan = float("nan")
+        return Consistency(0, m, nan, (nan, nan), nan, False, "no valid data")
     lo, hi = chi2.ppf([0.005, 0.995], n * m) / n
     mean = float(nis.mean())
     ok = bool(lo <= mean <= hi or abs(mean / m - 1) <= CONSISTENCY_TOLERANCE)
+    ok = ok and basis == "contact-free"
     exceed = float(np.mean(nis > chi2.ppf(0.99, m)))
-    return Consistency(n, m, mean, (float(lo), float(hi)), exceed, ok)
+    return Consistency(n, m, mean, (float(lo), float(hi)), exceed, ok, basis)
 
 
 def _findings(
@@ -488,7 +568,7 @@ def _findings(
                     f"filter.{name}.inconsistent",
                     Severity.WARNING,
                     f"{name} filter is inconsistent: mean NIS {c.nis_mean:.3g} on "
-                    f"{c.samples} contact-free samples, expected {c.dof} (99 % bounds "
+                    f"{c.samples} 10 ms blocks ({c.basis}), expected {c.dof} (99 % bounds "
                     f"{c.bounds[0]:.3g}..{c.bounds[1]:.3g}); the residual is not white noise "
                     "around a slow bias: model error or wrong noise; events may be false or "
                     "missed; set [filter] noise in the cell file or fix the model",
@@ -535,25 +615,55 @@ def _peak_residual(f: LayoutFilter, s: int, e: int) -> dict[str, Any]:
     }
 
 
+def significant_lstsq(A: np.ndarray, b: np.ndarray, z: float = 3.0) -> np.ndarray:
+    """Least squares keeping only the singular directions the data determine.
+
+    ``A x = b`` with b normalised to unit noise: with ``A = U S V^T`` the coefficient along
+    ``v_i`` is ``(u_i . b) / s_i`` and its noise is ``1 / s_i``; a direction whose projection
+    ``|u_i . b|`` is below z is noise (near a singular pose, a direction the joints hardly see)
+    and is left out (minimum-norm estimate), instead of being amplified by ``1 / s_i``.
+    """
+    U, S, Vt = np.linalg.svd(A, full_matrices=False)
+    c = U.T @ b
+    keep = (np.abs(c) > z) & (S > 0)
+    return np.asarray(Vt[keep].T @ (c[keep] / S[keep]))
+
+
 def _joint_force(
     f: LayoutFilter, robot: model.RobotModel, q: np.ndarray, s: int, e: int, z: np.ndarray
 ) -> tuple[float | None, str | None]:
-    """Peak force (N) via the pseudo-inverse of J_v^T at the most distal responding link."""
+    """Peak contact force (N) from the joint torques, and the link it most likely acts on.
+
+    Candidate contact points are the origins of the links from the most distal responding joint
+    (z-score above SIGNIFICANT_Z) out to the EE. For each, the force that best explains the
+    external torques ``tau_ext = -J_v^T f`` (least squares, i.e. the pseudo-inverse) leaves a
+    misfit over all joints, normalised by each joint's noise; the candidate with the smallest
+    misfit over the event wins (a force through a joint's axis leaves that joint silent, so the
+    most distal responding joint alone can point to the wrong link).
+    """
     resp = np.flatnonzero(z > SIGNIFICANT_Z)
     if resp.size == 0:
         return None, None
-    k = int(resp.max())  # most distal responding joint (0-based)
-    link = model.link_frames(robot)[k]
-    idx = np.unique(np.linspace(s, e, min(e - s + 1, 200)).astype(int))
-    J, _ = dynamics.point_jacobians(robot, q[idx], link, np.zeros(3))
+    links = [*model.link_frames(robot)[int(resp.max()) :], robot.ee_frame]
+    idx = np.unique(np.linspace(s, e, min(e - s + 1, 100)).astype(int))
     ext = f.run.e[idx]
-    best = 0.0
-    for i in range(idx.size):
-        # tau_ext = -J_v^T f for a pure force at the link origin: f = -pinv(J_v^T) tau_ext
-        Jt = J[i, :3, : k + 1].T
-        force = -np.linalg.pinv(Jt) @ ext[i, : k + 1]
-        best = max(best, float(np.linalg.norm(force)))
-    return best, link
+    sigma = f.noise.sigma
+    best: tuple[float, float, str] | None = None
+    for link in dict.fromkeys(links):
+        J, _ = dynamics.point_jacobians(robot, q[idx], link, np.zeros(3))
+        Jt = np.transpose(J[:, :3, :], (0, 2, 1))  # (n, dof, 3)
+        misfit = 0.0
+        peak = 0.0
+        for i in range(idx.size):
+            A = Jt[i] / sigma[:, None]
+            b = -ext[i] / sigma
+            force = significant_lstsq(A, b)
+            misfit += float(np.sum((A @ force - b) ** 2))
+            peak = max(peak, float(np.linalg.norm(force)))
+        if best is None or misfit < best[0]:
+            best = (misfit, peak, link)
+    assert best is not None
+    return best[1], best[2]
 
 
 def _base_line(
@@ -586,6 +696,8 @@ def _base_line(
 
 
 def _describe(
+    s: int,
+    e: int,
     group: list[Detection],
     filters: dict[str, LayoutFilter],
     robot: model.RobotModel,
@@ -595,7 +707,6 @@ def _describe(
     th: Thresholds,
     M: int,
 ) -> Event:
-    s, e = extent(group)
     detectors = tuple(sorted({d.detector for d in group}))
     layouts = tuple(x for x in ("joints", "base") if x in detectors) or ("fused",)
     by_layout: dict[str, float] = {}
@@ -609,7 +720,7 @@ def _describe(
         residual["joints"] = _peak_residual(fj, s, e)
         if force is not None:
             by_layout["joints"] = force
-            detail["joints"] = {"most_distal_responding_link": link}
+            detail["joints"] = {"contact_link": link}
             hint = link
     if "base" in filters:
         fb = filters["base"]

@@ -358,7 +358,8 @@ def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
             "nis_mean": _finite(c.nis_mean),
             "nis_dof": c.dof,
             "nis_bounds": [_finite(c.bounds[0]), _finite(c.bounds[1])],
-            "nis_samples": c.samples,
+            "nis_blocks": c.samples,
+            "nis_basis": c.basis,
             "nis_exceed_fraction_99": _finite(c.exceed_fraction),
             "consistent": c.consistent,
         }

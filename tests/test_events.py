@@ -1,0 +1,268 @@
+"""Collision detection and bias estimation on seeded noisy logs from the simulator.
+
+Bounds are derived from each test's own sample size and from the detector's stated
+false-alarm budget, not tuned: see each docstring.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import poisson
+
+from ftaudit import dynamics, events, model
+from ftaudit import simulate as sim
+from ftaudit.config import CellConfig, DetectionConfig, FilterConfig, LayoutNoiseConfig, RobotConfig
+from ftaudit.pipeline import analyze
+from ftaudit.records import LogFormat
+
+from .conftest import noisy_config
+
+RATE = 1000.0
+DT = 1.0 / RATE
+
+
+def _write(cfg: sim.SimConfig, path: Path) -> sim.SimResult:
+    result = sim.simulate(cfg)
+    sim.write_simulation(result, path, LogFormat.ROS2_MCAP, cfg)
+    return result
+
+
+def _cell(**detection: float) -> CellConfig:
+    return CellConfig(
+        robot=RobotConfig(name="lwa4d"), detection=replace(DetectionConfig(), **detection)
+    )
+
+
+def _truth_noise(layout: str) -> tuple[np.ndarray, np.ndarray]:
+    """White sigma and bias random-walk intensity of the simulated sensors, per channel."""
+    if layout == "joints":
+        n = sim.REALISTIC_JOINT_NOISE
+        return np.full(7, n.white), np.full(7, n.drift)
+    f, m = sim.REALISTIC_FORCE_NOISE, sim.REALISTIC_MOMENT_NOISE
+    return np.r_[[f.white] * 3, [m.white] * 3], np.r_[[f.drift] * 3, [m.drift] * 3]
+
+
+def smallest_visible_force(
+    robot: model.RobotModel, q: np.ndarray, frame: str, u: np.ndarray, duration_s: float
+) -> dict[str, float]:
+    """F_min (N) of each layout's own detector for a step force along u on ``frame``'s origin,
+    at the contact's poses (the worst of them), with the simulated sensor noise (DOMAIN.md 7)."""
+    J, p = dynamics.point_jacobians(robot, q, frame, np.zeros(3))
+    H = {"joints": -np.einsum("kij,i->kj", J[:, :3, :], u)}
+    R, r = robot.sensor_pose[:3, :3], robot.sensor_pose[:3, 3]
+    f_b = u @ R.T  # force, sensor axes
+    mu_b = np.cross(p, u) @ R.T + np.cross(r, f_b)  # moment about the sensor origin
+    H["base"] = np.column_stack([np.broadcast_to(f_b, mu_b.shape), mu_b])
+    th = events.thresholds(
+        {"joints": 7, "base": 6, "fused": 13}, RATE, DetectionConfig().windows_s, DetectionConfig()
+    )
+    out = {}
+    for layout, h in H.items():
+        sigma, rw = _truth_noise(layout)
+        tau = events.bias_time_constant(sigma**2, rw**2, DT)
+        f = events.force_detectability(
+            h, sigma, tau, DT, th.windows, th.on[layout], 0.99, duration_s
+        )
+        out[layout] = float(f.max())
+    return out
+
+
+def _contacts(seed: int, duration: float) -> tuple[sim.SimConfig, list[dict]]:
+    """Step contacts of 3x the smallest force the better layout sees, on random links."""
+    rng = np.random.default_rng(1000 + seed)
+    base_cfg = replace(noisy_config(duration_s=duration, seed=seed), contacts=())
+    free = sim.simulate(base_cfg)
+    robot = free.robot
+    frames = [*model.link_frames(robot)[2:], robot.ee_frame]
+    contacts, meta = [], []
+    t = 2.0
+    while t + 1.5 < duration:
+        d = float(rng.choice([0.05, 0.2, 1.0]))
+        frame = str(rng.choice(frames))
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        k = slice(round(t * RATE), round((t + d) * RATE))
+        fmin = smallest_visible_force(robot, free.truth.q[k][::10], frame, u, d)
+        best = min(fmin.values())
+        force = 3 * best * u
+        contacts.append(sim.Contact(frame, t, d, tuple(force), profile=sim.Profile.STEP))
+        meta.append({"t": t, "d": d, "frame": frame, "F": 3 * best, "fmin": fmin})
+        t += d + float(rng.uniform(2.0, 3.0))
+    return replace(base_cfg, contacts=tuple(contacts)), meta
+
+
+@pytest.mark.slow
+def test_contacts_at_three_times_the_smallest_visible_force_are_found(tmp_path):
+    """Three seeds, ~40 step contacts on random links and directions, each 3x the F_min of the
+    better layout (P_D 0.99 at F_min, so at 3x the miss probability is far below 1 %): at least
+    99 % are found (with this sample size, all of them), each starting within 20 ms."""
+    found = starts = total = 0
+    misses = []
+    for seed in (31, 32, 33):
+        cfg, meta = _contacts(seed, 60.0)
+        _write(cfg, tmp_path / f"c{seed}.mcap")
+        a = analyze(tmp_path / f"c{seed}.mcap", _cell())
+        evs = a.events.events
+        for m in meta:
+            total += 1
+            hit = [e for e in evs if e.t_start_s <= m["t"] + m["d"] and e.t_end_s >= m["t"]]
+            if hit:
+                found += 1
+                if abs(hit[0].t_start_s - m["t"]) <= 0.020:
+                    starts += 1
+            else:
+                misses.append(m)
+    print(f"found {found}/{total}, start within 20 ms {starts}/{found}")
+    assert total >= 30
+    assert found / total >= 0.99, misses
+    assert starts == found
+
+
+@pytest.mark.slow
+def test_false_events_stay_within_the_budget(tmp_path):
+    """Contact-free logs, 5 x 120 s = 10 min. At the default budget of 1/h the expected count is
+    at most 1/6; P(N >= 3) < 1e-3 (Poisson), so N <= 2. At a budget of 60/h (expected at most
+    10, the union bound makes it fewer) P(N >= 22) < 1e-3, so N <= 21. The bias estimate is
+    within its covariance: |b - b_true| / sigma_b is N(0, 1) if the filter is consistent; at the
+    end of each log every channel is within 4 sigma (P(fail) ~ 13 x 6e-5 per log), and over 10
+    check points per log at most 2 % of the normalised errors exceed 3 sigma (expected 0.27 %)."""
+    n1 = n60 = 0
+    minutes = 0.0
+    zs = []
+    for seed in range(41, 46):
+        cfg = replace(noisy_config(duration_s=120.0, seed=seed), contacts=())
+        res = _write(cfg, tmp_path / f"q{seed}.mcap")
+        a = analyze(tmp_path / f"q{seed}.mcap", _cell())
+        n1 += len(a.events.events)
+        n60 += len(
+            analyze(tmp_path / f"q{seed}.mcap", _cell(false_alarms_per_hour=60)).events.events
+        )
+        minutes += cfg.duration_s / 60
+        for name, truth in (("joints", res.truth.joint_offset), ("base", res.truth.base_offset)):
+            f = a.events.filters[name]
+            z = (f.run.b - truth) / np.sqrt(f.run.var_b)
+            assert np.all(np.abs(z[-1]) < 4), (name, z[-1])
+            zs.append(z[np.linspace(5000, len(z) - 1, 10).astype(int)].ravel())
+            assert a.events.consistency[name].consistent
+    assert minutes == pytest.approx(10.0)
+    assert n1 <= poisson.isf(1e-3, 1 / 6), n1
+    assert n60 <= poisson.isf(1e-3, 10), n60
+    zs_all = np.concatenate(zs)
+    assert np.mean(np.abs(zs_all) > 3) <= 0.02
+
+
+def test_slow_ramp_is_an_event_not_drift(tmp_path):
+    """0 to 60 N over 20 s on the EE: one event covering the ramp; the bias does not absorb it
+    (at the end of the ramp the base bias estimate is within 5 sigma of the true sensor offset,
+    while 60 N would be hundreds of sigma)."""
+    cfg = replace(noisy_config(duration_s=40.0, seed=8), contacts=())
+    robot = model.load_robot(model.RobotSpec(name="lwa4d"))
+    ramp = sim.Contact(
+        robot.ee_frame,
+        10.0,
+        20.0,
+        (0.0, 60.0 / np.sqrt(2), -60.0 / np.sqrt(2)),
+        profile=sim.Profile.RAMP,
+    )
+    res = _write(replace(cfg, contacts=(ramp,)), tmp_path / "ramp.mcap")
+    a = analyze(tmp_path / "ramp.mcap", _cell())
+    evs = [e for e in a.events.events if e.t_end_s > 10.0 and e.t_start_s < 30.0]
+    assert len(evs) == 1, [(e.t_start_s, e.t_end_s) for e in a.events.events]
+    e = evs[0]
+    assert e.t_start_s < 11.0 and e.t_end_s > 29.5
+    assert "base" in e.layouts and "joints" in e.layouts
+    assert e.peak_force_N == pytest.approx(60.0, rel=0.05)
+    k = round(29.9 * RATE)
+    f = a.events.filters["base"]
+    z = (f.run.b[k] - res.truth.base_offset[k]) / np.sqrt(f.run.var_b[k])
+    assert np.all(np.abs(z[:3]) < 5), z
+    # and the external estimate carries the ramp
+    assert np.linalg.norm(f.run.e[k, :3]) == pytest.approx(60 * 19.9 / 20, rel=0.05)
+
+
+def test_event_attributes_on_the_demo_scenario(tmp_path):
+    """The demo's two contacts: EE bump (|F| 39.05 N) and a 40 N clamp on link 4."""
+    cfg = noisy_config(duration_s=10.0, seed=1)
+    _write(cfg, tmp_path / "d.mcap")
+    a = analyze(tmp_path / "d.mcap", _cell())
+    evs = a.events.events
+    assert len(evs) == 2
+    bump, clamp = evs
+    assert bump.t_start_s == pytest.approx(3.5, abs=0.02)
+    assert bump.t_end_s == pytest.approx(3.8, abs=0.02)
+    assert clamp.t_start_s == pytest.approx(7.0, abs=0.02)
+    assert clamp.t_end_s == pytest.approx(9.0, abs=0.05)
+    assert bump.peak_force_N == pytest.approx(np.hypot(25, 30), rel=0.03)
+    assert clamp.peak_force_N == pytest.approx(40.0, rel=0.03)
+    for e in evs:
+        assert set(e.layouts) == {"joints", "base"}
+        assert e.false_alarm_probability < 1e-6
+        assert e.peak_force_by_layout["joints"] == pytest.approx(e.peak_force_N, rel=0.1)
+    # the true contact links: the EE force acts through joint 7's axis (so joint 7 is silent)
+    # and the clamp's through the axes of joints 3 and 4, yet the candidate search finds them
+    assert bump.link_hint == "arm_ee_link"
+    assert clamp.link_hint == "arm_4_link"
+    # the base line of action passes near the contact link's origin
+    line = clamp.link_hint_detail["base"]
+    assert line["distance_m"] < 0.02
+
+
+def test_wrong_noise_makes_the_filter_inconsistent(tmp_path):
+    """A cell file claiming 5x less joint noise than the sensor has: NIS far above m, flagged."""
+    cfg = replace(noisy_config(duration_s=6.0, seed=2), contacts=())
+    _write(cfg, tmp_path / "n.mcap")
+    good = analyze(tmp_path / "n.mcap", _cell())
+    assert good.events.consistency["joints"].consistent
+    wrong = replace(_cell(), filter=FilterConfig(joints=LayoutNoiseConfig(noise_std=(0.01,))))
+    a = analyze(tmp_path / "n.mcap", wrong)
+    c = a.events.consistency["joints"]
+    assert not c.consistent and c.nis_mean > 3 * c.dof
+    assert any(f.id == "filter.joints.inconsistent" for f in a.findings)
+
+
+def test_detectability_formula_known_answer():
+    """Without bias adaptation (tau = inf), one channel, H = 1, sigma = 1, n samples: F_min =
+    sqrt(lambda0 / n); lambda0 for chi2_1 at gamma = 7.9^2... DOMAIN.md section 7's worked
+    number: at 1 kHz and one false alarm per 8 h, alpha = 3.5e-8 and a single-sample scalar test
+    at P_D = 0.99 needs about 7.9 sigma."""
+    from scipy.stats import chi2
+
+    alpha = 1 / (8 * 3600 * 1000)
+    assert alpha == pytest.approx(3.5e-8, rel=0.01)
+    gamma = chi2.isf(alpha, 1)
+    f = events.force_detectability(
+        np.ones((1, 1)), np.ones(1), np.array([np.inf]), DT, (1,), np.array([gamma]), 0.99, 1.0
+    )
+    assert f[0] == pytest.approx(7.9, abs=0.1)
+    # n samples divide the variance by n
+    f100 = events.force_detectability(
+        np.ones((1, 1)), np.ones(1), np.array([np.inf]), DT, (100,), np.array([gamma]), 0.99, 1.0
+    )
+    assert f100[0] == pytest.approx(f[0] / 10, rel=1e-9)
+
+
+def test_bias_time_constant_matches_the_filter():
+    """The steady-state bias gain of the Kalman filter gives the time constant used above."""
+    from ftaudit import kalman
+
+    R, q = np.array([0.0025]), np.array([4e-6])
+    M = 20000
+    p = kalman.FilterParams(
+        R=R,
+        q_b=q,
+        q_d=np.zeros(1),
+        q_e=np.ones(1),
+        p0_b=np.ones(1),
+        p0_d=np.zeros(1),
+        p0_e=np.ones(1),
+        b0=np.zeros(1),
+    )
+    run = kalman.run_filter(np.zeros((M, 1)), np.zeros(M, bool), np.ones(M, bool), DT, p)
+    pred = run.var_b[-2, 0] + q[0] * DT
+    K = pred / (pred + R[0])
+    tau = events.bias_time_constant(R, q, DT)[0]
+    assert tau == pytest.approx(-DT / np.log1p(-K), rel=1e-6)
