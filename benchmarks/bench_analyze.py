@@ -61,13 +61,12 @@ def main() -> None:
     t = time.perf_counter()
     summary = pipeline.summary(a)
     export.write_summary(out / "summary.json", summary)
-    export.write_residuals(out / "residuals.parquet", a.residuals)
+    export.write_residuals(out / "residuals.parquet", a.residuals, a.events)
     t_write = time.perf_counter() - t
     t = time.perf_counter()
-    from ftaudit.cli import _figures
-    from ftaudit.report import write_report
+    from ftaudit.report import figures, write_report
 
-    write_report(out / "report.html", summary, _figures(a))
+    write_report(out / "report.html", summary, figures(a))
     t_report = time.perf_counter() - t
     wall = time.perf_counter() - t_all
     messages = a.log.index.message_count

@@ -118,27 +118,14 @@ def analyze(
     out_dir = out if out is not None else Path("reports") / _stem(log)
     result = pipeline.analyze(log, cfg, progress=_say(quiet))
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
-    figures = _figures(result)
-    export.write_residuals(out_dir / "residuals.parquet", result.residuals)
+    figures = report.figures(result)
+    export.write_residuals(out_dir / "residuals.parquet", result.residuals, result.events)
     export.write_summary(out_dir / "summary.json", summary)
     report.write_report(out_dir / "report.html", summary, figures)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
         _print_result(summary, out_dir)
-
-
-def _figures(result: Any) -> dict[str, str]:
-    from ftaudit import report
-
-    t_s = (result.grid.t_ns - result.grid.t_ns[0]) * 1e-9
-    figs = {"motion": report.motion_figure(t_s, result.grid.q, result.robot.joint_names)}
-    res = result.residuals
-    if res.joints is not None:
-        figs["joints"] = report.fit_figure(t_s, res.joints, "Joint torques")
-    if res.base is not None:
-        figs["base"] = report.fit_figure(t_s, res.base, "Base wrench")
-    return figs
 
 
 def _stem(log: Path) -> str:
@@ -159,6 +146,12 @@ def _print_result(s: dict[str, Any], out_dir: Path) -> None:
         typer.echo(f"base wrench residual RMS [N, N, N, N m, N m, N m]: {rms}")
         off = s["alignment"]["clock_offset_s"]
         typer.echo(f"F/T clock offset: {off * 1e3:+.3f} ms")
+    for e in s["events"]:
+        force = "-" if e["peak_force_N"] is None else f"{e['peak_force_N']:.2f} N"
+        typer.echo(
+            f"event {e['t_start_s']:8.3f} .. {e['t_end_s']:8.3f} s  {force:>10}  "
+            f"{'+'.join(e['layouts']):<12} link {e['link_hint'] or '-'}"
+        )
     for f in s["findings"]:
         typer.echo(f"{f['severity']}: {f['message']}")
     typer.echo(f"wrote {out_dir / 'report.html'}, summary.json, residuals.parquet")

@@ -17,7 +17,8 @@ Noise (per channel, from the residual itself; the cell file may override it):
 - drift-rate random walk ``q_d = q_b / drift_time_s^2``; external effect during events: the
   random-walk intensity that gives the e-estimate a time constant ``ext_time_constant_s``.
 
-Detection runs offline, in passes: filter with the current event mask (bias frozen inside),
+Detection runs offline, in passes (until at most 1 % of the event samples change): filter with
+the current event mask (bias frozen inside),
 test the quiet innovation ``nu_q = z - b_pred`` (normalised by its variance ``S_q``) with a
 multi-scale GLR for a mean shift, ``T_w(k) = sum_c (sum_{window of w ending at k} nu_q/sqrt(S_q))^2
 / w``, chi-square with m degrees of freedom under no contact. Every sample, every window and every
@@ -45,6 +46,7 @@ from ftaudit.residuals import Layout, Residuals
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
+CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
 MIN_QUIET_BLOCKS = 100  # 1 s of contact-free data at least for the consistency verdict
 SIGNIFICANT_Z = 5.0  # a channel responds to an event when its mean innovation is this many sigma
 CONSISTENCY_TOLERANCE = 0.1  # |mean NIS / m - 1| accepted beyond the chi-square bounds
@@ -453,6 +455,7 @@ def analyse_events(
     margin = round(dcfg.margin_s / dt)
     mask = np.zeros(M, dtype=bool)
     passes = 0
+    converged = False
     for attempt in range(1, dcfg.passes + 1):
         passes = attempt
         # noise from the contact-free samples found so far (all samples in the first pass)
@@ -483,11 +486,13 @@ def analyse_events(
             np.cumsum(w[name], axis=0, out=C[name][1:])
         groups = group_events(found, C, th, margin)
         new_mask = event_mask(groups, M, margin)
-        if np.array_equal(new_mask, mask):
-            break
+        changed = int(np.count_nonzero(new_mask != mask))
         mask = new_mask
-    else:
-        # not converged: the reported filter must be the one run with the reported mask
+        converged = changed <= CONVERGED_FRACTION * max(int(mask.sum()), 1)
+        if converged:
+            break
+    if changed:
+        # the reported filter must be the one run with the reported mask
         runs = {
             name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
             for name, lay in layouts.items()
@@ -499,7 +504,7 @@ def analyse_events(
     t0 = res.t_ns[0] if M else 0
     events = tuple(_describe(s, e, g, filters, robot, q, res.t_ns, t0, th, M) for s, e, g in groups)
     consistency = {name: _consistency(f, mask, th, dt) for name, f in filters.items()}
-    findings = _findings(consistency, events, passes, dcfg)
+    findings = _findings(consistency, events, passes, converged)
     return (
         EventAnalysis(
             filters=filters,
@@ -558,7 +563,7 @@ def _findings(
     consistency: dict[str, Consistency],
     events: tuple[Event, ...],
     passes: int,
-    cfg: DetectionConfig,
+    converged: bool,
 ) -> list[Finding]:
     out = []
     for name, c in consistency.items():
@@ -574,12 +579,13 @@ def _findings(
                     "missed; set [filter] noise in the cell file or fix the model",
                 )
             )
-    if passes == cfg.passes and passes > 1:
+    if not converged:
         out.append(
             Finding(
                 "events.not_converged",
                 Severity.INFO,
-                f"event masks still changed after {passes} detection passes",
+                f"event extents still changed by more than "
+                f"{100 * CONVERGED_FRACTION:g} % after {passes} detection passes",
             )
         )
     if events:

@@ -4,7 +4,10 @@
 ``<ch>_meas``, ``<ch>_pred``, ``<ch>_res`` (float64; N m for joints named by the model's joint
 names, N / N m for ``base_fx .. base_mz`` in the sensor frame, robot-on-mount convention), and the
 validity masks ``valid_joints`` / ``valid_base`` (bool; False in gaps, near NaN, outside a
-stream).
+stream); from the residual filter (ftaudit.kalman, ftaudit.events) ``<ch>_ext`` (the filtered
+external effect: the contact's torque or wrench, 0 outside events) and ``<ch>_bias`` (the
+estimated sensor bias, including drift), and ``event`` (bool; inside a collision event, with the
+margin over which the bias is frozen).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from typing import Any
 import pandas as pd
 
 from ftaudit.errors import ReportError
+from ftaudit.events import EventAnalysis
 from ftaudit.residuals import Residuals, residual_columns
 
 
@@ -60,7 +64,13 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     atomic_write(path, lambda p: write_text(p, text))
 
 
-def write_residuals(path: Path, res: Residuals) -> None:
+def write_residuals(path: Path, res: Residuals, ev: EventAnalysis) -> None:
     """residuals.parquet (columns in the module docstring)."""
-    frame = pd.DataFrame(residual_columns(res))
+    cols = residual_columns(res)
+    for f in ev.filters.values():
+        for k, ch in enumerate(f.layout.channels):
+            cols[f"{ch}_ext"] = f.run.e[:, k]
+            cols[f"{ch}_bias"] = f.run.b[:, k]
+    cols["event"] = ev.mask
+    frame = pd.DataFrame(cols)
     atomic_write(path, lambda p: frame.to_parquet(p, index=False))

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import base64
 import io
+import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -19,8 +20,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
+from ftaudit.events import LayoutFilter
 from ftaudit.export import atomic_write, write_text
 from ftaudit.residuals import Layout
+
+if TYPE_CHECKING:
+    from ftaudit.pipeline import Analysis
 
 PLOT_POINTS = 2000
 
@@ -90,6 +95,116 @@ def motion_figure(t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> str
     ax.set_title("Joint positions", fontsize=9)
     fig.tight_layout()
     return _png(fig)
+
+
+MAX_SHADED_EVENTS = 300
+
+
+def _shade(ax: Any, spans: list[tuple[float, float]]) -> None:
+    for s, e in spans[:MAX_SHADED_EVENTS]:
+        ax.axvspan(s, e, color="tab:red", alpha=0.15, lw=0)
+
+
+def external_figure(
+    t_s: np.ndarray, f: LayoutFilter, spans: list[tuple[float, float]], title: str
+) -> str:
+    """The filtered external effect per channel, events shaded."""
+    m = len(f.layout.channels)
+    fig, axes = plt.subplots(m, 1, figsize=(11, 1.25 * m + 0.6), squeeze=False, sharex=True)
+    for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
+        ax = axes[k][0]
+        tt, yy = decimate_minmax(t_s, _masked(f.run.e[:, k], f.layout.valid))
+        ax.plot(tt, yy, lw=0.8, color="tab:purple")
+        _shade(ax, spans)
+        ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
+    axes[0][0].set_title(f"{title}: filtered external effect (events shaded)", fontsize=9)
+    axes[-1][0].set_xlabel("time [s]")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def bias_figure(t_s: np.ndarray, f: LayoutFilter, title: str) -> str:
+    """Bias estimate with its 2-sigma band per channel."""
+    m = len(f.layout.channels)
+    fig, axes = plt.subplots(m, 1, figsize=(11, 1.1 * m + 0.6), squeeze=False, sharex=True)
+    for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
+        ax = axes[k][0]
+        b = f.run.b[:, k]
+        sd = np.sqrt(np.maximum(f.run.var_b[:, k], 0))
+        tt, lo = decimate_minmax(t_s, b - 2 * sd)
+        _, hi = decimate_minmax(t_s, b + 2 * sd)
+        ax.fill_between(tt, lo, hi, color="tab:green", alpha=0.2, lw=0)
+        tt, yy = decimate_minmax(t_s, b)
+        ax.plot(tt, yy, lw=0.8, color="tab:green")
+        ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
+    axes[0][0].set_title(f"{title}: estimated bias (with drift), 2-sigma band", fontsize=9)
+    axes[-1][0].set_xlabel("time [s]")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def detection_figure(
+    t_s: np.ndarray,
+    statistic: dict[str, np.ndarray],
+    nis: dict[str, tuple[np.ndarray, int]],
+    spans: list[tuple[float, float]],
+) -> str:
+    """Detection statistic (largest T_w / alarm level; alarm at 1) and 1 s means of block NIS."""
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 4.8), sharex=True)
+    for name, s in statistic.items():
+        tt, yy = decimate_minmax(t_s, np.maximum(s, 1e-3))
+        ax.semilogy(tt, yy, lw=0.7, label=name)
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="alarm level")
+    _shade(ax, spans)
+    ax.set_ylabel("max_w T_w / alarm", fontsize=8)
+    ax.legend(fontsize=7, loc="upper right")
+    ax.set_title("Detection statistic (multi-scale GLR on innovations)", fontsize=9)
+    for name, (series, dof) in nis.items():
+        line = ax2.plot(t_s[: series.size], series, lw=0.8, label=f"{name} (expected {dof})")
+        ax2.axhline(dof, color=line[0].get_color(), lw=0.6, ls=":")
+    _shade(ax2, spans)
+    ax2.set_ylabel("NIS, 1 s mean\n(contact-free)", fontsize=8)
+    ax2.set_xlabel("time [s]")
+    ax2.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray, int]:
+    """1 s means of the per-sample NIS over contact-free samples (NaN where there are none)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nis = np.sum(f.run.nu**2 / f.run.S, axis=1)
+    nis = np.where(mask | ~np.isfinite(nis), np.nan, nis)
+    n = max(1, round(1.0 / dt))
+    nb = nis.size // n
+    if nb == 0:
+        return np.array([]), f.run.nu.shape[1]
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        means = np.nanmean(nis[: nb * n].reshape(nb, n), axis=1)
+    return np.repeat(means, n), f.run.nu.shape[1]
+
+
+def figures(a: Analysis) -> dict[str, str]:
+    """Every figure of the report, as embedded PNG data URLs."""
+    t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
+    figs = {"motion": motion_figure(t_s, a.grid.q, a.robot.joint_names)}
+    res = a.residuals
+    if res.joints is not None:
+        figs["joints"] = fit_figure(t_s, res.joints, "Joint torques")
+    if res.base is not None:
+        figs["base"] = fit_figure(t_s, res.base, "Base wrench")
+    ev = a.events
+    spans = [(e.t_start_s, e.t_end_s) for e in ev.events]
+    titles = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
+    dt = a.grid.period_ns * 1e-9
+    for name, f in ev.filters.items():
+        figs[f"ext_{name}"] = external_figure(t_s, f, spans, titles[name])
+        figs[f"bias_{name}"] = bias_figure(t_s, f, titles[name])
+    if ev.filters:
+        nis = {name: nis_series(f, ev.mask, dt) for name, f in ev.filters.items()}
+        figs["detection"] = detection_figure(t_s, ev.statistic, nis, spans)
+    return figs
 
 
 def _env() -> Environment:
