@@ -154,7 +154,8 @@ def filter_params(
     n0 = max(first.shape[0], 1)
     p0_b = np.pi / 2 * R / n0 + q_b * 1.0
     p0_d = (3 * noise.sigma / fcfg.drift_time_s) ** 2 + q_d * 1.0
-    spread = np.array([_mad_sigma(z[valid][:, c]) for c in range(z.shape[1])])
+    sub = z[valid][:: max(1, int(valid.sum()) // 20000)]  # a rough scale is all p0_e needs
+    spread = np.array([_mad_sigma(sub[:, c]) for c in range(z.shape[1])])
     p0_e = (10 * np.fmax(spread, noise.sigma)) ** 2
     return kalman.FilterParams(
         R=R, q_b=q_b, q_d=q_d, q_e=q_e, p0_b=p0_b, p0_d=p0_d, p0_e=p0_e, b0=b0
@@ -195,22 +196,32 @@ def normalised_innovations(run: kalman.FilterRun, valid: np.ndarray) -> np.ndarr
     return np.where(valid[:, None] & np.isfinite(w), w, 0.0)
 
 
-def window_statistic(w: np.ndarray, valid: np.ndarray, n: int) -> np.ndarray:
+def cumulative(w: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative sums (M+1, m) of the normalised innovations and (M+1,) of the valid count."""
+    C = np.zeros((w.shape[0] + 1, w.shape[1]))
+    np.cumsum(w, axis=0, out=C[1:])
+    cv = np.zeros(w.shape[0] + 1)
+    np.cumsum(valid, out=cv[1:])
+    return C, cv
+
+
+def window_statistic(C: np.ndarray, cv: np.ndarray, n: int) -> np.ndarray:
     """GLR of a mean shift over the window of n samples ending at each k: chi-square(m) under H0.
 
-    ``T(k) = sum_c (sum_window w_c)^2 / n_valid``; 0 where fewer than half the window is valid.
+    ``T(k) = sum_c (sum_window w_c)^2 / n_valid`` from the cumulative sums; 0 where fewer than
+    half the window is valid.
     """
-    M = w.shape[0]
-    C = np.zeros((M + 1, w.shape[1]))
-    np.cumsum(w, axis=0, out=C[1:])
-    cv = np.zeros(M + 1)
-    np.cumsum(valid, out=cv[1:])
-    k = np.arange(M)
-    lo = np.maximum(k + 1 - n, 0)
-    s = C[k + 1] - C[lo]
-    cnt = cv[k + 1] - cv[lo]
+    M = C.shape[0] - 1
+    s = np.empty((M, C.shape[1]))
+    cnt = np.empty(M)
+    head = min(n - 1, M)
+    s[:head] = C[1 : head + 1] - C[0]
+    cnt[:head] = cv[1 : head + 1] - cv[0]
+    if M >= n:
+        np.subtract(C[n:], C[:-n], out=s[n - 1 :])
+        np.subtract(cv[n:], cv[:-n], out=cnt[n - 1 :])
     with np.errstate(invalid="ignore", divide="ignore"):
-        T = np.sum(s**2, axis=1) / cnt
+        T = np.einsum("ij,ij->i", s, s) / cnt
     return np.where(cnt >= max(1, n // 2), T, 0.0)
 
 
@@ -252,16 +263,15 @@ class Detection:
 
 
 def detect(
-    name: str, w: np.ndarray, valid: np.ndarray, th: Thresholds
+    name: str, C: np.ndarray, cv: np.ndarray, th: Thresholds
 ) -> tuple[list[Detection], np.ndarray]:
-    """Events seen by one detector, and its largest statistic over windows per sample."""
-    M = w.shape[0]
-    C = np.zeros((M + 1, w.shape[1]))
-    np.cumsum(w, axis=0, out=C[1:])
+    """Events seen by one detector (from its cumulative sums), and its largest statistic over
+    windows per sample (relative to the alarm level)."""
+    M = C.shape[0] - 1
     found: list[Detection] = []
     t_max = np.zeros(M)
     for i, n in enumerate(th.windows):
-        T = window_statistic(w, valid, n)
+        T = window_statistic(C, cv, n)
         np.maximum(t_max, T / th.on[name][i], out=t_max)
         on = T > th.on[name][i]
         if not on.any():
@@ -480,10 +490,9 @@ def analyse_events(
         stat: dict[str, np.ndarray] = {}
         C: dict[str, np.ndarray] = {}
         for name in dof:
-            d, stat[name] = detect(name, w[name], v[name], th)
+            C[name], cv = cumulative(w[name], v[name])
+            d, stat[name] = detect(name, C[name], cv, th)
             found += d
-            C[name] = np.zeros((M + 1, w[name].shape[1]))
-            np.cumsum(w[name], axis=0, out=C[name][1:])
         groups = group_events(found, C, th, margin)
         new_mask = event_mask(groups, M, margin)
         changed = int(np.count_nonzero(new_mask != mask))

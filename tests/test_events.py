@@ -266,3 +266,19 @@ def test_bias_time_constant_matches_the_filter():
     K = pred / (pred + R[0])
     tau = events.bias_time_constant(R, q, DT)[0]
     assert tau == pytest.approx(-DT / np.log1p(-K), rel=1e-6)
+
+
+def test_window_statistic_equals_the_plain_sum():
+    """The cumulative-sum statistic equals the window sums written out, invalid samples too."""
+    rng = np.random.default_rng(3)
+    w = rng.normal(size=(300, 4))
+    valid = rng.random(300) > 0.1
+    w[~valid] = 0.0
+    C, cv = events.cumulative(w, valid)
+    for n in (1, 5, 37):
+        T = events.window_statistic(C, cv, n)
+        for k in range(300):
+            lo = max(0, k + 1 - n)
+            cnt = valid[lo : k + 1].sum()
+            want = np.sum(w[lo : k + 1].sum(axis=0) ** 2) / cnt if cnt >= max(1, n // 2) else 0.0
+            assert T[k] == pytest.approx(want, rel=1e-12, abs=1e-12)
