@@ -177,6 +177,20 @@ def _gaps(topic: str, ts: np.ndarray, period: float, factor: float, t0: int) -> 
     return tuple(Gap(topic, (int(ts[i]) - t0) * 1e-9, float(dt[i]) * 1e-9) for i in idx)
 
 
+def _gap_findings(topic: str, gaps: tuple[Gap, ...], factor: float) -> list[Finding]:
+    if not gaps:
+        return []
+    total = sum(g.duration_s for g in gaps)
+    return [
+        Finding(
+            "align.gaps",
+            Severity.WARNING,
+            f"{topic}: {len(gaps)} gap(s) longer than {factor:g} periods, "
+            f"{total:.3f} s in all (masked, not analysed)",
+        )
+    ]
+
+
 def _interval_valid(ts: np.ndarray, grid: np.ndarray, max_dt: float) -> np.ndarray:
     """True where the grid time lies inside [ts[0], ts[-1]] in an interval no longer than max_dt."""
     j = np.searchsorted(ts, grid, side="right")
@@ -227,16 +241,7 @@ def align_joints(
     grid = ts[0] + np.arange(m, dtype=np.int64) * period_ns
     gaps = _gaps(stream.topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
     timing = _with_gaps(stamps.timing, gaps)
-    if gaps:
-        total = sum(g.duration_s for g in gaps)
-        findings.append(
-            Finding(
-                "align.gaps",
-                Severity.WARNING,
-                f"{stream.topic}: {len(gaps)} gap(s) longer than {cfg.gap_factor:g} periods, "
-                f"{total:.3f} s in all (masked, not analysed)",
-            )
-        )
+    findings += _gap_findings(stream.topic, gaps, cfg.gap_factor)
     valid = _interval_valid(ts, grid, cfg.gap_factor * period_ns)
     o = stamps.order
     q = _interp(ts, pos[o], grid)
@@ -415,16 +420,7 @@ def resample_wrench(
     period = 1e9 / stamps.timing.rate_hz
     gaps = _gaps(stream.topic, ts, period, cfg.gap_factor, int(joints.t_ns[0]))
     timing = _with_gaps(stamps.timing, gaps)
-    if gaps:
-        total = sum(g.duration_s for g in gaps)
-        findings.append(
-            Finding(
-                "align.gaps",
-                Severity.WARNING,
-                f"{stream.topic}: {len(gaps)} gap(s) longer than {cfg.gap_factor:g} periods, "
-                f"{total:.3f} s in all (masked, not analysed)",
-            )
-        )
+    findings += _gap_findings(stream.topic, gaps, cfg.gap_factor)
     valid = _interval_valid(ts, target, cfg.gap_factor * period)
     if not valid.any():
         raise AnalysisError(
