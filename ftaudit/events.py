@@ -783,26 +783,6 @@ def noncentrality(gamma: float, m: int, p_detect: float) -> float:
     return float(brentq(f, 0.0 if f(1e-12) < 0 else 1e-12, hi))
 
 
-def minimum_detectable_force(
-    H: np.ndarray, sigma: np.ndarray, window: int, gamma: float, p_detect: float
-) -> np.ndarray:
-    """Smallest constant force (N) detected with probability p_detect by a window of n samples.
-
-    H: (N, m, 3) residual per newton of a force in each of 3 directions (for joints ``-J_v^T``,
-    for the base the transport into the sensor frame); sigma: (m,) white-noise sigma per channel.
-    For a unit direction u the GLR's noncentrality is ``n F^2 u^T H^T R^-1 H u``, so
-    ``F_min(u) = sqrt(lambda0 / (n u^T H^T R^-1 H u))``; returned for the worst direction (the
-    smallest eigenvalue), (N,) N, inf where a direction is unseen.
-    """
-    m = sigma.size
-    lam0 = noncentrality(gamma, m, p_detect)
-    Hn = H / sigma[None, :, None]
-    info = np.einsum("kmi,kmj->kij", Hn, Hn) * window
-    ev = np.linalg.eigvalsh(info)[:, 0]
-    with np.errstate(divide="ignore"):
-        return np.where(ev > 0, np.sqrt(lam0 / np.maximum(ev, 1e-300)), np.inf)
-
-
 def bias_time_constant(R: np.ndarray, q_b: np.ndarray, dt: float) -> np.ndarray:
     """Time constant (s) with which the steady-state bias filter absorbs a step, per channel.
 
