@@ -17,6 +17,7 @@ with positions only, v and a are the first and second derivatives of q.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -320,6 +321,7 @@ def _wrench_stamps(stream: WrenchStream, cfg: AlignmentConfig) -> tuple[_Stamps,
 
 
 CONTACT_MARGIN_S = 0.1
+LOAD_OFFSET_SAMPLES = 50_000  # samples of the offset search when a persistent load is fitted too
 
 
 def _robust_scale(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -328,25 +330,47 @@ def _robust_scale(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return med, 1.4826 * np.median(np.abs(r - med), axis=0)
 
 
+def _unit_ee_wrench_transport(p_ee: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
+    """(n, 6, 6): the base reading (sensor frame) per unit EE wrench component [f; mu] (F_0).
+
+    eq. (6) and the sensor pose: ``[R f; R (mu + p x f) + r x R f]`` with T_0^b = [R, r].
+    """
+    R, r = sensor_pose[:3, :3], sensor_pose[:3, 3]
+    n = p_ee.shape[0]
+    A = np.zeros((n, 6, 6))
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 1.0
+        A[:, :3, i] = R[:, i]
+        A[:, 3:, i] = np.cross(p_ee, e) @ R.T + np.cross(r, R[:, i])
+        A[:, 3:, 3 + i] = R[:, i]
+    return A
+
+
 def estimate_clock_offset(
     joints: JointGrid,
     predicted: np.ndarray,
     stream: WrenchStream,
     cfg: AlignmentConfig,
     max_samples: int = 200_000,
+    ee_position: Callable[[np.ndarray], np.ndarray] | None = None,
+    sensor_pose: np.ndarray | None = None,
 ) -> tuple[float, float]:
     """Weighted least-squares offset (s) of the F/T clock against the joint clock, and its
     standard error.
 
-    The residual ``r_c(t; d) = W_c(t + d) - W_pred,c(t)`` (centred) of each channel c is weighted
-    by its robust scale ``s_c`` (1.4826 MAD), the maximum-likelihood weighting for white residuals:
-    a channel carries offset information in proportion to ``(dW_pred/dt)^2 / s_c^2``. Contacts are
-    not model, so samples beyond 4 s_c in any channel, and CONTACT_MARGIN_S around them (the
-    rise and fall of a contact below that level), are left out. The cost ``c(d)`` = mean of
-    ``(r/s)^2`` is minimised on whole periods within +-max_clock_offset_s, the mask and scales are
-    re-estimated at the best lag and the search repeated once; the vertex of the parabola through
-    the best lag and its neighbours refines it (c is quadratic in d near its minimum).
-    Standard error: with curvature ``kappa = (c(-1) - 2 c(0) + c(1)) / 2`` per period^2 over
+    The residual ``r_c(t; d) = W_c(t + d) - W_pred,c(t)`` of each channel c is weighted by its
+    robust scale ``s_c`` (1.4826 MAD), the maximum-likelihood weighting for white residuals: a
+    channel carries offset information in proportion to ``(dW_pred/dt)^2 / s_c^2``. What is not
+    the clock is fitted out at every lag: each channel's mean (the sensor bias) and, when
+    ``ee_position`` (sample indices -> (n, 3) EE positions in F_0) and ``sensor_pose`` are
+    given, a persistent EE wrench F (an unmodelled payload), whose base reading changes with the
+    pose and would otherwise pull the lag. Contacts are not model, so samples beyond 4 s_c of the
+    fit in any channel, and CONTACT_MARGIN_S around them, are left out. The cost ``c(d)`` = mean of
+    the squared weighted post-fit residual is minimised on whole periods within
+    +-max_clock_offset_s, the mask and scales re-estimated at the best lag and the search
+    repeated once; the vertex of the parabola through the best lag and its neighbours refines
+    it. Standard error: with curvature ``kappa = (c(-1) - 2 c(0) + c(1)) / 2`` per period^2 over
     M = samples x channels terms, ``sqrt(c_min / (M kappa))`` periods (white residuals; drift
     makes the true error larger).
     """
@@ -355,7 +379,9 @@ def estimate_clock_offset(
     w = stream.wrench[stamps.order]
     period = joints.period_ns
     max_lag = round(cfg.max_clock_offset_s * 1e9 / period)
-    stride = max(1, int(np.count_nonzero(joints.valid)) // max_samples)
+    with_load = ee_position is not None and sensor_pose is not None
+    cap = min(max_samples, LOAD_OFFSET_SAMPLES) if with_load else max_samples
+    stride = max(1, int(np.count_nonzero(joints.valid)) // cap)
     sel = np.flatnonzero(joints.valid)[::stride]
     pred = predicted[sel]
     lags = np.arange(-max_lag, max_lag + 1)
@@ -365,36 +391,72 @@ def estimate_clock_offset(
     ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
     meas_ext = _interp(ts, w, ext)
     inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
-
-    def residual(lag: int) -> tuple[np.ndarray, np.ndarray]:
-        idx = sel + lag + max_lag
-        return meas_ext[idx] - pred, inside_ext[idx]
-
-    def scales_and_mask(r: np.ndarray, inside: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        med, sc = _robust_scale(r[inside])
-        sc = np.maximum(sc, 1e-12 * max(float(sc.max()), 1e-300))
-        ok = inside & np.all(np.abs(r - med) <= 4 * sc, axis=1)
-        return sc, _erode(ok, margin)
-
-    def cost_at(lag: int, sc: np.ndarray, keep: np.ndarray) -> float:
-        r, inside = residual(lag)
-        use = keep & inside
-        if use.sum() < 10:
-            return float("inf")
-        z = r[use] / sc
-        return float(np.mean((z - z.mean(axis=0)) ** 2))
-
-    r0, inside0 = residual(0)
-    if inside0.sum() < 10:
+    core = inside_ext[sel] & inside_ext[sel + 2 * max_lag]  # inside the F/T stream at every lag
+    if core.sum() < 10:
         raise AnalysisError("cannot estimate the F/T clock offset: the streams do not overlap")
-    sc, keep = scales_and_mask(r0, inside0)
+    A = None
+    if with_load:
+        assert ee_position is not None and sensor_pose is not None
+        A = _unit_ee_wrench_transport(ee_position(sel), sensor_pose)
+
+    def residual(lag: int) -> np.ndarray:
+        return np.asarray(meas_ext[sel + lag + max_lag] - pred)
+
+    class Fit:
+        """Weighted least squares of channel means (and the EE wrench) on the kept samples;
+        the normal matrix does not depend on the lag."""
+
+        def __init__(self, sc: np.ndarray, keep: np.ndarray) -> None:
+            self.sc, self.keep = sc, keep
+            n = int(keep.sum())
+            self.n = n
+            self.At = A[keep] / sc[None, :, None] if A is not None else None
+            p = 6 + (6 if self.At is not None else 0)
+            G = np.zeros((p, p))
+            G[:6, :6] = np.eye(6) * n
+            if self.At is not None:
+                cross = self.At.sum(axis=0)  # (6 channels, 6 wrench components)
+                G[:6, 6:] = cross
+                G[6:, :6] = cross.T
+                G[6:, 6:] = np.einsum("kci,kcj->ij", self.At, self.At)
+            self.Ginv = np.linalg.pinv(G)
+
+        def theta_and_cost(self, r: np.ndarray) -> tuple[np.ndarray, float]:
+            z = r[self.keep] / self.sc
+            rhs = [z.sum(axis=0)]
+            if self.At is not None:
+                rhs.append(np.einsum("kci,kc->i", self.At, z))
+            b = np.concatenate(rhs)
+            theta = self.Ginv @ b
+            return theta, float((np.sum(z**2) - b @ theta) / (self.n * 6))
+
+        def post(self, r: np.ndarray, theta: np.ndarray) -> np.ndarray:
+            """Post-fit residual of every selected sample, channel units."""
+            fitted = np.broadcast_to(theta[:6] * self.sc, r.shape)
+            if A is not None:
+                fitted = fitted + np.einsum("kci,i->kc", A, theta[6:]) * 1.0
+            return np.asarray(r - fitted)
+
+    def scales_and_mask(r: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        med, sc = _robust_scale(r[ok])
+        sc = np.maximum(sc, 1e-12 * max(float(sc.max()), 1e-300))
+        good = ok & np.all(np.abs(r - med) <= 4 * sc, axis=1)
+        return sc, _erode(good, margin) & core
+
+    r0 = residual(0)
+    sc, keep = scales_and_mask(r0 - np.median(r0[core], axis=0), core)
     for attempt in range(2):
-        cost = np.array([cost_at(int(lag), sc, keep) for lag in lags])
-        if not np.isfinite(cost).any():
-            raise AnalysisError("cannot estimate the F/T clock offset: the streams do not overlap")
+        if keep.sum() < 10:
+            raise AnalysisError(
+                "cannot estimate the F/T clock offset: too few contact-free samples"
+            )
+        fit = Fit(sc, keep)
+        cost = np.array([fit.theta_and_cost(residual(int(lag)))[1] for lag in lags])
         b = int(np.argmin(cost))
         if attempt == 0:
-            sc, keep = scales_and_mask(*residual(int(lags[b])))
+            rb = residual(int(lags[b]))
+            theta, _ = fit.theta_and_cost(rb)
+            sc, keep = scales_and_mask(fit.post(rb, theta), core)
     frac = 0.0
     stderr = float("inf")
     if 0 < b < lags.size - 1 and np.isfinite(cost[b - 1]) and np.isfinite(cost[b + 1]):

@@ -47,6 +47,8 @@ from ftaudit.residuals import Layout, Residuals
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
+STATIC_LOAD_SAMPLES = 2000  # samples of the persistent-load fit
+STATIC_LOAD_ALPHA = 1e-6  # false-alarm probability of declaring a persistent load
 MIN_QUIET_BLOCKS = 100  # 1 s of contact-free data at least for the consistency verdict
 SIGNIFICANT_Z = 5.0  # a channel responds to an event when its mean innovation is this many sigma
 CONSISTENCY_TOLERANCE = 0.1  # |mean NIS / m - 1| accepted beyond the chi-square bounds
@@ -379,6 +381,119 @@ def event_mask(spans: list[tuple[int, int, list[Detection]]], M: int, margin: in
 
 
 # ------------------------------------------------------------------------------------------
+# a persistent external load: separable from the bias only by pose change
+
+
+@dataclass(frozen=True)
+class StaticLoad:
+    """A persistent external wrench at the EE origin fitted jointly with the sensor biases.
+
+    wrench: (6,) [f; mu] BY the environment ON the robot, F_0 axes, N and N m (an unmodelled
+    payload's weight, a cable), its identifiable part; cov: (6, 6) its covariance
+    (pseudo-inverse of the information); chi2: ``wrench^T info wrench`` (chi-square with as many
+    dof as identifiable directions if there is no load); significant: chi2 above the level at
+    STATIC_LOAD_ALPHA; samples: contact-free samples used.
+    """
+
+    wrench: np.ndarray
+    cov: np.ndarray
+    chi2: float
+    threshold: float
+    significant: bool
+    samples: int
+
+
+def _unit_load_effects(
+    robot: model.RobotModel, q: np.ndarray, names: list[str]
+) -> dict[str, np.ndarray]:
+    """Residual per unit EE wrench component: {layout: (n, m, 6)} (eq. 5/6 with unit F)."""
+    n = q.shape[0]
+    out: dict[str, list[np.ndarray]] = {name: [] for name in names}
+    for i in range(6):
+        F = np.zeros((n, 6))
+        F[:, i] = 1.0
+        eff = dynamics.contact_effect(robot, q, robot.ee_frame, np.zeros(3), F)
+        if "joints" in out:
+            out["joints"].append(eff.tau)
+        if "base" in out:
+            out["base"].append(eff.base)
+    return {name: np.stack(v, axis=-1) for name, v in out.items()}
+
+
+def static_load(
+    layouts: dict[str, Layout], robot: model.RobotModel, q: np.ndarray, quiet: np.ndarray
+) -> StaticLoad | None:
+    """Fit ``z_c(t) = b_c + (A(q_t) F)_c`` over contact-free samples, all layouts at once.
+
+    A bias does not change with the pose; the residual of a persistent EE wrench F does
+    (``A = -J_ee^T`` for the joint torques, the transport into the sensor frame for the base),
+    so pose changes make both observable (DOMAIN.md section 6). Trimmed weighted least squares
+    on at most STATIC_LOAD_SAMPLES evenly spaced samples: each channel weighted by its robust
+    post-fit scatter (MAD), samples whose weighted residual exceeds the 99.9 % chi-square level
+    left out (contacts the event mask missed), four rounds; the covariance is widened by the
+    lag-1 autocorrelation rho of the post-fit residual (``n / n_eff = (1 + rho) / (1 - rho)``),
+    since drift and model error make neighbouring samples alike.
+    """
+    ok = quiet.copy()
+    for lay in layouts.values():
+        ok &= lay.valid & np.isfinite(lay.res).all(axis=1)
+    idx = np.flatnonzero(ok)
+    if idx.size < 50:
+        return None
+    idx = idx[np.unique(np.linspace(0, idx.size - 1, STATIC_LOAD_SAMPLES).astype(int))]
+    names = list(layouts)
+    effects = _unit_load_effects(robot, q[idx], names)
+    n = idx.size
+    nb = sum(len(layouts[k].channels) for k in names)
+    blocks_X, blocks_z, chan = [], [], []
+    col = 0
+    for name in names:
+        m = len(layouts[name].channels)
+        bias_cols = np.zeros((n, m, nb))
+        bias_cols[:, np.arange(m), col + np.arange(m)] = 1.0
+        blocks_X.append(np.concatenate([bias_cols, effects[name]], axis=2))
+        blocks_z.append(layouts[name].res[idx])
+        chan.append(np.arange(m) + col)
+        col += m
+    X = np.concatenate(blocks_X, axis=1)  # (n, nb, nb + 6)
+    z = np.concatenate(blocks_z, axis=1)  # (n, nb)
+    w = np.ones(nb)
+    use = np.ones(n, dtype=bool)
+    limit = chi2.ppf(0.999, nb)
+    for _ in range(4):
+        # trimmed least squares: contacts the mask missed are sparse outliers, a persistent
+        # load is everywhere; weights from each channel's robust post-fit scatter
+        Xw = (X[use] * w[None, :, None]).reshape(int(use.sum()) * nb, -1)
+        theta, *_ = np.linalg.lstsq(Xw, (z[use] * w).ravel(), rcond=None)
+        r = z - np.einsum("knp,p->kn", X, theta)
+        w = 1.0 / np.maximum([_mad_sigma(r[use, c]) for c in range(nb)], 1e-12)
+        use = np.sum((r * w) ** 2, axis=1) < limit
+        if use.sum() < 50:
+            return None
+    n = int(use.sum())
+    Xw = (X[use] * w[None, :, None]).reshape(n * nb, -1)
+    theta, *_ = np.linalg.lstsq(Xw, (z[use] * w).ravel(), rcond=None)
+    r = (z[use] - np.einsum("knp,p->kn", X[use], theta)) * w
+    rho = float(np.clip(np.mean(r[1:] * r[:-1]) / max(np.mean(r**2), 1e-300), 0.0, 0.99))
+    # Information about F with the biases profiled out (Schur complement); only its range is
+    # identifiable: from the base alone f and mu are collinear with the biases except through
+    # p(t) x f, so the test uses the identifiable directions and their number as dof.
+    G = Xw.T @ Xw
+    Gbb, GbF, GFF = G[:nb, :nb], G[:nb, nb:], G[nb:, nb:]
+    info = (GFF - GbF.T @ np.linalg.solve(Gbb, GbF)) * (1 - rho) / (1 + rho)
+    lam, V = np.linalg.eigh((info + info.T) / 2)
+    ident = lam > 1e-9 * max(float(lam.max()), 1e-300)
+    F = V[:, ident] @ (V[:, ident].T @ theta[-6:])  # the identifiable part of the wrench
+    stat = float(np.sum(lam[ident] * (V[:, ident].T @ F) ** 2))
+    dof = int(ident.sum())
+    if dof == 0:
+        return None
+    gamma = float(chi2.isf(STATIC_LOAD_ALPHA, dof))
+    covF = (V[:, ident] / lam[ident]) @ V[:, ident].T
+    return StaticLoad(F, covF, stat, gamma, stat > gamma, n)
+
+
+# ------------------------------------------------------------------------------------------
 # the whole stage
 
 
@@ -436,6 +551,7 @@ class EventAnalysis:
     statistic: dict[str, np.ndarray]  # per detector (M,): max over windows of T_w / alarm level
     consistency: dict[str, Consistency]
     passes: int
+    static_load: StaticLoad | None = None
 
 
 def _layouts(res: Residuals) -> dict[str, Layout]:
@@ -513,6 +629,10 @@ def analyse_events(
     t0 = res.t_ns[0] if M else 0
     events = tuple(_describe(s, e, g, filters, robot, q, res.t_ns, t0, th, M) for s, e, g in groups)
     consistency = {name: _consistency(f, mask, th, dt) for name, f in filters.items()}
+    # a persistent EE load, told from the biases by pose change over the contact-free samples;
+    # reported, not subtracted (a slowly building contact is not constant, and drift is not a
+    # load: removing a fitted constant load from the whole log would hide or invent events)
+    load = static_load(layouts, robot, q, ~mask)
     findings = _findings(consistency, events, passes, converged)
     return (
         EventAnalysis(
@@ -523,9 +643,28 @@ def analyse_events(
             statistic=stat,
             consistency=consistency,
             passes=passes,
+            static_load=load,
         ),
-        findings,
+        findings + _load_findings(load),
     )
+
+
+def _load_findings(load: StaticLoad | None) -> list[Finding]:
+    if load is None or not load.significant:
+        return []
+    f = load.wrench[:3]
+    sd = np.sqrt(np.diag(load.cov)[:3])
+    return [
+        Finding(
+            "filter.static_load",
+            Severity.WARNING,
+            f"a persistent external load acts at the EE: force [{f[0]:.2f}, {f[1]:.2f}, "
+            f"{f[2]:.2f}] N (+- [{sd[0]:.2f}, {sd[1]:.2f}, {sd[2]:.2f}]), |f| "
+            f"{np.linalg.norm(f):.2f} N, seen through pose changes (chi2 {load.chi2:.0f} > "
+            f"{load.threshold:.0f}); an unmodelled payload? the filter's bias then carries its "
+            "pose-dependent part as drift; add it to [robot.payload] and analyse again",
+        )
+    ]
 
 
 def _consistency(f: LayoutFilter, mask: np.ndarray, th: Thresholds, dt: float) -> Consistency:

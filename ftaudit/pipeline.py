@@ -177,7 +177,16 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     if ws is not None:
         estimated = None
         if cfg.alignment.clock_offset_s is None:
-            estimated, stderr = align.estimate_clock_offset(grid, expected.base, ws, cfg.alignment)
+            estimated, stderr = align.estimate_clock_offset(
+                grid,
+                expected.base,
+                ws,
+                cfg.alignment,
+                ee_position=lambda idx: dynamics.frame_positions(
+                    robot, grid.q[idx], robot.ee_frame
+                ),
+                sensor_pose=robot.sensor_pose,
+            )
             offset = align.ClockOffset(
                 estimated, estimated, "least squares against the model", stderr
             )
@@ -370,6 +379,18 @@ def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
         "alarm": {k: _floats(v) for k, v in th.on.items()},
         "release": {k: _floats(v) for k, v in th.off.items()},
     }
+    load = ev.static_load
+    out["static_load"] = None
+    if load is not None:
+        out["static_load"] = {
+            "wrench_at_ee": _floats(load.wrench),
+            "wrench_std": _floats(np.sqrt(np.diag(load.cov))),
+            "frame": "robot base frame F_0 axes, about the EE origin; by environment on robot",
+            "chi2": load.chi2,
+            "threshold": load.threshold,
+            "significant": load.significant,
+            "samples": load.samples,
+        }
     out["false_alarms_per_hour"] = cfg.detection.false_alarms_per_hour
     out["passes"] = ev.passes
     out["event_samples"] = int(ev.mask.sum())

@@ -282,3 +282,40 @@ def test_window_statistic_equals_the_plain_sum():
             cnt = valid[lo : k + 1].sum()
             want = np.sum(w[lo : k + 1].sum(axis=0) ** 2) / cnt if cnt >= max(1, n // 2) else 0.0
             assert T[k] == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+def test_persistent_payload_is_told_from_bias_by_pose_change(tmp_path):
+    """A 1 kg payload the model does not know (a constant 9.81 N down at the EE for the whole
+    log): at one pose it would look like bias; across poses it is identified (within 3 sigma
+    of its covariance and 1 % of 9.81 N) and reported, no event is claimed for it, the filters
+    say that their bias no longer explains the residual (inconsistent), and the F/T clock
+    offset is not pulled by it (within 0.2 ms of 2 ms; before the offset search fitted the load
+    as a nuisance it came out at -7.4 ms)."""
+    robot = model.load_robot(model.RobotSpec(name="lwa4d"))
+    cfg = replace(noisy_config(duration_s=40.0, seed=13), contacts=())
+    load = sim.Contact(robot.ee_frame, 0.0, 40.0, (0.0, 0.0, -9.81), profile=sim.Profile.STEP)
+    _write(replace(cfg, contacts=(load,)), tmp_path / "payload.mcap")
+    a = analyze(tmp_path / "payload.mcap", _cell())
+    L = a.events.static_load
+    assert L is not None and L.significant
+    err = L.wrench[:3] - np.array([0.0, 0.0, -9.81])
+    assert np.all(np.abs(err) < 3 * np.sqrt(np.diag(L.cov)[:3]) + 1e-3)
+    assert abs(L.wrench[2] + 9.81) < 0.0981
+    assert a.events.events == ()
+    assert any(f.id == "filter.static_load" for f in a.findings)
+    assert not any(c.consistent for c in a.events.consistency.values())
+    assert a.base_grid is not None
+    assert a.base_grid.offset.applied_s == pytest.approx(0.002, abs=2e-4)
+
+
+@pytest.mark.parametrize("layout", ["both", "base"])
+def test_no_persistent_load_claimed_without_one(tmp_path, layout):
+    """No payload: the load test stays below its level (P(false) = 1e-6), with contacts in the
+    log and with the base sensor alone, where the wrench is only partly identifiable (f and mu
+    are collinear with the biases except through p(t) x f)."""
+    cfg = noisy_config(duration_s=8.0, seed=21, joints_present=layout == "both")
+    _write(cfg, tmp_path / "n.mcap")
+    a = analyze(tmp_path / "n.mcap", _cell())
+    L = a.events.static_load
+    assert L is not None and not L.significant
+    assert len(a.events.events) == 2
