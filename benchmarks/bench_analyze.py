@@ -61,7 +61,9 @@ def main() -> None:
     t = time.perf_counter()
     summary = pipeline.summary(a)
     export.write_summary(out / "summary.json", summary)
-    export.write_residuals(out / "residuals.parquet", a.residuals, a.events)
+    export.write_residuals(
+        out / "residuals.parquet", a.residuals, a.events, pipeline.sample_columns(a)
+    )
     t_write = time.perf_counter() - t
     t = time.perf_counter()
     from ftaudit.report import figures, write_report

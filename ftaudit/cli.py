@@ -119,7 +119,12 @@ def analyze(
     result = pipeline.analyze(log, cfg, progress=_say(quiet))
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
     figures = report.figures(result)
-    export.write_residuals(out_dir / "residuals.parquet", result.residuals, result.events)
+    export.write_residuals(
+        out_dir / "residuals.parquet",
+        result.residuals,
+        result.events,
+        pipeline.sample_columns(result),
+    )
     export.write_summary(out_dir / "summary.json", summary)
     report.write_report(out_dir / "report.html", summary, figures)
     if as_json:

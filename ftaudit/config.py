@@ -157,6 +157,7 @@ class DetectionConfig:
     release_probability: float = 0.99  # an event ends when the statistic is below this quantile
     margin_s: float = 0.02  # the bias stays frozen this long around each event
     passes: int = 4
+    window_s: float = 0.1  # contact duration assumed for the minimum detectable force
 
 
 @dataclass(frozen=True)
@@ -403,6 +404,7 @@ def _detection_config(raw: Mapping[str, Any], path: Path) -> DetectionConfig:
         ),
         margin_s=float(raw.get("margin_s", d.margin_s)),
         passes=int(raw.get("passes", d.passes)),
+        window_s=_positive(raw, "window_s", "detection", path, d.window_s),
     )
     if not (0 < out.detection_probability < 1 and 0 < out.release_probability < 1):
         raise ConfigError(

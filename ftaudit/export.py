@@ -7,7 +7,10 @@ validity masks ``valid_joints`` / ``valid_base`` (bool; False in gaps, near NaN,
 stream); from the residual filter (ftaudit.kalman, ftaudit.events) ``<ch>_ext`` (the filtered
 external effect: the contact's torque or wrench, 0 outside events) and ``<ch>_bias`` (the
 estimated sensor bias, including drift), and ``event`` (bool; inside a collision event, with the
-margin over which the bias is frozen).
+margin over which the bias is frozen); from ftaudit.observability, spread from the sampled poses
+to every sample (the nearest one): ``mdf_joints_N`` / ``mdf_base_N`` (minimum detectable EE force,
+worst direction, N; inf where a direction is blind) and ``sigma_min_joints`` (smallest singular
+value of the EE's joint-side map J_v^T, m).
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from ftaudit.errors import ReportError
@@ -64,7 +68,9 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     atomic_write(path, lambda p: write_text(p, text))
 
 
-def write_residuals(path: Path, res: Residuals, ev: EventAnalysis) -> None:
+def write_residuals(
+    path: Path, res: Residuals, ev: EventAnalysis, extra: dict[str, np.ndarray] | None = None
+) -> None:
     """residuals.parquet (columns in the module docstring)."""
     cols = residual_columns(res)
     for f in ev.filters.values():
@@ -72,5 +78,6 @@ def write_residuals(path: Path, res: Residuals, ev: EventAnalysis) -> None:
             cols[f"{ch}_ext"] = f.run.e[:, k]
             cols[f"{ch}_bias"] = f.run.b[:, k]
     cols["event"] = ev.mask
+    cols.update(extra or {})
     frame = pd.DataFrame(cols)
     atomic_write(path, lambda p: frame.to_parquet(p, index=False))

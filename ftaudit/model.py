@@ -365,6 +365,24 @@ def link_frames(robot: RobotModel) -> tuple[str, ...]:
     return tuple(out)
 
 
+def link_midpoints(robot: RobotModel) -> tuple[tuple[str, np.ndarray], ...]:
+    """Contact points along the chain: for each link, the middle of its segment to the next joint
+    (or to the EE frame for the last link), in the link frame's local coordinates (m)."""
+    m = robot.pin_model
+    frames = link_frames(robot)
+    out = []
+    for k, name in enumerate(frames):
+        fid = m.getFrameId(name)
+        here = m.frames[fid].placement
+        if k + 1 < robot.dof:
+            nxt = m.jointPlacements[k + 2]  # placement of joint k+2 in joint k+1's frame
+        else:
+            nxt = m.frames[m.getFrameId(robot.ee_frame)].placement
+        mid = here.actInv(nxt).translation / 2.0
+        out.append((name, np.array(mid, dtype=float)))
+    return tuple(out)
+
+
 def middle_link_frame(robot: RobotModel) -> str:
     """A body frame half-way along the chain (on joint ceil(dof/2)), for mid-link contacts."""
     return link_frames(robot)[(robot.dof + 1) // 2 - 1]

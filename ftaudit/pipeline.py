@@ -13,9 +13,11 @@ from typing import Any
 
 import numpy as np
 
-from ftaudit import __version__, align, dynamics, events, ingest, model, residuals
+from ftaudit import __version__, align, dynamics, events, ingest, model, observability, residuals
 from ftaudit.config import CellConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
+from ftaudit.events import EventAnalysis
+from ftaudit.observability import BlindInterval, Detectability, Observability
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
 from ftaudit.residuals import ChannelFit, Residuals
 
@@ -48,7 +50,10 @@ class Analysis:
     residuals: Residuals
     fit_joints: ChannelFit | None
     fit_base: ChannelFit | None
-    events: events.EventAnalysis
+    events: EventAnalysis
+    observability: Observability
+    blind: tuple[BlindInterval, ...]
+    detectability: Detectability
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -225,6 +230,22 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     )
     findings += f
     seconds["filter"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    say("observability and detectability")
+    obs = observability.observability(robot, grid.q)
+    t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
+    blind = tuple(observability.blind_intervals(obs, t_s, grid.q))
+    det = observability.detectability(
+        robot,
+        grid.q,
+        ev,
+        grid.period_ns * 1e-9,
+        cfg.detection.window_s,
+        cfg.detection.detection_probability,
+    )
+    findings += observability_findings(blind, det)
+    seconds["detectability"] = time.perf_counter() - t
     return Analysis(
         config=cfg,
         inputs=inputs,
@@ -239,9 +260,45 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
         fit_joints=fit_j,
         fit_base=fit_b,
         events=ev,
+        observability=obs,
+        blind=blind,
+        detectability=det,
         findings=tuple(findings),
         stage_seconds=seconds,
     )
+
+
+def observability_findings(
+    blind: tuple[observability.BlindInterval, ...], det: observability.Detectability
+) -> list[Finding]:
+    """Blind stretches of the joint sensors, and layouts that never detect at the ISO limits."""
+    out = []
+    if blind:
+        total = sum(b.t_end_s - b.t_start_s for b in blind)
+        links = sorted({b.link for b in blind})
+        out.append(
+            Finding(
+                "observability.blind",
+                Severity.WARNING,
+                f"{len(blind)} interval(s), {total:.2f} s in all, where the joint torque sensors "
+                f"are blind to a force direction on {', '.join(links)} (smallest singular value "
+                f"of J^T below {observability.BLIND_SIGMA_M} m); the base sensor sees every "
+                "direction",
+            )
+        )
+    low = min(limit for _, limit, _ in observability.ISO_TS_15066)
+    for layout, mdf in det.mdf.items():
+        share = float(np.mean(mdf <= low)) if mdf.size else 0.0
+        if share < 1.0:
+            out.append(
+                Finding(
+                    f"detectability.{layout}",
+                    Severity.WARNING,
+                    f"{layout}: the minimum detectable EE force exceeds the lowest ISO/TS 15066 "
+                    f"limit ({low:g} N, face) in {100 * (1 - share):.1f} % of the motion",
+                )
+            )
+    return out
 
 
 GAIN_WARNING = 0.05
@@ -397,6 +454,66 @@ def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
     return out
 
 
+def sample_columns(a: Analysis) -> dict[str, np.ndarray]:
+    """Per-sample observability and detectability columns of residuals.parquet."""
+    M = a.grid.t_ns.size
+    cols = {}
+    for layout, mdf in a.detectability.mdf.items():
+        cols[f"mdf_{layout}_N"] = observability.per_sample(mdf, a.detectability.idx, M)
+    if a.residuals.joints is not None:
+        obs = a.observability
+        cols["sigma_min_joints"] = observability.per_sample(obs.sigma_min[:, -1], obs.idx, M)
+    return cols
+
+
+def _observability_dict(a: Analysis) -> dict[str, Any]:
+    obs = a.observability
+    joints = None
+    if a.residuals.joints is not None:
+        joints = {
+            "points": list(obs.links),
+            "sigma_min_min_m": _floats(obs.sigma_min.min(axis=0)) if obs.idx.size else [],
+            "sigma_min_min": float(obs.sigma_min[:, -1].min()) if obs.idx.size else None,
+            "threshold_m": observability.BLIND_SIGMA_M,
+            "structurally_blind": observability.structurally_blind(obs),
+            "blind_intervals": [
+                {
+                    "t_start_s": b.t_start_s,
+                    "t_end_s": b.t_end_s,
+                    "link": b.link,
+                    "sigma_min_m": b.sigma_min_m,
+                    "direction": list(b.direction),
+                    "q": list(b.q),
+                }
+                for b in a.blind
+            ],
+        }
+    base = None
+    if a.residuals.base is not None:
+        base = {"sigma_min_min": float(obs.base_sigma_min.min()) if obs.idx.size else None}
+    return {"poses": int(obs.idx.size), "joints": joints, "base": base}
+
+
+def _detectability_dict(a: Analysis) -> dict[str, Any]:
+    det = a.detectability
+    out: dict[str, Any] = {
+        "params": {
+            "false_alarms_per_hour": a.config.detection.false_alarms_per_hour,
+            "detection_probability": det.detection_probability,
+            "window_s": det.window_s,
+            "point": a.robot.ee_frame,
+            "direction": "worst",
+            "noise": "as the filter sees it (long-run sigma, bias random walk)",
+        },
+        "poses": int(det.idx.size),
+    }
+    for layout in ("joints", "base"):
+        mdf = det.mdf.get(layout)
+        out[layout] = {"mdf_N": observability.summarise(mdf)} if mdf is not None else None
+    out["iso_ts_15066"] = observability.iso_table(det)
+    return out
+
+
 def _finite(x: float | None) -> float | None:
     return float(x) if x is not None and np.isfinite(x) else None
 
@@ -474,6 +591,8 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
         "model_fit": {"joints": _fit_dict(a.fit_joints), "base": _fit_dict(a.fit_base)},
         "events": [_event_dict(e) for e in a.events.events],
         "filter": _filter_dict(a.events, a.config),
+        "observability": _observability_dict(a),
+        "detectability": _detectability_dict(a),
         "findings": [f.as_dict() for f in a.findings],
         "config": a.config.as_dict(),
         "versions": versions(),

@@ -22,6 +22,7 @@ from jinja2 import Environment, PackageLoader, select_autoescape
 
 from ftaudit.events import LayoutFilter
 from ftaudit.export import atomic_write, write_text
+from ftaudit.observability import BLIND_SIGMA_M, Detectability, Observability
 from ftaudit.residuals import Layout
 
 if TYPE_CHECKING:
@@ -185,6 +186,42 @@ def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray
     return np.repeat(means, n), f.run.nu.shape[1]
 
 
+def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float) -> str:
+    """Smallest singular value of the joint-side map per contact point over the log."""
+    fig, ax = plt.subplots(figsize=(11, 3.4))
+    ts = t_s[obs.idx]
+    for j, link in enumerate(obs.links):
+        ax.semilogy(ts, np.maximum(obs.sigma_min[:, j], 1e-6), lw=0.9, label=link)
+    ax.axhline(threshold_m, color="k", ls="--", lw=0.8, label=f"blind below {threshold_m} m")
+    ax.set_ylabel("sigma_min(J_v^T) [m]")
+    ax.set_xlabel("time [s]")
+    ax.set_title("Joint-side observability of a force at each link (middle) and the EE", fontsize=9)
+    ax.legend(fontsize=7, ncol=3, loc="lower right")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
+    """Minimum detectable EE force (worst direction) per layout with ISO/TS 15066 levels."""
+    fig, ax = plt.subplots(figsize=(11, 3.4))
+    ts = t_s[det.idx]
+    for layout, mdf in det.mdf.items():
+        ax.semilogy(ts, np.where(np.isfinite(mdf), mdf, np.nan), lw=1.0, label=layout)
+    for limit, name in ((65.0, "face 65 N"), (140.0, "hand 140 N"), (220.0, "thigh 220 N")):
+        ax.axhline(limit, color="0.5", ls=":", lw=0.8)
+        ax.text(ts[0] if ts.size else 0, limit * 1.05, name, fontsize=7, color="0.3")
+    ax.set_ylabel("min. detectable force [N]")
+    ax.set_xlabel("time [s]")
+    ax.set_title(
+        f"Minimum detectable EE force, worst direction (P_D {det.detection_probability:g}, "
+        f"contact of {det.window_s:g} s)",
+        fontsize=9,
+    )
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return _png(fig)
+
+
 def figures(a: Analysis) -> dict[str, str]:
     """Every figure of the report, as embedded PNG data URLs."""
     t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
@@ -204,6 +241,10 @@ def figures(a: Analysis) -> dict[str, str]:
     if ev.filters:
         nis = {name: nis_series(f, ev.mask, dt) for name, f in ev.filters.items()}
         figs["detection"] = detection_figure(t_s, ev.statistic, nis, spans)
+    if res.joints is not None:
+        figs["observability"] = observability_figure(t_s, a.observability, BLIND_SIGMA_M)
+    if a.detectability.mdf:
+        figs["detectability"] = detectability_figure(t_s, a.detectability)
     return figs
 
 

@@ -58,9 +58,18 @@ def test_analyze_writes_outputs(demo, tmp_path):
     np.testing.assert_allclose(
         frame["base_fz_res"], frame["base_fz_meas"] - frame["base_fz_pred"], rtol=0, atol=1e-12
     )
+    for col in ("mdf_joints_N", "mdf_base_N", "sigma_min_joints", "base_fx_ext", "event"):
+        assert col in frame.columns
+    assert np.all(frame["mdf_base_N"] > 0) and np.isfinite(frame["mdf_base_N"]).all()
+    det = summary["detectability"]
+    assert det["params"]["detection_probability"] == 0.99
+    assert {r["layout"] for r in det["iso_ts_15066"]} == {"joints", "base"}
+    assert summary["observability"]["base"]["sigma_min_min"] >= 1.0 - 1e-9
+    assert isinstance(summary["observability"]["joints"]["blind_intervals"], list)
     html = (out / "report.html").read_text()
     assert "Model fit" in html and "data:image/png;base64," in html
     assert "approximate" in html
+    assert "ISO/TS 15066 body-region limits" in html and "Observability and detectability" in html
 
 
 def test_inspect_json_matches_summary_topics(demo, tmp_path):

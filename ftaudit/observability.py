@@ -1,0 +1,275 @@
+"""Observability and detectability along the trajectory (DOMAIN.md sections 7 and 8).
+
+Joint side: a force f at a point p on link k reaches the joint torque sensors as
+``tau = -J_v(p)^T f`` (J_v the point's linear Jacobian, joints 1..k). Its singular values
+(units: m, torque per force) say how well each force direction is seen; the right singular
+vector of the smallest is the blind direction. Near a singular pose (stretched elbow, aligned
+wrist axes) or on a proximal link it falls towards 0 and a contact along it is invisible,
+whatever the threshold. Base side: the transport of a force into the sensor frame,
+``[R; R [p]x + [r]x R]`` (6 x 3), contains the rotation R, so its smallest singular value is at
+least 1: no kinematic blind direction.
+
+Minimum detectable force (the worst direction) from the same GLR as the detector
+(ftaudit.events): residual per newton H, white noise sigma per channel (as the filter sees it),
+the bias filter's absorption of a step (time constant tau_b), the alarm level gamma of each
+window and the detection probability P_D:
+``F_min = min_w sqrt(lambda0(gamma_w, m, P_D) / (n_w lambda_min(I)))`` with the information
+``I = sum_c a_c^2 h_c h_c^T / sigma_c^2``, over the windows no longer than the assumed contact
+duration ``window_s``, where h_c is row c of H and ``a_c = tau_c / T (1 - exp(-T / tau_c))``,
+T = n_w dt.
+
+ISO/TS 15066:2016 Table A.2 gives permissible forces per body region; a layout meets a region's
+limit at a pose when its minimum detectable force there is below it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftaudit import dynamics, events, model
+
+ISO_TS_15066: tuple[tuple[str, float, float | None], ...] = (
+    # region, quasi-static limit (N), transient limit (N; None: no transient contact allowed)
+    ("skull/forehead", 130.0, None),
+    ("face", 65.0, None),
+    ("neck", 150.0, 300.0),
+    ("back/shoulders", 210.0, 420.0),
+    ("chest", 140.0, 280.0),
+    ("abdomen", 110.0, 220.0),
+    ("pelvis", 180.0, 360.0),
+    ("upper arm/elbow", 150.0, 300.0),
+    ("lower arm/wrist", 160.0, 320.0),
+    ("hand/fingers", 140.0, 280.0),
+    ("thigh/knee", 220.0, 440.0),
+    ("lower leg", 130.0, 260.0),
+)
+MAX_POSES = 2000  # poses evaluated along the log (evenly spaced)
+BLIND_SIGMA_M = 0.02  # a joint-side singular value below this (m) is a blind direction
+STRUCTURAL_SHARE = 0.9  # blind for this share of the motion: a structural blind point
+
+
+@dataclass(frozen=True)
+class Observability:
+    """Joint-side observability along the trajectory at the sampled poses.
+
+    idx: (P,) grid sample indices; links: contact points (the middle of each link's segment, and
+    the EE), named by their link frame; points: (L, 3) their local coordinates (m);
+    sigma_min: (P, L) smallest singular value of J_v^T per point (m); blind_dir: (P, L, 3) its
+    force direction (F_0); base_sigma_min: (P,) smallest singular value of the base transport at
+    the EE (dimensionless, >= 1).
+    """
+
+    idx: np.ndarray
+    links: tuple[str, ...]
+    points: np.ndarray
+    sigma_min: np.ndarray
+    blind_dir: np.ndarray
+    base_sigma_min: np.ndarray
+
+
+@dataclass(frozen=True)
+class BlindInterval:
+    """A stretch where a point is (nearly) blind to the joint sensors along some direction."""
+
+    link: str
+    t_start_s: float
+    t_end_s: float
+    sigma_min_m: float  # the smallest singular value in the stretch
+    direction: tuple[float, float, float]  # blind force direction there (F_0)
+    q: tuple[float, ...]  # joint values at the worst pose (rad)
+
+
+@dataclass(frozen=True)
+class Detectability:
+    """Minimum detectable force at the EE, worst direction, per layout at the sampled poses."""
+
+    idx: np.ndarray
+    mdf: dict[str, np.ndarray]  # layout -> (P,) N (inf where a direction is blind)
+    window_s: float
+    detection_probability: float
+
+
+def _sample(M: int) -> np.ndarray:
+    return np.unique(np.linspace(0, max(M - 1, 0), min(M, MAX_POSES)).astype(int))
+
+
+def _transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
+    """(P, 6, 3): base reading (sensor frame) per newton of a force at p (F_0), eq. (6)."""
+    R, r = sensor_pose[:3, :3], sensor_pose[:3, 3]
+    H = np.empty((p.shape[0], 6, 3))
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = 1.0
+        H[:, :3, i] = R[:, i]
+        H[:, 3:, i] = np.cross(p, e) @ R.T + np.cross(r, R[:, i])
+    return H
+
+
+def observability(robot: model.RobotModel, q: np.ndarray) -> Observability:
+    """Singular values of the joint-side map of a force at each link's middle and at the EE."""
+    idx = _sample(q.shape[0])
+    mids = model.link_midpoints(robot)
+    links = (*(name for name, _ in mids), robot.ee_frame)
+    points = np.vstack([*(pt for _, pt in mids), np.zeros(3)])
+    P = idx.size
+    smin = np.empty((P, len(links)))
+    blind = np.empty((P, len(links), 3))
+    base_min = np.ones(P)
+    for j, (link, point) in enumerate(zip(links, points, strict=True)):
+        J, p = dynamics.point_jacobians(robot, q[idx], link, point)
+        Jt = np.transpose(J[:, :3, :], (0, 2, 1))  # (P, dof, 3): tau = -Jt f
+        _, s, Vt = np.linalg.svd(Jt, full_matrices=False)
+        smin[:, j] = s[:, -1]
+        blind[:, j] = Vt[:, -1, :]
+        if j == len(links) - 1:
+            base_min = np.linalg.svd(_transport(p, robot.sensor_pose), compute_uv=False)[:, -1]
+    return Observability(idx, links, points, smin, blind, base_min)
+
+
+def structurally_blind(obs: Observability, threshold_m: float = BLIND_SIGMA_M) -> list[str]:
+    """Points blind to some direction for most of the motion (STRUCTURAL_SHARE): proximal links
+    whose few joints cannot see every force, not poses that pass near a singularity."""
+    low = obs.sigma_min < threshold_m
+    return [link for j, link in enumerate(obs.links) if low[:, j].mean() >= STRUCTURAL_SHARE]
+
+
+def blind_intervals(
+    obs: Observability, t_s: np.ndarray, q: np.ndarray, threshold_m: float = BLIND_SIGMA_M
+) -> list[BlindInterval]:
+    """Stretches where a point's smallest joint-side singular value falls below threshold_m
+    (points that are structurally blind are left to :func:`structurally_blind`)."""
+    out = []
+    structural = set(structurally_blind(obs, threshold_m))
+    for j, link in enumerate(obs.links):
+        if link in structural:
+            continue
+        low = obs.sigma_min[:, j] < threshold_m
+        d = np.diff(np.r_[0, low.astype(np.int8), 0])
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True):
+            k = a + int(np.argmin(obs.sigma_min[a : b + 1, j]))
+            i = obs.idx[k]
+            out.append(
+                BlindInterval(
+                    link=link,
+                    t_start_s=float(t_s[obs.idx[a]]),
+                    t_end_s=float(t_s[obs.idx[b]]),
+                    sigma_min_m=float(obs.sigma_min[k, j]),
+                    direction=tuple(float(x) for x in obs.blind_dir[k, j]),  # type: ignore[arg-type]
+                    q=tuple(float(x) for x in q[i]),
+                )
+            )
+    return out
+
+
+def worst_direction_mdf(
+    H: np.ndarray,
+    sigma: np.ndarray,
+    tau_b: np.ndarray,
+    dt: float,
+    windows: tuple[int, ...],
+    gamma: np.ndarray,
+    p_detect: float,
+    duration_s: float,
+) -> np.ndarray:
+    """Minimum detectable force (N) in the worst direction: (P, m, 3) H -> (P,).
+
+    The detector's GLR noncentrality for a force F along unit u is ``n F^2 u^T I u`` with the
+    information ``I = sum_c a_c^2 h_c h_c^T / sigma_c^2`` (see the module docstring); the worst u
+    is the eigenvector of the smallest eigenvalue of I, inf where I is singular (a blind
+    direction).
+    """
+    best = np.full(H.shape[0], np.inf)
+    for i, n in enumerate(windows):
+        T = n * dt
+        if T > duration_s + 1e-12:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = np.where(np.isfinite(tau_b), tau_b / T * -np.expm1(-T / tau_b), 1.0)
+        Hn = H * (a / sigma)[None, :, None]
+        info = np.einsum("kmi,kmj->kij", Hn, Hn) * n
+        ev = np.linalg.eigvalsh(info)[:, 0]
+        scale = np.linalg.eigvalsh(info)[:, -1]
+        lam0 = events.noncentrality(float(gamma[i]), sigma.size, p_detect)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = np.where(ev > 1e-12 * scale, np.sqrt(lam0 / np.maximum(ev, 1e-300)), np.inf)
+        best = np.minimum(best, f)
+    return best
+
+
+def detectability(
+    robot: model.RobotModel,
+    q: np.ndarray,
+    ev: events.EventAnalysis,
+    dt: float,
+    window_s: float,
+    p_detect: float,
+) -> Detectability:
+    """Minimum detectable EE force per layout along the trajectory, with the filter's noise."""
+    idx = _sample(q.shape[0])
+    J, p = dynamics.point_jacobians(robot, q[idx], robot.ee_frame, np.zeros(3))
+    H = {"joints": -np.transpose(J[:, :3, :], (0, 2, 1)), "base": _transport(p, robot.sensor_pose)}
+    th = ev.thresholds
+    mdf = {}
+    for name, f in ev.filters.items():
+        sigma = f.noise.sigma
+        tau = events.bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
+        mdf[name] = worst_direction_mdf(
+            H[name], sigma, tau, dt, th.windows, th.on[name], p_detect, window_s
+        )
+    return Detectability(idx=idx, mdf=mdf, window_s=window_s, detection_probability=p_detect)
+
+
+def iso_table(det: Detectability) -> list[dict[str, object]]:
+    """Per body region, limit kind and layout: the share of the motion in which the minimum
+    detectable EE force is below the ISO/TS 15066 limit, and a verdict."""
+    rows: list[dict[str, object]] = []
+    for region, quasi, transient in ISO_TS_15066:
+        for kind, limit in (("quasi-static", quasi), ("transient", transient)):
+            for layout, mdf in det.mdf.items():
+                if limit is None:
+                    rows.append(
+                        {"region": region, "kind": kind, "limit_N": None, "layout": layout,
+                         "share_met": None, "verdict": "no transient contact allowed"}
+                    )  # fmt: skip
+                    continue
+                share = float(np.mean(mdf <= limit)) if mdf.size else 0.0
+                verdict = (
+                    "met throughout" if share == 1.0 else "never met" if share == 0.0
+                    else f"met in {100 * share:.1f} % of the motion"
+                )  # fmt: skip
+                rows.append(
+                    {"region": region, "kind": kind, "limit_N": limit, "layout": layout,
+                     "share_met": share, "verdict": verdict}
+                )  # fmt: skip
+    return rows
+
+
+def per_sample(values: np.ndarray, idx: np.ndarray, M: int) -> np.ndarray:
+    """Values at the sampled poses ``idx`` spread to all M samples (the nearest sampled pose)."""
+    if idx.size == 0:
+        return np.full(M, np.nan)
+    k = np.searchsorted(idx, np.arange(M))
+    k = np.clip(k, 1, idx.size - 1) if idx.size > 1 else np.zeros(M, dtype=int)
+    if idx.size > 1:
+        left = idx[k - 1]
+        k = np.where(np.arange(M) - left <= idx[k] - np.arange(M), k - 1, k)
+    return np.asarray(values[k])
+
+
+def summarise(x: np.ndarray) -> dict[str, float | None]:
+    """min, median, p95, max of finite values (None when none; inf counted in p95/max)."""
+    if x.size == 0:
+        return {"min": None, "median": None, "p95": None, "max": None}
+
+    def val(v: float) -> float | None:
+        return float(v) if np.isfinite(v) else None
+
+    # nearest-rank percentiles: interpolating towards an infinite value is meaningless
+    return {
+        "min": val(np.min(x)),
+        "median": val(np.percentile(x, 50, method="nearest")),
+        "p95": val(np.percentile(x, 95, method="higher")),
+        "max": val(np.max(x)),
+    }

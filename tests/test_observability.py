@@ -1,0 +1,92 @@
+"""Observability near singular poses and the minimum detectable force (DOMAIN.md section 7)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from ftaudit import dynamics, model, observability
+
+
+@pytest.fixture(scope="module")
+def stretched() -> tuple[model.RobotModel, np.ndarray, np.ndarray]:
+    """A straight-line joint trajectory through the LWA 4D's stretched pose q = 0 at t = 2 s
+    (the arm straight up: a vertical EE force loads no joint)."""
+    robot = model.load_robot(model.RobotSpec(name="lwa4d"))
+    t = np.linspace(0.0, 4.0, 4001)
+    q = np.outer(t - 2.0, [0.3, 0.5, 0.2, 0.6, 0.1, 0.4, 0.2])
+    return robot, t, q
+
+
+def test_singular_pose_is_flagged_where_it_happens(stretched):
+    robot, t, q = stretched
+    obs = observability.observability(robot, q)
+    ee = [b for b in observability.blind_intervals(obs, t, q) if b.link == robot.ee_frame]
+    assert len(ee) == 1
+    b = ee[0]
+    assert b.t_start_s < 2.0 < b.t_end_s and b.t_end_s - b.t_start_s < 1.0
+    assert abs(b.direction[2]) > 0.99  # the blind force is vertical, along the arm
+    assert np.allclose(b.q, 0.0, atol=0.01)
+    # away from the pose the EE is seen in every direction
+    far = np.abs(t[obs.idx] - 2.0) > 1.0
+    assert obs.sigma_min[far, -1].min() > observability.BLIND_SIGMA_M
+    # the base transport always contains the rotation: never below 1
+    assert obs.base_sigma_min.min() >= 1.0 - 1e-9
+
+
+def test_joint_side_mdf_diverges_at_the_singular_pose_and_the_base_does_not(stretched):
+    robot, _, q = stretched
+    k = np.array([0, 1000, 2000, 3000, 4000])  # t = 0, 1, 2, 3, 4 s
+    J, p = dynamics.point_jacobians(robot, q[k], robot.ee_frame, np.zeros(3))
+    H_j = -np.transpose(J[:, :3, :], (0, 2, 1))
+    H_b = observability._transport(p, robot.sensor_pose)
+    gamma = np.array([chi2.isf(1e-8, 7)])
+    mdf_j = observability.worst_direction_mdf(
+        H_j, np.full(7, 0.05), np.full(7, np.inf), 1e-3, (100,), gamma, 0.99, 0.1
+    )
+    mdf_b = observability.worst_direction_mdf(
+        H_b, np.r_[[0.3] * 3, [0.02] * 3], np.full(6, np.inf), 1e-3, (100,), gamma, 0.99, 0.1
+    )
+    assert np.isinf(mdf_j[2]) or mdf_j[2] > 1e3 * mdf_j[[0, 4]].max()
+    assert np.all(np.isfinite(mdf_j[[0, 1, 3, 4]]))
+    assert np.all(np.isfinite(mdf_b)) and mdf_b.max() / mdf_b.min() < 2.0
+
+
+def test_worst_direction_mdf_known_answer():
+    """One window, no bias absorption, H = c I (3 channels): F_min = sqrt(lambda0 / (n c^2 /
+    sigma^2)) in every direction; lambda0 from the noncentral chi-square at P_D."""
+    from ftaudit import events
+
+    c, sigma, n = 0.5, 0.05, 100
+    gamma = float(chi2.isf(1e-8, 3))
+    H = np.broadcast_to(c * np.eye(3), (2, 3, 3)).copy()
+    got = observability.worst_direction_mdf(
+        H, np.full(3, sigma), np.full(3, np.inf), 1e-3, (n,), np.array([gamma]), 0.99, 1.0
+    )
+    want = np.sqrt(events.noncentrality(gamma, 3, 0.99) / (n * c**2 / sigma**2))
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+def test_iso_table_verdicts():
+    det = observability.Detectability(
+        idx=np.arange(4),
+        mdf={
+            "base": np.array([10.0, 10.0, 10.0, 10.0]),
+            "joints": np.array([50, 100, np.inf, 20.0]),
+        },
+        window_s=0.1,
+        detection_probability=0.99,
+    )
+    rows = {(r["region"], r["kind"], r["layout"]): r for r in observability.iso_table(det)}
+    assert rows[("face", "quasi-static", "base")]["verdict"] == "met throughout"
+    assert rows[("face", "quasi-static", "joints")]["share_met"] == 0.5
+    assert rows[("face", "transient", "joints")]["verdict"] == "no transient contact allowed"
+    assert rows[("thigh/knee", "transient", "joints")]["share_met"] == 0.75
+
+
+def test_per_sample_spreading_is_nearest():
+    v = np.array([1.0, 2.0, 3.0])
+    idx = np.array([0, 10, 20])
+    out = observability.per_sample(v, idx, 21)
+    assert out[4] == 1.0 and out[6] == 2.0 and out[16] == 3.0 and out[20] == 3.0
