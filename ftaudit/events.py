@@ -32,6 +32,7 @@ is filtered again until it no longer changes.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -935,6 +936,27 @@ def bias_time_constant(R: np.ndarray, q_b: np.ndarray, dt: float) -> np.ndarray:
         return np.where(K > 0, -dt / np.log1p(-K), np.inf)
 
 
+def window_terms(
+    windows: tuple[int, ...],
+    gamma: np.ndarray,
+    tau_b: np.ndarray,
+    dt: float,
+    m: int,
+    p_detect: float,
+    duration_s: float,
+) -> Iterator[tuple[int, np.ndarray, float]]:
+    """For each window (n samples) not longer than the contact: n, the bias absorption factor
+    per channel ``a_c = tau_c / T (1 - exp(-T / tau_c))`` (T = n dt; 1 without absorption), and
+    lambda0, the noncentrality that reaches p_detect at that window's alarm level."""
+    for i, n in enumerate(windows):
+        T = n * dt
+        if T > duration_s + 1e-12:
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = np.where(np.isfinite(tau_b), tau_b / T * -np.expm1(-T / tau_b), 1.0)
+        yield n, a, noncentrality(float(gamma[i]), m, p_detect)
+
+
 def force_detectability(
     H_dir: np.ndarray,
     sigma: np.ndarray,
@@ -956,13 +978,7 @@ def force_detectability(
     the direction is unseen.
     """
     best = np.full(H_dir.shape[0], np.inf)
-    for i, n in enumerate(windows):
-        T = n * dt
-        if T > duration_s + 1e-12:
-            continue
-        with np.errstate(divide="ignore", invalid="ignore"):
-            a = np.where(np.isfinite(tau_b), tau_b / T * -np.expm1(-T / tau_b), 1.0)
-        lam0 = noncentrality(float(gamma[i]), sigma.size, p_detect)
+    for n, a, lam0 in window_terms(windows, gamma, tau_b, dt, sigma.size, p_detect, duration_s):
         g = n * np.sum((a * H_dir / sigma) ** 2, axis=1)
         with np.errstate(divide="ignore"):
             f = np.where(g > 0, np.sqrt(lam0 / np.maximum(g, 1e-300)), np.inf)

@@ -181,17 +181,11 @@ def worst_direction_mdf(
     direction).
     """
     best = np.full(H.shape[0], np.inf)
-    for i, n in enumerate(windows):
-        T = n * dt
-        if T > duration_s + 1e-12:
-            continue
-        with np.errstate(divide="ignore", invalid="ignore"):
-            a = np.where(np.isfinite(tau_b), tau_b / T * -np.expm1(-T / tau_b), 1.0)
+    terms = events.window_terms(windows, gamma, tau_b, dt, sigma.size, p_detect, duration_s)
+    for n, a, lam0 in terms:
         Hn = H * (a / sigma)[None, :, None]
-        info = np.einsum("kmi,kmj->kij", Hn, Hn) * n
-        ev = np.linalg.eigvalsh(info)[:, 0]
-        scale = np.linalg.eigvalsh(info)[:, -1]
-        lam0 = events.noncentrality(float(gamma[i]), sigma.size, p_detect)
+        lam = np.linalg.eigvalsh(np.einsum("kmi,kmj->kij", Hn, Hn) * n)
+        ev, scale = lam[:, 0], lam[:, -1]
         with np.errstate(divide="ignore", invalid="ignore"):
             f = np.where(ev > 1e-12 * scale, np.sqrt(lam0 / np.maximum(ev, 1e-300)), np.inf)
         best = np.minimum(best, f)
