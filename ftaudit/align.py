@@ -372,7 +372,8 @@ def estimate_clock_offset(
     repeated once; the vertex of the parabola through the best lag and its neighbours refines
     it. Standard error: with curvature ``kappa = (c(-1) - 2 c(0) + c(1)) / 2`` per period^2 over
     M = samples x channels terms, ``sqrt(c_min / (M kappa))`` periods (white residuals; drift
-    makes the true error larger).
+    makes the true error larger), and at least what the prediction's motion allows (at the end
+    of the function): infinite when the robot does not move.
     """
     stamps, _ = _wrench_stamps(stream, cfg)
     ts = stamps.t_ns
@@ -439,7 +440,8 @@ def estimate_clock_offset(
 
     def scales_and_mask(r: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         med, sc = _robust_scale(r[ok])
-        sc = np.maximum(sc, 1e-12 * max(float(sc.max()), 1e-300))
+        # noise-free channels (simulations) have no spread: a floor relative to the residual
+        sc = np.maximum(sc, 1e-9 * (np.abs(r[ok]).max(axis=0) + 1e-9))
         good = ok & np.all(np.abs(r - med) <= 4 * sc, axis=1)
         return sc, _erode(good, margin) & core
 
@@ -468,7 +470,14 @@ def estimate_clock_offset(
             c_min = c1 - kappa * frac**2
             terms = int(keep.sum()) * 6
             stderr = float(np.sqrt(max(c_min, 0.0) / (terms * kappa))) * period * 1e-9
-    return float((lags[b] + frac) * period * 1e-9), stderr
+    # What the model's motion itself can tell: a drift's autocorrelation also curves the cost,
+    # so the error is at least 1 / sqrt(sum (dW_pred/dt * period / s_c)^2) periods (infinite at
+    # rest, where the offset is not observable).
+    k = np.clip(sel[keep], 1, predicted.shape[0] - 2)
+    slope = (predicted[k + 1] - predicted[k - 1]) / 2 / sc
+    info = float(np.sum(slope**2)) * stride
+    floor = period * 1e-9 / np.sqrt(info) if info > 1e-12 else float("inf")
+    return float((lags[b] + frac) * period * 1e-9), max(stderr, floor)
 
 
 def resample_wrench(

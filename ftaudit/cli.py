@@ -164,6 +164,50 @@ def _print_result(s: dict[str, Any], out_dir: Path) -> None:
 
 @app.command()
 @_guard
+def noise(
+    log: Annotated[Path, typer.Argument(help="Log with static segments (or a static recording)")],
+    config: Annotated[Path | None, typer.Option("--config", "-c", help="Cell file (TOML)")] = None,
+    robot: Annotated[
+        str | None,
+        typer.Option(help="Built-in robot name, a URDF file, a DH table (.toml), or 'log'"),
+    ] = None,
+    static: Annotated[bool, typer.Option("--static", help="The whole log is at rest")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
+) -> None:
+    """Sensor noise per channel: std, white-noise density, bias instability, random walk
+    (Allan deviation fits on static segments), quantisation, saturation, model error in motion.
+
+    Example: ftaudit noise recording.mcap --static --robot lwa4d
+    """
+    from ftaudit import pipeline
+    from ftaudit.config import load_config, with_overrides
+
+    cfg = with_overrides(load_config(config), robot=robot)
+    if static:
+        cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, static=True))
+    result = pipeline.analyze(log, cfg)
+    summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
+    if as_json:
+        typer.echo(
+            json.dumps({"noise": summary["noise"], "findings": summary["findings"]}, indent=2)
+        )
+        return
+    for name, s in summary["noise"].items():
+        typer.echo(f"{name}: {s['static_segments_s']:.1f} s static")
+        typer.echo(
+            f"  {'channel':<16} {'std':>10} {'white /rtHz':>12} {'bias inst.':>11} "
+            f"{'rand. walk /rts':>15} {'quantum':>9} {'model err':>10}"
+        )
+        keys = ("std", "white_density", "bias_instability", "random_walk", "quantum", "model_error")
+        widths = (10, 12, 11, 15, 9, 10)
+        for k, ch in enumerate(s["channels"]):
+            cells = ["-" if s[key][k] is None else f"{s[key][k]:.3g}" for key in keys]
+            row = " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
+            typer.echo(f"  {ch:<16} {row}  {s['units'][k]}")
+
+
+@app.command()
+@_guard
 def simulate(
     out: Annotated[
         Path, typer.Argument(help="Output log path (.mcap, .bag, folder, .csv, .parquet)")
@@ -194,6 +238,7 @@ def simulate(
     layout: Annotated[str, typer.Option(help="Sensors: both | joints | base")] = "both",
     clock_offset_ms: Annotated[float, typer.Option(help="F/T clock offset [ms]")] = 2.0,
     no_velocity: Annotated[bool, typer.Option(help="Log positions only")] = False,
+    static: Annotated[bool, typer.Option(help="Hold the start pose (a static recording)")] = False,
 ) -> None:
     """Write a synthetic log with ground truth (<out>.truth.npz/.json).
 
@@ -230,6 +275,7 @@ def simulate(
         base_force_noise=sim.REALISTIC_FORCE_NOISE if real else sim.SensorNoise(),
         base_moment_noise=sim.REALISTIC_MOMENT_NOISE if real else sim.SensorNoise(),
         clock_offset_s=clock_offset_ms * 1e-3,
+        static=static,
     )
     if no_contacts:
         contacts: tuple[sim.Contact, ...] = ()

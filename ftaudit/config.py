@@ -98,6 +98,7 @@ class JointSensorConfig:
     """Output-side joint torque sensors: the JointState topic whose effort field they fill."""
 
     topic: str | None = None
+    range: tuple[float, ...] | None = None  # N m, saturation limit (one value or per joint)
 
 
 @dataclass(frozen=True)
@@ -107,6 +108,7 @@ class BaseSensorConfig:
     topic: str | None = None
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    range: tuple[float, ...] | None = None  # N, N m saturation limits (one value or six)
 
     def pose(self) -> np.ndarray:
         """T_0^b as a 4x4 homogeneous matrix (R = Rz(yaw) Ry(pitch) Rx(roll), URDF convention)."""
@@ -161,6 +163,15 @@ class DetectionConfig:
 
 
 @dataclass(frozen=True)
+class NoiseConfig:
+    """The sensor-noise study (ftaudit.noise)."""
+
+    static_velocity: float = 0.01  # rad/s: every joint slower than this is at rest
+    min_static_s: float = 1.0  # shortest static segment used
+    static: bool = False  # the whole log is static (a sensor-noise recording)
+
+
+@dataclass(frozen=True)
 class CellConfig:
     """The whole resolved configuration of one analysis."""
 
@@ -170,6 +181,7 @@ class CellConfig:
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     filter: FilterConfig = field(default_factory=FilterConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
     source: Path | None = None
 
     def as_dict(self) -> dict[str, Any]:
@@ -224,6 +236,7 @@ _SECTIONS: dict[str, set[str]] = {
     "alignment": {f.name for f in fields(AlignmentConfig)},
     "filter": {"joints", "base", "ext_time_constant_s", "drift_time_s"},
     "detection": {f.name for f in fields(DetectionConfig)},
+    "noise": {f.name for f in fields(NoiseConfig)},
 }
 
 
@@ -310,13 +323,16 @@ def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
     sensors = _table(raw, "sensors", "sensors", path)
     _check_keys("sensors", sensors, _SECTIONS["sensors"], path)
     joints_raw = _table(sensors, "joints", "sensors.joints", path)
-    _check_keys("sensors.joints", joints_raw, {"topic"}, path)
+    _check_keys("sensors.joints", joints_raw, {"topic", "range"}, path)
     base_raw = _table(sensors, "base", "sensors.base", path)
-    _check_keys("sensors.base", base_raw, {"topic", "xyz", "rpy"}, path)
+    _check_keys("sensors.base", base_raw, {"topic", "xyz", "rpy", "range"}, path)
     base = BaseSensorConfig(
         topic=_opt_str(base_raw, "topic", "sensors.base", path),
         xyz=_vector(base_raw.get("xyz", [0, 0, 0]), 3, "sensors.base.xyz", path),  # type: ignore[arg-type]
         rpy=_vector(base_raw.get("rpy", [0, 0, 0]), 3, "sensors.base.rpy", path),  # type: ignore[arg-type]
+        range=_numbers(base_raw["range"], "sensors.base.range", path)
+        if "range" in base_raw
+        else None,
     )
     align_raw = dict(_table(raw, "alignment", "alignment", path))
     _check_keys("alignment", align_raw, _SECTIONS["alignment"], path)
@@ -335,13 +351,29 @@ def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
     validate_alignment(alignment, f"cell file '{path}'")
     filt = _filter_config(_table(raw, "filter", "filter", path), path)
     detection = _detection_config(_table(raw, "detection", "detection", path), path)
+    noise_raw = _table(raw, "noise", "noise", path)
+    _check_keys("noise", noise_raw, _SECTIONS["noise"], path)
+    d_noise = NoiseConfig()
+    noise_cfg = NoiseConfig(
+        static_velocity=_positive(
+            noise_raw, "static_velocity", "noise", path, d_noise.static_velocity
+        ),
+        min_static_s=_positive(noise_raw, "min_static_s", "noise", path, d_noise.min_static_s),
+        static=bool(noise_raw.get("static", False)),
+    )
     return CellConfig(
         robot=robot,
-        joints=JointSensorConfig(topic=_opt_str(joints_raw, "topic", "sensors.joints", path)),
+        joints=JointSensorConfig(
+            topic=_opt_str(joints_raw, "topic", "sensors.joints", path),
+            range=_numbers(joints_raw["range"], "sensors.joints.range", path)
+            if "range" in joints_raw
+            else None,
+        ),
         base=base,
         alignment=alignment,
         filter=filt,
         detection=detection,
+        noise=noise_cfg,
         source=path,
     )
 

@@ -13,7 +13,17 @@ from typing import Any
 
 import numpy as np
 
-from ftaudit import __version__, align, dynamics, events, ingest, model, observability, residuals
+from ftaudit import (
+    __version__,
+    align,
+    dynamics,
+    events,
+    ingest,
+    model,
+    noise,
+    observability,
+    residuals,
+)
 from ftaudit.config import CellConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
 from ftaudit.events import EventAnalysis
@@ -54,6 +64,7 @@ class Analysis:
     observability: Observability
     blind: tuple[BlindInterval, ...]
     detectability: Detectability
+    noise: dict[str, noise.LayoutNoise]
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -192,9 +203,26 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
                 ),
                 sensor_pose=robot.sensor_pose,
             )
-            offset = align.ClockOffset(
-                estimated, estimated, "least squares against the model", stderr
-            )
+            period_s = grid.period_ns * 1e-9
+            if np.isfinite(stderr) and stderr < 0.5 * period_s:
+                offset = align.ClockOffset(
+                    estimated, estimated, "least squares against the model", stderr
+                )
+            else:
+                # at rest (or nearly) the predicted base wrench does not move and the offset is
+                # not observable; interpolating by a guessed offset would only mix samples
+                offset = align.ClockOffset(
+                    estimated, 0.0, "not observable (too little motion); not applied", stderr
+                )
+                findings.append(
+                    Finding(
+                        "align.clock_offset_unobservable",
+                        Severity.INFO,
+                        f"F/T clock offset not observable (standard error "
+                        f"{stderr * 1e3:.3g} ms > half a sample period); 0 applied; set "
+                        "[alignment] clock_offset_s if it is known",
+                    )
+                )
         else:
             offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
         base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment)
@@ -246,6 +274,26 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     )
     findings += observability_findings(blind, det)
     seconds["detectability"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    say("noise study")
+    study = {}
+    for name, lay in (("joints", res.joints), ("base", res.base)):
+        if lay is None:
+            continue
+        ranges = cfg.joints.range if name == "joints" else cfg.base.range
+        study[name] = noise.study(
+            lay,
+            grid.v,
+            grid.period_ns * 1e-9,
+            ev.mask,
+            ranges,
+            cfg.noise.static_velocity,
+            cfg.noise.min_static_s,
+            cfg.noise.static,
+        )
+    findings += noise_findings(study, cfg)
+    seconds["noise"] = time.perf_counter() - t
     return Analysis(
         config=cfg,
         inputs=inputs,
@@ -263,9 +311,37 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
         observability=obs,
         blind=blind,
         detectability=det,
+        noise=study,
         findings=tuple(findings),
         stage_seconds=seconds,
     )
+
+
+def noise_findings(study: dict[str, noise.LayoutNoise], cfg: CellConfig) -> list[Finding]:
+    """No static data to study, and saturated channels."""
+    out = []
+    for name, s in study.items():
+        if s.static_s == 0:
+            out.append(
+                Finding(
+                    f"noise.{name}.no_static",
+                    Severity.INFO,
+                    f"{name}: no static segment (all joints below {cfg.noise.static_velocity} "
+                    f"rad/s for {cfg.noise.min_static_s} s); the noise study needs one, or "
+                    "[noise] static = true for a recording at rest",
+                )
+            )
+        sat = [(c.channel, c.saturated) for c in s.channels if c.saturated]
+        if sat:
+            out.append(
+                Finding(
+                    f"noise.{name}.saturated",
+                    Severity.WARNING,
+                    f"{name}: readings at the sensor range: "
+                    + ", ".join(f"{ch} {n} samples" for ch, n in sat),
+                )
+            )
+    return out
 
 
 def observability_findings(
@@ -466,6 +542,28 @@ def sample_columns(a: Analysis) -> dict[str, np.ndarray]:
     return cols
 
 
+def _noise_dict(s: noise.LayoutNoise) -> dict[str, Any]:
+    def col(attr: str) -> list[float | None]:
+        vals = [getattr(c, attr) for c in s.channels]
+        return [float(v) if v is not None and np.isfinite(v) else None for v in vals]
+
+    return {
+        "channels": [c.channel for c in s.channels],
+        "units": [c.unit for c in s.channels],
+        "static_segments_s": s.static_s,
+        "std": col("std"),
+        "white_density": col("white_density"),
+        "bias_instability": col("bias_instability"),
+        "random_walk": col("random_walk"),
+        "quantum": col("quantum"),
+        "saturated": [c.saturated for c in s.channels],
+        "sigma_motion": col("sigma_motion"),
+        "model_error": col("model_error"),
+        "units_note": "white_density unit/sqrt(Hz), bias_instability unit, "
+        "random_walk unit/sqrt(s)",
+    }
+
+
 def _observability_dict(a: Analysis) -> dict[str, Any]:
     obs = a.observability
     joints = None
@@ -591,6 +689,7 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
         "model_fit": {"joints": _fit_dict(a.fit_joints), "base": _fit_dict(a.fit_base)},
         "events": [_event_dict(e) for e in a.events.events],
         "filter": _filter_dict(a.events, a.config),
+        "noise": {name: _noise_dict(s) for name, s in a.noise.items()},
         "observability": _observability_dict(a),
         "detectability": _detectability_dict(a),
         "findings": [f.as_dict() for f in a.findings],

@@ -22,6 +22,7 @@ from jinja2 import Environment, PackageLoader, select_autoescape
 
 from ftaudit.events import LayoutFilter
 from ftaudit.export import atomic_write, write_text
+from ftaudit.noise import LayoutNoise
 from ftaudit.observability import BLIND_SIGMA_M, Detectability, Observability
 from ftaudit.residuals import Layout
 
@@ -222,6 +223,20 @@ def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
     return _png(fig)
 
 
+def allan_figure(study: LayoutNoise, title: str) -> str:
+    """Overlapping Allan deviation per channel on the longest static segment."""
+    fig, ax = plt.subplots(figsize=(11, 3.4))
+    for k, c in enumerate(study.channels):
+        ax.loglog(study.taus, study.adev[:, k], lw=0.9, label=f"{c.channel} [{c.unit}]")
+    ax.set_xlabel("tau [s]")
+    ax.set_ylabel("Allan deviation")
+    ax.set_title(f"{title}: overlapping Allan deviation (static segment)", fontsize=9)
+    ax.legend(fontsize=7, ncol=4, loc="upper right")
+    ax.grid(True, which="both", lw=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
 def figures(a: Analysis) -> dict[str, str]:
     """Every figure of the report, as embedded PNG data URLs."""
     t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
@@ -245,6 +260,9 @@ def figures(a: Analysis) -> dict[str, str]:
         figs["observability"] = observability_figure(t_s, a.observability, BLIND_SIGMA_M)
     if a.detectability.mdf:
         figs["detectability"] = detectability_figure(t_s, a.detectability)
+    for name, study in a.noise.items():
+        if study.taus.size:
+            figs[f"allan_{name}"] = allan_figure(study, titles[name])
     return figs
 
 

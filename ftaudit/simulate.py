@@ -82,6 +82,7 @@ class SimConfig:
     joints_present: bool = True
     base_present: bool = True
     velocity_logged: bool = True
+    static: bool = False  # hold the start pose for the whole log (a static log for the noise study)
     contacts: tuple[Contact, ...] = ()
     ee_wrench: tuple[float, float] = (
         0.0,
@@ -246,6 +247,10 @@ def simulate(cfg: SimConfig) -> SimResult:
     t = (t_ns - t0_ns) * 1e-9
     lo, hi = model.position_limits(robot)
     q, v, a = _trajectory(rng, t, lo, hi, model.velocity_limits(robot))
+    if cfg.static:
+        q = np.broadcast_to(q[0], q.shape).copy()
+        v = np.zeros_like(v)
+        a = np.zeros_like(a)
 
     loads: list[tuple[str, np.ndarray, np.ndarray]] = []
     active = np.zeros(n, dtype=bool)

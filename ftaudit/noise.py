@@ -1,0 +1,209 @@
+"""Sensor-noise study (DOMAIN.md section 5): static segments, Allan deviation, PSD, noise terms,
+quantisation and saturation, and the residual noise during motion split into sensor noise and
+model/acceleration error.
+
+Static segments: every joint slower than ``v_threshold`` (rad/s) for at least ``min_static_s``.
+On the longest one, per residual channel (the sensor reading minus the model; at rest the model
+only removes the constant gravity load):
+
+- the overlapping Allan variance ``AVAR(tau) = <(mean_{k+n} - mean_k)^2> / 2`` of block means of
+  n samples (tau = n dt), for tau log-spaced from dt to a thirtieth of the segment (MIN_BLOCKS);
+- the noise terms by non-negative least squares on the standard model (IEEE 952)
+  ``AVAR(tau) = N^2 / tau + (2 ln 2 / pi) B^2 + K^2 tau / 3``, each point weighted by the
+  inverse of its relative standard error ``AVAR sqrt(tau / duration)``: N the white-noise
+  density (unit/sqrt(Hz), the ADEV at tau = 1 s on the -1/2 slope), B the bias instability
+  (unit, the flat minimum / 0.664), K the random walk (unit/sqrt(s), the ADEV at tau = 3 s on
+  the +1/2 slope);
+- the Welch PSD (unit^2/Hz);
+- the quantisation step: the smallest step between distinct readings, when every step is a whole
+  multiple of it (None for a continuous signal).
+
+Saturation: readings at or beyond 99.9 % of the configured sensor range ([sensors.*] range).
+During motion (valid samples, outside events and static segments) the residual's spread is
+``sigma_motion``; with the static sensor noise ``sigma_static`` the part the model (and the
+acceleration estimate) adds is ``sqrt(max(sigma_motion^2 - sigma_static^2, 0))``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import nnls
+from scipy.signal import welch
+
+from ftaudit.residuals import Layout
+
+FLICKER = 2 * np.log(2) / np.pi  # AVAR of bias instability B: FLICKER * B^2 (0.664^2)
+MIN_TAUS = 4
+MIN_BLOCKS = 30  # the longest tau leaves this many blocks: a random walk's long-tau points need
+# them (with fewer, a single realisation's wander at long scales dominates the fit)
+
+
+@dataclass(frozen=True)
+class ChannelNoise:
+    """Noise of one channel (channel units): see the module docstring."""
+
+    channel: str
+    unit: str
+    std: float
+    white_density: float
+    bias_instability: float
+    random_walk: float
+    quantum: float | None
+    saturated: int
+    sigma_motion: float | None
+    model_error: float | None
+
+
+@dataclass(frozen=True)
+class LayoutNoise:
+    """Noise study of one layout: per channel terms, and the curves for plotting."""
+
+    channels: tuple[ChannelNoise, ...]
+    static_s: float  # seconds of static data found
+    segment: tuple[int, int] | None  # the longest static segment (sample range) analysed
+    taus: np.ndarray  # (T,) s
+    adev: np.ndarray  # (T, m) channel units
+    psd_f: np.ndarray  # (F,) Hz
+    psd: np.ndarray  # (F, m) unit^2/Hz
+
+
+def static_segments(
+    v: np.ndarray, valid: np.ndarray, dt: float, v_threshold: float, min_s: float
+) -> list[tuple[int, int]]:
+    """Inclusive sample ranges where every joint is slower than v_threshold for min_s or more."""
+    still = valid & np.all(np.abs(v) < v_threshold, axis=1)
+    d = np.diff(np.r_[0, still.astype(np.int8), 0])
+    runs = zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True)
+    n_min = round(min_s / dt)
+    return [(int(a), int(b)) for a, b in runs if b - a + 1 >= n_min]
+
+
+def allan_deviation(y: np.ndarray, dt: float, taus_n: np.ndarray) -> np.ndarray:
+    """Overlapping Allan deviation (T, m) of a contiguous segment y (N, m) at n samples per tau."""
+    C = np.zeros((y.shape[0] + 1, y.shape[1]))
+    np.cumsum(y, axis=0, out=C[1:])
+    out = np.empty((taus_n.size, y.shape[1]))
+    for i, n in enumerate(taus_n):
+        means = (C[n:] - C[:-n]) / n  # every block of n samples
+        d = means[n:] - means[:-n]
+        out[i] = np.sqrt(np.mean(d**2, axis=0) / 2)
+    return out
+
+
+def fit_noise_terms(
+    taus: np.ndarray, adev: np.ndarray, duration_s: float | None = None
+) -> tuple[float, float, float]:
+    """(N, B, K) from one channel's Allan deviation by weighted non-negative least squares.
+
+    Each point is weighted by the inverse of its relative standard error,
+    ``1 / (AVAR sqrt(tau / duration))``: the few blocks at long tau count less.
+    The bias-instability term competes with the random walk at mid tau; it is kept only when it
+    halves the weighted residual of the two-term fit (N, K), otherwise B = 0.
+    """
+    avar = adev**2
+    ok = avar > 0
+    if ok.sum() < 3:
+        return float("nan"), float("nan"), float("nan")
+    # each point's relative error grows as sqrt(tau / segment): weight by its inverse
+    rel = np.sqrt(taus / (duration_s or 4 * taus.max()))
+    w = 1.0 / (avar * rel)
+    basis = np.column_stack([1 / taus, np.full(taus.size, FLICKER), taus / 3])[ok] * w[ok, None]
+    target = w[ok] * avar[ok]
+    c2, r2 = nnls(basis[:, [0, 2]], target)
+    c3, r3 = nnls(basis, target)
+    if r3**2 < 0.5 * r2**2:
+        return float(np.sqrt(c3[0])), float(np.sqrt(c3[1])), float(np.sqrt(c3[2]))
+    return float(np.sqrt(c2[0])), 0.0, float(np.sqrt(c2[1]))
+
+
+def quantum(x: np.ndarray) -> float | None:
+    """The quantisation step of a reading, or None when the reading looks continuous."""
+    u = np.unique(x[np.isfinite(x)])
+    if u.size < 3:
+        return None
+    steps = np.diff(u)
+    q = float(steps.min())
+    spread = float(np.std(x[np.isfinite(x)]))
+    if q <= 1e-9 * max(spread, 1e-300):
+        return None
+    ratio = steps / q
+    if np.all(np.abs(ratio - np.round(ratio)) < 1e-3) and q < spread:
+        return q
+    return None
+
+
+def study(
+    layout: Layout,
+    v: np.ndarray,
+    dt: float,
+    event_mask: np.ndarray,
+    ranges: tuple[float, ...] | None,
+    v_threshold: float = 0.01,
+    min_static_s: float = 1.0,
+    all_static: bool = False,
+) -> LayoutNoise:
+    """The noise study of one layout (module docstring)."""
+    m = len(layout.channels)
+    if all_static:
+        segs = [(0, layout.res.shape[0] - 1)] if layout.valid.any() else []
+    else:
+        segs = static_segments(v, layout.valid & ~event_mask, dt, v_threshold, min_static_s)
+    static = np.zeros(layout.res.shape[0], dtype=bool)
+    for a, b in segs:
+        static[a : b + 1] = True
+    static &= layout.valid
+    longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
+    taus = np.array([])
+    adev = np.zeros((0, m))
+    psd_f = np.array([])
+    psd = np.zeros((0, m))
+    terms = [(np.nan, np.nan, np.nan)] * m
+    if longest is not None:
+        y = layout.res[longest[0] : longest[1] + 1]
+        y = y - y.mean(axis=0)
+        n_max = y.shape[0] // MIN_BLOCKS
+        if n_max >= MIN_TAUS:
+            taus_n = np.unique(np.round(np.logspace(0, np.log10(n_max), 30)).astype(int))
+            taus = taus_n * dt
+            adev = allan_deviation(y, dt, taus_n)
+            seg_s = y.shape[0] * dt
+            terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
+            psd_f, psd = welch(y, fs=1 / dt, nperseg=min(y.shape[0], 4096), axis=0)
+    moving = layout.valid & ~event_mask & ~static
+    channels = []
+    for c, (ch, unit) in enumerate(zip(layout.channels, layout.units, strict=True)):
+        std = float(layout.res[static, c].std()) if static.any() else float("nan")
+        s_motion = float(layout.res[moving, c].std()) if moving.sum() > 10 else None
+        model_err = None
+        if s_motion is not None and np.isfinite(std):
+            model_err = float(np.sqrt(max(s_motion**2 - std**2, 0.0)))
+        limit = ranges[c] if ranges is not None and len(ranges) == m else (
+            ranges[0] if ranges else None
+        )  # fmt: skip
+        sat = int(np.count_nonzero(np.abs(layout.meas[:, c]) >= 0.999 * limit)) if limit else 0
+        N, B, K = terms[c]
+        channels.append(
+            ChannelNoise(
+                channel=ch,
+                unit=unit,
+                std=std,
+                white_density=N,
+                bias_instability=B,
+                random_walk=K,
+                quantum=quantum(layout.meas[static, c]) if static.any() else None,
+                saturated=sat,
+                sigma_motion=s_motion,
+                model_error=model_err,
+            )
+        )
+    return LayoutNoise(
+        channels=tuple(channels),
+        static_s=float(static.sum() * dt),
+        segment=longest,
+        taus=taus,
+        adev=adev,
+        psd_f=psd_f,
+        psd=psd,
+    )
