@@ -31,6 +31,12 @@ app = typer.Typer(
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+ConfigOption = Annotated[Path | None, typer.Option("--config", "-c", help="Cell file (TOML)")]
+RobotOption = Annotated[
+    str | None,
+    typer.Option(help="Built-in robot name, a URDF file, a DH table (.toml), or 'log'"),
+]
+
 
 def _guard(fn: F) -> F:
     """Known errors become one line on stderr and the error class's exit code."""
@@ -93,11 +99,8 @@ def inspect(
 @_guard
 def analyze(
     log: Annotated[Path, typer.Argument(help="Log to analyse")],
-    config: Annotated[Path | None, typer.Option("--config", "-c", help="Cell file (TOML)")] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(help="Built-in robot name, a URDF file, a DH table (.toml), or 'log'"),
-    ] = None,
+    config: ConfigOption = None,
+    robot: RobotOption = None,
     joint_topic: Annotated[str | None, typer.Option(help="JointState topic")] = None,
     base_topic: Annotated[str | None, typer.Option(help="Base F/T wrench topic")] = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
@@ -166,11 +169,8 @@ def _print_result(s: dict[str, Any], out_dir: Path) -> None:
 @_guard
 def noise(
     log: Annotated[Path, typer.Argument(help="Log with static segments (or a static recording)")],
-    config: Annotated[Path | None, typer.Option("--config", "-c", help="Cell file (TOML)")] = None,
-    robot: Annotated[
-        str | None,
-        typer.Option(help="Built-in robot name, a URDF file, a DH table (.toml), or 'log'"),
-    ] = None,
+    config: ConfigOption = None,
+    robot: RobotOption = None,
     static: Annotated[bool, typer.Option("--static", help="The whole log is at rest")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
 ) -> None:
