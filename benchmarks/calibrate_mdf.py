@@ -52,7 +52,7 @@ def predicted(
     if layout == "joints":
         H = -np.einsum("kij,i->kj", J[:, :3, :], u)
     else:
-        H = np.einsum("kij,j->ki", observability._transport(p, robot.sensor_pose), u)
+        H = np.einsum("kij,j->ki", observability.force_transport(p, robot.sensor_pose), u)
     f = a.events.filters[layout]
     tau = events.bias_time_constant(f.noise.sigma**2, f.noise.bias_rw**2, DT)
     th = a.events.thresholds

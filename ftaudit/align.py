@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
+from ftaudit import dynamics
 from ftaudit.config import AlignmentConfig, TimeSource
 from ftaudit.errors import AnalysisError
 from ftaudit.records import Finding, JointStream, Severity, WrenchStream
@@ -330,23 +331,6 @@ def _robust_scale(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return med, 1.4826 * np.median(np.abs(r - med), axis=0)
 
 
-def _unit_ee_wrench_transport(p_ee: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
-    """(n, 6, 6): the base reading (sensor frame) per unit EE wrench component [f; mu] (F_0).
-
-    eq. (6) and the sensor pose: ``[R f; R (mu + p x f) + r x R f]`` with T_0^b = [R, r].
-    """
-    R, r = sensor_pose[:3, :3], sensor_pose[:3, 3]
-    n = p_ee.shape[0]
-    A = np.zeros((n, 6, 6))
-    for i in range(3):
-        e = np.zeros(3)
-        e[i] = 1.0
-        A[:, :3, i] = R[:, i]
-        A[:, 3:, i] = np.cross(p_ee, e) @ R.T + np.cross(r, R[:, i])
-        A[:, 3:, 3 + i] = R[:, i]
-    return A
-
-
 def estimate_clock_offset(
     joints: JointGrid,
     predicted: np.ndarray,
@@ -398,7 +382,7 @@ def estimate_clock_offset(
     A = None
     if with_load:
         assert ee_position is not None and sensor_pose is not None
-        A = _unit_ee_wrench_transport(ee_position(sel), sensor_pose)
+        A = dynamics.wrench_transport(ee_position(sel), sensor_pose)
 
     def residual(lag: int) -> np.ndarray:
         return np.asarray(meas_ext[sel + lag + max_lag] - pred)

@@ -160,6 +160,21 @@ def point_jacobians(
     return J, p
 
 
+def wrench_transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
+    """(N, 6, 6): the base reading (robot on mount, sensor frame) per unit component of a
+    wrench ``[f; mu]`` (F_0 axes) applied at points p (N, 3) in F_0, eq. (6) with T_0^b.
+
+    Column i is the transport of the unit wrench e_i: ``[R f; R (mu + p x f) + r x R f]``.
+    """
+    p = np.asarray(p, dtype=float)
+    out = np.empty((p.shape[0], 6, 6))
+    for i in range(6):
+        unit = np.zeros((p.shape[0], 6))
+        unit[:, i] = 1.0
+        out[:, :, i] = _to_sensor(_about_origin(unit, p), sensor_pose)
+    return out
+
+
 def contact_effect(
     robot: RobotModel, q: np.ndarray, frame: str, point: np.ndarray, F: np.ndarray
 ) -> Expected:

@@ -228,7 +228,7 @@ def window_statistic(C: np.ndarray, cv: np.ndarray, n: int) -> np.ndarray:
     return np.where(cnt >= max(1, n // 2), T, 0.0)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """Inclusive index ranges of the True runs of a boolean array."""
     if not mask.any():
         return []
@@ -279,7 +279,7 @@ def detect(
         on = T > th.on[name][i]
         if not on.any():
             continue
-        for k1, k2 in _runs(T > th.off[name][i]):
+        for k1, k2 in runs(T > th.off[name][i]):
             alarms = np.flatnonzero(on[k1 : k2 + 1])
             if alarms.size == 0:
                 continue
@@ -407,18 +407,14 @@ class StaticLoad:
 def _unit_load_effects(
     robot: model.RobotModel, q: np.ndarray, names: list[str]
 ) -> dict[str, np.ndarray]:
-    """Residual per unit EE wrench component: {layout: (n, m, 6)} (eq. 5/6 with unit F)."""
-    n = q.shape[0]
-    out: dict[str, list[np.ndarray]] = {name: [] for name in names}
-    for i in range(6):
-        F = np.zeros((n, 6))
-        F[:, i] = 1.0
-        eff = dynamics.contact_effect(robot, q, robot.ee_frame, np.zeros(3), F)
-        if "joints" in out:
-            out["joints"].append(eff.tau)
-        if "base" in out:
-            out["base"].append(eff.base)
-    return {name: np.stack(v, axis=-1) for name, v in out.items()}
+    """Residual per unit EE wrench component: {layout: (n, m, 6)} (eq. 5/6 with unit F):
+    ``-J^T`` for the joint torques, the transport into the sensor frame for the base."""
+    J, p = dynamics.point_jacobians(robot, q, robot.ee_frame, np.zeros(3))
+    effects = {
+        "joints": -np.transpose(J, (0, 2, 1)),
+        "base": dynamics.wrench_transport(p, robot.sensor_pose),
+    }
+    return {name: effects[name] for name in names}
 
 
 def static_load(

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.optimize import nnls
 from scipy.signal import welch
 
+from ftaudit.events import runs
 from ftaudit.residuals import Layout
 
 FLICKER = 2 * np.log(2) / np.pi  # AVAR of bias instability B: FLICKER * B^2 (0.664^2)
@@ -74,10 +75,8 @@ def static_segments(
 ) -> list[tuple[int, int]]:
     """Inclusive sample ranges where every joint is slower than v_threshold for min_s or more."""
     still = valid & np.all(np.abs(v) < v_threshold, axis=1)
-    d = np.diff(np.r_[0, still.astype(np.int8), 0])
-    runs = zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True)
     n_min = round(min_s / dt)
-    return [(int(a), int(b)) for a, b in runs if b - a + 1 >= n_min]
+    return [(a, b) for a, b in runs(still) if b - a + 1 >= n_min]
 
 
 def allan_deviation(y: np.ndarray, dt: float, taus_n: np.ndarray) -> np.ndarray:

@@ -95,16 +95,9 @@ def _sample(M: int) -> np.ndarray:
     return np.unique(np.linspace(0, max(M - 1, 0), min(M, MAX_POSES)).astype(int))
 
 
-def _transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
+def force_transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
     """(P, 6, 3): base reading (sensor frame) per newton of a force at p (F_0), eq. (6)."""
-    R, r = sensor_pose[:3, :3], sensor_pose[:3, 3]
-    H = np.empty((p.shape[0], 6, 3))
-    for i in range(3):
-        e = np.zeros(3)
-        e[i] = 1.0
-        H[:, :3, i] = R[:, i]
-        H[:, 3:, i] = np.cross(p, e) @ R.T + np.cross(r, R[:, i])
-    return H
+    return dynamics.wrench_transport(p, sensor_pose)[:, :, :3]
 
 
 def observability(robot: model.RobotModel, q: np.ndarray) -> Observability:
@@ -124,7 +117,7 @@ def observability(robot: model.RobotModel, q: np.ndarray) -> Observability:
         smin[:, j] = s[:, -1]
         blind[:, j] = Vt[:, -1, :]
         if j == len(links) - 1:
-            base_min = np.linalg.svd(_transport(p, robot.sensor_pose), compute_uv=False)[:, -1]
+            base_min = np.linalg.svd(force_transport(p, robot.sensor_pose), compute_uv=False)[:, -1]
     return Observability(idx, links, points, smin, blind, base_min)
 
 
@@ -145,9 +138,7 @@ def blind_intervals(
     for j, link in enumerate(obs.links):
         if link in structural:
             continue
-        low = obs.sigma_min[:, j] < threshold_m
-        d = np.diff(np.r_[0, low.astype(np.int8), 0])
-        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True):
+        for a, b in events.runs(obs.sigma_min[:, j] < threshold_m):
             k = a + int(np.argmin(obs.sigma_min[a : b + 1, j]))
             i = obs.idx[k]
             out.append(
@@ -203,7 +194,10 @@ def detectability(
     """Minimum detectable EE force per layout along the trajectory, with the filter's noise."""
     idx = _sample(q.shape[0])
     J, p = dynamics.point_jacobians(robot, q[idx], robot.ee_frame, np.zeros(3))
-    H = {"joints": -np.transpose(J[:, :3, :], (0, 2, 1)), "base": _transport(p, robot.sensor_pose)}
+    H = {
+        "joints": -np.transpose(J[:, :3, :], (0, 2, 1)),
+        "base": force_transport(p, robot.sensor_pose),
+    }
     th = ev.thresholds
     mdf = {}
     for name, f in ev.filters.items():

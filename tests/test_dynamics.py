@@ -204,3 +204,20 @@ def test_point_jacobians_give_the_contact_effect() -> None:
                 np.testing.assert_allclose(p, frame_positions(robot, q, frame), atol=1e-12)
     J, _ = point_jacobians(robot, q, link_frames(robot)[1], np.zeros(3))
     assert np.all(J[:, :, 2:] == 0)
+
+
+def test_wrench_transport_equals_contact_effect_base() -> None:
+    """The (N, 6, 6) transport applied to a wrench gives contact_effect's base reading."""
+    from ftaudit.dynamics import contact_effect, frame_positions, wrench_transport
+    from ftaudit.model import RobotSpec, load_robot
+
+    pose = np.eye(4)
+    pose[:3, 3] = [0.02, -0.01, 0.05]
+    pose[:3, :3] = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    robot = load_robot(RobotSpec(name="lwa4d", sensor_pose=pose))
+    rng = np.random.default_rng(8)
+    q = rng.uniform(-1, 1, (6, robot.dof))
+    F = rng.normal(0, 10, (6, 6))
+    A = wrench_transport(frame_positions(robot, q, robot.ee_frame), robot.sensor_pose)
+    direct = contact_effect(robot, q, robot.ee_frame, np.zeros(3), F)
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", A, F), direct.base, atol=1e-12)

@@ -40,7 +40,7 @@ def test_joint_side_mdf_diverges_at_the_singular_pose_and_the_base_does_not(stre
     k = np.array([0, 1000, 2000, 3000, 4000])  # t = 0, 1, 2, 3, 4 s
     J, p = dynamics.point_jacobians(robot, q[k], robot.ee_frame, np.zeros(3))
     H_j = -np.transpose(J[:, :3, :], (0, 2, 1))
-    H_b = observability._transport(p, robot.sensor_pose)
+    H_b = observability.force_transport(p, robot.sensor_pose)
     gamma = np.array([chi2.isf(1e-8, 7)])
     mdf_j = observability.worst_direction_mdf(
         H_j, np.full(7, 0.05), np.full(7, np.inf), 1e-3, (100,), gamma, 0.99, 0.1
