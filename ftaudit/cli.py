@@ -239,6 +239,9 @@ def simulate(
     clock_offset_ms: Annotated[float, typer.Option(help="F/T clock offset [ms]")] = 2.0,
     no_velocity: Annotated[bool, typer.Option(help="Log positions only")] = False,
     static: Annotated[bool, typer.Option(help="Hold the start pose (a static recording)")] = False,
+    rest: Annotated[
+        float, typer.Option(help="Hold the start pose this long [s] before moving")
+    ] = 0.0,
 ) -> None:
     """Write a synthetic log with ground truth (<out>.truth.npz/.json).
 
@@ -276,6 +279,7 @@ def simulate(
         base_moment_noise=sim.REALISTIC_MOMENT_NOISE if real else sim.SensorNoise(),
         clock_offset_s=clock_offset_ms * 1e-3,
         static=static,
+        rest_s=rest,
     )
     if no_contacts:
         contacts: tuple[sim.Contact, ...] = ()

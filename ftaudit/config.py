@@ -41,6 +41,8 @@ A cell file (all sections optional)::
     false_alarms_per_hour = 1.0
     detection_probability = 0.99
     windows_s = [0.005, 0.02, 0.1, 0.5, 2.0]
+    window_s = 0.1             # contact duration assumed for the minimum detectable force
+    target_mdf_N = 50.0        # what sensor noise reaches this p95 MDF? (default: 65 N, ISO face)
 
 Only TOML is parsed (tomllib); nothing is evaluated.
 """
@@ -160,6 +162,8 @@ class DetectionConfig:
     margin_s: float = 0.02  # the bias stays frozen this long around each event
     passes: int = 4
     window_s: float = 0.1  # contact duration assumed for the minimum detectable force
+    target_mdf_N: float | None = None  # target p95 minimum detectable force; None: the lowest
+    # ISO/TS 15066 quasi-static limit (65 N, face)
 
 
 @dataclass(frozen=True)
@@ -437,6 +441,9 @@ def _detection_config(raw: Mapping[str, Any], path: Path) -> DetectionConfig:
         margin_s=float(raw.get("margin_s", d.margin_s)),
         passes=int(raw.get("passes", d.passes)),
         window_s=_positive(raw, "window_s", "detection", path, d.window_s),
+        target_mdf_N=_positive(raw, "target_mdf_N", "detection", path, 1.0)
+        if "target_mdf_N" in raw
+        else None,
     )
     if not (0 < out.detection_probability < 1 and 0 < out.release_probability < 1):
         raise ConfigError(

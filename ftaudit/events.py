@@ -32,7 +32,8 @@ is filtered again until it no longer changes.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import functools
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -335,6 +336,7 @@ def group_events(
     C: dict[str, np.ndarray],
     th: Thresholds,
     gap: int,
+    keep: Callable[[int, int], bool] | None = None,
 ) -> list[tuple[int, int, list[Detection]]]:
     """Events from detections: overlapping detections (any window, any detector) form a region;
     within it, the optimal partition of the cumulative normalised innovations of the region's
@@ -342,7 +344,8 @@ def group_events(
     not join them, and short windows that fire on noise inside a weak contact do not split it);
     segments closer than ``gap`` are one event (a ramp is several mean-shift segments back to
     back).
-    Every detection whose centre lies in an event is attributed to it."""
+    Every detection whose centre lies in an event is attributed to it. ``keep(s, e)``, when
+    given, decides whether a segment stands before segments are joined."""
     regions: list[list[Detection]] = []
     for d in sorted(detections, key=lambda d: d.start):
         if regions and d.start <= max(x.end for x in regions[-1]) + gap:
@@ -360,6 +363,8 @@ def group_events(
         hi = max(d.end for d in region)
         gamma = float(th.on[lead.detector][0])
         segs = partition(C[lead.detector], lo, hi, gamma) or [(lead.start, lead.end)]
+        if keep is not None:
+            segs = [(s, e) for s, e in segs if keep(s, e)]
         # a contact whose force varies is several mean-shift segments back to back: one event
         joined: list[list[int]] = []
         for s, e in segs:
@@ -371,6 +376,54 @@ def group_events(
             members = [x for x in region if s - gap <= (x.start + x.end) // 2 <= e + gap]
             out.append((s, e, members or [lead]))
     return out
+
+
+def shift_statistic(run: kalman.FilterRun, R: np.ndarray, first: int, sel: np.ndarray) -> float:
+    """GLR of a constant shift of the quiet innovations on the samples ``first + i`` where
+    ``sel[i]`` that allows for the bias error common to all of them:
+    ``sum_c (sum_k nu_c)^2 / (n R_c + n^2 P_c)``, P_c the predicted bias variance at ``first``.
+    Within an event the bias is frozen, so its error at the freeze is the same in every sample;
+    the window statistic of :func:`detect` (white innovations) would take a long frozen
+    stretch's bias error for a contact. chi-square(m) without a contact."""
+    nu = run.nu_q[first : first + sel.size][sel[: run.nu_q.shape[0] - first]]
+    nu = nu[np.isfinite(nu).all(axis=1)]
+    n = nu.shape[0]
+    if n == 0:
+        return 0.0
+    total = nu.sum(axis=0)
+    P = np.maximum(run.S_q[first] - R, 0.0)
+    return float(np.sum(total**2 / (n * R + n**2 * P)))
+
+
+def confirmed(
+    first: int,
+    sel: np.ndarray,
+    runs: dict[str, kalman.FilterRun],
+    params: dict[str, kalman.FilterParams],
+    th: Thresholds,
+) -> bool:
+    """A frozen segment stands when its shift statistic (:func:`shift_statistic`) beats the
+    alarm level of a layout, or of both together."""
+    stats = {name: shift_statistic(r, params[name].R, first, sel) for name, r in runs.items()}
+    if any(v > th.on[name][0] for name, v in stats.items()):
+        return True
+    return "fused" in th.on and sum(stats.values()) > th.on["fused"][0]
+
+
+def _frozen_segment_stands(
+    frozen: np.ndarray,
+    runs: dict[str, kalman.FilterRun],
+    params: dict[str, kalman.FilterParams],
+    th: Thresholds,
+    s: int,
+    e: int,
+) -> bool:
+    """Segments mostly outside the run's frozen span stand; the others must be confirmed."""
+    inside = frozen[s : e + 1]
+    if inside.mean() < 0.5:
+        return True
+    first = s + int(np.argmax(inside))
+    return confirmed(first, inside[first - s :], runs, params, th)
 
 
 def event_mask(spans: list[tuple[int, int, list[Detection]]], M: int, margin: int) -> np.ndarray:
@@ -606,7 +659,12 @@ def analyse_events(
             C[name], cv = cumulative(w[name], v[name])
             d, stat[name] = detect(name, C[name], cv, th)
             found += d
-        groups = group_events(found, C, th, margin)
+        # a segment mostly inside the span the run had frozen is tested against the bias error
+        # its samples share (a stretch masked only because the previous pass's bias absorbed
+        # and released a contact would otherwise sustain itself); segments seen with the bias
+        # tracking stand on the window statistic
+        keep = functools.partial(_frozen_segment_stands, mask, runs, params, th)
+        groups = group_events(found, C, th, margin, keep)
         new_mask = event_mask(groups, M, margin)
         changed = int(np.count_nonzero(new_mask != mask))
         mask = new_mask
@@ -907,8 +965,10 @@ def _describe(
 # the smallest force a detector sees (DOMAIN.md section 7)
 
 
+@functools.lru_cache(maxsize=256)
 def noncentrality(gamma: float, m: int, p_detect: float) -> float:
-    """lambda0: the noncentrality at which P(chi2_m(lambda) > gamma) = p_detect."""
+    """lambda0: the noncentrality at which P(chi2_m(lambda) > gamma) = p_detect (cached: the
+    same few thresholds are asked for at every pose and noise level)."""
 
     def f(lam: float) -> float:
         return float(ncx2.sf(gamma, m, lam)) - p_detect

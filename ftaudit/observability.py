@@ -24,7 +24,7 @@ limit at a pose when its minimum detectable force there is below it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -83,12 +83,16 @@ class BlindInterval:
 
 @dataclass(frozen=True)
 class Detectability:
-    """Minimum detectable force at the EE, worst direction, per layout at the sampled poses."""
+    """Minimum detectable force per layout at the sampled poses: at the EE in the worst
+    direction (``mdf``) and along each world axis (``ee_axes``), and at the middle of each link
+    in its worst direction (``links``). N; inf where a direction is blind."""
 
     idx: np.ndarray
-    mdf: dict[str, np.ndarray]  # layout -> (P,) N (inf where a direction is blind)
+    mdf: dict[str, np.ndarray]  # layout -> (P,)
     window_s: float
     detection_probability: float
+    ee_axes: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # layout->axis->(P,)
+    links: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)  # link->layout->(P,)
 
 
 def _sample(M: int) -> np.ndarray:
@@ -183,6 +187,21 @@ def worst_direction_mdf(
     return best
 
 
+def _maps(
+    robot: model.RobotModel, q: np.ndarray, idx: np.ndarray, frame: str, point: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Residual per newton of a force at ``point`` on ``frame``, (P, m, 3) per layout."""
+    J, p = dynamics.point_jacobians(robot, q[idx], frame, point)
+    return {
+        "joints": -np.transpose(J[:, :3, :], (0, 2, 1)),
+        "base": force_transport(p, robot.sensor_pose),
+    }
+
+
+def _ee_maps(robot: model.RobotModel, q: np.ndarray, idx: np.ndarray) -> dict[str, np.ndarray]:
+    return _maps(robot, q, idx, robot.ee_frame, np.zeros(3))
+
+
 def detectability(
     robot: model.RobotModel,
     q: np.ndarray,
@@ -191,22 +210,150 @@ def detectability(
     window_s: float,
     p_detect: float,
 ) -> Detectability:
-    """Minimum detectable EE force per layout along the trajectory, with the filter's noise."""
+    """Minimum detectable force per layout along the trajectory, with the filter's noise."""
     idx = _sample(q.shape[0])
-    J, p = dynamics.point_jacobians(robot, q[idx], robot.ee_frame, np.zeros(3))
-    H = {
-        "joints": -np.transpose(J[:, :3, :], (0, 2, 1)),
-        "base": force_transport(p, robot.sensor_pose),
-    }
     th = ev.thresholds
-    mdf = {}
+    terms = {}
     for name, f in ev.filters.items():
         sigma = f.noise.sigma
         tau = events.bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
-        mdf[name] = worst_direction_mdf(
-            H[name], sigma, tau, dt, th.windows, th.on[name], p_detect, window_s
+        terms[name] = (sigma, tau, th.on[name])
+
+    def worst(H: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {
+            name: worst_direction_mdf(H[name], s, tau, dt, th.windows, g, p_detect, window_s)
+            for name, (s, tau, g) in terms.items()
+        }
+
+    H = _ee_maps(robot, q, idx)
+    axes = {
+        name: {
+            axis: events.force_detectability(
+                H[name][:, :, i], s, tau, dt, th.windows, g, p_detect, window_s
+            )
+            for i, axis in enumerate("xyz")
+        }
+        for name, (s, tau, g) in terms.items()
+    }
+    links = {
+        link: worst(_maps(robot, q, idx, link, pt)) for link, pt in model.link_midpoints(robot)
+    }
+    return Detectability(
+        idx=idx,
+        mdf=worst(H),
+        window_s=window_s,
+        detection_probability=p_detect,
+        ee_axes=axes,
+        links=links,
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# detectability versus noise
+
+
+SWEEP_FACTORS = tuple(float(x) for x in np.geomspace(0.1, 10.0, 21))
+TARGET_STATISTIC = "p95"  # the target minimum detectable force is met by the 95th percentile
+
+
+@dataclass(frozen=True)
+class NoiseSweep:
+    """The minimum detectable EE force (worst direction, median and p95 over the motion, N) of
+    one layout when its sensor noise, or its model error, is scaled by each factor.
+
+    The filter's white noise per channel is split into a sensor part (the static segments'
+    standard deviation, capped at the total) and a model/acceleration part (the rest, in
+    quadrature): ``sigma(k_s, k_m)^2 = (k_s sigma_sensor)^2 + (k_m sigma_model)^2``. Scaling the
+    sensor also scales its bias random walk (a better sensor drifts less). Without a static
+    segment the whole residual noise counts as sensor noise (``split`` says which).
+    ``required_factor``: the sensor-noise factor at which the p95 reaches ``target_N`` (None when
+    the model error alone keeps it above: ``floor_N`` is the p95 with a noiseless sensor).
+    """
+
+    factors: tuple[float, ...]
+    sensor_median: np.ndarray
+    sensor_p95: np.ndarray
+    model_median: np.ndarray
+    model_p95: np.ndarray
+    sigma_sensor: np.ndarray  # (m,) channel units
+    sigma_model: np.ndarray
+    split: str
+    target_N: float
+    target_source: str
+    floor_N: float
+    required_factor: float | None
+
+
+def _stats(x: np.ndarray) -> tuple[float, float]:
+    return (
+        float(np.percentile(x, 50, method="nearest")),
+        float(np.percentile(x, 95, method="higher")),
+    )
+
+
+def noise_sweep(
+    robot: model.RobotModel,
+    q: np.ndarray,
+    det: Detectability,
+    ev: events.EventAnalysis,
+    layout: str,
+    static_std: np.ndarray | None,
+    dt: float,
+    target_N: float,
+    target_source: str,
+) -> NoiseSweep:
+    """Detectability versus sensor noise and model error for one layout (see NoiseSweep)."""
+    H = _ee_maps(robot, q, det.idx)[layout]
+    f = ev.filters[layout]
+    th = ev.thresholds
+    sigma, rw = f.noise.sigma, f.noise.bias_rw
+    if static_std is not None and np.all(np.isfinite(static_std)):
+        s_sensor = np.minimum(static_std, sigma)
+        split = "sensor part from the static segments' spread"
+    else:
+        s_sensor = sigma.copy()
+        split = "no static segment: all residual noise counted as sensor noise"
+    s_model = np.sqrt(np.maximum(sigma**2 - s_sensor**2, 0.0))
+
+    def mdf(k_sensor: float, k_model: float) -> np.ndarray:
+        sig = np.sqrt((k_sensor * s_sensor) ** 2 + (k_model * s_model) ** 2)
+        sig = np.maximum(sig, 1e-12 * sigma)
+        tau = events.bias_time_constant(sig**2, (k_sensor * rw) ** 2, dt)
+        return worst_direction_mdf(
+            H, sig, tau, dt, th.windows, th.on[layout], det.detection_probability, det.window_s
         )
-    return Detectability(idx=idx, mdf=mdf, window_s=window_s, detection_probability=p_detect)
+
+    sensor = np.array([_stats(mdf(k, 1.0)) for k in SWEEP_FACTORS])
+    model_ = np.array([_stats(mdf(1.0, k)) for k in SWEEP_FACTORS])
+    floor = _stats(mdf(0.0, 1.0))[1] if np.any(s_model > 0) else 0.0
+    required: float | None = None
+    if floor < target_N:
+        # the p95 grows monotonically with the sensor factor: bisect on log(k)
+        lo, hi = -6.0, 6.0
+        if _stats(mdf(np.exp(hi), 1.0))[1] <= target_N:
+            required = float(np.exp(hi))
+        else:
+            for _ in range(20):  # exp(12 / 2^20): 1e-5 relative
+                mid = (lo + hi) / 2
+                if _stats(mdf(float(np.exp(mid)), 1.0))[1] <= target_N:
+                    lo = mid
+                else:
+                    hi = mid
+            required = float(np.exp(lo))
+    return NoiseSweep(
+        factors=SWEEP_FACTORS,
+        sensor_median=sensor[:, 0],
+        sensor_p95=sensor[:, 1],
+        model_median=model_[:, 0],
+        model_p95=model_[:, 1],
+        sigma_sensor=s_sensor,
+        sigma_model=s_model,
+        split=split,
+        target_N=target_N,
+        target_source=target_source,
+        floor_N=floor,
+        required_factor=required,
+    )
 
 
 def iso_table(det: Detectability) -> list[dict[str, object]]:

@@ -27,7 +27,7 @@ from ftaudit import (
 from ftaudit.config import CellConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
 from ftaudit.events import EventAnalysis
-from ftaudit.observability import BlindInterval, Detectability, Observability
+from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
 from ftaudit.residuals import ChannelFit, Residuals
 
@@ -65,6 +65,7 @@ class Analysis:
     blind: tuple[BlindInterval, ...]
     detectability: Detectability
     noise: dict[str, noise.LayoutNoise]
+    sweep: dict[str, NoiseSweep]  # detectability versus noise, per layout
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -294,6 +295,29 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
         )
     findings += noise_findings(study, cfg)
     seconds["noise"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    say("detectability versus noise")
+    target = cfg.detection.target_mdf_N
+    source = "cell file"
+    if target is None:
+        target = min(limit for _, limit, _ in observability.ISO_TS_15066)
+        source = "lowest ISO/TS 15066 quasi-static limit"
+    sweep = {
+        name: observability.noise_sweep(
+            robot,
+            grid.q,
+            det,
+            ev,
+            name,
+            np.array([c.std for c in study[name].channels]) if name in study else None,
+            grid.period_ns * 1e-9,
+            target,
+            source,
+        )
+        for name in ev.filters
+    }
+    seconds["sweep"] = time.perf_counter() - t
     return Analysis(
         config=cfg,
         inputs=inputs,
@@ -312,6 +336,7 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
         blind=blind,
         detectability=det,
         noise=study,
+        sweep=sweep,
         findings=tuple(findings),
         stage_seconds=seconds,
     )
@@ -608,8 +633,39 @@ def _detectability_dict(a: Analysis) -> dict[str, Any]:
     for layout in ("joints", "base"):
         mdf = det.mdf.get(layout)
         out[layout] = {"mdf_N": observability.summarise(mdf)} if mdf is not None else None
+    out["ee_axes"] = {
+        layout: {axis: observability.summarise(x) for axis, x in axes.items()}
+        for layout, axes in det.ee_axes.items()
+    }
+    out["links"] = [
+        {"link": link, "layout": layout, "mdf_N": observability.summarise(x)}
+        for link, per in det.links.items()
+        for layout, x in per.items()
+    ]
     out["iso_ts_15066"] = observability.iso_table(det)
+    out["versus_noise"] = {name: _sweep_dict(sw) for name, sw in a.sweep.items()}
     return out
+
+
+def _sweep_dict(sw: NoiseSweep) -> dict[str, Any]:
+    return {
+        "factors": list(sw.factors),
+        "sensor_noise": {"median_N": _floats(sw.sensor_median), "p95_N": _floats(sw.sensor_p95)},
+        "model_error": {"median_N": _floats(sw.model_median), "p95_N": _floats(sw.model_p95)},
+        "sigma_sensor": _floats(sw.sigma_sensor),
+        "sigma_model": _floats(sw.sigma_model),
+        "split": sw.split,
+        "target": {
+            "mdf_N": sw.target_N,
+            "statistic": observability.TARGET_STATISTIC,
+            "source": sw.target_source,
+            "floor_N": _finite(sw.floor_N),
+            "required_sensor_factor": sw.required_factor,
+            "required_sigma_sensor": None
+            if sw.required_factor is None
+            else _floats(sw.required_factor * sw.sigma_sensor),
+        },
+    }
 
 
 def _finite(x: float | None) -> float | None:

@@ -23,7 +23,7 @@ from jinja2 import Environment, PackageLoader, select_autoescape
 from ftaudit.events import LayoutFilter
 from ftaudit.export import atomic_write, write_text
 from ftaudit.noise import LayoutNoise
-from ftaudit.observability import BLIND_SIGMA_M, Detectability, Observability
+from ftaudit.observability import BLIND_SIGMA_M, Detectability, NoiseSweep, Observability
 from ftaudit.residuals import Layout
 
 if TYPE_CHECKING:
@@ -224,14 +224,50 @@ def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
 
 
 def allan_figure(study: LayoutNoise, title: str) -> str:
-    """Overlapping Allan deviation per channel on the longest static segment."""
-    fig, ax = plt.subplots(figsize=(11, 3.4))
+    """Overlapping Allan deviation and Welch PSD per channel on the longest static segment."""
+    fig, (ax, axp) = plt.subplots(1, 2, figsize=(11, 3.4))
     for k, c in enumerate(study.channels):
         ax.loglog(study.taus, study.adev[:, k], lw=0.9, label=f"{c.channel} [{c.unit}]")
+        if study.psd_f.size > 1:
+            axp.loglog(study.psd_f[1:], study.psd[1:, k], lw=0.6)
     ax.set_xlabel("tau [s]")
-    ax.set_ylabel("Allan deviation")
+    ax.set_ylabel("Allan deviation [channel unit]")
     ax.set_title(f"{title}: overlapping Allan deviation (static segment)", fontsize=9)
-    ax.legend(fontsize=7, ncol=4, loc="upper right")
+    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    ax.grid(True, which="both", lw=0.3)
+    axp.set_xlabel("frequency [Hz]")
+    axp.set_ylabel("PSD [unit^2/Hz]")
+    axp.set_title("Welch power spectral density (same segment)", fontsize=9)
+    axp.grid(True, which="both", lw=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
+    """p95 minimum detectable EE force against the sensor-noise and model-error factors."""
+    fig, ax = plt.subplots(figsize=(11, 3.6))
+    colors = {"joints": "tab:blue", "base": "tab:orange"}
+    target = None
+    for layout, sw in sweeps.items():
+        k = np.asarray(sw.factors)
+        c = colors.get(layout, "k")
+        ax.loglog(k, sw.sensor_p95, color=c, lw=1.2, label=f"{layout}: sensor noise x factor")
+        if np.any(sw.sigma_model > 0):
+            ax.loglog(
+                k, sw.model_p95, color=c, ls="--", lw=1.0, label=f"{layout}: model error x factor"
+            )
+        if sw.required_factor is not None and 1e-3 < sw.required_factor < 1e3:
+            ax.plot([sw.required_factor], [sw.target_N], "o", color=c)
+        target = sw.target_N
+    if target is not None:
+        ax.axhline(target, color="0.4", ls=":", lw=0.9, label=f"target {target:g} N (p95)")
+    ax.axvline(1.0, color="0.7", lw=0.8)
+    ax.set_xlabel("factor on today's noise (1 = as measured)")
+    ax.set_ylabel("p95 min. detectable EE force [N]")
+    ax.set_title(
+        "Detectability versus noise (worst direction at the EE, p95 over the motion)", fontsize=9
+    )
+    ax.legend(fontsize=7, loc="upper left")
     ax.grid(True, which="both", lw=0.3)
     fig.tight_layout()
     return _png(fig)
@@ -260,6 +296,8 @@ def figures(a: Analysis) -> dict[str, str]:
         figs["observability"] = observability_figure(t_s, a.observability, BLIND_SIGMA_M)
     if a.detectability.mdf:
         figs["detectability"] = detectability_figure(t_s, a.detectability)
+    if a.sweep:
+        figs["sweep"] = sweep_figure(a.sweep)
     for name, study in a.noise.items():
         if study.taus.size:
             figs[f"allan_{name}"] = allan_figure(study, titles[name])

@@ -83,6 +83,7 @@ class SimConfig:
     base_present: bool = True
     velocity_logged: bool = True
     static: bool = False  # hold the start pose for the whole log (a static log for the noise study)
+    rest_s: float = 0.0  # hold the start pose this long, then blend into motion (REST_BLEND_S)
     contacts: tuple[Contact, ...] = ()
     ee_wrench: tuple[float, float] = (
         0.0,
@@ -231,6 +232,23 @@ def _sensor(
     return y, offset
 
 
+REST_BLEND_S = 2.0
+
+
+def _start_at_rest(
+    t: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray, rest_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``q0 + w(t) (q(t) - q0)`` with a quintic smoothstep w from 0 at rest_s to 1 at rest_s +
+    REST_BLEND_S: at rest before, the motion after, position, velocity and acceleration
+    continuous (exact derivatives by the product rule)."""
+    x = np.clip((t - rest_s) / REST_BLEND_S, 0.0, 1.0)[:, None]
+    w = x**3 * (10 - 15 * x + 6 * x**2)
+    dw = 30 * x**2 * (1 - x) ** 2 / REST_BLEND_S
+    ddw = 60 * x * (1 - x) * (1 - 2 * x) / REST_BLEND_S**2
+    d = q - q[0]
+    return q[0] + w * d, dw * d + w * v, ddw * d + 2 * dw * v + w * a
+
+
 def simulate(cfg: SimConfig) -> SimResult:
     """Simulate one log: motion, contacts, clean readings, sensor model, stamps."""
     if cfg.duration_s <= 0 or cfg.rate_hz <= 0:
@@ -251,6 +269,8 @@ def simulate(cfg: SimConfig) -> SimResult:
         q = np.broadcast_to(q[0], q.shape).copy()
         v = np.zeros_like(v)
         a = np.zeros_like(a)
+    elif cfg.rest_s > 0:
+        q, v, a = _start_at_rest(t, q, v, a, cfg.rest_s)
 
     loads: list[tuple[str, np.ndarray, np.ndarray]] = []
     active = np.zeros(n, dtype=bool)

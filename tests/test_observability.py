@@ -90,3 +90,79 @@ def test_per_sample_spreading_is_nearest():
     idx = np.array([0, 10, 20])
     out = observability.per_sample(v, idx, 21)
     assert out[4] == 1.0 and out[6] == 2.0 and out[16] == 3.0 and out[20] == 3.0
+
+
+@pytest.fixture(scope="module")
+def analysed(tmp_path_factory):
+    """An 8 s noisy log (no static segment) analysed with a target MDF from the cell file."""
+    from dataclasses import replace
+
+    from ftaudit import simulate as sim
+    from ftaudit.config import CellConfig, DetectionConfig, RobotConfig
+    from ftaudit.pipeline import analyze
+    from ftaudit.records import LogFormat
+
+    from .conftest import noisy_config
+
+    cfg = noisy_config(seed=5)
+    path = tmp_path_factory.mktemp("sweep") / "log.mcap"
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_MCAP, cfg)
+    cell = CellConfig(
+        robot=RobotConfig(name="lwa4d"), detection=replace(DetectionConfig(), target_mdf_N=2.0)
+    )
+    return analyze(path, cell)
+
+
+def test_noise_sweep_at_factor_one_is_the_reported_mdf(analysed):
+    """The sweep's factor-1 point is the analysis' own detectability, and with the whole
+    residual counted as sensor noise (no static segment) the MDF scales exactly with the
+    factor: sigma and the bias random walk scale together, so the bias time constant stays."""
+    a = analysed
+    one = a.sweep["joints"].factors.index(1.0)
+    for layout, sw in a.sweep.items():
+        mdf = a.detectability.mdf[layout]
+        p95 = float(np.percentile(mdf, 95, method="higher"))
+        med = float(np.percentile(mdf, 50, method="nearest"))
+        assert sw.sensor_p95[one] == pytest.approx(p95, rel=1e-9)
+        assert sw.sensor_median[one] == pytest.approx(med, rel=1e-9)
+        assert sw.split.startswith("no static segment")
+        assert np.all(sw.sigma_model == 0)
+        k = np.asarray(sw.factors)
+        np.testing.assert_allclose(sw.sensor_p95, k * p95, rtol=1e-6)
+        np.testing.assert_allclose(sw.model_p95, p95, rtol=1e-9)  # no model part to scale
+        # the required factor puts the p95 on the cell file's target
+        assert sw.target_N == 2.0 and sw.target_source == "cell file"
+        assert sw.required_factor == pytest.approx(2.0 / p95, rel=1e-4)
+
+
+def test_noise_sweep_split_has_a_model_error_floor(analysed):
+    """With half the noise from the sensor (static spread), a perfect sensor leaves the model
+    error's MDF: above zero, below the measured one; scaling the model error moves the curve."""
+    a = analysed
+    f = a.events.filters["joints"]
+    sw = observability.noise_sweep(
+        a.robot, a.grid.q, a.detectability, a.events, "joints", 0.5 * f.noise.sigma,
+        a.grid.period_ns * 1e-9, 1e-6, "test",
+    )  # fmt: skip
+    np.testing.assert_allclose(sw.sigma_model, np.sqrt(0.75) * f.noise.sigma, rtol=1e-12)
+    one = sw.factors.index(1.0)
+    assert 0 < sw.floor_N < sw.sensor_p95[one]
+    assert sw.required_factor is None  # 1 uN is below the floor: no sensor reaches it
+    assert np.all(np.diff(sw.sensor_p95) > 0) and np.all(np.diff(sw.model_p95) > 0)
+    assert sw.sensor_p95[0] >= sw.floor_N
+
+
+def test_mdf_per_link_and_axis(analysed):
+    """Per link: a force on the first link's middle loads only joint 1, so two of its
+    directions are invisible to the joint sensors (inf) while the base sees it; along any
+    single axis the EE force is never harder to see than in the worst direction."""
+    det = analysed.detectability
+    first = next(iter(det.links))
+    assert np.all(np.isinf(det.links[first]["joints"]))
+    assert np.all(np.isfinite(det.links[first]["base"]))
+    for layout, worst in det.mdf.items():
+        for axis in "xyz":
+            assert np.all(det.ee_axes[layout][axis] <= worst * (1 + 1e-9))
+        # some axis is the worst direction only by accident: at most poses the worst is worse
+        best_axis = np.minimum.reduce([det.ee_axes[layout][a] for a in "xyz"])
+        assert np.median(best_axis / worst) < 1
