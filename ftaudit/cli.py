@@ -106,6 +106,7 @@ def analyze(
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON")] = False,
+    pdf: Annotated[bool, typer.Option("--pdf", help="Also write report.pdf (A4, paged)")] = False,
 ) -> None:
     """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
     report.html.
@@ -130,6 +131,8 @@ def analyze(
     )
     export.write_summary(out_dir / "summary.json", summary)
     report.write_report(out_dir / "report.html", summary, figures)
+    if pdf:
+        report.write_pdf(out_dir / "report.pdf", summary, figures)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:

@@ -372,7 +372,7 @@ def iso_table(det: Detectability) -> list[dict[str, object]]:
                 share = float(np.mean(mdf <= limit)) if mdf.size else 0.0
                 verdict = (
                     "met throughout" if share == 1.0 else "never met" if share == 0.0
-                    else f"met in {100 * share:.1f} % of the motion"
+                    else f"met in {np.floor(1000 * share) / 10:.1f} % of the motion"
                 )  # fmt: skip
                 rows.append(
                     {"region": region, "kind": kind, "limit_N": limit, "layout": layout,

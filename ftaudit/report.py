@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import io
+import logging
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -20,6 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
+from ftaudit.errors import ReportError
 from ftaudit.events import LayoutFilter
 from ftaudit.export import atomic_write, write_text
 from ftaudit.noise import LayoutNoise
@@ -326,3 +328,73 @@ def write_report(path: Path, summary: dict[str, Any], figures: dict[str, str]) -
     """Write report.html atomically."""
     html = render_html(summary, figures)
     atomic_write(path, lambda p: write_text(p, html))
+
+
+_FONTS = {
+    # (weight, style) -> DejaVu file shipped with matplotlib (covers Greek and maths symbols)
+    ("normal", "normal"): "DejaVuSans.ttf",
+    ("bold", "normal"): "DejaVuSans-Bold.ttf",
+    ("normal", "italic"): "DejaVuSans-Oblique.ttf",
+    ("bold", "italic"): "DejaVuSans-BoldOblique.ttf",
+}
+
+
+def _pdf_css() -> str:
+    """Paged-media style for the PDF: A4, DejaVu fonts, figures at the text width."""
+    fonts = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
+    faces = "".join(
+        f'@font-face {{ font-family: "DejaVu"; src: url("{(fonts / name).as_posix()}"); '
+        f"font-weight: {weight}; font-style: {style}; }}\n"
+        for (weight, style), name in _FONTS.items()
+    )
+    mono = (fonts / "DejaVuSansMono.ttf").as_posix()
+    return (
+        faces
+        + f'@font-face {{ font-family: "DejaVuMono"; src: url("{mono}"); font-weight: normal; '
+        "font-style: normal; }\n" + "@page { size: a4 portrait; margin: 1.6cm 1.4cm 1.8cm 1.4cm;"
+        " @frame footer { -pdf-frame-content: pdf-footer; bottom: 0.6cm; margin-left: 1.4cm;"
+        " margin-right: 1.4cm; height: 0.8cm; } }\n"
+        'body { font-family: "DejaVu"; font-size: 8.5pt; }\n'
+        'code, pre { font-family: "DejaVuMono"; font-size: 7.5pt; }\n'
+        "h2 { -pdf-keep-with-next: true; }\n"
+        "table { font-size: 7.5pt; }\n"
+    )
+
+
+def _allowed_resource(uri: str, rel: str) -> str:
+    """xhtml2pdf's link callback: only embedded data and the bundled fonts, never a file or host
+    named by a log (every such string is escaped anyway; this is the second lock)."""
+    fonts = (Path(matplotlib.get_data_path()) / "fonts" / "ttf").as_posix()
+    if uri.startswith("data:") or (uri.startswith(fonts) and uri.endswith(".ttf")):
+        return uri
+    return ""
+
+
+def render_pdf(summary: dict[str, Any], figures: dict[str, str]) -> bytes:
+    """The report as a paged PDF (A4): the same template and figures as the HTML."""
+    html = (
+        _env()
+        .get_template("report.html.j2")
+        .render(s=summary, fig=figures, plot_points=PLOT_POINTS, pdf_css=_pdf_css())
+    )
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the layout engine's own deprecations are not ours
+        from xhtml2pdf import pisa  # imported here: only the PDF needs it
+
+        quiet = logging.getLogger("xhtml2pdf")
+        level = quiet.level
+        quiet.setLevel(logging.CRITICAL)  # its notes on unsupported CSS go to the terminal
+        try:
+            result = pisa.CreatePDF(html, dest=buf, link_callback=_allowed_resource)
+        finally:
+            quiet.setLevel(level)
+    if result.err:
+        raise ReportError(f"the PDF report could not be laid out ({result.err} error(s))")
+    return buf.getvalue()
+
+
+def write_pdf(path: Path, summary: dict[str, Any], figures: dict[str, str]) -> None:
+    """Write report.pdf atomically."""
+    data = render_pdf(summary, figures)
+    atomic_write(path, lambda p: p.write_bytes(data))

@@ -1,0 +1,69 @@
+"""The PDF report (issue 5): paged with xhtml2pdf from the HTML report's own template; every
+section of the HTML is in it, pages convert to PNG with poppler's pdftoppm."""
+
+from __future__ import annotations
+
+import html as htmllib
+import re
+import shutil
+import subprocess
+
+import pytest
+from typer.testing import CliRunner
+
+from ftaudit import simulate as sim
+from ftaudit.cli import app
+from ftaudit.records import LogFormat
+
+from .conftest import noisy_config
+
+needs_poppler = pytest.mark.skipif(
+    not (shutil.which("pdftoppm") and shutil.which("pdftotext")),
+    reason="poppler-utils (pdftoppm, pdftotext) not installed",
+)
+
+
+@pytest.fixture(scope="module")
+def reports(tmp_path_factory):
+    d = tmp_path_factory.mktemp("pdf")
+    cfg = noisy_config(duration_s=6.0, rest_s=2.0)
+    log = d / "log.mcap"
+    sim.write_simulation(sim.simulate(cfg), log, LogFormat.ROS2_MCAP, cfg)
+    out = d / "out"
+    r = CliRunner().invoke(app, ["analyze", str(log), "-o", str(out), "--pdf", "-q"])
+    assert r.exit_code == 0, r.output
+    assert r.output == ""  # --quiet: the layout engine's notes do not reach the terminal
+    return out
+
+
+def test_pdf_is_a_pdf_with_pages(reports):
+    data = (reports / "report.pdf").read_bytes()
+    assert data.startswith(b"%PDF-") and data.rstrip().endswith(b"%%EOF")
+
+
+@needs_poppler
+def test_every_html_section_is_in_the_pdf(reports, tmp_path):
+    page = tmp_path / "page"
+    subprocess.run(["pdftoppm", "-r", "30", "-png", str(reports / "report.pdf"), str(page)],
+                   check=True, timeout=120)  # fmt: skip
+    pngs = sorted(tmp_path.glob("page*.png"))
+    assert len(pngs) >= 5
+    assert all(p.read_bytes().startswith(b"\x89PNG") for p in pngs)
+    text = subprocess.run(
+        ["pdftotext", "-layout", str(reports / "report.pdf"), "-"],
+        check=True, capture_output=True, text=True, timeout=120,
+    ).stdout  # fmt: skip
+    html = (reports / "report.html").read_text()
+    titles = [htmllib.unescape(t) for t in re.findall(r'<h2 id="[^"]+">([^<]+)</h2>', html)]
+    assert len(titles) >= 10
+    flat = " ".join(text.split())
+    missing = [t for t in titles if t not in flat]
+    assert not missing, missing
+    # the figures are drawn at a real size (a zero-size image would leave only a gap)
+    listing = subprocess.run(
+        ["pdfimages", "-list", str(reports / "report.pdf")], capture_output=True, text=True
+    ).stdout if shutil.which("pdfimages") else ""  # fmt: skip
+    if listing:
+        rows = [r for r in (ln.split() for ln in listing.splitlines()[2:]) if r[2] == "image"]
+        assert len(rows) == html.count("<img ")
+        assert all(r[12] != "inf" for r in rows)  # x-ppi: finite means a non-zero drawn width
