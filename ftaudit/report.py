@@ -397,4 +397,8 @@ def render_pdf(summary: dict[str, Any], figures: dict[str, str]) -> bytes:
 def write_pdf(path: Path, summary: dict[str, Any], figures: dict[str, str]) -> None:
     """Write report.pdf atomically."""
     data = render_pdf(summary, figures)
-    atomic_write(path, lambda p: p.write_bytes(data))
+
+    def write(p: Path) -> None:
+        p.write_bytes(data)
+
+    atomic_write(path, write)
