@@ -7,11 +7,12 @@ match); 5 the data cannot support the analysis; 6 an output cannot be written.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -52,12 +53,36 @@ def _guard(fn: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def _say(quiet: bool) -> Callable[[str], None]:
-    def say(msg: str) -> None:
-        if not quiet and sys.stderr.isatty():
-            typer.echo(f"ftaudit: {msg} ...", err=True)
+@contextlib.contextmanager
+def _progress(quiet: bool, steps: int) -> Iterator[Callable[[str], None]]:
+    """A progress bar on stderr over ``steps`` stages, each call starting the next one; it
+    steps aside (a no-op) with --quiet, --json or when stderr is not a terminal."""
+    if quiet or not sys.stderr.isatty():
+        yield lambda _msg: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    return say
+    bar = Progress(
+        TextColumn("ftaudit: {task.description:<44}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total}"),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    )
+    task = bar.add_task("starting", total=steps)
+    started = False
+
+    def say(msg: str) -> None:
+        nonlocal started
+        if started:
+            bar.advance(task)
+        started = True
+        bar.update(task, description=msg[:44])
+
+    with bar:
+        yield say
 
 
 @app.command()
@@ -67,6 +92,9 @@ def inspect(
         Path, typer.Argument(help="Log: .bag, .mcap, .db3, rosbag2 folder, .csv, .parquet")
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="Print nothing; the exit code says if it reads")
+    ] = False,
 ) -> None:
     """List the topics of a log: types, message counts, rates, time span.
 
@@ -82,6 +110,8 @@ def inspect(
         out = {"path": str(log), "format": index.format.value, **info, "undecodable": undecodable}
         out["findings"] = [f.as_dict() for f in index.findings]
         typer.echo(json.dumps(out, indent=2))
+        return
+    if quiet:
         return
     typer.echo(f"{log}  format: {index.format.value}  duration: {info['duration_s']:.3f} s")
     width = max([len(n) for n in index.topics] + [5])
@@ -120,7 +150,8 @@ def analyze(
         load_config(config), robot=robot, joint_topic=joint_topic, base_topic=base_topic
     )
     out_dir = out if out is not None else Path("reports") / _stem(log)
-    result = pipeline.analyze(log, cfg, progress=_say(quiet))
+    with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
+        result = pipeline.analyze(log, cfg, progress=say)
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
     figures = report.figures(result)
     export.write_residuals(
@@ -176,6 +207,7 @@ def noise(
     robot: RobotOption = None,
     static: Annotated[bool, typer.Option("--static", help="The whole log is at rest")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
 ) -> None:
     """Sensor noise per channel: std, white-noise density, bias instability, random walk
     (Allan deviation fits on static segments), quantisation, saturation, model error in motion.
@@ -188,12 +220,15 @@ def noise(
     cfg = with_overrides(load_config(config), robot=robot)
     if static:
         cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, static=True))
-    result = pipeline.analyze(log, cfg)
+    with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
+        result = pipeline.analyze(log, cfg, progress=say)
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
     if as_json:
         typer.echo(
             json.dumps({"noise": summary["noise"], "findings": summary["findings"]}, indent=2)
         )
+        return
+    if quiet:
         return
     for name, s in summary["noise"].items():
         typer.echo(f"{name}: {s['static_segments_s']:.1f} s static")
@@ -245,6 +280,8 @@ def simulate(
     rest: Annotated[
         float, typer.Option(help="Hold the start pose this long [s] before moving")
     ] = 0.0,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
 ) -> None:
     """Write a synthetic log with ground truth (<out>.truth.npz/.json).
 
@@ -292,10 +329,24 @@ def simulate(
         r = model.load_robot(model.RobotSpec(name=robot))
         contacts = sim.default_contacts(cfg, r.ee_frame, model.middle_link_frame(r))
     cfg = dataclasses.replace(cfg, contacts=contacts)
-    result = sim.simulate(cfg)
-    truth = sim.write_simulation(result, out, LogFormat(fmt_value), cfg)
+    with _progress(quiet or as_json, 2) as say:
+        say("simulating motion, contacts and sensors")
+        result = sim.simulate(cfg)
+        say(f"writing {out.name}")
+        truth = sim.write_simulation(result, out, LogFormat(fmt_value), cfg)
     n = len(result.joints) + (len(result.base) if result.base is not None else 0)
-    typer.echo(f"wrote {out} ({fmt_value}, {n} messages, {duration:g} s) and {truth}")
+    if as_json:
+        info = {
+            "path": str(out),
+            "format": fmt_value,
+            "messages": n,
+            "duration_s": duration,
+            "truth": str(truth),
+            "contacts": [dataclasses.asdict(c) for c in contacts],
+        }
+        typer.echo(json.dumps(info, indent=2, default=str))
+    elif not quiet:
+        typer.echo(f"wrote {out} ({fmt_value}, {n} messages, {duration:g} s) and {truth}")
 
 
 _SUFFIX_FORMATS = {
@@ -323,14 +374,20 @@ def _format_for(out: Path, fmt: str | None) -> str:
 
 
 @app.command()
-def robots() -> None:
+def robots(
+    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list")] = False,
+) -> None:
     """List the built-in robot models.
 
-    Example: ftaudit robots
+    Example: ftaudit robots --json
     """
     from ftaudit import model
 
-    for name in model.builtin_robots():
+    names = list(model.builtin_robots())
+    if as_json:
+        typer.echo(json.dumps(names))
+        return
+    for name in names:
         typer.echo(name)
 
 

@@ -32,7 +32,8 @@ from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, Wrenc
 from ftaudit.residuals import ChannelFit, Residuals
 
 SCHEMA = "ftaudit.summary/1"
-Progress = Callable[[str], None]
+Progress = Callable[[str], None]  # called with the name of each stage as it starts
+ANALYZE_STEPS = 7  # the stages analyze() announces (tests/test_cli.py counts them)
 
 
 @dataclass(frozen=True)
@@ -490,7 +491,8 @@ def _fit_dict(fit: ChannelFit | None) -> dict[str, Any] | None:
     }
 
 
-def _event_dict(e: events.Event) -> dict[str, Any]:
+def event_dict(e: events.Event) -> dict[str, Any]:
+    """One event of summary.json (times in s from the grid start, forces N)."""
     return {
         "t_start_s": e.t_start_s,
         "t_end_s": e.t_end_s,
@@ -743,7 +745,7 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
             },
         },
         "model_fit": {"joints": _fit_dict(a.fit_joints), "base": _fit_dict(a.fit_base)},
-        "events": [_event_dict(e) for e in a.events.events],
+        "events": [event_dict(e) for e in a.events.events],
         "filter": _filter_dict(a.events, a.config),
         "noise": {name: _noise_dict(s) for name, s in a.noise.items()},
         "observability": _observability_dict(a),

@@ -225,3 +225,55 @@ def test_robots_and_version():
     assert r.exit_code == 0 and "lwa4d" in r.stdout.split()
     r = runner.invoke(app, ["--version"])
     assert r.exit_code == 0 and r.stdout.startswith("ftaudit ")
+
+
+def test_analyze_announces_its_steps(demo):
+    """The progress bar's length is the number of stages analyze() announces."""
+    from ftaudit import pipeline
+    from ftaudit.config import CellConfig
+
+    said: list[str] = []
+    pipeline.analyze(demo, CellConfig(), progress=said.append)
+    assert len(said) == pipeline.ANALYZE_STEPS, said
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["inspect", "{demo}", "-q"],
+        ["noise", "{demo}", "-q"],
+        ["simulate", "{tmp}/q.mcap", "--duration", "1", "-q"],
+        ["analyze", "{demo}", "-o", "{tmp}/out", "-q"],
+    ],
+)
+def test_quiet_prints_nothing(demo, tmp_path, args):
+    r = runner.invoke(app, [a.format(demo=demo, tmp=tmp_path) for a in args])
+    assert r.exit_code == 0, r.output
+    assert r.output == ""
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["inspect", "{demo}", "--json"],
+        ["noise", "{demo}", "--json"],
+        ["simulate", "{tmp}/j.mcap", "--duration", "1", "--json"],
+        ["analyze", "{demo}", "-o", "{tmp}/out", "--json"],
+        ["robots", "--json"],
+    ],
+)
+def test_json_output_is_one_json_document(demo, tmp_path, args):
+    r = runner.invoke(app, [a.format(demo=demo, tmp=tmp_path) for a in args])
+    assert r.exit_code == 0, r.output
+    json.loads(r.stdout)  # nothing but the document on stdout
+
+
+def test_every_command_has_an_example_in_its_help():
+    for cmd in ("inspect", "analyze", "noise", "simulate", "robots"):
+        r = runner.invoke(app, [cmd, "--help"])
+        assert r.exit_code == 0 and "Example: ftaudit " + cmd in r.stdout, cmd
+
+
+def test_shell_completion_script():
+    r = runner.invoke(app, ["--show-completion", "bash"])
+    assert r.exit_code == 0 and "complete" in r.stdout and "ftaudit" in r.stdout
