@@ -1,6 +1,9 @@
 """Benchmark: `ftaudit analyze` on a generated 1 kHz 7-DOF log (joint torques + base wrench).
 
-Prints the wall time per stage, messages/s and seconds of analysis per hour of log. Not a test.
+Prints the wall time per stage, messages/s and seconds of analysis per hour of log, then the size
+of report.html (and its largest figures) and the time headless Chromium (Debian's, driven by
+Playwright) takes to render it: page load to the 'load' event, then a full-page screenshot. Not a
+test.
 
     python benchmarks/bench_analyze.py               # 10-minute log (1.2 M messages)
     python benchmarks/bench_analyze.py --minutes 1   # quick look
@@ -9,7 +12,9 @@ Prints the wall time per stage, messages/s and seconds of analysis per hour of l
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import resource
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -18,6 +23,63 @@ from ftaudit import export, pipeline
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.records import LogFormat
+
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def report_size(path: Path, figs: dict[str, str]) -> None:
+    """Print the size of report.html and how much of it the embedded figures take."""
+    size = path.stat().st_size
+    embedded = sum(len(v) for v in figs.values())
+    print(
+        f"report.html {size / 1e6:.2f} MB: {len(figs)} figures {embedded / 1e6:.2f} MB "
+        f"(base64 PNG), the rest {(size - embedded) / 1e6:.2f} MB"
+    )
+    largest = sorted(figs.items(), key=lambda kv: -len(kv[1]))[:3]
+    print("  largest figures: " + ", ".join(f"{k} {len(v) / 1e6:.2f} MB" for k, v in largest))
+
+
+def render_time(path: Path) -> None:
+    """Print how long headless Chromium takes to load report.html and screenshot the full page."""
+    chromium = shutil.which("chromium")
+    if chromium is None or importlib.util.find_spec("playwright") is None:
+        missing = "chromium (apt-get install chromium)" if chromium is None else "playwright"
+        print(f"render: skipped, {missing} is not installed")
+        return
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p, tempfile.TemporaryDirectory(prefix="ftaudit-chromium-") as profile:
+        t = time.perf_counter()
+        context = p.chromium.launch_persistent_context(
+            user_data_dir=profile,
+            executable_path=chromium,
+            headless=True,
+            args=CHROMIUM_ARGS,
+        )
+        t_launch = time.perf_counter() - t
+        page = context.new_page()
+        t = time.perf_counter()
+        page.goto(path.as_uri(), wait_until="load", timeout=120_000)
+        t_load = time.perf_counter() - t
+        shot = path.with_name("report.png")
+        t = time.perf_counter()
+        page.screenshot(path=str(shot), full_page=True, timeout=120_000)
+        t_shot = time.perf_counter() - t
+        height = page.evaluate("document.documentElement.scrollHeight")
+        context.close()
+    print(
+        f"render (headless chromium): {t_load + t_shot:.2f} s = {t_load:.2f} s to 'load' + "
+        f"{t_shot:.2f} s full-page screenshot ({height} px tall, {shot}); "
+        f"browser start {t_launch:.2f} s not included"
+    )
 
 
 def main() -> None:
@@ -68,7 +130,8 @@ def main() -> None:
     t = time.perf_counter()
     from ftaudit.report import figures, write_report
 
-    write_report(out / "report.html", summary, figures(a))
+    figs = figures(a)
+    write_report(out / "report.html", summary, figs)
     t_report = time.perf_counter() - t
     wall = time.perf_counter() - t_all
     messages = a.log.index.message_count
@@ -88,6 +151,8 @@ def main() -> None:
     )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS {peak:.0f} MiB (includes generating the log when it was generated here)")
+    report_size(out / "report.html", figs)
+    render_time(out / "report.html")
 
 
 if __name__ == "__main__":
