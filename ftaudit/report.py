@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import io
+import json
 import logging
 import warnings
 from pathlib import Path
@@ -306,13 +307,21 @@ def figures(a: Analysis) -> dict[str, str]:
     return figs
 
 
+def _pretty_json(x: Any) -> str:
+    """JSON for a <pre> block: literal characters (autoescaping makes them safe), not jinja's
+    tojson \u003c escapes, so a topic reads as its name."""
+    return json.dumps(x, indent=2, ensure_ascii=False)
+
+
 def _env() -> Environment:
-    return Environment(
+    env = Environment(
         loader=PackageLoader("ftaudit", "templates"),
         autoescape=select_autoescape(["html", "j2"], default=True),
         trim_blocks=True,
         lstrip_blocks=True,
     )
+    env.filters["pretty_json"] = _pretty_json
+    return env
 
 
 def render_html(summary: dict[str, Any], figures: dict[str, str]) -> str:
