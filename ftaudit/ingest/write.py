@@ -8,7 +8,7 @@ as an empty array, as a driver that does not publish it would.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,9 +42,26 @@ class _Series:
     messages: Callable[[Typestore, bool], Iterator[Any]]
 
 
+@dataclass(frozen=True)
+class Encoded:
+    """One topic of serialized messages: its type, log times (N,) int64 ns, and the N payloads in
+    that order (an iterable, consumed once while writing)."""
+
+    topic: str
+    msgtype: str
+    log_ns: np.ndarray
+    payloads: Iterable[bytes]
+
+
+def split_stamps(t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``builtin_interfaces/Time`` (sec, nanosec) of int64 ns, as int64 arrays (floor division)."""
+    ns = np.asarray(t_ns, dtype=np.int64)
+    return ns // _NS, ns % _NS
+
+
 def _stamps(header_ns: np.ndarray) -> tuple[list[int], list[int]]:
-    ns = np.asarray(header_ns, dtype=np.int64)
-    return (ns // _NS).tolist(), (ns % _NS).tolist()
+    sec, nsec = split_stamps(header_ns)
+    return sec.tolist(), nsec.tolist()
 
 
 def _joint_series(js: JointStream) -> _Series:
@@ -134,18 +151,22 @@ def _check(path: Path, joints: Sequence[JointStream], wrenches: Sequence[WrenchS
             )
 
 
-def _interleave(series: Sequence[_Series]) -> Iterator[tuple[int, int]]:
+def _interleave(log_ns: Sequence[np.ndarray], block: int = 1 << 16) -> Iterator[tuple[int, int]]:
     """(series index, log_ns) in log-time order; each series keeps its own message order."""
-    if not series:
+    if not log_ns:
         return
-    sid = np.concatenate([np.full(len(s.log_ns), k, dtype=np.int64) for k, s in enumerate(series)])
-    times = np.concatenate([s.log_ns for s in series])
-    order = np.argsort(times, kind="stable")
-    positions = [0] * len(series)
-    for k in sid[order].tolist():
-        i = positions[k]
-        positions[k] = i + 1
-        yield k, int(series[k].log_ns[i])
+    lengths = np.array([t.size for t in log_ns], dtype=np.int64)
+    sid = np.repeat(np.arange(lengths.size), lengths)
+    times = np.concatenate([np.asarray(t, dtype=np.int64) for t in log_ns])
+    ks = sid[np.argsort(times, kind="stable")]
+    # the i-th slot of series k carries that series' i-th message, with its own log time
+    rank = np.empty_like(ks)
+    for k in range(lengths.size):
+        rank[ks == k] = np.arange(lengths[k])
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    t = times[starts[ks] + rank]
+    for b in range(0, ks.size, block):
+        yield from zip(ks[b : b + block].tolist(), t[b : b + block].tolist(), strict=True)
 
 
 def _write_bag1(path: Path, series: Sequence[_Series]) -> None:
@@ -154,7 +175,7 @@ def _write_bag1(path: Path, series: Sequence[_Series]) -> None:
         conns = [writer.add_connection(s.topic, s.msgtype, typestore=store) for s in series]
         gens = [s.messages(store, True) for s in series]
         serialize = store.serialize_ros1
-        for k, t in _interleave(series):
+        for k, t in _interleave([s.log_ns for s in series]):
             writer.write(conns[k], t, serialize(next(gens[k]), series[k].msgtype))
 
 
@@ -164,12 +185,21 @@ def _write_bag2(path: Path, series: Sequence[_Series], plugin: StoragePlugin) ->
         conns = [writer.add_connection(s.topic, s.msgtype, typestore=store) for s in series]
         gens = [s.messages(store, False) for s in series]
         serialize = store.serialize_cdr
-        for k, t in _interleave(series):
+        for k, t in _interleave([s.log_ns for s in series]):
             writer.write(conns[k], t, serialize(next(gens[k]), series[k].msgtype))
 
 
-def _write_mcap(path: Path, series: Sequence[_Series], ros1: bool) -> None:
-    store = ros1_store() if ros1 else ros2_store()
+def write_mcap(
+    path: Path,
+    series: Sequence[Encoded],
+    store: Typestore,
+    *,
+    ros1: bool = False,
+    metadata: Mapping[str, Mapping[str, str]] | None = None,
+) -> None:
+    """Write serialized messages to a plain MCAP file (LZ4 chunks of 4 MiB), interleaved in
+    log-time order; publish time = log time; schemas are ``store``'s definitions (ros2msg, or
+    ros1msg when ``ros1``); ``metadata`` as MCAP metadata records. Overwrites ``path``."""
     with path.open("wb") as f:
         writer = McapWriter(f, chunk_size=4 * 1024 * 1024, compression=CompressionType.LZ4)
         writer.start(profile="ros1" if ros1 else "ros2", library="ftaudit")
@@ -191,14 +221,34 @@ def _write_mcap(path: Path, series: Sequence[_Series], ros1: bool) -> None:
                     schema_id=schema_ids[s.msgtype],
                 )
             )
-        gens = [s.messages(store, ros1) for s in series]
-        serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+        for name, data in (metadata or {}).items():
+            writer.add_metadata(name, dict(data))
+        payloads = [iter(s.payloads) for s in series]
         sequence = [0] * len(series)
-        for k, t in _interleave(series):
-            data = serialize(next(gens[k]), series[k].msgtype)
-            writer.add_message(channels[k], t, bytes(data), t, sequence[k])
+        add = writer.add_message
+        for k, t in _interleave([s.log_ns for s in series]):
+            add(channels[k], t, next(payloads[k]), t, sequence[k])
             sequence[k] += 1
         writer.finish()  # type: ignore[no-untyped-call]  # mcap's Writer is untyped
+
+
+def _serialized(
+    messages: Iterator[Any], serialize: Callable[..., Any], msgtype: str
+) -> Iterator[bytes]:
+    for msg in messages:
+        yield bytes(serialize(msg, msgtype))
+
+
+def _write_mcap(path: Path, series: Sequence[_Series], ros1: bool) -> None:
+    store = ros1_store() if ros1 else ros2_store()
+    serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
+    encoded = [
+        Encoded(
+            s.topic, s.msgtype, s.log_ns, _serialized(s.messages(store, ros1), serialize, s.msgtype)
+        )
+        for s in series
+    ]
+    write_mcap(path, encoded, store, ros1=ros1)
 
 
 def write_log(
