@@ -137,6 +137,12 @@ def analyze(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON")] = False,
     pdf: Annotated[bool, typer.Option("--pdf", help="Also write report.pdf (A4, paged)")] = False,
+    export_mcap: Annotated[
+        bool,
+        typer.Option(
+            "--export-mcap", help="Also write results.mcap (ROS 2 topics for Foxglove/PlotJuggler)"
+        ),
+    ] = False,
 ) -> None:
     """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
     report.html.
@@ -164,6 +170,8 @@ def analyze(
     report.write_report(out_dir / "report.html", summary, figures)
     if pdf:
         report.write_pdf(out_dir / "report.pdf", summary, figures)
+    if export_mcap:
+        export.write_results_mcap(result, out_dir / "results.mcap")
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:

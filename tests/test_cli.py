@@ -277,3 +277,17 @@ def test_every_command_has_an_example_in_its_help():
 def test_shell_completion_script():
     r = runner.invoke(app, ["--show-completion", "bash"])
     assert r.exit_code == 0 and "complete" in r.stdout and "ftaudit" in r.stdout
+
+
+def test_analyze_export_mcap_flag(demo, tmp_path):
+    """--export-mcap writes results.mcap beside the report, readable by the mcap library."""
+    from mcap.reader import make_reader
+
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(out), "--export-mcap", "-q"])
+    assert r.exit_code == 0, r.output
+    with open(out / "results.mcap", "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    topics = {c.topic for c in summary.channels.values()}
+    assert {"/ftaudit/joints/residual", "/ftaudit/base/external", "/ftaudit/events"} <= topics
