@@ -395,7 +395,9 @@ def render_pdf(summary: dict[str, Any], figures: dict[str, str]) -> bytes:
         level = quiet.level
         quiet.setLevel(logging.CRITICAL)  # its notes on unsupported CSS go to the terminal
         try:
-            result = pisa.CreatePDF(html, dest=buf, link_callback=_allowed_resource)
+            # capacity -1: its buffers stay in memory (it does not close the temporary files
+            # it would spill to)
+            result = pisa.CreatePDF(html, dest=buf, link_callback=_allowed_resource, capacity=-1)
         finally:
             quiet.setLevel(level)
     if result.err:

@@ -274,9 +274,15 @@ def test_every_command_has_an_example_in_its_help():
         assert r.exit_code == 0 and "Example: ftaudit " + cmd in r.stdout, cmd
 
 
-def test_shell_completion_script():
-    r = runner.invoke(app, ["--show-completion", "bash"])
-    assert r.exit_code == 0 and "complete" in r.stdout and "ftaudit" in r.stdout
+def test_shell_completion():
+    """The bash completion script, and a completion through it (without relying on detecting
+    the parent shell, which --show-completion does)."""
+    env = {"_FTAUDIT_COMPLETE": "source_bash"}
+    r = runner.invoke(app, [], env=env, prog_name="ftaudit")
+    assert r.exit_code == 0 and "complete -o default -F _ftaudit_completion ftaudit" in r.stdout
+    env = {"_FTAUDIT_COMPLETE": "complete_bash", "COMP_WORDS": "ftaudit ana", "COMP_CWORD": "1"}
+    r = runner.invoke(app, [], env=env, prog_name="ftaudit")
+    assert r.exit_code == 0 and r.stdout.split() == ["analyze"]
 
 
 def test_analyze_export_mcap_flag(demo, tmp_path):
