@@ -34,7 +34,7 @@ def _check_part(path: Path, fmt: LogFormat) -> None:
         )
 
 
-def _scan(path: Path, fmt: LogFormat) -> LogIndex:
+def _scan(path: Path, fmt: LogFormat, fast: bool = True) -> LogIndex:
     from ftaudit.ingest.mcapfile import scan_mcap
     from ftaudit.ingest.rosbag import scan_bag
 
@@ -42,7 +42,10 @@ def _scan(path: Path, fmt: LogFormat) -> LogIndex:
     findings: list[Finding] = []
     for part in parts(path):
         _check_part(part, fmt)
-        found, notes = scan_mcap(part) if _is_mcap_file(part) else scan_bag(part, fmt)
+        if _is_mcap_file(part):
+            found, notes = scan_mcap(part)
+        else:
+            found, notes = scan_bag(part, fmt, fast=fast)
         findings += notes
         for topic, span in found.items():
             if topic in spans:
@@ -63,9 +66,12 @@ def inspect_log(path: Path) -> LogIndex:
     return _scan(path, fmt)
 
 
-def load_log(path: Path, *, topics: Collection[str] | None = None) -> Log:
+def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = True) -> Log:
     """Decode the joint, wrench and robot-description topics of a log (only ``topics`` if given).
 
+    ``fast`` reads chunks directly and decodes JointState and Wrench(Stamped) in bulk where their
+    layout allows (``ftaudit.ingest.bulk``); False is the plain reference path (the libraries'
+    readers, one rosbags decode per message). Both give identical records.
     Raises InputError when a topic in ``topics`` is not in the log.
     """
     from ftaudit.ingest.mcapfile import collect_mcap
@@ -79,16 +85,16 @@ def load_log(path: Path, *, topics: Collection[str] | None = None) -> Log:
 
         log = load_table(path, fmt, wanted)
     else:
-        index = _scan(path, fmt)
+        index = _scan(path, fmt, fast)
         if wanted is not None:
             _check_topics(path, index, wanted)
         collectors = Collectors()
         findings = list(index.findings)
         for part in parts(path):
             if _is_mcap_file(part):
-                findings += collect_mcap(part, wanted, collectors)
+                findings += collect_mcap(part, wanted, collectors, fast=fast)
             else:
-                findings += collect_bag(part, fmt, wanted, collectors)
+                findings += collect_bag(part, fmt, wanted, collectors, fast=fast)
         joints, wrenches, description, found = collectors.finish()
         log = Log(index, joints, wrenches, description, (*dict.fromkeys(findings), *found))
     if wanted is not None:

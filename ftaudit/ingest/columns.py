@@ -9,6 +9,7 @@ changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -128,6 +129,33 @@ class JointCollector(_Times):
                 self.mismatch[k] += 1
         self.n = i + 1
 
+    def add_block(
+        self,
+        log_ns: np.ndarray,
+        header_ns: np.ndarray,
+        names: Sequence[str],
+        fields: Sequence[np.ndarray],
+    ) -> None:
+        """Add N messages that share ``names``: the same as N calls of ``add``.
+
+        log_ns, header_ns: (N,) int64; fields: position, velocity, effort as (N, m) float64.
+        """
+        count = int(log_ns.shape[0])
+        while self.n + count > self.log_ns.shape[0]:
+            self._grow()
+        i, j = self.n, self.n + count
+        self.log_ns[i:j] = log_ns
+        self.header_ns[i:j] = header_ns
+        idx = self._index(list(names))
+        n = len(names)
+        for k, values in enumerate(fields):
+            m = values.shape[1]
+            if m == n and n:
+                self.data[k][i:j, idx] = values
+            elif m:
+                self.mismatch[k] += count
+        self.n = j
+
     def finish(self) -> tuple[JointStream, list[Finding]]:
         """Return the stream and its findings."""
         n = self.n
@@ -198,6 +226,23 @@ class WrenchCollector(_Times):
         self.wrench[i] = (f.x, f.y, f.z, t.x, t.y, t.z)
         self.n = i + 1
 
+    def add_block(
+        self, log_ns: np.ndarray, header_ns: np.ndarray, frame_id: str, wrench: np.ndarray
+    ) -> None:
+        """Add N messages of one frame: the same as N calls of ``add``; wrench (N, 6)."""
+        count = int(log_ns.shape[0])
+        while self.n + count > self.log_ns.shape[0]:
+            self._grow()
+        i, j = self.n, self.n + count
+        self.log_ns[i:j] = log_ns
+        if self.stamped:
+            self.header_ns[i:j] = header_ns
+            self.frames[frame_id] = self.frames.get(frame_id, 0) + count
+        else:
+            self.header_ns[i:j] = log_ns
+        self.wrench[i:j] = wrench
+        self.n = j
+
     def finish(self) -> tuple[WrenchStream, list[Finding]]:
         """Return the stream and its findings; ``frame_id`` is the first frame seen."""
         n = self.n
@@ -245,6 +290,14 @@ class Collectors:
                 self.wrenches[topic] = WrenchCollector(topic, msgtype == WRENCH_STAMPED, capacity)
             return self.wrenches[topic].add
         return self._add_description
+
+    def collector(self, topic: str, msgtype: str) -> JointCollector | WrenchCollector | None:
+        """The collector behind ``sink(topic, msgtype)`` (None for the robot description)."""
+        if msgtype == JOINT_STATE:
+            return self.joints.get(topic)
+        if msgtype in (WRENCH_STAMPED, WRENCH):
+            return self.wrenches.get(topic)
+        return None
 
     def _add_description(self, log_ns: int, msg: Any) -> None:
         if self.description is None or log_ns >= self.description[0]:

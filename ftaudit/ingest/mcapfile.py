@@ -21,6 +21,8 @@ from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 
 from ftaudit.errors import InputError
+from ftaudit.ingest.bulk import Feeder
+from ftaudit.ingest.chunks import read_chunks
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
 from ftaudit.ingest.typestores import CDR, ROS1, Decoder, TypeResolver, normalize_type
@@ -79,7 +81,7 @@ def _summary(reader: SeekingReader) -> Summary | None:
     return reader.get_summary()
 
 
-def _index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats] | None:
+def index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats] | None:
     """Per-channel counts and time spans from the message indexes, or None if incomplete."""
     stats = summary.statistics
     if (
@@ -134,7 +136,7 @@ def _contents(stream: IO[bytes]) -> _Contents:
     reader = SeekingReader(stream)
     summary = _summary(reader)
     if summary is not None:
-        stats = _index_stats(stream, summary)
+        stats = index_stats(stream, summary)
         complete = set(stats or ()) <= set(summary.channels) and all(
             c.schema_id == 0 or c.schema_id in summary.schemas for c in summary.channels.values()
         )
@@ -248,9 +250,13 @@ def _messages(stream: IO[bytes], topics: Collection[str]) -> Iterator[Message]:
 
 
 def collect_mcap(
-    path: Path, topics: Collection[str] | None, collectors: Collectors
+    path: Path, topics: Collection[str] | None, collectors: Collectors, *, fast: bool = True
 ) -> list[Finding]:
-    """Feed the JointState, Wrench(Stamped) and robot_description messages to ``collectors``."""
+    """Feed the JointState, Wrench(Stamped) and robot_description messages to ``collectors``.
+
+    ``fast`` reads the chunks with ``ftaudit.ingest.chunks`` and decodes in bulk where it can;
+    False keeps to the mcap library and one rosbags decode per message (the reference).
+    """
     resolver = TypeResolver()
     with _open(path) as stream:
         try:
@@ -261,7 +267,7 @@ def collect_mcap(
             from ftaudit.ingest.rosbag import collect_bag
 
             return [
-                *collect_bag(path, LogFormat.ROS2_MCAP, topics, collectors),
+                *collect_bag(path, LogFormat.ROS2_MCAP, topics, collectors, fast=fast),
                 _fallback_finding(path, err),
             ]
         try:
@@ -274,7 +280,22 @@ def collect_mcap(
                     continue
                 count = contents.stats[cid].count if cid in contents.stats else 0
                 sink = collectors.sink(channel.topic, dec.msgtype, count)
-                sinks[cid] = (sink, dec.deserialize)
+                sinks[cid] = (sink, dec.deserialize, dec.msgtype, dec.bulk)
+            if sinks and fast:
+                feeders = {
+                    cid: Feeder(
+                        msgtype,
+                        contents.channels[cid].message_encoding == CDR,
+                        deserialize,
+                        sink,
+                        collectors.collector(contents.channels[cid].topic, msgtype)
+                        if bulk
+                        else None,
+                    )
+                    for cid, (sink, deserialize, msgtype, bulk) in sinks.items()
+                }
+                if read_chunks(stream, feeders):
+                    return []
             if sinks:
                 stream.seek(0)
                 names = {contents.channels[cid].topic for cid in sinks}

@@ -17,6 +17,8 @@ from rosbags.interfaces import Connection, ConnectionExtRosbag2, MessageDefiniti
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag2 import Reader as Reader2
 from rosbags.rosbag2.reader import DirectoryReader
+from rosbags.rosbag2.storage_mcap import McapReader
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 if sys.version_info >= (3, 14):  # pragma: no cover
     from compression import zstd
@@ -24,17 +26,22 @@ else:
     from backports import zstd
 
 from ftaudit.errors import InputError
+from ftaudit.ingest.bag1 import IndexedBag, read_chunks
+from ftaudit.ingest.bulk import Feeder
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
-from ftaudit.ingest.typestores import ROS1, Decoder, TypeResolver, normalize_type
+from ftaudit.ingest.storages import read_mcap_storage, read_sqlite, sqlite_spans
+from ftaudit.ingest.typestores import CDR, ROS1, Decoder, TypeResolver, normalize_type
 from ftaudit.records import Finding, LogFormat, Severity
 
 Raw = tuple[tuple[str, str], int, bytes]
 _DEF_FORMATS = {MessageDefinitionFormat.MSG: "msg", MessageDefinitionFormat.IDL: "idl"}
 
 
-def _reader(path: Path, fmt: LogFormat) -> Reader1 | Reader2:
-    return Reader1(path) if fmt is LogFormat.ROS1_BAG else Reader2(path)
+def _reader(path: Path, fmt: LogFormat, fast: bool = False) -> Reader1 | Reader2:
+    if fmt is LogFormat.ROS1_BAG:
+        return IndexedBag(path) if fast else Reader1(path)
+    return Reader2(path)
 
 
 def _wrap(path: Path, fmt: LogFormat, err: BaseException) -> InputError:
@@ -44,9 +51,13 @@ def _wrap(path: Path, fmt: LogFormat, err: BaseException) -> InputError:
     return cannot_read(path, f"not a readable {kind}, or truncated/corrupt ({describe(err)})")
 
 
-def _decoder(resolver: TypeResolver, conn: Connection) -> Decoder:
+def _encoding(conn: Connection) -> str:
     ext = conn.ext
-    encoding = ext.serialization_format if isinstance(ext, ConnectionExtRosbag2) else ROS1
+    return ext.serialization_format if isinstance(ext, ConnectionExtRosbag2) else ROS1
+
+
+def _decoder(resolver: TypeResolver, conn: Connection) -> Decoder:
+    encoding = _encoding(conn)
     fmt = _DEF_FORMATS.get(conn.msgdef.format, "")
     msgtype = normalize_type(conn.msgtype)
     return resolver.decoder(msgtype, encoding, fmt, conn.msgdef.data if fmt else "")
@@ -82,9 +93,77 @@ def _raw(reader: Reader1 | Reader2, keys: Collection[Key] | None = None) -> Iter
             yield _key(conn), t, data
 
 
-def _spans(reader: Reader1 | Reader2) -> dict[Key, Span]:
-    """Per-(topic, type) count and log-time span; from the ROS 1 bag index or a raw scan."""
+def _storages(reader: Reader2) -> list[tuple[Any, bool]]:
+    """The storage readers of a rosbag2 bag, each with whether its messages are zstd-compressed
+    one by one."""
+    directory = getattr(reader, "storage", None)
+    if isinstance(directory, DirectoryReader):
+        per_message = directory.metadata.compression_mode == "message"
+        return [(storage, per_message) for storage in directory.storages]
+    return [(directory, False)]
+
+
+def _storage_spans(storage: Any) -> dict[int, tuple[int, int, int]] | None:
+    """Count, first and last log time per connection id from a storage's own index (sqlite3
+    aggregate, MCAP message indexes), or None when it has none to trust."""
+    if isinstance(storage, Sqlite3Reader):
+        return sqlite_spans(storage.dbconn, [c.id for c in storage.connections])
+    if not isinstance(storage, McapReader):
+        return None
+    from mcap.reader import SeekingReader
+
+    from ftaudit.ingest.mcapfile import index_stats
+
+    try:
+        with Path(str(storage.path)).open("rb") as stream:
+            summary = SeekingReader(stream).get_summary()
+            stats = index_stats(stream, summary) if summary is not None else None
+    except LIBRARY_ERRORS:
+        return None
+    if stats is None:
+        return None
+    return {
+        cid: (s.count, s.t_first, s.t_last)
+        for cid, s in stats.items()
+        if s.count and s.t_first is not None and s.t_last is not None
+    }
+
+
+def _fast_spans(reader: Reader2) -> dict[Key, Span]:
+    """As the raw scan of ``_spans``, from the storages' indexes where they have them; keys in
+    the order of their first message, as the scan finds them."""
     spans: dict[Key, Span] = {}
+    for storage, _ in _storages(reader):
+        found: dict[Key, tuple[int, int, int]] = {}
+        by_id = _storage_spans(storage)
+        if by_id is None:
+            times: dict[Key, list[int]] = {}
+            for conn, t, _ in storage.messages(storage.connections):
+                times.setdefault(_key(conn), []).append(t)
+            found = {key: (len(ts), min(ts), max(ts)) for key, ts in times.items()}
+        else:
+            for conn in storage.connections:
+                if conn.id in by_id:
+                    n, first, last = by_id[conn.id]
+                    if _key(conn) in found:
+                        m, f, la = found[_key(conn)]
+                        n, first, last = n + m, min(first, f), max(last, la)
+                    found[_key(conn)] = (n, first, last)
+            found = dict(sorted(found.items(), key=lambda kv: kv[1][1]))
+        for key, (n, first, last) in found.items():
+            spans.setdefault(key, Span(key[1])).add(n, first, last)
+    return spans
+
+
+def _spans(reader: Reader1 | Reader2, fast: bool = False) -> dict[Key, Span]:
+    """Per-(topic, type) count and log-time span; from the ROS 1 bag index or a raw scan."""
+    if fast and isinstance(reader, Reader2):
+        return _fast_spans(reader)
+    spans: dict[Key, Span] = {}
+    if isinstance(reader, IndexedBag):
+        for conn in reader.connections:
+            spans.setdefault(_key(conn), Span(_key(conn)[1])).add(*reader.span(conn.id))
+        return spans
     if isinstance(reader, Reader1):
         indexes = getattr(reader, "indexes", {})
         for conn in reader.connections:
@@ -103,9 +182,9 @@ def _spans(reader: Reader1 | Reader2) -> dict[Key, Span]:
 
 
 def _scan(
-    reader: Reader1 | Reader2, resolver: TypeResolver
+    reader: Reader1 | Reader2, resolver: TypeResolver, fast: bool = False
 ) -> tuple[dict[str, Span], dict[Key, Span], list[Finding]]:
-    by_key = _spans(reader)
+    by_key = _spans(reader, fast)
     spans: dict[str, Span] = {}
     stated: dict[str, int] = {}
     decoders = {_key(c): _decoder(resolver, c) for c in reader.connections}
@@ -134,26 +213,89 @@ def _scan(
     return spans, by_key, findings
 
 
-def scan_bag(path: Path, fmt: LogFormat) -> tuple[dict[str, Span], list[Finding]]:
-    """Per-topic spans of a ROS 1 bag or rosbag2 bag without decoding payloads."""
+def scan_bag(
+    path: Path, fmt: LogFormat, *, fast: bool = True
+) -> tuple[dict[str, Span], list[Finding]]:
+    """Per-topic spans of a ROS 1 bag or rosbag2 bag without decoding payloads.
+
+    ``fast`` reads a ROS 1 bag's index with numpy (``IndexedBag``) instead of rosbags' Reader.
+    """
     try:
-        reader = _reader(path, fmt)
+        reader = _reader(path, fmt, fast)
         with reader:
-            spans, _, findings = _scan(reader, TypeResolver())
+            spans, _, findings = _scan(reader, TypeResolver(), fast)
     except LIBRARY_ERRORS as err:
         raise _wrap(path, fmt, err) from err
     return spans, findings
 
 
+def _collect_indexed(
+    path: Path, bag: IndexedBag, sinks: dict[Key, Any], collectors: Collectors
+) -> None:
+    """ROS 1 bag, fast: chunk by chunk for each topic with one connection whose index is in time
+    order; any other topic through rosbags' Reader (the reference)."""
+    feeders: dict[int, Feeder] = {}
+    slow: dict[Key, Any] = {}
+    for key, entry in sinks.items():
+        sink, deserialize, msgtype, bulk, _ = entry
+        conns = [c for c in bag.connections if _key(c) == key]
+        if len(conns) == 1 and bag.in_time_order(conns[0].id):
+            target = collectors.collector(key[0], msgtype) if bulk else None
+            feeders[conns[0].id] = Feeder(msgtype, False, deserialize, sink, target)
+        else:
+            slow[key] = entry
+    read_chunks(bag, feeders)
+    if slow:
+        with Reader1(path) as reader:
+            for key, t, raw in _raw(reader, slow):
+                slow[key][0](t, slow[key][1](raw))
+
+
+def _collect_storages(reader: Reader2, sinks: dict[Key, Any], collectors: Collectors) -> None:
+    """rosbag2, fast: sqlite3 rows in batches, MCAP storages by chunk; else rosbags' storage
+    reader, in the same storage-by-storage order as ``_raw``."""
+    for storage, per_message in _storages(reader):
+        conns = [c for c in storage.connections if _key(c) in sinks]
+        if not conns:
+            continue
+        conn_keys = {c.id: _key(c) for c in conns}
+        feeders = {}
+        for key in dict.fromkeys(conn_keys.values()):
+            sink, deserialize, msgtype, bulk, cdr = sinks[key]
+            target = collectors.collector(key[0], msgtype) if bulk else None
+            feeders[key] = Feeder(msgtype, cdr, deserialize, sink, target)
+        if isinstance(storage, Sqlite3Reader):
+            read_sqlite(storage.dbconn, conn_keys, feeders, per_message)
+            continue
+        if (
+            isinstance(storage, McapReader)
+            and not per_message
+            and read_mcap_storage(Path(str(storage.path)), conn_keys, feeders, LIBRARY_ERRORS)
+        ):
+            continue
+        for conn, t, data in storage.messages(conns):
+            sink, deserialize = sinks[_key(conn)][:2]
+            sink(t, deserialize(zstd.decompress(data) if per_message else data))
+
+
 def collect_bag(
-    path: Path, fmt: LogFormat, topics: Collection[str] | None, collectors: Collectors
+    path: Path,
+    fmt: LogFormat,
+    topics: Collection[str] | None,
+    collectors: Collectors,
+    *,
+    fast: bool = True,
 ) -> list[Finding]:
-    """Feed the JointState, Wrench(Stamped) and robot_description messages to ``collectors``."""
+    """Feed the JointState, Wrench(Stamped) and robot_description messages to ``collectors``.
+
+    ``fast`` reads chunks and storages directly and decodes in bulk where it can (``bag1``,
+    ``bulk``); False keeps to rosbags' readers and one decode per message (the reference).
+    """
     resolver = TypeResolver()
     try:
-        reader = _reader(path, fmt)
+        reader = _reader(path, fmt, fast)
         with reader:
-            counts = _spans(reader) if isinstance(reader, Reader1) else {}
+            counts = _spans(reader, fast) if isinstance(reader, Reader1) else {}
             sinks: dict[Key, Any] = {}
             for conn in reader.connections:
                 key = _key(conn)
@@ -163,10 +305,15 @@ def collect_bag(
                 if not dec.decodable or not wanted(conn.topic, dec.msgtype):
                     continue
                 count = counts[key].count if key in counts else max(conn.msgcount, 0)
-                sinks[key] = (collectors.sink(conn.topic, dec.msgtype, count), dec.deserialize)
-            if sinks:
+                sink = collectors.sink(conn.topic, dec.msgtype, count)
+                sinks[key] = (sink, dec.deserialize, dec.msgtype, dec.bulk, _encoding(conn) == CDR)
+            if sinks and isinstance(reader, IndexedBag):
+                _collect_indexed(path, reader, sinks, collectors)
+            elif sinks and fast and isinstance(reader, Reader2):
+                _collect_storages(reader, sinks, collectors)
+            elif sinks:
                 for key, t, raw in _raw(reader, sinks):
-                    sink, deserialize = sinks[key]
+                    sink, deserialize = sinks[key][:2]
                     sink(t, deserialize(raw))
     except LIBRARY_ERRORS as err:
         raise _wrap(path, fmt, err) from err

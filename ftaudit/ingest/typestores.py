@@ -17,6 +17,8 @@ from rosbags.typesys import get_typestore as _get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 from rosbags.typesys.store import Typestore
 
+from ftaudit.ingest.bulk import BULK_TYPES, standard_definition
+
 CDR = "cdr"
 ROS1 = "ros1"
 _IDL_SEP = "=" * 80 + "\n"
@@ -36,6 +38,7 @@ class Decoder:
     msgtype: str
     deserialize: Callable[[bytes | memoryview], Any] | None
     reason: str = ""
+    bulk: bool = False  # the definition is the standard one, so ftaudit.ingest.bulk may decode it
 
     @property
     def decodable(self) -> bool:
@@ -105,9 +108,10 @@ class TypeResolver:
         if msgtype not in store.types:
             return Decoder(msgtype, None, f"the log's definition does not define {msgtype!r}")
         ts = store
+        bulk = msgtype in BULK_TYPES and standard_definition(ts, self._default(encoding), msgtype)
         if encoding == ROS1:
-            return Decoder(msgtype, lambda raw: ts.deserialize_ros1(raw, msgtype))
-        return Decoder(msgtype, lambda raw: ts.deserialize_cdr(raw, msgtype))
+            return Decoder(msgtype, lambda raw: ts.deserialize_ros1(raw, msgtype), bulk=bulk)
+        return Decoder(msgtype, lambda raw: ts.deserialize_cdr(raw, msgtype), bulk=bulk)
 
 
 def ros1_store() -> Typestore:

@@ -1,0 +1,143 @@
+"""rosbag2 storages read in bulk: sqlite3 rows in large batches, MCAP storage files by chunk.
+
+Both feed each (topic, type) key's messages in the order rosbags' storage readers yield them,
+so the collectors see what they see on the reference path: sqlite3 runs rosbags' own query
+(``ORDER BY timestamp`` over the wanted topic ids) and splits each batch of rows by key; an MCAP
+storage is read chunk by chunk (``ftaudit.ingest.chunks``) only when that order is rosbags'
+time-merged order, i.e. when each key has one channel whose message-index log times are
+non-decreasing in file order and the chunks lie in file order; otherwise the caller reads it
+with rosbags.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import struct
+import sys
+from collections.abc import Hashable, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+from mcap.reader import SeekingReader
+
+if sys.version_info >= (3, 14):  # pragma: no cover
+    from compression import zstd
+else:
+    from backports import zstd
+
+from ftaudit.ingest.bulk import Batch, Feeder
+from ftaudit.ingest.chunks import read_chunks
+
+K = TypeVar("K", bound=Hashable)
+_ROWS = 1 << 16
+_OP_MESSAGE_INDEX = 0x07
+
+
+def _batch(blobs: list[bytes], times: list[int]) -> Batch:
+    sizes = np.fromiter(map(len, blobs), dtype=np.int64, count=len(blobs))
+    starts = np.zeros_like(sizes)
+    np.cumsum(sizes[:-1], out=starts[1:])
+    buf = np.frombuffer(b"".join(blobs), dtype=np.uint8)
+    return Batch(buf, starts, sizes, np.asarray(times, dtype=np.int64))
+
+
+def read_sqlite(
+    dbconn: Any,
+    conn_keys: Mapping[int, K],
+    feeders: Mapping[K, Feeder],
+    per_message: bool,
+) -> None:
+    """Feed the messages of the topic ids ``conn_keys`` (id -> key) to ``feeders[key]``."""
+    ids = tuple(conn_keys)
+    query = (
+        "SELECT topics.id,messages.timestamp,messages.data FROM messages JOIN topics ON "
+        f"messages.topic_id=topics.id WHERE topics.id IN ({','.join('?' for _ in ids)}) "
+        "ORDER BY timestamp"
+    )
+    rows = iter(dbconn.execute(query, ids))
+    while block := list(itertools.islice(rows, _ROWS)):
+        per_key: dict[K, tuple[list[bytes], list[int]]] = {}
+        for cid, t, data in block:
+            blobs, times = per_key.setdefault(conn_keys[cid], ([], []))
+            blobs.append(zstd.decompress(data) if per_message else data)
+            times.append(t)
+        for key, (blobs, times) in per_key.items():
+            feeder = feeders[key]
+            batch = _batch(blobs, times)
+            feeder.feed(batch, feeder.decode(batch))
+
+
+def _in_time_order(stream: Any, channels: set[int]) -> bool:
+    """Each channel's message-index log times are non-decreasing in file order, and the
+    chunks are listed in file order: then chunk order is rosbags' time-merged order."""
+    summary = SeekingReader(stream).get_summary()
+    if summary is None or not summary.chunk_indexes:
+        return False
+    offsets = [c.chunk_start_offset for c in summary.chunk_indexes]
+    if offsets != sorted(offsets):
+        return False
+    last: dict[int, int] = {}
+    fd = stream.fileno()
+    for chunk in summary.chunk_indexes:
+        ids = set(chunk.message_index_offsets)
+        if not ids:
+            return False
+        if not ids & channels:
+            continue
+        start = min(chunk.message_index_offsets.values())
+        data = os.pread(fd, chunk.message_index_length, start)
+        pos = 0
+        while pos + 9 <= len(data):
+            op, length = struct.unpack_from("<BQ", data, pos)
+            body = pos + 9
+            if op == _OP_MESSAGE_INDEX:
+                channel, size = struct.unpack_from("<HI", data, body)
+                if channel in channels and size >= 16:
+                    entries = np.frombuffer(data, "<u8", count=size // 8, offset=body + 6)
+                    order = np.argsort(entries[1::2], kind="stable")
+                    times = entries[0::2][order].astype(np.int64)
+                    if bool(np.any(times[1:] < times[:-1])):
+                        return False
+                    if int(times[0]) < last.get(channel, -(2**63)):
+                        return False
+                    last[channel] = int(times[-1])
+            pos = body + length
+    return True
+
+
+def read_mcap_storage(
+    path: Path,
+    conn_keys: Mapping[int, K],
+    feeders: Mapping[K, Feeder],
+    errors: tuple[type[BaseException], ...],
+) -> bool:
+    """Feed an MCAP storage file's messages chunk by chunk, or return False (nothing read) when
+    that would not be rosbags' order or the mcap library cannot index the file."""
+    keys = list(conn_keys.values())
+    if len(set(keys)) != len(keys):
+        return False
+    by_channel = {cid: feeders[key] for cid, key in conn_keys.items()}
+    with path.open("rb") as stream:
+        try:
+            if not _in_time_order(stream, set(conn_keys)):
+                return False
+        except errors:
+            return False
+        return read_chunks(stream, by_channel)
+
+
+def sqlite_spans(dbconn: Any, ids: list[int]) -> dict[int, tuple[int, int, int]]:
+    """Count, first and last timestamp of each topic id with messages."""
+    if not ids:
+        return {}
+    query = (
+        "SELECT topics.id,COUNT(*),MIN(messages.timestamp),MAX(messages.timestamp) FROM messages "
+        "JOIN topics ON messages.topic_id=topics.id "
+        f"WHERE topics.id IN ({','.join('?' for _ in ids)}) GROUP BY topics.id"
+    )
+    return {int(c): (int(n), int(a), int(b)) for c, n, a, b in dbconn.execute(query, tuple(ids))}
+
+
+__all__ = ["read_mcap_storage", "read_sqlite", "sqlite_spans"]
