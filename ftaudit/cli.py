@@ -2,7 +2,8 @@
 
 Exit codes: 0 success; 1 other ftaudit error; 2 bad usage or cell file; 3 unreadable, empty or
 unsuitable log (missing topic); 4 robot model problem (unknown robot, joint names that do not
-match); 5 the data cannot support the analysis; 6 an output cannot be written.
+match); 5 the data cannot support the analysis; 6 an output cannot be written (or would overwrite
+a file ftaudit did not write); 130 interrupted (SIGINT, SIGTERM).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import contextlib
 import dataclasses
 import functools
 import json
+import signal
 import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -31,6 +33,7 @@ app = typer.Typer(
 )
 
 F = TypeVar("F", bound=Callable[..., Any])
+INTERRUPTED = 130  # exit code after SIGINT or SIGTERM (128 + SIGINT)
 
 ConfigOption = Annotated[Path | None, typer.Option("--config", "-c", help="Cell file (TOML)")]
 RobotOption = Annotated[
@@ -49,6 +52,9 @@ def _guard(fn: F) -> F:
         except FtauditError as err:
             typer.echo(f"ftaudit: error: {err}", err=True)
             raise typer.Exit(err.exit_code) from None
+        except KeyboardInterrupt:
+            typer.echo("ftaudit: interrupted; earlier outputs are left as they were", err=True)
+            raise typer.Exit(INTERRUPTED) from None
 
     return wrapper  # type: ignore[return-value]
 
@@ -143,6 +149,9 @@ def analyze(
             "--export-mcap", help="Also write results.mcap (ROS 2 topics for Foxglove/PlotJuggler)"
         ),
     ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite output files ftaudit did not write")
+    ] = False,
 ) -> None:
     """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
     report.html.
@@ -156,22 +165,28 @@ def analyze(
         load_config(config), robot=robot, joint_topic=joint_topic, base_topic=base_topic
     )
     out_dir = out if out is not None else Path("reports") / _stem(log)
+    names = ["residuals.parquet", "summary.json", "report.html"]
+    names += ["report.pdf"] * pdf + ["results.mcap"] * export_mcap
+    outputs = export.OutputSet(out_dir, force)
+    outputs.check(names)  # before the work, not after it
     with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
         result = pipeline.analyze(log, cfg, progress=say)
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
     figures = report.figures(result)
-    export.write_residuals(
-        out_dir / "residuals.parquet",
-        result.residuals,
-        result.events,
-        pipeline.sample_columns(result),
-    )
-    export.write_summary(out_dir / "summary.json", summary)
-    report.write_report(out_dir / "report.html", summary, figures)
-    if pdf:
-        report.write_pdf(out_dir / "report.pdf", summary, figures)
-    if export_mcap:
-        export.write_results_mcap(result, out_dir / "results.mcap")
+    with outputs:  # all or nothing: the previous outputs stay until every file is ready
+        outputs.stage(
+            "residuals.parquet",
+            lambda p: export.write_residuals(
+                p, result.residuals, result.events, pipeline.sample_columns(result)
+            ),
+        )
+        outputs.stage("summary.json", lambda p: export.write_summary(p, summary))
+        outputs.stage("report.html", lambda p: report.write_report(p, summary, figures))
+        if pdf:
+            outputs.stage("report.pdf", lambda p: report.write_pdf(p, summary, figures))
+        if export_mcap:
+            outputs.stage("results.mcap", lambda p: export.write_results_mcap(result, p))
+        outputs.commit()
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
@@ -414,6 +429,11 @@ def _main(
     """ftaudit: force/torque collision-detection audit."""
 
 
+def _terminate(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # SIGTERM unwinds like Ctrl-C: staged outputs are discarded
+
+
 def main() -> None:
     """Console-script entry point."""
+    signal.signal(signal.SIGTERM, _terminate)
     app()

@@ -34,6 +34,7 @@ invalid samples are not published.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -74,6 +75,106 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+
+
+MANIFEST = ".ftaudit-outputs.json"  # in each output folder: the files ftaudit wrote there
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+class OutputSet:
+    """The files of one run in one folder, written all or nothing.
+
+    Each output is staged to a hidden temporary file beside its place (``stage``); ``commit``
+    renames them all into place and records them, with their sha256, in the folder's manifest
+    (MANIFEST). Until then the previous outputs stay as they were: an error, an interrupt
+    (SIGINT, SIGTERM) or a full disk discards the staged files and changes nothing. A file in
+    the way that ftaudit did not write (not in the manifest, or changed since) is refused unless
+    ``force``; files of an earlier run that this run does not write again (a report.pdf from an
+    earlier ``--pdf``) are removed at commit, so the folder never mixes two runs.
+    """
+
+    def __init__(self, folder: Path, force: bool = False) -> None:
+        self.folder = folder
+        self.force = force
+        self._staged: dict[str, Path] = {}
+
+    def _manifest(self) -> dict[str, str]:
+        path = self.folder / MANIFEST
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            files = data.get("files", {}) if isinstance(data, dict) else {}
+            return {str(k): str(v) for k, v in files.items()} if isinstance(files, dict) else {}
+        except (OSError, ValueError):
+            return {}
+
+    def check(self, names: list[str]) -> None:
+        """Refuse (ReportError) before any work when a file in the way is not ftaudit's own."""
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ReportError(f"output folder '{self.folder}' is a file; choose another -o")
+        if self.force:
+            return
+        ours = self._manifest()
+        for name in names:
+            path = self.folder / name
+            if not path.exists():
+                continue
+            if path.is_dir() or name not in ours or _sha256(path) != ours[name]:
+                raise ReportError(
+                    f"'{path}' exists and was not written by ftaudit (or was changed since); "
+                    "not overwriting it: pass --force or choose another -o"
+                )
+
+    def stage(self, name: str, write: Callable[[Path], None]) -> None:
+        """Write one output to its temporary file (``write(path)``)."""
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=self.folder)
+            os.close(fd)
+        except OSError as err:
+            raise ReportError(f"cannot write into '{self.folder}': {err.strerror}") from err
+        self._staged[name] = Path(tmp)
+        write(Path(tmp))
+        os.chmod(tmp, 0o666 & ~_umask())
+
+    def discard(self) -> None:
+        """Remove every staged file; the folder is as it was."""
+        for tmp in self._staged.values():
+            tmp.unlink(missing_ok=True)
+        self._staged.clear()
+
+    def commit(self) -> list[Path]:
+        """Rename the staged files into place, drop stale outputs, record the manifest."""
+        old = self._manifest()
+        files = {name: _sha256(tmp) for name, tmp in self._staged.items()}
+        manifest = json.dumps({"tool": "ftaudit", "files": files}, indent=2) + "\n"
+        self.stage(MANIFEST, lambda p: write_text(p, manifest))
+        try:
+            for name, tmp in self._staged.items():
+                os.replace(tmp, self.folder / name)
+        except OSError as err:
+            self.discard()
+            raise ReportError(f"cannot write into '{self.folder}': {err.strerror}") from err
+        written = [self.folder / n for n in self._staged if n != MANIFEST]
+        self._staged.clear()
+        for name, digest in old.items():
+            stale = self.folder / name
+            if name not in files and stale.is_file() and _sha256(stale) == digest:
+                stale.unlink()
+        return written
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, kind: object, err: object, tb: object) -> None:
+        if kind is not None:
+            self.discard()
 
 
 def _umask() -> int:

@@ -1,0 +1,114 @@
+"""Outputs lose nothing (issue 7, part 3): all-or-nothing writes, the previous report intact after
+an error, a full disk or SIGTERM, and no overwriting of files ftaudit did not write."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from ftaudit import export
+from ftaudit import simulate as sim
+from ftaudit.cli import app
+from ftaudit.errors import ReportError
+from ftaudit.records import LogFormat
+
+from .conftest import noisy_config
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("outputs") / "log.mcap"
+    cfg = noisy_config(duration_s=3.0)
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_MCAP, cfg)
+    return path
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_refuses_to_overwrite_a_file_it_did_not_write(log, tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.html").write_text("my notes")
+    r = runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"])
+    assert r.exit_code == 6
+    assert "not written by ftaudit" in r.stderr and "--force" in r.stderr
+    assert _snapshot(out) == {"report.html": b"my notes"}  # nothing else written either
+    r = runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q", "--force"])
+    assert r.exit_code == 0, r.output
+    assert b"<!DOCTYPE html>" in (out / "report.html").read_bytes()
+
+
+def test_rerun_overwrites_its_own_outputs_but_not_edited_ones(log, tmp_path):
+    out = tmp_path / "out"
+    assert runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"]).exit_code == 0
+    manifest = json.loads((out / export.MANIFEST).read_text())
+    assert set(manifest["files"]) == {"residuals.parquet", "summary.json", "report.html"}
+    assert runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"]).exit_code == 0
+    (out / "summary.json").write_text("{}")  # the user edited it
+    r = runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"])
+    assert r.exit_code == 6 and "summary.json" in r.stderr
+
+
+def test_stale_outputs_of_an_earlier_run_are_removed(log, tmp_path):
+    out = tmp_path / "out"
+    args = ["analyze", str(log), "-o", str(out), "-q"]
+    assert runner.invoke(app, [*args, "--pdf"]).exit_code == 0
+    assert (out / "report.pdf").exists()
+    assert runner.invoke(app, args).exit_code == 0
+    assert not (out / "report.pdf").exists()  # it would describe the earlier run
+
+
+def test_a_full_disk_leaves_the_previous_outputs(log, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    assert runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"]).exit_code == 0
+    before = _snapshot(out)
+    from ftaudit import report
+
+    def full(*_a, **_k):
+        raise ReportError(f"cannot write '{out}/report.html': {os.strerror(errno.ENOSPC)}")
+
+    monkeypatch.setattr(report, "write_report", full)
+    r = runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"])
+    assert r.exit_code == 6 and "No space left" in r.stderr
+    assert _snapshot(out) == before  # no temporary file, no half-new set
+
+
+def test_output_folder_that_is_a_file(log, tmp_path):
+    f = tmp_path / "taken"
+    f.write_text("x")
+    r = runner.invoke(app, ["analyze", str(log), "-o", str(f), "-q"])
+    assert r.exit_code == 6 and "is a file" in r.stderr
+
+
+def test_sigterm_leaves_the_previous_outputs(log, tmp_path):
+    """A real process killed with SIGTERM mid-run (after its outputs check, during the work):
+    exit code 130, one line, and the folder exactly as before."""
+    out = tmp_path / "out"
+    assert runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"]).exit_code == 0
+    before = _snapshot(out)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from ftaudit.cli import main; main()", "analyze", str(log),
+         "-o", str(out), "--pdf"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(4.0)  # imports, reading and analysis take longer than this; the PDF even more
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal (machine faster than assumed)")
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert _snapshot(out) == before
