@@ -112,3 +112,20 @@ def test_sigterm_leaves_the_previous_outputs(log, tmp_path):
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert _snapshot(out) == before
+
+
+def test_same_input_same_summary(log, tmp_path):
+    """Determinism: two runs give byte-identical summary.json once the run's own facts (the
+    command line with its output folder, the stage timings) are set aside."""
+    texts = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        assert runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"]).exit_code == 0
+        s = json.loads((out / "summary.json").read_text())
+        s.pop("command")
+        s.pop("stage_seconds")
+        texts.append(json.dumps(s, indent=2))
+    assert texts[0] == texts[1]
+    assert (tmp_path / "a" / "residuals.parquet").read_bytes() == (
+        tmp_path / "b" / "residuals.parquet"
+    ).read_bytes()
