@@ -50,6 +50,19 @@ class _Times:
         self.log_ns = np.resize(self.log_ns, cap)
         self.header_ns = np.resize(self.header_ns, cap)
 
+    def trimmed(self, arrays: list[np.ndarray], order: np.ndarray | None) -> list[np.ndarray]:
+        """The first ``n`` rows of each array, in ``order``; an array filled to its capacity is
+        handed over as it is (the collector is done with it), a longer one is copied."""
+        out = []
+        for x in arrays:
+            rows = x[: self.n]
+            if order is not None:
+                rows = rows[order]
+            elif x.shape[0] != self.n:
+                rows = rows.copy()
+            out.append(rows)
+        return out
+
     def order(self) -> np.ndarray | None:
         """Stable permutation that sorts by log time, or None when already sorted."""
         log_ns = self.log_ns[: self.n]
@@ -158,10 +171,8 @@ class JointCollector(_Times):
 
     def finish(self) -> tuple[JointStream, list[Finding]]:
         """Return the stream and its findings."""
-        n = self.n
         order = self.order()
-        arrays = [self.log_ns[:n], self.header_ns[:n], *(x[:n] for x in self.data)]
-        arrays = [x[order] if order is not None else x.copy() for x in arrays]
+        arrays = self.trimmed([self.log_ns, self.header_ns, *self.data], order)
         findings = []
         if any(self.mismatch):
             counts = ", ".join(f"{f} {c}" for f, c in zip(_FIELDS, self.mismatch, strict=True) if c)
@@ -245,10 +256,8 @@ class WrenchCollector(_Times):
 
     def finish(self) -> tuple[WrenchStream, list[Finding]]:
         """Return the stream and its findings; ``frame_id`` is the first frame seen."""
-        n = self.n
         order = self.order()
-        arrays = [self.log_ns[:n], self.header_ns[:n], self.wrench[:n]]
-        arrays = [x[order] if order is not None else x.copy() for x in arrays]
+        arrays = self.trimmed([self.log_ns, self.header_ns, self.wrench], order)
         findings = []
         if len(self.frames) > 1:
             seen = ", ".join(f"{k!r} ({v})" for k, v in self.frames.items())

@@ -57,15 +57,25 @@ def read_sqlite(
         "ORDER BY timestamp"
     )
     rows = iter(dbconn.execute(query, ids))
+    keys = list(dict.fromkeys(conn_keys.values()))
+    key_of = np.zeros(max(ids) + 1, dtype=np.int64)
+    for cid, key in conn_keys.items():
+        key_of[cid] = keys.index(key)
     while block := list(itertools.islice(rows, _ROWS)):
-        per_key: dict[K, tuple[list[bytes], list[int]]] = {}
-        for cid, t, data in block:
-            blobs, times = per_key.setdefault(conn_keys[cid], ([], []))
-            blobs.append(zstd.decompress(data) if per_message else data)
-            times.append(t)
-        for key, (blobs, times) in per_key.items():
+        times = [row[1] for row in block]
+        blobs = [row[2] for row in block]
+        if per_message:
+            blobs = list(map(zstd.decompress, blobs))
+        which = key_of[np.fromiter((row[0] for row in block), dtype=np.int64, count=len(block))]
+        for k, key in enumerate(keys):
+            if len(keys) == 1:
+                batch = _batch(blobs, times)
+            else:
+                idx = np.flatnonzero(which == k).tolist()
+                if not idx:
+                    continue
+                batch = _batch([blobs[i] for i in idx], [times[i] for i in idx])
             feeder = feeders[key]
-            batch = _batch(blobs, times)
             feeder.feed(batch, feeder.decode(batch))
 
 
