@@ -55,6 +55,37 @@ def _scan(path: Path, fmt: LogFormat, fast: bool = True) -> LogIndex:
     return make_index(path, fmt, spans, findings)
 
 
+def _read_parts(
+    path: Path, fmt: LogFormat, wanted: frozenset[str] | None, collectors: Collectors
+) -> tuple[LogIndex, list[Finding]]:
+    """Scan and collect each part of a bag with one open (``read_bag``), as ``_scan`` and then
+    ``collect_*`` would: the same index, findings in the same order. A missing topic in
+    ``wanted`` is reported after the reading, not before."""
+    from ftaudit.ingest.mcapfile import collect_mcap, scan_mcap
+    from ftaudit.ingest.rosbag import read_bag
+
+    spans: dict[str, Span] = {}
+    scanned: list[Finding] = []
+    collected: list[Finding] = []
+    for part in parts(path):
+        _check_part(part, fmt)
+        if _is_mcap_file(part):
+            found, notes = scan_mcap(part)
+            collected += collect_mcap(part, wanted, collectors)
+        else:
+            found, notes = read_bag(part, fmt, wanted, collectors)
+        scanned += notes
+        for topic, span in found.items():
+            if topic in spans:
+                spans[topic].merge(span)
+            else:
+                spans[topic] = span
+    index = make_index(path, fmt, spans, scanned)
+    if wanted is not None:
+        _check_topics(path, index, wanted)
+    return index, [*index.findings, *collected]
+
+
 def inspect_log(path: Path) -> LogIndex:
     """Topics, types, counts, rates and time span of a log, without decoding payloads."""
     path = Path(path)
@@ -84,6 +115,11 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
         from ftaudit.ingest.table import load_table
 
         log = load_table(path, fmt, wanted)
+    elif fast and any(not _is_mcap_file(part) for part in parts(path)):
+        collectors = Collectors()
+        index, findings = _read_parts(path, fmt, wanted, collectors)
+        joints, wrenches, description, found = collectors.finish()
+        log = Log(index, joints, wrenches, description, (*dict.fromkeys(findings), *found))
     else:
         index = _scan(path, fmt, fast)
         if wanted is not None:

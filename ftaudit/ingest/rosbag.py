@@ -278,6 +278,36 @@ def _collect_storages(reader: Reader2, sinks: dict[Key, Any], collectors: Collec
             sink(t, deserialize(zstd.decompress(data) if per_message else data))
 
 
+def _collect(
+    reader: Reader1 | Reader2,
+    path: Path,
+    topics: Collection[str] | None,
+    collectors: Collectors,
+    resolver: TypeResolver,
+    fast: bool,
+) -> None:
+    counts = _spans(reader, fast) if isinstance(reader, Reader1) else {}
+    sinks: dict[Key, Any] = {}
+    for conn in reader.connections:
+        key = _key(conn)
+        if key in sinks or (topics is not None and conn.topic not in topics):
+            continue
+        dec = _decoder(resolver, conn)
+        if not dec.decodable or not wanted(conn.topic, dec.msgtype):
+            continue
+        count = counts[key].count if key in counts else max(conn.msgcount, 0)
+        sink = collectors.sink(conn.topic, dec.msgtype, count)
+        sinks[key] = (sink, dec.deserialize, dec.msgtype, dec.bulk, _encoding(conn) == CDR)
+    if sinks and isinstance(reader, IndexedBag):
+        _collect_indexed(path, reader, sinks, collectors)
+    elif sinks and fast and isinstance(reader, Reader2):
+        _collect_storages(reader, sinks, collectors)
+    elif sinks:
+        for key, t, raw in _raw(reader, sinks):
+            sink, deserialize = sinks[key][:2]
+            sink(t, deserialize(raw))
+
+
 def collect_bag(
     path: Path,
     fmt: LogFormat,
@@ -291,33 +321,27 @@ def collect_bag(
     ``fast`` reads chunks and storages directly and decodes in bulk where it can (``bag1``,
     ``bulk``); False keeps to rosbags' readers and one decode per message (the reference).
     """
-    resolver = TypeResolver()
     try:
-        reader = _reader(path, fmt, fast)
-        with reader:
-            counts = _spans(reader, fast) if isinstance(reader, Reader1) else {}
-            sinks: dict[Key, Any] = {}
-            for conn in reader.connections:
-                key = _key(conn)
-                if key in sinks or (topics is not None and conn.topic not in topics):
-                    continue
-                dec = _decoder(resolver, conn)
-                if not dec.decodable or not wanted(conn.topic, dec.msgtype):
-                    continue
-                count = counts[key].count if key in counts else max(conn.msgcount, 0)
-                sink = collectors.sink(conn.topic, dec.msgtype, count)
-                sinks[key] = (sink, dec.deserialize, dec.msgtype, dec.bulk, _encoding(conn) == CDR)
-            if sinks and isinstance(reader, IndexedBag):
-                _collect_indexed(path, reader, sinks, collectors)
-            elif sinks and fast and isinstance(reader, Reader2):
-                _collect_storages(reader, sinks, collectors)
-            elif sinks:
-                for key, t, raw in _raw(reader, sinks):
-                    sink, deserialize = sinks[key][:2]
-                    sink(t, deserialize(raw))
+        with _reader(path, fmt, fast) as reader:
+            _collect(reader, path, topics, collectors, TypeResolver(), fast)
     except LIBRARY_ERRORS as err:
         raise _wrap(path, fmt, err) from err
     return []
 
 
-__all__ = ["collect_bag", "scan_bag"]
+def read_bag(
+    path: Path, fmt: LogFormat, topics: Collection[str] | None, collectors: Collectors
+) -> tuple[dict[str, Span], list[Finding]]:
+    """``scan_bag`` and then ``collect_bag`` (fast) with the bag opened once; returns the scan's
+    spans and findings (a rosbag2 sqlite3 storage costs a count of its rows on every open)."""
+    resolver = TypeResolver()
+    try:
+        with _reader(path, fmt, True) as reader:
+            spans, _, findings = _scan(reader, resolver, True)
+            _collect(reader, path, topics, collectors, resolver, True)
+    except LIBRARY_ERRORS as err:
+        raise _wrap(path, fmt, err) from err
+    return spans, findings
+
+
+__all__ = ["collect_bag", "read_bag", "scan_bag"]
