@@ -8,10 +8,15 @@ minimum and maximum so that spikes survive; the report states the decimation.
 from __future__ import annotations
 
 import base64
+import functools
 import io
 import json
 import logging
+import multiprocessing as mp
+import os
 import warnings
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -276,35 +281,82 @@ def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
     return _png(fig)
 
 
-def figures(a: Analysis) -> dict[str, str]:
-    """Every figure of the report, as embedded PNG data URLs."""
+FigureJob = tuple[str, Callable[[], str]]
+
+
+def figure_jobs(a: Analysis) -> list[FigureJob]:
+    """Every figure of the report as (key, render) pairs; render() gives a PNG data URL."""
     t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
-    figs = {"motion": motion_figure(t_s, a.grid.q, a.robot.joint_names)}
+    jobs: list[FigureJob] = [
+        ("motion", functools.partial(motion_figure, t_s, a.grid.q, a.robot.joint_names))
+    ]
     res = a.residuals
     if res.joints is not None:
-        figs["joints"] = fit_figure(t_s, res.joints, "Joint torques")
+        jobs.append(("joints", functools.partial(fit_figure, t_s, res.joints, "Joint torques")))
     if res.base is not None:
-        figs["base"] = fit_figure(t_s, res.base, "Base wrench")
+        jobs.append(("base", functools.partial(fit_figure, t_s, res.base, "Base wrench")))
     ev = a.events
     spans = [(e.t_start_s, e.t_end_s) for e in ev.events]
     titles = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
     dt = a.grid.period_ns * 1e-9
     for name, f in ev.filters.items():
-        figs[f"ext_{name}"] = external_figure(t_s, f, spans, titles[name])
-        figs[f"bias_{name}"] = bias_figure(t_s, f, titles[name])
+        jobs.append(
+            (f"ext_{name}", functools.partial(external_figure, t_s, f, spans, titles[name]))
+        )
+        jobs.append((f"bias_{name}", functools.partial(bias_figure, t_s, f, titles[name])))
     if ev.filters:
-        nis = {name: nis_series(f, ev.mask, dt) for name, f in ev.filters.items()}
-        figs["detection"] = detection_figure(t_s, ev.statistic, nis, spans)
+
+        def detection() -> str:
+            nis = {name: nis_series(f, ev.mask, dt) for name, f in ev.filters.items()}
+            return detection_figure(t_s, ev.statistic, nis, spans)
+
+        jobs.append(("detection", detection))
     if res.joints is not None:
-        figs["observability"] = observability_figure(t_s, a.observability, BLIND_SIGMA_M)
+        jobs.append(
+            ("observability", functools.partial(observability_figure, t_s, a.observability,
+                                                BLIND_SIGMA_M))
+        )  # fmt: skip
     if a.detectability.mdf:
-        figs["detectability"] = detectability_figure(t_s, a.detectability)
+        jobs.append(
+            ("detectability", functools.partial(detectability_figure, t_s, a.detectability))
+        )
     if a.sweep:
-        figs["sweep"] = sweep_figure(a.sweep)
+        jobs.append(("sweep", functools.partial(sweep_figure, a.sweep)))
     for name, study in a.noise.items():
         if study.taus.size:
-            figs[f"allan_{name}"] = allan_figure(study, titles[name])
-    return figs
+            jobs.append((f"allan_{name}", functools.partial(allan_figure, study, titles[name])))
+    return jobs
+
+
+_FORKED_JOBS: list[FigureJob] = []  # the jobs a forked worker inherits (nothing is pickled)
+
+
+def _render_forked(i: int) -> str:
+    return _FORKED_JOBS[i][1]()
+
+
+def figures(a: Analysis, workers: int | None = None) -> dict[str, str]:
+    """Every figure of the report, as embedded PNG data URLs.
+
+    With more than one worker (default: the CPUs, at most 4) the figures render in forked
+    processes, which inherit the analysis (matplotlib's layout and PNG encoding are pure Python
+    and single-threaded); ``workers=1`` renders them here, one after another (the reference: the
+    bytes are the same, tested).
+    """
+    jobs = figure_jobs(a)
+    n = min(workers or os.cpu_count() or 1, 4, len(jobs))
+    if n <= 1 or "fork" not in mp.get_all_start_methods():
+        return {key: render() for key, render in jobs}
+    global _FORKED_JOBS
+    _FORKED_JOBS = jobs
+    try:
+        with ProcessPoolExecutor(n, mp_context=mp.get_context("fork")) as pool:
+            # the costly ones first, so that the pool ends together
+            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in ("joints", "base"))
+            done = dict(zip(order, pool.map(_render_forked, order), strict=True))
+    finally:
+        _FORKED_JOBS = []
+    return {jobs[i][0]: done[i] for i in range(len(jobs))}
 
 
 def _pretty_json(x: Any) -> str:
