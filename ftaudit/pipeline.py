@@ -7,6 +7,7 @@ import importlib.metadata
 import platform
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -157,10 +158,14 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     seconds: dict[str, float] = {}
     t = time.perf_counter()
     say(f"reading {path}")
-    log = ingest.load_log(path)
-    if log.index.message_count == 0:
-        raise InputError(f"{path} holds no messages; record joint states (and wrenches) first")
-    inputs = _hash_inputs(path, log.index.format.value)
+    fmt = ingest.detect_format(path)
+    # hashlib releases the GIL: the inputs' SHA-256 runs beside the read instead of after it
+    with ThreadPoolExecutor(1) as pool:
+        hashing = pool.submit(_hash_inputs, path, fmt.value)
+        log = ingest.load_log(path)
+        if log.index.message_count == 0:
+            raise InputError(f"{path} holds no messages; record joint states (and wrenches) first")
+        inputs = hashing.result()
     seconds["read"] = time.perf_counter() - t
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)

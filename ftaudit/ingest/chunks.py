@@ -43,8 +43,12 @@ R = TypeVar("R")
 
 
 def workers() -> int:
-    """Threads for decompression: the machine's cores, at most 4."""
-    return max(1, min(4, os.cpu_count() or 1))
+    """Threads for decompression: the cores this process may use, at most 4."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(4, cores))
 
 
 def ordered_map(job: Callable[[T], R], items: Iterable[T], threads: int) -> Iterator[R]:
