@@ -488,3 +488,24 @@ def test_bag_topic_on_two_connections(tmp_path: Path, bulk_count: dict[str, int]
     assert_same(fast, ref)
     assert bulk_count == {"bulk": 120, "fallback": 0}
     assert len(fast.joints["/joint_states"]) == 120
+
+
+@pytest.mark.parametrize("name", CONTAINERS)
+def test_topics_not_read(tmp_path: Path, name: str) -> None:
+    """Topics that are not decoded (another type, filtered out by ``topics``, or without any
+    message) are still counted in the index exactly as on the reference path."""
+    make = Make(name.startswith("ros1"))
+    topics = uniform_topics(make, 80)
+    count_t = make.types["std_msgs/msg/UInt32"]
+    other = [(T0 + i * 3_000_000 + 1, count_t(data=i)) for i in range(30)]
+    extra: list[tuple[str, str, list[Message]]] = [
+        ("/count", "std_msgs/msg/UInt32", other),
+        ("/idle_joints", JS, []),
+    ]
+    path = tmp_path / name
+    write_messages(path, [*topics, *extra])
+    assert_same(*both(path))
+    picked = ["/ft", "/count"]
+    assert_same(load_log(path, topics=picked), load_log(path, topics=picked, fast=False))
+    with pytest.raises(InputError, match="not in"):
+        load_log(path, topics=["/nowhere"])

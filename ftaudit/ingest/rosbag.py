@@ -129,13 +129,22 @@ def _storage_spans(storage: Any) -> dict[int, tuple[int, int, int]] | None:
     }
 
 
-def _fast_spans(reader: Reader2) -> dict[Key, Span]:
+Stats = dict[int, tuple[int, int, int]]  # connection id -> (count, first, last log time)
+
+
+def _fast_spans(reader: Reader2, known: dict[int, Stats] | None = None) -> dict[Key, Span]:
     """As the raw scan of ``_spans``, from the storages' indexes where they have them; keys in
-    the order of their first message, as the scan finds them."""
+    the order of their first message, as the scan finds them. ``known`` has the stats of the
+    connections a sqlite3 storage (by its position in ``_storages``) had read already."""
     spans: dict[Key, Span] = {}
-    for storage, _ in _storages(reader):
+    for k, (storage, _) in enumerate(_storages(reader)):
         found: dict[Key, tuple[int, int, int]] = {}
-        by_id = _storage_spans(storage)
+        if known is not None and k in known and isinstance(storage, Sqlite3Reader):
+            rest = [c.id for c in storage.connections if c.id not in known[k]]
+            read = {cid: v for cid, v in known[k].items() if v[0]}
+            by_id: Stats | None = {**read, **sqlite_spans(storage.dbconn, rest)}
+        else:
+            by_id = _storage_spans(storage)
         if by_id is None:
             times: dict[Key, list[int]] = {}
             for conn, t, _ in storage.messages(storage.connections):
@@ -155,10 +164,12 @@ def _fast_spans(reader: Reader2) -> dict[Key, Span]:
     return spans
 
 
-def _spans(reader: Reader1 | Reader2, fast: bool = False) -> dict[Key, Span]:
+def _spans(
+    reader: Reader1 | Reader2, fast: bool = False, known: dict[int, Stats] | None = None
+) -> dict[Key, Span]:
     """Per-(topic, type) count and log-time span; from the ROS 1 bag index or a raw scan."""
     if fast and isinstance(reader, Reader2):
-        return _fast_spans(reader)
+        return _fast_spans(reader, known)
     spans: dict[Key, Span] = {}
     if isinstance(reader, IndexedBag):
         for conn in reader.connections:
@@ -182,9 +193,12 @@ def _spans(reader: Reader1 | Reader2, fast: bool = False) -> dict[Key, Span]:
 
 
 def _scan(
-    reader: Reader1 | Reader2, resolver: TypeResolver, fast: bool = False
+    reader: Reader1 | Reader2,
+    resolver: TypeResolver,
+    fast: bool = False,
+    known: dict[int, Stats] | None = None,
 ) -> tuple[dict[str, Span], dict[Key, Span], list[Finding]]:
-    by_key = _spans(reader, fast)
+    by_key = _spans(reader, fast, known)
     spans: dict[str, Span] = {}
     stated: dict[str, int] = {}
     decoders = {_key(c): _decoder(resolver, c) for c in reader.connections}
@@ -251,10 +265,14 @@ def _collect_indexed(
                 slow[key][0](t, slow[key][1](raw))
 
 
-def _collect_storages(reader: Reader2, sinks: dict[Key, Any], collectors: Collectors) -> None:
+def _collect_storages(
+    reader: Reader2, sinks: dict[Key, Any], collectors: Collectors
+) -> dict[int, Stats]:
     """rosbag2, fast: sqlite3 rows in batches, MCAP storages by chunk; else rosbags' storage
-    reader, in the same storage-by-storage order as ``_raw``."""
-    for storage, per_message in _storages(reader):
+    reader, in the same storage-by-storage order as ``_raw``. Returns the stats of the
+    connections read from each sqlite3 storage (by position)."""
+    known: dict[int, Stats] = {}
+    for k, (storage, per_message) in enumerate(_storages(reader)):
         conns = [c for c in storage.connections if _key(c) in sinks]
         if not conns:
             continue
@@ -265,7 +283,7 @@ def _collect_storages(reader: Reader2, sinks: dict[Key, Any], collectors: Collec
             target = collectors.collector(key[0], msgtype) if bulk else None
             feeders[key] = Feeder(msgtype, cdr, deserialize, sink, target)
         if isinstance(storage, Sqlite3Reader):
-            read_sqlite(storage.dbconn, conn_keys, feeders, per_message)
+            known[k] = read_sqlite(storage.dbconn, conn_keys, feeders, per_message)
             continue
         if (
             isinstance(storage, McapReader)
@@ -276,6 +294,7 @@ def _collect_storages(reader: Reader2, sinks: dict[Key, Any], collectors: Collec
         for conn, t, data in storage.messages(conns):
             sink, deserialize = sinks[_key(conn)][:2]
             sink(t, deserialize(zstd.decompress(data) if per_message else data))
+    return known
 
 
 def _collect(
@@ -285,7 +304,8 @@ def _collect(
     collectors: Collectors,
     resolver: TypeResolver,
     fast: bool,
-) -> None:
+) -> dict[int, Stats]:
+    """Feed the decoded topics to ``collectors``; returns what ``_collect_storages`` learnt."""
     counts = _spans(reader, fast) if isinstance(reader, Reader1) else {}
     sinks: dict[Key, Any] = {}
     for conn in reader.connections:
@@ -301,11 +321,12 @@ def _collect(
     if sinks and isinstance(reader, IndexedBag):
         _collect_indexed(path, reader, sinks, collectors)
     elif sinks and fast and isinstance(reader, Reader2):
-        _collect_storages(reader, sinks, collectors)
+        return _collect_storages(reader, sinks, collectors)
     elif sinks:
         for key, t, raw in _raw(reader, sinks):
             sink, deserialize = sinks[key][:2]
             sink(t, deserialize(raw))
+    return {}
 
 
 def collect_bag(
@@ -332,13 +353,14 @@ def collect_bag(
 def read_bag(
     path: Path, fmt: LogFormat, topics: Collection[str] | None, collectors: Collectors
 ) -> tuple[dict[str, Span], list[Finding]]:
-    """``scan_bag`` and then ``collect_bag`` (fast) with the bag opened once; returns the scan's
-    spans and findings (a rosbag2 sqlite3 storage costs a count of its rows on every open)."""
+    """``collect_bag`` and ``scan_bag`` (fast) with the bag opened once; returns the scan's
+    spans and findings. (rosbags counts a sqlite3 storage's rows on every open, and the scan
+    takes the spans of the topics read from the rows read.)"""
     resolver = TypeResolver()
     try:
         with _reader(path, fmt, True) as reader:
-            spans, _, findings = _scan(reader, resolver, True)
-            _collect(reader, path, topics, collectors, resolver, True)
+            known = _collect(reader, path, topics, collectors, resolver, True)
+            spans, _, findings = _scan(reader, resolver, True, known)
     except LIBRARY_ERRORS as err:
         raise _wrap(path, fmt, err) from err
     return spans, findings

@@ -48,8 +48,9 @@ def read_sqlite(
     conn_keys: Mapping[int, K],
     feeders: Mapping[K, Feeder],
     per_message: bool,
-) -> None:
-    """Feed the messages of the topic ids ``conn_keys`` (id -> key) to ``feeders[key]``."""
+) -> dict[int, tuple[int, int, int]]:
+    """Feed the messages of the topic ids ``conn_keys`` (id -> key) to ``feeders[key]``; returns
+    the count, first and last timestamp of each id ((0, 0, 0) for one without messages)."""
     ids = tuple(conn_keys)
     query = (
         "SELECT topics.id,messages.timestamp,messages.data FROM messages JOIN topics ON "
@@ -61,12 +62,19 @@ def read_sqlite(
     key_of = np.zeros(max(ids) + 1, dtype=np.int64)
     for cid, key in conn_keys.items():
         key_of[cid] = keys.index(key)
+    stats: dict[int, tuple[int, int, int]] = {}
     while block := list(itertools.islice(rows, _ROWS)):
         times = [row[1] for row in block]
         blobs = [row[2] for row in block]
         if per_message:
             blobs = list(map(zstd.decompress, blobs))
-        which = key_of[np.fromiter((row[0] for row in block), dtype=np.int64, count=len(block))]
+        cids = np.fromiter((row[0] for row in block), dtype=np.int64, count=len(block))
+        stamps = np.asarray(times, dtype=np.int64)
+        for cid in np.unique(cids).tolist():
+            mine = stamps[cids == cid]
+            n, first, last = stats.get(cid, (0, int(mine[0]), int(mine[0])))
+            stats[cid] = (n + mine.size, min(first, int(mine.min())), max(last, int(mine.max())))
+        which = key_of[cids]
         for k, key in enumerate(keys):
             if len(keys) == 1:
                 batch = _batch(blobs, times)
@@ -77,6 +85,7 @@ def read_sqlite(
                 batch = _batch([blobs[i] for i in idx], [times[i] for i in idx])
             feeder = feeders[key]
             feeder.feed(batch, feeder.decode(batch))
+    return {cid: stats.get(cid, (0, 0, 0)) for cid in ids}
 
 
 def _in_time_order(stream: Any, channels: set[int]) -> bool:
