@@ -68,7 +68,7 @@ def read_sqlite(
         blobs = [row[2] for row in block]
         if per_message:
             blobs = list(map(zstd.decompress, blobs))
-        cids = np.fromiter((row[0] for row in block), dtype=np.int64, count=len(block))
+        cids = np.array([row[0] for row in block], dtype=np.int64)
         stamps = np.asarray(times, dtype=np.int64)
         for cid in np.unique(cids).tolist():
             mine = stamps[cids == cid]
