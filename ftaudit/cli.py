@@ -152,6 +152,10 @@ def analyze(
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite output files ftaudit did not write")
     ] = False,
+    model_dir: Annotated[
+        Path | None,
+        typer.Option("--model", help="Folder written by 'ftaudit identify' (payload.toml)"),
+    ] = None,
 ) -> None:
     """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
     report.html.
@@ -164,6 +168,8 @@ def analyze(
     cfg = with_overrides(
         load_config(config), robot=robot, joint_topic=joint_topic, base_topic=base_topic
     )
+    if model_dir is not None:
+        cfg = _with_identified(cfg, model_dir)
     out_dir = out if out is not None else Path("reports") / _stem(log)
     names = ["residuals.parquet", "summary.json", "report.html"]
     names += ["report.pdf"] * pdf + ["results.mcap"] * export_mcap
@@ -191,6 +197,92 @@ def analyze(
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
         _print_result(summary, out_dir)
+
+
+def _with_identified(cfg: Any, model_dir: Path) -> Any:
+    """The configuration with the payload that 'ftaudit identify' wrote into model_dir."""
+    from ftaudit.config import load_config
+
+    fragment = model_dir / "payload.toml"
+    if not fragment.is_file():
+        raise ConfigError(
+            f"--model {model_dir}: no payload.toml there; run 'ftaudit identify LOG --payload "
+            f"-o {model_dir}' first"
+        )
+    payload = load_config(fragment).robot.payload
+    return dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, payload=payload))
+
+
+@app.command()
+@_guard
+def identify(
+    logs: Annotated[list[Path], typer.Argument(help="Logs of the same robot and load")],
+    payload: Annotated[
+        bool, typer.Option("--payload", help="Identify the 10 parameters of an EE load")
+    ] = False,
+    config: ConfigOption = None,
+    robot: RobotOption = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
+    layout: Annotated[str, typer.Option(help="Sensors to use: both | joints | base")] = "both",
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite output files ftaudit did not write")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the estimate as JSON")] = False,
+) -> None:
+    """Identify the EE payload (mass, COM, inertia) and the sensor offsets from the residuals of
+    one or more logs; writes payload.toml (a cell-file fragment, used by 'analyze --model') and
+    identify.json (estimate, standard errors, excitation, held-out residuals before/after).
+
+    Example: ftaudit identify run1.mcap run2.mcap --payload -o model/
+    """
+    from ftaudit import export, pipeline
+    from ftaudit import identify as ident
+    from ftaudit.config import load_config, with_overrides
+
+    if not payload:
+        raise ConfigError(
+            "identify: only --payload is implemented (the 10 parameters of an EE load); the "
+            "full inertial-parameter identification is not yet"
+        )
+    if layout not in ("both", "joints", "base"):
+        raise ConfigError(f"--layout must be both, joints or base, found '{layout}'")
+    cfg = with_overrides(load_config(config), robot=robot)
+    out_dir = out if out is not None else Path("reports") / f"{_stem(logs[0])}-identify"
+    outputs = export.OutputSet(out_dir, force)
+    outputs.check(["payload.toml", "identify.json"])
+    with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
+        layouts = None if layout == "both" else (layout,)
+        est = pipeline.identify_payload(logs, cfg, layouts, progress=say)
+    info = ident.estimate_dict(est)
+    info["inputs"] = [str(p) for p in logs]
+    with outputs:
+        outputs.stage("payload.toml", lambda p: export.write_text(p, ident.cell_fragment(est)))
+        outputs.stage("identify.json", lambda p: export.write_summary(p, info))
+        outputs.commit()
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    if est.unidentifiable:
+        typer.echo(
+            f"warning: the logs do not excite {', '.join(est.unidentifiable)} (condition "
+            f"{est.condition:.3g}); those values are not identified: move the load through "
+            "more poses and accelerations",
+            err=True,
+        )
+    if quiet:
+        return
+    typer.echo(
+        f"payload {est.mass:.4g} kg ± {est.mass_std:.2g}, COM "
+        f"[{', '.join(f'{c * 1e3:.1f}' for c in est.com)}] mm (EE frame), "
+        f"{est.method}, {est.samples} samples, condition {est.condition:.3g}"
+    )
+    for c in est.checks:
+        typer.echo(
+            f"  {c.channel:<14} held-out RMS {c.before:9.4g} -> {c.after:9.4g} {c.unit} "
+            f"(noise {c.noise:.3g})"
+        )
+    typer.echo(f"wrote {out_dir / 'payload.toml'}, identify.json")
 
 
 def _stem(log: Path) -> str:

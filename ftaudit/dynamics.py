@@ -373,3 +373,96 @@ def _check_wrench(F: Any, n: int) -> np.ndarray:
     if arr.shape != (n, 6):
         raise ModelError(f"contact wrench F must have shape ({n}, 6) or (6,), found {arr.shape}")
     return arr
+
+
+# ------------------------------------------------------------------------------------------
+# payload identification (ftaudit.identify): the regressor of a load on the EE's body
+
+
+def payload_regressor(
+    robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint-torque and base-wrench regressors of the inertial parameters of the EE's body.
+
+    RNEA is linear in each body's dynamic parameters ``pi = [m, m c, I_o]`` (pinocchio order
+    ``m, mcx, mcy, mcz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz``, in the body's joint frame, I about its
+    origin), so a payload rigidly on the EE adds ``Y pi``: returns ``Y_tau`` (N, dof, 10) N m per
+    unit parameter and ``Y_base`` (N, 6, 10), the robot-on-mount wrench in the sensor frame, from
+    the free-flyer model's regressor (its first six rows are the mount's wrench on the robot in
+    ``F_0``; pinocchio's ``computeJointTorqueRegressor``, one call per sample).
+    """
+    q, v, a = _check_motion(robot, q, v, a)
+    model = robot.pin_model
+    ee = _frame_id(model, robot.ee_frame, robot.name)
+    joint = int(model.frames[ee].parentJoint)
+    if joint == 0:
+        raise ModelError(f"EE frame '{robot.ee_frame}' of {robot.name} is on the fixed base")
+    ff = _free_flyer(model)
+    data = ff.createData()
+    n, dof = q.shape
+    cols = slice(10 * joint, 10 * joint + 10)  # ff joint index = joint + 1; regressor skips 0
+    Y = np.empty((n, 6 + dof, 10))
+    qf = np.zeros(dof + 7)
+    qf[6] = 1.0
+    vf = np.zeros(dof + 6)
+    af = np.zeros(dof + 6)
+    for k in range(n):
+        qf[7:], vf[6:], af[6:] = q[k], v[k], a[k]
+        Y[k] = pin.computeJointTorqueRegressor(ff, data, qf, vf, af)[:, cols]
+    Y_tau = Y[:, 6:, :]
+    # mount-on-robot in F_0 -> robot-on-mount in F_b, as expected_wrenches
+    R, r = robot.sensor_pose[:3, :3], robot.sensor_pose[:3, 3]
+    f0, m0 = -Y[:, :3, :], -Y[:, 3:6, :]
+    f_b = np.einsum("ij,njk->nik", R, f0)
+    m_b = np.einsum("ij,njk->nik", R, m0) + np.cross(r[None, :, None], f_b, axis=1)
+    return np.ascontiguousarray(Y_tau), np.concatenate([f_b, m_b], axis=1)
+
+
+def inertia_from_log_cholesky(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Dynamic parameters (10,) of the log-Cholesky parameters theta (10,) and d pi / d theta.
+
+    Every theta gives a physically consistent body (positive mass, pseudo-inertia positive
+    definite: the inertia's triangle inequalities); Rucker & Wensing 2022, pinocchio's
+    ``LogCholeskyParameters``.
+    """
+    lc = pin.LogCholeskyParameters(np.asarray(theta, dtype=np.float64))
+    return np.asarray(lc.toDynamicParameters()), np.asarray(lc.calculateJacobian())
+
+
+def physically_consistent(pi: np.ndarray) -> bool:
+    """True when the dynamic parameters (10,) have a positive definite pseudo-inertia."""
+    if not np.all(np.isfinite(pi)) or pi[0] <= 0:
+        return False
+    J = np.asarray(pin.Inertia.FromDynamicParameters(np.asarray(pi)).toPseudoInertia().toMatrix())
+    return bool(np.linalg.eigvalsh(0.5 * (J + J.T)).min() > 0)
+
+
+def payload_in_ee_frame(robot: RobotModel, pi: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass (kg), COM (m, EE frame) and inertia about the COM (kg m^2, EE axes) of dynamic
+    parameters pi (10,) given in the frame of the EE's parent joint."""
+    model = robot.pin_model
+    ee = _frame_id(model, robot.ee_frame, robot.name)
+    inertia = pin.Inertia.FromDynamicParameters(np.asarray(pi, dtype=np.float64))
+    local = model.frames[ee].placement.actInv(inertia)
+    return float(local.mass), np.array(local.lever), np.array(local.inertia)
+
+
+def payload_parameters(
+    robot: RobotModel, mass: float, com: np.ndarray, inertia: np.ndarray
+) -> np.ndarray:
+    """The inverse of :func:`payload_in_ee_frame`: dynamic parameters (10,) in the joint frame."""
+    model = robot.pin_model
+    ee = _frame_id(model, robot.ee_frame, robot.name)
+    local = pin.Inertia(
+        float(mass), np.asarray(com, dtype=np.float64), np.asarray(inertia, dtype=np.float64)
+    )
+    return np.asarray(model.frames[ee].placement.act(local).toDynamicParameters())
+
+
+def dynamic_parameters(mass: float, com: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """Dynamic parameters (10,) of a body: mass (kg), COM (m) and inertia about the COM
+    (kg m^2), all in the frame the parameters are to be in."""
+    body = pin.Inertia(
+        float(mass), np.asarray(com, dtype=np.float64), np.asarray(inertia, dtype=np.float64)
+    )
+    return np.asarray(body.toDynamicParameters())

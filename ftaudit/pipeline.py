@@ -8,7 +8,7 @@ import platform
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -19,13 +19,14 @@ from ftaudit import (
     align,
     dynamics,
     events,
+    identify,
     ingest,
     model,
     noise,
     observability,
     residuals,
 )
-from ftaudit.config import CellConfig, RobotConfig
+from ftaudit.config import CellConfig, PayloadConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
 from ftaudit.events import EventAnalysis
 from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
@@ -761,3 +762,29 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
         "command": argv,
         "stage_seconds": a.stage_seconds,
     }
+
+
+def identify_payload(
+    paths: list[Path],
+    cfg: CellConfig,
+    layouts: tuple[str, ...] | None = None,
+    progress: Progress | None = None,
+) -> identify.PayloadEstimate:
+    """The EE payload of logs of one robot and load, in two passes: an unknown load also pulls
+    the F/T clock offset (the base moments change with the motion), so the logs are analysed
+    again with the first estimate in the model, and the payload is estimated once more from
+    residuals on the re-aligned grid (as a whole, not as a correction)."""
+    say = progress or (lambda _s: None)
+    analyses = [analyze(p, cfg, progress=say) for p in paths]
+    say("identifying the payload")
+    first = identify.identify_payload(analyses, layouts)
+    payload = PayloadConfig(
+        mass=first.mass,
+        com=(float(first.com[0]), float(first.com[1]), float(first.com[2])),
+        inertia=identify.inertia_six(first),
+    )
+    again = replace(cfg, robot=replace(cfg.robot, payload=payload))
+    analyses = [analyze(p, again, progress=say) for p in paths]
+    say("identifying the payload on the re-aligned logs")
+    known = identify.known_parameters(analyses[0].robot, first)
+    return identify.identify_payload(analyses, layouts, known=known)

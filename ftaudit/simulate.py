@@ -84,6 +84,8 @@ class SimConfig:
     velocity_logged: bool = True
     static: bool = False  # hold the start pose for the whole log (a static log for the noise study)
     rest_s: float = 0.0  # hold the start pose this long, then blend into motion (REST_BLEND_S)
+    payload: model.Payload | None = None  # carried by the simulated robot; the log's URDF
+    # (robot_description) stays the nominal one, so the analysis does not know it
     contacts: tuple[Contact, ...] = ()
     ee_wrench: tuple[float, float] = (
         0.0,
@@ -152,6 +154,8 @@ def asdict_shallow(obj: object) -> dict[str, object]:
 
 
 def _jsonable(x: object) -> object:
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
     if isinstance(x, enum.Enum):
         return x.value
     if isinstance(x, dict):
@@ -257,7 +261,9 @@ def simulate(cfg: SimConfig) -> SimResult:
         raise ConfigError("simulate: enable at least one sensor layout (joints or base)")
     rng = np.random.default_rng(cfg.seed)
     sensor_pose = pose_matrix(cfg.sensor_xyz, cfg.sensor_rpy)
-    robot = model.load_robot(model.RobotSpec(name=cfg.robot, sensor_pose=sensor_pose))
+    robot = model.load_robot(
+        model.RobotSpec(name=cfg.robot, sensor_pose=sensor_pose, payload=cfg.payload)
+    )
     period_ns = round(1e9 / cfg.rate_hz)
     n = round(cfg.duration_s * cfg.rate_hz)
     t0_ns = 1_700_000_000 * 10**9

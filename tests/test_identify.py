@@ -1,0 +1,137 @@
+"""Payload identification (issue 8, payload mode) on simulated logs whose robot carries a load
+the analysis does not know: the regressor identity, physical consistency, the estimate against
+the simulator's truth for several seeds, joints against base, the excitation warning on a static
+log, and the CLI (identify, then analyze --model)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ftaudit import dynamics, identify, model, pipeline
+from ftaudit import simulate as sim
+from ftaudit.cli import app
+from ftaudit.config import CellConfig
+from ftaudit.pipeline import analyze
+from ftaudit.records import LogFormat
+
+PAYLOAD = model.Payload(
+    mass=1.5,
+    com=np.array([0.01, -0.02, 0.05]),
+    inertia=np.array([[0.004, 0.0, 0.0002], [0.0, 0.003, 0.0], [0.0002, 0.0, 0.002]]),
+)
+WHITE = {"joints": sim.REALISTIC_JOINT_NOISE.white}
+BASE_WHITE = np.r_[[sim.REALISTIC_FORCE_NOISE.white] * 3, [sim.REALISTIC_MOMENT_NOISE.white] * 3]
+runner = CliRunner()
+
+
+def _log(tmp_path, seed: int, **kw) -> object:
+    cfg = sim.SimConfig(
+        duration_s=kw.pop("duration_s", 20.0),
+        seed=seed,
+        joint_noise=sim.REALISTIC_JOINT_NOISE,
+        base_force_noise=sim.REALISTIC_FORCE_NOISE,
+        base_moment_noise=sim.REALISTIC_MOMENT_NOISE,
+        clock_offset_s=0.002,
+        payload=PAYLOAD,
+        **kw,
+    )
+    path = tmp_path / f"payload{seed}.mcap"
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_MCAP, cfg)
+    return path
+
+
+def test_regressor_times_parameters_is_the_payloads_rnea():
+    """Y pi equals RNEA with the payload merged minus RNEA without it, both layouts, to 1e-9
+    relative, at random states (with a non-identity sensor pose)."""
+    pose = np.eye(4)
+    pose[:3, 3] = (0.02, -0.01, 0.08)
+    robot = model.load_robot(model.RobotSpec(name="lwa4d", sensor_pose=pose))
+    loaded = model.load_robot(model.RobotSpec(name="lwa4d", sensor_pose=pose, payload=PAYLOAD))
+    rng = np.random.default_rng(3)
+    q, v, a = rng.uniform(-1.5, 1.5, (40, 7)), rng.normal(size=(40, 7)), rng.normal(size=(40, 7))
+    Y_tau, Y_base = dynamics.payload_regressor(robot, q, v, a)
+    pi = dynamics.payload_parameters(robot, PAYLOAD.mass, PAYLOAD.com, PAYLOAD.inertia)
+    e0, e1 = dynamics.expected_wrenches(robot, q, v, a), dynamics.expected_wrenches(loaded, q, v, a)
+    for Y, d in ((Y_tau, e1.tau - e0.tau), (Y_base, e1.base - e0.base)):
+        assert np.abs(Y @ pi - d).max() <= 1e-9 * np.abs(d).max()
+    m, c, inertia = dynamics.payload_in_ee_frame(robot, pi)
+    assert (
+        m == pytest.approx(1.5)
+        and np.allclose(c, PAYLOAD.com)
+        and np.allclose(inertia, PAYLOAD.inertia)
+    )
+
+
+def test_log_cholesky_is_always_physical_and_its_jacobian_is_right():
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        theta = rng.normal(0.0, 1.5, 10)
+        pi, J = dynamics.inertia_from_log_cholesky(theta)
+        assert dynamics.physically_consistent(pi)
+        h = 1e-6
+        fd = np.column_stack(
+            [(dynamics.inertia_from_log_cholesky(theta + h * e)[0] - pi) / h for e in np.eye(10)]
+        )
+        np.testing.assert_allclose(J, fd, rtol=1e-4, atol=1e-6 * np.abs(pi).max())
+    assert not dynamics.physically_consistent(np.r_[-1.0, np.zeros(9)])
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_payload_recovered_and_residuals_reach_the_sensor_noise(tmp_path, seed):
+    """Mass within 2 %, COM within 5 mm (issue 8's bounds) from both layouts, joints alone and
+    base alone, which agree with each other within the same bounds; held-out residual RMS after
+    identification within 1.2x the simulator's white noise on every channel. Two passes (the
+    unknown load had pulled the F/T clock offset to about +10 ms against a true +2 ms)."""
+    path = _log(tmp_path, seed)
+    est = {
+        lay: pipeline.identify_payload([path], CellConfig(), lay)
+        for lay in (None, ("joints",), ("base",))
+    }
+    for e in est.values():
+        assert e.mass == pytest.approx(PAYLOAD.mass, rel=0.02), e.mass
+        assert np.linalg.norm(e.com - PAYLOAD.com) < 0.005, e.com
+        assert not e.unidentifiable
+    j, b = est[("joints",)], est[("base",)]
+    assert abs(j.mass - b.mass) < 0.02 * PAYLOAD.mass
+    assert np.linalg.norm(j.com - b.com) < 0.005
+    both = est[None]
+    white = np.r_[[WHITE["joints"]] * 7, BASE_WHITE]
+    after = np.array([c.after for c in both.checks])
+    before = np.array([c.before for c in both.checks])
+    assert np.all(after <= 1.2 * white), after / white
+    assert np.any(before > 10 * white)  # the load was there to be found
+
+
+def test_a_static_log_cannot_identify_the_inertia(tmp_path):
+    """At rest only gravity acts: no inertia parameter is identified, and the CLI says which."""
+    path = _log(tmp_path, 5, duration_s=6.0, static=True)
+    a = analyze(path, CellConfig())
+    e = identify.identify_payload([a])
+    assert {"Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"} <= set(e.unidentifiable)
+    r = runner.invoke(app, ["identify", str(path), "--payload", "-o", str(tmp_path / "m")])
+    assert r.exit_code == 0, r.output
+    assert "do not excite" in r.stderr and "Ixx" in r.stderr
+
+
+def test_cli_identify_then_analyze_with_the_model(tmp_path):
+    path = _log(tmp_path, 7, duration_s=12.0)
+    out = tmp_path / "model"
+    r = runner.invoke(app, ["identify", str(path), "--payload", "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    info = json.loads((out / "identify.json").read_text())
+    assert info["mass_kg"] == pytest.approx(1.5, rel=0.02)
+    assert "[robot.payload]" in (out / "payload.toml").read_text()
+    rms = {}
+    for name, extra in (("plain", []), ("model", ["--model", str(out)])):
+        r = runner.invoke(app, ["analyze", str(path), "-o", str(tmp_path / name), "-q", *extra])
+        assert r.exit_code == 0, r.output
+        s = json.loads((tmp_path / name / "summary.json").read_text())
+        rms[name] = np.array(s["model_fit"]["joints"]["rms"])
+    assert rms["plain"].max() > 1.0  # the unknown load: newtons-metres of model error
+    assert np.all(rms["model"] <= 1.2 * WHITE["joints"]), rms["model"]
+    r = runner.invoke(app, ["identify", str(path), "-o", str(tmp_path / "x")])
+    assert r.exit_code == 2 and "--payload" in r.stderr
