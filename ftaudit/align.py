@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import savgol_filter
 
-from ftaudit import dynamics
+from ftaudit import dynamics, kernels
 from ftaudit.config import AlignmentConfig, TimeSource
 from ftaudit.errors import AnalysisError
 from ftaudit.records import Finding, JointStream, Severity, WrenchStream
@@ -193,8 +193,13 @@ def _gap_findings(topic: str, gaps: tuple[Gap, ...], factor: float) -> list[Find
     ]
 
 
-def _interval_valid(ts: np.ndarray, grid: np.ndarray, max_dt: float) -> np.ndarray:
-    """True where the grid time lies inside [ts[0], ts[-1]] in an interval no longer than max_dt."""
+def _interval_valid(
+    ts: np.ndarray, grid: np.ndarray, max_dt: float, reference: bool = False
+) -> np.ndarray:
+    """True where the grid time lies inside [ts[0], ts[-1]] in an interval no longer than max_dt
+    (compiled, one merge walk: ``grid`` sorted; ``reference=True``: numpy's searchsorted)."""
+    if not reference:
+        return np.asarray(kernels.interval_valid(ts, grid, float(max_dt)))
     j = np.searchsorted(ts, grid, side="right")
     inside = (grid >= ts[0]) & (grid <= ts[-1])
     j = np.clip(j, 1, ts.size - 1)
@@ -204,13 +209,26 @@ def _interval_valid(ts: np.ndarray, grid: np.ndarray, max_dt: float) -> np.ndarr
 
 
 def _interp(ts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Linear interpolation of each column; times relative to ts[0] in float64 seconds."""
+    """Linear interpolation of each column; times relative to ts[0] in float64 ns (the plain
+    reference of :func:`_interp_rows`)."""
     x = (ts - ts[0]).astype(np.float64)
     g = (grid - ts[0]).astype(np.float64)
     out = np.empty((grid.size, values.shape[1]))
     for k in range(values.shape[1]):
         out[:, k] = np.interp(g, x, values[:, k])
     return out
+
+
+def _interp_rows(
+    ts: np.ndarray, values: np.ndarray, rows: np.ndarray, cols: np.ndarray, grid: np.ndarray
+) -> np.ndarray:
+    """``_interp(ts, values[rows][:, cols], grid)`` (the same numbers) in one compiled pass,
+    without copying the rows and columns first; ``grid`` sorted."""
+    return np.asarray(
+        kernels.interp_columns(
+            ts, values, rows.astype(np.int64), np.asarray(cols, dtype=np.int64), grid
+        )
+    )
 
 
 def savgol_window(rate_hz: float, window_s: float, polyorder: int) -> int:
@@ -221,19 +239,21 @@ def savgol_window(rate_hz: float, window_s: float, polyorder: int) -> int:
 
 
 def align_joints(
-    stream: JointStream, idx: np.ndarray, cfg: AlignmentConfig
+    stream: JointStream, idx: np.ndarray, cfg: AlignmentConfig, reference: bool = False
 ) -> tuple[JointGrid, list[Finding]]:
-    """Put the joint stream (columns ``idx``, model order) on a uniform grid and estimate a."""
-    pos = stream.position[:, idx]
-    vel = stream.velocity[:, idx]
-    eff = stream.effort[:, idx]
-    has_v = bool(np.all(np.isfinite(vel).any(axis=0))) and np.isfinite(vel).mean() > 0.5
-    has_tau = bool(np.isfinite(eff).any())
-    bad = ~np.isfinite(pos).all(axis=1)
+    """Put the joint stream (columns ``idx``, model order) on a uniform grid and estimate a
+    (the interpolation compiled, without copies of the stream; ``reference``: np.interp on
+    copies of the columns)."""
+    fin_v = np.isfinite(stream.velocity)[:, idx]
+    fin_e = np.isfinite(stream.effort)[:, idx]
+    has_v = bool(np.all(fin_v.any(axis=0))) and fin_v.mean() > 0.5
+    has_tau = bool(fin_e.any())
+    bad = ~np.isfinite(stream.position)[:, idx].all(axis=1)
     if has_v:
-        bad |= ~np.isfinite(vel).all(axis=1)
+        bad |= ~fin_v.all(axis=1)
     if has_tau:
-        bad |= ~np.isfinite(eff).all(axis=1)
+        bad |= ~fin_e.all(axis=1)
+    del fin_v, fin_e
     stamps, findings = _analyse_stamps(
         stream.topic, stream.log_ns, stream.header_ns, cfg.time_source, bad
     )
@@ -244,9 +264,15 @@ def align_joints(
     gaps = _gaps(stream.topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
     timing = _with_gaps(stamps.timing, gaps)
     findings += _gap_findings(stream.topic, gaps, cfg.gap_factor)
-    valid = _interval_valid(ts, grid, cfg.gap_factor * period_ns)
+    valid = _interval_valid(ts, grid, cfg.gap_factor * period_ns, reference)
     o = stamps.order
-    q = _interp(ts, pos[o], grid)
+
+    def interp(values: np.ndarray) -> np.ndarray:
+        if reference:
+            return _interp(ts, values[:, idx][o], grid)
+        return _interp_rows(ts, values, o, idx, grid)
+
+    q = interp(stream.position)
     rate = 1e9 / period_ns
     w = savgol_window(rate, cfg.accel_window_s, cfg.accel_polyorder)
     if m < w:
@@ -257,7 +283,7 @@ def align_joints(
         )
     dt = period_ns * 1e-9
     if has_v:
-        v = _interp(ts, vel[o], grid)
+        v = interp(stream.velocity)
         a = savgol_filter(v, w, cfg.accel_polyorder, deriv=1, delta=dt, axis=0, mode="interp")
     else:
         findings.append(
@@ -271,7 +297,7 @@ def align_joints(
         a = savgol_filter(q, w, cfg.accel_polyorder, deriv=2, delta=dt, axis=0, mode="interp")
     # The derivative window must not straddle a gap: widen the invalid mask by half a window.
     valid = _erode(valid, w // 2)
-    tau = _interp(ts, eff[o], grid) if has_tau else None
+    tau = interp(stream.effort) if has_tau else None
     return (
         JointGrid(
             t_ns=grid,
@@ -339,6 +365,7 @@ def estimate_clock_offset(
     max_samples: int = 200_000,
     ee_position: Callable[[np.ndarray], np.ndarray] | None = None,
     sensor_pose: np.ndarray | None = None,
+    reference: bool = False,
 ) -> tuple[float, float]:
     """Weighted least-squares offset (s) of the F/T clock against the joint clock, and its
     standard error.
@@ -358,10 +385,13 @@ def estimate_clock_offset(
     M = samples x channels terms, ``sqrt(c_min / (M kappa))`` periods (white residuals; drift
     makes the true error larger), and at least what the prediction's motion allows (at the end
     of the function): infinite when the robot does not move.
+
+    The sums of every lag's normal equations come from one compiled pass (``Fit.costs``);
+    ``reference=True`` evaluates the lags one by one with numpy (``Fit.theta_and_cost``), and
+    interpolates with np.interp.
     """
     stamps, _ = _wrench_stamps(stream, cfg)
     ts = stamps.t_ns
-    w = stream.wrench[stamps.order]
     period = joints.period_ns
     max_lag = round(cfg.max_clock_offset_s * 1e9 / period)
     with_load = ee_position is not None and sensor_pose is not None
@@ -374,7 +404,10 @@ def estimate_clock_offset(
     # Lags are whole grid periods: interpolate once on the grid extended by max_lag each side,
     # then every lag is an index shift.
     ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
-    meas_ext = _interp(ts, w, ext)
+    if reference:
+        meas_ext = _interp(ts, stream.wrench[stamps.order], ext)
+    else:
+        meas_ext = _interp_rows(ts, stream.wrench, stamps.order, np.arange(6), ext)
     inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
     core = inside_ext[sel] & inside_ext[sel + 2 * max_lag]  # inside the F/T stream at every lag
     if core.sum() < 10:
@@ -405,6 +438,21 @@ def estimate_clock_offset(
                 G[6:, :6] = cross.T
                 G[6:, 6:] = np.einsum("kci,kcj->ij", self.At, self.At)
             self.Ginv = np.linalg.pinv(G)
+
+        def costs(self, lags: np.ndarray) -> np.ndarray:
+            """theta_and_cost's cost for every lag, the sums of its normal equations made in
+            one compiled pass per lag (``kernels.lag_sums``)."""
+            At = self.At if self.At is not None else np.zeros((int(self.keep.sum()), 6, 0))
+            b, ss = kernels.lag_sums(
+                meas_ext,
+                (sel[self.keep] + max_lag).astype(np.int64),
+                np.ascontiguousarray(pred[self.keep]),
+                self.sc,
+                np.ascontiguousarray(At),
+                lags.astype(np.int64),
+            )
+            theta = b @ self.Ginv.T
+            return np.asarray((ss - np.sum(b * theta, axis=1)) / (self.n * 6))
 
         def theta_and_cost(self, r: np.ndarray) -> tuple[np.ndarray, float]:
             z = r[self.keep] / self.sc
@@ -437,7 +485,10 @@ def estimate_clock_offset(
                 "cannot estimate the F/T clock offset: too few contact-free samples"
             )
         fit = Fit(sc, keep)
-        cost = np.array([fit.theta_and_cost(residual(int(lag)))[1] for lag in lags])
+        if reference:
+            cost = np.array([fit.theta_and_cost(residual(int(lag)))[1] for lag in lags])
+        else:
+            cost = fit.costs(lags)
         b = int(np.argmin(cost))
         if attempt == 0:
             rb = residual(int(lags[b]))
@@ -465,9 +516,14 @@ def estimate_clock_offset(
 
 
 def resample_wrench(
-    stream: WrenchStream, joints: JointGrid, offset: ClockOffset, cfg: AlignmentConfig
+    stream: WrenchStream,
+    joints: JointGrid,
+    offset: ClockOffset,
+    cfg: AlignmentConfig,
+    reference: bool = False,
 ) -> tuple[WrenchGrid, list[Finding]]:
-    """Interpolate the wrench at ``t + offset`` (F/T clock) for every grid time t."""
+    """Interpolate the wrench at ``t + offset`` (F/T clock) for every grid time t
+    (``reference``: np.interp on a copy)."""
     stamps, findings = _wrench_stamps(stream, cfg)
     ts = stamps.t_ns
     off_ns = round(offset.applied_s * 1e9)
@@ -476,11 +532,14 @@ def resample_wrench(
     gaps = _gaps(stream.topic, ts, period, cfg.gap_factor, int(joints.t_ns[0]))
     timing = _with_gaps(stamps.timing, gaps)
     findings += _gap_findings(stream.topic, gaps, cfg.gap_factor)
-    valid = _interval_valid(ts, target, cfg.gap_factor * period)
+    valid = _interval_valid(ts, target, cfg.gap_factor * period, reference)
     if not valid.any():
         raise AnalysisError(
             f"wrench stream '{stream.topic}' does not overlap the joint stream in time "
             f"(after a clock offset of {offset.applied_s * 1e3:.3f} ms)"
         )
-    wrench = _interp(ts, stream.wrench[stamps.order], target)
+    if reference:
+        wrench = _interp(ts, stream.wrench[stamps.order], target)
+    else:
+        wrench = _interp_rows(ts, stream.wrench, stamps.order, np.arange(6), target)
     return WrenchGrid(wrench=wrench, valid=valid, timing=timing, offset=offset), findings

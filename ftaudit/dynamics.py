@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ftaudit import kernels
 from ftaudit.errors import ModelError
 from ftaudit.model import RobotModel, _frame_id
 
@@ -323,7 +324,15 @@ def _free_flyer(model: Any) -> Any:
 
 
 def _to_sensor(wrench0: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """Wrenches (N, 6) in F_0 about its origin -> F_b about the sensor origin, ``T = T_0^b``."""
+    """Wrenches (N, 6) in F_0 about its origin -> F_b about the sensor origin, ``T = T_0^b``
+    (compiled; :func:`_to_sensor_reference` is the numpy form)."""
+    w = np.ascontiguousarray(wrench0, dtype=np.float64)
+    R = np.ascontiguousarray(T[:3, :3], dtype=np.float64)
+    return np.asarray(kernels.to_sensor(w, R, np.ascontiguousarray(T[:3, 3], dtype=np.float64)))
+
+
+def _to_sensor_reference(wrench0: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """:func:`_to_sensor` with numpy: ``f = R f_0``, ``m = R m_0 + r x f``."""
     R, r = T[:3, :3], T[:3, 3]
     f = wrench0[:, :3] @ R.T
     m = wrench0[:, 3:] @ R.T + np.cross(r, f)
@@ -331,7 +340,8 @@ def _to_sensor(wrench0: np.ndarray, T: np.ndarray) -> np.ndarray:
 
 
 def _as_samples(x: Any, width: int, what: str, robot: RobotModel) -> np.ndarray:
-    arr = np.array(x, dtype=np.float64, order="C", copy=True)
+    # a C float64 array is used as it is (read only here): no copy of an hour of samples
+    arr = np.ascontiguousarray(x, dtype=np.float64)
     if arr.ndim == 1 and arr.shape[0] == width:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != width:

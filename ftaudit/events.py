@@ -33,27 +33,30 @@ is filtered again until it no longer changes.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 from scipy.optimize import brentq
 from scipy.stats import chi2, ncx2
 
-from ftaudit import dynamics, kalman, model
+from ftaudit import dynamics, kalman, kernels, model
 from ftaudit.config import DetectionConfig, FilterConfig, LayoutNoiseConfig
 from ftaudit.records import Finding, Severity
 from ftaudit.residuals import Layout, Residuals
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
+ALLAN_GROUP = 4  # channels whose block increments are made together (one read of the sums)
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
 STATIC_LOAD_SAMPLES = 2000  # samples of the persistent-load fit
 STATIC_LOAD_ALPHA = 1e-6  # false-alarm probability of declaring a persistent load
 MIN_QUIET_BLOCKS = 100  # 1 s of contact-free data at least for the consistency verdict
 SIGNIFICANT_Z = 5.0  # a channel responds to an event when its mean innovation is this many sigma
 CONSISTENCY_TOLERANCE = 0.1  # |mean NIS / m - 1| accepted beyond the chi-square bounds
+CONSISTENCY_CHUNK = 1 << 18  # samples of filter outputs recomputed at a time for the NIS check
 
 
 @dataclass(frozen=True)
@@ -67,47 +70,80 @@ class Noise:
     source: dict[str, str]
 
 
-def _mad_sigma(x: np.ndarray) -> float:
-    x = x[np.isfinite(x)]
+def _mad_sigma(x: np.ndarray, reference: bool = False) -> float:
+    """1.4826 times the median absolute deviation of the finite values (NaN when none); the
+    medians by ``kernels.median`` (np.median's values; ``reference``: np.median)."""
+    finite = np.isfinite(x)
+    if not finite.all():
+        x = x[finite]
     if x.size == 0:
         return float("nan")
-    return float(1.4826 * np.median(np.abs(x - np.median(x))))
+    if reference:
+        return float(1.4826 * np.median(np.abs(x - np.median(x))))
+    return float(1.4826 * kernels.median(x, kernels.median(x)))
 
 
-def _allan(C: np.ndarray, cv: np.ndarray, n: int, M: int) -> np.ndarray | None:
-    """Robust overlapping Allan variance of block means of n samples, per channel."""
+def _allan(
+    C: np.ndarray, cv: np.ndarray, n: int, M: int, reference: bool = False
+) -> np.ndarray | None:
+    """Robust overlapping Allan variance of block means of n samples, per channel (the block
+    increments compiled, a few channels at a time; ``reference``: with numpy, all at once)."""
     if n < 1 or M < 4 * n:
         return None
-    k = np.arange(n, M - n + 1, max(1, n // 20))
-    cnt_a, cnt_b = cv[k] - cv[k - n], cv[k + n] - cv[k]
+    if reference:
+        k = np.arange(n, M - n + 1, max(1, n // 20))
+        cnt_a, cnt_b = cv[k] - cv[k - n], cv[k + n] - cv[k]
+        full = (cnt_a >= 0.9 * n) & (cnt_b >= 0.9 * n)
+        if full.sum() < 8:
+            return None
+        k, cnt_a, cnt_b = k[full], cnt_a[full, None], cnt_b[full, None]
+        inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
+        return np.array([_mad_sigma(inc[:, c], True) for c in range(C.shape[1])]) ** 2 / 2
+    step = max(1, n // 20)
+    k = np.arange(n, M - n + 1, step)
+    # cv[k] - cv[k - n] and cv[k + n] - cv[k], as strided slices rather than gathers
+    here = cv[n : M - n + 1 : step]
+    cnt_a, cnt_b = here - cv[: M - 2 * n + 1 : step], cv[2 * n :: step] - here
     full = (cnt_a >= 0.9 * n) & (cnt_b >= 0.9 * n)
     if full.sum() < 8:
         return None
-    k, cnt_a, cnt_b = k[full], cnt_a[full, None], cnt_b[full, None]
-    inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
-    return np.array([_mad_sigma(inc[:, c]) for c in range(C.shape[1])]) ** 2 / 2
+    if not full.all():
+        k, cnt_a, cnt_b = k[full], cnt_a[full], cnt_b[full]
+    out = []
+    m = C.shape[1]
+    for c0 in range(0, m, ALLAN_GROUP):
+        # (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a of a few channels at a time
+        inc = kernels.block_increments(C, k, n, cnt_a, cnt_b, c0, min(c0 + ALLAN_GROUP, m))
+        out += [_mad_sigma(x) for x in inc]
+    return np.array(out) ** 2 / 2
 
 
-def estimate_noise(z: np.ndarray, valid: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel."""
+def estimate_noise(
+    z: np.ndarray, valid: np.ndarray, dt: float, reference: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel
+    (``reference``: the sums and medians with numpy)."""
     M, m = z.shape
     ok = valid & np.isfinite(z).all(axis=1)
-    zero = np.where(ok[:, None], z, 0.0)
-    C = np.zeros((M + 1, m))
-    np.cumsum(zero, axis=0, out=C[1:])
+    if reference:
+        zero = np.where(ok[:, None], z, 0.0)
+        C = np.zeros((M + 1, m))
+        np.cumsum(zero, axis=0, out=C[1:])
+    else:  # the same cumsum of z where ok, else 0
+        C = kernels.masked_cumsum(np.ascontiguousarray(z, dtype=np.float64), ok)
     cv = np.zeros(M + 1)
     np.cumsum(ok, out=cv[1:])
     n0 = max(2, round(NOISE_BLOCK_S / dt))
-    avar0 = _allan(C, cv, n0, M)
+    avar0 = _allan(C, cv, n0, M, reference)
     if avar0 is None:
-        avar0 = _allan(C, cv, 1, M)
+        avar0 = _allan(C, cv, 1, M, reference)
         n0 = 1
     sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
     sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
     q_b = (1e-3 * sigma) ** 2
     for block_s in BLOCKS_S:
         n = round(block_s / dt)
-        avar = _allan(C, cv, n, M)
+        avar = _allan(C, cv, n, M, reference)
         if avar is None or n < 2:
             continue
         est = 3 * (avar - sigma**2 / n) / block_s
@@ -128,10 +164,15 @@ def _override(est: np.ndarray, given: tuple[float, ...] | None, what: str) -> np
 
 
 def noise_model(
-    z: np.ndarray, valid: np.ndarray, dt: float, given: LayoutNoiseConfig, fcfg: FilterConfig
+    z: np.ndarray,
+    valid: np.ndarray,
+    dt: float,
+    given: LayoutNoiseConfig,
+    fcfg: FilterConfig,
+    reference: bool = False,
 ) -> Noise:
     """The layout's noise: estimated from the log, each part overridable by the cell file."""
-    sigma, bias_rw = estimate_noise(z, valid, dt)
+    sigma, bias_rw = estimate_noise(z, valid, dt, reference)
     sigma = _override(sigma, given.noise_std, "noise_std")
     bias_rw = _override(bias_rw, given.bias_rw, "bias_rw")
     drift_rw = _override(bias_rw / fcfg.drift_time_s, given.drift_rw, "drift_rw")
@@ -153,12 +194,13 @@ def filter_params(
     # noise of variance R needs q_e dt / R = K^2 / (1 - K).
     K = min(dt / fcfg.ext_time_constant_s, 0.99)
     q_e = R * K**2 / (1 - K) / dt
-    first = z[valid][: max(1, round(1.0 / dt))]
+    rows = np.flatnonzero(valid)
+    first = z[rows[: max(1, round(1.0 / dt))]]
     b0 = np.median(first, axis=0) if first.size else np.zeros(z.shape[1])
     n0 = max(first.shape[0], 1)
     p0_b = np.pi / 2 * R / n0 + q_b * 1.0
     p0_d = (3 * noise.sigma / fcfg.drift_time_s) ** 2 + q_d * 1.0
-    sub = z[valid][:: max(1, int(valid.sum()) // 20000)]  # a rough scale is all p0_e needs
+    sub = z[rows[:: max(1, rows.size // 20000)]]  # a rough scale is all p0_e needs
     spread = np.array([_mad_sigma(sub[:, c]) for c in range(z.shape[1])])
     p0_e = (10 * np.fmax(spread, noise.sigma)) ** 2
     return kalman.FilterParams(
@@ -194,7 +236,8 @@ def thresholds(
 
 
 def normalised_innovations(run: kalman.FilterRun, valid: np.ndarray) -> np.ndarray:
-    """nu_q / sqrt(S_q), 0 where the sample is not valid."""
+    """nu_q / sqrt(S_q), 0 where the sample is not valid (the plain reference of the sums that
+    ``kalman.track_filter(..., cumulative=True)`` accumulates)."""
     with np.errstate(invalid="ignore", divide="ignore"):
         w = run.nu_q / np.sqrt(run.S_q)
     return np.where(valid[:, None] & np.isfinite(w), w, 0.0)
@@ -204,9 +247,29 @@ def cumulative(w: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray
     """Cumulative sums (M+1, m) of the normalised innovations and (M+1,) of the valid count."""
     C = np.zeros((w.shape[0] + 1, w.shape[1]))
     np.cumsum(w, axis=0, out=C[1:])
-    cv = np.zeros(w.shape[0] + 1)
+    return C, valid_count(valid)
+
+
+def valid_count(valid: np.ndarray) -> np.ndarray:
+    """Cumulative count (M+1,) float64 of the valid samples."""
+    cv = np.zeros(valid.shape[0] + 1)
     np.cumsum(valid, out=cv[1:])
-    return C, cv
+    return cv
+
+
+@dataclass(frozen=True)
+class Cumulative:
+    """One detector's cumulative sums of normalised innovations, (M+1, m) as indexed, kept as its
+    layouts' own (M+1, m_i) arrays side by side (the fused detector's are the joint and base
+    sums, not a copy of them); cv (M+1,): the cumulative count of its valid samples."""
+
+    parts: tuple[np.ndarray, ...]
+    cv: np.ndarray
+
+    def __getitem__(self, idx: Any) -> np.ndarray:
+        if len(self.parts) == 1:
+            return np.asarray(self.parts[0][idx])
+        return np.concatenate([p[idx] for p in self.parts], axis=-1)
 
 
 def window_statistic(C: np.ndarray, cv: np.ndarray, n: int) -> np.ndarray:
@@ -239,7 +302,10 @@ def runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
-def _change_start(C: np.ndarray, lo: int, k: int) -> int:
+Sums = np.ndarray | Cumulative
+
+
+def _change_start(C: Sums, lo: int, k: int) -> int:
     """Maximum-likelihood start tau in [lo, k] of a mean shift lasting to k (GLR on cumsums)."""
     tau = np.arange(lo, k + 1)
     s = C[k + 1] - C[tau]
@@ -247,7 +313,7 @@ def _change_start(C: np.ndarray, lo: int, k: int) -> int:
     return int(tau[np.argmax(L)])
 
 
-def _change_end(C: np.ndarray, start: int, lo: int, hi: int) -> int:
+def _change_end(C: Sums, start: int, lo: int, hi: int) -> int:
     """Maximum-likelihood end tau in [lo, hi] of a mean shift that began at start."""
     tau = np.arange(max(lo, start), hi + 1)
     s = C[tau + 1] - C[start]
@@ -267,10 +333,60 @@ class Detection:
 
 
 def detect(
+    C: dict[str, Cumulative], th: Thresholds
+) -> tuple[list[Detection], dict[str, np.ndarray]]:
+    """Events seen by each detector (from its cumulative sums), and its largest statistic over
+    windows per sample (relative to the alarm level).
+
+    One compiled pass over the samples for every detector and window
+    (``kernels.window_alarms``): the detectors share their layouts' sums (the fused detector
+    adds the joint and base terms), and the statistic is never stored, only its maximum and the
+    runs above the release level that hold an alarm. :func:`detect_reference` is the plain
+    numpy form of one detector.
+    """
+    names = list(C)
+    groups: list[np.ndarray] = []
+    for name in names:
+        for part in C[name].parts:
+            if not any(part is g for g in groups):
+                groups.append(part)
+    if not names:
+        return [], {}
+    if len(groups) > 2:
+        raise ValueError("the detectors combine more than two layouts")
+    M = C[names[0]].cv.shape[0] - 1
+    Ca = groups[0]
+    Cb = groups[1] if len(groups) > 1 else np.empty((M + 1, 0))
+    use = np.array([[any(p is g for p in C[n].parts) for g in (Ca, Cb)] for n in names])
+    cvs = np.stack([C[n].cv for n in names])
+    on = np.array([th.on[n] for n in names], dtype=float)
+    off = np.array([th.off[n] for n in names], dtype=float)
+    t_max = np.zeros((len(names), M))
+    windows = np.array(th.windows, dtype=np.int64)
+    cap = 4096
+    while True:
+        alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
+        count = kernels.window_alarms(Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks)
+        if count <= cap:
+            break
+        cap = count
+    alarms, peaks = alarms[:count], peaks[:count]
+    order = np.lexsort((alarms[:, 2], alarms[:, 1], alarms[:, 0]))
+    found: list[Detection] = []
+    for i in order:
+        d, w, k1, k2, first = (int(x) for x in alarms[i])
+        n = th.windows[w]
+        start = _change_start(C[names[d]], max(0, k1 - n + 1), first)
+        end = _change_end(C[names[d]], start, max(start, k2 - n + 1), k2)
+        found.append(Detection(names[d], start, end, float(peaks[i]), n))
+    return found, {name: t_max[d] for d, name in enumerate(names)}
+
+
+def detect_reference(
     name: str, C: np.ndarray, cv: np.ndarray, th: Thresholds
 ) -> tuple[list[Detection], np.ndarray]:
-    """Events seen by one detector (from its cumulative sums), and its largest statistic over
-    windows per sample (relative to the alarm level)."""
+    """:func:`detect` written plainly: the window statistic of every sample, then each run above
+    the release level in a Python loop."""
     M = C.shape[0] - 1
     found: list[Detection] = []
     t_max = np.zeros(M)
@@ -291,7 +407,9 @@ def detect(
     return found, t_max
 
 
-def partition(C: np.ndarray, lo: int, hi: int, beta: float) -> list[tuple[int, int]]:
+def partition(
+    C: Sums, lo: int, hi: int, beta: float, reference: bool = False
+) -> list[tuple[int, int]]:
     """Optimal partition of [lo, hi] into quiet and mean-shift segments.
 
     Dynamic programming (Jackson et al. 2005, "optimal partitioning") on the cumulative
@@ -300,21 +418,26 @@ def partition(C: np.ndarray, lo: int, hi: int, beta: float) -> list[tuple[int, i
     the alarm level ``beta``, and two contacts with a quiet stretch between them stay two. It runs
     on blocks (at most 2000 per region); the boundaries are then refined to the sample by the
     maximum-likelihood change points around each block edge. Returns the shifted segments.
+    The recursion runs compiled (``kernels.partition_costs``); ``reference=True`` runs it with
+    numpy, one block at a time.
     """
     n = hi - lo + 1
     bs = max(1, -(-n // 2000))
     edges = np.r_[np.arange(lo, hi + 1, bs), hi + 1]
-    Cb = C[edges]
+    Cb = np.ascontiguousarray(C[edges])
     nb = edges.size - 1
-    F = np.zeros(nb + 1)
-    prev = np.zeros(nb + 1, dtype=np.int64)
-    shift = np.zeros(nb + 1, dtype=bool)
-    for t in range(1, nb + 1):
-        d = Cb[t] - Cb[:t]
-        L = np.sum(d**2, axis=1) / (edges[t] - edges[:t])
-        cost = F[:t] + np.minimum(0.0, beta - L)
-        j = int(np.argmin(cost))
-        F[t], prev[t], shift[t] = cost[j], j, beta - L[j] < 0
+    if reference:
+        F = np.zeros(nb + 1)
+        prev = np.zeros(nb + 1, dtype=np.int64)
+        shift = np.zeros(nb + 1, dtype=bool)
+        for t in range(1, nb + 1):
+            d = Cb[t] - Cb[:t]
+            L = np.sum(d**2, axis=1) / (edges[t] - edges[:t])
+            cost = F[:t] + np.minimum(0.0, beta - L)
+            j = int(np.argmin(cost))
+            F[t], prev[t], shift[t] = cost[j], j, beta - L[j] < 0
+    else:
+        F, prev, shift = kernels.partition_costs(Cb, edges.astype(np.int64), float(beta))
     segs: list[tuple[int, int]] = []
     t = nb
     while t > 0:
@@ -333,10 +456,11 @@ def partition(C: np.ndarray, lo: int, hi: int, beta: float) -> list[tuple[int, i
 
 def group_events(
     detections: list[Detection],
-    C: dict[str, np.ndarray],
+    C: dict[str, Cumulative] | dict[str, np.ndarray],
     th: Thresholds,
     gap: int,
     keep: Callable[[int, int], bool] | None = None,
+    reference: bool = False,
 ) -> list[tuple[int, int, list[Detection]]]:
     """Events from detections: overlapping detections (any window, any detector) form a region;
     within it, the optimal partition of the cumulative normalised innovations of the region's
@@ -362,7 +486,8 @@ def group_events(
         lo = min(d.start for d in region)
         hi = max(d.end for d in region)
         gamma = float(th.on[lead.detector][0])
-        segs = partition(C[lead.detector], lo, hi, gamma) or [(lead.start, lead.end)]
+        segs = partition(C[lead.detector], lo, hi, gamma, reference)
+        segs = segs or [(lead.start, lead.end)]
         if keep is not None:
             segs = [(s, e) for s, e in segs if keep(s, e)]
         # a contact whose force varies is several mean-shift segments back to back: one event
@@ -378,27 +503,53 @@ def group_events(
     return out
 
 
-def shift_statistic(run: kalman.FilterRun, R: np.ndarray, first: int, sel: np.ndarray) -> float:
+class QuietInnovations(Protocol):
+    """Where a test of frozen segments gets the filter's quiet innovations nu_q and S_q."""
+
+    @property
+    def samples(self) -> int: ...
+
+    def get(self, start: int, stop: int) -> dict[str, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class _FullRun:
+    """Quiet innovations as slices of a full FilterRun (the reference path)."""
+
+    run: kalman.FilterRun
+
+    @property
+    def samples(self) -> int:
+        return int(self.run.nu_q.shape[0])
+
+    def get(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        return {"nu_q": self.run.nu_q[start:stop], "S_q": self.run.S_q[start:stop]}
+
+
+def shift_statistic(run: QuietInnovations, R: np.ndarray, first: int, sel: np.ndarray) -> float:
     """GLR of a constant shift of the quiet innovations on the samples ``first + i`` where
     ``sel[i]`` that allows for the bias error common to all of them:
     ``sum_c (sum_k nu_c)^2 / (n R_c + n^2 P_c)``, P_c the predicted bias variance at ``first``.
     Within an event the bias is frozen, so its error at the freeze is the same in every sample;
     the window statistic of :func:`detect` (white innovations) would take a long frozen
-    stretch's bias error for a contact. chi-square(m) without a contact."""
-    nu = run.nu_q[first : first + sel.size][sel[: run.nu_q.shape[0] - first]]
+    stretch's bias error for a contact. chi-square(m) without a contact. ``run``: a window on
+    the filter's nu_q and S_q."""
+    stop = min(first + sel.size, run.samples)
+    out = run.get(first, stop)
+    nu = out["nu_q"][sel[: stop - first]]
     nu = nu[np.isfinite(nu).all(axis=1)]
     n = nu.shape[0]
     if n == 0:
         return 0.0
     total = nu.sum(axis=0)
-    P = np.maximum(run.S_q[first] - R, 0.0)
+    P = np.maximum(out["S_q"][0] - R, 0.0)
     return float(np.sum(total**2 / (n * R + n**2 * P)))
 
 
 def confirmed(
     first: int,
     sel: np.ndarray,
-    runs: dict[str, kalman.FilterRun],
+    runs: Mapping[str, QuietInnovations],
     params: dict[str, kalman.FilterParams],
     th: Thresholds,
 ) -> bool:
@@ -412,7 +563,7 @@ def confirmed(
 
 def _frozen_segment_stands(
     frozen: np.ndarray,
-    runs: dict[str, kalman.FilterRun],
+    runs: Mapping[str, QuietInnovations],
     params: dict[str, kalman.FilterParams],
     th: Thresholds,
     s: int,
@@ -549,13 +700,14 @@ def static_load(
 
 @dataclass(frozen=True)
 class LayoutFilter:
-    """Filter results of one layout on the grid (arrays (M, m), channel units)."""
+    """Filter results of one layout on the grid (channel units): the run as a
+    ``kalman.FilterTrack``, whose ``outputs`` give any of the filter's (M, m) arrays."""
 
     name: str
     layout: Layout
     noise: Noise
     params: kalman.FilterParams
-    run: kalman.FilterRun
+    run: kalman.FilterTrack
 
 
 @dataclass(frozen=True)
@@ -604,6 +756,73 @@ class EventAnalysis:
     static_load: StaticLoad | None = None
 
 
+_T = TypeVar("_T")
+
+
+def _per_layout(job: Callable[[str, Layout], _T], layouts: dict[str, Layout]) -> dict[str, _T]:
+    """``job(name, layout)`` for every layout, on one thread per layout (at most two)."""
+    if len(layouts) < 2:
+        return {name: job(name, lay) for name, lay in layouts.items()}
+    with ThreadPoolExecutor(min(2, len(layouts))) as pool:
+        futures = {name: pool.submit(job, name, lay) for name, lay in layouts.items()}
+        return {name: f.result() for name, f in futures.items()}
+
+
+def _layout_pass(
+    name: str,
+    lay: Layout,
+    *,
+    mask: np.ndarray,
+    dt: float,
+    fcfg: FilterConfig,
+    reference: bool,
+) -> tuple[Noise, kalman.FilterParams]:
+    """One detection pass's first work on one layout: its noise and filter parameters from the
+    samples outside ``mask``."""
+    noise = noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference)
+    return noise, filter_params(lay.res, lay.valid & ~mask, dt, noise, fcfg)
+
+
+def _track(
+    name: str,
+    lay: Layout,
+    *,
+    mask: np.ndarray,
+    dt: float,
+    params: dict[str, kalman.FilterParams],
+    cumulative: bool,
+) -> kalman.FilterTrack:
+    return kalman.track_filter(lay.res, mask, lay.valid, dt, params[name], cumulative=cumulative)
+
+
+def _detect_reference(
+    runs: dict[str, kalman.FilterRun],
+    layouts: dict[str, Layout],
+    dof: dict[str, int],
+    th: Thresholds,
+) -> tuple[list[Detection], dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """A pass's detection written plainly: normalised innovations from the full filter outputs,
+    their cumulative sums per detector (the fused one on a stacked copy), detect_reference."""
+    w = {name: normalised_innovations(runs[name], lay.valid) for name, lay in layouts.items()}
+    v = {name: lay.valid for name, lay in layouts.items()}
+    if "fused" in dof:
+        w["fused"] = np.hstack([w["joints"], w["base"]])
+        v["fused"] = v["joints"] & v["base"]
+    found: list[Detection] = []
+    stat: dict[str, np.ndarray] = {}
+    C: dict[str, np.ndarray] = {}
+    for name in dof:
+        C[name], cv = cumulative(w[name], v[name])
+        d, stat[name] = detect_reference(name, C[name], cv, th)
+        found += d
+    return found, stat, C
+
+
+def _cum(run: kalman.FilterTrack) -> np.ndarray:
+    assert run.cum is not None
+    return run.cum
+
+
 def _layouts(res: Residuals) -> dict[str, Layout]:
     out = {}
     if res.joints is not None:
@@ -620,8 +839,15 @@ def analyse_events(
     dt: float,
     fcfg: FilterConfig,
     dcfg: DetectionConfig,
+    reference: bool = False,
 ) -> tuple[EventAnalysis, list[Finding]]:
-    """Filter both layouts, detect events in passes, and describe each event."""
+    """Filter both layouts, detect events in passes, and describe each event.
+
+    The fast path keeps compact filter runs (``kalman.track_filter``: cumulative sums and
+    checkpoints, outputs recomputed where needed), runs the layouts on two threads and the
+    detectors in one compiled pass; ``reference=True`` takes every plain path instead (full
+    filter outputs, numpy noise estimate, detect_reference, the numpy partition and NIS check),
+    for the tests that compare the two."""
     layouts = _layouts(res)
     M = res.t_ns.size
     dof = {name: len(lay.channels) for name, lay in layouts.items()}
@@ -632,58 +858,67 @@ def analyse_events(
     mask = np.zeros(M, dtype=bool)
     passes = 0
     converged = False
+    runs: dict[str, kalman.FilterTrack] = {}
     for attempt in range(1, dcfg.passes + 1):
         passes = attempt
-        # noise from the contact-free samples found so far (all samples in the first pass)
-        noise = {
-            name: noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg)
-            for name, lay in layouts.items()
-        }
-        params = {
-            name: filter_params(lay.res, lay.valid & ~mask, dt, noise[name], fcfg)
-            for name, lay in layouts.items()
-        }
-        runs = {
-            name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
-            for name, lay in layouts.items()
-        }
-        w = {name: normalised_innovations(runs[name], lay.valid) for name, lay in layouts.items()}
-        v = {name: lay.valid for name, lay in layouts.items()}
-        if "fused" in dof:
-            w["fused"] = np.hstack([w["joints"], w["base"]])
-            v["fused"] = v["joints"] & v["base"]
-        found: list[Detection] = []
-        stat: dict[str, np.ndarray] = {}
-        C: dict[str, np.ndarray] = {}
-        for name in dof:
-            C[name], cv = cumulative(w[name], v[name])
-            d, stat[name] = detect(name, C[name], cv, th)
-            found += d
+        runs = {}  # the previous pass's cumulative sums go before this pass's are made
+        # noise from the contact-free samples found so far (all samples in the first pass);
+        # the layouts are independent: one thread each (the compiled kernels release the GIL)
+        job = functools.partial(_layout_pass, mask=mask, dt=dt, fcfg=fcfg, reference=reference)
+        done = _per_layout(job, layouts)
+        noise = {name: x[0] for name, x in done.items()}
+        params = {name: x[1] for name, x in done.items()}
+        del done
+        C: dict[str, Cumulative] | dict[str, np.ndarray]
+        quiet: dict[str, QuietInnovations]
+        if reference:
+            full = {
+                name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
+                for name, lay in layouts.items()
+            }
+            found, stat, C = _detect_reference(full, layouts, dof, th)
+            quiet = {name: _FullRun(r) for name, r in full.items()}
+            del full
+        else:
+            track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=True)
+            runs = _per_layout(track, layouts)
+            C = {
+                name: Cumulative((_cum(runs[name]),), valid_count(lay.valid))
+                for name, lay in layouts.items()
+            }
+            if "fused" in dof:
+                both = layouts["joints"].valid & layouts["base"].valid
+                C["fused"] = Cumulative(
+                    (C["joints"].parts[0], C["base"].parts[0]), valid_count(both)
+                )
+            found, stat = detect(C, th)
+            quiet = {name: kalman.OutputWindow(r, ("nu_q", "S_q")) for name, r in runs.items()}
         # a segment mostly inside the span the run had frozen is tested against the bias error
         # its samples share (a stretch masked only because the previous pass's bias absorbed
         # and released a contact would otherwise sustain itself); segments seen with the bias
         # tracking stand on the window statistic
-        keep = functools.partial(_frozen_segment_stands, mask, runs, params, th)
-        groups = group_events(found, C, th, margin, keep)
+        keep = functools.partial(_frozen_segment_stands, mask, quiet, params, th)
+        groups = group_events(found, C, th, margin, keep, reference)
+        del C, quiet, keep
         new_mask = event_mask(groups, M, margin)
         changed = int(np.count_nonzero(new_mask != mask))
         mask = new_mask
         converged = changed <= CONVERGED_FRACTION * max(int(mask.sum()), 1)
         if converged:
             break
-    if changed:
+    if changed or reference:
         # the reported filter must be the one run with the reported mask
-        runs = {
-            name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
-            for name, lay in layouts.items()
-        }
+        runs = {}
+        track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=False)
+        runs = _per_layout(track, layouts)
     filters = {
-        name: LayoutFilter(name, lay, noise[name], params[name], runs[name])
+        name: LayoutFilter(name, lay, noise[name], params[name], replace(runs[name], cum=None))
         for name, lay in layouts.items()
     }
+    del runs
     t0 = res.t_ns[0] if M else 0
     events = tuple(_describe(s, e, g, filters, robot, q, res.t_ns, t0, th, M) for s, e, g in groups)
-    consistency = {name: _consistency(f, mask, th, dt) for name, f in filters.items()}
+    consistency = {name: _consistency(f, mask, th, dt, reference) for name, f in filters.items()}
     # a persistent EE load, told from the biases by pose change over the contact-free samples;
     # reported, not subtracted (a slowly building contact is not constant, and drift is not a
     # load: removing a fitted constant load from the whole log would hide or invent events)
@@ -722,7 +957,40 @@ def _load_findings(load: StaticLoad | None) -> list[Finding]:
     ]
 
 
-def _consistency(f: LayoutFilter, mask: np.ndarray, th: Thresholds, dt: float) -> Consistency:
+def _block_nis(run: kalman.FilterTrack, ok: np.ndarray, n: int) -> np.ndarray:
+    """NIS of the blocks of n samples (from the start; a last partial block left out) whose
+    samples are all ``ok`` with finite ``nu / sqrt(S)``: ``sum_c (sum_block w_c / sqrt(n))^2``.
+    The filter's nu and S are recomputed CONSISTENCY_CHUNK samples (whole blocks) at a time."""
+    nb = run.samples // n
+    chunk = n * max(1, CONSISTENCY_CHUNK // n)
+    parts = [np.zeros(0)]
+    for a in range(0, nb * n, chunk):
+        b = min(a + chunk, nb * n)
+        out = run.outputs(("nu", "S"), a, b)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            w = out["nu"] / np.sqrt(out["S"])
+        good = ok[a:b] & np.isfinite(w).all(axis=1)
+        k = (b - a) // n
+        wb = np.where(good[:, None], w, 0.0).reshape(k, n, -1).sum(axis=1)
+        full = good.reshape(k, n).all(axis=1)
+        parts.append(np.sum((wb / np.sqrt(n)) ** 2, axis=1)[full])
+    return np.concatenate(parts)
+
+
+def _block_nis_reference(run: kalman.FilterRun, ok: np.ndarray, n: int) -> np.ndarray:
+    """:func:`_block_nis` on the full outputs of a filter run."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        w = run.nu / np.sqrt(run.S)
+    good = ok & np.isfinite(w).all(axis=1)
+    nb = w.shape[0] // n
+    wb = np.where(good[:, None], w, 0.0)[: nb * n].reshape(nb, n, -1).sum(axis=1)
+    full = good[: nb * n].reshape(nb, n).all(axis=1)
+    return np.asarray(np.sum((wb / np.sqrt(n)) ** 2, axis=1)[full])
+
+
+def _consistency(
+    f: LayoutFilter, mask: np.ndarray, th: Thresholds, dt: float, reference: bool = False
+) -> Consistency:
     """NIS on contact-free data against its chi-square bounds (DOMAIN.md section 6).
 
     The normalised innovations ``nu / sqrt(S)`` are summed over blocks of NOISE_BLOCK_S (10 ms)
@@ -732,23 +1000,25 @@ def _consistency(f: LayoutFilter, mask: np.ndarray, th: Thresholds, dt: float) -
     are left out.
     """
     n = max(1, round(NOISE_BLOCK_S / dt))
-    quiet = f.layout.valid & ~mask
-    with np.errstate(invalid="ignore", divide="ignore"):
-        w = f.run.nu / np.sqrt(f.run.S)
-    good = quiet & np.isfinite(w).all(axis=1)
-    nb = w.shape[0] // n
-    wb = np.where(good[:, None], w, 0.0)[: nb * n].reshape(nb, n, -1).sum(axis=1) / np.sqrt(n)
-    full = good[: nb * n].reshape(nb, n).all(axis=1)
-    nis = np.sum(wb**2, axis=1)[full]
-    m = f.run.nu.shape[1]
+    m = f.layout.res.shape[1]
+    if reference:
+        r = f.run
+        full = kalman.run_filter(r.z, r.event, r.valid, r.dt, r.params)
+
+        def block_nis(ok: np.ndarray) -> np.ndarray:
+            return _block_nis_reference(full, ok, n)
+
+    else:
+
+        def block_nis(ok: np.ndarray) -> np.ndarray:
+            return _block_nis(f.run, ok, n)
+
+    nis = block_nis(f.layout.valid & ~mask)
     basis = "contact-free"
     if nis.size < MIN_QUIET_BLOCKS:
         # events cover (nearly) the whole log: judge on every valid block instead, which is
         # itself a sign that the noise model is wrong
-        every = f.layout.valid & np.isfinite(w).all(axis=1)
-        wb = np.where(every[:, None], w, 0.0)[: nb * n].reshape(nb, n, -1).sum(axis=1)
-        full = every[: nb * n].reshape(nb, n).all(axis=1)
-        nis = np.sum((wb / np.sqrt(n)) ** 2, axis=1)[full]
+        nis = block_nis(f.layout.valid)
         basis = "all (too little contact-free data)"
     n = nis.size
     if n == 0:
@@ -803,10 +1073,11 @@ def _findings(
     return out
 
 
-def _responding(f: LayoutFilter, s: int, e: int) -> np.ndarray:
-    """z-score of each channel's mean quiet innovation over the event."""
-    nu = f.run.nu_q[s : e + 1]
-    S = f.run.S_q[s : e + 1]
+def _responding(seg: dict[str, np.ndarray]) -> np.ndarray:
+    """z-score of each channel's mean quiet innovation over the event (``seg``: the filter's
+    outputs over it)."""
+    nu = seg["nu_q"]
+    S = seg["S_q"]
     ok = np.isfinite(nu) & np.isfinite(S)
     num = np.where(ok, nu, 0.0).sum(axis=0)
     den = np.sqrt(np.where(ok, S, 0.0).sum(axis=0))
@@ -814,12 +1085,12 @@ def _responding(f: LayoutFilter, s: int, e: int) -> np.ndarray:
         return np.where(den > 0, np.abs(num) / den, 0.0)
 
 
-def _peak_residual(f: LayoutFilter, s: int, e: int) -> dict[str, Any]:
-    nu = np.abs(np.nan_to_num(f.run.nu_q[s : e + 1]))
+def _peak_residual(f: LayoutFilter, seg: dict[str, np.ndarray]) -> dict[str, Any]:
+    nu = np.abs(np.nan_to_num(seg["nu_q"]))
     k, c = np.unravel_index(int(np.argmax(nu)), nu.shape)
     return {
         "channel": f.layout.channels[c],
-        "value": float(f.run.nu_q[s + k, c]),
+        "value": float(seg["nu_q"][k, c]),
         "unit": f.layout.units[c],
     }
 
@@ -839,7 +1110,13 @@ def significant_lstsq(A: np.ndarray, b: np.ndarray, z: float = 3.0) -> np.ndarra
 
 
 def _joint_force(
-    f: LayoutFilter, robot: model.RobotModel, q: np.ndarray, s: int, e: int, z: np.ndarray
+    f: LayoutFilter,
+    robot: model.RobotModel,
+    q: np.ndarray,
+    s: int,
+    e: int,
+    z: np.ndarray,
+    ext_seg: np.ndarray,
 ) -> tuple[float | None, str | None]:
     """Peak contact force (N) from the joint torques, and the link it most likely acts on.
 
@@ -855,7 +1132,7 @@ def _joint_force(
         return None, None
     links = [*model.link_frames(robot)[int(resp.max()) :], robot.ee_frame]
     idx = np.unique(np.linspace(s, e, min(e - s + 1, 100)).astype(int))
-    ext = f.run.e[idx]
+    ext = ext_seg[idx - s]
     sigma = f.noise.sigma
     best: tuple[float, float, str] | None = None
     for link in dict.fromkeys(links):
@@ -876,10 +1153,10 @@ def _joint_force(
 
 
 def _base_line(
-    f: LayoutFilter, robot: model.RobotModel, q: np.ndarray, s: int, e: int
+    ext: np.ndarray, robot: model.RobotModel, q: np.ndarray, s: int
 ) -> tuple[float, dict[str, Any]]:
-    """Peak force (N) and the line of action of the estimated base wrench, in F_0."""
-    ext = f.run.e[s : e + 1]
+    """Peak force (N) and the line of action of the estimated base wrench ``ext`` (the filter's
+    external effect over the event, which starts at sample s), in F_0."""
     norms = np.linalg.norm(ext[:, :3], axis=1)
     k = int(np.argmax(norms))
     fb, mub = ext[k, :3], ext[k, 3:]
@@ -922,20 +1199,21 @@ def _describe(
     residual: dict[str, dict[str, Any]] = {}
     detail: dict[str, Any] = {}
     hint = None
+    seg = {name: f.run.outputs(("e", "nu_q", "S_q"), s, e + 1) for name, f in filters.items()}
     if "joints" in filters:
         fj = filters["joints"]
-        z = _responding(fj, s, e)
-        force, link = _joint_force(fj, robot, q, s, e, z)
-        residual["joints"] = _peak_residual(fj, s, e)
+        z = _responding(seg["joints"])
+        force, link = _joint_force(fj, robot, q, s, e, z, seg["joints"]["e"])
+        residual["joints"] = _peak_residual(fj, seg["joints"])
         if force is not None:
             by_layout["joints"] = force
             detail["joints"] = {"contact_link": link}
             hint = link
     if "base" in filters:
         fb = filters["base"]
-        force_b, info = _base_line(fb, robot, q, s, e)
+        force_b, info = _base_line(seg["base"]["e"], robot, q, s)
         by_layout["base"] = force_b
-        residual["base"] = _peak_residual(fb, s, e)
+        residual["base"] = _peak_residual(fb, seg["base"])
         detail["base"] = info
         if hint is None:
             hint = info.get("nearest_link")

@@ -50,7 +50,7 @@ from ftaudit import __version__
 from ftaudit.errors import ReportError
 from ftaudit.events import EventAnalysis
 from ftaudit.ingest.results import LayoutResults, Results, write_results
-from ftaudit.residuals import Layout, Residuals, residual_columns
+from ftaudit.residuals import Layout, Residuals
 
 if TYPE_CHECKING:
     from ftaudit.pipeline import Analysis
@@ -201,31 +201,90 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     atomic_write(path, lambda p: write_text(p, text))
 
 
+ROW_GROUP = 1 << 18  # rows of residuals.parquet made and written at a time
+
+
+def residuals_table(
+    res: Residuals,
+    ev: EventAnalysis,
+    extra: dict[str, np.ndarray] | None = None,
+    start: int = 0,
+    stop: int | None = None,
+) -> dict[str, np.ndarray]:
+    """The columns of residuals.parquet (module docstring) for samples start..stop-1, each a
+    contiguous array: ``residual_columns``' columns (in its order), then the filter's (its
+    outputs recomputed for these samples), the event mask and ``extra``."""
+    stop = res.t_ns.size if stop is None else stop
+    rows = slice(start, stop)
+    cols: dict[str, np.ndarray] = {"t_ns": res.t_ns[rows]}
+    for name, layout in (("joints", res.joints), ("base", res.base)):
+        if layout is None:
+            continue
+        # (n, m) -> (m, n) once, so that every column is contiguous
+        meas, pred, resid = (
+            np.ascontiguousarray(x[rows].T) for x in (layout.meas, layout.pred, layout.res)
+        )
+        for k, ch in enumerate(layout.channels):
+            cols[f"{ch}_meas"], cols[f"{ch}_pred"], cols[f"{ch}_res"] = meas[k], pred[k], resid[k]
+        cols[f"valid_{name}"] = layout.valid[rows]
+    for f in ev.filters.values():
+        out = f.run.outputs(("e", "b"), start, stop)
+        e, b = np.ascontiguousarray(out["e"].T), np.ascontiguousarray(out["b"].T)
+        for k, ch in enumerate(f.layout.channels):
+            cols[f"{ch}_ext"] = e[k]
+            cols[f"{ch}_bias"] = b[k]
+    cols["event"] = ev.mask[rows]
+    cols.update({name: col[rows] for name, col in (extra or {}).items()})
+    return cols
+
+
 def write_residuals(
     path: Path, res: Residuals, ev: EventAnalysis, extra: dict[str, np.ndarray] | None = None
 ) -> None:
-    """residuals.parquet (columns in the module docstring)."""
-    cols = residual_columns(res)
-    for f in ev.filters.values():
-        for k, ch in enumerate(f.layout.channels):
-            cols[f"{ch}_ext"] = f.run.e[:, k]
-            cols[f"{ch}_bias"] = f.run.b[:, k]
-    cols["event"] = ev.mask
-    cols.update(extra or {})
-    frame = pd.DataFrame(cols)
-    atomic_write(path, lambda p: frame.to_parquet(p, index=False))
+    """residuals.parquet (columns in the module docstring).
+
+    Written ROW_GROUP rows at a time with pyarrow (snappy; pandas' schema metadata and NaN as
+    null, as ``DataFrame.to_parquet(index=False)`` writes it): no frame of the whole table is
+    built, and the filter's outputs are recomputed per row group. Only the measured columns
+    (quantised readings) are dictionary-encoded: the other float columns do not repeat values,
+    and trying a dictionary on them cost three quarters of the write.
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    M = res.t_ns.size
+    head = residuals_table(res, ev, extra, 0, 0)
+    schema = pa.Schema.from_pandas(pd.DataFrame(head), preserve_index=False)
+    dictionary = [name for name in head if name.endswith("_meas")]
+
+    def column(x: np.ndarray) -> pa.Array:
+        if x.dtype.kind == "f":
+            nan = np.isnan(x)
+            if nan.any():
+                return pa.array(x, mask=nan)
+        return pa.array(x)
+
+    def write(p: Path) -> None:
+        with pq.ParquetWriter(p, schema, compression="snappy", use_dictionary=dictionary) as writer:
+            for a in range(0, max(M, 1), ROW_GROUP):
+                cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
+                arrays = [column(cols[f.name]) for f in schema]
+                writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+
+    atomic_write(path, write)
 
 
 def _layout_results(lay: Layout | None, ev: EventAnalysis, name: str) -> LayoutResults | None:
     if lay is None:
         return None
     f = ev.filters.get(name)
+    out = f.run.outputs(("e", "b")) if f is not None else None
     return LayoutResults(
         names=lay.channels,
         expected=lay.pred,
         residual=lay.res,
-        external=f.run.e if f is not None else None,
-        bias=f.run.b if f is not None else None,
+        external=out["e"] if out is not None else None,
+        bias=out["b"] if out is not None else None,
         valid=lay.valid,
     )
 

@@ -53,29 +53,37 @@ Since ``e`` never correlates with ``(b, d)``, the fast path carries ``(x_e, P_ee
 ``(x_b, x_d, P_bb, P_bd, P_dd)`` as scalars and evaluates the formulas above; it equals the filterpy
 reference (:func:`run_filter_reference`) to rounding (tested to 1e-9 relative).
 
-filterpy and numba are imported here and nowhere else in ftaudit.
+:func:`run_filter` keeps all eleven outputs of every sample (11 M m float64: 4 GB for an hour of
+13 channels at 1 kHz). :func:`track_filter` runs the same kernel and keeps only what detection
+needs, the cumulative sums of the normalised quiet innovation, and the filter state every
+CHECKPOINT samples: :meth:`FilterTrack.outputs` re-runs the kernel from the checkpoint before a
+stretch and gives any outputs of it, identical to the full run's (same code, same state).
+
+filterpy is imported here and nowhere else in ftaudit; numba through ``ftaudit.kernels``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
-from typing import Any, TypeVar, cast
 
-import numba
 import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from ftaudit.errors import AnalysisError
+from ftaudit.kernels import njit
 
-__all__ = ["FilterParams", "FilterRun", "run_filter", "run_filter_reference"]
+__all__ = [
+    "FilterParams",
+    "FilterRun",
+    "FilterTrack",
+    "OutputWindow",
+    "run_filter",
+    "run_filter_reference",
+    "track_filter",
+]
 
-_F = TypeVar("_F", bound=Callable[..., Any])
-
-
-def _njit(func: _F) -> _F:
-    """``numba.njit(cache=True)`` with the signature kept for mypy (numba ships no stubs)."""
-    return cast(_F, numba.njit(cache=True, nogil=True)(func))
+CHECKPOINT = 4096  # samples between the states a FilterTrack keeps
 
 
 @dataclass(frozen=True)
@@ -190,7 +198,20 @@ def _as_run(out: np.ndarray) -> FilterRun:
     return FilterRun(**{name: out[i] for i, name in enumerate(_OUTPUTS)})
 
 
-@_njit
+_STATE = ("e", "b", "d", "var_e", "var_b", "pbd", "var_d")  # rows of a kernel state (7, m)
+
+
+def _initial_state(p: dict[str, np.ndarray]) -> np.ndarray:
+    """The state before sample 0: ``x = [0, b0, 0]``, ``P = diag(0, p0_b, p0_d)``."""
+    m = p["b0"].size
+    state = np.zeros((len(_STATE), m))
+    state[1] = p["b0"]
+    state[4] = p["p0_b"]
+    state[6] = p["p0_d"]
+    return state
+
+
+@njit
 def _filter_kernel(
     z: np.ndarray,
     event: np.ndarray,
@@ -200,31 +221,48 @@ def _filter_kernel(
     q_b: np.ndarray,
     q_d: np.ndarray,
     q_e: np.ndarray,
-    p0_b: np.ndarray,
-    p0_d: np.ndarray,
     p0_e: np.ndarray,
-    b0: np.ndarray,
+    state: np.ndarray,
+    k0: int,
+    k1: int,
     out: np.ndarray,
+    slots: np.ndarray,
+    cum: np.ndarray,
+    checkpoints: np.ndarray,
+    every: int,
 ) -> None:
-    """Closed-form 3x3 filter of the module docstring; writes ``out[11, M, m]`` in place.
+    """Closed-form 3x3 filter of the module docstring over samples ``k0 <= k < k1``.
 
-    Samples outer, channels inner, so each output row is written once and contiguously; the
-    per-channel state lives in small arrays.
+    ``state`` (7, m): ``x_e, x_b, x_d, P_ee, P_bb, P_bd, P_dd`` before sample k0 (the initial
+    state when k0 = 0), updated in place to the state after sample k1 - 1. Output ``i`` of
+    FilterRun's order goes to ``out[slots[i], k - k0]`` when ``slots[i] >= 0``. When ``cum``
+    has rows, ``cum[k + 1] = cum[k] + w_k`` with ``w = nu_q / sqrt(S_q)`` (0 where the sample is
+    not valid or w is not finite). When ``checkpoints`` has rows, the state before every sample
+    k that is a multiple of ``every`` goes to ``checkpoints[k // every]``.
+    Samples outer, channels inner, so each output row is written once and contiguously.
     """
-    M, m = z.shape
+    m = z.shape[1]
     nan = np.nan
     qbb = q_b * dt + q_d * dt * dt * dt / 3.0
     qbd = q_d * dt * dt / 2.0
     qdd = q_d * dt
     qee = q_e * dt
-    xe = np.zeros(m)
-    xb = b0.copy()
-    xd = np.zeros(m)
-    pee = np.zeros(m)
-    pbb = p0_b.copy()
-    pbd = np.zeros(m)
-    pdd = p0_d.copy()
-    for k in range(M):
+    xe = state[0]
+    xb = state[1]
+    xd = state[2]
+    pee = state[3]
+    pbb = state[4]
+    pbd = state[5]
+    pdd = state[6]
+    s_e, s_b, s_d = slots[0], slots[1], slots[2]
+    s_ve, s_vb, s_vd, s_cbd = slots[3], slots[4], slots[5], slots[6]
+    s_nq, s_sq, s_nu, s_s = slots[7], slots[8], slots[9], slots[10]
+    with_cum = cum.shape[0] > 0
+    with_checkpoints = checkpoints.shape[0] > 0
+    for k in range(k0, k1):
+        if with_checkpoints and k % every == 0:
+            checkpoints[k // every] = state
+        r = k - k0
         ev = event[k]
         start = ev and (k == 0 or not event[k - 1])
         ok = valid[k]
@@ -244,11 +282,19 @@ def _filter_kernel(
                 xe[c] = 0.0
                 pee[c] = p0_e[c]
             zk = z[k, c]
-            out[7, k, c] = zk - xb[c]
-            out[8, k, c] = pbb[c] + R
+            nu_q = zk - xb[c]
+            S_q = pbb[c] + R
+            if s_nq >= 0:
+                out[s_nq, r, c] = nu_q
+            if s_sq >= 0:
+                out[s_sq, r, c] = S_q
+            if with_cum:
+                w = nu_q / np.sqrt(S_q)
+                cum[k + 1, c] = cum[k, c] + (w if ok and np.isfinite(w) else 0.0)
+            y = nan
+            S = nan
             if not ok or not np.isfinite(zk):
-                out[9, k, c] = nan
-                out[10, k, c] = nan
+                pass
             elif not ev:
                 Pbb = pbb[c]
                 Pbd = pbd[c]
@@ -262,8 +308,6 @@ def _filter_kernel(
                 pbb[c] = a * a * Pbb + kb * kb * R
                 pbd[c] = a * (Pbd - kd * Pbb) + kb * kd * R
                 pdd[c] = pdd[c] - 2.0 * kd * Pbd + kd * kd * S
-                out[9, k, c] = y
-                out[10, k, c] = S
             else:
                 Rp = R + pbb[c]
                 Pee = pee[c]
@@ -273,15 +317,64 @@ def _filter_kernel(
                 xe[c] = xe[c] + K * y
                 a = 1.0 - K
                 pee[c] = a * a * Pee + K * K * Rp
-                out[9, k, c] = y
-                out[10, k, c] = S
-            out[0, k, c] = xe[c]
-            out[1, k, c] = xb[c]
-            out[2, k, c] = xd[c]
-            out[3, k, c] = pee[c]
-            out[4, k, c] = pbb[c]
-            out[5, k, c] = pdd[c]
-            out[6, k, c] = pbd[c]
+            if s_nu >= 0:
+                out[s_nu, r, c] = y
+            if s_s >= 0:
+                out[s_s, r, c] = S
+            if s_e >= 0:
+                out[s_e, r, c] = xe[c]
+            if s_b >= 0:
+                out[s_b, r, c] = xb[c]
+            if s_d >= 0:
+                out[s_d, r, c] = xd[c]
+            if s_ve >= 0:
+                out[s_ve, r, c] = pee[c]
+            if s_vb >= 0:
+                out[s_vb, r, c] = pbb[c]
+            if s_vd >= 0:
+                out[s_vd, r, c] = pdd[c]
+            if s_cbd >= 0:
+                out[s_cbd, r, c] = pbd[c]
+
+
+def _slots(names: Sequence[str]) -> np.ndarray:
+    unknown = sorted(set(names) - set(_OUTPUTS))
+    if unknown:
+        raise AnalysisError(f"unknown filter output(s) {unknown}; outputs are {list(_OUTPUTS)}")
+    slots = np.full(len(_OUTPUTS), -1, dtype=np.int64)
+    for i, name in enumerate(names):
+        slots[_OUTPUTS.index(name)] = i
+    return slots
+
+
+_NO_ROWS = np.empty((0, 0))
+
+
+def _run(
+    zf: np.ndarray,
+    ev: np.ndarray,
+    va: np.ndarray,
+    dt: float,
+    p: dict[str, np.ndarray],
+    state: np.ndarray,
+    k0: int,
+    k1: int,
+    names: Sequence[str],
+    cum: np.ndarray | None = None,
+    checkpoints: np.ndarray | None = None,
+) -> np.ndarray:
+    """Run the kernel over k0..k1-1 from ``state`` (updated in place); outputs ``names``."""
+    m = zf.shape[1]
+    out = np.empty((len(names), k1 - k0, m), dtype=np.float64)
+    if k1 > k0 and m:
+        _filter_kernel(
+            zf, ev, va, dt, p["R"], p["q_b"], p["q_d"], p["q_e"], p["p0_e"], state, k0, k1,
+            out, _slots(names),
+            _NO_ROWS.reshape(0, m) if cum is None else cum,
+            np.empty((0, len(_STATE), m)) if checkpoints is None else checkpoints,
+            CHECKPOINT,
+        )  # fmt: skip
+    return out
 
 
 def run_filter(
@@ -295,15 +388,110 @@ def run_filter(
     load the cached machine code.
     """
     zf, ev, va, dt_f, p = _validated(z, event, valid, dt, params)
-    M, m = zf.shape
-    out = np.empty((len(_OUTPUTS), M, m), dtype=np.float64)
-    if M and m:
-        _filter_kernel(
-            zf, ev, va, dt_f,
-            p["R"], p["q_b"], p["q_d"], p["q_e"], p["p0_b"], p["p0_d"], p["p0_e"], p["b0"],
-            out,
-        )  # fmt: skip
+    out = _run(zf, ev, va, dt_f, p, _initial_state(p), 0, zf.shape[0], _OUTPUTS)
     return _as_run(out)
+
+
+@dataclass(frozen=True)
+class FilterTrack:
+    """A filter run kept compact (module docstring): the validated inputs (by reference), the
+    state every CHECKPOINT samples, and optionally the cumulative sums of the normalised quiet
+    innovation.
+
+    z (M, m) [u], event and valid (M,) bool, dt [s], params: as given to :func:`track_filter`.
+    checkpoints: (ceil(M / CHECKPOINT), 7, m), the state before samples 0, CHECKPOINT, ...
+    cum: (M + 1, m) ``cum[k] = sum_{i < k} w_i``, ``w = nu_q / sqrt(S_q)`` (0 where the sample
+    is not valid or w is not finite), or None when not asked for.
+    """
+
+    z: np.ndarray
+    event: np.ndarray
+    valid: np.ndarray
+    dt: float
+    params: FilterParams
+    checkpoints: np.ndarray
+    cum: np.ndarray | None
+
+    @property
+    def samples(self) -> int:
+        return int(self.z.shape[0])
+
+    def outputs(
+        self, names: Sequence[str], start: int = 0, stop: int | None = None
+    ) -> dict[str, np.ndarray]:
+        """Outputs ``names`` (FilterRun's fields) of samples start..stop-1, each (stop - start,
+        m) float64, equal to those of :func:`run_filter` on the same inputs."""
+        M = self.samples
+        stop = M if stop is None else stop
+        if not 0 <= start <= stop <= M:
+            raise AnalysisError(f"filter rows {start}..{stop} outside 0..{M}")
+        p = {name: getattr(self.params, name) for name in _PARAMS}
+        if start == stop:
+            return {n: np.empty((0, self.z.shape[1])) for n in names}
+        i = start // CHECKPOINT
+        state = self.checkpoints[i].copy()
+        k0 = i * CHECKPOINT
+        out = _run(self.z, self.event, self.valid, self.dt, p, state, k0, stop, names)
+        return {n: out[j, start - k0 :] for j, n in enumerate(names)}
+
+    def rows(self, start: int, stop: int) -> FilterRun:
+        """Every output of samples start..stop-1 (as :func:`run_filter`'s rows)."""
+        out = self.outputs(_OUTPUTS, start, stop)
+        return FilterRun(**out)
+
+    def last(self) -> FilterRun:
+        """Every output of the last sample, (1, m) each (empty when there are no samples)."""
+        M = self.samples
+        return self.rows(max(M - 1, 0), M)
+
+
+class OutputWindow:
+    """Outputs ``names`` of a FilterTrack over stretches asked for mostly in time order: made at
+    least ``span`` samples at a time and kept until a stretch outside them is asked for (many
+    short segments of one region cost one recomputation, not one each)."""
+
+    def __init__(
+        self, track: FilterTrack, names: Sequence[str], span: int = 4 * CHECKPOINT
+    ) -> None:
+        self.track, self.names, self.span = track, tuple(names), span
+        self._start = self._stop = 0
+        self._out: dict[str, np.ndarray] = {}
+
+    @property
+    def samples(self) -> int:
+        return self.track.samples
+
+    def get(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """The outputs of samples start..stop-1, as :meth:`FilterTrack.outputs` gives them."""
+        if not (self._start <= start and stop <= self._stop):
+            self._start = start
+            self._stop = max(stop, min(start + self.span, self.track.samples))
+            self._out = self.track.outputs(self.names, self._start, self._stop)
+        a, b = start - self._start, stop - self._start
+        return {name: x[a:b] for name, x in self._out.items()}
+
+
+def track_filter(
+    z: np.ndarray,
+    event: np.ndarray,
+    valid: np.ndarray,
+    dt: float,
+    params: FilterParams,
+    *,
+    cumulative: bool = False,
+) -> FilterTrack:
+    """Run :func:`run_filter`'s filter and keep a :class:`FilterTrack` instead of every output
+    (with ``cumulative``, the cumulative sums of the normalised quiet innovation, (M + 1, m)).
+    The validated arrays are kept by reference: do not change z, event or valid afterwards."""
+    zf, ev, va, dt_f, p = _validated(z, event, valid, dt, params)
+    M, m = zf.shape
+    cum = np.empty((M + 1, m)) if cumulative else None
+    if cum is not None:
+        cum[0] = 0.0
+    checkpoints = np.empty((-(-M // CHECKPOINT), len(_STATE), m))
+    _run(zf, ev, va, dt_f, p, _initial_state(p), 0, M, (), cum, checkpoints)
+    kept = FilterParams(**{name: p[name] for name in _PARAMS})
+    return FilterTrack(zf, ev, va, dt_f, kept, checkpoints, cum)
 
 
 def run_filter_reference(

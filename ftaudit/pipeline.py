@@ -53,7 +53,7 @@ class Analysis:
 
     config: CellConfig
     inputs: tuple[InputFile, ...]
-    log: Log
+    log: Log  # index, findings, robot description; the streams are on the grid, not kept here
     robot: model.RobotModel
     joint_topic: str
     base_topic: str | None
@@ -153,8 +153,14 @@ def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStrea
     return log.joints[joint_topic], (log.wrenches[base_topic] if base_topic else None)
 
 
-def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> Analysis:
-    """Run the spine on one log: read, align, model, expected wrenches, residuals, fit."""
+def analyze(
+    path: Path, cfg: CellConfig, progress: Progress | None = None, *, reference: bool = False
+) -> Analysis:
+    """Run the spine on one log: read, align, model, expected wrenches, residuals, fit.
+
+    ``reference=True`` takes every stage's plain reference path (np.interp, the per-sample
+    RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs and
+    numpy detection): the same numbers, slowly; the tests compare the two."""
     say = progress or (lambda _s: None)
     seconds: dict[str, float] = {}
     t = time.perf_counter()
@@ -170,6 +176,8 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     seconds["read"] = time.perf_counter() - t
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)
+    joint_topic = js.topic
+    base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
 
     t = time.perf_counter()
     robot = model.load_robot(robot_spec(cfg.robot, log, cfg.base.pose()))
@@ -187,13 +195,15 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
 
     t = time.perf_counter()
     say("aligning streams")
-    grid, f = align.align_joints(js, idx, cfg.alignment)
+    grid, f = align.align_joints(js, idx, cfg.alignment, reference)
     findings += f
+    del js
     seconds["align"] = time.perf_counter() - t
 
     t = time.perf_counter()
     say(f"expected wrenches for {grid.t_ns.size} samples")
-    expected = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
+    wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
+    expected = wrenches(robot, grid.q, grid.v, grid.a)
     seconds["dynamics"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -210,6 +220,7 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
                     robot, grid.q[idx], robot.ee_frame
                 ),
                 sensor_pose=robot.sensor_pose,
+                reference=reference,
             )
             period_s = grid.period_ns * 1e-9
             if np.isfinite(stderr) and stderr < 0.5 * period_s:
@@ -233,7 +244,7 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
                 )
         else:
             offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
-        base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment)
+        base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment, reference)
         findings += f
         if abs(offset.applied_s) > 0.5 / grid.timing.rate_hz:
             findings.append(
@@ -245,16 +256,20 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
                     "compensated",
                 )
             )
+    # the streams are on the grid now: an hour of them is 0.9 GB that nothing reads again
+    del ws
+    log = replace(log, joints={}, wrenches={})
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid)
-    fit_j = residuals.fit_statistics(res.joints) if res.joints is not None else None
-    fit_b = residuals.fit_statistics(res.base) if res.base is not None else None
+    fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
+    fit_j = fit(res.joints) if res.joints is not None else None
+    fit_b = fit(res.base) if res.base is not None else None
     findings += fit_findings(fit_j, "joints") + fit_findings(fit_b, "base")
     if res.joints is None:
         findings.append(
             Finding(
                 "sensors.no_joint_torques",
                 Severity.INFO,
-                f"{js.topic} carries no efforts: no joint torque sensor layout",
+                f"{joint_topic} carries no efforts: no joint torque sensor layout",
             )
         )
     seconds["residuals"] = time.perf_counter() - t
@@ -262,7 +277,7 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
     t = time.perf_counter()
     say("filtering residuals and detecting events")
     ev, f = events.analyse_events(
-        res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection
+        res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection, reference
     )
     findings += f
     seconds["filter"] = time.perf_counter() - t
@@ -330,9 +345,9 @@ def analyze(path: Path, cfg: CellConfig, progress: Progress | None = None) -> An
         inputs=inputs,
         log=log,
         robot=robot,
-        joint_topic=js.topic,
-        base_topic=ws.topic if ws else None,
-        base_frame=ws.frame_id if ws else None,
+        joint_topic=joint_topic,
+        base_topic=base_topic,
+        base_frame=base_frame,
         grid=grid,
         base_grid=base_grid,
         residuals=res,
@@ -519,13 +534,14 @@ def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for name, f in ev.filters.items():
         c = ev.consistency[name]
-        last = f.run.b.shape[0] - 1
+        end = f.run.last()
+        has = end.b.shape[0] > 0
         out[name] = {
             "channels": list(f.layout.channels),
             "units": list(f.layout.units),
-            "bias": _floats(f.run.b[last]) if last >= 0 else [],
-            "bias_std": _floats(np.sqrt(f.run.var_b[last])) if last >= 0 else [],
-            "drift_per_hour": _floats(3600 * f.run.d[last]) if last >= 0 else [],
+            "bias": _floats(end.b[0]) if has else [],
+            "bias_std": _floats(np.sqrt(end.var_b[0])) if has else [],
+            "drift_per_hour": _floats(3600 * end.d[0]) if has else [],
             "noise_std": _floats(f.noise.sigma),
             "bias_rw_per_sqrt_s": _floats(f.noise.bias_rw),
             "drift_rw": _floats(f.noise.drift_rw),

@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     from ftaudit.pipeline import Analysis
 
 PLOT_POINTS = 2000
+NIS_CHUNK = 1 << 18  # samples of filter outputs recomputed at a time for the NIS series
 
 
 def decimate_minmax(
@@ -120,10 +121,11 @@ def external_figure(
 ) -> str:
     """The filtered external effect per channel, events shaded."""
     m = len(f.layout.channels)
+    e = f.run.outputs(("e",))["e"]
     fig, axes = plt.subplots(m, 1, figsize=(11, 1.25 * m + 0.6), squeeze=False, sharex=True)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
-        tt, yy = decimate_minmax(t_s, _masked(f.run.e[:, k], f.layout.valid))
+        tt, yy = decimate_minmax(t_s, _masked(e[:, k], f.layout.valid))
         ax.plot(tt, yy, lw=0.8, color="tab:purple")
         _shade(ax, spans)
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
@@ -136,11 +138,12 @@ def external_figure(
 def bias_figure(t_s: np.ndarray, f: LayoutFilter, title: str) -> str:
     """Bias estimate with its 2-sigma band per channel."""
     m = len(f.layout.channels)
+    out = f.run.outputs(("b", "var_b"))
     fig, axes = plt.subplots(m, 1, figsize=(11, 1.1 * m + 0.6), squeeze=False, sharex=True)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
-        b = f.run.b[:, k]
-        sd = np.sqrt(np.maximum(f.run.var_b[:, k], 0))
+        b = out["b"][:, k]
+        sd = np.sqrt(np.maximum(out["var_b"][:, k], 0))
         tt, lo = decimate_minmax(t_s, b - 2 * sd)
         _, hi = decimate_minmax(t_s, b + 2 * sd)
         ax.fill_between(tt, lo, hi, color="tab:green", alpha=0.2, lw=0)
@@ -181,18 +184,25 @@ def detection_figure(
 
 
 def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray, int]:
-    """1 s means of the per-sample NIS over contact-free samples (NaN where there are none)."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        nis = np.sum(f.run.nu**2 / f.run.S, axis=1)
-    nis = np.where(mask | ~np.isfinite(nis), np.nan, nis)
+    """1 s means of the per-sample NIS over contact-free samples (NaN where there are none);
+    the filter's nu and S are recomputed a few seconds at a time."""
+    m = len(f.layout.channels)
     n = max(1, round(1.0 / dt))
-    nb = nis.size // n
+    nb = f.run.samples // n
     if nb == 0:
-        return np.array([]), f.run.nu.shape[1]
-    with np.errstate(invalid="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        means = np.nanmean(nis[: nb * n].reshape(nb, n), axis=1)
-    return np.repeat(means, n), f.run.nu.shape[1]
+        return np.array([]), m
+    chunk = n * max(1, NIS_CHUNK // n)
+    means = []
+    for a in range(0, nb * n, chunk):
+        b = min(a + chunk, nb * n)
+        out = f.run.outputs(("nu", "S"), a, b)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            nis = np.sum(out["nu"] ** 2 / out["S"], axis=1)
+        nis = np.where(mask[a:b] | ~np.isfinite(nis), np.nan, nis)
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            means.append(np.nanmean(nis.reshape(-1, n), axis=1))
+    return np.repeat(np.concatenate(means), n), m
 
 
 def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float) -> str:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftaudit import kernels
 from ftaudit.align import JointGrid, WrenchGrid
 from ftaudit.dynamics import Expected
 
@@ -100,7 +101,55 @@ def compute_residuals(
 
 
 def fit_statistics(layout: Layout) -> ChannelFit:
-    """Per-channel fit statistics of one layout over its valid samples."""
+    """Per-channel fit statistics of one layout over its valid samples: the sums of
+    :func:`fit_statistics_reference` in two compiled passes without copies (the same numbers:
+    numpy sums axis 0 row by row, as the kernel does)."""
+    valid = np.ascontiguousarray(layout.valid, dtype=bool)
+    n, mo = kernels.column_moments(
+        np.ascontiguousarray(layout.res, dtype=np.float64),
+        np.ascontiguousarray(layout.pred, dtype=np.float64),
+        np.ascontiguousarray(layout.meas, dtype=np.float64),
+        valid,
+        bool(valid.all()),
+    )
+    if n == 0:
+        nan = np.full(len(layout.channels), np.nan)
+        return ChannelFit(layout.channels, layout.units, 0, *([nan] * 8))
+    return _fit(layout, n, mean=mo[0], rms=np.sqrt(mo[3]), max_abs=mo[7], meas_std=np.sqrt(mo[6]),
+                pred_var=mo[4], cov=mo[5])  # fmt: skip
+
+
+def _fit(
+    layout: Layout,
+    n: int,
+    mean: np.ndarray,
+    rms: np.ndarray,
+    max_abs: np.ndarray,
+    meas_std: np.ndarray,
+    pred_var: np.ndarray,
+    cov: np.ndarray,
+) -> ChannelFit:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        explained = np.where(meas_std > 0, 1.0 - rms**2 / meas_std**2, np.nan)
+        gain = np.where(pred_var > 0, cov / pred_var, np.nan)
+        corr = np.where((pred_var > 0) & (rms > 0), cov / np.sqrt(pred_var) / rms, np.nan)
+    return ChannelFit(
+        channels=layout.channels,
+        units=layout.units,
+        samples=n,
+        rms=rms,
+        mean=mean,
+        max_abs=max_abs,
+        meas_std=meas_std,
+        explained=explained,
+        pred_std=np.sqrt(pred_var),
+        gain=gain,
+        corr=corr,
+    )
+
+
+def fit_statistics_reference(layout: Layout) -> ChannelFit:
+    """:func:`fit_statistics` with numpy on copies of the valid samples."""
     r = layout.res[layout.valid]
     m = layout.meas[layout.valid]
     if r.shape[0] == 0:
@@ -114,23 +163,8 @@ def fit_statistics(layout: Layout) -> ChannelFit:
     pc = p - p.mean(axis=0)
     pred_var = np.mean(pc**2, axis=0)
     cov = np.mean(pc * centred, axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        explained = np.where(meas_std > 0, 1.0 - rms**2 / meas_std**2, np.nan)
-        gain = np.where(pred_var > 0, cov / pred_var, np.nan)
-        corr = np.where((pred_var > 0) & (rms > 0), cov / np.sqrt(pred_var) / rms, np.nan)
-    return ChannelFit(
-        channels=layout.channels,
-        units=layout.units,
-        samples=int(r.shape[0]),
-        rms=rms,
-        mean=mean,
-        max_abs=np.abs(centred).max(axis=0),
-        meas_std=meas_std,
-        explained=explained,
-        pred_std=np.sqrt(pred_var),
-        gain=gain,
-        corr=corr,
-    )
+    max_abs = np.abs(centred).max(axis=0)
+    return _fit(layout, int(r.shape[0]), mean, rms, max_abs, meas_std, pred_var, cov)
 
 
 def residual_columns(res: Residuals) -> dict[str, np.ndarray]:

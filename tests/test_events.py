@@ -143,8 +143,8 @@ def test_false_events_stay_within_the_budget(tmp_path):
         )
         minutes += cfg.duration_s / 60
         for name, truth in (("joints", res.truth.joint_offset), ("base", res.truth.base_offset)):
-            f = a.events.filters[name]
-            z = (f.run.b - truth) / np.sqrt(f.run.var_b)
+            out = a.events.filters[name].run.outputs(("b", "var_b"))
+            z = (out["b"] - truth) / np.sqrt(out["var_b"])
             assert np.all(np.abs(z[-1]) < 4), (name, z[-1])
             zs.append(z[np.linspace(5000, len(z) - 1, 10).astype(int)].ravel())
             assert a.events.consistency[name].consistent
@@ -177,11 +177,11 @@ def test_slow_ramp_is_an_event_not_drift(tmp_path):
     assert "base" in e.layouts and "joints" in e.layouts
     assert e.peak_force_N == pytest.approx(60.0, rel=0.05)
     k = round(29.9 * RATE)
-    f = a.events.filters["base"]
-    z = (f.run.b[k] - res.truth.base_offset[k]) / np.sqrt(f.run.var_b[k])
+    out = a.events.filters["base"].run.outputs(("b", "var_b", "e"), k, k + 1)
+    z = (out["b"][0] - res.truth.base_offset[k]) / np.sqrt(out["var_b"][0])
     assert np.all(np.abs(z[:3]) < 5), z
     # and the external estimate carries the ramp
-    assert np.linalg.norm(f.run.e[k, :3]) == pytest.approx(60 * 19.9 / 20, rel=0.05)
+    assert np.linalg.norm(out["e"][0, :3]) == pytest.approx(60 * 19.9 / 20, rel=0.05)
 
 
 def test_event_attributes_on_the_demo_scenario(tmp_path):

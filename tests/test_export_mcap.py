@@ -150,8 +150,8 @@ def _check_contents(e: Exported, types: dict[str, str], topics: dict[str, list[M
     assert types == TYPES
     for layout, lay in (("joints", a.residuals.joints), ("base", a.residuals.base)):
         assert lay is not None
-        run = a.events.filters[layout].run
-        arrays = {"expected": lay.pred, "residual": lay.res, "external": run.e, "bias": run.b}
+        out = a.events.filters[layout].run.outputs(("e", "b"))
+        arrays = {"expected": lay.pred, "residual": lay.res, "external": out["e"], "bias": out["b"]}
         valid = lay.valid
         assert 0 < valid.sum() < valid.size  # the holes made invalid samples
         for q in QUANTITIES:

@@ -1,0 +1,302 @@
+"""Fast paths equal their plain references (issue 6): the compiled kernels operation for operation,
+the compact filter runs sample for sample, and the whole analysis summary.json for summary.json.
+
+Tolerances: most fast paths repeat numpy's arithmetic in numpy's order and are compared for
+equality; where the order of a sum differs (the detection statistic, the clock-offset normal
+equations, the partition's GLR) the results agree to rounding (1e-9 relative is allowed; what is
+seen is about 1e-12), and the decisions made on them (events, their extents) are identical.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from ftaudit import align, dynamics, events, export, kalman, kernels, pipeline, residuals
+from ftaudit import simulate as sim
+from ftaudit.config import AlignmentConfig, CellConfig, pose_matrix
+from ftaudit.records import LogFormat
+
+from .conftest import noisy_config
+
+RTOL = 1e-9
+
+
+# ------------------------------------------------------------------------------------------
+# the whole analysis
+
+
+@pytest.fixture(scope="module")
+def analyses(tmp_path_factory) -> tuple[pipeline.Analysis, pipeline.Analysis, Path]:
+    path = tmp_path_factory.mktemp("fast") / "log.mcap"
+    cfg = noisy_config(seed=11, duration_s=12.0, rest_s=2.0)
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_MCAP, cfg)
+    fast = pipeline.analyze(path, CellConfig())
+    ref = pipeline.analyze(path, CellConfig(), reference=True)
+    return fast, ref, path
+
+
+def _compare(x: Any, y: Any, where: str, out: list[str]) -> None:
+    if isinstance(x, dict):
+        assert set(x) == set(y), where
+        for k in x:
+            if k not in ("stage_seconds", "command"):
+                _compare(x[k], y[k], f"{where}.{k}", out)
+    elif isinstance(x, list):
+        assert len(x) == len(y), where
+        for i, (a, b) in enumerate(zip(x, y, strict=True)):
+            _compare(a, b, f"{where}[{i}]", out)
+    elif isinstance(x, float) and isinstance(y, float):
+        if not math.isclose(x, y, rel_tol=RTOL, abs_tol=1e-300):
+            out.append(f"{where}: {x!r} != {y!r}")
+    elif x != y:
+        out.append(f"{where}: {x!r} != {y!r}")
+
+
+def test_summary_of_the_fast_path_equals_the_reference(analyses):
+    fast, ref, _ = analyses
+    assert fast.events.events, "the log must have events for the comparison to mean much"
+    a = json.loads(json.dumps(pipeline.summary(fast)))
+    b = json.loads(json.dumps(pipeline.summary(ref)))
+    diffs: list[str] = []
+    _compare(a, b, "summary", diffs)
+    assert not diffs, "\n".join(diffs[:20])
+    assert np.array_equal(fast.events.mask, ref.events.mask)
+    for name in fast.events.statistic:
+        np.testing.assert_allclose(
+            fast.events.statistic[name], ref.events.statistic[name], rtol=RTOL, atol=1e-12
+        )
+
+
+def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
+    """The row-group writer gives the table DataFrame.to_parquet(index=False) gives, with the
+    filter outputs of a full run_filter, and the same schema (pandas metadata included)."""
+    fast, _, _ = analyses
+    path = tmp_path / "fast.parquet"
+    extra = pipeline.sample_columns(fast)
+    export.write_residuals(path, fast.residuals, fast.events, extra)
+    cols = residuals.residual_columns(fast.residuals)
+    for f in fast.events.filters.values():
+        r = f.run
+        full = kalman.run_filter(r.z, r.event, r.valid, r.dt, r.params)
+        for k, ch in enumerate(f.layout.channels):
+            cols[f"{ch}_ext"] = full.e[:, k]
+            cols[f"{ch}_bias"] = full.b[:, k]
+    cols["event"] = fast.events.mask
+    cols.update(extra)
+    pd.DataFrame(cols).to_parquet(tmp_path / "ref.parquet", index=False)
+    got, want = pq.read_table(path), pq.read_table(tmp_path / "ref.parquet")
+    assert got.schema.equals(want.schema, check_metadata=True)
+    assert got.equals(want)
+
+
+# ------------------------------------------------------------------------------------------
+# kernels against numpy and SciPy
+
+
+def test_interp_columns_is_np_interp():
+    rng = np.random.default_rng(1)
+    ts = 10**18 + np.cumsum(rng.integers(800_000, 1_200_000, 5000)).astype(np.int64)
+    values = rng.standard_normal((5000, 5))
+    rows = rng.permutation(5000)  # any row order, as align's stamp order
+    cols = np.array([4, 0, 2])
+    grid = ts[0] - 3_000_000 + np.arange(5200, dtype=np.int64) * 1_000_000
+    grid = np.sort(np.r_[grid, ts[::7]])  # points exactly on knots too
+    got = align._interp_rows(ts, values, rows, cols, grid)
+    want = align._interp(ts, values[rows][:, cols], grid)
+    assert np.array_equal(got, want)
+
+
+def test_interval_valid_equals_searchsorted():
+    rng = np.random.default_rng(2)
+    ts = np.cumsum(rng.integers(1, 5, 3000) * 1000).astype(np.int64)
+    ts = np.delete(ts, np.arange(500, 540))  # a gap
+    grid = np.arange(ts[0] - 5000, ts[-1] + 5000, 700, dtype=np.int64)
+    for max_dt in (1000.0, 2500.0, 3000.0):
+        fast = align._interval_valid(ts, grid, max_dt)
+        assert np.array_equal(fast, align._interval_valid(ts, grid, max_dt, reference=True))
+
+
+@pytest.mark.parametrize(
+    "x",
+    [
+        np.random.default_rng(3).standard_normal(300_001),
+        np.random.default_rng(4).standard_normal(300_000),
+        np.cumsum(np.random.default_rng(5).standard_normal(200_000)),  # drift: a biased sample
+        np.round(np.random.default_rng(6).standard_normal(150_000) * 2),  # many ties
+        np.sort(np.random.default_rng(7).standard_normal(100_000)),
+        np.full(70_000, 3.5),
+        np.random.default_rng(8).standard_normal(999),
+    ],
+)
+def test_median_is_np_median(x):
+    m = kernels.median(x)
+    assert m == np.median(x)
+    assert kernels.median(x, m) == np.median(np.abs(x - m))
+
+
+def test_masked_cumsum_is_np_cumsum():
+    rng = np.random.default_rng(9)
+    z = rng.standard_normal((4000, 6))
+    ok = rng.random(4000) > 0.2
+    C = np.zeros((4001, 6))
+    np.cumsum(np.where(ok[:, None], z, 0.0), axis=0, out=C[1:])
+    assert np.array_equal(kernels.masked_cumsum(z, ok), C)
+
+
+@pytest.mark.parametrize("share", [1.0, 0.7, 0.0])
+def test_fit_statistics_equals_the_numpy_reference(share):
+    rng = np.random.default_rng(10)
+    M = 20_000
+    pred = rng.standard_normal((M, 4)) * [1, 5, 10, 0.1]
+    meas = pred * 1.03 + rng.standard_normal((M, 4)) * 0.2 + 1.5
+    lay = residuals.Layout(
+        channels=tuple("abcd"),
+        units=("N",) * 4,
+        meas=meas,
+        pred=pred,
+        res=meas - pred,
+        valid=rng.random(M) < share,
+    )
+    a, b = residuals.fit_statistics(lay), residuals.fit_statistics_reference(lay)
+    for f in fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert np.array_equal(x, y, equal_nan=True), f.name
+        else:
+            assert x == y, f.name
+
+
+def test_to_sensor_equals_the_numpy_form():
+    w = np.random.default_rng(11).standard_normal((5000, 6))
+    T = pose_matrix((0.02, -0.01, 0.08), (0.1, -0.2, 0.4))
+    got, want = dynamics._to_sensor(w, T), dynamics._to_sensor_reference(w, T)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-14)
+    assert np.array_equal(dynamics._to_sensor(w, np.eye(4)), w)
+
+
+# ------------------------------------------------------------------------------------------
+# compact filter runs
+
+
+def _filter_data(M: int = 30_000, m: int = 5, seed: int = 12):
+    rng = np.random.default_rng(seed)
+    sigma = rng.uniform(0.05, 0.5, m)
+    z = np.cumsum(rng.normal(0, 1e-3, (M, m)), axis=0) + rng.normal(0, 1, (M, m)) * sigma
+    event = np.zeros(M, dtype=bool)
+    for a in (5000, 12_000, 20_000):
+        event[a : a + 900] = True
+        z[a : a + 900] += rng.normal(0, 20, m) * sigma
+    valid = rng.random(M) > 0.01
+    z[rng.integers(0, M, 20), rng.integers(0, m, 20)] = np.nan
+    p = kalman.FilterParams(
+        R=sigma**2,
+        q_b=(0.05 * sigma) ** 2,
+        q_d=(0.01 * sigma) ** 2,
+        q_e=(20 * sigma) ** 2,
+        p0_b=(10 * sigma) ** 2,
+        p0_d=(0.1 * sigma) ** 2,
+        p0_e=(10 * sigma) ** 2,
+        b0=np.zeros(m),
+    )
+    return z, event, valid, 1e-3, p
+
+
+def test_track_gives_the_full_runs_outputs_exactly():
+    z, event, valid, dt, p = _filter_data()
+    full = kalman.run_filter(z, event, valid, dt, p)
+    track = kalman.track_filter(z, event, valid, dt, p, cumulative=True)
+    C, _ = events.cumulative(events.normalised_innovations(full, valid), valid)
+    assert track.cum is not None and np.array_equal(track.cum, C)
+    M = z.shape[0]
+    for a, b in [(0, M), (0, 1), (M - 1, M), (4095, 4097), (8192, 8192), (12_345, 23_456)]:
+        part = track.rows(a, b)
+        for f in fields(kalman.FilterRun):
+            want = getattr(full, f.name)[a:b]
+            assert np.array_equal(getattr(part, f.name), want, equal_nan=True), (f.name, a, b)
+    last = track.last()
+    assert all(
+        np.array_equal(getattr(last, f.name), getattr(full, f.name)[-1:], equal_nan=True)
+        for f in fields(kalman.FilterRun)
+    )
+    window = kalman.OutputWindow(track, ("nu_q", "S_q"), span=1000)
+    for a, b in [(100, 150), (120, 900), (5000, 5010), (2000, 9000)]:
+        got = window.get(a, b)
+        assert np.array_equal(got["nu_q"], full.nu_q[a:b], equal_nan=True)
+        assert np.array_equal(got["S_q"], full.S_q[a:b])
+
+
+def test_detection_equals_the_reference_per_detector():
+    """Two layouts and their fusion in one compiled pass: the same detections as
+    detect_reference on each detector's stacked sums, peaks and maxima to rounding."""
+    rng = np.random.default_rng(13)
+    M = 40_000
+    wj, wb = rng.standard_normal((M, 7)), rng.standard_normal((M, 6))
+    for a, n, s in ((3000, 300, 1.2), (15_000, 2500, 0.25), (30_000, 20, 4.0)):
+        wj[a : a + n] += s
+        wb[a : a + n] -= s / 2
+    vj = rng.random(M) > 0.005
+    vb = vj & (rng.random(M) > 0.005)
+    wj[~vj], wb[~vb] = 0.0, 0.0
+    Cj, cvj = events.cumulative(wj, vj)
+    Cb, cvb = events.cumulative(wb, vb)
+    Cf, cvf = events.cumulative(np.hstack([wj, wb]), vj & vb)
+    th = events.thresholds(
+        {"joints": 7, "base": 6, "fused": 13}, 1000.0, (0.005, 0.02, 0.1, 0.5, 2.0),
+        CellConfig().detection,
+    )  # fmt: skip
+    C = {
+        "joints": events.Cumulative((Cj,), cvj),
+        "base": events.Cumulative((Cb,), cvb),
+        "fused": events.Cumulative((Cj, Cb), cvf),
+    }
+    found, stat = events.detect(C, th)
+    want: list[events.Detection] = []
+    for name, (Cn, cv) in {"joints": (Cj, cvj), "base": (Cb, cvb), "fused": (Cf, cvf)}.items():
+        d, s = events.detect_reference(name, Cn, cv, th)
+        want += d
+        np.testing.assert_allclose(stat[name], s, rtol=RTOL, atol=1e-12)
+    assert len(found) == len(want) > 3
+    for x, y in zip(found, want, strict=True):
+        assert (x.detector, x.start, x.end, x.window) == (y.detector, y.start, y.end, y.window)
+        assert math.isclose(x.peak_T, y.peak_T, rel_tol=RTOL)
+    a, b = 2900, 5000
+    assert events.partition(C["fused"], a, b, 60.0) == events.partition(Cf, a, b, 60.0, True)
+    assert events.partition(Cj, 0, M - 1, 60.0) == events.partition(Cj, 0, M - 1, 60.0, True)
+
+
+def test_estimate_noise_equals_the_numpy_reference():
+    z, _, valid, dt, _ = _filter_data(M=60_000, seed=14)
+    z = np.where(np.isfinite(z), z, 0.0)
+    fast = events.estimate_noise(z, valid, dt)
+    ref = events.estimate_noise(z, valid, dt, reference=True)
+    assert all(np.array_equal(a, b) for a, b in zip(fast, ref, strict=True))
+
+
+def test_clock_offset_search_equals_the_lag_by_lag_reference():
+    cfg = replace(noisy_config(seed=15, duration_s=6.0), clock_offset_s=0.0013)
+    result = sim.simulate(cfg)
+    acfg = AlignmentConfig()
+    grid, _ = align.align_joints(
+        result.joints, np.arange(len(result.joints.names)), acfg, reference=True
+    )
+    exp = dynamics.expected_wrenches(result.robot, grid.q, grid.v, grid.a)
+    robot = result.robot
+
+    def ee(idx: np.ndarray) -> np.ndarray:
+        return dynamics.frame_positions(robot, grid.q[idx], robot.ee_frame)
+
+    for kw in ({}, {"ee_position": ee, "sensor_pose": robot.sensor_pose}):
+        fast = align.estimate_clock_offset(grid, exp.base, result.base, acfg, **kw)  # type: ignore[arg-type]
+        ref = align.estimate_clock_offset(grid, exp.base, result.base, acfg, reference=True, **kw)  # type: ignore[arg-type]
+        assert math.isclose(fast[0], ref[0], rel_tol=RTOL)
+        assert math.isclose(fast[1], ref[1], rel_tol=1e-6)
+        assert abs(fast[0] - 0.0013) < 2e-4
