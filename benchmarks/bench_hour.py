@@ -348,7 +348,9 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
             tw = time.perf_counter()
             outputs.stage(name, write)
             written[name] = time.perf_counter() - tw
+        tw = time.perf_counter()
         outputs.commit()
+        written["commit (sha256, rename)"] = time.perf_counter() - tw
     t_outputs = time.perf_counter() - t
     wall = time.perf_counter() - t0
     peaks = sampler.stop()
@@ -540,48 +542,82 @@ def child_naive(log: Path, minutes: float, out: Path, ftaudit_out: Path | None) 
 # floors
 
 
-def floors(samples: int, messages: int) -> dict[str, str]:
-    """Rough floor per stage on this machine: micro-benchmarks of the unavoidable work, scaled
-    to the log (what remains after every avoidable copy and pass is gone)."""
-    import pinocchio as pin
+def floors(samples: int, passes: int, figures_s: float) -> dict[str, str]:
+    """Floor per stage on this machine: the work that stays once every avoidable copy, pass and
+    Python loop is gone, i.e. the compiled kernels and library calls each stage cannot do
+    without, timed here on N = 200 000 synthetic samples (13 channels) and scaled to the log.
+    Run in the parent process, after the children."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
-    from ftaudit import dynamics, model
+    from ftaudit import align, dynamics, events, kalman, kernels, model
+    from ftaudit.config import CellConfig
 
-    robot = model.load_robot(model.RobotSpec(name="lwa4d"))
-    n = 100_000
+    n = 200_000
+    scale = samples / n
     rng = np.random.default_rng(0)
+    robot = model.load_robot(model.RobotSpec(name="lwa4d"))
     q, v, a = (rng.uniform(-1, 1, (n, 7)) for _ in range(3))
-    ff = dynamics._free_flyer(robot.pin_model)
-    Q = np.zeros((n, 14))
-    Q[:, 6], Q[:, 7:] = 1.0, q
-    V, A = np.zeros((n, 13)), np.zeros((n, 13))
-    V[:, 6:], A[:, 6:] = v, a
-    pool = pin.ModelPool(ff, 2)
-    t = time.perf_counter()
-    pin.rneaInParallel(2, pool, Q.T, V.T, A.T)
-    rnea = (time.perf_counter() - t) / n
-    x = rng.standard_normal((samples, 13))
-    t = time.perf_counter()
-    x.sum(axis=0)
-    sweep = time.perf_counter() - t  # one read pass over (M, 13) float64
-    t = time.perf_counter()
-    np.cumsum(x, axis=0)
-    cum = time.perf_counter() - t
-    del x
+    z = rng.standard_normal((n, 13))
+    valid = np.ones(n, dtype=bool)
+    ts = np.arange(n, dtype=np.int64) * PERIOD_NS
+    cols = np.arange(7)
+
+    def best(job: Any) -> float:
+        job()  # compile or load the kernels first
+        times = []
+        for _ in range(2):
+            t = time.perf_counter()
+            job()
+            times.append(time.perf_counter() - t)
+        return min(times) * scale
+
+    interp = best(lambda: kernels.interp_columns(ts, q, np.arange(n), cols, ts + 300_000))
+    savgol = best(lambda: align._savgol(v, 51, 3, 1, 1e-3))
+    rnea = best(lambda: dynamics.expected_wrenches(robot, q, v, a))
+    track = best(lambda: kalman.track_filter(
+        z, valid & False, valid, 1e-3, kalman.FilterParams(*(np.ones(13),) * 8), cumulative=True,
+        block=10,
+    ))  # fmt: skip
+    noise = best(lambda: events.estimate_noise(z, valid, 1e-3))
+    C, cv = events.cumulative(z, valid)
+    th = events.thresholds(
+        {"joints": 7, "base": 6, "fused": 13}, 1000.0, (0.005, 0.02, 0.1, 0.5, 2.0),
+        CellConfig().detection,
+    )  # fmt: skip
+    Cj, Cb = np.ascontiguousarray(C[:, :7]), np.ascontiguousarray(C[:, 7:])
+    det_C = {
+        "joints": events.Cumulative((Cj,), cv),
+        "base": events.Cumulative((Cb,), cv),
+        "fused": events.Cumulative((Cj, Cb), cv),
+    }
+    detect = best(lambda: events.detect(det_C, th))
+    table = pa.table({f"c{i}": rng.standard_normal(n) for i in range(72)})
+
+    def parquet() -> None:
+        with tempfile.TemporaryDirectory() as d:
+            pq.write_table(table, Path(d) / "t.parquet", compression="snappy", use_dictionary=False)
+
+    encode = best(parquet)
+    per_pass = track + noise + detect
     return {
         "read": "the other helper's stage (bench_read.py: read + decompress floor)",
-        "align": f"~{4 * sweep:.2f} s (interpolate 27 columns once, one Savitzky-Golay pass)",
-        "dynamics": f"~{rnea * samples:.2f} s (pin.rneaInParallel, 2 threads, {rnea * 1e6:.2f} us"
-        "/sample on the free-flyer model)",
-        "residuals": f"~{3 * sweep:.2f} s (offset search on a 50k subsample, interpolation, "
-        "subtraction, fit statistics)",
-        "filter": f"~{(4 + 2) * cum:.2f} s per pass (filter kernel + cumulative sums, noise "
-        "estimate, window statistics); x passes",
+        "align": f"~{3 * interp + savgol:.2f} s (27 columns interpolated {interp:.2f} s per 7; "
+        f"Savitzky-Golay {savgol:.2f} s)",
+        "dynamics": f"~{rnea:.2f} s (compiled RNEA, 2 threads, {rnea / samples * 1e6:.2f} us/"
+        "sample)",
+        "residuals": f"~{2 * interp:.2f} s + 0.4 s (wrench interpolated twice; offset search on "
+        "a 50k subsample, fixed)",
+        "filter": f"~{passes * per_pass:.2f} s ({passes} passes x (filter {track:.2f} + noise "
+        f"{noise:.2f} + detection {detect:.2f} s) on 13 channels, layouts on 2 threads "
+        "not counted)",
         "detectability": "~0.2 s (2000 poses; independent of the log length)",
-        "noise": "~0.1 s (static segments only)",
+        "noise": "~0.1 s (static segments only; the per-channel spreads of the rest)",
         "sweep": "~0.3 s (2000 poses x 65 noise levels; independent of the log length)",
-        "outputs": f"~{2 * cum:.2f} s + parquet encoding of {samples} rows x 72 columns",
-        "figures": "~2-3 s (matplotlib layout and PNG encoding, 2 forked workers)",
+        "summary": "-",
+        "figures": f"~{figures_s:.1f} s as measured: matplotlib's layout and PNG encoding, "
+        "mostly independent of the log length",
+        "outputs": f"~{encode:.2f} s (parquet encoding of 72 float64 columns, snappy)",
     }
 
 
@@ -655,7 +691,7 @@ def main() -> None:
     r = run_child(["--child", str(log), str(out)])
     st = r["stage_seconds"]
     M, msgs, hours = r["samples"], r["messages"], r["duration_s"] / 3600
-    fl = floors(M, msgs)
+    fl = floors(M, r["passes"], r["figures_s"])
     print(
         f"\nftaudit analyze (instrumented, fresh process): {msgs:,} messages, {M:,} grid samples, "
         f"{r['duration_s']:.0f} s of log, {r['events']} events, {r['passes']} detection passes"
@@ -675,7 +711,7 @@ def main() -> None:
     print(
         "    outputs: "
         + ", ".join(f"{k} {v:.2f} s" for k, v in r["written_s"].items())
-        + " (staged, then renamed into place)"
+        + " (each staged to a temporary file, then all renamed into place)"
     )
     wall = r["wall_s"]
     print(

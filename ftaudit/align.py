@@ -18,10 +18,11 @@ with positions only, v and a are the first and second derivatives of q.
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_filter
+from scipy.signal import savgol_coeffs, savgol_filter
 
 from ftaudit import dynamics, kernels
 from ftaudit.config import AlignmentConfig, TimeSource
@@ -284,7 +285,7 @@ def align_joints(
     dt = period_ns * 1e-9
     if has_v:
         v = interp(stream.velocity)
-        a = savgol_filter(v, w, cfg.accel_polyorder, deriv=1, delta=dt, axis=0, mode="interp")
+        a = _savgol(v, w, cfg.accel_polyorder, 1, dt, reference)
     else:
         findings.append(
             Finding(
@@ -293,8 +294,8 @@ def align_joints(
                 f"{stream.topic}: no velocities logged; v and a estimated from positions",
             )
         )
-        v = savgol_filter(q, w, cfg.accel_polyorder, deriv=1, delta=dt, axis=0, mode="interp")
-        a = savgol_filter(q, w, cfg.accel_polyorder, deriv=2, delta=dt, axis=0, mode="interp")
+        v = _savgol(q, w, cfg.accel_polyorder, 1, dt, reference)
+        a = _savgol(q, w, cfg.accel_polyorder, 2, dt, reference)
     # The derivative window must not straddle a gap: widen the invalid mask by half a window.
     valid = _erode(valid, w // 2)
     tau = interp(stream.effort) if has_tau else None
@@ -312,6 +313,46 @@ def align_joints(
         ),
         findings,
     )
+
+
+def _savgol(
+    x: np.ndarray, w: int, polyorder: int, deriv: int, dt: float, reference: bool = False
+) -> np.ndarray:
+    """``savgol_filter(x, w, polyorder, deriv=deriv, delta=dt, axis=0, mode="interp")``: the
+    interior compiled (its correlation in ndimage's order, the columns split over two threads),
+    the ends by savgol_filter itself on the first and last window (the polynomial fits of
+    ``mode="interp"``): the same numbers. ``reference``: savgol_filter on the whole array."""
+
+    def plain(y: np.ndarray) -> np.ndarray:
+        return np.asarray(
+            savgol_filter(y, w, polyorder, deriv=deriv, delta=dt, axis=0, mode="interp")
+        )
+
+    M, m = x.shape
+    if reference or M < 4 * w or w % 2 == 0:
+        return plain(x)
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    fw = np.ascontiguousarray(savgol_coeffs(w, polyorder, deriv=deriv, delta=dt)[::-1])
+    symmetric = kernels.correlation_symmetry(fw)
+    out = np.empty_like(x)
+    groups = [g for g in np.array_split(np.arange(m), 2) if g.size]
+    with ThreadPoolExecutor(len(groups)) as pool:  # the kernel releases the GIL
+        jobs = [
+            pool.submit(
+                kernels.correlate_columns,
+                x[:, g[0] : g[-1] + 1],
+                fw,
+                symmetric,
+                out[:, g[0] : g[-1] + 1],
+            )
+            for g in groups
+        ]
+        for job in jobs:
+            job.result()
+    half = w // 2
+    out[:half] = plain(x[:w])[:half]
+    out[M - half :] = plain(x[M - w :])[w - half :]
+    return out
 
 
 def _erode(valid: np.ndarray, half: int) -> np.ndarray:

@@ -17,7 +17,9 @@ sensor's tare. Both the reference loop (sum of ``data.f`` over the root's childr
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,14 +56,27 @@ class Expected:
 
 
 def expected_wrenches(
-    robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray, *, threads: int = 2
+    robot: RobotModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    *,
+    threads: int = 2,
+    compiled: bool = True,
 ) -> Expected:
-    """Batched RNEA for joint torques and base wrench (free-flyer model, ``pin.rneaInParallel``).
+    """Joint torques and base wrench of every sample by the recursive Newton-Euler algorithm.
 
     q, v, a: (N, dof) rad, rad/s, rad/s^2 (m, m/s, m/s^2 for prismatic joints), model order.
-    The root joint is a free flyer at identity with zero velocity and acceleration: its 6 torque
-    components are the wrench the mount exerts on the robot in ``F_0`` (LOCAL = ``F_0`` at
-    identity); its negation is the robot-on-mount wrench, then moved into ``F_b``.
+    For chains of one-dof revolute and prismatic joints (every built-in robot, URDF and DH
+    model) the RNEA runs compiled (``kernels.rnea_chain``: pinocchio's algorithm and
+    conventions on the model's own joint placements and inertias, samples split over
+    ``threads``); the base wrench is then minus the forces the root's children receive, moved
+    to ``F_0``, as in :func:`expected_wrenches_reference`. Otherwise, or with
+    ``compiled=False``, pinocchio's batched RNEA on a free-flyer copy of the model
+    (``pin.rneaInParallel``): the root joint is a free flyer at identity with zero velocity and
+    acceleration, its 6 torque components are the wrench the mount exerts on the robot in
+    ``F_0`` (LOCAL = ``F_0`` at identity), whose negation is the robot-on-mount wrench. Either
+    way the wrench is then moved into ``F_b``.
     """
     q, v, a = _check_motion(robot, q, v, a)
     if not isinstance(threads, int) or threads < 1:
@@ -69,7 +84,25 @@ def expected_wrenches(
     n, dof = q.shape
     tau = np.empty((n, dof))
     wrench0 = np.empty((n, 6))
-    if n:
+    chain = _chain(robot.pin_model) if compiled else None
+    if n and chain is not None:
+        parts = np.linspace(0, n, min(threads, max(1, n // 10_000)) + 1).astype(int)
+
+        c = chain
+
+        def run(start: int, stop: int) -> None:
+            kernels.rnea_chain(
+                c.parent, c.kind, c.axis, c.col, c.Rp, c.pp, c.mass, c.com, c.Ic, c.gravity,
+                q, v, a, start, stop, tau, wrench0,
+            )  # fmt: skip
+
+        if parts.size > 2:
+            with ThreadPoolExecutor(parts.size - 1) as pool:  # the kernel releases the GIL
+                for f in [pool.submit(run, int(s), int(e)) for s, e in itertools.pairwise(parts)]:
+                    f.result()
+        else:
+            run(0, n)
+    elif n:
         ff = _free_flyer(robot.pin_model)
         pool = pin.ModelPool(ff, threads)
         for start in range(0, n, CHUNK):
@@ -90,6 +123,63 @@ def expected_wrenches(
             tau[start:stop] = T[6:].T
             wrench0[start:stop] = -T[:6].T
     return Expected(tau=tau, base=_to_sensor(wrench0, robot.sensor_pose))
+
+
+_KINDS = {
+    "JointModelRX": (kernels.RX, (1.0, 0.0, 0.0)),
+    "JointModelRY": (kernels.RY, (0.0, 1.0, 0.0)),
+    "JointModelRZ": (kernels.RZ, (0.0, 0.0, 1.0)),
+    "JointModelRevoluteUnaligned": (kernels.R_AXIS, None),
+    "JointModelPX": (kernels.PX, (1.0, 0.0, 0.0)),
+    "JointModelPY": (kernels.PY, (0.0, 1.0, 0.0)),
+    "JointModelPZ": (kernels.PZ, (0.0, 0.0, 1.0)),
+    "JointModelPrismaticUnaligned": (kernels.P_AXIS, None),
+}
+
+
+@dataclass(frozen=True)
+class _Chain:
+    """A model as kernels.rnea_chain's arrays, one row per joint (see there)."""
+
+    parent: np.ndarray
+    kind: np.ndarray
+    axis: np.ndarray
+    col: np.ndarray
+    Rp: np.ndarray
+    pp: np.ndarray
+    mass: np.ndarray
+    com: np.ndarray
+    Ic: np.ndarray
+    gravity: np.ndarray
+
+
+def _chain(model: Any) -> _Chain | None:
+    """The model as kernels.rnea_chain's arrays, or None when a joint is not one of the one-dof
+    kinds it knows."""
+    nj = model.njoints - 1
+    if nj < 1 or model.nq != nj or model.nv != nj:
+        return None
+    parent = np.empty(nj, dtype=np.int64)
+    kind = np.empty(nj, dtype=np.int64)
+    axis = np.empty((nj, 3))
+    col = np.empty(nj, dtype=np.int64)
+    Rp, pp = np.empty((nj, 3, 3)), np.empty((nj, 3))
+    mass, com, Ic = np.empty(nj), np.empty((nj, 3)), np.empty((nj, 3, 3))
+    for i in range(nj):
+        joint = model.joints[i + 1]
+        known = _KINDS.get(joint.shortname())
+        if known is None or joint.nv != 1:
+            return None
+        kind[i] = known[0]
+        axis[i] = known[1] if known[1] is not None else np.asarray(joint.extract().axis)
+        parent[i] = model.parents[i + 1] - 1
+        col[i] = joint.idx_v
+        M = model.jointPlacements[i + 1]
+        Rp[i], pp[i] = M.rotation, M.translation
+        body = model.inertias[i + 1]
+        mass[i], com[i], Ic[i] = body.mass, body.lever, body.inertia
+    gravity = np.array(model.gravity.linear, dtype=np.float64)
+    return _Chain(parent, kind, axis, col, Rp, pp, mass, com, Ic, gravity)
 
 
 def expected_wrenches_reference(

@@ -358,7 +358,15 @@ def detect(
     Ca = groups[0]
     Cb = groups[1] if len(groups) > 1 else np.empty((M + 1, 0))
     use = np.array([[any(p is g for p in C[n].parts) for g in (Ca, Cb)] for n in names])
-    cvs = np.stack([C[n].cv for n in names])
+    base = C[names[0]].cv.base
+    if (
+        isinstance(base, np.ndarray)
+        and base.shape == (len(names), M + 1)
+        and all(C[n].cv.ctypes.data == base[i].ctypes.data for i, n in enumerate(names))
+    ):
+        cvs = base  # the counts are rows of one array already (analyse_events makes them so)
+    else:
+        cvs = np.stack([C[n].cv for n in names])
     on = np.array([th.on[n] for n in names], dtype=float)
     off = np.array([th.off[n] for n in names], dtype=float)
     t_max = np.zeros((len(names), M))
@@ -369,7 +377,7 @@ def detect(
         count = kernels.window_alarms(Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks)
         if count <= cap:
             break
-        cap = count
+        cap = count  # the maxima come out the same when run again
     alarms, peaks = alarms[:count], peaks[:count]
     order = np.lexsort((alarms[:, 2], alarms[:, 1], alarms[:, 0]))
     found: list[Detection] = []
@@ -792,7 +800,11 @@ def _track(
     params: dict[str, kalman.FilterParams],
     cumulative: bool,
 ) -> kalman.FilterTrack:
-    return kalman.track_filter(lay.res, mask, lay.valid, dt, params[name], cumulative=cumulative)
+    """The layout's filter run as a track, with the block sums its NIS check will need."""
+    block = max(1, round(NOISE_BLOCK_S / dt))
+    return kalman.track_filter(
+        lay.res, mask, lay.valid, dt, params[name], cumulative=cumulative, block=block
+    )
 
 
 def _detect_reference(
@@ -882,15 +894,17 @@ def analyse_events(
         else:
             track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=True)
             runs = _per_layout(track, layouts)
-            C = {
-                name: Cumulative((_cum(runs[name]),), valid_count(lay.valid))
-                for name, lay in layouts.items()
-            }
+            # the valid counts of the detectors as rows of one array, which detect() uses as it is
+            valid = [lay.valid for lay in layouts.values()]
             if "fused" in dof:
-                both = layouts["joints"].valid & layouts["base"].valid
-                C["fused"] = Cumulative(
-                    (C["joints"].parts[0], C["base"].parts[0]), valid_count(both)
-                )
+                valid.append(layouts["joints"].valid & layouts["base"].valid)
+            cvs = np.zeros((len(valid), M + 1))
+            for row, v in zip(cvs, valid, strict=True):
+                np.cumsum(v, out=row[1:])
+            C = {name: Cumulative((_cum(runs[name]),), cvs[i]) for i, name in enumerate(layouts)}
+            if "fused" in dof:
+                C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
+            del valid
             found, stat = detect(C, th)
             quiet = {name: kalman.OutputWindow(r, ("nu_q", "S_q")) for name, r in runs.items()}
         # a segment mostly inside the span the run had frozen is tested against the bias error
@@ -1001,24 +1015,27 @@ def _consistency(
     """
     n = max(1, round(NOISE_BLOCK_S / dt))
     m = f.layout.res.shape[1]
-    if reference:
-        r = f.run
-        full = kalman.run_filter(r.z, r.event, r.valid, r.dt, r.params)
+    r = f.run
+    full = kalman.run_filter(r.z, r.event, r.valid, r.dt, r.params) if reference else None
+    # the block sums the filter run made as it ran, when its event mask is the reported one
+    made = r.block == n and r.blocks is not None and r.block_full is not None
+    made = made and (r.event is mask or np.array_equal(r.event, mask))
 
-        def block_nis(ok: np.ndarray) -> np.ndarray:
+    def block_nis(contact_free: bool) -> np.ndarray:
+        ok = f.layout.valid & ~mask if contact_free else f.layout.valid
+        if full is not None:
             return _block_nis_reference(full, ok, n)
+        if made and r.blocks is not None and r.block_full is not None:
+            row = 0 if contact_free else 1
+            return np.asarray(np.sum((r.blocks[row] / np.sqrt(n)) ** 2, axis=1)[r.block_full[row]])
+        return _block_nis(r, ok, n)
 
-    else:
-
-        def block_nis(ok: np.ndarray) -> np.ndarray:
-            return _block_nis(f.run, ok, n)
-
-    nis = block_nis(f.layout.valid & ~mask)
+    nis = block_nis(True)
     basis = "contact-free"
     if nis.size < MIN_QUIET_BLOCKS:
         # events cover (nearly) the whole log: judge on every valid block instead, which is
         # itself a sign that the noise model is wrong
-        nis = block_nis(f.layout.valid)
+        nis = block_nis(False)
         basis = "all (too little contact-free data)"
     n = nis.size
     if n == 0:

@@ -35,13 +35,14 @@ invalid samples are not published.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import tempfile
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 import pandas as pd
@@ -104,6 +105,7 @@ class OutputSet:
         self.folder = folder
         self.force = force
         self._staged: dict[str, Path] = {}
+        self._digests: dict[str, str] = {}  # sha256 that a writer took of what it wrote
 
     def _manifest(self) -> dict[str, str]:
         path = self.folder / MANIFEST
@@ -131,8 +133,9 @@ class OutputSet:
                     "not overwriting it: pass --force or choose another -o"
                 )
 
-    def stage(self, name: str, write: Callable[[Path], None]) -> None:
-        """Write one output to its temporary file (``write(path)``)."""
+    def stage(self, name: str, write: Callable[[Path], str | None]) -> None:
+        """Write one output to its temporary file (``write(path)``; a writer may return the
+        sha256 hex digest of the bytes it wrote, so that commit need not read them again)."""
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=self.folder)
@@ -140,19 +143,24 @@ class OutputSet:
         except OSError as err:
             raise ReportError(f"cannot write into '{self.folder}': {err.strerror}") from err
         self._staged[name] = Path(tmp)
-        write(Path(tmp))
+        digest = write(Path(tmp))
         os.chmod(tmp, 0o666 & ~_umask())
+        if isinstance(digest, str):
+            self._digests[name] = digest
 
     def discard(self) -> None:
         """Remove every staged file; the folder is as it was."""
         for tmp in self._staged.values():
             tmp.unlink(missing_ok=True)
         self._staged.clear()
+        self._digests.clear()
 
     def commit(self) -> list[Path]:
         """Rename the staged files into place, drop stale outputs, record the manifest."""
         old = self._manifest()
-        files = {name: _sha256(tmp) for name, tmp in self._staged.items()}
+        files = {
+            name: self._digests.get(name) or _sha256(tmp) for name, tmp in self._staged.items()
+        }
         manifest = json.dumps({"tool": "ftaudit", "files": files}, indent=2) + "\n"
         self.stage(MANIFEST, lambda p: write_text(p, manifest))
         try:
@@ -163,6 +171,7 @@ class OutputSet:
             raise ReportError(f"cannot write into '{self.folder}': {err.strerror}") from err
         written = [self.folder / n for n in self._staged if n != MANIFEST]
         self._staged.clear()
+        self._digests.clear()
         for name, digest in old.items():
             stale = self.folder / name
             if name not in files and stale.is_file() and _sha256(stale) == digest:
@@ -238,16 +247,35 @@ def residuals_table(
     return cols
 
 
+class _HashingFile(io.RawIOBase):
+    """A write-only file that passes the bytes on to ``out`` and takes their sha256."""
+
+    def __init__(self, out: BinaryIO) -> None:
+        self.out, self.digest, self.size = out, hashlib.sha256(), 0
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, b: Any) -> int:
+        self.digest.update(b)
+        self.size += len(b)
+        return self.out.write(b)
+
+    def tell(self) -> int:
+        return self.size
+
+
 def write_residuals(
     path: Path, res: Residuals, ev: EventAnalysis, extra: dict[str, np.ndarray] | None = None
-) -> None:
+) -> str:
     """residuals.parquet (columns in the module docstring).
 
     Written ROW_GROUP rows at a time with pyarrow (snappy; pandas' schema metadata and NaN as
     null, as ``DataFrame.to_parquet(index=False)`` writes it): no frame of the whole table is
     built, and the filter's outputs are recomputed per row group. Only the measured columns
     (quantised readings) are dictionary-encoded: the other float columns do not repeat values,
-    and trying a dictionary on them cost three quarters of the write.
+    and trying a dictionary on them cost three quarters of the write. Returns the sha256 hex
+    digest of the file, taken as it is written (an hour's table is over a gigabyte).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -264,14 +292,22 @@ def write_residuals(
                 return pa.array(x, mask=nan)
         return pa.array(x)
 
+    digests: list[str] = []
+
     def write(p: Path) -> None:
-        with pq.ParquetWriter(p, schema, compression="snappy", use_dictionary=dictionary) as writer:
-            for a in range(0, max(M, 1), ROW_GROUP):
-                cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
-                arrays = [column(cols[f.name]) for f in schema]
-                writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+        with p.open("wb") as fh:
+            sink = _HashingFile(fh)
+            with pq.ParquetWriter(
+                sink, schema, compression="snappy", use_dictionary=dictionary
+            ) as writer:
+                for a in range(0, max(M, 1), ROW_GROUP):
+                    cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
+                    arrays = [column(cols[f.name]) for f in schema]
+                    writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+            digests.append(sink.digest.hexdigest())
 
     atomic_write(path, write)
+    return digests[-1]
 
 
 def _layout_results(lay: Layout | None, ev: EventAnalysis, name: str) -> LayoutResults | None:

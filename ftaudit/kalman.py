@@ -230,6 +230,9 @@ def _filter_kernel(
     cum: np.ndarray,
     checkpoints: np.ndarray,
     every: int,
+    bn: int,
+    blocks: np.ndarray,
+    full: np.ndarray,
 ) -> None:
     """Closed-form 3x3 filter of the module docstring over samples ``k0 <= k < k1``.
 
@@ -238,7 +241,11 @@ def _filter_kernel(
     FilterRun's order goes to ``out[slots[i], k - k0]`` when ``slots[i] >= 0``. When ``cum``
     has rows, ``cum[k + 1] = cum[k] + w_k`` with ``w = nu_q / sqrt(S_q)`` (0 where the sample is
     not valid or w is not finite). When ``checkpoints`` has rows, the state before every sample
-    k that is a multiple of ``every`` goes to ``checkpoints[k // every]``.
+    k that is a multiple of ``every`` goes to ``checkpoints[k // every]``. When ``blocks`` has
+    rows (k0 = 0), the update's normalised innovations ``u = nu / sqrt(S)`` are summed over
+    blocks of ``bn`` samples: ``blocks[0, b]`` over the samples that are valid, outside events
+    and have u finite in every channel (0 for the others), ``full[0, b]`` whether all of the
+    block's samples are; ``blocks[1]``, ``full[1]`` the same with events counted in.
     Samples outer, channels inner, so each output row is written once and contiguously.
     """
     m = z.shape[1]
@@ -259,6 +266,8 @@ def _filter_kernel(
     s_nq, s_sq, s_nu, s_s = slots[7], slots[8], slots[9], slots[10]
     with_cum = cum.shape[0] > 0
     with_checkpoints = checkpoints.shape[0] > 0
+    nb = blocks.shape[1]
+    u = np.empty(m)
     for k in range(k0, k1):
         if with_checkpoints and k % every == 0:
             checkpoints[k // every] = state
@@ -335,6 +344,27 @@ def _filter_kernel(
                 out[s_vd, r, c] = pdd[c]
             if s_cbd >= 0:
                 out[s_cbd, r, c] = pbd[c]
+            if nb:
+                u[c] = y / np.sqrt(S)
+        b = k // bn if nb else nb
+        if b < nb:
+            finite = True
+            for c in range(m):
+                finite = finite and np.isfinite(u[c])
+            good_all = ok and finite
+            good_quiet = good_all and not ev
+            if k % bn == 0:
+                full[0, b] = True
+                full[1, b] = True
+                for c in range(m):
+                    blocks[0, b, c] = u[c] if good_quiet else 0.0
+                    blocks[1, b, c] = u[c] if good_all else 0.0
+            else:
+                for c in range(m):
+                    blocks[0, b, c] += u[c] if good_quiet else 0.0
+                    blocks[1, b, c] += u[c] if good_all else 0.0
+            full[0, b] = full[0, b] and good_quiet
+            full[1, b] = full[1, b] and good_all
 
 
 def _slots(names: Sequence[str]) -> np.ndarray:
@@ -362,17 +392,21 @@ def _run(
     names: Sequence[str],
     cum: np.ndarray | None = None,
     checkpoints: np.ndarray | None = None,
+    blocks: tuple[int, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Run the kernel over k0..k1-1 from ``state`` (updated in place); outputs ``names``."""
     m = zf.shape[1]
     out = np.empty((len(names), k1 - k0, m), dtype=np.float64)
+    bn, bsum, bfull = (
+        blocks if blocks is not None else (1, np.empty((2, 0, m)), np.empty((2, 0), bool))
+    )
     if k1 > k0 and m:
         _filter_kernel(
             zf, ev, va, dt, p["R"], p["q_b"], p["q_d"], p["q_e"], p["p0_e"], state, k0, k1,
             out, _slots(names),
             _NO_ROWS.reshape(0, m) if cum is None else cum,
             np.empty((0, len(_STATE), m)) if checkpoints is None else checkpoints,
-            CHECKPOINT,
+            CHECKPOINT, bn, bsum, bfull,
         )  # fmt: skip
     return out
 
@@ -402,6 +436,11 @@ class FilterTrack:
     checkpoints: (ceil(M / CHECKPOINT), 7, m), the state before samples 0, CHECKPOINT, ...
     cum: (M + 1, m) ``cum[k] = sum_{i < k} w_i``, ``w = nu_q / sqrt(S_q)`` (0 where the sample
     is not valid or w is not finite), or None when not asked for.
+    block, blocks, block_full: with ``block`` n > 0, the sums of the update's normalised
+    innovations ``nu / sqrt(S)`` over the M // n whole blocks of n samples, (2, M // n, m), and
+    whether each block is whole, (2, M // n) bool: row 0 over the valid samples outside events
+    whose innovations are all finite (the others count 0), row 1 with events counted in (the
+    kernel's ``blocks``; what the NIS check needs, ftaudit.events).
     """
 
     z: np.ndarray
@@ -411,6 +450,9 @@ class FilterTrack:
     params: FilterParams
     checkpoints: np.ndarray
     cum: np.ndarray | None
+    block: int = 0
+    blocks: np.ndarray | None = None
+    block_full: np.ndarray | None = None
 
     @property
     def samples(self) -> int:
@@ -479,9 +521,11 @@ def track_filter(
     params: FilterParams,
     *,
     cumulative: bool = False,
+    block: int = 0,
 ) -> FilterTrack:
     """Run :func:`run_filter`'s filter and keep a :class:`FilterTrack` instead of every output
-    (with ``cumulative``, the cumulative sums of the normalised quiet innovation, (M + 1, m)).
+    (with ``cumulative``, the cumulative sums of the normalised quiet innovation, (M + 1, m);
+    with ``block`` n > 0, the block sums of the update's normalised innovations).
     The validated arrays are kept by reference: do not change z, event or valid afterwards."""
     zf, ev, va, dt_f, p = _validated(z, event, valid, dt, params)
     M, m = zf.shape
@@ -489,9 +533,14 @@ def track_filter(
     if cum is not None:
         cum[0] = 0.0
     checkpoints = np.empty((-(-M // CHECKPOINT), len(_STATE), m))
-    _run(zf, ev, va, dt_f, p, _initial_state(p), 0, M, (), cum, checkpoints)
+    blocks = None
+    if block > 0:
+        blocks = (block, np.empty((2, M // block, m)), np.empty((2, M // block), dtype=bool))
+    _run(zf, ev, va, dt_f, p, _initial_state(p), 0, M, (), cum, checkpoints, blocks)
     kept = FilterParams(**{name: p[name] for name in _PARAMS})
-    return FilterTrack(zf, ev, va, dt_f, kept, checkpoints, cum)
+    if blocks is None:
+        return FilterTrack(zf, ev, va, dt_f, kept, checkpoints, cum)
+    return FilterTrack(zf, ev, va, dt_f, kept, checkpoints, cum, block, blocks[1], blocks[2])
 
 
 def run_filter_reference(

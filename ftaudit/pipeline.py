@@ -197,7 +197,9 @@ def analyze(
     say("aligning streams")
     grid, f = align.align_joints(js, idx, cfg.alignment, reference)
     findings += f
+    # the joint stream is on the grid now: an hour of it is 0.7 GB that nothing reads again
     del js
+    log = replace(log, joints={})
     seconds["align"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -256,9 +258,8 @@ def analyze(
                     "compensated",
                 )
             )
-    # the streams are on the grid now: an hour of them is 0.9 GB that nothing reads again
-    del ws
-    log = replace(log, joints={}, wrenches={})
+    del ws  # and so is the wrench stream
+    log = replace(log, wrenches={})
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid)
     fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
     fit_j = fit(res.joints) if res.joints is not None else None

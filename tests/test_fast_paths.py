@@ -3,12 +3,15 @@ the compact filter runs sample for sample, and the whole analysis summary.json f
 
 Tolerances: most fast paths repeat numpy's arithmetic in numpy's order and are compared for
 equality; where the order of a sum differs (the detection statistic, the clock-offset normal
-equations, the partition's GLR) the results agree to rounding (1e-9 relative is allowed; what is
-seen is about 1e-12), and the decisions made on them (events, their extents) are identical.
+equations, the partition's GLR, the compiled RNEA against pinocchio) the results agree to
+rounding (1e-9 relative is allowed; what is seen is about 1e-12; 1e-6 for detectability, whose
+worst poses are ill-conditioned), and the decisions made on them (events, their extents) are
+identical.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import fields, replace
@@ -28,6 +31,10 @@ from ftaudit.records import LogFormat
 from .conftest import noisy_config
 
 RTOL = 1e-9
+# the minimum detectable force at a near-singular pose goes as 1 / sqrt(lambda_min) of a nearly
+# singular information matrix: rounding-level differences of the expected torques (the compiled
+# RNEA against pin.rnea, ~1e-16) come out of it at ~1e-8
+RTOL_WORST_POSE = 1e-6
 
 
 # ------------------------------------------------------------------------------------------
@@ -55,7 +62,8 @@ def _compare(x: Any, y: Any, where: str, out: list[str]) -> None:
         for i, (a, b) in enumerate(zip(x, y, strict=True)):
             _compare(a, b, f"{where}[{i}]", out)
     elif isinstance(x, float) and isinstance(y, float):
-        if not math.isclose(x, y, rel_tol=RTOL, abs_tol=1e-300):
+        tol = RTOL_WORST_POSE if where.startswith("summary.detectability") else RTOL
+        if not math.isclose(x, y, rel_tol=tol, abs_tol=1e-300):
             out.append(f"{where}: {x!r} != {y!r}")
     elif x != y:
         out.append(f"{where}: {x!r} != {y!r}")
@@ -78,11 +86,13 @@ def test_summary_of_the_fast_path_equals_the_reference(analyses):
 
 def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     """The row-group writer gives the table DataFrame.to_parquet(index=False) gives, with the
-    filter outputs of a full run_filter, and the same schema (pandas metadata included)."""
+    filter outputs of a full run_filter, and the same schema (pandas metadata included); the
+    digest it returns is the file's."""
     fast, _, _ = analyses
     path = tmp_path / "fast.parquet"
     extra = pipeline.sample_columns(fast)
-    export.write_residuals(path, fast.residuals, fast.events, extra)
+    digest = export.write_residuals(path, fast.residuals, fast.events, extra)
+    assert digest == hashlib.sha256(path.read_bytes()).hexdigest()  # taken as it was written
     cols = residuals.residual_columns(fast.residuals)
     for f in fast.events.filters.values():
         r = f.run
@@ -112,6 +122,20 @@ def test_interp_columns_is_np_interp():
     grid = np.sort(np.r_[grid, ts[::7]])  # points exactly on knots too
     got = align._interp_rows(ts, values, rows, cols, grid)
     want = align._interp(ts, values[rows][:, cols], grid)
+    assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize(
+    ("deriv", "delta", "n"), [(1, 1e-3, 30_000), (2, 1e-3, 5000), (1, 1.0, 400)]
+)
+def test_savgol_is_scipys(deriv, delta, n):
+    """The compiled interior (ndimage's antisymmetric or general loop, as the coefficients
+    come) with SciPy's own edge fits: savgol_filter's numbers."""
+    from scipy.signal import savgol_filter
+
+    x = np.cumsum(np.random.default_rng(17).standard_normal((n, 7)), axis=0)
+    got = align._savgol(x, 51, 3, deriv, delta)
+    want = savgol_filter(x, 51, 3, deriv=deriv, delta=delta, axis=0, mode="interp")
     assert np.array_equal(got, want)
 
 
@@ -300,3 +324,56 @@ def test_clock_offset_search_equals_the_lag_by_lag_reference():
         assert math.isclose(fast[0], ref[0], rel_tol=RTOL)
         assert math.isclose(fast[1], ref[1], rel_tol=1e-6)
         assert abs(fast[0] - 0.0013) < 2e-4
+
+
+# ------------------------------------------------------------------------------------------
+# the compiled RNEA
+
+_URDF = """<robot name="mixed">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0.01 0.02 0.1"/><mass value="2.0"/>
+    <inertia ixx="0.02" ixy="0.001" ixz="0.0" iyy="0.03" iyz="0.002" izz="0.01"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.1 0.0 0.02"/><mass value="1.5"/>
+    <inertia ixx="0.01" ixy="0.0" ixz="0.001" iyy="0.02" iyz="0.0" izz="0.015"/></inertial></link>
+  <link name="l3"><inertial><origin xyz="0.0 0.05 0.0"/><mass value="0.8"/>
+    <inertia ixx="0.004" ixy="0.0" ixz="0.0" iyy="0.003" iyz="0.0" izz="0.005"/></inertial></link>
+  <link name="l4"><inertial><origin xyz="0.02 0.0 0.03"/><mass value="0.5"/>
+    <inertia ixx="0.002" ixy="0.0" ixz="0.0" iyy="0.002" iyz="0.0" izz="0.001"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1" rpy="0.1 0 0.2"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="100" velocity="2"/></joint>
+  <joint name="j2" type="prismatic"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0.1 0.3" rpy="0 0.3 0"/><axis xyz="1 0 0"/>
+    <limit lower="-1" upper="1" effort="100" velocity="1"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0.2 0 0" rpy="0 0 -0.4"/><axis xyz="0 0.6 0.8"/>
+    <limit lower="-3" upper="3" effort="100" velocity="2"/></joint>
+  <joint name="j4" type="prismatic"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0 0.1 0.05" rpy="0.2 0.1 0"/><axis xyz="0.8 0 0.6"/>
+    <limit lower="-1" upper="1" effort="100" velocity="1"/></joint>
+</robot>"""
+
+
+def test_compiled_rnea_equals_pinocchio_on_every_joint_kind():
+    """Revolute and prismatic joints about aligned and unaligned axes, with a sensor pose:
+    the compiled RNEA (split over threads) against pin.rnea per sample and pinocchio's
+    batched free-flyer RNEA."""
+    from ftaudit import model
+
+    robot = model.load_robot(
+        model.RobotSpec(urdf_text=_URDF, sensor_pose=pose_matrix((0.1, 0, 0.2), (0, 0.2, 0.5)))
+    )
+    kinds = {robot.pin_model.joints[j].shortname() for j in range(1, robot.pin_model.njoints)}
+    assert {"JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"} <= kinds
+    assert dynamics._chain(robot.pin_model) is not None
+    rng = np.random.default_rng(16)
+    n = 25_000  # two threads' worth
+    q, v, a = (rng.uniform(-1.5, 1.5, (n, robot.dof)) for _ in range(3))
+    fast = dynamics.expected_wrenches(robot, q, v, a, threads=2)
+    batch = dynamics.expected_wrenches(robot, q, v, a, compiled=False)
+    k = np.arange(0, n, 97)
+    ref = dynamics.expected_wrenches_reference(robot, q[k], v[k], a[k])
+    for got, want in ((fast.tau, batch.tau), (fast.base, batch.base)):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+    np.testing.assert_allclose(fast.tau[k], ref.tau, rtol=0, atol=1e-12 * np.abs(ref.tau).max())
+    np.testing.assert_allclose(fast.base[k], ref.base, rtol=0, atol=1e-12 * np.abs(ref.base).max())
