@@ -171,17 +171,21 @@ def study(
             terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
             psd_f, psd = welch(y, fs=1 / dt, nperseg=min(y.shape[0], 4096), axis=0)
     moving = layout.valid & ~event_mask & ~static
+    any_static, n_moving = bool(static.any()), int(moving.sum())
     channels = []
     for c, (ch, unit) in enumerate(zip(layout.channels, layout.units, strict=True)):
-        std = float(layout.res[static, c].std()) if static.any() else float("nan")
-        s_motion = float(layout.res[moving, c].std()) if moving.sum() > 10 else None
+        # one contiguous copy of the column, then every selection from it (the same values)
+        res_c = np.ascontiguousarray(layout.res[:, c])
+        meas_c = np.ascontiguousarray(layout.meas[:, c])
+        std = float(res_c[static].std()) if any_static else float("nan")
+        s_motion = float(res_c[moving].std()) if n_moving > 10 else None
         model_err = None
         if s_motion is not None and np.isfinite(std):
             model_err = float(np.sqrt(max(s_motion**2 - std**2, 0.0)))
         limit = ranges[c] if ranges is not None and len(ranges) == m else (
             ranges[0] if ranges else None
         )  # fmt: skip
-        sat = int(np.count_nonzero(np.abs(layout.meas[:, c]) >= 0.999 * limit)) if limit else 0
+        sat = int(np.count_nonzero(np.abs(meas_c) >= 0.999 * limit)) if limit else 0
         N, B, K = terms[c]
         channels.append(
             ChannelNoise(
@@ -191,7 +195,7 @@ def study(
                 white_density=N,
                 bias_instability=B,
                 random_walk=K,
-                quantum=quantum(layout.meas[static, c]) if static.any() else None,
+                quantum=quantum(meas_c[static]) if any_static else None,
                 saturated=sat,
                 sigma_motion=s_motion,
                 model_error=model_err,
