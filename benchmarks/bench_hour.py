@@ -617,7 +617,9 @@ def floors(samples: int, passes: int, figures_s: float) -> dict[str, str]:
         "summary": "-",
         "figures": f"~{figures_s:.1f} s as measured: matplotlib's layout and PNG encoding, "
         "mostly independent of the log length",
-        "outputs": f"~{encode:.2f} s (parquet encoding of 72 float64 columns, snappy)",
+        "outputs": f"~{encode:.2f} s parquet encoding of 72 float64 columns (snappy), + ~1 s "
+        "to hash (sha256) and write the ~1.3 GB file, + the filter outputs recomputed (one "
+        "filter run)",
     }
 
 
