@@ -57,15 +57,20 @@ if TYPE_CHECKING:
     from ftaudit.pipeline import Analysis
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Write through a temporary file in the same folder, then rename it into place."""
+def _temp_beside(folder: Path, name: str) -> Path:
+    """A new hidden temporary file ``.<name>.*.tmp`` in folder (created if need be)."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
         os.close(fd)
     except OSError as err:
-        raise ReportError(f"cannot write into '{path.parent}': {err.strerror}") from err
-    tmp_path = Path(tmp)
+        raise ReportError(f"cannot write into '{folder}': {err.strerror}") from err
+    return Path(tmp)
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Write through a temporary file in the same folder, then rename it into place."""
+    tmp_path = _temp_beside(path.parent, path.name)
     try:
         write(tmp_path)
         os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; outputs are ordinary files
@@ -136,14 +141,9 @@ class OutputSet:
     def stage(self, name: str, write: Callable[[Path], str | None]) -> None:
         """Write one output to its temporary file (``write(path)``; a writer may return the
         sha256 hex digest of the bytes it wrote, so that commit need not read them again)."""
-        try:
-            self.folder.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=self.folder)
-            os.close(fd)
-        except OSError as err:
-            raise ReportError(f"cannot write into '{self.folder}': {err.strerror}") from err
-        self._staged[name] = Path(tmp)
-        digest = write(Path(tmp))
+        tmp = _temp_beside(self.folder, name)
+        self._staged[name] = tmp
+        digest = write(tmp)
         os.chmod(tmp, 0o666 & ~_umask())
         if isinstance(digest, str):
             self._digests[name] = digest
