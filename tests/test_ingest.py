@@ -326,16 +326,22 @@ def test_folder_without_bag(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize(("fmt", "name"), [BAG_FORMATS[0], BAG_FORMATS[3], BAG_FORMATS[4]])
 def test_truncated(tmp_path: Path, fmt: LogFormat, name: str) -> None:
-    """A file cut in half raises InputError (library exception chained), never a raw one."""
+    """A file cut in half is read up to the cut, with one finding that says so (what was read,
+    that the rest is lost); the messages read are the first ones of the intact file."""
     js, ws = make_streams(3)
     path = tmp_path / name
     write_log(path, fmt, joints=[js], wrenches=[ws])
+    full = load_log(path)
     data = path.read_bytes()
     path.write_bytes(data[: len(data) // 2])
-    with pytest.raises(InputError, match="truncated/corrupt") as info:
-        load_log(path)
-    assert info.value.__cause__ is not None
-    assert "\n" not in str(info.value)
+    log = load_log(path)
+    cut = [f for f in log.index.findings if f.id == "ingest.truncated"]
+    assert len(cut) == 1 and "cut short" in cut[0].message and "\n" not in cut[0].message
+    read = log.joints.get(js.topic)
+    n = len(read) if read is not None else 0
+    assert n < len(full.joints[js.topic])
+    if read is not None:
+        np.testing.assert_array_equal(read.log_ns, full.joints[js.topic].log_ns[:n])
 
 
 def test_unreadable_permissions(tmp_path: Path) -> None:

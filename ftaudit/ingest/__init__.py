@@ -59,7 +59,8 @@ def _read_parts(
     path: Path, fmt: LogFormat, wanted: frozenset[str] | None, collectors: Collectors
 ) -> tuple[LogIndex, list[Finding]]:
     """Scan and collect each part of a bag with one open (``read_bag``), as ``_scan`` and then
-    ``collect_*`` would: the same index, findings in the same order. A missing topic in
+    ``collect_*`` would: the same index, findings in the same order; returns the index and the
+    findings of the collection (the index's own findings are not repeated). A missing topic in
     ``wanted`` is reported after the reading, not before."""
     from ftaudit.ingest.mcapfile import collect_mcap, scan_mcap
     from ftaudit.ingest.rosbag import read_bag
@@ -83,7 +84,7 @@ def _read_parts(
     index = make_index(path, fmt, spans, scanned)
     if wanted is not None:
         _check_topics(path, index, wanted)
-    return index, [*index.findings, *collected]
+    return index, collected
 
 
 def inspect_log(path: Path) -> LogIndex:
@@ -125,14 +126,14 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
         if wanted is not None:
             _check_topics(path, index, wanted)
         collectors = Collectors()
-        findings = list(index.findings)
+        collected: list[Finding] = []
         for part in parts(path):
             if _is_mcap_file(part):
-                findings += collect_mcap(part, wanted, collectors, fast=fast)
+                collected += collect_mcap(part, wanted, collectors, fast=fast)
             else:
-                findings += collect_bag(part, fmt, wanted, collectors, fast=fast)
+                collected += collect_bag(part, fmt, wanted, collectors, fast=fast)
         joints, wrenches, description, found = collectors.finish()
-        log = Log(index, joints, wrenches, description, (*dict.fromkeys(findings), *found))
+        log = Log(index, joints, wrenches, description, (*dict.fromkeys(collected), *found))
     if wanted is not None:
         _check_topics(path, log.index, wanted)
     return log

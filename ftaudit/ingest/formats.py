@@ -151,10 +151,30 @@ def storage_files(folder: Path) -> list[Path]:
         raise cannot_read(folder, "permission denied") from err
 
 
+def _cut_mcap(path: Path) -> bool:
+    """True when an MCAP file does not end with the MCAP magic (cut short, no footer)."""
+    try:
+        with path.open("rb") as f:
+            f.seek(0, 2)
+            if f.tell() < 16:
+                return True
+            f.seek(-8, 2)
+            return f.read(8) != MCAP_MAGIC
+    except OSError:
+        return False
+
+
 def parts(path: Path) -> list[Path]:
-    """The files to read for ``path``: itself, or a folder's storage files without metadata.yaml."""
+    """The files to read for ``path``: itself, or a folder's storage files without metadata.yaml.
+
+    A rosbag2 folder whose MCAP storage files are cut short is read as its bare storage files
+    (rosbags' reader needs their summary; ftaudit's MCAP reader reads what is intact)."""
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         return storage_files(path)
+    if path.is_dir():
+        found = storage_files(path)
+        if found and all(p.suffix == ".mcap" for p in found) and any(map(_cut_mcap, found)):
+            return found
     return [path]
 
 
@@ -186,6 +206,12 @@ def _folder_format(path: Path) -> LogFormat:
         raise cannot_read(meta, "permission denied") from err
     except (OSError, YAMLError, KeyError, TypeError, AttributeError) as err:
         raise cannot_read(meta, f"not a rosbag2 metadata file ({describe(err)})") from err
+    if missing := [f for f in files if not (path / f).is_file()]:
+        raise cannot_read(
+            path,
+            f"the split file(s) {missing} listed in metadata.yaml are missing; restore them, "
+            "or move metadata.yaml aside to read the storage files that are there",
+        )
     if storage == "sqlite3" or (not storage and any(".db3" in f for f in files)):
         return LogFormat.ROS2_SQLITE3
     if storage == "mcap" or (not storage and any(".mcap" in f for f in files)):

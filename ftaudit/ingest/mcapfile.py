@@ -8,8 +8,9 @@ has them and scans the records otherwise.
 
 from __future__ import annotations
 
+import os
 import struct
-from collections.abc import Collection, Iterator
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -17,12 +18,25 @@ from typing import IO, Any
 import numpy as np
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
 from mcap.summary import Summary
 
 from ftaudit.errors import InputError
 from ftaudit.ingest.bulk import Feeder
-from ftaudit.ingest.chunks import read_chunks
+from ftaudit.ingest.chunks import (
+    RECORD_ERRORS,
+    Damage,
+    LimitExceeded,
+    Walk,
+    batches,
+    chunk_contents,
+    chunk_data,
+    chunk_message_count,
+    message_heads,
+    parse_chunk,
+    pread,
+    read_chunks,
+    walk_mcap,
+)
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
 from ftaudit.ingest.typestores import CDR, ROS1, Decoder, TypeResolver, normalize_type
@@ -30,6 +44,7 @@ from ftaudit.records import Finding, LogFormat, Severity
 
 _SCHEMA_FORMATS = {"ros2msg": "msg", "ros1msg": "msg", "ros2idl": "idl"}
 _OP_MESSAGE_INDEX = 0x07
+_OP_CHUNK = 0x06
 
 
 @dataclass
@@ -49,6 +64,12 @@ class _Contents:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     stats: dict[int, _ChannelStats] = field(default_factory=dict)
+    walk: Walk | None = None  # set when the file was read sequentially (no usable summary)
+
+    def t0(self) -> int | None:
+        """Log time (ns) of the first message read."""
+        firsts = [s.t_first for s in self.stats.values() if s.t_first is not None]
+        return min(firsts) if firsts else None
 
 
 def _type_name(schema: Schema | None) -> str:
@@ -77,8 +98,13 @@ def _decoder(resolver: TypeResolver, channel: Channel, schema: Schema | None) ->
     return resolver.decoder(msgtype, channel.message_encoding, fmt, text)
 
 
-def _summary(reader: SeekingReader) -> Summary | None:
-    return reader.get_summary()
+def _summary(stream: IO[bytes]) -> Summary | None:
+    """The file's summary, or None when it has none or it cannot be read (cut short, corrupt)."""
+    try:
+        stream.seek(0)
+        return SeekingReader(stream).get_summary()
+    except RECORD_ERRORS:
+        return None
 
 
 def index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats] | None:
@@ -95,8 +121,7 @@ def index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats]
         if not chunk.message_index_offsets:
             return None
         start = min(chunk.message_index_offsets.values())
-        stream.seek(start)
-        data = stream.read(chunk.message_index_length)
+        data = pread(stream.fileno(), chunk.message_index_length, start)
         pos = 0
         while pos + 9 <= len(data):
             op, length = struct.unpack_from("<BQ", data, pos)
@@ -116,33 +141,46 @@ def index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats]
 
 
 def _scan(stream: IO[bytes]) -> _Contents:
-    """Read every record; count messages per channel."""
-    contents = _Contents()
-    per_channel: dict[int, list[int]] = {}
-    for record in StreamReader(stream).records:
-        if isinstance(record, Message):
-            per_channel.setdefault(record.channel_id, []).append(record.log_time)
-        elif isinstance(record, Channel):
-            contents.channels.setdefault(record.id, record)
-        elif isinstance(record, Schema):
-            contents.schemas.setdefault(record.id, record)
-    for channel_id, times in per_channel.items():
-        arr = np.asarray(times, dtype=np.int64)
-        contents.stats[channel_id] = _ChannelStats(arr.size, int(arr.min()), int(arr.max()))
+    """Read the data section record by record up to any damage; count messages per channel."""
+    contents = _Contents(walk=Walk(_size(stream)))
+    assert contents.walk is not None
+    for op, record in walk_mcap(stream, contents.walk):
+        records: list[object] = [record]
+        if op == _OP_CHUNK:
+            assert isinstance(record, bytes)
+            records, offsets = chunk_contents(record)
+            for cid, offs in offsets.items():
+                times = message_heads(record, offs)["log_time"]
+                cs = contents.stats.setdefault(cid, _ChannelStats())
+                cs.add(int(times.min()), int(times.max()), int(times.size))
+        for item in records:
+            if isinstance(item, Message):
+                contents.stats.setdefault(item.channel_id, _ChannelStats()).add(
+                    item.log_time, item.log_time, 1
+                )
+            elif isinstance(item, Channel):
+                contents.channels.setdefault(item.id, item)
+            elif isinstance(item, Schema):
+                contents.schemas.setdefault(item.id, item)
     return contents
 
 
+def _size(stream: IO[bytes]) -> int:
+    return os.fstat(stream.fileno()).st_size
+
+
 def _contents(stream: IO[bytes]) -> _Contents:
-    reader = SeekingReader(stream)
-    summary = _summary(reader)
+    summary = _summary(stream)
     if summary is not None:
-        stats = index_stats(stream, summary)
+        try:
+            stats = index_stats(stream, summary)
+        except RECORD_ERRORS:
+            stats = None
         complete = set(stats or ()) <= set(summary.channels) and all(
             c.schema_id == 0 or c.schema_id in summary.schemas for c in summary.channels.values()
         )
         if stats is not None and complete:
             return _Contents(dict(summary.schemas), dict(summary.channels), stats)
-    stream.seek(0)
     return _scan(stream)
 
 
@@ -156,7 +194,9 @@ def _open(path: Path) -> IO[bytes]:
 
 
 def _wrap(path: Path, err: BaseException) -> InputError:
-    return cannot_read(path, f"not a valid MCAP file, or truncated/corrupt ({describe(err)})")
+    if isinstance(err, LimitExceeded):
+        return cannot_read(path, describe(err))
+    return cannot_read(path, f"not a valid MCAP file, or corrupt ({describe(err)})")
 
 
 def _spans(contents: _Contents, resolver: TypeResolver) -> dict[str, Span]:
@@ -186,6 +226,8 @@ def _ros2_profile(path: Path) -> bool:
 
 def _fallback(path: Path, err: BaseException) -> bool:
     """Whether to retry with rosbags' own MCAP reader after the mcap library failed."""
+    if isinstance(err, LimitExceeded):
+        raise _wrap(path, err) from err
     try:
         return _ros2_profile(path)
     except (InputError, *LIBRARY_ERRORS):  # type: ignore[misc]  # a runtime-built tuple
@@ -216,7 +258,8 @@ def scan_mcap(path: Path) -> tuple[dict[str, Span], list[Finding]]:
     """Per-topic spans of an MCAP file without decoding payloads."""
     with _open(path) as stream:
         try:
-            return _spans(_contents(stream), TypeResolver()), []
+            contents = _contents(stream)
+            return _spans(contents, TypeResolver()), walk_findings(path, contents)
         except LIBRARY_ERRORS as err:
             if not _fallback(path, err):
                 raise _wrap(path, err) from err
@@ -236,17 +279,144 @@ def _fallback_finding(path: Path, err: BaseException) -> Finding:
     )
 
 
-def _messages(stream: IO[bytes], topics: Collection[str]) -> Iterator[Message]:
-    reader = SeekingReader(stream)
-    summary = _summary(reader)
-    if summary is not None and summary.chunk_indexes:
-        for _, _, message in reader.iter_messages(topics=list(topics), log_time_order=False):
-            yield message
-        return
-    stream.seek(0)
-    for record in StreamReader(stream).records:
-        if isinstance(record, Message):
-            yield record
+def _seconds(t: int | None, t0: int | None) -> str:
+    return "?" if t is None or t0 is None else f"{(t - t0) * 1e-9:.3f}"
+
+
+def damage_findings(path: Path, damage: list[Damage], t0: int | None) -> list[Finding]:
+    """One finding per damaged record that was skipped: where, why, how many messages of
+    which log-time span (seconds from the file's first message read)."""
+    out = []
+    for d in damage:
+        if d.reason.startswith("chunk cut short") or d.reason.endswith("cut short"):
+            continue  # the truncation has its own finding
+        lost = "its messages" if d.lost is None else f"{d.lost} message(s)"
+        span = (
+            f", log time {_seconds(d.start_time, t0)} to {_seconds(d.end_time, t0)} s"
+            if d.start_time is not None
+            else ""
+        )
+        out.append(
+            Finding(
+                "ingest.damaged_chunk",
+                Severity.WARNING,
+                f"{path.name}: the record at byte {d.offset} is damaged ({d.reason}); skipped "
+                f"{lost}{span} (from the file's first message)",
+            )
+        )
+    return out
+
+
+def walk_findings(path: Path, contents: _Contents) -> list[Finding]:
+    """What a sequential read found: the file cut short (what was read, what is lost) and the
+    damaged records it stepped over."""
+    walk = contents.walk
+    if walk is None:
+        return []
+    t0 = contents.t0()
+    lasts = [s.t_last for s in contents.stats.values() if s.t_last is not None]
+    count = sum(s.count for s in contents.stats.values())
+    out = damage_findings(path, walk.damage or [], t0)
+    if walk.end is None:
+        return out
+    if walk.data_end:
+        text = (
+            f"{path.name} ends inside its summary section (at byte {walk.end} of {walk.size}): "
+            f"its index is lost, but the data section is complete; all {count} messages read"
+        )
+        return [*out, Finding("ingest.no_summary", Severity.WARNING, text)]
+    cut = [d for d in walk.damage or [] if d.offset == walk.end]
+    text = (
+        f"{path.name} is cut short at byte {walk.size} (no summary or footer; the last whole "
+        f"record ends at byte {walk.end}): {count} messages read"
+    )
+    if lasts:
+        text += f", log time 0 to {_seconds(max(lasts), t0)} s"
+    if cut and cut[0].start_time is not None:
+        d = cut[0]
+        text += (
+            f"; the chunk at byte {d.offset} (log time {_seconds(d.start_time, t0)} to "
+            f"{_seconds(d.end_time, t0)} s) is incomplete: {d.read} of its messages read, "
+            "the rest of it is lost"
+        )
+    text += "; whatever was recorded after it is lost"
+    return [*out, Finding("ingest.truncated", Severity.WARNING, text)]
+
+
+def _reference_chunks(
+    stream: IO[bytes], summary: Summary, names: set[str], sinks: dict[int, Any]
+) -> list[Damage]:
+    """The messages of the chunks that hold the ``names`` topics, chunk by chunk in the summary's
+    order (as the mcap library's ``iter_messages(log_time_order=False)``), records parsed by the
+    mcap library; a damaged chunk is skipped, as ``read_chunks`` does."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
+
+    damage: list[Damage] = []
+    fd = stream.fileno()
+    for index in summary.chunk_indexes:
+        ids = index.message_index_offsets
+        if ids and not any(
+            summary.channels[c].topic in names for c in ids if c in summary.channels
+        ):
+            continue
+        where = f"chunk at byte {index.chunk_start_offset}"
+        raw = pread(fd, index.chunk_length, index.chunk_start_offset)
+        try:
+            if len(raw) < 9 or raw[0] != _OP_CHUNK:
+                raise ValueError(f"no chunk record at byte {index.chunk_start_offset}")
+            head = parse_chunk(raw[9:], where)
+            data = chunk_data(head, where)
+            chunk = Chunk("", data, head.start_time, head.end_time, 0, len(data))
+            try:
+                records = breakup_chunk(chunk)
+            except RECORD_ERRORS as err:
+                raise ValueError(f"{where} is corrupt") from err
+        except LimitExceeded:
+            raise
+        except RECORD_ERRORS as err:
+            damage.append(
+                Damage(
+                    index.chunk_start_offset,
+                    str(err) or type(err).__name__,
+                    index.message_start_time,
+                    index.message_end_time,
+                    chunk_message_count(fd, index),
+                )
+            )
+            continue
+        for record in records:
+            if isinstance(record, Message) and record.channel_id in sinks:
+                sink, deserialize = sinks[record.channel_id][:2]
+                sink(record.log_time, deserialize(record.data))
+    return damage
+
+
+def _walked(
+    stream: IO[bytes], sinks: dict[int, Any], feeders: dict[int, Feeder] | None, walk: Walk
+) -> None:
+    """Feed the ``sinks``' messages from a sequential read (``walk_mcap``): whole chunks in bulk
+    through ``feeders`` when given, else (and for messages outside chunks) one by one."""
+    for op, record in walk_mcap(stream, walk):
+        if op == _OP_CHUNK:
+            assert isinstance(record, bytes)
+            _, offsets = chunk_contents(record)
+            mine = {cid: offs for cid, offs in offsets.items() if cid in sinks}
+            if feeders is not None:
+                for cid, batch in batches(record, mine).items():
+                    feeders[cid].feed(batch, feeders[cid].decode(batch))
+                continue
+            heads = {cid: message_heads(record, offs) for cid, offs in mine.items()}
+            order = sorted(
+                (int(o), cid, k) for cid, offs in mine.items() for k, o in enumerate(offs)
+            )
+            for off, cid, k in order:
+                size = int(heads[cid]["length"][k]) - 22
+                data = record[off + 31 : off + 31 + size]
+                sinks[cid][0](int(heads[cid]["log_time"][k]), sinks[cid][1](data))
+        elif isinstance(record, Message) and record.channel_id in sinks:
+            sink, deserialize = sinks[record.channel_id][:2]
+            sink(record.log_time, deserialize(record.data))
 
 
 def collect_mcap(
@@ -281,7 +451,10 @@ def collect_mcap(
                 count = contents.stats[cid].count if cid in contents.stats else 0
                 sink = collectors.sink(channel.topic, dec.msgtype, count)
                 sinks[cid] = (sink, dec.deserialize, dec.msgtype, dec.bulk)
-            if sinks and fast:
+            if not sinks:
+                return []
+            feeders = None
+            if fast:
                 feeders = {
                     cid: Feeder(
                         msgtype,
@@ -294,18 +467,23 @@ def collect_mcap(
                     )
                     for cid, (sink, deserialize, msgtype, bulk) in sinks.items()
                 }
-                if read_chunks(stream, feeders):
-                    return []
-            if sinks:
-                stream.seek(0)
-                names = {contents.channels[cid].topic for cid in sinks}
-                for message in _messages(stream, names):
-                    entry = sinks.get(message.channel_id)
-                    if entry is not None:
-                        entry[0](message.log_time, entry[1](message.data))
+            t0 = contents.t0()
+            if contents.walk is None:
+                damage: list[Damage] = []
+                summary = _summary(stream)
+                if feeders is not None and read_chunks(stream, feeders, damage):
+                    return damage_findings(path, damage, t0)
+                if summary is not None and summary.chunk_indexes and feeders is None:
+                    names = {contents.channels[cid].topic for cid in sinks}
+                    return damage_findings(
+                        path, _reference_chunks(stream, summary, names, sinks), t0
+                    )
+            walk = Walk(_size(stream))
+            _walked(stream, sinks, feeders, walk)
+            # a file read sequentially reported its damage when it was scanned
+            return [] if contents.walk is not None else damage_findings(path, walk.damage or [], t0)
         except LIBRARY_ERRORS as err:
             raise _wrap(path, err) from err
-    return []
 
 
 __all__ = ["collect_mcap", "mcap_format", "scan_mcap"]

@@ -26,8 +26,9 @@ else:
     from backports import zstd
 
 from ftaudit.errors import InputError
-from ftaudit.ingest.bag1 import IndexedBag, read_chunks
+from ftaudit.ingest.bag1 import IndexedBag, SalvageReader, read_chunks
 from ftaudit.ingest.bulk import Feeder
+from ftaudit.ingest.chunks import LimitExceeded
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
 from ftaudit.ingest.storages import read_mcap_storage, read_sqlite, sqlite_spans
@@ -40,13 +41,15 @@ _DEF_FORMATS = {MessageDefinitionFormat.MSG: "msg", MessageDefinitionFormat.IDL:
 
 def _reader(path: Path, fmt: LogFormat, fast: bool = False) -> Reader1 | Reader2:
     if fmt is LogFormat.ROS1_BAG:
-        return IndexedBag(path) if fast else Reader1(path)
+        return IndexedBag(path) if fast else SalvageReader(path)
     return Reader2(path)
 
 
 def _wrap(path: Path, fmt: LogFormat, err: BaseException) -> InputError:
     if isinstance(err, PermissionError):
         return cannot_read(path, "permission denied")
+    if isinstance(err, LimitExceeded):
+        return cannot_read(path, describe(err))
     kind = "ROS 1 bag" if fmt is LogFormat.ROS1_BAG else "rosbag2 bag"
     return cannot_read(path, f"not a readable {kind}, or truncated/corrupt ({describe(err)})")
 
@@ -224,7 +227,64 @@ def _scan(
         for topic, span in spans.items()
         if isinstance(reader, Reader2) and stated.get(topic, span.count) != span.count
     ]
+    if isinstance(reader, SalvageReader):
+        findings += salvage_findings(Path(str(reader.path)), reader)
     return spans, by_key, findings
+
+
+def _seconds(t: int | None, t0: int | None) -> str:
+    return "?" if t is None or t0 is None else f"{(t - t0) * 1e-9:.3f}"
+
+
+def salvage_findings(path: Path, bag: SalvageReader) -> list[Finding]:
+    """What opening a damaged ROS 1 bag found: the index rebuilt (and why), the file cut short
+    (what was read, what is lost), the chunks skipped (how many messages of which log time)."""
+    sv = bag.salvage
+    times = bag.message_times()
+    t0, t1 = (int(times.min()), int(times.max())) if times.size else (None, None)
+    count = int(times.size)
+    out = []
+    for d in sv.damage:
+        if d.reason == "chunk cut short":
+            continue
+        lost = "its messages" if d.lost is None else f"{d.lost} message(s)"
+        span = (
+            f", log time {_seconds(d.start_time, t0)} to {_seconds(d.end_time, t0)} s"
+            if d.start_time is not None
+            else ""
+        )
+        out.append(
+            Finding(
+                "ingest.damaged_chunk",
+                Severity.WARNING,
+                f"{path.name}: the chunk at byte {d.offset} is damaged ({d.reason}); skipped "
+                f"{lost}{span} (from the bag's first message)",
+            )
+        )
+    if not sv.reindexed:
+        return out
+    cut = [d for d in sv.damage if d.reason == "chunk cut short"]
+    if sv.cut is None and sv.unindexed and not cut:
+        text = (
+            f"{path.name} has no index (the recorder did not close it): the index was rebuilt "
+            f"from its chunks; all {count} messages read"
+        )
+        return [*out, Finding("ingest.no_index", Severity.WARNING, text)]
+    where = f"at byte {sv.cut}" if sv.cut is not None else "before its index"
+    text = (
+        f"{path.name} is cut short {where} (of {sv.size}; its index is lost and was rebuilt "
+        f"from the chunks): {count} messages read"
+    )
+    if t1 is not None:
+        text += f", log time 0 to {_seconds(t1, t0)} s"
+    if cut:
+        d = cut[0]
+        text += f"; the chunk at byte {d.offset}"
+        if d.start_time is not None:
+            text += f" (log time {_seconds(d.start_time, t0)} to {_seconds(d.end_time, t0)} s)"
+        text += f" is incomplete: {d.read} of its messages read, the rest of it is lost"
+    text += "; whatever was recorded after it is lost"
+    return [*out, Finding("ingest.truncated", Severity.WARNING, text)]
 
 
 def scan_bag(
@@ -260,7 +320,7 @@ def _collect_indexed(
             slow[key] = entry
     read_chunks(bag, feeders)
     if slow:
-        with Reader1(path) as reader:
+        with SalvageReader(path) as reader:
             for key, t, raw in _raw(reader, slow):
                 slow[key][0](t, slow[key][1](raw))
 

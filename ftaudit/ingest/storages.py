@@ -12,7 +12,6 @@ with rosbags.
 from __future__ import annotations
 
 import itertools
-import os
 import struct
 import sys
 from collections.abc import Hashable, Mapping
@@ -28,7 +27,7 @@ else:
     from backports import zstd
 
 from ftaudit.ingest.bulk import Batch, Feeder
-from ftaudit.ingest.chunks import read_chunks
+from ftaudit.ingest.chunks import pread, read_chunks
 
 K = TypeVar("K", bound=Hashable)
 _ROWS = 1 << 16
@@ -106,7 +105,7 @@ def _in_time_order(stream: Any, channels: set[int]) -> bool:
         if not ids & channels:
             continue
         start = min(chunk.message_index_offsets.values())
-        data = os.pread(fd, chunk.message_index_length, start)
+        data = pread(fd, chunk.message_index_length, start)
         pos = 0
         while pos + 9 <= len(data):
             op, length = struct.unpack_from("<BQ", data, pos)
