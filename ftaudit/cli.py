@@ -162,7 +162,7 @@ def analyze(
 
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     """
-    from ftaudit import export, pipeline, report
+    from ftaudit import batch, export, pipeline
     from ftaudit.config import load_config, with_overrides
 
     cfg = with_overrides(
@@ -171,32 +171,96 @@ def analyze(
     if model_dir is not None:
         cfg = _with_identified(cfg, model_dir)
     out_dir = out if out is not None else Path("reports") / _stem(log)
-    names = ["residuals.parquet", "summary.json", "report.html"]
-    names += ["report.pdf"] * pdf + ["results.mcap"] * export_mcap
     outputs = export.OutputSet(out_dir, force)
-    outputs.check(names)  # before the work, not after it
+    outputs.check(batch.analysis_outputs(pdf=pdf, export_mcap=export_mcap))  # before the work
     with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
         result = pipeline.analyze(log, cfg, progress=say)
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
-    figures = report.figures(result)
-    with outputs:  # all or nothing: the previous outputs stay until every file is ready
-        outputs.stage(
-            "residuals.parquet",
-            lambda p: export.write_residuals(
-                p, result.residuals, result.events, pipeline.sample_columns(result)
-            ),
-        )
-        outputs.stage("summary.json", lambda p: export.write_summary(p, summary))
-        outputs.stage("report.html", lambda p: report.write_report(p, summary, figures))
-        if pdf:
-            outputs.stage("report.pdf", lambda p: report.write_pdf(p, summary, figures))
-        if export_mcap:
-            outputs.stage("results.mcap", lambda p: export.write_results_mcap(result, p))
-        outputs.commit()
+    batch.write_analysis(outputs, result, summary, pdf=pdf, export_mcap=export_mcap)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
         _print_result(summary, out_dir)
+
+
+@app.command()
+@_guard
+def batch(
+    paths: Annotated[
+        list[Path], typer.Argument(help="Logs, or folders to search for .bag/.mcap/rosbag2 logs")
+    ],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Fleet folder")],
+    cell: Annotated[
+        Path | None,
+        typer.Option(help="Cell file (TOML) for every log; default: cell.toml beside each log"),
+    ] = None,
+    robot: RobotOption = None,
+    workers: Annotated[
+        int | None, typer.Option(help="Local worker processes (default: the CPUs)")
+    ] = None,
+    ray: Annotated[
+        str | None,
+        typer.Option(
+            "--ray",
+            help="Run on Ray: 'auto' (this machine's cluster), 'local' (a new local instance) "
+            "or a cluster address; needs pip install 'ftaudit[ray]'",
+        ),
+    ] = None,
+    no_report: Annotated[
+        bool, typer.Option("--no-report", help="Write no report.html per log (faster)")
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite fleet files ftaudit did not write")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the run's result as JSON")] = False,
+) -> None:
+    """Analyse many logs in parallel (local processes, or Ray with --ray) into a fleet folder
+    keyed by each input's sha256 (a rerun skips finished logs), then write fleet.parquet (one
+    row per log) and fleet.html (trends per cell and sensor, outliers, ISO/TS 15066 verdicts).
+    Exit 1 when a log failed (the others are analysed; its error is in logs/<sha256>/error.json).
+
+    Example: ftaudit batch logs/ -o fleet/ --workers 4
+    """
+    from ftaudit import batch as fleet_batch
+
+    steps = len(fleet_batch.find_logs(paths, exclude=out)) + 1  # the logs, then the fleet
+    with _progress(quiet or as_json, steps) as say:
+        result = fleet_batch.run_batch(
+            paths,
+            out,
+            cell_file=cell,
+            robot=robot,
+            workers=workers,
+            ray_address=ray,
+            report=not no_report,
+            force=force,
+            progress=say,
+        )
+    failed = [o for o in result.outcomes if o.status is fleet_batch.Status.FAILED]
+    if as_json:
+        info = {
+            "fleet_dir": str(out),
+            "logs": len(result.outcomes),
+            **{s.value: result.count(s) for s in fleet_batch.Status},
+            "outcomes": [o.as_dict() for o in result.outcomes],
+            "table_rows": result.logs_in_table,
+            "flags": [f.as_dict() for f in result.flags],
+            "written": [str(p) for p in result.written],
+        }
+        typer.echo(json.dumps(info, indent=2))
+    else:
+        for o in failed:
+            typer.echo(f"ftaudit: {o.path}: error: {o.error} (exit {o.exit_code})", err=True)
+    if not (quiet or as_json):
+        typer.echo(
+            f"{len(result.outcomes)} log(s): {result.count(fleet_batch.Status.ANALYSED)} analysed, "
+            f"{result.count(fleet_batch.Status.SKIPPED)} done before, {len(failed)} failed; "
+            f"{len(result.flags)} flag(s) over {result.logs_in_table} log(s) in the fleet"
+        )
+        typer.echo(f"wrote {out / 'fleet.html'}, fleet.parquet")
+    if failed:
+        raise typer.Exit(1)
 
 
 def _with_identified(cfg: Any, model_dir: Path) -> Any:

@@ -1,0 +1,551 @@
+"""Fleet batch: one analysis per log, in parallel on local processes or a Ray cluster, resumable.
+
+Every log goes through the same path as ``ftaudit analyze`` (``pipeline.analyze``,
+``pipeline.summary`` and ``write_analysis``, which the analyze command calls too) into a folder
+named by the sha256 of its input::
+
+    fleet-dir/
+      logs/<sha256>/           one folder per input
+        summary.json           what ``ftaudit analyze`` writes (report.html unless --no-report)
+        residuals.parquet
+        report.html
+        batch.json             the log's path, cell id and cell file (schema ftaudit.batch-log/1)
+        .ftaudit-outputs.json  the manifest (names, sha256) of the files above
+        error.json             when the log's last analysis failed: message and exit code
+      fleet.parquet, fleet.html   the fleet table and report (ftaudit.fleet)
+
+The key of a file is the sha256 of its bytes (summary.json's ``inputs[0].sha256``); that of a
+rosbag2 folder is the sha256 of the lines ``<relative path> <sha256>`` of its files, sorted. A
+log is done when its folder's manifest lists every output the run asks for and its summary.json
+holds the configuration the run resolves for it (a changed cell file redoes its logs); a rerun
+skips done logs and retries failed ones. Outputs are written all or nothing (export.OutputSet),
+so a run that is interrupted or killed leaves every finished log finished and the others absent;
+a failing log is recorded in its error.json and the others go on.
+
+Workers hash, check and analyse a log themselves, so the driver reads no log: on a Ray cluster
+the logs and the fleet folder must be on a file system every node sees, with ftaudit installed
+on every node.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import enum
+import fcntl
+import functools
+import hashlib
+import json
+import logging
+import multiprocessing as mp
+import os
+import time
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ftaudit import __version__
+from ftaudit.errors import ConfigError, FtauditError, InputError
+
+if TYPE_CHECKING:
+    from ftaudit.config import CellConfig
+    from ftaudit.export import OutputSet
+    from ftaudit.pipeline import Analysis
+
+LOG_SCHEMA = "ftaudit.batch-log/1"
+ERROR_SCHEMA = "ftaudit.batch-error/1"
+CELL_FILE = "cell.toml"  # the cell file beside a log, used when --cell is not given
+LOG_SUFFIXES = (".bag", ".mcap")  # files a folder scan picks up (tables must be named)
+RAY_HINT = "pip install 'ftaudit[ray]'"
+
+
+def _write_text(path: Path, text: str) -> None:
+    from ftaudit.export import write_text
+
+    write_text(path, text)
+
+
+def analysis_outputs(
+    report: bool = True, pdf: bool = False, export_mcap: bool = False
+) -> list[str]:
+    """The names of the files one analysis writes, in the order they are staged."""
+    names = ["residuals.parquet", "summary.json"] + ["report.html"] * report
+    return names + ["report.pdf"] * pdf + ["results.mcap"] * export_mcap
+
+
+def write_analysis(
+    outputs: OutputSet,
+    result: Analysis,
+    summary: dict[str, Any],
+    *,
+    report_html: bool = True,
+    pdf: bool = False,
+    export_mcap: bool = False,
+    figure_workers: int | None = None,
+    extra: dict[str, str] | None = None,
+) -> None:
+    """Write one analysis's outputs (``analysis_outputs``) all or nothing into ``outputs``: the
+    write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set."""
+    from ftaudit import export, pipeline, report
+
+    figures = report.figures(result, workers=figure_workers) if report_html or pdf else {}
+    with outputs:  # all or nothing: the previous outputs stay until every file is ready
+        outputs.stage(
+            "residuals.parquet",
+            lambda p: export.write_residuals(
+                p, result.residuals, result.events, pipeline.sample_columns(result)
+            ),
+        )
+        outputs.stage("summary.json", lambda p: export.write_summary(p, summary))
+        if report_html:
+            outputs.stage("report.html", lambda p: report.write_report(p, summary, figures))
+        if pdf:
+            outputs.stage("report.pdf", lambda p: report.write_pdf(p, summary, figures))
+        if export_mcap:
+            outputs.stage("results.mcap", lambda p: export.write_results_mcap(result, p))
+        for name, text in (extra or {}).items():
+            outputs.stage(name, functools.partial(_write_text, text=text))
+        outputs.commit()
+
+
+class Status(enum.Enum):
+    """What became of one log in a batch run."""
+
+    ANALYSED = "analysed"
+    SKIPPED = "skipped"  # done by an earlier run with the same configuration
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One log to analyse: its path (as given), cell id, cell file and the run's options."""
+
+    path: str
+    cell: str
+    config: str | None  # the cell file (--cell, or cell.toml beside the log); None: defaults
+    robot: str | None  # --robot override
+    fleet_dir: str
+    report: bool  # also write report.html
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """The result of one job: status, key, error message and exit code when it failed."""
+
+    path: str
+    cell: str
+    status: Status
+    sha256: str | None = None
+    error: str | None = None
+    exit_code: int | None = None
+    seconds: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain JSON data (``--json``)."""
+        return {**dataclasses.asdict(self), "status": self.status.value}
+
+
+def log_key(path: Path) -> str:
+    """The sha256 key of a log: of its bytes, or for a folder of the lines
+    ``<relative path> <sha256>`` of its files sorted by path."""
+    try:
+        if not path.is_dir():
+            return _file_sha256(path)
+        lines = [
+            f"{f.relative_to(path).as_posix()} {_file_sha256(f)}\n"
+            for f in sorted(p for p in path.rglob("*") if p.is_file())
+        ]
+    except OSError as err:
+        raise InputError(f"cannot read '{path}': {err.strerror or err}") from err
+    return hashlib.sha256("".join(lines).encode("utf-8")).hexdigest()
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        while block := fh.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()
+
+
+def log_folder(fleet_dir: Path, sha256: str) -> Path:
+    """Where the outputs of the log with key ``sha256`` live."""
+    return fleet_dir / "logs" / sha256
+
+
+def analyze_command(job: Job, folder: Path) -> list[str]:
+    """The ``ftaudit analyze`` command line that gives the same summary.json as the job."""
+    argv = ["ftaudit", "analyze", job.path]
+    argv += ["--config", job.config] if job.config else []
+    argv += ["--robot", job.robot] if job.robot else []
+    return [*argv, "--out", str(folder)]
+
+
+def _config(job: Job) -> CellConfig:
+    from ftaudit.config import load_config, with_overrides
+
+    cfg = load_config(Path(job.config) if job.config else None)
+    return with_overrides(cfg, robot=job.robot)
+
+
+def _config_data(cfg: CellConfig) -> Any:
+    """The configuration as summary.json holds it (JSON round trip)."""
+    return json.loads(json.dumps(cfg.as_dict()))
+
+
+def _is_done(folder: Path, names: list[str], cfg: CellConfig) -> bool:
+    """The folder holds every output ``names`` of an analysis with configuration ``cfg``."""
+    from ftaudit.export import MANIFEST
+
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+        files = manifest.get("files", {})
+        if not all(n in files and (folder / n).is_file() for n in [*names, "batch.json"]):
+            return False
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, AttributeError):
+        return False
+    return isinstance(summary, dict) and summary.get("config") == _config_data(cfg)
+
+
+@contextlib.contextmanager
+def _locked(folder: Path) -> Iterator[bool]:
+    """An exclusive lock on the folder (False when another worker holds it: the same bytes at
+    another path); the kernel releases it when a worker dies."""
+    fd = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)
+
+
+def _record_error(
+    folder: Path, job: Job, sha: str, message: str, code: int, tb: str | None
+) -> None:
+    from ftaudit.export import atomic_write, write_text
+
+    info = {
+        "schema": ERROR_SCHEMA,
+        "log": job.path,
+        "sha256": sha,
+        "cell": job.cell,
+        "config": job.config,
+        "error": message,
+        "exit_code": code,
+        "traceback": tb,
+        "ftaudit_version": __version__,
+        "time_ns": time.time_ns(),
+    }
+    atomic_write(folder / "error.json", lambda p: write_text(p, json.dumps(info, indent=2) + "\n"))
+
+
+def run_job(job: Job) -> Outcome:
+    """Hash, check and analyse one log into its folder; never raises for a failing log (its
+    error goes to error.json and into the outcome)."""
+    t = time.perf_counter()
+
+    def outcome(
+        status: Status, sha: str | None, err: str | None = None, code: int | None = None
+    ) -> Outcome:
+        return Outcome(job.path, job.cell, status, sha, err, code, time.perf_counter() - t)
+
+    try:
+        sha = log_key(Path(job.path))
+    except FtauditError as err:
+        return outcome(Status.FAILED, None, str(err), err.exit_code)
+    folder = log_folder(Path(job.fleet_dir), sha)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        return outcome(Status.FAILED, sha, f"cannot write into '{folder}': {err.strerror}", 6)
+    with _locked(folder) as mine:
+        if not mine:
+            return outcome(Status.SKIPPED, sha)
+        try:
+            cfg = _config(job)
+            names = analysis_outputs(report=job.report)
+            if _is_done(folder, names, cfg):
+                (folder / "error.json").unlink(missing_ok=True)
+                return outcome(Status.SKIPPED, sha)
+            for stale in folder.glob(".*.tmp"):  # staged by a worker that was killed
+                stale.unlink(missing_ok=True)
+            from ftaudit import export, pipeline  # after the check: skipping stays light
+
+            result = pipeline.analyze(Path(job.path), cfg)
+            summary = pipeline.summary(result, argv=analyze_command(job, folder))
+            info = {
+                "schema": LOG_SCHEMA,
+                "log": job.path,
+                "sha256": sha,
+                "cell": job.cell,
+                "config": job.config,
+            }
+            write_analysis(
+                export.OutputSet(folder, force=True),  # the folder is the batch's own
+                result,
+                summary,
+                report_html=job.report,
+                figure_workers=1,  # the batch runs logs in parallel, not a log's figures
+                extra={"batch.json": json.dumps(info, indent=2) + "\n"},
+            )
+            (folder / "error.json").unlink(missing_ok=True)
+            return outcome(Status.ANALYSED, sha)
+        except FtauditError as err:
+            _record_error(folder, job, sha, str(err), err.exit_code, None)
+            return outcome(Status.FAILED, sha, str(err), err.exit_code)
+        except Exception as err:  # a bug: recorded with its traceback, and the others go on
+            message = f"{type(err).__name__}: {err}"
+            _record_error(folder, job, sha, message, 1, traceback.format_exc())
+            return outcome(Status.FAILED, sha, message, 1)
+
+
+def find_logs(paths: Sequence[Path], exclude: Path | None = None) -> list[Path]:
+    """The logs named by ``paths``: a file is a log; a rosbag2 folder (metadata.yaml) is a log;
+    another folder is searched for .bag and .mcap files and rosbag2 folders (hidden entries and
+    ``exclude`` left out). The same file named twice counts once."""
+    seen: set[Path] = set()
+    out: list[Path] = []
+    skip = exclude.resolve() if exclude is not None else None
+
+    def add(p: Path) -> None:
+        key = p.resolve()
+        if key not in seen:
+            seen.add(key)
+            out.append(p)
+
+    def scan(folder: Path) -> None:
+        for entry in sorted(folder.iterdir()):
+            if entry.name.startswith(".") or entry.resolve() == skip:
+                continue
+            if entry.is_dir():
+                if (entry / "metadata.yaml").is_file():
+                    add(entry)
+                else:
+                    scan(entry)
+            elif entry.suffix.lower() in LOG_SUFFIXES and entry.is_file():
+                add(entry)
+
+    for p in paths:
+        if p.is_dir() and not (p / "metadata.yaml").is_file():
+            scan(p)
+        else:
+            add(p)  # a missing path fails as its own job, with the reader's message
+    return out
+
+
+def cell_of(log: Path) -> str:
+    """The cell id of a log: the name of the folder it is in."""
+    return log.resolve().parent.name or "-"
+
+
+def make_jobs(
+    logs: Sequence[Path], fleet_dir: Path, cell_file: Path | None, robot: str | None, report: bool
+) -> list[Job]:
+    """One job per log; the cell file is ``cell_file``, else cell.toml beside the log if any."""
+    jobs = []
+    for log in logs:
+        beside = log.resolve().parent / CELL_FILE
+        config = cell_file if cell_file is not None else beside if beside.is_file() else None
+        jobs.append(
+            Job(
+                path=str(log),
+                cell=cell_of(log),
+                config=str(config) if config is not None else None,
+                robot=robot,
+                fleet_dir=str(fleet_dir),
+                report=report,
+            )
+        )
+    return jobs
+
+
+OnOutcome = Callable[[Outcome], None]
+
+
+def run_local(jobs: Sequence[Job], workers: int, on_outcome: OnOutcome) -> None:
+    """Run the jobs on ``workers`` local processes (spawned; ``workers=1``: here, in order).
+
+    At most ``workers`` jobs are in flight. A worker that dies (killed, out of memory) breaks
+    the pool: the jobs in flight are recorded as failed (which one died cannot be told; a rerun
+    retries them) and a new pool takes the rest. On an interrupt the workers are terminated;
+    what they had staged is discarded by the next run."""
+    if workers <= 1:
+        for job in jobs:
+            on_outcome(run_job(job))
+        return
+    queue = list(reversed(jobs))
+    while queue:
+        pool = ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"))
+        pending: dict[Future[Outcome], Job] = {}
+        broken = False
+        try:
+            while queue or pending:
+                while queue and len(pending) < workers and not broken:
+                    job = queue.pop()
+                    pending[pool.submit(run_job, job)] = job
+                if not pending:
+                    break
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    job = pending.pop(fut)
+                    try:
+                        on_outcome(fut.result())
+                    except BrokenProcessPool:
+                        broken = True
+                        on_outcome(
+                            Outcome(
+                                job.path,
+                                job.cell,
+                                Status.FAILED,
+                                error="the worker process died (killed, or out of memory) while "
+                                "this log or one beside it was analysed; rerun to retry",
+                                exit_code=1,
+                            )
+                        )
+                if broken and not pending:
+                    break
+        except BaseException:
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+
+
+def run_ray(jobs: Sequence[Job], address: str, workers: int | None, on_outcome: OnOutcome) -> None:
+    """Run the jobs as Ray tasks (one CPU each): on the cluster at ``address`` ('auto': the one
+    this machine belongs to), on a new local instance with ``address='local'`` (``workers``
+    CPUs), or on the instance this process already started (``ray.init`` before)."""
+    try:
+        import ray
+    except ImportError as err:
+        raise ConfigError(f"--ray needs Ray, which is not installed: {RAY_HINT}") from err
+    started = False
+    if not ray.is_initialized():
+        options: dict[str, Any] = {
+            "log_to_driver": False,
+            "logging_level": logging.WARNING,
+            "include_dashboard": False,
+        }
+        try:
+            if address == "local":
+                ray.init(num_cpus=workers, **options)
+            else:
+                ray.init(address=address, **options)
+        except (ConnectionError, RuntimeError, ValueError) as err:
+            raise ConfigError(
+                f"--ray {address}: cannot connect to a Ray cluster ({err}); start one with "
+                "'ray start --head', or pass --ray local for a local instance"
+            ) from err
+        started = True
+    try:
+        task = ray.remote(num_cpus=1)(run_job)
+        slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        queue = list(reversed(jobs))
+        pending: dict[Any, Job] = {}
+        while queue or pending:
+            while queue and len(pending) < 2 * slots:
+                job = queue.pop()
+                pending[task.remote(job)] = job
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                job = pending.pop(ref)
+                try:
+                    on_outcome(ray.get(ref))
+                except ray.exceptions.RayError as err:  # the task's worker or node was lost
+                    on_outcome(
+                        Outcome(job.path, job.cell, Status.FAILED, error=f"Ray: {err}", exit_code=1)
+                    )
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def default_workers() -> int:
+    """The CPUs this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """A batch run: the outcome of every log, and the fleet outputs written at its end."""
+
+    fleet_dir: Path
+    outcomes: tuple[Outcome, ...]
+    written: tuple[Path, ...]  # fleet.parquet, fleet.html
+    logs_in_table: int
+    flags: tuple[Any, ...]  # fleet.Flag
+
+    def count(self, status: Status) -> int:
+        """How many logs of this run ended in ``status``."""
+        return sum(o.status is status for o in self.outcomes)
+
+
+def require_ray() -> None:
+    """ConfigError (exit 2) naming the extra when Ray is not importable."""
+    try:
+        import ray  # noqa: F401
+    except ImportError as err:
+        raise ConfigError(f"--ray needs Ray, which is not installed: {RAY_HINT}") from err
+
+
+def run_batch(
+    paths: Sequence[Path],
+    fleet_dir: Path,
+    *,
+    cell_file: Path | None = None,
+    robot: str | None = None,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    report: bool = True,
+    force: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> BatchResult:
+    """Analyse every log of ``paths`` into ``fleet_dir`` (skipping those done before), then
+    write the fleet table and report over every log the folder holds."""
+    from ftaudit import export, fleet
+    from ftaudit.config import load_config
+
+    say = progress or (lambda _s: None)
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers must be at least 1, found {workers}")
+    if ray_address is not None:
+        require_ray()
+    if cell_file is not None:
+        load_config(cell_file)  # a bad --cell fails here, before any work
+    outputs = export.OutputSet(fleet_dir, force)
+    outputs.check(list(fleet.OUTPUTS))
+    logs = find_logs(paths, exclude=fleet_dir)
+    if not logs:
+        raise InputError(
+            f"no logs in {[str(p) for p in paths]}: a folder is searched for .bag and .mcap "
+            "files and rosbag2 folders; name .csv/.parquet tables one by one"
+        )
+    jobs = make_jobs(logs, fleet_dir, cell_file, robot, report)
+    outcomes: list[Outcome] = []
+    say(f"analysing {len(jobs)} logs")
+
+    def on_outcome(o: Outcome) -> None:
+        outcomes.append(o)
+        say(f"{len(outcomes)}/{len(jobs)} {o.status.value} {Path(o.path).name}")
+
+    if ray_address is not None:
+        run_ray(jobs, ray_address, workers, on_outcome)
+    else:
+        run_local(jobs, min(workers or default_workers(), len(jobs)), on_outcome)
+    say("fleet table and report")
+    fl = fleet.load_fleet(fleet_dir)
+    written = fleet.write_fleet(outputs, fl)
+    return BatchResult(fleet_dir, tuple(outcomes), tuple(written), len(fl.table), fl.flags)

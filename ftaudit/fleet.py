@@ -1,0 +1,571 @@
+"""The fleet table and report: one row per analysed log, health trends per cell and sensor,
+outliers and change points flagged, and the ISO/TS 15066 verdict per cell.
+
+``fleet.parquet`` has one row per log folder of the fleet (``ftaudit.batch``): ``sha256``,
+``log``, ``cell``, ``robot``, ``status`` ("ok" | "failed"), ``error``, ``exit_code``,
+``t_start`` (UTC) and ``t0_ns`` (log start, ns), ``duration_s``, ``events``, ``warnings``,
+``ftaudit_version``, ``config_sha256``; per layout L (joints, base) ``L_mdf_median_N``,
+``L_mdf_p95_N`` (minimum detectable EE force, worst direction) and ``L_iso_share`` (share of the
+motion with it below the lowest ISO/TS 15066 quasi-static limit); ``iso_limit_N``,
+``iso_verdict`` (the better layout's); per channel C (the model's joint names, base_fx ..
+base_mz) ``C_noise_std`` (static segments; null without one), ``C_sigma`` (the filter's
+long-run noise), ``C_bias``, ``C_drift_per_h``, ``C_fit_rms``; and ``flags`` (the health
+metrics flagged at that log, as ``change:<column>`` or ``outlier:<column>``).
+
+Flags, per cell and health metric (every ``C_noise_std``, ``C_sigma``, ``C_bias``,
+``C_drift_per_h``, ``C_fit_rms``, ``L_mdf_p95_N``) over the cell's logs in time order:
+
+- **change point**: the split into two stretches of at least ``MIN_SEGMENT`` logs with the
+  largest two-sample t statistic (pooled variance) is a change when ``|t|`` exceeds the Student-t
+  quantile with n - 2 degrees of freedom at ``1 - CHANGE_ALPHA / (2 K)``, K the number of
+  candidate splits (Bonferroni: at most CHANGE_ALPHA false changes per series and metric on
+  Gaussian scatter); flagged at the first log after it;
+- **outlier**: within each stretch (the whole series, or either side of a change) of at least
+  ``MIN_OUTLIER_SERIES`` logs, a log whose modified z-score ``0.6745 (x - median) / MAD``
+  exceeds ``ROBUST_Z`` (Iglewicz and Hoaglin, 1993) and whose deviation from the other logs of
+  the stretch, studentized by their spread (``(x_i - mean_-i) / (s_-i sqrt(1 + 1/(n-1)))``,
+  Student t with n - 2 degrees of freedom), exceeds the quantile at ``1 - OUTLIER_ALPHA / (2 n)``
+  (Bonferroni). The robust score alone would flag about 2 % of the logs of an 8-log stretch of
+  Gaussian scatter (its MAD is that uncertain); with the test, at most OUTLIER_ALPHA false
+  outliers per stretch and metric.
+
+Both thresholds are significance levels on Gaussian scatter between logs; a metric whose
+scatter has heavier tails is flagged more often.
+"""
+
+from __future__ import annotations
+
+import base64
+import enum
+import hashlib
+import io
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from jinja2 import Environment, PackageLoader, select_autoescape
+from scipy import stats
+
+from ftaudit import __version__
+from ftaudit.export import OutputSet
+
+OUTPUTS = ("fleet.parquet", "fleet.html")
+SCHEMA = "ftaudit.fleet/1"
+ROBUST_Z = 3.5  # modified z-score beyond which a log is an outlier (Iglewicz & Hoaglin)
+CHANGE_ALPHA = 1e-3  # false change points per series and metric (Bonferroni over splits)
+MIN_SEGMENT = 3  # logs on either side of a change point
+MIN_OUTLIER_SERIES = 5  # logs a stretch needs before its outliers are flagged
+OUTLIER_ALPHA = 1e-3  # false outliers per stretch and metric (Bonferroni over its logs)
+CHANNEL_METRICS = ("noise_std", "sigma", "bias", "drift_per_h", "fit_rms")
+LAYOUTS = ("joints", "base")
+
+
+class FlagKind(enum.Enum):
+    """How a health metric stands out."""
+
+    CHANGE = "change"  # the series steps here (change point)
+    OUTLIER = "outlier"  # this log stands out of its stretch
+
+
+@dataclass(frozen=True)
+class Flag:
+    """One flagged health metric at one log: value, reference (the stretch's median for an
+    outlier, the mean before the change for a change), score (the test's |t|) and threshold."""
+
+    cell: str
+    sha256: str
+    log: str
+    t0_ns: int
+    metric: str
+    kind: FlagKind
+    value: float
+    reference: float
+    score: float
+    threshold: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain JSON data."""
+        return {
+            "cell": self.cell,
+            "sha256": self.sha256,
+            "log": self.log,
+            "t0_ns": self.t0_ns,
+            "metric": self.metric,
+            "kind": self.kind.value,
+            "value": self.value,
+            "reference": self.reference,
+            "score": self.score if np.isfinite(self.score) else None,
+            "threshold": self.threshold,
+        }
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A health-metric column of the table: its layout, channel (None: the layout's), unit."""
+
+    column: str
+    layout: str
+    channel: str | None
+    kind: str  # one of CHANNEL_METRICS, or "mdf_p95_N"
+    unit: str
+
+
+@dataclass(frozen=True)
+class Fleet:
+    """The fleet table (one row per log), its health-metric columns and the flags."""
+
+    table: pd.DataFrame
+    metrics: tuple[Metric, ...]
+    flags: tuple[Flag, ...]
+    fleet_dir: Path
+
+
+@dataclass(frozen=True)
+class Change:
+    """A change point: the series steps from ``before`` to ``after`` (means) at ``index``."""
+
+    index: int  # first sample after the change
+    t: float
+    threshold: float
+    before: float
+    after: float
+
+
+def change_point(x: np.ndarray, alpha: float = CHANGE_ALPHA, m: int = MIN_SEGMENT) -> Change | None:
+    """The most significant single step in the mean of ``x`` (module docstring), or None."""
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n < 2 * m:
+        return None
+    y = x - x.mean()
+    ks = np.arange(m, n - m + 1)
+    c1, c2 = np.cumsum(y), np.cumsum(y * y)
+    n1, n2 = ks.astype(float), (n - ks).astype(float)
+    m1 = c1[ks - 1] / n1
+    m2 = (c1[-1] - c1[ks - 1]) / n2
+    ss = (c2[ks - 1] - n1 * m1**2) + (c2[-1] - c2[ks - 1] - n2 * m2**2)
+    sp = np.sqrt(np.clip(ss, 0.0, None) / (n - 2))
+    diff = m2 - m1
+    tol = 1e-12 * (np.abs(x).max() + 1e-300)
+    denom = sp * np.sqrt(1 / n1 + 1 / n2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(denom > tol, diff / denom, np.where(np.abs(diff) > tol, np.inf, 0.0))
+    j = int(np.argmax(np.abs(t)))
+    threshold = float(stats.t.ppf(1 - alpha / (2 * ks.size), n - 2))
+    if not abs(t[j]) > threshold:
+        return None
+    mean = x.mean()
+    return Change(int(ks[j]), float(abs(t[j])), threshold, m1[j] + mean, m2[j] + mean)
+
+
+def robust_z(x: np.ndarray) -> np.ndarray:
+    """Modified z-scores ``0.6745 (x - median) / MAD`` (zeros when the MAD is 0)."""
+    x = np.asarray(x, dtype=float)
+    med = np.median(x)
+    mad = np.median(np.abs(x - med))
+    if not mad > 0:
+        return np.zeros_like(x)
+    z: np.ndarray = 0.6745 * (x - med) / mad
+    return z
+
+
+def outliers(x: np.ndarray, alpha: float = OUTLIER_ALPHA) -> tuple[np.ndarray, np.ndarray, float]:
+    """The outliers of ``x`` (module docstring): mask, leave-one-out |t| and its threshold."""
+    x = np.asarray(x, dtype=float)
+    n = x.size
+    if n < max(MIN_OUTLIER_SERIES, 3):
+        return np.zeros(n, dtype=bool), np.zeros(n), np.inf
+    y = x - x.mean()
+    m = (y.sum() - y) / (n - 1)  # mean of the others
+    var = (np.sum(y * y) - y * y - (n - 1) * m * m) / (n - 2)
+    s = np.sqrt(np.clip(var, 0.0, None)) * np.sqrt(1 + 1 / (n - 1))
+    d = y - m
+    tol = 1e-12 * (np.abs(x).max() + 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(s > tol, np.abs(d) / s, np.where(np.abs(d) > tol, np.inf, 0.0))
+    threshold = float(stats.t.ppf(1 - alpha / (2 * n), n - 2))
+    return (np.abs(robust_z(x)) > ROBUST_Z) & (t > threshold), t, threshold
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _iso(summary: dict[str, Any]) -> tuple[float | None, dict[str, float | None]]:
+    """The lowest ISO/TS 15066 quasi-static limit and each layout's share of the motion with
+    the minimum detectable force below it."""
+    rows = [
+        r
+        for r in summary["detectability"].get("iso_ts_15066", [])
+        if r["kind"] == "quasi-static" and r["limit_N"] is not None
+    ]
+    if not rows:
+        return None, {}
+    low = min(r["limit_N"] for r in rows)
+    return low, {r["layout"]: r["share_met"] for r in rows if r["limit_N"] == low}
+
+
+def _verdict(share: float | None) -> str:
+    if share is None:
+        return "no layout"
+    if share >= 1.0:
+        return "met throughout"
+    if share <= 0.0:
+        return "never met"
+    return f"met in {np.floor(1000 * share) / 10:.1f} % of the motion"
+
+
+def _num(x: Any) -> float:
+    return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else np.nan
+
+
+def summary_row(
+    summary: dict[str, Any], batch: dict[str, Any], units: dict[str, Metric]
+) -> dict[str, Any]:
+    """One row of the fleet table from a log's summary.json and batch.json; registers its
+    health-metric columns in ``units``."""
+    s = summary
+    t0 = s["log"]["t0_ns"]
+    config = json.dumps(s.get("config"), sort_keys=True).encode("utf-8")
+    row: dict[str, Any] = {
+        "sha256": batch["sha256"],
+        "log": batch["log"],
+        "cell": batch["cell"],
+        "robot": s["robot"]["name"],
+        "status": "ok",
+        "error": None,
+        "exit_code": None,
+        "t_start": pd.Timestamp(t0, unit="ns", tz="UTC") if t0 is not None else pd.NaT,
+        "t0_ns": t0,
+        "duration_s": s["log"]["duration_s"],
+        "events": len(s["events"]),
+        "warnings": sum(f["severity"] == "warning" for f in s["findings"]),
+        "ftaudit_version": s.get("ftaudit_version"),
+        "config_sha256": hashlib.sha256(config).hexdigest(),
+    }
+    low, shares = _iso(s)
+    for layout in LAYOUTS:
+        f = s["filter"].get(layout)
+        det = s["detectability"].get(layout)
+        mdf = det["mdf_N"] if det else {}
+        row[f"{layout}_mdf_median_N"] = _num(mdf.get("median"))
+        row[f"{layout}_mdf_p95_N"] = _num(mdf.get("p95"))
+        row[f"{layout}_iso_share"] = _num(shares.get(layout))
+        if f is None:
+            continue
+        col = f"{layout}_mdf_p95_N"
+        units.setdefault(col, Metric(col, layout, None, "mdf_p95_N", "N"))
+        noise = (s.get("noise") or {}).get(layout) or {}
+        fit = s["model_fit"].get(layout) or {}
+        values = {
+            "noise_std": noise.get("std"),
+            "sigma": f.get("noise_std"),
+            "bias": f.get("bias"),
+            "drift_per_h": f.get("drift_per_hour"),
+            "fit_rms": fit.get("rms"),
+        }
+        for k, (ch, unit) in enumerate(zip(f["channels"], f["units"], strict=True)):
+            for metric in CHANNEL_METRICS:
+                vals = values[metric] or []
+                col = f"{ch}_{metric}"
+                row[col] = _num(vals[k]) if k < len(vals) else np.nan
+                u = f"{unit}/h" if metric == "drift_per_h" else unit
+                units.setdefault(col, Metric(col, layout, ch, metric, u))
+    best = max((v for v in shares.values() if v is not None), default=None)
+    row["iso_limit_N"] = _num(low)
+    row["iso_verdict"] = _verdict(best)
+    return row
+
+
+def error_row(err: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """The row of a log whose last analysis failed (error.json)."""
+    return {
+        "sha256": err.get("sha256", folder.name),
+        "log": err.get("log"),
+        "cell": err.get("cell"),
+        "robot": None,
+        "status": "failed",
+        "error": err.get("error"),
+        "exit_code": err.get("exit_code"),
+        "t_start": pd.NaT,
+        "t0_ns": None,
+    }
+
+
+def fleet_rows(fleet_dir: Path) -> tuple[list[dict[str, Any]], dict[str, Metric]]:
+    """Rows of every log folder under ``fleet_dir/logs`` (a folder with neither a finished
+    analysis nor an error, left by a killed run, has none)."""
+    rows: list[dict[str, Any]] = []
+    units: dict[str, Metric] = {}
+    root = fleet_dir / "logs"
+    for folder in sorted(root.iterdir()) if root.is_dir() else []:
+        err = _read_json(folder / "error.json")
+        if err is not None:
+            rows.append(error_row(err, folder))
+            continue
+        summary = _read_json(folder / "summary.json")
+        batch = _read_json(folder / "batch.json")
+        if summary is not None and batch is not None:
+            rows.append(summary_row(summary, batch, units))
+    return rows, units
+
+
+def flag_series(
+    cell: str, frame: pd.DataFrame, metrics: Sequence[Metric]
+) -> tuple[list[Flag], dict[int, list[str]]]:
+    """The flags of one cell (``frame``: its ok rows in time order) and, per row position, the
+    flagged ``kind:column`` names."""
+    flags: list[Flag] = []
+    at: dict[int, list[str]] = {}
+
+    def add(pos: int, m: Metric, kind: FlagKind, value: float, ref: float, score: float,
+            threshold: float) -> None:  # fmt: skip
+        r = frame.iloc[pos]
+        t0 = int(r["t0_ns"]) if pd.notna(r["t0_ns"]) else 0
+        flags.append(
+            Flag(cell, r["sha256"], r["log"], t0, m.column, kind, value, ref, score, threshold)
+        )
+        at.setdefault(pos, []).append(f"{kind.value}:{m.column}")
+
+    for m in metrics:
+        if m.column not in frame:
+            continue
+        x = frame[m.column].to_numpy(dtype=float)
+        pos = np.flatnonzero(np.isfinite(x))
+        x = x[pos]
+        cp = change_point(x)
+        stretches = [(0, x.size)]
+        if cp is not None:
+            add(int(pos[cp.index]), m, FlagKind.CHANGE, float(x[cp.index]), cp.before, cp.t,
+                cp.threshold)  # fmt: skip
+            stretches = [(0, cp.index), (cp.index, x.size)]
+        for a, b in stretches:
+            seg = x[a:b]
+            mask, t, threshold = outliers(seg)
+            for i in np.flatnonzero(mask):
+                add(int(pos[a + i]), m, FlagKind.OUTLIER, float(seg[i]), float(np.median(seg)),
+                    float(t[i]), threshold)  # fmt: skip
+    return flags, at
+
+
+def load_fleet(fleet_dir: Path) -> Fleet:
+    """The fleet table of every log in ``fleet_dir`` and its flags."""
+    rows, units = fleet_rows(fleet_dir)
+    table = pd.DataFrame(rows)
+    if table.empty:
+        table = pd.DataFrame(columns=["sha256", "log", "cell", "status", "t_start", "t0_ns"])
+    for col in ("t0_ns", "exit_code", "events", "warnings"):  # ns stamps do not fit a float
+        if col in table:
+            table[col] = pd.array([r.get(col) for r in rows], dtype="Int64")
+    table = table.sort_values(["cell", "t0_ns", "log"], na_position="last", kind="stable")
+    table = table.reset_index(drop=True)
+    metrics = tuple(units[c] for c in sorted(units, key=_metric_order(units)))
+    flags: list[Flag] = []
+    names: list[list[str]] = [[] for _ in range(len(table))]
+    ok = table[table["status"] == "ok"]
+    for cell, frame in ok.groupby("cell", sort=True):
+        found, at = flag_series(str(cell), frame, metrics)
+        flags += found
+        for pos, what in at.items():
+            names[int(frame.index[pos])] += what
+    table["flags"] = names
+    return Fleet(table, metrics, tuple(flags), fleet_dir)
+
+
+def _metric_order(units: dict[str, Metric]) -> Any:
+    kinds = [*CHANNEL_METRICS, "mdf_p95_N"]
+    return lambda c: (LAYOUTS.index(units[c].layout), kinds.index(units[c].kind), c)
+
+
+def cell_verdicts(fl: Fleet) -> list[dict[str, Any]]:
+    """Per cell: logs, span, failures, flags, and the ISO/TS 15066 verdict of each layout over
+    its logs (the worst log's share of the motion below the lowest quasi-static limit)."""
+    out = []
+    t = fl.table
+    for cell, frame in t.groupby("cell", sort=True):
+        ok = frame[frame["status"] == "ok"]
+        row: dict[str, Any] = {
+            "cell": cell,
+            "robots": sorted({str(r) for r in ok["robot"].dropna()}),
+            "logs": len(frame),
+            "failed": int((frame["status"] == "failed").sum()),
+            "first": ok["t_start"].min() if len(ok) else None,
+            "last": ok["t_start"].max() if len(ok) else None,
+            "flags": sum(f.cell == cell for f in fl.flags),
+            "limit_N": float(ok["iso_limit_N"].min()) if "iso_limit_N" in ok else None,
+            "layouts": {},
+        }
+        for layout in LAYOUTS:
+            share = ok.get(f"{layout}_iso_share")
+            if share is None or not np.isfinite(share.to_numpy(dtype=float)).any():
+                continue
+            worst = float(np.nanmin(share.to_numpy(dtype=float)))
+            p95 = ok[f"{layout}_mdf_p95_N"].to_numpy(dtype=float)
+            row["layouts"][layout] = {
+                "worst_share": worst,
+                "verdict": _verdict(worst),
+                "mdf_p95_max_N": float(np.nanmax(p95)) if np.isfinite(p95).any() else None,
+                "mdf_p95_last_N": float(p95[-1]) if np.isfinite(p95[-1]) else None,
+            }
+        best = max((v["worst_share"] for v in row["layouts"].values()), default=None)
+        row["verdict"] = _verdict(best) + (" in every log" if best is not None else "")
+        out.append(row)
+    return out
+
+
+def _png(fig: Any) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+TITLES = {"joints": "joint torque sensors", "base": "base F/T sensor"}
+PANEL_TITLES = {"noise_std": "noise σ (static)", "bias": "bias (end of log)"}
+
+
+def trend_figure(cell: str, layout: str, frame: pd.DataFrame, fl: Fleet) -> str:
+    """Health trends of one cell's layout over its logs: noise σ and bias per channel (one
+    panel per unit), the minimum detectable force (p95, median) against the ISO limit; flagged
+    logs circled, change points as dashed lines."""
+    ms = [
+        m
+        for m in fl.metrics
+        if m.layout == layout and m.column in frame and frame[m.column].notna().any()
+    ]
+    panels: list[tuple[str, str, list[Metric]]] = []
+    for kind in ("noise_std", "bias"):
+        for unit in sorted({m.unit for m in ms if m.kind == kind}):
+            sel = [m for m in ms if m.kind == kind and m.unit == unit]
+            if kind == "noise_std" and not np.isfinite(frame[[m.column for m in sel]]).any(
+                axis=None
+            ):
+                sel = [m for m in ms if m.kind == "sigma" and m.unit == unit]
+                panels.append(("noise σ (filter, long-run)", unit, sel))
+                continue
+            panels.append((PANEL_TITLES[kind], unit, sel))
+    panels.append(("min. detectable EE force", "N", [m for m in ms if m.kind == "mdf_p95_N"]))
+    x = frame["t_start"].dt.tz_convert(None).to_numpy()
+    flagged = {(f.sha256, f.metric): f for f in fl.flags if f.cell == cell}
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.1 * len(panels)), sharex=True,
+                             squeeze=False)  # fmt: skip
+    for ax, (title, unit, sel) in zip(axes[:, 0], panels, strict=True):
+        for m in sel:
+            y = frame[m.column].to_numpy(dtype=float)
+            label = m.channel or "p95"
+            (line,) = ax.plot(x, y, "o-", ms=3, lw=1, label=label)
+            for i, sha in enumerate(frame["sha256"]):
+                f = flagged.get((sha, m.column))
+                if f is None:
+                    continue
+                if f.kind is FlagKind.CHANGE:
+                    ax.axvline(x[i], color=line.get_color(), ls="--", lw=1)
+                ax.plot(x[i], y[i], "o", ms=9, mfc="none", mec="#c00", mew=1.5)
+        if title.startswith("min."):
+            med = frame[f"{layout}_mdf_median_N"].to_numpy(dtype=float)
+            ax.plot(x, med, "s:", ms=3, lw=1, label="median")
+            limit = frame["iso_limit_N"].min()
+            if np.isfinite(limit):
+                ax.axhline(limit, color="#c00", lw=1, label=f"ISO/TS 15066 {limit:g} N")
+            ax.set_yscale("log")  # a force well below the limit, and the limit, both readable
+        ax.set_ylabel(f"[{unit}]")
+        ax.set_title(f"{title}", fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=7, loc="upper left", frameon=False)
+    axes[-1, 0].set_xlabel("log start (UTC)")
+    fig.suptitle(f"cell {cell}: {TITLES[layout]}", fontsize=10)
+    fig.autofmt_xdate()
+    fig.tight_layout()
+    return _png(fig)
+
+
+def figures(fl: Fleet) -> dict[str, dict[str, str]]:
+    """Per cell and layout, the trend figure (PNG data URL)."""
+    out: dict[str, dict[str, str]] = {}
+    ok = fl.table[fl.table["status"] == "ok"]
+    for cell, frame in ok.groupby("cell", sort=True):
+        for layout in LAYOUTS:
+            if frame.get(f"{layout}_mdf_p95_N") is None:
+                continue
+            present = frame[np.isfinite(frame[f"{layout}_mdf_p95_N"].to_numpy(dtype=float))]
+            if len(present):
+                out.setdefault(str(cell), {})[layout] = trend_figure(str(cell), layout, present, fl)
+    return out
+
+
+def _env() -> Environment:
+    return Environment(
+        loader=PackageLoader("ftaudit", "templates"),
+        autoescape=select_autoescape(["html", "j2"], default=True),
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
+def _when(ts: Any) -> str:
+    return "—" if ts is None or pd.isna(ts) else pd.Timestamp(ts).strftime("%Y-%m-%d %H:%M:%S")
+
+
+def render_html(fl: Fleet, figs: dict[str, dict[str, str]]) -> str:
+    """The fleet report page (self-contained; every string autoescaped)."""
+    t = fl.table
+    logs = []
+    for r in t.to_dict("records"):
+        folder = fl.fleet_dir / "logs" / str(r["sha256"])
+        r["report"] = (
+            f"logs/{r['sha256']}/report.html" if (folder / "report.html").is_file() else None
+        )
+        r["when"] = _when(r.get("t_start"))
+        logs.append(r)
+    return (
+        _env()
+        .get_template("fleet.html.j2")
+        .render(
+            fleet_dir=str(fl.fleet_dir),
+            version=__version__,
+            logs=logs,
+            cells=cell_verdicts(fl),
+            flags=[
+                {**f.as_dict(), "when": _when(pd.Timestamp(f.t0_ns, unit="ns"))} for f in fl.flags
+            ],
+            failures=[r for r in logs if r["status"] == "failed"],
+            figs=figs,
+            when=_when,
+            rule={
+                "robust_z": ROBUST_Z,
+                "alpha": CHANGE_ALPHA,
+                "min_segment": MIN_SEGMENT,
+                "min_outlier": MIN_OUTLIER_SERIES,
+                "outlier_alpha": OUTLIER_ALPHA,
+            },
+            finite=lambda v: v is not None and isinstance(v, float | int) and np.isfinite(v),
+        )
+    )
+
+
+def write_table(path: Path, table: pd.DataFrame) -> None:
+    """fleet.parquet (pyarrow)."""
+    table.to_parquet(path, index=False, engine="pyarrow")
+
+
+def write_fleet(outputs: OutputSet, fl: Fleet) -> list[Path]:
+    """Write fleet.parquet and fleet.html all or nothing."""
+    from ftaudit.export import write_text
+
+    html = render_html(fl, figures(fl))
+    with outputs:
+        outputs.stage("fleet.parquet", lambda p: write_table(p, fl.table))
+        outputs.stage("fleet.html", lambda p: write_text(p, html))
+        return outputs.commit()
