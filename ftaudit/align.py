@@ -68,12 +68,14 @@ class JointGrid:
 
     t_ns: (M,) int64 grid times (joint clock). q (rad), v (rad/s), a (rad/s^2), tau (N m; None when
     the log has no efforts): (M, dof). valid: (M,) bool. v_estimated: True when v came from q.
+    v and a are None once the analysis no longer needs them (``pipeline.analyze``'s
+    ``keep_motion``).
     """
 
     t_ns: np.ndarray
     q: np.ndarray
-    v: np.ndarray
-    a: np.ndarray
+    v: np.ndarray | None
+    a: np.ndarray | None
     tau: np.ndarray | None
     valid: np.ndarray
     v_estimated: bool

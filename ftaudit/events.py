@@ -49,7 +49,7 @@ from ftaudit.residuals import Layout, Residuals
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
-ALLAN_GROUP = 4  # channels whose block increments are made together (one read of the sums)
+ALLAN_GROUP = 4  # channels whose masked sums are made together (one read of the residuals)
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
 STATIC_LOAD_SAMPLES = 2000  # samples of the persistent-load fit
 STATIC_LOAD_ALPHA = 1e-6  # false-alarm probability of declaring a persistent load
@@ -83,22 +83,14 @@ def _mad_sigma(x: np.ndarray, reference: bool = False) -> float:
     return float(1.4826 * kernels.median(x, kernels.median(x)))
 
 
-def _allan(
-    C: np.ndarray, cv: np.ndarray, n: int, M: int, reference: bool = False
-) -> np.ndarray | None:
-    """Robust overlapping Allan variance of block means of n samples, per channel (the block
-    increments compiled, a few channels at a time; ``reference``: with numpy, all at once)."""
+def _allan_rows(
+    cv: np.ndarray, n: int, M: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The block ends k (every max(1, n // 20)-th sample) of the overlapping Allan variance of
+    block means of n samples with both blocks at least 90 % valid, and the two blocks' valid
+    counts; None when there are too few."""
     if n < 1 or M < 4 * n:
         return None
-    if reference:
-        k = np.arange(n, M - n + 1, max(1, n // 20))
-        cnt_a, cnt_b = cv[k] - cv[k - n], cv[k + n] - cv[k]
-        full = (cnt_a >= 0.9 * n) & (cnt_b >= 0.9 * n)
-        if full.sum() < 8:
-            return None
-        k, cnt_a, cnt_b = k[full], cnt_a[full, None], cnt_b[full, None]
-        inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
-        return np.array([_mad_sigma(inc[:, c], True) for c in range(C.shape[1])]) ** 2 / 2
     step = max(1, n // 20)
     k = np.arange(n, M - n + 1, step)
     # cv[k] - cv[k - n] and cv[k + n] - cv[k], as strided slices rather than gathers
@@ -109,13 +101,49 @@ def _allan(
         return None
     if not full.all():
         k, cnt_a, cnt_b = k[full], cnt_a[full], cnt_b[full]
-    out = []
-    m = C.shape[1]
+    return k, cnt_a, cnt_b
+
+
+def _allan_reference(C: np.ndarray, cv: np.ndarray, n: int, M: int) -> np.ndarray | None:
+    """Robust overlapping Allan variance of block means of n samples, per channel, from the
+    masked cumulative sums C (M + 1, m) and valid counts cv, with numpy."""
+    rows = _allan_rows(cv, n, M)
+    if rows is None:
+        return None
+    k, cnt_a, cnt_b = rows
+    cnt_a, cnt_b = cnt_a[:, None], cnt_b[:, None]
+    inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
+    return np.array([_mad_sigma(inc[:, c], True) for c in range(C.shape[1])]) ** 2 / 2
+
+
+def _allan_variances(
+    z: np.ndarray, ok: np.ndarray, cv: np.ndarray, ns: list[int], reference: bool = False
+) -> dict[int, np.ndarray | None]:
+    """:func:`_allan_reference` for each block length in ``ns``: the reference makes the sums of
+    every channel at once; the fast path makes them ALLAN_GROUP channels at a time (compiled,
+    an hour of 13 channels would otherwise hold 0.4 GB of sums per layout) and takes every block
+    length from each group's sums (the same numbers: each channel's sums are its own)."""
+    M, m = z.shape
+    if reference:
+        zero = np.where(ok[:, None], z, 0.0)
+        C = np.zeros((M + 1, m))
+        np.cumsum(zero, axis=0, out=C[1:])
+        return {n: _allan_reference(C, cv, n, M) for n in ns}
+    rows = {n: _allan_rows(cv, n, M) for n in ns}
+    sig: dict[int, list[float]] = {n: [] for n in ns}
     for c0 in range(0, m, ALLAN_GROUP):
-        # (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a of a few channels at a time
-        inc = kernels.block_increments(C, k, n, cnt_a, cnt_b, c0, min(c0 + ALLAN_GROUP, m))
-        out += [_mad_sigma(x) for x in inc]
-    return np.array(out) ** 2 / 2
+        c1 = min(c0 + ALLAN_GROUP, m)
+        C = kernels.masked_cumsum(z, ok, c0, c1)
+        for n, r in rows.items():
+            if r is None:
+                continue
+            for c in range(c1 - c0):
+                # (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a of one channel
+                inc = kernels.block_increments(C, r[0], n, r[1], r[2], c, c + 1)
+                sig[n].append(_mad_sigma(inc[0]))
+                del inc
+        del C
+    return {n: None if rows[n] is None else np.array(sig[n]) ** 2 / 2 for n in ns}
 
 
 def estimate_noise(
@@ -125,28 +153,24 @@ def estimate_noise(
     (``reference``: the sums and medians with numpy)."""
     M, m = z.shape
     ok = valid & np.isfinite(z).all(axis=1)
-    if reference:
-        zero = np.where(ok[:, None], z, 0.0)
-        C = np.zeros((M + 1, m))
-        np.cumsum(zero, axis=0, out=C[1:])
-    else:  # the same cumsum of z where ok, else 0
-        C = kernels.masked_cumsum(np.ascontiguousarray(z, dtype=np.float64), ok)
     cv = np.zeros(M + 1)
     np.cumsum(ok, out=cv[1:])
     n0 = max(2, round(NOISE_BLOCK_S / dt))
-    avar0 = _allan(C, cv, n0, M, reference)
-    if avar0 is None:
-        avar0 = _allan(C, cv, 1, M, reference)
-        n0 = 1
+    if _allan_rows(cv, n0, M) is None:
+        n0 = 1  # too short for 10 ms blocks: sample to sample
+    blocks = [round(block_s / dt) for block_s in BLOCKS_S]
+    if not reference:
+        z = np.ascontiguousarray(z, dtype=np.float64)
+    avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, *blocks])), reference)
+    avar0 = avar[n0]
     sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
     sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
     q_b = (1e-3 * sigma) ** 2
-    for block_s in BLOCKS_S:
-        n = round(block_s / dt)
-        avar = _allan(C, cv, n, M, reference)
-        if avar is None or n < 2:
+    for block_s, n in zip(BLOCKS_S, blocks, strict=True):
+        a = avar[n]
+        if a is None or n < 2:
             continue
-        est = 3 * (avar - sigma**2 / n) / block_s
+        est = 3 * (a - sigma**2 / n) / block_s
         q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
     return sigma, np.sqrt(q_b)
 
@@ -369,16 +393,30 @@ def detect(
         cvs = np.stack([C[n].cv for n in names])
     on = np.array([th.on[n] for n in names], dtype=float)
     off = np.array([th.off[n] for n in names], dtype=float)
-    t_max = np.zeros((len(names), M))
     windows = np.array(th.windows, dtype=np.int64)
-    cap = 4096
-    while True:
-        alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
-        count = kernels.window_alarms(Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks)
-        if count <= cap:
-            break
-        cap = count  # the maxima come out the same when run again
-    alarms, peaks = alarms[:count], peaks[:count]
+
+    def scan(w0: int, w1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t_max = np.zeros((len(names), M))
+        cap = 4096
+        while True:
+            alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
+            count = kernels.window_alarms(
+                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, w0, w1
+            )
+            if count <= cap:
+                return t_max, alarms[:count], peaks[:count]
+            cap = count  # the maxima come out the same when run again
+
+    # the windows on two threads (the kernel releases the GIL), each with its own maxima
+    half = (windows.size + 1) // 2
+    with ThreadPoolExecutor(2) as pool:
+        parts = list(pool.map(lambda r: scan(*r), [(0, half), (half, windows.size)]))
+    t_max = parts[0][0]
+    for other, _, _ in parts[1:]:
+        np.maximum(t_max, other, out=t_max)
+    alarms = np.concatenate([p[1] for p in parts])
+    peaks = np.concatenate([p[2] for p in parts])
+    del parts
     order = np.lexsort((alarms[:, 2], alarms[:, 1], alarms[:, 0]))
     found: list[Detection] = []
     for i in order:

@@ -117,9 +117,10 @@ def _rows(
         if idx.size < 50:
             raise AnalysisError(f"identify: only {idx.size} valid samples; need a longer motion")
         idx = idx[np.linspace(0, idx.size - 1, min(idx.size, per_log)).astype(int)]
-        Y_tau, Y_base = dynamics.payload_regressor(
-            a.robot, a.grid.q[idx], a.grid.v[idx], a.grid.a[idx]
-        )
+        v, acc = a.grid.v, a.grid.a
+        if v is None or acc is None:
+            raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
+        Y_tau, Y_base = dynamics.payload_regressor(a.robot, a.grid.q[idx], v[idx], acc[idx])
         Yl, rl, wl = [], [], []
         for name in layouts:
             sigma = a.events.filters[name].noise.sigma

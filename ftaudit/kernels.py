@@ -187,16 +187,18 @@ def median(x: np.ndarray, center: float | None = None) -> float:
 
 
 @njit
-def masked_cumsum(z: np.ndarray, ok: np.ndarray) -> np.ndarray:
-    """``C`` (M + 1, m): ``C[0] = 0``, ``C[k + 1] = C[k] + (z[k] if ok[k] else 0)``, in
-    np.cumsum's order (``C[1]`` is the first term itself)."""
-    M, m = z.shape
+def masked_cumsum(z: np.ndarray, ok: np.ndarray, c0: int, c1: int) -> np.ndarray:
+    """``C`` (M + 1, c1 - c0) of columns c0..c1-1 of z: ``C[0] = 0``,
+    ``C[k + 1] = C[k] + (z[k] if ok[k] else 0)``, in np.cumsum's order (``C[1]`` is the first
+    term itself)."""
+    M = z.shape[0]
+    m = c1 - c0
     C = np.empty((M + 1, m))
     for c in range(m):
         C[0, c] = 0.0
     for k in range(M):
         for c in range(m):
-            v = z[k, c] if ok[k] else 0.0
+            v = z[k, c0 + c] if ok[k] else 0.0
             C[k + 1, c] = v if k == 0 else C[k, c] + v
     return C
 
@@ -246,6 +248,8 @@ def window_alarms(
     t_max: np.ndarray,
     runs: np.ndarray,
     peaks: np.ndarray,
+    w0: int,
+    w1: int,
 ) -> int:
     """The GLR of a mean shift over windows of n samples (events.window_statistic) of several
     detectors, without storing it.
@@ -258,7 +262,8 @@ def window_alarms(
     and writes the runs of ``T > off`` that hold an alarm (``T > on``) into ``runs`` (R, 5)
     int64 [detector, window, first sample, last sample, first alarm] and ``peaks`` (R,) float64
     peak T, as many as fit; returns how many there are (call again with larger buffers when
-    that is more than R: the maxima come out the same).
+    that is more than R: the maxima come out the same). Only the windows w0..w1-1 are taken
+    (so that two threads can share the windows, each with its own ``t_max``).
     """
     M = Ca.shape[0] - 1
     ma = Ca.shape[1]
@@ -268,7 +273,7 @@ def window_alarms(
     count = 0
     NA = np.empty(M)
     NB = np.empty(M)
-    for w in range(windows.size):
+    for w in range(w0, w1):
         n = windows[w]
         need = max(1, n // 2)
         # the two groups' numerators sum_c (C[k + 1, c] - C[k + 1 - n, c])^2

@@ -70,11 +70,26 @@ class LayoutNoise:
     psd: np.ndarray  # (F, m) unit^2/Hz
 
 
+SPEED_CHUNK = 1 << 18  # samples of joint velocities taken at a time by joint_speed
+
+
+def joint_speed(v: np.ndarray) -> np.ndarray:
+    """The largest joint speed ``max_j |v_j|`` (M,) of velocities v (M, dof), a chunk of
+    samples at a time (NaN where a velocity is NaN)."""
+    out = np.empty(v.shape[0])
+    for a in range(0, v.shape[0], SPEED_CHUNK):
+        np.max(np.abs(v[a : a + SPEED_CHUNK]), axis=1, out=out[a : a + SPEED_CHUNK])
+    return out
+
+
 def static_segments(
-    v: np.ndarray, valid: np.ndarray, dt: float, v_threshold: float, min_s: float
+    speed: np.ndarray, valid: np.ndarray, dt: float, v_threshold: float, min_s: float
 ) -> list[tuple[int, int]]:
-    """Inclusive sample ranges where every joint is slower than v_threshold for min_s or more."""
-    still = valid & np.all(np.abs(v) < v_threshold, axis=1)
+    """Inclusive sample ranges where every joint is slower than v_threshold for min_s or more;
+    ``speed``: the joint velocities (M, dof) or their :func:`joint_speed` (M,)."""
+    if speed.ndim == 2:
+        speed = joint_speed(speed)
+    still = valid & (speed < v_threshold)
     n_min = round(min_s / dt)
     return [(a, b) for a, b in runs(still) if b - a + 1 >= n_min]
 
@@ -135,7 +150,7 @@ def quantum(x: np.ndarray) -> float | None:
 
 def study(
     layout: Layout,
-    v: np.ndarray,
+    speed: np.ndarray,
     dt: float,
     event_mask: np.ndarray,
     ranges: tuple[float, ...] | None,
@@ -143,12 +158,13 @@ def study(
     min_static_s: float = 1.0,
     all_static: bool = False,
 ) -> LayoutNoise:
-    """The noise study of one layout (module docstring)."""
+    """The noise study of one layout (module docstring); ``speed``: the joint velocities
+    (M, dof) or their :func:`joint_speed` (M,), which tells the static segments."""
     m = len(layout.channels)
     if all_static:
         segs = [(0, layout.res.shape[0] - 1)] if layout.valid.any() else []
     else:
-        segs = static_segments(v, layout.valid & ~event_mask, dt, v_threshold, min_static_s)
+        segs = static_segments(speed, layout.valid & ~event_mask, dt, v_threshold, min_static_s)
     static = np.zeros(layout.res.shape[0], dtype=bool)
     for a, b in segs:
         static[a : b + 1] = True

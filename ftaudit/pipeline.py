@@ -154,13 +154,20 @@ def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStrea
 
 
 def analyze(
-    path: Path, cfg: CellConfig, progress: Progress | None = None, *, reference: bool = False
+    path: Path,
+    cfg: CellConfig,
+    progress: Progress | None = None,
+    *,
+    reference: bool = False,
+    keep_motion: bool = False,
 ) -> Analysis:
     """Run the spine on one log: read, align, model, expected wrenches, residuals, fit.
 
     ``reference=True`` takes every stage's plain reference path (np.interp, the per-sample
     RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs and
-    numpy detection): the same numbers, slowly; the tests compare the two."""
+    numpy detection): the same numbers, slowly; the tests compare the two. The grid's
+    velocities and accelerations are dropped once the expected wrenches are made (an hour of
+    them is 0.4 GB) unless ``keep_motion`` (identification fits them again)."""
     say = progress or (lambda _s: None)
     seconds: dict[str, float] = {}
     t = time.perf_counter()
@@ -205,7 +212,11 @@ def analyze(
     t = time.perf_counter()
     say(f"expected wrenches for {grid.t_ns.size} samples")
     wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
+    assert grid.v is not None and grid.a is not None
     expected = wrenches(robot, grid.q, grid.v, grid.a)
+    speed = noise.joint_speed(grid.v)  # all the noise study needs of the velocities
+    if not keep_motion:
+        grid = replace(grid, v=None, a=None)
     seconds["dynamics"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -308,7 +319,7 @@ def analyze(
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
         study[name] = noise.study(
             lay,
-            grid.v,
+            speed,
             grid.period_ns * 1e-9,
             ev.mask,
             ranges,
@@ -792,7 +803,7 @@ def identify_payload(
     again with the first estimate in the model, and the payload is estimated once more from
     residuals on the re-aligned grid (as a whole, not as a correction)."""
     say = progress or (lambda _s: None)
-    analyses = [analyze(p, cfg, progress=say) for p in paths]
+    analyses = [analyze(p, cfg, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload")
     first = identify.identify_payload(analyses, layouts)
     payload = PayloadConfig(
@@ -801,7 +812,7 @@ def identify_payload(
         inertia=identify.inertia_six(first),
     )
     again = replace(cfg, robot=replace(cfg.robot, payload=payload))
-    analyses = [analyze(p, again, progress=say) for p in paths]
+    analyses = [analyze(p, again, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload on the re-aligned logs")
     known = identify.known_parameters(analyses[0].robot, first)
     return identify.identify_payload(analyses, layouts, known=known)

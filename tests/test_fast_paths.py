@@ -173,7 +173,8 @@ def test_masked_cumsum_is_np_cumsum():
     ok = rng.random(4000) > 0.2
     C = np.zeros((4001, 6))
     np.cumsum(np.where(ok[:, None], z, 0.0), axis=0, out=C[1:])
-    assert np.array_equal(kernels.masked_cumsum(z, ok), C)
+    assert np.array_equal(kernels.masked_cumsum(z, ok, 0, 6), C)
+    assert np.array_equal(kernels.masked_cumsum(z, ok, 2, 5), C[:, 2:5])
 
 
 @pytest.mark.parametrize("share", [1.0, 0.7, 0.0])

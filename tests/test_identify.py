@@ -109,7 +109,7 @@ def test_payload_recovered_and_residuals_reach_the_sensor_noise(tmp_path, seed):
 def test_a_static_log_cannot_identify_the_inertia(tmp_path):
     """At rest only gravity acts: no inertia parameter is identified, and the CLI says which."""
     path = _log(tmp_path, 5, duration_s=6.0, static=True)
-    a = analyze(path, CellConfig())
+    a = analyze(path, CellConfig(), keep_motion=True)
     e = identify.identify_payload([a])
     assert {"Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"} <= set(e.unidentifiable)
     r = runner.invoke(app, ["identify", str(path), "--payload", "-o", str(tmp_path / "m")])

@@ -89,7 +89,7 @@ def test_estimated_acceleration_error(identity_sim, tmp_path):
     cfg, result = identity_sim
     path = tmp_path / "log.mcap"
     sim.write_simulation(result, path, LogFormat.ROS2_MCAP, cfg)
-    a = analyze(path, _cell(cfg))
+    a = analyze(path, _cell(cfg), keep_motion=True)
     direct = _direct_transfer(a.robot, result.truth.q, result.truth)
     res = a.residuals
     assert res.joints is not None and res.base is not None
