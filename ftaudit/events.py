@@ -83,9 +83,7 @@ def _mad_sigma(x: np.ndarray, reference: bool = False) -> float:
     return float(1.4826 * kernels.median(x, kernels.median(x)))
 
 
-def _allan_rows(
-    cv: np.ndarray, n: int, M: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+def _allan_rows(cv: np.ndarray, n: int, M: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """The block ends k (every max(1, n // 20)-th sample) of the overlapping Allan variance of
     block means of n samples with both blocks at least 90 % valid, and the two blocks' valid
     counts; None when there are too few."""
