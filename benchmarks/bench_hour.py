@@ -329,19 +329,24 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     t_summary = time.perf_counter() - t
     sampler.mark("figures")
     t = time.perf_counter()
-    figures = report.figures(a)
-    t_figures = time.perf_counter() - t
-    sampler.mark("outputs")
-    t = time.perf_counter()
     written: dict[str, float] = {}
     with export.OutputSet(out, force=True) as outputs:
-        for name, write in (
-            (
+
+        def table() -> None:  # in this process while the figures render in forked workers
+            tw = time.perf_counter()
+            outputs.stage(
                 "residuals.parquet",
                 lambda p: export.write_residuals(
                     p, a.residuals, a.events, pipeline.sample_columns(a)
                 ),
-            ),
+            )
+            written["residuals.parquet (beside the figures)"] = time.perf_counter() - tw
+
+        figures = report.figures(a, beside=table)
+        t_figures = time.perf_counter() - t
+        sampler.mark("outputs")
+        t = time.perf_counter()
+        for name, write in (
             ("summary.json", lambda p: export.write_summary(p, summary)),
             ("report.html", lambda p: report.write_report(p, summary, figures)),
         ):
@@ -542,7 +547,7 @@ def child_naive(log: Path, minutes: float, out: Path, ftaudit_out: Path | None) 
 # floors
 
 
-def floors(samples: int, passes: int, figures_s: float) -> dict[str, str]:
+def floors(samples: int, passes: int) -> dict[str, str]:
     """Floor per stage on this machine: the work that stays once every avoidable copy, pass and
     Python loop is gone, i.e. the compiled kernels and library calls each stage cannot do
     without, timed here on N = 200 000 synthetic samples (13 channels) and scaled to the log.
@@ -615,11 +620,11 @@ def floors(samples: int, passes: int, figures_s: float) -> dict[str, str]:
         "noise": "~0.1 s (static segments only; the per-channel spreads of the rest)",
         "sweep": "~0.3 s (2000 poses x 65 noise levels; independent of the log length)",
         "summary": "-",
-        "figures": f"~{figures_s:.1f} s as measured: matplotlib's layout and PNG encoding, "
-        "mostly independent of the log length",
-        "outputs": f"~{encode:.2f} s parquet encoding of 72 float64 columns (snappy), + ~1 s "
-        "to hash (sha256) and write the ~1.3 GB file, + the filter outputs recomputed (one "
-        "filter run)",
+        "figures": f"figures in 2 forked workers, residuals.parquet here meanwhile: "
+        f"~{encode:.2f} s parquet encoding of 72 float64 columns (snappy), + ~1 s to hash "
+        "(sha256) and write the ~1.3 GB file, + the filter outputs recomputed (one filter "
+        "run); matplotlib's layout and PNG encoding, mostly independent of the log length",
+        "outputs": "summary.json, report.html and the commit: ~0.5 s",
     }
 
 
@@ -693,7 +698,7 @@ def main() -> None:
     r = run_child(["--child", str(log), str(out)])
     st = r["stage_seconds"]
     M, msgs, hours = r["samples"], r["messages"], r["duration_s"] / 3600
-    fl = floors(M, r["passes"], r["figures_s"])
+    fl = floors(M, r["passes"])
     print(
         f"\nftaudit analyze (instrumented, fresh process): {msgs:,} messages, {M:,} grid samples, "
         f"{r['duration_s']:.0f} s of log, {r['events']} events, {r['passes']} detection passes"

@@ -92,14 +92,21 @@ def write_analysis(
     write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set."""
     from ftaudit import export, pipeline, report
 
-    figures = report.figures(result, workers=figure_workers) if report_html or pdf else {}
     with outputs:  # all or nothing: the previous outputs stay until every file is ready
-        outputs.stage(
-            "residuals.parquet",
-            lambda p: export.write_residuals(
-                p, result.residuals, result.events, pipeline.sample_columns(result)
-            ),
-        )
+
+        def table() -> None:
+            outputs.stage(
+                "residuals.parquet",
+                lambda p: export.write_residuals(
+                    p, result.residuals, result.events, pipeline.sample_columns(result)
+                ),
+            )
+
+        if report_html or pdf:  # the table is written while the figures render in forked workers
+            figures = report.figures(result, workers=figure_workers, beside=table)
+        else:
+            table()
+            figures = {}
         outputs.stage("summary.json", lambda p: export.write_summary(p, summary))
         if report_html:
             outputs.stage("report.html", lambda p: report.write_report(p, summary, figures))

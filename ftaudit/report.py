@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     from ftaudit.pipeline import Analysis
 
 PLOT_POINTS = 2000
+PLOT_CHUNK = 1 << 17  # samples of a series made at a time for decimation
 NIS_CHUNK = 1 << 18  # samples of filter outputs recomputed at a time for the NIS series
 
 
@@ -57,31 +58,59 @@ def decimate_minmax(
     return tt, yy
 
 
+def decimate_columns(
+    t: np.ndarray, rows: Callable[[int, int], np.ndarray], buckets: int = PLOT_POINTS
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`decimate_minmax` of every column of a long (n, m) series that ``rows(a, b)``
+    makes a slice at a time (rows a..b-1, whole buckets of about PLOT_CHUNK samples): the same
+    points, without the series of the whole log in memory. Returns tt (2 buckets,) and
+    yy (2 buckets, m), or t and the whole series when it is short."""
+    n = t.size
+    if n <= 2 * buckets:
+        return t, rows(0, n)
+    edges = np.linspace(0, n, buckets + 1).astype(np.int64)
+    step = max(1, buckets * PLOT_CHUNK // n)
+    lo: list[np.ndarray] = []
+    hi: list[np.ndarray] = []
+    for i in range(0, buckets, step):
+        j = min(i + step, buckets)
+        y = rows(int(edges[i]), int(edges[j]))
+        local = edges[i:j] - edges[i]
+        lo.append(np.minimum.reduceat(y, local, axis=0))
+        hi.append(np.maximum.reduceat(y, local, axis=0))
+    tt = np.repeat(t[edges[:-1]], 2)
+    yy = np.stack([np.concatenate(lo), np.concatenate(hi)], axis=1).reshape(2 * buckets, -1)
+    return tt, yy
+
+
 def _png(fig: Any) -> str:
+    """The figure as a PNG data URL (its layout already made by tight_layout: a second layout
+    pass for bbox_inches='tight' would cost a third of the rendering)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
 
 def _masked(y: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    return np.where(valid, y, np.nan)
+    return np.where(valid if y.ndim == 1 else valid[:, None], y, np.nan)
 
 
 def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
     """Measured against expected, and the residual, per channel."""
     m = len(layout.channels)
     fig, axes = plt.subplots(m, 2, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
+    tt, yy = decimate_columns(
+        t_s,
+        lambda a, b: _masked(
+            np.hstack([layout.meas[a:b], layout.pred[a:b], layout.res[a:b]]), layout.valid[a:b]
+        ),
+    )
     for k, (ch, unit) in enumerate(zip(layout.channels, layout.units, strict=True)):
         ax, axr = axes[k]
-        for series, label, color in (
-            (layout.meas[:, k], "measured", "tab:blue"),
-            (layout.pred[:, k], "expected (model)", "tab:orange"),
-        ):
-            tt, yy = decimate_minmax(t_s, _masked(series, layout.valid))
-            ax.plot(tt, yy, lw=0.7, color=color, label=label)
-        tt, yy = decimate_minmax(t_s, _masked(layout.res[:, k], layout.valid))
-        axr.plot(tt, yy, lw=0.7, color="tab:red")
+        ax.plot(tt, yy[:, k], lw=0.7, color="tab:blue", label="measured")
+        ax.plot(tt, yy[:, m + k], lw=0.7, color="tab:orange", label="expected (model)")
+        axr.plot(tt, yy[:, 2 * m + k], lw=0.7, color="tab:red")
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
         axr.set_ylabel(f"residual [{unit}]", fontsize=8)
         if k == 0:
@@ -97,9 +126,9 @@ def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
 def motion_figure(t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> str:
     """Joint positions over the log."""
     fig, ax = plt.subplots(figsize=(11, 3))
+    tt, yy = decimate_columns(t_s, lambda a, b: q[a:b])
     for k, name in enumerate(names):
-        tt, yy = decimate_minmax(t_s, q[:, k])
-        ax.plot(tt, yy, lw=0.8, label=name)
+        ax.plot(tt, yy[:, k], lw=0.8, label=name)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("q [rad]")
     ax.legend(fontsize=7, ncol=min(len(names), 7), loc="upper right")
@@ -121,12 +150,13 @@ def external_figure(
 ) -> str:
     """The filtered external effect per channel, events shaded."""
     m = len(f.layout.channels)
-    e = f.run.outputs(("e",))["e"]
+    tt, yy = decimate_columns(
+        t_s, lambda a, b: _masked(f.run.outputs(("e",), a, b)["e"], f.layout.valid[a:b])
+    )
     fig, axes = plt.subplots(m, 1, figsize=(11, 1.25 * m + 0.6), squeeze=False, sharex=True)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
-        tt, yy = decimate_minmax(t_s, _masked(e[:, k], f.layout.valid))
-        ax.plot(tt, yy, lw=0.8, color="tab:purple")
+        ax.plot(tt, yy[:, k], lw=0.8, color="tab:purple")
         _shade(ax, spans)
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
     axes[0][0].set_title(f"{title}: filtered external effect (events shaded)", fontsize=9)
@@ -138,17 +168,18 @@ def external_figure(
 def bias_figure(t_s: np.ndarray, f: LayoutFilter, title: str) -> str:
     """Bias estimate with its 2-sigma band per channel."""
     m = len(f.layout.channels)
-    out = f.run.outputs(("b", "var_b"))
+
+    def band(a: int, b: int) -> np.ndarray:
+        out = f.run.outputs(("b", "var_b"), a, b)
+        sd = np.sqrt(np.maximum(out["var_b"], 0))
+        return np.hstack([out["b"] - 2 * sd, out["b"] + 2 * sd, out["b"]])
+
+    tt, yy = decimate_columns(t_s, band)
     fig, axes = plt.subplots(m, 1, figsize=(11, 1.1 * m + 0.6), squeeze=False, sharex=True)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
-        b = out["b"][:, k]
-        sd = np.sqrt(np.maximum(out["var_b"][:, k], 0))
-        tt, lo = decimate_minmax(t_s, b - 2 * sd)
-        _, hi = decimate_minmax(t_s, b + 2 * sd)
-        ax.fill_between(tt, lo, hi, color="tab:green", alpha=0.2, lw=0)
-        tt, yy = decimate_minmax(t_s, b)
-        ax.plot(tt, yy, lw=0.8, color="tab:green")
+        ax.fill_between(tt, yy[:, k], yy[:, m + k], color="tab:green", alpha=0.2, lw=0)
+        ax.plot(tt, yy[:, 2 * m + k], lw=0.8, color="tab:green")
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
     axes[0][0].set_title(f"{title}: estimated bias (with drift), 2-sigma band", fontsize=9)
     axes[-1][0].set_xlabel("time [s]")
@@ -345,25 +376,34 @@ def _render_forked(i: int) -> str:
     return _FORKED_JOBS[i][1]()
 
 
-def figures(a: Analysis, workers: int | None = None) -> dict[str, str]:
+def figures(
+    a: Analysis, workers: int | None = None, beside: Callable[[], None] | None = None
+) -> dict[str, str]:
     """Every figure of the report, as embedded PNG data URLs.
 
     With more than one worker (default: the CPUs, at most 4) the figures render in forked
     processes, which inherit the analysis (matplotlib's layout and PNG encoding are pure Python
-    and single-threaded); ``workers=1`` renders them here, one after another (the reference: the
-    bytes are the same, tested).
+    and single-threaded), and ``beside`` (other work, e.g. writing the tables) runs in this
+    process meanwhile; ``workers=1`` renders them here, one after another, after ``beside``
+    (the reference: the bytes are the same, tested).
     """
     jobs = figure_jobs(a)
     n = min(workers or os.cpu_count() or 1, 4, len(jobs))
     if n <= 1 or "fork" not in mp.get_all_start_methods():
+        if beside is not None:
+            beside()
         return {key: render() for key, render in jobs}
     global _FORKED_JOBS
     _FORKED_JOBS = jobs
     try:
         with ProcessPoolExecutor(n, mp_context=mp.get_context("fork")) as pool:
-            # the costly ones first, so that the pool ends together
+            # the costly ones first, so that the pool ends together; submitting forks the
+            # workers now, before ``beside`` starts any thread here
             order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in ("joints", "base"))
-            done = dict(zip(order, pool.map(_render_forked, order), strict=True))
+            futures = [pool.submit(_render_forked, i) for i in order]
+            if beside is not None:
+                beside()
+            done = {i: f.result() for i, f in zip(order, futures, strict=True)}
     finally:
         _FORKED_JOBS = []
     return {jobs[i][0]: done[i] for i in range(len(jobs))}
