@@ -272,10 +272,11 @@ def write_residuals(
 
     Written ROW_GROUP rows at a time with pyarrow (snappy; pandas' schema metadata and NaN as
     null, as ``DataFrame.to_parquet(index=False)`` writes it): no frame of the whole table is
-    built, and the filter's outputs are recomputed per row group. Only the measured columns
-    (quantised readings) are dictionary-encoded: the other float columns do not repeat values,
-    and trying a dictionary on them cost three quarters of the write. Returns the sha256 hex
-    digest of the file, taken as it is written (an hour's table is over a gigabyte).
+    built, and the filter's outputs are recomputed per row group. No column is
+    dictionary-encoded: the float columns do not repeat values, and on the measured ones
+    (quantised readings) the dictionary saved 8 % of the file for a fifth of the write (an hour:
+    1.3 s). Returns the sha256 hex digest of the file, taken as it is written (an hour's table
+    is over a gigabyte).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -283,7 +284,6 @@ def write_residuals(
     M = res.t_ns.size
     head = residuals_table(res, ev, extra, 0, 0)
     schema = pa.Schema.from_pandas(pd.DataFrame(head), preserve_index=False)
-    dictionary = [name for name in head if name.endswith("_meas")]
 
     def column(x: np.ndarray) -> pa.Array:
         if x.dtype.kind == "f":
@@ -298,7 +298,7 @@ def write_residuals(
         with p.open("wb") as fh:
             sink = _HashingFile(fh)
             with pq.ParquetWriter(
-                sink, schema, compression="snappy", use_dictionary=dictionary
+                sink, schema, compression="snappy", use_dictionary=False
             ) as writer:
                 for a in range(0, max(M, 1), ROW_GROUP):
                     cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))

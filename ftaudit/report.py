@@ -146,17 +146,15 @@ def _shade(ax: Any, spans: list[tuple[float, float]]) -> None:
 
 
 def external_figure(
-    t_s: np.ndarray, f: LayoutFilter, spans: list[tuple[float, float]], title: str
+    tt: np.ndarray, e: np.ndarray, f: LayoutFilter, spans: list[tuple[float, float]], title: str
 ) -> str:
-    """The filtered external effect per channel, events shaded."""
+    """The filtered external effect per channel (decimated: tt, e (2 buckets, m)), events
+    shaded."""
     m = len(f.layout.channels)
-    tt, yy = decimate_columns(
-        t_s, lambda a, b: _masked(f.run.outputs(("e",), a, b)["e"], f.layout.valid[a:b])
-    )
     fig, axes = plt.subplots(m, 1, figsize=(11, 1.25 * m + 0.6), squeeze=False, sharex=True)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
-        ax.plot(tt, yy[:, k], lw=0.8, color="tab:purple")
+        ax.plot(tt, e[:, k], lw=0.8, color="tab:purple")
         _shade(ax, spans)
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
     axes[0][0].set_title(f"{title}: filtered external effect (events shaded)", fontsize=9)
@@ -165,26 +163,43 @@ def external_figure(
     return _png(fig)
 
 
-def bias_figure(t_s: np.ndarray, f: LayoutFilter, title: str) -> str:
-    """Bias estimate with its 2-sigma band per channel."""
+def bias_figure(
+    tt: np.ndarray, lo: np.ndarray, hi: np.ndarray, b: np.ndarray, f: LayoutFilter, title: str
+) -> str:
+    """Bias estimate with its 2-sigma band per channel (decimated: tt, and lo, hi, b (2 buckets,
+    m): b - 2 sd, b + 2 sd and b)."""
     m = len(f.layout.channels)
-
-    def band(a: int, b: int) -> np.ndarray:
-        out = f.run.outputs(("b", "var_b"), a, b)
-        sd = np.sqrt(np.maximum(out["var_b"], 0))
-        return np.hstack([out["b"] - 2 * sd, out["b"] + 2 * sd, out["b"]])
-
-    tt, yy = decimate_columns(t_s, band)
     fig, axes = plt.subplots(m, 1, figsize=(11, 1.1 * m + 0.6), squeeze=False, sharex=True)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
-        ax.fill_between(tt, yy[:, k], yy[:, m + k], color="tab:green", alpha=0.2, lw=0)
-        ax.plot(tt, yy[:, 2 * m + k], lw=0.8, color="tab:green")
+        ax.fill_between(tt, lo[:, k], hi[:, k], color="tab:green", alpha=0.2, lw=0)
+        ax.plot(tt, b[:, k], lw=0.8, color="tab:green")
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
     axes[0][0].set_title(f"{title}: estimated bias (with drift), 2-sigma band", fontsize=9)
     axes[-1][0].set_xlabel("time [s]")
     fig.tight_layout()
     return _png(fig)
+
+
+def filter_figures(
+    t_s: np.ndarray, f: LayoutFilter, spans: list[tuple[float, float]], title: str
+) -> dict[str, str]:
+    """The external-effect and bias figures of one layout's filter, from one recomputation of
+    its outputs (a slice at a time)."""
+
+    def rows(a: int, b: int) -> np.ndarray:
+        out = f.run.outputs(("e", "b", "var_b"), a, b)
+        sd = np.sqrt(np.maximum(out["var_b"], 0))
+        e = _masked(out["e"], f.layout.valid[a:b])
+        return np.hstack([e, out["b"] - 2 * sd, out["b"] + 2 * sd, out["b"]])
+
+    m = len(f.layout.channels)
+    tt, yy = decimate_columns(t_s, rows)
+    e, lo, hi, b = (yy[:, i * m : (i + 1) * m] for i in range(4))
+    return {
+        f"ext_{f.name}": external_figure(tt, e, f, spans, title),
+        f"bias_{f.name}": bias_figure(tt, lo, hi, b, f, title),
+    }
 
 
 def detection_figure(
@@ -322,11 +337,13 @@ def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
     return _png(fig)
 
 
-FigureJob = tuple[str, Callable[[], str]]
+Rendered = str | dict[str, str]  # one PNG data URL, or several by key
+FigureJob = tuple[str, Callable[[], Rendered]]
 
 
 def figure_jobs(a: Analysis) -> list[FigureJob]:
-    """Every figure of the report as (key, render) pairs; render() gives a PNG data URL."""
+    """Every figure of the report as (key, render) pairs; render() gives a PNG data URL, or
+    several figures by their keys (those made from one recomputation of a filter's outputs)."""
     t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
     jobs: list[FigureJob] = [
         ("motion", functools.partial(motion_figure, t_s, a.grid.q, a.robot.joint_names))
@@ -341,10 +358,8 @@ def figure_jobs(a: Analysis) -> list[FigureJob]:
     titles = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
     dt = a.grid.period_ns * 1e-9
     for name, f in ev.filters.items():
-        jobs.append(
-            (f"ext_{name}", functools.partial(external_figure, t_s, f, spans, titles[name]))
-        )
-        jobs.append((f"bias_{name}", functools.partial(bias_figure, t_s, f, titles[name])))
+        jobs.append((f"filter_{name}", functools.partial(filter_figures, t_s, f, spans,
+                                                          titles[name])))  # fmt: skip
     if ev.filters:
 
         def detection() -> str:
@@ -369,10 +384,11 @@ def figure_jobs(a: Analysis) -> list[FigureJob]:
     return jobs
 
 
+_COSTLY = ("joints", "filter_joints", "detection", "base", "filter_base")  # recompute or decimate
 _FORKED_JOBS: list[FigureJob] = []  # the jobs a forked worker inherits (nothing is pickled)
 
 
-def _render_forked(i: int) -> str:
+def _render_forked(i: int) -> Rendered:
     return _FORKED_JOBS[i][1]()
 
 
@@ -392,21 +408,28 @@ def figures(
     if n <= 1 or "fork" not in mp.get_all_start_methods():
         if beside is not None:
             beside()
-        return {key: render() for key, render in jobs}
+        return _by_key([(key, render()) for key, render in jobs])
     global _FORKED_JOBS
     _FORKED_JOBS = jobs
     try:
         with ProcessPoolExecutor(n, mp_context=mp.get_context("fork")) as pool:
             # the costly ones first, so that the pool ends together; submitting forks the
             # workers now, before ``beside`` starts any thread here
-            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in ("joints", "base"))
+            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in _COSTLY)
             futures = [pool.submit(_render_forked, i) for i in order]
             if beside is not None:
                 beside()
             done = {i: f.result() for i, f in zip(order, futures, strict=True)}
     finally:
         _FORKED_JOBS = []
-    return {jobs[i][0]: done[i] for i in range(len(jobs))}
+    return _by_key([(jobs[i][0], done[i]) for i in range(len(jobs))])
+
+
+def _by_key(rendered: list[tuple[str, Rendered]]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for key, r in rendered:
+        out.update(r if isinstance(r, dict) else {key: r})
+    return out
 
 
 def _pretty_json(x: Any) -> str:
