@@ -49,7 +49,7 @@ from ftaudit.residuals import Layout, Residuals
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
-ALLAN_GROUP = 4  # channels whose masked sums are made together (one read of the residuals)
+ALLAN_GROUP = 2  # channels whose masked sums are made together (one read of the residuals)
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
 STATIC_LOAD_SAMPLES = 2000  # samples of the persistent-load fit
 STATIC_LOAD_ALPHA = 1e-6  # false-alarm probability of declaring a persistent load
@@ -102,6 +102,11 @@ def _allan_rows(cv: np.ndarray, n: int, M: int) -> tuple[np.ndarray, np.ndarray,
     return k, cnt_a, cnt_b
 
 
+def _rows_count(cv: np.ndarray, n: int, M: int) -> int:
+    rows = _allan_rows(cv, n, M)
+    return 0 if rows is None else int(rows[0].size)
+
+
 def _allan_reference(C: np.ndarray, cv: np.ndarray, n: int, M: int) -> np.ndarray | None:
     """Robust overlapping Allan variance of block means of n samples, per channel, from the
     masked cumulative sums C (M + 1, m) and valid counts cv, with numpy."""
@@ -127,21 +132,21 @@ def _allan_variances(
         C = np.zeros((M + 1, m))
         np.cumsum(zero, axis=0, out=C[1:])
         return {n: _allan_reference(C, cv, n, M) for n in ns}
-    rows = {n: _allan_rows(cv, n, M) for n in ns}
-    sig: dict[int, list[float]] = {n: [] for n in ns}
+    # one buffer per block length for a channel's increments, reused for every channel
+    bufs = {n: np.empty((M - 2 * n) // max(1, n // 20) + 1) for n in ns if n >= 1 and M >= 4 * n}
+    sig: dict[int, list[float]] = {n: [] for n in bufs}
+    enough = dict.fromkeys(bufs, True)
     for c0 in range(0, m, ALLAN_GROUP):
         c1 = min(c0 + ALLAN_GROUP, m)
         C = kernels.masked_cumsum(z, ok, c0, c1)
-        for n, r in rows.items():
-            if r is None:
-                continue
-            for c in range(c1 - c0):
-                # (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a of one channel
-                inc = kernels.block_increments(C, r[0], n, r[1], r[2], c, c + 1)
-                sig[n].append(_mad_sigma(inc[0]))
-                del inc
+        for n, buf in bufs.items():
+            for c in range(c1 - c0) if enough[n] else ():
+                count = kernels.allan_increments(C, cv, n, c, buf)
+                enough[n] = count >= 8  # the same for every channel (the counts are shared)
+                if enough[n]:
+                    sig[n].append(_mad_sigma(buf[:count]))
         del C
-    return {n: None if rows[n] is None else np.array(sig[n]) ** 2 / 2 for n in ns}
+    return {n: np.array(sig[n]) ** 2 / 2 if enough.get(n) else None for n in ns}
 
 
 def estimate_noise(
@@ -154,7 +159,11 @@ def estimate_noise(
     cv = np.zeros(M + 1)
     np.cumsum(ok, out=cv[1:])
     n0 = max(2, round(NOISE_BLOCK_S / dt))
-    if _allan_rows(cv, n0, M) is None:
+    if reference:
+        count = _rows_count(cv, n0, M)
+    else:
+        count = kernels.allan_count(cv, n0) if M >= 4 * n0 else 0
+    if count < 8:
         n0 = 1  # too short for 10 ms blocks: sample to sample
     blocks = [round(block_s / dt) for block_s in BLOCKS_S]
     if not reference:
@@ -909,7 +918,9 @@ def analyse_events(
     runs: dict[str, kalman.FilterTrack] = {}
     for attempt in range(1, dcfg.passes + 1):
         passes = attempt
-        runs = {}  # the previous pass's cumulative sums go before this pass's are made
+        # the previous pass's cumulative sums and statistic go before this pass's are made
+        runs = {}
+        stat: dict[str, np.ndarray] = {}
         # noise from the contact-free samples found so far (all samples in the first pass);
         # the layouts are independent: one thread each (the compiled kernels release the GIL)
         job = functools.partial(_layout_pass, mask=mask, dt=dt, fcfg=fcfg, reference=reference)

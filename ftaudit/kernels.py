@@ -204,18 +204,33 @@ def masked_cumsum(z: np.ndarray, ok: np.ndarray, c0: int, c1: int) -> np.ndarray
 
 
 @njit
-def block_increments(
-    C: np.ndarray, k: np.ndarray, n: int, cnt_a: np.ndarray, cnt_b: np.ndarray, c0: int, c1: int
-) -> np.ndarray:
-    """Differences of consecutive block means of columns c0..c1-1, one row per column:
-    ``(C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a`` at each k."""
-    out = np.empty((c1 - c0, k.size))
-    for i in range(k.size):
-        j = k[i]
-        for c in range(c0, c1):
-            a = (C[j + n, c] - C[j, c]) / cnt_b[i]
-            out[c - c0, i] = a - (C[j, c] - C[j - n, c]) / cnt_a[i]
-    return out
+def allan_count(cv: np.ndarray, n: int) -> int:
+    """How many block ends :func:`allan_increments` takes for block length n (cv: (M + 1,))."""
+    M = cv.shape[0] - 1
+    i = 0
+    for j in range(n, M - n + 1, max(1, n // 20)):
+        i += (cv[j] - cv[j - n] >= 0.9 * n) and (cv[j + n] - cv[j] >= 0.9 * n)
+    return i
+
+
+@njit
+def allan_increments(C: np.ndarray, cv: np.ndarray, n: int, c: int, out: np.ndarray) -> int:
+    """The differences of consecutive block means of n samples of column c of the masked sums
+    C (M + 1, m), ``(C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a`` at every
+    max(1, n // 20)-th block end k in n..M - n where both blocks' valid counts (from cv,
+    ``cv[k] - cv[k - n]`` and ``cv[k + n] - cv[k]``) are at least 0.9 n, written to the start of
+    out; returns how many (events._allan_rows' rows, without arrays of them)."""
+    M = C.shape[0] - 1
+    step = max(1, n // 20)
+    i = 0
+    for j in range(n, M - n + 1, step):
+        cnt_a = cv[j] - cv[j - n]
+        cnt_b = cv[j + n] - cv[j]
+        if cnt_a >= 0.9 * n and cnt_b >= 0.9 * n:
+            a = (C[j + n, c] - C[j, c]) / cnt_b
+            out[i] = a - (C[j, c] - C[j - n, c]) / cnt_a
+            i += 1
+    return i
 
 
 @njit
@@ -271,65 +286,60 @@ def window_alarms(
     D = cvs.shape[0]
     cap = peaks.size
     count = 0
-    NA = np.empty(M)
-    NB = np.empty(M)
+    # per detector: the open run above the release level (first sample, first alarm, peak)
+    k1 = np.empty(D, dtype=np.int64)
+    first = np.empty(D, dtype=np.int64)
+    peak = np.empty(D)
     for w in range(w0, w1):
         n = windows[w]
         need = max(1, n // 2)
-        # the two groups' numerators sum_c (C[k + 1, c] - C[k + 1 - n, c])^2
-        for k in range(M):
-            lo = k + 1 - n if k >= n - 1 else 0
+        k1[:] = -1
+        for k in range(M + 1):
             na = 0.0
-            for c in range(ma):
-                s = Ca[k + 1, c] - Ca[lo, c]
-                na += s * s
             nb = 0.0
-            for c in range(mb):
-                s = Cb[k + 1, c] - Cb[lo, c]
-                nb += s * s
-            NA[k] = na
-            NB[k] = nb
-        for d in range(D):
-            ua, ub = use[d, 0], use[d, 1]
-            a_on, a_off = on[d, w], off[d, w]
-            cv = cvs[d]
-            tm = t_max[d]
-            k1 = -1
-            first = -1
-            peak = 0.0
-            for k in range(M + 1):
+            lo = 0
+            if k < M:
+                # the two groups' numerators sum_c (C[k + 1, c] - C[k + 1 - n, c])^2
+                lo = k + 1 - n if k >= n - 1 else 0
+                for c in range(ma):
+                    s = Ca[k + 1, c] - Ca[lo, c]
+                    na += s * s
+                for c in range(mb):
+                    s = Cb[k + 1, c] - Cb[lo, c]
+                    nb += s * s
+            for d in range(D):
+                a_on, a_off = on[d, w], off[d, w]
                 T = 0.0
                 if k < M:
-                    lo = k + 1 - n if k >= n - 1 else 0
-                    cnt = cv[k + 1] - cv[lo]
+                    cnt = cvs[d, k + 1] - cvs[d, lo]
                     if cnt >= need:
                         num = 0.0
-                        if ua:
-                            num += NA[k]
-                        if ub:
-                            num += NB[k]
+                        if use[d, 0]:
+                            num += na
+                        if use[d, 1]:
+                            num += nb
                         T = num / cnt
                     r = T / a_on
-                    if r > tm[k]:
-                        tm[k] = r
+                    if r > t_max[d, k]:
+                        t_max[d, k] = r
                 if k < M and T > a_off:
-                    if k1 < 0:
-                        k1, first, peak = k, -1, T
-                    elif T > peak:
-                        peak = T
-                    if first < 0 and T > a_on:
-                        first = k
-                elif k1 >= 0:
-                    if first >= 0:
+                    if k1[d] < 0:
+                        k1[d], first[d], peak[d] = k, -1, T
+                    elif T > peak[d]:
+                        peak[d] = T
+                    if first[d] < 0 and T > a_on:
+                        first[d] = k
+                elif k1[d] >= 0:
+                    if first[d] >= 0:
                         if count < cap:
                             runs[count, 0] = d
                             runs[count, 1] = w
-                            runs[count, 2] = k1
+                            runs[count, 2] = k1[d]
                             runs[count, 3] = k - 1
-                            runs[count, 4] = first
-                            peaks[count] = peak
+                            runs[count, 4] = first[d]
+                            peaks[count] = peak[d]
                         count += 1
-                    k1 = -1
+                    k1[d] = -1
     return count
 
 

@@ -298,8 +298,9 @@ def test_detection_equals_the_reference_per_detector():
     assert events.partition(Cj, 0, M - 1, 60.0) == events.partition(Cj, 0, M - 1, 60.0, True)
 
 
-def test_estimate_noise_equals_the_numpy_reference():
-    z, _, valid, dt, _ = _filter_data(M=60_000, seed=14)
+@pytest.mark.parametrize("M", [60_000, 300, 35])  # 35: too short for 10 ms blocks
+def test_estimate_noise_equals_the_numpy_reference(M):
+    z, _, valid, dt, _ = _filter_data(M=M, seed=14)
     z = np.where(np.isfinite(z), z, 0.0)
     fast = events.estimate_noise(z, valid, dt)
     ref = events.estimate_noise(z, valid, dt, reference=True)
