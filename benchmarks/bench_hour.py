@@ -376,6 +376,13 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
         "rss_peaks_mib": peaks,
         "maxrss_self_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "maxrss_children_mib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
+        "cpu_s": {
+            who: (r.ru_utime, r.ru_stime)
+            for who, r in (
+                ("process", resource.getrusage(resource.RUSAGE_SELF)),
+                ("figure workers", resource.getrusage(resource.RUSAGE_CHILDREN)),
+            )
+        },
     }
 
 
@@ -547,6 +554,28 @@ def child_naive(log: Path, minutes: float, out: Path, ftaudit_out: Path | None) 
 # floors
 
 
+_FIRST_TOUCH = """
+import resource, time
+import numpy as np
+r0 = resource.getrusage(resource.RUSAGE_SELF)
+t = time.perf_counter()
+a = np.ones(1 << 27)  # 1 GiB of new pages
+wall = time.perf_counter() - t
+r1 = resource.getrusage(resource.RUSAGE_SELF)
+print(wall, r1.ru_stime - r0.ru_stime)
+"""
+
+
+def first_touch_cost() -> tuple[float, float]:
+    """Wall and system seconds for a fresh process to write 1 GiB of new memory: on this VM the
+    balloon's free page reporting hands freed pages back to the host, so a page new to a
+    process costs a host fault (measured here, not assumed)."""
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_TOUCH], check=True, stdout=subprocess.PIPE, text=True
+    ).stdout.split()
+    return float(out[0]), float(out[1])
+
+
 def floors(samples: int, passes: int) -> dict[str, str]:
     """Floor per stage on this machine: the work that stays once every avoidable copy, pass and
     Python loop is gone, i.e. the compiled kernels and library calls each stage cannot do
@@ -695,6 +724,8 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} CPUs; log {log}")
 
     out = folder / "out"
+    time.sleep(5)  # pages freed by the generator or an earlier run are reported by then
+    touch_wall, touch_sys = first_touch_cost()
     r = run_child(["--child", str(log), str(out)])
     st = r["stage_seconds"]
     M, msgs, hours = r["samples"], r["messages"], r["duration_s"] / 3600
@@ -729,6 +760,13 @@ def main() -> None:
         f"  peak RSS {r['maxrss_self_mib']:.0f} MiB (analysis process), "
         f"{r['maxrss_children_mib']:.0f} MiB (largest forked figure worker, pages shared with "
         f"the parent counted again)"
+    )
+    (u, sy), (cu, csy) = r["cpu_s"]["process"], r["cpu_s"]["figure workers"]
+    print(
+        f"  CPU: process user {u:.1f} s + system {sy:.1f} s, figure workers user {cu:.1f} s + "
+        f"system {csy:.1f} s; writing 1 GiB of new memory in a fresh process costs "
+        f"{touch_wall:.2f} s here ({touch_sys:.2f} s system): new pages, not computation, are "
+        "most of the system time"
     )
     if not args.no_cli:
         exe = Path(sys.executable).with_name("ftaudit")
