@@ -459,12 +459,32 @@ def simulate(
     rest: Annotated[
         float, typer.Option(help="Hold the start pose this long [s] before moving")
     ] = 0.0,
+    perturb_mass: Annotated[
+        float,
+        typer.Option(help="Simulate each link's mass off by +- this fraction (e.g. 0.2)"),
+    ] = 0.0,
+    perturb_com: Annotated[
+        float, typer.Option(help="Simulate each link's COM moved this far [m] (e.g. 0.02)")
+    ] = 0.0,
+    perturb_inertia: Annotated[
+        float, typer.Option(help="Simulate each link's inertia off by +- this fraction")
+    ] = 0.0,
+    payload: Annotated[
+        str | None,
+        typer.Option(
+            help="Unknown EE load 'MASS_KG[:CX,CY,CZ]' (COM in m, EE frame; a 5 cm solid sphere)"
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
 ) -> None:
-    """Write a synthetic log with ground truth (<out>.truth.npz/.json).
+    """Write a synthetic log with ground truth (<out>.truth.npz/.json/.urdf).
+
+    The simulated robot can differ from the URDF the log records (the one analyses use):
+    --perturb-mass/--perturb-com/--perturb-inertia per link, --payload on the EE.
 
     Example: ftaudit simulate datasets/demo.mcap --duration 10 --seed 1
+    Example: ftaudit simulate run.mcap --perturb-mass 0.2 --perturb-com 0.02 --payload 1.5 --seed 3
     """
     from ftaudit import model
     from ftaudit import simulate as sim
@@ -499,6 +519,10 @@ def simulate(
         clock_offset_s=clock_offset_ms * 1e-3,
         static=static,
         rest_s=rest,
+        perturb_mass=perturb_mass,
+        perturb_com=perturb_com,
+        perturb_inertia=perturb_inertia,
+        payload=sim.parse_payload(payload) if payload else None,
     )
     if no_contacts:
         contacts: tuple[sim.Contact, ...] = ()

@@ -566,3 +566,19 @@ def dynamic_parameters(mass: float, com: np.ndarray, inertia: np.ndarray) -> np.
         float(mass), np.asarray(com, dtype=np.float64), np.asarray(inertia, dtype=np.float64)
     )
     return np.asarray(body.toDynamicParameters())
+
+
+def body_from_parameters(pi: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass (kg), COM (m) and inertia about the COM (kg m^2) of dynamic parameters pi (10,),
+    in the frame the parameters are in (the inverse of :func:`dynamic_parameters`)."""
+    body = pin.Inertia.FromDynamicParameters(np.asarray(pi, dtype=np.float64))
+    return float(body.mass), np.array(body.lever), np.array(body.inertia)
+
+
+def ee_joint_name(robot: RobotModel) -> str:
+    """The moving joint whose body carries the EE frame (and a payload)."""
+    model = robot.pin_model
+    joint = int(model.frames[_frame_id(model, robot.ee_frame, robot.name)].parentJoint)
+    if joint == 0:
+        raise ModelError(f"EE frame '{robot.ee_frame}' of {robot.name} is on the fixed base")
+    return str(model.names[joint])

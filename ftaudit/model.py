@@ -725,3 +725,129 @@ def _check_pose(pose: Any) -> np.ndarray:
             "sensor_pose must be a homogeneous transform (rotation with det +1, last row 0 0 0 1)"
         )
     return np.ascontiguousarray(T)
+
+
+# --------------------------------------------------------------------------------------------
+# Link inertial parameters (identification, ftaudit.identify; perturbed simulation)
+
+
+def body_links(robot: RobotModel) -> tuple[str, ...]:
+    """The URDF link of each moving body, model joint order: the joint's child link (the first
+    BODY frame on the joint). Links fixed to it (and locked joints' links) are merged into it."""
+    model = robot.pin_model
+    out = []
+    for j in range(1, model.njoints):
+        bodies = [
+            f.name for f in model.frames if f.parentJoint == j and f.type == pin.FrameType.BODY
+        ]
+        out.append(bodies[0] if bodies else model.names[j])
+    return tuple(out)
+
+
+def body_parameters(robot: RobotModel) -> np.ndarray:
+    """(dof, 10) dynamic parameters of each moving body (pinocchio order ``m, mcx, mcy, mcz,
+    Ixx, Ixy, Iyy, Ixz, Iyz, Izz``; kg, kg m, kg m^2 about the joint origin, joint frame)."""
+    model = robot.pin_model
+    return np.array(
+        [np.asarray(model.inertias[j].toDynamicParameters()) for j in range(1, model.njoints)]
+    ).reshape(robot.dof, 10)
+
+
+def with_body_parameters(robot: RobotModel, pi: np.ndarray) -> RobotModel:
+    """A copy of the robot whose moving bodies have the dynamic parameters pi (dof, 10)."""
+    pi = np.asarray(pi, dtype=np.float64)
+    if pi.shape != (robot.dof, 10) or not np.all(np.isfinite(pi)):
+        raise ModelError(
+            f"body parameters must be a finite ({robot.dof}, 10) array, found {pi.shape}"
+        )
+    model = robot.pin_model.copy()
+    for j in range(1, model.njoints):
+        model.inertias[j] = pin.Inertia.FromDynamicParameters(pi[j - 1])
+    return RobotModel(
+        name=robot.name,
+        source=robot.source,
+        joint_names=robot.joint_names,
+        ee_frame=robot.ee_frame,
+        approximate_inertia=robot.approximate_inertia,
+        sensor_pose=robot.sensor_pose,
+        urdf=robot.urdf,
+        pin_model=model,
+    )
+
+
+def urdf_with_inertias(robot: RobotModel, pi: np.ndarray, note: str = "") -> str:
+    """The robot's URDF with each moving body's ``<inertial>`` replaced by pi (dof, 10).
+
+    A body's parameters go to its joint's child link (the URDF joint frame is the child link's
+    frame, where pinocchio keeps the body); links merged into the body (fixed joints, locked
+    joints) lose their ``<inertial>``, since the body already holds them. Every body must be
+    physically consistent (positive mass, inertia about the COM positive semi-definite).
+    ``note`` becomes an XML comment at the top. The APPROXIMATE_MARKER comment of the input is
+    not kept (comments are dropped).
+    """
+    if robot.urdf is None:
+        raise ModelError(
+            f"{robot.name} was built from a DH table: no URDF to write the identified inertias "
+            "into; give the robot as a URDF"
+        )
+    pi = np.asarray(pi, dtype=np.float64)
+    if pi.shape != (robot.dof, 10):
+        raise ModelError(f"body parameters must be ({robot.dof}, 10), found {pi.shape}")
+    root = ET.fromstring(robot.urdf)
+    links = {link.get("name"): link for link in root.findall("link")}
+    children: dict[str, list[str]] = {}
+    for joint in root.findall("joint"):
+        p, c = joint.find("parent"), joint.find("child")
+        if p is not None and c is not None:
+            children.setdefault(str(p.get("link")), []).append(str(c.get("link")))
+    joint_child = {
+        j.get("name"): str(c.get("link"))
+        for j in root.findall("joint")
+        if (c := j.find("child")) is not None
+    }
+    moving = set(robot.joint_names)
+    targets = {}
+    for k, jname in enumerate(robot.joint_names):
+        child = joint_child.get(jname)
+        if child is None or child not in links:
+            raise ModelError(f"URDF of {robot.name} has no joint '{jname}' with a child link")
+        targets[child] = pi[k]
+    merged: set[str] = set()
+    child_joint = {v: k for k, v in joint_child.items()}
+    for target in targets:
+        stack = list(children.get(target, []))
+        while stack:
+            name = stack.pop()
+            if child_joint.get(name) in moving:
+                continue
+            merged.add(name)
+            stack += children.get(name, [])
+    for name in merged:
+        for inertial in links[name].findall("inertial"):
+            links[name].remove(inertial)
+    for name, p in targets.items():
+        body = pin.Inertia.FromDynamicParameters(p)
+        mass, com, Ic = float(body.mass), np.asarray(body.lever), np.asarray(body.inertia)
+        if not (mass > 0 and np.linalg.eigvalsh(0.5 * (Ic + Ic.T)).min() >= -1e-12):
+            raise ModelError(
+                f"identified body '{name}' is not physically consistent (mass {mass:.4g} kg, "
+                "inertia not positive semi-definite); cannot write it as a URDF"
+            )
+        element = links[name]
+        for old in element.findall("inertial"):
+            element.remove(old)
+        inertial = ET.Element("inertial")
+        ET.SubElement(
+            inertial, "origin", {"xyz": " ".join(f"{x:.9g}" for x in com), "rpy": "0 0 0"}
+        )
+        ET.SubElement(inertial, "mass", {"value": f"{mass:.9g}"})
+        keys = (("ixx", 0, 0), ("ixy", 0, 1), ("ixz", 0, 2), ("iyy", 1, 1), ("iyz", 1, 2))
+        attrs = {k: f"{Ic[i, j]:.9g}" for k, i, j in keys} | {"izz": f"{Ic[2, 2]:.9g}"}
+        ET.SubElement(inertial, "inertia", attrs)
+        element.insert(0, inertial)
+    ET.indent(root)
+    text = ET.tostring(root, encoding="unicode")
+    head = '<?xml version="1.0"?>\n'
+    if note:
+        head += "<!--\n  " + note.replace("--", "- -").replace("\n", "\n  ") + "\n-->\n"
+    return head + text + "\n"

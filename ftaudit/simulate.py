@@ -9,6 +9,13 @@ sinusoid per component (the report's signal (1)). Contact events add a wrench on
 transfer formulas the tests check); each channel then gets the sensor model
 ``y = clip(quantise(x + b + drift(t) + white), +-range)``.
 
+The simulated robot may differ from the model the log records on /robot_description (the one an
+analysis is given): an unknown EE payload (``payload``), and per-link perturbations of the
+moving bodies (``perturb_mass``, ``perturb_com``, ``perturb_inertia``; :func:`perturb_bodies`),
+drawn from their own stream of the seed, so the motion and the sensor noise are those of the
+unperturbed log of the same seed. The truth sidecar then holds the simulated bodies' dynamic
+parameters, and ``<log>.truth.urdf`` is the simulated model.
+
 Everything is drawn from ``np.random.default_rng(seed)``: the same seed gives the same log.
 """
 
@@ -86,6 +93,9 @@ class SimConfig:
     rest_s: float = 0.0  # hold the start pose this long, then blend into motion (REST_BLEND_S)
     payload: model.Payload | None = None  # carried by the simulated robot; the log's URDF
     # (robot_description) stays the nominal one, so the analysis does not know it
+    perturb_mass: float = 0.0  # each moving body's mass times 1 +- this (random sign)
+    perturb_com: float = 0.0  # m, each body's COM moved this far in a random direction
+    perturb_inertia: float = 0.0  # each inertia about the COM times 1 +- this (and the mass factor)
     contacts: tuple[Contact, ...] = ()
     ee_wrench: tuple[float, float] = (
         0.0,
@@ -135,6 +145,12 @@ class Truth:
     load_frames: tuple[str, ...]  # frame of each applied load (EE wrench, contacts)
     load_points: np.ndarray  # (K, 3) m, application points in the frames' local coordinates
     load_F: np.ndarray  # (K, N, 6) [f; mu] N, N m in the robot base frame, by environment on robot
+    body_links: tuple[str, ...] = ()  # URDF link of each moving body
+    body_parameters: np.ndarray = field(default_factory=lambda: np.zeros((0, 10)))  # (dof, 10)
+    # simulated dynamic parameters per body (model.body_parameters: joint frame, pinocchio
+    # order), payload included
+    nominal_parameters: np.ndarray = field(default_factory=lambda: np.zeros((0, 10)))  # (dof, 10)
+    # the same of the recorded (nominal) model
 
     def save(self, path: Path, cfg: SimConfig) -> None:
         """Write ``path`` (.npz arrays) and ``path`` with .json (the configuration)."""
@@ -143,6 +159,7 @@ class Truth:
         }
         arrays["joint_names"] = np.array(self.joint_names)
         arrays["load_frames"] = np.array(self.load_frames, dtype=str)
+        arrays["body_links"] = np.array(self.body_links, dtype=str)
         np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
         meta = _jsonable(asdict(cfg))
         path.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
@@ -173,8 +190,8 @@ class SimResult:
 
     joints: JointStream
     base: WrenchStream | None
-    robot: model.RobotModel
-    robot_description: str | None
+    robot: model.RobotModel  # the simulated robot (perturbed, payload merged)
+    robot_description: str | None  # the nominal URDF, recorded in the log
     truth: Truth
 
 
@@ -261,9 +278,8 @@ def simulate(cfg: SimConfig) -> SimResult:
         raise ConfigError("simulate: enable at least one sensor layout (joints or base)")
     rng = np.random.default_rng(cfg.seed)
     sensor_pose = pose_matrix(cfg.sensor_xyz, cfg.sensor_rpy)
-    robot = model.load_robot(
-        model.RobotSpec(name=cfg.robot, sensor_pose=sensor_pose, payload=cfg.payload)
-    )
+    nominal = model.load_robot(model.RobotSpec(name=cfg.robot, sensor_pose=sensor_pose))
+    robot = perturb_bodies(nominal, cfg)
     period_ns = round(1e9 / cfg.rate_hz)
     n = round(cfg.duration_s * cfg.rate_hz)
     t0_ns = 1_700_000_000 * 10**9
@@ -353,10 +369,45 @@ def simulate(cfg: SimConfig) -> SimResult:
         load_frames=tuple(f for f, _, _ in loads),
         load_points=np.array([p for _, p, _ in loads]).reshape(len(loads), 3),
         load_F=np.array([F for _, _, F in loads]).reshape(len(loads), n, 6),
+        body_links=model.body_links(robot),
+        body_parameters=model.body_parameters(robot),
+        nominal_parameters=model.body_parameters(nominal),
     )
     return SimResult(
-        joints=joints, base=base, robot=robot, robot_description=robot.urdf, truth=truth
+        joints=joints, base=base, robot=robot, robot_description=nominal.urdf, truth=truth
     )
+
+
+def perturb_bodies(nominal: model.RobotModel, cfg: SimConfig) -> model.RobotModel:
+    """The simulated robot: the nominal one with each moving body perturbed, then the payload.
+
+    Per body, from ``np.random.default_rng([seed, 8])`` (not the motion's stream): mass
+    ``m (1 + s_m perturb_mass)``, COM ``c + perturb_com u`` (u a random unit vector, joint
+    frame), inertia about the COM ``I_c (1 + s_m perturb_mass)(1 + s_I perturb_inertia)``, with
+    random signs s; every result is physically consistent. The payload (EE frame) is then added
+    to the EE's body unperturbed.
+    """
+    for name in ("perturb_mass", "perturb_inertia"):
+        x = getattr(cfg, name)
+        if not (np.isfinite(x) and 0.0 <= x < 1.0):
+            raise ConfigError(f"simulate: {name} must be in [0, 1), found {x}")
+    if not (np.isfinite(cfg.perturb_com) and cfg.perturb_com >= 0.0):
+        raise ConfigError(f"simulate: perturb_com must be >= 0 m, found {cfg.perturb_com}")
+    pi = model.body_parameters(nominal)
+    if cfg.perturb_mass or cfg.perturb_com or cfg.perturb_inertia:
+        rng = np.random.default_rng([cfg.seed, 8])
+        for k in range(pi.shape[0]):
+            m, c, Ic = dynamics.body_from_parameters(pi[k])
+            fm = 1.0 + rng.choice([-1.0, 1.0]) * cfg.perturb_mass
+            fi = 1.0 + rng.choice([-1.0, 1.0]) * cfg.perturb_inertia
+            u = rng.normal(size=3)
+            u /= np.linalg.norm(u)
+            pi[k] = dynamics.dynamic_parameters(m * fm, c + cfg.perturb_com * u, Ic * fm * fi)
+    if cfg.payload is not None:
+        p = cfg.payload
+        k = nominal.joint_names.index(dynamics.ee_joint_name(nominal))
+        pi[k] += dynamics.payload_parameters(nominal, p.mass, p.com, p.inertia)
+    return model.with_body_parameters(nominal, pi)
 
 
 def _latency_ns(rng: np.random.Generator, mean_s: float, n: int, period_ns: int) -> np.ndarray:
@@ -368,7 +419,8 @@ def _latency_ns(rng: np.random.Generator, mean_s: float, n: int, period_ns: int)
 
 
 def write_simulation(result: SimResult, path: Path, fmt: LogFormat, cfg: SimConfig) -> Path:
-    """Write the log in ``fmt`` and the truth sidecar ``<path>.truth.npz`` (+ .truth.json).
+    """Write the log in ``fmt`` and the truth sidecar ``<path>.truth.npz`` (+ .truth.json, and
+    .truth.urdf: the simulated model, perturbed bodies and payload included).
 
     A table has one clock: there every stream is stamped with the joint (true sample) time, so the
     F/T clock offset and the recorder latency are not in a table export.
@@ -393,6 +445,16 @@ def write_simulation(result: SimResult, path: Path, fmt: LogFormat, cfg: SimConf
     )
     truth_path = truth_path_for(path)
     result.truth.save(truth_path, cfg)
+    if result.robot.urdf is not None:
+        note = (
+            f"The model ftaudit simulate simulated for {path.name} (seed {cfg.seed}; "
+            f"perturb_mass {cfg.perturb_mass}, perturb_com {cfg.perturb_com} m, "
+            f"perturb_inertia {cfg.perturb_inertia}; payload "
+            f"{'none' if cfg.payload is None else f'{cfg.payload.mass} kg'} merged into the "
+            "EE's link): the truth that identification should find."
+        )
+        text = model.urdf_with_inertias(result.robot, model.body_parameters(result.robot), note)
+        truth_path.with_name(path.name + ".truth.urdf").write_text(text, encoding="utf-8")
     return truth_path
 
 
@@ -421,6 +483,21 @@ def parse_contact(text: str) -> Contact:
         raise ConfigError(f"contact '{text}': need 3 force components and a duration > 0")
     fx, fy, fz = force
     return Contact(parts[0], start, dur, (fx, fy, fz), profile=profile)
+
+
+def parse_payload(text: str) -> model.Payload:
+    """Parse ``MASS_KG[:CX,CY,CZ]`` (COM in m, EE frame): a solid sphere of radius 5 cm."""
+    head, _, tail = text.partition(":")
+    try:
+        mass = float(head)
+        com = [float(x) for x in tail.split(",")] if tail else [0.0, 0.0, 0.0]
+    except ValueError as err:
+        raise ConfigError(
+            f"payload '{text}': expected MASS_KG[:CX,CY,CZ], e.g. '1.5:0,0,0.05'"
+        ) from err
+    if len(com) != 3 or not (np.isfinite(mass) and mass > 0):
+        raise ConfigError(f"payload '{text}': need a mass > 0 kg and 3 COM components (m)")
+    return model.Payload(mass=mass, com=np.array(com), inertia=np.eye(3) * 0.4 * mass * 0.05**2)
 
 
 def resolve_frames(cfg: SimConfig, contacts: Sequence[Contact]) -> tuple[Contact, ...]:
