@@ -552,6 +552,8 @@ def run_batch(
         run_ray(jobs, ray_address, workers, on_outcome)
     else:
         run_local(jobs, min(workers or default_workers(), len(jobs)), on_outcome)
+    order = {job.path: i for i, job in enumerate(jobs)}
+    outcomes.sort(key=lambda o: order[o.path])  # in the order of the inputs, not of completion
     say("fleet table and report")
     fl = fleet.load_fleet(fleet_dir)
     written = fleet.write_fleet(outputs, fl)
