@@ -187,6 +187,29 @@ def median(x: np.ndarray, center: float | None = None) -> float:
 
 
 @njit
+def bucket_minmax(
+    y: np.ndarray, valid: np.ndarray, edges: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> None:
+    """``np.minimum.reduceat`` / ``np.maximum.reduceat`` over axis 0 of y (n, m) with the
+    invalid rows as NaN, for the buckets edges[i]..edges[i + 1] - 1 (edges (B + 1,), rising,
+    edges[B] = n), into lo, hi (B, m): numpy's NaN-propagating fold in its order
+    (``a if a <= b or a is NaN else b``), without the masked copy."""
+    m = y.shape[1]
+    for i in range(edges.size - 1):
+        for k in range(edges[i], edges[i + 1]):
+            for c in range(m):
+                v = y[k, c] if valid[k] else np.nan
+                if k == edges[i]:
+                    lo[i, c] = v
+                    hi[i, c] = v
+                else:
+                    a = lo[i, c]
+                    lo[i, c] = a if (a <= v or np.isnan(a)) else v
+                    a = hi[i, c]
+                    hi[i, c] = a if (a >= v or np.isnan(a)) else v
+
+
+@njit
 def masked_cumsum(z: np.ndarray, ok: np.ndarray, c0: int, c1: int) -> np.ndarray:
     """``C`` (M + 1, c1 - c0) of columns c0..c1-1 of z: ``C[0] = 0``,
     ``C[k + 1] = C[k] + (z[k] if ok[k] else 0)``, in np.cumsum's order (``C[1]`` is the first

@@ -27,6 +27,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
+from ftaudit import kernels
 from ftaudit.errors import ReportError
 from ftaudit.events import LayoutFilter
 from ftaudit.export import atomic_write, write_text
@@ -59,28 +60,51 @@ def decimate_minmax(
 
 
 def decimate_columns(
-    t: np.ndarray, rows: Callable[[int, int], np.ndarray], buckets: int = PLOT_POINTS
+    t: np.ndarray,
+    rows: Callable[[int, int], np.ndarray | list[np.ndarray]],
+    valid: np.ndarray | None = None,
+    buckets: int = PLOT_POINTS,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`decimate_minmax` of every column of a long (n, m) series that ``rows(a, b)``
-    makes a slice at a time (rows a..b-1, whole buckets of about PLOT_CHUNK samples): the same
-    points, without the series of the whole log in memory. Returns tt (2 buckets,) and
-    yy (2 buckets, m), or t and the whole series when it is short."""
+    makes a slice at a time (rows a..b-1, whole buckets of about PLOT_CHUNK samples; a view
+    costs nothing; or a list of such slices, whose columns follow each other), with the samples
+    where ``valid`` is False as NaN: the same points (``kernels.bucket_minmax``), without a
+    masked copy or the series of the whole log in memory. Returns tt (2 buckets,) and
+    yy (2 buckets, m), or t and the (masked) series when short."""
     n = t.size
+    ok = np.ones(n, dtype=bool) if valid is None else np.ascontiguousarray(valid, dtype=bool)
+
+    def parts(a: int, b: int) -> list[np.ndarray]:
+        y = rows(a, b)
+        return [np.asarray(p, dtype=np.float64) for p in (y if isinstance(y, list) else [y])]
+
     if n <= 2 * buckets:
-        return t, rows(0, n)
+        return t, _masked(np.hstack(parts(0, n)), ok)
     edges = np.linspace(0, n, buckets + 1).astype(np.int64)
     step = max(1, buckets * PLOT_CHUNK // n)
     lo: list[np.ndarray] = []
     hi: list[np.ndarray] = []
     for i in range(0, buckets, step):
         j = min(i + step, buckets)
-        y = rows(int(edges[i]), int(edges[j]))
-        local = edges[i:j] - edges[i]
-        lo.append(np.minimum.reduceat(y, local, axis=0))
-        hi.append(np.maximum.reduceat(y, local, axis=0))
+        a, b = int(edges[i]), int(edges[j])
+        ys = parts(a, b)
+        m = sum(y.shape[1] for y in ys)
+        lo.append(np.empty((j - i, m)))
+        hi.append(np.empty((j - i, m)))
+        c = 0
+        for y in ys:
+            w = y.shape[1]
+            kernels.bucket_minmax(y, ok[a:b], edges[i : j + 1] - a, lo[-1][:, c : c + w],
+                                  hi[-1][:, c : c + w])  # fmt: skip
+            c += w
     tt = np.repeat(t[edges[:-1]], 2)
     yy = np.stack([np.concatenate(lo), np.concatenate(hi)], axis=1).reshape(2 * buckets, -1)
     return tt, yy
+
+
+def _slices(x: np.ndarray) -> Callable[[int, int], np.ndarray]:
+    """``rows(a, b)`` of an array in memory: its rows a..b-1 as a view."""
+    return lambda a, b: x[a:b]
 
 
 def _png(fig: Any) -> str:
@@ -100,17 +124,16 @@ def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
     """Measured against expected, and the residual, per channel."""
     m = len(layout.channels)
     fig, axes = plt.subplots(m, 2, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
-    tt, yy = decimate_columns(
-        t_s,
-        lambda a, b: _masked(
-            np.hstack([layout.meas[a:b], layout.pred[a:b], layout.res[a:b]]), layout.valid[a:b]
-        ),
+    meas, pred, res = (
+        decimate_columns(t_s, _slices(x), layout.valid)
+        for x in (layout.meas, layout.pred, layout.res)
     )
+    tt = meas[0]
     for k, (ch, unit) in enumerate(zip(layout.channels, layout.units, strict=True)):
         ax, axr = axes[k]
-        ax.plot(tt, yy[:, k], lw=0.7, color="tab:blue", label="measured")
-        ax.plot(tt, yy[:, m + k], lw=0.7, color="tab:orange", label="expected (model)")
-        axr.plot(tt, yy[:, 2 * m + k], lw=0.7, color="tab:red")
+        ax.plot(tt, meas[1][:, k], lw=0.7, color="tab:blue", label="measured")
+        ax.plot(tt, pred[1][:, k], lw=0.7, color="tab:orange", label="expected (model)")
+        axr.plot(tt, res[1][:, k], lw=0.7, color="tab:red")
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
         axr.set_ylabel(f"residual [{unit}]", fontsize=8)
         if k == 0:
@@ -126,7 +149,7 @@ def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
 def motion_figure(t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> str:
     """Joint positions over the log."""
     fig, ax = plt.subplots(figsize=(11, 3))
-    tt, yy = decimate_columns(t_s, lambda a, b: q[a:b])
+    tt, yy = decimate_columns(t_s, _slices(q))
     for k, name in enumerate(names):
         ax.plot(tt, yy[:, k], lw=0.8, label=name)
     ax.set_xlabel("time [s]")
@@ -187,11 +210,12 @@ def filter_figures(
     """The external-effect and bias figures of one layout's filter, from one recomputation of
     its outputs (a slice at a time)."""
 
-    def rows(a: int, b: int) -> np.ndarray:
+    def rows(a: int, b: int) -> list[np.ndarray]:
         out = f.run.outputs(("e", "b", "var_b"), a, b)
-        sd = np.sqrt(np.maximum(out["var_b"], 0))
+        two_sd = 2 * np.sqrt(np.maximum(out["var_b"], 0))
+        # the external effect is NaN where the layout is not valid; the bias band everywhere
         e = _masked(out["e"], f.layout.valid[a:b])
-        return np.hstack([e, out["b"] - 2 * sd, out["b"] + 2 * sd, out["b"]])
+        return [e, out["b"] - two_sd, out["b"] + two_sd, out["b"]]
 
     m = len(f.layout.channels)
     tt, yy = decimate_columns(t_s, rows)
@@ -205,21 +229,27 @@ def filter_figures(
 def detection_figure(
     t_s: np.ndarray,
     statistic: dict[str, np.ndarray],
-    nis: dict[str, tuple[np.ndarray, int]],
+    nis: dict[str, tuple[np.ndarray, int, int]],
     spans: list[tuple[float, float]],
 ) -> str:
     """Detection statistic (largest T_w / alarm level; alarm at 1) and 1 s means of block NIS."""
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 4.8), sharex=True)
     for name, s in statistic.items():
-        tt, yy = decimate_minmax(t_s, np.maximum(s, 1e-3))
-        ax.semilogy(tt, yy, lw=0.7, label=name)
+        tt, yy = decimate_columns(t_s, _slices(s[:, None]))
+        yy = np.maximum(yy, 1e-3)  # max(min, c) = min(max(x, c)): the same points, clipped
+        ax.semilogy(tt, yy[:, 0], lw=0.7, label=name)
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="alarm level")
     _shade(ax, spans)
     ax.set_ylabel("max_w T_w / alarm", fontsize=8)
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title("Detection statistic (multi-scale GLR on innovations)", fontsize=9)
-    for name, (series, dof) in nis.items():
-        line = ax2.plot(t_s[: series.size], series, lw=0.8, label=f"{name} (expected {dof})")
+    for name, (means, n, dof) in nis.items():
+        # each second's mean held over its samples (a step per second, not a point per sample)
+        edges = np.minimum(np.arange(means.size + 1) * n, t_s.size - 1)
+        line = ax2.step(
+            t_s[edges], np.append(means, means[-1:]), where="post", lw=0.8,
+            label=f"{name} (expected {dof})",
+        )  # fmt: skip
         ax2.axhline(dof, color=line[0].get_color(), lw=0.6, ls=":")
     _shade(ax2, spans)
     ax2.set_ylabel("NIS, 1 s mean\n(contact-free)", fontsize=8)
@@ -229,14 +259,15 @@ def detection_figure(
     return _png(fig)
 
 
-def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray, int]:
-    """1 s means of the per-sample NIS over contact-free samples (NaN where there are none);
-    the filter's nu and S are recomputed a few seconds at a time."""
+def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray, int, int]:
+    """1 s means of the per-sample NIS over contact-free samples (NaN where there are none),
+    the samples per mean and the layout's channels (the NIS's expected value); the filter's nu
+    and S are recomputed a few seconds at a time."""
     m = len(f.layout.channels)
     n = max(1, round(1.0 / dt))
     nb = f.run.samples // n
     if nb == 0:
-        return np.array([]), m
+        return np.array([]), n, m
     chunk = n * max(1, NIS_CHUNK // n)
     means = []
     for a in range(0, nb * n, chunk):
@@ -248,7 +279,7 @@ def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray
         with np.errstate(invalid="ignore"), warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             means.append(np.nanmean(nis.reshape(-1, n), axis=1))
-    return np.repeat(np.concatenate(means), n), m
+    return np.concatenate(means), n, m
 
 
 def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float) -> str:

@@ -379,3 +379,26 @@ def test_compiled_rnea_equals_pinocchio_on_every_joint_kind():
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
     np.testing.assert_allclose(fast.tau[k], ref.tau, rtol=0, atol=1e-12 * np.abs(ref.tau).max())
     np.testing.assert_allclose(fast.base[k], ref.base, rtol=0, atol=1e-12 * np.abs(ref.base).max())
+
+
+@pytest.mark.parametrize("n", [3000, 1_000_003])
+def test_decimated_columns_equal_the_reduceat_reference(n):
+    """The report's chunked, compiled min/max decimation (invalid samples as NaN) gives the
+    points of decimate_minmax on the masked series, column by column."""
+    from ftaudit import report
+
+    rng = np.random.default_rng(21)
+    y = rng.standard_normal((n, 3)).cumsum(axis=0)
+    y[rng.integers(0, n, 50), rng.integers(0, 3, 50)] = np.nan
+    valid = rng.random(n) > 0.001
+    t = np.arange(n) * 1e-3
+    tt, yy = report.decimate_columns(t, lambda a, b: y[a:b], valid)
+    masked = np.where(valid[:, None], y, np.nan)
+    for c in range(3):
+        t_ref, y_ref = report.decimate_minmax(t, masked[:, c])
+        assert np.array_equal(tt, t_ref)
+        assert np.array_equal(yy[:, c], y_ref, equal_nan=True)
+    assert np.isfinite(yy).mean() > 0.5  # most buckets hold no NaN
+    # rows given as a list of column blocks: the same points
+    t2, y2 = report.decimate_columns(t, lambda a, b: [y[a:b, :1], y[a:b, 1:]], valid)
+    assert np.array_equal(t2, tt) and np.array_equal(y2, yy, equal_nan=True)
