@@ -443,7 +443,11 @@ def figures(
     global _FORKED_JOBS
     _FORKED_JOBS = jobs
     try:
-        with ProcessPoolExecutor(n, mp_context=mp.get_context("fork")) as pool:
+        # the workers yield to this process (nice +5): ``beside`` is the longest single job
+        nice = (5,) if beside is not None else (0,)
+        with ProcessPoolExecutor(
+            n, mp_context=mp.get_context("fork"), initializer=os.nice, initargs=nice
+        ) as pool:
             # the costly ones first, so that the pool ends together; submitting forks the
             # workers now, before ``beside`` starts any thread here
             order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in _COSTLY)
