@@ -312,6 +312,9 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     """What ``ftaudit analyze LOG -o OUT --force`` does (cli.analyze), timed per step."""
     t_start = time.perf_counter()
     sampler = RssSampler()
+    from ftaudit.cli import keep_freed_memory
+
+    keep_freed_memory()  # as the command line does
     from ftaudit import export, pipeline, report
     from ftaudit.config import CellConfig
 

@@ -9,6 +9,7 @@ a file ftaudit did not write); 130 interrupted (SIGINT, SIGTERM).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
 import functools
 import json
@@ -613,7 +614,28 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt  # SIGTERM unwinds like Ctrl-C: staged outputs are discarded
 
 
+def keep_freed_memory() -> None:
+    """glibc only (elsewhere nothing): memory the process frees stays in it for reuse (one
+    arena, no separate mappings for large blocks, no trimming). An analysis frees and makes
+    again arrays of the log's length in every stage and detection pass; handed back to the
+    system, each comes back as new pages, and on a VM whose balloon reports free pages to the
+    host a new page costs a host fault (about 3 s per GiB on the 2-core benchmark machine,
+    measured by benchmarks/bench_hour.py): an hour's analysis spent 2 s of system time so."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return
+    mallopt = getattr(libc, "mallopt", None)
+    if mallopt is None:
+        return
+    M_TRIM_THRESHOLD, M_MMAP_MAX, M_ARENA_MAX = -1, -4, -8
+    mallopt(M_ARENA_MAX, 1)
+    mallopt(M_MMAP_MAX, 0)
+    mallopt(M_TRIM_THRESHOLD, 2**31 - 1)
+
+
 def main() -> None:
     """Console-script entry point."""
     signal.signal(signal.SIGTERM, _terminate)
+    keep_freed_memory()
     app()
