@@ -234,6 +234,12 @@ def _interp_rows(
     )
 
 
+# a grid longer than MAX_GRID_SAMPLES and MAX_GRID_FACTOR times the usable samples is mostly
+# gap: broken stamps (or a log that is one long pause), refused rather than analysed
+MAX_GRID_SAMPLES = 10**6
+MAX_GRID_FACTOR = 100
+
+
 def savgol_window(rate_hz: float, window_s: float, polyorder: int) -> int:
     """Odd window length in samples for a window of about window_s seconds."""
     w = round(window_s * rate_hz)
@@ -263,6 +269,13 @@ def align_joints(
     ts = stamps.t_ns
     period_ns = max(1, round(1e9 / stamps.timing.rate_hz))
     m = int((ts[-1] - ts[0]) // period_ns) + 1
+    if m > MAX_GRID_FACTOR * ts.size and m > MAX_GRID_SAMPLES:
+        raise AnalysisError(
+            f"stream '{stream.topic}': {ts.size} usable samples span {(ts[-1] - ts[0]) * 1e-9:.6g}"
+            f" s at a median period of {period_ns * 1e-9:.3g} s: a grid of {m:.3g} samples; "
+            "the stamps are broken or the log is mostly gap (check the recorder's clock, set "
+            "[alignment] time_source, or cut the log)"
+        )
     grid = ts[0] + np.arange(m, dtype=np.int64) * period_ns
     gaps = _gaps(stream.topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
     timing = _with_gaps(stamps.timing, gaps)
@@ -326,9 +339,10 @@ def _savgol(
     ``mode="interp"``): the same numbers. ``reference``: savgol_filter on the whole array."""
 
     def plain(y: np.ndarray) -> np.ndarray:
-        return np.asarray(
-            savgol_filter(y, w, polyorder, deriv=deriv, delta=dt, axis=0, mode="interp")
-        )
+        with np.errstate(over="ignore", invalid="ignore"):  # absurd readings give inf, not noise
+            return np.asarray(
+                savgol_filter(y, w, polyorder, deriv=deriv, delta=dt, axis=0, mode="interp")
+            )
 
     M, m = x.shape
     if reference or M < 4 * w or w % 2 == 0:

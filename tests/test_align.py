@@ -172,3 +172,12 @@ def test_clock_offset_is_not_biased_by_contacts(robot):
     est, stderr = align.estimate_clock_offset(grid, exp.base, res.base, CFG)
     assert est == pytest.approx(0.002, abs=2e-4)
     assert stderr < 2e-4
+
+
+def test_stamps_that_span_far_more_than_the_samples_are_refused():
+    """Four stamps 1 ns apart and one 100 s later would ask for a grid of 1e11 samples."""
+    t = 1_700_000_000 * 10**9 + np.array([0, 1, 2, 3, 100 * 10**9], dtype=np.int64)
+    q = np.zeros((5, 2))
+    js = JointStream("/j", ("a", "b"), t, t, q, q, q)
+    with pytest.raises(AnalysisError, match="mostly gap"):
+        align.align_joints(js, np.array([0, 1]), AlignmentConfig())

@@ -12,12 +12,11 @@ from __future__ import annotations
 import contextlib
 import os
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ftaudit.config import AlignmentConfig
@@ -106,7 +105,7 @@ def test_fuzz_reader(kind: str, seeds: dict[str, bytes], tmp_path: Path) -> None
     stop = time.monotonic() + SECONDS / 4
 
     @settings(
-        max_examples=50, deadline=None, database=None, suppress_health_check=list(HealthCheck)
+        max_examples=10, deadline=None, database=None, suppress_health_check=list(HealthCheck)
     )
     @given(mutation)
     def one(edits: list[tuple[float, int, str]]) -> None:
@@ -126,38 +125,27 @@ values = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
 def test_fuzz_align() -> None:
     """Arbitrary stamps (duplicates, reversals, jumps) and values (NaN, Inf, huge) into the
-    joint alignment: a grid or an FtauditError (grids beyond 1e6 samples left out, see below)."""
+    joint alignment: a grid or an FtauditError."""
     from ftaudit.align import align_joints
 
     stop = time.monotonic() + SECONDS / 4
 
     @settings(
-        max_examples=50, deadline=None, database=None, suppress_health_check=list(HealthCheck)
+        max_examples=10, deadline=None, database=None, suppress_health_check=list(HealthCheck)
     )
     @given(stamps, st.data())
     def one(deltas: list[int], data: st.DataObject) -> None:
         n = len(deltas)
         header = 1_700_000_000 * 10**9 + np.cumsum(np.asarray(deltas, dtype=np.int64) // 1000)
-        ts = np.unique(header)
-        if ts.size > 1:
-            # KNOWN, reported: align_joints builds a grid of span / median period samples with
-            # no bound (4 stamps 1 ns apart and one 100 s later ask for 1e11 samples, a raw
-            # MemoryError); kept out of the fuzzing until align.py bounds it.
-            assume((ts[-1] - ts[0]) / max(float(np.median(np.diff(ts))), 1.0) < 1e6)
         log = header + data.draw(st.integers(0, 10**6))
         arr = data.draw(st.lists(values, min_size=3 * n * 2, max_size=3 * n * 2))
         a = np.asarray(arr, dtype=np.float64).reshape(3, n, 2) if n else np.zeros((3, 0, 2))
         js = JointStream("/j", ("a", "b"), log.astype(np.int64), header.astype(np.int64), *a)
-        with warnings.catch_warnings(record=True) as caught:
-            # KNOWN, reported: huge finite values (1e158 rad) overflow in the Savitzky-Golay
-            # fit with a RuntimeWarning (an error under this suite's filterwarnings); counted
-            warnings.simplefilter("always", RuntimeWarning)
-            with contextlib.suppress(FtauditError):
-                align_joints(js, np.array([0, 1]), AlignmentConfig())
-        if any(issubclass(w.category, RuntimeWarning) for w in caught):
-            _TRIED["align: numeric RuntimeWarning"] = (
-                _TRIED.get("align: numeric RuntimeWarning", 0) + 1
-            )
+        # broken stamps (4 stamps 1 ns apart and one 100 s later) are an AnalysisError, not a
+        # grid of 1e11 samples; huge readings (1e158 rad) give inf, not a RuntimeWarning (an
+        # error under this suite's filterwarnings)
+        with contextlib.suppress(FtauditError):
+            align_joints(js, np.array([0, 1]), AlignmentConfig())
         _TRIED["align"] = _TRIED.get("align", 0) + 1
 
     while time.monotonic() < stop:

@@ -367,3 +367,22 @@ def test_write_refuses_existing(tmp_path: Path) -> None:
     path.write_bytes(b"")
     with pytest.raises(ReportError, match="exists already"):
         write_log(path, LogFormat.ROS1_BAG, joints=[make_streams()[0]])
+
+
+def test_a_definition_that_lacks_a_read_field_is_not_decoded():
+    """A log's own JointState definition without ``velocity`` (a damaged or foreign definition)
+    gives a Decoder that says which field is missing, not a message the collectors cannot read."""
+    from ftaudit.ingest.typestores import TypeResolver
+
+    text = (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocitx\n"
+        "float64[] effort\n" + "=" * 80 + "\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\n"
+        "string frame_id\n"
+    )
+    dec = TypeResolver().decoder("sensor_msgs/msg/JointState", "ros1", "msg", text)
+    assert not dec.decodable
+    assert "lacks velocity" in dec.reason
+    ok = TypeResolver().decoder(
+        "sensor_msgs/msg/JointState", "ros1", "msg", text.replace("velocitx", "velocity")
+    )
+    assert ok.decodable

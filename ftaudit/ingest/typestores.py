@@ -31,6 +31,37 @@ def normalize_type(name: str) -> str:
     return normalize_msgtype(name)
 
 
+_XYZ = ("x", "y", "z")
+_STAMP = ("header.stamp.sec", "header.stamp.nanosec")
+# the fields ftaudit.ingest.columns reads of each type it decodes
+READ_FIELDS: dict[str, tuple[str, ...]] = {
+    "sensor_msgs/msg/JointState": (*_STAMP, "name", "position", "velocity", "effort"),
+    "geometry_msgs/msg/WrenchStamped": (
+        *_STAMP,
+        "header.frame_id",
+        *(f"wrench.{v}.{a}" for v in ("force", "torque") for a in _XYZ),
+    ),
+    "geometry_msgs/msg/Wrench": tuple(f"{v}.{a}" for v in ("force", "torque") for a in _XYZ),
+    "std_msgs/msg/String": ("data",),
+}
+
+
+def missing_fields(store: Typestore, msgtype: str) -> list[str]:
+    """The fields of READ_FIELDS[msgtype] that the store's definition of msgtype lacks (a log
+    may carry its own, damaged or different, definition of a standard type)."""
+    missing = []
+    for path in READ_FIELDS.get(msgtype, ()):
+        typ: str | None = msgtype
+        for name in path.split("."):
+            fields = dict(store.fielddefs[typ][1]) if typ in store.fielddefs else {}
+            desc = fields.get(name)
+            if desc is None:
+                missing.append(path)
+                break
+            typ = desc[1] if isinstance(desc[1], str) else None  # a nested message, or a value
+    return missing
+
+
 @dataclass(frozen=True)
 class Decoder:
     """How to turn one connection's raw bytes into a message object (or why it cannot)."""
@@ -107,6 +138,11 @@ class TypeResolver:
                 return Decoder(msgtype, None, store)
         if msgtype not in store.types:
             return Decoder(msgtype, None, f"the log's definition does not define {msgtype!r}")
+        lacking = missing_fields(store, msgtype)
+        if lacking:
+            return Decoder(
+                msgtype, None, f"the log's definition of {msgtype!r} lacks {', '.join(lacking)}"
+            )
         ts = store
         bulk = msgtype in BULK_TYPES and standard_definition(ts, self._default(encoding), msgtype)
         if encoding == ROS1:
