@@ -434,3 +434,45 @@ def test_urdf_of_a_builtin_gets_its_defaults(name: str, dof: int, ee: str) -> No
     # an explicit EE still wins
     other = load_robot(RobotSpec(urdf_text=builtin.urdf, ee_frame=builtin.joint_names[-1]))
     assert other.ee_frame == builtin.joint_names[-1]
+
+
+def test_a_urdf_from_a_log_reads_no_file_it_names(tmp_path: Path) -> None:
+    """A recorded URDF's mesh filenames and an external XML entity name files; building the
+    model opens none of them (seen by their access time: on a relatime mount a read of a file
+    whose atime is older than its mtime updates it; a control read shows the mount does). The
+    entity is refused with one clear ModelError; the meshes are not needed for dynamics."""
+    import os
+
+    def bait(name: str) -> Path:
+        p = tmp_path / name
+        p.write_text("<robot name='x'/>\n")
+        os.utime(p, (1_000_000_000, 1_500_000_000))  # atime older than mtime
+        return p
+
+    control = bait("control.txt")
+    control.read_text()
+    if os.stat(control).st_atime == 1_000_000_000:
+        pytest.skip("this mount does not update access times")
+    mesh, entity = bait("mesh.stl"), bait("entity.xml")
+    builtin = load_robot(RobotSpec(name="ur5"))
+    assert builtin.urdf is not None
+    import xml.etree.ElementTree as ET
+
+    tree = ET.fromstring(builtin.urdf)
+    children = {c.get("link") for j in tree.findall("joint") for c in j.findall("child")}
+    root = next(x.get("name") for x in tree.findall("link") if x.get("name") not in children)
+    link = (
+        f'<link name="bait"><visual><geometry><mesh filename="file://{mesh}"/></geometry>'
+        f'</visual><collision><geometry><mesh filename="{mesh}"/></geometry></collision></link>'
+        f'<joint name="bait_joint" type="fixed"><parent link="{root}"/><child link="bait"/>'
+        "</joint>"
+    )
+    text = builtin.urdf.replace("</robot>", link + "</robot>")
+    robot = load_robot(RobotSpec(urdf_text=text))
+    assert robot.dof == builtin.dof
+    doctype = f'<!DOCTYPE robot [<!ENTITY ext SYSTEM "file://{entity}">]>\n<robot '
+    hostile = text.replace("<robot ", doctype, 1).replace('name="bait"', 'name="&ext;"')
+    with pytest.raises(ModelError, match="not valid XML"):
+        load_robot(RobotSpec(urdf_text=hostile))
+    for p in (mesh, entity):
+        assert os.stat(p).st_atime == 1_000_000_000, f"{p.name} was read"
