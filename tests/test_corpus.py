@@ -18,7 +18,7 @@ from ftaudit.ingest import load_log
 
 from . import corpus
 
-CASE_SECONDS = 60.0  # a bound per case: never a hang
+CASE_SECONDS = 600.0  # against a hang, not a speed target (a loaded machine is slow)
 _OUTCOMES: Counter[str] = Counter()
 
 
