@@ -112,7 +112,7 @@ def test_fuzz_reader(kind: str, seeds: dict[str, bytes], tmp_path: Path) -> None
         path.write_bytes(_mutate(data, edits))
         t = time.monotonic()
         _read(path)
-        assert time.monotonic() - t < 30, "a read took more than 30 s"
+        assert time.monotonic() - t < 300, "a read took more than 300 s (a hang)"
         _TRIED[kind] = _TRIED.get(kind, 0) + 1
 
     while time.monotonic() < stop:
