@@ -155,7 +155,9 @@ def analyze(
     ] = False,
     model_dir: Annotated[
         Path | None,
-        typer.Option("--model", help="Folder written by 'ftaudit identify' (payload.toml)"),
+        typer.Option(
+            "--model", help="Folder written by 'ftaudit identify' (model.toml or payload.toml)"
+        ),
     ] = None,
 ) -> None:
     """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
@@ -265,14 +267,23 @@ def batch(
 
 
 def _with_identified(cfg: Any, model_dir: Path) -> Any:
-    """The configuration with the payload that 'ftaudit identify' wrote into model_dir."""
+    """The configuration with what 'ftaudit identify' wrote into model_dir: the identified
+    URDF (model.toml), else the payload (payload.toml)."""
     from ftaudit.config import load_config
+    from ftaudit.pipeline import identified_robot
 
+    whole = model_dir / "model.toml"
+    if whole.is_file():
+        robot = load_config(whole).robot
+        assert robot.urdf is not None
+        return dataclasses.replace(
+            cfg, robot=identified_robot(cfg.robot, robot.urdf, robot.ee_frame)
+        )
     fragment = model_dir / "payload.toml"
     if not fragment.is_file():
         raise ConfigError(
-            f"--model {model_dir}: no payload.toml there; run 'ftaudit identify LOG --payload "
-            f"-o {model_dir}' first"
+            f"--model {model_dir}: no model.toml or payload.toml there; run 'ftaudit identify "
+            f"LOG -o {model_dir}' (or with --payload) first"
         )
     payload = load_config(fragment).robot.payload
     return dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, payload=payload))
@@ -285,6 +296,12 @@ def identify(
     payload: Annotated[
         bool, typer.Option("--payload", help="Identify the 10 parameters of an EE load")
     ] = False,
+    friction: Annotated[
+        bool,
+        typer.Option(
+            "--friction", help="Joint friction terms (not identifiable from output-side sensors)"
+        ),
+    ] = False,
     config: ConfigOption = None,
     robot: RobotOption = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
@@ -295,25 +312,36 @@ def identify(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the estimate as JSON")] = False,
 ) -> None:
-    """Identify the EE payload (mass, COM, inertia) and the sensor offsets from the residuals of
-    one or more logs; writes payload.toml (a cell-file fragment, used by 'analyze --model') and
-    identify.json (estimate, standard errors, excitation, held-out residuals before/after).
+    """Identify the arm's inertial parameters (or with --payload only an EE load) and the sensor
+    offsets from the contact-free samples of one or more logs.
 
-    Example: ftaudit identify run1.mcap run2.mcap --payload -o model/
+    Without --payload: the identifiable (base) parameter combinations of every link, and a
+    physically consistent model with them: model.urdf (the given URDF with the link inertials
+    replaced), model.toml (a cell-file fragment pointing at it) and identify.json (base
+    parameters, standard errors, excitation, held-out residuals before/after, warnings). With
+    --payload: payload.toml ([robot.payload]) and identify.json. 'analyze --model DIR' uses either.
+
+    Example: ftaudit identify run1.mcap run2.mcap -o model/
+    Example: ftaudit identify run1.mcap --payload -o model/
     """
     from ftaudit import export, pipeline
     from ftaudit import identify as ident
     from ftaudit.config import load_config, with_overrides
 
-    if not payload:
+    if friction:
         raise ConfigError(
-            "identify: only --payload is implemented (the 10 parameters of an EE load); the "
-            "full inertial-parameter identification is not yet"
+            "identify --friction: joint friction is not identifiable from these sensors; joint "
+            "torque sensors sit between the gearbox output and the link (the drive's friction "
+            "acts before them) and a base sensor sees no internal torque; friction needs motor "
+            "currents or input-side torques, which ftaudit does not read"
         )
     if layout not in ("both", "joints", "base"):
         raise ConfigError(f"--layout must be both, joints or base, found '{layout}'")
     cfg = with_overrides(load_config(config), robot=robot)
     out_dir = out if out is not None else Path("reports") / f"{_stem(logs[0])}-identify"
+    if not payload:
+        _identify_model(logs, cfg, layout, out_dir, force, quiet, as_json)
+        return
     outputs = export.OutputSet(out_dir, force)
     outputs.check(["payload.toml", "identify.json"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
@@ -348,6 +376,48 @@ def identify(
             f"(noise {c.noise:.3g})"
         )
     typer.echo(f"wrote {out_dir / 'payload.toml'}, identify.json")
+
+
+def _identify_model(
+    logs: list[Path], cfg: Any, layout: str, out_dir: Path, force: bool, quiet: bool, as_json: bool
+) -> None:
+    """identify without --payload: the whole arm (model.urdf, model.toml, identify.json)."""
+    from ftaudit import export, model, pipeline
+    from ftaudit import identify as ident
+
+    outputs = export.OutputSet(out_dir, force)
+    outputs.check(["model.urdf", "model.toml", "identify.json"])
+    with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
+        layouts = None if layout == "both" else (layout,)
+        est, nominal = pipeline.identify_model(logs, cfg, layouts, progress=say)
+    urdf = model.urdf_with_inertias(nominal, est.pi, ident.model_note(est, [p.name for p in logs]))
+    info = ident.model_dict(est)
+    info["inputs"] = [str(p) for p in logs]
+    info["urdf"] = "model.urdf"
+    fragment = ident.model_fragment(est, "model.urdf", nominal.ee_frame)
+    with outputs:
+        outputs.stage("model.urdf", lambda p: export.write_text(p, urdf))
+        outputs.stage("model.toml", lambda p: export.write_text(p, fragment))
+        outputs.stage("identify.json", lambda p: export.write_summary(p, info))
+        outputs.commit()
+    if as_json:
+        typer.echo(json.dumps(info, indent=2))
+        return
+    for w in est.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    if quiet:
+        return
+    typer.echo(
+        f"{len(est.base)} identifiable parameter combinations of {nominal.dof} links "
+        f"({len(est.base) - len(est.not_excited)} excited), {est.method}, {est.samples} "
+        f"contact-free samples, condition {est.condition:.3g}"
+    )
+    for c in est.checks:
+        typer.echo(
+            f"  {c.channel:<14} held-out RMS {c.before:9.4g} -> {c.after:9.4g} {c.unit} "
+            f"(noise {c.noise:.3g})"
+        )
+    typer.echo(f"wrote {out_dir / 'model.urdf'}, model.toml, identify.json")
 
 
 def _stem(log: Path) -> str:

@@ -582,3 +582,54 @@ def ee_joint_name(robot: RobotModel) -> str:
     if joint == 0:
         raise ModelError(f"EE frame '{robot.ee_frame}' of {robot.name} is on the fixed base")
     return str(model.names[joint])
+
+
+def body_regressor(
+    robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint-torque and base-wrench regressors of every moving body's dynamic parameters.
+
+    ``tau = Y_tau pi`` and ``base = Y_base pi`` with ``pi`` (10 dof,) the bodies' parameters in
+    model joint order (:func:`model.body_parameters` flattened), as :func:`expected_wrenches`
+    computes them: returns ``Y_tau`` (N, dof, 10 dof) and ``Y_base`` (N, 6, 10 dof), the
+    robot-on-mount wrench in the sensor frame. From pinocchio's ``computeJointTorqueRegressor`` on
+    the free-flyer model (one call per sample): its first six rows are the mount's wrench on
+    the robot in ``F_0``, and its first 10 columns belong to the zero-inertia root body.
+    """
+    q, v, a = _check_motion(robot, q, v, a)
+    ff = _free_flyer(robot.pin_model)
+    data = ff.createData()
+    n, dof = q.shape
+    Y = np.empty((n, 6 + dof, 10 * dof))
+    qf = np.zeros(dof + 7)
+    qf[6] = 1.0
+    vf = np.zeros(dof + 6)
+    af = np.zeros(dof + 6)
+    for k in range(n):
+        qf[7:], vf[6:], af[6:] = q[k], v[k], a[k]
+        try:
+            Y[k] = pin.computeJointTorqueRegressor(ff, data, qf, vf, af)[:, 10:]
+        except (ValueError, RuntimeError) as err:
+            raise ModelError(f"joint torque regressor failed for {robot.name}: {err}") from err
+    R, r = robot.sensor_pose[:3, :3], robot.sensor_pose[:3, 3]
+    f_b = np.einsum("ij,njk->nik", R, -Y[:, :3, :])
+    m_b = np.einsum("ij,njk->nik", R, -Y[:, 3:6, :]) + np.cross(r[None, :, None], f_b, axis=1)
+    return np.ascontiguousarray(Y[:, 6:, :]), np.concatenate([f_b, m_b], axis=1)
+
+
+def log_cholesky_of(pi: np.ndarray) -> np.ndarray:
+    """Log-Cholesky parameters theta (10,) of a physically consistent body pi (10,): the
+    inverse of :func:`inertia_from_log_cholesky`, by Levenberg-Marquardt from theta = 0."""
+    from scipy.optimize import least_squares
+
+    target = np.asarray(pi, dtype=np.float64)
+    if not physically_consistent(target):
+        raise ModelError("log_cholesky_of: the body is not physically consistent")
+
+    def fun(theta: np.ndarray) -> np.ndarray:
+        return np.asarray(inertia_from_log_cholesky(theta)[0] - target)
+
+    def jac(theta: np.ndarray) -> np.ndarray:
+        return inertia_from_log_cholesky(theta)[1]
+
+    return np.asarray(least_squares(fun, np.zeros(10), jac=jac, method="lm", xtol=1e-14).x)

@@ -27,7 +27,7 @@ weighted by ``1 / sigma_c``, the joint and base layouts stacked.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -41,6 +41,7 @@ if TYPE_CHECKING:
 
 PARAMETERS = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 MAX_SAMPLES = 4000
+MODEL_MAX_SAMPLES = 20000  # full mode: every sample of a 20 s log (the inertia needs them)
 TRIM_SIGMA = 5.0
 IDENTIFIABLE_TOL = 1e-6
 FOLDS = 5
@@ -86,7 +87,7 @@ class PayloadEstimate:
 class _Rows:
     """The stacked, weighted system of the chosen samples: A x = b, x = [pi, offsets]."""
 
-    Y: np.ndarray  # (K, C, 10) weighted regressor per sample and channel
+    Y: np.ndarray  # (K, C, P) weighted regressor per sample and channel (P = 10 in payload mode)
     r: np.ndarray  # (K, C) weighted residual
     w: np.ndarray  # (C,) weights 1 / sigma (of the first log; each log's rows use its own)
     log: np.ndarray  # (K,) which log a sample comes from (each log has its own offsets)
@@ -152,16 +153,16 @@ class _Normal:
     g: np.ndarray
     bb: float
     n: int
-    mean_Y: np.ndarray  # (L, C, 10) per log and channel
+    mean_Y: np.ndarray  # (L, C, P) per log and channel
     mean_r: np.ndarray  # (L, C)
 
 
 def _normal(rows: _Rows, keep: np.ndarray) -> _Normal:
-    C = rows.r.shape[1]
-    mean_Y = np.zeros((rows.n_logs, C, 10))
+    C, P = rows.r.shape[1], rows.Y.shape[2]
+    mean_Y = np.zeros((rows.n_logs, C, P))
     mean_r = np.zeros((rows.n_logs, C))
-    G = np.zeros((10, 10))
-    g = np.zeros(10)
+    G = np.zeros((P, P))
+    g = np.zeros(P)
     bb = 0.0
     for i in range(rows.n_logs):
         sel = keep & (rows.log == i)
@@ -409,4 +410,509 @@ def cell_fragment(p: PayloadEstimate) -> str:
         f"mass = {p.mass:.6g}  # kg, standard error {p.mass_std:.2g}\n"
         f"com = [{com}]  # m, EE frame\n"
         f"inertia = [{inertia}]  # kg m^2 about the COM: ixx, iyy, izz, ixy, ixz, iyz\n"
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# Full mode: the identifiable (base) inertial parameters of every moving body
+#
+# Every sensor channel is linear in the bodies' dynamic parameters pi (10 per body, joint frame,
+# pinocchio's order): ``y_k = W_k pi + o + v_k`` with y the measured reading (the residual plus
+# the analysis model's own prediction, ``W pi_model``), W the stacked regressor
+# (dynamics.body_regressor) weighted by 1 / sigma_c, o the offsets (projected out as in payload
+# mode). W has dependent columns whatever the motion (link 1 turns about a fixed axis, a joint
+# sees only the bodies beyond it, ...): a QR decomposition with column pivoting of W at random
+# states gives r independent columns B and ``W pi = W_B beta``, ``beta = T pi`` the base
+# parameters (each an independent parameter plus a fixed combination of the dependent ones;
+# Gautier 1990, the numerical method). A log then excites a direction of beta when its standard
+# error there is below the parameters' typical magnitude (EXCITED_STD, column-scaled); the
+# others stay at the nominal model's value and are named in a warning. The estimate closest to
+# the nominal model (column-scaled) with those base parameters is the linear one; if a body is
+# then not physically consistent, the bodies are refitted over log-Cholesky parameters from
+# there (scipy least_squares; the data term on the excited base parameters, a weak pull
+# REGULARISATION toward the linear estimate elsewhere).
+
+STRUCTURE_STATES = 300
+STRUCTURE_TOL = 1e-7  # |R_ii| / |R_00| of the pivoted QR below which a column is dependent
+EXCITED_STD = 1.0  # a base direction is excited when its std error < this (column-scaled units)
+REGULARISATION = 1e-2
+LC_EVALUATIONS = 150  # of the log-Cholesky refit (it starts next to its optimum)
+BODY_SCALE = np.array([1.0, 0.1, 0.1, 0.1, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01])
+
+
+@dataclass(frozen=True)
+class BaseParameter:
+    """One identifiable combination: ``name`` (an independent parameter, 'link.param') plus
+    ``sum(coefficient * parameter)`` of the dependent ones it lumps; value and standard error
+    (inf when the logs do not excite it), the nominal model's value; units of ``name``."""
+
+    name: str
+    combination: tuple[tuple[str, float], ...]
+    value: float
+    std: float
+    nominal: float
+    excited: bool
+
+
+@dataclass(frozen=True)
+class ModelEstimate:
+    """An identified arm: per body dynamic parameters (dof, 10) of the physically consistent
+    model to write (one of the models with the identified base parameters, the closest to the
+    nominal one), the base parameters, the excitation check and the cross-validation."""
+
+    links: tuple[str, ...]
+    pi: np.ndarray
+    pi_nominal: np.ndarray
+    base: tuple[BaseParameter, ...]
+    method: str
+    layouts: tuple[str, ...]
+    samples: int
+    trimmed: int
+    contact_free: bool
+    condition: float
+    not_excited: tuple[str, ...]
+    unidentifiable: tuple[str, ...]
+    offsets: dict[str, np.ndarray]
+    checks: tuple[ChannelCheck, ...]
+    warnings: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class _Structure:
+    """beta = T pi: B the independent columns, T (r, P) with T[:, B] = I."""
+
+    B: np.ndarray
+    T: np.ndarray
+    names: tuple[str, ...]  # of the P parameters
+
+
+def _scale(dof: int) -> np.ndarray:
+    return np.tile(BODY_SCALE, dof)
+
+
+def _weighted_regressor(
+    robot: Any, q: np.ndarray, v: np.ndarray, a: np.ndarray, layouts: tuple[str, ...],
+    sigma: dict[str, np.ndarray],
+) -> np.ndarray:  # fmt: skip
+    """(K, C, P) regressor of the layouts' channels, each divided by its sigma."""
+    Y_tau, Y_base = dynamics.body_regressor(robot, q, v, a)
+    parts = [(Y_tau if n == "joints" else Y_base) / sigma[n][None, :, None] for n in layouts]
+    return np.concatenate(parts, axis=1)
+
+
+def structure(
+    robot: Any, layouts: tuple[str, ...], sigma: dict[str, np.ndarray], seed: int = 0
+) -> _Structure:
+    """The base parameters of a robot seen by these layouts (module section above): pivoted QR
+    of the offset-free weighted regressor at STRUCTURE_STATES random states (q uniform within
+    the limits, v and a standard normal)."""
+    from scipy.linalg import qr
+
+    from ftaudit import model as _model
+
+    rng = np.random.default_rng(seed)
+    lo, hi = _model.position_limits(robot)
+    lo = np.where(np.isfinite(lo), np.maximum(lo, -np.pi), -np.pi)
+    hi = np.where(np.isfinite(hi), np.minimum(hi, np.pi), np.pi)
+    n, dof = STRUCTURE_STATES, robot.dof
+    q = rng.uniform(lo, hi, (n, dof))
+    W = _weighted_regressor(robot, q, rng.normal(size=(n, dof)), rng.normal(size=(n, dof)),
+                            layouts, sigma)  # fmt: skip
+    W = W - W.mean(axis=0)  # the offsets' columns projected out
+    S = _scale(dof)
+    Ws = W.reshape(-1, 10 * dof) * S
+    _, R, perm = qr(Ws, mode="economic", pivoting=True)
+    d = np.abs(np.diag(R))
+    r = int(np.sum(d > STRUCTURE_TOL * d[0]))
+    B, D = perm[:r], perm[r:]
+    Ts = np.zeros((r, 10 * dof))
+    Ts[:, B] = np.eye(r)
+    if D.size:
+        Ts[:, D] = np.linalg.solve(R[:r, :r], R[:r, r:])
+    T = Ts * S[B][:, None] / S[None, :]  # beta (units of the independent parameter) = T pi
+    T[np.abs(T) < 1e-10] = 0.0
+    links = _model.body_links(robot)
+    names = tuple(f"{link}.{p}" for link in links for p in PARAMETERS)
+    order = np.argsort(B)  # base parameters in body order
+    return _Structure(B=B[order], T=T[order], names=names)
+
+
+def _model_rows(
+    analyses: Sequence[Analysis],
+    layouts: tuple[str, ...],
+    max_samples: int,
+    contact_free: bool,
+) -> tuple[_Rows, np.ndarray]:
+    """Weighted rows of the full regressor and the measured readings; and (K,) grid indices."""
+    Ys, rs, logs, idxs = [], [], [], []
+    w0 = None
+    per_log = max(50, max_samples // len(analyses))
+    for i, a in enumerate(analyses):
+        res = a.residuals
+        valid = np.ones(res.t_ns.size, dtype=bool)
+        for name in layouts:
+            lay = getattr(res, name)
+            if lay is None:
+                raise AnalysisError(
+                    f"identify: log {a.inputs[0].path if a.inputs else i} has no {name} "
+                    "sensors; choose the layouts all logs have"
+                )
+            valid &= lay.valid & np.isfinite(lay.res).all(axis=1)
+        if contact_free:
+            valid &= ~a.events.mask
+        idx = np.flatnonzero(valid)
+        if idx.size < 50:
+            raise AnalysisError(
+                f"identify: only {idx.size} valid contact-free samples in "
+                f"{a.inputs[0].path if a.inputs else i}; need a longer contact-free motion"
+            )
+        idx = idx[np.linspace(0, idx.size - 1, min(idx.size, per_log)).astype(int)]
+        v, acc = a.grid.v, a.grid.a
+        if v is None or acc is None:
+            raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
+        sigma = {n: a.events.filters[n].noise.sigma for n in layouts}
+        W = _weighted_regressor(a.robot, a.grid.q[idx], v[idx], acc[idx], layouts, sigma)
+        from ftaudit import model as _model
+
+        pi_model = _model.body_parameters(a.robot).ravel()
+        r = np.hstack([getattr(res, n).res[idx] / sigma[n] for n in layouts]) + W @ pi_model
+        if "base" in layouts:
+            W, r = _without_clock_error(a, idx, layouts, sigma, W, r)
+        Ys.append(W)
+        rs.append(r)
+        logs.append(np.full(idx.size, i))
+        idxs.append(idx)
+        if w0 is None:
+            w0 = np.concatenate([1.0 / sigma[n] for n in layouts])
+    assert w0 is not None
+    rows = _Rows(Y=np.concatenate(Ys), r=np.concatenate(rs), w=w0, log=np.concatenate(logs),
+                 n_logs=len(analyses))  # fmt: skip
+    return rows, np.concatenate(idxs)
+
+
+CLOCK_WINDOW_S = 0.1  # Savitzky-Golay window of the base readings' time derivative
+
+
+def _without_clock_error(
+    a: Analysis, idx: np.ndarray, layouts: tuple[str, ...], sigma: dict[str, np.ndarray],
+    W: np.ndarray, r: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """W and r with the direction of an F/T clock error projected out (Frisch-Waugh).
+
+    A wrong model pulls the F/T clock-offset estimate (tens of ms against a true 2 ms), and a
+    clock error eps adds ``eps dy/dt`` to the base readings: a regressor column of its own,
+    one per log, made from the measured readings (Savitzky-Golay derivative along the grid,
+    CLOCK_WINDOW_S), centred per channel so that it commutes with the offsets' centring. The
+    next analysis re-estimates the offset with the identified model."""
+    from scipy.signal import savgol_filter
+
+    v, acc = a.grid.v, a.grid.a
+    assert v is not None and acc is not None and a.residuals.base is not None
+    y = a.residuals.base.res + dynamics.expected_wrenches(a.robot, a.grid.q, v, acc).base
+    dt = a.grid.period_ns * 1e-9
+    n = round(CLOCK_WINDOW_S / dt) | 1
+    if y.shape[0] <= n:
+        return W, r
+    dy = savgol_filter(np.nan_to_num(y), n, 2, deriv=1, delta=dt, axis=0)
+    u = np.zeros_like(r)
+    start = sum(
+        len(getattr(a.residuals, name).channels) for name in layouts[: layouts.index("base")]
+    )
+    u[:, start : start + 6] = dy[idx] / sigma["base"]
+    u -= u.mean(axis=0)
+    uu = float(np.sum(u * u))
+    if uu <= 0:
+        return W, r
+    W = W - u[:, :, None] * (np.einsum("kc,kcp->p", u, W) / uu)[None, None, :]
+    r = r - u * (float(np.sum(u * r)) / uu)
+    return W, r
+
+
+@dataclass(frozen=True)
+class _Solved:
+    beta: np.ndarray  # (r,) base parameters of the written (consistent) model
+    pi: np.ndarray  # (P,)
+    method: str
+    ne: _Normal
+    lam: np.ndarray  # (r,) eigenvalues of the column-scaled normal matrix
+    V: np.ndarray  # (r, r) its eigenvectors
+    excited: np.ndarray  # (r,) bool, per eigen-direction
+    theta: np.ndarray | None = None  # log-Cholesky parameters of the refit, if there was one
+
+
+def _solve(
+    rows: _Rows,
+    keep: np.ndarray,
+    st: _Structure,
+    pi_nom: np.ndarray,
+    consistent: bool = True,
+    theta0: np.ndarray | None = None,
+) -> _Solved:
+    """Linear estimate of the excited base parameters (the rest at nominal), the closest model
+    to the nominal one with them, and the log-Cholesky refit if a body is not physical."""
+    ne = _normal(rows, keep)
+    SB = _scale(pi_nom.size // 10)[st.B]
+    Gs = ne.G * np.outer(SB, SB)
+    lam, V = np.linalg.eigh(Gs)
+    lam = np.clip(lam, 0.0, None)
+    excited = lam > 1.0 / EXCITED_STD**2
+    beta_nom_s = (st.T @ pi_nom) / SB
+    gs = ne.g * SB
+    Vo = V[:, excited]
+    z = (Vo.T @ (gs - Gs @ beta_nom_s)) / lam[excited]
+    beta_s = beta_nom_s + Vo @ z
+    S = _scale(pi_nom.size // 10)
+    Ts = st.T * S[None, :] / SB[:, None]  # beta_s = Ts pi_s
+    corr = Ts.T @ np.linalg.solve(Ts @ Ts.T, beta_s - beta_nom_s)
+    pi_lin = pi_nom + S * corr
+    bodies = pi_lin.reshape(-1, 10)
+    if not consistent or all(dynamics.physically_consistent(b) for b in bodies):
+        return _Solved(st.T @ pi_lin, pi_lin, "weighted linear least squares", ne, lam, V, excited)
+    pi_nom_b = pi_nom.reshape(-1, 10)
+    theta0 = theta0 if theta0 is not None else np.concatenate([
+        dynamics.log_cholesky_of(b if dynamics.physically_consistent(b) else pi_nom_b[k])
+        for k, b in enumerate(bodies)
+    ])  # fmt: skip
+    L = np.sqrt(lam[excited])[:, None] * Vo.T  # |L (beta_s - beta_lin_s)|^2: the data cost
+    n_b = bodies.shape[0]
+
+    def parts(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pis, Js = zip(
+            *(dynamics.inertia_from_log_cholesky(theta[10 * k : 10 * k + 10]) for k in range(n_b)),
+            strict=True,
+        )
+        J = np.zeros((10 * n_b, 10 * n_b))
+        for k in range(n_b):
+            J[10 * k : 10 * k + 10, 10 * k : 10 * k + 10] = Js[k]
+        return np.concatenate(pis), J
+
+    def fun(theta: np.ndarray) -> np.ndarray:
+        with np.errstate(over="ignore", invalid="ignore"):  # exp(theta) overflow far out
+            pi, _ = parts(theta)
+            f = np.concatenate([L @ (Ts @ (pi / S) - beta_s), REGULARISATION * (pi - pi_lin) / S])
+        return np.asarray(np.nan_to_num(f, nan=1e150, posinf=1e150, neginf=-1e150))
+
+    def jac(theta: np.ndarray) -> np.ndarray:
+        with np.errstate(over="ignore", invalid="ignore"):
+            _, J = parts(theta)
+            Js = J / S[:, None]
+            out = np.vstack([L @ Ts @ Js, REGULARISATION * Js])
+        return np.asarray(np.nan_to_num(out, nan=0.0, posinf=1e150, neginf=-1e150))
+
+    fit = least_squares(fun, theta0, jac=jac, method="lm", x_scale="jac", max_nfev=LC_EVALUATIONS)
+    pi = parts(fit.x)[0]
+    method = "log-Cholesky least squares (physical consistency)"
+    return _Solved(st.T @ pi, pi, method, ne, lam, V, excited, fit.x)
+
+
+def identify_model(
+    analyses: Sequence[Analysis],
+    layouts: tuple[str, ...] | None = None,
+    max_samples: int = MODEL_MAX_SAMPLES,
+    nominal: np.ndarray | None = None,
+    contact_free: bool = True,
+) -> ModelEstimate:
+    """The base inertial parameters and a physically consistent model of the whole arm from
+    one or more analysed logs of the same robot (section comment above).
+
+    ``nominal`` (dof, 10): the model the result is compared with and falls back to where the
+    logs do not excite it (default: the analyses' model). ``contact_free``: use only samples
+    outside the filter's event mask.
+    """
+    from ftaudit import model as _model
+
+    if not analyses:
+        raise AnalysisError("identify: no log given")
+    a = analyses[0]
+    if layouts is None:
+        layouts = tuple(
+            n
+            for n in ("joints", "base")
+            if all(getattr(x.residuals, n) is not None for x in analyses)
+        )
+    if not layouts:
+        raise AnalysisError("identify: the logs share no sensor layout")
+    pi_nom = (_model.body_parameters(a.robot) if nominal is None else np.asarray(nominal)).ravel()
+    sigma = {n: a.events.filters[n].noise.sigma for n in layouts}
+    st = structure(a.robot, layouts, sigma)
+    rows, _ = _model_rows(analyses, layouts, max_samples, contact_free)
+    rows = replace(rows, Y=np.ascontiguousarray(rows.Y[:, :, st.B]))
+    K, C = rows.r.shape
+    keep = np.ones(K, dtype=bool)
+    lin = _solve(rows, keep, st, pi_nom, consistent=False)  # outliers: from the linear fit
+    e = rows.r - rows.Y @ lin.beta - _offsets(lin.ne, lin.beta)[rows.log]
+    keep = np.abs(e).max(axis=1) <= TRIM_SIGMA * max(float(np.std(e)), 1e-12)
+    trimmed = int(K - keep.sum())
+    sol = _solve(rows, keep, st, pi_nom)
+    r = st.B.size
+    dof_fit = max(sol.ne.n - r - rows.n_logs * C, 1)
+    s2 = max(_cost(sol.ne, sol.beta), 0.0) / dof_fit
+    SB = _scale(a.robot.dof)[st.B]
+    lam, V, ex = sol.lam, sol.V, sol.excited
+    condition = float(np.sqrt(lam.max() / lam.min())) if lam.min() > 0 else float("inf")
+    inv = np.where(ex, 1.0 / np.maximum(lam, 1e-300), 0.0)
+    std = np.sqrt(s2 * np.einsum("ij,j,ij->i", V, inv, V)) * SB
+    weak_dirs = V[:, ~ex]
+    weak = np.zeros(r, dtype=bool)
+    if weak_dirs.size:
+        weak = np.abs(weak_dirs).max(axis=1) > 0.1
+    std[weak] = np.inf
+    beta_nom = st.T @ pi_nom
+    base = []
+    for i in range(r):
+        b = int(st.B[i])
+        combo = tuple((st.names[j], float(st.T[i, j])) for j in np.flatnonzero(st.T[i]) if j != b)
+        base.append(BaseParameter(st.names[b], combo, float(sol.beta[i]), float(std[i]),
+                                  float(beta_nom[i]), not bool(weak[i])))  # fmt: skip
+    unidentifiable = tuple(st.names[j] for j in range(st.T.shape[1]) if not st.T[:, j].any())
+    not_excited = tuple(p.name for p in base if not p.excited)
+    warnings = []
+    if not_excited:
+        warnings.append(
+            f"the logs do not excite {len(not_excited)} of the {r} identifiable parameter "
+            f"combinations ({', '.join(not_excited)}; condition {condition:.3g}): they keep the "
+            "given model's values; move every joint through more poses, speeds and accelerations"
+        )
+    off = _offsets(sol.ne, sol.beta)[0]
+    offsets: dict[str, np.ndarray] = {}
+    start = 0
+    for name in layouts:
+        m = len(getattr(a.residuals, name).channels)
+        offsets[name] = off[start : start + m] / rows.w[start : start + m]
+        start += m
+    return ModelEstimate(
+        links=_model.body_links(a.robot),
+        pi=sol.pi.reshape(-1, 10),
+        pi_nominal=pi_nom.reshape(-1, 10),
+        base=tuple(base),
+        method=sol.method,
+        layouts=layouts,
+        samples=int(keep.sum()),
+        trimmed=trimmed,
+        contact_free=contact_free,
+        condition=condition,
+        not_excited=not_excited,
+        unidentifiable=unidentifiable,
+        offsets=offsets,
+        checks=_cross_validate_model(a, rows, keep, layouts, st, pi_nom, sol.theta),
+        warnings=tuple(warnings),
+    )
+
+
+def _cross_validate_model(
+    a: Analysis, rows: _Rows, keep: np.ndarray, layouts: tuple[str, ...], st: _Structure,
+    pi_nom: np.ndarray, theta: np.ndarray | None,
+) -> tuple[ChannelCheck, ...]:  # fmt: skip
+    """Held-out residual RMS per channel over FOLDS contiguous blocks: before = the nominal
+    model with offsets fitted on the other blocks, after = the model identified on them (the
+    same method; a log-Cholesky refit starts from the whole fit's, ``theta``)."""
+    K, C = rows.r.shape
+    fold = np.minimum((np.arange(K) * FOLDS) // max(K, 1), FOLDS - 1)
+    before = np.zeros(C)
+    after = np.zeros(C)
+    count = 0
+    beta_nom = st.T @ pi_nom
+    for f in range(FOLDS):
+        train, test = keep & (fold != f), keep & (fold == f)
+        if train.sum() < 20 or not test.any():
+            continue
+        sol = _solve(rows, train, st, pi_nom, theta0=theta)
+        r, Y, lg = rows.r[test], rows.Y[test], rows.log[test]
+        before += np.sum((r - Y @ beta_nom - _offsets(sol.ne, beta_nom)[lg]) ** 2, axis=0)
+        after += np.sum((r - Y @ sol.beta - _offsets(sol.ne, sol.beta)[lg]) ** 2, axis=0)
+        count += int(test.sum())
+    if count == 0:
+        return ()
+    checks = []
+    c = 0
+    for name in layouts:
+        lay = getattr(a.residuals, name)
+        sigma = a.events.filters[name].noise.sigma
+        for k, (ch, unit) in enumerate(zip(lay.channels, lay.units, strict=True)):
+            w = rows.w[c]
+            checks.append(ChannelCheck(ch, unit, float(sigma[k]),
+                                       float(np.sqrt(before[c] / count) / w),
+                                       float(np.sqrt(after[c] / count) / w)))  # fmt: skip
+            c += 1
+    return tuple(checks)
+
+
+def model_dict(m: ModelEstimate) -> dict[str, Any]:
+    """The full-mode estimate for identify.json (units: kg, kg m, kg m^2; None = not identified)."""
+
+    def num(x: float) -> float | None:
+        return float(x) if np.isfinite(x) else None
+
+    bodies = []
+    for link, p, p0 in zip(m.links, m.pi, m.pi_nominal, strict=True):
+        mass, com, inertia = dynamics.body_from_parameters(p)
+        bodies.append({
+            "link": link,
+            "mass_kg": mass,
+            "com_m": com.tolist(),
+            "inertia_about_com_kgm2": inertia.tolist(),
+            "dynamic_parameters": p.tolist(),
+            "nominal_dynamic_parameters": p0.tolist(),
+        })  # fmt: skip
+    return {
+        "mode": "model",
+        "method": m.method,
+        "layouts": list(m.layouts),
+        "samples": m.samples,
+        "trimmed": m.trimmed,
+        "contact_free_samples_only": m.contact_free,
+        "condition_number": num(m.condition),
+        "parameter_order": list(PARAMETERS),
+        "parameter_frame": "each body's joint frame (= its URDF link frame), I about the origin",
+        "base_parameters": [
+            {
+                "name": b.name,
+                "plus": [{"parameter": n, "coefficient": c} for n, c in b.combination],
+                "value": b.value,
+                "std": num(b.std),
+                "nominal": b.nominal,
+                "excited": b.excited,
+            }
+            for b in m.base
+        ],
+        "not_excited": list(m.not_excited),
+        "unidentifiable": list(m.unidentifiable),
+        "bodies": bodies,
+        "offsets": {k: [float(x) for x in v] for k, v in m.offsets.items()},
+        "cross_validation": [
+            {
+                "channel": c.channel,
+                "unit": c.unit,
+                "noise": c.noise,
+                "heldout_rms_before": c.before,
+                "heldout_rms_after": c.after,
+            }
+            for c in m.checks
+        ],
+        "folds": FOLDS,
+        "warnings": list(m.warnings),
+    }
+
+
+def model_note(m: ModelEstimate, inputs: Sequence[str]) -> str:
+    """The comment at the top of the identified URDF: how it was made, what it is not."""
+    return (
+        f"Link inertias identified by ftaudit identify from {', '.join(inputs)}\n"
+        f"({m.method}; layouts {'+'.join(m.layouts)}; {m.samples} contact-free samples; "
+        f"{len(m.base)} identifiable parameter combinations, {len(m.not_excited)} of them not "
+        "excited by the logs and kept at the given model's values).\n"
+        "Only the base parameter combinations are identified: each body here is one physically "
+        "consistent choice among those with the same combinations (the closest to the given "
+        "model), not a measurement of that link alone. identify.json lists the combinations."
+    )
+
+
+def model_fragment(m: ModelEstimate, urdf_name: str, ee_frame: str) -> str:
+    """A cell-file fragment ([robot]) pointing at the identified URDF (path relative to it)."""
+    return (
+        f"# identified by ftaudit identify ({m.method}; {m.samples} samples, layouts "
+        f"{'+'.join(m.layouts)}); any payload is inside the URDF's last body\n"
+        "[robot]\n"
+        f'urdf = "{urdf_name}"\n'
+        f'ee_frame = "{ee_frame}"\n'
     )

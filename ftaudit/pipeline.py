@@ -816,3 +816,46 @@ def identify_payload(
     say("identifying the payload on the re-aligned logs")
     known = identify.known_parameters(analyses[0].robot, first)
     return identify.identify_payload(analyses, layouts, known=known)
+
+
+def identify_model(
+    paths: list[Path],
+    cfg: CellConfig,
+    layouts: tuple[str, ...] | None = None,
+    progress: Progress | None = None,
+) -> tuple[identify.ModelEstimate, model.RobotModel]:
+    """The inertial parameters of the whole arm from logs of one robot, in two passes: the
+    given model's error also pulls the F/T clock offset and raises false events, so the logs
+    are analysed again with the first estimate as the model (its URDF in a temporary folder),
+    and the parameters are estimated once more from the contact-free samples of that analysis
+    (as a whole, against the given model). Returns the estimate and the given (nominal) robot,
+    whose URDF the identified model is written into."""
+    import tempfile
+
+    say = progress or (lambda _s: None)
+    analyses = [analyze(p, cfg, progress=say, keep_motion=True) for p in paths]
+    nominal_robot = analyses[0].robot
+    nominal = model.body_parameters(nominal_robot)
+    say("identifying the model")
+    first = identify.identify_model(analyses, layouts, nominal=nominal)
+    with tempfile.TemporaryDirectory(prefix="ftaudit-identify-") as tmp:
+        urdf = Path(tmp) / "first.urdf"
+        urdf.write_text(model.urdf_with_inertias(nominal_robot, first.pi), encoding="utf-8")
+        again = replace(cfg, robot=identified_robot(cfg.robot, urdf, nominal_robot.ee_frame))
+        analyses = [analyze(p, again, progress=say, keep_motion=True) for p in paths]
+    say("identifying the model on the re-analysed logs")
+    return identify.identify_model(analyses, layouts, nominal=nominal), nominal_robot
+
+
+def identified_robot(cfg: RobotConfig, urdf: Path, ee_frame: str | None) -> RobotConfig:
+    """The robot configuration with an identified URDF as its model: the payload is in the
+    URDF's bodies now (none on top); the EE frame, locked joints and joint map are kept."""
+    return replace(
+        cfg,
+        name=None,
+        urdf=urdf,
+        dh=None,
+        from_log=False,
+        payload=None,
+        ee_frame=cfg.ee_frame or ee_frame,
+    )

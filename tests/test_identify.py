@@ -133,5 +133,4 @@ def test_cli_identify_then_analyze_with_the_model(tmp_path):
         rms[name] = np.array(s["model_fit"]["joints"]["rms"])
     assert rms["plain"].max() > 1.0  # the unknown load: newtons-metres of model error
     assert np.all(rms["model"] <= 1.2 * WHITE["joints"]), rms["model"]
-    r = runner.invoke(app, ["identify", str(path), "-o", str(tmp_path / "x")])
-    assert r.exit_code == 2 and "--payload" in r.stderr
+    # without --payload, identify is the whole arm's identification (tests/test_identify_model.py)

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ftaudit import dynamics, model
+from ftaudit import dynamics, identify, model, pipeline
 from ftaudit import simulate as sim
 from ftaudit.cli import app
+from ftaudit.config import CellConfig
+from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 
 runner = CliRunner()
@@ -78,3 +80,179 @@ def test_cli_simulate_perturbs(tmp_path):
     )
     r = runner.invoke(app, [*args, "--perturb-mass", "1.5"])
     assert r.exit_code == 2 and "perturb_mass" in r.stderr
+
+
+PAYLOAD = sim.parse_payload("1.5:0.01,-0.02,0.05")
+WHITE = np.r_[
+    [sim.REALISTIC_JOINT_NOISE.white] * 7,
+    [sim.REALISTIC_FORCE_NOISE.white] * 3,
+    [sim.REALISTIC_MOMENT_NOISE.white] * 3,
+]
+
+
+def _perturbed_log(tmp_path, seed: int, **kw: object):
+    """A log of the LWA 4D whose links are 20 % heavier or lighter and whose COMs are 2 cm off
+    the recorded URDF's, carrying an unknown 1.5 kg load."""
+    cfg = _cfg(seed, perturb_mass=0.2, perturb_com=0.02, payload=PAYLOAD, **kw)
+    result = sim.simulate(cfg)
+    path = tmp_path / f"perturbed{seed}.mcap"
+    sim.write_simulation(result, path, LogFormat.ROS2_MCAP, cfg)
+    return path, result
+
+
+def _model_error(robot, pi, truth) -> np.ndarray:
+    """RMS per channel (7 joints, 6 base) of a model's prediction minus the simulator's clean
+    readings along the true motion, each channel's mean removed (a constant is an offset)."""
+    x = dynamics.expected_wrenches(model.with_body_parameters(robot, pi), truth.q, truth.v, truth.a)
+    d = np.hstack([x.tau - truth.tau_clean, x.base - truth.base_clean])
+    return np.sqrt(np.mean((d - d.mean(axis=0)) ** 2, axis=0))
+
+
+def test_body_regressor_times_parameters_is_the_rnea():
+    """Y pi equals the RNEA (joint torques and base wrench, non-identity sensor pose, with a
+    payload merged) to 1e-9 relative at random states."""
+    pose = np.eye(4)
+    pose[:3, 3] = (0.02, -0.01, 0.08)
+    pose[:3, :3] = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    robot = model.load_robot(model.RobotSpec(name="lwa4d", sensor_pose=pose, payload=PAYLOAD))
+    rng = np.random.default_rng(11)
+    q, v, a = rng.uniform(-1.5, 1.5, (30, 7)), rng.normal(size=(30, 7)), rng.normal(size=(30, 7))
+    Y_tau, Y_base = dynamics.body_regressor(robot, q, v, a)
+    e = dynamics.expected_wrenches(robot, q, v, a)
+    pi = model.body_parameters(robot).ravel()
+    for Y, x in ((Y_tau, e.tau), (Y_base, e.base)):
+        assert np.abs(Y @ pi - x).max() <= 1e-9 * np.abs(x).max()
+
+
+def test_base_parameters_reproduce_the_regressor():
+    """W pi = W_B (T pi) at states the QR never saw, for any pi; link 1's parameters other than
+    its inertia about the vertical axis do not reach joint torque sensors at all; the base
+    sensor identifies every combination the two layouts together do (Ayusawa et al. 2014)."""
+    robot = model.load_robot(model.RobotSpec(name="lwa4d"))
+    sig = {"joints": np.full(7, 0.05), "base": np.r_[[0.3] * 3, [0.02] * 3]}
+    st = {
+        lay: identify.structure(robot, lay, sig)
+        for lay in (("joints",), ("base",), ("joints", "base"))
+    }
+    rng = np.random.default_rng(12)
+    q, v, a = rng.uniform(-2, 2, (50, 7)), rng.normal(size=(50, 7)), rng.normal(size=(50, 7))
+    Y_tau, Y_base = dynamics.body_regressor(robot, q, v, a)
+    pi = rng.normal(size=70) * np.tile(identify.BODY_SCALE, 7)
+    for lay, Y in ((("joints",), Y_tau), (("base",), Y_base)):
+        Yc = Y - Y.mean(axis=0)  # offsets projected out
+        s = st[lay]
+        np.testing.assert_allclose(
+            Yc[:, :, s.B] @ (s.T @ pi), Yc @ pi, atol=1e-8 * np.abs(Yc @ pi).max()
+        )
+    joints_blind = {
+        n for j, n in enumerate(st[("joints",)].names) if not st[("joints",)].T[:, j].any()
+    }
+    assert {f"arm_1_link.{p}" for p in identify.PARAMETERS if p != "Izz"} <= joints_blind
+    assert st[("base",)].B.size == st[("joints", "base")].B.size > st[("joints",)].B.size
+
+
+def _figures(label: str, est: identify.ModelEstimate) -> str:
+    """The before/after held-out figures of an estimate against the simulated white noise."""
+    white = {7: WHITE[:7], 6: WHITE[7:]}.get(len(est.checks), WHITE)
+    rows = [
+        f"{label}: {est.method}, {len(est.base)} base parameters "
+        f"({len(est.not_excited)} not excited), condition {est.condition:.3g}"
+    ]
+    for c, w in zip(est.checks, white, strict=True):
+        rows.append(
+            f"  {c.channel:<12} held-out RMS {c.before:9.4g} -> {c.after:8.4g} {c.unit:<4}"
+            f" (white {w:.3g}: {c.before / w:7.2f}x -> {c.after / w:.3f}x)"
+        )
+    return "\n".join(rows)
+
+
+@pytest.mark.parametrize("seed", [1, 2, pytest.param(3, marks=pytest.mark.slow)])
+def test_identified_model_brings_heldout_residuals_to_the_sensor_noise(tmp_path, seed):
+    """Issue 8's bound: the identified model brings the held-out residual RMS (5 contiguous
+    folds) of every channel within 1.2x the simulated white noise, from up to ~100x before. And
+    against the simulator's truth: the identified model's error on the clean readings (true
+    motion, offsets removed) is below the sensor noise on every channel."""
+    path, result = _perturbed_log(tmp_path, seed)
+    est, nominal = pipeline.identify_model([path], CellConfig())
+    print(_figures(f"seed {seed}, joints+base", est))
+    after = np.array([c.after for c in est.checks])
+    before = np.array([c.before for c in est.checks])
+    assert np.all(after <= 1.2 * WHITE), after / WHITE
+    assert np.max(before / WHITE) > 10.0  # the model was wrong to begin with
+    err = _model_error(nominal, est.pi, result.truth)
+    err0 = _model_error(nominal, model.body_parameters(nominal), result.truth)
+    print(f"  model error vs truth / white: {np.round(err / WHITE, 3)} (given model "
+          f"{np.round(err0 / WHITE, 1)})")  # fmt: skip
+    assert np.all(err < WHITE), err / WHITE
+    assert all(dynamics.physically_consistent(p) for p in est.pi)
+
+
+def test_joint_and_base_identification_agree(tmp_path):
+    """On the same log, the model identified from the joint torque sensors alone and the one
+    from the base F/T sensor alone predict the same joint torques (their difference below the
+    joint sensors' noise), though the base-only fit never saw a joint torque; each reaches its
+    own sensors' noise on held-out data."""
+    path, result = _perturbed_log(tmp_path, 4)
+    a = analyze(path, CellConfig(), keep_motion=True)
+    nominal = a.robot
+    est = {lay: identify.identify_model([a], (lay,)) for lay in ("joints", "base")}
+    for lay, e in est.items():
+        print(_figures(f"seed 4, {lay} only (one pass)", e))
+    pred = {}
+    for lay, e in est.items():
+        x = dynamics.expected_wrenches(model.with_body_parameters(nominal, e.pi), result.truth.q,
+                                       result.truth.v, result.truth.a)  # fmt: skip
+        pred[lay] = x.tau - x.tau.mean(axis=0)
+    diff = np.sqrt(np.mean((pred["joints"] - pred["base"]) ** 2, axis=0))
+    print(f"  joints-only vs base-only joint torques, RMS / white: {np.round(diff / WHITE[:7], 3)}")
+    assert np.all(diff < WHITE[:7]), diff
+    err = _model_error(nominal, est["base"].pi, result.truth)[:7]
+    assert np.all(err < WHITE[:7]), err / WHITE[:7]
+    assert np.all(np.array([c.after for c in est["joints"].checks]) <= 1.2 * WHITE[:7])
+    assert np.all(np.array([c.after for c in est["base"].checks]) <= 1.2 * WHITE[7:])
+
+
+def test_a_static_log_gets_the_unidentifiable_warning(tmp_path):
+    """At rest only gravity acts: no combination of inertia parameters is excited, and the CLI
+    warns naming them; a moving log of the same robot excites more combinations."""
+    path, _ = _perturbed_log(tmp_path, 5, duration_s=6.0, static=True)
+    out = tmp_path / "m"
+    r = runner.invoke(app, ["identify", str(path), "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    assert "do not excite" in r.stderr
+    info = json.loads((out / "identify.json").read_text())
+    inertia = [
+        b["name"] for b in info["base_parameters"] if b["name"].split(".")[1].startswith("I")
+    ]
+    assert inertia and set(inertia) <= set(info["not_excited"])
+    assert all(n in r.stderr for n in inertia)
+    assert info["warnings"]
+
+
+def test_cli_identify_then_analyze_with_the_model(tmp_path):
+    """identify writes model.urdf (loads, physically consistent), model.toml and identify.json;
+    analyze --model then leaves residuals at the sensor noise where the given URDF left newton
+    metres; payload.toml folders keep working (tests/test_identify.py); --friction is refused
+    with the reason."""
+    path, _ = _perturbed_log(tmp_path, 7, duration_s=12.0)
+    out = tmp_path / "model"
+    r = runner.invoke(app, ["identify", str(path), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    print(r.stdout)
+    info = json.loads((out / "identify.json").read_text())
+    assert info["mode"] == "model" and len(info["cross_validation"]) == 13
+    assert 'urdf = "model.urdf"' in (out / "model.toml").read_text()
+    robot = model.load_robot(model.RobotSpec(urdf_path=out / "model.urdf"))
+    assert all(dynamics.physically_consistent(p) for p in model.body_parameters(robot))
+    rms = {}
+    for name, extra in (("plain", []), ("model", ["--model", str(out)])):
+        r = runner.invoke(app, ["analyze", str(path), "-o", str(tmp_path / name), "-q", *extra])
+        assert r.exit_code == 0, r.output
+        s = json.loads((tmp_path / name / "summary.json").read_text())
+        rms[name] = np.r_[s["model_fit"]["joints"]["rms"], s["model_fit"]["base"]["rms"]]
+    print(f"analyze RMS / white, given URDF: {np.round(rms['plain'] / WHITE, 2)}")
+    print(f"analyze RMS / white, --model:    {np.round(rms['model'] / WHITE, 3)}")
+    assert rms["plain"].max() > 10 * WHITE[rms["plain"].argmax()]
+    assert np.all(rms["model"] <= 1.2 * WHITE), rms["model"] / WHITE
+    r = runner.invoke(app, ["identify", str(path), "--friction", "-o", str(tmp_path / "f")])
+    assert r.exit_code == 2 and "gearbox" in r.stderr
