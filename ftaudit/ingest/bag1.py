@@ -134,7 +134,16 @@ class SalvageReader(Reader):
         self.salvage = Salvage()
 
     def open(self) -> None:
-        """Open the bag; rebuild its index when it is missing or damaged."""
+        """Open the bag; rebuild its index when it is missing or damaged. When that fails the
+        file is closed again (the caller has no reader to close)."""
+        try:
+            self._open()
+        except BaseException:
+            if self.bio is not None:
+                self.close()
+            raise
+
+    def _open(self) -> None:
         self.salvage = Salvage(size=self.path.stat().st_size)
         try:
             super().open()
@@ -332,7 +341,7 @@ class IndexedBag(SalvageReader):
         super().__init__(path)
         self.entries: dict[int, _Entries] = {}
 
-    def open(self) -> None:
+    def _open(self) -> None:
         """Open the bag and read its index; connections carry their message counts."""
         self.entries = {}
         self.salvage = Salvage(size=self.path.stat().st_size)
