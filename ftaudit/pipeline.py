@@ -145,6 +145,15 @@ def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStrea
         "JointState", cfg.joints.topic, sorted(log.joints), path, "sensors.joints"
     )
     if joint_topic is None:
+        undecodable = [
+            f"{name} ({info.reason})"
+            for name, info in sorted(log.index.topics.items())
+            if info.type.endswith("JointState") and not info.decodable
+        ]
+        if undecodable:
+            raise InputError(
+                f"{path.name}: cannot decode its JointState topic(s): {'; '.join(undecodable)}"
+            )
         raise InputError(
             f"{path.name} has no sensor_msgs/JointState topic; topics there: "
             f"{sorted(log.index.topics)}; ftaudit needs the joint motion"

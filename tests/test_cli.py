@@ -297,3 +297,39 @@ def test_analyze_export_mcap_flag(demo, tmp_path):
     assert summary is not None
     topics = {c.topic for c in summary.channels.values()}
     assert {"/ftaudit/joints/residual", "/ftaudit/base/external", "/ftaudit/events"} <= topics
+
+
+def test_a_joint_state_definition_that_lacks_a_field(tmp_path):
+    """A bag written with its own JointState definition whose ``velocity`` is misspelt: inspect
+    names the topic as undecodable with the missing field; analyze is one line, exit 3."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    header = "uint32 seq\ntime stamp\nstring frame_id\n"
+    text = "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocitx\n"
+    text += "float64[] effort\n" + "=" * 80 + "\nMSG: std_msgs/Header\n" + header
+    ts = get_typestore(Stores.EMPTY)
+    ts.register(dict(get_types_from_msg(text, "sensor_msgs/msg/JointState")))
+    ts.register(dict(get_types_from_msg(header, "std_msgs/msg/Header")))
+    js, hd, tm = (
+        ts.types[t]
+        for t in (
+            "sensor_msgs/msg/JointState",
+            "std_msgs/msg/Header",
+            "builtin_interfaces/msg/Time",
+        )
+    )
+    path = tmp_path / "bad.bag"
+    z = np.zeros(1)
+    with Writer(path) as w:
+        c = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        for i in range(100):
+            msg = js(hd(i, tm(1, i * 1_000_000), "x"), ["a"], z, z, z)
+            w.write(c, 10**9 + i * 10**6, ts.serialize_ros1(msg, "sensor_msgs/msg/JointState"))
+    r = runner.invoke(app, ["inspect", str(path)])
+    assert r.exit_code == 0 and "lacks velocity" in r.output
+    r = runner.invoke(app, ["analyze", str(path), "-o", str(tmp_path / "out"), "--robot", "ur5"])
+    assert r.exit_code == 3
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "cannot decode its JointState topic" in lines[0]
+    assert "lacks velocity" in lines[0]
