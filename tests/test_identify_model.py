@@ -102,9 +102,12 @@ def _perturbed_log(tmp_path, seed: int, **kw: object):
 
 def _model_error(robot, pi, truth) -> np.ndarray:
     """RMS per channel (7 joints, 6 base) of a model's prediction minus the simulator's clean
-    readings along the true motion, each channel's mean removed (a constant is an offset)."""
+    contact-free readings along the true motion, each channel's mean removed (a constant is an
+    offset)."""
     x = dynamics.expected_wrenches(model.with_body_parameters(robot, pi), truth.q, truth.v, truth.a)
-    d = np.hstack([x.tau - truth.tau_clean, x.base - truth.base_clean])
+    d = np.hstack(
+        [x.tau - truth.tau_clean + truth.tau_ext, x.base - truth.base_clean + truth.base_ext]
+    )
     return np.sqrt(np.mean((d - d.mean(axis=0)) ** 2, axis=0))
 
 
@@ -166,15 +169,26 @@ def _figures(label: str, est: identify.ModelEstimate) -> str:
     return "\n".join(rows)
 
 
-@pytest.mark.parametrize("seed", [1, 2, pytest.param(3, marks=pytest.mark.slow)])
-def test_identified_model_brings_heldout_residuals_to_the_sensor_noise(tmp_path, seed):
+CONTACTS = (
+    sim.Contact("arm_ee_link", 8.0, 0.5, (0.0, 25.0, -30.0)),
+    sim.Contact("arm_4_link", 14.0, 2.0, (40.0, 0.0, 0.0), profile=sim.Profile.CLAMP),
+)
+
+
+@pytest.mark.parametrize(
+    ("seed", "contacts"), [(1, ()), (2, CONTACTS), pytest.param(3, (), marks=pytest.mark.slow)]
+)
+def test_identified_model_brings_heldout_residuals_to_the_sensor_noise(tmp_path, seed, contacts):
     """Issue 8's bound: the identified model brings the held-out residual RMS (5 contiguous
     folds) of every channel within 1.2x the simulated white noise, from up to ~100x before. And
     against the simulator's truth: the identified model's error on the clean readings (true
-    motion, offsets removed) is below the sensor noise on every channel."""
-    path, result = _perturbed_log(tmp_path, seed)
+    motion, offsets removed) is below the sensor noise on every channel. With contacts (a bump
+    on the EE, a 2 s clamp on link 4) only samples outside the filter's events are used."""
+    path, result = _perturbed_log(tmp_path, seed, contacts=contacts)
     est, nominal = pipeline.identify_model([path], CellConfig())
-    print(_figures(f"seed {seed}, joints+base", est))
+    print(_figures(f"seed {seed}, joints+base, {len(contacts)} contacts", est))
+    active = int(result.truth.contact_active.sum())
+    assert est.samples <= result.truth.t_ns.size - active
     after = np.array([c.after for c in est.checks])
     before = np.array([c.before for c in est.checks])
     assert np.all(after <= 1.2 * WHITE), after / WHITE
