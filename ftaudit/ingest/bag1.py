@@ -144,9 +144,15 @@ class SalvageReader(Reader):
             raise
 
     def _open(self) -> None:
+        if self._read_index(super().open):
+            self._check_chunks()
+
+    def _read_index(self, read: Callable[[], None]) -> bool:
+        """``read()`` (rosbags' open: header, connections, chunk infos); True when that read
+        the index, False when it was missing or damaged and the chunks were walked instead."""
         self.salvage = Salvage(size=self.path.stat().st_size)
         try:
-            super().open()
+            read()
         except PermissionError:
             raise
         except _BAG_ERRORS as err:
@@ -155,8 +161,8 @@ class SalvageReader(Reader):
             if isinstance(err, LimitExceeded) or not self._magic_ok():
                 raise
             self._reindex()
-            return
-        self._check_chunks()
+            return False
+        return True
 
     def _magic_ok(self) -> bool:
         with self.path.open("rb") as f:
@@ -344,18 +350,8 @@ class IndexedBag(SalvageReader):
     def _open(self) -> None:
         """Open the bag and read its index; connections carry their message counts."""
         self.entries = {}
-        self.salvage = Salvage(size=self.path.stat().st_size)
-        try:
-            Reader.open(self)
-        except PermissionError:
-            raise
-        except _BAG_ERRORS as err:
-            if self.bio is not None:
-                self.close()
-            if isinstance(err, LimitExceeded) or not self._magic_ok():
-                raise
+        if not self._read_index(lambda: Reader.open(self)):
             self.entries = {}
-            self._reindex()
             self._entries_from_index()
         self.connections = [c._replace(msgcount=self.span(c.id)[0]) for c in self.connections]
 

@@ -21,6 +21,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import IO, TypeVar
 
 import numpy as np
@@ -29,6 +30,7 @@ from mcap.reader import SeekingReader
 from mcap.records import ChunkIndex
 
 from ftaudit.ingest.bulk import Batch, Block, Feeder
+from ftaudit.records import Finding, Severity
 
 _OP_CHUNK = 0x06
 _OP_MESSAGE = 0x05
@@ -321,6 +323,44 @@ class Damage:
     end_time: int | None = None
     lost: int | None = None
     read: int = 0
+
+
+def log_seconds(t: int | None, t0: int | None) -> str:
+    """Log time t (ns) as seconds from t0, or "?" when either is unknown."""
+    return "?" if t is None or t0 is None else f"{(t - t0) * 1e-9:.3f}"
+
+
+def damage_findings(
+    path: Path,
+    damage: list[Damage],
+    t0: int | None,
+    skip: Callable[[str], bool],
+    record: str = "record",
+    origin: str = "file",
+) -> list[Finding]:
+    """One finding per damaged record (of an MCAP file, or a bag's chunk) that was skipped:
+    where, why, how many messages of which log-time span (seconds from the first message read
+    of the ``origin``); records whose reason ``skip`` accepts (a cut, which has its own finding)
+    are left out."""
+    out = []
+    for d in damage:
+        if skip(d.reason):
+            continue
+        lost = "its messages" if d.lost is None else f"{d.lost} message(s)"
+        span = (
+            f", log time {log_seconds(d.start_time, t0)} to {log_seconds(d.end_time, t0)} s"
+            if d.start_time is not None
+            else ""
+        )
+        out.append(
+            Finding(
+                "ingest.damaged_chunk",
+                Severity.WARNING,
+                f"{path.name}: the {record} at byte {d.offset} is damaged ({d.reason}); skipped "
+                f"{lost}{span} (from the {origin}'s first message)",
+            )
+        )
+    return out
 
 
 def chunk_message_count(fd: int, index: ChunkIndex) -> int | None:

@@ -31,6 +31,8 @@ from ftaudit.ingest.chunks import (
     chunk_contents,
     chunk_data,
     chunk_message_count,
+    damage_findings,
+    log_seconds,
     message_heads,
     parse_chunk,
     pread,
@@ -279,32 +281,11 @@ def _fallback_finding(path: Path, err: BaseException) -> Finding:
     )
 
 
-def _seconds(t: int | None, t0: int | None) -> str:
-    return "?" if t is None or t0 is None else f"{(t - t0) * 1e-9:.3f}"
-
-
-def damage_findings(path: Path, damage: list[Damage], t0: int | None) -> list[Finding]:
-    """One finding per damaged record that was skipped: where, why, how many messages of
-    which log-time span (seconds from the file's first message read)."""
-    out = []
-    for d in damage:
-        if d.reason.startswith("chunk cut short") or d.reason.endswith("cut short"):
-            continue  # the truncation has its own finding
-        lost = "its messages" if d.lost is None else f"{d.lost} message(s)"
-        span = (
-            f", log time {_seconds(d.start_time, t0)} to {_seconds(d.end_time, t0)} s"
-            if d.start_time is not None
-            else ""
-        )
-        out.append(
-            Finding(
-                "ingest.damaged_chunk",
-                Severity.WARNING,
-                f"{path.name}: the record at byte {d.offset} is damaged ({d.reason}); skipped "
-                f"{lost}{span} (from the file's first message)",
-            )
-        )
-    return out
+def _damage(path: Path, damage: list[Damage], t0: int | None) -> list[Finding]:
+    """damage_findings of an MCAP file's records; a cut has its own finding."""
+    return damage_findings(
+        path, damage, t0, lambda r: r.startswith("chunk cut short") or r.endswith("cut short")
+    )
 
 
 def walk_findings(path: Path, contents: _Contents) -> list[Finding]:
@@ -316,7 +297,7 @@ def walk_findings(path: Path, contents: _Contents) -> list[Finding]:
     t0 = contents.t0()
     lasts = [s.t_last for s in contents.stats.values() if s.t_last is not None]
     count = sum(s.count for s in contents.stats.values())
-    out = damage_findings(path, walk.damage or [], t0)
+    out = _damage(path, walk.damage or [], t0)
     if walk.end is None:
         return out
     if walk.data_end:
@@ -331,12 +312,12 @@ def walk_findings(path: Path, contents: _Contents) -> list[Finding]:
         f"record ends at byte {walk.end}): {count} messages read"
     )
     if lasts:
-        text += f", log time 0 to {_seconds(max(lasts), t0)} s"
+        text += f", log time 0 to {log_seconds(max(lasts), t0)} s"
     if cut and cut[0].start_time is not None:
         d = cut[0]
         text += (
-            f"; the chunk at byte {d.offset} (log time {_seconds(d.start_time, t0)} to "
-            f"{_seconds(d.end_time, t0)} s) is incomplete: {d.read} of its messages read, "
+            f"; the chunk at byte {d.offset} (log time {log_seconds(d.start_time, t0)} to "
+            f"{log_seconds(d.end_time, t0)} s) is incomplete: {d.read} of its messages read, "
             "the rest of it is lost"
         )
     text += "; whatever was recorded after it is lost"
@@ -472,16 +453,14 @@ def collect_mcap(
                 damage: list[Damage] = []
                 summary = _summary(stream)
                 if feeders is not None and read_chunks(stream, feeders, damage):
-                    return damage_findings(path, damage, t0)
+                    return _damage(path, damage, t0)
                 if summary is not None and summary.chunk_indexes and feeders is None:
                     names = {contents.channels[cid].topic for cid in sinks}
-                    return damage_findings(
-                        path, _reference_chunks(stream, summary, names, sinks), t0
-                    )
+                    return _damage(path, _reference_chunks(stream, summary, names, sinks), t0)
             walk = Walk(_size(stream))
             _walked(stream, sinks, feeders, walk)
             # a file read sequentially reported its damage when it was scanned
-            return [] if contents.walk is not None else damage_findings(path, walk.damage or [], t0)
+            return [] if contents.walk is not None else _damage(path, walk.damage or [], t0)
         except LIBRARY_ERRORS as err:
             raise _wrap(path, err) from err
 

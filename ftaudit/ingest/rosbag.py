@@ -28,7 +28,7 @@ else:
 from ftaudit.errors import InputError
 from ftaudit.ingest.bag1 import IndexedBag, SalvageReader, read_chunks
 from ftaudit.ingest.bulk import Feeder
-from ftaudit.ingest.chunks import LimitExceeded
+from ftaudit.ingest.chunks import LimitExceeded, damage_findings, log_seconds
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
 from ftaudit.ingest.storages import read_mcap_storage, read_sqlite, sqlite_spans
@@ -232,10 +232,6 @@ def _scan(
     return spans, by_key, findings
 
 
-def _seconds(t: int | None, t0: int | None) -> str:
-    return "?" if t is None or t0 is None else f"{(t - t0) * 1e-9:.3f}"
-
-
 def salvage_findings(path: Path, bag: SalvageReader) -> list[Finding]:
     """What opening a damaged ROS 1 bag found: the index rebuilt (and why), the file cut short
     (what was read, what is lost), the chunks skipped (how many messages of which log time)."""
@@ -243,24 +239,9 @@ def salvage_findings(path: Path, bag: SalvageReader) -> list[Finding]:
     times = bag.message_times()
     t0, t1 = (int(times.min()), int(times.max())) if times.size else (None, None)
     count = int(times.size)
-    out = []
-    for d in sv.damage:
-        if d.reason == "chunk cut short":
-            continue
-        lost = "its messages" if d.lost is None else f"{d.lost} message(s)"
-        span = (
-            f", log time {_seconds(d.start_time, t0)} to {_seconds(d.end_time, t0)} s"
-            if d.start_time is not None
-            else ""
-        )
-        out.append(
-            Finding(
-                "ingest.damaged_chunk",
-                Severity.WARNING,
-                f"{path.name}: the chunk at byte {d.offset} is damaged ({d.reason}); skipped "
-                f"{lost}{span} (from the bag's first message)",
-            )
-        )
+    out = damage_findings(
+        path, sv.damage, t0, lambda r: r == "chunk cut short", record="chunk", origin="bag"
+    )
     if not sv.reindexed:
         return out
     cut = [d for d in sv.damage if d.reason == "chunk cut short"]
@@ -276,12 +257,14 @@ def salvage_findings(path: Path, bag: SalvageReader) -> list[Finding]:
         f"from the chunks): {count} messages read"
     )
     if t1 is not None:
-        text += f", log time 0 to {_seconds(t1, t0)} s"
+        text += f", log time 0 to {log_seconds(t1, t0)} s"
     if cut:
         d = cut[0]
         text += f"; the chunk at byte {d.offset}"
         if d.start_time is not None:
-            text += f" (log time {_seconds(d.start_time, t0)} to {_seconds(d.end_time, t0)} s)"
+            text += (
+                f" (log time {log_seconds(d.start_time, t0)} to {log_seconds(d.end_time, t0)} s)"
+            )
         text += f" is incomplete: {d.read} of its messages read, the rest of it is lost"
     text += "; whatever was recorded after it is lost"
     return [*out, Finding("ingest.truncated", Severity.WARNING, text)]
