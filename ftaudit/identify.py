@@ -1,4 +1,6 @@
-"""Payload identification from the residuals (issue 8, payload mode; DOMAIN.md sections 2-4).
+"""Identification from the residuals (issue 8; DOMAIN.md sections 2-4): an EE payload (payload
+mode, this docstring) or every link's inertial parameters (full mode, the section "Full mode"
+below: base parameters, excitation, physical consistency, cross-validation).
 
 A load rigidly on the end effector adds to the expected joint torques and base wrench a term that
 is linear in its 10 dynamic parameters ``pi = [m, m c, I_o]`` (in the frame of the EE's parent

@@ -235,6 +235,7 @@ def test_a_static_log_gets_the_unidentifiable_warning(tmp_path):
     assert r.exit_code == 0, r.output
     assert "do not excite" in r.stderr
     info = json.loads((out / "identify.json").read_text())
+    print(f"static log: {len(info['not_excited'])} of {len(info['base_parameters'])} not excited")
     inertia = [
         b["name"] for b in info["base_parameters"] if b["name"].split(".")[1].startswith("I")
     ]
