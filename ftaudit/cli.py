@@ -540,6 +540,10 @@ def simulate(
     perturb_inertia: Annotated[
         float, typer.Option(help="Simulate each link's inertia off by +- this fraction")
     ] = 0.0,
+    perturb_seed: Annotated[
+        int | None,
+        typer.Option(help="Seed of the perturbations (default --seed; one robot, several logs)"),
+    ] = None,
     payload: Annotated[
         str | None,
         typer.Option(
@@ -593,6 +597,7 @@ def simulate(
         perturb_mass=perturb_mass,
         perturb_com=perturb_com,
         perturb_inertia=perturb_inertia,
+        perturb_seed=perturb_seed,
         payload=sim.parse_payload(payload) if payload else None,
     )
     if no_contacts:

@@ -96,6 +96,7 @@ class SimConfig:
     perturb_mass: float = 0.0  # each moving body's mass times 1 +- this (random sign)
     perturb_com: float = 0.0  # m, each body's COM moved this far in a random direction
     perturb_inertia: float = 0.0  # each inertia about the COM times 1 +- this (and the mass factor)
+    perturb_seed: int | None = None  # the perturbations' seed (None: seed); logs of one robot
     contacts: tuple[Contact, ...] = ()
     ee_wrench: tuple[float, float] = (
         0.0,
@@ -381,7 +382,8 @@ def simulate(cfg: SimConfig) -> SimResult:
 def perturb_bodies(nominal: model.RobotModel, cfg: SimConfig) -> model.RobotModel:
     """The simulated robot: the nominal one with each moving body perturbed, then the payload.
 
-    Per body, from ``np.random.default_rng([seed, 8])`` (not the motion's stream): mass
+    Per body, from ``np.random.default_rng([perturb_seed or seed, 8])`` (not the motion's
+    stream; one perturb_seed for several seeds gives logs of the same robot): mass
     ``m (1 + s_m perturb_mass)``, COM ``c + perturb_com u`` (u a random unit vector, joint
     frame), inertia about the COM ``I_c (1 + s_m perturb_mass)(1 + s_I perturb_inertia)``, with
     random signs s; every result is physically consistent. The payload (EE frame) is then added
@@ -395,7 +397,8 @@ def perturb_bodies(nominal: model.RobotModel, cfg: SimConfig) -> model.RobotMode
         raise ConfigError(f"simulate: perturb_com must be >= 0 m, found {cfg.perturb_com}")
     pi = model.body_parameters(nominal)
     if cfg.perturb_mass or cfg.perturb_com or cfg.perturb_inertia:
-        rng = np.random.default_rng([cfg.seed, 8])
+        seed = cfg.seed if cfg.perturb_seed is None else cfg.perturb_seed
+        rng = np.random.default_rng([seed, 8])
         for k in range(pi.shape[0]):
             m, c, Ic = dynamics.body_from_parameters(pi[k])
             fm = 1.0 + rng.choice([-1.0, 1.0]) * cfg.perturb_mass

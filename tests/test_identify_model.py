@@ -65,6 +65,9 @@ def test_perturbed_simulation_knows_its_truth(tmp_path):
     back = model.load_robot(model.RobotSpec(urdf_path=tmp_path / "p.mcap.truth.urdf"))
     np.testing.assert_allclose(model.body_parameters(back), pi, atol=1e-8)
     assert res.robot_description == nominal.urdf
+    same = sim.simulate(_cfg(9, duration_s=0.1, perturb_mass=0.2, perturb_com=0.02,
+                             payload=payload, perturb_seed=4))  # fmt: skip
+    np.testing.assert_array_equal(same.truth.body_parameters, pi)  # one robot, another motion
     meta = json.loads((tmp_path / "p.mcap.truth.json").read_text())
     assert meta["perturb_mass"] == 0.2 and meta["perturb_com"] == 0.02
 
@@ -271,3 +274,19 @@ def test_cli_identify_then_analyze_with_the_model(tmp_path):
     assert np.all(rms["model"] <= 1.2 * WHITE), rms["model"] / WHITE
     r = runner.invoke(app, ["identify", str(path), "--friction", "-o", str(tmp_path / "f")])
     assert r.exit_code == 2 and "gearbox" in r.stderr
+
+
+@pytest.mark.slow
+def test_two_logs_of_one_robot(tmp_path):
+    """Two 10 s logs of the same perturbed robot (one perturb_seed, two motion seeds), each with
+    its own offsets and F/T clock: one model, held-out residuals within 1.2x the noise."""
+    paths = []
+    for seed in (11, 12):
+        cfg = _cfg(seed, duration_s=10.0, perturb_mass=0.2, perturb_com=0.02, payload=PAYLOAD,
+                   perturb_seed=11)  # fmt: skip
+        paths.append(tmp_path / f"two{seed}.mcap")
+        sim.write_simulation(sim.simulate(cfg), paths[-1], LogFormat.ROS2_MCAP, cfg)
+    est, _ = pipeline.identify_model(paths, CellConfig())
+    print(_figures("seeds 11+12 (perturb_seed 11), two 10 s logs", est))
+    after = np.array([c.after for c in est.checks])
+    assert np.all(after <= 1.2 * WHITE), after / WHITE
