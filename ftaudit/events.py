@@ -812,7 +812,7 @@ class EventAnalysis:
 _T = TypeVar("_T")
 
 
-def _per_layout(job: Callable[[str, Layout], _T], layouts: dict[str, Layout]) -> dict[str, _T]:
+def per_layout(job: Callable[[str, Layout], _T], layouts: dict[str, Layout]) -> dict[str, _T]:
     """``job(name, layout)`` for every layout, on one thread per layout (at most two)."""
     if len(layouts) < 2:
         return {name: job(name, lay) for name, lay in layouts.items()}
@@ -924,7 +924,7 @@ def analyse_events(
         # noise from the contact-free samples found so far (all samples in the first pass);
         # the layouts are independent: one thread each (the compiled kernels release the GIL)
         job = functools.partial(_layout_pass, mask=mask, dt=dt, fcfg=fcfg, reference=reference)
-        done = _per_layout(job, layouts)
+        done = per_layout(job, layouts)
         noise = {name: x[0] for name, x in done.items()}
         params = {name: x[1] for name, x in done.items()}
         del done
@@ -940,7 +940,7 @@ def analyse_events(
             del full
         else:
             track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=True)
-            runs = _per_layout(track, layouts)
+            runs = per_layout(track, layouts)
             # the valid counts of the detectors as rows of one array, which detect() uses as it is
             valid = [lay.valid for lay in layouts.values()]
             if "fused" in dof:
@@ -971,7 +971,7 @@ def analyse_events(
         # the reported filter must be the one run with the reported mask
         runs = {}
         track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=False)
-        runs = _per_layout(track, layouts)
+        runs = per_layout(track, layouts)
     filters = {
         name: LayoutFilter(name, lay, noise[name], params[name], replace(runs[name], cum=None))
         for name, lay in layouts.items()

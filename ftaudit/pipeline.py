@@ -321,12 +321,11 @@ def analyze(
 
     t = time.perf_counter()
     say("noise study")
-    study = {}
-    for name, lay in (("joints", res.joints), ("base", res.base)):
-        if lay is None:
-            continue
+    layouts = {n: lay for n, lay in (("joints", res.joints), ("base", res.base)) if lay is not None}
+
+    def study_of(name: str, lay: residuals.Layout) -> noise.LayoutNoise:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
-        study[name] = noise.study(
+        return noise.study(
             lay,
             speed,
             grid.period_ns * 1e-9,
@@ -336,6 +335,8 @@ def analyze(
             cfg.noise.min_static_s,
             cfg.noise.static,
         )
+
+    study = events.per_layout(study_of, layouts)  # the layouts on two threads
     findings += noise_findings(study, cfg)
     seconds["noise"] = time.perf_counter() - t
 
@@ -346,8 +347,9 @@ def analyze(
     if target is None:
         target = min(limit for _, limit, _ in observability.ISO_TS_15066)
         source = "lowest ISO/TS 15066 quasi-static limit"
-    sweep = {
-        name: observability.noise_sweep(
+
+    def sweep_of(name: str, _lay: residuals.Layout) -> NoiseSweep:
+        return observability.noise_sweep(
             robot,
             grid.q,
             det,
@@ -358,8 +360,8 @@ def analyze(
             target,
             source,
         )
-        for name in ev.filters
-    }
+
+    sweep = events.per_layout(sweep_of, {name: f.layout for name, f in ev.filters.items()})
     seconds["sweep"] = time.perf_counter() - t
     return Analysis(
         config=cfg,
