@@ -159,6 +159,9 @@ def analyze(
             "--model", help="Folder written by 'ftaudit identify' (model.toml or payload.toml)"
         ),
     ] = None,
+    no_report: Annotated[
+        bool, typer.Option("--no-report", help="Write no report.html (faster)")
+    ] = False,
 ) -> None:
     """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
     report.html.
@@ -175,11 +178,15 @@ def analyze(
         cfg = _with_identified(cfg, model_dir)
     out_dir = out if out is not None else Path("reports") / _stem(log)
     outputs = export.OutputSet(out_dir, force)
-    outputs.check(batch.analysis_outputs(pdf=pdf, export_mcap=export_mcap))  # before the work
+    report = not no_report
+    names = batch.analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
+    outputs.check(names)  # before the work
     with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
         result = pipeline.analyze(log, cfg, progress=say)
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
-    batch.write_analysis(outputs, result, summary, pdf=pdf, export_mcap=export_mcap)
+    batch.write_analysis(
+        outputs, result, summary, report_html=report, pdf=pdf, export_mcap=export_mcap
+    )
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:

@@ -333,3 +333,22 @@ def test_a_joint_state_definition_that_lacks_a_field(tmp_path):
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "cannot decode its JointState topic" in lines[0]
     assert "lacks velocity" in lines[0]
+
+
+def test_no_report_writes_the_tables_only(demo, tmp_path):
+    """--no-report: summary.json and residuals.parquet as without it, no report.html (and a
+    report.html of an earlier run in the folder goes, so the folder never mixes two runs)."""
+    full, lean = tmp_path / "full", tmp_path / "lean"
+    assert runner.invoke(app, ["analyze", str(demo), "-o", str(full), "-q"]).exit_code == 0
+    assert runner.invoke(app, ["analyze", str(demo), "-o", str(lean), "-q"]).exit_code == 0
+    assert (lean / "report.html").exists()
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(lean), "-q", "--no-report"])
+    assert r.exit_code == 0, r.output
+    assert not (lean / "report.html").exists()
+    assert (lean / "residuals.parquet").read_bytes() == (full / "residuals.parquet").read_bytes()
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (full, lean))
+    for s in (a, b):
+        s.pop("command", None)
+        s.pop("stage_seconds", None)
+        s.get("run", {}).pop("started", None)
+    assert a.keys() == b.keys() and a["events"] == b["events"] and a["model_fit"] == b["model_fit"]

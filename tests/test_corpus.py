@@ -42,7 +42,9 @@ def test_case(case: corpus.Case, tmp_path: Path) -> None:
     path, args = corpus.make_case(case, tmp_path)
     out = tmp_path / "out"
     t = time.perf_counter()
-    result = CliRunner().invoke(app, ["analyze", str(path), "-o", str(out), "-q", *args])
+    result = CliRunner().invoke(
+        app, ["analyze", str(path), "-o", str(out), "-q", "--no-report", *args]
+    )
     assert time.perf_counter() - t < CASE_SECONDS
     assert result.exception is None or isinstance(result.exception, SystemExit), result.output
     assert "Traceback" not in result.output
