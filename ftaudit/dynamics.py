@@ -529,12 +529,20 @@ def inertia_from_log_cholesky(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return np.asarray(lc.toDynamicParameters()), np.asarray(lc.calculateJacobian())
 
 
+CONSISTENCY_ROUNDING = 1e-12  # relative: a pseudo-inertia eigenvalue this far below 0 is 0
+
+
 def physically_consistent(pi: np.ndarray) -> bool:
-    """True when the dynamic parameters (10,) have a positive definite pseudo-inertia."""
+    """True when the dynamic parameters (10,) have a positive mass and a positive semidefinite
+    pseudo-inertia (the inertia's triangle inequalities), to rounding: a degenerate body (flat,
+    a rod, a point mass) is the limit of real ones, and the log-Cholesky fit can end as close to
+    one as the pseudo-inertia's rounding (its smallest eigenvalue 1e-12 of the largest was seen;
+    rounding then decides the sign)."""
     if not np.all(np.isfinite(pi)) or pi[0] <= 0:
         return False
     J = np.asarray(pin.Inertia.FromDynamicParameters(np.asarray(pi)).toPseudoInertia().toMatrix())
-    return bool(np.linalg.eigvalsh(0.5 * (J + J.T)).min() > 0)
+    ev = np.linalg.eigvalsh(0.5 * (J + J.T))
+    return bool(ev.min() > -CONSISTENCY_ROUNDING * ev.max())
 
 
 def payload_in_ee_frame(robot: RobotModel, pi: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:

@@ -78,6 +78,10 @@ def test_log_cholesky_is_always_physical_and_its_jacobian_is_right():
         )
         np.testing.assert_allclose(J, fd, rtol=1e-4, atol=1e-6 * np.abs(pi).max())
     assert not dynamics.physically_consistent(np.r_[-1.0, np.zeros(9)])
+    # a point mass (degenerate, the limit of real bodies) is consistent; an inertia that breaks
+    # a triangle inequality (Ixx > Iyy + Izz) is not: pi = m, m c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz
+    assert dynamics.physically_consistent(np.r_[2.0, np.zeros(9)])
+    assert not dynamics.physically_consistent(np.r_[2.0, 0.0, 0.0, 0.0, 1.0, 0, 0.2, 0, 0, 0.2])
 
 
 @pytest.mark.parametrize("seed", [1, 2])
