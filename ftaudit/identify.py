@@ -83,6 +83,7 @@ class PayloadEstimate:
     unidentifiable: tuple[str, ...]
     offsets: dict[str, np.ndarray]
     checks: tuple[ChannelCheck, ...]
+    segments: Segments = None
 
 
 @dataclass(frozen=True)
@@ -96,30 +97,79 @@ class _Rows:
     n_logs: int
 
 
+Segments = tuple[tuple[float, float], ...] | None
+"""Time ranges [start, end) in seconds from a log's first grid sample (the report's time axis),
+the same for every log; None: no ranges given."""
+
+MIN_SAMPLES = 50
+
+
+def parse_segment(text: str) -> tuple[float, float]:
+    """'START:END' in seconds (END > START >= 0) as a pair; ValueError with the reason."""
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise ValueError(f"segment '{text}' is not START:END (seconds, e.g. 2.5:18)")
+    try:
+        start, end = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ValueError(f"segment '{text}': START and END must be numbers of seconds") from None
+    if not (np.isfinite(start) and np.isfinite(end) and 0.0 <= start < end):
+        raise ValueError(f"segment '{text}': need 0 <= START < END")
+    return start, end
+
+
+def _selected_samples(
+    a: Analysis,
+    i: int,
+    layouts: tuple[str, ...],
+    per_log: int,
+    contact_free: bool,
+    segments: Segments,
+) -> np.ndarray:
+    """Grid indices of log i that identification uses: valid in every layout; inside the given
+    segments, else (contact_free) outside the filter's events; evenly subsampled to per_log."""
+    res = a.residuals
+    where = a.inputs[0].path if a.inputs else f"log {i}"
+    valid = np.ones(res.t_ns.size, dtype=bool)
+    for name in layouts:
+        lay = getattr(res, name)
+        if lay is None:
+            raise AnalysisError(
+                f"identify: {where} has no {name} sensors; choose the layouts all logs have"
+            )
+        valid &= lay.valid & np.isfinite(lay.res).all(axis=1)
+    if segments:
+        t_s = (res.t_ns - res.t_ns[0]) * 1e-9 if res.t_ns.size else np.zeros(0)
+        inside = np.zeros(t_s.size, dtype=bool)
+        for start, end in segments:
+            inside |= (t_s >= start) & (t_s < end)
+        valid &= inside
+        what = "valid samples in the segments " + ", ".join(f"{s:g}-{e:g} s" for s, e in segments)
+        hint = f"give longer segments within the log (0-{t_s[-1] if t_s.size else 0:.1f} s)"
+    elif contact_free:
+        valid &= ~a.events.mask
+        what, hint = "valid contact-free samples", "need a longer contact-free motion"
+    else:
+        what, hint = "valid samples", "need a longer motion"
+    idx = np.flatnonzero(valid)
+    if idx.size < MIN_SAMPLES:
+        raise AnalysisError(f"identify: only {idx.size} {what} of {where}; {hint}")
+    return np.asarray(idx[np.linspace(0, idx.size - 1, min(idx.size, per_log)).astype(int)])
+
+
 def _rows(
     analyses: Sequence[Analysis],
     layouts: tuple[str, ...],
     max_samples: int,
     known: np.ndarray | None = None,
+    segments: Segments = None,
 ) -> _Rows:
     Ys, rs, logs = [], [], []
     w0 = None
-    per_log = max(50, max_samples // len(analyses))
+    per_log = max(MIN_SAMPLES, max_samples // len(analyses))
     for i, a in enumerate(analyses):
         res = a.residuals
-        valid = np.ones(res.t_ns.size, dtype=bool)
-        for name in layouts:
-            lay = getattr(res, name)
-            if lay is None:
-                raise AnalysisError(
-                    f"identify: log {a.inputs[0].path if a.inputs else i} has no {name} "
-                    "sensors; choose the layouts all logs have"
-                )
-            valid &= lay.valid & np.isfinite(lay.res).all(axis=1)
-        idx = np.flatnonzero(valid)
-        if idx.size < 50:
-            raise AnalysisError(f"identify: only {idx.size} valid samples; need a longer motion")
-        idx = idx[np.linspace(0, idx.size - 1, min(idx.size, per_log)).astype(int)]
+        idx = _selected_samples(a, i, layouts, per_log, False, segments)
         v, acc = a.grid.v, a.grid.a
         if v is None or acc is None:
             raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
@@ -244,12 +294,13 @@ def identify_payload(
     layouts: tuple[str, ...] | None = None,
     max_samples: int = MAX_SAMPLES,
     known: np.ndarray | None = None,
+    segments: Segments = None,
 ) -> PayloadEstimate:
     """The EE payload from one or more analysed logs of the same robot (module docstring).
 
     ``known``: dynamic parameters (10,), joint frame, of a payload the analyses' model already
     carries (a second pass after re-aligning with the first estimate); the estimate is then
-    the whole payload, not the correction.
+    the whole payload, not the correction. ``segments``: use only samples in these time ranges.
     """
     if not analyses:
         raise AnalysisError("identify: no log given")
@@ -262,7 +313,7 @@ def identify_payload(
         )
     if not layouts:
         raise AnalysisError("identify: the logs share no sensor layout")
-    rows = _rows(analyses, layouts, max_samples, known)
+    rows = _rows(analyses, layouts, max_samples, known, segments)
     K, C = rows.r.shape
     keep = np.ones(K, dtype=bool)
     pi, method, ne = _fit(rows, keep)
@@ -308,6 +359,7 @@ def identify_payload(
         unidentifiable=weak,
         offsets=offsets,
         checks=_cross_validate(a, rows, keep, layouts),
+        segments=segments,
     )
 
 
@@ -352,6 +404,10 @@ def _cross_validate(
     return tuple(checks)
 
 
+def _segments_list(segments: Segments) -> list[list[float]] | None:
+    return [[s, e] for s, e in segments] if segments else None
+
+
 def estimate_dict(p: PayloadEstimate) -> dict[str, Any]:
     """The estimate for identify.json (units in the keys; None where not identifiable)."""
 
@@ -374,6 +430,7 @@ def estimate_dict(p: PayloadEstimate) -> dict[str, Any]:
         "layouts": list(p.layouts),
         "samples": p.samples,
         "trimmed": p.trimmed,
+        "segments_s": _segments_list(p.segments),
         "condition_number": p.condition if np.isfinite(p.condition) else None,
         "unidentifiable": list(p.unidentifiable),
         "offsets": {k: fl(v) for k, v in p.offsets.items()},
@@ -477,6 +534,7 @@ class ModelEstimate:
     offsets: dict[str, np.ndarray]
     checks: tuple[ChannelCheck, ...]
     warnings: tuple[str, ...]
+    segments: Segments = None
 
 
 @dataclass(frozen=True)
@@ -544,31 +602,15 @@ def _model_rows(
     layouts: tuple[str, ...],
     max_samples: int,
     contact_free: bool,
+    segments: Segments = None,
 ) -> tuple[_Rows, np.ndarray]:
     """Weighted rows of the full regressor and the measured readings; and (K,) grid indices."""
     Ys, rs, logs, idxs = [], [], [], []
     w0 = None
-    per_log = max(50, max_samples // len(analyses))
+    per_log = max(MIN_SAMPLES, max_samples // len(analyses))
     for i, a in enumerate(analyses):
         res = a.residuals
-        valid = np.ones(res.t_ns.size, dtype=bool)
-        for name in layouts:
-            lay = getattr(res, name)
-            if lay is None:
-                raise AnalysisError(
-                    f"identify: log {a.inputs[0].path if a.inputs else i} has no {name} "
-                    "sensors; choose the layouts all logs have"
-                )
-            valid &= lay.valid & np.isfinite(lay.res).all(axis=1)
-        if contact_free:
-            valid &= ~a.events.mask
-        idx = np.flatnonzero(valid)
-        if idx.size < 50:
-            raise AnalysisError(
-                f"identify: only {idx.size} valid contact-free samples in "
-                f"{a.inputs[0].path if a.inputs else i}; need a longer contact-free motion"
-            )
-        idx = idx[np.linspace(0, idx.size - 1, min(idx.size, per_log)).astype(int)]
+        idx = _selected_samples(a, i, layouts, per_log, contact_free, segments)
         v, acc = a.grid.v, a.grid.a
         if v is None or acc is None:
             raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
@@ -713,13 +755,15 @@ def identify_model(
     max_samples: int = MODEL_MAX_SAMPLES,
     nominal: np.ndarray | None = None,
     contact_free: bool = True,
+    segments: Segments = None,
 ) -> ModelEstimate:
     """The base inertial parameters and a physically consistent model of the whole arm from
     one or more analysed logs of the same robot (section comment above).
 
     ``nominal`` (dof, 10): the model the result is compared with and falls back to where the
     logs do not excite it (default: the analyses' model). ``contact_free``: use only samples
-    outside the filter's event mask.
+    outside the filter's event mask. ``segments``: use only samples in these time ranges
+    (instead of the event mask).
     """
     from ftaudit import model as _model
 
@@ -737,7 +781,7 @@ def identify_model(
     pi_nom = (_model.body_parameters(a.robot) if nominal is None else np.asarray(nominal)).ravel()
     sigma = {n: a.events.filters[n].noise.sigma for n in layouts}
     st = structure(a.robot, layouts, sigma)
-    rows, _ = _model_rows(analyses, layouts, max_samples, contact_free)
+    rows, _ = _model_rows(analyses, layouts, max_samples, contact_free, segments)
     rows = replace(rows, Y=np.ascontiguousarray(rows.Y[:, :, st.B]))
     K, C = rows.r.shape
     keep = np.ones(K, dtype=bool)
@@ -798,6 +842,7 @@ def identify_model(
         offsets=offsets,
         checks=_cross_validate_model(a, rows, keep, layouts, st, pi_nom, sol.theta),
         warnings=tuple(warnings),
+        segments=segments,
     )
 
 
@@ -863,6 +908,7 @@ def model_dict(m: ModelEstimate) -> dict[str, Any]:
         "samples": m.samples,
         "trimmed": m.trimmed,
         "contact_free_samples_only": m.contact_free,
+        "segments_s": _segments_list(m.segments),
         "condition_number": num(m.condition),
         "parameter_order": list(PARAMETERS),
         "parameter_frame": "each body's joint frame (= its URDF link frame), I about the origin",

@@ -808,15 +808,17 @@ def identify_payload(
     cfg: CellConfig,
     layouts: tuple[str, ...] | None = None,
     progress: Progress | None = None,
+    segments: identify.Segments = None,
 ) -> identify.PayloadEstimate:
     """The EE payload of logs of one robot and load, in two passes: an unknown load also pulls
     the F/T clock offset (the base moments change with the motion), so the logs are analysed
     again with the first estimate in the model, and the payload is estimated once more from
-    residuals on the re-aligned grid (as a whole, not as a correction)."""
+    residuals on the re-aligned grid (as a whole, not as a correction). ``segments``: the
+    contact-free time ranges to use (identify.Segments), else every valid sample."""
     say = progress or (lambda _s: None)
     analyses = [analyze(p, cfg, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload")
-    first = identify.identify_payload(analyses, layouts)
+    first = identify.identify_payload(analyses, layouts, segments=segments)
     payload = PayloadConfig(
         mass=first.mass,
         com=(float(first.com[0]), float(first.com[1]), float(first.com[2])),
@@ -826,7 +828,7 @@ def identify_payload(
     analyses = [analyze(p, again, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload on the re-aligned logs")
     known = identify.known_parameters(analyses[0].robot, first)
-    return identify.identify_payload(analyses, layouts, known=known)
+    return identify.identify_payload(analyses, layouts, known=known, segments=segments)
 
 
 def identify_model(
@@ -834,13 +836,15 @@ def identify_model(
     cfg: CellConfig,
     layouts: tuple[str, ...] | None = None,
     progress: Progress | None = None,
+    segments: identify.Segments = None,
 ) -> tuple[identify.ModelEstimate, model.RobotModel]:
     """The inertial parameters of the whole arm from logs of one robot, in two passes: the
     given model's error also pulls the F/T clock offset and raises false events, so the logs
     are analysed again with the first estimate as the model (its URDF in a temporary folder),
     and the parameters are estimated once more from the contact-free samples of that analysis
     (as a whole, against the given model). Returns the estimate and the given (nominal) robot,
-    whose URDF the identified model is written into."""
+    whose URDF the identified model is written into. ``segments``: the contact-free time ranges
+    to use (identify.Segments), else the samples outside the filter's events."""
     import tempfile
 
     say = progress or (lambda _s: None)
@@ -848,14 +852,15 @@ def identify_model(
     nominal_robot = analyses[0].robot
     nominal = model.body_parameters(nominal_robot)
     say("identifying the model")
-    first = identify.identify_model(analyses, layouts, nominal=nominal)
+    first = identify.identify_model(analyses, layouts, nominal=nominal, segments=segments)
     with tempfile.TemporaryDirectory(prefix="ftaudit-identify-") as tmp:
         urdf = Path(tmp) / "first.urdf"
         urdf.write_text(model.urdf_with_inertias(nominal_robot, first.pi), encoding="utf-8")
         again = replace(cfg, robot=identified_robot(cfg.robot, urdf, nominal_robot.ee_frame))
         analyses = [analyze(p, again, progress=say, keep_motion=True) for p in paths]
     say("identifying the model on the re-analysed logs")
-    return identify.identify_model(analyses, layouts, nominal=nominal), nominal_robot
+    est = identify.identify_model(analyses, layouts, nominal=nominal, segments=segments)
+    return est, nominal_robot
 
 
 def identified_robot(cfg: RobotConfig, urdf: Path, ee_frame: str | None) -> RobotConfig:
