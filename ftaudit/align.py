@@ -414,6 +414,68 @@ def _robust_scale(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return med, 1.4826 * np.median(np.abs(r - med), axis=0)
 
 
+class _LagFit:
+    """Weighted least squares of channel means (and the EE wrench) on the kept samples of
+    ``estimate_clock_offset``; the normal matrix does not depend on the lag. At module level
+    (not in the function: a class there is cyclic garbage, and its closures kept an hour's
+    extended grid, 0.2 GB, alive until a gc run)."""
+
+    def __init__(
+        self,
+        sc: np.ndarray,
+        keep: np.ndarray,
+        A: np.ndarray | None,
+        meas_ext: np.ndarray,
+        rows: np.ndarray,
+        pred: np.ndarray,
+    ) -> None:
+        self.sc, self.keep, self.A = sc, keep, A
+        self.meas_ext, self.rows, self.pred = meas_ext, rows, pred
+        n = int(keep.sum())
+        self.n = n
+        self.At = A[keep] / sc[None, :, None] if A is not None else None
+        p = 6 + (6 if self.At is not None else 0)
+        G = np.zeros((p, p))
+        G[:6, :6] = np.eye(6) * n
+        if self.At is not None:
+            cross = self.At.sum(axis=0)  # (6 channels, 6 wrench components)
+            G[:6, 6:] = cross
+            G[6:, :6] = cross.T
+            G[6:, 6:] = np.einsum("kci,kcj->ij", self.At, self.At)
+        self.Ginv = np.linalg.pinv(G)
+
+    def costs(self, lags: np.ndarray) -> np.ndarray:
+        """theta_and_cost's cost for every lag, the sums of its normal equations made in
+        one compiled pass per lag (``kernels.lag_sums``)."""
+        At = self.At if self.At is not None else np.zeros((int(self.keep.sum()), 6, 0))
+        b, ss = kernels.lag_sums(
+            self.meas_ext,
+            self.rows[self.keep].astype(np.int64),
+            np.ascontiguousarray(self.pred[self.keep]),
+            self.sc,
+            np.ascontiguousarray(At),
+            lags.astype(np.int64),
+        )
+        theta = b @ self.Ginv.T
+        return np.asarray((ss - np.sum(b * theta, axis=1)) / (self.n * 6))
+
+    def theta_and_cost(self, r: np.ndarray) -> tuple[np.ndarray, float]:
+        z = r[self.keep] / self.sc
+        rhs = [z.sum(axis=0)]
+        if self.At is not None:
+            rhs.append(np.einsum("kci,kc->i", self.At, z))
+        b = np.concatenate(rhs)
+        theta = self.Ginv @ b
+        return theta, float((np.sum(z**2) - b @ theta) / (self.n * 6))
+
+    def post(self, r: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """Post-fit residual of every selected sample, channel units."""
+        fitted = np.broadcast_to(theta[:6] * self.sc, r.shape)
+        if self.A is not None:
+            fitted = fitted + np.einsum("kci,i->kc", self.A, theta[6:]) * 1.0
+        return np.asarray(r - fitted)
+
+
 def estimate_clock_offset(
     joints: JointGrid,
     predicted: np.ndarray,
@@ -443,8 +505,8 @@ def estimate_clock_offset(
     makes the true error larger), and at least what the prediction's motion allows (at the end
     of the function): infinite when the robot does not move.
 
-    The sums of every lag's normal equations come from one compiled pass (``Fit.costs``);
-    ``reference=True`` evaluates the lags one by one with numpy (``Fit.theta_and_cost``), and
+    The sums of every lag's normal equations come from one compiled pass (``_LagFit.costs``);
+    ``reference=True`` evaluates the lags one by one with numpy (``_LagFit.theta_and_cost``), and
     interpolates with np.interp.
     """
     stamps, _ = _wrench_stamps(stream, cfg)
@@ -454,7 +516,7 @@ def estimate_clock_offset(
     with_load = ee_position is not None and sensor_pose is not None
     cap = min(max_samples, LOAD_OFFSET_SAMPLES) if with_load else max_samples
     stride = max(1, int(np.count_nonzero(joints.valid)) // cap)
-    sel = np.flatnonzero(joints.valid)[::stride]
+    sel = np.flatnonzero(joints.valid)[::stride].copy()  # not a view of all the valid indices
     pred = predicted[sel]
     lags = np.arange(-max_lag, max_lag + 1)
     margin = round(CONTACT_MARGIN_S * 1e9 / (period * stride))
@@ -477,56 +539,6 @@ def estimate_clock_offset(
     def residual(lag: int) -> np.ndarray:
         return np.asarray(meas_ext[sel + lag + max_lag] - pred)
 
-    class Fit:
-        """Weighted least squares of channel means (and the EE wrench) on the kept samples;
-        the normal matrix does not depend on the lag."""
-
-        def __init__(self, sc: np.ndarray, keep: np.ndarray) -> None:
-            self.sc, self.keep = sc, keep
-            n = int(keep.sum())
-            self.n = n
-            self.At = A[keep] / sc[None, :, None] if A is not None else None
-            p = 6 + (6 if self.At is not None else 0)
-            G = np.zeros((p, p))
-            G[:6, :6] = np.eye(6) * n
-            if self.At is not None:
-                cross = self.At.sum(axis=0)  # (6 channels, 6 wrench components)
-                G[:6, 6:] = cross
-                G[6:, :6] = cross.T
-                G[6:, 6:] = np.einsum("kci,kcj->ij", self.At, self.At)
-            self.Ginv = np.linalg.pinv(G)
-
-        def costs(self, lags: np.ndarray) -> np.ndarray:
-            """theta_and_cost's cost for every lag, the sums of its normal equations made in
-            one compiled pass per lag (``kernels.lag_sums``)."""
-            At = self.At if self.At is not None else np.zeros((int(self.keep.sum()), 6, 0))
-            b, ss = kernels.lag_sums(
-                meas_ext,
-                (sel[self.keep] + max_lag).astype(np.int64),
-                np.ascontiguousarray(pred[self.keep]),
-                self.sc,
-                np.ascontiguousarray(At),
-                lags.astype(np.int64),
-            )
-            theta = b @ self.Ginv.T
-            return np.asarray((ss - np.sum(b * theta, axis=1)) / (self.n * 6))
-
-        def theta_and_cost(self, r: np.ndarray) -> tuple[np.ndarray, float]:
-            z = r[self.keep] / self.sc
-            rhs = [z.sum(axis=0)]
-            if self.At is not None:
-                rhs.append(np.einsum("kci,kc->i", self.At, z))
-            b = np.concatenate(rhs)
-            theta = self.Ginv @ b
-            return theta, float((np.sum(z**2) - b @ theta) / (self.n * 6))
-
-        def post(self, r: np.ndarray, theta: np.ndarray) -> np.ndarray:
-            """Post-fit residual of every selected sample, channel units."""
-            fitted = np.broadcast_to(theta[:6] * self.sc, r.shape)
-            if A is not None:
-                fitted = fitted + np.einsum("kci,i->kc", A, theta[6:]) * 1.0
-            return np.asarray(r - fitted)
-
     def scales_and_mask(r: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         med, sc = _robust_scale(r[ok])
         # noise-free channels (simulations) have no spread: a floor relative to the residual
@@ -541,7 +553,7 @@ def estimate_clock_offset(
             raise AnalysisError(
                 "cannot estimate the F/T clock offset: too few contact-free samples"
             )
-        fit = Fit(sc, keep)
+        fit = _LagFit(sc, keep, A, meas_ext, sel + max_lag, pred)
         if reference:
             cost = np.array([fit.theta_and_cost(residual(int(lag)))[1] for lag in lags])
         else:
