@@ -184,6 +184,8 @@ def analyze(
     with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
         result = pipeline.analyze(log, cfg, progress=say)
     summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
+    if model_dir is not None:
+        summary["identified_model"] = _identified_summary(model_dir)
     batch.write_analysis(
         outputs, result, summary, report_html=report, pdf=pdf, export_mcap=export_mcap
     )
@@ -273,6 +275,29 @@ def batch(
         raise typer.Exit(1)
 
 
+IDENTIFIED_KEYS = ("mode", "method", "inputs", "samples", "segments_s", "folds",
+                   "cross_validation")  # fmt: skip
+
+
+def _identified_summary(model_dir: Path) -> dict[str, Any] | None:
+    """summary.json's ``identified_model``: the folder and, from its identify.json, how the
+    model was identified and its held-out fit before/after (None without an identify.json,
+    e.g. a payload.toml written by hand)."""
+    path = model_dir / "identify.json"
+    if not path.is_file():
+        return None
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        info = None
+        reason = str(e)
+    if not isinstance(info, dict):
+        typer.echo(f"warning: {path} unreadable ({reason if info is None else 'not an object'}); "
+                   "the report shows no identification fit", err=True)  # fmt: skip
+        return None
+    return {"dir": str(model_dir), **{k: info.get(k) for k in IDENTIFIED_KEYS}}
+
+
 def _with_identified(cfg: Any, model_dir: Path) -> Any:
     """The configuration with what 'ftaudit identify' wrote into model_dir: the identified
     URDF (model.toml), else the payload (payload.toml)."""
@@ -313,6 +338,14 @@ def identify(
     robot: RobotOption = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
     layout: Annotated[str, typer.Option(help="Sensors to use: both | joints | base")] = "both",
+    segment: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--segment",
+            help="Contact-free time range START:END in s from each log's start (repeatable); "
+            "default: the samples outside the filter's events",
+        ),
+    ] = None,
     force: Annotated[
         bool, typer.Option("--force", help="Overwrite output files ftaudit did not write")
     ] = False,
@@ -330,6 +363,7 @@ def identify(
 
     Example: ftaudit identify run1.mcap run2.mcap -o model/
     Example: ftaudit identify run1.mcap --payload -o model/
+    Example: ftaudit identify run1.mcap --segment 2:14 --segment 20:58 -o model/
     """
     from ftaudit import export, pipeline
     from ftaudit import identify as ident
@@ -344,21 +378,25 @@ def identify(
         )
     if layout not in ("both", "joints", "base"):
         raise ConfigError(f"--layout must be both, joints or base, found '{layout}'")
+    try:
+        segments = tuple(ident.parse_segment(s) for s in segment) if segment else None
+    except ValueError as e:
+        raise ConfigError(f"--segment: {e}") from None
     cfg = with_overrides(load_config(config), robot=robot)
     out_dir = out if out is not None else Path("reports") / f"{_stem(logs[0])}-identify"
     if not payload:
-        _identify_model(logs, cfg, layout, out_dir, force, quiet, as_json)
+        _identify_model(logs, cfg, layout, segments, out_dir, force, quiet, as_json)
         return
     outputs = export.OutputSet(out_dir, force)
-    outputs.check(["payload.toml", "identify.json"])
+    outputs.check(["payload.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
-        est = pipeline.identify_payload(logs, cfg, layouts, progress=say)
-    info = ident.estimate_dict(est)
-    info["inputs"] = [str(p) for p in logs]
+        est = pipeline.identify_payload(logs, cfg, layouts, progress=say, segments=segments)
+    info = _identify_info(ident.estimate_dict(est), logs)
     with outputs:
         outputs.stage("payload.toml", lambda p: export.write_text(p, ident.cell_fragment(est)))
         outputs.stage("identify.json", lambda p: export.write_summary(p, info))
+        _stage_identify_report(outputs, info, est)
         outputs.commit()
     if as_json:
         typer.echo(json.dumps(info, indent=2))
@@ -375,37 +413,40 @@ def identify(
     typer.echo(
         f"payload {est.mass:.4g} kg ± {est.mass_std:.2g}, COM "
         f"[{', '.join(f'{c * 1e3:.1f}' for c in est.com)}] mm (EE frame), "
-        f"{est.method}, {est.samples} samples, condition {est.condition:.3g}"
+        f"{est.method}, {est.samples} {_samples_from(segments, 'valid samples')}, condition "
+        f"{est.condition:.3g}"
     )
     for c in est.checks:
         typer.echo(
             f"  {c.channel:<14} held-out RMS {c.before:9.4g} -> {c.after:9.4g} {c.unit} "
             f"(noise {c.noise:.3g})"
         )
-    typer.echo(f"wrote {out_dir / 'payload.toml'}, identify.json")
+    typer.echo(f"wrote {out_dir / 'payload.toml'}, identify.json, report.html")
 
 
 def _identify_model(
-    logs: list[Path], cfg: Any, layout: str, out_dir: Path, force: bool, quiet: bool, as_json: bool
-) -> None:
+    logs: list[Path], cfg: Any, layout: str, segments: tuple[tuple[float, float], ...] | None,
+    out_dir: Path,
+    force: bool, quiet: bool, as_json: bool,
+) -> None:  # fmt: skip
     """identify without --payload: the whole arm (model.urdf, model.toml, identify.json)."""
     from ftaudit import export, model, pipeline
     from ftaudit import identify as ident
 
     outputs = export.OutputSet(out_dir, force)
-    outputs.check(["model.urdf", "model.toml", "identify.json"])
+    outputs.check(["model.urdf", "model.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
-        est, nominal = pipeline.identify_model(logs, cfg, layouts, progress=say)
+        est, nominal = pipeline.identify_model(logs, cfg, layouts, progress=say, segments=segments)
     urdf = model.urdf_with_inertias(nominal, est.pi, ident.model_note(est, [p.name for p in logs]))
-    info = ident.model_dict(est)
-    info["inputs"] = [str(p) for p in logs]
+    info = _identify_info(ident.model_dict(est), logs)
     info["urdf"] = "model.urdf"
     fragment = ident.model_fragment(est, "model.urdf", nominal.ee_frame)
     with outputs:
         outputs.stage("model.urdf", lambda p: export.write_text(p, urdf))
         outputs.stage("model.toml", lambda p: export.write_text(p, fragment))
         outputs.stage("identify.json", lambda p: export.write_summary(p, info))
+        _stage_identify_report(outputs, info, est)
         outputs.commit()
     if as_json:
         typer.echo(json.dumps(info, indent=2))
@@ -417,14 +458,37 @@ def _identify_model(
     typer.echo(
         f"{len(est.base)} identifiable parameter combinations of {nominal.dof} links "
         f"({len(est.base) - len(est.not_excited)} excited), {est.method}, {est.samples} "
-        f"contact-free samples, condition {est.condition:.3g}"
+        f"{_samples_from(segments)}, condition {est.condition:.3g}"
     )
     for c in est.checks:
         typer.echo(
             f"  {c.channel:<14} held-out RMS {c.before:9.4g} -> {c.after:9.4g} {c.unit} "
             f"(noise {c.noise:.3g})"
         )
-    typer.echo(f"wrote {out_dir / 'model.urdf'}, model.toml, identify.json")
+    typer.echo(f"wrote {out_dir / 'model.urdf'}, model.toml, identify.json, report.html")
+
+
+def _identify_info(info: dict[str, Any], logs: list[Path]) -> dict[str, Any]:
+    """identify.json: the estimate, its inputs and how it was made."""
+    return {**info, "inputs": [str(p) for p in logs], "ftaudit_version": __version__,
+            "command": ["ftaudit", *sys.argv[1:]]}  # fmt: skip
+
+
+def _stage_identify_report(outputs: Any, info: dict[str, Any], est: Any) -> None:
+    from ftaudit import report
+
+    outputs.stage(
+        "report.html",
+        lambda p: report.write_identify_report(p, info, est.checks, est.heldout, est.offsets),
+    )
+
+
+def _samples_from(
+    segments: tuple[tuple[float, float], ...] | None, default: str = "contact-free samples"
+) -> str:
+    if not segments:
+        return default
+    return "samples in " + ", ".join(f"{a:g}-{b:g} s" for a, b in segments)
 
 
 def _stem(log: Path) -> str:

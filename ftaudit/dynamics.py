@@ -625,19 +625,25 @@ def body_regressor(
     return np.ascontiguousarray(Y[:, 6:, :]), np.concatenate([f_b, m_b], axis=1)
 
 
-def log_cholesky_of(pi: np.ndarray) -> np.ndarray:
-    """Log-Cholesky parameters theta (10,) of a physically consistent body pi (10,): the
-    inverse of :func:`inertia_from_log_cholesky`, by Levenberg-Marquardt from theta = 0."""
-    from scipy.optimize import least_squares
+def _pseudo_inertia_basis() -> np.ndarray:
+    B = np.zeros((10, 4, 4))
+    B[0, 3, 3] = 1.0  # m
+    for j in range(3):  # h = m c
+        B[1 + j, j, 3] = B[1 + j, 3, j] = 1.0
+    # Sigma = tr(I)/2 * 1 - I of I about the origin (Ixx, Ixy, Iyy, Ixz, Iyz, Izz)
+    for k, (a, b) in enumerate(((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))):
+        E = np.zeros((3, 3))
+        E[a, b] = E[b, a] = 1.0
+        B[4 + k, :3, :3] = 0.5 * np.trace(E) * np.eye(3) - E
+    return B
 
-    target = np.asarray(pi, dtype=np.float64)
-    if not physically_consistent(target):
-        raise ModelError("log_cholesky_of: the body is not physically consistent")
 
-    def fun(theta: np.ndarray) -> np.ndarray:
-        return np.asarray(inertia_from_log_cholesky(theta)[0] - target)
+PSEUDO_INERTIA_BASIS = _pseudo_inertia_basis()
+"""(10, 4, 4): the pseudo-inertia [[Sigma, h], [h^T, m]] of dynamic parameters pi (pinocchio's
+order, inertia about the origin) is ``sum_j pi_j B_j`` (linear; Wensing et al. 2017)."""
 
-    def jac(theta: np.ndarray) -> np.ndarray:
-        return inertia_from_log_cholesky(theta)[1]
 
-    return np.asarray(least_squares(fun, np.zeros(10), jac=jac, method="lm", xtol=1e-14).x)
+def pseudo_inertia(pi: np.ndarray) -> np.ndarray:
+    """(4, 4) pseudo-inertia of dynamic parameters pi (10,); positive semidefinite exactly when
+    the body is physically consistent (mass, triangle inequalities)."""
+    return np.asarray(np.einsum("j,jab->ab", np.asarray(pi, dtype=float), PSEUDO_INERTIA_BASIS))

@@ -84,6 +84,7 @@ class PayloadEstimate:
     offsets: dict[str, np.ndarray]
     checks: tuple[ChannelCheck, ...]
     segments: Segments = None
+    heldout: HeldOut | None = None
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,18 @@ class _Rows:
     w: np.ndarray  # (C,) weights 1 / sigma (of the first log; each log's rows use its own)
     log: np.ndarray  # (K,) which log a sample comes from (each log has its own offsets)
     n_logs: int
+    t_s: np.ndarray  # (K,) time of each sample, s from its log's first grid sample
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """The cross-validation's held-out samples: residuals before/after of every channel in
+    units of that channel's noise (each log's own), at their times (s from their log's start)."""
+
+    t_s: np.ndarray  # (N,)
+    log: np.ndarray  # (N,)
+    before: np.ndarray  # (N, C)
+    after: np.ndarray  # (N, C)
 
 
 Segments = tuple[tuple[float, float], ...] | None
@@ -164,7 +177,7 @@ def _rows(
     known: np.ndarray | None = None,
     segments: Segments = None,
 ) -> _Rows:
-    Ys, rs, logs = [], [], []
+    Ys, rs, logs, ts = [], [], [], []
     w0 = None
     per_log = max(MIN_SAMPLES, max_samples // len(analyses))
     for i, a in enumerate(analyses):
@@ -187,13 +200,19 @@ def _rows(
         Ys.append(np.concatenate(Yl, axis=1))
         rs.append(np.hstack(rl))
         logs.append(np.full(idx.size, i))
+        ts.append(_seconds(a, idx))
         if w0 is None:
             w0 = np.concatenate(wl)
     assert w0 is not None
     return _Rows(
         Y=np.concatenate(Ys), r=np.concatenate(rs), w=w0, log=np.concatenate(logs),
-        n_logs=len(analyses),
+        n_logs=len(analyses), t_s=np.concatenate(ts),
     )  # fmt: skip
+
+
+def _seconds(a: Analysis, idx: np.ndarray) -> np.ndarray:
+    t = a.residuals.t_ns
+    return np.asarray((t[idx] - t[0]) * 1e-9, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -334,6 +353,7 @@ def identify_payload(
     std = np.sqrt(s2 * np.einsum("ij,j,ij->i", V, inv, V)) * _SCALE
     for name in weak:
         std[PARAMETERS.index(name)] = np.inf
+    checks, heldout = _cross_validate(a, rows, keep, layouts)
     mass, com, inertia = dynamics.payload_in_ee_frame(a.robot, pi)
     com_std = np.sqrt(std[1:4] ** 2 + (com * std[0]) ** 2) / max(abs(mass), 1e-9)
     off = _offsets(ne, pi)[0]
@@ -358,50 +378,69 @@ def identify_payload(
         condition=condition,
         unidentifiable=weak,
         offsets=offsets,
-        checks=_cross_validate(a, rows, keep, layouts),
+        checks=checks,
         segments=segments,
+        heldout=heldout,
     )
 
 
 def _cross_validate(
     a: Analysis, rows: _Rows, keep: np.ndarray, layouts: tuple[str, ...]
-) -> tuple[ChannelCheck, ...]:
-    """Held-out residual RMS per channel over FOLDS contiguous blocks (module docstring)."""
-    K, C = rows.r.shape
+) -> tuple[tuple[ChannelCheck, ...], HeldOut | None]:
+    """Held-out residuals over FOLDS contiguous blocks (module docstring): before = offsets
+    alone, after = offsets and the payload, both fitted on the other blocks."""
+    K = rows.r.shape[0]
     fold = np.minimum((np.arange(K) * FOLDS) // max(K, 1), FOLDS - 1)
-    before = np.zeros(C)
-    after = np.zeros(C)
-    count = 0
+    tests, eb, ea = [], [], []
     for f in range(FOLDS):
         train, test = keep & (fold != f), keep & (fold == f)
         if train.sum() < 20 or not test.any():
             continue
         pi, _, ne = _fit(rows, train)
         r = rows.r[test]
-        before += np.sum((r - ne.mean_r[rows.log[test]]) ** 2, axis=0)  # offsets alone
         pred = np.einsum("kcp,p->kc", rows.Y[test], pi) + _offsets(ne, pi)[rows.log[test]]
-        after += np.sum((r - pred) ** 2, axis=0)
-        count += int(test.sum())
-    if count == 0:
-        return ()
+        tests.append(np.flatnonzero(test))
+        eb.append(r - ne.mean_r[rows.log[test]])
+        ea.append(r - pred)
+    return _held_out(a, rows, layouts, tests, eb, ea)
+
+
+def _held_out(
+    a: Analysis, rows: _Rows, layouts: tuple[str, ...], tests: list[np.ndarray],
+    before: list[np.ndarray], after: list[np.ndarray],
+) -> tuple[tuple[ChannelCheck, ...], HeldOut | None]:  # fmt: skip
+    """Per channel RMS (channel units, the first log's weights) of the folds' held-out weighted
+    residuals, and the residuals themselves."""
+    if not tests:
+        return (), None
+    idx = np.concatenate(tests)
+    eb, ea = np.concatenate(before), np.concatenate(after)
+    rms_b = np.sqrt(np.mean(eb**2, axis=0)) / rows.w
+    rms_a = np.sqrt(np.mean(ea**2, axis=0)) / rows.w
     checks = []
     c = 0
     for name in layouts:
         lay = getattr(a.residuals, name)
         sigma = a.events.filters[name].noise.sigma
         for k, (ch, unit) in enumerate(zip(lay.channels, lay.units, strict=True)):
-            w = rows.w[c]
-            checks.append(
-                ChannelCheck(
-                    channel=ch,
-                    unit=unit,
-                    noise=float(sigma[k]),
-                    before=float(np.sqrt(before[c] / count) / w),
-                    after=float(np.sqrt(after[c] / count) / w),
-                )
-            )
+            checks.append(ChannelCheck(ch, unit, float(sigma[k]), float(rms_b[c]),
+                                       float(rms_a[c])))  # fmt: skip
             c += 1
-    return tuple(checks)
+    return tuple(checks), HeldOut(rows.t_s[idx], rows.log[idx], eb, ea)
+
+
+def checks_list(checks: Sequence[ChannelCheck]) -> list[dict[str, Any]]:
+    """The cross-validation for identify.json and summary.json (channel units)."""
+    return [
+        {
+            "channel": c.channel,
+            "unit": c.unit,
+            "noise": c.noise,
+            "heldout_rms_before": c.before,
+            "heldout_rms_after": c.after,
+        }
+        for c in checks
+    ]
 
 
 def _segments_list(segments: Segments) -> list[list[float]] | None:
@@ -415,6 +454,7 @@ def estimate_dict(p: PayloadEstimate) -> dict[str, Any]:
         return [float(v) if np.isfinite(v) else None for v in np.ravel(x)]
 
     return {
+        "mode": "payload",
         "mass_kg": p.mass,
         "mass_std_kg": p.mass_std if np.isfinite(p.mass_std) else None,
         "com_m": fl(p.com),
@@ -434,16 +474,8 @@ def estimate_dict(p: PayloadEstimate) -> dict[str, Any]:
         "condition_number": p.condition if np.isfinite(p.condition) else None,
         "unidentifiable": list(p.unidentifiable),
         "offsets": {k: fl(v) for k, v in p.offsets.items()},
-        "cross_validation": [
-            {
-                "channel": c.channel,
-                "unit": c.unit,
-                "noise": c.noise,
-                "heldout_rms_before": c.before,
-                "heldout_rms_after": c.after,
-            }
-            for c in p.checks
-        ],
+        "cross_validation": checks_list(p.checks),
+        "folds": FOLDS,
     }
 
 
@@ -487,15 +519,17 @@ def cell_fragment(p: PayloadEstimate) -> str:
 # error there is below the parameters' typical magnitude (EXCITED_STD, column-scaled); the
 # others stay at the nominal model's value and are named in a warning. The estimate closest to
 # the nominal model (column-scaled) with those base parameters is the linear one; if a body is
-# then not physically consistent, the bodies are refitted over log-Cholesky parameters from
-# there (scipy least_squares; the data term on the excited base parameters, a weak pull
-# REGULARISATION toward the linear estimate elsewhere).
+# then not physically consistent, the bodies are refitted under the constraint that every body's
+# pseudo-inertia is positive definite (positive mass, the inertia's triangle inequalities): a
+# convex problem (the data term on the excited base parameters, a weak pull REGULARISATION
+# toward the linear estimate elsewhere), solved to its one minimum by a log-det barrier method
+# (_consistent_minimum), so the result does not depend on where the search started or on
+# rounding (a log-Cholesky search stopped short of a body on the boundary did, from run to run).
 
 STRUCTURE_STATES = 300
 STRUCTURE_TOL = 1e-7  # |R_ii| / |R_00| of the pivoted QR below which a column is dependent
 EXCITED_STD = 1.0  # a base direction is excited when its std error < this (column-scaled units)
 REGULARISATION = 1e-2
-LC_EVALUATIONS = 150  # of the log-Cholesky refit (it starts next to its optimum)
 BODY_SCALE = np.array([1.0, 0.1, 0.1, 0.1, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01])
 
 
@@ -535,6 +569,7 @@ class ModelEstimate:
     checks: tuple[ChannelCheck, ...]
     warnings: tuple[str, ...]
     segments: Segments = None
+    heldout: HeldOut | None = None
 
 
 @dataclass(frozen=True)
@@ -629,8 +664,9 @@ def _model_rows(
         if w0 is None:
             w0 = np.concatenate([1.0 / sigma[n] for n in layouts])
     assert w0 is not None
+    t_s = np.concatenate([_seconds(a, i) for a, i in zip(analyses, idxs, strict=True)])
     rows = _Rows(Y=np.concatenate(Ys), r=np.concatenate(rs), w=w0, log=np.concatenate(logs),
-                 n_logs=len(analyses))  # fmt: skip
+                 n_logs=len(analyses), t_s=t_s)  # fmt: skip
     return rows, np.concatenate(idxs)
 
 
@@ -681,7 +717,6 @@ class _Solved:
     lam: np.ndarray  # (r,) eigenvalues of the column-scaled normal matrix
     V: np.ndarray  # (r, r) its eigenvectors
     excited: np.ndarray  # (r,) bool, per eigen-direction
-    theta: np.ndarray | None = None  # log-Cholesky parameters of the refit, if there was one
 
 
 def _solve(
@@ -690,10 +725,10 @@ def _solve(
     st: _Structure,
     pi_nom: np.ndarray,
     consistent: bool = True,
-    theta0: np.ndarray | None = None,
 ) -> _Solved:
     """Linear estimate of the excited base parameters (the rest at nominal), the closest model
-    to the nominal one with them, and the log-Cholesky refit if a body is not physical."""
+    to the nominal one with them, and the refit under physical consistency if a body is not
+    physical."""
     ne = _normal(rows, keep)
     SB = _scale(pi_nom.size // 10)[st.B]
     Gs = ne.G * np.outer(SB, SB)
@@ -712,41 +747,84 @@ def _solve(
     bodies = pi_lin.reshape(-1, 10)
     if not consistent or all(dynamics.physically_consistent(b) for b in bodies):
         return _Solved(st.T @ pi_lin, pi_lin, "weighted linear least squares", ne, lam, V, excited)
-    pi_nom_b = pi_nom.reshape(-1, 10)
-    theta0 = theta0 if theta0 is not None else np.concatenate([
-        dynamics.log_cholesky_of(b if dynamics.physically_consistent(b) else pi_nom_b[k])
+    L = np.sqrt(lam[excited])[:, None] * Vo.T  # |L (beta_s - beta_lin_s)|^2: the data cost
+    A = L @ Ts  # data cost |A x - L beta_s|^2 over x = pi / S, plus the pull toward pi_lin
+    H = A.T @ A + REGULARISATION**2 * np.eye(S.size)
+    g = A.T @ (L @ beta_s) + REGULARISATION**2 * (pi_lin / S)
+    start = np.concatenate([
+        b if dynamics.physically_consistent(b) else pi_nom.reshape(-1, 10)[k]
         for k, b in enumerate(bodies)
     ])  # fmt: skip
-    L = np.sqrt(lam[excited])[:, None] * Vo.T  # |L (beta_s - beta_lin_s)|^2: the data cost
-    n_b = bodies.shape[0]
+    pi = S * _consistent_minimum(H, g, start / S, S)
+    method = "least squares under physical consistency (log-det barrier, Newton)"
+    return _Solved(st.T @ pi, pi, method, ne, lam, V, excited)
 
-    def parts(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pis, Js = zip(
-            *(dynamics.inertia_from_log_cholesky(theta[10 * k : 10 * k + 10]) for k in range(n_b)),
-            strict=True,
-        )
-        J = np.zeros((10 * n_b, 10 * n_b))
-        for k in range(n_b):
-            J[10 * k : 10 * k + 10, 10 * k : 10 * k + 10] = Js[k]
-        return np.concatenate(pis), J
 
-    def fun(theta: np.ndarray) -> np.ndarray:
-        with np.errstate(over="ignore", invalid="ignore"):  # exp(theta) overflow far out
-            pi, _ = parts(theta)
-            f = np.concatenate([L @ (Ts @ (pi / S) - beta_s), REGULARISATION * (pi - pi_lin) / S])
-        return np.asarray(np.nan_to_num(f, nan=1e150, posinf=1e150, neginf=-1e150))
+NEWTON_STEPS = 100  # at most, per barrier weight
+BARRIER_GAP = 1e-6  # duality gap at the end of the barrier method (cost units: chi^2 / 2)
+_LENGTH = np.diag([10.0, 10.0, 10.0, 1.0])  # pseudo-inertias in 0.1 m units (entries ~ mass)
 
-    def jac(theta: np.ndarray) -> np.ndarray:
-        with np.errstate(over="ignore", invalid="ignore"):
-            _, J = parts(theta)
-            Js = J / S[:, None]
-            out = np.vstack([L @ Ts @ Js, REGULARISATION * Js])
-        return np.asarray(np.nan_to_num(out, nan=0.0, posinf=1e150, neginf=-1e150))
 
-    fit = least_squares(fun, theta0, jac=jac, method="lm", x_scale="jac", max_nfev=LC_EVALUATIONS)
-    pi = parts(fit.x)[0]
-    method = "log-Cholesky least squares (physical consistency)"
-    return _Solved(st.T @ pi, pi, method, ne, lam, V, excited, fit.x)
+def _consistent_minimum(H: np.ndarray, g: np.ndarray, x0: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """argmin 0.5 x^T H x - g^T x over bodies with positive definite pseudo-inertias, x the
+    dynamic parameters (10 per body) divided by S: the constraint is convex (linear matrix
+    inequalities; Wensing et al. 2017), so a log-det barrier method reaches the one minimum
+    (Boyd & Vandenberghe, ch. 11) from any consistent start; a body the data push onto the
+    boundary stays inside it by the barrier's margin (at BARRIER_GAP)."""
+    n_b = x0.size // 10
+    basis = np.einsum("ab,jbc,cd->jad", _LENGTH, dynamics.PSEUDO_INERTIA_BASIS, _LENGTH)
+    Bx = basis[None, :, :, :] * S.reshape(n_b, 10)[:, :, None, None]  # (n_b, 10, 4, 4)
+    x = np.array(x0, dtype=float)
+    for k in range(n_b):  # a degenerate start (massless, flat body) nudged inside
+        P = np.einsum("j,jab->ab", x[10 * k : 10 * k + 10], Bx[k])
+        ev = np.linalg.eigvalsh(P)
+        if ev.min() <= 1e-9 * max(ev.max(), 1e-12):
+            shift = np.linalg.lstsq(Bx[k].reshape(10, 16).T, np.eye(4).ravel(), rcond=None)[0]
+            x[10 * k : 10 * k + 10] += 1e-6 * max(ev.max(), 1.0) * shift
+
+    def pseudo(x: np.ndarray) -> np.ndarray:
+        return np.asarray(np.einsum("kj,kjab->kab", x.reshape(n_b, 10), Bx))
+
+    def barrier(x: np.ndarray) -> float:
+        try:
+            Lc = np.linalg.cholesky(pseudo(x))
+        except np.linalg.LinAlgError:
+            return np.inf
+        return float(-2.0 * np.log(np.einsum("kii->ki", Lc)).sum())
+
+    t = 1.0
+    degree = 4.0 * n_b
+    while True:
+        for _ in range(NEWTON_STEPS):  # Newton on t q(x) + barrier(x)
+            Pinv = np.linalg.inv(pseudo(x))
+            W = np.einsum("kab,kjbc->kjac", Pinv, Bx)  # P^-1 B_j
+            gq = H @ x - g
+            grad = t * gq - np.einsum("kjaa->kj", W).ravel()
+            hess = t * H
+            for k in range(n_b):
+                hess[10 * k : 10 * k + 10, 10 * k : 10 * k + 10] += np.einsum(
+                    "iab,jba->ij", W[k], W[k]
+                )
+            dx = -np.linalg.solve(hess, grad)
+            decrement = float(-grad @ dx)
+            if decrement <= 1e-10:
+                break
+            b0, lin, quad = barrier(x), float(gq @ dx), float(dx @ H @ dx)
+            step = 1.0
+            # backtracking (Armijo); the quadratic's change is exact, not a difference of values
+            while t * (step * lin + 0.5 * step**2 * quad) + barrier(x + step * dx) - b0 > (
+                -0.25 * step * decrement
+            ):
+                step *= 0.5
+                if step < 1e-12:
+                    break
+            else:
+                x = x + step * dx
+                continue
+            break
+        if degree / t <= BARRIER_GAP:
+            return x
+        t *= 10.0
 
 
 def identify_model(
@@ -819,6 +897,7 @@ def identify_model(
             f"combinations ({', '.join(not_excited)}; condition {condition:.3g}): they keep the "
             "given model's values; move every joint through more poses, speeds and accelerations"
         )
+    checks, heldout = _cross_validate_model(a, rows, keep, layouts, st, pi_nom)
     off = _offsets(sol.ne, sol.beta)[0]
     offsets: dict[str, np.ndarray] = {}
     start = 0
@@ -840,48 +919,33 @@ def identify_model(
         not_excited=not_excited,
         unidentifiable=unidentifiable,
         offsets=offsets,
-        checks=_cross_validate_model(a, rows, keep, layouts, st, pi_nom, sol.theta),
+        checks=checks,
         warnings=tuple(warnings),
         segments=segments,
+        heldout=heldout,
     )
 
 
 def _cross_validate_model(
     a: Analysis, rows: _Rows, keep: np.ndarray, layouts: tuple[str, ...], st: _Structure,
-    pi_nom: np.ndarray, theta: np.ndarray | None,
-) -> tuple[ChannelCheck, ...]:  # fmt: skip
-    """Held-out residual RMS per channel over FOLDS contiguous blocks: before = the nominal
-    model with offsets fitted on the other blocks, after = the model identified on them (the
-    same method; a log-Cholesky refit starts from the whole fit's, ``theta``)."""
-    K, C = rows.r.shape
+    pi_nom: np.ndarray,
+) -> tuple[tuple[ChannelCheck, ...], HeldOut | None]:  # fmt: skip
+    """Held-out residuals over FOLDS contiguous blocks: before = the nominal model with offsets
+    fitted on the other blocks, after = the model identified on them (the same method)."""
+    K = rows.r.shape[0]
     fold = np.minimum((np.arange(K) * FOLDS) // max(K, 1), FOLDS - 1)
-    before = np.zeros(C)
-    after = np.zeros(C)
-    count = 0
     beta_nom = st.T @ pi_nom
+    tests, eb, ea = [], [], []
     for f in range(FOLDS):
         train, test = keep & (fold != f), keep & (fold == f)
         if train.sum() < 20 or not test.any():
             continue
-        sol = _solve(rows, train, st, pi_nom, theta0=theta)
+        sol = _solve(rows, train, st, pi_nom)
         r, Y, lg = rows.r[test], rows.Y[test], rows.log[test]
-        before += np.sum((r - Y @ beta_nom - _offsets(sol.ne, beta_nom)[lg]) ** 2, axis=0)
-        after += np.sum((r - Y @ sol.beta - _offsets(sol.ne, sol.beta)[lg]) ** 2, axis=0)
-        count += int(test.sum())
-    if count == 0:
-        return ()
-    checks = []
-    c = 0
-    for name in layouts:
-        lay = getattr(a.residuals, name)
-        sigma = a.events.filters[name].noise.sigma
-        for k, (ch, unit) in enumerate(zip(lay.channels, lay.units, strict=True)):
-            w = rows.w[c]
-            checks.append(ChannelCheck(ch, unit, float(sigma[k]),
-                                       float(np.sqrt(before[c] / count) / w),
-                                       float(np.sqrt(after[c] / count) / w)))  # fmt: skip
-            c += 1
-    return tuple(checks)
+        tests.append(np.flatnonzero(test))
+        eb.append(r - Y @ beta_nom - _offsets(sol.ne, beta_nom)[lg])
+        ea.append(r - Y @ sol.beta - _offsets(sol.ne, sol.beta)[lg])
+    return _held_out(a, rows, layouts, tests, eb, ea)
 
 
 def model_dict(m: ModelEstimate) -> dict[str, Any]:
@@ -927,16 +991,7 @@ def model_dict(m: ModelEstimate) -> dict[str, Any]:
         "unidentifiable": list(m.unidentifiable),
         "bodies": bodies,
         "offsets": {k: [float(x) for x in v] for k, v in m.offsets.items()},
-        "cross_validation": [
-            {
-                "channel": c.channel,
-                "unit": c.unit,
-                "noise": c.noise,
-                "heldout_rms_before": c.before,
-                "heldout_rms_after": c.after,
-            }
-            for c in m.checks
-        ],
+        "cross_validation": checks_list(m.checks),
         "folds": FOLDS,
         "warnings": list(m.warnings),
     }

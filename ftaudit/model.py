@@ -838,11 +838,11 @@ def urdf_with_inertias(robot: RobotModel, pi: np.ndarray, note: str = "") -> str
             element.remove(old)
         inertial = ET.Element("inertial")
         ET.SubElement(
-            inertial, "origin", {"xyz": " ".join(f"{x:.9g}" for x in com), "rpy": "0 0 0"}
+            inertial, "origin", {"xyz": " ".join(f"{x:.17g}" for x in com), "rpy": "0 0 0"}
         )
-        ET.SubElement(inertial, "mass", {"value": f"{mass:.9g}"})
+        ET.SubElement(inertial, "mass", {"value": f"{mass:.17g}"})
         keys = (("ixx", 0, 0), ("ixy", 0, 1), ("ixz", 0, 2), ("iyy", 1, 1), ("iyz", 1, 2))
-        attrs = {k: f"{Ic[i, j]:.9g}" for k, i, j in keys} | {"izz": f"{Ic[2, 2]:.9g}"}
+        attrs = {k: f"{Ic[i, j]:.17g}" for k, i, j in keys} | {"izz": f"{Ic[2, 2]:.17g}"}
         ET.SubElement(inertial, "inertia", attrs)
         element.insert(0, inertial)
     ET.indent(root)

@@ -36,6 +36,7 @@ from ftaudit.observability import BLIND_SIGMA_M, Detectability, NoiseSweep, Obse
 from ftaudit.residuals import Layout
 
 if TYPE_CHECKING:
+    from ftaudit.identify import ChannelCheck, HeldOut
     from ftaudit.pipeline import Analysis
 
 PLOT_POINTS = 2000
@@ -465,6 +466,73 @@ def _by_key(rendered: list[tuple[str, Rendered]]) -> dict[str, str]:
     for key, r in rendered:
         out.update(r if isinstance(r, dict) else {key: r})
     return out
+
+
+def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
+    """Held-out residual RMS per channel before and after identification, in units of the
+    channel's noise (log scale)."""
+    names = [c.channel for c in checks]
+    before = np.array([c.before / c.noise for c in checks])
+    after = np.array([c.after / c.noise for c in checks])
+    x = np.arange(len(checks))
+    fig, ax = plt.subplots(figsize=(11, 3.4))
+    ax.bar(x - 0.2, before, 0.4, color="tab:gray", label="before (given model)")
+    ax.bar(x + 0.2, after, 0.4, color="tab:blue", label="after (identified model)")
+    ax.axhline(1.0, color="k", lw=0.8, label="sensor noise σ")
+    ax.set_yscale("log")
+    ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)
+    ax.set_ylabel("held-out RMS / σ")
+    ax.set_title("Model fit on held-out samples (cross-validation folds)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def heldout_figure(held: HeldOut, groups: list[tuple[str, int]]) -> str:
+    """The held-out residuals (units of each channel's noise) over time, before and after
+    identification, one column per sensor layout."""
+    fig, axes = plt.subplots(2, len(groups), figsize=(11, 5.0), squeeze=False, sharex=True)
+    order = np.lexsort((held.t_s, held.log))
+    t = held.t_s[order]
+    start = 0
+    for j, (title, m) in enumerate(groups):
+        for row, (label, e) in enumerate((("before", held.before), ("after", held.after))):
+            ax = axes[row][j]
+            for c in range(start, start + m):
+                y = e[order, c]
+                for lg in np.unique(held.log):
+                    sel = held.log[order] == lg
+                    ax.plot(t[sel], y[sel], ".", ms=1.0, alpha=0.6, color=f"C{(c - start) % 10}")
+            ax.axhline(0.0, color="k", lw=0.5)
+            ax.set_ylabel(f"{label}: residual / σ", fontsize=8)
+            if row == 0:
+                ax.set_title(f"{title}: held-out residuals", fontsize=9)
+        axes[-1][j].set_xlabel("time in log [s]")
+        start += m
+    fig.tight_layout()
+    return _png(fig)
+
+
+LAYOUT_TITLES = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
+
+
+def write_identify_report(
+    path: Path,
+    info: dict[str, Any],
+    checks: tuple[ChannelCheck, ...],
+    held: HeldOut | None,
+    offsets: dict[str, np.ndarray],
+) -> None:
+    """Write the identification's report.html (identify.json's content ``info``, the held-out
+    figures of the estimate's checks and residuals; ``offsets`` gives the layouts' channels)."""
+    figures = {}
+    if checks:
+        figures["fit"] = fit_check_figure(checks)
+    if held is not None:
+        groups = [(LAYOUT_TITLES[name], len(v)) for name, v in offsets.items()]
+        figures["heldout"] = heldout_figure(held, groups)
+    html = _env().get_template("identify.html.j2").render(s=info, fig=figures)
+    write_text(path, html)
 
 
 def _pretty_json(x: Any) -> str:

@@ -264,9 +264,11 @@ def test_cli_identify_then_analyze_with_the_model(tmp_path):
     assert all(dynamics.physically_consistent(p) for p in model.body_parameters(robot))
     rms = {}
     for name, extra in (("plain", []), ("model", ["--model", str(out)])):
-        r = runner.invoke(app, ["analyze", str(path), "-o", str(tmp_path / name), "-q", *extra])
+        r = runner.invoke(
+            app, ["analyze", str(path), "-o", str(tmp_path / f"a_{name}"), "-q", *extra]
+        )
         assert r.exit_code == 0, r.output
-        s = json.loads((tmp_path / name / "summary.json").read_text())
+        s = json.loads((tmp_path / f"a_{name}" / "summary.json").read_text())
         rms[name] = np.r_[s["model_fit"]["joints"]["rms"], s["model_fit"]["base"]["rms"]]
     print(f"analyze RMS / white, given URDF: {np.round(rms['plain'] / WHITE, 2)}")
     print(f"analyze RMS / white, --model:    {np.round(rms['model'] / WHITE, 3)}")
@@ -274,6 +276,93 @@ def test_cli_identify_then_analyze_with_the_model(tmp_path):
     assert np.all(rms["model"] <= 1.2 * WHITE), rms["model"] / WHITE
     r = runner.invoke(app, ["identify", str(path), "--friction", "-o", str(tmp_path / "f")])
     assert r.exit_code == 2 and "gearbox" in r.stderr
+    # the reports: identify's own (held-out fit before/after, both figures) and analyze's
+    html = (out / "report.html").read_text()
+    assert "Model fit before and after, on held-out samples" in html
+    assert html.count("data:image/png;base64,") == 2
+    for c in info["cross_validation"]:
+        assert f"{c['heldout_rms_after']:.4g}" in html and f"{c['heldout_rms_before']:.4g}" in html
+    s = json.loads((tmp_path / "a_model" / "summary.json").read_text())
+    im = s["identified_model"]
+    assert im["dir"] == str(out) and im["cross_validation"] == info["cross_validation"]
+    assert "identified_model" not in json.loads((tmp_path / "a_plain" / "summary.json").read_text())
+    analyzed = (tmp_path / "a_model" / "report.html").read_text()
+    assert (
+        "Identified model" in analyzed
+        and "Identified model" not in (tmp_path / "a_plain" / "report.html").read_text()
+    )
+
+
+def test_identify_from_given_segments(tmp_path):
+    """--segment: only samples inside the given time ranges are used (not the filter's event
+    mask), recorded in identify.json and the report; the held-out fit reaches the noise with a
+    2 s clamp left out by the segments; malformed ranges and ranges outside the log get one
+    line and their exit codes (2: a bad flag, 5: no data there)."""
+    clamp = (sim.Contact("arm_4_link", 6.0, 1.5, (40.0, 0.0, 0.0), profile=sim.Profile.CLAMP),)
+    path, result = _perturbed_log(tmp_path, 8, duration_s=14.0, contacts=clamp)
+    out = tmp_path / "seg"
+    args = ["identify", str(path), "-o", str(out), "--segment", "0.5:5.9", "--segment", "7.6:14"]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert "samples in 0.5-5.9 s, 7.6-14 s" in r.stdout
+    info = json.loads((out / "identify.json").read_text())
+    assert info["segments_s"] == [[0.5, 5.9], [7.6, 14.0]]
+    t = (result.truth.t_ns - result.truth.t_ns[0]) * 1e-9
+    inside = ((t >= 0.5) & (t < 5.9)) | ((t >= 7.6) & (t < 14.0))
+    assert 0.9 * inside.sum() <= info["samples"] <= inside.sum()
+    assert not (inside & result.truth.contact_active).any()
+    after = np.array([c["heldout_rms_after"] for c in info["cross_validation"]])
+    print("segments: held-out after / white", np.round(after / WHITE, 3))
+    assert np.all(after <= 1.2 * WHITE), after / WHITE
+    assert "0.5–5.9 s" in (out / "report.html").read_text()
+    for bad, code, words in (("5", 2, "START:END"), ("4:2", 2, "START < END"),
+                             ("30:40", 5, "30-40 s")):  # fmt: skip
+        r = runner.invoke(app, ["identify", str(path), "-o", str(tmp_path / bad.replace(":", "_")),
+                                "--segment", bad])  # fmt: skip
+        assert r.exit_code == code, r.output
+        assert words in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_consistent_minimum_is_the_constrained_optimum():
+    """The barrier method's result for bodies the data push out of physical consistency: every
+    body consistent; no consistent point along the way to a random consistent model is better
+    (first-order optimality over the convex set); a consistent target is returned as it is;
+    a rounding-sized change of the problem moves the result by a rounding-sized amount (the
+    fit is reproducible from run to run)."""
+    rng = np.random.default_rng(3)
+    n_b = 3
+    S = np.tile(identify.BODY_SCALE, n_b)
+    real = []
+    for m in (1.5, 2.0, 0.8):
+        inertia = np.diag(rng.uniform(0.01, 0.03, 3))
+        real.append(dynamics.dynamic_parameters(m, rng.uniform(-0.1, 0.1, 3), inertia))
+    target = np.concatenate(real) / S
+    target[4:7] = [-0.5, 0.0, 2.0]  # body 0: Ixx < 0 about the origin (no real body)
+    target[20] = -0.3  # body 2: negative mass
+    A = rng.normal(size=(60, 10 * n_b))
+    H = A.T @ A + 1e-4 * np.eye(10 * n_b)
+    g = H @ target
+    start = np.concatenate(real) / S
+    x = identify._consistent_minimum(H, g, start, S)
+    bodies = (S * x).reshape(n_b, 10)
+    assert all(dynamics.physically_consistent(b) for b in bodies)
+    assert not dynamics.physically_consistent((S * target)[:10])
+
+    def q(y: np.ndarray) -> float:
+        return float(0.5 * y @ H @ y - g @ y)
+
+    for _ in range(200):
+        other = np.concatenate([
+            dynamics.dynamic_parameters(rng.uniform(0.2, 3), rng.uniform(-0.2, 0.2, 3),
+                                        np.diag(rng.uniform(0.001, 0.05, 3)))
+            for _ in range(n_b)
+        ]) / S  # fmt: skip
+        for step in (1e-6, 1e-3, 0.1, 1.0):
+            assert q(x + step * (other - x)) >= q(x) - 1e-6 * abs(q(x))
+    inside = identify._consistent_minimum(H, H @ start, start + 0.01, S)
+    np.testing.assert_allclose(inside, start, atol=1e-6)
+    nudged = identify._consistent_minimum(H * (1 + 1e-13), g, start, S)
+    np.testing.assert_allclose(nudged, x, rtol=0, atol=1e-7 * np.abs(x).max())
 
 
 @pytest.mark.slow
