@@ -497,25 +497,36 @@ def payload_regressor(
     joint = int(model.frames[ee].parentJoint)
     if joint == 0:
         raise ModelError(f"EE frame '{robot.ee_frame}' of {robot.name} is on the fixed base")
-    ff = _free_flyer(model)
+    # free-flyer joint index = joint + 1; the regressor's columns skip the universe
+    return _free_flyer_regressor(robot, q, v, a, slice(10 * joint, 10 * joint + 10))
+
+
+def _free_flyer_regressor(
+    robot: RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray, cols: slice
+) -> tuple[np.ndarray, np.ndarray]:
+    """The columns ``cols`` of pinocchio's ``computeJointTorqueRegressor`` on the free-flyer
+    model (one call per sample, the root at rest at the origin) as joint-torque rows (N, dof, .)
+    and robot-on-mount wrench rows in the sensor frame (N, 6, .): its first six rows are the
+    mount's wrench on the robot in ``F_0``, turned and moved as :func:`expected_wrenches` does."""
+    ff = _free_flyer(robot.pin_model)
     data = ff.createData()
     n, dof = q.shape
-    cols = slice(10 * joint, 10 * joint + 10)  # ff joint index = joint + 1; regressor skips 0
-    Y = np.empty((n, 6 + dof, 10))
+    width = len(range(*cols.indices(10 * (dof + 1))))
+    Y = np.empty((n, 6 + dof, width))
     qf = np.zeros(dof + 7)
     qf[6] = 1.0
     vf = np.zeros(dof + 6)
     af = np.zeros(dof + 6)
     for k in range(n):
         qf[7:], vf[6:], af[6:] = q[k], v[k], a[k]
-        Y[k] = pin.computeJointTorqueRegressor(ff, data, qf, vf, af)[:, cols]
-    Y_tau = Y[:, 6:, :]
-    # mount-on-robot in F_0 -> robot-on-mount in F_b, as expected_wrenches
+        try:
+            Y[k] = pin.computeJointTorqueRegressor(ff, data, qf, vf, af)[:, cols]
+        except (ValueError, RuntimeError) as err:
+            raise ModelError(f"joint torque regressor failed for {robot.name}: {err}") from err
     R, r = robot.sensor_pose[:3, :3], robot.sensor_pose[:3, 3]
-    f0, m0 = -Y[:, :3, :], -Y[:, 3:6, :]
-    f_b = np.einsum("ij,njk->nik", R, f0)
-    m_b = np.einsum("ij,njk->nik", R, m0) + np.cross(r[None, :, None], f_b, axis=1)
-    return np.ascontiguousarray(Y_tau), np.concatenate([f_b, m_b], axis=1)
+    f_b = np.einsum("ij,njk->nik", R, -Y[:, :3, :])
+    m_b = np.einsum("ij,njk->nik", R, -Y[:, 3:6, :]) + np.cross(r[None, :, None], f_b, axis=1)
+    return np.ascontiguousarray(Y[:, 6:, :]), np.concatenate([f_b, m_b], axis=1)
 
 
 def inertia_from_log_cholesky(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -605,24 +616,7 @@ def body_regressor(
     the robot in ``F_0``, and its first 10 columns belong to the zero-inertia root body.
     """
     q, v, a = _check_motion(robot, q, v, a)
-    ff = _free_flyer(robot.pin_model)
-    data = ff.createData()
-    n, dof = q.shape
-    Y = np.empty((n, 6 + dof, 10 * dof))
-    qf = np.zeros(dof + 7)
-    qf[6] = 1.0
-    vf = np.zeros(dof + 6)
-    af = np.zeros(dof + 6)
-    for k in range(n):
-        qf[7:], vf[6:], af[6:] = q[k], v[k], a[k]
-        try:
-            Y[k] = pin.computeJointTorqueRegressor(ff, data, qf, vf, af)[:, 10:]
-        except (ValueError, RuntimeError) as err:
-            raise ModelError(f"joint torque regressor failed for {robot.name}: {err}") from err
-    R, r = robot.sensor_pose[:3, :3], robot.sensor_pose[:3, 3]
-    f_b = np.einsum("ij,njk->nik", R, -Y[:, :3, :])
-    m_b = np.einsum("ij,njk->nik", R, -Y[:, 3:6, :]) + np.cross(r[None, :, None], f_b, axis=1)
-    return np.ascontiguousarray(Y[:, 6:, :]), np.concatenate([f_b, m_b], axis=1)
+    return _free_flyer_regressor(robot, q, v, a, slice(10, None))
 
 
 def _pseudo_inertia_basis() -> np.ndarray:
