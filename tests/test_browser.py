@@ -101,8 +101,9 @@ class Watch:
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """report.html of a 3 s noisy simulation whose topic names and frame id are markup."""
+def hostile_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """A 3 s noisy simulation whose file name, topic names and frame id are markup, and the
+    cell file that names its topics."""
     folder = tmp_path_factory.mktemp("browser")
     cfg = noisy_config(duration_s=3.0)
     res = sim.simulate(cfg)
@@ -121,12 +122,30 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
         f"[sensors.base]\ntopic = {json.dumps(BASE_TOPIC)}\n"
         f"[sensors.joints]\ntopic = {json.dumps(JOINT_TOPIC)}\n"
     )
-    out = folder / "out"
+    return log, cell
+
+
+@pytest.fixture(scope="module")
+def report(hostile_log: tuple[Path, Path]) -> Path:
+    """report.html of the hostile log."""
+    log, cell = hostile_log
+    out = log.parent / "out"
     r = runner.invoke(app, ["analyze", str(log), "-c", str(cell), "-o", str(out), "-q"])
     assert r.exit_code == 0, r.output
     summary = json.loads((out / "summary.json").read_text())
     assert summary["sensors"]["base"]["topic"] == BASE_TOPIC
     assert summary["sensors"]["joints"]["topic"] == JOINT_TOPIC
+    return out / "report.html"
+
+
+@pytest.fixture(scope="module")
+def identify_report(hostile_log: tuple[Path, Path]) -> Path:
+    """The report.html of 'ftaudit identify --payload' on the hostile log."""
+    log, cell = hostile_log
+    out = log.parent / "identify"
+    r = runner.invoke(app, ["identify", str(log), "--payload", "-c", str(cell), "-o", str(out),
+                            "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.output
     return out / "report.html"
 
 
@@ -219,3 +238,30 @@ def test_report_in_headless_chromium(browser: BrowserContext, report: Path) -> N
     page.close()
     assert len(browser.pages) == pages_before  # no popup or extra window stayed open
     assert watch.dialogs == [] and watch.page_errors == [] and watch.console_errors == []
+
+
+def test_identify_report_in_headless_chromium(
+    browser: BrowserContext, identify_report: Path
+) -> None:
+    """identify's report: self-contained, script-free, the log's markup name shown as text,
+    every section and both figures (held-out RMS bars, held-out residuals) rendered."""
+    url = identify_report.as_uri()
+    page, watch = visit(browser, url)
+    assert [u for u in watch.requests if not u.startswith("data:")] == [url]
+    assert watch.blocked == watch.console_errors == watch.page_errors == watch.dialogs == []
+    text = (resources.files("ftaudit") / "templates" / "identify.html.j2").read_text("utf-8")
+    sections = re.findall(r'<h2 id="([^"]+)"', text)
+    assert page.eval_on_selector_all("h2[id]", "els => els.map(e => e.id)") == sections
+    assert LOG_NAME in page.inner_text("body")
+    assert page.eval_on_selector_all("script, svg, iframe, object, embed", "els => els.length") == 0
+    images = page.eval_on_selector_all(
+        "img", "els => els.map(e => [e.alt, e.src.slice(0, 22), e.complete, e.naturalWidth])"
+    )
+    assert len(images) == 2
+    for alt, src, complete, width in images:
+        assert src == "data:image/png;base64," and complete and width > 0, alt
+    rows = page.eval_on_selector_all("#fit + p + table tr", "els => els.length")
+    assert rows == 1 + 13  # header + 7 joints + 6 base channels
+    shot = artifact_dir() / "identify-browser.png"
+    page.screenshot(path=str(shot), full_page=True)
+    page.close()
