@@ -176,13 +176,14 @@ def _rows(
     max_samples: int,
     known: np.ndarray | None = None,
     segments: Segments = None,
+    contact_free: bool = False,
 ) -> _Rows:
     Ys, rs, logs, ts = [], [], [], []
     w0 = None
     per_log = max(MIN_SAMPLES, max_samples // len(analyses))
     for i, a in enumerate(analyses):
         res = a.residuals
-        idx = _selected_samples(a, i, layouts, per_log, False, segments)
+        idx = _selected_samples(a, i, layouts, per_log, contact_free, segments)
         v, acc = a.grid.v, a.grid.a
         if v is None or acc is None:
             raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
@@ -314,12 +315,15 @@ def identify_payload(
     max_samples: int = MAX_SAMPLES,
     known: np.ndarray | None = None,
     segments: Segments = None,
+    contact_free: bool = False,
 ) -> PayloadEstimate:
     """The EE payload from one or more analysed logs of the same robot (module docstring).
 
     ``known``: dynamic parameters (10,), joint frame, of a payload the analyses' model already
     carries (a second pass after re-aligning with the first estimate); the estimate is then
-    the whole payload, not the correction. ``segments``: use only samples in these time ranges.
+    the whole payload, not the correction. ``segments``: use only samples in these time ranges;
+    else ``contact_free``: only samples outside the filter's events (whose model must then
+    already carry the load, or the load's own residual raises events).
     """
     if not analyses:
         raise AnalysisError("identify: no log given")
@@ -332,7 +336,7 @@ def identify_payload(
         )
     if not layouts:
         raise AnalysisError("identify: the logs share no sensor layout")
-    rows = _rows(analyses, layouts, max_samples, known, segments)
+    rows = _rows(analyses, layouts, max_samples, known, segments, contact_free)
     K, C = rows.r.shape
     keep = np.ones(K, dtype=bool)
     pi, method, ne = _fit(rows, keep)

@@ -814,7 +814,9 @@ def identify_payload(
     the F/T clock offset (the base moments change with the motion), so the logs are analysed
     again with the first estimate in the model, and the payload is estimated once more from
     residuals on the re-aligned grid (as a whole, not as a correction). ``segments``: the
-    contact-free time ranges to use (identify.Segments), else every valid sample."""
+    contact-free time ranges to use (identify.Segments), else every valid sample in the first
+    pass (the unknown load's residual raises false events) and the samples outside the filter's
+    events in the second."""
     say = progress or (lambda _s: None)
     analyses = [analyze(p, cfg, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload")
@@ -828,7 +830,9 @@ def identify_payload(
     analyses = [analyze(p, again, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload on the re-aligned logs")
     known = identify.known_parameters(analyses[0].robot, first)
-    return identify.identify_payload(analyses, layouts, known=known, segments=segments)
+    return identify.identify_payload(
+        analyses, layouts, known=known, segments=segments, contact_free=True
+    )
 
 
 def identify_model(

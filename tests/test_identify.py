@@ -84,13 +84,21 @@ def test_log_cholesky_is_always_physical_and_its_jacobian_is_right():
     assert not dynamics.physically_consistent(np.r_[2.0, 0.0, 0.0, 0.0, 1.0, 0, 0.2, 0, 0, 0.2])
 
 
-@pytest.mark.parametrize("seed", [1, 2])
-def test_payload_recovered_and_residuals_reach_the_sensor_noise(tmp_path, seed):
+CONTACTS = (
+    sim.Contact("arm_ee_link", 6.0, 0.3, (0.0, 25.0, -30.0)),
+    sim.Contact("arm_4_link", 13.0, 2.0, (40.0, 0.0, 0.0), profile=sim.Profile.CLAMP),
+)
+
+
+@pytest.mark.parametrize(("seed", "contacts"), [(1, ()), (2, CONTACTS)])
+def test_payload_recovered_and_residuals_reach_the_sensor_noise(tmp_path, seed, contacts):
     """Mass within 2 %, COM within 5 mm (issue 8's bounds) from both layouts, joints alone and
     base alone, which agree with each other within the same bounds; held-out residual RMS after
     identification within 1.2x the simulator's white noise on every channel. Two passes (the
-    unknown load had pulled the F/T clock offset to about +10 ms against a true +2 ms)."""
-    path = _log(tmp_path, seed)
+    unknown load had pulled the F/T clock offset to about +10 ms against a true +2 ms); with
+    contacts (a bump on the EE, a 2 s clamp on link 4), the second pass uses only the samples
+    outside the filter's events."""
+    path = _log(tmp_path, seed, contacts=contacts)
     est = {
         lay: pipeline.identify_payload([path], CellConfig(), lay)
         for lay in (None, ("joints",), ("base",))
