@@ -63,6 +63,7 @@ REST_S = 20.0
 CLOCK_OFFSET_NS = 2_000_000
 LATENCY_S = 0.0003
 CONTACT_EVERY_S = 300.0
+SETTLE_S = 5.0  # pause before each timed run: the memory freed before it goes back to the host
 JOINT_TOPIC = "/joint_states"
 BASE_TOPIC = "/ft_base/wrench"
 BASE_FRAME = "ft_base"
@@ -333,7 +334,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     sampler.mark("figures")
     t = time.perf_counter()
     written: dict[str, float] = {}
-    with export.OutputSet(out, force=True) as outputs:
+    with pipeline.small_pages(), export.OutputSet(out, force=True) as outputs:  # as batch's
 
         def table() -> None:  # in this process while the figures render in forked workers
             tw = time.perf_counter()
@@ -558,8 +559,9 @@ def child_naive(log: Path, minutes: float, out: Path, ftaudit_out: Path | None) 
 
 
 _FIRST_TOUCH = """
-import resource, time
+import resource, sys, time
 import numpy as np
+np._core.multiarray._set_madvise_hugepage(sys.argv[1] == "huge")
 r0 = resource.getrusage(resource.RUSAGE_SELF)
 t = time.perf_counter()
 a = np.ones(1 << 27)  # 1 GiB of new pages
@@ -569,12 +571,16 @@ print(wall, r1.ru_stime - r0.ru_stime)
 """
 
 
-def first_touch_cost() -> tuple[float, float]:
-    """Wall and system seconds for a fresh process to write 1 GiB of new memory: on this VM the
-    balloon's free page reporting hands freed pages back to the host, so a page new to a
-    process costs a host fault (measured here, not assumed)."""
+def first_touch_cost(huge: bool) -> tuple[float, float]:
+    """Wall and system seconds for a fresh process to write 1 GiB of new memory, with numpy's
+    transparent huge pages (its default) or without (as ftaudit makes its arrays,
+    pipeline.small_pages): on this VM the balloon's free page reporting hands freed memory back
+    to the host, and a new huge page costs host faults (measured here, not assumed)."""
     out = subprocess.run(
-        [sys.executable, "-c", _FIRST_TOUCH], check=True, stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", _FIRST_TOUCH, "huge" if huge else "small"],
+        check=True,
+        stdout=subprocess.PIPE,
+        text=True,
     ).stdout.split()
     return float(out[0]), float(out[1])
 
@@ -727,8 +733,11 @@ def main() -> None:
     print(f"machine: {os.cpu_count()} CPUs; log {log}")
 
     out = folder / "out"
-    time.sleep(5)  # pages freed by the generator or an earlier run are reported by then
-    touch_wall, touch_sys = first_touch_cost()
+    touch_wall, touch_sys = first_touch_cost(huge=False)
+    huge_wall, huge_sys = first_touch_cost(huge=True)
+    # pages freed by the generator, an earlier run or the measurements above are reported to
+    # the host by then: otherwise the next process reuses them cheaply, as a real run would not
+    time.sleep(SETTLE_S)
     r = run_child(["--child", str(log), str(out)])
     st = r["stage_seconds"]
     M, msgs, hours = r["samples"], r["messages"], r["duration_s"] / 3600
@@ -768,11 +777,13 @@ def main() -> None:
     print(
         f"  CPU: process user {u:.1f} s + system {sy:.1f} s, figure workers user {cu:.1f} s + "
         f"system {csy:.1f} s; writing 1 GiB of new memory in a fresh process costs "
-        f"{touch_wall:.2f} s here ({touch_sys:.2f} s system): new pages, not computation, are "
-        "most of the system time"
+        f"{touch_wall:.2f} s here ({touch_sys:.2f} s system) on ordinary pages, as ftaudit "
+        f"makes its arrays, and {huge_wall:.2f} s ({huge_sys:.2f} s system) on numpy's "
+        "default transparent huge pages"
     )
     if not args.no_cli:
         exe = Path(sys.executable).with_name("ftaudit")
+        time.sleep(SETTLE_S)  # the floors' memory, as above
         _, cli_wall, cli_peak = run_fresh(
             [str(exe), "analyze", str(log), "-o", str(folder / "cli"), "--quiet", "--force"]
         )

@@ -92,7 +92,9 @@ def write_analysis(
     write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set."""
     from ftaudit import export, pipeline, report
 
-    with outputs:  # all or nothing: the previous outputs stay until every file is ready
+    # all or nothing: the previous outputs stay until every file is ready; the tables and
+    # figures on ordinary pages, as the analysis (pipeline.small_pages)
+    with pipeline.small_pages(), outputs:
 
         def table() -> None:
             outputs.stage(

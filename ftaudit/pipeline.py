@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import importlib
 import importlib.metadata
 import platform
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -162,6 +164,29 @@ def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStrea
     return log.joints[joint_topic], (log.wrenches[base_topic] if base_topic else None)
 
 
+@contextlib.contextmanager
+def small_pages() -> Iterator[None]:
+    """numpy's arrays on ordinary pages while the block runs (numpy's setting is put back).
+
+    numpy asks the kernel for transparent huge pages (``madvise(MADV_HUGEPAGE)``) for every
+    array of 4 MiB or more. On a VM whose balloon reports free memory to the host, a new huge
+    page costs host faults: a fresh process writing 1 GiB of new arrays took 3.1 s with them
+    and 0.4 s without on the 2-core benchmark machine (``benchmarks/bench_hour.py`` prints
+    both), and an hour's analysis ran 2 s faster without. The setting is numpy's one for the
+    whole process (``NUMPY_MADVISE_HUGEPAGE``), so the block should not run beside other
+    numpy work that wants huge pages."""
+    multiarray = importlib.import_module("numpy._core.multiarray")
+    setter: Callable[[bool], bool] | None = getattr(multiarray, "_set_madvise_hugepage", None)
+    if setter is None:
+        yield
+        return
+    before = setter(False)
+    try:
+        yield
+    finally:
+        setter(before)
+
+
 def analyze(
     path: Path,
     cfg: CellConfig,
@@ -176,7 +201,20 @@ def analyze(
     RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs and
     numpy detection): the same numbers, slowly; the tests compare the two. The grid's
     velocities and accelerations are dropped once the expected wrenches are made (an hour of
-    them is 0.4 GB) unless ``keep_motion`` (identification fits them again)."""
+    them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
+    made on ordinary pages (``small_pages``)."""
+    with small_pages():
+        return _analyze(path, cfg, progress, reference=reference, keep_motion=keep_motion)
+
+
+def _analyze(
+    path: Path,
+    cfg: CellConfig,
+    progress: Progress | None,
+    *,
+    reference: bool,
+    keep_motion: bool,
+) -> Analysis:
     say = progress or (lambda _s: None)
     seconds: dict[str, float] = {}
     t = time.perf_counter()
