@@ -844,9 +844,10 @@ def _track(
     dt: float,
     params: dict[str, kalman.FilterParams],
     cumulative: bool,
+    nis: bool,
 ) -> kalman.FilterTrack:
-    """The layout's filter run as a track, with the block sums its NIS check will need."""
-    block = max(1, round(NOISE_BLOCK_S / dt))
+    """The layout's filter run as a track; with ``nis``, the block sums its NIS check needs."""
+    block = max(1, round(NOISE_BLOCK_S / dt)) if nis else 0
     return kalman.track_filter(
         lay.res, mask, lay.valid, dt, params[name], cumulative=cumulative, block=block
     )
@@ -939,7 +940,10 @@ def analyse_events(
             quiet = {name: _FullRun(r) for name, r in full.items()}
             del full
         else:
-            track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=True)
+            # no NIS block sums: only the reported run's are checked (an hour: 73 MiB, 0.08 s)
+            track = functools.partial(
+                _track, mask=mask, dt=dt, params=params, cumulative=True, nis=False
+            )
             runs = per_layout(track, layouts)
             # the valid counts of the detectors as rows of one array, which detect() uses as it is
             valid = [lay.valid for lay in layouts.values()]
@@ -967,11 +971,11 @@ def analyse_events(
         converged = changed <= CONVERGED_FRACTION * max(int(mask.sum()), 1)
         if converged:
             break
-    if changed or reference:
-        # the reported filter must be the one run with the reported mask
-        runs = {}
-        track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=False)
-        runs = per_layout(track, layouts)
+    # the reported filter must be the one run with the reported mask, with its NIS block sums
+    # (the passes' runs have none; with an unchanged mask, the same run again)
+    runs = {}
+    track = functools.partial(_track, mask=mask, dt=dt, params=params, cumulative=False, nis=True)
+    runs = per_layout(track, layouts)
     filters = {
         name: LayoutFilter(name, lay, noise[name], params[name], replace(runs[name], cum=None))
         for name, lay in layouts.items()
