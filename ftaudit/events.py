@@ -49,7 +49,7 @@ from ftaudit.residuals import Layout, Residuals
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
-ALLAN_GROUP = 2  # channels whose masked sums are made together (one read of the residuals)
+ALLAN_GROUP = 4  # channels whose Allan increments are made in one read of the residuals
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
 STATIC_LOAD_SAMPLES = 2000  # samples of the persistent-load fit
 STATIC_LOAD_ALPHA = 1e-6  # false-alarm probability of declaring a persistent load
@@ -123,29 +123,39 @@ def _allan_variances(
     z: np.ndarray, ok: np.ndarray, cv: np.ndarray, ns: list[int], reference: bool = False
 ) -> dict[int, np.ndarray | None]:
     """:func:`_allan_reference` for each block length in ``ns``: the reference makes the sums of
-    every channel at once; the fast path makes them ALLAN_GROUP channels at a time (compiled,
-    an hour of 13 channels would otherwise hold 0.4 GB of sums per layout) and takes every block
-    length from each group's sums (the same numbers: each channel's sums are its own)."""
+    every channel at once; the fast path makes the increments of every block length for
+    ALLAN_GROUP channels at a time in one compiled read of the residuals, keeping only the sums
+    of the last two blocks (``kernels.allan_group_increments``: an hour's sums of a layout are
+    0.2 GB, its 10 ms increments 29 MB per channel), the same numbers: each channel's sums are
+    its own. Four channels at a time: an hour's noise estimate of a layout took 0.75 s with the
+    sums made two channels at a time, 0.6 s so."""
     M, m = z.shape
     if reference:
         zero = np.where(ok[:, None], z, 0.0)
         C = np.zeros((M + 1, m))
         np.cumsum(zero, axis=0, out=C[1:])
         return {n: _allan_reference(C, cv, n, M) for n in ns}
-    # one buffer per block length for a channel's increments, reused for every channel
-    bufs = {n: np.empty((M - 2 * n) // max(1, n // 20) + 1) for n in ns if n >= 1 and M >= 4 * n}
-    sig: dict[int, list[float]] = {n: [] for n in bufs}
-    enough = dict.fromkeys(bufs, True)
-    for c0 in range(0, m, ALLAN_GROUP):
-        c1 = min(c0 + ALLAN_GROUP, m)
-        C = kernels.masked_cumsum(z, ok, c0, c1)
-        for n, buf in bufs.items():
+    # one buffer for a group's increments of every block length, reused for every group
+    lengths = [n for n in dict.fromkeys(ns) if n >= 1 and M >= 4 * n]
+    caps = np.array([(M - 2 * n) // max(1, n // 20) + 1 for n in lengths], dtype=np.int64)
+    group = min(ALLAN_GROUP, m)
+    out = np.empty(group * int(caps.sum()))
+    sig: dict[int, list[float]] = {n: [] for n in lengths}
+    enough = dict.fromkeys(lengths, True)
+    for c0 in range(0, m, group) if lengths else ():
+        c1 = min(c0 + group, m)
+        counts = kernels.allan_group_increments(
+            z, ok, c0, c1, cv, np.array(lengths, dtype=np.int64), out, caps
+        )
+        off = 0
+        for i, n in enumerate(lengths):
             for c in range(c1 - c0) if enough[n] else ():
-                count = kernels.allan_increments(C, cv, n, c, buf)
+                count = int(counts[i])
                 enough[n] = count >= 8  # the same for every channel (the counts are shared)
                 if enough[n]:
-                    sig[n].append(_mad_sigma(buf[:count]))
-        del C
+                    start = off + c * int(caps[i])
+                    sig[n].append(_mad_sigma(out[start : start + count]))
+            off += (c1 - c0) * int(caps[i])
     return {n: np.array(sig[n]) ** 2 / 2 if enough.get(n) else None for n in ns}
 
 

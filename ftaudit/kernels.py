@@ -257,6 +257,68 @@ def allan_increments(C: np.ndarray, cv: np.ndarray, n: int, c: int, out: np.ndar
 
 
 @njit
+def allan_group_increments(
+    z: np.ndarray,
+    ok: np.ndarray,
+    c0: int,
+    c1: int,
+    cv: np.ndarray,
+    ns: np.ndarray,
+    out: np.ndarray,
+    caps: np.ndarray,
+) -> np.ndarray:
+    """:func:`allan_increments` of :func:`masked_cumsum` ``(z, ok, c0, c1)`` for every block
+    length ``ns[i]`` and every column c of the group, in one pass over z and without the sums
+    (the same numbers: each running sum is made as masked_cumsum makes it, and only its last
+    2 max(ns) + 1 values are kept). Block length i, column c goes to
+    ``out[off_i + c * caps[i]:]`` with ``off_i = (c1 - c0) * sum(caps[:i])`` (caps[i]: at
+    least the block ends of n = ns[i]); returns the count per block length (the same for
+    every column: the valid counts are shared)."""
+    M = z.shape[0]
+    g = c1 - c0
+    nn = ns.size
+    span = 1
+    for i in range(nn):
+        span = max(span, 2 * ns[i] + 1)
+    L = 1
+    while L < span:
+        L *= 2
+    wrap = L - 1
+    ring = np.zeros((L, g))  # C[k] at row k & wrap
+    counts = np.zeros(nn, dtype=np.int64)
+    ends = ns.copy()  # the next block end j of each length: n, n + step, ...
+    steps = np.empty(nn, dtype=np.int64)
+    offs = np.empty(nn, dtype=np.int64)
+    total = 0
+    for i in range(nn):
+        steps[i] = max(1, ns[i] // 20)
+        offs[i] = total
+        total += g * caps[i]
+    for k in range(M):
+        row = (k + 1) & wrap
+        prev = k & wrap
+        for c in range(g):
+            v = z[k, c0 + c] if ok[k] else 0.0
+            ring[row, c] = v if k == 0 else ring[prev, c] + v
+        kk = k + 1  # C[kk] is known: the block ends j = kk - n are due
+        for i in range(nn):
+            n = ns[i]
+            j = ends[i]
+            if j + n != kk:
+                continue
+            ends[i] = j + steps[i]
+            cnt_a = cv[j] - cv[j - n]
+            cnt_b = cv[kk] - cv[j]
+            if cnt_a >= 0.9 * n and cnt_b >= 0.9 * n:
+                rj, ra = j & wrap, (j - n) & wrap
+                for c in range(g):
+                    a = (ring[row, c] - ring[rj, c]) / cnt_b
+                    out[offs[i] + c * caps[i] + counts[i]] = a - (ring[rj, c] - ring[ra, c]) / cnt_a
+                counts[i] += 1
+    return counts
+
+
+@njit
 def interval_valid(ts: np.ndarray, t: np.ndarray, max_dt: float) -> np.ndarray:
     """align._interval_valid in one merge walk: True where the sorted time t lies inside
     [ts[0], ts[-1]] in an interval between knots no longer than max_dt, or on a knot."""

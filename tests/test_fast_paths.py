@@ -177,6 +177,33 @@ def test_masked_cumsum_is_np_cumsum():
     assert np.array_equal(kernels.masked_cumsum(z, ok, 2, 5), C[:, 2:5])
 
 
+def test_allan_group_increments_are_allan_increments_of_the_sums():
+    """The one-pass increments of every block length equal allan_increments of the whole
+    masked sums, bit for bit, for every column of a group (and the counts match)."""
+    rng = np.random.default_rng(10)
+    M = 20_000
+    z = rng.standard_normal((M, 5)).cumsum(axis=0) * 0.01 + rng.standard_normal((M, 5))
+    ok = rng.random(M) > 0.05
+    ok[3000:3400] = False  # a gap longer than a block
+    cv = np.zeros(M + 1)
+    np.cumsum(ok, out=cv[1:])
+    ns = np.array([1, 10, 200, 1000, 5000], dtype=np.int64)
+    caps = np.array([(M - 2 * n) // max(1, n // 20) + 1 for n in ns], dtype=np.int64)
+    for c0, c1 in ((0, 5), (1, 3), (4, 5)):
+        out = np.full((c1 - c0) * int(caps.sum()), np.nan)
+        counts = kernels.allan_group_increments(z, ok, c0, c1, cv, ns, out, caps)
+        C = kernels.masked_cumsum(z, ok, c0, c1)
+        off = 0
+        for i, n in enumerate(ns):
+            for c in range(c1 - c0):
+                buf = np.empty(caps[i])
+                count = kernels.allan_increments(C, cv, int(n), c, buf)
+                assert counts[i] == count
+                start = off + c * int(caps[i])
+                assert np.array_equal(out[start : start + count], buf[:count])
+            off += (c1 - c0) * int(caps[i])
+
+
 @pytest.mark.parametrize("share", [1.0, 0.7, 0.0])
 def test_fit_statistics_equals_the_numpy_reference(share):
     rng = np.random.default_rng(10)
