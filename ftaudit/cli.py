@@ -401,13 +401,8 @@ def identify(
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
-    if est.unidentifiable:
-        typer.echo(
-            f"warning: the logs do not excite {', '.join(est.unidentifiable)} (condition "
-            f"{est.condition:.3g}); those values are not identified: move the load through "
-            "more poses and accelerations",
-            err=True,
-        )
+    for w in est.warnings:
+        typer.echo(f"warning: {w}", err=True)
     if quiet:
         return
     typer.echo(

@@ -529,26 +529,15 @@ def _free_flyer_regressor(
     return np.ascontiguousarray(Y[:, 6:, :]), np.concatenate([f_b, m_b], axis=1)
 
 
-def inertia_from_log_cholesky(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Dynamic parameters (10,) of the log-Cholesky parameters theta (10,) and d pi / d theta.
-
-    Every theta gives a physically consistent body (positive mass, pseudo-inertia positive
-    definite: the inertia's triangle inequalities); Rucker & Wensing 2022, pinocchio's
-    ``LogCholeskyParameters``.
-    """
-    lc = pin.LogCholeskyParameters(np.asarray(theta, dtype=np.float64))
-    return np.asarray(lc.toDynamicParameters()), np.asarray(lc.calculateJacobian())
-
-
 CONSISTENCY_ROUNDING = 1e-12  # relative: a pseudo-inertia eigenvalue this far below 0 is 0
 
 
 def physically_consistent(pi: np.ndarray) -> bool:
     """True when the dynamic parameters (10,) have a positive mass and a positive semidefinite
     pseudo-inertia (the inertia's triangle inequalities), to rounding: a degenerate body (flat,
-    a rod, a point mass) is the limit of real ones, and the log-Cholesky fit can end as close to
-    one as the pseudo-inertia's rounding (its smallest eigenvalue 1e-12 of the largest was seen;
-    rounding then decides the sign)."""
+    a rod, a point mass) is the limit of real ones, and a fit can end as close to one as the
+    pseudo-inertia's rounding (its smallest eigenvalue 1e-12 of the largest was seen; rounding
+    then decides the sign)."""
     if not np.all(np.isfinite(pi)) or pi[0] <= 0:
         return False
     J = np.asarray(pin.Inertia.FromDynamicParameters(np.asarray(pi)).toPseudoInertia().toMatrix())

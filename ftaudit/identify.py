@@ -18,9 +18,9 @@ weighted by ``1 / sigma_c``, the joint and base layouts stacked.
    that the data cannot tell apart (right singular vectors of singular values below
    ``IDENTIFIABLE_TOL`` times the largest; e.g. a static log sees only gravity: no inertia).
 3. Physical consistency: if the linear estimate has a pseudo-inertia that is not positive
-   definite (negative mass, triangle inequalities violated), the fit is redone over log-Cholesky
-   parameters (every value physically consistent; Rucker and Wensing 2022) with scipy's
-   ``least_squares``.
+   definite (negative mass, triangle inequalities violated), the fit is redone over the
+   consistent bodies (a convex problem: positive definite pseudo-inertia; the barrier method of
+   ``_consistent_minimum``, section "Full mode" below).
 4. Cross-validation: the samples are cut into FOLDS contiguous time blocks; each is predicted
    from a fit on the others, and the held-out residual RMS per channel is given before (offsets
    only) and after (offsets and the payload), beside the channel's noise.
@@ -33,7 +33,6 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ftaudit import dynamics
 from ftaudit.errors import AnalysisError
@@ -45,6 +44,7 @@ PARAMETERS = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz"
 MAX_SAMPLES = 4000
 MODEL_MAX_SAMPLES = 20000  # full mode: every sample of a 20 s log (the inertia needs them)
 TRIM_SIGMA = 5.0
+NO_LOAD_SIGMA = 3.0  # a payload mass below this many standard errors is no load
 IDENTIFIABLE_TOL = 1e-6
 FOLDS = 5
 # typical magnitudes of the parameters (kg, kg m, kg m^2) for column scaling
@@ -85,6 +85,7 @@ class PayloadEstimate:
     checks: tuple[ChannelCheck, ...]
     segments: Segments = None
     heldout: HeldOut | None = None
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -168,6 +169,17 @@ def _selected_samples(
     if idx.size < MIN_SAMPLES:
         raise AnalysisError(f"identify: only {idx.size} {what} of {where}; {hint}")
     return np.asarray(idx[np.linspace(0, idx.size - 1, min(idx.size, per_log)).astype(int)])
+
+
+EVENT_SHARE_MAX = 0.5  # events over more of a log than this are model error, not contacts
+
+
+def events_are_contacts(analyses: Sequence[Analysis]) -> bool:
+    """True when no log's filter events cover more than EVENT_SHARE_MAX of it: the events can
+    be left out as contacts (an unknown payload's residual can raise events everywhere)."""
+    return all(
+        float(a.events.mask.mean()) <= EVENT_SHARE_MAX for a in analyses if a.events.mask.size
+    )
 
 
 def _rows(
@@ -272,27 +284,15 @@ def _linear(ne: _Normal) -> np.ndarray:
 
 
 def _consistent_fit(ne: _Normal, pi_lin: np.ndarray) -> np.ndarray:
-    """Least squares over log-Cholesky parameters, from a nearby physically consistent start."""
+    """The least-squares payload among physically consistent bodies (the convex problem of
+    _consistent_minimum), with a weak pull toward a nearby consistent body for the directions
+    the data leave free: the linear mass and COM with a small solid sphere's inertia."""
     m0 = max(float(pi_lin[0]), 0.05)
     c0 = np.clip(pi_lin[1:4] / m0, -1.0, 1.0)
-    # start: the linear mass and COM with a small solid sphere's inertia, fitted in theta
-    start = dynamics.dynamic_parameters(m0, c0, np.eye(3) * 0.4 * m0 * 0.05**2)
-
-    def fit_theta(theta: np.ndarray) -> np.ndarray:
-        d: np.ndarray = dynamics.inertia_from_log_cholesky(theta)[0] - start
-        return d
-
-    theta0 = least_squares(fit_theta, np.zeros(10), method="lm").x
-    M, y, _ = _whitened(ne)
-
-    def fun(theta: np.ndarray) -> np.ndarray:
-        return np.asarray(M @ dynamics.inertia_from_log_cholesky(theta)[0] - y)
-
-    def jac(theta: np.ndarray) -> np.ndarray:
-        return np.asarray(M @ dynamics.inertia_from_log_cholesky(theta)[1])
-
-    theta = least_squares(fun, theta0, jac=jac, method="trf", max_nfev=500).x
-    return dynamics.inertia_from_log_cholesky(theta)[0]
+    start = dynamics.dynamic_parameters(m0, c0, np.eye(3) * 0.4 * m0 * 0.05**2) / _SCALE
+    H = 2.0 * ne.G * np.outer(_SCALE, _SCALE) + REGULARISATION**2 * np.eye(10)
+    g = 2.0 * ne.g * _SCALE + REGULARISATION**2 * start
+    return np.asarray(_SCALE * _consistent_minimum(H, g, start, _SCALE))
 
 
 def _fit(rows: _Rows, keep: np.ndarray) -> tuple[np.ndarray, str, _Normal]:
@@ -301,7 +301,7 @@ def _fit(rows: _Rows, keep: np.ndarray) -> tuple[np.ndarray, str, _Normal]:
     pi = _linear(ne)
     if dynamics.physically_consistent(pi):
         return pi, "weighted linear least squares", ne
-    return _consistent_fit(ne, pi), "log-Cholesky least squares (physical consistency)", ne
+    return _consistent_fit(ne, pi), CONSISTENT_METHOD, ne
 
 
 def _offsets(ne: _Normal, pi: np.ndarray) -> np.ndarray:
@@ -359,6 +359,17 @@ def identify_payload(
         std[PARAMETERS.index(name)] = np.inf
     checks, heldout = _cross_validate(a, rows, keep, layouts)
     mass, com, inertia = dynamics.payload_in_ee_frame(a.robot, pi)
+    warnings = []
+    if weak:
+        warnings.append(
+            f"the logs do not excite {', '.join(weak)} (condition {condition:.3g}); those values "
+            "are not identified: move the load through more poses and accelerations"
+        )
+    if np.isfinite(std[0]) and mass < NO_LOAD_SIGMA * std[0]:
+        warnings.append(
+            f"the payload mass {mass:.3g} kg is within {NO_LOAD_SIGMA:g} standard errors "
+            f"({std[0]:.2g} kg) of zero: the logs show no load; its COM and inertia mean nothing"
+        )
     com_std = np.sqrt(std[1:4] ** 2 + (com * std[0]) ** 2) / max(abs(mass), 1e-9)
     off = _offsets(ne, pi)[0]
     offsets: dict[str, np.ndarray] = {}  # of the first log, channel units
@@ -385,6 +396,7 @@ def identify_payload(
         checks=checks,
         segments=segments,
         heldout=heldout,
+        warnings=tuple(warnings),
     )
 
 
@@ -477,6 +489,7 @@ def estimate_dict(p: PayloadEstimate) -> dict[str, Any]:
         "segments_s": _segments_list(p.segments),
         "condition_number": p.condition if np.isfinite(p.condition) else None,
         "unidentifiable": list(p.unidentifiable),
+        "warnings": list(p.warnings),
         "offsets": {k: fl(v) for k, v in p.offsets.items()},
         "cross_validation": checks_list(p.checks),
         "folds": FOLDS,
@@ -760,10 +773,10 @@ def _solve(
         for k, b in enumerate(bodies)
     ])  # fmt: skip
     pi = S * _consistent_minimum(H, g, start / S, S)
-    method = "least squares under physical consistency (log-det barrier, Newton)"
-    return _Solved(st.T @ pi, pi, method, ne, lam, V, excited)
+    return _Solved(st.T @ pi, pi, CONSISTENT_METHOD, ne, lam, V, excited)
 
 
+CONSISTENT_METHOD = "least squares under physical consistency (log-det barrier, Newton)"
 NEWTON_STEPS = 100  # at most, per barrier weight
 BARRIER_GAP = 1e-6  # duality gap at the end of the barrier method (cost units: chi^2 / 2)
 _LENGTH = np.diag([10.0, 10.0, 10.0, 1.0])  # pseudo-inertias in 0.1 m units (entries ~ mass)

@@ -852,13 +852,15 @@ def identify_payload(
     the F/T clock offset (the base moments change with the motion), so the logs are analysed
     again with the first estimate in the model, and the payload is estimated once more from
     residuals on the re-aligned grid (as a whole, not as a correction). ``segments``: the
-    contact-free time ranges to use (identify.Segments), else every valid sample in the first
-    pass (the unknown load's residual raises false events) and the samples outside the filter's
-    events in the second."""
+    contact-free time ranges to use (identify.Segments), else in each pass the samples outside
+    the filter's events, unless those cover more than half a log (the unknown load's residual
+    raised them: identify.events_are_contacts), then every valid sample (outliers trimmed)."""
     say = progress or (lambda _s: None)
     analyses = [analyze(p, cfg, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload")
-    first = identify.identify_payload(analyses, layouts, segments=segments)
+    first = identify.identify_payload(
+        analyses, layouts, segments=segments, contact_free=identify.events_are_contacts(analyses)
+    )
     payload = PayloadConfig(
         mass=first.mass,
         com=(float(first.com[0]), float(first.com[1]), float(first.com[2])),
@@ -869,8 +871,9 @@ def identify_payload(
     say("identifying the payload on the re-aligned logs")
     known = identify.known_parameters(analyses[0].robot, first)
     return identify.identify_payload(
-        analyses, layouts, known=known, segments=segments, contact_free=True
-    )
+        analyses, layouts, known=known, segments=segments,
+        contact_free=identify.events_are_contacts(analyses),
+    )  # fmt: skip
 
 
 def identify_model(

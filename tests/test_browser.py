@@ -244,7 +244,8 @@ def test_identify_report_in_headless_chromium(
     browser: BrowserContext, identify_report: Path
 ) -> None:
     """identify's report: self-contained, script-free, the log's markup name shown as text,
-    every section and both figures (held-out RMS bars, held-out residuals) rendered."""
+    every section and both figures (held-out RMS bars, held-out residuals) rendered; the arm
+    carries no load, and the report's warning says so."""
     url = identify_report.as_uri()
     page, watch = visit(browser, url)
     assert [u for u in watch.requests if not u.startswith("data:")] == [url]
@@ -252,7 +253,9 @@ def test_identify_report_in_headless_chromium(
     text = (resources.files("ftaudit") / "templates" / "identify.html.j2").read_text("utf-8")
     sections = re.findall(r'<h2 id="([^"]+)"', text)
     assert page.eval_on_selector_all("h2[id]", "els => els.map(e => e.id)") == sections
-    assert LOG_NAME in page.inner_text("body")
+    body = page.inner_text("body")
+    assert LOG_NAME in body
+    assert "the logs show no load" in body  # the simulated arm carries none
     assert page.eval_on_selector_all("script, svg, iframe, object, embed", "els => els.length") == 0
     images = page.eval_on_selector_all(
         "img", "els => els.map(e => [e.alt, e.src.slice(0, 22), e.complete, e.naturalWidth])"

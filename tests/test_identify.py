@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from typer.testing import CliRunner
 
@@ -66,17 +67,18 @@ def test_regressor_times_parameters_is_the_payloads_rnea():
     )
 
 
-def test_log_cholesky_is_always_physical_and_its_jacobian_is_right():
+def test_pseudo_inertia_is_pinocchios_and_tells_physical_bodies():
+    """dynamics.pseudo_inertia (linear in pi, the consistency refit's constraint) equals
+    pinocchio's toPseudoInertia on random real bodies, and is positive definite on them."""
     rng = np.random.default_rng(4)
     for _ in range(20):
-        theta = rng.normal(0.0, 1.5, 10)
-        pi, J = dynamics.inertia_from_log_cholesky(theta)
-        assert dynamics.physically_consistent(pi)
-        h = 1e-6
-        fd = np.column_stack(
-            [(dynamics.inertia_from_log_cholesky(theta + h * e)[0] - pi) / h for e in np.eye(10)]
-        )
-        np.testing.assert_allclose(J, fd, rtol=1e-4, atol=1e-6 * np.abs(pi).max())
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        a, b = rng.uniform(0.001, 0.02, 2)
+        inertia = R @ np.diag([a, b, rng.uniform(abs(a - b), a + b)]) @ R.T
+        pi = dynamics.dynamic_parameters(rng.uniform(0.1, 5), rng.normal(0, 0.1, 3), inertia)
+        J = np.asarray(pin.Inertia.FromDynamicParameters(pi).toPseudoInertia().toMatrix())
+        np.testing.assert_allclose(dynamics.pseudo_inertia(pi), J, atol=1e-14)
+        assert np.linalg.eigvalsh(J).min() > 0 and dynamics.physically_consistent(pi)
     assert not dynamics.physically_consistent(np.r_[-1.0, np.zeros(9)])
     # a point mass (degenerate, the limit of real bodies) is consistent; an inertia that breaks
     # a triangle inequality (Ixx > Iyy + Izz) is not: pi = m, m c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz
