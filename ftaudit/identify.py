@@ -792,12 +792,12 @@ def _consistent_minimum(H: np.ndarray, g: np.ndarray, x0: np.ndarray, S: np.ndar
     basis = np.einsum("ab,jbc,cd->jad", _LENGTH, dynamics.PSEUDO_INERTIA_BASIS, _LENGTH)
     Bx = basis[None, :, :, :] * S.reshape(n_b, 10)[:, :, None, None]  # (n_b, 10, 4, 4)
     x = np.array(x0, dtype=float)
-    for k in range(n_b):  # a degenerate start (massless, flat body) nudged inside
+    for k in range(n_b):  # a degenerate or inconsistent start body moved inside: P + d 1
         P = np.einsum("j,jab->ab", x[10 * k : 10 * k + 10], Bx[k])
         ev = np.linalg.eigvalsh(P)
         if ev.min() <= 1e-9 * max(ev.max(), 1e-12):
             shift = np.linalg.lstsq(Bx[k].reshape(10, 16).T, np.eye(4).ravel(), rcond=None)[0]
-            x[10 * k : 10 * k + 10] += 1e-6 * max(ev.max(), 1.0) * shift
+            x[10 * k : 10 * k + 10] += (max(-ev.min(), 0.0) + 1e-6 * max(ev.max(), 1.0)) * shift
 
     def pseudo(x: np.ndarray) -> np.ndarray:
         return np.asarray(np.einsum("kj,kjab->kab", x.reshape(n_b, 10), Bx))
@@ -827,18 +827,15 @@ def _consistent_minimum(H: np.ndarray, g: np.ndarray, x0: np.ndarray, S: np.ndar
             if decrement <= 1e-10:
                 break
             b0, lin, quad = barrier(x), float(gq @ dx), float(dx @ H @ dx)
-            step = 1.0
-            # backtracking (Armijo); the quadratic's change is exact, not a difference of values
-            while t * (step * lin + 0.5 * step**2 * quad) + barrier(x + step * dx) - b0 > (
-                -0.25 * step * decrement
-            ):
-                step *= 0.5
-                if step < 1e-12:
+            step = 1.0  # backtracking (Armijo); the quadratic's change exact, not a difference
+            while step >= 1e-12:
+                change = t * (step * lin + 0.5 * step**2 * quad) + barrier(x + step * dx) - b0
+                if change <= -0.25 * step * decrement:
                     break
-            else:
-                x = x + step * dx
-                continue
-            break
+                step *= 0.5
+            if step < 1e-12:
+                break  # no decrease left at this precision
+            x = x + step * dx
         if degree / t <= BARRIER_GAP:
             return x
         t *= 10.0

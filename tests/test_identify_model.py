@@ -328,7 +328,7 @@ def test_consistent_minimum_is_the_constrained_optimum():
     body consistent; no consistent point along the way to a random consistent model is better
     (first-order optimality over the convex set); a consistent target is returned as it is;
     a rounding-sized change of the problem moves the result by a rounding-sized amount (the
-    fit is reproducible from run to run)."""
+    fit is reproducible from run to run); an inconsistent start ends at the same minimum."""
     rng = np.random.default_rng(3)
     n_b = 3
     S = np.tile(identify.BODY_SCALE, n_b)
@@ -363,6 +363,8 @@ def test_consistent_minimum_is_the_constrained_optimum():
     np.testing.assert_allclose(inside, start, atol=1e-6)
     nudged = identify._consistent_minimum(H * (1 + 1e-13), g, start, S)
     np.testing.assert_allclose(nudged, x, rtol=0, atol=1e-7 * np.abs(x).max())
+    from_outside = identify._consistent_minimum(H, g, target, S)  # an inconsistent start
+    np.testing.assert_allclose(from_outside, x, rtol=0, atol=1e-5 * np.abs(x).max())
 
 
 @pytest.mark.slow
