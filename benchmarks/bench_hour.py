@@ -334,7 +334,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     sampler.mark("figures")
     t = time.perf_counter()
     written: dict[str, float] = {}
-    with pipeline.small_pages(), export.OutputSet(out, force=True) as outputs:  # as batch's
+    with export.OutputSet(out, force=True) as outputs:
 
         def table() -> None:  # in this process while the figures render in forked workers
             tw = time.perf_counter()

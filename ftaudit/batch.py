@@ -92,9 +92,10 @@ def write_analysis(
     write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set."""
     from ftaudit import export, pipeline, report
 
-    # all or nothing: the previous outputs stay until every file is ready; the tables and
-    # figures on ordinary pages, as the analysis (pipeline.small_pages)
-    with pipeline.small_pages(), outputs:
+    # all or nothing: the previous outputs stay until every file is ready; numpy's default
+    # (huge) pages here: with the analysis's ordinary pages (pipeline.small_pages) the tables
+    # and figures took 7.8-9.4 s of an hour's log against 7.8-7.9 s (3 runs each)
+    with outputs:
 
         def table() -> None:
             outputs.stage(
