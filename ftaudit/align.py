@@ -446,16 +446,21 @@ class _LagFit:
 
     def costs(self, lags: np.ndarray) -> np.ndarray:
         """theta_and_cost's cost for every lag, the sums of its normal equations made in
-        one compiled pass per lag (``kernels.lag_sums``)."""
+        one compiled pass per lag (``kernels.lag_sums``), the lags split over two threads
+        (each lag's sums are its own: the same numbers)."""
         At = self.At if self.At is not None else np.zeros((int(self.keep.sum()), 6, 0))
-        b, ss = kernels.lag_sums(
+        args = (
             self.meas_ext,
             self.rows[self.keep].astype(np.int64),
             np.ascontiguousarray(self.pred[self.keep]),
             self.sc,
             np.ascontiguousarray(At),
-            lags.astype(np.int64),
         )
+        halves = [h for h in np.array_split(lags.astype(np.int64), 2) if h.size]
+        with ThreadPoolExecutor(max(1, len(halves))) as pool:  # the kernel releases the GIL
+            parts = list(pool.map(lambda h: kernels.lag_sums(*args, h), halves))
+        b = np.concatenate([part[0] for part in parts])
+        ss = np.concatenate([part[1] for part in parts])
         theta = b @ self.Ginv.T
         return np.asarray((ss - np.sum(b * theta, axis=1)) / (self.n * 6))
 
