@@ -488,9 +488,9 @@ def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
     return _png(fig)
 
 
-def heldout_figure(held: HeldOut, groups: list[tuple[str, int]]) -> str:
+def heldout_figure(held: HeldOut, groups: list[tuple[str, int]], channels: list[str]) -> str:
     """The held-out residuals (units of each channel's noise) over time, before and after
-    identification, one column per sensor layout."""
+    identification, one column per sensor layout (groups: title and channel count)."""
     fig, axes = plt.subplots(2, len(groups), figsize=(11, 5.0), squeeze=False, sharex=True)
     order = np.lexsort((held.t_s, held.log))
     t = held.t_s[order]
@@ -502,11 +502,14 @@ def heldout_figure(held: HeldOut, groups: list[tuple[str, int]]) -> str:
                 y = e[order, c]
                 for lg in np.unique(held.log):
                     sel = held.log[order] == lg
-                    ax.plot(t[sel], y[sel], ".", ms=1.0, alpha=0.6, color=f"C{(c - start) % 10}")
+                    name = channels[c] if lg == held.log[0] else None
+                    ax.plot(t[sel], y[sel], ".", ms=1.0, alpha=0.6, color=f"C{(c - start) % 10}",
+                            label=name)  # fmt: skip
             ax.axhline(0.0, color="k", lw=0.5)
             ax.set_ylabel(f"{label}: residual / σ", fontsize=8)
             if row == 0:
                 ax.set_title(f"{title}: held-out residuals", fontsize=9)
+                ax.legend(fontsize=6, markerscale=8, ncol=4, loc="upper left")
         axes[-1][j].set_xlabel("time in log [s]")
         start += m
     fig.tight_layout()
@@ -530,7 +533,7 @@ def write_identify_report(
         figures["fit"] = fit_check_figure(checks)
     if held is not None:
         groups = [(LAYOUT_TITLES[name], len(v)) for name, v in offsets.items()]
-        figures["heldout"] = heldout_figure(held, groups)
+        figures["heldout"] = heldout_figure(held, groups, [c.channel for c in checks])
     html = _env().get_template("identify.html.j2").render(s=info, fig=figures)
     write_text(path, html)
 
