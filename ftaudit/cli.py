@@ -398,25 +398,14 @@ def identify(
         outputs.stage("identify.json", lambda p: export.write_summary(p, info))
         _stage_identify_report(outputs, info, est)
         outputs.commit()
-    if as_json:
-        typer.echo(json.dumps(info, indent=2))
-        return
-    for w in est.warnings:
-        typer.echo(f"warning: {w}", err=True)
-    if quiet:
-        return
-    typer.echo(
+    headline = (
         f"payload {est.mass:.4g} kg ± {est.mass_std:.2g}, COM "
         f"[{', '.join(f'{c * 1e3:.1f}' for c in est.com)}] mm (EE frame), "
         f"{est.method}, {est.samples} {_samples_from(segments, 'valid samples')}, condition "
         f"{est.condition:.3g}"
     )
-    for c in est.checks:
-        typer.echo(
-            f"  {c.channel:<14} held-out RMS {c.before:9.4g} -> {c.after:9.4g} {c.unit} "
-            f"(noise {c.noise:.3g})"
-        )
-    typer.echo(f"wrote {out_dir / 'payload.toml'}, identify.json, report.html")
+    wrote = f"wrote {out_dir / 'payload.toml'}, identify.json, report.html"
+    _print_identified(est, info, headline, wrote, quiet, as_json)
 
 
 def _identify_model(
@@ -443,6 +432,19 @@ def _identify_model(
         outputs.stage("identify.json", lambda p: export.write_summary(p, info))
         _stage_identify_report(outputs, info, est)
         outputs.commit()
+    headline = (
+        f"{len(est.base)} identifiable parameter combinations of {nominal.dof} links "
+        f"({len(est.base) - len(est.not_excited)} excited), {est.method}, {est.samples} "
+        f"{_samples_from(segments)}, condition {est.condition:.3g}"
+    )
+    wrote = f"wrote {out_dir / 'model.urdf'}, model.toml, identify.json, report.html"
+    _print_identified(est, info, headline, wrote, quiet, as_json)
+
+
+def _print_identified(
+    est: Any, info: dict[str, Any], headline: str, wrote: str, quiet: bool, as_json: bool
+) -> None:
+    """identify's output: the JSON, or the warnings, the headline and the held-out checks."""
     if as_json:
         typer.echo(json.dumps(info, indent=2))
         return
@@ -450,17 +452,13 @@ def _identify_model(
         typer.echo(f"warning: {w}", err=True)
     if quiet:
         return
-    typer.echo(
-        f"{len(est.base)} identifiable parameter combinations of {nominal.dof} links "
-        f"({len(est.base) - len(est.not_excited)} excited), {est.method}, {est.samples} "
-        f"{_samples_from(segments)}, condition {est.condition:.3g}"
-    )
+    typer.echo(headline)
     for c in est.checks:
         typer.echo(
             f"  {c.channel:<14} held-out RMS {c.before:9.4g} -> {c.after:9.4g} {c.unit} "
             f"(noise {c.noise:.3g})"
         )
-    typer.echo(f"wrote {out_dir / 'model.urdf'}, model.toml, identify.json, report.html")
+    typer.echo(wrote)
 
 
 def _identify_info(info: dict[str, Any], logs: list[Path]) -> dict[str, Any]:

@@ -304,6 +304,36 @@ def _fit(rows: _Rows, keep: np.ndarray) -> tuple[np.ndarray, str, _Normal]:
     return _consistent_fit(ne, pi), CONSISTENT_METHOD, ne
 
 
+def _shared_layouts(
+    analyses: Sequence[Analysis], layouts: tuple[str, ...] | None
+) -> tuple[str, ...]:
+    """The layouts to identify from: those given, else those every log has."""
+    if not analyses:
+        raise AnalysisError("identify: no log given")
+    if layouts is None:
+        layouts = tuple(
+            n
+            for n in ("joints", "base")
+            if all(getattr(x.residuals, n) is not None for x in analyses)
+        )
+    if not layouts:
+        raise AnalysisError("identify: the logs share no sensor layout")
+    return layouts
+
+
+def _offsets_by_layout(
+    a: Analysis, layouts: tuple[str, ...], off: np.ndarray, w: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The first log's offsets (weighted units, layouts stacked) per layout, channel units."""
+    offsets: dict[str, np.ndarray] = {}
+    start = 0
+    for name in layouts:
+        m = len(getattr(a.residuals, name).channels)
+        offsets[name] = off[start : start + m] / w[start : start + m]
+        start += m
+    return offsets
+
+
 def _offsets(ne: _Normal, pi: np.ndarray) -> np.ndarray:
     """(L, C) offsets, weighted units: the mean residual the payload does not explain."""
     return np.asarray(ne.mean_r - ne.mean_Y @ pi)
@@ -325,17 +355,8 @@ def identify_payload(
     else ``contact_free``: only samples outside the filter's events (whose model must then
     already carry the load, or the load's own residual raises events).
     """
-    if not analyses:
-        raise AnalysisError("identify: no log given")
+    layouts = _shared_layouts(analyses, layouts)
     a = analyses[0]
-    if layouts is None:
-        layouts = tuple(
-            n
-            for n in ("joints", "base")
-            if all(getattr(x.residuals, n) is not None for x in analyses)
-        )
-    if not layouts:
-        raise AnalysisError("identify: the logs share no sensor layout")
     rows = _rows(analyses, layouts, max_samples, known, segments, contact_free)
     K, C = rows.r.shape
     keep = np.ones(K, dtype=bool)
@@ -372,12 +393,7 @@ def identify_payload(
         )
     com_std = np.sqrt(std[1:4] ** 2 + (com * std[0]) ** 2) / max(abs(mass), 1e-9)
     off = _offsets(ne, pi)[0]
-    offsets: dict[str, np.ndarray] = {}  # of the first log, channel units
-    start = 0
-    for name in layouts:
-        m = len(getattr(a.residuals, name).channels)
-        offsets[name] = off[start : start + m] / rows.w[start : start + m]
-        start += m
+    offsets = _offsets_by_layout(a, layouts, off, rows.w)
     return PayloadEstimate(
         mass=mass,
         mass_std=float(std[0]),
@@ -657,7 +673,9 @@ def _model_rows(
     segments: Segments = None,
 ) -> tuple[_Rows, np.ndarray]:
     """Weighted rows of the full regressor and the measured readings; and (K,) grid indices."""
-    Ys, rs, logs, idxs = [], [], [], []
+    from ftaudit import model as _model
+
+    Ys, rs, logs, ts, idxs = [], [], [], [], []
     w0 = None
     per_log = max(MIN_SAMPLES, max_samples // len(analyses))
     for i, a in enumerate(analyses):
@@ -668,8 +686,6 @@ def _model_rows(
             raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
         sigma = {n: a.events.filters[n].noise.sigma for n in layouts}
         W = _weighted_regressor(a.robot, a.grid.q[idx], v[idx], acc[idx], layouts, sigma)
-        from ftaudit import model as _model
-
         pi_model = _model.body_parameters(a.robot).ravel()
         r = np.hstack([getattr(res, n).res[idx] / sigma[n] for n in layouts]) + W @ pi_model
         if "base" in layouts:
@@ -677,13 +693,13 @@ def _model_rows(
         Ys.append(W)
         rs.append(r)
         logs.append(np.full(idx.size, i))
+        ts.append(_seconds(a, idx))
         idxs.append(idx)
         if w0 is None:
             w0 = np.concatenate([1.0 / sigma[n] for n in layouts])
     assert w0 is not None
-    t_s = np.concatenate([_seconds(a, i) for a, i in zip(analyses, idxs, strict=True)])
     rows = _Rows(Y=np.concatenate(Ys), r=np.concatenate(rs), w=w0, log=np.concatenate(logs),
-                 n_logs=len(analyses), t_s=t_s)  # fmt: skip
+                 n_logs=len(analyses), t_s=np.concatenate(ts))  # fmt: skip
     return rows, np.concatenate(idxs)
 
 
@@ -859,17 +875,8 @@ def identify_model(
     """
     from ftaudit import model as _model
 
-    if not analyses:
-        raise AnalysisError("identify: no log given")
+    layouts = _shared_layouts(analyses, layouts)
     a = analyses[0]
-    if layouts is None:
-        layouts = tuple(
-            n
-            for n in ("joints", "base")
-            if all(getattr(x.residuals, n) is not None for x in analyses)
-        )
-    if not layouts:
-        raise AnalysisError("identify: the logs share no sensor layout")
     pi_nom = (_model.body_parameters(a.robot) if nominal is None else np.asarray(nominal)).ravel()
     sigma = {n: a.events.filters[n].noise.sigma for n in layouts}
     st = structure(a.robot, layouts, sigma)
@@ -913,12 +920,7 @@ def identify_model(
         )
     checks, heldout = _cross_validate_model(a, rows, keep, layouts, st, pi_nom)
     off = _offsets(sol.ne, sol.beta)[0]
-    offsets: dict[str, np.ndarray] = {}
-    start = 0
-    for name in layouts:
-        m = len(getattr(a.residuals, name).channels)
-        offsets[name] = off[start : start + m] / rows.w[start : start + m]
-        start += m
+    offsets = _offsets_by_layout(a, layouts, off, rows.w)
     return ModelEstimate(
         links=_model.body_links(a.robot),
         pi=sol.pi.reshape(-1, 10),

@@ -492,19 +492,13 @@ def heldout_figure(held: HeldOut, groups: list[tuple[str, int]], channels: list[
     """The held-out residuals (units of each channel's noise) over time, before and after
     identification, one column per sensor layout (groups: title and channel count)."""
     fig, axes = plt.subplots(2, len(groups), figsize=(11, 5.0), squeeze=False, sharex=True)
-    order = np.lexsort((held.t_s, held.log))
-    t = held.t_s[order]
     start = 0
     for j, (title, m) in enumerate(groups):
         for row, (label, e) in enumerate((("before", held.before), ("after", held.after))):
             ax = axes[row][j]
-            for c in range(start, start + m):
-                y = e[order, c]
-                for lg in np.unique(held.log):
-                    sel = held.log[order] == lg
-                    name = channels[c] if lg == held.log[0] else None
-                    ax.plot(t[sel], y[sel], ".", ms=1.0, alpha=0.6, color=f"C{(c - start) % 10}",
-                            label=name)  # fmt: skip
+            for c in range(start, start + m):  # points, no lines: logs and folds need no split
+                ax.plot(held.t_s, e[:, c], ".", ms=1.0, alpha=0.6, color=f"C{(c - start) % 10}",
+                        label=channels[c])  # fmt: skip
             ax.axhline(0.0, color="k", lw=0.5)
             ax.set_ylabel(f"{label}: residual / σ", fontsize=8)
             if row == 0:
