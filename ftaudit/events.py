@@ -380,9 +380,11 @@ def detect(
     windows per sample (relative to the alarm level).
 
     One compiled pass over the samples for every detector and window
-    (``kernels.window_alarms``): the detectors share their layouts' sums (the fused detector
-    adds the joint and base terms), and the statistic is never stored, only its maximum and the
-    runs above the release level that hold an alarm. :func:`detect_reference` is the plain
+    (``kernels.window_alarms``; on one thread: the pass is bound by reading the sums, and two
+    threads with half of the windows each took longer together than one with all of them): the
+    detectors share their layouts' sums (the fused detector adds the joint and base terms), and
+    the statistic is never stored, only its maximum and the runs above the release level that
+    hold an alarm. :func:`detect_reference` is the plain
     numpy form of one detector.
     """
     names = list(C)
@@ -412,28 +414,15 @@ def detect(
     off = np.array([th.off[n] for n in names], dtype=float)
     windows = np.array(th.windows, dtype=np.int64)
 
-    def scan(w0: int, w1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t_max = np.zeros((len(names), M))
-        cap = 4096
-        while True:
-            alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
-            count = kernels.window_alarms(
-                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, w0, w1
-            )
-            if count <= cap:
-                return t_max, alarms[:count], peaks[:count]
-            cap = count  # the maxima come out the same when run again
-
-    # the windows on two threads (the kernel releases the GIL), each with its own maxima
-    half = (windows.size + 1) // 2
-    with ThreadPoolExecutor(2) as pool:
-        parts = list(pool.map(lambda r: scan(*r), [(0, half), (half, windows.size)]))
-    t_max = parts[0][0]
-    for other, _, _ in parts[1:]:
-        np.maximum(t_max, other, out=t_max)
-    alarms = np.concatenate([p[1] for p in parts])
-    peaks = np.concatenate([p[2] for p in parts])
-    del parts
+    t_max = np.empty((len(names), M))
+    cap = 4096
+    while True:
+        alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
+        count = kernels.window_alarms(Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks)
+        if count <= cap:
+            break
+        cap = count  # the maxima come out the same when run again
+    alarms, peaks = alarms[:count], peaks[:count]
     order = np.lexsort((alarms[:, 2], alarms[:, 1], alarms[:, 0]))
     found: list[Detection] = []
     for i in order:

@@ -348,8 +348,6 @@ def window_alarms(
     t_max: np.ndarray,
     runs: np.ndarray,
     peaks: np.ndarray,
-    w0: int,
-    w1: int,
 ) -> int:
     """The GLR of a mean shift over windows of n samples (events.window_statistic) of several
     detectors, without storing it.
@@ -358,73 +356,103 @@ def window_alarms(
     columns); detector d sums the groups ``use[d]`` (D, 2) bool over its valid counts
     ``cvs[d]`` (D, M + 1): ``T = sum_c (C[k + 1, c] - C[k + 1 - n, c])^2 / count`` (0 where
     fewer than half the window is valid). ``on``, ``off`` (D, W): alarm and release levels per
-    detector and window. Updates ``t_max`` (D, M) to ``max(t_max, T / on)`` over the windows
-    and writes the runs of ``T > off`` that hold an alarm (``T > on``) into ``runs`` (R, 5)
-    int64 [detector, window, first sample, last sample, first alarm] and ``peaks`` (R,) float64
-    peak T, as many as fit; returns how many there are (call again with larger buffers when
-    that is more than R: the maxima come out the same). Only the windows w0..w1-1 are taken
-    (so that two threads can share the windows, each with its own ``t_max``).
+    detector and window. Writes ``t_max`` (D, M): ``max(0, max_w T / on)``, and the runs of
+    ``T > off`` that hold an alarm (``T > on``) into ``runs`` (R, 5) int64 [detector, window,
+    first sample, last sample, first alarm] and ``peaks`` (R,) float64 peak T, as many as fit,
+    in the order they end; returns how many there are (call again with larger buffers when
+    that is more than R: the maxima come out the same).
+
+    One pass over the samples with the windows inside it: the sums at k + 1 are read once for
+    every window, and those at k + 1 - n are a window back, still in the cache (a pass per
+    window read the sums five times from memory: 0.6 s an hour, against 0.2 s so).
     """
     M = Ca.shape[0] - 1
     ma = Ca.shape[1]
     mb = Cb.shape[1]
     D = cvs.shape[0]
+    W = windows.size
     cap = peaks.size
     count = 0
-    # per detector: the open run above the release level (first sample, first alarm, peak)
-    k1 = np.empty(D, dtype=np.int64)
-    first = np.empty(D, dtype=np.int64)
-    peak = np.empty(D)
-    for w in range(w0, w1):
-        n = windows[w]
-        need = max(1, n // 2)
-        k1[:] = -1
-        for k in range(M + 1):
-            na = 0.0
-            nb = 0.0
-            lo = 0
-            if k < M:
-                # the two groups' numerators sum_c (C[k + 1, c] - C[k + 1 - n, c])^2
-                lo = k + 1 - n if k >= n - 1 else 0
-                for c in range(ma):
-                    s = Ca[k + 1, c] - Ca[lo, c]
-                    na += s * s
-                for c in range(mb):
-                    s = Cb[k + 1, c] - Cb[lo, c]
-                    nb += s * s
-            for d in range(D):
-                a_on, a_off = on[d, w], off[d, w]
+    # per detector and window: the open run above the release level (first sample, first
+    # alarm, peak)
+    k1 = np.full((D, W), -1, dtype=np.int64)
+    first = np.empty((D, W), dtype=np.int64)
+    peak = np.empty((D, W))
+    best = np.zeros(D)
+    inv_on = 1.0 / on
+    # a window's T / on above quiet[d] may be above its release level (off / on, lowered by a
+    # part in a million for the rounding of T * (1 / on))
+    quiet = np.empty(D)
+    for d in range(D):
+        quiet[d] = np.min(off[d] * inv_on[d]) * (1.0 - 1e-6)
+    open_runs = np.zeros(D, dtype=np.int64)
+    need = np.empty(W)
+    for w in range(W):
+        need[w] = max(1, windows[w] // 2)
+    Tw = np.empty(W)
+    lo = np.zeros(W, dtype=np.int64)
+    na = np.empty(W)
+    nb = np.empty(W)
+    for k in range(M + 1):
+        na[:] = 0.0
+        nb[:] = 0.0
+        if k < M:
+            # the two groups' numerators sum_c (C[k + 1, c] - C[k + 1 - n, c])^2 of every
+            # window, channel by channel (each window's sum in channel order; the windows'
+            # sums side by side, not one long chain of dependent additions)
+            for w in range(W):
+                lo[w] = k + 1 - windows[w] if k >= windows[w] - 1 else 0
+            for c in range(ma):
+                x = Ca[k + 1, c]
+                for w in range(W):
+                    s = x - Ca[lo[w], c]
+                    na[w] += s * s
+            for c in range(mb):
+                x = Cb[k + 1, c]
+                for w in range(W):
+                    s = x - Cb[lo[w], c]
+                    nb[w] += s * s
+        for d in range(D):
+            # the statistic of every window, and their largest relative to the alarm level
+            # (branch-free: a third of the time of the same with if statements)
+            ua, ub = use[d, 0], use[d, 1]
+            top = 0.0
+            for w in range(W):
                 T = 0.0
                 if k < M:
-                    cnt = cvs[d, k + 1] - cvs[d, lo]
-                    if cnt >= need:
-                        num = 0.0
-                        if use[d, 0]:
-                            num += na
-                        if use[d, 1]:
-                            num += nb
-                        T = num / cnt
-                    r = T / a_on
-                    if r > t_max[d, k]:
-                        t_max[d, k] = r
-                if k < M and T > a_off:
-                    if k1[d] < 0:
-                        k1[d], first[d], peak[d] = k, -1, T
-                    elif T > peak[d]:
-                        peak[d] = T
-                    if first[d] < 0 and T > a_on:
-                        first[d] = k
-                elif k1[d] >= 0:
-                    if first[d] >= 0:
+                    cnt = cvs[d, k + 1] - cvs[d, lo[w]]
+                    num = (na[w] if ua else 0.0) + (nb[w] if ub else 0.0)
+                    T = num / cnt if cnt >= need[w] else 0.0
+                    top = max(top, T * inv_on[d, w])
+                Tw[w] = T
+            best[d] = top
+            if open_runs[d] == 0 and best[d] <= quiet[d]:
+                continue  # no window above its release level, no run open: the common case
+            for w in range(W):
+                T = Tw[w]
+                if k < M and T > off[d, w]:
+                    if k1[d, w] < 0:
+                        k1[d, w], first[d, w], peak[d, w] = k, -1, T
+                        open_runs[d] += 1
+                    elif T > peak[d, w]:
+                        peak[d, w] = T
+                    if first[d, w] < 0 and T > on[d, w]:
+                        first[d, w] = k
+                elif k1[d, w] >= 0:
+                    if first[d, w] >= 0:
                         if count < cap:
                             runs[count, 0] = d
                             runs[count, 1] = w
-                            runs[count, 2] = k1[d]
+                            runs[count, 2] = k1[d, w]
                             runs[count, 3] = k - 1
-                            runs[count, 4] = first[d]
-                            peaks[count] = peak[d]
+                            runs[count, 4] = first[d, w]
+                            peaks[count] = peak[d, w]
                         count += 1
-                    k1[d] = -1
+                    k1[d, w] = -1
+                    open_runs[d] -= 1
+        if k < M:
+            for d in range(D):
+                t_max[d, k] = best[d]
     return count
 
 
