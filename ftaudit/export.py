@@ -231,7 +231,8 @@ def residuals_table(
             continue
         # (n, m) -> (m, n) once, so that every column is contiguous
         meas, pred, resid = (
-            np.ascontiguousarray(x[rows].T) for x in (layout.meas, layout.pred, layout.res)
+            np.ascontiguousarray(x.T)
+            for x in (layout.meas[rows], layout.pred_rows(start, stop), layout.res[rows])
         )
         for k, ch in enumerate(layout.channels):
             cols[f"{ch}_meas"], cols[f"{ch}_pred"], cols[f"{ch}_res"] = meas[k], pred[k], resid[k]

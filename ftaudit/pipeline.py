@@ -319,6 +319,7 @@ def _analyze(
     del ws  # and so is the wrench stream
     log = replace(log, wrenches={})
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid)
+    del expected  # the layouts keep meas and res; the prediction is their difference
     fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
     fit_j = fit(res.joints) if res.joints is not None else None
     fit_b = fit(res.base) if res.base is not None else None

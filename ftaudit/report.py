@@ -126,8 +126,8 @@ def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
     m = len(layout.channels)
     fig, axes = plt.subplots(m, 2, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
     meas, pred, res = (
-        decimate_columns(t_s, _slices(x), layout.valid)
-        for x in (layout.meas, layout.pred, layout.res)
+        decimate_columns(t_s, rows, layout.valid)
+        for rows in (_slices(layout.meas), layout.pred_rows, _slices(layout.res))
     )
     tt = meas[0]
     for k, (ch, unit) in enumerate(zip(layout.channels, layout.units, strict=True)):

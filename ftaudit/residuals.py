@@ -21,17 +21,42 @@ BASE_UNITS = ("N", "N", "N", "N m", "N m", "N m")
 
 @dataclass(frozen=True)
 class Layout:
-    """Measured, predicted and residual arrays of one sensor layout on the grid.
+    """Measured and residual arrays of one sensor layout on the grid.
 
-    channels: channel names; units: per channel; meas, pred, res: (M, m); valid: (M,) bool.
+    channels: channel names; units: per channel; meas, res: (M, m); valid: (M,) bool.
+    The prediction is not kept (an hour of it is 0.36 GB, a sixth of the analysis's memory):
+    :meth:`pred_rows` makes rows of it as ``meas - res``, which is the model's prediction to
+    within one rounding (the residual ``meas - pred`` was rounded once); :meth:`from_prediction`
+    makes a layout from measured and predicted arrays.
     """
 
     channels: tuple[str, ...]
     units: tuple[str, ...]
     meas: np.ndarray
-    pred: np.ndarray
     res: np.ndarray
     valid: np.ndarray
+
+    @classmethod
+    def from_prediction(
+        cls,
+        channels: tuple[str, ...],
+        units: tuple[str, ...],
+        meas: np.ndarray,
+        pred: np.ndarray,
+        valid: np.ndarray,
+    ) -> Layout:
+        """The layout of measured ``meas`` and predicted ``pred`` (M, m): res = meas - pred."""
+        return cls(channels, units, meas, meas - pred, valid)
+
+    def pred_rows(self, start: int = 0, stop: int | None = None) -> np.ndarray:
+        """Rows start..stop-1 of the prediction, ``meas - res`` (a new array)."""
+        out: np.ndarray = self.meas[start:stop] - self.res[start:stop]
+        return out
+
+    @property
+    def pred(self) -> np.ndarray:
+        """The whole prediction, ``meas - res`` (a new array of the log's length)."""
+        return self.pred_rows()
 
 
 @dataclass(frozen=True)
@@ -79,23 +104,13 @@ def compute_residuals(
     """Residuals (7) and (8) for the layouts present in the log."""
     joints = None
     if grid.tau is not None:
-        joints = Layout(
-            channels=joint_names,
-            units=("N m",) * len(joint_names),
-            meas=grid.tau,
-            pred=expected.tau,
-            res=grid.tau - expected.tau,
-            valid=grid.valid,
+        joints = Layout.from_prediction(
+            joint_names, ("N m",) * len(joint_names), grid.tau, expected.tau, grid.valid
         )
     base_layout = None
     if base is not None:
-        base_layout = Layout(
-            channels=BASE_CHANNELS,
-            units=BASE_UNITS,
-            meas=base.wrench,
-            pred=expected.base,
-            res=base.wrench - expected.base,
-            valid=grid.valid & base.valid,
+        base_layout = Layout.from_prediction(
+            BASE_CHANNELS, BASE_UNITS, base.wrench, expected.base, grid.valid & base.valid
         )
     return Residuals(t_ns=grid.t_ns, joints=joints, base=base_layout)
 
@@ -107,7 +122,7 @@ def fit_statistics(layout: Layout) -> ChannelFit:
     valid = np.ascontiguousarray(layout.valid, dtype=bool)
     n, mo = kernels.column_moments(
         np.ascontiguousarray(layout.res, dtype=np.float64),
-        np.ascontiguousarray(layout.pred, dtype=np.float64),
+        np.ascontiguousarray(layout.pred, dtype=np.float64),  # made for this, then freed
         np.ascontiguousarray(layout.meas, dtype=np.float64),
         valid,
         bool(valid.all()),
@@ -174,9 +189,10 @@ def residual_columns(res: Residuals) -> dict[str, np.ndarray]:
     for name, layout in (("joints", res.joints), ("base", res.base)):
         if layout is None:
             continue
+        pred = layout.pred
         for k, ch in enumerate(layout.channels):
             cols[f"{ch}_meas"] = layout.meas[:, k]
-            cols[f"{ch}_pred"] = layout.pred[:, k]
+            cols[f"{ch}_pred"] = pred[:, k]
             cols[f"{ch}_res"] = layout.res[:, k]
         cols[f"valid_{name}"] = layout.valid
     return cols

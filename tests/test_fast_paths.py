@@ -210,13 +210,8 @@ def test_fit_statistics_equals_the_numpy_reference(share):
     M = 20_000
     pred = rng.standard_normal((M, 4)) * [1, 5, 10, 0.1]
     meas = pred * 1.03 + rng.standard_normal((M, 4)) * 0.2 + 1.5
-    lay = residuals.Layout(
-        channels=tuple("abcd"),
-        units=("N",) * 4,
-        meas=meas,
-        pred=pred,
-        res=meas - pred,
-        valid=rng.random(M) < share,
+    lay = residuals.Layout.from_prediction(
+        tuple("abcd"), ("N",) * 4, meas, pred, rng.random(M) < share
     )
     a, b = residuals.fit_statistics(lay), residuals.fit_statistics_reference(lay)
     for f in fields(a):

@@ -57,7 +57,7 @@ def test_fit_statistics_known_values():
     t = np.linspace(0, 10, 1001)
     pred = np.column_stack([3 + 2 * np.sin(t)])
     meas = pred + 0.1 * (pred - pred.mean()) + 0.5
-    layout = Layout(("c",), ("N",), meas, pred, meas - pred, np.ones(t.size, dtype=bool))
+    layout = Layout.from_prediction(("c",), ("N",), meas, pred, np.ones(t.size, dtype=bool))
     f = fit_statistics(layout)
     assert f.gain[0] == pytest.approx(0.1, rel=1e-12)
     assert f.corr[0] == pytest.approx(1.0, rel=1e-12)

@@ -34,13 +34,12 @@ def _static_layouts(seed: int, duration_s: float) -> tuple[sim.SimResult, dict[s
     assert r.base is not None
     ones = np.ones(len(r.joints), dtype=bool)
     lays = {
-        "joints": Layout(
-            r.joints.names, ("N m",) * 7, r.joints.effort, r.truth.tau_clean,
-            r.joints.effort - r.truth.tau_clean, ones,
+        "joints": Layout.from_prediction(
+            r.joints.names, ("N m",) * 7, r.joints.effort, r.truth.tau_clean, ones
         ),
-        "base": Layout(
+        "base": Layout.from_prediction(
             ("fx", "fy", "fz", "mx", "my", "mz"), ("N",) * 3 + ("N m",) * 3, r.base.wrench,
-            r.truth.base_clean, r.base.wrench - r.truth.base_clean, ones,
+            r.truth.base_clean, ones,
         ),
     }  # fmt: skip
     return r, lays
@@ -151,7 +150,7 @@ def test_motion_split_known_answer():
     v = np.zeros((M, 1))
     v[M // 2 :] = 0.3
     res[M // 2 :, 0] += 0.1 * np.sin(np.linspace(0, 40 * np.pi, M // 2))
-    lay = Layout(("j",), ("N m",), res, np.zeros_like(res), res, np.ones(M, bool))
+    lay = Layout(("j",), ("N m",), res, res, np.ones(M, bool))
     c = noise.study(lay, v, DT, np.zeros(M, bool), None).channels[0]
     assert c.std == pytest.approx(0.05, rel=0.05)
     assert c.model_error == pytest.approx(0.1 / np.sqrt(2), rel=0.05)
