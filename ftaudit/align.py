@@ -248,72 +248,88 @@ def savgol_window(rate_hz: float, window_s: float, polyorder: int) -> int:
 
 
 def align_joints(
-    stream: JointStream, idx: np.ndarray, cfg: AlignmentConfig, reference: bool = False
+    stream: JointStream | list[JointStream],
+    idx: np.ndarray,
+    cfg: AlignmentConfig,
+    reference: bool = False,
 ) -> tuple[JointGrid, list[Finding]]:
     """Put the joint stream (columns ``idx``, model order) on a uniform grid and estimate a
     (the interpolation compiled, without copies of the stream; ``reference``: np.interp on
-    copies of the columns)."""
-    fin_v = np.isfinite(stream.velocity)[:, idx]
-    fin_e = np.isfinite(stream.effort)[:, idx]
+    copies of the columns).
+
+    Given as a list of one stream that nothing else holds, the stream is taken out of the list
+    and each of its arrays is freed once it is on the grid (an hour's raw columns are 0.6 GB
+    beside the grid's 0.8 GB)."""
+    if isinstance(stream, list):
+        taken = stream.pop()
+        topic, log_ns, header_ns = taken.topic, taken.log_ns, taken.header_ns
+        raw = {"position": taken.position, "velocity": taken.velocity, "effort": taken.effort}
+        del taken
+    else:
+        topic, log_ns, header_ns = stream.topic, stream.log_ns, stream.header_ns
+        raw = {"position": stream.position, "velocity": stream.velocity, "effort": stream.effort}
+    fin_v = np.isfinite(raw["velocity"])[:, idx]
+    fin_e = np.isfinite(raw["effort"])[:, idx]
     has_v = bool(np.all(fin_v.any(axis=0))) and fin_v.mean() > 0.5
     has_tau = bool(fin_e.any())
-    bad = ~np.isfinite(stream.position)[:, idx].all(axis=1)
+    bad = ~np.isfinite(raw["position"])[:, idx].all(axis=1)
     if has_v:
         bad |= ~fin_v.all(axis=1)
     if has_tau:
         bad |= ~fin_e.all(axis=1)
     del fin_v, fin_e
-    stamps, findings = _analyse_stamps(
-        stream.topic, stream.log_ns, stream.header_ns, cfg.time_source, bad
-    )
+    stamps, findings = _analyse_stamps(topic, log_ns, header_ns, cfg.time_source, bad)
+    del log_ns, header_ns, bad
     ts = stamps.t_ns
     period_ns = max(1, round(1e9 / stamps.timing.rate_hz))
     m = int((ts[-1] - ts[0]) // period_ns) + 1
     if m > MAX_GRID_FACTOR * ts.size and m > MAX_GRID_SAMPLES:
         raise AnalysisError(
-            f"stream '{stream.topic}': {ts.size} usable samples span {(ts[-1] - ts[0]) * 1e-9:.6g}"
+            f"stream '{topic}': {ts.size} usable samples span {(ts[-1] - ts[0]) * 1e-9:.6g}"
             f" s at a median period of {period_ns * 1e-9:.3g} s: a grid of {m:.3g} samples; "
             "the stamps are broken or the log is mostly gap (check the recorder's clock, set "
             "[alignment] time_source, or cut the log)"
         )
     grid = ts[0] + np.arange(m, dtype=np.int64) * period_ns
-    gaps = _gaps(stream.topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
+    gaps = _gaps(topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
     timing = _with_gaps(stamps.timing, gaps)
-    findings += _gap_findings(stream.topic, gaps, cfg.gap_factor)
+    findings += _gap_findings(topic, gaps, cfg.gap_factor)
     valid = _interval_valid(ts, grid, cfg.gap_factor * period_ns, reference)
     o = stamps.order
 
-    def interp(values: np.ndarray) -> np.ndarray:
+    def interp(name: str) -> np.ndarray:
+        values = raw.pop(name)  # the last reference when the stream was taken
         if reference:
             return _interp(ts, values[:, idx][o], grid)
         return _interp_rows(ts, values, o, idx, grid)
 
-    q = interp(stream.position)
+    q = interp("position")
     rate = 1e9 / period_ns
     w = savgol_window(rate, cfg.accel_window_s, cfg.accel_polyorder)
     if m < w:
         raise AnalysisError(
-            f"joint stream '{stream.topic}' has {m} grid samples, fewer than the acceleration "
+            f"joint stream '{topic}' has {m} grid samples, fewer than the acceleration "
             f"window of {w} samples ({cfg.accel_window_s} s); record longer or set "
             "[alignment] accel_window_s"
         )
     dt = period_ns * 1e-9
     if has_v:
-        v = interp(stream.velocity)
+        v = interp("velocity")
         a = _savgol(v, w, cfg.accel_polyorder, 1, dt, reference)
     else:
+        del raw["velocity"]
         findings.append(
             Finding(
                 "align.velocity_from_position",
                 Severity.INFO,
-                f"{stream.topic}: no velocities logged; v and a estimated from positions",
+                f"{topic}: no velocities logged; v and a estimated from positions",
             )
         )
         v = _savgol(q, w, cfg.accel_polyorder, 1, dt, reference)
         a = _savgol(q, w, cfg.accel_polyorder, 2, dt, reference)
     # The derivative window must not straddle a gap: widen the invalid mask by half a window.
     valid = _erode(valid, w // 2)
-    tau = interp(stream.effort) if has_tau else None
+    tau = interp("effort") if has_tau else None
     return (
         JointGrid(
             t_ns=grid,

@@ -755,11 +755,15 @@ def _terminate(signum: int, frame: object) -> None:
 
 def keep_freed_memory() -> None:
     """glibc only (elsewhere nothing): memory the process frees stays in it for reuse (one
-    arena, no separate mappings for large blocks, no trimming). An analysis frees and makes
-    again arrays of the log's length in every stage and detection pass; handed back to the
-    system, each comes back as new pages, and on a VM whose balloon reports free pages to the
-    host a new page costs a host fault (about 3 s per GiB on the 2-core benchmark machine,
-    measured by benchmarks/bench_hour.py): an hour's analysis spent 2 s of system time so."""
+    arena, no trimming), except blocks of MMAP_THRESHOLD or more, which are mapped on their
+    own and handed back when freed. An analysis frees and makes again arrays of the log's
+    length in every stage and detection pass; handed back to the system, each comes back as
+    new pages, and on a VM whose balloon reports free pages to the host a new page costs a host
+    fault (0.7 s per GiB on ordinary pages on the 2-core benchmark machine, measured by
+    benchmarks/bench_hour.py). Kept in the heap, the largest blocks (a layout's (M, m) arrays,
+    0.2 GB an hour) fragment it: an hour's analysis held 2.18 GiB with every block kept, 1.91
+    GiB with those of 64 MiB or more handed back, 0.5 s slower (1.86 GiB and 1.3 s slower with
+    16 MiB)."""
     try:
         libc = ctypes.CDLL("libc.so.6")
     except OSError:
@@ -767,10 +771,13 @@ def keep_freed_memory() -> None:
     mallopt = getattr(libc, "mallopt", None)
     if mallopt is None:
         return
-    M_TRIM_THRESHOLD, M_MMAP_MAX, M_ARENA_MAX = -1, -4, -8
+    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -3, -8
     mallopt(M_ARENA_MAX, 1)
-    mallopt(M_MMAP_MAX, 0)
+    mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)  # fixed: glibc's own threshold would grow
     mallopt(M_TRIM_THRESHOLD, 2**31 - 1)
+
+
+MMAP_THRESHOLD = 64 << 20  # bytes: blocks this large are handed back when freed
 
 
 def main() -> None:

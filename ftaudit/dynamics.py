@@ -122,7 +122,7 @@ def expected_wrenches(
                 raise ModelError(f"batched RNEA failed for {robot.name}: {err}") from err
             tau[start:stop] = T[6:].T
             wrench0[start:stop] = -T[:6].T
-    return Expected(tau=tau, base=_to_sensor(wrench0, robot.sensor_pose))
+    return Expected(tau=tau, base=_to_sensor(wrench0, robot.sensor_pose, in_place=True))
 
 
 _KINDS = {
@@ -413,12 +413,16 @@ def _free_flyer(model: Any) -> Any:
     return ff
 
 
-def _to_sensor(wrench0: np.ndarray, T: np.ndarray) -> np.ndarray:
+def _to_sensor(wrench0: np.ndarray, T: np.ndarray, *, in_place: bool = False) -> np.ndarray:
     """Wrenches (N, 6) in F_0 about its origin -> F_b about the sensor origin, ``T = T_0^b``
-    (compiled; :func:`_to_sensor_reference` is the numpy form)."""
+    (compiled; :func:`_to_sensor_reference` is the numpy form); ``in_place``: into wrench0's
+    own memory (a C float64 array), which is returned."""
     w = np.ascontiguousarray(wrench0, dtype=np.float64)
     R = np.ascontiguousarray(T[:3, :3], dtype=np.float64)
-    return np.asarray(kernels.to_sensor(w, R, np.ascontiguousarray(T[:3, 3], dtype=np.float64)))
+    out = w if in_place and w is wrench0 else np.empty(w.shape)
+    return np.asarray(
+        kernels.to_sensor(w, R, np.ascontiguousarray(T[:3, 3], dtype=np.float64), out)
+    )
 
 
 def _to_sensor_reference(wrench0: np.ndarray, T: np.ndarray) -> np.ndarray:

@@ -81,10 +81,11 @@ def interp_columns(
 
 @njit
 def column_moments(
-    r: np.ndarray, p: np.ndarray, m: np.ndarray, valid: np.ndarray, all_valid: bool
+    r: np.ndarray, m: np.ndarray, valid: np.ndarray, all_valid: bool
 ) -> tuple[int, np.ndarray]:
-    """Fit moments of three (M, k) arrays over the rows where ``valid``, per column, each sum
-    accumulated row by row (as numpy reduces axis 0 of a C array):
+    """Fit moments of the residual r and measured m (M, k) and the prediction ``p = m - r``
+    (made element by element, as ``m - r`` makes it) over the rows where ``valid``, per column,
+    each sum accumulated row by row (as numpy reduces axis 0 of a C array):
     returns (n, out) with out (9, k) = mean r, mean p, mean m, then, about those means,
     mean (r - mean r)^2, mean (p - mean p)^2, mean (p - mean p)(r - mean r),
     mean (m - mean m)^2, max |r - mean r|, and 0."""
@@ -99,7 +100,7 @@ def column_moments(
             n += 1
             for c in range(k):
                 s_r[c] += r[i, c]
-                s_p[c] += p[i, c]
+                s_p[c] += m[i, c] - r[i, c]
                 s_m[c] += m[i, c]
     if n == 0:
         return 0, out
@@ -115,7 +116,7 @@ def column_moments(
         if all_valid or valid[i]:
             for c in range(k):
                 dr = r[i, c] - mr[c]
-                dp = p[i, c] - mp[c]
+                dp = (m[i, c] - r[i, c]) - mp[c]
                 dm = m[i, c] - mm[c]
                 rr[c] += dr * dr
                 pp[c] += dp * dp
@@ -492,24 +493,24 @@ def lag_sums(
 
 
 @njit
-def to_sensor(w: np.ndarray, R: np.ndarray, r: np.ndarray) -> np.ndarray:
+def to_sensor(w: np.ndarray, R: np.ndarray, r: np.ndarray, out: np.ndarray) -> np.ndarray:
     """Wrenches w (N, 6) ``[f; m]`` moved into another frame: ``f' = R f``, ``m' = R m + r x f'``
     (the numpy form ``w[:, :3] @ R.T`` and ``np.cross(r, f')``, term by term; the products are
-    not handed to a multithreaded BLAS, whose start-up costs more than the work here)."""
+    not handed to a multithreaded BLAS, whose start-up costs more than the work here), into
+    ``out`` (N, 6), which may be w itself (each row is read before it is written)."""
     n = w.shape[0]
-    out = np.empty((n, 6))
     for k in range(n):
-        for i in range(3):
-            out[k, i] = R[i, 0] * w[k, 0] + R[i, 1] * w[k, 1] + R[i, 2] * w[k, 2]
-        f0, f1, f2 = out[k, 0], out[k, 1], out[k, 2]
+        w0, w1, w2, w3, w4, w5 = w[k, 0], w[k, 1], w[k, 2], w[k, 3], w[k, 4], w[k, 5]
+        f0 = R[0, 0] * w0 + R[0, 1] * w1 + R[0, 2] * w2
+        f1 = R[1, 0] * w0 + R[1, 1] * w1 + R[1, 2] * w2
+        f2 = R[2, 0] * w0 + R[2, 1] * w1 + R[2, 2] * w2
         c0 = r[1] * f2 - r[2] * f1
         c1 = r[2] * f0 - r[0] * f2
         c2 = r[0] * f1 - r[1] * f0
-        for i in range(3):
-            out[k, 3 + i] = R[i, 0] * w[k, 3] + R[i, 1] * w[k, 4] + R[i, 2] * w[k, 5]
-        out[k, 3] += c0
-        out[k, 4] += c1
-        out[k, 5] += c2
+        out[k, 0], out[k, 1], out[k, 2] = f0, f1, f2
+        out[k, 3] = (R[0, 0] * w3 + R[0, 1] * w4 + R[0, 2] * w5) + c0
+        out[k, 4] = (R[1, 0] * w3 + R[1, 1] * w4 + R[1, 2] * w5) + c1
+        out[k, 5] = (R[2, 0] * w3 + R[2, 1] * w4 + R[2, 2] * w5) + c2
     return out
 
 

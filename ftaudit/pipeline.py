@@ -249,11 +249,13 @@ def _analyze(
 
     t = time.perf_counter()
     say("aligning streams")
-    grid, f = align.align_joints(js, idx, cfg.alignment, reference)
-    findings += f
-    # the joint stream is on the grid now: an hour of it is 0.7 GB that nothing reads again
-    del js
+    # the joint stream is handed over (an hour of it is 0.7 GB that nothing reads again once
+    # it is on the grid): align frees each column as it is interpolated
     log = replace(log, joints={})
+    taken = [js]
+    del js
+    grid, f = align.align_joints(taken, idx, cfg.alignment, reference)
+    findings += f
     seconds["align"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -318,8 +320,10 @@ def _analyze(
             )
     del ws  # and so is the wrench stream
     log = replace(log, wrenches={})
-    res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid)
-    del expected  # the layouts keep meas and res; the prediction is their difference
+    # the residuals in the expected wrenches' memory (the layouts keep meas and res; the
+    # prediction is their difference)
+    res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid, overwrite=True)
+    del expected
     fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
     fit_j = fit(res.joints) if res.joints is not None else None
     fit_b = fit(res.base) if res.base is not None else None

@@ -44,9 +44,13 @@ class Layout:
         meas: np.ndarray,
         pred: np.ndarray,
         valid: np.ndarray,
+        *,
+        overwrite: bool = False,
     ) -> Layout:
-        """The layout of measured ``meas`` and predicted ``pred`` (M, m): res = meas - pred."""
-        return cls(channels, units, meas, meas - pred, valid)
+        """The layout of measured ``meas`` and predicted ``pred`` (M, m): res = meas - pred
+        (with ``overwrite``, made in pred's memory: pred is the residual afterwards)."""
+        res = np.subtract(meas, pred, out=pred) if overwrite else meas - pred
+        return cls(channels, units, meas, res, valid)
 
     def pred_rows(self, start: int = 0, stop: int | None = None) -> np.ndarray:
         """Rows start..stop-1 of the prediction, ``meas - res`` (a new array)."""
@@ -100,17 +104,31 @@ def compute_residuals(
     expected: Expected,
     joint_names: tuple[str, ...],
     base: WrenchGrid | None,
+    *,
+    overwrite: bool = False,
 ) -> Residuals:
-    """Residuals (7) and (8) for the layouts present in the log."""
+    """Residuals (7) and (8) for the layouts present in the log (with ``overwrite``, made in the
+    memory of ``expected``'s arrays, which are the residuals afterwards: an hour's layouts
+    are made without 0.36 GB more)."""
     joints = None
     if grid.tau is not None:
         joints = Layout.from_prediction(
-            joint_names, ("N m",) * len(joint_names), grid.tau, expected.tau, grid.valid
+            joint_names,
+            ("N m",) * len(joint_names),
+            grid.tau,
+            expected.tau,
+            grid.valid,
+            overwrite=overwrite,
         )
     base_layout = None
     if base is not None:
         base_layout = Layout.from_prediction(
-            BASE_CHANNELS, BASE_UNITS, base.wrench, expected.base, grid.valid & base.valid
+            BASE_CHANNELS,
+            BASE_UNITS,
+            base.wrench,
+            expected.base,
+            grid.valid & base.valid,
+            overwrite=overwrite,
         )
     return Residuals(t_ns=grid.t_ns, joints=joints, base=base_layout)
 
@@ -122,7 +140,6 @@ def fit_statistics(layout: Layout) -> ChannelFit:
     valid = np.ascontiguousarray(layout.valid, dtype=bool)
     n, mo = kernels.column_moments(
         np.ascontiguousarray(layout.res, dtype=np.float64),
-        np.ascontiguousarray(layout.pred, dtype=np.float64),  # made for this, then freed
         np.ascontiguousarray(layout.meas, dtype=np.float64),
         valid,
         bool(valid.all()),
