@@ -50,6 +50,7 @@ from ftaudit.residuals import Layout, Residuals
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
 ALLAN_GROUP = 4  # channels whose Allan increments are made in one read of the residuals
+DETECT_SPLIT = 100_000  # samples from which detection runs in two halves on two threads
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
 STATIC_LOAD_SAMPLES = 2000  # samples of the persistent-load fit
 STATIC_LOAD_ALPHA = 1e-6  # false-alarm probability of declaring a persistent load
@@ -380,12 +381,11 @@ def detect(
     windows per sample (relative to the alarm level).
 
     One compiled pass over the samples for every detector and window
-    (``kernels.window_alarms``; on one thread: the pass is bound by reading the sums, and two
-    threads with half of the windows each took longer together than one with all of them): the
-    detectors share their layouts' sums (the fused detector adds the joint and base terms), and
-    the statistic is never stored, only its maximum and the runs above the release level that
-    hold an alarm. :func:`detect_reference` is the plain
-    numpy form of one detector.
+    (``kernels.window_alarms``, the samples in two halves on two threads; two threads with half
+    of the windows each took longer together than one with all of them): the detectors share
+    their layouts' sums (the fused detector adds the joint and base terms), and the statistic
+    is never stored, only its maximum and the runs above the release level that hold an alarm.
+    :func:`detect_reference` is the plain numpy form of one detector.
     """
     names = list(C)
     groups: list[np.ndarray] = []
@@ -415,14 +415,25 @@ def detect(
     windows = np.array(th.windows, dtype=np.int64)
 
     t_max = np.empty((len(names), M))
-    cap = 4096
-    while True:
-        alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
-        count = kernels.window_alarms(Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks)
-        if count <= cap:
-            break
-        cap = count  # the maxima come out the same when run again
-    alarms, peaks = alarms[:count], peaks[:count]
+
+    def scan(k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
+        cap = 4096
+        while True:
+            alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
+            count = kernels.window_alarms(
+                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, k0, k1
+            )
+            if count <= cap:
+                return alarms[:count], peaks[:count]
+            cap = count  # the maxima come out the same when run again
+
+    # the samples in two halves on two threads (the kernel releases the GIL; a run open where
+    # the halves meet is the first half's), each writing its own part of the maxima
+    parts = [(0, M)] if M < DETECT_SPLIT else [(0, M // 2), (M // 2, M)]
+    with ThreadPoolExecutor(len(parts)) as pool:
+        found_parts = list(pool.map(lambda r: scan(*r), parts))
+    alarms = np.concatenate([p[0] for p in found_parts])
+    peaks = np.concatenate([p[1] for p in found_parts])
     order = np.lexsort((alarms[:, 2], alarms[:, 1], alarms[:, 0]))
     found: list[Detection] = []
     for i in order:

@@ -45,9 +45,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
-import pandas as pd
 
-from ftaudit import __version__
+from ftaudit import __version__, kernels
 from ftaudit.errors import ReportError
 from ftaudit.events import EventAnalysis
 from ftaudit.ingest.results import LayoutResults, Results, write_results
@@ -230,16 +229,22 @@ def residuals_table(
         if layout is None:
             continue
         # (n, m) -> (m, n) once, so that every column is contiguous
-        meas, pred, resid = (
-            np.ascontiguousarray(x.T)
-            for x in (layout.meas[rows], layout.pred_rows(start, stop), layout.res[rows])
-        )
+        meas, pred, resid = (np.empty((len(layout.channels), stop - start)) for _ in range(3))
+        kernels.columns(np.ascontiguousarray(layout.meas[rows], dtype=np.float64), meas)
+        kernels.columns(np.ascontiguousarray(layout.res[rows], dtype=np.float64), resid)
+        kernels.difference_columns(
+            np.ascontiguousarray(layout.meas[rows], dtype=np.float64),
+            np.ascontiguousarray(layout.res[rows], dtype=np.float64),
+            pred,
+        )  # the prediction, meas - res (residuals.Layout)
         for k, ch in enumerate(layout.channels):
             cols[f"{ch}_meas"], cols[f"{ch}_pred"], cols[f"{ch}_res"] = meas[k], pred[k], resid[k]
         cols[f"valid_{name}"] = layout.valid[rows]
     for f in ev.filters.values():
         out = f.run.outputs(("e", "b"), start, stop)
-        e, b = np.ascontiguousarray(out["e"].T), np.ascontiguousarray(out["b"].T)
+        e, b = (np.empty((len(f.layout.channels), stop - start)) for _ in range(2))
+        kernels.columns(out["e"], e)
+        kernels.columns(out["b"], b)
         for k, ch in enumerate(f.layout.channels):
             cols[f"{ch}_ext"] = e[k]
             cols[f"{ch}_bias"] = b[k]
@@ -266,6 +271,35 @@ class _HashingFile(io.RawIOBase):
         return self.size
 
 
+def pandas_schema(cols: dict[str, np.ndarray]) -> Any:
+    """The arrow schema ``pa.Schema.from_pandas(pd.DataFrame(cols), preserve_index=False)``
+    gives for columns of numpy bool, integer and float dtypes, pandas' metadata included, made
+    without importing pandas (0.3 s and 76 MB, which an analysis does not otherwise need)."""
+    import importlib.metadata
+
+    import pyarrow as pa
+
+    described = []
+    for name, x in cols.items():
+        if x.dtype.kind not in "bif":
+            raise TypeError(f"column {name!r}: dtype {x.dtype} has no pandas type here")
+        kind = "bool" if x.dtype.kind == "b" else str(x.dtype)
+        described.append(
+            {"name": name, "field_name": name, "pandas_type": kind, "numpy_type": str(x.dtype),
+             "metadata": None}
+        )  # fmt: skip
+    meta = {
+        "index_columns": [],
+        "column_indexes": [],
+        "columns": described,
+        "attributes": {},
+        "creator": {"library": "pyarrow", "version": pa.__version__},
+        "pandas_version": importlib.metadata.version("pandas"),
+    }
+    fields = [pa.field(name, pa.from_numpy_dtype(x.dtype)) for name, x in cols.items()]
+    return pa.schema(fields, metadata={b"pandas": json.dumps(meta).encode()})
+
+
 def write_residuals(
     path: Path, res: Residuals, ev: EventAnalysis, extra: dict[str, np.ndarray] | None = None
 ) -> str:
@@ -284,7 +318,7 @@ def write_residuals(
 
     M = res.t_ns.size
     head = residuals_table(res, ev, extra, 0, 0)
-    schema = pa.Schema.from_pandas(pd.DataFrame(head), preserve_index=False)
+    schema = pandas_schema(head)
 
     def column(x: np.ndarray) -> pa.Array:
         if x.dtype.kind == "f":

@@ -211,6 +211,25 @@ def bucket_minmax(
 
 
 @njit
+def columns(x: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = x.T``: the columns of x (n, m) as the rows of out (m, n), each contiguous (a
+    table's columns; numpy's transposed copy of a narrow array took seven times as long)."""
+    n, m = x.shape
+    for k in range(n):
+        for c in range(m):
+            out[c, k] = x[k, c]
+
+
+@njit
+def difference_columns(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = (x - y).T`` for x, y (n, m), element by element as ``x - y`` makes it."""
+    n, m = x.shape
+    for k in range(n):
+        for c in range(m):
+            out[c, k] = x[k, c] - y[k, c]
+
+
+@njit
 def masked_cumsum(z: np.ndarray, ok: np.ndarray, c0: int, c1: int) -> np.ndarray:
     """``C`` (M + 1, c1 - c0) of columns c0..c1-1 of z: ``C[0] = 0``,
     ``C[k + 1] = C[k] + (z[k] if ok[k] else 0)``, in np.cumsum's order (``C[1]`` is the first
@@ -349,23 +368,27 @@ def window_alarms(
     t_max: np.ndarray,
     runs: np.ndarray,
     peaks: np.ndarray,
+    k0: int,
+    k1: int,
 ) -> int:
     """The GLR of a mean shift over windows of n samples (events.window_statistic) of several
-    detectors, without storing it.
+    detectors, without storing it, for the samples k0..k1-1.
 
     Ca (M + 1, ma), Cb (M + 1, mb): cumulative sums of two channel groups (Cb may have no
     columns); detector d sums the groups ``use[d]`` (D, 2) bool over its valid counts
     ``cvs[d]`` (D, M + 1): ``T = sum_c (C[k + 1, c] - C[k + 1 - n, c])^2 / count`` (0 where
     fewer than half the window is valid). ``on``, ``off`` (D, W): alarm and release levels per
-    detector and window. Writes ``t_max`` (D, M): ``max(0, max_w T / on)``, and the runs of
-    ``T > off`` that hold an alarm (``T > on``) into ``runs`` (R, 5) int64 [detector, window,
-    first sample, last sample, first alarm] and ``peaks`` (R,) float64 peak T, as many as fit,
-    in the order they end; returns how many there are (call again with larger buffers when
-    that is more than R: the maxima come out the same).
+    detector and window. Writes ``t_max[:, k0:k1]`` (D, M): ``max(0, max_w T / on)``, and the
+    runs of ``T > off`` that hold an alarm (``T > on``) and begin in k0..k1-1 into ``runs``
+    (R, 5) int64 [detector, window, first sample, last sample, first alarm] and ``peaks`` (R,)
+    float64 peak T, as many as fit, in the order they end; returns how many there are (call
+    again with larger buffers when that is more than R: the maxima come out the same). A run
+    open at k1 is followed to its end; one open at k0 is the previous samples' (so that parts
+    of the samples on two threads find together what one pass over all of them finds).
 
     One pass over the samples with the windows inside it: the sums at k + 1 are read once for
     every window, and those at k + 1 - n are a window back, still in the cache (a pass per
-    window read the sums five times from memory: 0.6 s an hour, against 0.2 s so).
+    window read the sums five times from memory: 0.6 s an hour, against 0.3 s so).
     """
     M = Ca.shape[0] - 1
     ma = Ca.shape[1]
@@ -375,10 +398,13 @@ def window_alarms(
     cap = peaks.size
     count = 0
     # per detector and window: the open run above the release level (first sample, first
-    # alarm, peak)
-    k1 = np.full((D, W), -1, dtype=np.int64)
+    # alarm, peak), and whether the samples are still in a run open before k0
+    start = np.full((D, W), -1, dtype=np.int64)
     first = np.empty((D, W), dtype=np.int64)
     peak = np.empty((D, W))
+    before = np.zeros((D, W), dtype=np.bool_)
+    open_runs = np.zeros(D, dtype=np.int64)
+    open_before = np.zeros(D, dtype=np.int64)
     best = np.zeros(D)
     inv_on = 1.0 / on
     # a window's T / on above quiet[d] may be above its release level (off / on, lowered by a
@@ -386,7 +412,6 @@ def window_alarms(
     quiet = np.empty(D)
     for d in range(D):
         quiet[d] = np.min(off[d] * inv_on[d]) * (1.0 - 1e-6)
-    open_runs = np.zeros(D, dtype=np.int64)
     need = np.empty(W)
     for w in range(W):
         need[w] = max(1, windows[w] // 2)
@@ -394,7 +419,11 @@ def window_alarms(
     lo = np.zeros(W, dtype=np.int64)
     na = np.empty(W)
     nb = np.empty(W)
-    for k in range(M + 1):
+    for k in range(max(k0 - 1, 0), M + 1):
+        probe = k < k0  # the sample before k0: which runs are open there
+        tail = k >= k1  # past k1: only the runs still open
+        if tail and open_runs.sum() == 0:
+            break
         na[:] = 0.0
         nb[:] = 0.0
         if k < M:
@@ -427,31 +456,44 @@ def window_alarms(
                     top = max(top, T * inv_on[d, w])
                 Tw[w] = T
             best[d] = top
-            if open_runs[d] == 0 and best[d] <= quiet[d]:
+            if probe:
+                for w in range(W):
+                    before[d, w] = Tw[w] > off[d, w]
+                    open_before[d] += before[d, w]
+                continue
+            if open_runs[d] == 0 and open_before[d] == 0 and best[d] <= quiet[d]:
                 continue  # no window above its release level, no run open: the common case
             for w in range(W):
                 T = Tw[w]
                 if k < M and T > off[d, w]:
-                    if k1[d, w] < 0:
-                        k1[d, w], first[d, w], peak[d, w] = k, -1, T
+                    if before[d, w]:
+                        continue  # the previous samples' run
+                    if start[d, w] < 0:
+                        if tail:
+                            continue  # a run beginning at k1 or later is the next part's
+                        start[d, w], first[d, w], peak[d, w] = k, -1, T
                         open_runs[d] += 1
                     elif T > peak[d, w]:
                         peak[d, w] = T
                     if first[d, w] < 0 and T > on[d, w]:
                         first[d, w] = k
-                elif k1[d, w] >= 0:
-                    if first[d, w] >= 0:
-                        if count < cap:
-                            runs[count, 0] = d
-                            runs[count, 1] = w
-                            runs[count, 2] = k1[d, w]
-                            runs[count, 3] = k - 1
-                            runs[count, 4] = first[d, w]
-                            peaks[count] = peak[d, w]
-                        count += 1
-                    k1[d, w] = -1
-                    open_runs[d] -= 1
-        if k < M:
+                else:
+                    if before[d, w]:
+                        before[d, w] = False
+                        open_before[d] -= 1
+                    if start[d, w] >= 0:
+                        if first[d, w] >= 0:
+                            if count < cap:
+                                runs[count, 0] = d
+                                runs[count, 1] = w
+                                runs[count, 2] = start[d, w]
+                                runs[count, 3] = k - 1
+                                runs[count, 4] = first[d, w]
+                                peaks[count] = peak[d, w]
+                            count += 1
+                        start[d, w] = -1
+                        open_runs[d] -= 1
+        if k0 <= k < k1:
             for d in range(D):
                 t_max[d, k] = best[d]
     return count

@@ -206,13 +206,24 @@ def bias_figure(
 
 
 def filter_figures(
-    t_s: np.ndarray, f: LayoutFilter, spans: list[tuple[float, float]], title: str
-) -> dict[str, str]:
-    """The external-effect and bias figures of one layout's filter, from one recomputation of
-    its outputs (a slice at a time)."""
+    t_s: np.ndarray,
+    f: LayoutFilter,
+    spans: list[tuple[float, float]],
+    title: str,
+    mask: np.ndarray | None = None,
+) -> tuple[dict[str, str], tuple[np.ndarray, int, int] | None]:
+    """The external-effect and bias figures of one layout's filter, and with the event ``mask``
+    its :func:`nis_series` too, from one recomputation of its outputs (a slice at a time)."""
+    dt = float(f.run.dt)
+    n = max(1, round(1.0 / dt))
+    nis = np.empty(f.run.samples) if mask is not None else None
+    names = ("e", "b", "var_b", "nu", "S") if nis is not None else ("e", "b", "var_b")
 
     def rows(a: int, b: int) -> list[np.ndarray]:
-        out = f.run.outputs(("e", "b", "var_b"), a, b)
+        out = f.run.outputs(names, a, b)
+        if nis is not None:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                nis[a:b] = np.sum(out["nu"] ** 2 / out["S"], axis=1)
         two_sd = 2 * np.sqrt(np.maximum(out["var_b"], 0))
         # the external effect is NaN where the layout is not valid; the bias band everywhere
         e = _masked(out["e"], f.layout.valid[a:b])
@@ -221,10 +232,23 @@ def filter_figures(
     m = len(f.layout.channels)
     tt, yy = decimate_columns(t_s, rows)
     e, lo, hi, b = (yy[:, i * m : (i + 1) * m] for i in range(4))
-    return {
+    figures = {
         f"ext_{f.name}": external_figure(tt, e, f, spans, title),
         f"bias_{f.name}": bias_figure(tt, lo, hi, b, f, title),
     }
+    if nis is None or mask is None:
+        return figures, None
+    return figures, (_second_means(nis, mask, n), n, m)
+
+
+def _second_means(nis: np.ndarray, mask: np.ndarray, n: int) -> np.ndarray:
+    """Means of the per-sample NIS over blocks of n samples, contact-free and finite ones only
+    (NaN where there are none)."""
+    nb = nis.size // n
+    x = np.where(mask[: nb * n] | ~np.isfinite(nis[: nb * n]), np.nan, nis[: nb * n])
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.asarray(np.nanmean(x.reshape(-1, n), axis=1))
 
 
 def detection_figure(
@@ -263,7 +287,8 @@ def detection_figure(
 def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray, int, int]:
     """1 s means of the per-sample NIS over contact-free samples (NaN where there are none),
     the samples per mean and the layout's channels (the NIS's expected value); the filter's nu
-    and S are recomputed a few seconds at a time."""
+    and S are recomputed a few seconds at a time. The plain form: the report makes the series
+    beside the filter figures (:func:`filter_figures`), from their recomputation."""
     m = len(f.layout.channels)
     n = max(1, round(1.0 / dt))
     nb = f.run.samples // n
@@ -388,17 +413,20 @@ def figure_jobs(a: Analysis) -> list[FigureJob]:
     ev = a.events
     spans = [(e.t_start_s, e.t_end_s) for e in ev.events]
     titles = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
-    dt = a.grid.period_ns * 1e-9
-    for name, f in ev.filters.items():
-        jobs.append((f"filter_{name}", functools.partial(filter_figures, t_s, f, spans,
-                                                          titles[name])))  # fmt: skip
     if ev.filters:
 
-        def detection() -> str:
-            nis = {name: nis_series(f, ev.mask, dt) for name, f in ev.filters.items()}
-            return detection_figure(t_s, ev.statistic, nis, spans)
+        def filters() -> dict[str, str]:
+            # one recomputation of each filter's outputs gives its figures and its NIS series
+            out: dict[str, str] = {}
+            nis = {}
+            for name, f in ev.filters.items():
+                figs, nis[name] = filter_figures(t_s, f, spans, titles[name], ev.mask)
+                out.update(figs)
+            series = {name: x for name, x in nis.items() if x is not None}
+            out["detection"] = detection_figure(t_s, ev.statistic, series, spans)
+            return out
 
-        jobs.append(("detection", detection))
+        jobs.append(("filters", filters))
     if res.joints is not None:
         jobs.append(
             ("observability", functools.partial(observability_figure, t_s, a.observability,
@@ -416,7 +444,7 @@ def figure_jobs(a: Analysis) -> list[FigureJob]:
     return jobs
 
 
-_COSTLY = ("joints", "filter_joints", "detection", "base", "filter_base")  # recompute or decimate
+_COSTLY = ("filters", "joints", "base")  # recompute or decimate
 _FORKED_JOBS: list[FigureJob] = []  # the jobs a forked worker inherits (nothing is pickled)
 
 

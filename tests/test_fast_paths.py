@@ -12,6 +12,7 @@ identical.
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 from dataclasses import fields, replace
@@ -318,6 +319,52 @@ def test_detection_equals_the_reference_per_detector():
     a, b = 2900, 5000
     assert events.partition(C["fused"], a, b, 60.0) == events.partition(Cf, a, b, 60.0, True)
     assert events.partition(Cj, 0, M - 1, 60.0) == events.partition(Cj, 0, M - 1, 60.0, True)
+
+
+def test_detection_in_parts_equals_one_pass(monkeypatch):
+    """The samples split in parts (as detect splits them over two threads), cut inside events
+    and between them: the same runs and maxima as one pass over all of them."""
+    rng = np.random.default_rng(21)
+    M = 30_000
+    wj, wb = rng.standard_normal((M, 3)), rng.standard_normal((M, 2))
+    for a, n, s in ((3000, 300, 1.2), (15_000, 2500, 0.25), (24_000, 20, 4.0)):
+        wj[a : a + n] += s
+        wb[a : a + n] -= s / 2
+    v = rng.random(M) > 0.01
+    wj[~v], wb[~v] = 0.0, 0.0
+    Cj, cv = events.cumulative(wj, v)
+    Cb, _ = events.cumulative(wb, v)
+    cvs = np.stack([cv, cv, cv])
+    use = np.array([[True, False], [False, True], [True, True]])
+    windows = np.array([5, 20, 100, 500, 2000])
+    on = np.tile([[25.0], [20.0], [35.0]], (1, 5))
+    off = 0.6 * on
+
+    def scan(bounds: list[int]) -> tuple[np.ndarray, set[tuple[Any, ...]]]:
+        t_max, found = np.full((3, M), np.nan), set()
+        for k0, k1 in itertools.pairwise(bounds):
+            runs, peaks = np.empty((500, 5), dtype=np.int64), np.empty(500)
+            n = kernels.window_alarms(Cj, Cb, cvs, use, windows, on, off, t_max, runs, peaks,
+                                      k0, k1)  # fmt: skip
+            assert n <= 500
+            found |= {(*map(int, r), float(p)) for r, p in zip(runs[:n], peaks[:n], strict=True)}
+        return t_max, found
+
+    one_max, one = scan([0, M])
+    assert len(one) > 10 and np.isfinite(one_max).all()
+    for bounds in ([0, 3100, M], [0, 15_800, M], [0, 16_000, 24_010, M], [0, 1, M - 1, M]):
+        t_max, found = scan(bounds)
+        assert found == one, bounds
+        assert np.array_equal(t_max, one_max), bounds
+    # and through detect, with the split at 100 samples
+    C = {"joints": events.Cumulative((Cj,), cv)}
+    th = events.thresholds({"joints": 3}, 1000.0, (0.005, 0.02, 0.1, 0.5, 2.0),
+                           CellConfig().detection)  # fmt: skip
+    whole = events.detect(C, th)
+    monkeypatch.setattr(events, "DETECT_SPLIT", 100)
+    halves = events.detect(C, th)
+    assert halves[0] == whole[0] and len(whole[0]) > 2
+    assert np.array_equal(halves[1]["joints"], whole[1]["joints"])
 
 
 @pytest.mark.parametrize("M", [60_000, 300, 35])  # 35: too short for 10 ms blocks
