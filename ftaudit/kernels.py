@@ -230,6 +230,38 @@ def difference_columns(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit
+def filter_bands(
+    e: np.ndarray,
+    b: np.ndarray,
+    var_b: np.ndarray,
+    nu: np.ndarray,
+    S: np.ndarray,
+    valid: np.ndarray,
+    e_out: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    nis: np.ndarray,
+) -> None:
+    """What the report plots of a filter's outputs (n, m), in one pass: ``e_out`` = e, NaN where
+    not ``valid``; ``lo``, ``hi`` = b -/+ 2 sqrt(max(var_b, 0)); and, when ``nis`` has n
+    entries, the NIS ``sum_c nu^2 / S`` per sample (numpy's ``np.sum(nu ** 2 / S, axis=1)``,
+    in its order)."""
+    n, m = e.shape
+    with_nis = nis.size == n
+    for k in range(n):
+        acc = 0.0
+        for c in range(m):
+            e_out[k, c] = e[k, c] if valid[k] else np.nan
+            two_sd = 2 * np.sqrt(max(var_b[k, c], 0.0))
+            lo[k, c] = b[k, c] - two_sd
+            hi[k, c] = b[k, c] + two_sd
+            if with_nis:
+                acc += nu[k, c] * nu[k, c] / S[k, c]
+        if with_nis:
+            nis[k] = acc
+
+
+@njit
 def masked_cumsum(z: np.ndarray, ok: np.ndarray, c0: int, c1: int) -> np.ndarray:
     """``C`` (M + 1, c1 - c0) of columns c0..c1-1 of z: ``C[0] = 0``,
     ``C[k + 1] = C[k] + (z[k] if ok[k] else 0)``, in np.cumsum's order (``C[1]`` is the first

@@ -217,17 +217,19 @@ def filter_figures(
     dt = float(f.run.dt)
     n = max(1, round(1.0 / dt))
     nis = np.empty(f.run.samples) if mask is not None else None
+    valid = np.ascontiguousarray(f.layout.valid, dtype=bool)
     names = ("e", "b", "var_b", "nu", "S") if nis is not None else ("e", "b", "var_b")
 
     def rows(a: int, b: int) -> list[np.ndarray]:
         out = f.run.outputs(names, a, b)
-        if nis is not None:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                nis[a:b] = np.sum(out["nu"] ** 2 / out["S"], axis=1)
-        two_sd = 2 * np.sqrt(np.maximum(out["var_b"], 0))
         # the external effect is NaN where the layout is not valid; the bias band everywhere
-        e = _masked(out["e"], f.layout.valid[a:b])
-        return [e, out["b"] - two_sd, out["b"] + two_sd, out["b"]]
+        e, lo, hi = (np.empty_like(out["e"]) for _ in range(3))
+        nu, S = (out["nu"], out["S"]) if nis is not None else (out["e"], out["e"])
+        kernels.filter_bands(
+            out["e"], out["b"], out["var_b"], nu, S, valid[a:b], e, lo, hi,
+            nis[a:b] if nis is not None else np.empty(0),
+        )  # fmt: skip
+        return [e, lo, hi, out["b"]]
 
     m = len(f.layout.channels)
     tt, yy = decimate_columns(t_s, rows)

@@ -471,3 +471,17 @@ def test_decimated_columns_equal_the_reduceat_reference(n):
     # rows given as a list of column blocks: the same points
     t2, y2 = report.decimate_columns(t, lambda a, b: [y[a:b, :1], y[a:b, 1:]], valid)
     assert np.array_equal(t2, tt) and np.array_equal(y2, yy, equal_nan=True)
+
+
+def test_filter_bands_is_the_numpy_expressions():
+    rng = np.random.default_rng(22)
+    n, m = 5000, 7
+    e, b, nu = (rng.standard_normal((n, m)) for _ in range(3))
+    var_b, S = rng.standard_normal((n, m)), rng.random((n, m)) + 0.1
+    valid = rng.random(n) > 0.1
+    e_out, lo, hi, nis = np.empty((n, m)), np.empty((n, m)), np.empty((n, m)), np.empty(n)
+    kernels.filter_bands(e, b, var_b, nu, S, valid, e_out, lo, hi, nis)
+    two_sd = 2 * np.sqrt(np.maximum(var_b, 0))
+    assert np.array_equal(e_out, np.where(valid[:, None], e, np.nan), equal_nan=True)
+    assert np.array_equal(lo, b - two_sd) and np.array_equal(hi, b + two_sd)
+    assert np.array_equal(nis, np.sum(nu**2 / S, axis=1))
