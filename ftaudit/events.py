@@ -375,7 +375,7 @@ class Detection:
 
 
 def detect(
-    C: dict[str, Cumulative], th: Thresholds, t_max: np.ndarray | None = None
+    C: dict[str, Cumulative], th: Thresholds
 ) -> tuple[list[Detection], dict[str, np.ndarray]]:
     """Events seen by each detector (from its cumulative sums), and its largest statistic over
     windows per sample (relative to the alarm level).
@@ -414,8 +414,7 @@ def detect(
     off = np.array([th.off[n] for n in names], dtype=float)
     windows = np.array(th.windows, dtype=np.int64)
 
-    if t_max is None or t_max.shape != (len(names), M):
-        t_max = np.empty((len(names), M))  # else the given array (a previous pass's) is reused
+    t_max = np.empty((len(names), M))
 
     def scan(k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
         cap = 4096
@@ -856,16 +855,12 @@ def _track(
     params: dict[str, kalman.FilterParams],
     cumulative: bool,
     nis: bool,
-    reuse: dict[str, np.ndarray] | None = None,
 ) -> kalman.FilterTrack:
-    """The layout's filter run as a track; with ``nis``, the block sums its NIS check needs;
-    the cumulative sums made in ``reuse[name]`` when given (a previous pass's)."""
+    """The layout's filter run as a track; with ``nis``, the block sums its NIS check needs."""
     block = max(1, round(NOISE_BLOCK_S / dt)) if nis else 0
-    out = (reuse or {}).get(name)
     return kalman.track_filter(
-        lay.res, mask, lay.valid, dt, params[name], cumulative=cumulative, block=block,
-        cum_out=out,
-    )  # fmt: skip
+        lay.res, mask, lay.valid, dt, params[name], cumulative=cumulative, block=block
+    )
 
 
 def _detect_reference(
@@ -933,8 +928,9 @@ def analyse_events(
     converged = False
     runs: dict[str, kalman.FilterTrack] = {}
     # the valid counts of the detectors as rows of one array, which detect() uses as it is
-    # (the same in every pass), and the arrays every pass makes its sums and maxima in (made
-    # once: new memory costs page faults, 0.25 s a pass for an hour's sums)
+    # (the same in every pass). Each pass's sums and maxima are made anew: kept from the previous
+    # pass (no page faults), they were held beside the noise estimate's buffers, and an hour's
+    # peak grew by 0.25 GB
     cvs = np.zeros((0, M + 1))
     if not reference:
         valid = [lay.valid for lay in layouts.values()]
@@ -944,8 +940,6 @@ def analyse_events(
         for row, v in zip(cvs, valid, strict=True):
             np.cumsum(v, out=row[1:])
         del valid
-    sums: dict[str, np.ndarray] = {}
-    t_max: np.ndarray | None = None
     for attempt in range(1, dcfg.passes + 1):
         passes = attempt
         runs = {}
@@ -970,15 +964,13 @@ def analyse_events(
         else:
             # no NIS block sums: only the reported run's are checked (an hour: 73 MiB, 0.08 s)
             track = functools.partial(
-                _track, mask=mask, dt=dt, params=params, cumulative=True, nis=False, reuse=sums
+                _track, mask=mask, dt=dt, params=params, cumulative=True, nis=False
             )
             runs = per_layout(track, layouts)
-            sums = {name: _cum(r) for name, r in runs.items()}
-            C = {name: Cumulative((sums[name],), cvs[i]) for i, name in enumerate(layouts)}
+            C = {name: Cumulative((_cum(runs[name]),), cvs[i]) for i, name in enumerate(layouts)}
             if "fused" in dof:
                 C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
-            found, stat = detect(C, th, t_max)
-            t_max = next(iter(stat.values())).base if stat else None
+            found, stat = detect(C, th)
             quiet = {name: kalman.OutputWindow(r, ("nu_q", "S_q")) for name, r in runs.items()}
         # a segment mostly inside the span the run had frozen is tested against the bias error
         # its samples share (a stretch masked only because the previous pass's bias absorbed
@@ -993,7 +985,7 @@ def analyse_events(
         converged = changed <= CONVERGED_FRACTION * max(int(mask.sum()), 1)
         if converged:
             break
-    del sums, cvs
+    del cvs
     # the reported filter must be the one run with the reported mask, with its NIS block sums
     # (the passes' runs have none; with an unchanged mask, the same run again)
     runs = {}

@@ -522,19 +522,14 @@ def track_filter(
     *,
     cumulative: bool = False,
     block: int = 0,
-    cum_out: np.ndarray | None = None,
 ) -> FilterTrack:
     """Run :func:`run_filter`'s filter and keep a :class:`FilterTrack` instead of every output
     (with ``cumulative``, the cumulative sums of the normalised quiet innovation, (M + 1, m);
-    with ``block`` n > 0, the block sums of the update's normalised innovations; ``cum_out``: an
-    (M + 1, m) float64 C array to make the cumulative sums in, e.g. the previous run's).
+    with ``block`` n > 0, the block sums of the update's normalised innovations).
     The validated arrays are kept by reference: do not change z, event or valid afterwards."""
     zf, ev, va, dt_f, p = _validated(z, event, valid, dt, params)
     M, m = zf.shape
-    cum = None
-    if cumulative:
-        reuse = cum_out is not None and cum_out.shape == (M + 1, m) and cum_out.flags.c_contiguous
-        cum = cum_out if reuse else np.empty((M + 1, m))
+    cum = np.empty((M + 1, m)) if cumulative else None
     if cum is not None:
         cum[0] = 0.0
     checkpoints = np.empty((-(-M // CHECKPOINT), len(_STATE), m))

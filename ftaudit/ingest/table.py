@@ -19,14 +19,19 @@ from __future__ import annotations
 
 from collections.abc import Collection, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from ftaudit.errors import InputError
 from ftaudit.ingest.columns import JOINT_STATE, WRENCH_STAMPED
 from ftaudit.ingest.formats import Span, cannot_read, describe, make_index
 from ftaudit.records import JointStream, Log, LogFormat, LogIndex, WrenchStream
+
+if TYPE_CHECKING:
+    import pandas as pd
+# pandas is imported where a table is read or written: it costs 0.3 s and 76 MB to import, which
+# the analysis of a bag or MCAP file does not need
 
 JOINT_TOPIC = "/joint_states"
 WRENCH_TOPIC = "/base_wrench"
@@ -36,6 +41,8 @@ _SUFFIXES = {"pos": 0, "vel": 1, "eff": 2}
 
 
 def _read(path: Path, fmt: LogFormat) -> pd.DataFrame:
+    import pandas as pd
+
     try:
         if fmt is LogFormat.CSV:
             return pd.read_csv(path)
@@ -50,6 +57,8 @@ def _read(path: Path, fmt: LogFormat) -> pd.DataFrame:
 
 
 def _time_ns(path: Path, df: pd.DataFrame) -> np.ndarray:
+    import pandas as pd
+
     for name in TIME_COLUMNS:
         if name in df.columns:
             col = df[name]
@@ -177,6 +186,8 @@ def write_table(
     for ws in wrenches:
         for k, name in enumerate(WRENCH_COLUMNS):
             columns[name] = ws.wrench[:, k]
+    import pandas as pd
+
     df = pd.DataFrame(columns)
     try:
         if fmt is LogFormat.CSV:
