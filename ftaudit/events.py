@@ -928,15 +928,15 @@ def analyse_events(
     converged = False
     runs: dict[str, kalman.FilterTrack] = {}
     # the valid counts of the detectors as rows of one array, which detect() uses as it is
-    # (the same in every pass). Each pass's sums and maxima are made anew: kept from the previous
-    # pass (no page faults), they were held beside the noise estimate's buffers, and an hour's
-    # peak grew by 0.25 GB
-    cvs = np.zeros((0, M + 1))
+    # (the same in every pass; int32: half the memory of float64, the same statistic). Each
+    # pass's sums and maxima are made anew: kept from the previous pass (no page faults), they
+    # were held beside the noise estimate's buffers, and an hour's peak grew by 0.25 GB
+    cvs = np.zeros((0, M + 1), dtype=np.int32)
     if not reference:
         valid = [lay.valid for lay in layouts.values()]
         if "fused" in dof:
             valid.append(layouts["joints"].valid & layouts["base"].valid)
-        cvs = np.zeros((len(valid), M + 1))
+        cvs = np.zeros((len(valid), M + 1), dtype=np.int32 if M < 2**31 else np.int64)
         for row, v in zip(cvs, valid, strict=True):
             np.cumsum(v, out=row[1:])
         del valid
