@@ -209,7 +209,7 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     atomic_write(path, lambda p: write_text(p, text))
 
 
-ROW_GROUP = 1 << 18  # rows of residuals.parquet made and written at a time
+ROW_GROUP = 1 << 17  # rows of residuals.parquet made and written at a time (an hour: 28 groups)
 
 
 def residuals_table(
