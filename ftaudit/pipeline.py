@@ -325,8 +325,9 @@ def _analyze(
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid, overwrite=True)
     del expected
     fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
-    fit_j = fit(res.joints) if res.joints is not None else None
-    fit_b = fit(res.base) if res.base is not None else None
+    layouts = {n: lay for n, lay in (("joints", res.joints), ("base", res.base)) if lay is not None}
+    fits = events.per_layout(lambda _name, lay: fit(lay), layouts)  # the layouts on two threads
+    fit_j, fit_b = fits.get("joints"), fits.get("base")
     findings += fit_findings(fit_j, "joints") + fit_findings(fit_b, "base")
     if res.joints is None:
         findings.append(
@@ -364,7 +365,6 @@ def _analyze(
 
     t = time.perf_counter()
     say("noise study")
-    layouts = {n: lay for n, lay in (("joints", res.joints), ("base", res.base)) if lay is not None}
 
     def study_of(name: str, lay: residuals.Layout) -> noise.LayoutNoise:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
