@@ -226,12 +226,23 @@ def _interp_rows(
     ts: np.ndarray, values: np.ndarray, rows: np.ndarray, cols: np.ndarray, grid: np.ndarray
 ) -> np.ndarray:
     """``_interp(ts, values[rows][:, cols], grid)`` (the same numbers) in one compiled pass,
-    without copying the rows and columns first; ``grid`` sorted."""
-    return np.asarray(
-        kernels.interp_columns(
-            ts, values, rows.astype(np.int64), np.asarray(cols, dtype=np.int64), grid
-        )
-    )
+    without copying the rows and columns first; ``grid`` sorted. A long grid in two halves on
+    two threads (the kernel releases the GIL)."""
+    rows, cols = rows.astype(np.int64), np.asarray(cols, dtype=np.int64)
+    out = np.empty((grid.size, cols.size))
+    M = grid.size
+    parts = [(0, M)] if M < INTERP_SPLIT else [(0, M // 2), (M // 2, M)]
+    with ThreadPoolExecutor(len(parts)) as pool:
+        done = [
+            pool.submit(kernels.interp_span, ts, values, rows, cols, grid, out, i0, i1)
+            for i0, i1 in parts
+        ]
+        for f in done:
+            f.result()
+    return out
+
+
+INTERP_SPLIT = 200_000  # grid samples from which interpolation runs in two halves
 
 
 # a grid longer than MAX_GRID_SAMPLES and MAX_GRID_FACTOR times the usable samples is mostly

@@ -42,13 +42,41 @@ def interp_columns(
     arithmetic for each point (value at a knot; ``slope * (x - x_j) + y_j`` between knots, the
     other knot's form where that is NaN; the first or last value outside).
     """
-    M = t.size
+    out = np.empty((t.size, cols.size))
+    interp_span(ts, values, rows, cols, t, out, 0, t.size)
+    return out
+
+
+@njit
+def interp_span(
+    ts: np.ndarray,
+    values: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    t: np.ndarray,
+    out: np.ndarray,
+    i0: int,
+    i1: int,
+) -> None:
+    """Rows i0..i1-1 of :func:`interp_columns` into ``out`` (M, len(cols)) (so that two threads
+    can make the two halves of the times): the same numbers, the knot before t[i0] found by
+    bisection, the rest by the same walk."""
     n = ts.size
     k = cols.size
-    out = np.empty((M, k))
     t0 = ts[0]
     j = -1
-    for i in range(M):
+    if i0 < i1:
+        # the last knot at or before t[i0] (-1 when there is none), as the walk would find it
+        x = np.float64(t[i0] - t0)
+        a, b = 0, n  # ts[:a] are at or before x, ts[b:] after it
+        while a < b:
+            mid = (a + b) // 2
+            if np.float64(ts[mid] - t0) <= x:
+                a = mid + 1
+            else:
+                b = mid
+        j = a - 1
+    for i in range(i0, i1):
         x = np.float64(t[i] - t0)
         while j + 1 < n and np.float64(ts[j + 1] - t0) <= x:
             j += 1
@@ -76,7 +104,6 @@ def interp_columns(
                         if np.isnan(y) and yj == yj1:
                             y = yj
                     out[i, c] = y
-    return out
 
 
 @njit

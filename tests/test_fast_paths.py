@@ -124,6 +124,15 @@ def test_interp_columns_is_np_interp():
     got = align._interp_rows(ts, values, rows, cols, grid)
     want = align._interp(ts, values[rows][:, cols], grid)
     assert np.array_equal(got, want)
+    # in spans (as two threads make the halves of a long grid), cut before the first knot, on a
+    # knot, between knots and after the last
+    on_knot = int(np.searchsorted(grid, ts[700]))
+    for cuts in ([0, 1, grid.size], [0, on_knot, grid.size], [0, 2600, 4000, grid.size - 1,
+                 grid.size]):  # fmt: skip
+        out = np.full(want.shape, np.nan)
+        for i0, i1 in itertools.pairwise(cuts):
+            kernels.interp_span(ts, values, rows.astype(np.int64), cols, grid, out, i0, i1)
+        assert np.array_equal(out, want), cuts
 
 
 @pytest.mark.parametrize(
