@@ -593,7 +593,7 @@ def floors(samples: int, passes: int) -> dict[str, str]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from ftaudit import align, dynamics, events, kalman, kernels, model
+    from ftaudit import align, dynamics, events, kalman, model
     from ftaudit.config import CellConfig
 
     n = 200_000
@@ -615,7 +615,7 @@ def floors(samples: int, passes: int) -> dict[str, str]:
             times.append(time.perf_counter() - t)
         return min(times) * scale
 
-    interp = best(lambda: kernels.interp_columns(ts, q, np.arange(n), cols, ts + 300_000))
+    interp = best(lambda: align._interp_rows(ts, q, np.arange(n), cols, ts + 300_000))
     savgol = best(lambda: align._savgol(v, 51, 3, 1, 1e-3))
     rnea = best(lambda: dynamics.expected_wrenches(robot, q, v, a))
     track = best(lambda: kalman.track_filter(

@@ -393,11 +393,7 @@ def identify(
         layouts = None if layout == "both" else (layout,)
         est = pipeline.identify_payload(logs, cfg, layouts, progress=say, segments=segments)
     info = _identify_info(ident.estimate_dict(est), logs)
-    with outputs:
-        outputs.stage("payload.toml", lambda p: export.write_text(p, ident.cell_fragment(est)))
-        outputs.stage("identify.json", lambda p: export.write_summary(p, info))
-        _stage_identify_report(outputs, info, est)
-        outputs.commit()
+    _write_identified(outputs, {"payload.toml": ident.cell_fragment(est)}, info, est)
     headline = (
         f"payload {est.mass:.4g} kg ± {est.mass_std:.2g}, COM "
         f"[{', '.join(f'{c * 1e3:.1f}' for c in est.com)}] mm (EE frame), "
@@ -426,12 +422,7 @@ def _identify_model(
     info = _identify_info(ident.model_dict(est), logs)
     info["urdf"] = "model.urdf"
     fragment = ident.model_fragment(est, "model.urdf", nominal.ee_frame)
-    with outputs:
-        outputs.stage("model.urdf", lambda p: export.write_text(p, urdf))
-        outputs.stage("model.toml", lambda p: export.write_text(p, fragment))
-        outputs.stage("identify.json", lambda p: export.write_summary(p, info))
-        _stage_identify_report(outputs, info, est)
-        outputs.commit()
+    _write_identified(outputs, {"model.urdf": urdf, "model.toml": fragment}, info, est)
     headline = (
         f"{len(est.base)} identifiable parameter combinations of {nominal.dof} links "
         f"({len(est.base) - len(est.not_excited)} excited), {est.method}, {est.samples} "
@@ -467,13 +458,20 @@ def _identify_info(info: dict[str, Any], logs: list[Path]) -> dict[str, Any]:
             "command": ["ftaudit", *sys.argv[1:]]}  # fmt: skip
 
 
-def _stage_identify_report(outputs: Any, info: dict[str, Any], est: Any) -> None:
-    from ftaudit import report
+def _write_identified(outputs: Any, texts: dict[str, str], info: dict[str, Any], est: Any) -> None:
+    """identify's outputs, all or nothing: ``texts`` (name -> content), identify.json and
+    report.html."""
+    from ftaudit import export, report
 
-    outputs.stage(
-        "report.html",
-        lambda p: report.write_identify_report(p, info, est.checks, est.heldout, est.offsets),
-    )
+    with outputs:
+        for name, text in texts.items():
+            outputs.stage(name, lambda p, text=text: export.write_text(p, text))
+        outputs.stage("identify.json", lambda p: export.write_summary(p, info))
+        outputs.stage(
+            "report.html",
+            lambda p: report.write_identify_report(p, info, est.checks, est.heldout, est.offsets),
+        )
+        outputs.commit()
 
 
 def _samples_from(

@@ -891,15 +891,6 @@ def _cum(run: kalman.FilterTrack) -> np.ndarray:
     return run.cum
 
 
-def _layouts(res: Residuals) -> dict[str, Layout]:
-    out = {}
-    if res.joints is not None:
-        out["joints"] = res.joints
-    if res.base is not None:
-        out["base"] = res.base
-    return out
-
-
 def analyse_events(
     res: Residuals,
     robot: model.RobotModel,
@@ -916,7 +907,7 @@ def analyse_events(
     detectors in one compiled pass; ``reference=True`` takes every plain path instead (full
     filter outputs, numpy noise estimate, detect_reference, the numpy partition and NIS check),
     for the tests that compare the two."""
-    layouts = _layouts(res)
+    layouts = res.layouts()
     M = res.t_ns.size
     dof = {name: len(lay.channels) for name, lay in layouts.items()}
     if len(layouts) > 1:

@@ -230,13 +230,11 @@ def residuals_table(
             continue
         # (n, m) -> (m, n) once, so that every column is contiguous
         meas, pred, resid = (np.empty((len(layout.channels), stop - start)) for _ in range(3))
-        kernels.columns(np.ascontiguousarray(layout.meas[rows], dtype=np.float64), meas)
-        kernels.columns(np.ascontiguousarray(layout.res[rows], dtype=np.float64), resid)
-        kernels.difference_columns(
-            np.ascontiguousarray(layout.meas[rows], dtype=np.float64),
-            np.ascontiguousarray(layout.res[rows], dtype=np.float64),
-            pred,
-        )  # the prediction, meas - res (residuals.Layout)
+        m_rows = np.ascontiguousarray(layout.meas[rows], dtype=np.float64)
+        r_rows = np.ascontiguousarray(layout.res[rows], dtype=np.float64)
+        kernels.columns(m_rows, meas)
+        kernels.columns(r_rows, resid)
+        kernels.difference_columns(m_rows, r_rows, pred)  # meas - res (residuals.Layout)
         for k, ch in enumerate(layout.channels):
             cols[f"{ch}_meas"], cols[f"{ch}_pred"], cols[f"{ch}_res"] = meas[k], pred[k], resid[k]
         cols[f"valid_{name}"] = layout.valid[rows]

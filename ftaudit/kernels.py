@@ -5,7 +5,7 @@ plain reference in its stage (numpy or SciPy) that the tests compare it with. Wh
 is a numpy or SciPy routine whose arithmetic is known, the kernel repeats it operation for
 operation, in the same order, so that the results are identical, not merely close:
 
-- :func:`interp_columns` is ``np.interp`` per column (numpy's slope form
+- :func:`interp_span` is ``np.interp`` per column (numpy's slope form
   ``slope * (x - x_j) + y_j``, the exact value at a knot, the edge values outside);
 - :func:`column_moments` gives the sums of ``np.mean`` / ``np.std`` over axis 0 of a C array,
   which numpy accumulates row by row.
@@ -32,22 +32,6 @@ def njit(func: _F) -> _F:
 
 
 @njit
-def interp_columns(
-    ts: np.ndarray, values: np.ndarray, rows: np.ndarray, cols: np.ndarray, t: np.ndarray
-) -> np.ndarray:
-    """``np.interp`` of the columns ``cols`` of ``values[rows]`` (knots ``ts``, int64 ns, sorted,
-    distinct) at the sorted times ``t`` (int64 ns): (M, len(cols)) float64.
-
-    As align's reference: abscissae ``float64(ts - ts[0])`` and ``float64(t - ts[0])``; numpy's
-    arithmetic for each point (value at a knot; ``slope * (x - x_j) + y_j`` between knots, the
-    other knot's form where that is NaN; the first or last value outside).
-    """
-    out = np.empty((t.size, cols.size))
-    interp_span(ts, values, rows, cols, t, out, 0, t.size)
-    return out
-
-
-@njit
 def interp_span(
     ts: np.ndarray,
     values: np.ndarray,
@@ -58,9 +42,14 @@ def interp_span(
     i0: int,
     i1: int,
 ) -> None:
-    """Rows i0..i1-1 of :func:`interp_columns` into ``out`` (M, len(cols)) (so that two threads
-    can make the two halves of the times): the same numbers, the knot before t[i0] found by
-    bisection, the rest by the same walk."""
+    """``np.interp`` of the columns ``cols`` of ``values[rows]`` (knots ``ts``, int64 ns, sorted,
+    distinct) at the sorted times ``t[i0:i1]`` (int64 ns), into rows i0..i1-1 of ``out``
+    (M, len(cols)) float64, so that two threads can make the two halves of the times.
+
+    As align's reference: abscissae ``float64(ts - ts[0])`` and ``float64(t - ts[0])``; numpy's
+    arithmetic for each point (value at a knot; ``slope * (x - x_j) + y_j`` between knots, the
+    other knot's form where that is NaN; the first or last value outside). The knot before
+    t[i0] is found by bisection, the rest by a walk along the knots."""
     n = ts.size
     k = cols.size
     t0 = ts[0]

@@ -325,7 +325,7 @@ def _analyze(
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid, overwrite=True)
     del expected
     fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
-    layouts = {n: lay for n, lay in (("joints", res.joints), ("base", res.base)) if lay is not None}
+    layouts = res.layouts()
     fits = events.per_layout(lambda _name, lay: fit(lay), layouts)  # the layouts on two threads
     fit_j, fit_b = fits.get("joints"), fits.get("base")
     findings += fit_findings(fit_j, "joints") + fit_findings(fit_b, "base")

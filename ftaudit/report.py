@@ -303,10 +303,7 @@ def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray
         out = f.run.outputs(("nu", "S"), a, b)
         with np.errstate(invalid="ignore", divide="ignore"):
             nis = np.sum(out["nu"] ** 2 / out["S"], axis=1)
-        nis = np.where(mask[a:b] | ~np.isfinite(nis), np.nan, nis)
-        with np.errstate(invalid="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            means.append(np.nanmean(nis.reshape(-1, n), axis=1))
+        means.append(_second_means(nis, mask[a:b], n))
     return np.concatenate(means), n, m
 
 

@@ -71,6 +71,11 @@ class Residuals:
     joints: Layout | None
     base: Layout | None
 
+    def layouts(self) -> dict[str, Layout]:
+        """The layouts present, by name ("joints", "base"), in that order."""
+        pairs = (("joints", self.joints), ("base", self.base))
+        return {name: lay for name, lay in pairs if lay is not None}
+
 
 @dataclass(frozen=True)
 class ChannelFit:

@@ -291,15 +291,25 @@ def test_track_gives_the_full_runs_outputs_exactly():
         assert np.array_equal(got["S_q"], full.S_q[a:b])
 
 
+def _shifted_innovations(
+    rng: np.random.Generator, M: int, mj: int, mb: int, shifts: tuple[tuple[int, int, float], ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """White innovations of two layouts, (M, mj) and (M, mb), with mean shifts (start, length,
+    size): +size on the first layout, -size / 2 on the second."""
+    wj, wb = rng.standard_normal((M, mj)), rng.standard_normal((M, mb))
+    for a, n, s in shifts:
+        wj[a : a + n] += s
+        wb[a : a + n] -= s / 2
+    return wj, wb
+
+
 def test_detection_equals_the_reference_per_detector():
     """Two layouts and their fusion in one compiled pass: the same detections as
     detect_reference on each detector's stacked sums, peaks and maxima to rounding."""
     rng = np.random.default_rng(13)
     M = 40_000
-    wj, wb = rng.standard_normal((M, 7)), rng.standard_normal((M, 6))
-    for a, n, s in ((3000, 300, 1.2), (15_000, 2500, 0.25), (30_000, 20, 4.0)):
-        wj[a : a + n] += s
-        wb[a : a + n] -= s / 2
+    wj, wb = _shifted_innovations(rng, M, 7, 6, ((3000, 300, 1.2), (15_000, 2500, 0.25),
+                                                 (30_000, 20, 4.0)))  # fmt: skip
     vj = rng.random(M) > 0.005
     vb = vj & (rng.random(M) > 0.005)
     wj[~vj], wb[~vb] = 0.0, 0.0
@@ -335,10 +345,8 @@ def test_detection_in_parts_equals_one_pass(monkeypatch):
     and between them: the same runs and maxima as one pass over all of them."""
     rng = np.random.default_rng(21)
     M = 30_000
-    wj, wb = rng.standard_normal((M, 3)), rng.standard_normal((M, 2))
-    for a, n, s in ((3000, 300, 1.2), (15_000, 2500, 0.25), (24_000, 20, 4.0)):
-        wj[a : a + n] += s
-        wb[a : a + n] -= s / 2
+    wj, wb = _shifted_innovations(rng, M, 3, 2, ((3000, 300, 1.2), (15_000, 2500, 0.25),
+                                                 (24_000, 20, 4.0)))  # fmt: skip
     v = rng.random(M) > 0.01
     wj[~v], wb[~v] = 0.0, 0.0
     Cj, cv = events.cumulative(wj, v)
