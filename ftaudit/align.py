@@ -22,9 +22,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import savgol_coeffs, savgol_filter
 
-from ftaudit import dynamics, kernels
+from ftaudit import dynamics, kernels, numerics
 from ftaudit.config import AlignmentConfig, TimeSource
 from ftaudit.errors import AnalysisError
 from ftaudit.records import Finding, JointStream, Severity, WrenchStream
@@ -362,20 +361,19 @@ def _savgol(
 ) -> np.ndarray:
     """``savgol_filter(x, w, polyorder, deriv=deriv, delta=dt, axis=0, mode="interp")``: the
     interior compiled (its correlation in ndimage's order, the columns split over two threads),
-    the ends by savgol_filter itself on the first and last window (the polynomial fits of
-    ``mode="interp"``): the same numbers. ``reference``: savgol_filter on the whole array."""
-
-    def plain(y: np.ndarray) -> np.ndarray:
-        with np.errstate(over="ignore", invalid="ignore"):  # absurd readings give inf, not noise
-            return np.asarray(
-                savgol_filter(y, w, polyorder, deriv=deriv, delta=dt, axis=0, mode="interp")
-            )
-
+    the ends by savgol_filter's polynomial fits of ``mode="interp"`` on the first and last
+    window (``numerics.savgol_edge``, SciPy's formulas): the same numbers, without importing
+    scipy.signal (numerics). ``reference``: savgol_filter on the whole array."""
     M, m = x.shape
     if reference or M < 4 * w or w % 2 == 0:
-        return plain(x)
+        from scipy.signal import savgol_filter
+
+        with np.errstate(over="ignore", invalid="ignore"):  # absurd readings give inf, not noise
+            return np.asarray(
+                savgol_filter(x, w, polyorder, deriv=deriv, delta=dt, axis=0, mode="interp")
+            )
     x = np.ascontiguousarray(x, dtype=np.float64)
-    fw = np.ascontiguousarray(savgol_coeffs(w, polyorder, deriv=deriv, delta=dt)[::-1])
+    fw = np.ascontiguousarray(numerics.savgol_coeffs(w, polyorder, deriv, dt)[::-1])
     symmetric = kernels.correlation_symmetry(fw)
     out = np.empty_like(x)
     groups = [g for g in np.array_split(np.arange(m), 2) if g.size]
@@ -393,8 +391,9 @@ def _savgol(
         for job in jobs:
             job.result()
     half = w // 2
-    out[:half] = plain(x[:w])[:half]
-    out[M - half :] = plain(x[M - w :])[w - half :]
+    with np.errstate(over="ignore", invalid="ignore"):
+        out[:half] = numerics.savgol_edge(x[:w], polyorder, deriv, dt, 0, half)
+        out[M - half :] = numerics.savgol_edge(x[M - w :], polyorder, deriv, dt, w - half, w)
     return out
 
 

@@ -39,11 +39,10 @@ from dataclasses import dataclass, replace
 from typing import Any, Protocol, TypeVar
 
 import numpy as np
-from scipy.optimize import brentq
-from scipy.stats import chi2, ncx2
 
 from ftaudit import dynamics, kalman, kernels, model
 from ftaudit.config import DetectionConfig, FilterConfig, LayoutNoiseConfig
+from ftaudit.numerics import brentq, chi2_isf, chi2_ppf, chi2_sf, ncx2_sf
 from ftaudit.records import Finding, Severity
 from ftaudit.residuals import Layout, Residuals
 
@@ -272,8 +271,8 @@ def thresholds(
     windows = tuple(sorted({max(1, round(w * rate_hz)) for w in windows_s}))
     tests_per_hour = 3600.0 * rate_hz * len(windows) * len(dof)
     alpha = cfg.false_alarms_per_hour / tests_per_hour
-    on = {d: np.full(len(windows), chi2.isf(alpha, m)) for d, m in dof.items()}
-    off = {d: np.full(len(windows), chi2.ppf(cfg.release_probability, m)) for d, m in dof.items()}
+    on = {d: np.full(len(windows), chi2_isf(alpha, m)) for d, m in dof.items()}
+    off = {d: np.full(len(windows), chi2_ppf(cfg.release_probability, m)) for d, m in dof.items()}
     return Thresholds(windows=windows, alpha=alpha, dof=dict(dof), on=on, off=off)
 
 
@@ -723,7 +722,7 @@ def static_load(
     z = np.concatenate(blocks_z, axis=1)  # (n, nb)
     w = np.ones(nb)
     use = np.ones(n, dtype=bool)
-    limit = chi2.ppf(0.999, nb)
+    limit = chi2_ppf(0.999, nb)
     for _ in range(4):
         # trimmed least squares: contacts the mask missed are sparse outliers, a persistent
         # load is everywhere; weights from each channel's robust post-fit scatter
@@ -752,7 +751,7 @@ def static_load(
     dof = int(ident.sum())
     if dof == 0:
         return None
-    gamma = float(chi2.isf(STATIC_LOAD_ALPHA, dof))
+    gamma = float(chi2_isf(STATIC_LOAD_ALPHA, dof))
     covF = (V[:, ident] / lam[ident]) @ V[:, ident].T
     return StaticLoad(F, covF, stat, gamma, stat > gamma, n)
 
@@ -1098,11 +1097,11 @@ def _consistency(
     if n == 0:
         nan = float("nan")
         return Consistency(0, m, nan, (nan, nan), nan, False, "no valid data")
-    lo, hi = chi2.ppf([0.005, 0.995], n * m) / n
+    lo, hi = chi2_ppf(np.array([0.005, 0.995]), n * m) / n
     mean = float(nis.mean())
     ok = bool(lo <= mean <= hi or abs(mean / m - 1) <= CONSISTENCY_TOLERANCE)
     ok = ok and basis == "contact-free"
-    exceed = float(np.mean(nis > chi2.ppf(0.99, m)))
+    exceed = float(np.mean(nis > chi2_ppf(0.99, m)))
     return Consistency(n, m, mean, (float(lo), float(hi)), exceed, ok, basis)
 
 
@@ -1295,7 +1294,7 @@ def _describe(
     ratio = max(d.peak_T / th.on[d.detector][th.windows.index(d.window)] for d in group)
     best = max(group, key=lambda d: d.peak_T / th.on[d.detector][th.windows.index(d.window)])
     tests = M * len(th.windows) * len(th.dof)
-    p = float(min(1.0, chi2.sf(best.peak_T, th.dof[best.detector]) * tests))
+    p = float(min(1.0, chi2_sf(best.peak_T, th.dof[best.detector]) * tests))
     return Event(
         start=s,
         end=e,
@@ -1323,12 +1322,12 @@ def noncentrality(gamma: float, m: int, p_detect: float) -> float:
     same few thresholds are asked for at every pose and noise level)."""
 
     def f(lam: float) -> float:
-        return float(ncx2.sf(gamma, m, lam)) - p_detect
+        return ncx2_sf(gamma, m, lam) - p_detect
 
     hi = 1.0
     while f(hi) < 0:
         hi *= 2
-    return float(brentq(f, 0.0 if f(1e-12) < 0 else 1e-12, hi))
+    return brentq(f, 0.0 if f(1e-12) < 0 else 1e-12, hi)
 
 
 def bias_time_constant(R: np.ndarray, q_b: np.ndarray, dt: float) -> np.ndarray:

@@ -68,7 +68,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from ftaudit.errors import AnalysisError
 from ftaudit.kernels import njit
@@ -546,7 +545,10 @@ def track_filter(
 def run_filter_reference(
     z: np.ndarray, event: np.ndarray, valid: np.ndarray, dt: float, params: FilterParams
 ) -> FilterRun:
-    """Same filter as :func:`run_filter`, one filterpy ``KalmanFilter`` per channel (slow loop)."""
+    """Same filter as :func:`run_filter`, one filterpy ``KalmanFilter`` per channel (slow loop;
+    filterpy imported here, when the reference runs: it imports scipy.stats, 0.4 s)."""
+    from filterpy.kalman import KalmanFilter
+
     zf, ev, va, dt_f, p = _validated(z, event, valid, dt, params)
     M, m = zf.shape
     out = np.empty((len(_OUTPUTS), M, m), dtype=np.float64)

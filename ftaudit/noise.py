@@ -29,9 +29,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import nnls
-from scipy.signal import welch
 
+from ftaudit import numerics
 from ftaudit.events import runs
 from ftaudit.residuals import Layout
 
@@ -125,8 +124,8 @@ def fit_noise_terms(
     w = 1.0 / (avar * rel)
     basis = np.column_stack([1 / taus, np.full(taus.size, FLICKER), taus / 3])[ok] * w[ok, None]
     target = w[ok] * avar[ok]
-    c2, r2 = nnls(basis[:, [0, 2]], target)
-    c3, r3 = nnls(basis, target)
+    c2, r2 = numerics.nnls(basis[:, [0, 2]], target)
+    c3, r3 = numerics.nnls(basis, target)
     if r3**2 < 0.5 * r2**2:
         return float(np.sqrt(c3[0])), float(np.sqrt(c3[1])), float(np.sqrt(c3[2]))
     return float(np.sqrt(c2[0])), 0.0, float(np.sqrt(c2[1]))
@@ -185,7 +184,7 @@ def study(
             adev = allan_deviation(y, dt, taus_n)
             seg_s = y.shape[0] * dt
             terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
-            psd_f, psd = welch(y, fs=1 / dt, nperseg=min(y.shape[0], 4096), axis=0)
+            psd_f, psd = numerics.welch(y, 1 / dt, min(y.shape[0], 4096))
     moving = layout.valid & ~event_mask & ~static
     any_static, n_moving = bool(static.any()), int(moving.sum())
     channels = []
