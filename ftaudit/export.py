@@ -251,6 +251,31 @@ def residuals_table(
     return cols
 
 
+def arrow_column(x: np.ndarray) -> Any:
+    """``pa.array(x, mask=np.isnan(x))`` for float columns, ``pa.array(x)`` for bool and integer
+    ones, made from the array's buffers: pa.array imports pandas on its first call (0.6 s on
+    this machine, which an analysis does not otherwise need). Zero-copy for the numbers; bools
+    and the validity of NaN values are packed to bits, as arrow keeps them."""
+    import pyarrow as pa
+
+    if x.dtype.kind not in "bif" or x.ndim != 1:
+        raise TypeError(f"no arrow column here for a {x.ndim}-D {x.dtype} array")
+    x = np.ascontiguousarray(x)
+    n, validity, nulls = x.size, None, 0
+    if x.dtype.kind == "f":
+        nan = np.isnan(x)
+        nulls = int(np.count_nonzero(nan))
+        if nulls:
+            validity = pa.py_buffer(np.packbits(~nan, bitorder="little"))
+    if x.dtype.kind == "b":
+        return pa.Array.from_buffers(
+            pa.bool_(), n, [None, pa.py_buffer(np.packbits(x, bitorder="little"))]
+        )
+    return pa.Array.from_buffers(
+        pa.from_numpy_dtype(x.dtype), n, [validity, pa.py_buffer(x)], null_count=nulls
+    )
+
+
 class _HashingFile(io.RawIOBase):
     """A write-only file that passes the bytes on to ``out`` and takes their sha256."""
 
@@ -318,13 +343,6 @@ def write_residuals(
     head = residuals_table(res, ev, extra, 0, 0)
     schema = pandas_schema(head)
 
-    def column(x: np.ndarray) -> pa.Array:
-        if x.dtype.kind == "f":
-            nan = np.isnan(x)
-            if nan.any():
-                return pa.array(x, mask=nan)
-        return pa.array(x)
-
     digests: list[str] = []
 
     def write(p: Path) -> None:
@@ -335,7 +353,7 @@ def write_residuals(
             ) as writer:
                 for a in range(0, max(M, 1), ROW_GROUP):
                     cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
-                    arrays = [column(cols[f.name]) for f in schema]
+                    arrays = [arrow_column(cols[f.name]) for f in schema]
                     writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
             digests.append(sink.digest.hexdigest())
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -107,6 +108,31 @@ def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     got, want = pq.read_table(path), pq.read_table(tmp_path / "ref.parquet")
     assert got.schema.equals(want.schema, check_metadata=True)
     assert got.equals(want)
+
+
+def test_arrow_column_is_pa_array():
+    """The columns made from their buffers (no pandas import) equal pa.array's: NaN as null,
+    bools packed, integers and floats as they are, strided input, empty and all-NaN columns."""
+    rng = np.random.default_rng(3)
+    xs = [
+        rng.standard_normal(1001),
+        np.where(rng.random(1003) < 0.1, np.nan, 1.5),
+        rng.random(999) < 0.5,
+        np.arange(17, dtype=np.int64) * 10**15,
+        np.arange(5, dtype=np.int32),
+        rng.standard_normal(20)[::2],
+        np.full(9, np.nan),
+        np.zeros(0),
+        np.zeros(0, dtype=bool),
+    ]
+    for x in xs:
+        got = export.arrow_column(x)
+        got.validate(full=True)
+        want = pa.array(x, mask=np.isnan(x)) if x.dtype.kind == "f" else pa.array(x)
+        assert got.type == want.type and got.null_count == want.null_count
+        assert got.equals(want)
+    with pytest.raises(TypeError):
+        export.arrow_column(np.zeros((2, 2)))
 
 
 # ------------------------------------------------------------------------------------------
