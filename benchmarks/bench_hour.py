@@ -263,11 +263,14 @@ def generate_log(path: Path, minutes: float, seed: int = 1) -> None:
 
 
 class RssSampler:
-    """Peak resident set size (MiB) of this process per named stage, sampled every 5 ms."""
+    """Peak resident set size (MiB) of this process per named stage, sampled every 5 ms, and
+    the CPU seconds the process (all its threads, not its children) spent in each stage."""
 
     def __init__(self) -> None:
         self.stage = "start"
         self.peaks: dict[str, float] = {}
+        self.cpu: dict[str, float] = {}
+        self._cpu0 = time.process_time()
         self._stop = False
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -287,9 +290,10 @@ class RssSampler:
             time.sleep(0.005)
 
     def mark(self, stage: str) -> None:
-        s, r = self.stage, self.rss()
+        s, r, c = self.stage, self.rss(), time.process_time()
         self.peaks[s] = max(self.peaks.get(s, 0.0), r)
-        self.stage = stage
+        self.cpu[s] = self.cpu.get(s, 0.0) + c - self._cpu0
+        self.stage, self._cpu0 = stage, c
 
     def stop(self) -> dict[str, float]:
         self.mark("end")
@@ -378,6 +382,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
         "events": len(a.events.events),
         "passes": a.events.passes,
         "rss_peaks_mib": peaks,
+        "cpu_stage_s": sampler.cpu,
         "maxrss_self_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "maxrss_children_mib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
         "cpu_s": {
@@ -747,7 +752,12 @@ def main() -> None:
         f"{r['duration_s']:.0f} s of log, {r['events']} events, {r['passes']} detection passes"
     )
     peaks = r["rss_peaks_mib"]
-    print(f"  {'stage':<14}{'s':>8}{'samples/s':>14}{'peak RSS MiB':>14}   floor")
+    cpu = r["cpu_stage_s"]
+    print(
+        f"  {'stage':<14}{'s':>8}{'CPU s':>7}{'samples/s':>14}{'peak RSS MiB':>14}   floor"
+        " (CPU s: the process's threads, not the figure workers; the residuals stage's CPU is"
+        " counted in the dynamics')"
+    )
     rows = [
         *st.items(),
         ("summary", r["summary_s"]),
@@ -757,7 +767,8 @@ def main() -> None:
     for stage, s in rows:
         rate = f"{M / s:,.0f}" if s > 0 else "-"
         peak = f"{peaks[stage]:.0f}" if stage in peaks else "-"
-        print(f"  {stage:<14}{s:8.2f}{rate:>14}{peak:>14}   {fl.get(stage, '')}")
+        c = f"{cpu[stage]:.2f}" if stage in cpu else "-"
+        print(f"  {stage:<14}{s:8.2f}{c:>7}{rate:>14}{peak:>14}   {fl.get(stage, '')}")
     print(
         "    outputs: "
         + ", ".join(f"{k} {v:.2f} s" for k, v in r["written_s"].items())
