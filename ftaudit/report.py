@@ -40,6 +40,11 @@ if TYPE_CHECKING:
     from ftaudit.pipeline import Analysis
 
 PLOT_POINTS = 2000
+# the figures are made at the resolution they are saved at: tight_layout then measures the texts
+# at that resolution and the drawing reuses its measurements (matplotlib caches text layouts per
+# dpi); made at the default 100 dpi and saved at 90, every text was laid out twice (a fifth of
+# the figures' CPU time)
+DPI = 90
 PLOT_CHUNK = 1 << 17  # samples of a series made at a time for decimation
 NIS_CHUNK = 1 << 18  # samples of filter outputs recomputed at a time for the NIS series
 
@@ -112,7 +117,7 @@ def _png(fig: Any) -> str:
     """The figure as a PNG data URL (its layout already made by tight_layout: a second layout
     pass for bbox_inches='tight' would cost a third of the rendering)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
+    fig.savefig(buf, format="png", dpi=DPI)
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -124,7 +129,7 @@ def _masked(y: np.ndarray, valid: np.ndarray) -> np.ndarray:
 def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
     """Measured against expected, and the residual, per channel."""
     m = len(layout.channels)
-    fig, axes = plt.subplots(m, 2, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(m, 2, dpi=DPI, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
     meas, pred, res = (
         decimate_columns(t_s, rows, layout.valid)
         for rows in (_slices(layout.meas), layout.pred_rows, _slices(layout.res))
@@ -149,7 +154,7 @@ def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
 
 def motion_figure(t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> str:
     """Joint positions over the log."""
-    fig, ax = plt.subplots(figsize=(11, 3))
+    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3))
     tt, yy = decimate_columns(t_s, _slices(q))
     for k, name in enumerate(names):
         ax.plot(tt, yy[:, k], lw=0.8, label=name)
@@ -175,7 +180,9 @@ def external_figure(
     """The filtered external effect per channel (decimated: tt, e (2 buckets, m)), events
     shaded."""
     m = len(f.layout.channels)
-    fig, axes = plt.subplots(m, 1, figsize=(11, 1.25 * m + 0.6), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        m, 1, dpi=DPI, figsize=(11, 1.25 * m + 0.6), squeeze=False, sharex=True
+    )
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
         ax.plot(tt, e[:, k], lw=0.8, color="tab:purple")
@@ -193,7 +200,7 @@ def bias_figure(
     """Bias estimate with its 2-sigma band per channel (decimated: tt, and lo, hi, b (2 buckets,
     m): b - 2 sd, b + 2 sd and b)."""
     m = len(f.layout.channels)
-    fig, axes = plt.subplots(m, 1, figsize=(11, 1.1 * m + 0.6), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(m, 1, dpi=DPI, figsize=(11, 1.1 * m + 0.6), squeeze=False, sharex=True)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
         ax = axes[k][0]
         ax.fill_between(tt, lo[:, k], hi[:, k], color="tab:green", alpha=0.2, lw=0)
@@ -260,7 +267,7 @@ def detection_figure(
     spans: list[tuple[float, float]],
 ) -> str:
     """Detection statistic (largest T_w / alarm level; alarm at 1) and 1 s means of block NIS."""
-    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 4.8), sharex=True)
+    fig, (ax, ax2) = plt.subplots(2, 1, dpi=DPI, figsize=(11, 4.8), sharex=True)
     for name, s in statistic.items():
         tt, yy = decimate_columns(t_s, _slices(s[:, None]))
         yy = np.maximum(yy, 1e-3)  # max(min, c) = min(max(x, c)): the same points, clipped
@@ -309,7 +316,7 @@ def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray
 
 def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float) -> str:
     """Smallest singular value of the joint-side map per contact point over the log."""
-    fig, ax = plt.subplots(figsize=(11, 3.4))
+    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
     ts = t_s[obs.idx]
     for j, link in enumerate(obs.links):
         ax.semilogy(ts, np.maximum(obs.sigma_min[:, j], 1e-6), lw=0.9, label=link)
@@ -324,7 +331,7 @@ def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float
 
 def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
     """Minimum detectable EE force (worst direction) per layout with ISO/TS 15066 levels."""
-    fig, ax = plt.subplots(figsize=(11, 3.4))
+    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
     ts = t_s[det.idx]
     for layout, mdf in det.mdf.items():
         ax.semilogy(ts, np.where(np.isfinite(mdf), mdf, np.nan), lw=1.0, label=layout)
@@ -345,7 +352,7 @@ def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
 
 def allan_figure(study: LayoutNoise, title: str) -> str:
     """Overlapping Allan deviation and Welch PSD per channel on the longest static segment."""
-    fig, (ax, axp) = plt.subplots(1, 2, figsize=(11, 3.4))
+    fig, (ax, axp) = plt.subplots(1, 2, dpi=DPI, figsize=(11, 3.4))
     for k, c in enumerate(study.channels):
         ax.loglog(study.taus, study.adev[:, k], lw=0.9, label=f"{c.channel} [{c.unit}]")
         if study.psd_f.size > 1:
@@ -365,7 +372,7 @@ def allan_figure(study: LayoutNoise, title: str) -> str:
 
 def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
     """p95 minimum detectable EE force against the sensor-noise and model-error factors."""
-    fig, ax = plt.subplots(figsize=(11, 3.6))
+    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.6))
     colors = {"joints": "tab:blue", "base": "tab:orange"}
     target = None
     for layout, sw in sweeps.items():
@@ -502,7 +509,7 @@ def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
     before = np.array([c.before / c.noise for c in checks])
     after = np.array([c.after / c.noise for c in checks])
     x = np.arange(len(checks))
-    fig, ax = plt.subplots(figsize=(11, 3.4))
+    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
     ax.bar(x - 0.2, before, 0.4, color="tab:gray", label="before (given model)")
     ax.bar(x + 0.2, after, 0.4, color="tab:blue", label="after (identified model)")
     ax.axhline(1.0, color="k", lw=0.8, label="sensor noise σ")
@@ -518,7 +525,7 @@ def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
 def heldout_figure(held: HeldOut, groups: list[tuple[str, int]], channels: list[str]) -> str:
     """The held-out residuals (units of each channel's noise) over time, before and after
     identification, one column per sensor layout (groups: title and channel count)."""
-    fig, axes = plt.subplots(2, len(groups), figsize=(11, 5.0), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(2, len(groups), dpi=DPI, figsize=(11, 5.0), squeeze=False, sharex=True)
     start = 0
     for j, (title, m) in enumerate(groups):
         for row, (label, e) in enumerate((("before", held.before), ("after", held.after))):
