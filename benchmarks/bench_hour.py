@@ -41,6 +41,7 @@ machine, measured here by micro-benchmarks of that work: see ``floors``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import resource
@@ -329,7 +330,9 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
         sampler.mark(PROGRESS_STAGES.get(msg.split(" ")[0], msg))
 
     t0 = time.perf_counter()
-    a = pipeline.analyze(log, CellConfig(), progress=say)
+    stack = contextlib.ExitStack()  # as the command line: the first figures during the analysis
+    early = stack.enter_context(report.EarlyFigures())
+    a = pipeline.analyze(log, CellConfig(), progress=say, on_residuals=early.start)
     t_pipeline = time.perf_counter() - t0
     sampler.mark("summary")
     t = time.perf_counter()
@@ -350,7 +353,8 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
             )
             written["residuals.parquet (beside the figures)"] = time.perf_counter() - tw
 
-        figures = report.figures(a, beside=table)
+        with stack:
+            figures = report.figures(a, beside=table, early=early)
         t_figures = time.perf_counter() - t
         sampler.mark("outputs")
         t = time.perf_counter()

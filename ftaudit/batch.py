@@ -55,6 +55,7 @@ if TYPE_CHECKING:
     from ftaudit.config import CellConfig
     from ftaudit.export import OutputSet
     from ftaudit.pipeline import Analysis
+    from ftaudit.report import EarlyFigures
 
 LOG_SCHEMA = "ftaudit.batch-log/1"
 ERROR_SCHEMA = "ftaudit.batch-error/1"
@@ -87,9 +88,11 @@ def write_analysis(
     export_mcap: bool = False,
     figure_workers: int | None = None,
     extra: dict[str, str] | None = None,
+    early: EarlyFigures | None = None,
 ) -> None:
     """Write one analysis's outputs (``analysis_outputs``) all or nothing into ``outputs``: the
-    write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set."""
+    write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set;
+    ``early``: the figures started during the analysis (``report.EarlyFigures``)."""
     from ftaudit import export, pipeline, report
 
     # all or nothing: the previous outputs stay until every file is ready; numpy's default
@@ -106,7 +109,7 @@ def write_analysis(
             )
 
         if report_html or pdf:  # the table is written while the figures render in forked workers
-            figures = report.figures(result, workers=figure_workers, beside=table)
+            figures = report.figures(result, workers=figure_workers, beside=table, early=early)
         else:
             table()
             figures = {}

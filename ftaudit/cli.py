@@ -169,6 +169,7 @@ def analyze(
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     """
     from ftaudit import batch, export, pipeline
+    from ftaudit import report as report_module
     from ftaudit.config import load_config, with_overrides
 
     cfg = with_overrides(
@@ -181,14 +182,25 @@ def analyze(
     report = not no_report
     names = batch.analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
     outputs.check(names)  # before the work
-    with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
-        result = pipeline.analyze(log, cfg, progress=say)
-    summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
-    if model_dir is not None:
-        summary["identified_model"] = _identified_summary(model_dir)
-    batch.write_analysis(
-        outputs, result, summary, report_html=report, pdf=pdf, export_mcap=export_mcap
-    )
+    # the report's first figures render while the analysis goes on (report.EarlyFigures)
+    with contextlib.ExitStack() as stack:
+        early = stack.enter_context(report_module.EarlyFigures()) if report or pdf else None
+        with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
+            result = pipeline.analyze(
+                log, cfg, progress=say, on_residuals=early.start if early is not None else None
+            )
+        summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
+        if model_dir is not None:
+            summary["identified_model"] = _identified_summary(model_dir)
+        batch.write_analysis(
+            outputs,
+            result,
+            summary,
+            report_html=report,
+            pdf=pdf,
+            export_mcap=export_mcap,
+            early=early,
+        )
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:

@@ -37,6 +37,7 @@ from ftaudit.residuals import ChannelFit, Residuals
 
 SCHEMA = "ftaudit.summary/1"
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
+ResidualsHook = Callable[[align.JointGrid, model.RobotModel, residuals.Residuals], None]
 ANALYZE_STEPS = 7  # the stages analyze() announces (tests/test_cli.py counts them)
 
 
@@ -194,6 +195,7 @@ def analyze(
     *,
     reference: bool = False,
     keep_motion: bool = False,
+    on_residuals: ResidualsHook | None = None,
 ) -> Analysis:
     """Run the spine on one log: read, align, model, expected wrenches, residuals, fit.
 
@@ -202,9 +204,18 @@ def analyze(
     numpy detection): the same numbers, slowly; the tests compare the two. The grid's
     velocities and accelerations are dropped once the expected wrenches are made (an hour of
     them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
-    made on ordinary pages (``small_pages``)."""
+    made on ordinary pages (``small_pages``). ``on_residuals(grid, robot, residuals)`` is
+    called once the residuals are made, before the filter stage (the command line starts the
+    report's first figures there: ``report.EarlyFigures``)."""
     with small_pages():
-        return _analyze(path, cfg, progress, reference=reference, keep_motion=keep_motion)
+        return _analyze(
+            path,
+            cfg,
+            progress,
+            reference=reference,
+            keep_motion=keep_motion,
+            on_residuals=on_residuals,
+        )
 
 
 def _analyze(
@@ -214,6 +225,7 @@ def _analyze(
     *,
     reference: bool,
     keep_motion: bool,
+    on_residuals: ResidualsHook | None,
 ) -> Analysis:
     say = progress or (lambda _s: None)
     seconds: dict[str, float] = {}
@@ -338,6 +350,8 @@ def _analyze(
             )
         )
     seconds["residuals"] = time.perf_counter() - t
+    if on_residuals is not None:
+        on_residuals(grid, robot, res)
 
     t = time.perf_counter()
     say("filtering residuals and detecting events")

@@ -14,9 +14,13 @@ import json
 import logging
 import multiprocessing as mp
 import os
+import threading
 import warnings
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,10 +37,12 @@ from ftaudit.events import LayoutFilter
 from ftaudit.export import atomic_write, write_text
 from ftaudit.noise import LayoutNoise
 from ftaudit.observability import BLIND_SIGMA_M, Detectability, NoiseSweep, Observability
-from ftaudit.residuals import Layout
+from ftaudit.residuals import Layout, Residuals
 
 if TYPE_CHECKING:
+    from ftaudit.align import JointGrid
     from ftaudit.identify import ChannelCheck, HeldOut
+    from ftaudit.model import RobotModel
     from ftaudit.pipeline import Analysis
 
 PLOT_POINTS = 2000
@@ -126,20 +132,37 @@ def _masked(y: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.where(valid if y.ndim == 1 else valid[:, None], y, np.nan)
 
 
-def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
-    """Measured against expected, and the residual, per channel."""
-    m = len(layout.channels)
-    fig, axes = plt.subplots(m, 2, dpi=DPI, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
+@dataclass(frozen=True)
+class FitSeries:
+    """A layout's measured, expected and residual series decimated for :func:`draw_fit`:
+    tt (2 buckets,) s and meas, pred, res (2 buckets, m) in the channels' units."""
+
+    tt: np.ndarray
+    meas: np.ndarray
+    pred: np.ndarray
+    res: np.ndarray
+    channels: tuple[str, ...]
+    units: tuple[str, ...]
+
+
+def fit_series(t_s: np.ndarray, layout: Layout) -> FitSeries:
+    """The decimated series of a layout's fit figure (its samples outside ``valid`` as NaN)."""
     meas, pred, res = (
         decimate_columns(t_s, rows, layout.valid)
         for rows in (_slices(layout.meas), layout.pred_rows, _slices(layout.res))
     )
-    tt = meas[0]
-    for k, (ch, unit) in enumerate(zip(layout.channels, layout.units, strict=True)):
+    return FitSeries(meas[0], meas[1], pred[1], res[1], layout.channels, layout.units)
+
+
+def draw_fit(s: FitSeries, title: str) -> str:
+    """Measured against expected, and the residual, per channel."""
+    m = len(s.channels)
+    fig, axes = plt.subplots(m, 2, dpi=DPI, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
+    for k, (ch, unit) in enumerate(zip(s.channels, s.units, strict=True)):
         ax, axr = axes[k]
-        ax.plot(tt, meas[1][:, k], lw=0.7, color="tab:blue", label="measured")
-        ax.plot(tt, pred[1][:, k], lw=0.7, color="tab:orange", label="expected (model)")
-        axr.plot(tt, res[1][:, k], lw=0.7, color="tab:red")
+        ax.plot(s.tt, s.meas[:, k], lw=0.7, color="tab:blue", label="measured")
+        ax.plot(s.tt, s.pred[:, k], lw=0.7, color="tab:orange", label="expected (model)")
+        axr.plot(s.tt, s.res[:, k], lw=0.7, color="tab:red")
         ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
         axr.set_ylabel(f"residual [{unit}]", fontsize=8)
         if k == 0:
@@ -152,10 +175,20 @@ def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
     return _png(fig)
 
 
+def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
+    """Measured against expected, and the residual, per channel (:func:`draw_fit`)."""
+    return draw_fit(fit_series(t_s, layout), title)
+
+
 def motion_figure(t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> str:
-    """Joint positions over the log."""
-    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3))
+    """Joint positions over the log (:func:`draw_motion` of the decimated positions)."""
     tt, yy = decimate_columns(t_s, _slices(q))
+    return draw_motion(tt, yy, names)
+
+
+def draw_motion(tt: np.ndarray, yy: np.ndarray, names: tuple[str, ...]) -> str:
+    """Joint positions (decimated: tt (2 buckets,) s, yy (2 buckets, dof) rad)."""
+    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3))
     for k, name in enumerate(names):
         ax.plot(tt, yy[:, k], lw=0.8, label=name)
     ax.set_xlabel("time [s]")
@@ -404,18 +437,43 @@ Rendered = str | dict[str, str]  # one PNG data URL, or several by key
 FigureJob = tuple[str, Callable[[], Rendered]]
 
 
-def figure_jobs(a: Analysis) -> list[FigureJob]:
-    """Every figure of the report as (key, render) pairs; render() gives a PNG data URL, or
-    several figures by their keys (those made from one recomputation of a filter's outputs)."""
-    t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
-    jobs: list[FigureJob] = [
-        ("motion", functools.partial(motion_figure, t_s, a.grid.q, a.robot.joint_names))
-    ]
-    res = a.residuals
+def spine_jobs(grid: JointGrid, joint_names: tuple[str, ...], res: Residuals) -> list[FigureJob]:
+    """The figures of the motion and of the residuals: those that need nothing after the
+    residuals stage."""
+    t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
+    jobs: list[FigureJob] = [("motion", functools.partial(motion_figure, t_s, grid.q, joint_names))]
     if res.joints is not None:
         jobs.append(("joints", functools.partial(fit_figure, t_s, res.joints, "Joint torques")))
     if res.base is not None:
         jobs.append(("base", functools.partial(fit_figure, t_s, res.base, "Base wrench")))
+    return jobs
+
+
+def spine_drawings(
+    grid: JointGrid, joint_names: tuple[str, ...], res: Residuals
+) -> list[FigureJob]:
+    """:func:`spine_jobs` with their series decimated now: each render only draws a few
+    thousand points (and pickles small: :class:`EarlyFigures` sends them to its worker)."""
+    t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
+    jobs: list[FigureJob] = [
+        ("motion", functools.partial(draw_motion, *decimate_columns(t_s, _slices(grid.q)),
+                                     joint_names))
+    ]  # fmt: skip
+    if res.joints is not None:
+        jobs.append(("joints", functools.partial(draw_fit, fit_series(t_s, res.joints),
+                                                 "Joint torques")))  # fmt: skip
+    if res.base is not None:
+        jobs.append(("base", functools.partial(draw_fit, fit_series(t_s, res.base),
+                                               "Base wrench")))  # fmt: skip
+    return jobs
+
+
+def figure_jobs(a: Analysis) -> list[FigureJob]:
+    """Every figure of the report as (key, render) pairs; render() gives a PNG data URL, or
+    several figures by their keys (those made from one recomputation of a filter's outputs)."""
+    t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
+    jobs = spine_jobs(a.grid, a.robot.joint_names, a.residuals)
+    res = a.residuals
     ev = a.events
     spans = [(e.t_start_s, e.t_end_s) for e in ev.events]
     titles = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
@@ -458,8 +516,129 @@ def _render_forked(i: int) -> Rendered:
     return _FORKED_JOBS[i][1]()
 
 
+def _forking(workers: int | None, jobs: int) -> int:
+    """How many forked workers render ``jobs`` figures (0: none, render them here)."""
+    n = min(workers or os.cpu_count() or 1, 4, jobs)
+    return n if n > 1 and "fork" in mp.get_all_start_methods() else 0
+
+
+def _idle_priority() -> None:
+    """This process runs only on a core nothing else wants (SCHED_IDLE; elsewhere nice 19)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(19)
+
+
+def _serve_early(conn: Connection) -> None:
+    """The early worker: waits for the jobs, renders every one, then sends each job's key and
+    figure (or the exception it raised) back (sent as each is done, a figure larger than the
+    pipe's buffer would hold the worker until the parent reads, after the analysis)."""
+    _idle_priority()
+    try:
+        jobs: list[FigureJob] | None = conn.recv()
+    except EOFError:
+        return
+    done: list[tuple[str, Rendered | None, Exception | None]] = []
+    for key, render in jobs or []:
+        try:
+            done.append((key, render(), None))
+        except Exception as err:  # the parent raises it
+            done.append((key, None, err))
+    for item in done:
+        conn.send(item)
+    conn.close()
+
+
+class EarlyFigures:
+    """The figures of the motion and the residuals (:func:`spine_drawings`), rendered at idle
+    priority while the analysis goes on: its filter and study stages leave a core idle part of
+    the time, which these figures then use instead of competing with the other figures and the
+    tables at the end.
+
+    Entering the context forks the worker, while the process is small: forked later, from a
+    process holding the log's arrays, every page the analysis then wrote was copied (an hour:
+    the filter stage 4.8 -> 6.0 s with a worker that did nothing). ``start`` (the hook
+    ``pipeline.analyze(on_residuals=...)`` calls) decimates the series on a thread of this
+    process (the compiled decimation releases the GIL) and sends them; ``figures(a,
+    early=...)`` takes the figures (waiting for what is left) and renders the rest. Nothing
+    forks with one CPU or without fork. Leaving the context ends the worker (killed if it is
+    still at work: the run failed or was interrupted)."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        self._enabled = _forking(workers, 2) > 0
+        self._proc: BaseProcess | None = None
+        self._conn: Connection | None = None
+        self._thread: threading.Thread | None = None
+        self._failed: list[BaseException] = []
+        self._keys: list[str] = []
+        self._done: dict[str, Rendered] = {}
+
+    def __enter__(self) -> EarlyFigures:
+        if self._enabled:
+            ctx = mp.get_context("fork")
+            self._conn, child = ctx.Pipe()
+            self._proc = ctx.Process(target=_serve_early, args=(child,), daemon=True)
+            self._proc.start()
+            child.close()
+        return self
+
+    def start(self, grid: JointGrid, robot: RobotModel, res: Residuals) -> None:
+        """Decimate the spine's series and hand them to the worker, on a thread (once; no-op
+        outside the context or when not enabled)."""
+        if self._conn is None or self._thread is not None:
+            return
+        names = [key for key, _ in spine_jobs(grid, robot.joint_names, res)]
+        conn = self._conn
+
+        def send() -> None:
+            try:
+                conn.send(spine_drawings(grid, robot.joint_names, res))
+            except BaseException as err:  # raised by result()
+                self._failed.append(err)
+
+        self._keys = names
+        self._thread = threading.Thread(target=send, name="early figures", daemon=True)
+        self._thread.start()
+
+    def keys(self) -> set[str]:
+        """The jobs handed to the worker."""
+        return set(self._keys)
+
+    def result(self, key: str) -> Rendered:
+        """The rendered figure of job ``key`` (waiting for it)."""
+        assert self._conn is not None and self._thread is not None and key in self._keys
+        self._thread.join()
+        if self._failed:
+            raise self._failed[0]
+        while key not in self._done:
+            try:
+                got, rendered, err = self._conn.recv()
+            except EOFError as eof:
+                raise RuntimeError(f"the early figure worker ended before figure {key!r}") from eof
+            if err is not None:
+                raise err
+            self._done[got] = rendered
+        return self._done[key]
+
+    def __exit__(self, *exc: object) -> None:
+        if self._proc is not None:
+            if len(self._done) < len(self._keys) or not self._keys:
+                self._proc.kill()
+            self._proc.join()
+            self._proc = None
+        if self._thread is not None:
+            self._thread.join()  # a send to the killed worker fails at once
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+
 def figures(
-    a: Analysis, workers: int | None = None, beside: Callable[[], None] | None = None
+    a: Analysis,
+    workers: int | None = None,
+    beside: Callable[[], None] | None = None,
+    early: EarlyFigures | None = None,
 ) -> dict[str, str]:
     """Every figure of the report, as embedded PNG data URLs.
 
@@ -467,31 +646,38 @@ def figures(
     processes, which inherit the analysis (matplotlib's layout and PNG encoding are pure Python
     and single-threaded), and ``beside`` (other work, e.g. writing the tables) runs in this
     process meanwhile; ``workers=1`` renders them here, one after another, after ``beside``
-    (the reference: the bytes are the same, tested).
+    (the reference: the bytes are the same, tested). The jobs ``early`` was handed are taken
+    from it.
     """
     jobs = figure_jobs(a)
-    n = min(workers or os.cpu_count() or 1, 4, len(jobs))
-    if n <= 1 or "fork" not in mp.get_all_start_methods():
+    taken = early.keys() if early is not None else set()
+    here = [i for i, (key, _) in enumerate(jobs) if key not in taken]
+    n = _forking(workers, len(here))
+    done: dict[int, Rendered] = {}
+    if n == 0:
         if beside is not None:
             beside()
-        return _by_key([(key, render()) for key, render in jobs])
-    global _FORKED_JOBS
-    _FORKED_JOBS = jobs
-    try:
-        # the workers yield to this process (nice +5): ``beside`` is the longest single job
-        nice = (5,) if beside is not None else (0,)
-        with ProcessPoolExecutor(
-            n, mp_context=mp.get_context("fork"), initializer=os.nice, initargs=nice
-        ) as pool:
-            # the costly ones first, so that the pool ends together; submitting forks the
-            # workers now, before ``beside`` starts any thread here
-            order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] not in _COSTLY)
-            futures = [pool.submit(_render_forked, i) for i in order]
-            if beside is not None:
-                beside()
-            done = {i: f.result() for i, f in zip(order, futures, strict=True)}
-    finally:
-        _FORKED_JOBS = []
+        done = {i: jobs[i][1]() for i in here}
+    else:
+        global _FORKED_JOBS
+        _FORKED_JOBS = jobs
+        try:
+            # the workers yield to this process (nice +5): ``beside`` is the longest single job
+            nice = (5,) if beside is not None else (0,)
+            with ProcessPoolExecutor(
+                n, mp_context=mp.get_context("fork"), initializer=os.nice, initargs=nice
+            ) as pool:
+                # the costly ones first, so that the pool ends together; submitting forks the
+                # workers now, before ``beside`` starts any thread here
+                order = sorted(here, key=lambda i: jobs[i][0] not in _COSTLY)
+                futures = [pool.submit(_render_forked, i) for i in order]
+                if beside is not None:
+                    beside()
+                done = {i: f.result() for i, f in zip(order, futures, strict=True)}
+        finally:
+            _FORKED_JOBS = []
+    if early is not None:
+        done.update({i: early.result(key) for i, (key, _) in enumerate(jobs) if key in taken})
     return _by_key([(jobs[i][0], done[i]) for i in range(len(jobs))])
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -30,6 +32,35 @@ def test_parallel_figures_equal_sequential(a):
     for key in one:
         assert one[key] == two[key], key
         assert one[key].startswith("data:image/png;base64,")
+
+
+def test_early_figures_equal_sequential(a):
+    """The motion and residual figures rendered early (a forked worker at idle priority, started
+    where pipeline.analyze calls on_residuals) are the plain loop's, and the rest is rendered
+    as before; leaving the context ends the worker."""
+    with report.EarlyFigures(workers=2) as early:
+        b = analyze(Path(a.inputs[0].path), CellConfig(), on_residuals=early.start)
+        assert early.keys() == {"motion", "joints", "base"}
+        got = report.figures(b, workers=2, early=early)
+    assert early._proc is None
+    want = report.figures(b, workers=1)
+    assert list(got) == list(want)
+    for key in want:
+        assert got[key] == want[key], key
+    with report.EarlyFigures(workers=1) as serial:  # one CPU: nothing forks
+        serial.start(b.grid, b.robot, b.residuals)
+        assert serial.keys() == set()
+
+
+def test_early_figures_end_with_a_failed_run(a):
+    """A run that fails after the worker started leaves no process behind."""
+    for begun in (True, False):  # failed after the residuals, or before
+        with pytest.raises(RuntimeError), report.EarlyFigures(workers=2) as early:
+            if begun:
+                early.start(a.grid, a.robot, a.residuals)
+            proc = early._proc
+            raise RuntimeError("the filter stage failed")
+        assert proc is not None and not proc.is_alive()
 
 
 def test_filter_figures_nis_series_equals_the_plain_one(a):
