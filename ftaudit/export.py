@@ -34,15 +34,16 @@ invalid samples are not published.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
-import io
 import json
 import os
 import tempfile
+import threading
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -276,22 +277,43 @@ def arrow_column(x: np.ndarray) -> Any:
     )
 
 
-class _HashingFile(io.RawIOBase):
-    """A write-only file that passes the bytes on to ``out`` and takes their sha256."""
+class _FollowingDigest:
+    """The sha256 of a file that a writer is appending to, taken on a thread from the bytes as
+    they reach the file (read back from the page cache; hashlib releases the GIL), so that the
+    hashing runs beside the writer instead of inside its writes (an hour's table: 0.9 s for
+    1.3 GB). ``finish()``, once the writer has closed the file, reads the rest and gives the
+    hex digest."""
 
-    def __init__(self, out: BinaryIO) -> None:
-        self.out, self.digest, self.size = out, hashlib.sha256(), 0
+    POLL_S = 0.005  # the wait when the thread has caught up with the writer
 
-    def writable(self) -> bool:
-        return True
+    def __init__(self, path: Path) -> None:
+        self._fd = os.open(path, os.O_RDONLY)
+        self._closed = threading.Event()
+        self._digest = hashlib.sha256()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._follow, name="sha256", daemon=True)
+        self._thread.start()
 
-    def write(self, b: Any) -> int:
-        self.digest.update(b)
-        self.size += len(b)
-        return self.out.write(b)
+    def _follow(self) -> None:
+        try:
+            while True:
+                last = self._closed.is_set()  # before the reads: then they reach the end
+                while chunk := os.read(self._fd, 1 << 20):
+                    self._digest.update(chunk)
+                if last:
+                    return
+                self._closed.wait(self.POLL_S)
+        except BaseException as err:  # raised by finish()
+            self._error = err
 
-    def tell(self) -> int:
-        return self.size
+    def finish(self) -> str:
+        """The digest of the whole file (call once the writer has closed it)."""
+        self._closed.set()
+        self._thread.join()
+        os.close(self._fd)
+        if self._error is not None:
+            raise self._error
+        return self._digest.hexdigest()
 
 
 def pandas_schema(cols: dict[str, np.ndarray]) -> Any:
@@ -346,16 +368,22 @@ def write_residuals(
     digests: list[str] = []
 
     def write(p: Path) -> None:
-        with p.open("wb") as fh:
-            sink = _HashingFile(fh)
-            with pq.ParquetWriter(
-                sink, schema, compression="snappy", use_dictionary=False
-            ) as writer:
-                for a in range(0, max(M, 1), ROW_GROUP):
-                    cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
-                    arrays = [arrow_column(cols[f.name]) for f in schema]
-                    writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
-            digests.append(sink.digest.hexdigest())
+        # arrow's own file: the pages go to the file from C++, no bytes object made per page
+        with pa.OSFile(str(p), "wb") as sink:
+            digest = _FollowingDigest(p)
+            try:
+                with pq.ParquetWriter(
+                    sink, schema, compression="snappy", use_dictionary=False
+                ) as writer:
+                    for a in range(0, max(M, 1), ROW_GROUP):
+                        cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
+                        arrays = [arrow_column(cols[f.name]) for f in schema]
+                        writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+            except BaseException:
+                with contextlib.suppress(OSError):  # the writer's error is the one to report
+                    digest.finish()
+                raise
+        digests.append(digest.finish())
 
     atomic_write(path, write)
     return digests[-1]

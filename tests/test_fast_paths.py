@@ -15,6 +15,7 @@ import hashlib
 import itertools
 import json
 import math
+import time
 from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
@@ -108,6 +109,21 @@ def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     got, want = pq.read_table(path), pq.read_table(tmp_path / "ref.parquet")
     assert got.schema.equals(want.schema, check_metadata=True)
     assert got.equals(want)
+
+
+def test_following_digest_is_the_files_sha256(tmp_path):
+    """The digest taken on a thread while a writer appends (sometimes faster, sometimes slower
+    than the thread reads, ending on an empty write) is the sha256 of the whole file."""
+    rng = np.random.default_rng(4)
+    path = tmp_path / "grown.bin"
+    with path.open("wb") as fh:
+        digest = export._FollowingDigest(path)
+        for k in range(40):
+            fh.write(rng.bytes(int(rng.integers(0, 300_000))))
+            fh.flush()
+            if k % 7 == 0:
+                time.sleep(0.01)  # the thread catches up and waits
+    assert digest.finish() == hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def test_arrow_column_is_pa_array():
