@@ -165,7 +165,9 @@ def estimate_noise(
     """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel
     (``reference``: the sums and medians with numpy)."""
     M, m = z.shape
-    ok = valid & np.isfinite(z).all(axis=1)
+    if not reference:
+        z = np.ascontiguousarray(z, dtype=np.float64)
+    ok = valid & (np.isfinite(z).all(axis=1) if reference else kernels.finite_rows(z))
     cv = np.zeros(M + 1)
     np.cumsum(ok, out=cv[1:])
     n0 = max(2, round(NOISE_BLOCK_S / dt))
@@ -176,8 +178,6 @@ def estimate_noise(
     if count < 8:
         n0 = 1  # too short for 10 ms blocks: sample to sample
     blocks = [round(block_s / dt) for block_s in BLOCKS_S]
-    if not reference:
-        z = np.ascontiguousarray(z, dtype=np.float64)
     avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, *blocks])), reference)
     avar0 = avar[n0]
     sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)

@@ -387,6 +387,28 @@ def allan_group_increments(
 
 
 @njit
+def finite_rows(z: np.ndarray) -> np.ndarray:
+    """``np.isfinite(z).all(axis=1)`` of a 2-D float64 array in one pass (numpy makes the
+    (n, m) mask and then folds its short rows: 0.07-0.14 s for an hour of 7 channels)."""
+    n, m = z.shape
+    out = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        ok = True
+        for c in range(m):
+            ok = ok and np.isfinite(z[k, c])
+        out[k] = ok
+    return out
+
+
+def warm_up() -> None:
+    """Initialise numba and load one kernel from its cache: the first compiled call of a
+    process costs about 0.27 s on the benchmark machine (numba sets up its compiler), the
+    others a few ms. The pipeline calls this on the read stage's spare thread."""
+    stamps = np.zeros(2, dtype=np.int64)
+    interval_valid(stamps, stamps, 1.0)
+
+
+@njit
 def interval_valid(ts: np.ndarray, t: np.ndarray, max_dt: float) -> np.ndarray:
     """align._interval_valid in one merge walk: True where the sorted time t lies inside
     [ts[0], ts[-1]] in an interval between knots no longer than max_dt, or on a knot."""

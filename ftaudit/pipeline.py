@@ -23,6 +23,7 @@ from ftaudit import (
     events,
     identify,
     ingest,
+    kernels,
     model,
     noise,
     observability,
@@ -232,13 +233,17 @@ def _analyze(
     t = time.perf_counter()
     say(f"reading {path}")
     fmt = ingest.detect_format(path)
-    # hashlib releases the GIL: the inputs' SHA-256 runs beside the read instead of after it
+    # hashlib releases the GIL: the inputs' SHA-256 runs beside the read instead of after it,
+    # and so does numba's start-up, which the align stage would otherwise wait for
     with ThreadPoolExecutor(1) as pool:
+        warming = pool.submit(kernels.warm_up) if not reference else None
         hashing = pool.submit(_hash_inputs, path, fmt.value)
         log = ingest.load_log(path)
         if log.index.message_count == 0:
             raise InputError(f"{path} holds no messages; record joint states (and wrenches) first")
         inputs = hashing.result()
+        if warming is not None:
+            warming.result()
     seconds["read"] = time.perf_counter() - t
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)

@@ -191,6 +191,15 @@ def test_savgol_is_scipys(deriv, delta, n):
     assert np.array_equal(got, want)
 
 
+def test_finite_rows_is_numpys():
+    rng = np.random.default_rng(8)
+    z = rng.standard_normal((5000, 7))
+    for value in (np.nan, np.inf, -np.inf):
+        z[rng.integers(0, 5000, 40), rng.integers(0, 7, 40)] = value
+    assert np.array_equal(kernels.finite_rows(z), np.isfinite(z).all(axis=1))
+    assert kernels.finite_rows(np.zeros((0, 3))).shape == (0,)
+
+
 def test_interval_valid_equals_searchsorted():
     rng = np.random.default_rng(2)
     ts = np.cumsum(rng.integers(1, 5, 3000) * 1000).astype(np.int64)
