@@ -13,6 +13,7 @@ import ctypes
 import dataclasses
 import functools
 import json
+import os
 import signal
 import sys
 from collections.abc import Callable, Iterator
@@ -205,6 +206,7 @@ def analyze(
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
         _print_result(summary, out_dir)
+    _Exit.at_once = True
 
 
 @app.command()
@@ -790,8 +792,29 @@ def keep_freed_memory() -> None:
 MMAP_THRESHOLD = 64 << 20  # bytes: blocks this large are handed back when freed
 
 
+class _Exit:
+    """Whether the process may end at once when the command is done (``main``): set by
+    commands whose work is all written and closed and that start nothing that cleans up at
+    exit (``analyze``; not ``batch``, whose Ray instance shuts down then)."""
+
+    at_once = False
+
+
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point. After ``analyze`` the process ends without the interpreter's
+    teardown, which frees the analysis's arrays one by one (0.3 s for an hour of log); its
+    outputs are committed and closed by then, its workers joined."""
     signal.signal(signal.SIGTERM, _terminate)
     keep_freed_memory()
-    app()
+    try:
+        app()
+    except SystemExit as done:
+        if not _Exit.at_once:
+            raise
+        code = done.code
+        if code is not None and not isinstance(code, int):
+            print(code, file=sys.stderr)
+            code = 1
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code or 0)

@@ -114,6 +114,29 @@ def test_sigterm_leaves_the_previous_outputs(log, tmp_path):
     assert _snapshot(out) == before
 
 
+def test_the_entry_point_ends_at_once_after_analyze(log, tmp_path):
+    """``main`` ends the process without the interpreter's teardown after a successful analyze:
+    exit 0, every output committed, the --json summary written out whole; a failed one exits
+    with its class's code as before."""
+    out = tmp_path / "out"
+    entry = [sys.executable, "-c", "from ftaudit.cli import main; main()"]
+    proc = subprocess.run(
+        [*entry, "analyze", str(log), "-o", str(out), "--json"], capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert (
+        json.loads(proc.stdout)["schema"]
+        == json.loads((out / "summary.json").read_text())["schema"]
+    )
+    manifest = json.loads((out / ".ftaudit-outputs.json").read_text())
+    assert {"summary.json", "residuals.parquet", "report.html"} <= set(manifest["files"])
+    missing = subprocess.run(
+        [*entry, "analyze", str(tmp_path / "absent.mcap"), "-o", str(out)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert missing.returncode not in (0, 1) and "absent.mcap" in missing.stderr
+
+
 def test_same_input_same_summary(log, tmp_path):
     """Determinism: two runs give byte-identical summary.json once the run's own facts (the
     command line with its output folder, the stage timings) are set aside."""
