@@ -84,12 +84,12 @@ def _mad_sigma(x: np.ndarray, reference: bool = False) -> float:
 
 
 def _allan_rows(cv: np.ndarray, n: int, M: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """The block ends k (every max(1, n // 20)-th sample) of the overlapping Allan variance of
-    block means of n samples with both blocks at least 90 % valid, and the two blocks' valid
-    counts; None when there are too few."""
+    """The block ends k (every ``kernels.allan_step``-th sample) of the overlapping Allan
+    variance of block means of n samples with both blocks at least 90 % valid, and the two
+    blocks' valid counts; None when there are too few."""
     if n < 1 or M < 4 * n:
         return None
-    step = max(1, n // 20)
+    step = kernels.allan_step(n, M)
     k = np.arange(n, M - n + 1, step)
     # cv[k] - cv[k - n] and cv[k + n] - cv[k], as strided slices rather than gathers
     here = cv[n : M - n + 1 : step]
@@ -137,7 +137,7 @@ def _allan_variances(
         return {n: _allan_reference(C, cv, n, M) for n in ns}
     # one buffer for a group's increments of every block length, reused for every group
     lengths = [n for n in dict.fromkeys(ns) if n >= 1 and M >= 4 * n]
-    caps = np.array([(M - 2 * n) // max(1, n // 20) + 1 for n in lengths], dtype=np.int64)
+    caps = np.array([(M - 2 * n) // kernels.allan_step(n, M) + 1 for n in lengths], dtype=np.int64)
     group = min(ALLAN_GROUP, m)
     out = np.empty(group * int(caps.sum()))
     sig: dict[int, list[float]] = {n: [] for n in lengths}

@@ -294,12 +294,26 @@ def masked_cumsum(z: np.ndarray, ok: np.ndarray, c0: int, c1: int) -> np.ndarray
     return C
 
 
+ALLAN_CAP = 1 << 18  # block ends per block length of the filter's noise estimate, at most
+
+
+@njit
+def allan_step(n: int, M: int) -> int:
+    """The step between the block ends of the Allan increments of block length n over M
+    samples: every max(1, n // 20)-th, and at most ALLAN_CAP of them. Increments a sample
+    apart share all but one of their 2 n samples and add almost nothing to the robust spread
+    an hour's millions of them give; the cap bounds the median's work on long logs (an hour
+    of 10 ms blocks: every 14th block end, 257 000 increments instead of 3.6 million) and
+    leaves logs under ALLAN_CAP samples (4.4 min at 1 kHz) as they were."""
+    return max(1, n // 20, -(-(M - 2 * n + 1) // ALLAN_CAP))
+
+
 @njit
 def allan_count(cv: np.ndarray, n: int) -> int:
     """How many block ends :func:`allan_increments` takes for block length n (cv: (M + 1,))."""
     M = cv.shape[0] - 1
     i = 0
-    for j in range(n, M - n + 1, max(1, n // 20)):
+    for j in range(n, M - n + 1, allan_step(n, M)):
         i += (cv[j] - cv[j - n] >= 0.9 * n) and (cv[j + n] - cv[j] >= 0.9 * n)
     return i
 
@@ -308,11 +322,11 @@ def allan_count(cv: np.ndarray, n: int) -> int:
 def allan_increments(C: np.ndarray, cv: np.ndarray, n: int, c: int, out: np.ndarray) -> int:
     """The differences of consecutive block means of n samples of column c of the masked sums
     C (M + 1, m), ``(C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a`` at every
-    max(1, n // 20)-th block end k in n..M - n where both blocks' valid counts (from cv,
+    :func:`allan_step`-th block end k in n..M - n where both blocks' valid counts (from cv,
     ``cv[k] - cv[k - n]`` and ``cv[k + n] - cv[k]``) are at least 0.9 n, written to the start of
     out; returns how many (events._allan_rows' rows, without arrays of them)."""
     M = C.shape[0] - 1
-    step = max(1, n // 20)
+    step = allan_step(n, M)
     i = 0
     for j in range(n, M - n + 1, step):
         cnt_a = cv[j] - cv[j - n]
@@ -359,7 +373,7 @@ def allan_group_increments(
     offs = np.empty(nn, dtype=np.int64)
     total = 0
     for i in range(nn):
-        steps[i] = max(1, ns[i] // 20)
+        steps[i] = allan_step(ns[i], M)
         offs[i] = total
         total += g * caps[i]
     for k in range(M):

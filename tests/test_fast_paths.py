@@ -249,7 +249,7 @@ def test_allan_group_increments_are_allan_increments_of_the_sums():
     cv = np.zeros(M + 1)
     np.cumsum(ok, out=cv[1:])
     ns = np.array([1, 10, 200, 1000, 5000], dtype=np.int64)
-    caps = np.array([(M - 2 * n) // max(1, n // 20) + 1 for n in ns], dtype=np.int64)
+    caps = np.array([(M - 2 * n) // kernels.allan_step(int(n), M) + 1 for n in ns], dtype=np.int64)
     for c0, c1 in ((0, 5), (1, 3), (4, 5)):
         out = np.full((c1 - c0) * int(caps.sum()), np.nan)
         counts = kernels.allan_group_increments(z, ok, c0, c1, cv, ns, out, caps)
@@ -263,6 +263,31 @@ def test_allan_group_increments_are_allan_increments_of_the_sums():
                 start = off + c * int(caps[i])
                 assert np.array_equal(out[start : start + count], buf[:count])
             off += (c1 - c0) * int(caps[i])
+
+
+def test_allan_step_caps_the_block_ends():
+    """Every max(1, n // 20)-th block end while there are at most ALLAN_CAP of them; beyond,
+    a step that keeps their number under the cap."""
+    cap = kernels.ALLAN_CAP
+    for n in (1, 10, 500, 30_000):
+        for M in (4 * n, 20_000, cap + 2 * n - 1, cap + 2 * n, 3_600_000, 50_000_000):
+            step = kernels.allan_step(n, M)
+            count = len(range(n, M - n + 1, step))
+            assert count <= max(cap, 1)
+            if M - 2 * n + 1 <= cap:
+                assert step == max(1, n // 20)
+
+
+def test_noise_estimate_of_a_long_log_equals_the_reference():
+    """Past ALLAN_CAP samples (the capped step) the compiled noise estimate is numpy's."""
+    rng = np.random.default_rng(12)
+    M = kernels.ALLAN_CAP + 60_000
+    z = rng.standard_normal((M, 2)) * [0.1, 2.0] + rng.standard_normal((M, 2)).cumsum(0) * 1e-4
+    valid = rng.random(M) > 0.01
+    fast = events.estimate_noise(z, valid, 1e-3)
+    ref = events.estimate_noise(z, valid, 1e-3, reference=True)
+    for a, b in zip(fast, ref, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12)
 
 
 @pytest.mark.parametrize("share", [1.0, 0.7, 0.0])
