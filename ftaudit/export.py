@@ -210,6 +210,9 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
     atomic_write(path, lambda p: write_text(p, text))
 
 
+# the columns whose row groups carry min/max statistics: the clock and the event flag, which a
+# reader selects rows by; those of the 70 noisy float columns cost a tenth of the encoding
+STATISTICS_COLUMNS = ["t_ns", "event"]
 ROW_GROUP = 1 << 17  # rows of residuals.parquet made and written at a time (an hour: 28 groups)
 
 
@@ -373,7 +376,11 @@ def write_residuals(
             digest = _FollowingDigest(p)
             try:
                 with pq.ParquetWriter(
-                    sink, schema, compression="snappy", use_dictionary=False
+                    sink,
+                    schema,
+                    compression="snappy",
+                    use_dictionary=False,
+                    write_statistics=STATISTICS_COLUMNS,
                 ) as writer:
                     for a in range(0, max(M, 1), ROW_GROUP):
                         cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))

@@ -109,6 +109,10 @@ def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     got, want = pq.read_table(path), pq.read_table(tmp_path / "ref.parquet")
     assert got.schema.equals(want.schema, check_metadata=True)
     assert got.equals(want)
+    group = pq.ParquetFile(path).metadata.row_group(0)  # min/max kept for the clock and events
+    columns = [group.column(i) for i in range(group.num_columns)]
+    stats = {c.path_in_schema: c.is_stats_set for c in columns}
+    assert stats["t_ns"] and stats["event"] and sum(stats.values()) == 2
 
 
 def test_following_digest_is_the_files_sha256(tmp_path):
