@@ -41,6 +41,7 @@ import os
 import tempfile
 import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -370,9 +371,13 @@ def write_residuals(
 
     digests: list[str] = []
 
+    def group(a: int) -> Any:
+        cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
+        return pa.Table.from_arrays([arrow_column(cols[f.name]) for f in schema], schema=schema)
+
     def write(p: Path) -> None:
         # arrow's own file: the pages go to the file from C++, no bytes object made per page
-        with pa.OSFile(str(p), "wb") as sink:
+        with pa.OSFile(str(p), "wb") as sink, ThreadPoolExecutor(1) as pool:
             digest = _FollowingDigest(p)
             try:
                 with pq.ParquetWriter(
@@ -382,10 +387,17 @@ def write_residuals(
                     use_dictionary=False,
                     write_statistics=STATISTICS_COLUMNS,
                 ) as writer:
-                    for a in range(0, max(M, 1), ROW_GROUP):
-                        cols = residuals_table(res, ev, extra, a, min(a + ROW_GROUP, M))
-                        arrays = [arrow_column(cols[f.name]) for f in schema]
-                        writer.write_table(pa.Table.from_arrays(arrays, schema=schema))
+                    # the next row group is made (the filter's outputs recomputed, the
+                    # columns transposed: compiled, without the GIL) on a thread while arrow
+                    # encodes and writes this one
+                    starts = range(0, max(M, 1), ROW_GROUP)
+                    upcoming = pool.submit(group, starts[0])
+                    for k in range(len(starts)):
+                        table = upcoming.result()
+                        if k + 1 < len(starts):
+                            upcoming = pool.submit(group, starts[k + 1])
+                        writer.write_table(table)
+                        del table
             except BaseException:
                 with contextlib.suppress(OSError):  # the writer's error is the one to report
                     digest.finish()
