@@ -433,7 +433,26 @@ def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
     return _png(fig)
 
 
-Rendered = str | dict[str, str]  # one PNG data URL, or several by key
+@dataclass(frozen=True)
+class FilterFigures:
+    """A layout's filter figures by key and the 1 s means of its NIS that the detection figure
+    draws (:func:`filter_figures`, from one recomputation of the filter's outputs)."""
+
+    figures: dict[str, str]
+    nis: tuple[np.ndarray, int, int] | None
+
+
+def _filter_job(
+    t_s: np.ndarray,
+    f: LayoutFilter,
+    spans: list[tuple[float, float]],
+    title: str,
+    mask: np.ndarray,
+) -> FilterFigures:
+    return FilterFigures(*filter_figures(t_s, f, spans, title, mask))  # fmt: skip
+
+
+Rendered = str | dict[str, str] | FilterFigures  # a PNG data URL, several by key, or a filter's
 FigureJob = tuple[str, Callable[[], Rendered]]
 
 
@@ -477,20 +496,11 @@ def figure_jobs(a: Analysis) -> list[FigureJob]:
     ev = a.events
     spans = [(e.t_start_s, e.t_end_s) for e in ev.events]
     titles = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
-    if ev.filters:
-
-        def filters() -> dict[str, str]:
-            # one recomputation of each filter's outputs gives its figures and its NIS series
-            out: dict[str, str] = {}
-            nis = {}
-            for name, f in ev.filters.items():
-                figs, nis[name] = filter_figures(t_s, f, spans, titles[name], ev.mask)
-                out.update(figs)
-            series = {name: x for name, x in nis.items() if x is not None}
-            out["detection"] = detection_figure(t_s, ev.statistic, series, spans)
-            return out
-
-        jobs.append(("filters", filters))
+    # a job per layout's filter (the costliest: its outputs recomputed); the detection figure,
+    # which draws both layouts' NIS, is made from their results (figures)
+    for name, f in ev.filters.items():
+        render = functools.partial(_filter_job, t_s, f, spans, titles[name], ev.mask)
+        jobs.append((f"filters_{name}", render))
     if res.joints is not None:
         jobs.append(
             ("observability", functools.partial(observability_figure, t_s, a.observability,
@@ -508,7 +518,7 @@ def figure_jobs(a: Analysis) -> list[FigureJob]:
     return jobs
 
 
-_COSTLY = ("filters", "joints", "base")  # recompute or decimate
+_COSTLY = ("filters_joints", "filters_base", "joints", "base")  # recompute or decimate
 _FORKED_JOBS: list[FigureJob] = []  # the jobs a forked worker inherits (nothing is pickled)
 
 
@@ -654,10 +664,13 @@ def figures(
     here = [i for i, (key, _) in enumerate(jobs) if key not in taken]
     n = _forking(workers, len(here))
     done: dict[int, Rendered] = {}
+    filters = [i for i, (key, _) in enumerate(jobs) if key.startswith("filters_")]
+    detection = ""
     if n == 0:
         if beside is not None:
             beside()
         done = {i: jobs[i][1]() for i in here}
+        detection = _detection(a, [done[i] for i in filters])
     else:
         global _FORKED_JOBS
         _FORKED_JOBS = jobs
@@ -670,21 +683,45 @@ def figures(
                 # the costly ones first, so that the pool ends together; submitting forks the
                 # workers now, before ``beside`` starts any thread here
                 order = sorted(here, key=lambda i: jobs[i][0] not in _COSTLY)
-                futures = [pool.submit(_render_forked, i) for i in order]
+                futures = dict(zip(order, (pool.submit(_render_forked, i) for i in order),
+                                   strict=True))  # fmt: skip
                 if beside is not None:
                     beside()
-                done = {i: f.result() for i, f in zip(order, futures, strict=True)}
+                # the detection figure here, as soon as the filters' jobs are done, while the
+                # workers render the rest
+                detection = _detection(a, [futures[i].result() for i in filters])
+                done = {i: f.result() for i, f in futures.items()}
         finally:
             _FORKED_JOBS = []
     if early is not None:
         done.update({i: early.result(key) for i, (key, _) in enumerate(jobs) if key in taken})
-    return _by_key([(jobs[i][0], done[i]) for i in range(len(jobs))])
+    out = _by_key([(jobs[i][0], done[i]) for i in range(len(jobs))])
+    if detection:
+        out["detection"] = detection
+    return out
+
+
+def _detection(a: Analysis, filters: list[Rendered]) -> str:
+    """The detection figure from the filters' jobs' NIS means ("" without filters)."""
+    if not a.events.filters:
+        return ""
+    t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
+    spans = [(e.t_start_s, e.t_end_s) for e in a.events.events]
+    series = {
+        name: r.nis
+        for name, r in zip(a.events.filters, filters, strict=True)
+        if isinstance(r, FilterFigures) and r.nis is not None
+    }
+    return detection_figure(t_s, a.events.statistic, series, spans)
 
 
 def _by_key(rendered: list[tuple[str, Rendered]]) -> dict[str, str]:
     out: dict[str, str] = {}
     for key, r in rendered:
-        out.update(r if isinstance(r, dict) else {key: r})
+        if isinstance(r, FilterFigures):
+            out.update(r.figures)
+        else:
+            out.update(r if isinstance(r, dict) else {key: r})
     return out
 
 
