@@ -321,8 +321,9 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     from ftaudit.cli import keep_freed_memory
 
     keep_freed_memory()  # as the command line does
-    from ftaudit import export, pipeline, report
+    from ftaudit import export, pipeline
     from ftaudit.config import CellConfig
+    from ftaudit.early import EarlyFigures  # the report itself is imported during the analysis
 
     t_import = time.perf_counter() - t_start
 
@@ -331,7 +332,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     stack = contextlib.ExitStack()  # as the command line: the first figures during the analysis
-    early = stack.enter_context(report.EarlyFigures())
+    early = stack.enter_context(EarlyFigures())
     a = pipeline.analyze(log, CellConfig(), progress=say, on_residuals=early.start)
     t_pipeline = time.perf_counter() - t0
     sampler.mark("summary")
@@ -354,7 +355,9 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
             written["residuals.parquet (beside the figures)"] = time.perf_counter() - tw
 
         with stack:
-            figures = report.figures(a, beside=table, early=early)
+            from ftaudit import report
+
+        figures = report.figures(a, beside=table, early=early)
         t_figures = time.perf_counter() - t
         sampler.mark("outputs")
         t = time.perf_counter()

@@ -53,9 +53,9 @@ from ftaudit.errors import ConfigError, FtauditError, InputError
 
 if TYPE_CHECKING:
     from ftaudit.config import CellConfig
+    from ftaudit.early import EarlyFigures
     from ftaudit.export import OutputSet
     from ftaudit.pipeline import Analysis
-    from ftaudit.report import EarlyFigures
 
 LOG_SCHEMA = "ftaudit.batch-log/1"
 ERROR_SCHEMA = "ftaudit.batch-error/1"
@@ -92,7 +92,7 @@ def write_analysis(
 ) -> None:
     """Write one analysis's outputs (``analysis_outputs``) all or nothing into ``outputs``: the
     write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set;
-    ``early``: the figures started during the analysis (``report.EarlyFigures``)."""
+    ``early``: the figures started during the analysis (``early.EarlyFigures``)."""
     from ftaudit import export, pipeline, report
 
     # all or nothing: the previous outputs stay until every file is ready; numpy's default

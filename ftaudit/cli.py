@@ -170,7 +170,7 @@ def analyze(
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     """
     from ftaudit import batch, export, pipeline
-    from ftaudit import report as report_module
+    from ftaudit import early as early_figures
     from ftaudit.config import load_config, with_overrides
 
     cfg = with_overrides(
@@ -183,9 +183,9 @@ def analyze(
     report = not no_report
     names = batch.analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
     outputs.check(names)  # before the work
-    # the report's first figures render while the analysis goes on (report.EarlyFigures)
+    # the report's first figures render while the analysis goes on (early.EarlyFigures)
     with contextlib.ExitStack() as stack:
-        early = stack.enter_context(report_module.EarlyFigures()) if report or pdf else None
+        early = stack.enter_context(early_figures.EarlyFigures()) if report or pdf else None
         with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
             result = pipeline.analyze(
                 log, cfg, progress=say, on_residuals=early.start if early is not None else None

@@ -207,7 +207,7 @@ def analyze(
     them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
     made on ordinary pages (``small_pages``). ``on_residuals(grid, robot, residuals)`` is
     called once the residuals are made, before the filter stage (the command line starts the
-    report's first figures there: ``report.EarlyFigures``)."""
+    report's first figures there: ``early.EarlyFigures``)."""
     with small_pages():
         return _analyze(
             path,

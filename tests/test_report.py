@@ -10,6 +10,7 @@ import pytest
 from ftaudit import report
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
+from ftaudit.early import EarlyFigures
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 
@@ -38,7 +39,7 @@ def test_early_figures_equal_sequential(a):
     """The motion and residual figures rendered early (a forked worker at idle priority, started
     where pipeline.analyze calls on_residuals) are the plain loop's, and the rest is rendered
     as before; leaving the context ends the worker."""
-    with report.EarlyFigures(workers=2) as early:
+    with EarlyFigures(workers=2) as early:
         b = analyze(Path(a.inputs[0].path), CellConfig(), on_residuals=early.start)
         assert early.keys() == {"motion", "joints", "base"}
         got = report.figures(b, workers=2, early=early)
@@ -47,7 +48,7 @@ def test_early_figures_equal_sequential(a):
     assert list(got) == list(want)
     for key in want:
         assert got[key] == want[key], key
-    with report.EarlyFigures(workers=1) as serial:  # one CPU: nothing forks
+    with EarlyFigures(workers=1) as serial:  # one CPU: nothing forks
         serial.start(b.grid, b.robot, b.residuals)
         assert serial.keys() == set()
 
@@ -55,7 +56,7 @@ def test_early_figures_equal_sequential(a):
 def test_early_figures_end_with_a_failed_run(a):
     """A run that fails after the worker started leaves no process behind."""
     for begun in (True, False):  # failed after the residuals, or before
-        with pytest.raises(RuntimeError), report.EarlyFigures(workers=2) as early:
+        with pytest.raises(RuntimeError), EarlyFigures(workers=2) as early:
             if begun:
                 early.start(a.grid, a.robot, a.residuals)
             proc = early._proc
