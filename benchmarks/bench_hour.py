@@ -354,10 +354,10 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
             )
             written["residuals.parquet (beside the figures)"] = time.perf_counter() - tw
 
-        with stack:
-            from ftaudit import report
+        from ftaudit import report  # imported during the analysis, as in the command line
 
-        figures = report.figures(a, beside=table, early=early)
+        with stack:
+            figures = report.figures(a, beside=table, early=early)
         t_figures = time.perf_counter() - t
         sampler.mark("outputs")
         t = time.perf_counter()
