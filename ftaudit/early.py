@@ -59,7 +59,7 @@ def _serve(conn: Connection) -> None:
 
 
 class EarlyFigures:
-    """The figures of the motion and the residuals (``report.spine_drawings``), rendered at idle
+    """The figures of the motion and the residuals (``report.spine_jobs``), rendered at idle
     priority while the analysis goes on.
 
     Entering the context forks the worker, while the process is small: forked later, from a
@@ -100,7 +100,7 @@ class EarlyFigures:
             try:
                 from ftaudit import report  # here, beside the filter stage
 
-                jobs = report.spine_drawings(grid, robot.joint_names, res)
+                jobs = report.spine_jobs(grid, robot.joint_names, res, decimated=True)
                 self._keys = [key for key, _ in jobs]
                 conn.send(jobs)
             except BaseException as err:  # raised by result()

@@ -173,17 +173,6 @@ def draw_fit(s: FitSeries, title: str) -> str:
     return _png(fig)
 
 
-def fit_figure(t_s: np.ndarray, layout: Layout, title: str) -> str:
-    """Measured against expected, and the residual, per channel (:func:`draw_fit`)."""
-    return draw_fit(fit_series(t_s, layout), title)
-
-
-def motion_figure(t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]) -> str:
-    """Joint positions over the log (:func:`draw_motion` of the decimated positions)."""
-    tt, yy = decimate_columns(t_s, _slices(q))
-    return draw_motion(tt, yy, names)
-
-
 def draw_motion(tt: np.ndarray, yy: np.ndarray, names: tuple[str, ...]) -> str:
     """Joint positions (decimated: tt (2 buckets,) s, yy (2 buckets, dof) rad)."""
     fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3))
@@ -447,42 +436,45 @@ def _filter_job(
     title: str,
     mask: np.ndarray,
 ) -> FilterFigures:
-    return FilterFigures(*filter_figures(t_s, f, spans, title, mask))  # fmt: skip
+    return FilterFigures(*filter_figures(t_s, f, spans, title, mask))
 
 
 Rendered = str | dict[str, str] | FilterFigures  # a PNG data URL, several by key, or a filter's
 FigureJob = tuple[str, Callable[[], Rendered]]
 
 
-def spine_jobs(grid: JointGrid, joint_names: tuple[str, ...], res: Residuals) -> list[FigureJob]:
-    """The figures of the motion and of the residuals: those that need nothing after the
-    residuals stage."""
-    t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
-    jobs: list[FigureJob] = [("motion", functools.partial(motion_figure, t_s, grid.q, joint_names))]
-    if res.joints is not None:
-        jobs.append(("joints", functools.partial(fit_figure, t_s, res.joints, "Joint torques")))
-    if res.base is not None:
-        jobs.append(("base", functools.partial(fit_figure, t_s, res.base, "Base wrench")))
-    return jobs
+def _fit_args(t_s: np.ndarray, layout: Layout, title: str) -> tuple[FitSeries, str]:
+    return fit_series(t_s, layout), title
 
 
-def spine_drawings(
-    grid: JointGrid, joint_names: tuple[str, ...], res: Residuals
+def _motion_args(
+    t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]
+) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
+    return (*decimate_columns(t_s, _slices(q)), names)
+
+
+def _drawn(draw: Callable[..., str], args: Callable[[], tuple[Any, ...]]) -> str:
+    return draw(*args())
+
+
+def spine_jobs(
+    grid: JointGrid, joint_names: tuple[str, ...], res: Residuals, decimated: bool = False
 ) -> list[FigureJob]:
-    """:func:`spine_jobs` with their series decimated now: each render only draws a few
-    thousand points (and pickles small: :class:`EarlyFigures` sends them to its worker)."""
+    """The figures of the motion and of the residuals: those that need nothing after the
+    residuals stage. Each render decimates its series and draws them; with ``decimated`` the
+    series are decimated here, and each render only draws a few thousand points (and pickles
+    small: ``early.EarlyFigures`` sends them to its worker)."""
     t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
-    jobs: list[FigureJob] = [
-        ("motion", functools.partial(draw_motion, *decimate_columns(t_s, _slices(grid.q)),
-                                     joint_names))
-    ]  # fmt: skip
-    if res.joints is not None:
-        jobs.append(("joints", functools.partial(draw_fit, fit_series(t_s, res.joints),
-                                                 "Joint torques")))  # fmt: skip
-    if res.base is not None:
-        jobs.append(("base", functools.partial(draw_fit, fit_series(t_s, res.base),
-                                               "Base wrench")))  # fmt: skip
-    return jobs
+    parts: list[tuple[str, Callable[..., str], Callable[[], tuple[Any, ...]]]] = [
+        ("motion", draw_motion, functools.partial(_motion_args, t_s, grid.q, joint_names))
+    ]
+    for key, layout, title in (("joints", res.joints, "Joint torques"),
+                               ("base", res.base, "Base wrench")):  # fmt: skip
+        if layout is not None:
+            parts.append((key, draw_fit, functools.partial(_fit_args, t_s, layout, title)))
+    if decimated:
+        return [(key, functools.partial(draw, *args())) for key, draw, args in parts]
+    return [(key, functools.partial(_drawn, draw, args)) for key, draw, args in parts]
 
 
 def figure_jobs(a: Analysis) -> list[FigureJob]:
