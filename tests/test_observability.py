@@ -92,6 +92,21 @@ def test_per_sample_spreading_is_nearest():
     assert out[4] == 1.0 and out[6] == 2.0 and out[16] == 3.0 and out[20] == 3.0
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_per_sample_equals_the_search(seed):
+    """The runs of repeated values give the nearest-pose search's array: ties, repeated poses,
+    poses before the first sample and after the last, one pose, none."""
+    rng = np.random.default_rng(seed)
+    M = int(rng.integers(1, 400))
+    for poses in (0, 1, 2, 7, 60):
+        idx = np.sort(rng.integers(-5, M + 5, poses))  # repeats and poses outside 0..M-1
+        values = rng.standard_normal(poses)
+        fast = observability.per_sample(values, idx, M)
+        plain = observability.per_sample_reference(values, idx, M)
+        assert fast.dtype == plain.dtype and fast.shape == (M,)
+        np.testing.assert_array_equal(fast, plain)
+
+
 @pytest.fixture(scope="module")
 def analysed(tmp_path_factory):
     """An 8 s noisy log (no static segment) analysed with a target MDF from the cell file."""
