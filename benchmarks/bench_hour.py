@@ -651,7 +651,9 @@ def floors(samples: int, passes: int) -> dict[str, str]:
 
     def parquet() -> None:
         with tempfile.TemporaryDirectory() as d:
-            pq.write_table(table, Path(d) / "t.parquet", compression="snappy", use_dictionary=False)
+            # as residuals.parquet: 39 of the 72 columns (pred, res, bias) stored plain
+            codecs = {f"c{i}": "none" if i < 39 else "snappy" for i in range(72)}
+            pq.write_table(table, Path(d) / "t.parquet", compression=codecs, use_dictionary=False)
 
     encode = best(parquet)
     per_pass = track + noise + detect
@@ -671,7 +673,7 @@ def floors(samples: int, passes: int) -> dict[str, str]:
         "sweep": "~0.3 s (2000 poses x 65 noise levels; independent of the log length)",
         "summary": "-",
         "figures": f"figures in 2 forked workers, residuals.parquet here meanwhile: "
-        f"~{encode:.2f} s parquet encoding of 72 float64 columns (snappy), + ~1 s to hash "
+        f"~{encode:.2f} s parquet encoding of 72 float64 columns (33 snappy), + ~1 s to hash "
         "(sha256) and write the ~1.3 GB file, + the filter outputs recomputed (one filter "
         "run); matplotlib's layout and PNG encoding, mostly independent of the log length",
         "outputs": "summary.json, report.html and the commit: ~0.5 s",

@@ -214,6 +214,19 @@ def write_summary(path: Path, summary: dict[str, Any]) -> None:
 # the columns whose row groups carry min/max statistics: the clock and the event flag, which a
 # reader selects rows by; those of the 70 noisy float columns cost a tenth of the encoding
 STATISTICS_COLUMNS = ["t_ns", "event"]
+# columns stored without compression: full-precision model outputs and estimates, in which
+# snappy finds nothing to save (an hour: 1.00 of their size) for a tenth of the encoding time;
+# the others are compressed: the clock (76 %), the masks, the readings (quantised joint
+# torques: 36-55 %), the external effects (0 outside events: 5 %), the per-sample studies
+# (piecewise constant: 5 %)
+PLAIN_SUFFIXES = ("_pred", "_res", "_bias")
+
+
+def column_compression(names: list[str]) -> dict[str, str]:
+    """The codec of each column of residuals.parquet: "none" for PLAIN_SUFFIXES, else snappy."""
+    return {n: "none" if n.endswith(PLAIN_SUFFIXES) else "snappy" for n in names}
+
+
 ROW_GROUP = 1 << 17  # rows of residuals.parquet made and written at a time (an hour: 28 groups)
 
 
@@ -354,8 +367,9 @@ def write_residuals(
 ) -> str:
     """residuals.parquet (columns in the module docstring).
 
-    Written ROW_GROUP rows at a time with pyarrow (snappy; pandas' schema metadata and NaN as
-    null, as ``DataFrame.to_parquet(index=False)`` writes it): no frame of the whole table is
+    Written ROW_GROUP rows at a time with pyarrow (snappy, but for the columns of
+    PLAIN_SUFFIXES; pandas' schema metadata and NaN as null, as
+    ``DataFrame.to_parquet(index=False)`` writes it): no frame of the whole table is
     built, and the filter's outputs are recomputed per row group. No column is
     dictionary-encoded: the float columns do not repeat values, and on the measured ones
     (quantised readings) the dictionary saved 8 % of the file for a fifth of the write (an hour:
@@ -383,7 +397,7 @@ def write_residuals(
                 with pq.ParquetWriter(
                     sink,
                     schema,
-                    compression="snappy",
+                    compression=column_compression(schema.names),
                     use_dictionary=False,
                     write_statistics=STATISTICS_COLUMNS,
                 ) as writer:

@@ -113,6 +113,11 @@ def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     columns = [group.column(i) for i in range(group.num_columns)]
     stats = {c.path_in_schema: c.is_stats_set for c in columns}
     assert stats["t_ns"] and stats["event"] and sum(stats.values()) == 2
+    codecs = {c.path_in_schema: c.compression for c in columns}  # plain: the model's noise
+    assert {n for n, c in codecs.items() if c == "UNCOMPRESSED"} == {
+        n for n in got.column_names if n.endswith(("_pred", "_res", "_bias"))
+    }
+    assert set(codecs.values()) == {"UNCOMPRESSED", "SNAPPY"} and codecs["t_ns"] == "SNAPPY"
 
 
 def test_following_digest_is_the_files_sha256(tmp_path):
