@@ -39,6 +39,7 @@ import json
 import logging
 import multiprocessing as mp
 import os
+import socket
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -506,12 +507,38 @@ class BatchResult:
         return sum(o.status is status for o in self.outcomes)
 
 
-def require_ray() -> None:
-    """ConfigError (exit 2) naming the extra when Ray is not importable."""
+RAY_CONNECT_S = 5.0  # how long an explicit --ray HOST:PORT may take to answer
+
+
+def ray_endpoint(address: str) -> tuple[str, int] | None:
+    """The host and port of an explicit cluster address (``HOST:PORT``, ``ray://HOST:PORT``,
+    ``[IPv6]:PORT``); None for ``auto``, ``local`` and other forms Ray resolves itself."""
+    rest = address.removeprefix("ray://")
+    host, sep, port = rest.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return None
+    return host.removeprefix("[").removesuffix("]"), int(port)
+
+
+def require_ray(address: str = "auto") -> None:
+    """ConfigError (exit 2) naming the extra when Ray is not importable, and naming the address
+    when nothing answers at an explicit ``HOST:PORT`` within RAY_CONNECT_S (``ray.init`` would
+    retry it for minutes)."""
     try:
         import ray  # noqa: F401
     except ImportError as err:
         raise ConfigError(f"--ray needs Ray, which is not installed: {RAY_HINT}") from err
+    endpoint = ray_endpoint(address)
+    if endpoint is None:
+        return
+    try:
+        socket.create_connection(endpoint, timeout=RAY_CONNECT_S).close()
+    except OSError as err:
+        raise ConfigError(
+            f"--ray {address}: nothing answers at {endpoint[0]} port {endpoint[1]} "
+            f"({err.strerror or err}); start a cluster there with 'ray start --head', or pass "
+            "--ray local for a local instance"
+        ) from err
 
 
 def run_batch(
@@ -535,7 +562,7 @@ def run_batch(
     if workers is not None and workers < 1:
         raise ConfigError(f"--workers must be at least 1, found {workers}")
     if ray_address is not None:
-        require_ray()
+        require_ray(ray_address)  # before any work
     if cell_file is not None:
         load_config(cell_file)  # a bad --cell fails here, before any work
     outputs = export.OutputSet(fleet_dir, force)

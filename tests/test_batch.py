@@ -362,6 +362,42 @@ def test_ray_missing_is_one_clear_line(tmp_path):
     assert not (tmp_path / "f").exists()
 
 
+def test_ray_address_forms():
+    assert batch.ray_endpoint("auto") is None and batch.ray_endpoint("local") is None
+    assert batch.ray_endpoint("10.0.0.5:6379") == ("10.0.0.5", 6379)
+    assert batch.ray_endpoint("ray://head.cell:10001") == ("head.cell", 10001)
+    assert batch.ray_endpoint("[::1]:6379") == ("::1", 6379)
+    assert batch.ray_endpoint("head.cell") is None and batch.ray_endpoint(":6379") is None
+
+
+def test_unreachable_ray_address_is_one_clear_line(tmp_path):
+    """--ray HOST:PORT where nothing listens: exit 2 at once naming the address (ray.init would
+    retry it for minutes), before any output is made."""
+    pytest.importorskip("ray")
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on once closed
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    log = tmp_path / "x.mcap"
+    log.write_bytes(b"x")
+    code = "import sys; from ftaudit.cli import main; sys.argv[0] = 'ftaudit'; main()"
+    address = f"127.0.0.1:{port}"
+    out = str(tmp_path / "f")
+    r = subprocess.run(
+        [sys.executable, "-c", code, "batch", str(log), "-o", out, "--ray", address],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"ftaudit: error: --ray {address}: nothing answers at 127.0.0.1")
+    assert "ray start --head" in lines[0]
+    assert not (tmp_path / "f").exists()
+
+
 def test_failures_do_not_stop_the_batch(tmp_path):
     """Unreadable and missing logs are failures with the reader's message and exit code; the
     fleet outputs are written; exit 1."""
