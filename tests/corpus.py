@@ -751,7 +751,7 @@ def cases() -> list[Case]:
         Case("renamed-joints", _renamed, Error(4, "axis_0")),
         Case("unknown-message-type", _unknown_type, Analysis()),
         Case("huge-string", _huge_string, Analysis()),
-        Case("absurd-array-length", _absurd_length, Error(3)),
+        Case("absurd-array-length", _absurd_length, Analysis(("ingest.undecodable_message",))),
         # not logs
         Case("empty-mcap", _empty("empty.mcap"), Error(3, "empty")),
         Case("empty-bag", _empty("empty.bag"), Error(3, "empty")),

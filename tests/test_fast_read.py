@@ -164,6 +164,8 @@ def write_messages(
     )
 
     def payload(msgtype: str, msg: Any) -> bytes:
+        if isinstance(msg, bytes):  # bytes made by hand
+            return msg
         if ros1:
             return bytes(store.serialize_ros1(msg, msgtype))
         return bytes(store.serialize_cdr(msg, msgtype, little_endian=not big_endian))
@@ -321,6 +323,31 @@ def test_varying_messages_fall_back(tmp_path: Path, bulk_count: dict[str, int], 
     assert_same(fast, ref)
     assert {f.id for f in ref.findings} >= {"ingest.length_mismatch", "ingest.frame_change"}
     assert bulk_count["fallback"] > 0
+
+
+@pytest.mark.parametrize("name", CONTAINERS)
+def test_undecodable_message_is_skipped(tmp_path: Path, name: str) -> None:
+    """A JointState whose name array claims 2^31 elements is skipped and counted
+    (ingest.undecodable_message); the topic's other messages are read, fast as the reference."""
+    import struct
+
+    make = Make(name.startswith("ros1"))
+    topics = uniform_topics(make, 40)
+    t, msg = topics[0][2][17]
+    ser = make.store.serialize_ros1 if make.ros1 else make.store.serialize_cdr
+    raw = bytearray(ser(msg, JS))
+    at = 4 + 8 + 4 if make.ros1 else 4 + 8 + 4 + 4  # seq or CDR header, stamp, frame_id ""
+    assert struct.unpack_from("<I", raw, at)[0] == 7  # the name array's length
+    raw[at : at + 4] = struct.pack("<I", 1 << 31)
+    topics[0][2][17] = (t, bytes(raw))
+    path = tmp_path / name
+    write_messages(path, topics, chunk_size=900)
+    fast, ref = both(path)
+    assert_same(fast, ref)
+    assert len(fast.joints["/joint_states"]) == 39 and len(fast.wrenches["/ft"]) == 40
+    found = [f for f in fast.findings if f.id == "ingest.undecodable_message"]
+    assert len(found) == 1 and "'/joint_states': 1 message(s)" in found[0].message
+    assert f"log time {t} ns" in found[0].message
 
 
 @pytest.mark.parametrize("name", ["cdr.mcap", "sqlite3", "mcap"])

@@ -9,7 +9,8 @@ changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,16 @@ STRING = "std_msgs/msg/String"
 DECODED_TYPES = frozenset({JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING})
 
 _FIELDS = ("position", "velocity", "effort")
+
+
+@dataclass(frozen=True)
+class Undecodable:
+    """What a decoder gives for a message whose bytes do not decode (a length prefix that
+    claims more than the message holds, a cut string), in place of the message: the reason, in
+    the decoder's words. The collectors count these per topic (``ingest.undecodable_message``)
+    and read the rest of the topic."""
+
+    reason: str
 
 
 def is_description_topic(topic: str) -> bool:
@@ -287,18 +298,31 @@ class Collectors:
         self.joints: dict[str, JointCollector] = {}
         self.wrenches: dict[str, WrenchCollector] = {}
         self.description: tuple[int, str] | None = None
+        self.undecodable: dict[str, tuple[int, int, str]] = {}  # topic: count, first log ns, why
 
-    def sink(self, topic: str, msgtype: str, capacity: int = 0) -> Any:
-        """Return ``add(log_ns, msg)`` for a topic of a decoded type."""
+    def sink(self, topic: str, msgtype: str, capacity: int = 0) -> Callable[[int, Any], None]:
+        """Return ``add(log_ns, msg)`` for a topic of a decoded type (an :class:`Undecodable`
+        in place of a message is counted, not added)."""
+        add: Callable[[int, Any], None]
         if msgtype == JOINT_STATE:
             if topic not in self.joints:
                 self.joints[topic] = JointCollector(topic, capacity)
-            return self.joints[topic].add
-        if msgtype in (WRENCH_STAMPED, WRENCH):
+            add = self.joints[topic].add
+        elif msgtype in (WRENCH_STAMPED, WRENCH):
             if topic not in self.wrenches:
                 self.wrenches[topic] = WrenchCollector(topic, msgtype == WRENCH_STAMPED, capacity)
-            return self.wrenches[topic].add
-        return self._add_description
+            add = self.wrenches[topic].add
+        else:
+            add = self._add_description
+
+        def added(log_ns: int, msg: Any) -> None:
+            if isinstance(msg, Undecodable):
+                n, first, why = self.undecodable.get(topic, (0, log_ns, msg.reason))
+                self.undecodable[topic] = (n + 1, min(first, log_ns), why)
+            else:
+                add(log_ns, msg)
+
+        return added
 
     def collector(self, topic: str, msgtype: str) -> JointCollector | WrenchCollector | None:
         """The collector behind ``sink(topic, msgtype)`` (None for the robot description)."""
@@ -326,4 +350,13 @@ class Collectors:
             wrenches[topic], found = wc.finish()
             findings += found
         description = self.description[1] if self.description else None
+        for topic, (n, first, why) in self.undecodable.items():
+            findings.append(
+                Finding(
+                    "ingest.undecodable_message",
+                    Severity.WARNING,
+                    f"topic {topic!r}: {n} message(s) that do not decode skipped ({why}; the "
+                    f"first at log time {first} ns); the topic's other messages are read",
+                )
+            )
         return joints, wrenches, description, findings

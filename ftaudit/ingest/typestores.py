@@ -8,16 +8,19 @@ clash with the defaults or with each other.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, TypesysError, get_types_from_idl, get_types_from_msg
 from rosbags.typesys import get_typestore as _get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 from rosbags.typesys.store import Typestore
 
 from ftaudit.ingest.bulk import BULK_TYPES, standard_definition
+from ftaudit.ingest.columns import Undecodable
 
 CDR = "cdr"
 ROS1 = "ros1"
@@ -29,6 +32,32 @@ def normalize_type(name: str) -> str:
     if name.count("/") != 1:
         return name
     return normalize_msgtype(name)
+
+
+# what rosbags' deserializers raise on bytes that do not hold the message: a length prefix past
+# the end (SerdeError, struct.error, ValueError from numpy), one so large that it cannot be
+# allocated, a string that is not UTF-8
+DECODE_ERRORS = (
+    SerdeError, struct.error, IndexError, ValueError, UnicodeDecodeError, MemoryError,
+    OverflowError,
+)  # fmt: skip
+
+
+Deserialize = Callable[[bytes | memoryview], Any]
+
+
+def _guarded(deserialize: Deserialize) -> Deserialize:
+    """``deserialize`` that gives an Undecodable (with the reason) instead of raising on bytes
+    that do not decode, so that one corrupt message does not end the whole log's reading."""
+
+    def guarded(raw: bytes | memoryview) -> Any:
+        try:
+            return deserialize(raw)
+        except DECODE_ERRORS as err:
+            why = str(err).splitlines()[0].rstrip(".") if str(err) else ""
+            return Undecodable(why or type(err).__name__)
+
+    return guarded
 
 
 _XYZ = ("x", "y", "z")
@@ -67,7 +96,7 @@ class Decoder:
     """How to turn one connection's raw bytes into a message object (or why it cannot)."""
 
     msgtype: str
-    deserialize: Callable[[bytes | memoryview], Any] | None
+    deserialize: Deserialize | None
     reason: str = ""
     bulk: bool = False  # the definition is the standard one, so ftaudit.ingest.bulk may decode it
 
@@ -146,8 +175,10 @@ class TypeResolver:
         ts = store
         bulk = msgtype in BULK_TYPES and standard_definition(ts, self._default(encoding), msgtype)
         if encoding == ROS1:
-            return Decoder(msgtype, lambda raw: ts.deserialize_ros1(raw, msgtype), bulk=bulk)
-        return Decoder(msgtype, lambda raw: ts.deserialize_cdr(raw, msgtype), bulk=bulk)
+            return Decoder(
+                msgtype, _guarded(lambda raw: ts.deserialize_ros1(raw, msgtype)), bulk=bulk
+            )
+        return Decoder(msgtype, _guarded(lambda raw: ts.deserialize_cdr(raw, msgtype)), bulk=bulk)
 
 
 def ros1_store() -> Typestore:
