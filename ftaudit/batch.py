@@ -356,23 +356,32 @@ def find_logs(paths: Sequence[Path], exclude: Path | None = None) -> list[Path]:
     return out
 
 
-def cell_of(log: Path) -> str:
-    """The cell id of a log: the name of the folder it is in."""
-    return log.resolve().parent.name or "-"
+def cell_of(log: Path, cell_id: str | None = None) -> str:
+    """The cell id of a log: its cell file's ``[cell] id``, else the name of its folder."""
+    return cell_id or log.resolve().parent.name or "-"
 
 
 def make_jobs(
     logs: Sequence[Path], fleet_dir: Path, cell_file: Path | None, robot: str | None, report: bool
 ) -> list[Job]:
-    """One job per log; the cell file is ``cell_file``, else cell.toml beside the log if any."""
+    """One job per log; the cell file is ``cell_file``, else cell.toml beside the log if any
+    (each read here for its ``[cell] id``; a bad one beside a log fails that log's job)."""
+    from ftaudit.config import load_config
+
+    ids: dict[Path, str | None] = {}
     jobs = []
     for log in logs:
         beside = log.resolve().parent / CELL_FILE
         config = cell_file if cell_file is not None else beside if beside.is_file() else None
+        if config is not None and config not in ids:
+            try:
+                ids[config] = load_config(config).cell_id
+            except ConfigError:  # the job reports it, in the analysis's words
+                ids[config] = None
         jobs.append(
             Job(
                 path=str(log),
-                cell=cell_of(log),
+                cell=cell_of(log, ids.get(config) if config is not None else None),
                 config=str(config) if config is not None else None,
                 robot=robot,
                 fleet_dir=str(fleet_dir),

@@ -2,6 +2,9 @@
 
 A cell file (all sections optional)::
 
+    [cell]
+    id = "cell-07"             # the cell's id in a fleet batch (default: the log's folder name)
+
     [robot]
     name = "lwa4d"            # or: urdf = "arm.urdf" | dh = "arm_dh.toml" | from_log = true
     ee_frame = "ee"
@@ -186,6 +189,7 @@ class CellConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
     detection: DetectionConfig = field(default_factory=DetectionConfig)
     noise: NoiseConfig = field(default_factory=NoiseConfig)
+    cell_id: str | None = None  # [cell] id; batch takes the log's folder name when None
     source: Path | None = None
 
     def as_dict(self) -> dict[str, Any]:
@@ -226,6 +230,7 @@ def _plain(obj: Any) -> Any:
 
 
 _SECTIONS: dict[str, set[str]] = {
+    "cell": {"id"},
     "robot": {
         "name",
         "urdf",
@@ -365,6 +370,13 @@ def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
         min_static_s=_positive(noise_raw, "min_static_s", "noise", path, d_noise.min_static_s),
         static=bool(noise_raw.get("static", False)),
     )
+    cell_raw = _table(raw, "cell", "cell", path)
+    _check_keys("cell", cell_raw, _SECTIONS["cell"], path)
+    cell_id = _opt_str(cell_raw, "id", "cell", path)
+    if cell_id is not None and (cell_id != cell_id.strip() or "/" in cell_id):
+        raise ConfigError(
+            f"cell file '{path}': cell.id {cell_id!r} must not contain '/' or surrounding spaces"
+        )
     return CellConfig(
         robot=robot,
         joints=JointSensorConfig(
@@ -378,6 +390,7 @@ def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
         filter=filt,
         detection=detection,
         noise=noise_cfg,
+        cell_id=cell_id,
         source=path,
     )
 

@@ -25,6 +25,7 @@ from ftaudit import batch, fleet, model, pipeline
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.config import load_config
+from ftaudit.errors import ConfigError
 from ftaudit.records import LogFormat
 
 runner = CliRunner()
@@ -360,6 +361,33 @@ def test_ray_missing_is_one_clear_line(tmp_path):
         "ftaudit: error: --ray needs Ray, which is not installed: pip install 'ftaudit[ray]'"
     ]
     assert not (tmp_path / "f").exists()
+
+
+def test_cell_id_from_the_cell_file_else_the_folder(tmp_path):
+    """A cell file's [cell] id names the cell of the logs it serves (a fleet kept in folders
+    by day); without one, or with a cell file that does not load (its log's job fails on its
+    own), the cell is the log's folder."""
+    logs = []
+    for folder, text in (("day-1", '[cell]\nid = "cell-07"\n'), ("day-2", "[cell\n"),
+                         ("cell-x", None)):  # fmt: skip
+        (tmp_path / folder).mkdir()
+        if text is not None:
+            (tmp_path / folder / "cell.toml").write_text(text)
+        logs.append(tmp_path / folder / "run.mcap")
+    jobs = batch.make_jobs(logs, tmp_path / "fleet", None, None, False)
+    assert [j.cell for j in jobs] == ["cell-07", "day-2", "cell-x"]
+    assert jobs[1].config == str(tmp_path / "day-2" / "cell.toml")
+    given = tmp_path / "all.toml"
+    given.write_text('[cell]\nid = "line-3"\n')
+    assert {j.cell for j in batch.make_jobs(logs, tmp_path / "f", given, None, False)} == {"line-3"}
+
+
+@pytest.mark.parametrize("bad", ['id = ""', 'id = "a/b"', 'id = " x"', "id = 7", 'name = "x"'])
+def test_bad_cell_id_is_refused(tmp_path, bad):
+    cell = tmp_path / "cell.toml"
+    cell.write_text(f"[cell]\n{bad}\n")
+    with pytest.raises(ConfigError, match=r"cell file .*cell"):
+        load_config(cell)
 
 
 def test_ray_address_forms():

@@ -53,3 +53,38 @@ def test_schema_rejects_missing_and_unknown_keys(summaries):
     s["events"] = "none"
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(s, schema)
+
+
+def test_summary_of_a_cell_file_validates(tmp_path):
+    """A summary whose configuration sets what the defaults leave null (model, topics, ranges,
+    clock offset, filter noise, MDF target, payload, cell id, cell file) is valid; so are
+    locked joints and a joint map."""
+    runner = CliRunner()
+    log = tmp_path / "log.mcap"
+    r = runner.invoke(app, ["simulate", str(log), "--duration", "3", "--seed", "4"])
+    assert r.exit_code == 0, r.output
+    cell = tmp_path / "cell.toml"
+    cell.write_text(
+        '[cell]\nid = "cell-07"\n'
+        '[robot]\nname = "lwa4d"\nee_frame = "arm_7_link"\n'
+        "[robot.payload]\nmass = 0.0\n"
+        '[sensors.joints]\ntopic = "/joint_states"\nrange = [300.0]\n'
+        '[sensors.base]\ntopic = "/ft_base/wrench"\nrange = [2000.0]\n'
+        "[alignment]\nclock_offset_s = 0.002\n"
+        "[filter.base]\nbias_rw = 0.01\n"
+        "[detection]\ntarget_mdf_N = 50.0\n"
+    )
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q", "-c", str(cell)])
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    config = s["config"]
+    assert config["cell_id"] == "cell-07" and config["robot"]["name"] == "lwa4d"
+    assert config["source"] == str(cell) and config["robot"]["payload"]["mass"] == 0.0
+    jsonschema.validate(s, summary_schema())
+    config["robot"]["locked_joints"] = {"finger_joint1": 0.0}
+    config["robot"]["joint_map"] = {"a1": "arm_1_joint"}
+    jsonschema.validate(s, summary_schema())
+    config["robot"]["locked_joints"] = {"finger_joint1": "open"}
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(s, summary_schema())
