@@ -248,6 +248,10 @@ INTERP_SPLIT = 200_000  # grid samples from which interpolation runs in two halv
 # gap: broken stamps (or a log that is one long pause), refused rather than analysed
 MAX_GRID_SAMPLES = 10**6
 MAX_GRID_FACTOR = 100
+# the longest Savitzky-Golay window, in samples: 0.1 s at 100 kHz. Four joint states 39 ns,
+# 343 ns and 0.15 s apart made a 2.9 MHz grid of 442 k samples and a window of 148 k: 85 s of
+# filtering (found by tests/test_fuzz.py), for a log whose stamps are broken
+MAX_ACCEL_WINDOW = 10_001
 
 
 def savgol_window(rate_hz: float, window_s: float, polyorder: int) -> int:
@@ -316,6 +320,13 @@ def align_joints(
     q = interp("position")
     rate = 1e9 / period_ns
     w = savgol_window(rate, cfg.accel_window_s, cfg.accel_polyorder)
+    if w > MAX_ACCEL_WINDOW:
+        raise AnalysisError(
+            f"joint stream '{topic}': the acceleration window of {cfg.accel_window_s} s is {w} "
+            f"samples at its median period of {period_ns * 1e-9:.3g} s, more than "
+            f"{MAX_ACCEL_WINDOW}: the stamps are broken or the window is too long (check the "
+            "recorder's clock, set [alignment] time_source or accel_window_s)"
+        )
     if m < w:
         raise AnalysisError(
             f"joint stream '{topic}' has {m} grid samples, fewer than the acceleration "

@@ -181,3 +181,15 @@ def test_stamps_that_span_far_more_than_the_samples_are_refused():
     js = JointStream("/j", ("a", "b"), t, t, q, q, q)
     with pytest.raises(AnalysisError, match="mostly gap"):
         align.align_joints(js, np.array([0, 1]), AlignmentConfig())
+
+
+def test_an_absurd_acceleration_window_is_refused():
+    """Four joint states 39 ns, 343 ns and 0.15 s apart: a 2.9 MHz grid whose 0.051 s
+    acceleration window would be 148 689 samples (85 s of filtering before the bound); refused
+    with exit 5, naming the window and the period. A 0.1 s window at 100 kHz is still taken."""
+    header = 1_700_000_000 * 10**9 + np.cumsum(np.array([0, -39, -343, -151_728_662]))
+    a = np.random.default_rng(0).standard_normal((3, 4, 2))
+    js = JointStream("/j", ("a", "b"), header, header.copy(), *a)
+    with pytest.raises(AnalysisError, match=r"148689 samples at its median period of 3\.43e-07"):
+        align.align_joints(js, np.array([0, 1]), AlignmentConfig())
+    assert align.savgol_window(100_000.0, 0.1, 3) <= align.MAX_ACCEL_WINDOW
