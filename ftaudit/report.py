@@ -31,7 +31,7 @@ from jinja2 import Environment, PackageLoader, select_autoescape
 from ftaudit import kernels
 from ftaudit.early import forking
 from ftaudit.errors import ReportError
-from ftaudit.events import LayoutFilter
+from ftaudit.events import EventAnalysis, LayoutFilter
 from ftaudit.export import atomic_write, write_text
 from ftaudit.noise import LayoutNoise
 from ftaudit.observability import BLIND_SIGMA_M, Detectability, NoiseSweep, Observability
@@ -457,14 +457,24 @@ def _drawn(draw: Callable[..., str], args: Callable[[], tuple[Any, ...]]) -> str
     return draw(*args())
 
 
+def _seconds(grid: JointGrid) -> np.ndarray:
+    """The grid's times in s from its first sample (the figures' time axis)."""
+    return np.asarray((grid.t_ns - grid.t_ns[0]) * 1e-9)
+
+
 def spine_jobs(
-    grid: JointGrid, joint_names: tuple[str, ...], res: Residuals, decimated: bool = False
+    grid: JointGrid,
+    joint_names: tuple[str, ...],
+    res: Residuals,
+    decimated: bool = False,
+    t_s: np.ndarray | None = None,
 ) -> list[FigureJob]:
     """The figures of the motion and of the residuals: those that need nothing after the
     residuals stage. Each render decimates its series and draws them; with ``decimated`` the
     series are decimated here, and each render only draws a few thousand points (and pickles
-    small: ``early.EarlyFigures`` sends them to its worker)."""
-    t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
+    small: ``early.EarlyFigures`` sends them to its worker). ``t_s``: the grid's
+    :func:`_seconds`, when the caller has them."""
+    t_s = _seconds(grid) if t_s is None else t_s
     parts: list[tuple[str, Callable[..., str], Callable[[], tuple[Any, ...]]]] = [
         ("motion", draw_motion, functools.partial(_motion_args, t_s, grid.q, joint_names))
     ]
@@ -477,11 +487,13 @@ def spine_jobs(
     return [(key, functools.partial(_drawn, draw, args)) for key, draw, args in parts]
 
 
-def figure_jobs(a: Analysis) -> list[FigureJob]:
+def figure_jobs(a: Analysis) -> tuple[list[FigureJob], Callable[[list[Rendered]], str]]:
     """Every figure of the report as (key, render) pairs; render() gives a PNG data URL, or
-    several figures by their keys (those made from one recomputation of a filter's outputs)."""
-    t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
-    jobs = spine_jobs(a.grid, a.robot.joint_names, a.residuals)
+    several figures by their keys (those made from one recomputation of a filter's outputs);
+    and the detection figure's render, given the results of the filters' jobs (in the order of
+    the events' filters)."""
+    t_s = _seconds(a.grid)
+    jobs = spine_jobs(a.grid, a.robot.joint_names, a.residuals, t_s=t_s)
     res = a.residuals
     ev = a.events
     spans = [(e.t_start_s, e.t_end_s) for e in ev.events]
@@ -505,7 +517,7 @@ def figure_jobs(a: Analysis) -> list[FigureJob]:
     for name, study in a.noise.items():
         if study.taus.size:
             jobs.append((f"allan_{name}", functools.partial(allan_figure, study, titles[name])))
-    return jobs
+    return jobs, functools.partial(_detection, t_s, ev, spans)
 
 
 _COSTLY = ("filters_joints", "filters_base", "joints", "base")  # recompute or decimate
@@ -531,7 +543,7 @@ def figures(
     (the reference: the bytes are the same, tested). The jobs ``early`` was handed are taken
     from it.
     """
-    jobs = figure_jobs(a)
+    jobs, detection_of = figure_jobs(a)
     taken = early.keys() if early is not None else set()
     here = [i for i, (key, _) in enumerate(jobs) if key not in taken]
     n = forking(workers, len(here))
@@ -542,7 +554,7 @@ def figures(
         if beside is not None:
             beside()
         done = {i: jobs[i][1]() for i in here}
-        detection = _detection(a, [done[i] for i in filters])
+        detection = detection_of([done[i] for i in filters])
     else:
         global _FORKED_JOBS
         _FORKED_JOBS = jobs
@@ -561,7 +573,7 @@ def figures(
                     beside()
                 # the detection figure here, as soon as the filters' jobs are done, while the
                 # workers render the rest
-                detection = _detection(a, [futures[i].result() for i in filters])
+                detection = detection_of([futures[i].result() for i in filters])
                 done = {i: f.result() for i, f in futures.items()}
         finally:
             _FORKED_JOBS = []
@@ -573,18 +585,18 @@ def figures(
     return out
 
 
-def _detection(a: Analysis, filters: list[Rendered]) -> str:
+def _detection(
+    t_s: np.ndarray, ev: EventAnalysis, spans: list[tuple[float, float]], filters: list[Rendered]
+) -> str:
     """The detection figure from the filters' jobs' NIS means ("" without filters)."""
-    if not a.events.filters:
+    if not ev.filters:
         return ""
-    t_s = (a.grid.t_ns - a.grid.t_ns[0]) * 1e-9
-    spans = [(e.t_start_s, e.t_end_s) for e in a.events.events]
     series = {
         name: r.nis
-        for name, r in zip(a.events.filters, filters, strict=True)
+        for name, r in zip(ev.filters, filters, strict=True)
         if isinstance(r, FilterFigures) and r.nis is not None
     }
-    return detection_figure(t_s, a.events.statistic, series, spans)
+    return detection_figure(t_s, ev.statistic, series, spans)
 
 
 def _by_key(rendered: list[tuple[str, Rendered]]) -> dict[str, str]:
