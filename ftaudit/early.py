@@ -40,8 +40,8 @@ def idle_priority() -> None:
 
 def _serve(conn: Connection) -> None:
     """The worker: waits for the jobs, renders every one, then sends each job's key and figure
-    (or the exception it raised) back (sent as each is done, a figure larger than the pipe's
-    buffer would hold the worker until the parent reads, after the analysis)."""
+    (or the exception it raised) back, all at the end: sent as each was done, a figure larger
+    than the pipe's buffer would hold the worker until the parent reads, after the analysis."""
     idle_priority()
     try:
         jobs: list[FigureJob] | None = conn.recv()
