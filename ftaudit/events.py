@@ -116,7 +116,8 @@ def _allan_reference(C: np.ndarray, cv: np.ndarray, n: int, M: int) -> np.ndarra
     k, cnt_a, cnt_b = rows
     cnt_a, cnt_b = cnt_a[:, None], cnt_b[:, None]
     inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
-    return np.array([_mad_sigma(inc[:, c], True) for c in range(C.shape[1])]) ** 2 / 2
+    sigma = np.array([_mad_sigma(inc[:, c], True) for c in range(C.shape[1])])
+    return np.asarray(sigma**2 / 2, dtype=float)
 
 
 def _allan_variances(
