@@ -757,6 +757,19 @@ def cases() -> list[Case]:
         Case("empty-bag", _empty("empty.bag"), Error(3, "empty")),
         Case("directory", _directory, Error(3, "neither a metadata.yaml")),
         Case("unreadable-file", _unreadable, Error(3, "permission denied"), skip=root),
+        *hostile_cases(),
+    ]
+
+
+def hostile_cases() -> list[Case]:
+    """The hostile inputs, one module per class (each builds on the logs above)."""
+    from . import corpus_reads, corpus_sanity, corpus_strings, corpus_validation
+
+    return [
+        *corpus_reads.cases(),
+        *corpus_validation.cases(),
+        *corpus_strings.cases(),
+        *corpus_sanity.cases(),
     ]
 
 
@@ -831,4 +844,6 @@ def main(argv: list[str]) -> int:
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    raise SystemExit(main(sys.argv[1:]))
+    from tests import corpus as _corpus  # the package's module, which the class modules import
+
+    raise SystemExit(_corpus.main(sys.argv[1:]))
