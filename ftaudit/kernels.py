@@ -914,3 +914,55 @@ def correlate_columns(x: np.ndarray, fw: np.ndarray, symmetric: int, out: np.nda
                 for jj in range(-s1, s2):
                     acc += x[k + jj, c] * fw[s1 + jj]
             out[k, c] = acc
+
+
+@njit
+def channel_runs(x: np.ndarray, keep: np.ndarray, limits: np.ndarray) -> np.ndarray:
+    """Per column of x (M, m) over the rows where ``keep`` and the value is finite, one pass
+    (the sensor-sanity checks, :mod:`ftaudit.sanity`): a (m, 9) float64 array of the count,
+    the longest run of one value (its length and value), max and its count, min and its
+    count, the count with ``|x| >= limits[c]`` (NaN limit: none) and the first such value.
+    Runs, extremes and counts as the stage's numpy reference finds them."""
+    M, m = x.shape
+    out = np.zeros((m, 9))
+    prev = np.empty(m)
+    run = np.zeros(m, dtype=np.int64)
+    first_at = np.full(m, np.nan)
+    for c in range(m):
+        out[c, 2] = np.nan
+        out[c, 3] = -np.inf
+        out[c, 5] = np.inf
+    for i in range(M):
+        if not keep[i]:
+            continue
+        for c in range(m):
+            v = x[i, c]
+            if not np.isfinite(v):
+                continue
+            n = out[c, 0]
+            if n > 0 and v == prev[c]:
+                run[c] += 1
+            else:
+                run[c] = 1
+                prev[c] = v
+            if run[c] > out[c, 1]:  # the first longest run, as argmax takes it
+                out[c, 1] = run[c]
+                out[c, 2] = prev[c]
+            if v > out[c, 3]:
+                out[c, 3] = v
+                out[c, 4] = 1
+            elif v == out[c, 3]:
+                out[c, 4] += 1
+            if v < out[c, 5]:
+                out[c, 5] = v
+                out[c, 6] = 1
+            elif v == out[c, 5]:
+                out[c, 6] += 1
+            if abs(v) >= limits[c]:
+                out[c, 7] += 1
+                if out[c, 7] == 1:
+                    first_at[c] = v
+            out[c, 0] = n + 1
+    for c in range(m):
+        out[c, 8] = first_at[c]
+    return out

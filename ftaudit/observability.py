@@ -24,11 +24,13 @@ limit at a pose when its minimum detectable force there is below it.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ftaudit import dynamics, events, model
+from ftaudit.verdicts import NOT_ASSESSABLE
 
 ISO_TS_15066: tuple[tuple[str, float, float | None], ...] = (
     # region, quasi-static limit (N), transient limit (N; None: no transient contact allowed)
@@ -356,9 +358,10 @@ def noise_sweep(
     )
 
 
-def iso_table(det: Detectability) -> list[dict[str, object]]:
+def iso_table(det: Detectability, withheld: Collection[str] = ()) -> list[dict[str, object]]:
     """Per body region, limit kind and layout: the share of the motion in which the minimum
-    detectable EE force is below the ISO/TS 15066 limit, and a verdict."""
+    detectable EE force is below the ISO/TS 15066 limit, and a verdict ("not assessable" for the
+    ``withheld`` layouts, whose share is kept but not concluded from)."""
     rows: list[dict[str, object]] = []
     for region, quasi, transient in ISO_TS_15066:
         for kind, limit in (("quasi-static", quasi), ("transient", transient)):
@@ -371,7 +374,8 @@ def iso_table(det: Detectability) -> list[dict[str, object]]:
                     continue
                 share = float(np.mean(mdf <= limit)) if mdf.size else 0.0
                 verdict = (
-                    "met throughout" if share == 1.0 else "never met" if share == 0.0
+                    NOT_ASSESSABLE if layout in withheld
+                    else "met throughout" if share == 1.0 else "never met" if share == 0.0
                     else f"met in {np.floor(1000 * share) / 10:.1f} % of the motion"
                 )  # fmt: skip
                 rows.append(

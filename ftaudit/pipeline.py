@@ -28,6 +28,8 @@ from ftaudit import (
     noise,
     observability,
     residuals,
+    sanity,
+    verdicts,
 )
 from ftaudit.config import CellConfig, PayloadConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
@@ -73,6 +75,8 @@ class Analysis:
     detectability: Detectability
     noise: dict[str, noise.LayoutNoise]
     sweep: dict[str, NoiseSweep]  # detectability versus noise, per layout
+    health: dict[str, sanity.LayoutHealth]  # constant, stuck or saturated channels per layout
+    verdicts: dict[str, verdicts.Verdict]  # whether the log supports each layout's verdicts
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -364,6 +368,15 @@ def _analyze(
         res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection, reference
     )
     findings += f
+    dt = grid.period_ns * 1e-9
+
+    def health_of(name: str, lay: residuals.Layout) -> sanity.LayoutHealth:
+        ranges = cfg.joints.range if name == "joints" else cfg.base.range
+        return sanity.layout_health(name, lay, ev.mask, dt, ranges, reference)
+
+    health = events.per_layout(health_of, layouts)  # the layouts on two threads
+    for h in health.values():
+        findings += h.problems
     seconds["filter"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -444,6 +457,8 @@ def _analyze(
         detectability=det,
         noise=study,
         sweep=sweep,
+        health=health,
+        verdicts=verdicts.layout_verdicts(health),
         findings=tuple(findings),
         stage_seconds=seconds,
     )
@@ -751,7 +766,8 @@ def _detectability_dict(a: Analysis) -> dict[str, Any]:
         for link, per in det.links.items()
         for layout, x in per.items()
     ]
-    out["iso_ts_15066"] = observability.iso_table(det)
+    withheld = {name for name, v in a.verdicts.items() if not v.assessed}
+    out["iso_ts_15066"] = observability.iso_table(det, withheld)
     out["versus_noise"] = {name: _sweep_dict(sw) for name, sw in a.sweep.items()}
     return out
 
@@ -774,6 +790,14 @@ def _sweep_dict(sw: NoiseSweep) -> dict[str, Any]:
             if sw.required_factor is None
             else _floats(sw.required_factor * sw.sigma_sensor),
         },
+    }
+
+
+def _health_dict(h: sanity.LayoutHealth) -> dict[str, Any]:
+    cols = ("channel", "samples", "constant", "stuck_s", "saturated_share")
+    return {
+        "checked": "valid samples outside events",
+        **{f"{c}s" if c == "channel" else c: [getattr(x, c) for x in h.channels] for c in cols},
     }
 
 
@@ -857,6 +881,8 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
         "noise": {name: _noise_dict(s) for name, s in a.noise.items()},
         "observability": _observability_dict(a),
         "detectability": _detectability_dict(a),
+        "verdicts": {name: v.as_dict() for name, v in a.verdicts.items()},
+        "sensor_health": {name: _health_dict(h) for name, h in a.health.items()},
         "findings": [f.as_dict() for f in a.findings],
         "config": a.config.as_dict(),
         "versions": versions(),

@@ -740,7 +740,7 @@ def cases() -> list[Case]:
         Case(
             "saturated-wrench",
             _with_base("sat.bag", LogFormat.ROS1_BAG, _saturate),
-            Analysis(("noise.base.saturated",)),
+            Analysis(("noise.base.saturated", "sensors.base.saturated")),
             ("-c", "@cell"),
         ),
         # message content

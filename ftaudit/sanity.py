@@ -1,0 +1,204 @@
+"""Sensor sanity: channels whose readings cannot carry a verdict (constant, stuck, saturated).
+
+A layout's verdicts (minimum detectable force, ISO/TS 15066) rest on its measured noise. A
+channel that never changes (a dead or disconnected sensor, a driver that publishes zeros), that
+holds one value for long stretches (a frozen driver repeating its last reading), or that sits at
+its range (saturation) has a noise that the log does not show, and a minimum detectable force
+computed from it is meaningless. Such a channel is a warning finding and withholds its layout's
+verdict. The checks use the layout's valid samples outside collision events (a hard contact may
+saturate a sensor; that says nothing about its noise); all valid samples when events cover every
+one.
+
+- constant: every such sample has one value;
+- stuck: one value repeated for at least ``STUCK_S`` seconds (and ``STUCK_MIN_SAMPLES`` samples)
+  in a row;
+- saturated: at least ``SATURATED_SHARE`` of the samples at the sensor's range (``|x| >= 0.999
+  range`` when the cell file gives one) or on a flat extreme (exactly the channel's maximum or
+  minimum, which noise reaches once and a clipped signal holds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftaudit import kernels
+from ftaudit.records import Finding, Severity
+from ftaudit.residuals import Layout
+
+STUCK_S = 1.0  # s: a value repeated this long in a row is a stuck reading
+STUCK_MIN_SAMPLES = 50  # and at least this many samples (a slow stream's repeats are not enough)
+SATURATED_SHARE = 0.01  # share of contact-free samples at the range or a flat extreme
+RANGE_FRACTION = 0.999  # |x| at or above this share of the configured range is at the range
+
+
+@dataclass(frozen=True)
+class ChannelHealth:
+    """Sanity of one channel: constant (bool), the longest run of one value (s) and its value,
+    and the share of the checked samples at the range or a flat extreme, with that value."""
+
+    channel: str
+    unit: str
+    samples: int
+    constant: bool
+    stuck_s: float
+    stuck_value: float
+    saturated_share: float
+    saturated_value: float
+
+
+@dataclass(frozen=True)
+class LayoutHealth:
+    """Sanity of one layout's channels; ``problems`` are the findings that withhold its verdict."""
+
+    layout: str
+    channels: tuple[ChannelHealth, ...]
+    problems: tuple[Finding, ...]
+
+    @property
+    def sane(self) -> bool:
+        """True when no channel is constant, stuck or saturated."""
+        return not self.problems
+
+
+def _longest_run(x: np.ndarray) -> tuple[int, float]:
+    """Length and value of the longest run of equal consecutive values of x (1-D, non-empty)."""
+    change = np.flatnonzero(x[1:] != x[:-1]) + 1
+    bounds = np.concatenate(([0], change, [x.size]))
+    lengths = np.diff(bounds)
+    k = int(np.argmax(lengths))
+    return int(lengths[k]), float(x[bounds[k]])
+
+
+def _health(
+    channel: str,
+    unit: str,
+    n: int,
+    run: int,
+    value: float,
+    rail: tuple[int, float],
+    dt: float,
+    ranged: bool,
+) -> ChannelHealth:
+    if n == 0:
+        return ChannelHealth(channel, unit, 0, False, 0.0, float("nan"), 0.0, float("nan"))
+    constant = run == n
+    # a constant channel's only value is its extreme: saturated only when at the given range
+    share, at = (0.0, float("nan")) if constant and not ranged else (rail[0] / n, rail[1])
+    return ChannelHealth(channel, unit, n, constant, run * dt, value, share, at)
+
+
+def channel_health(
+    channel: str, unit: str, x: np.ndarray, dt: float, limit: float | None
+) -> ChannelHealth:
+    """The sanity of one channel's checked samples x (1-D, finite), sampled every dt s, with
+    numpy (the reference of :func:`layout_health`'s compiled pass)."""
+    if x.size == 0:
+        return _health(channel, unit, 0, 0, float("nan"), (0, float("nan")), dt, False)
+    run, value = _longest_run(x)
+    if limit is not None:
+        at = np.abs(x) >= RANGE_FRACTION * limit
+        n_at = int(np.count_nonzero(at))
+        rail = (n_at, float(x[at][0]) if n_at else float("nan"))
+    else:
+        hi, lo = float(x.max()), float(x.min())
+        n_hi, n_lo = int(np.count_nonzero(x == hi)), int(np.count_nonzero(x == lo))
+        rail = (n_hi, hi) if n_hi >= n_lo else (n_lo, lo)
+    return _health(channel, unit, int(x.size), run, value, rail, dt, limit is not None)
+
+
+def _limits(ranges: tuple[float, ...] | None, m: int) -> list[float | None]:
+    if not ranges:
+        return [None] * m
+    return list(ranges) if len(ranges) == m else [ranges[0]] * m
+
+
+def _problems(name: str, channels: tuple[ChannelHealth, ...], dt: float) -> list[Finding]:
+    stuck_s = max(STUCK_S, STUCK_MIN_SAMPLES * dt)
+    clipped = [c for c in channels if c.saturated_share >= SATURATED_SHARE]
+    dead = [c for c in channels if c.constant and c not in clipped]
+    stuck = [c for c in channels if not c.constant and c.stuck_s >= stuck_s and c not in clipped]
+    why = f"no verdict for the {name} layout; check the sensor, its driver and its cabling"
+    out = []
+    if dead:
+        out.append(
+            Finding(
+                f"sensors.{name}.constant",
+                Severity.WARNING,
+                "readings that never change over the analysis: "
+                + ", ".join(f"{c.channel} = {c.stuck_value:.6g} {c.unit}" for c in dead)
+                + f" (a dead or disconnected sensor); {why}",
+            )
+        )
+    if stuck:
+        out.append(
+            Finding(
+                f"sensors.{name}.stuck",
+                Severity.WARNING,
+                "one value repeated for a long stretch: "
+                + ", ".join(
+                    f"{c.channel} = {c.stuck_value:.6g} {c.unit} for {c.stuck_s:.3g} s"
+                    for c in stuck
+                )
+                + f" (at least {stuck_s:.3g} s in a row is a stuck reading); {why}",
+            )
+        )
+    if clipped:
+        out.append(
+            Finding(
+                f"sensors.{name}.saturated",
+                Severity.WARNING,
+                "readings at the sensor's range or on a flat extreme outside contacts: "
+                + ", ".join(
+                    f"{c.channel} {100 * c.saturated_share:.3g} % at {c.saturated_value:.6g} "
+                    f"{c.unit}"
+                    for c in clipped
+                )
+                + f" (at least {100 * SATURATED_SHARE:g} % is saturation); {why}",
+            )
+        )
+    return out
+
+
+def layout_health(
+    name: str,
+    lay: Layout,
+    event_mask: np.ndarray,
+    dt: float,
+    ranges: tuple[float, ...] | None = None,
+    reference: bool = False,
+) -> LayoutHealth:
+    """The sanity of every channel of one layout over its finite valid samples outside events
+    (``event_mask`` (M,) bool), on a grid of period dt s; ``ranges``: the sensor's range.
+    One compiled pass over the rows (``kernels.channel_runs``), or with ``reference`` numpy per
+    channel (the same numbers, tested)."""
+    keep = lay.valid & ~event_mask
+    if not keep.any():
+        keep = lay.valid
+    limits = _limits(ranges, len(lay.channels))
+    names = zip(lay.channels, lay.units, strict=True)
+    if reference:
+        found = tuple(
+            channel_health(ch, unit, x[np.isfinite(x)], dt, limits[c])
+            for c, (ch, unit) in enumerate(names)
+            for x in (lay.meas[keep, c],)
+        )
+    else:
+        thresholds = np.array([np.nan if v is None else RANGE_FRACTION * v for v in limits])
+        stats = kernels.channel_runs(lay.meas, keep, thresholds)
+        found = tuple(
+            _from_stats(ch, unit, s, dt, limits[c] is not None)
+            for c, ((ch, unit), s) in enumerate(zip(names, stats, strict=True))
+        )
+    return LayoutHealth(name, found, tuple(_problems(name, found, dt)))
+
+
+def _from_stats(channel: str, unit: str, s: np.ndarray, dt: float, ranged: bool) -> ChannelHealth:
+    """A channel's health from its row of ``kernels.channel_runs``: at the range, or at the
+    more populated extreme (the max on a tie)."""
+    if ranged:
+        rail = int(s[7]), float(s[8])
+    else:
+        rail = (int(s[4]), float(s[3])) if s[4] >= s[6] else (int(s[6]), float(s[5]))
+    return _health(channel, unit, int(s[0]), int(s[1]), float(s[2]), rail, dt, ranged)
