@@ -10,6 +10,7 @@ A cell file (all sections optional)::
     ee_frame = "ee"
     locked_joints = { finger_joint1 = 0.0 }
     joint_map = { log_joint_name = "model_joint_name" }
+    description_topic = "/robot_description"   # of several URDFs in the log, the arm's
 
     [robot.payload]
     mass = 1.5                 # kg
@@ -96,6 +97,7 @@ class RobotConfig:
     locked_joints: Mapping[str, float] = field(default_factory=dict)
     joint_map: Mapping[str, str] = field(default_factory=dict)
     payload: PayloadConfig | None = None
+    description_topic: str | None = None  # the log's robot description to use, of several
 
 
 @dataclass(frozen=True)
@@ -240,6 +242,7 @@ _SECTIONS: dict[str, set[str]] = {
         "locked_joints",
         "joint_map",
         "payload",
+        "description_topic",
     },
     "sensors": {"joints", "base"},
     "alignment": {f.name for f in fields(AlignmentConfig)},
@@ -328,6 +331,7 @@ def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
             str(k): str(v) for k, v in _table(robot_raw, "joint_map", "robot", path).items()
         },
         payload=payload,
+        description_topic=_opt_str(robot_raw, "description_topic", "robot", path),
     )
     sensors = _table(raw, "sensors", "sensors", path)
     _check_keys("sensors", sensors, _SECTIONS["sensors"], path)

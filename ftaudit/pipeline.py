@@ -19,6 +19,7 @@ import numpy as np
 from ftaudit import (
     __version__,
     align,
+    descriptions,
     dynamics,
     events,
     identify,
@@ -112,8 +113,11 @@ def pick_topic(
     return candidates[0] if candidates else None
 
 
-def robot_spec(cfg: RobotConfig, log: Log, sensor_pose: np.ndarray) -> model.RobotSpec:
-    """The model source: the configured one, else the URDF recorded in the log."""
+def robot_spec(
+    cfg: RobotConfig, log: Log, sensor_pose: np.ndarray, joint_names: tuple[str, ...] = ()
+) -> tuple[model.RobotSpec, list[Finding]]:
+    """The model source: the configured one, else the URDF recorded in the log (the arm's of
+    several, by :func:`descriptions.choose` on the JointState stream's ``joint_names``)."""
     payload = None
     if cfg.payload is not None:
         payload = model.Payload(
@@ -128,13 +132,16 @@ def robot_spec(cfg: RobotConfig, log: Log, sensor_pose: np.ndarray) -> model.Rob
         "sensor_pose": sensor_pose,
     }
     if cfg.name:
-        return model.RobotSpec(name=cfg.name, **common)
+        return model.RobotSpec(name=cfg.name, **common), []
     if cfg.urdf:
-        return model.RobotSpec(urdf_path=cfg.urdf, **common)
+        return model.RobotSpec(urdf_path=cfg.urdf, **common), []
     if cfg.dh:
-        return model.RobotSpec(dh_path=cfg.dh, **common)
-    if log.robot_description:
-        return model.RobotSpec(urdf_text=log.robot_description, **common)
+        return model.RobotSpec(dh_path=cfg.dh, **common), []
+    topic, found = descriptions.choose(
+        log.robot_descriptions, cfg.description_topic, joint_names, cfg.joint_map
+    )
+    if topic is not None:
+        return model.RobotSpec(urdf_text=log.robot_descriptions[topic], **common), found
     if cfg.from_log:
         raise ModelError(
             f"{log.index.path.name} has no /robot_description; pass --robot NAME|FILE.urdf "
@@ -255,7 +262,9 @@ def _analyze(
     base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
 
     t = time.perf_counter()
-    robot = model.load_robot(robot_spec(cfg.robot, log, cfg.base.pose()))
+    spec, found = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
+    findings += found
+    robot = model.load_robot(spec)
     idx = model.map_joints(robot, js.names, cfg.robot.joint_map)
     if robot.approximate_inertia:
         findings.append(

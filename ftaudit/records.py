@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+DESCRIPTION_TOPIC = "/robot_description"  # where robot_state_publisher records the URDF
+
 
 class LogFormat(enum.Enum):
     """Container formats ftaudit reads and writes."""
@@ -131,5 +133,15 @@ class Log:
     index: LogIndex
     joints: dict[str, JointStream] = field(default_factory=dict)
     wrenches: dict[str, WrenchStream] = field(default_factory=dict)
-    robot_description: str | None = None
+    robot_descriptions: dict[str, str] = field(default_factory=dict)  # topic: URDF text
     findings: tuple[Finding, ...] = ()
+
+    @property
+    def robot_description(self) -> str | None:
+        """The URDF on ``/robot_description``, else the only one the log has (None when it has
+        none, or several elsewhere: the pipeline's rule chooses among those)."""
+        if DESCRIPTION_TOPIC in self.robot_descriptions:
+            return self.robot_descriptions[DESCRIPTION_TOPIC]
+        if len(self.robot_descriptions) == 1:
+            return next(iter(self.robot_descriptions.values()))
+        return None

@@ -811,7 +811,10 @@ def make_case(case: Case, root: Path) -> tuple[Path, list[str]]:
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
     path = case.make(folder)
-    args = [_saturation_cell(folder) if a == "@cell" else a for a in case.args]
+    from .corpus_sanity import _gripper_cell
+
+    cells = {"@cell": _saturation_cell, "@gripper-cell": _gripper_cell}
+    args = [cells[a](folder) if a in cells else a for a in case.args]
     return path, args
 
 

@@ -5,12 +5,23 @@ their layout's verdict.
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 from ftaudit.records import JointStream, LogFormat, WrenchStream
 
-from .corpus import Analysis, Case, _with_base, _with_joints
+from .corpus import Analysis, Case, Error, _messages, _t0, _with_base, _with_joints
+
+GRIPPER_URDF = """<robot name="gripper">
+  <link name="palm"><inertial><mass value="0.5"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3"
+    ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="finger"><inertial><mass value="0.05"/><inertia ixx="1e-5" iyy="1e-5" izz="1e-5"
+    ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="finger_joint" type="prismatic"><parent link="palm"/><child link="finger"/>
+    <axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>
+</robot>
+"""
 
 
 def _dead_base(ws: WrenchStream) -> WrenchStream:
@@ -35,6 +46,23 @@ def _clipped_base(ws: WrenchStream) -> WrenchStream:
     return replace(ws, wrench=w)
 
 
+def _gripper_description(folder: Path) -> Path:
+    """The arm's URDF on /robot_description and, a second later, a gripper's on
+    /gripper/robot_description (which once replaced the arm's model)."""
+
+    def extra(store):  # type: ignore[no-untyped-def]
+        msg = store.types["std_msgs/msg/String"](data=GRIPPER_URDF)
+        yield "/gripper/robot_description", "std_msgs/msg/String", _t0() + 10**9, msg
+
+    return _messages(folder, "two-descriptions.mcap", extra)
+
+
+def _gripper_cell(folder: Path) -> str:
+    cell = folder / "cell.toml"
+    cell.write_text('[robot]\ndescription_topic = "/gripper/robot_description"\n')
+    return str(cell)
+
+
 def cases() -> list[Case]:
     """This class's cases, in a fixed order."""
     return [
@@ -52,5 +80,16 @@ def cases() -> list[Case]:
             "clipped-base-force",
             _with_base("clipped.mcap", LogFormat.MCAP_ROS1, _clipped_base),
             Analysis(("sensors.base.saturated",)),
+        ),
+        Case(
+            "two-robot-descriptions",
+            _gripper_description,
+            Analysis(("model.several_descriptions",)),
+        ),
+        Case(
+            "description-topic-named",
+            _gripper_description,
+            Error(4, "finger_joint"),
+            ("-c", "@gripper-cell"),
         ),
     ]

@@ -119,8 +119,8 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
     elif fast and any(not _is_mcap_file(part) for part in parts(path)):
         collectors = Collectors()
         index, findings = _read_parts(path, fmt, wanted, collectors)
-        joints, wrenches, description, found = collectors.finish()
-        log = Log(index, joints, wrenches, description, (*dict.fromkeys(findings), *found))
+        joints, wrenches, descriptions, found = collectors.finish()
+        log = Log(index, joints, wrenches, descriptions, (*dict.fromkeys(findings), *found))
     else:
         index = _scan(path, fmt, fast)
         if wanted is not None:
@@ -132,8 +132,8 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
                 collected += collect_mcap(part, wanted, collectors, fast=fast)
             else:
                 collected += collect_bag(part, fmt, wanted, collectors, fast=fast)
-        joints, wrenches, description, found = collectors.finish()
-        log = Log(index, joints, wrenches, description, (*dict.fromkeys(collected), *found))
+        joints, wrenches, descriptions, found = collectors.finish()
+        log = Log(index, joints, wrenches, descriptions, (*dict.fromkeys(collected), *found))
     if wanted is not None:
         _check_topics(path, log.index, wanted)
     return log

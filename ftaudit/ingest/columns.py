@@ -297,7 +297,7 @@ class Collectors:
     def __init__(self) -> None:
         self.joints: dict[str, JointCollector] = {}
         self.wrenches: dict[str, WrenchCollector] = {}
-        self.description: tuple[int, str] | None = None
+        self.descriptions: dict[str, tuple[int, str]] = {}  # topic: the latest URDF text
         self.undecodable: dict[str, tuple[int, int, str]] = {}  # topic: count, first log ns, why
 
     def sink(self, topic: str, msgtype: str, capacity: int = 0) -> Callable[[int, Any], None]:
@@ -313,7 +313,11 @@ class Collectors:
                 self.wrenches[topic] = WrenchCollector(topic, msgtype == WRENCH_STAMPED, capacity)
             add = self.wrenches[topic].add
         else:
-            add = self._add_description
+
+            def add(log_ns: int, msg: Any) -> None:
+                latest = self.descriptions.get(topic)
+                if latest is None or log_ns >= latest[0]:
+                    self.descriptions[topic] = (log_ns, msg.data)
 
         def added(log_ns: int, msg: Any) -> None:
             if isinstance(msg, Undecodable):
@@ -332,14 +336,11 @@ class Collectors:
             return self.wrenches.get(topic)
         return None
 
-    def _add_description(self, log_ns: int, msg: Any) -> None:
-        if self.description is None or log_ns >= self.description[0]:
-            self.description = (log_ns, msg.data)
-
     def finish(
         self,
-    ) -> tuple[dict[str, JointStream], dict[str, WrenchStream], str | None, list[Finding]]:
-        """Build all streams; returns joints, wrenches, robot description, findings."""
+    ) -> tuple[dict[str, JointStream], dict[str, WrenchStream], dict[str, str], list[Finding]]:
+        """Build all streams; returns joints, wrenches, robot descriptions by topic (the latest
+        message of each), findings."""
         findings: list[Finding] = []
         joints = {}
         for topic, jc in self.joints.items():
@@ -349,7 +350,7 @@ class Collectors:
         for topic, wc in self.wrenches.items():
             wrenches[topic], found = wc.finish()
             findings += found
-        description = self.description[1] if self.description else None
+        descriptions = {topic: text for topic, (_, text) in sorted(self.descriptions.items())}
         for topic, (n, first, why) in self.undecodable.items():
             findings.append(
                 Finding(
@@ -359,4 +360,4 @@ class Collectors:
                     f"first at log time {first} ns); the topic's other messages are read",
                 )
             )
-        return joints, wrenches, description, findings
+        return joints, wrenches, descriptions, findings
