@@ -920,9 +920,9 @@ def correlate_columns(x: np.ndarray, fw: np.ndarray, symmetric: int, out: np.nda
 def channel_runs(x: np.ndarray, keep: np.ndarray, limits: np.ndarray) -> np.ndarray:
     """Per column of x (M, m) over the rows where ``keep`` and the value is finite, one pass
     (the sensor-sanity checks, :mod:`ftaudit.sanity`): a (m, 9) float64 array of the count,
-    the longest run of one value (its length and value), max and its count, min and its
-    count, the count with ``|x| >= limits[c]`` (NaN limit: none) and the first such value.
-    Runs, extremes and counts as the stage's numpy reference finds them."""
+    the longest run of one value in consecutive such rows (its length and value), max and its
+    count, min and its count, the count with ``|x| >= limits[c]`` (NaN limit: none) and the
+    first such value. Runs, extremes and counts as the stage's numpy reference finds them."""
     M, m = x.shape
     out = np.zeros((m, 9))
     prev = np.empty(m)
@@ -934,13 +934,15 @@ def channel_runs(x: np.ndarray, keep: np.ndarray, limits: np.ndarray) -> np.ndar
         out[c, 5] = np.inf
     for i in range(M):
         if not keep[i]:
+            run[:] = 0  # an excluded sample ends every run
             continue
         for c in range(m):
             v = x[i, c]
             if not np.isfinite(v):
+                run[c] = 0
                 continue
             n = out[c, 0]
-            if n > 0 and v == prev[c]:
+            if run[c] > 0 and v == prev[c]:
                 run[c] += 1
             else:
                 run[c] = 1

@@ -11,10 +11,11 @@ one.
 
 - constant: every such sample has one value;
 - stuck: one value repeated for at least ``STUCK_S`` seconds (and ``STUCK_MIN_SAMPLES`` samples)
-  in a row;
-- saturated: at least ``SATURATED_SHARE`` of the samples at the sensor's range (``|x| >= 0.999
-  range`` when the cell file gives one) or on a flat extreme (exactly the channel's maximum or
-  minimum, which noise reaches once and a clipped signal holds).
+  in a row (a left-out sample, in an event or a gap, ends a run);
+- saturated: at least ``SATURATED_SHARE`` of the samples (and ``SATURATED_MIN_SAMPLES``) at the
+  sensor's range (``|x| >= 0.999 range`` when the cell file gives one) or on a flat extreme
+  (exactly the channel's maximum or minimum, which noise reaches once and a clipped signal
+  holds).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from ftaudit.residuals import Layout
 STUCK_S = 1.0  # s: a value repeated this long in a row is a stuck reading
 STUCK_MIN_SAMPLES = 50  # and at least this many samples (a slow stream's repeats are not enough)
 SATURATED_SHARE = 0.01  # share of contact-free samples at the range or a flat extreme
+SATURATED_MIN_SAMPLES = 10  # and at least this many (one maximum of a short log is not a rail)
 RANGE_FRACTION = 0.999  # |x| at or above this share of the configured range is at the range
 
 
@@ -62,9 +64,10 @@ class LayoutHealth:
         return not self.problems
 
 
-def _longest_run(x: np.ndarray) -> tuple[int, float]:
-    """Length and value of the longest run of equal consecutive values of x (1-D, non-empty)."""
-    change = np.flatnonzero(x[1:] != x[:-1]) + 1
+def _longest_run(x: np.ndarray, rows: np.ndarray) -> tuple[int, float]:
+    """Length and value of the longest run of equal values of x (1-D, non-empty) in
+    consecutive ``rows`` (the grid rows x was taken from: a row left out ends a run)."""
+    change = np.flatnonzero((x[1:] != x[:-1]) | (np.diff(rows) != 1)) + 1
     bounds = np.concatenate(([0], change, [x.size]))
     lengths = np.diff(bounds)
     k = int(np.argmax(lengths))
@@ -90,13 +93,16 @@ def _health(
 
 
 def channel_health(
-    channel: str, unit: str, x: np.ndarray, dt: float, limit: float | None
+    channel: str, unit: str, column: np.ndarray, keep: np.ndarray, dt: float, limit: float | None
 ) -> ChannelHealth:
-    """The sanity of one channel's checked samples x (1-D, finite), sampled every dt s, with
-    numpy (the reference of :func:`layout_health`'s compiled pass)."""
+    """The sanity of one channel's samples ``column`` (M,) on a grid of period dt s, over the
+    rows where ``keep`` and the value is finite, with numpy (the reference of
+    :func:`layout_health`'s compiled pass)."""
+    rows = np.flatnonzero(keep & np.isfinite(column))
+    x = column[rows]
     if x.size == 0:
         return _health(channel, unit, 0, 0, float("nan"), (0, float("nan")), dt, False)
-    run, value = _longest_run(x)
+    run, value = _longest_run(x, rows)
     if limit is not None:
         at = np.abs(x) >= RANGE_FRACTION * limit
         n_at = int(np.count_nonzero(at))
@@ -116,7 +122,12 @@ def _limits(ranges: tuple[float, ...] | None, m: int) -> list[float | None]:
 
 def _problems(name: str, channels: tuple[ChannelHealth, ...], dt: float) -> list[Finding]:
     stuck_s = max(STUCK_S, STUCK_MIN_SAMPLES * dt)
-    clipped = [c for c in channels if c.saturated_share >= SATURATED_SHARE]
+    clipped = [
+        c
+        for c in channels
+        if c.saturated_share >= SATURATED_SHARE
+        and c.saturated_share * c.samples >= SATURATED_MIN_SAMPLES
+    ]
     dead = [c for c in channels if c.constant and c not in clipped]
     stuck = [c for c in channels if not c.constant and c.stuck_s >= stuck_s and c not in clipped]
     why = f"no verdict for the {name} layout; check the sensor, its driver and its cabling"
@@ -180,9 +191,8 @@ def layout_health(
     names = zip(lay.channels, lay.units, strict=True)
     if reference:
         found = tuple(
-            channel_health(ch, unit, x[np.isfinite(x)], dt, limits[c])
+            channel_health(ch, unit, lay.meas[:, c], keep, dt, limits[c])
             for c, (ch, unit) in enumerate(names)
-            for x in (lay.meas[keep, c],)
         )
     else:
         thresholds = np.array([np.nan if v is None else RANGE_FRACTION * v for v in limits])

@@ -84,6 +84,17 @@ def test_flat_extreme(share: float, saturated: bool) -> None:
     assert [f.id for f in h.problems] == (["sensors.base.saturated"] if saturated else [])
 
 
+def test_one_maximum_of_a_short_log_is_not_a_rail() -> None:
+    """200 samples: the maximum, reached once, is 0.5 % of them; a clipped top of 5 samples
+    is 2.5 % but fewer than SATURATED_MIN_SAMPLES (10); 12 samples are a rail."""
+    x = _noisy(200, 1, seed=2)
+    assert sanity.layout_health("base", _layout(x), np.zeros(200, bool), DT).sane
+    for n, sane in ((5, True), (12, False)):
+        y = x.copy()
+        y[:, 0] = np.minimum(y[:, 0], np.sort(y[:, 0])[-n])
+        assert sanity.layout_health("base", _layout(y), np.zeros(200, bool), DT).sane is sane
+
+
 def test_range_and_constant_at_range() -> None:
     """With a configured range, readings at it count; a channel pinned at the range is
     saturated, not dead."""
@@ -109,6 +120,19 @@ def test_events_and_invalid_samples_are_not_checked() -> None:
     h = sanity.layout_health("base", _layout(x, valid), events, DT, (50.0,))
     assert h.sane and h.channels[0].samples == 10_000 - 1500 - 1520
     assert not sanity.layout_health("base", _layout(x, valid), np.zeros(10_000, bool), DT).sane
+
+
+def test_a_left_out_sample_ends_a_run() -> None:
+    """A quantised channel reading one value before and after an event is not one long run:
+    0.6 s, an event, 0.6 s at one value is not stuck; without the event it is (1.3 s)."""
+    x = _noisy(5000, 1)
+    x[1000:2300, 0] = 0.02
+    events = np.zeros(5000, bool)
+    events[1600:1700] = True
+    h = sanity.layout_health("joints", _layout(x), events, DT)
+    assert h.sane and h.channels[0].stuck_s == pytest.approx(0.6)
+    h = sanity.layout_health("joints", _layout(x), np.zeros(5000, bool), DT)
+    assert [f.id for f in h.problems] == ["sensors.joints.stuck"]
 
 
 def test_compiled_pass_equals_reference() -> None:
