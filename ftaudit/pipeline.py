@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import importlib
 import importlib.metadata
 import platform
@@ -35,6 +34,7 @@ from ftaudit.events import EventAnalysis
 from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
 from ftaudit.residuals import ChannelFit, Residuals
+from ftaudit.safe_read import sha256_file
 
 SCHEMA = "ftaudit.summary/1"
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
@@ -81,11 +81,7 @@ def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     out = []
     for f in files:
-        h = hashlib.sha256()
-        with f.open("rb") as fh:
-            while block := fh.read(1 << 20):
-                h.update(block)
-        out.append(InputFile(str(f), h.hexdigest(), fmt))
+        out.append(InputFile(str(f), sha256_file(f), fmt))
     return tuple(out)
 
 

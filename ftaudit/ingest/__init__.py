@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ftaudit.errors import InputError
 from ftaudit.ingest.columns import Collectors
-from ftaudit.ingest.formats import Span, detect_format, make_index, parts
+from ftaudit.ingest.formats import Span, detect_format, is_mcap, make_index, parts
 from ftaudit.ingest.write import write_log
 from ftaudit.records import Finding, Log, LogFormat, LogIndex
 
@@ -23,7 +23,9 @@ __all__ = ["detect_format", "inspect_log", "load_log", "write_log"]
 
 
 def _is_mcap_file(path: Path) -> bool:
-    return path.is_file() and path.suffix == ".mcap"
+    """An MCAP file by its magic bytes (a plain MCAP named ``.bag`` is one, a bag named
+    ``.mcap`` is not)."""
+    return is_mcap(path)
 
 
 def _check_part(path: Path, fmt: LogFormat) -> None:
@@ -119,6 +121,7 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
     elif fast and any(not _is_mcap_file(part) for part in parts(path)):
         collectors = Collectors()
         index, findings = _read_parts(path, fmt, wanted, collectors)
+        collectors.check_times(path)
         joints, wrenches, description, found = collectors.finish()
         log = Log(index, joints, wrenches, description, (*dict.fromkeys(findings), *found))
     else:
@@ -132,6 +135,7 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
                 collected += collect_mcap(part, wanted, collectors, fast=fast)
             else:
                 collected += collect_bag(part, fmt, wanted, collectors, fast=fast)
+        collectors.check_times(path)
         joints, wrenches, description, found = collectors.finish()
         log = Log(index, joints, wrenches, description, (*dict.fromkeys(collected), *found))
     if wanted is not None:

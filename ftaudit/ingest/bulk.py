@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -38,12 +38,19 @@ class Batch:
     """Raw messages of one topic: message i is ``buf[starts[i] : starts[i] + sizes[i]]``.
 
     buf: (B,) uint8; starts, sizes, log_ns: (N,) int64 (log time in ns), in reading order.
+    dropped: (D,) uint64, the log times past 2^63 ns of messages left out of the batch (an
+    int64 cannot hold them); the collectors count them with the negative ones.
     """
 
     buf: np.ndarray
     starts: np.ndarray
     sizes: np.ndarray
     log_ns: np.ndarray
+    dropped: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.uint64))
+
+    def subset(self, keep: np.ndarray) -> Batch:
+        """The messages where the (N,) bool ``keep`` is True."""
+        return Batch(self.buf, self.starts[keep], self.sizes[keep], self.log_ns[keep], self.dropped)
 
     def __len__(self) -> int:
         return int(self.starts.shape[0])
@@ -265,6 +272,12 @@ def decode(
     return Block(batch.log_ns, header_ns, layout.names, layout.frame_id, fields)
 
 
+def _rows(block: Block, keep: np.ndarray) -> Block:
+    """The messages of ``block`` where the (N,) bool ``keep`` is True."""
+    fields = tuple(f[keep] for f in block.fields)
+    return Block(block.log_ns[keep], block.header_ns[keep], block.names, block.frame_id, fields)
+
+
 class Feeder:
     """Feeds batches of one channel to its collector: in bulk where the layout allows it, else
     message by message through the reference decoder (``add(log_ns, deserialize(raw))``)."""
@@ -285,12 +298,21 @@ class Feeder:
 
     def decode(self, batch: Batch) -> Block | None:
         """Bulk-decode ``batch`` (safe in a worker thread), or None for the per-message path."""
-        if self.target is None:
+        if self.target is None or not len(batch):
             return None
         return decode(batch, self.msgtype, self.cdr, self.deserialize)
 
     def feed(self, batch: Batch, block: Block | None) -> None:
-        """Hand ``batch`` (decoded as ``block`` when not None) to the collector, in order."""
+        """Hand ``batch`` (decoded as ``block`` when not None) to the collector, in order; a
+        message whose log time is out of range goes to ``add`` undecoded, which counts it."""
+        for t in batch.dropped.tolist():
+            self.add(t, None)
+        keep = batch.log_ns >= 0
+        if not bool(keep.all()):
+            for t in batch.log_ns[~keep].tolist():
+                self.add(t, None)
+            batch = batch.subset(keep)
+            block = None if block is None else _rows(block, keep)
         if block is None:
             for t, raw in zip(batch.log_ns.tolist(), batch.payloads(), strict=True):
                 self.add(t, self.deserialize(raw))

@@ -44,6 +44,7 @@ _MESSAGE_HEAD = np.dtype(
     }
 )
 _INT64_MAX = np.iinfo(np.int64).max
+_NO_TIMES = np.empty(0, dtype=np.uint64)
 
 
 def _decompress_errors() -> tuple[type[BaseException], ...]:
@@ -289,7 +290,6 @@ def _heads(buf: np.ndarray, offsets: np.ndarray, channel: int) -> np.ndarray | N
         & (heads["channel"] == channel)
         & (heads["length"] >= 22)
         & (heads["length"] <= buf.size)
-        & (heads["log_time"] <= _INT64_MAX)
     )
     ends = offsets + 9 + heads["length"].astype(np.int64)
     if not bool(ok.all()) or bool(np.any(ends > buf.size)):
@@ -304,8 +304,16 @@ def _batches(buf: np.ndarray, offsets: dict[int, np.ndarray]) -> dict[int, Batch
         heads = _heads(buf, offs, channel)
         if heads is None:
             return None
+        # a log time past 2^63 ns has no int64: the message is left out, its time kept apart
+        ok = heads["log_time"] <= _INT64_MAX
+        if not bool(ok.all()):
+            dropped = heads["log_time"][~ok].astype(np.uint64)
+            heads, offs = heads[ok], offs[ok]
+        else:
+            dropped = _NO_TIMES
         sizes = heads["length"].astype(np.int64) - 22
-        out[channel] = Batch(buf, offs + 31, sizes, heads["log_time"].astype(np.int64))
+        times = heads["log_time"].astype(np.int64)
+        out[channel] = Batch(buf, offs + 31, sizes, times, dropped)
     return out
 
 
@@ -405,7 +413,11 @@ def _chunk_job(
                 index.message_end_time,
                 lost,
             )
-        return [(cid, b, feeders[cid].decode(b)) for cid, b in batches.items() if len(b)]
+        return [
+            (cid, b, feeders[cid].decode(b))
+            for cid, b in batches.items()
+            if len(b) or b.dropped.size
+        ]
 
     return job
 
@@ -588,10 +600,7 @@ def chunk_contents(data: bytes) -> tuple[list[object], dict[int, np.ndarray]]:
         pos += 9 + length
     offsets = {}
     for cid, offs in found.items():
-        arr = np.asarray(offs, dtype=np.int64)
-        arr = arr[message_heads(data, arr)["log_time"] <= _INT64_MAX]
-        if arr.size:
-            offsets[cid] = arr
+        offsets[cid] = np.asarray(offs, dtype=np.int64)
     return records, offsets
 
 

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ftaudit.errors import InputError
 from ftaudit.records import Finding, JointStream, Severity, WrenchStream
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -24,6 +26,7 @@ STRING = "std_msgs/msg/String"
 DECODED_TYPES = frozenset({JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING})
 
 _FIELDS = ("position", "velocity", "effort")
+INT64_MAX = 2**63 - 1  # the latest log time (ns) an int64 column holds
 
 
 @dataclass(frozen=True)
@@ -299,6 +302,7 @@ class Collectors:
         self.wrenches: dict[str, WrenchCollector] = {}
         self.description: tuple[int, str] | None = None
         self.undecodable: dict[str, tuple[int, int, str]] = {}  # topic: count, first log ns, why
+        self.out_of_range: dict[str, tuple[int, int]] = {}  # topic: count, lowest log ns
 
     def sink(self, topic: str, msgtype: str, capacity: int = 0) -> Callable[[int, Any], None]:
         """Return ``add(log_ns, msg)`` for a topic of a decoded type (an :class:`Undecodable`
@@ -316,7 +320,10 @@ class Collectors:
             add = self._add_description
 
         def added(log_ns: int, msg: Any) -> None:
-            if isinstance(msg, Undecodable):
+            if not 0 <= log_ns <= INT64_MAX:
+                n, low = self.out_of_range.get(topic, (0, log_ns))
+                self.out_of_range[topic] = (n + 1, min(low, log_ns))
+            elif isinstance(msg, Undecodable):
                 n, first, why = self.undecodable.get(topic, (0, log_ns, msg.reason))
                 self.undecodable[topic] = (n + 1, min(first, log_ns), why)
             else:
@@ -335,6 +342,22 @@ class Collectors:
     def _add_description(self, log_ns: int, msg: Any) -> None:
         if self.description is None or log_ns >= self.description[0]:
             self.description = (log_ns, msg.data)
+
+    def check_times(self, path: Path) -> None:
+        """InputError when every joint state and wrench was dropped for its log time (a
+        recorder clock gone wrong), which no analysis can use."""
+        streams = [*self.joints.values(), *self.wrenches.values()]
+        if not self.out_of_range or any(s.n for s in streams):
+            return
+        dropped = sum(n for t, (n, _) in self.out_of_range.items() if not is_description_topic(t))
+        if not dropped:
+            return
+        low = min(low for _, low in self.out_of_range.values())
+        raise InputError(
+            f"cannot read {str(path)!r}: every joint state and wrench ({dropped}) has a log time "
+            f"outside 0 to 2^63 ns (the lowest {low} ns); the recorder's clock was wrong: "
+            "rewrite the log times (from the header stamps, say) and analyse the copy"
+        )
 
     def finish(
         self,
@@ -359,4 +382,18 @@ class Collectors:
                     f"first at log time {first} ns); the topic's other messages are read",
                 )
             )
+        for topic, (n, low) in self.out_of_range.items():
+            findings.append(time_finding(topic, n, low))
         return joints, wrenches, description, findings
+
+
+def time_finding(topic: str, count: int, low: int) -> Finding:
+    """``ingest.time_out_of_range``: messages of ``topic`` whose log times are negative or past
+    2^63 ns (the year 2262), which no recorder's clock gives, were dropped."""
+    return Finding(
+        "ingest.time_out_of_range",
+        Severity.WARNING,
+        f"topic {topic!r}: {count} message(s) with a log time outside 0 to 2^63 ns (the lowest "
+        f"{low} ns; a clock gone wrong or damaged records) dropped; the topic's other messages "
+        "are read",
+    )

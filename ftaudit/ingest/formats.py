@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import lzma
+import os
 import sqlite3
 import struct
 import zlib
@@ -10,10 +11,16 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
+
 from ftaudit.errors import InputError
 from ftaudit.records import Finding, LogFormat, LogIndex, TopicInfo
+from ftaudit.safe_read import check_regular, clip, open_input, read_text
 
 BAG_MAGIC = b"#ROSBAG V"
+METADATA_LIMIT = 1 << 20  # bytes of metadata.yaml; one of a thousand topics and splits is 0.5 MiB
+METADATA_DEPTH = 64
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"
 PARQUET_MAGIC = b"PAR1"
@@ -64,7 +71,7 @@ def describe(err: BaseException) -> str:
     """First line of a library exception, for a one-line InputError."""
     text = " ".join(str(x) for x in err.args) if err.args else ""
     text = text.strip().splitlines()[0] if text.strip() else type(err).__name__
-    return text
+    return clip(text)
 
 
 def cannot_read(path: Path, why: str) -> InputError:
@@ -121,8 +128,9 @@ def make_index(
         )
         for name, s in spans.items()
     }
-    firsts = [s.first for s in spans.values() if s.first is not None]
-    lasts = [s.last for s in spans.values() if s.last is not None]
+    # t0/t1 are int64 log times: a span outside int64 (its messages are dropped) has none
+    firsts = [s.first for s in spans.values() if s.first is not None and 0 <= s.first < 2**63]
+    lasts = [s.last for s in spans.values() if s.last is not None and 0 <= s.last < 2**63]
     return LogIndex(
         path=path,
         format=fmt,
@@ -133,22 +141,68 @@ def make_index(
     )
 
 
-def _head(path: Path, size: int = 16) -> bytes:
-    try:
-        with path.open("rb") as f:
-            return f.read(size)
-    except PermissionError as err:
-        raise cannot_read(path, "permission denied") from err
-    except OSError as err:
-        raise cannot_read(path, err.strerror or describe(err)) from err
+def _ends(path: Path, size: int = 16) -> tuple[bytes, bytes]:
+    """The first and the last ``size`` bytes of a regular file (InputError for anything else)."""
+    with open_input(path, "log") as (f, length):
+        try:
+            head = f.read(min(size, length))
+            f.seek(max(0, length - size))
+            return head, f.read(min(size, length))
+        except OSError as err:
+            raise cannot_read(path, err.strerror or describe(err)) from err
 
 
 def storage_files(folder: Path) -> list[Path]:
-    """rosbag2 storage files directly inside ``folder``."""
+    """rosbag2 storage files directly inside ``folder``; InputError when one is not a regular
+    file (a FIFO or a device named ``.mcap``)."""
     try:
-        return sorted(p for p in folder.iterdir() if p.suffix in (".db3", ".mcap") and p.is_file())
+        found = sorted(
+            p for p in folder.iterdir() if p.suffix in (".db3", ".mcap") and not p.is_dir()
+        )
     except PermissionError as err:
         raise cannot_read(folder, "permission denied") from err
+    for p in found:
+        check_regular(p, "storage file")
+    return found
+
+
+class _NoAlias(YAMLError):
+    """A YAML alias, which no rosbag2 metadata file uses (an alias bomb is made of them)."""
+
+
+def _yaml() -> YAML:
+    """ruamel's safe loader that refuses aliases and nesting deeper than METADATA_DEPTH."""
+    from ruamel.yaml.composer import Composer
+
+    class NoAliasComposer(Composer):
+        def return_alias(self, a: object) -> object:
+            raise _NoAlias("YAML aliases (*name) are not allowed in a rosbag2 metadata file")
+
+    yaml = YAML(typ="safe", pure=True)
+    yaml.Composer = NoAliasComposer
+    yaml.max_depth = METADATA_DEPTH
+    return yaml
+
+
+def read_metadata(meta: Path) -> tuple[str, list[str]]:
+    """The storage identifier (lower case) and the split files that a rosbag2 metadata.yaml
+    names; InputError when it is not a regular file, is over METADATA_LIMIT bytes, uses YAML
+    aliases, or is not a rosbag2 metadata file."""
+    if (size := check_regular(meta, "rosbag2 metadata file")) > METADATA_LIMIT:
+        raise cannot_read(
+            meta,
+            f"{size} bytes, more than the {METADATA_LIMIT} a rosbag2 metadata file may have; "
+            "move it aside to read the storage files of the folder without it",
+        )
+    text = read_text(meta, "rosbag2 metadata file", limit=METADATA_LIMIT)
+    try:
+        data = _yaml().load(text)
+        info = data["rosbag2_bagfile_information"]
+        storage = str(info.get("storage_identifier", "")).lower()
+        files = [str(x) for x in info.get("relative_file_paths", [])]
+    except (YAMLError, KeyError, TypeError, AttributeError, RecursionError) as err:
+        raise cannot_read(meta, f"not a rosbag2 metadata file ({describe(err)})") from err
+    return clip(storage, 40), files
 
 
 def _cut_mcap(path: Path) -> bool:
@@ -180,7 +234,7 @@ def parts(path: Path) -> list[Path]:
 
 def _folder_format(path: Path) -> LogFormat:
     meta = path / "metadata.yaml"
-    if not meta.is_file():
+    if not os.path.lexists(meta):
         found = storage_files(path)
         if not found:
             raise cannot_read(
@@ -194,24 +248,16 @@ def _folder_format(path: Path) -> LogFormat:
                 f"folder has no metadata.yaml and mixes storage kinds: {[p.name for p in found]}",
             )
         return detect_format(found[0])
-    from ruamel.yaml import YAML
-    from ruamel.yaml.error import YAMLError
-
-    try:
-        data = YAML(typ="safe").load(meta.read_text())
-        info = data["rosbag2_bagfile_information"]
-        storage = str(info.get("storage_identifier", "")).lower()
-        files = [str(x) for x in info.get("relative_file_paths", [])]
-    except PermissionError as err:
-        raise cannot_read(meta, "permission denied") from err
-    except (OSError, YAMLError, KeyError, TypeError, AttributeError) as err:
-        raise cannot_read(meta, f"not a rosbag2 metadata file ({describe(err)})") from err
-    if missing := [f for f in files if not (path / f).is_file()]:
+    storage, files = read_metadata(meta)
+    if missing := [f for f in files if not os.path.lexists(path / f)]:
         raise cannot_read(
             path,
-            f"the split file(s) {missing} listed in metadata.yaml are missing; restore them, "
+            f"the split file(s) {clip(str(missing))} listed in metadata.yaml are missing; "
+            "restore them, "
             "or move metadata.yaml aside to read the storage files that are there",
         )
+    for f in files:
+        check_regular(path / f, "split file")
     if storage == "sqlite3" or (not storage and any(".db3" in f for f in files)):
         return LogFormat.ROS2_SQLITE3
     if storage == "mcap" or (not storage and any(".mcap" in f for f in files)):
@@ -221,23 +267,12 @@ def _folder_format(path: Path) -> LogFormat:
     )
 
 
-def detect_format(path: Path) -> LogFormat:
-    """The container format of ``path``; raises InputError when it is none ftaudit reads."""
-    path = Path(path)
-    try:
-        exists = path.exists()
-    except OSError as err:  # pragma: no cover - e.g. name too long
-        raise cannot_read(path, describe(err)) from err
-    if not exists:
-        raise cannot_read(path, "no such file or folder")
-    if path.is_dir():
-        return _folder_format(path)
-    suffix = path.suffix.lower()
-    head = _head(path)
+def content_format(path: Path) -> LogFormat | None:
+    """The container format that a regular file's bytes say (MCAP, ROS 1 bag, sqlite3, Parquet
+    magic), or None when they say none; InputError when it is empty or not a regular file."""
+    head, tail = _ends(path)
     if not head:
         raise cannot_read(path, f"the file is empty ({EXPECTED})")
-    if suffix == ".csv":
-        return LogFormat.CSV
     if head.startswith(BAG_MAGIC):
         return LogFormat.ROS1_BAG
     if head.startswith(MCAP_MAGIC):
@@ -246,8 +281,37 @@ def detect_format(path: Path) -> LogFormat:
         return mcap_format(path)
     if head.startswith(SQLITE_MAGIC):
         return LogFormat.ROS2_SQLITE3
-    if head.startswith(PARQUET_MAGIC):
+    if head.startswith(PARQUET_MAGIC) and tail.endswith(PARQUET_MAGIC):
         return LogFormat.PARQUET
+    return None
+
+
+def is_mcap(path: Path) -> bool:
+    """True when ``path`` is a regular file that starts with the MCAP magic, whatever its name."""
+    if path.is_dir():
+        return False
+    return _ends(path, len(MCAP_MAGIC))[0] == MCAP_MAGIC
+
+
+def detect_format(path: Path) -> LogFormat:
+    """The container format of ``path``, by its content (magic bytes, a folder's metadata.yaml
+    or storage files); the suffix decides only for CSV, which has no magic. InputError when it
+    is none ftaudit reads, or not a regular file or folder (a FIFO, a device, a socket)."""
+    path = Path(path)
+    try:
+        exists = os.path.lexists(path)
+    except (OSError, ValueError) as err:  # pragma: no cover - e.g. name too long
+        raise cannot_read(path, describe(err)) from err
+    if not exists:
+        raise cannot_read(path, "no such file or folder")
+    if path.is_dir():
+        return _folder_format(path)
+    suffix = path.suffix.lower()
+    found = content_format(path)
+    if found is not None:
+        return found
+    if suffix == ".csv":
+        return LogFormat.CSV
     kinds = {
         ".bag": "not a ROS 1 bag (it does not start with '#ROSBAG V2.0')",
         ".mcap": "not an MCAP file (bad magic bytes)",

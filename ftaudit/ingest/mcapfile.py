@@ -43,6 +43,7 @@ from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
 from ftaudit.ingest.typestores import CDR, ROS1, Decoder, TypeResolver, normalize_type
 from ftaudit.records import Finding, LogFormat, Severity
+from ftaudit.safe_read import check_regular
 
 _SCHEMA_FORMATS = {"ros2msg": "msg", "ros1msg": "msg", "ros2idl": "idl"}
 _OP_MESSAGE_INDEX = 0x07
@@ -187,6 +188,7 @@ def _contents(stream: IO[bytes]) -> _Contents:
 
 
 def _open(path: Path) -> IO[bytes]:
+    check_regular(path, "log")
     try:
         return path.open("rb")
     except PermissionError as err:

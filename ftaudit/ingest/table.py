@@ -1,4 +1,4 @@
-"""Table exports (CSV or Parquet; the format follows the suffix).
+"""Table exports (CSV or Parquet; Parquet known by its magic bytes, CSV by the .csv suffix).
 
 Column convention, one row per sample:
 
@@ -17,6 +17,7 @@ so that a CSV round trip is exact.
 
 from __future__ import annotations
 
+import io
 from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,9 +25,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ftaudit.errors import InputError
-from ftaudit.ingest.columns import JOINT_STATE, WRENCH_STAMPED
+from ftaudit.ingest.columns import INT64_MAX, JOINT_STATE, WRENCH_STAMPED
 from ftaudit.ingest.formats import Span, cannot_read, describe, make_index
-from ftaudit.records import JointStream, Log, LogFormat, LogIndex, WrenchStream
+from ftaudit.records import Finding, JointStream, Log, LogFormat, LogIndex, Severity, WrenchStream
+from ftaudit.safe_read import clip, read_bytes
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -43,10 +45,12 @@ _SUFFIXES = {"pos": 0, "vel": 1, "eff": 2}
 def _read(path: Path, fmt: LogFormat) -> pd.DataFrame:
     import pandas as pd
 
+    # the bytes the file has when it is opened, and no more (a file that grows is not followed)
+    data = io.BytesIO(read_bytes(path, "table"))
     try:
         if fmt is LogFormat.CSV:
-            return pd.read_csv(path)
-        return pd.read_parquet(path)
+            return pd.read_csv(data)
+        return pd.read_parquet(data)
     except PermissionError as err:
         raise cannot_read(path, "permission denied") from err
     except pd.errors.EmptyDataError as err:
@@ -56,30 +60,54 @@ def _read(path: Path, fmt: LogFormat) -> pd.DataFrame:
         raise cannot_read(path, f"not a readable {kind} table ({describe(err)})") from err
 
 
-def _time_ns(path: Path, df: pd.DataFrame) -> np.ndarray:
+def _time_ns(path: Path, df: pd.DataFrame) -> tuple[str, np.ndarray, np.ndarray]:
+    """The time column's name, its values as int64 ns, and where they are usable: (N,) bool,
+    False for an empty cell, inf, or a time outside 0 to 2^63 ns (no int64 holds it)."""
     import pandas as pd
 
     for name in TIME_COLUMNS:
-        if name in df.columns:
-            col = df[name]
-            try:
-                if name == "t_ns":
-                    if not pd.api.types.is_integer_dtype(col):
-                        raise ValueError(f"dtype {col.dtype}")
-                    return np.asarray(col.to_numpy(dtype=np.int64))
-                seconds = col.to_numpy(dtype=np.float64)
-            except (ValueError, TypeError) as err:
-                raise cannot_read(
-                    path, f"time column {name!r} is not numeric ({describe(err)})"
-                ) from err
-            if np.isnan(seconds).any():
-                raise cannot_read(path, f"time column {name!r} has empty cells")
-            return np.asarray(np.round(seconds * 1e9).astype(np.int64))
+        if name not in df.columns:
+            continue
+        col = df[name]
+        try:
+            if name == "t_ns":
+                if not pd.api.types.is_integer_dtype(col):
+                    raise ValueError(f"dtype {col.dtype}")
+                raw = col.to_numpy()
+                ok = (raw >= 0) & (raw <= INT64_MAX)
+                return name, np.where(ok, raw, 0).astype(np.int64), ok
+            seconds = col.to_numpy(dtype=np.float64)
+        except (ValueError, TypeError, OverflowError) as err:
+            raise cannot_read(
+                path, f"time column {name!r} is not numeric ({describe(err)})"
+            ) from err
+        with np.errstate(over="ignore", invalid="ignore"):
+            ns = seconds * 1e9
+            ok = np.isfinite(ns) & (ns >= 0) & (ns < 2.0**63)
+        return name, np.round(np.where(ok, ns, 0.0)).astype(np.int64), ok
     raise cannot_read(
         path,
         f"no time column: expected 't_ns' (int64 ns) or 'time'/'t' (s); "
-        f"columns found: {list(map(str, df.columns))}",
+        f"columns found: {clip(str(list(map(str, df.columns))))}",
     )
+
+
+def _usable_rows(path: Path, df: pd.DataFrame) -> tuple[pd.DataFrame, np.ndarray, list[Finding]]:
+    """The rows whose time is usable, their times (int64 ns), and a finding for the rows left
+    out (``ingest.time_out_of_range``); InputError when no row is left."""
+    name, t, ok = _time_ns(path, df)
+    if bool(ok.all()):
+        return df, t, []
+    bad = np.flatnonzero(~ok)
+    first = clip(str(df[name].iloc[int(bad[0])]), 40)
+    what = (
+        f"time column {name!r}: {bad.size} of {ok.size} row(s) with an empty cell, inf or a "
+        f"time outside 0 to 2^63 ns (the first at data row {int(bad[0]) + 1}: {first})"
+    )
+    if bad.size == ok.size:
+        raise cannot_read(path, f"{what}; no row has a usable time: fix the time column")
+    finding = Finding("ingest.time_out_of_range", Severity.WARNING, f"{what} dropped")
+    return df.loc[ok], t[ok], [finding]
 
 
 def _joint_columns(df: pd.DataFrame) -> dict[str, list[str | None]]:
@@ -93,8 +121,8 @@ def _joint_columns(df: pd.DataFrame) -> dict[str, list[str | None]]:
 
 def _parse(
     path: Path, df: pd.DataFrame
-) -> tuple[np.ndarray, JointStream | None, WrenchStream | None]:
-    t = _time_ns(path, df)
+) -> tuple[np.ndarray, JointStream | None, WrenchStream | None, list[Finding]]:
+    df, t, findings = _usable_rows(path, df)
     joints = _joint_columns(df)
     present = [c for c in WRENCH_COLUMNS if c in df.columns]
     if present and len(present) != len(WRENCH_COLUMNS):
@@ -114,10 +142,12 @@ def _parse(
     if present:
         wrench = df[list(WRENCH_COLUMNS)].to_numpy(dtype=np.float64)
         ws = WrenchStream(WRENCH_TOPIC, "", t.copy(), t.copy(), wrench)
-    return t, js, ws
+    return t, js, ws, findings
 
 
-def _index(path: Path, fmt: LogFormat, t: np.ndarray, js: object, ws: object) -> LogIndex:
+def _index(
+    path: Path, fmt: LogFormat, t: np.ndarray, js: object, ws: object, findings: list[Finding]
+) -> LogIndex:
     first = int(t.min()) if t.size else None
     last = int(t.max()) if t.size else None
     spans: dict[str, Span] = {}
@@ -128,19 +158,18 @@ def _index(path: Path, fmt: LogFormat, t: np.ndarray, js: object, ws: object) ->
         if stream is not None:
             spans[topic] = Span(msgtype)
             spans[topic].add(int(t.size), first, last)
-    return make_index(path, fmt, spans)
+    return make_index(path, fmt, spans, findings)
 
 
 def inspect_table(path: Path, fmt: LogFormat) -> LogIndex:
     """Index of a table: its synthesized topics, row counts and time span."""
-    t, js, ws = _parse(path, _read(path, fmt))
-    return _index(path, fmt, t, js, ws)
+    return _index(path, fmt, *_parse(path, _read(path, fmt)))
 
 
 def load_table(path: Path, fmt: LogFormat, topics: Collection[str] | None) -> Log:
     """The table as a Log with ``/joint_states`` and ``/base_wrench``."""
-    t, js, ws = _parse(path, _read(path, fmt))
-    index = _index(path, fmt, t, js, ws)
+    t, js, ws, findings = _parse(path, _read(path, fmt))
+    index = _index(path, fmt, t, js, ws, findings)
     joints = (
         {JOINT_TOPIC: js} if js is not None and (topics is None or JOINT_TOPIC in topics) else {}
     )
