@@ -536,3 +536,27 @@ def test_topics_not_read(tmp_path: Path, name: str) -> None:
     assert_same(load_log(path, topics=picked), load_log(path, topics=picked, fast=False))
     with pytest.raises(InputError, match="not in"):
         load_log(path, topics=["/nowhere"])
+
+
+@pytest.mark.parametrize("name", ["cdr.mcap", "ros1.mcap", "mcap", "sqlite3"])
+def test_log_times_out_of_range(tmp_path: Path, name: str) -> None:
+    """Log times past 2^63 ns (MCAP's are uint64) or negative (sqlite3's are int64) are dropped
+    and counted per topic (ingest.time_out_of_range), the same in the fast and the reference
+    reader; the rest of the topic is read, and chunks holding them are not called damaged."""
+    make = Make(name.startswith("ros1"))
+    topics = uniform_topics(make, 60)
+    joints = topics[0][2]
+    for i in (5, 6, 30, 59):
+        t, msg = joints[i]
+        joints[i] = (t + 2**63 if "mcap" in name else -t, msg)
+    path = tmp_path / name
+    write_messages(path, topics, chunk_size=900)
+    fast, ref = both(path)
+    assert_same(fast, ref)
+    assert len(fast.joints["/joint_states"]) == 56 and len(fast.wrenches["/ft"]) == 60
+    assert int(fast.joints["/joint_states"].log_ns.min()) == T0
+    found = [f for f in fast.findings if f.id == "ingest.time_out_of_range"]
+    assert len(found) == 1 and "'/joint_states': 4 message(s)" in found[0].message
+    low = T0 + 5 * 10**6 + 2**63 if "mcap" in name else -(T0 + 59 * 10**6)
+    assert f"the lowest {low} ns" in found[0].message
+    assert not [f for f in fast.findings + fast.index.findings if "damaged" in f.id]

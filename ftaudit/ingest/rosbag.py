@@ -12,7 +12,6 @@ from collections.abc import Collection, Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, MessageDefinitionFormat
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag2 import Reader as Reader2
@@ -190,8 +189,8 @@ def _spans(
     for key, t, _ in _raw(reader):
         times.setdefault(key, []).append(t)
     for key, ts in times.items():
-        arr = np.asarray(ts, dtype=np.int64)
-        spans.setdefault(key, Span(key[1])).add(int(arr.size), int(arr.min()), int(arr.max()))
+        # Python ints: an MCAP storage's log times are uint64, past what an int64 holds
+        spans.setdefault(key, Span(key[1])).add(len(ts), min(ts), max(ts))
     return spans
 
 
