@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import socket
+import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,10 +21,33 @@ T63 = 2**63  # ns: past it no int64 holds a log time (the year 2262)
 RANGE = "ingest.time_out_of_range"
 
 
+def guarded_fifo(path: Path, seconds: float = 120.0) -> threading.Event:
+    """Make a FIFO at ``path`` that cannot hang a test: should a reader open it (which blocks
+    until a writer comes), a writer opens it and closes it at once, so the reader sees an empty
+    file. The event is set when that happened (nothing should open it)."""
+    os.mkfifo(path)
+    opened = threading.Event()
+
+    def guard() -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            try:  # succeeds only while a reader has it open
+                fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            except OSError:
+                time.sleep(0.05)
+                continue
+            opened.set()
+            os.close(fd)
+            return
+
+    threading.Thread(target=guard, name="fifo-guard", daemon=True).start()
+    return opened
+
+
 def _fifo(folder: Path) -> Path:
     """A FIFO named like an MCAP file: reading it would block until a writer came."""
     path = folder / "log.mcap"
-    os.mkfifo(path)
+    guarded_fifo(path)
     return path
 
 
@@ -75,7 +100,7 @@ def _fifo_split(folder: Path) -> Path:
     bag = _rosbag2(folder)
     (storage,) = bag.glob("*.mcap")
     storage.unlink()
-    os.mkfifo(storage)
+    guarded_fifo(storage)
     return bag
 
 

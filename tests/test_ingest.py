@@ -386,3 +386,172 @@ def test_a_definition_that_lacks_a_read_field_is_not_decoded():
         "sensor_msgs/msg/JointState", "ros1", "msg", text.replace("velocitx", "velocity")
     )
     assert ok.decodable
+
+
+# --- inputs that are not regular files, formats by content, YAML and time limits ----------
+
+
+def test_not_regular_files_are_refused_unopened(tmp_path: Path) -> None:
+    """A FIFO, a symlink to a character device and a socket are refused with one line naming
+    what they are, before anything opens them (the FIFO's guard would see a reader)."""
+    import os
+    import socket
+
+    from tests.corpus_reads import guarded_fifo
+
+    fifo = tmp_path / "log.mcap"
+    opened = guarded_fifo(fifo, seconds=30.0)
+    zero = tmp_path / "log.csv"
+    zero.symlink_to("/dev/zero")
+    here = Path.cwd()
+    sock = socket.socket(socket.AF_UNIX)
+    try:
+        os.chdir(tmp_path)
+        sock.bind("log.bag")
+    finally:
+        os.chdir(here)
+        sock.close()
+    cases = [
+        (fifo, r"a FIFO \(named pipe\)"),
+        (zero, "a character device"),
+        (tmp_path / "log.bag", "a socket"),
+    ]
+    for path, kind in cases:
+        for call in (detect_format, inspect_log, load_log):
+            with pytest.raises(InputError, match=f"it is {kind}, not a regular file") as info:
+                call(path)  # type: ignore[operator]
+            assert str(info.value).startswith(f"cannot read {str(path)!r}: ")
+    assert not opened.is_set()
+
+
+def test_safe_read_helpers(tmp_path: Path) -> None:
+    """safe_read: the caller's error class, size limits, a digest of the bytes at open, and
+    error text clipped to one bounded line."""
+    import hashlib
+
+    from ftaudit import safe_read
+    from ftaudit.errors import ConfigError, ModelError
+
+    path = tmp_path / "cell.toml"
+    path.write_bytes(b"a = 1\n" * 1000)
+    assert safe_read.read_bytes(path) == path.read_bytes()
+    assert safe_read.sha256_file(path) == hashlib.sha256(path.read_bytes()).hexdigest()
+    with pytest.raises(ConfigError, match="6000 bytes, more than the 100 allowed"):
+        safe_read.read_bytes(path, "cell file", limit=100, error=ConfigError)
+    with pytest.raises(ModelError, match="it is a folder"):
+        safe_read.read_text(tmp_path, "URDF", error=ModelError)
+    (tmp_path / "latin.urdf").write_bytes(b"<robot name='\xe9'/>")
+    with pytest.raises(InputError, match="not UTF-8 text"):
+        safe_read.read_text(tmp_path / "latin.urdf")
+    assert safe_read.clip("x\n" * 10) == " ".join("x" * 10)
+    clipped = safe_read.clip("y" * 10**6)
+    assert len(clipped) < 250 and clipped.endswith("(1000000 characters, cut)")
+
+
+def test_format_by_content(tmp_path: Path) -> None:
+    """The magic bytes decide the reader, whatever the suffix: an MCAP named .bag, a bag named
+    .mcap and a Parquet file named .csv are read as what they are; a .csv is a CSV only when no
+    magic says otherwise (a header that starts with PAR1 is still a CSV)."""
+    import shutil
+
+    js, ws = make_streams(one_clock=True)
+    for fmt, name, renamed in [
+        (LogFormat.ROS2_MCAP, "log.mcap", "mcap.bag"),
+        (LogFormat.MCAP_ROS1, "ros1.mcap", "ros1.bag"),
+        (LogFormat.ROS1_BAG, "log.bag", "bag.mcap"),
+        (LogFormat.PARQUET, "log.parquet", "parquet.csv"),
+    ]:
+        write_log(tmp_path / name, fmt, joints=[js], wrenches=[ws])
+        shutil.copy(tmp_path / name, tmp_path / renamed)
+        assert detect_format(tmp_path / renamed) is fmt, renamed
+        for fast in (True, False):
+            log = load_log(tmp_path / renamed, fast=fast)
+            np.testing.assert_array_equal(log.joints["/joint_states"].position, js.position)
+    text = tmp_path / "par1.csv"
+    text.write_text("PAR1_pos,t_ns\n0.5,1\n")
+    assert detect_format(text) is LogFormat.CSV
+
+
+def _rosbag2(tmp_path: Path) -> Path:
+    bag = tmp_path / "bag"
+    js, ws = make_streams()
+    write_log(bag, LogFormat.ROS2_MCAP, joints=[js], wrenches=[ws])
+    return bag
+
+
+def test_metadata_yaml_limits(tmp_path: Path) -> None:
+    """metadata.yaml: an alias bomb is refused before it expands, as are an oversize file and
+    nesting past the depth limit; the listed split files are echoed clipped."""
+    import time
+
+    from ftaudit.ingest.formats import METADATA_LIMIT
+
+    bag = _rosbag2(tmp_path)
+    meta = bag / "metadata.yaml"
+    good = meta.read_text()
+    bomb = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'
+    for prev, name in zip("abcdefgh", "bcdefghi", strict=True):
+        bomb += f"{name}: &{name} [{', '.join([f'*{prev}'] * 9)}]\n"
+    meta.write_text(bomb + good)
+    t = time.perf_counter()
+    with pytest.raises(InputError, match="aliases"):
+        load_log(bag)
+    assert time.perf_counter() - t < 10.0
+    meta.write_text(good + "#" * METADATA_LIMIT)
+    with pytest.raises(InputError, match=r"more than the 1048576 .* move it aside"):
+        inspect_log(bag)
+    meta.write_text("[" * 5000 + "]" * 5000)
+    with pytest.raises(InputError, match="not a rosbag2 metadata file"):
+        inspect_log(bag)
+    names = "".join(f"  - {'z' * 200}_{k}.mcap\n" for k in range(2000))
+    meta.write_text(good.replace("  relative_file_paths:\n", "  relative_file_paths:\n" + names))
+    with pytest.raises(InputError, match="are missing") as info:
+        inspect_log(bag)
+    assert len(str(info.value)) < 600
+
+
+@pytest.mark.parametrize("fmt", [LogFormat.CSV, LogFormat.PARQUET], ids=["csv", "parquet"])
+def test_table_times_out_of_range(tmp_path: Path, fmt: LogFormat) -> None:
+    """Rows whose time is empty, inf, NaN, negative or past 2^63 ns are dropped and counted
+    (ingest.time_out_of_range); the others are read; a table without a usable time is one
+    error line."""
+    import pandas as pd
+
+    js, ws = make_streams(one_clock=True)
+    path = tmp_path / f"log.{'csv' if fmt is LogFormat.CSV else 'parquet'}"
+    write_log(path, fmt, joints=[js], wrenches=[ws])
+    df = pd.read_csv(path) if fmt is LogFormat.CSV else pd.read_parquet(path)
+    seconds = df.pop("t_ns").to_numpy() * 1e-9
+    bad = [3, 4, 10, 500, N - 1]
+    seconds[bad] = [np.inf, np.nan, -1.0, 1e300, -np.inf]
+    df.insert(0, "time", seconds)
+    if fmt is LogFormat.CSV:
+        df.to_csv(path, index=False, float_format="%.17g")
+    else:
+        df.to_parquet(path, index=False)
+    log = load_log(path)
+    kept = np.delete(np.arange(N), bad)
+    np.testing.assert_array_equal(log.joints["/joint_states"].position, js.position[kept])
+    assert len(log.wrenches["/base_wrench"]) == N - 5
+    (found,) = [f for f in log.index.findings if f.id == "ingest.time_out_of_range"]
+    assert f"5 of {N} row(s)" in found.message and "data row 4: inf" in found.message
+    assert inspect_log(path).topics["/joint_states"].count == N - 5
+    df["time"] = np.inf
+    if fmt is LogFormat.CSV:
+        df.to_csv(path, index=False)
+    else:
+        df.to_parquet(path, index=False)
+    with pytest.raises(InputError, match="no row has a usable time"):
+        load_log(path)
+
+
+def test_table_integer_times_out_of_range(tmp_path: Path) -> None:
+    """t_ns: negative values, and values past int64 (read as uint64), drop their rows."""
+    path = tmp_path / "log.csv"
+    for bad in ("-5", "18446744073709551615"):
+        path.write_text(f"t_ns,a_pos\n1000,0.1\n{bad},0.2\n2000,0.4\n", encoding="utf-8")
+        log = load_log(path)
+        stream = log.joints["/joint_states"]
+        np.testing.assert_array_equal(stream.log_ns, [1000, 2000])
+        np.testing.assert_array_equal(stream.position[:, 0], [0.1, 0.4])
+        assert [f.id for f in log.index.findings] == ["ingest.time_out_of_range"]
