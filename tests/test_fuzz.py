@@ -150,3 +150,70 @@ def test_fuzz_align() -> None:
 
     while time.monotonic() < stop:
         one()
+
+
+table_times = st.lists(
+    st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True, width=64),
+        st.floats(0.0, 1e10),
+        st.sampled_from([9.3e9, 9.2233720368e9, -0.0, 1e-9]),  # seconds near 2^63 ns, zero
+    ),
+    min_size=1,
+    max_size=40,
+)
+
+
+@settings(max_examples=40, deadline=None, database=None)
+@given(table_times)
+def test_fuzz_table_times(tmp_path_factory: pytest.TempPathFactory, seconds: list[float]) -> None:
+    """Any float seconds in a CSV time column: the rows whose time is finite and in 0 to 2^63 ns
+    are read (in time order), the others dropped with ingest.time_out_of_range; none usable is
+    one InputError."""
+    from ftaudit.errors import InputError
+
+    path = tmp_path_factory.mktemp("table") / "t.csv"
+    rows = "".join(f"{s!r},{k}\n" for k, s in enumerate(seconds))
+    path.write_text("time,a_pos\n" + rows, encoding="utf-8")
+    ns = np.array(seconds) * 1e9 if seconds else np.empty(0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        ok = np.isfinite(ns) & (ns >= 0) & (ns < 2.0**63)
+    if not ok.any():
+        with pytest.raises(InputError, match="no row has a usable time"):
+            load_log(path)
+        return
+    log = load_log(path)
+    stream = log.joints["/joint_states"]
+    assert sorted(stream.position[:, 0].tolist()) == np.flatnonzero(ok).tolist()
+    assert bool(np.all(stream.log_ns >= 0))
+    found = [f.id for f in log.index.findings]
+    assert found == ([] if ok.all() else ["ingest.time_out_of_range"])
+
+
+@settings(max_examples=25, deadline=None, database=None)
+@given(st.lists(st.integers(0, 2**64 - 1), min_size=1, max_size=30), st.sampled_from(["", "lz4"]))
+def test_fuzz_mcap_log_times(
+    tmp_path_factory: pytest.TempPathFactory, times: list[int], compression: str
+) -> None:
+    """Any uint64 MCAP log times: the fast reader equals the reference, messages past 2^63 ns
+    dropped and counted, the rest read, or both refuse with the same InputError."""
+    from ftaudit.errors import InputError
+
+    from .test_fast_read import Make, assert_same, uniform_topics, write_messages
+
+    make = Make(False)
+    (joints,) = [t for t in uniform_topics(make, len(times)) if t[0] == "/joint_states"]
+    msgs = [(t, msg) for t, (_, msg) in zip(times, joints[2], strict=True)]
+    path = tmp_path_factory.mktemp("times") / "cdr.mcap"
+    write_messages(path, [(joints[0], joints[1], msgs)], chunk_size=400, compression=compression)
+    late = sum(t >= 2**63 for t in times)
+    try:
+        fast = load_log(path)
+    except InputError as err:
+        assert late == len(times)
+        with pytest.raises(InputError) as ref:
+            load_log(path, fast=False)
+        assert str(ref.value) == str(err)
+        return
+    assert_same(fast, load_log(path, fast=False))
+    assert len(fast.joints["/joint_states"]) == len(times) - late
+    assert [f.id for f in fast.findings].count("ingest.time_out_of_range") == (1 if late else 0)
