@@ -300,6 +300,7 @@ def test_empty_logs(tmp_path: Path) -> None:
         ("empty.bag", b"", "the file is empty"),
         ("empty.mcap", b"", "the file is empty"),
         ("notes.bag", b"hello, this is text\n", "not a ROS 1 bag"),
+        ("old.mcap", b"#ROSBAG V1.2\n" + bytes(64), "format version '1.2'; only version 2.0"),
         ("notes.mcap", b"hello, this is text\n", "not an MCAP file"),
         ("notes.txt", b"hello, this is text\n", "not a ROS 1 bag, rosbag2 folder, MCAP or table"),
         ("garbage.parquet", b"not parquet at all", "not a Parquet file"),

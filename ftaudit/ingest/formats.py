@@ -19,6 +19,7 @@ from ftaudit.records import Finding, LogFormat, LogIndex, TopicInfo
 from ftaudit.safe_read import check_regular, clip, open_input, read_text
 
 BAG_MAGIC = b"#ROSBAG V"
+BAG2_MAGIC = b"#ROSBAG V2.0\n"
 METADATA_LIMIT = 1 << 20  # bytes of metadata.yaml; one of a thousand topics and splits is 0.5 MiB
 METADATA_DEPTH = 64
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -274,6 +275,13 @@ def content_format(path: Path) -> LogFormat | None:
     if not head:
         raise cannot_read(path, f"the file is empty ({EXPECTED})")
     if head.startswith(BAG_MAGIC):
+        if not head.startswith(BAG2_MAGIC):
+            version = clip(head[len(BAG_MAGIC) :].split(b"\n")[0].decode("ascii", "replace"), 8)
+            raise cannot_read(
+                path,
+                f"a ROS 1 bag of format version {version!r}; only version 2.0 is read "
+                "(convert it with the ROS 1 rosbag tools first)",
+            )
         return LogFormat.ROS1_BAG
     if head.startswith(MCAP_MAGIC):
         from ftaudit.ingest.mcapfile import mcap_format
