@@ -18,6 +18,7 @@ from ftaudit.ingest.columns import Collectors
 from ftaudit.ingest.formats import Span, detect_format, is_mcap, make_index, parts
 from ftaudit.ingest.write import write_log
 from ftaudit.records import Finding, Log, LogFormat, LogIndex
+from ftaudit.safe_read import clip
 
 __all__ = ["detect_format", "inspect_log", "load_log", "write_log"]
 
@@ -146,5 +147,6 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
 def _check_topics(path: Path, index: LogIndex, wanted: frozenset[str]) -> None:
     if missing := sorted(wanted - set(index.topics)):
         raise InputError(
-            f"topic(s) {missing} not in {path.name!r}; topics there: {sorted(index.topics)}"
+            f"topic(s) {clip(str(missing))} not in {path.name!r}; "
+            f"topics there: {clip(str(sorted(index.topics)), 2000)}"
         )

@@ -246,7 +246,8 @@ def _folder_format(path: Path) -> LogFormat:
         if len({p.suffix for p in found}) > 1:
             raise cannot_read(
                 path,
-                f"folder has no metadata.yaml and mixes storage kinds: {[p.name for p in found]}",
+                "folder has no metadata.yaml and mixes storage kinds: "
+                + clip(str([p.name for p in found])),
             )
         return detect_format(found[0])
     storage, files = read_metadata(meta)
