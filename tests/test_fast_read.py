@@ -546,17 +546,20 @@ def test_log_times_out_of_range(tmp_path: Path, name: str) -> None:
     make = Make(name.startswith("ros1"))
     topics = uniform_topics(make, 60)
     joints = topics[0][2]
-    for i in (5, 6, 30, 59):
-        t, msg = joints[i]
-        joints[i] = (t + 2**63 if "mcap" in name else -t, msg)
+    wrenches = topics[1][2]
+    for msgs, i in [(joints, 5), (joints, 6), (joints, 30), (joints, 59), (wrenches, 10)]:
+        t, msg = msgs[i]
+        msgs[i] = (t + 2**63 if "mcap" in name else -t, msg)
     path = tmp_path / name
     write_messages(path, topics, chunk_size=900)
     fast, ref = both(path)
     assert_same(fast, ref)
-    assert len(fast.joints["/joint_states"]) == 56 and len(fast.wrenches["/ft"]) == 60
+    assert len(fast.joints["/joint_states"]) == 56 and len(fast.wrenches["/ft"]) == 59
     assert int(fast.joints["/joint_states"].log_ns.min()) == T0
     found = [f for f in fast.findings if f.id == "ingest.time_out_of_range"]
-    assert len(found) == 1 and "'/joint_states': 4 message(s)" in found[0].message
+    assert len(found) == 2 and "'/ft': 1 message(s)" in found[0].message
+    found = found[1:]
+    assert "'/joint_states': 4 message(s)" in found[0].message
     low = T0 + 5 * 10**6 + 2**63 if "mcap" in name else -(T0 + 59 * 10**6)
     assert f"the lowest {low} ns" in found[0].message
     assert not [f for f in fast.findings + fast.index.findings if "damaged" in f.id]

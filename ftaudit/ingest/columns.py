@@ -382,7 +382,7 @@ class Collectors:
                     f"first at log time {first} ns); the topic's other messages are read",
                 )
             )
-        for topic, (n, low) in self.out_of_range.items():
+        for topic, (n, low) in sorted(self.out_of_range.items()):  # the readers' orders differ
             findings.append(time_finding(topic, n, low))
         return joints, wrenches, description, findings
 
