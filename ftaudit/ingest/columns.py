@@ -4,7 +4,9 @@ A collector receives ``(log_ns, message)`` pairs, where ``message`` is a rosbags
 (ROS 1 and ROS 2 decode to the same field names: ``header.stamp.sec``/``nanosec``), writes the
 numbers into preallocated arrays that grow geometrically, and keeps nothing per message.
 ``finish`` returns the project's record and the findings it made (length mismatches, frame
-changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic.
+changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic. A message whose log
+time is negative or past 2^63 ns (no int64 holds it) is dropped and counted per topic
+(``ingest.time_out_of_range``), whichever reader hands it over.
 """
 
 from __future__ import annotations
