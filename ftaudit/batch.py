@@ -46,11 +46,12 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ftaudit import __version__
-from ftaudit.errors import ConfigError, FtauditError, InputError
+from ftaudit.errors import ConfigError, FtauditError, InputError, ReportError
 
 if TYPE_CHECKING:
     from ftaudit.config import CellConfig
@@ -157,6 +158,7 @@ class Outcome:
     error: str | None = None
     exit_code: int | None = None
     seconds: float = 0.0
+    warnings: tuple[str, ...] = ()  # about the log's folder (export.OutputSet.warnings)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON data (``--json``)."""
@@ -187,8 +189,17 @@ def _file_sha256(path: Path) -> str:
 
 
 def log_folder(fleet_dir: Path, sha256: str) -> Path:
-    """Where the outputs of the log with key ``sha256`` live."""
-    return fleet_dir / "logs" / sha256
+    """Where the outputs of the log with key ``sha256`` live; ReportError when that place is
+    not inside the fleet folder (a symlink there leading out)."""
+    from ftaudit.export import confined
+
+    folder = confined(fleet_dir, f"logs/{sha256}")
+    if folder is None:
+        raise ReportError(
+            f"'{fleet_dir / 'logs' / sha256}' is not inside the fleet folder '{fleet_dir}' (a "
+            "symlink there leading out); not writing there: remove it or choose another -o"
+        )
+    return folder
 
 
 def analyze_command(job: Job, folder: Path) -> list[str]:
@@ -211,8 +222,44 @@ def _config_data(cfg: CellConfig) -> Any:
     return json.loads(json.dumps(cfg.as_dict()))
 
 
+# the sections of summary.json that the fleet table reads (ftaudit.fleet), and their JSON types
+FLEET_SECTIONS: dict[str, type] = {
+    "log": dict,
+    "robot": dict,
+    "events": list,
+    "findings": list,
+    "filter": dict,
+    "detectability": dict,
+    "model_fit": dict,
+    "noise": dict,
+}
+JSON_TYPES = {dict: "object", list: "array", str: "string", bool: "boolean", int: "number",
+              float: "number", type(None): "null"}  # fmt: skip
+
+
+@functools.cache
+def summary_schema_id() -> str:
+    """The summary.json schema this version writes and reads (the shipped schema's const)."""
+    text = resources.files("ftaudit").joinpath("schemas/summary.schema.json").read_text("utf-8")
+    return str(json.loads(text)["properties"]["schema"]["const"])
+
+
+def summary_problem(summary: dict[str, Any]) -> str | None:
+    """Why the fleet cannot read a summary.json (another schema version, a section it needs
+    missing or of another type), or None when it can."""
+    found, expected = summary.get("schema"), summary_schema_id()
+    if found != expected:
+        return f"summary.json has schema {found!r}, expected {expected!r} (another ftaudit version)"
+    for key, kind in FLEET_SECTIONS.items():
+        if not isinstance(summary.get(key), kind):
+            what = "missing" if key not in summary else f"a JSON {JSON_TYPES[type(summary[key])]}"
+            return f"summary.json section '{key}' is {what}, expected a JSON {JSON_TYPES[kind]}"
+    return None
+
+
 def _is_done(folder: Path, names: list[str], cfg: CellConfig) -> bool:
-    """The folder holds every output ``names`` of an analysis with configuration ``cfg``."""
+    """The folder holds every output ``names`` of an analysis with configuration ``cfg``, in a
+    summary.json the fleet can read (``fleet.summary_problem``)."""
     from ftaudit.export import MANIFEST
 
     try:
@@ -223,14 +270,16 @@ def _is_done(folder: Path, names: list[str], cfg: CellConfig) -> bool:
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
     except (OSError, ValueError, AttributeError):
         return False
-    return isinstance(summary, dict) and summary.get("config") == _config_data(cfg)
+    if not isinstance(summary, dict) or summary_problem(summary) is not None:
+        return False
+    return bool(summary.get("config") == _config_data(cfg))
 
 
 @contextlib.contextmanager
 def _locked(folder: Path) -> Iterator[bool]:
     """An exclusive lock on the folder (False when another worker holds it: the same bytes at
     another path); the kernel releases it when a worker dies."""
-    fd = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    fd = os.open(folder / ".lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -268,15 +317,23 @@ def run_job(job: Job) -> Outcome:
     t = time.perf_counter()
 
     def outcome(
-        status: Status, sha: str | None, err: str | None = None, code: int | None = None
+        status: Status,
+        sha: str | None,
+        err: str | None = None,
+        code: int | None = None,
+        warnings: Sequence[str] = (),
     ) -> Outcome:
-        return Outcome(job.path, job.cell, status, sha, err, code, time.perf_counter() - t)
+        seconds = time.perf_counter() - t
+        return Outcome(job.path, job.cell, status, sha, err, code, seconds, tuple(warnings))
 
     try:
         sha = log_key(Path(job.path))
     except FtauditError as err:
         return outcome(Status.FAILED, None, str(err), err.exit_code)
-    folder = log_folder(Path(job.fleet_dir), sha)
+    try:
+        folder = log_folder(Path(job.fleet_dir), sha)
+    except FtauditError as err:
+        return outcome(Status.FAILED, sha, str(err), err.exit_code)
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -303,8 +360,9 @@ def run_job(job: Job) -> Outcome:
                 "cell": job.cell,
                 "config": job.config,
             }
+            outputs = export.OutputSet(folder, force=True)  # the folder is the batch's own
             write_analysis(
-                export.OutputSet(folder, force=True),  # the folder is the batch's own
+                outputs,
                 result,
                 summary,
                 report_html=job.report,
@@ -312,7 +370,7 @@ def run_job(job: Job) -> Outcome:
                 extra={"batch.json": json.dumps(info, indent=2) + "\n"},
             )
             (folder / "error.json").unlink(missing_ok=True)
-            return outcome(Status.ANALYSED, sha)
+            return outcome(Status.ANALYSED, sha, warnings=outputs.warnings)
         except FtauditError as err:
             _record_error(folder, job, sha, str(err), err.exit_code, None)
             return outcome(Status.FAILED, sha, str(err), err.exit_code)
@@ -510,6 +568,7 @@ class BatchResult:
     written: tuple[Path, ...]  # fleet.parquet, fleet.html
     logs_in_table: int
     flags: tuple[Any, ...]  # fleet.Flag
+    warnings: tuple[str, ...] = ()  # about the fleet folder and the logs' folders
 
     def count(self, status: Status) -> int:
         """How many logs of this run ended in ``status``."""
@@ -574,14 +633,15 @@ def run_batch(
         require_ray(ray_address)  # before any work
     if cell_file is not None:
         load_config(cell_file)  # a bad --cell fails here, before any work
-    outputs = export.OutputSet(fleet_dir, force)
-    outputs.check(list(fleet.OUTPUTS))
     logs = find_logs(paths, exclude=fleet_dir)
     if not logs:
         raise InputError(
             f"no logs in {[str(p) for p in paths]}: a folder is searched for .bag and .mcap "
             "files and rosbag2 folders; name .csv/.parquet tables one by one"
         )
+    export.refuse_inside_logs(fleet_dir, logs)
+    outputs = export.OutputSet(fleet_dir, force)
+    outputs.check(list(fleet.OUTPUTS))
     jobs = make_jobs(logs, fleet_dir, cell_file, robot, report)
     outcomes: list[Outcome] = []
     say(f"analysing {len(jobs)} logs")
@@ -599,4 +659,7 @@ def run_batch(
     say("fleet table and report")
     fl = fleet.load_fleet(fleet_dir)
     written = fleet.write_fleet(outputs, fl)
-    return BatchResult(fleet_dir, tuple(outcomes), tuple(written), len(fl.table), fl.flags)
+    warnings = [f"{o.path}: {w}" for o in outcomes for w in o.warnings] + outputs.warnings
+    return BatchResult(
+        fleet_dir, tuple(outcomes), tuple(written), len(fl.table), fl.flags, tuple(warnings)
+    )

@@ -16,7 +16,7 @@ import json
 import os
 import signal
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
 
@@ -173,12 +173,13 @@ def analyze(
     from ftaudit import early as early_figures
     from ftaudit.config import load_config, with_overrides
 
+    out_dir = out if out is not None else Path("reports") / _stem(log)
+    export.refuse_inside_logs(out_dir, [log])
     cfg = with_overrides(
         load_config(config), robot=robot, joint_topic=joint_topic, base_topic=base_topic
     )
     if model_dir is not None:
         cfg = _with_identified(cfg, model_dir)
-    out_dir = out if out is not None else Path("reports") / _stem(log)
     outputs = export.OutputSet(out_dir, force)
     report = not no_report
     names = batch.analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
@@ -202,6 +203,7 @@ def analyze(
             export_mcap=export_mcap,
             early=early,
         )
+    _warn(outputs.warnings)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
@@ -263,6 +265,7 @@ def batch(
             force=force,
             progress=say,
         )
+    _warn(result.warnings)
     failed = [o for o in result.outcomes if o.status is fleet_batch.Status.FAILED]
     if as_json:
         info = {
@@ -273,6 +276,7 @@ def batch(
             "table_rows": result.logs_in_table,
             "flags": [f.as_dict() for f in result.flags],
             "written": [str(p) for p in result.written],
+            "warnings": list(result.warnings),
         }
         typer.echo(json.dumps(info, indent=2))
     else:
@@ -398,6 +402,7 @@ def identify(
         raise ConfigError(f"--segment: {e}") from None
     cfg = with_overrides(load_config(config), robot=robot)
     out_dir = out if out is not None else Path("reports") / f"{_stem(logs[0])}-identify"
+    export.refuse_inside_logs(out_dir, logs)
     if not payload:
         _identify_model(logs, cfg, layout, segments, out_dir, force, quiet, as_json)
         return
@@ -494,6 +499,12 @@ def _samples_from(
     if not segments:
         return default
     return "samples in " + ", ".join(f"{a:g}-{b:g} s" for a, b in segments)
+
+
+def _warn(lines: Sequence[str]) -> None:
+    """Warnings about the output folder, one line each on stderr."""
+    for line in lines:
+        typer.echo(f"ftaudit: warning: {line}", err=True)
 
 
 def _stem(log: Path) -> str:

@@ -40,7 +40,7 @@ import json
 import os
 import tempfile
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
@@ -49,7 +49,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ftaudit import __version__, kernels
-from ftaudit.errors import ReportError
+from ftaudit.errors import ConfigError, ReportError
 from ftaudit.events import EventAnalysis
 from ftaudit.ingest.results import LayoutResults, Results, write_results
 from ftaudit.residuals import Layout, Residuals
@@ -87,6 +87,44 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 MANIFEST = ".ftaudit-outputs.json"  # in each output folder: the files ftaudit wrote there
 
 
+def confined(folder: Path, name: str) -> Path | None:
+    """``folder / name`` when ``name`` is a plain relative path (no absolute path, no ``..``,
+    ``.`` or empty component, no NUL) whose resolved place, every symlink followed, is inside
+    the resolved folder; else None."""
+    if not isinstance(name, str) or not name or "\x00" in name or name.startswith("/"):
+        return None
+    if any(part in ("", ".", "..") for part in name.split("/")):
+        return None
+    path = folder / name
+    try:
+        root, place = folder.resolve(), path.resolve()
+    except (OSError, RuntimeError, ValueError):  # a symlink loop, an unreadable component
+        return None
+    return path if place != root and place.is_relative_to(root) else None
+
+
+def _log_folder(log: Path) -> Path | None:
+    """The folder that is (part of) a log: a folder log itself, or the rosbag2 folder a storage
+    file is in; None for a file log in an ordinary folder."""
+    if log.is_dir():
+        return log.resolve()
+    parent = log.resolve().parent
+    return parent if (parent / "metadata.yaml").is_file() else None
+
+
+def refuse_inside_logs(out: Path, logs: Sequence[Path]) -> None:
+    """ConfigError (before any work) when the output folder is an input log's folder or lies
+    inside one: ftaudit writes nothing into a log."""
+    place = out.resolve()
+    for log in logs:
+        folder = _log_folder(log)
+        if folder is not None and place.is_relative_to(folder):
+            raise ConfigError(
+                f"output folder '{out}' is inside the input log '{log}' (its folder "
+                f"'{folder}'); ftaudit writes nothing into a log: choose an -o outside it"
+            )
+
+
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -104,33 +142,60 @@ class OutputSet:
     (SIGINT, SIGTERM) or a full disk discards the staged files and changes nothing. A file in
     the way that ftaudit did not write (not in the manifest, or changed since) is refused unless
     ``force``; files of an earlier run that this run does not write again (a report.pdf from an
-    earlier ``--pdf``) are removed at commit, so the folder never mixes two runs.
+    earlier ``--pdf``) are removed at commit, so the folder never mixes two runs. Every name
+    written, renamed or removed is ``confined`` to the folder: a manifest entry that is not is
+    ignored, with a line in ``warnings`` (for the command to show).
     """
 
     def __init__(self, folder: Path, force: bool = False) -> None:
         self.folder = folder
         self.force = force
+        self.warnings: list[str] = []
         self._staged: dict[str, Path] = {}
         self._digests: dict[str, str] = {}  # sha256 that a writer took of what it wrote
 
     def _manifest(self) -> dict[str, str]:
+        """The manifest's names (confined to the folder) and digests; {} when unreadable."""
         path = self.folder / MANIFEST
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
-            files = data.get("files", {}) if isinstance(data, dict) else {}
-            return {str(k): str(v) for k, v in files.items()} if isinstance(files, dict) else {}
         except (OSError, ValueError):
             return {}
+        files = data.get("files", {}) if isinstance(data, dict) else {}
+        ours: dict[str, str] = {}
+        for name, digest in files.items() if isinstance(files, dict) else ():
+            if name != MANIFEST and confined(self.folder, name) is not None:
+                ours[name] = str(digest)
+                continue
+            warning = (
+                f"'{path}' lists {name!r}, which is not a file inside '{self.folder}' "
+                "(an absolute path, '..', or through a symlink leading out); ignored it"
+            )
+            if name != MANIFEST and warning not in self.warnings:
+                self.warnings.append(warning)
+        return ours
+
+    def _place(self, name: str) -> Path:
+        """Where output ``name`` goes; ReportError when that is not inside the folder."""
+        path = confined(self.folder, name)
+        if path is None:
+            raise ReportError(
+                f"output {name!r} would not be inside '{self.folder}' (an absolute path, '..', "
+                "or a symlink there leading out); not writing it: remove the symlink or "
+                "choose another -o"
+            )
+        return path
 
     def check(self, names: list[str]) -> None:
-        """Refuse (ReportError) before any work when a file in the way is not ftaudit's own."""
+        """Refuse (ReportError) before any work when a file in the way is not ftaudit's own, or
+        an output's place is not inside the folder."""
         if self.folder.exists() and not self.folder.is_dir():
             raise ReportError(f"output folder '{self.folder}' is a file; choose another -o")
+        places = {name: self._place(name) for name in names}
+        ours = self._manifest()
         if self.force:
             return
-        ours = self._manifest()
-        for name in names:
-            path = self.folder / name
+        for name, path in places.items():
             if not path.exists():
                 continue
             if path.is_dir() or name not in ours or _sha256(path) != ours[name]:
@@ -142,6 +207,7 @@ class OutputSet:
     def stage(self, name: str, write: Callable[[Path], str | None]) -> None:
         """Write one output to its temporary file (``write(path)``; a writer may return the
         sha256 hex digest of the bytes it wrote, so that commit need not read them again)."""
+        self._place(name)
         tmp = _temp_beside(self.folder, name)
         self._staged[name] = tmp
         digest = write(tmp)
@@ -165,17 +231,23 @@ class OutputSet:
         manifest = json.dumps({"tool": "ftaudit", "files": files}, indent=2) + "\n"
         self.stage(MANIFEST, lambda p: write_text(p, manifest))
         try:
+            places = {name: self._place(name) for name in self._staged}  # before any rename
             for name, tmp in self._staged.items():
-                os.replace(tmp, self.folder / name)
+                os.replace(tmp, places[name])
         except OSError as err:
             self.discard()
             raise ReportError(f"cannot write into '{self.folder}': {err.strerror}") from err
+        except ReportError:
+            self.discard()
+            raise
         written = [self.folder / n for n in self._staged if n != MANIFEST]
         self._staged.clear()
         self._digests.clear()
         for name, digest in old.items():
-            stale = self.folder / name
-            if name not in files and stale.is_file() and _sha256(stale) == digest:
+            stale = confined(self.folder, name)  # again: the folder may have changed since
+            if stale is None or name in files or not stale.is_file():
+                continue
+            if _sha256(stale) == digest:
                 stale.unlink()
         return written
 

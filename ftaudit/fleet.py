@@ -55,6 +55,7 @@ from jinja2 import Environment, PackageLoader, select_autoescape
 from scipy import stats
 
 from ftaudit import __version__
+from ftaudit.batch import summary_problem
 from ftaudit.export import OutputSet
 
 OUTPUTS = ("fleet.parquet", "fleet.html")
@@ -203,18 +204,33 @@ def _read_json(path: Path) -> dict[str, Any] | None:
     return data if isinstance(data, dict) else None
 
 
+class RowStatus(enum.Enum):
+    """What a row of the fleet table stands for."""
+
+    OK = "ok"  # an analysis the fleet read
+    FAILED = "failed"  # the log's last analysis failed (error.json)
+    UNREADABLE = "unreadable"  # its summary.json is of another version, or damaged
+
+
+RERUN_HINT = "rerun the batch with this log among its inputs to analyse it again"
+
+
 def _iso(summary: dict[str, Any]) -> tuple[float | None, dict[str, float | None]]:
     """The lowest ISO/TS 15066 quasi-static limit and each layout's share of the motion with
     the minimum detectable force below it."""
     rows = [
         r
-        for r in summary["detectability"].get("iso_ts_15066", [])
-        if r["kind"] == "quasi-static" and r["limit_N"] is not None
+        for r in _list(summary["detectability"].get("iso_ts_15066"))
+        if isinstance(r, dict)
+        and r.get("kind") == "quasi-static"
+        and np.isfinite(_num(r.get("limit_N")))
     ]
     if not rows:
         return None, {}
-    low = min(r["limit_N"] for r in rows)
-    return low, {r["layout"]: r["share_met"] for r in rows if r["limit_N"] == low}
+    low = min(_num(r["limit_N"]) for r in rows)
+    return low, {
+        str(r.get("layout")): r.get("share_met") for r in rows if _num(r["limit_N"]) == low
+    }
 
 
 def _verdict(share: float | None) -> str:
@@ -231,94 +247,157 @@ def _num(x: Any) -> float:
     return float(x) if isinstance(x, int | float) and not isinstance(x, bool) else np.nan
 
 
+def _str(x: Any) -> str | None:
+    return x if isinstance(x, str) else None
+
+
+def _ns(x: Any) -> int | None:
+    """A log stamp (int64 ns), or None when it is not one."""
+    ok = isinstance(x, int) and not isinstance(x, bool) and -(2**63) < x < 2**63
+    return x if ok else None
+
+
+def _dict(x: Any) -> dict[str, Any]:
+    return x if isinstance(x, dict) else {}
+
+
+def _list(x: Any) -> list[Any]:
+    return x if isinstance(x, list) else []
+
+
 def summary_row(
-    summary: dict[str, Any], batch: dict[str, Any], units: dict[str, Metric]
+    summary: dict[str, Any], batch: dict[str, Any], units: dict[str, Metric], sha256: str = ""
 ) -> dict[str, Any]:
-    """One row of the fleet table from a log's summary.json and batch.json; registers its
-    health-metric columns in ``units``."""
+    """One row of the fleet table from a log's summary.json (``summary_problem`` None) and
+    batch.json; registers its health-metric columns in ``units``. Values of another type than
+    summary.json's are read as missing (null)."""
     s = summary
-    t0 = s["log"]["t0_ns"]
+    t0 = _ns(s["log"].get("t0_ns"))
     config = json.dumps(s.get("config"), sort_keys=True).encode("utf-8")
     row: dict[str, Any] = {
-        "sha256": batch["sha256"],
-        "log": batch["log"],
-        "cell": batch["cell"],
-        "robot": s["robot"]["name"],
-        "status": "ok",
+        "sha256": sha256 or _str(batch.get("sha256")),
+        "log": _str(batch.get("log")),
+        "cell": _str(batch.get("cell")) or "-",
+        "robot": _str(s["robot"].get("name")),
+        "status": RowStatus.OK.value,
         "error": None,
         "exit_code": None,
         "t_start": pd.Timestamp(t0, unit="ns", tz="UTC") if t0 is not None else pd.NaT,
         "t0_ns": t0,
-        "duration_s": s["log"]["duration_s"],
+        "duration_s": _num(s["log"].get("duration_s")),
         "events": len(s["events"]),
-        "warnings": sum(f["severity"] == "warning" for f in s["findings"]),
-        "ftaudit_version": s.get("ftaudit_version"),
+        "warnings": sum(_dict(f).get("severity") == "warning" for f in s["findings"]),
+        "ftaudit_version": _str(s.get("ftaudit_version")),
         "config_sha256": hashlib.sha256(config).hexdigest(),
     }
     low, shares = _iso(s)
     for layout in LAYOUTS:
-        f = s["filter"].get(layout)
-        det = s["detectability"].get(layout)
-        mdf = det["mdf_N"] if det else {}
+        f = _dict(s["filter"].get(layout)) or None
+        mdf = _dict(_dict(s["detectability"].get(layout)).get("mdf_N"))
         row[f"{layout}_mdf_median_N"] = _num(mdf.get("median"))
         row[f"{layout}_mdf_p95_N"] = _num(mdf.get("p95"))
         row[f"{layout}_iso_share"] = _num(shares.get(layout))
-        if f is None:
-            continue
-        col = f"{layout}_mdf_p95_N"
-        units.setdefault(col, Metric(col, layout, None, "mdf_p95_N", "N"))
-        noise = (s.get("noise") or {}).get(layout) or {}
-        fit = s["model_fit"].get(layout) or {}
-        values = {
-            "noise_std": noise.get("std"),
-            "sigma": f.get("noise_std"),
-            "bias": f.get("bias"),
-            "drift_per_h": f.get("drift_per_hour"),
-            "fit_rms": fit.get("rms"),
-        }
-        for k, (ch, unit) in enumerate(zip(f["channels"], f["units"], strict=True)):
-            for metric in CHANNEL_METRICS:
-                vals = values[metric] or []
-                col = f"{ch}_{metric}"
-                row[col] = _num(vals[k]) if k < len(vals) else np.nan
-                u = f"{unit}/h" if metric == "drift_per_h" else unit
-                units.setdefault(col, Metric(col, layout, ch, metric, u))
-    best = max((v for v in shares.values() if v is not None), default=None)
+        if f is not None:
+            _channel_columns(row, units, layout, f, s)
+    best = max((v for v in map(_num, shares.values()) if np.isfinite(v)), default=None)
     row["iso_limit_N"] = _num(low)
     row["iso_verdict"] = _verdict(best)
     return row
 
 
+def _channel_columns(
+    row: dict[str, Any], units: dict[str, Metric], layout: str, f: dict[str, Any],
+    s: dict[str, Any],
+) -> None:  # fmt: skip
+    """The health metrics of one layout's channels (filter ``f`` of summary ``s``) into row."""
+    col = f"{layout}_mdf_p95_N"
+    units.setdefault(col, Metric(col, layout, None, "mdf_p95_N", "N"))
+    noise = _dict(_dict(s.get("noise")).get(layout))
+    fit = _dict(s["model_fit"].get(layout))
+    values = {
+        "noise_std": noise.get("std"),
+        "sigma": f.get("noise_std"),
+        "bias": f.get("bias"),
+        "drift_per_h": f.get("drift_per_hour"),
+        "fit_rms": fit.get("rms"),
+    }
+    for k, (ch, unit) in enumerate(
+        zip(_list(f.get("channels")), _list(f.get("units")), strict=True)
+    ):
+        if not (isinstance(ch, str) and isinstance(unit, str)):
+            continue
+        for metric in CHANNEL_METRICS:
+            vals = _list(values[metric])
+            col = f"{ch}_{metric}"
+            row[col] = _num(vals[k]) if k < len(vals) else np.nan
+            u = f"{unit}/h" if metric == "drift_per_h" else unit
+            units.setdefault(col, Metric(col, layout, ch, metric, u))
+
+
 def error_row(err: dict[str, Any], folder: Path) -> dict[str, Any]:
     """The row of a log whose last analysis failed (error.json)."""
+    code = err.get("exit_code")
     return {
-        "sha256": err.get("sha256", folder.name),
-        "log": err.get("log"),
-        "cell": err.get("cell"),
+        "sha256": folder.name,
+        "log": _str(err.get("log")),
+        "cell": _str(err.get("cell")) or "-",
         "robot": None,
-        "status": "failed",
-        "error": err.get("error"),
-        "exit_code": err.get("exit_code"),
+        "status": RowStatus.FAILED.value,
+        "error": _str(err.get("error")),
+        "exit_code": code if isinstance(code, int) and not isinstance(code, bool) else None,
         "t_start": pd.NaT,
         "t0_ns": None,
     }
 
 
+def unreadable_row(problem: str, batch: dict[str, Any] | None, folder: Path) -> dict[str, Any]:
+    """The row of a log whose summary.json (or batch.json) the fleet cannot read."""
+    b = batch or {}
+    return {
+        "sha256": folder.name,
+        "log": _str(b.get("log")),
+        "cell": _str(b.get("cell")) or "-",
+        "robot": None,
+        "status": RowStatus.UNREADABLE.value,
+        "error": f"{problem}; {RERUN_HINT}",
+        "exit_code": None,
+        "t_start": pd.NaT,
+        "t0_ns": None,
+    }
+
+
+def folder_row(folder: Path, units: dict[str, Metric]) -> dict[str, Any] | None:
+    """The row of one log folder: its analysis, its error, or why it cannot be read; None for
+    a folder with neither a summary.json nor an error.json (left by a killed run)."""
+    err = _read_json(folder / "error.json")
+    if err is not None:
+        return error_row(err, folder)
+    if not (folder / "summary.json").exists():
+        return None
+    summary = _read_json(folder / "summary.json")
+    batch = _read_json(folder / "batch.json")
+    if summary is None:
+        return unreadable_row("summary.json is not a JSON object", batch, folder)
+    if batch is None:
+        return unreadable_row("batch.json is missing or not a JSON object", None, folder)
+    problem = summary_problem(summary)
+    if problem is not None:
+        return unreadable_row(problem, batch, folder)
+    try:
+        return summary_row(summary, batch, units, folder.name)
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError) as e:
+        return unreadable_row(f"summary.json is damaged ({type(e).__name__}: {e})", batch, folder)
+
+
 def fleet_rows(fleet_dir: Path) -> tuple[list[dict[str, Any]], dict[str, Metric]]:
-    """Rows of every log folder under ``fleet_dir/logs`` (a folder with neither a finished
-    analysis nor an error, left by a killed run, has none)."""
+    """Rows of every log folder under ``fleet_dir/logs`` (``folder_row``)."""
     rows: list[dict[str, Any]] = []
     units: dict[str, Metric] = {}
     root = fleet_dir / "logs"
     for folder in sorted(root.iterdir()) if root.is_dir() else []:
-        err = _read_json(folder / "error.json")
-        if err is not None:
-            rows.append(error_row(err, folder))
-            continue
-        summary = _read_json(folder / "summary.json")
-        batch = _read_json(folder / "batch.json")
-        if summary is not None and batch is not None:
-            rows.append(summary_row(summary, batch, units))
+        row = folder_row(folder, units) if folder.is_dir() else None
+        if row is not None:
+            rows.append(row)
     return rows, units
 
 
@@ -400,7 +479,7 @@ def cell_verdicts(fl: Fleet) -> list[dict[str, Any]]:
             "cell": cell,
             "robots": sorted({str(r) for r in ok["robot"].dropna()}),
             "logs": len(frame),
-            "failed": int((frame["status"] == "failed").sum()),
+            "failed": int((frame["status"] != RowStatus.OK.value).sum()),  # or unreadable
             "first": ok["t_start"].min() if len(ok) else None,
             "last": ok["t_start"].max() if len(ok) else None,
             "flags": sum(f.cell == cell for f in fl.flags),
@@ -540,7 +619,7 @@ def render_html(fl: Fleet, figs: dict[str, dict[str, str]]) -> str:
             flags=[
                 {**f.as_dict(), "when": _when(pd.Timestamp(f.t0_ns, unit="ns"))} for f in fl.flags
             ],
-            failures=[r for r in logs if r["status"] == "failed"],
+            failures=[r for r in logs if r["status"] != RowStatus.OK.value],
             figs=figs,
             when=_when,
             rule={

@@ -152,3 +152,114 @@ def test_same_input_same_summary(log, tmp_path):
     assert (tmp_path / "a" / "residuals.parquet").read_bytes() == (
         tmp_path / "b" / "residuals.parquet"
     ).read_bytes()
+
+
+def _sha(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _hostile_manifest(out: Path, outside: Path) -> dict[str, Path]:
+    """A manifest in ``out`` naming files outside it, each with its true sha256 (so that an
+    unconfined commit would take them for stale outputs of its own and delete them): a ``..``
+    path, an absolute path, and a path through a symlink inside ``out`` leading out; plus a name
+    with a NUL. Returns name -> victim."""
+    outside.mkdir(exist_ok=True)
+    victims = {}
+    for stem in ("dotdot", "absolute", "linked"):
+        v = outside / f"{stem}.txt"
+        v.write_text(f"precious {stem}\n")
+        victims[stem] = v
+    out.mkdir(exist_ok=True)
+    (out / "sub").symlink_to(outside, target_is_directory=True)
+    names = {
+        os.path.relpath(victims["dotdot"], out): victims["dotdot"],
+        str(victims["absolute"]): victims["absolute"],
+        "sub/linked.txt": victims["linked"],
+    }
+    files = {name: _sha(v) for name, v in names.items()} | {"a\x00b": "0" * 64}
+    (out / export.MANIFEST).write_text(json.dumps({"tool": "ftaudit", "files": files}))
+    return names
+
+
+def test_a_hostile_manifest_deletes_nothing_outside_the_folder(log, tmp_path):
+    """analyze -o out, whose manifest names files outside out (``..``, absolute, through a
+    symlink leading out, a NUL): exit 0, every victim intact, one warning per name on stderr,
+    and the new manifest lists only what this run wrote."""
+    out = tmp_path / "out"
+    names = _hostile_manifest(out, tmp_path / "outside")
+    before = {v: v.read_bytes() for v in names.values()}
+    r = runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q", "--no-report"])
+    assert r.exit_code == 0, r.output
+    assert {v: v.read_bytes() for v in names.values()} == before
+    warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("ftaudit: warning: ")]
+    assert len(warnings) == 4, r.stderr
+    for name in [*names, "a\x00b"]:
+        assert sum(repr(name) in ln and "ignored it" in ln for ln in warnings) == 1, name
+    manifest = json.loads((out / export.MANIFEST).read_text())
+    assert set(manifest["files"]) == {"residuals.parquet", "summary.json"}
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["", "/etc/passwd", "..", "../x", "a/../../x", "a/../b", "./a", "a//b", "a/", ".", "a\x00b",
+     "sub/x", "loop/x", "sub"],
+)  # fmt: skip
+def test_confined_refuses_names_that_leave_the_folder(tmp_path, name):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sub").symlink_to(tmp_path, target_is_directory=True)  # leads out
+    (out / "loop").symlink_to(out / "loop")
+    assert export.confined(out, name) is None
+
+
+@pytest.mark.parametrize("name", ["a", "a/b", "x..y", ".hidden", "..x", "inner/x", "inner"])
+def test_confined_accepts_plain_names_inside(tmp_path, name):
+    out = tmp_path / "out"
+    (out / "real").mkdir(parents=True)
+    (out / "inner").symlink_to(out / "real", target_is_directory=True)  # stays inside
+    assert export.confined(out, name) == out / name
+
+
+def test_an_output_name_that_leaves_the_folder_is_refused(tmp_path):
+    """A name to write that is not inside the folder (a symlink in the way leading out) is a
+    ReportError at check and at stage, even with force, and nothing is written outside."""
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").symlink_to(outside / "summary.json")
+    outputs = export.OutputSet(out, force=True)
+    with pytest.raises(ReportError, match="would not be inside"):
+        outputs.check(["summary.json"])
+    for name in ("summary.json", "../x.json", str(outside / "y.json")):
+        with pytest.raises(ReportError, match="would not be inside"):
+            outputs.stage(name, lambda p: export.write_text(p, "{}"))
+    assert list(outside.iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    """A rosbag2 folder (sqlite3 storage)."""
+    path = tmp_path_factory.mktemp("bag") / "bag"
+    cfg = noisy_config(duration_s=1.0)
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_SQLITE3, cfg)
+    return path
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("where", [".", "out", "out/deeper"])
+def test_output_inside_a_rosbag2_log_is_refused(bag, where):
+    """-o equal to or under the input rosbag2 folder (the folder named, or a storage file in
+    it): exit 2, one error line, and nothing written into the log."""
+    before = _tree(bag)
+    storage = next(bag.glob("*.db3"))
+    for log in (bag, storage):
+        r = runner.invoke(app, ["analyze", str(log), "-o", str(bag / where), "-q"])
+        assert r.exit_code == 2, r.output
+        assert r.stderr.count("\n") == 1 and "inside the input log" in r.stderr
+        assert _tree(bag) == before
