@@ -17,7 +17,8 @@ named by the sha256 of its input::
 The key of a file is the sha256 of its bytes (summary.json's ``inputs[0].sha256``); that of a
 rosbag2 folder is the sha256 of the lines ``<relative path> <sha256>`` of its files, sorted. A
 log is done when its folder's manifest lists every output the run asks for and its summary.json
-holds the configuration the run resolves for it (a changed cell file redoes its logs); a rerun
+holds the configuration the run resolves for it (a changed cell file redoes its logs) and is one
+the fleet table can read (``summary_problem``: this schema, every section it reads); a rerun
 skips done logs and retries failed ones. Outputs are written all or nothing (export.OutputSet),
 so a run that is interrupted or killed leaves every finished log finished and the others absent;
 a failing log is recorded in its error.json and the others go on.

@@ -2,11 +2,13 @@
 outliers and change points flagged, and the ISO/TS 15066 verdict per cell.
 
 ``fleet.parquet`` has one row per log folder of the fleet (``ftaudit.batch``): ``sha256``,
-``log``, ``cell``, ``robot``, ``status`` ("ok" | "failed"), ``error``, ``exit_code``,
-``t_start`` (UTC) and ``t0_ns`` (log start, ns), ``duration_s``, ``events``, ``warnings``,
-``ftaudit_version``, ``config_sha256``; per layout L (joints, base) ``L_mdf_median_N``,
-``L_mdf_p95_N`` (minimum detectable EE force, worst direction) and ``L_iso_share`` (share of the
-motion with it below the lowest ISO/TS 15066 quasi-static limit); ``iso_limit_N``,
+``log``, ``cell``, ``robot``, ``status`` (RowStatus: "ok" | "failed" | "unreadable", the last
+for a summary.json of another schema or lacking a section the table reads), ``error``,
+``exit_code``, ``t_start`` (UTC) and ``t0_ns`` (log start, ns), ``duration_s``, ``events``,
+``warnings``, ``ftaudit_version``, ``config_sha256``; per layout L (joints, base)
+``L_mdf_median_N``, ``L_mdf_p95_N`` (minimum detectable EE force, worst direction) and
+``L_iso_share`` (share of the motion with it below the lowest ISO/TS 15066 quasi-static limit);
+``iso_limit_N``,
 ``iso_verdict`` (the better layout's); per channel C (the model's joint names, base_fx ..
 base_mz) ``C_noise_std`` (static segments; null without one), ``C_sigma`` (the filter's
 long-run noise), ``C_bias``, ``C_drift_per_h``, ``C_fit_rms``; and ``flags`` (the health
@@ -251,8 +253,8 @@ def _str(x: Any) -> str | None:
     return x if isinstance(x, str) else None
 
 
-def _ns(x: Any) -> int | None:
-    """A log stamp (int64 ns), or None when it is not one."""
+def _int64(x: Any) -> int | None:
+    """An integer that fits an int64 column (a stamp in ns, an exit code), else None."""
     ok = isinstance(x, int) and not isinstance(x, bool) and -(2**63) < x < 2**63
     return x if ok else None
 
@@ -272,7 +274,7 @@ def summary_row(
     batch.json; registers its health-metric columns in ``units``. Values of another type than
     summary.json's are read as missing (null)."""
     s = summary
-    t0 = _ns(s["log"].get("t0_ns"))
+    t0 = _int64(s["log"].get("t0_ns"))
     config = json.dumps(s.get("config"), sort_keys=True).encode("utf-8")
     row: dict[str, Any] = {
         "sha256": sha256 or _str(batch.get("sha256")),
@@ -336,7 +338,6 @@ def _channel_columns(
 
 def error_row(err: dict[str, Any], folder: Path) -> dict[str, Any]:
     """The row of a log whose last analysis failed (error.json)."""
-    code = err.get("exit_code")
     return {
         "sha256": folder.name,
         "log": _str(err.get("log")),
@@ -344,7 +345,7 @@ def error_row(err: dict[str, Any], folder: Path) -> dict[str, Any]:
         "robot": None,
         "status": RowStatus.FAILED.value,
         "error": _str(err.get("error")),
-        "exit_code": code if isinstance(code, int) and not isinstance(code, bool) else None,
+        "exit_code": _int64(err.get("exit_code")),
         "t_start": pd.NaT,
         "t0_ns": None,
     }

@@ -496,3 +496,67 @@ def test_outlier_false_alarms_within_alpha():
         bool(fleet.outliers(rng.normal(0, 1, int(n)))[0].any()) for n in rng.integers(5, 41, 3000)
     )
     assert false <= 10, false
+
+
+@pytest.fixture(scope="module")
+def one_log(tmp_path_factory) -> Path:
+    """One short log in a cell folder."""
+    path = tmp_path_factory.mktemp("one") / "cell-x" / "run.mcap"
+    path.parent.mkdir()
+    cfg = _sim_config("lwa4d", 7, WHITE_FORCE)
+    sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_MCAP, cfg)
+    return path
+
+
+def test_hostile_manifests_delete_nothing_outside_the_fleet(one_log, tmp_path):
+    """The fleet folder's manifest and the log folder's manifest name files outside the fleet
+    (``..``, absolute, through a symlink leading out, a NUL): the batch completes (exit 0),
+    every victim is intact, and each ignored name is a warning line on stderr."""
+    from .test_outputs import hostile_manifest
+
+    out = tmp_path / "fleet"
+    names = hostile_manifest(out, tmp_path / "outside")
+    folder = out / "logs" / batch.log_key(one_log)
+    names |= hostile_manifest(folder, tmp_path / "outside-2")
+    before = {v: v.read_bytes() for v in names.values()}
+    r = runner.invoke(app, ["batch", str(one_log), "-o", str(out), "--workers", "1", "--no-report"])
+    assert r.exit_code == 0, r.output
+    assert {v: v.read_bytes() for v in names.values()} == before
+    warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("ftaudit: warning: ")]
+    assert len(warnings) == 8, r.stderr
+    assert sum(ln.startswith(f"ftaudit: warning: {one_log}: ") for ln in warnings) == 4
+    assert (folder / "summary.json").is_file() and (out / "fleet.parquet").is_file()
+    assert set(json.loads((out / ".ftaudit-outputs.json").read_text())["files"]) == set(
+        fleet.OUTPUTS
+    )
+
+
+def test_a_log_folder_leading_out_of_the_fleet_is_refused(tmp_path):
+    """logs/<sha256> a symlink to a folder outside the fleet: that log fails (exit 6 in its
+    outcome, the batch exit 1) and nothing is written outside."""
+    log = tmp_path / "a.mcap"
+    log.write_bytes(b"junk")
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    out = tmp_path / "fleet"
+    (out / "logs").mkdir(parents=True)
+    (out / "logs" / batch.log_key(log)).symlink_to(outside, target_is_directory=True)
+    info = _batch([str(log), "-o", str(out), "--workers", "1"])
+    (o,) = info["outcomes"]
+    assert o["status"] == "failed" and o["exit_code"] == 6
+    assert "not inside the fleet folder" in o["error"]
+    assert list(outside.iterdir()) == []
+
+
+def test_fleet_folder_inside_an_input_log_is_refused(tmp_path):
+    """-o under a rosbag2 folder among the inputs (named, or found in a folder searched):
+    exit 2, one line, before any work; nothing written into the log."""
+    bag = tmp_path / "logs" / "bag"
+    cfg = _sim_config("lwa4d", 8, WHITE_FORCE)
+    sim.write_simulation(sim.simulate(replace(cfg, duration_s=1.0)), bag, LogFormat.ROS2_MCAP, cfg)
+    before = sorted(p.name for p in bag.iterdir())
+    for inputs in ([bag], [tmp_path / "logs"]):
+        r = runner.invoke(app, ["batch", *map(str, inputs), "-o", str(bag / "fleet")])
+        assert r.exit_code == 2, r.output
+        assert r.stderr.count("\n") == 1 and "inside the input log" in r.stderr
+        assert sorted(p.name for p in bag.iterdir()) == before

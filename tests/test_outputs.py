@@ -160,7 +160,7 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _hostile_manifest(out: Path, outside: Path) -> dict[str, Path]:
+def hostile_manifest(out: Path, outside: Path) -> dict[str, Path]:
     """A manifest in ``out`` naming files outside it, each with its true sha256 (so that an
     unconfined commit would take them for stale outputs of its own and delete them): a ``..``
     path, an absolute path, and a path through a symlink inside ``out`` leading out; plus a name
@@ -171,7 +171,7 @@ def _hostile_manifest(out: Path, outside: Path) -> dict[str, Path]:
         v = outside / f"{stem}.txt"
         v.write_text(f"precious {stem}\n")
         victims[stem] = v
-    out.mkdir(exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)
     (out / "sub").symlink_to(outside, target_is_directory=True)
     names = {
         os.path.relpath(victims["dotdot"], out): victims["dotdot"],
@@ -188,7 +188,7 @@ def test_a_hostile_manifest_deletes_nothing_outside_the_folder(log, tmp_path):
     symlink leading out, a NUL): exit 0, every victim intact, one warning per name on stderr,
     and the new manifest lists only what this run wrote."""
     out = tmp_path / "out"
-    names = _hostile_manifest(out, tmp_path / "outside")
+    names = hostile_manifest(out, tmp_path / "outside")
     before = {v: v.read_bytes() for v in names.values()}
     r = runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q", "--no-report"])
     assert r.exit_code == 0, r.output
