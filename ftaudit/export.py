@@ -115,9 +115,11 @@ def _log_folder(log: Path) -> Path | None:
 def refuse_inside_logs(out: Path, logs: Sequence[Path]) -> None:
     """ConfigError (before any work) when the output folder is an input log's folder or lies
     inside one: ftaudit writes nothing into a log."""
-    place = out.resolve()
     for log in logs:
-        folder = _log_folder(log)
+        try:
+            place, folder = out.resolve(), _log_folder(log)
+        except (OSError, RuntimeError, ValueError):  # a loop: the reader or writer says so
+            continue
         if folder is not None and place.is_relative_to(folder):
             raise ConfigError(
                 f"output folder '{out}' is inside the input log '{log}' (its folder "

@@ -1,5 +1,6 @@
-"""Outputs lose nothing (issue 7, part 3): all-or-nothing writes, the previous report intact after
-an error, a full disk or SIGTERM, and no overwriting of files ftaudit did not write."""
+"""Outputs lose nothing: all-or-nothing writes, the previous report intact after an error, a full
+disk or SIGTERM, no overwriting of files ftaudit did not write, and nothing written, renamed or
+removed outside the output folder (a hostile manifest, -o inside the input log)."""
 
 from __future__ import annotations
 
