@@ -51,7 +51,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ftaudit import __version__
+from ftaudit import __version__, safe_read
 from ftaudit.errors import ConfigError, FtauditError, InputError, ReportError
 
 if TYPE_CHECKING:
@@ -171,22 +171,14 @@ def log_key(path: Path) -> str:
     ``<relative path> <sha256>`` of its files sorted by path."""
     try:
         if not path.is_dir():
-            return _file_sha256(path)
+            return safe_read.sha256_file(path)
         lines = [
-            f"{f.relative_to(path).as_posix()} {_file_sha256(f)}\n"
+            f"{f.relative_to(path).as_posix()} {safe_read.sha256_file(f)}\n"
             for f in sorted(p for p in path.rglob("*") if p.is_file())
         ]
     except OSError as err:
         raise InputError(f"cannot read '{path}': {err.strerror or err}") from err
     return hashlib.sha256("".join(lines).encode("utf-8")).hexdigest()
-
-
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        while block := fh.read(1 << 20):
-            h.update(block)
-    return h.hexdigest()
 
 
 def log_folder(fleet_dir: Path, sha256: str) -> Path:

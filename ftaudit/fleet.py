@@ -7,10 +7,11 @@ for a summary.json of another schema or lacking a section the table reads), ``er
 ``exit_code``, ``t_start`` (UTC) and ``t0_ns`` (log start, ns), ``duration_s``, ``events``,
 ``warnings``, ``ftaudit_version``, ``config_sha256``; per layout L (joints, base)
 ``L_mdf_median_N``, ``L_mdf_p95_N`` (minimum detectable EE force, worst direction) and
-``L_iso_share`` (share of the motion with it below the lowest ISO/TS 15066 quasi-static limit);
-``iso_limit_N``,
-``iso_verdict`` (the better layout's); per channel C (the model's joint names, base_fx ..
-base_mz) ``C_noise_std`` (static segments; null without one), ``C_sigma`` (the filter's
+``L_iso_share`` (share of the motion with it below the lowest ISO/TS 15066 quasi-static limit;
+null when the layout is not assessable) and ``L_status`` (summary.json's ``verdicts.L.status``:
+"assessed" | "not_assessable", null before that); ``iso_limit_N``, ``iso_verdict`` (the better
+assessed layout's, "not assessable" when none is); per channel C (the model's joint names,
+base_fx .. base_mz) ``C_noise_std`` (static segments; null without one), ``C_sigma`` (the filter's
 long-run noise), ``C_bias``, ``C_drift_per_h``, ``C_fit_rms``; and ``flags`` (the health
 metrics flagged at that log, as ``change:<column>`` or ``outlier:<column>``).
 
@@ -59,6 +60,7 @@ from scipy import stats
 from ftaudit import __version__
 from ftaudit.batch import summary_problem
 from ftaudit.export import OutputSet
+from ftaudit.verdicts import NOT_ASSESSABLE, Status
 
 OUTPUTS = ("fleet.parquet", "fleet.html")
 SCHEMA = "ftaudit.fleet/1"
@@ -293,7 +295,12 @@ def summary_row(
         "config_sha256": hashlib.sha256(config).hexdigest(),
     }
     low, shares = _iso(s)
+    verdicts = _dict(s.get("verdicts"))
     for layout in LAYOUTS:
+        status = _str(_dict(verdicts.get(layout)).get("status"))
+        row[f"{layout}_status"] = status
+        if status == Status.NOT_ASSESSABLE.value:  # its share is no conclusion: in no verdict
+            shares.pop(layout, None)
         f = _dict(s["filter"].get(layout)) or None
         mdf = _dict(_dict(s["detectability"].get(layout)).get("mdf_N"))
         row[f"{layout}_mdf_median_N"] = _num(mdf.get("median"))
@@ -303,7 +310,9 @@ def summary_row(
             _channel_columns(row, units, layout, f, s)
     best = max((v for v in map(_num, shares.values()) if np.isfinite(v)), default=None)
     row["iso_limit_N"] = _num(low)
-    row["iso_verdict"] = _verdict(best)
+    statuses = [row[f"{x}_status"] for x in LAYOUTS]
+    withheld = best is None and Status.NOT_ASSESSABLE.value in statuses
+    row["iso_verdict"] = NOT_ASSESSABLE if withheld else _verdict(best)
     return row
 
 
@@ -501,6 +510,9 @@ def cell_verdicts(fl: Fleet) -> list[dict[str, Any]]:
             }
         best = max((v["worst_share"] for v in row["layouts"].values()), default=None)
         row["verdict"] = _verdict(best) + (" in every log" if best is not None else "")
+        row["not_assessable"] = int((ok["iso_verdict"] == NOT_ASSESSABLE).sum())
+        if best is None and row["not_assessable"]:
+            row["verdict"] = f"{NOT_ASSESSABLE} (no log supports a verdict)"
         out.append(row)
     return out
 

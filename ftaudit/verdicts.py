@@ -15,9 +15,12 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from ftaudit.records import Finding
-from ftaudit.sanity import LayoutHealth
+
+if TYPE_CHECKING:  # the fleet reads the statuses without the analysis's kernels
+    from ftaudit.sanity import LayoutHealth
 
 NOT_ASSESSABLE = "not assessable"  # in place of a verdict the log does not support
 

@@ -158,3 +158,35 @@ def test_fleet_table_survives_any_damaged_value(analysed, tmp_path_factory, data
     fleet.write_table(mine / "fleet.parquet", fl.table)  # the figures are drawn from its columns
     assert pd.read_parquet(mine / "fleet.parquet")["sha256"].tolist() == [src.name]
     assert "</html>" in fleet.render_html(fl, {})
+
+
+def test_a_layout_not_assessable_is_in_no_verdict(analysed, tmp_path):
+    """A log whose base layout the analysis found not assessable: its base share is null, the
+    log's verdict is the joints', and with both layouts withheld the log and its cell say
+    "not assessable" instead of a share."""
+    _, out, folder = _copy(analysed, tmp_path)
+    s = json.loads((folder / "summary.json").read_text())
+    assert s["verdicts"]["base"]["status"] == "assessed"
+    row = fleet.load_fleet(out).table.iloc[0]
+    assert row["base_status"] == "assessed" and pd.notna(row["base_iso_share"])
+
+    def withhold(*layouts: str):
+        def edit(s: dict[str, Any]) -> None:
+            for layout in layouts:
+                s["verdicts"][layout] = {"status": "not_assessable", "reasons": [], "next": "x"}
+
+        return edit
+
+    _edit(folder, withhold("base"))
+    fl = fleet.load_fleet(out)
+    row = fl.table.iloc[0]
+    assert row["base_status"] == "not_assessable" and pd.isna(row["base_iso_share"])
+    assert pd.notna(row["joints_iso_share"])
+    assert list(fleet.cell_verdicts(fl)[0]["layouts"]) == ["joints"]
+    _edit(folder, withhold("joints", "base"))
+    fl = fleet.load_fleet(out)
+    assert fl.table.iloc[0]["iso_verdict"] == "not assessable"
+    cell = fleet.cell_verdicts(fl)[0]
+    assert cell["layouts"] == {} and cell["not_assessable"] == 1
+    assert cell["verdict"].startswith("not assessable")
+    fleet.render_html(fl, {})  # the page renders the withheld cell
