@@ -62,6 +62,17 @@ from typing import Any
 import numpy as np
 
 from ftaudit.errors import ConfigError
+from ftaudit.validation import (
+    Choice,
+    Flag,
+    Map,
+    Number,
+    Numbers,
+    Table,
+    Text,
+    Vector,
+    check,
+)
 
 
 class TimeSource(enum.Enum):
@@ -229,24 +240,78 @@ def _plain(obj: Any) -> Any:
     return obj
 
 
-_SECTIONS: dict[str, set[str]] = {
-    "cell": {"id"},
-    "robot": {
-        "name",
-        "urdf",
-        "dh",
-        "from_log",
-        "ee_frame",
-        "locked_joints",
-        "joint_map",
-        "payload",
-    },
-    "sensors": {"joints", "base"},
-    "alignment": {f.name for f in fields(AlignmentConfig)},
-    "filter": {"joints", "base", "ext_time_constant_s", "drift_time_s"},
-    "detection": {f.name for f in fields(DetectionConfig)},
-    "noise": {f.name for f in fields(NoiseConfig)},
-}
+_POSITIVE = Number(gt=0)
+_PROBABILITY = Number(gt=0, lt=1)
+_LAYOUT_NOISE = Table({k.name: Numbers() for k in fields(LayoutNoiseConfig)})
+SCHEMA = Table(
+    {
+        "cell": Table(
+            {"id": Text(lambda s: s == s.strip() and "/" not in s, "without '/' or end spaces")}
+        ),
+        "robot": Table(
+            {
+                "name": Text(),
+                "urdf": Text(),
+                "dh": Text(),
+                "from_log": Flag(),
+                "ee_frame": Text(),
+                "locked_joints": Map(Number(unit="rad or m")),
+                "joint_map": Map(Text()),
+                "payload": Table(
+                    {"mass": Number(ge=0, unit="kg"), "com": Vector(3), "inertia": Vector(6)},
+                    required=frozenset({"mass"}),
+                ),
+            }
+        ),
+        "sensors": Table(
+            {
+                "joints": Table({"topic": Text(), "range": Numbers()}),
+                "base": Table(
+                    {"topic": Text(), "xyz": Vector(3), "rpy": Vector(3), "range": Numbers()}
+                ),
+            }
+        ),
+        "alignment": Table(
+            {
+                "accel_window_s": Number(gt=0, unit="s"),
+                "accel_polyorder": Number(ge=2, le=6, integer=True),
+                "max_clock_offset_s": Number(ge=0, unit="s"),
+                "gap_factor": Number(gt=1),
+                "time_source": Choice(tuple(t.value for t in TimeSource), TimeSource),
+                "clock_offset_s": Number(unit="s"),
+            }
+        ),
+        "filter": Table(
+            {
+                "joints": _LAYOUT_NOISE,
+                "base": _LAYOUT_NOISE,
+                "ext_time_constant_s": Number(gt=0, unit="s"),
+                "drift_time_s": Number(gt=0, unit="s"),
+            }
+        ),
+        "detection": Table(
+            {
+                "false_alarms_per_hour": _POSITIVE,
+                "detection_probability": _PROBABILITY,
+                "windows_s": Numbers(Number(gt=0, unit="s")),
+                "release_probability": _PROBABILITY,
+                "margin_s": Number(ge=0, unit="s"),
+                "passes": Number(ge=1, le=100, integer=True),
+                "window_s": Number(gt=0, unit="s"),
+                "target_mdf_N": Number(gt=0, unit="N"),
+            }
+        ),
+        "noise": Table(
+            {
+                "static_velocity": Number(gt=0, unit="rad/s"),
+                "min_static_s": Number(gt=0, unit="s"),
+                "static": Flag(),
+            }
+        ),
+    }
+)
+"""The cell file's keys: each a rule (type, range, finiteness) checked by ftaudit.validation;
+a key left out takes the default of its dataclass field above."""
 
 
 def load_config(path: Path | None) -> CellConfig:
@@ -254,6 +319,7 @@ def load_config(path: Path | None) -> CellConfig:
     if path is None:
         return CellConfig()
     try:
+        # bounded read: the integrator wires the regular-file check (no FIFO/device) in here
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError as err:
         raise ConfigError(f"cell file '{path}' does not exist; pass an existing --config") from err
@@ -261,239 +327,44 @@ def load_config(path: Path | None) -> CellConfig:
         raise ConfigError(f"cannot read cell file '{path}': {err}") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"cell file '{path}' is not valid TOML: {err}") from err
+    except RecursionError as err:
+        raise ConfigError(
+            f"cell file '{path}' nests arrays or tables too deeply to parse; flatten it"
+        ) from err
     return _from_dict(raw, path)
 
 
-def _check_keys(where: str, data: Mapping[str, Any], allowed: set[str], path: Path) -> None:
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise ConfigError(
-            f"cell file '{path}': unknown key(s) {unknown} in [{where}]; allowed: {sorted(allowed)}"
-        )
-
-
-def _table(data: Mapping[str, Any], key: str, where: str, path: Path) -> Mapping[str, Any]:
-    value = data.get(key, {})
-    if not isinstance(value, Mapping):
-        raise ConfigError(f"cell file '{path}': [{where}] must be a table, found {value!r}")
-    return value
-
-
-def _vector(value: Any, n: int, where: str, path: Path) -> tuple[float, ...]:
-    if (
-        not isinstance(value, list | tuple)
-        or len(value) != n
-        or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in value)
-    ):
-        raise ConfigError(
-            f"cell file '{path}': {where} must be a list of {n} numbers, found {value!r}"
-        )
-    return tuple(float(x) for x in value)
-
-
 def _from_dict(raw: Mapping[str, Any], path: Path) -> CellConfig:
-    _check_keys("top level", raw, set(_SECTIONS), path)
-    base_dir = path.parent
-    robot_raw = _table(raw, "robot", "robot", path)
-    _check_keys("robot", robot_raw, _SECTIONS["robot"], path)
-    payload = None
-    if "payload" in robot_raw:
-        p = _table(robot_raw, "payload", "robot.payload", path)
-        _check_keys("robot.payload", p, {"mass", "com", "inertia"}, path)
-        mass = p.get("mass")
-        if not isinstance(mass, int | float) or isinstance(mass, bool) or mass < 0:
-            raise ConfigError(f"cell file '{path}': robot.payload.mass must be a number >= 0 (kg)")
-        payload = PayloadConfig(
-            mass=float(mass),
-            com=_vector(p.get("com", [0, 0, 0]), 3, "robot.payload.com", path),  # type: ignore[arg-type]
-            inertia=_vector(  # type: ignore[arg-type]
-                p.get("inertia", [0] * 6), 6, "robot.payload.inertia", path
-            ),
-        )
-    sources = [k for k in ("name", "urdf", "dh") if k in robot_raw] + (
-        ["from_log"] if robot_raw.get("from_log") else []
+    def bad(msg: str) -> ConfigError:
+        return ConfigError(f"cell file '{path}': {msg}")
+
+    c = check(raw, SCHEMA, bad)
+    robot = dict(c.get("robot", {}))
+    sources = [k for k in ("name", "urdf", "dh") if k in robot] + (
+        ["from_log"] if robot.get("from_log") else []
     )
     if len(sources) > 1:
-        raise ConfigError(f"cell file '{path}': [robot] sets {sources}; give only one model source")
-    robot = RobotConfig(
-        name=_opt_str(robot_raw, "name", "robot", path),
-        urdf=_opt_path(robot_raw, "urdf", base_dir, path),
-        dh=_opt_path(robot_raw, "dh", base_dir, path),
-        from_log=bool(robot_raw.get("from_log", False)),
-        ee_frame=_opt_str(robot_raw, "ee_frame", "robot", path),
-        locked_joints={
-            str(k): float(v) for k, v in _table(robot_raw, "locked_joints", "robot", path).items()
-        },
-        joint_map={
-            str(k): str(v) for k, v in _table(robot_raw, "joint_map", "robot", path).items()
-        },
-        payload=payload,
-    )
-    sensors = _table(raw, "sensors", "sensors", path)
-    _check_keys("sensors", sensors, _SECTIONS["sensors"], path)
-    joints_raw = _table(sensors, "joints", "sensors.joints", path)
-    _check_keys("sensors.joints", joints_raw, {"topic", "range"}, path)
-    base_raw = _table(sensors, "base", "sensors.base", path)
-    _check_keys("sensors.base", base_raw, {"topic", "xyz", "rpy", "range"}, path)
-    base = BaseSensorConfig(
-        topic=_opt_str(base_raw, "topic", "sensors.base", path),
-        xyz=_vector(base_raw.get("xyz", [0, 0, 0]), 3, "sensors.base.xyz", path),  # type: ignore[arg-type]
-        rpy=_vector(base_raw.get("rpy", [0, 0, 0]), 3, "sensors.base.rpy", path),  # type: ignore[arg-type]
-        range=_numbers(base_raw["range"], "sensors.base.range", path)
-        if "range" in base_raw
-        else None,
-    )
-    align_raw = dict(_table(raw, "alignment", "alignment", path))
-    _check_keys("alignment", align_raw, _SECTIONS["alignment"], path)
-    if "time_source" in align_raw:
-        try:
-            align_raw["time_source"] = TimeSource(align_raw["time_source"])
-        except ValueError as err:
-            raise ConfigError(
-                f"cell file '{path}': alignment.time_source must be 'header' or 'log', "
-                f"found {align_raw['time_source']!r}"
-            ) from err
-    try:
-        alignment = replace(AlignmentConfig(), **align_raw)
-    except TypeError as err:
-        raise ConfigError(f"cell file '{path}': [alignment]: {err}") from err
-    validate_alignment(alignment, f"cell file '{path}'")
-    filt = _filter_config(_table(raw, "filter", "filter", path), path)
-    detection = _detection_config(_table(raw, "detection", "detection", path), path)
-    noise_raw = _table(raw, "noise", "noise", path)
-    _check_keys("noise", noise_raw, _SECTIONS["noise"], path)
-    d_noise = NoiseConfig()
-    noise_cfg = NoiseConfig(
-        static_velocity=_positive(
-            noise_raw, "static_velocity", "noise", path, d_noise.static_velocity
-        ),
-        min_static_s=_positive(noise_raw, "min_static_s", "noise", path, d_noise.min_static_s),
-        static=bool(noise_raw.get("static", False)),
-    )
-    cell_raw = _table(raw, "cell", "cell", path)
-    _check_keys("cell", cell_raw, _SECTIONS["cell"], path)
-    cell_id = _opt_str(cell_raw, "id", "cell", path)
-    if cell_id is not None and (cell_id != cell_id.strip() or "/" in cell_id):
-        raise ConfigError(
-            f"cell file '{path}': cell.id {cell_id!r} must not contain '/' or surrounding spaces"
-        )
+        raise bad(f"[robot] sets {sources}; give only one model source")
+    for key in ("urdf", "dh"):
+        if key in robot:
+            robot[key] = path.parent / robot[key]  # relative to the cell file; absolute kept
+    if "payload" in robot:
+        robot["payload"] = PayloadConfig(**robot["payload"])
+    sensors = c.get("sensors", {})
+    filt = dict(c.get("filter", {}))
+    for layout in ("joints", "base"):
+        filt[layout] = LayoutNoiseConfig(**filt.get(layout, {}))
     return CellConfig(
-        robot=robot,
-        joints=JointSensorConfig(
-            topic=_opt_str(joints_raw, "topic", "sensors.joints", path),
-            range=_numbers(joints_raw["range"], "sensors.joints.range", path)
-            if "range" in joints_raw
-            else None,
-        ),
-        base=base,
-        alignment=alignment,
-        filter=filt,
-        detection=detection,
-        noise=noise_cfg,
-        cell_id=cell_id,
+        robot=RobotConfig(**robot),
+        joints=JointSensorConfig(**sensors.get("joints", {})),
+        base=BaseSensorConfig(**sensors.get("base", {})),
+        alignment=AlignmentConfig(**c.get("alignment", {})),
+        filter=FilterConfig(**filt),
+        detection=DetectionConfig(**c.get("detection", {})),
+        noise=NoiseConfig(**c.get("noise", {})),
+        cell_id=c.get("cell", {}).get("id"),
         source=path,
     )
-
-
-def _numbers(value: Any, where: str, path: Path) -> tuple[float, ...]:
-    items = value if isinstance(value, list) else [value]
-    if not items or not all(
-        isinstance(x, int | float) and not isinstance(x, bool) and x > 0 for x in items
-    ):
-        raise ConfigError(
-            f"cell file '{path}': {where} must be a positive number or a list of them, "
-            f"found {value!r}"
-        )
-    return tuple(float(x) for x in items)
-
-
-def _positive(data: Mapping[str, Any], key: str, where: str, path: Path, default: float) -> float:
-    value = data.get(key, default)
-    if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
-        raise ConfigError(f"cell file '{path}': {where}.{key} must be a number > 0")
-    return float(value)
-
-
-def _filter_config(raw: Mapping[str, Any], path: Path) -> FilterConfig:
-    _check_keys("filter", raw, _SECTIONS["filter"], path)
-    layouts = {}
-    for name in ("joints", "base"):
-        t = _table(raw, name, f"filter.{name}", path)
-        keys = {f.name for f in fields(LayoutNoiseConfig)}
-        _check_keys(f"filter.{name}", t, keys, path)
-        layouts[name] = LayoutNoiseConfig(
-            **{k: _numbers(t[k], f"filter.{name}.{k}", path) for k in keys if k in t}
-        )
-    d = FilterConfig()
-    return FilterConfig(
-        joints=layouts["joints"],
-        base=layouts["base"],
-        ext_time_constant_s=_positive(
-            raw, "ext_time_constant_s", "filter", path, d.ext_time_constant_s
-        ),
-        drift_time_s=_positive(raw, "drift_time_s", "filter", path, d.drift_time_s),
-    )
-
-
-def _detection_config(raw: Mapping[str, Any], path: Path) -> DetectionConfig:
-    _check_keys("detection", raw, _SECTIONS["detection"], path)
-    d = DetectionConfig()
-    out = DetectionConfig(
-        false_alarms_per_hour=_positive(
-            raw, "false_alarms_per_hour", "detection", path, d.false_alarms_per_hour
-        ),
-        detection_probability=_positive(
-            raw, "detection_probability", "detection", path, d.detection_probability
-        ),
-        windows_s=_numbers(raw["windows_s"], "detection.windows_s", path)
-        if "windows_s" in raw
-        else d.windows_s,
-        release_probability=_positive(
-            raw, "release_probability", "detection", path, d.release_probability
-        ),
-        margin_s=float(raw.get("margin_s", d.margin_s)),
-        passes=int(raw.get("passes", d.passes)),
-        window_s=_positive(raw, "window_s", "detection", path, d.window_s),
-        target_mdf_N=_positive(raw, "target_mdf_N", "detection", path, 1.0)
-        if "target_mdf_N" in raw
-        else None,
-    )
-    if not (0 < out.detection_probability < 1 and 0 < out.release_probability < 1):
-        raise ConfigError(
-            f"cell file '{path}': detection probabilities must lie strictly between 0 and 1"
-        )
-    if out.margin_s < 0 or out.passes < 1:
-        raise ConfigError(f"cell file '{path}': detection.margin_s >= 0 and passes >= 1")
-    return out
-
-
-def validate_alignment(cfg: AlignmentConfig, where: str) -> None:
-    """Reject alignment settings that cannot work."""
-    if not cfg.accel_window_s > 0:
-        raise ConfigError(f"{where}: alignment.accel_window_s must be > 0 s")
-    if not 2 <= cfg.accel_polyorder <= 6:
-        raise ConfigError(f"{where}: alignment.accel_polyorder must be 2..6")
-    if not cfg.max_clock_offset_s >= 0:
-        raise ConfigError(f"{where}: alignment.max_clock_offset_s must be >= 0 s")
-    if not cfg.gap_factor > 1:
-        raise ConfigError(f"{where}: alignment.gap_factor must be > 1")
-
-
-def _opt_str(data: Mapping[str, Any], key: str, where: str, path: Path) -> str | None:
-    value = data.get(key)
-    if value is None:
-        return None
-    if not isinstance(value, str) or not value:
-        raise ConfigError(f"cell file '{path}': {where}.{key} must be a non-empty string")
-    return value
-
-
-def _opt_path(data: Mapping[str, Any], key: str, base_dir: Path, path: Path) -> Path | None:
-    value = _opt_str(data, key, "robot", path)
-    if value is None:
-        return None
-    p = Path(value)
-    return p if p.is_absolute() else base_dir / p
 
 
 def with_overrides(cfg: CellConfig, **robot: Any) -> CellConfig:

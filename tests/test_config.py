@@ -105,3 +105,71 @@ def test_pose_matrix_is_urdf_rpy():
     rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
     np.testing.assert_allclose(T[:3, :3], rz @ ry @ rx, atol=1e-15)
     np.testing.assert_array_equal(T[:3, 3], [1, 2, 3])
+
+
+@pytest.mark.parametrize(
+    ("text", "key", "found"),
+    [
+        (
+            "[alignment]\naccel_window_s = '51 ms'\n",
+            "alignment.accel_window_s",
+            "'51 ms' (a string)",
+        ),
+        ("[alignment]\naccel_polyorder = 3.5\n", "alignment.accel_polyorder", "3.5 (a float)"),
+        ("[alignment]\nclock_offset_s = nan\n", "alignment.clock_offset_s", "nan (a float)"),
+        ("[alignment]\nmax_clock_offset_s = inf\n", "alignment.max_clock_offset_s", "inf"),
+        ("[detection]\nmargin_s = inf\n", "detection.margin_s", "inf (a float)"),
+        ("[detection]\npasses = '4'\n", "detection.passes", "'4' (a string)"),
+        ("[detection]\npasses = 99999999999999999999999\n", "detection.passes", "an integer"),
+        ("[detection]\nwindow_s = -inf\n", "detection.window_s", "-inf"),
+        ("[detection]\ndetection_probability = 1.0\n", "detection.detection_probability", "1.0"),
+        ("[noise]\nstatic = 'false'\n", "noise.static", "'false' (a string)"),
+        ("[noise]\nstatic = 0\n", "noise.static", "0 (an integer)"),
+        ("[robot]\nfrom_log = 'no'\n", "robot.from_log", "'no' (a string)"),
+        ("[robot]\nlocked_joints = { j1 = nan }\n", "robot.locked_joints.j1", "nan"),
+        ("[robot]\nlocked_joints = { j1 = '0' }\n", "robot.locked_joints.j1", "'0' (a string)"),
+        ("[robot]\njoint_map = { a = 3 }\n", "robot.joint_map.a", "3 (an integer)"),
+        ("[robot]\nname = 7\n", "robot.name", "7 (an integer)"),
+        ("[robot.payload]\ncom = [0, 0, 0]\n", "robot.payload.mass is required", "kg"),
+        ("[robot.payload]\nmass = 1\ncom = [0, nan, 0]\n", "robot.payload.com", "nan"),
+        ("[sensors.base]\nrange = " + "[" * 40 + "]" * 40 + "\n", "sensors.base.range", "[[["),
+        ("[sensors.base]\nrange = [1, true]\n", "sensors.base.range", "[1, True]"),
+        ("[filter.base]\nnoise_std = [0.1, inf]\n", "filter.base.noise_std", "inf"),
+        ("[cell]\nid = 'a/b'\n", "cell.id", "'a/b'"),
+        ("[cell]\nid = 3\n", "cell.id", "3 (an integer)"),
+    ],
+)
+def test_each_key_is_typed(tmp_path, text, key, found):
+    """A wrong type, a non-finite number or a value out of range: one line naming the dotted
+    key, what it must be and what came."""
+    with pytest.raises(ConfigError) as info:
+        load_config(_write(tmp_path, text))
+    msg = str(info.value)
+    assert msg.startswith(f"cell file '{tmp_path / 'cell.toml'}': {key}"), msg
+    assert found in msg and "\n" not in msg
+
+
+def test_values_are_shown_bounded(tmp_path):
+    """A long or deeply nested value is cut in the message; nesting past the parser's depth is
+    refused without a traceback."""
+    with pytest.raises(ConfigError) as info:
+        load_config(_write(tmp_path, f"[robot]\nee_frame = {list(range(5000))}\n"))
+    assert len(str(info.value)) < 200 + len(str(tmp_path))
+    deep = "x = " + "[" * 5000 + "]" * 5000 + "\n"
+    with pytest.raises(ConfigError, match="too deeply"):
+        load_config(_write(tmp_path, deep))
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['x'\] in \[top level\]"):
+        load_config(_write(tmp_path, "x = " + "[" * 50 + "]" * 50 + "\n"))
+
+
+def test_whole_floats_and_booleans(tmp_path):
+    """A whole number given as a float is an integer; TOML booleans are read as such."""
+    cfg = load_config(
+        _write(
+            tmp_path,
+            "[alignment]\naccel_polyorder = 4.0\n[detection]\npasses = 2\n"
+            "[noise]\nstatic = false\n[robot]\nfrom_log = true\n",
+        )
+    )
+    assert cfg.alignment.accel_polyorder == 4 and isinstance(cfg.alignment.accel_polyorder, int)
+    assert cfg.detection.passes == 2 and cfg.noise.static is False and cfg.robot.from_log is True
