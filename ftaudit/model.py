@@ -34,9 +34,13 @@ import enum
 import functools
 import importlib.metadata
 import math
+import os
 import re
+import tempfile
 import tomllib
+import warnings
 import xml.etree.ElementTree as ET
+import xml.parsers.expat as expat
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -47,6 +51,7 @@ import numpy as np
 import pinocchio as pin
 
 from ftaudit.errors import ModelError
+from ftaudit.validation import Choice, Flag, Invalid, Number, Rows, Table, Text, Vector, check
 
 __all__ = [
     "ModelSource",
@@ -394,6 +399,13 @@ def middle_link_frame(robot: RobotModel) -> str:
 
 def _read_text(path: Path, what: str) -> str:
     try:
+        # bounded read: the integrator wires the regular-file check (no FIFO/device) in here
+        size = path.stat().st_size
+        if size > MAX_URDF_BYTES:
+            raise ModelError(
+                f"{what} file '{path}' is {size} bytes; at most {MAX_URDF_BYTES} are read "
+                "(meshes belong in separate files)"
+            )
         return path.read_text(encoding="utf-8")
     except FileNotFoundError as err:
         raise ModelError(f"{what} file '{path}' does not exist") from err
@@ -401,45 +413,218 @@ def _read_text(path: Path, what: str) -> str:
         raise ModelError(f"cannot read {what} file '{path}': {err}") from err
 
 
-def _model_from_urdf(text: str, origin: str) -> Any:
-    """Check a URDF's structure (for a useful message), then let pinocchio build it."""
+MAX_URDF_BYTES = 16 * 1024 * 1024
+MAX_URDF_ELEMENTS = 512  # links, and joints: far above any arm, far below pinocchio's limits
+MAX_MASS_KG = 1e5
+MAX_INERTIA = 1e5  # kg m^2
+MAX_LENGTH_M = 1e3
+INERTIA_TOL = 1e-9  # relative, of the largest principal moment
+
+
+class _Doctype(Exception):
+    """A DTD (and so maybe entities) in a URDF: refused before anything expands it."""
+
+
+def _parse_urdf(text: str, origin: str) -> ET.Element:
+    """The URDF's XML root, after bounding its size and refusing DTDs and entities."""
+    if len(text) > MAX_URDF_BYTES:
+        raise ModelError(
+            f"{origin} is {len(text)} characters; a URDF is at most {MAX_URDF_BYTES} "
+            "(meshes belong in separate files)"
+        )
+    scan = expat.ParserCreate()
+
+    def refuse(*_: Any) -> None:
+        raise _Doctype
+
+    scan.StartDoctypeDeclHandler = refuse
+    scan.EntityDeclHandler = refuse
     try:
+        scan.Parse(text, True)
         root = ET.fromstring(text)
-    except ET.ParseError as err:
+    except _Doctype:
+        raise ModelError(
+            f"{origin} has a <!DOCTYPE> or <!ENTITY> declaration; ftaudit reads URDFs without "
+            "a DTD (expand the macros, e.g. with xacro, and remove the DOCTYPE)"
+        ) from None
+    except (expat.ExpatError, ET.ParseError) as err:
         raise ModelError(f"{origin} is not valid XML: {err}") from err
     if root.tag != "robot":
         raise ModelError(f"{origin} is not a URDF: root element is <{root.tag}>, not <robot>")
+    for tag in ("link", "joint"):
+        n = len(root.findall(tag))
+        if n > MAX_URDF_ELEMENTS:
+            raise ModelError(
+                f"{origin} has {n} <{tag}> elements; ftaudit models arms of at most "
+                f"{MAX_URDF_ELEMENTS} (is this the right robot description?)"
+            )
+    return root
+
+
+def _model_from_urdf(text: str, origin: str) -> Any:
+    """Check a URDF's structure and values (for a useful message), then let pinocchio build it."""
+    root = _parse_urdf(text, origin)
     links = {link.get("name") for link in root.findall("link")}
     if not links:
         raise ModelError(f"{origin} has no <link> elements")
+    for link in root.findall("link"):
+        _check_inertial(link, origin)
     for joint in root.findall("joint"):
-        jname, jtype = joint.get("name"), joint.get("type")
-        parent, child = joint.find("parent"), joint.find("child")
-        if parent is None or child is None:
-            raise ModelError(f"{origin}: joint '{jname}' lacks a <parent> or <child> element")
-        for end in (parent.get("link"), child.get("link")):
-            if end not in links:
-                raise ModelError(f"{origin}: joint '{jname}' refers to unknown link '{end}'")
-        if jtype in ("floating", "planar"):
+        _check_joint(joint, links, origin)
+    return _build_from_xml(ET.tostring(root, encoding="unicode"), origin)
+
+
+def _check_joint(joint: ET.Element, links: set[str | None], origin: str) -> None:
+    """A joint's parent, child, type and numbers; a continuous joint becomes revolute."""
+    jname, jtype = joint.get("name"), joint.get("type")
+    parent, child = joint.find("parent"), joint.find("child")
+    if parent is None or child is None:
+        raise ModelError(f"{origin}: joint '{jname}' lacks a <parent> or <child> element")
+    for end in (parent.get("link"), child.get("link")):
+        if end not in links:
+            raise ModelError(f"{origin}: joint '{jname}' refers to unknown link '{end}'")
+    if jtype in ("floating", "planar"):
+        raise ModelError(
+            f"{origin}: joint '{jname}' is {jtype}; ftaudit models fixed-base arms only, "
+            "remove the joint (or the mobile base) from the URDF"
+        )
+    where = f"{origin}: joint {_label(jname)}"
+    _numbers_of(joint.find("origin"), ("xyz", "rpy"), where, MAX_LENGTH_M)
+    (axis,) = _numbers_of(joint.find("axis"), ("xyz",), where, MAX_LENGTH_M)
+    moving = jtype in ("revolute", "prismatic", "continuous")
+    if axis.size and moving and (axis.shape != (3,) or not np.linalg.norm(axis) > 1e-9):
+        raise ModelError(
+            f"{where}: <axis xyz> must be three numbers, not all 0, found {axis.tolist()}; "
+            "fix the robot description"
+        )
+    _numbers_of(joint.find("limit"), ("lower", "upper", "effort", "velocity"), where, 1e9)
+    if jtype == "continuous":
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
+        limit.set("lower", "-1e9")  # a continuous joint has no position limits
+        limit.set("upper", "1e9")
+    elif jtype in ("revolute", "prismatic") and joint.find("limit") is None:
+        raise ModelError(f"{origin}: {jtype} joint '{jname}' has no <limit> element")
+    elif jtype not in ("revolute", "prismatic", "fixed"):
+        raise ModelError(f"{origin}: joint '{jname}' has unknown type '{jtype}'")
+
+
+def _numbers_of(
+    element: ET.Element | None, attrs: Sequence[str], where: str, bound: float
+) -> list[np.ndarray]:
+    """The attributes of an element as arrays of finite numbers (at most ``bound`` in size);
+    absent attributes (or element) give empty arrays."""
+    out = []
+    for attr in attrs:
+        raw = element.get(attr) if element is not None else None
+        if raw is None:
+            out.append(np.empty(0))
+            continue
+        try:
+            values = np.array([float(x) for x in raw.split()], dtype=np.float64)
+        except ValueError:
+            values = np.array([np.nan])
+        if not (np.all(np.isfinite(values)) and np.all(np.abs(values) <= bound)):
+            tag = element.tag if element is not None else "?"
             raise ModelError(
-                f"{origin}: joint '{jname}' is {jtype}; ftaudit models fixed-base arms only, "
-                "remove the joint (or the mobile base) from the URDF"
+                f"{where}: <{tag} {attr}> must be finite numbers of magnitude <= {bound:g}, "
+                f"found {raw[:60]!r}; fix the robot description"
             )
-        if jtype == "continuous":
-            joint.set("type", "revolute")
-            limit = joint.find("limit")
-            if limit is None:
-                limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
-            limit.set("lower", "-1e9")  # a continuous joint has no position limits
-            limit.set("upper", "1e9")
-        elif jtype in ("revolute", "prismatic") and joint.find("limit") is None:
-            raise ModelError(f"{origin}: {jtype} joint '{jname}' has no <limit> element")
-        elif jtype not in ("revolute", "prismatic", "fixed"):
-            raise ModelError(f"{origin}: joint '{jname}' has unknown type '{jtype}'")
-    try:
-        return pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
-    except (ValueError, RuntimeError) as err:
-        raise ModelError(f"{origin}: pinocchio cannot build a model from it: {err}") from err
+        out.append(values)
+    return out
+
+
+def _label(name: str | None) -> str:
+    """A name from the description as a message shows it: quoted, at most 60 characters."""
+    text = repr(str(name))
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _check_inertial(link: ET.Element, origin: str) -> None:
+    """A link's <inertial>: finite numbers, bounded, one rigid body (_check_body)."""
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    where = f"{origin}: link {_label(link.get('name'))}"
+    _numbers_of(inertial.find("origin"), ("xyz", "rpy"), where, MAX_LENGTH_M)
+    mass_el = inertial.find("mass")
+    if mass_el is None or mass_el.get("value") is None:
+        raise ModelError(f"{where}: <inertial> has no <mass value=...>; give the mass in kg")
+    (mass,) = _numbers_of(mass_el, ("value",), where, MAX_MASS_KG)
+    keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+    inertia_el = inertial.find("inertia")
+    parts = _numbers_of(inertia_el, keys, where, MAX_INERTIA)
+    if mass.shape != (1,) or any(p.shape != (1,) for p in parts):
+        raise ModelError(
+            f"{where}: <inertial> needs one number in <mass value> and in each of <inertia "
+            f"{' '.join(keys)}>; fix the robot description"
+        )
+    ixx, iyy, izz, ixy, ixz, iyz = (float(p[0]) for p in parts)
+    J = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    _check_body(float(mass[0]), J, where)
+
+
+_INERTIA_KEYS = (
+    ("ixx", 0, 0),
+    ("iyy", 1, 1),
+    ("izz", 2, 2),
+    ("ixy", 0, 1),
+    ("ixz", 0, 2),
+    ("iyz", 1, 2),
+)
+
+
+def _check_body(m: float, J: np.ndarray, where: str) -> None:
+    """A rigid body: mass > 0 kg and an inertia J (3, 3) about the COM that is positive
+    semi-definite with each principal moment at most the sum of the other two (a point mass,
+    J = 0, is allowed); or mass 0 with J = 0, a massless frame."""
+    if m == 0.0 and not J.any():
+        return
+    if not m > 0:
+        raise ModelError(
+            f"{where}: mass must be > 0 kg (or 0 with a zero inertia, a massless frame), "
+            f"found {m:g}; fix the robot description"
+        )
+    e = np.linalg.eigvalsh(J)  # principal moments, ascending
+    tol = INERTIA_TOL * max(float(np.abs(e).max()), 1e-12)
+    if e[0] < -tol or e[2] > e[0] + e[1] + tol:
+        given = ", ".join(f"{k}={J[i, j]:g}" for k, i, j in _INERTIA_KEYS)
+        raise ModelError(
+            f"{where}: inertia ({given}) has principal moments "
+            f"{[float(f'{x:.4g}') for x in e]} kg m^2; expected >= 0 with each at most the sum "
+            "of the other two (a rigid body); fix the robot description"
+        )
+
+
+def _build_from_xml(xml: str, origin: str) -> Any:
+    """pinocchio's model of a checked URDF; anything urdfdom prints on stderr (its errors and
+    warnings go there, not to an exception) or warns in Python is a ModelError."""
+    failed: Exception | None = None
+    with tempfile.TemporaryFile() as err_file, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        saved = os.dup(2)
+        try:
+            os.dup2(err_file.fileno(), 2)
+            model = pin.buildModelFromXML(xml)
+        except (ValueError, RuntimeError) as err:
+            failed = err
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        err_file.seek(0)
+        printed = err_file.read(4096).decode("utf-8", errors="replace")
+    said = [ln.strip() for ln in printed.splitlines() if ln.strip() and not ln.startswith(" ")]
+    said += [f"{w.category.__name__}: {w.message}" for w in caught]
+    if said:
+        more = f" (and {len(said) - 1} more)" if len(said) > 1 else ""
+        raise ModelError(
+            f"{origin}: the URDF parser reported {said[0][:200]!r}{more}; fix the robot description"
+        ) from failed
+    if failed is not None:
+        raise ModelError(f"{origin}: pinocchio cannot build a model from it: {failed}") from failed
+    return model
 
 
 # --------------------------------------------------------------------------------------------
@@ -485,131 +670,123 @@ def load_dh_table(path: Path) -> tuple[Any, str, str, bool]:
     fname = path.name
     text = _read_text(path, "DH table")
     try:
-        table = tomllib.loads(text)
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ModelError(f"DH table '{fname}' is not valid TOML: {err}") from err
+    except RecursionError as err:
+        raise ModelError(f"DH table '{fname}' nests arrays too deeply to parse") from err
 
     def bad(msg: str) -> ModelError:
         return ModelError(f"DH table '{fname}': {msg}")
 
-    convention = table.get("convention")
-    if convention not in ("standard", "modified"):
-        raise bad(f'\'convention\' must be "standard" or "modified", found {convention!r}')
-    rows = table.get("joint")
-    if not isinstance(rows, list) or not rows:
-        raise bad("no [[joint]] rows; each row needs d, theta, a, alpha, type, mass, com, inertia")
-    name = str(table.get("name", path.stem))
+    table = check(raw, _DH_SCHEMA, bad)
+    name = table.get("name", path.stem)
     model = pin.Model()
     model.name = name
-    gravity = _vector(table.get("gravity", [0.0, 0.0, -GRAVITY]), 3, "gravity", bad)
-    model.gravity = pin.Motion(gravity, np.zeros(3))
-
+    model.gravity = pin.Motion(np.array(table.get("gravity", (0.0, 0.0, -GRAVITY))), np.zeros(3))
     parent = 0
     prev = pin.SE3.Identity()  # standard DH: frame i-1 relative to the parent joint's frame
-    for i, row in enumerate(rows, start=1):
-        where = f"joint row {i}"
-        if not isinstance(row, dict):
-            raise bad(f"{where} is not a table")
-        jname = str(row.get("name", f"joint_{i}"))
-        jtype = row.get("type")
-        if jtype not in ("revolute", "prismatic"):
-            raise bad(
-                f'{where} (\'{jname}\'): type must be "revolute" or "prismatic", found {jtype!r}'
-            )
-        d, theta, a, alpha = (
-            _angle(row, k, f"{where} ('{jname}')", bad) for k in ("d", "theta", "a", "alpha")
-        )
-        mass = _angle(row, "mass", f"{where} ('{jname}')", bad)
-        if mass < 0:
-            raise bad(f"{where} ('{jname}'): mass must be >= 0, found {mass}")
-        com = _vector(row.get("com"), 3, f"{where} ('{jname}') com", bad)
-        ixx, iyy, izz, ixy, ixz, iyz = _vector(
-            row.get("inertia"), 6, f"{where} ('{jname}') inertia", bad
-        )
-        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        if np.linalg.eigvalsh(inertia).min() < -1e-12:
-            raise bad(f"{where} ('{jname}'): inertia is not positive semi-definite")
-        body = pin.Inertia(mass, com, inertia)
-        rz = pin.SE3(_rot("z", theta), np.zeros(3))
-        tz = pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
-        tx = pin.SE3(np.eye(3), np.array([a, 0.0, 0.0]))
-        rx = pin.SE3(_rot("x", alpha), np.zeros(3))
-        if convention == "standard":
-            placement = prev  # joint i turns about z_{i-1}
-            link = rz * tz * tx * rx  # DH frame i in joint i's frame
-        else:
-            placement = rx * tx * rz * tz  # joint i's frame = DH frame i
-            link = pin.SE3.Identity()
-        jmodel = pin.JointModelRZ() if jtype == "revolute" else pin.JointModelPZ()
-        limits = [
-            _angle(row, k, f"{where} ('{jname}')", bad, default)
-            for k, default in (("effort", 0.0), ("velocity", 0.0), ("lower", -1e9), ("upper", 1e9))
-        ]
-        try:
-            jid = model.addJoint(
-                parent,
-                jmodel,
-                placement,
-                jname,
-                np.array([limits[0]]),
-                np.array([limits[1]]),
-                np.array([limits[2]]),
-                np.array([limits[3]]),
-            )
-            model.appendBodyToJoint(jid, link.act(body), pin.SE3.Identity())
-            model.addJointFrame(jid, -1)
-            model.addBodyFrame(str(row.get("link", f"link_{i}")), jid, link, -1)
-        except (ValueError, RuntimeError) as err:
-            raise bad(f"{where} ('{jname}'): pinocchio rejected it: {err}") from err
-        parent, prev = jid, link
-
+    for i, row in enumerate(table["joint"], start=1):
+        parent, prev = _add_dh_joint(model, parent, prev, i, row, table["convention"], bad)
     tool = table.get("tool", {})
-    if not isinstance(tool, dict):
-        raise bad("[tool] must be a table with name, xyz, rpy")
-    xyz = _vector(tool.get("xyz", [0.0, 0.0, 0.0]), 3, "tool xyz", bad)
-    rpy = _vector(tool.get("rpy", [0.0, 0.0, 0.0]), 3, "tool rpy", bad)
-    tool_name = str(tool.get("name", "tool"))
+    tool_name = tool.get("name", "tool")
+    xyz, rpy = (np.array(tool.get(k, (0.0, 0.0, 0.0))) for k in ("xyz", "rpy"))
     tool_pose = prev * pin.SE3(pin.rpy.rpyToMatrix(*rpy), xyz)
     try:
         model.addFrame(pin.Frame(tool_name, parent, tool_pose, pin.FrameType.OP_FRAME))
     except (ValueError, RuntimeError) as err:
         raise bad(f"tool frame '{tool_name}': pinocchio rejected it: {err}") from err
-    return model, name, tool_name, bool(table.get("approximate_inertia", False))
+    return model, name, tool_name, table.get("approximate_inertia", False)
 
 
-def _angle(
-    row: dict[str, Any], key: str, where: str, bad: Any, default: float | None = None
-) -> float:
-    """A number, or a "[-][k*]pi[/m]" string."""
-    value = row.get(key, default)
-    if value is None:
-        raise bad(f"{where}: missing '{key}'")
-    if isinstance(value, bool):
-        raise bad(f"{where}: '{key}' must be a number, found {value!r}")
-    number: float | None = None
-    if isinstance(value, int | float):
-        number = float(value)
-    elif isinstance(value, str):
-        try:
-            number = float(value)
-        except ValueError:
-            m = _PI_EXPR.match(value)
-            if m and float(m.group(3) or 1.0) != 0:
-                sign = -1.0 if m.group(1) == "-" else 1.0
-                number = sign * float(m.group(2) or 1.0) * math.pi / float(m.group(3) or 1.0)
-    if number is not None and math.isfinite(number):
-        return number
-    raise bad(f"{where}: '{key}' must be a number or like \"-pi/2\", found {value!r}")
-
-
-def _vector(value: Any, n: int, what: str, bad: Any) -> np.ndarray:
+def _add_dh_joint(
+    model: Any, parent: int, prev: Any, i: int, row: dict[str, Any], convention: str, bad: Any
+) -> tuple[int, Any]:
+    """Add DH row i (checked) to the model: joint i on ``parent`` and link i's body and frame.
+    Returns the new joint id and DH frame i in it (the next row's ``prev``)."""
+    jname = row.get("name", f"joint_{i}")
+    where = f"joint[{i}] ('{jname}')"
+    ixx, iyy, izz, ixy, ixz, iyz = row["inertia"]
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        arr = np.empty(0)
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise bad(f"{what} must be a list of {n} finite numbers, found {value!r}")
-    return arr
+        _check_body(row["mass"], inertia, where)
+    except ModelError as err:
+        raise bad(str(err).removesuffix("; fix the robot description")) from None
+    body = pin.Inertia(row["mass"], np.array(row["com"]), inertia)
+    d, theta, a, alpha = (row[k] for k in ("d", "theta", "a", "alpha"))
+    rz = pin.SE3(_rot("z", theta), np.zeros(3))
+    tz = pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
+    tx = pin.SE3(np.eye(3), np.array([a, 0.0, 0.0]))
+    rx = pin.SE3(_rot("x", alpha), np.zeros(3))
+    if convention == "standard":
+        placement = prev  # joint i turns about z_{i-1}
+        link = rz * tz * tx * rx  # DH frame i in joint i's frame
+    else:
+        placement = rx * tx * rz * tz  # joint i's frame = DH frame i
+        link = pin.SE3.Identity()
+    jmodel = pin.JointModelRZ() if row["type"] == "revolute" else pin.JointModelPZ()
+    limits = [
+        np.array([row.get(k, default)])
+        for k, default in (("effort", 0.0), ("velocity", 0.0), ("lower", -1e9), ("upper", 1e9))
+    ]
+    try:
+        jid = model.addJoint(parent, jmodel, placement, jname, *limits)
+        model.appendBodyToJoint(jid, link.act(body), pin.SE3.Identity())
+        model.addJointFrame(jid, -1)
+        model.addBodyFrame(row.get("link", f"link_{i}"), jid, link, -1)
+    except (ValueError, RuntimeError) as err:
+        raise bad(f"{where}: pinocchio rejected it: {err}") from err
+    return jid, link
+
+
+class _Angle:
+    """A finite angle or length: a number, or a "[-][k*]pi[/m]" string."""
+
+    expected = 'a finite number or like "-pi/2"'
+
+    def convert(self, value: Any) -> float:
+        number: float | None = None
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            number = float(value) if abs(value) <= 1e300 else None
+        elif isinstance(value, str) and len(value) <= 40:
+            try:
+                number = float(value)
+            except ValueError:
+                m = _PI_EXPR.match(value)
+                if m and float(m.group(3) or 1.0) != 0:
+                    sign = -1.0 if m.group(1) == "-" else 1.0
+                    number = sign * float(m.group(2) or 1.0) * math.pi / float(m.group(3) or 1.0)
+        if number is None or not math.isfinite(number):
+            raise Invalid(self.expected)
+        return number
+
+
+_ANGLE = _Angle()
+_DH_ROW = Table(
+    {
+        "name": Text(),
+        "link": Text(),
+        "type": Choice(("revolute", "prismatic")),
+        **{k: _ANGLE for k in ("d", "theta", "a", "alpha", "lower", "upper")},
+        "effort": Number(ge=0),
+        "velocity": Number(ge=0),
+        "mass": Number(ge=0, le=MAX_MASS_KG, unit="kg"),
+        "com": Vector(3, Number(ge=-MAX_LENGTH_M, le=MAX_LENGTH_M)),
+        "inertia": Vector(6, Number(ge=-MAX_INERTIA, le=MAX_INERTIA)),
+    },
+    required=frozenset({"type", "d", "theta", "a", "alpha", "mass", "com", "inertia"}),
+)
+_DH_SCHEMA = Table(
+    {
+        "name": Text(),
+        "convention": Choice(("standard", "modified")),
+        "gravity": Vector(3),
+        "approximate_inertia": Flag(),
+        "joint": Rows(_DH_ROW, MAX_URDF_ELEMENTS),
+        "tool": Table({"name": Text(), "xyz": Vector(3), "rpy": Vector(3)}),
+    },
+    required=frozenset({"convention", "joint"}),
+)
 
 
 def _rot(axis: str, angle: float) -> np.ndarray:

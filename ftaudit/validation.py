@@ -249,7 +249,7 @@ def check(data: Any, schema: Table, bad: Callable[[str], Exception], where: str 
         dotted = f"{where}.{key}" if where else key
         if key not in data:
             if key in schema.required:
-                raise bad(f"{dotted} is required: {_expected(rule)}")
+                raise bad(f"{dotted} is required: {_expected(rule, key)}")
             continue
         value = data[key]
         if isinstance(rule, Table):
@@ -281,9 +281,9 @@ def _name(key: Any) -> str:
     return text if len(text) <= 40 and text.isprintable() else _REPR.repr(text)
 
 
-def _expected(rule: Any) -> str:
+def _expected(rule: Any, key: str) -> str:
     if isinstance(rule, Table):
         return "a table"
     if isinstance(rule, Rows):
-        return f"[[...]] tables (1..{rule.most})"
+        return f"1..{rule.most} [[{key}]] tables"
     return str(rule.expected)

@@ -366,29 +366,38 @@ def test_missing_files_and_bad_specs(tmp_path: Path) -> None:
         load_robot(RobotSpec(name="ur5", payload=Payload(-1.0, np.zeros(3), np.eye(3))))
 
 
+_ROW = "[[joint]]\ntype='revolute'\nd=0\ntheta=0\na=0\nalpha=0\n"
+_BODY = "mass=1\ncom=[0,0,0]\ninertia=[1,1,1,0,0,0]\n"
+
+
 @pytest.mark.parametrize(
     ("body", "what"),
     [
         ("convention = 'standard'\n[[joint\n", "not valid TOML"),
-        ("[[joint]]\ntype='revolute'\n", "'convention'"),
-        ("convention = 'standard'\n", "no [[joint]] rows"),
-        ("convention = 'standard'\n[[joint]]\ntype='revolute'\nd=0\ntheta=0\na=0\n", "'alpha'"),
-        ("convention = 'standard'\n[[joint]]\ntype='screw'\n", "type must be"),
+        ("[[joint]]\ntype='revolute'\n", "convention is required"),
+        ("convention = 'standard'\n", "joint is required"),
+        ("convention = 'standard'\n[[joint]]\ntype='revolute'\nd=0\ntheta=0\na=0\n", "alpha"),
+        ("convention = 'standard'\n[[joint]]\ntype='screw'\n", "joint[1].type must be"),
         (
-            "convention = 'standard'\n[[joint]]\ntype='revolute'\nd=0\ntheta=0\na=0\nalpha='x/2'\n"
-            "mass=1\ncom=[0,0,0]\ninertia=[1,1,1,0,0,0]\n",
-            "'alpha' must be a number",
+            "convention = 'standard'\n" + _ROW.replace("alpha=0", "alpha='x/2'") + _BODY,
+            "joint[1].alpha must be a finite number or like",
         ),
         (
-            "convention = 'standard'\n[[joint]]\ntype='revolute'\nd=0\ntheta=0\na=0\nalpha=0\n"
-            "mass=1\ncom=[0,0]\ninertia=[1,1,1,0,0,0]\n",
-            "com must be a list of 3",
+            "convention = 'standard'\n" + _ROW + _BODY.replace("[0,0,0]", "[0,0]"),
+            "joint[1].com must be a list of 3",
         ),
         (
-            "convention = 'standard'\n[[joint]]\ntype='revolute'\nd=0\ntheta=0\na=0\nalpha=0\n"
-            "mass=1\ncom=[0,0,0]\ninertia=[-1,1,1,0,0,0]\n",
-            "positive semi-definite",
+            "convention = 'standard'\n" + _ROW + _BODY.replace("[1,1,1,", "[-1,1,1,"),
+            "principal moments [-1.0, 1.0, 1.0]",
         ),
+        ("convention = 'standard'\n" + _ROW + _BODY.replace("mass=1", "mass=-1"), "mass"),
+        ("convention = 'standard'\n" + _ROW + _BODY.replace("mass=1", "mass=nan"), "found nan"),
+        ("convention = 'standard'\n" + _ROW + _BODY.replace("mass=1", "mass='3'"), "a string"),
+        ("convention = 'standard'\n" + _ROW + _BODY.replace("[1,1,1,", "[3,1,1,"), "sum of"),
+        ("convention = 'standard'\n" + _ROW.replace("d=0", "d=inf") + _BODY, "joint[1].d"),
+        ("convention = 'standard'\napproximate_inertia = 'yes'\n" + _ROW + _BODY, "boolean"),
+        ("convention = 'standard'\ngravity = [0, 0, nan]\n" + _ROW + _BODY, "gravity"),
+        ("convention = 'standard'\n" + _ROW + _BODY + "[tool]\nxyz = [0, 0, inf]\n", "tool.xyz"),
     ],
 )
 def test_bad_dh_table(tmp_path: Path, body: str, what: str) -> None:
@@ -472,7 +481,114 @@ def test_a_urdf_from_a_log_reads_no_file_it_names(tmp_path: Path) -> None:
     assert robot.dof == builtin.dof
     doctype = f'<!DOCTYPE robot [<!ENTITY ext SYSTEM "file://{entity}">]>\n<robot '
     hostile = text.replace("<robot ", doctype, 1).replace('name="bait"', 'name="&ext;"')
-    with pytest.raises(ModelError, match="not valid XML"):
+    with pytest.raises(ModelError, match="<!DOCTYPE> or <!ENTITY>"):
         load_robot(RobotSpec(urdf_text=hostile))
     for p in (mesh, entity):
         assert os.stat(p).st_atime == 1_000_000_000, f"{p.name} was read"
+
+
+def _one_joint_urdf(mass: str, inertia: str = "1 1 1 0 0 0", extra: str = "") -> str:
+    """A one-joint arm whose moving link has this mass and inertia (ixx iyy izz ixy ixz iyz)."""
+    ixx, iyy, izz, ixy, ixz, iyz = inertia.split()
+    return (
+        '<robot name="one"><link name="base"/><link name="arm"><inertial>'
+        f'<origin xyz="0.1 0 0"/><mass value="{mass}"/><inertia ixx="{ixx}" iyy="{iyy}" '
+        f'izz="{izz}" ixy="{ixy}" ixz="{ixz}" iyz="{iyz}"/></inertial></link>'
+        '<joint name="j1" type="revolute"><parent link="base"/><child link="arm"/>'
+        '<axis xyz="0 1 0"/><limit effort="10" velocity="1" lower="-1" upper="1"/></joint>'
+        f"{extra}</robot>"
+    )
+
+
+@pytest.mark.parametrize(
+    ("mass", "inertia", "what"),
+    [
+        ("nan", "1 1 1 0 0 0", "<mass value> must be finite numbers"),
+        ("inf", "1 1 1 0 0 0", "found 'inf'"),
+        ("-1", "1 1 1 0 0 0", "mass must be > 0 kg"),
+        ("0", "1 1 1 0 0 0", "mass must be > 0 kg (or 0 with a zero inertia"),
+        ("1e9", "1 1 1 0 0 0", "magnitude <= 100000"),
+        ("heavy", "1 1 1 0 0 0", "found 'heavy'"),
+        ("1", "-1 1 1 0 0 0", "principal moments [-1.0, 1.0, 1.0]"),
+        ("1", "3 1 1 0 0 0", "at most the sum of the other two"),
+        ("1", "1 1 1 2 0 0", "principal moments [-1.0, 1.0, 3.0]"),
+        ("1", "nan 1 1 0 0 0", "<inertia ixx>"),
+        ("1", "1 1 1 0 0 inf", "<inertia iyz>"),
+    ],
+)
+def test_urdf_inertials_are_checked(mass: str, inertia: str, what: str) -> None:
+    """Each link's <inertial> is one rigid body before pinocchio sees it: urdfdom dropped a NaN
+    or inf mass silently (a massless link) and took a negative one (torques of 1e63 N m)."""
+    with pytest.raises(ModelError) as info:
+        load_robot(RobotSpec(urdf_text=_one_joint_urdf(mass, inertia)))
+    msg = str(info.value)
+    assert "link 'arm'" in msg and what in msg and "\n" not in msg, msg
+
+
+def test_massless_frames_and_point_masses_are_bodies() -> None:
+    """Mass 0 with a zero inertia is a massless frame; a point mass (zero inertia) is a rigid
+    body: both load, and the static torque of the point mass is m g l."""
+    frame = '<link name="tip"><inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" '
+    frame += 'ixy="0" ixz="0" iyz="0"/></inertial></link><joint name="t" type="fixed">'
+    frame += '<parent link="arm"/><child link="tip"/></joint>'
+    robot = load_robot(RobotSpec(urdf_text=_one_joint_urdf("2", "0 0 0 0 0 0", frame)))
+    assert robot.dof == 1 and robot.pin_model.inertias[1].mass == 2.0
+    import pinocchio as pin
+
+    tau = pin.rnea(robot.pin_model, robot.pin_model.createData(), *np.zeros((3, 1)))
+    assert abs(abs(tau[0]) - 2.0 * 9.81 * 0.1) < 1e-9
+
+
+def test_urdf_size_entities_and_counts_are_bounded() -> None:
+    """A DTD (a billion-laughs entity) is refused before expansion; more than 512 links is one
+    ModelError line (a 10 000-link chain crashed pinocchio with SIGSEGV); 511 joints load."""
+    laughs = '<?xml version="1.0"?><!DOCTYPE robot [<!ENTITY a "aaaaaaaaaa">'
+    laughs += "".join(f'<!ENTITY a{i} "{"&a;" * 10}">' for i in range(8)) + "]>"
+    with pytest.raises(ModelError, match="<!DOCTYPE> or <!ENTITY>"):
+        load_robot(RobotSpec(urdf_text=laughs + _one_joint_urdf("1")))
+
+    def chain(n: int) -> str:
+        body = '<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
+        body += 'iyz="0"/></inertial>'
+        parts = ['<robot name="c"><link name="l0"/>']
+        for i in range(1, n):
+            parts.append(
+                f'<link name="l{i}">{body}</link><joint name="j{i}" type="revolute">'
+                f'<parent link="l{i - 1}"/><child link="l{i}"/>'
+                '<limit effort="1" velocity="1" lower="-1" upper="1"/></joint>'
+            )
+        return "".join(parts) + "</robot>"
+
+    with pytest.raises(ModelError, match=r"has 10000 <link> elements; .* at most 512"):
+        load_robot(RobotSpec(urdf_text=chain(10_000)))
+    with pytest.raises(ModelError, match="has 513 <link> elements"):
+        load_robot(RobotSpec(urdf_text=chain(513)))
+    assert load_robot(RobotSpec(urdf_text=chain(512))).dof == 511
+
+
+@pytest.mark.parametrize(
+    ("extra", "what"),
+    [
+        ('<link name="base"/>', "link 'base' is not unique"),
+        (
+            '<link name="v"><visual><geometry><mesh/></geometry></visual></link>'
+            '<joint name="f" type="fixed"><parent link="arm"/><child link="v"/></joint>',
+            "Mesh must contain a filename attribute",
+        ),
+    ],
+)
+def test_urdf_parser_messages_become_errors(extra: str, what: str) -> None:
+    """What urdfdom prints on stderr (it goes on after an error) is a ModelError, never lost."""
+    with pytest.raises(ModelError, match="the URDF parser reported") as info:
+        load_robot(RobotSpec(urdf_text=_one_joint_urdf("1", extra=extra)))
+    assert what in str(info.value)
+
+
+def test_joint_numbers_are_checked() -> None:
+    """A non-finite joint origin or a zero axis would make every torque NaN."""
+    text = _one_joint_urdf("1").replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>')
+    with pytest.raises(ModelError, match="joint 'j1': <axis xyz> must be three numbers"):
+        load_robot(RobotSpec(urdf_text=text))
+    text = _one_joint_urdf("1").replace("<axis", '<origin xyz="0 nan 0"/><axis')
+    with pytest.raises(ModelError, match="joint 'j1': <origin xyz> must be finite"):
+        load_robot(RobotSpec(urdf_text=text))
