@@ -316,15 +316,12 @@ def _with_identified(cfg: Any, model_dir: Path) -> Any:
     """The configuration with what 'ftaudit identify' wrote into model_dir: the identified
     URDF (model.toml), else the payload (payload.toml)."""
     from ftaudit.config import load_config
-    from ftaudit.pipeline import identified_robot
+    from ftaudit.identify import robot_from_fragment
 
     whole = model_dir / "model.toml"
     if whole.is_file():
-        robot = load_config(whole).robot
-        assert robot.urdf is not None
-        return dataclasses.replace(
-            cfg, robot=identified_robot(cfg.robot, robot.urdf, robot.ee_frame)
-        )
+        robot = robot_from_fragment(cfg.robot, load_config(whole).robot, whole)
+        return dataclasses.replace(cfg, robot=robot)
     fragment = model_dir / "payload.toml"
     if not fragment.is_file():
         raise ConfigError(

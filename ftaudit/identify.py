@@ -30,12 +30,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ftaudit import dynamics
-from ftaudit.errors import AnalysisError
+from ftaudit.config import RobotConfig
+from ftaudit.errors import AnalysisError, ConfigError
 
 if TYPE_CHECKING:
     from ftaudit.pipeline import Analysis
@@ -1034,4 +1036,25 @@ def model_fragment(m: ModelEstimate, urdf_name: str, ee_frame: str) -> str:
         "[robot]\n"
         f'urdf = "{urdf_name}"\n'
         f'ee_frame = "{ee_frame}"\n'
+    )
+
+
+def robot_from_fragment(given: RobotConfig, fragment: RobotConfig, where: Path) -> RobotConfig:
+    """The robot configuration of ``analyze --model``: the model source of a model.toml (what
+    model_fragment wrote: an identified URDF; or a built-in name or DH table put there by hand)
+    replaces the given one, with the fragment's payload (none: an identified URDF holds it); the
+    EE frame, locked joints and joint map given are kept."""
+    if fragment.name is None and fragment.urdf is None and fragment.dh is None:
+        raise ConfigError(
+            f"{where} names no robot model ([robot] urdf, name or dh); write it again with "
+            "'ftaudit identify', or give a model there"
+        )
+    return replace(
+        given,
+        name=fragment.name,
+        urdf=fragment.urdf,
+        dh=fragment.dh,
+        from_log=False,
+        payload=fragment.payload,
+        ee_frame=given.ee_frame or fragment.ee_frame,
     )

@@ -58,7 +58,7 @@ class Case:
     name: str
     make: Callable[[Path], Path]
     outcome: Outcome
-    args: tuple[str, ...] = ()
+    args: tuple[str, ...] = ()  # "@cell": the saturation cell file; "@NAME": folder/NAME
     skip: str = ""  # why this case cannot run here (empty: it runs)
 
 
@@ -811,7 +811,10 @@ def make_case(case: Case, root: Path) -> tuple[Path, list[str]]:
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
     path = case.make(folder)
-    args = [_saturation_cell(folder) if a == "@cell" else a for a in case.args]
+    args = [
+        _saturation_cell(folder) if a == "@cell" else str(folder / a[1:]) if a[:1] == "@" else a
+        for a in case.args
+    ]
     return path, args
 
 

@@ -148,3 +148,28 @@ def test_cli_identify_then_analyze_with_the_model(tmp_path):
     assert rms["plain"].max() > 1.0  # the unknown load: newtons-metres of model error
     assert np.all(rms["model"] <= 1.2 * WHITE["joints"]), rms["model"]
     # without --payload, identify is the whole arm's identification (tests/test_identify_model.py)
+
+
+def test_analyze_with_a_model_folder_naming_a_builtin(tmp_path):
+    """A model.toml written by hand that names a built-in robot (here with the true payload) is
+    the model of analyze --model (it was an AssertionError); one that names no model is one
+    error line, exit 2."""
+    path = _log(tmp_path, 9, duration_s=6.0)
+    folder = tmp_path / "by-hand"
+    folder.mkdir()
+    pairs = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+    inertia = ", ".join(str(PAYLOAD.inertia[i, j]) for i, j in pairs)
+    (folder / "model.toml").write_text(
+        '[robot]\nname = "lwa4d"\n[robot.payload]\nmass = 1.5\n'
+        f"com = [0.01, -0.02, 0.05]\ninertia = [{inertia}]\n"
+    )
+    args = ["analyze", str(path), "-q", "--no-report", "--model", str(folder), "-o"]
+    r = runner.invoke(app, [*args, str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["robot"]["name"] == "lwa4d"
+    assert np.all(np.array(s["model_fit"]["joints"]["rms"]) <= 1.2 * WHITE["joints"])
+    (folder / "model.toml").write_text('[robot]\nee_frame = "arm_ee_link"\n')
+    r = runner.invoke(app, [*args, str(tmp_path / "o2")])
+    assert r.exit_code == 2 and "names no robot model" in r.stderr, r.output
+    assert len(r.stderr.strip().splitlines()) == 1
