@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from ftaudit.errors import ConfigError
+from ftaudit.safe_read import read_text
 from ftaudit.validation import (
     Choice,
     Flag,
@@ -314,17 +315,18 @@ SCHEMA = Table(
 a key left out takes the default of its dataclass field above."""
 
 
+MAX_CELL_BYTES = 1024 * 1024
+
+
 def load_config(path: Path | None) -> CellConfig:
     """Build the configuration from defaults and, if given, a TOML cell file."""
     if path is None:
         return CellConfig()
+    if not path.exists():
+        raise ConfigError(f"cell file '{path}' does not exist; pass an existing --config")
+    text = read_text(path, "cell file", limit=MAX_CELL_BYTES, error=ConfigError)
     try:
-        # bounded read: the integrator wires the regular-file check (no FIFO/device) in here
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as err:
-        raise ConfigError(f"cell file '{path}' does not exist; pass an existing --config") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"cannot read cell file '{path}': {err}") from err
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"cell file '{path}' is not valid TOML: {err}") from err
     except RecursionError as err:

@@ -51,6 +51,7 @@ import numpy as np
 import pinocchio as pin
 
 from ftaudit.errors import ModelError
+from ftaudit.safe_read import read_text
 from ftaudit.validation import Choice, Flag, Invalid, Number, Rows, Table, Text, Vector, check
 
 __all__ = [
@@ -398,19 +399,9 @@ def middle_link_frame(robot: RobotModel) -> str:
 
 
 def _read_text(path: Path, what: str) -> str:
-    try:
-        # bounded read: the integrator wires the regular-file check (no FIFO/device) in here
-        size = path.stat().st_size
-        if size > MAX_URDF_BYTES:
-            raise ModelError(
-                f"{what} file '{path}' is {size} bytes; at most {MAX_URDF_BYTES} are read "
-                "(meshes belong in separate files)"
-            )
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise ModelError(f"{what} file '{path}' does not exist") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ModelError(f"cannot read {what} file '{path}': {err}") from err
+    if not path.exists():
+        raise ModelError(f"{what} file '{path}' does not exist")
+    return read_text(path, f"{what} file", limit=MAX_URDF_BYTES, error=ModelError)
 
 
 MAX_URDF_BYTES = 16 * 1024 * 1024

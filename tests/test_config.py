@@ -173,3 +173,22 @@ def test_whole_floats_and_booleans(tmp_path):
     )
     assert cfg.alignment.accel_polyorder == 4 and isinstance(cfg.alignment.accel_polyorder, int)
     assert cfg.detection.passes == 2 and cfg.noise.static is False and cfg.robot.from_log is True
+
+
+def test_only_regular_files_are_read(tmp_path):
+    """A FIFO named cell.toml (a reader would block forever) and a link to /dev/zero (never
+    ends) are refused with one line before they are opened; so is an oversized file."""
+    import os
+
+    fifo = tmp_path / "cell.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ConfigError, match="a FIFO"):
+        load_config(fifo)
+    zero = tmp_path / "zero.toml"
+    zero.symlink_to("/dev/zero")
+    with pytest.raises(ConfigError, match="a character device"):
+        load_config(zero)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * (2 * 1024 * 1024) + "\n")
+    with pytest.raises(ConfigError, match="more than the 1048576 allowed"):
+        load_config(big)

@@ -592,3 +592,17 @@ def test_joint_numbers_are_checked() -> None:
     text = _one_joint_urdf("1").replace("<axis", '<origin xyz="0 nan 0"/><axis')
     with pytest.raises(ModelError, match="joint 'j1': <origin xyz> must be finite"):
         load_robot(RobotSpec(urdf_text=text))
+
+
+def test_model_files_must_be_regular(tmp_path: Path) -> None:
+    """A URDF or DH path that is a FIFO or a device is refused unopened (exit 4, one line)."""
+    import os
+
+    fifo = tmp_path / "arm.urdf"
+    os.mkfifo(fifo)
+    with pytest.raises(ModelError, match="a FIFO"):
+        load_robot(RobotSpec(urdf_path=fifo))
+    zero = tmp_path / "arm.toml"
+    zero.symlink_to("/dev/zero")
+    with pytest.raises(ModelError, match="a character device"):
+        load_robot(RobotSpec(dh_path=zero))
