@@ -247,7 +247,13 @@ _LAYOUT_NOISE = Table({k.name: Numbers() for k in fields(LayoutNoiseConfig)})
 SCHEMA = Table(
     {
         "cell": Table(
-            {"id": Text(lambda s: s == s.strip() and "/" not in s, "without '/' or end spaces")}
+            {
+                "id": Text(
+                    lambda s: s == s.strip() and "/" not in s and s.isprintable(),
+                    "without '/', control characters or end spaces",
+                    most=200,
+                )
+            }
         ),
         "robot": Table(
             {

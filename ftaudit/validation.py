@@ -115,17 +115,22 @@ class Number:
 
 @dataclass(frozen=True)
 class Text:
-    """A non-empty string; ``rule`` (with its words ``rule_says``) may refuse more."""
+    """A non-empty string of at most ``most`` characters; ``rule`` (``rule_says`` in words) may
+    refuse more."""
 
     rule: Callable[[str], bool] | None = None
     rule_says: str = ""
+    most: int = 1024
 
     @property
     def expected(self) -> str:
-        return "a non-empty string" + (f" {self.rule_says}" if self.rule_says else "")
+        words = f"a non-empty string of at most {self.most} characters"
+        return words + (f" {self.rule_says}" if self.rule_says else "")
 
     def convert(self, value: Any) -> Any:
-        if not isinstance(value, str) or not value or (self.rule and not self.rule(value)):
+        if not isinstance(value, str) or not 0 < len(value) <= self.most:
+            raise Invalid(self.expected)
+        if self.rule is not None and not self.rule(value):
             raise Invalid(self.expected)
         return value
 

@@ -137,6 +137,8 @@ def test_pose_matrix_is_urdf_rpy():
         ("[filter.base]\nnoise_std = [0.1, inf]\n", "filter.base.noise_std", "inf"),
         ("[cell]\nid = 'a/b'\n", "cell.id", "'a/b'"),
         ("[cell]\nid = 3\n", "cell.id", "3 (an integer)"),
+        ('[cell]\nid = "a\\u001b]0;x\\u0007b"\n', "cell.id", "'a\\x1b]0;x\\x07b' (a string)"),
+        ("[robot]\nee_frame = '" + "x" * 2000 + "'\n", "robot.ee_frame", "x...x"),
     ],
 )
 def test_each_key_is_typed(tmp_path, text, key, found):
