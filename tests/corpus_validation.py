@@ -7,6 +7,7 @@ a URDF case records an edited copy of the simulated robot's URDF on /robot_descr
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from pathlib import Path
@@ -20,6 +21,16 @@ from .corpus import Case, Error, simulated, write
 def _cell(text: str) -> Callable[[Path], Path]:
     def make(folder: Path) -> Path:
         (folder / "bad.toml").write_text(text, encoding="utf-8")
+        return write(folder / "log.mcap", LogFormat.ROS2_MCAP)
+
+    return make
+
+
+def _fifo(name: str) -> Callable[[Path], Path]:
+    """The simulated log and a FIFO named ``name`` beside it (a reader would block forever)."""
+
+    def make(folder: Path) -> Path:
+        os.mkfifo(folder / name)
         return write(folder / "log.mcap", LogFormat.ROS2_MCAP)
 
     return make
@@ -171,6 +182,8 @@ def cases() -> list[Case]:
             Error(2, "too deeply"),
             bad,
         ),
+        Case("cell-file-fifo", _fifo("bad.toml"), Error(2, "a FIFO"), bad),
+        Case("urdf-file-fifo", _fifo("arm.urdf"), Error(4, "a FIFO"), ("--robot", "@arm.urdf")),
         # the recorded URDF: refused with one line (NaN masses were dropped silently, a negative
         # mass gave 1e63 N m with exit 0, 10 000 links crashed pinocchio with SIGSEGV)
         Case("urdf-negative-mass", _urdf(_inertial("-1.5")), Error(4, "mass must be > 0 kg")),
