@@ -40,7 +40,6 @@ import tempfile
 import tomllib
 import warnings
 import xml.etree.ElementTree as ET
-import xml.parsers.expat as expat
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -52,6 +51,17 @@ import pinocchio as pin
 
 from ftaudit.errors import ModelError
 from ftaudit.safe_read import read_text
+from ftaudit.urdf_check import (
+    MAX_INERTIA,
+    MAX_LENGTH_M,
+    MAX_MASS_KG,
+    MAX_URDF_BYTES,
+    MAX_URDF_ELEMENTS,
+    check_body,
+    check_inertial,
+    check_joint,
+    parse_urdf,
+)
 from ftaudit.validation import Choice, Flag, Invalid, Number, Rows, Table, Text, Vector, check
 
 __all__ = [
@@ -404,189 +414,17 @@ def _read_text(path: Path, what: str) -> str:
     return read_text(path, f"{what} file", limit=MAX_URDF_BYTES, error=ModelError)
 
 
-MAX_URDF_BYTES = 16 * 1024 * 1024
-MAX_URDF_ELEMENTS = 512  # links, and joints: far above any arm, far below pinocchio's limits
-MAX_MASS_KG = 1e5
-MAX_INERTIA = 1e5  # kg m^2
-MAX_LENGTH_M = 1e3
-INERTIA_TOL = 1e-9  # relative, of the largest principal moment
-
-
-class _Doctype(Exception):
-    """A DTD (and so maybe entities) in a URDF: refused before anything expands it."""
-
-
-def _parse_urdf(text: str, origin: str) -> ET.Element:
-    """The URDF's XML root, after bounding its size and refusing DTDs and entities."""
-    if len(text) > MAX_URDF_BYTES:
-        raise ModelError(
-            f"{origin} is {len(text)} characters; a URDF is at most {MAX_URDF_BYTES} "
-            "(meshes belong in separate files)"
-        )
-    scan = expat.ParserCreate()
-
-    def refuse(*_: Any) -> None:
-        raise _Doctype
-
-    scan.StartDoctypeDeclHandler = refuse
-    scan.EntityDeclHandler = refuse
-    try:
-        scan.Parse(text, True)
-        root = ET.fromstring(text)
-    except _Doctype:
-        raise ModelError(
-            f"{origin} has a <!DOCTYPE> or <!ENTITY> declaration; ftaudit reads URDFs without "
-            "a DTD (expand the macros, e.g. with xacro, and remove the DOCTYPE)"
-        ) from None
-    except (expat.ExpatError, ET.ParseError) as err:
-        raise ModelError(f"{origin} is not valid XML: {err}") from err
-    if root.tag != "robot":
-        raise ModelError(f"{origin} is not a URDF: root element is <{root.tag}>, not <robot>")
-    for tag in ("link", "joint"):
-        n = len(root.findall(tag))
-        if n > MAX_URDF_ELEMENTS:
-            raise ModelError(
-                f"{origin} has {n} <{tag}> elements; ftaudit models arms of at most "
-                f"{MAX_URDF_ELEMENTS} (is this the right robot description?)"
-            )
-    return root
-
-
 def _model_from_urdf(text: str, origin: str) -> Any:
     """Check a URDF's structure and values (for a useful message), then let pinocchio build it."""
-    root = _parse_urdf(text, origin)
+    root = parse_urdf(text, origin)
     links = {link.get("name") for link in root.findall("link")}
     if not links:
         raise ModelError(f"{origin} has no <link> elements")
     for link in root.findall("link"):
-        _check_inertial(link, origin)
+        check_inertial(link, origin)
     for joint in root.findall("joint"):
-        _check_joint(joint, links, origin)
+        check_joint(joint, links, origin)
     return _build_from_xml(ET.tostring(root, encoding="unicode"), origin)
-
-
-def _check_joint(joint: ET.Element, links: set[str | None], origin: str) -> None:
-    """A joint's parent, child, type and numbers; a continuous joint becomes revolute."""
-    jname, jtype = joint.get("name"), joint.get("type")
-    parent, child = joint.find("parent"), joint.find("child")
-    if parent is None or child is None:
-        raise ModelError(f"{origin}: joint '{jname}' lacks a <parent> or <child> element")
-    for end in (parent.get("link"), child.get("link")):
-        if end not in links:
-            raise ModelError(f"{origin}: joint '{jname}' refers to unknown link '{end}'")
-    if jtype in ("floating", "planar"):
-        raise ModelError(
-            f"{origin}: joint '{jname}' is {jtype}; ftaudit models fixed-base arms only, "
-            "remove the joint (or the mobile base) from the URDF"
-        )
-    where = f"{origin}: joint {_label(jname)}"
-    _numbers_of(joint.find("origin"), ("xyz", "rpy"), where, MAX_LENGTH_M)
-    (axis,) = _numbers_of(joint.find("axis"), ("xyz",), where, MAX_LENGTH_M)
-    moving = jtype in ("revolute", "prismatic", "continuous")
-    if axis.size and moving and (axis.shape != (3,) or not np.linalg.norm(axis) > 1e-9):
-        raise ModelError(
-            f"{where}: <axis xyz> must be three numbers, not all 0, found {axis.tolist()}; "
-            "fix the robot description"
-        )
-    _numbers_of(joint.find("limit"), ("lower", "upper", "effort", "velocity"), where, 1e9)
-    if jtype == "continuous":
-        joint.set("type", "revolute")
-        limit = joint.find("limit")
-        if limit is None:
-            limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
-        limit.set("lower", "-1e9")  # a continuous joint has no position limits
-        limit.set("upper", "1e9")
-    elif jtype in ("revolute", "prismatic") and joint.find("limit") is None:
-        raise ModelError(f"{origin}: {jtype} joint '{jname}' has no <limit> element")
-    elif jtype not in ("revolute", "prismatic", "fixed"):
-        raise ModelError(f"{origin}: joint '{jname}' has unknown type '{jtype}'")
-
-
-def _numbers_of(
-    element: ET.Element | None, attrs: Sequence[str], where: str, bound: float
-) -> list[np.ndarray]:
-    """The attributes of an element as arrays of finite numbers (at most ``bound`` in size);
-    absent attributes (or element) give empty arrays."""
-    out = []
-    for attr in attrs:
-        raw = element.get(attr) if element is not None else None
-        if raw is None:
-            out.append(np.empty(0))
-            continue
-        try:
-            values = np.array([float(x) for x in raw.split()], dtype=np.float64)
-        except ValueError:
-            values = np.array([np.nan])
-        if not (np.all(np.isfinite(values)) and np.all(np.abs(values) <= bound)):
-            tag = element.tag if element is not None else "?"
-            raise ModelError(
-                f"{where}: <{tag} {attr}> must be finite numbers of magnitude <= {bound:g}, "
-                f"found {raw[:60]!r}; fix the robot description"
-            )
-        out.append(values)
-    return out
-
-
-def _label(name: str | None) -> str:
-    """A name from the description as a message shows it: quoted, at most 60 characters."""
-    text = repr(str(name))
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _check_inertial(link: ET.Element, origin: str) -> None:
-    """A link's <inertial>: finite numbers, bounded, one rigid body (_check_body)."""
-    inertial = link.find("inertial")
-    if inertial is None:
-        return
-    where = f"{origin}: link {_label(link.get('name'))}"
-    _numbers_of(inertial.find("origin"), ("xyz", "rpy"), where, MAX_LENGTH_M)
-    mass_el = inertial.find("mass")
-    if mass_el is None or mass_el.get("value") is None:
-        raise ModelError(f"{where}: <inertial> has no <mass value=...>; give the mass in kg")
-    (mass,) = _numbers_of(mass_el, ("value",), where, MAX_MASS_KG)
-    keys = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
-    inertia_el = inertial.find("inertia")
-    parts = _numbers_of(inertia_el, keys, where, MAX_INERTIA)
-    if mass.shape != (1,) or any(p.shape != (1,) for p in parts):
-        raise ModelError(
-            f"{where}: <inertial> needs one number in <mass value> and in each of <inertia "
-            f"{' '.join(keys)}>; fix the robot description"
-        )
-    ixx, iyy, izz, ixy, ixz, iyz = (float(p[0]) for p in parts)
-    J = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    _check_body(float(mass[0]), J, where)
-
-
-_INERTIA_KEYS = (
-    ("ixx", 0, 0),
-    ("iyy", 1, 1),
-    ("izz", 2, 2),
-    ("ixy", 0, 1),
-    ("ixz", 0, 2),
-    ("iyz", 1, 2),
-)
-
-
-def _check_body(m: float, J: np.ndarray, where: str) -> None:
-    """A rigid body: mass > 0 kg and an inertia J (3, 3) about the COM that is positive
-    semi-definite with each principal moment at most the sum of the other two (a point mass,
-    J = 0, is allowed); or mass 0 with J = 0, a massless frame."""
-    if m == 0.0 and not J.any():
-        return
-    if not m > 0:
-        raise ModelError(
-            f"{where}: mass must be > 0 kg (or 0 with a zero inertia, a massless frame), "
-            f"found {m:g}; fix the robot description"
-        )
-    e = np.linalg.eigvalsh(J)  # principal moments, ascending
-    tol = INERTIA_TOL * max(float(np.abs(e).max()), 1e-12)
-    if e[0] < -tol or e[2] > e[0] + e[1] + tol:
-        given = ", ".join(f"{k}={J[i, j]:g}" for k, i, j in _INERTIA_KEYS)
-        raise ModelError(
-            f"{where}: inertia ({given}) has principal moments "
-            f"{[float(f'{x:.4g}') for x in e]} kg m^2; expected >= 0 with each at most the sum "
-            "of the other two (a rigid body); fix the robot description"
-        )
 
 
 def _build_from_xml(xml: str, origin: str) -> Any:
@@ -700,7 +538,7 @@ def _add_dh_joint(
     ixx, iyy, izz, ixy, ixz, iyz = row["inertia"]
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     try:
-        _check_body(row["mass"], inertia, where)
+        check_body(row["mass"], inertia, where)
     except ModelError as err:
         raise bad(str(err).removesuffix("; fix the robot description")) from None
     body = pin.Inertia(row["mass"], np.array(row["com"]), inertia)
