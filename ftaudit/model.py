@@ -128,7 +128,9 @@ class RobotModel:
     """A loaded robot: joints in model (q) order, EE frame, sensor pose and the pinocchio model.
 
     ``pin_model`` is a fixed-base ``pinocchio.Model`` with locked joints removed and the payload
-    merged into the EE's parent body; only ``model`` and ``dynamics`` touch it.
+    merged into the EE's parent body; only ``model`` and ``dynamics`` touch it. ``inertia_notes``
+    names the URDF links whose inertia breaks the triangle inequality (then
+    ``approximate_inertia`` is set).
     """
 
     name: str
@@ -139,6 +141,7 @@ class RobotModel:
     sensor_pose: np.ndarray
     urdf: str | None
     pin_model: Any = field(repr=False, compare=False)
+    inertia_notes: tuple[str, ...] = ()  # bodies whose inertia is not a rigid body's
 
     @property
     def dof(self) -> int:
@@ -184,7 +187,7 @@ def _builtin_joint_sets() -> dict[tuple[str, ...], str]:
             path = _package_file(b.urdf.removeprefix("ftaudit:"))
         else:
             path = _erd_robots_dir() / b.urdf
-        m = _model_from_urdf(_read_text(path, "URDF"), path.name)
+        m, _ = _model_from_urdf(_read_text(path, "URDF"), path.name)
         out.setdefault(tuple(m.names[1:]), name)
     return out
 
@@ -235,23 +238,27 @@ def _erd_robots_dir() -> Path:
     )
 
 
-def load_robot(spec: RobotSpec) -> RobotModel:
-    """Build the fixed-base model a spec asks for: source, locked joints, EE, payload, pose."""
-    given = {
-        k: getattr(spec, k)
-        for k in ("name", "urdf_path", "urdf_text", "dh_path")
-        if getattr(spec, k) is not None
-    }
-    if len(given) != 1:
-        raise ModelError(
-            "a robot spec needs exactly one of name, urdf_path, urdf_text, dh_path; "
-            f"got {sorted(given) or 'none'}"
-        )
-    sensor_pose = _check_pose(spec.sensor_pose)
+@dataclass(frozen=True)
+class _Source:
+    """The model a spec names, before locking, EE and payload."""
+
+    source: ModelSource
+    model: Any
+    name: str
+    urdf: str | None
+    locked: Mapping[str, float]
+    default_ee: str | None
+    approximate: bool
+    notes: tuple[str, ...]
+
+
+def _source_model(spec: RobotSpec) -> _Source:
+    """Build the model of a spec's one source, with its default locked joints and EE frame."""
     locked: dict[str, float] = {}
     default_ee: str | None = None
     approximate = False
     urdf: str | None = None
+    notes: tuple[str, ...] = ()
     if spec.name is not None:
         source = ModelSource.BUILTIN
         builtin = _BUILTINS.get(spec.name)
@@ -265,7 +272,7 @@ def load_robot(spec: RobotSpec) -> RobotModel:
         else:
             path = _erd_robots_dir() / builtin.urdf
         urdf = _read_text(path, "URDF")
-        model = _model_from_urdf(urdf, path.name)
+        model, notes = _model_from_urdf(urdf, path.name)
         name = spec.name
         locked.update(builtin.locked)
         default_ee = builtin.ee_frame
@@ -274,12 +281,12 @@ def load_robot(spec: RobotSpec) -> RobotModel:
         source = ModelSource.URDF
         path = Path(spec.urdf_path)
         urdf = _read_text(path, "URDF")
-        model = _model_from_urdf(urdf, path.name)
+        model, notes = _model_from_urdf(urdf, path.name)
         name = model.name or path.stem
     elif spec.urdf_text is not None:
         source = ModelSource.LOG
         urdf = spec.urdf_text
-        model = _model_from_urdf(urdf, "the URDF text (robot_description)")
+        model, notes = _model_from_urdf(urdf, "the URDF text (robot_description)")
         name = model.name or "robot"
     else:
         assert spec.dh_path is not None
@@ -292,29 +299,49 @@ def load_robot(spec: RobotSpec) -> RobotModel:
             # gets that built-in's defaults: its locked fingers and its EE frame.
             locked.update(_BUILTINS[twin].locked)
             default_ee = _BUILTINS[twin].ee_frame
+    return _Source(source, model, name, urdf, locked, default_ee, approximate, notes)
 
+
+def load_robot(spec: RobotSpec) -> RobotModel:
+    """Build the fixed-base model a spec asks for: source, locked joints, EE, payload, pose."""
+    given = {
+        k: getattr(spec, k)
+        for k in ("name", "urdf_path", "urdf_text", "dh_path")
+        if getattr(spec, k) is not None
+    }
+    if len(given) != 1:
+        raise ModelError(
+            "a robot spec needs exactly one of name, urdf_path, urdf_text, dh_path; "
+            f"got {sorted(given) or 'none'}"
+        )
+    sensor_pose = _check_pose(spec.sensor_pose)
+    src = _source_model(spec)
+    model, name, urdf = src.model, src.name, src.urdf
+    locked = dict(src.locked)
     locked.update({str(k): float(v) for k, v in spec.locked_joints.items()})
     if locked:
         model = _lock_joints(model, locked, name)
     _check_joints(model, name)
-    ee = spec.ee_frame or default_ee or _default_ee(model)
+    ee = spec.ee_frame or src.default_ee or _default_ee(model)
     ee_id = _frame_id(model, ee, name)
     if spec.payload is not None:
         _add_payload(model, ee_id, spec.payload, name)
     approximate = (
-        approximate
+        src.approximate
+        or bool(src.notes)
         or _placeholder_inertias(model)
         or (urdf is not None and APPROXIMATE_MARKER in urdf)
     )
     return RobotModel(
         name=name,
-        source=source,
+        source=src.source,
         joint_names=tuple(model.names[1:]),
         ee_frame=ee,
         approximate_inertia=approximate,
         sensor_pose=sensor_pose,
         urdf=urdf,
         pin_model=model,
+        inertia_notes=src.notes,
     )
 
 
@@ -414,17 +441,17 @@ def _read_text(path: Path, what: str) -> str:
     return read_text(path, f"{what} file", limit=MAX_URDF_BYTES, error=ModelError)
 
 
-def _model_from_urdf(text: str, origin: str) -> Any:
-    """Check a URDF's structure and values (for a useful message), then let pinocchio build it."""
+def _model_from_urdf(text: str, origin: str) -> tuple[Any, tuple[str, ...]]:
+    """Check a URDF's structure and values (for a useful message), then let pinocchio build it.
+    Returns the model and the notes on its inertias (urdf_check.check_inertial)."""
     root = parse_urdf(text, origin)
     links = {link.get("name") for link in root.findall("link")}
     if not links:
         raise ModelError(f"{origin} has no <link> elements")
-    for link in root.findall("link"):
-        check_inertial(link, origin)
+    notes = tuple(n for link in root.findall("link") if (n := check_inertial(link, origin)))
     for joint in root.findall("joint"):
         check_joint(joint, links, origin)
-    return _build_from_xml(ET.tostring(root, encoding="unicode"), origin)
+    return _build_from_xml(ET.tostring(root, encoding="unicode"), origin), notes
 
 
 def _build_from_xml(xml: str, origin: str) -> Any:
@@ -515,8 +542,10 @@ def load_dh_table(path: Path) -> tuple[Any, str, str, bool]:
     model.gravity = pin.Motion(np.array(table.get("gravity", (0.0, 0.0, -GRAVITY))), np.zeros(3))
     parent = 0
     prev = pin.SE3.Identity()  # standard DH: frame i-1 relative to the parent joint's frame
+    approximate = table.get("approximate_inertia", False)
     for i, row in enumerate(table["joint"], start=1):
-        parent, prev = _add_dh_joint(model, parent, prev, i, row, table["convention"], bad)
+        parent, prev, note = _add_dh_joint(model, parent, prev, i, row, table["convention"], bad)
+        approximate = approximate or note is not None
     tool = table.get("tool", {})
     tool_name = tool.get("name", "tool")
     xyz, rpy = (np.array(tool.get(k, (0.0, 0.0, 0.0))) for k in ("xyz", "rpy"))
@@ -525,20 +554,21 @@ def load_dh_table(path: Path) -> tuple[Any, str, str, bool]:
         model.addFrame(pin.Frame(tool_name, parent, tool_pose, pin.FrameType.OP_FRAME))
     except (ValueError, RuntimeError) as err:
         raise bad(f"tool frame '{tool_name}': pinocchio rejected it: {err}") from err
-    return model, name, tool_name, table.get("approximate_inertia", False)
+    return model, name, tool_name, approximate
 
 
 def _add_dh_joint(
     model: Any, parent: int, prev: Any, i: int, row: dict[str, Any], convention: str, bad: Any
-) -> tuple[int, Any]:
+) -> tuple[int, Any, str | None]:
     """Add DH row i (checked) to the model: joint i on ``parent`` and link i's body and frame.
-    Returns the new joint id and DH frame i in it (the next row's ``prev``)."""
+    Returns the new joint id, DH frame i in it (the next row's ``prev``) and the body's note
+    (urdf_check.check_body)."""
     jname = row.get("name", f"joint_{i}")
     where = f"joint[{i}] ('{jname}')"
     ixx, iyy, izz, ixy, ixz, iyz = row["inertia"]
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     try:
-        check_body(row["mass"], inertia, where)
+        note = check_body(row["mass"], inertia, where)
     except ModelError as err:
         raise bad(str(err).removesuffix("; fix the robot description")) from None
     body = pin.Inertia(row["mass"], np.array(row["com"]), inertia)
@@ -565,7 +595,7 @@ def _add_dh_joint(
         model.addBodyFrame(row.get("link", f"link_{i}"), jid, link, -1)
     except (ValueError, RuntimeError) as err:
         raise bad(f"{where}: pinocchio rejected it: {err}") from err
-    return jid, link
+    return jid, link, note
 
 
 class _Angle:

@@ -3,8 +3,10 @@ and joint counts, finite numbers in origins, axes and limits, and every link's <
 rigid body (the same body check serves the DH tables of ftaudit.model).
 
 A mass of 0 with a zero inertia is a massless frame (URDFs mark tool and flange frames so); any
-other body has a mass > 0 and an inertia about its COM that is positive semi-definite with each
-principal moment at most the sum of the other two. A point mass (zero inertia) is such a body.
+other body has a mass > 0 and an inertia about its COM that is positive semi-definite (a point
+mass, zero inertia, is one). An inertia that breaks the triangle inequality (a principal moment
+larger than the sum of the other two) is not refused but noted: the model's inertias are then
+approximate (published descriptions often carry such placeholders; none of the built-in arms).
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ MAX_URDF_ELEMENTS = 512  # links, and joints: far above any arm, far below pinoc
 MAX_MASS_KG = 1e5
 MAX_INERTIA = 1e5  # kg m^2
 MAX_LENGTH_M = 1e3
-INERTIA_TOL = 1e-9  # relative, of the largest principal moment
+INERTIA_TOL = 1e-6  # relative to the largest principal moment (values printed to ~6 digits)
+INERTIA_ABS_TOL = 1e-12  # kg m^2: rounding in exported descriptions (a 1e-20 product of inertia)
 
 
 class _Doctype(Exception):
@@ -101,7 +104,7 @@ def check_joint(joint: ET.Element, links: set[str | None], origin: str) -> None:
             f"{where}: <axis xyz> must be three numbers, not all 0, found {axis.tolist()}; "
             "fix the robot description"
         )
-    _numbers_of(joint.find("limit"), ("lower", "upper", "effort", "velocity"), where, 1e9)
+    _numbers_of(joint.find("limit"), ("lower", "upper", "effort", "velocity"), where, 1e300)
     if jtype == "continuous":
         joint.set("type", "revolute")
         limit = joint.find("limit")
@@ -146,11 +149,12 @@ def _label(name: str | None) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def check_inertial(link: ET.Element, origin: str) -> None:
-    """A link's <inertial>: finite numbers, bounded, one rigid body (check_body)."""
+def check_inertial(link: ET.Element, origin: str) -> str | None:
+    """A link's <inertial>: finite numbers, bounded, one body (check_body, whose note it
+    returns)."""
     inertial = link.find("inertial")
     if inertial is None:
-        return
+        return None
     where = f"{origin}: link {_label(link.get('name'))}"
     _numbers_of(inertial.find("origin"), ("xyz", "rpy"), where, MAX_LENGTH_M)
     mass_el = inertial.find("mass")
@@ -167,7 +171,7 @@ def check_inertial(link: ET.Element, origin: str) -> None:
         )
     ixx, iyy, izz, ixy, ixz, iyz = (float(p[0]) for p in parts)
     J = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    check_body(float(mass[0]), J, where)
+    return check_body(float(mass[0]), J, where)
 
 
 _INERTIA_KEYS = (
@@ -180,23 +184,30 @@ _INERTIA_KEYS = (
 )
 
 
-def check_body(m: float, J: np.ndarray, where: str) -> None:
-    """A rigid body: mass > 0 kg and an inertia J (3, 3) about the COM that is positive
-    semi-definite with each principal moment at most the sum of the other two (a point mass,
-    J = 0, is allowed); or mass 0 with J = 0, a massless frame."""
-    if m == 0.0 and not J.any():
-        return
+def check_body(m: float, J: np.ndarray, where: str) -> str | None:
+    """A body: mass >= 0 kg and an inertia J (3, 3) about the COM that is positive semi-definite
+    (a point mass, J = 0, is one), or mass 0 with J = 0 (a massless frame); else ModelError.
+    Returns a note when J breaks the triangle inequality (a principal moment larger than the sum
+    of the other two: no rigid body has it, but many published descriptions do), else None."""
+    e = np.linalg.eigvalsh(J)  # principal moments, ascending
+    tol = INERTIA_TOL * float(np.abs(e).max()) + INERTIA_ABS_TOL
+    if m == 0.0 and float(np.abs(J).max()) <= INERTIA_ABS_TOL:
+        return None
+    given = ", ".join(f"{k}={J[i, j]:g}" for k, i, j in _INERTIA_KEYS)
     if not m > 0:
         raise ModelError(
             f"{where}: mass must be > 0 kg (or 0 with a zero inertia, a massless frame), "
-            f"found {m:g}; fix the robot description"
+            f"found {m:g} with inertia ({given}); fix the robot description"
         )
-    e = np.linalg.eigvalsh(J)  # principal moments, ascending
-    tol = INERTIA_TOL * max(float(np.abs(e).max()), 1e-12)
-    if e[0] < -tol or e[2] > e[0] + e[1] + tol:
-        given = ", ".join(f"{k}={J[i, j]:g}" for k, i, j in _INERTIA_KEYS)
+    moments = [float(f"{x:.4g}") for x in e]
+    if e[0] < -tol:
         raise ModelError(
-            f"{where}: inertia ({given}) has principal moments "
-            f"{[float(f'{x:.4g}') for x in e]} kg m^2; expected >= 0 with each at most the sum "
-            "of the other two (a rigid body); fix the robot description"
+            f"{where}: inertia ({given}) has principal moments {moments} kg m^2; expected all "
+            ">= 0 (positive semi-definite); fix the robot description"
         )
+    if e[2] > e[0] + e[1] + tol:
+        return (
+            f"{where}: inertia principal moments {moments} kg m^2 break the triangle inequality "
+            "(the largest exceeds the sum of the other two)"
+        )
+    return None

@@ -15,7 +15,7 @@ from pathlib import Path
 from ftaudit import ingest
 from ftaudit.records import LogFormat
 
-from .corpus import Case, Error, simulated, write
+from .corpus import Analysis, Case, Error, simulated, write
 
 
 def _cell(text: str) -> Callable[[Path], Path]:
@@ -185,7 +185,8 @@ def cases() -> list[Case]:
         Case("cell-file-fifo", _fifo("bad.toml"), Error(2, "a FIFO"), bad),
         Case("urdf-file-fifo", _fifo("arm.urdf"), Error(4, "a FIFO"), ("--robot", "@arm.urdf")),
         # the recorded URDF: refused with one line (NaN masses were dropped silently, a negative
-        # mass gave 1e63 N m with exit 0, 10 000 links crashed pinocchio with SIGSEGV)
+        # mass gave 1e63 N m with exit 0, 10 000 links crashed pinocchio with SIGSEGV); an inertia
+        # off the triangle inequality is analysed with the inertias called approximate
         Case("urdf-negative-mass", _urdf(_inertial("-1.5")), Error(4, "mass must be > 0 kg")),
         Case("urdf-nan-mass", _urdf(_inertial("nan")), Error(4, "<mass value> must be finite")),
         Case("urdf-inf-mass", _urdf(_inertial("inf")), Error(4, "found 'inf'")),
@@ -197,7 +198,7 @@ def cases() -> list[Case]:
         Case(
             "urdf-inertia-triangle",
             _urdf(_inertial("1.0", ("0.05", "0.01", "0.01", "0", "0", "0"))),
-            Error(4, "at most the sum of the other two"),
+            Analysis(("model.approximate_inertia",)),
         ),
         Case("urdf-10000-links", _urdf(_chain(10_000)), Error(4, "at most 512")),
         Case("urdf-entities", _urdf(_doctype), Error(4, "<!DOCTYPE> or <!ENTITY>")),

@@ -393,7 +393,6 @@ _BODY = "mass=1\ncom=[0,0,0]\ninertia=[1,1,1,0,0,0]\n"
         ("convention = 'standard'\n" + _ROW + _BODY.replace("mass=1", "mass=-1"), "mass"),
         ("convention = 'standard'\n" + _ROW + _BODY.replace("mass=1", "mass=nan"), "found nan"),
         ("convention = 'standard'\n" + _ROW + _BODY.replace("mass=1", "mass='3'"), "a string"),
-        ("convention = 'standard'\n" + _ROW + _BODY.replace("[1,1,1,", "[3,1,1,"), "sum of"),
         ("convention = 'standard'\n" + _ROW.replace("d=0", "d=inf") + _BODY, "joint[1].d"),
         ("convention = 'standard'\napproximate_inertia = 'yes'\n" + _ROW + _BODY, "boolean"),
         ("convention = 'standard'\ngravity = [0, 0, nan]\n" + _ROW + _BODY, "gravity"),
@@ -510,7 +509,6 @@ def _one_joint_urdf(mass: str, inertia: str = "1 1 1 0 0 0", extra: str = "") ->
         ("1e9", "1 1 1 0 0 0", "magnitude <= 100000"),
         ("heavy", "1 1 1 0 0 0", "found 'heavy'"),
         ("1", "-1 1 1 0 0 0", "principal moments [-1.0, 1.0, 1.0]"),
-        ("1", "3 1 1 0 0 0", "at most the sum of the other two"),
         ("1", "1 1 1 2 0 0", "principal moments [-1.0, 1.0, 3.0]"),
         ("1", "nan 1 1 0 0 0", "<inertia ixx>"),
         ("1", "1 1 1 0 0 inf", "<inertia iyz>"),
@@ -523,6 +521,20 @@ def test_urdf_inertials_are_checked(mass: str, inertia: str, what: str) -> None:
         load_robot(RobotSpec(urdf_text=_one_joint_urdf(mass, inertia)))
     msg = str(info.value)
     assert "link 'arm'" in msg and what in msg and "\n" not in msg, msg
+
+
+def test_an_inertia_off_the_triangle_inequality_is_approximate(tmp_path: Path) -> None:
+    """A principal moment above the sum of the other two (no rigid body; common in published
+    URDFs) is loaded but noted: the link is named and the inertias are approximate."""
+    robot = load_robot(RobotSpec(urdf_text=_one_joint_urdf("1", "3 1 1 0 0 0")))
+    assert robot.approximate_inertia
+    assert len(robot.inertia_notes) == 1 and "link 'arm'" in robot.inertia_notes[0]
+    assert "[1.0, 1.0, 3.0]" in robot.inertia_notes[0]
+    plain = load_robot(RobotSpec(urdf_text=_one_joint_urdf("1", "1 1 1 0 0 0")))
+    assert not plain.approximate_inertia and plain.inertia_notes == ()
+    path = tmp_path / "arm.toml"
+    path.write_text("convention = 'standard'\n" + _ROW + _BODY.replace("[1,1,1,", "[3,1,1,"))
+    assert load_robot(RobotSpec(dh_path=path)).approximate_inertia
 
 
 def test_massless_frames_and_point_masses_are_bodies() -> None:
