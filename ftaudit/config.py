@@ -10,6 +10,7 @@ A cell file (all sections optional)::
     ee_frame = "ee"
     locked_joints = { finger_joint1 = 0.0 }
     joint_map = { log_joint_name = "model_joint_name" }
+    description_topic = "/robot_description"   # of several URDFs in the log, the arm's
 
     [robot.payload]
     mass = 1.5                 # kg
@@ -108,6 +109,7 @@ class RobotConfig:
     locked_joints: Mapping[str, float] = field(default_factory=dict)
     joint_map: Mapping[str, str] = field(default_factory=dict)
     payload: PayloadConfig | None = None
+    description_topic: str | None = None  # the log's robot description to use, of several
 
 
 @dataclass(frozen=True)
@@ -264,6 +266,7 @@ SCHEMA = Table(
                 "ee_frame": Text(),
                 "locked_joints": Map(Number(unit="rad or m")),
                 "joint_map": Map(Text()),
+                "description_topic": Text(),
                 "payload": Table(
                     {"mass": Number(ge=0, unit="kg"), "com": Vector(3), "inertia": Vector(6)},
                     required=frozenset({"mass"}),

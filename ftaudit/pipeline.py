@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import importlib
 import importlib.metadata
 import platform
@@ -19,6 +18,7 @@ import numpy as np
 from ftaudit import (
     __version__,
     align,
+    descriptions,
     dynamics,
     events,
     identify,
@@ -28,6 +28,8 @@ from ftaudit import (
     noise,
     observability,
     residuals,
+    sanity,
+    verdicts,
 )
 from ftaudit.config import CellConfig, PayloadConfig, RobotConfig
 from ftaudit.errors import InputError, ModelError
@@ -35,6 +37,7 @@ from ftaudit.events import EventAnalysis
 from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
 from ftaudit.residuals import ChannelFit, Residuals
+from ftaudit.safe_read import sha256_file
 
 SCHEMA = "ftaudit.summary/1"
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
@@ -73,6 +76,8 @@ class Analysis:
     detectability: Detectability
     noise: dict[str, noise.LayoutNoise]
     sweep: dict[str, NoiseSweep]  # detectability versus noise, per layout
+    health: dict[str, sanity.LayoutHealth]  # constant, stuck or saturated channels per layout
+    verdicts: dict[str, verdicts.Verdict]  # whether the log supports each layout's verdicts
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
 
@@ -81,11 +86,7 @@ def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     out = []
     for f in files:
-        h = hashlib.sha256()
-        with f.open("rb") as fh:
-            while block := fh.read(1 << 20):
-                h.update(block)
-        out.append(InputFile(str(f), h.hexdigest(), fmt))
+        out.append(InputFile(str(f), sha256_file(f), fmt))
     return tuple(out)
 
 
@@ -108,8 +109,11 @@ def pick_topic(
     return candidates[0] if candidates else None
 
 
-def robot_spec(cfg: RobotConfig, log: Log, sensor_pose: np.ndarray) -> model.RobotSpec:
-    """The model source: the configured one, else the URDF recorded in the log."""
+def robot_spec(
+    cfg: RobotConfig, log: Log, sensor_pose: np.ndarray, joint_names: tuple[str, ...] = ()
+) -> tuple[model.RobotSpec, list[Finding]]:
+    """The model source: the configured one, else the URDF recorded in the log (the arm's of
+    several, by :func:`descriptions.choose` on the JointState stream's ``joint_names``)."""
     payload = None
     if cfg.payload is not None:
         payload = model.Payload(
@@ -124,13 +128,16 @@ def robot_spec(cfg: RobotConfig, log: Log, sensor_pose: np.ndarray) -> model.Rob
         "sensor_pose": sensor_pose,
     }
     if cfg.name:
-        return model.RobotSpec(name=cfg.name, **common)
+        return model.RobotSpec(name=cfg.name, **common), []
     if cfg.urdf:
-        return model.RobotSpec(urdf_path=cfg.urdf, **common)
+        return model.RobotSpec(urdf_path=cfg.urdf, **common), []
     if cfg.dh:
-        return model.RobotSpec(dh_path=cfg.dh, **common)
-    if log.robot_description:
-        return model.RobotSpec(urdf_text=log.robot_description, **common)
+        return model.RobotSpec(dh_path=cfg.dh, **common), []
+    topic, found = descriptions.choose(
+        log.robot_descriptions, cfg.description_topic, joint_names, cfg.joint_map
+    )
+    if topic is not None:
+        return model.RobotSpec(urdf_text=log.robot_descriptions[topic], **common), found
     if cfg.from_log:
         raise ModelError(
             f"{log.index.path.name} has no /robot_description; pass --robot NAME|FILE.urdf "
@@ -251,7 +258,9 @@ def _analyze(
     base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
 
     t = time.perf_counter()
-    robot = model.load_robot(robot_spec(cfg.robot, log, cfg.base.pose()))
+    spec, found = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
+    findings += found
+    robot = model.load_robot(spec)
     idx = model.map_joints(robot, js.names, cfg.robot.joint_map)
     if robot.approximate_inertia:
         findings.append(
@@ -364,6 +373,15 @@ def _analyze(
         res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection, reference
     )
     findings += f
+    dt = grid.period_ns * 1e-9
+
+    def health_of(name: str, lay: residuals.Layout) -> sanity.LayoutHealth:
+        ranges = cfg.joints.range if name == "joints" else cfg.base.range
+        return sanity.layout_health(name, lay, ev.mask, dt, ranges, reference)
+
+    health = events.per_layout(health_of, layouts)  # the layouts on two threads
+    for h in health.values():
+        findings += h.problems
     seconds["filter"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -444,6 +462,8 @@ def _analyze(
         detectability=det,
         noise=study,
         sweep=sweep,
+        health=health,
+        verdicts=verdicts.layout_verdicts(health),
         findings=tuple(findings),
         stage_seconds=seconds,
     )
@@ -751,7 +771,8 @@ def _detectability_dict(a: Analysis) -> dict[str, Any]:
         for link, per in det.links.items()
         for layout, x in per.items()
     ]
-    out["iso_ts_15066"] = observability.iso_table(det)
+    withheld = {name for name, v in a.verdicts.items() if not v.assessed}
+    out["iso_ts_15066"] = observability.iso_table(det, withheld)
     out["versus_noise"] = {name: _sweep_dict(sw) for name, sw in a.sweep.items()}
     return out
 
@@ -774,6 +795,14 @@ def _sweep_dict(sw: NoiseSweep) -> dict[str, Any]:
             if sw.required_factor is None
             else _floats(sw.required_factor * sw.sigma_sensor),
         },
+    }
+
+
+def _health_dict(h: sanity.LayoutHealth) -> dict[str, Any]:
+    cols = ("channel", "samples", "constant", "stuck_s", "saturated_share")
+    return {
+        "checked": "valid samples outside events",
+        **{f"{c}s" if c == "channel" else c: [getattr(x, c) for x in h.channels] for c in cols},
     }
 
 
@@ -857,6 +886,8 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
         "noise": {name: _noise_dict(s) for name, s in a.noise.items()},
         "observability": _observability_dict(a),
         "detectability": _detectability_dict(a),
+        "verdicts": {name: v.as_dict() for name, v in a.verdicts.items()},
+        "sensor_health": {name: _health_dict(h) for name, h in a.health.items()},
         "findings": [f.as_dict() for f in a.findings],
         "config": a.config.as_dict(),
         "versions": versions(),

@@ -58,7 +58,7 @@ class Case:
     name: str
     make: Callable[[Path], Path]
     outcome: Outcome
-    args: tuple[str, ...] = ()  # "@cell": the saturation cell file; "@NAME": folder/NAME
+    args: tuple[str, ...] = ()  # "@cell", "@gripper-cell": those cell files; "@NAME": folder/NAME
     skip: str = ""  # why this case cannot run here (empty: it runs)
 
 
@@ -740,7 +740,7 @@ def cases() -> list[Case]:
         Case(
             "saturated-wrench",
             _with_base("sat.bag", LogFormat.ROS1_BAG, _saturate),
-            Analysis(("noise.base.saturated",)),
+            Analysis(("noise.base.saturated", "sensors.base.saturated")),
             ("-c", "@cell"),
         ),
         # message content
@@ -811,8 +811,11 @@ def make_case(case: Case, root: Path) -> tuple[Path, list[str]]:
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
     path = case.make(folder)
+    from .corpus_sanity import _gripper_cell
+
+    cells = {"@cell": _saturation_cell, "@gripper-cell": _gripper_cell}
     args = [
-        _saturation_cell(folder) if a == "@cell" else str(folder / a[1:]) if a[:1] == "@" else a
+        cells[a](folder) if a in cells else str(folder / a[1:]) if a[:1] == "@" else a
         for a in case.args
     ]
     return path, args

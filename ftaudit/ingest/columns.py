@@ -4,17 +4,21 @@ A collector receives ``(log_ns, message)`` pairs, where ``message`` is a rosbags
 (ROS 1 and ROS 2 decode to the same field names: ``header.stamp.sec``/``nanosec``), writes the
 numbers into preallocated arrays that grow geometrically, and keeps nothing per message.
 ``finish`` returns the project's record and the findings it made (length mismatches, frame
-changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic.
+changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic. A message whose log
+time is negative or past 2^63 ns (no int64 holds it) is dropped and counted per topic
+(``ingest.time_out_of_range``), whichever reader hands it over.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ftaudit.errors import InputError
 from ftaudit.records import Finding, JointStream, Severity, WrenchStream
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -24,6 +28,7 @@ STRING = "std_msgs/msg/String"
 DECODED_TYPES = frozenset({JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING})
 
 _FIELDS = ("position", "velocity", "effort")
+INT64_MAX = 2**63 - 1  # the latest log time (ns) an int64 column holds
 
 
 @dataclass(frozen=True)
@@ -297,8 +302,9 @@ class Collectors:
     def __init__(self) -> None:
         self.joints: dict[str, JointCollector] = {}
         self.wrenches: dict[str, WrenchCollector] = {}
-        self.description: tuple[int, str] | None = None
+        self.descriptions: dict[str, tuple[int, str]] = {}  # topic: the latest URDF text
         self.undecodable: dict[str, tuple[int, int, str]] = {}  # topic: count, first log ns, why
+        self.out_of_range: dict[str, tuple[int, int]] = {}  # topic: count, lowest log ns
 
     def sink(self, topic: str, msgtype: str, capacity: int = 0) -> Callable[[int, Any], None]:
         """Return ``add(log_ns, msg)`` for a topic of a decoded type (an :class:`Undecodable`
@@ -313,10 +319,17 @@ class Collectors:
                 self.wrenches[topic] = WrenchCollector(topic, msgtype == WRENCH_STAMPED, capacity)
             add = self.wrenches[topic].add
         else:
-            add = self._add_description
+
+            def add(log_ns: int, msg: Any) -> None:
+                latest = self.descriptions.get(topic)
+                if latest is None or log_ns >= latest[0]:
+                    self.descriptions[topic] = (log_ns, msg.data)
 
         def added(log_ns: int, msg: Any) -> None:
-            if isinstance(msg, Undecodable):
+            if not 0 <= log_ns <= INT64_MAX:
+                n, low = self.out_of_range.get(topic, (0, log_ns))
+                self.out_of_range[topic] = (n + 1, min(low, log_ns))
+            elif isinstance(msg, Undecodable):
                 n, first, why = self.undecodable.get(topic, (0, log_ns, msg.reason))
                 self.undecodable[topic] = (n + 1, min(first, log_ns), why)
             else:
@@ -332,14 +345,27 @@ class Collectors:
             return self.wrenches.get(topic)
         return None
 
-    def _add_description(self, log_ns: int, msg: Any) -> None:
-        if self.description is None or log_ns >= self.description[0]:
-            self.description = (log_ns, msg.data)
+    def check_times(self, path: Path) -> None:
+        """InputError when every joint state and wrench was dropped for its log time (a
+        recorder clock gone wrong), which no analysis can use."""
+        streams = [*self.joints.values(), *self.wrenches.values()]
+        if not self.out_of_range or any(s.n for s in streams):
+            return
+        dropped = sum(n for t, (n, _) in self.out_of_range.items() if not is_description_topic(t))
+        if not dropped:
+            return
+        low = min(low for _, low in self.out_of_range.values())
+        raise InputError(
+            f"cannot read {str(path)!r}: every joint state and wrench ({dropped}) has a log time "
+            f"outside 0 to 2^63 ns (the lowest {low} ns); the recorder's clock was wrong: "
+            "rewrite the log times (from the header stamps, say) and analyse the copy"
+        )
 
     def finish(
         self,
-    ) -> tuple[dict[str, JointStream], dict[str, WrenchStream], str | None, list[Finding]]:
-        """Build all streams; returns joints, wrenches, robot description, findings."""
+    ) -> tuple[dict[str, JointStream], dict[str, WrenchStream], dict[str, str], list[Finding]]:
+        """Build all streams; returns joints, wrenches, robot descriptions by topic (the latest
+        message of each), findings."""
         findings: list[Finding] = []
         joints = {}
         for topic, jc in self.joints.items():
@@ -349,7 +375,7 @@ class Collectors:
         for topic, wc in self.wrenches.items():
             wrenches[topic], found = wc.finish()
             findings += found
-        description = self.description[1] if self.description else None
+        descriptions = {topic: text for topic, (_, text) in sorted(self.descriptions.items())}
         for topic, (n, first, why) in self.undecodable.items():
             findings.append(
                 Finding(
@@ -359,4 +385,18 @@ class Collectors:
                     f"first at log time {first} ns); the topic's other messages are read",
                 )
             )
-        return joints, wrenches, description, findings
+        for topic, (n, low) in sorted(self.out_of_range.items()):  # the readers' orders differ
+            findings.append(time_finding(topic, n, low))
+        return joints, wrenches, descriptions, findings
+
+
+def time_finding(topic: str, count: int, low: int) -> Finding:
+    """``ingest.time_out_of_range``: messages of ``topic`` whose log times are negative or past
+    2^63 ns (the year 2262), which no recorder's clock gives, were dropped."""
+    return Finding(
+        "ingest.time_out_of_range",
+        Severity.WARNING,
+        f"topic {topic!r}: {count} message(s) with a log time outside 0 to 2^63 ns (the lowest "
+        f"{low} ns; a clock gone wrong or damaged records) dropped; the topic's other messages "
+        "are read",
+    )
