@@ -34,8 +34,11 @@ import enum
 import functools
 import importlib.metadata
 import math
+import os
 import re
+import tempfile
 import tomllib
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -47,6 +50,19 @@ import numpy as np
 import pinocchio as pin
 
 from ftaudit.errors import ModelError
+from ftaudit.safe_read import read_text
+from ftaudit.urdf_check import (
+    MAX_INERTIA,
+    MAX_LENGTH_M,
+    MAX_MASS_KG,
+    MAX_URDF_BYTES,
+    MAX_URDF_ELEMENTS,
+    check_body,
+    check_inertial,
+    check_joint,
+    parse_urdf,
+)
+from ftaudit.validation import Choice, Flag, Invalid, Number, Rows, Table, Text, Vector, check
 
 __all__ = [
     "ModelSource",
@@ -112,7 +128,9 @@ class RobotModel:
     """A loaded robot: joints in model (q) order, EE frame, sensor pose and the pinocchio model.
 
     ``pin_model`` is a fixed-base ``pinocchio.Model`` with locked joints removed and the payload
-    merged into the EE's parent body; only ``model`` and ``dynamics`` touch it.
+    merged into the EE's parent body; only ``model`` and ``dynamics`` touch it. ``inertia_notes``
+    names the URDF links whose inertia breaks the triangle inequality (then
+    ``approximate_inertia`` is set).
     """
 
     name: str
@@ -123,6 +141,7 @@ class RobotModel:
     sensor_pose: np.ndarray
     urdf: str | None
     pin_model: Any = field(repr=False, compare=False)
+    inertia_notes: tuple[str, ...] = ()  # bodies whose inertia is not a rigid body's
 
     @property
     def dof(self) -> int:
@@ -168,7 +187,7 @@ def _builtin_joint_sets() -> dict[tuple[str, ...], str]:
             path = _package_file(b.urdf.removeprefix("ftaudit:"))
         else:
             path = _erd_robots_dir() / b.urdf
-        m = _model_from_urdf(_read_text(path, "URDF"), path.name)
+        m, _ = _model_from_urdf(_read_text(path, "URDF"), path.name)
         out.setdefault(tuple(m.names[1:]), name)
     return out
 
@@ -219,23 +238,27 @@ def _erd_robots_dir() -> Path:
     )
 
 
-def load_robot(spec: RobotSpec) -> RobotModel:
-    """Build the fixed-base model a spec asks for: source, locked joints, EE, payload, pose."""
-    given = {
-        k: getattr(spec, k)
-        for k in ("name", "urdf_path", "urdf_text", "dh_path")
-        if getattr(spec, k) is not None
-    }
-    if len(given) != 1:
-        raise ModelError(
-            "a robot spec needs exactly one of name, urdf_path, urdf_text, dh_path; "
-            f"got {sorted(given) or 'none'}"
-        )
-    sensor_pose = _check_pose(spec.sensor_pose)
+@dataclass(frozen=True)
+class _Source:
+    """The model a spec names, before locking, EE and payload."""
+
+    source: ModelSource
+    model: Any
+    name: str
+    urdf: str | None
+    locked: Mapping[str, float]
+    default_ee: str | None
+    approximate: bool
+    notes: tuple[str, ...]
+
+
+def _source_model(spec: RobotSpec) -> _Source:
+    """Build the model of a spec's one source, with its default locked joints and EE frame."""
     locked: dict[str, float] = {}
     default_ee: str | None = None
     approximate = False
     urdf: str | None = None
+    notes: tuple[str, ...] = ()
     if spec.name is not None:
         source = ModelSource.BUILTIN
         builtin = _BUILTINS.get(spec.name)
@@ -249,7 +272,7 @@ def load_robot(spec: RobotSpec) -> RobotModel:
         else:
             path = _erd_robots_dir() / builtin.urdf
         urdf = _read_text(path, "URDF")
-        model = _model_from_urdf(urdf, path.name)
+        model, notes = _model_from_urdf(urdf, path.name)
         name = spec.name
         locked.update(builtin.locked)
         default_ee = builtin.ee_frame
@@ -258,12 +281,12 @@ def load_robot(spec: RobotSpec) -> RobotModel:
         source = ModelSource.URDF
         path = Path(spec.urdf_path)
         urdf = _read_text(path, "URDF")
-        model = _model_from_urdf(urdf, path.name)
+        model, notes = _model_from_urdf(urdf, path.name)
         name = model.name or path.stem
     elif spec.urdf_text is not None:
         source = ModelSource.LOG
         urdf = spec.urdf_text
-        model = _model_from_urdf(urdf, "the URDF text (robot_description)")
+        model, notes = _model_from_urdf(urdf, "the URDF text (robot_description)")
         name = model.name or "robot"
     else:
         assert spec.dh_path is not None
@@ -276,29 +299,49 @@ def load_robot(spec: RobotSpec) -> RobotModel:
             # gets that built-in's defaults: its locked fingers and its EE frame.
             locked.update(_BUILTINS[twin].locked)
             default_ee = _BUILTINS[twin].ee_frame
+    return _Source(source, model, name, urdf, locked, default_ee, approximate, notes)
 
+
+def load_robot(spec: RobotSpec) -> RobotModel:
+    """Build the fixed-base model a spec asks for: source, locked joints, EE, payload, pose."""
+    given = {
+        k: getattr(spec, k)
+        for k in ("name", "urdf_path", "urdf_text", "dh_path")
+        if getattr(spec, k) is not None
+    }
+    if len(given) != 1:
+        raise ModelError(
+            "a robot spec needs exactly one of name, urdf_path, urdf_text, dh_path; "
+            f"got {sorted(given) or 'none'}"
+        )
+    sensor_pose = _check_pose(spec.sensor_pose)
+    src = _source_model(spec)
+    model, name, urdf = src.model, src.name, src.urdf
+    locked = dict(src.locked)
     locked.update({str(k): float(v) for k, v in spec.locked_joints.items()})
     if locked:
         model = _lock_joints(model, locked, name)
     _check_joints(model, name)
-    ee = spec.ee_frame or default_ee or _default_ee(model)
+    ee = spec.ee_frame or src.default_ee or _default_ee(model)
     ee_id = _frame_id(model, ee, name)
     if spec.payload is not None:
         _add_payload(model, ee_id, spec.payload, name)
     approximate = (
-        approximate
+        src.approximate
+        or bool(src.notes)
         or _placeholder_inertias(model)
         or (urdf is not None and APPROXIMATE_MARKER in urdf)
     )
     return RobotModel(
         name=name,
-        source=source,
+        source=src.source,
         joint_names=tuple(model.names[1:]),
         ee_frame=ee,
         approximate_inertia=approximate,
         sensor_pose=sensor_pose,
         urdf=urdf,
         pin_model=model,
+        inertia_notes=src.notes,
     )
 
 
@@ -393,53 +436,51 @@ def middle_link_frame(robot: RobotModel) -> str:
 
 
 def _read_text(path: Path, what: str) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError as err:
-        raise ModelError(f"{what} file '{path}' does not exist") from err
-    except (OSError, UnicodeDecodeError) as err:
-        raise ModelError(f"cannot read {what} file '{path}': {err}") from err
+    if not path.exists():
+        raise ModelError(f"{what} file '{path}' does not exist")
+    return read_text(path, f"{what} file", limit=MAX_URDF_BYTES, error=ModelError)
 
 
-def _model_from_urdf(text: str, origin: str) -> Any:
-    """Check a URDF's structure (for a useful message), then let pinocchio build it."""
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as err:
-        raise ModelError(f"{origin} is not valid XML: {err}") from err
-    if root.tag != "robot":
-        raise ModelError(f"{origin} is not a URDF: root element is <{root.tag}>, not <robot>")
+def _model_from_urdf(text: str, origin: str) -> tuple[Any, tuple[str, ...]]:
+    """Check a URDF's structure and values (for a useful message), then let pinocchio build it.
+    Returns the model and the notes on its inertias (urdf_check.check_inertial)."""
+    root = parse_urdf(text, origin)
     links = {link.get("name") for link in root.findall("link")}
     if not links:
         raise ModelError(f"{origin} has no <link> elements")
+    notes = tuple(n for link in root.findall("link") if (n := check_inertial(link, origin)))
     for joint in root.findall("joint"):
-        jname, jtype = joint.get("name"), joint.get("type")
-        parent, child = joint.find("parent"), joint.find("child")
-        if parent is None or child is None:
-            raise ModelError(f"{origin}: joint '{jname}' lacks a <parent> or <child> element")
-        for end in (parent.get("link"), child.get("link")):
-            if end not in links:
-                raise ModelError(f"{origin}: joint '{jname}' refers to unknown link '{end}'")
-        if jtype in ("floating", "planar"):
-            raise ModelError(
-                f"{origin}: joint '{jname}' is {jtype}; ftaudit models fixed-base arms only, "
-                "remove the joint (or the mobile base) from the URDF"
-            )
-        if jtype == "continuous":
-            joint.set("type", "revolute")
-            limit = joint.find("limit")
-            if limit is None:
-                limit = ET.SubElement(joint, "limit", {"effort": "0", "velocity": "0"})
-            limit.set("lower", "-1e9")  # a continuous joint has no position limits
-            limit.set("upper", "1e9")
-        elif jtype in ("revolute", "prismatic") and joint.find("limit") is None:
-            raise ModelError(f"{origin}: {jtype} joint '{jname}' has no <limit> element")
-        elif jtype not in ("revolute", "prismatic", "fixed"):
-            raise ModelError(f"{origin}: joint '{jname}' has unknown type '{jtype}'")
-    try:
-        return pin.buildModelFromXML(ET.tostring(root, encoding="unicode"))
-    except (ValueError, RuntimeError) as err:
-        raise ModelError(f"{origin}: pinocchio cannot build a model from it: {err}") from err
+        check_joint(joint, links, origin)
+    return _build_from_xml(ET.tostring(root, encoding="unicode"), origin), notes
+
+
+def _build_from_xml(xml: str, origin: str) -> Any:
+    """pinocchio's model of a checked URDF; anything urdfdom prints on stderr (its errors and
+    warnings go there, not to an exception) or warns in Python is a ModelError."""
+    failed: Exception | None = None
+    with tempfile.TemporaryFile() as err_file, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        saved = os.dup(2)
+        try:
+            os.dup2(err_file.fileno(), 2)
+            model = pin.buildModelFromXML(xml)
+        except (ValueError, RuntimeError) as err:
+            failed = err
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        err_file.seek(0)
+        printed = err_file.read(4096).decode("utf-8", errors="replace")
+    said = [ln.strip() for ln in printed.splitlines() if ln.strip() and not ln.startswith(" ")]
+    said += [f"{w.category.__name__}: {w.message}" for w in caught]
+    if said:
+        more = f" (and {len(said) - 1} more)" if len(said) > 1 else ""
+        raise ModelError(
+            f"{origin}: the URDF parser reported {said[0][:200]!r}{more}; fix the robot description"
+        ) from failed
+    if failed is not None:
+        raise ModelError(f"{origin}: pinocchio cannot build a model from it: {failed}") from failed
+    return model
 
 
 # --------------------------------------------------------------------------------------------
@@ -485,131 +526,126 @@ def load_dh_table(path: Path) -> tuple[Any, str, str, bool]:
     fname = path.name
     text = _read_text(path, "DH table")
     try:
-        table = tomllib.loads(text)
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ModelError(f"DH table '{fname}' is not valid TOML: {err}") from err
+    except RecursionError as err:
+        raise ModelError(f"DH table '{fname}' nests arrays too deeply to parse") from err
 
     def bad(msg: str) -> ModelError:
         return ModelError(f"DH table '{fname}': {msg}")
 
-    convention = table.get("convention")
-    if convention not in ("standard", "modified"):
-        raise bad(f'\'convention\' must be "standard" or "modified", found {convention!r}')
-    rows = table.get("joint")
-    if not isinstance(rows, list) or not rows:
-        raise bad("no [[joint]] rows; each row needs d, theta, a, alpha, type, mass, com, inertia")
-    name = str(table.get("name", path.stem))
+    table = check(raw, _DH_SCHEMA, bad)
+    name = table.get("name", path.stem)
     model = pin.Model()
     model.name = name
-    gravity = _vector(table.get("gravity", [0.0, 0.0, -GRAVITY]), 3, "gravity", bad)
-    model.gravity = pin.Motion(gravity, np.zeros(3))
-
+    model.gravity = pin.Motion(np.array(table.get("gravity", (0.0, 0.0, -GRAVITY))), np.zeros(3))
     parent = 0
     prev = pin.SE3.Identity()  # standard DH: frame i-1 relative to the parent joint's frame
-    for i, row in enumerate(rows, start=1):
-        where = f"joint row {i}"
-        if not isinstance(row, dict):
-            raise bad(f"{where} is not a table")
-        jname = str(row.get("name", f"joint_{i}"))
-        jtype = row.get("type")
-        if jtype not in ("revolute", "prismatic"):
-            raise bad(
-                f'{where} (\'{jname}\'): type must be "revolute" or "prismatic", found {jtype!r}'
-            )
-        d, theta, a, alpha = (
-            _angle(row, k, f"{where} ('{jname}')", bad) for k in ("d", "theta", "a", "alpha")
-        )
-        mass = _angle(row, "mass", f"{where} ('{jname}')", bad)
-        if mass < 0:
-            raise bad(f"{where} ('{jname}'): mass must be >= 0, found {mass}")
-        com = _vector(row.get("com"), 3, f"{where} ('{jname}') com", bad)
-        ixx, iyy, izz, ixy, ixz, iyz = _vector(
-            row.get("inertia"), 6, f"{where} ('{jname}') inertia", bad
-        )
-        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        if np.linalg.eigvalsh(inertia).min() < -1e-12:
-            raise bad(f"{where} ('{jname}'): inertia is not positive semi-definite")
-        body = pin.Inertia(mass, com, inertia)
-        rz = pin.SE3(_rot("z", theta), np.zeros(3))
-        tz = pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
-        tx = pin.SE3(np.eye(3), np.array([a, 0.0, 0.0]))
-        rx = pin.SE3(_rot("x", alpha), np.zeros(3))
-        if convention == "standard":
-            placement = prev  # joint i turns about z_{i-1}
-            link = rz * tz * tx * rx  # DH frame i in joint i's frame
-        else:
-            placement = rx * tx * rz * tz  # joint i's frame = DH frame i
-            link = pin.SE3.Identity()
-        jmodel = pin.JointModelRZ() if jtype == "revolute" else pin.JointModelPZ()
-        limits = [
-            _angle(row, k, f"{where} ('{jname}')", bad, default)
-            for k, default in (("effort", 0.0), ("velocity", 0.0), ("lower", -1e9), ("upper", 1e9))
-        ]
-        try:
-            jid = model.addJoint(
-                parent,
-                jmodel,
-                placement,
-                jname,
-                np.array([limits[0]]),
-                np.array([limits[1]]),
-                np.array([limits[2]]),
-                np.array([limits[3]]),
-            )
-            model.appendBodyToJoint(jid, link.act(body), pin.SE3.Identity())
-            model.addJointFrame(jid, -1)
-            model.addBodyFrame(str(row.get("link", f"link_{i}")), jid, link, -1)
-        except (ValueError, RuntimeError) as err:
-            raise bad(f"{where} ('{jname}'): pinocchio rejected it: {err}") from err
-        parent, prev = jid, link
-
+    approximate = table.get("approximate_inertia", False)
+    for i, row in enumerate(table["joint"], start=1):
+        parent, prev, note = _add_dh_joint(model, parent, prev, i, row, table["convention"], bad)
+        approximate = approximate or note is not None
     tool = table.get("tool", {})
-    if not isinstance(tool, dict):
-        raise bad("[tool] must be a table with name, xyz, rpy")
-    xyz = _vector(tool.get("xyz", [0.0, 0.0, 0.0]), 3, "tool xyz", bad)
-    rpy = _vector(tool.get("rpy", [0.0, 0.0, 0.0]), 3, "tool rpy", bad)
-    tool_name = str(tool.get("name", "tool"))
+    tool_name = tool.get("name", "tool")
+    xyz, rpy = (np.array(tool.get(k, (0.0, 0.0, 0.0))) for k in ("xyz", "rpy"))
     tool_pose = prev * pin.SE3(pin.rpy.rpyToMatrix(*rpy), xyz)
     try:
         model.addFrame(pin.Frame(tool_name, parent, tool_pose, pin.FrameType.OP_FRAME))
     except (ValueError, RuntimeError) as err:
         raise bad(f"tool frame '{tool_name}': pinocchio rejected it: {err}") from err
-    return model, name, tool_name, bool(table.get("approximate_inertia", False))
+    return model, name, tool_name, approximate
 
 
-def _angle(
-    row: dict[str, Any], key: str, where: str, bad: Any, default: float | None = None
-) -> float:
-    """A number, or a "[-][k*]pi[/m]" string."""
-    value = row.get(key, default)
-    if value is None:
-        raise bad(f"{where}: missing '{key}'")
-    if isinstance(value, bool):
-        raise bad(f"{where}: '{key}' must be a number, found {value!r}")
-    number: float | None = None
-    if isinstance(value, int | float):
-        number = float(value)
-    elif isinstance(value, str):
-        try:
-            number = float(value)
-        except ValueError:
-            m = _PI_EXPR.match(value)
-            if m and float(m.group(3) or 1.0) != 0:
-                sign = -1.0 if m.group(1) == "-" else 1.0
-                number = sign * float(m.group(2) or 1.0) * math.pi / float(m.group(3) or 1.0)
-    if number is not None and math.isfinite(number):
-        return number
-    raise bad(f"{where}: '{key}' must be a number or like \"-pi/2\", found {value!r}")
-
-
-def _vector(value: Any, n: int, what: str, bad: Any) -> np.ndarray:
+def _add_dh_joint(
+    model: Any, parent: int, prev: Any, i: int, row: dict[str, Any], convention: str, bad: Any
+) -> tuple[int, Any, str | None]:
+    """Add DH row i (checked) to the model: joint i on ``parent`` and link i's body and frame.
+    Returns the new joint id, DH frame i in it (the next row's ``prev``) and the body's note
+    (urdf_check.check_body)."""
+    jname = row.get("name", f"joint_{i}")
+    where = f"joint[{i}] ('{jname}')"
+    ixx, iyy, izz, ixy, ixz, iyz = row["inertia"]
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        arr = np.empty(0)
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
-        raise bad(f"{what} must be a list of {n} finite numbers, found {value!r}")
-    return arr
+        note = check_body(row["mass"], inertia, where)
+    except ModelError as err:
+        raise bad(str(err).removesuffix("; fix the robot description")) from None
+    body = pin.Inertia(row["mass"], np.array(row["com"]), inertia)
+    d, theta, a, alpha = (row[k] for k in ("d", "theta", "a", "alpha"))
+    rz = pin.SE3(_rot("z", theta), np.zeros(3))
+    tz = pin.SE3(np.eye(3), np.array([0.0, 0.0, d]))
+    tx = pin.SE3(np.eye(3), np.array([a, 0.0, 0.0]))
+    rx = pin.SE3(_rot("x", alpha), np.zeros(3))
+    if convention == "standard":
+        placement = prev  # joint i turns about z_{i-1}
+        link = rz * tz * tx * rx  # DH frame i in joint i's frame
+    else:
+        placement = rx * tx * rz * tz  # joint i's frame = DH frame i
+        link = pin.SE3.Identity()
+    jmodel = pin.JointModelRZ() if row["type"] == "revolute" else pin.JointModelPZ()
+    limits = [
+        np.array([row.get(k, default)])
+        for k, default in (("effort", 0.0), ("velocity", 0.0), ("lower", -1e9), ("upper", 1e9))
+    ]
+    try:
+        jid = model.addJoint(parent, jmodel, placement, jname, *limits)
+        model.appendBodyToJoint(jid, link.act(body), pin.SE3.Identity())
+        model.addJointFrame(jid, -1)
+        model.addBodyFrame(row.get("link", f"link_{i}"), jid, link, -1)
+    except (ValueError, RuntimeError) as err:
+        raise bad(f"{where}: pinocchio rejected it: {err}") from err
+    return jid, link, note
+
+
+class _Angle:
+    """A finite angle or length: a number, or a "[-][k*]pi[/m]" string."""
+
+    expected = 'a finite number or like "-pi/2"'
+
+    def convert(self, value: Any) -> float:
+        number: float | None = None
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            number = float(value) if abs(value) <= 1e300 else None
+        elif isinstance(value, str) and len(value) <= 40:
+            try:
+                number = float(value)
+            except ValueError:
+                m = _PI_EXPR.match(value)
+                if m and float(m.group(3) or 1.0) != 0:
+                    sign = -1.0 if m.group(1) == "-" else 1.0
+                    number = sign * float(m.group(2) or 1.0) * math.pi / float(m.group(3) or 1.0)
+        if number is None or not math.isfinite(number):
+            raise Invalid(self.expected)
+        return number
+
+
+_ANGLE = _Angle()
+_DH_ROW = Table(
+    {
+        "name": Text(),
+        "link": Text(),
+        "type": Choice(("revolute", "prismatic")),
+        **{k: _ANGLE for k in ("d", "theta", "a", "alpha", "lower", "upper")},
+        "effort": Number(ge=0),
+        "velocity": Number(ge=0),
+        "mass": Number(ge=0, le=MAX_MASS_KG, unit="kg"),
+        "com": Vector(3, Number(ge=-MAX_LENGTH_M, le=MAX_LENGTH_M)),
+        "inertia": Vector(6, Number(ge=-MAX_INERTIA, le=MAX_INERTIA)),
+    },
+    required=frozenset({"type", "d", "theta", "a", "alpha", "mass", "com", "inertia"}),
+)
+_DH_SCHEMA = Table(
+    {
+        "name": Text(),
+        "convention": Choice(("standard", "modified")),
+        "gravity": Vector(3),
+        "approximate_inertia": Flag(),
+        "joint": Rows(_DH_ROW, MAX_URDF_ELEMENTS),
+        "tool": Table({"name": Text(), "xyz": Vector(3), "rpy": Vector(3)}),
+    },
+    required=frozenset({"convention", "joint"}),
+)
 
 
 def _rot(axis: str, angle: float) -> np.ndarray:

@@ -58,7 +58,7 @@ class Case:
     name: str
     make: Callable[[Path], Path]
     outcome: Outcome
-    args: tuple[str, ...] = ()
+    args: tuple[str, ...] = ()  # "@cell", "@gripper-cell": those cell files; "@NAME": folder/NAME
     skip: str = ""  # why this case cannot run here (empty: it runs)
 
 
@@ -814,7 +814,10 @@ def make_case(case: Case, root: Path) -> tuple[Path, list[str]]:
     from .corpus_sanity import _gripper_cell
 
     cells = {"@cell": _saturation_cell, "@gripper-cell": _gripper_cell}
-    args = [cells[a](folder) if a in cells else a for a in case.args]
+    args = [
+        cells[a](folder) if a in cells else str(folder / a[1:]) if a[:1] == "@" else a
+        for a in case.args
+    ]
     return path, args
 
 
