@@ -15,20 +15,19 @@ Whenever the log has more than one, a warning finding names the one used and the
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 
+from ftaudit import urdf_check
 from ftaudit.errors import ConfigError, ModelError
 from ftaudit.records import DESCRIPTION_TOPIC, Finding, Severity
 
 
 def movable_joints(urdf: str) -> frozenset[str] | None:
-    """The names of a URDF's non-fixed joints (None when the text is not a URDF)."""
+    """The names of a URDF's non-fixed joints (None when the text is not a URDF ftaudit reads:
+    not XML, not a robot, too large, or with a DTD; the model stage says why if it is used)."""
     try:
-        root = ET.fromstring(urdf)
-    except ET.ParseError:
-        return None
-    if root.tag != "robot":
+        root = urdf_check.parse_urdf(urdf, "robot description")
+    except ModelError:
         return None
     return frozenset(
         str(j.get("name"))

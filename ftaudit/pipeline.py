@@ -267,8 +267,10 @@ def _analyze(
             Finding(
                 "model.approximate_inertia",
                 Severity.WARNING,
-                f"robot '{robot.name}' uses approximate link inertias; expected torques and base "
-                "wrench carry model error; give measured inertias (URDF or DH file) for real cells",
+                f"robot '{robot.name}' uses approximate link inertias"
+                + (f" ({'; '.join(robot.inertia_notes)})" if robot.inertia_notes else "")
+                + "; expected torques and base wrench carry model error; give measured inertias "
+                "(URDF or DH file) for real cells",
             )
         )
     seconds["model"] = time.perf_counter() - t
