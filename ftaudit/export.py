@@ -35,12 +35,13 @@ invalid samples are not published.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import tempfile
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
 from pathlib import Path
@@ -225,7 +226,12 @@ class OutputSet:
         self._digests.clear()
 
     def commit(self) -> list[Path]:
-        """Rename the staged files into place, drop stale outputs, record the manifest."""
+        """Rename the staged files into place, drop stale outputs, record the manifest; under
+        the folder's lock, so that two runs committing into one folder at once do not mix."""
+        with _folder_lock(self.folder):
+            return self._commit()
+
+    def _commit(self) -> list[Path]:
         old = self._manifest()
         files = {
             name: self._digests.get(name) or _sha256(tmp) for name, tmp in self._staged.items()
@@ -259,6 +265,23 @@ class OutputSet:
     def __exit__(self, kind: object, err: object, tb: object) -> None:
         if kind is not None:
             self.discard()
+
+
+LOCK = ".ftaudit-outputs.lock"  # held while a run commits into the folder
+
+
+@contextlib.contextmanager
+def _folder_lock(folder: Path) -> Iterator[None]:
+    """An exclusive flock on ``folder/LOCK`` (never through a symlink) while the block runs."""
+    try:
+        fd = os.open(folder / LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+    except OSError as err:
+        raise ReportError(f"cannot lock '{folder / LOCK}': {err.strerror or err}") from err
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
 
 
 def _umask() -> int:

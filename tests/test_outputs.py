@@ -264,3 +264,43 @@ def test_output_inside_a_rosbag2_log_is_refused(bag, where):
         assert r.exit_code == 2, r.output
         assert r.stderr.count("\n") == 1 and "inside the input log" in r.stderr
         assert _tree(bag) == before
+
+
+def test_a_commit_waits_for_another_in_the_same_folder(tmp_path):
+    """While one run holds the folder's lock (its commit), another's commit waits; once the
+    lock is released it lands whole."""
+    import threading
+
+    folder = tmp_path / "out"
+    done = threading.Event()
+    outputs = export.OutputSet(folder)
+    outputs.stage("a.txt", lambda p: export.write_text(p, "second run\n"))
+
+    def commit() -> None:
+        outputs.commit()
+        done.set()
+
+    with export._folder_lock(folder):
+        worker = threading.Thread(target=commit)
+        worker.start()
+        assert not done.wait(0.5)  # blocked behind the held lock
+        assert not (folder / "a.txt").exists()
+    worker.join(10)
+    assert done.is_set() and (folder / "a.txt").read_text() == "second run\n"
+
+
+def test_two_runs_into_one_folder_at_once(log, tmp_path):
+    """Two processes analysing into one -o at the same time: both succeed and the folder holds
+    one run's files whole, each with the sha256 its manifest records."""
+    import hashlib
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", "from ftaudit.cli import main; main()", "analyze", str(log),
+           "-o", str(out), "-q", "--no-report"]  # fmt: skip
+    procs = [subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    errs = [p.communicate(timeout=600)[1] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], errs
+    manifest = json.loads((out / export.MANIFEST).read_text())["files"]
+    assert {"summary.json", "residuals.parquet"} <= set(manifest)
+    for name, digest in manifest.items():
+        assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest, name
