@@ -24,6 +24,7 @@ import typer
 
 from ftaudit import __version__
 from ftaudit.errors import ConfigError, FtauditError
+from ftaudit.text import printable
 
 app = typer.Typer(
     name="ftaudit",
@@ -44,6 +45,12 @@ RobotOption = Annotated[
 ]
 
 
+def _echo(line: str, err: bool = False) -> None:
+    """Print one line of text (not JSON) with the control characters of names from a log or a
+    cell file (a topic named with a terminal escape) shown escaped, never sent raw."""
+    typer.echo(printable(line), err=err)
+
+
 def _guard(fn: F) -> F:
     """Known errors become one line on stderr and the error class's exit code."""
 
@@ -52,10 +59,10 @@ def _guard(fn: F) -> F:
         try:
             return fn(*args, **kwargs)
         except FtauditError as err:
-            typer.echo(f"ftaudit: error: {err}", err=True)
+            _echo(f"ftaudit: error: {err}", err=True)
             raise typer.Exit(err.exit_code) from None
         except KeyboardInterrupt:
-            typer.echo("ftaudit: interrupted; earlier outputs are left as they were", err=True)
+            _echo("ftaudit: interrupted; earlier outputs are left as they were", err=True)
             raise typer.Exit(INTERRUPTED) from None
 
     return wrapper  # type: ignore[return-value]
@@ -69,6 +76,7 @@ def _progress(quiet: bool, steps: int) -> Iterator[Callable[[str], None]]:
         yield lambda _msg: None
         return
     from rich.console import Console
+    from rich.markup import escape
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     bar = Progress(
@@ -87,7 +95,7 @@ def _progress(quiet: bool, steps: int) -> Iterator[Callable[[str], None]]:
         if started:
             bar.advance(task)
         started = True
-        bar.update(task, description=msg[:44])
+        bar.update(task, description=escape(printable(msg)[:44]))  # a name's "[red]" as text
 
     with bar:
         yield say
@@ -121,16 +129,16 @@ def inspect(
         return
     if quiet:
         return
-    typer.echo(f"{log}  format: {index.format.value}  duration: {info['duration_s']:.3f} s")
-    width = max([len(n) for n in index.topics] + [5])
-    typer.echo(f"{'topic':<{width}}  {'type':<36} {'count':>9} {'rate [Hz]':>10}")
+    _echo(f"{log}  format: {index.format.value}  duration: {info['duration_s']:.3f} s")
+    width = max([len(printable(n)) for n in index.topics] + [5])
+    _echo(f"{'topic':<{width}}  {'type':<36} {'count':>9} {'rate [Hz]':>10}")
     for name, t in sorted(index.topics.items()):
         rate = f"{t.rate_hz:10.2f}" if t.rate_hz is not None else f"{'-':>10}"
-        typer.echo(f"{name:<{width}}  {t.type:<36} {t.count:>9} {rate}")
+        _echo(f"{printable(name):<{width}}  {printable(t.type):<36} {t.count:>9} {rate}")
     for name, reason in undecodable.items():
-        typer.echo(f"cannot decode {name}: {reason}")
+        _echo(f"cannot decode {name}: {reason}")
     for f in index.findings:
-        typer.echo(f"{f.severity.value}: {f.message}")
+        _echo(f"{f.severity.value}: {f.message}")
 
 
 @app.command()
@@ -277,14 +285,14 @@ def batch(
         typer.echo(json.dumps(info, indent=2))
     else:
         for o in failed:
-            typer.echo(f"ftaudit: {o.path}: error: {o.error} (exit {o.exit_code})", err=True)
+            _echo(f"ftaudit: {o.path}: error: {o.error} (exit {o.exit_code})", err=True)
     if not (quiet or as_json):
-        typer.echo(
+        _echo(
             f"{len(result.outcomes)} log(s): {result.count(fleet_batch.Status.ANALYSED)} analysed, "
             f"{result.count(fleet_batch.Status.SKIPPED)} done before, {len(failed)} failed; "
             f"{len(result.flags)} flag(s) over {result.logs_in_table} log(s) in the fleet"
         )
-        typer.echo(f"wrote {out / 'fleet.html'}, fleet.parquet")
+        _echo(f"wrote {out / 'fleet.html'}, fleet.parquet")
     if failed:
         raise typer.Exit(1)
 
@@ -306,7 +314,7 @@ def _identified_summary(model_dir: Path) -> dict[str, Any] | None:
         info = None
         reason = str(e)
     if not isinstance(info, dict):
-        typer.echo(f"warning: {path} unreadable ({reason if info is None else 'not an object'}); "
+        _echo(f"warning: {path} unreadable ({reason if info is None else 'not an object'}); "
                    "the report shows no identification fit", err=True)  # fmt: skip
         return None
     return {"dir": str(model_dir), **{k: info.get(k) for k in IDENTIFIED_KEYS}}
@@ -454,16 +462,16 @@ def _print_identified(
         typer.echo(json.dumps(info, indent=2))
         return
     for w in est.warnings:
-        typer.echo(f"warning: {w}", err=True)
+        _echo(f"warning: {w}", err=True)
     if quiet:
         return
-    typer.echo(headline)
+    _echo(headline)
     for c in est.checks:
-        typer.echo(
+        _echo(
             f"  {c.channel:<14} held-out RMS {c.before:9.4g} -> {c.after:9.4g} {c.unit} "
             f"(noise {c.noise:.3g})"
         )
-    typer.echo(wrote)
+    _echo(wrote)
 
 
 def _identify_info(info: dict[str, Any], logs: list[Path]) -> dict[str, Any]:
@@ -501,28 +509,28 @@ def _stem(log: Path) -> str:
 
 
 def _print_result(s: dict[str, Any], out_dir: Path) -> None:
-    typer.echo(
+    _echo(
         f"robot {s['robot']['name']} ({s['robot']['dof']} DOF, {s['robot']['source']}); "
         f"{s['log']['duration_s']:.2f} s of log, {s['alignment']['grid']['samples']} samples"
     )
     fit = s["model_fit"]
     if fit["joints"]:
         rms = ", ".join(f"{x:.3g}" for x in fit["joints"]["rms"] if x is not None)
-        typer.echo(f"joint torque residual RMS [N m]: {rms}")
+        _echo(f"joint torque residual RMS [N m]: {rms}")
     if fit["base"]:
         rms = ", ".join(f"{x:.3g}" for x in fit["base"]["rms"] if x is not None)
-        typer.echo(f"base wrench residual RMS [N, N, N, N m, N m, N m]: {rms}")
+        _echo(f"base wrench residual RMS [N, N, N, N m, N m, N m]: {rms}")
         off = s["alignment"]["clock_offset_s"]
-        typer.echo(f"F/T clock offset: {off * 1e3:+.3f} ms")
+        _echo(f"F/T clock offset: {off * 1e3:+.3f} ms")
     for e in s["events"]:
         force = "-" if e["peak_force_N"] is None else f"{e['peak_force_N']:.2f} N"
-        typer.echo(
+        _echo(
             f"event {e['t_start_s']:8.3f} .. {e['t_end_s']:8.3f} s  {force:>10}  "
             f"{'+'.join(e['layouts']):<12} link {e['link_hint'] or '-'}"
         )
     for f in s["findings"]:
-        typer.echo(f"{f['severity']}: {f['message']}")
-    typer.echo(f"wrote {out_dir / 'report.html'}, summary.json, residuals.parquet")
+        _echo(f"{f['severity']}: {f['message']}")
+    _echo(f"wrote {out_dir / 'report.html'}, summary.json, residuals.parquet")
 
 
 @app.command()
@@ -557,8 +565,8 @@ def noise(
     if quiet:
         return
     for name, s in summary["noise"].items():
-        typer.echo(f"{name}: {s['static_segments_s']:.1f} s static")
-        typer.echo(
+        _echo(f"{name}: {s['static_segments_s']:.1f} s static")
+        _echo(
             f"  {'channel':<16} {'std':>10} {'white /rtHz':>12} {'bias inst.':>11} "
             f"{'rand. walk /rts':>15} {'quantum':>9} {'model err':>10}"
         )
@@ -567,7 +575,7 @@ def noise(
         for k, ch in enumerate(s["channels"]):
             cells = ["-" if s[key][k] is None else f"{s[key][k]:.3g}" for key in keys]
             row = " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
-            typer.echo(f"  {ch:<16} {row}  {s['units'][k]}")
+            _echo(f"  {ch:<16} {row}  {s['units'][k]}")
 
 
 @app.command()
@@ -701,7 +709,7 @@ def simulate(
         }
         typer.echo(json.dumps(info, indent=2, default=str))
     elif not quiet:
-        typer.echo(f"wrote {out} ({fmt_value}, {n} messages, {duration:g} s) and {truth}")
+        _echo(f"wrote {out} ({fmt_value}, {n} messages, {duration:g} s) and {truth}")
 
 
 _SUFFIX_FORMATS = {
@@ -743,12 +751,12 @@ def robots(
         typer.echo(json.dumps(names))
         return
     for name in names:
-        typer.echo(name)
+        _echo(name)
 
 
 def _version(value: bool) -> None:
     if value:
-        typer.echo(f"ftaudit {__version__}")
+        _echo(f"ftaudit {__version__}")
         raise typer.Exit()
 
 

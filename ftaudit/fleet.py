@@ -56,6 +56,7 @@ from scipy import stats
 
 from ftaudit import __version__
 from ftaudit.export import OutputSet
+from ftaudit.text import figure_text, shown
 
 OUTPUTS = ("fleet.parquet", "fleet.html")
 SCHEMA = "ftaudit.fleet/1"
@@ -464,7 +465,7 @@ def trend_figure(cell: str, layout: str, frame: pd.DataFrame, fl: Fleet) -> str:
     for ax, (title, unit, sel) in zip(axes[:, 0], panels, strict=True):
         for m in sel:
             y = frame[m.column].to_numpy(dtype=float)
-            label = m.channel or "p95"
+            label = figure_text(m.channel) if m.channel else "p95"
             (line,) = ax.plot(x, y, "o-", ms=3, lw=1, label=label)
             for i, sha in enumerate(frame["sha256"]):
                 f = flagged.get((sha, m.column))
@@ -485,7 +486,7 @@ def trend_figure(cell: str, layout: str, frame: pd.DataFrame, fl: Fleet) -> str:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=7, loc="upper left", frameon=False)
     axes[-1, 0].set_xlabel("log start (UTC)")
-    fig.suptitle(f"cell {cell}: {TITLES[layout]}", fontsize=10)
+    fig.suptitle(f"cell {figure_text(str(cell))}: {TITLES[layout]}", fontsize=10)
     fig.autofmt_xdate()
     fig.tight_layout()
     return _png(fig)
@@ -511,6 +512,7 @@ def _env() -> Environment:
         autoescape=select_autoescape(["html", "j2"], default=True),
         trim_blocks=True,
         lstrip_blocks=True,
+        finalize=shown,
     )
 
 

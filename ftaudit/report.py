@@ -1,5 +1,6 @@
 """The HTML report: one self-contained file (inline CSS, figures as embedded PNG), every string
-from a log or a config escaped by jinja2's autoescaping.
+from a log or a config escaped by jinja2's autoescaping, and in the figures by
+``text.figure_text`` (no mathtext, no control characters from data).
 
 Long series are decimated for plotting to at most ``PLOT_POINTS`` buckets, keeping each bucket's
 minimum and maximum so that spikes survive; the report states the decimation.
@@ -36,6 +37,7 @@ from ftaudit.export import atomic_write, write_text
 from ftaudit.noise import LayoutNoise
 from ftaudit.observability import BLIND_SIGMA_M, Detectability, NoiseSweep, Observability
 from ftaudit.residuals import Layout, Residuals
+from ftaudit.text import figure_text, shown
 
 if TYPE_CHECKING:
     from ftaudit.align import JointGrid
@@ -161,7 +163,7 @@ def draw_fit(s: FitSeries, title: str) -> str:
         ax.plot(s.tt, s.meas[:, k], lw=0.7, color="tab:blue", label="measured")
         ax.plot(s.tt, s.pred[:, k], lw=0.7, color="tab:orange", label="expected (model)")
         axr.plot(s.tt, s.res[:, k], lw=0.7, color="tab:red")
-        ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
+        ax.set_ylabel(f"{figure_text(ch)}\n[{unit}]", fontsize=8)
         axr.set_ylabel(f"residual [{unit}]", fontsize=8)
         if k == 0:
             ax.legend(fontsize=7, loc="upper right")
@@ -177,7 +179,7 @@ def draw_motion(tt: np.ndarray, yy: np.ndarray, names: tuple[str, ...]) -> str:
     """Joint positions (decimated: tt (2 buckets,) s, yy (2 buckets, dof) rad)."""
     fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3))
     for k, name in enumerate(names):
-        ax.plot(tt, yy[:, k], lw=0.8, label=name)
+        ax.plot(tt, yy[:, k], lw=0.8, label=figure_text(name))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("q [rad]")
     ax.legend(fontsize=7, ncol=min(len(names), 7), loc="upper right")
@@ -207,7 +209,7 @@ def external_figure(
         ax = axes[k][0]
         ax.plot(tt, e[:, k], lw=0.8, color="tab:purple")
         _shade(ax, spans)
-        ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
+        ax.set_ylabel(f"{figure_text(ch)}\n[{unit}]", fontsize=8)
     axes[0][0].set_title(f"{title}: filtered external effect (events shaded)", fontsize=9)
     axes[-1][0].set_xlabel("time [s]")
     fig.tight_layout()
@@ -225,7 +227,7 @@ def bias_figure(
         ax = axes[k][0]
         ax.fill_between(tt, lo[:, k], hi[:, k], color="tab:green", alpha=0.2, lw=0)
         ax.plot(tt, b[:, k], lw=0.8, color="tab:green")
-        ax.set_ylabel(f"{ch}\n[{unit}]", fontsize=8)
+        ax.set_ylabel(f"{figure_text(ch)}\n[{unit}]", fontsize=8)
     axes[0][0].set_title(f"{title}: estimated bias (with drift), 2-sigma band", fontsize=9)
     axes[-1][0].set_xlabel("time [s]")
     fig.tight_layout()
@@ -291,7 +293,7 @@ def detection_figure(
     for name, s in statistic.items():
         tt, yy = decimate_columns(t_s, _slices(s[:, None]))
         yy = np.maximum(yy, 1e-3)  # max(min, c) = min(max(x, c)): the same points, clipped
-        ax.semilogy(tt, yy[:, 0], lw=0.7, label=name)
+        ax.semilogy(tt, yy[:, 0], lw=0.7, label=figure_text(name))
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="alarm level")
     _shade(ax, spans)
     ax.set_ylabel("max_w T_w / alarm", fontsize=8)
@@ -302,7 +304,7 @@ def detection_figure(
         edges = np.minimum(np.arange(means.size + 1) * n, t_s.size - 1)
         line = ax2.step(
             t_s[edges], np.append(means, means[-1:]), where="post", lw=0.8,
-            label=f"{name} (expected {dof})",
+            label=f"{figure_text(name)} (expected {dof})",
         )  # fmt: skip
         ax2.axhline(dof, color=line[0].get_color(), lw=0.6, ls=":")
     _shade(ax2, spans)
@@ -339,7 +341,7 @@ def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float
     fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
     ts = t_s[obs.idx]
     for j, link in enumerate(obs.links):
-        ax.semilogy(ts, np.maximum(obs.sigma_min[:, j], 1e-6), lw=0.9, label=link)
+        ax.semilogy(ts, np.maximum(obs.sigma_min[:, j], 1e-6), lw=0.9, label=figure_text(link))
     ax.axhline(threshold_m, color="k", ls="--", lw=0.8, label=f"blind below {threshold_m} m")
     ax.set_ylabel("sigma_min(J_v^T) [m]")
     ax.set_xlabel("time [s]")
@@ -374,7 +376,8 @@ def allan_figure(study: LayoutNoise, title: str) -> str:
     """Overlapping Allan deviation and Welch PSD per channel on the longest static segment."""
     fig, (ax, axp) = plt.subplots(1, 2, dpi=DPI, figsize=(11, 3.4))
     for k, c in enumerate(study.channels):
-        ax.loglog(study.taus, study.adev[:, k], lw=0.9, label=f"{c.channel} [{c.unit}]")
+        label = f"{figure_text(c.channel)} [{c.unit}]"
+        ax.loglog(study.taus, study.adev[:, k], lw=0.9, label=label)
         if study.psd_f.size > 1:
             axp.loglog(study.psd_f[1:], study.psd[1:, k], lw=0.6)
     ax.set_xlabel("tau [s]")
@@ -612,7 +615,7 @@ def _by_key(rendered: list[tuple[str, Rendered]]) -> dict[str, str]:
 def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
     """Held-out residual RMS per channel before and after identification, in units of the
     channel's noise (log scale)."""
-    names = [c.channel for c in checks]
+    names = [figure_text(c.channel) for c in checks]
     before = np.array([c.before / c.noise for c in checks])
     after = np.array([c.after / c.noise for c in checks])
     x = np.arange(len(checks))
@@ -639,7 +642,7 @@ def heldout_figure(held: HeldOut, groups: list[tuple[str, int]], channels: list[
             ax = axes[row][j]
             for c in range(start, start + m):  # points, no lines: logs and folds need no split
                 ax.plot(held.t_s, e[:, c], ".", ms=1.0, alpha=0.6, color=f"C{(c - start) % 10}",
-                        label=channels[c])  # fmt: skip
+                        label=figure_text(channels[c]))  # fmt: skip
             ax.axhline(0.0, color="k", lw=0.5)
             ax.set_ylabel(f"{label}: residual / σ", fontsize=8)
             if row == 0:
@@ -685,6 +688,7 @@ def _env() -> Environment:
         autoescape=select_autoescape(["html", "j2"], default=True),
         trim_blocks=True,
         lstrip_blocks=True,
+        finalize=shown,
     )
     env.filters["pretty_json"] = _pretty_json
     return env

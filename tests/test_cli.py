@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -17,6 +18,7 @@ from ftaudit.cli import app
 from ftaudit.records import JointStream, LogFormat, WrenchStream
 
 from .conftest import noisy_config
+from .corpus_strings import JOINT_TOPIC, hostile_names_log
 
 runner = CliRunner()
 
@@ -352,3 +354,39 @@ def test_no_report_writes_the_tables_only(demo, tmp_path):
         s.pop("stage_seconds", None)
         s.get("run", {}).pop("started", None)
     assert a.keys() == b.keys() and a["events"] == b["events"] and a["model_fit"] == b["model_fit"]
+
+
+RAW_CONTROLS = "\x1b\x07\r\x08\x9b\u202e"  # what corpus_strings.JOINT_TOPIC holds
+
+
+@pytest.fixture(scope="module")
+def hostile_log(tmp_path_factory) -> Path:
+    return hostile_names_log(tmp_path_factory.mktemp("names"))
+
+
+def test_inspect_shows_control_characters_escaped(hostile_log):
+    """A topic named with a terminal escape (window title), a carriage return, a backspace, a
+    C1 control and a bidi override is listed with those characters as escapes; --json keeps
+    the exact name (JSON escapes them itself)."""
+    r = runner.invoke(app, ["inspect", str(hostile_log)])
+    assert r.exit_code == 0, r.output
+    assert not any(c in r.stdout for c in RAW_CONTROLS), repr(r.stdout)
+    assert r"/joint_states\x1b]0;pwned\x07\x0d\x08\x1b[2K\x9b[red]x[/red]\u202e" in r.stdout
+    assert "/ft<script>alert(1)</script>$\\frac$" in r.stdout
+    rows = r.stdout.splitlines()[2:5]
+    type_column = {re.search(r" ([a-z]+_msgs/)", ln).start(1) for ln in rows}
+    assert len(type_column) == 1, rows  # the columns line up with the names escaped
+    r = runner.invoke(app, ["inspect", str(hostile_log), "--json"])
+    assert r.exit_code == 0
+    assert JOINT_TOPIC in json.loads(r.stdout)["topics"]
+
+
+def test_error_line_shows_a_given_name_escaped(hostile_log, tmp_path):
+    """An error that names a topic from the command line (or a log) is still one line with no
+    raw control character."""
+    r = runner.invoke(
+        app, ["analyze", str(hostile_log), "--base-topic", "/ft\x1b[2J\n", "-o", str(tmp_path)]
+    )
+    assert r.exit_code == 3
+    line = _error_line(r)
+    assert r"'/ft\x1b[2J\x0a'" in line and "\x1b" not in r.stderr

@@ -1,20 +1,26 @@
-"""Report figures: the forked fast path renders the same PNG bytes as the plain loop."""
+"""Report figures: the forked fast path renders the same PNG bytes as the plain loop; names from
+a log are drawn as written (never as mathtext)."""
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.cbook import is_math_text
 
 from ftaudit import report
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.early import EarlyFigures
+from ftaudit.identify import ChannelCheck, HeldOut
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
+from ftaudit.text import figure_text
 
 from .conftest import noisy_config
+from .corpus_strings import JOINTS, hostile_names_log
 
 
 @pytest.fixture(scope="module")
@@ -76,3 +82,48 @@ def test_filter_figures_nis_series_equals_the_plain_one(a):
         assert got is not None and got[1:] == want[1:]
         assert got[0].size == want[0].size > 0
         np.testing.assert_array_equal(got[0], want[0])
+
+
+def test_figure_text_is_never_mathtext():
+    """A name with dollars (``a$\\frac$b`` crashes matplotlib's mathtext parser) is drawn as it
+    is written: no unescaped pair of dollars is left, and matplotlib's own unescaping gives the
+    name back; control characters are shown as their escapes."""
+    for name in ("j$1", r"a$\frac$b", "$x$", r"a\$b$", "$$", "plain"):
+        text = figure_text(name)
+        assert not is_math_text(text), text
+        assert text.replace(r"\$", "$") == name
+    assert figure_text("a\x1b]0;t\x07\u202e") == r"a\x1b]0;t\x07\u202e"
+
+
+@pytest.fixture(scope="module")
+def hostile(tmp_path_factory):
+    """A log whose joint, link, topic and frame names hold mathtext, terminal escapes and HTML,
+    with a static stretch (so the noise study draws its channels too)."""
+    cfg = noisy_config(duration_s=4.0, rest_s=1.5)
+    folder = tmp_path_factory.mktemp("hostile")
+    return analyze(hostile_names_log(folder, res=sim.simulate(cfg)), CellConfig())
+
+
+def test_figures_draw_hostile_names(hostile):
+    """Every figure of the report renders for names matplotlib would read as mathtext."""
+    assert set(JOINTS.values()) <= set(hostile.robot.joint_names)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a missing glyph (a raw control character) warns
+        figs = report.figures(hostile, workers=1)
+    assert {"motion", "joints", "base", "observability", "allan_joints"} <= set(figs)
+    assert all(f.startswith("data:image/png;base64,") for f in figs.values())
+
+
+def test_identify_figures_draw_hostile_channels():
+    """The identify report's figures (tick labels and legends from channel names) render."""
+    names = [*JOINTS.values(), "\x1b[2Jfx"]
+    checks = tuple(ChannelCheck(n, "N m", 0.1, 0.3, 0.12) for n in names)
+    rng = np.random.default_rng(0)
+    held = HeldOut(
+        np.arange(50.0), np.zeros(50), rng.normal(size=(50, 4)), rng.normal(size=(50, 4))
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = report.fit_check_figure(checks)
+        heldout = report.heldout_figure(held, [("Joint torque sensors", 4)], names)
+    assert fig.startswith("data:image/png;base64,") and heldout.startswith("data:image/png;")
