@@ -1,5 +1,6 @@
 """The PDF report (issue 5): paged with xhtml2pdf from the HTML report's own template; every
-section of the HTML is in it, pages convert to PNG with poppler's pdftoppm."""
+section of the HTML is in it, pages convert to PNG with poppler's pdftoppm; names from a log are
+text in both."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from ftaudit.cli import app
 from ftaudit.records import LogFormat
 
 from .conftest import noisy_config
+from .corpus_strings import hostile_names_log
 
 needs_poppler = pytest.mark.skipif(
     not (shutil.which("pdftoppm") and shutil.which("pdftotext")),
@@ -67,3 +69,26 @@ def test_every_html_section_is_in_the_pdf(reports, tmp_path):
         rows = [r for r in (ln.split() for ln in listing.splitlines()[2:]) if r[2] == "image"]
         assert len(rows) == html.count("<img ")
         assert all(r[12] != "inf" for r in rows)  # x-ppi: finite means a non-zero drawn width
+
+
+def test_hostile_names_are_escaped_in_the_html_and_the_pdf(tmp_path):
+    """Names with HTML, mathtext and control characters (a bidi override, terminal escapes) go
+    into report.html as text: no tag, no raw control character; the PDF is laid out, and the
+    override does not reverse the line it is on."""
+    out = tmp_path / "out"
+    log = hostile_names_log(tmp_path)
+    r = CliRunner().invoke(app, ["analyze", str(log), "-o", str(out), "--pdf", "-q"])
+    assert r.exit_code == 0, r.output
+    html = (out / "report.html").read_text()
+    assert "<script" not in html and "<b>arm_5" not in html
+    assert "/ft&lt;script&gt;alert(1)&lt;/script&gt;$\\frac$" in html
+    assert "&lt;b&gt;arm_5&lt;/b&gt;$y$" in html and "a$\\frac$b" in html
+    assert not any(c in html for c in "\x1b\x07\x08\x9b\u202e"), "a raw control character"
+    assert r"/joint_states\x1b]0;pwned\x07\x0d\x08\x1b[2K\x9b[red]x[/red]\u202e" in html
+    data = (out / "report.pdf").read_bytes()
+    assert data.startswith(b"%PDF-") and data.rstrip().endswith(b"%%EOF")
+    if shutil.which("pdftotext"):
+        text = subprocess.run(["pdftotext", str(out / "report.pdf"), "-"], check=True,
+                              capture_output=True, text=True, timeout=120).stdout  # fmt: skip
+        assert "/ft<script>alert(1)</script>$\\frac$" in text
+        assert "tpircs" not in text  # "script" reversed by the override
