@@ -694,13 +694,55 @@ def _env() -> Environment:
     return env
 
 
-def render_html(summary: dict[str, Any], figures: dict[str, str]) -> str:
-    """The report page from the summary and the embedded figures."""
+OTHER_TOPICS_LISTED = 50  # topics the analysis does not read, listed in the data overview
+
+
+@dataclass(frozen=True)
+class TopicOverview:
+    """The data overview's topics, (name, summary entry) pairs: every topic the analysis reads
+    (the sensors' streams, the robot descriptions), then the first ``OTHER_TOPICS_LISTED`` of
+    the others in name order; ``others_total`` and ``others_messages`` count all the others."""
+
+    used: list[tuple[str, dict[str, Any]]]
+    others: list[tuple[str, dict[str, Any]]]
+    others_total: int
+    others_messages: int
+
+
+def topic_overview(summary: dict[str, Any]) -> TopicOverview:
+    """The topics the report lists (summary.json keeps them all): a log with thousands of
+    topics it does not read gets a table of a few dozen rows, not thousands."""
+    topics: dict[str, dict[str, Any]] = summary["log"]["topics"]
+    sensors = summary.get("sensors", {})
+    read = {sensors.get(k, {}).get("topic") for k in ("joints", "base")}
+    read |= {st.get("topic") for st in summary.get("alignment", {}).get("streams", [])}
+    used = {n for n in topics if n in read or n.endswith("robot_description")}
+    rest = sorted(n for n in topics if n not in used)
+    return TopicOverview(
+        [(n, topics[n]) for n in sorted(used)],
+        [(n, topics[n]) for n in rest[:OTHER_TOPICS_LISTED]],
+        len(rest),
+        sum(int(topics[n].get("count") or 0) for n in rest),
+    )
+
+
+def _page(summary: dict[str, Any], figures: dict[str, str], **extra: Any) -> str:
     return (
         _env()
         .get_template("report.html.j2")
-        .render(s=summary, fig=figures, plot_points=PLOT_POINTS)
+        .render(
+            s=summary,
+            fig=figures,
+            plot_points=PLOT_POINTS,
+            topics=topic_overview(summary),
+            **extra,
+        )
     )
+
+
+def render_html(summary: dict[str, Any], figures: dict[str, str]) -> str:
+    """The report page from the summary and the embedded figures."""
+    return _page(summary, figures)
 
 
 def write_report(path: Path, summary: dict[str, Any], figures: dict[str, str]) -> None:
@@ -751,11 +793,7 @@ def _allowed_resource(uri: str, rel: str) -> str:
 
 def render_pdf(summary: dict[str, Any], figures: dict[str, str]) -> bytes:
     """The report as a paged PDF (A4): the same template and figures as the HTML."""
-    html = (
-        _env()
-        .get_template("report.html.j2")
-        .render(s=summary, fig=figures, plot_points=PLOT_POINTS, pdf_css=_pdf_css())
-    )
+    html = _page(summary, figures, pdf_css=_pdf_css())
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the layout engine's own deprecations are not ours

@@ -1,25 +1,31 @@
 """Report figures: the forked fast path renders the same PNG bytes as the plain loop; names from
-a log are drawn as written (never as mathtext)."""
+a log or a cell file are drawn as written (never as mathtext), in the report and the fleet; a
+log's unused topics are summarised."""
 
 from __future__ import annotations
 
+import re
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 from matplotlib.cbook import is_math_text
+from typer.testing import CliRunner
 
 from ftaudit import report
 from ftaudit import simulate as sim
+from ftaudit.cli import app
 from ftaudit.config import CellConfig
 from ftaudit.early import EarlyFigures
 from ftaudit.identify import ChannelCheck, HeldOut
-from ftaudit.pipeline import analyze
+from ftaudit.pipeline import analyze, summary
 from ftaudit.records import LogFormat
 from ftaudit.text import figure_text
 
 from .conftest import noisy_config
+from .corpus import _messages as corpus_messages
+from .corpus import _t0, write
 from .corpus_strings import JOINTS, hostile_names_log
 
 
@@ -127,3 +133,44 @@ def test_identify_figures_draw_hostile_channels():
         fig = report.fit_check_figure(checks)
         heldout = report.heldout_figure(held, [("Joint torque sensors", 4)], names)
     assert fig.startswith("data:image/png;base64,") and heldout.startswith("data:image/png;")
+
+
+def test_many_unused_topics_are_summarised(tmp_path):
+    """A log with 400 topics the analysis does not read: the report lists the ones it reads and
+    the first OTHER_TOPICS_LISTED others, and says how many others there are and their
+    messages; summary.json keeps every topic."""
+    n = 400
+
+    def extra(store):
+        text = store.types["std_msgs/msg/String"]
+        for i in range(n):
+            yield f"/unused/t{i:04d}", "std_msgs/msg/String", _t0() + 10**6 + i, text(data="m")
+
+    log = corpus_messages(tmp_path, "topics.mcap", extra)
+    s = summary(analyze(log, CellConfig()), argv=["ftaudit"])
+    assert len(s["log"]["topics"]) == n + 3
+    html = report.render_html(s, {})
+    rows = re.findall(r"<tr><td class=\"l\"><code>(/[^<]*)</code>", html.split('id="data"')[1])
+    listed = rows[: rows.index("/unused/t0049") + 1]
+    assert listed[:3] == ["/ft_base/wrench", "/joint_states", "/robot_description"]
+    assert listed[3:] == [f"/unused/t{i:04d}" for i in range(report.OTHER_TOPICS_LISTED)]
+    assert "/unused/t0050" not in html
+    assert f"{n} other topics ({n} messages) that the analysis does not read, the first 50" in html
+
+
+def test_fleet_with_a_cell_id_in_dollars_batches_again(tmp_path):
+    """A cell id with mathtext in it is drawn as written in fleet.html's trend figures: the
+    batch completes, and so does the next one over the same fleet folder (which draws the
+    stored cell ids again)."""
+    cell = tmp_path / "cell-a"
+    cell.mkdir()
+    write(cell / "log.mcap", LogFormat.ROS2_MCAP)
+    (cell / "cell.toml").write_text("[cell]\nid = 'line $x$ a$\\frac$b'\n")
+    fleet = tmp_path / "fleet"
+    for _ in range(2):
+        r = CliRunner().invoke(
+            app, ["batch", str(cell), "-o", str(fleet), "--workers", "1", "--no-report", "-q"]
+        )
+        assert r.exit_code == 0, r.output
+        html = (fleet / "fleet.html").read_text()
+        assert r"line $x$ a$\frac$b" in html and "data:image/png;base64," in html
