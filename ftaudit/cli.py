@@ -315,7 +315,7 @@ def _identified_summary(model_dir: Path) -> dict[str, Any] | None:
         reason = str(e)
     if not isinstance(info, dict):
         _echo(f"warning: {path} unreadable ({reason if info is None else 'not an object'}); "
-                   "the report shows no identification fit", err=True)  # fmt: skip
+              "the report shows no identification fit", err=True)  # fmt: skip
         return None
     return {"dir": str(model_dir), **{k: info.get(k) for k in IDENTIFIED_KEYS}}
 

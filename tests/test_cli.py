@@ -16,6 +16,7 @@ from ftaudit import ingest
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.records import JointStream, LogFormat, WrenchStream
+from ftaudit.text import printable
 
 from .conftest import noisy_config
 from .corpus_strings import JOINT_TOPIC, hostile_names_log
@@ -390,3 +391,13 @@ def test_error_line_shows_a_given_name_escaped(hostile_log, tmp_path):
     assert r.exit_code == 3
     line = _error_line(r)
     assert r"'/ft\x1b[2J\x0a'" in line and "\x1b" not in r.stderr
+
+
+def test_printable_escapes_what_a_terminal_would_act_on():
+    """C0 and C1 controls, DEL, bidi overrides and isolates, zero-width and line separators are
+    escapes; letters of any script, symbols, spaces and backslashes are kept."""
+    hidden = "\x00\x07\x1b\x7f\x85\x9b\u200b\u200f\u2028\u202e\u2066\ufeff"
+    assert printable(hidden) == r"\x00\x07\x1b\x7f\x85\x9b\u200b\u200f\u2028\u202e\u2066\ufeff"
+    kept = "σ_min τ 日本 \\x1b a b/c"
+    assert printable(kept) == kept
+    assert printable("a\nb\tc", keep="\n") == "a\nb\\x09c"
