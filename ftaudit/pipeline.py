@@ -465,7 +465,7 @@ def _analyze(
         noise=study,
         sweep=sweep,
         health=health,
-        verdicts=verdicts.layout_verdicts(health),
+        verdicts=verdicts.layout_verdicts(layouts, verdicts.sensor_reasons(health)),
         findings=tuple(findings),
         stage_seconds=seconds,
     )

@@ -14,6 +14,7 @@ Rules (each a finding that names the channels):
 from __future__ import annotations
 
 import enum
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -55,15 +56,35 @@ class Verdict:
         }
 
 
+@dataclass(frozen=True)
+class Reason:
+    """One rule's objection to a layout's verdicts: the finding (also in the run's findings)
+    and the step that would lift it (a command or a cell-file key)."""
+
+    layout: str
+    finding: Finding
+    next: str
+
+
+def layout_verdicts(layouts: Iterable[str], reasons: Iterable[Reason]) -> dict[str, Verdict]:
+    """The verdict status of every layout present: assessed unless a rule objects; the next
+    steps of its reasons, each once, in the rules' order."""
+    by_layout: dict[str, list[Reason]] = {name: [] for name in layouts}
+    for r in reasons:
+        by_layout.setdefault(r.layout, []).append(r)
+    out = {}
+    for name, rs in by_layout.items():
+        if not rs:
+            out[name] = Verdict(name, Status.ASSESSED)
+            continue
+        steps = "; ".join(dict.fromkeys(r.next for r in rs))
+        out[name] = Verdict(name, Status.NOT_ASSESSABLE, tuple(r.finding for r in rs), steps)
+    return out
+
+
 SENSOR_NEXT = "check the sensor, its driver and its cabling, then record the log again"
 
 
-def layout_verdicts(health: dict[str, LayoutHealth]) -> dict[str, Verdict]:
-    """The verdict status of every layout present (``health``: its sensor sanity)."""
-    out = {}
-    for name, h in health.items():
-        if h.sane:
-            out[name] = Verdict(name, Status.ASSESSED)
-        else:
-            out[name] = Verdict(name, Status.NOT_ASSESSABLE, h.problems, SENSOR_NEXT)
-    return out
+def sensor_reasons(health: dict[str, LayoutHealth]) -> list[Reason]:
+    """Constant, stuck or saturated channels (:mod:`ftaudit.sanity`) withhold their layout."""
+    return [Reason(name, f, SENSOR_NEXT) for name, h in health.items() for f in h.problems]
