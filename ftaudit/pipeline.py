@@ -445,6 +445,10 @@ def _analyze(
 
     sweep = events.per_layout(sweep_of, {name: f.layout for name, f in ev.filters.items()})
     seconds["sweep"] = time.perf_counter() - t
+    # the rules that may withhold a layout's verdicts (ftaudit.verdicts), one line each
+    reasons = [
+        *verdicts.sensor_reasons(health),
+    ]
     return Analysis(
         config=cfg,
         inputs=inputs,
@@ -465,7 +469,7 @@ def _analyze(
         noise=study,
         sweep=sweep,
         health=health,
-        verdicts=verdicts.layout_verdicts(layouts, verdicts.sensor_reasons(health)),
+        verdicts=verdicts.layout_verdicts(layouts, reasons),
         findings=tuple(findings),
         stage_seconds=seconds,
     )
