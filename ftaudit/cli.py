@@ -538,6 +538,12 @@ def _print_result(s: dict[str, Any], out_dir: Path) -> None:
         )
     for f in s["findings"]:
         _echo(f"{f['severity']}: {f['message']}")
+    for layout, v in s.get("verdicts", {}).items():
+        if v["status"] == "assessed":
+            _echo(f"verdicts {layout}: assessed")
+        else:
+            why = ", ".join(r["id"] for r in v["reasons"])
+            _echo(f"verdicts {layout}: not assessable ({why}); next: {v['next']}")
     _echo(f"wrote {out_dir / 'report.html'}, summary.json, residuals.parquet")
 
 

@@ -382,8 +382,6 @@ def _analyze(
         return sanity.layout_health(name, lay, ev.mask, dt, ranges, reference)
 
     health = events.per_layout(health_of, layouts)  # the layouts on two threads
-    for h in health.values():
-        findings += h.problems
     seconds["filter"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -448,7 +446,13 @@ def _analyze(
     # the rules that may withhold a layout's verdicts (ftaudit.verdicts), one line each
     reasons = [
         *verdicts.sensor_reasons(health),
+        *verdicts.filter_reasons(ev.consistency),
+        *verdicts.motion_reasons(layouts, speed, dt, cfg.noise.static_velocity),
+        *verdicts.length_reasons(
+            {n: lay.valid for n, lay in layouts.items()}, ev.mask, dt, max(cfg.detection.windows_s)
+        ),
     ]
+    findings += [r.finding for r in reasons if r.finding not in findings]
     return Analysis(
         config=cfg,
         inputs=inputs,

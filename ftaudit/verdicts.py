@@ -5,22 +5,29 @@ results) are given as conclusions only when the layout is ``assessed``; otherwis
 ``not_assessable``, with the reasons (the findings that withhold it) and the next step that would
 make it assessable. The numbers stay in the detail sections, labelled as untrusted.
 
-Rules (each a finding that names the channels):
+Rules (each a warning finding, in summary.json's findings too):
 
 - every channel of the layout changes, is not stuck on one value and is not saturated
-  (:mod:`ftaudit.sanity`).
+  (:mod:`ftaudit.sanity`);
+- the residual filter is consistent on contact-free data (:func:`filter_reasons`);
+- the arm moves (:func:`motion_reasons`);
+- the log has at least the longest detection window of contact-free data
+  (:func:`length_reasons`).
 """
 
 from __future__ import annotations
 
 import enum
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from ftaudit.records import Finding
+import numpy as np
+
+from ftaudit.records import Finding, Severity
 
 if TYPE_CHECKING:  # the fleet reads the statuses without the analysis's kernels
+    from ftaudit.events import Consistency
     from ftaudit.sanity import LayoutHealth
 
 NOT_ASSESSABLE = "not assessable"  # in place of a verdict the log does not support
@@ -88,3 +95,81 @@ SENSOR_NEXT = "check the sensor, its driver and its cabling, then record the log
 def sensor_reasons(health: dict[str, LayoutHealth]) -> list[Reason]:
     """Constant, stuck or saturated channels (:mod:`ftaudit.sanity`) withhold their layout."""
     return [Reason(name, f, SENSOR_NEXT) for name, h in health.items() for f in h.problems]
+
+
+NIS_RATIO_LIMIT = 1.5  # mean NIS over its degrees of freedom, on contact-free blocks
+FILTER_NEXT = (
+    "correct the model (ftaudit identify LOG -o model/, then analyze --model model/) or set the "
+    "sensors' noise ([filter.{layout}] noise_std, bias_rw in the cell file), so that the "
+    "filter's noise model fits the contact-free residual"
+)
+
+
+def filter_reasons(consistency: Mapping[str, Consistency]) -> list[Reason]:
+    """A filter whose mean NIS on contact-free blocks exceeds ``NIS_RATIO_LIMIT`` times its
+    degrees of freedom: its false-alarm rate and minimum detectable force rest on a noise model
+    the log contradicts. Seeded simulated logs (lwa4d, panda, ur5; both layouts) give
+    0.96-1.02; the real KUKA LWR log with a placeholder model about 17 000."""
+    out = []
+    for name, c in consistency.items():
+        ratio = c.nis_mean / c.dof if c.dof else float("nan")
+        if np.isfinite(ratio) and ratio > NIS_RATIO_LIMIT:
+            f = Finding(
+                f"verdicts.{name}.filter_inconsistent",
+                Severity.WARNING,
+                f"{name}: the filter's mean NIS on {c.samples} {c.basis} 10 ms blocks is "
+                f"{c.nis_mean:.4g} against {c.dof} expected ({ratio:.3g}x, above "
+                f"{NIS_RATIO_LIMIT:g}x): the residual is not the noise the filter assumes; no "
+                "verdict for this layout",
+            )
+            out.append(Reason(name, f, FILTER_NEXT.format(layout=name)))
+    return out
+
+
+MIN_MOTION_S = 1.0  # s of samples with a joint faster than [noise] static_velocity
+MOTION_NEXT = (
+    "record the cell's working motion (at least 1 s of the arm moving); the sensor noise at "
+    "rest is what `ftaudit noise LOG --static` studies"
+)
+
+
+def motion_reasons(
+    layouts: Iterable[str], speed: np.ndarray, dt: float, static_velocity: float
+) -> list[Reason]:
+    """A log in which the arm (nearly) never moves (less than ``MIN_MOTION_S`` of samples with
+    a joint above ``static_velocity`` rad/s, ``speed`` (M,) the largest joint speed): nothing
+    about detection during motion can be concluded, for every layout."""
+    moving_s = float(np.count_nonzero(speed > static_velocity)) * dt
+    if moving_s >= MIN_MOTION_S:
+        return []
+    out = []
+    for name in layouts:
+        f = Finding(
+            f"verdicts.{name}.no_motion",
+            Severity.WARNING,
+            f"{name}: the arm moves during {moving_s:.3g} s of the log (a joint faster than "
+            f"{static_velocity:g} rad/s), less than {MIN_MOTION_S:g} s: the log says nothing "
+            "about detection during motion; no verdict for this layout",
+        )
+        out.append(Reason(name, f, MOTION_NEXT))
+    return out
+
+
+def length_reasons(
+    layouts: Mapping[str, np.ndarray], event_mask: np.ndarray, dt: float, longest_window_s: float
+) -> list[Reason]:
+    """A layout with less contact-free valid data (``layouts``: its valid mask (M,)) than the
+    longest detection window: that window's threshold and the noise estimate cannot be
+    checked on the log."""
+    out = []
+    for name, valid in layouts.items():
+        free_s = float(np.count_nonzero(valid & ~event_mask)) * dt
+        if free_s < longest_window_s:
+            f = Finding(
+                f"verdicts.{name}.too_short",
+                Severity.WARNING,
+                f"{name}: {free_s:.3g} s of contact-free valid samples, shorter than the longest "
+                f"detection window ({longest_window_s:g} s); no verdict for this layout",
+            )
+            out.append(Reason(name, f, "record a longer log"))
+    return out

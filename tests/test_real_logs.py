@@ -44,3 +44,26 @@ def test_real_sensors_are_sane(tmp_path: Path, log: str, robot: str) -> None:
     assert not [i for i in ids if i.startswith("sensors.joints.")], ids
     health = s["sensor_health"]["joints"]  # type: ignore[index]
     assert max(health["stuck_s"]) < 1.0 and max(health["saturated_share"]) < 0.01
+
+
+def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
+    """The LWR with its placeholder-inertia URDF: the filter's NIS is thousands of times its
+    expectation, so the joint layout is not assessable, with identification as the next step,
+    and its ISO/TS 15066 rows give no verdict."""
+    s = _summary(
+        tmp_path, str(_file("kuka_lwr_test.bag")), "--robot", str(_file("kuka_lwr_spoon.urdf"))
+    )
+    v = s["verdicts"]["joints"]  # type: ignore[index]
+    assert v["status"] == "not_assessable"
+    assert "verdicts.joints.filter_inconsistent" in [r["id"] for r in v["reasons"]]
+    assert "ftaudit identify" in v["next"]
+    rows = s["detectability"]["iso_ts_15066"]  # type: ignore[index]
+    assert {r["verdict"] for r in rows if r["limit_N"] is not None} == {"not assessable"}
+
+
+def test_panda_at_rest_not_assessable(tmp_path: Path) -> None:
+    """The Panda never moves: no verdict on detection during motion."""
+    s = _summary(tmp_path, str(_file("panda_at_rest.bag")), "--robot", "panda")
+    v = s["verdicts"]["joints"]  # type: ignore[index]
+    assert v["status"] == "not_assessable"
+    assert [r["id"] for r in v["reasons"]] == ["verdicts.joints.no_motion"]
