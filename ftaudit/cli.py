@@ -509,7 +509,7 @@ def _samples_from(
 def _warn(lines: Sequence[str]) -> None:
     """Warnings about the output folder, one line each on stderr."""
     for line in lines:
-        typer.echo(f"ftaudit: warning: {line}", err=True)
+        _echo(f"ftaudit: warning: {line}", err=True)
 
 
 def _stem(log: Path) -> str:
