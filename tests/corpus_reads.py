@@ -58,17 +58,21 @@ def _dev_zero(folder: Path) -> Path:
     return path
 
 
-def _socket(folder: Path) -> Path:
-    """A Unix socket named like a bag (bound by a relative name: socket paths are short)."""
+def socket_file(folder: Path, name: str = "log.bag") -> Path:
+    """A Unix socket named like a log (bound by a relative name: socket paths are short)."""
     here = Path.cwd()
     sock = socket.socket(socket.AF_UNIX)
     try:
         os.chdir(folder)
-        sock.bind("log.bag")
+        sock.bind(name)
     finally:
         os.chdir(here)
         sock.close()
-    return folder / "log.bag"
+    return folder / name
+
+
+def _socket(folder: Path) -> Path:
+    return socket_file(folder)
 
 
 def _rosbag2(folder: Path) -> Path:

@@ -75,22 +75,23 @@ def _inertial(mass: str, inertia: tuple[str, ...] | None = None) -> Callable[[st
     return edit
 
 
+def chain_urdf(n: int) -> str:
+    """A URDF of a serial chain of n links (unit masses and inertias, revolute joints)."""
+    body = '<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
+    body += 'iyz="0"/></inertial>'
+    parts = ['<robot name="chain"><link name="l0"/>']
+    for i in range(1, n):
+        parts.append(
+            f'<link name="l{i}">{body}</link><joint name="j{i}" type="revolute">'
+            f'<parent link="l{i - 1}"/><child link="l{i}"/>'
+            '<limit effort="1" velocity="1" lower="-1" upper="1"/></joint>'
+        )
+    return "".join(parts) + "</robot>"
+
+
 def _chain(n: int) -> Callable[[str], str]:
     """A serial chain of n links instead of the arm."""
-
-    def edit(_: str) -> str:
-        body = '<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
-        body += 'iyz="0"/></inertial>'
-        parts = ['<robot name="chain"><link name="l0"/>']
-        for i in range(1, n):
-            parts.append(
-                f'<link name="l{i}">{body}</link><joint name="j{i}" type="revolute">'
-                f'<parent link="l{i - 1}"/><child link="l{i}"/>'
-                '<limit effort="1" velocity="1" lower="-1" upper="1"/></joint>'
-            )
-        return "".join(parts) + "</robot>"
-
-    return edit
+    return lambda _: chain_urdf(n)
 
 
 def _doctype(text: str) -> str:

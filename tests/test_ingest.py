@@ -395,27 +395,16 @@ def test_a_definition_that_lacks_a_read_field_is_not_decoded():
 def test_not_regular_files_are_refused_unopened(tmp_path: Path) -> None:
     """A FIFO, a symlink to a character device and a socket are refused with one line naming
     what they are, before anything opens them (the FIFO's guard would see a reader)."""
-    import os
-    import socket
-
-    from tests.corpus_reads import guarded_fifo
+    from tests.corpus_reads import guarded_fifo, socket_file
 
     fifo = tmp_path / "log.mcap"
     opened = guarded_fifo(fifo, seconds=30.0)
     zero = tmp_path / "log.csv"
     zero.symlink_to("/dev/zero")
-    here = Path.cwd()
-    sock = socket.socket(socket.AF_UNIX)
-    try:
-        os.chdir(tmp_path)
-        sock.bind("log.bag")
-    finally:
-        os.chdir(here)
-        sock.close()
     cases = [
         (fifo, r"a FIFO \(named pipe\)"),
         (zero, "a character device"),
-        (tmp_path / "log.bag", "a socket"),
+        (socket_file(tmp_path), "a socket"),
     ]
     for path, kind in cases:
         for call in (detect_format, inspect_log, load_log):

@@ -559,17 +559,7 @@ def test_urdf_size_entities_and_counts_are_bounded() -> None:
     with pytest.raises(ModelError, match="<!DOCTYPE> or <!ENTITY>"):
         load_robot(RobotSpec(urdf_text=laughs + _one_joint_urdf("1")))
 
-    def chain(n: int) -> str:
-        body = '<inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1" ixy="0" ixz="0" '
-        body += 'iyz="0"/></inertial>'
-        parts = ['<robot name="c"><link name="l0"/>']
-        for i in range(1, n):
-            parts.append(
-                f'<link name="l{i}">{body}</link><joint name="j{i}" type="revolute">'
-                f'<parent link="l{i - 1}"/><child link="l{i}"/>'
-                '<limit effort="1" velocity="1" lower="-1" upper="1"/></joint>'
-            )
-        return "".join(parts) + "</robot>"
+    from tests.corpus_validation import chain_urdf as chain
 
     with pytest.raises(ModelError, match=r"has 10000 <link> elements; .* at most 512"):
         load_robot(RobotSpec(urdf_text=chain(10_000)))
