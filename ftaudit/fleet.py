@@ -511,7 +511,8 @@ def cell_verdicts(fl: Fleet) -> list[dict[str, Any]]:
             }
         best = max((v["worst_share"] for v in row["layouts"].values()), default=None)
         row["verdict"] = _verdict(best) + (" in every log" if best is not None else "")
-        row["not_assessable"] = int((ok["iso_verdict"] == NOT_ASSESSABLE).sum())
+        verdict = ok["iso_verdict"] if "iso_verdict" in ok else pd.Series(dtype=object)
+        row["not_assessable"] = int((verdict == NOT_ASSESSABLE).sum())
         if best is None and row["not_assessable"]:
             row["verdict"] = f"{NOT_ASSESSABLE} (no log supports a verdict)"
         out.append(row)
