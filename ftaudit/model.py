@@ -60,6 +60,7 @@ from ftaudit.urdf_check import (
     check_body,
     check_inertial,
     check_joint,
+    check_moving_mass,
     parse_urdf,
 )
 from ftaudit.validation import Choice, Flag, Invalid, Number, Rows, Table, Text, Vector, check
@@ -451,6 +452,7 @@ def _model_from_urdf(text: str, origin: str) -> tuple[Any, tuple[str, ...]]:
     notes = tuple(n for link in root.findall("link") if (n := check_inertial(link, origin)))
     for joint in root.findall("joint"):
         check_joint(joint, links, origin)
+    check_moving_mass(root, origin)
     return _build_from_xml(ET.tostring(root, encoding="unicode"), origin), notes
 
 

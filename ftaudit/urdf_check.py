@@ -7,6 +7,11 @@ other body has a mass > 0 and an inertia about its COM that is positive semi-def
 mass, zero inertia, is one). An inertia that breaks the triangle inequality (a principal moment
 larger than the sum of the other two) is not refused but noted: the model's inertias are then
 approximate (published descriptions often carry such placeholders; none of the built-in arms).
+
+A description whose links moved by the joints carry no mass at all (no <inertial>, or only
+massless frames, on every link downstream of a revolute or prismatic joint) is refused: such a
+model predicts zero torque and zero base wrench whatever the motion, so every residual would be
+the measurement itself. A massless base link or tool frame alone is fine.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ __all__ = [
     "check_body",
     "check_inertial",
     "check_joint",
+    "check_moving_mass",
     "parse_urdf",
 ]
 
@@ -211,3 +217,46 @@ def check_body(m: float, J: np.ndarray, where: str) -> str | None:
             "(the largest exceeds the sum of the other two)"
         )
     return None
+
+
+MOVING_JOINTS = ("revolute", "prismatic", "continuous")
+
+
+def check_moving_mass(root: ET.Element, origin: str) -> None:
+    """Refuse a description whose links moved by a joint all have zero mass (ModelError naming
+    them): it cannot predict a torque or a base wrench."""
+    parent_of = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            parent_of[child.get("link")] = (parent.get("link"), joint.get("type"))
+    moving = []
+    for link in root.findall("link"):
+        name, seen = link.get("name"), set()
+        while name in parent_of and name not in seen:  # up the tree to the root
+            seen.add(name)
+            name, jtype = parent_of[name]
+            if jtype in MOVING_JOINTS:
+                moving.append(link)
+                break
+    if not moving or any(_mass(link) > 0 for link in moving):
+        return
+    names = [str(link.get("name")) for link in moving]
+    shown = ", ".join(_label(n) for n in names[:8]) + (
+        f" and {len(names) - 8} more" if len(names) > 8 else ""
+    )
+    raise ModelError(
+        f"{origin}: the {len(names)} links moved by its joints ({shown}) carry no mass (no "
+        "<inertial>, or mass 0); it cannot predict joint torques or the base wrench; give a "
+        "URDF with the links' masses and inertias (the manufacturer's description) or a "
+        "built-in --robot"
+    )
+
+
+def _mass(link: ET.Element) -> float:
+    """A link's <inertial><mass value>, 0 when absent (values already checked finite)."""
+    el = link.find("inertial/mass")
+    try:
+        return float(el.get("value", "0")) if el is not None else 0.0
+    except ValueError:
+        return 0.0

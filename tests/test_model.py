@@ -551,6 +551,30 @@ def test_massless_frames_and_point_masses_are_bodies() -> None:
     assert abs(abs(tau[0]) - 2.0 * 9.81 * 0.1) < 1e-9
 
 
+def test_an_arm_whose_moving_links_have_no_mass_is_refused() -> None:
+    """A description whose links moved by a joint carry no mass (no <inertial> at all, or only
+    massless frames) predicts zero torque for any motion: refused in one line naming the links;
+    one link with mass downstream of the joint is enough, and a massless base is fine."""
+    bare = (
+        '<robot name="bare"><link name="base"/><link name="arm"/><link name="tip"/>'
+        '<joint name="j1" type="revolute"><parent link="base"/><child link="arm"/>'
+        '<axis xyz="0 1 0"/><limit effort="10" velocity="1" lower="-1" upper="1"/></joint>'
+        '<joint name="t" type="fixed"><parent link="arm"/><child link="tip"/></joint></robot>'
+    )
+    for text in (bare, _one_joint_urdf("0", "0 0 0 0 0 0")):
+        with pytest.raises(ModelError) as info:
+            load_robot(RobotSpec(urdf_text=text))
+        msg = str(info.value)
+        assert "carry no mass" in msg and "'arm'" in msg and "\n" not in msg, msg
+        assert "'base'" not in msg  # the root is not moved by any joint
+    heavy_tip = bare.replace(
+        '<link name="tip"/>',
+        '<link name="tip"><inertial><mass value="1"/><inertia ixx="1e-3" iyy="1e-3" '
+        'izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial></link>',
+    )
+    assert load_robot(RobotSpec(urdf_text=heavy_tip)).pin_model.inertias[1].mass == 1.0
+
+
 def test_urdf_size_entities_and_counts_are_bounded() -> None:
     """A DTD (a billion-laughs entity) is refused before expansion; more than 512 links is one
     ModelError line (a 10 000-link chain crashed pinocchio with SIGSEGV); 511 joints load."""

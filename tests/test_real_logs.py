@@ -44,3 +44,15 @@ def test_real_sensors_are_sane(tmp_path: Path, log: str, robot: str) -> None:
     assert not [i for i in ids if i.startswith("sensors.joints.")], ids
     health = s["sensor_health"]["joints"]  # type: ignore[index]
     assert max(health["stuck_s"]) < 1.0 and max(health["saturated_share"]) < 0.01
+
+
+def test_real_urdf_without_inertias_is_refused(tmp_path: Path) -> None:
+    """The Panda description with no <inertial> at all (a massless arm) is refused with exit 4
+    and one line naming its links, instead of a "largest estimated force 0.0 N"."""
+    urdf, log = _file("panda_no_inertia.urdf"), _file("panda_at_rest.bag")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["analyze", str(log), "--robot", str(urdf), "-o", str(out), "-q"])
+    assert r.exit_code == 4, r.output
+    lines = [ln for ln in r.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "carry no mass" in lines[0] and "'panda_link1'" in lines[0]
+    assert not (out / "summary.json").exists()
