@@ -25,7 +25,7 @@ import numpy as np
 
 from ftaudit import dynamics, kernels, numerics
 from ftaudit.config import AlignmentConfig, TimeSource
-from ftaudit.errors import AnalysisError
+from ftaudit.errors import AnalysisError, ConfigError
 from ftaudit.records import Finding, JointStream, Severity, WrenchStream
 
 
@@ -654,3 +654,28 @@ def resample_wrench(
     else:
         wrench = _interp_rows(ts, stream.wrench, stamps.order, np.arange(6), target)
     return WrenchGrid(wrench=wrench, valid=valid, timing=timing, offset=offset), findings
+
+
+def corrected(
+    values: np.ndarray,
+    sign: tuple[float, ...] | None,
+    scale: tuple[float, ...] | None,
+    section: str,
+    channels: int,
+) -> np.ndarray:
+    """Measured values (N, channels) times the cell file's sign and scale (each one value or one
+    per channel; None: 1), as a new array; the same array when neither is set."""
+    if sign is None and scale is None:
+        return values
+    gain = np.ones(channels)
+    for key, given in (("sign", sign), ("scale", scale)):
+        if given is None:
+            continue
+        if len(given) not in (1, channels):
+            raise ConfigError(
+                f"{section} {key} has {len(given)} values; the layout has {channels} channels; "
+                "give one value or one per channel"
+            )
+        gain = gain * np.asarray(given, dtype=np.float64)
+    out: np.ndarray = values * gain
+    return out

@@ -19,11 +19,15 @@ A cell file (all sections optional)::
 
     [sensors.joints]
     topic = "/joint_states"
+    sign = [1, -1, 1, 1, 1, 1, 1]   # measured effort x sign x scale (one value or one per joint,
+    scale = 1.0                     # model joint order): a sensor wired or geared differently
 
     [sensors.base]
     topic = "/ft_base/wrench"
     xyz = [0.0, 0.0, 0.05]     # T_0^b: origin of the robot base frame F_0 in the sensor frame (m)
     rpy = [0.0, 0.0, 0.0]      # rotation of F_0 relative to F_b (rad, roll-pitch-yaw)
+    sign = 1                   # measured wrench x sign x scale (one value or six: fx..mz)
+    scale = 1.0
 
     [alignment]
     accel_window_s = 0.051     # Savitzky-Golay window for acceleration estimation
@@ -70,6 +74,7 @@ from ftaudit.validation import (
     Map,
     Number,
     Numbers,
+    Sign,
     Table,
     Text,
     Vector,
@@ -118,6 +123,8 @@ class JointSensorConfig:
 
     topic: str | None = None
     range: tuple[float, ...] | None = None  # N m, saturation limit (one value or per joint)
+    sign: tuple[float, ...] | None = None  # +-1: measured effort x sign x scale (one or per joint)
+    scale: tuple[float, ...] | None = None  # > 0 (a gear ratio, a unit)
 
 
 @dataclass(frozen=True)
@@ -128,6 +135,8 @@ class BaseSensorConfig:
     xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
     rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
     range: tuple[float, ...] | None = None  # N, N m saturation limits (one value or six)
+    sign: tuple[float, ...] | None = None  # +-1: measured wrench x sign x scale (one or six)
+    scale: tuple[float, ...] | None = None  # > 0 (a unit)
 
     def pose(self) -> np.ndarray:
         """T_0^b as a 4x4 homogeneous matrix (R = Rz(yaw) Ry(pitch) Rx(roll), URDF convention)."""
@@ -246,6 +255,8 @@ def _plain(obj: Any) -> Any:
 _POSITIVE = Number(gt=0)
 _PROBABILITY = Number(gt=0, lt=1)
 _LAYOUT_NOISE = Table({k.name: Numbers() for k in fields(LayoutNoiseConfig)})
+_SIGN = Numbers(Sign())
+_SCALE = Numbers(Number(gt=0, le=1e6))
 SCHEMA = Table(
     {
         "cell": Table(
@@ -275,9 +286,18 @@ SCHEMA = Table(
         ),
         "sensors": Table(
             {
-                "joints": Table({"topic": Text(), "range": Numbers()}),
+                "joints": Table(
+                    {"topic": Text(), "range": Numbers(), "sign": _SIGN, "scale": _SCALE}
+                ),
                 "base": Table(
-                    {"topic": Text(), "xyz": Vector(3), "rpy": Vector(3), "range": Numbers()}
+                    {
+                        "topic": Text(),
+                        "xyz": Vector(3),
+                        "rpy": Vector(3),
+                        "range": Numbers(),
+                        "sign": _SIGN,
+                        "scale": _SCALE,
+                    }
                 ),
             }
         ),

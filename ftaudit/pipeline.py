@@ -27,6 +27,7 @@ from ftaudit import (
     model,
     noise,
     observability,
+    plausibility,
     residuals,
     sanity,
     verdicts,
@@ -284,6 +285,10 @@ def _analyze(
     del js
     grid, f = align.align_joints(taken, idx, cfg.alignment, reference)
     findings += f
+    if grid.tau is not None:
+        s = cfg.joints
+        tau = align.corrected(grid.tau, s.sign, s.scale, "[sensors.joints]", grid.tau.shape[1])
+        grid = replace(grid, tau=tau)
     seconds["align"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -299,6 +304,10 @@ def _analyze(
     t = time.perf_counter()
     base_grid = None
     if ws is not None:
+        ws = replace(
+            ws,
+            wrench=align.corrected(ws.wrench, cfg.base.sign, cfg.base.scale, "[sensors.base]", 6),
+        )
         estimated = None
         if cfg.alignment.clock_offset_s is None:
             estimated, stderr = align.estimate_clock_offset(
@@ -384,6 +393,12 @@ def _analyze(
     health = events.per_layout(health_of, layouts)  # the layouts on two threads
     for h in health.values():
         findings += h.problems
+    slopes = {
+        name: plausibility.channel_slopes(name, lay, ~ev.mask, ev.filters[name].noise.sigma)
+        for name, lay in layouts.items()
+    }
+    for sl in slopes.values():
+        findings += sl.problems
     seconds["filter"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -448,6 +463,7 @@ def _analyze(
     # the rules that may withhold a layout's verdicts (ftaudit.verdicts), one line each
     reasons = [
         *verdicts.sensor_reasons(health),
+        *verdicts.plausibility_reasons(slopes),
     ]
     return Analysis(
         config=cfg,

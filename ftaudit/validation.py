@@ -24,6 +24,7 @@ __all__ = [
     "Number",
     "Numbers",
     "Rows",
+    "Sign",
     "Table",
     "Text",
     "Vector",
@@ -114,6 +115,20 @@ class Number:
 
 
 @dataclass(frozen=True)
+class Sign:
+    """The integer 1 or -1 (a channel's sign); a float."""
+
+    @property
+    def expected(self) -> str:
+        return "1 or -1"
+
+    def convert(self, value: Any) -> Any:
+        if not _is_number(value) or value not in (1, -1):
+            raise Invalid(self.expected)
+        return float(value)
+
+
+@dataclass(frozen=True)
 class Text:
     """A non-empty string of at most ``most`` characters; ``rule`` (``rule_says`` in words) may
     refuse more."""
@@ -191,7 +206,7 @@ class Vector:
 class Numbers:
     """One number or a list of 1..``most`` numbers, each fitting ``item``; a tuple of floats."""
 
-    item: Number = Number(gt=0)
+    item: Number | Sign = Number(gt=0)
     most: int = 64
 
     @property

@@ -8,7 +8,9 @@ make it assessable. The numbers stay in the detail sections, labelled as untrust
 Rules (each a finding that names the channels):
 
 - every channel of the layout changes, is not stuck on one value and is not saturated
-  (:mod:`ftaudit.sanity`).
+  (:mod:`ftaudit.sanity`);
+- no channel is measured with the opposite sign to the model's prediction or as a multiple of
+  it far from 1 (:mod:`ftaudit.plausibility`).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from typing import TYPE_CHECKING
 from ftaudit.records import Finding
 
 if TYPE_CHECKING:  # the fleet reads the statuses without the analysis's kernels
+    from ftaudit.plausibility import LayoutSlopes
     from ftaudit.sanity import LayoutHealth
 
 NOT_ASSESSABLE = "not assessable"  # in place of a verdict the log does not support
@@ -88,3 +91,13 @@ SENSOR_NEXT = "check the sensor, its driver and its cabling, then record the log
 def sensor_reasons(health: dict[str, LayoutHealth]) -> list[Reason]:
     """Constant, stuck or saturated channels (:mod:`ftaudit.sanity`) withhold their layout."""
     return [Reason(name, f, SENSOR_NEXT) for name, h in health.items() for f in h.problems]
+
+
+def plausibility_reasons(slopes: dict[str, LayoutSlopes]) -> list[Reason]:
+    """Channels inverted or scaled against the model (:mod:`ftaudit.plausibility`) withhold
+    their layout; the next step is the cell-file setting its finding proposes."""
+    return [
+        Reason(name, f, step)
+        for name, s in slopes.items()
+        for f, step in zip(s.problems, s.steps, strict=True)
+    ]

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ftaudit.align import corrected
 from ftaudit.config import CellConfig, TimeSource, load_config, pose_matrix, with_overrides
 from ftaudit.errors import ConfigError
 
@@ -139,6 +140,12 @@ def test_pose_matrix_is_urdf_rpy():
         ("[cell]\nid = 3\n", "cell.id", "3 (an integer)"),
         ('[cell]\nid = "a\\u001b]0;x\\u0007b"\n', "cell.id", "'a\\x1b]0;x\\x07b' (a string)"),
         ("[robot]\nee_frame = '" + "x" * 2000 + "'\n", "robot.ee_frame", "x...x"),
+        ("[sensors.joints]\nsign = [1, 0, 1]\n", "sensors.joints.sign", "[1, 0, 1]"),
+        ("[sensors.joints]\nsign = 2\n", "sensors.joints.sign", "2 (an integer)"),
+        ("[sensors.base]\nsign = true\n", "sensors.base.sign", "True (a boolean)"),
+        ("[sensors.base]\nscale = [1, -2]\n", "sensors.base.scale", "[1, -2]"),
+        ("[sensors.joints]\nscale = 0\n", "sensors.joints.scale", "0 (an integer)"),
+        ("[sensors.joints]\nscale = nan\n", "sensors.joints.scale", "nan"),
     ],
 )
 def test_each_key_is_typed(tmp_path, text, key, found):
@@ -194,3 +201,32 @@ def test_only_regular_files_are_read(tmp_path):
     big.write_text("# " + "x" * (2 * 1024 * 1024) + "\n")
     with pytest.raises(ConfigError, match="more than the 1048576 allowed"):
         load_config(big)
+
+
+def test_sensor_sign_and_scale(tmp_path):
+    """[sensors.*] sign (1 or -1) and scale (> 0), one value or one per channel, multiply the
+    measured values; a list of the wrong length is one line naming the section and the count."""
+    cfg = load_config(
+        _write(
+            tmp_path,
+            "[sensors.joints]\nsign = [1, -1, 1]\nscale = 2.5\n"
+            "[sensors.base]\nsign = -1\nscale = [1, 1, 1, 0.001, 0.001, 0.001]\n",
+        )
+    )
+    assert cfg.joints.sign == (1.0, -1.0, 1.0) and cfg.joints.scale == (2.5,)
+    assert cfg.base.sign == (-1.0,) and cfg.base.scale == (1, 1, 1, 0.001, 0.001, 0.001)
+    assert CellConfig().joints.sign is None and CellConfig().base.scale is None
+    x = np.arange(6.0).reshape(2, 3) + 1
+    got = corrected(x, cfg.joints.sign, cfg.joints.scale, "[sensors.joints]", 3)
+    np.testing.assert_array_equal(got, x * [2.5, -2.5, 2.5])
+    assert corrected(x, None, None, "[sensors.joints]", 3) is x
+    w = np.ones((4, 6))
+    got = corrected(w, cfg.base.sign, cfg.base.scale, "[sensors.base]", 6)
+    np.testing.assert_array_equal(got[0], [-1, -1, -1, -0.001, -0.001, -0.001])
+    with pytest.raises(ConfigError) as info:
+        corrected(w, (1.0, -1.0), None, "[sensors.base]", 6)
+    assert str(info.value) == (
+        "[sensors.base] sign has 2 values; the layout has 6 channels; give one value or one "
+        "per channel"
+    )
+    assert cfg.as_dict()["joints"]["sign"] == [1.0, -1.0, 1.0]
