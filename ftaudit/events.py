@@ -53,6 +53,9 @@ DETECT_SPLIT = 100_000  # samples from which detection runs in two halves on two
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
 STATIC_LOAD_SAMPLES = 2000  # samples of the persistent-load fit
 STATIC_LOAD_ALPHA = 1e-6  # false-alarm probability of declaring a persistent load
+STATIC_LOAD_MIN_VARIATION = 0.01  # share of a direction's effect that changes with the pose
+STATIC_LOAD_MAX_WEIGHTS = 1.0  # a plausible persistent load force is at most the arm's weight
+G0 = 9.80665  # m/s^2
 MIN_QUIET_BLOCKS = 100  # 1 s of contact-free data at least for the consistency verdict
 SIGNIFICANT_Z = 5.0  # a channel responds to an event when its mean innovation is this many sigma
 CONSISTENCY_TOLERANCE = 0.1  # |mean NIS / m - 1| accepted beyond the chi-square bounds
@@ -657,10 +660,13 @@ class StaticLoad:
     """A persistent external wrench at the EE origin fitted jointly with the sensor biases.
 
     wrench: (6,) [f; mu] BY the environment ON the robot, F_0 axes, N and N m (an unmodelled
-    payload's weight, a cable), its identifiable part; cov: (6, 6) its covariance
-    (pseudo-inverse of the information); chi2: ``wrench^T info wrench`` (chi-square with as many
-    dof as identifiable directions if there is no load); significant: chi2 above the level at
-    STATIC_LOAD_ALPHA; samples: contact-free samples used.
+    payload's weight, a cable), its identifiable part; cov: (6, 6) its covariance; chi2:
+    ``wrench^T info wrench`` (chi-square with as many dof as identifiable directions if there is
+    no load); significant: chi2 above the level at STATIC_LOAD_ALPHA; samples: contact-free
+    samples used. variation: (6,) ascending, per direction of the wrench, the share of its effect
+    on the residuals that changes with the pose (the rest a constant bias absorbs): 0 at one
+    pose; a direction is identifiable from STATIC_LOAD_MIN_VARIATION. weight_N: the arm's own
+    weight, the bound of a plausible load force (STATIC_LOAD_MAX_WEIGHTS of it).
     """
 
     wrench: np.ndarray
@@ -669,6 +675,23 @@ class StaticLoad:
     threshold: float
     significant: bool
     samples: int
+    variation: np.ndarray
+    weight_N: float
+
+    @property
+    def identifiable(self) -> bool:
+        """True when the poses visited separate some direction of the wrench from the biases."""
+        return bool(np.any(self.variation >= STATIC_LOAD_MIN_VARIATION))
+
+    @property
+    def plausible(self) -> bool:
+        """True when the fitted force is at most STATIC_LOAD_MAX_WEIGHTS of the arm's weight."""
+        return bool(np.linalg.norm(self.wrench[:3]) <= STATIC_LOAD_MAX_WEIGHTS * self.weight_N)
+
+    @property
+    def reported(self) -> bool:
+        """An identifiable, plausible and significant load: the one the analysis reports."""
+        return self.identifiable and self.plausible and self.significant
 
 
 def _unit_load_effects(
@@ -684,6 +707,49 @@ def _unit_load_effects(
     return {name: effects[name] for name in names}
 
 
+def _load_regressor(
+    layouts: dict[str, Layout], robot: model.RobotModel, q: np.ndarray, idx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The stacked regressor X (n, nb, nb + 6) of one bias per channel and the EE wrench, and
+    the residuals z (n, nb), at the samples idx of every layout."""
+    names = list(layouts)
+    effects = _unit_load_effects(robot, q[idx], names)
+    n = idx.size
+    nb = sum(len(layouts[k].channels) for k in names)
+    blocks_X, blocks_z = [], []
+    col = 0
+    for name in names:
+        m = len(layouts[name].channels)
+        bias_cols = np.zeros((n, m, nb))
+        bias_cols[:, np.arange(m), col + np.arange(m)] = 1.0
+        blocks_X.append(np.concatenate([bias_cols, effects[name]], axis=2))
+        blocks_z.append(layouts[name].res[idx])
+        col += m
+    return np.concatenate(blocks_X, axis=1), np.concatenate(blocks_z, axis=1)
+
+
+def _trimmed_fit(X: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Trimmed weighted least squares of z on X: (theta, channel weights, rows used), or None
+    when fewer than 50 rows stay. Contacts the mask missed are sparse outliers, a persistent
+    load is everywhere; weights from each channel's robust post-fit scatter (MAD), rows whose
+    weighted residual exceeds the 99.9 % chi-square level left out, four rounds."""
+    n, nb = z.shape
+    w = np.ones(nb)
+    use = np.ones(n, dtype=bool)
+    limit = chi2_ppf(0.999, nb)
+    for _ in range(4):
+        Xw = (X[use] * w[None, :, None]).reshape(int(use.sum()) * nb, -1)
+        theta, *_ = np.linalg.lstsq(Xw, (z[use] * w).ravel(), rcond=None)
+        r = z - np.einsum("knp,p->kn", X, theta)
+        w = 1.0 / np.maximum([_mad_sigma(r[use, c]) for c in range(nb)], 1e-12)
+        use = np.sum((r * w) ** 2, axis=1) < limit
+        if use.sum() < 50:
+            return None
+    Xw = (X[use] * w[None, :, None]).reshape(int(use.sum()) * nb, -1)
+    theta, *_ = np.linalg.lstsq(Xw, (z[use] * w).ravel(), rcond=None)
+    return theta, w, use
+
+
 def static_load(
     layouts: dict[str, Layout], robot: model.RobotModel, q: np.ndarray, quiet: np.ndarray
 ) -> StaticLoad | None:
@@ -691,12 +757,15 @@ def static_load(
 
     A bias does not change with the pose; the residual of a persistent EE wrench F does
     (``A = -J_ee^T`` for the joint torques, the transport into the sensor frame for the base),
-    so pose changes make both observable (DOMAIN.md section 6). Trimmed weighted least squares
-    on at most STATIC_LOAD_SAMPLES evenly spaced samples: each channel weighted by its robust
-    post-fit scatter (MAD), samples whose weighted residual exceeds the 99.9 % chi-square level
-    left out (contacts the event mask missed), four rounds; the covariance is widened by the
-    lag-1 autocorrelation rho of the post-fit residual (``n / n_eff = (1 + rho) / (1 - rho)``),
-    since drift and model error make neighbouring samples alike.
+    so pose changes make both observable (DOMAIN.md section 6), and only they. Trimmed weighted
+    least squares (:func:`_trimmed_fit`) on at most STATIC_LOAD_SAMPLES evenly spaced samples;
+    the covariance is widened by the lag-1 autocorrelation rho of the post-fit residual
+    (``n / n_eff = (1 + rho) / (1 - rho)``), since drift and model error make neighbouring
+    samples alike. The information about F with the biases profiled out (the Schur complement
+    S of the weighted normal matrix) against the information without them (G_FF) gives, by the
+    generalised eigenproblem ``S u = lambda G_FF u``, the share lambda of each direction's effect
+    that changes with the pose: 0 at a single pose, where a wrench and the biases are one.
+    Only directions with lambda >= STATIC_LOAD_MIN_VARIATION are estimated and tested.
     """
     ok = quiet.copy()
     for lay in layouts.values():
@@ -705,56 +774,38 @@ def static_load(
     if idx.size < 50:
         return None
     idx = idx[np.unique(np.linspace(0, idx.size - 1, STATIC_LOAD_SAMPLES).astype(int))]
-    names = list(layouts)
-    effects = _unit_load_effects(robot, q[idx], names)
-    n = idx.size
-    nb = sum(len(layouts[k].channels) for k in names)
-    blocks_X, blocks_z, chan = [], [], []
-    col = 0
-    for name in names:
-        m = len(layouts[name].channels)
-        bias_cols = np.zeros((n, m, nb))
-        bias_cols[:, np.arange(m), col + np.arange(m)] = 1.0
-        blocks_X.append(np.concatenate([bias_cols, effects[name]], axis=2))
-        blocks_z.append(layouts[name].res[idx])
-        chan.append(np.arange(m) + col)
-        col += m
-    X = np.concatenate(blocks_X, axis=1)  # (n, nb, nb + 6)
-    z = np.concatenate(blocks_z, axis=1)  # (n, nb)
-    w = np.ones(nb)
-    use = np.ones(n, dtype=bool)
-    limit = chi2_ppf(0.999, nb)
-    for _ in range(4):
-        # trimmed least squares: contacts the mask missed are sparse outliers, a persistent
-        # load is everywhere; weights from each channel's robust post-fit scatter
-        Xw = (X[use] * w[None, :, None]).reshape(int(use.sum()) * nb, -1)
-        theta, *_ = np.linalg.lstsq(Xw, (z[use] * w).ravel(), rcond=None)
-        r = z - np.einsum("knp,p->kn", X, theta)
-        w = 1.0 / np.maximum([_mad_sigma(r[use, c]) for c in range(nb)], 1e-12)
-        use = np.sum((r * w) ** 2, axis=1) < limit
-        if use.sum() < 50:
-            return None
-    n = int(use.sum())
+    X, z = _load_regressor(layouts, robot, q, idx)
+    fitted = _trimmed_fit(X, z)
+    if fitted is None:
+        return None
+    theta, w, use = fitted
+    n, nb = int(use.sum()), z.shape[1]
     Xw = (X[use] * w[None, :, None]).reshape(n * nb, -1)
-    theta, *_ = np.linalg.lstsq(Xw, (z[use] * w).ravel(), rcond=None)
     r = (z[use] - np.einsum("knp,p->kn", X[use], theta)) * w
     rho = float(np.clip(np.mean(r[1:] * r[:-1]) / max(np.mean(r**2), 1e-300), 0.0, 0.99))
-    # Information about F with the biases profiled out (Schur complement); only its range is
-    # identifiable: from the base alone f and mu are collinear with the biases except through
-    # p(t) x f, so the test uses the identifiable directions and their number as dof.
     G = Xw.T @ Xw
     Gbb, GbF, GFF = G[:nb, :nb], G[:nb, nb:], G[nb:, nb:]
-    info = (GFF - GbF.T @ np.linalg.solve(Gbb, GbF)) * (1 - rho) / (1 + rho)
-    lam, V = np.linalg.eigh((info + info.T) / 2)
-    ident = lam > 1e-9 * max(float(lam.max()), 1e-300)
-    F = V[:, ident] @ (V[:, ident].T @ theta[-6:])  # the identifiable part of the wrench
-    stat = float(np.sum(lam[ident] * (V[:, ident].T @ F) ** 2))
+    S = GFF - GbF.T @ np.linalg.solve(Gbb, GbF)
+    # whiten by G_FF = L L^T: M = L^-1 S L^-T has the shares lambda as eigenvalues
+    g, U = np.linalg.eigh((GFF + GFF.T) / 2)
+    keep = g > 1e-12 * max(float(g.max()), 1e-300)
+    Linv = (U[:, keep] / np.sqrt(g[keep])).T  # (k, 6): L^-1 on the range of G_FF
+    lam, W = np.linalg.eigh(Linv @ ((S + S.T) / 2) @ Linv.T)
+    variation = np.zeros(6)
+    variation[6 - lam.size :] = np.clip(lam, 0.0, 1.0)
+    ident = lam >= STATIC_LOAD_MIN_VARIATION
+    B = Linv.T @ W[:, ident]  # (6, dof): directions in F; B^T S B = diag(lam)
+    widen = (1 - rho) / (1 + rho)
+    Lt = (U[:, keep] * np.sqrt(g[keep])).T  # L^T on the range: Lt @ B = W[:, ident]
+    c = W[:, ident].T @ (Lt @ theta[-6:])  # F's coordinates along B, each with information lam
+    F = B @ c  # the identifiable part of the wrench
+    info_c = lam[ident] * widen
+    stat = float(np.sum(info_c * c**2))
     dof = int(ident.sum())
-    if dof == 0:
-        return None
-    gamma = float(chi2_isf(STATIC_LOAD_ALPHA, dof))
-    covF = (V[:, ident] / lam[ident]) @ V[:, ident].T
-    return StaticLoad(F, covF, stat, gamma, stat > gamma, n)
+    gamma = float(chi2_isf(STATIC_LOAD_ALPHA, dof)) if dof else float("inf")
+    covF = (B / np.maximum(info_c, 1e-300)) @ B.T
+    weight = float(sum(i.mass for i in robot.pin_model.inertias[1:])) * G0
+    return StaticLoad(F, covF, stat, gamma, stat > gamma, n, variation, weight)
 
 
 # ------------------------------------------------------------------------------------------
@@ -1011,9 +1062,41 @@ def analyse_events(
 
 
 def _load_findings(load: StaticLoad | None) -> list[Finding]:
-    if load is None or not load.significant:
-        return []
+    """The persistent load when it is reported; else why the log cannot tell one."""
+    if load is None:
+        return [
+            Finding(
+                "filter.static_load_unidentifiable",
+                Severity.INFO,
+                "a persistent EE load is not identifiable from this log: fewer than 50 "
+                "contact-free samples fit one load and one bias per channel",
+            )
+        ]
     f = load.wrench[:3]
+    if not load.identifiable:
+        return [
+            Finding(
+                "filter.static_load_unidentifiable",
+                Severity.INFO,
+                "a persistent EE load is not identifiable from this log: the poses visited change "
+                f"its effect on the residuals by at most {100 * float(load.variation.max()):.2g} "
+                f"% (at one pose a load and the sensor biases are one); record motion through "
+                "several poses to tell an unmodelled payload",
+            )
+        ]
+    if not load.plausible and load.significant:
+        return [
+            Finding(
+                "filter.static_load_implausible",
+                Severity.INFO,
+                f"a persistent EE load is not identifiable from this log: the fit gives |f| "
+                f"{np.linalg.norm(f):.3g} N, more than {STATIC_LOAD_MAX_WEIGHTS:g} x the arm's "
+                f"own weight ({load.weight_N:.0f} N; an arm's rated payload is below it): model "
+                "error or sensor drift rather than a load",
+            )
+        ]
+    if not load.reported:
+        return []
     sd = np.sqrt(np.diag(load.cov)[:3])
     return [
         Finding(

@@ -691,14 +691,19 @@ def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
     load = ev.static_load
     out["static_load"] = None
     if load is not None:
+        told = load.identifiable and load.plausible  # else the numbers mean nothing
         out["static_load"] = {
-            "wrench_at_ee": _floats(load.wrench),
-            "wrench_std": _floats(np.sqrt(np.diag(load.cov))),
+            "wrench_at_ee": _floats(load.wrench) if told else None,
+            "wrench_std": _floats(np.sqrt(np.diag(load.cov))) if told else None,
             "frame": "robot base frame F_0 axes, about the EE origin; by environment on robot",
-            "chi2": load.chi2,
-            "threshold": load.threshold,
-            "significant": load.significant,
+            "chi2": _finite(load.chi2) if told else None,
+            "threshold": _finite(load.threshold),
+            "significant": load.significant and told,
             "samples": load.samples,
+            "identifiable": load.identifiable,
+            "plausible": load.plausible,
+            "variation": _floats(load.variation),
+            "arm_weight_N": load.weight_N,
         }
     out["false_alarms_per_hour"] = cfg.detection.false_alarms_per_hour
     out["passes"] = ev.passes

@@ -301,6 +301,7 @@ def test_persistent_payload_is_told_from_bias_by_pose_change(tmp_path):
     err = L.wrench[:3] - np.array([0.0, 0.0, -9.81])
     assert np.all(np.abs(err) < 3 * np.sqrt(np.diag(L.cov)[:3]) + 1e-3)
     assert abs(L.wrench[2] + 9.81) < 0.0981
+    assert L.identifiable and L.plausible and L.reported and L.variation.min() > 0.01
     assert a.events.events == ()
     assert any(f.id == "filter.static_load" for f in a.findings)
     assert not any(c.consistent for c in a.events.consistency.values())
@@ -317,5 +318,39 @@ def test_no_persistent_load_claimed_without_one(tmp_path, layout):
     _write(cfg, tmp_path / "n.mcap")
     a = analyze(tmp_path / "n.mcap", _cell())
     L = a.events.static_load
-    assert L is not None and not L.significant
+    assert L is not None and not L.significant and L.identifiable
+    assert not [f for f in a.findings if f.id.startswith("filter.static_load")]
     assert len(a.events.events) == 2
+
+
+def test_no_load_is_told_at_a_single_pose(tmp_path):
+    """A log at rest (one pose): a wrench and the sensor biases are one, so no direction of
+    the load is identifiable (its effect changes by < 1e-12 of itself) and no load is reported
+    (before, simulated Panda logs at rest gave up to 112 kN); a finding says so instead."""
+    cfg = replace(noisy_config(seed=3, robot="panda", static=True, duration_s=6.0), contacts=())
+    _write(cfg, tmp_path / "rest.mcap")
+    a = analyze(tmp_path / "rest.mcap", CellConfig(robot=RobotConfig(name="panda")))
+    L = a.events.static_load
+    assert L is not None and not L.identifiable and not L.reported
+    assert L.variation.max() < 1e-9 and np.all(L.wrench == 0)
+    ids = [f.id for f in a.findings]
+    assert "filter.static_load_unidentifiable" in ids and "filter.static_load" not in ids
+
+
+def test_a_load_beyond_the_arm_weight_is_not_reported(tmp_path):
+    """A constant EE force of twice the lwa4d's weight (2 x 117 N) over a moving log is
+    identifiable but beyond any payload the arm is rated for: not reported as a load; a
+    finding names the fitted force and the arm's weight."""
+    robot = model.load_robot(model.RobotSpec(name="lwa4d"))
+    weight = sum(i.mass for i in robot.pin_model.inertias[1:]) * events.G0
+    cfg = replace(noisy_config(duration_s=10.0, seed=13), contacts=())
+    push = sim.Contact(robot.ee_frame, 0.0, 10.0, (0.0, 0.0, -2 * weight), profile=sim.Profile.STEP)
+    _write(replace(cfg, contacts=(push,)), tmp_path / "push.mcap")
+    a = analyze(tmp_path / "push.mcap", _cell())
+    L = a.events.static_load
+    assert L is not None and L.identifiable and L.significant and not L.plausible
+    assert not L.reported and L.weight_N == pytest.approx(weight)
+    assert abs(np.linalg.norm(L.wrench[:3]) - 2 * weight) < 0.05 * weight
+    found = {f.id: f.message for f in a.findings}
+    assert "filter.static_load" not in found
+    assert f"own weight ({weight:.0f} N" in found["filter.static_load_implausible"]

@@ -56,3 +56,15 @@ def test_real_urdf_without_inertias_is_refused(tmp_path: Path) -> None:
     lines = [ln for ln in r.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and "carry no mass" in lines[0] and "'panda_link1'" in lines[0]
     assert not (out / "summary.json").exists()
+
+
+def test_real_panda_at_rest_claims_no_load(tmp_path: Path) -> None:
+    """The Panda at rest (one pose for 33 s) with the built-in model: a persistent load is not
+    separable from the sensor biases there (before, an 11.9 kN "persistent external load"); no
+    load is reported, a finding says why, and summary.json gives no wrench."""
+    s = _summary(tmp_path, str(_file("panda_at_rest.bag")), "--robot", "panda")
+    ids = [f["id"] for f in s["findings"]]  # type: ignore[attr-defined]
+    assert "filter.static_load_unidentifiable" in ids and "filter.static_load" not in ids
+    load = s["filter"]["static_load"]  # type: ignore[index]
+    assert load["identifiable"] is False and load["significant"] is False
+    assert load["wrench_at_ee"] is None and max(load["variation"]) < 1e-6
