@@ -27,6 +27,7 @@ from ftaudit import (
     model,
     noise,
     observability,
+    plausibility,
     residuals,
     sanity,
     verdicts,
@@ -284,6 +285,10 @@ def _analyze(
     del js
     grid, f = align.align_joints(taken, idx, cfg.alignment, reference)
     findings += f
+    if grid.tau is not None:
+        s = cfg.joints
+        tau = align.corrected(grid.tau, s.sign, s.scale, "[sensors.joints]", grid.tau.shape[1])
+        grid = replace(grid, tau=tau)
     seconds["align"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -299,6 +304,10 @@ def _analyze(
     t = time.perf_counter()
     base_grid = None
     if ws is not None:
+        ws = replace(
+            ws,
+            wrench=align.corrected(ws.wrench, cfg.base.sign, cfg.base.scale, "[sensors.base]", 6),
+        )
         estimated = None
         if cfg.alignment.clock_offset_s is None:
             estimated, stderr = align.estimate_clock_offset(
@@ -382,6 +391,12 @@ def _analyze(
         return sanity.layout_health(name, lay, ev.mask, dt, ranges, reference)
 
     health = events.per_layout(health_of, layouts)  # the layouts on two threads
+    slopes = {
+        name: plausibility.channel_slopes(name, lay, ~ev.mask, ev.filters[name].noise.sigma)
+        for name, lay in layouts.items()
+    }
+    for sl in slopes.values():
+        findings += sl.problems
     seconds["filter"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -451,6 +466,7 @@ def _analyze(
         *verdicts.length_reasons(
             {n: lay.valid for n, lay in layouts.items()}, ev.mask, dt, max(cfg.detection.windows_s)
         ),
+        *verdicts.plausibility_reasons(slopes),
     ]
     findings += [r.finding for r in reasons if r.finding not in findings]
     return Analysis(
@@ -679,14 +695,19 @@ def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
     load = ev.static_load
     out["static_load"] = None
     if load is not None:
+        told = load.identifiable and load.plausible  # else the numbers mean nothing
         out["static_load"] = {
-            "wrench_at_ee": _floats(load.wrench),
-            "wrench_std": _floats(np.sqrt(np.diag(load.cov))),
+            "wrench_at_ee": _floats(load.wrench) if told else None,
+            "wrench_std": _floats(np.sqrt(np.diag(load.cov))) if told else None,
             "frame": "robot base frame F_0 axes, about the EE origin; by environment on robot",
-            "chi2": load.chi2,
-            "threshold": load.threshold,
-            "significant": load.significant,
+            "chi2": _finite(load.chi2) if told else None,
+            "threshold": _finite(load.threshold),
+            "significant": load.significant and told,
             "samples": load.samples,
+            "identifiable": load.identifiable,
+            "plausible": load.plausible,
+            "variation": _floats(load.variation),
+            "arm_weight_N": load.weight_N,
         }
     out["false_alarms_per_hour"] = cfg.detection.false_alarms_per_hour
     out["passes"] = ev.passes

@@ -12,7 +12,9 @@ Rules (each a warning finding, in summary.json's findings too):
 - the residual filter is consistent on contact-free data (:func:`filter_reasons`);
 - the arm moves (:func:`motion_reasons`);
 - the log has at least the longest detection window of contact-free data
-  (:func:`length_reasons`).
+  (:func:`length_reasons`);
+- no channel is measured with the opposite sign to the model's prediction or as a multiple of
+  it far from 1 (:mod:`ftaudit.plausibility`).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from ftaudit.records import Finding, Severity
 
 if TYPE_CHECKING:  # the fleet reads the statuses without the analysis's kernels
     from ftaudit.events import Consistency
+    from ftaudit.plausibility import LayoutSlopes
     from ftaudit.sanity import LayoutHealth
 
 NOT_ASSESSABLE = "not assessable"  # in place of a verdict the log does not support
@@ -173,3 +176,13 @@ def length_reasons(
             )
             out.append(Reason(name, f, "record a longer log"))
     return out
+
+
+def plausibility_reasons(slopes: dict[str, LayoutSlopes]) -> list[Reason]:
+    """Channels inverted or scaled against the model (:mod:`ftaudit.plausibility`) withhold
+    their layout; the next step is the cell-file setting its finding proposes."""
+    return [
+        Reason(name, f, step)
+        for name, s in slopes.items()
+        for f, step in zip(s.problems, s.steps, strict=True)
+    ]

@@ -67,3 +67,27 @@ def test_panda_at_rest_not_assessable(tmp_path: Path) -> None:
     v = s["verdicts"]["joints"]  # type: ignore[index]
     assert v["status"] == "not_assessable"
     assert [r["id"] for r in v["reasons"]] == ["verdicts.joints.no_motion"]
+
+
+def test_real_urdf_without_inertias_is_refused(tmp_path: Path) -> None:
+    """The Panda description with no <inertial> at all (a massless arm) is refused with exit 4
+    and one line naming its links, instead of a "largest estimated force 0.0 N"."""
+    urdf, log = _file("panda_no_inertia.urdf"), _file("panda_at_rest.bag")
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["analyze", str(log), "--robot", str(urdf), "-o", str(out), "-q"])
+    assert r.exit_code == 4, r.output
+    lines = [ln for ln in r.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "carry no mass" in lines[0] and "'panda_link1'" in lines[0]
+    assert not (out / "summary.json").exists()
+
+
+def test_real_panda_at_rest_claims_no_load(tmp_path: Path) -> None:
+    """The Panda at rest (one pose for 33 s) with the built-in model: a persistent load is not
+    separable from the sensor biases there (before, an 11.9 kN "persistent external load"); no
+    load is reported, a finding says why, and summary.json gives no wrench."""
+    s = _summary(tmp_path, str(_file("panda_at_rest.bag")), "--robot", "panda")
+    ids = [f["id"] for f in s["findings"]]  # type: ignore[attr-defined]
+    assert "filter.static_load_unidentifiable" in ids and "filter.static_load" not in ids
+    load = s["filter"]["static_load"]  # type: ignore[index]
+    assert load["identifiable"] is False and load["significant"] is False
+    assert load["wrench_at_ee"] is None and max(load["variation"]) < 1e-6
