@@ -518,6 +518,10 @@ class _LagFit:
         return np.asarray(r - fitted)
 
 
+def _span_s(t_ns: np.ndarray) -> float:
+    return float(t_ns[-1] - t_ns[0]) * 1e-9 if t_ns.size else 0.0
+
+
 def estimate_clock_offset(
     joints: JointGrid,
     predicted: np.ndarray,
@@ -572,7 +576,13 @@ def estimate_clock_offset(
     inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
     core = inside_ext[sel] & inside_ext[sel + 2 * max_lag]  # inside the F/T stream at every lag
     if core.sum() < 10:
-        raise AnalysisError("cannot estimate the F/T clock offset: the streams do not overlap")
+        raise AnalysisError(
+            f"cannot estimate the F/T clock offset: {int(core.sum())} joint grid samples lie "
+            f"inside the F/T stream at every lag within +-{max_lag} samples (joint grid "
+            f"{joints.t_ns.size} samples, {_span_s(joints.t_ns):.3g} s; F/T stream {ts.size} "
+            f"samples, {_span_s(ts):.3g} s); need at least 10: record the two streams overlapping "
+            "for longer"
+        )
     A = None
     if with_load:
         assert ee_position is not None and sensor_pose is not None

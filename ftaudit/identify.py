@@ -605,6 +605,7 @@ class ModelEstimate:
     warnings: tuple[str, ...]
     segments: Segments = None
     heldout: HeldOut | None = None
+    whole_log: tuple[ChannelCheck, ...] = ()  # every valid sample, events included
 
 
 @dataclass(frozen=True)
@@ -800,6 +801,26 @@ BARRIER_GAP = 1e-6  # duality gap at the end of the barrier method (cost units: 
 _LENGTH = np.diag([10.0, 10.0, 10.0, 1.0])  # pseudo-inertias in 0.1 m units (entries ~ mass)
 
 
+_INTERIOR = 1e-13  # smallest / largest eigenvalue of a pseudo-inertia inside the barrier
+
+
+def _newton_step(
+    x: np.ndarray, t: float, H: np.ndarray, g: np.ndarray, P: np.ndarray, Bx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton step, gradient and data gradient of ``t (0.5 x^T H x - g^T x) - log det P(x)``;
+    LinAlgError when P or the Hessian is singular to rounding."""
+    W = np.einsum("kab,kjbc->kjac", np.linalg.inv(P), Bx)  # P^-1 B_j
+    gq = H @ x - g
+    grad = t * gq - np.einsum("kjaa->kj", W).ravel()
+    hess = t * H
+    for k in range(P.shape[0]):
+        hess[10 * k : 10 * k + 10, 10 * k : 10 * k + 10] += np.einsum("iab,jba->ij", W[k], W[k])
+    dx = -np.linalg.solve(hess, grad)
+    if not np.all(np.isfinite(dx)):
+        raise np.linalg.LinAlgError("Newton step not finite")
+    return dx, grad, gq
+
+
 def _consistent_minimum(H: np.ndarray, g: np.ndarray, x0: np.ndarray, S: np.ndarray) -> np.ndarray:
     """argmin 0.5 x^T H x - g^T x over bodies with positive definite pseudo-inertias, x the
     dynamic parameters (10 per body) divided by S: the constraint is convex (linear matrix
@@ -821,26 +842,22 @@ def _consistent_minimum(H: np.ndarray, g: np.ndarray, x0: np.ndarray, S: np.ndar
         return np.asarray(np.einsum("kj,kjab->kab", x.reshape(n_b, 10), Bx))
 
     def barrier(x: np.ndarray) -> float:
-        try:
-            Lc = np.linalg.cholesky(pseudo(x))
-        except np.linalg.LinAlgError:
+        P = pseudo(x)
+        if not np.all(np.isfinite(P)):
             return np.inf
-        return float(-2.0 * np.log(np.einsum("kii->ki", Lc)).sum())
+        ev = np.linalg.eigvalsh(P)
+        if np.any(ev[:, 0] <= _INTERIOR * np.abs(ev[:, -1])):
+            return np.inf  # outside, or singular to rounding (no finite Newton step there)
+        return float(-np.log(ev).sum())
 
     t = 1.0
     degree = 4.0 * n_b
     while True:
         for _ in range(NEWTON_STEPS):  # Newton on t q(x) + barrier(x)
-            Pinv = np.linalg.inv(pseudo(x))
-            W = np.einsum("kab,kjbc->kjac", Pinv, Bx)  # P^-1 B_j
-            gq = H @ x - g
-            grad = t * gq - np.einsum("kjaa->kj", W).ravel()
-            hess = t * H
-            for k in range(n_b):
-                hess[10 * k : 10 * k + 10, 10 * k : 10 * k + 10] += np.einsum(
-                    "iab,jba->ij", W[k], W[k]
-                )
-            dx = -np.linalg.solve(hess, grad)
+            try:
+                dx, grad, gq = _newton_step(x, t, H, g, pseudo(x), Bx)
+            except np.linalg.LinAlgError:
+                return x  # the last point inside: consistent, the best one reached
             decrement = float(-grad @ dx)
             if decrement <= 1e-10:
                 break
@@ -868,7 +885,27 @@ def identify_model(
     segments: Segments = None,
 ) -> ModelEstimate:
     """The base inertial parameters and a physically consistent model of the whole arm from
-    one or more analysed logs of the same robot (section comment above).
+    one or more analysed logs of the same robot (section comment above; arguments: _estimate).
+    A system singular to rounding is an AnalysisError, not numpy's LinAlgError."""
+    try:
+        return _estimate(analyses, layouts, max_samples, nominal, contact_free, segments)
+    except np.linalg.LinAlgError as err:
+        raise AnalysisError(
+            f"identify: the logs' regressor is singular ({err}): they do not excite the model's "
+            "parameters; record a motion that moves every joint through its range at several "
+            "speeds and accelerations"
+        ) from err
+
+
+def _estimate(
+    analyses: Sequence[Analysis],
+    layouts: tuple[str, ...] | None = None,
+    max_samples: int = MODEL_MAX_SAMPLES,
+    nominal: np.ndarray | None = None,
+    contact_free: bool = True,
+    segments: Segments = None,
+) -> ModelEstimate:
+    """identify_model's estimate.
 
     ``nominal`` (dof, 10): the model the result is compared with and falls back to where the
     logs do not excite it (default: the analyses' model). ``contact_free``: use only samples
@@ -921,6 +958,7 @@ def identify_model(
             "given model's values; move every joint through more poses, speeds and accelerations"
         )
     checks, heldout = _cross_validate_model(a, rows, keep, layouts, st, pi_nom)
+    whole = _whole_log(analyses, layouts, max_samples, st, pi_nom, sol.beta)
     off = _offsets(sol.ne, sol.beta)[0]
     offsets = _offsets_by_layout(a, layouts, off, rows.w)
     return ModelEstimate(
@@ -941,7 +979,25 @@ def identify_model(
         warnings=tuple(warnings),
         segments=segments,
         heldout=heldout,
+        whole_log=whole,
     )
+
+
+def _whole_log(
+    analyses: Sequence[Analysis], layouts: tuple[str, ...], max_samples: int, st: _Structure,
+    pi_nom: np.ndarray, beta: np.ndarray,
+) -> tuple[ChannelCheck, ...]:  # fmt: skip
+    """Residual RMS per channel over every valid sample (events included, each model with its
+    own offsets): before = the nominal model, after = the identified base parameters."""
+    rows, _ = _model_rows(analyses, layouts, max_samples, contact_free=False)
+    rows = replace(rows, Y=np.ascontiguousarray(rows.Y[:, :, st.B]))
+    ne = _normal(rows, np.ones(rows.r.shape[0], dtype=bool))
+    beta_nom = st.T @ pi_nom
+    eb = rows.r - rows.Y @ beta_nom - _offsets(ne, beta_nom)[rows.log]
+    ea = rows.r - rows.Y @ beta - _offsets(ne, beta)[rows.log]
+    every = np.arange(rows.r.shape[0])
+    checks, _ = _held_out(analyses[0], rows, layouts, [every], [eb], [ea])
+    return checks
 
 
 def _cross_validate_model(
@@ -964,6 +1020,48 @@ def _cross_validate_model(
         eb.append(r - Y @ beta_nom - _offsets(sol.ne, beta_nom)[lg])
         ea.append(r - Y @ sol.beta - _offsets(sol.ne, sol.beta)[lg])
     return _held_out(a, rows, layouts, tests, eb, ea)
+
+
+MIN_EXCITED_SHARE = 0.25  # of the identifiable combinations, for a model to be written
+WORSE_TOLERANCE = 1.1  # a channel's whole-log RMS may not rise above this times the given one's
+
+
+def refusal(m: ModelEstimate) -> str | None:
+    """Why the estimate must not be written (one line: what was found, what motion to record),
+    or None: the logs excite at least MIN_EXCITED_SHARE of the combinations, the held-out fit
+    (sum over channels of (RMS / noise)^2) improves on the given model's, and no channel's
+    residual over the whole log rises above WORSE_TOLERANCE times the given model's (and by
+    more than its noise)."""
+    n, excited = len(m.base), len(m.base) - len(m.not_excited)
+    record = (
+        "record a motion that moves every joint through its range at several speeds and "
+        "accelerations"
+    )
+    if n == 0 or excited < MIN_EXCITED_SHARE * n:
+        names = ", ".join(m.not_excited)
+        return (
+            f"the logs excite {excited} of the {n} identifiable parameter combinations (condition "
+            f"{m.condition:.3g}; at least {MIN_EXCITED_SHARE:.0%} needed); not excited: {names}; "
+            f"{record}"
+        )
+    if not m.checks:
+        return f"too few samples for the cross-validation ({m.samples}); {record}"
+    before = sum((c.before / c.noise) ** 2 for c in m.checks if c.noise > 0)
+    after = sum((c.after / c.noise) ** 2 for c in m.checks if c.noise > 0)
+    if not after < before:
+        return (
+            f"the identified model does not predict the held-out samples better than the given "
+            f"one (sum of (RMS / noise)^2 over the channels {before:.4g} -> {after:.4g}); keep "
+            f"the given model, or {record}"
+        )
+    for c in m.whole_log:
+        if c.after > WORSE_TOLERANCE * c.before and c.after - c.before > c.noise:
+            return (
+                f"the identified model raises {c.channel}'s residual RMS over the whole log from "
+                f"{c.before:.4g} to {c.after:.4g} {c.unit} (noise {c.noise:.2g}): it fits only "
+                f"the samples it was given; {record}"
+            )
+    return None
 
 
 def model_dict(m: ModelEstimate) -> dict[str, Any]:
@@ -1011,6 +1109,7 @@ def model_dict(m: ModelEstimate) -> dict[str, Any]:
         "offsets": {k: [float(x) for x in v] for k, v in m.offsets.items()},
         "cross_validation": checks_list(m.checks),
         "folds": FOLDS,
+        "whole_log": checks_list(m.whole_log),
         "warnings": list(m.warnings),
     }
 

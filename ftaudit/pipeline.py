@@ -32,7 +32,7 @@ from ftaudit import (
     verdicts,
 )
 from ftaudit.config import CellConfig, PayloadConfig, RobotConfig
-from ftaudit.errors import InputError, ModelError
+from ftaudit.errors import AnalysisError, InputError, ModelError
 from ftaudit.events import EventAnalysis
 from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
@@ -950,7 +950,8 @@ def identify_model(
     and the parameters are estimated once more from the contact-free samples of that analysis
     (as a whole, against the given model). Returns the estimate and the given (nominal) robot,
     whose URDF the identified model is written into. ``segments``: the contact-free time ranges
-    to use (identify.Segments), else the samples outside the filter's events."""
+    to use (identify.Segments), else the samples outside the filter's events. Each pass's
+    estimate is refused (AnalysisError) where identify.refusal gives a reason."""
     import tempfile
 
     say = progress or (lambda _s: None)
@@ -959,6 +960,7 @@ def identify_model(
     nominal = model.body_parameters(nominal_robot)
     say("identifying the model")
     first = identify.identify_model(analyses, layouts, nominal=nominal, segments=segments)
+    _refuse_unless_better(first)
     with tempfile.TemporaryDirectory(prefix="ftaudit-identify-") as tmp:
         urdf = Path(tmp) / "first.urdf"
         urdf.write_text(model.urdf_with_inertias(nominal_robot, first.pi), encoding="utf-8")
@@ -966,7 +968,15 @@ def identify_model(
         analyses = [analyze(p, again, progress=say, keep_motion=True) for p in paths]
     say("identifying the model on the re-analysed logs")
     est = identify.identify_model(analyses, layouts, nominal=nominal, segments=segments)
+    _refuse_unless_better(est)
     return est, nominal_robot
+
+
+def _refuse_unless_better(est: identify.ModelEstimate) -> None:
+    """AnalysisError (one line, the motion to record) when the estimate must not be written."""
+    why = identify.refusal(est)
+    if why is not None:
+        raise AnalysisError(f"identify: no model written: {why}")
 
 
 def identified_robot(cfg: RobotConfig, urdf: Path, ee_frame: str | None) -> RobotConfig:

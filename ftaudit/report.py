@@ -299,7 +299,11 @@ def detection_figure(
     ax.set_ylabel("max_w T_w / alarm", fontsize=8)
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title("Detection statistic (multi-scale GLR on innovations)", fontsize=9)
-    for name, (means, n, dof) in nis.items():
+    shown = {name: x for name, x in nis.items() if x[0].size}  # a log under 1 s has no mean
+    if not shown:
+        ax2.text(0.5, 0.5, "no 1 s NIS means: the log is shorter than 1 s",
+                 transform=ax2.transAxes, ha="center", va="center", fontsize=8)  # fmt: skip
+    for name, (means, n, dof) in shown.items():
         # each second's mean held over its samples (a step per second, not a point per sample)
         edges = np.minimum(np.arange(means.size + 1) * n, t_s.size - 1)
         line = ax2.step(
@@ -310,7 +314,8 @@ def detection_figure(
     _shade(ax2, spans)
     ax2.set_ylabel("NIS, 1 s mean\n(contact-free)", fontsize=8)
     ax2.set_xlabel("time [s]")
-    ax2.legend(fontsize=7, loc="upper right")
+    if shown:
+        ax2.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     return _png(fig)
 

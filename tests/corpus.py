@@ -763,13 +763,14 @@ def cases() -> list[Case]:
 
 def hostile_cases() -> list[Case]:
     """The hostile inputs, one module per class (each builds on the logs above)."""
-    from . import corpus_reads, corpus_sanity, corpus_strings, corpus_validation
+    from . import corpus_reads, corpus_sanity, corpus_short, corpus_strings, corpus_validation
 
     return [
         *corpus_reads.cases(),
         *corpus_validation.cases(),
         *corpus_strings.cases(),
         *corpus_sanity.cases(),
+        *corpus_short.cases(),
     ]
 
 

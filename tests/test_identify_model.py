@@ -229,22 +229,25 @@ def test_joint_and_base_identification_agree(tmp_path):
     assert np.all(np.array([c.after for c in est["base"].checks]) <= 1.2 * WHITE[7:])
 
 
-def test_a_static_log_gets_the_unidentifiable_warning(tmp_path):
-    """At rest only gravity acts: no combination of inertia parameters is excited, and the CLI
-    warns naming them; a moving log of the same robot excites more combinations."""
+def test_a_static_log_is_refused_naming_the_combinations(tmp_path):
+    """At rest only gravity acts: no combination of inertia parameters is excited, so identify
+    writes no model: exit 5, one line naming the inertia combinations and the motion to record,
+    nothing in the output folder; identify_model itself still returns the estimate with the
+    unidentifiable warning."""
     path, _ = _perturbed_log(tmp_path, 5, duration_s=6.0, static=True)
     out = tmp_path / "m"
     r = runner.invoke(app, ["identify", str(path), "-o", str(out), "-q"])
-    assert r.exit_code == 0, r.output
-    assert "do not excite" in r.stderr
-    info = json.loads((out / "identify.json").read_text())
-    print(f"static log: {len(info['not_excited'])} of {len(info['base_parameters'])} not excited")
-    inertia = [
-        b["name"] for b in info["base_parameters"] if b["name"].split(".")[1].startswith("I")
-    ]
-    assert inertia and set(inertia) <= set(info["not_excited"])
-    assert all(n in r.stderr for n in inertia)
-    assert info["warnings"]
+    assert r.exit_code == 5, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no model written" in lines[0] and "Traceback" not in r.output
+    assert "record a motion that moves every joint" in lines[0]
+    assert not out.exists() or not any(out.iterdir())
+    est = identify.identify_model([analyze(path, CellConfig(), keep_motion=True)])
+    print(f"static log: {len(est.not_excited)} of {len(est.base)} not excited")
+    inertia = [b.name for b in est.base if b.name.split(".")[1].startswith("I")]
+    assert inertia and set(inertia) <= set(est.not_excited)
+    assert all(n in lines[0] for n in inertia)
+    assert est.warnings and identify.refusal(est) is not None
 
 
 def test_cli_identify_then_analyze_with_the_model(tmp_path):
