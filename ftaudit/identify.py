@@ -349,6 +349,25 @@ def identify_payload(
     segments: Segments = None,
     contact_free: bool = False,
 ) -> PayloadEstimate:
+    """The EE payload from one or more analysed logs (arguments: _estimate_payload); a system
+    singular to rounding is an AnalysisError, not numpy's LinAlgError."""
+    try:
+        return _estimate_payload(analyses, layouts, max_samples, known, segments, contact_free)
+    except np.linalg.LinAlgError as err:
+        raise AnalysisError(
+            f"identify --payload: the logs' regressor is singular ({err}); record a motion that "
+            "moves the load through several poses and accelerations"
+        ) from err
+
+
+def _estimate_payload(
+    analyses: Sequence[Analysis],
+    layouts: tuple[str, ...] | None = None,
+    max_samples: int = MAX_SAMPLES,
+    known: np.ndarray | None = None,
+    segments: Segments = None,
+    contact_free: bool = False,
+) -> PayloadEstimate:
     """The EE payload from one or more analysed logs of the same robot (module docstring).
 
     ``known``: dynamic parameters (10,), joint frame, of a payload the analyses' model already
@@ -959,6 +978,15 @@ def _estimate(
         )
     checks, heldout = _cross_validate_model(a, rows, keep, layouts, st, pi_nom)
     whole = _whole_log(analyses, layouts, max_samples, st, pi_nom, sol.beta)
+    far = [c for c in checks if c.noise > 0 and c.after > UNEXPLAINED_NOISE * c.noise]
+    if far:
+        c = max(far, key=lambda c: c.after / c.noise)
+        warnings.append(
+            f"the identified model leaves held-out residuals above {UNEXPLAINED_NOISE:g}x the "
+            f"noise on {len(far)} channel(s) (up to {c.after / c.noise:.3g}x on {c.channel}): "
+            "rigid-body inertias do not explain these readings (friction, elasticity, a wrong "
+            "kinematic model or sensor mapping?)"
+        )
     off = _offsets(sol.ne, sol.beta)[0]
     offsets = _offsets_by_layout(a, layouts, off, rows.w)
     return ModelEstimate(
@@ -1022,6 +1050,7 @@ def _cross_validate_model(
     return _held_out(a, rows, layouts, tests, eb, ea)
 
 
+UNEXPLAINED_NOISE = 3.0  # held-out RMS / noise above which the model is said not to explain
 MIN_EXCITED_SHARE = 0.25  # of the identifiable combinations, for a model to be written
 WORSE_TOLERANCE = 1.1  # a channel's whole-log RMS may not rise above this times the given one's
 
@@ -1044,16 +1073,9 @@ def refusal(m: ModelEstimate) -> str | None:
             f"{m.condition:.3g}; at least {MIN_EXCITED_SHARE:.0%} needed); not excited: {names}; "
             f"{record}"
         )
-    if not m.checks:
-        return f"too few samples for the cross-validation ({m.samples}); {record}"
-    before = sum((c.before / c.noise) ** 2 for c in m.checks if c.noise > 0)
-    after = sum((c.after / c.noise) ** 2 for c in m.checks if c.noise > 0)
-    if not after < before:
-        return (
-            f"the identified model does not predict the held-out samples better than the given "
-            f"one (sum of (RMS / noise)^2 over the channels {before:.4g} -> {after:.4g}); keep "
-            f"the given model, or {record}"
-        )
+    worse = _heldout_no_better(m.checks, m.samples, "the given one", record)
+    if worse:
+        return worse
     for c in m.whole_log:
         if c.after > WORSE_TOLERANCE * c.before and c.after - c.before > c.noise:
             return (
@@ -1062,6 +1084,35 @@ def refusal(m: ModelEstimate) -> str | None:
                 f"the samples it was given; {record}"
             )
     return None
+
+
+def _heldout_no_better(
+    checks: Sequence[ChannelCheck], samples: int, given: str, record: str
+) -> str | None:
+    """Why the held-out fit (sum over channels of (RMS / noise)^2) is no better than before."""
+    if not checks:
+        return f"too few samples for the cross-validation ({samples}); {record}"
+    before = sum((c.before / c.noise) ** 2 for c in checks if c.noise > 0)
+    after = sum((c.after / c.noise) ** 2 for c in checks if c.noise > 0)
+    if after < before:
+        return None
+    return (
+        f"the identified model does not predict the held-out samples better than {given} (sum "
+        f"of (RMS / noise)^2 over the channels {before:.4g} -> {after:.4g}); keep {given}, or "
+        f"{record}"
+    )
+
+
+def payload_refusal(p: PayloadEstimate) -> str | None:
+    """Why the payload estimate must not be written (one line), or None: its mass is excited
+    and the held-out fit improves on the model without it."""
+    record = "record a motion that moves the load through several poses and accelerations"
+    if "m" in p.unidentifiable:
+        return (
+            f"the logs do not excite the payload's mass (condition {p.condition:.3g}; not "
+            f"excited: {', '.join(p.unidentifiable)}); {record}"
+        )
+    return _heldout_no_better(p.checks, p.samples, "the model without a payload", record)
 
 
 def model_dict(m: ModelEstimate) -> dict[str, Any]:

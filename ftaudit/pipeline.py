@@ -915,7 +915,8 @@ def identify_payload(
     residuals on the re-aligned grid (as a whole, not as a correction). ``segments``: the
     contact-free time ranges to use (identify.Segments), else in each pass the samples outside
     the filter's events, unless those cover more than half a log (the unknown load's residual
-    raised them: identify.events_are_contacts), then every valid sample (outliers trimmed)."""
+    raised them: identify.events_are_contacts), then every valid sample (outliers trimmed).
+    The final estimate is refused (AnalysisError) where identify.payload_refusal says why."""
     say = progress or (lambda _s: None)
     analyses = [analyze(p, cfg, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload")
@@ -931,10 +932,14 @@ def identify_payload(
     analyses = [analyze(p, again, progress=say, keep_motion=True) for p in paths]
     say("identifying the payload on the re-aligned logs")
     known = identify.known_parameters(analyses[0].robot, first)
-    return identify.identify_payload(
+    est = identify.identify_payload(
         analyses, layouts, known=known, segments=segments,
         contact_free=identify.events_are_contacts(analyses),
     )  # fmt: skip
+    why = identify.payload_refusal(est)
+    if why is not None:
+        raise AnalysisError(f"identify --payload: no payload written: {why}")
+    return est
 
 
 def identify_model(

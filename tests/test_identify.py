@@ -173,3 +173,77 @@ def test_analyze_with_a_model_folder_naming_a_builtin(tmp_path):
     r = runner.invoke(app, [*args, str(tmp_path / "o2")])
     assert r.exit_code == 2 and "names no robot model" in r.stderr, r.output
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def _estimate(excited: int, before: float, after: float, whole_after: float):
+    """A full-mode estimate of 8 combinations, `excited` of them excited, with one channel's
+    held-out RMS before/after and its whole-log RMS (1.0 before), noise 0.1."""
+    base = tuple(
+        identify.BaseParameter(f"arm_{k}_link.m", (), 1.0, 0.1, 1.0, k < excited) for k in range(8)
+    )
+    ch = identify.ChannelCheck("arm_1_joint", "N m", 0.1, before, after)
+    whole = identify.ChannelCheck("arm_1_joint", "N m", 0.1, 1.0, whole_after)
+    return identify.ModelEstimate(
+        links=(), pi=np.zeros((0, 10)), pi_nominal=np.zeros((0, 10)), base=base, method="",
+        layouts=("joints",), samples=1000, trimmed=0, contact_free=True, condition=10.0,
+        not_excited=tuple(b.name for b in base if not b.excited), unidentifiable=(),
+        offsets={}, checks=(ch,), warnings=(), whole_log=(whole,),
+    )  # fmt: skip
+
+
+def test_the_refusal_rules_both_ways():
+    """identify.refusal: an estimate that excites enough combinations, improves the held-out fit
+    and leaves every channel's whole-log residual within 1.1x is written (None); too few excited
+    combinations (named), a held-out fit no better, or a channel made worse over the whole log
+    (named, with both RMS) is refused, in one line naming the motion to record."""
+    assert identify.refusal(_estimate(8, 1.0, 0.2, 0.3)) is None
+    assert identify.refusal(_estimate(2, 1.0, 0.2, 0.3)) is None  # 25 %: enough
+    why = identify.refusal(_estimate(1, 1.0, 0.2, 0.3))
+    assert why is not None and "excite 1 of the 8" in why and "arm_7_link.m" in why
+    assert "arm_0_link.m" not in why.split("not excited:")[1]
+    why = identify.refusal(_estimate(8, 0.2, 0.2, 0.3))
+    assert why is not None and "held-out" in why and "4 -> 4" in why
+    why = identify.refusal(_estimate(8, 1.0, 0.2, 1.2))
+    assert why is not None and "arm_1_joint's residual RMS over the whole log from 1 to 1.2" in why
+    assert identify.refusal(_estimate(8, 1.0, 0.2, 1.09)) is None  # within 1.1x
+    for w in (_estimate(1, 1, 0.2, 0.3), _estimate(8, 0.2, 0.2, 0.3), _estimate(8, 1, 0.2, 2)):
+        why = identify.refusal(w)
+        assert why is not None and "\n" not in why and "record a motion" in why
+
+
+def test_identify_on_a_segment_at_rest_is_refused_in_one_line(tmp_path):
+    """--segment over the log's first 2.5 s, where the arm rests: a system that excites no
+    inertia (singular but for gravity) is exit 5 and one line naming the combinations not
+    excited, and writes nothing; no traceback."""
+    path = _log(tmp_path, 12, duration_s=6.0, rest_s=3.0)
+    out = tmp_path / "m"
+    r = runner.invoke(app, ["identify", str(path), "-o", str(out), "--segment", "0:2.5"])
+    assert r.exit_code == 5, r.output
+    assert isinstance(r.exception, SystemExit) and "Traceback" not in r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("ftaudit: error: identify: no model written")
+    assert "not excited: " in lines[0] and ".Izz" in lines[0]
+    assert not out.exists() or not any(out.iterdir())
+
+
+def _payload(unidentifiable: tuple[str, ...], before: float, after: float):
+    """A payload estimate with one channel's held-out RMS before/after (noise 0.1)."""
+    ch = identify.ChannelCheck("arm_1_joint", "N m", 0.1, before, after)
+    z = np.zeros(3)
+    return identify.PayloadEstimate(
+        mass=1.0, mass_std=0.01, com=z, com_std=z, inertia=np.eye(3), pi=np.zeros(10),
+        pi_std=np.zeros(10), method="", layouts=("joints",), samples=1000, trimmed=0,
+        condition=10.0, unidentifiable=unidentifiable, offsets={}, checks=(ch,),
+    )  # fmt: skip
+
+
+def test_the_payload_refusal_both_ways():
+    """identify.payload_refusal: a payload whose mass is excited and that improves the held-out
+    fit is written (an unexcited inertia alone is a warning); an unexcited mass or a held-out
+    fit no better than without the payload is refused in one line."""
+    assert identify.payload_refusal(_payload((), 1.0, 0.2)) is None
+    assert identify.payload_refusal(_payload(("Ixx", "Iyy"), 1.0, 0.2)) is None
+    why = identify.payload_refusal(_payload(("m", "Ixx"), 1.0, 0.2))
+    assert why is not None and "mass" in why and "not excited: m, Ixx" in why
+    why = identify.payload_refusal(_payload((), 0.2, 0.21))
+    assert why is not None and "without a payload" in why and "\n" not in why

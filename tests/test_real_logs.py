@@ -44,3 +44,28 @@ def test_real_sensors_are_sane(tmp_path: Path, log: str, robot: str) -> None:
     assert not [i for i in ids if i.startswith("sensors.joints.")], ids
     health = s["sensor_health"]["joints"]  # type: ignore[index]
     assert max(health["stuck_s"]) < 1.0 and max(health["saturated_share"]) < 0.01
+
+
+def test_identify_refuses_on_the_lwr_log(tmp_path: Path) -> None:
+    """identify on the LWR log (events over most of it, few combinations excited) writes no
+    model: exit 5, one line naming the combinations not excited (the model it wrote raised
+    joint 1's residual from 6.3 to 17 N m). With --segment 0:41 (once a LinAlgError) it is
+    one line and exit 5, or a model whose every joint's whole-log residual is lower."""
+    log, urdf = str(_file("kuka_lwr_test.bag")), str(_file("kuka_lwr_spoon.urdf"))
+    out = tmp_path / "m"
+    r = CliRunner().invoke(app, ["identify", log, "--robot", urdf, "-o", str(out), "-q"])
+    assert r.exit_code == 5, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no model written" in lines[0] and "not excited: " in lines[0]
+    assert not out.exists() or not any(out.iterdir())
+    seg = tmp_path / "seg"
+    r = CliRunner().invoke(
+        app, ["identify", log, "--robot", urdf, "-o", str(seg), "-q", "--segment", "0:41"]
+    )
+    assert r.exception is None or isinstance(r.exception, SystemExit), r.output
+    assert r.exit_code in (0, 5), r.output
+    if r.exit_code == 5:
+        assert len(r.stderr.strip().splitlines()) == 1
+        return
+    info = json.loads((seg / "identify.json").read_text())
+    assert all(c["heldout_rms_after"] < c["heldout_rms_before"] for c in info["whole_log"])

@@ -174,3 +174,27 @@ def test_fleet_with_a_cell_id_in_dollars_batches_again(tmp_path):
         assert r.exit_code == 0, r.output
         html = (fleet / "fleet.html").read_text()
         assert r"line $x$ a$\frac$b" in html and "data:image/png;base64," in html
+
+
+def test_report_of_the_shortest_analysable_log(tmp_path):
+    """The shortest short-log corpus case that is analysed (10 JointState messages at 100 Hz, no
+    wrench topic: under 1 s, so no 1 s NIS mean) gets its HTML report and PDF, with the
+    detection figure saying why its NIS panel is empty."""
+    from .corpus import Analysis
+    from .corpus_short import OUTCOMES, short_log
+
+    assert isinstance(OUTCOMES[(10, 100.0, False)], Analysis)
+    path = short_log(10, 100.0, False)(tmp_path)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["analyze", str(path), "-o", str(out), "-q", "--pdf"])
+    assert r.exit_code == 0, r.output
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") >= 2 and "Traceback" not in html
+    assert (out / "report.pdf").read_bytes()[:5] == b"%PDF-"
+    fig = report.detection_figure(
+        np.arange(10) * 0.01,
+        {"joints": np.full((10, 1), 0.1)},
+        {"joints": (np.array([]), 100, 7)},
+        [],
+    )
+    assert fig.startswith("data:image/png;base64,")
