@@ -36,7 +36,7 @@ from ftaudit.errors import InputError, ModelError
 from ftaudit.events import EventAnalysis
 from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
 from ftaudit.records import Finding, JointStream, Log, LogIndex, Severity, WrenchStream
-from ftaudit.residuals import ChannelFit, Residuals
+from ftaudit.residuals import ChannelFit, ModelFit, Residuals
 from ftaudit.safe_read import sha256_file
 
 SCHEMA = "ftaudit.summary/1"
@@ -68,8 +68,7 @@ class Analysis:
     grid: align.JointGrid
     base_grid: align.WrenchGrid | None
     residuals: Residuals
-    fit_joints: ChannelFit | None
-    fit_base: ChannelFit | None
+    fits: dict[str, ModelFit]  # per layout: contact-free and all-samples fit, noise floor
     events: EventAnalysis
     observability: Observability
     blind: tuple[BlindInterval, ...]
@@ -80,6 +79,16 @@ class Analysis:
     verdicts: dict[str, verdicts.Verdict]  # whether the log supports each layout's verdicts
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def fit_joints(self) -> ChannelFit | None:
+        """The joint layout's contact-free model fit (None without joint torques)."""
+        return self.fits["joints"].contact_free if "joints" in self.fits else None
+
+    @property
+    def fit_base(self) -> ChannelFit | None:
+        """The base layout's contact-free model fit (None without a base F/T sensor)."""
+        return self.fits["base"].contact_free if "base" in self.fits else None
 
 
 def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
@@ -352,11 +361,7 @@ def _analyze(
     # prediction is their difference)
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid, overwrite=True)
     del expected
-    fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
     layouts = res.layouts()
-    fits = events.per_layout(lambda _name, lay: fit(lay), layouts)  # the layouts on two threads
-    fit_j, fit_b = fits.get("joints"), fits.get("base")
-    findings += fit_findings(fit_j, "joints") + fit_findings(fit_b, "base")
     if res.joints is None:
         findings.append(
             Finding(
@@ -385,6 +390,12 @@ def _analyze(
     for h in health.values():
         findings += h.problems
     seconds["filter"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    fits = model_fits(layouts, ev, reference)
+    for name, mf in fits.items():
+        findings += fit_findings(mf, name)
+    seconds["model_fit"] = time.perf_counter() - t
 
     t = time.perf_counter()
     say("observability and detectability")
@@ -448,7 +459,9 @@ def _analyze(
     # the rules that may withhold a layout's verdicts (ftaudit.verdicts), one line each
     reasons = [
         *verdicts.sensor_reasons(health),
+        *verdicts.model_fit_reasons(fits),
     ]
+    findings += [r.finding for r in reasons if r.finding not in findings]  # each once
     return Analysis(
         config=cfg,
         inputs=inputs,
@@ -460,8 +473,7 @@ def _analyze(
         grid=grid,
         base_grid=base_grid,
         residuals=res,
-        fit_joints=fit_j,
-        fit_base=fit_b,
+        fits=fits,
         events=ev,
         observability=obs,
         blind=blind,
@@ -543,22 +555,39 @@ def _pm_ms(stderr_s: float | None) -> str:
     return f" ± {stderr_s * 1e3:.3f}" if stderr_s is not None and np.isfinite(stderr_s) else ""
 
 
-def fit_findings(fit: ChannelFit | None, layout: str) -> list[Finding]:
-    """Warn about channels whose residual follows the prediction: a model (not sensor) error.
+def model_fits(
+    layouts: dict[str, residuals.Layout], ev: events.EventAnalysis, reference: bool
+) -> dict[str, ModelFit]:
+    """Each layout's model fit over its valid samples outside events and over all of them,
+    with the filter's noise sigma per channel (NaN where the layout has no filter)."""
+    fit = residuals.fit_statistics_reference if reference else residuals.fit_statistics
 
-    A channel is flagged when the residual's regression gain on the prediction exceeds
+    def one(name: str, lay: residuals.Layout) -> ModelFit:
+        flt = ev.filters.get(name)
+        sigma = flt.noise.sigma if flt is not None else np.full(len(lay.channels), np.nan)
+        return ModelFit(fit(lay, ev.mask), fit(lay), np.asarray(sigma, dtype=np.float64))
+
+    return events.per_layout(one, layouts)  # the layouts on two threads
+
+
+def fit_findings(mf: ModelFit | None, layout: str) -> list[Finding]:
+    """Warn about channels whose contact-free residual follows the prediction: a model (not
+    sensor) error.
+
+    A channel is flagged when its predicted motion-induced spread stands above the noise floor
+    (``ModelFit.gain_readable``), the residual's regression gain on the prediction exceeds
     GAIN_WARNING (5 %) and their correlation exceeds CORR_WARNING (0.8): a model error then
     dominates the residual. Lower correlations are shown in the report but not claimed: over a
-    few cycles of slow motion, contacts and drift correlate with the prediction by chance (on the
-    10 s demo log, with the exact model, up to |r| = 0.5).
+    few cycles of slow motion, drift correlates with the prediction by chance.
     """
-    if fit is None or fit.samples == 0:
+    if mf is None or mf.contact_free.samples == 0:
         return []
+    fit = mf.contact_free
     out = []
-    for ch, unit, gain, corr, sd in zip(
-        fit.channels, fit.units, fit.gain, fit.corr, fit.pred_std, strict=True
+    for ch, unit, gain, corr, sd, readable in zip(
+        fit.channels, fit.units, fit.gain, fit.corr, fit.pred_std, mf.gain_readable, strict=True
     ):
-        if np.isfinite(gain) and abs(gain) > GAIN_WARNING and abs(corr) > CORR_WARNING:
+        if readable and abs(gain) > GAIN_WARNING and abs(corr) > CORR_WARNING:
             out.append(
                 Finding(
                     f"model_fit.{layout}",
@@ -605,9 +634,25 @@ def index_summary(index: LogIndex) -> dict[str, Any]:
     }
 
 
-def _fit_dict(fit: ChannelFit | None) -> dict[str, Any] | None:
-    if fit is None:
+def _fit_dict(mf: ModelFit | None) -> dict[str, Any] | None:
+    """summary.json's ``model_fit.<layout>``: the contact-free fit, its noise floor, and the
+    all-samples figures under ``all_samples``."""
+    if mf is None:
         return None
+    fit, every = mf.contact_free, mf.all_samples
+    return {
+        "basis": "valid samples outside events",
+        **_fit_columns(fit),
+        "noise_sigma": _floats(mf.noise_sigma),
+        "gain_readable": [bool(x) for x in mf.gain_readable],
+        "gain_floor_sigmas": residuals.GAIN_FLOOR,
+        "all_samples": {
+            k: v for k, v in _fit_columns(every).items() if k not in ("channels", "units")
+        },
+    }
+
+
+def _fit_columns(fit: ChannelFit) -> dict[str, Any]:
     return {
         "channels": list(fit.channels),
         "units": list(fit.units),
@@ -886,7 +931,10 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
                 "polyorder": a.config.alignment.accel_polyorder,
             },
         },
-        "model_fit": {"joints": _fit_dict(a.fit_joints), "base": _fit_dict(a.fit_base)},
+        "model_fit": {
+            "joints": _fit_dict(a.fits.get("joints")),
+            "base": _fit_dict(a.fits.get("base")),
+        },
         "events": [event_dict(e) for e in a.events.events],
         "filter": _filter_dict(a.events, a.config),
         "noise": {name: _noise_dict(s) for name, s in a.noise.items()},

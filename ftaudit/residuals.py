@@ -79,7 +79,8 @@ class Residuals:
 
 @dataclass(frozen=True)
 class ChannelFit:
-    """Fit of one layout, per channel, over valid samples (units of the channel).
+    """Fit of one layout, per channel, over its valid samples outside ``exclude`` (in the
+    analysis, the samples outside events: a contact is not model error) (units of the channel).
 
     rms: RMS of the residual after removing its mean (the offset is a sensor bias, not model
     error); mean: that mean; max_abs: largest |residual - mean|; meas_std: spread of the measured
@@ -102,6 +103,32 @@ class ChannelFit:
     pred_std: np.ndarray
     gain: np.ndarray
     corr: np.ndarray
+
+
+GAIN_FLOOR = 5.0  # a gain is read only where pred_std > GAIN_FLOOR x the channel's noise sigma
+
+
+@dataclass(frozen=True)
+class ModelFit:
+    """One layout's model fit: over the valid samples outside events (``contact_free``, the
+    model's fit), over every valid sample (``all_samples``, contacts included), and the sensor
+    noise sigma (m,) per channel (the filter's noise model, channel units).
+
+    A gain is the slope of the residual on the prediction; where the prediction hardly moves
+    (a distal joint's 3e-17 N m) it is a ratio of two noises, so it is read only where the
+    motion-induced spread stands well above the noise (:attr:`gain_readable`).
+    """
+
+    contact_free: ChannelFit
+    all_samples: ChannelFit
+    noise_sigma: np.ndarray
+
+    @property
+    def gain_readable(self) -> np.ndarray:
+        """(m,) bool: pred_std of the contact-free fit above GAIN_FLOOR x the noise sigma."""
+        with np.errstate(invalid="ignore"):
+            floor = GAIN_FLOOR * np.nan_to_num(self.noise_sigma, nan=np.inf)
+            return np.asarray(self.contact_free.pred_std > floor)
 
 
 def compute_residuals(
@@ -138,11 +165,16 @@ def compute_residuals(
     return Residuals(t_ns=grid.t_ns, joints=joints, base=base_layout)
 
 
-def fit_statistics(layout: Layout) -> ChannelFit:
-    """Per-channel fit statistics of one layout over its valid samples: the sums of
-    :func:`fit_statistics_reference` in two compiled passes without copies (the same numbers:
-    numpy sums axis 0 row by row, as the kernel does)."""
-    valid = np.ascontiguousarray(layout.valid, dtype=bool)
+def _kept(layout: Layout, exclude: np.ndarray | None) -> np.ndarray:
+    """The samples a fit is over: valid and not in ``exclude`` (M,) bool."""
+    return layout.valid if exclude is None else layout.valid & ~exclude
+
+
+def fit_statistics(layout: Layout, exclude: np.ndarray | None = None) -> ChannelFit:
+    """Per-channel fit statistics of one layout over its valid samples outside ``exclude``
+    (M,) bool: the sums of :func:`fit_statistics_reference` in two compiled passes without
+    copies (the same numbers: numpy sums axis 0 row by row, as the kernel does)."""
+    valid = np.ascontiguousarray(_kept(layout, exclude), dtype=bool)
     n, mo = kernels.column_moments(
         np.ascontiguousarray(layout.res, dtype=np.float64),
         np.ascontiguousarray(layout.meas, dtype=np.float64),
@@ -185,10 +217,11 @@ def _fit(
     )
 
 
-def fit_statistics_reference(layout: Layout) -> ChannelFit:
-    """:func:`fit_statistics` with numpy on copies of the valid samples."""
-    r = layout.res[layout.valid]
-    m = layout.meas[layout.valid]
+def fit_statistics_reference(layout: Layout, exclude: np.ndarray | None = None) -> ChannelFit:
+    """:func:`fit_statistics` with numpy on copies of the kept samples."""
+    kept = _kept(layout, exclude)
+    r = layout.res[kept]
+    m = layout.meas[kept]
     if r.shape[0] == 0:
         nan = np.full(len(layout.channels), np.nan)
         return ChannelFit(layout.channels, layout.units, 0, *([nan] * 8))
@@ -196,7 +229,7 @@ def fit_statistics_reference(layout: Layout) -> ChannelFit:
     centred = r - mean
     rms = np.sqrt(np.mean(centred**2, axis=0))
     meas_std = m.std(axis=0)
-    p = layout.pred[layout.valid]
+    p = layout.pred[kept]
     pc = p - p.mean(axis=0)
     pred_var = np.mean(pc**2, axis=0)
     cov = np.mean(pc * centred, axis=0)

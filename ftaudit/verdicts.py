@@ -8,7 +8,9 @@ make it assessable. The numbers stay in the detail sections, labelled as untrust
 Rules (each a finding that names the channels):
 
 - every channel of the layout changes, is not stuck on one value and is not saturated
-  (:mod:`ftaudit.sanity`).
+  (:mod:`ftaudit.sanity`);
+- the model explains the contact-free motion: every channel's residual RMS outside events is
+  at most UNEXPLAINED_LIMIT times its sensor noise sigma (:func:`model_fit_reasons`).
 """
 
 from __future__ import annotations
@@ -18,9 +20,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from ftaudit.records import Finding
+import numpy as np
+
+from ftaudit.records import Finding, Severity
 
 if TYPE_CHECKING:  # the fleet reads the statuses without the analysis's kernels
+    from ftaudit.residuals import ModelFit
     from ftaudit.sanity import LayoutHealth
 
 NOT_ASSESSABLE = "not assessable"  # in place of a verdict the log does not support
@@ -88,3 +93,43 @@ SENSOR_NEXT = "check the sensor, its driver and its cabling, then record the log
 def sensor_reasons(health: dict[str, LayoutHealth]) -> list[Reason]:
     """Constant, stuck or saturated channels (:mod:`ftaudit.sanity`) withhold their layout."""
     return [Reason(name, f, SENSOR_NEXT) for name, h in health.items() for f in h.problems]
+
+
+UNEXPLAINED_LIMIT = 3.0  # contact-free residual RMS / sensor noise sigma a model may leave
+MODEL_NEXT = (
+    "identify the model from this log: ftaudit identify LOG --robot URDF -o model/, "
+    "then ftaudit analyze LOG --model model/"
+)
+
+
+def model_fit_reasons(fits: dict[str, ModelFit]) -> list[Reason]:
+    """A layout whose model does not explain its contact-free motion: on some channel the
+    residual RMS outside events exceeds UNEXPLAINED_LIMIT times the filter's noise sigma.
+
+    A correct model leaves the sensor's noise (ratio about 1.0; 1.5 with 25 times a realistic
+    drift); a wrong one leaves its error on top (ratio 4.7 and more for an unknown 0.3 kg
+    payload or masses 10 % off).
+    """
+    out = []
+    for name, mf in fits.items():
+        fit = mf.contact_free
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = fit.rms / mf.noise_sigma
+        over = np.flatnonzero(np.isfinite(ratio) & (ratio > UNEXPLAINED_LIMIT))
+        if over.size == 0:
+            continue
+        worst = over[np.argsort(-ratio[over])]
+        shown = ", ".join(
+            f"{fit.channels[k]} {fit.rms[k]:.3g} {fit.units[k]} ({ratio[k]:.1f} sigma)"
+            for k in worst[:4]
+        )
+        more = f" and {worst.size - 4} more" if worst.size > 4 else ""
+        finding = Finding(
+            f"model_fit.{name}.unexplained",
+            Severity.WARNING,
+            f"the model does not explain the {name} layout's contact-free motion: residual RMS "
+            f"outside events {shown}{more}, against at most {UNEXPLAINED_LIMIT:g} x the sensor "
+            "noise sigma; its masses, inertias, payload or sensor pose are off",
+        )
+        out.append(Reason(name, finding, MODEL_NEXT))
+    return out

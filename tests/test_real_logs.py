@@ -44,3 +44,19 @@ def test_real_sensors_are_sane(tmp_path: Path, log: str, robot: str) -> None:
     assert not [i for i in ids if i.startswith("sensors.joints.")], ids
     health = s["sensor_health"]["joints"]  # type: ignore[index]
     assert max(health["stuck_s"]) < 1.0 and max(health["saturated_share"]) < 0.01
+
+
+def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
+    """The LWR log with the spoon URDF's placeholder inertias: the model leaves several N m of
+    contact-free residual against a noise sigma of hundredths, so the joint layout is not
+    assessable, and identification is the next step."""
+    s = _summary(
+        tmp_path, str(_file("kuka_lwr_test.bag")), "--robot", str(_file("kuka_lwr_spoon.urdf"))
+    )
+    v = s["verdicts"]["joints"]  # type: ignore[index]
+    assert v["status"] == "not_assessable"
+    assert "model_fit.joints.unexplained" in [r["id"] for r in v["reasons"]]
+    assert "ftaudit identify LOG --robot URDF -o model/" in v["next"]
+    fit = s["model_fit"]["joints"]  # type: ignore[index]
+    ratio = [r / n for r, n in zip(fit["rms"], fit["noise_sigma"], strict=True)]
+    assert max(ratio) > 10.0
