@@ -646,6 +646,7 @@ def _fit_dict(mf: ModelFit | None) -> dict[str, Any] | None:
         "noise_sigma": _floats(mf.noise_sigma),
         "gain_readable": [bool(x) for x in mf.gain_readable],
         "gain_floor_sigmas": residuals.GAIN_FLOOR,
+        "unexplained_limit_sigmas": verdicts.UNEXPLAINED_LIMIT,
         "all_samples": {
             k: v for k, v in _fit_columns(every).items() if k not in ("channels", "units")
         },
