@@ -47,7 +47,8 @@ def test_real_sensors_are_sane(tmp_path: Path, log: str, robot: str) -> None:
 
 
 def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
-    """The LWR with its placeholder-inertia URDF: the filter's NIS is thousands of times its
+    """The LWR with its placeholder-inertia URDF: the model leaves several N m of contact-free
+    residual against a noise sigma of hundredths and the filter's NIS is thousands of times its
     expectation, so the joint layout is not assessable, with identification as the next step,
     and its ISO/TS 15066 rows give no verdict."""
     s = _summary(
@@ -59,6 +60,11 @@ def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
     assert "ftaudit identify" in v["next"]
     rows = s["detectability"]["iso_ts_15066"]  # type: ignore[index]
     assert {r["verdict"] for r in rows if r["limit_N"] is not None} == {"not assessable"}
+    assert "model_fit.joints.unexplained" in [r["id"] for r in v["reasons"]]
+    assert "ftaudit identify LOG --robot URDF -o model/" in v["next"]
+    fit = s["model_fit"]["joints"]  # type: ignore[index]
+    ratio = [r / n for r, n in zip(fit["rms"], fit["noise_sigma"], strict=True)]
+    assert max(ratio) > 10.0
 
 
 def test_panda_at_rest_not_assessable(tmp_path: Path) -> None:
