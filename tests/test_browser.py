@@ -18,10 +18,11 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ftaudit import ingest
+from ftaudit import ingest, model
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.records import LogFormat
@@ -102,10 +103,13 @@ class Watch:
 
 @pytest.fixture(scope="module")
 def hostile_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """A 3 s noisy simulation whose file name, topic names and frame id are markup, and the
-    cell file that names its topics."""
+    """A 6 s noisy simulation whose file name, topic names and frame id are markup, and the
+    cell file that names its topics. The arm carries a 1.5 kg payload its URDF does not know,
+    so that identify --payload has one to find (it writes none when there is none; on 3 s the
+    unknown load leaves no contact-free sample to judge it on)."""
     folder = tmp_path_factory.mktemp("browser")
-    cfg = noisy_config(duration_s=3.0)
+    load = model.Payload(mass=1.5, com=np.array([0.01, -0.02, 0.05]), inertia=np.eye(3) * 3e-3)
+    cfg = replace(noisy_config(duration_s=6.0), payload=load)
     res = sim.simulate(cfg)
     assert res.base is not None
     log = folder / LOG_NAME

@@ -4,8 +4,10 @@ log's unused topics are summarised."""
 
 from __future__ import annotations
 
+import json
 import re
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +15,7 @@ import pytest
 from matplotlib.cbook import is_math_text
 from typer.testing import CliRunner
 
-from ftaudit import report
+from ftaudit import model, report
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.config import CellConfig
@@ -198,3 +200,19 @@ def test_report_of_the_shortest_analysable_log(tmp_path):
         [],
     )
     assert fig.startswith("data:image/png;base64,")
+
+
+def test_report_of_a_log_that_is_one_event(tmp_path):
+    """An unknown 1 kg payload on a 3 s log makes the whole log one event: no contact-free
+    sample is left for the fit tables (their RMS null), both layouts are not assessable, and
+    the report still renders, saying so."""
+    load = model.Payload(mass=1.0, com=np.array([0.0, 0.0, 0.05]), inertia=np.eye(3) * 2e-3)
+    cfg = replace(noisy_config(duration_s=3.0), payload=load)
+    log = tmp_path / "loaded.mcap"
+    sim.write_simulation(sim.simulate(cfg), log, LogFormat.ROS2_MCAP, cfg)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["analyze", str(log), "--robot", "lwa4d", "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    assert {v["status"] for v in s["verdicts"].values()} == {"not_assessable"}
+    assert "not assessable" in (out / "report.html").read_text()
