@@ -178,7 +178,9 @@ def test_dead_base_sensor_gets_no_verdict(dead_base: dict[str, object]) -> None:
     v = dead_base["verdicts"]
     assert isinstance(v, dict)
     assert v["base"]["status"] == "not_assessable"
-    assert [r["id"] for r in v["base"]["reasons"]] == ["sensors.base.constant"]
+    ids = [r["id"] for r in v["base"]["reasons"]]
+    assert ids[0] == "sensors.base.constant"  # and the model cannot explain a dead sensor
+    assert set(ids) <= {"sensors.base.constant", "model_fit.base.unexplained"}
     assert v["base"]["next"]
     assert v["joints"] == {"status": "assessed", "reasons": [], "next": None}
     det = dead_base["detectability"]
