@@ -399,9 +399,7 @@ def _analyze(
     slopes = {
         name: plausibility.channel_slopes(name, lay, ~ev.mask, ev.filters[name].noise.sigma)
         for name, lay in layouts.items()
-    }
-    for sl in slopes.values():
-        findings += sl.problems
+    }  # their problems reach the findings through the verdict reasons, as sanity's do
     seconds["filter"] = time.perf_counter() - t
 
     t = time.perf_counter()
