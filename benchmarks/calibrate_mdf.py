@@ -1,4 +1,4 @@
-"""Calibration of the predicted minimum detectable force (issue 4: "predictions are honest").
+"""Calibration of the predicted minimum detectable force: are the predictions honest?
 
 The promise under test: a force of the size ftaudit reports as the minimum detectable force of a
 log (for a pose, direction and contact duration) is detected with ``detection_probability``

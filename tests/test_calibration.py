@@ -1,4 +1,4 @@
-"""The minimum detectable force ftaudit predicts is honest (issue 4).
+"""The minimum detectable force ftaudit predicts is honest.
 
 Runs benchmarks/calibrate_mdf.py's fixed-point calibration on one seed per layout: step contacts
 at factor x the log's own predicted minimum detectable force (pose, direction, link, duration).
