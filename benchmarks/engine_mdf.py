@@ -42,6 +42,24 @@ sys.modules["calibrate_mdf"] = calibrate
 _spec.loader.exec_module(calibrate)
 
 FACTORS = (0.5, 1.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class Found:
+    """One factor's outcome: pushes found / planned, the fixed point's ratios, and the events
+    that overlap no push (false alarms of the same analysis)."""
+
+    factor: float
+    hits: int
+    planned: int
+    iterations: int
+    ratio_min: float
+    ratio_max: float
+    in_band: bool
+    false_events: int
+    hours: float
+
+
 RATE = 1000.0
 MAX_ITERATIONS = 4
 
@@ -88,7 +106,7 @@ def _analyse(
 
 
 def run(seed: int, layout: str, folder: Path, duration_s: float = 60.0, factors=FACTORS):  # type: ignore[no-untyped-def]
-    """Found and planned pushes per factor for one seed and layout (calibrate_mdf.Outcome)."""
+    """Found and planned pushes per factor for one seed and layout."""
     sc = scenario(seed, layout, duration_s)
     free = record.simulate(sc)
     a_free = _analyse(sc, [], [], folder / f"free{seed}{layout}.mcap")
@@ -114,14 +132,19 @@ def run(seed: int, layout: str, folder: Path, duration_s: float = 60.0, factors=
                 break
             forces = list(np.sqrt(np.asarray(forces) * factor * own))
         ratio, a = min(tried, key=lambda t: calibrate._distance(t[0], factor))
+        evs = a.events.events
         hits = sum(
-            any(e.t_start_s <= c.t_s + c.duration_s and e.t_end_s >= c.t_s for e in a.events.events)
+            any(e.t_start_s <= c.t_s + c.duration_s and e.t_end_s >= c.t_s for e in evs)
             for c in todo
         )
+        false = sum(
+            not any(e.t_start_s <= c.t_s + c.duration_s and e.t_end_s >= c.t_s for c in todo)
+            for e in evs
+        )
         out.append(
-            calibrate.Outcome(
+            Found(
                 factor, hits, len(todo), len(tried), float(ratio.min()), float(ratio.max()),
-                bool(lo <= ratio.min() and ratio.max() <= hi),
+                bool(lo <= ratio.min() and ratio.max() <= hi), false, duration_s / 3600,
             )
         )  # fmt: skip
     return out
@@ -140,7 +163,8 @@ def main() -> None:
                 print(
                     f"seed {seed} {layout:6s} {o.factor}x: {o.hits}/{o.planned} found "
                     f"({o.iterations} iterations, force / own prediction "
-                    f"{o.ratio_min:.2f}..{o.ratio_max:.2f}{'' if o.in_band else ', OUT OF BAND'})",
+                    f"{o.ratio_min:.2f}..{o.ratio_max:.2f}{'' if o.in_band else ', OUT OF BAND'}; "
+                    f"{o.false_events} events outside the pushes)",
                     flush=True,
                 )
                 h, n = total[o.factor, layout]
