@@ -17,13 +17,16 @@ with positions only, v and a are the first and second derivatives of q.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from statistics import NormalDist
+from typing import NamedTuple
 
 import numpy as np
 
-from ftaudit import dynamics, kernels, numerics
+from ftaudit import antialias, dynamics, kernels, numerics
 from ftaudit.config import AlignmentConfig, TimeSource
 from ftaudit.errors import AnalysisError, ConfigError
 from ftaudit.records import Finding, JointStream, Severity, WrenchStream
@@ -90,14 +93,34 @@ class JointGrid:
 class ClockOffset:
     """Offset of the F/T clock relative to the joint clock (s): ft_stamp = joint_time + offset_s.
 
-    estimated_s: least-squares estimate (None when not estimated); applied_s: what was used;
-    method: how it was obtained; stderr_s: standard error of the estimate (white-residual model).
+    estimated_s: least-squares estimate (None when not estimated or not observable); applied_s:
+    what was used; method: how it was obtained; stderr_s: standard error of the estimate;
+    observable: whether the log's motion made the offset observable (None when not estimated);
+    information_z: the cost's curvature in units of what noise alone gives it
+    (:func:`estimate_clock_offset`).
     """
 
     estimated_s: float | None
     applied_s: float
     method: str
     stderr_s: float | None = None
+    observable: bool | None = None
+    information_z: float | None = None
+
+
+class OffsetFit(NamedTuple):
+    """The clock-offset fit: offset (s), standard error (s; inf when not observable), and the
+    curvature's significance (its z against noise alone) with the z it had to reach."""
+
+    offset_s: float
+    stderr_s: float
+    information_z: float
+    required_z: float
+
+    @property
+    def observable(self) -> bool:
+        """Whether the cost's curvature stands above what noise alone gives it."""
+        return math.isfinite(self.stderr_s)
 
 
 @dataclass(frozen=True)
@@ -441,6 +464,38 @@ def _wrench_stamps(stream: WrenchStream, cfg: AlignmentConfig) -> tuple[_Stamps,
     return _analyse_stamps(stream.topic, stream.log_ns, stream.header_ns, source, bad)
 
 
+def ft_source(
+    stream: WrenchStream,
+    stamps: _Stamps,
+    grid_rate_hz: float,
+    cfg: AlignmentConfig,
+    reference: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the F/T stream is interpolated from: (values, rows) with ``values[rows]`` its
+    samples in time order at ``stamps.t_ns``. A stream faster than the grid is low-passed on
+    its own samples first (``antialias``: a new array, rows 0..n-1); otherwise the stream's
+    own array and the kept rows (no copy)."""
+    rate = stamps.timing.rate_hz
+    if not antialias.needs_lowpass(rate, grid_rate_hz):
+        return stream.wrench, stamps.order
+    h = antialias.lowpass_taps(rate, grid_rate_hz, reference)
+    raw = stream.wrench[stamps.order]
+    max_dt = cfg.gap_factor * 1e9 / rate
+    return antialias.lowpass(raw, stamps.t_ns, max_dt, h, reference), np.arange(raw.shape[0])
+
+
+def _interp_source(
+    ts: np.ndarray,
+    source: tuple[np.ndarray, np.ndarray],
+    target: np.ndarray,
+    reference: bool,
+) -> np.ndarray:
+    values, rows = source
+    if reference:
+        return _interp(ts, values[rows], target)
+    return _interp_rows(ts, values, rows, np.arange(values.shape[1]), target)
+
+
 CONTACT_MARGIN_S = 0.1
 LOAD_OFFSET_SAMPLES = 50_000  # samples of the offset search when a persistent load is fitted too
 
@@ -531,9 +586,9 @@ def estimate_clock_offset(
     ee_position: Callable[[np.ndarray], np.ndarray] | None = None,
     sensor_pose: np.ndarray | None = None,
     reference: bool = False,
-) -> tuple[float, float]:
-    """Weighted least-squares offset (s) of the F/T clock against the joint clock, and its
-    standard error.
+) -> OffsetFit:
+    """Weighted least-squares offset (s) of the F/T clock against the joint clock, its
+    standard error, and whether the log makes it observable at all.
 
     The residual ``r_c(t; d) = W_c(t + d) - W_pred,c(t)`` of each channel c is weighted by its
     robust scale ``s_c`` (1.4826 MAD), the maximum-likelihood weighting for white residuals: a
@@ -546,10 +601,12 @@ def estimate_clock_offset(
     the squared weighted post-fit residual is minimised on whole periods within
     +-max_clock_offset_s, the mask and scales re-estimated at the best lag and the search
     repeated once; the vertex of the parabola through the best lag and its neighbours refines
-    it. Standard error: with curvature ``kappa = (c(-1) - 2 c(0) + c(1)) / 2`` per period^2 over
-    M = samples x channels terms, ``sqrt(c_min / (M kappa))`` periods (white residuals; drift
-    makes the true error larger), and at least what the prediction's motion allows (at the end
-    of the function): infinite when the robot does not move.
+    it. Observability and standard error (:func:`_curvature_and_error`): the curvature of the
+    cost at the minimum must stand ``required_z`` above what the noise of the two streams alone
+    gives it (a one-sided normal test at FALSE_CLAIM over the lags searched); a log without
+    motion, whose prediction moves only with the acceleration estimate's noise, does not, and
+    its standard error is infinite. Otherwise the error is the sandwich form on the per-sample
+    terms of the cost, with the residual's colour in batch means.
 
     The sums of every lag's normal equations come from one compiled pass (``_LagFit.costs``);
     ``reference=True`` evaluates the lags one by one with numpy (``_LagFit.theta_and_cost``), and
@@ -569,10 +626,9 @@ def estimate_clock_offset(
     # Lags are whole grid periods: interpolate once on the grid extended by max_lag each side,
     # then every lag is an index shift.
     ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
-    if reference:
-        meas_ext = _interp(ts, stream.wrench[stamps.order], ext)
-    else:
-        meas_ext = _interp_rows(ts, stream.wrench, stamps.order, np.arange(6), ext)
+    source = ft_source(stream, stamps, 1e9 / period, cfg, reference)
+    meas_ext = _interp_source(ts, source, ext, reference)
+    del source
     inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
     core = inside_ext[sel] & inside_ext[sel + 2 * max_lag]  # inside the F/T stream at every lag
     if core.sum() < 10:
@@ -615,25 +671,74 @@ def estimate_clock_offset(
             rb = residual(int(lags[b]))
             theta, _ = fit.theta_and_cost(rb)
             sc, keep = scales_and_mask(fit.post(rb, theta), core)
-    frac = 0.0
-    stderr = float("inf")
-    if 0 < b < lags.size - 1 and np.isfinite(cost[b - 1]) and np.isfinite(cost[b + 1]):
-        c0, c1, c2 = cost[b - 1], cost[b], cost[b + 1]
-        den = c0 - 2 * c1 + c2
-        if den > 0:
-            frac = 0.5 * (c0 - c2) / den
-            kappa = den / 2
-            c_min = c1 - kappa * frac**2
-            terms = int(keep.sum()) * 6
-            stderr = float(np.sqrt(max(c_min, 0.0) / (terms * kappa))) * period * 1e-9
-    # What the model's motion itself can tell: a drift's autocorrelation also curves the cost,
-    # so the error is at least 1 / sqrt(sum (dW_pred/dt * period / s_c)^2) periods (infinite at
-    # rest, where the offset is not observable).
-    k = np.clip(sel[keep], 1, predicted.shape[0] - 2)
-    slope = (predicted[k + 1] - predicted[k - 1]) / 2 / sc
-    info = float(np.sum(slope**2)) * stride
-    floor = period * 1e-9 / np.sqrt(info) if info > 1e-12 else float("inf")
-    return float((lags[b] + frac) * period * 1e-9), max(stderr, floor)
+    required = NormalDist().inv_cdf(1 - FALSE_CLAIM / lags.size)
+    if not 0 < b < lags.size - 1:  # the minimum at the search's edge: no curvature to read
+        return OffsetFit(float(lags[b] * period * 1e-9), float("inf"), 0.0, required)
+    k = np.clip(sel, 1, predicted.shape[0] - 2)
+    dp = (predicted[k + 1] - predicted[k - 1]) / 2  # the prediction's slope, per period
+    row = sel + int(lags[b]) + max_lag
+    dW = (meas_ext[row + 1] - meas_ext[row - 1]) / 2  # the reading's, at the best lag
+    rb = residual(int(lags[b]))
+    theta, _ = fit.theta_and_cost(rb)
+    block = max(1, round(BLOCK_WINDOWS * joints.accel_window / stride))
+    frac, z, se = _gauss_newton(fit.post(rb, theta), dp, dW, sc, keep, block)
+    offset = float((lags[b] + frac) * period * 1e-9)
+    if not z >= required:
+        return OffsetFit(offset, float("inf"), z, required)
+    return OffsetFit(offset, se * period * 1e-9, z, required)
+
+
+FALSE_CLAIM = 1e-3  # chance that a log without motion passes the observability test
+BLOCK_WINDOWS = 4  # a batch of the standard error spans this many acceleration windows
+MAX_BATCHES = 100
+DIFF_LAG = 5  # samples between the information terms differenced to estimate their noise
+
+
+def _gauss_newton(
+    r: np.ndarray,
+    dp: np.ndarray,
+    dW: np.ndarray,
+    sc: np.ndarray,
+    keep: np.ndarray,
+    block: int,
+) -> tuple[float, float, float]:
+    """The Gauss-Newton step from the best whole lag (periods), the information's z against
+    noise alone, and the step's standard error (periods).
+
+    On the kept samples, with the post-fit residual r, the prediction's slope dp and the
+    reading's slope dW (per period), each channel weighted by 1/s_c^2: the score ``g_k =
+    sum_c r_kc dp_kc / s_c^2`` and the information ``I_k = sum_c dp_kc dW_kc / s_c^2``. The
+    information is the cross product of the two streams' slopes, whose noises are independent,
+    so it estimates what the motion gives and not the slopes' own noise (at rest the
+    prediction's slope is the acceleration estimate's noise, and ``sum dp^2`` would count it).
+    Its noise decorrelates within two samples; its variance is ``n (c0 + 2 c1 + 2 c2)``, the
+    ``c_j`` half the autocovariances of ``I_k - I_{k+DIFF_LAG}``, in which the motion's slowly
+    varying information cancels. The step is ``-sum g / sum I``; its standard error the sandwich
+    ``sqrt(var(sum g')) / sum I`` with ``g' = g + step dp dW / s^2`` the score at the step,
+    its variance from batch means of ``block`` samples (the residual's colour: drift, the
+    acceleration estimate's noise), scaled by the Student-t quantile of the batches' degrees of
+    freedom so that 2 standard errors cover 95.45 %.
+    """
+    from scipy.special import stdtrit
+
+    w = 1.0 / sc**2
+    dpk = dp[keep] - dp[keep].mean(axis=0)  # the channel means are fitted: their slope is not
+    g = np.sum(r[keep] * dpk * w, axis=1)
+    info = np.sum(dpk * dW[keep] * w, axis=1)
+    H = float(info.sum())
+    d = info[DIFF_LAG:] - info[:-DIFF_LAG]
+    if not H > 0 or d.size < 10:
+        return 0.0, 0.0, float("inf")
+    c = [float(np.mean(d[j:] * d[: d.size - j])) / 2 for j in range(3)]
+    hac = c[0] + 2 * c[1] + 2 * c[2]
+    z = H / math.sqrt(info.size * (hac if hac > 0 else c[0]))
+    step = -float(g.sum()) / H
+    g1 = g + step * info
+    batches = max(2, min(MAX_BATCHES, g1.size // block))
+    sums = np.array([part.sum() for part in np.array_split(g1, batches)])
+    var_g = batches / (batches - 1) * float(np.sum(sums**2))
+    t = float(stdtrit(batches - 1, NormalDist().cdf(2.0))) / 2.0
+    return step, z, t * math.sqrt(var_g) / H
 
 
 def resample_wrench(
@@ -643,8 +748,10 @@ def resample_wrench(
     cfg: AlignmentConfig,
     reference: bool = False,
 ) -> tuple[WrenchGrid, list[Finding]]:
-    """Interpolate the wrench at ``t + offset`` (F/T clock) for every grid time t
-    (``reference``: np.interp on a copy)."""
+    """Interpolate the wrench at ``t + offset`` (F/T clock) for every grid time t; a stream
+    faster than the grid is low-passed on its own samples first (:func:`ft_source`), a slower
+    or equally fast one interpolated as it is (``reference``: np.interp on a copy, scipy's
+    filter design and filter)."""
     stamps, findings = _wrench_stamps(stream, cfg)
     ts = stamps.t_ns
     off_ns = round(offset.applied_s * 1e9)
@@ -659,11 +766,27 @@ def resample_wrench(
             f"wrench stream '{stream.topic}' does not overlap the joint stream in time "
             f"(after a clock offset of {offset.applied_s * 1e3:.3f} ms)"
         )
-    if reference:
-        wrench = _interp(ts, stream.wrench[stamps.order], target)
-    else:
-        wrench = _interp_rows(ts, stream.wrench, stamps.order, np.arange(6), target)
+    source = ft_source(stream, stamps, 1e9 / joints.period_ns, cfg, reference)
+    wrench = _interp_source(ts, source, target, reference)
     return WrenchGrid(wrench=wrench, valid=valid, timing=timing, offset=offset), findings
+
+
+def wrench_samples(
+    stream: WrenchStream,
+    cfg: AlignmentConfig,
+    offset: ClockOffset,
+    spans_ns: list[tuple[int, int]],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The F/T stream's own usable samples (time order; duplicates and NaN rows out) whose
+    joint-clock time ``stamp - offset`` lies in one of the inclusive spans (joint clock, ns):
+    their joint-clock times (n,) int64 and wrenches (n, 6), as they were read."""
+    stamps, _ = _wrench_stamps(stream, cfg)
+    t = stamps.t_ns - round(offset.applied_s * 1e9)
+    inside = np.zeros(t.size, dtype=bool)
+    for t0, t1 in spans_ns:
+        i0, i1 = np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="right")
+        inside[i0:i1] = True
+    return t[inside], np.asarray(stream.wrench[stamps.order[inside]], dtype=np.float64)
 
 
 def corrected(

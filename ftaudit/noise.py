@@ -18,6 +18,13 @@ only removes the constant gravity load):
 - the quantisation step: the smallest step between distinct readings, when every step is a whole
   multiple of it (None for a continuous signal).
 
+The figures describe the sensor's own samples where the caller gives them (``own`` of
+:func:`study`: the reading at the stream's own stamps, less the model's load at rest brought to
+those stamps), at the stream's own rate (``LayoutNoise.rate_hz``); interpolating a stream onto
+another clock, or low-passing it there, averages neighbouring samples and would under-report
+the sensor. Without them, the layout's residual on the grid. ``ChannelNoise.grid_std`` is the
+static spread on the grid (what the filter and the detectors see there).
+
 Saturation: readings at or beyond 99.9 % of the configured sensor range ([sensors.*] range).
 During motion (valid samples, outside events and static segments) the residual's spread is
 ``sigma_motion``; with the static sensor noise ``sigma_static`` the part the model (and the
@@ -26,6 +33,7 @@ acceleration estimate) adds is ``sqrt(max(sigma_motion^2 - sigma_static^2, 0))``
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +62,7 @@ class ChannelNoise:
     saturated: int
     sigma_motion: float | None
     model_error: float | None
+    grid_std: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -67,6 +76,56 @@ class LayoutNoise:
     adev: np.ndarray  # (T, m) channel units
     psd_f: np.ndarray  # (F,) Hz
     psd: np.ndarray  # (F, m) unit^2/Hz
+    rate_hz: float = float("nan")  # the rate of the samples the figures describe
+    samples: str = "grid"  # "own": the sensor's own samples at its stamps; "grid": the grid
+
+
+@dataclass(frozen=True)
+class OwnSamples:
+    """A layout's static stretch on the sensor's own samples: t_ns (n,) int64 (grid clock);
+    meas, res (n, m) channel units (res: the reading less the model's load at rest); rate_hz:
+    the stream's own rate."""
+
+    t_ns: np.ndarray
+    meas: np.ndarray
+    res: np.ndarray
+    rate_hz: float
+
+
+OwnSource = Callable[[int, int], OwnSamples]  # inclusive grid range -> the samples in it
+
+
+@dataclass(frozen=True)
+class SegmentNoise:
+    """The noise terms of one contiguous static stretch (N, m) sampled every dt: per channel
+    std, (N, B, K) of :func:`fit_noise_terms` (NaN when too short), and the curves."""
+
+    std: np.ndarray
+    terms: list[tuple[float, float, float]]
+    taus: np.ndarray
+    adev: np.ndarray
+    psd_f: np.ndarray
+    psd: np.ndarray
+
+
+def segment_noise(y: np.ndarray, dt: float) -> SegmentNoise:
+    """Std, Allan fit and PSD of a contiguous stretch y (N, m) sampled every dt (its mean
+    removed first); the raw-sample noise of a sensor when y is its reading at its own stamps
+    less the model (reusable by any stage that wants a sensor's own noise)."""
+    m = y.shape[1]
+    y = y - y.mean(axis=0)
+    taus, adev = np.array([]), np.zeros((0, m))
+    psd_f, psd = np.array([]), np.zeros((0, m))
+    terms = [(np.nan, np.nan, np.nan)] * m
+    n_max = y.shape[0] // MIN_BLOCKS
+    if n_max >= MIN_TAUS:
+        taus_n = np.unique(np.round(np.logspace(0, np.log10(n_max), 30)).astype(int))
+        taus = taus_n * dt
+        adev = allan_deviation(y, dt, taus_n)
+        seg_s = y.shape[0] * dt
+        terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
+        psd_f, psd = numerics.welch(y, 1 / dt, min(y.shape[0], 4096))
+    return SegmentNoise(y.std(axis=0), terms, taus, adev, psd_f, psd)
 
 
 SPEED_CHUNK = 1 << 18  # samples of joint velocities taken at a time by joint_speed
@@ -156,9 +215,11 @@ def study(
     v_threshold: float = 0.01,
     min_static_s: float = 1.0,
     all_static: bool = False,
+    own: OwnSource | None = None,
 ) -> LayoutNoise:
     """The noise study of one layout (module docstring); ``speed``: the joint velocities
-    (M, dof) or their :func:`joint_speed` (M,), which tells the static segments."""
+    (M, dof) or their :func:`joint_speed` (M,), which tells the static segments; ``own``: the
+    sensor's own samples over a static range of the grid (None: the grid's residual)."""
     m = len(layout.channels)
     if all_static:
         segs = [(0, layout.res.shape[0] - 1)] if layout.valid.any() else []
@@ -169,22 +230,17 @@ def study(
         static[a : b + 1] = True
     static &= layout.valid
     longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
-    taus = np.array([])
-    adev = np.zeros((0, m))
-    psd_f = np.array([])
-    psd = np.zeros((0, m))
-    terms = [(np.nan, np.nan, np.nan)] * m
+    rate, kind = 1 / dt, "grid"
+    seg = None
+    meas_static: np.ndarray | None = None
     if longest is not None:
-        y = layout.res[longest[0] : longest[1] + 1]
-        y = y - y.mean(axis=0)
-        n_max = y.shape[0] // MIN_BLOCKS
-        if n_max >= MIN_TAUS:
-            taus_n = np.unique(np.round(np.logspace(0, np.log10(n_max), 30)).astype(int))
-            taus = taus_n * dt
-            adev = allan_deviation(y, dt, taus_n)
-            seg_s = y.shape[0] * dt
-            terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
-            psd_f, psd = numerics.welch(y, 1 / dt, min(y.shape[0], 4096))
+        if own is not None:
+            samples = own(*longest)
+            rate, kind = samples.rate_hz, "own"
+            seg = segment_noise(samples.res, 1 / rate)
+            meas_static = samples.meas
+        else:
+            seg = segment_noise(layout.res[longest[0] : longest[1] + 1], dt)
     moving = layout.valid & ~event_mask & ~static
     any_static, n_moving = bool(static.any()), int(moving.sum())
     channels = []
@@ -192,16 +248,18 @@ def study(
         # one contiguous copy of the column, then every selection from it (the same values)
         res_c = np.ascontiguousarray(layout.res[:, c])
         meas_c = np.ascontiguousarray(layout.meas[:, c])
-        std = float(res_c[static].std()) if any_static else float("nan")
+        grid_std = float(res_c[static].std()) if any_static else float("nan")
+        std = grid_std if seg is None or kind == "grid" else float(seg.std[c])
         s_motion = float(res_c[moving].std()) if n_moving > 10 else None
         model_err = None
-        if s_motion is not None and np.isfinite(std):
-            model_err = float(np.sqrt(max(s_motion**2 - std**2, 0.0)))
+        if s_motion is not None and np.isfinite(grid_std):
+            model_err = float(np.sqrt(max(s_motion**2 - grid_std**2, 0.0)))
         limit = ranges[c] if ranges is not None and len(ranges) == m else (
             ranges[0] if ranges else None
         )  # fmt: skip
         sat = int(np.count_nonzero(np.abs(meas_c) >= 0.999 * limit)) if limit else 0
-        N, B, K = terms[c]
+        N, B, K = seg.terms[c] if seg is not None else (np.nan, np.nan, np.nan)
+        q_in = meas_static[:, c] if meas_static is not None else meas_c[static]
         channels.append(
             ChannelNoise(
                 channel=ch,
@@ -210,18 +268,21 @@ def study(
                 white_density=N,
                 bias_instability=B,
                 random_walk=K,
-                quantum=quantum(meas_c[static]) if any_static else None,
+                quantum=quantum(q_in) if any_static else None,
                 saturated=sat,
                 sigma_motion=s_motion,
                 model_error=model_err,
+                grid_std=grid_std,
             )
         )
     return LayoutNoise(
         channels=tuple(channels),
         static_s=float(static.sum() * dt),
         segment=longest,
-        taus=taus,
-        adev=adev,
-        psd_f=psd_f,
-        psd=psd,
+        taus=seg.taus if seg is not None else np.array([]),
+        adev=seg.adev if seg is not None else np.zeros((0, m)),
+        psd_f=seg.psd_f if seg is not None else np.array([]),
+        psd=seg.psd if seg is not None else np.zeros((0, m)),
+        rate_hz=rate,
+        samples=kind,
     )

@@ -312,14 +312,14 @@ def _analyze(
 
     t = time.perf_counter()
     base_grid = None
+    ft_static: tuple[np.ndarray, np.ndarray] | None = None
     if ws is not None:
         ws = replace(
             ws,
             wrench=align.corrected(ws.wrench, cfg.base.sign, cfg.base.scale, "[sensors.base]", 6),
         )
-        estimated = None
         if cfg.alignment.clock_offset_s is None:
-            estimated, stderr = align.estimate_clock_offset(
+            fit = align.estimate_clock_offset(
                 grid,
                 expected.base,
                 ws,
@@ -330,26 +330,9 @@ def _analyze(
                 sensor_pose=robot.sensor_pose,
                 reference=reference,
             )
-            period_s = grid.period_ns * 1e-9
-            if np.isfinite(stderr) and stderr < 0.5 * period_s:
-                offset = align.ClockOffset(
-                    estimated, estimated, "least squares against the model", stderr
-                )
-            else:
-                # at rest (or nearly) the predicted base wrench does not move and the offset is
-                # not observable; interpolating by a guessed offset would only mix samples
-                offset = align.ClockOffset(
-                    estimated, 0.0, "not observable (too little motion); not applied", stderr
-                )
-                findings.append(
-                    Finding(
-                        "align.clock_offset_unobservable",
-                        Severity.INFO,
-                        f"F/T clock offset not observable (standard error "
-                        f"{stderr * 1e3:.3g} ms > half a sample period); 0 applied; set "
-                        "[alignment] clock_offset_s if it is known",
-                    )
-                )
+            offset, unobservable = _offset_of(fit, grid.period_ns * 1e-9)
+            if unobservable is not None:
+                findings.append(unobservable)
         else:
             offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
         base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment, reference)
@@ -364,7 +347,8 @@ def _analyze(
                     "compensated",
                 )
             )
-    del ws  # and so is the wrench stream
+        ft_static = _static_ft_samples(ws, grid, speed, offset, cfg)
+    del ws  # and so is the wrench stream (but its samples at rest, for the noise study)
     log = replace(log, wrenches={})
     # the residuals in the expected wrenches' memory (the layouts keep meas and res; the
     # prediction is their difference)
@@ -429,6 +413,7 @@ def _analyze(
 
     def study_of(name: str, lay: residuals.Layout) -> noise.LayoutNoise:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
+        own = _own_samples(name, lay, robot, grid, base_grid, ft_static)
         return noise.study(
             lay,
             speed,
@@ -438,6 +423,7 @@ def _analyze(
             cfg.noise.static_velocity,
             cfg.noise.min_static_s,
             cfg.noise.static,
+            own,
         )
 
     study = events.per_layout(study_of, layouts)  # the layouts on two threads
@@ -502,6 +488,85 @@ def _analyze(
         findings=tuple(findings),
         stage_seconds=seconds,
     )
+
+
+def _offset_of(fit: align.OffsetFit, period_s: float) -> tuple[align.ClockOffset, Finding | None]:
+    """The clock offset to apply from the fit, and the finding when it is not observable: the
+    cost's curvature no more than noise gives it (a log without motion), or a standard error
+    of half a sample period or more (interpolating by a guess would only mix samples)."""
+    z = fit.information_z
+    if fit.observable and fit.stderr_s < 0.5 * period_s:
+        method = "least squares against the model"
+        return align.ClockOffset(fit.offset_s, fit.offset_s, method, fit.stderr_s, True, z), None
+    if fit.observable:
+        why = (
+            f"standard error {fit.stderr_s * 1e3:.3g} ms, half a sample period or more, for "
+            f"{fit.offset_s * 1e3:+.3f} ms"
+        )
+    else:
+        why = (
+            f"the model's motion curves the fit's cost {z:.2g} x what noise alone gives it, "
+            f"below the {fit.required_z:.2g} a claim needs (too little motion)"
+        )
+    offset = align.ClockOffset(None, 0.0, "not observable; stamps kept", None, False, z)
+    finding = Finding(
+        "align.clock_offset_unobservable",
+        Severity.INFO,
+        f"F/T clock offset not observable ({why}); the stamps are kept as they are (0 applied); "
+        "set [alignment] clock_offset_s if it is known",
+    )
+    return offset, finding
+
+
+def _static_ft_samples(
+    ws: WrenchStream,
+    grid: align.JointGrid,
+    speed: np.ndarray,
+    offset: align.ClockOffset,
+    cfg: CellConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The F/T stream's own samples (grid-clock times (n,), wrenches (n, 6)) inside the
+    stretches where the arm is at rest (the noise study's candidates; all with [noise] static)."""
+    dt = grid.period_ns * 1e-9
+    if cfg.noise.static:
+        spans = [(0, grid.t_ns.size - 1)]
+    else:
+        spans = noise.static_segments(
+            speed, grid.valid, dt, cfg.noise.static_velocity, cfg.noise.min_static_s
+        )
+    return align.wrench_samples(
+        ws, cfg.alignment, offset, [(int(grid.t_ns[a]), int(grid.t_ns[b])) for a, b in spans]
+    )
+
+
+def _own_samples(
+    name: str,
+    lay: residuals.Layout,
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    base_grid: align.WrenchGrid | None,
+    ft_static: tuple[np.ndarray, np.ndarray] | None,
+) -> noise.OwnSource:
+    """The noise study's own samples of a layout over a static grid range: the reading at the
+    stream's stamps less the model's load at rest (v = a = 0: at rest the acceleration estimate
+    is noise, not motion) brought to those stamps. The joint torques' stamps are the grid's
+    when the joint stream is uniform (it is resampled onto the grid otherwise)."""
+
+    def own(a: int, b: int) -> noise.OwnSamples:
+        q = grid.q[a : b + 1]
+        rest = dynamics.expected_wrenches(robot, q, np.zeros_like(q), np.zeros_like(q))
+        t_grid = grid.t_ns[a : b + 1]
+        if name == "joints" or base_grid is None or ft_static is None:
+            meas = lay.meas[a : b + 1]
+            return noise.OwnSamples(t_grid, meas, meas - rest.tau, 1e9 / grid.period_ns)
+        t_ft, w = ft_static
+        inside = (t_ft >= t_grid[0]) & (t_ft <= t_grid[-1])
+        t, meas = t_ft[inside], w[inside]
+        x, xp = (t - t_grid[0]).astype(np.float64), (t_grid - t_grid[0]).astype(np.float64)
+        pred = np.column_stack([np.interp(x, xp, rest.base[:, c]) for c in range(6)])
+        return noise.OwnSamples(t, meas, meas - pred, base_grid.timing.rate_hz)
+
+    return own
 
 
 def noise_findings(study: dict[str, noise.LayoutNoise], cfg: CellConfig) -> list[Finding]:
@@ -787,8 +852,13 @@ def _noise_dict(s: noise.LayoutNoise) -> dict[str, Any]:
         "saturated": [c.saturated for c in s.channels],
         "sigma_motion": col("sigma_motion"),
         "model_error": col("model_error"),
+        "grid_std": col("grid_std"),
+        "rate_hz": _finite(s.rate_hz),
+        "samples": s.samples,
         "units_note": "white_density unit/sqrt(Hz), bias_instability unit, "
-        "random_walk unit/sqrt(s)",
+        "random_walk unit/sqrt(s); std and the terms describe the samples at rate_hz "
+        "(samples 'own': the sensor's own samples at its stamps; 'grid': the joint grid); "
+        "grid_std: the static spread on the joint grid",
     }
 
 
@@ -938,6 +1008,8 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
             "clock_offset_estimated_s": offset.estimated_s if offset else None,
             "clock_offset_method": offset.method if offset else None,
             "clock_offset_stderr_s": _finite(offset.stderr_s) if offset else None,
+            "clock_offset_observable": offset.observable if offset else None,
+            "clock_offset_information_z": _finite(offset.information_z) if offset else None,
             "gaps": [
                 {"topic": g.topic, "start_s": g.start_s, "duration_s": g.duration_s} for g in gaps
             ],

@@ -98,15 +98,16 @@ def test_log_time_source(identity_sim):
 
 
 def test_clock_offset_recovered(noisy):
-    """A 2 ms F/T clock offset is recovered from the noisy log to within 0.1 ms."""
+    """A 2 ms F/T clock offset is recovered from the noisy log to within 0.1 ms and 2 standard
+    errors (which carry the residual's colour: 0.1 ms here, not the white-noise 0.03 ms)."""
     js = noisy.joints
     grid, _ = align.align_joints(js, np.arange(len(js.names)), CFG)
     exp = dynamics.expected_wrenches(noisy.robot, grid.q, grid.v, grid.a)
     assert noisy.base is not None
-    est, stderr = align.estimate_clock_offset(grid, exp.base, noisy.base, CFG)
+    est, stderr, *_ = align.estimate_clock_offset(grid, exp.base, noisy.base, CFG)
     assert est == pytest.approx(0.002, abs=1e-4)
-    assert 0 < stderr < 1e-4
-    assert abs(est - 0.002) < 5 * stderr + 2e-5
+    assert 0 < stderr < 2e-4
+    assert abs(est - 0.002) < 2 * stderr
 
 
 def test_acceleration_from_positions_only(identity_sim):
@@ -169,7 +170,7 @@ def test_clock_offset_is_not_biased_by_contacts(robot):
     grid, _ = align.align_joints(js, model.map_joints(res.robot, js.names), CFG)
     exp = dynamics.expected_wrenches(res.robot, grid.q, grid.v, grid.a)
     assert res.base is not None and res.truth.contact_active.mean() > 0.1
-    est, stderr = align.estimate_clock_offset(grid, exp.base, res.base, CFG)
+    est, stderr, *_ = align.estimate_clock_offset(grid, exp.base, res.base, CFG)
     assert est == pytest.approx(0.002, abs=2e-4)
     assert stderr < 2e-4
 
