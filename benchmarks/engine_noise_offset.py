@@ -8,14 +8,20 @@ the white noise near 0.15-0.25 Hz, so a log of ``--static-s`` seconds resolves i
 roughly ``1 / sqrt(seconds x crossover)``) and one whose random walk is strong enough for the
 log to resolve it to about 1.5 % (the setting tests/test_engine_ft.py checks at 5 %).
 
-Clock offset: moving logs (panda, lwa4d, ur5; SINES and MOVES; F/T at 500/1000/2000 Hz; known
-offsets drawn from -20..+20 ms) and static logs; per log whether an offset was claimed, and for
-the claimed ones whether the truth lies within 2 standard errors (the coverage).
+Clock offset: moving engine runs (panda, lwa4d, ur5; SINES and MOVES; F/T at 500/1000/2000
+Hz; known offsets drawn from -20..+20 ms), each with several noise realisations (the same
+motion, other sensor noise), through the pipeline's call of ``align.estimate_clock_offset``;
+an estimate counts as claimed when the pipeline would apply it (observable, standard error
+below half a period). The coverage: claimed estimates within 2 standard errors of the mean of
+their run's other realisations (the engine's semi-implicit Euler step samples the inertial
+wrench up to half a step ahead of the state, a deterministic shift of 0.01-0.4 ms on these
+runs that no standard error covers), and beside it of the nominal offset. Static logs: how
+many claim an offset at all (true 0, nothing observable).
 
-    python benchmarks/engine_noise_offset.py [--logs 60] [--static-s 120] [--seeds 2]
+    python benchmarks/engine_noise_offset.py [--logs 24] [--realisations 4] [--static-s 120]
 
-Logs are cached in ``--cache`` (default /tmp/ft-logs). Run against another checkout of ftaudit
-(PYTHONPATH) for a before/after comparison: only public attributes are read.
+Noise logs are cached in ``--cache`` (default /tmp/ft-logs). Run against another checkout of
+ftaudit (PYTHONPATH) for a before/after comparison: only what both have is read.
 """
 
 from __future__ import annotations
@@ -28,11 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ftaudit import ingest
-from ftaudit.config import CellConfig
+from ftaudit import align, dynamics, model
+from ftaudit.config import AlignmentConfig, CellConfig
 from ftaudit.pipeline import Analysis, analyze
-from ftaudit.records import LogFormat
-from tests.engine import motion, record, scene
+from ftaudit.records import JointStream, WrenchStream
+from tests.engine import motion, record
 
 RATES = (500.0, 1000.0, 2000.0)
 ROBOTS = ("panda", "lwa4d", "ur5")
@@ -46,45 +52,6 @@ def cached(sc: record.Scenario, cache: Path, write: bool = True) -> Path:
     if write and not path.exists():
         record.write(sc, path)
     return path
-
-
-QUIET = 1e-3  # the quiet twin's noise, x the log's
-
-
-def quiet(sc: record.Scenario) -> record.Scenario:
-    """``sc`` with every sensor's noise times QUIET (the same motion: the same engine run)."""
-
-    def scaled(n: record.Noise) -> record.Noise:
-        return record.Noise(*(QUIET * x for x in dataclasses.astuple(n)))
-
-    return dataclasses.replace(
-        sc,
-        joint_noise=scaled(sc.joint_noise),
-        force_noise=scaled(sc.force_noise),
-        moment_noise=scaled(sc.moment_noise),
-        q_quantum=QUIET * sc.q_quantum,
-        v_noise=QUIET * sc.v_noise,
-    )
-
-
-def cached_pair(sc: record.Scenario, cache: Path) -> tuple[Path, Path]:
-    """The log of ``sc`` and of its quiet twin, from one engine run."""
-    path, twin = cached(sc, cache, write=False), cached(quiet(sc), cache, write=False)
-    if not (path.exists() and twin.exists()):
-        run = record.simulate(sc)
-        text, _ = scene.urdf_text(sc.robot)
-        for s, p in ((sc, path), (quiet(sc), twin)):
-            if p.exists():
-                continue
-            js, ws = record.streams(s, run)
-            ingest.write_log(
-                p,
-                LogFormat.ROS2_MCAP,
-                joints=[js],
-                wrenches=[ws] if ws else [],
-                robot_description=text,
-            )
-    return path, twin
 
 
 def static_scenario(rate: float, seconds: float, seed: int, strong: bool) -> record.Scenario:
@@ -108,23 +75,28 @@ def study_rate(a: Analysis, layout: str) -> float:
     return float(rate) if rate else 1e9 / a.grid.period_ns
 
 
-def noise_errors(a: Analysis, sc: record.Scenario) -> dict[str, list[tuple[str, float, float]]]:
-    """Per layout: (channel, white error, random-walk error), relative to the engine's truth."""
+def noise_errors(
+    a: Analysis, sc: record.Scenario
+) -> dict[str, list[tuple[str, float, float, float]]]:
+    """Per layout: (channel, white-density error, random-walk error, std error), relative to
+    the engine's truth: density sigma / sqrt(sensor rate), random walk, sigma."""
+    ft = sc.ft_rate_hz or sc.joint_rate_hz
     truth = {
-        "joints": [sc.joint_noise] * len(a.noise["joints"].channels),
-        "base": [sc.force_noise] * 3 + [sc.moment_noise] * 3,
+        "joints": ([sc.joint_noise] * len(a.noise["joints"].channels), sc.joint_rate_hz),
+        "base": ([sc.force_noise] * 3 + [sc.moment_noise] * 3, ft),
     }
-    out: dict[str, list[tuple[str, float, float]]] = {}
+    out: dict[str, list[tuple[str, float, float, float]]] = {}
     for layout, study in a.noise.items():
-        rate = study_rate(a, layout)
+        noises, rate = truth[layout]
         rows = []
-        for ch, n in zip(study.channels, truth[layout], strict=True):
+        for ch, n in zip(study.channels, noises, strict=True):
             white = math.sqrt(n.white**2 + n.quantum**2 / 12)  # quantisation is white too
             rows.append(
                 (
                     ch.channel,
                     ch.white_density * math.sqrt(rate) / white - 1,
                     ch.random_walk / n.drift - 1,
+                    ch.std / white - 1,
                 )
             )
         out[layout] = rows
@@ -134,7 +106,8 @@ def noise_errors(a: Analysis, sc: record.Scenario) -> dict[str, list[tuple[str, 
 def run_noise(cache: Path, seconds: float, seeds: int, strong: bool) -> None:
     label = "strong random walk" if strong else "default noise"
     print(f"\nnoise study, static panda logs of {seconds:g} s, {label}, {seeds} seed(s)")
-    print("  error = estimate / truth - 1; white = white_density x sqrt(rate described)")
+    print("  error = estimate / truth - 1: white density (truth sigma / sqrt(sensor rate)),")
+    print("  random walk, std (truth sigma); the rate the layout's figures say they describe")
     for rate in RATES:
         errs: dict[str, list[np.ndarray]] = {}
         names: dict[str, list[str]] = {}
@@ -153,7 +126,8 @@ def run_noise(cache: Path, seconds: float, seeds: int, strong: bool) -> None:
             for c, name in enumerate(names[layout]):
                 print(
                     f"    {name:12s} white {_pct(arr[:, c, 0])}  random walk {_pct(arr[:, c, 1])}"
-                    f"  (worst |err| {worst[c, 0]:.1%} / {worst[c, 1]:.1%})"
+                    f"  std {_pct(arr[:, c, 2])}  (worst |white| {worst[c, 0]:.1%}, |random"
+                    f" walk| {worst[c, 1]:.1%})"
                 )
 
 
@@ -179,48 +153,71 @@ def offset_scenarios(n: int) -> list[record.Scenario]:
     return out
 
 
-def offset_of(a: Analysis) -> tuple[float | None, float | None]:
-    """(claimed offset s, standard error s), or (None, None) when none was claimed."""
-    off = a.base_grid.offset if a.base_grid is not None else None
-    if off is None or off.estimated_s is None or "not observable" in off.method:
-        return None, None
-    return off.estimated_s, off.stderr_s
-
-
-def run_offsets(cache: Path, n: int, statics: int) -> None:
-    print(f"\nclock offset, {n} moving logs (12 s; offsets -20..+20 ms)")
-    print("  the engine's semi-implicit Euler step samples the inertial wrench up to half a step")
-    print("  ahead of the state: the truth is the quiet twin's estimate (the same run, noise x")
-    print(f"  {QUIET:g}); the nominal offset's coverage is printed beside it")
-    within, near, claimed, z = 0, 0, 0, []
-    for sc in offset_scenarios(n):
-        path, twin = cached_pair(sc, cache)
-        est, se = offset_of(analyze(path, CellConfig()))
-        ref, _ = offset_of(analyze(twin, CellConfig()))
-        head = (
-            f"  {sc.robot:5s} {sc.motion.value:6s} {sc.ft_rate_hz:6g} Hz true "
-            f"{sc.clock_offset_s * 1e3:+7.3f} ms"
-        )
-        if est is None or se is None:
-            print(f"{head}: not claimed")
-            continue
-        claimed += 1
-        truth = ref if ref is not None else sc.clock_offset_s
-        err = (est - truth) / se
-        z.append(err)
-        within += abs(err) <= 2
-        near += abs(est - sc.clock_offset_s) <= 2 * se
-        print(
-            f"{head} twin {truth * 1e3:+8.3f} est {est * 1e3:+8.3f} +- {se * 1e3:.4f} ms "
-            f"(err/se {err:+.2f}, against the nominal {(est - sc.clock_offset_s) / se:+.2f})"
-        )
-    frac = within / claimed if claimed else float("nan")
-    print(
-        f"  coverage: {within}/{claimed} claimed logs within 2 SE of the twin ({frac:.1%}), ",
-        end="",
+def offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> tuple[float, float]:
+    """The pipeline's clock-offset call on one log's streams: (offset s, standard error s)."""
+    cfg = AlignmentConfig()
+    grid, _ = align.align_joints(js, model.map_joints(robot, js.names), cfg)
+    assert grid.v is not None and grid.a is not None
+    e = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
+    fit = align.estimate_clock_offset(
+        grid,
+        e.base,
+        ws,
+        cfg,
+        ee_position=lambda i: dynamics.frame_positions(robot, grid.q[i], robot.ee_frame),
+        sensor_pose=robot.sensor_pose,
     )
-    print(f"{near}/{claimed} of the nominal offset; not claimed {n - claimed}; ", end="")
-    print(f"rms err/se {np.sqrt(np.mean(np.square(z))):.2f}")
+    return float(fit[0]), float(fit[1])
+
+
+def claimed(se: float, rate_hz: float) -> bool:
+    """Whether the pipeline applies the estimate (observable, error below half a period)."""
+    return math.isfinite(se) and se < 0.5 / rate_hz
+
+
+def run_offsets(n: int, realisations: int, statics: int) -> None:
+    print(f"\nclock offset, {n} moving logs (12 s; offsets -20..+20 ms), {realisations} noise")
+    print("  realisations of each engine run; each estimate against the mean of the run's other")
+    print("  realisations (the engine's semi-implicit Euler step samples the inertial wrench up to")
+    print("  half a step ahead of the state, a deterministic shift of 0.01-0.4 ms that a standard")
+    print("  error does not cover; beside it the coverage of the nominal offset)")
+    loo, nominal, claims, total = [], [], 0, 0
+    for sc in offset_scenarios(n):
+        run = record.simulate(sc)
+        robot = model.load_robot(model.RobotSpec(name=sc.robot))
+        fits = []
+        for i in range(realisations):
+            js, ws = record.streams(dataclasses.replace(sc, seed=sc.seed * 100 + i), run)
+            assert ws is not None
+            fits.append(offset_fit(js, ws, robot))
+        total += realisations
+        ok = [k for k, (_, se) in enumerate(fits) if claimed(se, sc.joint_rate_hz)]
+        claims += len(ok)
+        e = np.array([f[0] for f in fits])
+        se = np.array([f[1] for f in fits])
+        row = []
+        for k in ok:
+            others = [j for j in ok if j != k]
+            nominal.append((e[k] - sc.clock_offset_s) / se[k])
+            if others:
+                sd = math.sqrt(se[k] ** 2 + float(np.sum(se[others] ** 2)) / len(others) ** 2)
+                loo.append((e[k] - e[others].mean()) / sd)
+                row.append(loo[-1])
+        print(
+            f"  {sc.robot:5s} {sc.motion.value:6s} {sc.ft_rate_hz:6g} Hz true "
+            f"{sc.clock_offset_s * 1e3:+7.3f} ms, claimed {len(ok)}/{realisations}: mean "
+            f"{e[ok].mean() * 1e3 if ok else float('nan'):+8.3f} ms, sd "
+            f"{e[ok].std(ddof=1) * 1e3 if len(ok) > 1 else float('nan'):.4f}, mean se "
+            f"{se[ok].mean() * 1e3 if ok else float('nan'):.4f} ms; err/sd "
+            + " ".join(f"{x:+.2f}" for x in row)
+        )
+    a, b = np.array(loo), np.array(nominal)
+    print(
+        f"  coverage: {np.sum(np.abs(a) <= 2)}/{a.size} estimates within 2 SE of their run's other"
+        f" realisations ({np.mean(np.abs(a) <= 2):.1%}; rms err/sd {np.sqrt(np.mean(a**2)):.2f});"
+        f" of the nominal offset {np.sum(np.abs(b) <= 2)}/{b.size} ({np.mean(np.abs(b) <= 2):.1%});"
+        f" claimed {claims}/{total}"
+    )
     false = 0
     for i in range(statics):
         sc = record.Scenario(
@@ -230,19 +227,22 @@ def run_offsets(cache: Path, n: int, statics: int) -> None:
             motion=motion.Kind.STATIC,
             ft_rate_hz=RATES[i % 3],
         )
-        est, se = offset_of(analyze(cached(sc, cache), CellConfig()))
-        if est is not None:
+        js, ws = record.streams(sc, record.simulate(sc))
+        assert ws is not None
+        est, se = offset_fit(js, ws, model.load_robot(model.RobotSpec(name=sc.robot)))
+        if claimed(se, sc.joint_rate_hz):
             false += 1
             print(
-                f"  static {sc.robot} {sc.ft_rate_hz:g} Hz: claimed {est * 1e3:+.3f} ms +- "
-                f"{(se or 0) * 1e3:.3f}"
+                f"  static {sc.robot} {sc.ft_rate_hz:g} Hz: claimed {est * 1e3:+.3f} +- "
+                f"{se * 1e3:.3f} ms"
             )
     print(f"  static logs (true offset 0, nothing observable): {false}/{statics} claimed an offset")
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--logs", type=int, default=60, help="moving logs for the coverage")
+    p.add_argument("--logs", type=int, default=24, help="moving engine runs for the coverage")
+    p.add_argument("--realisations", type=int, default=4, help="noise realisations per run")
     p.add_argument("--statics", type=int, default=6, help="static logs for false claims")
     p.add_argument("--static-s", type=float, default=120.0, help="length of the noise logs")
     p.add_argument("--seeds", type=int, default=2, help="noise logs per rate and setting")
@@ -254,7 +254,7 @@ def main() -> None:
         run_noise(args.cache, args.static_s, args.seeds, strong=False)
         run_noise(args.cache, args.static_s, args.seeds, strong=True)
     if args.only != "noise":
-        run_offsets(args.cache, args.logs, args.statics)
+        run_offsets(args.logs, args.realisations, args.statics)
 
 
 if __name__ == "__main__":
