@@ -96,8 +96,8 @@ class ClockOffset:
     estimated_s: least-squares estimate (None when not estimated or not observable); applied_s:
     what was used; method: how it was obtained; stderr_s: standard error of the estimate;
     observable: whether the log's motion made the offset observable (None when not estimated);
-    information_z: the cost's curvature in units of what noise alone gives it
-    (:func:`estimate_clock_offset`).
+    information_z: the least squares' information on the offset in units of what noise alone
+    gives it (:func:`estimate_clock_offset`).
     """
 
     estimated_s: float | None
@@ -110,7 +110,7 @@ class ClockOffset:
 
 class OffsetFit(NamedTuple):
     """The clock-offset fit: offset (s), standard error (s; inf when not observable), and the
-    curvature's significance (its z against noise alone) with the z it had to reach."""
+    information's significance (its z against noise alone) with the z it had to reach."""
 
     offset_s: float
     stderr_s: float
@@ -119,7 +119,7 @@ class OffsetFit(NamedTuple):
 
     @property
     def observable(self) -> bool:
-        """Whether the cost's curvature stands above what noise alone gives it."""
+        """Whether the information stands above what noise alone gives it."""
         return math.isfinite(self.stderr_s)
 
 
@@ -464,7 +464,7 @@ def _wrench_stamps(stream: WrenchStream, cfg: AlignmentConfig) -> tuple[_Stamps,
     return _analyse_stamps(stream.topic, stream.log_ns, stream.header_ns, source, bad)
 
 
-def ft_source(
+def _ft_source(
     stream: WrenchStream,
     stamps: _Stamps,
     grid_rate_hz: float,
@@ -600,13 +600,14 @@ def estimate_clock_offset(
     fit in any channel, and CONTACT_MARGIN_S around them, are left out. The cost ``c(d)`` = mean of
     the squared weighted post-fit residual is minimised on whole periods within
     +-max_clock_offset_s, the mask and scales re-estimated at the best lag and the search
-    repeated once; the vertex of the parabola through the best lag and its neighbours refines
-    it. Observability and standard error (:func:`_curvature_and_error`): the curvature of the
-    cost at the minimum must stand ``required_z`` above what the noise of the two streams alone
-    gives it (a one-sided normal test at FALSE_CLAIM over the lags searched); a log without
-    motion, whose prediction moves only with the acceleration estimate's noise, does not, and
-    its standard error is infinite. Otherwise the error is the sandwich form on the per-sample
-    terms of the cost, with the residual's colour in batch means.
+    repeated once; a Gauss-Newton step from the best lag refines it (:func:`_gauss_newton`).
+    Observability: the information in the least squares, the cross product of the prediction's
+    and the reading's slopes (their noises are independent, so it counts motion, not noise),
+    must stand ``required_z`` above what noise alone gives it (a one-sided normal test at
+    FALSE_CLAIM over the lags searched); a log without motion, whose prediction moves only with
+    the acceleration estimate's noise, does not, and its standard error is infinite. Otherwise
+    the standard error is the sandwich form on the per-sample scores, the residual's colour in
+    batch means.
 
     The sums of every lag's normal equations come from one compiled pass (``_LagFit.costs``);
     ``reference=True`` evaluates the lags one by one with numpy (``_LagFit.theta_and_cost``), and
@@ -626,7 +627,7 @@ def estimate_clock_offset(
     # Lags are whole grid periods: interpolate once on the grid extended by max_lag each side,
     # then every lag is an index shift.
     ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
-    source = ft_source(stream, stamps, 1e9 / period, cfg, reference)
+    source = _ft_source(stream, stamps, 1e9 / period, cfg, reference)
     meas_ext = _interp_source(ts, source, ext, reference)
     del source
     inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
@@ -749,7 +750,7 @@ def resample_wrench(
     reference: bool = False,
 ) -> tuple[WrenchGrid, list[Finding]]:
     """Interpolate the wrench at ``t + offset`` (F/T clock) for every grid time t; a stream
-    faster than the grid is low-passed on its own samples first (:func:`ft_source`), a slower
+    faster than the grid is low-passed on its own samples first (:func:`_ft_source`), a slower
     or equally fast one interpolated as it is (``reference``: np.interp on a copy, scipy's
     filter design and filter)."""
     stamps, findings = _wrench_stamps(stream, cfg)
@@ -766,7 +767,7 @@ def resample_wrench(
             f"wrench stream '{stream.topic}' does not overlap the joint stream in time "
             f"(after a clock offset of {offset.applied_s * 1e3:.3f} ms)"
         )
-    source = ft_source(stream, stamps, 1e9 / joints.period_ns, cfg, reference)
+    source = _ft_source(stream, stamps, 1e9 / joints.period_ns, cfg, reference)
     wrench = _interp_source(ts, source, target, reference)
     return WrenchGrid(wrench=wrench, valid=valid, timing=timing, offset=offset), findings
 

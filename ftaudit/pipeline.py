@@ -492,8 +492,8 @@ def _analyze(
 
 def _offset_of(fit: align.OffsetFit, period_s: float) -> tuple[align.ClockOffset, Finding | None]:
     """The clock offset to apply from the fit, and the finding when it is not observable: the
-    cost's curvature no more than noise gives it (a log without motion), or a standard error
-    of half a sample period or more (interpolating by a guess would only mix samples)."""
+    information no more than noise gives it (a log without motion), or a standard error of half
+    a sample period or more (interpolating by a guess would only mix samples)."""
     z = fit.information_z
     if fit.observable and fit.stderr_s < 0.5 * period_s:
         method = "least squares against the model"
@@ -505,8 +505,8 @@ def _offset_of(fit: align.OffsetFit, period_s: float) -> tuple[align.ClockOffset
         )
     else:
         why = (
-            f"the model's motion curves the fit's cost {z:.2g} x what noise alone gives it, "
-            f"below the {fit.required_z:.2g} a claim needs (too little motion)"
+            f"the motion's information on it is {z:.2g} x what noise alone gives, below the "
+            f"{fit.required_z:.2g} a claim needs (too little motion)"
         )
     offset = align.ClockOffset(None, 0.0, "not observable; stamps kept", None, False, z)
     finding = Finding(
