@@ -175,14 +175,23 @@ def claimed(se: float, rate_hz: float) -> bool:
     return math.isfinite(se) and se < 0.5 / rate_hz
 
 
-def run_offsets(n: int, realisations: int, statics: int) -> None:
-    print(f"\nclock offset, {n} moving logs (12 s; offsets -20..+20 ms), {realisations} noise")
-    print("  realisations of each engine run; each estimate against the mean of the run's other")
-    print("  realisations (the engine's semi-implicit Euler step samples the inertial wrench up to")
-    print("  half a step ahead of the state, a deterministic shift of 0.01-0.4 ms that a standard")
-    print("  error does not cover; beside it the coverage of the nominal offset)")
+def finer_engine(substeps: int) -> None:
+    """Run the engine at ``substeps`` steps per sample of the faster sensor: its Euler step's
+    half-step lead of the inertial wrench shrinks by that factor, so the nominal offset becomes
+    the truth to within the benchmark's standard errors (at a cost of ``substeps`` x the time)."""
+    step = record._step_ns
+    record._step_ns = lambda sc: step(sc) // substeps  # type: ignore[assignment]
+
+
+def run_offsets(n: int, realisations: int, statics: int, seconds: float) -> None:
+    print(f"\nclock offset, {n} moving logs ({seconds:g} s; offsets -20..+20 ms), {realisations}")
+    print("  noise realisations of each engine run; each estimate against the mean of the run's")
+    print("  other realisations (the engine's semi-implicit Euler step samples the inertial")
+    print("  wrench up to half a step ahead of the state, a deterministic shift of 0.01-0.4 ms at")
+    print("  one step per sample that no standard error covers; beside it the nominal offset)")
     loo, nominal, claims, total = [], [], 0, 0
     for sc in offset_scenarios(n):
+        sc = dataclasses.replace(sc, duration_s=seconds)
         run = record.simulate(sc)
         robot = model.load_robot(model.RobotSpec(name=sc.robot))
         fits = []
@@ -248,13 +257,20 @@ def main() -> None:
     p.add_argument("--seeds", type=int, default=2, help="noise logs per rate and setting")
     p.add_argument("--cache", type=Path, default=Path("/tmp/ft-logs"))
     p.add_argument("--only", choices=("noise", "offset"), default=None)
+    p.add_argument(
+        "--engine-substeps", type=int, default=1, help="engine steps per fastest sensor sample"
+    )
+    p.add_argument("--offset-s", type=float, default=12.0, help="length of the offset logs")
     args = p.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     if args.only != "offset":
         run_noise(args.cache, args.static_s, args.seeds, strong=False)
         run_noise(args.cache, args.static_s, args.seeds, strong=True)
     if args.only != "noise":
-        run_offsets(args.logs, args.realisations, args.statics)
+        if args.engine_substeps > 1:
+            finer_engine(args.engine_substeps)
+            print(f"\nengine at {args.engine_substeps} steps per sample of the fastest sensor")
+        run_offsets(args.logs, args.realisations, args.statics, args.offset_s)
 
 
 if __name__ == "__main__":

@@ -113,6 +113,12 @@ def segment_noise(y: np.ndarray, dt: float) -> SegmentNoise:
     removed first); the raw-sample noise of a sensor when y is its reading at its own stamps
     less the model (reusable by any stage that wants a sensor's own noise)."""
     m = y.shape[1]
+    if y.shape[0] < 2:
+        nan = np.full(m, np.nan)
+        empty = np.array([])
+        return SegmentNoise(
+            nan, [(np.nan,) * 3] * m, empty, np.zeros((0, m)), empty, np.zeros((0, m))
+        )
     y = y - y.mean(axis=0)
     taus, adev = np.array([]), np.zeros((0, m))
     psd_f, psd = np.array([]), np.zeros((0, m))
