@@ -32,6 +32,7 @@ is filtered again until it no longer changes.
 
 from __future__ import annotations
 
+import enum
 import functools
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -40,7 +41,7 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from ftaudit import dynamics, kalman, kernels, model
+from ftaudit import dynamics, extents, kalman, kernels, model
 from ftaudit.config import DetectionConfig, FilterConfig, LayoutNoiseConfig
 from ftaudit.numerics import brentq, chi2_isf, chi2_ppf, chi2_sf, ncx2_sf
 from ftaudit.records import Finding, Severity
@@ -569,6 +570,71 @@ def group_events(
     return out
 
 
+class Timing(enum.Enum):
+    """How an event's extent was timed."""
+
+    MOMENTUM = "momentum"  # change points of the momentum residual (no accelerations)
+    INNOVATIONS = "innovations"  # the detector's change points of the filter's innovations
+
+
+@dataclass(frozen=True)
+class Extent:
+    """An event's reported sample range [start, end], the onset's and release's uncertainty
+    (samples, about one standard error; None with the detector's change points) and how they
+    were timed."""
+
+    start: int
+    end: int
+    start_uncertainty: float | None = None
+    end_uncertainty: float | None = None
+    timing: Timing = Timing.INNOVATIONS
+
+
+Integrated = Callable[[int, int], "np.ndarray | None"]
+"""``integrated(lo, hi)``: the momentum residual (hi - lo + 1, m) of samples lo..hi, every
+layout's channels side by side (``momentum.window_residuals``), or None where it cannot be made."""
+
+TIMING_PAD_S = 0.35  # s of momentum residual either side of a detector's extent
+
+
+def finalise_extents(
+    groups: list[tuple[int, int, list[Detection]]],
+    integrated: Integrated | None,
+    dt: float,
+    M: int,
+) -> list[tuple[Extent, list[Detection]]]:
+    """The events' reported extents: each onset and release re-timed on the momentum residual
+    (``extents.onset``/``extents.release`` around the detector's start and end; the smoothing
+    window of the accelerations makes the detector's change points early at the onset and late
+    at the release); events whose re-timed extents overlap are one event (a large impact's
+    acceleration transient after the release is not a second contact). Without ``integrated``
+    (or where it cannot be made) the detector's extents stand."""
+    timed: list[tuple[Extent, list[Detection]]] = []
+    pad = round(TIMING_PAD_S / dt)
+    for s, e, group in groups:
+        ext = Extent(s, e)
+        lo, hi = max(0, s - pad), min(M - 1, e + pad)
+        R = integrated(lo, hi) if integrated is not None else None
+        if R is not None and R.shape[0] == hi - lo + 1:
+            on = extents.onset(R, s - lo, dt)
+            off = extents.release(R, e - lo, on.index, dt)
+            ext = Extent(
+                on.index + lo, off.index + lo, on.uncertainty, off.uncertainty, Timing.MOMENTUM
+            )
+        timed.append((ext, group))
+    timed.sort(key=lambda x: x[0].start)
+    out: list[tuple[Extent, list[Detection]]] = []
+    for ext, group in timed:
+        if out and ext.start <= out[-1][0].end:
+            prev, members = out[-1]
+            end = ext if ext.end > prev.end else prev
+            merged = replace(prev, end=end.end, end_uncertainty=end.end_uncertainty)
+            out[-1] = (merged, members + group)
+        else:
+            out.append((ext, group))
+    return out
+
+
 class QuietInnovations(Protocol):
     """Where a test of frozen segments gets the filter's quiet innovations nu_q and S_q."""
 
@@ -854,6 +920,9 @@ class Event:
     link_hint_detail: dict[str, Any]
     peak_T_ratio: float  # largest statistic / alarm level
     false_alarm_probability: float  # of an event this strong anywhere in this log, if no contact
+    start_uncertainty_s: float | None = None  # of the onset, about one standard error
+    end_uncertainty_s: float | None = None  # of the release
+    timing: Timing = Timing.INNOVATIONS
 
 
 @dataclass(frozen=True)
@@ -950,8 +1019,10 @@ def analyse_events(
     fcfg: FilterConfig,
     dcfg: DetectionConfig,
     reference: bool = False,
+    integrated: Integrated | None = None,
 ) -> tuple[EventAnalysis, list[Finding]]:
-    """Filter both layouts, detect events in passes, and describe each event.
+    """Filter both layouts, detect events in passes, time them (on the momentum residual
+    ``integrated`` when given: :func:`finalise_extents`) and describe each event.
 
     The fast path keeps compact filter runs (``kalman.track_filter``: cumulative sums and
     checkpoints, outputs recomputed where needed), runs the layouts on two threads and the
@@ -1039,7 +1110,8 @@ def analyse_events(
     }
     del runs
     t0 = res.t_ns[0] if M else 0
-    events = tuple(_describe(s, e, g, filters, robot, q, res.t_ns, t0, th, M) for s, e, g in groups)
+    timed = finalise_extents(groups, integrated, dt, M)
+    events = tuple(_describe(x, g, filters, robot, q, res.t_ns, t0, th, M) for x, g in timed)
     consistency = {name: _consistency(f, mask, th, dt, reference) for name, f in filters.items()}
     # a persistent EE load, told from the biases by pose change over the contact-free samples;
     # reported, not subtracted (a slowly building contact is not constant, and drift is not a
@@ -1339,8 +1411,7 @@ def _base_line(
 
 
 def _describe(
-    s: int,
-    e: int,
+    extent: Extent,
     group: list[Detection],
     filters: dict[str, LayoutFilter],
     robot: model.RobotModel,
@@ -1350,6 +1421,7 @@ def _describe(
     th: Thresholds,
     M: int,
 ) -> Event:
+    s, e = extent.start, extent.end
     detectors = tuple(sorted({d.detector for d in group}))
     layouts = tuple(x for x in ("joints", "base") if x in detectors) or ("fused",)
     by_layout: dict[str, float] = {}
@@ -1393,7 +1465,17 @@ def _describe(
         link_hint_detail=detail,
         peak_T_ratio=float(ratio),
         false_alarm_probability=p,
+        start_uncertainty_s=_seconds(extent.start_uncertainty, t_ns),
+        end_uncertainty_s=_seconds(extent.end_uncertainty, t_ns),
+        timing=extent.timing,
     )
+
+
+def _seconds(samples: float | None, t_ns: np.ndarray) -> float | None:
+    """A number of samples of the grid in s (None stays None)."""
+    if samples is None or t_ns.size < 2:
+        return None
+    return float(samples) * float(t_ns[1] - t_ns[0]) * 1e-9
 
 
 # ------------------------------------------------------------------------------------------

@@ -25,6 +25,7 @@ from ftaudit import (
     ingest,
     kernels,
     model,
+    momentum,
     noise,
     observability,
     plausibility,
@@ -306,6 +307,7 @@ def _analyze(
     assert grid.v is not None and grid.a is not None
     expected = wrenches(robot, grid.q, grid.v, grid.a)
     speed = noise.joint_speed(grid.v)  # all the noise study needs of the velocities
+    v_grid = grid.v  # the events' momentum residual needs the velocities (not the accelerations)
     if not keep_motion:
         grid = replace(grid, v=None, a=None)
     seconds["dynamics"] = time.perf_counter() - t
@@ -385,11 +387,13 @@ def _analyze(
 
     t = time.perf_counter()
     say("filtering residuals and detecting events")
-    ev, f = events.analyse_events(
-        res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection, reference
-    )
-    findings += f
     dt = grid.period_ns * 1e-9
+    integrated = momentum.window_residuals(robot, grid.q, v_grid, res, dt, reference)
+    ev, f = events.analyse_events(
+        res, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated
+    )
+    del integrated, v_grid
+    findings += f
 
     def health_of(name: str, lay: residuals.Layout) -> sanity.LayoutHealth:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range

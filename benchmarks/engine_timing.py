@@ -1,0 +1,78 @@
+"""Onset and release errors of ftaudit's events on independent-engine contacts.
+
+Logs (cached under /tmp/tm-logs) with two pushes and one obstacle impact each, on several
+robots and seeds; prints the onset and release error (median, worst), the onset uncertainty's
+coverage, the misses and the tail events.
+
+    PYTHONPATH=. python benchmarks/engine_timing.py [--seeds N] [--robots panda,lwa4d,ur5]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from tests.engine_contacts import ROBOTS, log_for, scenario, timings
+
+CACHE = Path("/tmp/tm-logs")
+
+
+def main() -> None:
+    """Run the scenarios and print the figures."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=4)
+    ap.add_argument("--robots", default=",".join(ROBOTS))
+    ap.add_argument("--verbose", action="store_true")
+    args = ap.parse_args()
+    rows = []
+    tails = other = 0
+    for robot in args.robots.split(","):
+        for seed in range(args.seeds):
+            path = log_for(scenario(robot, seed), CACHE)
+            got, t, o = timings(path)
+            rows += got
+            tails += t
+            other += o
+            if args.verbose:
+                for r in got:
+                    print(
+                        f"{r.log:22s} {r.kind:8s} {r.link:16s} {r.peak_N:7.1f} N  "
+                        f"start {_ms(r.start_error_s)}  end {_ms(r.end_error_s)}  "
+                        f"+- {_ms(r.start_uncertainty_s)}"
+                    )
+                if t or o:
+                    print(f"{path.name}: {t} tail, {o} other unmatched event(s)")
+    found = [r for r in rows if r.start_error_s is not None]
+    on = np.array([r.start_error_s for r in found])
+    off = np.array([r.end_error_s for r in found])
+    print(f"contacts {len(rows)}, found {len(found)}, missed {len(rows) - len(found)}")
+    if found:
+        print(
+            f"onset error (event start - true first contact): median {np.median(on) * 1e3:+.2f} "
+            f"ms, median |.| {np.median(np.abs(on)) * 1e3:.2f} ms, worst |.| "
+            f"{np.abs(on).max() * 1e3:.2f} ms"
+        )
+        print(
+            f"release error (event end - true release): median {np.median(off) * 1e3:+.2f} ms, "
+            f"median |.| {np.median(np.abs(off)) * 1e3:.2f} ms, worst |.| "
+            f"{np.abs(off).max() * 1e3:.2f} ms"
+        )
+        u = np.array([r.start_uncertainty_s or np.nan for r in found])
+        if np.isfinite(u).any():
+            ok = np.isfinite(u)
+            cover = np.mean(np.abs(on[ok]) <= 2 * u[ok])
+            print(
+                f"onset uncertainty: median {np.nanmedian(u) * 1e3:.2f} ms; truth within 2 "
+                f"uncertainties in {100 * cover:.0f} % of {ok.sum()}"
+            )
+    print(f"tail events {tails}, other unmatched events {other}")
+
+
+def _ms(x: float | None) -> str:
+    return "   n/a  " if x is None else f"{x * 1e3:+8.2f}"
+
+
+if __name__ == "__main__":
+    main()
