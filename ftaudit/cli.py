@@ -532,8 +532,10 @@ def _print_result(s: dict[str, Any], out_dir: Path) -> None:
         _echo(f"F/T clock offset: {off * 1e3:+.3f} ms")
     for e in s["events"]:
         force = "-" if e["peak_force_N"] is None else f"{e['peak_force_N']:.2f} N"
+        u = e.get("t_start_uncertainty_s")
+        onset = f" (onset +- {u * 1e3:.1f} ms)" if u is not None else ""
         _echo(
-            f"event {e['t_start_s']:8.3f} .. {e['t_end_s']:8.3f} s  {force:>10}  "
+            f"event {e['t_start_s']:8.3f} .. {e['t_end_s']:8.3f} s{onset}  {force:>10}  "
             f"{'+'.join(e['layouts']):<12} link {e['link_hint'] or '-'}"
         )
     for f in s["findings"]:

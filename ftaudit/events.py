@@ -595,43 +595,127 @@ Integrated = Callable[[int, int], "np.ndarray | None"]
 layout's channels side by side (``momentum.window_residuals``), or None where it cannot be made."""
 
 TIMING_PAD_S = 0.35  # s of momentum residual either side of a detector's extent
+TIMING_SEARCH_S = 0.03  # s around a detector's event searched for contact on the momentum
+TIMING_BLOCK_S = 0.005  # s: blocks of the partition of the momentum residual
 
 
 def finalise_extents(
     groups: list[tuple[int, int, list[Detection]]],
     integrated: Integrated | None,
+    filters: dict[str, LayoutFilter],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
     dt: float,
-    M: int,
 ) -> list[tuple[Extent, list[Detection]]]:
-    """The events' reported extents: each onset and release re-timed on the momentum residual
-    (``extents.onset``/``extents.release`` around the detector's start and end; the smoothing
-    window of the accelerations makes the detector's change points early at the onset and late
-    at the release); events whose re-timed extents overlap are one event (a large impact's
-    acceleration transient after the release is not a second contact). Without ``integrated``
-    (or where it cannot be made) the detector's extents stand."""
-    timed: list[tuple[Extent, list[Detection]]] = []
-    pad = round(TIMING_PAD_S / dt)
+    """The events as reported, timed on the momentum residual where it can be made.
+
+    Within each detector's event (and TIMING_SEARCH_S around it) the momentum residual, less
+    the filter's bias, is partitioned into quiet and contact stretches at the detectors' own
+    per-test false-alarm probability (``extents.contact_segments``); each stretch is an event,
+    its onset and release the change points ``extents.onset``/``extents.release`` near its
+    ends (the smoothing window of the accelerations makes the detector's change points early
+    at the onset and late at the release, and a large impact's acceleration transient after
+    the release kept the detector's event open). An event in which the momentum residual sees
+    no contact stands with the detector's extent, unless the impulse of the acceleration
+    residual over it contradicts the momentum residual's (``extents.contradiction`` above the
+    same level): then the event is the acceleration estimate's error, not a contact, and is
+    left out. Events whose extents overlap are then one event, its onset and release those with
+    the stronger evidence. The momentum residual's noise comes from the samples outside
+    ``mask`` (the events with their margin). Without ``integrated`` the detector's extents
+    stand."""
+    timed: list[tuple[Extent, float, float, list[Detection]]] = []
     for s, e, group in groups:
-        ext = Extent(s, e)
-        lo, hi = max(0, s - pad), min(M - 1, e + pad)
-        R = integrated(lo, hi) if integrated is not None else None
-        if R is not None and R.shape[0] == hi - lo + 1:
-            on = extents.onset(R, s - lo, dt)
-            off = extents.release(R, e - lo, on.index, dt)
-            ext = Extent(
-                on.index + lo, off.index + lo, on.uncertainty, off.uncertainty, Timing.MOMENTUM
-            )
-        timed.append((ext, group))
+        timed += _timed_group(s, e, group, integrated, filters, th, mask, gap, dt)
     timed.sort(key=lambda x: x[0].start)
-    out: list[tuple[Extent, list[Detection]]] = []
-    for ext, group in timed:
+    out: list[tuple[Extent, float, float, list[Detection]]] = []
+    for ext, lr_on, lr_off, group in timed:
         if out and ext.start <= out[-1][0].end:
-            prev, members = out[-1]
-            end = ext if ext.end > prev.end else prev
-            merged = replace(prev, end=end.end, end_uncertainty=end.end_uncertainty)
-            out[-1] = (merged, members + group)
+            prev, p_on, p_off, members = out[-1]
+            first = prev if p_on >= lr_on else ext
+            last = prev if p_off >= lr_off else ext
+            timing = Timing.MOMENTUM if Timing.MOMENTUM in (first.timing, last.timing) else None
+            merged = replace(
+                first,
+                end=max(last.end, first.start),
+                end_uncertainty=last.end_uncertainty,
+                timing=timing or Timing.INNOVATIONS,
+            )
+            new = [d for d in group if all(d is not x for x in members)]
+            out[-1] = (merged, max(p_on, lr_on), max(p_off, lr_off), members + new)
         else:
-            out.append((ext, group))
+            out.append((ext, lr_on, lr_off, group))
+    return [(ext, group) for ext, _, _, group in out]
+
+
+def _timing_window(
+    s: int, e: int, integrated: Integrated, filters: dict[str, LayoutFilter], dt: float
+) -> tuple[int, np.ndarray, np.ndarray] | None:
+    """The first row lo, the momentum residual less the filter's bias ``Rd`` and the
+    acceleration residual's held integral less the same ``Ia`` (rows lo.., the channels finite
+    in both), around samples s..e; None where the momentum residual cannot be made."""
+    M = next(iter(filters.values())).run.samples
+    pad = round(TIMING_PAD_S / dt)
+    lo, hi = max(0, s - pad), min(M - 1, e + pad)
+    R = integrated(lo, hi)
+    if R is None:
+        return None
+    b = np.hstack([f.run.outputs(("b",), lo, hi + 1)["b"] for f in filters.values()])
+    res = np.hstack([f.layout.res[lo : hi + 1] for f in filters.values()])
+    if R.shape != b.shape:
+        return None
+    bias = np.zeros(b.shape)
+    np.cumsum(b[:-1] * dt, axis=0, out=bias[1:])
+    Ia = np.zeros(b.shape)
+    np.cumsum((res[:-1] - b[:-1]) * dt, axis=0, out=Ia[1:])
+    Rd = R - bias
+    ok = np.isfinite(Rd).all(axis=0) & np.isfinite(Ia).all(axis=0)
+    if not ok.any():
+        return None
+    return lo, Rd[:, ok], Ia[:, ok]
+
+
+def _timed_group(
+    s: int,
+    e: int,
+    group: list[Detection],
+    integrated: Integrated | None,
+    filters: dict[str, LayoutFilter],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
+    dt: float,
+) -> list[tuple[Extent, float, float, list[Detection]]]:
+    """One detector's event as the events the momentum residual sees in it (see
+    :func:`finalise_extents`), each with its onset's and release's likelihood ratios."""
+    win = _timing_window(s, e, integrated, filters, dt) if integrated is not None else None
+    if win is None:
+        return [(Extent(s, e), 0.0, 0.0, group)]
+    lo, Rd, Ia = win
+    L, m = Rd.shape
+    search = round(TIMING_SEARCH_S / dt)
+    pre = max(0, s - lo - search)
+    a0, b0 = pre, min(L - 1, e - lo + search)
+    found = extents.noise(Rd, ~mask[lo : lo + L])
+    if found is None or b0 - a0 < 2:
+        return [(Extent(s, e), 0.0, 0.0, group)]
+    s_w, s_r = found
+    level = float(chi2_isf(th.alpha, m))
+    block = max(1, round(TIMING_BLOCK_S / dt))
+    segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
+    if not segs:
+        chi, dof = extents.contradiction(Rd - Ia, s - lo, e - lo, ~mask[lo : lo + L])
+        if chi > float(chi2_isf(th.alpha, dof)):
+            return []
+        return [(Extent(s, e), 0.0, 0.0, group)]
+    out = []
+    for sa, sb in segs:
+        on = extents.onset(Rd, sa + a0, dt)
+        off = extents.release(Rd, sb + a0, on.index, dt)
+        start, end = on.index + lo, max(off.index, on.index) + lo
+        members = [x for x in group if start - gap <= (x.start + x.end) // 2 <= end + gap]
+        ext = Extent(start, end, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
+        out.append((ext, on.lr, off.lr, members or group))
     return out
 
 
@@ -1110,7 +1194,7 @@ def analyse_events(
     }
     del runs
     t0 = res.t_ns[0] if M else 0
-    timed = finalise_extents(groups, integrated, dt, M)
+    timed = finalise_extents(groups, integrated, filters, th, mask, margin, dt)
     events = tuple(_describe(x, g, filters, robot, q, res.t_ns, t0, th, M) for x, g in timed)
     consistency = {name: _consistency(f, mask, th, dt, reference) for name, f in filters.items()}
     # a persistent EE load, told from the biases by pose change over the contact-free samples;

@@ -8,13 +8,20 @@ onset is the maximum-likelihood change point of the model
 
     R_c(t) = a_c + b_c t + d_c (t - tau)_+ + e_c (t - tau)_+^2
 
-over a window around it (a step or a ramp of force after tau), each channel with its own
-unknown noise variance, so ``-2 ln L(tau) = L sum_c ln RSS_c(tau)`` (L samples). The release is
+over a window around it (a step or a ramp of force after tau), by generalized least squares
+with each channel's white noise and random walk (from the contact-free rows before the window's
+candidates), so ``-2 ln L(tau)`` is the whitened residual sum of squares. The release is
 the same model in reversed time. The uncertainty is the half-width of the profile-likelihood
-interval ``-2 ln L(tau) - min <= 1`` (one standard error for a regular likelihood), combined
-with the grid's own quantisation (``dt / sqrt(12)``). The search runs twice: a wide one around
-the detector's extent, then a narrow one around its result with a short window after the
-change, over which any smooth onset of force is a ramp.
+interval ``-2 ln L(tau) - min <= max(1, chi2_min / dof)`` (one standard error for a regular
+likelihood, widened by the misfit per degree of freedom where the model fits worse than the
+noise), combined with the grid's own quantisation (``dt / sqrt(12)``). The search runs twice:
+a wide one around the contact stretch's edge, then a narrow one around its result with a short
+window after the change, over which any smooth onset of force is a ramp.
+
+The contact stretches themselves come from an optimal partition of the residual, less the
+filter's bias, into quiet and contact segments (:func:`contact_segments`), and
+:func:`contradiction` tells whether the acceleration residual's impulse over an event is at
+odds with the momentum residual's (then the event is the acceleration estimate's error).
 """
 
 from __future__ import annotations
@@ -24,11 +31,13 @@ from dataclasses import dataclass
 import numpy as np
 
 PRE_S = 0.1  # s of contact-free residual before the onset (after the release) in the fit
-WIDE_S = (0.06, 0.06)  # s searched before and after the detector's start (wide pass)
-WIDE_END_S = (0.2, 0.06)  # s searched before and after the detector's end (wide pass)
+WIDE_S = (0.06, 0.06)  # s searched before and after a contact stretch's start (wide pass)
+WIDE_END_S = (0.15, 0.06)  # and its end: a stretch runs on while the bias is a little off
 POST_WIDE_S = 0.03  # s of contact after the last candidate in the wide pass
 NARROW_S = 0.01  # s searched either side of the wide pass's change point
 POST_NARROW_S = 0.015  # s of contact after the last candidate in the narrow pass
+LAG = 10  # samples: the longer lag of the noise estimate
+MIN_NOISE_ROWS = 3 * LAG  # contact-free rows the noise estimate needs
 
 
 @dataclass(frozen=True)
@@ -41,33 +50,73 @@ class ChangePoint:
     lr: float
 
 
-def _profile(R: np.ndarray, cand: np.ndarray) -> tuple[np.ndarray, float]:
-    """``-2 ln L`` of a change at each candidate (indices into R's rows: the change's first
-    sample), and that of no change (a line over the whole window). R: (L, m)."""
-    L = R.shape[0]
-    t = np.arange(L, dtype=float) / L
-    Rc = R - R.mean(axis=0)
-    scale = np.maximum(np.abs(Rc).max(axis=0), 1e-300)
-    Rn = Rc / scale
-    out = np.empty(cand.size)
-    base = np.column_stack([np.ones(L), t])
+def _noise(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """White and random-walk variances (m,) of R per channel, from contact-free rows D (n, m):
+    a lag-l difference of ``R = white + random walk`` has variance ``2 s_w + l s_r``, read
+    robustly (MAD) at l = 1 and l = LAG after removing the bias's slope."""
 
-    def nll(X: np.ndarray) -> float:
-        coef = np.linalg.lstsq(X, Rn, rcond=None)[0]
-        rss = np.sum((Rn - X @ coef) ** 2, axis=0)
-        return float(L * np.sum(np.log(np.maximum(rss, 1e-300))))
+    def var(x: np.ndarray) -> np.ndarray:
+        x = x - np.median(x, axis=0)
+        out: np.ndarray = (1.4826 * np.median(np.abs(x), axis=0)) ** 2
+        return out
 
-    for i, k in enumerate(cand):
-        u = np.maximum(t - t[k], 0.0)
-        out[i] = nll(np.column_stack([base, u, u * u]))
-    return out, nll(base)
+    v1 = var(np.diff(D, axis=0))
+    vl = var(D[LAG:] - D[:-LAG])
+    s_r = np.maximum((vl - v1) / (LAG - 1), 1e-6 * v1)
+    s_w = np.maximum((v1 - s_r) / 2, 1e-6 * v1)
+    return s_w, np.maximum(s_r, 1e-300)
 
 
-def _best(R: np.ndarray, cand: np.ndarray) -> ChangePoint:
-    """The maximum-likelihood change among candidate rows of R and its interval's half-width."""
-    prof, none = _profile(R, cand)
+def _profile(
+    R: np.ndarray, cand: np.ndarray, s_w: np.ndarray, s_r: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """``-2 ln L`` (up to a constant) of a change at each candidate row of R (L, m) and that of
+    no change, by generalized least squares: per channel the covariance
+    ``s_w I + s_r (min(i, j) + 1)`` (white noise and a random walk), whitened by its Cholesky
+    factor; the model's line is projected out and each candidate's two columns
+    ``(t - tau)_+, (t - tau)_+^2`` explain what they can of the rest."""
+    L, m = R.shape
+    i = np.arange(L)
+    rw = np.minimum.outer(i, i) + 1.0
+    cov = s_w[:, None, None] * np.eye(L) + s_r[:, None, None] * rw  # (m, L, L)
+    chol = np.linalg.cholesky(cov)
+    t = i / L
+    u = np.maximum(t[:, None] - t[cand][None, :], 0.0)  # (L, n)
+    cols = np.hstack([np.ones((L, 1)), t[:, None], u, u * u])  # (L, 2 + 2n)
+    rhs = np.concatenate([R.T[:, :, None], np.broadcast_to(cols, (m, L, cols.shape[1]))], axis=2)
+    w = np.linalg.solve(chol, rhs)  # whitened: (m, L, 1 + 2 + 2n)
+    A = w[:, :, 1:3]
+    # project the line out of the data and of the candidates' columns
+    Q, _ = np.linalg.qr(A)
+    rest = w[:, :, [0, *range(3, w.shape[2])]]
+    rest = rest - Q @ (np.swapaxes(Q, 1, 2) @ rest)
+    r, n = rest[:, :, 0], cand.size
+    U1, U2 = rest[:, :, 1 : 1 + n], rest[:, :, 1 + n :]
+    g11 = np.einsum("mln,mln->mn", U1, U1)
+    g22 = np.einsum("mln,mln->mn", U2, U2)
+    g12 = np.einsum("mln,mln->mn", U1, U2)
+    b1 = np.einsum("mln,ml->mn", U1, r)
+    b2 = np.einsum("mln,ml->mn", U2, r)
+    det = g11 * g22 - g12**2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        two = (g22 * b1**2 - 2 * g12 * b1 * b2 + g11 * b2**2) / det
+        one = np.where(g11 > 0, b1**2 / g11, 0.0)
+    explained = np.where(det > 1e-12 * np.maximum(g11 * g22, 1e-300), two, one)
+    none = np.einsum("ml,ml->m", r, r)
+    return np.sum(none[:, None] - explained, axis=0), float(none.sum())
+
+
+def _best(R: np.ndarray, cand: np.ndarray, noise_rows: int) -> ChangePoint:
+    """The maximum-likelihood change among candidate rows of R and its interval's half-width;
+    the noise from the first ``noise_rows`` rows (all of them when they are too few)."""
+    D = R[:noise_rows] if noise_rows >= MIN_NOISE_ROWS else R
+    s_w, s_r = _noise(D)
+    prof, none = _profile(R, cand, s_w, s_r)
     j = int(np.argmin(prof))
-    inside = cand[prof - prof[j] <= 1.0]
+    # a model that fits worse than the noise (a rise of finite length, a bounce) widens the
+    # interval by its excess misfit (quasi-likelihood: chi-square per degree of freedom)
+    dof = R.shape[1] * (R.shape[0] - 4)
+    inside = cand[prof - prof[j] <= max(1.0, prof[j] / dof)]
     half = max(int(cand[j]) - int(inside.min()), int(inside.max()) - int(cand[j]))
     return ChangePoint(int(cand[j]), float(half), float(none - prof[j]))
 
@@ -84,7 +133,7 @@ def _search(R: np.ndarray, lo: int, hi: int, pre: int, post: int, reverse: bool)
     cand = np.arange(max(lo, a + 2), min(hi, b - 3) + 1) - a
     if cand.size == 0:
         return ChangePoint(min(max(lo, 0), K - 1), float("inf"), 0.0)
-    cp = _best(R[a:b], cand)
+    cp = _best(R[a:b], cand, lo - a)
     return ChangePoint(cp.index + a, cp.uncertainty, cp.lr)
 
 
@@ -115,3 +164,83 @@ def _with_grid(cp: ChangePoint, wide: ChangePoint) -> ChangePoint:
     wide pass's likelihood ratio (the longer window's evidence)."""
     u = float(np.hypot(cp.uncertainty, 1 / np.sqrt(12)))
     return ChangePoint(cp.index, u, wide.lr)
+
+
+def noise(D: np.ndarray, quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """White and random-walk variances (m,) per channel of an integrated residual D (L, m) from
+    its differences over the stretches where ``quiet`` (L,) holds (as :func:`_noise`); None
+    when fewer than MIN_NOISE_ROWS lag differences lie in them."""
+    q = np.asarray(quiet, dtype=bool)
+    run = np.zeros(q.size + 1, dtype=np.int64)
+    np.cumsum(~q, out=run[1:])
+    ok1 = run[2:] - run[:-2] == 0  # rows k, k + 1 quiet
+    okl = run[LAG + 1 :] - run[: -LAG - 1] == 0  # rows k..k + LAG quiet
+    if okl.sum() < MIN_NOISE_ROWS:
+        return None
+
+    def var(x: np.ndarray) -> np.ndarray:
+        x = x - np.median(x, axis=0)
+        out: np.ndarray = (1.4826 * np.median(np.abs(x), axis=0)) ** 2
+        return out
+
+    v1 = var(np.diff(D, axis=0)[ok1])
+    vl = var((D[LAG:] - D[:-LAG])[okl])
+    s_r = np.maximum((vl - v1) / (LAG - 1), 1e-6 * v1)
+    s_w = np.maximum((v1 - s_r) / 2, 1e-6 * v1)
+    return s_w, np.maximum(s_r, 1e-300)
+
+
+def contact_segments(
+    Rd: np.ndarray, s_w: np.ndarray, s_r: np.ndarray, gamma: float, block: int, gap: int
+) -> list[tuple[int, int]]:
+    """Stretches of rows of the debiased integrated residual Rd (L, m) with contact.
+
+    Optimal partition (as ``events.partition``) on blocks of ``block`` rows into quiet and
+    contact segments: a contact segment from row i to row k costs ``gamma - GLR``,
+    ``GLR = sum_c (Rd_c[k] - Rd_c[i])^2 / (2 s_w,c + (k - i) s_r,c)`` (chi-square(m) without
+    contact: the impulse over the segment against the noise of its two ends and of the random
+    walk between them), a quiet one 0; contact segments closer than ``gap`` rows are one.
+    Returns inclusive row ranges (block resolution)."""
+    L = Rd.shape[0]
+    edges = np.r_[np.arange(0, L - 1, block), L - 1]
+    X = Rd[edges]
+    nb = edges.size - 1
+    F = np.zeros(nb + 1)
+    prev = np.zeros(nb + 1, dtype=np.int64)
+    shift = np.zeros(nb + 1, dtype=bool)
+    for t in range(1, nb + 1):
+        d = X[t] - X[:t]
+        n = (edges[t] - edges[:t]).astype(float)
+        glr = np.sum(d**2 / (2 * s_w + n[:, None] * s_r), axis=1)
+        cost = F[:t] + np.minimum(0.0, gamma - glr)
+        j = int(np.argmin(cost))
+        F[t], prev[t], shift[t] = cost[j], j, gamma - glr[j] < 0
+    segs: list[list[int]] = []
+    t = nb
+    while t > 0:
+        j = int(prev[t])
+        if shift[t]:
+            segs.append([int(edges[j]), int(edges[t])])
+        t = j
+    segs.reverse()
+    joined: list[list[int]] = []
+    for a, b in segs:
+        if joined and a <= joined[-1][1] + gap:
+            joined[-1][1] = b
+        else:
+            joined.append([a, b])
+    return [(a, b) for a, b in joined]
+
+
+def contradiction(D: np.ndarray, a: int, b: int, quiet: np.ndarray) -> tuple[float, int]:
+    """How far the acceleration residual's impulse over rows a..b departs from the momentum
+    residual's: with D (L, m) their integrals' difference (the sensors' readings cancel; what
+    is left is the acceleration estimate's error and the velocities' noise), ``sum_c d_c^2 /
+    var_c``, ``d = D[b] - D[a]``, its variance from D's noise where ``quiet`` holds
+    (chi-square(m) when the two agree; 0 when the noise cannot be told); and m."""
+    found = noise(D, quiet)
+    if found is None:
+        return 0.0, int(D.shape[1])
+    s_w, s_r = found
+    d = D[b] - D[a]
+    return float(np.sum(d**2 / (2 * s_w + (b - a) * s_r))), int(d.size)

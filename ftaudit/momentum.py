@@ -15,16 +15,21 @@ about the sensor origin in the sensor frame changes by the wrenches on it, the m
 and the environment's; the model's robot-on-mount wrench is ``W_comp = W_g - dh/dt`` (``W_g`` the
 moving bodies' weight as a wrench about the sensor origin), so the base residual (8) integrates
 to ``R_b(t) = int_t0^t (W_meas - W_g) ds + (h(t) - h(t0))``. With ftaudit's sign conventions
-(DOMAIN.md section 2) ``dR_j/dt = -J^T F`` and ``dR_b/dt = +[f; mu + O_e x f]``.
+(``ftaudit.dynamics``) ``dR_j/dt = -J^T F`` and ``dR_b/dt = +[f; mu + O_e x f]``.
 
-The integrals are trapezoid sums over the grid. The fast path evaluates the model terms with
-the compiled RNEA (``kernels.rnea_chain``): ``p`` and ``-h`` are the torques and the
-robot-on-mount wrench of the RNEA at zero velocity and "acceleration" v without gravity (the
-bodies' spatial accelerations are then their velocities), ``n`` and ``W_g`` the RNEA at zero
-acceleration and at rest, and ``dM/dt v`` the central difference of ``M(q) v`` along the
-motion, ``(p(q + eps v, v) - p(q - eps v, v)) / (2 eps)``. ``reference=True`` takes pinocchio's
-algorithms sample by sample (``crba``, ``computeCoriolisMatrix``, ``computeGeneralizedGravity``,
-``computeCentroidalMomentum``, ``centerOfMass``).
+The integrals hold each sample over its period (left Riemann sums): a digital controller's
+torque is held between its updates, and so is every force of a time-stepping engine; the
+trapezoid rule would add ``dt / 2`` times the integrand's rate of change, which a controller's
+recovery after an impact makes a transient of tenths of N m after the release.
+
+The fast path evaluates the model terms with the compiled RNEA (``kernels.rnea_chain``):
+``p`` and ``-h`` are the torques and the robot-on-mount wrench of the RNEA at zero velocity and
+"acceleration" v without gravity (the bodies' spatial accelerations are then their velocities),
+``n`` and ``W_g`` the RNEA at zero acceleration and at rest, and ``dM/dt v`` the central
+difference of ``M(q) v`` along the motion, ``(p(q + eps v, v) - p(q - eps v, v)) / (2 eps)``.
+``reference=True`` takes pinocchio's algorithms sample by sample (``crba``,
+``computeCoriolisMatrix``, ``computeGeneralizedGravity``, ``computeCentroidalMomentum``,
+``centerOfMass``).
 """
 
 from __future__ import annotations
@@ -127,40 +132,48 @@ def _terms_reference(robot: RobotModel, q: np.ndarray, v: np.ndarray) -> Momentu
     )
 
 
-def _trapezoid(x: np.ndarray, dt: float) -> np.ndarray:
-    """Cumulative trapezoid integral (N, m) of x (N, m) on a grid of step dt, 0 at the start."""
+def _held(x: np.ndarray, dt: float) -> np.ndarray:
+    """Cumulative integral (N, m) of x (N, m) on a grid of step dt, each sample held over its
+    period (the left Riemann sum), 0 at the start."""
     out = np.zeros(x.shape)
-    np.cumsum((x[1:] + x[:-1]) * (0.5 * dt), axis=0, out=out[1:])
+    np.cumsum(x[:-1] * dt, axis=0, out=out[1:])
     return out
 
 
 def joint_residual(tau_meas: np.ndarray, terms: MomentumTerms, dt: float) -> np.ndarray:
     """R_j (N, n) N m s: the joint residual (7) integrated from the first sample, by momentum."""
-    out: np.ndarray = _trapezoid(tau_meas + terms.rate, dt) - (terms.p - terms.p[0])
+    out: np.ndarray = _held(tau_meas + terms.rate, dt) - (terms.p - terms.p[0])
     return out
 
 
 def base_residual(wrench_meas: np.ndarray, terms: MomentumTerms, dt: float) -> np.ndarray:
     """R_b (N, 6) N s, N m s: the base residual (8) integrated from the first sample."""
-    out: np.ndarray = _trapezoid(wrench_meas - terms.weight, dt) + (terms.h - terms.h[0])
+    out: np.ndarray = _held(wrench_meas - terms.weight, dt) + (terms.h - terms.h[0])
     return out
 
 
 def window_residuals(
     robot: RobotModel,
     q: np.ndarray,
-    v: np.ndarray,
+    v: np.ndarray | None,
     res: Residuals,
     dt: float,
     reference: bool = False,
 ) -> Callable[[int, int], np.ndarray | None]:
     """``integrated(lo, hi)``: the momentum residuals of samples lo..hi, joints then base
     channels side by side ((hi - lo + 1, m)), from the grid's q, v (M, n) and the layouts'
-    measured torques and wrench; only the channels finite over the window, None when none is."""
+    measured torques and wrench (NaN where a reading is), None when the log has neither.
+    Without logged velocities (``v`` None) v is the central difference of q, not the smoothed
+    derivative (whose window would blur the change of momentum at an impact)."""
 
     def integrated(lo: int, hi: int) -> np.ndarray | None:
         sl = slice(lo, hi + 1)
-        terms = momentum_terms(robot, q[sl], v[sl], reference)
+        if v is None:
+            a, b = max(lo - 1, 0), min(hi + 2, q.shape[0])
+            vw = np.gradient(q[a:b], dt, axis=0)[lo - a : lo - a + hi + 1 - lo]
+        else:
+            vw = v[sl]
+        terms = momentum_terms(robot, q[sl], vw, reference)
         parts = []
         if res.joints is not None:
             parts.append(joint_residual(res.joints.meas[sl], terms, dt))
@@ -168,8 +181,6 @@ def window_residuals(
             parts.append(base_residual(res.base.meas[sl], terms, dt))
         if not parts:
             return None
-        R = np.hstack(parts)
-        keep = np.isfinite(R).all(axis=0)
-        return R[:, keep] if keep.any() else None
+        return np.hstack(parts)
 
     return integrated

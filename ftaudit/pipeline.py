@@ -307,7 +307,8 @@ def _analyze(
     assert grid.v is not None and grid.a is not None
     expected = wrenches(robot, grid.q, grid.v, grid.a)
     speed = noise.joint_speed(grid.v)  # all the noise study needs of the velocities
-    v_grid = grid.v  # the events' momentum residual needs the velocities (not the accelerations)
+    # the events' momentum residual needs the logged velocities (not the accelerations)
+    v_grid = None if grid.v_estimated else grid.v
     if not keep_motion:
         grid = replace(grid, v=None, a=None)
     seconds["dynamics"] = time.perf_counter() - t
@@ -704,6 +705,9 @@ def event_dict(e: events.Event) -> dict[str, Any]:
         "link_hint_detail": e.link_hint_detail,
         "peak_statistic_ratio": e.peak_T_ratio,
         "false_alarm_probability": e.false_alarm_probability,
+        "t_start_uncertainty_s": _finite(e.start_uncertainty_s),
+        "t_end_uncertainty_s": _finite(e.end_uncertainty_s),
+        "timing": e.timing.value,
     }
 
 

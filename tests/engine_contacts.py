@@ -36,7 +36,9 @@ class Timing:
     start_uncertainty_s: float | None
 
 
-def scenario(robot: str, seed: int, duration_s: float = 8.0) -> record.Scenario:
+def scenario(
+    robot: str, seed: int, duration_s: float = 8.0, v_noise: float = 1e-4
+) -> record.Scenario:
     """A log with two pushes and one obstacle impact at random times, links and forces."""
     rng = np.random.default_rng([seed, 2026, ROBOTS.index(robot)])
     rob = model.load_robot(model.RobotSpec(name=robot))
@@ -63,26 +65,30 @@ def scenario(robot: str, seed: int, duration_s: float = 8.0) -> record.Scenario:
         probe=(0.0, 0.0, 0.05),
         timeconst_s=float(rng.uniform(0.005, 0.03)),
     )
-    kind = motion.Kind.SINES if seed % 2 == 0 else motion.Kind.MOVES
+    # SINES: the probe moves at every time (a MOVES dwell would leave the obstacle no path)
     return record.Scenario(
         robot=robot,
         duration_s=duration_s,
         seed=seed,
-        motion=kind,
+        motion=motion.Kind.SINES,
+        speed=float(rng.uniform(0.5, 1.0)),
         pushes=tuple(pushes),
         obstacles=(ob,),
+        v_noise=v_noise,
     )
 
 
 def log_for(sc: record.Scenario, folder: Path) -> Path:
     """The scenario's log in ``folder`` (written once; reused while the scenario is the same)."""
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{sc.robot}-{sc.seed}-{sc.duration_s:g}.mcap"
+    path = folder / f"{sc.robot}-{sc.seed}-{sc.duration_s:g}-{sc.v_noise:g}.mcap"
     truth = Path(str(path) + ".truth.json")
     if truth.is_file() and path.is_file():
         got = json.loads(truth.read_text(encoding="utf-8"))["scenario"]
         if got == json.loads(json.dumps(asdict(sc), default=str)):
             return path
+    path.unlink(missing_ok=True)
+    truth.unlink(missing_ok=True)
     record.write(sc, path)
     return path
 

@@ -1,0 +1,71 @@
+"""Onset and release of events on independent-engine contacts: pushes rising over 1-3 ms and
+obstacle impacts, timed against the engine's truth.
+
+The logs carry 1e-4 rad/s of velocity noise: at the engine's default 1e-3 the fused detector's
+false alarms (a matter of the noise model, not of timing) fall next to the contacts and join
+them; the benchmark ``benchmarks/engine_timing.py --v-noise 1e-3`` gives both.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.engine import motion, record
+from tests.engine_contacts import ROBOTS, log_for, scenario, timings
+
+ONSET_MEDIAN_S, ONSET_WORST_S, RELEASE_MEDIAN_S = 0.005, 0.010, 0.020
+
+
+def _short() -> record.Scenario:
+    """Panda, 4 s: two pushes (40 N on link 5 rising over 2 ms, 150 N on link 7 over 1 ms) and
+    one impact of the hand's probe on an obstacle."""
+    return record.Scenario(
+        robot="panda",
+        duration_s=4.0,
+        seed=5,
+        motion=motion.Kind.SINES,
+        pushes=(
+            record.Push("panda_link5", 1.5, 0.2, (0.0, 30.0, -26.5), (0.0, 0.0, 0.05), 0.002),
+            record.Push("panda_link7", 2.4, 0.15, (120.0, 0.0, 90.0), (0.0, 0.02, 0.0), 0.001),
+        ),
+        obstacles=(
+            record.Obstacle("panda_hand", 3.2, 0.02, probe=(0.0, 0.0, 0.05), timeconst_s=0.01),
+        ),
+        v_noise=1e-4,
+    )
+
+
+def test_a_short_log_is_timed_within_bounds(tmp_path: Path) -> None:
+    got, tails, _ = timings(log_for(_short(), tmp_path))
+    assert len(got) == 3 and all(r.start_error_s is not None for r in got)
+    on = np.array([r.start_error_s for r in got], dtype=float)
+    off = np.array([r.end_error_s for r in got], dtype=float)
+    assert np.median(np.abs(on)) <= ONSET_MEDIAN_S and np.abs(on).max() <= ONSET_WORST_S, on
+    assert np.median(np.abs(off)) <= RELEASE_MEDIAN_S, off
+    assert tails == 0
+    # the onset's uncertainty is reported, and it is a fraction of a window, not zero
+    u = np.array([r.start_uncertainty_s for r in got], dtype=float)
+    assert np.all(np.isfinite(u)) and np.all((u > 0) & (u < 0.01)), u
+
+
+@pytest.mark.slow
+def test_many_contacts_are_timed_within_bounds() -> None:
+    """Three robots x four seeds, two pushes and one impact each (10-300 N, links from the
+    third out, rises of 1-3 ms): median and worst onset error, median release error, no tail
+    events."""
+    rows, tails = [], 0
+    for robot in ROBOTS:
+        for seed in range(4):
+            got, t, _ = timings(log_for(scenario(robot, seed), Path("/tmp/tm-logs")))
+            rows += got
+            tails += t
+    found = [r for r in rows if r.start_error_s is not None]
+    assert len(found) >= 0.95 * len(rows)
+    on = np.abs(np.array([r.start_error_s for r in found], dtype=float))
+    off = np.abs(np.array([r.end_error_s for r in found], dtype=float))
+    assert np.median(on) <= ONSET_MEDIAN_S and on.max() <= ONSET_WORST_S, on
+    assert np.median(off) <= RELEASE_MEDIAN_S, off
+    assert tails == 0
