@@ -5,7 +5,7 @@ robots and seeds; prints the onset and release error (median, worst), the onset 
 coverage, the misses and the tail events.
 
     PYTHONPATH=. python benchmarks/engine_timing.py [--seeds N] [--robots panda,lwa4d,ur5]
-        [--v-noise 1e-4] [--before]
+        [--v-noise 1e-4] [--before] [--known-offset] [--verbose]
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ftaudit import momentum
+from ftaudit.config import AlignmentConfig, CellConfig
 from tests.engine_contacts import ROBOTS, log_for, scenario, timings
 
 CACHE = Path("/tmp/tm-logs")
@@ -28,16 +29,22 @@ def main() -> None:
     ap.add_argument("--robots", default=",".join(ROBOTS))
     ap.add_argument("--v-noise", type=float, default=1e-4, help="rad/s on the logged velocities")
     ap.add_argument("--before", action="store_true", help="the detector's own extents")
+    ap.add_argument(
+        "--known-offset", action="store_true", help="the F/T clock offset given (0), not estimated"
+    )
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args()
     if args.before:
         momentum.window_residuals = lambda *a, **k: lambda lo, hi: None  # type: ignore[assignment]
+    cfg = CellConfig()
+    if args.known_offset:
+        cfg = CellConfig(alignment=AlignmentConfig(clock_offset_s=0.0))
     rows = []
     tails = other = 0
     for robot in args.robots.split(","):
         for seed in range(args.seeds):
             path = log_for(scenario(robot, seed, v_noise=args.v_noise), CACHE)
-            got, t, o = timings(path)
+            got, t, o = timings(path, cfg)
             rows += got
             tails += t
             other += o

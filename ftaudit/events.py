@@ -611,10 +611,10 @@ def finalise_extents(
     """The events as reported, timed on the momentum residual where it can be made.
 
     Within each detector's event (and TIMING_SEARCH_S around it) the momentum residual, less
-    the filter's bias, is partitioned into quiet and contact stretches at the detectors' own
-    per-test false-alarm probability (``extents.contact_segments``); each stretch is an event,
-    its onset and release the change points ``extents.onset``/``extents.release`` near its
-    ends (the smoothing window of the accelerations makes the detector's change points early
+    its bias (its slope outside the events), is partitioned into quiet and contact stretches
+    at the detectors' own per-test false-alarm probability (``extents.contact_segments``);
+    each stretch is an event, its onset and release the change points
+    ``extents.onset``/``extents.release`` near its ends (the smoothing window of the accelerations makes the detector's change points early
     at the onset and late at the release, and a large impact's acceleration transient after
     the release kept the detector's event open). An event in which the momentum residual sees
     no contact stands with the detector's extent, unless the impulse of the acceleration
@@ -649,30 +649,47 @@ def finalise_extents(
 
 
 def _timing_window(
-    s: int, e: int, integrated: Integrated, filters: dict[str, LayoutFilter], dt: float
+    s: int,
+    e: int,
+    integrated: Integrated,
+    filters: dict[str, LayoutFilter],
+    mask: np.ndarray,
+    dt: float,
 ) -> tuple[int, np.ndarray, np.ndarray] | None:
-    """The first row lo, the momentum residual less the filter's bias ``Rd`` and the
-    acceleration residual's held integral less the same ``Ia`` (rows lo.., the channels finite
-    in both), around samples s..e; None where the momentum residual cannot be made."""
-    M = next(iter(filters.values())).run.samples
+    """The first row lo, the momentum residual less its bias ``Rd`` and the acceleration
+    residual's held integral less its bias ``Ia`` (rows lo.., the channels finite in both),
+    around samples s..e; None where the momentum residual cannot be made or no sample around
+    the event is outside ``mask``."""
+    M = mask.size
     pad = round(TIMING_PAD_S / dt)
     lo, hi = max(0, s - pad), min(M - 1, e + pad)
     R = integrated(lo, hi)
     if R is None:
         return None
-    b = np.hstack([f.run.outputs(("b",), lo, hi + 1)["b"] for f in filters.values()])
     res = np.hstack([f.layout.res[lo : hi + 1] for f in filters.values()])
-    if R.shape != b.shape:
+    if R.shape != res.shape:
         return None
-    bias = np.zeros(b.shape)
-    np.cumsum(b[:-1] * dt, axis=0, out=bias[1:])
-    Ia = np.zeros(b.shape)
-    np.cumsum((res[:-1] - b[:-1]) * dt, axis=0, out=Ia[1:])
-    Rd = R - bias
-    ok = np.isfinite(Rd).all(axis=0) & np.isfinite(Ia).all(axis=0)
-    if not ok.any():
+    Ia = np.zeros(res.shape)
+    np.cumsum(res[:-1] * dt, axis=0, out=Ia[1:])
+    ok = np.isfinite(R).all(axis=0) & np.isfinite(Ia).all(axis=0)
+    quiet = ~mask[lo : hi + 1]
+    if not ok.any() or quiet.sum() < extents.MIN_NOISE_ROWS:
         return None
-    return lo, Rd[:, ok], Ia[:, ok]
+    return lo, _debiased(R[:, ok], quiet, e - lo), _debiased(Ia[:, ok], quiet, e - lo)
+
+
+def _debiased(R: np.ndarray, quiet: np.ndarray, end: int) -> np.ndarray:
+    """R (L, m) less the line of its bias: the slope of R over the ``quiet`` rows, with its own
+    level after row ``end`` (the event's impulse between) where quiet rows lie there."""
+    t = np.arange(R.shape[0], dtype=float)
+    cols = [np.ones_like(t), t]
+    after = t > end
+    if (quiet & after).any() and (quiet & ~after).any():
+        cols.append(after.astype(float))
+    X = np.column_stack(cols)
+    coef = np.linalg.lstsq(X[quiet], R[quiet], rcond=None)[0]
+    out: np.ndarray = R - np.outer(t, coef[1])
+    return out
 
 
 def _timed_group(
@@ -688,7 +705,7 @@ def _timed_group(
 ) -> list[tuple[Extent, float, float, list[Detection]]]:
     """One detector's event as the events the momentum residual sees in it (see
     :func:`finalise_extents`), each with its onset's and release's likelihood ratios."""
-    win = _timing_window(s, e, integrated, filters, dt) if integrated is not None else None
+    win = _timing_window(s, e, integrated, filters, mask, dt) if integrated is not None else None
     if win is None:
         return [(Extent(s, e), 0.0, 0.0, group)]
     lo, Rd, Ia = win

@@ -51,20 +51,21 @@ class ChangePoint:
 
 
 def _noise(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """White and random-walk variances (m,) of R per channel, from contact-free rows D (n, m):
-    a lag-l difference of ``R = white + random walk`` has variance ``2 s_w + l s_r``, read
-    robustly (MAD) at l = 1 and l = LAG after removing the bias's slope."""
+    """White and random-walk variances (m,) of R per channel, from contact-free rows D (n, m)."""
+    return _variances(np.diff(D, axis=0), D[LAG:] - D[:-LAG])
 
-    def var(x: np.ndarray) -> np.ndarray:
-        x = x - np.median(x, axis=0)
-        out: np.ndarray = (1.4826 * np.median(np.abs(x), axis=0)) ** 2
-        return out
 
-    v1 = var(np.diff(D, axis=0))
-    vl = var(D[LAG:] - D[:-LAG])
-    s_r = np.maximum((vl - v1) / (LAG - 1), 1e-6 * v1)
-    s_w = np.maximum((v1 - s_r) / 2, 1e-6 * v1)
-    return s_w, np.maximum(s_r, 1e-300)
+def _variances(d1: np.ndarray, dl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """White and random-walk variances (m,) from lag-1 and lag-LAG differences of an integrated
+    residual: a lag-l difference of ``white + random walk`` has variance ``2 s_w + l s_r`` (the
+    bias's slope removed with the mean). A channel that does not change has infinite variances
+    (it carries no information)."""
+    v1, vl = d1.var(axis=0), dl.var(axis=0)
+    s_r = np.clip((vl - v1) / (LAG - 1), 1e-3 * v1 / LAG, None)
+    s_w = np.clip((v1 - s_r) / 2, 1e-3 * v1, None)
+    dead = ~(v1 > 0)
+    s_w[dead], s_r[dead] = np.inf, np.inf
+    return s_w, s_r
 
 
 def _profile(
@@ -111,6 +112,10 @@ def _best(R: np.ndarray, cand: np.ndarray, noise_rows: int) -> ChangePoint:
     the noise from the first ``noise_rows`` rows (all of them when they are too few)."""
     D = R[:noise_rows] if noise_rows >= MIN_NOISE_ROWS else R
     s_w, s_r = _noise(D)
+    live = np.isfinite(s_w)
+    if not live.any():
+        return ChangePoint(int(cand[0]), float("inf"), 0.0)
+    R, s_w, s_r = R[:, live], s_w[live], s_r[live]
     prof, none = _profile(R, cand, s_w, s_r)
     j = int(np.argmin(prof))
     # a model that fits worse than the noise (a rise of finite length, a bounce) widens the
@@ -177,17 +182,7 @@ def noise(D: np.ndarray, quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray] | N
     okl = run[LAG + 1 :] - run[: -LAG - 1] == 0  # rows k..k + LAG quiet
     if okl.sum() < MIN_NOISE_ROWS:
         return None
-
-    def var(x: np.ndarray) -> np.ndarray:
-        x = x - np.median(x, axis=0)
-        out: np.ndarray = (1.4826 * np.median(np.abs(x), axis=0)) ** 2
-        return out
-
-    v1 = var(np.diff(D, axis=0)[ok1])
-    vl = var((D[LAG:] - D[:-LAG])[okl])
-    s_r = np.maximum((vl - v1) / (LAG - 1), 1e-6 * v1)
-    s_w = np.maximum((v1 - s_r) / 2, 1e-6 * v1)
-    return s_w, np.maximum(s_r, 1e-300)
+    return _variances(np.diff(D, axis=0)[ok1], (D[LAG:] - D[:-LAG])[okl])
 
 
 def contact_segments(
@@ -195,23 +190,24 @@ def contact_segments(
 ) -> list[tuple[int, int]]:
     """Stretches of rows of the debiased integrated residual Rd (L, m) with contact.
 
-    Optimal partition (as ``events.partition``) on blocks of ``block`` rows into quiet and
-    contact segments: a contact segment from row i to row k costs ``gamma - GLR``,
-    ``GLR = sum_c (Rd_c[k] - Rd_c[i])^2 / (2 s_w,c + (k - i) s_r,c)`` (chi-square(m) without
-    contact: the impulse over the segment against the noise of its two ends and of the random
-    walk between them), a quiet one 0; contact segments closer than ``gap`` rows are one.
-    Returns inclusive row ranges (block resolution)."""
+    The residual's increments over blocks of ``block`` rows, normalised by their noise
+    (``z = dRd / sqrt(2 s_w + block s_r)``: the white noise of the block's two ends and the
+    random walk between), are partitioned into quiet and mean-shift segments as
+    ``events.partition`` does with the innovations (Jackson et al. 2005): a shifted segment of
+    n blocks costs ``gamma - GLR``, ``GLR = sum_c (sum z_c)^2 / n`` (at most chi-square(m)
+    without contact: the blocks' shared ends make the sum's variance at most n), a quiet one 0,
+    so two contacts with a quiet stretch between them stay two. Contact segments closer than
+    ``gap`` rows are one. Returns inclusive row ranges (block resolution)."""
     L = Rd.shape[0]
     edges = np.r_[np.arange(0, L - 1, block), L - 1]
-    X = Rd[edges]
+    X = Rd[edges] / np.sqrt(2 * s_w + block * s_r)
     nb = edges.size - 1
     F = np.zeros(nb + 1)
     prev = np.zeros(nb + 1, dtype=np.int64)
     shift = np.zeros(nb + 1, dtype=bool)
     for t in range(1, nb + 1):
         d = X[t] - X[:t]
-        n = (edges[t] - edges[:t]).astype(float)
-        glr = np.sum(d**2 / (2 * s_w + n[:, None] * s_r), axis=1)
+        glr = np.sum(d**2, axis=1) / (t - np.arange(t))
         cost = F[:t] + np.minimum(0.0, gamma - glr)
         j = int(np.argmin(cost))
         F[t], prev[t], shift[t] = cost[j], j, gamma - glr[j] < 0
