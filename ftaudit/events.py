@@ -612,18 +612,20 @@ def finalise_extents(
 
     Within each detector's event (and TIMING_SEARCH_S around it) the momentum residual, less
     its bias (its slope outside the events), is partitioned into quiet and contact stretches
-    at the detectors' own per-test false-alarm probability (``extents.contact_segments``);
-    each stretch is an event, its onset and release the change points
-    ``extents.onset``/``extents.release`` near its ends (the smoothing window of the accelerations makes the detector's change points early
-    at the onset and late at the release, and a large impact's acceleration transient after
-    the release kept the detector's event open). An event in which the momentum residual sees
-    no contact stands with the detector's extent, unless the impulse of the acceleration
-    residual over it contradicts the momentum residual's (``extents.contradiction`` above the
-    same level): then the event is the acceleration estimate's error, not a contact, and is
-    left out. Events whose extents overlap are then one event, its onset and release those with
-    the stronger evidence. The momentum residual's noise comes from the samples outside
-    ``mask`` (the events with their margin). Without ``integrated`` the detector's extents
-    stand."""
+    at the detectors' own per-test false-alarm probability (``extents.contact_segments``).
+    Each stretch is an event; its onset and release are the change points near its ends
+    (``extents.onset``, ``extents.release``). The smoothing window of the accelerations makes
+    the detector's change points early at the onset and late at the release, and a large
+    impact's acceleration transient after the release kept the detector's event open.
+
+    An event in which the momentum residual sees no contact stands with the detector's
+    extent, unless the impulse of the acceleration residual over it contradicts the momentum
+    residual's (``extents.contradiction`` above the same level): then the event is the
+    acceleration estimate's error, not a contact, and is left out. Events whose extents
+    overlap are then one event, its onset and release those with the stronger evidence. The
+    momentum residual's noise comes from the samples outside ``mask`` (the events with their
+    margin). Without ``integrated`` the detector's extents stand.
+    """
     timed: list[tuple[Extent, float, float, list[Detection]]] = []
     for s, e, group in groups:
         timed += _timed_group(s, e, group, integrated, filters, th, mask, gap, dt)
