@@ -17,7 +17,7 @@ import numpy as np
 
 from ftaudit import momentum
 from ftaudit.config import AlignmentConfig, CellConfig
-from tests.engine_contacts import ROBOTS, log_for, scenario, timings
+from tests.engine_contacts import ROBOTS, Timing, log_for, scenario, timings
 
 CACHE = Path("/tmp/tm-logs")
 
@@ -57,30 +57,39 @@ def main() -> None:
                     )
                 if t or o:
                     print(f"{path.name}: {t} tail, {o} other unmatched event(s)")
-    found = [r for r in rows if r.start_error_s is not None]
-    on = np.array([r.start_error_s for r in found])
-    off = np.array([r.end_error_s for r in found])
-    print(f"contacts {len(rows)}, found {len(found)}, missed {len(rows) - len(found)}")
-    if found:
-        print(
-            f"onset error (event start - true first contact): median {np.median(on) * 1e3:+.2f} "
-            f"ms, median |.| {np.median(np.abs(on)) * 1e3:.2f} ms, worst |.| "
-            f"{np.abs(on).max() * 1e3:.2f} ms"
-        )
-        print(
-            f"release error (event end - true release): median {np.median(off) * 1e3:+.2f} ms, "
-            f"median |.| {np.median(np.abs(off)) * 1e3:.2f} ms, worst |.| "
-            f"{np.abs(off).max() * 1e3:.2f} ms"
-        )
-        u = np.array([r.start_uncertainty_s or np.nan for r in found])
-        if np.isfinite(u).any():
-            ok = np.isfinite(u)
-            cover = np.mean(np.abs(on[ok]) <= 2 * u[ok])
-            print(
-                f"onset uncertainty: median {np.nanmedian(u) * 1e3:.2f} ms; truth within 2 "
-                f"uncertainties in {100 * cover:.0f} % of {ok.sum()}"
-            )
+    _figures("all contacts", rows)
+    _figures("isolated contacts (no other within 0.3 s)", [r for r in rows if r.isolated])
     print(f"tail events {tails}, other unmatched events {other}")
+
+
+def _figures(title: str, rows: list[Timing]) -> None:
+    """Onset and release errors (median, worst) of the found contacts among rows."""
+    found = [r for r in rows if r.start_error_s is not None]
+    print(f"{title}: {len(rows)}, found {len(found)}, missed {len(rows) - len(found)}")
+    if not found:
+        return
+    on = np.array([r.start_error_s for r in found], dtype=float)
+    off = np.array([r.end_error_s for r in found], dtype=float)
+    print(
+        f"  onset error (event start - true first contact): median {np.median(on) * 1e3:+.2f} "
+        f"ms, median |.| {np.median(np.abs(on)) * 1e3:.2f} ms, worst |.| "
+        f"{np.abs(on).max() * 1e3:.2f} ms"
+    )
+    print(
+        f"  release error (event end - true release): median {np.median(off) * 1e3:+.2f} ms, "
+        f"median |.| {np.median(np.abs(off)) * 1e3:.2f} ms, worst |.| "
+        f"{np.abs(off).max() * 1e3:.2f} ms"
+    )
+    u = np.array(
+        [np.nan if r.start_uncertainty_s is None else r.start_uncertainty_s for r in found]
+    )
+    ok = np.isfinite(u)
+    if ok.any():
+        cover = np.mean(np.abs(on[ok]) <= 2 * u[ok])
+        print(
+            f"  onset uncertainty: median {np.nanmedian(u) * 1e3:.2f} ms; truth within 2 "
+            f"uncertainties in {100 * cover:.0f} % of {ok.sum()}"
+        )
 
 
 def _ms(x: float | None) -> str:

@@ -622,32 +622,31 @@ def finalise_extents(
     extent, unless the impulse of the acceleration residual over it contradicts the momentum
     residual's (``extents.contradiction`` above the same level): then the event is the
     acceleration estimate's error, not a contact, and is left out. Events whose extents
-    overlap are then one event, its onset and release those with the stronger evidence. The
+    overlap are then one event (their union). The
     momentum residual's noise comes from the samples outside ``mask`` (the events with their
     margin). Without ``integrated`` the detector's extents stand.
     """
-    timed: list[tuple[Extent, float, float, list[Detection]]] = []
+    timed: list[tuple[Extent, list[Detection]]] = []
     for s, e, group in groups:
         timed += _timed_group(s, e, group, integrated, filters, th, mask, gap, dt)
     timed.sort(key=lambda x: x[0].start)
-    out: list[tuple[Extent, float, float, list[Detection]]] = []
-    for ext, lr_on, lr_off, group in timed:
+    out: list[tuple[Extent, list[Detection]]] = []
+    for ext, group in timed:
         if out and ext.start <= out[-1][0].end:
-            prev, p_on, p_off, members = out[-1]
-            first = prev if p_on >= lr_on else ext
-            last = prev if p_off >= lr_off else ext
-            timing = Timing.MOMENTUM if Timing.MOMENTUM in (first.timing, last.timing) else None
+            prev, members = out[-1]
+            last = ext if ext.end > prev.end else prev
+            timing = Timing.MOMENTUM if Timing.MOMENTUM in (prev.timing, ext.timing) else None
             merged = replace(
-                first,
-                end=max(last.end, first.start),
+                prev,
+                end=last.end,
                 end_uncertainty=last.end_uncertainty,
                 timing=timing or Timing.INNOVATIONS,
             )
             new = [d for d in group if all(d is not x for x in members)]
-            out[-1] = (merged, max(p_on, lr_on), max(p_off, lr_off), members + new)
+            out[-1] = (merged, members + new)
         else:
-            out.append((ext, lr_on, lr_off, group))
-    return [(ext, group) for ext, _, _, group in out]
+            out.append((ext, group))
+    return out
 
 
 def _timing_window(
@@ -704,12 +703,12 @@ def _timed_group(
     mask: np.ndarray,
     gap: int,
     dt: float,
-) -> list[tuple[Extent, float, float, list[Detection]]]:
+) -> list[tuple[Extent, list[Detection]]]:
     """One detector's event as the events the momentum residual sees in it (see
-    :func:`finalise_extents`), each with its onset's and release's likelihood ratios."""
+    :func:`finalise_extents`)."""
     win = _timing_window(s, e, integrated, filters, mask, dt) if integrated is not None else None
     if win is None:
-        return [(Extent(s, e), 0.0, 0.0, group)]
+        return [(Extent(s, e), group)]
     lo, Rd, Ia = win
     L, m = Rd.shape
     search = round(TIMING_SEARCH_S / dt)
@@ -717,7 +716,7 @@ def _timed_group(
     a0, b0 = pre, min(L - 1, e - lo + search)
     found = extents.noise(Rd, ~mask[lo : lo + L])
     if found is None or b0 - a0 < 2:
-        return [(Extent(s, e), 0.0, 0.0, group)]
+        return [(Extent(s, e), group)]
     s_w, s_r = found
     level = float(chi2_isf(th.alpha, m))
     block = max(1, round(TIMING_BLOCK_S / dt))
@@ -726,7 +725,7 @@ def _timed_group(
         chi, dof = extents.contradiction(Rd - Ia, s - lo, e - lo, ~mask[lo : lo + L])
         if chi > float(chi2_isf(th.alpha, dof)):
             return []
-        return [(Extent(s, e), 0.0, 0.0, group)]
+        return [(Extent(s, e), group)]
     out = []
     for sa, sb in segs:
         on = extents.onset(Rd, sa + a0, dt)
@@ -734,7 +733,7 @@ def _timed_group(
         start, end = on.index + lo, max(off.index, on.index) + lo
         members = [x for x in group if start - gap <= (x.start + x.end) // 2 <= end + gap]
         ext = Extent(start, end, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
-        out.append((ext, on.lr, off.lr, members or group))
+        out.append((ext, members or group))
     return out
 
 

@@ -20,6 +20,7 @@ from ftaudit.config import CellConfig
 from tests.engine import motion, record
 
 TAIL_S = 0.5  # an unmatched event this soon after a release is the contact's tail
+APART_S = 0.3  # a contact is isolated when no other one comes this close to it
 ROBOTS = ("panda", "lwa4d", "ur5")
 
 
@@ -34,6 +35,7 @@ class Timing:
     start_error_s: float | None
     end_error_s: float | None
     start_uncertainty_s: float | None
+    isolated: bool  # no other contact within APART_S (else its release may be the next onset)
 
 
 def scenario(
@@ -102,18 +104,31 @@ def timings(path: Path, cfg: CellConfig | None = None) -> tuple[list[Timing], in
     evs = [(e.t_start_s + shift, e.t_end_s + shift, e) for e in a.events.events]
     used: set[int] = set()
     out = []
+    spans = [(float(c["start_s"]), float(c["end_s"])) for c in truth["events"]]
     for c in truth["events"]:
         s, e = float(c["start_s"]), float(c["end_s"])
+        alone = all(b < s - APART_S or a > e + APART_S for a, b in spans if (a, b) != (s, e))
         hit = [i for i, (a0, a1, _) in enumerate(evs) if a0 <= e + 0.05 and a1 >= s - 0.05]
         if not hit:
-            out.append(Timing(path.name, c["kind"], c["link"], c["peak_N"], None, None, None))
+            out.append(
+                Timing(path.name, c["kind"], c["link"], c["peak_N"], None, None, None, alone)
+            )
             continue
         i = min(hit, key=lambda i: abs(evs[i][0] - s))
         used.update(hit)
         ev = evs[i][2]
         unc = getattr(ev, "start_uncertainty_s", None)
         out.append(
-            Timing(path.name, c["kind"], c["link"], c["peak_N"], evs[i][0] - s, evs[i][1] - e, unc)
+            Timing(
+                path.name,
+                c["kind"],
+                c["link"],
+                c["peak_N"],
+                evs[i][0] - s,
+                evs[i][1] - e,
+                unc,
+                alone,
+            )
         )
     ends = [float(c["end_s"]) for c in truth["events"]]
     tails = other = 0

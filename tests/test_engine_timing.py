@@ -62,8 +62,11 @@ def test_many_contacts_are_timed_within_bounds() -> None:
             got, t, _ = timings(log_for(scenario(robot, seed), Path("/tmp/tm-logs")))
             rows += got
             tails += t
+    # back-to-back contacts (a grazing obstacle touching again, a push as the probe leaves the
+    # sphere) have no release of their own to time: the bounds are on isolated contacts
+    rows = [r for r in rows if r.isolated]
     found = [r for r in rows if r.start_error_s is not None]
-    assert len(found) >= 0.95 * len(rows)
+    assert len(rows) >= 20 and len(found) >= 0.95 * len(rows)
     on = np.abs(np.array([r.start_error_s for r in found], dtype=float))
     off = np.abs(np.array([r.end_error_s for r in found], dtype=float))
     assert np.median(on) <= ONSET_MEDIAN_S and on.max() <= ONSET_WORST_S, on
