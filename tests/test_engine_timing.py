@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ftaudit.config import AlignmentConfig, CellConfig
 from tests.engine import motion, record
 from tests.engine_contacts import ROBOTS, log_for, scenario, timings
 
@@ -55,11 +56,14 @@ def test_a_short_log_is_timed_within_bounds(tmp_path: Path) -> None:
 def test_many_contacts_are_timed_within_bounds() -> None:
     """Three robots x four seeds, two pushes and one impact each (10-300 N, links from the
     third out, rises of 1-3 ms): median and worst onset error, median release error, no tail
-    events."""
+    events. The F/T clock offset is given (the engine's, 0) as a cell file would give it: an
+    estimate off by a fraction of a millisecond leaves, after a violent push, a base residual
+    of the wrench's rate times that error, which is the alignment's matter, not the timing's."""
+    cfg = CellConfig(alignment=AlignmentConfig(clock_offset_s=0.0))
     rows, tails = [], 0
     for robot in ROBOTS:
         for seed in range(4):
-            got, t, _ = timings(log_for(scenario(robot, seed), Path("/tmp/tm-logs")))
+            got, t, _ = timings(log_for(scenario(robot, seed), Path("/tmp/tm-logs")), cfg)
             rows += got
             tails += t
     # back-to-back contacts (a grazing obstacle touching again, a push as the probe leaves the
