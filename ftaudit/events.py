@@ -597,6 +597,7 @@ layout's channels side by side (``momentum.window_residuals``), or None where it
 TIMING_PAD_S = 0.35  # s of momentum residual either side of a detector's extent
 TIMING_SEARCH_S = 0.03  # s around a detector's event searched for contact on the momentum
 TIMING_BLOCK_S = 0.005  # s: blocks of the partition of the momentum residual
+TIMING_BLOCKS = 2000  # at most this many blocks per event (longer events: longer blocks)
 
 
 def finalise_extents(
@@ -719,7 +720,8 @@ def _timed_group(
         return [(Extent(s, e), group)]
     s_w, s_r = found
     level = float(chi2_isf(th.alpha, m))
-    block = max(1, round(TIMING_BLOCK_S / dt))
+    # at most TIMING_BLOCKS blocks: the partition's cost grows with their square
+    block = max(1, round(TIMING_BLOCK_S / dt), -(-(b0 - a0 + 1) // TIMING_BLOCKS))
     segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
     if not segs:
         chi, dof = extents.contradiction(Rd - Ia, s - lo, e - lo, ~mask[lo : lo + L])
