@@ -28,6 +28,9 @@ budget divided by their number per hour (a union bound: the false-alarm rate sta
 maximum-likelihood change point before the first alarm lies and ends at the change point after
 the statistic falls back below its ``release_probability`` quantile (hysteresis). The new mask
 is filtered again until it no longer changes.
+
+The reported extents are then timed on the momentum residual, which needs no accelerations
+(:func:`finalise_extents`; ``ftaudit.momentum``, ``ftaudit.extents``).
 """
 
 from __future__ import annotations
@@ -623,9 +626,9 @@ def finalise_extents(
     extent, unless the impulse of the acceleration residual over it contradicts the momentum
     residual's (``extents.contradiction`` above the same level): then the event is the
     acceleration estimate's error, not a contact, and is left out. Events whose extents
-    overlap are then one event (their union). The
-    momentum residual's noise comes from the samples outside ``mask`` (the events with their
-    margin). Without ``integrated`` the detector's extents stand.
+    overlap are then one event (their union). The momentum residual's noise comes from the
+    samples outside ``mask`` (the events with their margin). Without ``integrated`` the
+    detector's extents stand.
     """
     timed: list[tuple[Extent, list[Detection]]] = []
     for s, e, group in groups:
