@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftaudit import dynamics, model, momentum
+from ftaudit import dynamics, extents, model, momentum
 from tests.engine import record
 
 ROBOTS = ("panda", "lwa4d", "ur5")
@@ -111,3 +111,60 @@ def test_momentum_residual_on_the_engine(name: str) -> None:
     (ej1, eb1), (ej2, eb2) = errors
     assert ej1 < 0.01 * np.abs(Ij).max() and eb1 < 0.005 * 25.0 * 0.2
     assert ej2 < 0.7 * ej1 and eb2 < 0.7 * eb1, errors
+
+
+def _integrated(rng: np.random.Generator, force: np.ndarray, m: int = 3) -> np.ndarray:
+    """An integrated residual: white (1e-4) + random walk (1e-4 per sample) + the held
+    integral of ``force`` (L,) times 1e-3 (a 1 kHz grid) on every channel."""
+    L = force.size
+    R = rng.normal(0, 1e-4, (L, m)) + np.cumsum(rng.normal(0, 1e-4, (L, m)), axis=0)
+    R[1:] += np.cumsum(force[:-1] * 1e-3)[:, None] * np.array([1.0, -0.5, 0.2])[:m]
+    return R
+
+
+@pytest.mark.parametrize("size", [0.5, 5.0])
+def test_onset_and_release_of_a_step_in_the_integrated_residual(size: float) -> None:
+    """A step of external torque from sample 600 to 899: the change points land on it, within
+    a few of their own uncertainties, and a weaker step is timed less sharply."""
+    rng = np.random.default_rng(11)
+    force = np.zeros(1500)
+    force[600:900] = size
+    R = _integrated(rng, force)
+    on = extents.onset(R, 590, 1e-3)
+    off = extents.release(R, 905, on.index, 1e-3)
+    assert abs(on.index - 600) <= max(1, 3 * on.uncertainty), on
+    assert abs(off.index - 899) <= max(1, 3 * off.uncertainty), off
+    assert 0.25 < on.uncertainty < 20 and on.lr > 100
+    if size < 1:
+        assert on.uncertainty > 0.5  # a 0.5 N m step in this noise: not to the sample
+
+
+def test_contact_stretches_of_two_contacts_stay_two() -> None:
+    rng = np.random.default_rng(12)
+    force = np.zeros(3000)
+    force[500:700] = 2.0
+    force[1800:2100] = 3.0
+    R = _integrated(rng, force)
+    s_w, s_r = np.full(3, 1e-8), np.full(3, 1e-8)
+    segs = extents.contact_segments(R, s_w, s_r, 60.0, 5, 20)
+    assert len(segs) == 2, segs
+    (a0, b0), (a1, b1) = segs
+    assert abs(a0 - 500) <= 10 and abs(b0 - 700) <= 10 and abs(a1 - 1800) <= 10
+    assert abs(b1 - 2100) <= 10
+    quiet = _integrated(rng, np.zeros(3000))
+    assert extents.contact_segments(quiet, s_w, s_r, 60.0, 5, 20) == []
+
+
+def test_contradiction_tells_an_acceleration_artefact() -> None:
+    """The difference of the two residuals' integrals: noise alone stays near chi-square(m);
+    an impulse the acceleration residual alone carries stands far above it."""
+    rng = np.random.default_rng(13)
+    D = _integrated(rng, np.zeros(1000))
+    quiet = np.ones(1000, dtype=bool)
+    quiet[400:600] = False
+    chi, m = extents.contradiction(D, 400, 600, quiet)
+    assert m == 3 and chi < 20
+    art = np.zeros(1000)
+    art[450:470] = -5.0  # the acceleration residual's transient, integrated: a step in D
+    chi, _ = extents.contradiction(_integrated(rng, -art), 400, 600, quiet)
+    assert chi > 100
