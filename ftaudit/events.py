@@ -28,10 +28,14 @@ budget divided by their number per hour (a union bound: the false-alarm rate sta
 maximum-likelihood change point before the first alarm lies and ends at the change point after
 the statistic falls back below its ``release_probability`` quantile (hysteresis). The new mask
 is filtered again until it no longer changes.
+
+The reported extents are then timed on the momentum residual, which needs no accelerations
+(:func:`finalise_extents`; ``ftaudit.momentum``, ``ftaudit.extents``).
 """
 
 from __future__ import annotations
 
+import enum
 import functools
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import ThreadPoolExecutor
@@ -40,7 +44,7 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from ftaudit import dynamics, kalman, kernels, model
+from ftaudit import dynamics, extents, kalman, kernels, model
 from ftaudit.config import DetectionConfig, FilterConfig, LayoutNoiseConfig
 from ftaudit.numerics import brentq, chi2_isf, chi2_ppf, chi2_sf, ncx2_sf
 from ftaudit.records import Finding, Severity
@@ -569,6 +573,175 @@ def group_events(
     return out
 
 
+class Timing(enum.Enum):
+    """How an event's extent was timed."""
+
+    MOMENTUM = "momentum"  # change points of the momentum residual (no accelerations)
+    INNOVATIONS = "innovations"  # the detector's change points of the filter's innovations
+
+
+@dataclass(frozen=True)
+class Extent:
+    """An event's reported sample range [start, end], the onset's and release's uncertainty
+    (samples, about one standard error; None with the detector's change points) and how they
+    were timed."""
+
+    start: int
+    end: int
+    start_uncertainty: float | None = None
+    end_uncertainty: float | None = None
+    timing: Timing = Timing.INNOVATIONS
+
+
+Integrated = Callable[[int, int], "np.ndarray | None"]
+"""``integrated(lo, hi)``: the momentum residual (hi - lo + 1, m) of samples lo..hi, every
+layout's channels side by side (``momentum.window_residuals``), or None where it cannot be made."""
+
+TIMING_PAD_S = 0.35  # s of momentum residual either side of a detector's extent
+TIMING_SEARCH_S = 0.03  # s around a detector's event searched for contact on the momentum
+TIMING_BLOCK_S = 0.005  # s: blocks of the partition of the momentum residual
+TIMING_BLOCKS = 2000  # at most this many blocks per event (longer events: longer blocks)
+
+
+def finalise_extents(
+    groups: list[tuple[int, int, list[Detection]]],
+    integrated: Integrated | None,
+    filters: dict[str, LayoutFilter],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
+    dt: float,
+) -> list[tuple[Extent, list[Detection]]]:
+    """The events as reported, timed on the momentum residual where it can be made.
+
+    Within each detector's event (and TIMING_SEARCH_S around it) the momentum residual, less
+    its bias (its slope outside the events), is partitioned into quiet and contact stretches
+    at the detectors' own per-test false-alarm probability (``extents.contact_segments``).
+    Each stretch is an event; its onset and release are the change points near its ends
+    (``extents.onset``, ``extents.release``). The smoothing window of the accelerations makes
+    the detector's change points early at the onset and late at the release, and a large
+    impact's acceleration transient after the release kept the detector's event open.
+
+    An event in which the momentum residual sees no contact stands with the detector's
+    extent, unless the impulse of the acceleration residual over it contradicts the momentum
+    residual's (``extents.contradiction`` above the same level): then the event is the
+    acceleration estimate's error, not a contact, and is left out. Events whose extents
+    overlap are then one event (their union). The momentum residual's noise comes from the
+    samples outside ``mask`` (the events with their margin). Without ``integrated`` the
+    detector's extents stand.
+    """
+    timed: list[tuple[Extent, list[Detection]]] = []
+    for s, e, group in groups:
+        timed += _timed_group(s, e, group, integrated, filters, th, mask, gap, dt)
+    timed.sort(key=lambda x: x[0].start)
+    out: list[tuple[Extent, list[Detection]]] = []
+    for ext, group in timed:
+        if out and ext.start <= out[-1][0].end:
+            prev, members = out[-1]
+            last = ext if ext.end > prev.end else prev
+            timing = Timing.MOMENTUM if Timing.MOMENTUM in (prev.timing, ext.timing) else None
+            merged = replace(
+                prev,
+                end=last.end,
+                end_uncertainty=last.end_uncertainty,
+                timing=timing or Timing.INNOVATIONS,
+            )
+            new = [d for d in group if all(d is not x for x in members)]
+            out[-1] = (merged, members + new)
+        else:
+            out.append((ext, group))
+    return out
+
+
+def _timing_window(
+    s: int,
+    e: int,
+    integrated: Integrated,
+    filters: dict[str, LayoutFilter],
+    mask: np.ndarray,
+    dt: float,
+) -> tuple[int, np.ndarray, np.ndarray] | None:
+    """The first row lo, the momentum residual less its bias ``Rd`` and the acceleration
+    residual's held integral less its bias ``Ia`` (rows lo.., the channels finite in both),
+    around samples s..e; None where the momentum residual cannot be made or no sample around
+    the event is outside ``mask``."""
+    M = mask.size
+    pad = round(TIMING_PAD_S / dt)
+    lo, hi = max(0, s - pad), min(M - 1, e + pad)
+    R = integrated(lo, hi)
+    if R is None:
+        return None
+    res = np.hstack([f.layout.res[lo : hi + 1] for f in filters.values()])
+    if R.shape != res.shape:
+        return None
+    Ia = np.zeros(res.shape)
+    np.cumsum(res[:-1] * dt, axis=0, out=Ia[1:])
+    ok = np.isfinite(R).all(axis=0) & np.isfinite(Ia).all(axis=0)
+    quiet = ~mask[lo : hi + 1]
+    if not ok.any() or quiet.sum() < extents.MIN_NOISE_ROWS:
+        return None
+    return lo, _debiased(R[:, ok], quiet, e - lo), _debiased(Ia[:, ok], quiet, e - lo)
+
+
+def _debiased(R: np.ndarray, quiet: np.ndarray, end: int) -> np.ndarray:
+    """R (L, m) less the line of its bias: the slope of R over the ``quiet`` rows, with its own
+    level after row ``end`` (the event's impulse between) where quiet rows lie there."""
+    t = np.arange(R.shape[0], dtype=float)
+    cols = [np.ones_like(t), t]
+    after = t > end
+    if (quiet & after).any() and (quiet & ~after).any():
+        cols.append(after.astype(float))
+    X = np.column_stack(cols)
+    coef = np.linalg.lstsq(X[quiet], R[quiet], rcond=None)[0]
+    out: np.ndarray = R - np.outer(t, coef[1])
+    return out
+
+
+def _timed_group(
+    s: int,
+    e: int,
+    group: list[Detection],
+    integrated: Integrated | None,
+    filters: dict[str, LayoutFilter],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
+    dt: float,
+) -> list[tuple[Extent, list[Detection]]]:
+    """One detector's event as the events the momentum residual sees in it (see
+    :func:`finalise_extents`)."""
+    win = _timing_window(s, e, integrated, filters, mask, dt) if integrated is not None else None
+    if win is None:
+        return [(Extent(s, e), group)]
+    lo, Rd, Ia = win
+    L, m = Rd.shape
+    search = round(TIMING_SEARCH_S / dt)
+    pre = max(0, s - lo - search)
+    a0, b0 = pre, min(L - 1, e - lo + search)
+    found = extents.noise(Rd, ~mask[lo : lo + L])
+    if found is None or b0 - a0 < 2:
+        return [(Extent(s, e), group)]
+    s_w, s_r = found
+    level = float(chi2_isf(th.alpha, m))
+    # at most TIMING_BLOCKS blocks: the partition's cost grows with their square
+    block = max(1, round(TIMING_BLOCK_S / dt), -(-(b0 - a0 + 1) // TIMING_BLOCKS))
+    segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
+    if not segs:
+        chi, dof = extents.contradiction(Rd - Ia, s - lo, e - lo, ~mask[lo : lo + L])
+        if chi > float(chi2_isf(th.alpha, dof)):
+            return []
+        return [(Extent(s, e), group)]
+    out = []
+    for sa, sb in segs:
+        on = extents.onset(Rd, sa + a0, dt)
+        off = extents.release(Rd, sb + a0, on.index, dt)
+        start, end = on.index + lo, max(off.index, on.index) + lo
+        members = [x for x in group if start - gap <= (x.start + x.end) // 2 <= end + gap]
+        ext = Extent(start, end, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
+        out.append((ext, members or group))
+    return out
+
+
 class QuietInnovations(Protocol):
     """Where a test of frozen segments gets the filter's quiet innovations nu_q and S_q."""
 
@@ -854,6 +1027,9 @@ class Event:
     link_hint_detail: dict[str, Any]
     peak_T_ratio: float  # largest statistic / alarm level
     false_alarm_probability: float  # of an event this strong anywhere in this log, if no contact
+    start_uncertainty_s: float | None = None  # of the onset, about one standard error
+    end_uncertainty_s: float | None = None  # of the release
+    timing: Timing = Timing.INNOVATIONS
 
 
 @dataclass(frozen=True)
@@ -950,8 +1126,10 @@ def analyse_events(
     fcfg: FilterConfig,
     dcfg: DetectionConfig,
     reference: bool = False,
+    integrated: Integrated | None = None,
 ) -> tuple[EventAnalysis, list[Finding]]:
-    """Filter both layouts, detect events in passes, and describe each event.
+    """Filter both layouts, detect events in passes, time them (on the momentum residual
+    ``integrated`` when given: :func:`finalise_extents`) and describe each event.
 
     The fast path keeps compact filter runs (``kalman.track_filter``: cumulative sums and
     checkpoints, outputs recomputed where needed), runs the layouts on two threads and the
@@ -1039,7 +1217,8 @@ def analyse_events(
     }
     del runs
     t0 = res.t_ns[0] if M else 0
-    events = tuple(_describe(s, e, g, filters, robot, q, res.t_ns, t0, th, M) for s, e, g in groups)
+    timed = finalise_extents(groups, integrated, filters, th, mask, margin, dt)
+    events = tuple(_describe(x, g, filters, robot, q, res.t_ns, t0, th, M) for x, g in timed)
     consistency = {name: _consistency(f, mask, th, dt, reference) for name, f in filters.items()}
     # a persistent EE load, told from the biases by pose change over the contact-free samples;
     # reported, not subtracted (a slowly building contact is not constant, and drift is not a
@@ -1339,8 +1518,7 @@ def _base_line(
 
 
 def _describe(
-    s: int,
-    e: int,
+    extent: Extent,
     group: list[Detection],
     filters: dict[str, LayoutFilter],
     robot: model.RobotModel,
@@ -1350,6 +1528,7 @@ def _describe(
     th: Thresholds,
     M: int,
 ) -> Event:
+    s, e = extent.start, extent.end
     detectors = tuple(sorted({d.detector for d in group}))
     layouts = tuple(x for x in ("joints", "base") if x in detectors) or ("fused",)
     by_layout: dict[str, float] = {}
@@ -1393,7 +1572,17 @@ def _describe(
         link_hint_detail=detail,
         peak_T_ratio=float(ratio),
         false_alarm_probability=p,
+        start_uncertainty_s=_seconds(extent.start_uncertainty, t_ns),
+        end_uncertainty_s=_seconds(extent.end_uncertainty, t_ns),
+        timing=extent.timing,
     )
+
+
+def _seconds(samples: float | None, t_ns: np.ndarray) -> float | None:
+    """A number of samples of the grid in s (None stays None)."""
+    if samples is None or t_ns.size < 2:
+        return None
+    return float(samples) * float(t_ns[1] - t_ns[0]) * 1e-9
 
 
 # ------------------------------------------------------------------------------------------

@@ -1,0 +1,242 @@
+"""Event extents from the momentum residual: onset and release as change points, with their
+uncertainty.
+
+The integrated residual ``R`` (``momentum``: no acceleration, so no smoothing window that
+leaks an impact's step backwards) is, per channel, a straight line while nothing touches the
+robot (a sensor bias integrates to a slope) and bends away from it at the first contact. The
+onset is the maximum-likelihood change point of the model
+
+    R_c(t) = a_c + b_c t + d_c (t - tau)_+ + e_c (t - tau)_+^2
+
+over a window around it (a step or a ramp of force after tau), by generalized least squares
+with each channel's white noise and random walk (from the contact-free rows before the window's
+candidates), so ``-2 ln L(tau)`` is the whitened residual sum of squares. The release is
+the same model in reversed time. The uncertainty is the half-width of the profile-likelihood
+interval ``-2 ln L(tau) - min <= max(1, chi2_min / dof)`` (one standard error for a regular
+likelihood, widened by the misfit per degree of freedom where the model fits worse than the
+noise), combined with the grid's own quantisation (``dt / sqrt(12)``). The search runs twice:
+a wide one around the contact stretch's edge, then a narrow one around its result with a short
+window after the change, over which any smooth onset of force is a ramp.
+
+The contact stretches themselves come from an optimal partition of the residual, less the
+filter's bias, into quiet and contact segments (:func:`contact_segments`), and
+:func:`contradiction` tells whether the acceleration residual's impulse over an event is at
+odds with the momentum residual's (then the event is the acceleration estimate's error).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PRE_S = 0.1  # s of contact-free residual before the onset (after the release) in the fit
+WIDE_S = (0.06, 0.06)  # s searched before and after a contact stretch's start (wide pass)
+WIDE_END_S = (0.15, 0.06)  # and its end: a stretch runs on while the bias is a little off
+POST_WIDE_S = 0.03  # s of contact after the last candidate in the wide pass
+NARROW_S = 0.01  # s searched either side of the wide pass's change point
+POST_NARROW_S = 0.015  # s of contact after the last candidate in the narrow pass
+LAG = 10  # samples: the longer lag of the noise estimate
+MIN_NOISE_ROWS = 3 * LAG  # contact-free rows the noise estimate needs
+
+
+@dataclass(frozen=True)
+class ChangePoint:
+    """A change point (sample index), its uncertainty (samples, about one standard error) and
+    the likelihood ratio of a change against none over its window (``-2 ln`` of it)."""
+
+    index: int
+    uncertainty: float
+    lr: float
+
+
+def _noise(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """White and random-walk variances (m,) of R per channel, from contact-free rows D (n, m)."""
+    return _variances(np.diff(D, axis=0), D[LAG:] - D[:-LAG])
+
+
+def _variances(d1: np.ndarray, dl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """White and random-walk variances (m,) from lag-1 and lag-LAG differences of an integrated
+    residual: a lag-l difference of ``white + random walk`` has variance ``2 s_w + l s_r`` (the
+    bias's slope removed with the mean). A channel that does not change has infinite variances
+    (it carries no information)."""
+    v1, vl = d1.var(axis=0), dl.var(axis=0)
+    s_r = np.clip((vl - v1) / (LAG - 1), 1e-3 * v1 / LAG, None)
+    s_w = np.clip((v1 - s_r) / 2, 1e-3 * v1, None)
+    dead = ~(v1 > 0)
+    s_w[dead], s_r[dead] = np.inf, np.inf
+    return s_w, s_r
+
+
+def _profile(
+    R: np.ndarray, cand: np.ndarray, s_w: np.ndarray, s_r: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """``-2 ln L`` (up to a constant) of a change at each candidate row of R (L, m) and that of
+    no change, by generalized least squares: per channel the covariance
+    ``s_w I + s_r (min(i, j) + 1)`` (white noise and a random walk), whitened by its Cholesky
+    factor; the model's line is projected out and each candidate's two columns
+    ``(t - tau)_+, (t - tau)_+^2`` explain what they can of the rest."""
+    L, m = R.shape
+    i = np.arange(L)
+    rw = np.minimum.outer(i, i) + 1.0
+    cov = s_w[:, None, None] * np.eye(L) + s_r[:, None, None] * rw  # (m, L, L)
+    chol = np.linalg.cholesky(cov)
+    t = i / L
+    u = np.maximum(t[:, None] - t[cand][None, :], 0.0)  # (L, n)
+    cols = np.hstack([np.ones((L, 1)), t[:, None], u, u * u])  # (L, 2 + 2n)
+    rhs = np.concatenate([R.T[:, :, None], np.broadcast_to(cols, (m, L, cols.shape[1]))], axis=2)
+    w = np.linalg.solve(chol, rhs)  # whitened: (m, L, 1 + 2 + 2n)
+    A = w[:, :, 1:3]
+    # project the line out of the data and of the candidates' columns
+    Q, _ = np.linalg.qr(A)
+    rest = w[:, :, [0, *range(3, w.shape[2])]]
+    rest = rest - Q @ (np.swapaxes(Q, 1, 2) @ rest)
+    r, n = rest[:, :, 0], cand.size
+    U1, U2 = rest[:, :, 1 : 1 + n], rest[:, :, 1 + n :]
+    g11 = np.einsum("mln,mln->mn", U1, U1)
+    g22 = np.einsum("mln,mln->mn", U2, U2)
+    g12 = np.einsum("mln,mln->mn", U1, U2)
+    b1 = np.einsum("mln,ml->mn", U1, r)
+    b2 = np.einsum("mln,ml->mn", U2, r)
+    det = g11 * g22 - g12**2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        two = (g22 * b1**2 - 2 * g12 * b1 * b2 + g11 * b2**2) / det
+        one = np.where(g11 > 0, b1**2 / g11, 0.0)
+    explained = np.where(det > 1e-12 * np.maximum(g11 * g22, 1e-300), two, one)
+    none = np.einsum("ml,ml->m", r, r)
+    return np.sum(none[:, None] - explained, axis=0), float(none.sum())
+
+
+def _best(R: np.ndarray, cand: np.ndarray, noise_rows: int) -> ChangePoint:
+    """The maximum-likelihood change among candidate rows of R and its interval's half-width;
+    the noise from the first ``noise_rows`` rows (all of them when they are too few)."""
+    D = R[:noise_rows] if noise_rows >= MIN_NOISE_ROWS else R
+    s_w, s_r = _noise(D)
+    live = np.isfinite(s_w)
+    if not live.any():
+        return ChangePoint(int(cand[0]), float("inf"), 0.0)
+    R, s_w, s_r = R[:, live], s_w[live], s_r[live]
+    prof, none = _profile(R, cand, s_w, s_r)
+    j = int(np.argmin(prof))
+    # a model that fits worse than the noise (a rise of finite length, a bounce) widens the
+    # interval by its excess misfit (quasi-likelihood: chi-square per degree of freedom)
+    dof = R.shape[1] * (R.shape[0] - 4)
+    inside = cand[prof - prof[j] <= max(1.0, prof[j] / dof)]
+    half = max(int(cand[j]) - int(inside.min()), int(inside.max()) - int(cand[j]))
+    return ChangePoint(int(cand[j]), float(half), float(none - prof[j]))
+
+
+def _search(R: np.ndarray, lo: int, hi: int, pre: int, post: int, reverse: bool) -> ChangePoint:
+    """Change point in rows [lo, hi] of R (a change at row k: k is the first contact sample;
+    reversed, the last), with ``pre`` rows of the line before it and ``post`` after."""
+    K = R.shape[0]
+    if reverse:
+        flipped = _search(R[::-1], K - 1 - hi, K - 1 - lo, pre, post, False)
+        return ChangePoint(K - 1 - flipped.index, flipped.uncertainty, flipped.lr)
+    a = max(0, lo - pre)
+    b = min(K, hi + post + 1)
+    cand = np.arange(max(lo, a + 2), min(hi, b - 3) + 1) - a
+    if cand.size == 0:
+        return ChangePoint(min(max(lo, 0), K - 1), float("inf"), 0.0)
+    cp = _best(R[a:b], cand, lo - a)
+    return ChangePoint(cp.index + a, cp.uncertainty, cp.lr)
+
+
+def onset(R: np.ndarray, guess: int, dt: float) -> ChangePoint:
+    """The first contact sample near row ``guess`` of the integrated residual R (K, m)."""
+    pre, wide = round(PRE_S / dt), (round(WIDE_S[0] / dt), round(WIDE_S[1] / dt))
+    first = _search(R, guess - wide[0], guess + wide[1], pre, round(POST_WIDE_S / dt), False)
+    n = round(NARROW_S / dt)
+    cp = _search(R, first.index - n, first.index + n, pre, round(POST_NARROW_S / dt), False)
+    return _with_grid(cp, first)
+
+
+def release(R: np.ndarray, guess: int, start: int, dt: float) -> ChangePoint:
+    """The last contact sample near row ``guess`` of R, not before row ``start``."""
+    pre, wide = round(PRE_S / dt), (round(WIDE_END_S[0] / dt), round(WIDE_END_S[1] / dt))
+    lo = max(start + 1, guess - wide[0])
+    post_w = min(round(POST_WIDE_S / dt), max(lo - start, 0))
+    first = _search(R, lo, max(lo, guess + wide[1]), pre, post_w, True)
+    n = round(NARROW_S / dt)
+    lo2 = max(start + 1, first.index - n)
+    post_n = min(round(POST_NARROW_S / dt), max(lo2 - start, 0))
+    cp = _search(R, lo2, max(lo2, first.index + n), pre, post_n, True)
+    return _with_grid(cp, first)
+
+
+def _with_grid(cp: ChangePoint, wide: ChangePoint) -> ChangePoint:
+    """The narrow pass's change point with the grid's quantisation in its uncertainty, and the
+    wide pass's likelihood ratio (the longer window's evidence)."""
+    u = float(np.hypot(cp.uncertainty, 1 / np.sqrt(12)))
+    return ChangePoint(cp.index, u, wide.lr)
+
+
+def noise(D: np.ndarray, quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """White and random-walk variances (m,) per channel of an integrated residual D (L, m) from
+    its differences over the stretches where ``quiet`` (L,) holds (as :func:`_noise`); None
+    when fewer than MIN_NOISE_ROWS lag differences lie in them."""
+    q = np.asarray(quiet, dtype=bool)
+    run = np.zeros(q.size + 1, dtype=np.int64)
+    np.cumsum(~q, out=run[1:])
+    ok1 = run[2:] - run[:-2] == 0  # rows k, k + 1 quiet
+    okl = run[LAG + 1 :] - run[: -LAG - 1] == 0  # rows k..k + LAG quiet
+    if okl.sum() < MIN_NOISE_ROWS:
+        return None
+    return _variances(np.diff(D, axis=0)[ok1], (D[LAG:] - D[:-LAG])[okl])
+
+
+def contact_segments(
+    Rd: np.ndarray, s_w: np.ndarray, s_r: np.ndarray, gamma: float, block: int, gap: int
+) -> list[tuple[int, int]]:
+    """Stretches of rows of the debiased integrated residual Rd (L, m) with contact.
+
+    The residual's increments over blocks of ``block`` rows, normalised by their noise
+    (``z = dRd / sqrt(2 s_w + block s_r)``: the white noise of the block's two ends and the
+    random walk between), are partitioned into quiet and mean-shift segments as
+    ``events.partition`` does with the innovations (Jackson et al. 2005): a shifted segment of
+    n blocks costs ``gamma - GLR``, ``GLR = sum_c (sum z_c)^2 / n`` (at most chi-square(m)
+    without contact: the blocks' shared ends make the sum's variance at most n), a quiet one 0,
+    so two contacts with a quiet stretch between them stay two. Contact segments closer than
+    ``gap`` rows are one. Returns inclusive row ranges (block resolution)."""
+    L = Rd.shape[0]
+    edges = np.r_[np.arange(0, L - 1, block), L - 1]
+    X = Rd[edges] / np.sqrt(2 * s_w + block * s_r)
+    nb = edges.size - 1
+    F = np.zeros(nb + 1)
+    prev = np.zeros(nb + 1, dtype=np.int64)
+    shift = np.zeros(nb + 1, dtype=bool)
+    for t in range(1, nb + 1):
+        d = X[t] - X[:t]
+        glr = np.sum(d**2, axis=1) / (t - np.arange(t))
+        cost = F[:t] + np.minimum(0.0, gamma - glr)
+        j = int(np.argmin(cost))
+        F[t], prev[t], shift[t] = cost[j], j, gamma - glr[j] < 0
+    segs: list[list[int]] = []
+    t = nb
+    while t > 0:
+        j = int(prev[t])
+        if shift[t]:
+            segs.append([int(edges[j]), int(edges[t])])
+        t = j
+    segs.reverse()
+    joined: list[list[int]] = []
+    for a, b in segs:
+        if joined and a <= joined[-1][1] + gap:
+            joined[-1][1] = b
+        else:
+            joined.append([a, b])
+    return [(a, b) for a, b in joined]
+
+
+def contradiction(D: np.ndarray, a: int, b: int, quiet: np.ndarray) -> tuple[float, int]:
+    """How far the acceleration residual's impulse over rows a..b departs from the momentum
+    residual's: with D (L, m) their integrals' difference (the sensors' readings cancel; what
+    is left is the acceleration estimate's error and the velocities' noise), ``sum_c d_c^2 /
+    var_c``, ``d = D[b] - D[a]``, its variance from D's noise where ``quiet`` holds
+    (chi-square(m) when the two agree; 0 when the noise cannot be told); and m."""
+    found = noise(D, quiet)
+    if found is None:
+        return 0.0, int(D.shape[1])
+    s_w, s_r = found
+    d = D[b] - D[a]
+    return float(np.sum(d**2 / (2 * s_w + (b - a) * s_r))), int(d.size)

@@ -1,0 +1,170 @@
+"""The momentum residuals: the compiled terms equal pinocchio's algorithms, and the residuals
+equal the acceleration residuals (joints, base) integrated, on ftaudit's own model and on the
+independent engine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftaudit import dynamics, extents, model, momentum
+from tests.engine import record
+
+ROBOTS = ("panda", "lwa4d", "ur5")
+NOISE_FREE = dict(
+    joint_noise=record.Noise(),
+    force_noise=record.Noise(),
+    moment_noise=record.Noise(),
+    q_quantum=0.0,
+    v_noise=0.0,
+    latency_s=0.0,
+)
+
+
+def _robot(name: str) -> model.RobotModel:
+    return model.load_robot(model.RobotSpec(name=name))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_compiled_terms_equal_pinocchio(name: str) -> None:
+    rob = _robot(name)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-2.0, 2.0, (40, rob.dof))
+    v = rng.uniform(-2.0, 2.0, (40, rob.dof))
+    fast = momentum.momentum_terms(rob, q, v)
+    ref = momentum.momentum_terms(rob, q, v, reference=True)
+    for k in ("p", "rate", "h", "weight"):
+        a, b = getattr(fast, k), getattr(ref, k)
+        assert np.abs(a - b).max() < 1e-9 * max(1.0, np.abs(b).max()), k
+    assert np.abs(fast.rate).max() > 1.0 and np.abs(fast.h).max() > 0.1  # not all zero
+
+
+def _analytic(rob: model.RobotModel, dt: float, T: float = 1.0) -> tuple[np.ndarray, ...]:
+    """q, v, a of sinusoids on every joint, sampled at dt."""
+    t = np.arange(0.0, T + dt / 2, dt)[:, None]
+    n = rob.dof
+    w = 2 * np.pi * np.linspace(0.4, 1.3, n)
+    A = np.linspace(0.8, 0.3, n)
+    q = 0.2 + A * np.sin(w * t)
+    return t[:, 0], q, A * w * np.cos(w * t), -A * w**2 * np.sin(w * t)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_momentum_residual_is_the_acceleration_residual_integrated(name: str) -> None:
+    """On ftaudit's own model with an injected external effect x(t) (joints) and y(t) (base):
+    R_j = int x dt and R_b = int y dt. The held (left Riemann) sum of an integrand X is
+    ``int X - dt / 2 (X(t) - X(0)) + O(dt^2)``: R plus that term must match to second order."""
+    rob = _robot(name)
+    errors = []
+    for dt in (2e-3, 1e-3):
+        t, q, v, a = _analytic(rob, dt)
+        e = dynamics.expected_wrenches(rob, q, v, a)
+        gx, gy = np.linspace(1.0, 3.0, rob.dof), np.array([4.0, -2.0, 3.0, 0.5, -0.3, 0.2])
+        tau, wrench = e.tau + np.sin(7 * t)[:, None] * gx, e.base + np.cos(5 * t)[:, None] * gy
+        terms = momentum.momentum_terms(rob, q, v)
+        X, Y = tau + terms.rate, wrench - terms.weight
+        Rj = momentum.joint_residual(tau, terms, dt) + dt / 2 * (X - X[0])
+        Rb = momentum.base_residual(wrench, terms, dt) + dt / 2 * (Y - Y[0])
+        Ix = (1 - np.cos(7 * t))[:, None] / 7 * gx
+        Iy = np.sin(5 * t)[:, None] / 5 * gy
+        errors.append((np.abs(Rj - Ix).max(), np.abs(Rb - Iy).max()))
+    (ej2, eb2), (ej1, eb1) = errors
+    assert ej1 < 1e-3 and eb1 < 1e-3  # N m s, N s: against impulses of about 0.4-1.2
+    assert ej1 < 0.35 * ej2 and eb1 < 0.35 * eb2, errors  # second order: halving dt quarters it
+
+
+@pytest.mark.parametrize("name", ("panda", "ur5"))
+def test_momentum_residual_on_the_engine(name: str) -> None:
+    """On the engine (semi-implicit Euler, its own accelerations) with a push: R equals the
+    integral of the residuals made with the engine's accelerations to the engine's first-order
+    step error, which halves with the step; the push's impulse is in it."""
+    rob = _robot(name)
+    link = model.link_frames(rob)[4]
+    push = record.Push(link, 0.4, 0.2, (0.0, 25.0, 10.0), (0.0, 0.0, 0.05))
+    errors = []
+    for rate in (1000.0, 2000.0):
+        sc = record.Scenario(
+            robot=name, duration_s=0.8, seed=1, pushes=(push,), joint_rate_hz=rate,
+            ft_rate_hz=rate, **NOISE_FREE,
+        )  # fmt: skip
+        run = record.simulate(sc)
+        dt = 1.0 / rate
+        e = dynamics.expected_wrenches(rob, run.q, run.v, run.qacc)
+        terms = momentum.momentum_terms(rob, run.q, run.v)
+        Rj = momentum.joint_residual(run.tau, terms, dt)
+        Rb = momentum.base_residual(run.wrench, terms, dt)
+        tare = (run.wrench - e.base)[0]
+        rj, rb = run.tau - e.tau, run.wrench - e.base - tare
+        Ij = np.vstack([0 * rj[:1], np.cumsum(rj[:-1] * dt, axis=0)])
+        Ib = np.vstack([0 * rb[:1], np.cumsum(rb[:-1] * dt, axis=0)])
+        t = np.arange(Rb.shape[0])[:, None] * dt
+        errors.append((np.abs(Rj - Ij).max(), np.abs(Rb - tare * t - Ib).max()))
+        # the signs: the push's impulse reaches the base as +f and the joints as -J^T f at
+        # the pushed point (the push's profile held over each step, as the engine applies it)
+        shape = np.array([record._push_wrench(push, x) for x in t[:, 0]])
+        f = np.array(push.force) * shape[:, None]
+        np.testing.assert_allclose((Rb - tare * t)[-1, :3], f[:-1].sum(axis=0) * dt, atol=0.02)
+        J, _ = dynamics.point_jacobians(rob, run.q, link, np.array(push.point))
+        jt = -np.einsum("kij,ki->kj", J[:, :3, :], f)
+        impulse = np.sum(jt[:-1] * dt, axis=0)
+        np.testing.assert_allclose(Rj[-1], impulse, atol=0.01 * np.abs(impulse).max())
+    (ej1, eb1), (ej2, eb2) = errors
+    assert ej1 < 0.01 * np.abs(Ij).max() and eb1 < 0.005 * 25.0 * 0.2
+    assert ej2 < 0.7 * ej1 and eb2 < 0.7 * eb1, errors
+
+
+def _integrated(rng: np.random.Generator, force: np.ndarray, m: int = 3) -> np.ndarray:
+    """An integrated residual: white (1e-4) + random walk (1e-4 per sample) + the held
+    integral of ``force`` (L,) times 1e-3 (a 1 kHz grid) on every channel."""
+    L = force.size
+    R = rng.normal(0, 1e-4, (L, m)) + np.cumsum(rng.normal(0, 1e-4, (L, m)), axis=0)
+    R[1:] += np.cumsum(force[:-1] * 1e-3)[:, None] * np.array([1.0, -0.5, 0.2])[:m]
+    return R
+
+
+@pytest.mark.parametrize("size", [0.5, 5.0])
+def test_onset_and_release_of_a_step_in_the_integrated_residual(size: float) -> None:
+    """A step of external torque from sample 600 to 899: the change points land on it, within
+    a few of their own uncertainties, and a weaker step is timed less sharply."""
+    rng = np.random.default_rng(11)
+    force = np.zeros(1500)
+    force[600:900] = size
+    R = _integrated(rng, force)
+    on = extents.onset(R, 590, 1e-3)
+    off = extents.release(R, 905, on.index, 1e-3)
+    assert abs(on.index - 600) <= max(1, 3 * on.uncertainty), on
+    assert abs(off.index - 899) <= max(1, 3 * off.uncertainty), off
+    assert 0.25 < on.uncertainty < 20 and on.lr > 100
+    if size < 1:
+        assert on.uncertainty > 0.5  # a 0.5 N m step in this noise: not to the sample
+
+
+def test_contact_stretches_of_two_contacts_stay_two() -> None:
+    rng = np.random.default_rng(12)
+    force = np.zeros(3000)
+    force[500:700] = 2.0
+    force[1800:2100] = 3.0
+    R = _integrated(rng, force)
+    s_w, s_r = np.full(3, 1e-8), np.full(3, 1e-8)
+    segs = extents.contact_segments(R, s_w, s_r, 60.0, 5, 20)
+    assert len(segs) == 2, segs
+    (a0, b0), (a1, b1) = segs
+    assert abs(a0 - 500) <= 10 and abs(b0 - 700) <= 10 and abs(a1 - 1800) <= 10
+    assert abs(b1 - 2100) <= 10
+    quiet = _integrated(rng, np.zeros(3000))
+    assert extents.contact_segments(quiet, s_w, s_r, 60.0, 5, 20) == []
+
+
+def test_contradiction_tells_an_acceleration_artefact() -> None:
+    """The difference of the two residuals' integrals: noise alone stays near chi-square(m);
+    an impulse the acceleration residual alone carries stands far above it."""
+    rng = np.random.default_rng(13)
+    D = _integrated(rng, np.zeros(1000))
+    quiet = np.ones(1000, dtype=bool)
+    quiet[400:600] = False
+    chi, m = extents.contradiction(D, 400, 600, quiet)
+    assert m == 3 and chi < 20
+    art = np.zeros(1000)
+    art[450:470] = -5.0  # the acceleration residual's transient, integrated: a step in D
+    chi, _ = extents.contradiction(_integrated(rng, -art), 400, 600, quiet)
+    assert chi > 100
