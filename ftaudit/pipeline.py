@@ -386,8 +386,9 @@ def _analyze(
     t = time.perf_counter()
     say("filtering residuals and detecting events")
     ev, f = events.analyse_events(
-        res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection, reference
-    )
+        res, robot, grid.q, grid.period_ns * 1e-9, cfg.filter, cfg.detection, reference,
+        lag=grid.accel_window,
+    )  # fmt: skip
     findings += f
     dt = grid.period_ns * 1e-9
 

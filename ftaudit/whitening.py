@@ -1,0 +1,196 @@
+"""The covariance of the detector's window sums, measured on the log's contact-free innovations.
+
+The detector (``ftaudit.events``) sums the normalised quiet innovations ``w_k = nu_q / sqrt(S_q)``
+of a layout (or of both, stacked: the joint channels, then the base channels) over windows of n
+samples. They are not white: the acceleration that the expected torques and wrench use is a
+Savitzky-Golay derivative over L samples, so its noise reaches every channel of both layouts
+coloured over about L samples (positive at short lags, negative further out) and correlated
+between the channels and between the layouts; interpolating a stream onto the grid adds a
+lag. With the auto- and cross-covariance ``Gamma(j) = E[w_k w_{k+j}^T]`` for ``0 <= j <= L``
+(``Gamma(-j) = Gamma(j)^T``, zero beyond L), the window sum S of n samples has covariance
+
+    Sigma_n = sum_{|j| < n} (n - |j|) Gamma(j),
+
+and its GLR for a mean shift ``T_n = S^T Sigma_n^-1 S`` is chi-square(m) without contact. Kept as
+the per-sample equivalent ``P_n = Sigma_n / n`` (the identity for white unit innovations) and its
+whitener ``W_n`` (lower triangular, ``W_n P_n W_n^T = I``), so that ``T_n = |W_n S|^2 / n`` and the
+noncentrality of a shift mu per sample is ``n |W_n mu|^2``. The leading block of the stacked
+whitener is the joint layout's own (a Cholesky factor's leading block), so one product serves the
+joint and the fused detector.
+
+``Gamma`` is estimated from blocks of COV_BLOCK samples spread evenly over the log (at most
+COV_SAMPLES samples in all), from the samples outside events only; a block whose mean squared
+innovation is an outlier among the blocks (COV_TRIM_Z robust deviations above their median: a
+contact the event mask does not hold yet) is left out. The lag products are made by FFT;
+``reference=True`` makes them as plain sums.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+COV_BLOCK = 8192  # samples per block of the covariance estimate
+COV_SAMPLES = 1 << 20  # at most this many samples enter it (an hour at 1 kHz: 17 minutes)
+COV_TRIM_Z = 5.0  # a block this many robust deviations above the median energy is left out
+EIG_FLOOR = 1e-6  # smallest eigenvalue of P_n kept, relative to its largest
+
+
+@dataclass(frozen=True)
+class WindowCovariance:
+    """Per detector and window (``windows``, samples): P_n = Sigma_n / n (W, m, m) and its
+    whitener W_n (W, m, m); ``gamma`` (L + 1, m, m) of the stacked channels, ``lag`` L, and
+    ``blocks`` / ``dropped``: the blocks of samples used and those left out as outliers."""
+
+    lag: int
+    windows: tuple[int, ...]
+    gamma: np.ndarray
+    per_sample: dict[str, np.ndarray]
+    whiten: dict[str, np.ndarray]
+    blocks: int
+    dropped: int
+
+
+def _blocks(M: int) -> np.ndarray:
+    """Start samples of at most COV_SAMPLES // COV_BLOCK blocks spread evenly over M samples."""
+    n = max(1, M // COV_BLOCK)
+    keep = max(1, COV_SAMPLES // COV_BLOCK)
+    idx = np.unique(np.linspace(0, n - 1, min(n, keep)).round().astype(np.int64))
+    return idx * COV_BLOCK
+
+
+def _block_data(parts: Sequence[np.ndarray], ok: np.ndarray, a: int, b: int) -> np.ndarray:
+    """The stacked innovations of samples a..b-1 from the cumulative sums, 0 where not ok."""
+    x = np.hstack([np.diff(p[a : b + 1], axis=0) for p in parts])
+    return np.where(ok[a:b, None], x, 0.0)
+
+
+def _kept(energy: np.ndarray, count: np.ndarray, size: int) -> np.ndarray:
+    """Blocks at least half ok whose mean squared innovation is not an outlier among them."""
+    full = count >= size / 2
+    if not full.any():
+        return count > 0
+    e = energy[full]
+    med = float(np.median(e))
+    mad = 1.4826 * float(np.median(np.abs(e - med)))
+    return full & (energy <= med + COV_TRIM_Z * max(mad, 1e-3 * med))
+
+
+def _lag_products(
+    x: np.ndarray, o: np.ndarray, lag: int, reference: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """``sum_t x_t x_{t+j}^T`` (L + 1, m, m) and the count of pairs with both samples ok (L + 1,)
+    of one block (x zero where not ok)."""
+    B, m = x.shape
+    L = min(lag, B - 1)
+    r = np.zeros((lag + 1, m, m))
+    n = np.zeros(lag + 1)
+    if reference:
+        for j in range(L + 1):
+            r[j] = x[: B - j].T @ x[j:]
+            n[j] = float(o[: B - j] @ o[j:])
+        return r, n
+    nfft = 1 << int(np.ceil(np.log2(B + L + 1)))
+    X = np.fft.rfft(x, nfft, axis=0)
+    Fo = np.fft.rfft(o, nfft)
+    r[: L + 1] = np.fft.irfft(np.einsum("fi,fj->fij", X.conj(), X), nfft, axis=0)[: L + 1]
+    n[: L + 1] = np.fft.irfft(np.abs(Fo) ** 2, nfft)[: L + 1]
+    return r, np.round(n)
+
+
+def autocovariance(
+    parts: Sequence[np.ndarray], ok: np.ndarray, lag: int, reference: bool = False
+) -> tuple[np.ndarray, int, int]:
+    """Gamma(j), j = 0..lag, (lag + 1, m, m) of the stacked innovations whose cumulative sums
+    are ``parts`` ((M + 1, m_i) each), over the samples where ``ok`` (M,); with the number of
+    blocks used and left out."""
+    M = ok.size
+    m = sum(p.shape[1] for p in parts)
+    starts = _blocks(M)
+    size = min(COV_BLOCK, M)
+    ends = np.minimum(starts + COV_BLOCK, M) if M >= COV_BLOCK else np.array([M])
+    data = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        data.append((a, b, _block_data(parts, ok, a, b)))
+    count = np.array([float(ok[a:b].sum()) for a, b, _ in data])
+    energy = np.array([float(np.sum(x**2)) for _, _, x in data]) / np.maximum(count * m, 1.0)
+    keep = _kept(energy, count, size)
+    r = np.zeros((lag + 1, m, m))
+    n = np.zeros(lag + 1)
+    for (a, b, x), k in zip(data, keep.tolist(), strict=True):
+        if k:
+            rb, nb = _lag_products(x, ok[a:b].astype(np.float64), lag, reference)
+            r += rb
+            n += nb
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gamma = np.where(n[:, None, None] > 0, r / n[:, None, None], 0.0)
+    return gamma, int(keep.sum()), int(keep.size - keep.sum())
+
+
+def window_covariance(gamma: np.ndarray, n: int) -> np.ndarray:
+    """P_n = Sigma_n / n, ``Sigma_n = n Gamma(0) + sum_{j=1}^{min(L, n-1)} (n - j) (Gamma(j) +
+    Gamma(j)^T)`` (m, m)."""
+    S = n * gamma[0]
+    for j in range(1, min(gamma.shape[0] - 1, n - 1) + 1):
+        S = S + (n - j) * (gamma[j] + gamma[j].T)
+    return np.asarray((S + S.T) / (2 * n))
+
+
+def whitener(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The covariance made usable and its lower-triangular whitener W (``W P W^T = I``): a
+    channel without variance (no valid sample) counts as white, eigenvalues below EIG_FLOOR of
+    the largest are raised to it."""
+    P = P.copy()
+    dead = ~(np.diag(P) > 0)
+    P[dead, :] = 0.0
+    P[:, dead] = 0.0
+    P[dead, dead] = 1.0
+    lam, V = np.linalg.eigh(P)
+    lam = np.maximum(lam, EIG_FLOOR * max(float(lam.max()), 1e-300))
+    P = (V * lam) @ V.T
+    P = (P + P.T) / 2
+    W = np.linalg.inv(np.linalg.cholesky(P))
+    return P, np.tril(W)
+
+
+def window_covariances(
+    gamma: np.ndarray,
+    lag: int,
+    windows: tuple[int, ...],
+    detectors: dict[str, slice],
+    blocks: int = 0,
+    dropped: int = 0,
+) -> WindowCovariance:
+    """P_n and W_n of each detector (its channels of the stacked innovations) and window; a
+    detector whose channels lead a larger one's takes the leading block of that one's (the same
+    numbers: a Cholesky factor's leading block is its leading block's factor)."""
+    per: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
+    whi: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
+    for n in windows:
+        P = window_covariance(gamma, n)
+        made = {d: whitener(P[sl, sl]) for d, sl in detectors.items()}
+        for d, sl in detectors.items():
+            Pd, Wd = made[d]
+            for e, big in detectors.items():
+                if big.start == sl.start == 0 and (big.stop or 0) > (sl.stop or 0):
+                    k = (sl.stop or 0) - sl.start
+                    Pd, Wd = made[e][0][:k, :k], made[e][1][:k, :k]
+            per[d].append(Pd)
+            whi[d].append(Wd)
+    return WindowCovariance(
+        lag=lag,
+        windows=tuple(windows),
+        gamma=gamma,
+        per_sample={d: np.array(v) for d, v in per.items()},
+        whiten={d: np.array(v) for d, v in whi.items()},
+        blocks=blocks,
+        dropped=dropped,
+    )
+
+
+def white(m: dict[str, int], windows: tuple[int, ...]) -> WindowCovariance:
+    """The covariance of white unit innovations (every P_n and W_n the identity)."""
+    eye = {d: np.broadcast_to(np.eye(k), (len(windows), k, k)).copy() for d, k in m.items()}
+    return WindowCovariance(0, tuple(windows), np.zeros((1, 0, 0)), eye, eye, 0, 0)
