@@ -396,18 +396,19 @@ def _acceleration(
     q: np.ndarray, v: np.ndarray, w: int, polyorder: int, dt: float, reference: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     """a per joint from whichever stream gives it less noise: the first derivative of the
-    logged velocity, or the second of the position (the noise each puts into a is its white
-    noise times the norm of the Savitzky-Golay derivative's coefficients); and which joints
-    took the positions."""
+    logged velocity (order p), or the second of the position (order p + 1: exact for the same
+    motions, polynomials in q of degree p + 1); the noise each puts into a is its white noise
+    times the norm of the Savitzky-Golay derivative's coefficients. Also which joints took the
+    positions."""
     c1 = float(np.linalg.norm(numerics.savgol_coeffs(w, polyorder, 1, dt)))
-    c2 = float(np.linalg.norm(numerics.savgol_coeffs(w, polyorder, 2, dt)))
+    c2 = float(np.linalg.norm(numerics.savgol_coeffs(w, min(polyorder + 1, w - 1), 2, dt)))
     from_q = stream_noise(q) * c2 < stream_noise(v) * c1
     if not from_q.any():
         return _savgol(v, w, polyorder, 1, dt, reference), from_q
     a = np.empty_like(v)
     if (~from_q).any():
         a[:, ~from_q] = _savgol(v[:, ~from_q], w, polyorder, 1, dt, reference)
-    a[:, from_q] = _savgol(q[:, from_q], w, polyorder, 2, dt, reference)
+    a[:, from_q] = _savgol(q[:, from_q], w, min(polyorder + 1, w - 1), 2, dt, reference)
     return a, from_q
 
 

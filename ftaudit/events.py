@@ -49,6 +49,7 @@ from ftaudit.whitening import WindowCovariance
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
+COV_MIN_LAGS = 100  # contact-free samples, in lags, that the window covariance needs
 LONG_RUN_LAGS = 4  # blocks of this many correlation lengths give the noise's long-run variance
 ALLAN_GROUP = 4  # channels whose Allan increments are made in one read of the residuals
 DETECT_SPLIT = 100_000  # samples from which detection runs in two halves on two threads
@@ -966,6 +967,13 @@ def detector_channels(dof: dict[str, int]) -> dict[str, slice]:
     return out
 
 
+def _covariance_measurable(quiet: np.ndarray, lag: int) -> bool:
+    """Enough contact-free samples for the window covariance (COV_MIN_LAGS lags' worth and
+    half of the log); else a pass keeps the previous pass's (the first: white)."""
+    n = int(np.count_nonzero(quiet))
+    return n >= COV_MIN_LAGS * max(lag, 1) and n >= quiet.size / 2
+
+
 def innovation_covariance(
     parts: list[np.ndarray],
     ok: np.ndarray,
@@ -989,6 +997,7 @@ def _detect_reference(
     th: Thresholds,
     quiet: np.ndarray,
     lag: int,
+    previous: WindowCovariance,
 ) -> tuple[list[Detection], dict[str, np.ndarray], dict[str, np.ndarray], WindowCovariance]:
     """A pass's detection written plainly: normalised innovations from the full filter outputs,
     their cumulative sums per detector (the fused one on a stacked copy), their window
@@ -1003,7 +1012,9 @@ def _detect_reference(
     C: dict[str, np.ndarray] = {}
     for name in dof:
         C[name], _ = cumulative(w[name], v[name])
-    cov = innovation_covariance([C[name] for name in layouts], quiet, lag, dof, th, True)
+    cov = previous
+    if _covariance_measurable(quiet, lag):
+        cov = innovation_covariance([C[name] for name in layouts], quiet, lag, dof, th, True)
     for name in dof:
         d, stat[name] = detect_reference(name, C[name], valid_count(v[name]), th, cov)
         found += d
@@ -1086,7 +1097,9 @@ def analyse_events(
                 name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
                 for name, lay in layouts.items()
             }
-            found, stat, C, cov = _detect_reference(full, layouts, dof, th, quiet_all & ~mask, lag)
+            found, stat, C, cov = _detect_reference(
+                full, layouts, dof, th, quiet_all & ~mask, lag, cov
+            )
             quiet = {name: _FullRun(r) for name, r in full.items()}
             del full
         else:
@@ -1098,8 +1111,9 @@ def analyse_events(
             C = {name: Cumulative((_cum(runs[name]),), cvs[i]) for i, name in enumerate(layouts)}
             if "fused" in dof:
                 C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
-            parts = [_cum(runs[name]) for name in layouts]
-            cov = innovation_covariance(parts, quiet_all & ~mask, lag, dof, th)
+            if _covariance_measurable(quiet_all & ~mask, lag):
+                parts = [_cum(runs[name]) for name in layouts]
+                cov = innovation_covariance(parts, quiet_all & ~mask, lag, dof, th)
             found, stat = detect(C, th, cov)
             quiet = {name: kalman.OutputWindow(r, ("nu_q", "S_q")) for name, r in runs.items()}
         # a segment mostly inside the span the run had frozen is tested against the bias error
@@ -1546,6 +1560,7 @@ def force_detectability(
     gamma: np.ndarray,
     p_detect: float,
     duration_s: float,
+    whiten: np.ndarray | None = None,
 ) -> np.ndarray:
     """Smallest constant force (N) in a given direction that a detector sees with p_detect.
 
@@ -1555,11 +1570,16 @@ def force_detectability(
     is attenuated by ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality
     is ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
     The result is the minimum over the windows not longer than the contact. (N,) N, inf where
-    the direction is unseen.
+    the direction is unseen. With ``whiten`` (W, m, m), the whiteners W_n of the window sums'
+    covariance that the detector tests with (:class:`WindowCovariance`), the noncentrality is
+    ``n F^2 |W_n (a H u / sigma)|^2`` (correlated innovations; the identity gives the above).
     """
     best = np.full(H_dir.shape[0], np.inf)
     for n, a, lam0 in window_terms(windows, gamma, tau_b, dt, sigma.size, p_detect, duration_s):
-        g = n * np.sum((a * H_dir / sigma) ** 2, axis=1)
+        mu = a * H_dir / sigma
+        if whiten is not None:
+            mu = mu @ whiten[windows.index(n)].T
+        g = n * np.sum(mu**2, axis=1)
         with np.errstate(divide="ignore"):
             f = np.where(g > 0, np.sqrt(lam0 / np.maximum(g, 1e-300)), np.inf)
         best = np.minimum(best, f)

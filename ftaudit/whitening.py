@@ -35,7 +35,6 @@ import numpy as np
 COV_BLOCK = 8192  # samples per block of the covariance estimate
 COV_SAMPLES = 1 << 20  # at most this many samples enter it (an hour at 1 kHz: 17 minutes)
 COV_TRIM_Z = 5.0  # a block this many robust deviations above the median energy is left out
-EIG_FLOOR = 1e-6  # smallest eigenvalue of P_n kept, relative to its largest
 
 
 @dataclass(frozen=True)
@@ -139,16 +138,15 @@ def window_covariance(gamma: np.ndarray, n: int) -> np.ndarray:
 
 
 def whitener(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The covariance made usable and its lower-triangular whitener W (``W P W^T = I``): a
-    channel without variance (no valid sample) counts as white, eigenvalues below EIG_FLOOR of
-    the largest are raised to it."""
-    P = P.copy()
-    dead = ~(np.diag(P) > 0)
-    P[dead, :] = 0.0
-    P[:, dead] = 0.0
-    P[dead, dead] = 1.0
-    lam, V = np.linalg.eigh(P)
-    lam = np.maximum(lam, EIG_FLOOR * max(float(lam.max()), 1e-300))
+    """The covariance the detector tests with and its lower-triangular whitener W (``W P W^T =
+    I``): P with its eigenvalues raised to at least 1, the variance the filter promises for a
+    normalised innovation. No direction is taken as quieter than the filter says (a filter
+    whose bias follows a smooth signal has innovations far below its S; made unit, any change
+    of that signal along the motion would alarm); a larger covariance only lowers T, so the
+    false-alarm bound holds (``S^T P'^-1 S <= S^T P^-1 S`` for ``P' >= P``)."""
+    P = np.where(np.isfinite(P), P, 0.0)
+    lam, V = np.linalg.eigh((P + P.T) / 2)
+    lam = np.maximum(lam, 1.0)
     P = (V * lam) @ V.T
     P = (P + P.T) / 2
     W = np.linalg.inv(np.linalg.cholesky(P))
