@@ -11,11 +11,8 @@ least-squares polynomial of order p over a window of w samples, differentiated a
 A causal filter of the same window would lag by (w-1)/2 samples; evaluating the fit at the
 window's centre (offline, zero phase) compensates that lag exactly, so the estimate has no delay
 and only the amplitude response of the filter (flat to well above the motion band for p >= 3) and
-the noise of the input enter the residual. With velocities logged, a is d/dt v (one derivative)
-or the second derivative of q, per joint whichever carries less noise into a (each stream's white
-noise from its third differences, times its derivative's noise gain: quantised encoders usually
-beat velocities with noise on them); with positions only, v and a are the first and second
-derivatives of q.
+the noise of the input enter the residual. With velocities logged, a = d/dt v (one derivative);
+with positions only, v and a are the first and second derivatives of q.
 """
 
 from __future__ import annotations
@@ -339,9 +336,7 @@ def align_joints(
     dt = period_ns * 1e-9
     if has_v:
         v = interp("velocity")
-        a, from_q = _acceleration(q, v, w, cfg.accel_polyorder, dt, reference)
-        if from_q.any():
-            findings.append(_acceleration_finding(topic, from_q))
+        a = _savgol(v, w, cfg.accel_polyorder, 1, dt, reference)
     else:
         del raw["velocity"]
         findings.append(
@@ -369,56 +364,6 @@ def align_joints(
             timing=timing,
         ),
         findings,
-    )
-
-
-NOISE_PROBE_BLOCK = 1024  # samples per block of the streams' noise estimate
-NOISE_PROBE_BLOCKS = 256  # blocks (evenly spread) at most
-
-
-def stream_noise(x: np.ndarray) -> np.ndarray:
-    """White-noise std per column of a smooth signal sampled fast, from its third differences
-    (``var(d^3 x) = 20 sigma^2`` for white noise; the motion's share is far below it at a
-    joint rate): 1.4826 MAD / sqrt(20), on at most NOISE_PROBE_BLOCKS blocks of the samples."""
-    M, m = x.shape
-    n = min(NOISE_PROBE_BLOCK, M)
-    starts = np.unique(np.linspace(0, M - n, min(NOISE_PROBE_BLOCKS, max(1, M // n))).astype(int))
-    blocks = np.stack([x[s : s + n] for s in starts])  # (b, n, m)
-    d = np.diff(blocks, 3, axis=1).reshape(-1, m)
-    d = d[np.isfinite(d).all(axis=1)]
-    if d.shape[0] == 0:
-        return np.full(m, np.inf)
-    mad = np.median(np.abs(d - np.median(d, axis=0)), axis=0)
-    return np.asarray(1.4826 * mad / np.sqrt(20.0))
-
-
-def _acceleration(
-    q: np.ndarray, v: np.ndarray, w: int, polyorder: int, dt: float, reference: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """a per joint from whichever stream gives it less noise: the first derivative of the
-    logged velocity (order p), or the second of the position (order p + 1: exact for the same
-    motions, polynomials in q of degree p + 1); the noise each puts into a is its white noise
-    times the norm of the Savitzky-Golay derivative's coefficients. Also which joints took the
-    positions."""
-    c1 = float(np.linalg.norm(numerics.savgol_coeffs(w, polyorder, 1, dt)))
-    c2 = float(np.linalg.norm(numerics.savgol_coeffs(w, min(polyorder + 1, w - 1), 2, dt)))
-    from_q = stream_noise(q) * c2 < stream_noise(v) * c1
-    if not from_q.any():
-        return _savgol(v, w, polyorder, 1, dt, reference), from_q
-    a = np.empty_like(v)
-    if (~from_q).any():
-        a[:, ~from_q] = _savgol(v[:, ~from_q], w, polyorder, 1, dt, reference)
-    a[:, from_q] = _savgol(q[:, from_q], w, min(polyorder + 1, w - 1), 2, dt, reference)
-    return a, from_q
-
-
-def _acceleration_finding(topic: str, from_q: np.ndarray) -> Finding:
-    which = "every joint" if from_q.all() else f"joints {np.flatnonzero(from_q).tolist()}"
-    return Finding(
-        "align.acceleration_from_position",
-        Severity.INFO,
-        f"{topic}: accelerations of {which} from the positions' second derivative: the logged "
-        "velocities are noisier than their derivative of the positions",
     )
 
 

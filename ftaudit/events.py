@@ -909,6 +909,8 @@ class EventAnalysis:
     passes: int
     static_load: StaticLoad | None = None
     window_cov: WindowCovariance | None = None  # the window sums' covariance the detector used
+    # per layout: (block length n, (ceil(M / n), m) rho), the noise's local scale it divided by
+    scale: dict[str, tuple[int, np.ndarray]] | None = None
 
 
 _T = TypeVar("_T")
@@ -998,11 +1000,15 @@ def _detect_reference(
     quiet: np.ndarray,
     lag: int,
     previous: WindowCovariance,
+    scales: dict[str, tuple[int, np.ndarray]],
 ) -> tuple[list[Detection], dict[str, np.ndarray], dict[str, np.ndarray], WindowCovariance]:
-    """A pass's detection written plainly: normalised innovations from the full filter outputs,
-    their cumulative sums per detector (the fused one on a stacked copy), their window
-    covariance from the samples ``quiet`` (plain lag sums), detect_reference."""
+    """A pass's detection written plainly: normalised innovations from the full filter outputs
+    divided by their local scale, their cumulative sums per detector (the fused one on a
+    stacked copy), their window covariance from the samples ``quiet`` (plain lag sums),
+    detect_reference."""
     w = {name: normalised_innovations(runs[name], lay.valid) for name, lay in layouts.items()}
+    for name, (n, rho) in scales.items():
+        w[name] = w[name] / whitening.expand(rho, n, w[name].shape[0])
     v = {name: lay.valid for name, lay in layouts.items()}
     if "fused" in dof:
         w["fused"] = np.hstack([w["joints"], w["base"]])
@@ -1060,6 +1066,10 @@ def analyse_events(
     for lay in layouts.values():
         quiet_all &= lay.valid
     cov = whitening.white(dof, th.windows)
+    # the noise's local scale along the motion (its acceleration share follows the pose)
+    scales = {
+        name: whitening.local_scale(lay.res, lay.valid, lag, dt) for name, lay in layouts.items()
+    }
     mask = np.zeros(M, dtype=bool)
     passes = 0
     converged = False
@@ -1098,7 +1108,7 @@ def analyse_events(
                 for name, lay in layouts.items()
             }
             found, stat, C, cov = _detect_reference(
-                full, layouts, dof, th, quiet_all & ~mask, lag, cov
+                full, layouts, dof, th, quiet_all & ~mask, lag, cov, scales
             )
             quiet = {name: _FullRun(r) for name, r in full.items()}
             del full
@@ -1108,12 +1118,14 @@ def analyse_events(
                 _track, mask=mask, dt=dt, params=params, cumulative=True, nis=False
             )
             runs = per_layout(track, layouts)
-            C = {name: Cumulative((_cum(runs[name]),), cvs[i]) for i, name in enumerate(layouts)}
+            sums = {name: whitening.rescaled(_cum(runs[name]), *scales[name]) for name in layouts}
+            C = {name: Cumulative((sums[name],), cvs[i]) for i, name in enumerate(layouts)}
             if "fused" in dof:
                 C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
             if _covariance_measurable(quiet_all & ~mask, lag):
-                parts = [_cum(runs[name]) for name in layouts]
+                parts = [sums[name] for name in layouts]
                 cov = innovation_covariance(parts, quiet_all & ~mask, lag, dof, th)
+            del sums
             found, stat = detect(C, th, cov)
             quiet = {name: kalman.OutputWindow(r, ("nu_q", "S_q")) for name, r in runs.items()}
         # a segment mostly inside the span the run had frozen is tested against the bias error
@@ -1159,6 +1171,7 @@ def analyse_events(
             passes=passes,
             static_load=load,
             window_cov=cov,
+            scale=scales,
         ),
         findings + _load_findings(load),
     )

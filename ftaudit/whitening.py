@@ -27,6 +27,7 @@ contact the event mask does not hold yet) is left out. The lag products are made
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -192,3 +193,75 @@ def white(m: dict[str, int], windows: tuple[int, ...]) -> WindowCovariance:
     """The covariance of white unit innovations (every P_n and W_n the identity)."""
     eye = {d: np.broadcast_to(np.eye(k), (len(windows), k, k)).copy() for d, k in m.items()}
     return WindowCovariance(0, tuple(windows), np.zeros((1, 0, 0)), eye, eye, 0, 0)
+
+
+# ------------------------------------------------------------------------------------------
+# the noise's local scale
+
+
+SCALE_BLOCK_S = 0.1  # the local scale is one number per channel per block of this length
+SCALE_SPAN_BLOCKS = 11  # running median over this many blocks (1.1 s)
+RESCALE_CHUNK = 1 << 20  # samples rescaled at a time
+
+
+def local_scale(z: np.ndarray, ok: np.ndarray, lag: int, dt: float) -> tuple[int, np.ndarray]:
+    """The residual noise's scale along the log relative to its median, per channel and block:
+    (block length n, (ceil(M / n), m) rho).
+
+    The acceleration's noise reaches the residual through the inertia of the pose (``M(q)``,
+    the base's share of it), so its part of the variance follows the motion. Its local size:
+    the mean square of the differences ``z_k - z_{k-h}`` over h = lag / 2 samples (the white
+    noise and the acceleration's coloured noise, not the slow motion or a contact's level) per
+    block, a running median over SCALE_SPAN_BLOCKS blocks (a contact's edges touch one or two),
+    over the samples ``ok``; rho = sqrt(local / median). A log shorter than the span: all 1."""
+    M, m = z.shape
+    n = max(1, round(SCALE_BLOCK_S / dt))
+    nb = -(-M // n)
+    h = max(1, lag // 2)
+    if M < SCALE_SPAN_BLOCKS * n or M <= h:
+        return n, np.ones((nb, m))
+    d = np.zeros((M, m))
+    d[h:] = z[h:] - z[:-h]
+    good = ok.copy()
+    good[h:] &= ok[:-h]
+    good[:h] = False
+    good &= np.isfinite(d).all(axis=1)
+    d[~good] = 0.0
+    pad = nb * n - M
+    e = np.concatenate([d**2, np.zeros((pad, m))]).reshape(nb, n, m).sum(axis=1)
+    c = np.concatenate([good, np.zeros(pad, bool)]).reshape(nb, n).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = np.where(c[:, None] >= n / 2, e / np.maximum(c, 1)[:, None], np.nan)
+    half = SCALE_SPAN_BLOCKS // 2
+    padded = np.concatenate([np.full((half, m), np.nan), e, np.full((half, m), np.nan)])
+    win = np.lib.stride_tricks.sliding_window_view(padded, SCALE_SPAN_BLOCKS, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN stretches: rho 1 below
+        run = np.nanmedian(win, axis=-1)
+        med = np.nanmedian(run, axis=0)
+    rho = np.sqrt(run / med)
+    return n, np.where(np.isfinite(rho) & (rho > 0), rho, 1.0)
+
+
+def rescaled(C: np.ndarray, n: int, rho: np.ndarray) -> np.ndarray:
+    """Cumulative sums (M + 1, m) of the innovations divided by their block's local scale rho
+    ((ceil(M / n), m)), from the cumulative sums C of the innovations."""
+    M = C.shape[0] - 1
+    starts = np.arange(0, M, n)
+    ends = np.minimum(starts + n, M)
+    inc = (C[ends] - C[starts]) / rho
+    base = np.zeros((starts.size + 1, C.shape[1]))
+    np.cumsum(inc, axis=0, out=base[1:])
+    out = np.empty_like(C)
+    out[0] = 0.0
+    step = RESCALE_CHUNK - RESCALE_CHUNK % n  # whole blocks at a time: bounded temporaries
+    for k0 in range(1, M + 1, step):
+        k = np.arange(k0, min(k0 + step, M + 1))
+        b = (k - 1) // n  # the block of the last sample that C[k] sums
+        out[k] = base[b] + (C[k] - C[starts[b]]) / rho[b]
+    return out
+
+
+def expand(rho: np.ndarray, n: int, M: int) -> np.ndarray:
+    """The block scales per sample, (M, m)."""
+    return np.repeat(rho, n, axis=0)[:M]
