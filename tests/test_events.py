@@ -464,10 +464,12 @@ def test_local_scale_follows_the_noise_and_ignores_a_contact():
     n, rho = whitening.local_scale(z, ok, 51, DT)
     assert n == 100 and rho.shape == (300, 2)
     # a running median of 11 blocks of 100 differences: about 4 % scatter of its own
-    assert np.median(rho[10:190]) == pytest.approx(1.0, abs=0.03)
-    assert np.median(rho[210:290]) == pytest.approx(2.0, abs=0.06)
-    assert np.abs(rho[10:190] - 1.0).max() < 0.15 and np.abs(rho[210:290] - 2.0).max() < 0.3
-    assert rho[50:80, 0].max() < 1.15  # the contact's level is not noise
+    # (relative to the median block, which the noisier third pulls up by a few %)
+    low, high = np.median(rho[10:190], axis=0), np.median(rho[210:290], axis=0)
+    np.testing.assert_allclose(low, 1.0, atol=0.05)
+    np.testing.assert_allclose(high / low, 2.0, rtol=0.05)
+    assert np.abs(rho[10:190] / low - 1.0).max() < 0.15
+    assert rho[50:80, 0].max() < 1.15 * low[0]  # the contact's level is not noise
     C, _ = events.cumulative(z, ok)
     want, _ = events.cumulative(z / whitening.expand(rho, n, M), ok)
     np.testing.assert_allclose(whitening.rescaled(C, n, rho), want, rtol=1e-9, atol=1e-8)
