@@ -1577,18 +1577,19 @@ def force_detectability(
 ) -> np.ndarray:
     """Smallest constant force (N) in a given direction that a detector sees with p_detect.
 
-    H_dir: (N, m) residual per newton (``H u``); sigma: (m,) white noise; tau_b: (m,) bias time
-    constant (s). A step of force F lasting at least the window leaves in the quiet innovation
-    ``F (H u)_c exp(-t / tau_c)`` (the bias filter absorbs it), whose window mean over n samples
-    is attenuated by ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality
-    is ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
+    H_dir: (N, m) residual per newton (``H u``); sigma: (m,) white noise, or (N, m) per sample
+    (the noise's local scale); tau_b: (m,) bias time constant (s). A step of force F lasting at
+    least the window leaves in the quiet innovation ``F (H u)_c exp(-t / tau_c)`` (the bias
+    filter absorbs it), whose window mean over n samples is attenuated by
+    ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality is ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
     The result is the minimum over the windows not longer than the contact. (N,) N, inf where
     the direction is unseen. With ``whiten`` (W, m, m), the whiteners W_n of the window sums'
     covariance that the detector tests with (:class:`WindowCovariance`), the noncentrality is
     ``n F^2 |W_n (a H u / sigma)|^2`` (correlated innovations; the identity gives the above).
     """
     best = np.full(H_dir.shape[0], np.inf)
-    for n, a, lam0 in window_terms(windows, gamma, tau_b, dt, sigma.size, p_detect, duration_s):
+    m = sigma.shape[-1]
+    for n, a, lam0 in window_terms(windows, gamma, tau_b, dt, m, p_detect, duration_s):
         mu = a * H_dir / sigma
         if whiten is not None:
             mu = mu @ whiten[windows.index(n)].T
