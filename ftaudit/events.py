@@ -1581,7 +1581,8 @@ def force_detectability(
     (the noise's local scale); tau_b: (m,) bias time constant (s). A step of force F lasting at
     least the window leaves in the quiet innovation ``F (H u)_c exp(-t / tau_c)`` (the bias
     filter absorbs it), whose window mean over n samples is attenuated by
-    ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality is ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
+    ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality is
+    ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
     The result is the minimum over the windows not longer than the contact. (N,) N, inf where
     the direction is unseen. With ``whiten`` (W, m, m), the whiteners W_n of the window sums'
     covariance that the detector tests with (:class:`WindowCovariance`), the noncentrality is
