@@ -1001,6 +1001,7 @@ def _detect_reference(
     lag: int,
     previous: WindowCovariance,
     scales: dict[str, tuple[int, np.ndarray]],
+    measure: bool,
 ) -> tuple[list[Detection], dict[str, np.ndarray], dict[str, np.ndarray], WindowCovariance]:
     """A pass's detection written plainly: normalised innovations from the full filter outputs
     divided by their local scale, their cumulative sums per detector (the fused one on a
@@ -1019,12 +1020,23 @@ def _detect_reference(
     for name in dof:
         C[name], _ = cumulative(w[name], v[name])
     cov = previous
-    if _covariance_measurable(quiet, lag):
+    if measure and _covariance_measurable(quiet, lag):
         cov = innovation_covariance([C[name] for name in layouts], quiet, lag, dof, th, True)
     for name in dof:
         d, stat[name] = detect_reference(name, C[name], valid_count(v[name]), th, cov)
         found += d
     return found, stat, C, cov
+
+
+def _without_ends(lay: Layout, half: int) -> Layout:
+    """The layout with its first and last ``half`` samples not valid: there the acceleration's
+    centred fit is evaluated off its centre, an extrapolation with several times its noise."""
+    if half <= 0 or lay.valid.size <= 2 * half:
+        return lay
+    valid = lay.valid.copy()
+    valid[:half] = False
+    valid[-half:] = False
+    return replace(lay, valid=valid)
 
 
 def _cum(run: kalman.FilterTrack) -> np.ndarray:
@@ -1045,22 +1057,25 @@ def analyse_events(
     """Filter both layouts, detect events in passes, and describe each event.
 
     ``lag`` (samples): beyond it the innovations are taken as white (the acceleration
-    estimate's window; default the default window at this rate); each pass tests every window
-    sum with the covariance measured on the pass's contact-free innovations.
+    estimate's window; default the default window at this rate). The innovations are divided
+    by the noise's local scale (``whitening.local_scale``). The first pass tests the window sums
+    as white (an upper bound of the whitened statistic: the window covariance's eigenvalues are
+    at least 1), and every later pass with their covariance measured outside the previous
+    pass's events, so that no contact enters it.
 
     The fast path keeps compact filter runs (``kalman.track_filter``: cumulative sums and
     checkpoints, outputs recomputed where needed), runs the layouts on two threads and the
     detectors in one compiled pass; ``reference=True`` takes every plain path instead (full
     filter outputs, numpy noise estimate, detect_reference, the numpy partition and NIS check),
     for the tests that compare the two."""
-    layouts = res.layouts()
     M = res.t_ns.size
+    if lag is None:
+        lag = max(1, round(AlignmentConfig().accel_window_s / dt))
+    layouts = {name: _without_ends(lay, lag // 2) for name, lay in res.layouts().items()}
     dof = {name: len(lay.channels) for name, lay in layouts.items()}
     if len(layouts) > 1:
         dof["fused"] = sum(dof.values())
     th = thresholds(dof, 1.0 / dt, dcfg.windows_s, dcfg)
-    if lag is None:
-        lag = max(1, round(AlignmentConfig().accel_window_s / dt))
     margin = round(dcfg.margin_s / dt)
     quiet_all = np.ones(M, dtype=bool)
     for lay in layouts.values():
@@ -1108,7 +1123,7 @@ def analyse_events(
                 for name, lay in layouts.items()
             }
             found, stat, C, cov = _detect_reference(
-                full, layouts, dof, th, quiet_all & ~mask, lag, cov, scales
+                full, layouts, dof, th, quiet_all & ~mask, lag, cov, scales, attempt > 1
             )
             quiet = {name: _FullRun(r) for name, r in full.items()}
             del full
@@ -1122,7 +1137,7 @@ def analyse_events(
             C = {name: Cumulative((sums[name],), cvs[i]) for i, name in enumerate(layouts)}
             if "fused" in dof:
                 C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
-            if _covariance_measurable(quiet_all & ~mask, lag):
+            if attempt > 1 and _covariance_measurable(quiet_all & ~mask, lag):
                 parts = [sums[name] for name in layouts]
                 cov = innovation_covariance(parts, quiet_all & ~mask, lag, dof, th)
             del sums

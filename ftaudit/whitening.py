@@ -210,21 +210,22 @@ def local_scale(z: np.ndarray, ok: np.ndarray, lag: int, dt: float) -> tuple[int
 
     The acceleration's noise reaches the residual through the inertia of the pose (``M(q)``,
     the base's share of it), so its part of the variance follows the motion. Its local size:
-    the mean square of the differences ``z_k - z_{k-h}`` over h = lag / 2 samples (the white
-    noise and the acceleration's coloured noise, not the slow motion or a contact's level) per
-    block, a running median over SCALE_SPAN_BLOCKS blocks (a contact's edges touch one or two),
+    the mean square of the second differences ``z_k - 2 z_{k-h} + z_{k-2h}`` over h = lag / 2
+    samples (the white noise and the acceleration's coloured noise, not a contact's level or
+    ramp, nor the slow motion) per block, a running median over SCALE_SPAN_BLOCKS blocks (a contact's edges touch one or two),
     over the samples ``ok``; rho = sqrt(local / median). A log shorter than the span: all 1."""
     M, m = z.shape
     n = max(1, round(SCALE_BLOCK_S / dt))
     nb = -(-M // n)
     h = max(1, lag // 2)
-    if M < SCALE_SPAN_BLOCKS * n or M <= h:
+    if M < SCALE_SPAN_BLOCKS * n or M <= 2 * h:
         return n, np.ones((nb, m))
     d = np.zeros((M, m))
-    d[h:] = z[h:] - z[:-h]
+    d[2 * h :] = (z[2 * h :] - 2 * z[h:-h] + z[: -2 * h]) / np.sqrt(6.0)
     good = ok.copy()
     good[h:] &= ok[:-h]
-    good[:h] = False
+    good[2 * h :] &= ok[: -2 * h]
+    good[: 2 * h] = False
     good &= np.isfinite(d).all(axis=1)
     d[~good] = 0.0
     pad = nb * n - M

@@ -108,14 +108,19 @@ def test_poisson_bound_known_values() -> None:
 
 def test_a_short_noisy_engine_log_has_no_false_alarm(tmp_path: Path) -> None:
     """40 s of panda SINES with noisy logged velocities (1e-3 rad/s): no event in any detector
-    (the budget allows 1/90 of one here; before the window covariance, tens of them)."""
+    (the budget allows 1/90 of one here; with the window sums taken as white, tens of them)."""
     path = engine_log(tmp_path, "panda", motion.Kind.SINES, 5, 40.0, 1e-3)
     counts, a = count_events(path)
     assert counts == {"joints": 0, "base": 0, "fused": 0, "events": 0}
     cov = a.events.window_cov
     assert cov is not None and cov.lag == 51
-    # the acceleration noise is coloured: the shortest windows' covariance is far from white
-    assert np.abs(cov.per_sample["base"][0] - np.eye(6)).max() > 0.5
+    # what the statistic accounts for (measured here: lag-1 autocorrelation 0.88..0.91 of the
+    # base moments, 0.78 between a joint and a base channel): the velocity noise's derivative
+    # is coloured and reaches both layouts
+    g = cov.gamma
+    assert np.min(np.diag(g[1])[10:] / np.diag(g[0])[10:]) > 0.6
+    d = np.sqrt(np.diag(g[0]))
+    assert np.abs(g[0][:7, 7:] / np.outer(d[:7], d[7:])).max() > 0.5
 
 
 @pytest.mark.slow
