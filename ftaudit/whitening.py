@@ -212,8 +212,9 @@ def local_scale(z: np.ndarray, ok: np.ndarray, lag: int, dt: float) -> tuple[int
     the base's share of it), so its part of the variance follows the motion. Its local size:
     the mean square of the second differences ``z_k - 2 z_{k-h} + z_{k-2h}`` over h = lag / 2
     samples (the white noise and the acceleration's coloured noise, not a contact's level or
-    ramp, nor the slow motion) per block, a running median over SCALE_SPAN_BLOCKS blocks (a contact's edges touch one or two),
-    over the samples ``ok``; rho = sqrt(local / median). A log shorter than the span: all 1."""
+    ramp, nor the slow motion) per block, a running median over SCALE_SPAN_BLOCKS blocks (a
+    contact's edges touch one or two), over the samples ``ok``; rho = sqrt(local / median). A
+    log shorter than the span: all 1."""
     M, m = z.shape
     n = max(1, round(SCALE_BLOCK_S / dt))
     nb = -(-M // n)
