@@ -1083,7 +1083,8 @@ def analyse_events(
     cov = whitening.white(dof, th.windows)
     # the noise's local scale along the motion (its acceleration share follows the pose)
     scales = {
-        name: whitening.local_scale(lay.res, lay.valid, lag, dt) for name, lay in layouts.items()
+        name: whitening.local_scale(lay.res, lay.valid, lag, dt, reference)
+        for name, lay in layouts.items()
     }
     mask = np.zeros(M, dtype=bool)
     passes = 0

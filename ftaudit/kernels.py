@@ -1053,3 +1053,45 @@ def channel_runs(x: np.ndarray, keep: np.ndarray, limits: np.ndarray) -> np.ndar
     for c in range(m):
         out[c, 8] = first_at[c]
     return out
+
+
+@njit
+def block_second_differences(
+    z: np.ndarray, ok: np.ndarray, h: int, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per block of n samples: the sum over its samples k of ``((z_k - 2 z_{k-h} + z_{k-2h}) /
+    sqrt(6))^2`` per channel where samples k, k-h and k-2h are ok and finite in every channel,
+    and how many such samples (whitening.local_scale's sums, in one pass)."""
+    M, m = z.shape
+    nb = (M + n - 1) // n
+    e = np.zeros((nb, m))
+    c = np.zeros(nb)
+    d = np.empty(m)
+    s6 = np.sqrt(6.0)
+    for k in range(2 * h, M):
+        if not (ok[k] and ok[k - h] and ok[k - 2 * h]):
+            continue
+        good = True
+        for j in range(m):
+            d[j] = (z[k, j] - 2.0 * z[k - h, j] + z[k - 2 * h, j]) / s6
+            good = good and np.isfinite(d[j])
+        if not good:
+            continue
+        b = k // n
+        c[b] += 1.0
+        for j in range(m):
+            e[b, j] += d[j] * d[j]
+    return e, c
+
+
+@njit
+def rescale_cumulative(C: np.ndarray, n: int, rho: np.ndarray, out: np.ndarray) -> None:
+    """``out[k] = sum_{i < k} w_i / rho[i // n]`` from the cumulative sums C of w (M + 1, m):
+    whitening.rescaled in one pass."""
+    M, m = C.shape[0] - 1, C.shape[1]
+    for j in range(m):
+        out[0, j] = 0.0
+    for k in range(M):
+        b = k // n
+        for j in range(m):
+            out[k + 1, j] = out[k, j] + (C[k + 1, j] - C[k, j]) / rho[b, j]

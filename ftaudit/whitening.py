@@ -33,8 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftaudit import kernels
+
 COV_BLOCK = 8192  # samples per block of the covariance estimate
-COV_SAMPLES = 1 << 20  # at most this many samples enter it (an hour at 1 kHz: 17 minutes)
+COV_SAMPLES = 1 << 18  # at most this many samples enter it (an hour at 1 kHz: 4.4 minutes)
 COV_TRIM_Z = 5.0  # a block this many robust deviations above the median energy is left out
 
 
@@ -78,26 +80,16 @@ def _kept(energy: np.ndarray, count: np.ndarray, size: int) -> np.ndarray:
     return full & (energy <= med + COV_TRIM_Z * max(mad, 1e-3 * med))
 
 
-def _lag_products(
-    x: np.ndarray, o: np.ndarray, lag: int, reference: bool
-) -> tuple[np.ndarray, np.ndarray]:
+def _lag_sums(x: np.ndarray, o: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
     """``sum_t x_t x_{t+j}^T`` (L + 1, m, m) and the count of pairs with both samples ok (L + 1,)
-    of one block (x zero where not ok)."""
+    of one block (x zero where not ok), as plain sums."""
     B, m = x.shape
-    L = min(lag, B - 1)
     r = np.zeros((lag + 1, m, m))
     n = np.zeros(lag + 1)
-    if reference:
-        for j in range(L + 1):
-            r[j] = x[: B - j].T @ x[j:]
-            n[j] = float(o[: B - j] @ o[j:])
-        return r, n
-    nfft = 1 << int(np.ceil(np.log2(B + L + 1)))
-    X = np.fft.rfft(x, nfft, axis=0)
-    Fo = np.fft.rfft(o, nfft)
-    r[: L + 1] = np.fft.irfft(np.einsum("fi,fj->fij", X.conj(), X), nfft, axis=0)[: L + 1]
-    n[: L + 1] = np.fft.irfft(np.abs(Fo) ** 2, nfft)[: L + 1]
-    return r, np.round(n)
+    for j in range(min(lag, B - 1) + 1):
+        r[j] = x[: B - j].T @ x[j:]
+        n[j] = float(o[: B - j] @ o[j:])
+    return r, n
 
 
 def autocovariance(
@@ -105,25 +97,43 @@ def autocovariance(
 ) -> tuple[np.ndarray, int, int]:
     """Gamma(j), j = 0..lag, (lag + 1, m, m) of the stacked innovations whose cumulative sums
     are ``parts`` ((M + 1, m_i) each), over the samples where ``ok`` (M,); with the number of
-    blocks used and left out."""
+    blocks used and left out. The lag products of the blocks kept: their cross-spectra summed
+    and transformed back once (zero-padded past the lag: no wrap-around), or
+    (``reference``) plain sums per block."""
     M = ok.size
     m = sum(p.shape[1] for p in parts)
     starts = _blocks(M)
     size = min(COV_BLOCK, M)
     ends = np.minimum(starts + COV_BLOCK, M) if M >= COV_BLOCK else np.array([M])
-    data = []
-    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
-        data.append((a, b, _block_data(parts, ok, a, b)))
-    count = np.array([float(ok[a:b].sum()) for a, b, _ in data])
-    energy = np.array([float(np.sum(x**2)) for _, _, x in data]) / np.maximum(count * m, 1.0)
+    count = np.array([float(ok[a:b].sum()) for a, b in zip(starts, ends, strict=True)])
+    energy = np.array(
+        [
+            float(np.sum(_block_data(parts, ok, a, b) ** 2))
+            for a, b in zip(starts, ends, strict=True)
+        ]
+    ) / np.maximum(count * m, 1.0)
     keep = _kept(energy, count, size)
+    nfft = 1 << int(np.ceil(np.log2(size + lag + 1)))
     r = np.zeros((lag + 1, m, m))
     n = np.zeros(lag + 1)
-    for (a, b, x), k in zip(data, keep.tolist(), strict=True):
-        if k:
-            rb, nb = _lag_products(x, ok[a:b].astype(np.float64), lag, reference)
+    spec = np.zeros((nfft // 2 + 1, m, m), dtype=np.complex128)
+    pairs = np.zeros(nfft // 2 + 1)
+    for a, b, k in zip(starts.tolist(), ends.tolist(), keep.tolist(), strict=True):
+        if not k:
+            continue
+        x, o = _block_data(parts, ok, a, b), ok[a:b].astype(np.float64)
+        if reference:
+            rb, nb = _lag_sums(x, o, lag)
             r += rb
             n += nb
+            continue
+        X = np.fft.rfft(x, nfft, axis=0)
+        spec += np.einsum("fi,fj->fij", X.conj(), X)
+        pairs += np.abs(np.fft.rfft(o, nfft)) ** 2
+    if not reference:
+        L = min(lag, size - 1)
+        r[: L + 1] = np.fft.irfft(spec, nfft, axis=0)[: L + 1]
+        n[: L + 1] = np.round(np.fft.irfft(pairs, nfft)[: L + 1])
     with np.errstate(invalid="ignore", divide="ignore"):
         gamma = np.where(n[:, None, None] > 0, r / n[:, None, None], 0.0)
     return gamma, int(keep.sum()), int(keep.size - keep.sum())
@@ -204,7 +214,9 @@ SCALE_SPAN_BLOCKS = 11  # running median over this many blocks (1.1 s)
 RESCALE_CHUNK = 1 << 20  # samples rescaled at a time
 
 
-def local_scale(z: np.ndarray, ok: np.ndarray, lag: int, dt: float) -> tuple[int, np.ndarray]:
+def local_scale(
+    z: np.ndarray, ok: np.ndarray, lag: int, dt: float, reference: bool = False
+) -> tuple[int, np.ndarray]:
     """The residual noise's scale along the log relative to its median, per channel and block:
     (block length n, (ceil(M / n), m) rho).
 
@@ -214,24 +226,18 @@ def local_scale(z: np.ndarray, ok: np.ndarray, lag: int, dt: float) -> tuple[int
     samples (the white noise and the acceleration's coloured noise, not a contact's level or
     ramp, nor the slow motion) per block, a running median over SCALE_SPAN_BLOCKS blocks (a
     contact's edges touch one or two), over the samples ``ok``; rho = sqrt(local / median). A
-    log shorter than the span: all 1."""
+    log shorter than the span: all 1. The block sums compiled (``kernels.
+    block_second_differences``); ``reference``: with numpy."""
     M, m = z.shape
     n = max(1, round(SCALE_BLOCK_S / dt))
     nb = -(-M // n)
     h = max(1, lag // 2)
     if M < SCALE_SPAN_BLOCKS * n or M <= 2 * h:
         return n, np.ones((nb, m))
-    d = np.zeros((M, m))
-    d[2 * h :] = (z[2 * h :] - 2 * z[h:-h] + z[: -2 * h]) / np.sqrt(6.0)
-    good = ok.copy()
-    good[h:] &= ok[:-h]
-    good[2 * h :] &= ok[: -2 * h]
-    good[: 2 * h] = False
-    good &= np.isfinite(d).all(axis=1)
-    d[~good] = 0.0
-    pad = nb * n - M
-    e = np.concatenate([d**2, np.zeros((pad, m))]).reshape(nb, n, m).sum(axis=1)
-    c = np.concatenate([good, np.zeros(pad, bool)]).reshape(nb, n).sum(axis=1)
+    if reference:
+        e, c = _block_sums_reference(z, ok, h, n)
+    else:
+        e, c = kernels.block_second_differences(np.ascontiguousarray(z, np.float64), ok, h, n)
     with np.errstate(invalid="ignore", divide="ignore"):
         e = np.where(c[:, None] >= n / 2, e / np.maximum(c, 1)[:, None], np.nan)
     half = SCALE_SPAN_BLOCKS // 2
@@ -245,9 +251,34 @@ def local_scale(z: np.ndarray, ok: np.ndarray, lag: int, dt: float) -> tuple[int
     return n, np.where(np.isfinite(rho) & (rho > 0), rho, 1.0)
 
 
-def rescaled(C: np.ndarray, n: int, rho: np.ndarray) -> np.ndarray:
+def _block_sums_reference(
+    z: np.ndarray, ok: np.ndarray, h: int, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """kernels.block_second_differences with numpy."""
+    M, m = z.shape
+    nb = -(-M // n)
+    d = np.zeros((M, m))
+    d[2 * h :] = (z[2 * h :] - 2 * z[h:-h] + z[: -2 * h]) / np.sqrt(6.0)
+    good = ok.copy()
+    good[h:] &= ok[:-h]
+    good[2 * h :] &= ok[: -2 * h]
+    good[: 2 * h] = False
+    good &= np.isfinite(d).all(axis=1)
+    d[~good] = 0.0
+    pad = nb * n - M
+    e = np.concatenate([d**2, np.zeros((pad, m))]).reshape(nb, n, m).sum(axis=1)
+    c = np.concatenate([good, np.zeros(pad, bool)]).reshape(nb, n).sum(axis=1)
+    return e, c.astype(np.float64)
+
+
+def rescaled(C: np.ndarray, n: int, rho: np.ndarray, reference: bool = False) -> np.ndarray:
     """Cumulative sums (M + 1, m) of the innovations divided by their block's local scale rho
-    ((ceil(M / n), m)), from the cumulative sums C of the innovations."""
+    ((ceil(M / n), m)), from the cumulative sums C of the innovations (compiled,
+    ``kernels.rescale_cumulative``; ``reference``: by blocks with numpy)."""
+    if not reference:
+        out = np.empty_like(C)
+        kernels.rescale_cumulative(C, n, np.ascontiguousarray(rho), out)
+        return out
     M = C.shape[0] - 1
     starts = np.arange(0, M, n)
     ends = np.minimum(starts + n, M)

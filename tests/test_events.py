@@ -453,8 +453,8 @@ def test_the_detectability_uses_the_tested_covariance():
 
 def test_local_scale_follows_the_noise_and_ignores_a_contact():
     """White noise whose std is 2 in the last third of the log: rho 1 then 2, a step of 50
-    sigma (a contact) leaves it at 1; the rescaled sums equal the innovations divided
-    by rho and summed."""
+    sigma (a contact) leaves it at 1; the compiled block sums equal numpy's, and the rescaled
+    sums (compiled and numpy) equal the innovations divided by rho and summed."""
     rng = np.random.default_rng(2)
     M = 30_000
     z = rng.standard_normal((M, 2))
@@ -470,6 +470,10 @@ def test_local_scale_follows_the_noise_and_ignores_a_contact():
     np.testing.assert_allclose(high / low, 2.0, rtol=0.05)
     assert np.abs(rho[10:190] / low - 1.0).max() < 0.15
     assert rho[50:80, 0].max() < 1.15 * low[0]  # the contact's level is not noise
+    ref_n, ref = whitening.local_scale(z, ok, 51, DT, reference=True)
+    assert ref_n == n
+    np.testing.assert_allclose(rho, ref, rtol=1e-12)
     C, _ = events.cumulative(z, ok)
     want, _ = events.cumulative(z / whitening.expand(rho, n, M), ok)
     np.testing.assert_allclose(whitening.rescaled(C, n, rho), want, rtol=1e-9, atol=1e-8)
+    np.testing.assert_allclose(whitening.rescaled(C, n, rho, reference=True), want, atol=1e-8)
