@@ -368,7 +368,8 @@ def _ma_innovations(rng: np.random.Generator, M: int, theta: float) -> np.ndarra
 def test_window_covariance_known_answer():
     """An MA(1) common part: Gamma(0) = 0.64 (1 + theta^2) + 1 on the diagonal and 0.64 (1 +
     theta^2) off it, Gamma(1) = 0.64 theta everywhere; P_n = Gamma(0) + 2 (n - 1) / n Gamma(1),
-    estimated within 3 % from 400 k samples, the FFT path equal to the plain lag sums."""
+    estimated within 0.03 from 262 k of the 400 k samples (COV_SAMPLES), the FFT path equal to
+    the plain lag sums."""
     rng = np.random.default_rng(5)
     theta, M = 0.9, 400_000
     w = _ma_innovations(rng, M, theta)
@@ -378,7 +379,7 @@ def test_window_covariance_known_answer():
     gamma, blocks, dropped = whitening.autocovariance(parts, ok, 5)
     ref, _, _ = whitening.autocovariance(parts, ok, 5, reference=True)
     np.testing.assert_allclose(gamma, ref, rtol=1e-9, atol=1e-12)
-    assert blocks == M // whitening.COV_BLOCK and dropped == 0
+    assert blocks == min(M, whitening.COV_SAMPLES) // whitening.COV_BLOCK and dropped == 0
     g0 = np.full((5, 5), 0.64 * (1 + theta**2)) + np.eye(5)
     g1 = np.full((5, 5), 0.64 * theta)
     np.testing.assert_allclose(gamma[0], g0, atol=0.03)
