@@ -1134,7 +1134,11 @@ def analyse_events(
                 _track, mask=mask, dt=dt, params=params, cumulative=True, nis=False
             )
             runs = per_layout(track, layouts)
-            sums = {name: whitening.rescaled(_cum(runs[name]), *scales[name]) for name in layouts}
+            # the pass's sums are its own: divided by the local scale where they are
+            sums = {
+                name: whitening.rescaled(_cum(runs[name]), *scales[name], in_place=True)
+                for name in layouts
+            }
             C = {name: Cumulative((sums[name],), cvs[i]) for i, name in enumerate(layouts)}
             if "fused" in dof:
                 C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])

@@ -1087,11 +1087,15 @@ def block_second_differences(
 @njit
 def rescale_cumulative(C: np.ndarray, n: int, rho: np.ndarray, out: np.ndarray) -> None:
     """``out[k] = sum_{i < k} w_i / rho[i // n]`` from the cumulative sums C of w (M + 1, m):
-    whitening.rescaled in one pass."""
+    whitening.rescaled in one pass (``out`` may be C itself)."""
     M, m = C.shape[0] - 1, C.shape[1]
+    last = np.empty(m)
     for j in range(m):
+        last[j] = C[0, j]
         out[0, j] = 0.0
     for k in range(M):
         b = k // n
         for j in range(m):
-            out[k + 1, j] = out[k, j] + (C[k + 1, j] - C[k, j]) / rho[b, j]
+            x = C[k + 1, j]
+            out[k + 1, j] = out[k, j] + (x - last[j]) / rho[b, j]
+            last[j] = x

@@ -271,12 +271,15 @@ def _block_sums_reference(
     return e, c.astype(np.float64)
 
 
-def rescaled(C: np.ndarray, n: int, rho: np.ndarray, reference: bool = False) -> np.ndarray:
+def rescaled(
+    C: np.ndarray, n: int, rho: np.ndarray, reference: bool = False, in_place: bool = False
+) -> np.ndarray:
     """Cumulative sums (M + 1, m) of the innovations divided by their block's local scale rho
     ((ceil(M / n), m)), from the cumulative sums C of the innovations (compiled,
-    ``kernels.rescale_cumulative``; ``reference``: by blocks with numpy)."""
+    ``kernels.rescale_cumulative``, into C itself with ``in_place``: an hour's sums of a layout
+    are 0.2 GB; ``reference``: by blocks with numpy)."""
     if not reference:
-        out = np.empty_like(C)
+        out = C if in_place else np.empty_like(C)
         kernels.rescale_cumulative(C, n, np.ascontiguousarray(rho), out)
         return out
     M = C.shape[0] - 1

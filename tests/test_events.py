@@ -478,3 +478,5 @@ def test_local_scale_follows_the_noise_and_ignores_a_contact():
     want, _ = events.cumulative(z / whitening.expand(rho, n, M), ok)
     np.testing.assert_allclose(whitening.rescaled(C, n, rho), want, rtol=1e-9, atol=1e-8)
     np.testing.assert_allclose(whitening.rescaled(C, n, rho, reference=True), want, atol=1e-8)
+    whitening.rescaled(C, n, rho, in_place=True)
+    np.testing.assert_allclose(C, want, rtol=1e-9, atol=1e-8)
