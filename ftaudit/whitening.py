@@ -23,6 +23,11 @@ COV_SAMPLES samples in all), from the samples outside events only; a block whose
 innovation is an outlier among the blocks (COV_TRIM_Z robust deviations above their median: a
 contact the event mask does not hold yet) is left out. The lag products are made by FFT;
 ``reference=True`` makes them as plain sums.
+
+The acceleration noise's share of the residual also follows the pose (it reaches the residual
+through the inertia), so before either the innovations are divided by the noise's local scale
+along the log (:func:`local_scale`: robust, from second differences, so that a contact's level
+or ramp does not count as noise).
 """
 
 from __future__ import annotations
