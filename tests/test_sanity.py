@@ -180,7 +180,14 @@ def test_dead_base_sensor_gets_no_verdict(dead_base: dict[str, object]) -> None:
     assert v["base"]["status"] == "not_assessable"
     ids = [r["id"] for r in v["base"]["reasons"]]
     assert ids[0] == "sensors.base.constant"  # and the model cannot explain a dead sensor
-    assert set(ids) <= {"sensors.base.constant", "model_fit.base.unexplained"}
+    # what else a dead sensor makes true: its residual is the whole prediction (unexplained, an
+    # inconsistent filter, no contact-free stretch)
+    assert set(ids) <= {
+        "sensors.base.constant",
+        "model_fit.base.unexplained",
+        "verdicts.base.filter_inconsistent",
+        "verdicts.base.too_short",
+    }
     assert v["base"]["next"]
     assert v["joints"] == {"status": "assessed", "reasons": [], "next": None}
     det = dead_base["detectability"]
