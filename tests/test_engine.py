@@ -17,14 +17,7 @@ import pytest
 from ftaudit import dynamics, ingest, model
 from tests.engine import motion, record
 
-NOISE_FREE = dict(
-    joint_noise=record.Noise(),
-    force_noise=record.Noise(),
-    moment_noise=record.Noise(),
-    q_quantum=0.0,
-    v_noise=0.0,
-    latency_s=0.0,
-)
+NOISE_FREE = record.NOISE_FREE
 
 
 @pytest.mark.parametrize("robot", ["panda", "lwa4d", "ur5"])

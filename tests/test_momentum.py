@@ -11,14 +11,7 @@ from ftaudit import dynamics, extents, model, momentum
 from tests.engine import record
 
 ROBOTS = ("panda", "lwa4d", "ur5")
-NOISE_FREE = dict(
-    joint_noise=record.Noise(),
-    force_noise=record.Noise(),
-    moment_noise=record.Noise(),
-    q_quantum=0.0,
-    v_noise=0.0,
-    latency_s=0.0,
-)
+NOISE_FREE = record.NOISE_FREE
 
 
 def _robot(name: str) -> model.RobotModel:

@@ -19,6 +19,7 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -47,6 +48,14 @@ class Noise:
 JOINT_NOISE = Noise(white=0.05, bias=0.2, drift=0.002, quantum=0.001)  # N m
 FORCE_NOISE = Noise(white=0.35, bias=2.0, drift=0.01, quantum=0.01)  # N
 MOMENT_NOISE = Noise(white=0.02, bias=0.2, drift=0.001, quantum=0.001)  # N m
+NOISE_FREE: dict[str, Any] = dict(  # Scenario fields for a run without sensor noise or latency
+    joint_noise=Noise(),
+    force_noise=Noise(),
+    moment_noise=Noise(),
+    q_quantum=0.0,
+    v_noise=0.0,
+    latency_s=0.0,
+)
 
 
 @dataclass(frozen=True)
