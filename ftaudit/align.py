@@ -6,7 +6,7 @@ a grid sample is *valid* only when every stream it draws from has real samples a
 longer than ``gap_factor`` nominal periods, no NaN). Invalid samples stay in the arrays (masked),
 so nothing is dropped without being counted.
 
-Accelerations (DOMAIN.md section 4) are estimated with a centred Savitzky-Golay derivative: a
+Accelerations are estimated with a centred Savitzky-Golay derivative: a
 least-squares polynomial of order p over a window of w samples, differentiated at its centre.
 A causal filter of the same window would lag by (w-1)/2 samples; evaluating the fit at the
 window's centre (offline, zero phase) compensates that lag exactly, so the estimate has no delay

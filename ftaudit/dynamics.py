@@ -1,4 +1,4 @@
-"""Expected joint torques and base F/T wrench from the inverse dynamic model (DOMAIN.md §2, §3).
+"""Expected joint torques and base F/T wrench from the inverse dynamic model.
 
 Sign conventions (say them in every report):
 

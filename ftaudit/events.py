@@ -1,5 +1,5 @@
 """Collision events: noise from the log, detection on the filter's innovations, event attributes,
-and the filter's consistency (DOMAIN.md sections 5-7).
+and the filter's consistency.
 
 Noise (per channel, from the residual itself; the cell file may override it):
 
@@ -930,7 +930,7 @@ def static_load(
 
     A bias does not change with the pose; the residual of a persistent EE wrench F does
     (``A = -J_ee^T`` for the joint torques, the transport into the sensor frame for the base),
-    so pose changes make both observable (DOMAIN.md section 6), and only they. Trimmed weighted
+    so pose changes make both observable, and only they. Trimmed weighted
     least squares (:func:`_trimmed_fit`) on at most STATIC_LOAD_SAMPLES evenly spaced samples;
     the covariance is widened by the lag-1 autocorrelation rho of the post-fit residual
     (``n / n_eff = (1 + rho) / (1 - rho)``), since drift and model error make neighbouring
@@ -1324,7 +1324,7 @@ def _block_nis_reference(run: kalman.FilterRun, ok: np.ndarray, n: int) -> np.nd
 def _consistency(
     f: LayoutFilter, mask: np.ndarray, th: Thresholds, dt: float, reference: bool = False
 ) -> Consistency:
-    """NIS on contact-free data against its chi-square bounds (DOMAIN.md section 6).
+    """NIS on contact-free data against its chi-square bounds.
 
     The normalised innovations ``nu / sqrt(S)`` are summed over blocks of NOISE_BLOCK_S (10 ms)
     and divided by sqrt(block length): for a consistent filter each block's NIS,
@@ -1586,7 +1586,7 @@ def _seconds(samples: float | None, t_ns: np.ndarray) -> float | None:
 
 
 # ------------------------------------------------------------------------------------------
-# the smallest force a detector sees (DOMAIN.md section 7)
+# the smallest force a detector sees
 
 
 @functools.lru_cache(maxsize=256)

@@ -1,4 +1,4 @@
-"""Identification from the residuals (issue 8; DOMAIN.md sections 2-4): an EE payload (payload
+"""Identification from the residuals: an EE payload (payload
 mode, this docstring) or every link's inertial parameters (full mode, the section "Full mode"
 below: base parameters, excitation, physical consistency, cross-validation).
 

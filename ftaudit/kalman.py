@@ -1,4 +1,4 @@
-"""Residual Kalman filter: external effect, sensor bias and bias drift per channel (DOMAIN.md §6).
+"""Residual Kalman filter: external effect, sensor bias and bias drift per channel.
 
 Every channel ``c`` of the residual (eq. 7/8, channel unit ``u``: N, N m or Nm) is filtered on its
 own with the state ``x = [e, b, d]``: ``e`` the external effect (contact) [u], ``b`` the sensor

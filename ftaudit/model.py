@@ -2,7 +2,7 @@
 
 The model is a fixed-base ``pinocchio.Model``; pinocchio lives only here and in ``dynamics``.
 Frames: ``F_0`` is the model's root (the URDF root link, or DH frame 0); ``F_b`` is the base F/T
-sensor frame, and ``sensor_pose`` = ``T_0^b`` is the pose of ``F_0`` in ``F_b`` (DOMAIN.md §2).
+sensor frame, and ``sensor_pose`` = ``T_0^b`` is the pose of ``F_0`` in ``F_b``.
 
 Built-in robots (URDFs of example-robot-data, and the packaged LWA 4D):
 

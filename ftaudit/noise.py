@@ -1,4 +1,4 @@
-"""Sensor-noise study (DOMAIN.md section 5): static segments, Allan deviation, PSD, noise terms,
+"""Sensor-noise study: static segments, Allan deviation, PSD, noise terms,
 quantisation and saturation, and the residual noise during motion split into sensor noise and
 model/acceleration error.
 

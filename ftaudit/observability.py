@@ -1,4 +1,4 @@
-"""Observability and detectability along the trajectory (DOMAIN.md sections 7 and 8).
+"""Observability and detectability along the trajectory.
 
 Joint side: a force f at a point p on link k reaches the joint torque sensors as
 ``tau = -J_v(p)^T f`` (J_v the point's linear Jacobian, joints 1..k). Its singular values

@@ -1,7 +1,7 @@
 """Residuals of eq. (7)/(8) and the model-fit statistics.
 
 ``dtau = tau_meas - tau_comp`` (7) and ``dW = W_meas - W_comp`` (8), with ``*_comp`` from the model
-at zero external wrench. With ftaudit's sign conventions (DOMAIN.md section 2) an external wrench F
+at zero external wrench. With ftaudit's sign conventions an external wrench F
 on the robot gives ``dtau = -J^T F`` and ``dW_base = +[f; mu + O_e x f]`` in the sensor frame.
 """
 
