@@ -44,14 +44,17 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from ftaudit import dynamics, extents, kalman, kernels, model
-from ftaudit.config import DetectionConfig, FilterConfig, LayoutNoiseConfig
+from ftaudit import dynamics, extents, kalman, kernels, model, whitening
+from ftaudit.config import AlignmentConfig, DetectionConfig, FilterConfig, LayoutNoiseConfig
 from ftaudit.numerics import brentq, chi2_isf, chi2_ppf, chi2_sf, ncx2_sf
 from ftaudit.records import Finding, Severity
 from ftaudit.residuals import Layout, Residuals
+from ftaudit.whitening import WindowCovariance
 
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
+COV_MIN_LAGS = 100  # contact-free samples, in lags, that the window covariance needs
+LONG_RUN_LAGS = 4  # blocks of this many correlation lengths give the noise's long-run variance
 ALLAN_GROUP = 4  # channels whose Allan increments are made in one read of the residuals
 DETECT_SPLIT = 100_000  # samples from which detection runs in two halves on two threads
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
@@ -168,10 +171,16 @@ def _allan_variances(
 
 
 def estimate_noise(
-    z: np.ndarray, valid: np.ndarray, dt: float, reference: bool = False
+    z: np.ndarray, valid: np.ndarray, dt: float, reference: bool = False, lag: int = 0
 ) -> tuple[np.ndarray, np.ndarray]:
     """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel
-    (``reference``: the sums and medians with numpy)."""
+    (``reference``: the sums and medians with numpy).
+
+    ``lag`` (samples): the noise is correlated over this many samples (the acceleration
+    estimate's window); the white part that the random walk's Allan variance is corrected by is
+    then the long-run variance of blocks of ``LONG_RUN_LAGS * lag`` samples, past the
+    correlation (a derivative's noise has less variance at long blocks than at 10 ms, and
+    subtracting the 10 ms figure would hide the drift)."""
     M, m = z.shape
     if not reference:
         z = np.ascontiguousarray(z, dtype=np.float64)
@@ -186,16 +195,19 @@ def estimate_noise(
     if count < 8:
         n0 = 1  # too short for 10 ms blocks: sample to sample
     blocks = [round(block_s / dt) for block_s in BLOCKS_S]
-    avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, *blocks])), reference)
+    n_lr = max(n0, LONG_RUN_LAGS * lag)
+    avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, n_lr, *blocks])), reference)
     avar0 = avar[n0]
     sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
     sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
+    avar_lr = avar[n_lr]
+    white = sigma**2 if avar_lr is None else np.fmin(sigma**2, n_lr * avar_lr)
     q_b = (1e-3 * sigma) ** 2
     for block_s, n in zip(BLOCKS_S, blocks, strict=True):
         a = avar[n]
-        if a is None or n < 2:
+        if a is None or n < 2 or n <= n_lr:
             continue
-        est = 3 * (a - sigma**2 / n) / block_s
+        est = 3 * (a - white / n) / block_s
         q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
     return sigma, np.sqrt(q_b)
 
@@ -219,9 +231,11 @@ def noise_model(
     given: LayoutNoiseConfig,
     fcfg: FilterConfig,
     reference: bool = False,
+    lag: int = 0,
 ) -> Noise:
-    """The layout's noise: estimated from the log, each part overridable by the cell file."""
-    sigma, bias_rw = estimate_noise(z, valid, dt, reference)
+    """The layout's noise: estimated from the log, each part overridable by the cell file
+    (``lag``: see :func:`estimate_noise`)."""
+    sigma, bias_rw = estimate_noise(z, valid, dt, reference, lag)
     sigma = _override(sigma, given.noise_std, "noise_std")
     bias_rw = _override(bias_rw, given.bias_rw, "bias_rw")
     drift_rw = _override(bias_rw / fcfg.drift_time_s, given.drift_rw, "drift_rw")
@@ -321,11 +335,14 @@ class Cumulative:
         return np.concatenate([p[idx] for p in self.parts], axis=-1)
 
 
-def window_statistic(C: np.ndarray, cv: np.ndarray, n: int) -> np.ndarray:
+def window_statistic(
+    C: np.ndarray, cv: np.ndarray, n: int, whiten: np.ndarray | None = None
+) -> np.ndarray:
     """GLR of a mean shift over the window of n samples ending at each k: chi-square(m) under H0.
 
-    ``T(k) = sum_c (sum_window w_c)^2 / n_valid`` from the cumulative sums; 0 where fewer than
-    half the window is valid.
+    ``T(k) = |W S(k)|^2 / n_valid``, S the window sum of the normalised innovations (from the
+    cumulative sums) and W the window's whitener (:class:`WindowCovariance`; the identity for
+    white innovations); 0 where fewer than half the window is valid.
     """
     M = C.shape[0] - 1
     s = np.empty((M, C.shape[1]))
@@ -336,6 +353,8 @@ def window_statistic(C: np.ndarray, cv: np.ndarray, n: int) -> np.ndarray:
     if M >= n:
         np.subtract(C[n:], C[:-n], out=s[n - 1 :])
         np.subtract(cv[n:], cv[:-n], out=cnt[n - 1 :])
+    if whiten is not None:
+        s = s @ whiten.T
     with np.errstate(invalid="ignore", divide="ignore"):
         T = np.einsum("ij,ij->i", s, s) / cnt
     return np.where(cnt >= max(1, n // 2), T, 0.0)
@@ -381,8 +400,27 @@ class Detection:
     window: int
 
 
+def _group_whiteners(
+    cov: WindowCovariance | None, names: list[str], use: np.ndarray, ma: int, mb: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's whiteners: of both groups stacked (the detector that uses both, else the
+    one that uses group a) and of group b alone; none without a covariance."""
+    if cov is None:
+        return kernels.NO_WHITENING, kernels.NO_WHITENING
+    W = len(cov.windows)
+    both = [n for n, u in zip(names, use, strict=True) if u[0] and u[1]]
+    only_a = [n for n, u in zip(names, use, strict=True) if u[0] and not u[1]]
+    only_b = [n for n, u in zip(names, use, strict=True) if u[1] and not u[0]]
+    lead = both or only_a
+    Wab = cov.whiten[lead[0]] if lead else np.zeros((W, ma + mb, ma + mb))
+    Wb = cov.whiten[only_b[0]] if only_b else np.zeros((W, mb, mb))
+    if both and only_a:
+        assert np.array_equal(cov.whiten[only_a[0]], Wab[:, :ma, :ma])
+    return np.ascontiguousarray(Wab), np.ascontiguousarray(Wb)
+
+
 def detect(
-    C: dict[str, Cumulative], th: Thresholds
+    C: dict[str, Cumulative], th: Thresholds, cov: WindowCovariance | None = None
 ) -> tuple[list[Detection], dict[str, np.ndarray]]:
     """Events seen by each detector (from its cumulative sums), and its largest statistic over
     windows per sample (relative to the alarm level).
@@ -392,6 +430,7 @@ def detect(
     of the windows each took longer together than one with all of them): the detectors share
     their layouts' sums (the fused detector adds the joint and base terms), and the statistic
     is never stored, only its maximum and the runs above the release level that hold an alarm.
+    With ``cov``, every window sum is tested with its own covariance (its whiteners).
     :func:`detect_reference` is the plain numpy form of one detector.
     """
     names = list(C)
@@ -420,6 +459,7 @@ def detect(
     on = np.array([th.on[n] for n in names], dtype=float)
     off = np.array([th.off[n] for n in names], dtype=float)
     windows = np.array(th.windows, dtype=np.int64)
+    Wab, Wb = _group_whiteners(cov, names, use, Ca.shape[1], Cb.shape[1])
 
     t_max = np.empty((len(names), M))
 
@@ -427,8 +467,8 @@ def detect(
         cap = 4096
         while True:
             alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
-            count = kernels.window_alarms(
-                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, k0, k1
+            count = kernels.whitened_window_alarms(
+                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, k0, k1, Wab, Wb
             )
             if count <= cap:
                 return alarms[:count], peaks[:count]
@@ -453,7 +493,7 @@ def detect(
 
 
 def detect_reference(
-    name: str, C: np.ndarray, cv: np.ndarray, th: Thresholds
+    name: str, C: np.ndarray, cv: np.ndarray, th: Thresholds, cov: WindowCovariance | None = None
 ) -> tuple[list[Detection], np.ndarray]:
     """:func:`detect` written plainly: the window statistic of every sample, then each run above
     the release level in a Python loop."""
@@ -461,7 +501,7 @@ def detect_reference(
     found: list[Detection] = []
     t_max = np.zeros(M)
     for i, n in enumerate(th.windows):
-        T = window_statistic(C, cv, n)
+        T = window_statistic(C, cv, n, None if cov is None else cov.whiten[name][i])
         np.maximum(t_max, T / th.on[name][i], out=t_max)
         on = T > th.on[name][i]
         if not on.any():
@@ -1044,6 +1084,9 @@ class EventAnalysis:
     consistency: dict[str, Consistency]
     passes: int
     static_load: StaticLoad | None = None
+    window_cov: WindowCovariance | None = None  # the window sums' covariance the detector used
+    # per layout: (block length n, (ceil(M / n), m) rho), the noise's local scale it divided by
+    scale: dict[str, tuple[int, np.ndarray]] | None = None
 
 
 _T = TypeVar("_T")
@@ -1066,10 +1109,11 @@ def _layout_pass(
     dt: float,
     fcfg: FilterConfig,
     reference: bool,
+    lag: int = 0,
 ) -> tuple[Noise, kalman.FilterParams]:
     """One detection pass's first work on one layout: its noise and filter parameters from the
     samples outside ``mask``."""
-    noise = noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference)
+    noise = noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference, lag)
     return noise, filter_params(lay.res, lay.valid & ~mask, dt, noise, fcfg)
 
 
@@ -1090,15 +1134,58 @@ def _track(
     )
 
 
+def detector_channels(dof: dict[str, int]) -> dict[str, slice]:
+    """Each detector's channels among the layouts' stacked innovations (the layouts in order;
+    the fused detector all of them)."""
+    out: dict[str, slice] = {}
+    col = 0
+    for name, m in dof.items():
+        out[name] = slice(0, col) if name == "fused" else slice(col, col + m)
+        col += 0 if name == "fused" else m
+    return out
+
+
+def _covariance_measurable(quiet: np.ndarray, lag: int) -> bool:
+    """Enough contact-free samples for the window covariance (COV_MIN_LAGS lags' worth and
+    half of the log); else a pass keeps the previous pass's (the first: white)."""
+    n = int(np.count_nonzero(quiet))
+    return n >= COV_MIN_LAGS * max(lag, 1) and n >= quiet.size / 2
+
+
+def innovation_covariance(
+    parts: list[np.ndarray],
+    ok: np.ndarray,
+    lag: int,
+    dof: dict[str, int],
+    th: Thresholds,
+    reference: bool = False,
+) -> WindowCovariance:
+    """The covariance of every detector's window sums (``ftaudit.whitening``) from the layouts'
+    cumulative sums of normalised quiet innovations ``parts``, over the samples ``ok``."""
+    gamma, blocks, dropped = whitening.autocovariance(parts, ok, lag, reference)
+    return whitening.window_covariances(
+        gamma, lag, th.windows, detector_channels(dof), blocks, dropped
+    )
+
+
 def _detect_reference(
     runs: dict[str, kalman.FilterRun],
     layouts: dict[str, Layout],
     dof: dict[str, int],
     th: Thresholds,
-) -> tuple[list[Detection], dict[str, np.ndarray], dict[str, np.ndarray]]:
-    """A pass's detection written plainly: normalised innovations from the full filter outputs,
-    their cumulative sums per detector (the fused one on a stacked copy), detect_reference."""
+    quiet: np.ndarray,
+    lag: int,
+    previous: WindowCovariance,
+    scales: dict[str, tuple[int, np.ndarray]],
+    measure: bool,
+) -> tuple[list[Detection], dict[str, np.ndarray], dict[str, np.ndarray], WindowCovariance]:
+    """A pass's detection written plainly: normalised innovations from the full filter outputs
+    divided by their local scale, their cumulative sums per detector (the fused one on a
+    stacked copy), their window covariance from the samples ``quiet`` (plain lag sums),
+    detect_reference."""
     w = {name: normalised_innovations(runs[name], lay.valid) for name, lay in layouts.items()}
+    for name, (n, rho) in scales.items():
+        w[name] = w[name] / whitening.expand(rho, n, w[name].shape[0])
     v = {name: lay.valid for name, lay in layouts.items()}
     if "fused" in dof:
         w["fused"] = np.hstack([w["joints"], w["base"]])
@@ -1107,10 +1194,25 @@ def _detect_reference(
     stat: dict[str, np.ndarray] = {}
     C: dict[str, np.ndarray] = {}
     for name in dof:
-        C[name], cv = cumulative(w[name], v[name])
-        d, stat[name] = detect_reference(name, C[name], cv, th)
+        C[name], _ = cumulative(w[name], v[name])
+    cov = previous
+    if measure and _covariance_measurable(quiet, lag):
+        cov = innovation_covariance([C[name] for name in layouts], quiet, lag, dof, th, True)
+    for name in dof:
+        d, stat[name] = detect_reference(name, C[name], valid_count(v[name]), th, cov)
         found += d
-    return found, stat, C
+    return found, stat, C, cov
+
+
+def _without_ends(lay: Layout, half: int) -> Layout:
+    """The layout with its first and last ``half`` samples not valid: there the acceleration's
+    centred fit is evaluated off its centre, an extrapolation with several times its noise."""
+    if half <= 0 or lay.valid.size <= 2 * half:
+        return lay
+    valid = lay.valid.copy()
+    valid[:half] = False
+    valid[-half:] = False
+    return replace(lay, valid=valid)
 
 
 def _cum(run: kalman.FilterTrack) -> np.ndarray:
@@ -1127,22 +1229,41 @@ def analyse_events(
     dcfg: DetectionConfig,
     reference: bool = False,
     integrated: Integrated | None = None,
+    lag: int | None = None,
 ) -> tuple[EventAnalysis, list[Finding]]:
     """Filter both layouts, detect events in passes, time them (on the momentum residual
     ``integrated`` when given: :func:`finalise_extents`) and describe each event.
+
+    ``lag`` (samples): beyond it the innovations are taken as white (the acceleration
+    estimate's window; default the default window at this rate). The innovations are divided
+    by the noise's local scale (``whitening.local_scale``). The first pass tests the window sums
+    as white (an upper bound of the whitened statistic: the window covariance's eigenvalues are
+    at least 1), and every later pass with their covariance measured outside the previous
+    pass's events, so that no contact enters it.
 
     The fast path keeps compact filter runs (``kalman.track_filter``: cumulative sums and
     checkpoints, outputs recomputed where needed), runs the layouts on two threads and the
     detectors in one compiled pass; ``reference=True`` takes every plain path instead (full
     filter outputs, numpy noise estimate, detect_reference, the numpy partition and NIS check),
     for the tests that compare the two."""
-    layouts = res.layouts()
     M = res.t_ns.size
+    if lag is None:
+        lag = max(1, round(AlignmentConfig().accel_window_s / dt))
+    layouts = {name: _without_ends(lay, lag // 2) for name, lay in res.layouts().items()}
     dof = {name: len(lay.channels) for name, lay in layouts.items()}
     if len(layouts) > 1:
         dof["fused"] = sum(dof.values())
     th = thresholds(dof, 1.0 / dt, dcfg.windows_s, dcfg)
     margin = round(dcfg.margin_s / dt)
+    quiet_all = np.ones(M, dtype=bool)
+    for lay in layouts.values():
+        quiet_all &= lay.valid
+    cov = whitening.white(dof, th.windows)
+    # the noise's local scale along the motion (its acceleration share follows the pose)
+    scales = {
+        name: whitening.local_scale(lay.res, lay.valid, lag, dt, reference)
+        for name, lay in layouts.items()
+    }
     mask = np.zeros(M, dtype=bool)
     passes = 0
     converged = False
@@ -1166,7 +1287,9 @@ def analyse_events(
         stat: dict[str, np.ndarray] = {}
         # noise from the contact-free samples found so far (all samples in the first pass);
         # the layouts are independent: one thread each (the compiled kernels release the GIL)
-        job = functools.partial(_layout_pass, mask=mask, dt=dt, fcfg=fcfg, reference=reference)
+        job = functools.partial(
+            _layout_pass, mask=mask, dt=dt, fcfg=fcfg, reference=reference, lag=lag
+        )
         done = per_layout(job, layouts)
         noise = {name: x[0] for name, x in done.items()}
         params = {name: x[1] for name, x in done.items()}
@@ -1178,7 +1301,9 @@ def analyse_events(
                 name: kalman.run_filter(lay.res, mask, lay.valid, dt, params[name])
                 for name, lay in layouts.items()
             }
-            found, stat, C = _detect_reference(full, layouts, dof, th)
+            found, stat, C, cov = _detect_reference(
+                full, layouts, dof, th, quiet_all & ~mask, lag, cov, scales, attempt > 1
+            )
             quiet = {name: _FullRun(r) for name, r in full.items()}
             del full
         else:
@@ -1187,10 +1312,19 @@ def analyse_events(
                 _track, mask=mask, dt=dt, params=params, cumulative=True, nis=False
             )
             runs = per_layout(track, layouts)
-            C = {name: Cumulative((_cum(runs[name]),), cvs[i]) for i, name in enumerate(layouts)}
+            # the pass's sums are its own: divided by the local scale where they are
+            sums = {
+                name: whitening.rescaled(_cum(runs[name]), *scales[name], in_place=True)
+                for name in layouts
+            }
+            C = {name: Cumulative((sums[name],), cvs[i]) for i, name in enumerate(layouts)}
             if "fused" in dof:
                 C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
-            found, stat = detect(C, th)
+            if attempt > 1 and _covariance_measurable(quiet_all & ~mask, lag):
+                parts = [sums[name] for name in layouts]
+                cov = innovation_covariance(parts, quiet_all & ~mask, lag, dof, th)
+            del sums
+            found, stat = detect(C, th, cov)
             quiet = {name: kalman.OutputWindow(r, ("nu_q", "S_q")) for name, r in runs.items()}
         # a segment mostly inside the span the run had frozen is tested against the bias error
         # its samples share (a stretch masked only because the previous pass's bias absorbed
@@ -1235,6 +1369,8 @@ def analyse_events(
             consistency=consistency,
             passes=passes,
             static_load=load,
+            window_cov=cov,
+            scale=scales,
         ),
         findings + _load_findings(load),
     )
@@ -1646,20 +1782,28 @@ def force_detectability(
     gamma: np.ndarray,
     p_detect: float,
     duration_s: float,
+    whiten: np.ndarray | None = None,
 ) -> np.ndarray:
     """Smallest constant force (N) in a given direction that a detector sees with p_detect.
 
-    H_dir: (N, m) residual per newton (``H u``); sigma: (m,) white noise; tau_b: (m,) bias time
-    constant (s). A step of force F lasting at least the window leaves in the quiet innovation
-    ``F (H u)_c exp(-t / tau_c)`` (the bias filter absorbs it), whose window mean over n samples
-    is attenuated by ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality
-    is ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
+    H_dir: (N, m) residual per newton (``H u``); sigma: (m,) white noise, or (N, m) per sample
+    (the noise's local scale); tau_b: (m,) bias time constant (s). A step of force F lasting at
+    least the window leaves in the quiet innovation ``F (H u)_c exp(-t / tau_c)`` (the bias
+    filter absorbs it), whose window mean over n samples is attenuated by
+    ``a_c = tau_c / T (1 - exp(-T / tau_c))``, T = n dt. The GLR's noncentrality is
+    ``n F^2 sum_c (a_c (H u)_c / sigma_c)^2``; detection needs ``lambda0(gamma_w, m, P_D)``.
     The result is the minimum over the windows not longer than the contact. (N,) N, inf where
-    the direction is unseen.
+    the direction is unseen. With ``whiten`` (W, m, m), the whiteners W_n of the window sums'
+    covariance that the detector tests with (:class:`WindowCovariance`), the noncentrality is
+    ``n F^2 |W_n (a H u / sigma)|^2`` (correlated innovations; the identity gives the above).
     """
     best = np.full(H_dir.shape[0], np.inf)
-    for n, a, lam0 in window_terms(windows, gamma, tau_b, dt, sigma.size, p_detect, duration_s):
-        g = n * np.sum((a * H_dir / sigma) ** 2, axis=1)
+    m = sigma.shape[-1]
+    for n, a, lam0 in window_terms(windows, gamma, tau_b, dt, m, p_detect, duration_s):
+        mu = a * H_dir / sigma
+        if whiten is not None:
+            mu = mu @ whiten[windows.index(n)].T
+        g = n * np.sum(mu**2, axis=1)
         with np.errstate(divide="ignore"):
             f = np.where(g > 0, np.sqrt(lam0 / np.maximum(g, 1e-300)), np.inf)
         best = np.minimum(best, f)

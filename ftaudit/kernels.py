@@ -440,7 +440,9 @@ def interval_valid(ts: np.ndarray, t: np.ndarray, max_dt: float) -> np.ndarray:
     return out
 
 
-@njit
+NO_WHITENING = np.empty((0, 0, 0))  # whitened_window_alarms without whitening
+
+
 def window_alarms(
     Ca: np.ndarray,
     Cb: np.ndarray,
@@ -455,8 +457,81 @@ def window_alarms(
     k0: int,
     k1: int,
 ) -> int:
+    """:func:`whitened_window_alarms` of white innovations (no whitening)."""
+    return whitened_window_alarms(
+        Ca, Cb, cvs, use, windows, on, off, t_max, runs, peaks, k0, k1,
+        NO_WHITENING, NO_WHITENING,
+    )  # fmt: skip
+
+
+@njit
+def _window_numerators(
+    Ca: np.ndarray,
+    Cb: np.ndarray,
+    k: int,
+    lo: np.ndarray,
+    Wab: np.ndarray,
+    Wb: np.ndarray,
+    s: np.ndarray,
+    na: np.ndarray,
+    nb: np.ndarray,
+    nf: np.ndarray,
+) -> None:
+    """Per window w: the whitened squared window sums of group a (``na``), group b alone
+    (``nb``) and both (``nf``), ``|W S|^2`` with S the window sum ending at k (group a then b)
+    and W lower triangular: ``Wab[w]`` whitens the stacked sums (its leading block whitens group
+    a alone), ``Wb[w]`` group b alone."""
+    ma = Ca.shape[1]
+    mb = Cb.shape[1]
+    for w in range(lo.size):
+        for c in range(ma):
+            s[c] = Ca[k + 1, c] - Ca[lo[w], c]
+        for c in range(mb):
+            s[ma + c] = Cb[k + 1, c] - Cb[lo[w], c]
+        acc_a = 0.0
+        acc_f = 0.0
+        for r in range(ma + mb):
+            y = 0.0
+            for c in range(r + 1):
+                y += Wab[w, r, c] * s[c]
+            if r < ma:
+                acc_a += y * y
+            acc_f += y * y
+        acc_b = 0.0
+        for r in range(mb):
+            y = 0.0
+            for c in range(r + 1):
+                y += Wb[w, r, c] * s[ma + c]
+            acc_b += y * y
+        na[w] = acc_a
+        nb[w] = acc_b
+        nf[w] = acc_f
+
+
+@njit
+def whitened_window_alarms(
+    Ca: np.ndarray,
+    Cb: np.ndarray,
+    cvs: np.ndarray,
+    use: np.ndarray,
+    windows: np.ndarray,
+    on: np.ndarray,
+    off: np.ndarray,
+    t_max: np.ndarray,
+    runs: np.ndarray,
+    peaks: np.ndarray,
+    k0: int,
+    k1: int,
+    Wab: np.ndarray,
+    Wb: np.ndarray,
+) -> int:
     """The GLR of a mean shift over windows of n samples (events.window_statistic) of several
     detectors, without storing it, for the samples k0..k1-1.
+
+    With whiteners ``Wab`` (W, ma + mb, ma + mb) and ``Wb`` (W, mb, mb) (lower triangular, per
+    window; events.WindowCovariance) the window sums are whitened first, ``T = |W S|^2 /
+    count``, so that correlated innovations (over time, and between the groups) are tested with
+    their own covariance; with ``Wab`` of no windows, ``T = |S|^2 / count``.
 
     Ca (M + 1, ma), Cb (M + 1, mb): cumulative sums of two channel groups (Cb may have no
     columns); detector d sums the groups ``use[d]`` (D, 2) bool over its valid counts
@@ -503,6 +578,9 @@ def window_alarms(
     lo = np.zeros(W, dtype=np.int64)
     na = np.empty(W)
     nb = np.empty(W)
+    nf = np.empty(W)
+    whiten = Wab.shape[0] > 0
+    s_buf = np.empty(ma + mb)
     for k in range(max(k0 - 1, 0), M + 1):
         probe = k < k0  # the sample before k0: which runs are open there
         tail = k >= k1  # past k1: only the runs still open
@@ -510,7 +588,11 @@ def window_alarms(
             break
         na[:] = 0.0
         nb[:] = 0.0
-        if k < M:
+        if k < M and whiten:
+            for w in range(W):
+                lo[w] = k + 1 - windows[w] if k >= windows[w] - 1 else 0
+            _window_numerators(Ca, Cb, k, lo, Wab, Wb, s_buf, na, nb, nf)
+        elif k < M:
             # the two groups' numerators sum_c (C[k + 1, c] - C[k + 1 - n, c])^2 of every
             # window, channel by channel (each window's sum in channel order; the windows'
             # sums side by side, not one long chain of dependent additions)
@@ -535,7 +617,10 @@ def window_alarms(
                 T = 0.0
                 if k < M:
                     cnt = cvs[d, k + 1] - cvs[d, lo[w]]
-                    num = (na[w] if ua else 0.0) + (nb[w] if ub else 0.0)
+                    if whiten:
+                        num = nf[w] if ua and ub else (na[w] if ua else nb[w])
+                    else:
+                        num = (na[w] if ua else 0.0) + (nb[w] if ub else 0.0)
                     T = num / cnt if cnt >= need[w] else 0.0
                     top = max(top, T * inv_on[d, w])
                 Tw[w] = T
@@ -968,3 +1053,49 @@ def channel_runs(x: np.ndarray, keep: np.ndarray, limits: np.ndarray) -> np.ndar
     for c in range(m):
         out[c, 8] = first_at[c]
     return out
+
+
+@njit
+def block_second_differences(
+    z: np.ndarray, ok: np.ndarray, h: int, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per block of n samples: the sum over its samples k of ``((z_k - 2 z_{k-h} + z_{k-2h}) /
+    sqrt(6))^2`` per channel where samples k, k-h and k-2h are ok and finite in every channel,
+    and how many such samples (whitening.local_scale's sums, in one pass)."""
+    M, m = z.shape
+    nb = (M + n - 1) // n
+    e = np.zeros((nb, m))
+    c = np.zeros(nb)
+    d = np.empty(m)
+    s6 = np.sqrt(6.0)
+    for k in range(2 * h, M):
+        if not (ok[k] and ok[k - h] and ok[k - 2 * h]):
+            continue
+        good = True
+        for j in range(m):
+            d[j] = (z[k, j] - 2.0 * z[k - h, j] + z[k - 2 * h, j]) / s6
+            good = good and np.isfinite(d[j])
+        if not good:
+            continue
+        b = k // n
+        c[b] += 1.0
+        for j in range(m):
+            e[b, j] += d[j] * d[j]
+    return e, c
+
+
+@njit
+def rescale_cumulative(C: np.ndarray, n: int, rho: np.ndarray, out: np.ndarray) -> None:
+    """``out[k] = sum_{i < k} w_i / rho[i // n]`` from the cumulative sums C of w (M + 1, m):
+    whitening.rescaled in one pass (``out`` may be C itself)."""
+    M, m = C.shape[0] - 1, C.shape[1]
+    last = np.empty(m)
+    for j in range(m):
+        last[j] = C[0, j]
+        out[0, j] = 0.0
+    for k in range(M):
+        b = k // n
+        for j in range(m):
+            x = C[k + 1, j]
+            out[k + 1, j] = out[k, j] + (x - last[j]) / rho[b, j]
+            last[j] = x

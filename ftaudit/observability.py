@@ -169,18 +169,24 @@ def worst_direction_mdf(
     gamma: np.ndarray,
     p_detect: float,
     duration_s: float,
+    whiten: np.ndarray | None = None,
 ) -> np.ndarray:
     """Minimum detectable force (N) in the worst direction: (P, m, 3) H -> (P,).
 
     The detector's GLR noncentrality for a force F along unit u is ``n F^2 u^T I u`` with the
     information ``I = sum_c a_c^2 h_c h_c^T / sigma_c^2`` (see the module docstring); the worst u
     is the eigenvector of the smallest eigenvalue of I, inf where I is singular (a blind
-    direction).
+    direction). sigma: (m,), or (P, m) per pose (the noise's local scale). With ``whiten`` (W,
+    m, m), the detector's whiteners of its window sums (``events.WindowCovariance``), ``I = (W_n
+    A H)^T (W_n A H)``: the covariance it tests with.
     """
     best = np.full(H.shape[0], np.inf)
-    terms = events.window_terms(windows, gamma, tau_b, dt, sigma.size, p_detect, duration_s)
+    m = sigma.shape[-1]
+    terms = events.window_terms(windows, gamma, tau_b, dt, m, p_detect, duration_s)
     for n, a, lam0 in terms:
-        Hn = H * (a / sigma)[None, :, None]
+        Hn = H * np.broadcast_to(a / sigma, (H.shape[0], m))[:, :, None]
+        if whiten is not None:
+            Hn = np.einsum("ij,kjc->kic", whiten[windows.index(n)], Hn)
         lam = np.linalg.eigvalsh(np.einsum("kmi,kmj->kij", Hn, Hn) * n)
         ev, scale = lam[:, 0], lam[:, -1]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -204,6 +210,25 @@ def _ee_maps(robot: model.RobotModel, q: np.ndarray, idx: np.ndarray) -> dict[st
     return _maps(robot, q, idx, robot.ee_frame, np.zeros(3))
 
 
+def _local_sigma(
+    ev: events.EventAnalysis, name: str, idx: np.ndarray, sigma: np.ndarray
+) -> np.ndarray:
+    """The noise the detector divided the innovations by at the samples idx: sigma times the
+    local scale (events.EventAnalysis.scale), (P, m); sigma itself without one."""
+    if ev.scale is None or name not in ev.scale:
+        return sigma
+    n, rho = ev.scale[name]
+    return np.asarray(sigma[None, :] * rho[np.minimum(idx // n, rho.shape[0] - 1)])
+
+
+def _whiteners(ev: events.EventAnalysis, name: str) -> np.ndarray | None:
+    """The whiteners of the layout's window sums the detector tested with (None: white)."""
+    cov = ev.window_cov
+    if cov is None or name not in cov.whiten or cov.windows != ev.thresholds.windows:
+        return None
+    return cov.whiten[name]
+
+
 def detectability(
     robot: model.RobotModel,
     q: np.ndarray,
@@ -216,14 +241,17 @@ def detectability(
     idx = _sample(q.shape[0])
     th = ev.thresholds
     terms = {}
+    wh = {name: _whiteners(ev, name) for name in ev.filters}
     for name, f in ev.filters.items():
         sigma = f.noise.sigma
         tau = events.bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
-        terms[name] = (sigma, tau, th.on[name])
+        terms[name] = (_local_sigma(ev, name, idx, sigma), tau, th.on[name])
 
     def worst(H: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return {
-            name: worst_direction_mdf(H[name], s, tau, dt, th.windows, g, p_detect, window_s)
+            name: worst_direction_mdf(
+                H[name], s, tau, dt, th.windows, g, p_detect, window_s, wh[name]
+            )
             for name, (s, tau, g) in terms.items()
         }
 
@@ -231,7 +259,7 @@ def detectability(
     axes = {
         name: {
             axis: events.force_detectability(
-                H[name][:, :, i], s, tau, dt, th.windows, g, p_detect, window_s
+                H[name][:, :, i], s, tau, dt, th.windows, g, p_detect, window_s, wh[name]
             )
             for i, axis in enumerate("xyz")
         }
@@ -309,6 +337,7 @@ def noise_sweep(
     f = ev.filters[layout]
     th = ev.thresholds
     sigma, rw = f.noise.sigma, f.noise.bias_rw
+    wh = _whiteners(ev, layout)  # the innovations' correlation kept as measured at every scale
     if static_std is not None and np.all(np.isfinite(static_std)):
         s_sensor = np.minimum(static_std, sigma)
         split = "sensor part from the static segments' spread"
@@ -321,9 +350,11 @@ def noise_sweep(
         sig = np.sqrt((k_sensor * s_sensor) ** 2 + (k_model * s_model) ** 2)
         sig = np.maximum(sig, 1e-12 * sigma)
         tau = events.bias_time_constant(sig**2, (k_sensor * rw) ** 2, dt)
+        local = _local_sigma(ev, layout, det.idx, sig)
         return worst_direction_mdf(
-            H, sig, tau, dt, th.windows, th.on[layout], det.detection_probability, det.window_s
-        )
+            H, local, tau, dt, th.windows, th.on[layout], det.detection_probability,
+            det.window_s, wh,
+        )  # fmt: skip
 
     sensor = np.array([_stats(mdf(k, 1.0)) for k in SWEEP_FACTORS])
     model_ = np.array([_stats(mdf(1.0, k)) for k in SWEEP_FACTORS])

@@ -375,8 +375,9 @@ def _analyze(
     dt = grid.period_ns * 1e-9
     integrated = momentum.window_residuals(robot, grid.q, v_grid, res, dt, reference)
     ev, f = events.analyse_events(
-        res, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated
-    )
+        res, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated,
+        lag=grid.accel_window,
+    )  # fmt: skip
     del integrated, v_grid
     findings += f
 

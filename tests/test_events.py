@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.stats import poisson
 
-from ftaudit import dynamics, events, model
+from ftaudit import dynamics, events, model, whitening
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig, DetectionConfig, FilterConfig, LayoutNoiseConfig, RobotConfig
 from ftaudit.pipeline import analyze
@@ -354,3 +354,129 @@ def test_a_load_beyond_the_arm_weight_is_not_reported(tmp_path):
     found = {f.id: f.message for f in a.findings}
     assert "filter.static_load" not in found
     assert f"own weight ({weight:.0f} N" in found["filter.static_load_implausible"]
+
+
+def _ma_innovations(rng: np.random.Generator, M: int, theta: float) -> np.ndarray:
+    """Two layouts' innovations (3 + 2 channels) sharing a coloured part: an MA(1) process
+    ``e_t + theta e_{t-1}`` of one common source in every channel, plus unit white noise (no
+    direction quieter than the filter's unit variance)."""
+    e = rng.standard_normal(M + 1)
+    common = e[1:] + theta * e[:-1]
+    return 0.8 * common[:, None] + rng.standard_normal((M, 5))
+
+
+def test_window_covariance_known_answer():
+    """An MA(1) common part: Gamma(0) = 0.64 (1 + theta^2) + 1 on the diagonal and 0.64 (1 +
+    theta^2) off it, Gamma(1) = 0.64 theta everywhere; P_n = Gamma(0) + 2 (n - 1) / n Gamma(1),
+    estimated within 0.03 from 262 k of the 400 k samples (COV_SAMPLES), the FFT path equal to
+    the plain lag sums."""
+    rng = np.random.default_rng(5)
+    theta, M = 0.9, 400_000
+    w = _ma_innovations(rng, M, theta)
+    ok = np.ones(M, dtype=bool)
+    C, _ = events.cumulative(w, ok)
+    parts = [C[:, :3], C[:, 3:]]
+    gamma, blocks, dropped = whitening.autocovariance(parts, ok, 5)
+    ref, _, _ = whitening.autocovariance(parts, ok, 5, reference=True)
+    np.testing.assert_allclose(gamma, ref, rtol=1e-9, atol=1e-12)
+    assert blocks == min(M, whitening.COV_SAMPLES) // whitening.COV_BLOCK and dropped == 0
+    g0 = np.full((5, 5), 0.64 * (1 + theta**2)) + np.eye(5)
+    g1 = np.full((5, 5), 0.64 * theta)
+    np.testing.assert_allclose(gamma[0], g0, atol=0.03)
+    np.testing.assert_allclose(gamma[1], g1, atol=0.03)
+    assert np.abs(gamma[2:]).max() < 0.02
+    for n in (1, 5, 100):
+        want = g0 + 2 * (n - 1) / n * g1
+        np.testing.assert_allclose(whitening.window_covariance(gamma, n), want, atol=0.06)
+
+
+def test_whitened_statistic_is_chi_square_and_the_kernel_equals_the_reference():
+    """On correlated innovations without contact the whitened window statistic has mean m in
+    every window (the white form gives the fused sums' mean 1 + 0.64 (1 + 0.9)^2 5 = 12.6 per
+    channel at long windows), and the compiled detection equals detect_reference per detector."""
+    rng = np.random.default_rng(8)
+    M = 60_000
+    w = _ma_innovations(rng, M, 0.9)
+    w[20_000:20_300] += 2.0  # a contact
+    ok = np.ones(M, dtype=bool)
+    dof = {"joints": 3, "base": 2, "fused": 5}
+    th = events.thresholds(dof, RATE, DetectionConfig().windows_s, DetectionConfig())
+    Cj, cv = events.cumulative(w[:, :3], ok)
+    Cb, _ = events.cumulative(w[:, 3:], ok)
+    Cf = np.hstack([Cj, Cb])
+    quiet = ok.copy()
+    quiet[19_000:22_000] = False
+    cov = events.innovation_covariance([Cj, Cb], quiet, 5, dof, th)
+    for i, n in enumerate(th.windows):
+        S = (Cf[n:] - Cf[:-n])[quiet[n - 1 :]]
+        for d, sl in events.detector_channels(dof).items():
+            T = np.sum((S[:, sl] @ cov.whiten[d][i].T) ** 2, axis=1) / n
+            # the mean of T / m over S.size / n independent windows: std sqrt(2 / (m windows))
+            tol = 4 * np.sqrt(2 / (dof[d] * S.shape[0] / n)) + 0.03
+            assert T.mean() / dof[d] == pytest.approx(1.0, abs=tol), (d, n)
+    C = {
+        "joints": events.Cumulative((Cj,), cv),
+        "base": events.Cumulative((Cb,), cv),
+        "fused": events.Cumulative((Cj, Cb), cv),
+    }
+    found, stat = events.detect(C, th, cov)
+    want: list[events.Detection] = []
+    for name, Cn in {"joints": Cj, "base": Cb, "fused": Cf}.items():
+        d, s = events.detect_reference(name, Cn, cv, th, cov)
+        want += d
+        np.testing.assert_allclose(stat[name], s, rtol=1e-9, atol=1e-12)
+    assert len(found) == len(want) >= 3
+    for x, y in zip(found, want, strict=True):
+        assert (x.detector, x.start, x.end, x.window) == (y.detector, y.start, y.end, y.window)
+        assert x.peak_T == pytest.approx(y.peak_T, rel=1e-9)
+    # every detection is the contact's
+    assert all(19_500 < x.start < 20_400 for x in found)
+
+
+def test_the_detectability_uses_the_tested_covariance():
+    """A window covariance of 4 I (innovations twice as noisy as the filter says) doubles the
+    minimum detectable force; the identity leaves it as the white form gives it."""
+    H = np.array([[1.0, 0.5]])
+    sigma, tau = np.ones(2), np.full(2, np.inf)
+    gamma = np.array([30.0, 30.0])
+    plain = events.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0)
+    eye = np.broadcast_to(np.eye(2), (2, 2, 2))
+    same = events.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0, eye)
+    half = events.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0, eye / 2)
+    assert same[0] == pytest.approx(plain[0], rel=1e-12)
+    assert half[0] == pytest.approx(2 * plain[0], rel=1e-12)
+    P, W = whitening.whitener(4 * np.eye(2))
+    np.testing.assert_allclose(W, np.eye(2) / 2)
+    # a covariance below the filter's unit variance is raised to it
+    P, W = whitening.whitener(np.diag([0.25, 4.0]))
+    np.testing.assert_allclose(P, np.diag([1.0, 4.0]), atol=1e-12)
+
+
+def test_local_scale_follows_the_noise_and_ignores_a_contact():
+    """White noise whose std is 2 in the last third of the log: rho 1 then 2, a step of 50
+    sigma (a contact) leaves it at 1; the compiled block sums equal numpy's, and the rescaled
+    sums (compiled and numpy) equal the innovations divided by rho and summed."""
+    rng = np.random.default_rng(2)
+    M = 30_000
+    z = rng.standard_normal((M, 2))
+    z[20_000:] *= 2.0
+    z[5_000:8_000, 0] += 50.0
+    ok = np.ones(M, dtype=bool)
+    n, rho = whitening.local_scale(z, ok, 51, DT)
+    assert n == 100 and rho.shape == (300, 2)
+    # a running median of 11 blocks of 100 differences: about 4 % scatter of its own
+    # (relative to the median block, which the noisier third pulls up by a few %)
+    low, high = np.median(rho[10:190], axis=0), np.median(rho[210:290], axis=0)
+    np.testing.assert_allclose(low, 1.0, atol=0.05)
+    np.testing.assert_allclose(high / low, 2.0, rtol=0.05)
+    assert np.abs(rho[10:190] / low - 1.0).max() < 0.15
+    assert rho[50:80, 0].max() < 1.15 * low[0]  # the contact's level is not noise
+    ref_n, ref = whitening.local_scale(z, ok, 51, DT, reference=True)
+    assert ref_n == n
+    np.testing.assert_allclose(rho, ref, rtol=1e-12)
+    C, _ = events.cumulative(z, ok)
+    want, _ = events.cumulative(z / whitening.expand(rho, n, M), ok)
+    np.testing.assert_allclose(whitening.rescaled(C, n, rho), want, rtol=1e-9, atol=1e-8)
+    np.testing.assert_allclose(whitening.rescaled(C, n, rho, reference=True), want, atol=1e-8)
+    whitening.rescaled(C, n, rho, in_place=True)
+    np.testing.assert_allclose(C, want, rtol=1e-9, atol=1e-8)

@@ -1,0 +1,308 @@
+"""The covariance of the detector's window sums, measured on the log's contact-free innovations.
+
+The detector (``ftaudit.events``) sums the normalised quiet innovations ``w_k = nu_q / sqrt(S_q)``
+of a layout (or of both, stacked: the joint channels, then the base channels) over windows of n
+samples. They are not white: the acceleration that the expected torques and wrench use is a
+Savitzky-Golay derivative over L samples, so its noise reaches every channel of both layouts
+coloured over about L samples (positive at short lags, negative further out) and correlated
+between the channels and between the layouts; interpolating a stream onto the grid adds a
+lag. With the auto- and cross-covariance ``Gamma(j) = E[w_k w_{k+j}^T]`` for ``0 <= j <= L``
+(``Gamma(-j) = Gamma(j)^T``, zero beyond L), the window sum S of n samples has covariance
+
+    Sigma_n = sum_{|j| < n} (n - |j|) Gamma(j),
+
+and its GLR for a mean shift ``T_n = S^T Sigma_n^-1 S`` is chi-square(m) without contact. Kept as
+the per-sample equivalent ``P_n = Sigma_n / n`` (the identity for white unit innovations) and its
+whitener ``W_n`` (lower triangular, ``W_n P_n W_n^T = I``), so that ``T_n = |W_n S|^2 / n`` and the
+noncentrality of a shift mu per sample is ``n |W_n mu|^2``. The leading block of the stacked
+whitener is the joint layout's own (a Cholesky factor's leading block), so one product serves the
+joint and the fused detector.
+
+``Gamma`` is estimated from blocks of COV_BLOCK samples spread evenly over the log (at most
+COV_SAMPLES samples in all), from the samples outside events only; a block whose mean squared
+innovation is an outlier among the blocks (COV_TRIM_Z robust deviations above their median: a
+contact the event mask does not hold yet) is left out. The lag products are made by FFT;
+``reference=True`` makes them as plain sums.
+
+The acceleration noise's share of the residual also follows the pose (it reaches the residual
+through the inertia), so before either the innovations are divided by the noise's local scale
+along the log (:func:`local_scale`: robust, from second differences, so that a contact's level
+or ramp does not count as noise).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftaudit import kernels
+
+COV_BLOCK = 8192  # samples per block of the covariance estimate
+COV_SAMPLES = 1 << 18  # at most this many samples enter it (an hour at 1 kHz: 4.4 minutes)
+COV_TRIM_Z = 5.0  # a block this many robust deviations above the median energy is left out
+
+
+@dataclass(frozen=True)
+class WindowCovariance:
+    """Per detector and window (``windows``, samples): P_n = Sigma_n / n (W, m, m) and its
+    whitener W_n (W, m, m); ``gamma`` (L + 1, m, m) of the stacked channels, ``lag`` L, and
+    ``blocks`` / ``dropped``: the blocks of samples used and those left out as outliers."""
+
+    lag: int
+    windows: tuple[int, ...]
+    gamma: np.ndarray
+    per_sample: dict[str, np.ndarray]
+    whiten: dict[str, np.ndarray]
+    blocks: int
+    dropped: int
+
+
+def _blocks(M: int) -> np.ndarray:
+    """Start samples of at most COV_SAMPLES // COV_BLOCK blocks spread evenly over M samples."""
+    n = max(1, M // COV_BLOCK)
+    keep = max(1, COV_SAMPLES // COV_BLOCK)
+    idx = np.unique(np.linspace(0, n - 1, min(n, keep)).round().astype(np.int64))
+    return idx * COV_BLOCK
+
+
+def _block_data(parts: Sequence[np.ndarray], ok: np.ndarray, a: int, b: int) -> np.ndarray:
+    """The stacked innovations of samples a..b-1 from the cumulative sums, 0 where not ok."""
+    x = np.hstack([np.diff(p[a : b + 1], axis=0) for p in parts])
+    return np.where(ok[a:b, None], x, 0.0)
+
+
+def _kept(energy: np.ndarray, count: np.ndarray, size: int) -> np.ndarray:
+    """Blocks at least half ok whose mean squared innovation is not an outlier among them."""
+    full = count >= size / 2
+    if not full.any():
+        return count > 0
+    e = energy[full]
+    med = float(np.median(e))
+    mad = 1.4826 * float(np.median(np.abs(e - med)))
+    return full & (energy <= med + COV_TRIM_Z * max(mad, 1e-3 * med))
+
+
+def _lag_sums(x: np.ndarray, o: np.ndarray, lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """``sum_t x_t x_{t+j}^T`` (L + 1, m, m) and the count of pairs with both samples ok (L + 1,)
+    of one block (x zero where not ok), as plain sums."""
+    B, m = x.shape
+    r = np.zeros((lag + 1, m, m))
+    n = np.zeros(lag + 1)
+    for j in range(min(lag, B - 1) + 1):
+        r[j] = x[: B - j].T @ x[j:]
+        n[j] = float(o[: B - j] @ o[j:])
+    return r, n
+
+
+def autocovariance(
+    parts: Sequence[np.ndarray], ok: np.ndarray, lag: int, reference: bool = False
+) -> tuple[np.ndarray, int, int]:
+    """Gamma(j), j = 0..lag, (lag + 1, m, m) of the stacked innovations whose cumulative sums
+    are ``parts`` ((M + 1, m_i) each), over the samples where ``ok`` (M,); with the number of
+    blocks used and left out. The lag products of the blocks kept: their cross-spectra summed
+    and transformed back once (zero-padded past the lag: no wrap-around), or
+    (``reference``) plain sums per block."""
+    M = ok.size
+    m = sum(p.shape[1] for p in parts)
+    starts = _blocks(M)
+    size = min(COV_BLOCK, M)
+    ends = np.minimum(starts + COV_BLOCK, M) if M >= COV_BLOCK else np.array([M])
+    count = np.array([float(ok[a:b].sum()) for a, b in zip(starts, ends, strict=True)])
+    energy = np.array(
+        [
+            float(np.sum(_block_data(parts, ok, a, b) ** 2))
+            for a, b in zip(starts, ends, strict=True)
+        ]
+    ) / np.maximum(count * m, 1.0)
+    keep = _kept(energy, count, size)
+    nfft = 1 << int(np.ceil(np.log2(size + lag + 1)))
+    r = np.zeros((lag + 1, m, m))
+    n = np.zeros(lag + 1)
+    spec = np.zeros((nfft // 2 + 1, m, m), dtype=np.complex128)
+    pairs = np.zeros(nfft // 2 + 1)
+    for a, b, k in zip(starts.tolist(), ends.tolist(), keep.tolist(), strict=True):
+        if not k:
+            continue
+        x, o = _block_data(parts, ok, a, b), ok[a:b].astype(np.float64)
+        if reference:
+            rb, nb = _lag_sums(x, o, lag)
+            r += rb
+            n += nb
+            continue
+        X = np.fft.rfft(x, nfft, axis=0)
+        spec += np.einsum("fi,fj->fij", X.conj(), X)
+        pairs += np.abs(np.fft.rfft(o, nfft)) ** 2
+    if not reference:
+        L = min(lag, size - 1)
+        r[: L + 1] = np.fft.irfft(spec, nfft, axis=0)[: L + 1]
+        n[: L + 1] = np.round(np.fft.irfft(pairs, nfft)[: L + 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gamma = np.where(n[:, None, None] > 0, r / n[:, None, None], 0.0)
+    return gamma, int(keep.sum()), int(keep.size - keep.sum())
+
+
+def window_covariance(gamma: np.ndarray, n: int) -> np.ndarray:
+    """P_n = Sigma_n / n, ``Sigma_n = n Gamma(0) + sum_{j=1}^{min(L, n-1)} (n - j) (Gamma(j) +
+    Gamma(j)^T)`` (m, m)."""
+    S = n * gamma[0]
+    for j in range(1, min(gamma.shape[0] - 1, n - 1) + 1):
+        S = S + (n - j) * (gamma[j] + gamma[j].T)
+    return np.asarray((S + S.T) / (2 * n))
+
+
+def whitener(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The covariance the detector tests with and its lower-triangular whitener W (``W P W^T =
+    I``): P with its eigenvalues raised to at least 1, the variance the filter promises for a
+    normalised innovation. No direction is taken as quieter than the filter says (a filter
+    whose bias follows a smooth signal has innovations far below its S; made unit, any change
+    of that signal along the motion would alarm); a larger covariance only lowers T, so the
+    false-alarm bound holds (``S^T P'^-1 S <= S^T P^-1 S`` for ``P' >= P``)."""
+    P = np.where(np.isfinite(P), P, 0.0)
+    lam, V = np.linalg.eigh((P + P.T) / 2)
+    lam = np.maximum(lam, 1.0)
+    P = (V * lam) @ V.T
+    P = (P + P.T) / 2
+    W = np.linalg.inv(np.linalg.cholesky(P))
+    return P, np.tril(W)
+
+
+def window_covariances(
+    gamma: np.ndarray,
+    lag: int,
+    windows: tuple[int, ...],
+    detectors: dict[str, slice],
+    blocks: int = 0,
+    dropped: int = 0,
+) -> WindowCovariance:
+    """P_n and W_n of each detector (its channels of the stacked innovations) and window; a
+    detector whose channels lead a larger one's takes the leading block of that one's (the same
+    numbers: a Cholesky factor's leading block is its leading block's factor)."""
+    per: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
+    whi: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
+    for n in windows:
+        P = window_covariance(gamma, n)
+        made = {d: whitener(P[sl, sl]) for d, sl in detectors.items()}
+        for d, sl in detectors.items():
+            Pd, Wd = made[d]
+            for e, big in detectors.items():
+                if big.start == sl.start == 0 and (big.stop or 0) > (sl.stop or 0):
+                    k = (sl.stop or 0) - sl.start
+                    Pd, Wd = made[e][0][:k, :k], made[e][1][:k, :k]
+            per[d].append(Pd)
+            whi[d].append(Wd)
+    return WindowCovariance(
+        lag=lag,
+        windows=tuple(windows),
+        gamma=gamma,
+        per_sample={d: np.array(v) for d, v in per.items()},
+        whiten={d: np.array(v) for d, v in whi.items()},
+        blocks=blocks,
+        dropped=dropped,
+    )
+
+
+def white(m: dict[str, int], windows: tuple[int, ...]) -> WindowCovariance:
+    """The covariance of white unit innovations (every P_n and W_n the identity)."""
+    eye = {d: np.broadcast_to(np.eye(k), (len(windows), k, k)).copy() for d, k in m.items()}
+    return WindowCovariance(0, tuple(windows), np.zeros((1, 0, 0)), eye, eye, 0, 0)
+
+
+# ------------------------------------------------------------------------------------------
+# the noise's local scale
+
+
+SCALE_BLOCK_S = 0.1  # the local scale is one number per channel per block of this length
+SCALE_SPAN_BLOCKS = 11  # running median over this many blocks (1.1 s)
+RESCALE_CHUNK = 1 << 20  # samples rescaled at a time
+
+
+def local_scale(
+    z: np.ndarray, ok: np.ndarray, lag: int, dt: float, reference: bool = False
+) -> tuple[int, np.ndarray]:
+    """The residual noise's scale along the log relative to its median, per channel and block:
+    (block length n, (ceil(M / n), m) rho).
+
+    The acceleration's noise reaches the residual through the inertia of the pose (``M(q)``,
+    the base's share of it), so its part of the variance follows the motion. Its local size:
+    the mean square of the second differences ``z_k - 2 z_{k-h} + z_{k-2h}`` over h = lag / 2
+    samples (the white noise and the acceleration's coloured noise, not a contact's level or
+    ramp, nor the slow motion) per block, a running median over SCALE_SPAN_BLOCKS blocks (a
+    contact's edges touch one or two), over the samples ``ok``; rho = sqrt(local / median). A
+    log shorter than the span: all 1. The block sums compiled (``kernels.
+    block_second_differences``); ``reference``: with numpy."""
+    M, m = z.shape
+    n = max(1, round(SCALE_BLOCK_S / dt))
+    nb = -(-M // n)
+    h = max(1, lag // 2)
+    if M < SCALE_SPAN_BLOCKS * n or M <= 2 * h:
+        return n, np.ones((nb, m))
+    if reference:
+        e, c = _block_sums_reference(z, ok, h, n)
+    else:
+        e, c = kernels.block_second_differences(np.ascontiguousarray(z, np.float64), ok, h, n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = np.where(c[:, None] >= n / 2, e / np.maximum(c, 1)[:, None], np.nan)
+    half = SCALE_SPAN_BLOCKS // 2
+    padded = np.concatenate([np.full((half, m), np.nan), e, np.full((half, m), np.nan)])
+    win = np.lib.stride_tricks.sliding_window_view(padded, SCALE_SPAN_BLOCKS, axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN stretches: rho 1 below
+        run = np.nanmedian(win, axis=-1)
+        med = np.nanmedian(run, axis=0)
+    rho = np.sqrt(run / med)
+    return n, np.where(np.isfinite(rho) & (rho > 0), rho, 1.0)
+
+
+def _block_sums_reference(
+    z: np.ndarray, ok: np.ndarray, h: int, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """kernels.block_second_differences with numpy."""
+    M, m = z.shape
+    nb = -(-M // n)
+    d = np.zeros((M, m))
+    d[2 * h :] = (z[2 * h :] - 2 * z[h:-h] + z[: -2 * h]) / np.sqrt(6.0)
+    good = ok.copy()
+    good[h:] &= ok[:-h]
+    good[2 * h :] &= ok[: -2 * h]
+    good[: 2 * h] = False
+    good &= np.isfinite(d).all(axis=1)
+    d[~good] = 0.0
+    pad = nb * n - M
+    e = np.concatenate([d**2, np.zeros((pad, m))]).reshape(nb, n, m).sum(axis=1)
+    c = np.concatenate([good, np.zeros(pad, bool)]).reshape(nb, n).sum(axis=1)
+    return e, c.astype(np.float64)
+
+
+def rescaled(
+    C: np.ndarray, n: int, rho: np.ndarray, reference: bool = False, in_place: bool = False
+) -> np.ndarray:
+    """Cumulative sums (M + 1, m) of the innovations divided by their block's local scale rho
+    ((ceil(M / n), m)), from the cumulative sums C of the innovations (compiled,
+    ``kernels.rescale_cumulative``, into C itself with ``in_place``: an hour's sums of a layout
+    are 0.2 GB; ``reference``: by blocks with numpy)."""
+    if not reference:
+        out = C if in_place else np.empty_like(C)
+        kernels.rescale_cumulative(C, n, np.ascontiguousarray(rho), out)
+        return out
+    M = C.shape[0] - 1
+    starts = np.arange(0, M, n)
+    ends = np.minimum(starts + n, M)
+    inc = (C[ends] - C[starts]) / rho
+    base = np.zeros((starts.size + 1, C.shape[1]))
+    np.cumsum(inc, axis=0, out=base[1:])
+    out = np.empty_like(C)
+    out[0] = 0.0
+    step = RESCALE_CHUNK - RESCALE_CHUNK % n  # whole blocks at a time: bounded temporaries
+    for k0 in range(1, M + 1, step):
+        k = np.arange(k0, min(k0 + step, M + 1))
+        b = (k - 1) // n  # the block of the last sample that C[k] sums
+        out[k] = base[b] + (C[k] - C[starts[b]]) / rho[b]
+    return out
+
+
+def expand(rho: np.ndarray, n: int, M: int) -> np.ndarray:
+    """The block scales per sample, (M, m)."""
+    return np.repeat(rho, n, axis=0)[:M]
