@@ -54,7 +54,6 @@ from ftaudit.whitening import WindowCovariance
 BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
 NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
 COV_MIN_LAGS = 100  # contact-free samples, in lags, that the window covariance needs
-LONG_RUN_LAGS = 4  # blocks of this many correlation lengths give the noise's long-run variance
 ALLAN_GROUP = 4  # channels whose Allan increments are made in one read of the residuals
 DETECT_SPLIT = 100_000  # samples from which detection runs in two halves on two threads
 CONVERGED_FRACTION = 0.01  # detection passes stop when at most 1 % of the event samples change
@@ -171,16 +170,10 @@ def _allan_variances(
 
 
 def estimate_noise(
-    z: np.ndarray, valid: np.ndarray, dt: float, reference: bool = False, lag: int = 0
+    z: np.ndarray, valid: np.ndarray, dt: float, reference: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel
-    (``reference``: the sums and medians with numpy).
-
-    ``lag`` (samples): the noise is correlated over this many samples (the acceleration
-    estimate's window); the white part that the random walk's Allan variance is corrected by is
-    then the long-run variance of blocks of ``LONG_RUN_LAGS * lag`` samples, past the
-    correlation (a derivative's noise has less variance at long blocks than at 10 ms, and
-    subtracting the 10 ms figure would hide the drift)."""
+    (``reference``: the sums and medians with numpy)."""
     M, m = z.shape
     if not reference:
         z = np.ascontiguousarray(z, dtype=np.float64)
@@ -195,19 +188,16 @@ def estimate_noise(
     if count < 8:
         n0 = 1  # too short for 10 ms blocks: sample to sample
     blocks = [round(block_s / dt) for block_s in BLOCKS_S]
-    n_lr = max(n0, LONG_RUN_LAGS * lag)
-    avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, n_lr, *blocks])), reference)
+    avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, *blocks])), reference)
     avar0 = avar[n0]
     sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
     sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
-    avar_lr = avar[n_lr]
-    white = sigma**2 if avar_lr is None else np.fmin(sigma**2, n_lr * avar_lr)
     q_b = (1e-3 * sigma) ** 2
     for block_s, n in zip(BLOCKS_S, blocks, strict=True):
         a = avar[n]
-        if a is None or n < 2 or n <= n_lr:
+        if a is None or n < 2:
             continue
-        est = 3 * (a - white / n) / block_s
+        est = 3 * (a - sigma**2 / n) / block_s
         q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
     return sigma, np.sqrt(q_b)
 
@@ -231,11 +221,9 @@ def noise_model(
     given: LayoutNoiseConfig,
     fcfg: FilterConfig,
     reference: bool = False,
-    lag: int = 0,
 ) -> Noise:
-    """The layout's noise: estimated from the log, each part overridable by the cell file
-    (``lag``: see :func:`estimate_noise`)."""
-    sigma, bias_rw = estimate_noise(z, valid, dt, reference, lag)
+    """The layout's noise: estimated from the log, each part overridable by the cell file."""
+    sigma, bias_rw = estimate_noise(z, valid, dt, reference)
     sigma = _override(sigma, given.noise_std, "noise_std")
     bias_rw = _override(bias_rw, given.bias_rw, "bias_rw")
     drift_rw = _override(bias_rw / fcfg.drift_time_s, given.drift_rw, "drift_rw")
@@ -1109,11 +1097,10 @@ def _layout_pass(
     dt: float,
     fcfg: FilterConfig,
     reference: bool,
-    lag: int = 0,
 ) -> tuple[Noise, kalman.FilterParams]:
     """One detection pass's first work on one layout: its noise and filter parameters from the
     samples outside ``mask``."""
-    noise = noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference, lag)
+    noise = noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference)
     return noise, filter_params(lay.res, lay.valid & ~mask, dt, noise, fcfg)
 
 
@@ -1287,9 +1274,7 @@ def analyse_events(
         stat: dict[str, np.ndarray] = {}
         # noise from the contact-free samples found so far (all samples in the first pass);
         # the layouts are independent: one thread each (the compiled kernels release the GIL)
-        job = functools.partial(
-            _layout_pass, mask=mask, dt=dt, fcfg=fcfg, reference=reference, lag=lag
-        )
+        job = functools.partial(_layout_pass, mask=mask, dt=dt, fcfg=fcfg, reference=reference)
         done = per_layout(job, layouts)
         noise = {name: x[0] for name, x in done.items()}
         params = {name: x[1] for name, x in done.items()}

@@ -954,7 +954,7 @@ def _sweep_dict(sw: NoiseSweep) -> dict[str, Any]:
 def _health_dict(h: sanity.LayoutHealth) -> dict[str, Any]:
     cols = ("channel", "samples", "constant", "stuck_s", "saturated_share")
     return {
-        "checked": "valid samples outside events",
+        "checked": h.checked,
         **{f"{c}s" if c == "channel" else c: [getattr(x, c) for x in h.channels] for c in cols},
     }
 

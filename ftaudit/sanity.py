@@ -6,8 +6,9 @@ holds one value for long stretches (a frozen driver repeating its last reading),
 its range (saturation) has a noise that the log does not show, and a minimum detectable force
 computed from it is meaningless. Such a channel is a warning finding and withholds its layout's
 verdict. The checks use the layout's valid samples outside collision events (a hard contact may
-saturate a sensor; that says nothing about its noise); all valid samples when events cover every
-one.
+saturate a sensor; that says nothing about its noise); all valid samples when events cover more
+than half of them (the few left are then those the model happens to fit, often one stretch at
+rest, whose extremes a stretch of one pose holds).
 
 - constant: every such sample has one value;
 - stuck: one value repeated for at least ``STUCK_S`` seconds (and ``STUCK_MIN_SAMPLES`` samples)
@@ -30,6 +31,7 @@ from ftaudit.residuals import Layout
 
 STUCK_S = 1.0  # s: a value repeated this long in a row is a stuck reading
 STUCK_MIN_SAMPLES = 50  # and at least this many samples (a slow stream's repeats are not enough)
+QUIET_SHARE = 0.5  # below this share of contact-free valid samples, every valid one is checked
 SATURATED_SHARE = 0.01  # share of contact-free samples at the range or a flat extreme
 SATURATED_MIN_SAMPLES = 10  # and at least this many (one maximum of a short log is not a rail)
 RANGE_FRACTION = 0.999  # |x| at or above this share of the configured range is at the range
@@ -57,6 +59,7 @@ class LayoutHealth:
     layout: str
     channels: tuple[ChannelHealth, ...]
     problems: tuple[Finding, ...]
+    checked: str = "valid samples outside events"  # or "all valid samples"
 
     @property
     def sane(self) -> bool:
@@ -181,12 +184,14 @@ def layout_health(
     reference: bool = False,
 ) -> LayoutHealth:
     """The sanity of every channel of one layout over its finite valid samples outside events
-    (``event_mask`` (M,) bool), on a grid of period dt s; ``ranges``: the sensor's range.
+    (``event_mask`` (M,) bool; all of them when at most QUIET_SHARE are outside), on a grid
+    of period dt s; ``ranges``: the sensor's range.
     One compiled pass over the rows (``kernels.channel_runs``), or with ``reference`` numpy per
     channel (the same numbers, tested)."""
     keep = lay.valid & ~event_mask
-    if not keep.any():
-        keep = lay.valid
+    checked = "valid samples outside events"
+    if np.count_nonzero(keep) <= QUIET_SHARE * np.count_nonzero(lay.valid):
+        keep, checked = lay.valid, "all valid samples"
     limits = _limits(ranges, len(lay.channels))
     names = zip(lay.channels, lay.units, strict=True)
     if reference:
@@ -201,7 +206,7 @@ def layout_health(
             _from_stats(ch, unit, s, dt, limits[c] is not None)
             for c, ((ch, unit), s) in enumerate(zip(names, stats, strict=True))
         )
-    return LayoutHealth(name, found, tuple(_problems(name, found, dt)))
+    return LayoutHealth(name, found, tuple(_problems(name, found, dt)), checked)
 
 
 def _from_stats(channel: str, unit: str, s: np.ndarray, dt: float, ranged: bool) -> ChannelHealth:

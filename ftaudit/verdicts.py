@@ -16,7 +16,8 @@ Rules (each a warning finding, in summary.json's findings too):
 - no channel is measured with the opposite sign to the model's prediction or as a multiple of
   it far from 1 (:mod:`ftaudit.plausibility`);
 - the model explains the contact-free motion: every channel's residual RMS outside events is
-  at most UNEXPLAINED_LIMIT times its sensor noise sigma (:func:`model_fit_reasons`).
+  at most UNEXPLAINED_LIMIT times its sensor noise sigma, and the events leave at least
+  1 - EVENT_SHARE_LIMIT of its valid samples contact-free (:func:`model_fit_reasons`).
 """
 
 from __future__ import annotations
@@ -192,6 +193,7 @@ def plausibility_reasons(slopes: dict[str, LayoutSlopes]) -> list[Reason]:
 
 
 UNEXPLAINED_LIMIT = 3.0  # contact-free residual RMS / sensor noise sigma a model may leave
+EVENT_SHARE_LIMIT = 0.5  # share of a layout's valid samples inside events a model may leave
 MODEL_NEXT = (
     "identify the model from this log: ftaudit identify LOG --robot URDF -o model/, "
     "then ftaudit analyze LOG --model model/"
@@ -204,7 +206,9 @@ def model_fit_reasons(fits: dict[str, ModelFit]) -> list[Reason]:
 
     A correct model leaves the sensor's noise (ratio about 1.0; 1.5 with 25 times a realistic
     drift); a wrong one leaves its error on top (ratio 4.7 and more for an unknown 0.3 kg
-    payload or masses 10 % off).
+    payload or masses 10 % off). A model that does not explain the motion also makes the events
+    cover most of the log, and the few samples left outside them are those it happens to fit:
+    more than EVENT_SHARE_LIMIT of the valid samples inside events is the same reason.
     """
     out = []
     for name, mf in fits.items():
@@ -212,6 +216,19 @@ def model_fit_reasons(fits: dict[str, ModelFit]) -> list[Reason]:
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = fit.rms / mf.noise_sigma
         over = np.flatnonzero(np.isfinite(ratio) & (ratio > UNEXPLAINED_LIMIT))
+        total = mf.all_samples.samples
+        share = 1.0 - fit.samples / total if total else 0.0
+        if over.size == 0 and share > EVENT_SHARE_LIMIT:
+            finding = Finding(
+                f"model_fit.{name}.unexplained",
+                Severity.WARNING,
+                f"events cover {100 * share:.0f} % of the {name} layout's valid samples (at "
+                f"most {100 * EVENT_SHARE_LIMIT:g} % expected): the model does not explain the "
+                "motion (its masses, inertias, payload or sensor pose are off) or a contact "
+                "lasts through the log; the residual outside events is no measure of the model",
+            )
+            out.append(Reason(name, finding, MODEL_NEXT))
+            continue
         if over.size == 0:
             continue
         worst = over[np.argsort(-ratio[over])]
