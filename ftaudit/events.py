@@ -1202,6 +1202,22 @@ def _without_ends(lay: Layout, half: int) -> Layout:
     return replace(lay, valid=valid)
 
 
+def _dead(lay: Layout) -> bool:
+    """Every channel of the layout holds one value over its valid samples (a dead sensor: its
+    residual is the whole prediction, and what its detectors find is no contact)."""
+    rows = lay.meas[lay.valid]
+    if rows.shape[0] == 0:
+        return False
+    return bool(np.all(rows == rows[0]))
+
+
+def silenced(layouts: Mapping[str, Layout], dof: Mapping[str, int]) -> set[str]:
+    """The detectors whose events are not contacts: a dead layout's and the fused one with it
+    (``ftaudit.sanity`` reports the sensor as constant and withholds its verdicts)."""
+    dead = {name for name, lay in layouts.items() if _dead(lay)}
+    return dead | ({"fused"} if dead and "fused" in dof else set())
+
+
 def _cum(run: kalman.FilterTrack) -> np.ndarray:
     assert run.cum is not None
     return run.cum
@@ -1227,6 +1243,8 @@ def analyse_events(
     as white (an upper bound of the whitened statistic: the window covariance's eigenvalues are
     at least 1), and every later pass with their covariance measured outside the previous
     pass's events, so that no contact enters it.
+    A dead layout (every channel holding one value) has no events, and the fused detector
+    none with it (:func:`silenced`).
 
     The fast path keeps compact filter runs (``kalman.track_filter``: cumulative sums and
     checkpoints, outputs recomputed where needed), runs the layouts on two threads and the
@@ -1241,6 +1259,7 @@ def analyse_events(
     if len(layouts) > 1:
         dof["fused"] = sum(dof.values())
     th = thresholds(dof, 1.0 / dt, dcfg.windows_s, dcfg)
+    mute = silenced(layouts, dof)
     margin = round(dcfg.margin_s / dt)
     quiet_all = np.ones(M, dtype=bool)
     for lay in layouts.values():
@@ -1315,6 +1334,7 @@ def analyse_events(
         # its samples share (a stretch masked only because the previous pass's bias absorbed
         # and released a contact would otherwise sustain itself); segments seen with the bias
         # tracking stand on the window statistic
+        found = [d for d in found if d.detector not in mute]
         keep = functools.partial(_frozen_segment_stands, mask, quiet, params, th)
         groups = group_events(found, C, th, margin, keep, reference)
         del C, quiet, keep

@@ -47,24 +47,30 @@ def test_real_sensors_are_sane(tmp_path: Path, log: str, robot: str) -> None:
 
 
 def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
-    """The LWR with its placeholder-inertia URDF: the model leaves several N m of contact-free
-    residual against a noise sigma of hundredths and the filter's NIS is thousands of times its
-    expectation, so the joint layout is not assessable, with identification as the next step,
-    and its ISO/TS 15066 rows give no verdict."""
+    """The LWR with its placeholder-inertia URDF: the model leaves several N m of residual
+    against a noise sigma of hundredths, so the events cover most of the log (the few samples
+    outside them are those the model happens to fit); the joint layout is not assessable, with
+    identification as the next step, and its ISO/TS 15066 rows give no verdict."""
     s = _summary(
         tmp_path, str(_file("kuka_lwr_test.bag")), "--robot", str(_file("kuka_lwr_spoon.urdf"))
     )
     v = s["verdicts"]["joints"]  # type: ignore[index]
     assert v["status"] == "not_assessable"
-    assert "verdicts.joints.filter_inconsistent" in [r["id"] for r in v["reasons"]]
     assert "ftaudit identify" in v["next"]
     rows = s["detectability"]["iso_ts_15066"]  # type: ignore[index]
     assert {r["verdict"] for r in rows if r["limit_N"] is not None} == {"not assessable"}
-    assert "model_fit.joints.unexplained" in [r["id"] for r in v["reasons"]]
+    reasons = {r["id"]: r["message"] for r in v["reasons"]}
+    assert "model_fit.joints.unexplained" in reasons
     assert "ftaudit identify LOG --robot URDF -o model/" in v["next"]
     fit = s["model_fit"]["joints"]  # type: ignore[index]
-    ratio = [r / n for r, n in zip(fit["rms"], fit["noise_sigma"], strict=True)]
+    everywhere = fit["all_samples"]
+    ratio = [r / n for r, n in zip(everywhere["rms"], fit["noise_sigma"], strict=True)]
     assert max(ratio) > 10.0
+    share = 1.0 - fit["samples"] / everywhere["samples"]
+    assert (
+        share > 0.5
+        and f"events cover {100 * share:.0f} %" in reasons["model_fit.joints.unexplained"]
+    )
 
 
 def test_panda_at_rest_not_assessable(tmp_path: Path) -> None:
