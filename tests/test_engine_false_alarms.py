@@ -138,8 +138,9 @@ def _totals(cases: tuple[tuple[str, motion.Kind, int], ...], v_noise: float) -> 
     strict=True,
     reason="the panda's fast point-to-point moves: its acceleration jumps by up to 0.45 rad/s^2 "
     "in a millisecond, which the Savitzky-Golay estimate smooths into torque errors of up to "
-    "0.66 N m (13 sigma; 82 and 85 events in 7.5 min); a residual without accelerations is the "
-    "fix",
+    "0.66 N m (13 sigma; 61 and 93 events in 7.5 min at 1e-3 rad/s); the momentum residual's "
+    "increments need no acceleration but carry the velocity noise as M(q) dv/dt, whose "
+    "covariance follows the pose (1666 events on one of those logs)",
 )
 @pytest.mark.parametrize("v_noise", [1e-3, 1e-4])
 def test_an_hour_of_engine_logs_keeps_the_budget(v_noise: float) -> None:
