@@ -414,8 +414,8 @@ def detect(
     windows per sample (relative to the alarm level).
 
     One compiled pass over the samples for every detector and window
-    (``kernels.window_alarms``, the samples in two halves on two threads; two threads with half
-    of the windows each took longer together than one with all of them): the detectors share
+    (``kernels.whitened_window_alarms``, the samples in two halves on two threads): the
+    detectors share
     their layouts' sums (the fused detector adds the joint and base terms), and the statistic
     is never stored, only its maximum and the runs above the release level that hold an alarm.
     With ``cov``, every window sum is tested with its own covariance (its whiteners).

@@ -443,27 +443,6 @@ def interval_valid(ts: np.ndarray, t: np.ndarray, max_dt: float) -> np.ndarray:
 NO_WHITENING = np.empty((0, 0, 0))  # whitened_window_alarms without whitening
 
 
-def window_alarms(
-    Ca: np.ndarray,
-    Cb: np.ndarray,
-    cvs: np.ndarray,
-    use: np.ndarray,
-    windows: np.ndarray,
-    on: np.ndarray,
-    off: np.ndarray,
-    t_max: np.ndarray,
-    runs: np.ndarray,
-    peaks: np.ndarray,
-    k0: int,
-    k1: int,
-) -> int:
-    """:func:`whitened_window_alarms` of white innovations (no whitening)."""
-    return whitened_window_alarms(
-        Ca, Cb, cvs, use, windows, on, off, t_max, runs, peaks, k0, k1,
-        NO_WHITENING, NO_WHITENING,
-    )  # fmt: skip
-
-
 @njit
 def _window_numerators(
     Ca: np.ndarray,

@@ -446,8 +446,10 @@ def test_detection_in_parts_equals_one_pass(monkeypatch):
         t_max, found = np.full((3, M), np.nan), set()
         for k0, k1 in itertools.pairwise(bounds):
             runs, peaks = np.empty((500, 5), dtype=np.int64), np.empty(500)
-            n = kernels.window_alarms(Cj, Cb, cvs, use, windows, on, off, t_max, runs, peaks,
-                                      k0, k1)  # fmt: skip
+            n = kernels.whitened_window_alarms(
+                Cj, Cb, cvs, use, windows, on, off, t_max, runs, peaks, k0, k1,
+                kernels.NO_WHITENING, kernels.NO_WHITENING,
+            )  # fmt: skip
             assert n <= 500
             found |= {(*map(int, r), float(p)) for r, p in zip(runs[:n], peaks[:n], strict=True)}
         return t_max, found
