@@ -1086,15 +1086,21 @@ def refusal(m: ModelEstimate) -> str | None:
     return None
 
 
+# a payload's held-out fit the same to rounding: at rest its weight is constant, and the fit's
+# RMS is about each channel's mean, so it neither helps nor hurts there
+HELDOUT_SAME = 1e-6
+
+
 def _heldout_no_better(
-    checks: Sequence[ChannelCheck], samples: int, given: str, record: str
+    checks: Sequence[ChannelCheck], samples: int, given: str, record: str, same_ok: bool = False
 ) -> str | None:
-    """Why the held-out fit (sum over channels of (RMS / noise)^2) is no better than before."""
+    """Why the held-out fit (sum over channels of (RMS / noise)^2) is no better than before
+    (``same_ok``: the same fit to rounding is accepted)."""
     if not checks:
         return f"too few samples for the cross-validation ({samples}); {record}"
     before = sum((c.before / c.noise) ** 2 for c in checks if c.noise > 0)
     after = sum((c.after / c.noise) ** 2 for c in checks if c.noise > 0)
-    if after < before:
+    if after < before or (same_ok and after <= before * (1 + HELDOUT_SAME)):
         return None
     return (
         f"the identified model does not predict the held-out samples better than {given} (sum "
@@ -1105,14 +1111,17 @@ def _heldout_no_better(
 
 def payload_refusal(p: PayloadEstimate) -> str | None:
     """Why the payload estimate must not be written (one line), or None: its mass is excited
-    and the held-out fit improves on the model without it."""
+    and the held-out fit improves on the model without it (or stays the same to rounding: at
+    rest)."""
     record = "record a motion that moves the load through several poses and accelerations"
     if "m" in p.unidentifiable:
         return (
             f"the logs do not excite the payload's mass (condition {p.condition:.3g}; not "
             f"excited: {', '.join(p.unidentifiable)}); {record}"
         )
-    return _heldout_no_better(p.checks, p.samples, "the model without a payload", record)
+    return _heldout_no_better(
+        p.checks, p.samples, "the model without a payload", record, same_ok=True
+    )
 
 
 def model_dict(m: ModelEstimate) -> dict[str, Any]:

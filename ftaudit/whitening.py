@@ -252,7 +252,8 @@ def local_scale(
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN stretches: rho 1 below
         run = np.nanmedian(win, axis=-1)
         med = np.nanmedian(run, axis=0)
-    rho = np.sqrt(run / med)
+    with np.errstate(invalid="ignore", divide="ignore"):  # a channel without noise: rho 1
+        rho = np.sqrt(run / med)
     return n, np.where(np.isfinite(rho) & (rho > 0), rho, 1.0)
 
 
