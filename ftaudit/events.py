@@ -1205,10 +1205,12 @@ def _without_ends(lay: Layout, half: int) -> Layout:
 def _dead(lay: Layout) -> bool:
     """Every channel of the layout holds one value over its valid samples (a dead sensor: its
     residual is the whole prediction, and what its detectors find is no contact)."""
-    rows = lay.meas[lay.valid]
-    if rows.shape[0] == 0:
+    first = np.flatnonzero(lay.valid)[:1]
+    if first.size == 0:
         return False
-    return bool(np.all(rows == rows[0]))
+    # compared in place (a boolean per reading), not on a copy of the valid rows
+    changed = (lay.meas != lay.meas[first]).any(axis=1)
+    return not bool(np.any(changed & lay.valid))
 
 
 def silenced(layouts: Mapping[str, Layout], dof: Mapping[str, int]) -> set[str]:
