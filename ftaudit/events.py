@@ -44,7 +44,7 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from ftaudit import dynamics, extents, kalman, kernels, model, whitening
+from ftaudit import dynamics, extents, kalman, kernels, model, sanity, whitening
 from ftaudit.config import AlignmentConfig, DetectionConfig, FilterConfig, LayoutNoiseConfig
 from ftaudit.numerics import brentq, chi2_isf, chi2_ppf, chi2_sf, ncx2_sf
 from ftaudit.records import Finding, Severity
@@ -1202,21 +1202,10 @@ def _without_ends(lay: Layout, half: int) -> Layout:
     return replace(lay, valid=valid)
 
 
-def _dead(lay: Layout) -> bool:
-    """Every channel of the layout holds one value over its valid samples (a dead sensor: its
-    residual is the whole prediction, and what its detectors find is no contact)."""
-    first = np.flatnonzero(lay.valid)[:1]
-    if first.size == 0:
-        return False
-    # compared in place (a boolean per reading), not on a copy of the valid rows
-    changed = (lay.meas != lay.meas[first]).any(axis=1)
-    return not bool(np.any(changed & lay.valid))
-
-
 def silenced(layouts: Mapping[str, Layout], dof: Mapping[str, int]) -> set[str]:
     """The detectors whose events are not contacts: a dead layout's and the fused one with it
     (``ftaudit.sanity`` reports the sensor as constant and withholds its verdicts)."""
-    dead = {name for name, lay in layouts.items() if _dead(lay)}
+    dead = {name for name, lay in layouts.items() if sanity.dead(lay)}
     return dead | ({"fused"} if dead and "fused" in dof else set())
 
 

@@ -31,7 +31,9 @@ from ftaudit.residuals import Layout
 
 STUCK_S = 1.0  # s: a value repeated this long in a row is a stuck reading
 STUCK_MIN_SAMPLES = 50  # and at least this many samples (a slow stream's repeats are not enough)
-QUIET_SHARE = 0.5  # below this share of contact-free valid samples, every valid one is checked
+# at most this share of a layout's valid samples contact-free: events cover most of the log, and
+# the few samples left are those the model happens to fit (every valid one is checked then)
+QUIET_SHARE = 0.5
 SATURATED_SHARE = 0.01  # share of contact-free samples at the range or a flat extreme
 SATURATED_MIN_SAMPLES = 10  # and at least this many (one maximum of a short log is not a rail)
 RANGE_FRACTION = 0.999  # |x| at or above this share of the configured range is at the range
@@ -173,6 +175,18 @@ def _problems(name: str, channels: tuple[ChannelHealth, ...], dt: float) -> list
             )
         )
     return out
+
+
+def dead(lay: Layout) -> bool:
+    """Every channel of the layout holds one value over all its valid samples, events or not
+    (a dead sensor: its residual is the whole prediction, and what its detectors find is no
+    contact; detection leaves it out, ``ftaudit.events.silenced``)."""
+    first = np.flatnonzero(lay.valid)[:1]
+    if first.size == 0:
+        return False
+    # compared in place (a boolean per reading), not on a copy of the valid rows
+    changed = (lay.meas != lay.meas[first]).any(axis=1)
+    return not bool(np.any(changed & lay.valid))
 
 
 def layout_health(

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ftaudit.records import Finding, Severity
+from ftaudit.sanity import QUIET_SHARE
 
 if TYPE_CHECKING:  # the fleet reads the statuses without the analysis's kernels
     from ftaudit.events import Consistency
@@ -193,7 +194,7 @@ def plausibility_reasons(slopes: dict[str, LayoutSlopes]) -> list[Reason]:
 
 
 UNEXPLAINED_LIMIT = 3.0  # contact-free residual RMS / sensor noise sigma a model may leave
-EVENT_SHARE_LIMIT = 0.5  # share of a layout's valid samples inside events a model may leave
+EVENT_SHARE_LIMIT = 1.0 - QUIET_SHARE  # share of the valid samples inside events a model may leave
 MODEL_NEXT = (
     "identify the model from this log: ftaudit identify LOG --robot URDF -o model/, "
     "then ftaudit analyze LOG --model model/"
