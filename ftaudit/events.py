@@ -1209,24 +1209,6 @@ def silenced(layouts: Mapping[str, Layout], dof: Mapping[str, int]) -> set[str]:
     return dead | ({"fused"} if dead and "fused" in dof else set())
 
 
-def _guides(
-    lay: Layout,
-    guide: dict[str, np.ndarray] | None,
-    name: str,
-    lag: int,
-    dt: float,
-    reference: bool,
-) -> np.ndarray | None:
-    """The local scale's motion-only guides of a layout, (nb, m, 2): the velocity noise through
-    the inertia (``guide``) and the prediction's own energy (where the acceleration changes
-    fast, its estimate's smoothing error), both without a measured torque or wrench."""
-    if guide is None or name not in guide:
-        return None
-    h, n = whitening.scale_blocks(lag, dt)
-    pred = whitening.chunked_energies(lay.pred_rows, lay.res.shape[0], h, n, reference)
-    return np.stack([guide[name], pred], axis=2)
-
-
 def _cum(run: kalman.FilterTrack) -> np.ndarray:
     assert run.cum is not None
     return run.cum
@@ -1242,15 +1224,13 @@ def analyse_events(
     reference: bool = False,
     integrated: Integrated | None = None,
     lag: int | None = None,
-    guide: dict[str, np.ndarray] | None = None,
 ) -> tuple[EventAnalysis, list[Finding]]:
     """Filter both layouts, detect events in passes, time them (on the momentum residual
     ``integrated`` when given: :func:`finalise_extents`) and describe each event.
 
     ``lag`` (samples): beyond it the innovations are taken as white (the acceleration
     estimate's window; default the default window at this rate). The innovations are divided
-    by the noise's local scale (``whitening.local_scale``, from the motion-only ``guide`` per
-    layout, ``momentum.noise_guide``; none without it). The first pass tests the window sums
+    by the noise's local scale (``whitening.local_scale``). The first pass tests the window sums
     as white (an upper bound of the whitened statistic: the window covariance's eigenvalues are
     at least 1), and every later pass with their covariance measured outside the previous
     pass's events, so that no contact enters it.
@@ -1278,9 +1258,7 @@ def analyse_events(
     cov = whitening.white(dof, th.windows)
     # the noise's local scale along the motion (its acceleration share follows the pose)
     scales = {
-        name: whitening.local_scale(
-            lay.res, lay.valid, lag, dt, _guides(lay, guide, name, lag, dt, reference), reference
-        )
+        name: whitening.local_scale(lay.res, lay.valid, lag, dt, reference)
         for name, lay in layouts.items()
     }
     mask = np.zeros(M, dtype=bool)

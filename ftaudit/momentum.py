@@ -36,12 +36,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from ftaudit import kernels, whitening
+from ftaudit import kernels
 from ftaudit.dynamics import _chain, _to_sensor_reference
 from ftaudit.errors import ModelError
 from ftaudit.model import RobotModel
@@ -86,7 +85,13 @@ def momentum_terms(
     def rnea(
         qq: np.ndarray, vv: np.ndarray, aa: np.ndarray, gravity: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        return _rnea(chain, qq, vv, aa, gravity)
+        tau, w0 = np.empty((N, n)), np.empty((N, 6))
+        c = chain
+        kernels.rnea_chain(
+            c.parent, c.kind, c.axis, c.col, c.Rp, c.pp, c.mass, c.com, c.Ic, gravity,
+            qq, vv, aa, 0, N, tau, w0,
+        )  # fmt: skip
+        return tau, w0
 
     p, minus_h = rnea(q, zero, v, g0)  # M v, and -h in F_0 about its origin
     nle, _ = rnea(q, v, zero, chain.gravity)  # C v + g
@@ -98,33 +103,6 @@ def momentum_terms(
     return MomentumTerms(
         p=p, rate=rate, h=-_to_sensor_reference(minus_h, T), weight=_to_sensor_reference(weight0, T)
     )
-
-
-def _rnea(
-    c: Any, q: np.ndarray, v: np.ndarray, a: np.ndarray, gravity: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The compiled RNEA of every sample: joint torques (N, n) and the root wrench in F_0."""
-    N, n = q.shape
-    tau, w0 = np.empty((N, n)), np.empty((N, 6))
-    kernels.rnea_chain(
-        c.parent, c.kind, c.axis, c.col, c.Rp, c.pp, c.mass, c.com, c.Ic, gravity,
-        q, v, a, 0, N, tau, w0,
-    )  # fmt: skip
-    return tau, w0
-
-
-def momenta(
-    robot: RobotModel, q: np.ndarray, v: np.ndarray, reference: bool = False
-) -> tuple[np.ndarray, np.ndarray]:
-    """p (N, n) and h (N, 6) of :class:`MomentumTerms` alone (one RNEA per sample)."""
-    q = np.ascontiguousarray(q, dtype=np.float64)
-    v = np.ascontiguousarray(v, dtype=np.float64)
-    chain = None if reference else _chain(robot.pin_model)
-    if chain is None:
-        terms = _terms_reference(robot, q, v)
-        return terms.p, terms.h
-    p, minus_h = _rnea(chain, q, np.zeros(q.shape), v, np.zeros(3))
-    return p, -_to_sensor_reference(minus_h, robot.sensor_pose)
 
 
 def _terms_reference(robot: RobotModel, q: np.ndarray, v: np.ndarray) -> MomentumTerms:
@@ -206,37 +184,3 @@ def window_residuals(
         return np.hstack(parts)
 
     return integrated
-
-
-def noise_guide(
-    robot: RobotModel,
-    q: np.ndarray,
-    v: np.ndarray | None,
-    layouts: tuple[str, ...],
-    dt: float,
-    h: int,
-    n: int,
-    reference: bool = False,
-) -> dict[str, np.ndarray]:
-    """Per layout, the mean square per block of n samples ((ceil(M / n), m), NaN where a block
-    has fewer than n / 2 terms) of the second differences at lag h of the momenta's rates
-    ``(p_{k+1} - p_k) / dt`` (joints) and ``(h_{k+1} - h_k) / dt`` (base): the logged
-    velocities' noise carried through the inertia of each pose, which the acceleration estimate
-    carries into the residuals the same way, and nothing of a measured torque or wrench, so no
-    contact (``ftaudit.whitening.local_scale``). Without logged velocities (``v`` None) v is the
-    central difference of q. Made a chunk at a time (``whitening.chunked_energies``)."""
-    M = q.shape[0]
-
-    def rates(lo: int, hi: int) -> np.ndarray:
-        if v is None:
-            a, b = max(lo - 1, 0), min(hi + 1, M)
-            vw = np.gradient(q[a:b], dt, axis=0)[lo - a : lo - a + hi - lo]
-        else:
-            vw = v[lo:hi]
-        p, hh = momenta(robot, q[lo:hi], vw, reference)
-        x: np.ndarray = np.hstack([np.diff(p, axis=0), np.diff(hh, axis=0)]) / dt
-        return x
-
-    both = whitening.chunked_energies(rates, M, h, n, reference)
-    nj = robot.dof
-    return {name: both[:, :nj] if name == "joints" else both[:, nj:] for name in layouts}

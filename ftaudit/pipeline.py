@@ -32,7 +32,6 @@ from ftaudit import (
     residuals,
     sanity,
     verdicts,
-    whitening,
 )
 from ftaudit.config import CellConfig, PayloadConfig, RobotConfig
 from ftaudit.errors import AnalysisError, InputError, ModelError
@@ -375,13 +374,10 @@ def _analyze(
     say("filtering residuals and detecting events")
     dt = grid.period_ns * 1e-9
     integrated = momentum.window_residuals(robot, grid.q, v_grid, res, dt, reference)
-    lag, n = whitening.scale_blocks(grid.accel_window, dt)
-    guide = momentum.noise_guide(robot, grid.q, v_grid, tuple(layouts), dt, lag, n, reference)
     ev, f = events.analyse_events(
         res, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated,
-        lag=grid.accel_window, guide=guide,
+        lag=grid.accel_window,
     )  # fmt: skip
-    del guide
     del integrated, v_grid
     findings += f
 

@@ -33,7 +33,7 @@ or ramp does not count as noise).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -216,141 +216,44 @@ def white(m: dict[str, int], windows: tuple[int, ...]) -> WindowCovariance:
 
 SCALE_BLOCK_S = 0.1  # the local scale is one number per channel per block of this length
 SCALE_SPAN_BLOCKS = 11  # running median over this many blocks (1.1 s)
-SCALE_TRIM_Z = 4.0  # blocks this many robust deviations above the guided fit are left out
-SCALE_FIT_ROUNDS = 3  # rounds of the guided fit
 RESCALE_CHUNK = 1 << 20  # samples rescaled at a time
 
 
-def block_energies(
-    z: np.ndarray, ok: np.ndarray, h: int, n: int, reference: bool = False
-) -> np.ndarray:
-    """Per block of n samples, the mean square ((ceil(M / n), m)) of the second differences
-    ``(z_k - 2 z_{k-h} + z_{k-2h}) / sqrt(6)`` over the samples k where k, k - h and k - 2h are
-    ``ok`` and finite; NaN in a block with fewer than n / 2 of them. Compiled (``kernels.
-    block_second_differences``); ``reference``: with numpy."""
-    if reference:
-        e, c = _block_sums_reference(z, ok, h, n)
-    else:
-        e, c = kernels.block_second_differences(np.ascontiguousarray(z, np.float64), ok, h, n)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out: np.ndarray = np.where(c[:, None] >= n / 2, e / np.maximum(c, 1)[:, None], np.nan)
-    return out
-
-
-ENERGY_CHUNK = 1 << 17  # samples made at a time by chunked_energies
-
-
-def chunked_energies(
-    rows: Callable[[int, int], np.ndarray], M: int, h: int, n: int, reference: bool = False
-) -> np.ndarray:
-    """:func:`block_energies` of a signal made ENERGY_CHUNK samples at a time (``rows(a, b)``:
-    its samples a..b-1, (b - a, m)), whole blocks each (a chunk's first 2 h samples start no
-    difference), every sample ok."""
-    nb = -(-M // n)
-    out: np.ndarray | None = None
-    step = max(n, ENERGY_CHUNK - ENERGY_CHUNK % n)
-    for lo in range(0, M, step):
-        x = rows(lo, min(lo + step, M))
-        e = block_energies(x, np.ones(x.shape[0], dtype=bool), h, n, reference)
-        if out is None:
-            out = np.full((nb, x.shape[1]), np.nan)
-        b0 = lo // n
-        out[b0 : b0 + e.shape[0]] = e[: nb - b0]
-    return out if out is not None else np.zeros((nb, 0))
-
-
-def _running_median(e: np.ndarray) -> np.ndarray:
-    """The running median over SCALE_SPAN_BLOCKS blocks (NaN ignored; all-NaN: NaN)."""
-    half = SCALE_SPAN_BLOCKS // 2
-    m = e.shape[1]
-    padded = np.concatenate([np.full((half, m), np.nan), e, np.full((half, m), np.nan)])
-    win = np.lib.stride_tricks.sliding_window_view(padded, SCALE_SPAN_BLOCKS, axis=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN stretches
-        out: np.ndarray = np.nanmedian(win, axis=-1)
-    return out
-
-
-def _nonnegative_lstsq(X: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """``argmin |X beta - y|`` over beta >= 0 for a few columns: the least squares of every
-    subset of the columns, the best whose coefficients are all >= 0 (zero elsewhere)."""
-    k = X.shape[1]
-    best, best_r = np.zeros(k), float(y @ y)
-    for mask in range(1, 1 << k):
-        cols = [j for j in range(k) if mask >> j & 1]
-        beta = np.linalg.lstsq(X[:, cols], y, rcond=None)[0]
-        if np.any(beta < 0):
-            continue
-        r = float(np.sum((X[:, cols] @ beta - y) ** 2))
-        if r < best_r:
-            best_r, best = r, np.zeros(k)
-            best[cols] = beta
-    return best
-
-
-def _guided_fit(y: np.ndarray, G: np.ndarray) -> np.ndarray:
-    """``y ~ a + G b`` (G (nb, r) the guides) with a, b >= 0 over the finite rows, the rows whose
-    y stands more than SCALE_TRIM_Z robust deviations above the fit left out (SCALE_FIT_ROUNDS
-    rounds): a contact raises the residual's energy, never a guide's. The fit (nb,)."""
-    X = np.column_stack([np.ones(y.size), G])
-    finite = np.isfinite(y) & np.isfinite(X).all(axis=1)
-    if np.count_nonzero(finite) < SCALE_SPAN_BLOCKS:
-        return np.full(y.size, np.nan)
-    keep = finite
-    fit = np.full(y.size, np.nan)
-    for _ in range(SCALE_FIT_ROUNDS):
-        beta = _nonnegative_lstsq(X[keep], y[keep])
-        fit = np.where(finite, X @ np.where(np.isfinite(beta), beta, 0.0), np.nan)
-        r = y - fit
-        dev = 1.4826 * float(np.median(np.abs(r[keep] - np.median(r[keep]))))
-        nxt = finite & (r <= SCALE_TRIM_Z * max(dev, 1e-12))
-        if np.count_nonzero(nxt) < SCALE_SPAN_BLOCKS:
-            break
-        keep = nxt
-    return fit
-
-
-def scale_blocks(lag: int, dt: float) -> tuple[int, int]:
-    """The local scale's lag h of its second differences and its block length n (samples)."""
-    return max(1, lag // 2), max(1, round(SCALE_BLOCK_S / dt))
-
-
 def local_scale(
-    z: np.ndarray,
-    ok: np.ndarray,
-    lag: int,
-    dt: float,
-    guide: np.ndarray | None,
-    reference: bool = False,
+    z: np.ndarray, ok: np.ndarray, lag: int, dt: float, reference: bool = False
 ) -> tuple[int, np.ndarray]:
     """The residual noise's scale along the log relative to its median, per channel and block:
     (block length n, (ceil(M / n), m) rho).
 
     The acceleration's noise reaches the residual through the inertia of the pose (``M(q)``,
-    the base's share of it), so its part of the variance follows the motion; the sensor's part
-    does not. The residual's local energy (:func:`block_energies` at lag h = lag / 2: the white
-    noise and the acceleration's coloured noise, not a contact's level or ramp, nor the slow
-    motion) is fitted per channel as ``a + b g`` on the ``guide`` g, the same energy of a
-    motion-only signal (``ftaudit.momentum.noise_guide``: the logged velocities' noise through
-    the same inertia), both as running medians over SCALE_SPAN_BLOCKS blocks, blocks far above
-    the fit left out; the local scale is then ``a + b g`` and rho = sqrt(local / median). A
-    contact, which raises the residual's energy for as long as it lasts (a compliant one
-    vibrates), moves neither the guide nor the fit, so it cannot hide under its own scale.
-    Without a guide, or a log shorter than the span: all 1."""
+    the base's share of it), so its part of the variance follows the motion. Its local size:
+    the mean square of the second differences ``z_k - 2 z_{k-h} + z_{k-2h}`` over h = lag / 2
+    samples (the white noise and the acceleration's coloured noise, not a contact's level or
+    ramp, nor the slow motion) per block, a running median over SCALE_SPAN_BLOCKS blocks (a
+    contact's edges touch one or two), over the samples ``ok``; rho = sqrt(local / median). A
+    log shorter than the span: all 1. The block sums compiled (``kernels.
+    block_second_differences``); ``reference``: with numpy."""
     M, m = z.shape
-    h, n = scale_blocks(lag, dt)
+    n = max(1, round(SCALE_BLOCK_S / dt))
     nb = -(-M // n)
-    if guide is None or M < SCALE_SPAN_BLOCKS * n or M <= 2 * h:
+    h = max(1, lag // 2)
+    if M < SCALE_SPAN_BLOCKS * n or M <= 2 * h:
         return n, np.ones((nb, m))
-    y = _running_median(block_energies(z, ok, h, n, reference))
-    G = guide[:nb] if guide.ndim == 3 else guide[:nb, :, None]
-    G = np.stack([_running_median(G[:, :, j]) for j in range(G.shape[2])], axis=2)
-    local = np.column_stack([_guided_fit(y[:, c], G[:, c, :]) for c in range(m)])
+    if reference:
+        e, c = _block_sums_reference(z, ok, h, n)
+    else:
+        e, c = kernels.block_second_differences(np.ascontiguousarray(z, np.float64), ok, h, n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        e = np.where(c[:, None] >= n / 2, e / np.maximum(c, 1)[:, None], np.nan)
+    half = SCALE_SPAN_BLOCKS // 2
+    padded = np.concatenate([np.full((half, m), np.nan), e, np.full((half, m), np.nan)])
+    win = np.lib.stride_tricks.sliding_window_view(padded, SCALE_SPAN_BLOCKS, axis=0)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN channels: rho 1 below
-        med = np.nanmedian(local, axis=0)
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN stretches: rho 1 below
+        run = np.nanmedian(win, axis=-1)
+        med = np.nanmedian(run, axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):  # a channel without noise: rho 1
-        rho = np.sqrt(local / med)
+        rho = np.sqrt(run / med)
     return n, np.where(np.isfinite(rho) & (rho > 0), rho, 1.0)
 
 

@@ -453,38 +453,27 @@ def test_the_detectability_uses_the_tested_covariance():
 
 
 def test_local_scale_follows_the_noise_and_ignores_a_contact():
-    """A residual of white sensor noise (variance 1) plus a pose-dependent part (variance 1,
-    then 4 in the last third) that a motion-only guide shares: rho follows sqrt(2) -> sqrt(5);
-    a vibrating contact of 50 sigma for 3 s leaves it where the guide puts it (the residual's
-    own energy would have raised it there); no guide: all 1; the compiled block sums equal
-    numpy's, and the rescaled sums (compiled and numpy) equal the innovations divided by rho
-    and summed."""
+    """White noise whose std is 2 in the last third of the log: rho 1 then 2, a step of 50
+    sigma (a contact) leaves it at 1; the compiled block sums equal numpy's, and the rescaled
+    sums (compiled and numpy) equal the innovations divided by rho and summed."""
     rng = np.random.default_rng(2)
     M = 30_000
-    part = np.ones(M)
-    part[20_000:] = 2.0
-    guide_signal = rng.standard_normal((M, 2)) * part[:, None]
-    z = rng.standard_normal((M, 2)) + rng.standard_normal((M, 2)) * part[:, None]
-    t = np.arange(M) * DT
-    z[5_000:8_000, 0] += 50.0 * np.sin(2 * np.pi * 40.0 * t[5_000:8_000])
+    z = rng.standard_normal((M, 2))
+    z[20_000:] *= 2.0
+    z[5_000:8_000, 0] += 50.0
     ok = np.ones(M, dtype=bool)
-    h, n = whitening.scale_blocks(51, DT)
-    guide = whitening.block_energies(guide_signal, ok, h, n)
-    got_n, rho = whitening.local_scale(z, ok, 51, DT, guide)
-    assert got_n == n == 100 and rho.shape == (300, 2)
+    n, rho = whitening.local_scale(z, ok, 51, DT)
+    assert n == 100 and rho.shape == (300, 2)
+    # a running median of 11 blocks of 100 differences: about 4 % scatter of its own
+    # (relative to the median block, which the noisier third pulls up by a few %)
     low, high = np.median(rho[10:190], axis=0), np.median(rho[210:290], axis=0)
-    np.testing.assert_allclose(high / low, np.sqrt(5 / 2), rtol=0.05)
-    assert rho[50:80, 0].max() < 1.15 * low[0]  # the contact is not noise
-    _, none = whitening.local_scale(z, ok, 51, DT, None)
-    assert np.all(none == 1.0)
-    ref_n, ref = whitening.local_scale(z, ok, 51, DT, guide, reference=True)
+    np.testing.assert_allclose(low, 1.0, atol=0.05)
+    np.testing.assert_allclose(high / low, 2.0, rtol=0.05)
+    assert np.abs(rho[10:190] / low - 1.0).max() < 0.15
+    assert rho[50:80, 0].max() < 1.15 * low[0]  # the contact's level is not noise
+    ref_n, ref = whitening.local_scale(z, ok, 51, DT, reference=True)
     assert ref_n == n
     np.testing.assert_allclose(rho, ref, rtol=1e-12)
-    np.testing.assert_allclose(
-        whitening.block_energies(z, ok, h, n, reference=True),
-        whitening.block_energies(z, ok, h, n),
-        rtol=1e-12,
-    )
     C, _ = events.cumulative(z, ok)
     want, _ = events.cumulative(z / whitening.expand(rho, n, M), ok)
     np.testing.assert_allclose(whitening.rescaled(C, n, rho), want, rtol=1e-9, atol=1e-8)

@@ -32,40 +32,6 @@ def test_compiled_terms_equal_pinocchio(name: str) -> None:
     assert np.abs(fast.rate).max() > 1.0 and np.abs(fast.h).max() > 0.1  # not all zero
 
 
-def test_noise_guide_equals_its_reference_and_follows_the_inertia() -> None:
-    """The local scale's motion-only guide: compiled momenta and block sums equal pinocchio's
-    and numpy's; chunked over whole blocks, it equals one pass; the same velocity noise on a
-    stretched and a folded panda gives guides in the ratio of the poses' inertia."""
-    rob = _robot("panda")
-    rng = np.random.default_rng(4)
-    M, dt = 3000, 1e-3
-    q = np.tile(np.array([0.0, 0.3, 0.0, -2.0, 0.0, 2.0, 0.8]), (M, 1))
-    q[M // 2 :, 3] = -0.3  # stretched for the second half
-    v = 1e-3 * rng.standard_normal((M, rob.dof))
-    h, n = 25, 100
-    fast = momentum.noise_guide(rob, q, v, ("joints", "base"), dt, h, n)
-    ref = momentum.noise_guide(rob, q, v, ("joints", "base"), dt, h, n, reference=True)
-    for name in ("joints", "base"):
-        assert fast[name].shape == (30, 7 if name == "joints" else 6)
-        np.testing.assert_allclose(fast[name], ref[name], rtol=1e-9)
-    old, momentum.whitening.ENERGY_CHUNK = momentum.whitening.ENERGY_CHUNK, 1000
-    try:
-        chunked = momentum.noise_guide(rob, q, v, ("joints",), dt, h, n)["joints"]
-    finally:
-        momentum.whitening.ENERGY_CHUNK = old
-    # a chunk's first 2 h samples start no difference and its last has no next sample: its
-    # first and last blocks have fewer terms
-    same = np.ones(30, dtype=bool)
-    same[::10] = same[9::10] = False
-    np.testing.assert_allclose(chunked[same], fast["joints"][same], rtol=1e-12)
-    # the guide is the velocity noise through M(q): E = sum_j M_ij^2 sigma^2 2 / dt^2 ... per
-    # pose, so the ratio of the two halves is that of the rows' squared norms
-    mq = [momentum.momenta(rob, q[[k]].repeat(rob.dof, 0), np.eye(rob.dof))[0] for k in (0, -1)]
-    want = np.sum(mq[1] ** 2, axis=0) / np.sum(mq[0] ** 2, axis=0)
-    got = np.median(fast["joints"][16:], axis=0) / np.median(fast["joints"][1:14], axis=0)
-    np.testing.assert_allclose(got[:4], want[:4], rtol=0.25)
-
-
 def _analytic(rob: model.RobotModel, dt: float, T: float = 1.0) -> tuple[np.ndarray, ...]:
     """q, v, a of sinusoids on every joint, sampled at dt."""
     t = np.arange(0.0, T + dt / 2, dt)[:, None]
