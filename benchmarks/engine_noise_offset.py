@@ -12,11 +12,11 @@ Clock offset: moving engine runs (panda, lwa4d, ur5; SINES and MOVES; F/T at 500
 Hz; known offsets drawn from -20..+20 ms), each with several noise realisations (the same
 motion, other sensor noise), through the pipeline's call of ``align.estimate_clock_offset``;
 an estimate counts as claimed when the pipeline would apply it (observable, standard error
-below half a period). The coverage: claimed estimates within 2 standard errors of the mean of
-their run's other realisations (the engine's semi-implicit Euler step samples the inertial
-wrench up to half a step ahead of the state, a deterministic shift of 0.01-0.4 ms on these
-runs that no standard error covers), and beside it of the nominal offset. Static logs: how
-many claim an offset at all (true 0, nothing observable).
+below half a period), after the joint velocities' lag behind the efforts (the engine's
+semi-implicit Euler step: half a step) is compensated as the analysis does. The coverage:
+claimed estimates within 2 standard errors of the nominal offset, and beside it of the mean of
+their run's other realisations. Static logs: how many claim an offset at all (true 0, nothing
+observable).
 
     python benchmarks/engine_noise_offset.py [--logs 24] [--realisations 4] [--static-s 120]
 
@@ -159,6 +159,12 @@ def offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> tu
     grid, _ = align.align_joints(js, model.map_joints(robot, js.names), cfg)
     assert grid.v is not None and grid.a is not None
     e = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
+    try:
+        from ftaudit import velocity_lag
+    except ImportError:  # a checkout from before the velocities' lag
+        pass
+    else:
+        grid, e = velocity_lag.compensate(robot, grid, e)
     fit = align.estimate_clock_offset(
         grid,
         e.base,
@@ -185,10 +191,8 @@ def finer_engine(substeps: int) -> None:
 
 def run_offsets(n: int, realisations: int, statics: int, seconds: float) -> None:
     print(f"\nclock offset, {n} moving logs ({seconds:g} s; offsets -20..+20 ms), {realisations}")
-    print("  noise realisations of each engine run; each estimate against the mean of the run's")
-    print("  other realisations (the engine's semi-implicit Euler step samples the inertial")
-    print("  wrench up to half a step ahead of the state, a deterministic shift of 0.01-0.4 ms at")
-    print("  one step per sample that no standard error covers; beside it the nominal offset)")
+    print("  noise realisations of each engine run; each estimate against the nominal offset and")
+    print("  against the mean of the run's other realisations")
     loo, nominal, claims, total = [], [], 0, 0
     for sc in offset_scenarios(n):
         sc = dataclasses.replace(sc, duration_s=seconds)

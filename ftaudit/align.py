@@ -83,6 +83,7 @@ class JointGrid:
     v_estimated: bool
     accel_window: int
     timing: StreamTiming
+    velocity_lag: ClockOffset | None = None  # behind the efforts (ftaudit.velocity_lag)
 
     @property
     def period_ns(self) -> int:
@@ -372,7 +373,7 @@ def align_joints(
         v = _savgol(q, w, cfg.accel_polyorder, 1, dt, reference)
         a = _savgol(q, w, cfg.accel_polyorder, 2, dt, reference)
     # The derivative window must not straddle a gap: widen the invalid mask by half a window.
-    valid = _erode(valid, w // 2)
+    valid = erode(valid, w // 2)
     tau = interp("effort") if has_tau else None
     return (
         JointGrid(
@@ -431,7 +432,7 @@ def _savgol(
     return out
 
 
-def _erode(valid: np.ndarray, half: int) -> np.ndarray:
+def erode(valid: np.ndarray, half: int) -> np.ndarray:
     """Mark invalid every sample within ``half`` samples of an invalid one."""
     if half <= 0 or valid.all():
         return valid.copy()
@@ -500,7 +501,7 @@ CONTACT_MARGIN_S = 0.1
 LOAD_OFFSET_SAMPLES = 50_000  # samples of the offset search when a persistent load is fitted too
 
 
-def _robust_scale(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def robust_scale(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-column median and robust standard deviation (1.4826 MAD)."""
     med = np.median(r, axis=0)
     return med, 1.4826 * np.median(np.abs(r - med), axis=0)
@@ -600,7 +601,7 @@ def estimate_clock_offset(
     fit in any channel, and CONTACT_MARGIN_S around them, are left out. The cost ``c(d)`` = mean of
     the squared weighted post-fit residual is minimised on whole periods within
     +-max_clock_offset_s, the mask and scales re-estimated at the best lag and the search
-    repeated once; a Gauss-Newton step from the best lag refines it (:func:`_gauss_newton`).
+    repeated once; a Gauss-Newton step from the best lag refines it (:func:`lag_step`).
     Observability: the information in the least squares, the cross product of the prediction's
     and the reading's slopes (their noises are independent, so it counts motion, not noise),
     must stand ``required_z`` above what noise alone gives it (a one-sided normal test at
@@ -649,11 +650,11 @@ def estimate_clock_offset(
         return np.asarray(meas_ext[sel + lag + max_lag] - pred)
 
     def scales_and_mask(r: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        med, sc = _robust_scale(r[ok])
+        med, sc = robust_scale(r[ok])
         # noise-free channels (simulations) have no spread: a floor relative to the residual
         sc = np.maximum(sc, 1e-9 * (np.abs(r[ok]).max(axis=0) + 1e-9))
         good = ok & np.all(np.abs(r - med) <= 4 * sc, axis=1)
-        return sc, _erode(good, margin) & core
+        return sc, erode(good, margin) & core
 
     r0 = residual(0)
     sc, keep = scales_and_mask(r0 - np.median(r0[core], axis=0), core)
@@ -682,7 +683,7 @@ def estimate_clock_offset(
     rb = residual(int(lags[b]))
     theta, _ = fit.theta_and_cost(rb)
     block = max(1, round(BLOCK_WINDOWS * joints.accel_window / stride))
-    frac, z, se = _gauss_newton(fit.post(rb, theta), dp, dW, sc, keep, block)
+    frac, z, se = lag_step(fit.post(rb, theta), dp, dW, sc, keep, block)
     offset = float((lags[b] + frac) * period * 1e-9)
     if not z >= required:
         return OffsetFit(offset, float("inf"), z, required)
@@ -695,7 +696,7 @@ MAX_BATCHES = 100
 DIFF_LAG = 5  # samples between the information terms differenced to estimate their noise
 
 
-def _gauss_newton(
+def lag_step(
     r: np.ndarray,
     dp: np.ndarray,
     dW: np.ndarray,

@@ -36,6 +36,7 @@ A cell file (all sections optional)::
     gap_factor = 3.0           # an interval longer than gap_factor x nominal period is a gap
     time_source = "header"     # "header" (message stamps) or "log" (recorder time)
     clock_offset_s = 0.0       # fix the F/T clock offset (s) instead of estimating it
+    velocity_lag_s = 0.0       # fix the joint velocities' lag behind the efforts (s) instead
 
     [filter]                   # residual Kalman filter; noise is estimated from the log unless set
     ext_time_constant_s = 0.005
@@ -153,6 +154,7 @@ class AlignmentConfig:
     gap_factor: float = 3.0
     time_source: TimeSource = TimeSource.HEADER
     clock_offset_s: float | None = None  # None: estimate; a number fixes the F/T clock offset
+    velocity_lag_s: float | None = None  # None: estimate; a number fixes the velocities' lag
 
 
 @dataclass(frozen=True)
@@ -309,6 +311,7 @@ SCHEMA = Table(
                 "gap_factor": Number(gt=1),
                 "time_source": Choice(tuple(t.value for t in TimeSource), TimeSource),
                 "clock_offset_s": Number(unit="s"),
+                "velocity_lag_s": Number(unit="s"),
             }
         ),
         "filter": Table(

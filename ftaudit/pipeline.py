@@ -31,6 +31,7 @@ from ftaudit import (
     plausibility,
     residuals,
     sanity,
+    velocity_lag,
     verdicts,
 )
 from ftaudit.config import CellConfig, PayloadConfig, RobotConfig
@@ -306,6 +307,9 @@ def _analyze(
     wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
     assert grid.v is not None and grid.a is not None
     expected = wrenches(robot, grid.q, grid.v, grid.a)
+    if grid.tau is not None:
+        grid, expected = _velocity_lag(robot, grid, expected, cfg, findings, reference)
+    assert grid.v is not None
     speed = noise.joint_speed(grid.v)  # all the noise study needs of the velocities
     # the events' momentum residual needs the logged velocities (not the accelerations)
     v_grid = None if grid.v_estimated else grid.v
@@ -494,6 +498,34 @@ def _analyze(
         findings=tuple(findings),
         stage_seconds=seconds,
     )
+
+
+def _velocity_lag(
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    expected: dynamics.Expected,
+    cfg: CellConfig,
+    findings: list[Finding],
+    reference: bool,
+) -> tuple[align.JointGrid, dynamics.Expected]:
+    """velocity_lag.compensate, and the finding when a lag of a tenth of a period or more was
+    applied."""
+    grid, expected = velocity_lag.compensate(
+        robot, grid, expected, cfg.alignment.velocity_lag_s, reference
+    )
+    lag = grid.velocity_lag
+    period_s = grid.period_ns * 1e-9
+    if lag is not None and abs(lag.applied_s) > 0.1 * period_s:
+        findings.append(
+            Finding(
+                "align.velocity_lag",
+                Severity.INFO,
+                f"joint velocities lag the efforts by {lag.applied_s * 1e3:+.3f} ms"
+                f"{_pm_ms(lag.stderr_s)} ({lag.method}); the acceleration is taken that much "
+                "later",
+            )
+        )
+    return grid, expected
 
 
 def _offset_of(fit: align.OffsetFit, period_s: float) -> tuple[align.ClockOffset, Finding | None]:
@@ -986,6 +1018,7 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
     """The machine-readable summary (summary.json, schema ``ftaudit.summary/1``)."""
     gaps = list(a.grid.timing.gaps) + (list(a.base_grid.timing.gaps) if a.base_grid else [])
     offset = a.base_grid.offset if a.base_grid else None
+    lag = a.grid.velocity_lag
     streams = [a.grid.timing] + ([a.base_grid.timing] if a.base_grid else [])
     return {
         "schema": SCHEMA,
@@ -1019,6 +1052,12 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
             "clock_offset_stderr_s": _finite(offset.stderr_s) if offset else None,
             "clock_offset_observable": offset.observable if offset else None,
             "clock_offset_information_z": _finite(offset.information_z) if offset else None,
+            "velocity_lag_s": lag.applied_s if lag else None,
+            "velocity_lag_estimated_s": lag.estimated_s if lag else None,
+            "velocity_lag_method": lag.method if lag else None,
+            "velocity_lag_stderr_s": _finite(lag.stderr_s) if lag else None,
+            "velocity_lag_observable": lag.observable if lag else None,
+            "velocity_lag_information_z": _finite(lag.information_z) if lag else None,
             "gaps": [
                 {"topic": g.topic, "start_s": g.start_s, "duration_s": g.duration_s} for g in gaps
             ],

@@ -137,7 +137,7 @@ def test_too_short_stream_is_an_analysis_error(identity_sim):
 def test_erode_masks_neighbourhood():
     valid = np.ones(20, dtype=bool)
     valid[10] = False
-    out = align._erode(valid, 2)
+    out = align.erode(valid, 2)
     assert np.flatnonzero(~out).tolist() == [8, 9, 10, 11, 12]
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from scipy.stats import binom, chi2
 
-from ftaudit import align, antialias, dynamics, model
+from ftaudit import align, antialias, dynamics, model, velocity_lag
 from ftaudit.config import AlignmentConfig, CellConfig
 from ftaudit.pipeline import analyze, summary
 from ftaudit.records import JointStream, WrenchStream
@@ -131,10 +131,12 @@ def test_static_engine_log_noise_at_the_sensor_rate(tmp_path: Path) -> None:
 
 
 def _offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> align.OffsetFit:
-    """The pipeline's call of the clock-offset fit on one log's streams."""
+    """The pipeline's call of the clock-offset fit on one log's streams, after the velocities'
+    lag behind the efforts is compensated (the engine's half step, ``tests/test_velocity_lag``)."""
     grid, _ = align.align_joints(js, model.map_joints(robot, js.names), CFG)
     assert grid.v is not None and grid.a is not None
     e = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
+    grid, e = velocity_lag.compensate(robot, grid, e)
     return align.estimate_clock_offset(
         grid,
         e.base,
@@ -147,14 +149,13 @@ def _offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> a
 
 def test_moving_engine_log_offset_is_observable() -> None:
     """Panda moving, F/T at 1 kHz stamped 7 ms ahead: observable (information far above what
-    noise gives), the estimate within 2 standard errors plus half an engine step (the engine's
-    Euler step samples the inertial wrench up to half a step ahead of the state) of 7 ms."""
+    noise gives), the estimate within 3 standard errors of 7 ms."""
     sc = record.Scenario(duration_s=6.0, seed=8, clock_offset_s=0.007)
     js, ws = record.streams(sc, record.simulate(sc))
     assert ws is not None
     fit = _offset_fit(js, ws, model.load_robot(model.RobotSpec(name="panda")))
     assert fit.observable and fit.information_z > 5 * fit.required_z
-    assert abs(fit.offset_s - 0.007) < 2 * fit.stderr_s + 0.5e-3
+    assert abs(fit.offset_s - 0.007) < 3 * fit.stderr_s
     assert fit.stderr_s < 1e-4
 
 
@@ -195,12 +196,11 @@ def test_noise_terms_within_5_percent_of_the_engine(tmp_path: Path, rate: float)
 def test_clock_offset_standard_error_covers_the_truth() -> None:
     """Moving engine runs (panda, lwa4d, ur5; SINES, MOVES; F/T at 500 Hz, 1 kHz, 2 kHz; offsets
     -20..+20 ms), 4 noise realisations of each: the claimed estimates lie within 2 standard
-    errors of the mean of their run's other realisations as often as a normal error would
-    (the count outside at most the 99.5 % quantile of Binomial(n, 4.55 %)), and their spread
-    is what the standard errors say (the rms of error / sd within the 99 % chi-square band of
-    n). Against the mean of the other realisations, because the engine's semi-implicit Euler
-    step samples the inertial wrench up to half a step ahead of the state: a deterministic shift
-    of up to 0.4 ms that no standard error covers. Static runs claim nothing."""
+    errors of the true offset as often as a normal error would (the count outside at most the
+    99.5 % quantile of Binomial(n, 4.55 %)), and their spread is what the standard errors say
+    (the rms of error / sd within the 99 % chi-square band of n). The velocities' lag behind
+    the efforts (the engine's half step) is compensated first, as the analysis does. Static
+    runs claim nothing."""
     rng = np.random.default_rng(20)
     robots = ("panda", "lwa4d", "ur5")
     z = []
@@ -221,12 +221,7 @@ def test_clock_offset_standard_error_covers_the_truth() -> None:
             assert ws is not None
             fits.append(_offset_fit(js, ws, robot))
         ok = [f for f in fits if f.observable and f.stderr_s < 0.5e-3]
-        for f in ok:
-            others = [g for g in ok if g is not f]
-            if others:
-                mean = np.mean([g.offset_s for g in others])
-                var = f.stderr_s**2 + sum(g.stderr_s**2 for g in others) / len(others) ** 2
-                z.append((f.offset_s - mean) / math.sqrt(var))
+        z += [(f.offset_s - sc.clock_offset_s) / f.stderr_s for f in ok]
     zz = np.array(z)
     n = zz.size
     assert n >= 36  # most runs make the offset observable

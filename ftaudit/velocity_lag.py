@@ -1,0 +1,138 @@
+"""The lag of a joint stream's velocities behind its efforts, estimated only where observable.
+
+One JointState message carries positions, velocities and efforts under one stamp, but they need
+not describe one instant: a velocity differenced from encoder counts, or filtered, lags the
+efforts, and in a fixed-step simulation the logged efforts hold over the step that the logged
+velocity starts (the acceleration they produce belongs half a step later). The acceleration is
+estimated from the velocities, so such a lag d leaves in the joint residual the inertial torque's
+change over d, ``tau - tau_pred ~ d M(q) da/dt``: small, but coloured like a contact on fast
+motions (at 1 ms and the jerks of point-to-point moves, tens of noise standard deviations in
+0.1-s windows), and in the base residual the same through the base's inertia.
+
+The fit is the clock offset's (:func:`ftaudit.align.lag_step`) with the inertial torque's slope
+as the regressor ``s = M(q) (a_{k+1} - a_{k-1}) / 2`` (per period): each channel's mean fitted
+out, channels weighted by their robust scale, samples beyond ``4 s_c`` (contacts) and
+CONTACT_MARGIN_S around them left out. Its information is the cross product of s with the
+reading's own inertial slope (the efforts' slope less the prediction's non-inertial slope),
+whose noise is the torque sensor's, independent of the velocities': a log without motion gives
+none and keeps d = 0. An observable lag is compensated by evaluating the acceleration at
+``t + d`` (:func:`shifted`) before the expected torques and base wrench are computed again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import replace
+from statistics import NormalDist
+
+import numpy as np
+
+from ftaudit import align, dynamics
+from ftaudit.model import RobotModel
+
+MAX_SAMPLES = 200_000  # samples of the fit (evenly strided over the valid ones)
+MAX_LAG_PERIODS = 5.0  # a lag beyond this many periods is outside the linear fit's reach
+SIGNIFICANT = 2.0  # a lag within this many standard errors of 0 is not applied
+
+
+def compensate(
+    robot: RobotModel,
+    grid: align.JointGrid,
+    expected: dynamics.Expected,
+    fixed_s: float | None = None,
+    reference: bool = False,
+) -> tuple[align.JointGrid, dynamics.Expected]:
+    """The grid with its velocities' lag (:func:`estimate`, or ``fixed_s`` when the cell file
+    fixes it) and the expected torques and base wrench for it: when a lag is applied, the
+    grid's acceleration is taken at ``t + lag`` (in place) and the expected wrenches computed
+    again (``reference``: with the plain RNEA loop)."""
+    assert grid.tau is not None and grid.v is not None and grid.a is not None
+    wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
+    period_s = grid.period_ns * 1e-9
+    if fixed_s is None:
+
+        def inertia_times(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+            q, zero = grid.q[rows], np.zeros_like(x)
+            return np.asarray(wrenches(robot, q, zero, x).tau - wrenches(robot, q, zero, zero).tau)
+
+        lag = estimate(
+            grid.tau, expected.tau, grid.a, inertia_times, grid.valid, grid.accel_window, period_s
+        )
+    else:
+        lag = align.ClockOffset(None, fixed_s, "fixed by configuration")
+    if lag.applied_s != 0.0:
+        del expected
+        shifted(grid.a, lag.applied_s, period_s)
+        expected = wrenches(robot, grid.q, grid.v, grid.a)
+    return replace(grid, velocity_lag=lag), expected
+
+
+def estimate(
+    tau: np.ndarray,
+    predicted: np.ndarray,
+    a: np.ndarray,
+    inertia_times: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    valid: np.ndarray,
+    accel_window: int,
+    period_s: float,
+) -> align.ClockOffset:
+    """The lag d (s; the efforts at t match the acceleration at ``t + d``) with its standard
+    error and the information's z; applied when observable, with a standard error under half a
+    period, within MAX_LAG_PERIODS and more than SIGNIFICANT standard errors from 0; otherwise
+    0 applied (``observable`` False, or True with the
+    reason in ``method``). tau, predicted: (M, dof) efforts and expected torques; a: (M, dof)
+    the acceleration estimate; ``inertia_times(rows, x)``: M(q) x at those grid rows."""
+    M = tau.shape[0]
+    required = NormalDist().inv_cdf(1 - align.FALSE_CLAIM)
+    if M < 3:
+        return align.ClockOffset(None, 0.0, "not observable (too few samples)", None, False)
+    inner = valid.copy()
+    inner[0] = inner[-1] = False
+    inner[1:-1] &= valid[:-2] & valid[2:]
+    stride = max(1, int(np.count_nonzero(inner)) // MAX_SAMPLES)
+    sel = np.flatnonzero(inner)[::stride]
+    if sel.size < 10:
+        return align.ClockOffset(None, 0.0, "not observable (too few samples)", None, False)
+    s = inertia_times(sel, (a[sel + 1] - a[sel - 1]) / 2)
+    other = (predicted[sel + 1] - predicted[sel - 1]) / 2 - s  # gravity, Coriolis: not shifted
+    reading = (tau[sel + 1] - tau[sel - 1]) / 2 - other
+    r = tau[sel] - predicted[sel]
+    margin = round(align.CONTACT_MARGIN_S / (period_s * stride))
+    block = max(1, round(align.BLOCK_WINDOWS * accel_window / stride))
+    med, sc = align.robust_scale(r)
+    sc = np.maximum(sc, 1e-9 * (np.abs(r).max(axis=0) + 1e-9))
+    keep = align.erode(np.all(np.abs(r - med) <= 4 * sc, axis=1), margin)
+    if keep.sum() < 10:
+        return align.ClockOffset(None, 0.0, "not observable (no quiet samples)", None, False)
+    # lag_step fits the reading at t + step against the prediction, whose slope is -s here; the
+    # residual is linear in d, so one step is the fit (a second, on r - d s, would subtract
+    # d times the noise of s, which s correlates with)
+    lag, z, se = align.lag_step(r - r[keep].mean(axis=0), -s, -reading, sc, keep, block)
+    if not (np.isfinite(se) and z >= required):
+        return align.ClockOffset(None, 0.0, "not observable; velocities kept", None, False, z)
+    lag_s, se_s = lag * period_s, se * period_s
+    if abs(lag) > MAX_LAG_PERIODS:
+        why = f"{lag_s * 1e3:+.3f} ms, beyond the fit's {MAX_LAG_PERIODS:g} periods; not applied"
+        return align.ClockOffset(lag_s, 0.0, why, se_s, True, z)
+    if se >= 0.5:
+        why = f"standard error {se_s * 1e3:.3g} ms, half a period or more; not applied"
+        return align.ClockOffset(lag_s, 0.0, why, se_s, True, z)
+    if abs(lag) <= SIGNIFICANT * se:
+        why = f"within {SIGNIFICANT:g} standard errors of 0; not applied"
+        return align.ClockOffset(lag_s, 0.0, why, se_s, True, z)
+    return align.ClockOffset(lag_s, lag_s, "least squares against the model", se_s, True, z)
+
+
+def shifted(x: np.ndarray, lag_s: float, period_s: float) -> None:
+    """x (M, n) on the grid replaced, in place, by x at ``t + lag_s`` (linear between samples,
+    held at the ends). One column at a time (an hour's column is 29 MB)."""
+    M = x.shape[0]
+    if lag_s == 0.0 or M < 2:
+        return
+    pos = np.clip(np.arange(M) + lag_s / period_s, 0, M - 1)
+    i = np.minimum(np.floor(pos).astype(np.int64), M - 2)
+    f = pos - i
+    del pos
+    for c in range(x.shape[1]):
+        col = x[:, c].copy()
+        x[:, c] = (1 - f) * col[i] + f * col[i + 1]
