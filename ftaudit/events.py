@@ -1690,11 +1690,14 @@ def _describe(
     best = max(group, key=lambda d: d.peak_T / th.on[d.detector][th.windows.index(d.window)])
     tests = M * len(th.windows) * len(th.dof)
     p = float(min(1.0, chi2_sf(best.peak_T, th.dof[best.detector]) * tests))
+    # a momentum change point is the first (last) sample with contact: the contact began
+    # (ended) within the period before (after) it, reported at that period's middle
+    half = 0.5 * (_seconds(1.0, t_ns) or 0.0) if extent.timing is Timing.MOMENTUM else 0.0
     return Event(
         start=s,
         end=e,
-        t_start_s=float(t_ns[s] - t0) * 1e-9,
-        t_end_s=float(t_ns[e] - t0) * 1e-9,
+        t_start_s=float(t_ns[s] - t0) * 1e-9 - half,
+        t_end_s=float(t_ns[e] - t0) * 1e-9 + half,
         layouts=layouts,
         detectors=detectors,
         peak_force_N=peak,

@@ -10,11 +10,15 @@ onset is the maximum-likelihood change point of the model
 
 over a window around it (a step or a ramp of force after tau), by generalized least squares
 with each channel's white noise and random walk (from the contact-free rows before the window's
-candidates), so ``-2 ln L(tau)`` is the whitened residual sum of squares. The release is
-the same model in reversed time. The uncertainty is the half-width of the profile-likelihood
-interval ``-2 ln L(tau) - min <= max(1, chi2_min / dof)`` (one standard error for a regular
+candidates), so ``-2 ln L(tau)`` is the whitened residual sum of squares. The force's rise
+is not known: the narrow pass's likelihood of each onset is its best over linear rises of
+RISES_S (a step, and rises up to 8 ms, then a hold), so a contact whose first samples carry
+little force leaves its onset uncertain by them. The release is the same model in reversed
+time. The uncertainty is half the half-width of the profile-likelihood interval
+``-2 ln L(tau) - min <= 4 max(1, chi2_min / dof)`` (two standard errors for a regular
 likelihood, widened by the misfit per degree of freedom where the model fits worse than the
-noise), combined with the grid's own quantisation (``dt / sqrt(12)``). The search runs twice:
+noise; half of it, one standard error, also where the likelihood is sharper than the grid),
+combined with the grid's own quantisation (``dt / sqrt(12)``). The search runs twice:
 a wide one around the contact stretch's edge, then a narrow one around its result with a short
 window after the change, over which any smooth onset of force is a ramp.
 
@@ -36,6 +40,7 @@ WIDE_END_S = (0.15, 0.06)  # and its end: a stretch runs on while the bias is a 
 POST_WIDE_S = 0.03  # s of contact after the last candidate in the wide pass
 NARROW_S = 0.01  # s searched either side of the wide pass's change point
 POST_NARROW_S = 0.015  # s of contact after the last candidate in the narrow pass
+RISES_S = (0.0, 0.001, 0.002, 0.004, 0.008)  # s: force rises the narrow pass allows (0: a step)
 LAG = 10  # samples: the longer lag of the noise estimate
 MIN_NOISE_ROWS = 3 * LAG  # contact-free rows the noise estimate needs
 
@@ -69,13 +74,14 @@ def _variances(d1: np.ndarray, dl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _profile(
-    R: np.ndarray, cand: np.ndarray, s_w: np.ndarray, s_r: np.ndarray
+    R: np.ndarray, cand: np.ndarray, s_w: np.ndarray, s_r: np.ndarray, rise: int = 0
 ) -> tuple[np.ndarray, float]:
     """``-2 ln L`` (up to a constant) of a change at each candidate row of R (L, m) and that of
     no change, by generalized least squares: per channel the covariance
     ``s_w I + s_r (min(i, j) + 1)`` (white noise and a random walk), whitened by its Cholesky
-    factor; the model's line is projected out and each candidate's two columns
-    ``(t - tau)_+, (t - tau)_+^2`` explain what they can of the rest."""
+    factor; the model's line is projected out and each candidate's two columns explain what
+    they can of the rest: the integral of a force that rises linearly over ``rise`` rows from
+    tau and then holds (``(t - tau)_+`` for a step, ``rise`` 0), and ``(t - tau)_+^2``."""
     L, m = R.shape
     i = np.arange(L)
     rw = np.minimum.outer(i, i) + 1.0
@@ -83,7 +89,11 @@ def _profile(
     chol = np.linalg.cholesky(cov)
     t = i / L
     u = np.maximum(t[:, None] - t[cand][None, :], 0.0)  # (L, n)
-    cols = np.hstack([np.ones((L, 1)), t[:, None], u, u * u])  # (L, 2 + 2n)
+    q = u * u
+    if rise > 0:
+        h = rise / L
+        u = np.where(u < h, q / (2 * h), u - h / 2)
+    cols = np.hstack([np.ones((L, 1)), t[:, None], u, q])  # (L, 2 + 2n)
     rhs = np.concatenate([R.T[:, :, None], np.broadcast_to(cols, (m, L, cols.shape[1]))], axis=2)
     w = np.linalg.solve(chol, rhs)  # whitened: (m, L, 1 + 2 + 2n)
     A = w[:, :, 1:3]
@@ -107,47 +117,57 @@ def _profile(
     return np.sum(none[:, None] - explained, axis=0), float(none.sum())
 
 
-def _best(R: np.ndarray, cand: np.ndarray, noise_rows: int) -> ChangePoint:
-    """The maximum-likelihood change among candidate rows of R and its interval's half-width;
-    the noise from the first ``noise_rows`` rows (all of them when they are too few)."""
+def _best(R: np.ndarray, cand: np.ndarray, noise_rows: int, rises: tuple[int, ...]) -> ChangePoint:
+    """The maximum-likelihood change among candidate rows of R and its interval's half-width,
+    over force rises of ``rises`` rows; the noise from the first ``noise_rows`` rows (all of
+    them when they are too few)."""
     D = R[:noise_rows] if noise_rows >= MIN_NOISE_ROWS else R
     s_w, s_r = _noise(D)
     live = np.isfinite(s_w)
     if not live.any():
         return ChangePoint(int(cand[0]), float("inf"), 0.0)
     R, s_w, s_r = R[:, live], s_w[live], s_r[live]
-    prof, none = _profile(R, cand, s_w, s_r)
+    # the force's rise is not known: each onset's likelihood is its best over RISES_S
+    profs = [_profile(R, cand, s_w, s_r, rise) for rise in rises]
+    none = profs[0][1]
+    prof = np.min([p for p, _ in profs], axis=0)
     j = int(np.argmin(prof))
     # a model that fits worse than the noise (a rise of finite length, a bounce) widens the
     # interval by its excess misfit (quasi-likelihood: chi-square per degree of freedom)
     dof = R.shape[1] * (R.shape[0] - 4)
-    inside = cand[prof - prof[j] <= max(1.0, prof[j] / dof)]
-    half = max(int(cand[j]) - int(inside.min()), int(inside.max()) - int(cand[j]))
+    # half the half-width of the two-standard-error interval (-2 ln L within 4 of its least):
+    # a standard error also where the likelihood is sharper than the grid (the one-error
+    # interval would be the change point alone)
+    inside = cand[prof - prof[j] <= 4.0 * max(1.0, prof[j] / dof)]
+    half = max(int(cand[j]) - int(inside.min()), int(inside.max()) - int(cand[j])) / 2
     return ChangePoint(int(cand[j]), float(half), float(none - prof[j]))
 
 
-def _search(R: np.ndarray, lo: int, hi: int, pre: int, post: int, reverse: bool) -> ChangePoint:
+def _search(
+    R: np.ndarray, lo: int, hi: int, pre: int, post: int, reverse: bool, rises: tuple[int, ...]
+) -> ChangePoint:
     """Change point in rows [lo, hi] of R (a change at row k: k is the first contact sample;
     reversed, the last), with ``pre`` rows of the line before it and ``post`` after."""
     K = R.shape[0]
     if reverse:
-        flipped = _search(R[::-1], K - 1 - hi, K - 1 - lo, pre, post, False)
+        flipped = _search(R[::-1], K - 1 - hi, K - 1 - lo, pre, post, False, rises)
         return ChangePoint(K - 1 - flipped.index, flipped.uncertainty, flipped.lr)
     a = max(0, lo - pre)
     b = min(K, hi + post + 1)
     cand = np.arange(max(lo, a + 2), min(hi, b - 3) + 1) - a
     if cand.size == 0:
         return ChangePoint(min(max(lo, 0), K - 1), float("inf"), 0.0)
-    cp = _best(R[a:b], cand, lo - a)
+    cp = _best(R[a:b], cand, lo - a, tuple(r for r in rises if r < post))
     return ChangePoint(cp.index + a, cp.uncertainty, cp.lr)
 
 
 def onset(R: np.ndarray, guess: int, dt: float) -> ChangePoint:
     """The first contact sample near row ``guess`` of the integrated residual R (K, m)."""
     pre, wide = round(PRE_S / dt), (round(WIDE_S[0] / dt), round(WIDE_S[1] / dt))
-    first = _search(R, guess - wide[0], guess + wide[1], pre, round(POST_WIDE_S / dt), False)
+    first = _search(R, guess - wide[0], guess + wide[1], pre, round(POST_WIDE_S / dt), False, (0,))
     n = round(NARROW_S / dt)
-    cp = _search(R, first.index - n, first.index + n, pre, round(POST_NARROW_S / dt), False)
+    post = round(POST_NARROW_S / dt)
+    cp = _search(R, first.index - n, first.index + n, pre, post, False, _rises(dt))
     return _with_grid(cp, first)
 
 
@@ -156,12 +176,17 @@ def release(R: np.ndarray, guess: int, start: int, dt: float) -> ChangePoint:
     pre, wide = round(PRE_S / dt), (round(WIDE_END_S[0] / dt), round(WIDE_END_S[1] / dt))
     lo = max(start + 1, guess - wide[0])
     post_w = min(round(POST_WIDE_S / dt), max(lo - start, 0))
-    first = _search(R, lo, max(lo, guess + wide[1]), pre, post_w, True)
+    first = _search(R, lo, max(lo, guess + wide[1]), pre, post_w, True, (0,))
     n = round(NARROW_S / dt)
     lo2 = max(start + 1, first.index - n)
     post_n = min(round(POST_NARROW_S / dt), max(lo2 - start, 0))
-    cp = _search(R, lo2, max(lo2, first.index + n), pre, post_n, True)
+    cp = _search(R, lo2, max(lo2, first.index + n), pre, post_n, True, _rises(dt))
     return _with_grid(cp, first)
+
+
+def _rises(dt: float) -> tuple[int, ...]:
+    """RISES_S in rows, each once."""
+    return tuple(sorted({round(r / dt) for r in RISES_S}))
 
 
 def _with_grid(cp: ChangePoint, wide: ChangePoint) -> ChangePoint:

@@ -21,9 +21,9 @@ Predict (k > 0; at k = 0, ``x = [0, b0, 0]``, ``P = diag(0, p0_b, p0_d)`` and no
 Mode rules (applied after the predict, before the update):
 
 - no event at k: ``x_e = 0`` and row and column 0 of ``P`` are 0. Outside a contact there is
-  nothing external to estimate, and ``e`` and ``b`` are not separable from one sensor at one pose
-  (§6): they separate only by time scale and contact-free intervals. Pinning ``e`` says that every
-  contact-free sample is information about the bias alone.
+  nothing external to estimate, and ``e`` and ``b`` are not separable from one sensor at one
+  pose (docs/method.md §5): they separate only by time scale and contact-free intervals.
+  Pinning ``e`` says that every contact-free sample is information about the bias alone.
 - event starts at k (k = 0 or no event at k-1): ``x_e = 0``, ``P_ee = p0_e``,
   ``P_eb = P_ed = 0``.
 
@@ -47,7 +47,7 @@ form as in filterpy, ``K = P H^T / S``, ``P <- (I - K H) P (I - K H)^T + K R K^T
   ``x_e += K nu``, ``P_ee <- (1 - K)^2 P_ee + K^2 R'``. Because ``P_eb = P_ed = 0`` the gain on
   ``b`` and ``d`` is exactly zero: the bias is frozen during an event and moves only by the
   predict (``b_k = b_{k-1} + dt d_{k-1}``, ``d`` constant) while its variance grows. Otherwise a
-  slowly building clamp would be absorbed as "drift" and never seen (§6).
+  slowly building clamp would be absorbed as "drift" and never seen (docs/method.md §5).
 
 Since ``e`` never correlates with ``(b, d)``, the fast path carries ``(x_e, P_ee)`` and
 ``(x_b, x_d, P_bb, P_bd, P_dd)`` as scalars and evaluates the formulas above; it equals the filterpy

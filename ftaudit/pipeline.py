@@ -455,7 +455,7 @@ def _analyze(
             det,
             ev,
             name,
-            np.array([c.std for c in study[name].channels]) if name in study else None,
+            np.array([c.grid_std for c in study[name].channels]) if name in study else None,
             grid.period_ns * 1e-9,
             target,
             source,

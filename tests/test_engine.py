@@ -52,7 +52,11 @@ def test_contacts_reach_the_engine_truth() -> None:
     tare = run.wrench - e.base
     np.testing.assert_allclose(tare[during, 1] - tare[0, 1], 25.0, atol=1e-6)
     np.testing.assert_allclose(tare[during][:, [0, 2]] - tare[0, [0, 2]], 0.0, atol=1e-6)
-    assert run.events[0]["start_s"] == 0.5 and run.events[0]["end_s"] == pytest.approx(0.7)
+    # the truth: from the first engine step whose force is not 0 (at 0.5 s it is 0) to the end
+    # of the last, 0.699 s + one step
+    step = float(t[1] - t[0])
+    assert run.events[0]["start_s"] == pytest.approx(0.5 + step)
+    assert run.events[0]["end_s"] == pytest.approx(0.7)
 
 
 def test_an_obstacle_impact_is_timed_by_the_engine() -> None:

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.stats import binom
 
 from ftaudit.config import AlignmentConfig, CellConfig
 from tests.engine import motion, record
-from tests.engine_contacts import ROBOTS, log_for, scenario, timings
+from tests.engine_contacts import ROBOTS, Timing, log_for, scenario, timings
 
 ONSET_MEDIAN_S, ONSET_WORST_S, RELEASE_MEDIAN_S = 0.005, 0.010, 0.020
 
@@ -57,8 +58,8 @@ def test_a_short_log_is_timed_within_bounds(tmp_path: Path) -> None:
     strict=True,
     reason="with every window sum tested with its measured covariance, the lwa4d's slowly "
     "building 13 N obstacle contact (seed 0) is detected 1.355 s after its first touch, past "
-    "the momentum residual's search around the detector's onset; the other 30 isolated "
-    "contacts stay within 1.9 ms",
+    "the momentum residual's search around the detector's onset; the other 29 isolated "
+    "contacts found are within 0.5 ms",
 )
 def test_many_contacts_are_timed_within_bounds() -> None:
     """Three robots x four seeds, two pushes and one impact each (10-300 N, links from the
@@ -66,6 +67,19 @@ def test_many_contacts_are_timed_within_bounds() -> None:
     events. The F/T clock offset is given (the engine's, 0) as a cell file would give it: an
     estimate off by a fraction of a millisecond leaves, after a violent push, a base residual
     of the wrench's rate times that error, which is the alignment's matter, not the timing's."""
+    rows, tails = _isolated()
+    found = [r for r in rows if r.start_error_s is not None]
+    assert len(rows) >= 20 and len(found) >= 0.95 * len(rows)
+    on = np.abs(np.array([r.start_error_s for r in found], dtype=float))
+    off = np.abs(np.array([r.end_error_s for r in found], dtype=float))
+    assert np.median(on) <= ONSET_MEDIAN_S and on.max() <= ONSET_WORST_S, on
+    assert np.median(off) <= RELEASE_MEDIAN_S, off
+    assert tails == 0
+
+
+def _isolated() -> tuple[list[Timing], int]:
+    """The isolated contacts of three robots x four seeds with their events, and the tail
+    events of all."""
     cfg = CellConfig(alignment=AlignmentConfig(clock_offset_s=0.0))
     rows, tails = [], 0
     for robot in ROBOTS:
@@ -75,11 +89,18 @@ def test_many_contacts_are_timed_within_bounds() -> None:
             tails += t
     # back-to-back contacts (a grazing obstacle touching again, a push as the probe leaves the
     # sphere) have no release of their own to time: the bounds are on isolated contacts
-    rows = [r for r in rows if r.isolated]
-    found = [r for r in rows if r.start_error_s is not None]
-    assert len(rows) >= 20 and len(found) >= 0.95 * len(rows)
-    on = np.abs(np.array([r.start_error_s for r in found], dtype=float))
-    off = np.abs(np.array([r.end_error_s for r in found], dtype=float))
-    assert np.median(on) <= ONSET_MEDIAN_S and on.max() <= ONSET_WORST_S, on
-    assert np.median(off) <= RELEASE_MEDIAN_S, off
-    assert tails == 0
+    return [r for r in rows if r.isolated], tails
+
+
+@pytest.mark.slow
+def test_the_onset_uncertainty_covers_the_truth() -> None:
+    """The same contacts: the true first contact lies within 2 reported uncertainties of the
+    event's start as often as a normal error would (the count outside at most the 99.5 %
+    quantile of Binomial(n, 4.55 %))."""
+    rows, _ = _isolated()
+    found = [r for r in rows if r.start_error_s is not None and r.start_uncertainty_s]
+    err = np.array([r.start_error_s for r in found], dtype=float)
+    u = np.array([r.start_uncertainty_s for r in found], dtype=float)
+    outside = int(np.sum(np.abs(err) > 2 * u))
+    assert len(found) >= 20
+    assert outside <= binom.ppf(0.995, len(found), 0.0455), (outside, len(found))

@@ -251,21 +251,27 @@ def simulate(sc: Scenario) -> Run:
 
 
 def _events(sc: Scenario, run: Run) -> list[dict[str, object]]:
-    """The true contacts: pushes as scheduled, obstacle contacts where the engine saw force."""
+    """The true contacts: pushes as scheduled, obstacle contacts where the engine saw force;
+    each from the start of its first engine step with force to the end of its last."""
     out: list[dict[str, object]] = []
+    t = run.t_ns * 1e-9
+    step = float(t[1] - t[0]) if t.size > 1 else 0.0
     for p in sc.pushes:
+        # as for the obstacle's contacts: from the start of the first engine step whose force
+        # is not 0 to the end of the last (a step's force holds over the step; the push's is
+        # 0 at its start_s)
+        on = np.flatnonzero((t > p.start_s) & (t < p.start_s + p.duration_s))
         out.append(
             {
                 "kind": "push",
                 "link": p.link,
                 "point": list(p.point),
-                "start_s": p.start_s,
-                "end_s": p.start_s + p.duration_s,
+                "start_s": float(t[on[0]]) if on.size else p.start_s,
+                "end_s": float(t[on[-1]] + step) if on.size else p.start_s + p.duration_s,
                 "peak_N": float(np.linalg.norm(p.force)),
             }
         )
     pushing = np.zeros(run.t_ns.size, dtype=bool)
-    t = run.t_ns * 1e-9
     for p in sc.pushes:
         pushing |= (t > p.start_s) & (t < p.start_s + p.duration_s)
     touching = (run.contact_force > 1e-9) & ~pushing
@@ -283,7 +289,7 @@ def _events(sc: Scenario, run: Run) -> list[dict[str, object]]:
                 "kind": "obstacle",
                 "link": ob.link if ob else "",
                 "start_s": float(t[a]),
-                "end_s": float(t[b - 1]),
+                "end_s": float(t[b - 1] + step),
                 "peak_N": float(run.contact_force[a:b].max()),
             }
         )
