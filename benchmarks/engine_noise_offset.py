@@ -159,12 +159,14 @@ def offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> tu
     grid, _ = align.align_joints(js, model.map_joints(robot, js.names), cfg)
     assert grid.v is not None and grid.a is not None
     e = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
+    lag = None
     try:
         from ftaudit import velocity_lag
     except ImportError:  # a checkout from before the velocities' lag
         pass
     else:
         grid, e = velocity_lag.compensate(robot, grid, e)
+        lag = velocity_lag.offset_term(robot, grid)
     fit = align.estimate_clock_offset(
         grid,
         e.base,
@@ -172,6 +174,7 @@ def offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> tu
         cfg,
         ee_position=lambda i: dynamics.frame_positions(robot, grid.q[i], robot.ee_frame),
         sensor_pose=robot.sensor_pose,
+        **({"lag_term": lag} if lag is not None else {}),
     )
     return float(fit[0]), float(fit[1])
 

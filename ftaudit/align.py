@@ -587,6 +587,7 @@ def estimate_clock_offset(
     ee_position: Callable[[np.ndarray], np.ndarray] | None = None,
     sensor_pose: np.ndarray | None = None,
     reference: bool = False,
+    lag_term: tuple[Callable[[np.ndarray], np.ndarray], float] | None = None,
 ) -> OffsetFit:
     """Weighted least-squares offset (s) of the F/T clock against the joint clock, its
     standard error, and whether the log makes it observable at all.
@@ -608,7 +609,10 @@ def estimate_clock_offset(
     FALSE_CLAIM over the lags searched); a log without motion, whose prediction moves only with
     the acceleration estimate's noise, does not, and its standard error is infinite. Otherwise
     the standard error is the sandwich form on the per-sample scores, the residual's colour in
-    batch means.
+    batch means. ``lag_term`` (the base's inertial wrench slope per period at grid rows, and the
+    standard error in periods of the velocities' lag the prediction was compensated by,
+    ``velocity_lag.offset_term``): that lag's error moves the offset too, by the step's
+    sensitivity to it, and its variance is added.
 
     The sums of every lag's normal equations come from one compiled pass (``_LagFit.costs``);
     ``reference=True`` evaluates the lags one by one with numpy (``_LagFit.theta_and_cost``), and
@@ -684,6 +688,9 @@ def estimate_clock_offset(
     theta, _ = fit.theta_and_cost(rb)
     block = max(1, round(BLOCK_WINDOWS * joints.accel_window / stride))
     frac, z, se = lag_step(fit.post(rb, theta), dp, dW, sc, keep, block)
+    if lag_term is not None and math.isfinite(se):
+        slope, lag_se = lag_term
+        se = math.hypot(se, sensitivity(slope(sel), dp, dW, sc, keep) * lag_se)
     offset = float((lags[b] + frac) * period * 1e-9)
     if not z >= required:
         return OffsetFit(offset, float("inf"), z, required)
@@ -694,6 +701,20 @@ FALSE_CLAIM = 1e-3  # chance that a log without motion passes the observability 
 BLOCK_WINDOWS = 4  # a batch of the standard error spans this many acceleration windows
 MAX_BATCHES = 100
 DIFF_LAG = 5  # samples between the information terms differenced to estimate their noise
+
+
+def sensitivity(
+    x: np.ndarray, dp: np.ndarray, dW: np.ndarray, sc: np.ndarray, keep: np.ndarray
+) -> float:
+    """How far :func:`lag_step`'s step moves per unit of a nuisance that adds ``-x`` to the
+    residual (per sample, channel units): ``sum x dp / s^2 / sum dp dW / s^2`` over the kept
+    samples, dp centred as there; in the numerator too the reading's slope dW stands for the
+    prediction's, whose noise x shares when x comes from the same acceleration estimate."""
+    w = 1.0 / sc**2
+    dpk = dp[keep] - dp[keep].mean(axis=0)
+    dWk = dW[keep] - dW[keep].mean(axis=0)
+    H = float(np.sum(dpk * dW[keep] * w))
+    return float(np.sum(x[keep] * dWk * w)) / H if H > 0 else 0.0
 
 
 def lag_step(

@@ -313,6 +313,8 @@ def _analyze(
     speed = noise.joint_speed(grid.v)  # all the noise study needs of the velocities
     # the events' momentum residual needs the logged velocities (not the accelerations)
     v_grid = None if grid.v_estimated else grid.v
+    # the F/T clock offset's error from an applied lag needs the accelerations (closed over)
+    lag_term = velocity_lag.offset_term(robot, grid) if grid.tau is not None else None
     if not keep_motion:
         grid = replace(grid, v=None, a=None)
     seconds["dynamics"] = time.perf_counter() - t
@@ -336,6 +338,7 @@ def _analyze(
                 ),
                 sensor_pose=robot.sensor_pose,
                 reference=reference,
+                lag_term=lag_term,
             )
             offset, unobservable = _offset_of(fit, grid.period_ns * 1e-9)
             if unobservable is not None:
@@ -355,6 +358,7 @@ def _analyze(
                 )
             )
         ft_static = _static_ft_samples(ws, grid, speed, offset, cfg)
+    del lag_term  # and the accelerations it held
     del ws  # and so is the wrench stream (but its samples at rest, for the noise study)
     log = replace(log, wrenches={})
     # the residuals in the expected wrenches' memory (the layouts keep meas and res; the

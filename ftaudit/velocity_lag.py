@@ -67,6 +67,30 @@ def compensate(
     return replace(grid, velocity_lag=lag), expected
 
 
+def offset_term(
+    robot: RobotModel, grid: align.JointGrid
+) -> tuple[Callable[[np.ndarray], np.ndarray], float] | None:
+    """What the F/T clock offset's standard error needs of an applied lag (``align.
+    estimate_clock_offset``'s ``lag_term``): the base's inertial wrench slope per period at grid
+    rows, ``W_a(q) (a_{k+1} - a_{k-1}) / 2``, and the lag's standard error in periods; None when
+    no lag was estimated and applied."""
+    lag = grid.velocity_lag
+    if lag is None or lag.estimated_s is None or lag.applied_s == 0.0 or lag.stderr_s is None:
+        return None
+    assert grid.a is not None
+    a = grid.a
+    M = a.shape[0]
+
+    def slope(rows: np.ndarray) -> np.ndarray:
+        k = np.clip(rows, 1, M - 2)
+        x = (a[k + 1] - a[k - 1]) / 2
+        q, zero = grid.q[k], np.zeros_like(x)
+        w = dynamics.expected_wrenches(robot, q, zero, x).base
+        return np.asarray(w - dynamics.expected_wrenches(robot, q, zero, zero).base)
+
+    return slope, lag.stderr_s / (grid.period_ns * 1e-9)
+
+
 def estimate(
     tau: np.ndarray,
     predicted: np.ndarray,

@@ -137,6 +137,7 @@ def _offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> a
     assert grid.v is not None and grid.a is not None
     e = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
     grid, e = velocity_lag.compensate(robot, grid, e)
+    lag = velocity_lag.offset_term(robot, grid)
     return align.estimate_clock_offset(
         grid,
         e.base,
@@ -144,6 +145,7 @@ def _offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> a
         CFG,
         ee_position=lambda i: dynamics.frame_positions(robot, grid.q[i], robot.ee_frame),
         sensor_pose=robot.sensor_pose,
+        lag_term=lag,
     )
 
 
