@@ -31,6 +31,7 @@ import dataclasses
 import hashlib
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -108,6 +109,7 @@ def run_noise(cache: Path, seconds: float, seeds: int, strong: bool) -> None:
     print(f"\nnoise study, static panda logs of {seconds:g} s, {label}, {seeds} seed(s)")
     print("  error = estimate / truth - 1: white density (truth sigma / sqrt(sensor rate)),")
     print("  random walk, std (truth sigma); the rate the layout's figures say they describe")
+    resolved = covered = unresolved = below = 0
     for rate in RATES:
         errs: dict[str, list[np.ndarray]] = {}
         names: dict[str, list[str]] = {}
@@ -115,6 +117,14 @@ def run_noise(cache: Path, seconds: float, seeds: int, strong: bool) -> None:
         for seed in range(seeds):
             sc = static_scenario(rate, seconds, seed, strong)
             a = analyze(cached(sc, cache), CellConfig())
+            for ch, drift in random_walk_truth(a, sc):
+                se = getattr(ch, "random_walk_stderr", float("nan"))
+                if math.isfinite(se):
+                    resolved += 1
+                    covered += abs(ch.random_walk - drift) <= 2 * se
+                elif se == float("inf"):
+                    unresolved += 1
+                    below += drift <= ch.random_walk_upper
             for layout, rows in noise_errors(a, sc).items():
                 errs.setdefault(layout, []).append(np.array([r[1:] for r in rows]))
                 names[layout] = [r[0] for r in rows]
@@ -129,6 +139,23 @@ def run_noise(cache: Path, seconds: float, seeds: int, strong: bool) -> None:
                     f"  std {_pct(arr[:, c, 2])}  (worst |white| {worst[c, 0]:.1%}, |random"
                     f" walk| {worst[c, 1]:.1%})"
                 )
+    print(
+        f"  random walk resolved on {resolved} channels, the truth within 2 standard errors on"
+        f" {covered}; not resolved on {unresolved}, the truth below the bound on {below}"
+    )
+
+
+def random_walk_truth(a: Analysis, sc: record.Scenario) -> list[tuple[Any, float]]:
+    """Every channel of the study with the random walk the engine drew for it."""
+    drifts = {
+        "joints": [sc.joint_noise.drift] * len(a.noise["joints"].channels),
+        "base": [sc.force_noise.drift] * 3 + [sc.moment_noise.drift] * 3,
+    }
+    return [
+        (ch, d)
+        for layout, study in a.noise.items()
+        for ch, d in zip(study.channels, drifts[layout], strict=True)
+    ]
 
 
 def _pct(x: np.ndarray) -> str:

@@ -590,6 +590,8 @@ def noise(
         widths = (10, 12, 11, 15, 9, 10)
         for k, ch in enumerate(s["channels"]):
             cells = ["-" if s[key][k] is None else f"{s[key][k]:.3g}" for key in keys]
+            if s["random_walk_resolved"][k] is False and s["random_walk_upper"][k] is not None:
+                cells[3] = f"<{s['random_walk_upper'][k]:.3g}"  # not resolved: the bound
             row = " ".join(f"{c:>{w}}" for c, w in zip(cells, widths, strict=True))
             _echo(f"  {ch:<16} {row}  {s['units'][k]}")
 

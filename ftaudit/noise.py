@@ -13,7 +13,9 @@ only removes the constant gravity load):
   inverse of its relative standard error ``AVAR sqrt(tau / duration)``: N the white-noise
   density (unit/sqrt(Hz), the ADEV at tau = 1 s on the -1/2 slope), B the bias instability
   (unit, the flat minimum / 0.664), K the random walk (unit/sqrt(s), the ADEV at tau = 3 s on
-  the +1/2 slope);
+  the +1/2 slope), with K's standard error and an upper bound (:func:`random_walk_error`): a
+  log too short for the random walk to stand out of the white noise does not resolve it
+  (standard error infinite), and then only the bound is a figure;
 - the Welch PSD (unit^2/Hz);
 - the quantisation step: the smallest step between distinct readings, when every step is a whole
   multiple of it (None for a continuous signal).
@@ -63,6 +65,8 @@ class ChannelNoise:
     sigma_motion: float | None
     model_error: float | None
     grid_std: float = float("nan")
+    random_walk_stderr: float = float("nan")  # K's standard error (unit/sqrt(s))
+    random_walk_upper: float = float("nan")  # K below this at about 2 standard errors
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,7 @@ class SegmentNoise:
     adev: np.ndarray
     psd_f: np.ndarray
     psd: np.ndarray
+    k_errors: list[tuple[float, float]] | None = None  # per channel (stderr, upper) of K
 
 
 def segment_noise(y: np.ndarray, dt: float) -> SegmentNoise:
@@ -130,7 +135,9 @@ def segment_noise(y: np.ndarray, dt: float) -> SegmentNoise:
         adev = allan_deviation(y, dt, taus_n)
         seg_s = y.shape[0] * dt
         terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
+        k_errors = [random_walk_error(taus, terms[c], seg_s) for c in range(m)]
         psd_f, psd = numerics.welch(y, 1 / dt, min(y.shape[0], 4096))
+        return SegmentNoise(y.std(axis=0), terms, taus, adev, psd_f, psd, k_errors)
     return SegmentNoise(y.std(axis=0), terms, taus, adev, psd_f, psd)
 
 
@@ -194,6 +201,38 @@ def fit_noise_terms(
     if r3**2 < 0.5 * r2**2:
         return float(np.sqrt(c3[0])), float(np.sqrt(c3[1])), float(np.sqrt(c3[2]))
     return float(np.sqrt(c2[0])), 0.0, float(np.sqrt(c2[1]))
+
+
+def random_walk_error(
+    taus: np.ndarray, terms: tuple[float, float, float], duration_s: float
+) -> tuple[float, float]:
+    """K's standard error and an upper bound on it, ``(stderr, upper)`` (unit/sqrt(s)).
+
+    The random walk rests on the longest taus, whose few blocks make AVAR uncertain. At the
+    longest tau T the overlapping AVAR of a random walk has ``edf = (1 - 3 x + 4 x^2) / x``
+    equivalent degrees of freedom, ``x = T / duration`` (the long-record limit of the
+    random-walk-FM formula for the overlapping Allan variance, NIST SP 1065), so a relative
+    standard error of ``sqrt(2 / edf)``. The fitted model's AVAR there carries ``K^2 T / 3``;
+    all of that point's error counted against the random walk (a conservative reading, the
+    white noise and bias instability there taken as known), K^2 has the standard error
+    ``se2 = 3 AVAR(T) sqrt(2 / edf) / T``. K's standard error is ``se2 / (2 K)``. The bound
+    is the K_up whose own AVAR the estimate would lie 2 of its standard errors below,
+    ``K_up^2 = K^2 + 2 se2(K_up)``: ``(K^2 + 6 r (N^2 / T + F B^2) / T) / (1 - 2 r)``, r =
+    sqrt(2 / edf). Where K^2 is not more than two of se2 above 0 the log does not resolve the
+    random walk (stderr inf), and the bound is all it tells."""
+    N, B, K = terms
+    if not (np.isfinite(K) and taus.size):
+        return float("nan"), float("nan")
+    T = float(taus.max())
+    avar = N**2 / T + FLICKER * B**2 + K**2 * T / 3
+    x = T / duration_s
+    edf = (1 - 3 * x + 4 * x**2) / x
+    r = float(np.sqrt(2 / edf))
+    se2 = 3 * avar * r / T
+    upper = float(np.sqrt((K**2 + 6 * r * (N**2 / T + FLICKER * B**2) / T) / max(1 - 2 * r, 0.1)))
+    if not K**2 > 2 * se2:
+        return float("inf"), upper
+    return float(se2 / (2 * K)), upper
 
 
 def quantum(x: np.ndarray) -> float | None:
@@ -265,6 +304,7 @@ def study(
         )  # fmt: skip
         sat = int(np.count_nonzero(np.abs(meas_c) >= 0.999 * limit)) if limit else 0
         N, B, K = seg.terms[c] if seg is not None else (np.nan, np.nan, np.nan)
+        k_se, k_up = seg.k_errors[c] if seg is not None and seg.k_errors else (np.nan, np.nan)
         q_in = meas_static[:, c] if meas_static is not None else meas_c[static]
         channels.append(
             ChannelNoise(
@@ -279,6 +319,8 @@ def study(
                 sigma_motion=s_motion,
                 model_error=model_err,
                 grid_std=grid_std,
+                random_walk_stderr=k_se,
+                random_walk_upper=k_up,
             )
         )
     return LayoutNoise(

@@ -893,6 +893,12 @@ def _noise_dict(s: noise.LayoutNoise) -> dict[str, Any]:
         "white_density": col("white_density"),
         "bias_instability": col("bias_instability"),
         "random_walk": col("random_walk"),
+        "random_walk_resolved": [
+            bool(np.isfinite(c.random_walk_stderr)) if np.isfinite(c.random_walk) else None
+            for c in s.channels
+        ],
+        "random_walk_stderr": col("random_walk_stderr"),
+        "random_walk_upper": col("random_walk_upper"),
         "quantum": col("quantum"),
         "saturated": [c.saturated for c in s.channels],
         "sigma_motion": col("sigma_motion"),
@@ -901,7 +907,9 @@ def _noise_dict(s: noise.LayoutNoise) -> dict[str, Any]:
         "rate_hz": _finite(s.rate_hz),
         "samples": s.samples,
         "units_note": "white_density unit/sqrt(Hz), bias_instability unit, "
-        "random_walk unit/sqrt(s); std and the terms describe the samples at rate_hz "
+        "random_walk unit/sqrt(s) (random_walk_resolved false: the log is too short for it to "
+        "stand out of the white noise, and random_walk_upper is all it tells); std and the "
+        "terms describe the samples at rate_hz "
         "(samples 'own': the sensor's own samples at its stamps; 'grid': the joint grid); "
         "grid_std: the static spread on the joint grid",
     }

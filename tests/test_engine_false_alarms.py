@@ -136,11 +136,11 @@ def _totals(cases: tuple[tuple[str, motion.Kind, int], ...], v_noise: float) -> 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="the panda's fast point-to-point moves: its acceleration jumps by up to 0.45 rad/s^2 "
-    "in a millisecond, which the Savitzky-Golay estimate smooths into torque errors of up to "
-    "0.66 N m (13 sigma; 61 and 93 events in 7.5 min at 1e-3 rad/s); the momentum residual's "
-    "increments need no acceleration but carry the velocity noise as M(q) dv/dt, whose "
-    "covariance follows the pose (1666 events on one of those logs)",
+    reason="the panda's fast point-to-point moves: the jerk jumps at each move's start and end "
+    "(up to 480 rad/s^3), which a cubic Savitzky-Golay derivative over 51 samples turns into a "
+    "bump of error (10 sigma in 5-ms window means at 1e-3 rad/s): 37/70/79 events per joints/"
+    "base/fused in 15 min at 1e-3 rad/s, 280/621/605 at 1e-4; a quintic or shorter window "
+    "helps at a cost in noise (benchmarks/README.md)",
 )
 @pytest.mark.parametrize("v_noise", [1e-3, 1e-4])
 def test_an_hour_of_engine_logs_keeps_the_budget(v_noise: float) -> None:

@@ -195,6 +195,34 @@ def test_noise_terms_within_5_percent_of_the_engine(tmp_path: Path, rate: float)
 
 
 @pytest.mark.slow
+def test_random_walk_intervals_cover_the_engine_at_its_default_drift(tmp_path: Path) -> None:
+    """120 s static engine logs at the engine's default drift (crossing the white noise at
+    tau of a few seconds, so 120 s resolve it only roughly), F/T at 1 kHz, seeds 11-13: each
+    channel's random walk is either resolved with the truth within 2 standard errors, or
+    reported as not resolved with the truth below its bound, on all but the 99.5 % quantile of
+    Binomial(n, 4.55 %) of the channels."""
+    misses, n = 0, 0
+    for seed in (11, 12, 13):
+        sc = record.Scenario(duration_s=120.0, seed=seed, motion=motion.Kind.STATIC)
+        folder = tmp_path / str(seed)
+        folder.mkdir()
+        a = analyze(_engine_log(folder, sc), CellConfig())
+        truth = {
+            "joints": [sc.joint_noise.drift] * 7,
+            "base": [sc.force_noise.drift] * 3 + [sc.moment_noise.drift] * 3,
+        }
+        for layout, drifts in truth.items():
+            for ch, k in zip(a.noise[layout].channels, drifts, strict=True):
+                n += 1
+                if math.isfinite(ch.random_walk_stderr):
+                    misses += abs(ch.random_walk - k) > 2 * ch.random_walk_stderr
+                else:
+                    misses += not k <= ch.random_walk_upper
+    assert n == 39
+    assert misses <= binom.ppf(0.995, n, 0.0455), misses
+
+
+@pytest.mark.slow
 def test_clock_offset_standard_error_covers_the_truth() -> None:
     """Moving engine runs (panda, lwa4d, ur5; SINES, MOVES; F/T at 500 Hz, 1 kHz, 2 kHz; offsets
     -20..+20 ms), 4 noise realisations of each: the claimed estimates lie within 2 standard

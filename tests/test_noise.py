@@ -154,3 +154,37 @@ def test_motion_split_known_answer():
     c = noise.study(lay, v, DT, np.zeros(M, bool), None).channels[0]
     assert c.std == pytest.approx(0.05, rel=0.05)
     assert c.model_error == pytest.approx(0.1 / np.sqrt(2), rel=0.05)
+
+
+def _k_estimates(sigma: float, K: float, seconds: float, runs: int) -> list[tuple[float, ...]]:
+    """(K, stderr, upper) of segment_noise on ``runs`` white + random-walk channels at 1 kHz."""
+    rng = np.random.default_rng(17)
+    n = round(seconds / DT)
+    y = rng.normal(0.0, sigma, (n, runs))
+    y += np.cumsum(rng.normal(0.0, K * np.sqrt(DT), (n, runs)), axis=0)
+    seg = noise.segment_noise(y, DT)
+    assert seg.k_errors is not None
+    return [(seg.terms[c][2], *seg.k_errors[c]) for c in range(runs)]
+
+
+def test_random_walk_error_covers_the_truth_where_resolved():
+    """A random walk that crosses the white noise well inside the log (K 0.5 against sigma
+    0.05 at 1 kHz, 120 s): resolved on every channel, the truth within 2 standard errors on
+    at least 90 % of 40 (the error counts the longest tau's whole spread against K, so it may
+    be wide, not narrow), and the standard error a few percent of K."""
+    got = _k_estimates(0.05, 0.5, 120.0, 40)
+    assert all(np.isfinite(se) for _, se, _ in got)
+    inside = sum(abs(k - 0.5) <= 2 * se for k, se, _ in got)
+    assert inside >= 36, inside
+    assert np.median([se / k for k, se, _ in got]) < 0.2
+
+
+def test_an_unresolved_random_walk_gives_a_bound_not_a_figure():
+    """A random walk below the white noise over the whole log (K 0.001 against sigma 0.05 at
+    1 kHz: the two cross at tau = sqrt(3) N / K = 2.7 s, and 60 s of log reach tau = 2 s):
+    not resolved on most of 40 channels, and the truth below the bound on every one of
+    them."""
+    got = _k_estimates(0.05, 0.001, 60.0, 40)
+    unresolved = [(k, up) for k, se, up in got if se == float("inf")]
+    assert len(unresolved) >= 30
+    assert all(0.001 <= up for _, up in unresolved)
