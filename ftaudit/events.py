@@ -708,13 +708,20 @@ def _timing_window(
     quiet = ~mask[lo : hi + 1]
     if not ok.any() or quiet.sum() < extents.MIN_NOISE_ROWS:
         return None
-    return lo, _debiased(R[:, ok], quiet, e - lo), _debiased(Ia[:, ok], quiet, e - lo)
+    rows = s - lo, e - lo
+    return lo, _debiased(R[:, ok], quiet, *rows), _debiased(Ia[:, ok], quiet, *rows)
 
 
-def _debiased(R: np.ndarray, quiet: np.ndarray, end: int) -> np.ndarray:
-    """R (L, m) less the line of its bias: the slope of R over the ``quiet`` rows, with its own
-    level after row ``end`` (the event's impulse between) where quiet rows lie there."""
+def _debiased(R: np.ndarray, quiet: np.ndarray, start: int, end: int) -> np.ndarray:
+    """R (L, m) less the line of its bias: the slope of R over the ``quiet`` rows before row
+    ``start`` where there are MIN_NOISE_ROWS of them (a contact that outlasts the detector's
+    event is not quiet after it, and its ramp would pull the slope and hide its own onset);
+    otherwise over all the quiet rows, with their own level after row ``end`` (the event's
+    impulse between) where quiet rows lie there."""
     t = np.arange(R.shape[0], dtype=float)
+    before = quiet & (t < start)
+    if before.sum() >= extents.MIN_NOISE_ROWS:
+        quiet = before
     cols = [np.ones_like(t), t]
     after = t > end
     if (quiet & after).any() and (quiet & ~after).any():

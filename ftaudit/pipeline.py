@@ -880,6 +880,19 @@ def sample_columns(a: Analysis) -> dict[str, np.ndarray]:
     return cols
 
 
+def _time_offset_dict(name: str, x: align.ClockOffset | None) -> dict[str, Any]:
+    """A fitted time offset's summary keys, ``name`` + _s (applied), _estimated_s, _method,
+    _stderr_s, _observable, _information_z (all None without one)."""
+    return {
+        f"{name}_s": x.applied_s if x else None,
+        f"{name}_estimated_s": x.estimated_s if x else None,
+        f"{name}_method": x.method if x else None,
+        f"{name}_stderr_s": _finite(x.stderr_s) if x else None,
+        f"{name}_observable": x.observable if x else None,
+        f"{name}_information_z": _finite(x.information_z) if x else None,
+    }
+
+
 def _noise_dict(s: noise.LayoutNoise) -> dict[str, Any]:
     def col(attr: str) -> list[float | None]:
         vals = [getattr(c, attr) for c in s.channels]
@@ -1058,18 +1071,8 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
             },
         },
         "alignment": {
-            "clock_offset_s": offset.applied_s if offset else None,
-            "clock_offset_estimated_s": offset.estimated_s if offset else None,
-            "clock_offset_method": offset.method if offset else None,
-            "clock_offset_stderr_s": _finite(offset.stderr_s) if offset else None,
-            "clock_offset_observable": offset.observable if offset else None,
-            "clock_offset_information_z": _finite(offset.information_z) if offset else None,
-            "velocity_lag_s": lag.applied_s if lag else None,
-            "velocity_lag_estimated_s": lag.estimated_s if lag else None,
-            "velocity_lag_method": lag.method if lag else None,
-            "velocity_lag_stderr_s": _finite(lag.stderr_s) if lag else None,
-            "velocity_lag_observable": lag.observable if lag else None,
-            "velocity_lag_information_z": _finite(lag.information_z) if lag else None,
+            **_time_offset_dict("clock_offset", offset),
+            **_time_offset_dict("velocity_lag", lag),
             "gaps": [
                 {"topic": g.topic, "start_s": g.start_s, "duration_s": g.duration_s} for g in gaps
             ],

@@ -56,10 +56,9 @@ def test_a_short_log_is_timed_within_bounds(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="with every window sum tested with its measured covariance, the lwa4d's slowly "
-    "building 13 N obstacle contact (seed 0) is detected 1.355 s after its first touch, past "
-    "the momentum residual's search around the detector's onset; the other 29 isolated "
-    "contacts found are within 0.5 ms",
+    reason="two tail events after violent impacts (panda seed 3 after 204 N: 0.2 N, 0.12 s "
+    "after the release; ur5 seed 2 after 359 N: a 0.4 N stretch of the same detector event "
+    "1.2 s later); the onsets (worst 0.5 ms) and releases (median 0.5 ms) are within bounds",
 )
 def test_many_contacts_are_timed_within_bounds() -> None:
     """Three robots x four seeds, two pushes and one impact each (10-300 N, links from the
