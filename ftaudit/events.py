@@ -20,8 +20,12 @@ Noise (per channel, from the residual itself; the cell file may override it):
 Detection runs offline, in passes (until at most 1 % of the event samples change): filter with
 the current event mask (bias frozen inside),
 test the quiet innovation ``nu_q = z - b_pred`` (normalised by its variance ``S_q``) with a
-multi-scale GLR for a mean shift, ``T_w(k) = sum_c (sum_{window of w ending at k} nu_q/sqrt(S_q))^2
-/ w``, chi-square with m degrees of freedom under no contact. Every sample, every window and every
+multi-scale GLR for a mean shift on the window sums ``S`` of ``nu_q / sqrt(S_q)`` over the
+window of w samples ending at k (divided by the noise's local scale), ``T_w(k) = |W_n S|^2 / n``
+with n the window's valid samples and ``W_n`` the whitener of the window sums' covariance
+measured on the contact-free innovations (``ftaudit.whitening``; the identity for white unit
+innovations, when ``T_w = sum_c S_c^2 / n``), chi-square with m degrees of freedom under no
+contact. Every sample, every window and every
 detector (joints, base, and both fused) is one test; the per-test false-alarm probability is the
 budget divided by their number per hour (a union bound: the false-alarm rate stays below
 ``false_alarms_per_hour`` whatever the overlap of the windows). An event starts where the

@@ -16,7 +16,9 @@ window and the detection probability P_D:
 ``F_min = min_w sqrt(lambda0(gamma_w, m, P_D) / (n_w lambda_min(I)))`` with the information
 ``I = sum_c a_c^2 h_c h_c^T / sigma_c^2``, over the windows no longer than the assumed contact
 duration ``window_s``, where h_c is row c of H and ``a_c = tau_c / T (1 - exp(-T / tau_c))``,
-T = n_w dt.
+T = n_w dt; with the detector's measured window covariance and local noise scale, the
+normalised shift is whitened by the window's ``W_n`` before the information is formed
+(:func:`worst_direction_mdf`).
 
 ISO/TS 15066:2016 Table A.2 gives permissible forces per body region; a layout meets a region's
 limit at a pose when its minimum detectable force there is below it.

@@ -14,9 +14,9 @@ rest, whose extremes a stretch of one pose holds).
 - stuck: one value repeated for at least ``STUCK_S`` seconds (and ``STUCK_MIN_SAMPLES`` samples)
   in a row (a left-out sample, in an event or a gap, ends a run);
 - saturated: at least ``SATURATED_SHARE`` of the samples (and ``SATURATED_MIN_SAMPLES``) at the
-  sensor's range (``|x| >= 0.999 range`` when the cell file gives one) or on a flat extreme
-  (exactly the channel's maximum or minimum, which noise reaches once and a clipped signal
-  holds).
+  sensor's range (``|x| >= 0.999 range``) when the cell file gives one, and otherwise on a flat
+  extreme (exactly the channel's maximum or minimum, which noise reaches once and a clipped
+  signal holds).
 """
 
 from __future__ import annotations
