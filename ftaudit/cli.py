@@ -172,8 +172,8 @@ def analyze(
         bool, typer.Option("--no-report", help="Write no report.html (faster)")
     ] = False,
 ) -> None:
-    """Expected torques and base wrench, residuals (eq. 7/8), summary.json, residuals.parquet and
-    report.html.
+    """Expected torques and base wrench, residuals (docs/method.md §4), summary.json,
+    residuals.parquet and report.html.
 
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     """

@@ -8,7 +8,7 @@ Sign conventions (say them in every report):
   sensor origin: eq. (3)/(4), ``f_b = -R_0^b f_1``,
   ``u_b = -R_0^b (u_1 + ((R_0^b)^T r_b0^b) x f_1)``, with ``f_1, u_1`` what the root's child
   links receive across their joints (in ``F_0``).
-  With these, ``dtau = -J^T F`` (eq. 5) and ``dF_base = +[f; mu + O_e x f]`` (eq. 6).
+  With these, ``dtau = -J^T F`` and ``dF_base = +[f; mu + O_e x f]`` (docs/method.md §3.4).
 
 The fixed base link's own weight is NOT in ``base``: it is constant, so it is part of the base
 sensor's tare. Both the reference loop (sum of ``data.f`` over the root's children, the report's
@@ -223,8 +223,8 @@ def point_jacobians(
 
     Returns ``J`` (N, 6, dof): ``[v_p; omega] = J qdot`` with ``v_p`` the velocity of the point,
     ``F_0`` axes (LOCAL_WORLD_ALIGNED), so that ``tau = -J^T F`` for a wrench F at the point
-    (eq. 5); and ``p`` (N, 3) m, the point in ``F_0``. ``point`` is in the local coordinates of
-    ``frame``. Columns of joints that do not support the link are zero.
+    (docs/method.md §3.4); and ``p`` (N, 3) m, the point in ``F_0``. ``point`` is in the local
+    coordinates of ``frame``. Columns of joints that do not support the link are zero.
     """
     q = _check_q(robot, q)
     model = robot.pin_model
@@ -393,7 +393,8 @@ def _fext_local(
 
 
 def _about_origin(F: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Wrenches ``[f; mu]`` (N, 6) at points p (N, 3), moved to the F_0 origin (eq. 6)."""
+    """Wrenches ``[f; mu]`` (N, 6) at points p (N, 3), moved to the F_0 origin (docs/method.md
+    §3.4)."""
     return np.hstack([F[:, :3], F[:, 3:] + np.cross(p, F[:, :3])])
 
 

@@ -909,7 +909,7 @@ class StaticLoad:
 def _unit_load_effects(
     robot: model.RobotModel, q: np.ndarray, names: list[str]
 ) -> dict[str, np.ndarray]:
-    """Residual per unit EE wrench component: {layout: (n, m, 6)} (eq. 5/6 with unit F):
+    """Residual per unit EE wrench component: {layout: (n, m, 6)} (docs/method.md §3.4 with unit F):
     ``-J^T`` for the joint torques, the transport into the sensor frame for the base."""
     J, p = dynamics.point_jacobians(robot, q, robot.ee_frame, np.zeros(3))
     effects = {

@@ -1,8 +1,8 @@
 """Residual Kalman filter: external effect, sensor bias and bias drift per channel.
 
-Every channel ``c`` of the residual (eq. 7/8, channel unit ``u``: N, N m or Nm) is filtered on its
-own with the state ``x = [e, b, d]``: ``e`` the external effect (contact) [u], ``b`` the sensor
-bias [u], ``d`` the bias drift rate [u/s]. The measurement is ``z_k = e + b + v``,
+Every channel ``c`` of the residual (docs/method.md §4; channel unit ``u``: N, N m or Nm) is
+filtered on its own with the state ``x = [e, b, d]``: ``e`` the external effect (contact) [u],
+``b`` the sensor bias [u], ``d`` the bias drift rate [u/s]. The measurement is ``z_k = e + b + v``,
 ``v ~ N(0, R)``. Sample period ``dt`` [s].
 
 Predict (k > 0; at k = 0, ``x = [0, b0, 0]``, ``P = diag(0, p0_b, p0_d)`` and no predict)::

@@ -168,7 +168,7 @@ def draw_fit(s: FitSeries, title: str) -> str:
         if k == 0:
             ax.legend(fontsize=7, loc="upper right")
             ax.set_title(f"{title}: measured vs expected", fontsize=9)
-            axr.set_title(f"{title}: residual (eq. 7/8)", fontsize=9)
+            axr.set_title(f"{title}: residual", fontsize=9)
     axes[-1][0].set_xlabel("time [s]")
     axes[-1][1].set_xlabel("time [s]")
     fig.tight_layout()

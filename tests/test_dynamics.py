@@ -1,4 +1,5 @@
-"""Expected wrenches: fast path == reference, the report's identities (eq. 5-8), signs."""
+"""Expected wrenches: fast path == reference, the contact identities (docs/method.md §3.4),
+signs."""
 
 from __future__ import annotations
 
@@ -99,8 +100,8 @@ def _contacts(robot, rng):
 
 @pytest.mark.parametrize("name", ["lwa4d", "panda", "ur5", "kinova"])
 def test_residual_equals_direct_transfer(name: str) -> None:
-    """The report's check (§2): dtau = tau(F) - tau(0) = -J^T F (eq. 5) and
-    dF_base = +[f; mu + p x f] moved to F_b (eq. 6), to ~1e-9, for EE and mid-link contacts."""
+    """The direct transfer: dtau = tau(F) - tau(0) = -J^T F and
+    dF_base = +[f; mu + p x f] moved to F_b, to ~1e-9, for EE and mid-link contacts."""
     robot = load_robot(RobotSpec(name=name, payload=PAYLOAD, sensor_pose=_sensor_pose()))
     rng = np.random.default_rng(5)
     n = 40
@@ -186,7 +187,7 @@ def test_frame_positions_shape() -> None:
 
 
 def test_point_jacobians_give_the_contact_effect() -> None:
-    """tau = -J_p^T F with J_p from point_jacobians equals contact_effect (eq. 5); p is the point
+    """tau = -J_p^T F with J_p from point_jacobians equals contact_effect; p is the point
     in F_0; joints that do not support the link have zero columns."""
     from ftaudit.dynamics import contact_effect, point_jacobians
     from ftaudit.model import RobotSpec, link_frames, load_robot

@@ -50,7 +50,8 @@ def smallest_visible_force(
     robot: model.RobotModel, q: np.ndarray, frame: str, u: np.ndarray, duration_s: float
 ) -> dict[str, float]:
     """F_min (N) of each layout's own detector for a step force along u on ``frame``'s origin,
-    at the contact's poses (the worst of them), with the simulated sensor noise (DOMAIN.md 7)."""
+    at the contact's poses (the worst of them), with the simulated sensor noise (docs/method.md
+    §8.3)."""
     J, p = dynamics.point_jacobians(robot, q, frame, np.zeros(3))
     H = {"joints": -np.einsum("kij,i->kj", J[:, :3, :], u)}
     R, r = robot.sensor_pose[:3, :3], robot.sensor_pose[:3, 3]
@@ -226,7 +227,7 @@ def test_wrong_noise_makes_the_filter_inconsistent(tmp_path):
 
 def test_detectability_formula_known_answer():
     """Without bias adaptation (tau = inf), one channel, H = 1, sigma = 1, n samples: F_min =
-    sqrt(lambda0 / n); lambda0 for chi2_1 at gamma = 7.9^2... DOMAIN.md section 7's worked
+    sqrt(lambda0 / n); lambda0 for chi2_1 at gamma = 7.9^2... a worked
     number: at 1 kHz and one false alarm per 8 h, alpha = 3.5e-8 and a single-sample scalar test
     at P_D = 0.99 needs about 7.9 sigma."""
     from scipy.stats import chi2

@@ -1,4 +1,4 @@
-"""Fast paths equal their plain references (issue 6): the compiled kernels operation for operation,
+"""Fast paths equal their plain references: the compiled kernels operation for operation,
 the compact filter runs sample for sample, and the whole analysis summary.json for summary.json.
 
 Tolerances: most fast paths repeat numpy's arithmetic in numpy's order and are compared for

@@ -1,4 +1,4 @@
-"""Payload identification (issue 8, payload mode) on simulated logs whose robot carries a load
+"""Payload identification (payload mode) on simulated logs whose robot carries a load
 the analysis does not know: the regressor identity, physical consistency, the estimate against
 the simulator's truth for several seeds, joints against base, the excitation warning on a static
 log, and the CLI (identify, then analyze --model)."""
@@ -94,7 +94,7 @@ CONTACTS = (
 
 @pytest.mark.parametrize(("seed", "contacts"), [(1, ()), (2, CONTACTS)])
 def test_payload_recovered_and_residuals_reach_the_sensor_noise(tmp_path, seed, contacts):
-    """Mass within 2 %, COM within 5 mm (issue 8's bounds) from both layouts, joints alone and
+    """Mass within 2 %, COM within 5 mm from both layouts, joints alone and
     base alone, which agree with each other within the same bounds; held-out residual RMS after
     identification within 1.2x the simulator's white noise on every channel. Two passes (the
     unknown load had pulled the F/T clock offset to about +10 ms against a true +2 ms); with

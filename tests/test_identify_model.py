@@ -1,4 +1,4 @@
-"""Identification of the whole arm's inertial parameters (issue 8, full mode) on simulated logs
+"""Identification of the whole arm's inertial parameters (full mode) on simulated logs
 whose robot differs from the model the log records: the simulator's perturbations and truth
 files, the regressor identity, the base parameters, held-out residuals against the sensor noise
 for several seeds, joints against base, the unidentifiable warning, and the CLI (identify, then

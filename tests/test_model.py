@@ -71,7 +71,8 @@ def test_panda_fingers_locked_by_default() -> None:
 
 
 def test_lwa4d_ee_height_at_zero() -> None:
-    """DOMAIN.md §9: EE height at q = 0 is 0.9734 m, straight above the base."""
+    """The LWA 4D's published kinematics: EE height at q = 0 is 0.9734 m, straight above the
+    base."""
     for spec in (RobotSpec(name="lwa4d"), RobotSpec(dh_path=lwa4d_dh_path())):
         robot = load_robot(spec)
         p = frame_positions(robot, np.zeros((1, 7)), robot.ee_frame)[0]

@@ -1,4 +1,4 @@
-"""Observability near singular poses and the minimum detectable force (DOMAIN.md section 7)."""
+"""Observability near singular poses and the minimum detectable force (docs/method.md §8)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The PDF report (issue 5): paged with xhtml2pdf from the HTML report's own template; every
+"""The PDF report: paged with xhtml2pdf from the HTML report's own template; every
 section of the HTML is in it, pages convert to PNG with poppler's pdftoppm; names from a log are
 text in both."""
 

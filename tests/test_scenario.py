@@ -1,4 +1,4 @@
-"""The seed's scenario end to end (issue 4): the report's robot (built-in lwa4d), a rest phase
+"""The seed's scenario end to end: the report's robot (built-in lwa4d), a rest phase
 then sinusoidal joint motion, realistic noisy joint torque sensors and base F/T sensor with a
 clock offset, and the demo's two contacts (a transient EE bump and a slow clamp on a middle
 link). One CLI run of ``ftaudit analyze``; every report section and every number of the
