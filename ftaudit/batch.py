@@ -99,8 +99,8 @@ def write_analysis(
     from ftaudit import export, pipeline, report
 
     # all or nothing: the previous outputs stay until every file is ready; numpy's default
-    # (huge) pages here: with the analysis's ordinary pages (pipeline.small_pages) the tables
-    # and figures took 7.8-9.4 s of an hour's log against 7.8-7.9 s (3 runs each)
+    # (huge) pages here: the analysis's ordinary pages (pipeline.small_pages) made the tables
+    # and figures slower and less steady
     with outputs:
 
         def table() -> None:

@@ -526,7 +526,7 @@ def whitened_window_alarms(
 
     One pass over the samples with the windows inside it: the sums at k + 1 are read once for
     every window, and those at k + 1 - n are a window back, still in the cache (a pass per
-    window read the sums five times from memory: 0.6 s an hour, against 0.3 s so).
+    window would read the sums from memory once per window).
     """
     M = Ca.shape[0] - 1
     ma = Ca.shape[1]

@@ -1,9 +1,9 @@
 """The few SciPy routines the analysis needs, without importing scipy.stats, scipy.optimize or
 scipy.signal.
 
-Those three packages take 0.7 s to import on this machine (scipy.signal imports scipy.stats,
-which imports scipy.optimize), more than a tenth of an hour's analysis; what the analysis uses of
-them is small:
+Those three packages are slow to import (scipy.signal imports scipy.stats, which imports
+scipy.optimize), a noticeable share of a short log's analysis; what the analysis uses of them
+is small:
 
 - chi-square and noncentral chi-square tails and quantiles: scipy.stats' distributions call the
   same scipy.special functions (``chdtrc``, ``chdtri``, ``gammaincinv``, the boost ``_ncx2_sf``),

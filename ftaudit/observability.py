@@ -422,7 +422,7 @@ def per_sample(values: np.ndarray, idx: np.ndarray, M: int) -> np.ndarray:
     """Values at the sampled poses ``idx`` (rising) spread to all M samples: the nearest sampled
     pose, the earlier one on a tie. Sample j takes pose i up to the midpoint
     ``(idx[i] + idx[i + 1]) // 2``, so each value is repeated over its run of samples (the same
-    array as :func:`per_sample_reference`, tested; an hour: 5 ms a column against 0.1-0.25 s)."""
+    array as :func:`per_sample_reference`, tested)."""
     if idx.size == 0:
         return np.full(M, np.nan)
     ends = np.clip((idx[:-1] + idx[1:]) // 2, -1, M - 1)  # the last sample of each pose but one
