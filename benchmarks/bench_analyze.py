@@ -21,6 +21,7 @@ from pathlib import Path
 
 from ftaudit import export, pipeline
 from ftaudit import simulate as sim
+from ftaudit import summary as summaries
 from ftaudit.config import CellConfig
 from ftaudit.records import LogFormat
 
@@ -121,10 +122,10 @@ def main() -> None:
     t_analyze = time.perf_counter() - t_all
     out = folder / "out"
     t = time.perf_counter()
-    summary = pipeline.summary(a)
+    summary = summaries.summary(a)
     export.write_summary(out / "summary.json", summary)
     export.write_residuals(
-        out / "residuals.parquet", a.residuals, a.events, pipeline.sample_columns(a)
+        out / "residuals.parquet", a.residuals, a.events, summaries.sample_columns(a)
     )
     t_write = time.perf_counter() - t
     t = time.perf_counter()

@@ -322,6 +322,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
 
     keep_freed_memory()  # as the command line does
     from ftaudit import export, pipeline
+    from ftaudit import summary as summaries
     from ftaudit.config import CellConfig
     from ftaudit.early import EarlyFigures  # the report itself is imported during the analysis
 
@@ -337,7 +338,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     t_pipeline = time.perf_counter() - t0
     sampler.mark("summary")
     t = time.perf_counter()
-    summary = pipeline.summary(a, argv=["ftaudit", "analyze", str(log)])
+    summary = summaries.summary(a, argv=["ftaudit", "analyze", str(log)])
     t_summary = time.perf_counter() - t
     sampler.mark("figures")
     t = time.perf_counter()
@@ -349,7 +350,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
             outputs.stage(
                 "residuals.parquet",
                 lambda p: export.write_residuals(
-                    p, a.residuals, a.events, pipeline.sample_columns(a)
+                    p, a.residuals, a.events, summaries.sample_columns(a)
                 ),
             )
             written["residuals.parquet (beside the figures)"] = time.perf_counter() - tw

@@ -1,7 +1,7 @@
 """Fleet batch: one analysis per log, in parallel on local processes or a Ray cluster, resumable.
 
 Every log goes through the same path as ``ftaudit analyze`` (``pipeline.analyze``,
-``pipeline.summary`` and ``write_analysis``, which the analyze command calls too) into a folder
+``summary.summary`` and ``write_analysis``, which the analyze command calls too) into a folder
 named by the sha256 of its input::
 
     fleet-dir/
@@ -96,7 +96,8 @@ def write_analysis(
     """Write one analysis's outputs (``analysis_outputs``) all or nothing into ``outputs``: the
     write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set;
     ``early``: the figures started during the analysis (``early.EarlyFigures``)."""
-    from ftaudit import export, pipeline, report
+    from ftaudit import export, report
+    from ftaudit import summary as summaries
 
     # all or nothing: the previous outputs stay until every file is ready; numpy's default
     # (huge) pages here: the analysis's ordinary pages (pipeline.small_pages) made the tables
@@ -107,7 +108,7 @@ def write_analysis(
             outputs.stage(
                 "residuals.parquet",
                 lambda p: export.write_residuals(
-                    p, result.residuals, result.events, pipeline.sample_columns(result)
+                    p, result.residuals, result.events, summaries.sample_columns(result)
                 ),
             )
 
@@ -343,9 +344,10 @@ def run_job(job: Job) -> Outcome:
             for stale in folder.glob(".*.tmp"):  # staged by a worker that was killed
                 stale.unlink(missing_ok=True)
             from ftaudit import export, pipeline  # after the check: skipping stays light
+            from ftaudit import summary as summaries
 
             result = pipeline.analyze(Path(job.path), cfg)
-            summary = pipeline.summary(result, argv=analyze_command(job, folder))
+            summary = summaries.summary(result, argv=analyze_command(job, folder))
             info = {
                 "schema": LOG_SCHEMA,
                 "log": job.path,

@@ -117,7 +117,7 @@ def inspect(
     Example: ftaudit inspect datasets/demo.mcap --json
     """
     from ftaudit import ingest
-    from ftaudit.pipeline import index_summary
+    from ftaudit.summary import index_summary
 
     index = ingest.inspect_log(log)
     info = index_summary(index)
@@ -179,6 +179,7 @@ def analyze(
     """
     from ftaudit import batch, export, pipeline
     from ftaudit import early as early_figures
+    from ftaudit import summary as summaries
     from ftaudit.config import load_config, with_overrides
 
     out_dir = out if out is not None else Path("reports") / _stem(log)
@@ -199,7 +200,7 @@ def analyze(
             result = pipeline.analyze(
                 log, cfg, progress=say, on_residuals=early.start if early is not None else None
             )
-        summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
+        summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
         if model_dir is not None:
             summary["identified_model"] = _identified_summary(model_dir)
         batch.write_analysis(
@@ -565,6 +566,7 @@ def noise(
     Example: ftaudit noise recording.mcap --static --robot lwa4d
     """
     from ftaudit import pipeline
+    from ftaudit import summary as summaries
     from ftaudit.config import load_config, with_overrides
 
     cfg = with_overrides(load_config(config), robot=robot)
@@ -572,7 +574,7 @@ def noise(
         cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, static=True))
     with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
         result = pipeline.analyze(log, cfg, progress=say)
-    summary = pipeline.summary(result, argv=["ftaudit", *sys.argv[1:]])
+    summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
     if as_json:
         typer.echo(
             json.dumps({"noise": summary["noise"], "findings": summary["findings"]}, indent=2)

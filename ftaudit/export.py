@@ -536,7 +536,7 @@ def _layout_results(lay: Layout | None, ev: EventAnalysis, name: str) -> LayoutR
 
 def results_record(a: Analysis) -> Results:
     """The arrays of results.mcap from one analysis (grid clock, channel units)."""
-    from ftaudit.pipeline import event_dict  # at call time: pipeline wires stages, not outputs
+    from ftaudit.summary import event_dict  # at call time: the summary imports the pipeline
 
     t_ns = a.grid.t_ns
     ev = a.events

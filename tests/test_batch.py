@@ -23,6 +23,7 @@ from typer.testing import CliRunner
 
 from ftaudit import batch, fleet, model, pipeline
 from ftaudit import simulate as sim
+from ftaudit import summary as summaries
 from ftaudit.cli import app
 from ftaudit.config import load_config
 from ftaudit.errors import ConfigError
@@ -94,13 +95,13 @@ def _comparable(summary: dict[str, Any]) -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def sequential(fleet_logs) -> dict[str, dict[str, Any]]:
     """Every log analysed one after another, as 'ftaudit analyze' does (pipeline.analyze and
-    pipeline.summary with the cell file beside the log)."""
+    summary.summary with the cell file beside the log)."""
     out = {}
     for logs in fleet_logs.values():
         for log in logs:
             cell_file = log.parent / "cell.toml"
             cfg = load_config(cell_file if cell_file.is_file() else None)
-            out[str(log)] = _comparable(pipeline.summary(pipeline.analyze(log, cfg)))
+            out[str(log)] = _comparable(summaries.summary(pipeline.analyze(log, cfg)))
     return out
 
 

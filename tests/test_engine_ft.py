@@ -19,8 +19,9 @@ from scipy.stats import binom, chi2
 
 from ftaudit import align, antialias, dynamics, model, velocity_lag
 from ftaudit.config import AlignmentConfig, CellConfig
-from ftaudit.pipeline import analyze, summary
+from ftaudit.pipeline import analyze
 from ftaudit.records import JointStream, WrenchStream
+from ftaudit.summary import summary
 from tests.engine import motion, record
 
 CFG = AlignmentConfig()

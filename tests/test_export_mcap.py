@@ -20,6 +20,7 @@ from rosbags.highlevel import AnyReader
 
 from ftaudit import export, ingest, pipeline
 from ftaudit import simulate as sim
+from ftaudit import summary as summaries
 from ftaudit.config import CellConfig
 from ftaudit.errors import ReportError
 from ftaudit.ingest import results as results_mod
@@ -77,7 +78,7 @@ def exported(tmp_path_factory) -> Exported:
     a = pipeline.analyze(log, CellConfig())
     path = folder / "out" / "results.mcap"
     export.write_results_mcap(a, path)
-    return Exported(a, json.loads(json.dumps(pipeline.summary(a))), path)
+    return Exported(a, json.loads(json.dumps(summaries.summary(a))), path)
 
 
 @dataclass(frozen=True)

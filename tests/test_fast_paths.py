@@ -28,6 +28,7 @@ import pytest
 
 from ftaudit import align, dynamics, events, export, kalman, kernels, pipeline, residuals
 from ftaudit import simulate as sim
+from ftaudit import summary as summaries
 from ftaudit.config import AlignmentConfig, CellConfig, pose_matrix
 from ftaudit.records import LogFormat
 
@@ -75,8 +76,8 @@ def _compare(x: Any, y: Any, where: str, out: list[str]) -> None:
 def test_summary_of_the_fast_path_equals_the_reference(analyses):
     fast, ref, _ = analyses
     assert fast.events.events, "the log must have events for the comparison to mean much"
-    a = json.loads(json.dumps(pipeline.summary(fast)))
-    b = json.loads(json.dumps(pipeline.summary(ref)))
+    a = json.loads(json.dumps(summaries.summary(fast)))
+    b = json.loads(json.dumps(summaries.summary(ref)))
     diffs: list[str] = []
     _compare(a, b, "summary", diffs)
     assert not diffs, "\n".join(diffs[:20])
@@ -93,7 +94,7 @@ def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     digest it returns is the file's."""
     fast, _, _ = analyses
     path = tmp_path / "fast.parquet"
-    extra = pipeline.sample_columns(fast)
+    extra = summaries.sample_columns(fast)
     digest = export.write_residuals(path, fast.residuals, fast.events, extra)
     assert digest == hashlib.sha256(path.read_bytes()).hexdigest()  # taken as it was written
     cols = residuals.residual_columns(fast.residuals)

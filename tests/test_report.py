@@ -21,8 +21,9 @@ from ftaudit.cli import app
 from ftaudit.config import CellConfig
 from ftaudit.early import EarlyFigures
 from ftaudit.identify import ChannelCheck, HeldOut
-from ftaudit.pipeline import analyze, summary
+from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
+from ftaudit.summary import summary
 from ftaudit.text import figure_text
 
 from .conftest import noisy_config

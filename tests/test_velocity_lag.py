@@ -15,7 +15,8 @@ import pytest
 
 from ftaudit import align, dynamics, model, velocity_lag
 from ftaudit.config import AlignmentConfig, CellConfig
-from ftaudit.pipeline import analyze, summary
+from ftaudit.pipeline import analyze
+from ftaudit.summary import summary
 from tests.engine import motion, record
 
 CFG = AlignmentConfig()
