@@ -389,7 +389,7 @@ def identify(
     Example: ftaudit identify run1.mcap --payload -o model/
     Example: ftaudit identify run1.mcap --segment 2:14 --segment 20:58 -o model/
     """
-    from ftaudit import export, pipeline
+    from ftaudit import export, identification, pipeline
     from ftaudit import identify as ident
     from ftaudit.config import load_config, with_overrides
 
@@ -416,7 +416,7 @@ def identify(
     outputs.check(["payload.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
-        est = pipeline.identify_payload(logs, cfg, layouts, progress=say, segments=segments)
+        est = identification.identify_payload(logs, cfg, layouts, progress=say, segments=segments)
     info = _identify_info(ident.estimate_dict(est), logs)
     _write_identified(outputs, {"payload.toml": ident.cell_fragment(est)}, info, est)
     headline = (
@@ -435,14 +435,16 @@ def _identify_model(
     force: bool, quiet: bool, as_json: bool,
 ) -> None:  # fmt: skip
     """identify without --payload: the whole arm (model.urdf, model.toml, identify.json)."""
-    from ftaudit import export, model, pipeline
+    from ftaudit import export, identification, model, pipeline
     from ftaudit import identify as ident
 
     outputs = export.OutputSet(out_dir, force)
     outputs.check(["model.urdf", "model.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
-        est, nominal = pipeline.identify_model(logs, cfg, layouts, progress=say, segments=segments)
+        est, nominal = identification.identify_model(
+            logs, cfg, layouts, progress=say, segments=segments
+        )
     urdf = model.urdf_with_inertias(nominal, est.pi, ident.model_note(est, [p.name for p in logs]))
     info = _identify_info(ident.model_dict(est), logs)
     info["urdf"] = "model.urdf"
