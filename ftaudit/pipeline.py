@@ -310,7 +310,7 @@ def _analyze(
     # the events' momentum residual needs the logged velocities (not the accelerations)
     v_grid = None if grid.v_estimated else grid.v
     # the F/T clock offset's error from an applied lag needs the accelerations (closed over)
-    lag_term = velocity_lag.offset_term(robot, grid) if grid.tau is not None else None
+    lag_term = velocity_lag.offset_term(robot, grid, reference) if grid.tau is not None else None
     if not keep_motion:
         grid = replace(grid, v=None, a=None)
     seconds["dynamics"] = time.perf_counter() - t

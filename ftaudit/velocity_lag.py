@@ -52,8 +52,7 @@ def compensate(
     if fixed_s is None:
 
         def inertia_times(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-            q, zero = grid.q[rows], np.zeros_like(x)
-            return np.asarray(wrenches(robot, q, zero, x).tau - wrenches(robot, q, zero, zero).tau)
+            return inertial(robot, grid.q[rows], x, reference).tau
 
         lag = estimate(
             grid.tau, expected.tau, grid.a, inertia_times, grid.valid, grid.accel_window, period_s
@@ -67,13 +66,25 @@ def compensate(
     return replace(grid, velocity_lag=lag), expected
 
 
+def inertial(
+    robot: RobotModel, q: np.ndarray, x: np.ndarray, reference: bool = False
+) -> dynamics.Expected:
+    """The torques and base wrench that the accelerations x alone make at the poses q (the
+    expected wrenches are linear in the acceleration: at zero velocity, less those of zero
+    acceleration, which are gravity's)."""
+    wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
+    zero = np.zeros_like(x)
+    moved, still = wrenches(robot, q, zero, x), wrenches(robot, q, zero, zero)
+    return dynamics.Expected(moved.tau - still.tau, moved.base - still.base)
+
+
 def offset_term(
-    robot: RobotModel, grid: align.JointGrid
+    robot: RobotModel, grid: align.JointGrid, reference: bool = False
 ) -> tuple[Callable[[np.ndarray], np.ndarray], float] | None:
     """What the F/T clock offset's standard error needs of an applied lag (``align.
     estimate_clock_offset``'s ``lag_term``): the base's inertial wrench slope per period at grid
-    rows, ``W_a(q) (a_{k+1} - a_{k-1}) / 2``, and the lag's standard error in periods; None when
-    no lag was estimated and applied."""
+    rows, ``W_a(q) (a_{k+1} - a_{k-1}) / 2`` (:func:`inertial`), and the lag's standard error in
+    periods; None when no lag was estimated and applied."""
     lag = grid.velocity_lag
     if lag is None or lag.estimated_s is None or lag.applied_s == 0.0 or lag.stderr_s is None:
         return None
@@ -83,10 +94,7 @@ def offset_term(
 
     def slope(rows: np.ndarray) -> np.ndarray:
         k = np.clip(rows, 1, M - 2)
-        x = (a[k + 1] - a[k - 1]) / 2
-        q, zero = grid.q[k], np.zeros_like(x)
-        w = dynamics.expected_wrenches(robot, q, zero, x).base
-        return np.asarray(w - dynamics.expected_wrenches(robot, q, zero, zero).base)
+        return inertial(robot, grid.q[k], (a[k + 1] - a[k - 1]) / 2, reference).base
 
     return slope, lag.stderr_s / (grid.period_ns * 1e-9)
 
@@ -103,9 +111,9 @@ def estimate(
     """The lag d (s; the efforts at t match the acceleration at ``t + d``) with its standard
     error and the information's z; applied when observable, with a standard error under half a
     period, within MAX_LAG_PERIODS and more than SIGNIFICANT standard errors from 0; otherwise
-    0 applied (``observable`` False, or True with the
-    reason in ``method``). tau, predicted: (M, dof) efforts and expected torques; a: (M, dof)
-    the acceleration estimate; ``inertia_times(rows, x)``: M(q) x at those grid rows."""
+    0 applied (``observable`` False, or True with the reason in ``method``). tau, predicted:
+    (M, dof) efforts and expected torques; a: (M, dof) the acceleration estimate;
+    ``inertia_times(rows, x)``: M(q) x at those grid rows."""
     M = tau.shape[0]
     required = NormalDist().inv_cdf(1 - align.FALSE_CLAIM)
     if M < 3:
