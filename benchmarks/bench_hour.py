@@ -413,7 +413,7 @@ def child_naive(log: Path, minutes: float, out: Path, ftaudit_out: Path | None) 
     from rosbags.highlevel import AnyReader
     from scipy.signal import savgol_filter
 
-    from ftaudit import dynamics, events, kalman, model
+    from ftaudit import detect, dynamics, kalman, model
     from ftaudit.config import AlignmentConfig, FilterConfig
 
     seconds: dict[str, float] = {}
@@ -510,13 +510,13 @@ def child_naive(log: Path, minutes: float, out: Path, ftaudit_out: Path | None) 
     for name, z in (("joints", res_j), ("base", res_b)):
         if name in known:
             k = known[name]
-            noise = events.Noise(
+            noise = detect.Noise(
                 np.array(k["noise_std"]), np.array(k["bias_rw_per_sqrt_s"]),
                 np.array(k["drift_rw"]), {},
             )  # fmt: skip
         else:
-            noise = events.noise_model(z, valid & ~event, dt, getattr(fcfg, name), fcfg)
-        params = events.filter_params(z, valid & ~event, dt, noise, fcfg)
+            noise = detect.noise_model(z, valid & ~event, dt, getattr(fcfg, name), fcfg)
+        params = detect.filter_params(z, valid & ~event, dt, noise, fcfg)
         runs[name] = kalman.run_filter_reference(z, event, valid, dt, params)
     seconds["filter"] = time.perf_counter() - t
 
@@ -606,7 +606,7 @@ def floors(samples: int, passes: int) -> dict[str, str]:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from ftaudit import align, dynamics, events, kalman, model
+    from ftaudit import align, detect, dynamics, kalman, model
     from ftaudit.config import CellConfig
 
     n = 200_000
@@ -635,19 +635,19 @@ def floors(samples: int, passes: int) -> dict[str, str]:
         z, valid & False, valid, 1e-3, kalman.FilterParams(*(np.ones(13),) * 8), cumulative=True,
         block=10,
     ))  # fmt: skip
-    noise = best(lambda: events.estimate_noise(z, valid, 1e-3))
-    C, cv = events.cumulative(z, valid)
-    th = events.thresholds(
+    noise = best(lambda: detect.estimate_noise(z, valid, 1e-3))
+    C, cv = detect.cumulative(z, valid)
+    th = detect.thresholds(
         {"joints": 7, "base": 6, "fused": 13}, 1000.0, (0.005, 0.02, 0.1, 0.5, 2.0),
         CellConfig().detection,
     )  # fmt: skip
     Cj, Cb = np.ascontiguousarray(C[:, :7]), np.ascontiguousarray(C[:, 7:])
     det_C = {
-        "joints": events.Cumulative((Cj,), cv),
-        "base": events.Cumulative((Cb,), cv),
-        "fused": events.Cumulative((Cj, Cb), cv),
+        "joints": detect.Cumulative((Cj,), cv),
+        "base": detect.Cumulative((Cb,), cv),
+        "fused": detect.Cumulative((Cj, Cb), cv),
     }
-    detect = best(lambda: events.detect(det_C, th))
+    detect = best(lambda: detect.detect(det_C, th))
     table = pa.table({f"c{i}": rng.standard_normal(n) for i in range(72)})
 
     def parquet() -> None:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftaudit import dynamics, events, model, observability
+from ftaudit import detectability, dynamics, model, observability
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig, RobotConfig
 from ftaudit.pipeline import Analysis, analyze
@@ -94,9 +94,9 @@ def predicted(
     else:
         H = np.einsum("kij,j->ki", observability.force_transport(p, robot.sensor_pose), c.u)
     f = a.events.filters[layout]
-    tau = events.bias_time_constant(f.noise.sigma**2, f.noise.bias_rw**2, DT)
+    tau = detectability.bias_time_constant(f.noise.sigma**2, f.noise.bias_rw**2, DT)
     th = a.events.thresholds
-    fmin = events.force_detectability(
+    fmin = detectability.force_detectability(
         H, f.noise.sigma, tau, DT, th.windows, th.on[layout], P_DETECT, c.duration_s
     )
     return float(fmin.max())

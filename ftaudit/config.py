@@ -181,7 +181,7 @@ class FilterConfig:
 
 @dataclass(frozen=True)
 class DetectionConfig:
-    """Collision detection on the filter's innovations (ftaudit.events)."""
+    """Collision detection on the filter's innovations (ftaudit.detect)."""
 
     false_alarms_per_hour: float = 1.0
     detection_probability: float = 0.99

@@ -4,7 +4,7 @@
 ``<ch>_meas``, ``<ch>_pred``, ``<ch>_res`` (float64; N m for joints named by the model's joint
 names, N / N m for ``base_fx .. base_mz`` in the sensor frame, robot-on-mount convention), and the
 validity masks ``valid_joints`` / ``valid_base`` (bool; False in gaps, near NaN, outside a
-stream); from the residual filter (ftaudit.kalman, ftaudit.events) ``<ch>_ext`` (the filtered
+stream); from the residual filter (ftaudit.kalman, ftaudit.detect) ``<ch>_ext`` (the filtered
 external effect: the contact's torque or wrench, 0 outside events) and ``<ch>_bias`` (the
 estimated sensor bias, including drift), and ``event`` (bool; inside a collision event, with the
 margin over which the bias is frozen); from ftaudit.observability, spread from the sampled poses
@@ -50,8 +50,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ftaudit import __version__, kernels
+from ftaudit.detect import EventAnalysis
 from ftaudit.errors import ConfigError, ReportError
-from ftaudit.events import EventAnalysis
 from ftaudit.ingest.results import LayoutResults, Results, write_results
 from ftaudit.residuals import Layout, Residuals
 

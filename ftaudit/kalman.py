@@ -439,7 +439,7 @@ class FilterTrack:
     innovations ``nu / sqrt(S)`` over the M // n whole blocks of n samples, (2, M // n, m), and
     whether each block is whole, (2, M // n) bool: row 0 over the valid samples outside events
     whose innovations are all finite (the others count 0), row 1 with events counted in (the
-    kernel's ``blocks``; what the NIS check needs, ftaudit.events).
+    kernel's ``blocks``; what the NIS check needs, ftaudit.detect).
     """
 
     z: np.ndarray

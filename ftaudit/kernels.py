@@ -324,7 +324,7 @@ def allan_increments(C: np.ndarray, cv: np.ndarray, n: int, c: int, out: np.ndar
     C (M + 1, m), ``(C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a`` at every
     :func:`allan_step`-th block end k in n..M - n where both blocks' valid counts (from cv,
     ``cv[k] - cv[k - n]`` and ``cv[k + n] - cv[k]``) are at least 0.9 n, written to the start of
-    out; returns how many (events._allan_rows' rows, without arrays of them)."""
+    out; returns how many (detect.noise_model's Allan rows, without arrays of them)."""
     M = C.shape[0] - 1
     step = allan_step(n, M)
     i = 0
@@ -504,11 +504,11 @@ def whitened_window_alarms(
     Wab: np.ndarray,
     Wb: np.ndarray,
 ) -> int:
-    """The GLR of a mean shift over windows of n samples (events.window_statistic) of several
+    """The GLR of a mean shift over windows of n samples (detect.window_statistic) of several
     detectors, without storing it, for the samples k0..k1-1.
 
     With whiteners ``Wab`` (W, ma + mb, ma + mb) and ``Wb`` (W, mb, mb) (lower triangular, per
-    window; events.WindowCovariance) the window sums are whitened first, ``T = |W S|^2 /
+    window; whitening.WindowCovariance) the window sums are whitened first, ``T = |W S|^2 /
     count``, so that correlated innovations (over time, and between the groups) are tested with
     their own covariance; with ``Wab`` of no windows, ``T = |S|^2 / count``.
 
@@ -708,7 +708,7 @@ def to_sensor(w: np.ndarray, R: np.ndarray, r: np.ndarray, out: np.ndarray) -> n
 def partition_costs(
     Cb: np.ndarray, edges: np.ndarray, beta: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The optimal-partitioning recursion of events.partition over blocks: ``F[t] = min_j F[j] +
+    """The optimal-partitioning recursion of detect.partition over blocks: ``F[t] = min_j F[j] +
     min(0, beta - L(j, t))``, ``L(j, t) = |Cb[t] - Cb[j]|^2 / (edges[t] - edges[j])``; returns F,
     the argmin j (the first, as np.argmin) and whether that segment is a shift (L > beta)."""
     nb = edges.size - 1

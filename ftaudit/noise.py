@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftaudit import numerics
-from ftaudit.events import runs
+from ftaudit.detect import runs
 from ftaudit.residuals import Layout
 
 FLICKER = 2 * np.log(2) / np.pi  # AVAR of bias instability B: FLICKER * B^2 (0.664^2)

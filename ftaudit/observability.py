@@ -10,7 +10,7 @@ whatever the threshold. Base side: the transport of a force into the sensor fram
 least 1: no kinematic blind direction.
 
 Minimum detectable force (the worst direction) from the same GLR as the detector
-(ftaudit.events): residual per newton H, white noise sigma per channel (as the filter sees it),
+(ftaudit.detect): residual per newton H, white noise sigma per channel (as the filter sees it),
 the bias filter's absorption of a step (time constant tau_b), the alarm level gamma of each
 window and the detection probability P_D:
 ``F_min = min_w sqrt(lambda0(gamma_w, m, P_D) / (n_w lambda_min(I)))`` with the information
@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ftaudit import dynamics, events, model
+from ftaudit import detect, dynamics, model
+from ftaudit.detectability import bias_time_constant, force_detectability, window_terms
 from ftaudit.verdicts import NOT_ASSESSABLE
 
 ISO_TS_15066: tuple[tuple[str, float, float | None], ...] = (
@@ -146,7 +147,7 @@ def blind_intervals(
     for j, link in enumerate(obs.links):
         if link in structural:
             continue
-        for a, b in events.runs(obs.sigma_min[:, j] < threshold_m):
+        for a, b in detect.runs(obs.sigma_min[:, j] < threshold_m):
             k = a + int(np.argmin(obs.sigma_min[a : b + 1, j]))
             i = obs.idx[k]
             out.append(
@@ -179,12 +180,12 @@ def worst_direction_mdf(
     information ``I = sum_c a_c^2 h_c h_c^T / sigma_c^2`` (see the module docstring); the worst u
     is the eigenvector of the smallest eigenvalue of I, inf where I is singular (a blind
     direction). sigma: (m,), or (P, m) per pose (the noise's local scale). With ``whiten`` (W,
-    m, m), the detector's whiteners of its window sums (``events.WindowCovariance``), ``I = (W_n
+    m, m), the detector's whiteners of its window sums (``detect.WindowCovariance``), ``I = (W_n
     A H)^T (W_n A H)``: the covariance it tests with.
     """
     best = np.full(H.shape[0], np.inf)
     m = sigma.shape[-1]
-    terms = events.window_terms(windows, gamma, tau_b, dt, m, p_detect, duration_s)
+    terms = window_terms(windows, gamma, tau_b, dt, m, p_detect, duration_s)
     for n, a, lam0 in terms:
         Hn = H * np.broadcast_to(a / sigma, (H.shape[0], m))[:, :, None]
         if whiten is not None:
@@ -213,17 +214,17 @@ def _ee_maps(robot: model.RobotModel, q: np.ndarray, idx: np.ndarray) -> dict[st
 
 
 def _local_sigma(
-    ev: events.EventAnalysis, name: str, idx: np.ndarray, sigma: np.ndarray
+    ev: detect.EventAnalysis, name: str, idx: np.ndarray, sigma: np.ndarray
 ) -> np.ndarray:
     """The noise the detector divided the innovations by at the samples idx: sigma times the
-    local scale (events.EventAnalysis.scale), (P, m); sigma itself without one."""
+    local scale (detect.EventAnalysis.scale), (P, m); sigma itself without one."""
     if ev.scale is None or name not in ev.scale:
         return sigma
     n, rho = ev.scale[name]
     return np.asarray(sigma[None, :] * rho[np.minimum(idx // n, rho.shape[0] - 1)])
 
 
-def _whiteners(ev: events.EventAnalysis, name: str) -> np.ndarray | None:
+def _whiteners(ev: detect.EventAnalysis, name: str) -> np.ndarray | None:
     """The whiteners of the layout's window sums the detector tested with (None: white)."""
     cov = ev.window_cov
     if cov is None or name not in cov.whiten or cov.windows != ev.thresholds.windows:
@@ -234,7 +235,7 @@ def _whiteners(ev: events.EventAnalysis, name: str) -> np.ndarray | None:
 def detectability(
     robot: model.RobotModel,
     q: np.ndarray,
-    ev: events.EventAnalysis,
+    ev: detect.EventAnalysis,
     dt: float,
     window_s: float,
     p_detect: float,
@@ -246,7 +247,7 @@ def detectability(
     wh = {name: _whiteners(ev, name) for name in ev.filters}
     for name, f in ev.filters.items():
         sigma = f.noise.sigma
-        tau = events.bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
+        tau = bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
         terms[name] = (_local_sigma(ev, name, idx, sigma), tau, th.on[name])
 
     def worst(H: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -260,7 +261,7 @@ def detectability(
     H = _ee_maps(robot, q, idx)
     axes = {
         name: {
-            axis: events.force_detectability(
+            axis: force_detectability(
                 H[name][:, :, i], s, tau, dt, th.windows, g, p_detect, window_s, wh[name]
             )
             for i, axis in enumerate("xyz")
@@ -327,7 +328,7 @@ def noise_sweep(
     robot: model.RobotModel,
     q: np.ndarray,
     det: Detectability,
-    ev: events.EventAnalysis,
+    ev: detect.EventAnalysis,
     layout: str,
     static_std: np.ndarray | None,
     dt: float,
@@ -351,7 +352,7 @@ def noise_sweep(
     def mdf(k_sensor: float, k_model: float) -> np.ndarray:
         sig = np.sqrt((k_sensor * s_sensor) ** 2 + (k_model * s_model) ** 2)
         sig = np.maximum(sig, 1e-12 * sigma)
-        tau = events.bias_time_constant(sig**2, (k_sensor * rw) ** 2, dt)
+        tau = bias_time_constant(sig**2, (k_sensor * rw) ** 2, dt)
         local = _local_sigma(ev, layout, det.idx, sig)
         return worst_direction_mdf(
             H, local, tau, dt, th.windows, th.on[layout], det.detection_probability,

@@ -17,8 +17,8 @@ import numpy as np
 from ftaudit import (
     align,
     descriptions,
+    detect,
     dynamics,
-    events,
     ingest,
     kernels,
     model,
@@ -32,8 +32,8 @@ from ftaudit import (
     verdicts,
 )
 from ftaudit.config import CellConfig, RobotConfig
+from ftaudit.detect import EventAnalysis
 from ftaudit.errors import InputError, ModelError
-from ftaudit.events import EventAnalysis
 from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
 from ftaudit.records import Finding, JointStream, Log, Severity, WrenchStream
 from ftaudit.residuals import ChannelFit, ModelFit, Residuals
@@ -378,7 +378,7 @@ def _analyze(
     say("filtering residuals and detecting events")
     dt = grid.period_ns * 1e-9
     integrated = momentum.window_residuals(robot, grid.q, v_grid, res, dt, reference)
-    ev, f = events.analyse_events(
+    ev, f = detect.analyse_events(
         res, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated,
         lag=grid.accel_window,
     )  # fmt: skip
@@ -389,7 +389,7 @@ def _analyze(
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
         return sanity.layout_health(name, lay, ev.mask, dt, ranges, reference)
 
-    health = events.per_layout(health_of, layouts)  # the layouts on two threads
+    health = detect.per_layout(health_of, layouts)  # the layouts on two threads
     slopes = {
         name: plausibility.channel_slopes(name, lay, ~ev.mask, ev.filters[name].noise.sigma)
         for name, lay in layouts.items()
@@ -436,7 +436,7 @@ def _analyze(
             own,
         )
 
-    study = events.per_layout(study_of, layouts)  # the layouts on two threads
+    study = detect.per_layout(study_of, layouts)  # the layouts on two threads
     findings += noise_findings(study, cfg)
     seconds["noise"] = time.perf_counter() - t
 
@@ -461,7 +461,7 @@ def _analyze(
             source,
         )
 
-    sweep = events.per_layout(sweep_of, {name: f.layout for name, f in ev.filters.items()})
+    sweep = detect.per_layout(sweep_of, {name: f.layout for name, f in ev.filters.items()})
     seconds["sweep"] = time.perf_counter() - t
     # the rules that may withhold a layout's verdicts (ftaudit.verdicts), one line each
     reasons = [
@@ -676,7 +676,7 @@ def _pm_ms(stderr_s: float | None) -> str:
 
 
 def model_fits(
-    layouts: dict[str, residuals.Layout], ev: events.EventAnalysis, reference: bool
+    layouts: dict[str, residuals.Layout], ev: detect.EventAnalysis, reference: bool
 ) -> dict[str, ModelFit]:
     """Each layout's model fit over its valid samples outside events and over all of them,
     with the filter's noise sigma per channel (NaN where the layout has no filter)."""
@@ -687,7 +687,7 @@ def model_fits(
         sigma = flt.noise.sigma if flt is not None else np.full(len(lay.channels), np.nan)
         return ModelFit(fit(lay, ev.mask), fit(lay), np.asarray(sigma, dtype=np.float64))
 
-    return events.per_layout(one, layouts)  # the layouts on two threads
+    return detect.per_layout(one, layouts)  # the layouts on two threads
 
 
 def fit_findings(mf: ModelFit | None, layout: str) -> list[Finding]:

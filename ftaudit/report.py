@@ -30,9 +30,9 @@ import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
 from ftaudit import kernels
+from ftaudit.detect import EventAnalysis, LayoutFilter
 from ftaudit.early import forking
 from ftaudit.errors import ReportError
-from ftaudit.events import EventAnalysis, LayoutFilter
 from ftaudit.export import atomic_write, write_text
 from ftaudit.noise import LayoutNoise
 from ftaudit.observability import BLIND_SIGMA_M, Detectability, NoiseSweep, Observability

@@ -180,7 +180,7 @@ def _problems(name: str, channels: tuple[ChannelHealth, ...], dt: float) -> list
 def dead(lay: Layout) -> bool:
     """Every channel of the layout holds one value over all its valid samples, events or not
     (a dead sensor: its residual is the whole prediction, and what its detectors find is no
-    contact; detection leaves it out, ``ftaudit.events.silenced``)."""
+    contact; detection leaves it out, ``ftaudit.detect.silenced``)."""
     first = np.flatnonzero(lay.valid)[:1]
     if first.size == 0:
         return False

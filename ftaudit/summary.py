@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ftaudit import __version__, align, events, noise, observability, residuals, sanity, verdicts
+from ftaudit import __version__, align, detect, noise, observability, residuals, sanity, verdicts
 from ftaudit.config import CellConfig
 from ftaudit.observability import NoiseSweep
 from ftaudit.pipeline import Analysis
@@ -90,7 +90,7 @@ def _fit_columns(fit: ChannelFit) -> dict[str, Any]:
     }
 
 
-def event_dict(e: events.Event) -> dict[str, Any]:
+def event_dict(e: detect.Event) -> dict[str, Any]:
     """One event of summary.json (times in s from the grid start, forces N)."""
     return {
         "t_start_s": e.t_start_s,
@@ -110,7 +110,7 @@ def event_dict(e: events.Event) -> dict[str, Any]:
     }
 
 
-def _filter_dict(ev: events.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
+def _filter_dict(ev: detect.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
     th = ev.thresholds
     out: dict[str, Any] = {}
     for name, f in ev.filters.items():

@@ -33,7 +33,7 @@ from ftaudit.records import Finding, Severity
 from ftaudit.sanity import QUIET_SHARE
 
 if TYPE_CHECKING:  # the fleet reads the statuses without the analysis's kernels
-    from ftaudit.events import Consistency
+    from ftaudit.detect import Consistency
     from ftaudit.plausibility import LayoutSlopes
     from ftaudit.residuals import ModelFit
     from ftaudit.sanity import LayoutHealth

@@ -1,6 +1,6 @@
 """The covariance of the detector's window sums, measured on the log's contact-free innovations.
 
-The detector (``ftaudit.events``) sums the normalised quiet innovations ``w_k = nu_q / sqrt(S_q)``
+The detector (``ftaudit.detect``) sums the normalised quiet innovations ``w_k = nu_q / sqrt(S_q)``
 of a layout (or of both, stacked: the joint channels, then the base channels) over windows of n
 samples. They are not white: the acceleration that the expected torques and wrench use is a
 Savitzky-Golay derivative over L samples, so its noise reaches every channel of both layouts

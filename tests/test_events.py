@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from scipy.stats import poisson
 
-from ftaudit import dynamics, events, model, whitening
+from ftaudit import detect, detectability, dynamics, model, whitening
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig, DetectionConfig, FilterConfig, LayoutNoiseConfig, RobotConfig
+from ftaudit.detect import load
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 
@@ -58,14 +59,14 @@ def smallest_visible_force(
     f_b = u @ R.T  # force, sensor axes
     mu_b = np.cross(p, u) @ R.T + np.cross(r, f_b)  # moment about the sensor origin
     H["base"] = np.column_stack([np.broadcast_to(f_b, mu_b.shape), mu_b])
-    th = events.thresholds(
+    th = detect.thresholds(
         {"joints": 7, "base": 6, "fused": 13}, RATE, DetectionConfig().windows_s, DetectionConfig()
     )
     out = {}
     for layout, h in H.items():
         sigma, rw = _truth_noise(layout)
-        tau = events.bias_time_constant(sigma**2, rw**2, DT)
-        f = events.force_detectability(
+        tau = detectability.bias_time_constant(sigma**2, rw**2, DT)
+        f = detectability.force_detectability(
             h, sigma, tau, DT, th.windows, th.on[layout], 0.99, duration_s
         )
         out[layout] = float(f.max())
@@ -235,12 +236,12 @@ def test_detectability_formula_known_answer():
     alpha = 1 / (8 * 3600 * 1000)
     assert alpha == pytest.approx(3.5e-8, rel=0.01)
     gamma = chi2.isf(alpha, 1)
-    f = events.force_detectability(
+    f = detectability.force_detectability(
         np.ones((1, 1)), np.ones(1), np.array([np.inf]), DT, (1,), np.array([gamma]), 0.99, 1.0
     )
     assert f[0] == pytest.approx(7.9, abs=0.1)
     # n samples divide the variance by n
-    f100 = events.force_detectability(
+    f100 = detectability.force_detectability(
         np.ones((1, 1)), np.ones(1), np.array([np.inf]), DT, (100,), np.array([gamma]), 0.99, 1.0
     )
     assert f100[0] == pytest.approx(f[0] / 10, rel=1e-9)
@@ -265,7 +266,7 @@ def test_bias_time_constant_matches_the_filter():
     run = kalman.run_filter(np.zeros((M, 1)), np.zeros(M, bool), np.ones(M, bool), DT, p)
     pred = run.var_b[-2, 0] + q[0] * DT
     K = pred / (pred + R[0])
-    tau = events.bias_time_constant(R, q, DT)[0]
+    tau = detectability.bias_time_constant(R, q, DT)[0]
     assert tau == pytest.approx(-DT / np.log1p(-K), rel=1e-6)
 
 
@@ -275,9 +276,9 @@ def test_window_statistic_equals_the_plain_sum():
     w = rng.normal(size=(300, 4))
     valid = rng.random(300) > 0.1
     w[~valid] = 0.0
-    C, cv = events.cumulative(w, valid)
+    C, cv = detect.cumulative(w, valid)
     for n in (1, 5, 37):
-        T = events.window_statistic(C, cv, n)
+        T = detect.window_statistic(C, cv, n)
         for k in range(300):
             lo = max(0, k + 1 - n)
             cnt = valid[lo : k + 1].sum()
@@ -343,7 +344,7 @@ def test_a_load_beyond_the_arm_weight_is_not_reported(tmp_path):
     identifiable but beyond any payload the arm is rated for: not reported as a load; a
     finding names the fitted force and the arm's weight."""
     robot = model.load_robot(model.RobotSpec(name="lwa4d"))
-    weight = sum(i.mass for i in robot.pin_model.inertias[1:]) * events.G0
+    weight = sum(i.mass for i in robot.pin_model.inertias[1:]) * load.G0
     cfg = replace(noisy_config(duration_s=10.0, seed=13), contacts=())
     push = sim.Contact(robot.ee_frame, 0.0, 10.0, (0.0, 0.0, -2 * weight), profile=sim.Profile.STEP)
     _write(replace(cfg, contacts=(push,)), tmp_path / "push.mcap")
@@ -375,7 +376,7 @@ def test_window_covariance_known_answer():
     theta, M = 0.9, 400_000
     w = _ma_innovations(rng, M, theta)
     ok = np.ones(M, dtype=bool)
-    C, _ = events.cumulative(w, ok)
+    C, _ = detect.cumulative(w, ok)
     parts = [C[:, :3], C[:, 3:]]
     gamma, blocks, dropped = whitening.autocovariance(parts, ok, 5)
     ref, _, _ = whitening.autocovariance(parts, ok, 5, reference=True)
@@ -401,29 +402,29 @@ def test_whitened_statistic_is_chi_square_and_the_kernel_equals_the_reference():
     w[20_000:20_300] += 2.0  # a contact
     ok = np.ones(M, dtype=bool)
     dof = {"joints": 3, "base": 2, "fused": 5}
-    th = events.thresholds(dof, RATE, DetectionConfig().windows_s, DetectionConfig())
-    Cj, cv = events.cumulative(w[:, :3], ok)
-    Cb, _ = events.cumulative(w[:, 3:], ok)
+    th = detect.thresholds(dof, RATE, DetectionConfig().windows_s, DetectionConfig())
+    Cj, cv = detect.cumulative(w[:, :3], ok)
+    Cb, _ = detect.cumulative(w[:, 3:], ok)
     Cf = np.hstack([Cj, Cb])
     quiet = ok.copy()
     quiet[19_000:22_000] = False
-    cov = events.innovation_covariance([Cj, Cb], quiet, 5, dof, th)
+    cov = detect.innovation_covariance([Cj, Cb], quiet, 5, dof, th)
     for i, n in enumerate(th.windows):
         S = (Cf[n:] - Cf[:-n])[quiet[n - 1 :]]
-        for d, sl in events.detector_channels(dof).items():
+        for d, sl in detect.detector_channels(dof).items():
             T = np.sum((S[:, sl] @ cov.whiten[d][i].T) ** 2, axis=1) / n
             # the mean of T / m over S.size / n independent windows: std sqrt(2 / (m windows))
             tol = 4 * np.sqrt(2 / (dof[d] * S.shape[0] / n)) + 0.03
             assert T.mean() / dof[d] == pytest.approx(1.0, abs=tol), (d, n)
     C = {
-        "joints": events.Cumulative((Cj,), cv),
-        "base": events.Cumulative((Cb,), cv),
-        "fused": events.Cumulative((Cj, Cb), cv),
+        "joints": detect.Cumulative((Cj,), cv),
+        "base": detect.Cumulative((Cb,), cv),
+        "fused": detect.Cumulative((Cj, Cb), cv),
     }
-    found, stat = events.detect(C, th, cov)
-    want: list[events.Detection] = []
+    found, stat = detect.detect(C, th, cov)
+    want: list[detect.Detection] = []
     for name, Cn in {"joints": Cj, "base": Cb, "fused": Cf}.items():
-        d, s = events.detect_reference(name, Cn, cv, th, cov)
+        d, s = detect.detect_reference(name, Cn, cv, th, cov)
         want += d
         np.testing.assert_allclose(stat[name], s, rtol=1e-9, atol=1e-12)
     assert len(found) == len(want) >= 3
@@ -440,10 +441,10 @@ def test_the_detectability_uses_the_tested_covariance():
     H = np.array([[1.0, 0.5]])
     sigma, tau = np.ones(2), np.full(2, np.inf)
     gamma = np.array([30.0, 30.0])
-    plain = events.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0)
+    plain = detectability.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0)
     eye = np.broadcast_to(np.eye(2), (2, 2, 2))
-    same = events.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0, eye)
-    half = events.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0, eye / 2)
+    same = detectability.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0, eye)
+    half = detectability.force_detectability(H, sigma, tau, DT, (5, 20), gamma, 0.99, 1.0, eye / 2)
     assert same[0] == pytest.approx(plain[0], rel=1e-12)
     assert half[0] == pytest.approx(2 * plain[0], rel=1e-12)
     P, W = whitening.whitener(4 * np.eye(2))
@@ -475,8 +476,8 @@ def test_local_scale_follows_the_noise_and_ignores_a_contact():
     ref_n, ref = whitening.local_scale(z, ok, 51, DT, reference=True)
     assert ref_n == n
     np.testing.assert_allclose(rho, ref, rtol=1e-12)
-    C, _ = events.cumulative(z, ok)
-    want, _ = events.cumulative(z / whitening.expand(rho, n, M), ok)
+    C, _ = detect.cumulative(z, ok)
+    want, _ = detect.cumulative(z / whitening.expand(rho, n, M), ok)
     np.testing.assert_allclose(whitening.rescaled(C, n, rho), want, rtol=1e-9, atol=1e-8)
     np.testing.assert_allclose(whitening.rescaled(C, n, rho, reference=True), want, atol=1e-8)
     whitening.rescaled(C, n, rho, in_place=True)

@@ -26,10 +26,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from ftaudit import align, dynamics, events, export, kalman, kernels, pipeline, residuals
+from ftaudit import align, detect, dynamics, export, kalman, kernels, pipeline, residuals
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
 from ftaudit.config import AlignmentConfig, CellConfig, pose_matrix
+from ftaudit.detect import glr
 from ftaudit.records import LogFormat
 
 from .conftest import noisy_config
@@ -294,8 +295,8 @@ def test_noise_estimate_of_a_long_log_equals_the_reference():
     M = kernels.ALLAN_CAP + 60_000
     z = rng.standard_normal((M, 2)) * [0.1, 2.0] + rng.standard_normal((M, 2)).cumsum(0) * 1e-4
     valid = rng.random(M) > 0.01
-    fast = events.estimate_noise(z, valid, 1e-3)
-    ref = events.estimate_noise(z, valid, 1e-3, reference=True)
+    fast = detect.estimate_noise(z, valid, 1e-3)
+    ref = detect.estimate_noise(z, valid, 1e-3, reference=True)
     for a, b in zip(fast, ref, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12)
 
@@ -357,7 +358,7 @@ def test_track_gives_the_full_runs_outputs_exactly():
     z, event, valid, dt, p = _filter_data()
     full = kalman.run_filter(z, event, valid, dt, p)
     track = kalman.track_filter(z, event, valid, dt, p, cumulative=True)
-    C, _ = events.cumulative(events.normalised_innovations(full, valid), valid)
+    C, _ = detect.cumulative(detect.normalised_innovations(full, valid), valid)
     assert track.cum is not None and np.array_equal(track.cum, C)
     M = z.shape[0]
     for a, b in [(0, M), (0, 1), (M - 1, M), (4095, 4097), (8192, 8192), (12_345, 23_456)]:
@@ -399,22 +400,22 @@ def test_detection_equals_the_reference_per_detector():
     vj = rng.random(M) > 0.005
     vb = vj & (rng.random(M) > 0.005)
     wj[~vj], wb[~vb] = 0.0, 0.0
-    Cj, cvj = events.cumulative(wj, vj)
-    Cb, cvb = events.cumulative(wb, vb)
-    Cf, cvf = events.cumulative(np.hstack([wj, wb]), vj & vb)
-    th = events.thresholds(
+    Cj, cvj = detect.cumulative(wj, vj)
+    Cb, cvb = detect.cumulative(wb, vb)
+    Cf, cvf = detect.cumulative(np.hstack([wj, wb]), vj & vb)
+    th = detect.thresholds(
         {"joints": 7, "base": 6, "fused": 13}, 1000.0, (0.005, 0.02, 0.1, 0.5, 2.0),
         CellConfig().detection,
     )  # fmt: skip
     C = {
-        "joints": events.Cumulative((Cj,), cvj),
-        "base": events.Cumulative((Cb,), cvb),
-        "fused": events.Cumulative((Cj, Cb), cvf),
+        "joints": detect.Cumulative((Cj,), cvj),
+        "base": detect.Cumulative((Cb,), cvb),
+        "fused": detect.Cumulative((Cj, Cb), cvf),
     }
-    found, stat = events.detect(C, th)
-    want: list[events.Detection] = []
+    found, stat = detect.detect(C, th)
+    want: list[detect.Detection] = []
     for name, (Cn, cv) in {"joints": (Cj, cvj), "base": (Cb, cvb), "fused": (Cf, cvf)}.items():
-        d, s = events.detect_reference(name, Cn, cv, th)
+        d, s = detect.detect_reference(name, Cn, cv, th)
         want += d
         np.testing.assert_allclose(stat[name], s, rtol=RTOL, atol=1e-12)
     assert len(found) == len(want) > 3
@@ -422,8 +423,8 @@ def test_detection_equals_the_reference_per_detector():
         assert (x.detector, x.start, x.end, x.window) == (y.detector, y.start, y.end, y.window)
         assert math.isclose(x.peak_T, y.peak_T, rel_tol=RTOL)
     a, b = 2900, 5000
-    assert events.partition(C["fused"], a, b, 60.0) == events.partition(Cf, a, b, 60.0, True)
-    assert events.partition(Cj, 0, M - 1, 60.0) == events.partition(Cj, 0, M - 1, 60.0, True)
+    assert detect.partition(C["fused"], a, b, 60.0) == detect.partition(Cf, a, b, 60.0, True)
+    assert detect.partition(Cj, 0, M - 1, 60.0) == detect.partition(Cj, 0, M - 1, 60.0, True)
 
 
 def test_detection_in_parts_equals_one_pass(monkeypatch):
@@ -435,8 +436,8 @@ def test_detection_in_parts_equals_one_pass(monkeypatch):
                                                  (24_000, 20, 4.0)))  # fmt: skip
     v = rng.random(M) > 0.01
     wj[~v], wb[~v] = 0.0, 0.0
-    Cj, cv = events.cumulative(wj, v)
-    Cb, _ = events.cumulative(wb, v)
+    Cj, cv = detect.cumulative(wj, v)
+    Cb, _ = detect.cumulative(wb, v)
     cvs = np.stack([cv, cv, cv])
     use = np.array([[True, False], [False, True], [True, True]])
     windows = np.array([5, 20, 100, 500, 2000])
@@ -462,12 +463,12 @@ def test_detection_in_parts_equals_one_pass(monkeypatch):
         assert found == one, bounds
         assert np.array_equal(t_max, one_max), bounds
     # and through detect, with the split at 100 samples
-    C = {"joints": events.Cumulative((Cj,), cv)}
-    th = events.thresholds({"joints": 3}, 1000.0, (0.005, 0.02, 0.1, 0.5, 2.0),
+    C = {"joints": detect.Cumulative((Cj,), cv)}
+    th = detect.thresholds({"joints": 3}, 1000.0, (0.005, 0.02, 0.1, 0.5, 2.0),
                            CellConfig().detection)  # fmt: skip
-    whole = events.detect(C, th)
-    monkeypatch.setattr(events, "DETECT_SPLIT", 100)
-    halves = events.detect(C, th)
+    whole = detect.detect(C, th)
+    monkeypatch.setattr(glr, "DETECT_SPLIT", 100)
+    halves = detect.detect(C, th)
     assert halves[0] == whole[0] and len(whole[0]) > 2
     assert np.array_equal(halves[1]["joints"], whole[1]["joints"])
 
@@ -476,8 +477,8 @@ def test_detection_in_parts_equals_one_pass(monkeypatch):
 def test_estimate_noise_equals_the_numpy_reference(M):
     z, _, valid, dt, _ = _filter_data(M=M, seed=14)
     z = np.where(np.isfinite(z), z, 0.0)
-    fast = events.estimate_noise(z, valid, dt)
-    ref = events.estimate_noise(z, valid, dt, reference=True)
+    fast = detect.estimate_noise(z, valid, dt)
+    ref = detect.estimate_noise(z, valid, dt, reference=True)
     assert all(np.array_equal(a, b) for a, b in zip(fast, ref, strict=True))
 
 

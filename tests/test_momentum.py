@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftaudit import dynamics, extents, model, momentum
+from ftaudit import dynamics, model, momentum
+from ftaudit.detect import extents
 from tests.engine import record
 
 ROBOTS = ("panda", "lwa4d", "ur5")

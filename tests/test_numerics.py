@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import optimize, signal, stats
 
-from ftaudit import events, numerics
+from ftaudit import detectability, numerics
 
 P = np.r_[np.logspace(-15, -1, 29), 0.005, 0.3, 0.5, 0.9, 0.99, 0.995, 0.999, 1 - 1e-9]
 DOF = (1, 2, 3, 6, 7, 13, 40, 1000)
@@ -50,7 +50,7 @@ def test_brentq_is_scipys():
 
 def test_noncentrality_solves_the_detection_probability():
     for gamma, m, p in ((30.0, 7, 0.9), (45.0, 13, 0.5), (12.0, 1, 0.99)):
-        lam = events.noncentrality(gamma, m, p)
+        lam = detectability.noncentrality(gamma, m, p)
         assert float(stats.ncx2.sf(gamma, m, lam)) == pytest.approx(p, abs=1e-9)
 
 

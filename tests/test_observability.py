@@ -56,7 +56,7 @@ def test_joint_side_mdf_diverges_at_the_singular_pose_and_the_base_does_not(stre
 def test_worst_direction_mdf_known_answer():
     """One window, no bias absorption, H = c I (3 channels): F_min = sqrt(lambda0 / (n c^2 /
     sigma^2)) in every direction; lambda0 from the noncentral chi-square at P_D."""
-    from ftaudit import events
+    from ftaudit import detectability
 
     c, sigma, n = 0.5, 0.05, 100
     gamma = float(chi2.isf(1e-8, 3))
@@ -64,7 +64,7 @@ def test_worst_direction_mdf_known_answer():
     got = observability.worst_direction_mdf(
         H, np.full(3, sigma), np.full(3, np.inf), 1e-3, (n,), np.array([gamma]), 0.99, 1.0
     )
-    want = np.sqrt(events.noncentrality(gamma, 3, 0.99) / (n * c**2 / sigma**2))
+    want = np.sqrt(detectability.noncentrality(gamma, 3, 0.99) / (n * c**2 / sigma**2))
     np.testing.assert_allclose(got, want, rtol=1e-12)
 
 

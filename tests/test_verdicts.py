@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ftaudit import verdicts
-from ftaudit.events import Consistency
+from ftaudit.detect import Consistency
 from ftaudit.records import Finding, Severity
 
 

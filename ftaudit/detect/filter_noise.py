@@ -1,0 +1,212 @@
+"""The detection filter's noise model, estimated from the residual itself.
+
+- measurement noise ``sigma^2 = n AVAR(n)`` at n = 10 ms of samples: the robust overlapping Allan
+  variance of block means (below) times the block length. For white noise it equals the sample
+  variance; for noise correlated over a few samples (a sensor's internal low-pass filter, or the
+  interpolation that compensates a sub-sample F/T clock offset) it is the long-run variance,
+  which is what the detector's window sums see (first differences would underestimate it);
+- bias random walk ``q_b``: from the overlapping Allan variance of block means over T = 0.5 ..
+  30 s (blocks needing four per log), taken robustly (``AVAR = (1.4826 MAD(diff of means))^2 / 2``
+  over contact-free samples): a random walk of intensity q gives ``AVAR(T) = q T / 3`` and white
+  noise ``sigma^2 / n``, so ``q_b(T) = 3 (AVAR(T) - sigma^2 / n) / T``; the largest over T is kept
+  (drift that the bias does not track makes long windows alarm, and slow model error is better
+  tracked as bias than claimed as contact), floored at ``(1e-3 sigma)^2 / s``;
+- drift-rate random walk ``q_d = q_b / drift_time_s^2``; external effect during events: the
+  random-walk intensity that gives the e-estimate a time constant ``ext_time_constant_s``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftaudit import kalman, kernels
+from ftaudit.config import FilterConfig, LayoutNoiseConfig
+from ftaudit.detect.records import Noise
+
+BLOCKS_S = (0.5, 1.0, 2.0, 5.0, 10.0, 30.0)
+NOISE_BLOCK_S = 0.01  # block length of the long-run noise estimate and of the NIS check
+ALLAN_GROUP = 4  # channels whose Allan increments are made in one read of the residuals
+
+
+def mad_sigma(x: np.ndarray, reference: bool = False) -> float:
+    """1.4826 times the median absolute deviation of the finite values (NaN when none); the
+    medians by ``kernels.median`` (np.median's values; ``reference``: np.median)."""
+    finite = np.isfinite(x)
+    if not finite.all():
+        x = x[finite]
+    if x.size == 0:
+        return float("nan")
+    if reference:
+        return float(1.4826 * np.median(np.abs(x - np.median(x))))
+    return float(1.4826 * kernels.median(x, kernels.median(x)))
+
+
+def _allan_rows(cv: np.ndarray, n: int, M: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The block ends k (every ``kernels.allan_step``-th sample) of the overlapping Allan
+    variance of block means of n samples with both blocks at least 90 % valid, and the two
+    blocks' valid counts; None when there are too few."""
+    if n < 1 or M < 4 * n:
+        return None
+    step = kernels.allan_step(n, M)
+    k = np.arange(n, M - n + 1, step)
+    # cv[k] - cv[k - n] and cv[k + n] - cv[k], as strided slices rather than gathers
+    here = cv[n : M - n + 1 : step]
+    cnt_a, cnt_b = here - cv[: M - 2 * n + 1 : step], cv[2 * n :: step] - here
+    full = (cnt_a >= 0.9 * n) & (cnt_b >= 0.9 * n)
+    if full.sum() < 8:
+        return None
+    if not full.all():
+        k, cnt_a, cnt_b = k[full], cnt_a[full], cnt_b[full]
+    return k, cnt_a, cnt_b
+
+
+def _rows_count(cv: np.ndarray, n: int, M: int) -> int:
+    rows = _allan_rows(cv, n, M)
+    return 0 if rows is None else int(rows[0].size)
+
+
+def _allan_reference(C: np.ndarray, cv: np.ndarray, n: int, M: int) -> np.ndarray | None:
+    """Robust overlapping Allan variance of block means of n samples, per channel, from the
+    masked cumulative sums C (M + 1, m) and valid counts cv, with numpy."""
+    rows = _allan_rows(cv, n, M)
+    if rows is None:
+        return None
+    k, cnt_a, cnt_b = rows
+    cnt_a, cnt_b = cnt_a[:, None], cnt_b[:, None]
+    inc = (C[k + n] - C[k]) / cnt_b - (C[k] - C[k - n]) / cnt_a
+    sigma = np.array([mad_sigma(inc[:, c], True) for c in range(C.shape[1])])
+    return np.asarray(sigma**2 / 2, dtype=float)
+
+
+def _allan_variances(
+    z: np.ndarray, ok: np.ndarray, cv: np.ndarray, ns: list[int], reference: bool = False
+) -> dict[int, np.ndarray | None]:
+    """:func:`_allan_reference` for each block length in ``ns``: the reference makes the sums of
+    every channel at once; the fast path makes the increments of every block length for
+    ALLAN_GROUP channels at a time in one compiled read of the residuals, keeping only the sums
+    of the last two blocks (``kernels.allan_group_increments``: an hour's sums of a layout are
+    0.2 GB, its 10 ms increments 29 MB per channel), the same numbers: each channel's sums are
+    its own. Four channels at a time: an hour's noise estimate of a layout took 0.75 s with the
+    sums made two channels at a time, 0.6 s so."""
+    M, m = z.shape
+    if reference:
+        zero = np.where(ok[:, None], z, 0.0)
+        C = np.zeros((M + 1, m))
+        np.cumsum(zero, axis=0, out=C[1:])
+        return {n: _allan_reference(C, cv, n, M) for n in ns}
+    # one buffer for a group's increments of every block length, reused for every group
+    lengths = [n for n in dict.fromkeys(ns) if n >= 1 and M >= 4 * n]
+    caps = np.array([(M - 2 * n) // kernels.allan_step(n, M) + 1 for n in lengths], dtype=np.int64)
+    group = min(ALLAN_GROUP, m)
+    out = np.empty(group * int(caps.sum()))
+    sig: dict[int, list[float]] = {n: [] for n in lengths}
+    enough = dict.fromkeys(lengths, True)
+    for c0 in range(0, m, group) if lengths else ():
+        c1 = min(c0 + group, m)
+        counts = kernels.allan_group_increments(
+            z, ok, c0, c1, cv, np.array(lengths, dtype=np.int64), out, caps
+        )
+        off = 0
+        for i, n in enumerate(lengths):
+            for c in range(c1 - c0) if enough[n] else ():
+                count = int(counts[i])
+                enough[n] = count >= 8  # the same for every channel (the counts are shared)
+                if enough[n]:
+                    start = off + c * int(caps[i])
+                    sig[n].append(mad_sigma(out[start : start + count]))
+            off += (c1 - c0) * int(caps[i])
+    return {n: np.array(sig[n]) ** 2 / 2 if enough.get(n) else None for n in ns}
+
+
+def estimate_noise(
+    z: np.ndarray, valid: np.ndarray, dt: float, reference: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel
+    (``reference``: the sums and medians with numpy)."""
+    M, m = z.shape
+    if not reference:
+        z = np.ascontiguousarray(z, dtype=np.float64)
+    ok = valid & (np.isfinite(z).all(axis=1) if reference else kernels.finite_rows(z))
+    cv = np.zeros(M + 1)
+    np.cumsum(ok, out=cv[1:])
+    n0 = max(2, round(NOISE_BLOCK_S / dt))
+    if reference:
+        count = _rows_count(cv, n0, M)
+    else:
+        count = kernels.allan_count(cv, n0) if M >= 4 * n0 else 0
+    if count < 8:
+        n0 = 1  # too short for 10 ms blocks: sample to sample
+    blocks = [round(block_s / dt) for block_s in BLOCKS_S]
+    avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, *blocks])), reference)
+    avar0 = avar[n0]
+    sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
+    sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
+    q_b = (1e-3 * sigma) ** 2
+    for block_s, n in zip(BLOCKS_S, blocks, strict=True):
+        a = avar[n]
+        if a is None or n < 2:
+            continue
+        est = 3 * (a - sigma**2 / n) / block_s
+        q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
+    return sigma, np.sqrt(q_b)
+
+
+def _override(est: np.ndarray, given: tuple[float, ...] | None, what: str) -> np.ndarray:
+    if given is None:
+        return est
+    if len(given) == 1:
+        return np.full(est.shape, given[0])
+    if len(given) != est.size:
+        from ftaudit.errors import ConfigError
+
+        raise ConfigError(f"[filter] {what} has {len(given)} values; the layout has {est.size}")
+    return np.asarray(given, dtype=float)
+
+
+def noise_model(
+    z: np.ndarray,
+    valid: np.ndarray,
+    dt: float,
+    given: LayoutNoiseConfig,
+    fcfg: FilterConfig,
+    reference: bool = False,
+) -> Noise:
+    """The layout's noise: estimated from the log, each part overridable by the cell file."""
+    sigma, bias_rw = estimate_noise(z, valid, dt, reference)
+    sigma = _override(sigma, given.noise_std, "noise_std")
+    bias_rw = _override(bias_rw, given.bias_rw, "bias_rw")
+    drift_rw = _override(bias_rw / fcfg.drift_time_s, given.drift_rw, "drift_rw")
+    src = {
+        k: ("cell file" if getattr(given, k) is not None else "log")
+        for k in ("noise_std", "bias_rw", "drift_rw")
+    }
+    return Noise(sigma=sigma, bias_rw=bias_rw, drift_rw=drift_rw, source=src)
+
+
+def filter_params(
+    z: np.ndarray, valid: np.ndarray, dt: float, noise: Noise, fcfg: FilterConfig
+) -> kalman.FilterParams:
+    """Kalman parameters from the noise model; b0 is the median of the first valid second."""
+    R = noise.sigma**2
+    q_b = noise.bias_rw**2
+    q_d = noise.drift_rw**2
+    # e-filter during events: steady-state gain K = dt / tau for a random walk seen in white
+    # noise of variance R needs q_e dt / R = K^2 / (1 - K).
+    K = min(dt / fcfg.ext_time_constant_s, 0.99)
+    q_e = R * K**2 / (1 - K) / dt
+    rows = np.flatnonzero(valid)
+    first = z[rows[: max(1, round(1.0 / dt))]]
+    b0 = np.median(first, axis=0) if first.size else np.zeros(z.shape[1])
+    n0 = max(first.shape[0], 1)
+    p0_b = np.pi / 2 * R / n0 + q_b * 1.0
+    p0_d = (3 * noise.sigma / fcfg.drift_time_s) ** 2 + q_d * 1.0
+    sub = z[rows[:: max(1, rows.size // 20000)]]  # a rough scale is all p0_e needs
+    spread = np.array([mad_sigma(sub[:, c]) for c in range(z.shape[1])])
+    p0_e = (10 * np.fmax(spread, noise.sigma)) ** 2
+    return kalman.FilterParams(
+        R=R, q_b=q_b, q_d=q_d, q_e=q_e, p0_b=p0_b, p0_d=p0_d, p0_e=p0_e, b0=b0
+    )
+
+
+# ------------------------------------------------------------------------------------------
+# detection

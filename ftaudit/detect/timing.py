@@ -1,0 +1,163 @@
+"""The events' reported extents, timed on the momentum residual, which needs no accelerations
+(``ftaudit.momentum``, ``ftaudit.detect.extents``)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ftaudit.detect import extents
+from ftaudit.detect.records import Detection, Extent, Integrated, LayoutFilter, Thresholds, Timing
+from ftaudit.numerics import chi2_isf
+
+TIMING_PAD_S = 0.35  # s of momentum residual either side of a detector's extent
+TIMING_SEARCH_S = 0.03  # s around a detector's event searched for contact on the momentum
+TIMING_BLOCK_S = 0.005  # s: blocks of the partition of the momentum residual
+TIMING_BLOCKS = 2000  # at most this many blocks per event (longer events: longer blocks)
+
+
+def finalise_extents(
+    groups: list[tuple[int, int, list[Detection]]],
+    integrated: Integrated | None,
+    filters: dict[str, LayoutFilter],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
+    dt: float,
+) -> list[tuple[Extent, list[Detection]]]:
+    """The events as reported, timed on the momentum residual where it can be made.
+
+    Within each detector's event (and TIMING_SEARCH_S around it) the momentum residual, less
+    its bias (its slope outside the events), is partitioned into quiet and contact stretches
+    at the detectors' own per-test false-alarm probability (``extents.contact_segments``).
+    Each stretch is an event; its onset and release are the change points near its ends
+    (``extents.onset``, ``extents.release``). The smoothing window of the accelerations makes
+    the detector's change points early at the onset and late at the release, and a large
+    impact's acceleration transient after the release kept the detector's event open.
+
+    An event in which the momentum residual sees no contact stands with the detector's
+    extent, unless the impulse of the acceleration residual over it contradicts the momentum
+    residual's (``extents.contradiction`` above the same level): then the event is the
+    acceleration estimate's error, not a contact, and is left out. Events whose extents
+    overlap are then one event (their union). The momentum residual's noise comes from the
+    samples outside ``mask`` (the events with their margin). Without ``integrated`` the
+    detector's extents stand.
+    """
+    timed: list[tuple[Extent, list[Detection]]] = []
+    for s, e, group in groups:
+        timed += _timed_group(s, e, group, integrated, filters, th, mask, gap, dt)
+    timed.sort(key=lambda x: x[0].start)
+    out: list[tuple[Extent, list[Detection]]] = []
+    for ext, group in timed:
+        if out and ext.start <= out[-1][0].end:
+            prev, members = out[-1]
+            last = ext if ext.end > prev.end else prev
+            timing = Timing.MOMENTUM if Timing.MOMENTUM in (prev.timing, ext.timing) else None
+            merged = replace(
+                prev,
+                end=last.end,
+                end_uncertainty=last.end_uncertainty,
+                timing=timing or Timing.INNOVATIONS,
+            )
+            new = [d for d in group if all(d is not x for x in members)]
+            out[-1] = (merged, members + new)
+        else:
+            out.append((ext, group))
+    return out
+
+
+def _timing_window(
+    s: int,
+    e: int,
+    integrated: Integrated,
+    filters: dict[str, LayoutFilter],
+    mask: np.ndarray,
+    dt: float,
+) -> tuple[int, np.ndarray, np.ndarray] | None:
+    """The first row lo, the momentum residual less its bias ``Rd`` and the acceleration
+    residual's held integral less its bias ``Ia`` (rows lo.., the channels finite in both),
+    around samples s..e; None where the momentum residual cannot be made or no sample around
+    the event is outside ``mask``."""
+    M = mask.size
+    pad = round(TIMING_PAD_S / dt)
+    lo, hi = max(0, s - pad), min(M - 1, e + pad)
+    R = integrated(lo, hi)
+    if R is None:
+        return None
+    res = np.hstack([f.layout.res[lo : hi + 1] for f in filters.values()])
+    if R.shape != res.shape:
+        return None
+    Ia = np.zeros(res.shape)
+    np.cumsum(res[:-1] * dt, axis=0, out=Ia[1:])
+    ok = np.isfinite(R).all(axis=0) & np.isfinite(Ia).all(axis=0)
+    quiet = ~mask[lo : hi + 1]
+    if not ok.any() or quiet.sum() < extents.MIN_NOISE_ROWS:
+        return None
+    rows = s - lo, e - lo
+    return lo, _debiased(R[:, ok], quiet, *rows), _debiased(Ia[:, ok], quiet, *rows)
+
+
+def _debiased(R: np.ndarray, quiet: np.ndarray, start: int, end: int) -> np.ndarray:
+    """R (L, m) less the line of its bias: the slope of R over the ``quiet`` rows before row
+    ``start`` where there are MIN_NOISE_ROWS of them (a contact that outlasts the detector's
+    event is not quiet after it, and its ramp would pull the slope and hide its own onset);
+    otherwise over all the quiet rows, with their own level after row ``end`` (the event's
+    impulse between) where quiet rows lie there."""
+    t = np.arange(R.shape[0], dtype=float)
+    before = quiet & (t < start)
+    if before.sum() >= extents.MIN_NOISE_ROWS:
+        quiet = before
+    cols = [np.ones_like(t), t]
+    after = t > end
+    if (quiet & after).any() and (quiet & ~after).any():
+        cols.append(after.astype(float))
+    X = np.column_stack(cols)
+    coef = np.linalg.lstsq(X[quiet], R[quiet], rcond=None)[0]
+    out: np.ndarray = R - np.outer(t, coef[1])
+    return out
+
+
+def _timed_group(
+    s: int,
+    e: int,
+    group: list[Detection],
+    integrated: Integrated | None,
+    filters: dict[str, LayoutFilter],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
+    dt: float,
+) -> list[tuple[Extent, list[Detection]]]:
+    """One detector's event as the events the momentum residual sees in it (see
+    :func:`finalise_extents`)."""
+    win = _timing_window(s, e, integrated, filters, mask, dt) if integrated is not None else None
+    if win is None:
+        return [(Extent(s, e), group)]
+    lo, Rd, Ia = win
+    L, m = Rd.shape
+    search = round(TIMING_SEARCH_S / dt)
+    pre = max(0, s - lo - search)
+    a0, b0 = pre, min(L - 1, e - lo + search)
+    found = extents.noise(Rd, ~mask[lo : lo + L])
+    if found is None or b0 - a0 < 2:
+        return [(Extent(s, e), group)]
+    s_w, s_r = found
+    level = float(chi2_isf(th.alpha, m))
+    # at most TIMING_BLOCKS blocks: the partition's cost grows with their square
+    block = max(1, round(TIMING_BLOCK_S / dt), -(-(b0 - a0 + 1) // TIMING_BLOCKS))
+    segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
+    if not segs:
+        chi, dof = extents.contradiction(Rd - Ia, s - lo, e - lo, ~mask[lo : lo + L])
+        if chi > float(chi2_isf(th.alpha, dof)):
+            return []
+        return [(Extent(s, e), group)]
+    out = []
+    for sa, sb in segs:
+        on = extents.onset(Rd, sa + a0, dt)
+        off = extents.release(Rd, sb + a0, on.index, dt)
+        start, end = on.index + lo, max(off.index, on.index) + lo
+        members = [x for x in group if start - gap <= (x.start + x.end) // 2 <= end + gap]
+        ext = Extent(start, end, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
+        out.append((ext, members or group))
+    return out
