@@ -346,7 +346,7 @@ def test_consistent_minimum_is_the_constrained_optimum():
     H = A.T @ A + 1e-4 * np.eye(10 * n_b)
     g = H @ target
     start = np.concatenate(real) / S
-    x = identify._consistent_minimum(H, g, start, S)
+    x = identify.consistent_minimum(H, g, start, S)
     bodies = (S * x).reshape(n_b, 10)
     assert all(dynamics.physically_consistent(b) for b in bodies)
     assert not dynamics.physically_consistent((S * target)[:10])
@@ -362,11 +362,11 @@ def test_consistent_minimum_is_the_constrained_optimum():
         ]) / S  # fmt: skip
         for step in (1e-6, 1e-3, 0.1, 1.0):
             assert q(x + step * (other - x)) >= q(x) - 1e-6 * abs(q(x))
-    inside = identify._consistent_minimum(H, H @ start, start + 0.01, S)
+    inside = identify.consistent_minimum(H, H @ start, start + 0.01, S)
     np.testing.assert_allclose(inside, start, atol=1e-6)
-    nudged = identify._consistent_minimum(H * (1 + 1e-13), g, start, S)
+    nudged = identify.consistent_minimum(H * (1 + 1e-13), g, start, S)
     np.testing.assert_allclose(nudged, x, rtol=0, atol=1e-7 * np.abs(x).max())
-    from_outside = identify._consistent_minimum(H, g, target, S)  # an inconsistent start
+    from_outside = identify.consistent_minimum(H, g, target, S)  # an inconsistent start
     np.testing.assert_allclose(from_outside, x, rtol=0, atol=1e-5 * np.abs(x).max())
 
 
