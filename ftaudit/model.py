@@ -4,7 +4,8 @@ The model is a fixed-base ``pinocchio.Model``; pinocchio lives only here and in 
 Frames: ``F_0`` is the model's root (the URDF root link, or DH frame 0); ``F_b`` is the base F/T
 sensor frame, and ``sensor_pose`` = ``T_0^b`` is the pose of ``F_0`` in ``F_b``.
 
-Built-in robots (URDFs of example-robot-data, and the packaged LWA 4D):
+Built-in robots (URDFs of example-robot-data, and those packaged in ``ftaudit/robots/``, each
+naming its source, commit and licence in its header):
 
 =======  ===  ==========================  ============================================
 name     dof  EE frame                    notes
@@ -18,7 +19,22 @@ kinova   6    ``j2s6s200_end_effector``   the j2s6s200 (6-DOF) shipped by e-r-d 
 xarm7    7    ``link_eef``                xarm_description ``xarm7.urdf``
 z1       6    ``gripperStator``           gripper joint locked at 0
 lwa4d    7    ``arm_ee_link``             ftaudit/robots/lwa4d.urdf, approximate inertia
+fr3      7    ``fr3_hand``                Franka Research 3 with the Franka Hand
+                                          (franka_description), fingers locked at 0;
+                                          franka_ros/franka_ros2 names ``fr3_joint1..7``
+iiwa7    7    ``iiwa_link_ee``            KUKA LBR iiwa 7 R800 (iiwa_stack), flange;
+                                          approximate inertia, placeholder limits
+iiwa14   7    ``iiwa_link_ee_kuka``       KUKA LBR iiwa 14 R820 (Drake's URDF), flange;
+                                          approximate inertia
+gen3     7    ``end_effector_link``       Kinova Gen3 7-DOF with vision module
+                                          (ros_kortex), names ``joint_1..joint_7``
 =======  ===  ==========================  ============================================
+
+Both iiwa models use iiwa_stack's names (``iiwa_joint_1..iiwa_joint_7``, which Drake's models
+keep), not kuka_experimental's ``joint_a1..joint_a7``. Both EE frames are the flange with link 7's
+axes; a recorded URDF with those joints gets iiwa7's defaults (EE ``iiwa_link_ee``, which
+iiwa_stack's and Drake's URDFs both have). The FR3 has one built-in, with the hand: an arm without one is best loaded from its own URDF
+(or the log's), whose flange ``fr3_link8`` is then the default EE.
 
 DH tables (TOML, see :func:`load_dh_table` for the format) use standard (distal, Craig's
 "classic") or modified (proximal, Craig) Denavit–Hartenberg parameters, chosen by the required
@@ -171,6 +187,12 @@ _BUILTINS: dict[str, _Builtin] = {
     "xarm7": _Builtin("xarm_description/urdf/xarm7.urdf", "link_eef"),
     "z1": _Builtin("z1_description/urdf/z1.urdf", "gripperStator", {"jointGripper": 0.0}),
     "lwa4d": _Builtin("ftaudit:lwa4d.urdf", "arm_ee_link", approximate=True),
+    "fr3": _Builtin(
+        "ftaudit:fr3.urdf", "fr3_hand", {"fr3_finger_joint1": 0.0, "fr3_finger_joint2": 0.0}
+    ),
+    "iiwa7": _Builtin("ftaudit:iiwa7.urdf", "iiwa_link_ee", approximate=True),
+    "iiwa14": _Builtin("ftaudit:iiwa14.urdf", "iiwa_link_ee_kuka", approximate=True),
+    "gen3": _Builtin("ftaudit:gen3.urdf", "end_effector_link"),
 }
 
 
@@ -297,9 +319,11 @@ def _source_model(spec: RobotSpec) -> _Source:
         twin = _matching_builtin(tuple(model.names[1:]))
         if twin is not None:
             # A URDF with a built-in's joints (e.g. a panda's, recorded by robot_state_publisher)
-            # gets that built-in's defaults: its locked fingers and its EE frame.
+            # gets that built-in's defaults: its locked fingers and its EE frame, where it has
+            # that frame (names like gen3's joint_1..joint_7 are common to other arms).
             locked.update(_BUILTINS[twin].locked)
-            default_ee = _BUILTINS[twin].ee_frame
+            if any(f.name == _BUILTINS[twin].ee_frame for f in model.frames):
+                default_ee = _BUILTINS[twin].ee_frame
     return _Source(source, model, name, urdf, locked, default_ee, approximate, notes)
 
 

@@ -35,6 +35,10 @@ EXPECTED_DOF = {
     "xarm7": 7,
     "z1": 6,
     "lwa4d": 7,
+    "fr3": 7,
+    "iiwa7": 7,
+    "iiwa14": 7,
+    "gen3": 7,
 }
 
 
@@ -59,7 +63,7 @@ def test_builtins_load_with_documented_dof() -> None:
         assert robot.source is ModelSource.BUILTIN
         assert robot.dof == EXPECTED_DOF[name] == len(robot.joint_names)
         assert robot.urdf is not None and "<robot" in robot.urdf
-        assert robot.approximate_inertia == (name == "lwa4d")
+        assert robot.approximate_inertia == (name in ("lwa4d", "iiwa7", "iiwa14"))
         frame_positions(robot, np.zeros((1, robot.dof)), robot.ee_frame)
 
 
