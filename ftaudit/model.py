@@ -22,19 +22,20 @@ lwa4d    7    ``arm_ee_link``             ftaudit/robots/lwa4d.urdf, approximate
 fr3      7    ``fr3_hand``                Franka Research 3 with the Franka Hand
                                           (franka_description), fingers locked at 0;
                                           franka_ros/franka_ros2 names ``fr3_joint1..7``
-iiwa7    7    ``iiwa_link_ee``            KUKA LBR iiwa 7 R800 (iiwa_stack), flange;
-                                          approximate inertia, placeholder limits
 iiwa14   7    ``iiwa_link_ee_kuka``       KUKA LBR iiwa 14 R820 (Drake's URDF), flange;
                                           approximate inertia
+iiwa7    7    ``iiwa_link_ee``            KUKA LBR iiwa 7 R800 (iiwa_stack), flange;
+                                          approximate inertia, placeholder limits
 gen3     7    ``end_effector_link``       Kinova Gen3 7-DOF with vision module
                                           (ros_kortex), names ``joint_1..joint_7``
 =======  ===  ==========================  ============================================
 
 Both iiwa models use iiwa_stack's names (``iiwa_joint_1..iiwa_joint_7``, which Drake's models
 keep), not kuka_experimental's ``joint_a1..joint_a7``. Both EE frames are the flange with link 7's
-axes; a recorded URDF with those joints gets iiwa7's defaults (EE ``iiwa_link_ee``, which
-iiwa_stack's and Drake's URDFs both have). The FR3 has one built-in, with the hand: an arm without one is best loaded from its own URDF
-(or the log's), whose flange ``fr3_link8`` is then the default EE.
+axes; a recorded URDF with those joints gets the first of them it has (Drake's
+``iiwa_link_ee_kuka``, else iiwa_stack's ``iiwa_link_ee``). The FR3 has one built-in, with the
+hand: an arm without one is best loaded from its own URDF (or the log's), whose flange
+``fr3_link8`` is then the default EE.
 
 DH tables (TOML, see :func:`load_dh_table` for the format) use standard (distal, Craig's
 "classic") or modified (proximal, Craig) Denavit–Hartenberg parameters, chosen by the required
@@ -190,8 +191,10 @@ _BUILTINS: dict[str, _Builtin] = {
     "fr3": _Builtin(
         "ftaudit:fr3.urdf", "fr3_hand", {"fr3_finger_joint1": 0.0, "fr3_finger_joint2": 0.0}
     ),
-    "iiwa7": _Builtin("ftaudit:iiwa7.urdf", "iiwa_link_ee", approximate=True),
+    # iiwa14 before iiwa7: a recorded URDF with their joints is iiwa14's twin when it has
+    # Drake's flange frame iiwa_link_ee_kuka, else iiwa7's (iiwa_stack's flange iiwa_link_ee)
     "iiwa14": _Builtin("ftaudit:iiwa14.urdf", "iiwa_link_ee_kuka", approximate=True),
+    "iiwa7": _Builtin("ftaudit:iiwa7.urdf", "iiwa_link_ee", approximate=True),
     "gen3": _Builtin("ftaudit:gen3.urdf", "end_effector_link"),
 }
 
@@ -202,22 +205,27 @@ APPROXIMATE_MARKER = "INERTIAS ARE APPROXIMATE"
 
 
 @functools.lru_cache(maxsize=1)
-def _builtin_joint_sets() -> dict[tuple[str, ...], str]:
-    """Joint names (model order, nothing locked) of each built-in URDF -> built-in name."""
-    out: dict[tuple[str, ...], str] = {}
+def _builtin_joint_sets() -> dict[tuple[str, ...], tuple[str, ...]]:
+    """Joint names (model order, nothing locked) of each built-in URDF -> the built-ins with
+    those joints, in ``_BUILTINS`` order."""
+    out: dict[tuple[str, ...], tuple[str, ...]] = {}
     for name, b in _BUILTINS.items():
         if b.urdf.startswith("ftaudit:"):
             path = _package_file(b.urdf.removeprefix("ftaudit:"))
         else:
             path = _erd_robots_dir() / b.urdf
         m, _ = _model_from_urdf(_read_text(path, "URDF"), path.name)
-        out.setdefault(tuple(m.names[1:]), name)
+        joints = tuple(m.names[1:])
+        out[joints] = (*out.get(joints, ()), name)
     return out
 
 
-def _matching_builtin(joint_names: tuple[str, ...]) -> str | None:
-    """The built-in robot whose URDF has exactly these joints, if any."""
-    return _builtin_joint_sets().get(joint_names)
+def _matching_builtin(model: Any) -> str | None:
+    """The built-in robot whose URDF has exactly this model's joints, if any; of several (ur3,
+    ur5, ur10; iiwa14, iiwa7), the first whose EE frame the model has, else the first."""
+    names = _builtin_joint_sets().get(tuple(model.names[1:]), ())
+    frames = {f.name for f in model.frames}
+    return next((n for n in names if _BUILTINS[n].ee_frame in frames), next(iter(names), None))
 
 
 def builtin_robots() -> tuple[str, ...]:
@@ -316,7 +324,7 @@ def _source_model(spec: RobotSpec) -> _Source:
         source = ModelSource.DH
         model, name, default_ee, approximate = load_dh_table(Path(spec.dh_path))
     if source in (ModelSource.URDF, ModelSource.LOG):
-        twin = _matching_builtin(tuple(model.names[1:]))
+        twin = _matching_builtin(model)
         if twin is not None:
             # A URDF with a built-in's joints (e.g. a panda's, recorded by robot_state_publisher)
             # gets that built-in's defaults: its locked fingers and its EE frame, where it has
