@@ -4,9 +4,10 @@
   (joints fr3_joint1..fr3_joint7, fingers fr3_finger_joint1/2).
 
   Source: github.com/frankaemika/franka_description, commit
-  b299b39d9692bfae795184df32a98ce7778d56af, licence Apache-2.0 (LICENSE there; Copyright Franka
-  Robotics GmbH). Expanded by hand from robots/fr3/fr3.urdf.xacro with its defaults (hand=true,
-  ee_id=franka_hand, no prefix, gazebo=false, with_sc=false, ros2_control=false), i.e.
+  b299b39d9692bfae795184df32a98ce7778d56af, licence Apache-2.0 (LICENSE and NOTICE there:
+  Copyright 2023 Franka Robotics GmbH). Expanded by hand from robots/fr3/fr3.urdf.xacro with its
+  defaults (hand=true, ee_id=franka_hand, no prefix, gazebo=false, with_sc=false,
+  ros2_control=false), i.e.
   robots/common/franka_robot.xacro, robots/common/franka_arm.xacro, robots/common/utils.xacro,
   end_effectors/common/franka_hand.xacro and end_effectors/franka_hand/franka_hand_arguments.xacro,
   with the values of robots/fr3/kinematics.yaml, inertials.yaml, joint_limits.yaml, dynamics.yaml

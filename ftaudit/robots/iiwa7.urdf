@@ -11,8 +11,9 @@
   Dropped: visual and collision meshes, materials, the gazebo and transmission macros, and the
   non-standard <self_collision_checking> capsule of iiwa_link_0.
   INERTIAS ARE APPROXIMATE: the commit that set them (e2bb3ed) says only "from paper"; link 7
-  (3.1 kg) is far heavier than the R800's flange link. The effort (300 N m) and velocity
-  (10 rad/s) limits are iiwa_stack's placeholders for every joint, not KUKA's data.
+  (3.1 kg) is far heavier than the flange link in Drake's models (0.4 kg in its iiwa7, KUKA's
+  CAD 0.31 kg quoted in its iiwa14). The effort (300 N m) and velocity (10 rad/s) limits are
+  iiwa_stack's placeholders for every joint, not KUKA's data.
 -->
 <robot name="iiwa7">
   <link name="world" />
