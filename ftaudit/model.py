@@ -405,9 +405,35 @@ def map_joints(
         raise ModelError(
             f"model joints of {robot.name} not found in the log: {missing}; "
             f"model joints: {list(robot.joint_names)}; log joints: {log_names}{hint}; "
-            "map log names to model names with a joint mapping"
+            "map log names to model names with [robot] joint_map in a cell file (-c FILE), or "
+            "lock model joints that no log publishes with [robot] locked_joints"
         )
     return np.array([column[j] for j in robot.joint_names], dtype=np.int64)
+
+
+def unpublished_joints(
+    robot: RobotModel, log_names: Sequence[str], mapping: Mapping[str, str] | None = None
+) -> dict[str, float]:
+    """Model joints that no log joint names and beyond which none is named (a gripper's fingers
+    published on another topic, or not at all): name -> the model's neutral value, to lock them
+    there. Empty when every model joint is named, when none is, or when a joint that is not
+    named carries one that is (then the arm's kinematics are unknown: :func:`map_joints` says
+    which)."""
+    mapping = mapping or {}
+    named = {mapping.get(n, n) for n in log_names}
+    model = robot.pin_model
+    ids = range(1, model.njoints)
+    if not any(model.names[j] in named for j in ids):
+        return {}
+    neutral = pin.neutral(model)
+    out: dict[str, float] = {}
+    for j in ids:
+        if model.names[j] in named:
+            continue
+        if any(model.names[k] in named for k in model.subtrees[j]):
+            return {}
+        out[str(model.names[j])] = float(neutral[model.joints[j].idx_q])
+    return out
 
 
 def position_limits(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:

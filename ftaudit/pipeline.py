@@ -99,20 +99,21 @@ def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
 
 
 def pick_topic(
-    kind: str, wanted: str | None, candidates: list[str], log_path: Path, section: str
+    kind: str, wanted: str | None, candidates: list[str], log_path: Path, section: str, flag: str
 ) -> str | None:
-    """The topic to use for one stream kind: the configured one, or the only candidate."""
+    """The topic to use for one stream kind: the configured one (``flag`` on the command line,
+    ``[section] topic`` in the cell file), or the only candidate."""
     if wanted is not None:
         if wanted not in candidates:
             raise InputError(
                 f"topic '{wanted}' not in {log_path.name}; {kind} topics there: {candidates}; "
-                f"set [{section}] topic"
+                f"set [{section}] topic in the cell file (analyze: or pass {flag} TOPIC)"
             )
         return wanted
     if len(candidates) > 1:
         raise InputError(
             f"{log_path.name} has several {kind} topics {candidates}; "
-            f"name one with [{section}] topic in the cell file"
+            f"set [{section}] topic in the cell file (analyze: or pass {flag} TOPIC)"
         )
     return candidates[0] if candidates else None
 
@@ -161,7 +162,7 @@ def robot_spec(
 def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStream | None]:
     path = log.index.path
     joint_topic = pick_topic(
-        "JointState", cfg.joints.topic, sorted(log.joints), path, "sensors.joints"
+        "JointState", cfg.joints.topic, sorted(log.joints), path, "sensors.joints", "--joint-topic"
     )
     if joint_topic is None:
         undecodable = [
@@ -177,7 +178,9 @@ def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStrea
             f"{path.name} has no sensor_msgs/JointState topic; topics there: "
             f"{sorted(log.index.topics)}; ftaudit needs the joint motion"
         )
-    base_topic = pick_topic("wrench", cfg.base.topic, sorted(log.wrenches), path, "sensors.base")
+    base_topic = pick_topic(
+        "wrench", cfg.base.topic, sorted(log.wrenches), path, "sensors.base", "--base-topic"
+    )
     return log.joints[joint_topic], (log.wrenches[base_topic] if base_topic else None)
 
 
@@ -269,6 +272,20 @@ def _analyze(
     spec, found = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
     findings += found
     robot = model.load_robot(spec)
+    unpublished = model.unpublished_joints(robot, js.names, cfg.robot.joint_map)
+    if unpublished:
+        spec = replace(spec, locked_joints={**spec.locked_joints, **unpublished})
+        robot = model.load_robot(spec)
+        findings.append(
+            Finding(
+                "model.locked_unpublished",
+                Severity.INFO,
+                f"{js.topic} does not publish model joints {list(unpublished)} of "
+                f"{robot.name}: locked at their neutral values "
+                f"({', '.join(f'{v:g}' for v in unpublished.values())}); set [robot] "
+                "locked_joints in the cell file if they hold other values",
+            )
+        )
     idx = model.map_joints(robot, js.names, cfg.robot.joint_map)
     if robot.approximate_inertia:
         findings.append(

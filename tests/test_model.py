@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from ftaudit.model import (
     map_joints,
     middle_link_frame,
     position_limits,
+    unpublished_joints,
     velocity_limits,
 )
 
@@ -637,3 +639,64 @@ def test_model_files_must_be_regular(tmp_path: Path) -> None:
     zero.symlink_to("/dev/zero")
     with pytest.raises(ModelError, match="a character device"):
         load_robot(RobotSpec(dh_path=zero))
+
+
+# --------------------------------------------------------------------------------------------
+# model joints that the log does not publish
+
+GRIPPER = """
+  <joint name="gripper_slide" type="prismatic">
+    <parent link="arm_ee_link"/><child link="gripper_finger"/>
+    <origin xyz="0 0 0.05" rpy="0 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0" upper="0.04" effort="50" velocity="0.1"/>
+  </joint>
+  <link name="gripper_finger">
+    <inertial><origin xyz="0 0 0.02"/><mass value="0.3"/>
+      <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial>
+  </link>
+</robot>"""
+
+
+def _with_gripper(tmp_path: Path) -> Path:
+    """ftaudit's LWA 4D with a one-finger gripper joint on its EE (no built-in's twin)."""
+    text = lwa4d_urdf_path().read_text().replace("</robot>", GRIPPER)
+    path = tmp_path / "lwa4d_gripper.urdf"
+    path.write_text(text)
+    return path
+
+
+def test_unpublished_joints_beyond_the_published_ones_are_locked(tmp_path: Path) -> None:
+    robot = load_robot(RobotSpec(urdf_path=_with_gripper(tmp_path)))
+    arm = [f"arm_{i}_joint" for i in range(1, 8)]
+    assert unpublished_joints(robot, arm) == {"gripper_slide": 0.0}
+    assert unpublished_joints(robot, [*arm, "gripper_slide"]) == {}
+    # a joint missing in the middle of the chain: the kinematics are unknown, nothing is locked
+    assert unpublished_joints(robot, [j for j in arm if j != "arm_4_joint"]) == {}
+    with pytest.raises(ModelError, match=r"\[robot\] locked_joints"):
+        map_joints(robot, [j for j in arm if j != "arm_4_joint"])
+    # nothing of the log is a model joint: not a gripper, a wrong model
+    assert unpublished_joints(robot, ["a", "b"]) == {}
+
+
+def test_analyze_locks_a_gripper_the_log_does_not_publish(tmp_path: Path) -> None:
+    """A log of the arm's 7 joints, analysed with a URDF that also has a gripper joint: the
+    gripper is locked at its neutral value with an info finding, and the analysis is the
+    arm's (the finger's 0.3 kg carried at the EE)."""
+    from typer.testing import CliRunner
+
+    from ftaudit.cli import app
+
+    runner = CliRunner()
+    log = tmp_path / "arm.mcap"
+    r = runner.invoke(app, ["simulate", str(log), "--robot", "lwa4d", "--duration", "1",
+                            "--rate", "200", "--no-contacts", "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["analyze", str(log), "--robot", str(_with_gripper(tmp_path)),
+                            "-o", str(out), "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["robot"]["dof"] == 7
+    found = [f for f in s["findings"] if f["id"] == "model.locked_unpublished"]
+    assert len(found) == 1 and "gripper_slide" in found[0]["message"]
+    assert found[0]["severity"] == "info"
