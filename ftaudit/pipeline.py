@@ -18,6 +18,7 @@ from ftaudit import (
     align,
     descriptions,
     detect,
+    detectability,
     dynamics,
     ingest,
     kernels,
@@ -33,8 +34,9 @@ from ftaudit import (
 )
 from ftaudit.config import CellConfig, RobotConfig
 from ftaudit.detect import EventAnalysis
+from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.errors import InputError, ModelError
-from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
+from ftaudit.observability import BlindInterval, Observability
 from ftaudit.records import Finding, JointStream, Log, Severity, WrenchStream
 from ftaudit.residuals import ChannelFit, ModelFit, Residuals
 from ftaudit.safe_read import sha256_file
@@ -424,7 +426,7 @@ def _analyze(
     obs = observability.observability(robot, grid.q)
     t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
     blind = tuple(observability.blind_intervals(obs, t_s, grid.q))
-    det = observability.detectability(
+    det = detectability.minimum_detectable_forces(
         robot,
         grid.q,
         ev,
@@ -462,11 +464,11 @@ def _analyze(
     target = cfg.detection.target_mdf_N
     source = "cell file"
     if target is None:
-        target = min(limit for _, limit, _ in observability.ISO_TS_15066)
+        target = min(limit for _, limit, _ in detectability.ISO_TS_15066)
         source = "lowest ISO/TS 15066 quasi-static limit"
 
     def sweep_of(name: str, _lay: residuals.Layout) -> NoiseSweep:
-        return observability.noise_sweep(
+        return detectability.noise_sweep(
             robot,
             grid.q,
             det,
@@ -652,7 +654,7 @@ def noise_findings(study: dict[str, noise.LayoutNoise], cfg: CellConfig) -> list
 
 
 def observability_findings(
-    blind: tuple[observability.BlindInterval, ...], det: observability.Detectability
+    blind: tuple[observability.BlindInterval, ...], det: detectability.Detectability
 ) -> list[Finding]:
     """Blind stretches of the joint sensors, and layouts that never detect at the ISO limits."""
     out = []
@@ -669,7 +671,7 @@ def observability_findings(
                 "direction",
             )
         )
-    low = min(limit for _, limit, _ in observability.ISO_TS_15066)
+    low = min(limit for _, limit, _ in detectability.ISO_TS_15066)
     for layout, mdf in det.mdf.items():
         share = float(np.mean(mdf <= low)) if mdf.size else 0.0
         if share < 1.0:

@@ -11,9 +11,19 @@ from typing import Any
 
 import numpy as np
 
-from ftaudit import __version__, align, detect, noise, observability, residuals, sanity, verdicts
+from ftaudit import (
+    __version__,
+    align,
+    detect,
+    detectability,
+    noise,
+    observability,
+    residuals,
+    sanity,
+    verdicts,
+)
 from ftaudit.config import CellConfig
-from ftaudit.observability import NoiseSweep
+from ftaudit.detectability import NoiseSweep
 from ftaudit.pipeline import Analysis
 from ftaudit.records import LogIndex
 from ftaudit.residuals import ChannelFit, ModelFit
@@ -279,7 +289,7 @@ def _detectability_dict(a: Analysis) -> dict[str, Any]:
         for layout, x in per.items()
     ]
     withheld = {name for name, v in a.verdicts.items() if not v.assessed}
-    out["iso_ts_15066"] = observability.iso_table(det, withheld)
+    out["iso_ts_15066"] = detectability.iso_table(det, withheld)
     out["versus_noise"] = {name: _sweep_dict(sw) for name, sw in a.sweep.items()}
     return out
 
@@ -294,7 +304,7 @@ def _sweep_dict(sw: NoiseSweep) -> dict[str, Any]:
         "split": sw.split,
         "target": {
             "mdf_N": sw.target_N,
-            "statistic": observability.TARGET_STATISTIC,
+            "statistic": detectability.TARGET_STATISTIC,
             "source": sw.target_source,
             "floor_N": _finite(sw.floor_N),
             "required_sensor_factor": sw.required_factor,

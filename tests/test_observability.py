@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from ftaudit import dynamics, model, observability
+from ftaudit import detectability, dynamics, model, observability
 
 
 @pytest.fixture(scope="module")
@@ -42,10 +42,10 @@ def test_joint_side_mdf_diverges_at_the_singular_pose_and_the_base_does_not(stre
     H_j = -np.transpose(J[:, :3, :], (0, 2, 1))
     H_b = observability.force_transport(p, robot.sensor_pose)
     gamma = np.array([chi2.isf(1e-8, 7)])
-    mdf_j = observability.worst_direction_mdf(
+    mdf_j = detectability.worst_direction_mdf(
         H_j, np.full(7, 0.05), np.full(7, np.inf), 1e-3, (100,), gamma, 0.99, 0.1
     )
-    mdf_b = observability.worst_direction_mdf(
+    mdf_b = detectability.worst_direction_mdf(
         H_b, np.r_[[0.3] * 3, [0.02] * 3], np.full(6, np.inf), 1e-3, (100,), gamma, 0.99, 0.1
     )
     assert np.isinf(mdf_j[2]) or mdf_j[2] > 1e3 * mdf_j[[0, 4]].max()
@@ -61,7 +61,7 @@ def test_worst_direction_mdf_known_answer():
     c, sigma, n = 0.5, 0.05, 100
     gamma = float(chi2.isf(1e-8, 3))
     H = np.broadcast_to(c * np.eye(3), (2, 3, 3)).copy()
-    got = observability.worst_direction_mdf(
+    got = detectability.worst_direction_mdf(
         H, np.full(3, sigma), np.full(3, np.inf), 1e-3, (n,), np.array([gamma]), 0.99, 1.0
     )
     want = np.sqrt(detectability.noncentrality(gamma, 3, 0.99) / (n * c**2 / sigma**2))
@@ -69,7 +69,7 @@ def test_worst_direction_mdf_known_answer():
 
 
 def test_iso_table_verdicts():
-    det = observability.Detectability(
+    det = detectability.Detectability(
         idx=np.arange(4),
         mdf={
             "base": np.array([10.0, 10.0, 10.0, 10.0]),
@@ -78,7 +78,7 @@ def test_iso_table_verdicts():
         window_s=0.1,
         detection_probability=0.99,
     )
-    rows = {(r["region"], r["kind"], r["layout"]): r for r in observability.iso_table(det)}
+    rows = {(r["region"], r["kind"], r["layout"]): r for r in detectability.iso_table(det)}
     assert rows[("face", "quasi-static", "base")]["verdict"] == "met throughout"
     assert rows[("face", "quasi-static", "joints")]["share_met"] == 0.5
     assert rows[("face", "transient", "joints")]["verdict"] == "no transient contact allowed"
@@ -155,7 +155,7 @@ def test_noise_sweep_split_has_a_model_error_floor(analysed):
     error's MDF: above zero, below the measured one; scaling the model error moves the curve."""
     a = analysed
     f = a.events.filters["joints"]
-    sw = observability.noise_sweep(
+    sw = detectability.noise_sweep(
         a.robot, a.grid.q, a.detectability, a.events, "joints", 0.5 * f.noise.sigma,
         a.grid.period_ns * 1e-9, 1e-6, "test",
     )  # fmt: skip
