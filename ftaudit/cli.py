@@ -11,9 +11,12 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import dataclasses
+import enum
 import functools
 import json
+import math
 import os
+import shutil
 import signal
 import sys
 from collections.abc import Callable, Iterator, Sequence
@@ -33,6 +36,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # help as written: "[ray]", "[Hz]" are text, not rich markup
 )
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -114,6 +118,7 @@ def inspect(
 ) -> None:
     """List the topics of a log: types, message counts, rates, time span.
 
+    \b
     Example: ftaudit inspect datasets/demo.mcap --json
     """
     from ftaudit import ingest
@@ -149,7 +154,15 @@ def analyze(
     robot: RobotOption = None,
     joint_topic: Annotated[str | None, typer.Option(help="JointState topic")] = None,
     base_topic: Annotated[str | None, typer.Option(help="Base F/T wrench topic")] = None,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Output folder (default: reports/NAME, NAME the log's file name "
+            "up to its first dot, under the current folder)",
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON")] = False,
     pdf: Annotated[bool, typer.Option("--pdf", help="Also write report.pdf (A4, paged)")] = False,
@@ -175,6 +188,7 @@ def analyze(
     """Expected torques and base wrench, residuals (docs/method.md §4), summary.json,
     residuals.parquet and report.html.
 
+    \b
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     """
     from ftaudit import batch, export, pipeline
@@ -216,7 +230,7 @@ def analyze(
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
-        _print_result(summary, out_dir)
+        _print_result(summary, out_dir, names)
     _Exit.at_once = True
 
 
@@ -257,6 +271,7 @@ def batch(
     row per log) and fleet.html (trends per cell and sensor, outliers, ISO/TS 15066 verdicts).
     Exit 1 when a log failed (the others are analysed; its error is in logs/<sha256>/error.json).
 
+    \b
     Example: ftaudit batch logs/ -o fleet/ --workers 4
     """
     from ftaudit import batch as fleet_batch
@@ -360,7 +375,15 @@ def identify(
     ] = False,
     config: ConfigOption = None,
     robot: RobotOption = None,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            "--out",
+            "-o",
+            help="Output folder (default: reports/NAME-identify, NAME the first "
+            "log's file name up to its first dot, under the current folder)",
+        ),
+    ] = None,
     layout: Annotated[str, typer.Option(help="Sensors to use: both | joints | base")] = "both",
     segment: Annotated[
         list[str] | None,
@@ -385,6 +408,7 @@ def identify(
     parameters, standard errors, excitation, held-out residuals before/after, warnings). With
     --payload: payload.toml ([robot.payload]) and identify.json. 'analyze --model DIR' uses either.
 
+    \b
     Example: ftaudit identify run1.mcap run2.mcap -o model/
     Example: ftaudit identify run1.mcap --payload -o model/
     Example: ftaudit identify run1.mcap --segment 2:14 --segment 20:58 -o model/
@@ -519,7 +543,34 @@ def _stem(log: Path) -> str:
     return log.name.split(".")[0] or "log"
 
 
-def _print_result(s: dict[str, Any], out_dir: Path) -> None:
+MAX_EVENT_LINES = 20  # events listed on the terminal; the rest are in summary.json
+
+
+def _event_lines(events: list[dict[str, Any]]) -> list[str]:
+    """One line per event, in time order; past MAX_EVENT_LINES only the largest by peak force
+    are listed, and a last line says how many more there are and where they are."""
+    shown = events
+    if len(events) > MAX_EVENT_LINES:
+        by_peak = sorted(range(len(events)), key=lambda k: -(events[k]["peak_force_N"] or 0.0))[
+            :MAX_EVENT_LINES
+        ]
+        shown = [events[k] for k in sorted(by_peak)]
+    lines = []
+    for e in shown:
+        force = "-" if e["peak_force_N"] is None else f"{e['peak_force_N']:.2f} N"
+        u = e.get("t_start_uncertainty_s")
+        onset = f" (onset +- {u * 1e3:.1f} ms)" if u is not None else ""
+        lines.append(
+            f"event {e['t_start_s']:8.3f} .. {e['t_end_s']:8.3f} s{onset}  {force:>10}  "
+            f"{'+'.join(e['layouts']):<12} link {e['link_hint'] or '-'}"
+        )
+    if len(shown) < len(events):
+        lines.insert(0, f"{len(events)} events; the {len(shown)} largest by peak force:")
+        lines.append(f"... and {len(events) - len(shown)} more (see summary.json 'events')")
+    return lines
+
+
+def _print_result(s: dict[str, Any], out_dir: Path, written: Sequence[str]) -> None:
     _echo(
         f"robot {s['robot']['name']} ({s['robot']['dof']} DOF, {s['robot']['source']}); "
         f"{s['log']['duration_s']:.2f} s of log, {s['alignment']['grid']['samples']} samples"
@@ -533,14 +584,8 @@ def _print_result(s: dict[str, Any], out_dir: Path) -> None:
         _echo(f"base wrench residual RMS [N, N, N, N m, N m, N m]: {rms}")
         off = s["alignment"]["clock_offset_s"]
         _echo(f"F/T clock offset: {off * 1e3:+.3f} ms")
-    for e in s["events"]:
-        force = "-" if e["peak_force_N"] is None else f"{e['peak_force_N']:.2f} N"
-        u = e.get("t_start_uncertainty_s")
-        onset = f" (onset +- {u * 1e3:.1f} ms)" if u is not None else ""
-        _echo(
-            f"event {e['t_start_s']:8.3f} .. {e['t_end_s']:8.3f} s{onset}  {force:>10}  "
-            f"{'+'.join(e['layouts']):<12} link {e['link_hint'] or '-'}"
-        )
+    for line in _event_lines(s["events"]):
+        _echo(line)
     for f in s["findings"]:
         _echo(f"{f['severity']}: {f['message']}")
     for layout, v in s.get("verdicts", {}).items():
@@ -549,7 +594,14 @@ def _print_result(s: dict[str, Any], out_dir: Path) -> None:
         else:
             why = ", ".join(r["id"] for r in v["reasons"])
             _echo(f"verdicts {layout}: not assessable ({why}); next: {v['next']}")
-    _echo(f"wrote {out_dir / 'report.html'}, summary.json, residuals.parquet")
+    _echo(f"wrote {_written(out_dir, written)}")
+
+
+def _written(folder: Path, names: Sequence[str]) -> str:
+    """The files an output set wrote, the report first: ``folder/report.html, summary.json``."""
+    order = ("report.html", "report.pdf", "summary.json", "residuals.parquet", "results.mcap")
+    ranked = sorted(names, key=lambda n: order.index(n) if n in order else len(order))
+    return ", ".join([str(folder / ranked[0]), *ranked[1:]]) if ranked else str(folder)
 
 
 @app.command()
@@ -565,6 +617,7 @@ def noise(
     """Sensor noise per channel: std, white-noise density, bias instability, random walk
     (Allan deviation fits on static segments), quantisation, saturation, model error in motion.
 
+    \b
     Example: ftaudit noise recording.mcap --static --robot lwa4d
     """
     from ftaudit import pipeline
@@ -625,14 +678,25 @@ def simulate(
             "FRAME 'ee' = end effector)"
         ),
     ] = None,
-    no_contacts: Annotated[bool, typer.Option(help="No contact events")] = False,
+    contacts: Annotated[
+        bool,
+        typer.Option(
+            "--contacts/--no-contacts",
+            help="Contact events (the --contact ones, else an EE push and a clamp)",
+        ),
+    ] = True,
     ee_wrench: Annotated[
         str | None, typer.Option(help="Report's sinusoidal EE wrench amplitudes 'F_N,M_Nm'")
     ] = None,
     layout: Annotated[str, typer.Option(help="Sensors: both | joints | base")] = "both",
     clock_offset_ms: Annotated[float, typer.Option(help="F/T clock offset [ms]")] = 2.0,
-    no_velocity: Annotated[bool, typer.Option(help="Log positions only")] = False,
-    static: Annotated[bool, typer.Option(help="Hold the start pose (a static recording)")] = False,
+    velocity: Annotated[
+        bool,
+        typer.Option("--velocity/--no-velocity", help="Log velocities (else positions only)"),
+    ] = True,
+    static: Annotated[
+        bool, typer.Option("--static", help="Hold the start pose (a static recording)")
+    ] = False,
     rest: Annotated[
         float, typer.Option(help="Hold the start pose this long [s] before moving")
     ] = 0.0,
@@ -656,6 +720,9 @@ def simulate(
             help="Unknown EE load 'MASS_KG[:CX,CY,CZ]' (COM in m, EE frame; a 5 cm solid sphere)"
         ),
     ] = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Overwrite the log and its truth files if they exist")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
 ) -> None:
@@ -664,7 +731,8 @@ def simulate(
     The simulated robot can differ from the URDF the log records (the one analyses use):
     --perturb-mass/--perturb-com/--perturb-inertia per link, --payload on the EE.
 
-    Example: ftaudit simulate datasets/demo.mcap --duration 10 --seed 1
+    \b
+    Example: ftaudit simulate sim.mcap --duration 10 --seed 1
     Example: ftaudit simulate run.mcap --perturb-mass 0.2 --perturb-com 0.02 --payload 1.5 --seed 3
     """
     from ftaudit import model
@@ -692,7 +760,7 @@ def simulate(
         seed=seed,
         joints_present=layout in ("both", "joints"),
         base_present=layout in ("both", "base"),
-        velocity_logged=not no_velocity,
+        velocity_logged=velocity,
         ee_wrench=amp,
         joint_noise=sim.REALISTIC_JOINT_NOISE if real else sim.SensorNoise(),
         base_force_noise=sim.REALISTIC_FORCE_NOISE if real else sim.SensorNoise(),
@@ -706,14 +774,15 @@ def simulate(
         perturb_seed=perturb_seed,
         payload=sim.parse_payload(payload) if payload else None,
     )
-    if no_contacts:
-        contacts: tuple[sim.Contact, ...] = ()
+    if not contacts:
+        chosen: tuple[sim.Contact, ...] = ()
     elif contact:
-        contacts = sim.resolve_frames(cfg, [sim.parse_contact(c) for c in contact])
+        chosen = sim.resolve_frames(cfg, [sim.parse_contact(c) for c in contact])
     else:
         r = model.load_robot(model.RobotSpec(name=robot))
-        contacts = sim.default_contacts(cfg, r.ee_frame, model.middle_link_frame(r))
-    cfg = dataclasses.replace(cfg, contacts=contacts)
+        chosen = sim.default_contacts(cfg, r.ee_frame, model.middle_link_frame(r))
+    cfg = dataclasses.replace(cfg, contacts=chosen)
+    _clear_simulation_path(out, force)
     with _progress(quiet or as_json, 2) as say:
         say("simulating motion, contacts and sensors")
         result = sim.simulate(cfg)
@@ -727,11 +796,56 @@ def simulate(
             "messages": n,
             "duration_s": duration,
             "truth": str(truth),
-            "contacts": [dataclasses.asdict(c) for c in contacts],
+            "contacts": [_plain(dataclasses.asdict(c)) for c in chosen],
         }
-        typer.echo(json.dumps(info, indent=2, default=str))
+        typer.echo(json.dumps(info, indent=2))
     elif not quiet:
         _echo(f"wrote {out} ({fmt_value}, {n} messages, {duration:g} s) and {truth}")
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as JSON shows it to a reader: an Enum as its value, a float rounded to 1e-9
+    (a start of 1.05 s, not the 1.0499999999999998 the arithmetic made), containers item by
+    item."""
+    if isinstance(value, enum.Enum):
+        return _plain(value.value)
+    if isinstance(value, float):
+        return round(value, 9) if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _clear_simulation_path(out: Path, force: bool) -> None:
+    """Make way for simulate's log and its truth files: refuse (exit 6) when one exists, unless
+    ``force``, then remove them (a folder only when it is a rosbag2 log); make the log's folder."""
+    from ftaudit import simulate as sim
+    from ftaudit.errors import ReportError
+
+    truth = sim.truth_path_for(out)
+    paths = [out, truth, truth.with_suffix(".json"), out.with_name(out.name + ".truth.urdf")]
+    there = [p for p in paths if p.exists() or p.is_symlink()]
+    if there and not force:
+        raise ReportError(
+            f"simulate: {there[0]} exists already; pass --force to overwrite it (and its "
+            "truth files), or give another path"
+        )
+    for p in there:
+        if p.is_dir() and not p.is_symlink():
+            if not (p / "metadata.yaml").is_file():
+                raise ReportError(
+                    f"simulate: {p} is a folder that is not a rosbag2 log; not removing it, "
+                    "even with --force; give another path"
+                )
+            shutil.rmtree(p)
+        else:
+            p.unlink()
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ReportError(f"simulate: cannot make the folder {out.parent}: {err}") from None
 
 
 _SUFFIX_FORMATS = {
@@ -759,21 +873,46 @@ def _format_for(out: Path, fmt: str | None) -> str:
 
 
 @app.command()
+@_guard
 def robots(
-    as_json: Annotated[bool, typer.Option("--json", help="Print a JSON list")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print a JSON list, one object per robot")
+    ] = False,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="Print nothing; the exit code says if all load")
+    ] = False,
 ) -> None:
-    """List the built-in robot models.
+    """List the built-in robot models: name, DOF, EE frame, joints, and whether the link
+    inertias are approximate.
 
+    \b
     Example: ftaudit robots --json
     """
     from ftaudit import model
 
-    names = list(model.builtin_robots())
+    rows = []
+    for name in model.builtin_robots():
+        r = model.load_robot(model.RobotSpec(name=name))
+        rows.append({"name": name, "dof": r.dof, "ee_frame": r.ee_frame,
+                     "joints": list(r.joint_names),
+                     "approximate_inertia": r.approximate_inertia})  # fmt: skip
     if as_json:
-        typer.echo(json.dumps(names))
+        typer.echo(json.dumps(rows, indent=2))
         return
-    for name in names:
-        _echo(name)
+    if quiet:
+        return
+    inertias = {True: "approximate", False: "from the URDF"}
+    cols = [(r["name"], str(r["dof"]), r["ee_frame"], _joints_text(r["joints"]),
+             inertias[r["approximate_inertia"]]) for r in rows]  # fmt: skip
+    head = ("robot", "DOF", "EE frame", "joints", "inertias")
+    widths = [max(len(c[k]) for c in [head, *cols]) for k in range(len(head) - 1)]
+    for c in [head, *cols]:
+        _echo("  ".join([*(f"{x:<{w}}" for x, w in zip(c, widths, strict=False)), c[-1]]))
+
+
+def _joints_text(names: Sequence[str]) -> str:
+    """Joint names in short: all of up to three, else the first and the last."""
+    return ", ".join(names) if len(names) <= 3 else f"{names[0]} .. {names[-1]}"
 
 
 def _version(value: bool) -> None:

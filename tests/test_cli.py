@@ -6,6 +6,7 @@ import json
 import re
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -401,3 +402,156 @@ def test_printable_escapes_what_a_terminal_would_act_on():
     kept = "σ_min τ 日本 \\x1b a b/c"
     assert printable(kept) == kept
     assert printable("a\nb\tc", keep="\n") == "a\nb\\x09c"
+
+
+def _wrote(result) -> tuple[Path, list[str]]:
+    """The folder and the file names of analyze's last line, ``wrote DIR/a, b, c``."""
+    last = result.stdout.strip().splitlines()[-1]
+    assert last.startswith("wrote "), result.stdout
+    first, *rest = last.removeprefix("wrote ").split(", ")
+    return Path(first).parent, [Path(first).name, *rest]
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [[], ["--no-report", "--export-mcap"], ["--no-report"]],
+    ids=["default", "mcap", "lean"],
+)
+def test_analyze_lists_exactly_the_files_it_wrote(demo, tmp_path, flags):
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(out), *flags])
+    assert r.exit_code == 0, r.output
+    folder, names = _wrote(r)
+    assert folder == out
+    on_disk = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+    assert sorted(names) == on_disk
+    assert ("report.html" in names) == ("--no-report" not in flags)
+    assert ("results.mcap" in names) == ("--export-mcap" in flags)
+
+
+def test_help_shows_square_brackets_and_no_bool_placeholders():
+    """Help text is shown as written (no rich markup eating '[ray]' or '[robot.payload]'), and
+    flags read as flags: no '<bool>', no '--no-no-...'."""
+    import typer.main
+
+    group: Any = typer.main.get_command(app)
+    for name, command in group.commands.items():
+        r = runner.invoke(app, [name, "--help"], terminal_width=400)
+        assert r.exit_code == 0, name
+        text = " ".join(r.stdout.split())
+        assert "<bool>" not in text and "--no-no-" not in text, name
+        helps = [command.help or ""] + [getattr(p, "help", None) or "" for p in command.params]
+        for h in helps:
+            for bracketed in re.findall(r"\[[^\]]*\]", h):
+                assert bracketed in text, (name, bracketed)
+    r = runner.invoke(app, ["batch", "--help"], terminal_width=400)
+    assert "pip install 'ftaudit[ray]'" in r.stdout
+    r = runner.invoke(app, ["identify", "--help"], terminal_width=400)
+    assert "payload.toml ([robot.payload])" in " ".join(r.stdout.split())
+
+
+def test_simulate_flags_read_naturally(tmp_path):
+    """--no-contacts and --no-velocity as before; --contacts and --velocity are the defaults."""
+    path = tmp_path / "plain.mcap"
+    args = ["simulate", str(path), "--duration", "1", "--no-contacts", "--no-velocity", "--json"]
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.stdout)["contacts"] == []
+    log = ingest.load_log(path)
+    assert np.isnan(log.joints["/joint_states"].velocity).all()
+
+
+def test_robots_lists_what_each_model_is():
+    from ftaudit import model
+
+    r = runner.invoke(app, ["robots"])
+    assert r.exit_code == 0, r.output
+    rows = {ln.split()[0]: ln for ln in r.stdout.splitlines()[1:]}
+    assert set(rows) == set(model.builtin_robots())
+    assert "arm_ee_link" in rows["lwa4d"] and "approximate" in rows["lwa4d"]
+    assert " 7 " in rows["panda"] and "panda_joint1 .. panda_joint7" in rows["panda"]
+    r = runner.invoke(app, ["robots", "--json"])
+    info = {x["name"]: x for x in json.loads(r.stdout)}
+    assert info["lwa4d"]["approximate_inertia"] is True and info["ur5"]["dof"] == 6
+    assert info["ur5"]["ee_frame"] == "tool0" and len(info["ur5"]["joints"]) == 6
+    r = runner.invoke(app, ["robots", "-q"])
+    assert r.exit_code == 0 and r.output == ""
+
+
+def test_simulate_json_shows_values_not_reprs(tmp_path):
+    args = ["simulate", str(tmp_path / "s.mcap"), "--duration", "2", "--json",
+            "--contact", "ee:0.35:0.7:10,0,0:clamp"]  # fmt: skip
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    (c,) = json.loads(r.stdout)["contacts"]
+    assert c["profile"] == "clamp" and c["start_s"] == 0.35 and c["duration_s"] == 0.7
+    assert "Profile." not in r.stdout
+    r = runner.invoke(app, ["simulate", str(tmp_path / "d.mcap"), "--duration", "3", "--json"])
+    for c in json.loads(r.stdout)["contacts"]:
+        for x in (c["start_s"], c["duration_s"], *c["force"]):
+            assert x == round(x, 9), c  # no float noise such as 1.0499999999999998
+        assert c["profile"] in ("half-sine", "clamp", "step")
+
+
+def test_simulate_refuses_to_overwrite_without_force(tmp_path, monkeypatch):
+    """A path that exists is one line and exit 6 naming --force; with --force it is replaced;
+    a folder that does not exist yet is made. The help's example runs in a fresh folder."""
+    path = tmp_path / "new" / "deeper" / "s.mcap"
+    assert runner.invoke(app, ["simulate", str(path), "--duration", "1", "-q"]).exit_code == 0
+    r = runner.invoke(app, ["simulate", str(path), "--duration", "1", "--seed", "2"])
+    assert r.exit_code == 6
+    line = _error_line(r)
+    assert str(path) in line and "--force" in line
+    before = path.read_bytes()
+    r = runner.invoke(app, ["simulate", str(path), "--duration", "1", "--seed", "2", "--force"])
+    assert r.exit_code == 0, r.output
+    assert path.read_bytes() != before and sim.truth_path_for(path).exists()
+    folder = tmp_path / "plain_folder"
+    folder.mkdir()
+    (folder / "keep.txt").write_text("x")
+    r = runner.invoke(app, ["simulate", str(folder), "--duration", "1", "--force"])
+    assert r.exit_code == 6 and (folder / "keep.txt").exists()
+    monkeypatch.chdir(tmp_path)
+    help_text = runner.invoke(app, ["simulate", "--help"]).stdout
+    example = re.search(r"Example: ftaudit (simulate \S+)", help_text)
+    assert example is not None
+    r = runner.invoke(app, [*example.group(1).split(), "--duration", "1", "-q"])
+    assert r.exit_code == 0, r.output
+
+
+def test_event_lines_are_capped():
+    from ftaudit import cli
+
+    events = [
+        {"t_start_s": 0.1 * k, "t_end_s": 0.1 * k + 0.05, "peak_force_N": float(k * 7 % 30),
+         "layouts": ["base"], "link_hint": None, "t_start_uncertainty_s": None}
+        for k in range(30)
+    ]  # fmt: skip
+    lines = cli._event_lines(events)
+    listed = [ln for ln in lines if ln.startswith("event ")]
+    assert len(listed) == cli.MAX_EVENT_LINES
+    assert lines[0] == "30 events; the 20 largest by peak force:"
+    assert lines[-1].startswith("... and 10 more") and "summary.json" in lines[-1]
+    starts = [float(ln.split()[1]) for ln in listed]
+    assert starts == sorted(starts)  # still in time order
+    assert all(float(ln.split()[5]) >= 10.0 for ln in listed)  # the 10 left out are below 10 N
+    assert len(cli._event_lines(events[:5])) == 5
+
+
+def test_analyze_lists_at_most_the_cap_of_events(demo, tmp_path, monkeypatch):
+    from ftaudit import cli
+
+    monkeypatch.setattr(cli, "MAX_EVENT_LINES", 1)
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(tmp_path / "o"), "--no-report"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    n = len(summary["events"])
+    assert n >= 2
+    assert sum(ln.startswith("event ") for ln in r.stdout.splitlines()) == 1
+    assert f"... and {n - 1} more" in r.stdout
+
+
+def test_help_documents_the_default_output_folder():
+    for cmd in ("analyze", "identify"):
+        r = runner.invoke(app, [cmd, "--help"], terminal_width=400)
+        assert "default: reports/NAME" in " ".join(r.stdout.split()), cmd
