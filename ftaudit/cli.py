@@ -890,7 +890,7 @@ def robots(
     """
     from ftaudit import model
 
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in model.builtin_robots():
         r = model.load_robot(model.RobotSpec(name=name))
         rows.append({"name": name, "dof": r.dof, "ee_frame": r.ee_frame,
