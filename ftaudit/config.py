@@ -421,3 +421,15 @@ def with_overrides(cfg: CellConfig, **robot: Any) -> CellConfig:
     if robot.get("base_topic"):
         base_cfg = replace(base_cfg, topic=str(robot["base_topic"]))
     return replace(cfg, robot=robot_cfg, base=base_cfg, joints=joints_cfg)
+
+
+def check_joint_map(cfg: CellConfig, log_joints: tuple[str, ...], where: str) -> None:
+    """Every ``[robot] joint_map`` key names a joint of the log (``where``: its topic and file);
+    a key that matches none is a typo or a map for another log, so it is refused (ConfigError)."""
+    unknown = [k for k in cfg.robot.joint_map if k not in log_joints]
+    if unknown:
+        cell = f" in {cfg.source}" if cfg.source is not None else ""
+        raise ConfigError(
+            f"[robot] joint_map{cell} maps {unknown[0]!r}, which is no joint of {where}; its "
+            f"joints: {list(log_joints)}; use a log joint name as the key or remove the entry"
+        )

@@ -31,7 +31,7 @@ from ftaudit import (
     velocity_lag,
     verdicts,
 )
-from ftaudit.config import CellConfig, RobotConfig
+from ftaudit.config import CellConfig, RobotConfig, check_joint_map
 from ftaudit.errors import InputError, ModelError
 from ftaudit.events import EventAnalysis
 from ftaudit.observability import BlindInterval, Detectability, NoiseSweep, Observability
@@ -262,6 +262,7 @@ def _analyze(
     seconds["read"] = time.perf_counter() - t
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)
+    check_joint_map(cfg, js.names, f"{js.topic} in {path}")
     joint_topic = js.topic
     base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
 

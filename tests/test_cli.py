@@ -555,3 +555,16 @@ def test_help_documents_the_default_output_folder():
     for cmd in ("analyze", "identify"):
         r = runner.invoke(app, [cmd, "--help"], terminal_width=400)
         assert "default: reports/NAME" in " ".join(r.stdout.split()), cmd
+
+
+def test_a_joint_map_key_that_is_no_log_joint(demo, tmp_path):
+    """A [robot] joint_map key the log does not have is exit 2, naming the key, the cell file,
+    the log's joints and what to do."""
+    cell = tmp_path / "cell.toml"
+    cell.write_text('[robot]\nname = "lwa4d"\njoint_map = { "arm/joint_1" = "arm_1_joint" }\n')
+    r = runner.invoke(app, ["analyze", str(demo), "-c", str(cell), "-o", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    line = _error_line(r)
+    assert "'arm/joint_1'" in line and str(cell) in line and "arm_7_joint" in line
+    assert "remove the entry" in line and "/joint_states" in line
+    assert not (tmp_path / "o").exists()
