@@ -410,8 +410,22 @@ def find_logs(paths: Sequence[Path], exclude: Path | None = None) -> list[Path]:
 
 
 def cell_of(log: Path, cell_id: str | None = None) -> str:
-    """The cell id of a log: its cell file's ``[cell] id``, else the name of its folder."""
-    return cell_id or log.resolve().parent.name or "-"
+    """The cell id of a log: its cell file's ``[cell] id``, else the name of its folder as the
+    path is given (a symlink's own folder, not its target's: the user's organisation)."""
+    return cell_id or _as_given(log).parent.name or "-"
+
+
+def _as_given(path: Path) -> Path:
+    """``path`` absolute and without ``..``, symlinks not followed."""
+    return Path(os.path.abspath(path))
+
+
+def _cell_file_beside(log: Path) -> Path | None:
+    """cell.toml in the log's folder as given, else in its symlink target's folder."""
+    for folder in (_as_given(log).parent, log.resolve().parent):
+        if (folder / CELL_FILE).is_file():
+            return folder / CELL_FILE
+    return None
 
 
 def make_jobs(
@@ -424,8 +438,7 @@ def make_jobs(
     ids: dict[Path, str | None] = {}
     jobs = []
     for log in logs:
-        beside = log.resolve().parent / CELL_FILE
-        config = cell_file if cell_file is not None else beside if beside.is_file() else None
+        config = cell_file if cell_file is not None else _cell_file_beside(log)
         if config is not None and config not in ids:
             try:
                 ids[config] = load_config(config).cell_id

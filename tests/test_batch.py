@@ -561,3 +561,33 @@ def test_fleet_folder_inside_an_input_log_is_refused(tmp_path):
         assert r.exit_code == 2, r.output
         assert r.stderr.count("\n") == 1 and "inside the input log" in r.stderr
         assert sorted(p.name for p in bag.iterdir()) == before
+
+
+def test_cells_of_symlinked_logs_are_the_folders_the_user_made(tmp_path):
+    """Logs kept in one data folder and linked into cell folders (a file link, a relative link,
+    a linked folder) are in the cells of the links' folders, not all in 'data'; a cell.toml
+    beside a link serves it."""
+    data = tmp_path / "data"
+    data.mkdir()
+    for seed, name in enumerate(("a.mcap", "b.mcap", "c.mcap")):
+        cfg = replace(_sim_config("lwa4d", seed, 0.3), duration_s=3.0)
+        sim.write_simulation(sim.simulate(cfg), data / name, LogFormat.ROS2_MCAP, cfg)
+    other = tmp_path / "elsewhere" / "data"
+    other.mkdir(parents=True)
+    os.replace(data / "c.mcap", other / "c.mcap")
+    cells = tmp_path / "cells"
+    (cells / "cell-A").mkdir(parents=True)
+    (cells / "cell-B").mkdir()
+    (cells / "cell-A" / "a.mcap").symlink_to(data / "a.mcap")
+    (cells / "cell-B" / "b.mcap").symlink_to(Path("..") / ".." / "data" / "b.mcap")
+    (cells / "cell-B" / "cell.toml").write_text('[robot]\nname = "lwa4d"\n')
+    (cells / "cell-C").symlink_to(other, target_is_directory=True)
+    jobs = batch.make_jobs(batch.find_logs([cells]), tmp_path / "f", None, None, False)
+    assert sorted(j.cell for j in jobs) == ["cell-A", "cell-B", "cell-C"]
+    assert {j.cell: j.config for j in jobs}["cell-B"] == str(cells / "cell-B" / "cell.toml")
+    out = tmp_path / "fleet"
+    r = CliRunner().invoke(app, ["batch", str(cells), "-o", str(out), "--workers", "1",
+                                 "--no-report", "-q"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    table = pd.read_parquet(out / "fleet.parquet")
+    assert sorted(table["cell"]) == ["cell-A", "cell-B", "cell-C"]
