@@ -76,7 +76,7 @@ def _guard(fn: F) -> F:
 def _progress(quiet: bool, steps: int) -> Iterator[Callable[[str], None]]:
     """A progress bar on stderr over ``steps`` stages, each call starting the next one; it
     steps aside (a no-op) with --quiet, --json or when stderr is not a terminal."""
-    if quiet or not sys.stderr.isatty():
+    if quiet or not _stderr_is_terminal():
         yield lambda _msg: None
         return
     from rich.console import Console
@@ -103,6 +103,23 @@ def _progress(quiet: bool, steps: int) -> Iterator[Callable[[str], None]]:
 
     with bar:
         yield say
+
+
+def _stderr_is_terminal() -> bool:
+    return sys.stderr.isatty()
+
+
+def _announce_compiling(quiet: bool) -> None:
+    """One line on stderr before the first analysis of an install compiles the kernels (numba's
+    on-disk cache is empty or stale), which takes a while without a word otherwise; like the
+    progress bar, only when stderr is a terminal (an error stays the only line of a pipe)."""
+    from ftaudit import kernels, pipeline  # noqa: F401  (pipeline imports the stages' kernels)
+
+    if not quiet and _stderr_is_terminal() and kernels.cache_is_cold():
+        _echo(f"ftaudit: {COMPILING}", err=True)
+
+
+COMPILING = "compiling kernels (first run only, about half a minute)"
 
 
 @app.command()
@@ -207,6 +224,7 @@ def analyze(
     report = not no_report
     names = batch.analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
     outputs.check(names)  # before the work
+    _announce_compiling(quiet)
     # the report's first figures render while the analysis goes on (early.EarlyFigures)
     with contextlib.ExitStack() as stack:
         early = stack.enter_context(early_figures.EarlyFigures()) if report or pdf else None
@@ -277,6 +295,7 @@ def batch(
     from ftaudit import batch as fleet_batch
 
     steps = len(fleet_batch.find_logs(paths, exclude=out)) + 1  # the logs, then the fleet
+    _announce_compiling(quiet)
     with _progress(quiet or as_json, steps) as say:
         result = fleet_batch.run_batch(
             paths,
@@ -433,6 +452,7 @@ def identify(
     cfg = with_overrides(load_config(config), robot=robot)
     out_dir = out if out is not None else Path("reports") / f"{_stem(logs[0])}-identify"
     export.refuse_inside_logs(out_dir, logs)
+    _announce_compiling(quiet)
     if not payload:
         _identify_model(logs, cfg, layout, segments, out_dir, force, quiet, as_json)
         return
@@ -627,6 +647,7 @@ def noise(
     cfg = with_overrides(load_config(config), robot=robot)
     if static:
         cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, static=True))
+    _announce_compiling(quiet)
     with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
         result = pipeline.analyze(log, cfg, progress=say)
     summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])

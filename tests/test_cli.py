@@ -568,3 +568,41 @@ def test_a_joint_map_key_that_is_no_log_joint(demo, tmp_path):
     assert "'arm/joint_1'" in line and str(cell) in line and "arm_7_joint" in line
     assert "remove the entry" in line and "/joint_states" in line
     assert not (tmp_path / "o").exists()
+
+
+def test_cold_kernel_cache_is_told(tmp_path):
+    """cache_is_cold: True with an empty numba cache (NUMBA_CACHE_DIR, a fresh process), False
+    once a kernel is compiled and cached."""
+    import os
+    import subprocess
+    import sys
+
+    code = "\n".join(["from ftaudit import kernels, pipeline", "a = kernels.cache_is_cold()",
+                      "kernels.warm_up()", "print(a, kernels.cache_is_cold())"])  # fmt: skip
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "nb"), "PYTHONPATH": root}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "False"]
+
+
+def test_compiling_kernels_is_said_once_not_under_quiet(demo, tmp_path, monkeypatch):
+    """On a terminal, one line before the kernels compile; nothing with --quiet, or when they
+    are cached, or when stderr is not a terminal."""
+    import contextlib
+
+    from ftaudit import cli, kernels
+
+    monkeypatch.setattr(kernels, "cache_is_cold", lambda: True)
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(tmp_path / "z"), "--no-report"])
+    assert r.exit_code == 0 and cli.COMPILING not in r.output  # stderr not a terminal: no word
+    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(cli, "_progress", lambda quiet, steps: contextlib.nullcontext(len))
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(tmp_path / "a"), "--no-report"])
+    assert r.exit_code == 0, r.output
+    assert r.stderr.splitlines().count(f"ftaudit: {cli.COMPILING}") == 1
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(tmp_path / "b"), "--no-report", "-q"])
+    assert r.exit_code == 0 and r.output == ""
+    monkeypatch.setattr(kernels, "cache_is_cold", lambda: False)
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(tmp_path / "c"), "--no-report"])
+    assert cli.COMPILING not in r.output
