@@ -201,12 +201,24 @@ def analyze(
     no_report: Annotated[
         bool, typer.Option("--no-report", help="Write no report.html (faster)")
     ] = False,
+    start: Annotated[
+        float | None,
+        typer.Option(
+            help="Analyse from START s after the log's first message (log time); the outputs' "
+            "times then count from START"
+        ),
+    ] = None,
+    end: Annotated[
+        float | None,
+        typer.Option(help="Analyse up to END s after the log's first message (log time)"),
+    ] = None,
 ) -> None:
     """Expected torques and base wrench, residuals (docs/method.md §4), summary.json,
     residuals.parquet and report.html.
 
     \b
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
+    Example: ftaudit analyze datasets/demo.mcap --start 4 --end 9 -o reports/demo-4-9
     """
     from ftaudit import batch, export, pipeline
     from ftaudit import early as early_figures
@@ -230,7 +242,11 @@ def analyze(
         early = stack.enter_context(early_figures.EarlyFigures()) if report or pdf else None
         with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
             result = pipeline.analyze(
-                log, cfg, progress=say, on_residuals=early.start if early is not None else None
+                log,
+                cfg,
+                progress=say,
+                on_residuals=early.start if early is not None else None,
+                span_s=(start, end),
             )
         summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
         if model_dir is not None:
@@ -591,9 +607,12 @@ def _event_lines(events: list[dict[str, Any]]) -> list[str]:
 
 
 def _print_result(s: dict[str, Any], out_dir: Path, written: Sequence[str]) -> None:
+    span = s["log"].get("range_s")
+    within = f" ({span[0]:g} .. {span[1]:g} s of it; times from {span[0]:g} s)" if span else ""
     _echo(
         f"robot {s['robot']['name']} ({s['robot']['dof']} DOF, {s['robot']['source']}); "
-        f"{s['log']['duration_s']:.2f} s of log, {s['alignment']['grid']['samples']} samples"
+        f"{s['log']['duration_s']:.2f} s of log{within}, "
+        f"{s['alignment']['grid']['samples']} samples"
     )
     fit = s["model_fit"]
     if fit["joints"]:

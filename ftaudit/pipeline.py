@@ -212,8 +212,12 @@ def analyze(
     reference: bool = False,
     keep_motion: bool = False,
     on_residuals: ResidualsHook | None = None,
+    span_s: tuple[float | None, float | None] = (None, None),
 ) -> Analysis:
     """Run the spine on one log: read, align, model, expected wrenches, residuals, fit.
+
+    ``span_s``: analyse only the samples from ``start`` to ``end`` s after the log's first
+    message (log time; None: the log's start or end), ``ingest.within``.
 
     ``reference=True`` takes every stage's plain reference path (np.interp, the per-sample
     RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs and
@@ -231,6 +235,7 @@ def analyze(
             reference=reference,
             keep_motion=keep_motion,
             on_residuals=on_residuals,
+            span_s=span_s,
         )
 
 
@@ -242,6 +247,7 @@ def _analyze(
     reference: bool,
     keep_motion: bool,
     on_residuals: ResidualsHook | None,
+    span_s: tuple[float | None, float | None],
 ) -> Analysis:
     say = progress or (lambda _s: None)
     seconds: dict[str, float] = {}
@@ -259,6 +265,7 @@ def _analyze(
         inputs = hashing.result()
         if warming is not None:
             warming.result()
+    log = ingest.within(log, *span_s)
     seconds["read"] = time.perf_counter() - t
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)

@@ -71,7 +71,11 @@ class TopicInfo:
 
 @dataclass(frozen=True)
 class LogIndex:
-    """What ``inspect`` sees without decoding: format, topics, time span (log time, ns)."""
+    """What ``inspect`` sees without decoding: format, topics, time span (log time, ns).
+
+    range_s: (start, end) in s from the first message when the span was narrowed to a range
+    of the log (``analyze --start/--end``; t0_ns, t1_ns are then the range's); topic counts
+    stay the whole log's."""
 
     path: Path
     format: LogFormat
@@ -79,6 +83,7 @@ class LogIndex:
     t0_ns: int | None
     t1_ns: int | None
     findings: tuple[Finding, ...] = ()
+    range_s: tuple[float, float] | None = None
 
     @property
     def message_count(self) -> int:

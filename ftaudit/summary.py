@@ -48,11 +48,14 @@ def versions() -> dict[str, str]:
 def index_summary(index: LogIndex) -> dict[str, Any]:
     """The ``log`` object of summary.json (also what ``inspect --json`` prints)."""
     t0, t1 = index.t0_ns, index.t1_ns
-    return {
+    out: dict[str, Any] = {
         "t0_ns": t0,
         "duration_s": (t1 - t0) * 1e-9 if t0 is not None and t1 is not None else 0.0,
         "topics": {name: info.as_dict() for name, info in sorted(index.topics.items())},
     }
+    if index.range_s is not None:  # analyze --start/--end: t0_ns and duration_s are the range's
+        out["range_s"] = list(index.range_s)
+    return out
 
 
 def _fit_dict(mf: ModelFit | None) -> dict[str, Any] | None:

@@ -606,3 +606,36 @@ def test_compiling_kernels_is_said_once_not_under_quiet(demo, tmp_path, monkeypa
     monkeypatch.setattr(kernels, "cache_is_cold", lambda: False)
     r = runner.invoke(app, ["analyze", str(demo), "-o", str(tmp_path / "c"), "--no-report"])
     assert cli.COMPILING not in r.output
+
+
+def test_analyze_a_time_range(demo, tmp_path):
+    """--start/--end (s from the log's first message): the grid, the residuals and the events
+    cover only that range, and summary.json says which; a range that is empty or outside the
+    log is one line, exit 2."""
+    full, part = tmp_path / "full", tmp_path / "part"
+    assert runner.invoke(app, ["analyze", str(demo), "-o", str(full), "-q"]).exit_code == 0
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(part), "--start", "1",
+                            "--end", "3.5", "--no-report"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "(1 .. 3.5 s of it" in r.stdout
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (full, part))
+    assert b["log"]["range_s"] == [1.0, 3.5] and "range_s" not in a["log"]
+    assert b["log"]["duration_s"] == pytest.approx(2.5, abs=1e-6)
+    assert b["log"]["t0_ns"] == a["log"]["t0_ns"] + 10**9
+    assert abs(b["alignment"]["grid"]["samples"] - 2500) <= 2
+    frame = pd.read_parquet(part / "residuals.parquet")
+    t0 = a["log"]["t0_ns"]
+    assert frame["t_ns"].min() >= t0 + 10**9 - 2 * 10**6
+    assert frame["t_ns"].max() <= t0 + 35 * 10**8 + 2 * 10**6
+    for e in b["events"]:
+        assert -0.01 <= e["t_start_s"] <= e["t_end_s"] <= 2.51
+    starts = [e["t_start_s"] - 1.0 for e in a["events"] if 1.05 < e["t_start_s"] < 3.4]
+    assert len(b["events"]) >= len(starts) > 0  # the full run's events inside the range
+    for bad, words in ((["--start", "3", "--end", "2"], "not after --start"),
+                       (["--start", "-1"], "outside"), (["--start", "9"], "outside"),
+                       (["--end", "99"], "past the log's end")):  # fmt: skip
+        r = runner.invoke(app, ["analyze", str(demo), "-o", str(tmp_path / "x"), *bad])
+        assert r.exit_code == 2, (bad, r.output)
+        line = _error_line(r)
+        assert words in line and "first message" in line and str(demo) in line
+    assert not (tmp_path / "x").exists()

@@ -16,11 +16,12 @@ from pathlib import Path
 from ftaudit.errors import InputError
 from ftaudit.ingest.columns import Collectors
 from ftaudit.ingest.formats import Span, detect_format, is_mcap, make_index, parts
+from ftaudit.ingest.timerange import within
 from ftaudit.ingest.write import write_log
 from ftaudit.records import Finding, Log, LogFormat, LogIndex
 from ftaudit.safe_read import clip
 
-__all__ = ["detect_format", "inspect_log", "load_log", "write_log"]
+__all__ = ["detect_format", "inspect_log", "load_log", "within", "write_log"]
 
 
 def _is_mcap_file(path: Path) -> bool:
