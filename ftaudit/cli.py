@@ -306,7 +306,7 @@ def batch(
     Exit 1 when a log failed (the others are analysed; its error is in logs/<sha256>/error.json).
 
     \b
-    Example: ftaudit batch logs/ -o fleet/ --workers 4
+    Example: ftaudit batch datasets/ -o fleet/ --workers 2
     """
     from ftaudit import batch as fleet_batch
 
@@ -444,9 +444,10 @@ def identify(
     --payload: payload.toml ([robot.payload]) and identify.json. 'analyze --model DIR' uses either.
 
     \b
-    Example: ftaudit identify run1.mcap run2.mcap -o model/
-    Example: ftaudit identify run1.mcap --payload -o model/
-    Example: ftaudit identify run1.mcap --segment 2:14 --segment 20:58 -o model/
+    Example: ftaudit simulate arm.mcap --duration 20 --perturb-mass 0.2 --seed 3
+    Example: ftaudit identify arm.mcap -o model/
+    Example: ftaudit identify arm.mcap --payload -o payload/
+    Example: ftaudit identify arm.mcap --segment 2:14 --segment 15:19 -o model-segments/
     """
     from ftaudit import export, identification, pipeline
     from ftaudit import identify as ident
@@ -657,7 +658,8 @@ def noise(
     (Allan deviation fits on static segments), quantisation, saturation, model error in motion.
 
     \b
-    Example: ftaudit noise recording.mcap --static --robot lwa4d
+    Example: ftaudit noise datasets/demo.mcap
+    Example: ftaudit simulate rest.mcap --static --duration 60 && ftaudit noise rest.mcap --static
     """
     from ftaudit import pipeline
     from ftaudit import summary as summaries
