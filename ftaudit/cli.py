@@ -586,12 +586,9 @@ MAX_EVENT_LINES = 20  # events listed on the terminal; the rest are in summary.j
 def _event_lines(events: list[dict[str, Any]]) -> list[str]:
     """One line per event, in time order; past MAX_EVENT_LINES only the largest by peak force
     are listed, and a last line says how many more there are and where they are."""
-    shown = events
-    if len(events) > MAX_EVENT_LINES:
-        by_peak = sorted(range(len(events)), key=lambda k: -(events[k]["peak_force_N"] or 0.0))[
-            :MAX_EVENT_LINES
-        ]
-        shown = [events[k] for k in sorted(by_peak)]
+    peaks = [e["peak_force_N"] or 0.0 for e in events]
+    largest = set(sorted(range(len(events)), key=peaks.__getitem__, reverse=True)[:MAX_EVENT_LINES])
+    shown = [e for k, e in enumerate(events) if k in largest]
     lines = []
     for e in shown:
         force = "-" if e["peak_force_N"] is None else f"{e['peak_force_N']:.2f} N"
@@ -824,11 +821,12 @@ def simulate(
         r = model.load_robot(model.RobotSpec(name=robot))
         chosen = sim.default_contacts(cfg, r.ee_frame, model.middle_link_frame(r))
     cfg = dataclasses.replace(cfg, contacts=chosen)
-    _clear_simulation_path(out, force)
+    in_the_way = _simulation_paths_in_the_way(out, force)  # before the work
     with _progress(quiet or as_json, 2) as say:
         say("simulating motion, contacts and sensors")
         result = sim.simulate(cfg)
         say(f"writing {out.name}")
+        _clear(in_the_way, out)
         truth = sim.write_simulation(result, out, LogFormat(fmt_value), cfg)
     n = len(result.joints) + (len(result.base) if result.base is not None else 0)
     if as_json:
@@ -860,9 +858,9 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _clear_simulation_path(out: Path, force: bool) -> None:
-    """Make way for simulate's log and its truth files: refuse (exit 6) when one exists, unless
-    ``force``, then remove them (a folder only when it is a rosbag2 log); make the log's folder."""
+def _simulation_paths_in_the_way(out: Path, force: bool) -> list[Path]:
+    """simulate's log and truth files that exist already: refused (exit 6) unless ``force``,
+    and a folder that is not a rosbag2 log even then."""
     from ftaudit import simulate as sim
     from ftaudit.errors import ReportError
 
@@ -875,19 +873,27 @@ def _clear_simulation_path(out: Path, force: bool) -> None:
             "truth files), or give another path"
         )
     for p in there:
-        if p.is_dir() and not p.is_symlink():
-            if not (p / "metadata.yaml").is_file():
-                raise ReportError(
-                    f"simulate: {p} is a folder that is not a rosbag2 log; not removing it, "
-                    "even with --force; give another path"
-                )
-            shutil.rmtree(p)
-        else:
-            p.unlink()
+        if p.is_dir() and not p.is_symlink() and not (p / "metadata.yaml").is_file():
+            raise ReportError(
+                f"simulate: {p} is a folder that is not a rosbag2 log; not removing it, even "
+                "with --force; give another path"
+            )
+    return there
+
+
+def _clear(paths: list[Path], out: Path) -> None:
+    """Remove ``paths`` (checked by _simulation_paths_in_the_way) and make the log's folder."""
+    from ftaudit.errors import ReportError
+
     try:
+        for p in paths:
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise ReportError(f"simulate: cannot make the folder {out.parent}: {err}") from None
+        raise ReportError(f"simulate: cannot make way for {out}: {err}") from None
 
 
 _SUFFIX_FORMATS = {
