@@ -444,7 +444,7 @@ def identify(
     --payload: payload.toml ([robot.payload]) and identify.json. 'analyze --model DIR' uses either.
 
     \b
-    Example: ftaudit simulate arm.mcap --duration 20 --perturb-mass 0.2 --seed 3
+    Example: ftaudit simulate arm.mcap --duration 20 --perturb-mass 0.2 --payload 1.5 --seed 3
     Example: ftaudit identify arm.mcap -o model/
     Example: ftaudit identify arm.mcap --payload -o payload/
     Example: ftaudit identify arm.mcap --segment 2:14 --segment 15:19 -o model-segments/
