@@ -821,12 +821,11 @@ def simulate(
         r = model.load_robot(model.RobotSpec(name=robot))
         chosen = sim.default_contacts(cfg, r.ee_frame, model.middle_link_frame(r))
     cfg = dataclasses.replace(cfg, contacts=chosen)
-    in_the_way = _simulation_paths_in_the_way(out, force)  # before the work
     with _progress(quiet or as_json, 2) as say:
         say("simulating motion, contacts and sensors")
-        result = sim.simulate(cfg)
+        result = sim.simulate(cfg)  # checks the options first (a bad one outranks a file there)
         say(f"writing {out.name}")
-        _clear(in_the_way, out)
+        _clear(_simulation_paths_in_the_way(out, force), out)
         truth = sim.write_simulation(result, out, LogFormat(fmt_value), cfg)
     n = len(result.joints) + (len(result.base) if result.base is not None else 0)
     if as_json:
