@@ -32,7 +32,7 @@ from ftaudit import (
     velocity_lag,
     verdicts,
 )
-from ftaudit.config import CellConfig, RobotConfig
+from ftaudit.config import CellConfig, RobotConfig, check_joint_map
 from ftaudit.detect import EventAnalysis
 from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.errors import InputError, ModelError
@@ -217,8 +217,12 @@ def analyze(
     reference: bool = False,
     keep_motion: bool = False,
     on_residuals: ResidualsHook | None = None,
+    span_s: tuple[float | None, float | None] = (None, None),
 ) -> Analysis:
     """Run the spine on one log: read, align, model, expected wrenches, residuals, fit.
+
+    ``span_s``: analyse only the samples from ``start`` to ``end`` s after the log's first
+    message (log time; None: the log's start or end), ``ingest.within``.
 
     ``reference=True`` takes every stage's plain reference path (np.interp, the per-sample
     RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs and
@@ -236,6 +240,7 @@ def analyze(
             reference=reference,
             keep_motion=keep_motion,
             on_residuals=on_residuals,
+            span_s=span_s,
         )
 
 
@@ -247,6 +252,7 @@ def _analyze(
     reference: bool,
     keep_motion: bool,
     on_residuals: ResidualsHook | None,
+    span_s: tuple[float | None, float | None],
 ) -> Analysis:
     say = progress or (lambda _s: None)
     seconds: dict[str, float] = {}
@@ -264,9 +270,11 @@ def _analyze(
         inputs = hashing.result()
         if warming is not None:
             warming.result()
+    log = ingest.within(log, *span_s)
     seconds["read"] = time.perf_counter() - t
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)
+    check_joint_map(cfg, js.names, f"{js.topic} in {path}")
     joint_topic = js.topic
     base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
 
