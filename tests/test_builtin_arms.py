@@ -260,7 +260,12 @@ def test_robots_command_lists_them() -> None:
     assert r.exit_code == 0
     assert set(ARMS) <= set(r.stdout.split())
     r = runner.invoke(app, ["robots", "--json"])
-    assert r.exit_code == 0 and set(ARMS) <= set(json.loads(r.stdout))
+    assert r.exit_code == 0
+    listed = {row["name"]: row for row in json.loads(r.stdout)}
+    for name, (joints, ee, approximate) in ARMS.items():
+        assert listed[name]["dof"] == 7 and tuple(listed[name]["joints"]) == joints
+        assert listed[name]["ee_frame"] == ee
+        assert listed[name]["approximate_inertia"] is approximate
 
 
 @pytest.mark.parametrize("name", list(ARMS))
