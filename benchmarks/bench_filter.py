@@ -30,12 +30,13 @@ _COLD_SNIPPET = """
 import time
 t0 = time.perf_counter()
 import numpy as np
-from ftaudit.kalman import FilterParams, run_filter, _filter_kernel
+from ftaudit.kalman import FilterParams, run_filter
+from ftaudit.kernels import filter_steps
 t1 = time.perf_counter()
 p = FilterParams(*(np.ones(2) for _ in range(8)))
 run_filter(np.zeros((10, 2)), np.zeros(10, bool), np.ones(10, bool), 1e-3, p)
 t2 = time.perf_counter()
-hits = sum(_filter_kernel.stats.cache_hits.values())
+hits = sum(filter_steps.stats.cache_hits.values())
 print(f"{t1 - t0:.3f} {t2 - t1:.3f} {hits}")
 """
 
@@ -125,12 +126,12 @@ def main() -> None:
             f"first call (10 x 2) {t_first:.3f} s, cache hits {hits}"
         )
 
-    from ftaudit.kalman import _filter_kernel
+    from ftaudit.kernels import filter_steps
 
     t0 = time.perf_counter()
     fast = run_filter(z, event, valid, dt, p)
     cold = time.perf_counter() - t0
-    hits = sum(_filter_kernel.stats.cache_hits.values())
+    hits = sum(filter_steps.stats.cache_hits.values())
     warm = np.inf
     for _ in range(3):
         t0 = time.perf_counter()

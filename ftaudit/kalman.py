@@ -69,8 +69,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ftaudit import kernels
 from ftaudit.errors import AnalysisError
-from ftaudit.kernels import njit
 
 __all__ = [
     "FilterParams",
@@ -210,162 +210,6 @@ def _initial_state(p: dict[str, np.ndarray]) -> np.ndarray:
     return state
 
 
-@njit
-def _filter_kernel(
-    z: np.ndarray,
-    event: np.ndarray,
-    valid: np.ndarray,
-    dt: float,
-    R_: np.ndarray,
-    q_b: np.ndarray,
-    q_d: np.ndarray,
-    q_e: np.ndarray,
-    p0_e: np.ndarray,
-    state: np.ndarray,
-    k0: int,
-    k1: int,
-    out: np.ndarray,
-    slots: np.ndarray,
-    cum: np.ndarray,
-    checkpoints: np.ndarray,
-    every: int,
-    bn: int,
-    blocks: np.ndarray,
-    full: np.ndarray,
-) -> None:
-    """Closed-form 3x3 filter of the module docstring over samples ``k0 <= k < k1``.
-
-    ``state`` (7, m): ``x_e, x_b, x_d, P_ee, P_bb, P_bd, P_dd`` before sample k0 (the initial
-    state when k0 = 0), updated in place to the state after sample k1 - 1. Output ``i`` of
-    FilterRun's order goes to ``out[slots[i], k - k0]`` when ``slots[i] >= 0``. When ``cum``
-    has rows, ``cum[k + 1] = cum[k] + w_k`` with ``w = nu_q / sqrt(S_q)`` (0 where the sample is
-    not valid or w is not finite). When ``checkpoints`` has rows, the state before every sample
-    k that is a multiple of ``every`` goes to ``checkpoints[k // every]``. When ``blocks`` has
-    rows (k0 = 0), the update's normalised innovations ``u = nu / sqrt(S)`` are summed over
-    blocks of ``bn`` samples: ``blocks[0, b]`` over the samples that are valid, outside events
-    and have u finite in every channel (0 for the others), ``full[0, b]`` whether all of the
-    block's samples are; ``blocks[1]``, ``full[1]`` the same with events counted in.
-    Samples outer, channels inner, so each output row is written once and contiguously.
-    """
-    m = z.shape[1]
-    nan = np.nan
-    qbb = q_b * dt + q_d * dt * dt * dt / 3.0
-    qbd = q_d * dt * dt / 2.0
-    qdd = q_d * dt
-    qee = q_e * dt
-    xe = state[0]
-    xb = state[1]
-    xd = state[2]
-    pee = state[3]
-    pbb = state[4]
-    pbd = state[5]
-    pdd = state[6]
-    s_e, s_b, s_d = slots[0], slots[1], slots[2]
-    s_ve, s_vb, s_vd, s_cbd = slots[3], slots[4], slots[5], slots[6]
-    s_nq, s_sq, s_nu, s_s = slots[7], slots[8], slots[9], slots[10]
-    with_cum = cum.shape[0] > 0
-    with_checkpoints = checkpoints.shape[0] > 0
-    nb = blocks.shape[1]
-    u = np.empty(m)
-    for k in range(k0, k1):
-        if with_checkpoints and k % every == 0:
-            checkpoints[k // every] = state
-        r = k - k0
-        ev = event[k]
-        start = ev and (k == 0 or not event[k - 1])
-        ok = valid[k]
-        for c in range(m):
-            R = R_[c]
-            if k > 0:
-                xb[c] = xb[c] + dt * xd[c]
-                pbb[c] = pbb[c] + dt * pbd[c] + dt * (pbd[c] + dt * pdd[c]) + qbb[c]
-                pbd[c] = pbd[c] + dt * pdd[c] + qbd[c]
-                pdd[c] = pdd[c] + qdd[c]
-                if ev:
-                    pee[c] = pee[c] + qee[c]
-            if not ev:
-                xe[c] = 0.0
-                pee[c] = 0.0
-            elif start:
-                xe[c] = 0.0
-                pee[c] = p0_e[c]
-            zk = z[k, c]
-            nu_q = zk - xb[c]
-            S_q = pbb[c] + R
-            if s_nq >= 0:
-                out[s_nq, r, c] = nu_q
-            if s_sq >= 0:
-                out[s_sq, r, c] = S_q
-            if with_cum:
-                w = nu_q / np.sqrt(S_q)
-                cum[k + 1, c] = cum[k, c] + (w if ok and np.isfinite(w) else 0.0)
-            y = nan
-            S = nan
-            if not ok or not np.isfinite(zk):
-                pass
-            elif not ev:
-                Pbb = pbb[c]
-                Pbd = pbd[c]
-                y = zk - xb[c]
-                S = Pbb + R
-                kb = Pbb / S
-                kd = Pbd / S
-                xb[c] = xb[c] + kb * y
-                xd[c] = xd[c] + kd * y
-                a = 1.0 - kb
-                pbb[c] = a * a * Pbb + kb * kb * R
-                pbd[c] = a * (Pbd - kd * Pbb) + kb * kd * R
-                pdd[c] = pdd[c] - 2.0 * kd * Pbd + kd * kd * S
-            else:
-                Rp = R + pbb[c]
-                Pee = pee[c]
-                y = (zk - xb[c]) - xe[c]
-                S = Pee + Rp
-                K = Pee / S
-                xe[c] = xe[c] + K * y
-                a = 1.0 - K
-                pee[c] = a * a * Pee + K * K * Rp
-            if s_nu >= 0:
-                out[s_nu, r, c] = y
-            if s_s >= 0:
-                out[s_s, r, c] = S
-            if s_e >= 0:
-                out[s_e, r, c] = xe[c]
-            if s_b >= 0:
-                out[s_b, r, c] = xb[c]
-            if s_d >= 0:
-                out[s_d, r, c] = xd[c]
-            if s_ve >= 0:
-                out[s_ve, r, c] = pee[c]
-            if s_vb >= 0:
-                out[s_vb, r, c] = pbb[c]
-            if s_vd >= 0:
-                out[s_vd, r, c] = pdd[c]
-            if s_cbd >= 0:
-                out[s_cbd, r, c] = pbd[c]
-            if nb:
-                u[c] = y / np.sqrt(S)
-        b = k // bn if nb else nb
-        if b < nb:
-            finite = True
-            for c in range(m):
-                finite = finite and np.isfinite(u[c])
-            good_all = ok and finite
-            good_quiet = good_all and not ev
-            if k % bn == 0:
-                full[0, b] = True
-                full[1, b] = True
-                for c in range(m):
-                    blocks[0, b, c] = u[c] if good_quiet else 0.0
-                    blocks[1, b, c] = u[c] if good_all else 0.0
-            else:
-                for c in range(m):
-                    blocks[0, b, c] += u[c] if good_quiet else 0.0
-                    blocks[1, b, c] += u[c] if good_all else 0.0
-            full[0, b] = full[0, b] and good_quiet
-            full[1, b] = full[1, b] and good_all
-
-
 def _slots(names: Sequence[str]) -> np.ndarray:
     unknown = sorted(set(names) - set(_OUTPUTS))
     if unknown:
@@ -400,7 +244,7 @@ def _run(
         blocks if blocks is not None else (1, np.empty((2, 0, m)), np.empty((2, 0), bool))
     )
     if k1 > k0 and m:
-        _filter_kernel(
+        kernels.filter_steps(
             zf, ev, va, dt, p["R"], p["q_b"], p["q_d"], p["q_e"], p["p0_e"], state, k0, k1,
             out, _slots(names),
             _NO_ROWS.reshape(0, m) if cum is None else cum,

@@ -244,6 +244,21 @@ def analyze(
         )
 
 
+class _Timer:
+    """Seconds per stage: ``with timer("align"):`` adds the block's wall time to ``seconds``."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextlib.contextmanager
+    def __call__(self, stage: str) -> Iterator[None]:
+        t = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t
+
+
 def _analyze(
     path: Path,
     cfg: CellConfig,
@@ -255,12 +270,82 @@ def _analyze(
     span_s: tuple[float | None, float | None],
 ) -> Analysis:
     say = progress or (lambda _s: None)
-    seconds: dict[str, float] = {}
-    t = time.perf_counter()
-    say(f"reading {path}")
+    timer = _Timer()
+    with timer("read"):
+        say(f"reading {path}")
+        log, inputs = _read(path, reference, span_s)
+    findings: list[Finding] = list(log.index.findings) + list(log.findings)
+    js, ws = _select_streams(log, cfg)
+    check_joint_map(cfg, js.names, f"{js.topic} in {path}")
+    joint_topic = js.topic
+    base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
+    with timer("model"):
+        robot, idx, f = _robot(cfg, log, js)
+        findings += f
+    with timer("align"):
+        say("aligning streams")
+        # the joint stream is handed over (an hour of it is 0.7 GB that nothing reads again
+        # once it is on the grid): align frees each column as it is interpolated
+        log = replace(log, joints={})
+        taken = [js]
+        del js
+        grid, f = _joint_grid(taken, idx, cfg, reference)
+        findings += f
+    with timer("dynamics"):
+        say(f"expected wrenches for {grid.t_ns.size} samples")
+        grid, expected, motion, f = _dynamics(robot, grid, cfg, reference, keep_motion)
+        findings += f
+    with timer("residuals"):
+        base_grid, ft_static, f = _base_stream(ws, robot, grid, expected, motion, cfg, reference)
+        findings += f
+        # the wrench stream is no longer needed (but its samples at rest, for the noise study),
+        # nor the accelerations the clock offset's lag term held
+        del ws
+        motion = replace(motion, lag_term=None)
+        log = replace(log, wrenches={})
+        res, f = _residuals(grid, expected, robot, base_grid, joint_topic)
+        findings += f
+        del expected  # its memory holds the residuals
+        layouts = res.layouts()
+    if on_residuals is not None:
+        on_residuals(grid, robot, res)
+    with timer("filter"):
+        say("filtering residuals and detecting events")
+        ev, health, slopes, f = _detection(res, robot, grid, motion.v, cfg, reference)
+        findings += f
+        motion = replace(motion, v=None)
+    with timer("model_fit"):
+        fits = model_fits(layouts, ev, reference)
+        for name, mf in fits.items():
+            findings += fit_findings(mf, name)
+    with timer("detectability"):
+        say("observability and detectability")
+        obs, blind, det = _detectability(robot, grid, ev, cfg)
+        findings += observability_findings(blind, det)
+    with timer("noise"):
+        say("noise study")
+        study = _noise_study(layouts, robot, grid, base_grid, ft_static, motion.speed, ev, cfg)
+        findings += noise_findings(study, cfg)
+    with timer("sweep"):
+        say("detectability versus noise")
+        sweep = _noise_sweep(robot, grid, det, ev, study, cfg)
+    reasons = _reasons(layouts, health, ev, motion.speed, fits, slopes, grid, cfg)
+    findings += [r.finding for r in reasons if r.finding not in findings]
+    return Analysis(config=cfg, inputs=inputs, log=log, robot=robot, joint_topic=joint_topic,
+                    base_topic=base_topic, base_frame=base_frame, grid=grid, base_grid=base_grid,
+                    residuals=res, fits=fits, events=ev, observability=obs, blind=blind,
+                    detectability=det, noise=study, sweep=sweep, health=health,
+                    verdicts=verdicts.layout_verdicts(layouts, reasons),
+                    findings=tuple(findings), stage_seconds=timer.seconds)  # fmt: skip
+
+
+def _read(
+    path: Path, reference: bool, span_s: tuple[float | None, float | None]
+) -> tuple[Log, tuple[InputFile, ...]]:
+    """The log (within ``span_s``) and its inputs' hashes. hashlib releases the GIL: the
+    inputs' SHA-256 runs beside the read instead of after it, and so does numba's start-up,
+    which the align stage would otherwise wait for."""
     fmt = ingest.detect_format(path)
-    # hashlib releases the GIL: the inputs' SHA-256 runs beside the read instead of after it,
-    # and so does numba's start-up, which the align stage would otherwise wait for
     with ThreadPoolExecutor(1) as pool:
         warming = pool.submit(kernels.warm_up) if not reference else None
         hashing = pool.submit(_hash_inputs, path, fmt.value)
@@ -270,17 +355,15 @@ def _analyze(
         inputs = hashing.result()
         if warming is not None:
             warming.result()
-    log = ingest.within(log, *span_s)
-    seconds["read"] = time.perf_counter() - t
-    findings: list[Finding] = list(log.index.findings) + list(log.findings)
-    js, ws = _select_streams(log, cfg)
-    check_joint_map(cfg, js.names, f"{js.topic} in {path}")
-    joint_topic = js.topic
-    base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
+    return ingest.within(log, *span_s), inputs
 
-    t = time.perf_counter()
-    spec, found = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
-    findings += found
+
+def _robot(
+    cfg: CellConfig, log: Log, js: JointStream
+) -> tuple[model.RobotModel, np.ndarray, list[Finding]]:
+    """The robot model, with the model joints that the log does not publish beyond the ones it
+    does locked (``model.unpublished_joints``), and each model joint's column in the log."""
+    spec, findings = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
     robot = model.load_robot(spec)
     unpublished = model.unpublished_joints(robot, js.names, cfg.robot.joint_map)
     if unpublished:
@@ -308,87 +391,119 @@ def _analyze(
                 "(URDF or DH file) for real cells",
             )
         )
-    seconds["model"] = time.perf_counter() - t
+    return robot, idx, findings
 
-    t = time.perf_counter()
-    say("aligning streams")
-    # the joint stream is handed over (an hour of it is 0.7 GB that nothing reads again once
-    # it is on the grid): align frees each column as it is interpolated
-    log = replace(log, joints={})
-    taken = [js]
-    del js
-    grid, f = align.align_joints(taken, idx, cfg.alignment, reference)
-    findings += f
+
+def _joint_grid(
+    taken: list[JointStream], idx: np.ndarray, cfg: CellConfig, reference: bool
+) -> tuple[align.JointGrid, list[Finding]]:
+    """The joint grid of the stream in ``taken`` (freed as it is interpolated), with the
+    efforts' sign and scale corrected."""
+    grid, findings = align.align_joints(taken, idx, cfg.alignment, reference)
     if grid.tau is not None:
         s = cfg.joints
         tau = align.corrected(grid.tau, s.sign, s.scale, "[sensors.joints]", grid.tau.shape[1])
         grid = replace(grid, tau=tau)
-    seconds["align"] = time.perf_counter() - t
+    return grid, findings
 
-    t = time.perf_counter()
-    say(f"expected wrenches for {grid.t_ns.size} samples")
+
+@dataclass(frozen=True)
+class _Motion:
+    """What the later stages need of the velocities once the expected wrenches are made: the
+    joint speed (the noise study), the logged velocities (the events' momentum residual; None
+    when they were estimated from the positions) and the F/T clock offset's lag term (which
+    holds the accelerations)."""
+
+    speed: np.ndarray
+    v: np.ndarray | None
+    lag_term: tuple[Callable[[np.ndarray], np.ndarray], float] | None
+
+
+def _dynamics(
+    robot: model.RobotModel, grid: align.JointGrid, cfg: CellConfig, reference: bool,
+    keep_motion: bool,
+) -> tuple[align.JointGrid, dynamics.Expected, _Motion, list[Finding]]:  # fmt: skip
+    """The expected torques and base wrench (with the velocities' lag compensated), and the
+    grid without its velocities and accelerations (an hour of them is 0.4 GB) unless
+    ``keep_motion``."""
+    findings: list[Finding] = []
     wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
     assert grid.v is not None and grid.a is not None
     expected = wrenches(robot, grid.q, grid.v, grid.a)
     if grid.tau is not None:
         grid, expected = _velocity_lag(robot, grid, expected, cfg, findings, reference)
     assert grid.v is not None
-    speed = noise.joint_speed(grid.v)  # all the noise study needs of the velocities
-    # the events' momentum residual needs the logged velocities (not the accelerations)
-    v_grid = None if grid.v_estimated else grid.v
-    # the F/T clock offset's error from an applied lag needs the accelerations (closed over)
-    lag_term = velocity_lag.offset_term(robot, grid, reference) if grid.tau is not None else None
+    motion = _Motion(
+        speed=noise.joint_speed(grid.v),
+        # the events' momentum residual needs the logged velocities (not the accelerations)
+        v=None if grid.v_estimated else grid.v,
+        # the F/T clock offset's error from an applied lag needs the accelerations
+        lag_term=velocity_lag.offset_term(robot, grid, reference) if grid.tau is not None else None,
+    )
     if not keep_motion:
         grid = replace(grid, v=None, a=None)
-    seconds["dynamics"] = time.perf_counter() - t
+    return grid, expected, motion, findings
 
-    t = time.perf_counter()
-    base_grid = None
-    ft_static: tuple[np.ndarray, np.ndarray] | None = None
-    if ws is not None:
-        ws = replace(
+
+def _base_stream(
+    ws: WrenchStream | None,
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    expected: dynamics.Expected,
+    motion: _Motion,
+    cfg: CellConfig,
+    reference: bool,
+) -> tuple[align.WrenchGrid | None, tuple[np.ndarray, np.ndarray] | None, list[Finding]]:
+    """The base F/T stream on the joint grid (its clock offset estimated where observable, or
+    fixed by the cell file) and its samples at rest for the noise study; None without one."""
+    findings: list[Finding] = []
+    if ws is None:
+        return None, None, findings
+    ws = replace(
+        ws, wrench=align.corrected(ws.wrench, cfg.base.sign, cfg.base.scale, "[sensors.base]", 6)
+    )
+    if cfg.alignment.clock_offset_s is None:
+        fit = align.estimate_clock_offset(
+            grid,
+            expected.base,
             ws,
-            wrench=align.corrected(ws.wrench, cfg.base.sign, cfg.base.scale, "[sensors.base]", 6),
+            cfg.alignment,
+            ee_position=lambda idx: dynamics.frame_positions(robot, grid.q[idx], robot.ee_frame),
+            sensor_pose=robot.sensor_pose,
+            reference=reference,
+            lag_term=motion.lag_term,
         )
-        if cfg.alignment.clock_offset_s is None:
-            fit = align.estimate_clock_offset(
-                grid,
-                expected.base,
-                ws,
-                cfg.alignment,
-                ee_position=lambda idx: dynamics.frame_positions(
-                    robot, grid.q[idx], robot.ee_frame
-                ),
-                sensor_pose=robot.sensor_pose,
-                reference=reference,
-                lag_term=lag_term,
+        offset, unobservable = _offset_of(fit, grid.period_ns * 1e-9)
+        if unobservable is not None:
+            findings.append(unobservable)
+    else:
+        offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
+    base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment, reference)
+    findings += f
+    if abs(offset.applied_s) > 0.5 / grid.timing.rate_hz:
+        findings.append(
+            Finding(
+                "align.clock_offset",
+                Severity.INFO,
+                f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms"
+                f"{_pm_ms(offset.stderr_s)} against the joint clock ({offset.method}); "
+                "compensated",
             )
-            offset, unobservable = _offset_of(fit, grid.period_ns * 1e-9)
-            if unobservable is not None:
-                findings.append(unobservable)
-        else:
-            offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
-        base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment, reference)
-        findings += f
-        if abs(offset.applied_s) > 0.5 / grid.timing.rate_hz:
-            findings.append(
-                Finding(
-                    "align.clock_offset",
-                    Severity.INFO,
-                    f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms"
-                    f"{_pm_ms(offset.stderr_s)} against the joint clock ({offset.method}); "
-                    "compensated",
-                )
-            )
-        ft_static = _static_ft_samples(ws, grid, speed, offset, cfg)
-    del lag_term  # and the accelerations it held
-    del ws  # and so is the wrench stream (but its samples at rest, for the noise study)
-    log = replace(log, wrenches={})
-    # the residuals in the expected wrenches' memory (the layouts keep meas and res; the
-    # prediction is their difference)
+        )
+    return base_grid, _static_ft_samples(ws, grid, motion.speed, offset, cfg), findings
+
+
+def _residuals(
+    grid: align.JointGrid,
+    expected: dynamics.Expected,
+    robot: model.RobotModel,
+    base_grid: align.WrenchGrid | None,
+    joint_topic: str,
+) -> tuple[Residuals, list[Finding]]:
+    """The residuals, made in the expected wrenches' memory (the layouts keep meas and res; the
+    prediction is their difference)."""
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid, overwrite=True)
-    del expected
-    layouts = res.layouts()
+    findings = []
     if res.joints is None:
         findings.append(
             Finding(
@@ -397,20 +512,29 @@ def _analyze(
                 f"{joint_topic} carries no efforts: no joint torque sensor layout",
             )
         )
-    seconds["residuals"] = time.perf_counter() - t
-    if on_residuals is not None:
-        on_residuals(grid, robot, res)
+    return res, findings
 
-    t = time.perf_counter()
-    say("filtering residuals and detecting events")
+
+def _detection(
+    res: Residuals,
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    v: np.ndarray | None,
+    cfg: CellConfig,
+    reference: bool,
+) -> tuple[
+    EventAnalysis, dict[str, sanity.LayoutHealth], dict[str, Any], list[Finding]
+]:  # fmt: skip
+    """Events (timed on the momentum residual of the logged velocities ``v``), each layout's
+    sensor health and its channels' plausibility slopes."""
     dt = grid.period_ns * 1e-9
-    integrated = momentum.window_residuals(robot, grid.q, v_grid, res, dt, reference)
-    ev, f = detect.analyse_events(
+    layouts = res.layouts()
+    integrated = momentum.window_residuals(robot, grid.q, v, res, dt, reference)
+    ev, findings = detect.analyse_events(
         res, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated,
         lag=grid.accel_window,
     )  # fmt: skip
-    del integrated, v_grid
-    findings += f
+    del integrated
 
     def health_of(name: str, lay: residuals.Layout) -> sanity.LayoutHealth:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
@@ -421,16 +545,14 @@ def _analyze(
         name: plausibility.channel_slopes(name, lay, ~ev.mask, ev.filters[name].noise.sigma)
         for name, lay in layouts.items()
     }  # their problems reach the findings through the verdict reasons, as sanity's do
-    seconds["filter"] = time.perf_counter() - t
+    return ev, health, slopes, findings
 
-    t = time.perf_counter()
-    fits = model_fits(layouts, ev, reference)
-    for name, mf in fits.items():
-        findings += fit_findings(mf, name)
-    seconds["model_fit"] = time.perf_counter() - t
 
-    t = time.perf_counter()
-    say("observability and detectability")
+def _detectability(
+    robot: model.RobotModel, grid: align.JointGrid, ev: EventAnalysis, cfg: CellConfig
+) -> tuple[Observability, tuple[BlindInterval, ...], Detectability]:
+    """The joint side's observability, its blind intervals and every layout's minimum
+    detectable force along the motion."""
     obs = observability.observability(robot, grid.q)
     t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
     blind = tuple(observability.blind_intervals(obs, t_s, grid.q))
@@ -442,11 +564,20 @@ def _analyze(
         cfg.detection.window_s,
         cfg.detection.detection_probability,
     )
-    findings += observability_findings(blind, det)
-    seconds["detectability"] = time.perf_counter() - t
+    return obs, blind, det
 
-    t = time.perf_counter()
-    say("noise study")
+
+def _noise_study(
+    layouts: dict[str, residuals.Layout],
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    base_grid: align.WrenchGrid | None,
+    ft_static: tuple[np.ndarray, np.ndarray] | None,
+    speed: np.ndarray,
+    ev: EventAnalysis,
+    cfg: CellConfig,
+) -> dict[str, noise.LayoutNoise]:
+    """Each layout's noise study, from the sensors' own samples where they are at rest."""
 
     def study_of(name: str, lay: residuals.Layout) -> noise.LayoutNoise:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
@@ -463,12 +594,19 @@ def _analyze(
             own,
         )
 
-    study = detect.per_layout(study_of, layouts)  # the layouts on two threads
-    findings += noise_findings(study, cfg)
-    seconds["noise"] = time.perf_counter() - t
+    return detect.per_layout(study_of, layouts)  # the layouts on two threads
 
-    t = time.perf_counter()
-    say("detectability versus noise")
+
+def _noise_sweep(
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    det: Detectability,
+    ev: EventAnalysis,
+    study: dict[str, noise.LayoutNoise],
+    cfg: CellConfig,
+) -> dict[str, NoiseSweep]:
+    """Each layout's minimum detectable force as its noise is scaled, against the target (the
+    cell file's, else the lowest ISO/TS 15066 quasi-static limit)."""
     target = cfg.detection.target_mdf_N
     source = "cell file"
     if target is None:
@@ -488,10 +626,22 @@ def _analyze(
             source,
         )
 
-    sweep = detect.per_layout(sweep_of, {name: f.layout for name, f in ev.filters.items()})
-    seconds["sweep"] = time.perf_counter() - t
-    # the rules that may withhold a layout's verdicts (ftaudit.verdicts), one line each
-    reasons = [
+    return detect.per_layout(sweep_of, {name: f.layout for name, f in ev.filters.items()})
+
+
+def _reasons(
+    layouts: dict[str, residuals.Layout],
+    health: dict[str, sanity.LayoutHealth],
+    ev: EventAnalysis,
+    speed: np.ndarray,
+    fits: dict[str, ModelFit],
+    slopes: dict[str, Any],
+    grid: align.JointGrid,
+    cfg: CellConfig,
+) -> list[verdicts.Reason]:
+    """The rules that may withhold a layout's verdicts (``ftaudit.verdicts``), one line each."""
+    dt = grid.period_ns * 1e-9
+    return [
         *verdicts.sensor_reasons(health),
         *verdicts.filter_reasons(ev.consistency),
         *verdicts.motion_reasons(layouts, speed, dt, cfg.noise.static_velocity),
@@ -501,30 +651,6 @@ def _analyze(
         *verdicts.plausibility_reasons(slopes),
         *verdicts.model_fit_reasons(fits),
     ]
-    findings += [r.finding for r in reasons if r.finding not in findings]
-    return Analysis(
-        config=cfg,
-        inputs=inputs,
-        log=log,
-        robot=robot,
-        joint_topic=joint_topic,
-        base_topic=base_topic,
-        base_frame=base_frame,
-        grid=grid,
-        base_grid=base_grid,
-        residuals=res,
-        fits=fits,
-        events=ev,
-        observability=obs,
-        blind=blind,
-        detectability=det,
-        noise=study,
-        sweep=sweep,
-        health=health,
-        verdicts=verdicts.layout_verdicts(layouts, reasons),
-        findings=tuple(findings),
-        stage_seconds=seconds,
-    )
 
 
 def _velocity_lag(

@@ -1,0 +1,105 @@
+"""Compiled array kernels (numba) for the stages' fast paths, one module per stage (``align``,
+``dynamics``, ``filter``, ``noise``, ``detect``, and ``stats`` that several share); numba is
+imported in this package only.
+
+Each kernel does one pass over samples with no temporaries of the log's length, and each has a
+plain reference in its stage (numpy or SciPy) that the tests compare it with. Where the reference
+is a numpy or SciPy routine whose arithmetic is known, the kernel repeats it operation for
+operation, in the same order, so that the results are identical, not merely close:
+
+- :func:`interp_span` is ``np.interp`` per column (numpy's slope form
+  ``slope * (x - x_j) + y_j``, the exact value at a knot, the edge values outside);
+- :func:`column_moments` gives the sums of ``np.mean`` / ``np.std`` over axis 0 of a C array,
+  which numpy accumulates row by row.
+
+Kernels are compiled on first use and cached on disk (``cache=True``); they release the GIL
+(``nogil=True``), so that the stages can run two of them at once on two threads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftaudit.kernels._jit import cache_is_cold, njit
+from ftaudit.kernels.align import (
+    correlate_columns,
+    correlation_symmetry,
+    interp_span,
+    interval_valid,
+    lag_sums,
+)
+from ftaudit.kernels.detect import (
+    NO_WHITENING,
+    block_second_differences,
+    masked_cumsum,
+    partition_costs,
+    rescale_cumulative,
+    whitened_window_alarms,
+)
+from ftaudit.kernels.dynamics import P_AXIS, PX, PY, PZ, R_AXIS, RX, RY, RZ, rnea_chain, to_sensor
+from ftaudit.kernels.filter import filter_steps
+from ftaudit.kernels.noise import (
+    ALLAN_CAP,
+    allan_count,
+    allan_group_increments,
+    allan_increments,
+    allan_step,
+    finite_rows,
+)
+from ftaudit.kernels.stats import (
+    bucket_minmax,
+    channel_runs,
+    column_moments,
+    columns,
+    difference_columns,
+    filter_bands,
+    median,
+)
+
+__all__ = [
+    "ALLAN_CAP",
+    "NO_WHITENING",
+    "PX",
+    "PY",
+    "PZ",
+    "P_AXIS",
+    "RX",
+    "RY",
+    "RZ",
+    "R_AXIS",
+    "allan_count",
+    "allan_group_increments",
+    "allan_increments",
+    "allan_step",
+    "block_second_differences",
+    "bucket_minmax",
+    "cache_is_cold",
+    "channel_runs",
+    "column_moments",
+    "columns",
+    "correlate_columns",
+    "correlation_symmetry",
+    "difference_columns",
+    "filter_bands",
+    "filter_steps",
+    "finite_rows",
+    "interp_span",
+    "interval_valid",
+    "lag_sums",
+    "masked_cumsum",
+    "median",
+    "njit",
+    "partition_costs",
+    "rescale_cumulative",
+    "rnea_chain",
+    "to_sensor",
+    "warm_up",
+    "whitened_window_alarms",
+]
+
+
+def warm_up() -> None:
+    """Initialise numba and load one kernel from its cache (numba's compiler set-up is the first
+    compiled call's cost); the pipeline calls this on the read stage's spare thread."""
+    stamps = np.zeros(2, dtype=np.int64)
+    interval_valid(stamps, stamps, 1.0)
