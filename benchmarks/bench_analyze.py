@@ -19,10 +19,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from ftaudit import export, pipeline
+from ftaudit import pipeline
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
 from ftaudit.config import CellConfig
+from ftaudit.outputs import write_residuals, write_summary
 from ftaudit.records import LogFormat
 
 CHROMIUM_ARGS = [
@@ -123,10 +124,8 @@ def main() -> None:
     out = folder / "out"
     t = time.perf_counter()
     summary = summaries.summary(a)
-    export.write_summary(out / "summary.json", summary)
-    export.write_residuals(
-        out / "residuals.parquet", a.residuals, a.events, summaries.sample_columns(a)
-    )
+    write_summary(out / "summary.json", summary)
+    write_residuals(out / "residuals.parquet", a.residuals, a.events, summaries.sample_columns(a))
     t_write = time.perf_counter() - t
     t = time.perf_counter()
     from ftaudit.report import figures, write_report

@@ -17,8 +17,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from ftaudit import batch, model
+from ftaudit import model
 from ftaudit import simulate as sim
+from ftaudit.fleet import batch
 from ftaudit.records import LogFormat
 
 

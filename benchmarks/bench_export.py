@@ -1,4 +1,4 @@
-"""Benchmark: results.mcap (``export.write_results_mcap``) for a generated 1 kHz 7-DOF log.
+"""Benchmark: results.mcap (``write_results_mcap``) for a generated 1 kHz 7-DOF log.
 
 Generates the log with ``ftaudit simulate`` (realistic sensors, the default contacts) unless it
 is in ``--keep`` already, analyses it, then times the export: encoding alone (bulk, and with
@@ -17,11 +17,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from ftaudit import export, pipeline
+from ftaudit import pipeline
 from ftaudit.cli import app
 from ftaudit.config import CellConfig
-from ftaudit.ingest.results import Results, results_series, write_results
 from ftaudit.ingest.typestores import ros2_store
+from ftaudit.outputs import results_record, write_results_mcap
+from ftaudit.outputs.results_encoding import Results, results_series, write_results
 
 
 def encode_seconds(record: Results, reference: bool) -> tuple[int, int, float]:
@@ -60,7 +61,7 @@ def main() -> None:
     peak_before = peak_mib()
 
     t = time.perf_counter()
-    record = export.results_record(a)
+    record = results_record(a)
     t_record = time.perf_counter() - t
     count, size, t_bulk = encode_seconds(record, reference=False)
     print(f"results record {t_record:.2f} s; {count:,} messages, {size / 1e6:.0f} MB of CDR")
@@ -71,7 +72,7 @@ def main() -> None:
 
     out = folder / "results.mcap"
     t = time.perf_counter()
-    export.write_results_mcap(a, out)
+    write_results_mcap(a, out)
     t_write = time.perf_counter() - t
     print(
         f"  write_results_mcap {t_write:7.2f} s  {count / t_write:12,.0f} messages/s "

@@ -133,8 +133,8 @@ class Pieces:
     def __init__(self, minutes: float, seed: int) -> None:
         from ftaudit import model
         from ftaudit import simulate as sim
-        from ftaudit.ingest.results import wrench_encoder
         from ftaudit.ingest.typestores import ros2_store
+        from ftaudit.outputs.results_encoding import wrench_encoder
 
         self.sim = sim
         self.robot = model.load_robot(model.RobotSpec(name="lwa4d"))
@@ -321,10 +321,11 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     from ftaudit.cli import keep_freed_memory
 
     keep_freed_memory()  # as the command line does
-    from ftaudit import export, pipeline
+    from ftaudit import pipeline
     from ftaudit import summary as summaries
     from ftaudit.config import CellConfig
     from ftaudit.early import EarlyFigures  # the report itself is imported during the analysis
+    from ftaudit.outputs import OutputSet, write_residuals, write_summary
 
     t_import = time.perf_counter() - t_start
 
@@ -343,15 +344,13 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     sampler.mark("figures")
     t = time.perf_counter()
     written: dict[str, float] = {}
-    with export.OutputSet(out, force=True) as outputs:
+    with OutputSet(out, force=True) as outputs:
 
         def table() -> None:  # in this process while the figures render in forked workers
             tw = time.perf_counter()
             outputs.stage(
                 "residuals.parquet",
-                lambda p: export.write_residuals(
-                    p, a.residuals, a.events, summaries.sample_columns(a)
-                ),
+                lambda p: write_residuals(p, a.residuals, a.events, summaries.sample_columns(a)),
             )
             written["residuals.parquet (beside the figures)"] = time.perf_counter() - tw
 
@@ -363,7 +362,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
         sampler.mark("outputs")
         t = time.perf_counter()
         for name, write in (
-            ("summary.json", lambda p: export.write_summary(p, summary)),
+            ("summary.json", lambda p: write_summary(p, summary)),
             ("report.html", lambda p: report.write_report(p, summary, figures)),
         ):
             tw = time.perf_counter()

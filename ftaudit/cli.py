@@ -220,21 +220,22 @@ def analyze(
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     Example: ftaudit analyze datasets/demo.mcap --start 4 --end 9 -o reports/demo-4-9
     """
-    from ftaudit import batch, export, pipeline
     from ftaudit import early as early_figures
+    from ftaudit import pipeline
     from ftaudit import summary as summaries
     from ftaudit.config import load_config, with_overrides
+    from ftaudit.outputs import OutputSet, analysis_outputs, refuse_inside_logs, write_analysis
 
     out_dir = out if out is not None else Path("reports") / _stem(log)
-    export.refuse_inside_logs(out_dir, [log])
+    refuse_inside_logs(out_dir, [log])
     cfg = with_overrides(
         load_config(config), robot=robot, joint_topic=joint_topic, base_topic=base_topic
     )
     if model_dir is not None:
         cfg = _with_identified(cfg, model_dir)
-    outputs = export.OutputSet(out_dir, force)
+    outputs = OutputSet(out_dir, force)
     report = not no_report
-    names = batch.analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
+    names = analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
     outputs.check(names)  # before the work
     _announce_compiling(quiet)
     # the report's first figures render while the analysis goes on (early.EarlyFigures)
@@ -251,7 +252,7 @@ def analyze(
         summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
         if model_dir is not None:
             summary["identified_model"] = _identified_summary(model_dir)
-        batch.write_analysis(
+        write_analysis(
             outputs,
             result,
             summary,
@@ -308,7 +309,7 @@ def batch(
     \b
     Example: ftaudit batch datasets/ -o fleet/ --workers 2
     """
-    from ftaudit import batch as fleet_batch
+    from ftaudit.fleet import batch as fleet_batch
 
     steps = len(fleet_batch.find_logs(paths, exclude=out)) + 1  # the logs, then the fleet
     _announce_compiling(quiet)
@@ -449,9 +450,10 @@ def identify(
     Example: ftaudit identify arm.mcap --payload -o payload/
     Example: ftaudit identify arm.mcap --segment 2:14 --segment 15:19 -o model-segments/
     """
-    from ftaudit import export, identification, pipeline
+    from ftaudit import identification, pipeline
     from ftaudit import identify as ident
     from ftaudit.config import load_config, with_overrides
+    from ftaudit.outputs import OutputSet, refuse_inside_logs
 
     if friction:
         raise ConfigError(
@@ -468,12 +470,12 @@ def identify(
         raise ConfigError(f"--segment: {e}") from None
     cfg = with_overrides(load_config(config), robot=robot)
     out_dir = out if out is not None else Path("reports") / f"{_stem(logs[0])}-identify"
-    export.refuse_inside_logs(out_dir, logs)
+    refuse_inside_logs(out_dir, logs)
     _announce_compiling(quiet)
     if not payload:
         _identify_model(logs, cfg, layout, segments, out_dir, force, quiet, as_json)
         return
-    outputs = export.OutputSet(out_dir, force)
+    outputs = OutputSet(out_dir, force)
     outputs.check(["payload.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
@@ -496,10 +498,11 @@ def _identify_model(
     force: bool, quiet: bool, as_json: bool,
 ) -> None:  # fmt: skip
     """identify without --payload: the whole arm (model.urdf, model.toml, identify.json)."""
-    from ftaudit import export, identification, model, pipeline
+    from ftaudit import identification, model, pipeline
     from ftaudit import identify as ident
+    from ftaudit.outputs import OutputSet
 
-    outputs = export.OutputSet(out_dir, force)
+    outputs = OutputSet(out_dir, force)
     outputs.check(["model.urdf", "model.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
@@ -549,12 +552,13 @@ def _identify_info(info: dict[str, Any], logs: list[Path]) -> dict[str, Any]:
 def _write_identified(outputs: Any, texts: dict[str, str], info: dict[str, Any], est: Any) -> None:
     """identify's outputs, all or nothing: ``texts`` (name -> content), identify.json and
     report.html."""
-    from ftaudit import export, report
+    from ftaudit import report
+    from ftaudit.outputs import write_summary, write_text
 
     with outputs:
         for name, text in texts.items():
-            outputs.stage(name, lambda p, text=text: export.write_text(p, text))
-        outputs.stage("identify.json", lambda p: export.write_summary(p, info))
+            outputs.stage(name, lambda p, text=text: write_text(p, text))
+        outputs.stage("identify.json", lambda p: write_summary(p, info))
         outputs.stage(
             "report.html",
             lambda p: report.write_identify_report(p, info, est.checks, est.heldout, est.offsets),

@@ -30,11 +30,11 @@ import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
 from ftaudit import kernels
+from ftaudit.atomic import atomic_write, write_text
 from ftaudit.detect import EventAnalysis, LayoutFilter
 from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.early import forking
 from ftaudit.errors import ReportError
-from ftaudit.export import atomic_write, write_text
 from ftaudit.noise import LayoutNoise
 from ftaudit.observability import BLIND_SIGMA_M, Observability
 from ftaudit.residuals import Layout, Residuals

@@ -21,12 +21,13 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from ftaudit import batch, fleet, model, pipeline
+from ftaudit import fleet, model, pipeline
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
 from ftaudit.cli import app
 from ftaudit.config import load_config
 from ftaudit.errors import ConfigError
+from ftaudit.fleet import batch
 from ftaudit.records import LogFormat
 
 runner = CliRunner()

@@ -18,20 +18,21 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from ftaudit import export, ingest, pipeline
+from ftaudit import ingest, pipeline
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
 from ftaudit.config import CellConfig
 from ftaudit.errors import ReportError
-from ftaudit.ingest import results as results_mod
-from ftaudit.ingest.results import (
+from ftaudit.ingest.typestores import ros2_store
+from ftaudit.outputs import results_encoding as results_mod
+from ftaudit.outputs import results_record, write_results_mcap
+from ftaudit.outputs.results_encoding import (
     array_encoder,
     joint_state_encoder,
     results_series,
     wrench_encoder,
     write_results,
 )
-from ftaudit.ingest.typestores import ros2_store
 from ftaudit.records import LogFormat
 
 from .conftest import noisy_config
@@ -77,7 +78,7 @@ def exported(tmp_path_factory) -> Exported:
     )
     a = pipeline.analyze(log, CellConfig())
     path = folder / "out" / "results.mcap"
-    export.write_results_mcap(a, path)
+    write_results_mcap(a, path)
     return Exported(a, json.loads(json.dumps(summaries.summary(a))), path)
 
 
@@ -221,7 +222,7 @@ def test_results_are_in_log_time_order(exported):
 
 def test_bulk_encoding_equals_rosbags_per_message(exported, tmp_path):
     """The numpy fast path gives the bytes rosbags' serialize_cdr gives, message for message."""
-    record = export.results_record(exported.a)
+    record = results_record(exported.a)
     store = ros2_store()
     bulk = results_series(store, record)
     reference = results_series(store, record, reference=True)
@@ -262,7 +263,7 @@ def test_export_leaves_no_temp_file_when_the_rename_fails(exported, tmp_path):
     target = tmp_path / "out" / "results.mcap"
     target.mkdir(parents=True)  # a folder where the file should go: the rename fails
     with pytest.raises(ReportError, match=r"results\.mcap"):
-        export.write_results_mcap(exported.a, target)
+        write_results_mcap(exported.a, target)
     assert [p.name for p in (tmp_path / "out").iterdir()] == ["results.mcap"]
     assert target.is_dir()
 
@@ -275,7 +276,7 @@ def test_export_leaves_no_temp_file_when_writing_fails(exported, tmp_path, monke
     monkeypatch.setattr(results_mod, "write_mcap", full_disk)
     target = tmp_path / "out" / "results.mcap"
     with pytest.raises(ReportError, match="No space left on device"):
-        export.write_results_mcap(exported.a, target)
+        write_results_mcap(exported.a, target)
     assert list((tmp_path / "out").iterdir()) == []
 
 
@@ -283,12 +284,12 @@ def test_export_into_a_path_below_a_file(exported, tmp_path):
     blocker = tmp_path / "not_a_folder"
     blocker.write_text("x")
     with pytest.raises(ReportError, match="not_a_folder"):
-        export.write_results_mcap(exported.a, blocker / "results.mcap")
+        write_results_mcap(exported.a, blocker / "results.mcap")
     assert [p.name for p in tmp_path.iterdir()] == ["not_a_folder"]
 
 
 def test_arrays_that_do_not_fit_together(exported, tmp_path):
-    record = export.results_record(exported.a)
+    record = results_record(exported.a)
     assert record.joints is not None
     bad = replace(record, joints=replace(record.joints, residual=record.joints.residual[:-1]))
     with pytest.raises(ReportError, match=r"joints\.residual has shape"):

@@ -26,11 +26,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from ftaudit import align, detect, dynamics, export, kalman, kernels, pipeline, residuals
+from ftaudit import align, detect, dynamics, kalman, kernels, pipeline, residuals
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
 from ftaudit.config import AlignmentConfig, CellConfig, pose_matrix
 from ftaudit.detect import glr
+from ftaudit.outputs import _FollowingDigest, arrow_column, write_residuals
 from ftaudit.records import LogFormat
 
 from .conftest import noisy_config
@@ -96,7 +97,7 @@ def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     fast, _, _ = analyses
     path = tmp_path / "fast.parquet"
     extra = summaries.sample_columns(fast)
-    digest = export.write_residuals(path, fast.residuals, fast.events, extra)
+    digest = write_residuals(path, fast.residuals, fast.events, extra)
     assert digest == hashlib.sha256(path.read_bytes()).hexdigest()  # taken as it was written
     cols = residuals.residual_columns(fast.residuals)
     for f in fast.events.filters.values():
@@ -128,7 +129,7 @@ def test_following_digest_is_the_files_sha256(tmp_path):
     rng = np.random.default_rng(4)
     path = tmp_path / "grown.bin"
     with path.open("wb") as fh:
-        digest = export._FollowingDigest(path)
+        digest = _FollowingDigest(path)
         for k in range(40):
             fh.write(rng.bytes(int(rng.integers(0, 300_000))))
             fh.flush()
@@ -153,13 +154,13 @@ def test_arrow_column_is_pa_array():
         np.zeros(0, dtype=bool),
     ]
     for x in xs:
-        got = export.arrow_column(x)
+        got = arrow_column(x)
         got.validate(full=True)
         want = pa.array(x, mask=np.isnan(x)) if x.dtype.kind == "f" else pa.array(x)
         assert got.type == want.type and got.null_count == want.null_count
         assert got.equals(want)
     with pytest.raises(TypeError):
-        export.arrow_column(np.zeros((2, 2)))
+        arrow_column(np.zeros((2, 2)))
 
 
 # ------------------------------------------------------------------------------------------

@@ -16,9 +16,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from ftaudit import batch, fleet
+from ftaudit import fleet
 from ftaudit import simulate as sim
 from ftaudit.cli import app
+from ftaudit.fleet import batch
+from ftaudit.outputs import summary_problem
 from ftaudit.records import LogFormat
 
 from .conftest import noisy_config
@@ -78,7 +80,7 @@ def test_a_summary_the_fleet_cannot_read_is_analysed_again(analysed, tmp_path, d
     info = _run(log, out)
     assert [o["status"] for o in info["outcomes"]] == ["analysed"]
     s = json.loads((folder / "summary.json").read_text())
-    assert batch.summary_problem(s) is None
+    assert summary_problem(s) is None
     table = pd.read_parquet(out / "fleet.parquet")
     assert list(table["status"]) == ["ok"]
 

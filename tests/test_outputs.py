@@ -16,10 +16,10 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from ftaudit import export
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.errors import ReportError
+from ftaudit.outputs import MANIFEST, OutputSet, _folder_lock, confined, write_text
 from ftaudit.records import LogFormat
 
 from .conftest import noisy_config
@@ -55,7 +55,7 @@ def test_refuses_to_overwrite_a_file_it_did_not_write(log, tmp_path):
 def test_rerun_overwrites_its_own_outputs_but_not_edited_ones(log, tmp_path):
     out = tmp_path / "out"
     assert runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"]).exit_code == 0
-    manifest = json.loads((out / export.MANIFEST).read_text())
+    manifest = json.loads((out / MANIFEST).read_text())
     assert set(manifest["files"]) == {"residuals.parquet", "summary.json", "report.html"}
     assert runner.invoke(app, ["analyze", str(log), "-o", str(out), "-q"]).exit_code == 0
     (out / "summary.json").write_text("{}")  # the user edited it
@@ -180,7 +180,7 @@ def hostile_manifest(out: Path, outside: Path) -> dict[str, Path]:
         "sub/linked.txt": victims["linked"],
     }
     files = {name: _sha(v) for name, v in names.items()} | {"a\x00b": "0" * 64}
-    (out / export.MANIFEST).write_text(json.dumps({"tool": "ftaudit", "files": files}))
+    (out / MANIFEST).write_text(json.dumps({"tool": "ftaudit", "files": files}))
     return names
 
 
@@ -198,7 +198,7 @@ def test_a_hostile_manifest_deletes_nothing_outside_the_folder(log, tmp_path):
     assert len(warnings) == 4, r.stderr
     for name in [*names, "a\x00b"]:
         assert sum(repr(name) in ln and "ignored it" in ln for ln in warnings) == 1, name
-    manifest = json.loads((out / export.MANIFEST).read_text())
+    manifest = json.loads((out / MANIFEST).read_text())
     assert set(manifest["files"]) == {"residuals.parquet", "summary.json"}
 
 
@@ -212,7 +212,7 @@ def test_confined_refuses_names_that_leave_the_folder(tmp_path, name):
     out.mkdir()
     (out / "sub").symlink_to(tmp_path, target_is_directory=True)  # leads out
     (out / "loop").symlink_to(out / "loop")
-    assert export.confined(out, name) is None
+    assert confined(out, name) is None
 
 
 @pytest.mark.parametrize("name", ["a", "a/b", "x..y", ".hidden", "..x", "inner/x", "inner"])
@@ -220,7 +220,7 @@ def test_confined_accepts_plain_names_inside(tmp_path, name):
     out = tmp_path / "out"
     (out / "real").mkdir(parents=True)
     (out / "inner").symlink_to(out / "real", target_is_directory=True)  # stays inside
-    assert export.confined(out, name) == out / name
+    assert confined(out, name) == out / name
 
 
 def test_an_output_name_that_leaves_the_folder_is_refused(tmp_path):
@@ -231,12 +231,12 @@ def test_an_output_name_that_leaves_the_folder_is_refused(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "summary.json").symlink_to(outside / "summary.json")
-    outputs = export.OutputSet(out, force=True)
+    outputs = OutputSet(out, force=True)
     with pytest.raises(ReportError, match="would not be inside"):
         outputs.check(["summary.json"])
     for name in ("summary.json", "../x.json", str(outside / "y.json")):
         with pytest.raises(ReportError, match="would not be inside"):
-            outputs.stage(name, lambda p: export.write_text(p, "{}"))
+            outputs.stage(name, lambda p: write_text(p, "{}"))
     assert list(outside.iterdir()) == []
 
 
@@ -273,14 +273,14 @@ def test_a_commit_waits_for_another_in_the_same_folder(tmp_path):
 
     folder = tmp_path / "out"
     done = threading.Event()
-    outputs = export.OutputSet(folder)
-    outputs.stage("a.txt", lambda p: export.write_text(p, "second run\n"))
+    outputs = OutputSet(folder)
+    outputs.stage("a.txt", lambda p: write_text(p, "second run\n"))
 
     def commit() -> None:
         outputs.commit()
         done.set()
 
-    with export._folder_lock(folder):
+    with _folder_lock(folder):
         worker = threading.Thread(target=commit)
         worker.start()
         assert not done.wait(0.5)  # blocked behind the held lock
@@ -300,7 +300,7 @@ def test_two_runs_into_one_folder_at_once(log, tmp_path):
     procs = [subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True) for _ in range(2)]
     errs = [p.communicate(timeout=600)[1] for p in procs]
     assert [p.returncode for p in procs] == [0, 0], errs
-    manifest = json.loads((out / export.MANIFEST).read_text())["files"]
+    manifest = json.loads((out / MANIFEST).read_text())["files"]
     assert {"summary.json", "residuals.parquet"} <= set(manifest)
     for name, digest in manifest.items():
         assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest, name

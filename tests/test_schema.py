@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ftaudit.cli import app
-from ftaudit.export import summary_schema
+from ftaudit.outputs import summary_schema
 
 
 @pytest.fixture(scope="module")

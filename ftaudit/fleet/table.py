@@ -1,7 +1,7 @@
-"""The fleet table and report: one row per analysed log, health trends per cell and sensor,
-outliers and change points flagged, and the ISO/TS 15066 verdict per cell.
+"""The fleet table: one row per analysed log, health metrics flagged (``flags``), and the ISO/TS
+15066 verdict per cell.
 
-``fleet.parquet`` has one row per log folder of the fleet (``ftaudit.batch``): ``sha256``,
+``fleet.parquet`` has one row per log folder of the fleet (``ftaudit.fleet.batch``): ``sha256``,
 ``log``, ``cell``, ``robot``, ``status`` (RowStatus: "ok" | "failed" | "unreadable", the last
 for a summary.json of another schema or lacking a section the table reads), ``error``,
 ``exit_code``, ``t_start`` (UTC) and ``t0_ns`` (log start, ns), ``duration_s``, ``events``,
@@ -14,34 +14,12 @@ assessed layout's, "not assessable" when none is); per channel C (the model's jo
 base_fx .. base_mz) ``C_noise_std`` (static segments; null without one), ``C_sigma`` (the filter's
 long-run noise), ``C_bias``, ``C_drift_per_h``, ``C_fit_rms``; and ``flags`` (the health
 metrics flagged at that log, as ``change:<column>`` or ``outlier:<column>``).
-
-Flags, per cell and health metric (every ``C_noise_std``, ``C_sigma``, ``C_bias``,
-``C_drift_per_h``, ``C_fit_rms``, ``L_mdf_p95_N``) over the cell's logs in time order:
-
-- **change point**: the split into two stretches of at least ``MIN_SEGMENT`` logs with the
-  largest two-sample t statistic (pooled variance) is a change when ``|t|`` exceeds the Student-t
-  quantile with n - 2 degrees of freedom at ``1 - CHANGE_ALPHA / (2 K)``, K the number of
-  candidate splits (Bonferroni: at most CHANGE_ALPHA false changes per series and metric on
-  Gaussian scatter); flagged at the first log after it;
-- **outlier**: within each stretch (the whole series, or either side of a change) of at least
-  ``MIN_OUTLIER_SERIES`` logs, a log whose modified z-score ``0.6745 (x - median) / MAD``
-  exceeds ``ROBUST_Z`` (Iglewicz and Hoaglin, 1993) and whose deviation from the other logs of
-  the stretch, studentized by their spread (``(x_i - mean_-i) / (s_-i sqrt(1 + 1/(n-1)))``,
-  Student t with n - 2 degrees of freedom), exceeds the quantile at ``1 - OUTLIER_ALPHA / (2 n)``
-  (Bonferroni). The robust score alone would flag about 2 % of the logs of an 8-log stretch of
-  Gaussian scatter (its MAD is that uncertain); with the test, at most OUTLIER_ALPHA false
-  outliers per stretch and metric.
-
-Both thresholds are significance levels on Gaussian scatter between logs; a metric whose
-scatter has heavier tails is flagged more often.
 """
 
 from __future__ import annotations
 
-import base64
 import enum
 import hashlib
-import io
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -51,66 +29,23 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from jinja2 import Environment, PackageLoader, select_autoescape
-from scipy import stats
 
-from ftaudit import __version__
-from ftaudit.batch import summary_problem
-from ftaudit.export import OutputSet
-from ftaudit.text import figure_text, shown
+from ftaudit.fleet.flags import Flag, FlagKind, change_point, outliers
+from ftaudit.outputs import summary_problem
 from ftaudit.verdicts import NOT_ASSESSABLE, Status
 
 OUTPUTS = ("fleet.parquet", "fleet.html")
+
+
 SCHEMA = "ftaudit.fleet/1"
-ROBUST_Z = 3.5  # modified z-score beyond which a log is an outlier (Iglewicz & Hoaglin)
-CHANGE_ALPHA = 1e-3  # false change points per series and metric (Bonferroni over splits)
-MIN_SEGMENT = 3  # logs on either side of a change point
-MIN_OUTLIER_SERIES = 5  # logs a stretch needs before its outliers are flagged
-OUTLIER_ALPHA = 1e-3  # false outliers per stretch and metric (Bonferroni over its logs)
+
+
 CHANNEL_METRICS = ("noise_std", "sigma", "bias", "drift_per_h", "fit_rms")
+
+
 LAYOUTS = ("joints", "base")
-
-
-class FlagKind(enum.Enum):
-    """How a health metric stands out."""
-
-    CHANGE = "change"  # the series steps here (change point)
-    OUTLIER = "outlier"  # this log stands out of its stretch
-
-
-@dataclass(frozen=True)
-class Flag:
-    """One flagged health metric at one log: value, reference (the stretch's median for an
-    outlier, the mean before the change for a change), score (the test's |t|) and threshold."""
-
-    cell: str
-    sha256: str
-    log: str
-    t0_ns: int
-    metric: str
-    kind: FlagKind
-    value: float
-    reference: float
-    score: float
-    threshold: float
-
-    def as_dict(self) -> dict[str, Any]:
-        """Plain JSON data."""
-        return {
-            "cell": self.cell,
-            "sha256": self.sha256,
-            "log": self.log,
-            "t0_ns": self.t0_ns,
-            "metric": self.metric,
-            "kind": self.kind.value,
-            "value": self.value,
-            "reference": self.reference,
-            "score": self.score if np.isfinite(self.score) else None,
-            "threshold": self.threshold,
-        }
 
 
 @dataclass(frozen=True)
@@ -132,73 +67,6 @@ class Fleet:
     metrics: tuple[Metric, ...]
     flags: tuple[Flag, ...]
     fleet_dir: Path
-
-
-@dataclass(frozen=True)
-class Change:
-    """A change point: the series steps from ``before`` to ``after`` (means) at ``index``."""
-
-    index: int  # first sample after the change
-    t: float
-    threshold: float
-    before: float
-    after: float
-
-
-def change_point(x: np.ndarray, alpha: float = CHANGE_ALPHA, m: int = MIN_SEGMENT) -> Change | None:
-    """The most significant single step in the mean of ``x`` (module docstring), or None."""
-    x = np.asarray(x, dtype=float)
-    n = x.size
-    if n < 2 * m:
-        return None
-    y = x - x.mean()
-    ks = np.arange(m, n - m + 1)
-    c1, c2 = np.cumsum(y), np.cumsum(y * y)
-    n1, n2 = ks.astype(float), (n - ks).astype(float)
-    m1 = c1[ks - 1] / n1
-    m2 = (c1[-1] - c1[ks - 1]) / n2
-    ss = (c2[ks - 1] - n1 * m1**2) + (c2[-1] - c2[ks - 1] - n2 * m2**2)
-    sp = np.sqrt(np.clip(ss, 0.0, None) / (n - 2))
-    diff = m2 - m1
-    tol = 1e-12 * (np.abs(x).max() + 1e-300)
-    denom = sp * np.sqrt(1 / n1 + 1 / n2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(denom > tol, diff / denom, np.where(np.abs(diff) > tol, np.inf, 0.0))
-    j = int(np.argmax(np.abs(t)))
-    threshold = float(stats.t.ppf(1 - alpha / (2 * ks.size), n - 2))
-    if not abs(t[j]) > threshold:
-        return None
-    mean = x.mean()
-    return Change(int(ks[j]), float(abs(t[j])), threshold, m1[j] + mean, m2[j] + mean)
-
-
-def robust_z(x: np.ndarray) -> np.ndarray:
-    """Modified z-scores ``0.6745 (x - median) / MAD`` (zeros when the MAD is 0)."""
-    x = np.asarray(x, dtype=float)
-    med = np.median(x)
-    mad = np.median(np.abs(x - med))
-    if not mad > 0:
-        return np.zeros_like(x)
-    z: np.ndarray = 0.6745 * (x - med) / mad
-    return z
-
-
-def outliers(x: np.ndarray, alpha: float = OUTLIER_ALPHA) -> tuple[np.ndarray, np.ndarray, float]:
-    """The outliers of ``x`` (module docstring): mask, leave-one-out |t| and its threshold."""
-    x = np.asarray(x, dtype=float)
-    n = x.size
-    if n < max(MIN_OUTLIER_SERIES, 3):
-        return np.zeros(n, dtype=bool), np.zeros(n), np.inf
-    y = x - x.mean()
-    m = (y.sum() - y) / (n - 1)  # mean of the others
-    var = (np.sum(y * y) - y * y - (n - 1) * m * m) / (n - 2)
-    s = np.sqrt(np.clip(var, 0.0, None)) * np.sqrt(1 + 1 / (n - 1))
-    d = y - m
-    tol = 1e-12 * (np.abs(x).max() + 1e-300)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(s > tol, np.abs(d) / s, np.where(np.abs(d) > tol, np.inf, 0.0))
-    threshold = float(stats.t.ppf(1 - alpha / (2 * n), n - 2))
-    return (np.abs(robust_z(x)) > ROBUST_Z) & (t > threshold), t, threshold
 
 
 def _read_json(path: Path) -> dict[str, Any] | None:
@@ -519,148 +387,6 @@ def cell_verdicts(fl: Fleet) -> list[dict[str, Any]]:
     return out
 
 
-def _png(fig: Any) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-TITLES = {"joints": "joint torque sensors", "base": "base F/T sensor"}
-PANEL_TITLES = {"noise_std": "noise σ (static)", "bias": "bias (end of log)"}
-
-
-def trend_figure(cell: str, layout: str, frame: pd.DataFrame, fl: Fleet) -> str:
-    """Health trends of one cell's layout over its logs: noise σ and bias per channel (one
-    panel per unit), the minimum detectable force (p95, median) against the ISO limit; flagged
-    logs circled, change points as dashed lines."""
-    ms = [
-        m
-        for m in fl.metrics
-        if m.layout == layout and m.column in frame and frame[m.column].notna().any()
-    ]
-    panels: list[tuple[str, str, list[Metric]]] = []
-    for kind in ("noise_std", "bias"):
-        for unit in sorted({m.unit for m in ms if m.kind == kind}):
-            sel = [m for m in ms if m.kind == kind and m.unit == unit]
-            if kind == "noise_std" and not np.isfinite(frame[[m.column for m in sel]]).any(
-                axis=None
-            ):
-                sel = [m for m in ms if m.kind == "sigma" and m.unit == unit]
-                panels.append(("noise σ (filter, long-run)", unit, sel))
-                continue
-            panels.append((PANEL_TITLES[kind], unit, sel))
-    panels.append(("min. detectable EE force", "N", [m for m in ms if m.kind == "mdf_p95_N"]))
-    x = frame["t_start"].dt.tz_convert(None).to_numpy()
-    flagged = {(f.sha256, f.metric): f for f in fl.flags if f.cell == cell}
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.1 * len(panels)), sharex=True,
-                             squeeze=False)  # fmt: skip
-    for ax, (title, unit, sel) in zip(axes[:, 0], panels, strict=True):
-        for m in sel:
-            y = frame[m.column].to_numpy(dtype=float)
-            label = figure_text(m.channel) if m.channel else "p95"
-            (line,) = ax.plot(x, y, "o-", ms=3, lw=1, label=label)
-            for i, sha in enumerate(frame["sha256"]):
-                f = flagged.get((sha, m.column))
-                if f is None:
-                    continue
-                if f.kind is FlagKind.CHANGE:
-                    ax.axvline(x[i], color=line.get_color(), ls="--", lw=1)
-                ax.plot(x[i], y[i], "o", ms=9, mfc="none", mec="#c00", mew=1.5)
-        if title.startswith("min."):
-            med = frame[f"{layout}_mdf_median_N"].to_numpy(dtype=float)
-            ax.plot(x, med, "s:", ms=3, lw=1, label="median")
-            limit = frame["iso_limit_N"].min()
-            if np.isfinite(limit):
-                ax.axhline(limit, color="#c00", lw=1, label=f"ISO/TS 15066 {limit:g} N")
-            ax.set_yscale("log")  # a force well below the limit, and the limit, both readable
-        ax.set_ylabel(f"[{unit}]")
-        ax.set_title(f"{title}", fontsize=9, loc="left")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=7, loc="upper left", frameon=False)
-    axes[-1, 0].set_xlabel("log start (UTC)")
-    fig.suptitle(f"cell {figure_text(str(cell))}: {TITLES[layout]}", fontsize=10)
-    fig.autofmt_xdate()
-    fig.tight_layout()
-    return _png(fig)
-
-
-def figures(fl: Fleet) -> dict[str, dict[str, str]]:
-    """Per cell and layout, the trend figure (PNG data URL)."""
-    out: dict[str, dict[str, str]] = {}
-    ok = fl.table[fl.table["status"] == "ok"]
-    for cell, frame in ok.groupby("cell", sort=True):
-        for layout in LAYOUTS:
-            if frame.get(f"{layout}_mdf_p95_N") is None:
-                continue
-            present = frame[np.isfinite(frame[f"{layout}_mdf_p95_N"].to_numpy(dtype=float))]
-            if len(present):
-                out.setdefault(str(cell), {})[layout] = trend_figure(str(cell), layout, present, fl)
-    return out
-
-
-def _env() -> Environment:
-    return Environment(
-        loader=PackageLoader("ftaudit", "templates"),
-        autoescape=select_autoescape(["html", "j2"], default=True),
-        trim_blocks=True,
-        lstrip_blocks=True,
-        finalize=shown,
-    )
-
-
-def _when(ts: Any) -> str:
-    return "—" if ts is None or pd.isna(ts) else pd.Timestamp(ts).strftime("%Y-%m-%d %H:%M:%S")
-
-
-def render_html(fl: Fleet, figs: dict[str, dict[str, str]]) -> str:
-    """The fleet report page (self-contained; every string autoescaped)."""
-    t = fl.table
-    logs = []
-    for r in t.to_dict("records"):
-        folder = fl.fleet_dir / "logs" / str(r["sha256"])
-        r["report"] = (
-            f"logs/{r['sha256']}/report.html" if (folder / "report.html").is_file() else None
-        )
-        r["when"] = _when(r.get("t_start"))
-        logs.append(r)
-    return (
-        _env()
-        .get_template("fleet.html.j2")
-        .render(
-            fleet_dir=str(fl.fleet_dir),
-            version=__version__,
-            logs=logs,
-            cells=cell_verdicts(fl),
-            flags=[
-                {**f.as_dict(), "when": _when(pd.Timestamp(f.t0_ns, unit="ns"))} for f in fl.flags
-            ],
-            failures=[r for r in logs if r["status"] != RowStatus.OK.value],
-            figs=figs,
-            when=_when,
-            rule={
-                "robust_z": ROBUST_Z,
-                "alpha": CHANGE_ALPHA,
-                "min_segment": MIN_SEGMENT,
-                "min_outlier": MIN_OUTLIER_SERIES,
-                "outlier_alpha": OUTLIER_ALPHA,
-            },
-            finite=lambda v: v is not None and isinstance(v, float | int) and np.isfinite(v),
-        )
-    )
-
-
 def write_table(path: Path, table: pd.DataFrame) -> None:
     """fleet.parquet (pyarrow)."""
     table.to_parquet(path, index=False, engine="pyarrow")
-
-
-def write_fleet(outputs: OutputSet, fl: Fleet) -> list[Path]:
-    """Write fleet.parquet and fleet.html all or nothing."""
-    from ftaudit.export import write_text
-
-    html = render_html(fl, figures(fl))
-    with outputs:
-        outputs.stage("fleet.parquet", lambda p: write_table(p, fl.table))
-        outputs.stage("fleet.html", lambda p: write_text(p, html))
-        return outputs.commit()

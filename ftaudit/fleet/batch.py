@@ -12,14 +12,14 @@ named by the sha256 of its input::
         batch.json             the log's path, cell id and cell file (schema ftaudit.batch-log/1)
         .ftaudit-outputs.json  the manifest (names, sha256) of the files above
         error.json             when the log's last analysis failed: message and exit code
-      fleet.parquet, fleet.html   the fleet table and report (ftaudit.fleet)
+      fleet.parquet, fleet.html   the fleet table and report (``ftaudit.fleet``)
 
 The key of a file is the sha256 of its bytes (summary.json's ``inputs[0].sha256``); that of a
 rosbag2 folder is the sha256 of the lines ``<relative path> <sha256>`` of its files, sorted. A
 log is done when its folder's manifest lists every output the run asks for and its summary.json
 holds the configuration the run resolves for it (a changed cell file redoes its logs) and is one
 the fleet table can read (``summary_problem``: this schema, every section it reads); a rerun
-skips done logs and retries failed ones. Outputs are written all or nothing (export.OutputSet),
+skips done logs and retries failed ones. Outputs are written all or nothing (OutputSet),
 so a run that is interrupted or killed leaves every finished log finished and the others absent;
 a failing log is recorded in its error.json and the others go on.
 
@@ -34,7 +34,6 @@ import contextlib
 import dataclasses
 import enum
 import fcntl
-import functools
 import hashlib
 import json
 import logging
@@ -47,7 +46,6 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -56,77 +54,12 @@ from ftaudit.errors import ConfigError, FtauditError, InputError, ReportError
 
 if TYPE_CHECKING:
     from ftaudit.config import CellConfig
-    from ftaudit.early import EarlyFigures
-    from ftaudit.export import OutputSet
-    from ftaudit.pipeline import Analysis
 
 LOG_SCHEMA = "ftaudit.batch-log/1"
 ERROR_SCHEMA = "ftaudit.batch-error/1"
 CELL_FILE = "cell.toml"  # the cell file beside a log, used when --cell is not given
 LOG_SUFFIXES = (".bag", ".mcap")  # files a folder scan picks up (tables must be named)
 RAY_HINT = "pip install 'ftaudit[ray]'"
-
-
-def _write_text(path: Path, text: str) -> None:
-    from ftaudit.export import write_text
-
-    write_text(path, text)
-
-
-def analysis_outputs(
-    report: bool = True, pdf: bool = False, export_mcap: bool = False
-) -> list[str]:
-    """The names of the files one analysis writes, in the order they are staged."""
-    names = ["residuals.parquet", "summary.json"] + ["report.html"] * report
-    return names + ["report.pdf"] * pdf + ["results.mcap"] * export_mcap
-
-
-def write_analysis(
-    outputs: OutputSet,
-    result: Analysis,
-    summary: dict[str, Any],
-    *,
-    report_html: bool = True,
-    pdf: bool = False,
-    export_mcap: bool = False,
-    figure_workers: int | None = None,
-    extra: dict[str, str] | None = None,
-    early: EarlyFigures | None = None,
-) -> None:
-    """Write one analysis's outputs (``analysis_outputs``) all or nothing into ``outputs``: the
-    write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set;
-    ``early``: the figures started during the analysis (``early.EarlyFigures``)."""
-    from ftaudit import export, report
-    from ftaudit import summary as summaries
-
-    # all or nothing: the previous outputs stay until every file is ready; numpy's default
-    # (huge) pages here: the analysis's ordinary pages (pipeline.small_pages) made the tables
-    # and figures slower and less steady
-    with outputs:
-
-        def table() -> None:
-            outputs.stage(
-                "residuals.parquet",
-                lambda p: export.write_residuals(
-                    p, result.residuals, result.events, summaries.sample_columns(result)
-                ),
-            )
-
-        if report_html or pdf:  # the table is written while the figures render in forked workers
-            figures = report.figures(result, workers=figure_workers, beside=table, early=early)
-        else:
-            table()
-            figures = {}
-        outputs.stage("summary.json", lambda p: export.write_summary(p, summary))
-        if report_html:
-            outputs.stage("report.html", lambda p: report.write_report(p, summary, figures))
-        if pdf:
-            outputs.stage("report.pdf", lambda p: report.write_pdf(p, summary, figures))
-        if export_mcap:
-            outputs.stage("results.mcap", lambda p: export.write_results_mcap(result, p))
-        for name, text in (extra or {}).items():
-            outputs.stage(name, functools.partial(_write_text, text=text))
-        outputs.commit()
 
 
 class Status(enum.Enum):
@@ -160,7 +93,7 @@ class Outcome:
     error: str | None = None
     exit_code: int | None = None
     seconds: float = 0.0
-    warnings: tuple[str, ...] = ()  # about the log's folder (export.OutputSet.warnings)
+    warnings: tuple[str, ...] = ()  # about the log's folder (OutputSet.warnings)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain JSON data (``--json``)."""
@@ -185,7 +118,7 @@ def log_key(path: Path) -> str:
 def log_folder(fleet_dir: Path, sha256: str) -> Path:
     """Where the outputs of the log with key ``sha256`` live; ReportError when that place is
     not inside the fleet folder (a symlink there leading out)."""
-    from ftaudit.export import confined
+    from ftaudit.outputs import confined
 
     folder = confined(fleet_dir, f"logs/{sha256}")
     if folder is None:
@@ -216,45 +149,10 @@ def _config_data(cfg: CellConfig) -> Any:
     return json.loads(json.dumps(cfg.as_dict()))
 
 
-# the sections of summary.json that the fleet table reads (ftaudit.fleet), and their JSON types
-FLEET_SECTIONS: dict[str, type] = {
-    "log": dict,
-    "robot": dict,
-    "events": list,
-    "findings": list,
-    "filter": dict,
-    "detectability": dict,
-    "model_fit": dict,
-    "noise": dict,
-}
-JSON_TYPES = {dict: "object", list: "array", str: "string", bool: "boolean", int: "number",
-              float: "number", type(None): "null"}  # fmt: skip
-
-
-@functools.cache
-def summary_schema_id() -> str:
-    """The summary.json schema this version writes and reads (the shipped schema's const)."""
-    text = resources.files("ftaudit").joinpath("schemas/summary.schema.json").read_text("utf-8")
-    return str(json.loads(text)["properties"]["schema"]["const"])
-
-
-def summary_problem(summary: dict[str, Any]) -> str | None:
-    """Why the fleet cannot read a summary.json (another schema version, a section it needs
-    missing or of another type), or None when it can."""
-    found, expected = summary.get("schema"), summary_schema_id()
-    if found != expected:
-        return f"summary.json has schema {found!r}, expected {expected!r} (another ftaudit version)"
-    for key, kind in FLEET_SECTIONS.items():
-        if not isinstance(summary.get(key), kind):
-            what = "missing" if key not in summary else f"a JSON {JSON_TYPES[type(summary[key])]}"
-            return f"summary.json section '{key}' is {what}, expected a JSON {JSON_TYPES[kind]}"
-    return None
-
-
 def _is_done(folder: Path, names: list[str], cfg: CellConfig) -> bool:
     """The folder holds every output ``names`` of an analysis with configuration ``cfg``, in a
-    summary.json the fleet can read (``fleet.summary_problem``)."""
-    from ftaudit.export import MANIFEST
+    summary.json the fleet can read (``outputs.summary_problem``)."""
+    from ftaudit.outputs import MANIFEST, summary_problem
 
     try:
         manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
@@ -288,7 +186,7 @@ def _locked(folder: Path) -> Iterator[bool]:
 def _record_error(
     folder: Path, job: Job, sha: str, message: str, code: int, tb: str | None
 ) -> None:
-    from ftaudit.export import atomic_write, write_text
+    from ftaudit.outputs import atomic_write, write_text
 
     info = {
         "schema": ERROR_SCHEMA,
@@ -308,6 +206,8 @@ def _record_error(
 def run_job(job: Job) -> Outcome:
     """Hash, check and analyse one log into its folder; never raises for a failing log (its
     error goes to error.json and into the outcome)."""
+    from ftaudit.outputs import analysis_outputs, write_analysis
+
     t = time.perf_counter()
 
     def outcome(
@@ -343,8 +243,9 @@ def run_job(job: Job) -> Outcome:
                 return outcome(Status.SKIPPED, sha)
             for stale in folder.glob(".*.tmp"):  # staged by a worker that was killed
                 stale.unlink(missing_ok=True)
-            from ftaudit import export, pipeline  # after the check: skipping stays light
+            from ftaudit import pipeline  # after the check: skipping stays light
             from ftaudit import summary as summaries
+            from ftaudit.outputs import OutputSet
 
             result = pipeline.analyze(Path(job.path), cfg)
             summary = summaries.summary(result, argv=analyze_command(job, folder))
@@ -355,7 +256,7 @@ def run_job(job: Job) -> Outcome:
                 "cell": job.cell,
                 "config": job.config,
             }
-            outputs = export.OutputSet(folder, force=True)  # the folder is the batch's own
+            outputs = OutputSet(folder, force=True)  # the folder is the batch's own
             write_analysis(
                 outputs,
                 result,
@@ -631,8 +532,10 @@ def run_batch(
 ) -> BatchResult:
     """Analyse every log of ``paths`` into ``fleet_dir`` (skipping those done before), then
     write the fleet table and report over every log the folder holds."""
-    from ftaudit import export, fleet
     from ftaudit.config import load_config
+    from ftaudit.fleet.page import write_fleet
+    from ftaudit.fleet.table import OUTPUTS, load_fleet
+    from ftaudit.outputs import OutputSet, refuse_inside_logs
 
     say = progress or (lambda _s: None)
     if workers is not None and workers < 1:
@@ -647,9 +550,9 @@ def run_batch(
             f"no logs in {[str(p) for p in paths]}: a folder is searched for .bag and .mcap "
             "files and rosbag2 folders; name .csv/.parquet tables one by one"
         )
-    export.refuse_inside_logs(fleet_dir, logs)
-    outputs = export.OutputSet(fleet_dir, force)
-    outputs.check(list(fleet.OUTPUTS))
+    refuse_inside_logs(fleet_dir, logs)
+    outputs = OutputSet(fleet_dir, force)
+    outputs.check(list(OUTPUTS))
     jobs = make_jobs(logs, fleet_dir, cell_file, robot, report)
     outcomes: list[Outcome] = []
     say(f"analysing {len(jobs)} logs")
@@ -665,8 +568,8 @@ def run_batch(
     order = {job.path: i for i, job in enumerate(jobs)}
     outcomes.sort(key=lambda o: order[o.path])  # in the order of the inputs, not of completion
     say("fleet table and report")
-    fl = fleet.load_fleet(fleet_dir)
-    written = fleet.write_fleet(outputs, fl)
+    fl = load_fleet(fleet_dir)
+    written = write_fleet(outputs, fl)
     warnings = [f"{o.path}: {w}" for o in outcomes for w in o.warnings] + outputs.warnings
     return BatchResult(
         fleet_dir, tuple(outcomes), tuple(written), len(fl.table), fl.flags, tuple(warnings)

@@ -39,7 +39,7 @@ encoded in bulk: rosbags serializes one message with sentinel stamp and values, 
 byte template and (by finding the sentinels in it) the offsets of both; numpy then fills blocks
 of copies. ``write_results(..., reference=True)`` serializes every message with rosbags instead;
 the tests check that both give the same bytes. ``write_results`` writes ``path`` in place;
-``ftaudit.export.write_results_mcap`` writes through a temporary file and renames it.
+``ftaudit.outputs.write_results_mcap`` writes through a temporary file and renames it.
 """
 
 from __future__ import annotations

@@ -1,0 +1,175 @@
+"""The fleet page (fleet.html): health trends per cell and sensor with their flags, and the ISO/TS
+15066 verdict per cell.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from jinja2 import Environment, PackageLoader, select_autoescape
+
+from ftaudit import __version__
+from ftaudit.fleet.flags import (
+    CHANGE_ALPHA,
+    MIN_OUTLIER_SERIES,
+    MIN_SEGMENT,
+    OUTLIER_ALPHA,
+    ROBUST_Z,
+    FlagKind,
+)
+from ftaudit.fleet.table import LAYOUTS, Fleet, Metric, RowStatus, cell_verdicts, write_table
+from ftaudit.outputs import OutputSet
+from ftaudit.text import figure_text, shown
+
+
+def _png(fig: Any) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+TITLES = {"joints": "joint torque sensors", "base": "base F/T sensor"}
+
+
+PANEL_TITLES = {"noise_std": "noise σ (static)", "bias": "bias (end of log)"}
+
+
+def trend_figure(cell: str, layout: str, frame: pd.DataFrame, fl: Fleet) -> str:
+    """Health trends of one cell's layout over its logs: noise σ and bias per channel (one
+    panel per unit), the minimum detectable force (p95, median) against the ISO limit; flagged
+    logs circled, change points as dashed lines."""
+    ms = [
+        m
+        for m in fl.metrics
+        if m.layout == layout and m.column in frame and frame[m.column].notna().any()
+    ]
+    panels: list[tuple[str, str, list[Metric]]] = []
+    for kind in ("noise_std", "bias"):
+        for unit in sorted({m.unit for m in ms if m.kind == kind}):
+            sel = [m for m in ms if m.kind == kind and m.unit == unit]
+            if kind == "noise_std" and not np.isfinite(frame[[m.column for m in sel]]).any(
+                axis=None
+            ):
+                sel = [m for m in ms if m.kind == "sigma" and m.unit == unit]
+                panels.append(("noise σ (filter, long-run)", unit, sel))
+                continue
+            panels.append((PANEL_TITLES[kind], unit, sel))
+    panels.append(("min. detectable EE force", "N", [m for m in ms if m.kind == "mdf_p95_N"]))
+    x = frame["t_start"].dt.tz_convert(None).to_numpy()
+    flagged = {(f.sha256, f.metric): f for f in fl.flags if f.cell == cell}
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.1 * len(panels)), sharex=True,
+                             squeeze=False)  # fmt: skip
+    for ax, (title, unit, sel) in zip(axes[:, 0], panels, strict=True):
+        for m in sel:
+            y = frame[m.column].to_numpy(dtype=float)
+            label = figure_text(m.channel) if m.channel else "p95"
+            (line,) = ax.plot(x, y, "o-", ms=3, lw=1, label=label)
+            for i, sha in enumerate(frame["sha256"]):
+                f = flagged.get((sha, m.column))
+                if f is None:
+                    continue
+                if f.kind is FlagKind.CHANGE:
+                    ax.axvline(x[i], color=line.get_color(), ls="--", lw=1)
+                ax.plot(x[i], y[i], "o", ms=9, mfc="none", mec="#c00", mew=1.5)
+        if title.startswith("min."):
+            med = frame[f"{layout}_mdf_median_N"].to_numpy(dtype=float)
+            ax.plot(x, med, "s:", ms=3, lw=1, label="median")
+            limit = frame["iso_limit_N"].min()
+            if np.isfinite(limit):
+                ax.axhline(limit, color="#c00", lw=1, label=f"ISO/TS 15066 {limit:g} N")
+            ax.set_yscale("log")  # a force well below the limit, and the limit, both readable
+        ax.set_ylabel(f"[{unit}]")
+        ax.set_title(f"{title}", fontsize=9, loc="left")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=7, loc="upper left", frameon=False)
+    axes[-1, 0].set_xlabel("log start (UTC)")
+    fig.suptitle(f"cell {figure_text(str(cell))}: {TITLES[layout]}", fontsize=10)
+    fig.autofmt_xdate()
+    fig.tight_layout()
+    return _png(fig)
+
+
+def figures(fl: Fleet) -> dict[str, dict[str, str]]:
+    """Per cell and layout, the trend figure (PNG data URL)."""
+    out: dict[str, dict[str, str]] = {}
+    ok = fl.table[fl.table["status"] == "ok"]
+    for cell, frame in ok.groupby("cell", sort=True):
+        for layout in LAYOUTS:
+            if frame.get(f"{layout}_mdf_p95_N") is None:
+                continue
+            present = frame[np.isfinite(frame[f"{layout}_mdf_p95_N"].to_numpy(dtype=float))]
+            if len(present):
+                out.setdefault(str(cell), {})[layout] = trend_figure(str(cell), layout, present, fl)
+    return out
+
+
+def _env() -> Environment:
+    return Environment(
+        loader=PackageLoader("ftaudit", "templates"),
+        autoescape=select_autoescape(["html", "j2"], default=True),
+        trim_blocks=True,
+        lstrip_blocks=True,
+        finalize=shown,
+    )
+
+
+def _when(ts: Any) -> str:
+    return "—" if ts is None or pd.isna(ts) else pd.Timestamp(ts).strftime("%Y-%m-%d %H:%M:%S")
+
+
+def render_html(fl: Fleet, figs: dict[str, dict[str, str]]) -> str:
+    """The fleet report page (self-contained; every string autoescaped)."""
+    t = fl.table
+    logs = []
+    for r in t.to_dict("records"):
+        folder = fl.fleet_dir / "logs" / str(r["sha256"])
+        r["report"] = (
+            f"logs/{r['sha256']}/report.html" if (folder / "report.html").is_file() else None
+        )
+        r["when"] = _when(r.get("t_start"))
+        logs.append(r)
+    return (
+        _env()
+        .get_template("fleet.html.j2")
+        .render(
+            fleet_dir=str(fl.fleet_dir),
+            version=__version__,
+            logs=logs,
+            cells=cell_verdicts(fl),
+            flags=[
+                {**f.as_dict(), "when": _when(pd.Timestamp(f.t0_ns, unit="ns"))} for f in fl.flags
+            ],
+            failures=[r for r in logs if r["status"] != RowStatus.OK.value],
+            figs=figs,
+            when=_when,
+            rule={
+                "robust_z": ROBUST_Z,
+                "alpha": CHANGE_ALPHA,
+                "min_segment": MIN_SEGMENT,
+                "min_outlier": MIN_OUTLIER_SERIES,
+                "outlier_alpha": OUTLIER_ALPHA,
+            },
+            finite=lambda v: v is not None and isinstance(v, float | int) and np.isfinite(v),
+        )
+    )
+
+
+def write_fleet(outputs: OutputSet, fl: Fleet) -> list[Path]:
+    """Write fleet.parquet and fleet.html all or nothing."""
+    from ftaudit.outputs import write_text
+
+    html = render_html(fl, figures(fl))
+    with outputs:
+        outputs.stage("fleet.parquet", lambda p: write_table(p, fl.table))
+        outputs.stage("fleet.html", lambda p: write_text(p, html))
+        return outputs.commit()
