@@ -101,7 +101,7 @@ def test_savgol_coefficients_and_edges_are_scipys(w, order, deriv, delta):
 def test_an_analysis_imports_no_scipy_stats_optimize_or_signal():
     """What the module is for: the analysis stages import none of the three (0.7 s)."""
     code = (
-        "import sys; from ftaudit import pipeline, export, report; "
+        "import sys; from ftaudit import pipeline, outputs, report; "
         "print(sorted(m for m in sys.modules if m in ('scipy.stats', 'scipy.optimize', "
         "'scipy.signal')))"
     )
