@@ -285,6 +285,57 @@ def savgol_window(rate_hz: float, window_s: float, polyorder: int) -> int:
     return w if w % 2 else w + 1
 
 
+def _present(
+    raw: dict[str, np.ndarray], idx: np.ndarray
+) -> tuple[bool, bool, np.ndarray]:  # fmt: skip
+    """Whether the stream carries velocities (every joint some, and over half the values) and
+    efforts, and the rows (M,) bool missing a value the grid needs."""
+    fin_v = np.isfinite(raw["velocity"])[:, idx]
+    fin_e = np.isfinite(raw["effort"])[:, idx]
+    has_v = bool(np.all(fin_v.any(axis=0))) and fin_v.mean() > 0.5
+    has_tau = bool(fin_e.any())
+    bad = ~np.isfinite(raw["position"])[:, idx].all(axis=1)
+    if has_v:
+        bad |= ~fin_v.all(axis=1)
+    if has_tau:
+        bad |= ~fin_e.all(axis=1)
+    return has_v, has_tau, bad
+
+
+def _grid(topic: str, ts: np.ndarray, period_ns: int) -> np.ndarray:
+    """The uniform grid (int64 ns) from the first stamp to the last; refused when it would be
+    far larger than the stream (broken stamps, a log mostly gap)."""
+    m = int((ts[-1] - ts[0]) // period_ns) + 1
+    if m > MAX_GRID_FACTOR * ts.size and m > MAX_GRID_SAMPLES:
+        raise AnalysisError(
+            f"stream '{topic}': {ts.size} usable samples span {(ts[-1] - ts[0]) * 1e-9:.6g}"
+            f" s at a median period of {period_ns * 1e-9:.3g} s: a grid of {m:.3g} samples; "
+            "the stamps are broken or the log is mostly gap (check the recorder's clock, set "
+            "[alignment] time_source, or cut the log)"
+        )
+    return np.asarray(ts[0] + np.arange(m, dtype=np.int64) * period_ns)
+
+
+def _accel_window(topic: str, period_ns: int, m: int, cfg: AlignmentConfig) -> int:
+    """The Savitzky-Golay window in samples, refused when it is implausibly long or longer
+    than the grid's m samples."""
+    w = savgol_window(1e9 / period_ns, cfg.accel_window_s, cfg.accel_polyorder)
+    if w > MAX_ACCEL_WINDOW:
+        raise AnalysisError(
+            f"joint stream '{topic}': the acceleration window of {cfg.accel_window_s} s is {w} "
+            f"samples at its median period of {period_ns * 1e-9:.3g} s, more than "
+            f"{MAX_ACCEL_WINDOW}: the stamps are broken or the window is too long (check the "
+            "recorder's clock, set [alignment] time_source or accel_window_s)"
+        )
+    if m < w:
+        raise AnalysisError(
+            f"joint stream '{topic}' has {m} grid samples, fewer than the acceleration "
+            f"window of {w} samples ({cfg.accel_window_s} s); record longer or set "
+            "[alignment] accel_window_s"
+        )
+    return w
+
+
 def align_joints(
     stream: JointStream | list[JointStream],
     idx: np.ndarray,
@@ -306,29 +357,13 @@ def align_joints(
     else:
         topic, log_ns, header_ns = stream.topic, stream.log_ns, stream.header_ns
         raw = {"position": stream.position, "velocity": stream.velocity, "effort": stream.effort}
-    fin_v = np.isfinite(raw["velocity"])[:, idx]
-    fin_e = np.isfinite(raw["effort"])[:, idx]
-    has_v = bool(np.all(fin_v.any(axis=0))) and fin_v.mean() > 0.5
-    has_tau = bool(fin_e.any())
-    bad = ~np.isfinite(raw["position"])[:, idx].all(axis=1)
-    if has_v:
-        bad |= ~fin_v.all(axis=1)
-    if has_tau:
-        bad |= ~fin_e.all(axis=1)
-    del fin_v, fin_e
+    has_v, has_tau, bad = _present(raw, idx)
     stamps, findings = _analyse_stamps(topic, log_ns, header_ns, cfg.time_source, bad)
     del log_ns, header_ns, bad
     ts = stamps.t_ns
     period_ns = max(1, round(1e9 / stamps.timing.rate_hz))
-    m = int((ts[-1] - ts[0]) // period_ns) + 1
-    if m > MAX_GRID_FACTOR * ts.size and m > MAX_GRID_SAMPLES:
-        raise AnalysisError(
-            f"stream '{topic}': {ts.size} usable samples span {(ts[-1] - ts[0]) * 1e-9:.6g}"
-            f" s at a median period of {period_ns * 1e-9:.3g} s: a grid of {m:.3g} samples; "
-            "the stamps are broken or the log is mostly gap (check the recorder's clock, set "
-            "[alignment] time_source, or cut the log)"
-        )
-    grid = ts[0] + np.arange(m, dtype=np.int64) * period_ns
+    grid = _grid(topic, ts, period_ns)
+    m = grid.size
     gaps = _gaps(topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
     timing = _with_gaps(stamps.timing, gaps)
     findings += _gap_findings(topic, gaps, cfg.gap_factor)
@@ -342,21 +377,7 @@ def align_joints(
         return _interp_rows(ts, values, o, idx, grid)
 
     q = interp("position")
-    rate = 1e9 / period_ns
-    w = savgol_window(rate, cfg.accel_window_s, cfg.accel_polyorder)
-    if w > MAX_ACCEL_WINDOW:
-        raise AnalysisError(
-            f"joint stream '{topic}': the acceleration window of {cfg.accel_window_s} s is {w} "
-            f"samples at its median period of {period_ns * 1e-9:.3g} s, more than "
-            f"{MAX_ACCEL_WINDOW}: the stamps are broken or the window is too long (check the "
-            "recorder's clock, set [alignment] time_source or accel_window_s)"
-        )
-    if m < w:
-        raise AnalysisError(
-            f"joint stream '{topic}' has {m} grid samples, fewer than the acceleration "
-            f"window of {w} samples ({cfg.accel_window_s} s); record longer or set "
-            "[alignment] accel_window_s"
-        )
+    w = _accel_window(topic, period_ns, m, cfg)
     dt = period_ns * 1e-9
     if has_v:
         v = interp("velocity")
@@ -578,6 +599,102 @@ def _span_s(t_ns: np.ndarray) -> float:
     return float(t_ns[-1] - t_ns[0]) * 1e-9 if t_ns.size else 0.0
 
 
+@dataclass(frozen=True)
+class _OffsetProblem:
+    """The clock-offset search's data: grid rows ``sel`` (every stride-th valid sample), the
+    prediction there, the F/T readings interpolated on the grid extended by ``max_lag`` each
+    side (``meas_ext``), the rows inside the F/T stream at every lag (``core``), the payload's
+    transport ``A`` (or None), the lags searched and the contact margin (samples of sel)."""
+
+    sel: np.ndarray
+    pred: np.ndarray
+    meas_ext: np.ndarray
+    core: np.ndarray
+    A: np.ndarray | None
+    lags: np.ndarray
+    max_lag: int
+    stride: int
+    margin: int
+
+    def residual(self, lag: int) -> np.ndarray:
+        return np.asarray(self.meas_ext[self.sel + lag + self.max_lag] - self.pred)
+
+    def scales_and_mask(self, r: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        med, sc = robust_scale(r[ok])
+        # noise-free channels (simulations) have no spread: a floor relative to the residual
+        sc = np.maximum(sc, 1e-9 * (np.abs(r[ok]).max(axis=0) + 1e-9))
+        good = ok & np.all(np.abs(r - med) <= 4 * sc, axis=1)
+        return sc, erode(good, self.margin) & self.core
+
+
+def _offset_problem(
+    joints: JointGrid,
+    predicted: np.ndarray,
+    stream: WrenchStream,
+    cfg: AlignmentConfig,
+    max_samples: int,
+    ee_position: Callable[[np.ndarray], np.ndarray] | None,
+    sensor_pose: np.ndarray | None,
+    reference: bool,
+) -> _OffsetProblem:
+    """The search's data; lags are whole grid periods: the F/T readings are interpolated once
+    on the grid extended by max_lag each side, and every lag is an index shift."""
+    stamps, _ = _wrench_stamps(stream, cfg)
+    ts = stamps.t_ns
+    period = joints.period_ns
+    max_lag = round(cfg.max_clock_offset_s * 1e9 / period)
+    with_load = ee_position is not None and sensor_pose is not None
+    cap = min(max_samples, LOAD_OFFSET_SAMPLES) if with_load else max_samples
+    stride = max(1, int(np.count_nonzero(joints.valid)) // cap)
+    sel = np.flatnonzero(joints.valid)[::stride].copy()  # not a view of all the valid indices
+    ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
+    source = _ft_source(stream, stamps, 1e9 / period, cfg, reference)
+    meas_ext = _interp_source(ts, source, ext, reference)
+    del source
+    inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
+    core = inside_ext[sel] & inside_ext[sel + 2 * max_lag]  # inside the F/T stream at every lag
+    if core.sum() < 10:
+        raise AnalysisError(
+            f"cannot estimate the F/T clock offset: {int(core.sum())} joint grid samples lie "
+            f"inside the F/T stream at every lag within +-{max_lag} samples (joint grid "
+            f"{joints.t_ns.size} samples, {_span_s(joints.t_ns):.3g} s; F/T stream {ts.size} "
+            f"samples, {_span_s(ts):.3g} s); need at least 10: record the two streams overlapping "
+            "for longer"
+        )
+    A = None
+    if with_load:
+        assert ee_position is not None and sensor_pose is not None
+        A = dynamics.wrench_transport(ee_position(sel), sensor_pose)
+    margin = round(CONTACT_MARGIN_S * 1e9 / (period * stride))
+    lags = np.arange(-max_lag, max_lag + 1)
+    return _OffsetProblem(sel, predicted[sel], meas_ext, core, A, lags, max_lag, stride, margin)
+
+
+def _best_lag(
+    pb: _OffsetProblem, reference: bool
+) -> tuple[_LagFit, int, np.ndarray, np.ndarray]:  # fmt: skip
+    """The lag (index into ``pb.lags``) of least cost, searched twice (the mask and scales
+    re-estimated at the first search's best lag), with the fit, scales and mask of the last."""
+    r0 = pb.residual(0)
+    sc, keep = pb.scales_and_mask(r0 - np.median(r0[pb.core], axis=0), pb.core)
+    for attempt in range(2):
+        if keep.sum() < 10:
+            raise AnalysisError(
+                "cannot estimate the F/T clock offset: too few contact-free samples"
+            )
+        fit = _LagFit(sc, keep, pb.A, pb.meas_ext, pb.sel + pb.max_lag, pb.pred)
+        if reference:
+            cost = np.array([fit.theta_and_cost(pb.residual(int(lag)))[1] for lag in pb.lags])
+        else:
+            cost = fit.costs(pb.lags)
+        b = int(np.argmin(cost))
+        if attempt == 0:
+            rb = pb.residual(int(pb.lags[b]))
+            theta, _ = fit.theta_and_cost(rb)
+            sc, keep = pb.scales_and_mask(fit.post(rb, theta), pb.core)
+    return fit, b, sc, keep
+
+
 def estimate_clock_offset(
     joints: JointGrid,
     predicted: np.ndarray,
@@ -618,75 +735,22 @@ def estimate_clock_offset(
     ``reference=True`` evaluates the lags one by one with numpy (``_LagFit.theta_and_cost``), and
     interpolates with np.interp.
     """
-    stamps, _ = _wrench_stamps(stream, cfg)
-    ts = stamps.t_ns
+    pb = _offset_problem(
+        joints, predicted, stream, cfg, max_samples, ee_position, sensor_pose, reference
+    )
     period = joints.period_ns
-    max_lag = round(cfg.max_clock_offset_s * 1e9 / period)
-    with_load = ee_position is not None and sensor_pose is not None
-    cap = min(max_samples, LOAD_OFFSET_SAMPLES) if with_load else max_samples
-    stride = max(1, int(np.count_nonzero(joints.valid)) // cap)
-    sel = np.flatnonzero(joints.valid)[::stride].copy()  # not a view of all the valid indices
-    pred = predicted[sel]
-    lags = np.arange(-max_lag, max_lag + 1)
-    margin = round(CONTACT_MARGIN_S * 1e9 / (period * stride))
-    # Lags are whole grid periods: interpolate once on the grid extended by max_lag each side,
-    # then every lag is an index shift.
-    ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
-    source = _ft_source(stream, stamps, 1e9 / period, cfg, reference)
-    meas_ext = _interp_source(ts, source, ext, reference)
-    del source
-    inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
-    core = inside_ext[sel] & inside_ext[sel + 2 * max_lag]  # inside the F/T stream at every lag
-    if core.sum() < 10:
-        raise AnalysisError(
-            f"cannot estimate the F/T clock offset: {int(core.sum())} joint grid samples lie "
-            f"inside the F/T stream at every lag within +-{max_lag} samples (joint grid "
-            f"{joints.t_ns.size} samples, {_span_s(joints.t_ns):.3g} s; F/T stream {ts.size} "
-            f"samples, {_span_s(ts):.3g} s); need at least 10: record the two streams overlapping "
-            "for longer"
-        )
-    A = None
-    if with_load:
-        assert ee_position is not None and sensor_pose is not None
-        A = dynamics.wrench_transport(ee_position(sel), sensor_pose)
-
-    def residual(lag: int) -> np.ndarray:
-        return np.asarray(meas_ext[sel + lag + max_lag] - pred)
-
-    def scales_and_mask(r: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        med, sc = robust_scale(r[ok])
-        # noise-free channels (simulations) have no spread: a floor relative to the residual
-        sc = np.maximum(sc, 1e-9 * (np.abs(r[ok]).max(axis=0) + 1e-9))
-        good = ok & np.all(np.abs(r - med) <= 4 * sc, axis=1)
-        return sc, erode(good, margin) & core
-
-    r0 = residual(0)
-    sc, keep = scales_and_mask(r0 - np.median(r0[core], axis=0), core)
-    for attempt in range(2):
-        if keep.sum() < 10:
-            raise AnalysisError(
-                "cannot estimate the F/T clock offset: too few contact-free samples"
-            )
-        fit = _LagFit(sc, keep, A, meas_ext, sel + max_lag, pred)
-        if reference:
-            cost = np.array([fit.theta_and_cost(residual(int(lag)))[1] for lag in lags])
-        else:
-            cost = fit.costs(lags)
-        b = int(np.argmin(cost))
-        if attempt == 0:
-            rb = residual(int(lags[b]))
-            theta, _ = fit.theta_and_cost(rb)
-            sc, keep = scales_and_mask(fit.post(rb, theta), core)
+    fit, b, sc, keep = _best_lag(pb, reference)
+    lags, sel, max_lag = pb.lags, pb.sel, pb.max_lag
     required = NormalDist().inv_cdf(1 - FALSE_CLAIM / lags.size)
     if not 0 < b < lags.size - 1:  # the minimum at the search's edge: no curvature to read
         return OffsetFit(float(lags[b] * period * 1e-9), float("inf"), 0.0, required)
     k = np.clip(sel, 1, predicted.shape[0] - 2)
     dp = (predicted[k + 1] - predicted[k - 1]) / 2  # the prediction's slope, per period
     row = sel + int(lags[b]) + max_lag
-    dW = (meas_ext[row + 1] - meas_ext[row - 1]) / 2  # the reading's, at the best lag
-    rb = residual(int(lags[b]))
+    dW = (pb.meas_ext[row + 1] - pb.meas_ext[row - 1]) / 2  # the reading's, at the best lag
+    rb = pb.residual(int(lags[b]))
     theta, _ = fit.theta_and_cost(rb)
-    block = max(1, round(BLOCK_WINDOWS * joints.accel_window / stride))
+    block = max(1, round(BLOCK_WINDOWS * joints.accel_window / pb.stride))
     frac, z, se = lag_step(fit.post(rb, theta), dp, dW, sc, keep, block)
     if lag_term is not None and math.isfinite(se):
         slope, lag_se = lag_term

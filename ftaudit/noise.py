@@ -251,6 +251,23 @@ def quantum(x: np.ndarray) -> float | None:
     return None
 
 
+def _static(
+    layout: Layout, speed: np.ndarray, dt: float, event_mask: np.ndarray, v_threshold: float,
+    min_static_s: float, all_static: bool,
+) -> tuple[np.ndarray, tuple[int, int] | None]:  # fmt: skip
+    """The layout's valid samples at rest outside events (M,) bool, and the longest static
+    segment (first, last sample) or None."""
+    if all_static:
+        segs = [(0, layout.res.shape[0] - 1)] if layout.valid.any() else []
+    else:
+        segs = static_segments(speed, layout.valid & ~event_mask, dt, v_threshold, min_static_s)
+    static = np.zeros(layout.res.shape[0], dtype=bool)
+    for a, b in segs:
+        static[a : b + 1] = True
+    static &= layout.valid
+    return static, (max(segs, key=lambda s: s[1] - s[0]) if segs else None)
+
+
 def study(
     layout: Layout,
     speed: np.ndarray,
@@ -266,15 +283,7 @@ def study(
     (M, dof) or their :func:`joint_speed` (M,), which tells the static segments; ``own``: the
     sensor's own samples over a static range of the grid (None: the grid's residual)."""
     m = len(layout.channels)
-    if all_static:
-        segs = [(0, layout.res.shape[0] - 1)] if layout.valid.any() else []
-    else:
-        segs = static_segments(speed, layout.valid & ~event_mask, dt, v_threshold, min_static_s)
-    static = np.zeros(layout.res.shape[0], dtype=bool)
-    for a, b in segs:
-        static[a : b + 1] = True
-    static &= layout.valid
-    longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
+    static, longest = _static(layout, speed, dt, event_mask, v_threshold, min_static_s, all_static)
     rate, kind = 1 / dt, "grid"
     seg = None
     meas_static: np.ndarray | None = None

@@ -272,7 +272,8 @@ def _start_at_rest(
 
 
 def simulate(cfg: SimConfig) -> SimResult:
-    """Simulate one log: motion, contacts, clean readings, sensor model, stamps."""
+    """Simulate one log: motion, contacts, clean readings, sensor model, stamps (the random
+    numbers drawn in that order, so that a seed gives the same log)."""
     if cfg.duration_s <= 0 or cfg.rate_hz <= 0:
         raise ConfigError("simulate: duration and rate must be > 0")
     if not (cfg.joints_present or cfg.base_present):
@@ -286,39 +287,10 @@ def simulate(cfg: SimConfig) -> SimResult:
     t0_ns = 1_700_000_000 * 10**9
     t_ns = t0_ns + np.arange(n, dtype=np.int64) * period_ns
     t = (t_ns - t0_ns) * 1e-9
-    lo, hi = model.position_limits(robot)
-    q, v, a = _trajectory(rng, t, lo, hi, model.velocity_limits(robot))
-    if cfg.static:
-        q = np.broadcast_to(q[0], q.shape).copy()
-        v = np.zeros_like(v)
-        a = np.zeros_like(a)
-    elif cfg.rest_s > 0:
-        q, v, a = _start_at_rest(t, q, v, a, cfg.rest_s)
-
-    loads: list[tuple[str, np.ndarray, np.ndarray]] = []
-    active = np.zeros(n, dtype=bool)
-    if any(cfg.ee_wrench):
-        fa, ma = cfg.ee_wrench
-        amp = np.array([fa, fa, fa, ma, ma, ma]) * rng.uniform(0.5, 1.0, 6)
-        w = 2 * np.pi * rng.uniform(0.1, 0.6, 6)
-        ph = rng.uniform(0, 2 * np.pi, 6)
-        loads.append((robot.ee_frame, np.zeros(3), amp * np.sin(np.outer(t, w) + ph)))
-        active[:] = True
-    for c in cfg.contacts:
-        g = _profile(c, t)
-        F = np.outer(g, np.r_[c.force, c.moment])
-        loads.append((c.frame, np.asarray(c.point, dtype=float), F))
-        active |= g != 0
+    q, v, a = _motion(cfg, rng, robot, t)
+    loads, active = _loads(cfg, rng, robot, t)
     free = dynamics.expected_wrenches(robot, q, v, a)
-    tau_clean = free.tau.copy()
-    base_clean = free.base.copy()
-    if active.any():
-        idx = np.flatnonzero(active)
-        loaded = dynamics.rnea_with_contacts(
-            robot, q[idx], v[idx], a[idx], [(f, p, F[idx]) for f, p, F in loads]
-        )
-        tau_clean[idx] = loaded.tau
-        base_clean[idx] = loaded.base
+    tau_clean, base_clean = _loaded(robot, q, v, a, free, loads, active)
     dt = period_ns * 1e-9
     tau_meas, joint_offset = _sensor(rng, tau_clean, cfg.joint_noise, dt)
     f_meas, f_offset = _sensor(rng, base_clean[:, :3], cfg.base_force_noise, dt)
@@ -335,25 +307,7 @@ def simulate(cfg: SimConfig) -> SimResult:
     )
     base = None
     if cfg.base_present:
-        brate = cfg.base_rate_hz or cfg.rate_hz
-        b_period = round(1e9 / brate)
-        nb = round(cfg.duration_s * brate)
-        tb = t0_ns + np.arange(nb, dtype=np.int64) * b_period
-        wrench = np.column_stack([f_meas, m_meas])
-        if b_period != period_ns:
-            x = (t_ns - t0_ns).astype(float)
-            xb = (tb - t0_ns).astype(float)
-            wrench = np.column_stack([np.interp(xb, x, wrench[:, k]) for k in range(6)])
-        off = round(cfg.clock_offset_s * 1e9)
-        base = WrenchStream(
-            topic=BASE_TOPIC,
-            frame_id=BASE_FRAME,
-            log_ns=tb + max(off, 0) + _latency_ns(rng, cfg.latency_s, nb, b_period),
-            header_ns=tb + off,
-            wrench=wrench,
-        )
-    ext_tau = tau_clean - free.tau
-    ext_base = base_clean - free.base
+        base = _base_stream(cfg, rng, t_ns, np.column_stack([f_meas, m_meas]))
     truth = Truth(
         t_ns=t_ns,
         q=q,
@@ -361,8 +315,8 @@ def simulate(cfg: SimConfig) -> SimResult:
         a=a,
         tau_clean=tau_clean,
         base_clean=base_clean,
-        tau_ext=ext_tau,
-        base_ext=ext_base,
+        tau_ext=tau_clean - free.tau,
+        base_ext=base_clean - free.base,
         contact_active=active,
         joint_offset=joint_offset,
         base_offset=np.column_stack([f_offset, m_offset]),
@@ -376,6 +330,86 @@ def simulate(cfg: SimConfig) -> SimResult:
     )
     return SimResult(
         joints=joints, base=base, robot=robot, robot_description=nominal.urdf, truth=truth
+    )
+
+
+def _motion(
+    cfg: SimConfig, rng: np.random.Generator, robot: model.RobotModel, t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q, v, a (n, dof): the trajectory, held at its start pose for a static log, else starting
+    at rest over ``rest_s``."""
+    lo, hi = model.position_limits(robot)
+    q, v, a = _trajectory(rng, t, lo, hi, model.velocity_limits(robot))
+    if cfg.static:
+        q = np.broadcast_to(q[0], q.shape).copy()
+        v = np.zeros_like(v)
+        a = np.zeros_like(a)
+    elif cfg.rest_s > 0:
+        q, v, a = _start_at_rest(t, q, v, a, cfg.rest_s)
+    return q, v, a
+
+
+def _loads(
+    cfg: SimConfig, rng: np.random.Generator, robot: model.RobotModel, t: np.ndarray
+) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], np.ndarray]:
+    """The external loads (frame, point in it, (n, 6) wrench by the environment): a slowly
+    varying EE wrench when asked for, and the contacts; and where any acts, (n,) bool."""
+    loads: list[tuple[str, np.ndarray, np.ndarray]] = []
+    active = np.zeros(t.size, dtype=bool)
+    if any(cfg.ee_wrench):
+        fa, ma = cfg.ee_wrench
+        amp = np.array([fa, fa, fa, ma, ma, ma]) * rng.uniform(0.5, 1.0, 6)
+        w = 2 * np.pi * rng.uniform(0.1, 0.6, 6)
+        ph = rng.uniform(0, 2 * np.pi, 6)
+        loads.append((robot.ee_frame, np.zeros(3), amp * np.sin(np.outer(t, w) + ph)))
+        active[:] = True
+    for c in cfg.contacts:
+        g = _profile(c, t)
+        F = np.outer(g, np.r_[c.force, c.moment])
+        loads.append((c.frame, np.asarray(c.point, dtype=float), F))
+        active |= g != 0
+    return loads, active
+
+
+def _loaded(
+    robot: model.RobotModel, q: np.ndarray, v: np.ndarray, a: np.ndarray,
+    free: dynamics.Expected, loads: list[tuple[str, np.ndarray, np.ndarray]], active: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The clean joint torques and base wrench with the loads where they act."""
+    tau_clean = free.tau.copy()
+    base_clean = free.base.copy()
+    if active.any():
+        idx = np.flatnonzero(active)
+        loaded = dynamics.rnea_with_contacts(
+            robot, q[idx], v[idx], a[idx], [(f, p, F[idx]) for f, p, F in loads]
+        )
+        tau_clean[idx] = loaded.tau
+        base_clean[idx] = loaded.base
+    return tau_clean, base_clean
+
+
+def _base_stream(
+    cfg: SimConfig, rng: np.random.Generator, t_ns: np.ndarray, wrench: np.ndarray
+) -> WrenchStream:
+    """The base F/T stream at its own rate (the wrench interpolated onto its stamps) and with
+    its clock offset against the joint clock."""
+    t0_ns = int(t_ns[0])
+    period_ns = round(1e9 / cfg.rate_hz)
+    brate = cfg.base_rate_hz or cfg.rate_hz
+    b_period = round(1e9 / brate)
+    nb = round(cfg.duration_s * brate)
+    tb = t0_ns + np.arange(nb, dtype=np.int64) * b_period
+    if b_period != period_ns:
+        x = (t_ns - t0_ns).astype(float)
+        xb = (tb - t0_ns).astype(float)
+        wrench = np.column_stack([np.interp(xb, x, wrench[:, k]) for k in range(6)])
+    off = round(cfg.clock_offset_s * 1e9)
+    return WrenchStream(
+        topic=BASE_TOPIC,
+        frame_id=BASE_FRAME,
+        log_ns=tb + max(off, 0) + _latency_ns(rng, cfg.latency_s, nb, b_period),
+        header_ns=tb + off,
+        wrench=wrench,
     )
 
 

@@ -322,43 +322,12 @@ def _estimate(
     r = st.B.size
     dof_fit = max(sol.ne.n - r - rows.n_logs * C, 1)
     s2 = max(normal_cost(sol.ne, sol.beta), 0.0) / dof_fit
-    SB = _scale(a.robot.dof)[st.B]
-    lam, V, ex = sol.lam, sol.V, sol.excited
-    condition = float(np.sqrt(lam.max() / lam.min())) if lam.min() > 0 else float("inf")
-    inv = np.where(ex, 1.0 / np.maximum(lam, 1e-300), 0.0)
-    std = np.sqrt(s2 * np.einsum("ij,j,ij->i", V, inv, V)) * SB
-    weak_dirs = V[:, ~ex]
-    weak = np.zeros(r, dtype=bool)
-    if weak_dirs.size:
-        weak = np.abs(weak_dirs).max(axis=1) > 0.1
-    std[weak] = np.inf
-    beta_nom = st.T @ pi_nom
-    base = []
-    for i in range(r):
-        b = int(st.B[i])
-        combo = tuple((st.names[j], float(st.T[i, j])) for j in np.flatnonzero(st.T[i]) if j != b)
-        base.append(BaseParameter(st.names[b], combo, float(sol.beta[i]), float(std[i]),
-                                  float(beta_nom[i]), not bool(weak[i])))  # fmt: skip
+    base, condition = _base_parameters(st, sol, s2, _scale(a.robot.dof)[st.B], pi_nom)
     unidentifiable = tuple(st.names[j] for j in range(st.T.shape[1]) if not st.T[:, j].any())
     not_excited = tuple(p.name for p in base if not p.excited)
-    warnings = []
-    if not_excited:
-        warnings.append(
-            f"the logs do not excite {len(not_excited)} of the {r} identifiable parameter "
-            f"combinations ({', '.join(not_excited)}; condition {condition:.3g}): they keep the "
-            "given model's values; move every joint through more poses, speeds and accelerations"
-        )
     checks, heldout = _cross_validate_model(a, rows, keep, layouts, st, pi_nom)
     whole = _whole_log(analyses, layouts, max_samples, st, pi_nom, sol.beta)
-    far = [c for c in checks if c.noise > 0 and c.after > UNEXPLAINED_NOISE * c.noise]
-    if far:
-        c = max(far, key=lambda c: c.after / c.noise)
-        warnings.append(
-            f"the identified model leaves held-out residuals above {UNEXPLAINED_NOISE:g}x the "
-            f"noise on {len(far)} channel(s) (up to {c.after / c.noise:.3g}x on {c.channel}): "
-            "rigid-body inertias do not explain these readings (friction, elasticity, a wrong "
-            "kinematic model or sensor mapping?)"
-        )
+    warnings = _warnings(not_excited, r, condition, checks)
     off = fitted_offsets(sol.ne, sol.beta)[0]
     offsets = offsets_by_layout(a, layouts, off, rows.w)
     return ModelEstimate(
@@ -381,6 +350,56 @@ def _estimate(
         heldout=heldout,
         whole_log=whole,
     )
+
+
+def _base_parameters(
+    st: _Structure, sol: _Solved, s2: float, SB: np.ndarray, pi_nom: np.ndarray
+) -> tuple[tuple[BaseParameter, ...], float]:
+    """Each base parameter with its standard error (``s2`` the weighted residual variance,
+    ``SB`` the base columns' scales; infinite where a weakly excited direction reaches it) and
+    nominal value, and the regressor's condition number."""
+    r = st.B.size
+    lam, V, ex = sol.lam, sol.V, sol.excited
+    condition = float(np.sqrt(lam.max() / lam.min())) if lam.min() > 0 else float("inf")
+    inv = np.where(ex, 1.0 / np.maximum(lam, 1e-300), 0.0)
+    std = np.sqrt(s2 * np.einsum("ij,j,ij->i", V, inv, V)) * SB
+    weak_dirs = V[:, ~ex]
+    weak = np.zeros(r, dtype=bool)
+    if weak_dirs.size:
+        weak = np.abs(weak_dirs).max(axis=1) > 0.1
+    std[weak] = np.inf
+    beta_nom = st.T @ pi_nom
+    base = []
+    for i in range(r):
+        b = int(st.B[i])
+        combo = tuple((st.names[j], float(st.T[i, j])) for j in np.flatnonzero(st.T[i]) if j != b)
+        base.append(BaseParameter(st.names[b], combo, float(sol.beta[i]), float(std[i]),
+                                  float(beta_nom[i]), not bool(weak[i])))  # fmt: skip
+    return tuple(base), condition
+
+
+def _warnings(
+    not_excited: tuple[str, ...], r: int, condition: float, checks: tuple[ChannelCheck, ...]
+) -> list[str]:
+    """The estimate's warnings: combinations the logs do not excite, and channels whose
+    held-out residual the identified model leaves far above the noise."""
+    warnings = []
+    if not_excited:
+        warnings.append(
+            f"the logs do not excite {len(not_excited)} of the {r} identifiable parameter "
+            f"combinations ({', '.join(not_excited)}; condition {condition:.3g}): they keep the "
+            "given model's values; move every joint through more poses, speeds and accelerations"
+        )
+    far = [c for c in checks if c.noise > 0 and c.after > UNEXPLAINED_NOISE * c.noise]
+    if far:
+        c = max(far, key=lambda c: c.after / c.noise)
+        warnings.append(
+            f"the identified model leaves held-out residuals above {UNEXPLAINED_NOISE:g}x the "
+            f"noise on {len(far)} channel(s) (up to {c.after / c.noise:.3g}x on {c.channel}): "
+            "rigid-body inertias do not explain these readings (friction, elasticity, a wrong "
+            "kinematic model or sensor mapping?)"
+        )
+    return warnings
 
 
 def _whole_log(
