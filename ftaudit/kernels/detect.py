@@ -72,6 +72,7 @@ def _window_numerators(
         nf[w] = acc_f
 
 
+# one function of ~160 lines: kernels split into compiled helpers ran slower (rnea_chain: 1.7-2.8x)
 @njit
 def whitened_window_alarms(
     Ca: np.ndarray,

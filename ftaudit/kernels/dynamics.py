@@ -34,6 +34,7 @@ def to_sensor(w: np.ndarray, R: np.ndarray, r: np.ndarray, out: np.ndarray) -> n
 RX, RY, RZ, R_AXIS, PX, PY, PZ, P_AXIS = range(8)
 
 
+# one function of ~200 lines: split into helpers (numba-inlined or not) it ran 1.7-2.8x slower
 @njit
 def rnea_chain(
     parent: np.ndarray,

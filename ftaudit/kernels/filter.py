@@ -9,6 +9,7 @@ import numpy as np
 from ftaudit.kernels._jit import njit
 
 
+# one function of ~150 lines: kernels split into compiled helpers ran slower (rnea_chain: 1.7-2.8x)
 @njit
 def filter_steps(
     z: np.ndarray,
