@@ -318,7 +318,7 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     """What ``ftaudit analyze LOG -o OUT --force`` does (cli.analyze), timed per step."""
     t_start = time.perf_counter()
     sampler = RssSampler()
-    from ftaudit.cli import keep_freed_memory
+    from ftaudit.process import keep_freed_memory
 
     keep_freed_memory()  # as the command line does
     from ftaudit import pipeline
@@ -586,7 +586,7 @@ print(wall, r1.ru_stime - r0.ru_stime)
 def first_touch_cost(huge: bool) -> tuple[float, float]:
     """Wall and system seconds for a fresh process to write 1 GiB of new memory, with numpy's
     transparent huge pages (its default) or without (as ftaudit makes its arrays,
-    pipeline.small_pages): on this VM the balloon's free page reporting hands freed memory back
+    process.small_pages): on this VM the balloon's free page reporting hands freed memory back
     to the host, and a new huge page costs host faults (measured here, not assumed)."""
     out = subprocess.run(
         [sys.executable, "-c", _FIRST_TOUCH, "huge" if huge else "small"],

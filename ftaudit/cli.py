@@ -9,13 +9,11 @@ a file ftaudit did not write); 130 interrupted (SIGINT, SIGTERM).
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import dataclasses
 import enum
 import functools
 import json
 import math
-import os
 import shutil
 import signal
 import sys
@@ -985,33 +983,6 @@ def _terminate(signum: int, frame: object) -> None:
     raise KeyboardInterrupt  # SIGTERM unwinds like Ctrl-C: staged outputs are discarded
 
 
-def keep_freed_memory() -> None:
-    """glibc only (elsewhere nothing): memory the process frees stays in it for reuse (one
-    arena, no trimming), except blocks of MMAP_THRESHOLD or more, which are mapped on their
-    own and handed back when freed. An analysis frees and makes again arrays of the log's
-    length in every stage and detection pass; handed back to the system, each comes back as
-    new pages, and on a VM whose balloon reports free pages to the host a new page costs a host
-    fault (0.7 s per GiB on ordinary pages on the 2-core benchmark machine, measured by
-    benchmarks/bench_hour.py). Kept in the heap, the largest blocks (a layout's (M, m) arrays,
-    0.2 GB an hour) fragment it: an hour's analysis held 2.18 GiB with every block kept, 1.91
-    GiB with those of 64 MiB or more handed back, 0.5 s slower (1.86 GiB and 1.3 s slower with
-    16 MiB)."""
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-    except OSError:
-        return
-    mallopt = getattr(libc, "mallopt", None)
-    if mallopt is None:
-        return
-    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -3, -8
-    mallopt(M_ARENA_MAX, 1)
-    mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)  # fixed: glibc's own threshold would grow
-    mallopt(M_TRIM_THRESHOLD, 2**31 - 1)
-
-
-MMAP_THRESHOLD = 64 << 20  # bytes: blocks this large are handed back when freed
-
-
 class _Exit:
     """Whether the process may end at once when the command is done (``main``): set by
     commands whose work is all written and closed and that start nothing that cleans up at
@@ -1022,19 +993,15 @@ class _Exit:
 
 def main() -> None:
     """Console-script entry point. After ``analyze`` the process ends without the interpreter's
-    teardown, which frees the analysis's arrays one by one (0.3 s for an hour of log); its
-    outputs are committed and closed by then, its workers joined."""
+    teardown (``process.exit_at_once``); its outputs are committed and closed by then, its
+    workers joined."""
+    from ftaudit import process
+
     signal.signal(signal.SIGTERM, _terminate)
-    keep_freed_memory()
+    process.keep_freed_memory()
     try:
         app()
     except SystemExit as done:
         if not _Exit.at_once:
             raise
-        code = done.code
-        if code is not None and not isinstance(code, int):
-            print(code, file=sys.stderr)
-            code = 1
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code or 0)
+        process.exit_at_once(done.code)

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import importlib
-import importlib.metadata
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -27,6 +25,7 @@ from ftaudit import (
     noise,
     observability,
     plausibility,
+    process,
     residuals,
     sanity,
     velocity_lag,
@@ -186,29 +185,6 @@ def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStrea
     return log.joints[joint_topic], (log.wrenches[base_topic] if base_topic else None)
 
 
-@contextlib.contextmanager
-def small_pages() -> Iterator[None]:
-    """numpy's arrays on ordinary pages while the block runs (numpy's setting is put back).
-
-    numpy asks the kernel for transparent huge pages (``madvise(MADV_HUGEPAGE)``) for every
-    array of 4 MiB or more. On a VM whose balloon reports free memory to the host, a new huge
-    page costs host faults: a fresh process writing 1 GiB of new arrays took 3.1 s with them
-    and 0.4 s without on the 2-core benchmark machine (``benchmarks/bench_hour.py`` prints
-    both), and an hour's analysis ran 2 s faster without. The setting is numpy's one for the
-    whole process (``NUMPY_MADVISE_HUGEPAGE``), so the block should not run beside other
-    numpy work that wants huge pages."""
-    multiarray = importlib.import_module("numpy._core.multiarray")
-    setter: Callable[[bool], bool] | None = getattr(multiarray, "_set_madvise_hugepage", None)
-    if setter is None:
-        yield
-        return
-    before = setter(False)
-    try:
-        yield
-    finally:
-        setter(before)
-
-
 def analyze(
     path: Path,
     cfg: CellConfig,
@@ -229,10 +205,10 @@ def analyze(
     numpy detection): the same numbers, slowly; the tests compare the two. The grid's
     velocities and accelerations are dropped once the expected wrenches are made (an hour of
     them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
-    made on ordinary pages (``small_pages``). ``on_residuals(grid, robot, residuals)`` is
-    called once the residuals are made, before the filter stage (the command line starts the
-    report's first figures there: ``early.EarlyFigures``)."""
-    with small_pages():
+    made on ordinary pages where that pays (``process.small_pages``). ``on_residuals(grid,
+    robot, residuals)`` is called once the residuals are made, before the filter stage (the
+    command line starts the report's first figures there: ``early.EarlyFigures``)."""
+    with process.small_pages():
         return _analyze(
             path,
             cfg,

@@ -44,7 +44,7 @@ def write_analysis(
     from ftaudit.outputs.table import write_residuals
 
     # all or nothing: the previous outputs stay until every file is ready; numpy's default
-    # (huge) pages here: the analysis's ordinary pages (pipeline.small_pages) made the tables
+    # (huge) pages here: the analysis's ordinary pages (process.small_pages) made the tables
     # and figures slower and less steady
     with outputs:
 
