@@ -218,7 +218,7 @@ def contact_segments(
     The residual's increments over blocks of ``block`` rows, normalised by their noise
     (``z = dRd / sqrt(2 s_w + block s_r)``: the white noise of the block's two ends and the
     random walk between), are partitioned into quiet and mean-shift segments as
-    ``events.partition`` does with the innovations (Jackson et al. 2005): a shifted segment of
+    ``detect.partition`` does with the innovations (Jackson et al. 2005): a shifted segment of
     n blocks costs ``gamma - GLR``, ``GLR = sum_c (sum z_c)^2 / n`` (at most chi-square(m)
     without contact: the blocks' shared ends make the sum's variance at most n), a quiet one 0,
     so two contacts with a quiet stretch between them stay two. Contact segments closer than
