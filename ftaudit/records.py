@@ -127,6 +127,35 @@ class WrenchStream:
 
 
 @dataclass(frozen=True)
+class ExternalEstimate:
+    """A robot's own estimate of the external load, as its state messages publish it, columnar.
+
+    vendor: whose estimate ("franka"); msgtype: the message type it came from. names: the joint
+    names of the columns (length n); names_from: "message" (the message names its joints),
+    "topic" (chosen from the topic name) or "default" (the vendor's default arm); a model may
+    rename the last two (``ftaudit.vendor_states``). log_ns, header_ns: (N,) int64.
+    tau_ext: (N, n) N m, the robot's filtered external joint torque, in its own convention (for
+    Franka measured minus model, the sign of ftaudit's residual). wrench: (N, 6) ``[f; mu]`` N,
+    N m, the robot's external wrench estimate as published (for Franka the wrench BY the robot
+    ON the environment at its stiffness frame, base-frame axes: minus ftaudit's F). NaN where a
+    message did not carry the field.
+    """
+
+    topic: str
+    vendor: str
+    msgtype: str
+    names: tuple[str, ...]
+    names_from: str
+    log_ns: np.ndarray
+    header_ns: np.ndarray
+    tau_ext: np.ndarray
+    wrench: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.log_ns.shape[0])
+
+
+@dataclass(frozen=True)
 class Log:
     """Everything ftaudit decoded from one log; no per-message Python objects remain."""
 
@@ -135,6 +164,7 @@ class Log:
     wrenches: dict[str, WrenchStream] = field(default_factory=dict)
     robot_descriptions: dict[str, str] = field(default_factory=dict)  # topic: URDF text
     findings: tuple[Finding, ...] = ()
+    estimates: dict[str, ExternalEstimate] = field(default_factory=dict)  # topic: vendor estimate
 
     @property
     def robot_description(self) -> str | None:

@@ -3,8 +3,10 @@
 Reads ROS 1 bags, rosbag2 bags (sqlite3 or mcap storage; folders with metadata.yaml, folders of
 bare storage files, or a bare storage file), plain MCAP files with ROS 2 (cdr) or ROS 1 message
 encoding, and CSV/Parquet tables (convention in ``ftaudit.ingest.table``). Decodes
-``sensor_msgs/JointState``, ``geometry_msgs/WrenchStamped`` and ``Wrench``, and the URDF on
-``*robot_description`` (``std_msgs/String``); every other topic is only counted. rosbags and mcap
+``sensor_msgs/JointState``, ``geometry_msgs/WrenchStamped`` and ``Wrench``, the URDF on
+``*robot_description`` (``std_msgs/String``), and vendor state messages as joint states with the
+robot's own external-load estimate (``ftaudit.ingest.joint_sources``: Franka's FrankaState and
+FrankaRobotState); every other topic is only counted. rosbags and mcap
 are used only inside this package; errors they raise on bad input leave as ``InputError``.
 """
 
@@ -123,8 +125,11 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
         collectors = Collectors()
         index, findings = _read_parts(path, fmt, wanted, collectors)
         collectors.check_times(path)
+        estimates = collectors.finish_estimates()
         joints, wrenches, descriptions, found = collectors.finish()
-        log = Log(index, joints, wrenches, descriptions, (*dict.fromkeys(findings), *found))
+        log = Log(
+            index, joints, wrenches, descriptions, (*dict.fromkeys(findings), *found), estimates
+        )
     else:
         index = _scan(path, fmt, fast)
         if wanted is not None:
@@ -137,8 +142,11 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
             else:
                 collected += collect_bag(part, fmt, wanted, collectors, fast=fast)
         collectors.check_times(path)
+        estimates = collectors.finish_estimates()
         joints, wrenches, descriptions, found = collectors.finish()
-        log = Log(index, joints, wrenches, descriptions, (*dict.fromkeys(collected), *found))
+        log = Log(
+            index, joints, wrenches, descriptions, (*dict.fromkeys(collected), *found), estimates
+        )
     if wanted is not None:
         _check_topics(path, log.index, wanted)
     return log

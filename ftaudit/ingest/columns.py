@@ -19,13 +19,14 @@ from typing import Any
 import numpy as np
 
 from ftaudit.errors import InputError
-from ftaudit.records import Finding, JointStream, Severity, WrenchStream
+from ftaudit.ingest.joint_sources import JOINT_SOURCES, EstimateCollector
+from ftaudit.records import ExternalEstimate, Finding, JointStream, Severity, WrenchStream
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 WRENCH = "geometry_msgs/msg/Wrench"
 STRING = "std_msgs/msg/String"
-DECODED_TYPES = frozenset({JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING})
+DECODED_TYPES = frozenset({JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING, *JOINT_SOURCES})
 
 _FIELDS = ("position", "velocity", "effort")
 INT64_MAX = 2**63 - 1  # the latest log time (ns) an int64 column holds
@@ -301,6 +302,7 @@ class Collectors:
 
     def __init__(self) -> None:
         self.joints: dict[str, JointCollector] = {}
+        self.estimates: dict[str, EstimateCollector] = {}  # the joint sources' own estimates
         self.wrenches: dict[str, WrenchCollector] = {}
         self.descriptions: dict[str, tuple[int, str]] = {}  # topic: the latest URDF text
         self.undecodable: dict[str, tuple[int, int, str]] = {}  # topic: count, first log ns, why
@@ -314,6 +316,13 @@ class Collectors:
             if topic not in self.joints:
                 self.joints[topic] = JointCollector(topic, capacity)
             add = self.joints[topic].add
+        elif msgtype in JOINT_SOURCES:
+            if topic not in self.estimates:
+                self.joints[topic] = JointCollector(topic, capacity)
+                self.estimates[topic] = EstimateCollector(
+                    topic, msgtype, self.joints[topic], capacity
+                )
+            add = self.estimates[topic].add
         elif msgtype in (WRENCH_STAMPED, WRENCH):
             if topic not in self.wrenches:
                 self.wrenches[topic] = WrenchCollector(topic, msgtype == WRENCH_STAMPED, capacity)
@@ -344,6 +353,11 @@ class Collectors:
         if msgtype in (WRENCH_STAMPED, WRENCH):
             return self.wrenches.get(topic)
         return None
+
+    def finish_estimates(self) -> dict[str, ExternalEstimate]:
+        """The joint sources' estimates by topic (call before ``finish``, which may hand the
+        joint columns over)."""
+        return {topic: ec.finish() for topic, ec in self.estimates.items()}
 
     def check_times(self, path: Path) -> None:
         """InputError when every joint state and wrench was dropped for its log time (a

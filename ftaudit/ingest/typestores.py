@@ -1,7 +1,8 @@
 """Message definitions: which types of a log ftaudit can decode, and the decoder for each.
 
 Definitions come from the log itself (rosbag1 connection headers, rosbag2 type descriptions,
-MCAP schemas), else from rosbags' default typestores (ROS 2 latest for CDR, Noetic for ROS 1).
+MCAP schemas), else from rosbags' default typestores (ROS 2 latest for CDR, Noetic for ROS 1)
+with Franka's state messages added (``ftaudit.ingest.franka_msgs``).
 Each distinct definition text gets its own typestore, so a log may carry types whose definitions
 clash with the defaults or with each other.
 """
@@ -19,6 +20,7 @@ from rosbags.typesys import get_typestore as _get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 from rosbags.typesys.store import Typestore
 
+from ftaudit.ingest import franka_msgs, joint_sources
 from ftaudit.ingest.bulk import BULK_TYPES, standard_definition
 from ftaudit.ingest.columns import Undecodable
 
@@ -88,6 +90,8 @@ def missing_fields(store: Typestore, msgtype: str) -> list[str]:
                 missing.append(path)
                 break
             typ = desc[1] if isinstance(desc[1], str) else None  # a nested message, or a value
+    if msgtype in store.fielddefs:
+        missing += joint_sources.lacking([n for n, _ in store.fielddefs[msgtype][1]], msgtype)
     return missing
 
 
@@ -114,8 +118,7 @@ class TypeResolver:
 
     def _default(self, encoding: str) -> Typestore:
         if encoding not in self._defaults:
-            store = Stores.ROS1_NOETIC if encoding == ROS1 else Stores.LATEST
-            self._defaults[encoding] = _get_typestore(store)
+            self._defaults[encoding] = ros1_store() if encoding == ROS1 else ros2_store()
         return self._defaults[encoding]
 
     def _from_definition(self, msgtype: str, fmt: str, text: str) -> Typestore | str:
@@ -182,10 +185,11 @@ class TypeResolver:
 
 
 def ros1_store() -> Typestore:
-    """A fresh ROS 1 Noetic typestore (for writing)."""
-    return _get_typestore(Stores.ROS1_NOETIC)
+    """A fresh ROS 1 Noetic typestore with Franka's ROS 1 types (for reading and writing)."""
+    return franka_msgs.register(_get_typestore(Stores.ROS1_NOETIC), ros1=True)
 
 
 def ros2_store() -> Typestore:
-    """A fresh ROS 2 typestore, latest distribution (for writing)."""
-    return _get_typestore(Stores.LATEST)
+    """A fresh ROS 2 typestore, latest distribution, with Franka's ROS 2 types (for reading and
+    writing)."""
+    return franka_msgs.register(_get_typestore(Stores.LATEST), ros1=False)
