@@ -29,6 +29,8 @@ from ftaudit import (
     residuals,
     sanity,
     velocity_lag,
+    vendor_estimate,
+    vendor_states,
     verdicts,
 )
 from ftaudit.config import CellConfig, RobotConfig
@@ -78,6 +80,7 @@ class Analysis:
     verdicts: dict[str, verdicts.Verdict]  # whether the log supports each layout's verdicts
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    robot_estimate: vendor_estimate.VendorComparison | None = None  # against the robot's own
 
     @property
     def fit_joints(self) -> ChannelFit | None:
@@ -161,8 +164,9 @@ def robot_spec(
 
 def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStream | None]:
     path = log.index.path
+    topics = vendor_states.joint_topics(log)
     joint_topic = pick_topic(
-        "JointState", cfg.joints.topic, sorted(log.joints), path, "sensors.joints", "--joint-topic"
+        "JointState", cfg.joints.topic, topics, path, "sensors.joints", "--joint-topic"
     )
     if joint_topic is None:
         undecodable = [
@@ -272,6 +276,7 @@ def _analyze(
     spec, found = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
     findings += found
     robot = model.load_robot(spec)
+    js, log = vendor_states.named_for_model(js, log, robot, cfg.robot.joint_map)
     unpublished = model.unpublished_joints(robot, js.names, cfg.robot.joint_map)
     if unpublished:
         spec = replace(spec, locked_joints={**spec.locked_joints, **unpublished})
@@ -514,6 +519,9 @@ def _analyze(
         verdicts=verdicts.layout_verdicts(layouts, reasons),
         findings=tuple(findings),
         stage_seconds=seconds,
+        robot_estimate=vendor_estimate.compare(
+            log, joint_topic, grid, ev, robot.joint_names, cfg.detection, cfg.robot.joint_map
+        ),
     )
 
 

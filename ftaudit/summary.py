@@ -397,6 +397,7 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
         "detectability": _detectability_dict(a),
         "verdicts": {name: v.as_dict() for name, v in a.verdicts.items()},
         "sensor_health": {name: _health_dict(h) for name, h in a.health.items()},
+        "vendor_estimate": a.robot_estimate.as_dict() if a.robot_estimate is not None else None,
         "findings": [f.as_dict() for f in a.findings],
         "config": a.config.as_dict(),
         "versions": versions(),

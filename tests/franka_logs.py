@@ -16,6 +16,8 @@ from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys.base import Nodetype
 from rosbags.typesys.store import Typestore
 
+from ftaudit import model
+from ftaudit import simulate as sim
 from ftaudit.ingest.franka_msgs import FRANKA_ROBOT_STATE, FRANKA_STATE
 from ftaudit.ingest.typestores import ros1_store, ros2_store
 from ftaudit.ingest.write import Encoded, split_stamps, write_mcap
@@ -136,4 +138,43 @@ def write_franka(
     return path
 
 
-__all__ = ["FRANKA_ROBOT_STATE", "FRANKA_STATE", "TOPIC", "FrankaLog", "blank", "write_franka"]
+JOINT_NOISE = 0.05  # N m, white, on tau_J and on the written estimate
+
+
+def simulated(
+    robot: str = "panda",
+    contacts: tuple[tuple[float, float, tuple[float, float, float]], ...] = (),
+    duration_s: float = 8.0,
+    seed: int = 5,
+) -> tuple[sim.SimResult, FrankaLog]:
+    """A simulated arm with joint torque sensors only (white noise JOINT_NOISE), at rest for
+    the first second, with half-sine contacts (start s, duration s, force N in F_0) on the EE;
+    the estimate written is the simulation's true external torque (tau_J minus the model's, as
+    Franka defines it) plus its own white noise JOINT_NOISE, and a zero wrench."""
+    arm = model.load_robot(model.RobotSpec(name=robot))
+    cfg = sim.SimConfig(
+        robot=robot,
+        duration_s=duration_s,
+        seed=seed,
+        base_present=False,
+        rest_s=1.0,
+        joint_noise=sim.SensorNoise(white=JOINT_NOISE),
+        contacts=tuple(sim.Contact(arm.ee_frame, t, d, f) for t, d, f in contacts),
+    )
+    result = sim.simulate(cfg)
+    rng = np.random.default_rng([seed, 77])
+    tau_ext = result.truth.tau_ext + rng.normal(0.0, JOINT_NOISE, result.truth.tau_ext.shape)
+    joints = result.joints
+    return result, FrankaLog(joints, tau_ext, np.zeros((len(joints), 6)))
+
+
+__all__ = [
+    "FRANKA_ROBOT_STATE",
+    "FRANKA_STATE",
+    "JOINT_NOISE",
+    "TOPIC",
+    "FrankaLog",
+    "blank",
+    "simulated",
+    "write_franka",
+]

@@ -1,0 +1,306 @@
+"""ftaudit's external torque estimate beside the robot's own (Franka's ``tau_ext_hat_filtered``).
+
+Sign. ftaudit's joint residual is eq. (7), ``dtau = tau_meas - tau_comp``, and a wrench F BY the
+environment ON the robot gives ``dtau = -J^T F``; its filter's external effect ``e`` follows
+that residual during events and is held at 0 outside them (docs/method.md). libfranka documents
+``tau_ext_hat_filtered`` as "the error between tau_J and the expected torques given by the robot
+model", low-pass filtered (``include/franka/robot_state.h``): measured minus model, the same
+sign. So the two are compared as they are, ``d = e - tau_ext_hat`` per joint, and a simulated
+contact gives both ``-J^T F`` (tests/test_vendor_estimate.py). (``O_F_ext_hat_K`` is the wrench
+BY the robot ON the environment, ``-F``: kept in the record, not compared.)
+
+Franka's estimate is itself model-based (its own dynamic model with the configured end effector
+and load) and filtered: a difference says the two models or filters disagree, not which is
+right.
+
+The robot's "events" are where ``|tau_ext_hat_j|`` exceeds Franka's default lower torque
+collision thresholds, 20, 20, 18, 18, 16, 14, 12 N m (the defaults franka_ros passes to
+``franka::Robot::setCollisionBehavior``: github.com/frankaemika/franka_ros at c11f000c,
+``franka_hw/src/franka_hw.cpp``, ``FrankaHW::initParameters``/``connect``, and
+``franka_control/config/franka_control_node.yaml``); runs closer than ``MERGE_GAP_S`` are one
+event. An ftaudit event and a robot event are the same when they overlap within
+``MATCH_TOLERANCE_S``. Beside the thresholds: ftaudit's minimum detectable torque on each joint
+alone, ``tau_min,j = F_min`` of ``ftaudit.detectability.force_detectability`` with ``H u = e_j``
+(a unit torque on joint j; the detector, noise, bias absorption and detection probability of the
+force MDF), which is a detection level at P_D, while Franka's is a plain threshold on a filtered
+estimate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ftaudit import detect
+from ftaudit.align import JointGrid
+from ftaudit.config import DetectionConfig, TimeSource
+from ftaudit.detectability import bias_time_constant, force_detectability
+from ftaudit.records import ExternalEstimate, Log
+
+FRANKA_LOWER_TORQUE_THRESHOLDS_NM = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
+THRESHOLDS_SOURCE = (
+    "Franka's default lower torque collision thresholds (franka_ros franka_hw/src/franka_hw.cpp, "
+    "passed to franka::Robot::setCollisionBehavior)"
+)
+MERGE_GAP_S = 0.1  # threshold crossings closer than this are one robot event
+MATCH_TOLERANCE_S = 0.1  # an ftaudit event and a robot event this close in time are the same
+SIGN = (
+    "both are measured minus model joint torque (= -J^T F for a wrench F by the environment on "
+    "the robot); compared as they are: difference = ftaudit - robot"
+)
+CAVEAT = (
+    "Franka's estimate is itself model-based (its own dynamic model with the configured end "
+    "effector and load) and low-pass filtered: a difference says the two disagree, not which "
+    "is right"
+)
+
+
+@dataclass(frozen=True)
+class RobotEvent:
+    """Where the robot's estimate exceeds its thresholds: s from the grid start, the joints
+    over their thresholds, and the largest |tau_ext_hat| / threshold."""
+
+    t_start_s: float
+    t_end_s: float
+    joints: tuple[str, ...]
+    peak_ratio: float
+
+
+@dataclass(frozen=True)
+class VendorComparison:
+    """ftaudit's filtered external torque against the robot's, per model joint (N m).
+
+    rms/mean: of ``e - tau_ext_hat`` over the compared grid samples (``samples``); in_events:
+    the RMS inside ftaudit's events; robot_rms_quiet: the robot's estimate's RMS outside them.
+    thresholds: the robot's per joint; min_detectable: ftaudit's. t_s, ftaudit, robot: the
+    compared samples' times (s from the grid start) and both estimates of joint ``worst``
+    (largest RMS difference), for the report's figure. matched: (ftaudit event, robot event)
+    index pairs; only_ftaudit, only_robot: the events the other did not find.
+    """
+
+    topic: str
+    vendor: str
+    msgtype: str
+    names_from: str
+    channels: tuple[str, ...]
+    samples: int
+    rms: np.ndarray
+    mean: np.ndarray
+    in_events: np.ndarray
+    robot_rms_quiet: np.ndarray
+    thresholds: np.ndarray
+    min_detectable: np.ndarray
+    worst: int | None
+    t_s: np.ndarray
+    ftaudit: np.ndarray
+    robot: np.ndarray
+    robot_events: tuple[RobotEvent, ...]
+    matched: tuple[tuple[int, int], ...]
+    only_ftaudit: tuple[int, ...]
+    only_robot: tuple[int, ...]
+
+    def as_dict(self) -> dict[str, Any]:
+        """summary.json's ``vendor_estimate`` (NaN and inf as null)."""
+        return {
+            "vendor": self.vendor,
+            "topic": self.topic,
+            "msgtype": self.msgtype,
+            "joint_names_from": self.names_from,
+            "sign": SIGN,
+            "caveat": CAVEAT,
+            "channels": list(self.channels),
+            "samples": self.samples,
+            "rms_difference_Nm": _floats(self.rms),
+            "mean_difference_Nm": _floats(self.mean),
+            "rms_difference_in_events_Nm": _floats(self.in_events),
+            "robot_rms_outside_events_Nm": _floats(self.robot_rms_quiet),
+            "largest_difference_joint": None if self.worst is None else self.channels[self.worst],
+            "robot_thresholds_Nm": _floats(self.thresholds),
+            "robot_thresholds_source": THRESHOLDS_SOURCE,
+            "ftaudit_min_detectable_torque_Nm": _floats(self.min_detectable),
+            "robot_events": [
+                {
+                    "t_start_s": e.t_start_s,
+                    "t_end_s": e.t_end_s,
+                    "joints": list(e.joints),
+                    "peak_ratio": e.peak_ratio,
+                }
+                for e in self.robot_events
+            ],
+            "matched": [list(p) for p in self.matched],
+            "only_ftaudit": list(self.only_ftaudit),
+            "only_robot": list(self.only_robot),
+            "match_tolerance_s": MATCH_TOLERANCE_S,
+        }
+
+
+def _floats(a: np.ndarray) -> list[float | None]:
+    return [float(x) if np.isfinite(x) else None for x in np.asarray(a, dtype=float)]
+
+
+def _estimate(log: Log, joint_topic: str) -> ExternalEstimate | None:
+    """The estimate on the joint topic, else the first by topic name (None without one)."""
+    if joint_topic in log.estimates:
+        return log.estimates[joint_topic]
+    return log.estimates[min(log.estimates)] if log.estimates else None
+
+
+def _on_grid(t_ns: np.ndarray, grid_ns: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Columns of x (N, k) at the grid times, linear between samples, NaN outside their span."""
+    out = np.full((grid_ns.size, x.shape[1]), np.nan)
+    order = np.argsort(t_ns, kind="stable")
+    t = (t_ns[order] - grid_ns[0]).astype(np.float64)
+    g = (grid_ns - grid_ns[0]).astype(np.float64)
+    for k in range(x.shape[1]):
+        ok = np.isfinite(x[order, k])
+        if ok.sum() >= 2:
+            out[:, k] = np.interp(g, t[ok], x[order, k][ok], left=np.nan, right=np.nan)
+    return out
+
+
+def _runs(flag: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end] index pairs of the True runs of a bool array."""
+    d = np.diff(np.r_[0, flag.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1).tolist(), (np.flatnonzero(d == -1) - 1).tolist(),
+                    strict=True))  # fmt: skip
+
+
+def robot_events(
+    t_s: np.ndarray, tau_ext: np.ndarray, thresholds: np.ndarray, names: tuple[str, ...]
+) -> tuple[RobotEvent, ...]:
+    """The robot's events: runs of samples where some ``|tau_ext_j| > threshold_j``, merged
+    when closer than MERGE_GAP_S. t_s (N,) ascending, tau_ext (N, n), thresholds (n,)."""
+    with np.errstate(invalid="ignore"):
+        ratio = np.abs(tau_ext) / thresholds
+    over = np.nan_to_num(ratio, nan=0.0) > 1.0
+    merged: list[list[int]] = []
+    for a, b in _runs(over.any(axis=1)):
+        if merged and t_s[a] - t_s[merged[-1][1]] < MERGE_GAP_S:
+            merged[-1][1] = b
+        else:
+            merged.append([a, b])
+    out = []
+    for a, b in merged:
+        hit = over[a : b + 1].any(axis=0)
+        out.append(
+            RobotEvent(
+                float(t_s[a]),
+                float(t_s[b]),
+                tuple(n for n, h in zip(names, hit, strict=True) if h),
+                float(np.nanmax(ratio[a : b + 1])),
+            )
+        )
+    return tuple(out)
+
+
+def match_events(
+    ours: list[tuple[float, float]], theirs: list[tuple[float, float]]
+) -> tuple[tuple[tuple[int, int], ...], tuple[int, ...], tuple[int, ...]]:
+    """Pairs of overlapping events (within MATCH_TOLERANCE_S), ours alone, theirs alone."""
+    tol = MATCH_TOLERANCE_S
+    pairs = tuple(
+        (i, j)
+        for i, (s0, e0) in enumerate(ours)
+        for j, (s1, e1) in enumerate(theirs)
+        if s0 <= e1 + tol and s1 <= e0 + tol
+    )
+    mine = {i for i, _ in pairs}
+    other = {j for _, j in pairs}
+    only_ours = tuple(i for i in range(len(ours)) if i not in mine)
+    return pairs, only_ours, tuple(j for j in range(len(theirs)) if j not in other)
+
+
+def min_detectable_torque(ev: detect.EventAnalysis, dt: float, cfg: DetectionConfig) -> np.ndarray:
+    """ftaudit's minimum detectable torque on each joint alone (N m; NaN without the joint
+    layout): the force MDF's GLR terms with ``H u = e_j``."""
+    f = ev.filters.get("joints")
+    if f is None:
+        return np.full(0, np.nan)
+    sigma = np.asarray(f.noise.sigma, dtype=np.float64)
+    tau_b = bias_time_constant(sigma**2, np.asarray(f.noise.bias_rw) ** 2, dt)
+    th = ev.thresholds
+    cov = ev.window_cov
+    whiten = None
+    if cov is not None and "joints" in cov.whiten and cov.windows == th.windows:
+        whiten = cov.whiten["joints"]
+    return force_detectability(
+        np.eye(sigma.size), sigma, tau_b, dt, th.windows, th.on["joints"],
+        cfg.detection_probability, cfg.window_s, whiten,
+    )  # fmt: skip
+
+
+def compare(
+    log: Log,
+    joint_topic: str,
+    grid: JointGrid,
+    ev: detect.EventAnalysis,
+    channels: tuple[str, ...],
+    cfg: DetectionConfig,
+    joint_map: Mapping[str, str],
+) -> VendorComparison | None:
+    """ftaudit's ``e`` of the joint layout against the log's vendor estimate, per model joint
+    ``channels`` (None when the log carries no estimate)."""
+    est = _estimate(log, joint_topic)
+    if est is None or grid.t_ns.size == 0:
+        return None
+    m = len(channels)
+    column = {joint_map.get(n, n): k for k, n in enumerate(est.names)}
+    cols = [column.get(c) for c in channels]
+    thr_all = np.asarray(FRANKA_LOWER_TORQUE_THRESHOLDS_NM)
+    thresholds = np.array([thr_all[k] if k is not None and k < thr_all.size else np.nan
+                           for k in cols])  # fmt: skip
+    stamps = est.header_ns if grid.timing.time_source is TimeSource.HEADER else est.log_ns
+    theirs_full = np.full((len(est), m), np.nan)
+    for j, k in enumerate(cols):
+        if k is not None:
+            theirs_full[:, j] = est.tau_ext[:, k]
+    dt = grid.period_ns * 1e-9
+    t_grid = (grid.t_ns - grid.t_ns[0]) * 1e-9
+    f = ev.filters.get("joints")
+    ours = f.run.outputs(("e",))["e"] if f is not None else np.full((grid.t_ns.size, m), np.nan)
+    theirs = _on_grid(stamps, grid.t_ns, theirs_full)
+    valid = grid.valid & np.isfinite(theirs).all(axis=1) & np.isfinite(ours).all(axis=1)
+    if f is not None:
+        valid &= f.layout.valid
+    d = ours[valid] - theirs[valid]
+    inside = ev.mask[valid]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt(np.mean(d**2, axis=0)) if d.shape[0] else np.full(m, np.nan)
+        mean = d.mean(axis=0) if d.shape[0] else np.full(m, np.nan)
+        in_ev = np.sqrt(np.mean(d[inside] ** 2, axis=0)) if inside.any() else np.full(m, np.nan)
+        quiet = theirs[valid][~inside]
+        robot_quiet = np.sqrt(np.mean(quiet**2, axis=0)) if quiet.shape[0] else np.full(m, np.nan)
+    worst = int(np.nanargmax(rms)) if np.isfinite(rms).any() else None
+    order = np.argsort(stamps, kind="stable")
+    t_est = (stamps[order] - grid.t_ns[0]) * 1e-9
+    theirs_events = robot_events(t_est, theirs_full[order], thresholds, channels)
+    pairs, only_ours, only_theirs = match_events(
+        [(e.t_start_s, e.t_end_s) for e in ev.events],
+        [(e.t_start_s, e.t_end_s) for e in theirs_events],
+    )
+    mdt = min_detectable_torque(ev, dt, cfg)
+    return VendorComparison(
+        topic=est.topic,
+        vendor=est.vendor,
+        msgtype=est.msgtype,
+        names_from=est.names_from,
+        channels=channels,
+        samples=int(valid.sum()),
+        rms=rms,
+        mean=mean,
+        in_events=in_ev,
+        robot_rms_quiet=robot_quiet,
+        thresholds=thresholds,
+        min_detectable=mdt if mdt.size == m else np.full(m, np.nan),
+        worst=worst,
+        t_s=t_grid[valid],
+        ftaudit=ours[valid, worst] if worst is not None else np.empty(0),
+        robot=theirs[valid, worst] if worst is not None else np.empty(0),
+        robot_events=theirs_events,
+        matched=pairs,
+        only_ftaudit=only_ours,
+        only_robot=only_theirs,
+    )
