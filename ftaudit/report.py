@@ -38,6 +38,7 @@ from ftaudit.noise import LayoutNoise
 from ftaudit.observability import BLIND_SIGMA_M, Detectability, NoiseSweep, Observability
 from ftaudit.residuals import Layout, Residuals
 from ftaudit.text import figure_text, shown
+from ftaudit.vendor_estimate import VendorComparison
 
 if TYPE_CHECKING:
     from ftaudit.align import JointGrid
@@ -377,6 +378,39 @@ def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
     return _png(fig)
 
 
+# -- the robot's own external torque estimate (ftaudit.vendor_estimate) -------------------------
+
+
+def vendor_figure(c: VendorComparison, spans: list[tuple[float, float]]) -> str:
+    """Both external torque estimates of the joint with the largest RMS difference over time
+    (decimated), ftaudit's events shaded, the robot's threshold on that joint dashed."""
+    assert c.worst is not None
+    ch = c.channels[c.worst]
+    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
+    for y, label, color in ((c.robot, f"robot ({c.vendor}) tau_ext_hat", "tab:orange"),
+                            (c.ftaudit, "ftaudit e", "tab:purple")):  # fmt: skip
+        tt, yy = decimate_minmax(c.t_s, y)
+        ax.plot(tt, yy, lw=0.8, color=color, label=figure_text(label))
+    thr = c.thresholds[c.worst]
+    if np.isfinite(thr):
+        for sign in (1, -1):
+            ax.axhline(sign * thr, color="0.4", ls="--", lw=0.8)
+    _shade(ax, spans)
+    ax.set_ylabel(f"{figure_text(ch)} [N m]")
+    ax.set_xlabel("time [s]")
+    ax.set_title(
+        f"External torque on {figure_text(ch)}: ftaudit against the robot's own estimate "
+        "(ftaudit's events shaded, the robot's threshold dashed)",
+        fontsize=9,
+    )
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return _png(fig)
+
+
+# ------------------------------------------------------------------------------------------------
+
+
 def allan_figure(study: LayoutNoise, title: str) -> str:
     """Overlapping Allan deviation and Welch PSD per channel on the longest static segment."""
     fig, (ax, axp) = plt.subplots(1, 2, dpi=DPI, figsize=(11, 3.4))
@@ -525,6 +559,8 @@ def figure_jobs(a: Analysis) -> tuple[list[FigureJob], Callable[[list[Rendered]]
     for name, study in a.noise.items():
         if study.taus.size:
             jobs.append((f"allan_{name}", functools.partial(allan_figure, study, titles[name])))
+    if a.robot_estimate is not None and a.robot_estimate.worst is not None:
+        jobs.append(("vendor", functools.partial(vendor_figure, a.robot_estimate, spans)))
     return jobs, functools.partial(_detection, t_s, ev, spans)
 
 

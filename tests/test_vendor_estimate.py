@@ -27,12 +27,21 @@ from tests.franka_logs import (
 BIG = (2.5, 0.6, (0.0, 60.0, -80.0))  # N: above Franka's thresholds on some joint
 SMALL = (5.0, 0.6, (0.0, 6.0, -8.0))  # N: below them (a few N m), far above ftaudit's noise
 BUMP_AT_S, BUMP_S, BUMP_NM = 6.5, 0.3, 25.0  # written into tau_ext_hat of joint 1 only
+# ftaudit's e follows a 0.6 s half-sine a few ms late: a few per cent of the contact's torque
+TRACKING = 0.1
+
+
+def agreement_bound(tau_ext: np.ndarray) -> np.ndarray:
+    """Largest RMS difference per joint (N m) when both estimates see the true external
+    torque ``tau_ext`` (N, 7): TRACKING of its RMS, plus the written estimate's own noise
+    (ftaudit's e is 0 outside events, so there the difference is that noise) with a margin."""
+    return TRACKING * np.sqrt(np.mean(tau_ext**2, axis=0)) + 1.3 * JOINT_NOISE
 
 
 def analyze(path: Path, out: Path, *extra: str) -> dict[str, Any]:
     r = CliRunner().invoke(app, ["analyze", str(path), "-o", str(out), "-q", *extra])
     assert r.exit_code == 0, r.output
-    assert "Franka's estimate is itself model-based" in (out / "report.html").read_text()
+    assert "estimate is itself model-based" in (out / "report.html").read_text()
     summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
     return summary
 
@@ -42,7 +51,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     """One simulated panda log, written three times: the robot's estimate agreeing with the
     truth, the same with a bump only the robot sees, and with the estimate's sign flipped."""
     d = tmp_path_factory.mktemp("vendor")
-    _, agree = simulated(contacts=(BIG, SMALL), duration_s=8.0)
+    result, agree = simulated(contacts=(BIG, SMALL), duration_s=8.0)
     t = (agree.joints.header_ns - agree.joints.header_ns[0]) * 1e-9
     bump = agree.tau_ext.copy()
     inside = (t >= BUMP_AT_S) & (t < BUMP_AT_S + BUMP_S)
@@ -56,6 +65,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
     for name, log in logs.items():
         path = write_franka(d / f"{name}.bag", LogFormat.ROS1_BAG, log)
         out[name] = analyze(path, d / name, "--robot", "panda")
+    out["truth"] = {"tau_ext": result.truth.tau_ext}
     return out
 
 
@@ -82,9 +92,8 @@ def test_agreeing_estimates(runs: dict[str, dict[str, Any]]) -> None:
     assert v["channels"] == [f"panda_joint{i}" for i in range(1, 8)]
     assert v["samples"] > 7000
     rms = np.array(v["rms_difference_Nm"])
-    # at least the written estimate's own noise; at most twice it (ftaudit's e is 0 outside
-    # events, and lags the half-sines a little inside them)
-    assert np.all(rms >= 0.8 * JOINT_NOISE) and np.all(rms <= 2.0 * JOINT_NOISE), rms
+    assert np.all(rms >= 0.8 * JOINT_NOISE), rms
+    assert np.all(rms <= agreement_bound(runs["truth"]["tau_ext"])), rms
     quiet = np.array(v["robot_rms_outside_events_Nm"])
     np.testing.assert_allclose(quiet, JOINT_NOISE, rtol=0.15)
     events = runs["agree"]["events"]
@@ -114,11 +123,15 @@ def test_an_event_only_the_robot_found(runs: dict[str, dict[str, Any]]) -> None:
 
 
 def test_a_flipped_sign_shows(runs: dict[str, dict[str, Any]]) -> None:
-    """The robot's estimate with the opposite sign: the in-event RMS difference is about twice
-    the contact's torque, far above the agreeing run's."""
-    agree = np.array(runs["agree"]["vendor_estimate"]["rms_difference_in_events_Nm"])
-    flipped = np.array(runs["flipped"]["vendor_estimate"]["rms_difference_in_events_Nm"])
-    assert np.max(flipped) > 20 * np.max(agree)
+    """The robot's estimate with the opposite sign: the RMS difference is about twice the
+    contact's torque (``e + tau_ext``) on every joint the contact loads, past the agreement
+    bound."""
+    true_rms = np.sqrt(np.mean(runs["truth"]["tau_ext"] ** 2, axis=0))
+    flipped = np.array(runs["flipped"]["vendor_estimate"]["rms_difference_Nm"])
+    loaded = true_rms > 10 * JOINT_NOISE
+    assert loaded.sum() >= 3
+    assert np.all(flipped[loaded] > 1.8 * true_rms[loaded]), (flipped, true_rms)
+    assert np.all(flipped[loaded] > agreement_bound(runs["truth"]["tau_ext"])[loaded])
 
 
 @pytest.mark.parametrize(
@@ -135,7 +148,7 @@ def test_formats_and_models(
     """A ROS 2 sqlite3 bag without definitions and an FR3 model; franka_ros2's named
     FrankaRobotState; a ROS 1 log (panda_joint* by default) analysed on the FR3: the model
     names the joints."""
-    _, log = simulated("fr3", contacts=(BIG,), duration_s=5.0, seed=2)
+    result, log = simulated("fr3", contacts=(BIG,), duration_s=5.0, seed=2)
     log = replace(log, joints=replace(log.joints, names=tuple(f"fr3_joint{i}" for i in
                                                                range(1, 8))))  # fmt: skip
     path = write_franka(tmp_path / name, fmt, log, msgtype=msgtype, definition=False)
@@ -143,7 +156,7 @@ def test_formats_and_models(
     v = s["vendor_estimate"]
     assert (v["msgtype"], v["joint_names_from"]) == (msgtype, names_from)
     assert v["channels"] == [f"fr3_joint{i}" for i in range(1, 8)]
-    assert np.all(np.array(v["rms_difference_Nm"]) <= 2.0 * JOINT_NOISE)
+    assert np.all(np.array(v["rms_difference_Nm"]) <= agreement_bound(result.truth.tau_ext))
     assert v["matched"] == [[0, 0]]
 
 
