@@ -88,3 +88,32 @@ def test_summary_of_a_cell_file_validates(tmp_path):
     config["robot"]["locked_joints"] = {"finger_joint1": "open"}
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(s, summary_schema())
+
+
+def test_summary_with_a_vendor_estimate_validates(tmp_path):
+    """A Franka state log's summary (vendor_estimate filled) is valid; a vendor_estimate
+    without its RMS differences, or with a joint-name source it does not know, is not."""
+    from ftaudit.records import LogFormat
+    from tests.franka_logs import simulated, write_franka
+
+    _, log = simulated(contacts=((1.5, 0.5, (0.0, 60.0, -80.0)),), duration_s=3.0)
+    path = write_franka(tmp_path / "franka.bag", LogFormat.ROS1_BAG, log)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(app, ["analyze", str(path), "-o", str(out), "-q", "--robot", "panda"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    assert s["vendor_estimate"]["vendor"] == "franka"
+    schema = summary_schema()
+    jsonschema.validate(s, schema)
+    bad = copy.deepcopy(s)
+    del bad["vendor_estimate"]["rms_difference_Nm"]
+    with pytest.raises(jsonschema.ValidationError, match="rms_difference_Nm"):
+        jsonschema.validate(bad, schema)
+    bad = copy.deepcopy(s)
+    bad["vendor_estimate"]["joint_names_from"] = "guessed"
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+
+
+def test_summaries_without_a_vendor_estimate_say_null(summaries):
+    assert all(s["vendor_estimate"] is None for s in summaries.values())
