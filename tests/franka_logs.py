@@ -103,6 +103,18 @@ def messages(store: Typestore, msgtype: str, ros1: bool, log: FrankaLog) -> Iter
             )
 
 
+JOINT_STATE = "sensor_msgs/msg/JointState"
+
+
+def _joint_states(store: Typestore, js: JointStream) -> Iterator[Any]:
+    sec, nsec = (x.tolist() for x in split_stamps(js.header_ns))
+    for i in range(len(js)):
+        header = _stamp(store, True, sec[i], nsec[i], i)
+        yield store.types[JOINT_STATE](
+            header, list(js.names), js.position[i], js.velocity[i], js.effort[i]
+        )
+
+
 def write_franka(
     path: Path,
     fmt: LogFormat,
@@ -111,9 +123,12 @@ def write_franka(
     msgtype: str = FRANKA_STATE,
     topic: str = TOPIC,
     definition: bool = True,
+    joint_states: bool = False,
 ) -> Path:
     """Write ``log`` as Franka state messages on ``topic``; ``definition=False`` writes a
-    rosbag2 bag whose storage holds no message definition (as rosbag2 before Iron did)."""
+    rosbag2 bag whose storage holds no message definition (as rosbag2 before Iron did);
+    ``joint_states`` (ROS 1 bags) also writes the joint stream as ``sensor_msgs/JointState`` on
+    its own topic, as franka_ros publishes both."""
     ros1 = fmt in (LogFormat.ROS1_BAG, LogFormat.MCAP_ROS1)
     store = ros1_store() if ros1 else ros2_store()
     serialize = store.serialize_ros1 if ros1 else store.serialize_cdr
@@ -122,8 +137,14 @@ def write_franka(
     if fmt is LogFormat.ROS1_BAG:
         with Writer1(path) as w1:
             conn = w1.add_connection(topic, msgtype, typestore=store)
+            plain = None
+            if joint_states:
+                plain = w1.add_connection(log.joints.topic, JOINT_STATE, typestore=store)
+            states = _joint_states(store, log.joints)
             for t, data in zip(log_ns.tolist(), payloads, strict=True):
                 w1.write(conn, t, data)
+                if plain is not None:
+                    w1.write(plain, t, store.serialize_ros1(next(states), JOINT_STATE))
     elif fmt in (LogFormat.ROS2_SQLITE3, LogFormat.ROS2_MCAP) and not path.suffix:
         plugin = StoragePlugin.SQLITE3 if fmt is LogFormat.ROS2_SQLITE3 else StoragePlugin.MCAP
         with Writer2(path, version=Writer2.VERSION_LATEST, storage_plugin=plugin) as w2:

@@ -177,3 +177,17 @@ def test_robot_events_and_matching() -> None:
     pairs, ours, theirs = match_events([(0.35, 0.5), (3.0, 3.1)], [(e.t_start_s, e.t_end_s)
                                                                    for e in ev])  # fmt: skip
     assert (pairs, ours, theirs) == (((0, 0),), (1,), (1,))
+
+
+def test_joint_states_beside_the_state_messages(tmp_path: Path) -> None:
+    """franka_ros publishes /joint_states beside franka_states: the JointState topic is the
+    joint stream (no --joint-topic needed), and the state messages' estimate is compared."""
+    result, log = simulated(contacts=(BIG,), duration_s=5.0, seed=3)
+    log = replace(log, joints=replace(log.joints, topic="/joint_states"))
+    path = write_franka(tmp_path / "both.bag", LogFormat.ROS1_BAG, log, joint_states=True)
+    s = analyze(path, tmp_path / "out", "--robot", "panda")
+    assert s["sensors"]["joints"]["topic"] == "/joint_states"
+    v = s["vendor_estimate"]
+    assert v["topic"] == "/franka_state_controller/franka_states"
+    assert np.all(np.array(v["rms_difference_Nm"]) <= agreement_bound(result.truth.tau_ext))
+    assert v["matched"] == [[0, 0]]
