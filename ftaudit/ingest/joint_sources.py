@@ -23,12 +23,15 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ftaudit.ingest.franka_msgs import FRANKA_ROBOT_STATE, FRANKA_STATE
 from ftaudit.records import ExternalEstimate
+
+if TYPE_CHECKING:
+    from ftaudit.ingest.columns import JointCollector
 
 FRANKA_JOINTS = 7
 
@@ -140,7 +143,7 @@ class EstimateCollector:
     """Collects one topic of a joint-source type: the joint part into ``joints`` (a
     ``columns.JointCollector``, row by row with this collector) and the estimate here."""
 
-    def __init__(self, topic: str, msgtype: str, joints: Any, capacity: int = 0) -> None:
+    def __init__(self, topic: str, msgtype: str, joints: JointCollector, capacity: int = 0) -> None:
         self.topic = topic
         self.msgtype = msgtype
         self.source = JOINT_SOURCES[msgtype]
