@@ -147,7 +147,9 @@ def analyze(
     log: Annotated[Path, typer.Argument(help="Log to analyse")],
     config: ConfigOption = None,
     robot: RobotOption = None,
-    joint_topic: Annotated[str | None, typer.Option(help="JointState topic")] = None,
+    joint_topic: Annotated[
+        str | None, typer.Option(help="JointState topic (or a Franka state topic)")
+    ] = None,
     base_topic: Annotated[str | None, typer.Option(help="Base F/T wrench topic")] = None,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,

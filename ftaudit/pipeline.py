@@ -164,7 +164,7 @@ def robot_spec(
 
 def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStream | None]:
     path = log.index.path
-    topics = vendor_states.joint_topics(log)
+    topics = vendor_states.joint_topics(log, cfg.joints.topic)
     joint_topic = pick_topic(
         "JointState", cfg.joints.topic, topics, path, "sensors.joints", "--joint-topic"
     )

@@ -11,13 +11,14 @@ from ftaudit import model
 from ftaudit.records import JointStream, Log
 
 
-def joint_topics(log: Log) -> list[str]:
-    """The joint topics to choose from: the ``sensor_msgs/JointState`` ones when the log has
+def joint_topics(log: Log, wanted: str | None) -> list[str]:
+    """The joint topics to choose from: all of them when one is ``wanted`` (``--joint-topic``
+    or ``[sensors.joints] topic``); else the ``sensor_msgs/JointState`` ones when the log has
     any (a driver that publishes its state messages publishes /joint_states beside them, as
     franka_ros does, and a log that was analysable before stays so), else the vendor state
-    topics (``Log.estimates``). ``--joint-topic`` picks any of them."""
+    topics."""
     plain = sorted(t for t in log.joints if t not in log.estimates)
-    return plain or sorted(log.joints)
+    return sorted(log.joints) if wanted is not None or not plain else plain
 
 
 def named_for_model(

@@ -158,6 +158,9 @@ def test_formats_and_models(
     assert v["channels"] == [f"fr3_joint{i}" for i in range(1, 8)]
     assert np.all(np.array(v["rms_difference_Nm"]) <= agreement_bound(result.truth.tau_ext))
     assert v["matched"] == [[0, 0]]
+    franka = "/franka_state_controller/franka_states"
+    s = analyze(path, tmp_path / "out2", "--robot", "panda", "--joint-topic", franka)
+    assert s["sensors"]["joints"]["topic"] == franka == s["vendor_estimate"]["topic"]
 
 
 def test_robot_events_and_matching() -> None:
@@ -181,7 +184,8 @@ def test_robot_events_and_matching() -> None:
 
 def test_joint_states_beside_the_state_messages(tmp_path: Path) -> None:
     """franka_ros publishes /joint_states beside franka_states: the JointState topic is the
-    joint stream (no --joint-topic needed), and the state messages' estimate is compared."""
+    joint stream (no --joint-topic needed), and the state messages' estimate is compared;
+    --joint-topic picks the state topic instead."""
     result, log = simulated(contacts=(BIG,), duration_s=5.0, seed=3)
     log = replace(log, joints=replace(log.joints, topic="/joint_states"))
     path = write_franka(tmp_path / "both.bag", LogFormat.ROS1_BAG, log, joint_states=True)
@@ -191,3 +195,6 @@ def test_joint_states_beside_the_state_messages(tmp_path: Path) -> None:
     assert v["topic"] == "/franka_state_controller/franka_states"
     assert np.all(np.array(v["rms_difference_Nm"]) <= agreement_bound(result.truth.tau_ext))
     assert v["matched"] == [[0, 0]]
+    franka = "/franka_state_controller/franka_states"
+    s = analyze(path, tmp_path / "out2", "--robot", "panda", "--joint-topic", franka)
+    assert s["sensors"]["joints"]["topic"] == franka == s["vendor_estimate"]["topic"]
