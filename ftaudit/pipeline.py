@@ -497,6 +497,10 @@ def _analyze(
         *verdicts.model_fit_reasons(fits),
     ]
     findings += [r.finding for r in reasons if r.finding not in findings]
+    robot_estimate = vendor_estimate.compare(
+        log, joint_topic, grid, ev, robot.joint_names, cfg.detection, cfg.robot.joint_map
+    )
+    findings += vendor_estimate.comparison_findings(robot_estimate)
     return Analysis(
         config=cfg,
         inputs=inputs,
@@ -519,9 +523,7 @@ def _analyze(
         verdicts=verdicts.layout_verdicts(layouts, reasons),
         findings=tuple(findings),
         stage_seconds=seconds,
-        robot_estimate=vendor_estimate.compare(
-            log, joint_topic, grid, ev, robot.joint_names, cfg.detection, cfg.robot.joint_map
-        ),
+        robot_estimate=robot_estimate,
     )
 
 

@@ -38,7 +38,7 @@ from ftaudit import detect
 from ftaudit.align import JointGrid
 from ftaudit.config import DetectionConfig, TimeSource
 from ftaudit.detectability import bias_time_constant, force_detectability
-from ftaudit.records import ExternalEstimate, Log
+from ftaudit.records import ExternalEstimate, Finding, Log, Severity
 
 FRANKA_LOWER_TORQUE_THRESHOLDS_NM = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
 THRESHOLDS_SOURCE = (
@@ -304,3 +304,35 @@ def compare(
         only_ftaudit=only_ours,
         only_robot=only_theirs,
     )
+
+
+def comparison_findings(c: VendorComparison | None) -> list[Finding]:
+    """A warning for the robot's events that ftaudit did not find (its model or detector, or the
+    robot's, is off there), and a note of ftaudit's events below the robot's thresholds."""
+    if c is None:
+        return []
+    out = []
+    if c.only_robot:
+        where = ", ".join(
+            f"{e.t_start_s:.2f}-{e.t_end_s:.2f} s ({', '.join(e.joints)})"
+            for e in (c.robot_events[j] for j in c.only_robot[:5])
+        )
+        out.append(
+            Finding(
+                "vendor_estimate.only_robot",
+                Severity.WARNING,
+                f"{c.topic}: the robot's own external torque estimate exceeds its collision "
+                f"thresholds where ftaudit found no event: {len(c.only_robot)} time(s), {where}; "
+                "compare the two estimates there (report section on the robot's estimate)",
+            )
+        )
+    if c.only_ftaudit:
+        out.append(
+            Finding(
+                "vendor_estimate.only_ftaudit",
+                Severity.INFO,
+                f"{c.topic}: {len(c.only_ftaudit)} of ftaudit's events stay below the robot's "
+                "default collision thresholds in its own estimate",
+            )
+        )
+    return out

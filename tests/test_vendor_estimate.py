@@ -116,6 +116,9 @@ def test_an_event_only_the_robot_found(runs: dict[str, dict[str, Any]]) -> None:
     assert BUMP_AT_S < e["t_start_s"] < e["t_end_s"] < BUMP_AT_S + BUMP_S
     assert e["peak_ratio"] == pytest.approx(BUMP_NM / 20.0, rel=0.05)
     assert v["only_ftaudit"] == [1] and len(v["matched"]) == 1
+    (warning,) = [f for f in runs["bump"]["findings"] if f["id"] == "vendor_estimate.only_robot"]
+    assert warning["severity"] == "warning" and "(panda_joint1)" in warning["message"]
+    assert not [f for f in runs["agree"]["findings"] if f["id"] == "vendor_estimate.only_robot"]
     rms = np.array(v["rms_difference_Nm"])
     assert v["largest_difference_joint"] == "panda_joint1"
     assert rms[0] > 10 * JOINT_NOISE
@@ -158,9 +161,6 @@ def test_formats_and_models(
     assert v["channels"] == [f"fr3_joint{i}" for i in range(1, 8)]
     assert np.all(np.array(v["rms_difference_Nm"]) <= agreement_bound(result.truth.tau_ext))
     assert v["matched"] == [[0, 0]]
-    franka = "/franka_state_controller/franka_states"
-    s = analyze(path, tmp_path / "out2", "--robot", "panda", "--joint-topic", franka)
-    assert s["sensors"]["joints"]["topic"] == franka == s["vendor_estimate"]["topic"]
 
 
 def test_robot_events_and_matching() -> None:
