@@ -13,17 +13,12 @@ Franka's estimate is itself model-based (its own dynamic model with the configur
 and load) and filtered: a difference says the two models or filters disagree, not which is
 right.
 
-The robot's "events" are where ``|tau_ext_hat_j|`` exceeds Franka's default lower torque
-collision thresholds, 20, 20, 18, 18, 16, 14, 12 N m (the defaults franka_ros passes to
-``franka::Robot::setCollisionBehavior``: github.com/frankaemika/franka_ros at c11f000c,
-``franka_hw/src/franka_hw.cpp``, ``FrankaHW::initParameters``/``connect``, and
-``franka_control/config/franka_control_node.yaml``); runs closer than ``MERGE_GAP_S`` are one
-event. An ftaudit event and a robot event are the same when they overlap within
-``MATCH_TOLERANCE_S``. Beside the thresholds: ftaudit's minimum detectable torque on each joint
-alone, ``tau_min,j = F_min`` of ``ftaudit.detectability.force_detectability`` with ``H u = e_j``
-(a unit torque on joint j; the detector, noise, bias absorption and detection probability of the
-force MDF), which is a detection level at P_D, while Franka's is a plain threshold on a filtered
-estimate.
+The robot's "events" are where ``|tau_ext_hat_j|`` exceeds Franka's default collision
+thresholds (``ftaudit.vendor_events``). Beside the thresholds: ftaudit's minimum detectable
+torque on each joint alone, ``tau_min,j = F_min`` of
+``ftaudit.detectability.force_detectability`` with ``H u = e_j`` (a unit torque on joint j; the
+detector, noise, bias absorption and detection probability of the force MDF), which is a
+detection level at P_D, while Franka's is a plain threshold on a filtered estimate.
 """
 
 from __future__ import annotations
@@ -39,14 +34,15 @@ from ftaudit.align import JointGrid
 from ftaudit.config import DetectionConfig, TimeSource
 from ftaudit.detectability import bias_time_constant, force_detectability
 from ftaudit.records import ExternalEstimate, Finding, Log, Severity
-
-FRANKA_LOWER_TORQUE_THRESHOLDS_NM = (20.0, 20.0, 18.0, 18.0, 16.0, 14.0, 12.0)
-THRESHOLDS_SOURCE = (
-    "Franka's default lower torque collision thresholds (franka_ros franka_hw/src/franka_hw.cpp, "
-    "passed to franka::Robot::setCollisionBehavior)"
+from ftaudit.vendor_events import (
+    FRANKA_LOWER_TORQUE_THRESHOLDS_NM,
+    MATCH_TOLERANCE_S,
+    THRESHOLDS_SOURCE,
+    RobotEvent,
+    match_events,
+    robot_events,
 )
-MERGE_GAP_S = 0.1  # threshold crossings closer than this are one robot event
-MATCH_TOLERANCE_S = 0.1  # an ftaudit event and a robot event this close in time are the same
+
 SIGN = (
     "both are measured minus model joint torque (= -J^T F for a wrench F by the environment on "
     "the robot); compared as they are: difference = ftaudit - robot"
@@ -56,17 +52,6 @@ CAVEAT = (
     "effector and load) and low-pass filtered: a difference says the two disagree, not which "
     "is right"
 )
-
-
-@dataclass(frozen=True)
-class RobotEvent:
-    """Where the robot's estimate exceeds its thresholds: s from the grid start, the joints
-    over their thresholds, and the largest |tau_ext_hat| / threshold."""
-
-    t_start_s: float
-    t_end_s: float
-    joints: tuple[str, ...]
-    peak_ratio: float
 
 
 @dataclass(frozen=True)
@@ -159,58 +144,6 @@ def _on_grid(t_ns: np.ndarray, grid_ns: np.ndarray, x: np.ndarray) -> np.ndarray
         if ok.sum() >= 2:
             out[:, k] = np.interp(g, t[ok], x[order, k][ok], left=np.nan, right=np.nan)
     return out
-
-
-def _runs(flag: np.ndarray) -> list[tuple[int, int]]:
-    """[start, end] index pairs of the True runs of a bool array."""
-    d = np.diff(np.r_[0, flag.astype(np.int8), 0])
-    return list(zip(np.flatnonzero(d == 1).tolist(), (np.flatnonzero(d == -1) - 1).tolist(),
-                    strict=True))  # fmt: skip
-
-
-def robot_events(
-    t_s: np.ndarray, tau_ext: np.ndarray, thresholds: np.ndarray, names: tuple[str, ...]
-) -> tuple[RobotEvent, ...]:
-    """The robot's events: runs of samples where some ``|tau_ext_j| > threshold_j``, merged
-    when closer than MERGE_GAP_S. t_s (N,) ascending, tau_ext (N, n), thresholds (n,)."""
-    with np.errstate(invalid="ignore"):
-        ratio = np.abs(tau_ext) / thresholds
-    over = np.nan_to_num(ratio, nan=0.0) > 1.0
-    merged: list[list[int]] = []
-    for a, b in _runs(over.any(axis=1)):
-        if merged and t_s[a] - t_s[merged[-1][1]] < MERGE_GAP_S:
-            merged[-1][1] = b
-        else:
-            merged.append([a, b])
-    out = []
-    for a, b in merged:
-        hit = over[a : b + 1].any(axis=0)
-        out.append(
-            RobotEvent(
-                float(t_s[a]),
-                float(t_s[b]),
-                tuple(n for n, h in zip(names, hit, strict=True) if h),
-                float(np.nanmax(ratio[a : b + 1])),
-            )
-        )
-    return tuple(out)
-
-
-def match_events(
-    ours: list[tuple[float, float]], theirs: list[tuple[float, float]]
-) -> tuple[tuple[tuple[int, int], ...], tuple[int, ...], tuple[int, ...]]:
-    """Pairs of overlapping events (within MATCH_TOLERANCE_S), ours alone, theirs alone."""
-    tol = MATCH_TOLERANCE_S
-    pairs = tuple(
-        (i, j)
-        for i, (s0, e0) in enumerate(ours)
-        for j, (s1, e1) in enumerate(theirs)
-        if s0 <= e1 + tol and s1 <= e0 + tol
-    )
-    mine = {i for i, _ in pairs}
-    other = {j for _, j in pairs}
-    only_ours = tuple(i for i in range(len(ours)) if i not in mine)
-    return pairs, only_ours, tuple(j for j in range(len(theirs)) if j not in other)
 
 
 def min_detectable_torque(ev: detect.EventAnalysis, dt: float, cfg: DetectionConfig) -> np.ndarray:

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from ftaudit import dynamics, model
 from ftaudit.cli import app
 from ftaudit.records import LogFormat
-from ftaudit.vendor_estimate import FRANKA_LOWER_TORQUE_THRESHOLDS_NM, match_events, robot_events
+from ftaudit.vendor_events import FRANKA_LOWER_TORQUE_THRESHOLDS_NM, match_events, robot_events
 from tests.franka_logs import (
     FRANKA_ROBOT_STATE,
     FRANKA_STATE,
