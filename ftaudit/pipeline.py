@@ -29,6 +29,8 @@ from ftaudit import (
     residuals,
     sanity,
     velocity_lag,
+    vendor_estimate,
+    vendor_states,
     verdicts,
 )
 from ftaudit.config import CellConfig, RobotConfig, check_joint_map
@@ -79,6 +81,7 @@ class Analysis:
     verdicts: dict[str, verdicts.Verdict]  # whether the log supports each layout's verdicts
     findings: tuple[Finding, ...]
     stage_seconds: dict[str, float] = field(default_factory=dict)
+    robot_estimate: vendor_estimate.VendorComparison | None = None  # against the robot's own
 
     @property
     def fit_joints(self) -> ChannelFit | None:
@@ -162,8 +165,9 @@ def robot_spec(
 
 def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStream | None]:
     path = log.index.path
+    topics = vendor_states.joint_topics(log, cfg.joints.topic)
     joint_topic = pick_topic(
-        "JointState", cfg.joints.topic, sorted(log.joints), path, "sensors.joints", "--joint-topic"
+        "JointState", cfg.joints.topic, topics, path, "sensors.joints", "--joint-topic"
     )
     if joint_topic is None:
         undecodable = [
@@ -221,14 +225,18 @@ def analyze(
 
 
 class _Timer:
-    """Seconds per stage: ``with timer("align"):`` adds the block's wall time to ``seconds``."""
+    """Seconds per stage: ``with timer("align", "aligning streams"):`` says the message (when
+    given) and adds the block's wall time to ``seconds``."""
 
-    def __init__(self) -> None:
+    def __init__(self, say: Progress) -> None:
+        self.say = say
         self.seconds: dict[str, float] = {}
 
     @contextlib.contextmanager
-    def __call__(self, stage: str) -> Iterator[None]:
+    def __call__(self, stage: str, message: str | None = None) -> Iterator[None]:
         t = time.perf_counter()
+        if message is not None:
+            self.say(message)
         try:
             yield
         finally:
@@ -245,10 +253,8 @@ def _analyze(
     on_residuals: ResidualsHook | None,
     span_s: tuple[float | None, float | None],
 ) -> Analysis:
-    say = progress or (lambda _s: None)
-    timer = _Timer()
-    with timer("read"):
-        say(f"reading {path}")
+    timer = _Timer(progress or (lambda _s: None))
+    with timer("read", f"reading {path}"):
         log, inputs = _read(path, reference, span_s)
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)
@@ -256,10 +262,9 @@ def _analyze(
     joint_topic = js.topic
     base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
     with timer("model"):
-        robot, idx, f = _robot(cfg, log, js)
+        robot, idx, js, log, f = _robot(cfg, log, js)
         findings += f
-    with timer("align"):
-        say("aligning streams")
+    with timer("align", "aligning streams"):
         # the joint stream is handed over (an hour of it is 0.7 GB that nothing reads again
         # once it is on the grid): align frees each column as it is interpolated
         log = replace(log, joints={})
@@ -267,8 +272,7 @@ def _analyze(
         del js
         grid, f = _joint_grid(taken, idx, cfg, reference)
         findings += f
-    with timer("dynamics"):
-        say(f"expected wrenches for {grid.t_ns.size} samples")
+    with timer("dynamics", f"expected wrenches for {grid.t_ns.size} samples"):
         grid, expected, motion, f = _dynamics(robot, grid, cfg, reference, keep_motion)
         findings += f
     with timer("residuals"):
@@ -285,8 +289,7 @@ def _analyze(
         layouts = res.layouts()
     if on_residuals is not None:
         on_residuals(grid, robot, res)
-    with timer("filter"):
-        say("filtering residuals and detecting events")
+    with timer("filter", "filtering residuals and detecting events"):
         ev, health, slopes, f = _detection(res, robot, grid, motion.v, cfg, reference)
         findings += f
         motion = replace(motion, v=None)
@@ -294,25 +297,27 @@ def _analyze(
         fits = model_fits(layouts, ev, reference)
         for name, mf in fits.items():
             findings += fit_findings(mf, name)
-    with timer("detectability"):
-        say("observability and detectability")
+    with timer("detectability", "observability and detectability"):
         obs, blind, det = _detectability(robot, grid, ev, cfg)
         findings += observability_findings(blind, det)
-    with timer("noise"):
-        say("noise study")
+    with timer("noise", "noise study"):
         study = _noise_study(layouts, robot, grid, base_grid, ft_static, motion.speed, ev, cfg)
         findings += noise_findings(study, cfg)
-    with timer("sweep"):
-        say("detectability versus noise")
+    with timer("sweep", "detectability versus noise"):
         sweep = _noise_sweep(robot, grid, det, ev, study, cfg)
     reasons = _reasons(layouts, health, ev, motion.speed, fits, slopes, grid, cfg)
     findings += [r.finding for r in reasons if r.finding not in findings]
+    robot_estimate = vendor_estimate.compare(
+        log, joint_topic, grid, ev, robot.joint_names, cfg.detection, cfg.robot.joint_map
+    )
+    findings += vendor_estimate.comparison_findings(robot_estimate)
     return Analysis(config=cfg, inputs=inputs, log=log, robot=robot, joint_topic=joint_topic,
                     base_topic=base_topic, base_frame=base_frame, grid=grid, base_grid=base_grid,
                     residuals=res, fits=fits, events=ev, observability=obs, blind=blind,
                     detectability=det, noise=study, sweep=sweep, health=health,
                     verdicts=verdicts.layout_verdicts(layouts, reasons),
-                    findings=tuple(findings), stage_seconds=timer.seconds)  # fmt: skip
+                    findings=tuple(findings), stage_seconds=timer.seconds,
+                    robot_estimate=robot_estimate)  # fmt: skip
 
 
 def _read(
@@ -336,11 +341,14 @@ def _read(
 
 def _robot(
     cfg: CellConfig, log: Log, js: JointStream
-) -> tuple[model.RobotModel, np.ndarray, list[Finding]]:
+) -> tuple[model.RobotModel, np.ndarray, JointStream, Log, list[Finding]]:
     """The robot model, with the model joints that the log does not publish beyond the ones it
-    does locked (``model.unpublished_joints``), and each model joint's column in the log."""
+    does locked (``model.unpublished_joints``), each model joint's column in the log, and the
+    joint stream (and log) with the model's names where a vendor's state message carries none
+    (``vendor_states.named_for_model``)."""
     spec, findings = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
     robot = model.load_robot(spec)
+    js, log = vendor_states.named_for_model(js, log, robot, cfg.robot.joint_map)
     unpublished = model.unpublished_joints(robot, js.names, cfg.robot.joint_map)
     if unpublished:
         spec = replace(spec, locked_joints={**spec.locked_joints, **unpublished})
@@ -367,7 +375,7 @@ def _robot(
                 "(URDF or DH file) for real cells",
             )
         )
-    return robot, idx, findings
+    return robot, idx, js, log, findings
 
 
 def _joint_grid(
