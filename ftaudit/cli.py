@@ -133,34 +133,25 @@ def inspect(
         bool, typer.Option("--quiet", "-q", help="Print nothing; the exit code says if it reads")
     ] = False,
 ) -> None:
-    """List the topics of a log: types, message counts, rates, time span.
+    """List the topics of a log: types, counts, rates, time span, the fields of the joint and
+    wrench topics, the robot in /robot_description, and the topics and model analyze would use.
+
+    The rate is 1 / the median period of the log-time stamps (a topic in bursts: its count over
+    the log's duration, marked ~). Only the first messages of each decoded topic are read.
 
     \b
     Example: ftaudit inspect datasets/demo.mcap --json
     """
-    from ftaudit import ingest
-    from ftaudit.summary import index_summary
+    from ftaudit import overview
 
-    index = ingest.inspect_log(log)
-    info = index_summary(index)
-    undecodable = {n: t.reason for n, t in sorted(index.topics.items()) if not t.decodable}
+    out, _, _ = overview.overview(log)
     if as_json:
-        out = {"path": str(log), "format": index.format.value, **info, "undecodable": undecodable}
-        out["findings"] = [f.as_dict() for f in index.findings]
         typer.echo(json.dumps(out, indent=2))
         return
     if quiet:
         return
-    _echo(f"{log}  format: {index.format.value}  duration: {info['duration_s']:.3f} s")
-    width = max([len(printable(n)) for n in index.topics] + [5])
-    _echo(f"{'topic':<{width}}  {'type':<36} {'count':>9} {'rate [Hz]':>10}")
-    for name, t in sorted(index.topics.items()):
-        rate = f"{t.rate_hz:10.2f}" if t.rate_hz is not None else f"{'-':>10}"
-        _echo(f"{printable(name):<{width}}  {printable(t.type):<36} {t.count:>9} {rate}")
-    for name, reason in undecodable.items():
-        _echo(f"cannot decode {name}: {reason}")
-    for f in index.findings:
-        _echo(f"{f.severity.value}: {f.message}")
+    for line in overview.lines(out):
+        _echo(line)
 
 
 @app.command()

@@ -947,3 +947,15 @@ def urdf_with_inertias(robot: RobotModel, pi: np.ndarray, note: str = "") -> str
     if note:
         head += "<!--\n  " + note.replace("--", "- -").replace("\n", "\n  ") + "\n-->\n"
     return head + text + "\n"
+
+
+def builtins_with_joints(names: Sequence[str]) -> tuple[str, ...]:
+    """The built-in robots whose joints, less the ones they lock by default (fingers), are all
+    among ``names`` (a log's joint names), in ``builtin_robots()`` order."""
+    have = set(names)
+    out = []
+    for joints, robots in _builtin_joint_sets().items():
+        for name in robots:
+            if {j for j in joints if j not in _BUILTINS[name].locked} <= have:
+                out.append(name)
+    return tuple(n for n in _BUILTINS if n in out)

@@ -53,7 +53,8 @@ class Finding:
 
 @dataclass(frozen=True)
 class TopicInfo:
-    """One topic of a log: its type, message count, and rate (Hz, from log time).
+    """One topic of a log: its type, message count, rate (Hz: (count - 1) over the log-time
+    span of its messages) and that span (ns).
 
     ``decodable`` is False when ftaudit has no definition for the type (then ``reason`` says why).
     """
@@ -64,6 +65,8 @@ class TopicInfo:
     rate_hz: float | None
     decodable: bool = True
     reason: str = ""
+    first_ns: int | None = None  # log time of the topic's first and last message
+    last_ns: int | None = None
 
     def as_dict(self) -> dict[str, object]:
         return {"type": self.type, "count": self.count, "rate_hz": self.rate_hz}

@@ -83,7 +83,15 @@ def test_inspect_json_matches_summary_topics(demo, tmp_path):
     assert r.exit_code == 0, r.output
     info = json.loads(r.stdout)
     summary = json.loads((out / "summary.json").read_text())
-    assert info["topics"] == summary["log"]["topics"]
+    logged = summary["log"]["topics"]
+    assert info["topics"].keys() == logged.keys()
+    for name, t in info["topics"].items():
+        assert (t["type"], t["count"]) == (logged[name]["type"], logged[name]["count"])
+        # inspect's rate comes from the periods, summary.json's from the span: alike here
+        if logged[name]["rate_hz"] is None:
+            assert t["rate_hz"] is None
+        else:
+            assert t["rate_hz"] == pytest.approx(logged[name]["rate_hz"], rel=1e-3)
     assert info["topics"]["/joint_states"]["count"] == 4000
     assert info["topics"]["/robot_description"]["count"] == 1
 

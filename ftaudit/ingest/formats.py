@@ -126,6 +126,8 @@ def make_index(
             rate_hz=rate_hz(s.count, s.first, s.last),
             decodable=not s.reason,
             reason=s.reason,
+            first_ns=s.first,
+            last_ns=s.last,
         )
         for name, s in spans.items()
     }

@@ -110,6 +110,26 @@ def _summary(stream: IO[bytes]) -> Summary | None:
         return None
 
 
+def message_index_times(stream: IO[bytes], chunk: Any) -> list[tuple[int, np.ndarray]] | None:
+    """(channel id, log times) of each message index record of one chunk (times as the index
+    lists them, uint64 ns), or None when the chunk has no message indexes."""
+    if not chunk.message_index_offsets:
+        return None
+    start = min(chunk.message_index_offsets.values())
+    data = pread(stream.fileno(), chunk.message_index_length, start)
+    out = []
+    pos = 0
+    while pos + 9 <= len(data):
+        op, length = struct.unpack_from("<BQ", data, pos)
+        body = pos + 9
+        if op == _OP_MESSAGE_INDEX:
+            channel_id, size = struct.unpack_from("<HI", data, body)
+            entries = np.frombuffer(data, dtype="<u8", count=size // 8, offset=body + 6)
+            out.append((int(channel_id), entries[0::2]))
+        pos = body + length
+    return out
+
+
 def index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats] | None:
     """Per-channel counts and time spans from the message indexes, or None if incomplete."""
     stats = summary.statistics
@@ -121,22 +141,13 @@ def index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats]
         return None
     out: dict[int, _ChannelStats] = {}
     for chunk in summary.chunk_indexes:
-        if not chunk.message_index_offsets:
+        found = message_index_times(stream, chunk)
+        if found is None:
             return None
-        start = min(chunk.message_index_offsets.values())
-        data = pread(stream.fileno(), chunk.message_index_length, start)
-        pos = 0
-        while pos + 9 <= len(data):
-            op, length = struct.unpack_from("<BQ", data, pos)
-            body = pos + 9
-            if op == _OP_MESSAGE_INDEX:
-                channel_id, size = struct.unpack_from("<HI", data, body)
-                entries = np.frombuffer(data, dtype="<u8", count=size // 8, offset=body + 6)
-                times = entries[0::2]
-                if times.size:
-                    cs = out.setdefault(channel_id, _ChannelStats())
-                    cs.add(int(times.min()), int(times.max()), int(times.size))
-            pos = body + length
+        for channel_id, times in found:
+            if times.size:
+                cs = out.setdefault(channel_id, _ChannelStats())
+                cs.add(int(times.min()), int(times.max()), int(times.size))
     total = sum(x.count for x in out.values())
     if total != stats.message_count:
         return None
