@@ -156,6 +156,56 @@ def inspect(
 
 @app.command()
 @_guard
+def init(
+    log: Annotated[Path, typer.Argument(help="Log to write the cell file for")],
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            help="Built-in robot name, a URDF file or a DH table (.toml); default: the log's "
+            "/robot_description, else the built-in with the log's joint names"
+        ),
+    ] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Cell file to write")] = Path(
+        "cell.toml"
+    ),
+    force: Annotated[bool, typer.Option("--force", help="Overwrite the cell file")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the choices and the path as JSON")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
+) -> None:
+    """Write a complete, commented cell file (TOML) from what the log holds: its topics and
+    rates, the joint and wrench topics, the robot model with the joint names matched against
+    it (unpublished joints beyond the published ones locked), the frame ids, the sensor pose to
+    fill in, and every other key with its default. Refuses an existing file without --force
+    (exit 6).
+
+    \b
+    Example: ftaudit init datasets/demo.mcap -o cell.toml --force
+    """
+    from ftaudit import cellfile, overview
+
+    made = cellfile.write_cell_file(log, out, robot=robot, force=force)
+    c = made.choices
+    if as_json:
+        info = {"path": str(out), "log": str(log), **overview.choices_dict(c)}
+        typer.echo(json.dumps(info, indent=2))
+        return
+    if quiet:
+        return
+    _echo(f"wrote {out}: robot {c.robot.name} ({c.robot.source}), joints {c.joints.topic}, "
+          f"base {c.base.topic or '-'}")  # fmt: skip
+    if c.robot.match.locked:
+        _echo(f"  locked (not in the log): {list(c.robot.match.locked)}")
+    if c.robot.match.missing_in_log:
+        _echo(f"  model joints the log lacks: {list(c.robot.match.missing_in_log)}")
+    if c.base.topic is not None:
+        _echo("  fill in [sensors.base] xyz and rpy: the sensor's pose")
+    _echo(f"next: edit {out}, then: ftaudit analyze {log} -c {out}")
+
+
+@app.command()
+@_guard
 def analyze(
     log: Annotated[Path, typer.Argument(help="Log to analyse")],
     config: ConfigOption = None,

@@ -66,8 +66,9 @@ class RobotChoice:
     """The model analyze would use: where it comes from, its name and joints (locked ones
     removed), or ``error`` saying why there is none."""
 
-    source: str | None  # "cell file", "--robot", "the URDF on <topic>", "built-in (joint names)"
+    source: str | None  # "the cell file or --robot", "the URDF on <topic>"
     name: str | None = None
+    description_topic: str | None = None  # the log's URDF used, when it is one
     joints: tuple[str, ...] = ()
     ee_frame: str | None = None
     match: JointMatch = field(default_factory=JointMatch)
@@ -115,15 +116,16 @@ def choose(log: Log, cfg: CellConfig) -> Choices:
     return Choices(joints, base, frame, robot_choice(log, cfg, names), names, builtins, cfg)
 
 
-def _source(cfg: CellConfig, spec: model.RobotSpec, log: Log, names: tuple[str, ...]) -> str:
+def _description(cfg: CellConfig, log: Log, names: tuple[str, ...]) -> str | None:
+    """The topic of the log's URDF that ``pipeline.robot_spec`` uses (None: another source)."""
     r = cfg.robot
     if r.name or r.urdf or r.dh:
-        return "the cell file or --robot"
+        return None
     from ftaudit import descriptions
 
     topic, _ = descriptions.choose(log.robot_descriptions, r.description_topic, names,
                                    r.joint_map)  # fmt: skip
-    return f"the URDF on {topic}"
+    return topic
 
 
 def robot_choice(log: Log, cfg: CellConfig, names: tuple[str, ...]) -> RobotChoice:
@@ -132,22 +134,24 @@ def robot_choice(log: Log, cfg: CellConfig, names: tuple[str, ...]) -> RobotChoi
     try:
         spec, _ = pipeline.robot_spec(cfg.robot, log, cfg.base.pose(), names)
         robot = model.load_robot(spec)
-        source = _source(cfg, spec, log, names)
+        topic = _description(cfg, log, names)
+        match = match_joints(spec, robot, names, cfg)
     except (ModelError, ConfigError) as err:
         return RobotChoice(None, error=str(err))
-    return RobotChoice(source, robot.name, robot.joint_names, robot.ee_frame,
-                       match_joints(robot, names, cfg))  # fmt: skip
+    source = f"the URDF on {topic}" if topic else "the cell file or --robot"
+    return RobotChoice(source, robot.name, topic, robot.joint_names, robot.ee_frame, match)
 
 
-def match_joints(robot: model.RobotModel, names: tuple[str, ...], cfg: CellConfig) -> JointMatch:
-    """The log's joint names against the model's, as analyze maps them."""
+def match_joints(
+    spec: model.RobotSpec, robot: model.RobotModel, names: tuple[str, ...], cfg: CellConfig
+) -> JointMatch:
+    """The log's joint names against the model's, as analyze maps them: the unpublished joints
+    beyond the published ones locked (``model.unpublished_joints``), the rest matched by name
+    through ``[robot] joint_map``."""
     mapping = cfg.robot.joint_map
     locked = model.unpublished_joints(robot, names, mapping) if names else {}
     if locked:
-        spec = model.RobotSpec(urdf_text=robot.urdf) if robot.urdf else None
-        if spec is not None:
-            robot = model.load_robot(replace(spec, locked_joints={**cfg.robot.locked_joints,
-                                                                   **locked}))  # fmt: skip
+        robot = model.load_robot(replace(spec, locked_joints={**spec.locked_joints, **locked}))
     mapped = {mapping.get(n, n): n for n in names}
     return JointMatch(
         matched=tuple(j for j in robot.joint_names if j in mapped),
@@ -236,6 +240,7 @@ def choices_dict(c: Choices) -> dict[str, Any]:
         "base_topic": {"topic": c.base.topic, "why": c.base.why, "frame_id": c.base_frame},
         "robot": {
             "source": r.source,
+            "description_topic": r.description_topic,
             "name": r.name,
             "ee_frame": r.ee_frame,
             "joints": list(r.joints),
