@@ -43,6 +43,7 @@ class CellDraft:
     config: CellConfig
     choices: overview.Choices
     text: str
+    picked: str  # how the robot was chosen: "--robot", "the log's URDF", "its joint names"
 
 
 def toml(value: Any) -> str:
@@ -60,19 +61,19 @@ def toml(value: Any) -> str:
     return "[" + ", ".join(toml(v) for v in value) + "]"
 
 
-def _robot_config(survey: Survey, robot: str | None) -> CellConfig:
-    """The configuration with init's model source: ``robot``, else the log's URDF, else the
-    built-in with the log's joints."""
+def _robot_config(survey: Survey, robot: str | None) -> tuple[CellConfig, str]:
+    """The configuration with init's model source and how it was picked: ``robot``, else the
+    log's URDF, else the built-in with the log's joints."""
     cfg = CellConfig()
     if robot:
-        return with_overrides(cfg, robot=robot)
+        return with_overrides(cfg, robot=robot), "--robot"
     log = survey.sample
     if log.robot_descriptions:
-        return replace(cfg, robot=replace(cfg.robot, from_log=True))
+        return replace(cfg, robot=replace(cfg.robot, from_log=True)), "the log's URDF"
     names = tuple(n for js in log.joints.values() for n in js.names)
     found = model.builtins_with_joints(names)
     if len(found) == 1:
-        return with_overrides(cfg, robot=found[0])
+        return with_overrides(cfg, robot=found[0]), "the built-in with the log's joint names"
     topics = sorted(log.joints)
     if found:
         raise ModelError(
@@ -90,7 +91,7 @@ def draft(log: Path, robot: str | None = None) -> CellDraft:
     """The cell file init writes for ``log`` (ModelError when no model can be chosen or the
     chosen one does not load)."""
     survey = survey_log(log)
-    cfg = _robot_config(survey, robot)
+    cfg, picked = _robot_config(survey, robot)
     if cfg.robot.urdf is not None:
         cfg = replace(cfg, robot=replace(cfg.robot, urdf=cfg.robot.urdf.resolve()))
     if cfg.robot.dh is not None:
@@ -105,7 +106,7 @@ def draft(log: Path, robot: str | None = None) -> CellDraft:
         joints=replace(cfg.joints, topic=choices.joints.topic),
         base=replace(cfg.base, topic=choices.base.topic),
     )
-    return CellDraft(cfg, choices, _text(log, survey, cfg, choices))
+    return CellDraft(cfg, choices, _text(log, survey, cfg, choices), picked)
 
 
 def write_cell_file(
@@ -166,16 +167,19 @@ def _robot(cfg: CellConfig, c: overview.Choices) -> list[str]:
     out = ["[robot]"]
     out.append(f"# model: {rc.name} ({rc.source}), EE frame {rc.ee_frame}")
     out += _names("its joints", rc.joints)
-    alternatives = '# one source: name = "panda" | urdf = "arm.urdf" | dh = "arm_dh.toml" | '
-    out.append(alternatives + "from_log = true")
-    if r.name:
-        out.append(_line("name", r.name, "a built-in robot (ftaudit robots)", True))
-    elif r.urdf:
-        out.append(_line("urdf", r.urdf, "a URDF file", True))
-    elif r.dh:
-        out.append(_line("dh", r.dh, "a DH table", True))
-    else:
-        out.append(_line("from_log", True, "the URDF the log records", True))
+    out.append("# the model: one of name, urdf, dh, from_log (unset: the log's URDF if it has one)")
+    chosen = {"name": r.name, "urdf": r.urdf, "dh": r.dh, "from_log": r.from_log or None}
+    examples = {"name": "panda", "urdf": "arm.urdf", "dh": "arm_dh.toml", "from_log": True}
+    docs = {
+        "name": "a built-in robot (ftaudit robots)",
+        "urdf": "a URDF file (relative to this file)",
+        "dh": "a DH table (relative to this file)",
+        "from_log": "the URDF the log records",
+    }
+    for key, value in chosen.items():
+        out.append(
+            _line(key, examples[key] if value is None else value, docs[key], value is not None)
+        )
     out.append(_line("ee_frame", rc.ee_frame or "", "unset: the model's EE frame, as here"))
     out.append(f"# joints of {c.joints.topic or '-'} against the model's:")
     out += _names("  matched", m.matched)

@@ -188,12 +188,13 @@ def init(
     made = cellfile.write_cell_file(log, out, robot=robot, force=force)
     c = made.choices
     if as_json:
-        info = {"path": str(out), "log": str(log), **overview.choices_dict(c)}
+        info = {"path": str(out), "log": str(log), "robot_from": made.picked,
+                **overview.choices_dict(c)}  # fmt: skip
         typer.echo(json.dumps(info, indent=2))
         return
     if quiet:
         return
-    _echo(f"wrote {out}: robot {c.robot.name} ({c.robot.source}), joints {c.joints.topic}, "
+    _echo(f"wrote {out}: robot {c.robot.name} ({made.picked}), joints {c.joints.topic}, "
           f"base {c.base.topic or '-'}")  # fmt: skip
     if c.robot.match.locked:
         _echo(f"  locked (not in the log): {list(c.robot.match.locked)}")
