@@ -1,6 +1,6 @@
 """The README's commands (its shell blocks, the examples of its command table) and the commands'
 help examples name only files that exist in the repository or that an earlier command of the
-same block makes; the fast ones (inspect, robots, simulate) are run as written."""
+same block makes; the fast ones (inspect, init, robots, simulate) are run as written."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from ftaudit.cli import app
 ROOT = Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text(encoding="utf-8")
 INPUTS = ("log", "logs", "paths", "config", "cell", "model_dir")  # parameters naming a file read
-FAST = ("inspect", "robots", "simulate")  # commands quick enough to run here
+FAST = ("inspect", "init", "robots", "simulate")  # commands quick enough to run here
 
 
 def shell_blocks() -> list[list[str]]:
@@ -99,7 +99,7 @@ def _missing(block: list[str]) -> list[str]:
 
 
 def test_the_readme_has_the_commands_this_test_reads():
-    assert len(shell_blocks()) >= 4 and len(table_examples()) == 7
+    assert len(shell_blocks()) >= 4 and len(table_examples()) == 8
     assert all(commands(b) for b in help_examples())
 
 
@@ -112,7 +112,7 @@ def test_every_file_a_command_names_exists_or_is_made_before(source):
 
 
 def test_the_fast_commands_run_as_written(tmp_path, monkeypatch):
-    """inspect, robots and simulate lines of the README, run in a fresh folder that has the
+    """inspect, init, robots and simulate lines of the README, run in a fresh folder that has the
     repository's datasets/ (lines naming a path outside it are left out)."""
     (tmp_path / "datasets").symlink_to(ROOT / "datasets", target_is_directory=True)
     monkeypatch.chdir(tmp_path)

@@ -22,6 +22,8 @@ from ftaudit.ingest.formats import LIBRARY_ERRORS, detect_format, is_mcap, parts
 from ftaudit.records import Finding, Log, LogFormat, LogIndex, Severity, TopicInfo
 
 SAMPLE = 20  # messages decoded per topic for its fields
+STAMPS = 20_000  # stamps a rosbag2 sqlite3 storage gives per topic for its period (all others:
+# every stamp, from the index)
 BURST_RATIO = 10.0  # a median period this many times below the mean period: bursts
 
 
@@ -37,10 +39,12 @@ class Rate:
 
 
 def topic_rate(stamps: np.ndarray | None, info: TopicInfo, span_ns: int) -> Rate:
-    """The rate of one topic from its stamps (log time, ns; None: only the index's count and
-    span are known, so the mean rate over the topic's span). A topic is bursty when its median
-    period is BURST_RATIO times below its mean period or its messages span less than 1 % of the
-    log: then the rate is its count over the log's duration (``span_ns``), never a burst's."""
+    """The rate of one topic from its stamps (log time, ns; all of them, or a run of the
+    first; None: only the index's count and span are known, so the mean over the topic's span).
+
+    A topic is bursty when its median period is BURST_RATIO times below its mean period (the
+    index's span over count - 1) or its messages span less than 1 % of the log (``span_ns``):
+    then the rate is its count over the log's duration, never a burst's."""
     if info.count < 2 or stamps is None or stamps.size < 2:
         if info.rate_hz is None:
             return Rate(None, None)
@@ -48,10 +52,11 @@ def topic_rate(stamps: np.ndarray | None, info: TopicInfo, span_ns: int) -> Rate
     t = np.sort(stamps.astype(np.int64))
     d = np.diff(t)
     d = d[d > 0]
-    own = int(t[-1] - t[0])
+    first, last = info.first_ns, info.last_ns
+    own = last - first if first is not None and last is not None else int(t[-1] - t[0])
     if d.size:
         median = float(np.median(d))
-        if median * BURST_RATIO >= own / (t.size - 1) and own >= 0.01 * span_ns:
+        if median * BURST_RATIO >= own / (info.count - 1) and own >= 0.01 * span_ns:
             # the mean of the periods near the median: the median's robustness (gaps and
             # duplicates left out) without its jitter (a period's jitter cancels its neighbour's)
             near = d[(d > 0.5 * median) & (d < 1.5 * median)]
@@ -89,15 +94,42 @@ def _bag1_stamps(path: Path) -> dict[str, np.ndarray]:
     return {k: np.concatenate(v) for k, v in out.items()}
 
 
+def _bag1_first(path: Path, topics: set[str], resolver: Any) -> Iterator[tuple[str, str, int, Any]]:
+    """The first messages of a ROS 1 bag's topics from the first chunk that holds each, found
+    with the bag index (``IndexedBag``: numpy, not rosbags' per-message index objects)."""
+    from ftaudit.ingest.bag1 import IndexedBag, _walk
+    from ftaudit.ingest.chunks import pread
+    from ftaudit.ingest.rosbag import _decoder
+
+    with IndexedBag(path) as bag:
+        assert bag.bio is not None
+        for conn in sorted(bag.connections, key=lambda c: (c.topic, c.id)):
+            entries = bag.entries.get(conn.id)
+            dec = _decoder(resolver, conn)
+            if conn.topic not in topics or dec.deserialize is None or not entries:
+                continue
+            if not entries.chunks:
+                continue
+            chunk = bag.chunks[entries.chunks[0]]
+            raw = bytes(chunk.decompressor(pread(bag.bio.fileno(), chunk.datasize, chunk.datapos)))
+            times, offsets = entries.times[0][:SAMPLE], entries.offsets[0][:SAMPLE]
+            batch = _walk(raw, conn.id, times, offsets)
+            for t, a, n in zip(batch.log_ns.tolist(), batch.starts.tolist(), batch.sizes.tolist(),
+                               strict=True):  # fmt: skip
+                yield conn.topic, dec.msgtype, t, dec.deserialize(raw[a : a + n])
+
+
 def _sqlite_stamps(path: Path) -> dict[str, np.ndarray]:
-    out: dict[str, list[int]] = {}
+    out: dict[str, np.ndarray] = {}
     with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:
-        query = (
-            "SELECT topics.name, messages.timestamp FROM messages JOIN topics ON topic_id=topics.id"
-        )
-        for name, t in db.execute(query):
-            out.setdefault(str(name), []).append(int(t))
-    return {k: np.asarray(v, dtype=np.int64) for k, v in out.items()}
+        for tid, name in db.execute("SELECT id, name FROM topics").fetchall():
+            rows = db.execute(
+                "SELECT timestamp FROM messages WHERE topic_id=? ORDER BY id LIMIT ?",
+                (tid, STAMPS),
+            )
+            t = np.array(rows.fetchall(), dtype=np.int64).reshape(-1)
+            out[str(name)] = np.concatenate([out[str(name)], t]) if str(name) in out else t
+    return out
 
 
 def _stamp_files(path: Path, fmt: LogFormat) -> Iterator[Path]:
@@ -138,6 +170,8 @@ def _first_messages(
     for part in parts(path):
         if is_mcap(part):
             yield from _mcap_first(part, topics, resolver)
+        elif fmt is LogFormat.ROS1_BAG:
+            yield from _bag1_first(part, topics, resolver)
         else:
             yield from _bag_first(part, fmt, topics, resolver)
 
