@@ -11,12 +11,15 @@ import pytest
 from typer.testing import CliRunner
 
 from ftaudit.cli import app
-from ftaudit.ingest import write_log
+from ftaudit.errors import FtauditError
+from ftaudit.ingest import inspect_log, write_log
 from ftaudit.ingest.survey import topic_rate
 from ftaudit.ingest.typestores import ros2_store
 from ftaudit.ingest.write import Encoded, write_mcap
 from ftaudit.model import lwa4d_urdf_path
 from ftaudit.records import JointStream, LogFormat, TopicInfo, WrenchStream
+
+from . import corpus
 
 runner = CliRunner()
 T0 = 1_700_000_000_000_000_000
@@ -141,3 +144,20 @@ def test_inspect_reads_only_the_first_messages(tmp_path: Path) -> None:
     s = survey_log(path)
     assert len(s.sample.joints["/joint_states"]) == SAMPLE
     assert s.index.topics["/joint_states"].count == 3000
+
+
+@pytest.mark.parametrize("case", corpus.cases(), ids=lambda c: c.name)
+def test_inspect_on_damaged_logs(case: corpus.Case, tmp_path: Path) -> None:
+    """A damaged or hostile log: inspect never gives a traceback, and it reads a log whenever
+    the index does (the first messages are best effort), else fails as the index does."""
+    if case.skip:
+        pytest.skip(case.skip)
+    path, _ = corpus.make_case(case, tmp_path)
+    try:
+        inspect_log(path)
+        code = 0
+    except FtauditError as err:
+        code = err.exit_code
+    r = runner.invoke(app, ["inspect", str(path)])
+    assert r.exception is None or isinstance(r.exception, SystemExit), r.output
+    assert r.exit_code == code, r.output

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ftaudit.errors import InputError
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, detect_format, is_mcap, parts, storage_files
 from ftaudit.records import Finding, Log, LogFormat, LogIndex, Severity, TopicInfo
@@ -243,7 +244,7 @@ def survey_log(path: Path) -> Survey:
     try:
         for topic, msgtype, t, msg in _first_messages(path, fmt, topics):
             collectors.sink(topic, msgtype)(t, msg)
-    except LIBRARY_ERRORS as err:
+    except (InputError, *LIBRARY_ERRORS) as err:  # type: ignore[misc]  # a runtime-built tuple
         findings.append(
             Finding(
                 "inspect.sample_unread",
