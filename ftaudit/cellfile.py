@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from ftaudit import __version__, model, overview
+from ftaudit.choices import Choices, choose
 from ftaudit.config import (
     AlignmentConfig,
     CellConfig,
@@ -32,7 +33,7 @@ from ftaudit.config import (
     with_overrides,
 )
 from ftaudit.errors import ModelError, ReportError
-from ftaudit.ingest.survey import Survey, survey_log
+from ftaudit.ingest.survey import RateBasis, Survey, survey_log
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ class CellDraft:
     was made from, and the file's text."""
 
     config: CellConfig
-    choices: overview.Choices
+    choices: Choices
     text: str
     picked: str  # how the robot was chosen: "--robot", "the log's URDF", "its joint names"
 
@@ -96,7 +97,7 @@ def draft(log: Path, robot: str | None = None) -> CellDraft:
         cfg = replace(cfg, robot=replace(cfg.robot, urdf=cfg.robot.urdf.resolve()))
     if cfg.robot.dh is not None:
         cfg = replace(cfg, robot=replace(cfg.robot, dh=cfg.robot.dh.resolve()))
-    choices = overview.choose(survey.sample, cfg)
+    choices = choose(survey.sample, cfg)
     if choices.robot.error is not None:
         raise ModelError(f"init: {choices.robot.error}")
     r = cfg.robot
@@ -140,7 +141,7 @@ def _names(what: str, names: tuple[str, ...]) -> list[str]:
     return ["# " + ln for ln in textwrap.wrap(text, 96, subsequent_indent="    ")]
 
 
-def _header(log: Path, survey: Survey, c: overview.Choices) -> list[str]:
+def _header(log: Path, survey: Survey, c: Choices) -> list[str]:
     index = survey.index
     fmt = index.format
     out = [
@@ -156,13 +157,13 @@ def _header(log: Path, survey: Survey, c: overview.Choices) -> list[str]:
     for name, t in sorted(index.topics.items()):
         rate = survey.rates[name]
         hz = "-" if rate.hz is None else f"{rate.hz:.2f} Hz"
-        if rate.basis not in (None, "median period"):
-            hz = f"~{hz} ({rate.basis})"
+        if rate.basis not in (None, RateBasis.PERIOD):
+            hz = f"~{hz} ({rate.basis.value})"
         out.append(f"#   {name}  {overview.type_name(t.type, fmt)}  {t.count} messages  {hz}")
     return out
 
 
-def _robot(cfg: CellConfig, c: overview.Choices) -> list[str]:
+def _robot(cfg: CellConfig, c: Choices) -> list[str]:
     r, rc, m = cfg.robot, c.robot, c.robot.match
     out = ["[robot]"]
     out.append(f"# model: {rc.name} ({rc.source}), EE frame {rc.ee_frame}")
@@ -207,7 +208,7 @@ def _robot(cfg: CellConfig, c: overview.Choices) -> list[str]:
     return out
 
 
-def _sensors(cfg: CellConfig, survey: Survey, c: overview.Choices) -> list[str]:
+def _sensors(cfg: CellConfig, survey: Survey, c: Choices) -> list[str]:
     out = ["[sensors.joints]", f"# {c.joints.topic or 'no topic'}: {c.joints.why}"]
     if c.joints.topic is not None:
         js = survey.sample.joints[c.joints.topic]
@@ -291,7 +292,7 @@ def _defaults() -> list[str]:
     return out
 
 
-def _text(log: Path, survey: Survey, cfg: CellConfig, c: overview.Choices) -> str:
+def _text(log: Path, survey: Survey, cfg: CellConfig, c: Choices) -> str:
     cell = [
         "[cell]",
         _line("id", log.resolve().parent.name or "cell", "unset: the log's folder name"),

@@ -183,13 +183,13 @@ def init(
     \b
     Example: ftaudit init datasets/demo.mcap -o cell.toml --force
     """
-    from ftaudit import cellfile, overview
+    from ftaudit import cellfile, choices
 
     made = cellfile.write_cell_file(log, out, robot=robot, force=force)
     c = made.choices
     if as_json:
         info = {"path": str(out), "log": str(log), "robot_from": made.picked,
-                **overview.choices_dict(c)}  # fmt: skip
+                **choices.choices_dict(c)}  # fmt: skip
         typer.echo(json.dumps(info, indent=2))
         return
     if quiet:

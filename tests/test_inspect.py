@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 from ftaudit.cli import app
 from ftaudit.errors import FtauditError
 from ftaudit.ingest import inspect_log, write_log
-from ftaudit.ingest.survey import topic_rate
+from ftaudit.ingest.survey import RateBasis, topic_rate
 from ftaudit.ingest.typestores import ros2_store
 from ftaudit.ingest.write import Encoded, write_mcap
 from ftaudit.model import lwa4d_urdf_path
@@ -108,7 +108,7 @@ def test_rate_gaps_and_duplicates() -> None:
     t = np.sort(np.concatenate([t, t[::50]]))
     info = TopicInfo("/x", "t", t.size, None, first_ns=int(t[0]), last_ns=int(t[-1]))
     rate = topic_rate(t, info, int(t[-1] - t[0]))
-    assert (rate.hz, rate.basis) == (pytest.approx(100.0), "median period")
+    assert (rate.hz, rate.basis) == (pytest.approx(100.0), RateBasis.PERIOD)
 
 
 def test_several_joint_topics_and_no_robot(tmp_path: Path) -> None:

@@ -9,6 +9,7 @@ of the JointState, Wrench(Stamped) and ``*robot_description`` topics.
 
 from __future__ import annotations
 
+import enum
 import sqlite3
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -28,15 +29,22 @@ STAMPS = 20_000  # stamps a rosbag2 sqlite3 storage gives per topic for its peri
 BURST_RATIO = 10.0  # a median period this many times below the mean period: bursts
 
 
+class RateBasis(enum.Enum):
+    """How a topic's rate was found."""
+
+    PERIOD = "median period"  # 1 / the mean of the periods within 1.5x of their median
+    LOG_MEAN = "mean over the log"  # bursts: the count over the log's duration
+    SPAN_MEAN = "mean over the topic's span"  # no stamps: (count - 1) over the topic's span
+
+
 @dataclass(frozen=True)
 class Rate:
-    """A topic's rate [Hz] and how it was found: ``median period`` (1 / the mean of the
-    differences of the sorted log-time stamps within a factor 1.5 of their median, so gaps and
-    bursts do not count), ``mean over the log`` (count / the log's
-    duration, for a topic whose messages come in bursts) or None (fewer than two messages)."""
+    """A topic's rate [Hz] and how it was found (None: fewer than two messages). The period is
+    the mean of the differences of the sorted log-time stamps within a factor 1.5 of their
+    median, so that gaps, doubled messages and bursts do not count."""
 
     hz: float | None
-    basis: str | None
+    basis: RateBasis | None
 
 
 def topic_rate(stamps: np.ndarray | None, info: TopicInfo, span_ns: int) -> Rate:
@@ -49,7 +57,7 @@ def topic_rate(stamps: np.ndarray | None, info: TopicInfo, span_ns: int) -> Rate
     if info.count < 2 or stamps is None or stamps.size < 2:
         if info.rate_hz is None:
             return Rate(None, None)
-        return Rate(info.rate_hz, "mean over the topic's span")
+        return Rate(info.rate_hz, RateBasis.SPAN_MEAN)
     t = np.sort(stamps.astype(np.int64))
     d = np.diff(t)
     d = d[d > 0]
@@ -61,10 +69,10 @@ def topic_rate(stamps: np.ndarray | None, info: TopicInfo, span_ns: int) -> Rate
             # the mean of the periods near the median: the median's robustness (gaps and
             # duplicates left out) without its jitter (a period's jitter cancels its neighbour's)
             near = d[(d > 0.5 * median) & (d < 1.5 * median)]
-            return Rate(1e9 / float(near.mean()), "median period")
+            return Rate(1e9 / float(near.mean()), RateBasis.PERIOD)
     if span_ns <= 0:
         return Rate(None, None)
-    return Rate(info.count / (span_ns * 1e-9), "mean over the log")
+    return Rate(info.count / (span_ns * 1e-9), RateBasis.LOG_MEAN)
 
 
 def _mcap_stamps(path: Path) -> dict[str, np.ndarray]:
