@@ -107,7 +107,7 @@ def draft(log: Path, robot: str | None = None) -> CellDraft:
         joints=replace(cfg.joints, topic=choices.joints.topic),
         base=replace(cfg.base, topic=choices.base.topic),
     )
-    return CellDraft(cfg, choices, _text(log, survey, cfg, choices), picked)
+    return CellDraft(cfg, choices, _text(log, survey, cfg, choices, picked), picked)
 
 
 def write_cell_file(
@@ -163,10 +163,10 @@ def _header(log: Path, survey: Survey, c: Choices) -> list[str]:
     return out
 
 
-def _robot(cfg: CellConfig, c: Choices) -> list[str]:
+def _robot(cfg: CellConfig, c: Choices, picked: str) -> list[str]:
     r, rc, m = cfg.robot, c.robot, c.robot.match
     out = ["[robot]"]
-    out.append(f"# model: {rc.name} ({rc.source}), EE frame {rc.ee_frame}")
+    out.append(f"# model: {rc.name} ({picked}), EE frame {rc.ee_frame}")
     out += _names("its joints", rc.joints)
     out.append("# the model: one of name, urdf, dh, from_log (unset: the log's URDF if it has one)")
     chosen = {"name": r.name, "urdf": r.urdf, "dh": r.dh, "from_log": r.from_log or None}
@@ -188,7 +188,7 @@ def _robot(cfg: CellConfig, c: Choices) -> list[str]:
         why = "analyze refuses them: map log names to them in joint_map, or lock them"
         out += _names(f"  model joints the log lacks ({why})", m.missing_in_log)
     if m.not_in_model:
-        out += _names("  log joints the model lacks or locks (ignored)", m.not_in_model)
+        out += _names("  log joints the model lacks or locks, ignored", m.not_in_model)
     if r.locked_joints:
         out.append("# model joints the log does not publish, beyond those it does: locked here")
         out.append(_line("locked_joints", dict(r.locked_joints), "rad or m", True))
@@ -209,7 +209,10 @@ def _robot(cfg: CellConfig, c: Choices) -> list[str]:
 
 
 def _sensors(cfg: CellConfig, survey: Survey, c: Choices) -> list[str]:
-    out = ["[sensors.joints]", f"# {c.joints.topic or 'no topic'}: {c.joints.why}"]
+    out = [
+        "[sensors.joints]",
+        f"# {c.joints.topic}: {c.joints.why}" if c.joints.topic else f"# {c.joints.why}",
+    ]
     if c.joints.topic is not None:
         js = survey.sample.joints[c.joints.topic]
         filled = [
@@ -221,12 +224,12 @@ def _sensors(cfg: CellConfig, survey: Survey, c: Choices) -> list[str]:
         out.append(_line("topic", "/joint_states", "the JointState topic: name one"))
     n = len(c.robot.joints) or 1
     out += [
-        _line("range", [100.0] * n, "N m, saturation limit (one or one per joint; unset: none)"),
+        _line("range", 100.0, "N m, saturation (one, or per joint; unset: none)"),
         _line("sign", [1] * n, "+-1: measured effort x sign x scale (unset: 1)"),
-        _line("scale", 1.0, "> 0, a gear ratio or a unit (one or one per joint; unset: 1)"),
+        _line("scale", 1.0, "> 0, gear ratio or unit (one, or per joint)"),
         "",
         "[sensors.base]",
-        f"# {c.base.topic or 'no topic'}: {c.base.why}",
+        f"# {c.base.topic}: {c.base.why}" if c.base.topic else f"# {c.base.why}",
     ]
     if c.base.topic is not None:
         out.append(f"#   its frame_id: {c.base_frame!r} (the sensor frame F_b)")
@@ -241,7 +244,9 @@ def _sensors(cfg: CellConfig, survey: Survey, c: Choices) -> list[str]:
     out += [
         _line("xyz", list(b.xyz), "m, origin of F_0 in F_b", active),
         _line("rpy", list(b.rpy), "rad, roll-pitch-yaw of F_0 relative to F_b", active),
-        _line("range", [500.0, 500.0, 1000.0, 40.0, 40.0, 40.0], "N, N m (unset: none)"),
+        _line(
+            "range", [500.0, 500.0, 1000.0, 40.0, 40.0, 40.0], "N, N m, saturation (unset: none)"
+        ),
         _line("sign", 1, "+-1, one or six (fx..mz) (unset: 1)"),
         _line("scale", 1.0, "> 0, one or six (unset: 1)"),
     ]
@@ -292,10 +297,16 @@ def _defaults() -> list[str]:
     return out
 
 
-def _text(log: Path, survey: Survey, cfg: CellConfig, c: Choices) -> str:
+def _text(log: Path, survey: Survey, cfg: CellConfig, c: Choices, picked: str) -> str:
     cell = [
         "[cell]",
         _line("id", log.resolve().parent.name or "cell", "unset: the log's folder name"),
     ]
-    parts = [_header(log, survey, c), cell, _robot(cfg, c), _sensors(cfg, survey, c), _defaults()]
+    parts = [
+        _header(log, survey, c),
+        cell,
+        _robot(cfg, c, picked),
+        _sensors(cfg, survey, c),
+        _defaults(),
+    ]
     return "\n\n".join("\n".join(p) for p in parts) + "\n"
