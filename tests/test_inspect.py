@@ -111,6 +111,14 @@ def test_rate_gaps_and_duplicates() -> None:
     assert (rate.hz, rate.basis) == (pytest.approx(100.0), RateBasis.PERIOD)
 
 
+def test_rate_of_few_uneven_stamps() -> None:
+    """Three stamps 1 ns and 100 ns apart: no period lies near their median (50.5 ns), so the
+    median itself; never NaN."""
+    t = np.array([0, 1, 101], dtype=np.int64)
+    info = TopicInfo("/x", "t", 3, None, first_ns=0, last_ns=101)
+    assert topic_rate(t, info, 101).hz == pytest.approx(1e9 / 50.5)
+
+
 def test_several_joint_topics_and_no_robot(tmp_path: Path) -> None:
     """Two JointState topics: analyze would pick none and inspect says why (the cell-file key);
     no /robot_description: the model line says to pass --robot and names the matching

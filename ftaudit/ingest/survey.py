@@ -68,8 +68,9 @@ def topic_rate(stamps: np.ndarray | None, info: TopicInfo, span_ns: int) -> Rate
         if median * BURST_RATIO >= own / (info.count - 1) and own >= 0.01 * span_ns:
             # the mean of the periods near the median: the median's robustness (gaps and
             # duplicates left out) without its jitter (a period's jitter cancels its neighbour's)
-            near = d[(d > 0.5 * median) & (d < 1.5 * median)]
-            return Rate(1e9 / float(near.mean()), RateBasis.PERIOD)
+            near = d[(d >= 0.5 * median) & (d <= 1.5 * median)]
+            period = float(near.mean()) if near.size else median  # [1, 100]: none near 50.5
+            return Rate(1e9 / period, RateBasis.PERIOD)
     if span_ns <= 0:
         return Rate(None, None)
     return Rate(info.count / (span_ns * 1e-9), RateBasis.LOG_MEAN)
