@@ -32,7 +32,7 @@ from ftaudit.config import (
     NoiseConfig,
     with_overrides,
 )
-from ftaudit.errors import ModelError, ReportError
+from ftaudit.errors import InputError, ModelError, ReportError
 from ftaudit.ingest.survey import RateBasis, Survey, survey_log
 
 
@@ -71,6 +71,12 @@ def _robot_config(survey: Survey, robot: str | None) -> tuple[CellConfig, str]:
     log = survey.sample
     if log.robot_descriptions:
         return replace(cfg, robot=replace(cfg.robot, from_log=True)), "the log's URDF"
+    if not log.joints:
+        raise InputError(
+            f"{log.index.path.name} has no sensor_msgs/JointState topic with messages to match "
+            f"a robot against; topics there: {sorted(log.index.topics)}; ftaudit needs the joint "
+            "motion (with one, or with --robot, init writes the cell file)"
+        )
     names = tuple(n for js in log.joints.values() for n in js.names)
     found = model.builtins_with_joints(names)
     if len(found) == 1:
@@ -83,7 +89,7 @@ def _robot_config(survey: Survey, robot: str | None) -> tuple[CellConfig, str]:
         )
     raise ModelError(
         f"{log.index.path.name} has no /robot_description and no built-in robot has the joints "
-        f"of {topics or 'its JointState topics (it has none)'}; pass --robot "
+        f"of {topics}; pass --robot "
         f"NAME|FILE.urdf|DH.toml (built-in robots: {', '.join(model.builtin_robots())})"
     )
 

@@ -172,7 +172,7 @@ def test_init_robot_option_and_urdf_path(tmp_path: Path) -> None:
 
 def test_init_errors(tmp_path: Path) -> None:
     """One line and the documented exit codes: an existing file (6, unchanged), joints of two
-    built-ins or of none (4, naming --robot)."""
+    built-ins or of none (4, naming --robot), no JointState and no URDF (3, as analyze)."""
     log = _panda_log(tmp_path / "p.bag", PANDA)
     cell = tmp_path / "cell.toml"
     cell.write_text("# mine\n")
@@ -187,6 +187,13 @@ def test_init_errors(tmp_path: Path) -> None:
     code, out = _run("init", none, "-o", tmp_path / "n.toml")
     assert code == 4 and "pass --robot" in out and out.count("\n") == 1
     assert not (tmp_path / "n.toml").exists()
+    wrench_only = tmp_path / "w.mcap"
+    assert _run("simulate", wrench_only, "--duration", "1", "--layout", "base", "-q")[0] == 0
+    no_joints = tmp_path / "w.bag"
+    loaded = ingest.load_log(wrench_only)
+    ingest.write_log(no_joints, LogFormat.ROS1_BAG, wrenches=list(loaded.wrenches.values()))
+    code, out = _run("init", no_joints, "-o", tmp_path / "w.toml")
+    assert code == 3 and "JointState" in out and out.count("\n") == 1
 
 
 def _fixture_logs() -> list[Path]:
