@@ -131,34 +131,76 @@ def inspect(
         bool, typer.Option("--quiet", "-q", help="Print nothing; the exit code says if it reads")
     ] = False,
 ) -> None:
-    """List the topics of a log: types, message counts, rates, time span.
+    """List the topics of a log: types, counts, rates, time span, the fields of the joint and
+    wrench topics, the robot in /robot_description, and the topics and model analyze would use.
+
+    The rate is 1 / the median period of the log-time stamps (a topic in bursts: its count over
+    the log's duration, marked ~). Only the first messages of each decoded topic are read.
 
     \b
     Example: ftaudit inspect datasets/demo.mcap --json
     """
-    from ftaudit import ingest
-    from ftaudit.summary import index_summary
+    from ftaudit import overview
 
-    index = ingest.inspect_log(log)
-    info = index_summary(index)
-    undecodable = {n: t.reason for n, t in sorted(index.topics.items()) if not t.decodable}
+    out, _, _ = overview.overview(log)
     if as_json:
-        out = {"path": str(log), "format": index.format.value, **info, "undecodable": undecodable}
-        out["findings"] = [f.as_dict() for f in index.findings]
         typer.echo(json.dumps(out, indent=2))
         return
     if quiet:
         return
-    _echo(f"{log}  format: {index.format.value}  duration: {info['duration_s']:.3f} s")
-    width = max([len(printable(n)) for n in index.topics] + [5])
-    _echo(f"{'topic':<{width}}  {'type':<36} {'count':>9} {'rate [Hz]':>10}")
-    for name, t in sorted(index.topics.items()):
-        rate = f"{t.rate_hz:10.2f}" if t.rate_hz is not None else f"{'-':>10}"
-        _echo(f"{printable(name):<{width}}  {printable(t.type):<36} {t.count:>9} {rate}")
-    for name, reason in undecodable.items():
-        _echo(f"cannot decode {name}: {reason}")
-    for f in index.findings:
-        _echo(f"{f.severity.value}: {f.message}")
+    for line in overview.lines(out):
+        _echo(line)
+
+
+@app.command()
+@_guard
+def init(
+    log: Annotated[Path, typer.Argument(help="Log to write the cell file for")],
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            help="Built-in robot name, a URDF file or a DH table (.toml); default: the log's "
+            "/robot_description, else the built-in with the log's joint names"
+        ),
+    ] = None,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Cell file to write")] = Path(
+        "cell.toml"
+    ),
+    force: Annotated[bool, typer.Option("--force", help="Overwrite the cell file")] = False,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the choices and the path as JSON")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing on success")] = False,
+) -> None:
+    """Write a complete, commented cell file (TOML) from what the log holds: its topics and
+    rates, the joint and wrench topics, the robot model with the joint names matched against
+    it (unpublished joints beyond the published ones locked), the frame ids, the sensor pose to
+    fill in, and every other key with its default. Refuses an existing file without --force
+    (exit 6).
+
+    \b
+    Example: ftaudit init datasets/demo.mcap -o cell.toml --force
+    """
+    from ftaudit import cellfile, choices
+
+    made = cellfile.write_cell_file(log, out, robot=robot, force=force)
+    c = made.choices
+    if as_json:
+        info = {"path": str(out), "log": str(log), "robot_from": made.picked,
+                **choices.choices_dict(c)}  # fmt: skip
+        typer.echo(json.dumps(info, indent=2))
+        return
+    if quiet:
+        return
+    _echo(f"wrote {out}: robot {c.robot.name} ({made.picked}), joints {c.joints.topic}, "
+          f"base {c.base.topic or '-'}")  # fmt: skip
+    if c.robot.match.locked:
+        _echo(f"  locked (not in the log): {list(c.robot.match.locked)}")
+    if c.robot.match.missing_in_log:
+        _echo(f"  model joints the log lacks: {list(c.robot.match.missing_in_log)}")
+    if c.base.topic is not None:
+        _echo("  fill in [sensors.base] xyz and rpy: the sensor's pose")
+    _echo(f"next: edit {out}, then: ftaudit analyze {log} -c {out}")
 
 
 @app.command()
