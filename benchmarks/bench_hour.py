@@ -324,8 +324,10 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     from ftaudit import pipeline
     from ftaudit import summary as summaries
     from ftaudit.config import CellConfig
-    from ftaudit.early import EarlyFigures  # the report itself is imported during the analysis
     from ftaudit.outputs import OutputSet, write_residuals, write_summary
+    from ftaudit.report.early import (
+        EarlyFigures,  # the report itself is imported during the analysis
+    )
 
     t_import = time.perf_counter() - t_start
 

@@ -262,11 +262,11 @@ def analyze(
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     Example: ftaudit analyze datasets/demo.mcap --start 4 --end 9 -o reports/demo-4-9
     """
-    from ftaudit import early as early_figures
     from ftaudit import pipeline
     from ftaudit import summary as summaries
     from ftaudit.config import load_config, with_overrides
     from ftaudit.outputs import OutputSet, analysis_outputs, refuse_inside_logs, write_analysis
+    from ftaudit.report import early as early_figures
 
     out_dir = out if out is not None else Path("reports") / _stem(log)
     refuse_inside_logs(out_dir, [log])

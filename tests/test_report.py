@@ -19,10 +19,10 @@ from ftaudit import model, report
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.config import CellConfig
-from ftaudit.early import EarlyFigures
 from ftaudit.identify import ChannelCheck, HeldOut
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
+from ftaudit.report.early import EarlyFigures
 from ftaudit.summary import summary
 from ftaudit.text import figure_text
 

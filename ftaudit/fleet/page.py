@@ -4,8 +4,6 @@
 
 from __future__ import annotations
 
-import base64
-import io
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +13,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
-from jinja2 import Environment, PackageLoader, select_autoescape
 
 from ftaudit import __version__
 from ftaudit.fleet.flags import (
@@ -28,15 +25,9 @@ from ftaudit.fleet.flags import (
 )
 from ftaudit.fleet.table import LAYOUTS, Fleet, Metric, RowStatus, cell_verdicts, write_table
 from ftaudit.outputs import OutputSet
-from ftaudit.text import figure_text, shown
-
-
-def _png(fig: Any) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
+from ftaudit.report.drawing import png
+from ftaudit.report.page import environment
+from ftaudit.text import figure_text
 
 TITLES = {"joints": "joint torque sensors", "base": "base F/T sensor"}
 
@@ -96,7 +87,7 @@ def trend_figure(cell: str, layout: str, frame: pd.DataFrame, fl: Fleet) -> str:
     fig.suptitle(f"cell {figure_text(str(cell))}: {TITLES[layout]}", fontsize=10)
     fig.autofmt_xdate()
     fig.tight_layout()
-    return _png(fig)
+    return png(fig, dpi=80, tight=True)
 
 
 def figures(fl: Fleet) -> dict[str, dict[str, str]]:
@@ -111,16 +102,6 @@ def figures(fl: Fleet) -> dict[str, dict[str, str]]:
             if len(present):
                 out.setdefault(str(cell), {})[layout] = trend_figure(str(cell), layout, present, fl)
     return out
-
-
-def _env() -> Environment:
-    return Environment(
-        loader=PackageLoader("ftaudit", "templates"),
-        autoescape=select_autoescape(["html", "j2"], default=True),
-        trim_blocks=True,
-        lstrip_blocks=True,
-        finalize=shown,
-    )
 
 
 def _when(ts: Any) -> str:
@@ -139,7 +120,7 @@ def render_html(fl: Fleet, figs: dict[str, dict[str, str]]) -> str:
         r["when"] = _when(r.get("t_start"))
         logs.append(r)
     return (
-        _env()
+        environment()
         .get_template("fleet.html.j2")
         .render(
             fleet_dir=str(fl.fleet_dir),

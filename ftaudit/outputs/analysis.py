@@ -10,8 +10,8 @@ from ftaudit.atomic import write_text
 from ftaudit.outputs.outputset import OutputSet
 
 if TYPE_CHECKING:
-    from ftaudit.early import EarlyFigures
     from ftaudit.pipeline import Analysis
+    from ftaudit.report.early import EarlyFigures
 
 
 def analysis_outputs(

@@ -11,31 +11,18 @@ it draws.
 from __future__ import annotations
 
 import multiprocessing as mp
-import os
 import threading
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from typing import TYPE_CHECKING, Any
 
+from ftaudit.report.jobs import forking, idle_priority
+
 if TYPE_CHECKING:
     from ftaudit.align import JointGrid
     from ftaudit.model import RobotModel
-    from ftaudit.report import FigureJob, Rendered
+    from ftaudit.report.jobs import FigureJob, Rendered
     from ftaudit.residuals import Residuals
-
-
-def forking(workers: int | None, jobs: int) -> int:
-    """How many forked workers render ``jobs`` figures (0: none, render them here)."""
-    n = min(workers or os.cpu_count() or 1, 4, jobs)
-    return n if n > 1 and "fork" in mp.get_all_start_methods() else 0
-
-
-def idle_priority() -> None:
-    """This process runs only on a core nothing else wants (SCHED_IDLE; elsewhere nice 19)."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (AttributeError, OSError):
-        os.nice(19)
 
 
 def _serve(conn: Connection) -> None:
@@ -59,14 +46,14 @@ def _serve(conn: Connection) -> None:
 
 
 class EarlyFigures:
-    """The figures of the motion and the residuals (``report.spine_jobs``), rendered at idle
+    """The figures of the motion and the residuals (``jobs.spine_jobs``), rendered at idle
     priority while the analysis goes on.
 
     Entering the context forks the worker, while the process is small: forked later, from a
     process holding the log's arrays, every page the analysis then wrote was copied (an hour:
     the filter stage 4.8 -> 6.0 s with a worker that did nothing). ``start`` (the hook
     ``pipeline.analyze(on_residuals=...)`` calls) decimates the series on a thread of this
-    process (the compiled decimation releases the GIL) and sends them; ``report.figures(a,
+    process (the compiled decimation releases the GIL) and sends them; ``jobs.figures(a,
     early=...)`` takes the figures (waiting for what is left) and renders the rest. Nothing
     forks with one CPU or without fork. Leaving the context ends the worker (killed if it is
     still at work: the run failed or was interrupted)."""
@@ -98,9 +85,9 @@ class EarlyFigures:
 
         def send() -> None:
             try:
-                from ftaudit import report  # here, beside the filter stage
+                from ftaudit.report.jobs import spine_jobs  # here, beside the filter stage
 
-                jobs = report.spine_jobs(grid, robot.joint_names, res, decimated=True)
+                jobs = spine_jobs(grid, robot.joint_names, res, decimated=True)
                 self._keys = [key for key, _ in jobs]
                 conn.send(jobs)
             except BaseException as err:  # raised by result()

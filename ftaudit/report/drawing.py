@@ -1,25 +1,14 @@
-"""The HTML report: one self-contained file (inline CSS, figures as embedded PNG), every string
-from a log or a config escaped by jinja2's autoescaping, and in the figures by
-``text.figure_text`` (no mathtext, no control characters from data).
-
-Long series are decimated for plotting to at most ``PLOT_POINTS`` buckets, keeping each bucket's
-minimum and maximum so that spikes survive; the report states the decimation.
-"""
+"""The report's figures, drawn: long series decimated to at most ``PLOT_POINTS`` buckets
+keeping each bucket's minimum and maximum (spikes survive; the report states the decimation),
+every string from a log or a config through ``text.figure_text``, each figure a PNG data URL."""
 
 from __future__ import annotations
 
 import base64
-import functools
 import io
-import json
-import logging
-import multiprocessing as mp
-import os
 import warnings
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import matplotlib
@@ -27,33 +16,33 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from jinja2 import Environment, PackageLoader, select_autoescape
 
 from ftaudit import kernels
-from ftaudit.atomic import atomic_write, write_text
-from ftaudit.detect import EventAnalysis, LayoutFilter
+from ftaudit.detect import LayoutFilter
 from ftaudit.detectability import Detectability, NoiseSweep
-from ftaudit.early import forking
-from ftaudit.errors import ReportError
 from ftaudit.noise import LayoutNoise
-from ftaudit.observability import BLIND_SIGMA_M, Observability
-from ftaudit.residuals import Layout, Residuals
-from ftaudit.text import figure_text, shown
+from ftaudit.observability import Observability
+from ftaudit.residuals import Layout
+from ftaudit.text import figure_text
 from ftaudit.vendor_estimate import VendorComparison
 
 if TYPE_CHECKING:
-    from ftaudit.align import JointGrid
-    from ftaudit.early import EarlyFigures
     from ftaudit.identify import ChannelCheck, HeldOut
-    from ftaudit.pipeline import Analysis
+
 
 PLOT_POINTS = 2000
+
+
 # the figures are made at the resolution they are saved at: tight_layout then measures the texts
 # at that resolution and the drawing reuses its measurements (matplotlib caches text layouts per
 # dpi); made at the default 100 dpi and saved at 90, every text was laid out twice (a fifth of
 # the figures' CPU time)
 DPI = 90
+
+
 PLOT_CHUNK = 1 << 17  # samples of a series made at a time for decimation
+
+
 NIS_CHUNK = 1 << 18  # samples of filter outputs recomputed at a time for the NIS series
 
 
@@ -116,16 +105,16 @@ def decimate_columns(
     return tt, yy
 
 
-def _slices(x: np.ndarray) -> Callable[[int, int], np.ndarray]:
+def row_slices(x: np.ndarray) -> Callable[[int, int], np.ndarray]:
     """``rows(a, b)`` of an array in memory: its rows a..b-1 as a view."""
     return lambda a, b: x[a:b]
 
 
-def _png(fig: Any) -> str:
+def png(fig: Any, dpi: int = DPI, tight: bool = False) -> str:
     """The figure as a PNG data URL (its layout already made by tight_layout: a second layout
-    pass for bbox_inches='tight' would cost a third of the rendering)."""
+    pass for bbox_inches='tight' would cost a third of the rendering; ``tight`` makes it)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=DPI)
+    fig.savefig(buf, format="png", dpi=dpi, **({"bbox_inches": "tight"} if tight else {}))
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
 
@@ -151,7 +140,7 @@ def fit_series(t_s: np.ndarray, layout: Layout) -> FitSeries:
     """The decimated series of a layout's fit figure (its samples outside ``valid`` as NaN)."""
     meas, pred, res = (
         decimate_columns(t_s, rows, layout.valid)
-        for rows in (_slices(layout.meas), layout.pred_rows, _slices(layout.res))
+        for rows in (row_slices(layout.meas), layout.pred_rows, row_slices(layout.res))
     )
     return FitSeries(meas[0], meas[1], pred[1], res[1], layout.channels, layout.units)
 
@@ -174,7 +163,7 @@ def draw_fit(s: FitSeries, title: str) -> str:
     axes[-1][0].set_xlabel("time [s]")
     axes[-1][1].set_xlabel("time [s]")
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def draw_motion(tt: np.ndarray, yy: np.ndarray, names: tuple[str, ...]) -> str:
@@ -187,7 +176,7 @@ def draw_motion(tt: np.ndarray, yy: np.ndarray, names: tuple[str, ...]) -> str:
     ax.legend(fontsize=7, ncol=min(len(names), 7), loc="upper right")
     ax.set_title("Joint positions", fontsize=9)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 MAX_SHADED_EVENTS = 300
@@ -215,7 +204,7 @@ def external_figure(
     axes[0][0].set_title(f"{title}: filtered external effect (events shaded)", fontsize=9)
     axes[-1][0].set_xlabel("time [s]")
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def bias_figure(
@@ -233,7 +222,7 @@ def bias_figure(
     axes[0][0].set_title(f"{title}: estimated bias (with drift), 2-sigma band", fontsize=9)
     axes[-1][0].set_xlabel("time [s]")
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def filter_figures(
@@ -293,7 +282,7 @@ def detection_figure(
     """Detection statistic (largest T_w / alarm level; alarm at 1) and 1 s means of block NIS."""
     fig, (ax, ax2) = plt.subplots(2, 1, dpi=DPI, figsize=(11, 4.8), sharex=True)
     for name, s in statistic.items():
-        tt, yy = decimate_columns(t_s, _slices(s[:, None]))
+        tt, yy = decimate_columns(t_s, row_slices(s[:, None]))
         yy = np.maximum(yy, 1e-3)  # max(min, c) = min(max(x, c)): the same points, clipped
         ax.semilogy(tt, yy[:, 0], lw=0.7, label=figure_text(name))
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="alarm level")
@@ -319,7 +308,7 @@ def detection_figure(
     if shown:
         ax2.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray, int, int]:
@@ -355,7 +344,7 @@ def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float
     ax.set_title("Joint-side observability of a force at each link (middle) and the EE", fontsize=9)
     ax.legend(fontsize=7, ncol=3, loc="lower right")
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
@@ -376,10 +365,7 @@ def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
     )
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    return _png(fig)
-
-
-# -- the robot's own external torque estimate (ftaudit.vendor_estimate) -------------------------
+    return png(fig)
 
 
 def vendor_figure(c: VendorComparison, spans: list[tuple[float, float]]) -> str:
@@ -406,10 +392,7 @@ def vendor_figure(c: VendorComparison, spans: list[tuple[float, float]]) -> str:
     )
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    return _png(fig)
-
-
-# ------------------------------------------------------------------------------------------------
+    return png(fig)
 
 
 def allan_figure(study: LayoutNoise, title: str) -> str:
@@ -430,7 +413,7 @@ def allan_figure(study: LayoutNoise, title: str) -> str:
     axp.set_title("Welch power spectral density (same segment)", fontsize=9)
     axp.grid(True, which="both", lw=0.3)
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
@@ -460,198 +443,7 @@ def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
     ax.legend(fontsize=7, loc="upper left")
     ax.grid(True, which="both", lw=0.3)
     fig.tight_layout()
-    return _png(fig)
-
-
-@dataclass(frozen=True)
-class FilterFigures:
-    """A layout's filter figures by key and the 1 s means of its NIS that the detection figure
-    draws (:func:`filter_figures`, from one recomputation of the filter's outputs)."""
-
-    figures: dict[str, str]
-    nis: tuple[np.ndarray, int, int] | None
-
-
-def _filter_job(
-    t_s: np.ndarray,
-    f: LayoutFilter,
-    spans: list[tuple[float, float]],
-    title: str,
-    mask: np.ndarray,
-) -> FilterFigures:
-    return FilterFigures(*filter_figures(t_s, f, spans, title, mask))
-
-
-Rendered = str | dict[str, str] | FilterFigures  # a PNG data URL, several by key, or a filter's
-FigureJob = tuple[str, Callable[[], Rendered]]
-
-
-def _fit_args(t_s: np.ndarray, layout: Layout, title: str) -> tuple[FitSeries, str]:
-    return fit_series(t_s, layout), title
-
-
-def _motion_args(
-    t_s: np.ndarray, q: np.ndarray, names: tuple[str, ...]
-) -> tuple[np.ndarray, np.ndarray, tuple[str, ...]]:
-    return (*decimate_columns(t_s, _slices(q)), names)
-
-
-def _drawn(draw: Callable[..., str], args: Callable[[], tuple[Any, ...]]) -> str:
-    return draw(*args())
-
-
-def _seconds(grid: JointGrid) -> np.ndarray:
-    """The grid's times in s from its first sample (the figures' time axis)."""
-    return np.asarray((grid.t_ns - grid.t_ns[0]) * 1e-9)
-
-
-def spine_jobs(
-    grid: JointGrid,
-    joint_names: tuple[str, ...],
-    res: Residuals,
-    decimated: bool = False,
-    t_s: np.ndarray | None = None,
-) -> list[FigureJob]:
-    """The figures of the motion and of the residuals: those that need nothing after the
-    residuals stage. Each render decimates its series and draws them; with ``decimated`` the
-    series are decimated here, and each render only draws a few thousand points (and pickles
-    small: ``early.EarlyFigures`` sends them to its worker). ``t_s``: the grid's
-    :func:`_seconds`, when the caller has them."""
-    t_s = _seconds(grid) if t_s is None else t_s
-    parts: list[tuple[str, Callable[..., str], Callable[[], tuple[Any, ...]]]] = [
-        ("motion", draw_motion, functools.partial(_motion_args, t_s, grid.q, joint_names))
-    ]
-    for key, layout, title in (("joints", res.joints, "Joint torques"),
-                               ("base", res.base, "Base wrench")):  # fmt: skip
-        if layout is not None:
-            parts.append((key, draw_fit, functools.partial(_fit_args, t_s, layout, title)))
-    if decimated:
-        return [(key, functools.partial(draw, *args())) for key, draw, args in parts]
-    return [(key, functools.partial(_drawn, draw, args)) for key, draw, args in parts]
-
-
-def figure_jobs(a: Analysis) -> tuple[list[FigureJob], Callable[[list[Rendered]], str]]:
-    """Every figure of the report as (key, render) pairs; render() gives a PNG data URL, or
-    several figures by their keys (those made from one recomputation of a filter's outputs);
-    and the detection figure's render, given the results of the filters' jobs (in the order of
-    the events' filters)."""
-    t_s = _seconds(a.grid)
-    jobs = spine_jobs(a.grid, a.robot.joint_names, a.residuals, t_s=t_s)
-    res = a.residuals
-    ev = a.events
-    spans = [(e.t_start_s, e.t_end_s) for e in ev.events]
-    titles = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
-    # a job per layout's filter (the costliest: its outputs recomputed); the detection figure,
-    # which draws both layouts' NIS, is made from their results (figures)
-    for name, f in ev.filters.items():
-        render = functools.partial(_filter_job, t_s, f, spans, titles[name], ev.mask)
-        jobs.append((f"filters_{name}", render))
-    if res.joints is not None:
-        jobs.append(
-            ("observability", functools.partial(observability_figure, t_s, a.observability,
-                                                BLIND_SIGMA_M))
-        )  # fmt: skip
-    if a.detectability.mdf:
-        jobs.append(
-            ("detectability", functools.partial(detectability_figure, t_s, a.detectability))
-        )
-    if a.sweep:
-        jobs.append(("sweep", functools.partial(sweep_figure, a.sweep)))
-    for name, study in a.noise.items():
-        if study.taus.size:
-            jobs.append((f"allan_{name}", functools.partial(allan_figure, study, titles[name])))
-    if a.robot_estimate is not None and a.robot_estimate.worst is not None:
-        jobs.append(("vendor", functools.partial(vendor_figure, a.robot_estimate, spans)))
-    return jobs, functools.partial(_detection, t_s, ev, spans)
-
-
-_COSTLY = ("filters_joints", "filters_base", "joints", "base")  # recompute or decimate
-_FORKED_JOBS: list[FigureJob] = []  # the jobs a forked worker inherits (nothing is pickled)
-
-
-def _render_forked(i: int) -> Rendered:
-    return _FORKED_JOBS[i][1]()
-
-
-def figures(
-    a: Analysis,
-    workers: int | None = None,
-    beside: Callable[[], None] | None = None,
-    early: EarlyFigures | None = None,
-) -> dict[str, str]:
-    """Every figure of the report, as embedded PNG data URLs.
-
-    With more than one worker (default: the CPUs, at most 4) the figures render in forked
-    processes, which inherit the analysis (matplotlib's layout and PNG encoding are pure Python
-    and single-threaded), and ``beside`` (other work, e.g. writing the tables) runs in this
-    process meanwhile; ``workers=1`` renders them here, one after another, after ``beside``
-    (the reference: the bytes are the same, tested). The jobs ``early`` was handed are taken
-    from it.
-    """
-    jobs, detection_of = figure_jobs(a)
-    taken = early.keys() if early is not None else set()
-    here = [i for i, (key, _) in enumerate(jobs) if key not in taken]
-    n = forking(workers, len(here))
-    done: dict[int, Rendered] = {}
-    filters = [i for i, (key, _) in enumerate(jobs) if key.startswith("filters_")]
-    detection = ""
-    if n == 0:
-        if beside is not None:
-            beside()
-        done = {i: jobs[i][1]() for i in here}
-        detection = detection_of([done[i] for i in filters])
-    else:
-        global _FORKED_JOBS
-        _FORKED_JOBS = jobs
-        try:
-            # the workers yield to this process (nice +5): ``beside`` is the longest single job
-            nice = (5,) if beside is not None else (0,)
-            with ProcessPoolExecutor(
-                n, mp_context=mp.get_context("fork"), initializer=os.nice, initargs=nice
-            ) as pool:
-                # the costly ones first, so that the pool ends together; submitting forks the
-                # workers now, before ``beside`` starts any thread here
-                order = sorted(here, key=lambda i: jobs[i][0] not in _COSTLY)
-                futures = dict(zip(order, (pool.submit(_render_forked, i) for i in order),
-                                   strict=True))  # fmt: skip
-                if beside is not None:
-                    beside()
-                # the detection figure here, as soon as the filters' jobs are done, while the
-                # workers render the rest
-                detection = detection_of([futures[i].result() for i in filters])
-                done = {i: f.result() for i, f in futures.items()}
-        finally:
-            _FORKED_JOBS = []
-    if early is not None:
-        done.update({i: early.result(key) for i, (key, _) in enumerate(jobs) if key in taken})
-    out = _by_key([(jobs[i][0], done[i]) for i in range(len(jobs))])
-    if detection:
-        out["detection"] = detection
-    return out
-
-
-def _detection(
-    t_s: np.ndarray, ev: EventAnalysis, spans: list[tuple[float, float]], filters: list[Rendered]
-) -> str:
-    """The detection figure from the filters' jobs' NIS means ("" without filters)."""
-    if not ev.filters:
-        return ""
-    series = {
-        name: r.nis
-        for name, r in zip(ev.filters, filters, strict=True)
-        if isinstance(r, FilterFigures) and r.nis is not None
-    }
-    return detection_figure(t_s, ev.statistic, series, spans)
-
-
-def _by_key(rendered: list[tuple[str, Rendered]]) -> dict[str, str]:
-    out: dict[str, str] = {}
-    for key, r in rendered:
-        if isinstance(r, FilterFigures):
-            out.update(r.figures)
-        else:
-            out.update(r if isinstance(r, dict) else {key: r})
-    return out
+    return png(fig)
 
 
 def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
@@ -671,7 +463,7 @@ def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
     ax.set_title("Model fit on held-out samples (cross-validation folds)", fontsize=9)
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    return _png(fig)
+    return png(fig)
 
 
 def heldout_figure(held: HeldOut, groups: list[tuple[str, int]], channels: list[str]) -> str:
@@ -693,173 +485,4 @@ def heldout_figure(held: HeldOut, groups: list[tuple[str, int]], channels: list[
         axes[-1][j].set_xlabel("time in log [s]")
         start += m
     fig.tight_layout()
-    return _png(fig)
-
-
-LAYOUT_TITLES = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
-
-
-def write_identify_report(
-    path: Path,
-    info: dict[str, Any],
-    checks: tuple[ChannelCheck, ...],
-    held: HeldOut | None,
-    offsets: dict[str, np.ndarray],
-) -> None:
-    """Write the identification's report.html (identify.json's content ``info``, the held-out
-    figures of the estimate's checks and residuals; ``offsets`` gives the layouts' channels)."""
-    figures = {}
-    if checks:
-        figures["fit"] = fit_check_figure(checks)
-    if held is not None:
-        groups = [(LAYOUT_TITLES[name], len(v)) for name, v in offsets.items()]
-        figures["heldout"] = heldout_figure(held, groups, [c.channel for c in checks])
-    html = _env().get_template("identify.html.j2").render(s=info, fig=figures)
-    write_text(path, html)
-
-
-def _pretty_json(x: Any) -> str:
-    """JSON for a <pre> block: literal characters (autoescaping makes them safe), not jinja's
-    tojson \u003c escapes, so a topic reads as its name."""
-    return json.dumps(x, indent=2, ensure_ascii=False)
-
-
-def _env() -> Environment:
-    env = Environment(
-        loader=PackageLoader("ftaudit", "templates"),
-        autoescape=select_autoescape(["html", "j2"], default=True),
-        trim_blocks=True,
-        lstrip_blocks=True,
-        finalize=shown,
-    )
-    env.filters["pretty_json"] = _pretty_json
-    return env
-
-
-OTHER_TOPICS_LISTED = 50  # topics the analysis does not read, listed in the data overview
-
-
-@dataclass(frozen=True)
-class TopicOverview:
-    """The data overview's topics, (name, summary entry) pairs: every topic the analysis reads
-    (the sensors' streams, the robot descriptions), then the first ``OTHER_TOPICS_LISTED`` of
-    the others in name order; ``others_total`` and ``others_messages`` count all the others."""
-
-    used: list[tuple[str, dict[str, Any]]]
-    others: list[tuple[str, dict[str, Any]]]
-    others_total: int
-    others_messages: int
-
-
-def topic_overview(summary: dict[str, Any]) -> TopicOverview:
-    """The topics the report lists (summary.json keeps them all): a log with thousands of
-    topics it does not read gets a table of a few dozen rows, not thousands."""
-    topics: dict[str, dict[str, Any]] = summary["log"]["topics"]
-    sensors = summary.get("sensors", {})
-    read = {sensors.get(k, {}).get("topic") for k in ("joints", "base")}
-    read |= {st.get("topic") for st in summary.get("alignment", {}).get("streams", [])}
-    used = {n for n in topics if n in read or n.endswith("robot_description")}
-    rest = sorted(n for n in topics if n not in used)
-    return TopicOverview(
-        [(n, topics[n]) for n in sorted(used)],
-        [(n, topics[n]) for n in rest[:OTHER_TOPICS_LISTED]],
-        len(rest),
-        sum(int(topics[n].get("count") or 0) for n in rest),
-    )
-
-
-def _page(summary: dict[str, Any], figures: dict[str, str], **extra: Any) -> str:
-    return (
-        _env()
-        .get_template("report.html.j2")
-        .render(
-            s=summary,
-            fig=figures,
-            plot_points=PLOT_POINTS,
-            topics=topic_overview(summary),
-            **extra,
-        )
-    )
-
-
-def render_html(summary: dict[str, Any], figures: dict[str, str]) -> str:
-    """The report page from the summary and the embedded figures."""
-    return _page(summary, figures)
-
-
-def write_report(path: Path, summary: dict[str, Any], figures: dict[str, str]) -> None:
-    """Write report.html atomically."""
-    html = render_html(summary, figures)
-    atomic_write(path, lambda p: write_text(p, html))
-
-
-_FONTS = {
-    # (weight, style) -> DejaVu file shipped with matplotlib (covers Greek and maths symbols)
-    ("normal", "normal"): "DejaVuSans.ttf",
-    ("bold", "normal"): "DejaVuSans-Bold.ttf",
-    ("normal", "italic"): "DejaVuSans-Oblique.ttf",
-    ("bold", "italic"): "DejaVuSans-BoldOblique.ttf",
-}
-
-
-def _pdf_css() -> str:
-    """Paged-media style for the PDF: A4, DejaVu fonts, figures at the text width."""
-    fonts = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
-    faces = "".join(
-        f'@font-face {{ font-family: "DejaVu"; src: url("{(fonts / name).as_posix()}"); '
-        f"font-weight: {weight}; font-style: {style}; }}\n"
-        for (weight, style), name in _FONTS.items()
-    )
-    mono = (fonts / "DejaVuSansMono.ttf").as_posix()
-    return (
-        faces
-        + f'@font-face {{ font-family: "DejaVuMono"; src: url("{mono}"); font-weight: normal; '
-        "font-style: normal; }\n" + "@page { size: a4 portrait; margin: 1.6cm 1.4cm 1.8cm 1.4cm;"
-        " @frame footer { -pdf-frame-content: pdf-footer; bottom: 0.6cm; margin-left: 1.4cm;"
-        " margin-right: 1.4cm; height: 0.8cm; } }\n"
-        'body { font-family: "DejaVu"; font-size: 8.5pt; }\n'
-        'code, pre { font-family: "DejaVuMono"; font-size: 7.5pt; }\n'
-        "h2 { -pdf-keep-with-next: true; }\n"
-        "table { font-size: 7.5pt; }\n"
-    )
-
-
-def _allowed_resource(uri: str, rel: str) -> str:
-    """xhtml2pdf's link callback: only embedded data and the bundled fonts, never a file or host
-    named by a log (every such string is escaped anyway; this is the second lock)."""
-    fonts = (Path(matplotlib.get_data_path()) / "fonts" / "ttf").as_posix()
-    if uri.startswith("data:") or (uri.startswith(fonts) and uri.endswith(".ttf")):
-        return uri
-    return ""
-
-
-def render_pdf(summary: dict[str, Any], figures: dict[str, str]) -> bytes:
-    """The report as a paged PDF (A4): the same template and figures as the HTML."""
-    html = _page(summary, figures, pdf_css=_pdf_css())
-    buf = io.BytesIO()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the layout engine's own deprecations are not ours
-        from xhtml2pdf import pisa  # imported here: only the PDF needs it
-
-        quiet = logging.getLogger("xhtml2pdf")
-        level = quiet.level
-        quiet.setLevel(logging.CRITICAL)  # its notes on unsupported CSS go to the terminal
-        try:
-            # capacity -1: its buffers stay in memory (it does not close the temporary files
-            # it would spill to)
-            result = pisa.CreatePDF(html, dest=buf, link_callback=_allowed_resource, capacity=-1)
-        finally:
-            quiet.setLevel(level)
-    if result.err:
-        raise ReportError(f"the PDF report could not be laid out ({result.err} error(s))")
-    return buf.getvalue()
-
-
-def write_pdf(path: Path, summary: dict[str, Any], figures: dict[str, str]) -> None:
-    """Write report.pdf atomically."""
-    data = render_pdf(summary, figures)
-
-    def write(p: Path) -> None:
-        p.write_bytes(data)
-
-    atomic_write(path, write)
+    return png(fig)
