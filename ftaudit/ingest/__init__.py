@@ -16,20 +16,16 @@ from collections.abc import Collection
 from pathlib import Path
 
 from ftaudit.errors import InputError
+from ftaudit.ingest import readers
 from ftaudit.ingest.columns import Collectors
-from ftaudit.ingest.formats import Span, detect_format, is_mcap, make_index, parts
+from ftaudit.ingest.formats import Span, make_index, parts
+from ftaudit.ingest.readers import detect_format
 from ftaudit.ingest.timerange import within
 from ftaudit.ingest.write import write_log
 from ftaudit.records import Finding, Log, LogFormat, LogIndex
 from ftaudit.safe_read import clip
 
 __all__ = ["detect_format", "inspect_log", "load_log", "within", "write_log"]
-
-
-def _is_mcap_file(path: Path) -> bool:
-    """An MCAP file by its magic bytes (a plain MCAP named ``.bag`` is one, a bag named
-    ``.mcap`` is not)."""
-    return is_mcap(path)
 
 
 def _check_part(path: Path, fmt: LogFormat) -> None:
@@ -41,17 +37,11 @@ def _check_part(path: Path, fmt: LogFormat) -> None:
 
 
 def _scan(path: Path, fmt: LogFormat, fast: bool = True) -> LogIndex:
-    from ftaudit.ingest.mcapfile import scan_mcap
-    from ftaudit.ingest.rosbag import scan_bag
-
     spans: dict[str, Span] = {}
     findings: list[Finding] = []
     for part in parts(path):
         _check_part(part, fmt)
-        if _is_mcap_file(part):
-            found, notes = scan_mcap(part)
-        else:
-            found, notes = scan_bag(part, fmt, fast=fast)
+        found, notes = readers.scan(part, fmt, fast)
         findings += notes
         for topic, span in found.items():
             if topic in spans:
@@ -68,19 +58,13 @@ def _read_parts(
     ``collect_*`` would: the same index, findings in the same order; returns the index and the
     findings of the collection (the index's own findings are not repeated). A missing topic in
     ``wanted`` is reported after the reading, not before."""
-    from ftaudit.ingest.mcapfile import collect_mcap, scan_mcap
-    from ftaudit.ingest.rosbag import read_bag
-
     spans: dict[str, Span] = {}
     scanned: list[Finding] = []
     collected: list[Finding] = []
     for part in parts(path):
         _check_part(part, fmt)
-        if _is_mcap_file(part):
-            found, notes = scan_mcap(part)
-            collected += collect_mcap(part, wanted, collectors)
-        else:
-            found, notes = read_bag(part, fmt, wanted, collectors)
+        found, notes, got = readers.read(part, fmt, wanted, collectors)
+        collected += got
         scanned += notes
         for topic, span in found.items():
             if topic in spans:
@@ -112,9 +96,6 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
     readers, one rosbags decode per message). Both give identical records.
     Raises InputError when a topic in ``topics`` is not in the log.
     """
-    from ftaudit.ingest.mcapfile import collect_mcap
-    from ftaudit.ingest.rosbag import collect_bag
-
     path = Path(path)
     fmt = detect_format(path)
     wanted = None if topics is None else frozenset(topics)
@@ -122,7 +103,9 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
         from ftaudit.ingest.table import load_table
 
         log = load_table(path, fmt, wanted)
-    elif fast and any(not _is_mcap_file(part) for part in parts(path)):
+    elif fast and any(
+        readers.reader_of(part) is not readers.READERS["mcap"] for part in parts(path)
+    ):
         collectors = Collectors()
         index, findings = _read_parts(path, fmt, wanted, collectors)
         collectors.check_times(path)
@@ -138,10 +121,7 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
         collectors = Collectors()
         collected: list[Finding] = []
         for part in parts(path):
-            if _is_mcap_file(part):
-                collected += collect_mcap(part, wanted, collectors, fast=fast)
-            else:
-                collected += collect_bag(part, fmt, wanted, collectors, fast=fast)
+            collected += readers.collect(part, fmt, wanted, collectors, fast)
         collectors.check_times(path)
         estimates = collectors.finish_estimates()
         joints, wrenches, descriptions, found = collectors.finish()

@@ -7,7 +7,7 @@ import os
 import sqlite3
 import struct
 import zlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -235,7 +235,7 @@ def parts(path: Path) -> list[Path]:
     return [path]
 
 
-def _folder_format(path: Path) -> LogFormat:
+def _folder_format(path: Path, mcap_encoding: Callable[[Path], LogFormat]) -> LogFormat:
     meta = path / "metadata.yaml"
     if not os.path.lexists(meta):
         found = storage_files(path)
@@ -251,7 +251,7 @@ def _folder_format(path: Path) -> LogFormat:
                 "folder has no metadata.yaml and mixes storage kinds: "
                 + clip(str([p.name for p in found])),
             )
-        return detect_format(found[0])
+        return detect_format(found[0], mcap_encoding)
     storage, files = read_metadata(meta)
     if missing := [f for f in files if not os.path.lexists(path / f)]:
         raise cannot_read(
@@ -271,7 +271,7 @@ def _folder_format(path: Path) -> LogFormat:
     )
 
 
-def content_format(path: Path) -> LogFormat | None:
+def content_format(path: Path, mcap_encoding: Callable[[Path], LogFormat]) -> LogFormat | None:
     """The container format that a regular file's bytes say (MCAP, ROS 1 bag, sqlite3, Parquet
     magic), or None when they say none; InputError when it is empty or not a regular file."""
     head, tail = _ends(path)
@@ -287,9 +287,7 @@ def content_format(path: Path) -> LogFormat | None:
             )
         return LogFormat.ROS1_BAG
     if head.startswith(MCAP_MAGIC):
-        from ftaudit.ingest.mcapfile import mcap_format
-
-        return mcap_format(path)
+        return mcap_encoding(path)
     if head.startswith(SQLITE_MAGIC):
         return LogFormat.ROS2_SQLITE3
     if head.startswith(PARQUET_MAGIC) and tail.endswith(PARQUET_MAGIC):
@@ -304,10 +302,12 @@ def is_mcap(path: Path) -> bool:
     return _ends(path, len(MCAP_MAGIC))[0] == MCAP_MAGIC
 
 
-def detect_format(path: Path) -> LogFormat:
+def detect_format(path: Path, mcap_encoding: Callable[[Path], LogFormat]) -> LogFormat:
     """The container format of ``path``, by its content (magic bytes, a folder's metadata.yaml
     or storage files); the suffix decides only for CSV, which has no magic. InputError when it
-    is none ftaudit reads, or not a regular file or folder (a FIFO, a device, a socket)."""
+    is none ftaudit reads, or not a regular file or folder (a FIFO, a device, a socket).
+    ``mcap_encoding`` tells an MCAP file's message encoding (``ingest.readers`` gives the MCAP
+    reader's)."""
     path = Path(path)
     try:
         exists = os.path.lexists(path)
@@ -316,9 +316,9 @@ def detect_format(path: Path) -> LogFormat:
     if not exists:
         raise cannot_read(path, "no such file or folder")
     if path.is_dir():
-        return _folder_format(path)
+        return _folder_format(path, mcap_encoding)
     suffix = path.suffix.lower()
-    found = content_format(path)
+    found = content_format(path, mcap_encoding)
     if found is not None:
         return found
     if suffix == ".csv":

@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.summary import Summary
@@ -41,32 +40,20 @@ from ftaudit.ingest.chunks import (
 )
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
+from ftaudit.ingest.mcapindex import ChannelStats, index_stats
 from ftaudit.ingest.typestores import CDR, ROS1, Decoder, TypeResolver, normalize_type
 from ftaudit.records import Finding, LogFormat, Severity
 from ftaudit.safe_read import check_regular
 
 _SCHEMA_FORMATS = {"ros2msg": "msg", "ros1msg": "msg", "ros2idl": "idl"}
-_OP_MESSAGE_INDEX = 0x07
 _OP_CHUNK = 0x06
-
-
-@dataclass
-class _ChannelStats:
-    count: int = 0
-    t_first: int | None = None
-    t_last: int | None = None
-
-    def add(self, t_first: int, t_last: int, count: int) -> None:
-        self.count += count
-        self.t_first = t_first if self.t_first is None else min(self.t_first, t_first)
-        self.t_last = t_last if self.t_last is None else max(self.t_last, t_last)
 
 
 @dataclass
 class _Contents:
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
-    stats: dict[int, _ChannelStats] = field(default_factory=dict)
+    stats: dict[int, ChannelStats] = field(default_factory=dict)
     walk: Walk | None = None  # set when the file was read sequentially (no usable summary)
 
     def t0(self) -> int | None:
@@ -110,50 +97,6 @@ def _summary(stream: IO[bytes]) -> Summary | None:
         return None
 
 
-def message_index_times(stream: IO[bytes], chunk: Any) -> list[tuple[int, np.ndarray]] | None:
-    """(channel id, log times) of each message index record of one chunk (times as the index
-    lists them, uint64 ns), or None when the chunk has no message indexes."""
-    if not chunk.message_index_offsets:
-        return None
-    start = min(chunk.message_index_offsets.values())
-    data = pread(stream.fileno(), chunk.message_index_length, start)
-    out = []
-    pos = 0
-    while pos + 9 <= len(data):
-        op, length = struct.unpack_from("<BQ", data, pos)
-        body = pos + 9
-        if op == _OP_MESSAGE_INDEX:
-            channel_id, size = struct.unpack_from("<HI", data, body)
-            entries = np.frombuffer(data, dtype="<u8", count=size // 8, offset=body + 6)
-            out.append((int(channel_id), entries[0::2]))
-        pos = body + length
-    return out
-
-
-def index_stats(stream: IO[bytes], summary: Summary) -> dict[int, _ChannelStats] | None:
-    """Per-channel counts and time spans from the message indexes, or None if incomplete."""
-    stats = summary.statistics
-    if (
-        stats is None
-        or not summary.chunk_indexes
-        or stats.chunk_count != len(summary.chunk_indexes)
-    ):
-        return None
-    out: dict[int, _ChannelStats] = {}
-    for chunk in summary.chunk_indexes:
-        found = message_index_times(stream, chunk)
-        if found is None:
-            return None
-        for channel_id, times in found:
-            if times.size:
-                cs = out.setdefault(channel_id, _ChannelStats())
-                cs.add(int(times.min()), int(times.max()), int(times.size))
-    total = sum(x.count for x in out.values())
-    if total != stats.message_count:
-        return None
-    return out
-
-
 def _scan(stream: IO[bytes]) -> _Contents:
     """Read the data section record by record up to any damage; count messages per channel."""
     contents = _Contents(walk=Walk(_size(stream)))
@@ -165,11 +108,11 @@ def _scan(stream: IO[bytes]) -> _Contents:
             records, offsets = chunk_contents(record)
             for cid, offs in offsets.items():
                 times = message_heads(record, offs)["log_time"]
-                cs = contents.stats.setdefault(cid, _ChannelStats())
+                cs = contents.stats.setdefault(cid, ChannelStats())
                 cs.add(int(times.min()), int(times.max()), int(times.size))
         for item in records:
             if isinstance(item, Message):
-                contents.stats.setdefault(item.channel_id, _ChannelStats()).add(
+                contents.stats.setdefault(item.channel_id, ChannelStats()).add(
                     item.log_time, item.log_time, 1
                 )
             elif isinstance(item, Channel):
@@ -239,6 +182,15 @@ def _ros2_profile(path: Path) -> bool:
     return head[21 : 21 + size] == b"ros2"
 
 
+class RosbagsFallback(Exception):
+    """The mcap library cannot read the file but rosbags' rosbag2 MCAP reader may: the reader
+    table (``ingest.readers``) reads it so, with ``finding`` saying so."""
+
+    def __init__(self, finding: Finding) -> None:
+        super().__init__(finding.message)
+        self.finding = finding
+
+
 def _fallback(path: Path, err: BaseException) -> bool:
     """Whether to retry with rosbags' own MCAP reader after the mcap library failed."""
     if isinstance(err, LimitExceeded):
@@ -278,11 +230,7 @@ def scan_mcap(path: Path) -> tuple[dict[str, Span], list[Finding]]:
         except LIBRARY_ERRORS as err:
             if not _fallback(path, err):
                 raise _wrap(path, err) from err
-            first_error = err
-    from ftaudit.ingest.rosbag import scan_bag
-
-    spans, findings = scan_bag(path, LogFormat.ROS2_MCAP)
-    return spans, [*findings, _fallback_finding(path, first_error)]
+            raise RosbagsFallback(_fallback_finding(path, err)) from err
 
 
 def _fallback_finding(path: Path, err: BaseException) -> Finding:
@@ -428,12 +376,7 @@ def collect_mcap(
         except LIBRARY_ERRORS as err:
             if not _fallback(path, err):
                 raise _wrap(path, err) from err
-            from ftaudit.ingest.rosbag import collect_bag
-
-            return [
-                *collect_bag(path, LogFormat.ROS2_MCAP, topics, collectors, fast=fast),
-                _fallback_finding(path, err),
-            ]
+            raise RosbagsFallback(_fallback_finding(path, err)) from err
         try:
             sinks: dict[int, Any] = {}
             for cid, channel in contents.channels.items():

@@ -30,6 +30,7 @@ from ftaudit.ingest.bulk import Feeder
 from ftaudit.ingest.chunks import LimitExceeded, damage_findings, log_seconds
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
+from ftaudit.ingest.mcapindex import index_stats
 from ftaudit.ingest.storages import read_mcap_storage, read_sqlite, sqlite_spans
 from ftaudit.ingest.typestores import CDR, ROS1, Decoder, TypeResolver, normalize_type
 from ftaudit.records import Finding, LogFormat, Severity
@@ -113,8 +114,6 @@ def _storage_spans(storage: Any) -> dict[int, tuple[int, int, int]] | None:
     if not isinstance(storage, McapReader):
         return None
     from mcap.reader import SeekingReader
-
-    from ftaudit.ingest.mcapfile import index_stats
 
     try:
         with Path(str(storage.path)).open("rb") as stream:

@@ -20,7 +20,8 @@ import numpy as np
 
 from ftaudit.errors import InputError
 from ftaudit.ingest.columns import Collectors, wanted
-from ftaudit.ingest.formats import LIBRARY_ERRORS, detect_format, is_mcap, parts, storage_files
+from ftaudit.ingest.formats import LIBRARY_ERRORS, is_mcap, parts, storage_files
+from ftaudit.ingest.readers import detect_format
 from ftaudit.records import Finding, Log, LogFormat, LogIndex, Severity, TopicInfo
 
 SAMPLE = 20  # messages decoded per topic for its fields
@@ -79,7 +80,7 @@ def topic_rate(stamps: np.ndarray | None, info: TopicInfo, span_ns: int) -> Rate
 def _mcap_stamps(path: Path) -> dict[str, np.ndarray]:
     from mcap.reader import SeekingReader
 
-    from ftaudit.ingest.mcapfile import message_index_times
+    from ftaudit.ingest.mcapindex import message_index_times
 
     out: dict[str, list[np.ndarray]] = {}
     with path.open("rb") as stream:
