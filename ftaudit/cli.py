@@ -203,6 +203,7 @@ def init(
     _echo(f"next: edit {out}, then: ftaudit analyze {log} -c {out}")
 
 
+# over 80 lines: 50 of them are the command's options (typer reads them from the signature)
 @app.command()
 @_guard
 def analyze(
@@ -438,6 +439,7 @@ def _with_identified(cfg: Any, model_dir: Path) -> Any:
     return dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, payload=payload))
 
 
+# over 80 lines: 37 of them are the command's options (typer reads them from the signature)
 @app.command()
 @_guard
 def identify(
@@ -738,6 +740,7 @@ def noise(
             _echo(f"  {ch:<16} {row}  {s['units'][k]}")
 
 
+# over 80 lines: 71 of them are the command's options (typer reads them from the signature)
 @app.command()
 @_guard
 def simulate(
