@@ -121,7 +121,7 @@ def write_cell_file(
 ) -> CellDraft:
     """Write init's cell file for ``log`` to ``out``; ReportError (exit 6) when ``out`` exists
     and not ``force``, before any work."""
-    from ftaudit.export import write_text
+    from ftaudit.atomic import write_text
 
     if (out.exists() or out.is_symlink()) and not force:
         raise ReportError(
