@@ -6,7 +6,7 @@ import contextlib
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -33,65 +33,20 @@ from ftaudit import (
     vendor_states,
     verdicts,
 )
+from ftaudit.analysis import Analysis, InputFile
 from ftaudit.config import CellConfig, RobotConfig, check_joint_map
 from ftaudit.detect import EventAnalysis
 from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.errors import InputError, ModelError
+from ftaudit.findings import fit_findings, noise_findings, observability_findings, pm_ms
 from ftaudit.observability import BlindInterval, Observability
 from ftaudit.records import Finding, JointStream, Log, Severity, WrenchStream
-from ftaudit.residuals import ChannelFit, ModelFit, Residuals
+from ftaudit.residuals import ModelFit, Residuals
 from ftaudit.safe_read import sha256_file
 
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
 ResidualsHook = Callable[[align.JointGrid, model.RobotModel, residuals.Residuals], None]
 ANALYZE_STEPS = 7  # the stages analyze() announces (tests/test_cli.py counts them)
-
-
-@dataclass(frozen=True)
-class InputFile:
-    """One input file: path, SHA-256 of its bytes, and the log format it was read as."""
-
-    path: str
-    sha256: str
-    format: str
-
-
-@dataclass(frozen=True)
-class Analysis:
-    """Everything one ``analyze`` run produced, stage by stage."""
-
-    config: CellConfig
-    inputs: tuple[InputFile, ...]
-    log: Log  # index, findings, robot description; the streams are on the grid, not kept here
-    robot: model.RobotModel
-    joint_topic: str
-    base_topic: str | None
-    base_frame: str | None
-    grid: align.JointGrid
-    base_grid: align.WrenchGrid | None
-    residuals: Residuals
-    fits: dict[str, ModelFit]  # per layout: contact-free and all-samples fit, noise floor
-    events: EventAnalysis
-    observability: Observability
-    blind: tuple[BlindInterval, ...]
-    detectability: Detectability
-    noise: dict[str, noise.LayoutNoise]
-    sweep: dict[str, NoiseSweep]  # detectability versus noise, per layout
-    health: dict[str, sanity.LayoutHealth]  # constant, stuck or saturated channels per layout
-    verdicts: dict[str, verdicts.Verdict]  # whether the log supports each layout's verdicts
-    findings: tuple[Finding, ...]
-    stage_seconds: dict[str, float] = field(default_factory=dict)
-    robot_estimate: vendor_estimate.VendorComparison | None = None  # against the robot's own
-
-    @property
-    def fit_joints(self) -> ChannelFit | None:
-        """The joint layout's contact-free model fit (None without joint torques)."""
-        return self.fits["joints"].contact_free if "joints" in self.fits else None
-
-    @property
-    def fit_base(self) -> ChannelFit | None:
-        """The base layout's contact-free model fit (None without a base F/T sensor)."""
-        return self.fits["base"].contact_free if "base" in self.fits else None
 
 
 def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
@@ -470,7 +425,7 @@ def _base_stream(
                 "align.clock_offset",
                 Severity.INFO,
                 f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms"
-                f"{_pm_ms(offset.stderr_s)} against the joint clock ({offset.method}); "
+                f"{pm_ms(offset.stderr_s)} against the joint clock ({offset.method}); "
                 "compensated",
             )
         )
@@ -658,7 +613,7 @@ def _velocity_lag(
                 "align.velocity_lag",
                 Severity.INFO,
                 f"joint velocities lag the efforts by {lag.applied_s * 1e3:+.3f} ms"
-                f"{_pm_ms(lag.stderr_s)} ({lag.method}); the acceleration is taken that much "
+                f"{pm_ms(lag.stderr_s)} ({lag.method}); the acceleration is taken that much "
                 "later",
             )
         )
@@ -744,74 +699,6 @@ def _own_samples(
     return own
 
 
-def noise_findings(study: dict[str, noise.LayoutNoise], cfg: CellConfig) -> list[Finding]:
-    """No static data to study, and saturated channels."""
-    out = []
-    for name, s in study.items():
-        if s.static_s == 0:
-            out.append(
-                Finding(
-                    f"noise.{name}.no_static",
-                    Severity.INFO,
-                    f"{name}: no static segment (all joints below {cfg.noise.static_velocity} "
-                    f"rad/s for {cfg.noise.min_static_s} s); the noise study needs one, or "
-                    "[noise] static = true for a recording at rest",
-                )
-            )
-        sat = [(c.channel, c.saturated) for c in s.channels if c.saturated]
-        if sat:
-            out.append(
-                Finding(
-                    f"noise.{name}.saturated",
-                    Severity.WARNING,
-                    f"{name}: readings at the sensor range: "
-                    + ", ".join(f"{ch} {n} samples" for ch, n in sat),
-                )
-            )
-    return out
-
-
-def observability_findings(
-    blind: tuple[observability.BlindInterval, ...], det: detectability.Detectability
-) -> list[Finding]:
-    """Blind stretches of the joint sensors, and layouts that never detect at the ISO limits."""
-    out = []
-    if blind:
-        total = sum(b.t_end_s - b.t_start_s for b in blind)
-        links = sorted({b.link for b in blind})
-        out.append(
-            Finding(
-                "observability.blind",
-                Severity.WARNING,
-                f"{len(blind)} interval(s), {total:.2f} s in all, where the joint torque sensors "
-                f"are blind to a force direction on {', '.join(links)} (smallest singular value "
-                f"of J^T below {observability.BLIND_SIGMA_M} m); the base sensor sees every "
-                "direction",
-            )
-        )
-    low = min(limit for _, limit, _ in detectability.ISO_TS_15066)
-    for layout, mdf in det.mdf.items():
-        share = float(np.mean(mdf <= low)) if mdf.size else 0.0
-        if share < 1.0:
-            out.append(
-                Finding(
-                    f"detectability.{layout}",
-                    Severity.WARNING,
-                    f"{layout}: the minimum detectable EE force exceeds the lowest ISO/TS 15066 "
-                    f"limit ({low:g} N, face) in {100 * (1 - share):.1f} % of the motion",
-                )
-            )
-    return out
-
-
-GAIN_WARNING = 0.05
-CORR_WARNING = 0.8
-
-
-def _pm_ms(stderr_s: float | None) -> str:
-    return f" ± {stderr_s * 1e3:.3f}" if stderr_s is not None and np.isfinite(stderr_s) else ""
-
-
 def model_fits(
     layouts: dict[str, residuals.Layout], ev: detect.EventAnalysis, reference: bool
 ) -> dict[str, ModelFit]:
@@ -825,33 +712,3 @@ def model_fits(
         return ModelFit(fit(lay, ev.mask), fit(lay), np.asarray(sigma, dtype=np.float64))
 
     return detect.per_layout(one, layouts)  # the layouts on two threads
-
-
-def fit_findings(mf: ModelFit | None, layout: str) -> list[Finding]:
-    """Warn about channels whose contact-free residual follows the prediction: a model (not
-    sensor) error.
-
-    A channel is flagged when its predicted motion-induced spread stands above the noise floor
-    (``ModelFit.gain_readable``), the residual's regression gain on the prediction exceeds
-    GAIN_WARNING (5 %) and their correlation exceeds CORR_WARNING (0.8): a model error then
-    dominates the residual. Lower correlations are shown in the report but not claimed: over a
-    few cycles of slow motion, drift correlates with the prediction by chance.
-    """
-    if mf is None or mf.contact_free.samples == 0:
-        return []
-    fit = mf.contact_free
-    out = []
-    for ch, unit, gain, corr, sd, readable in zip(
-        fit.channels, fit.units, fit.gain, fit.corr, fit.pred_std, mf.gain_readable, strict=True
-    ):
-        if readable and abs(gain) > GAIN_WARNING and abs(corr) > CORR_WARNING:
-            out.append(
-                Finding(
-                    f"model_fit.{layout}",
-                    Severity.WARNING,
-                    f"{ch}: the residual follows the prediction with gain {100 * gain:+.1f} % "
-                    f"(correlation {corr:+.2f}, predicted motion-induced std {sd:.4g} {unit}); "
-                    "the model's masses, inertias, payload or sensor pose are likely off",
-                )
-            )
-    return out

@@ -22,9 +22,9 @@ from ftaudit import (
     sanity,
     verdicts,
 )
+from ftaudit.analysis import Analysis
 from ftaudit.config import CellConfig
 from ftaudit.detectability import NoiseSweep
-from ftaudit.pipeline import Analysis
 from ftaudit.records import LogIndex
 from ftaudit.residuals import ChannelFit, ModelFit
 

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from ftaudit import pipeline
+from ftaudit.analysis import Analysis
 from ftaudit.config import CellConfig
 from tests.engine import motion, record
 
@@ -88,7 +89,7 @@ def engine_log(
     return path
 
 
-def count_events(path: Path) -> tuple[dict[str, int], pipeline.Analysis]:
+def count_events(path: Path) -> tuple[dict[str, int], Analysis]:
     """Events per detector (an event counts for every detector that saw it) and in all."""
     a = pipeline.analyze(path, CellConfig())
     counts = {d: 0 for d in ("joints", "base", "fused")}

@@ -21,6 +21,7 @@ from rosbags.highlevel import AnyReader
 from ftaudit import ingest, pipeline
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
+from ftaudit.analysis import Analysis
 from ftaudit.config import CellConfig
 from ftaudit.errors import ReportError
 from ftaudit.ingest.typestores import ros2_store
@@ -57,7 +58,7 @@ def _cut(stream: Any, t0_s: float, t1_s: float) -> Any:
 
 @dataclass(frozen=True)
 class Exported:
-    a: pipeline.Analysis
+    a: Analysis
     summary: dict[str, Any]
     path: Path
 

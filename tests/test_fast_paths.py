@@ -29,6 +29,7 @@ import pytest
 from ftaudit import align, detect, dynamics, kalman, kernels, pipeline, residuals
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
+from ftaudit.analysis import Analysis
 from ftaudit.config import AlignmentConfig, CellConfig, pose_matrix
 from ftaudit.detect import glr
 from ftaudit.outputs import _FollowingDigest, arrow_column, write_residuals
@@ -48,7 +49,7 @@ RTOL_WORST_POSE = 1e-6
 
 
 @pytest.fixture(scope="module")
-def analyses(tmp_path_factory) -> tuple[pipeline.Analysis, pipeline.Analysis, Path]:
+def analyses(tmp_path_factory) -> tuple[Analysis, Analysis, Path]:
     path = tmp_path_factory.mktemp("fast") / "log.mcap"
     cfg = noisy_config(seed=11, duration_s=12.0, rest_s=2.0)
     sim.write_simulation(sim.simulate(cfg), path, LogFormat.ROS2_MCAP, cfg)

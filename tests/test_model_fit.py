@@ -12,7 +12,8 @@ import pytest
 from ftaudit import residuals
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig, PayloadConfig, RobotConfig
-from ftaudit.pipeline import analyze, fit_findings
+from ftaudit.findings import fit_findings
+from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 from ftaudit.residuals import Layout, ModelFit, fit_statistics
 

@@ -10,6 +10,7 @@ import pytest
 
 from ftaudit import pipeline
 from ftaudit import simulate as sim
+from ftaudit.analysis import Analysis
 from ftaudit.config import CellConfig, load_config
 from ftaudit.plausibility import MIN_SPREAD, channel_slopes
 from ftaudit.records import LogFormat
@@ -62,7 +63,7 @@ def panda_sim() -> tuple[sim.SimConfig, sim.SimResult]:
 
 def _analyse(
     tmp_path: Path, panda_sim: tuple[sim.SimConfig, sim.SimResult], gain: float, cell: str = ""
-) -> pipeline.Analysis:
+) -> Analysis:
     """The simulated Panda log with joint 2's effort and the base fx times ``gain``."""
     cfg, res = panda_sim
     assert res.base is not None
@@ -82,7 +83,7 @@ def _analyse(
     return pipeline.analyze(path, config)
 
 
-def _plausibility(a: pipeline.Analysis) -> dict[str, str]:
+def _plausibility(a: Analysis) -> dict[str, str]:
     return {f.id: f.message for f in a.findings if f.id.startswith("plausibility.")}
 
 

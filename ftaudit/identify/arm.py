@@ -63,7 +63,7 @@ from ftaudit.identify.records import (
 from ftaudit.identify.samples import MIN_SAMPLES, Rows, sample_seconds, selected_samples
 
 if TYPE_CHECKING:
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
 
 MODEL_MAX_SAMPLES = 20000  # full mode: every sample of a 20 s log (the inertia needs them)
 

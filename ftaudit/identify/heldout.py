@@ -12,7 +12,7 @@ from ftaudit.identify.records import ChannelCheck, HeldOut, Segments
 from ftaudit.identify.samples import Rows
 
 if TYPE_CHECKING:
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
 
 FOLDS = 5
 

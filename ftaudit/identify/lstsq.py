@@ -15,7 +15,7 @@ from ftaudit.errors import AnalysisError
 from ftaudit.identify.samples import Rows
 
 if TYPE_CHECKING:
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
 
 TRIM_SIGMA = 5.0
 

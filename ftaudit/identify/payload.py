@@ -62,7 +62,7 @@ from ftaudit.identify.records import (
 from ftaudit.identify.samples import MAX_SAMPLES, Rows, payload_rows
 
 if TYPE_CHECKING:
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
 
 NO_LOAD_SIGMA = 3.0  # a payload mass below this many standard errors is no load
 

@@ -14,7 +14,7 @@ from ftaudit.errors import AnalysisError
 from ftaudit.identify.records import Segments
 
 if TYPE_CHECKING:
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
 
 MAX_SAMPLES = 4000
 

@@ -10,7 +10,7 @@ from ftaudit.atomic import write_text
 from ftaudit.outputs.outputset import OutputSet
 
 if TYPE_CHECKING:
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
     from ftaudit.report.early import EarlyFigures
 
 

@@ -33,7 +33,7 @@ from ftaudit.outputs.results_encoding import LayoutResults, Results, write_resul
 from ftaudit.residuals import Layout
 
 if TYPE_CHECKING:
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
 
 
 def _layout_results(lay: Layout | None, ev: EventAnalysis, name: str) -> LayoutResults | None:

@@ -38,7 +38,7 @@ from ftaudit.residuals import Layout, Residuals
 
 if TYPE_CHECKING:
     from ftaudit.align import JointGrid
-    from ftaudit.pipeline import Analysis
+    from ftaudit.analysis import Analysis
     from ftaudit.report.early import EarlyFigures
 
 
