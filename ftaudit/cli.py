@@ -944,25 +944,16 @@ def _clear(paths: list[Path], out: Path) -> None:
         raise ReportError(f"simulate: cannot make way for {out}: {err}") from None
 
 
-_SUFFIX_FORMATS = {
-    ".bag": "ros1",
-    ".mcap": "ros2-mcap",
-    ".db3": "ros2-sqlite3",
-    ".csv": "csv",
-    ".parquet": "parquet",
-}
-
-
 def _format_for(out: Path, fmt: str | None) -> str:
-    from ftaudit.records import LogFormat
+    from ftaudit.records import SUFFIX_FORMATS, LogFormat
 
     valid = [f.value for f in LogFormat]
     if fmt is not None:
         if fmt not in valid:
             raise ConfigError(f"--format must be one of {valid}, found '{fmt}'")
         return fmt
-    if out.suffix in _SUFFIX_FORMATS:
-        return _SUFFIX_FORMATS[out.suffix]
+    if out.suffix in SUFFIX_FORMATS:
+        return SUFFIX_FORMATS[out.suffix].value
     if out.suffix == "":
         return "ros2-sqlite3"
     raise ConfigError(f"cannot tell the format of '{out}' from its suffix; pass --format ({valid})")

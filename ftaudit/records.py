@@ -31,6 +31,19 @@ class LogFormat(enum.Enum):
         return self in (LogFormat.CSV, LogFormat.PARQUET)
 
 
+SUFFIX_FORMATS: dict[str, LogFormat] = {
+    ".bag": LogFormat.ROS1_BAG,
+    ".mcap": LogFormat.ROS2_MCAP,
+    ".db3": LogFormat.ROS2_SQLITE3,
+    ".csv": LogFormat.CSV,
+    ".parquet": LogFormat.PARQUET,
+}
+"""ftaudit's file suffixes in one table: the format a log written under the suffix gets (and
+CSV's, which has no magic bytes to read it by; every other format is read by its content)."""
+STORAGE_SUFFIXES = (".db3", ".mcap")  # a rosbag2 folder's storage files
+SCANNED_SUFFIXES = (".bag", ".mcap")  # the files a folder scan of batch picks up (tables: named)
+
+
 class Severity(enum.Enum):
     """How much a finding matters."""
 

@@ -51,6 +51,7 @@ from typing import TYPE_CHECKING, Any
 
 from ftaudit import __version__, safe_read
 from ftaudit.errors import ConfigError, FtauditError, InputError, ReportError
+from ftaudit.records import SCANNED_SUFFIXES
 
 if TYPE_CHECKING:
     from ftaudit.config import CellConfig
@@ -58,7 +59,6 @@ if TYPE_CHECKING:
 LOG_SCHEMA = "ftaudit.batch-log/1"
 ERROR_SCHEMA = "ftaudit.batch-error/1"
 CELL_FILE = "cell.toml"  # the cell file beside a log, used when --cell is not given
-LOG_SUFFIXES = (".bag", ".mcap")  # files a folder scan picks up (tables must be named)
 RAY_HINT = "pip install 'ftaudit[ray]'"
 
 
@@ -299,7 +299,7 @@ def find_logs(paths: Sequence[Path], exclude: Path | None = None) -> list[Path]:
                     add(entry)
                 else:
                     scan(entry)
-            elif entry.suffix.lower() in LOG_SUFFIXES and entry.is_file():
+            elif entry.suffix.lower() in SCANNED_SUFFIXES and entry.is_file():
                 add(entry)
 
     for p in paths:

@@ -15,7 +15,14 @@ from ruamel.yaml import YAML
 from ruamel.yaml.error import YAMLError
 
 from ftaudit.errors import InputError
-from ftaudit.records import Finding, LogFormat, LogIndex, TopicInfo
+from ftaudit.records import (
+    STORAGE_SUFFIXES,
+    SUFFIX_FORMATS,
+    Finding,
+    LogFormat,
+    LogIndex,
+    TopicInfo,
+)
 from ftaudit.safe_read import check_regular, clip, open_input, read_text
 
 BAG_MAGIC = b"#ROSBAG V"
@@ -160,7 +167,7 @@ def storage_files(folder: Path) -> list[Path]:
     file (a FIFO or a device named ``.mcap``)."""
     try:
         found = sorted(
-            p for p in folder.iterdir() if p.suffix in (".db3", ".mcap") and not p.is_dir()
+            p for p in folder.iterdir() if p.suffix in STORAGE_SUFFIXES and not p.is_dir()
         )
     except PermissionError as err:
         raise cannot_read(folder, "permission denied") from err
@@ -321,7 +328,7 @@ def detect_format(path: Path, mcap_encoding: Callable[[Path], LogFormat]) -> Log
     found = content_format(path, mcap_encoding)
     if found is not None:
         return found
-    if suffix == ".csv":
+    if SUFFIX_FORMATS.get(suffix) is LogFormat.CSV:
         return LogFormat.CSV
     kinds = {
         ".bag": "not a ROS 1 bag (it does not start with '#ROSBAG V2.0')",
