@@ -494,9 +494,10 @@ def identify(
     Example: ftaudit identify arm.mcap --payload -o payload/
     Example: ftaudit identify arm.mcap --segment 2:14 --segment 15:19 -o model-segments/
     """
-    from ftaudit import identification, pipeline
     from ftaudit import identify as ident
+    from ftaudit import pipeline
     from ftaudit.config import load_config, with_overrides
+    from ftaudit.identify import passes
     from ftaudit.outputs import OutputSet, refuse_inside_logs
 
     if friction:
@@ -523,7 +524,7 @@ def identify(
     outputs.check(["payload.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
-        est = identification.identify_payload(logs, cfg, layouts, progress=say, segments=segments)
+        est = passes.identify_payload(logs, cfg, layouts, progress=say, segments=segments)
     info = _identify_info(ident.estimate_dict(est), logs)
     _write_identified(outputs, {"payload.toml": ident.cell_fragment(est)}, info, est)
     headline = (
@@ -542,17 +543,16 @@ def _identify_model(
     force: bool, quiet: bool, as_json: bool,
 ) -> None:  # fmt: skip
     """identify without --payload: the whole arm (model.urdf, model.toml, identify.json)."""
-    from ftaudit import identification, model, pipeline
     from ftaudit import identify as ident
+    from ftaudit import model, pipeline
+    from ftaudit.identify import passes
     from ftaudit.outputs import OutputSet
 
     outputs = OutputSet(out_dir, force)
     outputs.check(["model.urdf", "model.toml", "identify.json", "report.html"])
     with _progress(quiet or as_json, 2 * pipeline.ANALYZE_STEPS * len(logs) + 2) as say:
         layouts = None if layout == "both" else (layout,)
-        est, nominal = identification.identify_model(
-            logs, cfg, layouts, progress=say, segments=segments
-        )
+        est, nominal = passes.identify_model(logs, cfg, layouts, progress=say, segments=segments)
     urdf = model.urdf_with_inertias(nominal, est.pi, ident.model_note(est, [p.name for p in logs]))
     info = _identify_info(ident.model_dict(est), logs)
     info["urdf"] = "model.urdf"

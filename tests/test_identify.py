@@ -12,10 +12,11 @@ import pinocchio as pin
 import pytest
 from typer.testing import CliRunner
 
-from ftaudit import dynamics, identification, identify, model
+from ftaudit import dynamics, identify, model
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.config import CellConfig
+from ftaudit.identify import passes
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 
@@ -102,7 +103,7 @@ def test_payload_recovered_and_residuals_reach_the_sensor_noise(tmp_path, seed, 
     outside the filter's events."""
     path = _log(tmp_path, seed, contacts=contacts)
     est = {
-        lay: identification.identify_payload([path], CellConfig(), lay)
+        lay: passes.identify_payload([path], CellConfig(), lay)
         for lay in (None, ("joints",), ("base",))
     }
     for e in est.values():

@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from ftaudit import dynamics, identification, identify, model
+from ftaudit import dynamics, identify, model
 from ftaudit import simulate as sim
 from ftaudit.cli import app
 from ftaudit.config import CellConfig
+from ftaudit.identify import passes
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 
@@ -188,7 +189,7 @@ def test_identified_model_brings_heldout_residuals_to_the_sensor_noise(tmp_path,
     motion, offsets removed) is below the sensor noise on every channel. With contacts (a bump
     on the EE, a 2 s clamp on link 4) only samples outside the filter's events are used."""
     path, result = _perturbed_log(tmp_path, seed, contacts=contacts)
-    est, nominal = identification.identify_model([path], CellConfig())
+    est, nominal = passes.identify_model([path], CellConfig())
     print(_figures(f"seed {seed}, joints+base, {len(contacts)} contacts", est))
     active = int(result.truth.contact_active.sum())
     assert est.samples <= result.truth.t_ns.size - active
@@ -380,7 +381,7 @@ def test_two_logs_of_one_robot(tmp_path):
                    perturb_seed=11)  # fmt: skip
         paths.append(tmp_path / f"two{seed}.mcap")
         sim.write_simulation(sim.simulate(cfg), paths[-1], LogFormat.ROS2_MCAP, cfg)
-    est, _ = identification.identify_model(paths, CellConfig())
+    est, _ = passes.identify_model(paths, CellConfig())
     print(_figures("seeds 11+12 (perturb_seed 11), two 10 s logs", est))
     after = np.array([c.after for c in est.checks])
     assert np.all(after <= 1.2 * WHITE), after / WHITE

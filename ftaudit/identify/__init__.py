@@ -1,6 +1,8 @@
 """Identification from the residuals: an EE payload (``payload``) or every link's inertial
 parameters (``arm``), on the samples ``samples`` selects, with the least squares of ``lstsq``
-and the cross-validation of ``heldout``; the records they return are in ``records``."""
+and the cross-validation of ``heldout``; the records they return are in ``records``. The two
+passes over a set of logs (analyse, identify, analyse again with the estimate, identify) are
+``passes``, imported on its own: it runs the pipeline."""
 
 from ftaudit.identify.arm import (
     BODY_SCALE,
