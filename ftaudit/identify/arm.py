@@ -60,7 +60,7 @@ from ftaudit.identify.records import (
     ModelEstimate,
     Segments,
 )
-from ftaudit.identify.samples import MIN_SAMPLES, Rows, sample_seconds, selected_samples
+from ftaudit.identify.samples import Rows, motion_samples, sample_seconds
 
 if TYPE_CHECKING:
     from ftaudit.analysis import Analysis
@@ -152,15 +152,11 @@ def _model_rows(
 
     Ys, rs, logs, ts, idxs = [], [], [], [], []
     w0 = None
-    per_log = max(MIN_SAMPLES, max_samples // len(analyses))
-    for i, a in enumerate(analyses):
+    for i, a, idx, (q, v, acc) in motion_samples(analyses, layouts, max_samples, contact_free,
+                                                 segments):  # fmt: skip
         res = a.residuals
-        idx = selected_samples(a, i, layouts, per_log, contact_free, segments)
-        v, acc = a.grid.v, a.grid.a
-        if v is None or acc is None:
-            raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
         sigma = {n: a.events.filters[n].noise.sigma for n in layouts}
-        W = _weighted_regressor(a.robot, a.grid.q[idx], v[idx], acc[idx], layouts, sigma)
+        W = _weighted_regressor(a.robot, q, v, acc, layouts, sigma)
         pi_model = _model.body_parameters(a.robot).ravel()
         r = np.hstack([getattr(res, n).res[idx] / sigma[n] for n in layouts]) + W @ pi_model
         if "base" in layouts:

@@ -3,7 +3,7 @@ each log, evenly subsampled, and their payload regressor rows."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -108,14 +108,10 @@ def payload_rows(
 ) -> Rows:
     Ys, rs, logs, ts = [], [], [], []
     w0 = None
-    per_log = max(MIN_SAMPLES, max_samples // len(analyses))
-    for i, a in enumerate(analyses):
+    for i, a, idx, (q, v, acc) in motion_samples(analyses, layouts, max_samples, contact_free,
+                                                 segments):  # fmt: skip
         res = a.residuals
-        idx = selected_samples(a, i, layouts, per_log, contact_free, segments)
-        v, acc = a.grid.v, a.grid.a
-        if v is None or acc is None:
-            raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
-        Y_tau, Y_base = dynamics.payload_regressor(a.robot, a.grid.q[idx], v[idx], acc[idx])
+        Y_tau, Y_base = dynamics.payload_regressor(a.robot, q, v, acc)
         Yl, rl, wl = [], [], []
         for name in layouts:
             sigma = a.events.filters[name].noise.sigma
@@ -137,6 +133,25 @@ def payload_rows(
         Y=np.concatenate(Ys), r=np.concatenate(rs), w=w0, log=np.concatenate(logs),
         n_logs=len(analyses), t_s=np.concatenate(ts),
     )  # fmt: skip
+
+
+def motion_samples(
+    analyses: Sequence[Analysis],
+    layouts: tuple[str, ...],
+    max_samples: int,
+    contact_free: bool,
+    segments: Segments,
+) -> Iterator[tuple[int, Analysis, np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+    """Each log's index, analysis, selected grid rows (``selected_samples``, at most
+    ``max_samples`` over all the logs) and its q, v, a there (ValueError when the analyses kept
+    no velocities)."""
+    per_log = max(MIN_SAMPLES, max_samples // len(analyses))
+    for i, a in enumerate(analyses):
+        idx = selected_samples(a, i, layouts, per_log, contact_free, segments)
+        v, acc = a.grid.v, a.grid.a
+        if v is None or acc is None:
+            raise ValueError("identify needs the analyses' velocities: analyze(keep_motion=True)")
+        yield i, a, idx, (a.grid.q[idx], v[idx], acc[idx])
 
 
 def sample_seconds(a: Analysis, idx: np.ndarray) -> np.ndarray:
