@@ -453,6 +453,45 @@ def _savgol(
     return out
 
 
+def acceleration_filter(grid: JointGrid, polyorder: int) -> np.ndarray:
+    """The coefficients (w,) of the filter that made the grid's accelerations: the
+    Savitzky-Golay derivative of its window, of the velocities (of the positions, second
+    derivative, when the velocities were estimated)."""
+    deriv = 2 if grid.v_estimated else 1
+    return numerics.savgol_coeffs(grid.accel_window, polyorder, deriv, grid.period_ns * 1e-9)
+
+
+def at_acceleration_bandwidth(
+    x: np.ndarray, w: int, polyorder: int, deriv: int, dt: float, reference: bool = False
+) -> np.ndarray:
+    """x (M, m) smoothed with the acceleration estimate's own smoothing (``numerics.
+    savgol_twin``: the kernel K with ``savgol(v, 1) = K * a``; ``deriv`` 2 when the
+    acceleration comes from positions): a measured torque or wrench at the bandwidth of the
+    expected one, whose inertial part is made from the estimated acceleration. Without it the
+    estimate's lag of every jump of the jerk (the start and end of a point-to-point move) is
+    model error of several noise deviations in short windows; with it the two sides agree to
+    the change of the inertia over the window. The first and last ``w // 2`` rows are left as
+    they are (there the acceleration is an extrapolation, which the detector leaves out); a
+    non-finite reading reaches the ``w // 2`` rows either side (the joint grid's valid samples
+    are that far from a gap already). Compiled (``kernels.correlate_columns``); ``reference``:
+    scipy.ndimage.correlate1d."""
+    M = x.shape[0]
+    fw = numerics.savgol_twin(w, polyorder, deriv, dt)
+    out = np.array(x, dtype=np.float64, copy=True)
+    half = w // 2
+    if M <= 2 * half:
+        return out
+    if reference:
+        from scipy.ndimage import correlate1d
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            out[half : M - half] = correlate1d(x, fw, axis=0, mode="nearest")[half : M - half]
+        return out
+    src = np.ascontiguousarray(x, dtype=np.float64)
+    kernels.correlate_columns(src, fw, kernels.correlation_symmetry(fw), out)
+    return out
+
+
 def erode(valid: np.ndarray, half: int) -> np.ndarray:
     """Mark invalid every sample within ``half`` samples of an invalid one."""
     if half <= 0 or valid.all():

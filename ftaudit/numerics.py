@@ -134,10 +134,10 @@ def nnls(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, float]:
     """``scipy.optimize.nnls(A, b)`` for a few columns: argmin ||A x - b|| over x >= 0 and the
     residual norm. The optimum is the least-squares solution on its own support, so every
     support is solved and the best one whose solution is non-negative kept (2^n - 1 small
-    solves; meant for n <= 4)."""
+    solves; meant for n <= 8: a noise model's few terms, an arm's joints)."""
     A, b = np.asarray(A, dtype=float), np.asarray(b, dtype=float)
     n = A.shape[1]
-    if n > 6:
+    if n > 8:
         raise ValueError(f"nnls here is for a few columns, not {n}")
     best, best_r = np.zeros(n), float(np.linalg.norm(b))
     for k in range(1, n + 1):
@@ -215,6 +215,23 @@ def savgol_coeffs(w: int, polyorder: int, deriv: int = 0, delta: float = 1.0) ->
     y[deriv] = math.factorial(deriv) / (delta**deriv)
     rcond = float(np.finfo(np.float64).eps) * max(A.shape)
     return np.asarray(lstsq(A, y, cond=rcond)[0])
+
+
+def savgol_twin(w: int, polyorder: int, deriv: int, delta: float) -> np.ndarray:
+    """The smoothing that a Savitzky-Golay derivative applies to the derivative it estimates:
+    the symmetric kernel K (w,) of unit sum with ``savgol(x, deriv) = K * x^(deriv)`` (a
+    convolution) for any x whose deriv-th derivative is piecewise linear between samples.
+    The derivative filter's coefficients summed deriv times (each sum a trapezoidal integral:
+    the average of two neighbouring partial sums), times delta each time. Smoothing a signal
+    with K puts it at the bandwidth of the estimated derivative: ``K * (M(q) a) = M(q)
+    savgol(v, 1)`` up to the change of M over the window, where the estimate itself lags a
+    jump of the jerk."""
+    k = savgol_coeffs(w, polyorder, deriv, delta)
+    for _ in range(deriv):
+        c = np.concatenate([[0.0], np.cumsum(k) * delta])
+        k = 0.5 * (c[1:] + c[:-1])
+    k = 0.5 * (k + k[::-1])  # symmetric to rounding: the filter's symmetry, exactly
+    return np.asarray(k / k.sum())
 
 
 def _polyfit(y: np.ndarray, deg: int) -> np.ndarray:

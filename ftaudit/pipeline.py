@@ -469,11 +469,13 @@ def _detection(
     dt = grid.period_ns * 1e-9
     layouts = res.layouts()
     integrated = momentum.window_residuals(robot, grid.q, v, res, dt, reference)
+    polyorder = cfg.alignment.accel_polyorder
+    tested = residuals.at_acceleration_bandwidth(res, grid, polyorder, reference)
     ev, findings = detect.analyse_events(
-        res, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated,
-        lag=grid.accel_window,
+        tested, robot, grid.q, dt, cfg.filter, cfg.detection, reference, integrated,
+        lag=grid.accel_window, accel_filter=align.acceleration_filter(grid, polyorder),
     )  # fmt: skip
-    del integrated
+    del integrated, tested
 
     def health_of(name: str, lay: residuals.Layout) -> sanity.LayoutHealth:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range

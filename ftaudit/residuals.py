@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftaudit import kernels
+from ftaudit import align, kernels
 from ftaudit.align import JointGrid, WrenchGrid
 from ftaudit.dynamics import Expected
 
@@ -23,7 +23,9 @@ BASE_UNITS = ("N", "N", "N", "N m", "N m", "N m")
 class Layout:
     """Measured and residual arrays of one sensor layout on the grid.
 
-    channels: channel names; units: per channel; meas, res: (M, m); valid: (M,) bool.
+    channels: channel names; units: per channel; meas, res: (M, m); valid: (M,) bool; raw:
+    the residual ``meas - pred`` where ``res`` is the one the detector tests
+    (:func:`at_acceleration_bandwidth`; the prediction is then ``meas - raw``).
     The prediction is not kept (an hour of it is 0.36 GB, a sixth of the analysis's memory):
     :meth:`pred_rows` makes rows of it as ``meas - res``, which is the model's prediction to
     within one rounding (the residual ``meas - pred`` was rounded once); :meth:`from_prediction`
@@ -35,6 +37,7 @@ class Layout:
     meas: np.ndarray
     res: np.ndarray
     valid: np.ndarray
+    raw: np.ndarray | None = None  # the residual as measured, where res is the tested one
 
     @classmethod
     def from_prediction(
@@ -54,7 +57,8 @@ class Layout:
 
     def pred_rows(self, start: int = 0, stop: int | None = None) -> np.ndarray:
         """Rows start..stop-1 of the prediction, ``meas - res`` (a new array)."""
-        out: np.ndarray = self.meas[start:stop] - self.res[start:stop]
+        res = self.res if self.raw is None else self.raw
+        out: np.ndarray = self.meas[start:stop] - res[start:stop]
         return out
 
     @property
@@ -163,6 +167,29 @@ def compute_residuals(
             overwrite=overwrite,
         )
     return Residuals(t_ns=grid.t_ns, joints=joints, base=base_layout)
+
+
+def at_acceleration_bandwidth(
+    res: Residuals, grid: JointGrid, polyorder: int, reference: bool = False
+) -> Residuals:
+    """The residuals the detector tests: each layout's readings at the bandwidth of the
+    acceleration estimate (``align.at_acceleration_bandwidth``, the grid's Savitzky-Golay
+    window and ``polyorder``) less the expected ones, ``res + (K * meas - meas)``; the layouts
+    keep their readings as measured. A base sample is valid where the wrench is valid over the
+    whole smoothing window (the joint grid's valid samples are that far from its gaps)."""
+    dt = grid.period_ns * 1e-9
+    deriv = 2 if grid.v_estimated else 1
+    half = grid.accel_window // 2
+    out: dict[str, Layout | None] = {"joints": None, "base": None}
+    for name, lay in res.layouts().items():
+        r = align.at_acceleration_bandwidth(
+            lay.meas, grid.accel_window, polyorder, deriv, dt, reference
+        )
+        np.subtract(r, lay.meas, out=r)
+        np.add(r, lay.res, out=r)
+        valid = lay.valid if name == "joints" else align.erode(lay.valid, half)
+        out[name] = Layout(lay.channels, lay.units, lay.meas, r, valid, raw=lay.res)
+    return Residuals(t_ns=res.t_ns, joints=out["joints"], base=out["base"])
 
 
 def _kept(layout: Layout, exclude: np.ndarray | None) -> np.ndarray:

@@ -19,7 +19,8 @@ whitener is the joint layout's own (a Cholesky factor's leading block), so one p
 joint and the fused detector.
 
 ``Gamma`` is estimated from blocks of COV_BLOCK samples spread evenly over the log (at most
-COV_SAMPLES samples in all), from the samples outside events only; a block whose mean squared
+COV_SAMPLES samples in all), from the samples outside events only, each block less its mean; a
+block whose mean squared
 innovation is an outlier among the blocks (COV_TRIM_Z robust deviations above their median: a
 contact the event mask does not hold yet) is left out. The lag products are made by FFT;
 ``reference=True`` makes them as plain sums.
@@ -33,12 +34,12 @@ or ramp does not count as noise).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ftaudit import kernels
+from ftaudit import kernels, numerics
 
 COV_BLOCK = 8192  # samples per block of the covariance estimate
 COV_SAMPLES = 1 << 18  # at most this many samples enter it (an hour at 1 kHz: 4.4 minutes)
@@ -49,7 +50,9 @@ COV_TRIM_Z = 5.0  # a block this many robust deviations above the median energy 
 class WindowCovariance:
     """Per detector and window (``windows``, samples): P_n = Sigma_n / n (W, m, m) and its
     whitener W_n (W, m, m); ``gamma`` (L + 1, m, m) of the stacked channels, ``lag`` L, and
-    ``blocks`` / ``dropped``: the blocks of samples used and those left out as outliers."""
+    ``blocks`` / ``dropped``: the blocks of samples used and those left out as outliers.
+    ``local``: per detector the whiteners along the log (B, W, m, m), one per block of
+    ``local_block`` samples (:func:`along_the_pose`), which the detector uses where present."""
 
     lag: int
     windows: tuple[int, ...]
@@ -58,6 +61,8 @@ class WindowCovariance:
     whiten: dict[str, np.ndarray]
     blocks: int
     dropped: int
+    local: dict[str, np.ndarray] | None = None
+    local_block: int = 0
 
 
 def _blocks(M: int) -> np.ndarray:
@@ -69,9 +74,17 @@ def _blocks(M: int) -> np.ndarray:
 
 
 def _block_data(parts: Sequence[np.ndarray], ok: np.ndarray, a: int, b: int) -> np.ndarray:
-    """The stacked innovations of samples a..b-1 from the cumulative sums, 0 where not ok."""
+    """The stacked innovations of samples a..b-1 from the cumulative sums, less their mean over
+    the block's ok samples, 0 where not ok. Without the mean, a slow contact the mask does not
+    hold yet (a ramp the bias follows with a lag: an offset over seconds) would count as
+    covariance at every lag; with it, the lag products of white noise change by a part in a
+    block's length."""
     x = np.hstack([np.diff(p[a : b + 1], axis=0) for p in parts])
-    return np.where(ok[a:b, None], x, 0.0)
+    o = ok[a:b]
+    count = int(np.count_nonzero(o))
+    if count:
+        x = x - np.where(o[:, None], x, 0.0).sum(axis=0) / count
+    return np.where(o[:, None], x, 0.0)
 
 
 def _kept(energy: np.ndarray, count: np.ndarray, size: int) -> np.ndarray:
@@ -160,13 +173,16 @@ def whitener(P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     whose bias follows a smooth signal has innovations far below its S; made unit, any change
     of that signal along the motion would alarm); a larger covariance only lowers T, so the
     false-alarm bound holds (``S^T P'^-1 S <= S^T P^-1 S`` for ``P' >= P``)."""
+    P = _floored(P[None])[0]
+    return P, np.tril(np.linalg.inv(np.linalg.cholesky(P)))
+
+
+def _floored(P: np.ndarray) -> np.ndarray:
+    """The covariances P (B, m, m) with their eigenvalues raised to at least 1 (symmetric)."""
     P = np.where(np.isfinite(P), P, 0.0)
-    lam, V = np.linalg.eigh((P + P.T) / 2)
-    lam = np.maximum(lam, 1.0)
-    P = (V * lam) @ V.T
-    P = (P + P.T) / 2
-    W = np.linalg.inv(np.linalg.cholesky(P))
-    return P, np.tril(W)
+    lam, V = np.linalg.eigh((P + np.swapaxes(P, 1, 2)) / 2)
+    P = np.einsum("bij,bj,bkj->bik", V, np.maximum(lam, 1.0), V)
+    return np.asarray((P + np.swapaxes(P, 1, 2)) / 2)
 
 
 def window_covariances(
@@ -307,3 +323,149 @@ def rescaled(
 def expand(rho: np.ndarray, n: int, M: int) -> np.ndarray:
     """The block scales per sample, (M, m)."""
     return np.repeat(rho, n, axis=0)[:M]
+
+
+# ------------------------------------------------------------------------------------------
+# the acceleration noise's covariance along the pose
+
+POSE_BLOCK_S = 0.2  # the inertia is taken once per block of this length
+POSE_MIN_CHANGE = 0.01  # a smaller largest change of any P_n along the log: one P_n for all
+
+
+@dataclass(frozen=True)
+class PoseInertia:
+    """The inertial directions of the stacked channels at the middle of each block of ``n``
+    samples: ``A`` (B, m, nj), the torques and base wrench of a unit acceleration of each joint
+    (``M(q)`` and the base's share ``W_a(q)``): the acceleration estimate's noise reaches the
+    residuals through them."""
+
+    n: int
+    A: np.ndarray
+    acf: np.ndarray
+
+
+def pose_inertia(
+    inertial: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, ...]],
+    q: np.ndarray,
+    dt: float,
+    accel_filter: np.ndarray,
+) -> PoseInertia:
+    """:class:`PoseInertia` of the poses q (M, nj), from ``inertial(q_rows, x)``: the layouts'
+    responses ((K, m_i) each, stacked in the layouts' order) to the accelerations x (K, nj);
+    ``acf`` (L + 1,): the autocorrelation ``sum_i d_i d_{i+j}`` of the acceleration filter's
+    coefficients d (the lag covariance of its output for white unit input), normalised to 1
+    at lag 0."""
+    M, nj = q.shape
+    n = max(1, round(POSE_BLOCK_S / dt))
+    mid = np.minimum(np.arange(0, M, n) + n // 2, M - 1)
+    B = mid.size
+    rows = np.repeat(mid, nj)
+    x = np.tile(np.eye(nj), (B, 1))
+    parts = inertial(q[rows], x)
+    A = np.concatenate([p.reshape(B, nj, -1) for p in parts], axis=2).transpose(0, 2, 1)
+    d = np.asarray(accel_filter, dtype=np.float64)
+    acf = np.array([float(d[: d.size - j] @ d[j:]) for j in range(d.size)])
+    return PoseInertia(n, np.ascontiguousarray(A), acf / acf[0])
+
+
+def _pose_directions(
+    pose: PoseInertia, S: np.ndarray, scales: Sequence[tuple[int, np.ndarray]]
+) -> np.ndarray:
+    """B_b = A_b / (sqrt(S) rho_b) (B, m, nj): the inertial directions in the units of the
+    normalised innovations divided by their local scale (rho of the block that holds the pose
+    block's middle), S (m,) the innovations' variance per channel."""
+    B = pose.A.shape[0]
+    mid = np.arange(B) * pose.n + pose.n // 2
+    rho = np.hstack([r[np.minimum(mid // n, r.shape[0] - 1)] for n, r in scales])
+    return np.asarray(pose.A / (np.sqrt(S)[None, :] * rho)[:, :, None])
+
+
+def _acceleration_share(
+    gamma: np.ndarray, Bd: np.ndarray, weight: np.ndarray, acf: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The lag covariances c_i(j) = v_i acf(j) (L + 1, nj) of each joint's acceleration noise
+    (white velocity noise through the acceleration filter) and the pose average <B_i B_i^T>
+    (nj, m, m) over the blocks by ``weight``: the variances v_i >= 0 fitted to the measured
+    Gamma(j) between channels, ``Gamma_cd(j) = sum_i v_i acf(j) <B_ci B_di>`` for c < d
+    (non-negative least squares over every lag; the channels' own noise, on the diagonal, is
+    not part of it)."""
+    m, nj = Bd.shape[1], Bd.shape[2]
+    w = weight / max(float(weight.sum()), 1e-12)
+    avg = np.einsum("b,bci,bdi->icd", w, Bd, Bd)
+    L = gamma.shape[0] - 1
+    shape = np.zeros(L + 1)
+    shape[: min(L, acf.size - 1) + 1] = acf[: L + 1]
+    iu = np.triu_indices(m, 1)
+    if iu[0].size == 0:
+        return np.zeros((L + 1, nj)), avg
+    X = (shape[:, None, None] * avg[None, :, iu[0], iu[1]]).transpose(0, 2, 1).reshape(-1, nj)
+    Y = np.array([((g + g.T) / 2)[iu] for g in gamma]).reshape(-1)
+    scale = np.sqrt((X**2).sum(axis=0))
+    scale = np.where(scale > 0, scale, 1.0)
+    v = numerics.nnls(X / scale, Y)[0] / scale
+    return np.asarray(shape[:, None] * v[None, :]), avg
+
+
+def along_the_pose(
+    cov: WindowCovariance,
+    pose: PoseInertia,
+    S: np.ndarray,
+    scales: Sequence[tuple[int, np.ndarray]],
+    quiet: np.ndarray,
+    detectors: dict[str, slice],
+) -> WindowCovariance:
+    """``cov`` with whiteners along the log: the acceleration noise's share of P_n follows the
+    pose (it reaches the channels through the inertia), so its pose average, which the measured
+    covariance holds, is replaced by its value at each block's pose,
+
+        P_n(b) = P_n + sum_i s_i(n) / n (B_i(b) B_i(b)^T - <B_i B_i^T>),
+
+    ``s_i(n) = sum_{|j| < n} (n - |j|) c_i(j)`` from the acceleration noise's lag covariances
+    fitted to Gamma (:func:`_acceleration_share`: white velocity noise through the acceleration
+    filter), B the inertial directions in the units of the tested sums
+    (:func:`_pose_directions`); each P_n(b) then as :func:`whitener` makes it (eigenvalues at
+    least 1). The blocks are weighted by their samples in ``quiet``. Unchanged when no P_n
+    changes by POSE_MIN_CHANGE anywhere (the acceleration noise is negligible). A detector
+    whose channels lead a larger one's has the leading blocks of that one's whiteners (a
+    view: the same numbers, as :func:`window_covariances` makes them)."""
+    if pose.A.shape[1] != cov.gamma.shape[1] or pose.A.shape[0] == 0:
+        return cov
+    Bd = _pose_directions(pose, S, scales)
+    nb = Bd.shape[0]
+    cnt = np.add.reduceat(quiet.astype(np.float64), np.arange(0, quiet.size, pose.n))[:nb]
+    c, avg = _acceleration_share(cov.gamma, Bd, cnt, pose.acf)
+    L = c.shape[0] - 1
+
+    def change(n: int) -> np.ndarray:
+        """P_n(b) - P_n (B, m, m): the window sum's variance factor s_i(n) >= 0 (a variance)
+        taken into the directions, B_s B_s^T less its pose average."""
+        j = np.arange(1, min(L, n - 1) + 1)
+        sn = np.maximum(n * c[0] + 2 * ((n - j)[:, None] * c[j]).sum(axis=0), 0.0) / n
+        Bs = Bd * np.sqrt(sn)[None, None, :]
+        return np.asarray(Bs @ np.swapaxes(Bs, 1, 2) - np.einsum("i,icd->cd", sn, avg)[None])
+
+    if max(float(np.abs(change(n)).max()) for n in cov.windows) < POSE_MIN_CHANGE:
+        return cov
+    # a detector whose channels lead a larger one's takes the leading block of that one's
+    lead = dict.fromkeys(detectors, "")
+    for d, sl in detectors.items():
+        for e, big in detectors.items():
+            if big.start == sl.start == 0 and (big.stop or 0) > (sl.stop or 0):
+                lead[d] = e
+    own = {d: sl for d, sl in detectors.items() if not lead[d]}
+    W = len(cov.windows)
+    made = {d: np.empty((nb, W, sl.stop - sl.start, sl.stop - sl.start)) for d, sl in own.items()}
+    for i, n in enumerate(cov.windows):
+        P = window_covariance(cov.gamma, n)[None] + change(n)
+        for d, sl in own.items():
+            made[d][:, i] = _whiteners(P[:, sl, sl])
+    local = {}
+    for d, sl in detectors.items():
+        k = (sl.stop or 0) - sl.start
+        local[d] = made[lead[d]][:, :, :k, :k] if lead[d] else made[d]
+    return replace(cov, local=local, local_block=pose.n)
+
+
+def _whiteners(P: np.ndarray) -> np.ndarray:
+    """:func:`whitener`'s W of each of the covariances P (B, m, m)."""
+    return np.asarray(np.tril(np.linalg.inv(np.linalg.cholesky(_floored(P)))))

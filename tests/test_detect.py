@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.stats import poisson
 
-from ftaudit import detect, detectability, dynamics, model, whitening
+from ftaudit import detect, detectability, dynamics, model, numerics, whitening
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig, DetectionConfig, FilterConfig, LayoutNoiseConfig, RobotConfig
 from ftaudit.detect import load
@@ -392,6 +392,33 @@ def test_window_covariance_known_answer():
         np.testing.assert_allclose(whitening.window_covariance(gamma, n), want, atol=0.06)
 
 
+def _compiled_and_reference(
+    Cj: np.ndarray,
+    Cb: np.ndarray,
+    cv: np.ndarray,
+    th: detect.Thresholds,
+    cov: whitening.WindowCovariance,
+) -> tuple[list[detect.Detection], list[detect.Detection]]:
+    """The compiled detection of the joint, base and fused detectors against detect_reference
+    per detector: the same detections and maxima (returned: compiled, reference)."""
+    C = {
+        "joints": detect.Cumulative((Cj,), cv),
+        "base": detect.Cumulative((Cb,), cv),
+        "fused": detect.Cumulative((Cj, Cb), cv),
+    }
+    found, stat = detect.detect(C, th, cov)
+    want: list[detect.Detection] = []
+    for name, Cn in {"joints": Cj, "base": Cb, "fused": np.hstack([Cj, Cb])}.items():
+        d, s = detect.detect_reference(name, Cn, cv, th, cov)
+        want += d
+        np.testing.assert_allclose(stat[name], s, rtol=1e-9, atol=1e-12)
+    assert len(found) == len(want)
+    for x, y in zip(found, want, strict=True):
+        assert (x.detector, x.start, x.end, x.window) == (y.detector, y.start, y.end, y.window)
+        assert x.peak_T == pytest.approx(y.peak_T, rel=1e-9)
+    return found, want
+
+
 def test_whitened_statistic_is_chi_square_and_the_kernel_equals_the_reference():
     """On correlated innovations without contact the whitened window statistic has mean m in
     every window (the white form gives the fused sums' mean 1 + 0.64 (1 + 0.9)^2 5 = 12.6 per
@@ -416,23 +443,72 @@ def test_whitened_statistic_is_chi_square_and_the_kernel_equals_the_reference():
             # the mean of T / m over S.size / n independent windows: std sqrt(2 / (m windows))
             tol = 4 * np.sqrt(2 / (dof[d] * S.shape[0] / n)) + 0.03
             assert T.mean() / dof[d] == pytest.approx(1.0, abs=tol), (d, n)
-    C = {
-        "joints": detect.Cumulative((Cj,), cv),
-        "base": detect.Cumulative((Cb,), cv),
-        "fused": detect.Cumulative((Cj, Cb), cv),
-    }
-    found, stat = detect.detect(C, th, cov)
-    want: list[detect.Detection] = []
-    for name, Cn in {"joints": Cj, "base": Cb, "fused": Cf}.items():
-        d, s = detect.detect_reference(name, Cn, cv, th, cov)
-        want += d
-        np.testing.assert_allclose(stat[name], s, rtol=1e-9, atol=1e-12)
-    assert len(found) == len(want) >= 3
-    for x, y in zip(found, want, strict=True):
-        assert (x.detector, x.start, x.end, x.window) == (y.detector, y.start, y.end, y.window)
-        assert x.peak_T == pytest.approx(y.peak_T, rel=1e-9)
+    found, _ = _compiled_and_reference(Cj, Cb, cv, th, cov)
+    assert len(found) >= 3
     # every detection is the contact's
     assert all(19_500 < x.start < 20_400 for x in found)
+
+
+def _pose_innovations(
+    rng: np.random.Generator, M: int, n: int
+) -> tuple[np.ndarray, whitening.PoseInertia]:
+    """Unit white noise in 4 channels (2 + 2) plus the acceleration noise of 2 joints (white
+    velocity noise through a 21-sample cubic derivative filter) reaching them through inertial
+    directions that turn with the pose (a full turn in 40 blocks of n samples)."""
+    d = numerics.savgol_coeffs(21, 3, 1, 1.0)
+    nv = rng.standard_normal((M + d.size, 2))
+    eps = np.stack([np.convolve(nv[:, i], d, mode="valid")[:M] for i in range(2)], axis=1)
+    eps /= eps.std()
+    nb = -(-M // n)
+    th = 2 * np.pi * np.arange(nb) / 40
+    A = 3.0 * np.stack(
+        [
+            np.stack([np.cos(th), 0.5 + 0 * th], 1),
+            np.stack([np.sin(th), 1.0 + 0 * th], 1),
+            np.stack([np.cos(th), 0.3 + 0 * th], 1),
+            np.stack([0.2 + 0 * th, np.sin(th)], 1),
+        ],
+        axis=1,
+    )  # (nb, 4, 2)
+    x = rng.standard_normal((M, 4)) + np.einsum("kci,ki->kc", np.repeat(A, n, axis=0)[:M], eps)
+    acf = np.array([float(d[: d.size - j] @ d[j:]) for j in range(d.size)])
+    return x, whitening.PoseInertia(n, A, acf / acf[0])
+
+
+def test_the_covariance_along_the_pose_makes_every_pose_chi_square():
+    """Acceleration noise through inertial directions that turn with the pose: the measured
+    (pose-averaged) covariance whitens the 5-sample window sums to a mean T/m far from 1 at
+    some poses, the covariance along the pose to 1 at every pose (eighths of the turn), and
+    the compiled detection with it equals detect_reference per detector."""
+    rng = np.random.default_rng(21)
+    M, n = 240_000, 200
+    w, pose = _pose_innovations(rng, M, n)
+    ok = np.ones(M, dtype=bool)
+    dof = {"joints": 2, "base": 2, "fused": 4}
+    th = detect.thresholds(dof, RATE, DetectionConfig().windows_s, DetectionConfig())
+    Cj, cv = detect.cumulative(w[:, :2], ok)
+    Cb, _ = detect.cumulative(w[:, 2:], ok)
+    Cf = np.hstack([Cj, Cb])
+    chans = detect.detector_channels(dof)
+    cov = detect.innovation_covariance([Cj, Cb], ok, 21, dof, th)
+    ones = (100, np.ones((-(-M // 100), 2)))
+    local = whitening.along_the_pose(cov, pose, np.ones(4), [ones, ones], ok, chans)
+    assert local.local is not None and local.local_block == n
+    i, k = 0, th.windows[0]
+    S = Cf[k:] - Cf[:-k]
+    mid = (np.arange(k - 1, M) - (k - 1) // 2) // n
+    eighth = (mid % 40) // 5
+    for d, sl in chans.items():
+        Tg = np.sum((S[:, sl] @ cov.whiten[d][i].T) ** 2, axis=1) / k / dof[d]
+        Wl = local.local[d][np.minimum(mid, local.local[d].shape[0] - 1), i]
+        Tl = np.einsum("kij,kj->ki", Wl, S[:, sl])
+        Tl = np.sum(Tl**2, axis=1) / k / dof[d]
+        off_global = max(abs(Tg[eighth == j].mean() - 1) for j in range(8))
+        off_local = max(abs(Tl[eighth == j].mean() - 1) for j in range(8))
+        assert off_local < 0.05, (d, off_local)
+        if d != "base":  # the base's two directions change too little with this pose
+            assert off_global > 3 * off_local and off_global > 0.12, (d, off_global)
+    _compiled_and_reference(Cj, Cb, cv, th, local)
 
 
 def test_the_detectability_uses_the_tested_covariance():

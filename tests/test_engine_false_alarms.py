@@ -135,17 +135,10 @@ def _totals(cases: tuple[tuple[str, motion.Kind, int], ...], v_noise: float) -> 
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the panda's fast point-to-point moves: the jerk jumps at each move's start and end "
-    "(up to 480 rad/s^3), which a cubic Savitzky-Golay derivative over 51 samples turns into a "
-    "bump of error (10 sigma in 5-ms window means at 1e-3 rad/s): 37/70/79 events per joints/"
-    "base/fused in 15 min at 1e-3 rad/s, 280/621/605 at 1e-4; a quintic or shorter window "
-    "helps at a cost in noise (benchmarks/README.md)",
-)
 @pytest.mark.parametrize("v_noise", [1e-3, 1e-4])
 def test_an_hour_of_engine_logs_keeps_the_budget(v_noise: float) -> None:
-    """One hour (8 logs of 7.5 min: panda and lwa4d, SINES and MOVES, 4 seeds): every
+    """One hour (8 logs of 7.5 min: panda and lwa4d, SINES and MOVES, 4 seeds; the panda's
+    quintic moves make the jerk jump at every start and end, up to 480 rad/s^3): every
     detector's count within the Poisson bound of the default budget at the 1 % level."""
     totals = _totals(CASES, v_noise)
     bound = poisson_bound(1.0, CellConfig().detection.false_alarms_per_hour, 0.01)

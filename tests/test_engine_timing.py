@@ -56,9 +56,10 @@ def test_a_short_log_is_timed_within_bounds(tmp_path: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="two tail events after violent impacts (panda seed 3 after 204 N: 0.2 N, 0.12 s "
-    "after the release; ur5 seed 2 after 359 N: a 0.4 N stretch of the same detector event "
-    "1.2 s later); the onsets (worst 0.5 ms) and releases (median 0.5 ms) are within bounds",
+    reason="ur5 seed 2's two pushes on tool0 (119 N and 141 N, 1.5 s apart) are one event: "
+    "after the first release the residual stays above the release level until 3.3 s later, "
+    "past the second push, so the second onset is reported 2.03 s early; no tail event, the "
+    "other onsets within 0.5 ms and the releases' median 0.5 ms within bounds",
 )
 def test_many_contacts_are_timed_within_bounds() -> None:
     """Three robots x four seeds, two pushes and one impact each (10-300 N, links from the

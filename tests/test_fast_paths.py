@@ -204,6 +204,20 @@ def test_savgol_is_scipys(deriv, delta, n):
     assert np.array_equal(got, want)
 
 
+@pytest.mark.parametrize(("deriv", "n"), [(1, 30_000), (2, 5000), (1, 60)])
+def test_acceleration_bandwidth_is_ndimages(deriv, n):
+    """The compiled smoothing of the readings at the acceleration's bandwidth equals
+    ndimage's correlation in the interior, and leaves the rows within half a window of the ends
+    (all of a log shorter than a window and a half) as measured."""
+    x = np.cumsum(np.random.default_rng(18).standard_normal((n, 7)), axis=0)
+    got = align.at_acceleration_bandwidth(x, 51, 3, deriv, 1e-3)
+    want = align.at_acceleration_bandwidth(x, 51, 3, deriv, 1e-3, reference=True)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-9)
+    assert np.array_equal(got[:25], x[:25]) and np.array_equal(got[-25:], x[-25:])
+    if n > 51:
+        assert not np.array_equal(got[25:-25], x[25:-25])
+
+
 def test_finite_rows_is_numpys():
     rng = np.random.default_rng(8)
     z = rng.standard_normal((5000, 7))
@@ -452,7 +466,7 @@ def test_detection_in_parts_equals_one_pass(monkeypatch):
             runs, peaks = np.empty((500, 5), dtype=np.int64), np.empty(500)
             n = kernels.whitened_window_alarms(
                 Cj, Cb, cvs, use, windows, on, off, t_max, runs, peaks, k0, k1,
-                kernels.NO_WHITENING, kernels.NO_WHITENING,
+                kernels.NO_WHITENING, kernels.NO_WHITENING, 1,
             )  # fmt: skip
             assert n <= 500
             found |= {(*map(int, r), float(p)) for r, p in zip(runs[:n], peaks[:n], strict=True)}

@@ -34,7 +34,7 @@ def analysed(tmp_path_factory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("fleet")
     log = root / "cell-v" / "run.mcap"
     log.parent.mkdir()
-    cfg = noisy_config(duration_s=3.0)
+    cfg = noisy_config(duration_s=3.5)  # more than 2 s outside its two contacts
     sim.write_simulation(sim.simulate(cfg), log, LogFormat.ROS2_MCAP, cfg)
     out = root / "fleet"
     r = runner.invoke(app, ["batch", str(log), "-o", str(out), "--workers", "1", "--no-report"])

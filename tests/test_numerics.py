@@ -57,7 +57,7 @@ def test_noncentrality_solves_the_detection_probability():
 def test_nnls_is_scipys():
     rng = np.random.default_rng(5)
     for trial in range(200):
-        n = 2 + trial % 2
+        n = (2, 3, 7)[trial % 3]
         A = rng.standard_normal((30, n)) * np.exp(rng.uniform(-3, 3, n))
         b = A @ rng.uniform(-1, 1, n) + 0.3 * rng.standard_normal(30)
         x, r = numerics.nnls(A, b)
@@ -96,6 +96,30 @@ def test_savgol_coefficients_and_edges_are_scipys(w, order, deriv, delta):
     half = w // 2
     assert np.array_equal(numerics.savgol_edge(x, order, deriv, delta, 0, half), whole[:half])
     assert np.array_equal(numerics.savgol_edge(x, order, deriv, delta, w - half, w), whole[-half:])
+
+
+@pytest.mark.parametrize(("order", "deriv"), [(3, 1), (3, 2), (5, 1), (5, 2)])
+def test_savgol_twin_is_the_smoothing_of_the_estimated_derivative(order, deriv):
+    """A derivative with jumps of its own slope (the jerk of point-to-point moves): the
+    Savitzky-Golay estimate misses it near every jump by up to 1.4 (deriv 1) or 2.8; the
+    twin kernel applied to the true derivative gives the estimate to 1/200 of that."""
+    from scipy.integrate import cumulative_trapezoid
+    from scipy.ndimage import convolve1d
+
+    w, dt, over = 51, 1e-3, 20
+    rng = np.random.default_rng(3)
+    jerk = np.repeat(rng.normal(0.0, 300.0, 40), 20_000 * over // 40)
+    fine = [cumulative_trapezoid(jerk, dx=dt / over, initial=0.0)]
+    for _ in range(2):
+        fine.append(cumulative_trapezoid(fine[-1], dx=dt / over, initial=0.0))
+    a, x = fine[0][::over], fine[deriv][::over]
+    K = numerics.savgol_twin(w, order, deriv, dt)
+    assert K.sum() == pytest.approx(1.0) and np.array_equal(K, K[::-1])
+    est = convolve1d(x, numerics.savgol_coeffs(w, order, deriv, dt), mode="nearest")
+    inner = slice(200, -200)
+    miss = np.abs(a - est)[inner].max()
+    assert miss > 0.5
+    assert np.abs(convolve1d(a, K, mode="nearest") - est)[inner].max() < miss / 200
 
 
 def test_an_analysis_imports_no_scipy_stats_optimize_or_signal():

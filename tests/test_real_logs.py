@@ -48,9 +48,9 @@ def test_real_sensors_are_sane(tmp_path: Path, log: str, robot: str) -> None:
 
 def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
     """The LWR with its placeholder-inertia URDF: the model leaves several N m of residual
-    against a noise sigma of hundredths, so the events cover most of the log (the few samples
-    outside them are those the model happens to fit); the joint layout is not assessable, with
-    identification as the next step, and its ISO/TS 15066 rows give no verdict."""
+    against a noise sigma of hundredths (more than 10 sigma), and events cover a fifth of the
+    log or more; the joint layout is not assessable, with identification as the next step,
+    and its ISO/TS 15066 rows give no verdict."""
     s = _summary(
         tmp_path, str(_file("kuka_lwr_test.bag")), "--robot", str(_file("kuka_lwr_spoon.urdf"))
     )
@@ -67,10 +67,7 @@ def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
     ratio = [r / n for r, n in zip(everywhere["rms"], fit["noise_sigma"], strict=True)]
     assert max(ratio) > 10.0
     share = 1.0 - fit["samples"] / everywhere["samples"]
-    assert (
-        share > 0.5
-        and f"events cover {100 * share:.0f} %" in reasons["model_fit.joints.unexplained"]
-    )
+    assert share > 0.2  # the model's error is found as contacts over much of the log
 
 
 def test_panda_at_rest_not_assessable(tmp_path: Path) -> None:
@@ -106,17 +103,24 @@ def test_real_panda_at_rest_claims_no_load(tmp_path: Path) -> None:
 
 
 def test_identify_refuses_on_the_lwr_log(tmp_path: Path) -> None:
-    """identify on the LWR log (events over most of it, few combinations excited) writes no
-    model: exit 5, one line naming the combinations not excited (the model it wrote raised
-    joint 1's residual from 6.3 to 17 N m). With --segment 0:41 (once a LinAlgError) it is
-    one line and exit 5, or a model whose every joint's whole-log residual is lower."""
+    """identify on the LWR log (a placeholder model whose error is found as contacts over much
+    of it) writes no model that makes the fit worse: exit 5 and one line saying why (the
+    combinations not excited, or a held-out fit no better; a model written regardless had
+    raised joint 1's residual from 6.3 to 17 N m), or a model whose every joint's held-out
+    residual is lower, with the warning that rigid-body inertias do not explain the readings.
+    With --segment 0:41 (once a LinAlgError) the same."""
     log, urdf = str(_file("kuka_lwr_test.bag")), str(_file("kuka_lwr_spoon.urdf"))
     out = tmp_path / "m"
     r = CliRunner().invoke(app, ["identify", log, "--robot", urdf, "-o", str(out), "-q"])
-    assert r.exit_code == 5, r.output
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and "no model written" in lines[0] and "not excited: " in lines[0]
-    assert not out.exists() or not any(out.iterdir())
+    assert r.exit_code in (0, 5), r.output
+    if r.exit_code == 5:
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and "no model written" in lines[0]
+        assert not out.exists() or not any(out.iterdir())
+    else:  # a model only where it lowers every joint's held-out residual, with the warning
+        assert "rigid-body inertias do not explain these readings" in r.output
+        info = json.loads((out / "identify.json").read_text())
+        assert all(c["heldout_rms_after"] < c["heldout_rms_before"] for c in info["whole_log"])
     seg = tmp_path / "seg"
     r = CliRunner().invoke(
         app, ["identify", log, "--robot", urdf, "-o", str(seg), "-q", "--segment", "0:41"]

@@ -11,7 +11,7 @@ from typing import TypeVar
 
 import numpy as np
 
-from ftaudit import kalman, model, sanity, whitening
+from ftaudit import kalman, model, numerics, sanity, velocity_lag, whitening
 from ftaudit.config import AlignmentConfig, DetectionConfig, FilterConfig
 from ftaudit.detect.confirm import FullRun, QuietInnovations, event_mask, frozen_segment_stands
 from ftaudit.detect.consistency import filter_consistency
@@ -69,8 +69,11 @@ def _layout_pass(
     reference: bool,
 ) -> tuple[Noise, kalman.FilterParams]:
     """One detection pass's first work on one layout: its noise and filter parameters from the
-    samples outside ``mask``."""
-    noise = noise_model(lay.res, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference)
+    samples outside ``mask``; the noise from the residual as measured (``Layout.raw``, the
+    sensors' noise and the model input's; the tested residual is smoothed) and the filter's
+    first bias from the tested one."""
+    raw = lay.res if lay.raw is None else lay.raw
+    noise = noise_model(raw, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference)
     return noise, filter_params(lay.res, lay.valid & ~mask, dt, noise, fcfg)
 
 
@@ -135,11 +138,12 @@ def _detect_reference(
     previous: WindowCovariance,
     scales: dict[str, tuple[int, np.ndarray]],
     measure: bool,
+    posed: Callable[[WindowCovariance], WindowCovariance],
 ) -> tuple[list[Detection], dict[str, np.ndarray], dict[str, np.ndarray], WindowCovariance]:
     """A pass's detection written plainly: normalised innovations from the full filter outputs
     divided by their local scale, their cumulative sums per detector (the fused one on a
-    stacked copy), their window covariance from the samples ``quiet`` (plain lag sums),
-    detect_reference."""
+    stacked copy), their window covariance from the samples ``quiet`` (plain lag sums) made
+    ``posed`` (along the pose), detect_reference."""
     w = {name: normalised_innovations(runs[name], lay.valid) for name, lay in layouts.items()}
     for name, (n, rho) in scales.items():
         w[name] = w[name] / whitening.expand(rho, n, w[name].shape[0])
@@ -154,11 +158,33 @@ def _detect_reference(
         C[name], _ = cumulative(w[name], v[name])
     cov = previous
     if measure and _covariance_measurable(quiet, lag):
-        cov = innovation_covariance([C[name] for name in layouts], quiet, lag, dof, th, True)
+        cov = posed(innovation_covariance([C[name] for name in layouts], quiet, lag, dof, th, True))
     for name in dof:
         d, stat[name] = detect_reference(name, C[name], valid_count(v[name]), th, cov)
         found += d
     return found, stat, C, cov
+
+
+def _along_the_pose(
+    s: _Stage,
+    cov: WindowCovariance,
+    *,
+    params: dict[str, kalman.FilterParams],
+    quiet: np.ndarray,
+) -> WindowCovariance:
+    """``cov`` with its whiteners along the pose (``whitening.along_the_pose``), the filter's
+    measurement variance standing for the innovations' (their steady state, to the bias's
+    share)."""
+    if s.pose is None:
+        return cov
+    S = np.concatenate([params[name].R for name in s.layouts])
+    scales = [s.scales[name] for name in s.layouts]
+    return whitening.along_the_pose(cov, s.pose, S, scales, quiet, detector_channels(s.dof))
+
+
+def as_measured(lay: Layout) -> Layout:
+    """The layout with the residual as measured where it holds the tested one besides."""
+    return lay if lay.raw is None else replace(lay, res=lay.raw, raw=None)
 
 
 def _without_ends(lay: Layout, half: int) -> Layout:
@@ -201,6 +227,7 @@ class _Stage:
     dt: float
     fcfg: FilterConfig
     reference: bool
+    pose: whitening.PoseInertia | None = None
 
 
 @dataclass(frozen=True)
@@ -222,8 +249,14 @@ def _stage(
     dcfg: DetectionConfig,
     lag: int | None,
     reference: bool,
+    robot: model.RobotModel | None = None,
+    q: np.ndarray | None = None,
+    accel_filter: np.ndarray | None = None,
 ) -> _Stage:
-    """The layouts, detectors, thresholds and local noise scales of the passes."""
+    """The layouts, detectors, thresholds and local noise scales of the passes, and the
+    inertial directions along the poses q (with the robot) with the autocorrelation of the
+    acceleration estimate's filter ``accel_filter`` (default: the cubic Savitzky-Golay
+    derivative of the lag's window)."""
     if lag is None:
         lag = max(1, round(AlignmentConfig().accel_window_s / dt))
     layouts = {name: _without_ends(lay, lag // 2) for name, lay in res.layouts().items()}
@@ -233,14 +266,29 @@ def _stage(
     quiet_all = np.ones(res.t_ns.size, dtype=bool)
     for lay in layouts.values():
         quiet_all &= lay.valid
-    # the noise's local scale along the motion (its acceleration share follows the pose)
+    # the noise's local scale along the motion, of the residual as measured (its sensor noise;
+    # the acceleration noise's share, which follows the pose, the covariance along the pose has)
     scales = {
-        name: whitening.local_scale(lay.res, lay.valid, lag, dt, reference)
+        name: whitening.local_scale(as_measured(lay).res, lay.valid, lag, dt, reference)
         for name, lay in layouts.items()
     }
     th = thresholds(dof, 1.0 / dt, dcfg.windows_s, dcfg)
+    pose = None
+    if robot is not None and q is not None and q.shape[0] == res.t_ns.size:
+        if accel_filter is None:
+            accel_filter = numerics.savgol_coeffs(lag | 1, 3, 1, dt)
+        inertial = functools.partial(_inertial, robot, list(layouts), reference)
+        pose = whitening.pose_inertia(inertial, q, dt, accel_filter)
     return _Stage(layouts, dof, th, silenced(layouts, dof), round(dcfg.margin_s / dt), quiet_all,
-                  scales, lag, dt, fcfg, reference)  # fmt: skip
+                  scales, lag, dt, fcfg, reference, pose)  # fmt: skip
+
+
+def _inertial(
+    robot: model.RobotModel, names: list[str], reference: bool, q: np.ndarray, x: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """The layouts' torques and wrench (in ``names``' order) of the accelerations x alone."""
+    e = velocity_lag.inertial(robot, q, x, reference)
+    return tuple(e.tau if name == "joints" else e.base for name in names)
 
 
 def _valid_counts(s: _Stage, M: int) -> np.ndarray:
@@ -281,8 +329,9 @@ def _detection_pass(
             name: kalman.run_filter(lay.res, mask, lay.valid, s.dt, params[name])
             for name, lay in layouts.items()
         }
+        posed = functools.partial(_along_the_pose, s, params=params, quiet=quiet_now)
         found, stat, C, cov = _detect_reference(
-            full, layouts, dof, th, quiet_now, s.lag, cov, s.scales, measure
+            full, layouts, dof, th, quiet_now, s.lag, cov, s.scales, measure, posed
         )
         quiet = {name: FullRun(r) for name, r in full.items()}
         del full
@@ -302,6 +351,7 @@ def _detection_pass(
             C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
         if measure and _covariance_measurable(quiet_now, s.lag):
             cov = innovation_covariance([sums[name] for name in layouts], quiet_now, s.lag, dof, th)
+            cov = _along_the_pose(s, cov, params=params, quiet=quiet_now)
         del sums
         found, stat = detect(C, th, cov)
         quiet = {name: kalman.OutputWindow(r, ("nu_q", "S_q")) for name, r in runs.items()}
@@ -325,6 +375,7 @@ def analyse_events(
     reference: bool = False,
     integrated: Integrated | None = None,
     lag: int | None = None,
+    accel_filter: np.ndarray | None = None,
 ) -> tuple[EventAnalysis, list[Finding]]:
     """Filter both layouts, detect events in passes, time them (on the momentum residual
     ``integrated`` when given: :func:`finalise_extents`) and describe each event.
@@ -332,9 +383,13 @@ def analyse_events(
     ``lag`` (samples): beyond it the innovations are taken as white (the acceleration
     estimate's window; default the default window at this rate). The innovations are divided
     by the noise's local scale (``whitening.local_scale``). The first pass tests the window sums
-    as white (an upper bound of the whitened statistic: the window covariance's eigenvalues are
-    at least 1), and every later pass with their covariance measured outside the previous
-    pass's events, so that no contact enters it.
+    as white (the noise is the readings' own, estimated on the residual as measured: the
+    smoothing for the test keeps white noise's long-run variance and lowers it in short
+    windows), and every later pass with their covariance measured outside the previous pass's
+    events, so that no contact enters it, along the pose (``whitening.along_the_pose``) where
+    the acceleration noise matters. The passes test the readings at the acceleration's
+    bandwidth (``residuals.at_acceleration_bandwidth``); the reported filter runs on them as
+    measured.
     A dead layout (every channel holding one value) has no events, and the fused detector
     none with it (:func:`silenced`).
 
@@ -344,7 +399,7 @@ def analyse_events(
     filter outputs, numpy noise estimate, detect_reference, the numpy partition and NIS check),
     for the tests that compare the two."""
     M = res.t_ns.size
-    s = _stage(res, dt, fcfg, dcfg, lag, reference)
+    s = _stage(res, dt, fcfg, dcfg, lag, reference, robot, q, accel_filter)
     cov = whitening.white(s.dof, s.th.windows)
     mask = np.zeros(M, dtype=bool)
     cvs = _valid_counts(s, M)
@@ -361,12 +416,15 @@ def analyse_events(
             break
     del cvs
     # the reported filter must be the one run with the reported mask, with its NIS block sums
-    # (the passes' runs have none; with an unchanged mask, the same run again)
+    # (the passes' runs have none); it runs on the residual as measured: its external estimate,
+    # the events' forces and timing, the consistency check and the load see the readings, not
+    # their smoothing for the test
+    reported = {name: as_measured(lay) for name, lay in s.layouts.items()}
     track = functools.partial(_track, mask=mask, dt=dt, params=p.params, cumulative=False, nis=True)
-    runs = per_layout(track, s.layouts)
+    runs = per_layout(track, reported)
     filters = {
         name: LayoutFilter(name, lay, p.noise[name], p.params[name], replace(runs[name], cum=None))
-        for name, lay in s.layouts.items()
+        for name, lay in reported.items()
     }
     del runs
     t0 = res.t_ns[0] if M else 0
@@ -378,7 +436,7 @@ def analyse_events(
     # a persistent EE load, told from the biases by pose change over the contact-free samples;
     # reported, not subtracted (a slowly building contact is not constant, and drift is not a
     # load: removing a fitted constant load from the whole log would hide or invent events)
-    load = static_load(s.layouts, robot, q, ~mask)
+    load = static_load(reported, robot, q, ~mask)
     ea = EventAnalysis(filters=filters, events=events, mask=mask, thresholds=s.th, statistic=p.stat,
                        consistency=consistency, passes=passes, static_load=load, window_cov=cov,
                        scale=s.scales)  # fmt: skip

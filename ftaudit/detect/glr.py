@@ -85,13 +85,14 @@ class Cumulative:
 
 
 def window_statistic(
-    C: np.ndarray, cv: np.ndarray, n: int, whiten: np.ndarray | None = None
+    C: np.ndarray, cv: np.ndarray, n: int, whiten: np.ndarray | None = None, per: int = 0
 ) -> np.ndarray:
     """GLR of a mean shift over the window of n samples ending at each k: chi-square(m) under H0.
 
     ``T(k) = |W S(k)|^2 / n_valid``, S the window sum of the normalised innovations (from the
     cumulative sums) and W the window's whitener (:class:`WindowCovariance`; the identity for
-    white innovations); 0 where fewer than half the window is valid.
+    white innovations; (B, m, m) with ``per``: the whitener of the block of ``per`` samples that
+    holds the window's middle sample); 0 where fewer than half the window is valid.
     """
     M = C.shape[0] - 1
     s = np.empty((M, C.shape[1]))
@@ -102,11 +103,23 @@ def window_statistic(
     if M >= n:
         np.subtract(C[n:], C[:-n], out=s[n - 1 :])
         np.subtract(cv[n:], cv[:-n], out=cnt[n - 1 :])
-    if whiten is not None:
+    if whiten is not None and whiten.ndim == 3:
+        k = np.arange(M)
+        lo = np.where(k >= n - 1, k + 1 - n, 0)
+        block = np.minimum((lo + k) // 2 // per, whiten.shape[0] - 1)
+        for b, (r0, r1) in enumerate(_spans(block, whiten.shape[0])):
+            s[r0:r1] = s[r0:r1] @ whiten[b].T
+    elif whiten is not None:
         s = s @ whiten.T
     with np.errstate(invalid="ignore", divide="ignore"):
         T = np.einsum("ij,ij->i", s, s) / cnt
     return np.where(cnt >= max(1, n // 2), T, 0.0)
+
+
+def _spans(block: np.ndarray, nb: int) -> list[tuple[int, int]]:
+    """The row range of each block index 0..nb-1 in the non-decreasing ``block``."""
+    edges = np.searchsorted(block, np.arange(nb + 1))
+    return list(zip(edges[:-1].tolist(), edges[1:].tolist(), strict=True))
 
 
 def runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -140,21 +153,27 @@ def _change_end(C: Sums, start: int, lo: int, hi: int) -> int:
 
 def _group_whiteners(
     cov: WindowCovariance | None, names: list[str], use: np.ndarray, ma: int, mb: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """The kernel's whiteners: of both groups stacked (the detector that uses both, else the
-    one that uses group a) and of group b alone; none without a covariance."""
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """The kernel's whiteners (blocks, windows, m, m): of both groups stacked (the detector that
+    uses both, else the one that uses group a) and of group b alone, and the block length
+    (samples); none without a covariance. The whiteners along the log where the covariance has
+    them, else its one per window as a single block."""
     if cov is None:
-        return kernels.NO_WHITENING, kernels.NO_WHITENING
+        return kernels.NO_WHITENING, kernels.NO_WHITENING, 1
     W = len(cov.windows)
     both = [n for n, u in zip(names, use, strict=True) if u[0] and u[1]]
     only_a = [n for n, u in zip(names, use, strict=True) if u[0] and not u[1]]
     only_b = [n for n, u in zip(names, use, strict=True) if u[1] and not u[0]]
     lead = both or only_a
-    Wab = cov.whiten[lead[0]] if lead else np.zeros((W, ma + mb, ma + mb))
-    Wb = cov.whiten[only_b[0]] if only_b else np.zeros((W, mb, mb))
+    local = cov.local is not None
+    table = cov.local if cov.local is not None else {k: v[None] for k, v in cov.whiten.items()}
+    per = cov.local_block if local else 1 << 62
+    nb = next(iter(table.values())).shape[0] if table else 1
+    Wab = table[lead[0]] if lead else np.zeros((nb, W, ma + mb, ma + mb))
+    Wb = table[only_b[0]] if only_b else np.zeros((nb, W, mb, mb))
     if both and only_a:
-        assert np.array_equal(cov.whiten[only_a[0]], Wab[:, :ma, :ma])
-    return np.ascontiguousarray(Wab), np.ascontiguousarray(Wb)
+        assert np.array_equal(table[only_a[0]], Wab[:, :, :ma, :ma])
+    return np.ascontiguousarray(Wab), np.ascontiguousarray(Wb), per
 
 
 def detect(
@@ -197,7 +216,7 @@ def detect(
     on = np.array([th.on[n] for n in names], dtype=float)
     off = np.array([th.off[n] for n in names], dtype=float)
     windows = np.array(th.windows, dtype=np.int64)
-    Wab, Wb = _group_whiteners(cov, names, use, Ca.shape[1], Cb.shape[1])
+    Wab, Wb, per = _group_whiteners(cov, names, use, Ca.shape[1], Cb.shape[1])
 
     t_max = np.empty((len(names), M))
 
@@ -206,7 +225,7 @@ def detect(
         while True:
             alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
             count = kernels.whitened_window_alarms(
-                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, k0, k1, Wab, Wb
+                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, k0, k1, Wab, Wb, per
             )
             if count <= cap:
                 return alarms[:count], peaks[:count]
@@ -239,7 +258,12 @@ def detect_reference(
     found: list[Detection] = []
     t_max = np.zeros(M)
     for i, n in enumerate(th.windows):
-        T = window_statistic(C, cv, n, None if cov is None else cov.whiten[name][i])
+        if cov is None:
+            T = window_statistic(C, cv, n)
+        elif cov.local is not None:
+            T = window_statistic(C, cv, n, cov.local[name][:, i], cov.local_block)
+        else:
+            T = window_statistic(C, cv, n, cov.whiten[name][i])
         np.maximum(t_max, T / th.on[name][i], out=t_max)
         on = T > th.on[name][i]
         if not on.any():

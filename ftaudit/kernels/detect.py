@@ -25,7 +25,7 @@ def masked_cumsum(z: np.ndarray, ok: np.ndarray, c0: int, c1: int) -> np.ndarray
     return C
 
 
-NO_WHITENING = np.empty((0, 0, 0))  # whitened_window_alarms without whitening
+NO_WHITENING = np.empty((0, 0, 0, 0))  # whitened_window_alarms without whitening
 
 
 @njit
@@ -36,6 +36,7 @@ def _window_numerators(
     lo: np.ndarray,
     Wab: np.ndarray,
     Wb: np.ndarray,
+    per: int,
     s: np.ndarray,
     na: np.ndarray,
     nb: np.ndarray,
@@ -43,11 +44,14 @@ def _window_numerators(
 ) -> None:
     """Per window w: the whitened squared window sums of group a (``na``), group b alone
     (``nb``) and both (``nf``), ``|W S|^2`` with S the window sum ending at k (group a then b)
-    and W lower triangular: ``Wab[w]`` whitens the stacked sums (its leading block whitens group
-    a alone), ``Wb[w]`` group b alone."""
+    and W lower triangular: ``Wab[i, w]`` whitens the stacked sums (its leading block whitens
+    group a alone), ``Wb[i, w]`` group b alone, i the block of ``per`` samples that holds the
+    window's middle sample (the last block beyond them)."""
     ma = Ca.shape[1]
     mb = Cb.shape[1]
+    last = Wab.shape[0] - 1
     for w in range(lo.size):
+        i = min(((lo[w] + k) // 2) // per, last)
         for c in range(ma):
             s[c] = Ca[k + 1, c] - Ca[lo[w], c]
         for c in range(mb):
@@ -57,7 +61,7 @@ def _window_numerators(
         for r in range(ma + mb):
             y = 0.0
             for c in range(r + 1):
-                y += Wab[w, r, c] * s[c]
+                y += Wab[i, w, r, c] * s[c]
             if r < ma:
                 acc_a += y * y
             acc_f += y * y
@@ -65,7 +69,7 @@ def _window_numerators(
         for r in range(mb):
             y = 0.0
             for c in range(r + 1):
-                y += Wb[w, r, c] * s[ma + c]
+                y += Wb[i, w, r, c] * s[ma + c]
             acc_b += y * y
         na[w] = acc_a
         nb[w] = acc_b
@@ -89,14 +93,17 @@ def whitened_window_alarms(
     k1: int,
     Wab: np.ndarray,
     Wb: np.ndarray,
+    per: int,
 ) -> int:
     """The GLR of a mean shift over windows of n samples (detect.window_statistic) of several
     detectors, without storing it, for the samples k0..k1-1.
 
-    With whiteners ``Wab`` (W, ma + mb, ma + mb) and ``Wb`` (W, mb, mb) (lower triangular, per
-    window; whitening.WindowCovariance) the window sums are whitened first, ``T = |W S|^2 /
-    count``, so that correlated innovations (over time, and between the groups) are tested with
-    their own covariance; with ``Wab`` of no windows, ``T = |S|^2 / count``.
+    With whiteners ``Wab`` (B, W, ma + mb, ma + mb) and ``Wb`` (B, W, mb, mb) (lower
+    triangular, per block of ``per`` samples and window; whitening.WindowCovariance; B = 1 for
+    one covariance over the log) the window sums are whitened first, ``T = |W S|^2 / count``,
+    with the whiteners of the block that holds the window's middle sample, so that correlated
+    innovations (over time, and between the groups) are tested with their own covariance;
+    with ``Wab`` of no blocks, ``T = |S|^2 / count``.
 
     Ca (M + 1, ma), Cb (M + 1, mb): cumulative sums of two channel groups (Cb may have no
     columns); detector d sums the groups ``use[d]`` (D, 2) bool over its valid counts
@@ -156,7 +163,7 @@ def whitened_window_alarms(
         if k < M and whiten:
             for w in range(W):
                 lo[w] = k + 1 - windows[w] if k >= windows[w] - 1 else 0
-            _window_numerators(Ca, Cb, k, lo, Wab, Wb, s_buf, na, nb, nf)
+            _window_numerators(Ca, Cb, k, lo, Wab, Wb, per, s_buf, na, nb, nf)
         elif k < M:
             # the two groups' numerators sum_c (C[k + 1, c] - C[k + 1 - n, c])^2 of every
             # window, channel by channel (each window's sum in channel order; the windows'
