@@ -198,15 +198,15 @@ def window_covariances(
     numbers: a Cholesky factor's leading block is its leading block's factor)."""
     per: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
     whi: dict[str, list[np.ndarray]] = {d: [] for d in detectors}
+    lead = _leading(detectors)
     for n in windows:
         P = window_covariance(gamma, n)
         made = {d: whitener(P[sl, sl]) for d, sl in detectors.items()}
         for d, sl in detectors.items():
             Pd, Wd = made[d]
-            for e, big in detectors.items():
-                if big.start == sl.start == 0 and (big.stop or 0) > (sl.stop or 0):
-                    k = (sl.stop or 0) - sl.start
-                    Pd, Wd = made[e][0][:k, :k], made[e][1][:k, :k]
+            if lead[d]:
+                k = (sl.stop or 0) - sl.start
+                Pd, Wd = made[lead[d]][0][:k, :k], made[lead[d]][1][:k, :k]
             per[d].append(Pd)
             whi[d].append(Wd)
     return WindowCovariance(
@@ -218,6 +218,17 @@ def window_covariances(
         blocks=blocks,
         dropped=dropped,
     )
+
+
+def _leading(detectors: dict[str, slice]) -> dict[str, str]:
+    """Per detector, the larger one whose leading channels are its own ("" for none): its
+    whiteners are the leading blocks of that one's."""
+    lead = dict.fromkeys(detectors, "")
+    for d, sl in detectors.items():
+        for e, big in detectors.items():
+            if big.start == sl.start == 0 and (big.stop or 0) > (sl.stop or 0):
+                lead[d] = e
+    return lead
 
 
 def white(m: dict[str, int], windows: tuple[int, ...]) -> WindowCovariance:
@@ -446,12 +457,7 @@ def along_the_pose(
 
     if max(float(np.abs(change(n)).max()) for n in cov.windows) < POSE_MIN_CHANGE:
         return cov
-    # a detector whose channels lead a larger one's takes the leading block of that one's
-    lead = dict.fromkeys(detectors, "")
-    for d, sl in detectors.items():
-        for e, big in detectors.items():
-            if big.start == sl.start == 0 and (big.stop or 0) > (sl.stop or 0):
-                lead[d] = e
+    lead = _leading(detectors)
     own = {d: sl for d, sl in detectors.items() if not lead[d]}
     W = len(cov.windows)
     made = {d: np.empty((nb, W, sl.stop - sl.start, sl.stop - sl.start)) for d, sl in own.items()}
