@@ -453,12 +453,18 @@ def _savgol(
     return out
 
 
+def acceleration_deriv(grid: JointGrid) -> int:
+    """The derivative the grid's accelerations are: 1 of the velocities, 2 of the positions
+    when the velocities were estimated."""
+    return 2 if grid.v_estimated else 1
+
+
 def acceleration_filter(grid: JointGrid, polyorder: int) -> np.ndarray:
     """The coefficients (w,) of the filter that made the grid's accelerations: the
-    Savitzky-Golay derivative of its window, of the velocities (of the positions, second
-    derivative, when the velocities were estimated)."""
-    deriv = 2 if grid.v_estimated else 1
-    return numerics.savgol_coeffs(grid.accel_window, polyorder, deriv, grid.period_ns * 1e-9)
+    Savitzky-Golay derivative (:func:`acceleration_deriv`) of its window."""
+    return numerics.savgol_coeffs(
+        grid.accel_window, polyorder, acceleration_deriv(grid), grid.period_ns * 1e-9
+    )
 
 
 def at_acceleration_bandwidth(

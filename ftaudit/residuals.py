@@ -178,7 +178,7 @@ def at_acceleration_bandwidth(
     keep their readings as measured. A base sample is valid where the wrench is valid over the
     whole smoothing window (the joint grid's valid samples are that far from its gaps)."""
     dt = grid.period_ns * 1e-9
-    deriv = 2 if grid.v_estimated else 1
+    deriv = align.acceleration_deriv(grid)
     half = grid.accel_window // 2
     out: dict[str, Layout | None] = {"joints": None, "base": None}
     for name, lay in res.layouts().items():

@@ -255,7 +255,7 @@ def _stage(
 ) -> _Stage:
     """The layouts, detectors, thresholds and local noise scales of the passes, and the
     inertial directions along the poses q (with the robot) with the autocorrelation of the
-    acceleration estimate's filter ``accel_filter`` (default: the cubic Savitzky-Golay
+    acceleration estimate's filter ``accel_filter`` (default: the default Savitzky-Golay
     derivative of the lag's window)."""
     if lag is None:
         lag = max(1, round(AlignmentConfig().accel_window_s / dt))
@@ -276,7 +276,7 @@ def _stage(
     pose = None
     if robot is not None and q is not None and q.shape[0] == res.t_ns.size:
         if accel_filter is None:
-            accel_filter = numerics.savgol_coeffs(lag | 1, 3, 1, dt)
+            accel_filter = numerics.savgol_coeffs(lag | 1, AlignmentConfig().accel_polyorder, 1, dt)
         inertial = functools.partial(_inertial, robot, list(layouts), reference)
         pose = whitening.pose_inertia(inertial, q, dt, accel_filter)
     return _Stage(layouts, dof, th, silenced(layouts, dof), round(dcfg.margin_s / dt), quiet_all,

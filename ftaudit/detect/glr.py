@@ -165,9 +165,10 @@ def _group_whiteners(
     only_a = [n for n, u in zip(names, use, strict=True) if u[0] and not u[1]]
     only_b = [n for n, u in zip(names, use, strict=True) if u[1] and not u[0]]
     lead = both or only_a
-    local = cov.local is not None
-    table = cov.local if cov.local is not None else {k: v[None] for k, v in cov.whiten.items()}
-    per = cov.local_block if local else 1 << 62
+    if cov.local is not None:
+        table, per = cov.local, cov.local_block
+    else:  # one block over the whole log
+        table, per = {k: v[None] for k, v in cov.whiten.items()}, 1 << 62
     nb = next(iter(table.values())).shape[0] if table else 1
     Wab = table[lead[0]] if lead else np.zeros((nb, W, ma + mb, ma + mb))
     Wb = table[only_b[0]] if only_b else np.zeros((nb, W, mb, mb))
