@@ -52,10 +52,11 @@ def bias_time_constant(R: np.ndarray, q_b: np.ndarray, dt: float) -> np.ndarray:
     is ``K = (-q dt + sqrt(q^2 dt^2 + 4 q dt R)) / (2 R)`` (scalar Riccati fixed point); a step
     decays from the innovation as ``(1 - K)^k``, i.e. with ``tau = -dt / ln(1 - K)``.
     """
-    qd = q_b * dt
-    K = (-qd + np.sqrt(qd**2 + 4 * qd * R)) / (2 * R)
-    with np.errstate(divide="ignore"):
-        return np.where(K > 0, -dt / np.log1p(-K), np.inf)
+    qd = np.asarray(q_b * dt, dtype=float)
+    # the same root as 2 q dt / (q dt + sqrt(...)): in [0, 1] without cancellation
+    with np.errstate(divide="ignore", invalid="ignore"):
+        K = np.where(qd > 0, 2 * qd / (qd + np.sqrt(qd**2 + 4 * qd * R)), 0.0)
+        return np.where(K > 0, -dt / np.log1p(-np.minimum(K, 1.0)), np.inf)
 
 
 def window_terms(

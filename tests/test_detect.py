@@ -270,6 +270,42 @@ def test_bias_time_constant_matches_the_filter():
     assert tau == pytest.approx(-DT / np.log1p(-K), rel=1e-6)
 
 
+def test_bias_time_constant_of_a_bias_that_follows_at_once():
+    """A random walk far above the white noise (a noise figure at its placeholder): the gain is
+    1 to rounding, the time constant 0 or a fraction of a sample, never NaN; a zero random walk
+    never absorbs a step."""
+    with np.errstate(all="raise"):
+        tau = detectability.bias_time_constant(
+            np.array([1e-18, 1e-18, 0.0025, 0.0025]), np.array([5e-4, 1.0, 0.0, 4e-6]), DT
+        )
+    assert np.all(tau[:2] >= 0) and np.all(tau[:2] < DT)
+    assert tau[2] == np.inf and 0.5 < tau[3] < 5.0
+
+
+def test_a_pass_too_broken_up_for_the_random_walk_keeps_the_previous_noise():
+    """Samples whose 0.5 s blocks are never 90 % valid do not measure the random walk: the
+    previous pass's figure stands rather than the floor (1e-3 of sigma); the white noise, which
+    10 ms blocks still measure, is the samples' own; with nothing valid both are the
+    previous pass's."""
+    rng = np.random.default_rng(8)
+    M = 20000
+    z = rng.normal(0.0, 0.1, (M, 2)) + np.cumsum(rng.normal(0.0, 0.002, (M, 2)), axis=0)
+    valid = np.ones(M, dtype=bool)
+    given, fcfg = LayoutNoiseConfig(), FilterConfig()
+    whole = detect.noise_model(z, valid, DT, given, fcfg)
+    broken = valid.copy()
+    for k in range(0, M, 400):
+        broken[k : k + 100] = False
+    alone = detect.noise_model(z, broken, DT, given, fcfg)
+    kept = detect.noise_model(z, broken, DT, given, fcfg, previous=whole)
+    assert np.allclose(alone.bias_rw, 1e-3 * alone.sigma)
+    assert np.array_equal(kept.bias_rw, whole.bias_rw)
+    assert np.all(whole.bias_rw > 10 * alone.bias_rw)
+    assert np.array_equal(kept.sigma, alone.sigma) and np.allclose(kept.sigma, 0.1, rtol=0.1)
+    none = detect.noise_model(z, np.zeros(M, dtype=bool), DT, given, fcfg, previous=whole)
+    assert np.array_equal(none.sigma, whole.sigma) and np.array_equal(none.bias_rw, whole.bias_rw)
+
+
 def test_window_statistic_equals_the_plain_sum():
     """The cumulative-sum statistic equals the window sums written out, invalid samples too."""
     rng = np.random.default_rng(3)

@@ -53,14 +53,21 @@ def test_a_short_log_is_timed_within_bounds(tmp_path: Path) -> None:
     assert np.all(np.isfinite(u)) and np.all((u > 0) & (u < 0.01)), u
 
 
+def test_two_held_pushes_are_two_events_timed_at_both_ends(tmp_path: Path) -> None:
+    """The ur5's two pushes on tool0, 119 N held 0.53 s and 141 N, 1.5 s apart: the filter's
+    bias follows the held force, so a detection pass sees only each push's onset and release;
+    followed on the momentum residual into the release, each push is one event timed within
+    1 ms at both ends, and no other event is reported."""
+    cfg = CellConfig(alignment=AlignmentConfig(clock_offset_s=0.0))
+    got, tails, other = timings(log_for(scenario("ur5", 2), tmp_path), cfg)
+    pushes = [r for r in got if r.kind == "push"]
+    assert len(pushes) == 2 and tails == 0 and other == 0
+    for r in pushes:
+        assert r.start_error_s is not None and r.end_error_s is not None
+        assert abs(r.start_error_s) <= 1e-3 and abs(r.end_error_s) <= 1e-3, r
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="ur5 seed 2's two pushes on tool0 (119 N and 141 N, 1.5 s apart) are one event: "
-    "after the first release the residual stays above the release level until 3.3 s later, "
-    "past the second push, so the second onset is reported 2.03 s early; no tail event, the "
-    "other onsets within 0.5 ms and the releases' median 0.5 ms within bounds",
-)
 def test_many_contacts_are_timed_within_bounds() -> None:
     """Three robots x four seeds, two pushes and one impact each (10-300 N, links from the
     third out, rises of 1-3 ms): median and worst onset error, median release error, no tail

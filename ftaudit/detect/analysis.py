@@ -67,13 +67,16 @@ def _layout_pass(
     dt: float,
     fcfg: FilterConfig,
     reference: bool,
+    previous: Mapping[str, Noise],
 ) -> tuple[Noise, kalman.FilterParams]:
     """One detection pass's first work on one layout: its noise and filter parameters from the
-    samples outside ``mask``; the noise from the residual as measured (``Layout.raw``, the
-    sensors' noise and the model input's; the tested residual is smoothed) and the filter's
-    first bias from the tested one."""
+    samples outside ``mask`` (the ``previous`` pass's random walk where they are too few);
+    the noise from the residual as measured (``Layout.raw``, the sensors' noise and the model
+    input's; the tested residual is smoothed) and the filter's first bias from the tested
+    one."""
     raw = lay.res if lay.raw is None else lay.raw
-    noise = noise_model(raw, lay.valid & ~mask, dt, getattr(fcfg, name), fcfg, reference)
+    given = getattr(fcfg, name)
+    noise = noise_model(raw, lay.valid & ~mask, dt, given, fcfg, reference, previous.get(name))
     return noise, filter_params(lay.res, lay.valid & ~mask, dt, noise, fcfg)
 
 
@@ -307,9 +310,15 @@ def _valid_counts(s: _Stage, M: int) -> np.ndarray:
 
 
 def _detection_pass(
-    s: _Stage, mask: np.ndarray, cov: WindowCovariance, cvs: np.ndarray, measure: bool
+    s: _Stage,
+    mask: np.ndarray,
+    cov: WindowCovariance,
+    cvs: np.ndarray,
+    measure: bool,
+    previous: Mapping[str, Noise],
 ) -> _Pass:
-    """One pass: noise and filter from the samples outside ``mask`` (all in the first pass),
+    """One pass: noise and filter from the samples outside ``mask`` (all in the first pass;
+    the ``previous`` pass's noise where they do not measure the random walk),
     the filter run with ``mask``, the window covariance measured outside it (when ``measure``
     and measurable; else ``cov`` stands), detection and grouping. Each pass's sums and maxima
     are made anew: kept from the previous pass, they were held beside the noise estimate's
@@ -317,7 +326,9 @@ def _detection_pass(
     layouts, dof, th = s.layouts, s.dof, s.th
     quiet_now = s.quiet_all & ~mask
     # the layouts are independent: one thread each (the compiled kernels release the GIL)
-    job = functools.partial(_layout_pass, mask=mask, dt=s.dt, fcfg=s.fcfg, reference=s.reference)
+    job = functools.partial(
+        _layout_pass, mask=mask, dt=s.dt, fcfg=s.fcfg, reference=s.reference, previous=previous
+    )
     done = per_layout(job, layouts)
     noise = {name: x[0] for name, x in done.items()}
     params = {name: x[1] for name, x in done.items()}
@@ -404,11 +415,13 @@ def analyse_events(
     mask = np.zeros(M, dtype=bool)
     cvs = _valid_counts(s, M)
     passes, converged = 0, False
+    noise: dict[str, Noise] = {}
     for attempt in range(1, dcfg.passes + 1):
         passes = attempt
-        p = _detection_pass(s, mask, cov, cvs, measure=attempt > 1)
+        p = _detection_pass(s, mask, cov, cvs, attempt > 1, noise)
+        noise = p.noise
         cov = p.cov
-        new_mask = event_mask(p.groups, M, s.margin)
+        new_mask = _held_contacts(s, p.groups, integrated, event_mask(p.groups, M, s.margin))
         changed = int(np.count_nonzero(new_mask != mask))
         mask = new_mask
         converged = changed <= CONVERGED_FRACTION * max(int(mask.sum()), 1)
@@ -428,7 +441,8 @@ def analyse_events(
     }
     del runs
     t0 = res.t_ns[0] if M else 0
-    timed = finalise_extents(p.groups, integrated, filters, s.th, mask, s.margin, dt)
+    measured = [lay.res for lay in reported.values()]
+    timed = finalise_extents(p.groups, integrated, measured, s.th, mask, s.margin, dt)
     events = tuple(describe_event(x, g, filters, robot, q, res.t_ns, t0, s.th, M) for x, g in timed)
     consistency = {
         name: filter_consistency(f, mask, s.th, dt, reference) for name, f in filters.items()
@@ -441,6 +455,25 @@ def analyse_events(
                        consistency=consistency, passes=passes, static_load=load, window_cov=cov,
                        scale=s.scales)  # fmt: skip
     return ea, _findings(consistency, events, passes, converged) + load_findings(load)
+
+
+def _held_contacts(
+    s: _Stage,
+    groups: list[tuple[int, int, list[Detection]]],
+    integrated: Integrated | None,
+    mask: np.ndarray,
+) -> np.ndarray:
+    """The pass's event ``mask`` with the contacts the momentum residual follows from each
+    event (``finalise_extents``) and their margin: a held contact's force is taken up by the
+    filter's bias, so the detector sees its onset and release only, and the next pass, with
+    the bias frozen over the stretch between, sees the rest."""
+    if integrated is None or not groups:
+        return mask
+    out = mask.copy()
+    measured = [as_measured(lay).res for lay in s.layouts.values()]
+    for ext, _ in finalise_extents(groups, integrated, measured, s.th, mask, s.margin, s.dt):
+        out[max(0, ext.start - s.margin) : min(out.size, ext.end + s.margin + 1)] = True
+    return out
 
 
 def _findings(

@@ -56,7 +56,11 @@ class ChangePoint:
 
 
 def _noise(D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """White and random-walk variances (m,) of R per channel, from contact-free rows D (n, m)."""
+    """White and random-walk variances (m,) of R per channel, from contact-free rows D (n, m);
+    infinite (no information) when there are too few rows for a lag-LAG difference."""
+    if D.shape[0] <= LAG + 1:
+        inf = np.full(D.shape[1], np.inf)
+        return inf, inf.copy()
     return _variances(np.diff(D, axis=0), D[LAG:] - D[:-LAG])
 
 

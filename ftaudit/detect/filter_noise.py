@@ -123,6 +123,15 @@ def estimate_noise(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Measurement-noise sigma (long-run) and bias random-walk intensity sqrt(q_b) per channel
     (``reference``: the sums and medians with numpy)."""
+    sigma, bias_rw, _ = _estimate_noise(z, valid, dt, reference)
+    return sigma, bias_rw
+
+
+def _estimate_noise(
+    z: np.ndarray, valid: np.ndarray, dt: float, reference: bool = False
+) -> tuple[np.ndarray, np.ndarray, tuple[bool, bool]]:
+    """:func:`estimate_noise`, and whether the samples measured the white noise and the random
+    walk (else they are the placeholder 1e-9 and the floor)."""
     M, m = z.shape
     if not reference:
         z = np.ascontiguousarray(z, dtype=np.float64)
@@ -142,13 +151,15 @@ def estimate_noise(
     sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
     sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
     q_b = (1e-3 * sigma) ** 2
+    measured = False
     for block_s, n in zip(BLOCKS_S, blocks, strict=True):
         a = avar[n]
         if a is None or n < 2:
             continue
+        measured = True
         est = 3 * (a - sigma**2 / n) / block_s
         q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
-    return sigma, np.sqrt(q_b)
+    return sigma, np.sqrt(q_b), (avar0 is not None, measured)
 
 
 def _override(est: np.ndarray, given: tuple[float, ...] | None, what: str) -> np.ndarray:
@@ -170,9 +181,18 @@ def noise_model(
     given: LayoutNoiseConfig,
     fcfg: FilterConfig,
     reference: bool = False,
+    previous: Noise | None = None,
 ) -> Noise:
-    """The layout's noise: estimated from the log, each part overridable by the cell file."""
-    sigma, bias_rw = estimate_noise(z, valid, dt, reference)
+    """The layout's noise: estimated from the log, each part overridable by the cell file.
+    Where the samples ``valid`` are too broken up for any block length of the random walk's
+    estimate (a log mostly in contact, or events masked every few tenths of a second), the
+    ``previous`` estimate stands rather than the floor: a bias held at the floor cannot follow
+    the slow model error that every other estimate allowed for, and would make the whole log
+    one event; so does the white noise where they cannot measure it."""
+    sigma, bias_rw, (white, walk) = _estimate_noise(z, valid, dt, reference)
+    if previous is not None:
+        sigma = sigma if white else previous.sigma
+        bias_rw = bias_rw if walk and white else previous.bias_rw
     sigma = _override(sigma, given.noise_std, "noise_std")
     bias_rw = _override(bias_rw, given.bias_rw, "bias_rw")
     drift_rw = _override(bias_rw / fcfg.drift_time_s, given.drift_rw, "drift_rw")

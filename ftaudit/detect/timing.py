@@ -3,24 +3,27 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
+from typing import NamedTuple
 
 import numpy as np
 
 from ftaudit.detect import extents
-from ftaudit.detect.records import Detection, Extent, Integrated, LayoutFilter, Thresholds, Timing
+from ftaudit.detect.records import Detection, Extent, Integrated, Thresholds, Timing
 from ftaudit.numerics import chi2_isf
 
 TIMING_PAD_S = 0.35  # s of momentum residual either side of a detector's extent
 TIMING_SEARCH_S = 0.03  # s around a detector's event searched for contact on the momentum
 TIMING_BLOCK_S = 0.005  # s: blocks of the partition of the momentum residual
 TIMING_BLOCKS = 2000  # at most this many blocks per event (longer events: longer blocks)
+TIMING_REACH_S = 5.0  # s: how far past a detector's event a held contact is followed
 
 
 def finalise_extents(
     groups: list[tuple[int, int, list[Detection]]],
     integrated: Integrated | None,
-    filters: dict[str, LayoutFilter],
+    residuals: Sequence[np.ndarray],
     th: Thresholds,
     mask: np.ndarray,
     gap: int,
@@ -35,18 +38,31 @@ def finalise_extents(
     (``extents.onset``, ``extents.release``). The smoothing window of the accelerations makes
     the detector's change points early at the onset and late at the release, and a large
     impact's acceleration transient after the release kept the detector's event open.
+    A contact that is still on where the search ends is followed into the next detector's
+    event (:func:`_followed`): a held contact whose force the detector's bias took up is seen
+    by the detector only at its onset and its release, the momentum residual (no bias of its
+    own) throughout. The groups are timed in order, each with the samples of the extents
+    before it not quiet.
 
     An event in which the momentum residual sees no contact stands with the detector's
     extent, unless the impulse of the acceleration residual over it contradicts the momentum
     residual's (``extents.contradiction`` above the same level): then the event is the
     acceleration estimate's error, not a contact, and is left out. Events whose extents
     overlap are then one event (their union). The momentum residual's noise comes from the
-    samples outside ``mask`` (the events with their margin). Without ``integrated`` the
-    detector's extents stand.
+    samples outside ``mask`` (the events with their margin). ``residuals``: the layouts'
+    acceleration residuals (as measured), in the momentum residual's channel order. Without
+    ``integrated`` the detector's extents stand.
     """
     timed: list[tuple[Extent, list[Detection]]] = []
-    for s, e, group in groups:
-        timed += _timed_group(s, e, group, integrated, filters, th, mask, gap, dt)
+    busy = mask.copy()
+    M = mask.size
+    ordered = sorted(groups, key=lambda g: g[0])
+    for i, (s, e, group) in enumerate(ordered):
+        after = (ordered[i + 1][0], ordered[i + 1][1]) if i + 1 < len(ordered) else None
+        found = _timed_group(s, e, group, integrated, residuals, th, busy, gap, dt, after)
+        for ext, _ in found:
+            busy[max(0, ext.start - gap) : min(M, ext.end + gap + 1)] = True
+        timed += found
     timed.sort(key=lambda x: x[0].start)
     out: list[tuple[Extent, list[Detection]]] = []
     for ext, group in timed:
@@ -71,7 +87,7 @@ def _timing_window(
     s: int,
     e: int,
     integrated: Integrated,
-    filters: dict[str, LayoutFilter],
+    residuals: Sequence[np.ndarray],
     mask: np.ndarray,
     dt: float,
 ) -> tuple[int, np.ndarray, np.ndarray] | None:
@@ -85,7 +101,7 @@ def _timing_window(
     R = integrated(lo, hi)
     if R is None:
         return None
-    res = np.hstack([f.layout.res[lo : hi + 1] for f in filters.values()])
+    res = np.hstack([r[lo : hi + 1] for r in residuals])
     if R.shape != res.shape:
         return None
     Ia = np.zeros(res.shape)
@@ -123,32 +139,27 @@ def _timed_group(
     e: int,
     group: list[Detection],
     integrated: Integrated | None,
-    filters: dict[str, LayoutFilter],
+    residuals: Sequence[np.ndarray],
     th: Thresholds,
     mask: np.ndarray,
     gap: int,
     dt: float,
+    release: tuple[int, int] | None,
 ) -> list[tuple[Extent, list[Detection]]]:
-    """One detector's event as the events the momentum residual sees in it (see
-    :func:`finalise_extents`)."""
-    win = _timing_window(s, e, integrated, filters, mask, dt) if integrated is not None else None
-    if win is None:
+    """One detector's event as the events the momentum residual sees in it; a contact still on
+    at its end followed into the next event, ``release`` (see :func:`finalise_extents`)."""
+    if integrated is None:
         return [(Extent(s, e), group)]
-    lo, Rd, Ia = win
-    L, m = Rd.shape
-    search = round(TIMING_SEARCH_S / dt)
-    pre = max(0, s - lo - search)
-    a0, b0 = pre, min(L - 1, e - lo + search)
-    found = extents.noise(Rd, ~mask[lo : lo + L])
-    if found is None or b0 - a0 < 2:
+    st = _contact_stretches(s, e, integrated, residuals, th, mask, gap, dt)
+    if st is None:
         return [(Extent(s, e), group)]
-    s_w, s_r = found
-    level = float(chi2_isf(th.alpha, m))
-    # at most TIMING_BLOCKS blocks: the partition's cost grows with their square
-    block = max(1, round(TIMING_BLOCK_S / dt), -(-(b0 - a0 + 1) // TIMING_BLOCKS))
-    segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
+    if st.open_end and release is not None:
+        st = _followed(st, s, e, integrated, residuals, th, mask, gap, dt, release)
+    # what the search found past the detector's event, unless a contact it followed there
+    segs = [(a, b) for a, b in st.segs if a <= st.first_end]
+    Rd, lo, a0 = st.Rd, st.lo, st.a0
     if not segs:
-        chi, dof = extents.contradiction(Rd - Ia, s - lo, e - lo, ~mask[lo : lo + L])
+        chi, dof = extents.contradiction(Rd - st.Ia, s - lo, e - lo, ~mask[lo : lo + Rd.shape[0]])
         if chi > float(chi2_isf(th.alpha, dof)):
             return []
         return [(Extent(s, e), group)]
@@ -156,8 +167,88 @@ def _timed_group(
     for sa, sb in segs:
         on = extents.onset(Rd, sa + a0, dt)
         off = extents.release(Rd, sb + a0, on.index, dt)
-        start, end = on.index + lo, max(off.index, on.index) + lo
-        members = [x for x in group if start - gap <= (x.start + x.end) // 2 <= end + gap]
-        ext = Extent(start, end, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
+        start, stop = on.index + lo, max(off.index, on.index) + lo
+        members = [x for x in group if start - gap <= (x.start + x.end) // 2 <= stop + gap]
+        ext = Extent(start, stop, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
         out.append((ext, members or group))
     return out
+
+
+def _followed(
+    st: _Stretches,
+    s: int,
+    e: int,
+    integrated: Integrated,
+    residuals: Sequence[np.ndarray],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
+    dt: float,
+    release: tuple[int, int],
+) -> _Stretches:
+    """The stretches of a search widened (TIMING_PAD_S at a time, up to TIMING_REACH_S past the
+    event and to the ``release`` event's end) until the contact open at the end of ``st``
+    closes; they stand where it closes within the release event (the detector saw its
+    release there), else ``st`` does: a contact the momentum residual follows to nowhere in
+    particular is its bias's error (a model error that varies with the pose), not a force."""
+    pad, search = round(TIMING_PAD_S / dt), round(TIMING_SEARCH_S / dt)
+    reach = min(e + round(TIMING_REACH_S / dt), release[1], mask.size - 1 - search)
+    end = e
+    wide: _Stretches | None = st
+    while wide is not None and wide.open_end and end < reach:
+        end = min(end + pad, reach)
+        wide = _contact_stretches(s, end, integrated, residuals, th, mask, gap, dt)
+        if wide is not None:
+            wide = wide._replace(first_end=st.lo + st.first_end - wide.lo + st.a0 - wide.a0)
+    if wide is None or wide.open_end:
+        return st
+    ends = [wide.lo + wide.a0 + b for a, b in wide.segs if a <= wide.first_end]
+    if ends and release[0] - gap <= ends[-1] <= release[1] + gap:
+        return wide
+    return st
+
+
+class _Stretches(NamedTuple):
+    """A search for contact on the momentum residual: the timing window's first row ``lo``,
+    ``Rd`` and ``Ia`` (:func:`_timing_window`), the first searched row ``a0`` (of the window),
+    the contact stretches (rows from a0), the last searched row of the detector's own event
+    (from a0) and whether the last stretch runs to the search's end."""
+
+    lo: int
+    Rd: np.ndarray
+    Ia: np.ndarray
+    a0: int
+    segs: list[tuple[int, int]]
+    first_end: int
+    open_end: bool
+
+
+def _contact_stretches(
+    s: int,
+    e: int,
+    integrated: Integrated,
+    residuals: Sequence[np.ndarray],
+    th: Thresholds,
+    mask: np.ndarray,
+    gap: int,
+    dt: float,
+) -> _Stretches | None:
+    """The contact stretches within TIMING_SEARCH_S of samples s..e (:class:`_Stretches`);
+    None where the momentum residual or its noise cannot be had."""
+    win = _timing_window(s, e, integrated, residuals, mask, dt)
+    if win is None:
+        return None
+    lo, Rd, Ia = win
+    L, m = Rd.shape
+    search = round(TIMING_SEARCH_S / dt)
+    a0, b0 = max(0, s - lo - search), min(L - 1, e - lo + search)
+    found = extents.noise(Rd, ~mask[lo : lo + L])
+    if found is None or b0 - a0 < 2:
+        return None
+    s_w, s_r = found
+    level = float(chi2_isf(th.alpha, m))
+    # at most TIMING_BLOCKS blocks: the partition's cost grows with their square
+    block = max(1, round(TIMING_BLOCK_S / dt), -(-(b0 - a0 + 1) // TIMING_BLOCKS))
+    segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
+    open_end = bool(segs) and segs[-1][1] >= b0 - a0 - block
+    return _Stretches(lo, Rd, Ia, a0, segs, b0 - a0, open_end)
