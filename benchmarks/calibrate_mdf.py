@@ -93,12 +93,8 @@ def predicted(
         H = -np.einsum("kij,i->kj", J[:, :3, :], c.u)
     else:
         H = np.einsum("kij,j->ki", observability.force_transport(p, robot.sensor_pose), c.u)
-    f = a.events.filters[layout]
-    tau = detectability.bias_time_constant(f.noise.sigma**2, f.noise.bias_rw**2, DT)
-    th = a.events.thresholds
-    fmin = detectability.force_detectability(
-        H, f.noise.sigma, tau, DT, th.windows, th.on[layout], P_DETECT, c.duration_s
-    )
+    idx = np.arange(q.shape[0])[c.poses][::5]
+    fmin = detectability.directed_mdf(a.events, layout, H, idx, DT, P_DETECT, c.duration_s)
     return float(fmin.max())
 
 

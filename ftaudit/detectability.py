@@ -102,13 +102,16 @@ def force_detectability(
     The result is the minimum over the windows not longer than the contact. (N,) N, inf where
     the direction is unseen. With ``whiten`` (W, m, m), the whiteners W_n of the window sums'
     covariance that the detector tests with (:class:`WindowCovariance`), the noncentrality is
-    ``n F^2 |W_n (a H u / sigma)|^2`` (correlated innovations; the identity gives the above).
+    ``n F^2 |W_n (a H u / sigma)|^2`` (correlated innovations; the identity gives the above);
+    (N, W, m, m): each sample's own (the covariance along the pose).
     """
     best = np.full(H_dir.shape[0], np.inf)
     m = sigma.shape[-1]
     for n, a, lam0 in window_terms(windows, gamma, tau_b, dt, m, p_detect, duration_s):
         mu = a * H_dir / sigma
-        if whiten is not None:
+        if whiten is not None and whiten.ndim == 4:
+            mu = np.einsum("nij,nj->ni", whiten[:, windows.index(n)], mu)
+        elif whiten is not None:
             mu = mu @ whiten[windows.index(n)].T
         g = n * np.sum(mu**2, axis=1)
         with np.errstate(divide="ignore"):
@@ -166,14 +169,16 @@ def worst_direction_mdf(
     is the eigenvector of the smallest eigenvalue of I, inf where I is singular (a blind
     direction). sigma: (m,), or (P, m) per pose (the noise's local scale). With ``whiten`` (W,
     m, m), the detector's whiteners of its window sums (``detect.WindowCovariance``), ``I = (W_n
-    A H)^T (W_n A H)``: the covariance it tests with.
+    A H)^T (W_n A H)``: the covariance it tests with; (P, W, m, m): each pose's own.
     """
     best = np.full(H.shape[0], np.inf)
     m = sigma.shape[-1]
     terms = window_terms(windows, gamma, tau_b, dt, m, p_detect, duration_s)
     for n, a, lam0 in terms:
         Hn = H * np.broadcast_to(a / sigma, (H.shape[0], m))[:, :, None]
-        if whiten is not None:
+        if whiten is not None and whiten.ndim == 4:
+            Hn = np.einsum("kij,kjc->kic", whiten[:, windows.index(n)], Hn)
+        elif whiten is not None:
             Hn = np.einsum("ij,kjc->kic", whiten[windows.index(n)], Hn)
         lam = np.linalg.eigvalsh(np.einsum("kmi,kmj->kij", Hn, Hn) * n)
         ev, scale = lam[:, 0], lam[:, -1]
@@ -209,12 +214,40 @@ def _local_sigma(
     return np.asarray(sigma[None, :] * rho[np.minimum(idx // n, rho.shape[0] - 1)])
 
 
-def _whiteners(ev: detect.EventAnalysis, name: str) -> np.ndarray | None:
-    """The whiteners of the layout's window sums the detector tested with (None: white)."""
+def _whiteners(ev: detect.EventAnalysis, name: str, idx: np.ndarray) -> np.ndarray | None:
+    """The whiteners of the layout's window sums the detector tested with at the samples idx:
+    (P, W, m, m) along the pose where it has them, else the log's (W, m, m); None: white."""
     cov = ev.window_cov
     if cov is None or name not in cov.whiten or cov.windows != ev.thresholds.windows:
         return None
+    if cov.local is not None and name in cov.local and cov.local_block > 0:
+        local = cov.local[name]
+        return np.asarray(local[np.minimum(idx // cov.local_block, local.shape[0] - 1)])
     return cov.whiten[name]
+
+
+def directed_mdf(
+    ev: detect.EventAnalysis,
+    name: str,
+    H_dir: np.ndarray,
+    idx: np.ndarray,
+    dt: float,
+    p_detect: float,
+    duration_s: float,
+) -> np.ndarray:
+    """The detector ``name``'s minimum detectable force (N) along one direction at the samples
+    idx, ``H_dir`` (P, m) its residual per newton there: the filter's noise at its local scale,
+    its bias time constant, and the whiteners it tested each sample's windows with
+    (:func:`force_detectability`)."""
+    f = ev.filters[name]
+    sigma = f.noise.sigma
+    tau = bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
+    th = ev.thresholds
+    local = _local_sigma(ev, name, idx, sigma)
+    wh = _whiteners(ev, name, idx)
+    return force_detectability(
+        H_dir, local, tau, dt, th.windows, th.on[name], p_detect, duration_s, wh
+    )
 
 
 def minimum_detectable_forces(
@@ -229,7 +262,7 @@ def minimum_detectable_forces(
     idx = sample_poses(q.shape[0])
     th = ev.thresholds
     terms = {}
-    wh = {name: _whiteners(ev, name) for name in ev.filters}
+    wh = {name: _whiteners(ev, name, idx) for name in ev.filters}
     for name, f in ev.filters.items():
         sigma = f.noise.sigma
         tau = bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
@@ -246,12 +279,10 @@ def minimum_detectable_forces(
     H = _ee_maps(robot, q, idx)
     axes = {
         name: {
-            axis: force_detectability(
-                H[name][:, :, i], s, tau, dt, th.windows, g, p_detect, window_s, wh[name]
-            )
+            axis: directed_mdf(ev, name, H[name][:, :, i], idx, dt, p_detect, window_s)
             for i, axis in enumerate("xyz")
         }
-        for name, (s, tau, g) in terms.items()
+        for name in terms
     }
     links = {
         link: worst(_maps(robot, q, idx, link, pt)) for link, pt in model.link_midpoints(robot)
@@ -321,7 +352,7 @@ def noise_sweep(
     f = ev.filters[layout]
     th = ev.thresholds
     sigma, rw = f.noise.sigma, f.noise.bias_rw
-    wh = _whiteners(ev, layout)  # the innovations' correlation kept as measured at every scale
+    wh = _whiteners(ev, layout, det.idx)  # the innovations' correlation as measured, every scale
     if static_std is not None and np.all(np.isfinite(static_std)):
         s_sensor = np.minimum(static_std, sigma)
         split = "sensor part from the static segments' spread"

@@ -511,6 +511,31 @@ def _pose_innovations(
     return x, whitening.PoseInertia(n, A, acf / acf[0])
 
 
+def test_per_pose_whiteners_give_each_pose_its_own_detectability():
+    """force_detectability and worst_direction_mdf with a whitener per sample (N, W, m, m)
+    equal the same calls sample by sample with that sample's (W, m, m)."""
+    rng = np.random.default_rng(22)
+    N, m, windows = 5, 3, (5, 20, 100)
+    H = rng.normal(size=(N, m, 3))
+    sigma = np.array([0.1, 0.2, 0.05])
+    tau = np.array([0.5, np.inf, 2.0])
+    gamma = np.array([40.0, 38.0, 36.0])
+    W = np.eye(m) + 0.3 * rng.normal(size=(N, len(windows), m, m))
+    u = np.array([0.6, 0.0, 0.8])
+    found = {}
+    for fn, Hx in (
+        (detectability.force_detectability, H @ u),
+        (detectability.worst_direction_mdf, H),
+    ):
+        each = [
+            fn(Hx[k : k + 1], sigma, tau, DT, windows, gamma, 0.99, 0.2, W[k])[0] for k in range(N)
+        ]
+        found[fn] = fn(Hx, sigma, tau, DT, windows, gamma, 0.99, 0.2, W)
+        np.testing.assert_allclose(found[fn], each, rtol=1e-12)
+    each, got = found.values()
+    assert np.all(got >= each * (1 - 1e-12))  # the worst direction is at least as hard
+
+
 def test_the_covariance_along_the_pose_makes_every_pose_chi_square():
     """Acceleration noise through inertial directions that turn with the pose: the measured
     (pose-averaged) covariance whitens the 5-sample window sums to a mean T/m far from 1 at

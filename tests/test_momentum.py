@@ -149,6 +149,40 @@ def test_contact_stretches_of_two_contacts_stay_two() -> None:
     assert extents.contact_segments(quiet, s_w, s_r, 60.0, 5, 20) == []
 
 
+def test_contradiction_measures_the_spread_at_the_events_length() -> None:
+    """An error correlated over 0.4 s (the acceleration estimate's): lag-1 and lag-10
+    differences barely see it, so over a 500-sample event the white and random-walk model
+    under-states its spread several times; measured at the longer lags, a quiet event stays
+    near chi-square(m) or below it, and an artefact still stands far above it."""
+    rng = np.random.default_rng(14)
+    L, m = 6000, 3
+    kernel = np.hanning(401) / 4
+    slow = np.stack(
+        [np.convolve(rng.normal(0, 1e-4, L + 400), kernel, "valid") for _ in range(m)], axis=1
+    )
+    D = rng.normal(0, 1e-4, (L, m)) + slow
+    quiet = np.ones(L, dtype=bool)
+    s_w, s_r = extents.noise(D, quiet)
+    chis = []
+    for a in range(300, L - 800, 700):
+        q = quiet.copy()
+        q[a : a + 500] = False
+        chis.append(extents.contradiction(D, a, a + 500, q)[0])
+        model = float(np.sum((D[a + 500] - D[a]) ** 2 / (2 * s_w + 500 * s_r)))
+        assert chis[-1] <= model
+    assert np.mean(chis) < 2 * m, chis
+    plain = [
+        float(np.sum((D[a + 500] - D[a]) ** 2 / (2 * s_w + 500 * s_r)))
+        for a in range(300, L - 800, 700)
+    ]
+    assert np.mean(plain) > 3 * np.mean(chis)
+    art = D.copy()
+    art[2020:] += 40 * np.sqrt(extents.lag_variance(D, quiet, 500, s_w, s_r))
+    q = quiet.copy()
+    q[2000:2500] = False
+    assert extents.contradiction(art, 2000, 2500, q)[0] > 100
+
+
 def test_contradiction_tells_an_acceleration_artefact() -> None:
     """The difference of the two residuals' integrals: noise alone stays near chi-square(m);
     an impulse the acceleration residual alone carries stands far above it."""

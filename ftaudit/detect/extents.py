@@ -42,6 +42,7 @@ NARROW_S = 0.01  # s searched either side of the wide pass's change point
 POST_NARROW_S = 0.015  # s of contact after the last candidate in the narrow pass
 RISES_S = (0.0, 0.001, 0.002, 0.004, 0.008)  # s: force rises the narrow pass allows (0: a step)
 LAG = 10  # samples: the longer lag of the noise estimate
+SPREAD_LAGS = (30, 100, 300)  # samples: longer lags at which the contradiction measures spread
 MIN_NOISE_ROWS = 3 * LAG  # contact-free rows the noise estimate needs
 
 
@@ -257,15 +258,42 @@ def contact_segments(
     return [(a, b) for a, b in joined]
 
 
+def lag_variance(
+    D: np.ndarray, quiet: np.ndarray, lag: int, s_w: np.ndarray, s_r: np.ndarray
+) -> np.ndarray:
+    """The variance (m,) of ``D[k + lag] - D[k]``: the white noise and random walk ``2 s_w +
+    lag s_r``, or, where the stretches where ``quiet`` holds have MIN_NOISE_ROWS differences at
+    a longer lag n of SPREAD_LAGS (up to ``lag``), the largest of their variance, its part
+    beyond the white noise grown in proportion to ``lag / n``. An error correlated over tenths
+    of a second (the acceleration estimate's, through the velocities' noise and the motion's
+    jerk) spreads faster than the random walk seen at lag LAG; the proportional growth past
+    the longest lag measured is a random walk's, faster than the error's own once it has
+    decorrelated."""
+    var = 2 * s_w + lag * s_r
+    q = np.asarray(quiet, dtype=bool)
+    run = np.zeros(q.size + 1, dtype=np.int64)
+    np.cumsum(~q, out=run[1:])
+    for n in SPREAD_LAGS:
+        if n > lag or n >= D.shape[0]:
+            break
+        ok = run[n + 1 :] - run[: -n - 1] == 0  # rows k..k + n quiet
+        if ok.sum() < MIN_NOISE_ROWS:
+            continue
+        spread = (D[n:] - D[:-n])[ok].var(axis=0) - 2 * s_w
+        var = np.maximum(var, 2 * s_w + spread * (lag / n))
+    return np.asarray(var)
+
+
 def contradiction(D: np.ndarray, a: int, b: int, quiet: np.ndarray) -> tuple[float, int]:
     """How far the acceleration residual's impulse over rows a..b departs from the momentum
     residual's: with D (L, m) their integrals' difference (the sensors' readings cancel; what
     is left is the acceleration estimate's error and the velocities' noise), ``sum_c d_c^2 /
-    var_c``, ``d = D[b] - D[a]``, its variance from D's noise where ``quiet`` holds
-    (chi-square(m) when the two agree; 0 when the noise cannot be told); and m."""
+    var_c``, ``d = D[b] - D[a]``, its variance at the lag ``b - a`` from D where ``quiet``
+    holds (:func:`lag_variance`; chi-square(m) when the two agree; 0 when the noise cannot be
+    told); and m."""
     found = noise(D, quiet)
     if found is None:
         return 0.0, int(D.shape[1])
     s_w, s_r = found
     d = D[b] - D[a]
-    return float(np.sum(d**2 / (2 * s_w + (b - a) * s_r))), int(d.size)
+    return float(np.sum(d**2 / lag_variance(D, quiet, b - a, s_w, s_r))), int(d.size)

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -57,9 +57,12 @@ def finalise_extents(
     busy = mask.copy()
     M = mask.size
     ordered = sorted(groups, key=lambda g: g[0])
+    search = None if integrated is None else _Search(integrated, residuals, th, busy, gap, dt)
     for i, (s, e, group) in enumerate(ordered):
         after = (ordered[i + 1][0], ordered[i + 1][1]) if i + 1 < len(ordered) else None
-        found = _timed_group(s, e, group, integrated, residuals, th, busy, gap, dt, after)
+        found = (
+            [(Extent(s, e), group)] if search is None else _timed_group(s, e, group, search, after)
+        )
         for ext, _ in found:
             busy[max(0, ext.start - gap) : min(M, ext.end + gap + 1)] = True
         timed += found
@@ -91,10 +94,12 @@ def _timing_window(
     mask: np.ndarray,
     dt: float,
 ) -> tuple[int, np.ndarray, np.ndarray] | None:
-    """The first row lo, the momentum residual less its bias ``Rd`` and the acceleration
-    residual's held integral less its bias ``Ia`` (rows lo.., the channels finite in both),
+    """The first row lo, the momentum residual less its bias ``Rd`` and its difference ``D``
+    from the acceleration residual's held integral (rows lo.., the channels finite in both),
     around samples s..e; None where the momentum residual cannot be made or no sample around
-    the event is outside ``mask``."""
+    the event is outside ``mask``. ``D`` keeps its slope: the two integrate the same readings,
+    so the sensor's bias cancels in it, and what slope it has is the acceleration estimate's
+    error, which a line fitted before the event would carry over the event wrongly."""
     M = mask.size
     pad = round(TIMING_PAD_S / dt)
     lo, hi = max(0, s - pad), min(M - 1, e + pad)
@@ -111,7 +116,7 @@ def _timing_window(
     if not ok.any() or quiet.sum() < extents.MIN_NOISE_ROWS:
         return None
     rows = s - lo, e - lo
-    return lo, _debiased(R[:, ok], quiet, *rows), _debiased(Ia[:, ok], quiet, *rows)
+    return lo, _debiased(R[:, ok], quiet, *rows), R[:, ok] - Ia[:, ok]
 
 
 def _debiased(R: np.ndarray, quiet: np.ndarray, start: int, end: int) -> np.ndarray:
@@ -134,33 +139,40 @@ def _debiased(R: np.ndarray, quiet: np.ndarray, start: int, end: int) -> np.ndar
     return out
 
 
+@dataclass(frozen=True)
+class _Search:
+    """What every search for contact on the momentum residual reads: the residual, the layouts'
+    acceleration residuals, the thresholds, the samples not quiet, the gap and the period."""
+
+    integrated: Integrated
+    residuals: Sequence[np.ndarray]
+    th: Thresholds
+    mask: np.ndarray
+    gap: int
+    dt: float
+
+
 def _timed_group(
     s: int,
     e: int,
     group: list[Detection],
-    integrated: Integrated | None,
-    residuals: Sequence[np.ndarray],
-    th: Thresholds,
-    mask: np.ndarray,
-    gap: int,
-    dt: float,
+    search: _Search,
     release: tuple[int, int] | None,
 ) -> list[tuple[Extent, list[Detection]]]:
     """One detector's event as the events the momentum residual sees in it; a contact still on
     at its end followed into the next event, ``release`` (see :func:`finalise_extents`)."""
-    if integrated is None:
-        return [(Extent(s, e), group)]
-    st = _contact_stretches(s, e, integrated, residuals, th, mask, gap, dt)
+    st = _contact_stretches(search, s, e)
     if st is None:
         return [(Extent(s, e), group)]
     if st.open_end and release is not None:
-        st = _followed(st, s, e, integrated, residuals, th, mask, gap, dt, release)
+        st = _followed(search, st, s, e, release)
     # what the search found past the detector's event, unless a contact it followed there
     segs = [(a, b) for a, b in st.segs if a <= st.first_end]
     Rd, lo, a0 = st.Rd, st.lo, st.a0
+    gap, dt, mask = search.gap, search.dt, search.mask
     if not segs:
-        chi, dof = extents.contradiction(Rd - st.Ia, s - lo, e - lo, ~mask[lo : lo + Rd.shape[0]])
-        if chi > float(chi2_isf(th.alpha, dof)):
+        chi, dof = extents.contradiction(st.D, s - lo, e - lo, ~mask[lo : lo + Rd.shape[0]])
+        if chi > float(chi2_isf(search.th.alpha, dof)):
             return []
         return [(Extent(s, e), group)]
     out = []
@@ -175,29 +187,21 @@ def _timed_group(
 
 
 def _followed(
-    st: _Stretches,
-    s: int,
-    e: int,
-    integrated: Integrated,
-    residuals: Sequence[np.ndarray],
-    th: Thresholds,
-    mask: np.ndarray,
-    gap: int,
-    dt: float,
-    release: tuple[int, int],
+    search: _Search, st: _Stretches, s: int, e: int, release: tuple[int, int]
 ) -> _Stretches:
     """The stretches of a search widened (TIMING_PAD_S at a time, up to TIMING_REACH_S past the
     event and to the ``release`` event's end) until the contact open at the end of ``st``
     closes; they stand where it closes within the release event (the detector saw its
     release there), else ``st`` does: a contact the momentum residual follows to nowhere in
     particular is its bias's error (a model error that varies with the pose), not a force."""
-    pad, search = round(TIMING_PAD_S / dt), round(TIMING_SEARCH_S / dt)
-    reach = min(e + round(TIMING_REACH_S / dt), release[1], mask.size - 1 - search)
+    dt, gap = search.dt, search.gap
+    pad, rows = round(TIMING_PAD_S / dt), round(TIMING_SEARCH_S / dt)
+    reach = min(e + round(TIMING_REACH_S / dt), release[1], search.mask.size - 1 - rows)
     end = e
     wide: _Stretches | None = st
     while wide is not None and wide.open_end and end < reach:
         end = min(end + pad, reach)
-        wide = _contact_stretches(s, end, integrated, residuals, th, mask, gap, dt)
+        wide = _contact_stretches(search, s, end)
         if wide is not None:
             wide = wide._replace(first_end=st.lo + st.first_end - wide.lo + st.a0 - wide.a0)
     if wide is None or wide.open_end:
@@ -210,38 +214,30 @@ def _followed(
 
 class _Stretches(NamedTuple):
     """A search for contact on the momentum residual: the timing window's first row ``lo``,
-    ``Rd`` and ``Ia`` (:func:`_timing_window`), the first searched row ``a0`` (of the window),
+    ``Rd`` and ``D`` (:func:`_timing_window`), the first searched row ``a0`` (of the window),
     the contact stretches (rows from a0), the last searched row of the detector's own event
     (from a0) and whether the last stretch runs to the search's end."""
 
     lo: int
     Rd: np.ndarray
-    Ia: np.ndarray
+    D: np.ndarray
     a0: int
     segs: list[tuple[int, int]]
     first_end: int
     open_end: bool
 
 
-def _contact_stretches(
-    s: int,
-    e: int,
-    integrated: Integrated,
-    residuals: Sequence[np.ndarray],
-    th: Thresholds,
-    mask: np.ndarray,
-    gap: int,
-    dt: float,
-) -> _Stretches | None:
+def _contact_stretches(search: _Search, s: int, e: int) -> _Stretches | None:
     """The contact stretches within TIMING_SEARCH_S of samples s..e (:class:`_Stretches`);
     None where the momentum residual or its noise cannot be had."""
-    win = _timing_window(s, e, integrated, residuals, mask, dt)
+    th, mask, gap, dt = search.th, search.mask, search.gap, search.dt
+    win = _timing_window(s, e, search.integrated, search.residuals, mask, dt)
     if win is None:
         return None
-    lo, Rd, Ia = win
+    lo, Rd, D = win
     L, m = Rd.shape
-    search = round(TIMING_SEARCH_S / dt)
-    a0, b0 = max(0, s - lo - search), min(L - 1, e - lo + search)
+    rows = round(TIMING_SEARCH_S / dt)
+    a0, b0 = max(0, s - lo - rows), min(L - 1, e - lo + rows)
     found = extents.noise(Rd, ~mask[lo : lo + L])
     if found is None or b0 - a0 < 2:
         return None
@@ -251,4 +247,4 @@ def _contact_stretches(
     block = max(1, round(TIMING_BLOCK_S / dt), -(-(b0 - a0 + 1) // TIMING_BLOCKS))
     segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
     open_end = bool(segs) and segs[-1][1] >= b0 - a0 - block
-    return _Stretches(lo, Rd, Ia, a0, segs, b0 - a0, open_end)
+    return _Stretches(lo, Rd, D, a0, segs, b0 - a0, open_end)
