@@ -464,14 +464,16 @@ def _held_contacts(
     mask: np.ndarray,
 ) -> np.ndarray:
     """The pass's event ``mask`` with the contacts the momentum residual follows from each
-    event (``finalise_extents``) and their margin: a held contact's force is taken up by the
+    event (``finalise_extents``, its stretches to the partition's 5 ms blocks: the margin
+    covers them) and their margin: a held contact's force is taken up by the
     filter's bias, so the detector sees its onset and release only, and the next pass, with
     the bias frozen over the stretch between, sees the rest."""
     if integrated is None or not groups:
         return mask
     out = mask.copy()
     measured = [as_measured(lay).res for lay in s.layouts.values()]
-    for ext, _ in finalise_extents(groups, integrated, measured, s.th, mask, s.margin, s.dt):
+    found = finalise_extents(groups, integrated, measured, s.th, mask, s.margin, s.dt, False)
+    for ext, _ in found:
         out[max(0, ext.start - s.margin) : min(out.size, ext.end + s.margin + 1)] = True
     return out
 

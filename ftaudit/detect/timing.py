@@ -28,6 +28,7 @@ def finalise_extents(
     mask: np.ndarray,
     gap: int,
     dt: float,
+    change_points: bool = True,
 ) -> list[tuple[Extent, list[Detection]]]:
     """The events as reported, timed on the momentum residual where it can be made.
 
@@ -51,13 +52,19 @@ def finalise_extents(
     overlap are then one event (their union). The momentum residual's noise comes from the
     samples outside ``mask`` (the events with their margin). ``residuals``: the layouts'
     acceleration residuals (as measured), in the momentum residual's channel order. Without
-    ``integrated`` the detector's extents stand.
+    ``integrated`` the detector's extents stand. Without ``change_points`` the contact
+    stretches stand as they are, to the partition's blocks (what a detection pass's mask
+    needs, at a fraction of the cost).
     """
     timed: list[tuple[Extent, list[Detection]]] = []
     busy = mask.copy()
     M = mask.size
     ordered = sorted(groups, key=lambda g: g[0])
-    search = None if integrated is None else _Search(integrated, residuals, th, busy, gap, dt)
+    search = (
+        None
+        if integrated is None
+        else _Search(integrated, residuals, th, busy, gap, dt, change_points)
+    )
     for i, (s, e, group) in enumerate(ordered):
         after = (ordered[i + 1][0], ordered[i + 1][1]) if i + 1 < len(ordered) else None
         found = (
@@ -150,6 +157,7 @@ class _Search:
     mask: np.ndarray
     gap: int
     dt: float
+    change_points: bool = True
 
 
 def _timed_group(
@@ -177,11 +185,15 @@ def _timed_group(
         return [(Extent(s, e), group)]
     out = []
     for sa, sb in segs:
-        on = extents.onset(Rd, sa + a0, dt)
-        off = extents.release(Rd, sb + a0, on.index, dt)
-        start, stop = on.index + lo, max(off.index, on.index) + lo
+        if search.change_points:
+            on = extents.onset(Rd, sa + a0, dt)
+            off = extents.release(Rd, sb + a0, on.index, dt)
+            start, stop = on.index + lo, max(off.index, on.index) + lo
+            ext = Extent(start, stop, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
+        else:
+            start, stop = sa + a0 + lo, sb + a0 + lo
+            ext = Extent(start, stop, timing=Timing.MOMENTUM)
         members = [x for x in group if start - gap <= (x.start + x.end) // 2 <= stop + gap]
-        ext = Extent(start, stop, on.uncertainty, off.uncertainty, Timing.MOMENTUM)
         out.append((ext, members or group))
     return out
 
