@@ -455,6 +455,17 @@ def _compiled_and_reference(
     return found, want
 
 
+def _two_layout_sums(
+    w: np.ndarray, ok: np.ndarray, dof: dict[str, int]
+) -> tuple[detect.Thresholds, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The thresholds of ``dof`` and the cumulative sums of the joint columns (the first
+    ``dof["joints"]``), the base columns and both, with the valid counts."""
+    th = detect.thresholds(dof, RATE, DetectionConfig().windows_s, DetectionConfig())
+    Cj, cv = detect.cumulative(w[:, : dof["joints"]], ok)
+    Cb, _ = detect.cumulative(w[:, dof["joints"] :], ok)
+    return th, Cj, Cb, np.hstack([Cj, Cb]), cv
+
+
 def test_whitened_statistic_is_chi_square_and_the_kernel_equals_the_reference():
     """On correlated innovations without contact the whitened window statistic has mean m in
     every window (the white form gives the fused sums' mean 1 + 0.64 (1 + 0.9)^2 5 = 12.6 per
@@ -465,10 +476,7 @@ def test_whitened_statistic_is_chi_square_and_the_kernel_equals_the_reference():
     w[20_000:20_300] += 2.0  # a contact
     ok = np.ones(M, dtype=bool)
     dof = {"joints": 3, "base": 2, "fused": 5}
-    th = detect.thresholds(dof, RATE, DetectionConfig().windows_s, DetectionConfig())
-    Cj, cv = detect.cumulative(w[:, :3], ok)
-    Cb, _ = detect.cumulative(w[:, 3:], ok)
-    Cf = np.hstack([Cj, Cb])
+    th, Cj, Cb, Cf, cv = _two_layout_sums(w, ok, dof)
     quiet = ok.copy()
     quiet[19_000:22_000] = False
     cov = detect.innovation_covariance([Cj, Cb], quiet, 5, dof, th)
@@ -546,10 +554,7 @@ def test_the_covariance_along_the_pose_makes_every_pose_chi_square():
     w, pose = _pose_innovations(rng, M, n)
     ok = np.ones(M, dtype=bool)
     dof = {"joints": 2, "base": 2, "fused": 4}
-    th = detect.thresholds(dof, RATE, DetectionConfig().windows_s, DetectionConfig())
-    Cj, cv = detect.cumulative(w[:, :2], ok)
-    Cb, _ = detect.cumulative(w[:, 2:], ok)
-    Cf = np.hstack([Cj, Cb])
+    th, Cj, Cb, Cf, cv = _two_layout_sums(w, ok, dof)
     chans = detect.detector_channels(dof)
     cov = detect.innovation_covariance([Cj, Cb], ok, 21, dof, th)
     ones = (100, np.ones((-(-M // 100), 2)))
