@@ -70,7 +70,7 @@ def _layout_pass(
     previous: Mapping[str, Noise],
 ) -> tuple[Noise, kalman.FilterParams]:
     """One detection pass's first work on one layout: its noise and filter parameters from the
-    samples outside ``mask`` (the ``previous`` pass's random walk where they are too few);
+    samples outside ``mask`` (the ``previous`` pass's figures where they are too few);
     the noise from the residual as measured (``Layout.raw``, the sensors' noise and the model
     input's; the tested residual is smoothed) and the filter's first bias from the tested
     one."""

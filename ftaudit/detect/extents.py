@@ -201,15 +201,20 @@ def _with_grid(cp: ChangePoint, wide: ChangePoint) -> ChangePoint:
     return ChangePoint(cp.index, u, wide.lr)
 
 
+def _quiet_spans(quiet: np.ndarray, n: int) -> np.ndarray:
+    """(L - n,) whether rows k..k + n all lie where ``quiet`` (L,) holds: the lag-n
+    differences of the quiet stretches."""
+    run = np.zeros(quiet.size + 1, dtype=np.int64)
+    np.cumsum(~np.asarray(quiet, dtype=bool), out=run[1:])
+    out: np.ndarray = run[n + 1 :] - run[: -n - 1] == 0
+    return out
+
+
 def noise(D: np.ndarray, quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """White and random-walk variances (m,) per channel of an integrated residual D (L, m) from
     its differences over the stretches where ``quiet`` (L,) holds (as :func:`_noise`); None
     when fewer than MIN_NOISE_ROWS lag differences lie in them."""
-    q = np.asarray(quiet, dtype=bool)
-    run = np.zeros(q.size + 1, dtype=np.int64)
-    np.cumsum(~q, out=run[1:])
-    ok1 = run[2:] - run[:-2] == 0  # rows k, k + 1 quiet
-    okl = run[LAG + 1 :] - run[: -LAG - 1] == 0  # rows k..k + LAG quiet
+    ok1, okl = _quiet_spans(quiet, 1), _quiet_spans(quiet, LAG)
     if okl.sum() < MIN_NOISE_ROWS:
         return None
     return _variances(np.diff(D, axis=0)[ok1], (D[LAG:] - D[:-LAG])[okl])
@@ -270,13 +275,10 @@ def lag_variance(
     the longest lag measured is a random walk's, faster than the error's own once it has
     decorrelated."""
     var = 2 * s_w + lag * s_r
-    q = np.asarray(quiet, dtype=bool)
-    run = np.zeros(q.size + 1, dtype=np.int64)
-    np.cumsum(~q, out=run[1:])
     for n in SPREAD_LAGS:
         if n > lag or n >= D.shape[0]:
             break
-        ok = run[n + 1 :] - run[: -n - 1] == 0  # rows k..k + n quiet
+        ok = _quiet_spans(quiet, n)
         if ok.sum() < MIN_NOISE_ROWS:
             continue
         spread = (D[n:] - D[:-n])[ok].var(axis=0) - 2 * s_w
