@@ -21,6 +21,7 @@ none and keeps d = 0. An observable lag is compensated by evaluating the acceler
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import replace
 from statistics import NormalDist
@@ -81,13 +82,19 @@ def inertial(
 def offset_term(
     robot: RobotModel, grid: align.JointGrid, reference: bool = False
 ) -> tuple[Callable[[np.ndarray], np.ndarray], float] | None:
-    """What the F/T clock offset's standard error needs of an applied lag (``align.
+    """What the F/T clock offset's standard error needs of the velocities' lag (``align.
     estimate_clock_offset``'s ``lag_term``): the base's inertial wrench slope per period at grid
-    rows, ``W_a(q) (a_{k+1} - a_{k-1}) / 2`` (:func:`inertial`), and the lag's standard error in
-    periods; None when no lag was estimated and applied."""
+    rows, ``W_a(q) (a_{k+1} - a_{k-1}) / 2`` (:func:`inertial`), and how far the lag the
+    prediction was made with may lie from the truth, in periods: the estimate's standard error
+    when it was applied; when it was estimated but kept at 0 (within its noise of 0, or beyond
+    the fit's reach), the estimate and its standard error together, ``sqrt(d^2 + se^2)`` (the
+    truth lies near the estimate, not at the 0 the velocities were kept at, and a base offset
+    fitted against that prediction takes up the difference). None when the log gave no
+    estimate."""
     lag = grid.velocity_lag
-    if lag is None or lag.estimated_s is None or lag.applied_s == 0.0 or lag.stderr_s is None:
+    if lag is None or lag.estimated_s is None or lag.stderr_s is None:
         return None
+    error_s = lag.stderr_s if lag.applied_s != 0.0 else math.hypot(lag.estimated_s, lag.stderr_s)
     assert grid.a is not None
     a = grid.a
     M = a.shape[0]
@@ -96,7 +103,7 @@ def offset_term(
         k = np.clip(rows, 1, M - 2)
         return inertial(robot, grid.q[k], (a[k + 1] - a[k - 1]) / 2, reference).base
 
-    return slope, lag.stderr_s / (grid.period_ns * 1e-9)
+    return slope, error_s / (grid.period_ns * 1e-9)
 
 
 def estimate(

@@ -131,13 +131,26 @@ def test_static_engine_log_noise_at_the_sensor_rate(tmp_path: Path) -> None:
     assert s["noise"]["base"]["rate_hz"] == pytest.approx(2000.0)
 
 
-def _offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> align.OffsetFit:
-    """The pipeline's call of the clock-offset fit on one log's streams, after the velocities'
-    lag behind the efforts is compensated (the engine's half step, ``tests/test_velocity_lag``)."""
+def _compensated(
+    js: JointStream, robot: model.RobotModel
+) -> tuple[align.JointGrid, dynamics.Expected]:
+    """The joint grid and expected wrenches after the velocities' lag behind the efforts is
+    compensated (the engine's half step, ``tests/test_velocity_lag``), as the analysis does."""
     grid, _ = align.align_joints(js, model.map_joints(robot, js.names), CFG)
     assert grid.v is not None and grid.a is not None
     e = dynamics.expected_wrenches(robot, grid.q, grid.v, grid.a)
-    grid, e = velocity_lag.compensate(robot, grid, e)
+    return velocity_lag.compensate(robot, grid, e)
+
+
+def _offset_fit(
+    js: JointStream,
+    ws: WrenchStream,
+    robot: model.RobotModel,
+    compensated: tuple[align.JointGrid, dynamics.Expected] | None = None,
+) -> align.OffsetFit:
+    """The pipeline's call of the clock-offset fit on one log's streams (on ``compensated``,
+    :func:`_compensated`'s result, when given)."""
+    grid, e = compensated or _compensated(js, robot)
     lag = velocity_lag.offset_term(robot, grid)
     return align.estimate_clock_offset(
         grid,
@@ -152,14 +165,17 @@ def _offset_fit(js: JointStream, ws: WrenchStream, robot: model.RobotModel) -> a
 
 def test_moving_engine_log_offset_is_observable() -> None:
     """Panda moving, F/T at 1 kHz stamped 7 ms ahead: observable (information far above what
-    noise gives), the estimate within 3 standard errors of 7 ms."""
+    noise gives), the estimate within 3 standard errors of 7 ms, and the standard error below
+    half a period (the analysis applies it). The 6 s leave the velocities' lag (the engine's
+    half step, 0.5 ms) within its noise of 0, so it is not applied and its uncertainty is part
+    of the offset's."""
     sc = record.Scenario(duration_s=6.0, seed=8, clock_offset_s=0.007)
     js, ws = record.streams(sc, record.simulate(sc))
     assert ws is not None
     fit = _offset_fit(js, ws, model.load_robot(model.RobotSpec(name="panda")))
     assert fit.observable and fit.information_z > 5 * fit.required_z
     assert abs(fit.offset_s - 0.007) < 3 * fit.stderr_s
-    assert fit.stderr_s < 1e-4
+    assert fit.stderr_s < 0.5e-3
 
 
 @pytest.mark.slow
@@ -221,6 +237,51 @@ def test_random_walk_intervals_cover_the_engine_at_its_default_drift(tmp_path: P
                     misses += not k <= ch.random_walk_upper
     assert n == 39
     assert misses <= binom.ppf(0.995, n, 0.0455), misses
+
+
+@pytest.mark.slow
+def test_clock_offset_standard_error_carries_the_velocities_lag(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The engine at 4 steps per sample of the fastest sensor (its half-step lead of the
+    inertial wrench then lies within the standard errors); three moving runs of
+    benchmarks/engine_noise_offset.py whose offsets the velocities' lag moves most (the
+    engine's half step, an eighth to a quarter of a millisecond, which 12 s often leave within
+    its noise of 0, so that it is not applied), 16 noise realisations each. The claimed
+    estimates lie within 2 standard errors of the true offset as often as a normal error would
+    (at most the 99.5 % quantile of Binomial(n, 4.55 %) outside) and spread as the standard
+    errors say (the rms of error / SE within the 99 % chi-square band); without the lag's error
+    in the standard error, 13 of 48 lay outside, at an rms of 1.7."""
+    step = record._step_ns
+    monkeypatch.setattr(record, "_step_ns", lambda sc: step(sc) // 4)
+    runs = [
+        ("panda", motion.Kind.MOVES, 500.0, 0.000904, 103),
+        ("panda", motion.Kind.MOVES, 2000.0, 0.012299, 115),
+        ("ur5", motion.Kind.SINES, 1000.0, 0.007763, 108),
+    ]
+    z, kept = [], 0
+    for robot_name, kind, rate, offset, seed in runs:
+        sc = record.Scenario(
+            robot=robot_name, duration_s=12.0, seed=seed, motion=kind, ft_rate_hz=rate,
+            clock_offset_s=offset,
+        )  # fmt: skip
+        run = record.simulate(sc)
+        robot = model.load_robot(model.RobotSpec(name=robot_name))
+        for k in range(16):
+            js, ws = record.streams(dataclasses.replace(sc, seed=sc.seed * 100 + k), run)
+            assert ws is not None
+            grid, e = _compensated(js, robot)
+            assert grid.velocity_lag is not None
+            kept += grid.velocity_lag.applied_s == 0.0
+            fit = _offset_fit(js, ws, robot, (grid, e))
+            if fit.observable and fit.stderr_s < 0.5 / rate:
+                z.append((fit.offset_s - offset) / fit.stderr_s)
+    zz = np.array(z)
+    n = zz.size
+    assert n >= 40 and kept >= 8
+    assert int(np.sum(np.abs(zz) > 2)) <= binom.ppf(0.995, n, 0.0455)
+    rms = float(np.sqrt(np.mean(zz**2)))
+    assert math.sqrt(chi2.ppf(0.005, n) / n) < rms < math.sqrt(chi2.ppf(0.995, n) / n)
 
 
 @pytest.mark.slow
