@@ -30,6 +30,7 @@ import argparse
 import dataclasses
 import hashlib
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,15 +79,16 @@ def study_rate(a: Analysis, layout: str) -> float:
 
 def noise_errors(
     a: Analysis, sc: record.Scenario
-) -> dict[str, list[tuple[str, float, float, float]]]:
-    """Per layout: (channel, white-density error, random-walk error, std error), relative to
-    the engine's truth: density sigma / sqrt(sensor rate), random walk, sigma."""
+) -> dict[str, list[tuple[str, float, float, float, float]]]:
+    """Per layout: (channel, white-density error, random-walk error, std error, the random
+    walk's stated standard error), relative to the engine's truth: density sigma / sqrt(sensor
+    rate), random walk, sigma, random walk."""
     ft = sc.ft_rate_hz or sc.joint_rate_hz
     truth = {
         "joints": ([sc.joint_noise] * len(a.noise["joints"].channels), sc.joint_rate_hz),
         "base": ([sc.force_noise] * 3 + [sc.moment_noise] * 3, ft),
     }
-    out: dict[str, list[tuple[str, float, float, float]]] = {}
+    out: dict[str, list[tuple[str, float, float, float, float]]] = {}
     for layout, study in a.noise.items():
         noises, rate = truth[layout]
         rows = []
@@ -98,19 +100,22 @@ def noise_errors(
                     ch.white_density * math.sqrt(rate) / white - 1,
                     ch.random_walk / n.drift - 1,
                     ch.std / white - 1,
+                    getattr(ch, "random_walk_stderr", float("nan")) / n.drift,
                 )
             )
         out[layout] = rows
     return out
 
 
-def run_noise(cache: Path, seconds: float, seeds: int, strong: bool) -> None:
+def run_noise(
+    cache: Path, seconds: float, seeds: int, strong: bool, rates: Sequence[float] = RATES
+) -> None:
     label = "strong random walk" if strong else "default noise"
     print(f"\nnoise study, static panda logs of {seconds:g} s, {label}, {seeds} seed(s)")
     print("  error = estimate / truth - 1: white density (truth sigma / sqrt(sensor rate)),")
     print("  random walk, std (truth sigma); the rate the layout's figures say they describe")
     resolved = covered = unresolved = below = 0
-    for rate in RATES:
+    for rate in rates:
         errs: dict[str, list[np.ndarray]] = {}
         names: dict[str, list[str]] = {}
         described = {}
@@ -130,14 +135,14 @@ def run_noise(cache: Path, seconds: float, seeds: int, strong: bool) -> None:
                 names[layout] = [r[0] for r in rows]
                 described[layout] = study_rate(a, layout)
         for layout, e in errs.items():
-            arr = np.array(e)  # (seeds, channels, 2)
+            arr = np.array(e)  # (seeds, channels, 4)
             worst = np.abs(arr).max(axis=0)
             print(f"  F/T {rate:6g} Hz  {layout:6s} figures at {described[layout]:g} Hz")
             for c, name in enumerate(names[layout]):
                 print(
                     f"    {name:12s} white {_pct(arr[:, c, 0])}  random walk {_pct(arr[:, c, 1])}"
-                    f"  std {_pct(arr[:, c, 2])}  (worst |white| {worst[c, 0]:.1%}, |random"
-                    f" walk| {worst[c, 1]:.1%})"
+                    f" (stated se {_pct(arr[:, c, 3], sign=False)})  std {_pct(arr[:, c, 2])}"
+                    f"  (worst |white| {worst[c, 0]:.1%}, |random walk| {worst[c, 1]:.1%})"
                 )
     print(
         f"  random walk resolved on {resolved} channels, the truth within 2 standard errors on"
@@ -158,8 +163,8 @@ def random_walk_truth(a: Analysis, sc: record.Scenario) -> list[tuple[Any, float
     ]
 
 
-def _pct(x: np.ndarray) -> str:
-    return " ".join(f"{v:+6.1%}" for v in x)
+def _pct(x: np.ndarray, sign: bool = True) -> str:
+    return " ".join(f"{v:+6.1%}" if sign else f"{v:5.1%}" for v in x)
 
 
 def offset_scenarios(n: int) -> list[record.Scenario]:
@@ -295,11 +300,18 @@ def main() -> None:
         "--engine-substeps", type=int, default=1, help="engine steps per fastest sensor sample"
     )
     p.add_argument("--offset-s", type=float, default=12.0, help="length of the offset logs")
+    p.add_argument(
+        "--drift", choices=("default", "strong", "both"), default="both",
+        help="noise logs at the engine's default random walk, the strong one, or both",
+    )  # fmt: skip
+    p.add_argument(
+        "--rates", type=float, nargs="+", default=list(RATES), help="F/T rates of the noise logs"
+    )
     args = p.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     if args.only != "offset":
-        run_noise(args.cache, args.static_s, args.seeds, strong=False)
-        run_noise(args.cache, args.static_s, args.seeds, strong=True)
+        for strong in {"default": (False,), "strong": (True,), "both": (False, True)}[args.drift]:
+            run_noise(args.cache, args.static_s, args.seeds, strong, args.rates)
     if args.only != "noise":
         if args.engine_substeps > 1:
             finer_engine(args.engine_substeps)
