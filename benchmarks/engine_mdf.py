@@ -64,8 +64,9 @@ RATE = 1000.0
 MAX_ITERATIONS = 4
 
 
-def scenario(seed: int, layout: str, duration_s: float) -> record.Scenario:
-    """A moving panda with one sensor layout and the engine suite's default noise."""
+def scenario(seed: int, layout: str, duration_s: float, substeps: int = 1) -> record.Scenario:
+    """A moving panda with one sensor layout and the engine suite's default noise, the engine
+    at ``substeps`` steps per sensor sample."""
     return record.Scenario(
         robot="panda",
         duration_s=duration_s,
@@ -73,6 +74,7 @@ def scenario(seed: int, layout: str, duration_s: float) -> record.Scenario:
         motion=motion.Kind.SINES if seed % 2 else motion.Kind.MOVES,
         joint_torques=layout == "joints",
         ft_rate_hz=1000.0 if layout == "base" else None,
+        substeps=substeps,
     )
 
 
@@ -105,9 +107,12 @@ def _analyse(
     return analyze(path, CellConfig())
 
 
-def run(seed: int, layout: str, folder: Path, duration_s: float = 60.0, factors=FACTORS):  # type: ignore[no-untyped-def]
+def run(  # type: ignore[no-untyped-def]
+    seed: int, layout: str, folder: Path, duration_s: float = 60.0, factors=FACTORS,
+    substeps: int = 1,
+):  # fmt: skip
     """Found and planned pushes per factor for one seed and layout."""
-    sc = scenario(seed, layout, duration_s)
+    sc = scenario(seed, layout, duration_s, substeps)
     free = record.simulate(sc)
     a_free = _analyse(sc, [], [], folder / f"free{seed}{layout}.mcap")
     robot = a_free.robot
@@ -154,12 +159,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--seeds", type=int, nargs="+", default=[81, 82])
     parser.add_argument("--duration", type=float, default=60.0)
+    parser.add_argument(
+        "--engine-substeps", type=int, default=1,
+        help="engine steps per sensor sample (the velocities lag the efforts by half a step)",
+    )  # fmt: skip
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="ftaudit-engine-mdf-"))
     total = {(f, lay): (0, 0) for f in FACTORS for lay in ("joints", "base")}
     for seed in args.seeds:
         for layout in ("joints", "base"):
-            for o in run(seed, layout, folder, args.duration):
+            for o in run(seed, layout, folder, args.duration, substeps=args.engine_substeps):
                 print(
                     f"seed {seed} {layout:6s} {o.factor}x: {o.hits}/{o.planned} found "
                     f"({o.iterations} iterations, force / own prediction "

@@ -216,21 +216,13 @@ def claimed(se: float, rate_hz: float) -> bool:
     return math.isfinite(se) and se < 0.5 / rate_hz
 
 
-def finer_engine(substeps: int) -> None:
-    """Run the engine at ``substeps`` steps per sample of the faster sensor: its Euler step's
-    half-step lead of the inertial wrench shrinks by that factor, so the nominal offset becomes
-    the truth to within the benchmark's standard errors (at a cost of ``substeps`` x the time)."""
-    step = record._step_ns
-    record._step_ns = lambda sc: step(sc) // substeps  # type: ignore[assignment]
-
-
-def run_offsets(n: int, realisations: int, statics: int, seconds: float) -> None:
+def run_offsets(n: int, realisations: int, statics: int, seconds: float, substeps: int) -> None:
     print(f"\nclock offset, {n} moving logs ({seconds:g} s; offsets -20..+20 ms), {realisations}")
     print("  noise realisations of each engine run; each estimate against the nominal offset and")
     print("  against the mean of the run's other realisations")
     loo, nominal, claims, total = [], [], 0, 0
     for sc in offset_scenarios(n):
-        sc = dataclasses.replace(sc, duration_s=seconds)
+        sc = dataclasses.replace(sc, duration_s=seconds, substeps=substeps)
         run = record.simulate(sc)
         robot = model.load_robot(model.RobotSpec(name=sc.robot))
         fits = []
@@ -314,9 +306,8 @@ def main() -> None:
             run_noise(args.cache, args.static_s, args.seeds, strong, args.rates)
     if args.only != "noise":
         if args.engine_substeps > 1:
-            finer_engine(args.engine_substeps)
             print(f"\nengine at {args.engine_substeps} steps per sample of the fastest sensor")
-        run_offsets(args.logs, args.realisations, args.statics, args.offset_s)
+        run_offsets(args.logs, args.realisations, args.statics, args.offset_s, args.engine_substeps)
 
 
 if __name__ == "__main__":

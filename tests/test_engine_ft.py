@@ -240,9 +240,7 @@ def test_random_walk_intervals_cover_the_engine_at_its_default_drift(tmp_path: P
 
 
 @pytest.mark.slow
-def test_clock_offset_standard_error_carries_the_velocities_lag(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+def test_clock_offset_standard_error_carries_the_velocities_lag() -> None:
     """The engine at 4 steps per sample of the fastest sensor (its half-step lead of the
     inertial wrench then lies within the standard errors); three moving runs of
     benchmarks/engine_noise_offset.py whose offsets the velocities' lag moves most (the
@@ -252,8 +250,6 @@ def test_clock_offset_standard_error_carries_the_velocities_lag(
     (at most the 99.5 % quantile of Binomial(n, 4.55 %) outside) and spread as the standard
     errors say (the rms of error / SE within the 99 % chi-square band); without the lag's error
     in the standard error, 13 of 48 lay outside, at an rms of 1.7."""
-    step = record._step_ns
-    monkeypatch.setattr(record, "_step_ns", lambda sc: step(sc) // 4)
     runs = [
         ("panda", motion.Kind.MOVES, 500.0, 0.000904, 103),
         ("panda", motion.Kind.MOVES, 2000.0, 0.012299, 115),
@@ -263,7 +259,7 @@ def test_clock_offset_standard_error_carries_the_velocities_lag(
     for robot_name, kind, rate, offset, seed in runs:
         sc = record.Scenario(
             robot=robot_name, duration_s=12.0, seed=seed, motion=kind, ft_rate_hz=rate,
-            clock_offset_s=offset,
+            clock_offset_s=offset, substeps=4,
         )  # fmt: skip
         run = record.simulate(sc)
         robot = model.load_robot(model.RobotSpec(name=robot_name))

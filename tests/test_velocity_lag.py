@@ -7,7 +7,6 @@ true value instead of absorbing the half step."""
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,16 +21,6 @@ from tests.engine import motion, record
 CFG = AlignmentConfig()
 
 
-@pytest.fixture
-def engine_step() -> Iterator[list[int]]:
-    """Set the engine's steps per fastest sensor sample (list element 0) for one test."""
-    step = record._step_ns
-    substeps = [1]
-    record._step_ns = lambda sc: step(sc) // substeps[0]  # type: ignore[assignment]
-    yield substeps
-    record._step_ns = step  # type: ignore[assignment]
-
-
 def _lag(sc: record.Scenario) -> tuple[align.ClockOffset, align.JointGrid, dynamics.Expected]:
     robot = model.load_robot(model.RobotSpec(name=sc.robot))
     js, _ = record.streams(sc, record.simulate(sc))
@@ -44,12 +33,13 @@ def _lag(sc: record.Scenario) -> tuple[align.ClockOffset, align.JointGrid, dynam
 
 
 @pytest.mark.parametrize("substeps", [1, 4])
-def test_the_engine_half_step_is_found(engine_step: list[int], substeps: int) -> None:
+def test_the_engine_half_step_is_found(substeps: int) -> None:
     """Panda point-to-point moves, 20 s, joints at 1 kHz with the default noise: the lag is
     half the engine's step (0.5 ms at 1 step per sample, 0.125 ms at 4) within 3 standard
     errors, resolved (the standard error under half of it), and applied."""
-    engine_step[0] = substeps
-    sc = record.Scenario(duration_s=20.0, seed=8, motion=motion.Kind.MOVES, ft_rate_hz=None)
+    sc = record.Scenario(
+        duration_s=20.0, seed=8, motion=motion.Kind.MOVES, ft_rate_hz=None, substeps=substeps
+    )
     lag, _, _ = _lag(sc)
     truth = 0.5e-3 / substeps
     assert lag.observable and lag.estimated_s is not None and lag.stderr_s is not None

@@ -104,6 +104,9 @@ class Scenario:
     pushes: tuple[Push, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     latency_s: float = 0.0003  # recorder receive time minus header stamp
+    # engine steps per sample of the fastest sensor: its semi-implicit Euler step makes the
+    # logged velocities lag the efforts (and the inertial wrench lead) by half a step
+    substeps: int = 1
 
 
 @dataclass
@@ -130,7 +133,10 @@ def _period_ns(rate_hz: float) -> int:
 
 def _step_ns(sc: Scenario) -> int:
     p = _period_ns(sc.joint_rate_hz)
-    return math.gcd(p, _period_ns(sc.ft_rate_hz)) if sc.ft_rate_hz else p
+    fastest = math.gcd(p, _period_ns(sc.ft_rate_hz)) if sc.ft_rate_hz else p
+    if fastest % sc.substeps:
+        raise ValueError(f"{sc.substeps} steps do not divide the sensors' {fastest} ns period")
+    return fastest // sc.substeps
 
 
 def build(sc: Scenario, plan: motion.Plan, step_s: float) -> tuple[mujoco.MjModel, scene.Urdf]:
