@@ -116,7 +116,7 @@ def run(  # type: ignore[no-untyped-def]
     free = record.simulate(sc)
     a_free = _analyse(sc, [], [], folder / f"free{seed}{layout}.mcap")
     robot = a_free.robot
-    q = free.q
+    q = free.q[:: round(1e9 / RATE / (free.t_ns[1] - free.t_ns[0]))]  # at the sensors' samples
     todo, start = [], []
     for c in plan(seed, robot, duration_s):
         f = calibrate.predicted(robot, q, c, a_free, layout)
