@@ -231,8 +231,12 @@ def _analyze(
         grid, expected, motion, f = _dynamics(robot, grid, cfg, reference, keep_motion)
         findings += f
     with timer("residuals"):
-        base_grid, ft_static, f = _base_stream(ws, robot, grid, expected, motion, cfg, reference)
-        findings += f
+        base = _base_stream(ws, robot, grid, expected, motion, cfg, reference)
+        grid, expected, base_grid, ft_static = base.grid, base.expected, base.wrench, base.static
+        findings += base.findings
+        del base
+        if not keep_motion:
+            grid = replace(grid, v=None, a=None)
         # the wrench stream is no longer needed (but its samples at rest, for the noise study),
         # nor the accelerations the clock offset's lag term held
         del ws
@@ -364,7 +368,8 @@ def _dynamics(
 ) -> tuple[align.JointGrid, dynamics.Expected, _Motion, list[Finding]]:  # fmt: skip
     """The expected torques and base wrench (with the velocities' lag compensated), and the
     grid without its velocities and accelerations (an hour of them is 0.4 GB) unless
-    ``keep_motion``."""
+    ``keep_motion`` or the joints carry no efforts (the base wrench then estimates the lag,
+    :func:`_base_stream`)."""
     findings: list[Finding] = []
     wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
     assert grid.v is not None and grid.a is not None
@@ -379,9 +384,22 @@ def _dynamics(
         # the F/T clock offset's error from an applied lag needs the accelerations
         lag_term=velocity_lag.offset_term(robot, grid, reference) if grid.tau is not None else None,
     )
-    if not keep_motion:
+    if not keep_motion and grid.tau is not None:
         grid = replace(grid, v=None, a=None)
     return grid, expected, motion, findings
+
+
+@dataclass(frozen=True)
+class _Base:
+    """The base stage's results: the grid and expected wrenches (with the velocities' lag the
+    base wrench gave, when the joints carry no efforts), the base wrench on the grid and its
+    samples at rest (None without a base sensor), and its findings."""
+
+    grid: align.JointGrid
+    expected: dynamics.Expected
+    wrench: align.WrenchGrid | None
+    static: tuple[np.ndarray, np.ndarray] | None
+    findings: list[Finding]
 
 
 def _base_stream(
@@ -392,32 +410,33 @@ def _base_stream(
     motion: _Motion,
     cfg: CellConfig,
     reference: bool,
-) -> tuple[align.WrenchGrid | None, tuple[np.ndarray, np.ndarray] | None, list[Finding]]:
+) -> _Base:
     """The base F/T stream on the joint grid (its clock offset estimated where observable, or
-    fixed by the cell file) and its samples at rest for the noise study; None without one."""
+    fixed by the cell file) and its samples at rest for the noise study; None without one.
+    When the joints carry no efforts, the velocities' lag is estimated from the base wrench
+    once it is on the grid, and, when applied (the expected wrenches made again in place of
+    ``expected``'s), the offset estimated again against the compensated prediction. Returns
+    the grid and expected wrenches too (the lag's)."""
     findings: list[Finding] = []
     if ws is None:
-        return None, None, findings
+        return _Base(grid, expected, None, None, findings)
     ws = replace(
         ws, wrench=align.corrected(ws.wrench, cfg.base.sign, cfg.base.scale, "[sensors.base]", 6)
     )
-    if cfg.alignment.clock_offset_s is None:
-        fit = align.estimate_clock_offset(
-            grid,
-            expected.base,
-            ws,
-            cfg.alignment,
-            ee_position=lambda idx: dynamics.frame_positions(robot, grid.q[idx], robot.ee_frame),
-            sensor_pose=robot.sensor_pose,
-            reference=reference,
-            lag_term=motion.lag_term,
-        )
-        offset, unobservable = _offset_of(fit, grid.period_ns * 1e-9)
-        if unobservable is not None:
-            findings.append(unobservable)
-    else:
-        offset = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
+    offset, unobservable = _offset(ws, robot, grid, expected, motion.lag_term, cfg, reference)
     base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment, reference)
+    if grid.tau is None and grid.a is not None:
+        grid, expected = velocity_lag.compensate_base(
+            robot, grid, expected, base_grid, cfg.alignment.velocity_lag_s, reference
+        )
+        _lag_finding(grid, findings)
+        lag = grid.velocity_lag
+        if lag is not None and lag.applied_s != 0.0 and cfg.alignment.clock_offset_s is None:
+            term = velocity_lag.offset_term(robot, grid, reference)
+            offset, unobservable = _offset(ws, robot, grid, expected, term, cfg, reference)
+            base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment, reference)
+    if unobservable is not None:
+        findings.append(unobservable)
     findings += f
     if abs(offset.applied_s) > 0.5 / grid.timing.rate_hz:
         findings.append(
@@ -429,7 +448,35 @@ def _base_stream(
                 "compensated",
             )
         )
-    return base_grid, _static_ft_samples(ws, grid, motion.speed, offset, cfg), findings
+    static = _static_ft_samples(ws, grid, motion.speed, offset, cfg)
+    return _Base(grid, expected, base_grid, static, findings)
+
+
+def _offset(
+    ws: WrenchStream,
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    expected: dynamics.Expected,
+    lag_term: tuple[Callable[[np.ndarray], np.ndarray], float] | None,
+    cfg: CellConfig,
+    reference: bool,
+) -> tuple[align.ClockOffset, Finding | None]:
+    """The F/T clock offset to apply (estimated where observable, or fixed by the cell file),
+    and the finding when it is not observable."""
+    if cfg.alignment.clock_offset_s is not None:
+        fixed = align.ClockOffset(None, cfg.alignment.clock_offset_s, "fixed by configuration")
+        return fixed, None
+    fit = align.estimate_clock_offset(
+        grid,
+        expected.base,
+        ws,
+        cfg.alignment,
+        ee_position=lambda idx: dynamics.frame_positions(robot, grid.q[idx], robot.ee_frame),
+        sensor_pose=robot.sensor_pose,
+        reference=reference,
+        lag_term=lag_term,
+    )
+    return _offset_of(fit, grid.period_ns * 1e-9)
 
 
 def _residuals(
@@ -607,9 +654,14 @@ def _velocity_lag(
     grid, expected = velocity_lag.compensate(
         robot, grid, expected, cfg.alignment.velocity_lag_s, reference
     )
+    _lag_finding(grid, findings)
+    return grid, expected
+
+
+def _lag_finding(grid: align.JointGrid, findings: list[Finding]) -> None:
+    """The finding when a lag of a tenth of a period or more was applied."""
     lag = grid.velocity_lag
-    period_s = grid.period_ns * 1e-9
-    if lag is not None and abs(lag.applied_s) > 0.1 * period_s:
+    if lag is not None and abs(lag.applied_s) > 0.1 * grid.period_ns * 1e-9:
         findings.append(
             Finding(
                 "align.velocity_lag",
@@ -619,7 +671,6 @@ def _velocity_lag(
                 "later",
             )
         )
-    return grid, expected
 
 
 def _offset_of(fit: align.OffsetFit, period_s: float) -> tuple[align.ClockOffset, Finding | None]:

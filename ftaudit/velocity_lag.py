@@ -79,6 +79,39 @@ def inertial(
     return dynamics.Expected(moved.tau - still.tau, moved.base - still.base)
 
 
+def compensate_base(
+    robot: RobotModel,
+    grid: align.JointGrid,
+    expected: dynamics.Expected,
+    base: align.WrenchGrid,
+    fixed_s: float | None = None,
+    reference: bool = False,
+) -> tuple[align.JointGrid, dynamics.Expected]:
+    """:func:`compensate` for a joint stream without efforts: the lag estimated from the base
+    wrench ``base`` (put on the grid with its clock offset; :func:`estimate`'s
+    ``beside_offset``), or ``fixed_s``, and applied as there."""
+    assert grid.v is not None and grid.a is not None
+    wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
+    period_s = grid.period_ns * 1e-9
+    if fixed_s is None:
+
+        def inertia_times(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+            return inertial(robot, grid.q[rows], x, reference).base
+
+        lag = estimate(
+            base.wrench, expected.base, grid.a, inertia_times, grid.valid & base.valid,
+            grid.accel_window, period_s, beside_offset=True,
+        )  # fmt: skip
+        lag = replace(lag, method=f"{lag.method} (from the base wrench)")
+    else:
+        lag = align.ClockOffset(None, fixed_s, "fixed by configuration")
+    if lag.applied_s != 0.0:
+        del expected
+        shifted(grid.a, lag.applied_s, period_s)
+        expected = wrenches(robot, grid.q, grid.v, grid.a)
+    return replace(grid, velocity_lag=lag), expected
+
+
 def offset_term(
     robot: RobotModel, grid: align.JointGrid, reference: bool = False
 ) -> tuple[Callable[[np.ndarray], np.ndarray], float] | None:
@@ -114,13 +147,22 @@ def estimate(
     valid: np.ndarray,
     accel_window: int,
     period_s: float,
+    beside_offset: bool = False,
 ) -> align.ClockOffset:
     """The lag d (s; the efforts at t match the acceleration at ``t + d``) with its standard
     error and the information's z; applied when observable, with a standard error under half a
     period, within MAX_LAG_PERIODS and more than SIGNIFICANT standard errors from 0; otherwise
     0 applied (``observable`` False, or True with the reason in ``method``). tau, predicted:
     (M, dof) efforts and expected torques; a: (M, dof) the acceleration estimate;
-    ``inertia_times(rows, x)``: M(q) x at those grid rows."""
+    ``inertia_times(rows, x)``: M(q) x at those grid rows.
+
+    ``beside_offset``: tau and predicted are the base wrench, read and expected, whose reading
+    was put on the grid with a fitted clock offset. An error of that offset shifts the whole
+    wrench, which the inertial part alone resembles; the inertial slope s (and the reading's)
+    is then taken less its projection on the whole slope, ``s - kappa dW_pred`` with ``kappa =
+    sum s dW / sum dW_pred dW`` (weighted as the fit), so that d is what no offset can take up
+    (the two-regressor fit's coefficient of s, Frisch-Waugh-Lovell), and its error is
+    uncorrelated with the offset's."""
     M = tau.shape[0]
     required = NormalDist().inv_cdf(1 - align.FALSE_CLAIM)
     if M < 3:
@@ -143,6 +185,8 @@ def estimate(
     keep = align.erode(np.all(np.abs(r - med) <= 4 * sc, axis=1), margin)
     if keep.sum() < 10:
         return align.ClockOffset(None, 0.0, "not observable (no quiet samples)", None, False)
+    if beside_offset:
+        s, reading = _beside_offset(s, reading, predicted, tau, sel, sc, keep)
     # lag_step fits the reading at t + step against the prediction, whose slope is -s here; the
     # residual is linear in d, so one step is the fit (a second, on r - d s, would subtract
     # d times the noise of s, which s correlates with)
@@ -160,6 +204,26 @@ def estimate(
         why = f"within {SIGNIFICANT:g} standard errors of 0; not applied"
         return align.ClockOffset(lag_s, 0.0, why, se_s, True, z)
     return align.ClockOffset(lag_s, lag_s, "least squares against the model", se_s, True, z)
+
+
+def _beside_offset(
+    s: np.ndarray,
+    reading: np.ndarray,
+    predicted: np.ndarray,
+    measured: np.ndarray,
+    sel: np.ndarray,
+    sc: np.ndarray,
+    keep: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inertial slopes s (the prediction's) and reading (the measurement's) less their
+    projections on the whole wrench's slopes, with one kappa for every channel (a clock offset
+    shifts them all): :func:`estimate`'s ``beside_offset``."""
+    dp = (predicted[sel + 1] - predicted[sel - 1]) / 2
+    dW = (measured[sel + 1] - measured[sel - 1]) / 2
+    w = 1.0 / sc**2
+    den = float(np.sum(dp[keep] * dW[keep] * w))
+    kappa = float(np.sum(s[keep] * dW[keep] * w)) / den if den > 0 else 0.0
+    return s - kappa * dp, reading - kappa * dW
 
 
 def shifted(x: np.ndarray, lag_s: float, period_s: float) -> None:

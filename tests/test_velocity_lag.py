@@ -107,3 +107,40 @@ def test_the_clock_offset_is_no_longer_pulled_by_the_half_step(tmp_path: Path) -
     b = summary(analyze(path, fixed))["alignment"]
     assert b["velocity_lag_s"] == 0 and b["velocity_lag_method"] == "fixed by configuration"
     assert abs(b["clock_offset_s"] - 0.007) > 3 * b["clock_offset_stderr_s"]
+
+
+def test_without_efforts_the_base_wrench_gives_the_lag(tmp_path: Path) -> None:
+    """A log with the base sensor only (no efforts) of point-to-point moves, F/T stamped 3 ms
+    ahead: the half step is estimated from the base wrench beside the clock offset, within 3
+    standard errors of 0.5 ms, the offset within 3 of its 3 ms, and no event. With the lag
+    fixed at 0 in the cell file, the uncompensated half step leaves events at the moves'
+    acceleration jumps and pulls the offset."""
+    sc = record.Scenario(
+        duration_s=20.0, seed=86, motion=motion.Kind.MOVES, joint_torques=False,
+        clock_offset_s=0.003,
+    )  # fmt: skip
+    path = tmp_path / "base-only.mcap"
+    record.write(sc, path)
+    a = analyze(path, CellConfig())
+    s = summary(a)["alignment"]
+    assert s["velocity_lag_observable"] is True
+    assert "from the base wrench" in s["velocity_lag_method"]
+    assert s["velocity_lag_s"] == pytest.approx(0.5e-3, abs=3 * s["velocity_lag_stderr_s"])
+    assert abs(s["clock_offset_s"] - 0.003) < 3 * s["clock_offset_stderr_s"]
+    assert a.events.events == ()
+    cfg = CellConfig()
+    fixed = dataclasses.replace(cfg, alignment=dataclasses.replace(cfg.alignment, velocity_lag_s=0))
+    b = analyze(path, fixed)
+    t = summary(b)["alignment"]
+    assert t["velocity_lag_method"] == "fixed by configuration"
+    assert abs(t["clock_offset_s"] - 0.003) > 3 * t["clock_offset_stderr_s"]
+    assert len(b.events.events) > 0
+
+
+def test_a_static_log_without_efforts_claims_no_lag(tmp_path: Path) -> None:
+    """A held pose with the base sensor only: nothing to estimate the lag from, none applied."""
+    sc = record.Scenario(duration_s=6.0, seed=5, motion=motion.Kind.STATIC, joint_torques=False)
+    path = tmp_path / "static.mcap"
+    record.write(sc, path)
+    lag = analyze(path, CellConfig()).grid.velocity_lag
+    assert lag is not None and lag.observable is False and lag.applied_s == 0.0
