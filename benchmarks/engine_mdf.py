@@ -9,7 +9,11 @@ is the factor times the prediction of the analysis of the log itself (the noise 
 estimates depends on the pushes it finds or misses), iterated like benchmarks/calibrate_mdf.py
 to the fixed point ``F = factor x predicted(log with F)``; the motion and the sensor noise stay
 the same across iterations (the pushes draw no random numbers; the controller's reaction to a
-push is the engine's). Prints found / planned per factor and layout.
+push is the engine's). Prints found / planned per factor and layout, and the same over the
+pushes whose force lies within the band of the factor times their own prediction
+(calibrate_mdf.band): where the fixed point is not reached (the noise the analysis estimates
+with a push missed is larger, and its prediction with it; with it found, smaller), a log holds
+pushes on both sides of the promise, and only those in the band test it.
 
     python benchmarks/engine_mdf.py [--seeds 81 82] [--duration 60]
 
@@ -58,6 +62,8 @@ class Found:
     in_band: bool
     false_events: int
     hours: float
+    band_hits: int = 0  # of the pushes whose own ratio lies within the band: found
+    band_planned: int = 0  # ... and their number
 
 
 RATE = 1000.0
@@ -138,10 +144,12 @@ def run(  # type: ignore[no-untyped-def]
             forces = list(np.sqrt(np.asarray(forces) * factor * own))
         ratio, a = min(tried, key=lambda t: calibrate._distance(t[0], factor))
         evs = a.events.events
-        hits = sum(
+        found = [
             any(e.t_start_s <= c.t_s + c.duration_s and e.t_end_s >= c.t_s for e in evs)
             for c in todo
-        )
+        ]
+        hits = sum(found)
+        band = (lo <= ratio) & (ratio <= hi)
         false = sum(
             not any(e.t_start_s <= c.t_s + c.duration_s and e.t_end_s >= c.t_s for c in todo)
             for e in evs
@@ -150,6 +158,7 @@ def run(  # type: ignore[no-untyped-def]
             Found(
                 factor, hits, len(todo), len(tried), float(ratio.min()), float(ratio.max()),
                 bool(lo <= ratio.min() and ratio.max() <= hi), false, duration_s / 3600,
+                int(np.sum(band & np.array(found))), int(band.sum()),
             )
         )  # fmt: skip
     return out
@@ -166,6 +175,7 @@ def main() -> None:
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="ftaudit-engine-mdf-"))
     total = {(f, lay): (0, 0) for f in FACTORS for lay in ("joints", "base")}
+    in_band = dict(total)
     for seed in args.seeds:
         for layout in ("joints", "base"):
             for o in run(seed, layout, folder, args.duration, substeps=args.engine_substeps):
@@ -173,13 +183,20 @@ def main() -> None:
                     f"seed {seed} {layout:6s} {o.factor}x: {o.hits}/{o.planned} found "
                     f"({o.iterations} iterations, force / own prediction "
                     f"{o.ratio_min:.2f}..{o.ratio_max:.2f}{'' if o.in_band else ', OUT OF BAND'}; "
-                    f"{o.false_events} events outside the pushes)",
+                    f"{o.false_events} events outside the pushes; of the pushes in the band "
+                    f"{o.band_hits}/{o.band_planned})",
                     flush=True,
                 )
                 h, n = total[o.factor, layout]
                 total[o.factor, layout] = (h + o.hits, n + o.planned)
+                h, n = in_band[o.factor, layout]
+                in_band[o.factor, layout] = (h + o.band_hits, n + o.band_planned)
     for (f, lay), (h, n) in total.items():
-        print(f"total {lay:6s} {f}x: {h}/{n} ({100 * h / max(n, 1):.0f} %)")
+        hb, nb = in_band[f, lay]
+        print(
+            f"total {lay:6s} {f}x: {h}/{n} ({100 * h / max(n, 1):.0f} %); pushes whose force lies"
+            f" in the band of {f}x their own prediction: {hb}/{nb} ({100 * hb / max(nb, 1):.1f} %)"
+        )
 
 
 if __name__ == "__main__":
