@@ -426,8 +426,8 @@ def _base_stream(
     offset, unobservable = _offset(ws, robot, grid, expected, motion.lag_term, cfg, reference)
     base_grid, f = align.resample_wrench(ws, grid, offset, cfg.alignment, reference)
     if grid.tau is None and grid.a is not None:
-        grid, expected = velocity_lag.compensate_base(
-            robot, grid, expected, base_grid, cfg.alignment.velocity_lag_s, reference
+        grid, expected = velocity_lag.compensate(
+            robot, grid, expected, cfg.alignment.velocity_lag_s, reference, base=base_grid
         )
         _lag_finding(grid, findings)
         lag = grid.velocity_lag

@@ -42,24 +42,38 @@ def compensate(
     expected: dynamics.Expected,
     fixed_s: float | None = None,
     reference: bool = False,
+    base: align.WrenchGrid | None = None,
 ) -> tuple[align.JointGrid, dynamics.Expected]:
     """The grid with its velocities' lag (:func:`estimate`, or ``fixed_s`` when the cell file
     fixes it) and the expected torques and base wrench for it: when a lag is applied, the
     grid's acceleration is taken at ``t + lag`` (in place) and the expected wrenches computed
-    again (``reference``: with the plain RNEA loop)."""
-    assert grid.tau is not None and grid.v is not None and grid.a is not None
+    again (``reference``: with the plain RNEA loop). The lag is estimated from the efforts, or,
+    for a joint stream without them, from the base wrench ``base`` (put on the grid with its
+    clock offset; :func:`estimate`'s ``beside_offset``)."""
+    assert grid.v is not None and grid.a is not None
+    assert base is not None or grid.tau is not None
     wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
     period_s = grid.period_ns * 1e-9
-    if fixed_s is None:
+    if fixed_s is not None:
+        lag = align.ClockOffset(None, fixed_s, "fixed by configuration")
+    else:
 
         def inertia_times(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-            return inertial(robot, grid.q[rows], x, reference).tau
+            part = inertial(robot, grid.q[rows], x, reference)
+            return part.tau if base is None else part.base
 
-        lag = estimate(
-            grid.tau, expected.tau, grid.a, inertia_times, grid.valid, grid.accel_window, period_s
-        )
-    else:
-        lag = align.ClockOffset(None, fixed_s, "fixed by configuration")
+        if base is None:
+            assert grid.tau is not None
+            lag = estimate(
+                grid.tau, expected.tau, grid.a, inertia_times, grid.valid, grid.accel_window,
+                period_s,
+            )  # fmt: skip
+        else:
+            lag = estimate(
+                base.wrench, expected.base, grid.a, inertia_times, grid.valid & base.valid,
+                grid.accel_window, period_s, beside_offset=True,
+            )  # fmt: skip
+            lag = replace(lag, method=f"{lag.method} (from the base wrench)")
     if lag.applied_s != 0.0:
         del expected
         shifted(grid.a, lag.applied_s, period_s)
@@ -77,39 +91,6 @@ def inertial(
     zero = np.zeros_like(x)
     moved, still = wrenches(robot, q, zero, x), wrenches(robot, q, zero, zero)
     return dynamics.Expected(moved.tau - still.tau, moved.base - still.base)
-
-
-def compensate_base(
-    robot: RobotModel,
-    grid: align.JointGrid,
-    expected: dynamics.Expected,
-    base: align.WrenchGrid,
-    fixed_s: float | None = None,
-    reference: bool = False,
-) -> tuple[align.JointGrid, dynamics.Expected]:
-    """:func:`compensate` for a joint stream without efforts: the lag estimated from the base
-    wrench ``base`` (put on the grid with its clock offset; :func:`estimate`'s
-    ``beside_offset``), or ``fixed_s``, and applied as there."""
-    assert grid.v is not None and grid.a is not None
-    wrenches = dynamics.expected_wrenches_reference if reference else dynamics.expected_wrenches
-    period_s = grid.period_ns * 1e-9
-    if fixed_s is None:
-
-        def inertia_times(rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-            return inertial(robot, grid.q[rows], x, reference).base
-
-        lag = estimate(
-            base.wrench, expected.base, grid.a, inertia_times, grid.valid & base.valid,
-            grid.accel_window, period_s, beside_offset=True,
-        )  # fmt: skip
-        lag = replace(lag, method=f"{lag.method} (from the base wrench)")
-    else:
-        lag = align.ClockOffset(None, fixed_s, "fixed by configuration")
-    if lag.applied_s != 0.0:
-        del expected
-        shifted(grid.a, lag.applied_s, period_s)
-        expected = wrenches(robot, grid.q, grid.v, grid.a)
-    return replace(grid, velocity_lag=lag), expected
 
 
 def offset_term(
