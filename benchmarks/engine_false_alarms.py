@@ -11,6 +11,7 @@ worst direction, per layout), and the analysis time.
 
     python benchmarks/engine_false_alarms.py                    # 1 h at each noise level
     python benchmarks/engine_false_alarms.py --minutes 7.5 --cases 2
+    python benchmarks/engine_false_alarms.py --base-only --v-noise 1e-3   # no joint torques
 """
 
 from __future__ import annotations
@@ -39,6 +40,9 @@ def main() -> None:
     ap.add_argument("--v-noise", type=float, nargs="+", default=[1e-3, 1e-4])
     ap.add_argument("--cache", type=Path, default=Path("/tmp/fa-logs"))
     ap.add_argument("--level", type=float, default=0.01)
+    ap.add_argument(
+        "--base-only", action="store_true", help="logs without joint torques (base sensor only)"
+    )
     args = ap.parse_args()
     args.cache.mkdir(parents=True, exist_ok=True)
     for vn in args.v_noise:
@@ -47,7 +51,9 @@ def main() -> None:
         mdf: dict[str, list[float]] = {}
         seconds = 0.0
         for robot, kind, seed in CASES[: args.cases]:
-            path = engine_log(args.cache, robot, kind, seed, args.minutes * 60.0, vn)
+            path = engine_log(
+                args.cache, robot, kind, seed, args.minutes * 60.0, vn, not args.base_only
+            )
             t = time.perf_counter()
             counts, a = count_events(path)
             seconds += time.perf_counter() - t

@@ -64,15 +64,24 @@ def _run(cache: Path, sc: record.Scenario) -> record.Run:
 
 
 def engine_log(
-    cache: Path, robot: str, kind: motion.Kind, seed: int, duration_s: float, v_noise: float
+    cache: Path,
+    robot: str,
+    kind: motion.Kind,
+    seed: int,
+    duration_s: float,
+    v_noise: float,
+    joint_torques: bool = True,
 ) -> Path:
-    """A contact-free engine log with the default sensor noise and ``v_noise`` (rad/s)."""
-    path = cache / f"log-{robot}-{kind.value}-{seed}-{duration_s:g}-{v_noise:g}.mcap"
+    """A contact-free engine log with the default sensor noise and ``v_noise`` (rad/s), with
+    the joint torques or, not ``joint_torques``, the base sensor only."""
+    only = "" if joint_torques else "-base"
+    path = cache / f"log-{robot}-{kind.value}-{seed}-{duration_s:g}-{v_noise:g}{only}.mcap"
     if path.exists():
         return path
     sc = record.Scenario(
-        robot=robot, duration_s=duration_s, seed=seed, motion=kind, v_noise=v_noise
-    )
+        robot=robot, duration_s=duration_s, seed=seed, motion=kind, v_noise=v_noise,
+        joint_torques=joint_torques,
+    )  # fmt: skip
     run = _run(cache, sc)
     js, ws = record.streams(sc, run)
     from ftaudit import ingest
