@@ -239,15 +239,22 @@ def directed_mdf(
     idx, ``H_dir`` (P, m) its residual per newton there: the filter's noise at its local scale,
     its bias time constant, and the whiteners it tested each sample's windows with
     (:func:`force_detectability`)."""
-    f = ev.filters[name]
-    sigma = f.noise.sigma
-    tau = bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
+    local, tau, wh = _tested(ev, name, idx, dt)
     th = ev.thresholds
-    local = _local_sigma(ev, name, idx, sigma)
-    wh = _whiteners(ev, name, idx)
     return force_detectability(
         H_dir, local, tau, dt, th.windows, th.on[name], p_detect, duration_s, wh
     )
+
+
+def _tested(
+    ev: detect.EventAnalysis, name: str, idx: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """What the detector ``name`` tested the samples idx with: the filter's noise at its local
+    scale (P, m), its bias time constant (m,) and its whiteners (:func:`_whiteners`)."""
+    f = ev.filters[name]
+    sigma = f.noise.sigma
+    tau = bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
+    return _local_sigma(ev, name, idx, sigma), tau, _whiteners(ev, name, idx)
 
 
 def minimum_detectable_forces(
@@ -261,28 +268,25 @@ def minimum_detectable_forces(
     """Minimum detectable force per layout along the trajectory, with the filter's noise."""
     idx = sample_poses(q.shape[0])
     th = ev.thresholds
-    terms = {}
-    wh = {name: _whiteners(ev, name, idx) for name in ev.filters}
-    for name, f in ev.filters.items():
-        sigma = f.noise.sigma
-        tau = bias_time_constant(sigma**2, f.noise.bias_rw**2, dt)
-        terms[name] = (_local_sigma(ev, name, idx, sigma), tau, th.on[name])
+    terms = {name: _tested(ev, name, idx, dt) for name in ev.filters}
 
     def worst(H: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         return {
             name: worst_direction_mdf(
-                H[name], s, tau, dt, th.windows, g, p_detect, window_s, wh[name]
+                H[name], s, tau, dt, th.windows, th.on[name], p_detect, window_s, wh
             )
-            for name, (s, tau, g) in terms.items()
+            for name, (s, tau, wh) in terms.items()
         }
 
     H = _ee_maps(robot, q, idx)
     axes = {
         name: {
-            axis: directed_mdf(ev, name, H[name][:, :, i], idx, dt, p_detect, window_s)
+            axis: force_detectability(
+                H[name][:, :, i], s, tau, dt, th.windows, th.on[name], p_detect, window_s, wh
+            )
             for i, axis in enumerate("xyz")
         }
-        for name in terms
+        for name, (s, tau, wh) in terms.items()
     }
     links = {
         link: worst(_maps(robot, q, idx, link, pt)) for link, pt in model.link_midpoints(robot)
