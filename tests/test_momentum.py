@@ -9,6 +9,7 @@ import pytest
 
 from ftaudit import dynamics, model, momentum
 from ftaudit.detect import extents
+from ftaudit.numerics import chi2_isf
 from tests.engine import record
 
 ROBOTS = ("panda", "lwa4d", "ur5")
@@ -147,6 +148,48 @@ def test_contact_stretches_of_two_contacts_stay_two() -> None:
     assert abs(b1 - 2100) <= 10
     quiet = _integrated(rng, np.zeros(3000))
     assert extents.contact_segments(quiet, s_w, s_r, 60.0, 5, 20) == []
+
+
+def _shared_white(rng: np.random.Generator, force: np.ndarray) -> np.ndarray:
+    """An integrated base wrench as the velocities' noise makes it: six channels whose white
+    noise is seven joints' velocity noise (1e-3) seen through the momentum, one direction
+    shared by all (lag-1 differences correlated about 0.9), each with its own random walk
+    (2e-5 per sample, the sensor's white noise integrated), and the held integral of ``force``
+    (L,) times 1e-3 on the first three."""
+    L = force.size
+    mix = np.outer([1.0, -0.8, 0.6, 0.9, -0.7, 0.5], np.ones(7)) / 2.6
+    mix += 0.15 * np.random.default_rng(5).normal(size=(6, 7))
+    R = rng.normal(0, 1e-3, (L, 7)) @ mix.T + np.cumsum(rng.normal(0, 2e-5, (L, 6)), axis=0)
+    R[1:, :3] += np.cumsum(force[:-1] * 1e-3)[:, None] * np.array([1.0, -0.5, 0.2])
+    return R
+
+
+def test_shared_white_noise_counts_once() -> None:
+    """Six channels sharing the velocities' white noise: at the level for their correlation,
+    20 s without contact hold no contact stretch at a per-test probability of 1e-8; at
+    chi-square(6)'s, one sample's noise counts up to six times and short stretches appear.
+    A 0.5 s contact is still one stretch, to the block."""
+    rng = np.random.default_rng(31)
+    quiet_rows = np.ones(20000, dtype=bool)
+    R = _shared_white(rng, np.zeros(20000))
+    s_w, s_r = extents.noise(R, quiet_rows)
+    gamma = extents.level(R, quiet_rows, s_w, s_r, 5, 1e-8)
+    independent = float(chi2_isf(1e-8, 6))
+    assert gamma > 1.5 * independent
+    assert extents.contact_segments(R, s_w, s_r, gamma, 5, 20) == []
+    assert len(extents.contact_segments(R, s_w, s_r, independent, 5, 20)) >= 2
+    # channels with independent noise keep chi-square(m)
+    R = rng.normal(0, 1e-3, (20000, 6)) + np.cumsum(rng.normal(0, 2e-5, (20000, 6)), axis=0)
+    s_w, s_r = extents.noise(R, quiet_rows)
+    assert abs(extents.level(R, quiet_rows, s_w, s_r, 5, 1e-8) / independent - 1) < 0.05
+    force = np.zeros(3000)
+    force[1000:1500] = 6.0
+    R = _shared_white(rng, force)
+    quiet_rows = np.ones(3000, dtype=bool)
+    quiet_rows[900:1600] = False
+    s_w, s_r = extents.noise(R, quiet_rows)
+    gamma = extents.level(R, quiet_rows, s_w, s_r, 5, 1e-8)
+    assert extents.contact_segments(R, s_w, s_r, gamma, 5, 20) == [(1000, 1500)]
 
 
 def test_contradiction_measures_the_spread_at_the_events_length() -> None:

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftaudit.numerics import chi2_isf
+
 PRE_S = 0.1  # s of contact-free residual before the onset (after the release) in the fit
 WIDE_S = (0.06, 0.06)  # s searched before and after a contact stretch's start (wide pass)
 WIDE_END_S = (0.15, 0.06)  # and its end: a stretch runs on while the bias is a little off
@@ -218,6 +220,30 @@ def noise(D: np.ndarray, quiet: np.ndarray) -> tuple[np.ndarray, np.ndarray] | N
     if okl.sum() < MIN_NOISE_ROWS:
         return None
     return _variances(np.diff(D, axis=0)[ok1], (D[LAG:] - D[:-LAG])[okl])
+
+
+def level(
+    D: np.ndarray, quiet: np.ndarray, s_w: np.ndarray, s_r: np.ndarray, block: int, alpha: float
+) -> float:
+    """The level of :func:`contact_segments` on D (L, m) at the per-test probability
+    ``alpha``: chi-square(m) for channels with independent noise, and for correlated ones the
+    scaled chi-square ``c chi-square(nu)`` with the mean and variance of ``sum_i l_i
+    chi-square(1)``, ``l`` the eigenvalues of the correlation of the normalised increments
+    over ``block`` rows where ``quiet`` (L,) holds (``c = sum l^2 / sum l``, ``nu = (sum
+    l)^2 / sum l^2``). The white noise of an integrated residual is the velocities' noise
+    through the momentum, shared by every channel (the base wrench's six correlate up to 0.99
+    over a block): taken as independent, one sample's noise counts once per channel and a
+    single block of it passes. The channels are not whitened instead: a covariance from a few
+    hundred quiet rows makes its weakest directions look quieter than they are."""
+    live = np.isfinite(s_w) & np.isfinite(s_r)
+    m = int(live.sum())
+    ok = _quiet_spans(quiet, block)
+    if m < 2 or ok.sum() <= m:
+        return float(chi2_isf(alpha, max(m, 1)))
+    z = (D[block:, live] - D[:-block, live])[ok] / np.sqrt(2 * s_w[live] + block * s_r[live])
+    lam = np.clip(np.linalg.eigvalsh(np.corrcoef(z.T)), 0.0, None)
+    c, nu = float(np.sum(lam**2) / np.sum(lam)), float(np.sum(lam) ** 2 / np.sum(lam**2))
+    return c * float(chi2_isf(alpha, nu))
 
 
 def contact_segments(

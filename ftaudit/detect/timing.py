@@ -42,8 +42,9 @@ def finalise_extents(
     A contact that is still on where the search ends is followed into the next detector's
     event (:func:`_followed`): a held contact whose force the detector's bias took up is seen
     by the detector only at its onset and its release, the momentum residual (no bias of its
-    own) throughout. The groups are timed in order, each with the samples of the extents
-    before it not quiet.
+    own) throughout. A detector's event of several clusters of detections is timed per
+    cluster (:func:`_clusters`). The groups are timed in order, each with the samples of the
+    extents before it not quiet.
 
     An event in which the momentum residual sees no contact stands with the detector's
     extent, unless the impulse of the acceleration residual over it contradicts the momentum
@@ -59,7 +60,8 @@ def finalise_extents(
     timed: list[tuple[Extent, list[Detection]]] = []
     busy = mask.copy()
     M = mask.size
-    ordered = sorted(groups, key=lambda g: g[0])
+    split = round(TIMING_PAD_S / dt)
+    ordered = sorted((c for g in groups for c in _clusters(*g, split)), key=lambda g: g[0])
     search = (
         None
         if integrated is None
@@ -91,6 +93,47 @@ def finalise_extents(
         else:
             out.append((ext, group))
     return out
+
+
+def _clusters(
+    s: int, e: int, group: list[Detection], split: int
+) -> list[tuple[int, int, list[Detection]]]:
+    """A detector's event s..e as the clusters of its detections more than ``split`` rows
+    apart, leaving out the detections that bridge clusters (a long window that summed several
+    weak contacts); one cluster: the event as it is. The momentum residual's bias is a line
+    fitted before the stretch searched, which the sensor's drift bends over seconds: searched
+    over an event of several contacts and the quiet stretches between, that drift is seen as
+    contact and the contacts are lost."""
+    bridging: list[Detection] = []
+    for d in sorted(group, key=lambda x: x.end - x.start, reverse=True):
+        others = [
+            x
+            for x in group
+            if x is not d
+            and all(x is not y for y in bridging)
+            and x.start <= d.end
+            and x.end >= d.start
+        ]
+        if len(_spans(others, split)) > 1:
+            bridging.append(d)
+    spans = _spans([x for x in group if all(x is not y for y in bridging)], split)
+    out = []
+    for a, b in spans:
+        a, b = max(a, s), min(b, e)
+        if a <= b and len(spans) > 1:
+            out.append((a, b, [x for x in group if x.start <= b and x.end >= a]))
+    return out or [(s, e, group)]
+
+
+def _spans(dets: list[Detection], split: int) -> list[tuple[int, int]]:
+    """The union of the detections' extents, joined where less than ``split`` rows apart."""
+    out: list[list[int]] = []
+    for d in sorted(dets, key=lambda x: x.start):
+        if out and d.start <= out[-1][1] + split:
+            out[-1][1] = max(out[-1][1], d.end)
+        else:
+            out.append([d.start, d.end])
+    return [(a, b) for a, b in out]
 
 
 def _timing_window(
@@ -247,16 +290,17 @@ def _contact_stretches(search: _Search, s: int, e: int) -> _Stretches | None:
     if win is None:
         return None
     lo, Rd, D = win
-    L, m = Rd.shape
+    L = Rd.shape[0]
     rows = round(TIMING_SEARCH_S / dt)
     a0, b0 = max(0, s - lo - rows), min(L - 1, e - lo + rows)
-    found = extents.noise(Rd, ~mask[lo : lo + L])
+    quiet = ~mask[lo : lo + L]
+    found = extents.noise(Rd, quiet)
     if found is None or b0 - a0 < 2:
         return None
     s_w, s_r = found
-    level = float(chi2_isf(th.alpha, m))
     # at most TIMING_BLOCKS blocks: the partition's cost grows with their square
     block = max(1, round(TIMING_BLOCK_S / dt), -(-(b0 - a0 + 1) // TIMING_BLOCKS))
+    level = extents.level(Rd, quiet, s_w, s_r, block, th.alpha)
     segs = extents.contact_segments(Rd[a0 : b0 + 1], s_w, s_r, level, block, gap)
     open_end = bool(segs) and segs[-1][1] >= b0 - a0 - block
     return _Stretches(lo, Rd, D, a0, segs, b0 - a0, open_end)
