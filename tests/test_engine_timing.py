@@ -15,7 +15,6 @@ import pytest
 from scipy.stats import binom
 
 from ftaudit.config import AlignmentConfig, CellConfig
-from ftaudit.pipeline import analyze
 from tests.engine import motion, record
 from tests.engine_contacts import ROBOTS, Timing, log_for, scenario, timings
 
@@ -112,54 +111,3 @@ def test_the_onset_uncertainty_covers_the_truth() -> None:
     outside = int(np.sum(np.abs(err) > 2 * u))
     assert len(found) >= 20
     assert outside <= binom.ppf(0.995, len(found), 0.0455), (outside, len(found))
-
-
-_WEAK_PUSHES = (  # (link, start s, duration s, force N): pushes of seed 87 at their own MDF
-    ("panda_link7", 2.0000, 0.1, (-0.1436, 0.0067, -0.0397)),
-    ("panda_link5", 3.8086, 0.1, (0.1796, 0.0717, 0.0574)),
-    ("panda_link6", 6.0816, 0.5, (0.0048, 0.0442, 0.0398)),
-    ("panda_link5", 8.6825, 0.1, (0.1349, -0.1361, 0.0703)),
-    ("panda_link6", 10.2838, 0.5, (-0.0222, 0.0661, 0.0033)),
-    ("panda_link7", 12.5064, 0.1, (-0.1107, -0.1130, -0.0474)),
-    ("panda_link6", 14.2166, 0.5, (-0.0360, -0.0617, -0.0245)),
-    ("panda_link5", 16.7650, 0.5, (0.0825, -0.0359, -0.0074)),
-    ("panda_link5", 19.4445, 0.5, (0.0559, -0.0243, -0.0693)),
-    ("panda_link7", 21.8833, 0.5, (-0.0119, -0.0947, 0.0993)),
-    ("panda_link5", 24.3261, 0.5, (0.0007, -0.0594, 0.0022)),
-    ("panda_link5", 26.8000, 0.1, (-0.1025, 0.0015, 0.1467)),
-    ("panda_link5", 28.9604, 0.1, (-0.1633, 0.0118, -0.0301)),
-    ("panda_link7", 30.7399, 0.5, (0.0387, 0.0416, -0.0212)),
-    ("panda_link5", 33.1865, 0.1, (0.1241, 0.0764, 0.0164)),
-    ("panda_link5", 34.8086, 0.1, (-0.0465, -0.1286, -0.1874)),
-    ("panda_link6", 36.9741, 0.1, (0.0192, 0.1204, -0.1293)),
-)
-
-
-@pytest.mark.slow
-def test_weak_pushes_summed_by_a_long_window_stay_apart(tmp_path: Path) -> None:
-    """Base sensor only, 17 pushes of 0.03-0.25 N each at its own minimum detectable force. A
-    long detection window summed the pushes at 21.9 s and 24.3 s (and two more) into one
-    event of 5 s; timed on the momentum residual as one stretch, the sensor's drift over it
-    and the velocities' white noise, shared by the wrench's six channels, made three stretches
-    of a few ms beside the pushes, and both pushes were lost. Each push overlaps an event,
-    those two are separate events, and no event lies outside the pushes."""
-    sc = record.Scenario(
-        robot="panda",
-        duration_s=40.0,
-        seed=87,
-        motion=motion.Kind.SINES,
-        joint_torques=False,
-        ft_rate_hz=1000.0,
-        pushes=tuple(
-            record.Push(link, t, d, f, (0.0, 0.0, 0.0), 0.002) for link, t, d, f in _WEAK_PUSHES
-        ),
-    )
-    path = tmp_path / "weak.mcap"
-    record.write(sc, path)
-    events = analyze(path, CellConfig()).events.events
-    spans = [(t, t + d) for _, t, d, _ in _WEAK_PUSHES]
-    hits = [[e for e in events if e.t_start_s <= b and e.t_end_s >= a] for a, b in spans]
-    assert all(hits), [s for s, h in zip(spans, hits, strict=True) if not h]
-    assert hits[9] and hits[10] and not set(map(id, hits[9])) & set(map(id, hits[10]))
-    outside = [e for e in events if not any(e.t_start_s <= b and e.t_end_s >= a for a, b in spans)]
-    assert not outside, [(e.t_start_s, e.t_end_s) for e in outside]

@@ -316,6 +316,7 @@ def _detection_pass(
     cvs: np.ndarray,
     measure: bool,
     previous: Mapping[str, Noise],
+    seen: np.ndarray | None = None,
 ) -> _Pass:
     """One pass: noise and filter from the samples outside ``mask`` (all in the first pass;
     the ``previous`` pass's noise where they do not measure the random walk),
@@ -371,7 +372,7 @@ def _detection_pass(
     # and released a contact would otherwise sustain itself); segments seen with the bias
     # tracking stand on the window statistic
     found = [d for d in found if d.detector not in s.mute]
-    keep = functools.partial(frozen_segment_stands, mask, quiet, params, th)
+    keep = functools.partial(frozen_segment_stands, mask, quiet, params, th, seen=seen)
     groups = group_events(found, C, th, s.margin, keep, s.reference)
     return _Pass(noise, params, stat, groups, cov)
 
@@ -416,11 +417,16 @@ def analyse_events(
     cvs = _valid_counts(s, M)
     passes, converged = 0, False
     noise: dict[str, Noise] = {}
+    seen = np.zeros(M, dtype=bool)  # segments found with the bias tracking (measured passes)
     for attempt in range(1, dcfg.passes + 1):
         passes = attempt
-        p = _detection_pass(s, mask, cov, cvs, attempt > 1, noise)
+        p = _detection_pass(s, mask, cov, cvs, attempt > 1, noise, seen)
         noise = p.noise
         cov = p.cov
+        if attempt > 1:
+            for gs, ge, _ in p.groups:
+                if mask[gs : ge + 1].mean() < 0.5:
+                    seen[gs : ge + 1] = True
         new_mask = _held_contacts(s, p.groups, integrated, event_mask(p.groups, M, s.margin))
         changed = int(np.count_nonzero(new_mask != mask))
         mask = new_mask

@@ -78,10 +78,18 @@ def frozen_segment_stands(
     th: Thresholds,
     s: int,
     e: int,
+    seen: np.ndarray | None = None,
 ) -> bool:
-    """Segments mostly outside the run's frozen span stand; the others must be confirmed."""
+    """Segments mostly outside the run's frozen span stand, and so do those mostly on samples
+    ``seen`` (where an earlier pass found a segment with the bias tracking, outside its own
+    frozen span); the others must be confirmed. A held contact near the minimum detectable
+    force is found with the bias tracking and may fail the frozen test, whose bias error at the
+    freeze is shared by all its samples: without ``seen`` the passes would find it, freeze it,
+    lose it and find it again, and the last pass's parity would decide."""
     inside = frozen[s : e + 1]
     if inside.mean() < 0.5:
+        return True
+    if seen is not None and seen[s : e + 1].mean() >= 0.5:
         return True
     first = s + int(np.argmax(inside))
     return confirmed(first, inside[first - s :], runs, params, th)
