@@ -79,16 +79,17 @@ def study_rate(a: Analysis, layout: str) -> float:
 
 def noise_errors(
     a: Analysis, sc: record.Scenario
-) -> dict[str, list[tuple[str, float, float, float, float]]]:
+) -> dict[str, list[tuple[str, float, float, float, float, float]]]:
     """Per layout: (channel, white-density error, random-walk error, std error, the random
-    walk's stated standard error), relative to the engine's truth: density sigma / sqrt(sensor
-    rate), random walk, sigma, random walk."""
+    walk's stated standard error, its Cramer-Rao bound), relative to the engine's truth:
+    density sigma / sqrt(sensor rate), random walk, sigma, random walk, random walk
+    (:func:`random_walk_bound`)."""
     ft = sc.ft_rate_hz or sc.joint_rate_hz
     truth = {
         "joints": ([sc.joint_noise] * len(a.noise["joints"].channels), sc.joint_rate_hz),
         "base": ([sc.force_noise] * 3 + [sc.moment_noise] * 3, ft),
     }
-    out: dict[str, list[tuple[str, float, float, float, float]]] = {}
+    out: dict[str, list[tuple[str, float, float, float, float, float]]] = {}
     for layout, study in a.noise.items():
         noises, rate = truth[layout]
         rows = []
@@ -101,6 +102,7 @@ def noise_errors(
                     ch.random_walk / n.drift - 1,
                     ch.std / white - 1,
                     getattr(ch, "random_walk_stderr", float("nan")) / n.drift,
+                    random_walk_bound(white, n.drift, rate, sc.duration_s),
                 )
             )
         out[layout] = rows
@@ -141,13 +143,32 @@ def run_noise(
             for c, name in enumerate(names[layout]):
                 print(
                     f"    {name:12s} white {_pct(arr[:, c, 0])}  random walk {_pct(arr[:, c, 1])}"
-                    f" (stated se {_pct(arr[:, c, 3], sign=False)})  std {_pct(arr[:, c, 2])}"
+                    f" (stated se {_pct(arr[:, c, 3], sign=False)}, bound"
+                    f" {_pct(arr[:, c, 4], sign=False)})  std {_pct(arr[:, c, 2])}"
                     f"  (worst |white| {worst[c, 0]:.1%}, |random walk| {worst[c, 1]:.1%})"
                 )
+            rms = float(np.sqrt(np.mean(arr[:, :, 1] ** 2)))
+            bound = float(np.sqrt(np.mean(arr[:, :, 4] ** 2)))
+            print(f"    random walk error rms {rms:.1%}, its Cramer-Rao bound rms {bound:.1%}")
     print(
         f"  random walk resolved on {resolved} channels, the truth within 2 standard errors on"
         f" {covered}; not resolved on {unresolved}, the truth below the bound on {below}"
     )
+
+
+def random_walk_bound(white: float, drift: float, rate_hz: float, seconds: float) -> float:
+    """The Cramer-Rao bound on the relative standard error of a random walk's coefficient K
+    estimated from ``seconds`` of white noise (``white`` per sample) plus that random walk
+    (``drift`` per sqrt(s)) at ``rate_hz``, by the Whittle approximation: the spectrum per
+    sample is ``S = white^2 + q^2 / (4 sin^2(w / 2))`` (``q^2 = drift^2 / rate``), the Fisher
+    information of ``ln K^2`` is ``sum_k (S_rw / S)^2 / 2`` over the Fourier frequencies, and
+    ``se(K) / K = se(ln K^2) / 2``. The information lies below the crossover of the two
+    spectra: no estimator of the drift from one log does better."""
+    n = int(seconds * rate_hz)
+    w = 2 * np.pi * np.arange(1, n // 2) / n
+    rw = drift**2 / rate_hz / (4 * np.sin(w / 2) ** 2)
+    info = 0.5 * float(np.sum((rw / (white**2 + rw)) ** 2))
+    return 0.5 / math.sqrt(info)
 
 
 def random_walk_truth(a: Analysis, sc: record.Scenario) -> list[tuple[Any, float]]:

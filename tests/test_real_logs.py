@@ -105,8 +105,9 @@ def test_real_panda_at_rest_claims_no_load(tmp_path: Path) -> None:
 def test_identify_refuses_on_the_lwr_log(tmp_path: Path) -> None:
     """identify on the LWR log (a placeholder model whose error is found as contacts over much
     of it) writes no model that makes the fit worse: exit 5 and one line saying why (the
-    combinations not excited, or a held-out fit no better; a model written regardless had
-    raised joint 1's residual from 6.3 to 17 N m), or a model whose every joint's held-out
+    combinations not excited, a held-out fit no better, or too few contact-free samples left:
+    the events cover about 39 of its 41 s; a model written regardless had raised joint 1's
+    residual from 6.3 to 17 N m), or a model whose every joint's held-out
     residual is lower, with the warning that rigid-body inertias do not explain the readings.
     With --segment 0:41 (once a LinAlgError) the same."""
     log, urdf = str(_file("kuka_lwr_test.bag")), str(_file("kuka_lwr_spoon.urdf"))
@@ -115,7 +116,8 @@ def test_identify_refuses_on_the_lwr_log(tmp_path: Path) -> None:
     assert r.exit_code in (0, 5), r.output
     if r.exit_code == 5:
         lines = r.stderr.strip().splitlines()
-        assert len(lines) == 1 and "no model written" in lines[0]
+        assert len(lines) == 1, lines
+        assert "no model written" in lines[0] or "contact-free samples" in lines[0], lines
         assert not out.exists() or not any(out.iterdir())
     else:  # a model only where it lowers every joint's held-out residual, with the warning
         assert "rigid-body inertias do not explain these readings" in r.output
