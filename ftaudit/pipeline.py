@@ -249,7 +249,7 @@ def _analyze(
     if on_residuals is not None:
         on_residuals(grid, robot, res)
     with timer("filter", "filtering residuals and detecting events"):
-        ev, health, slopes, f = _detection(res, robot, grid, motion.v, cfg, reference)
+        ev, health, slopes, f = _detection(res, robot, grid, motion.v, motion.speed, cfg, reference)
         findings += f
         motion = replace(motion, v=None)
     with timer("model_fit"):
@@ -506,13 +506,15 @@ def _detection(
     robot: model.RobotModel,
     grid: align.JointGrid,
     v: np.ndarray | None,
+    speed: np.ndarray,
     cfg: CellConfig,
     reference: bool,
 ) -> tuple[
     EventAnalysis, dict[str, sanity.LayoutHealth], dict[str, Any], list[Finding]
 ]:  # fmt: skip
     """Events (timed on the momentum residual of the logged velocities ``v``), each layout's
-    sensor health and its channels' plausibility slopes."""
+    sensor health (its runs across the events where the largest joint ``speed`` (M,) says the
+    robot moves) and its channels' plausibility slopes."""
     dt = grid.period_ns * 1e-9
     layouts = res.layouts()
     integrated = momentum.window_residuals(robot, grid.q, v, res, dt, reference)
@@ -524,9 +526,11 @@ def _detection(
     )  # fmt: skip
     del integrated, tested
 
+    moving = speed > cfg.noise.static_velocity
+
     def health_of(name: str, lay: residuals.Layout) -> sanity.LayoutHealth:
         ranges = cfg.joints.range if name == "joints" else cfg.base.range
-        return sanity.layout_health(name, lay, ev.mask, dt, ranges, reference)
+        return sanity.layout_health(name, lay, ev.mask, dt, ranges, reference, moving)
 
     health = detect.per_layout(health_of, layouts)  # the layouts on two threads
     slopes = {

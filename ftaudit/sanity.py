@@ -12,7 +12,12 @@ rest, whose extremes a stretch of one pose holds).
 
 - constant: every such sample has one value;
 - stuck: one value repeated for at least ``STUCK_S`` seconds (and ``STUCK_MIN_SAMPLES`` samples)
-  in a row (a left-out sample, in an event or a gap, ends a run);
+  in a row (a left-out sample, in an event or a gap, ends a run). Where the caller says when
+  the robot moves, the runs also count the event samples in motion, unless the run holds the
+  channel's extreme (a contact at the rail): a reading frozen while the arm moves departs from
+  the model's prediction and is found as a contact, and left out with the events it would never
+  be a run. At rest an event still ends a run (a quantised reading that does not change with a
+  contact another layout saw is not stuck);
 - saturated: at least ``SATURATED_SHARE`` of the samples (and ``SATURATED_MIN_SAMPLES``) at the
   sensor's range (``|x| >= 0.999 range``) when the cell file gives one, and otherwise on a flat
   extreme (exactly the channel's maximum or minimum, which noise reaches once and a clipped
@@ -98,16 +103,31 @@ def _health(
 
 
 def channel_health(
-    channel: str, unit: str, column: np.ndarray, keep: np.ndarray, dt: float, limit: float | None
+    channel: str,
+    unit: str,
+    column: np.ndarray,
+    keep: np.ndarray,
+    dt: float,
+    limit: float | None,
+    runs: np.ndarray | None = None,
 ) -> ChannelHealth:
     """The sanity of one channel's samples ``column`` (M,) on a grid of period dt s, over the
-    rows where ``keep`` and the value is finite, with numpy (the reference of
-    :func:`layout_health`'s compiled pass)."""
+    rows where ``keep`` and the value is finite, its runs also over ``runs`` (a superset of
+    ``keep``; see the module docstring), with numpy (the reference of :func:`layout_health`'s
+    compiled pass)."""
     rows = np.flatnonzero(keep & np.isfinite(column))
     x = column[rows]
     if x.size == 0:
         return _health(channel, unit, 0, 0, float("nan"), (0, float("nan")), dt, False)
     run, value = _longest_run(x, rows)
+    if runs is not None:
+        wide = np.flatnonzero(runs & np.isfinite(column))
+        y = column[wide]
+        longer, held = _longest_run(y, wide)
+        railed = held in (y.max(), y.min())
+        railed |= limit is not None and abs(held) >= RANGE_FRACTION * limit
+        if longer > run and not railed:
+            run, value = longer, held
     if limit is not None:
         at = np.abs(x) >= RANGE_FRACTION * limit
         n_at = int(np.count_nonzero(at))
@@ -196,38 +216,53 @@ def layout_health(
     dt: float,
     ranges: tuple[float, ...] | None = None,
     reference: bool = False,
+    moving: np.ndarray | None = None,
 ) -> LayoutHealth:
     """The sanity of every channel of one layout over its finite valid samples outside events
     (``event_mask`` (M,) bool; all of them when at most QUIET_SHARE are outside), on a grid
-    of period dt s; ``ranges``: the sensor's range.
-    One compiled pass over the rows (``kernels.channel_runs``), or with ``reference`` numpy per
-    channel (the same numbers, tested)."""
+    of period dt s; ``ranges``: the sensor's range; ``moving`` (M,) bool: where the robot
+    moves (the runs then count the event samples there, see the module docstring).
+    One compiled pass over the rows (``kernels.channel_runs``, two with ``moving``), or with
+    ``reference`` numpy per channel (the same numbers, tested)."""
     keep = lay.valid & ~event_mask
     checked = "valid samples outside events"
     if np.count_nonzero(keep) <= QUIET_SHARE * np.count_nonzero(lay.valid):
         keep, checked = lay.valid, "all valid samples"
+    runs = None if moving is None else keep | (lay.valid & event_mask & moving)
     limits = _limits(ranges, len(lay.channels))
     names = zip(lay.channels, lay.units, strict=True)
     if reference:
         found = tuple(
-            channel_health(ch, unit, lay.meas[:, c], keep, dt, limits[c])
+            channel_health(ch, unit, lay.meas[:, c], keep, dt, limits[c], runs)
             for c, (ch, unit) in enumerate(names)
         )
     else:
         thresholds = np.array([np.nan if v is None else RANGE_FRACTION * v for v in limits])
         stats = kernels.channel_runs(lay.meas, keep, thresholds)
+        wide = None if runs is None else kernels.channel_runs(lay.meas, runs, thresholds)
         found = tuple(
-            _from_stats(ch, unit, s, dt, limits[c] is not None)
+            _from_stats(ch, unit, s, dt, thresholds[c], None if wide is None else wide[c])
             for c, ((ch, unit), s) in enumerate(zip(names, stats, strict=True))
         )
     return LayoutHealth(name, found, tuple(_problems(name, found, dt)), checked)
 
 
-def _from_stats(channel: str, unit: str, s: np.ndarray, dt: float, ranged: bool) -> ChannelHealth:
-    """A channel's health from its row of ``kernels.channel_runs``: at the range, or at the
-    more populated extreme (the max on a tie)."""
+def _from_stats(
+    channel: str, unit: str, s: np.ndarray, dt: float, at_range: float, wide: np.ndarray | None
+) -> ChannelHealth:
+    """A channel's health from its row of ``kernels.channel_runs``: at the range (``|x| >=
+    at_range``; NaN: no range), or at the more populated extreme (the max on a tie); the
+    longest run from ``wide`` (the row over the runs' samples) where it is longer and not at
+    the extreme or the range."""
+    ranged = bool(np.isfinite(at_range))
     if ranged:
         rail = int(s[7]), float(s[8])
     else:
         rail = (int(s[4]), float(s[3])) if s[4] >= s[6] else (int(s[6]), float(s[5]))
-    return _health(channel, unit, int(s[0]), int(s[1]), float(s[2]), rail, dt, ranged)
+    run, value = int(s[1]), float(s[2])
+    if wide is not None and wide[1] > run:
+        at = float(wide[2])
+        railed = at in (wide[3], wide[5]) or abs(at) >= at_range
+        if not railed:
+            run, value = int(wide[1]), at
+    return _health(channel, unit, int(s[0]), run, value, rail, dt, ranged)

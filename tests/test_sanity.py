@@ -135,6 +135,26 @@ def test_a_left_out_sample_ends_a_run() -> None:
     assert [f.id for f in h.problems] == ["sensors.joints.stuck"]
 
 
+def test_a_reading_frozen_while_the_arm_moves_is_stuck_inside_its_event() -> None:
+    """A reading frozen for 1.5 s departs from the moving model's prediction and is found as
+    a contact: its run, inside that event, is stuck while the robot moves; at rest an event
+    still ends the run; a contact at the rail while moving is saturation, not stuck."""
+    x = _noisy(10_000, 2)
+    x[3000:4500, 0] = x[3000, 0]  # frozen
+    x[6000:7500, 1] = x[:, 1].max() + 5.0  # at its extreme (no range given)
+    events = np.zeros(10_000, bool)
+    events[3100:4400] = True
+    events[5990:7510] = True
+    moving = np.ones(10_000, bool)
+    h = sanity.layout_health("joints", _layout(x), events, DT, moving=moving)
+    assert [f.id for f in h.problems] == ["sensors.joints.stuck"]
+    assert h.channels[0].stuck_s == pytest.approx(1.5) and h.channels[1].stuck_s < 0.01
+    assert sanity.layout_health("joints", _layout(x), events, DT, moving=~moving).sane
+    assert sanity.layout_health("joints", _layout(x), events, DT).sane
+    ref = sanity.layout_health("joints", _layout(x), events, DT, moving=moving, reference=True)
+    np.testing.assert_array_equal(_numbers(h), _numbers(ref))
+
+
 def test_compiled_pass_equals_reference() -> None:
     """kernels.channel_runs gives the numpy reference's numbers: runs, ties, NaN, ranges."""
     rng = np.random.default_rng(5)
@@ -148,11 +168,13 @@ def test_compiled_pass_equals_reference() -> None:
     events = np.zeros(30_000, bool)
     events[12_000:13_000] = True
     lay = _layout(x, valid)
+    moving = rng.random(30_000) > 0.3
     for ranges in (None, (1.0,), (5.0, 1.0, 3.0, 4.0, 2.5)):
-        fast = sanity.layout_health("joints", lay, events, DT, ranges)
-        ref = sanity.layout_health("joints", lay, events, DT, ranges, reference=True)
-        np.testing.assert_array_equal(_numbers(fast), _numbers(ref))
-        assert [f.message for f in fast.problems] == [f.message for f in ref.problems]
+        for move in (None, moving):
+            fast = sanity.layout_health("joints", lay, events, DT, ranges, moving=move)
+            ref = sanity.layout_health("joints", lay, events, DT, ranges, True, move)
+            np.testing.assert_array_equal(_numbers(fast), _numbers(ref))
+            assert [f.message for f in fast.problems] == [f.message for f in ref.problems]
 
 
 def _analyze(log: Path, out: Path, *args: str) -> dict[str, object]:
