@@ -15,8 +15,20 @@ messages carry no joint names. They are named, in this order: the message's own 
 nested ``FrankaRobotState.measured_joint_state``), else by the topic (``fr3`` or ``panda`` in
 it: ``fr3_joint1..7`` or ``panda_joint1..7``), else by the message's generation: franka_ros
 (ROS 1, ``tau_J``) defaults to the Panda's ``panda_joint*``, franka_ros2 (``tau_j``, nested) to
-the FR3's ``fr3_joint*``. A robot model given to the analysis renames names that were not the
-message's own to its joints (``ftaudit.vendor_states.named_for_model``).
+the FR3's ``fr3_joint*``.
+
+Kinova (``kortex_driver/BaseCyclic_Feedback`` of ros_kortex, ROS 1; definitions in
+``ftaudit.ingest.kortex_msgs``): one row per actuator in ``actuators``, position (degrees) and
+velocity (degrees per second) converted to rad and rad/s, the position wrapped to [-pi, pi] as
+the driver's own ``base_feedback/joint_state`` has it (the actuators report 0 to 360 degrees),
+``torque`` (N m, the actuator's joint torque sensor) as tau_J. The estimate is the tool's
+external wrench ``base.tool_external_wrench_force_*``, ``_torque_*`` only; Kinova publishes no
+external joint torque (tau_ext NaN). The message has no header: both stamps are the log time.
+Joints are named ``joint_1..n`` (the Gen3's URDF names, which ros_kortex's driver publishes
+unprefixed by default).
+
+A robot model given to the analysis renames names that were not the message's own to its joints
+(``ftaudit.vendor_states.named_for_model``).
 """
 
 from __future__ import annotations
@@ -28,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ftaudit.ingest.franka_msgs import FRANKA_ROBOT_STATE, FRANKA_STATE
+from ftaudit.ingest.kortex_msgs import BASE_CYCLIC_FEEDBACK
 from ftaudit.records import ExternalEstimate
 
 if TYPE_CHECKING:
@@ -36,24 +49,28 @@ if TYPE_CHECKING:
 FRANKA_JOINTS = 7
 
 
+Values = Sequence[float] | np.ndarray
+
+
 @dataclass(frozen=True)
 class StateSample:
     """One message's joint part and the vendor's estimate: names ("" entries: not named by the
     message), q (rad), dq (rad/s), tau (N m), tau_ext (N m), wrench ``[f; mu]`` (N, N m)."""
 
     names: Sequence[str]
-    q: Sequence[float]
-    dq: Sequence[float]
-    tau: Sequence[float]
-    tau_ext: Sequence[float]
-    wrench: Sequence[float]
+    q: Values
+    dq: Values
+    tau: Values
+    tau_ext: Values
+    wrench: Values
     generation: str  # "ros1" or "ros2": the message's form, for the default joint names
 
 
 Extractor = Callable[[Any], StateSample]
+Namer = Callable[[str, StateSample], tuple[tuple[str, ...], str]]  # names, where they came from
 
 
-def _wrench(x: Any) -> Sequence[float]:
+def _wrench(x: Any) -> Values:
     """A 6-array, or a ``geometry_msgs/WrenchStamped`` as ``[f; mu]``."""
     if hasattr(x, "wrench"):
         f, t = x.wrench.force, x.wrench.torque
@@ -85,14 +102,33 @@ def franka_state(msg: Any) -> StateSample:
     )
 
 
+_WRENCH_FIELDS = tuple(f"tool_external_wrench_{v}_{a}" for v in ("force", "torque")
+                       for a in "xyz")  # fmt: skip
+
+
+def kinova_feedback(msg: Any) -> StateSample:
+    """A ros_kortex ``BaseCyclic_Feedback``: q (rad, to [-pi, pi]), dq (rad/s) and tau (N m)
+    of each actuator; the tool's external wrench where the base feedback has it."""
+    acts = msg.actuators
+    deg = np.array([(a.position, a.velocity, a.torque) for a in acts], dtype=np.float64)
+    deg = deg.reshape(-1, 3)
+    q = np.deg2rad(deg[:, 0])
+    q = np.where(q > np.pi, q - 2 * np.pi, q)  # the driver's wrap, for the actuators' 0..360
+    wrench = [getattr(msg.base, name, None) for name in _WRENCH_FIELDS]
+    w: Values = () if None in wrench else [float(x) for x in wrench if x is not None]
+    return StateSample((), q, np.deg2rad(deg[:, 1]), deg[:, 2], (), w, "ros1")
+
+
 @dataclass(frozen=True)
 class JointSource:
-    """How to read one message type as joint states: the vendor, the extractor, and the fields
-    the type's definition must have (each a tuple of alternatives, one of which must exist)."""
+    """How to read one message type as joint states: the vendor, the extractor, the fields the
+    type's definition must have (each a tuple of alternatives, one of which must exist), and
+    the joint names for messages that carry none."""
 
     vendor: str
     extract: Extractor
     needs: tuple[tuple[str, ...], ...]
+    names: Namer
 
 
 _FRANKA_NEEDS = (
@@ -103,9 +139,33 @@ _FRANKA_NEEDS = (
     ("tau_ext_hat_filtered",),
     ("O_F_ext_hat_K", "o_f_ext_hat_k"),
 )
+
+
+def franka_names(topic: str, generation: str) -> tuple[tuple[str, ...], str]:
+    """Joint names for a Franka topic whose messages carry none, and where they came from."""
+    low = topic.lower()
+    for arm in ("fr3", "panda"):
+        if arm in low:
+            return tuple(f"{arm}_joint{i}" for i in range(1, FRANKA_JOINTS + 1)), "topic"
+    arm = "panda" if generation == "ros1" else "fr3"
+    return tuple(f"{arm}_joint{i}" for i in range(1, FRANKA_JOINTS + 1)), "default"
+
+
+def kinova_names(topic: str, s: StateSample) -> tuple[tuple[str, ...], str]:
+    """``joint_1..n`` for the n actuators of a Kinova feedback message."""
+    return tuple(f"joint_{i}" for i in range(1, len(s.q) + 1)), "default"
+
+
 JOINT_SOURCES: dict[str, JointSource] = {
-    FRANKA_STATE: JointSource("franka", franka_state, _FRANKA_NEEDS),
-    FRANKA_ROBOT_STATE: JointSource("franka", franka_state, _FRANKA_NEEDS),
+    FRANKA_STATE: JointSource(
+        "franka", franka_state, _FRANKA_NEEDS, lambda t, s: franka_names(t, s.generation)
+    ),
+    FRANKA_ROBOT_STATE: JointSource(
+        "franka", franka_state, _FRANKA_NEEDS, lambda t, s: franka_names(t, s.generation)
+    ),
+    BASE_CYCLIC_FEEDBACK: JointSource(
+        "kinova", kinova_feedback, (("base",), ("actuators",)), kinova_names
+    ),
 }
 
 
@@ -118,14 +178,14 @@ def lacking(fields: Sequence[str], msgtype: str) -> list[str]:
     return [" or ".join(alt) for alt in source.needs if not have.intersection(alt)]
 
 
-def franka_names(topic: str, generation: str) -> tuple[tuple[str, ...], str]:
-    """Joint names for a Franka topic whose messages carry none, and where they came from."""
-    low = topic.lower()
-    for arm in ("fr3", "panda"):
-        if arm in low:
-            return tuple(f"{arm}_joint{i}" for i in range(1, FRANKA_JOINTS + 1)), "topic"
-    arm = "panda" if generation == "ros1" else "fr3"
-    return tuple(f"{arm}_joint{i}" for i in range(1, FRANKA_JOINTS + 1)), "default"
+class _LogHeader:
+    """The header of a message that has none: its ``stamp`` is the log time."""
+
+    __slots__ = ("nanosec", "sec", "stamp")
+
+    def __init__(self, log_ns: int) -> None:
+        self.sec, self.nanosec = divmod(log_ns, 1_000_000_000)
+        self.stamp = self
 
 
 class _JointView:
@@ -149,7 +209,7 @@ class EstimateCollector:
         self.source = JOINT_SOURCES[msgtype]
         self.joints = joints
         rows = max(capacity, 16)
-        self.tau_ext = np.full((rows, FRANKA_JOINTS), np.nan)
+        self.tau_ext = np.full((rows, 0), np.nan)  # as wide as the first message's joints
         self.wrench = np.full((rows, 6), np.nan)
         self.names: tuple[str, ...] | None = None
         self.names_from = "message"
@@ -170,14 +230,16 @@ class EstimateCollector:
         named = len(names) == len(s.q) and all(names)
         if self.names is None:
             self.names, self.names_from = (
-                (names, "message") if named else franka_names(self.topic, s.generation)
+                (names, "message") if named else self.source.names(self.topic, s)
             )
+            self.tau_ext = np.full((self.tau_ext.shape[0], len(self.names)), np.nan)
         if not named:
             names = self.names
         i = self.joints.n
-        self.joints.add(log_ns, _JointView(msg.header, s, names))
+        header = msg.header if hasattr(msg, "header") else _LogHeader(log_ns)
+        self.joints.add(log_ns, _JointView(header, s, names))
         self._row(i)
-        if len(s.tau_ext) == FRANKA_JOINTS:
+        if len(s.tau_ext) == self.tau_ext.shape[1]:
             self.tau_ext[i] = s.tau_ext
         if len(s.wrench) == 6:
             self.wrench[i] = s.wrench

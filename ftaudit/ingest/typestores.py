@@ -2,7 +2,9 @@
 
 Definitions come from the log itself (rosbag1 connection headers, rosbag2 type descriptions,
 MCAP schemas), else from rosbags' default typestores (ROS 2 latest for CDR, Noetic for ROS 1)
-with Franka's state messages added (``ftaudit.ingest.franka_msgs``).
+with the vendors' state messages added: Franka's (``ftaudit.ingest.franka_msgs``) and Kinova's
+(``kortex_msgs``). Kinova's are a ROS 1 driver's types; they are in the ROS 2 store too, for
+its logs converted to rosbag2 without definitions.
 Each distinct definition text gets its own typestore, so a log may carry types whose definitions
 clash with the defaults or with each other.
 """
@@ -20,7 +22,7 @@ from rosbags.typesys import get_typestore as _get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 from rosbags.typesys.store import Typestore
 
-from ftaudit.ingest import franka_msgs, joint_sources
+from ftaudit.ingest import franka_msgs, joint_sources, kortex_msgs
 from ftaudit.ingest.bulk import BULK_TYPES, standard_definition
 from ftaudit.ingest.columns import Undecodable
 
@@ -184,12 +186,16 @@ class TypeResolver:
         return Decoder(msgtype, _guarded(lambda raw: ts.deserialize_cdr(raw, msgtype)), bulk=bulk)
 
 
+def _vendors(store: Typestore) -> Typestore:
+    return kortex_msgs.register(store)
+
+
 def ros1_store() -> Typestore:
-    """A fresh ROS 1 Noetic typestore with Franka's ROS 1 types (for reading and writing)."""
-    return franka_msgs.register(_get_typestore(Stores.ROS1_NOETIC), ros1=True)
+    """A fresh ROS 1 Noetic typestore with the vendors' ROS 1 types (for reading and writing)."""
+    return _vendors(franka_msgs.register(_get_typestore(Stores.ROS1_NOETIC), ros1=True))
 
 
 def ros2_store() -> Typestore:
-    """A fresh ROS 2 typestore, latest distribution, with Franka's ROS 2 types (for reading and
-    writing)."""
-    return franka_msgs.register(_get_typestore(Stores.LATEST), ros1=False)
+    """A fresh ROS 2 typestore, latest distribution, with the vendors' types, Franka's of ROS 2
+    (for reading and writing)."""
+    return _vendors(franka_msgs.register(_get_typestore(Stores.LATEST), ros1=False))
