@@ -151,16 +151,19 @@ class WrenchStream:
 class ExternalEstimate:
     """A robot's own estimate of the external load, as its state messages publish it, columnar.
 
-    vendor: whose estimate ("franka", "kinova"); msgtype: the message type it came from.
-    names: the joint names of the columns (length n); names_from: "message" (the message names
-    its joints), "topic" (chosen from the topic name) or "default" (the vendor's default arm); a
-    model may rename the last two (``ftaudit.vendor_states``). log_ns, header_ns: (N,) int64.
+    vendor: whose estimate ("franka", "kinova", "kuka"); topic, msgtype: the topic and message
+    type it came from (``Log.estimates`` keys it by the joint stream's topic, which is the same
+    but for iiwa_stack's ExternalJointTorque beside its JointPosition). names: the joint
+    names of the columns (length n); names_from: "message" (the message names its joints),
+    "topic" (chosen from the topic name) or "default" (the vendor's default arm); a model may
+    rename the last two (``ftaudit.vendor_states``). log_ns, header_ns: (N,) int64.
     tau_ext: (N, n) N m, the robot's external joint torque, in its own convention (for Franka
-    measured minus model, the sign of ftaudit's residual; Kinova publishes none).
+    and KUKA measured minus model, the sign of ftaudit's residual; Kinova publishes none).
     wrench: (N, 6) ``[f; mu]`` N, N m, the robot's external wrench estimate as published (for
     Franka the wrench BY the robot ON the environment at its stiffness frame, base-frame axes:
     minus ftaudit's F; for Kinova the tool's external wrench, in a frame its definition does
-    not state). NaN where a message did not carry the field.
+    not state; KUKA's iiwa_stack topics carry none). NaN where a message did not carry the
+    field.
     """
 
     topic: str

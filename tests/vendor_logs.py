@@ -1,4 +1,4 @@
-"""Kinova (ros_kortex) state logs written with the real writers:
+"""Kinova (ros_kortex) and KUKA iiwa (iiwa_stack) state logs written with the real writers:
 rosbags' rosbag1 and rosbag2 writers and the mcap writer (``ftaudit.ingest.write.write_mcap``),
 the messages as the drivers fill them, from a joint stream in rad and the estimate."""
 
@@ -15,6 +15,13 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 from rosbags.typesys.store import Typestore
 
+from ftaudit.ingest.iiwa_msgs import (
+    AXES,
+    JOINT_POSITION,
+    JOINT_POSITION_VELOCITY,
+    JOINT_TORQUE,
+    JOINT_VELOCITY,
+)
 from ftaudit.ingest.kortex_msgs import BASE_CYCLIC_FEEDBACK
 from ftaudit.ingest.typestores import ros1_store, ros2_store
 from ftaudit.ingest.write import Encoded, split_stamps, write_mcap
@@ -22,6 +29,15 @@ from ftaudit.records import JointStream, LogFormat
 from tests.franka_logs import blank
 
 KINOVA_TOPIC = "/my_gen3/base_feedback"
+IIWA_STATE = "/iiwa/state"
+# iiwa_stack reads the clock for each message of a cycle: stamps (and receipt) of one cycle's
+# JointPosition, JointVelocity, JointTorque, ExternalJointTorque differ by microseconds
+IIWA_STAMP_OFFSETS_NS = {"JointTorque": 30_000, "ExternalJointTorque": 45_000}
+IIWA_LOG_OFFSETS_NS = {
+    "JointVelocity": 20_000,
+    "JointTorque": 40_000,
+    "ExternalJointTorque": 60_000,
+}
 
 
 @dataclass(frozen=True)
@@ -117,16 +133,66 @@ def kinova_series(log: KinovaLog, topic: str = KINOVA_TOPIC) -> Series:
     return Series(topic, BASE_CYCLIC_FEEDBACK, log.log_ns, messages)
 
 
+def _quantity(store: Typestore, values: Sequence[float]) -> Any:
+    return store.types["iiwa_msgs/msg/JointQuantity"](*values)
+
+
+def _iiwa(msgtype: str, stamps: np.ndarray | None, fields: dict[str, np.ndarray]) -> Callable[
+        [Typestore, bool], Iterator[Any]]:  # fmt: skip
+    """Messages of one iiwa_msgs type; ``stamps`` None: header stamp 0 (iiwa_stack's
+    JointVelocity)."""
+
+    def messages(store: Typestore, ros1: bool) -> Iterator[Any]:
+        rows = {k: v.tolist() for k, v in fields.items()}
+        n = len(next(iter(rows.values())))
+        for i in range(n):
+            header = _header(store, ros1, 0 if stamps is None else int(stamps[i]), i)
+            yield store.types[msgtype](header, *(_quantity(store, rows[k][i]) for k in rows))
+
+    return messages
+
+
+def iiwa_series(
+    js: JointStream, tau_ext: np.ndarray, *, combined: bool = False, ns: str = IIWA_STATE
+) -> list[Series]:
+    """The joint stream (q, dq, tau_J at its stamps) and the external torque (N, 7) as
+    iiwa_stack's topics of one cycle: JointPosition and JointVelocity (its stamp 0), or
+    JointPositionVelocity (``combined``), JointTorque and ExternalJointTorque, each a few
+    microseconds after the position (IIWA_STAMP_OFFSETS_NS, IIWA_LOG_OFFSETS_NS)."""
+    h = js.header_ns
+    parts: list[tuple[str, str, np.ndarray | None, dict[str, np.ndarray]]] = [
+        ("JointPositionVelocity", JOINT_POSITION_VELOCITY, h,
+         {"position": js.position, "velocity": js.velocity}),
+    ] if combined else [
+        ("JointPosition", JOINT_POSITION, h, {"position": js.position}),
+        ("JointVelocity", JOINT_VELOCITY, None, {"velocity": js.velocity}),
+    ]  # fmt: skip
+    parts += [
+        (name, JOINT_TORQUE, h + IIWA_STAMP_OFFSETS_NS[name], {"torque": values})
+        for name, values in (("JointTorque", js.effort), ("ExternalJointTorque", tau_ext))
+    ]
+    return [
+        Series(f"{ns}/{name}", msgtype, js.log_ns + IIWA_LOG_OFFSETS_NS.get(name, 0),
+               _iiwa(msgtype, stamps, fields))
+        for name, msgtype, stamps, fields in parts
+    ]  # fmt: skip
+
+
 def as_float32(x: np.ndarray) -> np.ndarray:
     """What a float32 field gives back: x rounded to float32, as float64."""
     return np.asarray(x).astype(np.float32).astype(np.float64)
 
 
 __all__ = [
+    "AXES",
+    "IIWA_LOG_OFFSETS_NS",
+    "IIWA_STAMP_OFFSETS_NS",
+    "IIWA_STATE",
     "KINOVA_TOPIC",
     "KinovaLog",
     "Series",
     "as_float32",
+    "iiwa_series",
     "kinova_log",
     "kinova_series",
     "split_stamps",

@@ -6,8 +6,9 @@ encoding, and CSV/Parquet tables (convention in ``ftaudit.ingest.table``). Decod
 ``sensor_msgs/JointState``, ``geometry_msgs/WrenchStamped`` and ``Wrench``, the URDF on
 ``*robot_description`` (``std_msgs/String``), and vendor state messages as joint states with the
 robot's own external-load estimate (``ftaudit.ingest.joint_sources``: Franka's FrankaState and
-FrankaRobotState, Kinova's BaseCyclic_Feedback); every other topic is only counted. rosbags and
-mcap are used only inside this package; errors they raise on bad input leave as ``InputError``.
+FrankaRobotState, Kinova's BaseCyclic_Feedback; ``ftaudit.ingest.joint_parts``: iiwa_stack's
+joint topics, one stream per namespace); every other topic is only counted. rosbags and mcap
+are used only inside this package; errors they raise on bad input leave as ``InputError``.
 """
 
 from __future__ import annotations

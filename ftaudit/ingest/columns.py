@@ -6,7 +6,9 @@ numbers into preallocated arrays that grow geometrically, and keeps nothing per 
 ``finish`` returns the project's record and the findings it made (length mismatches, frame
 changes). Header times are ``sec * 10**9 + nanosec`` in int64 arithmetic. A message whose log
 time is negative or past 2^63 ns (no int64 holds it) is dropped and counted per topic
-(``ingest.time_out_of_range``), whichever reader hands it over.
+(``ingest.time_out_of_range``), whichever reader hands it over. Vendor state messages go to
+``joint_sources.EstimateCollector`` (one message, one joint sample) or, for a joint state split
+over topics, to ``joint_parts.PartCollector`` (combined when the collectors finish).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ftaudit.errors import InputError
+from ftaudit.ingest.joint_parts import PART_TYPES, Assembled, PartCollector, assemble
 from ftaudit.ingest.joint_sources import JOINT_SOURCES, EstimateCollector
 from ftaudit.records import ExternalEstimate, Finding, JointStream, Severity, WrenchStream
 
@@ -26,7 +29,9 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
 WRENCH = "geometry_msgs/msg/Wrench"
 STRING = "std_msgs/msg/String"
-DECODED_TYPES = frozenset({JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING, *JOINT_SOURCES})
+DECODED_TYPES = frozenset(
+    {JOINT_STATE, WRENCH_STAMPED, WRENCH, STRING, *JOINT_SOURCES, *PART_TYPES}
+)
 
 _FIELDS = ("position", "velocity", "effort")
 INT64_MAX = 2**63 - 1  # the latest log time (ns) an int64 column holds
@@ -303,6 +308,8 @@ class Collectors:
     def __init__(self) -> None:
         self.joints: dict[str, JointCollector] = {}
         self.estimates: dict[str, EstimateCollector] = {}  # the joint sources' own estimates
+        self.parts: dict[str, PartCollector] = {}  # the topics of joint states split over topics
+        self._assembled: Assembled | None = None  # the parts, combined when finishing
         self.wrenches: dict[str, WrenchCollector] = {}
         self.descriptions: dict[str, tuple[int, str]] = {}  # topic: the latest URDF text
         self.undecodable: dict[str, tuple[int, int, str]] = {}  # topic: count, first log ns, why
@@ -323,6 +330,10 @@ class Collectors:
                     topic, msgtype, self.joints[topic], capacity
                 )
             add = self.estimates[topic].add
+        elif msgtype in PART_TYPES:
+            if topic not in self.parts:
+                self.parts[topic] = PartCollector(topic, msgtype, capacity)
+            add = self.parts[topic].add
         elif msgtype in (WRENCH_STAMPED, WRENCH):
             if topic not in self.wrenches:
                 self.wrenches[topic] = WrenchCollector(topic, msgtype == WRENCH_STAMPED, capacity)
@@ -354,16 +365,22 @@ class Collectors:
             return self.wrenches.get(topic)
         return None
 
+    def _parts(self) -> Assembled:
+        """The split joint states' streams, estimates and findings (assembled once)."""
+        if self._assembled is None:
+            self._assembled = assemble(self.parts)
+        return self._assembled
+
     def finish_estimates(self) -> dict[str, ExternalEstimate]:
-        """The joint sources' estimates by topic (call before ``finish``, which may hand the
-        joint columns over)."""
-        return {topic: ec.finish() for topic, ec in self.estimates.items()}
+        """The joint sources' estimates by the joint stream's topic (call before ``finish``,
+        which may hand the joint columns over)."""
+        return {**{topic: ec.finish() for topic, ec in self.estimates.items()}, **self._parts()[1]}
 
     def check_times(self, path: Path) -> None:
         """InputError when every joint state and wrench was dropped for its log time (a
         recorder clock gone wrong), which no analysis can use."""
-        streams = [*self.joints.values(), *self.wrenches.values()]
-        if not self.out_of_range or any(s.n for s in streams):
+        kept = [c.n for c in (*self.joints.values(), *self.wrenches.values())]
+        if not self.out_of_range or any(kept) or any(p.n for p in self.parts.values()):
             return
         dropped = sum(n for t, (n, _) in self.out_of_range.items() if not is_description_topic(t))
         if not dropped:
@@ -385,6 +402,9 @@ class Collectors:
         for topic, jc in self.joints.items():
             joints[topic], found = jc.finish()
             findings += found
+        split, _, found = self._parts()
+        joints.update(split)
+        findings += found
         wrenches = {}
         for topic, wc in self.wrenches.items():
             wrenches[topic], found = wc.finish()

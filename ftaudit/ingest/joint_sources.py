@@ -28,7 +28,8 @@ Joints are named ``joint_1..n`` (the Gen3's URDF names, which ros_kortex's drive
 unprefixed by default).
 
 A robot model given to the analysis renames names that were not the message's own to its joints
-(``ftaudit.vendor_states.named_for_model``).
+(``ftaudit.vendor_states.named_for_model``). Vendors that publish a joint state on several
+topics (iiwa_stack) are read by ``ftaudit.ingest.joint_parts`` instead.
 """
 
 from __future__ import annotations

@@ -2,9 +2,9 @@
 
 Definitions come from the log itself (rosbag1 connection headers, rosbag2 type descriptions,
 MCAP schemas), else from rosbags' default typestores (ROS 2 latest for CDR, Noetic for ROS 1)
-with the vendors' state messages added: Franka's (``ftaudit.ingest.franka_msgs``) and Kinova's
-(``kortex_msgs``). Kinova's are a ROS 1 driver's types; they are in the ROS 2 store too, for
-its logs converted to rosbag2 without definitions.
+with the vendors' state messages added: Franka's (``ftaudit.ingest.franka_msgs``), Kinova's
+(``kortex_msgs``) and iiwa_stack's (``iiwa_msgs``). The last two are ROS 1 drivers' types; they
+are in the ROS 2 store too, for their logs converted to rosbag2 without definitions.
 Each distinct definition text gets its own typestore, so a log may carry types whose definitions
 clash with the defaults or with each other.
 """
@@ -22,7 +22,7 @@ from rosbags.typesys import get_typestore as _get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 from rosbags.typesys.store import Typestore
 
-from ftaudit.ingest import franka_msgs, joint_sources, kortex_msgs
+from ftaudit.ingest import franka_msgs, iiwa_msgs, joint_parts, joint_sources, kortex_msgs
 from ftaudit.ingest.bulk import BULK_TYPES, standard_definition
 from ftaudit.ingest.columns import Undecodable
 
@@ -93,7 +93,8 @@ def missing_fields(store: Typestore, msgtype: str) -> list[str]:
                 break
             typ = desc[1] if isinstance(desc[1], str) else None  # a nested message, or a value
     if msgtype in store.fielddefs:
-        missing += joint_sources.lacking([n for n, _ in store.fielddefs[msgtype][1]], msgtype)
+        names = [n for n, _ in store.fielddefs[msgtype][1]]
+        missing += joint_sources.lacking(names, msgtype) + joint_parts.lacking(names, msgtype)
     return missing
 
 
@@ -187,7 +188,7 @@ class TypeResolver:
 
 
 def _vendors(store: Typestore) -> Typestore:
-    return kortex_msgs.register(store)
+    return iiwa_msgs.register(kortex_msgs.register(store))
 
 
 def ros1_store() -> Typestore:
