@@ -211,7 +211,8 @@ def analyze(
     config: ConfigOption = None,
     robot: RobotOption = None,
     joint_topic: Annotated[
-        str | None, typer.Option(help="JointState topic (or a Franka state topic)")
+        str | None,
+        typer.Option(help="JointState topic (or a vendor state topic: Franka, Kinova, iiwa_stack)"),
     ] = None,
     base_topic: Annotated[str | None, typer.Option(help="Base F/T wrench topic")] = None,
     out: Annotated[

@@ -270,6 +270,7 @@ def _analyze(
         log, joint_topic, grid, ev, robot.joint_names, cfg.detection, cfg.robot.joint_map
     )
     findings += vendor_estimate.comparison_findings(robot_estimate)
+    findings += vendor_estimate.uncompared(log, joint_topic)
     return Analysis(config=cfg, inputs=inputs, log=log, robot=robot, joint_topic=joint_topic,
                     base_topic=base_topic, base_frame=base_frame, grid=grid, base_grid=base_grid,
                     residuals=res, fits=fits, events=ev, observability=obs, blind=blind,

@@ -1,24 +1,28 @@
-"""ftaudit's external torque estimate beside the robot's own (Franka's ``tau_ext_hat_filtered``).
+"""ftaudit's external torque estimate beside the robot's own (Franka's ``tau_ext_hat_filtered``,
+KUKA's external joint torque; what each vendor publishes and its sign: ``ftaudit.vendors``).
 
 Sign. ftaudit's joint residual is eq. (7), ``dtau = tau_meas - tau_comp``, and a wrench F BY the
 environment ON the robot gives ``dtau = -J^T F``; its filter's external effect ``e`` follows
 that residual during events and is held at 0 outside them (docs/method.md). libfranka documents
 ``tau_ext_hat_filtered`` as "the error between tau_J and the expected torques given by the robot
-model", low-pass filtered (``include/franka/robot_state.h``): measured minus model, the same
-sign. So the two are compared as they are, ``d = e - tau_ext_hat`` per joint, and a simulated
-contact gives both ``-J^T F`` (tests/test_vendor_estimate.py). (``O_F_ext_hat_K`` is the wrench
-BY the robot ON the environment, ``-F``: kept in the record, not compared.)
+model", low-pass filtered (``include/franka/robot_state.h``), and KUKA its external torque as
+the measured torques with the robot's own removed: measured minus model, the same sign. So the
+two are compared as they are, ``d = e - tau_ext_hat`` per joint, and a simulated contact gives
+both ``-J^T F`` (tests/test_vendor_estimate.py). (Franka's ``O_F_ext_hat_K`` is the wrench BY
+the robot ON the environment, ``-F``: kept in the record, not compared.) An estimate with no
+joint torque (Kinova's tool wrench) is not compared; a finding names it.
 
-Franka's estimate is itself model-based (its own dynamic model with the configured end effector
-and load) and filtered: a difference says the two models or filters disagree, not which is
-right.
+The robot's estimate is itself model-based (its own dynamic model with the configured end
+effector and load), and Franka's is filtered: a difference says the two models or filters
+disagree, not which is right.
 
-The robot's "events" are where ``|tau_ext_hat_j|`` exceeds Franka's default collision
-thresholds (``ftaudit.vendor_events``). Beside the thresholds: ftaudit's minimum detectable
-torque on each joint alone, ``tau_min,j = F_min`` of
-``ftaudit.detectability.force_detectability`` with ``H u = e_j`` (a unit torque on joint j; the
-detector, noise, bias absorption and detection probability of the force MDF), which is a
-detection level at P_D, while Franka's is a plain threshold on a filtered estimate.
+The robot's "events" are where ``|tau_ext_hat_j|`` exceeds its default collision thresholds
+(Franka's, ``ftaudit.vendor_events``; a vendor without published defaults has none, and no
+events are matched). Beside the thresholds: ftaudit's minimum detectable torque on each joint
+alone, ``tau_min,j = F_min`` of ``ftaudit.detectability.force_detectability`` with ``H u = e_j``
+(a unit torque on joint j; the detector, noise, bias absorption and detection probability of the
+force MDF), which is a detection level at P_D, while the robot's is a plain threshold on its
+estimate.
 """
 
 from __future__ import annotations
@@ -34,24 +38,8 @@ from ftaudit.align import JointGrid
 from ftaudit.config import DetectionConfig, TimeSource
 from ftaudit.detectability import bias_time_constant, force_detectability
 from ftaudit.records import ExternalEstimate, Finding, Log, Severity
-from ftaudit.vendor_events import (
-    FRANKA_LOWER_TORQUE_THRESHOLDS_NM,
-    MATCH_TOLERANCE_S,
-    THRESHOLDS_SOURCE,
-    RobotEvent,
-    match_events,
-    robot_events,
-)
-
-SIGN = (
-    "both are measured minus model joint torque (= -J^T F for a wrench F by the environment on "
-    "the robot); compared as they are: difference = ftaudit - robot"
-)
-CAVEAT = (
-    "Franka's estimate is itself model-based (its own dynamic model with the configured end "
-    "effector and load) and low-pass filtered: a difference says the two disagree, not which "
-    "is right"
-)
+from ftaudit.vendor_events import MATCH_TOLERANCE_S, RobotEvent, match_events, robot_events
+from ftaudit.vendors import VENDORS
 
 
 @dataclass(frozen=True)
@@ -94,8 +82,9 @@ class VendorComparison:
             "topic": self.topic,
             "msgtype": self.msgtype,
             "joint_names_from": self.names_from,
-            "sign": SIGN,
-            "caveat": CAVEAT,
+            "estimate_field": VENDORS[self.vendor].field,
+            "sign": VENDORS[self.vendor].sign,
+            "caveat": VENDORS[self.vendor].caveat,
             "channels": list(self.channels),
             "samples": self.samples,
             "rms_difference_Nm": _floats(self.rms),
@@ -104,7 +93,7 @@ class VendorComparison:
             "robot_rms_outside_events_Nm": _floats(self.robot_rms_quiet),
             "largest_difference_joint": None if self.worst is None else self.channels[self.worst],
             "robot_thresholds_Nm": _floats(self.thresholds),
-            "robot_thresholds_source": THRESHOLDS_SOURCE,
+            "robot_thresholds_source": VENDORS[self.vendor].thresholds_source,
             "ftaudit_min_detectable_torque_Nm": _floats(self.min_detectable),
             "robot_events": [
                 {
@@ -175,14 +164,14 @@ def compare(
     joint_map: Mapping[str, str],
 ) -> VendorComparison | None:
     """ftaudit's ``e`` of the joint layout against the log's vendor estimate, per model joint
-    ``channels`` (None when the log carries no estimate)."""
+    ``channels`` (None when the log carries no estimate, or one without joint torques)."""
     est = _estimate(log, joint_topic)
-    if est is None or grid.t_ns.size == 0:
+    if est is None or grid.t_ns.size == 0 or not np.isfinite(est.tau_ext).any():
         return None
     m = len(channels)
     column = {joint_map.get(n, n): k for k, n in enumerate(est.names)}
     cols = [column.get(c) for c in channels]
-    thr_all = np.asarray(FRANKA_LOWER_TORQUE_THRESHOLDS_NM)
+    thr_all = np.asarray(VENDORS[est.vendor].thresholds, dtype=np.float64)
     thresholds = np.array([thr_all[k] if k is not None and k < thr_all.size else np.nan
                            for k in cols])  # fmt: skip
     stamps = est.header_ns if grid.timing.time_source is TimeSource.HEADER else est.log_ns
@@ -209,11 +198,16 @@ def compare(
     worst = int(np.nanargmax(rms)) if np.isfinite(rms).any() else None
     order = np.argsort(stamps, kind="stable")
     t_est = (stamps[order] - grid.t_ns[0]) * 1e-9
-    theirs_events = robot_events(t_est, theirs_full[order], thresholds, channels)
-    pairs, only_ours, only_theirs = match_events(
-        [(e.t_start_s, e.t_end_s) for e in ev.events],
-        [(e.t_start_s, e.t_end_s) for e in theirs_events],
-    )
+    theirs_events: tuple[RobotEvent, ...] = ()
+    pairs: tuple[tuple[int, int], ...] = ()
+    only_ours: tuple[int, ...] = ()
+    only_theirs: tuple[int, ...] = ()
+    if np.isfinite(thresholds).any():  # without the robot's thresholds it has no events
+        theirs_events = robot_events(t_est, theirs_full[order], thresholds, channels)
+        pairs, only_ours, only_theirs = match_events(
+            [(e.t_start_s, e.t_end_s) for e in ev.events],
+            [(e.t_start_s, e.t_end_s) for e in theirs_events],
+        )
     mdt = min_detectable_torque(ev, dt, cfg)
     return VendorComparison(
         topic=est.topic,
@@ -269,3 +263,20 @@ def comparison_findings(c: VendorComparison | None) -> list[Finding]:
             )
         )
     return out
+
+
+def uncompared(log: Log, joint_topic: str) -> list[Finding]:
+    """A note of the robot's own estimate when it has no joint torque to compare (Kinova's tool
+    wrench): what it is, read into the log's record and not compared."""
+    est = _estimate(log, joint_topic)
+    if est is None or np.isfinite(est.tau_ext).any() or not np.isfinite(est.wrench).any():
+        return []
+    what = VENDORS[est.vendor].uncompared or "a wrench only, no external joint torque"
+    return [
+        Finding(
+            "vendor_estimate.wrench_only",
+            Severity.INFO,
+            f"{est.topic}: the robot's own external-load estimate ({est.msgtype}) is {what}: "
+            "read, not compared with ftaudit's estimate joint by joint",
+        )
+    ]
