@@ -5,7 +5,7 @@ Sign conventions (say them in every report):
 - ``F`` (external) = wrench exerted BY the environment ON the robot, ``[f; mu]``.
 - ``tau`` = what a joint torque sensor reads: torque transmitted from the drive to the link.
 - ``base`` = wrench exerted BY the robot ON its mount, in the sensor frame ``F_b``, about the
-  sensor origin: eq. (3)/(4), ``f_b = -R_0^b f_1``,
+  sensor origin: ``f_b = -R_0^b f_1``,
   ``u_b = -R_0^b (u_1 + ((R_0^b)^T r_b0^b) x f_1)``, with ``f_1, u_1`` what the root's child
   links receive across their joints (in ``F_0``).
   With these, ``dtau = -J^T F`` and ``dF_base = +[f; mu + O_e x f]`` (docs/method.md §3.4).
@@ -253,7 +253,8 @@ def point_jacobians(
 
 def wrench_transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
     """(N, 6, 6): the base reading (robot on mount, sensor frame) per unit component of a
-    wrench ``[f; mu]`` (F_0 axes) applied at points p (N, 3) in F_0, eq. (6) with T_0^b.
+    wrench ``[f; mu]`` (F_0 axes) applied at points p (N, 3) in F_0, transported to the base
+    sensor with T_0^b.
 
     Column i is the transport of the unit wrench e_i: ``[R f; R (mu + p x f) + r x R f]``.
     """
@@ -269,7 +270,8 @@ def wrench_transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
 def contact_effect(
     robot: RobotModel, q: np.ndarray, frame: str, point: np.ndarray, F: np.ndarray
 ) -> Expected:
-    """Direct transfer of an external wrench to both sensor layouts, eq. (5)/(6).
+    """Direct transfer of an external wrench to both sensor layouts (``-J^T F`` on the joints, its
+    transport to the base sensor).
 
     F: (N, 6) or (6,) ``[f; mu]`` BY the environment ON the robot, ``F_0`` axes, moment about
     ``point`` ((3,) m in the local coordinates of ``frame``).

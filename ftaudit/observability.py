@@ -60,7 +60,7 @@ def sample_poses(M: int) -> np.ndarray:
 
 
 def force_transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
-    """(P, 6, 3): base reading (sensor frame) per newton of a force at p (F_0), eq. (6)."""
+    """(P, 6, 3): base reading (sensor frame) per newton of a force at p (F_0)."""
     return dynamics.wrench_transport(p, sensor_pose)[:, :, :3]
 
 

@@ -1,4 +1,4 @@
-"""Residuals of eq. (7)/(8) and the model-fit statistics.
+"""Residuals (measured minus expected joint torques and base wrench) and the model-fit statistics.
 
 ``dtau = tau_meas - tau_comp`` (7) and ``dW = W_meas - W_comp`` (8), with ``*_comp`` from the model
 at zero external wrench. With ftaudit's sign conventions an external wrench F

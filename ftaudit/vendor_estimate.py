@@ -1,7 +1,7 @@
 """ftaudit's external torque estimate beside the robot's own (Franka's ``tau_ext_hat_filtered``,
 KUKA's external joint torque; what each vendor publishes and its sign: ``ftaudit.vendors``).
 
-Sign. ftaudit's joint residual is eq. (7), ``dtau = tau_meas - tau_comp``, and a wrench F BY the
+Sign. ftaudit's joint residual is ``dtau = tau_meas - tau_comp``, and a wrench F BY the
 environment ON the robot gives ``dtau = -J^T F``; its filter's external effect ``e`` follows
 that residual during events and is held at 0 outside them (docs/method.md). libfranka documents
 ``tau_ext_hat_filtered`` as "the error between tau_J and the expected torques given by the robot

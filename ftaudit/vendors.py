@@ -3,7 +3,7 @@ the field its joint-space estimate is published in, that estimate's sign against
 residual and where the sign is documented, the caveat, and the robot's default collision
 thresholds (its "events", ``ftaudit.vendor_events``; none known: none derived).
 
-ftaudit's joint residual is eq. (7) of docs/method.md, ``dtau = tau_meas - tau_comp``: a wrench F
+ftaudit's joint residual is ``dtau = tau_meas - tau_comp`` (docs/method.md): a wrench F
 BY the environment ON the robot gives ``dtau = -J^T F``. A vendor's estimate of the same sign is
 compared as it is.
 

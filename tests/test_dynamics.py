@@ -154,7 +154,7 @@ def test_base_sign_at_rest() -> None:
 
 
 def test_sensor_pose_moves_the_base_wrench() -> None:
-    """eq. (4): f_b = R f_0, m_b = R m_0 + r x f_b for the robot-on-mount wrench."""
+    """The base reading: f_b = R f_0, m_b = R m_0 + r x f_b for the robot-on-mount wrench."""
     T = _sensor_pose()
     plain = load_robot(RobotSpec(name="ur10"))
     mounted = load_robot(RobotSpec(name="ur10", sensor_pose=T))

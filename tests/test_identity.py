@@ -26,7 +26,7 @@ FORMAT_PATHS = {
 
 
 def _direct_transfer(robot: model.RobotModel, q: np.ndarray, truth: sim.Truth) -> dynamics.Expected:
-    """Sum of eq. (5)/(6) over the applied loads."""
+    """Sum of the direct transfers (joints and base) over the applied loads."""
     tau = np.zeros_like(q)
     base = np.zeros((q.shape[0], 6))
     for frame, point, F in zip(truth.load_frames, truth.load_points, truth.load_F, strict=True):

@@ -71,7 +71,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
 
 def test_sign_of_frankas_estimate_is_ftauditss_residual() -> None:
     """Franka's tau_ext_hat is tau_J minus the model's torque (libfranka robot_state.h); for a
-    wrench F by the environment on the EE that is -J^T F, the sign of ftaudit's eq. (7)
+    wrench F by the environment on the EE that is -J^T F, the sign of ftaudit's joint residual
     residual (docs/method.md): checked on a noise-free simulated contact."""
     result, _ = simulated(contacts=(BIG,))
     truth = result.truth

@@ -12,7 +12,7 @@ per valid sample of the layout (invalid samples, in gaps or outside a stream, ar
 
 =============================  ==================================================================
 ``/ftaudit/<layout>/expected``  the model's prediction at zero external load
-``/ftaudit/<layout>/residual``  measured minus expected, eq. (7)/(8)
+``/ftaudit/<layout>/residual``  measured minus expected
 ``/ftaudit/<layout>/external``  the residual filter's external effect (0 outside events)
 ``/ftaudit/<layout>/bias``      the residual filter's sensor bias (including drift)
 =============================  ==================================================================
