@@ -13,7 +13,13 @@ import numpy as np
 
 from ftaudit import kalman, model, numerics, sanity, velocity_lag, whitening
 from ftaudit.config import AlignmentConfig, DetectionConfig, FilterConfig
-from ftaudit.detect.confirm import FullRun, QuietInnovations, event_mask, frozen_segment_stands
+from ftaudit.detect.confirm import (
+    FullRun,
+    QuietInnovations,
+    event_mask,
+    frozen_segment_stands,
+    mostly,
+)
 from ftaudit.detect.consistency import filter_consistency
 from ftaudit.detect.describe import describe_event
 from ftaudit.detect.filter_noise import NOISE_BLOCK_S, filter_params, noise_model
@@ -425,7 +431,7 @@ def analyse_events(
         cov = p.cov
         if attempt > 1:
             for gs, ge, _ in p.groups:
-                if mask[gs : ge + 1].mean() < 0.5:
+                if not mostly(mask, gs, ge):
                     seen[gs : ge + 1] = True
         new_mask = _held_contacts(s, p.groups, integrated, event_mask(p.groups, M, s.margin))
         changed = int(np.count_nonzero(new_mask != mask))

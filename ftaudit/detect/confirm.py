@@ -86,13 +86,16 @@ def frozen_segment_stands(
     force is found with the bias tracking and may fail the frozen test, whose bias error at the
     freeze is shared by all its samples: without ``seen`` the passes would find it, freeze it,
     lose it and find it again, and the last pass's parity would decide."""
+    if not mostly(frozen, s, e) or (seen is not None and mostly(seen, s, e)):
+        return True
     inside = frozen[s : e + 1]
-    if inside.mean() < 0.5:
-        return True
-    if seen is not None and seen[s : e + 1].mean() >= 0.5:
-        return True
     first = s + int(np.argmax(inside))
     return confirmed(first, inside[first - s :], runs, params, th)
+
+
+def mostly(where: np.ndarray, s: int, e: int) -> bool:
+    """Whether at least half of samples s..e lie where ``where`` (M,) holds."""
+    return bool(where[s : e + 1].mean() >= 0.5)
 
 
 def event_mask(spans: list[tuple[int, int, list[Detection]]], M: int, margin: int) -> np.ndarray:
