@@ -104,19 +104,16 @@ def _clusters(
     fitted before the stretch searched, which the sensor's drift bends over seconds: searched
     over an event of several contacts and the quiet stretches between, that drift is seen as
     contact and the contacts are lost."""
-    bridging: list[Detection] = []
+    bridging: set[int] = set()  # id() of the bridging detections
     for d in sorted(group, key=lambda x: x.end - x.start, reverse=True):
         others = [
             x
             for x in group
-            if x is not d
-            and all(x is not y for y in bridging)
-            and x.start <= d.end
-            and x.end >= d.start
+            if x is not d and id(x) not in bridging and x.start <= d.end and x.end >= d.start
         ]
         if len(_spans(others, split)) > 1:
-            bridging.append(d)
-    spans = _spans([x for x in group if all(x is not y for y in bridging)], split)
+            bridging.add(id(d))
+    spans = _spans([x for x in group if id(x) not in bridging], split)
     out = []
     for a, b in spans:
         a, b = max(a, s), min(b, e)

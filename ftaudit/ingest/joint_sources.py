@@ -157,13 +157,12 @@ def kinova_names(topic: str, s: StateSample) -> tuple[tuple[str, ...], str]:
     return tuple(f"joint_{i}" for i in range(1, len(s.q) + 1)), "default"
 
 
+_FRANKA = JointSource(
+    "franka", franka_state, _FRANKA_NEEDS, lambda t, s: franka_names(t, s.generation)
+)
 JOINT_SOURCES: dict[str, JointSource] = {
-    FRANKA_STATE: JointSource(
-        "franka", franka_state, _FRANKA_NEEDS, lambda t, s: franka_names(t, s.generation)
-    ),
-    FRANKA_ROBOT_STATE: JointSource(
-        "franka", franka_state, _FRANKA_NEEDS, lambda t, s: franka_names(t, s.generation)
-    ),
+    FRANKA_STATE: _FRANKA,
+    FRANKA_ROBOT_STATE: _FRANKA,
     BASE_CYCLIC_FEEDBACK: JointSource(
         "kinova", kinova_feedback, (("base",), ("actuators",)), kinova_names
     ),
