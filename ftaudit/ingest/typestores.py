@@ -12,6 +12,7 @@ clash with the defaults or with each other.
 from __future__ import annotations
 
 import struct
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -112,38 +113,63 @@ class Decoder:
         return self.deserialize is not None
 
 
+_LOCK = threading.Lock()
+_DEFAULTS: dict[tuple[str, bool], Typestore] = {}  # (encoding, with the vendors' types)
+_DEFINED: dict[tuple[str, str, str], Typestore | str] = {}  # (msgtype, fmt, text)
+
+
+def default_store(encoding: str, vendors: bool = True) -> Typestore:
+    """rosbags' default typestore of ``encoding`` (ROS 1 Noetic for "ros1", else ROS 2 latest),
+    with the vendors' state messages when ``vendors``; made once per process and shared (only
+    read after: decoders, and the comparison of a log's definitions with the standard ones).
+    Writers take a fresh one (:func:`ros1_store`, :func:`ros2_store`)."""
+    key = (encoding, vendors)
+    with _LOCK:
+        if key not in _DEFAULTS:
+            ros1 = encoding == ROS1
+            base = _get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.LATEST)
+            _DEFAULTS[key] = _vendors(franka_msgs.register(base, ros1=ros1)) if vendors else base
+        return _DEFAULTS[key]
+
+
+def _defined(msgtype: str, fmt: str, text: str) -> Typestore | str:
+    """The typestore of one definition text carried by a log (made once per process per text),
+    or why it does not parse."""
+    key = (msgtype, fmt, text)
+    with _LOCK:
+        if key in _DEFINED:
+            return _DEFINED[key]
+    try:
+        if fmt == "idl":
+            typs: dict[str, Any] = {}
+            if text.startswith(f"{_IDL_SEP}IDL: "):
+                for part in text.split(_IDL_SEP)[1:]:
+                    typs.update(get_types_from_idl(part.split("\n", 1)[1]))
+            else:
+                typs.update(get_types_from_idl(text))
+        else:
+            typs = dict(get_types_from_msg(text, msgtype))
+        made = _get_typestore(Stores.EMPTY)
+        made.register(typs)
+        store: Typestore | str = made
+    except (TypesysError, ValueError, IndexError, KeyError, AssertionError) as err:
+        detail = str(err).splitlines()[0] if str(err) else type(err).__name__
+        store = f"its {fmt} definition in the log does not parse: {detail}"
+    with _LOCK:
+        return _DEFINED.setdefault(key, store)
+
+
 class TypeResolver:
-    """Builds and caches one typestore per definition text; makes a Decoder per connection."""
+    """Makes a Decoder per connection, from the log's own definitions or the defaults (both
+    made once per process: :func:`default_store`, :func:`_defined`)."""
 
-    def __init__(self) -> None:
-        self._defaults: dict[str, Typestore] = {}
-        self._stores: dict[tuple[str, str, str], Typestore | str] = {}
-
-    def _default(self, encoding: str) -> Typestore:
-        if encoding not in self._defaults:
-            self._defaults[encoding] = ros1_store() if encoding == ROS1 else ros2_store()
-        return self._defaults[encoding]
-
-    def _from_definition(self, msgtype: str, fmt: str, text: str) -> Typestore | str:
-        key = (msgtype, fmt, text)
-        if key not in self._stores:
-            try:
-                if fmt == "idl":
-                    typs: dict[str, Any] = {}
-                    if text.startswith(f"{_IDL_SEP}IDL: "):
-                        for part in text.split(_IDL_SEP)[1:]:
-                            typs.update(get_types_from_idl(part.split("\n", 1)[1]))
-                    else:
-                        typs.update(get_types_from_idl(text))
-                else:
-                    typs = dict(get_types_from_msg(text, msgtype))
-                store = _get_typestore(Stores.EMPTY)
-                store.register(typs)
-                self._stores[key] = store
-            except (TypesysError, ValueError, IndexError, KeyError, AssertionError) as err:
-                detail = str(err).splitlines()[0] if str(err) else type(err).__name__
-                self._stores[key] = f"its {fmt} definition in the log does not parse: {detail}"
-        return self._stores[key]
+    def _default(self, encoding: str, msgtype: str | None = None) -> Typestore:
+        """The default store; the vendors' types are added only for a type the plain one
+        lacks (their definitions are parsed on first use)."""
+        base = default_store(encoding, vendors=False)
+        if msgtype is None or msgtype in base.types:
+            return base
+        return default_store(encoding)
 
     def decoder(self, msgtype: str, encoding: str, fmt: str = "", text: str = "") -> Decoder:
         """Decoder for ``msgtype`` serialized as ``encoding`` ("cdr" or "ros1").
@@ -154,9 +180,9 @@ class TypeResolver:
             return Decoder(msgtype, None, f"message encoding {encoding!r} is not cdr or ros1")
         store: Typestore | str
         if fmt and text.strip():
-            store = self._from_definition(msgtype, fmt, text)
+            store = _defined(msgtype, fmt, text)
         else:
-            store = self._default(encoding)
+            store = self._default(encoding, msgtype)
             if msgtype not in store.types:
                 origin = "ROS 1 Noetic" if encoding == ROS1 else "ROS 2 latest"
                 return Decoder(
@@ -167,8 +193,8 @@ class TypeResolver:
                 )
         if isinstance(store, str):
             # An unparsable definition of a standard type: trust rosbags' default definition.
-            if msgtype in self._default(encoding).types:
-                store = self._default(encoding)
+            if msgtype in self._default(encoding, msgtype).types:
+                store = self._default(encoding, msgtype)
             else:
                 return Decoder(msgtype, None, store)
         if msgtype not in store.types:
