@@ -107,16 +107,20 @@ def lag_sums(
     L = lags.size
     b = np.zeros((L, m + p))
     ss = np.zeros(L)
+    inv = 1.0 / sc  # a product per term instead of a division (the same to an ulp or two)
     z = np.empty(m)
     # samples outer, lags inner: a sample's rows at consecutive lags are consecutive in memory
     for k in range(n):
+        r = rows[k]
         for i in range(L):
-            j = rows[k] + lags[i]
+            j = r + lags[i]
+            s2 = 0.0
             for c in range(m):
-                v = (meas[j, c] - pred[k, c]) / sc[c]
+                v = (meas[j, c] - pred[k, c]) * inv[c]
                 z[c] = v
                 b[i, c] += v
-                ss[i] += v * v
+                s2 += v * v
+            ss[i] += s2
             for q in range(p):
                 acc = 0.0
                 for c in range(m):
