@@ -134,6 +134,24 @@ def test_onset_and_release_of_a_step_in_the_integrated_residual(size: float) -> 
         assert on.uncertainty > 0.5  # a 0.5 N m step in this noise: not to the sample
 
 
+@pytest.mark.parametrize("L", [1, 2, 7, 250])
+def test_whitening_by_innovations_equals_the_cholesky_factor(L: int) -> None:
+    """The local-level model's Kalman innovations whiten as the dense Cholesky factor of its
+    covariance does, for channels from white-dominated to random-walk-dominated."""
+    rng = np.random.default_rng(L)
+    X = rng.normal(size=(4, L, 9))
+    s_w = np.array([1.0, 1e-2, 3e-5, 2.0])
+    s_r = np.array([1e-6, 1e-2, 1.0, 2.0])
+    fast, dense = extents.whiten(X, s_w, s_r), extents.whiten_dense(X, s_w, s_r)
+    assert np.allclose(fast, dense, rtol=1e-10, atol=1e-10 * np.abs(dense).max())
+    # and whitened noise of that covariance is white: its sample covariance near the identity
+    i = np.arange(60)
+    cov = s_w[1] * np.eye(60) + s_r[1] * (np.minimum.outer(i, i) + 1.0)
+    y = rng.multivariate_normal(np.zeros(60), cov, size=4000).T[None]  # (1, 60, 4000)
+    white = extents.whiten(y, s_w[1:2], s_r[1:2])[0]
+    assert np.abs(white @ white.T / 4000 - np.eye(60)).max() < 0.12
+
+
 def test_contact_stretches_of_two_contacts_stay_two() -> None:
     rng = np.random.default_rng(12)
     force = np.zeros(3000)

@@ -80,20 +80,45 @@ def _variances(d1: np.ndarray, dl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s_w, s_r
 
 
+def whiten(X: np.ndarray, s_w: np.ndarray, s_r: np.ndarray) -> np.ndarray:
+    """``G_c^-1 X_c`` per channel c for X (m, L, k), G_c the Cholesky factor of the covariance
+    ``s_w I + s_r (min(i, j) + 1)`` (white noise of variance s_w on a random walk of step
+    variance s_r, starting from zero), in O(m L k): the normalised innovations of the scalar
+    Kalman filter of that local-level model, which factor the covariance as ``L D L^T`` with L
+    unit lower-triangular (so ``G = L D^1/2``). :func:`whiten_dense` is the plain form."""
+    m, L, k = X.shape
+    out = np.empty_like(X)
+    xhat = np.zeros((m, k))
+    P = s_r.astype(np.float64)  # the state's predicted variance, P(0|-1) = s_r
+    for t in range(L):
+        F = P + s_w  # the innovation's variance
+        e = X[:, t, :] - xhat
+        out[:, t, :] = e / np.sqrt(F)[:, None]
+        xhat = xhat + (P / F)[:, None] * e  # K = P / F
+        P = P * s_w / F + s_r  # P(t|t) = P (1 - K), then the step's variance
+    return out
+
+
+def whiten_dense(X: np.ndarray, s_w: np.ndarray, s_r: np.ndarray) -> np.ndarray:
+    """:func:`whiten` by the covariance's Cholesky factor, (m, L, L) dense: O(m L^3)."""
+    L = X.shape[1]
+    i = np.arange(L)
+    rw = np.minimum.outer(i, i) + 1.0
+    cov = s_w[:, None, None] * np.eye(L) + s_r[:, None, None] * rw  # (m, L, L)
+    return np.asarray(np.linalg.solve(np.linalg.cholesky(cov), X))
+
+
 def _profile(
     R: np.ndarray, cand: np.ndarray, s_w: np.ndarray, s_r: np.ndarray, rise: int = 0
 ) -> tuple[np.ndarray, float]:
     """``-2 ln L`` (up to a constant) of a change at each candidate row of R (L, m) and that of
     no change, by generalized least squares: per channel the covariance
-    ``s_w I + s_r (min(i, j) + 1)`` (white noise and a random walk), whitened by its Cholesky
-    factor; the model's line is projected out and each candidate's two columns explain what
-    they can of the rest: the integral of a force that rises linearly over ``rise`` rows from
-    tau and then holds (``(t - tau)_+`` for a step, ``rise`` 0), and ``(t - tau)_+^2``."""
+    ``s_w I + s_r (min(i, j) + 1)`` (white noise and a random walk), whitened (:func:`whiten`);
+    the model's line is projected out and each candidate's two columns explain what they can
+    of the rest: the integral of a force that rises linearly over ``rise`` rows from tau and
+    then holds (``(t - tau)_+`` for a step, ``rise`` 0), and ``(t - tau)_+^2``."""
     L, m = R.shape
     i = np.arange(L)
-    rw = np.minimum.outer(i, i) + 1.0
-    cov = s_w[:, None, None] * np.eye(L) + s_r[:, None, None] * rw  # (m, L, L)
-    chol = np.linalg.cholesky(cov)
     t = i / L
     u = np.maximum(t[:, None] - t[cand][None, :], 0.0)  # (L, n)
     q = u * u
@@ -102,7 +127,7 @@ def _profile(
         u = np.where(u < h, q / (2 * h), u - h / 2)
     cols = np.hstack([np.ones((L, 1)), t[:, None], u, q])  # (L, 2 + 2n)
     rhs = np.concatenate([R.T[:, :, None], np.broadcast_to(cols, (m, L, cols.shape[1]))], axis=2)
-    w = np.linalg.solve(chol, rhs)  # whitened: (m, L, 1 + 2 + 2n)
+    w = whiten(rhs, s_w, s_r)  # (m, L, 1 + 2 + 2n)
     A = w[:, :, 1:3]
     # project the line out of the data and of the candidates' columns
     Q, _ = np.linalg.qr(A)
