@@ -152,6 +152,24 @@ def test_whitening_by_innovations_equals_the_cholesky_factor(L: int) -> None:
     assert np.abs(white @ white.T / 4000 - np.eye(60)).max() < 0.12
 
 
+def test_change_point_profiles_equal_the_plain_one_rise_at_a_time() -> None:
+    """The profiles of every rise made with their shared columns whitened once equal the
+    plain form's, each rise whitened by the dense Cholesky factor."""
+    rng = np.random.default_rng(5)
+    L, m = 240, 5
+    R = np.cumsum(rng.normal(size=(L, m)), axis=0) * 1e-3 + rng.normal(size=(L, m)) * 1e-3
+    R[130:] += np.arange(L - 130)[:, None] * 2e-3
+    cand = np.arange(100, 160)
+    s_w, s_r = rng.uniform(1e-7, 1e-6, m), rng.uniform(1e-8, 1e-7, m)
+    rises = (0, 1, 2, 4, 8)
+    profs, none = extents._profiles(R, cand, s_w, s_r, rises)
+    for k, rise in enumerate(rises):
+        plain, plain_none = extents._profile(R, cand, s_w, s_r, rise)
+        assert np.allclose(profs[k], plain, rtol=1e-9, atol=1e-9 * np.abs(plain).max())
+        assert none == pytest.approx(plain_none, rel=1e-12)
+    assert abs(int(cand[np.argmin(profs.min(axis=0))]) - 130) <= 2  # the ramp's start
+
+
 def test_contact_stretches_of_two_contacts_stay_two() -> None:
     rng = np.random.default_rng(12)
     force = np.zeros(3000)
