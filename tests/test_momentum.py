@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ftaudit import dynamics, model, momentum
-from ftaudit.detect import extents
+from ftaudit.detect import extents, likelihood
 from ftaudit.numerics import chi2_isf
 from tests.engine import record
 
@@ -142,13 +142,13 @@ def test_whitening_by_innovations_equals_the_cholesky_factor(L: int) -> None:
     X = rng.normal(size=(4, L, 9))
     s_w = np.array([1.0, 1e-2, 3e-5, 2.0])
     s_r = np.array([1e-6, 1e-2, 1.0, 2.0])
-    fast, dense = extents.whiten(X, s_w, s_r), extents.whiten_dense(X, s_w, s_r)
+    fast, dense = likelihood.whiten(X, s_w, s_r), likelihood.whiten_dense(X, s_w, s_r)
     assert np.allclose(fast, dense, rtol=1e-10, atol=1e-10 * np.abs(dense).max())
     # and whitened noise of that covariance is white: its sample covariance near the identity
     i = np.arange(60)
     cov = s_w[1] * np.eye(60) + s_r[1] * (np.minimum.outer(i, i) + 1.0)
     y = rng.multivariate_normal(np.zeros(60), cov, size=4000).T[None]  # (1, 60, 4000)
-    white = extents.whiten(y, s_w[1:2], s_r[1:2])[0]
+    white = likelihood.whiten(y, s_w[1:2], s_r[1:2])[0]
     assert np.abs(white @ white.T / 4000 - np.eye(60)).max() < 0.12
 
 
@@ -162,9 +162,9 @@ def test_change_point_profiles_equal_the_plain_one_rise_at_a_time() -> None:
     cand = np.arange(100, 160)
     s_w, s_r = rng.uniform(1e-7, 1e-6, m), rng.uniform(1e-8, 1e-7, m)
     rises = (0, 1, 2, 4, 8)
-    profs, none = extents._profiles(R, cand, s_w, s_r, rises)
+    profs, none = likelihood.profiles(R, cand, s_w, s_r, rises)
     for k, rise in enumerate(rises):
-        plain, plain_none = extents._profile(R, cand, s_w, s_r, rise)
+        plain, plain_none = likelihood._profile(R, cand, s_w, s_r, rise)
         assert np.allclose(profs[k], plain, rtol=1e-9, atol=1e-9 * np.abs(plain).max())
         assert none == pytest.approx(plain_none, rel=1e-12)
     assert abs(int(cand[np.argmin(profs.min(axis=0))]) - 130) <= 2  # the ramp's start

@@ -1,7 +1,8 @@
 """Collision detection on the residuals: the filter's noise model (``filter_noise``), multi-scale
 GLR detection and the grouping of its alarms (``glr``), which segments stand (``confirm``), the
-events' extents timed on the momentum residual (``timing``, ``extents``), what each event was
-(``describe``), the filter's consistency (``consistency``), a persistent load (``load``),
+events' extents timed on the momentum residual (``timing``, ``extents``, and the change point's
+``likelihood``), what each event was (``describe``), the filter's consistency
+(``consistency``), a persistent load (``load``),
 and the stage that runs them in passes (``analysis.analyse_events``). The records they exchange
 are in ``records``."""
 
