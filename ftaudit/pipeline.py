@@ -535,7 +535,9 @@ def _detection(
 
     health = detect.per_layout(health_of, layouts)  # the layouts on two threads
     slopes = {
-        name: plausibility.channel_slopes(name, lay, ~ev.mask, ev.filters[name].noise.sigma)
+        name: plausibility.channel_slopes(
+            name, lay, ~ev.mask, ev.filters[name].noise.sigma, reference
+        )
         for name, lay in layouts.items()
     }  # their problems reach the findings through the verdict reasons, as sanity's do
     return ev, health, slopes, findings

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftaudit import kernels
 from ftaudit.records import Finding, Severity
 from ftaudit.residuals import Layout
 
@@ -93,14 +94,34 @@ def _moments(lay: Layout, quiet: np.ndarray) -> tuple[int, np.ndarray]:
     return n, sums
 
 
-def channel_slopes(name: str, lay: Layout, quiet: np.ndarray, sigma: np.ndarray) -> LayoutSlopes:
+def _covariances(
+    lay: Layout, quiet: np.ndarray, reference: bool
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """n and, per channel (m,), var p, var x and cov(p, x) over the valid quiet finite rows:
+    from the compiled fit moments about the means (``kernels.column_moments``: cov(p, x) =
+    var p + cov(p, r), as x = p + r), or (``reference``) from :func:`_moments`' plain sums."""
+    if reference:
+        n, (sp, sx, spp, spx, sxx) = _moments(lay, quiet)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            var_p = spp / n - (sp / n) ** 2
+            var_x = sxx / n - (sx / n) ** 2
+            cov = spx / n - sp * sx / n**2
+        return n, var_p, var_x, cov
+    meas = np.ascontiguousarray(lay.meas, dtype=np.float64)
+    res = np.ascontiguousarray(lay.res, dtype=np.float64)
+    ok = lay.valid & quiet & kernels.finite_rows(meas) & kernels.finite_rows(res)
+    n, mo = kernels.column_moments(res, meas, ok, False)
+    return n, mo[4], mo[6], mo[4] + mo[5]
+
+
+def channel_slopes(
+    name: str, lay: Layout, quiet: np.ndarray, sigma: np.ndarray, reference: bool = False
+) -> LayoutSlopes:
     """The measured-on-predicted slope of each channel over the valid samples where ``quiet``
-    (outside events), with sigma (m,) the channels' white-noise sigma, and the findings."""
-    n, (sp, sx, spp, spx, sxx) = _moments(lay, quiet)
+    (outside events), with sigma (m,) the channels' white-noise sigma, and the findings
+    (``reference``: the plain sums, :func:`_covariances`)."""
+    n, var_p, var_x, cov = _covariances(lay, quiet, reference)
     with np.errstate(divide="ignore", invalid="ignore"):
-        var_p = spp / n - (sp / n) ** 2
-        var_x = sxx / n - (sx / n) ** 2
-        cov = spx / n - sp * sx / n**2
         slope = cov / var_p
         corr = cov / np.sqrt(var_p * var_x)
         spread = np.sqrt(np.maximum(var_p, 0.0)) / sigma

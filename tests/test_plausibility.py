@@ -55,6 +55,26 @@ def test_slopes_of_known_channels() -> None:
     assert none.problems == () and all(np.isnan(c.slope) for c in none.channels)
 
 
+def test_compiled_moments_give_the_plain_sums_slopes() -> None:
+    """The slopes from the compiled moments about the means equal those of the plain sums,
+    with non-finite rows and invalid samples left out of both."""
+    rng = np.random.default_rng(9)
+    n = 30_000
+    t = np.arange(n) / 1000
+    pred = np.stack([200 + 10 * np.sin(t), -300 + 5 * np.cos(3 * t), 0.2 * t], 1)
+    meas = pred * np.array([1.0, -0.8, 1.5]) + rng.normal(0, 0.3, (n, 3))
+    meas[100, 1] = np.nan
+    pred[200, 2] = np.inf
+    quiet = rng.uniform(size=n) > 0.1
+    lay = _layout(meas, pred.copy())
+    fast = channel_slopes("base", lay, quiet, np.full(3, 0.3))
+    plain = channel_slopes("base", lay, quiet, np.full(3, 0.3), reference=True)
+    for f, p in zip(fast.channels, plain.channels, strict=True):
+        assert f.samples == p.samples < int(quiet.sum())
+        for a, b in ((f.slope, p.slope), (f.correlation, p.correlation), (f.spread, p.spread)):
+            assert a == pytest.approx(b, rel=1e-9)
+
+
 @pytest.fixture(scope="module")
 def panda_sim() -> tuple[sim.SimConfig, sim.SimResult]:
     cfg = noisy_config(seed=3, robot="panda")
