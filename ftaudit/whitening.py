@@ -455,7 +455,8 @@ def along_the_pose(
         Bs = Bd * np.sqrt(sn)[None, None, :]
         return np.asarray(Bs @ np.swapaxes(Bs, 1, 2) - np.einsum("i,icd->cd", sn, avg)[None])
 
-    if max(float(np.abs(change(n)).max()) for n in cov.windows) < POSE_MIN_CHANGE:
+    # the first window that changes decides (the changes are made again below, one at a time)
+    if not any(float(np.abs(change(n)).max()) >= POSE_MIN_CHANGE for n in cov.windows):
         return cov
     lead = _leading(detectors)
     own = {d: sl for d, sl in detectors.items() if not lead[d]}

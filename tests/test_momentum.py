@@ -170,6 +170,24 @@ def test_change_point_profiles_equal_the_plain_one_rise_at_a_time() -> None:
     assert abs(int(cand[np.argmin(profs.min(axis=0))]) - 130) <= 2  # the ramp's start
 
 
+@pytest.mark.parametrize("m", [1, 6, 7])
+def test_contact_partition_compiled_equals_the_plain_recursion(m: int) -> None:
+    """The compiled recursion of the contact partition takes the same segments as the plain
+    one, on noise with two shifts."""
+    from ftaudit import kernels
+
+    rng = np.random.default_rng(m)
+    z = rng.normal(size=(400, m))
+    z[100:140] += 1.5
+    z[300:310] -= 3.0
+    X = np.vstack([np.zeros((1, m)), np.cumsum(z, axis=0)])
+    gamma = float(chi2_isf(1e-6, m))
+    F, prev, shift = kernels.partition_costs(X, np.arange(X.shape[0], dtype=np.int64), gamma)
+    F0, prev0, shift0 = extents.partition_reference(X, gamma)
+    assert np.array_equal(prev, prev0) and np.array_equal(shift, shift0)
+    assert np.allclose(F, F0, rtol=1e-12, atol=1e-9) and shift.sum() >= 2
+
+
 def test_contact_stretches_of_two_contacts_stay_two() -> None:
     rng = np.random.default_rng(12)
     force = np.zeros(3000)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftaudit import kernels
 from ftaudit.detect.likelihood import profiles
 from ftaudit.numerics import chi2_isf
 
@@ -217,17 +218,10 @@ def contact_segments(
     ``gap`` rows are one. Returns inclusive row ranges (block resolution)."""
     L = Rd.shape[0]
     edges = np.r_[np.arange(0, L - 1, block), L - 1]
-    X = Rd[edges] / np.sqrt(2 * s_w + block * s_r)
+    X = np.ascontiguousarray(Rd[edges] / np.sqrt(2 * s_w + block * s_r))
     nb = edges.size - 1
-    F = np.zeros(nb + 1)
-    prev = np.zeros(nb + 1, dtype=np.int64)
-    shift = np.zeros(nb + 1, dtype=bool)
-    for t in range(1, nb + 1):
-        d = X[t] - X[:t]
-        glr = np.sum(d**2, axis=1) / (t - np.arange(t))
-        cost = F[:t] + np.minimum(0.0, gamma - glr)
-        j = int(np.argmin(cost))
-        F[t], prev[t], shift[t] = cost[j], j, gamma - glr[j] < 0
+    # the recursion over blocks, compiled: the GLR of blocks j..t is |X_t - X_j|^2 / (t - j)
+    _, prev, shift = kernels.partition_costs(X, np.arange(nb + 1, dtype=np.int64), gamma)
     segs: list[list[int]] = []
     t = nb
     while t > 0:
@@ -243,6 +237,24 @@ def contact_segments(
         else:
             joined.append([a, b])
     return [(a, b) for a, b in joined]
+
+
+def partition_reference(X: np.ndarray, gamma: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The optimal partition's recursion of :func:`contact_segments` over the normalised block
+    ends X (nb + 1, m), plainly: ``F[t] = min_j F[j] + min(0, gamma - |X_t - X_j|^2 / (t -
+    j))``, the argmin j and whether it is a shift (``kernels.partition_costs`` is the fast
+    form)."""
+    nb = X.shape[0] - 1
+    F = np.zeros(nb + 1)
+    prev = np.zeros(nb + 1, dtype=np.int64)
+    shift = np.zeros(nb + 1, dtype=bool)
+    for t in range(1, nb + 1):
+        d = X[t] - X[:t]
+        glr = np.sum(d**2, axis=1) / (t - np.arange(t))
+        cost = F[:t] + np.minimum(0.0, gamma - glr)
+        j = int(np.argmin(cost))
+        F[t], prev[t], shift[t] = cost[j], j, gamma - glr[j] < 0
+    return F, prev, shift
 
 
 def lag_variance(

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftaudit import dynamics, model
+from ftaudit import dynamics, kernels, model
 from ftaudit.detect.filter_noise import mad_sigma
 from ftaudit.detect.records import STATIC_LOAD_MAX_WEIGHTS, STATIC_LOAD_MIN_VARIATION, StaticLoad
 from ftaudit.numerics import chi2_isf, chi2_ppf
@@ -92,7 +92,8 @@ def static_load(
     """
     ok = quiet.copy()
     for lay in layouts.values():
-        ok &= lay.valid & np.isfinite(lay.res).all(axis=1)
+        ok &= lay.valid
+        ok &= kernels.finite_rows(np.ascontiguousarray(lay.res, dtype=np.float64))
     idx = np.flatnonzero(ok)
     if idx.size < 50:
         return None
