@@ -7,6 +7,7 @@ on the robot gives ``dtau = -J^T F`` and ``dW_base = +[f; mu + O_e x f]`` in the
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -181,10 +182,18 @@ def at_acceleration_bandwidth(
     deriv = align.acceleration_deriv(grid)
     half = grid.accel_window // 2
     out: dict[str, Layout | None] = {"joints": None, "base": None}
-    for name, lay in res.layouts().items():
-        r = align.at_acceleration_bandwidth(
+    layouts = res.layouts()
+
+    def smoothed(lay: Layout) -> np.ndarray:
+        return align.at_acceleration_bandwidth(
             lay.meas, grid.accel_window, polyorder, deriv, dt, reference
         )
+
+    # the layouts on two threads (the compiled correlation releases the GIL)
+    with ThreadPoolExecutor(max(1, len(layouts))) as pool:
+        made = dict(zip(layouts, pool.map(smoothed, layouts.values()), strict=True))
+    for name, lay in layouts.items():
+        r = made.pop(name)
         np.subtract(r, lay.meas, out=r)
         np.add(r, lay.res, out=r)
         valid = lay.valid if name == "joints" else align.erode(lay.valid, half)
