@@ -15,7 +15,7 @@ import bz2
 import io
 import os
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -491,19 +491,26 @@ def _batch(chunk: bytes, conn: int, times: np.ndarray, offsets: np.ndarray) -> B
     return Batch(buf, starts, sizes, times)
 
 
-def read_chunks(bag: IndexedBag, feeders: dict[int, Feeder]) -> None:
-    """Feed the messages of the ``feeders``' connections (by id), chunk by chunk in file order.
+Parts = dict[int, list[tuple[int, np.ndarray, np.ndarray]]]  # chunk pos: (conn, times, offsets)
 
-    Each connection must have its own collector and ``bag.in_time_order`` (the caller checks).
-    A chunk that does not decompress to its stated size, or whose records disagree with the
-    index, is skipped (``bag.drop_chunk``); one beyond the chunk limit raises LimitExceeded.
-    """
-    parts: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
-    for conn in feeders:
+
+def chunk_parts(bag: IndexedBag, conns: Iterable[int]) -> tuple[list[int], Parts]:
+    """The chunks (positions, in file order) that hold messages of the connections ``conns``, and
+    each chunk's index entries of them."""
+    parts: Parts = {}
+    for conn in conns:
         entries = bag.entries.get(conn, _Entries())
         for pos, times, offsets in zip(entries.chunks, entries.times, entries.offsets, strict=True):
             parts.setdefault(pos, []).append((conn, times, offsets))
-    chunks = [c.pos for c in bag.chunk_infos if c.pos in parts]
+    return [c.pos for c in bag.chunk_infos if c.pos in parts], parts
+
+
+def feed_chunks(
+    bag: IndexedBag, feeders: dict[int, Feeder], chunks: Sequence[int], parts: Parts
+) -> Iterator[int]:
+    """Feed the ``feeders``' messages of ``chunks`` (of ``chunk_parts``) in order, decompressed in
+    worker threads a few chunks ahead; yields each chunk's position once its messages are fed (or
+    it was skipped). Damage as ``read_chunks``."""
     assert bag.bio is not None
     fd = bag.bio.fileno()
 
@@ -527,9 +534,30 @@ def read_chunks(bag: IndexedBag, feeders: dict[int, Feeder]) -> None:
     for pos, decoded in zip(chunks, ordered_map(job, chunks, workers()), strict=True):
         if isinstance(decoded, str):
             bag.drop_chunk(pos, decoded)
-            continue
-        for conn, batch, block in decoded:
-            feeders[conn].feed(batch, block)
+        else:
+            for conn, batch, block in decoded:
+                feeders[conn].feed(batch, block)
+        yield pos
 
 
-__all__ = ["IndexedBag", "Salvage", "SalvageReader", "bag_decompress", "read_chunks"]
+def read_chunks(bag: IndexedBag, feeders: dict[int, Feeder]) -> None:
+    """Feed the messages of the ``feeders``' connections (by id), chunk by chunk in file order.
+
+    Each connection must have its own collector and ``bag.in_time_order`` (the caller checks).
+    A chunk that does not decompress to its stated size, or whose records disagree with the
+    index, is skipped (``bag.drop_chunk``); one beyond the chunk limit raises LimitExceeded.
+    """
+    chunks, parts = chunk_parts(bag, feeders)
+    for _ in feed_chunks(bag, feeders, chunks, parts):
+        pass
+
+
+__all__ = [
+    "IndexedBag",
+    "Salvage",
+    "SalvageReader",
+    "bag_decompress",
+    "chunk_parts",
+    "feed_chunks",
+    "read_chunks",
+]

@@ -18,7 +18,7 @@ import os
 import struct
 import zlib
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +28,7 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import ChunkIndex
+from mcap.summary import Summary
 
 from ftaudit.ingest.bulk import Batch, Block, Feeder
 from ftaudit.records import Finding, Severity
@@ -422,6 +423,46 @@ def _chunk_job(
     return job
 
 
+def chunk_plan(summary: Summary | None, channels: Collection[int]) -> list[ChunkIndex] | None:
+    """The chunks holding messages of ``channels`` (ids), in the summary's order; None when the
+    file has no chunk index (then the caller reads it sequentially) or when channels that share
+    a topic would need their messages interleaved."""
+    if summary is None or not summary.chunk_indexes or not set(channels) <= set(summary.channels):
+        return None
+    topics = [summary.channels[cid].topic for cid in channels]
+    if len(set(topics)) != len(topics):
+        return None
+    wanted = set(topics)
+    chunks = []
+    for index in summary.chunk_indexes:
+        ids = index.message_index_offsets
+        if not set(ids) <= set(summary.channels):
+            return None
+        if not ids or any(summary.channels[cid].topic in wanted for cid in ids):
+            chunks.append(index)
+    return chunks
+
+
+def feed_chunks(
+    fd: int,
+    feeders: dict[int, Feeder],
+    chunks: Sequence[ChunkIndex],
+    damage: list[Damage] | None = None,
+) -> Iterator[ChunkIndex]:
+    """Feed the ``feeders``' messages of ``chunks`` (of ``chunk_plan``) in order, decompressed in
+    worker threads a few chunks ahead; yields each chunk once its messages are fed. Damage as
+    ``read_chunks``."""
+    job = _chunk_job(fd, feeders, damage is not None)
+    for index, decoded in zip(chunks, ordered_map(job, chunks, workers()), strict=True):
+        if isinstance(decoded, Damage):
+            assert damage is not None
+            damage.append(decoded)
+        else:
+            for cid, batch, block in decoded:
+                feeders[cid].feed(batch, block)
+        yield index
+
+
 def read_chunks(
     stream: IO[bytes], feeders: dict[int, Feeder], damage: list[Damage] | None = None
 ) -> bool:
@@ -434,28 +475,11 @@ def read_chunks(
     library's error). A chunk claiming more than CHUNK_LIMIT bytes raises LimitExceeded.
     """
     stream.seek(0)
-    summary = SeekingReader(stream).get_summary()
-    if summary is None or not summary.chunk_indexes or not set(feeders) <= set(summary.channels):
+    chunks = chunk_plan(SeekingReader(stream).get_summary(), feeders)
+    if chunks is None:
         return False
-    topics = [summary.channels[cid].topic for cid in feeders]
-    if len(set(topics)) != len(topics):
-        return False
-    wanted = set(topics)
-    chunks = []
-    for index in summary.chunk_indexes:
-        ids = index.message_index_offsets
-        if not set(ids) <= set(summary.channels):
-            return False
-        if not ids or any(summary.channels[cid].topic in wanted for cid in ids):
-            chunks.append(index)
-    job = _chunk_job(stream.fileno(), feeders, damage is not None)
-    for decoded in ordered_map(job, chunks, workers()):
-        if isinstance(decoded, Damage):
-            assert damage is not None
-            damage.append(decoded)
-            continue
-        for cid, batch, block in decoded:
-            feeders[cid].feed(batch, block)
+    for _ in feed_chunks(stream.fileno(), feeders, chunks, damage):
+        pass
     return True
 
 
@@ -630,7 +654,9 @@ __all__ = [
     "Walk",
     "batches",
     "chunk_contents",
+    "chunk_plan",
     "decompress",
+    "feed_chunks",
     "message_heads",
     "ordered_map",
     "read_chunks",

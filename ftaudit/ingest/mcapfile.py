@@ -361,6 +361,77 @@ def _walked(
             sink(record.log_time, deserialize(record.data))
 
 
+def _opened(path: Path, stream: IO[bytes]) -> _Contents:
+    """The file's contents; RosbagsFallback when rosbags should read it instead."""
+    try:
+        return _contents(stream)
+    except LIBRARY_ERRORS as err:
+        if not _fallback(path, err):
+            raise _wrap(path, err) from err
+        raise RosbagsFallback(_fallback_finding(path, err)) from err
+
+
+def _sinks(
+    contents: _Contents,
+    topics: Collection[str] | None,
+    collectors: Collectors,
+    resolver: TypeResolver,
+    preallocate: bool = True,
+) -> dict[int, Any]:
+    """Channel id -> (sink, deserialize, msgtype, bulk) of the decoded channels of ``topics``
+    (all when None); ``preallocate``: each collector sized for its topic's whole count."""
+    sinks: dict[int, Any] = {}
+    for cid, channel in contents.channels.items():
+        if topics is not None and channel.topic not in topics:
+            continue
+        dec = _decoder(resolver, channel, contents.schemas.get(channel.schema_id))
+        if not dec.decodable or not wanted(channel.topic, dec.msgtype):
+            continue
+        count = contents.stats[cid].count if cid in contents.stats and preallocate else 0
+        sink = collectors.sink(channel.topic, dec.msgtype, count)
+        sinks[cid] = (sink, dec.deserialize, dec.msgtype, dec.bulk)
+    return sinks
+
+
+def _feeders(
+    contents: _Contents, sinks: dict[int, Any], collectors: Collectors
+) -> dict[int, Feeder]:
+    return {
+        cid: Feeder(
+            msgtype,
+            contents.channels[cid].message_encoding == CDR,
+            deserialize,
+            sink,
+            collectors.collector(contents.channels[cid].topic, msgtype) if bulk else None,
+        )
+        for cid, (sink, deserialize, msgtype, bulk) in sinks.items()
+    }
+
+
+def _read_file(
+    stream: IO[bytes],
+    path: Path,
+    contents: _Contents,
+    sinks: dict[int, Any],
+    feeders: dict[int, Feeder] | None,
+) -> list[Finding]:
+    """Feed the ``sinks``' messages of the whole file: by chunk (``feeders``, fast) or through
+    the mcap library (None), else sequentially; returns what damage that found."""
+    t0 = contents.t0()
+    if contents.walk is None:
+        damage: list[Damage] = []
+        summary = _summary(stream)
+        if feeders is not None and read_chunks(stream, feeders, damage):
+            return _damage(path, damage, t0)
+        if summary is not None and summary.chunk_indexes and feeders is None:
+            names = {contents.channels[cid].topic for cid in sinks}
+            return _damage(path, _reference_chunks(stream, summary, names, sinks), t0)
+    walk = Walk(_size(stream))
+    _walked(stream, sinks, feeders, walk)
+    # a file read sequentially reported its damage when it was scanned
+    return [] if contents.walk is not None else _damage(path, walk.damage or [], t0)
+
+
 def collect_mcap(
     path: Path, topics: Collection[str] | None, collectors: Collectors, *, fast: bool = True
 ) -> list[Finding]:
@@ -369,54 +440,14 @@ def collect_mcap(
     ``fast`` reads the chunks with ``ftaudit.ingest.chunks`` and decodes in bulk where it can;
     False keeps to the mcap library and one rosbags decode per message (the reference).
     """
-    resolver = TypeResolver()
     with _open(path) as stream:
+        contents = _opened(path, stream)
         try:
-            contents = _contents(stream)
-        except LIBRARY_ERRORS as err:
-            if not _fallback(path, err):
-                raise _wrap(path, err) from err
-            raise RosbagsFallback(_fallback_finding(path, err)) from err
-        try:
-            sinks: dict[int, Any] = {}
-            for cid, channel in contents.channels.items():
-                if topics is not None and channel.topic not in topics:
-                    continue
-                dec = _decoder(resolver, channel, contents.schemas.get(channel.schema_id))
-                if not dec.decodable or not wanted(channel.topic, dec.msgtype):
-                    continue
-                count = contents.stats[cid].count if cid in contents.stats else 0
-                sink = collectors.sink(channel.topic, dec.msgtype, count)
-                sinks[cid] = (sink, dec.deserialize, dec.msgtype, dec.bulk)
+            sinks = _sinks(contents, topics, collectors, TypeResolver())
             if not sinks:
                 return []
-            feeders = None
-            if fast:
-                feeders = {
-                    cid: Feeder(
-                        msgtype,
-                        contents.channels[cid].message_encoding == CDR,
-                        deserialize,
-                        sink,
-                        collectors.collector(contents.channels[cid].topic, msgtype)
-                        if bulk
-                        else None,
-                    )
-                    for cid, (sink, deserialize, msgtype, bulk) in sinks.items()
-                }
-            t0 = contents.t0()
-            if contents.walk is None:
-                damage: list[Damage] = []
-                summary = _summary(stream)
-                if feeders is not None and read_chunks(stream, feeders, damage):
-                    return _damage(path, damage, t0)
-                if summary is not None and summary.chunk_indexes and feeders is None:
-                    names = {contents.channels[cid].topic for cid in sinks}
-                    return _damage(path, _reference_chunks(stream, summary, names, sinks), t0)
-            walk = Walk(_size(stream))
-            _walked(stream, sinks, feeders, walk)
-            # a file read sequentially reported its damage when it was scanned
-            return [] if contents.walk is not None else _damage(path, walk.damage or [], t0)
+            feeders = _feeders(contents, sinks, collectors) if fast else None
+            return _read_file(stream, path, contents, sinks, feeders)
         except LIBRARY_ERRORS as err:
             raise _wrap(path, err) from err
 

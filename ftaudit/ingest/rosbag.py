@@ -31,7 +31,11 @@ from ftaudit.ingest.chunks import LimitExceeded, damage_findings, log_seconds
 from ftaudit.ingest.columns import Collectors, wanted
 from ftaudit.ingest.formats import LIBRARY_ERRORS, Span, cannot_read, describe
 from ftaudit.ingest.mcapindex import index_stats
-from ftaudit.ingest.storages import read_mcap_storage, read_sqlite, sqlite_spans
+from ftaudit.ingest.storages import (
+    read_mcap_storage,
+    read_sqlite,
+    sqlite_spans,
+)
 from ftaudit.ingest.typestores import CDR, ROS1, Decoder, TypeResolver, normalize_type
 from ftaudit.records import Finding, LogFormat, Severity
 
@@ -284,11 +288,12 @@ def scan_bag(
     return spans, findings
 
 
-def _collect_indexed(
-    path: Path, bag: IndexedBag, sinks: dict[Key, Any], collectors: Collectors
-) -> None:
-    """ROS 1 bag, fast: chunk by chunk for each topic with one connection whose index is in time
-    order; any other topic through rosbags' Reader (the reference)."""
+def _split_indexed(
+    bag: IndexedBag, sinks: dict[Key, Any], collectors: Collectors
+) -> tuple[dict[int, Feeder], dict[Key, Any]]:
+    """The feeders (by connection id) of the topics read chunk by chunk, those with one
+    connection whose index is in time order, and the sinks of the others (read through rosbags'
+    Reader, the reference)."""
     feeders: dict[int, Feeder] = {}
     slow: dict[Key, Any] = {}
     for key, entry in sinks.items():
@@ -299,11 +304,40 @@ def _collect_indexed(
             feeders[conns[0].id] = Feeder(msgtype, False, deserialize, sink, target)
         else:
             slow[key] = entry
+    return feeders, slow
+
+
+def _collect_indexed(
+    path: Path, bag: IndexedBag, sinks: dict[Key, Any], collectors: Collectors
+) -> None:
+    """ROS 1 bag, fast: chunk by chunk for each topic with one connection whose index is in time
+    order; any other topic through rosbags' Reader (the reference)."""
+    feeders, slow = _split_indexed(bag, sinks, collectors)
     read_chunks(bag, feeders)
     if slow:
         with SalvageReader(path) as reader:
             for key, t, raw in _raw(reader, slow):
                 slow[key][0](t, slow[key][1](raw))
+
+
+def _storage_feeders(
+    storage: Any, sinks: dict[Key, Any], collectors: Collectors
+) -> tuple[dict[int, Key], dict[Key, Feeder]]:
+    """Connection id -> key of a storage's connections in ``sinks``, and a feeder per key."""
+    conn_keys = {c.id: _key(c) for c in storage.connections if _key(c) in sinks}
+    feeders = {}
+    for key in dict.fromkeys(conn_keys.values()):
+        sink, deserialize, msgtype, bulk, cdr = sinks[key]
+        target = collectors.collector(key[0], msgtype) if bulk else None
+        feeders[key] = Feeder(msgtype, cdr, deserialize, sink, target)
+    return conn_keys, feeders
+
+
+def _messages(storage: Any, per_message: bool, sinks: dict[Key, Any], conns: list[Any]) -> None:
+    """A storage's messages of ``conns`` through rosbags' storage reader, one decode each."""
+    for conn, t, data in storage.messages(conns):
+        sink, deserialize = sinks[_key(conn)][:2]
+        sink(t, deserialize(zstd.decompress(data) if per_message else data))
 
 
 def _collect_storages(
@@ -314,15 +348,9 @@ def _collect_storages(
     connections read from each sqlite3 storage (by position)."""
     known: dict[int, Stats] = {}
     for k, (storage, per_message) in enumerate(_storages(reader)):
-        conns = [c for c in storage.connections if _key(c) in sinks]
-        if not conns:
+        conn_keys, feeders = _storage_feeders(storage, sinks, collectors)
+        if not conn_keys:
             continue
-        conn_keys = {c.id: _key(c) for c in conns}
-        feeders = {}
-        for key in dict.fromkeys(conn_keys.values()):
-            sink, deserialize, msgtype, bulk, cdr = sinks[key]
-            target = collectors.collector(key[0], msgtype) if bulk else None
-            feeders[key] = Feeder(msgtype, cdr, deserialize, sink, target)
         if isinstance(storage, Sqlite3Reader):
             known[k] = read_sqlite(storage.dbconn, conn_keys, feeders, per_message)
             continue
@@ -332,10 +360,35 @@ def _collect_storages(
             and read_mcap_storage(Path(str(storage.path)), conn_keys, feeders, LIBRARY_ERRORS)
         ):
             continue
-        for conn, t, data in storage.messages(conns):
-            sink, deserialize = sinks[_key(conn)][:2]
-            sink(t, deserialize(zstd.decompress(data) if per_message else data))
+        _messages(
+            storage, per_message, sinks, [c for c in storage.connections if c.id in conn_keys]
+        )
     return known
+
+
+def _sinks(
+    reader: Reader1 | Reader2,
+    topics: Collection[str] | None,
+    collectors: Collectors,
+    resolver: TypeResolver,
+    fast: bool,
+    preallocate: bool = True,
+) -> dict[Key, Any]:
+    """Key -> (sink, deserialize, msgtype, bulk, cdr) of the decoded connections of ``topics``
+    (all when None); ``preallocate``: each collector sized for its topic's whole count."""
+    counts = _spans(reader, fast) if isinstance(reader, Reader1) and preallocate else {}
+    sinks: dict[Key, Any] = {}
+    for conn in reader.connections:
+        key = _key(conn)
+        if key in sinks or (topics is not None and conn.topic not in topics):
+            continue
+        dec = _decoder(resolver, conn)
+        if not dec.decodable or not wanted(conn.topic, dec.msgtype):
+            continue
+        count = counts[key].count if key in counts else max(conn.msgcount, 0)
+        sink = collectors.sink(conn.topic, dec.msgtype, count if preallocate else 0)
+        sinks[key] = (sink, dec.deserialize, dec.msgtype, dec.bulk, _encoding(conn) == CDR)
+    return sinks
 
 
 def _collect(
@@ -347,18 +400,7 @@ def _collect(
     fast: bool,
 ) -> dict[int, Stats]:
     """Feed the decoded topics to ``collectors``; returns what ``_collect_storages`` learnt."""
-    counts = _spans(reader, fast) if isinstance(reader, Reader1) else {}
-    sinks: dict[Key, Any] = {}
-    for conn in reader.connections:
-        key = _key(conn)
-        if key in sinks or (topics is not None and conn.topic not in topics):
-            continue
-        dec = _decoder(resolver, conn)
-        if not dec.decodable or not wanted(conn.topic, dec.msgtype):
-            continue
-        count = counts[key].count if key in counts else max(conn.msgcount, 0)
-        sink = collectors.sink(conn.topic, dec.msgtype, count)
-        sinks[key] = (sink, dec.deserialize, dec.msgtype, dec.bulk, _encoding(conn) == CDR)
+    sinks = _sinks(reader, topics, collectors, resolver, fast)
     if sinks and isinstance(reader, IndexedBag):
         _collect_indexed(path, reader, sinks, collectors)
     elif sinks and fast and isinstance(reader, Reader2):

@@ -20,6 +20,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 from mcap.reader import SeekingReader
+from mcap.records import ChunkIndex
 
 if sys.version_info >= (3, 14):  # pragma: no cover
     from compression import zstd
@@ -27,7 +28,7 @@ else:
     from backports import zstd
 
 from ftaudit.ingest.bulk import Batch, Feeder
-from ftaudit.ingest.chunks import pread, read_chunks
+from ftaudit.ingest.chunks import chunk_plan, feed_chunks, pread
 
 K = TypeVar("K", bound=Hashable)
 _ROWS = 1 << 16
@@ -47,16 +48,23 @@ def read_sqlite(
     conn_keys: Mapping[int, K],
     feeders: Mapping[K, Feeder],
     per_message: bool,
+    start: int | None = None,
+    stop: int | None = None,
 ) -> dict[int, tuple[int, int, int]]:
-    """Feed the messages of the topic ids ``conn_keys`` (id -> key) to ``feeders[key]``; returns
-    the count, first and last timestamp of each id ((0, 0, 0) for one without messages)."""
+    """Feed the messages of the topic ids ``conn_keys`` (id -> key) to ``feeders[key]``, those
+    with a timestamp in [start, stop) when given; returns the count, first and last timestamp of
+    each id ((0, 0, 0) for one without messages)."""
     ids = tuple(conn_keys)
     query = (
         "SELECT topics.id,messages.timestamp,messages.data FROM messages JOIN topics ON "
         f"messages.topic_id=topics.id WHERE topics.id IN ({','.join('?' for _ in ids)}) "
-        "ORDER BY timestamp"
     )
-    rows = iter(dbconn.execute(query, ids))
+    args: tuple[int, ...] = ids
+    if start is not None:
+        query, args = query + "AND messages.timestamp >= ? ", (*args, start)
+    if stop is not None:
+        query, args = query + "AND messages.timestamp < ? ", (*args, stop)
+    rows = iter(dbconn.execute(query + "ORDER BY timestamp", args))
     keys = list(dict.fromkeys(conn_keys.values()))
     key_of = np.zeros(max(ids) + 1, dtype=np.int64)
     for cid, key in conn_keys.items():
@@ -85,6 +93,16 @@ def read_sqlite(
             feeder = feeders[key]
             feeder.feed(batch, feeder.decode(batch))
     return {cid: stats.get(cid, (0, 0, 0)) for cid in ids}
+
+
+def time_indexed(dbconn: Any) -> bool:
+    """Whether the messages table has an index led by its timestamp (rosbag2's and rosbags'
+    ``timestamp_idx``): then a query of a time range reads that range alone."""
+    query = (
+        "SELECT 1 FROM pragma_index_list('messages') AS il, pragma_index_info(il.name) AS ii "
+        "WHERE ii.seqno = 0 AND ii.name = 'timestamp'"
+    )
+    return any(True for _ in dbconn.execute(query))
 
 
 def _in_time_order(stream: Any, channels: set[int]) -> bool:
@@ -125,6 +143,23 @@ def _in_time_order(stream: Any, channels: set[int]) -> bool:
     return True
 
 
+def storage_chunks(
+    stream: Any, conn_keys: Mapping[int, K], errors: tuple[type[BaseException], ...]
+) -> list[ChunkIndex] | None:
+    """The chunks of an MCAP storage file to feed, in order, or None when reading them so would
+    not be rosbags' order or the mcap library cannot index the file."""
+    keys = list(conn_keys.values())
+    if len(set(keys)) != len(keys):
+        return None
+    try:
+        if not _in_time_order(stream, set(conn_keys)):
+            return None
+        stream.seek(0)
+        return chunk_plan(SeekingReader(stream).get_summary(), conn_keys)
+    except errors:
+        return None
+
+
 def read_mcap_storage(
     path: Path,
     conn_keys: Mapping[int, K],
@@ -133,17 +168,14 @@ def read_mcap_storage(
 ) -> bool:
     """Feed an MCAP storage file's messages chunk by chunk, or return False (nothing read) when
     that would not be rosbags' order or the mcap library cannot index the file."""
-    keys = list(conn_keys.values())
-    if len(set(keys)) != len(keys):
-        return False
     by_channel = {cid: feeders[key] for cid, key in conn_keys.items()}
     with path.open("rb") as stream:
-        try:
-            if not _in_time_order(stream, set(conn_keys)):
-                return False
-        except errors:
+        chunks = storage_chunks(stream, conn_keys, errors)
+        if chunks is None:
             return False
-        return read_chunks(stream, by_channel)
+        for _ in feed_chunks(stream.fileno(), by_channel, chunks):
+            pass
+        return True
 
 
 def sqlite_spans(dbconn: Any, ids: list[int]) -> dict[int, tuple[int, int, int]]:
@@ -158,4 +190,10 @@ def sqlite_spans(dbconn: Any, ids: list[int]) -> dict[int, tuple[int, int, int]]
     return {int(c): (int(n), int(a), int(b)) for c, n, a, b in dbconn.execute(query, tuple(ids))}
 
 
-__all__ = ["read_mcap_storage", "read_sqlite", "sqlite_spans"]
+__all__ = [
+    "read_mcap_storage",
+    "read_sqlite",
+    "sqlite_spans",
+    "storage_chunks",
+    "time_indexed",
+]
