@@ -151,7 +151,7 @@ def _check(path: Path, joints: Sequence[JointStream], wrenches: Sequence[WrenchS
             )
 
 
-def _interleave(log_ns: Sequence[np.ndarray], block: int = 1 << 16) -> Iterator[tuple[int, int]]:
+def interleave(log_ns: Sequence[np.ndarray], block: int = 1 << 16) -> Iterator[tuple[int, int]]:
     """(series index, log_ns) in log-time order; each series keeps its own message order."""
     if not log_ns:
         return
@@ -175,7 +175,7 @@ def _write_bag1(path: Path, series: Sequence[_Series]) -> None:
         conns = [writer.add_connection(s.topic, s.msgtype, typestore=store) for s in series]
         gens = [s.messages(store, True) for s in series]
         serialize = store.serialize_ros1
-        for k, t in _interleave([s.log_ns for s in series]):
+        for k, t in interleave([s.log_ns for s in series]):
             writer.write(conns[k], t, serialize(next(gens[k]), series[k].msgtype))
 
 
@@ -185,8 +185,30 @@ def _write_bag2(path: Path, series: Sequence[_Series], plugin: StoragePlugin) ->
         conns = [writer.add_connection(s.topic, s.msgtype, typestore=store) for s in series]
         gens = [s.messages(store, False) for s in series]
         serialize = store.serialize_cdr
-        for k, t in _interleave([s.log_ns for s in series]):
+        for k, t in interleave([s.log_ns for s in series]):
             writer.write(conns[k], t, serialize(next(gens[k]), series[k].msgtype))
+
+
+def _write_split(
+    path: Path, series: Sequence[_Series], plugin: StoragePlugin, split_ns: int
+) -> None:
+    """A rosbag2 folder of storage files holding ``split_ns`` of log time each."""
+    from ftaudit.ingest.splitbag import SplitWriter
+
+    store = ros2_store()
+    payloads = [
+        [bytes(store.serialize_cdr(m, s.msgtype)) for m in s.messages(store, False)] for s in series
+    ]
+    t0 = min((int(s.log_ns.min()) for s in series if s.log_ns.size), default=0)
+    which = [(s.log_ns - t0) // split_ns for s in series]
+    count = max((int(k.max()) + 1 for k in which if k.size), default=1)
+    with SplitWriter(path, plugin, store) as writer:
+        for i in range(count):
+            parts = []
+            for s, blobs, k in zip(series, payloads, which, strict=True):
+                rows = np.flatnonzero(k == i)
+                parts.append(Encoded(s.topic, s.msgtype, s.log_ns[rows], [blobs[j] for j in rows]))
+            writer.write_split(parts)
 
 
 def write_mcap(
@@ -226,7 +248,7 @@ def write_mcap(
         payloads = [iter(s.payloads) for s in series]
         sequence = [0] * len(series)
         add = writer.add_message
-        for k, t in _interleave([s.log_ns for s in series]):
+        for k, t in interleave([s.log_ns for s in series]):
             add(channels[k], t, next(payloads[k]), t, sequence[k])
             sequence[k] += 1
         writer.finish()  # type: ignore[no-untyped-call]  # mcap's Writer is untyped
@@ -260,12 +282,15 @@ def write_log(
     robot_description: str | None = None,
     description_topic: str = "/robot_description",
     description_ns: int | None = None,
+    split_ns: int | None = None,
 ) -> None:
     """Write streams (and a URDF as one ``std_msgs/String``) to ``path`` in format ``fmt``.
 
     ROS1_BAG: a ``.bag`` file. ROS2_SQLITE3: a rosbag2 folder. ROS2_MCAP: a rosbag2 folder when
     ``path`` has no suffix, else a bare ``.mcap`` with cdr messages. MCAP_ROS1: a ``.mcap`` with
     ros1 messages. CSV/PARQUET: a table (see ``ftaudit.ingest.table``; no robot description).
+    ``split_ns``: a rosbag2 folder is split into storage files of that much log time (ns) each,
+    from the first message (``ftaudit.ingest.splitbag``); ignored for other formats.
     Raises InputError for streams the format cannot hold, ReportError when the file cannot be
     written (for example because it exists already).
     """
@@ -285,8 +310,12 @@ def write_log(
     try:
         if fmt is LogFormat.ROS1_BAG:
             _write_bag1(path, series)
+        elif fmt is LogFormat.ROS2_SQLITE3 and split_ns:
+            _write_split(path, series, StoragePlugin.SQLITE3, split_ns)
         elif fmt is LogFormat.ROS2_SQLITE3:
             _write_bag2(path, series, StoragePlugin.SQLITE3)
+        elif fmt is LogFormat.ROS2_MCAP and not path.suffix and split_ns:
+            _write_split(path, series, StoragePlugin.MCAP, split_ns)
         elif fmt is LogFormat.ROS2_MCAP and not path.suffix:
             _write_bag2(path, series, StoragePlugin.MCAP)
         else:
