@@ -2,18 +2,21 @@
 dispatcher's policies: which reader reads a part (MCAP by its magic bytes, everything else
 through rosbags), an MCAP file the mcap library cannot read taken by rosbags' rosbag2 MCAP
 reader instead (with a finding), and an MCAP file's message encoding for ``detect_format``.
-A new container is one module with these three functions and one row of READERS."""
+A new container is one module with these functions (and its time-block plan in
+``ingest.plans``) and one row of READERS."""
 
 from __future__ import annotations
 
 from collections.abc import Collection
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from ftaudit.ingest import formats, mcapfile, rosbag
+from ftaudit.ingest import formats, mcapfile, plans, rosbag
 from ftaudit.ingest.columns import Collectors
 from ftaudit.ingest.formats import Span
+from ftaudit.ingest.units import Cuts, PartPlan, Stream
 from ftaudit.records import Finding, LogFormat
 
 
@@ -38,6 +41,12 @@ class PartReader(Protocol):
         collection findings."""
         ...
 
+    def plan(
+        self, part: Path, fmt: LogFormat, collectors: Collectors, stack: ExitStack
+    ) -> PartPlan:
+        """The part opened (until ``stack`` closes) for a time-block read, its index read."""
+        ...
+
 
 @dataclass(frozen=True)
 class _Mcap:
@@ -58,6 +67,11 @@ class _Mcap:
         spans, scanned = mcapfile.scan_mcap(part)
         return spans, scanned, mcapfile.collect_mcap(part, wanted, collectors)
 
+    def plan(
+        self, part: Path, fmt: LogFormat, collectors: Collectors, stack: ExitStack
+    ) -> PartPlan:
+        return plans.McapPlan(part, collectors, stack)
+
 
 @dataclass(frozen=True)
 class _Rosbags:
@@ -77,6 +91,11 @@ class _Rosbags:
     ) -> tuple[dict[str, Span], list[Finding], list[Finding]]:
         spans, scanned = rosbag.read_bag(part, fmt, wanted, collectors)
         return spans, scanned, []
+
+    def plan(
+        self, part: Path, fmt: LogFormat, collectors: Collectors, stack: ExitStack
+    ) -> PartPlan:
+        return plans.BagPlan(part, fmt, collectors, stack)
 
 
 READERS: dict[str, PartReader] = {"mcap": _Mcap(), "rosbags": _Rosbags()}
@@ -124,6 +143,30 @@ def read(
     except mcapfile.RosbagsFallback:
         spans, scanned = scan(part, fmt)
         return spans, scanned, collect(part, fmt, wanted, collectors)
+
+
+def plan(part: Path, fmt: LogFormat, collectors: Collectors, stack: ExitStack) -> PartPlan:
+    """The part opened for a time-block read, by its reader (with the fallback of scan: the
+    fallback's finding among the index's and the reading's, as ``load_log`` has it)."""
+    try:
+        return reader_of(part).plan(part, fmt, collectors, stack)
+    except mcapfile.RosbagsFallback as fb:
+        found = READERS["rosbags"].plan(part, LogFormat.ROS2_MCAP, collectors, stack)
+        return _Noted(found, fb.finding)
+
+
+class _Noted:
+    """A plan whose index and reading both carry one more finding."""
+
+    def __init__(self, plan: PartPlan, finding: Finding) -> None:
+        self.plan, self.finding = plan, finding
+        self.spans, self.scanned = plan.spans, [*plan.scanned, finding]
+
+    def stream(self, topics: Collection[str], cuts: Cuts) -> Stream:
+        return self.plan.stream(topics, cuts)
+
+    def findings(self) -> list[Finding]:
+        return [*self.plan.findings(), self.finding]
 
 
 def detect_format(path: Path) -> LogFormat:
