@@ -16,32 +16,32 @@ from __future__ import annotations
 from collections.abc import Collection
 from pathlib import Path
 
-from ftaudit.errors import InputError
 from ftaudit.ingest import readers
+from ftaudit.ingest.blocks import LogBlock, LogBlocks, read_blocks
 from ftaudit.ingest.columns import Collectors
-from ftaudit.ingest.formats import Span, make_index, parts
+from ftaudit.ingest.formats import Span, check_part, check_topics, make_index, parts
 from ftaudit.ingest.readers import detect_format
 from ftaudit.ingest.timerange import within
 from ftaudit.ingest.write import write_log
 from ftaudit.records import Finding, Log, LogFormat, LogIndex
-from ftaudit.safe_read import clip
 
-__all__ = ["detect_format", "inspect_log", "load_log", "within", "write_log"]
-
-
-def _check_part(path: Path, fmt: LogFormat) -> None:
-    """rosbags picks the storage by suffix; a bare sqlite file must be named ``.db3``."""
-    if fmt is LogFormat.ROS2_SQLITE3 and path.is_file() and path.suffix != ".db3":
-        raise InputError(
-            f"cannot read {str(path)!r}: a bare rosbag2 sqlite3 storage file must end in .db3"
-        )
+__all__ = [
+    "LogBlock",
+    "LogBlocks",
+    "detect_format",
+    "inspect_log",
+    "load_log",
+    "read_blocks",
+    "within",
+    "write_log",
+]
 
 
 def _scan(path: Path, fmt: LogFormat, fast: bool = True) -> LogIndex:
     spans: dict[str, Span] = {}
     findings: list[Finding] = []
     for part in parts(path):
-        _check_part(part, fmt)
+        check_part(part, fmt)
         found, notes = readers.scan(part, fmt, fast)
         findings += notes
         for topic, span in found.items():
@@ -63,7 +63,7 @@ def _read_parts(
     scanned: list[Finding] = []
     collected: list[Finding] = []
     for part in parts(path):
-        _check_part(part, fmt)
+        check_part(part, fmt)
         found, notes, got = readers.read(part, fmt, wanted, collectors)
         collected += got
         scanned += notes
@@ -74,7 +74,7 @@ def _read_parts(
                 spans[topic] = span
     index = make_index(path, fmt, spans, scanned)
     if wanted is not None:
-        _check_topics(path, index, wanted)
+        check_topics(path, index, wanted)
     return index, collected
 
 
@@ -118,7 +118,7 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
     else:
         index = _scan(path, fmt, fast)
         if wanted is not None:
-            _check_topics(path, index, wanted)
+            check_topics(path, index, wanted)
         collectors = Collectors()
         collected: list[Finding] = []
         for part in parts(path):
@@ -130,13 +130,5 @@ def load_log(path: Path, *, topics: Collection[str] | None = None, fast: bool = 
             index, joints, wrenches, descriptions, (*dict.fromkeys(collected), *found), estimates
         )
     if wanted is not None:
-        _check_topics(path, log.index, wanted)
+        check_topics(path, log.index, wanted)
     return log
-
-
-def _check_topics(path: Path, index: LogIndex, wanted: frozenset[str]) -> None:
-    if missing := sorted(wanted - set(index.topics)):
-        raise InputError(
-            f"topic(s) {clip(str(missing))} not in {path.name!r}; "
-            f"topics there: {clip(str(sorted(index.topics)), 2000)}"
-        )

@@ -7,7 +7,7 @@ import os
 import sqlite3
 import struct
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -149,6 +149,23 @@ def make_index(
         t1_ns=max(lasts) if lasts else None,
         findings=tuple(findings),
     )
+
+
+def check_part(path: Path, fmt: LogFormat) -> None:
+    """rosbags picks the storage by suffix; a bare sqlite file must be named ``.db3``."""
+    if fmt is LogFormat.ROS2_SQLITE3 and path.is_file() and path.suffix != ".db3":
+        raise InputError(
+            f"cannot read {str(path)!r}: a bare rosbag2 sqlite3 storage file must end in .db3"
+        )
+
+
+def check_topics(path: Path, index: LogIndex, wanted: Collection[str]) -> None:
+    """InputError when a topic of ``wanted`` is not in the log."""
+    if missing := sorted(set(wanted) - set(index.topics)):
+        raise InputError(
+            f"topic(s) {clip(str(missing))} not in {path.name!r}; "
+            f"topics there: {clip(str(sorted(index.topics)), 2000)}"
+        )
 
 
 def _ends(path: Path, size: int = 16) -> tuple[bytes, bytes]:

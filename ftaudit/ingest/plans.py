@@ -10,6 +10,7 @@ those cannot read goes through the readers ``load_log`` uses for it, as one unit
 
 from __future__ import annotations
 
+import bisect
 import itertools
 from collections.abc import Callable, Collection, Iterator
 from contextlib import ExitStack
@@ -214,7 +215,8 @@ class BagPlan:
         if not mine:
             return _none()
         first, end = min(m[1] for m in mine), max(m[2] for m in mine) + 1
-        edges = [first, *(c for c in cuts if first < c < end), end]
+        inside = cuts[bisect.bisect_right(cuts, first) : bisect.bisect_left(cuts, end)]
+        edges = [first, *inside, end]
         if not time_indexed(storage.dbconn):  # each slice would read the whole table
             edges = [first, end]
         slices = list(itertools.pairwise(edges))

@@ -1,5 +1,6 @@
 """A time range of a read log: the samples between two instants in seconds from its first
-message (log time, the recorder's clock), for ``analyze --start/--end``."""
+message (log time, the recorder's clock), for ``analyze --start/--end``; and between two log
+times in ns, for the blocks of a time-block read."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from ftaudit.errors import ConfigError
-from ftaudit.records import JointStream, Log, WrenchStream
+from ftaudit.records import ExternalEstimate, JointStream, Log, WrenchStream
 
 
 def within(log: Log, start_s: float | None, end_s: float | None) -> Log:
@@ -39,6 +40,17 @@ def within(log: Log, start_s: float | None, end_s: float | None) -> Log:
                    joints=joints, wrenches=wrenches)  # fmt: skip
 
 
+def between(log: Log, lo_ns: int, hi_ns: int) -> Log:
+    """The log's joint, wrench and estimate samples whose log time (ns) lies in [lo_ns, hi_ns),
+    half-open (views of its arrays when the stamps are sorted); index, robot descriptions and
+    findings kept."""
+    last = hi_ns - 1  # integer ns: [lo, hi) is [lo, hi - 1]
+    joints = {k: _joints(s, lo_ns, last) for k, s in log.joints.items()}
+    wrenches = {k: _wrenches(s, lo_ns, last) for k, s in log.wrenches.items()}
+    estimates = {k: _estimates(s, lo_ns, last) for k, s in log.estimates.items()}
+    return replace(log, joints=joints, wrenches=wrenches, estimates=estimates)
+
+
 def _rows(log_ns: np.ndarray, lo: int, hi: int) -> slice | np.ndarray:
     """The rows with log time in [lo, hi]: a slice when the stamps are sorted (the usual case,
     no copy), else a mask."""
@@ -57,3 +69,9 @@ def _joints(s: JointStream, lo: int, hi: int) -> JointStream:
 def _wrenches(s: WrenchStream, lo: int, hi: int) -> WrenchStream:
     k = _rows(s.log_ns, lo, hi)
     return replace(s, log_ns=s.log_ns[k], header_ns=s.header_ns[k], wrench=s.wrench[k])
+
+
+def _estimates(s: ExternalEstimate, lo: int, hi: int) -> ExternalEstimate:
+    k = _rows(s.log_ns, lo, hi)
+    return replace(s, log_ns=s.log_ns[k], header_ns=s.header_ns[k], tau_ext=s.tau_ext[k],
+                   wrench=s.wrench[k])  # fmt: skip

@@ -81,7 +81,7 @@ def merge(streams: Sequence[Stream]) -> Stream:
     return Stream([t for t, _, _ in order], run())
 
 
-Cuts = Sequence[int]  # ascending log times (ns): where the time slices of a storage end
+Cuts = Sequence[int]  # ascending log times (ns) where the time slices of a storage end (a range)
 
 
 class PartPlan(Protocol):
