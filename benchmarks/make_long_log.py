@@ -1,0 +1,149 @@
+"""Benchmark: a long split rosbag2 bag (8 hours by default), written and read in time blocks.
+
+Writes ``--hours`` of the benchmarks' 1 kHz log (``simlog.py``: a 7-DOF JointState with
+position, velocity and effort + the base WrenchStamped, 20 s at rest, a contact every five
+minutes) as a rosbag2 folder at ``--out``: one storage file per ``--split-minutes`` (rosbags'
+writers, ``--storage mcap`` or ``sqlite3``) and one metadata.yaml, simulated and written one
+minute at a time, so that memory stays bounded whatever the length. Then, each in a fresh
+process, it reads the folder block by block (``ftaudit.ingest.read_blocks``, ``--block-s`` with
+``--margin-s`` on each side) and, for comparison, one split (a 30-minute storage file, read as a
+bare storage file) with ``load_log`` and block by block; prints the time to write, the folder's
+size, and each read's wall time and peak RSS (the process's, and its RSS after the imports,
+before reading).
+
+    python benchmarks/make_long_log.py --hours 8 --out /tmp/long8h
+    python benchmarks/make_long_log.py --hours 8 --out /tmp/long8h --measure-only
+    python benchmarks/make_long_log.py --hours 0.5 --out /tmp/half --storage sqlite3
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from bench_hour import run_fresh
+from simlog import generate_split_log
+
+
+def _rss_mib() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def child(mode: str, path: Path, block_s: float, margin_s: float) -> dict[str, Any]:
+    """One read in this (fresh) process: ``blocks`` or ``load``; its figures."""
+    from ftaudit.ingest import load_log, read_blocks
+
+    imported = _rss_mib()
+    t = time.perf_counter()
+    samples, blocks, largest = 0, 0, 0
+    if mode == "load":
+        log = load_log(path)
+        samples = sum(len(s) for s in (*log.joints.values(), *log.wrenches.values()))
+        largest = sum(
+            a.nbytes
+            for s in (*log.joints.values(), *log.wrenches.values())
+            for a in vars(s).values()
+            if hasattr(a, "nbytes")
+        )
+    else:
+        for block in read_blocks(path, block_s, margin_s):
+            own = block.own()
+            samples += sum(len(s) for s in (*own.joints.values(), *own.wrenches.values()))
+            streams = (*block.log.joints.values(), *block.log.wrenches.values())
+            size = sum(a.nbytes for s in streams for a in vars(s).values() if hasattr(a, "nbytes"))
+            largest = max(largest, size)
+            blocks += 1
+    return {
+        "wall_s": time.perf_counter() - t,
+        "samples": samples,
+        "blocks": blocks,
+        "largest_mib": largest / 2**20,
+        "imported_mib": imported,
+    }
+
+
+def run_child(mode: str, path: Path, block_s: float, margin_s: float) -> dict[str, Any]:
+    """``child`` in a fresh process, started from a small one (``bench_hour.run_fresh``: a
+    process started by this one would inherit its peak RSS, which Linux keeps across exec)."""
+    cmd = [sys.executable, __file__, "--child", mode, str(path), str(block_s), str(margin_s)]
+    out, _, peak = run_fresh(cmd)
+    result: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
+    return {**result, "peak_mib": peak}
+
+
+def folder_size(path: Path) -> int:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    parser.add_argument("--hours", type=float, default=8.0)
+    parser.add_argument("--out", type=Path, required=False)
+    parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    parser.add_argument("--split-minutes", type=float, default=30.0)
+    parser.add_argument("--block-s", type=float, default=60.0)
+    parser.add_argument("--margin-s", type=float, default=1.0)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--measure-only", action="store_true", help="read an existing --out")
+    parser.add_argument("--no-measure", action="store_true", help="write only")
+    parser.add_argument("--child", nargs=4, metavar=("MODE", "PATH", "BLOCK", "MARGIN"),
+                        help=argparse.SUPPRESS)  # fmt: skip
+    args = parser.parse_args()
+    if args.child:
+        mode, path, block_s, margin_s = args.child
+        print(json.dumps(child(mode, Path(path), float(block_s), float(margin_s))))
+        return
+    if args.out is None:
+        parser.error("--out is required")
+    out: Path = args.out
+    if not args.measure_only:
+        if out.exists():
+            parser.error(f"{out} exists: remove it, or pass --measure-only to read it")
+        free = shutil.disk_usage(out.parent).free
+        print(f"writing {args.hours:g} h to {out} ({args.storage}, {args.split_minutes:g}-minute "
+              f"splits); {free / 1e9:.1f} GB free on its disk", flush=True)  # fmt: skip
+        t = time.perf_counter()
+        files = generate_split_log(
+            out, args.hours * 60, args.storage, args.split_minutes, args.seed
+        )
+        wrote = time.perf_counter() - t
+        size = folder_size(out)
+        print(f"wrote {len(files)} storage files + metadata.yaml in {wrote:.0f} s "
+              f"({wrote / args.hours:.0f} s per hour of log): {size / 1e9:.2f} GB, "
+              f"{size / 2**30:.2f} GiB", flush=True)  # fmt: skip
+    if args.no_measure:
+        return
+    files = sorted(p for p in out.iterdir() if p.suffix in (".mcap", ".db3"))
+    print(f"{out}: {len(files)} storage files, {folder_size(out) / 1e9:.2f} GB")
+    first = min(files, key=lambda p: int(p.stem.rsplit("_", 1)[1]))
+    runs = [
+        (f"blocks of {args.block_s:g} s +- {args.margin_s:g} s, whole bag", "blocks", out),
+        (f"blocks of {args.block_s:g} s +- {args.margin_s:g} s, one split", "blocks", first),
+        ("load_log, one split", "load", first),
+    ]
+    print(f"one split: {first.name} ({first.stat().st_size / 1e9:.2f} GB)")
+    print(f"  {'read':<44}{'wall s':>8}{'samples/s':>13}{'blocks':>8}{'largest MiB':>13}"
+          f"{'imports MiB':>13}{'peak RSS MiB':>14}")  # fmt: skip
+    for label, mode, path in runs:
+        r = run_child(mode, path, args.block_s, args.margin_s)
+        rate = r["samples"] / r["wall_s"]
+        print(f"  {label:<44}{r['wall_s']:8.1f}{rate:13,.0f}{r['blocks'] or '-':>8}"
+              f"{r['largest_mib']:13.0f}{r['imported_mib']:13.0f}{r['peak_mib']:14.0f}",
+              flush=True)  # fmt: skip
+    print("  (samples: joint states + wrenches; largest: the biggest block's arrays, or the "
+          "whole log's for load_log; imports: RSS before reading)")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
