@@ -15,7 +15,7 @@ import bz2
 import io
 import os
 import struct
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -184,6 +184,13 @@ class SalvageReader(Reader):
         times = [e.time for es in self.indexes.values() for e in es]
         return np.asarray(times, dtype=np.int64)
 
+    def time_span(self) -> tuple[int, int | None, int | None]:
+        """Count, first and last log time (ns) of the messages in the index."""
+        times = self.message_times()
+        if not times.size:
+            return 0, None, None
+        return int(times.size), int(times.min()), int(times.max())
+
     def drop_chunk(self, pos: int, reason: str) -> None:
         """Skip the chunk at ``pos``: its index entries go, the damage is recorded."""
         info = next((c for c in self.chunk_infos if c.pos == pos), None)
@@ -340,6 +347,24 @@ def _constant(raw: bytes) -> Callable[[bytes], bytes]:
     return run
 
 
+# chunk position -> (connection, times, offsets) of each connection's entries in the chunk
+Parts = Mapping[int, list[tuple[int, np.ndarray, np.ndarray]]]
+
+
+def index_record(bio: Any) -> tuple[int, np.ndarray, np.ndarray]:
+    """The connection, log times (ns) and record offsets of the IDXDATA record at ``bio``."""
+    head = Header.read(bio, RecordType.IDXDATA)
+    if head.get_uint32("ver") != 1:
+        raise ReaderError(f"IDXDATA version {head.get_uint32('ver')} is not supported.")
+    conn, count = head.get_uint32("conn"), head.get_uint32("count")
+    data = read_bytes(bio, read_uint32(bio))
+    if len(data) != 12 * count:
+        raise ReaderError("IDXDATA size does not match its count.")
+    arr = np.frombuffer(data, dtype=_ENTRY)
+    times = arr["secs"].astype(np.int64) * _NS + arr["nsecs"].astype(np.int64)
+    return conn, times, arr["offset"].astype(np.int64)
+
+
 class IndexedBag(SalvageReader):
     """A ``SalvageReader`` whose index is numpy arrays (``entries``); ``messages`` is unused."""
 
@@ -382,19 +407,23 @@ class IndexedBag(SalvageReader):
     def read_index_data(self, pos: int, indexes: dict[int, list[Any]]) -> None:
         """Read one IDXDATA record (after the chunk at ``pos``) into ``entries``."""
         assert self.bio
-        head = Header.read(self.bio, RecordType.IDXDATA)
-        if head.get_uint32("ver") != 1:
-            raise ReaderError(f"IDXDATA version {head.get_uint32('ver')} is not supported.")
-        conn, count = head.get_uint32("conn"), head.get_uint32("count")
-        data = read_bytes(self.bio, read_uint32(self.bio))
-        if len(data) != 12 * count:
-            raise ReaderError("IDXDATA size does not match its count.")
-        arr = np.frombuffer(data, dtype=_ENTRY)
+        conn, times, offsets = index_record(self.bio)
         entries = self.entries.setdefault(conn, _Entries())
         entries.chunks.append(pos)
-        entries.times.append(arr["secs"].astype(np.int64) * _NS + arr["nsecs"].astype(np.int64))
-        entries.offsets.append(arr["offset"].astype(np.int64))
+        entries.times.append(times)
+        entries.offsets.append(offsets)
         indexes.setdefault(conn, [])
+
+    def chunk_parts(self, conns: Iterable[int]) -> tuple[list[int], Parts]:
+        """The chunks (positions, in file order) that hold messages of the connections
+        ``conns``, and each chunk's index entries of them."""
+        parts: dict[int, list[tuple[int, np.ndarray, np.ndarray]]] = {}
+        for conn in conns:
+            entries = self.entries.get(conn, _Entries())
+            chunks = zip(entries.chunks, entries.times, entries.offsets, strict=True)
+            for pos, times, offsets in chunks:
+                parts.setdefault(pos, []).append((conn, times, offsets))
+        return [c.pos for c in self.chunk_infos if c.pos in parts], parts
 
     def message_times(self) -> np.ndarray:
         """Log times (ns) of every message in the index, int64."""
@@ -491,26 +520,12 @@ def _batch(chunk: bytes, conn: int, times: np.ndarray, offsets: np.ndarray) -> B
     return Batch(buf, starts, sizes, times)
 
 
-Parts = dict[int, list[tuple[int, np.ndarray, np.ndarray]]]  # chunk pos: (conn, times, offsets)
-
-
-def chunk_parts(bag: IndexedBag, conns: Iterable[int]) -> tuple[list[int], Parts]:
-    """The chunks (positions, in file order) that hold messages of the connections ``conns``, and
-    each chunk's index entries of them."""
-    parts: Parts = {}
-    for conn in conns:
-        entries = bag.entries.get(conn, _Entries())
-        for pos, times, offsets in zip(entries.chunks, entries.times, entries.offsets, strict=True):
-            parts.setdefault(pos, []).append((conn, times, offsets))
-    return [c.pos for c in bag.chunk_infos if c.pos in parts], parts
-
-
 def feed_chunks(
     bag: IndexedBag, feeders: dict[int, Feeder], chunks: Sequence[int], parts: Parts
 ) -> Iterator[int]:
-    """Feed the ``feeders``' messages of ``chunks`` (of ``chunk_parts``) in order, decompressed in
-    worker threads a few chunks ahead; yields each chunk's position once its messages are fed (or
-    it was skipped). Damage as ``read_chunks``."""
+    """Feed the ``feeders``' messages of ``chunks`` (of ``bag.chunk_parts``) in order,
+    decompressed in worker threads a few chunks ahead; yields each chunk's position once its
+    messages are fed (or it was skipped). Damage as ``read_chunks``."""
     assert bag.bio is not None
     fd = bag.bio.fileno()
 
@@ -547,7 +562,7 @@ def read_chunks(bag: IndexedBag, feeders: dict[int, Feeder]) -> None:
     A chunk that does not decompress to its stated size, or whose records disagree with the
     index, is skipped (``bag.drop_chunk``); one beyond the chunk limit raises LimitExceeded.
     """
-    chunks, parts = chunk_parts(bag, feeders)
+    chunks, parts = bag.chunk_parts(feeders)
     for _ in feed_chunks(bag, feeders, chunks, parts):
         pass
 
@@ -557,7 +572,7 @@ __all__ = [
     "Salvage",
     "SalvageReader",
     "bag_decompress",
-    "chunk_parts",
     "feed_chunks",
+    "index_record",
     "read_chunks",
 ]

@@ -23,8 +23,9 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from ftaudit.errors import InputError
 from ftaudit.ingest import mcapfile, rosbag
-from ftaudit.ingest.bag1 import IndexedBag, SalvageReader, chunk_parts
+from ftaudit.ingest.bag1 import IndexedBag, SalvageReader
 from ftaudit.ingest.bag1 import feed_chunks as feed_bag_chunks
+from ftaudit.ingest.bag1lazy import LazyBag
 from ftaudit.ingest.bulk import Feeder
 from ftaudit.ingest.chunks import Damage, chunk_plan, damage_findings, feed_chunks
 from ftaudit.ingest.columns import Collectors
@@ -105,9 +106,10 @@ class BagPlan:
     """A ROS 1 bag or a rosbag2 bag (folder or bare storage file), its index read as
     ``rosbag.scan_bag`` reads it.
 
-    Units: a ROS 1 bag's chunks, by its chunk infos' start times; a topic that rosbags' Reader
-    reads instead (several connections, an index out of time order) in time slices of that
-    Reader's one pass in log-time order. A rosbag2 bag's storages in order, each by: its chunks
+    Units: a ROS 1 bag's chunks, by its chunk infos' start times (its index entries read again
+    chunk by chunk: ``bag1lazy.LazyBag``); a topic that rosbags' Reader reads instead (several
+    connections, an index out of time order) in time slices of that Reader's one pass in
+    log-time order. A rosbag2 bag's storages in order, each by: its chunks
     when it is MCAP and chunk order is rosbags' order; time slices (one query on the timestamp
     index each, cut at ``cuts`` within the span of the topics read) when it is sqlite3; else
     the whole storage, through rosbags' storage reader.
@@ -119,7 +121,8 @@ class BagPlan:
         self.path, self.fmt, self.collectors, self.stack = path, fmt, collectors, stack
         self.resolver = TypeResolver()
         try:
-            self.reader = rosbag._reader(path, fmt, True)
+            lazy = fmt is LogFormat.ROS1_BAG
+            self.reader = LazyBag(path) if lazy else rosbag._reader(path, fmt, True)
             stack.enter_context(self.reader)
             self.stats = self._sqlite_stats()
             self.spans, _, self.scanned = rosbag._scan(self.reader, self.resolver, True, self.stats)
@@ -159,7 +162,7 @@ class BagPlan:
 
     def _bag1(self, bag: IndexedBag, sinks: dict[Key, Any], cuts: Cuts) -> Stream:
         feeders, slow = rosbag._split_indexed(bag, sinks, self.collectors)
-        chunks, parts = chunk_parts(bag, feeders)
+        chunks, parts = bag.chunk_parts(feeders)
         start = {c.pos: c.start_time for c in bag.chunk_infos}
         fed = feed_bag_chunks(bag, feeders, chunks, parts)
         fast = each([start[pos] for pos in chunks], _guarded(fed, self._wrap))
@@ -233,8 +236,7 @@ class BagPlan:
         bag = self.reader
         if not isinstance(bag, IndexedBag) or len(bag.salvage.damage) == self.damaged:
             return []
-        times = bag.message_times()
-        t0 = int(times.min()) if times.size else None
+        _, t0, _ = bag.time_span()
         new = bag.salvage.damage[self.damaged :]
         cut = "chunk cut short"
         return damage_findings(self.path, new, t0, lambda r: r == cut, "chunk", "bag")

@@ -238,9 +238,7 @@ def salvage_findings(path: Path, bag: SalvageReader) -> list[Finding]:
     """What opening a damaged ROS 1 bag found: the index rebuilt (and why), the file cut short
     (what was read, what is lost), the chunks skipped (how many messages of which log time)."""
     sv = bag.salvage
-    times = bag.message_times()
-    t0, t1 = (int(times.min()), int(times.max())) if times.size else (None, None)
-    count = int(times.size)
+    count, t0, t1 = bag.time_span()
     out = damage_findings(
         path, sv.damage, t0, lambda r: r == "chunk cut short", record="chunk", origin="bag"
     )
