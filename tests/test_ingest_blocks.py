@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.typesys import Stores, get_typestore
 
 from ftaudit.errors import ConfigError, InputError
 from ftaudit.ingest import (
@@ -35,6 +37,7 @@ from ftaudit.ingest import (
     rolling,
     write_log,
 )
+from ftaudit.ingest.bag1lazy import LazyBag
 from ftaudit.ingest.timerange import between
 from ftaudit.records import JointStream, Log, LogFormat, WrenchStream
 
@@ -50,6 +53,7 @@ GAP = (3.0, 8.0)  # s from T0: /ft_tool/wrench has no messages then
 NAMES = tuple(f"joint_{i}" for i in range(1, 8))
 JOINT_FIELDS = ("log_ns", "header_ns", "position", "velocity", "effort")
 WRENCH_FIELDS = ("log_ns", "header_ns", "wrench")
+JS, WS = "sensor_msgs/msg/JointState", "geometry_msgs/msg/WrenchStamped"
 
 CONTAINERS = {
     "ros1.bag": (LogFormat.ROS1_BAG, None),
@@ -371,4 +375,93 @@ def test_vendor_estimates_are_cut_too(tmp_path: Path) -> None:
         assert (got.vendor, got.names, got.names_from) == (want.vendor, want.names, want.names_from)
         for f in ("log_ns", "header_ns", "tau_ext", "wrench"):
             np.testing.assert_array_equal(getattr(got, f), getattr(want, f))
+    _assert_same(_joined(blocks, ref), ref)
+
+
+def test_a_lazy_bag_index_is_the_indexed_bags(logs: dict[str, tuple[Path, Log]]) -> None:
+    """LazyBag keeps spans instead of entries, and reads a chunk's entries again: the same
+    counts, spans, order test and entries as IndexedBag's."""
+    path, _ = logs["ros1.bag"]
+    with bag1.IndexedBag(path) as full, LazyBag(path) as lazy:
+        ids = [c.id for c in full.connections]
+        assert [c.msgcount for c in lazy.connections] == [c.msgcount for c in full.connections]
+        assert [lazy.span(c) for c in ids] == [full.span(c) for c in ids]
+        assert [lazy.in_time_order(c) for c in ids] == [full.in_time_order(c) for c in ids]
+        assert lazy.time_span() == full.time_span()
+        np.testing.assert_array_equal(np.sort(lazy.message_times()), np.sort(full.message_times()))
+        chunks, parts = full.chunk_parts(ids)
+        lazy_chunks, lazy_parts = lazy.chunk_parts(ids)
+        assert lazy_chunks == chunks
+        for pos in chunks:
+            got = sorted(lazy_parts[pos], key=lambda p: p[0])
+            want = sorted(parts[pos], key=lambda p: p[0])
+            assert [p[0] for p in got] == [p[0] for p in want]
+            for (_, t, o), (_, t2, o2) in zip(got, want, strict=True):
+                np.testing.assert_array_equal(t, t2)
+                np.testing.assert_array_equal(o, o2)
+
+
+def _unordered_bag(path: Path) -> None:
+    """A ROS 1 bag whose joint states are written out of log-time order (rosbags' Reader reads
+    them, in time slices) beside an ordered wrench topic (read by chunk)."""
+    js, base, _ = _streams()
+    n = 4000
+    order = np.arange(n)
+    order[1000:1010] = order[1000:1010][::-1]  # ten messages written backwards
+    store = get_typestore(Stores.ROS1_NOETIC)
+    types = store.types
+    header, stamp = types["std_msgs/msg/Header"], types["builtin_interfaces/msg/Time"]
+    vec, wrench = types["geometry_msgs/msg/Vector3"], types["geometry_msgs/msg/Wrench"]
+    with Writer1(path) as writer:
+        jc = writer.add_connection(js.topic, JS, typestore=store)
+        wc = writer.add_connection(base.topic, WS, typestore=store)
+        for k, i in enumerate(order.tolist()):
+            t = int(js.log_ns[i])
+            h = header(i, stamp(t // 10**9, t % 10**9), "")
+            msg = types[JS](h, list(NAMES), js.position[i], js.velocity[i], js.effort[i])
+            writer.write(jc, t, store.serialize_ros1(msg, JS))
+            if k % 2 == 0:  # in time order
+                w, t = base.wrench[k // 2], int(js.log_ns[k]) + 1
+                h = header(k, stamp(t // 10**9, t % 10**9), base.frame_id)
+                msg = types[WS](h, wrench(vec(*w[:3]), vec(*w[3:])))
+                writer.write(wc, t, store.serialize_ros1(msg, WS))
+
+
+def test_a_topic_out_of_time_order_is_read_in_slices(tmp_path: Path) -> None:
+    path = tmp_path / "unordered.bag"
+    _unordered_bag(path)
+    with bag1.IndexedBag(path) as bag:
+        by_topic = {c.topic: bag.in_time_order(c.id) for c in bag.connections}
+    assert by_topic == {"/joint_states": False, "/ft_base/wrench": True}
+    ref = load_log(path)
+    blocks = list(read_blocks(path, 0.3, 0.02))
+    for b in blocks:
+        _assert_same(b.log, between(ref, b.start_ns - b.margin_ns, b.end_ns + b.margin_ns))
+    _assert_same(_joined(blocks, ref), ref)
+
+
+def test_a_bag_chunk_damaged_while_reading_is_reported_once(
+    logs: dict[str, tuple[Path, Log]], tmp_path: Path
+) -> None:
+    """A ROS 1 bag chunk whose message record headers disagree with the index: skipped, as
+    load_log skips it; load_log's index reports it (it reads before it scans), the blocks' last
+    block does (the index was read before)."""
+    source, _ = logs["ros1.bag"]
+    path = tmp_path / "damaged.bag"
+    shutil.copy(source, path)
+    with bag1.IndexedBag(path) as bag:
+        pos = bag.chunk_infos[2].pos
+        chunk = bag.chunks[pos]
+        (conn,) = [c.id for c in bag.connections if c.topic == "/joint_states"]
+        _, parts = bag.chunk_parts([conn])
+        offset = int(parts[pos][0][2][5])
+    with path.open("r+b") as f:  # the sixth joint state's header length
+        f.seek(chunk.datapos + offset)
+        f.write(b"\xff\xff\xff\x7f")
+    ref = load_log(path)
+    damaged = [f for f in ref.index.findings if f.id == "ingest.damaged_chunk"]
+    assert len(damaged) == 1
+    blocks = list(read_blocks(path, 0.5, 0.05))
+    assert blocks[-1].log.findings == (*damaged, *ref.findings)
+    assert all(not b.log.findings for b in blocks[:-1])
     _assert_same(_joined(blocks, ref), ref)
