@@ -14,7 +14,7 @@ Then, each in a fresh process (so that neither the generator's nor the other run
 
 1. ``ftaudit analyze`` as the command runs it (pipeline, summary.json, residuals.parquet,
    report.html; no PDF), instrumented: wall time per stage, messages/s, grid samples/s per
-   stage, peak RSS of the process (sampled per stage) and of the forked figure workers;
+   stage, peak RSS of the process (sampled per stage), the figures' time and report.html's size;
 2. the real command line (``ftaudit analyze LOG -o OUT --quiet --force``): wall time, peak RSS;
 3. a NAIVE BASELINE written plainly here, on the same input and for the core path: rosbags'
    AnyReader with one generic ``deserialize`` per message; np.interp per column and SciPy's
@@ -41,7 +41,6 @@ machine, measured here by micro-benchmarks of that work: see ``floors``.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import resource
@@ -325,9 +324,6 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     from ftaudit import summary as summaries
     from ftaudit.config import CellConfig
     from ftaudit.outputs import OutputSet, write_residuals, write_summary
-    from ftaudit.report.early import (
-        EarlyFigures,  # the report itself is imported during the analysis
-    )
 
     t_import = time.perf_counter() - t_start
 
@@ -335,31 +331,26 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
         sampler.mark(PROGRESS_STAGES.get(msg.split(" ")[0], msg))
 
     t0 = time.perf_counter()
-    stack = contextlib.ExitStack()  # as the command line: the first figures during the analysis
-    early = stack.enter_context(EarlyFigures())
-    a = pipeline.analyze(log, CellConfig(), progress=say, on_residuals=early.start)
+    a = pipeline.analyze(log, CellConfig(), progress=say)
     t_pipeline = time.perf_counter() - t0
     sampler.mark("summary")
     t = time.perf_counter()
     summary = summaries.summary(a, argv=["ftaudit", "analyze", str(log)])
     t_summary = time.perf_counter() - t
-    sampler.mark("figures")
-    t = time.perf_counter()
     written: dict[str, float] = {}
     with OutputSet(out, force=True) as outputs:
+        sampler.mark("table")
+        t = time.perf_counter()
+        outputs.stage(
+            "residuals.parquet",
+            lambda p: write_residuals(p, a.residuals, a.events, summaries.sample_columns(a)),
+        )
+        t_table = time.perf_counter() - t
+        sampler.mark("figures")
+        t = time.perf_counter()
+        from ftaudit import report  # as write_analysis: imported when the report is made
 
-        def table() -> None:  # in this process while the figures render in forked workers
-            tw = time.perf_counter()
-            outputs.stage(
-                "residuals.parquet",
-                lambda p: write_residuals(p, a.residuals, a.events, summaries.sample_columns(a)),
-            )
-            written["residuals.parquet (beside the figures)"] = time.perf_counter() - tw
-
-        from ftaudit import report  # imported during the analysis, as in the command line
-
-        with stack:
-            figures = report.figures(a, beside=table, early=early)
+        figures = report.figures(a)
         t_figures = time.perf_counter() - t
         sampler.mark("outputs")
         t = time.perf_counter()
@@ -376,12 +367,16 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
     t_outputs = time.perf_counter() - t
     wall = time.perf_counter() - t0
     peaks = sampler.stop()
+    usage = resource.getrusage(resource.RUSAGE_SELF)
     return {
         "import_s": t_import,
         "stage_seconds": a.stage_seconds,
         "pipeline_s": t_pipeline,
         "summary_s": t_summary,
+        "table_s": t_table,
         "figures_s": t_figures,
+        "figures": len(figures),
+        "report_html_mb": (out / "report.html").stat().st_size / 1e6,
         "outputs_s": t_outputs,
         "written_s": written,
         "wall_s": wall,
@@ -392,15 +387,8 @@ def child_analyze(log: Path, out: Path) -> dict[str, Any]:
         "passes": a.events.passes,
         "rss_peaks_mib": peaks,
         "cpu_stage_s": sampler.cpu,
-        "maxrss_self_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "maxrss_children_mib": resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024,
-        "cpu_s": {
-            who: (r.ru_utime, r.ru_stime)
-            for who, r in (
-                ("process", resource.getrusage(resource.RUSAGE_SELF)),
-                ("figure workers", resource.getrusage(resource.RUSAGE_CHILDREN)),
-            )
-        },
+        "maxrss_self_mib": usage.ru_maxrss / 1024,
+        "cpu_s": (usage.ru_utime, usage.ru_stime),
     }
 
 
@@ -674,10 +662,10 @@ def floors(samples: int, passes: int) -> dict[str, str]:
         "noise": "~0.1 s (static segments only; the per-channel spreads of the rest)",
         "sweep": "~0.3 s (2000 poses x 65 noise levels; independent of the log length)",
         "summary": "-",
-        "figures": f"figures in 2 forked workers, residuals.parquet here meanwhile: "
-        f"~{encode:.2f} s parquet encoding of 72 float64 columns (33 snappy), + ~1 s to hash "
-        "(sha256) and write the ~1.3 GB file, + the filter outputs recomputed (one filter "
-        "run); matplotlib's layout and PNG encoding, mostly independent of the log length",
+        "table": f"residuals.parquet: ~{encode:.2f} s parquet encoding of 72 float64 columns "
+        "(33 snappy), + ~1 s to hash (sha256) and write the ~1.3 GB file",
+        "figures": "the filter outputs recomputed (one filter run), decimated to a bucket per "
+        "pixel, and drawn as SVG; mostly independent of the log length",
         "outputs": "summary.json, report.html and the commit: ~0.5 s",
     }
 
@@ -698,7 +686,7 @@ sys.exit(proc.returncode)
 
 def run_fresh(cmd: list[str]) -> tuple[str, float, float]:
     """Run ``cmd`` from a fresh wrapper process: (its stdout, wall s, peak RSS MiB of its
-    largest process, forked workers included)."""
+    largest process, its children included)."""
     proc = subprocess.run(
         [sys.executable, "-c", _WRAPPER, *cmd], check=True, stdout=subprocess.PIPE, text=True
     )
@@ -766,12 +754,12 @@ def main() -> None:
     cpu = r["cpu_stage_s"]
     print(
         f"  {'stage':<14}{'s':>8}{'CPU s':>7}{'samples/s':>14}{'peak RSS MiB':>14}   floor"
-        " (CPU s: the process's threads, not the figure workers; the residuals stage's CPU is"
-        " counted in the dynamics')"
+        " (CPU s: the process's threads; the residuals stage's CPU is counted in the dynamics')"
     )
     rows = [
         *st.items(),
         ("summary", r["summary_s"]),
+        ("table", r["table_s"]),
         ("figures", r["figures_s"]),
         ("outputs", r["outputs_s"]),
     ]
@@ -791,17 +779,15 @@ def main() -> None:
         f"messages/s, {M / wall:,.0f} samples/s, {wall / hours:.1f} s per hour of log"
     )
     print(
-        f"  peak RSS {r['maxrss_self_mib']:.0f} MiB (analysis process), "
-        f"{r['maxrss_children_mib']:.0f} MiB (largest forked figure worker, pages shared with "
-        f"the parent counted again)"
+        f"  {r['figures']} figures; report.html {r['report_html_mb']:.2f} MB; peak RSS "
+        f"{r['maxrss_self_mib']:.0f} MiB"
     )
-    (u, sy), (cu, csy) = r["cpu_s"]["process"], r["cpu_s"]["figure workers"]
+    u, sy = r["cpu_s"]
     print(
-        f"  CPU: process user {u:.1f} s + system {sy:.1f} s, figure workers user {cu:.1f} s + "
-        f"system {csy:.1f} s; writing 1 GiB of new memory in a fresh process costs "
-        f"{touch_wall:.2f} s here ({touch_sys:.2f} s system) on ordinary pages, as ftaudit "
-        f"makes its arrays, and {huge_wall:.2f} s ({huge_sys:.2f} s system) on numpy's "
-        "default transparent huge pages"
+        f"  CPU: process user {u:.1f} s + system {sy:.1f} s; writing 1 GiB of new memory in a "
+        f"fresh process costs {touch_wall:.2f} s here ({touch_sys:.2f} s system) on ordinary "
+        f"pages, as ftaudit makes its arrays, and {huge_wall:.2f} s ({huge_sys:.2f} s system) on "
+        "numpy's default transparent huge pages"
     )
     if not args.no_cli:
         exe = Path(sys.executable).with_name("ftaudit")
@@ -811,7 +797,7 @@ def main() -> None:
         )
         print(
             f"\nftaudit analyze (command line): {cli_wall:.2f} s wall incl. start-up and imports; "
-            f"peak RSS {cli_peak:.0f} MiB (the largest of the process and its figure workers)"
+            f"peak RSS {cli_peak:.0f} MiB"
         )
     if args.no_naive:
         return

@@ -268,7 +268,6 @@ def analyze(
     from ftaudit import summary as summaries
     from ftaudit.config import load_config, with_overrides
     from ftaudit.outputs import OutputSet, analysis_outputs, refuse_inside_logs, write_analysis
-    from ftaudit.report import early as early_figures
 
     out_dir = out if out is not None else Path("reports") / _stem(log)
     refuse_inside_logs(out_dir, [log])
@@ -282,29 +281,12 @@ def analyze(
     names = analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
     outputs.check(names)  # before the work
     _announce_compiling(quiet)
-    # the report's first figures render while the analysis goes on (early.EarlyFigures)
-    with contextlib.ExitStack() as stack:
-        early = stack.enter_context(early_figures.EarlyFigures()) if report or pdf else None
-        with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
-            result = pipeline.analyze(
-                log,
-                cfg,
-                progress=say,
-                on_residuals=early.start if early is not None else None,
-                span_s=(start, end),
-            )
-        summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
-        if model_dir is not None:
-            summary["identified_model"] = _identified_summary(model_dir)
-        write_analysis(
-            outputs,
-            result,
-            summary,
-            report_html=report,
-            pdf=pdf,
-            export_mcap=export_mcap,
-            early=early,
-        )
+    with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
+        result = pipeline.analyze(log, cfg, progress=say, span_s=(start, end))
+    summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
+    if model_dir is not None:
+        summary["identified_model"] = _identified_summary(model_dir)
+    write_analysis(outputs, result, summary, report_html=report, pdf=pdf, export_mcap=export_mcap)
     _warn(outputs.warnings)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))

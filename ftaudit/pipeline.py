@@ -165,8 +165,7 @@ def analyze(
     velocities and accelerations are dropped once the expected wrenches are made (an hour of
     them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
     made on ordinary pages where that pays (``process.small_pages``). ``on_residuals(grid,
-    robot, residuals)`` is called once the residuals are made, before the filter stage (the
-    command line starts the report's first figures there: ``early.EarlyFigures``)."""
+    robot, residuals)`` is called once the residuals are made, before the filter stage."""
     with process.small_pages():
         return _analyze(
             path,

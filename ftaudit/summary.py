@@ -44,7 +44,6 @@ def versions() -> dict[str, str]:
         "pin",
         "example-robot-data",
         "filterpy",
-        "matplotlib",
         "jinja2",
         "typer",
     ):

@@ -2,9 +2,9 @@
 harmless where they are shown: the terminal, the figures and the HTML and PDF reports.
 
 A log can name a topic ``/a\\x1b]0;title\\x07`` (a terminal escape that sets the window title) or a
-joint ``a$\\frac$b`` (mathtext, which matplotlib would parse and fail on). In the HTML and PDF
-reports jinja2's autoescaping covers markup; a bidi override there would still reverse the rest
-of a line, so the templates show control characters escaped too.
+joint ``</svg><script>``. In the HTML and PDF reports jinja2's autoescaping covers markup, and in
+the figures the SVG writer's escaping; a bidi override would still reverse the rest of a line,
+and XML cannot hold most control characters, so they are shown escaped everywhere.
 """
 
 from __future__ import annotations
@@ -37,9 +37,9 @@ def printable(s: str, keep: str = "") -> str:
 
 
 def figure_text(s: str) -> str:
-    """``s`` as a figure's text (title, label, legend, tick label, annotation): printable, and
-    every ``$`` escaped, so that matplotlib draws a dollar sign instead of starting mathtext."""
-    return printable(s).replace("$", r"\$")
+    """``s`` as a figure's text (title, label, legend, tick label, annotation): printable, as
+    written otherwise (a ``$`` is a dollar sign; the SVG writer escapes the markup)."""
+    return printable(s)
 
 
 def shown(value: Any) -> Any:

@@ -13,7 +13,7 @@ from ftaudit.records import LogFormat
 
 from .corpus import Analysis, Case, simulated
 
-# mathtext that matplotlib cannot parse (\frac without arguments), and a plain pair of dollars
+# mathtext a mathtext parser fails on (\frac without arguments), a plain pair of dollars, markup
 JOINTS = {"arm_1_joint": "j$1", "arm_2_joint": r"a$\frac$b", "arm_3_joint": "$x$ [red]j3[/red]"}
 LINKS = {"arm_4_link": r"arm_4$\frac$link", "arm_5_link": "<b>arm_5</b>$y$"}
 # a terminal escape that sets the window title, a carriage return, backspace, bell, an erase

@@ -194,7 +194,7 @@ def test_fleet_table(local_fleet, fleet_logs, sequential):
         assert r[f"{joint}_fit_rms"] == s["model_fit"]["joints"]["rms"][1]
         assert r["iso_verdict"] == "met throughout"  # these simulated cells detect 65 N
     html = (out / "fleet.html").read_text()
-    assert html.count("data:image/png;base64,") >= 2 * len(CELLS)
+    assert html.count("data:image/svg+xml;base64,") >= 2 * len(CELLS)
     assert "Content-Security-Policy" in html and "<script" not in html
 
 

@@ -228,11 +228,11 @@ def test_report_in_headless_chromium(browser: BrowserContext, report: Path) -> N
     assert handlers == []
 
     images = page.eval_on_selector_all(
-        "img", "els => els.map(e => [e.alt, e.src.slice(0, 22), e.complete, e.naturalWidth])"
+        "img", "els => els.map(e => [e.alt, e.src.slice(0, 26), e.complete, e.naturalWidth])"
     )
     assert len(images) >= 8  # motion, model fit x2, external effect x2, bias x2, detection, ...
     for alt, src, complete, width in images:
-        assert src == "data:image/png;base64,", alt
+        assert src == "data:image/svg+xml;base64,", alt
         assert complete and width > 0, alt
 
     shot = artifact_dir() / "report-browser.png"
@@ -265,11 +265,11 @@ def test_identify_report_in_headless_chromium(
     assert f"{found['mass_kg']:.4g} kg" in body
     assert page.eval_on_selector_all("script, svg, iframe, object, embed", "els => els.length") == 0
     images = page.eval_on_selector_all(
-        "img", "els => els.map(e => [e.alt, e.src.slice(0, 22), e.complete, e.naturalWidth])"
+        "img", "els => els.map(e => [e.alt, e.src.slice(0, 26), e.complete, e.naturalWidth])"
     )
     assert len(images) == 2
     for alt, src, complete, width in images:
-        assert src == "data:image/png;base64," and complete and width > 0, alt
+        assert src == "data:image/svg+xml;base64," and complete and width > 0, alt
     rows = page.eval_on_selector_all("#fit + p + table tr", "els => els.length")
     assert rows == 1 + 13  # header + 7 joints + 6 base channels
     shot = artifact_dir() / "identify-browser.png"

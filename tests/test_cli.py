@@ -71,7 +71,7 @@ def test_analyze_writes_outputs(demo, tmp_path):
     assert summary["observability"]["base"]["sigma_min_min"] >= 1.0 - 1e-9
     assert isinstance(summary["observability"]["joints"]["blind_intervals"], list)
     html = (out / "report.html").read_text()
-    assert "Model fit" in html and "data:image/png;base64," in html
+    assert "Model fit" in html and "data:image/svg+xml;base64," in html
     assert "approximate" in html
     assert "ISO/TS 15066 body-region limits" in html and "Observability and detectability" in html
 

@@ -283,7 +283,7 @@ def test_cli_identify_then_analyze_with_the_model(tmp_path):
     # the reports: identify's own (held-out fit before/after, both figures) and analyze's
     html = (out / "report.html").read_text()
     assert "Model fit before and after, on held-out samples" in html
-    assert html.count("data:image/png;base64,") == 2
+    assert html.count("data:image/svg+xml;base64,") == 2
     for c in info["cross_validation"]:
         assert f"{c['heldout_rms_after']:.4g}" in html and f"{c['heldout_rms_before']:.4g}" in html
     s = json.loads((tmp_path / "a_model" / "summary.json").read_text())

@@ -1,18 +1,18 @@
-"""Report figures: the forked fast path renders the same PNG bytes as the plain loop; names from
-a log or a cell file are drawn as written (never as mathtext), in the report and the fleet; a
-log's unused topics are summarised."""
+"""Report figures: every figure of an analysis is well-formed SVG, drawn the same each time; names
+from a log or a cell file are drawn as written (escaped text, never markup), in the report and
+the fleet; a log's unused topics are summarised."""
 
 from __future__ import annotations
 
+import base64
 import json
 import re
 import warnings
+import xml.etree.ElementTree as ET
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
-from matplotlib.cbook import is_math_text
 from typer.testing import CliRunner
 
 from ftaudit import model, report
@@ -22,7 +22,6 @@ from ftaudit.config import CellConfig
 from ftaudit.identify import ChannelCheck, HeldOut
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
-from ftaudit.report.early import EarlyFigures
 from ftaudit.summary import summary
 from ftaudit.text import figure_text
 
@@ -40,43 +39,30 @@ def a(tmp_path_factory):
     return analyze(path, CellConfig())
 
 
-def test_parallel_figures_equal_sequential(a):
-    one = report.figures(a, workers=1)
-    two = report.figures(a, workers=2)
-    assert list(one) == list(two)  # same figures, same order
-    assert len(one) >= 12
-    for key in one:
-        assert one[key] == two[key], key
-        assert one[key].startswith("data:image/png;base64,")
+SVG_URL = "data:image/svg+xml;base64,"
 
 
-def test_early_figures_equal_sequential(a):
-    """The motion and residual figures rendered early (a forked worker at idle priority, started
-    where pipeline.analyze calls on_residuals) are the plain loop's, and the rest is rendered
-    as before; leaving the context ends the worker."""
-    with EarlyFigures(workers=2) as early:
-        b = analyze(Path(a.inputs[0].path), CellConfig(), on_residuals=early.start)
-        assert early.keys() == {"motion", "joints", "base"}
-        got = report.figures(b, workers=2, early=early)
-    assert early._proc is None
-    want = report.figures(b, workers=1)
-    assert list(got) == list(want)
-    for key in want:
-        assert got[key] == want[key], key
-    with EarlyFigures(workers=1) as serial:  # one CPU: nothing forks
-        serial.start(b.grid, b.robot, b.residuals)
-        assert serial.keys() == set()
+def svg_of(url: str) -> ET.Element:
+    """The SVG document of a figure's data URL, parsed (raises when it is not well-formed)."""
+    assert url.startswith(SVG_URL), url[:40]
+    root = ET.fromstring(base64.b64decode(url.removeprefix(SVG_URL)))
+    assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    assert float(root.get("width", 0)) > 0 and float(root.get("height", 0)) > 0
+    return root
 
 
-def test_early_figures_end_with_a_failed_run(a):
-    """A run that fails after the worker started leaves no process behind."""
-    for begun in (True, False):  # failed after the residuals, or before
-        with pytest.raises(RuntimeError), EarlyFigures(workers=2) as early:
-            if begun:
-                early.start(a.grid, a.robot, a.residuals)
-            proc = early._proc
-            raise RuntimeError("the filter stage failed")
-        assert proc is not None and not proc.is_alive()
+def test_every_figure_is_valid_svg(a):
+    """Every figure of a real analysis parses as SVG, holds its lines as paths and no element
+    but SVG's drawing ones, and is drawn the same each time."""
+    figs = report.figures(a)
+    assert len(figs) >= 12
+    assert {"motion", "joints", "base", "detection", "ext_joints", "bias_base"} <= set(figs)
+    for key, url in figs.items():
+        root = svg_of(url)
+        tags = {e.tag.rsplit("}", 1)[-1] for e in root.iter()}
+        assert tags <= {"svg", "rect", "path", "text", "g", "clipPath"}, key
+        assert sum(1 for _ in root.iter("{http://www.w3.org/2000/svg}path")) >= 3, key
+    assert report.figures(a) == figs
 
 
 def test_filter_figures_nis_series_equals_the_plain_one(a):
@@ -93,14 +79,11 @@ def test_filter_figures_nis_series_equals_the_plain_one(a):
         np.testing.assert_array_equal(got[0], want[0])
 
 
-def test_figure_text_is_never_mathtext():
-    """A name with dollars (``a$\\frac$b`` crashes matplotlib's mathtext parser) is drawn as it
-    is written: no unescaped pair of dollars is left, and matplotlib's own unescaping gives the
-    name back; control characters are shown as their escapes."""
-    for name in ("j$1", r"a$\frac$b", "$x$", r"a\$b$", "$$", "plain"):
-        text = figure_text(name)
-        assert not is_math_text(text), text
-        assert text.replace(r"\$", "$") == name
+def test_figure_text_is_printable_as_written():
+    """A name with dollars or markup is drawn as it is written (the SVG writer escapes it);
+    control characters are shown as their escapes."""
+    for name in ("j$1", r"a$\frac$b", "$x$", r"a\$b$", "$$", "</svg><b>&", "plain"):
+        assert figure_text(name) == name
     assert figure_text("a\x1b]0;t\x07\u202e") == r"a\x1b]0;t\x07\u202e"
 
 
@@ -114,13 +97,20 @@ def hostile(tmp_path_factory):
 
 
 def test_figures_draw_hostile_names(hostile):
-    """Every figure of the report renders for names matplotlib would read as mathtext."""
+    """Every figure of the report renders for names with mathtext, markup and terminal escapes:
+    each is well-formed SVG with no element but its own, and shows the joint names as text."""
     assert set(JOINTS.values()) <= set(hostile.robot.joint_names)
     with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a missing glyph (a raw control character) warns
-        figs = report.figures(hostile, workers=1)
+        warnings.simplefilter("error")
+        figs = report.figures(hostile)
     assert {"motion", "joints", "base", "observability", "allan_joints"} <= set(figs)
-    assert all(f.startswith("data:image/png;base64,") for f in figs.values())
+    texts = set()
+    for url in figs.values():
+        root = svg_of(url)
+        assert not [e for e in root.iter() if e.tag.rsplit("}", 1)[-1] in ("script", "b")]
+        texts |= {e.text for e in root.iter("{http://www.w3.org/2000/svg}text")}
+    assert set(JOINTS.values()) <= texts  # the legend of the motion, the fit's y labels
+    assert any("<b>arm_5</b>$y$" == t for t in texts)  # a link's name in observability
 
 
 def test_identify_figures_draw_hostile_channels():
@@ -135,7 +125,10 @@ def test_identify_figures_draw_hostile_channels():
         warnings.simplefilter("error")
         fig = report.fit_check_figure(checks)
         heldout = report.heldout_figure(held, [("Joint torque sensors", 4)], names)
-    assert fig.startswith("data:image/png;base64,") and heldout.startswith("data:image/png;")
+    assert {e.text for e in svg_of(fig).iter("{http://www.w3.org/2000/svg}text")} >= {
+        figure_text(n) for n in names
+    }
+    svg_of(heldout)
 
 
 def test_many_unused_topics_are_summarised(tmp_path):
@@ -176,7 +169,7 @@ def test_fleet_with_a_cell_id_in_dollars_batches_again(tmp_path):
         )
         assert r.exit_code == 0, r.output
         html = (fleet / "fleet.html").read_text()
-        assert r"line $x$ a$\frac$b" in html and "data:image/png;base64," in html
+        assert r"line $x$ a$\frac$b" in html and SVG_URL in html
 
 
 def test_report_of_the_shortest_analysable_log(tmp_path):
@@ -192,7 +185,7 @@ def test_report_of_the_shortest_analysable_log(tmp_path):
     r = CliRunner().invoke(app, ["analyze", str(path), "-o", str(out), "-q", "--pdf"])
     assert r.exit_code == 0, r.output
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") >= 2 and "Traceback" not in html
+    assert html.count(SVG_URL) >= 2 and "Traceback" not in html
     assert (out / "report.pdf").read_bytes()[:5] == b"%PDF-"
     fig = report.detection_figure(
         np.arange(10) * 0.01,
@@ -200,7 +193,8 @@ def test_report_of_the_shortest_analysable_log(tmp_path):
         {"joints": (np.array([]), 100, 7)},
         [],
     )
-    assert fig.startswith("data:image/png;base64,")
+    texts = [e.text for e in svg_of(fig).iter("{http://www.w3.org/2000/svg}text")]
+    assert "no 1 s NIS means: the log is shorter than 1 s" in texts
 
 
 def test_report_of_a_log_that_is_one_event(tmp_path):

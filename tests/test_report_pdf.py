@@ -1,13 +1,15 @@
 """The PDF report: paged with xhtml2pdf from the HTML report's own template; every
-section of the HTML is in it, pages convert to PNG with poppler's pdftoppm; names from a log are
-text in both."""
+section of the HTML is in it, and every figure, drawn as vectors (its texts are the PDF's);
+pages convert to PNG with poppler's pdftoppm; names from a log are text in both."""
 
 from __future__ import annotations
 
+import base64
 import html as htmllib
 import re
 import shutil
 import subprocess
+import xml.etree.ElementTree as ET
 
 import pytest
 from typer.testing import CliRunner
@@ -18,6 +20,9 @@ from ftaudit.records import LogFormat
 
 from .conftest import noisy_config
 from .corpus_strings import hostile_names_log
+
+SVG = "{http://www.w3.org/2000/svg}"
+
 
 needs_poppler = pytest.mark.skipif(
     not (shutil.which("pdftoppm") and shutil.which("pdftotext")),
@@ -61,14 +66,22 @@ def test_every_html_section_is_in_the_pdf(reports, tmp_path):
     flat = " ".join(text.split())
     missing = [t for t in titles if t not in flat]
     assert not missing, missing
-    # the figures are drawn at a real size (a zero-size image would leave only a gap)
-    listing = subprocess.run(
-        ["pdfimages", "-list", str(reports / "report.pdf")], capture_output=True, text=True
-    ).stdout if shutil.which("pdfimages") else ""  # fmt: skip
-    if listing:
-        rows = [r for r in (ln.split() for ln in listing.splitlines()[2:]) if r[2] == "image"]
-        assert len(rows) == html.count("<img ")
-        assert all(r[12] != "inf" for r in rows)  # x-ppi: finite means a non-zero drawn width
+    # the figures are vector drawings in the PDF (svglib): every panel title of every figure
+    # is text on the pages, at a readable size (a drawing scaled to nothing leaves it ~0 pt)
+    figures = re.findall(r'<img alt="[^"]*" src="data:image/svg\+xml;base64,([^"]+)"', html)
+    assert len(figures) == html.count("<img ") >= 10
+    for fig in figures:
+        root = ET.fromstring(base64.b64decode(fig))
+        panel_titles = [e.text for e in root.iter(f"{SVG}text") if e.get("font-size") == "12"]
+        assert panel_titles
+        assert all(" ".join(t.split()) in flat for t in panel_titles), panel_titles
+    bbox = subprocess.run(
+        ["pdftotext", "-bbox", str(reports / "report.pdf"), "-"],
+        check=True, capture_output=True, text=True, timeout=120,
+    ).stdout  # fmt: skip
+    word = r'<word xMin="[\d.]+" yMin="([\d.]+)" xMax="[\d.]+" yMax="([\d.]+)">positions</word>'
+    heights = [float(y1) - float(y0) for y0, y1 in re.findall(word, bbox)]
+    assert heights and min(heights) > 3.0  # pt: "Joint positions", the motion figure's title
 
 
 def test_hostile_names_are_escaped_in_the_html_and_the_pdf(tmp_path):

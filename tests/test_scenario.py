@@ -51,7 +51,7 @@ def test_every_report_section_is_there(scenario):
     for title in ("Joint torque sensors", "Base F/T sensor"):
         alts += [f"{title}: {x}" for x in ("Allan deviation", "bias", "filtered external effect")]
     for alt in alts:
-        assert f'<img alt="{alt}" src="data:image/png;base64,' in html, alt
+        assert f'<img alt="{alt}" src="data:image/svg+xml;base64,' in html, alt
 
 
 def test_the_contacts_are_the_events(scenario):

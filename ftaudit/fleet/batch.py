@@ -262,7 +262,6 @@ def run_job(job: Job) -> Outcome:
                 result,
                 summary,
                 report_html=job.report,
-                figure_workers=1,  # the batch runs logs in parallel, not a log's figures
                 extra={"batch.json": json.dumps(info, indent=2) + "\n"},
             )
             (folder / "error.json").unlink(missing_ok=True)

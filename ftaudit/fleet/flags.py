@@ -27,9 +27,6 @@ import enum
 from dataclasses import dataclass
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
 import numpy as np
 from scipy import stats
 

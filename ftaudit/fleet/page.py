@@ -7,10 +7,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
@@ -25,8 +21,8 @@ from ftaudit.fleet.flags import (
 )
 from ftaudit.fleet.table import LAYOUTS, Fleet, Metric, RowStatus, cell_verdicts, write_table
 from ftaudit.outputs import OutputSet
-from ftaudit.report.drawing import png
 from ftaudit.report.page import environment
+from ftaudit.report.svg import Figure
 from ftaudit.text import figure_text
 
 TITLES = {"joints": "joint torque sensors", "base": "base F/T sensor"}
@@ -56,42 +52,41 @@ def trend_figure(cell: str, layout: str, frame: pd.DataFrame, fl: Fleet) -> str:
                 continue
             panels.append((PANEL_TITLES[kind], unit, sel))
     panels.append(("min. detectable EE force", "N", [m for m in ms if m.kind == "mdf_p95_N"]))
-    x = frame["t_start"].dt.tz_convert(None).to_numpy()
+    x = frame["t_start"].dt.tz_convert(None).to_numpy().astype("datetime64[ns]")
+    x = x.astype(np.int64) * 1e-9  # s since 1970, UTC
     flagged = {(f.sha256, f.metric): f for f in fl.flags if f.cell == cell}
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.1 * len(panels)), sharex=True,
-                             squeeze=False)  # fmt: skip
-    for ax, (title, unit, sel) in zip(axes[:, 0], panels, strict=True):
-        for m in sel:
+    fig = Figure(len(panels), 1, height=120, dates=True, bottom=90,
+                 title=f"cell {figure_text(str(cell))}: {TITLES[layout]}")  # fmt: skip
+    for ax, (title, unit, sel) in zip((row[0] for row in fig.panels), panels, strict=True):
+        for i, m in enumerate(sel):
             y = frame[m.column].to_numpy(dtype=float)
             label = figure_text(m.channel) if m.channel else "p95"
-            (line,) = ax.plot(x, y, "o-", ms=3, lw=1, label=label)
-            for i, sha in enumerate(frame["sha256"]):
+            ax.line(x, y, i, 1.25, label=label)
+            ax.points(x, y, i, 4.0)
+            for j, sha in enumerate(frame["sha256"]):
                 f = flagged.get((sha, m.column))
                 if f is None:
                     continue
                 if f.kind is FlagKind.CHANGE:
-                    ax.axvline(x[i], color=line.get_color(), ls="--", lw=1)
-                ax.plot(x[i], y[i], "o", ms=9, mfc="none", mec="#c00", mew=1.5)
+                    ax.vline(x[j], i, 1.25, "--")
+                ax.points(x[j : j + 1], y[j : j + 1], "#cc0000", 11.0, hollow=True, width=1.9)
         if title.startswith("min."):
             med = frame[f"{layout}_mdf_median_N"].to_numpy(dtype=float)
-            ax.plot(x, med, "s:", ms=3, lw=1, label="median")
+            ax.line(x, med, len(sel), 1.25, ":", label="median")
+            ax.points(x, med, len(sel), 4.0, "s")
             limit = frame["iso_limit_N"].min()
             if np.isfinite(limit):
-                ax.axhline(limit, color="#c00", lw=1, label=f"ISO/TS 15066 {limit:g} N")
-            ax.set_yscale("log")  # a force well below the limit, and the limit, both readable
-        ax.set_ylabel(f"[{unit}]")
-        ax.set_title(f"{title}", fontsize=9, loc="left")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=7, loc="upper left", frameon=False)
-    axes[-1, 0].set_xlabel("log start (UTC)")
-    fig.suptitle(f"cell {figure_text(str(cell))}: {TITLES[layout]}", fontsize=10)
-    fig.autofmt_xdate()
-    fig.tight_layout()
-    return png(fig, dpi=80, tight=True)
+                ax.hline(limit, "#cc0000", 1.25, label=f"ISO/TS 15066 {limit:g} N")
+            ax.ylog = True  # a force well below the limit, and the limit, both readable
+        ax.ylabel, ax.title, ax.title_left, ax.grid = f"[{unit}]", title, True, True
+        ax.rotation = 30.0
+        ax.legend("upper left", ncol=7)
+    fig.panels[-1][0].xlabel = "log start (UTC)"
+    return fig.data_url()
 
 
 def figures(fl: Fleet) -> dict[str, dict[str, str]]:
-    """Per cell and layout, the trend figure (PNG data URL)."""
+    """Per cell and layout, the trend figure (SVG data URL)."""
     out: dict[str, dict[str, str]] = {}
     ok = fl.table[fl.table["status"] == "ok"]
     for cell, frame in ok.groupby("cell", sort=True):

@@ -11,7 +11,6 @@ from ftaudit.outputs.outputset import OutputSet
 
 if TYPE_CHECKING:
     from ftaudit.analysis import Analysis
-    from ftaudit.report.early import EarlyFigures
 
 
 def analysis_outputs(
@@ -30,13 +29,10 @@ def write_analysis(
     report_html: bool = True,
     pdf: bool = False,
     export_mcap: bool = False,
-    figure_workers: int | None = None,
     extra: dict[str, str] | None = None,
-    early: EarlyFigures | None = None,
 ) -> None:
     """Write one analysis's outputs (``analysis_outputs``) all or nothing into ``outputs``: the
-    write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set;
-    ``early``: the figures started during the analysis (``early.EarlyFigures``)."""
+    write path of ``ftaudit analyze``; ``extra`` adds text files (name -> content) to the set."""
     from ftaudit import report
     from ftaudit import summary as summaries
     from ftaudit.outputs.results_mcap import write_results_mcap
@@ -47,20 +43,13 @@ def write_analysis(
     # (huge) pages here: the analysis's ordinary pages (process.small_pages) made the tables
     # and figures slower and less steady
     with outputs:
-
-        def table() -> None:
-            outputs.stage(
-                "residuals.parquet",
-                lambda p: write_residuals(
-                    p, result.residuals, result.events, summaries.sample_columns(result)
-                ),
-            )
-
-        if report_html or pdf:  # the table is written while the figures render in forked workers
-            figures = report.figures(result, workers=figure_workers, beside=table, early=early)
-        else:
-            table()
-            figures = {}
+        outputs.stage(
+            "residuals.parquet",
+            lambda p: write_residuals(
+                p, result.residuals, result.events, summaries.sample_columns(result)
+            ),
+        )
+        figures = report.figures(result) if report_html or pdf else {}
         outputs.stage("summary.json", lambda p: write_summary(p, summary))
         if report_html:
             outputs.stage("report.html", lambda p: report.write_report(p, summary, figures))

@@ -1,17 +1,11 @@
-"""The report: figures drawn (``drawing``), the figure jobs and their workers (``jobs``), the
-figures started during the analysis (``early``), and the HTML and PDF pages (``page``)."""
+"""The report: an SVG plotting module of its own (``svg``, with ``axes``, ``marks``, ``paths``
+and ``scale``), long series decimated (``decimate``), the figures drawn (``drawing``: time
+series; ``studies``), the figures of an analysis (``analysis_figures``), and the HTML and PDF
+pages (``page``)."""
 
-from ftaudit.report.drawing import (
-    decimate_columns,
-    decimate_minmax,
-    detection_figure,
-    filter_figures,
-    fit_check_figure,
-    heldout_figure,
-    nis_series,
-    png,
-)
-from ftaudit.report.jobs import FigureJob, Rendered, figures, spine_jobs
+from ftaudit.report.analysis_figures import figures
+from ftaudit.report.decimate import decimate_columns, decimate_minmax
+from ftaudit.report.drawing import detection_figure, filter_figures, nis_series
 from ftaudit.report.page import (
     OTHER_TOPICS_LISTED,
     environment,
@@ -21,11 +15,12 @@ from ftaudit.report.page import (
     write_pdf,
     write_report,
 )
+from ftaudit.report.studies import fit_check_figure, heldout_figure
+from ftaudit.report.svg import Figure
 
 __all__ = [
     "OTHER_TOPICS_LISTED",
-    "FigureJob",
-    "Rendered",
+    "Figure",
     "decimate_columns",
     "decimate_minmax",
     "detection_figure",
@@ -35,10 +30,8 @@ __all__ = [
     "fit_check_figure",
     "heldout_figure",
     "nis_series",
-    "png",
     "render_html",
     "render_pdf",
-    "spine_jobs",
     "write_identify_report",
     "write_pdf",
     "write_report",

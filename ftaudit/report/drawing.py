@@ -1,126 +1,27 @@
-"""The report's figures, drawn: long series decimated to at most ``PLOT_POINTS`` buckets
-keeping each bucket's minimum and maximum (spikes survive; the report states the decimation),
-every string from a log or a config through ``text.figure_text``, each figure a PNG data URL."""
+"""The report's figures of time series: the motion, the model fit, the filters' external
+effect and bias, the detection statistic with the NIS, and the robot's own estimate; long series
+decimated to one min/max bucket per pixel across the plot (``decimate``), every string from a
+log or a config through ``text.figure_text``, each figure an SVG data URL (``svg``)."""
 
 from __future__ import annotations
 
-import base64
-import io
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
 from ftaudit import kernels
 from ftaudit.detect import LayoutFilter
-from ftaudit.detectability import Detectability, NoiseSweep
-from ftaudit.noise import LayoutNoise
-from ftaudit.observability import Observability
+from ftaudit.report.decimate import decimate_columns, decimate_minmax, row_slices
+from ftaudit.report.svg import Figure, Panel, plot_width
 from ftaudit.residuals import Layout
 from ftaudit.text import figure_text
 from ftaudit.vendor_estimate import VendorComparison
 
-if TYPE_CHECKING:
-    from ftaudit.identify import ChannelCheck, HeldOut
-
-
-PLOT_POINTS = 2000
-
-
-# the figures are made at the resolution they are saved at: tight_layout then measures the texts
-# at that resolution and the drawing reuses its measurements (matplotlib caches text layouts per
-# dpi); made at the default 100 dpi and saved at 90, every text was laid out twice (a fifth of
-# the figures' CPU time)
-DPI = 90
-
-
-PLOT_CHUNK = 1 << 17  # samples of a series made at a time for decimation
-
-
 NIS_CHUNK = 1 << 18  # samples of filter outputs recomputed at a time for the NIS series
 
 
-def decimate_minmax(
-    t: np.ndarray, y: np.ndarray, buckets: int = PLOT_POINTS
-) -> tuple[np.ndarray, np.ndarray]:
-    """Keep the min and max of each of ``buckets`` equal slices (2 points per slice)."""
-    n = t.size
-    if n <= 2 * buckets:
-        return t, y
-    edges = np.linspace(0, n, buckets + 1).astype(np.int64)
-    lo = np.minimum.reduceat(y, edges[:-1])
-    hi = np.maximum.reduceat(y, edges[:-1])
-    tm = t[edges[:-1]]
-    tt = np.repeat(tm, 2)
-    yy = np.column_stack([lo, hi]).ravel()
-    return tt, yy
-
-
-def decimate_columns(
-    t: np.ndarray,
-    rows: Callable[[int, int], np.ndarray | list[np.ndarray]],
-    valid: np.ndarray | None = None,
-    buckets: int = PLOT_POINTS,
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`decimate_minmax` of every column of a long (n, m) series that ``rows(a, b)``
-    makes a slice at a time (rows a..b-1, whole buckets of about PLOT_CHUNK samples; a view
-    costs nothing; or a list of such slices, whose columns follow each other), with the samples
-    where ``valid`` is False as NaN: the same points (``kernels.bucket_minmax``), without a
-    masked copy or the series of the whole log in memory. Returns tt (2 buckets,) and
-    yy (2 buckets, m), or t and the (masked) series when short."""
-    n = t.size
-    ok = np.ones(n, dtype=bool) if valid is None else np.ascontiguousarray(valid, dtype=bool)
-
-    def parts(a: int, b: int) -> list[np.ndarray]:
-        y = rows(a, b)
-        return [np.asarray(p, dtype=np.float64) for p in (y if isinstance(y, list) else [y])]
-
-    if n <= 2 * buckets:
-        return t, _masked(np.hstack(parts(0, n)), ok)
-    edges = np.linspace(0, n, buckets + 1).astype(np.int64)
-    step = max(1, buckets * PLOT_CHUNK // n)
-    lo: list[np.ndarray] = []
-    hi: list[np.ndarray] = []
-    for i in range(0, buckets, step):
-        j = min(i + step, buckets)
-        a, b = int(edges[i]), int(edges[j])
-        ys = parts(a, b)
-        m = sum(y.shape[1] for y in ys)
-        lo.append(np.empty((j - i, m)))
-        hi.append(np.empty((j - i, m)))
-        c = 0
-        for y in ys:
-            w = y.shape[1]
-            kernels.bucket_minmax(y, ok[a:b], edges[i : j + 1] - a, lo[-1][:, c : c + w],
-                                  hi[-1][:, c : c + w])  # fmt: skip
-            c += w
-    tt = np.repeat(t[edges[:-1]], 2)
-    yy = np.stack([np.concatenate(lo), np.concatenate(hi)], axis=1).reshape(2 * buckets, -1)
-    return tt, yy
-
-
-def row_slices(x: np.ndarray) -> Callable[[int, int], np.ndarray]:
-    """``rows(a, b)`` of an array in memory: its rows a..b-1 as a view."""
-    return lambda a, b: x[a:b]
-
-
-def png(fig: Any, dpi: int = DPI, tight: bool = False) -> str:
-    """The figure as a PNG data URL (its layout already made by tight_layout: a second layout
-    pass for bbox_inches='tight' would cost a third of the rendering; ``tight`` makes it)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, **({"bbox_inches": "tight"} if tight else {}))
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def _masked(y: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    return np.where(valid if y.ndim == 1 else valid[:, None], y, np.nan)
+MAX_SHADED_EVENTS = 300
 
 
 @dataclass(frozen=True)
@@ -137,9 +38,10 @@ class FitSeries:
 
 
 def fit_series(t_s: np.ndarray, layout: Layout) -> FitSeries:
-    """The decimated series of a layout's fit figure (its samples outside ``valid`` as NaN)."""
+    """The decimated series of a layout's fit figure (its samples outside ``valid`` as NaN),
+    a bucket per pixel across its half-width plots."""
     meas, pred, res = (
-        decimate_columns(t_s, rows, layout.valid)
+        decimate_columns(t_s, rows, layout.valid, buckets=plot_width(2))
         for rows in (row_slices(layout.meas), layout.pred_rows, row_slices(layout.res))
     )
     return FitSeries(meas[0], meas[1], pred[1], res[1], layout.channels, layout.units)
@@ -148,43 +50,35 @@ def fit_series(t_s: np.ndarray, layout: Layout) -> FitSeries:
 def draw_fit(s: FitSeries, title: str) -> str:
     """Measured against expected, and the residual, per channel."""
     m = len(s.channels)
-    fig, axes = plt.subplots(m, 2, dpi=DPI, figsize=(11, 1.6 * m + 0.6), squeeze=False, sharex=True)
+    fig = Figure(m, 2, height=96)
     for k, (ch, unit) in enumerate(zip(s.channels, s.units, strict=True)):
-        ax, axr = axes[k]
-        ax.plot(s.tt, s.meas[:, k], lw=0.7, color="tab:blue", label="measured")
-        ax.plot(s.tt, s.pred[:, k], lw=0.7, color="tab:orange", label="expected (model)")
-        axr.plot(s.tt, s.res[:, k], lw=0.7, color="tab:red")
-        ax.set_ylabel(f"{figure_text(ch)}\n[{unit}]", fontsize=8)
-        axr.set_ylabel(f"residual [{unit}]", fontsize=8)
+        ax, axr = fig[k, 0], fig[k, 1]
+        ax.line(s.tt, s.meas[:, k], "tab:blue", 0.9, label="measured")
+        ax.line(s.tt, s.pred[:, k], "tab:orange", 0.9, label="expected (model)")
+        axr.line(s.tt, s.res[:, k], "tab:red", 0.9)
+        ax.ylabel = f"{figure_text(ch)}\n[{unit}]"
+        axr.ylabel = f"residual [{unit}]"
         if k == 0:
-            ax.legend(fontsize=7, loc="upper right")
-            ax.set_title(f"{title}: measured vs expected", fontsize=9)
-            axr.set_title(f"{title}: residual", fontsize=9)
-    axes[-1][0].set_xlabel("time [s]")
-    axes[-1][1].set_xlabel("time [s]")
-    fig.tight_layout()
-    return png(fig)
+            ax.legend()
+            ax.title = f"{title}: measured vs expected"
+            axr.title = f"{title}: residual"
+    fig[m - 1, 0].xlabel = fig[m - 1, 1].xlabel = "time [s]"
+    return fig.data_url()
 
 
 def draw_motion(tt: np.ndarray, yy: np.ndarray, names: tuple[str, ...]) -> str:
     """Joint positions (decimated: tt (2 buckets,) s, yy (2 buckets, dof) rad)."""
-    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3))
+    fig = Figure(1, 1, height=200)
+    ax = fig[0, 0]
     for k, name in enumerate(names):
-        ax.plot(tt, yy[:, k], lw=0.8, label=figure_text(name))
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("q [rad]")
-    ax.legend(fontsize=7, ncol=min(len(names), 7), loc="upper right")
-    ax.set_title("Joint positions", fontsize=9)
-    fig.tight_layout()
-    return png(fig)
+        ax.line(tt, yy[:, k], k, 1.0, label=figure_text(name))
+    ax.xlabel, ax.ylabel, ax.title = "time [s]", "q [rad]", "Joint positions"
+    ax.legend(ncol=min(len(names), 7))
+    return fig.data_url()
 
 
-MAX_SHADED_EVENTS = 300
-
-
-def _shade(ax: Any, spans: list[tuple[float, float]]) -> None:
-    for s, e in spans[:MAX_SHADED_EVENTS]:
-        ax.axvspan(s, e, color="tab:red", alpha=0.15, lw=0)
+def _shade(ax: Panel, spans: list[tuple[float, float]]) -> None:
+    ax.vspans(spans[:MAX_SHADED_EVENTS])
 
 
 def external_figure(
@@ -193,18 +87,15 @@ def external_figure(
     """The filtered external effect per channel (decimated: tt, e (2 buckets, m)), events
     shaded."""
     m = len(f.layout.channels)
-    fig, axes = plt.subplots(
-        m, 1, dpi=DPI, figsize=(11, 1.25 * m + 0.6), squeeze=False, sharex=True
-    )
+    fig = Figure(m, 1, height=78)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
-        ax = axes[k][0]
-        ax.plot(tt, e[:, k], lw=0.8, color="tab:purple")
+        ax = fig[k, 0]
+        ax.line(tt, e[:, k], "tab:purple", 1.0)
         _shade(ax, spans)
-        ax.set_ylabel(f"{figure_text(ch)}\n[{unit}]", fontsize=8)
-    axes[0][0].set_title(f"{title}: filtered external effect (events shaded)", fontsize=9)
-    axes[-1][0].set_xlabel("time [s]")
-    fig.tight_layout()
-    return png(fig)
+        ax.ylabel = f"{figure_text(ch)}\n[{unit}]"
+    fig[0, 0].title = f"{title}: filtered external effect (events shaded)"
+    fig[m - 1, 0].xlabel = "time [s]"
+    return fig.data_url()
 
 
 def bias_figure(
@@ -213,16 +104,15 @@ def bias_figure(
     """Bias estimate with its 2-sigma band per channel (decimated: tt, and lo, hi, b (2 buckets,
     m): b - 2 sd, b + 2 sd and b)."""
     m = len(f.layout.channels)
-    fig, axes = plt.subplots(m, 1, dpi=DPI, figsize=(11, 1.1 * m + 0.6), squeeze=False, sharex=True)
+    fig = Figure(m, 1, height=70)
     for k, (ch, unit) in enumerate(zip(f.layout.channels, f.layout.units, strict=True)):
-        ax = axes[k][0]
-        ax.fill_between(tt, lo[:, k], hi[:, k], color="tab:green", alpha=0.2, lw=0)
-        ax.plot(tt, b[:, k], lw=0.8, color="tab:green")
-        ax.set_ylabel(f"{figure_text(ch)}\n[{unit}]", fontsize=8)
-    axes[0][0].set_title(f"{title}: estimated bias (with drift), 2-sigma band", fontsize=9)
-    axes[-1][0].set_xlabel("time [s]")
-    fig.tight_layout()
-    return png(fig)
+        ax = fig[k, 0]
+        ax.band(tt, lo[:, k], hi[:, k], "tab:green", 0.2)
+        ax.line(tt, b[:, k], "tab:green", 1.0)
+        ax.ylabel = f"{figure_text(ch)}\n[{unit}]"
+    fig[0, 0].title = f"{title}: estimated bias (with drift), 2-sigma band"
+    fig[m - 1, 0].xlabel = "time [s]"
+    return fig.data_url()
 
 
 def filter_figures(
@@ -252,7 +142,7 @@ def filter_figures(
         return [e, lo, hi, out["b"]]
 
     m = len(f.layout.channels)
-    tt, yy = decimate_columns(t_s, rows)
+    tt, yy = decimate_columns(t_s, rows, buckets=plot_width())
     e, lo, hi, b = (yy[:, i * m : (i + 1) * m] for i in range(4))
     figures = {
         f"ext_{f.name}": external_figure(tt, e, f, spans, title),
@@ -280,35 +170,34 @@ def detection_figure(
     spans: list[tuple[float, float]],
 ) -> str:
     """Detection statistic (largest T_w / alarm level; alarm at 1) and 1 s means of block NIS."""
-    fig, (ax, ax2) = plt.subplots(2, 1, dpi=DPI, figsize=(11, 4.8), sharex=True)
-    for name, s in statistic.items():
-        tt, yy = decimate_columns(t_s, row_slices(s[:, None]))
+    fig = Figure(2, 1, height=150)
+    ax, ax2 = fig[0, 0], fig[1, 0]
+    ax.ylog = True
+    for i, (name, s) in enumerate(statistic.items()):
+        tt, yy = decimate_columns(t_s, row_slices(s[:, None]), buckets=fig.plot_width)
         yy = np.maximum(yy, 1e-3)  # max(min, c) = min(max(x, c)): the same points, clipped
-        ax.semilogy(tt, yy[:, 0], lw=0.7, label=figure_text(name))
-    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="alarm level")
+        ax.line(tt, yy[:, 0], i, 0.9, label=figure_text(name))
+    ax.hline(1.0, "k", 1.0, "--", label="alarm level")
     _shade(ax, spans)
-    ax.set_ylabel("max_w T_w / alarm", fontsize=8)
-    ax.legend(fontsize=7, loc="upper right")
-    ax.set_title("Detection statistic (multi-scale GLR on innovations)", fontsize=9)
+    ax.ylabel = "max_w T_w / alarm"
+    ax.legend()
+    ax.title = "Detection statistic (multi-scale GLR on innovations)"
     shown = {name: x for name, x in nis.items() if x[0].size}  # a log under 1 s has no mean
     if not shown:
-        ax2.text(0.5, 0.5, "no 1 s NIS means: the log is shorter than 1 s",
-                 transform=ax2.transAxes, ha="center", va="center", fontsize=8)  # fmt: skip
-    for name, (means, n, dof) in shown.items():
+        ax2.text(0.5, 0.5, "no 1 s NIS means: the log is shorter than 1 s", axes=True,
+                 anchor="middle")  # fmt: skip
+    for i, (name, (means, n, dof)) in enumerate(shown.items()):
         # each second's mean held over its samples (a step per second, not a point per sample)
         edges = np.minimum(np.arange(means.size + 1) * n, t_s.size - 1)
-        line = ax2.step(
-            t_s[edges], np.append(means, means[-1:]), where="post", lw=0.8,
-            label=f"{figure_text(name)} (expected {dof})",
-        )  # fmt: skip
-        ax2.axhline(dof, color=line[0].get_color(), lw=0.6, ls=":")
+        ax2.line(t_s[edges], np.append(means, means[-1:]), i, 1.0, step=True,
+                 label=f"{figure_text(name)} (expected {dof})")  # fmt: skip
+        ax2.hline(dof, i, 0.75, ":")
     _shade(ax2, spans)
-    ax2.set_ylabel("NIS, 1 s mean\n(contact-free)", fontsize=8)
-    ax2.set_xlabel("time [s]")
+    ax2.ylabel = "NIS, 1 s mean\n(contact-free)"
+    ax2.xlabel = "time [s]"
     if shown:
-        ax2.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    return png(fig)
+        ax2.legend()
+    return fig.data_url()
 
 
 def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray, int, int]:
@@ -332,157 +221,27 @@ def nis_series(f: LayoutFilter, mask: np.ndarray, dt: float) -> tuple[np.ndarray
     return np.concatenate(means), n, m
 
 
-def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float) -> str:
-    """Smallest singular value of the joint-side map per contact point over the log."""
-    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
-    ts = t_s[obs.idx]
-    for j, link in enumerate(obs.links):
-        ax.semilogy(ts, np.maximum(obs.sigma_min[:, j], 1e-6), lw=0.9, label=figure_text(link))
-    ax.axhline(threshold_m, color="k", ls="--", lw=0.8, label=f"blind below {threshold_m} m")
-    ax.set_ylabel("sigma_min(J_v^T) [m]")
-    ax.set_xlabel("time [s]")
-    ax.set_title("Joint-side observability of a force at each link (middle) and the EE", fontsize=9)
-    ax.legend(fontsize=7, ncol=3, loc="lower right")
-    fig.tight_layout()
-    return png(fig)
-
-
-def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
-    """Minimum detectable EE force (worst direction) per layout with ISO/TS 15066 levels."""
-    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
-    ts = t_s[det.idx]
-    for layout, mdf in det.mdf.items():
-        ax.semilogy(ts, np.where(np.isfinite(mdf), mdf, np.nan), lw=1.0, label=layout)
-    for limit, name in ((65.0, "face 65 N"), (140.0, "hand 140 N"), (220.0, "thigh 220 N")):
-        ax.axhline(limit, color="0.5", ls=":", lw=0.8)
-        ax.text(ts[0] if ts.size else 0, limit * 1.05, name, fontsize=7, color="0.3")
-    ax.set_ylabel("min. detectable force [N]")
-    ax.set_xlabel("time [s]")
-    ax.set_title(
-        f"Minimum detectable EE force, worst direction (P_D {det.detection_probability:g}, "
-        f"contact of {det.window_s:g} s)",
-        fontsize=9,
-    )
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    return png(fig)
-
-
 def vendor_figure(c: VendorComparison, spans: list[tuple[float, float]]) -> str:
     """Both external torque estimates of the joint with the largest RMS difference over time
     (decimated), ftaudit's events shaded, the robot's threshold on that joint dashed."""
     assert c.worst is not None
     ch = c.channels[c.worst]
-    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
+    fig = Figure(1, 1, height=220)
+    ax = fig[0, 0]
     for y, label, color in ((c.robot, f"robot ({c.vendor}) tau_ext_hat", "tab:orange"),
                             (c.ftaudit, "ftaudit e", "tab:purple")):  # fmt: skip
-        tt, yy = decimate_minmax(c.t_s, y)
-        ax.plot(tt, yy, lw=0.8, color=color, label=figure_text(label))
+        tt, yy = decimate_minmax(c.t_s, y, buckets=fig.plot_width)
+        ax.line(tt, yy, color, 1.0, label=figure_text(label))
     thr = c.thresholds[c.worst]
     if np.isfinite(thr):
         for sign in (1, -1):
-            ax.axhline(sign * thr, color="0.4", ls="--", lw=0.8)
+            ax.hline(sign * thr, "0.4", 1.0, "--")
     _shade(ax, spans)
-    ax.set_ylabel(f"{figure_text(ch)} [N m]")
-    ax.set_xlabel("time [s]")
-    ax.set_title(
+    ax.ylabel = f"{figure_text(ch)} [N m]"
+    ax.xlabel = "time [s]"
+    ax.title = (
         f"External torque on {figure_text(ch)}: ftaudit against the robot's own estimate "
-        "(ftaudit's events shaded, the robot's threshold dashed)",
-        fontsize=9,
+        "(ftaudit's events shaded, the robot's threshold dashed)"
     )
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    return png(fig)
-
-
-def allan_figure(study: LayoutNoise, title: str) -> str:
-    """Overlapping Allan deviation and Welch PSD per channel on the longest static segment."""
-    fig, (ax, axp) = plt.subplots(1, 2, dpi=DPI, figsize=(11, 3.4))
-    for k, c in enumerate(study.channels):
-        label = f"{figure_text(c.channel)} [{c.unit}]"
-        ax.loglog(study.taus, study.adev[:, k], lw=0.9, label=label)
-        if study.psd_f.size > 1:
-            axp.loglog(study.psd_f[1:], study.psd[1:, k], lw=0.6)
-    ax.set_xlabel("tau [s]")
-    ax.set_ylabel("Allan deviation [channel unit]")
-    ax.set_title(f"{title}: overlapping Allan deviation (static segment)", fontsize=9)
-    ax.legend(fontsize=7, ncol=2, loc="upper right")
-    ax.grid(True, which="both", lw=0.3)
-    axp.set_xlabel("frequency [Hz]")
-    axp.set_ylabel("PSD [unit^2/Hz]")
-    axp.set_title("Welch power spectral density (same segment)", fontsize=9)
-    axp.grid(True, which="both", lw=0.3)
-    fig.tight_layout()
-    return png(fig)
-
-
-def sweep_figure(sweeps: dict[str, NoiseSweep]) -> str:
-    """p95 minimum detectable EE force against the sensor-noise and model-error factors."""
-    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.6))
-    colors = {"joints": "tab:blue", "base": "tab:orange"}
-    target = None
-    for layout, sw in sweeps.items():
-        k = np.asarray(sw.factors)
-        c = colors.get(layout, "k")
-        ax.loglog(k, sw.sensor_p95, color=c, lw=1.2, label=f"{layout}: sensor noise x factor")
-        if np.any(sw.sigma_model > 0):
-            ax.loglog(
-                k, sw.model_p95, color=c, ls="--", lw=1.0, label=f"{layout}: model error x factor"
-            )
-        if sw.required_factor is not None and 1e-3 < sw.required_factor < 1e3:
-            ax.plot([sw.required_factor], [sw.target_N], "o", color=c)
-        target = sw.target_N
-    if target is not None:
-        ax.axhline(target, color="0.4", ls=":", lw=0.9, label=f"target {target:g} N (p95)")
-    ax.axvline(1.0, color="0.7", lw=0.8)
-    ax.set_xlabel("factor on today's noise (1 = as measured)")
-    ax.set_ylabel("p95 min. detectable EE force [N]")
-    ax.set_title(
-        "Detectability versus noise (worst direction at the EE, p95 over the motion)", fontsize=9
-    )
-    ax.legend(fontsize=7, loc="upper left")
-    ax.grid(True, which="both", lw=0.3)
-    fig.tight_layout()
-    return png(fig)
-
-
-def fit_check_figure(checks: tuple[ChannelCheck, ...]) -> str:
-    """Held-out residual RMS per channel before and after identification, in units of the
-    channel's noise (log scale)."""
-    names = [figure_text(c.channel) for c in checks]
-    before = np.array([c.before / c.noise for c in checks])
-    after = np.array([c.after / c.noise for c in checks])
-    x = np.arange(len(checks))
-    fig, ax = plt.subplots(dpi=DPI, figsize=(11, 3.4))
-    ax.bar(x - 0.2, before, 0.4, color="tab:gray", label="before (given model)")
-    ax.bar(x + 0.2, after, 0.4, color="tab:blue", label="after (identified model)")
-    ax.axhline(1.0, color="k", lw=0.8, label="sensor noise σ")
-    ax.set_yscale("log")
-    ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)
-    ax.set_ylabel("held-out RMS / σ")
-    ax.set_title("Model fit on held-out samples (cross-validation folds)", fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    return png(fig)
-
-
-def heldout_figure(held: HeldOut, groups: list[tuple[str, int]], channels: list[str]) -> str:
-    """The held-out residuals (units of each channel's noise) over time, before and after
-    identification, one column per sensor layout (groups: title and channel count)."""
-    fig, axes = plt.subplots(2, len(groups), dpi=DPI, figsize=(11, 5.0), squeeze=False, sharex=True)
-    start = 0
-    for j, (title, m) in enumerate(groups):
-        for row, (label, e) in enumerate((("before", held.before), ("after", held.after))):
-            ax = axes[row][j]
-            for c in range(start, start + m):  # points, no lines: logs and folds need no split
-                ax.plot(held.t_s, e[:, c], ".", ms=1.0, alpha=0.6, color=f"C{(c - start) % 10}",
-                        label=figure_text(channels[c]))  # fmt: skip
-            ax.axhline(0.0, color="k", lw=0.5)
-            ax.set_ylabel(f"{label}: residual / σ", fontsize=8)
-            if row == 0:
-                ax.set_title(f"{title}: held-out residuals", fontsize=9)
-                ax.legend(fontsize=6, markerscale=8, ncol=4, loc="upper left")
-        axes[-1][j].set_xlabel("time in log [s]")
-        start += m
-    fig.tight_layout()
-    return png(fig)
+    ax.legend()
+    return fig.data_url()

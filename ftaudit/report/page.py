@@ -1,26 +1,28 @@
-"""The HTML report: one self-contained file (inline CSS, figures as embedded PNG), every string
-from a log or a config escaped by jinja2's autoescaping; its paged PDF (Chromium), the
-identification report, and the one jinja environment the fleet page shares."""
+"""The HTML report: one self-contained file (inline CSS, figures as embedded SVG), every string
+from a log or a config escaped by jinja2's autoescaping; its paged PDF (xhtml2pdf, the figures
+drawn as vectors by svglib), the identification report, and the one jinja environment the fleet
+page shares."""
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import logging
+import shutil
+import subprocess
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import matplotlib
-
-matplotlib.use("Agg")
 import numpy as np
 from jinja2 import Environment, PackageLoader, select_autoescape
 
 from ftaudit.atomic import atomic_write, write_text
 from ftaudit.errors import ReportError
-from ftaudit.report.drawing import PLOT_POINTS, fit_check_figure, heldout_figure
+from ftaudit.report.decimate import PLOT_POINTS
+from ftaudit.report.studies import fit_check_figure, heldout_figure
 from ftaudit.text import shown
 
 if TYPE_CHECKING:
@@ -127,7 +129,7 @@ def write_report(path: Path, summary: dict[str, Any], figures: dict[str, str]) -
 
 
 _FONTS = {
-    # (weight, style) -> DejaVu file shipped with matplotlib (covers Greek and maths symbols)
+    # (weight, style) -> DejaVu file (covers Greek and maths symbols)
     ("normal", "normal"): "DejaVuSans.ttf",
     ("bold", "normal"): "DejaVuSans-Bold.ttf",
     ("normal", "italic"): "DejaVuSans-Oblique.ttf",
@@ -135,23 +137,57 @@ _FONTS = {
 }
 
 
+FONT_DIRS = (  # where systems install DejaVu (Debian and Ubuntu first)
+    "/usr/share/fonts/truetype/dejavu",
+    "/usr/share/fonts/dejavu",
+    "/usr/share/fonts/TTF",
+    "/usr/share/fonts/dejavu-sans-fonts",
+    "/usr/local/share/fonts",
+    "/Library/Fonts",
+)
+
+
+@functools.cache
+def font_dir() -> Path | None:
+    """The folder of the DejaVu fonts the PDF embeds: a usual system folder, or where
+    fontconfig finds DejaVu Sans; None when neither has it (the PDF then uses its built-in
+    Helvetica, without Greek)."""
+    for d in FONT_DIRS:
+        if (Path(d) / _FONTS["normal", "normal"]).is_file():
+            return Path(d)
+    if shutil.which("fc-match"):
+        try:
+            found = subprocess.run(["fc-match", "-f", "%{file}", "DejaVu Sans"],
+                                   capture_output=True, text=True, timeout=10).stdout  # fmt: skip
+        except (OSError, subprocess.SubprocessError):
+            return None
+        if Path(found).name == _FONTS["normal", "normal"] and Path(found).is_file():
+            return Path(found).parent
+    return None
+
+
 def _pdf_css() -> str:
-    """Paged-media style for the PDF: A4, DejaVu fonts, figures at the text width."""
-    fonts = Path(matplotlib.get_data_path()) / "fonts" / "ttf"
+    """Paged-media style for the PDF: A4, DejaVu fonts (when the system has them), figures at
+    the text width."""
+    fonts = font_dir()
     faces = "".join(
         f'@font-face {{ font-family: "DejaVu"; src: url("{(fonts / name).as_posix()}"); '
         f"font-weight: {weight}; font-style: {style}; }}\n"
         for (weight, style), name in _FONTS.items()
+        if fonts is not None and (fonts / name).is_file()
     )
-    mono = (fonts / "DejaVuSansMono.ttf").as_posix()
+    mono = fonts / "DejaVuSansMono.ttf" if fonts is not None else None
+    if mono is not None and mono.is_file():
+        faces += (
+            f'@font-face {{ font-family: "DejaVuMono"; src: url("{mono.as_posix()}"); '
+            "font-weight: normal; font-style: normal; }\n"
+        )
     return (
-        faces
-        + f'@font-face {{ font-family: "DejaVuMono"; src: url("{mono}"); font-weight: normal; '
-        "font-style: normal; }\n" + "@page { size: a4 portrait; margin: 1.6cm 1.4cm 1.8cm 1.4cm;"
+        faces + "@page { size: a4 portrait; margin: 1.6cm 1.4cm 1.8cm 1.4cm;"
         " @frame footer { -pdf-frame-content: pdf-footer; bottom: 0.6cm; margin-left: 1.4cm;"
         " margin-right: 1.4cm; height: 0.8cm; } }\n"
-        'body { font-family: "DejaVu"; font-size: 8.5pt; }\n'
-        'code, pre { font-family: "DejaVuMono"; font-size: 7.5pt; }\n'
+        'body { font-family: "DejaVu", Helvetica; font-size: 8.5pt; }\n'
+        'code, pre { font-family: "DejaVuMono", Courier; font-size: 7.5pt; }\n'
         "h2 { -pdf-keep-with-next: true; }\n"
         "table { font-size: 7.5pt; }\n"
     )
@@ -160,8 +196,10 @@ def _pdf_css() -> str:
 def _allowed_resource(uri: str, rel: str) -> str:
     """xhtml2pdf's link callback: only embedded data and the bundled fonts, never a file or host
     named by a log (every such string is escaped anyway; this is the second lock)."""
-    fonts = (Path(matplotlib.get_data_path()) / "fonts" / "ttf").as_posix()
-    if uri.startswith("data:") or (uri.startswith(fonts) and uri.endswith(".ttf")):
+    fonts = font_dir()
+    if uri.startswith("data:"):
+        return uri
+    if fonts is not None and uri.startswith(fonts.as_posix() + "/") and uri.endswith(".ttf"):
         return uri
     return ""
 

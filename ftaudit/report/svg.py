@@ -155,7 +155,8 @@ def plot_width(cols: int = 1, width: int = WIDTH) -> int:
 
 
 def _a(v: ArrayLike) -> np.ndarray:
-    return np.asarray(v, dtype=np.float64)
+    """The values as a flat float64 array (a column (n, 1) as its n values)."""
+    return np.asarray(v, dtype=np.float64).ravel()
 
 
 class Figure:
