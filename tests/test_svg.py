@@ -168,7 +168,8 @@ def test_m4_keeps_each_columns_extremes():
 
 
 def test_band_and_dots():
-    """A band is one closed subpath per finite run along its envelope; dots, one per 0.5 px."""
+    """A band is one closed subpath per finite run along its envelope; dots, one per cell, each
+    from the one before."""
     x = np.repeat(np.arange(10.0), 2)  # decimated: two points per pixel column
     lo, hi = np.tile([60.0, 55.0], 10), np.tile([40.0, 45.0], 10)
     d = band_data(x, lo, hi)
@@ -177,8 +178,10 @@ def test_band_and_dots():
     assert len(pts) == 20 and {p[1] for p in pts} == {60.0, 40.0}
     lo[5] = np.nan
     assert band_data(x, lo, hi).count("M") == 2
-    dots = dot_data(np.full(1000, 3.1), np.full(1000, 4.0))
-    assert dots == "M3 4 h0"
+    assert dot_data(np.full(1000, 3.1), np.full(1000, 4.0)) == "M3 4 h0"
+    got = dot_data(np.array([3.1, 3.2, 5.0, 5.0, np.nan]), np.array([4.0, 4.0, 7.0, 9.4, 1.0]))
+    assert got == "M3 4 h0 m2 3 h0 m0 2 h0"
+    assert dot_data(np.array([1.1, 1.2, 3.1]), np.zeros(3), cell=2.0) == "M2 0 h0 m2 0 h0"
 
 
 def test_hostile_text_is_inert():

@@ -174,7 +174,7 @@ class Mark:
     def _points(self, px: np.ndarray, py: np.ndarray) -> str:
         st = self.style
         if self.marker == "dot":
-            d = dot_data(px, py)
+            d = dot_data(px, py, cell=self.size)  # dots a diameter apart: they touch
             return (
                 (
                     f'<path d="{d}" fill="none" stroke="{st.color}" stroke-width="'

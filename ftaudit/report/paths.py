@@ -101,16 +101,23 @@ def path_data(x: np.ndarray, y: np.ndarray, reduce: bool = True) -> str:
     return _write([_letters(n, start, "M"), _letters(n, second, "l"), _numbers(dx), _numbers(dy)])
 
 
-def dot_data(x: np.ndarray, y: np.ndarray) -> str:
-    """Path data of a dot at each finite pixel (x, y), one per 0.5 px cell: 'M x y h0' (a
-    zero-length segment that a round cap draws as a dot of the stroke's width)."""
+def dot_data(x: np.ndarray, y: np.ndarray, cell: float = 1.0) -> str:
+    """Path data of a dot at each finite pixel (x, y), one per square ``cell`` px wide (its
+    centre), in order of the cells: the first 'M x y h0', each other 'm dx dy h0' from the one
+    before (a zero-length segment, which a round cap draws as a dot of the stroke's width)."""
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     ok = np.isfinite(x) & np.isfinite(y)
-    cells = np.unique(np.column_stack([_tenths(x[ok] * 2), _tenths(y[ok] * 2)]) // 10, axis=0)
-    xi, yi = cells[:, 0] * 5, cells[:, 1] * 5
-    n = xi.size
+    at = np.column_stack([np.rint(x[ok] / cell), np.rint(y[ok] / cell)]) * cell
+    cells = np.unique(_tenths(at), axis=0)
+    n = cells.shape[0]
+    if n == 0:
+        return ""
+    steps = np.diff(cells, axis=0, prepend=np.zeros((1, 2), dtype=np.int64))
+    first = np.zeros(n, dtype=bool)
+    first[0] = True
     h0 = (np.tile(np.frombuffer(b"h0 ", dtype=np.uint8), (n, 1)), np.ones((n, 3), dtype=bool))
-    return _write([_letters(n, np.ones(n, dtype=bool), "M"), _numbers(xi), _numbers(yi), h0])
+    return _write([_letters(n, first, "M"), _letters(n, ~first, "m"),
+                   _numbers(steps[:, 0]), _numbers(steps[:, 1]), h0])  # fmt: skip
 
 
 def band_data(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> str:

@@ -116,7 +116,8 @@ class Panel:
         label: str = "",
         opacity: float = 1.0,
     ) -> None:
-        """Markers of diameter ``size`` px: 'o', 's' (square) or 'dot' (many: one per 0.5 px)."""
+        """Markers of diameter ``size`` px: 'o', 's' (square) or 'dot' (many: one a cell of the
+        dot's size)."""
         style = self._style(c, width, "", opacity)
         self.marks.append(
             Mark("points", _a(x), _a(y), style, label, marker=marker, size=size, hollow=hollow)
@@ -229,7 +230,7 @@ class Figure:
         return limits(xs, self.panels[0][0].xlog)
 
     def _xticks(self, p: Panel, sx: Scale) -> Ticks:
-        most = max(2, int(self.plot_width // (150 if self.dates else 50 if sx.log else 90)))
+        most = max(2, int(self.plot_width // (120 if self.dates else 50 if sx.log else 90)))
         if p.categories is not None:
             return Ticks(p.categories[0], list(p.categories[1]), np.empty(0))
         if self.dates:
