@@ -21,6 +21,7 @@ TITLE_H, GAP, TICKS_H, XLABEL_H = 20, 10, 20, 16  # px above, between and below 
 FONT = "DejaVu Sans, Verdana, Arial, sans-serif"
 TICK_PX, LABEL_PX, TITLE_PX, LEGEND_PX = 10, 11, 12, 10  # font sizes
 CHAR = 0.6  # width of a character / the font size (DejaVu Sans, on average)
+LINE_PX = 13  # px from one line of an axis label to the next
 
 
 @dataclass(frozen=True)
@@ -105,10 +106,10 @@ def _y_axis(p: Panel, sy: Scale, yt: Ticks, x0: float) -> list[str]:
     if p.ylabel:
         lines = p.ylabel.split("\n")
         widest = max((len(s) for s in shown), default=1) * CHAR * TICK_PX
-        right = max(x0 - LEFT + 4 + LABEL_PX * len(lines), x0 - 10 - widest)
+        right = max(x0 - LEFT + 4 + LINE_PX * len(lines), x0 - 10 - widest)
         mid = (sy.p0 + sy.p1) / 2
         for i, line in enumerate(lines):
-            x = right - LABEL_PX * (len(lines) - 1 - i) - 2
+            x = right - LINE_PX * (len(lines) - 1 - i) - 2
             out.append(
                 f'<text x="{num(x)}" y="{num(mid)}" font-size="{LABEL_PX}" '
                 f'text-anchor="middle" transform="rotate(-90 {num(x)} {num(mid)})">'
