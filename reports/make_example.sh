@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates the committed example report (reports/example/) from datasets/demo.mcap: the HTML and
 # PDF reports, summary.json, a picture of the report's summary page (headless chromium) and the
-# main plots (the PNGs the report embeds). residuals.parquet is written but not committed.
+# main plots (the SVGs the report embeds). residuals.parquet is written but not committed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python}
@@ -13,14 +13,14 @@ from pathlib import Path
 out = Path("reports/example")
 html = (out / "report.html").read_text(encoding="utf-8")
 wanted = {
-    "minimum detectable force": "mdf.png",
-    "Base F/T sensor: filtered external effect": "events-base.png",
-    "Joint torque sensors: measured vs expected": "fit-joints.png",
-    "detectability versus noise": "detectability-vs-noise.png",
-    "Joint torque sensors: Allan deviation": "allan-joints.png",
+    "minimum detectable force": "mdf.svg",
+    "Base F/T sensor: filtered external effect": "events-base.svg",
+    "Joint torque sensors: measured vs expected": "fit-joints.svg",
+    "detectability versus noise": "detectability-vs-noise.svg",
+    "Joint torque sensors: Allan deviation": "allan-joints.svg",
 }
 for alt, name in wanted.items():
-    m = re.search(r'<img alt="' + re.escape(alt) + r'" src="data:image/png;base64,([^"]+)"', html)
+    m = re.search(r'<img alt="' + re.escape(alt) + r'" src="data:image/svg\+xml;base64,([^"]+)"', html)
     if m is None:
         raise SystemExit(f"figure '{alt}' not in the report")
     (out / name).write_bytes(base64.b64decode(m.group(1)))

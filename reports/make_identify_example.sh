@@ -2,7 +2,7 @@
 # Regenerates the committed example of 'ftaudit identify' (reports/example-identify/): a 20 s
 # simulated log of the LWA 4D whose links are 20 % heavier or lighter and whose COMs are 2 cm off
 # the recorded URDF's, carrying an unknown 1.5 kg load (seed 2, two contacts, realistic noise);
-# the identified model, identify.json, report.html, and its two figures as PNG for the README.
+# the identified model, identify.json, report.html, and its two figures as SVG for the README.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python}
@@ -18,9 +18,9 @@ import base64, re
 from pathlib import Path
 out = Path("reports/example-identify")
 html = (out / "report.html").read_text(encoding="utf-8")
-for alt, name in {"held-out RMS before and after": "fit.png",
-                  "held-out residuals before and after": "heldout.png"}.items():
-    m = re.search(r'<img alt="' + re.escape(alt) + r'" src="data:image/png;base64,([^"]+)"', html)
+for alt, name in {"held-out RMS before and after": "fit.svg",
+                  "held-out residuals before and after": "heldout.svg"}.items():
+    m = re.search(r'<img alt="' + re.escape(alt) + r'" src="data:image/svg\+xml;base64,([^"]+)"', html)
     if m is None:
         raise SystemExit(f"figure '{alt}' not in the report")
     (out / name).write_bytes(base64.b64decode(m.group(1)))

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
   Link inertias identified by ftaudit identify from perturbed.mcap
-  (least squares under physical consistency (log-det barrier, Newton); layouts joints+base; 17623 contact-free samples; 47 identifiable parameter combinations, 3 of them not excited by the logs and kept at the given model's values).
+  (least squares under physical consistency (log-det barrier, Newton); layouts joints+base; 17559 contact-free samples; 47 identifiable parameter combinations, 6 of them not excited by the logs and kept at the given model's values).
   Only the base parameter combinations are identified: each body here is one physically consistent choice among those with the same combinations (the closest to the given model), not a measurement of that link alone. identify.json lists the combinations.
 -->
 <robot name="lwa4d">
@@ -15,9 +15,9 @@
   </joint>
   <link name="arm_1_link">
     <inertial>
-      <origin xyz="0.0017896400779928486 -0.00050548331264110933 0.040732795906784539" rpy="0 0 0" />
-      <mass value="45.048076836286654" />
-      <inertia ixx="0.14911358852796103" ixy="-1.1844803574291734e-05" ixz="-0.0012840100476992802" iyy="0.14911195784390929" iyz="-0.0013754338453334132" izz="2.374567896963801e-05" />
+      <origin xyz="0.0027560505931490623 0.00057344082051121695 0.063555517008707901" rpy="0 0 0" />
+      <mass value="29.786969568602188" />
+      <inertia ixx="0.072540414966642083" ixy="1.142073785860942e-05" ixz="-0.0010391568416834593" iyy="0.07254654190655753" iyz="0.0007971510872581424" izz="2.3648979267308493e-05" />
     </inertial>
   </link>
   <joint name="arm_2_joint" type="revolute">
@@ -29,9 +29,9 @@
   </joint>
   <link name="arm_2_link">
     <inertial>
-      <origin xyz="0.0030762360693513116 -0.00093134057257059501 0.00015724305022776617" rpy="0 0 0" />
-      <mass value="27.857975426292651" />
-      <inertia ixx="0.013604480222145367" ixy="-0.0021757049893716502" ixz="0.0039399034645281892" iyy="0.059141899923561871" iyz="-0.006408737022192198" izz="0.0603986814630912" />
+      <origin xyz="0.0088085463510134791 -0.0023578082288813391 -0.0029205267992325362" rpy="0 0 0" />
+      <mass value="11.71600760005774" />
+      <inertia ixx="0.014252111566320598" ixy="0.003646476644544254" ixz="0.00045670100289680541" iyy="0.040520932911941254" iyz="-0.0069711761466707189" izz="0.040535249424994327" />
     </inertial>
   </link>
   <joint name="arm_3_joint" type="revolute">
@@ -43,9 +43,9 @@
   </joint>
   <link name="arm_3_link">
     <inertial>
-      <origin xyz="0.00017591648767225333 -0.00034051505435235991 0.012541509385943349" rpy="0 0 0" />
-      <mass value="29.396579101604853" />
-      <inertia ixx="0.048803409888271226" ixy="-0.00032962277388458528" ixz="0.0031582064417058188" iyy="0.048484118528912039" iyz="0.0050387360710072906" izz="0.0007324968878484713" />
+      <origin xyz="0.00035168272306607069 9.8548047837517184e-05 0.016742392644021085" rpy="0 0 0" />
+      <mass value="14.0259578193742" />
+      <inertia ixx="0.015379211717291497" ixy="0.0012254636626862021" ixz="-0.0024358869652311194" iyy="0.012756429246687535" iyz="0.0061743708110504961" izz="0.0035897120724014669" />
     </inertial>
   </link>
   <joint name="arm_4_joint" type="revolute">
@@ -57,9 +57,9 @@
   </joint>
   <link name="arm_4_link">
     <inertial>
-      <origin xyz="0.21490804044844089 0.0011155345956897359 0.0085857305830499293" rpy="0 0 0" />
-      <mass value="2.9861207878679172" />
-      <inertia ixx="0.0018400697949930581" ixy="0.0055738047880598898" ixz="0.0038301313988761761" iyy="0.025446426565546687" iyz="-0.00085887524565493166" izz="0.026106115807092573" />
+      <origin xyz="0.1604317025151174 0.0019203240511874524 0.0078435474663212726" rpy="0 0 0" />
+      <mass value="1.8060077706938416" />
+      <inertia ixx="0.00029367633270696201" ixy="0.0025539830757293548" ixz="0.00028651204555769135" iyy="0.022494125308037155" iyz="-3.2535860913712931e-05" izz="0.02278050161109766" />
     </inertial>
   </link>
   <joint name="arm_5_joint" type="revolute">
@@ -71,9 +71,9 @@
   </joint>
   <link name="arm_5_link">
     <inertial>
-      <origin xyz="-0.03225349885954186 0.045792032817833235 0.25920887703814427" rpy="0 0 0" />
-      <mass value="0.52638835489953906" />
-      <inertia ixx="0.019804575735305266" ixy="0.0001469019237907151" ixz="0.0011961721823868614" iyy="0.01915091315282183" iyz="0.0024299154522677028" izz="0.0011194183744182541" />
+      <origin xyz="-0.0078474727340776731 0.0046151360380143535 0.23878231843323394" rpy="0 0 0" />
+      <mass value="2.106330034928976" />
+      <inertia ixx="0.034408183149334873" ixy="-1.6006677419069247e-05" ixz="0.0030447447299085861" iyy="0.034676665975825444" iyz="0.00018088406853946238" izz="0.00027038474352389781" />
     </inertial>
   </link>
   <joint name="arm_6_joint" type="revolute">
@@ -85,9 +85,9 @@
   </joint>
   <link name="arm_6_link">
     <inertial>
-      <origin xyz="0.10844584452399425 -0.030358258983305773 -0.0049592671139904298" rpy="0 0 0" />
-      <mass value="0.89898175782830936" />
-      <inertia ixx="0.00058688657972112267" ixy="-0.0014822331748318188" ixz="-0.00062324890292076861" iyy="0.0044936145064428511" iyz="-0.00020969373631209005" izz="0.0049041553619922906" />
+      <origin xyz="0.1106464195772448 -0.026133463180675422 0.0090674366556480687" rpy="0 0 0" />
+      <mass value="1.0524415092292565" />
+      <inertia ixx="0.0012768345675448624" ixy="-0.0019233815528583184" ixz="0.00033018490014049293" iyy="0.003019255890537656" iyz="0.00021291817236136936" izz="0.0042229875041196862" />
     </inertial>
   </link>
   <joint name="arm_7_joint" type="revolute">
@@ -99,9 +99,9 @@
   </joint>
   <link name="arm_7_link">
     <inertial>
-      <origin xyz="0.021626205139195272 -0.04406064997002139 0.1357671565198115" rpy="0 0 0" />
-      <mass value="0.70172147593384726" />
-      <inertia ixx="0.00054779027974545015" ixy="9.8098701396230723e-05" ixz="-0.0011130950008207672" iyy="0.0028231667445155536" iyz="4.7864952502879414e-05" izz="0.0022839053814809893" />
+      <origin xyz="0.02992725022919324 -0.061072426959657415 0.15150906159982447" rpy="0 0 0" />
+      <mass value="0.50458801305582313" />
+      <inertia ixx="0.00035912376473563705" ixy="0.00019960770832612039" ixz="-0.00065744040516267513" iyy="0.0016433339617262961" iyz="9.9831326796000729e-05" izz="0.0013448377376072788" />
     </inertial>
   </link>
   <joint name="arm_ee_joint" type="fixed">
