@@ -583,15 +583,15 @@ def test_decimated_columns_equal_the_reduceat_reference(n):
     y[rng.integers(0, n, 50), rng.integers(0, 3, 50)] = np.nan
     valid = rng.random(n) > 0.001
     t = np.arange(n) * 1e-3
-    tt, yy = report.decimate_columns(t, lambda a, b: y[a:b], valid)
+    tt, yy = report.decimate_columns(t, lambda a, b: y[a:b], valid, buckets=2000)
     masked = np.where(valid[:, None], y, np.nan)
     for c in range(3):
-        t_ref, y_ref = report.decimate_minmax(t, masked[:, c])
+        t_ref, y_ref = report.decimate_minmax(t, masked[:, c], buckets=2000)
         assert np.array_equal(tt, t_ref)
         assert np.array_equal(yy[:, c], y_ref, equal_nan=True)
     assert np.isfinite(yy).mean() > 0.5  # most buckets hold no NaN
     # rows given as a list of column blocks: the same points
-    t2, y2 = report.decimate_columns(t, lambda a, b: [y[a:b, :1], y[a:b, 1:]], valid)
+    t2, y2 = report.decimate_columns(t, lambda a, b: [y[a:b, :1], y[a:b, 1:]], valid, 2000)
     assert np.array_equal(t2, tt) and np.array_equal(y2, yy, equal_nan=True)
 
 
