@@ -36,6 +36,7 @@ __all__ = [
     "expected_wrenches",
     "expected_wrenches_reference",
     "frame_positions",
+    "jacobians_at_points",
     "rnea_with_contacts",
 ]
 
@@ -248,6 +249,63 @@ def point_jacobians(
             J[:, :, model.joints[j].idx_v] = 0.0
     # WORLD Jacobian gives the twist at the F_0 origin; at p: v_p = v_0 + omega x p.
     J[:, :3, :] += np.cross(J[:, 3:, :], p[:, :, None], axis=1)
+    return J, p
+
+
+def jacobians_at_points(
+    robot: RobotModel,
+    q: np.ndarray,
+    points: Sequence[tuple[str, np.ndarray]],
+    *,
+    compiled: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`point_jacobians` of several points (frame, local coordinates (3,) m) from one
+    kinematics pass per sample: ``J`` (N, L, 6, dof) and ``p`` (N, L, 3) m, point l in row l.
+
+    For chains of one-dof joints (``kernels.point_jacobians``: the forward kinematics on the
+    model's own joint placements, as the compiled RNEA takes them); otherwise, or with
+    ``compiled=False``, pinocchio's ``computeJointJacobians`` once per sample serves every
+    point, each then as :func:`point_jacobians` makes it.
+    """
+    q = _check_q(robot, q)
+    model = robot.pin_model
+    n, dof = q.shape
+    joints, local = [], []
+    for frame, point in points:
+        fid = _frame_id(model, frame, robot.name)
+        joints.append(int(model.frames[fid].parentJoint))
+        local.append(np.asarray(model.frames[fid].placement.act(_check_point(point))))
+    J = np.zeros((n, len(joints), 6, dof))
+    p = np.empty((n, len(joints), 3))
+    chain = _chain(model) if compiled else None
+    if chain is not None and n:
+        kernels.point_jacobians(
+            chain.parent, chain.kind, chain.axis, chain.col, chain.Rp, chain.pp, q,
+            np.array(joints, dtype=np.int64) - 1, np.array(local).reshape(-1, 3), J, p,
+        )  # fmt: skip
+        return J, p
+    data = model.createData()
+    Jw = np.empty((n, 6, dof))
+    moving = sorted(set(joints) - {0})
+    R = {j: np.empty((n, 3, 3)) for j in moving}
+    t = {j: np.empty((n, 3)) for j in moving}
+    for k in range(n):
+        pin.computeJointJacobians(model, data, q[k])  # WORLD Jacobians, refreshes oMi
+        Jw[k] = data.J
+        for j in moving:
+            R[j][k], t[j][k] = data.oMi[j].rotation, data.oMi[j].translation
+    for i, (jid, x) in enumerate(zip(joints, local, strict=True)):
+        if jid == 0:
+            p[:, i] = x
+            continue
+        p[:, i] = np.einsum("kab,b->ka", R[jid], x) + t[jid]
+        Ji = Jw.copy()
+        for j in range(1, model.njoints):
+            if j not in model.supports[jid]:
+                Ji[:, :, model.joints[j].idx_v] = 0.0
+        # WORLD Jacobian gives the twist at the F_0 origin; at p: v_p = v_0 + omega x p.
+        Ji[:, :3, :] += np.cross(Ji[:, 3:, :], p[:, i, :, None], axis=1)
+        J[:, i] = Ji
     return J, p
 
 

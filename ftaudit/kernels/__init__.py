@@ -1,6 +1,6 @@
 """Compiled array kernels (numba) for the stages' fast paths, one module per stage (``align``,
-``dynamics``, ``filter``, ``noise``, ``detect``, and ``stats`` that several share); numba is
-imported in this package only.
+``dynamics``, ``kinematics``, ``filter``, ``noise``, ``detect``, and ``stats`` that several
+share); numba is imported in this package only.
 
 Each kernel does one pass over samples with no temporaries of the log's length, and each has a
 plain reference in its stage (numpy or SciPy) that the tests compare it with. Where the reference
@@ -38,6 +38,7 @@ from ftaudit.kernels.detect import (
 )
 from ftaudit.kernels.dynamics import P_AXIS, PX, PY, PZ, R_AXIS, RX, RY, RZ, rnea_chain, to_sensor
 from ftaudit.kernels.filter import filter_steps
+from ftaudit.kernels.kinematics import point_jacobians
 from ftaudit.kernels.noise import (
     ALLAN_CAP,
     allan_count,
@@ -90,6 +91,7 @@ __all__ = [
     "median",
     "njit",
     "partition_costs",
+    "point_jacobians",
     "rescale_cumulative",
     "rnea_chain",
     "to_sensor",
