@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftaudit import detect, dynamics, model
+from ftaudit import detect, dynamics, kernels, model
 
 MAX_POSES = 2000  # poses evaluated along the log (evenly spaced)
 BLIND_SIGMA_M = 0.02  # a joint-side singular value below this (m) is a blind direction
@@ -30,8 +30,8 @@ class Observability:
     idx: (P,) grid sample indices; links: contact points (the middle of each link's segment, and
     the EE), named by their link frame; points: (L, 3) their local coordinates (m);
     sigma_min: (P, L) smallest singular value of J_v^T per point (m); blind_dir: (P, L, 3) its
-    force direction (F_0); base_sigma_min: (P,) smallest singular value of the base transport at
-    the EE (dimensionless, >= 1).
+    force direction (F_0, unit, signed by :func:`signed`); base_sigma_min: (P,) smallest
+    singular value of the base transport at the EE (dimensionless, >= 1).
     """
 
     idx: np.ndarray
@@ -64,12 +64,64 @@ def force_transport(p: np.ndarray, sensor_pose: np.ndarray) -> np.ndarray:
     return dynamics.wrench_transport(p, sensor_pose)[:, :, :3]
 
 
-def observability(robot: model.RobotModel, q: np.ndarray) -> Observability:
-    """Singular values of the joint-side map of a force at each link's middle and at the EE."""
-    idx = sample_poses(q.shape[0])
+def contact_points(robot: model.RobotModel) -> tuple[tuple[str, ...], np.ndarray]:
+    """The points the studies load: the middle of each link's segment, then the EE; their
+    frames and (L, 3) local coordinates (m)."""
     mids = model.link_midpoints(robot)
     links = (*(name for name, _ in mids), robot.ee_frame)
-    points = np.vstack([*(pt for _, pt in mids), np.zeros(3)])
+    return links, np.vstack([*(pt for _, pt in mids), np.zeros(3)])
+
+
+@dataclass(frozen=True)
+class PoseMaps:
+    """The Jacobians of every contact point at the sampled poses, made once per analysis for
+    the observability, the minimum detectable forces and the noise sweep.
+
+    idx: (P,) grid sample indices (:func:`sample_poses`); links, points: as
+    :func:`contact_points` (the EE last); J: (P, L, 6, dof) each point's Jacobian
+    (``dynamics.point_jacobians``' convention: ``tau = -J^T F``); p: (P, L, 3) m, the points in
+    F_0; base: (P, L, 6, 3) their :func:`force_transport` to the base sensor.
+    """
+
+    idx: np.ndarray
+    links: tuple[str, ...]
+    points: np.ndarray
+    J: np.ndarray
+    p: np.ndarray
+    base: np.ndarray
+
+    def joint_map(self, point: int) -> np.ndarray:
+        """(P, dof, 3): joint torques per newton of a force at the point, ``-J_v^T``."""
+        return -np.transpose(self.J[:, point, :3, :], (0, 2, 1))
+
+    def base_map(self, point: int) -> np.ndarray:
+        """(P, 6, 3): base reading per newton of a force at the point (:func:`force_transport`)."""
+        return self.base[:, point]
+
+
+def pose_maps(robot: model.RobotModel, q: np.ndarray) -> PoseMaps:
+    """The contact points' Jacobians at the sampled poses of q (N, dof), one kinematics pass
+    per pose for all of them (``dynamics.jacobians_at_points``), and their transport to the
+    base sensor."""
+    idx = sample_poses(q.shape[0])
+    links, points = contact_points(robot)
+    J, p = dynamics.jacobians_at_points(robot, q[idx], list(zip(links, points, strict=True)))
+    base = force_transport(p.reshape(-1, 3), robot.sensor_pose).reshape(*p.shape[:2], 6, 3)
+    return PoseMaps(idx, links, points, J, p, base)
+
+
+def observability(
+    robot: model.RobotModel, q: np.ndarray, maps: PoseMaps | None = None
+) -> Observability:
+    """Singular values of the joint-side map of a force at each link's middle and at the EE.
+
+    ``maps``: the points' Jacobians made once (:func:`pose_maps`), all points' maps then
+    decomposed in one call; None: each point's own (``dynamics.point_jacobians``, the
+    reference)."""
+    if maps is not None:
+        return _observability_of(maps)
+    idx = sample_poses(q.shape[0])
+    links, points = contact_points(robot)
     P = idx.size
     smin = np.empty((P, len(links)))
     blind = np.empty((P, len(links), 3))
@@ -79,10 +131,31 @@ def observability(robot: model.RobotModel, q: np.ndarray) -> Observability:
         Jt = np.transpose(J[:, :3, :], (0, 2, 1))  # (P, dof, 3): tau = -Jt f
         _, s, Vt = np.linalg.svd(Jt, full_matrices=False)
         smin[:, j] = s[:, -1]
-        blind[:, j] = Vt[:, -1, :]
+        blind[:, j] = signed(Vt[:, -1, :])
         if j == len(links) - 1:
             base_min = np.linalg.svd(force_transport(p, robot.sensor_pose), compute_uv=False)[:, -1]
     return Observability(idx, links, points, smin, blind, base_min)
+
+
+def _observability_of(maps: PoseMaps) -> Observability:
+    """:func:`observability` from the maps: the smallest singular values and their directions
+    of all points at once (``kernels.smallest_singular``)."""
+    P, L, _, dof = maps.J.shape
+    Jt = np.ascontiguousarray(np.transpose(maps.J[:, :, :3, :], (0, 1, 3, 2)))  # tau = -Jt f
+    smin, blind = np.empty(P * L), np.empty((P * L, 3))
+    kernels.smallest_singular(Jt.reshape(P * L, dof, 3), smin, blind)
+    base_min, _ = np.empty(P), np.empty((P, 3))
+    kernels.smallest_singular(np.ascontiguousarray(maps.base_map(-1)), base_min, _)
+    blind_dir = signed(blind.reshape(P, L, 3))
+    return Observability(maps.idx, maps.links, maps.points, smin.reshape(P, L), blind_dir, base_min)
+
+
+def signed(u: np.ndarray) -> np.ndarray:
+    """Directions u (..., 3) with the sign that makes their largest component positive: a
+    singular vector's sign is the decomposition's choice, and LAPACK's flips with changes of
+    the map at the level of rounding (a structural zero that is 1e-17 in another Jacobian)."""
+    k = np.argmax(np.abs(u), axis=-1)[..., None]
+    return np.where(np.take_along_axis(u, k, axis=-1) < 0, -u, u)
 
 
 def structurally_blind(obs: Observability, threshold_m: float = BLIND_SIGMA_M) -> list[str]:

@@ -1,6 +1,6 @@
 """Compiled array kernels (numba) for the stages' fast paths, one module per stage (``align``,
-``dynamics``, ``kinematics``, ``filter``, ``noise``, ``detect``, and ``stats`` that several
-share); numba is imported in this package only.
+``dynamics``, ``kinematics``, ``filter``, ``noise``, ``detect``, ``observability``, and
+``stats`` that several share); numba is imported in this package only.
 
 Each kernel does one pass over samples with no temporaries of the log's length, and each has a
 plain reference in its stage (numpy or SciPy) that the tests compare it with. Where the reference
@@ -47,6 +47,7 @@ from ftaudit.kernels.noise import (
     allan_step,
     finite_rows,
 )
+from ftaudit.kernels.observability import smallest_singular
 from ftaudit.kernels.stats import (
     bucket_minmax,
     channel_runs,
@@ -94,6 +95,7 @@ __all__ = [
     "point_jacobians",
     "rescale_cumulative",
     "rnea_chain",
+    "smallest_singular",
     "to_sensor",
     "warm_up",
     "whitened_window_alarms",
