@@ -208,10 +208,16 @@ def _local_sigma(
 ) -> np.ndarray:
     """The noise the detector divided the innovations by at the samples idx: sigma times the
     local scale (detect.EventAnalysis.scale), (P, m); sigma itself without one."""
+    rho = _local_scale(ev, name, idx)
+    return sigma if rho is None else np.asarray(sigma[None, :] * rho)
+
+
+def _local_scale(ev: detect.EventAnalysis, name: str, idx: np.ndarray) -> np.ndarray | None:
+    """The detector's local noise scale (P, m) at the samples idx; None without one."""
     if ev.scale is None or name not in ev.scale:
-        return sigma
+        return None
     n, rho = ev.scale[name]
-    return np.asarray(sigma[None, :] * rho[np.minimum(idx // n, rho.shape[0] - 1)])
+    return np.asarray(rho[np.minimum(idx // n, rho.shape[0] - 1)])
 
 
 def _whiteners(ev: detect.EventAnalysis, name: str, idx: np.ndarray) -> np.ndarray | None:

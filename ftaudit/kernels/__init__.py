@@ -1,6 +1,7 @@
 """Compiled array kernels (numba) for the stages' fast paths, one module per stage (``align``,
-``dynamics``, ``kinematics``, ``filter``, ``noise``, ``detect``, ``observability``, and
-``stats`` that several share); numba is imported in this package only.
+``dynamics``, ``kinematics``, ``filter``, ``noise``, ``detect``, ``observability``,
+``detectability``, and ``stats`` that several share); numba is imported in this package
+only.
 
 Each kernel does one pass over samples with no temporaries of the log's length, and each has a
 plain reference in its stage (numpy or SciPy) that the tests compare it with. Where the reference
@@ -36,6 +37,7 @@ from ftaudit.kernels.detect import (
     rescale_cumulative,
     whitened_window_alarms,
 )
+from ftaudit.kernels.detectability import smallest_eigenvalues, worst_direction_forces
 from ftaudit.kernels.dynamics import P_AXIS, PX, PY, PZ, R_AXIS, RX, RY, RZ, rnea_chain, to_sensor
 from ftaudit.kernels.filter import filter_steps
 from ftaudit.kernels.kinematics import point_jacobians
@@ -95,10 +97,12 @@ __all__ = [
     "point_jacobians",
     "rescale_cumulative",
     "rnea_chain",
+    "smallest_eigenvalues",
     "smallest_singular",
     "to_sensor",
     "warm_up",
     "whitened_window_alarms",
+    "worst_direction_forces",
 ]
 
 
