@@ -17,6 +17,7 @@ from ftaudit import (
     descriptions,
     detect,
     detectability,
+    detection_limits,
     dynamics,
     ingest,
     kernels,
@@ -39,7 +40,7 @@ from ftaudit.detect import EventAnalysis
 from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.errors import InputError, ModelError
 from ftaudit.findings import fit_findings, noise_findings, observability_findings, pm_ms
-from ftaudit.observability import BlindInterval, Observability
+from ftaudit.observability import BlindInterval, Observability, PoseMaps
 from ftaudit.records import Finding, JointStream, Log, Severity, WrenchStream
 from ftaudit.residuals import ModelFit, Residuals
 from ftaudit.safe_read import sha256_file
@@ -160,8 +161,9 @@ def analyze(
     message (log time; None: the log's start or end), ``ingest.within``.
 
     ``reference=True`` takes every stage's plain reference path (np.interp, the per-sample
-    RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs and
-    numpy detection): the same numbers, slowly; the tests compare the two. The grid's
+    RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs, numpy
+    detection, and the pose studies' per-point Jacobians, numpy eigenvalues and bisection):
+    the same numbers, slowly; the tests compare the two. The grid's
     velocities and accelerations are dropped once the expected wrenches are made (an hour of
     them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
     made on ordinary pages where that pays (``process.small_pages``). ``on_residuals(grid,
@@ -257,13 +259,14 @@ def _analyze(
         for name, mf in fits.items():
             findings += fit_findings(mf, name)
     with timer("detectability", "observability and detectability"):
-        obs, blind, det = _detectability(robot, grid, ev, cfg)
+        obs, blind, det, maps = _detectability(robot, grid, ev, cfg, reference)
         findings += observability_findings(blind, det)
     with timer("noise", "noise study"):
         study = _noise_study(layouts, robot, grid, base_grid, ft_static, motion.speed, ev, cfg)
         findings += noise_findings(study, cfg)
     with timer("sweep", "detectability versus noise"):
-        sweep = _noise_sweep(robot, grid, det, ev, study, cfg)
+        sweep = _noise_sweep(robot, grid, det, ev, study, cfg, maps)
+        del maps
     reasons = _reasons(layouts, health, ev, motion.speed, fits, slopes, grid, cfg)
     findings += [r.finding for r in reasons if r.finding not in findings]
     robot_estimate = vendor_estimate.compare(
@@ -542,22 +545,26 @@ def _detection(
 
 
 def _detectability(
-    robot: model.RobotModel, grid: align.JointGrid, ev: EventAnalysis, cfg: CellConfig
-) -> tuple[Observability, tuple[BlindInterval, ...], Detectability]:
+    robot: model.RobotModel,
+    grid: align.JointGrid,
+    ev: EventAnalysis,
+    cfg: CellConfig,
+    reference: bool,
+) -> tuple[Observability, tuple[BlindInterval, ...], Detectability, PoseMaps | None]:
     """The joint side's observability, its blind intervals and every layout's minimum
-    detectable force along the motion."""
-    obs = observability.observability(robot, grid.q)
+    detectable force along the motion, and the contact points' Jacobians at the sampled poses
+    that they (and the noise sweep) share; the reference: each study its own, per point."""
+    dt, window_s = grid.period_ns * 1e-9, cfg.detection.window_s
+    p_detect = cfg.detection.detection_probability
+    maps = None if reference else observability.pose_maps(robot, grid.q)
+    obs = observability.observability(robot, grid.q, maps)
     t_s = (grid.t_ns - grid.t_ns[0]) * 1e-9
     blind = tuple(observability.blind_intervals(obs, t_s, grid.q))
-    det = detectability.minimum_detectable_forces(
-        robot,
-        grid.q,
-        ev,
-        grid.period_ns * 1e-9,
-        cfg.detection.window_s,
-        cfg.detection.detection_probability,
-    )
-    return obs, blind, det
+    if maps is None:
+        det = detectability.minimum_detectable_forces(robot, grid.q, ev, dt, window_s, p_detect)
+    else:
+        det = detection_limits.minimum_detectable_forces(ev, dt, window_s, p_detect, maps)
+    return obs, blind, det, maps
 
 
 def _noise_study(
@@ -597,9 +604,11 @@ def _noise_sweep(
     ev: EventAnalysis,
     study: dict[str, noise.LayoutNoise],
     cfg: CellConfig,
+    maps: PoseMaps | None,
 ) -> dict[str, NoiseSweep]:
     """Each layout's minimum detectable force as its noise is scaled, against the target (the
-    cell file's, else the lowest ISO/TS 15066 quasi-static limit)."""
+    cell file's, else the lowest ISO/TS 15066 quasi-static limit); from the shared maps, or
+    (None) the reference's own."""
     target = cfg.detection.target_mdf_N
     source = "cell file"
     if target is None:
@@ -607,17 +616,13 @@ def _noise_sweep(
         source = "lowest ISO/TS 15066 quasi-static limit"
 
     def sweep_of(name: str, _lay: residuals.Layout) -> NoiseSweep:
-        return detectability.noise_sweep(
-            robot,
-            grid.q,
-            det,
-            ev,
-            name,
-            np.array([c.grid_std for c in study[name].channels]) if name in study else None,
-            grid.period_ns * 1e-9,
-            target,
-            source,
-        )
+        static = np.array([c.grid_std for c in study[name].channels]) if name in study else None
+        dt = grid.period_ns * 1e-9
+        if maps is None:
+            return detectability.noise_sweep(
+                robot, grid.q, det, ev, name, static, dt, target, source
+            )
+        return detection_limits.noise_sweep(det, ev, name, static, dt, target, source, maps)
 
     return detect.per_layout(sweep_of, {name: f.layout for name, f in ev.filters.items()})
 

@@ -91,6 +91,47 @@ def test_summary_of_the_fast_path_equals_the_reference(analyses):
         )
 
 
+def _same_forces(got: np.ndarray, want: np.ndarray) -> None:
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+    np.testing.assert_allclose(got, want, rtol=RTOL_WORST_POSE)
+
+
+def test_pose_studies_of_the_fast_path_equal_the_reference(analyses):
+    """The observability, the minimum detectable forces and the noise sweep, array for array
+    (the summary holds their percentiles): from the shared Jacobians and the compiled
+    decompositions against each study's own Jacobians and LAPACK. Singular values to 8 eps of
+    the largest map's (a structural zero may be LAPACK's 0 and the kernel's 1e-18), directions
+    where the smallest singular value is 1e-6 clear of the next."""
+    fast, ref, _ = analyses
+    o, r = fast.observability, ref.observability
+    assert o.links == r.links and np.array_equal(o.idx, r.idx)
+    np.testing.assert_allclose(o.sigma_min, r.sigma_min, rtol=RTOL, atol=8 * np.finfo(float).eps)
+    np.testing.assert_allclose(o.base_sigma_min, r.base_sigma_min, rtol=1e-14)
+    seen = r.sigma_min > 1e-3
+    np.testing.assert_allclose(o.blind_dir[seen], r.blind_dir[seen], atol=1e-9)
+    assert fast.blind and len(fast.blind) == len(ref.blind)
+    for a, b in zip(fast.blind, ref.blind, strict=True):
+        assert (a.link, a.t_start_s, a.t_end_s, a.q) == (b.link, b.t_start_s, b.t_end_s, b.q)
+        assert math.isclose(a.sigma_min_m, b.sigma_min_m, rel_tol=RTOL)
+        np.testing.assert_allclose(a.direction, b.direction, atol=1e-9)
+    d, e = fast.detectability, ref.detectability
+    for name in e.mdf:
+        _same_forces(d.mdf[name], e.mdf[name])
+        for axis in "xyz":
+            _same_forces(d.ee_axes[name][axis], e.ee_axes[name][axis])
+    for link, per in e.links.items():
+        for name, x in per.items():
+            _same_forces(d.links[link][name], x)
+    assert set(fast.sweep) == set(ref.sweep) == {"joints", "base"}
+    for name, sw in ref.sweep.items():
+        got = fast.sweep[name]
+        for field in ("sensor_median", "sensor_p95", "model_median", "model_p95"):
+            _same_forces(getattr(got, field), getattr(sw, field))
+        assert got.required_factor == sw.required_factor
+        assert math.isclose(got.floor_N, sw.floor_N, rel_tol=RTOL_WORST_POSE)
+    assert any(sw.required_factor is not None for sw in ref.sweep.values())  # a target is met
+
+
 def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
     """The row-group writer gives the table DataFrame.to_parquet(index=False) gives, with the
     filter outputs of a full run_filter, and the same schema (pandas metadata included); the
