@@ -108,6 +108,16 @@ __all__ = [
 
 def warm_up() -> None:
     """Initialise numba and load one kernel from its cache (numba's compiler set-up is the first
-    compiled call's cost); the pipeline calls this on the read stage's spare thread."""
+    compiled call's cost), and the pose studies' kernels, whose loads would otherwise fall on
+    their stage; the pipeline calls this on the read stage's spare thread."""
     stamps = np.zeros(2, dtype=np.int64)
     interval_valid(stamps, stamps, 1.0)
+    # one revolute joint (its own root) and a point on it; a 3 x 3 map
+    root, z, R = np.array([-1]), np.array([[0.0, 0.0, 1.0]]), np.eye(3)[None]
+    first = np.zeros(1, dtype=np.int64)
+    p, J = np.zeros((1, 1, 3)), np.zeros((1, 1, 6, 1))
+    point_jacobians(root, first + RZ, z, first, R, z, np.zeros((1, 1)), first, z, J, p)
+    smallest_singular(R, np.empty(1), np.empty((1, 3)))
+    pairs = np.arange(3)
+    ones = np.ones((1, 1, 3))
+    worst_direction_forces(R, pairs, pairs, ones, ones, np.ones(1), np.empty((1, 1)))
