@@ -670,9 +670,11 @@ def floors(samples: int, passes: int) -> dict[str, str]:
         "filter": f"~{passes * per_pass:.2f} s ({passes} passes x (filter {track:.2f} + noise "
         f"{noise:.2f} + detection {detect:.2f} s) on 13 channels, layouts on 2 threads "
         "not counted)",
-        "detectability": "~0.2 s (2000 poses; independent of the log length)",
+        "detectability": "~0.02 s (2000 poses x 9 points: one compiled kinematics pass, the "
+        "singular values and the 3x3 eigenvalues compiled; independent of the log length)",
         "noise": "~0.1 s (static segments only; the per-channel spreads of the rest)",
-        "sweep": "~0.3 s (2000 poses x 65 noise levels; independent of the log length)",
+        "sweep": "~0.02 s (2000 poses x 64 noise levels x 3 windows of 3x3 eigenvalues, "
+        "compiled, the layouts on 2 threads; independent of the log length)",
         "summary": "-",
         "figures": f"figures in 2 forked workers, residuals.parquet here meanwhile: "
         f"~{encode:.2f} s parquet encoding of 72 float64 columns (33 snappy), + ~1 s to hash "
