@@ -162,8 +162,8 @@ def analyze(
 
     ``reference=True`` takes every stage's plain reference path (np.interp, the per-sample
     RNEA loop, the lag-by-lag offset search, numpy fit statistics, full filter outputs, numpy
-    detection, and the pose studies' per-point Jacobians, numpy eigenvalues and bisection):
-    the same numbers, slowly; the tests compare the two. The grid's
+    detection, and the pose studies' per-point Jacobians, LAPACK decompositions and one noise
+    setting at a time): the same numbers, slowly; the tests compare the two. The grid's
     velocities and accelerations are dropped once the expected wrenches are made (an hour of
     them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
     made on ordinary pages where that pays (``process.small_pages``). ``on_residuals(grid,
