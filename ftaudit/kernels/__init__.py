@@ -1,6 +1,7 @@
 """Compiled array kernels (numba) for the stages' fast paths, one module per stage (``align``,
-``dynamics``, ``filter``, ``noise``, ``detect``, and ``stats`` that several share); numba is
-imported in this package only.
+``dynamics``, ``kinematics``, ``filter``, ``noise``, ``detect``, ``observability``,
+``detectability``, and ``stats`` that several share); numba is imported in this package
+only.
 
 Each kernel does one pass over samples with no temporaries of the log's length, and each has a
 plain reference in its stage (numpy or SciPy) that the tests compare it with. Where the reference
@@ -36,8 +37,10 @@ from ftaudit.kernels.detect import (
     rescale_cumulative,
     whitened_window_alarms,
 )
+from ftaudit.kernels.detectability import smallest_eigenvalues, worst_direction_forces
 from ftaudit.kernels.dynamics import P_AXIS, PX, PY, PZ, R_AXIS, RX, RY, RZ, rnea_chain, to_sensor
 from ftaudit.kernels.filter import filter_steps
+from ftaudit.kernels.kinematics import point_jacobians
 from ftaudit.kernels.noise import (
     ALLAN_CAP,
     allan_count,
@@ -46,6 +49,7 @@ from ftaudit.kernels.noise import (
     allan_step,
     finite_rows,
 )
+from ftaudit.kernels.observability import smallest_singular
 from ftaudit.kernels.stats import (
     bucket_minmax,
     channel_runs,
@@ -90,16 +94,30 @@ __all__ = [
     "median",
     "njit",
     "partition_costs",
+    "point_jacobians",
     "rescale_cumulative",
     "rnea_chain",
+    "smallest_eigenvalues",
+    "smallest_singular",
     "to_sensor",
     "warm_up",
     "whitened_window_alarms",
+    "worst_direction_forces",
 ]
 
 
 def warm_up() -> None:
     """Initialise numba and load one kernel from its cache (numba's compiler set-up is the first
-    compiled call's cost); the pipeline calls this on the read stage's spare thread."""
+    compiled call's cost), and the pose studies' kernels, whose loads would otherwise fall on
+    their stage; the pipeline calls this on the read stage's spare thread."""
     stamps = np.zeros(2, dtype=np.int64)
     interval_valid(stamps, stamps, 1.0)
+    # one revolute joint (its own root) and a point on it; a 3 x 3 map
+    root, z, R = np.array([-1]), np.array([[0.0, 0.0, 1.0]]), np.eye(3)[None]
+    first = np.zeros(1, dtype=np.int64)
+    p, J = np.zeros((1, 1, 3)), np.zeros((1, 1, 6, 1))
+    point_jacobians(root, first + RZ, z, first, R, z, np.zeros((1, 1)), first, z, J, p)
+    smallest_singular(R, np.empty(1), np.empty((1, 3)))
+    pairs = np.arange(3)
+    ones = np.ones((1, 1, 3))
+    worst_direction_forces(R, pairs, pairs, ones, ones, np.ones(1), np.empty((1, 1)))
