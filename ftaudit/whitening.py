@@ -110,6 +110,23 @@ def _lag_sums(x: np.ndarray, o: np.ndarray, lag: int) -> tuple[np.ndarray, np.nd
     return r, n
 
 
+def fast_length(n: int) -> int:
+    """The smallest 5-smooth length (2^a 3^b 5^c) of at least n: the FFT's sizes it is fast at,
+    about half a power of two's padding."""
+    best = 1 << max(0, (n - 1).bit_length())
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            q = p35
+            while q < n:
+                q *= 2
+            best = min(best, q)
+            p35 *= 3
+        p5 *= 5
+    return best
+
+
 def autocovariance(
     parts: Sequence[np.ndarray], ok: np.ndarray, lag: int, reference: bool = False
 ) -> tuple[np.ndarray, int, int]:
@@ -131,7 +148,7 @@ def autocovariance(
         ]
     ) / np.maximum(count * m, 1.0)
     keep = _kept(energy, count, size)
-    nfft = 1 << int(np.ceil(np.log2(size + lag + 1)))
+    nfft = fast_length(size + lag + 1)  # zero-padded past the lag: no wrap-around
     r = np.zeros((lag + 1, m, m))
     n = np.zeros(lag + 1)
     spec = np.zeros((nfft // 2 + 1, m, m), dtype=np.complex128)
