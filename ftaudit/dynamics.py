@@ -367,8 +367,14 @@ def contact_effect(
     return Expected(tau=tau, base=_to_sensor(_about_origin(F, p), robot.sensor_pose))
 
 
-def frame_positions(robot: RobotModel, q: np.ndarray, frame: str) -> np.ndarray:
-    """Origin of ``frame`` in ``F_0`` for each sample: (N, 3) m."""
+def frame_positions(
+    robot: RobotModel, q: np.ndarray, frame: str, compiled: bool = False
+) -> np.ndarray:
+    """Origin of ``frame`` in ``F_0`` for each sample: (N, 3) m; pinocchio's forward
+    kinematics per sample, or (``compiled``) the compiled kinematics pass of
+    :func:`jacobians_at_points` (the same positions to rounding)."""
+    if compiled:
+        return np.ascontiguousarray(jacobians_at_points(robot, q, [(frame, np.zeros(3))])[1][:, 0])
     q = _check_q(robot, q)
     model = robot.pin_model
     fid = _frame_id(model, frame, robot.name)

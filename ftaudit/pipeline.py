@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -211,7 +211,7 @@ def _analyze(
 ) -> Analysis:
     timer = _Timer(progress or (lambda _s: None))
     with timer("read", f"reading {path}"):
-        log, inputs = _read(path, reference, span_s)
+        log, inputs, warming = _read(path, reference, span_s)
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
     js, ws = _select_streams(log, cfg)
     check_joint_map(cfg, js.names, f"{js.topic} in {path}")
@@ -221,6 +221,8 @@ def _analyze(
         robot, idx, js, log, f = _robot(cfg, log, js)
         findings += f
     with timer("align", "aligning streams"):
+        if warming is not None:
+            warming.result()  # the compiled kernels are ready
         # the joint stream is handed over (an hour of it is 0.7 GB that nothing reads again
         # once it is on the grid): align frees each column as it is interpolated
         log = replace(log, joints={})
@@ -284,21 +286,25 @@ def _analyze(
 
 def _read(
     path: Path, reference: bool, span_s: tuple[float | None, float | None]
-) -> tuple[Log, tuple[InputFile, ...]]:
-    """The log (within ``span_s``) and its inputs' hashes. hashlib releases the GIL: the
-    inputs' SHA-256 runs beside the read instead of after it, and so does numba's start-up,
-    which the align stage would otherwise wait for."""
+) -> tuple[Log, tuple[InputFile, ...], Future[None] | None]:
+    """The log (within ``span_s``), its inputs' hashes, and numba's start-up under way.
+    hashlib releases the GIL: the inputs' SHA-256 runs beside the read instead of after it;
+    numba's start-up follows it on the same thread and goes on beside the model stage, so the
+    caller waits for it (the returned future) only before the align stage's kernels."""
     fmt = ingest.detect_format(path)
-    with ThreadPoolExecutor(1) as pool:
-        warming = pool.submit(kernels.warm_up) if not reference else None
+    pool = ThreadPoolExecutor(1)
+    try:
         hashing = pool.submit(_hash_inputs, path, fmt.value)
+        warming = pool.submit(kernels.warm_up) if not reference else None
         log = ingest.load_log(path)
         if log.index.message_count == 0:
             raise InputError(f"{path} holds no messages; record joint states (and wrenches) first")
         inputs = hashing.result()
-        if warming is not None:
-            warming.result()
-    return ingest.within(log, *span_s), inputs
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=False)
+    return ingest.within(log, *span_s), inputs, warming
 
 
 def _robot(
@@ -474,7 +480,9 @@ def _offset(
         expected.base,
         ws,
         cfg.alignment,
-        ee_position=lambda idx: dynamics.frame_positions(robot, grid.q[idx], robot.ee_frame),
+        ee_position=lambda idx: dynamics.frame_positions(
+            robot, grid.q[idx], robot.ee_frame, compiled=not reference
+        ),
         sensor_pose=robot.sensor_pose,
         reference=reference,
         lag_term=lag_term,

@@ -186,6 +186,18 @@ def test_frame_positions_shape() -> None:
     np.testing.assert_allclose(p[:, 2], 0.9734, atol=1e-12)
 
 
+@pytest.mark.parametrize("name", ["lwa4d", "panda", "ur5", "kinova"])
+def test_compiled_frame_positions_equal_pinocchio(name: str) -> None:
+    """The EE's positions from the compiled kinematics pass equal pinocchio's forward
+    kinematics at random configurations."""
+    robot = load_robot(RobotSpec(name=name))
+    q = np.random.default_rng(4).uniform(-2.5, 2.5, (50, robot.dof))
+    plain = frame_positions(robot, q, robot.ee_frame)
+    fast = frame_positions(robot, q, robot.ee_frame, compiled=True)
+    np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-12)
+    assert np.ptp(plain, axis=0).min() > 0.05  # the configurations move the EE
+
+
 def test_point_jacobians_give_the_contact_effect() -> None:
     """tau = -J_p^T F with J_p from point_jacobians equals contact_effect; p is the point
     in F_0; joints that do not support the link have zero columns."""

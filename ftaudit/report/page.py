@@ -57,9 +57,11 @@ def _pretty_json(x: Any) -> str:
     return json.dumps(x, indent=2, ensure_ascii=False)
 
 
+@functools.lru_cache(maxsize=1)
 def environment() -> Environment:
     """The jinja environment of ftaudit's pages (the report, the identification report and the
-    fleet page): the package's templates, autoescaped, with the ``pretty_json`` filter."""
+    fleet page): the package's templates, autoescaped, with the ``pretty_json`` filter; one per
+    process, so that each template is compiled once (a fleet batch's worker renders many)."""
     env = Environment(
         loader=PackageLoader("ftaudit", "templates"),
         autoescape=select_autoescape(["html", "j2"], default=True),
