@@ -14,6 +14,17 @@ SINGULAR = 1e-12  # lambda_min <= SINGULAR lambda_max: a blind direction (detect
 
 
 @njit
+def _rotation(app: float, aqq: float, apq: float) -> tuple[float, float, float]:
+    """The Jacobi rotation that zeroes apq of a symmetric pair (Rutishauser's form): t = tan,
+    c = cos, s = sin of its angle (compiled into the caller)."""
+    d = aqq - app
+    t = 2.0 * apq / (abs(d) + math.sqrt(d * d + 4.0 * apq * apq))
+    t = t if d >= 0.0 else -t
+    c = 1.0 / math.sqrt(t * t + 1.0)
+    return t, c, t * c
+
+
+@njit
 def _jacobi(A: np.ndarray, k: int) -> tuple[float, float]:
     """Smallest and largest eigenvalue of the symmetric matrix in column k of A (6, P) (upper
     entries 00 01 02 11 12 22) by cyclic Jacobi rotations (Rutishauser's form): backward stable,
@@ -22,27 +33,15 @@ def _jacobi(A: np.ndarray, k: int) -> tuple[float, float]:
     a00, a01, a02, a11, a12, a22 = A[0, k], A[1, k], A[2, k], A[3, k], A[4, k], A[5, k]
     for _ in range(50):
         if a01 != 0.0:  # rotate (0, 1) away; a02, a12 mix
-            d = a11 - a00
-            t = 2.0 * a01 / (abs(d) + math.sqrt(d * d + 4.0 * a01 * a01))
-            t = t if d >= 0.0 else -t
-            c = 1.0 / math.sqrt(t * t + 1.0)
-            s = t * c
+            t, c, s = _rotation(a00, a11, a01)
             a00, a11, a01 = a00 - t * a01, a11 + t * a01, 0.0
             a02, a12 = c * a02 - s * a12, s * a02 + c * a12
         if a02 != 0.0:
-            d = a22 - a00
-            t = 2.0 * a02 / (abs(d) + math.sqrt(d * d + 4.0 * a02 * a02))
-            t = t if d >= 0.0 else -t
-            c = 1.0 / math.sqrt(t * t + 1.0)
-            s = t * c
+            t, c, s = _rotation(a00, a22, a02)
             a00, a22, a02 = a00 - t * a02, a22 + t * a02, 0.0
             a01, a12 = c * a01 - s * a12, s * a01 + c * a12
         if a12 != 0.0:
-            d = a22 - a11
-            t = 2.0 * a12 / (abs(d) + math.sqrt(d * d + 4.0 * a12 * a12))
-            t = t if d >= 0.0 else -t
-            c = 1.0 / math.sqrt(t * t + 1.0)
-            s = t * c
+            t, c, s = _rotation(a11, a22, a12)
             a11, a22, a12 = a11 - t * a12, a22 + t * a12, 0.0
             a01, a02 = c * a01 - s * a02, s * a01 + c * a02
         scale = abs(a00) + abs(a11) + abs(a22)
