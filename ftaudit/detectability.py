@@ -346,6 +346,21 @@ def _stats(x: np.ndarray) -> tuple[float, float]:
     )
 
 
+def noise_split(
+    sigma: np.ndarray, static_std: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """The filter's white noise sigma (m,) split into a sensor part (the static segments'
+    spread ``static_std``, capped at sigma; all of sigma without one) and a model part (the rest
+    in quadrature), and which split it is (:class:`NoiseSweep`)."""
+    if static_std is not None and np.all(np.isfinite(static_std)):
+        s_sensor = np.minimum(static_std, sigma)
+        split = "sensor part from the static segments' spread"
+    else:
+        s_sensor = sigma.copy()
+        split = "no static segment: all residual noise counted as sensor noise"
+    return s_sensor, np.sqrt(np.maximum(sigma**2 - s_sensor**2, 0.0)), split
+
+
 def noise_sweep(
     robot: model.RobotModel,
     q: np.ndarray,
@@ -363,13 +378,7 @@ def noise_sweep(
     th = ev.thresholds
     sigma, rw = f.noise.sigma, f.noise.bias_rw
     wh = _whiteners(ev, layout, det.idx)  # the innovations' correlation as measured, every scale
-    if static_std is not None and np.all(np.isfinite(static_std)):
-        s_sensor = np.minimum(static_std, sigma)
-        split = "sensor part from the static segments' spread"
-    else:
-        s_sensor = sigma.copy()
-        split = "no static segment: all residual noise counted as sensor noise"
-    s_model = np.sqrt(np.maximum(sigma**2 - s_sensor**2, 0.0))
+    s_sensor, s_model, split = noise_split(sigma, static_std)
 
     def mdf(k_sensor: float, k_model: float) -> np.ndarray:
         sig = np.sqrt((k_sensor * s_sensor) ** 2 + (k_model * s_model) ** 2)

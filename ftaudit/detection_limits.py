@@ -19,6 +19,7 @@ from ftaudit.detectability import (
     _whiteners,
     bias_time_constant,
     force_detectability,
+    noise_split,
     window_terms,
 )
 from ftaudit.information import scaled, weights, worst_direction_mdfs
@@ -118,13 +119,7 @@ def noise_sweep(
     required factor, step by step as the reference takes it."""
     f = ev.filters[layout]
     sigma, rw = f.noise.sigma, f.noise.bias_rw
-    if static_std is not None and np.all(np.isfinite(static_std)):
-        s_sensor = np.minimum(static_std, sigma)
-        split = "sensor part from the static segments' spread"
-    else:
-        s_sensor = sigma.copy()
-        split = "no static segment: all residual noise counted as sensor noise"
-    s_model = np.sqrt(np.maximum(sigma**2 - s_sensor**2, 0.0))
+    s_sensor, s_model, split = noise_split(sigma, static_std)
     E = scaled(_layout_map(maps, -1, layout), _local_scale(ev, layout, det.idx))
     used = _terms(ev, layout, sigma[None, :], dt, det.detection_probability, det.window_s)[1]
     # the innovations' correlation as measured, at every scale
