@@ -474,12 +474,12 @@ def link_midpoints(robot: RobotModel) -> tuple[tuple[str, np.ndarray], ...]:
     frames = link_frames(robot)
     out = []
     for k, name in enumerate(frames):
-        fid = m.getFrameId(name)
-        here = m.frames[fid].placement
+        here = m.frames[_frame_id(m, name, robot.name)].placement
         if k + 1 < robot.dof:
             nxt = m.jointPlacements[k + 2]  # placement of joint k+2 in joint k+1's frame
         else:
-            nxt = m.frames[m.getFrameId(robot.ee_frame)].placement
+            # a frame name may be both a joint's and a body's (z1's gripperStator): the body's
+            nxt = m.frames[_frame_id(m, robot.ee_frame, robot.name)].placement
         mid = here.actInv(nxt).translation / 2.0
         out.append((name, np.array(mid, dtype=float)))
     return tuple(out)

@@ -181,3 +181,17 @@ def test_mdf_per_link_and_axis(analysed):
         # some axis is the worst direction only by accident: at most poses the worst is worse
         best_axis = np.minimum.reduce([det.ee_axes[layout][a] for a in "xyz"])
         assert np.median(best_axis / worst) < 1
+
+
+@pytest.mark.parametrize("name", model.builtin_robots())
+def test_every_builtin_has_its_link_midpoints_and_observability(name: str) -> None:
+    """Every built-in robot gives a contact point per joint's link, inside the link's reach, and
+    the joint-side observability at a few poses (z1 names a joint frame and a body frame alike:
+    the body's is taken)."""
+    robot = model.load_robot(model.RobotSpec(name=name))
+    mids = model.link_midpoints(robot)
+    assert len(mids) == robot.dof
+    assert all(np.all(np.isfinite(p)) and np.linalg.norm(p) < 1.0 for _, p in mids)
+    q = np.random.default_rng(2).uniform(-1.0, 1.0, (5, robot.dof))
+    obs = observability.observability(robot, q)
+    assert obs.sigma_min.shape[1] == robot.dof + 1 and np.all(obs.sigma_min >= 0)
