@@ -10,7 +10,6 @@ from ftaudit import (
     align,
     model,
     noise,
-    residuals,
     sanity,
     vendor_estimate,
     verdicts,
@@ -23,7 +22,6 @@ from ftaudit.records import Finding, Log
 from ftaudit.residuals import ChannelFit, ModelFit, Residuals
 
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
-ResidualsHook = Callable[[align.JointGrid, model.RobotModel, residuals.Residuals], None]
 
 
 @dataclass(frozen=True)

@@ -8,19 +8,15 @@ from collections.abc import Callable
 import numpy as np
 
 from ftaudit import (
-    align,
     detectability,
-    model,
     noise,
     observability,
-    residuals,
 )
 from ftaudit.config import CellConfig
 from ftaudit.records import Finding, Severity
 from ftaudit.residuals import ModelFit
 
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
-ResidualsHook = Callable[[align.JointGrid, model.RobotModel, residuals.Residuals], None]
 
 
 def noise_findings(study: dict[str, noise.LayoutNoise], cfg: CellConfig) -> list[Finding]:

@@ -46,7 +46,6 @@ from ftaudit.residuals import ModelFit, Residuals
 from ftaudit.safe_read import sha256_file
 
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
-ResidualsHook = Callable[[align.JointGrid, model.RobotModel, residuals.Residuals], None]
 ANALYZE_STEPS = 7  # the stages analyze() announces (tests/test_cli.py counts them)
 
 
@@ -152,7 +151,6 @@ def analyze(
     *,
     reference: bool = False,
     keep_motion: bool = False,
-    on_residuals: ResidualsHook | None = None,
     span_s: tuple[float | None, float | None] = (None, None),
 ) -> Analysis:
     """Run the spine on one log: read, align, model, expected wrenches, residuals, fit.
@@ -166,8 +164,7 @@ def analyze(
     setting at a time): the same numbers, slowly; the tests compare the two. The grid's
     velocities and accelerations are dropped once the expected wrenches are made (an hour of
     them is 0.4 GB) unless ``keep_motion`` (identification fits them again). The arrays are
-    made on ordinary pages where that pays (``process.small_pages``). ``on_residuals(grid,
-    robot, residuals)`` is called once the residuals are made, before the filter stage."""
+    made on ordinary pages where that pays (``process.small_pages``)."""
     with process.small_pages():
         return _analyze(
             path,
@@ -175,7 +172,6 @@ def analyze(
             progress,
             reference=reference,
             keep_motion=keep_motion,
-            on_residuals=on_residuals,
             span_s=span_s,
         )
 
@@ -206,7 +202,6 @@ def _analyze(
     *,
     reference: bool,
     keep_motion: bool,
-    on_residuals: ResidualsHook | None,
     span_s: tuple[float | None, float | None],
 ) -> Analysis:
     timer = _Timer(progress or (lambda _s: None))
@@ -249,8 +244,6 @@ def _analyze(
         findings += f
         del expected  # its memory holds the residuals
         layouts = res.layouts()
-    if on_residuals is not None:
-        on_residuals(grid, robot, res)
     with timer("filter", "filtering residuals and detecting events"):
         ev, health, slopes, f = _detection(res, robot, grid, motion.v, motion.speed, cfg, reference)
         findings += f
