@@ -413,7 +413,7 @@ def floors(samples: int, passes: int) -> dict[str, str]:
             times.append(time.perf_counter() - t)
         return min(times) * scale
 
-    interp = best(lambda: align._interp_rows(ts, q, np.arange(n), cols, ts + 300_000))
+    interp = best(lambda: align.interp_rows(ts, q, np.arange(n), cols, ts + 300_000))
     savgol = best(lambda: align._savgol(v, 51, 3, 1, 1e-3))
     rnea = best(lambda: dynamics.expected_wrenches(robot, q, v, a))
     track = best(lambda: kalman.track_filter(

@@ -141,7 +141,7 @@ class _Stamps:
     timing: StreamTiming
 
 
-def _analyse_stamps(
+def analyse_stamps(
     topic: str, log_ns: np.ndarray, header_ns: np.ndarray, source: TimeSource, nan_rows: np.ndarray
 ) -> tuple[_Stamps, list[Finding]]:
     findings: list[Finding] = []
@@ -199,13 +199,15 @@ def _analyse_stamps(
     return _Stamps(order=order, t_ns=ts, timing=timing), findings
 
 
-def _gaps(topic: str, ts: np.ndarray, period: float, factor: float, t0: int) -> tuple[Gap, ...]:
+def stream_gaps(
+    topic: str, ts: np.ndarray, period: float, factor: float, t0: int
+) -> tuple[Gap, ...]:
     dt = np.diff(ts)
     idx = np.flatnonzero(dt > factor * period)
     return tuple(Gap(topic, (int(ts[i]) - t0) * 1e-9, float(dt[i]) * 1e-9) for i in idx)
 
 
-def _gap_findings(topic: str, gaps: tuple[Gap, ...], factor: float) -> list[Finding]:
+def gap_findings(topic: str, gaps: tuple[Gap, ...], factor: float) -> list[Finding]:
     if not gaps:
         return []
     total = sum(g.duration_s for g in gaps)
@@ -219,7 +221,7 @@ def _gap_findings(topic: str, gaps: tuple[Gap, ...], factor: float) -> list[Find
     ]
 
 
-def _interval_valid(
+def interval_valid(
     ts: np.ndarray, grid: np.ndarray, max_dt: float, reference: bool = False
 ) -> np.ndarray:
     """True where the grid time lies inside [ts[0], ts[-1]] in an interval no longer than max_dt
@@ -236,7 +238,7 @@ def _interval_valid(
 
 def _interp(ts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
     """Linear interpolation of each column; times relative to ts[0] in float64 ns (the plain
-    reference of :func:`_interp_rows`)."""
+    reference of :func:`interp_rows`)."""
     x = (ts - ts[0]).astype(np.float64)
     g = (grid - ts[0]).astype(np.float64)
     out = np.empty((grid.size, values.shape[1]))
@@ -245,7 +247,7 @@ def _interp(ts: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
     return out
 
 
-def _interp_rows(
+def interp_rows(
     ts: np.ndarray, values: np.ndarray, rows: np.ndarray, cols: np.ndarray, grid: np.ndarray
 ) -> np.ndarray:
     """``_interp(ts, values[rows][:, cols], grid)`` (the same numbers) in one compiled pass,
@@ -302,7 +304,7 @@ def _present(
     return has_v, has_tau, bad
 
 
-def _grid(topic: str, ts: np.ndarray, period_ns: int) -> np.ndarray:
+def grid_times(topic: str, ts: np.ndarray, period_ns: int) -> np.ndarray:
     """The uniform grid (int64 ns) from the first stamp to the last; refused when it would be
     far larger than the stream (broken stamps, a log mostly gap)."""
     m = int((ts[-1] - ts[0]) // period_ns) + 1
@@ -316,7 +318,7 @@ def _grid(topic: str, ts: np.ndarray, period_ns: int) -> np.ndarray:
     return np.asarray(ts[0] + np.arange(m, dtype=np.int64) * period_ns)
 
 
-def _accel_window(topic: str, period_ns: int, m: int, cfg: AlignmentConfig) -> int:
+def acceleration_window(topic: str, period_ns: int, m: int, cfg: AlignmentConfig) -> int:
     """The Savitzky-Golay window in samples, refused when it is implausibly long or longer
     than the grid's m samples."""
     w = savgol_window(1e9 / period_ns, cfg.accel_window_s, cfg.accel_polyorder)
@@ -358,39 +360,33 @@ def align_joints(
         topic, log_ns, header_ns = stream.topic, stream.log_ns, stream.header_ns
         raw = {"position": stream.position, "velocity": stream.velocity, "effort": stream.effort}
     has_v, has_tau, bad = _present(raw, idx)
-    stamps, findings = _analyse_stamps(topic, log_ns, header_ns, cfg.time_source, bad)
+    stamps, findings = analyse_stamps(topic, log_ns, header_ns, cfg.time_source, bad)
     del log_ns, header_ns, bad
     ts = stamps.t_ns
     period_ns = max(1, round(1e9 / stamps.timing.rate_hz))
-    grid = _grid(topic, ts, period_ns)
+    grid = grid_times(topic, ts, period_ns)
     m = grid.size
-    gaps = _gaps(topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
-    timing = _with_gaps(stamps.timing, gaps)
-    findings += _gap_findings(topic, gaps, cfg.gap_factor)
-    valid = _interval_valid(ts, grid, cfg.gap_factor * period_ns, reference)
+    gaps = stream_gaps(topic, ts, period_ns, cfg.gap_factor, int(grid[0]))
+    timing = with_gaps(stamps.timing, gaps)
+    findings += gap_findings(topic, gaps, cfg.gap_factor)
+    valid = interval_valid(ts, grid, cfg.gap_factor * period_ns, reference)
     o = stamps.order
 
     def interp(name: str) -> np.ndarray:
         values = raw.pop(name)  # the last reference when the stream was taken
         if reference:
             return _interp(ts, values[:, idx][o], grid)
-        return _interp_rows(ts, values, o, idx, grid)
+        return interp_rows(ts, values, o, idx, grid)
 
     q = interp("position")
-    w = _accel_window(topic, period_ns, m, cfg)
+    w = acceleration_window(topic, period_ns, m, cfg)
     dt = period_ns * 1e-9
     if has_v:
         v = interp("velocity")
         a = _savgol(v, w, cfg.accel_polyorder, 1, dt, reference)
     else:
         del raw["velocity"]
-        findings.append(
-            Finding(
-                "align.velocity_from_position",
-                Severity.INFO,
-                f"{topic}: no velocities logged; v and a estimated from positions",
-            )
-        )
+        findings.append(velocity_finding(topic))
         v = _savgol(q, w, cfg.accel_polyorder, 1, dt, reference)
         a = _savgol(q, w, cfg.accel_polyorder, 2, dt, reference)
     # The derivative window must not straddle a gap: widen the invalid mask by half a window.
@@ -409,6 +405,15 @@ def align_joints(
             timing=timing,
         ),
         findings,
+    )
+
+
+def velocity_finding(topic: str) -> Finding:
+    """The finding of a joint stream without velocities."""
+    return Finding(
+        "align.velocity_from_position",
+        Severity.INFO,
+        f"{topic}: no velocities logged; v and a estimated from positions",
     )
 
 
@@ -510,7 +515,7 @@ def erode(valid: np.ndarray, half: int) -> np.ndarray:
     return np.asarray((c[hi] - c[lo]) == 0)
 
 
-def _with_gaps(t: StreamTiming, gaps: tuple[Gap, ...]) -> StreamTiming:
+def with_gaps(t: StreamTiming, gaps: tuple[Gap, ...]) -> StreamTiming:
     return StreamTiming(
         topic=t.topic,
         count=t.count,
@@ -528,7 +533,7 @@ def _with_gaps(t: StreamTiming, gaps: tuple[Gap, ...]) -> StreamTiming:
 def _wrench_stamps(stream: WrenchStream, cfg: AlignmentConfig) -> tuple[_Stamps, list[Finding]]:
     bad = ~np.isfinite(stream.wrench).all(axis=1)
     source = cfg.time_source if stream.stamped else TimeSource.LOG
-    return _analyse_stamps(stream.topic, stream.log_ns, stream.header_ns, source, bad)
+    return analyse_stamps(stream.topic, stream.log_ns, stream.header_ns, source, bad)
 
 
 def _ft_source(
@@ -560,7 +565,7 @@ def _interp_source(
     values, rows = source
     if reference:
         return _interp(ts, values[rows], target)
-    return _interp_rows(ts, values, rows, np.arange(values.shape[1]), target)
+    return interp_rows(ts, values, rows, np.arange(values.shape[1]), target)
 
 
 CONTACT_MARGIN_S = 0.1
@@ -645,14 +650,19 @@ def _span_s(t_ns: np.ndarray) -> float:
 
 
 @dataclass(frozen=True)
-class _OffsetProblem:
-    """The clock-offset search's data: grid rows ``sel`` (every stride-th valid sample), the
-    prediction there, the F/T readings interpolated on the grid extended by ``max_lag`` each
-    side (``meas_ext``), the rows inside the F/T stream at every lag (``core``), the payload's
-    transport ``A`` (or None), the lags searched and the contact margin (samples of sel)."""
+class OffsetProblem:
+    """The clock-offset search's data: ``at`` the positions in ``meas_ext`` of the rows'
+    readings at the lag ``-max_lag`` (the grid rows ``sel``, every stride-th valid sample, when
+    ``meas_ext`` holds the F/T readings interpolated on the whole grid extended by ``max_lag``
+    each side; a block-wise gather keeps only each row's window), the prediction there and its
+    slope per period (``dp``), the rows inside the F/T stream at every lag (``core``), the
+    payload's transport ``A`` (or None), the lags searched, the stride, the contact margin
+    (samples of sel) and the velocities' lag term at the rows (``lag_slope``, the base's
+    inertial wrench slope per period, with its standard error in periods; None without one)."""
 
-    sel: np.ndarray
+    at: np.ndarray
     pred: np.ndarray
+    dp: np.ndarray
     meas_ext: np.ndarray
     core: np.ndarray
     A: np.ndarray | None
@@ -660,9 +670,10 @@ class _OffsetProblem:
     max_lag: int
     stride: int
     margin: int
+    lag_slope: tuple[np.ndarray, float] | None
 
     def residual(self, lag: int) -> np.ndarray:
-        return np.asarray(self.meas_ext[self.sel + lag + self.max_lag] - self.pred)
+        return np.asarray(self.meas_ext[self.at + lag + self.max_lag] - self.pred)
 
     def scales_and_mask(self, r: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         med, sc = robust_scale(r[ok])
@@ -670,6 +681,24 @@ class _OffsetProblem:
         sc = np.maximum(sc, 1e-9 * (np.abs(r[ok]).max(axis=0) + 1e-9))
         good = ok & np.all(np.abs(r - med) <= 4 * sc, axis=1)
         return sc, erode(good, self.margin) & self.core
+
+
+def offset_rows(
+    joints_valid: np.ndarray, max_samples: int, with_load: bool
+) -> tuple[np.ndarray, int]:  # fmt: skip
+    """The grid rows of the clock-offset search, every stride-th valid sample (at most
+    ``max_samples``; LOAD_OFFSET_SAMPLES when a persistent load is fitted too), and the
+    stride."""
+    cap = min(max_samples, LOAD_OFFSET_SAMPLES) if with_load else max_samples
+    stride = max(1, int(np.count_nonzero(joints_valid)) // cap)
+    return np.flatnonzero(joints_valid)[::stride].copy(), stride  # not a view of all of them
+
+
+def prediction_slope(predicted: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """The prediction's slope per period at the grid rows sel (central difference; the ends
+    one row in)."""
+    k = np.clip(sel, 1, predicted.shape[0] - 2)
+    return np.asarray((predicted[k + 1] - predicted[k - 1]) / 2)
 
 
 def _offset_problem(
@@ -681,7 +710,8 @@ def _offset_problem(
     ee_position: Callable[[np.ndarray], np.ndarray] | None,
     sensor_pose: np.ndarray | None,
     reference: bool,
-) -> _OffsetProblem:
+    lag_term: tuple[Callable[[np.ndarray], np.ndarray], float] | None,
+) -> OffsetProblem:
     """The search's data; lags are whole grid periods: the F/T readings are interpolated once
     on the grid extended by max_lag each side, and every lag is an index shift."""
     stamps, _ = _wrench_stamps(stream, cfg)
@@ -689,34 +719,48 @@ def _offset_problem(
     period = joints.period_ns
     max_lag = round(cfg.max_clock_offset_s * 1e9 / period)
     with_load = ee_position is not None and sensor_pose is not None
-    cap = min(max_samples, LOAD_OFFSET_SAMPLES) if with_load else max_samples
-    stride = max(1, int(np.count_nonzero(joints.valid)) // cap)
-    sel = np.flatnonzero(joints.valid)[::stride].copy()  # not a view of all the valid indices
+    sel, stride = offset_rows(joints.valid, max_samples, with_load)
     ext = joints.t_ns[0] + np.arange(-max_lag, joints.t_ns.size + max_lag, dtype=np.int64) * period
     source = _ft_source(stream, stamps, 1e9 / period, cfg, reference)
     meas_ext = _interp_source(ts, source, ext, reference)
     del source
     inside_ext = (ext >= ts[0]) & (ext <= ts[-1])
     core = inside_ext[sel] & inside_ext[sel + 2 * max_lag]  # inside the F/T stream at every lag
-    if core.sum() < 10:
-        raise AnalysisError(
-            f"cannot estimate the F/T clock offset: {int(core.sum())} joint grid samples lie "
-            f"inside the F/T stream at every lag within +-{max_lag} samples (joint grid "
-            f"{joints.t_ns.size} samples, {_span_s(joints.t_ns):.3g} s; F/T stream {ts.size} "
-            f"samples, {_span_s(ts):.3g} s); need at least 10: record the two streams overlapping "
-            "for longer"
-        )
+    check_offset_core(core, max_lag, joints.t_ns.size, _span_s(joints.t_ns), ts.size, _span_s(ts))
     A = None
     if with_load:
         assert ee_position is not None and sensor_pose is not None
         A = dynamics.wrench_transport(ee_position(sel), sensor_pose)
-    margin = round(CONTACT_MARGIN_S * 1e9 / (period * stride))
-    lags = np.arange(-max_lag, max_lag + 1)
-    return _OffsetProblem(sel, predicted[sel], meas_ext, core, A, lags, max_lag, stride, margin)
+    lag_slope = None if lag_term is None else (lag_term[0](sel), lag_term[1])
+    return OffsetProblem(
+        sel, predicted[sel], prediction_slope(predicted, sel), meas_ext, core, A,
+        *offset_lags(max_lag, period, stride), lag_slope,
+    )  # fmt: skip
+
+
+def offset_lags(max_lag: int, period_ns: int, stride: int) -> tuple[np.ndarray, int, int, int]:
+    """The lags searched, max_lag, the stride and the contact margin (samples of the rows)."""
+    margin = round(CONTACT_MARGIN_S * 1e9 / (period_ns * stride))
+    return np.arange(-max_lag, max_lag + 1), max_lag, stride, margin
+
+
+def check_offset_core(
+    core: np.ndarray, max_lag: int, grid_rows: int, grid_span_s: float, ft_count: int,
+    ft_span_s: float,
+) -> None:  # fmt: skip
+    """AnalysisError when fewer than 10 rows lie inside the F/T stream at every lag."""
+    if core.sum() < 10:
+        raise AnalysisError(
+            f"cannot estimate the F/T clock offset: {int(core.sum())} joint grid samples lie "
+            f"inside the F/T stream at every lag within +-{max_lag} samples (joint grid "
+            f"{grid_rows} samples, {grid_span_s:.3g} s; F/T stream {ft_count} "
+            f"samples, {ft_span_s:.3g} s); need at least 10: record the two streams overlapping "
+            "for longer"
+        )
 
 
 def _best_lag(
-    pb: _OffsetProblem, reference: bool
+    pb: OffsetProblem, reference: bool
 ) -> tuple[_LagFit, int, np.ndarray, np.ndarray]:  # fmt: skip
     """The lag (index into ``pb.lags``) of least cost, searched twice (the mask and scales
     re-estimated at the first search's best lag), with the fit, scales and mask of the last."""
@@ -727,7 +771,7 @@ def _best_lag(
             raise AnalysisError(
                 "cannot estimate the F/T clock offset: too few contact-free samples"
             )
-        fit = _LagFit(sc, keep, pb.A, pb.meas_ext, pb.sel + pb.max_lag, pb.pred)
+        fit = _LagFit(sc, keep, pb.A, pb.meas_ext, pb.at + pb.max_lag, pb.pred)
         if reference:
             cost = np.array([fit.theta_and_cost(pb.residual(int(lag)))[1] for lag in pb.lags])
         else:
@@ -781,29 +825,62 @@ def estimate_clock_offset(
     interpolates with np.interp.
     """
     pb = _offset_problem(
-        joints, predicted, stream, cfg, max_samples, ee_position, sensor_pose, reference
+        joints, predicted, stream, cfg, max_samples, ee_position, sensor_pose, reference, lag_term
     )
-    period = joints.period_ns
+    return solve_clock_offset(pb, joints.period_ns, joints.accel_window, reference)
+
+
+def solve_clock_offset(
+    pb: OffsetProblem, period_ns: int, accel_window: int, reference: bool = False
+) -> OffsetFit:
+    """:func:`estimate_clock_offset`'s fit on its data ``pb`` (however it was gathered)."""
     fit, b, sc, keep = _best_lag(pb, reference)
-    lags, sel, max_lag = pb.lags, pb.sel, pb.max_lag
+    lags, max_lag = pb.lags, pb.max_lag
     required = NormalDist().inv_cdf(1 - FALSE_CLAIM / lags.size)
     if not 0 < b < lags.size - 1:  # the minimum at the search's edge: no curvature to read
-        return OffsetFit(float(lags[b] * period * 1e-9), float("inf"), 0.0, required)
-    k = np.clip(sel, 1, predicted.shape[0] - 2)
-    dp = (predicted[k + 1] - predicted[k - 1]) / 2  # the prediction's slope, per period
-    row = sel + int(lags[b]) + max_lag
+        return OffsetFit(float(lags[b] * period_ns * 1e-9), float("inf"), 0.0, required)
+    dp = pb.dp  # the prediction's slope, per period
+    row = pb.at + int(lags[b]) + max_lag
     dW = (pb.meas_ext[row + 1] - pb.meas_ext[row - 1]) / 2  # the reading's, at the best lag
     rb = pb.residual(int(lags[b]))
     theta, _ = fit.theta_and_cost(rb)
-    block = max(1, round(BLOCK_WINDOWS * joints.accel_window / pb.stride))
+    block = max(1, round(BLOCK_WINDOWS * accel_window / pb.stride))
     frac, z, se = lag_step(fit.post(rb, theta), dp, dW, sc, keep, block)
-    if lag_term is not None and math.isfinite(se):
-        slope, lag_se = lag_term
-        se = math.hypot(se, sensitivity(slope(sel), dp, dW, sc, keep) * lag_se)
-    offset = float((lags[b] + frac) * period * 1e-9)
+    if pb.lag_slope is not None and math.isfinite(se):
+        slope, lag_se = pb.lag_slope
+        se = math.hypot(se, sensitivity(slope, dp, dW, sc, keep) * lag_se)
+    offset = float((lags[b] + frac) * period_ns * 1e-9)
     if not z >= required:
         return OffsetFit(offset, float("inf"), z, required)
-    return OffsetFit(offset, se * period * 1e-9, z, required)
+    return OffsetFit(offset, se * period_ns * 1e-9, z, required)
+
+
+def applied_offset(fit: OffsetFit, period_s: float) -> tuple[ClockOffset, Finding | None]:
+    """The clock offset to apply from the fit, and the finding when it is not observable: the
+    information no more than noise gives it (a log without motion), or a standard error of half
+    a sample period or more (interpolating by a guess would only mix samples)."""
+    z = fit.information_z
+    if fit.observable and fit.stderr_s < 0.5 * period_s:
+        method = "least squares against the model"
+        return ClockOffset(fit.offset_s, fit.offset_s, method, fit.stderr_s, True, z), None
+    if fit.observable:
+        why = (
+            f"standard error {fit.stderr_s * 1e3:.3g} ms, half a sample period or more, for "
+            f"{fit.offset_s * 1e3:+.3f} ms"
+        )
+    else:
+        why = (
+            f"the motion's information on it is {z:.2g} x what noise alone gives, below the "
+            f"{fit.required_z:.2g} a claim needs (too little motion)"
+        )
+    offset = ClockOffset(None, 0.0, "not observable; stamps kept", None, False, z)
+    finding = Finding(
+        "align.clock_offset_unobservable",
+        Severity.INFO,
+        f"F/T clock offset not observable ({why}); the stamps are kept as they are (0 applied); "
+        "set [alignment] clock_offset_s if it is known",
+    )
+    return offset, finding
 
 
 FALSE_CLAIM = 1e-3  # chance that a log without motion passes the observability test
@@ -889,10 +966,10 @@ def resample_wrench(
     off_ns = round(offset.applied_s * 1e9)
     target = joints.t_ns + off_ns
     period = 1e9 / stamps.timing.rate_hz
-    gaps = _gaps(stream.topic, ts, period, cfg.gap_factor, int(joints.t_ns[0]))
-    timing = _with_gaps(stamps.timing, gaps)
-    findings += _gap_findings(stream.topic, gaps, cfg.gap_factor)
-    valid = _interval_valid(ts, target, cfg.gap_factor * period, reference)
+    gaps = stream_gaps(stream.topic, ts, period, cfg.gap_factor, int(joints.t_ns[0]))
+    timing = with_gaps(stamps.timing, gaps)
+    findings += gap_findings(stream.topic, gaps, cfg.gap_factor)
+    valid = interval_valid(ts, target, cfg.gap_factor * period, reference)
     if not valid.any():
         raise AnalysisError(
             f"wrench stream '{stream.topic}' does not overlap the joint stream in time "

@@ -2,8 +2,8 @@
 model with the log's joint names matched against it (``inspect`` shows it, ``init`` writes it).
 
 The pipeline's own rules decide, run on the first messages of each topic
-(:func:`ftaudit.ingest.survey.survey_log`): ``pipeline.pick_topic`` for the topics,
-``pipeline.robot_spec`` (and so ``descriptions.choose``) for the model, ``model.unpublished_joints``
+(:func:`ftaudit.ingest.survey.survey_log`): ``sources.pick_topic`` for the topics,
+``sources.robot_spec`` (and so ``descriptions.choose``) for the model, ``model.unpublished_joints``
 for the joints it locks.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from ftaudit import descriptions, model, pipeline
+from ftaudit import descriptions, model, sources
 from ftaudit.config import CellConfig
 from ftaudit.errors import ConfigError, InputError, ModelError
 from ftaudit.records import Log
@@ -69,7 +69,7 @@ class Choices:
 def _pick(kind: str, wanted: str | None, candidates: list[str], log: Log, section: str,
           flag: str) -> TopicChoice:  # fmt: skip
     try:
-        topic = pipeline.pick_topic(kind, wanted, candidates, log.index.path, section, flag)
+        topic = sources.pick_topic(kind, wanted, candidates, log.index.path, section, flag)
     except InputError as err:
         return TopicChoice(None, str(err))
     if topic is None:
@@ -95,7 +95,7 @@ def choose(log: Log, cfg: CellConfig) -> Choices:
 
 
 def _description(cfg: CellConfig, log: Log, names: tuple[str, ...]) -> str | None:
-    """The topic of the log's URDF that ``pipeline.robot_spec`` uses (None: another source)."""
+    """The topic of the log's URDF that ``sources.robot_spec`` uses (None: another source)."""
     r = cfg.robot
     if r.name or r.urdf or r.dh:
         return None
@@ -105,10 +105,10 @@ def _description(cfg: CellConfig, log: Log, names: tuple[str, ...]) -> str | Non
 
 
 def robot_choice(log: Log, cfg: CellConfig, names: tuple[str, ...]) -> RobotChoice:
-    """The model analyze would load (``pipeline.robot_spec``) and its joints against ``names``;
+    """The model analyze would load (``sources.robot_spec``) and its joints against ``names``;
     ``error`` holds the one-line reason when it cannot load one."""
     try:
-        spec, _ = pipeline.robot_spec(cfg.robot, log, cfg.base.pose(), names)
+        spec, _ = sources.robot_spec(cfg.robot, log, cfg.base.pose(), names)
         robot = model.load_robot(spec)
         topic = _description(cfg, log, names)
         match = match_joints(spec, robot, names, cfg)

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ftaudit import (
+    align,
     detectability,
     noise,
     observability,
@@ -88,6 +89,34 @@ CORR_WARNING = 0.8
 def pm_ms(stderr_s: float | None) -> str:
     """The " ± x" (ms) of a standard error given in s; empty without one."""
     return f" ± {stderr_s * 1e3:.3f}" if stderr_s is not None and np.isfinite(stderr_s) else ""
+
+
+def lag_finding(lag: align.ClockOffset | None, period_s: float) -> list[Finding]:
+    """The finding when a velocities' lag of a tenth of a period or more was applied."""
+    if lag is None or not abs(lag.applied_s) > 0.1 * period_s:
+        return []
+    return [
+        Finding(
+            "align.velocity_lag",
+            Severity.INFO,
+            f"joint velocities lag the efforts by {lag.applied_s * 1e3:+.3f} ms"
+            f"{pm_ms(lag.stderr_s)} ({lag.method}); the acceleration is taken that much later",
+        )
+    ]
+
+
+def offset_finding(offset: align.ClockOffset, joint_rate_hz: float) -> list[Finding]:
+    """The finding when an F/T clock offset of half a joint period or more was applied."""
+    if not abs(offset.applied_s) > 0.5 / joint_rate_hz:
+        return []
+    return [
+        Finding(
+            "align.clock_offset",
+            Severity.INFO,
+            f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms"
+            f"{pm_ms(offset.stderr_s)} against the joint clock ({offset.method}); compensated",
+        )
+    ]
 
 
 def fit_findings(mf: ModelFit | None, layout: str) -> list[Finding]:

@@ -14,7 +14,6 @@ import numpy as np
 
 from ftaudit import (
     align,
-    descriptions,
     detect,
     detectability,
     detection_limits,
@@ -29,17 +28,23 @@ from ftaudit import (
     process,
     residuals,
     sanity,
+    sources,
     velocity_lag,
     vendor_estimate,
-    vendor_states,
     verdicts,
 )
 from ftaudit.analysis import Analysis, InputFile
-from ftaudit.config import CellConfig, RobotConfig, check_joint_map
+from ftaudit.config import CellConfig, check_joint_map
 from ftaudit.detect import EventAnalysis
 from ftaudit.detectability import Detectability, NoiseSweep
-from ftaudit.errors import InputError, ModelError
-from ftaudit.findings import fit_findings, noise_findings, observability_findings, pm_ms
+from ftaudit.errors import InputError
+from ftaudit.findings import (
+    fit_findings,
+    lag_finding,
+    noise_findings,
+    observability_findings,
+    offset_finding,
+)
 from ftaudit.observability import BlindInterval, Observability, PoseMaps
 from ftaudit.records import Finding, JointStream, Log, Severity, WrenchStream
 from ftaudit.residuals import ModelFit, Residuals
@@ -55,93 +60,6 @@ def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
     for f in files:
         out.append(InputFile(str(f), sha256_file(f), fmt))
     return tuple(out)
-
-
-def pick_topic(
-    kind: str, wanted: str | None, candidates: list[str], log_path: Path, section: str, flag: str
-) -> str | None:
-    """The topic to use for one stream kind: the configured one (``flag`` on the command line,
-    ``[section] topic`` in the cell file), or the only candidate."""
-    if wanted is not None:
-        if wanted not in candidates:
-            raise InputError(
-                f"topic '{wanted}' not in {log_path.name}; {kind} topics there: {candidates}; "
-                f"set [{section}] topic in the cell file (analyze: or pass {flag} TOPIC)"
-            )
-        return wanted
-    if len(candidates) > 1:
-        raise InputError(
-            f"{log_path.name} has several {kind} topics {candidates}; "
-            f"set [{section}] topic in the cell file (analyze: or pass {flag} TOPIC)"
-        )
-    return candidates[0] if candidates else None
-
-
-def robot_spec(
-    cfg: RobotConfig, log: Log, sensor_pose: np.ndarray, joint_names: tuple[str, ...] = ()
-) -> tuple[model.RobotSpec, list[Finding]]:
-    """The model source: the configured one, else the URDF recorded in the log (the arm's of
-    several, by :func:`descriptions.choose` on the JointState stream's ``joint_names``)."""
-    payload = None
-    if cfg.payload is not None:
-        payload = model.Payload(
-            mass=cfg.payload.mass,
-            com=np.asarray(cfg.payload.com, dtype=float),
-            inertia=cfg.payload.inertia_matrix(),
-        )
-    common: dict[str, Any] = {
-        "ee_frame": cfg.ee_frame,
-        "locked_joints": dict(cfg.locked_joints),
-        "payload": payload,
-        "sensor_pose": sensor_pose,
-    }
-    if cfg.name:
-        return model.RobotSpec(name=cfg.name, **common), []
-    if cfg.urdf:
-        return model.RobotSpec(urdf_path=cfg.urdf, **common), []
-    if cfg.dh:
-        return model.RobotSpec(dh_path=cfg.dh, **common), []
-    topic, found = descriptions.choose(
-        log.robot_descriptions, cfg.description_topic, joint_names, cfg.joint_map
-    )
-    if topic is not None:
-        return model.RobotSpec(urdf_text=log.robot_descriptions[topic], **common), found
-    if cfg.from_log:
-        raise ModelError(
-            f"{log.index.path.name} has no /robot_description; pass --robot NAME|FILE.urdf "
-            f"(built-in robots: {', '.join(model.builtin_robots())})"
-        )
-    names = ", ".join(model.builtin_robots())
-    raise ModelError(
-        f"no robot model: {log.index.path.name} has no /robot_description and none was given; "
-        f"pass --robot NAME|FILE.urdf|DH.toml (built-in robots: {names})"
-    )
-
-
-def _select_streams(log: Log, cfg: CellConfig) -> tuple[JointStream, WrenchStream | None]:
-    path = log.index.path
-    topics = vendor_states.joint_topics(log, cfg.joints.topic)
-    joint_topic = pick_topic(
-        "JointState", cfg.joints.topic, topics, path, "sensors.joints", "--joint-topic"
-    )
-    if joint_topic is None:
-        undecodable = [
-            f"{name} ({info.reason})"
-            for name, info in sorted(log.index.topics.items())
-            if info.type.endswith("JointState") and not info.decodable
-        ]
-        if undecodable:
-            raise InputError(
-                f"{path.name}: cannot decode its JointState topic(s): {'; '.join(undecodable)}"
-            )
-        raise InputError(
-            f"{path.name} has no sensor_msgs/JointState topic; topics there: "
-            f"{sorted(log.index.topics)}; ftaudit needs the joint motion"
-        )
-    base_topic = pick_topic(
-        "wrench", cfg.base.topic, sorted(log.wrenches), path, "sensors.base", "--base-topic"
-    )
-    return log.joints[joint_topic], (log.wrenches[base_topic] if base_topic else None)
 
 
 def analyze(
@@ -208,12 +126,12 @@ def _analyze(
     with timer("read", f"reading {path}"):
         log, inputs, warming = _read(path, reference, span_s)
     findings: list[Finding] = list(log.index.findings) + list(log.findings)
-    js, ws = _select_streams(log, cfg)
+    js, ws = sources.select_streams(log, cfg)
     check_joint_map(cfg, js.names, f"{js.topic} in {path}")
     joint_topic = js.topic
     base_topic, base_frame = (ws.topic, ws.frame_id) if ws is not None else (None, None)
     with timer("model"):
-        robot, idx, js, log, f = _robot(cfg, log, js)
+        robot, idx, js, log, f = sources.robot_for(cfg, log, js)
         findings += f
     with timer("align", "aligning streams"):
         if warming is not None:
@@ -298,45 +216,6 @@ def _read(
         raise
     pool.shutdown(wait=False)
     return ingest.within(log, *span_s), inputs, warming
-
-
-def _robot(
-    cfg: CellConfig, log: Log, js: JointStream
-) -> tuple[model.RobotModel, np.ndarray, JointStream, Log, list[Finding]]:
-    """The robot model, with the model joints that the log does not publish beyond the ones it
-    does locked (``model.unpublished_joints``), each model joint's column in the log, and the
-    joint stream (and log) with the model's names where a vendor's state message carries none
-    (``vendor_states.named_for_model``)."""
-    spec, findings = robot_spec(cfg.robot, log, cfg.base.pose(), js.names)
-    robot = model.load_robot(spec)
-    js, log = vendor_states.named_for_model(js, log, robot, cfg.robot.joint_map)
-    unpublished = model.unpublished_joints(robot, js.names, cfg.robot.joint_map)
-    if unpublished:
-        spec = replace(spec, locked_joints={**spec.locked_joints, **unpublished})
-        robot = model.load_robot(spec)
-        findings.append(
-            Finding(
-                "model.locked_unpublished",
-                Severity.INFO,
-                f"{js.topic} does not publish model joints {list(unpublished)} of "
-                f"{robot.name}: locked at their neutral values "
-                f"({', '.join(f'{v:g}' for v in unpublished.values())}); set [robot] "
-                "locked_joints in the cell file if they hold other values",
-            )
-        )
-    idx = model.map_joints(robot, js.names, cfg.robot.joint_map)
-    if robot.approximate_inertia:
-        findings.append(
-            Finding(
-                "model.approximate_inertia",
-                Severity.WARNING,
-                f"robot '{robot.name}' uses approximate link inertias"
-                + (f" ({'; '.join(robot.inertia_notes)})" if robot.inertia_notes else "")
-                + "; expected torques and base wrench carry model error; give measured inertias "
-                "(URDF or DH file) for real cells",
-            )
-        )
-    return robot, idx, js, log, findings
 
 
 def _joint_grid(
@@ -431,7 +310,7 @@ def _base_stream(
         grid, expected = velocity_lag.compensate(
             robot, grid, expected, cfg.alignment.velocity_lag_s, reference, base=base_grid
         )
-        _lag_finding(grid, findings)
+        findings += lag_finding(grid.velocity_lag, grid.period_ns * 1e-9)
         lag = grid.velocity_lag
         if lag is not None and lag.applied_s != 0.0 and cfg.alignment.clock_offset_s is None:
             term = velocity_lag.offset_term(robot, grid, reference)
@@ -440,16 +319,7 @@ def _base_stream(
     if unobservable is not None:
         findings.append(unobservable)
     findings += f
-    if abs(offset.applied_s) > 0.5 / grid.timing.rate_hz:
-        findings.append(
-            Finding(
-                "align.clock_offset",
-                Severity.INFO,
-                f"F/T clock is offset by {offset.applied_s * 1e3:+.3f} ms"
-                f"{pm_ms(offset.stderr_s)} against the joint clock ({offset.method}); "
-                "compensated",
-            )
-        )
+    findings += offset_finding(offset, grid.timing.rate_hz)
     static = _static_ft_samples(ws, grid, motion.speed, offset, cfg)
     return _Base(grid, expected, base_grid, static, findings)
 
@@ -480,7 +350,7 @@ def _offset(
         reference=reference,
         lag_term=lag_term,
     )
-    return _offset_of(fit, grid.period_ns * 1e-9)
+    return align.applied_offset(fit, grid.period_ns * 1e-9)
 
 
 def _residuals(
@@ -666,51 +536,8 @@ def _velocity_lag(
     grid, expected = velocity_lag.compensate(
         robot, grid, expected, cfg.alignment.velocity_lag_s, reference
     )
-    _lag_finding(grid, findings)
+    findings += lag_finding(grid.velocity_lag, grid.period_ns * 1e-9)
     return grid, expected
-
-
-def _lag_finding(grid: align.JointGrid, findings: list[Finding]) -> None:
-    """The finding when a lag of a tenth of a period or more was applied."""
-    lag = grid.velocity_lag
-    if lag is not None and abs(lag.applied_s) > 0.1 * grid.period_ns * 1e-9:
-        findings.append(
-            Finding(
-                "align.velocity_lag",
-                Severity.INFO,
-                f"joint velocities lag the efforts by {lag.applied_s * 1e3:+.3f} ms"
-                f"{pm_ms(lag.stderr_s)} ({lag.method}); the acceleration is taken that much "
-                "later",
-            )
-        )
-
-
-def _offset_of(fit: align.OffsetFit, period_s: float) -> tuple[align.ClockOffset, Finding | None]:
-    """The clock offset to apply from the fit, and the finding when it is not observable: the
-    information no more than noise gives it (a log without motion), or a standard error of half
-    a sample period or more (interpolating by a guess would only mix samples)."""
-    z = fit.information_z
-    if fit.observable and fit.stderr_s < 0.5 * period_s:
-        method = "least squares against the model"
-        return align.ClockOffset(fit.offset_s, fit.offset_s, method, fit.stderr_s, True, z), None
-    if fit.observable:
-        why = (
-            f"standard error {fit.stderr_s * 1e3:.3g} ms, half a sample period or more, for "
-            f"{fit.offset_s * 1e3:+.3f} ms"
-        )
-    else:
-        why = (
-            f"the motion's information on it is {z:.2g} x what noise alone gives, below the "
-            f"{fit.required_z:.2g} a claim needs (too little motion)"
-        )
-    offset = align.ClockOffset(None, 0.0, "not observable; stamps kept", None, False, z)
-    finding = Finding(
-        "align.clock_offset_unobservable",
-        Severity.INFO,
-        f"F/T clock offset not observable ({why}); the stamps are kept as they are (0 applied); "
-        "set [alignment] clock_offset_s if it is known",
-    )
-    return offset, finding
 
 
 def _static_ft_samples(

@@ -25,6 +25,7 @@ import math
 from collections.abc import Callable
 from dataclasses import replace
 from statistics import NormalDist
+from typing import NamedTuple
 
 import numpy as np
 
@@ -145,20 +146,57 @@ def estimate(
     (the two-regressor fit's coefficient of s, Frisch-Waugh-Lovell), and its error is
     uncorrelated with the offset's."""
     M = tau.shape[0]
-    required = NormalDist().inv_cdf(1 - align.FALSE_CLAIM)
     if M < 3:
         return align.ClockOffset(None, 0.0, "not observable (too few samples)", None, False)
+    sel, stride = fit_rows(valid)
+    if sel.size < 10:
+        return align.ClockOffset(None, 0.0, "not observable (too few samples)", None, False)
+    rows = lag_rows(tau, predicted, a, inertia_times, sel)
+    return estimate_from_rows(rows, stride, accel_window, period_s, beside_offset)
+
+
+def fit_rows(valid: np.ndarray) -> tuple[np.ndarray, int]:
+    """The grid rows of the fit (valid with both neighbours valid, evenly strided to at most
+    MAX_SAMPLES) and the stride."""
     inner = valid.copy()
     inner[0] = inner[-1] = False
     inner[1:-1] &= valid[:-2] & valid[2:]
     stride = max(1, int(np.count_nonzero(inner)) // MAX_SAMPLES)
-    sel = np.flatnonzero(inner)[::stride]
-    if sel.size < 10:
-        return align.ClockOffset(None, 0.0, "not observable (too few samples)", None, False)
+    return np.flatnonzero(inner)[::stride], stride
+
+
+class LagRows(NamedTuple):
+    """What the fit needs at its rows: the inertial slope s, the reading's inertial slope, the
+    residual r, and the prediction's and the reading's whole slopes dp, dW (per period)."""
+
+    s: np.ndarray
+    reading: np.ndarray
+    r: np.ndarray
+    dp: np.ndarray
+    dW: np.ndarray
+
+
+def lag_rows(
+    tau: np.ndarray,
+    predicted: np.ndarray,
+    a: np.ndarray,
+    inertia_times: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    sel: np.ndarray,
+) -> LagRows:
+    """:class:`LagRows` at the grid rows sel (each with both neighbours on the grid)."""
     s = inertia_times(sel, (a[sel + 1] - a[sel - 1]) / 2)
-    other = (predicted[sel + 1] - predicted[sel - 1]) / 2 - s  # gravity, Coriolis: not shifted
-    reading = (tau[sel + 1] - tau[sel - 1]) / 2 - other
-    r = tau[sel] - predicted[sel]
+    dp = (predicted[sel + 1] - predicted[sel - 1]) / 2
+    dW = (tau[sel + 1] - tau[sel - 1]) / 2
+    other = dp - s  # gravity, Coriolis: not shifted
+    return LagRows(s, dW - other, tau[sel] - predicted[sel], dp, dW)
+
+
+def estimate_from_rows(
+    rows: LagRows, stride: int, accel_window: int, period_s: float, beside_offset: bool = False
+) -> align.ClockOffset:
+    """:func:`estimate` on its rows' data (however it was gathered)."""
+    required = NormalDist().inv_cdf(1 - align.FALSE_CLAIM)
+    s, reading, r = rows.s, rows.reading, rows.r
     margin = round(align.CONTACT_MARGIN_S / (period_s * stride))
     block = max(1, round(align.BLOCK_WINDOWS * accel_window / stride))
     med, sc = align.robust_scale(r)
@@ -167,7 +205,7 @@ def estimate(
     if keep.sum() < 10:
         return align.ClockOffset(None, 0.0, "not observable (no quiet samples)", None, False)
     if beside_offset:
-        s, reading = _beside_offset(s, reading, predicted, tau, sel, sc, keep)
+        s, reading = _beside_offset(s, reading, rows.dp, rows.dW, sc, keep)
     # lag_step fits the reading at t + step against the prediction, whose slope is -s here; the
     # residual is linear in d, so one step is the fit (a second, on r - d s, would subtract
     # d times the noise of s, which s correlates with)
@@ -190,17 +228,14 @@ def estimate(
 def _beside_offset(
     s: np.ndarray,
     reading: np.ndarray,
-    predicted: np.ndarray,
-    measured: np.ndarray,
-    sel: np.ndarray,
+    dp: np.ndarray,
+    dW: np.ndarray,
     sc: np.ndarray,
     keep: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The inertial slopes s (the prediction's) and reading (the measurement's) less their
-    projections on the whole wrench's slopes, with one kappa for every channel (a clock offset
-    shifts them all): :func:`estimate`'s ``beside_offset``."""
-    dp = (predicted[sel + 1] - predicted[sel - 1]) / 2
-    dW = (measured[sel + 1] - measured[sel - 1]) / 2
+    projections on the whole wrench's slopes dp and dW, with one kappa for every channel (a
+    clock offset shifts them all): :func:`estimate`'s ``beside_offset``."""
     w = 1.0 / sc**2
     den = float(np.sum(dp[keep] * dW[keep] * w))
     kappa = float(np.sum(s[keep] * dW[keep] * w)) / den if den > 0 else 0.0

@@ -217,7 +217,7 @@ def test_interp_columns_is_np_interp():
     cols = np.array([4, 0, 2])
     grid = ts[0] - 3_000_000 + np.arange(5200, dtype=np.int64) * 1_000_000
     grid = np.sort(np.r_[grid, ts[::7]])  # points exactly on knots too
-    got = align._interp_rows(ts, values, rows, cols, grid)
+    got = align.interp_rows(ts, values, rows, cols, grid)
     want = align._interp(ts, values[rows][:, cols], grid)
     assert np.array_equal(got, want)
     # in spans (as two threads make the halves of a long grid), cut before the first knot, on a
@@ -274,8 +274,8 @@ def test_interval_valid_equals_searchsorted():
     ts = np.delete(ts, np.arange(500, 540))  # a gap
     grid = np.arange(ts[0] - 5000, ts[-1] + 5000, 700, dtype=np.int64)
     for max_dt in (1000.0, 2500.0, 3000.0):
-        fast = align._interval_valid(ts, grid, max_dt)
-        assert np.array_equal(fast, align._interval_valid(ts, grid, max_dt, reference=True))
+        fast = align.interval_valid(ts, grid, max_dt)
+        assert np.array_equal(fast, align.interval_valid(ts, grid, max_dt, reference=True))
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,397 @@
+"""The analysis's front end in time blocks: the joint grid, the expected wrenches, the base
+wrench on the grid and the residuals of each block, with the velocities' lag and the F/T clock
+offset fitted on the whole log, in passes over its blocks (``ftaudit.streamed``).
+
+Pass 1 surveys the stamps (``survey``). Pass 2 makes every block's rows and gathers, at the
+rows the whole-log fits use (``velocity_lag.fit_rows``, ``align.offset_rows``: evenly
+strided over the log's valid rows), what those fits need: the lag is fitted on them; so is
+the offset when no lag is applied (otherwise pass 3 gathers its rows again with the
+acceleration shifted by the lag). The last pass (:meth:`FrontEnd.blocks`) yields each block's
+rows with both applied. Memory: a block with its margins, and the fits' rows (at most 200 000
+for the lag, 50 000 windows of the offset's lags for the offset).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ftaudit import align, dynamics, noise, residuals, sources, velocity_lag
+from ftaudit.config import CellConfig, check_joint_map
+from ftaudit.dynamics import Expected
+from ftaudit.errors import ConfigError, InputError
+from ftaudit.findings import lag_finding, offset_finding
+from ftaudit.ingest import LogBlocks
+from ftaudit.records import Finding, JointStream, Log, WrenchStream
+from ftaudit.residuals import Layout
+from ftaudit.streamed.blockgrid import BlockRows, joint_rows, shift_rows, wrench_at
+from ftaudit.streamed.survey import JointSurvey, StreamSurvey, Surveyor
+
+HALO_EXTRA = 8  # rows beyond half the acceleration's window: the lag's shift and a slope's
+
+
+@dataclass(frozen=True)
+class FrontBlock:
+    """One block's own grid rows ``lo..hi-1`` (every row is one block's): the grid rows
+    (``rows``: times, q, v, a with the lag applied, tau), the largest joint speed (rad/s), the
+    expected wrenches, the base wrench on the grid with its validity (None without a base
+    sensor), and the residual layouts (``residuals.compute_residuals``'s)."""
+
+    number: int
+    rows: BlockRows
+    speed: np.ndarray
+    expected: Expected
+    wrench: np.ndarray | None
+    wrench_valid: np.ndarray | None
+    layouts: dict[str, Layout]
+
+
+def _own_rows(
+    sv: JointSurvey, start_ns: int, end_ns: int, first: bool, last: bool
+) -> tuple[int, int]:
+    """The grid rows a block owns: those whose time lies in its log-time range moved by the
+    joint stream's median header-minus-log offset (the first block from row 0, the last to the
+    end)."""
+
+    def row(t: int) -> int:
+        return int(min(max(-((sv.t0_ns - t - sv.stream.skew_ns) // sv.period_ns), 0), sv.rows))
+
+    return 0 if first else row(start_ns), sv.rows if last else row(end_ns)
+
+
+class FrontEnd:
+    """A log opened for the front end in time blocks (``front_end``): its survey, robot, the
+    fitted lag and offset, the findings so far, and :meth:`blocks`."""
+
+    def __init__(self, path: Path, cfg: CellConfig, block_s: float, margin_s: float) -> None:
+        self.path, self.cfg = Path(path), cfg
+        self.block_s, self.margin_s = block_s, margin_s
+        self.findings: list[Finding] = []
+        first = self._open()
+        try:
+            self._streams(next(iter(first)).log)
+        finally:
+            first.close()
+        self._survey()
+        self._fit()
+
+    def _open(self, topics: list[str] | None = None) -> LogBlocks:
+        return LogBlocks(self.path, block_s=self.block_s, margin_s=self.margin_s, topics=topics)
+
+    def _streams(self, log: Log) -> None:
+        """The streams, the robot and the model's columns, from the first block's log."""
+        cfg = self.cfg
+        js, ws = sources.select_streams(log, cfg)
+        check_joint_map(cfg, js.names, f"{js.topic} in {self.path}")
+        self.joint_topic = js.topic
+        self.base_topic = ws.topic if ws is not None else None
+        self.base_frame = ws.frame_id if ws is not None else None
+        robot, idx, js, _, f = sources.robot_for(cfg, log, js)
+        self.robot, self.idx, self.joint_names = robot, idx, js.names
+        self.findings += f
+
+    def _block_streams(self, log: Log) -> tuple[JointStream | None, WrenchStream | None]:
+        js = log.joints.get(self.joint_topic)
+        if js is not None and js.names != self.joint_names:
+            js = replace(js, names=self.joint_names)
+        ws = log.wrenches.get(self.base_topic) if self.base_topic else None
+        if ws is not None:
+            b = self.cfg.base
+            ws = replace(
+                ws, wrench=align.corrected(ws.wrench, b.sign, b.scale, "[sensors.base]", 6)
+            )
+        return js, ws
+
+    def _topics(self) -> list[str]:
+        return [self.joint_topic] + ([self.base_topic] if self.base_topic else [])
+
+    def _survey(self) -> None:
+        """Pass 1: the stamps."""
+        acfg = self.cfg.alignment
+        surveyor = Surveyor(self.idx, acfg)
+        with self._open(self._topics()) as blocks:
+            for block in blocks:
+                js, ws = self._block_streams(block.own())
+                surveyor.add(js, ws)
+        self.ends = (surveyor.joint_ends, surveyor.wrench_ends)
+        self.joints = surveyor.joints(self.joint_topic)
+        self.findings += self.joints.stream.findings
+        self.ft: StreamSurvey | None = None
+        if self.base_topic is not None:
+            self.ft = surveyor.wrench(self.base_topic, self.joints)
+        if not self.joints.has_v:
+            self.findings.append(align.velocity_finding(self.joint_topic))
+        self._check_margin()
+
+    @property
+    def halo(self) -> int:
+        """Rows either side of a block's own made with it."""
+        return self.joints.accel_window // 2 + HALO_EXTRA
+
+    @property
+    def max_lag(self) -> int:
+        return round(self.cfg.alignment.max_clock_offset_s * 1e9 / self.joints.period_ns)
+
+    def _check_margin(self) -> None:
+        sv, ft = self.joints, self.ft
+        period = sv.period_ns
+        need = sv.stream.spread_ns + (self.halo + self.max_lag + 2) * period
+        need += math.ceil(self.cfg.alignment.gap_factor * period) * 2
+        if ft is not None:
+            need += abs(sv.stream.skew_ns - ft.skew_ns) + ft.spread_ns
+            need += round(self.cfg.alignment.max_clock_offset_s * 1e9)
+        if need > round(self.margin_s * 1e9):
+            raise ConfigError(
+                f"{self.path.name}: time blocks need margins of at least {need * 1e-9:.3g} s "
+                f"here (the header stamps stray up to {sv.stream.spread_ns * 1e-9:.3g} s from log "
+                f"time), {self.margin_s:g} s given; give a longer margin"
+            )
+
+    def _rows(
+        self, log: Log, number: int, count: int, start_ns: int, end_ns: int
+    ) -> tuple[BlockRows, tuple[int, int], WrenchStream | None] | None:
+        """The block's rows with their halo, its own rows, and its wrench samples."""
+        sv = self.joints
+        r0, r1 = _own_rows(sv, start_ns, end_ns, number == 0, number == count - 1)
+        if r0 >= r1:
+            return None
+        js, ws = self._block_streams(log)
+        joint_ends, wrench_ends = self.ends
+        js = joint_ends.around(number, js)
+        ws = wrench_ends.around(number, ws) if self.base_topic is not None else None
+        assert js is not None  # the survey found samples
+        lo, hi = max(r0 - self.halo, 0), min(r1 + self.halo, sv.rows)
+        rows = joint_rows(js, self.idx, sv, lo, hi, self.cfg.alignment)
+        return rows, (r0, r1), ws
+
+    def _passes(self) -> Iterator[tuple[BlockRows, tuple[int, int], WrenchStream | None, int]]:
+        with self._open(self._topics()) as blocks:
+            for block in blocks:
+                got = self._rows(
+                    block.log, block.number, blocks.count, block.start_ns, block.end_ns
+                )
+                if got is not None:
+                    yield (*got, block.number)
+
+    def _expected(self, rows: BlockRows, lag_s: float) -> Expected:
+        if lag_s != 0.0:
+            shift_rows(rows.a, rows.lo, self.joints.rows, lag_s, self.joints.period_ns * 1e-9)
+        return dynamics.expected_wrenches(self.robot, rows.q, rows.v, rows.a)
+
+    def _fit(self) -> None:
+        """Passes 2 (and 3): the velocities' lag and the F/T clock offset."""
+        acfg, sv = self.cfg.alignment, self.joints
+        period_s = sv.period_ns * 1e-9
+        fit_lag = sv.has_tau and acfg.velocity_lag_s is None
+        if not sv.has_tau and self.base_topic is not None and acfg.velocity_lag_s is None:
+            raise InputError(
+                f"{self.joint_topic} carries no efforts: the velocities' lag would be fitted on "
+                "the base wrench, which is not done in time blocks; analyse the log whole, or "
+                "set [alignment] velocity_lag_s"
+            )
+        fixed_lag = acfg.velocity_lag_s if acfg.velocity_lag_s is not None else 0.0
+        want_offset = self.ft is not None and acfg.clock_offset_s is None
+        lag_sel, lag_stride = velocity_lag.fit_rows(sv.valid) if fit_lag else (None, 1)
+        off_sel, off_stride = align.offset_rows(sv.valid, 200_000, True)
+        gather_lag = _Gather(lag_sel) if lag_sel is not None and lag_sel.size >= 10 else None
+        gather_off = _OffsetGather(self, off_sel) if want_offset else None
+        for rows, own, ws, _ in self._passes():
+            expected = self._expected(rows, fixed_lag)
+            if gather_lag is not None:
+                gather_lag.add(self, rows, own, expected)
+            if gather_off is not None:
+                gather_off.add(rows, own, expected, ws)
+        if fit_lag:
+            if gather_lag is None:
+                lag = align.ClockOffset(None, 0.0, "not observable (too few samples)", None, False)
+            else:
+                lag = velocity_lag.estimate_from_rows(
+                    gather_lag.rows(), lag_stride, sv.accel_window, period_s
+                )
+        elif sv.has_tau:
+            lag = align.ClockOffset(None, fixed_lag, "fixed by configuration")
+        else:
+            lag = None
+        self.lag = lag
+        self.lag_s = lag.applied_s if lag is not None else 0.0
+        self.findings += lag_finding(lag, period_s)
+        self.offset: align.ClockOffset | None = None
+        if self.ft is None:
+            return
+        if not want_offset:
+            self.offset = align.ClockOffset(
+                None, acfg.clock_offset_s or 0.0, "fixed by configuration"
+            )
+        else:
+            assert gather_off is not None
+            if self.lag_s != fixed_lag:
+                gather_off = _OffsetGather(self, off_sel)
+                for rows, own, ws, _ in self._passes():
+                    gather_off.add(rows, own, self._expected(rows, self.lag_s), ws)
+            term = _lag_error(lag, sv.period_ns)
+            pb = gather_off.problem(off_stride, term)
+            fit = align.solve_clock_offset(pb, sv.period_ns, sv.accel_window)
+            self.offset, unobservable = align.applied_offset(fit, period_s)
+            if unobservable is not None:
+                self.findings.append(unobservable)
+        self.findings += self.ft.findings
+        self.findings += offset_finding(self.offset, sv.stream.timing.rate_hz)
+
+    def blocks(self) -> Iterator[FrontBlock]:
+        """The last pass: each block's own rows with the lag and offset applied."""
+        ft = self.ft
+        off_ns = round(self.offset.applied_s * 1e9) if self.offset is not None else 0
+        for rows, (r0, r1), ws, number in self._passes():
+            expected = self._expected(rows, self.lag_s)
+            a, b = r0 - rows.lo, r1 - rows.lo
+            tau = None if rows.tau is None else rows.tau[a:b]
+            own = BlockRows(
+                r0, r1, rows.t_ns[a:b], rows.q[a:b], rows.v[a:b], rows.a[a:b], tau, rows.valid[a:b]
+            )
+            exp = Expected(expected.tau[a:b], expected.base[a:b])
+            wrench = wvalid = None
+            if ft is not None:
+                if ws is None or len(ws) == 0:
+                    wrench = np.full((b - a, 6), np.nan)
+                    wvalid = np.zeros(b - a, dtype=bool)
+                else:
+                    wrench, wvalid = wrench_at(ws, ft, own.t_ns + off_ns, self.cfg.alignment)
+            layouts = _layouts(own, exp, self.robot.joint_names, wrench, wvalid)
+            yield FrontBlock(number, own, noise.joint_speed(own.v), exp, wrench, wvalid, layouts)
+
+
+def _layouts(
+    rows: BlockRows,
+    expected: Expected,
+    names: tuple[str, ...],
+    wrench: np.ndarray | None,
+    wvalid: np.ndarray | None,
+) -> dict[str, Layout]:
+    out = {}
+    if rows.tau is not None:
+        out["joints"] = Layout.from_prediction(
+            names, ("N m",) * len(names), rows.tau, expected.tau.copy(), rows.valid, overwrite=True
+        )
+    if wrench is not None and wvalid is not None:
+        out["base"] = Layout.from_prediction(
+            residuals.BASE_CHANNELS, residuals.BASE_UNITS, wrench, expected.base.copy(),
+            rows.valid & wvalid, overwrite=True,
+        )  # fmt: skip
+    return out
+
+
+def _lag_error(lag: align.ClockOffset | None, period_ns: int) -> float | None:
+    """``velocity_lag.offset_term``'s error (periods) of the lag the prediction was made with."""
+    if lag is None or lag.estimated_s is None or lag.stderr_s is None:
+        return None
+    error_s = lag.stderr_s if lag.applied_s != 0.0 else math.hypot(lag.estimated_s, lag.stderr_s)
+    return error_s / (period_ns * 1e-9)
+
+
+class _Gather:
+    """The velocities' lag fit's rows (``velocity_lag.lag_rows``), block by block."""
+
+    def __init__(self, sel: np.ndarray) -> None:
+        self.sel = sel
+        self.parts: list[velocity_lag.LagRows] = []
+
+    def add(self, fe: FrontEnd, rows: BlockRows, own: tuple[int, int], expected: Expected) -> None:
+        i0, i1 = np.searchsorted(self.sel, own)
+        if i1 <= i0:
+            return
+        local = self.sel[i0:i1] - rows.lo
+        assert rows.tau is not None
+        robot, q = fe.robot, rows.q
+
+        def inertia_times(r: np.ndarray, x: np.ndarray) -> np.ndarray:
+            return velocity_lag.inertial(robot, q[r], x).tau
+
+        self.parts.append(
+            velocity_lag.lag_rows(rows.tau, expected.tau, rows.a, inertia_times, local)
+        )
+
+    def rows(self) -> velocity_lag.LagRows:
+        return velocity_lag.LagRows(
+            *(
+                np.concatenate([getattr(p, f) for p in self.parts])
+                for f in velocity_lag.LagRows._fields
+            )
+        )
+
+
+class _OffsetGather:
+    """The F/T clock offset fit's data (``align.OffsetProblem``), block by block: at each of
+    its rows the prediction, its slope, the EE position, the base's inertial slope, and the
+    F/T readings at every lag searched (a window of rows per row)."""
+
+    def __init__(self, fe: FrontEnd, sel: np.ndarray) -> None:
+        self.fe, self.sel = fe, sel
+        self.pred: list[np.ndarray] = []
+        self.dp: list[np.ndarray] = []
+        self.ee: list[np.ndarray] = []
+        self.slope: list[np.ndarray] = []
+        self.meas: list[np.ndarray] = []
+
+    def add(
+        self, rows: BlockRows, own: tuple[int, int], expected: Expected, ws: WrenchStream | None
+    ) -> None:
+        fe, sv = self.fe, self.fe.joints
+        i0, i1 = np.searchsorted(self.sel, own)
+        if i1 <= i0:
+            return
+        sel = self.sel[i0:i1]
+        local = sel - rows.lo
+        M = sv.rows
+        base = expected.base
+        self.pred.append(base[local])
+        k = np.clip(sel, 1, M - 2) - rows.lo
+        self.dp.append((base[k + 1] - base[k - 1]) / 2)
+        self.ee.append(
+            dynamics.frame_positions(fe.robot, rows.q[local], fe.robot.ee_frame, compiled=True)
+        )
+        x = (rows.a[k + 1] - rows.a[k - 1]) / 2
+        self.slope.append(velocity_lag.inertial(fe.robot, rows.q[k], x).base)
+        # the readings at every lag of every row: on the grid rows they span (sorted times,
+        # as the interpolation needs), then each row's window of them
+        L = fe.max_lag
+        first = int(sel[0]) - L
+        t = sv.t0_ns + np.arange(first, int(sel[-1]) + L + 1, dtype=np.int64) * sv.period_ns
+        assert fe.ft is not None
+        if ws is None or len(ws) == 0:
+            spanned = np.zeros((t.size, 6))
+        else:
+            spanned = wrench_at(ws, fe.ft, t, fe.cfg.alignment)[0]
+        windows = (sel - sel[0])[:, None] + np.arange(2 * L + 1)[None, :]
+        self.meas.append(spanned[windows.ravel()])
+
+    def problem(self, stride: int, lag_error: float | None) -> align.OffsetProblem:
+        fe, sv, ft = self.fe, self.fe.joints, self.fe.ft
+        assert ft is not None
+        L = fe.max_lag
+        W = 2 * L + 1
+        n = self.sel.size
+        t = sv.t0_ns + self.sel.astype(np.int64) * sv.period_ns
+        lo, hi = t - L * sv.period_ns, t + L * sv.period_ns
+        core = (lo >= ft.first_ns) & (lo <= ft.last_ns) & (hi >= ft.first_ns) & (hi <= ft.last_ns)
+        align.check_offset_core(
+            core, L, sv.rows, (sv.rows - 1) * sv.period_ns * 1e-9, ft.timing.count,
+            (ft.last_ns - ft.first_ns) * 1e-9,
+        )  # fmt: skip
+        A = dynamics.wrench_transport(np.concatenate(self.ee), fe.robot.sensor_pose)
+        slope = None if lag_error is None else (np.concatenate(self.slope), lag_error)
+        return align.OffsetProblem(
+            np.arange(n, dtype=np.int64) * W, np.concatenate(self.pred), np.concatenate(self.dp),
+            np.concatenate(self.meas), core, A, *align.offset_lags(L, sv.period_ns, stride), slope,
+        )  # fmt: skip
+
+
+def front_end(
+    path: Path, cfg: CellConfig, *, block_s: float = 60.0, margin_s: float = 1.0
+) -> FrontEnd:
+    """The log at ``path`` opened for the front end in time blocks of ``block_s`` seconds
+    with ``margin_s`` on each side; its surveys and fits are made on opening."""
+    return FrontEnd(path, cfg, block_s, margin_s)

@@ -1,0 +1,138 @@
+"""The front end in time blocks against the whole-log analysis, on logs cut at awkward places:
+the grid, the velocities' lag, the F/T clock offset, the expected wrenches and the residuals
+must be the whole log's, row for row."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ftaudit import simulate as sim
+from ftaudit.config import CellConfig
+from ftaudit.errors import ConfigError, InputError
+from ftaudit.ingest import load_log, write_log
+from ftaudit.pipeline import analyze
+from ftaudit.records import LogFormat
+from ftaudit.streamed import FrontBlock, front_end
+from tests.engine import motion, record
+
+from .conftest import noisy_config
+
+
+@pytest.fixture(scope="module")
+def engine_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An engine log whose velocities lag the efforts by half a step, with its F/T stamped
+    7 ms ahead (both fitted and applied)."""
+    sc = record.Scenario(duration_s=8.0, seed=8, motion=motion.Kind.MOVES, clock_offset_s=0.007)
+    path = tmp_path_factory.mktemp("engine") / "moves.mcap"
+    record.write(sc, path)
+    return path
+
+
+def _joined(blocks: list[FrontBlock], name: str) -> dict[str, np.ndarray]:
+    lays = [b.layouts[name] for b in blocks]
+    return {
+        "meas": np.concatenate([lay.meas for lay in lays]),
+        "res": np.concatenate([lay.res for lay in lays]),
+        "valid": np.concatenate([lay.valid for lay in lays]),
+    }
+
+
+def _compare(path: Path, cfg: CellConfig, block_s: float, margin_s: float) -> list[FrontBlock]:
+    """The front end's blocks against the whole-log analysis: every row, valid or not."""
+    whole = analyze(path, cfg, keep_motion=True)
+    fe = front_end(path, cfg, block_s=block_s, margin_s=margin_s)
+    blocks = list(fe.blocks())
+    assert len(blocks) >= 4
+    rows = [(b.rows.lo, b.rows.hi) for b in blocks]
+    assert rows[0][0] == 0 and all(a[1] == b[0] for a, b in zip(rows, rows[1:], strict=False))
+    grid = whole.grid
+    assert rows[-1][1] == grid.t_ns.size
+    np.testing.assert_array_equal(np.concatenate([b.rows.t_ns for b in blocks]), grid.t_ns)
+    np.testing.assert_array_equal(np.concatenate([b.rows.valid for b in blocks]), grid.valid)
+    assert grid.v is not None and grid.a is not None
+    for got, want in (("q", grid.q), ("v", grid.v), ("a", grid.a)):
+        joined = np.concatenate([getattr(b.rows, got) for b in blocks])
+        np.testing.assert_array_equal(joined, want)
+    assert fe.lag == grid.velocity_lag
+    if whole.base_grid is not None:
+        assert fe.offset == whole.base_grid.offset
+    for name, lay in whole.residuals.layouts().items():
+        got = _joined(blocks, name)
+        np.testing.assert_array_equal(got["valid"], lay.valid)
+        np.testing.assert_array_equal(got["meas"], lay.meas)
+        np.testing.assert_array_equal(got["res"], lay.res)
+    front_ids = {"align.", "model.", "sensors."}
+    want = [f for f in whole.findings if any(f.id.startswith(p) for p in front_ids)]
+    assert [f for f in fe.findings if f.id != "sensors.no_joint_torques"] == [
+        f for f in want if f.id != "sensors.no_joint_torques"
+    ]
+    return blocks
+
+
+def test_an_engine_log_with_lag_and_offset(engine_log: Path) -> None:
+    """Blocks of 0.737 s (not a whole number of samples, nor of the motion's segments), with
+    both fits applied: the lag's shift and the offset's windows cross the blocks' edges."""
+    fe = front_end(engine_log, CellConfig(), block_s=0.737, margin_s=0.4)
+    assert fe.lag is not None and fe.lag.applied_s != 0.0  # the half step, fitted and applied
+    assert fe.offset is not None and fe.offset.applied_s == pytest.approx(0.007, abs=1e-3)
+    _compare(engine_log, CellConfig(), 0.737, 0.4)
+
+
+def test_a_noisy_log_in_uneven_blocks(tmp_path: Path) -> None:
+    """ftaudit's own noisy log (header stamps behind the recorder's time, a 2 ms F/T offset),
+    as a ROS 1 bag, in blocks of 1.3 s; and the fixed lag and offset of a cell file."""
+    cfg_sim = noisy_config(seed=11, duration_s=9.0)
+    path = tmp_path / "noisy.bag"
+    sim.write_simulation(sim.simulate(cfg_sim), path, LogFormat.ROS1_BAG, cfg_sim)
+    _compare(path, CellConfig(), 1.3, 0.5)
+    cfg = CellConfig()
+    fixed = replace(cfg, alignment=replace(cfg.alignment, clock_offset_s=0.002, velocity_lag_s=0.0))
+    _compare(path, fixed, 2.1, 0.5)
+
+
+def test_gaps_nan_and_duplicates_in_a_split_bag(tmp_path: Path) -> None:
+    """The noisy log with a 0.1 s joint gap inside a block, a 1.5 s joint gap (longer than the
+    margin) across a block's edge, an F/T gap, NaN rows and duplicate stamps, written as a
+    rosbag2 folder split into 2-s storage files, in blocks of 0.9 s."""
+    cfg_sim = noisy_config(seed=4, duration_s=10.0)
+    first = tmp_path / "first.mcap"
+    sim.write_simulation(sim.simulate(cfg_sim), first, LogFormat.ROS2_MCAP, cfg_sim)
+    log = load_log(first)
+    (js,) = log.joints.values()
+    (ws,) = log.wrenches.values()
+    t = (js.log_ns - js.log_ns[0]) * 1e-9
+    keep = ~(((t > 2.0) & (t < 2.1)) | ((t > 5.0) & (t < 6.5)))
+    keep[[3000, 7000]] = False
+    rows = np.flatnonzero(keep)
+    rows = np.sort(np.concatenate([rows, rows[[100, 4000]]]))  # two duplicates
+    js = replace(js, **{f: getattr(js, f)[rows] for f in _JOINT_FIELDS})
+    js.position[[1500, 8000], 2] = np.nan
+    tw = (ws.log_ns - ws.log_ns[0]) * 1e-9
+    wrows = np.flatnonzero(~((tw > 7.3) & (tw < 7.42)))
+    ws = replace(ws, **{f: getattr(ws, f)[wrows] for f in _WRENCH_FIELDS})
+    ws.wrench[[900, 4100], 1] = np.nan
+    path = tmp_path / "gappy"
+    write_log(
+        path, LogFormat.ROS2_MCAP, joints=[js], wrenches=[ws], split_ns=2 * 10**9,
+        robot_description=next(iter(log.robot_descriptions.values())),
+    )  # fmt: skip
+    blocks = _compare(path, CellConfig(), 0.9, 0.45)
+    assert not np.concatenate([b.rows.valid for b in blocks]).all()
+
+
+_JOINT_FIELDS = ("log_ns", "header_ns", "position", "velocity", "effort")
+_WRENCH_FIELDS = ("log_ns", "header_ns", "wrench")
+
+
+def test_a_margin_too_short_and_the_unsupported_cases(engine_log: Path, tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="margins of at least"):
+        front_end(engine_log, CellConfig(), block_s=1.0, margin_s=0.01)
+    cfg_sim = replace(noisy_config(seed=2, duration_s=4.0), joints_present=False)
+    path = tmp_path / "base.mcap"
+    sim.write_simulation(sim.simulate(cfg_sim), path, LogFormat.ROS2_MCAP, cfg_sim)
+    with pytest.raises(InputError, match="velocity_lag_s"):
+        front_end(path, CellConfig(), block_s=1.0, margin_s=0.5)
