@@ -147,13 +147,7 @@ def analyse_stamps(
     findings: list[Finding] = []
     use_header = source is TimeSource.HEADER
     if use_header and (header_ns.size == 0 or not np.any(header_ns)):
-        findings.append(
-            Finding(
-                "align.no_header_stamps",
-                Severity.WARNING,
-                f"{topic}: header stamps are all zero; using log (recorder) time instead",
-            )
-        )
+        findings.append(no_header_finding(topic))
         use_header = False
     t = header_ns if use_header else log_ns
     used = TimeSource.HEADER if use_header else TimeSource.LOG
@@ -188,15 +182,31 @@ def analyse_stamps(
         gaps=(),
         header_minus_log_s=float(np.median(header_ns - log_ns)) * 1e-9,
     )
+    findings += stamp_findings(timing)
+    return _Stamps(order=order, t_ns=ts, timing=timing), findings
+
+
+def no_header_finding(topic: str) -> Finding:
+    """The finding of a stream whose header stamps are all zero."""
+    return Finding(
+        "align.no_header_stamps",
+        Severity.WARNING,
+        f"{topic}: header stamps are all zero; using log (recorder) time instead",
+    )
+
+
+def stamp_findings(timing: StreamTiming) -> list[Finding]:
+    """The findings of a stream's duplicate, out-of-order and NaN samples and clock jumps."""
+    out = []
     for count, what in (
-        (duplicates, "duplicate stamps (later copies not used)"),
-        (out_of_order, "out-of-order stamps (re-sorted)"),
-        (jumps, "clock jumps (header time stepped against log time)"),
+        (timing.duplicates, "duplicate stamps (later copies not used)"),
+        (timing.out_of_order, "out-of-order stamps (re-sorted)"),
+        (timing.jumps, "clock jumps (header time stepped against log time)"),
         (timing.nan_samples, "samples with NaN (not used; interpolated over or masked)"),
     ):
         if count:
-            findings.append(Finding("align.stamps", Severity.WARNING, f"{topic}: {count} {what}"))
-    return _Stamps(order=order, t_ns=ts, timing=timing), findings
+            out.append(Finding("align.stamps", Severity.WARNING, f"{timing.topic}: {count} {what}"))
+    return out
 
 
 def stream_gaps(

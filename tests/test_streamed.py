@@ -4,19 +4,21 @@ must be the whole log's, row for row."""
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from ftaudit import align, velocity_lag
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.errors import ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
-from ftaudit.streamed import FrontBlock, front_end
+from ftaudit.streamed import FrontBlock, front_end, survey
 from tests.engine import motion, record
 
 from .conftest import noisy_config
@@ -48,7 +50,7 @@ def _compare(path: Path, cfg: CellConfig, block_s: float, margin_s: float) -> li
     blocks = list(fe.blocks())
     assert len(blocks) >= 4
     rows = [(b.rows.lo, b.rows.hi) for b in blocks]
-    assert rows[0][0] == 0 and all(a[1] == b[0] for a, b in zip(rows, rows[1:], strict=False))
+    assert rows[0][0] == 0 and all(a[1] == b[0] for a, b in itertools.pairwise(rows))
     grid = whole.grid
     assert rows[-1][1] == grid.t_ns.size
     np.testing.assert_array_equal(np.concatenate([b.rows.t_ns for b in blocks]), grid.t_ns)
@@ -57,8 +59,10 @@ def _compare(path: Path, cfg: CellConfig, block_s: float, margin_s: float) -> li
     for got, want in (("q", grid.q), ("v", grid.v), ("a", grid.a)):
         joined = np.concatenate([getattr(b.rows, got) for b in blocks])
         np.testing.assert_array_equal(joined, want)
+    assert fe.joints.stream.timing == grid.timing
     assert fe.lag == grid.velocity_lag
     if whole.base_grid is not None:
+        assert fe.ft is not None and fe.ft.timing == whole.base_grid.timing
         assert fe.offset == whole.base_grid.offset
     for name, lay in whole.residuals.layouts().items():
         got = _joined(blocks, name)
@@ -82,6 +86,17 @@ def test_an_engine_log_with_lag_and_offset(engine_log: Path) -> None:
     _compare(engine_log, CellConfig(), 0.737, 0.4)
 
 
+def test_fits_on_rows_further_apart_than_a_window(
+    engine_log: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With the fits' rows as sparse as in a long log (fewer rows allowed: every 16th sample
+    for the lag, every 200th for the offset, further apart than the offset's window of lags),
+    the gathered rows and windows are still the whole log's."""
+    monkeypatch.setattr(align, "LOAD_OFFSET_SAMPLES", 40)
+    monkeypatch.setattr(velocity_lag, "MAX_SAMPLES", 500)
+    _compare(engine_log, CellConfig(), 0.61, 0.4)
+
+
 def test_a_noisy_log_in_uneven_blocks(tmp_path: Path) -> None:
     """ftaudit's own noisy log (header stamps behind the recorder's time, a 2 ms F/T offset),
     as a ROS 1 bag, in blocks of 1.3 s; and the fixed lag and offset of a cell file."""
@@ -94,10 +109,15 @@ def test_a_noisy_log_in_uneven_blocks(tmp_path: Path) -> None:
     _compare(path, fixed, 2.1, 0.5)
 
 
-def test_gaps_nan_and_duplicates_in_a_split_bag(tmp_path: Path) -> None:
+@pytest.mark.parametrize("chunk", [survey.CHUNK, 777])
+def test_gaps_nan_and_duplicates_in_a_split_bag(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, chunk: int
+) -> None:
     """The noisy log with a 0.1 s joint gap inside a block, a 1.5 s joint gap (longer than the
     margin) across a block's edge, an F/T gap, NaN rows and duplicate stamps, written as a
-    rosbag2 folder split into 2-s storage files, in blocks of 0.9 s."""
+    rosbag2 folder split into 2-s storage files, in blocks of 0.9 s; the survey walking the
+    stamps a whole log's chunk at a time and in chunks of 777 samples."""
+    monkeypatch.setattr(survey, "CHUNK", chunk)
     cfg_sim = noisy_config(seed=4, duration_s=10.0)
     first = tmp_path / "first.mcap"
     sim.write_simulation(sim.simulate(cfg_sim), first, LogFormat.ROS2_MCAP, cfg_sim)

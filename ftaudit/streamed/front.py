@@ -326,7 +326,8 @@ class _Gather:
 class _OffsetGather:
     """The F/T clock offset fit's data (``align.OffsetProblem``), block by block: at each of
     its rows the prediction, its slope, the EE position, the base's inertial slope, and the
-    F/T readings at every lag searched (a window of rows per row)."""
+    F/T readings at every lag searched: a window of rows per row where the rows lie further
+    apart than a window (a long log), else the block's rows they span, once."""
 
     def __init__(self, fe: FrontEnd, sel: np.ndarray) -> None:
         self.fe, self.sel = fe, sel
@@ -335,6 +336,7 @@ class _OffsetGather:
         self.ee: list[np.ndarray] = []
         self.slope: list[np.ndarray] = []
         self.meas: list[np.ndarray] = []
+        self.at: list[np.ndarray] = []  # where each row's window starts in the readings
 
     def add(
         self, rows: BlockRows, own: tuple[int, int], expected: Expected, ws: WrenchStream | None
@@ -365,15 +367,19 @@ class _OffsetGather:
             spanned = np.zeros((t.size, 6))
         else:
             spanned = wrench_at(ws, fe.ft, t, fe.cfg.alignment)[0]
-        windows = (sel - sel[0])[:, None] + np.arange(2 * L + 1)[None, :]
-        self.meas.append(spanned[windows.ravel()])
+        held = sum(m.shape[0] for m in self.meas)
+        if len(sel) * (2 * L + 1) >= spanned.shape[0]:  # the windows overlap: the span, once
+            self.at.append(held + sel - sel[0])
+            self.meas.append(spanned)
+        else:
+            self.at.append(held + np.arange(len(sel), dtype=np.int64) * (2 * L + 1))
+            windows = (sel - sel[0])[:, None] + np.arange(2 * L + 1)[None, :]
+            self.meas.append(spanned[windows.ravel()])
 
     def problem(self, stride: int, lag_error: float | None) -> align.OffsetProblem:
         fe, sv, ft = self.fe, self.fe.joints, self.fe.ft
         assert ft is not None
         L = fe.max_lag
-        W = 2 * L + 1
-        n = self.sel.size
         t = sv.t0_ns + self.sel.astype(np.int64) * sv.period_ns
         lo, hi = t - L * sv.period_ns, t + L * sv.period_ns
         core = (lo >= ft.first_ns) & (lo <= ft.last_ns) & (hi >= ft.first_ns) & (hi <= ft.last_ns)
@@ -384,7 +390,7 @@ class _OffsetGather:
         A = dynamics.wrench_transport(np.concatenate(self.ee), fe.robot.sensor_pose)
         slope = None if lag_error is None else (np.concatenate(self.slope), lag_error)
         return align.OffsetProblem(
-            np.arange(n, dtype=np.int64) * W, np.concatenate(self.pred), np.concatenate(self.dp),
+            np.concatenate(self.at), np.concatenate(self.pred), np.concatenate(self.dp),
             np.concatenate(self.meas), core, A, *align.offset_lags(L, sv.period_ns, stride), slope,
         )  # fmt: skip
 
