@@ -9,7 +9,9 @@ process, it reads the folder block by block (``ftaudit.ingest.read_blocks``, ``-
 ``--margin-s`` on each side) and, for comparison, one split (a 30-minute storage file, read as a
 bare storage file) with ``load_log`` and block by block; prints the time to write, the folder's
 size, and each read's wall time and peak RSS (the process's, and its RSS after the imports,
-before reading).
+before reading); then the analysis's front end in time blocks (``ftaudit.streamed``: the
+velocities' lag and the F/T clock offset fitted on the whole log, every block's grid, expected
+wrenches and residuals) over the split and over the whole folder, with its time and peak RSS.
 
     python benchmarks/make_long_log.py --hours 8 --out /tmp/long8h
     python benchmarks/make_long_log.py --hours 8 --out /tmp/long8h --measure-only
@@ -45,6 +47,8 @@ def child(mode: str, path: Path, block_s: float, margin_s: float) -> dict[str, A
     imported = _rss_mib()
     t = time.perf_counter()
     samples, blocks, largest = 0, 0, 0
+    if mode == "front":
+        return _front(path, block_s, margin_s, imported, t)
     if mode == "load":
         log = load_log(path)
         samples = sum(len(s) for s in (*log.joints.values(), *log.wrenches.values()))
@@ -68,6 +72,41 @@ def child(mode: str, path: Path, block_s: float, margin_s: float) -> dict[str, A
         "blocks": blocks,
         "largest_mib": largest / 2**20,
         "imported_mib": imported,
+    }
+
+
+def _front(
+    path: Path, block_s: float, margin_s: float, imported: float, t: float
+) -> dict[str, Any]:
+    """The analysis's front end in time blocks (``ftaudit.streamed``): its fits on opening,
+    then every block's residuals; the residuals' RMS over the valid rows, to show they are
+    made (and what they are)."""
+    from ftaudit.config import CellConfig
+    from ftaudit.streamed import front_end
+
+    fe = front_end(path, CellConfig(), block_s=block_s, margin_s=margin_s)
+    fitted = time.perf_counter() - t
+    rows, blocks, sums, counts = 0, 0, {}, {}
+    for block in fe.blocks():
+        rows += block.rows.hi - block.rows.lo
+        blocks += 1
+        for name, lay in block.layouts.items():
+            r = lay.res[lay.valid]
+            sums[name] = sums.get(name, 0.0) + (r**2).sum(axis=0)
+            counts[name] = counts.get(name, 0) + r.shape[0]
+    rms = {k: [round(float(x), 4) for x in (v / counts[k]) ** 0.5] for k, v in sums.items()}
+    lag, off = fe.lag, fe.offset
+    return {
+        "wall_s": time.perf_counter() - t,
+        "fits_s": fitted,
+        "samples": rows,
+        "blocks": blocks,
+        "largest_mib": 0.0,
+        "imported_mib": imported,
+        "lag_ms": None if lag is None else lag.applied_s * 1e3,
+        "offset_ms": None if off is None else off.applied_s * 1e3,
+        "offset_stderr_ms": None if off is None or off.stderr_s is None else off.stderr_s * 1e3,
+        "rms": rms,
     }
 
 
@@ -131,6 +170,8 @@ def main() -> None:
         (f"blocks of {args.block_s:g} s +- {args.margin_s:g} s, whole bag", "blocks", out),
         (f"blocks of {args.block_s:g} s +- {args.margin_s:g} s, one split", "blocks", first),
         ("load_log, one split", "load", first),
+        ("front end in blocks, one split", "front", first),
+        ("front end in blocks, whole bag", "front", out),
     ]
     print(f"one split: {first.name} ({first.stat().st_size / 1e9:.2f} GB)")
     print(f"  {'read':<44}{'wall s':>8}{'samples/s':>13}{'blocks':>8}{'largest MiB':>13}"
@@ -141,8 +182,14 @@ def main() -> None:
         print(f"  {label:<44}{r['wall_s']:8.1f}{rate:13,.0f}{r['blocks'] or '-':>8}"
               f"{r['largest_mib']:13.0f}{r['imported_mib']:13.0f}{r['peak_mib']:14.0f}",
               flush=True)  # fmt: skip
-    print("  (samples: joint states + wrenches; largest: the biggest block's arrays, or the "
-          "whole log's for load_log; imports: RSS before reading)")  # fmt: skip
+        if mode == "front":
+            print(f"    fits (survey, lag, offset) {r['fits_s']:.1f} s; velocity lag "
+                  f"{r['lag_ms']:+.3f} ms applied; F/T clock offset {r['offset_ms']:+.4f} ms "
+                  f"+- {r['offset_stderr_ms']:.4f}; residual RMS {r['rms']}",
+                  flush=True)  # fmt: skip
+    print("  (samples: joint states + wrenches, or for the front end grid rows; largest: the "
+          "biggest block's arrays, or the whole log's for load_log; imports: RSS before "
+          "reading)")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -75,6 +75,7 @@ from ftaudit.errors import AnalysisError
 __all__ = [
     "FilterParams",
     "FilterRun",
+    "FilterStream",
     "FilterTrack",
     "OutputWindow",
     "run_filter",
@@ -236,8 +237,11 @@ def _run(
     cum: np.ndarray | None = None,
     checkpoints: np.ndarray | None = None,
     blocks: tuple[int, np.ndarray, np.ndarray] | None = None,
+    k_first: int = 0,
+    prev_event: bool = False,
 ) -> np.ndarray:
-    """Run the kernel over k0..k1-1 from ``state`` (updated in place); outputs ``names``."""
+    """Run the kernel over k0..k1-1 from ``state`` (updated in place); outputs ``names``
+    (``k_first``, ``prev_event``: the kernel's, for a stretch of the log)."""
     m = zf.shape[1]
     out = np.empty((len(names), k1 - k0, m), dtype=np.float64)
     bn, bsum, bfull = (
@@ -249,7 +253,7 @@ def _run(
             out, _slots(names),
             _NO_ROWS.reshape(0, m) if cum is None else cum,
             np.empty((0, len(_STATE), m)) if checkpoints is None else checkpoints,
-            CHECKPOINT, bn, bsum, bfull,
+            CHECKPOINT, bn, bsum, bfull, k_first, prev_event,
         )  # fmt: skip
     return out
 
@@ -384,6 +388,82 @@ def track_filter(
     if blocks is None:
         return FilterTrack(zf, ev, va, dt_f, kept, checkpoints, cum)
     return FilterTrack(zf, ev, va, dt_f, kept, checkpoints, cum, block, blocks[1], blocks[2])
+
+
+@dataclass(frozen=True)
+class StreamStep:
+    """One stretch of a :class:`FilterStream`: the outputs asked for (each (n, m)), the
+    cumulative sums of the normalised quiet innovation (n + 1, m; row 0 the sums before the
+    stretch) or None, and the NIS block sums of the log's whole blocks that ended in the
+    stretch, (2, nb, m) with (2, nb) whether each is whole (FilterTrack's ``blocks`` and
+    ``block_full``), from the log's block ``first_block``."""
+
+    outputs: dict[str, np.ndarray]
+    cum: np.ndarray | None
+    first_block: int
+    blocks: np.ndarray
+    block_full: np.ndarray
+
+
+class FilterStream:
+    """The filter run over consecutive stretches of one log (time blocks), its state, sums and
+    unfinished NIS block carried from one to the next: the numbers of one run over the whole
+    log (:func:`run_filter`'s outputs, :func:`track_filter`'s sums), for a log of ``rows``
+    samples of which a stretch at a time is in memory."""
+
+    def __init__(
+        self,
+        dt: float,
+        params: FilterParams,
+        rows: int,
+        names: Sequence[str] = (),
+        *,
+        cumulative: bool = False,
+        block: int = 0,
+    ) -> None:
+        self.dt, self.params, self.rows, self.names = dt, params, rows, tuple(names)
+        self.cumulative, self.block = cumulative, block
+        self.k_first = 0
+        self.prev_event = False
+        self._state: np.ndarray | None = None
+        self._cum: np.ndarray | None = None
+        self._partial: tuple[np.ndarray, np.ndarray] | None = None  # a block begun before
+
+    def run(self, z: np.ndarray, event: np.ndarray, valid: np.ndarray) -> StreamStep:
+        """The log's next stretch: z (n, m), event and valid (n,) bool."""
+        zf, ev, va, dt, p = _validated(z, event, valid, self.dt, self.params)
+        n, m = zf.shape
+        if self.k_first + n > self.rows:
+            raise AnalysisError(
+                f"filter stretch of {n} samples from {self.k_first} runs past the log's {self.rows}"
+            )
+        if self._state is None:
+            self._state = _initial_state(p)
+        cum = None
+        if self.cumulative:
+            cum = np.empty((n + 1, m))
+            cum[0] = 0.0 if self._cum is None else self._cum
+        k0, bn = self.k_first, max(self.block, 1)
+        b_first = k0 // bn
+        nb_log = self.rows // bn if self.block > 0 else 0
+        b_last = min((k0 + n - 1) // bn, nb_log - 1) if n else b_first - 1
+        nb = max(0, b_last - b_first + 1)
+        bsum, bfull = np.zeros((2, nb, m)), np.zeros((2, nb), dtype=bool)
+        if nb and self._partial is not None and k0 % bn:
+            bsum[:, 0], bfull[:, 0] = self._partial
+        blocks = (bn, bsum, bfull) if self.block > 0 else None
+        out = _run(zf, ev, va, dt, p, self._state, 0, n, self.names, cum, None, blocks, k0,
+                   self.prev_event)  # fmt: skip
+        end = k0 + n
+        done = max(0, min(nb, end // bn - b_first))  # the blocks whose last sample came
+        self._partial = (bsum[:, done].copy(), bfull[:, done].copy()) if done < nb else None
+        if cum is not None:
+            self._cum = cum[-1].copy()
+        if n:
+            self.prev_event = bool(ev[-1])
+        self.k_first = end
+        outputs = {name: out[i] for i, name in enumerate(self.names)}
+        return StreamStep(outputs, cum, b_first, bsum[:, :done], bfull[:, :done])
 
 
 def run_filter_reference(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import fields, replace
 
 import numpy as np
@@ -9,7 +10,14 @@ import pytest
 from scipy import stats
 
 from ftaudit.errors import AnalysisError
-from ftaudit.kalman import FilterParams, FilterRun, run_filter, run_filter_reference
+from ftaudit.kalman import (
+    FilterParams,
+    FilterRun,
+    FilterStream,
+    run_filter,
+    run_filter_reference,
+    track_filter,
+)
 
 DT = 1e-3
 OUTPUTS = [f.name for f in fields(FilterRun)]
@@ -249,3 +257,34 @@ def test_input_validation(case: str, override: dict[str, object], message: str) 
     for runner in (run_filter, run_filter_reference):
         with pytest.raises(AnalysisError, match=message.replace("(", r"\(").replace(")", r"\)")):
             runner(**args)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("cuts", [[600, 601, 1400, 1403, 2048], [1, 2, 3, 999, 1000, 2999], []])
+def test_a_run_in_stretches_is_the_whole_runs(
+    mixed: tuple[np.ndarray, np.ndarray, np.ndarray, FilterParams], cuts: list[int]
+) -> None:
+    """The log cut into stretches (at an event's first and last samples, inside a NIS block
+    and at its edge, one sample long): every output, the cumulative sums and the NIS block
+    sums are the whole run's, bit for bit (blocks of 7 samples: the log's 3000 is not a
+    multiple, so its last, unfinished block is not summed)."""
+    z, event, valid, p = mixed
+    M = z.shape[0]
+    whole = run_filter(z, event, valid, DT, p)
+    track = track_filter(z, event, valid, DT, p, cumulative=True, block=7)
+    stream = FilterStream(DT, p, M, OUTPUTS, cumulative=True, block=7)
+    edges = [0, *cuts, M]
+    steps = [stream.run(z[a:b], event[a:b], valid[a:b]) for a, b in itertools.pairwise(edges)]
+    for name in OUTPUTS:
+        got = np.concatenate([s.outputs[name] for s in steps])
+        np.testing.assert_array_equal(got, getattr(whole, name), err_msg=name)
+    assert track.cum is not None and track.blocks is not None and track.block_full is not None
+    cum = np.concatenate([steps[0].cum[:1], *[s.cum[1:] for s in steps]])  # type: ignore[index]
+    np.testing.assert_array_equal(cum, track.cum)
+    firsts = [s.first_block for s in steps if s.blocks.shape[1]]
+    assert firsts == sorted(firsts)
+    np.testing.assert_array_equal(np.concatenate([s.blocks for s in steps], axis=1), track.blocks)
+    np.testing.assert_array_equal(
+        np.concatenate([s.block_full for s in steps], axis=1), track.block_full
+    )
+    with pytest.raises(AnalysisError, match="runs past"):
+        stream.run(z[:1], event[:1], valid[:1])

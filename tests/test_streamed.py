@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftaudit import align, velocity_lag
+from ftaudit import align, residuals, velocity_lag
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.errors import ConfigError, InputError
@@ -34,8 +34,8 @@ def engine_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _joined(blocks: list[FrontBlock], name: str) -> dict[str, np.ndarray]:
-    lays = [b.layouts[name] for b in blocks]
+def _joined(blocks: list[FrontBlock], name: str, kind: str = "layouts") -> dict[str, np.ndarray]:
+    lays = [getattr(b, kind)[name] for b in blocks]
     return {
         "meas": np.concatenate([lay.meas for lay in lays]),
         "res": np.concatenate([lay.res for lay in lays]),
@@ -64,11 +64,17 @@ def _compare(path: Path, cfg: CellConfig, block_s: float, margin_s: float) -> li
     if whole.base_grid is not None:
         assert fe.ft is not None and fe.ft.timing == whole.base_grid.timing
         assert fe.offset == whole.base_grid.offset
+    tested = residuals.at_acceleration_bandwidth(
+        whole.residuals, grid, cfg.alignment.accel_polyorder
+    ).layouts()
     for name, lay in whole.residuals.layouts().items():
         got = _joined(blocks, name)
         np.testing.assert_array_equal(got["valid"], lay.valid)
         np.testing.assert_array_equal(got["meas"], lay.meas)
         np.testing.assert_array_equal(got["res"], lay.res)
+        got = _joined(blocks, name, "tested")
+        np.testing.assert_array_equal(got["valid"], tested[name].valid)
+        np.testing.assert_array_equal(got["res"], tested[name].res)
     front_ids = {"align.", "model.", "sensors."}
     want = [f for f in whole.findings if any(f.id.startswith(p) for p in front_ids)]
     assert [f for f in fe.findings if f.id != "sensors.no_joint_torques"] == [

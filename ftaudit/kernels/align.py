@@ -74,7 +74,7 @@ def interp_span(
 
 @njit
 def interval_valid(ts: np.ndarray, t: np.ndarray, max_dt: float) -> np.ndarray:
-    """align._interval_valid in one merge walk: True where the sorted time t lies inside
+    """align.interval_valid in one merge walk: True where the sorted time t lies inside
     [ts[0], ts[-1]] in an interval between knots no longer than max_dt, or on a knot."""
     n = ts.size
     out = np.empty(t.size, dtype=np.bool_)

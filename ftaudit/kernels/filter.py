@@ -32,6 +32,8 @@ def filter_steps(
     bn: int,
     blocks: np.ndarray,
     full: np.ndarray,
+    k_first: int,
+    prev_event: bool,
 ) -> None:
     """Closed-form 3x3 filter of ``ftaudit.kalman``'s module docstring over samples
     ``k0 <= k < k1``.
@@ -47,6 +49,12 @@ def filter_steps(
     and have u finite in every channel (0 for the others), ``full[0, b]`` whether all of the
     block's samples are; ``blocks[1]``, ``full[1]`` the same with events counted in.
     Samples outer, channels inner, so each output row is written once and contiguously.
+
+    ``k_first``: the log's sample that row 0 of the arrays is (0: the arrays are the log's), so
+    that consecutive stretches of the log run as one: the state carried from the stretch before,
+    ``prev_event`` the event flag of the sample before row 0, ``cum[0]`` the sums before it, the
+    checkpoints of the log's multiples of ``every`` from the first at or after ``k_first``, and
+    ``blocks[:, 0]`` the log's block ``k_first // bn`` (its sums so far when it began before).
     """
     m = z.shape[1]
     nan = np.nan
@@ -68,16 +76,20 @@ def filter_steps(
     with_checkpoints = checkpoints.shape[0] > 0
     nb = blocks.shape[1]
     u = np.empty(m)
+    c_first = -(-k_first // every)
+    b_first = k_first // bn
     for k in range(k0, k1):
-        if with_checkpoints and k % every == 0:
-            checkpoints[k // every] = state
+        gk = k + k_first
+        if with_checkpoints and gk % every == 0:
+            checkpoints[gk // every - c_first] = state
         r = k - k0
         ev = event[k]
-        start = ev and (k == 0 or not event[k - 1])
+        before = event[k - 1] if k > 0 else prev_event
+        start = ev and (gk == 0 or not before)
         ok = valid[k]
         for c in range(m):
             R = R_[c]
-            if k > 0:
+            if gk > 0:
                 xb[c] = xb[c] + dt * xd[c]
                 pbb[c] = pbb[c] + dt * pbd[c] + dt * (pbd[c] + dt * pdd[c]) + qbb[c]
                 pbd[c] = pbd[c] + dt * pdd[c] + qbd[c]
@@ -146,14 +158,14 @@ def filter_steps(
                 out[s_cbd, r, c] = pbd[c]
             if nb:
                 u[c] = y / np.sqrt(S)
-        b = k // bn if nb else nb
+        b = gk // bn - b_first if nb else nb
         if b < nb:
             finite = True
             for c in range(m):
                 finite = finite and np.isfinite(u[c])
             good_all = ok and finite
             good_quiet = good_all and not ev
-            if k % bn == 0:
+            if gk % bn == 0:
                 full[0, b] = True
                 full[1, b] = True
                 for c in range(m):

@@ -39,7 +39,8 @@ class FrontBlock:
     """One block's own grid rows ``lo..hi-1`` (every row is one block's): the grid rows
     (``rows``: times, q, v, a with the lag applied, tau), the largest joint speed (rad/s), the
     expected wrenches, the base wrench on the grid with its validity (None without a base
-    sensor), and the residual layouts (``residuals.compute_residuals``'s)."""
+    sensor), the residual layouts (``residuals.compute_residuals``'s) and the layouts the
+    detector tests (``residuals.at_acceleration_bandwidth``'s)."""
 
     number: int
     rows: BlockRows
@@ -48,6 +49,7 @@ class FrontBlock:
     wrench: np.ndarray | None
     wrench_valid: np.ndarray | None
     layouts: dict[str, Layout]
+    tested: dict[str, Layout]
 
 
 def _own_rows(
@@ -243,25 +245,56 @@ class FrontEnd:
 
     def blocks(self) -> Iterator[FrontBlock]:
         """The last pass: each block's own rows with the lag and offset applied."""
-        ft = self.ft
-        off_ns = round(self.offset.applied_s * 1e9) if self.offset is not None else 0
         for rows, (r0, r1), ws, number in self._passes():
             expected = self._expected(rows, self.lag_s)
+            wrench, wvalid = self._wrench(rows, ws)
+            layouts = _layouts(rows, expected, self.robot.joint_names, wrench, wvalid)
+            tested = self._tested(layouts)
             a, b = r0 - rows.lo, r1 - rows.lo
             tau = None if rows.tau is None else rows.tau[a:b]
             own = BlockRows(
                 r0, r1, rows.t_ns[a:b], rows.q[a:b], rows.v[a:b], rows.a[a:b], tau, rows.valid[a:b]
             )
-            exp = Expected(expected.tau[a:b], expected.base[a:b])
-            wrench = wvalid = None
-            if ft is not None:
-                if ws is None or len(ws) == 0:
-                    wrench = np.full((b - a, 6), np.nan)
-                    wvalid = np.zeros(b - a, dtype=bool)
-                else:
-                    wrench, wvalid = wrench_at(ws, ft, own.t_ns + off_ns, self.cfg.alignment)
-            layouts = _layouts(own, exp, self.robot.joint_names, wrench, wvalid)
-            yield FrontBlock(number, own, noise.joint_speed(own.v), exp, wrench, wvalid, layouts)
+            yield FrontBlock(
+                number, own, noise.joint_speed(own.v),
+                Expected(expected.tau[a:b], expected.base[a:b]),
+                None if wrench is None else wrench[a:b], None if wvalid is None else wvalid[a:b],
+                {name: _layout_rows(lay, a, b) for name, lay in layouts.items()},
+                {name: _layout_rows(lay, a, b) for name, lay in tested.items()},
+            )  # fmt: skip
+
+    def _wrench(
+        self, rows: BlockRows, ws: WrenchStream | None
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """The base wrench on the block's rows (at the F/T clock's times) and its validity."""
+        if self.ft is None:
+            return None, None
+        n = rows.hi - rows.lo
+        if ws is None or len(ws) == 0:
+            return np.full((n, 6), np.nan), np.zeros(n, dtype=bool)
+        off_ns = round(self.offset.applied_s * 1e9) if self.offset is not None else 0
+        return wrench_at(ws, self.ft, rows.t_ns + off_ns, self.cfg.alignment)
+
+    def _tested(self, layouts: dict[str, Layout]) -> dict[str, Layout]:
+        """``residuals.at_acceleration_bandwidth``'s layouts of the block's rows: exact on the
+        rows half the acceleration's window inside the block (or at the grid's ends)."""
+        sv = self.joints
+        w, dt = sv.accel_window, sv.period_ns * 1e-9
+        deriv = 1 if sv.has_v else 2
+        polyorder = self.cfg.alignment.accel_polyorder
+        out = {}
+        for name, lay in layouts.items():
+            r = align.at_acceleration_bandwidth(lay.meas, w, polyorder, deriv, dt)
+            np.subtract(r, lay.meas, out=r)
+            np.add(r, lay.res, out=r)
+            valid = lay.valid if name == "joints" else align.erode(lay.valid, w // 2)
+            out[name] = Layout(lay.channels, lay.units, lay.meas, r, valid, raw=lay.res)
+        return out
+
+
+def _layout_rows(lay: Layout, a: int, b: int) -> Layout:
+    raw = None if lay.raw is None else lay.raw[a:b]
+    return Layout(lay.channels, lay.units, lay.meas[a:b], lay.res[a:b], lay.valid[a:b], raw)
 
 
 def _layouts(
