@@ -224,6 +224,48 @@ def fit_statistics(layout: Layout, exclude: np.ndarray | None = None) -> Channel
                 pred_var=mo[4], cov=mo[5])  # fmt: skip
 
 
+class FitAccumulator:
+    """:func:`fit_statistics` of a layout given block after block, in its two passes: every
+    block's rows to :meth:`add` once, :meth:`centre`, every block's rows again, then
+    :meth:`result`; each sum is carried from block to block row by row, as the whole log's
+    kernel adds them, so the statistics are its own (``exclude`` per block: the rows left
+    out)."""
+
+    def __init__(self, channels: tuple[str, ...], units: tuple[str, ...]) -> None:
+        self.channels, self.units = channels, units
+        k = len(channels)
+        self.n = 0
+        self.sums = np.zeros((3, k))
+        self.means: np.ndarray | None = None
+        self.acc = np.zeros((5, k))
+
+    def add(self, layout: Layout, exclude: np.ndarray | None = None) -> None:
+        """A block's rows: to the sums in the first pass, about the means in the second."""
+        valid = np.ascontiguousarray(_kept(layout, exclude), dtype=bool)
+        r = np.ascontiguousarray(layout.res, dtype=np.float64)
+        m = np.ascontiguousarray(layout.meas, dtype=np.float64)
+        if self.means is None:
+            self.n += kernels.moment_sums(r, m, valid, bool(valid.all()), self.sums)
+        else:
+            kernels.centred_sums(r, m, valid, bool(valid.all()), self.means, self.acc)
+
+    def centre(self) -> None:
+        """The first pass is over: the means."""
+        self.means = self.sums / max(self.n, 1)
+
+    def result(self) -> ChannelFit:
+        layout = Layout(
+            self.channels, self.units, np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0, bool)
+        )
+        n = self.n
+        if n == 0 or self.means is None:
+            nan = np.full(len(self.channels), np.nan)
+            return ChannelFit(self.channels, self.units, 0, *([nan] * 8))
+        mo = self.acc[0:4] / n
+        return _fit(layout, n, mean=self.means[0], rms=np.sqrt(mo[0]), max_abs=self.acc[4],
+                    meas_std=np.sqrt(mo[3]), pred_var=mo[1], cov=mo[2])  # fmt: skip
+
+
 def _fit(
     layout: Layout,
     n: int,

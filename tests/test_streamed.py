@@ -83,6 +83,35 @@ def _compare(path: Path, cfg: CellConfig, block_s: float, margin_s: float) -> li
     return blocks
 
 
+def test_model_fit_statistics_over_blocks(engine_log: Path) -> None:
+    """The model-fit statistics accumulated block by block in two passes, outside the whole-log
+    analysis's events and over every valid sample: its statistics, bit for bit."""
+    cfg = CellConfig()
+    whole = analyze(engine_log, cfg)
+    fe = front_end(engine_log, cfg, block_s=0.83, margin_s=0.4)
+    names = list(whole.residuals.layouts())
+    acc = {
+        (name, outside): residuals.FitAccumulator(whole.fits[name].contact_free.channels,
+                                                  whole.fits[name].contact_free.units)
+        for name in names for outside in (True, False)
+    }  # fmt: skip
+    for second in (False, True):
+        for block in fe.blocks():
+            mask = whole.events.mask[block.rows.lo : block.rows.hi]
+            for (name, outside), a in acc.items():
+                a.add(block.layouts[name], mask if outside else None)
+        if not second:
+            for a in acc.values():
+                a.centre()
+    for name in names:
+        fit = whole.fits[name]
+        for outside, want in ((True, fit.contact_free), (False, fit.all_samples)):
+            got = acc[name, outside].result()
+            assert got.samples == want.samples
+            for field in ("rms", "mean", "max_abs", "meas_std", "explained", "pred_std", "gain"):
+                np.testing.assert_array_equal(getattr(got, field), getattr(want, field), field)
+
+
 def test_an_engine_log_with_lag_and_offset(engine_log: Path) -> None:
     """Blocks of 0.737 s (not a whole number of samples, nor of the motion's segments), with
     both fits applied: the lag's shift and the offset's windows cross the blocks' edges."""

@@ -52,12 +52,14 @@ from ftaudit.kernels.noise import (
 from ftaudit.kernels.observability import smallest_singular
 from ftaudit.kernels.stats import (
     bucket_minmax,
+    centred_sums,
     channel_runs,
     column_moments,
     columns,
     difference_columns,
     filter_bands,
     median,
+    moment_sums,
 )
 
 __all__ = [
@@ -78,6 +80,7 @@ __all__ = [
     "block_second_differences",
     "bucket_minmax",
     "cache_is_cold",
+    "centred_sums",
     "channel_runs",
     "column_moments",
     "columns",
@@ -92,6 +95,7 @@ __all__ = [
     "lag_sums",
     "masked_cumsum",
     "median",
+    "moment_sums",
     "njit",
     "partition_costs",
     "point_jacobians",

@@ -17,52 +17,67 @@ def column_moments(
     each sum accumulated row by row (as numpy reduces axis 0 of a C array):
     returns (n, out) with out (9, k) = mean r, mean p, mean m, then, about those means,
     mean (r - mean r)^2, mean (p - mean p)^2, mean (p - mean p)(r - mean r),
-    mean (m - mean m)^2, max |r - mean r|, and 0."""
-    M, k = r.shape
+    mean (m - mean m)^2, max |r - mean r|, and 0. Its two passes are :func:`moment_sums` and
+    :func:`centred_sums`, which a log given in blocks accumulates block after block."""
+    k = r.shape[1]
     out = np.zeros((9, k))
+    sums = np.zeros((3, k))
+    n = moment_sums(r, m, valid, all_valid, sums)
+    if n == 0:
+        return 0, out
+    means = sums / n
+    acc = np.zeros((5, k))
+    centred_sums(r, m, valid, all_valid, means, acc)
+    out[0:3] = means
+    out[3:7] = acc[0:4] / n
+    out[7] = acc[4]
+    return n, out
+
+
+@njit
+def moment_sums(
+    r: np.ndarray, m: np.ndarray, valid: np.ndarray, all_valid: bool, sums: np.ndarray
+) -> int:
+    """Add to ``sums`` (3, k) the sums of r, p = m - r and m over the rows where ``valid``
+    (row by row); the rows' count."""
+    M, k = r.shape
     n = 0
-    s_r = np.zeros(k)
-    s_p = np.zeros(k)
-    s_m = np.zeros(k)
     for i in range(M):
         if all_valid or valid[i]:
             n += 1
             for c in range(k):
-                s_r[c] += r[i, c]
-                s_p[c] += m[i, c] - r[i, c]
-                s_m[c] += m[i, c]
-    if n == 0:
-        return 0, out
-    mr = s_r / n
-    mp = s_p / n
-    mm = s_m / n
-    rr = np.zeros(k)
-    pp = np.zeros(k)
-    pr = np.zeros(k)
-    mmm = np.zeros(k)
-    mx = np.zeros(k)
+                sums[0, c] += r[i, c]
+                sums[1, c] += m[i, c] - r[i, c]
+                sums[2, c] += m[i, c]
+    return n
+
+
+@njit
+def centred_sums(
+    r: np.ndarray,
+    m: np.ndarray,
+    valid: np.ndarray,
+    all_valid: bool,
+    means: np.ndarray,
+    acc: np.ndarray,
+) -> None:
+    """Add to ``acc`` (5, k) the sums of (r - mean r)^2, (p - mean p)^2, (p - mean p)(r - mean
+    r), (m - mean m)^2 over the rows where ``valid`` (row by row), and raise ``acc[4]`` to the
+    largest |r - mean r| (NaN once one is); ``means`` (3, k) of r, p, m."""
+    M, k = r.shape
     for i in range(M):
         if all_valid or valid[i]:
             for c in range(k):
-                dr = r[i, c] - mr[c]
-                dp = (m[i, c] - r[i, c]) - mp[c]
-                dm = m[i, c] - mm[c]
-                rr[c] += dr * dr
-                pp[c] += dp * dp
-                pr[c] += dp * dr
-                mmm[c] += dm * dm
+                dr = r[i, c] - means[0, c]
+                dp = (m[i, c] - r[i, c]) - means[1, c]
+                dm = m[i, c] - means[2, c]
+                acc[0, c] += dr * dr
+                acc[1, c] += dp * dp
+                acc[2, c] += dp * dr
+                acc[3, c] += dm * dm
                 a = abs(dr)
-                if a > mx[c] or np.isnan(a):
-                    mx[c] = a
-    out[0] = mr
-    out[1] = mp
-    out[2] = mm
-    out[3] = rr / n
-    out[4] = pp / n
-    out[5] = pr / n
-    out[6] = mmm / n
-    out[7] = mx
-    return n, out
+                if a > acc[4, c] or np.isnan(a):
+                    acc[4, c] = a
 
 
 @njit
