@@ -320,7 +320,14 @@ def test_allan_group_increments_are_allan_increments_of_the_sums():
     caps = np.array([(M - 2 * n) // kernels.allan_step(int(n), M) + 1 for n in ns], dtype=np.int64)
     for c0, c1 in ((0, 5), (1, 3), (4, 5)):
         out = np.full((c1 - c0) * int(caps.sum()), np.nan)
-        counts = kernels.allan_group_increments(z, ok, c0, c1, cv, ns, out, caps)
+        counts = kernels.allan_group_increments(z, ok, c0, c1, ns, out, caps)
+        # the same over stretches of the log, the state carried
+        state = kernels.allan_state(ns, c1 - c0, M, caps)
+        streamed = np.full_like(out, np.nan)
+        for a, b in itertools.pairwise([0, 1, 2999, 3001, 3400, 7777, M]):
+            kernels.allan_stream(z[a:b], ok[a:b], a, M, c0, c1, ns, streamed, caps, *state)
+        assert np.array_equal(state[5], counts)
+        assert np.array_equal(streamed, out, equal_nan=True)
         C = kernels.masked_cumsum(z, ok, c0, c1)
         off = 0
         for i, n in enumerate(ns):

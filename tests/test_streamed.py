@@ -5,6 +5,7 @@ must be the whole log's, row for row."""
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -14,11 +15,12 @@ import pytest
 from ftaudit import align, residuals, velocity_lag
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
+from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
 from ftaudit.errors import ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
-from ftaudit.streamed import FrontBlock, front_end, survey
+from ftaudit.streamed import FrontBlock, front_end, selection, survey
 from tests.engine import motion, record
 
 from .conftest import noisy_config
@@ -191,3 +193,55 @@ def test_a_margin_too_short_and_the_unsupported_cases(engine_log: Path, tmp_path
     sim.write_simulation(sim.simulate(cfg_sim), path, LogFormat.ROS2_MCAP, cfg_sim)
     with pytest.raises(InputError, match="velocity_lag_s"):
         front_end(path, CellConfig(), block_s=1.0, margin_s=0.5)
+
+
+@pytest.mark.parametrize("cap", [selection.CAP, 50])
+@pytest.mark.parametrize("n", [1, 2, 7, 1000, 100_001])
+def test_exact_median_and_mad_in_passes(monkeypatch: pytest.MonkeyPatch, cap: int, n: int) -> None:
+    """The median and the robust scale of values given in blocks of uneven sizes are numpy's
+    and ``mad_sigma``'s exactly: values of both signs and zero, many repeats, a tight cluster
+    (several narrowing passes when few values may be collected), an infinity."""
+    monkeypatch.setattr(selection, "CAP", cap)
+    rng = np.random.default_rng(n)
+    x = np.concatenate([rng.normal(3.0, 1e-9, n // 2), rng.integers(-3, 4, n - n // 2) * 0.5])
+    rng.shuffle(x)
+    if n > 2:
+        x[0] = np.inf
+    cuts = np.unique(np.concatenate([[0, n], rng.integers(0, n + 1, 9)]))
+
+    def passes() -> Iterator[np.ndarray]:
+        for a, b in itertools.pairwise(cuts):
+            yield x[a:b]
+
+    assert selection.median(passes) == np.median(x)
+    finite = x[np.isfinite(x)]
+    assert selection.mad_sigma(passes) == mad_sigma(finite)
+    assert selection.mad_sigma(passes) == mad_sigma(finite, reference=True)
+    ranks = [0, n // 3, n - 1]
+    got = selection.kth(passes, ranks)
+    assert [got[r] for r in ranks] == [float(v) for v in np.sort(x)[ranks]]
+
+
+@pytest.mark.parametrize("block_s", [0.37, 1.9])
+def test_noise_estimate_over_blocks(engine_log: Path, block_s: float) -> None:
+    """The filter's noise estimate (Allan increments of every block length, their robust
+    spread) of the residual as measured given block by block, outside the whole-log
+    analysis's events: the whole log's, bit for bit; and with the blocks of 0.37 s, the
+    increments of the 0.5-s and longer blocks span several of them."""
+    cfg = CellConfig()
+    whole = analyze(engine_log, cfg)
+    fe = front_end(engine_log, cfg, block_s=block_s, margin_s=0.4)
+    dt = fe.joints.period_ns * 1e-9
+    blocks = list(fe.blocks())
+    for name in whole.residuals.layouts():
+        lays = [b.layouts[name] for b in blocks]
+        acc = NoiseAccumulator(len(lays[0].channels), fe.joints.rows, dt)
+        for b, lay in zip(blocks, lays, strict=True):
+            acc.add(lay.res, lay.valid & ~whole.events.mask[b.rows.lo : b.rows.hi])
+        z = np.concatenate([lay.res for lay in lays])
+        ok = np.concatenate([lay.valid for lay in lays]) & ~whole.events.mask
+        sigma, bias_rw, measured = acc.result()
+        want = estimate_noise(z, ok, dt)
+        np.testing.assert_array_equal(sigma, want[0])
+        np.testing.assert_array_equal(bias_rw, want[1])
+        assert measured == (True, True)

@@ -104,7 +104,7 @@ def _allan_variances(
     for c0 in range(0, m, group) if lengths else ():
         c1 = min(c0 + group, m)
         counts = kernels.allan_group_increments(
-            z, ok, c0, c1, cv, np.array(lengths, dtype=np.int64), out, caps
+            z, ok, c0, c1, np.array(lengths, dtype=np.int64), out, caps
         )
         off = 0
         for i, n in enumerate(lengths):
@@ -147,6 +147,13 @@ def _estimate_noise(
         n0 = 1  # too short for 10 ms blocks: sample to sample
     blocks = [round(block_s / dt) for block_s in BLOCKS_S]
     avar = _allan_variances(z, ok, cv, list(dict.fromkeys([n0, *blocks])), reference)
+    return _from_allan(avar, n0, blocks, m)
+
+
+def _from_allan(
+    avar: dict[int, np.ndarray | None], n0: int, blocks: list[int], m: int
+) -> tuple[np.ndarray, np.ndarray, tuple[bool, bool]]:
+    """:func:`_estimate_noise` from the Allan variances of block lengths n0 and ``blocks``."""
     avar0 = avar[n0]
     sigma = np.full(m, 1e-9) if avar0 is None else np.sqrt(n0 * avar0)
     sigma = np.where(np.isfinite(sigma) & (sigma > 0), sigma, 1e-9)
@@ -160,6 +167,63 @@ def _estimate_noise(
         est = 3 * (a - sigma**2 / n) / block_s
         q_b = np.fmax(q_b, np.where(np.isfinite(est), est, 0.0))
     return sigma, np.sqrt(q_b), (avar0 is not None, measured)
+
+
+class NoiseAccumulator:
+    """:func:`_estimate_noise` of a log of ``rows`` samples given block after block (each
+    block's residual as measured and the samples that may be used): the Allan increments of
+    every block length made with the sums carried from block to block
+    (``kernels.allan_stream``), at most ``kernels.ALLAN_CAP`` of each per channel whatever the
+    log's length, so that the estimate is the whole log's (the 10 ms blocks' and the
+    sample-to-sample increments both made; the count of the first chooses, as there)."""
+
+    def __init__(self, m: int, rows: int, dt: float) -> None:
+        self.m, self.rows, self.dt = m, rows, dt
+        self.k = 0
+        self.n10 = max(2, round(NOISE_BLOCK_S / dt))
+        self.blocks = [round(block_s / dt) for block_s in BLOCKS_S]
+        wanted = dict.fromkeys([self.n10, 1, *self.blocks])
+        self.lengths = np.array([n for n in wanted if n >= 1 and rows >= 4 * n], dtype=np.int64)
+        self.caps = np.array(
+            [(rows - 2 * n) // kernels.allan_step(int(n), rows) + 1 for n in self.lengths],
+            dtype=np.int64,
+        )
+        self.groups = [(c0, min(c0 + ALLAN_GROUP, m)) for c0 in range(0, m, ALLAN_GROUP)]
+        self.out = [np.empty((c1 - c0) * int(self.caps.sum())) for c0, c1 in self.groups]
+        self.state = [
+            kernels.allan_state(self.lengths, c1 - c0, rows, self.caps) for c0, c1 in self.groups
+        ]
+
+    def add(self, z: np.ndarray, valid: np.ndarray) -> None:
+        """The log's next rows: z (n, m), valid (n,) bool."""
+        z = np.ascontiguousarray(z, dtype=np.float64)
+        ok = valid & kernels.finite_rows(z)
+        if self.lengths.size:
+            for (c0, c1), out, st in zip(self.groups, self.out, self.state, strict=True):
+                kernels.allan_stream(z, ok, self.k, self.rows, c0, c1, self.lengths, out,
+                                     self.caps, *st)  # fmt: skip
+        self.k += z.shape[0]
+
+    def result(self) -> tuple[np.ndarray, np.ndarray, tuple[bool, bool]]:
+        """:func:`_estimate_noise`'s sigma, sqrt(q_b) and what the samples measured."""
+        lengths = [int(n) for n in self.lengths]
+        counts = self.state[0][5] if self.groups else np.zeros(len(lengths), dtype=np.int64)
+        count = {n: int(counts[i]) for i, n in enumerate(lengths)}
+        n0 = self.n10 if count.get(self.n10, 0) >= 8 else 1
+        avar: dict[int, np.ndarray | None] = {}
+        for n in dict.fromkeys([n0, *self.blocks]):
+            if count.get(n, 0) < 8:
+                avar[n] = None
+                continue
+            i = lengths.index(n)
+            sig = []
+            for (c0, c1), out in zip(self.groups, self.out, strict=True):
+                off = (c1 - c0) * int(self.caps[:i].sum())
+                for c in range(c1 - c0):
+                    start = off + c * int(self.caps[i])
+                    sig.append(mad_sigma(out[start : start + count[n]]))
+            avar[n] = np.array(sig) ** 2 / 2
+        return _from_allan(avar, n0, self.blocks, self.m)
 
 
 def _override(est: np.ndarray, given: tuple[float, ...] | None, what: str) -> np.ndarray:

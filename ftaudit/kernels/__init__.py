@@ -46,7 +46,9 @@ from ftaudit.kernels.noise import (
     allan_count,
     allan_group_increments,
     allan_increments,
+    allan_state,
     allan_step,
+    allan_stream,
     finite_rows,
 )
 from ftaudit.kernels.observability import smallest_singular
@@ -76,7 +78,9 @@ __all__ = [
     "allan_count",
     "allan_group_increments",
     "allan_increments",
+    "allan_state",
     "allan_step",
+    "allan_stream",
     "block_second_differences",
     "bucket_minmax",
     "cache_is_cold",

@@ -57,20 +57,31 @@ def allan_group_increments(
     ok: np.ndarray,
     c0: int,
     c1: int,
-    cv: np.ndarray,
     ns: np.ndarray,
     out: np.ndarray,
     caps: np.ndarray,
 ) -> np.ndarray:
     """:func:`allan_increments` of :func:`masked_cumsum` ``(z, ok, c0, c1)`` for every block
     length ``ns[i]`` and every column c of the group, in one pass over z and without the sums
-    (the same numbers: each running sum is made as masked_cumsum makes it, and only its last
-    2 max(ns) + 1 values are kept). Block length i, column c goes to
-    ``out[off_i + c * caps[i]:]`` with ``off_i = (c1 - c0) * sum(caps[:i])`` (caps[i]: at
-    least the block ends of n = ns[i]); returns the count per block length (the same for
-    every column: the valid counts are shared)."""
-    M = z.shape[0]
-    g = c1 - c0
+    (the same numbers: each running sum is made as masked_cumsum makes it, the valid counts as
+    ``np.cumsum(ok)``, and only their last 2 max(ns) + 1 values are kept). Block length i,
+    column c goes to ``out[off_i + c * caps[i]:]`` with ``off_i = (c1 - c0) * sum(caps[:i])``
+    (caps[i]: at least the block ends of n = ns[i]); returns the count per block length (the
+    same for every column: the valid counts are shared). One :func:`allan_stream` over the
+    whole z."""
+    ring, cvring, ends, steps, offs, counts = allan_state(ns, c1 - c0, z.shape[0], caps)
+    allan_stream(z, ok, 0, z.shape[0], c0, c1, ns, out, caps, ring, cvring, ends, steps, offs,
+                 counts)  # fmt: skip
+    return counts
+
+
+@njit
+def allan_state(
+    ns: np.ndarray, g: int, M: int, caps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The state of :func:`allan_stream` before a log's first sample (M samples, g columns):
+    ring of sums, ring of valid counts, next block end, step and output offset per length,
+    and the counts so far."""
     nn = ns.size
     span = 1
     for i in range(nn):
@@ -78,9 +89,8 @@ def allan_group_increments(
     L = 1
     while L < span:
         L *= 2
-    wrap = L - 1
-    ring = np.zeros((L, g))  # C[k] at row k & wrap
-    counts = np.zeros(nn, dtype=np.int64)
+    ring = np.zeros((L, g))  # C[k] at row k & (L - 1)
+    cvring = np.zeros(L)  # cv[k] likewise
     ends = ns.copy()  # the next block end j of each length: n, n + step, ...
     steps = np.empty(nn, dtype=np.int64)
     offs = np.empty(nn, dtype=np.int64)
@@ -89,12 +99,42 @@ def allan_group_increments(
         steps[i] = allan_step(ns[i], M)
         offs[i] = total
         total += g * caps[i]
-    for k in range(M):
+    return ring, cvring, ends, steps, offs, np.zeros(nn, dtype=np.int64)
+
+
+@njit
+def allan_stream(
+    z: np.ndarray,
+    ok: np.ndarray,
+    k_first: int,
+    M: int,
+    c0: int,
+    c1: int,
+    ns: np.ndarray,
+    out: np.ndarray,
+    caps: np.ndarray,
+    ring: np.ndarray,
+    cvring: np.ndarray,
+    ends: np.ndarray,
+    steps: np.ndarray,
+    offs: np.ndarray,
+    counts: np.ndarray,
+) -> None:
+    """:func:`allan_group_increments` over rows of a log of M samples: z, ok are its samples
+    k_first.., the state (:func:`allan_state`) carried from the rows before and updated in
+    place, so that a log given in stretches gives the whole log's increments."""
+    g = c1 - c0
+    nn = ns.size
+    wrap = ring.shape[0] - 1
+    for r in range(z.shape[0]):
+        k = k_first + r
         row = (k + 1) & wrap
         prev = k & wrap
+        good = ok[r]
         for c in range(g):
-            v = z[k, c0 + c] if ok[k] else 0.0
+            v = z[r, c0 + c] if good else 0.0
             ring[row, c] = v if k == 0 else ring[prev, c] + v
+        cvring[row] = cvring[prev] + (1.0 if good else 0.0)
         kk = k + 1  # C[kk] is known: the block ends j = kk - n are due
         for i in range(nn):
             n = ns[i]
@@ -102,15 +142,14 @@ def allan_group_increments(
             if j + n != kk:
                 continue
             ends[i] = j + steps[i]
-            cnt_a = cv[j] - cv[j - n]
-            cnt_b = cv[kk] - cv[j]
+            rj, ra = j & wrap, (j - n) & wrap
+            cnt_a = cvring[rj] - cvring[ra]
+            cnt_b = cvring[row] - cvring[rj]
             if cnt_a >= 0.9 * n and cnt_b >= 0.9 * n:
-                rj, ra = j & wrap, (j - n) & wrap
                 for c in range(g):
                     a = (ring[row, c] - ring[rj, c]) / cnt_b
                     out[offs[i] + c * caps[i] + counts[i]] = a - (ring[rj, c] - ring[ra, c]) / cnt_a
                 counts[i] += 1
-    return counts
 
 
 @njit
