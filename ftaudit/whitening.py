@@ -287,6 +287,11 @@ def local_scale(
         e, c = _block_sums_reference(z, ok, h, n)
     else:
         e, c = kernels.block_second_differences(np.ascontiguousarray(z, np.float64), ok, h, n)
+    return n, _scale_from_sums(e, c, n, m)
+
+
+def _scale_from_sums(e: np.ndarray, c: np.ndarray, n: int, m: int) -> np.ndarray:
+    """:func:`local_scale`'s rho from its block sums e (nb, m) and counts c (nb,)."""
     with np.errstate(invalid="ignore", divide="ignore"):
         e = np.where(c[:, None] >= n / 2, e / np.maximum(c, 1)[:, None], np.nan)
     half = SCALE_SPAN_BLOCKS // 2
@@ -298,7 +303,46 @@ def local_scale(
         med = np.nanmedian(run, axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):  # a channel without noise: rho 1
         rho = np.sqrt(run / med)
-    return n, np.where(np.isfinite(rho) & (rho > 0), rho, 1.0)
+    return np.where(np.isfinite(rho) & (rho > 0), rho, 1.0)
+
+
+class LocalScaleAccumulator:
+    """:func:`local_scale` of a log of ``rows`` samples given block after block (each block's
+    z (n, m) and ok (n,)): the blocks' sums made with the 2 h samples before each and the sum
+    of a block of the scale that began in the block before carried
+    (``kernels.second_difference_sums``); the sums of every 0.1-s block are held (8 bytes a
+    channel per 0.1 s), the running and overall medians made from them as there."""
+
+    def __init__(self, m: int, rows: int, lag: int, dt: float) -> None:
+        self.m, self.rows = m, rows
+        self.n = max(1, round(SCALE_BLOCK_S / dt))
+        self.h = max(1, lag // 2)
+        nb = -(-rows // self.n)
+        self.e = np.zeros((nb, m))
+        self.c = np.zeros(nb)
+        self.k = 0
+        self.tail_z = np.zeros((0, m))
+        self.tail_ok = np.zeros(0, dtype=bool)
+
+    def add(self, z: np.ndarray, ok: np.ndarray) -> None:
+        """The log's next rows."""
+        n, h = self.n, self.h
+        zz = np.ascontiguousarray(np.concatenate([self.tail_z, z]), dtype=np.float64)
+        oo = np.ascontiguousarray(np.concatenate([self.tail_ok, ok]))
+        k_from = self.tail_z.shape[0]
+        g0 = self.k - k_from
+        if z.shape[0]:
+            b0, b1 = self.k // n, (self.k + z.shape[0] - 1) // n + 1
+            kernels.second_difference_sums(zz, oo, h, n, k_from, g0, self.e[b0:b1], self.c[b0:b1])
+        self.k += z.shape[0]
+        self.tail_z, self.tail_ok = zz[-2 * h :].copy(), oo[-2 * h :].copy()
+
+    def result(self) -> tuple[int, np.ndarray]:
+        """:func:`local_scale`'s (n, rho)."""
+        M, m, n = self.rows, self.m, self.n
+        if M < SCALE_SPAN_BLOCKS * n or M <= 2 * self.h:
+            return n, np.ones((self.e.shape[0], m))
+        return n, _scale_from_sums(self.e, self.c, n, m)
 
 
 def _block_sums_reference(

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftaudit import align, residuals, velocity_lag
+from ftaudit import align, residuals, velocity_lag, whitening
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
@@ -245,3 +245,28 @@ def test_noise_estimate_over_blocks(engine_log: Path, block_s: float) -> None:
         np.testing.assert_array_equal(sigma, want[0])
         np.testing.assert_array_equal(bias_rw, want[1])
         assert measured == (True, True)
+
+
+def test_local_noise_scale_over_blocks(engine_log: Path) -> None:
+    """The detector's local noise scale (second differences summed per 0.1 s, running median
+    over 11 of those blocks, against their median) of the residual as measured given in
+    blocks of 0.43 s (0.1-s blocks cut by them, second differences reaching back over
+    them): the whole log's, bit for bit."""
+    fe = front_end(engine_log, CellConfig(), block_s=0.43, margin_s=0.4)
+    dt, lag = fe.joints.period_ns * 1e-9, fe.joints.accel_window
+    blocks = list(fe.blocks())
+    for name in blocks[0].tested:
+        acc = None
+        for b in blocks:
+            lay = b.tested[name]
+            if acc is None:
+                acc = whitening.LocalScaleAccumulator(len(lay.channels), fe.joints.rows, lag, dt)
+            acc.add(lay.raw, lay.valid)
+        assert acc is not None
+        z = np.concatenate([b.tested[name].raw for b in blocks])
+        ok = np.concatenate([b.tested[name].valid for b in blocks])
+        n, rho = acc.result()
+        want_n, want = whitening.local_scale(z, ok, lag, dt)
+        assert n == want_n
+        assert not np.all(want == 1.0)
+        np.testing.assert_array_equal(rho, want)

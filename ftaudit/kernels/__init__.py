@@ -35,6 +35,7 @@ from ftaudit.kernels.detect import (
     masked_cumsum,
     partition_costs,
     rescale_cumulative,
+    second_difference_sums,
     whitened_window_alarms,
 )
 from ftaudit.kernels.detectability import smallest_eigenvalues, worst_direction_forces
@@ -105,6 +106,7 @@ __all__ = [
     "point_jacobians",
     "rescale_cumulative",
     "rnea_chain",
+    "second_difference_sums",
     "smallest_eigenvalues",
     "smallest_singular",
     "to_sensor",

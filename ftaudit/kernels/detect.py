@@ -277,14 +277,36 @@ def block_second_differences(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per block of n samples: the sum over its samples k of ``((z_k - 2 z_{k-h} + z_{k-2h}) /
     sqrt(6))^2`` per channel where samples k, k-h and k-2h are ok and finite in every channel,
-    and how many such samples (whitening.local_scale's sums, in one pass)."""
+    and how many such samples (whitening.local_scale's sums, in one pass: one
+    :func:`second_difference_sums` over the whole log)."""
     M, m = z.shape
     nb = (M + n - 1) // n
     e = np.zeros((nb, m))
     c = np.zeros(nb)
+    second_difference_sums(z, ok, h, n, 2 * h, 0, e, c)
+    return e, c
+
+
+@njit
+def second_difference_sums(
+    z: np.ndarray,
+    ok: np.ndarray,
+    h: int,
+    n: int,
+    k_from: int,
+    g0: int,
+    e: np.ndarray,
+    c: np.ndarray,
+) -> None:
+    """:func:`block_second_differences`'s sums of the rows k_from.. of z, ok, which are the
+    log's samples g0.. (rows before k_from only as the differences' earlier samples), added
+    to e (nb, m) and c (nb,) whose row 0 is the log's block (k_from + g0) // n: a log given
+    in stretches (each with the 2 h samples before it) sums as the whole log does."""
+    M, m = z.shape
     d = np.empty(m)
     s6 = np.sqrt(6.0)
-    for k in range(2 * h, M):
+    b0 = (k_from + g0) // n
+    for k in range(max(k_from, 2 * h), M):
         if not (ok[k] and ok[k - h] and ok[k - 2 * h]):
             continue
         good = True
@@ -293,11 +315,10 @@ def block_second_differences(
             good = good and np.isfinite(d[j])
         if not good:
             continue
-        b = k // n
+        b = (k + g0) // n - b0
         c[b] += 1.0
         for j in range(m):
             e[b, j] += d[j] * d[j]
-    return e, c
 
 
 @njit
