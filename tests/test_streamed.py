@@ -15,6 +15,7 @@ import pytest
 from ftaudit import align, residuals, velocity_lag, whitening
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
+from ftaudit.detect import filter_noise
 from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
 from ftaudit.errors import ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
@@ -270,3 +271,31 @@ def test_local_noise_scale_over_blocks(engine_log: Path) -> None:
         assert n == want_n
         assert not np.all(want == 1.0)
         np.testing.assert_array_equal(rho, want)
+
+
+@pytest.mark.parametrize("chunk", [filter_noise.CHUNK, 333])
+def test_filter_parameters_over_blocks(
+    engine_log: Path, monkeypatch: pytest.MonkeyPatch, chunk: int
+) -> None:
+    """The filter's parameters (the first bias from the tested residual's first valid second,
+    the external effect's first variance from its strided valid rows) from the rows gathered
+    block by block: the whole log's; the validity walked a whole log's chunk and 333 rows at a
+    time; the rows strided by 7 (a rough scale from 20 000 rows would take every row here)."""
+    monkeypatch.setattr(filter_noise, "CHUNK", chunk)
+    monkeypatch.setattr(filter_noise, "SPREAD_ROWS", 1000)
+    cfg = CellConfig()
+    whole = analyze(engine_log, cfg)
+    fe = front_end(engine_log, cfg, block_s=0.53, margin_s=0.4)
+    dt = fe.joints.period_ns * 1e-9
+    blocks = list(fe.blocks())
+    for name in whole.residuals.layouts():
+        z = np.concatenate([b.tested[name].res for b in blocks])
+        valid = np.concatenate([b.tested[name].valid for b in blocks]) & ~whole.events.mask
+        gather = filter_noise.ParamsGather(valid, dt)
+        for b in blocks:
+            gather.add(b.tested[name].res, b.rows.lo)
+        noise = whole.events.filters[name].noise
+        got = gather.params(z.shape[1], dt, noise, cfg.filter)
+        want = filter_noise.filter_params(z, valid, dt, noise, cfg.filter)
+        for field in ("R", "q_b", "q_d", "q_e", "p0_b", "p0_d", "p0_e", "b0"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field), field)

@@ -169,6 +169,61 @@ def _from_allan(
     return sigma, np.sqrt(q_b), (avar0 is not None, measured)
 
 
+class ParamsGather:
+    """:func:`filter_params`'s rows of a log given block after block: its first valid second
+    and its evenly strided valid rows, picked by the log's validity ``valid`` (M,) bool (held
+    whole: a byte a sample), a chunk of it at a time."""
+
+    def __init__(self, valid: np.ndarray, dt: float) -> None:
+        self.first_rows = _first_true(valid, max(1, round(1.0 / dt)))
+        count = int(np.count_nonzero(valid))
+        self.sub_rows = _every_true(valid, max(1, count // SPREAD_ROWS))
+        self.first: list[np.ndarray] = []
+        self.sub: list[np.ndarray] = []
+
+    def add(self, z: np.ndarray, lo: int) -> None:
+        """The log's rows lo.. (z (n, m))."""
+        hi = lo + z.shape[0]
+        for rows, held in ((self.first_rows, self.first), (self.sub_rows, self.sub)):
+            i0, i1 = np.searchsorted(rows, [lo, hi])
+            if i1 > i0:
+                held.append(z[rows[i0:i1] - lo])
+
+    def params(self, m: int, dt: float, noise: Noise, fcfg: FilterConfig) -> kalman.FilterParams:
+        """:func:`filter_params` of the whole log."""
+        first = np.concatenate(self.first) if self.first else np.zeros((0, m))
+        sub = np.concatenate(self.sub) if self.sub else np.zeros((0, m))
+        return params_from(first, sub, dt, noise, fcfg)
+
+
+CHUNK = 1 << 20
+
+
+def _first_true(valid: np.ndarray, n: int) -> np.ndarray:
+    """``np.flatnonzero(valid)[:n]``, a chunk at a time."""
+    out: list[np.ndarray] = []
+    got = 0
+    for c0 in range(0, valid.size, CHUNK):
+        idx = np.flatnonzero(valid[c0 : c0 + CHUNK])[: n - got] + c0
+        out.append(idx)
+        got += idx.size
+        if got >= n:
+            break
+    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+
+
+def _every_true(valid: np.ndarray, step: int) -> np.ndarray:
+    """``np.flatnonzero(valid)[::step]``, a chunk at a time."""
+    out: list[np.ndarray] = []
+    seen = 0  # true values before the chunk
+    for c0 in range(0, valid.size, CHUNK):
+        idx = np.flatnonzero(valid[c0 : c0 + CHUNK])
+        first = (-seen) % step  # the chunk's first index of a multiple of step
+        out.append(idx[first::step] + c0)
+        seen += idx.size
+    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+
+
 class NoiseAccumulator:
     """:func:`_estimate_noise` of a log of ``rows`` samples given block after block (each
     block's residual as measured and the samples that may be used): the Allan increments of
@@ -270,22 +325,33 @@ def noise_model(
 def filter_params(
     z: np.ndarray, valid: np.ndarray, dt: float, noise: Noise, fcfg: FilterConfig
 ) -> kalman.FilterParams:
-    """Kalman parameters from the noise model; b0 is the median of the first valid second."""
+    """Kalman parameters from the noise model; b0 is the median of the first valid second.
+    The e-filter during events: steady-state gain K = dt / tau for a random walk seen in white
+    noise of variance R needs q_e dt / R = K^2 / (1 - K)."""
+    rows = np.flatnonzero(valid)
+    first = z[rows[: max(1, round(1.0 / dt))]]
+    sub = z[rows[:: max(1, rows.size // SPREAD_ROWS)]]  # a rough scale is all p0_e needs
+    return params_from(first, sub, dt, noise, fcfg)
+
+
+SPREAD_ROWS = 20_000  # valid samples, evenly strided, of the spread that sets p0_e
+
+
+def params_from(
+    first: np.ndarray, sub: np.ndarray, dt: float, noise: Noise, fcfg: FilterConfig
+) -> kalman.FilterParams:
+    """:func:`filter_params` from the residual's first valid second (its rows, ``first``) and
+    its evenly strided valid rows (``sub``)."""
     R = noise.sigma**2
     q_b = noise.bias_rw**2
     q_d = noise.drift_rw**2
-    # e-filter during events: steady-state gain K = dt / tau for a random walk seen in white
-    # noise of variance R needs q_e dt / R = K^2 / (1 - K).
     K = min(dt / fcfg.ext_time_constant_s, 0.99)
     q_e = R * K**2 / (1 - K) / dt
-    rows = np.flatnonzero(valid)
-    first = z[rows[: max(1, round(1.0 / dt))]]
-    b0 = np.median(first, axis=0) if first.size else np.zeros(z.shape[1])
+    b0 = np.median(first, axis=0) if first.size else np.zeros(sub.shape[1])
     n0 = max(first.shape[0], 1)
     p0_b = np.pi / 2 * R / n0 + q_b * 1.0
     p0_d = (3 * noise.sigma / fcfg.drift_time_s) ** 2 + q_d * 1.0
-    sub = z[rows[:: max(1, rows.size // 20000)]]  # a rough scale is all p0_e needs
-    spread = np.array([mad_sigma(sub[:, c]) for c in range(z.shape[1])])
+    spread = np.array([mad_sigma(sub[:, c]) for c in range(sub.shape[1])])
     p0_e = (10 * np.fmax(spread, noise.sigma)) ** 2
     return kalman.FilterParams(
         R=R, q_b=q_b, q_d=q_d, q_e=q_e, p0_b=p0_b, p0_d=p0_d, p0_e=p0_e, b0=b0
