@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftaudit import align, residuals, velocity_lag, whitening
+from ftaudit import align, kalman, kernels, residuals, velocity_lag, whitening
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.detect import filter_noise
@@ -299,3 +299,34 @@ def test_filter_parameters_over_blocks(
         want = filter_noise.filter_params(z, valid, dt, noise, cfg.filter)
         for field in ("R", "q_b", "q_d", "q_e", "p0_b", "p0_d", "p0_e", "b0"):
             np.testing.assert_array_equal(getattr(got, field), getattr(want, field), field)
+
+
+def test_filter_sums_divided_by_the_local_scale_over_blocks(engine_log: Path) -> None:
+    """The reported filter run with the whole-log analysis's parameters and events, block by
+    block (``kalman.FilterStream``): its outputs, and its normalised quiet innovations'
+    cumulative sums divided by the local noise scale stretch after stretch
+    (``kernels.rescale_cumulative_from``), are the whole run's."""
+    cfg = CellConfig()
+    whole = analyze(engine_log, cfg)
+    fe = front_end(engine_log, cfg, block_s=0.71, margin_s=0.4)
+    dt, M = fe.joints.period_ns * 1e-9, fe.joints.rows
+    blocks = list(fe.blocks())
+    mask = whole.events.mask
+    for name, flt in whole.events.filters.items():
+        lays = [b.tested[name] for b in blocks]
+        z = np.concatenate([lay.res for lay in lays])
+        valid = np.concatenate([lay.valid for lay in lays])
+        track = kalman.track_filter(z, mask, valid, dt, flt.params, cumulative=True)
+        n, rho = whitening.local_scale(z, valid, fe.joints.accel_window, dt)
+        want = whitening.rescaled(track.cum, n, rho)
+        stream = kalman.FilterStream(dt, flt.params, M, ("b", "e"), cumulative=True)
+        got, bias = [np.zeros((1, z.shape[1]))], []
+        for b, lay in zip(blocks, lays, strict=True):
+            step = stream.run(lay.res, mask[b.rows.lo : b.rows.hi], lay.valid)
+            assert step.cum is not None
+            out = np.empty_like(step.cum)
+            kernels.rescale_cumulative_from(step.cum, n, rho, out, b.rows.lo, got[-1][-1])
+            got.append(out[1:])
+            bias.append(step.outputs["b"])
+        np.testing.assert_array_equal(np.concatenate(got), want)
+        np.testing.assert_array_equal(np.concatenate(bias), track.rows(0, M).b)

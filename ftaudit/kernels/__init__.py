@@ -35,6 +35,7 @@ from ftaudit.kernels.detect import (
     masked_cumsum,
     partition_costs,
     rescale_cumulative,
+    rescale_cumulative_from,
     second_difference_sums,
     whitened_window_alarms,
 )
@@ -105,6 +106,7 @@ __all__ = [
     "partition_costs",
     "point_jacobians",
     "rescale_cumulative",
+    "rescale_cumulative_from",
     "rnea_chain",
     "second_difference_sums",
     "smallest_eigenvalues",

@@ -324,15 +324,27 @@ def second_difference_sums(
 @njit
 def rescale_cumulative(C: np.ndarray, n: int, rho: np.ndarray, out: np.ndarray) -> None:
     """``out[k] = sum_{i < k} w_i / rho[i // n]`` from the cumulative sums C of w (M + 1, m):
-    whitening.rescaled in one pass (``out`` may be C itself)."""
+    whitening.rescaled in one pass (``out`` may be C itself): one
+    :func:`rescale_cumulative_from` over the whole log."""
+    rescale_cumulative_from(C, n, rho, out, 0, np.zeros(C.shape[1]))
+
+
+@njit
+def rescale_cumulative_from(
+    C: np.ndarray, n: int, rho: np.ndarray, out: np.ndarray, k_first: int, out0: np.ndarray
+) -> None:
+    """:func:`rescale_cumulative` of a stretch of a log: C (n_s + 1, m) its cumulative sums
+    from the log's sample ``k_first`` on (row 0 the sums before it), ``out0`` the rescaled sums
+    before it (out's row 0), rho the log's scales (the block of sample k is
+    ``(k_first + r) // n`` for the stretch's row r): stretch after stretch, the whole log's."""
     M, m = C.shape[0] - 1, C.shape[1]
     last = np.empty(m)
     for j in range(m):
         last[j] = C[0, j]
-        out[0, j] = 0.0
-    for k in range(M):
-        b = k // n
+        out[0, j] = out0[j]
+    for r in range(M):
+        b = (k_first + r) // n
         for j in range(m):
-            x = C[k + 1, j]
-            out[k + 1, j] = out[k, j] + (x - last[j]) / rho[b, j]
+            x = C[r + 1, j]
+            out[r + 1, j] = out[r, j] + (x - last[j]) / rho[b, j]
             last[j] = x
