@@ -137,26 +137,36 @@ def autocovariance(
     (``reference``) plain sums per block."""
     M = ok.size
     m = sum(p.shape[1] for p in parts)
+    starts, ends = covariance_blocks(M)
+    data = [(_block_data(parts, ok, a, b), ok[a:b]) for a, b in zip(starts, ends, strict=True)]
+    return autocovariance_of(data, min(COV_BLOCK, M), m, lag, reference)
+
+
+def covariance_blocks(M: int) -> tuple[np.ndarray, np.ndarray]:
+    """The start and end samples of the covariance estimate's blocks of a log of M samples."""
     starts = _blocks(M)
-    size = min(COV_BLOCK, M)
     ends = np.minimum(starts + COV_BLOCK, M) if M >= COV_BLOCK else np.array([M])
-    count = np.array([float(ok[a:b].sum()) for a, b in zip(starts, ends, strict=True)])
-    energy = np.array(
-        [
-            float(np.sum(_block_data(parts, ok, a, b) ** 2))
-            for a, b in zip(starts, ends, strict=True)
-        ]
-    ) / np.maximum(count * m, 1.0)
+    return starts, ends
+
+
+def autocovariance_of(
+    data: Sequence[tuple[np.ndarray, np.ndarray]], size: int, m: int, lag: int,
+    reference: bool = False,
+) -> tuple[np.ndarray, int, int]:  # fmt: skip
+    """:func:`autocovariance` from its blocks' data: each block's stacked innovations less
+    their mean (``_block_data``) and its ok samples; ``size`` the blocks' length."""
+    count = np.array([float(o.sum()) for _, o in data])
+    energy = np.array([float(np.sum(x**2)) for x, _ in data]) / np.maximum(count * m, 1.0)
     keep = _kept(energy, count, size)
     nfft = fast_length(size + lag + 1)  # zero-padded past the lag: no wrap-around
     r = np.zeros((lag + 1, m, m))
     n = np.zeros(lag + 1)
     spec = np.zeros((nfft // 2 + 1, m, m), dtype=np.complex128)
     pairs = np.zeros(nfft // 2 + 1)
-    for a, b, k in zip(starts.tolist(), ends.tolist(), keep.tolist(), strict=True):
+    for (x, ok_b), k in zip(data, keep.tolist(), strict=True):
         if not k:
             continue
-        x, o = _block_data(parts, ok, a, b), ok[a:b].astype(np.float64)
+        o = ok_b.astype(np.float64)
         if reference:
             rb, nb = _lag_sums(x, o, lag)
             r += rb
@@ -172,6 +182,43 @@ def autocovariance(
     with np.errstate(invalid="ignore", divide="ignore"):
         gamma = np.where(n[:, None, None] > 0, r / n[:, None, None], 0.0)
     return gamma, int(keep.sum()), int(keep.size - keep.sum())
+
+
+class CovarianceGather:
+    """:func:`autocovariance`'s blocks of a log of ``rows`` samples given stretch after
+    stretch: each stretch's cumulative sums of every part (rows lo..hi, hi - lo + 1 of them)
+    and its ok samples lo..hi-1, of which the rows of the estimate's blocks are kept (at most
+    COV_SAMPLES samples whatever the log's length)."""
+
+    def __init__(self, rows: int, widths: Sequence[int]) -> None:
+        self.rows = rows
+        self.starts, self.ends = covariance_blocks(rows)
+        self.cum = [
+            [np.full((b - a + 1, w), np.nan) for w in widths]
+            for a, b in zip(self.starts, self.ends, strict=True)
+        ]
+        self.ok = [np.zeros(b - a, dtype=bool) for a, b in zip(self.starts, self.ends, strict=True)]
+
+    def add(self, lo: int, parts: Sequence[np.ndarray], ok: np.ndarray) -> None:
+        hi = lo + ok.size
+        for i, (a, b) in enumerate(zip(self.starts.tolist(), self.ends.tolist(), strict=True)):
+            u, v = max(a, lo), min(b, hi)  # cumulative rows u..v of the block's a..b
+            if u > v:
+                continue
+            for held, part in zip(self.cum[i], parts, strict=True):
+                held[u - a : v - a + 1] = part[u - lo : v - lo + 1]
+            if v > u:
+                self.ok[i][u - a : v - a] = ok[u - lo : v - lo]
+
+    def autocovariance(self, lag: int, reference: bool = False) -> tuple[np.ndarray, int, int]:
+        """:func:`autocovariance` of the whole log."""
+        m = sum(c.shape[1] for c in self.cum[0]) if self.cum else 0
+        sizes = (self.ends - self.starts).tolist()
+        data = [
+            (_block_data(parts, ok, 0, size), ok)
+            for parts, ok, size in zip(self.cum, self.ok, sizes, strict=True)
+        ]
+        return autocovariance_of(data, min(COV_BLOCK, self.rows), m, lag, reference)
 
 
 def window_covariance(gamma: np.ndarray, n: int) -> np.ndarray:

@@ -330,3 +330,36 @@ def test_filter_sums_divided_by_the_local_scale_over_blocks(engine_log: Path) ->
             bias.append(step.outputs["b"])
         np.testing.assert_array_equal(np.concatenate(got), want)
         np.testing.assert_array_equal(np.concatenate(bias), track.rows(0, M).b)
+
+
+def test_window_covariance_over_blocks(engine_log: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The window sums' lag covariance from the blocks the estimate takes (blocks of 1000
+    samples here, so that the log has several and the front end's blocks of 0.77 s cut them),
+    gathered from the rescaled sums stretch by stretch: the whole log's, and a quiet mask
+    that leaves some blocks out as too short."""
+    monkeypatch.setattr(whitening, "COV_BLOCK", 1000)
+    monkeypatch.setattr(whitening, "COV_SAMPLES", 6000)
+    cfg = CellConfig()
+    whole = analyze(engine_log, cfg)
+    fe = front_end(engine_log, cfg, block_s=0.77, margin_s=0.4)
+    dt, M, lag = fe.joints.period_ns * 1e-9, fe.joints.rows, fe.joints.accel_window
+    blocks = list(fe.blocks())
+    names = list(whole.events.filters)
+    quiet = ~whole.events.mask
+    quiet[3000:3700] = False  # the block from 3000 has too few quiet samples
+    cums = []
+    for name in names:
+        z = np.concatenate([b.tested[name].res for b in blocks])
+        valid = np.concatenate([b.tested[name].valid for b in blocks])
+        params = whole.events.filters[name].params
+        track = kalman.track_filter(z, whole.events.mask, valid, dt, params, cumulative=True)
+        cums.append(track.cum)
+        quiet &= valid
+    want = whitening.autocovariance(cums, quiet, lag)
+    gather = whitening.CovarianceGather(M, [c.shape[1] for c in cums])
+    for b in blocks:
+        lo, hi = b.rows.lo, b.rows.hi
+        gather.add(lo, [c[lo : hi + 1] for c in cums], quiet[lo:hi])
+    got = gather.autocovariance(lag)
+    assert got[1:] == want[1:] and want[1] > 1 and want[2] >= 1
+    np.testing.assert_array_equal(got[0], want[0])
