@@ -474,13 +474,29 @@ def pose_inertia(
     ``acf`` (L + 1,): the autocorrelation ``sum_i d_i d_{i+j}`` of the acceleration filter's
     coefficients d (the lag covariance of its output for white unit input), normalised to 1
     at lag 0."""
-    M, nj = q.shape
+    M = q.shape[0]
     n = max(1, round(POSE_BLOCK_S / dt))
-    mid = np.minimum(np.arange(0, M, n) + n // 2, M - 1)
-    B = mid.size
-    rows = np.repeat(mid, nj)
+    return pose_inertia_of(inertial, q[pose_rows(M, dt)], n, accel_filter)
+
+
+def pose_rows(M: int, dt: float) -> np.ndarray:
+    """The rows of :func:`pose_inertia`'s poses in a log of M samples: each block's middle."""
+    n = max(1, round(POSE_BLOCK_S / dt))
+    return np.minimum(np.arange(0, M, n) + n // 2, M - 1)
+
+
+def pose_inertia_of(
+    inertial: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, ...]],
+    q_mid: np.ndarray,
+    n: int,
+    accel_filter: np.ndarray,
+) -> PoseInertia:
+    """:func:`pose_inertia` from the poses at its rows (``pose_rows``, (B, nj)), however they
+    were gathered."""
+    B, nj = q_mid.shape
+    rows = np.repeat(np.arange(B), nj)
     x = np.tile(np.eye(nj), (B, 1))
-    parts = inertial(q[rows], x)
+    parts = inertial(q_mid[rows], x)
     A = np.concatenate([p.reshape(B, nj, -1) for p in parts], axis=2).transpose(0, 2, 1)
     d = np.asarray(accel_filter, dtype=np.float64)
     acf = np.array([float(d[: d.size - j] @ d[j:]) for j in range(d.size)])

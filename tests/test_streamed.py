@@ -4,6 +4,7 @@ must be the whole log's, row for row."""
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Iterator
 from dataclasses import replace
@@ -12,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftaudit import align, kalman, kernels, residuals, velocity_lag, whitening
+from ftaudit import align, kalman, kernels, numerics, residuals, velocity_lag, whitening
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
+from ftaudit.detect import analysis as detect_analysis
 from ftaudit.detect import filter_noise
 from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
 from ftaudit.errors import ConfigError, InputError
@@ -363,3 +365,25 @@ def test_window_covariance_over_blocks(engine_log: Path, monkeypatch: pytest.Mon
     got = gather.autocovariance(lag)
     assert got[1:] == want[1:] and want[1] > 1 and want[2] >= 1
     np.testing.assert_array_equal(got[0], want[0])
+
+
+def test_pose_inertia_over_blocks(engine_log: Path) -> None:
+    """The inertial directions at the poses the whitening along the pose takes (one per
+    0.2 s), from the poses gathered block by block: the whole log's."""
+    fe = front_end(engine_log, CellConfig(), block_s=0.57, margin_s=0.4)
+    dt, M = fe.joints.period_ns * 1e-9, fe.joints.rows
+    blocks = list(fe.blocks())
+    q = np.concatenate([b.rows.q for b in blocks])
+    rows = whitening.pose_rows(M, dt)
+    gathered = []
+    for b in blocks:
+        i0, i1 = np.searchsorted(rows, [b.rows.lo, b.rows.hi])
+        gathered.append(b.rows.q[rows[i0:i1] - b.rows.lo])
+    inertial = functools.partial(detect_analysis._inertial, fe.robot, ["joints", "base"], False)
+    acf = numerics.savgol_coeffs(fe.joints.accel_window, 3, 1, dt)
+    want = whitening.pose_inertia(inertial, q, dt, acf)
+    n = max(1, round(whitening.POSE_BLOCK_S / dt))
+    got = whitening.pose_inertia_of(inertial, np.concatenate(gathered), n, acf)
+    assert got.n == want.n and got.A.shape[0] == rows.size > 30
+    np.testing.assert_array_equal(got.A, want.A)
+    np.testing.assert_array_equal(got.acf, want.acf)
