@@ -19,11 +19,13 @@ from ftaudit.config import CellConfig
 from ftaudit.detect import analysis as detect_analysis
 from ftaudit.detect import filter_noise
 from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
-from ftaudit.errors import ConfigError, InputError
+from ftaudit.errors import AnalysisError, ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, front_end, selection, survey
+from ftaudit.streamed.front import spill_blocks, spilled_block
+from ftaudit.streamed.spill import Spill
 from tests.engine import motion, record
 
 from .conftest import noisy_config
@@ -387,3 +389,33 @@ def test_pose_inertia_over_blocks(engine_log: Path) -> None:
     assert got.n == want.n and got.A.shape[0] == rows.size > 30
     np.testing.assert_array_equal(got.A, want.A)
     np.testing.assert_array_equal(got.acf, want.acf)
+
+
+def test_blocks_spilled_and_read_back(engine_log: Path, tmp_path: Path) -> None:
+    """The front end's blocks written to a scratch folder and read back are the blocks, array
+    for array; a later block of another shape is refused; the folder is removed on closing."""
+    fe = front_end(engine_log, CellConfig(), block_s=0.93, margin_s=0.4)
+    blocks = list(fe.blocks())
+    with Spill(tmp_path) as spill:
+        index = spill_blocks(iter(blocks), spill)
+        assert [i[0] for i in index] == [b.number for b in blocks]
+        folder = spill.folder
+        assert folder.is_dir() and spill.bytes > 0
+        for (number, lo, hi), want in zip(index, blocks, strict=True):
+            got = spilled_block(spill, number, lo, hi, fe.joints, blocks[0].layouts)
+            for field in ("t_ns", "q", "v", "a", "tau", "valid"):
+                np.testing.assert_array_equal(getattr(got.rows, field), getattr(want.rows, field))
+            np.testing.assert_array_equal(got.expected.base, want.expected.base)
+            np.testing.assert_array_equal(got.wrench, want.wrench)
+            for kind in ("layouts", "tested"):
+                for name, lay in getattr(want, kind).items():
+                    other = getattr(got, kind)[name]
+                    for f in ("meas", "res", "raw", "valid"):
+                        np.testing.assert_array_equal(getattr(other, f), getattr(lay, f))
+        # rows across blocks, clipped at the end
+        np.testing.assert_array_equal(
+            spill.rows("q", 500, 10**9), np.concatenate([b.rows.q for b in blocks])[500:]
+        )
+        with pytest.raises(AnalysisError, match="cannot follow"):
+            spill.append("q", np.zeros((3, 2)))
+    assert not folder.exists()

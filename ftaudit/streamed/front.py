@@ -29,6 +29,7 @@ from ftaudit.ingest import LogBlocks
 from ftaudit.records import Finding, JointStream, Log, WrenchStream
 from ftaudit.residuals import Layout
 from ftaudit.streamed.blockgrid import BlockRows, joint_rows, shift_rows, wrench_at
+from ftaudit.streamed.spill import Spill
 from ftaudit.streamed.survey import JointSurvey, StreamSurvey, Surveyor
 
 HALO_EXTRA = 8  # rows beyond half the acceleration's window: the lag's shift and a slope's
@@ -290,6 +291,56 @@ class FrontEnd:
             valid = lay.valid if name == "joints" else align.erode(lay.valid, w // 2)
             out[name] = Layout(lay.channels, lay.units, lay.meas, r, valid, raw=lay.res)
         return out
+
+
+def spill_blocks(blocks: Iterator[FrontBlock], spill: Spill) -> list[tuple[int, int, int]]:
+    """Write every block's arrays to ``spill`` (a column per array); the blocks' numbers and
+    rows (lo, hi), which :func:`spilled_block` reads back."""
+    out = []
+    for b in blocks:
+        r = b.rows
+        arrays: dict[str, np.ndarray | None] = {
+            "q": r.q, "v": r.v, "a": r.a, "tau": r.tau, "valid": r.valid, "speed": b.speed,
+            "expected.tau": b.expected.tau, "expected.base": b.expected.base,
+            "wrench": b.wrench, "wrench_valid": b.wrench_valid,
+        }  # fmt: skip
+        for kind in ("layouts", "tested"):
+            for name, lay in getattr(b, kind).items():
+                arrays |= {f"{kind}.{name}.{f}": getattr(lay, f) for f in ("meas", "res", "raw")}
+                arrays[f"{kind}.{name}.valid"] = lay.valid
+        for key, x in arrays.items():
+            if x is not None:
+                spill.append(key, x)
+        out.append((b.number, r.lo, r.hi))
+    return out
+
+
+def spilled_block(
+    spill: Spill, number: int, lo: int, hi: int, sv: JointSurvey, layouts: dict[str, Layout]
+) -> FrontBlock:
+    """Block ``number`` (rows lo..hi-1) as :func:`spill_blocks` wrote it; ``layouts`` any
+    block's layouts (their names, channels and units)."""
+
+    def get(key: str) -> np.ndarray | None:
+        return spill.rows(key, lo, hi) if key in spill.columns else None
+
+    def arr(key: str) -> np.ndarray:
+        x = get(key)
+        assert x is not None
+        return x
+
+    rows = BlockRows(lo, hi, sv.times(lo, hi), arr("q"), arr("v"), arr("a"), get("tau"),
+                     arr("valid"))  # fmt: skip
+    made: dict[str, dict[str, Layout]] = {"layouts": {}, "tested": {}}
+    for kind, out in made.items():
+        for name, lay in layouts.items():
+            key = f"{kind}.{name}"
+            if f"{key}.meas" in spill.columns:
+                out[name] = Layout(lay.channels, lay.units, arr(f"{key}.meas"), arr(f"{key}.res"),
+                                   arr(f"{key}.valid"), get(f"{key}.raw"))  # fmt: skip
+    return FrontBlock(number, rows, arr("speed"), Expected(arr("expected.tau"),
+                      arr("expected.base")), get("wrench"), get("wrench_valid"), made["layouts"],
+                      made["tested"])  # fmt: skip
 
 
 def _layout_rows(lay: Layout, a: int, b: int) -> Layout:

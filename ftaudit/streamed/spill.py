@@ -1,0 +1,90 @@
+"""Per-sample arrays of a log too long to hold, written block after block to files of a scratch
+folder and read back by rows: a later pass over the log reads its blocks instead of making them
+again. A column is one raw file of fixed-width rows (the array's dtype and row shape, set by its
+first block); reads go through ``np.fromfile`` into arrays of the rows asked for, so that memory
+holds what is read, not the file (a memory map's pages would count as the process's).
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from ftaudit.errors import AnalysisError
+
+
+@dataclass
+class _Column:
+    path: Path
+    dtype: np.dtype
+    shape: tuple[int, ...]  # a row's
+    rows: int = 0
+
+    @property
+    def row_bytes(self) -> int:
+        return int(self.dtype.itemsize * int(np.prod(self.shape, dtype=np.int64)))
+
+
+class Spill:
+    """Columns of per-sample arrays in a scratch folder (made under ``parent``, or the system's
+    temporary folder), removed on :meth:`close`. :meth:`append` adds a block's rows to a
+    column; :meth:`rows` reads rows back."""
+
+    def __init__(self, parent: Path | None = None) -> None:
+        self.folder = Path(tempfile.mkdtemp(prefix="ftaudit-spill-", dir=parent))
+        self.columns: dict[str, _Column] = {}
+
+    def __enter__(self) -> Spill:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, err: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Remove the folder and its files."""
+        shutil.rmtree(self.folder, ignore_errors=True)
+        self.columns = {}
+
+    def append(self, name: str, x: np.ndarray) -> None:
+        """The next rows of column ``name`` (its first block sets the dtype and row shape)."""
+        x = np.ascontiguousarray(x)
+        col = self.columns.get(name)
+        if col is None:
+            safe = "".join(ch if ch.isalnum() else "_" for ch in name)
+            col = _Column(self.folder / f"{len(self.columns):03d}_{safe}.bin", x.dtype, x.shape[1:])
+            self.columns[name] = col
+        elif x.dtype != col.dtype or x.shape[1:] != col.shape:
+            raise AnalysisError(
+                f"spilled column {name!r} holds rows of {col.dtype} {col.shape}; a block of "
+                f"{x.dtype} {x.shape[1:]} cannot follow"
+            )
+        with open(col.path, "ab") as f:
+            x.tofile(f)
+        col.rows += x.shape[0]
+
+    def length(self, name: str) -> int:
+        return self.columns[name].rows
+
+    def rows(self, name: str, lo: int, hi: int) -> np.ndarray:
+        """Rows lo..hi-1 of column ``name`` (clipped to the rows written), a new array."""
+        col = self.columns[name]
+        lo, hi = max(lo, 0), min(hi, col.rows)
+        n = max(hi - lo, 0)
+        with open(col.path, "rb") as f:
+            f.seek(lo * col.row_bytes)
+            flat = np.fromfile(
+                f, dtype=col.dtype, count=n * int(np.prod(col.shape, dtype=np.int64))
+            )
+        return flat.reshape((n, *col.shape))
+
+    @property
+    def bytes(self) -> int:
+        """The bytes written."""
+        return sum(c.rows * c.row_bytes for c in self.columns.values())
