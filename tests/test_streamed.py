@@ -17,7 +17,7 @@ from ftaudit import align, kalman, kernels, numerics, residuals, velocity_lag, w
 from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.detect import analysis as detect_analysis
-from ftaudit.detect import filter_noise
+from ftaudit.detect import filter_noise, glr
 from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
 from ftaudit.errors import AnalysisError, ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
@@ -419,3 +419,44 @@ def test_blocks_spilled_and_read_back(engine_log: Path, tmp_path: Path) -> None:
         with pytest.raises(AnalysisError, match="cannot follow"):
             spill.append("q", np.zeros((3, 2)))
     assert not folder.exists()
+
+
+@pytest.fixture(scope="module")
+def contact_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """ftaudit's noisy log with its default contacts: a bump on the EE, a slow clamp."""
+    cfg_sim = noisy_config(seed=5, duration_s=10.0)
+    path = tmp_path_factory.mktemp("contacts") / "contacts.mcap"
+    sim.write_simulation(sim.simulate(cfg_sim), path, LogFormat.ROS2_MCAP, cfg_sim)
+    return path
+
+
+@pytest.mark.parametrize("part", [997, 2500])
+def test_detection_in_parts(contact_log: Path, part: int) -> None:
+    """The alarms' kernel given the rescaled sums a part at a time (the longest window's rows
+    before each part, rows after it until the runs open at its end close; the covariance the
+    whole-log analysis tested with): its detections and statistics are the whole log's."""
+    cfg = CellConfig()
+    whole = analyze(contact_log, cfg, keep_motion=True)
+    grid, ev = whole.grid, whole.events
+    dt, M = grid.period_ns * 1e-9, grid.t_ns.size
+    p = cfg.alignment.accel_polyorder
+    tested = residuals.at_acceleration_bandwidth(whole.residuals, grid, p)
+    s = detect_analysis._stage(
+        tested, dt, cfg.filter, cfg.detection, grid.accel_window, False, whole.robot, grid.q,
+        align.acceleration_filter(grid, p),
+    )  # fmt: skip
+    cvs = detect_analysis._valid_counts(s, M)
+    C: dict[str, glr.Cumulative] = {}
+    for i, (name, lay) in enumerate(s.layouts.items()):
+        track = kalman.track_filter(lay.res, ev.mask, lay.valid, dt, ev.filters[name].params,
+                                    cumulative=True)  # fmt: skip
+        assert track.cum is not None
+        sums = whitening.rescaled(track.cum, *s.scales[name])
+        C[name] = glr.Cumulative((sums,), cvs[i])
+    C["fused"] = glr.Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
+    want, want_stat = glr.detect(C, s.th, ev.window_cov)
+    assert (len(want) >= 2 and any(d.end - d.start > part for d in want)) or part == 2500
+    got, stat = glr.detect_in_parts(C, s.th, ev.window_cov, part)
+    assert got == want
+    for name, x in want_stat.items():
+        np.testing.assert_array_equal(stat[name], x)

@@ -177,28 +177,54 @@ def _group_whiteners(
     return np.ascontiguousarray(Wab), np.ascontiguousarray(Wb), per
 
 
-def detect(
-    C: dict[str, Cumulative], th: Thresholds, cov: WindowCovariance | None = None
-) -> tuple[list[Detection], dict[str, np.ndarray]]:
-    """Events seen by each detector (from its cumulative sums), and its largest statistic over
-    windows per sample (relative to the alarm level).
+@dataclass(frozen=True)
+class _Scan:
+    """The alarm kernel's inputs for a set of detectors (``detect``)."""
 
-    One compiled pass over the samples for every detector and window
-    (``kernels.whitened_window_alarms``, the samples in two halves on two threads): the
-    detectors share
-    their layouts' sums (the fused detector adds the joint and base terms), and the statistic
-    is never stored, only its maximum and the runs above the release level that hold an alarm.
-    With ``cov``, every window sum is tested with its own covariance (its whiteners).
-    :func:`detect_reference` is the plain numpy form of one detector.
-    """
+    names: list[str]
+    Ca: np.ndarray
+    Cb: np.ndarray
+    cvs: np.ndarray
+    use: np.ndarray
+    windows: np.ndarray
+    on: np.ndarray
+    off: np.ndarray
+    Wab: np.ndarray
+    Wb: np.ndarray
+    per: int
+
+    @property
+    def samples(self) -> int:
+        return int(self.Ca.shape[0] - 1)
+
+    def alarms(
+        self, a: int, b: int, k0: int, k1: int, t_max: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel over the sums' rows a..b (samples a..b-1) for the samples k0..k1-1 of
+        them (indices from a), its maxima into t_max (D, b - a); the runs' samples from a. The
+        whiteners' blocks are the log's when a is a multiple of their block length."""
+        Wab, Wb = self.Wab, self.Wb
+        if a and Wab.shape[0] > 1:
+            Wab, Wb = Wab[a // self.per :], Wb[a // self.per :]
+        cap = 4096
+        while True:
+            alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
+            count = kernels.whitened_window_alarms(
+                self.Ca[a : b + 1], self.Cb[a : b + 1], self.cvs[:, a : b + 1], self.use,
+                self.windows, self.on, self.off, t_max, alarms, peaks, k0, k1, Wab, Wb, self.per,
+            )  # fmt: skip
+            if count <= cap:
+                return alarms[:count], peaks[:count]
+            cap = count  # the maxima come out the same when run again
+
+
+def _scan_inputs(C: dict[str, Cumulative], th: Thresholds, cov: WindowCovariance | None) -> _Scan:
     names = list(C)
     groups: list[np.ndarray] = []
     for name in names:
         for part in C[name].parts:
             if not any(part is g for g in groups):
                 groups.append(part)
-    if not names:
-        return [], {}
     if len(groups) > 2:
         raise ValueError("the detectors combine more than two layouts")
     M = C[names[0]].cv.shape[0] - 1
@@ -218,36 +244,90 @@ def detect(
     off = np.array([th.off[n] for n in names], dtype=float)
     windows = np.array(th.windows, dtype=np.int64)
     Wab, Wb, per = _group_whiteners(cov, names, use, Ca.shape[1], Cb.shape[1])
+    return _Scan(names, Ca, Cb, cvs, use, windows, on, off, Wab, Wb, per)
 
-    t_max = np.empty((len(names), M))
 
-    def scan(k0: int, k1: int) -> tuple[np.ndarray, np.ndarray]:
-        cap = 4096
-        while True:
-            alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
-            count = kernels.whitened_window_alarms(
-                Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, k0, k1, Wab, Wb, per
-            )
-            if count <= cap:
-                return alarms[:count], peaks[:count]
-            cap = count  # the maxima come out the same when run again
-
-    # the samples in two halves on two threads (the kernel releases the GIL; a run open where
-    # the halves meet is the first half's), each writing its own part of the maxima
-    parts = [(0, M)] if M < DETECT_SPLIT else [(0, M // 2), (M // 2, M)]
-    with ThreadPoolExecutor(len(parts)) as pool:
-        found_parts = list(pool.map(lambda r: scan(*r), parts))
-    alarms = np.concatenate([p[0] for p in found_parts])
-    peaks = np.concatenate([p[1] for p in found_parts])
+def _detections(
+    sc: _Scan, C: dict[str, Cumulative], th: Thresholds, alarms: np.ndarray, peaks: np.ndarray
+) -> list[Detection]:
+    """The kernel's runs as detections, each from its change points (in the runs' order)."""
     order = np.lexsort((alarms[:, 2], alarms[:, 1], alarms[:, 0]))
     found: list[Detection] = []
     for i in order:
         d, w, k1, k2, first = (int(x) for x in alarms[i])
         n = th.windows[w]
-        start = _change_start(C[names[d]], max(0, k1 - n + 1), first)
-        end = _change_end(C[names[d]], start, max(start, k2 - n + 1), k2)
-        found.append(Detection(names[d], start, end, float(peaks[i]), n))
-    return found, {name: t_max[d] for d, name in enumerate(names)}
+        start = _change_start(C[sc.names[d]], max(0, k1 - n + 1), first)
+        end = _change_end(C[sc.names[d]], start, max(start, k2 - n + 1), k2)
+        found.append(Detection(sc.names[d], start, end, float(peaks[i]), n))
+    return found
+
+
+def detect(
+    C: dict[str, Cumulative], th: Thresholds, cov: WindowCovariance | None = None
+) -> tuple[list[Detection], dict[str, np.ndarray]]:
+    """Events seen by each detector (from its cumulative sums), and its largest statistic over
+    windows per sample (relative to the alarm level).
+
+    One compiled pass over the samples for every detector and window
+    (``kernels.whitened_window_alarms``, the samples in two halves on two threads): the
+    detectors share
+    their layouts' sums (the fused detector adds the joint and base terms), and the statistic
+    is never stored, only its maximum and the runs above the release level that hold an alarm.
+    With ``cov``, every window sum is tested with its own covariance (its whiteners).
+    :func:`detect_reference` is the plain numpy form of one detector; :func:`detect_in_parts`
+    the same numbers from the sums a part at a time.
+    """
+    if not C:
+        return [], {}
+    sc = _scan_inputs(C, th, cov)
+    M = sc.samples
+    t_max = np.empty((len(sc.names), M))
+    # the samples in two halves on two threads (the kernel releases the GIL; a run open where
+    # the halves meet is the first half's), each writing its own part of the maxima
+    parts = [(0, M)] if M < DETECT_SPLIT else [(0, M // 2), (M // 2, M)]
+    with ThreadPoolExecutor(len(parts)) as pool:
+        found_parts = list(pool.map(lambda r: sc.alarms(0, M, r[0], r[1], t_max), parts))
+    alarms = np.concatenate([p[0] for p in found_parts])
+    peaks = np.concatenate([p[1] for p in found_parts])
+    found = _detections(sc, C, th, alarms, peaks)
+    return found, {name: t_max[d] for d, name in enumerate(sc.names)}
+
+
+def detect_in_parts(
+    C: dict[str, Cumulative], th: Thresholds, cov: WindowCovariance | None, part: int
+) -> tuple[list[Detection], dict[str, np.ndarray]]:
+    """:func:`detect`'s numbers with the kernel given the sums ``part`` samples at a time
+    (with the longest window's rows before each, from a multiple of the whiteners' blocks, and
+    rows after it until every run open at its end has closed): what a log read in blocks
+    needs of its sums about each part."""
+    if not C:
+        return [], {}
+    sc = _scan_inputs(C, th, cov)
+    M, D = sc.samples, len(sc.names)
+    wmax = int(sc.windows.max()) if sc.windows.size else 1
+    t_max = np.empty((D, M))
+    alarms_all, peaks_all = [], []
+    for s in range(0, M, part):
+        e = min(s + part, M)
+        a = max(0, s - wmax - 1)
+        if sc.Wab.shape[0] > 1:
+            a -= a % sc.per
+        extra = part
+        while True:
+            b = min(e + extra, M)
+            local = np.empty((D, b - a))
+            alarms, peaks = sc.alarms(a, b, s - a, e - a, local)
+            if b == M or not np.any(alarms[:, 3] == b - a - 1):
+                break
+            extra *= 2  # a run still open where the rows end: more rows after the part
+        t_max[:, s:e] = local[:, s - a : e - a]
+        alarms[:, 2:] += a
+        alarms_all.append(alarms)
+        peaks_all.append(peaks)
+    alarms = np.concatenate(alarms_all) if alarms_all else np.zeros((0, 5), dtype=np.int64)
+    peaks = np.concatenate(peaks_all) if peaks_all else np.zeros(0)
+    found = _detections(sc, C, th, alarms, peaks)
+    return found, {name: t_max[d] for d, name in enumerate(sc.names)}
 
 
 def detect_reference(
