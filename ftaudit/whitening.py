@@ -449,6 +449,7 @@ def expand(rho: np.ndarray, n: int, M: int) -> np.ndarray:
 
 POSE_BLOCK_S = 0.2  # the inertia is taken once per block of this length
 POSE_MIN_CHANGE = 0.01  # a smaller largest change of any P_n along the log: one P_n for all
+POSE_CHUNK = 4096  # pose blocks whose changes are made at a time
 
 
 @dataclass(frozen=True)
@@ -563,38 +564,87 @@ def along_the_pose(
     changes by POSE_MIN_CHANGE anywhere (the acceleration noise is negligible). A detector
     whose channels lead a larger one's has the leading blocks of that one's whiteners (a
     view: the same numbers, as :func:`window_covariances` makes them)."""
-    if pose.A.shape[1] != cov.gamma.shape[1] or pose.A.shape[0] == 0:
+    pw = pose_whitening(cov, pose, S, scales, quiet, detectors)
+    if pw is None or not pw.changes():
         return cov
+    return replace(cov, local=pw.whiteners(0, pw.blocks), local_block=pose.n)
+
+
+@dataclass(frozen=True)
+class PoseWhitening:
+    """:func:`along_the_pose`'s whiteners, made for any range of the pose blocks: the
+    measured covariance, the inertial directions of every block (``Bd``), the acceleration
+    noise's lag covariances ``c`` and pose average ``avg``, and the detectors; each block's
+    whiteners depend on its own directions only, so that a range's are the whole log's."""
+
+    cov: WindowCovariance
+    Bd: np.ndarray
+    c: np.ndarray
+    avg: np.ndarray
+    detectors: dict[str, slice]
+
+    @property
+    def blocks(self) -> int:
+        return int(self.Bd.shape[0])
+
+    def change(self, n: int, b0: int, b1: int) -> np.ndarray:
+        """P_n(b) - P_n (b1 - b0, m, m) of the blocks b0..b1-1: the window sum's variance
+        factor s_i(n) >= 0 (a variance) taken into the directions, B_s B_s^T less its pose
+        average."""
+        c, L = self.c, self.c.shape[0] - 1
+        j = np.arange(1, min(L, n - 1) + 1)
+        sn = np.maximum(n * c[0] + 2 * ((n - j)[:, None] * c[j]).sum(axis=0), 0.0) / n
+        Bs = self.Bd[b0:b1] * np.sqrt(sn)[None, None, :]
+        return np.asarray(Bs @ np.swapaxes(Bs, 1, 2) - np.einsum("i,icd->cd", sn, self.avg)[None])
+
+    def changes(self, chunk: int = POSE_CHUNK) -> bool:
+        """Whether any P_n changes by POSE_MIN_CHANGE somewhere along the log (the first window
+        that does decides), a chunk of blocks at a time."""
+        for n in self.cov.windows:
+            for b0 in range(0, self.blocks, chunk):
+                b1 = min(b0 + chunk, self.blocks)
+                if float(np.abs(self.change(n, b0, b1)).max()) >= POSE_MIN_CHANGE:
+                    return True
+        return False
+
+    def whiteners(self, b0: int, b1: int) -> dict[str, np.ndarray]:
+        """Per detector the whiteners (b1 - b0, W, m, m) of the blocks b0..b1-1 (a detector
+        whose channels lead a larger one's: the leading blocks of that one's, a view)."""
+        lead = _leading(self.detectors)
+        own = {d: sl for d, sl in self.detectors.items() if not lead[d]}
+        W = len(self.cov.windows)
+        made = {
+            d: np.empty((b1 - b0, W, sl.stop - sl.start, sl.stop - sl.start))
+            for d, sl in own.items()
+        }
+        for i, n in enumerate(self.cov.windows):
+            P = window_covariance(self.cov.gamma, n)[None] + self.change(n, b0, b1)
+            for d, sl in own.items():
+                made[d][:, i] = _whiteners(P[:, sl, sl])
+        local = {}
+        for d, sl in self.detectors.items():
+            k = (sl.stop or 0) - sl.start
+            local[d] = made[lead[d]][:, :, :k, :k] if lead[d] else made[d]
+        return local
+
+
+def pose_whitening(
+    cov: WindowCovariance,
+    pose: PoseInertia,
+    S: np.ndarray,
+    scales: Sequence[tuple[int, np.ndarray]],
+    quiet: np.ndarray,
+    detectors: dict[str, slice],
+) -> PoseWhitening | None:
+    """:class:`PoseWhitening` of :func:`along_the_pose`'s arguments (None where the pose's
+    channels are not the covariance's, or there are no poses)."""
+    if pose.A.shape[1] != cov.gamma.shape[1] or pose.A.shape[0] == 0:
+        return None
     Bd = _pose_directions(pose, S, scales)
     nb = Bd.shape[0]
     cnt = np.add.reduceat(quiet.astype(np.float64), np.arange(0, quiet.size, pose.n))[:nb]
     c, avg = _acceleration_share(cov.gamma, Bd, cnt, pose.acf)
-    L = c.shape[0] - 1
-
-    def change(n: int) -> np.ndarray:
-        """P_n(b) - P_n (B, m, m): the window sum's variance factor s_i(n) >= 0 (a variance)
-        taken into the directions, B_s B_s^T less its pose average."""
-        j = np.arange(1, min(L, n - 1) + 1)
-        sn = np.maximum(n * c[0] + 2 * ((n - j)[:, None] * c[j]).sum(axis=0), 0.0) / n
-        Bs = Bd * np.sqrt(sn)[None, None, :]
-        return np.asarray(Bs @ np.swapaxes(Bs, 1, 2) - np.einsum("i,icd->cd", sn, avg)[None])
-
-    # the first window that changes decides (the changes are made again below, one at a time)
-    if not any(float(np.abs(change(n)).max()) >= POSE_MIN_CHANGE for n in cov.windows):
-        return cov
-    lead = _leading(detectors)
-    own = {d: sl for d, sl in detectors.items() if not lead[d]}
-    W = len(cov.windows)
-    made = {d: np.empty((nb, W, sl.stop - sl.start, sl.stop - sl.start)) for d, sl in own.items()}
-    for i, n in enumerate(cov.windows):
-        P = window_covariance(cov.gamma, n)[None] + change(n)
-        for d, sl in own.items():
-            made[d][:, i] = _whiteners(P[:, sl, sl])
-    local = {}
-    for d, sl in detectors.items():
-        k = (sl.stop or 0) - sl.start
-        local[d] = made[lead[d]][:, :, :k, :k] if lead[d] else made[d]
-    return replace(cov, local=local, local_block=pose.n)
+    return PoseWhitening(cov, Bd, c, avg, detectors)
 
 
 def _whiteners(P: np.ndarray) -> np.ndarray:

@@ -460,3 +460,32 @@ def test_detection_in_parts(contact_log: Path, part: int) -> None:
     assert got == want
     for name, x in want_stat.items():
         np.testing.assert_array_equal(stat[name], x)
+
+
+def test_whiteners_along_the_pose_in_ranges(contact_log: Path) -> None:
+    """The whitening along the pose made for ranges of its pose blocks (as a log in blocks
+    needs them) is the whole log's, block for block."""
+    cfg = CellConfig()
+    whole = analyze(contact_log, cfg, keep_motion=True)
+    grid, ev = whole.grid, whole.events
+    dt = grid.period_ns * 1e-9
+    p = cfg.alignment.accel_polyorder
+    tested = residuals.at_acceleration_bandwidth(whole.residuals, grid, p)
+    s = detect_analysis._stage(
+        tested, dt, cfg.filter, cfg.detection, grid.accel_window, False, whole.robot, grid.q,
+        align.acceleration_filter(grid, p),
+    )  # fmt: skip
+    assert s.pose is not None
+    S = np.concatenate([ev.filters[name].params.R for name in s.layouts])
+    scales = [s.scales[name] for name in s.layouts]
+    quiet = s.quiet_all & ~ev.mask
+    dets = detect_analysis.detector_channels(s.dof)
+    base = replace(ev.window_cov, local=None, local_block=0)
+    want = whitening.along_the_pose(base, s.pose, S, scales, quiet, dets)
+    assert want.local is not None
+    pw = whitening.pose_whitening(base, s.pose, S, scales, quiet, dets)
+    assert pw is not None and pw.changes(chunk=7)
+    cuts = [0, 1, 8, 20, pw.blocks]
+    for d, table in want.local.items():
+        got = np.concatenate([pw.whiteners(a, b)[d] for a, b in itertools.pairwise(cuts)])
+        np.testing.assert_array_equal(got, table)
