@@ -64,7 +64,7 @@ filterpy is imported here and nowhere else in ftaudit; numba through ``ftaudit.k
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -78,6 +78,7 @@ __all__ = [
     "FilterStream",
     "FilterTrack",
     "OutputWindow",
+    "RowTrack",
     "run_filter",
     "run_filter_reference",
     "track_filter",
@@ -409,7 +410,8 @@ class FilterStream:
     """The filter run over consecutive stretches of one log (time blocks), its state, sums and
     unfinished NIS block carried from one to the next: the numbers of one run over the whole
     log (:func:`run_filter`'s outputs, :func:`track_filter`'s sums), for a log of ``rows``
-    samples of which a stretch at a time is in memory."""
+    samples of which a stretch at a time is in memory. With ``checkpoints``, the state before
+    every CHECKPOINT-th sample is kept (``self.checkpoints``, :class:`RowTrack`'s)."""
 
     def __init__(
         self,
@@ -420,6 +422,7 @@ class FilterStream:
         *,
         cumulative: bool = False,
         block: int = 0,
+        checkpoints: bool = False,
     ) -> None:
         self.dt, self.params, self.rows, self.names = dt, params, rows, tuple(names)
         self.cumulative, self.block = cumulative, block
@@ -428,6 +431,10 @@ class FilterStream:
         self._state: np.ndarray | None = None
         self._cum: np.ndarray | None = None
         self._partial: tuple[np.ndarray, np.ndarray] | None = None  # a block begun before
+        # the state before every CHECKPOINT-th sample, as track_filter keeps it
+        self.checkpoints: np.ndarray | None = (
+            np.empty((-(-rows // CHECKPOINT), len(_STATE), len(params.R))) if checkpoints else None
+        )
 
     def run(self, z: np.ndarray, event: np.ndarray, valid: np.ndarray) -> StreamStep:
         """The log's next stretch: z (n, m), event and valid (n,) bool."""
@@ -452,7 +459,11 @@ class FilterStream:
         if nb and self._partial is not None and k0 % bn:
             bsum[:, 0], bfull[:, 0] = self._partial
         blocks = (bn, bsum, bfull) if self.block > 0 else None
-        out = _run(zf, ev, va, dt, p, self._state, 0, n, self.names, cum, None, blocks, k0,
+        ck = None
+        if self.checkpoints is not None:
+            c0 = -(-k0 // CHECKPOINT)  # the first checkpoint at or after k0
+            ck = self.checkpoints[c0 : -(-(k0 + n) // CHECKPOINT)]
+        out = _run(zf, ev, va, dt, p, self._state, 0, n, self.names, cum, ck, blocks, k0,
                    self.prev_event)  # fmt: skip
         end = k0 + n
         done = max(0, min(nb, end // bn - b_first))  # the blocks whose last sample came
@@ -464,6 +475,49 @@ class FilterStream:
         self.k_first = end
         outputs = {name: out[i] for i, name in enumerate(self.names)}
         return StreamStep(outputs, cum, b_first, bsum[:, :done], bfull[:, :done])
+
+
+class RowTrack:
+    """A filter run kept as :class:`FilterTrack` keeps one (its checkpoints), whose inputs are
+    read by rows when outputs are asked for (``z_rows(lo, hi)``, ``valid_rows(lo, hi)``; the
+    event mask (M,) held): a log not held whole. :meth:`outputs` are FilterTrack's."""
+
+    def __init__(
+        self,
+        z_rows: Callable[[int, int], np.ndarray],
+        valid_rows: Callable[[int, int], np.ndarray],
+        event: np.ndarray,
+        dt: float,
+        params: FilterParams,
+        checkpoints: np.ndarray,
+    ) -> None:
+        self.z_rows, self.valid_rows, self.event = z_rows, valid_rows, event
+        self.dt, self.params, self.checkpoints = dt, params, checkpoints
+
+    @property
+    def samples(self) -> int:
+        return int(self.event.shape[0])
+
+    def outputs(
+        self, names: Sequence[str], start: int = 0, stop: int | None = None
+    ) -> dict[str, np.ndarray]:
+        """Outputs ``names`` of samples start..stop-1, run from the checkpoint before start."""
+        M = self.samples
+        stop = M if stop is None else stop
+        if not 0 <= start <= stop <= M:
+            raise AnalysisError(f"filter rows {start}..{stop} outside 0..{M}")
+        m = len(self.params.R)
+        if start == stop:
+            return {n: np.empty((0, m)) for n in names}
+        i = start // CHECKPOINT
+        k0 = i * CHECKPOINT
+        ev = np.ascontiguousarray(self.event[k0:stop])
+        zf, ev, va, dt, p = _validated(self.z_rows(k0, stop), ev, self.valid_rows(k0, stop),
+                                       self.dt, self.params)  # fmt: skip
+        state = self.checkpoints[i].copy()
+        prev = bool(self.event[k0 - 1]) if k0 else False
+        out = _run(zf, ev, va, dt, p, state, 0, stop - k0, names, None, None, None, k0, prev)
+        return {n: out[j, start - k0 :] for j, n in enumerate(names)}
 
 
 def run_filter_reference(

@@ -18,6 +18,7 @@ from ftaudit import simulate as sim
 from ftaudit.config import CellConfig
 from ftaudit.detect import analysis as detect_analysis
 from ftaudit.detect import filter_noise, glr
+from ftaudit.detect.confirm import frozen_segment_stands
 from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
 from ftaudit.errors import AnalysisError, ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
@@ -25,7 +26,7 @@ from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, front_end, selection, survey
 from ftaudit.streamed.front import spill_blocks, spilled_block
-from ftaudit.streamed.spill import Spill
+from ftaudit.streamed.spill import Spill, SpilledRows
 from tests.engine import motion, record
 
 from .conftest import noisy_config
@@ -489,3 +490,67 @@ def test_whiteners_along_the_pose_in_ranges(contact_log: Path) -> None:
     for d, table in want.local.items():
         got = np.concatenate([pw.whiteners(a, b)[d] for a, b in itertools.pairwise(cuts)])
         np.testing.assert_array_equal(got, table)
+
+
+def test_events_grouped_from_spilled_sums_and_filter(contact_log: Path, tmp_path: Path) -> None:
+    """A pass's grouping (partitions of the sums about each region, the frozen segments'
+    test on the filter's quiet innovations) with the rescaled sums spilled and read by rows,
+    and the filter's outputs made again from the checkpoints a FilterStream kept and the
+    residual read back by rows (kalman.RowTrack): the whole log's events."""
+    cfg = CellConfig()
+    whole = analyze(contact_log, cfg, keep_motion=True)
+    grid, ev = whole.grid, whole.events
+    dt, M = grid.period_ns * 1e-9, grid.t_ns.size
+    p = cfg.alignment.accel_polyorder
+    tested = residuals.at_acceleration_bandwidth(whole.residuals, grid, p)
+    s = detect_analysis._stage(
+        tested, dt, cfg.filter, cfg.detection, grid.accel_window, False, whole.robot, grid.q,
+        align.acceleration_filter(grid, p),
+    )  # fmt: skip
+    cvs = detect_analysis._valid_counts(s, M)
+    mask, params = ev.mask, {name: f.params for name, f in ev.filters.items()}
+    cuts = [0, 777, 2500, 2501, 6000, M]
+    C, lazy, quiet, rowq = {}, {}, {}, {}
+    with Spill(tmp_path) as spill:
+        for i, (name, lay) in enumerate(s.layouts.items()):
+            track = kalman.track_filter(lay.res, mask, lay.valid, dt, params[name], cumulative=True)
+            assert track.cum is not None
+            sums = whitening.rescaled(track.cum, *s.scales[name])
+            C[name] = glr.Cumulative((sums,), cvs[i])
+            quiet[name] = kalman.OutputWindow(track, ("nu_q", "S_q"))
+            stream = kalman.FilterStream(dt, params[name], M, (), cumulative=True, checkpoints=True)
+            n_s, rho = s.scales[name]
+            before = np.zeros(lay.res.shape[1])
+            spill.append(f"sums.{name}", before[None])
+            for a, b in itertools.pairwise(cuts):
+                spill.append(f"z.{name}", lay.res[a:b])
+                spill.append(f"valid.{name}", lay.valid[a:b])
+                step = stream.run(lay.res[a:b], mask[a:b], lay.valid[a:b])
+                assert step.cum is not None
+                out = np.empty_like(step.cum)
+                kernels.rescale_cumulative_from(step.cum, n_s, rho, out, a, before)
+                before = out[-1].copy()
+                spill.append(f"sums.{name}", out[1:])
+            assert stream.checkpoints is not None
+            np.testing.assert_array_equal(stream.checkpoints, track.checkpoints)
+            lazy[name] = glr.Cumulative((SpilledRows(spill, f"sums.{name}"),), cvs[i])
+            rt = kalman.RowTrack(
+                functools.partial(spill.rows, f"z.{name}"),
+                functools.partial(spill.rows, f"valid.{name}"),
+                mask, dt, params[name], stream.checkpoints,
+            )  # fmt: skip
+            for a, b in ((0, 5), (4000, 9000), (M - 3, M)):
+                want = track.outputs(("nu_q", "S_q", "b"), a, b)
+                got = rt.outputs(("nu_q", "S_q", "b"), a, b)
+                for key in want:
+                    np.testing.assert_array_equal(got[key], want[key])
+            rowq[name] = kalman.OutputWindow(rt, ("nu_q", "S_q"))  # type: ignore[arg-type]
+        for name, both in (("fused", ("joints", "base")),):
+            C[name] = glr.Cumulative(tuple(C[n].parts[0] for n in both), cvs[-1])
+            lazy[name] = glr.Cumulative(tuple(lazy[n].parts[0] for n in both), cvs[-1])
+        found, _ = glr.detect(C, s.th, ev.window_cov)
+        keep_w = functools.partial(frozen_segment_stands, mask, quiet, params, s.th)
+        keep_s = functools.partial(frozen_segment_stands, mask, rowq, params, s.th)
+        want_groups = glr.group_events(found, C, s.th, s.margin, keep_w)
+        got_groups = glr.group_events(found, lazy, s.th, s.margin, keep_s)  # type: ignore[arg-type]
+    assert want_groups and got_groups == want_groups

@@ -88,3 +88,40 @@ class Spill:
     def bytes(self) -> int:
         """The bytes written."""
         return sum(c.rows * c.row_bytes for c in self.columns.values())
+
+
+class SpilledRows:
+    """A spilled column read as if it were the array: ``rows[k]``, ``rows[a:b]`` and
+    ``rows[index_array]`` read the rows asked for (an index array's span between its smallest
+    and largest index), so that code written for arrays (change points, partitions) reads only
+    the rows it looks at."""
+
+    def __init__(self, spill: Spill, name: str) -> None:
+        self.spill, self.name = spill, name
+
+    def __len__(self) -> int:
+        return self.spill.length(self.name)
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (len(self), *self.spill.columns[self.name].shape)
+
+    def __getitem__(self, idx: int | slice | np.ndarray) -> np.ndarray:
+        n = len(self)
+        if isinstance(idx, slice):
+            a, b, step = idx.indices(n)
+            return self.spill.rows(self.name, a, max(a, b))[::step]
+        if isinstance(idx, (int, np.integer)):
+            k = int(idx) + (n if idx < 0 else 0)
+            if not 0 <= k < n:
+                raise IndexError(f"row {idx} of {n}")
+            row: np.ndarray = self.spill.rows(self.name, k, k + 1)[0]
+            return row
+        ix = np.asarray(idx, dtype=np.int64)
+        if ix.size == 0:
+            return self.spill.rows(self.name, 0, 0)
+        ix = np.where(ix < 0, ix + n, ix)
+        lo, hi = int(ix.min()), int(ix.max()) + 1
+        if lo < 0 or hi > n:
+            raise IndexError(f"rows {lo}..{hi - 1} of {n}")
+        return self.spill.rows(self.name, lo, hi)[ix - lo]
