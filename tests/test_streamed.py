@@ -13,13 +13,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftaudit import align, kalman, kernels, numerics, residuals, velocity_lag, whitening
+from ftaudit import (
+    align,
+    kalman,
+    kernels,
+    momentum,
+    numerics,
+    residuals,
+    velocity_lag,
+    whitening,
+)
 from ftaudit import simulate as sim
+from ftaudit.analysis import Analysis
 from ftaudit.config import CellConfig
 from ftaudit.detect import analysis as detect_analysis
 from ftaudit.detect import filter_noise, glr
 from ftaudit.detect.confirm import frozen_segment_stands
 from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_sigma
+from ftaudit.detect.timing import finalise_extents
 from ftaudit.errors import AnalysisError, ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
 from ftaudit.pipeline import analyze
@@ -422,6 +433,42 @@ def test_blocks_spilled_and_read_back(engine_log: Path, tmp_path: Path) -> None:
     assert not folder.exists()
 
 
+def _stage_of(whole: Analysis, cfg: CellConfig) -> detect_analysis._Stage:
+    """What the whole-log analysis's detection passes share (its layouts, detectors,
+    thresholds, local scales and pose inertia), made again from its residuals."""
+    grid, p = whole.grid, cfg.alignment.accel_polyorder
+    tested = residuals.at_acceleration_bandwidth(whole.residuals, grid, p)
+    return detect_analysis._stage(
+        tested, grid.period_ns * 1e-9, cfg.filter, cfg.detection, grid.accel_window, False,
+        whole.robot, grid.q, align.acceleration_filter(grid, p),
+    )  # fmt: skip
+
+
+def _whole_pass(
+    whole: Analysis, s: detect_analysis._Stage
+) -> tuple[dict[str, glr.Cumulative], dict[str, kalman.FilterTrack], list[tuple[int, int, list]]]:
+    """The last pass of the whole-log analysis made again: each detector's rescaled sums, each
+    layout's filter track (run with the reported mask and parameters), and the events' groups
+    (detections, partitions, frozen segments' test)."""
+    ev, M = whole.events, whole.grid.t_ns.size
+    dt = whole.grid.period_ns * 1e-9
+    cvs = detect_analysis._valid_counts(s, M)
+    C: dict[str, glr.Cumulative] = {}
+    tracks = {}
+    for i, (name, lay) in enumerate(s.layouts.items()):
+        track = kalman.track_filter(lay.res, ev.mask, lay.valid, dt, ev.filters[name].params,
+                                    cumulative=True)  # fmt: skip
+        assert track.cum is not None
+        C[name] = glr.Cumulative((whitening.rescaled(track.cum, *s.scales[name]),), cvs[i])
+        tracks[name] = track
+    C["fused"] = glr.Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
+    quiet = {name: kalman.OutputWindow(t, ("nu_q", "S_q")) for name, t in tracks.items()}
+    params = {name: f.params for name, f in ev.filters.items()}
+    found, _ = glr.detect(C, s.th, ev.window_cov)
+    keep = functools.partial(frozen_segment_stands, ev.mask, quiet, params, s.th)
+    return C, tracks, glr.group_events(found, C, s.th, s.margin, keep)
+
+
 @pytest.fixture(scope="module")
 def contact_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """ftaudit's noisy log with its default contacts: a bump on the EE, a slow clamp."""
@@ -438,25 +485,11 @@ def test_detection_in_parts(contact_log: Path, part: int) -> None:
     whole-log analysis tested with): its detections and statistics are the whole log's."""
     cfg = CellConfig()
     whole = analyze(contact_log, cfg, keep_motion=True)
-    grid, ev = whole.grid, whole.events
-    dt, M = grid.period_ns * 1e-9, grid.t_ns.size
-    p = cfg.alignment.accel_polyorder
-    tested = residuals.at_acceleration_bandwidth(whole.residuals, grid, p)
-    s = detect_analysis._stage(
-        tested, dt, cfg.filter, cfg.detection, grid.accel_window, False, whole.robot, grid.q,
-        align.acceleration_filter(grid, p),
-    )  # fmt: skip
-    cvs = detect_analysis._valid_counts(s, M)
-    C: dict[str, glr.Cumulative] = {}
-    for i, (name, lay) in enumerate(s.layouts.items()):
-        track = kalman.track_filter(lay.res, ev.mask, lay.valid, dt, ev.filters[name].params,
-                                    cumulative=True)  # fmt: skip
-        assert track.cum is not None
-        sums = whitening.rescaled(track.cum, *s.scales[name])
-        C[name] = glr.Cumulative((sums,), cvs[i])
-    C["fused"] = glr.Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
+    ev = whole.events
+    s = _stage_of(whole, cfg)
+    C, _, _ = _whole_pass(whole, s)
     want, want_stat = glr.detect(C, s.th, ev.window_cov)
-    assert (len(want) >= 2 and any(d.end - d.start > part for d in want)) or part == 2500
+    assert len(want) >= 2 and any(d.end - d.start > 997 for d in want)  # runs cross the parts
     got, stat = glr.detect_in_parts(C, s.th, ev.window_cov, part)
     assert got == want
     for name, x in want_stat.items():
@@ -468,14 +501,8 @@ def test_whiteners_along_the_pose_in_ranges(contact_log: Path) -> None:
     needs them) is the whole log's, block for block."""
     cfg = CellConfig()
     whole = analyze(contact_log, cfg, keep_motion=True)
-    grid, ev = whole.grid, whole.events
-    dt = grid.period_ns * 1e-9
-    p = cfg.alignment.accel_polyorder
-    tested = residuals.at_acceleration_bandwidth(whole.residuals, grid, p)
-    s = detect_analysis._stage(
-        tested, dt, cfg.filter, cfg.detection, grid.accel_window, False, whole.robot, grid.q,
-        align.acceleration_filter(grid, p),
-    )  # fmt: skip
+    ev = whole.events
+    s = _stage_of(whole, cfg)
     assert s.pose is not None
     S = np.concatenate([ev.filters[name].params.R for name in s.layouts])
     scales = [s.scales[name] for name in s.layouts]
@@ -499,25 +526,15 @@ def test_events_grouped_from_spilled_sums_and_filter(contact_log: Path, tmp_path
     residual read back by rows (kalman.RowTrack): the whole log's events."""
     cfg = CellConfig()
     whole = analyze(contact_log, cfg, keep_motion=True)
-    grid, ev = whole.grid, whole.events
-    dt, M = grid.period_ns * 1e-9, grid.t_ns.size
-    p = cfg.alignment.accel_polyorder
-    tested = residuals.at_acceleration_bandwidth(whole.residuals, grid, p)
-    s = detect_analysis._stage(
-        tested, dt, cfg.filter, cfg.detection, grid.accel_window, False, whole.robot, grid.q,
-        align.acceleration_filter(grid, p),
-    )  # fmt: skip
-    cvs = detect_analysis._valid_counts(s, M)
+    ev = whole.events
+    dt, M = whole.grid.period_ns * 1e-9, whole.grid.t_ns.size
+    s = _stage_of(whole, cfg)
+    C, tracks, want_groups = _whole_pass(whole, s)
     mask, params = ev.mask, {name: f.params for name, f in ev.filters.items()}
     cuts = [0, 777, 2500, 2501, 6000, M]
-    C, lazy, quiet, rowq = {}, {}, {}, {}
+    lazy, rowq = {}, {}
     with Spill(tmp_path) as spill:
-        for i, (name, lay) in enumerate(s.layouts.items()):
-            track = kalman.track_filter(lay.res, mask, lay.valid, dt, params[name], cumulative=True)
-            assert track.cum is not None
-            sums = whitening.rescaled(track.cum, *s.scales[name])
-            C[name] = glr.Cumulative((sums,), cvs[i])
-            quiet[name] = kalman.OutputWindow(track, ("nu_q", "S_q"))
+        for name, lay in s.layouts.items():
             stream = kalman.FilterStream(dt, params[name], M, (), cumulative=True, checkpoints=True)
             n_s, rho = s.scales[name]
             before = np.zeros(lay.res.shape[1])
@@ -532,25 +549,64 @@ def test_events_grouped_from_spilled_sums_and_filter(contact_log: Path, tmp_path
                 before = out[-1].copy()
                 spill.append(f"sums.{name}", out[1:])
             assert stream.checkpoints is not None
-            np.testing.assert_array_equal(stream.checkpoints, track.checkpoints)
-            lazy[name] = glr.Cumulative((SpilledRows(spill, f"sums.{name}"),), cvs[i])
+            np.testing.assert_array_equal(stream.checkpoints, tracks[name].checkpoints)
+            lazy[name] = glr.Cumulative((SpilledRows(spill, f"sums.{name}"),), C[name].cv)
             rt = kalman.RowTrack(
                 functools.partial(spill.rows, f"z.{name}"),
                 functools.partial(spill.rows, f"valid.{name}"),
                 mask, dt, params[name], stream.checkpoints,
             )  # fmt: skip
             for a, b in ((0, 5), (4000, 9000), (M - 3, M)):
-                want = track.outputs(("nu_q", "S_q", "b"), a, b)
+                want = tracks[name].outputs(("nu_q", "S_q", "b"), a, b)
                 got = rt.outputs(("nu_q", "S_q", "b"), a, b)
                 for key in want:
                     np.testing.assert_array_equal(got[key], want[key])
             rowq[name] = kalman.OutputWindow(rt, ("nu_q", "S_q"))  # type: ignore[arg-type]
-        for name, both in (("fused", ("joints", "base")),):
-            C[name] = glr.Cumulative(tuple(C[n].parts[0] for n in both), cvs[-1])
-            lazy[name] = glr.Cumulative(tuple(lazy[n].parts[0] for n in both), cvs[-1])
+        lazy["fused"] = glr.Cumulative(
+            (lazy["joints"].parts[0], lazy["base"].parts[0]), C["fused"].cv
+        )
         found, _ = glr.detect(C, s.th, ev.window_cov)
-        keep_w = functools.partial(frozen_segment_stands, mask, quiet, params, s.th)
-        keep_s = functools.partial(frozen_segment_stands, mask, rowq, params, s.th)
-        want_groups = glr.group_events(found, C, s.th, s.margin, keep_w)
-        got_groups = glr.group_events(found, lazy, s.th, s.margin, keep_s)  # type: ignore[arg-type]
+        keep = functools.partial(frozen_segment_stands, mask, rowq, params, s.th)
+        got_groups = glr.group_events(found, lazy, s.th, s.margin, keep)  # type: ignore[arg-type]
     assert want_groups and got_groups == want_groups
+
+
+def test_events_timed_on_spilled_rows(contact_log: Path, tmp_path: Path) -> None:
+    """The events' timing on the momentum residual (made from q, v and the readings about each
+    event) and the acceleration residuals, all read back by rows from a spill: the whole
+    log's extents, as a pass's held contacts and as reported."""
+    cfg = CellConfig()
+    whole = analyze(contact_log, cfg, keep_motion=True)
+    grid, ev = whole.grid, whole.events
+    dt = grid.period_ns * 1e-9
+    s = _stage_of(whole, cfg)
+    assert grid.v is not None
+    res = whole.residuals
+    _, _, groups = _whole_pass(whole, s)
+    with Spill(tmp_path) as spill:
+        arrays = {"q": grid.q, "v": grid.v}
+        arrays |= {f"meas.{n}": lay.meas for n, lay in res.layouts().items()}
+        arrays |= {f"raw.{n}": detect_analysis.as_measured(lay).res for n, lay in s.layouts.items()}
+        for a, b in itertools.pairwise([0, 1234, 5000, grid.t_ns.size]):
+            for key, x in arrays.items():
+                spill.append(key, x[a:b])
+        lazy_res = replace(
+            res,
+            **{
+                n: replace(lay, meas=SpilledRows(spill, f"meas.{n}"))
+                for n, lay in res.layouts().items()
+            },
+        )
+        q, v = SpilledRows(spill, "q"), SpilledRows(spill, "v")
+        for change_points in (False, True):
+            want = finalise_extents(
+                groups, momentum.window_residuals(whole.robot, grid.q, grid.v, res, dt),
+                [detect_analysis.as_measured(lay).res for lay in s.layouts.values()], s.th,
+                ev.mask, s.margin, dt, change_points,
+            )  # fmt: skip
+            got = finalise_extents(
+                groups, momentum.window_residuals(whole.robot, q, v, lazy_res, dt),  # type: ignore[arg-type]
+                [SpilledRows(spill, f"raw.{n}") for n in s.layouts], s.th, ev.mask,  # type: ignore[misc]
+                s.margin, dt, change_points,
+            )  # fmt: skip
+            assert want and got == want
