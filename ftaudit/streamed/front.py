@@ -200,7 +200,7 @@ class FrontEnd:
         want_offset = self.ft is not None and acfg.clock_offset_s is None
         lag_sel, lag_stride = velocity_lag.fit_rows(sv.valid) if fit_lag else (None, 1)
         off_sel, off_stride = align.offset_rows(sv.valid, 200_000, True)
-        gather_lag = _Gather(lag_sel) if lag_sel is not None and lag_sel.size >= 10 else None
+        gather_lag = _LagGather(lag_sel) if lag_sel is not None and lag_sel.size >= 10 else None
         gather_off = _OffsetGather(self, off_sel) if want_offset else None
         for rows, own, ws, _ in self._passes():
             expected = self._expected(rows, fixed_lag)
@@ -376,7 +376,7 @@ def _lag_error(lag: align.ClockOffset | None, period_ns: int) -> float | None:
     return error_s / (period_ns * 1e-9)
 
 
-class _Gather:
+class _LagGather:
     """The velocities' lag fit's rows (``velocity_lag.lag_rows``), block by block."""
 
     def __init__(self, sel: np.ndarray) -> None:
