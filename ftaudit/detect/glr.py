@@ -22,7 +22,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -160,21 +160,28 @@ def _group_whiteners(
     them, else its one per window as a single block."""
     if cov is None:
         return kernels.NO_WHITENING, kernels.NO_WHITENING, 1
-    W = len(cov.windows)
-    both = [n for n, u in zip(names, use, strict=True) if u[0] and u[1]]
-    only_a = [n for n, u in zip(names, use, strict=True) if u[0] and not u[1]]
-    only_b = [n for n, u in zip(names, use, strict=True) if u[1] and not u[0]]
-    lead = both or only_a
     if cov.local is not None:
         table, per = cov.local, cov.local_block
     else:  # one block over the whole log
         table, per = {k: v[None] for k, v in cov.whiten.items()}, 1 << 62
+    Wab, Wb = group_tables(table, names, use, ma, mb, len(cov.windows))
+    return Wab, Wb, per
+
+
+def group_tables(
+    table: dict[str, np.ndarray], names: list[str], use: np.ndarray, ma: int, mb: int, W: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_group_whiteners`'s two tables from the detectors' whiteners (blocks, W, m, m)."""
+    both = [n for n, u in zip(names, use, strict=True) if u[0] and u[1]]
+    only_a = [n for n, u in zip(names, use, strict=True) if u[0] and not u[1]]
+    only_b = [n for n, u in zip(names, use, strict=True) if u[1] and not u[0]]
+    lead = both or only_a
     nb = next(iter(table.values())).shape[0] if table else 1
     Wab = table[lead[0]] if lead else np.zeros((nb, W, ma + mb, ma + mb))
     Wb = table[only_b[0]] if only_b else np.zeros((nb, W, mb, mb))
     if both and only_a:
         assert np.array_equal(table[only_a[0]], Wab[:, :, :ma, :ma])
-    return np.ascontiguousarray(Wab), np.ascontiguousarray(Wb), per
+    return np.ascontiguousarray(Wab), np.ascontiguousarray(Wb)
 
 
 @dataclass(frozen=True)
@@ -197,25 +204,48 @@ class _Scan:
     def samples(self) -> int:
         return int(self.Ca.shape[0] - 1)
 
+    @property
+    def local(self) -> bool:
+        """Whether the whiteners change along the log (blocks of ``per`` samples)."""
+        return bool(self.Wab.shape[0] > 1)
+
     def alarms(
         self, a: int, b: int, k0: int, k1: int, t_max: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """The kernel over the sums' rows a..b (samples a..b-1) for the samples k0..k1-1 of
         them (indices from a), its maxima into t_max (D, b - a); the runs' samples from a. The
         whiteners' blocks are the log's when a is a multiple of their block length."""
-        Wab, Wb = self.Wab, self.Wb
-        if a and Wab.shape[0] > 1:
-            Wab, Wb = Wab[a // self.per :], Wb[a // self.per :]
-        cap = 4096
-        while True:
-            alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
-            count = kernels.whitened_window_alarms(
-                self.Ca[a : b + 1], self.Cb[a : b + 1], self.cvs[:, a : b + 1], self.use,
-                self.windows, self.on, self.off, t_max, alarms, peaks, k0, k1, Wab, Wb, self.per,
-            )  # fmt: skip
-            if count <= cap:
-                return alarms[:count], peaks[:count]
-            cap = count  # the maxima come out the same when run again
+        Ca, Cb, cvs = self.rows(a, b)
+        Wab, Wb, per = self.whiteners(a, b)
+        return part_alarms(Ca, Cb, cvs, self.use, self.windows, self.on, self.off, Wab, Wb, per,
+                           k0, k1, t_max)  # fmt: skip
+
+    def rows(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rows a..b of both groups' sums and the detectors' valid counts."""
+        return self.Ca[a : b + 1], self.Cb[a : b + 1], self.cvs[:, a : b + 1]
+
+    def whiteners(self, a: int, b: int) -> tuple[np.ndarray, np.ndarray, int]:
+        """The whiteners from the block that holds sample a (every block for a = 0)."""
+        if a and self.Wab.shape[0] > 1:
+            return self.Wab[a // self.per :], self.Wb[a // self.per :], self.per
+        return self.Wab, self.Wb, self.per
+
+
+def part_alarms(
+    Ca: np.ndarray, Cb: np.ndarray, cvs: np.ndarray, use: np.ndarray, windows: np.ndarray,
+    on: np.ndarray, off: np.ndarray, Wab: np.ndarray, Wb: np.ndarray, per: int, k0: int,
+    k1: int, t_max: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """``kernels.whitened_window_alarms`` with buffers large enough for its runs."""
+    cap = 4096
+    while True:
+        alarms, peaks = np.empty((cap, 5), dtype=np.int64), np.empty(cap)
+        count = kernels.whitened_window_alarms(
+            Ca, Cb, cvs, use, windows, on, off, t_max, alarms, peaks, k0, k1, Wab, Wb, per
+        )
+        if count <= cap:
+            return alarms[:count], peaks[:count]
+        cap = count  # the maxima come out the same when run again
 
 
 def _scan_inputs(C: dict[str, Cumulative], th: Thresholds, cov: WindowCovariance | None) -> _Scan:
@@ -303,6 +333,36 @@ def detect_in_parts(
     if not C:
         return [], {}
     sc = _scan_inputs(C, th, cov)
+    alarms, peaks, t_max = alarms_in_parts(sc, part)
+    found = _detections(sc, C, th, alarms, peaks)
+    return found, {name: t_max[d] for d, name in enumerate(sc.names)}
+
+
+class PartSums(Protocol):
+    """Where :func:`alarms_in_parts` reads a part's sums and whiteners (``_Scan``'s
+    ``rows`` and ``whiteners``): the detectors' names, groups used, windows and levels."""
+
+    names: list[str]
+    windows: np.ndarray
+
+    @property
+    def samples(self) -> int: ...
+
+    def alarms(
+        self, a: int, b: int, k0: int, k1: int, t_max: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
+    @property
+    def per(self) -> int: ...
+
+    @property
+    def local(self) -> bool: ...
+
+
+def alarms_in_parts(sc: _Scan | PartSums, part: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The kernel's runs, peaks and maxima (D, M) of the sums ``part`` samples at a time: with
+    the longest window's rows before each part (from a multiple of the whiteners' blocks) and
+    rows after it until every run open at its end has closed."""
     M, D = sc.samples, len(sc.names)
     wmax = int(sc.windows.max()) if sc.windows.size else 1
     t_max = np.empty((D, M))
@@ -310,7 +370,7 @@ def detect_in_parts(
     for s in range(0, M, part):
         e = min(s + part, M)
         a = max(0, s - wmax - 1)
-        if sc.Wab.shape[0] > 1:
+        if sc.local:
             a -= a % sc.per
         extra = part
         while True:
@@ -326,8 +386,7 @@ def detect_in_parts(
         peaks_all.append(peaks)
     alarms = np.concatenate(alarms_all) if alarms_all else np.zeros((0, 5), dtype=np.int64)
     peaks = np.concatenate(peaks_all) if peaks_all else np.zeros(0)
-    found = _detections(sc, C, th, alarms, peaks)
-    return found, {name: t_max[d] for d, name in enumerate(sc.names)}
+    return alarms, peaks, t_max
 
 
 def detect_reference(
