@@ -36,6 +36,7 @@ from ftaudit.ingest import load_log, write_log
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, front_end, selection, survey
+from ftaudit.streamed import detection as streamed_detection
 from ftaudit.streamed.front import spill_blocks, spilled_block
 from ftaudit.streamed.spill import Spill, SpilledRows
 from tests.engine import motion, record
@@ -610,3 +611,42 @@ def test_events_timed_on_spilled_rows(contact_log: Path, tmp_path: Path) -> None
                 s.margin, dt, change_points,
             )  # fmt: skip
             assert want and got == want
+
+
+def test_detection_passes_in_blocks(contact_log: Path, tmp_path: Path) -> None:
+    """The detection passes on the front end's blocks spilled to disk (every pass's noise,
+    parameters, filter, covariance, whitening along the pose, alarms in parts, grouping and
+    held contacts made block by block or from rows read back): the whole-log analysis's
+    event mask, number of passes, last noise and parameters, covariance and local scales."""
+    cfg = CellConfig()
+    whole = analyze(contact_log, cfg)
+    ev = whole.events
+    fe = front_end(contact_log, cfg, block_s=0.79, margin_s=0.4)
+    sv = fe.joints
+    dt = sv.period_ns * 1e-9
+    p = cfg.alignment.accel_polyorder
+    accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
+    with Spill(tmp_path) as spill:
+        index = spill_blocks(fe.blocks(), spill)
+        rows = [(lo, hi) for _, lo, hi in index]
+        blocks = streamed_detection.Blocks(spill, rows, whole.residuals.layouts(), sv.rows)
+        integrated = streamed_detection.momentum_rows(blocks, fe.robot, dt, sv.has_v)
+        got = streamed_detection.detection_passes(
+            blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
+            part=1500,
+        )  # fmt: skip
+    assert got.passes == ev.passes and got.passes >= 2
+    np.testing.assert_array_equal(got.mask, ev.mask)
+    for name, f in ev.filters.items():
+        np.testing.assert_array_equal(got.noise[name].sigma, f.noise.sigma)
+        np.testing.assert_array_equal(got.noise[name].bias_rw, f.noise.bias_rw)
+        for field in ("R", "q_b", "q_d", "q_e", "p0_b", "p0_d", "p0_e", "b0"):
+            np.testing.assert_array_equal(getattr(got.params[name], field),
+                                          getattr(f.params, field))  # fmt: skip
+    assert ev.window_cov is not None and ev.scale is not None
+    np.testing.assert_array_equal(got.cov.gamma, ev.window_cov.gamma)
+    for d, w in ev.window_cov.whiten.items():
+        np.testing.assert_array_equal(got.cov.whiten[d], w)
+    for name, (n, rho) in ev.scale.items():
+        assert got.scales[name][0] == n
+        np.testing.assert_array_equal(got.scales[name][1], rho)

@@ -308,7 +308,18 @@ def noise_model(
     ``previous`` estimate stands rather than the floor: a bias held at the floor cannot follow
     the slow model error that every other estimate allowed for, and would make the whole log
     one event; so does the white noise where they cannot measure it."""
-    sigma, bias_rw, (white, walk) = _estimate_noise(z, valid, dt, reference)
+    return noise_from(_estimate_noise(z, valid, dt, reference), given, fcfg, previous)
+
+
+def noise_from(
+    estimate: tuple[np.ndarray, np.ndarray, tuple[bool, bool]],
+    given: LayoutNoiseConfig,
+    fcfg: FilterConfig,
+    previous: Noise | None = None,
+) -> Noise:
+    """:func:`noise_model` from the log's estimate (sigma, sqrt(q_b) and what the samples
+    measured: ``_estimate_noise``'s, or a ``NoiseAccumulator``'s)."""
+    sigma, bias_rw, (white, walk) = estimate
     if previous is not None:
         sigma = sigma if white else previous.sigma
         bias_rw = bias_rw if walk and white else previous.bias_rw

@@ -69,6 +69,13 @@ class Spill:
             x.tofile(f)
         col.rows += x.shape[0]
 
+    def drop(self, names: list[str]) -> None:
+        """Remove columns (their files)."""
+        for name in names:
+            col = self.columns.pop(name, None)
+            if col is not None:
+                col.path.unlink(missing_ok=True)
+
     def length(self, name: str) -> int:
         return self.columns[name].rows
 
