@@ -37,7 +37,7 @@ from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, front_end, selection, survey
 from ftaudit.streamed import detection as streamed_detection
-from ftaudit.streamed.front import spill_blocks, spilled_block
+from ftaudit.streamed.front import DETECTION_KEYS, spill_blocks, spilled_block
 from ftaudit.streamed.spill import Spill, SpilledRows
 from tests.engine import motion, record
 
@@ -613,11 +613,16 @@ def test_events_timed_on_spilled_rows(contact_log: Path, tmp_path: Path) -> None
             assert want and got == want
 
 
-def test_detection_passes_in_blocks(contact_log: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("count_step", [streamed_detection.COUNT_STEP, 777])
+def test_detection_passes_in_blocks(
+    contact_log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, count_step: int
+) -> None:
     """The detection passes on the front end's blocks spilled to disk (every pass's noise,
     parameters, filter, covariance, whitening along the pose, alarms in parts, grouping and
     held contacts made block by block or from rows read back): the whole-log analysis's
-    event mask, number of passes, last noise and parameters, covariance and local scales."""
+    event mask, number of passes, last noise and parameters, covariance and local scales; the
+    valid counts kept every 777 rows as well as every 65 536."""
+    monkeypatch.setattr(streamed_detection, "COUNT_STEP", count_step)
     cfg = CellConfig()
     whole = analyze(contact_log, cfg)
     ev = whole.events
@@ -627,7 +632,7 @@ def test_detection_passes_in_blocks(contact_log: Path, tmp_path: Path) -> None:
     p = cfg.alignment.accel_polyorder
     accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
     with Spill(tmp_path) as spill:
-        index = spill_blocks(fe.blocks(), spill)
+        index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
         rows = [(lo, hi) for _, lo, hi in index]
         blocks = streamed_detection.Blocks(spill, rows, whole.residuals.layouts(), sv.rows)
         integrated = streamed_detection.momentum_rows(blocks, fe.robot, dt, sv.has_v)

@@ -29,6 +29,7 @@ from ftaudit.whitening import WindowCovariance
 
 PART = 1 << 16  # samples of the sums the alarms' kernel is given at a time
 Group = tuple[int, int, list[Detection]]
+COUNT_STEP = 1 << 16  # rows between the valid counts kept
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,7 @@ class _Stage:
         self.quiet_all = np.ones(M, dtype=bool)
         for v in self.valid.values():
             self.quiet_all &= v
+        self._prefixes()
         self.scales = {}
         for name in self.names:
             acc = whitening.LocalScaleAccumulator(self.dof[name], M, lag, dt)
@@ -122,15 +124,26 @@ class _Stage:
 
     def counts(self, lo: int, hi: int) -> np.ndarray:
         """The detectors' cumulative valid counts at rows lo..hi (``_valid_counts``'s)."""
-        rows = [self.valid[n] for n in self.names]
-        if "fused" in self.dof:
-            rows.append(self.valid["joints"] & self.valid["base"])
-        out = np.empty((len(rows), hi - lo + 1), dtype=np.int32 if self.M < 2**31 else np.int64)
-        for r, v in zip(out, rows, strict=True):
-            r[0] = np.count_nonzero(v[:lo])
+        out = np.empty((len(self._detector_valid), hi - lo + 1),
+                       dtype=np.int32 if self.M < 2**31 else np.int64)  # fmt: skip
+        for r, v, prefix in zip(out, self._detector_valid, self._prefix, strict=True):
+            c = lo // COUNT_STEP
+            r[0] = prefix[c] + np.count_nonzero(v[c * COUNT_STEP : lo])
             np.cumsum(v[lo:hi], out=r[1:])
             r[1:] += r[0]
         return out
+
+    def _prefixes(self) -> None:
+        """Each detector's valid samples and their counts before every COUNT_STEP-th row."""
+        rows = [self.valid[n] for n in self.names]
+        if "fused" in self.dof:
+            rows.append(self.valid["joints"] & self.valid["base"])
+        self._detector_valid = rows
+        self._prefix = []
+        for v in rows:
+            steps = np.arange(0, v.size, COUNT_STEP)
+            per = np.add.reduceat(v, steps, dtype=np.int64) if v.size else np.zeros(0, np.int64)
+            self._prefix.append(np.concatenate([[0], np.cumsum(per)]).astype(np.int64))
 
 
 class _SpilledSums:
@@ -341,7 +354,7 @@ def momentum_rows(
     q = SpilledRows(b.spill, "q")
     v = SpilledRows(b.spill, "v") if v_logged else None
     lays = {
-        n: replace(lay, meas=SpilledRows(b.spill, f"layouts.{n}.meas"))  # type: ignore[arg-type]
+        n: replace(lay, meas=SpilledRows(b.spill, f"tested.{n}.meas"))  # type: ignore[arg-type]
         for n, lay in b.layouts.items()
     }
     res = Residuals(np.zeros(0, dtype=np.int64), lays.get("joints"), lays.get("base"))

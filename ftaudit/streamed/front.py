@@ -14,7 +14,7 @@ for the lag, 50 000 windows of the offset's lags for the offset).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -293,9 +293,12 @@ class FrontEnd:
         return out
 
 
-def spill_blocks(blocks: Iterator[FrontBlock], spill: Spill) -> list[tuple[int, int, int]]:
-    """Write every block's arrays to ``spill`` (a column per array); the blocks' numbers and
-    rows (lo, hi), which :func:`spilled_block` reads back."""
+def spill_blocks(
+    blocks: Iterator[FrontBlock], spill: Spill, keys: Collection[str] | None = None
+) -> list[tuple[int, int, int]]:
+    """Write every block's arrays to ``spill`` (a column per array; only ``keys`` when
+    given, e.g. DETECTION_KEYS); the blocks' numbers and rows (lo, hi), which
+    :func:`spilled_block` reads back."""
     out = []
     for b in blocks:
         r = b.rows
@@ -309,10 +312,16 @@ def spill_blocks(blocks: Iterator[FrontBlock], spill: Spill) -> list[tuple[int, 
                 arrays |= {f"{kind}.{name}.{f}": getattr(lay, f) for f in ("meas", "res", "raw")}
                 arrays[f"{kind}.{name}.valid"] = lay.valid
         for key, x in arrays.items():
-            if x is not None:
+            if x is not None and (keys is None or key in keys):
                 spill.append(key, x)
         out.append((b.number, r.lo, r.hi))
     return out
+
+
+DETECTION_KEYS = frozenset(
+    ["q", "v"]
+    + [f"tested.{n}.{f}" for n in ("joints", "base") for f in ("res", "raw", "valid", "meas")]
+)  # what the detection passes read back (streamed.detection)
 
 
 def spilled_block(
