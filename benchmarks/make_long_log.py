@@ -11,7 +11,9 @@ bare storage file) with ``load_log`` and block by block; prints the time to writ
 size, and each read's wall time and peak RSS (the process's, and its RSS after the imports,
 before reading); then the analysis's front end in time blocks (``ftaudit.streamed``: the
 velocities' lag and the F/T clock offset fitted on the whole log, every block's grid, expected
-wrenches and residuals) over the split and over the whole folder, with its time and peak RSS.
+wrenches and residuals) over the split and over the whole folder, with its time and peak RSS,
+and the detection passes in blocks (``ftaudit.streamed.detection``, the front end's blocks
+spilled to a scratch folder) likewise.
 
     python benchmarks/make_long_log.py --hours 8 --out /tmp/long8h
     python benchmarks/make_long_log.py --hours 8 --out /tmp/long8h --measure-only
@@ -49,6 +51,8 @@ def child(mode: str, path: Path, block_s: float, margin_s: float) -> dict[str, A
     samples, blocks, largest = 0, 0, 0
     if mode == "front":
         return _front(path, block_s, margin_s, imported, t)
+    if mode == "detect":
+        return _detect(path, block_s, margin_s, imported, t)
     if mode == "load":
         log = load_log(path)
         samples = sum(len(s) for s in (*log.joints.values(), *log.wrenches.values()))
@@ -107,6 +111,58 @@ def _front(
         "offset_ms": None if off is None else off.applied_s * 1e3,
         "offset_stderr_ms": None if off is None or off.stderr_s is None else off.stderr_s * 1e3,
         "rms": rms,
+    }
+
+
+def _detect(
+    path: Path, block_s: float, margin_s: float, imported: float, t: float
+) -> dict[str, Any]:
+    """The front end's blocks spilled to a scratch folder, then the detection
+    passes on them (``ftaudit.streamed.detection``)."""
+    from ftaudit import numerics
+    from ftaudit.config import CellConfig
+    from ftaudit.streamed import front_end
+    from ftaudit.streamed.detection import Blocks, detection_passes, momentum_rows
+    from ftaudit.streamed.front import DETECTION_KEYS, spill_blocks
+    from ftaudit.streamed.spill import Spill
+
+    cfg = CellConfig()
+    fe = front_end(path, cfg, block_s=block_s, margin_s=margin_s)
+    sv = fe.joints
+    dt = sv.period_ns * 1e-9
+    with Spill() as spill:
+        index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
+        spilled = time.perf_counter() - t
+        layouts = {}
+        for name in ("joints", "base"):
+            if f"tested.{name}.res" in spill.columns:
+                from ftaudit.residuals import BASE_CHANNELS, BASE_UNITS, Layout
+
+                ch = fe.robot.joint_names if name == "joints" else BASE_CHANNELS
+                units = ("N m",) * len(ch) if name == "joints" else BASE_UNITS
+                layouts[name] = Layout(tuple(ch), tuple(units), *(None,) * 3)  # type: ignore[arg-type]
+        blocks = Blocks(spill, [(lo, hi) for _, lo, hi in index], layouts, sv.rows)
+        p = cfg.alignment.accel_polyorder
+        accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
+        integrated = momentum_rows(blocks, fe.robot, dt, sv.has_v)
+        result = detection_passes(
+            blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated
+        )
+        size = spill.bytes
+    events = [(round(s * dt, 2), round((e - s) * dt, 3)) for s, e, _ in result.groups]
+    return {
+        "wall_s": time.perf_counter() - t,
+        "spilled_s": spilled,
+        "samples": sv.rows,
+        "blocks": len(index),
+        "largest_mib": 0.0,
+        "imported_mib": imported,
+        "spill_gb": size / 1e9,
+        "passes": result.passes,
+        "converged": result.converged,
+        "events": len(events),
+        "first_events": events[:4],
+        "event_samples": int(result.mask.sum()),
     }
 
 
@@ -172,6 +228,8 @@ def main() -> None:
         ("load_log, one split", "load", first),
         ("front end in blocks, one split", "front", first),
         ("front end in blocks, whole bag", "front", out),
+        ("detection passes in blocks, one split", "detect", first),
+        ("detection passes in blocks, whole bag", "detect", out),
     ]
     print(f"one split: {first.name} ({first.stat().st_size / 1e9:.2f} GB)")
     print(f"  {'read':<44}{'wall s':>8}{'samples/s':>13}{'blocks':>8}{'largest MiB':>13}"
@@ -187,6 +245,11 @@ def main() -> None:
                   f"{r['lag_ms']:+.3f} ms applied; F/T clock offset {r['offset_ms']:+.4f} ms "
                   f"+- {r['offset_stderr_ms']:.4f}; residual RMS {r['rms']}",
                   flush=True)  # fmt: skip
+        if mode == "detect":
+            print(f"    front end and spill {r['spilled_s']:.1f} s ({r['spill_gb']:.2f} GB); "
+                  f"{r['passes']} passes (converged: {r['converged']}); {r['events']} events "
+                  f"(start s, length s: {r['first_events']} ...); {r['event_samples']} "
+                  "event samples", flush=True)  # fmt: skip
     print("  (samples: joint states + wrenches, or for the front end grid rows; largest: the "
           "biggest block's arrays, or the whole log's for load_log; imports: RSS before "
           "reading)")  # fmt: skip
