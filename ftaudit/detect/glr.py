@@ -334,6 +334,7 @@ def detect_in_parts(
         return [], {}
     sc = _scan_inputs(C, th, cov)
     alarms, peaks, t_max = alarms_in_parts(sc, part)
+    assert t_max is not None
     found = _detections(sc, C, th, alarms, peaks)
     return found, {name: t_max[d] for d, name in enumerate(sc.names)}
 
@@ -359,13 +360,16 @@ class PartSums(Protocol):
     def local(self) -> bool: ...
 
 
-def alarms_in_parts(sc: _Scan | PartSums, part: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def alarms_in_parts(
+    sc: _Scan | PartSums, part: int, maxima: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The kernel's runs, peaks and maxima (D, M) of the sums ``part`` samples at a time: with
     the longest window's rows before each part (from a multiple of the whiteners' blocks) and
-    rows after it until every run open at its end has closed."""
+    rows after it until every run open at its end has closed. Without ``maxima`` the maxima
+    are not kept (None: a long log's are 8 bytes a sample and detector)."""
     M, D = sc.samples, len(sc.names)
     wmax = int(sc.windows.max()) if sc.windows.size else 1
-    t_max = np.empty((D, M))
+    t_max = np.empty((D, M)) if maxima else None
     alarms_all, peaks_all = [], []
     for s in range(0, M, part):
         e = min(s + part, M)
@@ -380,7 +384,8 @@ def alarms_in_parts(sc: _Scan | PartSums, part: int) -> tuple[np.ndarray, np.nda
             if b == M or not np.any(alarms[:, 3] == b - a - 1):
                 break
             extra *= 2  # a run still open where the rows end: more rows after the part
-        t_max[:, s:e] = local[:, s - a : e - a]
+        if t_max is not None:
+            t_max[:, s:e] = local[:, s - a : e - a]
         alarms[:, 2:] += a
         alarms_all.append(alarms)
         peaks_all.append(peaks)

@@ -287,7 +287,7 @@ def _one_pass(
         made = whitening.pose_whitening(cov, st.pose, S, scales, quiet_now, dets)
         pw = made if made is not None and made.changes() else None
     sums = _SpilledSums(st, b.spill, key, cov, pw)
-    alarms, peaks, _ = glr.alarms_in_parts(sums, part)
+    alarms, peaks, _ = glr.alarms_in_parts(sums, part, maxima=False)
     C = _lazy_sums(st, b.spill, key)
     found = glr._detections(sums, C, st.th, alarms, peaks)  # type: ignore[arg-type]
     found = [d for d in found if d.detector not in st.mute]
