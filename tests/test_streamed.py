@@ -394,7 +394,9 @@ def test_pose_inertia_over_blocks(engine_log: Path) -> None:
     for b in blocks:
         i0, i1 = np.searchsorted(rows, [b.rows.lo, b.rows.hi])
         gathered.append(b.rows.q[rows[i0:i1] - b.rows.lo])
-    inertial = functools.partial(detect_analysis._inertial, fe.robot, ["joints", "base"], False)
+    inertial = functools.partial(
+        detect_analysis.layout_inertial, fe.robot, ["joints", "base"], False
+    )
     acf = numerics.savgol_coeffs(fe.joints.accel_window, 3, 1, dt)
     want = whitening.pose_inertia(inertial, q, dt, acf)
     n = max(1, round(whitening.POSE_BLOCK_S / dt))

@@ -114,7 +114,7 @@ def detector_channels(dof: dict[str, int]) -> dict[str, slice]:
     return out
 
 
-def _covariance_measurable(quiet: np.ndarray, lag: int) -> bool:
+def covariance_measurable(quiet: np.ndarray, lag: int) -> bool:
     """Enough contact-free samples for the window covariance (COV_MIN_LAGS lags' worth and
     half of the log); else a pass keeps the previous pass's (the first: white)."""
     n = int(np.count_nonzero(quiet))
@@ -166,7 +166,7 @@ def _detect_reference(
     for name in dof:
         C[name], _ = cumulative(w[name], v[name])
     cov = previous
-    if measure and _covariance_measurable(quiet, lag):
+    if measure and covariance_measurable(quiet, lag):
         cov = posed(innovation_covariance([C[name] for name in layouts], quiet, lag, dof, th, True))
     for name in dof:
         d, stat[name] = detect_reference(name, C[name], valid_count(v[name]), th, cov)
@@ -286,13 +286,13 @@ def _stage(
     if robot is not None and q is not None and q.shape[0] == res.t_ns.size:
         if accel_filter is None:
             accel_filter = numerics.savgol_coeffs(lag | 1, AlignmentConfig().accel_polyorder, 1, dt)
-        inertial = functools.partial(_inertial, robot, list(layouts), reference)
+        inertial = functools.partial(layout_inertial, robot, list(layouts), reference)
         pose = whitening.pose_inertia(inertial, q, dt, accel_filter)
     return _Stage(layouts, dof, th, silenced(layouts, dof), round(dcfg.margin_s / dt), quiet_all,
                   scales, lag, dt, fcfg, reference, pose)  # fmt: skip
 
 
-def _inertial(
+def layout_inertial(
     robot: model.RobotModel, names: list[str], reference: bool, q: np.ndarray, x: np.ndarray
 ) -> tuple[np.ndarray, ...]:
     """The layouts' torques and wrench (in ``names``' order) of the accelerations x alone."""
@@ -367,7 +367,7 @@ def _detection_pass(
         C = {name: Cumulative((sums[name],), cvs[i]) for i, name in enumerate(layouts)}
         if "fused" in dof:
             C["fused"] = Cumulative((C["joints"].parts[0], C["base"].parts[0]), cvs[-1])
-        if measure and _covariance_measurable(quiet_now, s.lag):
+        if measure and covariance_measurable(quiet_now, s.lag):
             cov = innovation_covariance([sums[name] for name in layouts], quiet_now, s.lag, dof, th)
             cov = _along_the_pose(s, cov, params=params, quiet=quiet_now)
         del sums

@@ -151,7 +151,7 @@ def _change_end(C: Sums, start: int, lo: int, hi: int) -> int:
     return int(tau[np.argmax(L)])
 
 
-def _group_whiteners(
+def group_whiteners(
     cov: WindowCovariance | None, names: list[str], use: np.ndarray, ma: int, mb: int
 ) -> tuple[np.ndarray, np.ndarray, int]:
     """The kernel's whiteners (blocks, windows, m, m): of both groups stacked (the detector that
@@ -171,7 +171,7 @@ def _group_whiteners(
 def group_tables(
     table: dict[str, np.ndarray], names: list[str], use: np.ndarray, ma: int, mb: int, W: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_group_whiteners`'s two tables from the detectors' whiteners (blocks, W, m, m)."""
+    """:func:`group_whiteners`'s two tables from the detectors' whiteners (blocks, W, m, m)."""
     both = [n for n, u in zip(names, use, strict=True) if u[0] and u[1]]
     only_a = [n for n, u in zip(names, use, strict=True) if u[0] and not u[1]]
     only_b = [n for n, u in zip(names, use, strict=True) if u[1] and not u[0]]
@@ -273,11 +273,11 @@ def _scan_inputs(C: dict[str, Cumulative], th: Thresholds, cov: WindowCovariance
     on = np.array([th.on[n] for n in names], dtype=float)
     off = np.array([th.off[n] for n in names], dtype=float)
     windows = np.array(th.windows, dtype=np.int64)
-    Wab, Wb, per = _group_whiteners(cov, names, use, Ca.shape[1], Cb.shape[1])
+    Wab, Wb, per = group_whiteners(cov, names, use, Ca.shape[1], Cb.shape[1])
     return _Scan(names, Ca, Cb, cvs, use, windows, on, off, Wab, Wb, per)
 
 
-def _detections(
+def detections_of(
     sc: _Scan, C: dict[str, Cumulative], th: Thresholds, alarms: np.ndarray, peaks: np.ndarray
 ) -> list[Detection]:
     """The kernel's runs as detections, each from its change points (in the runs' order)."""
@@ -319,7 +319,7 @@ def detect(
         found_parts = list(pool.map(lambda r: sc.alarms(0, M, r[0], r[1], t_max), parts))
     alarms = np.concatenate([p[0] for p in found_parts])
     peaks = np.concatenate([p[1] for p in found_parts])
-    found = _detections(sc, C, th, alarms, peaks)
+    found = detections_of(sc, C, th, alarms, peaks)
     return found, {name: t_max[d] for d, name in enumerate(sc.names)}
 
 
@@ -335,7 +335,7 @@ def detect_in_parts(
     sc = _scan_inputs(C, th, cov)
     alarms, peaks, t_max = alarms_in_parts(sc, part)
     assert t_max is not None
-    found = _detections(sc, C, th, alarms, peaks)
+    found = detections_of(sc, C, th, alarms, peaks)
     return found, {name: t_max[d] for d, name in enumerate(sc.names)}
 
 

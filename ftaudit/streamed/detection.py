@@ -17,11 +17,11 @@ import numpy as np
 
 from ftaudit import kalman, kernels, model, momentum, whitening
 from ftaudit.config import DetectionConfig, FilterConfig
-from ftaudit.detect import analysis as events
+from ftaudit.detect import analysis as whole_detection
 from ftaudit.detect import glr
 from ftaudit.detect.confirm import event_mask, frozen_segment_stands, mostly
 from ftaudit.detect.filter_noise import NoiseAccumulator, ParamsGather, noise_from
-from ftaudit.detect.records import Detection, Noise, Thresholds
+from ftaudit.detect.records import Detection, Noise
 from ftaudit.detect.timing import finalise_extents
 from ftaudit.residuals import Layout, Residuals
 from ftaudit.streamed.spill import Spill, SpilledRows
@@ -100,7 +100,7 @@ class _Stage:
         for lo, hi in b.rows:
             i0, i1 = np.searchsorted(rows, [lo, hi])
             q_mid.append(b.column("q", lo, hi)[rows[i0:i1] - lo])
-        inertial = functools.partial(events._inertial, robot, self.names, False)
+        inertial = functools.partial(whole_detection.layout_inertial, robot, self.names, False)
         n = max(1, round(whitening.POSE_BLOCK_S / dt))
         self.pose = whitening.pose_inertia_of(inertial, np.concatenate(q_mid), n, accel_filter)
 
@@ -167,7 +167,7 @@ class _SpilledSums:
         self.local = pw is not None
         self.per = st.pose.n if pw is not None else 1 << 62
         if pw is None:
-            self._W = glr._group_whiteners(cov, self.names, self.use, ma, mb)
+            self._W = glr.group_whiteners(cov, self.names, self.use, ma, mb)
 
     @property
     def samples(self) -> int:
@@ -228,7 +228,7 @@ def detection_passes(
         new_mask = _held(b, st, groups, integrated, event_mask(groups, M, st.margin))
         changed = int(np.count_nonzero(new_mask != mask))
         mask = new_mask
-        converged = changed <= events.CONVERGED_FRACTION * max(int(mask.sum()), 1)
+        converged = changed <= whole_detection.CONVERGED_FRACTION * max(int(mask.sum()), 1)
         if converged:
             break
     return PassResult(mask, passes, converged, noise, params, cov, groups, st.scales)
@@ -273,12 +273,12 @@ def _one_pass(
             b.spill.append(f"{key}.{name}", out[1:])
         assert stream.checkpoints is not None
         checkpoints[name] = stream.checkpoints
-    if measure and events._covariance_measurable(quiet_now, st.lag):
+    if measure and whole_detection.covariance_measurable(quiet_now, st.lag):
         for lo, hi in b.rows:
             parts = [b.spill.rows(f"{key}.{n}", lo, hi + 1) for n in st.names]
             gather_cov.add(lo, parts, quiet_now[lo:hi])
         gamma, blocks, dropped = gather_cov.autocovariance(st.lag)
-        dets = events.detector_channels(st.dof)
+        dets = whole_detection.detector_channels(st.dof)
         cov = whitening.window_covariances(gamma, st.lag, st.th.windows, dets, blocks, dropped)
         # along the pose, with this pass's filter variances and quiet samples (a pass that
         # does not measure the covariance keeps the last one's, whiteners and all)
@@ -289,7 +289,7 @@ def _one_pass(
     sums = _SpilledSums(st, b.spill, key, cov, pw)
     alarms, peaks, _ = glr.alarms_in_parts(sums, part, maxima=False)
     C = _lazy_sums(st, b.spill, key)
-    found = glr._detections(sums, C, st.th, alarms, peaks)  # type: ignore[arg-type]
+    found = glr.detections_of(sums, C, st.th, alarms, peaks)  # type: ignore[arg-type]
     found = [d for d in found if d.detector not in st.mute]
     quiet = {n: _quiet(b, st, n, mask, params[n], checkpoints[n]) for n in st.names}
     keep = functools.partial(frozen_segment_stands, mask, quiet, params, st.th, seen=seen)
@@ -361,4 +361,4 @@ def momentum_rows(
     return momentum.window_residuals(robot, q, v, res, dt)  # type: ignore[arg-type]
 
 
-__all__ = ["Blocks", "PassResult", "Thresholds", "detection_passes", "momentum_rows"]
+__all__ = ["Blocks", "PassResult", "detection_passes", "momentum_rows"]
