@@ -89,7 +89,7 @@ def savgol_rows(
     window; rows within ``w // 2`` of a block edge that is not the grid's are not the grid's."""
     x = np.ascontiguousarray(x, dtype=np.float64)
     fw = np.ascontiguousarray(numerics.savgol_coeffs(w, polyorder, deriv, dt)[::-1])
-    out = np.empty_like(x)
+    out = np.full_like(x, np.nan)  # the kernel leaves the w // 2 rows at each end
     kernels.correlate_columns(x, fw, kernels.correlation_symmetry(fw), out)
     half, M = w // 2, x.shape[0]
     with np.errstate(over="ignore", invalid="ignore"):
