@@ -622,8 +622,9 @@ def test_detection_passes_in_blocks(
     """The detection passes on the front end's blocks spilled to disk (every pass's noise,
     parameters, filter, covariance, whitening along the pose, alarms in parts, grouping and
     held contacts made block by block or from rows read back): the whole-log analysis's
-    event mask, number of passes, last noise and parameters, covariance and local scales; the
-    valid counts kept every 777 rows as well as every 65 536."""
+    event mask, number of passes, last noise and parameters, covariance and local scales, the
+    reported filter's consistency and the events' extents; the valid counts kept every 777
+    rows as well as every 65 536."""
     monkeypatch.setattr(streamed_detection, "COUNT_STEP", count_step)
     cfg = CellConfig()
     whole = analyze(contact_log, cfg)
@@ -657,3 +658,5 @@ def test_detection_passes_in_blocks(
     for name, (n, rho) in ev.scale.items():
         assert got.scales[name][0] == n
         np.testing.assert_array_equal(got.scales[name][1], rho)
+    assert got.consistency == ev.consistency
+    assert [(x.start, x.end) for x, _ in got.extents] == [(e.start, e.end) for e in ev.events]

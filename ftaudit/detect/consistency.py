@@ -3,6 +3,8 @@ contact-free samples against its chi-square bounds."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ftaudit import kalman
@@ -71,9 +73,21 @@ def filter_consistency(
             return _block_nis_reference(full, ok, n)
         if made and r.blocks is not None and r.block_full is not None:
             row = 0 if contact_free else 1
-            return np.asarray(np.sum((r.blocks[row] / np.sqrt(n)) ** 2, axis=1)[r.block_full[row]])
+            return nis_of_blocks(r.blocks[row], r.block_full[row], n)
         return _block_nis(r, ok, n)
 
+    return consistency_of(block_nis, m)
+
+
+def nis_of_blocks(blocks: np.ndarray, full: np.ndarray, n: int) -> np.ndarray:
+    """The NIS of the whole blocks (``kalman.FilterTrack``'s or ``FilterStream``'s block sums
+    (B, m) of n samples and whether each is whole (B,))."""
+    return np.asarray(np.sum((blocks / np.sqrt(n)) ** 2, axis=1)[full])
+
+
+def consistency_of(block_nis: Callable[[bool], np.ndarray], m: int) -> Consistency:
+    """:func:`filter_consistency` from the blocks' NIS, contact-free (``block_nis(True)``) or
+    all (``block_nis(False)``), of m channels."""
     nis = block_nis(True)
     basis = "contact-free"
     if nis.size < MIN_QUIET_BLOCKS:

@@ -20,8 +20,9 @@ from ftaudit.config import DetectionConfig, FilterConfig
 from ftaudit.detect import analysis as whole_detection
 from ftaudit.detect import glr
 from ftaudit.detect.confirm import event_mask, frozen_segment_stands, mostly
-from ftaudit.detect.filter_noise import NoiseAccumulator, ParamsGather, noise_from
-from ftaudit.detect.records import Detection, Noise
+from ftaudit.detect.consistency import consistency_of, nis_of_blocks
+from ftaudit.detect.filter_noise import NOISE_BLOCK_S, NoiseAccumulator, ParamsGather, noise_from
+from ftaudit.detect.records import Consistency, Detection, Extent, Noise
 from ftaudit.detect.timing import finalise_extents
 from ftaudit.residuals import Layout, Residuals
 from ftaudit.streamed.spill import Spill, SpilledRows
@@ -48,12 +49,15 @@ class Blocks:
 
 @dataclass(frozen=True)
 class PassResult:
-    """The passes' outcome: the event mask, the number of passes, whether they converged, and
-    the last pass's noise, filter parameters, covariance and groups."""
+    """The passes' outcome: the event mask, the number of passes, whether they converged, the
+    reported filter's consistency per layout, the events' extents as timed (with their
+    detections), and the last pass's noise, filter parameters, covariance and groups."""
 
     mask: np.ndarray
     passes: int
     converged: bool
+    consistency: dict[str, Consistency]
+    extents: list[tuple[Extent, list[Detection]]]
     noise: dict[str, Noise]
     params: dict[str, kalman.FilterParams]
     cov: WindowCovariance
@@ -210,7 +214,7 @@ def detection_passes(
     """``detect.analyse_events``'s passes on the spilled blocks: the event mask they settle on
     and the last pass's noise, parameters, covariance and groups, as the whole log's."""
     st = _Stage(b, dt, fcfg, dcfg, lag, robot, accel_filter)
-    M = b.samples
+    M, dt = b.samples, st.dt
     cov = whitening.white(st.dof, st.th.windows)
     mask = np.zeros(M, dtype=bool)
     seen = np.zeros(M, dtype=bool)
@@ -231,7 +235,37 @@ def detection_passes(
         converged = changed <= whole_detection.CONVERGED_FRACTION * max(int(mask.sum()), 1)
         if converged:
             break
-    return PassResult(mask, passes, converged, noise, params, cov, groups, st.scales)
+    consistency = _reported(b, st, mask, params)
+    measured = [SpilledRows(b.spill, f"tested.{n}.raw") for n in st.names]
+    timed = finalise_extents(groups, integrated, measured, st.th, mask, st.margin, dt)  # type: ignore[arg-type]
+    return PassResult(mask, passes, converged, consistency, timed, noise, params, cov, groups,
+                      st.scales)  # fmt: skip
+
+
+def _reported(
+    b: Blocks, st: _Stage, mask: np.ndarray, params: dict[str, kalman.FilterParams]
+) -> dict[str, Consistency]:
+    """The reported filter run on the residual as measured with the reported mask, block by
+    block with its NIS block sums: each layout's consistency (``filter_consistency``)."""
+    n = max(1, round(NOISE_BLOCK_S / st.dt))
+    out = {}
+    for name in st.names:
+        stream = kalman.FilterStream(st.dt, params[name], b.samples, (), block=n)
+        sums, full = [], []
+        for lo, hi in b.rows:
+            step = stream.run(b.column(f"tested.{name}.raw", lo, hi), mask[lo:hi],
+                              st.valid[name][lo:hi])  # fmt: skip
+            sums.append(step.blocks)
+            full.append(step.block_full)
+        blocks, whole = np.concatenate(sums, axis=1), np.concatenate(full, axis=1)
+
+        out[name] = consistency_of(functools.partial(_nis, blocks, whole, n), st.dof[name])
+    return out
+
+
+def _nis(blocks: np.ndarray, whole: np.ndarray, n: int, contact_free: bool) -> np.ndarray:
+    row = 0 if contact_free else 1
+    return nis_of_blocks(blocks[row], whole[row], n)
 
 
 def _one_pass(
