@@ -141,7 +141,8 @@ def _detect(
                 ch = fe.robot.joint_names if name == "joints" else BASE_CHANNELS
                 units = ("N m",) * len(ch) if name == "joints" else BASE_UNITS
                 layouts[name] = Layout(tuple(ch), tuple(units), *(None,) * 3)  # type: ignore[arg-type]
-        blocks = Blocks(spill, [(lo, hi) for _, lo, hi in index], layouts, sv.rows)
+        rows = [(lo, hi) for _, lo, hi in index]
+        blocks = Blocks(spill, rows, layouts, sv.rows, sv.t0_ns, sv.period_ns)
         p = cfg.alignment.accel_polyorder
         accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
         integrated = momentum_rows(blocks, fe.robot, dt, sv.has_v)
@@ -149,7 +150,7 @@ def _detect(
             blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated
         )
         size = spill.bytes
-    events = [(round(s * dt, 2), round((e - s) * dt, 3)) for s, e, _ in result.groups]
+    events = [(round(e.t_start_s, 2), round(e.t_end_s - e.t_start_s, 3)) for e in result.events]
     return {
         "wall_s": time.perf_counter() - t,
         "spilled_s": spilled,

@@ -623,8 +623,8 @@ def test_detection_passes_in_blocks(
     parameters, filter, covariance, whitening along the pose, alarms in parts, grouping and
     held contacts made block by block or from rows read back): the whole-log analysis's
     event mask, number of passes, last noise and parameters, covariance and local scales, the
-    reported filter's consistency and the events' extents; the valid counts kept every 777
-    rows as well as every 65 536."""
+    reported filter's consistency and the events (extents, forces, link hints, significance);
+    the valid counts kept every 777 rows as well as every 65 536."""
     monkeypatch.setattr(streamed_detection, "COUNT_STEP", count_step)
     cfg = CellConfig()
     whole = analyze(contact_log, cfg)
@@ -637,7 +637,9 @@ def test_detection_passes_in_blocks(
     with Spill(tmp_path) as spill:
         index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
         rows = [(lo, hi) for _, lo, hi in index]
-        blocks = streamed_detection.Blocks(spill, rows, whole.residuals.layouts(), sv.rows)
+        blocks = streamed_detection.Blocks(
+            spill, rows, whole.residuals.layouts(), sv.rows, sv.t0_ns, sv.period_ns
+        )
         integrated = streamed_detection.momentum_rows(blocks, fe.robot, dt, sv.has_v)
         got = streamed_detection.detection_passes(
             blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
@@ -660,3 +662,4 @@ def test_detection_passes_in_blocks(
         np.testing.assert_array_equal(got.scales[name][1], rho)
     assert got.consistency == ev.consistency
     assert [(x.start, x.end) for x, _ in got.extents] == [(e.start, e.end) for e in ev.events]
+    assert got.events == ev.events and len(ev.events) >= 2

@@ -21,8 +21,9 @@ from ftaudit.detect import analysis as whole_detection
 from ftaudit.detect import glr
 from ftaudit.detect.confirm import event_mask, frozen_segment_stands, mostly
 from ftaudit.detect.consistency import consistency_of, nis_of_blocks
+from ftaudit.detect.describe import describe_event
 from ftaudit.detect.filter_noise import NOISE_BLOCK_S, NoiseAccumulator, ParamsGather, noise_from
-from ftaudit.detect.records import Consistency, Detection, Extent, Noise
+from ftaudit.detect.records import Consistency, Detection, Event, Extent, LayoutFilter, Noise
 from ftaudit.detect.timing import finalise_extents
 from ftaudit.residuals import Layout, Residuals
 from ftaudit.streamed.spill import Spill, SpilledRows
@@ -36,28 +37,46 @@ COUNT_STEP = 1 << 16  # rows between the valid counts kept
 @dataclass(frozen=True)
 class Blocks:
     """The front end's blocks in a spill (``streamed.front.spill_blocks``): the blocks' rows
-    (lo, hi), the layouts' names, channels and units, and the log's length."""
+    (lo, hi), the layouts' names, channels and units, the log's length, and the grid's first
+    time and period (ns)."""
 
     spill: Spill
     rows: list[tuple[int, int]]
     layouts: dict[str, Layout]
     samples: int
+    t0_ns: int
+    period_ns: int
 
     def column(self, key: str, lo: int, hi: int) -> np.ndarray:
         return self.spill.rows(key, lo, hi)
+
+
+class GridTimes:
+    """The grid's times (int64 ns) as if they were its array: ``t[k]`` and ``t.size``."""
+
+    def __init__(self, t0_ns: int, period_ns: int, rows: int) -> None:
+        self.t0, self.period, self.size = t0_ns, period_ns, rows
+
+    def __getitem__(self, k: int) -> np.int64:
+        k = int(k) + (self.size if k < 0 else 0)
+        if not 0 <= k < self.size:
+            raise IndexError(f"grid row {k} of {self.size}")
+        return np.int64(self.t0 + k * self.period)
 
 
 @dataclass(frozen=True)
 class PassResult:
     """The passes' outcome: the event mask, the number of passes, whether they converged, the
     reported filter's consistency per layout, the events' extents as timed (with their
-    detections), and the last pass's noise, filter parameters, covariance and groups."""
+    detections) and described, and the last pass's noise, filter parameters, covariance and
+    groups."""
 
     mask: np.ndarray
     passes: int
     converged: bool
     consistency: dict[str, Consistency]
     extents: list[tuple[Extent, list[Detection]]]
+    events: tuple[Event, ...]
     noise: dict[str, Noise]
     params: dict[str, kalman.FilterParams]
     cov: WindowCovariance
@@ -235,22 +254,30 @@ def detection_passes(
         converged = changed <= whole_detection.CONVERGED_FRACTION * max(int(mask.sum()), 1)
         if converged:
             break
-    consistency = _reported(b, st, mask, params)
+    consistency, filters = _reported(b, st, mask, noise, params)
     measured = [SpilledRows(b.spill, f"tested.{n}.raw") for n in st.names]
     timed = finalise_extents(groups, integrated, measured, st.th, mask, st.margin, dt)  # type: ignore[arg-type]
-    return PassResult(mask, passes, converged, consistency, timed, noise, params, cov, groups,
-                      st.scales)  # fmt: skip
+    q, t = SpilledRows(b.spill, "q"), GridTimes(b.t0_ns, b.period_ns, M)
+    described = tuple(
+        describe_event(x, g, filters, robot, q, t, b.t0_ns, st.th, M)  # type: ignore[arg-type]
+        for x, g in timed
+    )
+    return PassResult(mask, passes, converged, consistency, timed, described, noise, params, cov,
+                      groups, st.scales)  # fmt: skip
 
 
 def _reported(
-    b: Blocks, st: _Stage, mask: np.ndarray, params: dict[str, kalman.FilterParams]
-) -> dict[str, Consistency]:
+    b: Blocks, st: _Stage, mask: np.ndarray, noise: dict[str, Noise],
+    params: dict[str, kalman.FilterParams],
+) -> tuple[dict[str, Consistency], dict[str, LayoutFilter]]:  # fmt: skip
     """The reported filter run on the residual as measured with the reported mask, block by
-    block with its NIS block sums: each layout's consistency (``filter_consistency``)."""
+    block with its NIS block sums and checkpoints: each layout's consistency
+    (``filter_consistency``) and its filter, whose outputs are made again from the checkpoints
+    and the rows read back (``kalman.RowTrack``)."""
     n = max(1, round(NOISE_BLOCK_S / st.dt))
-    out = {}
+    out, filters = {}, {}
     for name in st.names:
-        stream = kalman.FilterStream(st.dt, params[name], b.samples, (), block=n)
+        stream = kalman.FilterStream(st.dt, params[name], b.samples, (), block=n, checkpoints=True)
         sums, full = [], []
         for lo, hi in b.rows:
             step = stream.run(b.column(f"tested.{name}.raw", lo, hi), mask[lo:hi],
@@ -258,9 +285,23 @@ def _reported(
             sums.append(step.blocks)
             full.append(step.block_full)
         blocks, whole = np.concatenate(sums, axis=1), np.concatenate(full, axis=1)
-
         out[name] = consistency_of(functools.partial(_nis, blocks, whole, n), st.dof[name])
-    return out
+        assert stream.checkpoints is not None
+        raw = functools.partial(b.spill.rows, f"tested.{name}.raw")
+        track = kalman.RowTrack(raw, _rows_of(st.valid[name]), mask, st.dt, params[name],
+                                stream.checkpoints)  # fmt: skip
+        lay = b.layouts[name]
+        layout = Layout(lay.channels, lay.units, SpilledRows(b.spill, f"tested.{name}.meas"),  # type: ignore[arg-type]
+                        SpilledRows(b.spill, f"tested.{name}.raw"), st.valid[name])  # type: ignore[arg-type]  # fmt: skip
+        filters[name] = LayoutFilter(name, layout, noise[name], params[name], track)  # type: ignore[arg-type]
+    return out, filters
+
+
+def _rows_of(x: np.ndarray) -> Callable[[int, int], np.ndarray]:
+    def rows(lo: int, hi: int) -> np.ndarray:
+        return x[lo:hi]
+
+    return rows
 
 
 def _nis(blocks: np.ndarray, whole: np.ndarray, n: int, contact_free: bool) -> np.ndarray:
