@@ -663,3 +663,7 @@ def test_detection_passes_in_blocks(
     assert got.consistency == ev.consistency
     assert [(x.start, x.end) for x, _ in got.extents] == [(e.start, e.end) for e in ev.events]
     assert got.events == ev.events and len(ev.events) >= 2
+    assert got.static_load is not None and ev.static_load is not None
+    for field in ("wrench", "cov", "chi2", "threshold", "significant", "samples", "variation"):
+        np.testing.assert_array_equal(getattr(got.static_load, field),
+                                      getattr(ev.static_load, field), field)  # fmt: skip

@@ -94,10 +94,23 @@ def static_load(
     for lay in layouts.values():
         ok &= lay.valid
         ok &= kernels.finite_rows(np.ascontiguousarray(lay.res, dtype=np.float64))
-    idx = np.flatnonzero(ok)
-    if idx.size < 50:
+    count = int(np.count_nonzero(ok))
+    if count < 50:
         return None
-    idx = idx[np.unique(np.linspace(0, idx.size - 1, STATIC_LOAD_SAMPLES).astype(int))]
+    idx = np.flatnonzero(ok)[load_ranks(count)]
+    return static_load_at(layouts, robot, q, idx)
+
+
+def load_ranks(count: int) -> np.ndarray:
+    """Which of ``count`` contact-free samples the fit takes (their ranks): at most
+    STATIC_LOAD_SAMPLES, evenly spaced."""
+    return np.unique(np.linspace(0, count - 1, STATIC_LOAD_SAMPLES).astype(int))
+
+
+def static_load_at(
+    layouts: dict[str, Layout], robot: model.RobotModel, q: np.ndarray, idx: np.ndarray
+) -> StaticLoad | None:
+    """:func:`static_load` on the samples idx (however they were gathered)."""
     X, z = _load_regressor(layouts, robot, q, idx)
     fitted = _trimmed_fit(X, z)
     if fitted is None:

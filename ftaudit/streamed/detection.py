@@ -23,7 +23,16 @@ from ftaudit.detect.confirm import event_mask, frozen_segment_stands, mostly
 from ftaudit.detect.consistency import consistency_of, nis_of_blocks
 from ftaudit.detect.describe import describe_event
 from ftaudit.detect.filter_noise import NOISE_BLOCK_S, NoiseAccumulator, ParamsGather, noise_from
-from ftaudit.detect.records import Consistency, Detection, Event, Extent, LayoutFilter, Noise
+from ftaudit.detect.load import load_ranks, static_load_at
+from ftaudit.detect.records import (
+    Consistency,
+    Detection,
+    Event,
+    Extent,
+    LayoutFilter,
+    Noise,
+    StaticLoad,
+)
 from ftaudit.detect.timing import finalise_extents
 from ftaudit.residuals import Layout, Residuals
 from ftaudit.streamed.spill import Spill, SpilledRows
@@ -68,8 +77,8 @@ class GridTimes:
 class PassResult:
     """The passes' outcome: the event mask, the number of passes, whether they converged, the
     reported filter's consistency per layout, the events' extents as timed (with their
-    detections) and described, and the last pass's noise, filter parameters, covariance and
-    groups."""
+    detections) and described, the persistent load, and the last pass's noise, filter
+    parameters, covariance and groups."""
 
     mask: np.ndarray
     passes: int
@@ -77,6 +86,7 @@ class PassResult:
     consistency: dict[str, Consistency]
     extents: list[tuple[Extent, list[Detection]]]
     events: tuple[Event, ...]
+    static_load: StaticLoad | None
     noise: dict[str, Noise]
     params: dict[str, kalman.FilterParams]
     cov: WindowCovariance
@@ -262,8 +272,9 @@ def detection_passes(
         describe_event(x, g, filters, robot, q, t, b.t0_ns, st.th, M)  # type: ignore[arg-type]
         for x, g in timed
     )
-    return PassResult(mask, passes, converged, consistency, timed, described, noise, params, cov,
-                      groups, st.scales)  # fmt: skip
+    load = _static_load(b, st, robot, mask)
+    return PassResult(mask, passes, converged, consistency, timed, described, load, noise, params,
+                      cov, groups, st.scales)  # fmt: skip
 
 
 def _reported(
@@ -295,6 +306,50 @@ def _reported(
                         SpilledRows(b.spill, f"tested.{name}.raw"), st.valid[name])  # type: ignore[arg-type]  # fmt: skip
         filters[name] = LayoutFilter(name, layout, noise[name], params[name], track)  # type: ignore[arg-type]
     return out, filters
+
+
+def _static_load(
+    b: Blocks, st: _Stage, robot: model.RobotModel, mask: np.ndarray
+) -> StaticLoad | None:
+    """``detect.static_load`` of the reported layouts over the contact-free samples: its
+    samples picked from the log's (a chunk of the mask at a time) and gathered block by block."""
+    ok = ~mask
+    for name in st.names:
+        ok &= st.valid[name]
+        for lo, hi in b.rows:
+            raw = np.ascontiguousarray(b.column(f"tested.{name}.raw", lo, hi))
+            ok[lo:hi] &= kernels.finite_rows(raw)
+    count = int(np.count_nonzero(ok))
+    if count < 50:
+        return None
+    idx = _true_at(ok, load_ranks(count))
+    q: list[np.ndarray] = []
+    res: dict[str, list[np.ndarray]] = {n: [] for n in st.names}
+    for lo, hi in b.rows:
+        i0, i1 = np.searchsorted(idx, [lo, hi])
+        if i1 > i0:
+            rows = idx[i0:i1] - lo
+            q.append(b.column("q", lo, hi)[rows])
+            for n in st.names:
+                res[n].append(b.column(f"tested.{n}.raw", lo, hi)[rows])
+    k = idx.size
+    layouts = {}
+    for n in st.names:
+        lay, r = b.layouts[n], np.concatenate(res[n])
+        layouts[n] = Layout(lay.channels, lay.units, np.zeros((k, 0)), r, np.ones(k, dtype=bool))
+    return static_load_at(layouts, robot, np.concatenate(q), np.arange(k))
+
+
+def _true_at(where: np.ndarray, ranks: np.ndarray) -> np.ndarray:
+    """``np.flatnonzero(where)[ranks]`` (ranks rising), a chunk of ``where`` at a time."""
+    out: list[np.ndarray] = []
+    seen = 0
+    for c0 in range(0, where.size, COUNT_STEP):
+        idx = np.flatnonzero(where[c0 : c0 + COUNT_STEP])
+        i0, i1 = np.searchsorted(ranks, [seen, seen + idx.size])
+        out.append(idx[ranks[i0:i1] - seen] + c0)
+        seen += idx.size
+    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
 def _rows_of(x: np.ndarray) -> Callable[[int, int], np.ndarray]:
