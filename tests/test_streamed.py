@@ -37,6 +37,7 @@ from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, front_end, selection, survey
 from ftaudit.streamed import detection as streamed_detection
+from ftaudit.streamed import fits as streamed_fits
 from ftaudit.streamed.front import DETECTION_KEYS, spill_blocks, spilled_block
 from ftaudit.streamed.spill import Spill, SpilledRows
 from tests.engine import motion, record
@@ -623,8 +624,9 @@ def test_detection_passes_in_blocks(
     parameters, filter, covariance, whitening along the pose, alarms in parts, grouping and
     held contacts made block by block or from rows read back): the whole-log analysis's
     event mask, number of passes, last noise and parameters, covariance and local scales, the
-    reported filter's consistency and the events (extents, forces, link hints, significance);
-    the valid counts kept every 777 rows as well as every 65 536."""
+    reported filter's consistency, the events (extents, forces, link hints, significance), the
+    persistent load and the model fits; the valid counts kept every 777 rows as well as every
+    65 536."""
     monkeypatch.setattr(streamed_detection, "COUNT_STEP", count_step)
     cfg = CellConfig()
     whole = analyze(contact_log, cfg)
@@ -645,6 +647,16 @@ def test_detection_passes_in_blocks(
             blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
             part=1500,
         )  # fmt: skip
+        sigma = {name: got.noise[name].sigma for name in got.noise}
+        fits = streamed_fits.model_fits(blocks, got.mask, sigma)
+    for name, want in whole.fits.items():
+        for part in ("contact_free", "all_samples"):
+            a, w = getattr(fits[name], part), getattr(want, part)
+            assert a.samples == w.samples
+            for field in ("rms", "mean", "max_abs", "meas_std", "explained", "pred_std", "gain"):
+                np.testing.assert_array_equal(getattr(a, field), getattr(w, field), field)
+        np.testing.assert_array_equal(fits[name].noise_sigma, want.noise_sigma)
+
     assert got.passes == ev.passes and got.passes >= 2
     np.testing.assert_array_equal(got.mask, ev.mask)
     for name, f in ev.filters.items():

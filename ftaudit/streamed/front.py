@@ -321,7 +321,8 @@ def spill_blocks(
 DETECTION_KEYS = frozenset(
     ["q", "v"]
     + [f"tested.{n}.{f}" for n in ("joints", "base") for f in ("res", "raw", "valid", "meas")]
-)  # what the detection passes read back (streamed.detection)
+    + [f"layouts.{n}.{f}" for n in ("joints", "base") for f in ("res", "valid")]
+)  # what the detection passes and the model fits read back (streamed.detection, .fits)
 
 
 def spilled_block(
