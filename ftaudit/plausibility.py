@@ -109,8 +109,7 @@ def _covariances(
         return n, var_p, var_x, cov
     meas = np.ascontiguousarray(lay.meas, dtype=np.float64)
     res = np.ascontiguousarray(lay.res, dtype=np.float64)
-    ok = lay.valid & quiet & kernels.finite_rows(meas) & kernels.finite_rows(res)
-    n, mo = kernels.column_moments(res, meas, ok, False)
+    n, mo = kernels.column_moments(res, meas, plausible_rows(lay, quiet), False)
     return n, mo[4], mo[6], mo[4] + mo[5]
 
 
@@ -120,19 +119,40 @@ def channel_slopes(
     """The measured-on-predicted slope of each channel over the valid samples where ``quiet``
     (outside events), with sigma (m,) the channels' white-noise sigma, and the findings
     (``reference``: the plain sums, :func:`_covariances`)."""
-    n, var_p, var_x, cov = _covariances(lay, quiet, reference)
+    return slopes_of(name, lay.channels, *_covariances(lay, quiet, reference), sigma)
+
+
+def plausible_rows(lay: Layout, quiet: np.ndarray) -> np.ndarray:
+    """The rows the slopes are over: valid, ``quiet`` and finite in the readings and residual."""
+    meas = np.ascontiguousarray(lay.meas, dtype=np.float64)
+    res = np.ascontiguousarray(lay.res, dtype=np.float64)
+    return np.asarray(lay.valid & quiet & kernels.finite_rows(meas) & kernels.finite_rows(res))
+
+
+def slopes_from_moments(
+    name: str, channels: tuple[str, ...], n: int, mo: np.ndarray, sigma: np.ndarray
+) -> LayoutSlopes:
+    """:func:`channel_slopes` from ``kernels.column_moments``' moments of its rows."""
+    return slopes_of(name, channels, n, mo[4], mo[6], mo[4] + mo[5], sigma)
+
+
+def slopes_of(
+    name: str, channels: tuple[str, ...], n: int, var_p: np.ndarray, var_x: np.ndarray,
+    cov: np.ndarray, sigma: np.ndarray,
+) -> LayoutSlopes:  # fmt: skip
+    """:func:`channel_slopes` from n and the per-channel var p, var x and cov(p, x)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         slope = cov / var_p
         corr = cov / np.sqrt(var_p * var_x)
         spread = np.sqrt(np.maximum(var_p, 0.0)) / sigma
     if n < 2:
-        slope = corr = spread = np.full(len(lay.channels), np.nan)
-    channels = tuple(
+        slope = corr = spread = np.full(len(channels), np.nan)
+    made = tuple(
         ChannelSlope(c, float(s), float(r), float(k), n)
-        for c, s, r, k in zip(lay.channels, slope, corr, spread, strict=True)
+        for c, s, r, k in zip(channels, slope, corr, spread, strict=True)
     )
-    found = _findings(name, channels)
-    return LayoutSlopes(name, channels, tuple(f for f, _ in found), tuple(s for _, s in found))
+    found = _findings(name, made)
+    return LayoutSlopes(name, made, tuple(f for f, _ in found), tuple(s for _, s in found))
 
 
 def _findings(name: str, channels: tuple[ChannelSlope, ...]) -> list[tuple[Finding, str]]:

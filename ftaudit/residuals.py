@@ -253,6 +253,17 @@ class FitAccumulator:
         """The first pass is over: the means."""
         self.means = self.sums / max(self.n, 1)
 
+    def moments(self) -> tuple[int, np.ndarray]:
+        """``kernels.column_moments``' (n, (9, k) moments) of the rows given."""
+        out = np.zeros((9, len(self.channels)))
+        n = self.n
+        if n == 0 or self.means is None:
+            return 0, out
+        out[0:3] = self.means
+        out[3:7] = self.acc[0:4] / n
+        out[7] = self.acc[4]
+        return n, out
+
     def result(self) -> ChannelFit:
         layout = Layout(
             self.channels, self.units, np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0, bool)

@@ -19,6 +19,7 @@ from ftaudit import (
     kernels,
     momentum,
     numerics,
+    plausibility,
     residuals,
     velocity_lag,
     whitening,
@@ -625,8 +626,8 @@ def test_detection_passes_in_blocks(
     held contacts made block by block or from rows read back): the whole-log analysis's
     event mask, number of passes, last noise and parameters, covariance and local scales, the
     reported filter's consistency, the events (extents, forces, link hints, significance), the
-    persistent load and the model fits; the valid counts kept every 777 rows as well as every
-    65 536."""
+    persistent load, the model fits and plausibility slopes; the valid counts kept every 777
+    rows as well as every 65 536."""
     monkeypatch.setattr(streamed_detection, "COUNT_STEP", count_step)
     cfg = CellConfig()
     whole = analyze(contact_log, cfg)
@@ -649,6 +650,7 @@ def test_detection_passes_in_blocks(
         )  # fmt: skip
         sigma = {name: got.noise[name].sigma for name in got.noise}
         fits = streamed_fits.model_fits(blocks, got.mask, sigma)
+        slopes = streamed_fits.plausibility_slopes(blocks, got.mask, sigma)
     for name, want in whole.fits.items():
         for part in ("contact_free", "all_samples"):
             a, w = getattr(fits[name], part), getattr(want, part)
@@ -656,6 +658,10 @@ def test_detection_passes_in_blocks(
             for field in ("rms", "mean", "max_abs", "meas_std", "explained", "pred_std", "gain"):
                 np.testing.assert_array_equal(getattr(a, field), getattr(w, field), field)
         np.testing.assert_array_equal(fits[name].noise_sigma, want.noise_sigma)
+        want_slopes = plausibility.channel_slopes(
+            name, whole.residuals.layouts()[name], ~ev.mask, ev.filters[name].noise.sigma
+        )
+        assert slopes[name] == want_slopes
 
     assert got.passes == ev.passes and got.passes >= 2
     np.testing.assert_array_equal(got.mask, ev.mask)
