@@ -224,10 +224,7 @@ def layout_health(
     moves (the runs then count the event samples there, see the module docstring).
     One compiled pass over the rows (``kernels.channel_runs``, two with ``moving``), or with
     ``reference`` numpy per channel (the same numbers, tested)."""
-    keep = lay.valid & ~event_mask
-    checked = "valid samples outside events"
-    if np.count_nonzero(keep) <= QUIET_SHARE * np.count_nonzero(lay.valid):
-        keep, checked = lay.valid, "all valid samples"
+    keep, checked = health_rows(lay.valid, event_mask)
     runs = None if moving is None else keep | (lay.valid & event_mask & moving)
     limits = _limits(ranges, len(lay.channels))
     names = zip(lay.channels, lay.units, strict=True)
@@ -237,13 +234,38 @@ def layout_health(
             for c, (ch, unit) in enumerate(names)
         )
     else:
-        thresholds = np.array([np.nan if v is None else RANGE_FRACTION * v for v in limits])
+        thresholds = health_thresholds(ranges, len(lay.channels))
         stats = kernels.channel_runs(lay.meas, keep, thresholds)
         wide = None if runs is None else kernels.channel_runs(lay.meas, runs, thresholds)
-        found = tuple(
-            _from_stats(ch, unit, s, dt, thresholds[c], None if wide is None else wide[c])
-            for c, ((ch, unit), s) in enumerate(zip(names, stats, strict=True))
-        )
+        return health_of_runs(name, lay, stats, wide, dt, thresholds, checked)
+    return LayoutHealth(name, found, tuple(_problems(name, found, dt)), checked)
+
+
+def health_rows(valid: np.ndarray, event_mask: np.ndarray) -> tuple[np.ndarray, str]:
+    """The samples a layout's sanity is checked on, and what they are: its valid samples
+    outside events, or all valid ones when at most QUIET_SHARE of them are outside."""
+    keep = valid & ~event_mask
+    if np.count_nonzero(keep) <= QUIET_SHARE * np.count_nonzero(valid):
+        return valid, "all valid samples"
+    return keep, "valid samples outside events"
+
+
+def health_thresholds(ranges: tuple[float, ...] | None, m: int) -> np.ndarray:
+    """The clipping levels per channel (NaN: no range known)."""
+    return np.array([np.nan if v is None else RANGE_FRACTION * v for v in _limits(ranges, m)])
+
+
+def health_of_runs(
+    name: str, lay: Layout, stats: np.ndarray, wide: np.ndarray | None, dt: float,
+    thresholds: np.ndarray, checked: str,
+) -> LayoutHealth:  # fmt: skip
+    """:func:`layout_health` from ``kernels.channel_runs``' statistics of its rows (and of the
+    wider rows with the moving event samples, ``wide``)."""
+    names = zip(lay.channels, lay.units, strict=True)
+    found = tuple(
+        _from_stats(ch, unit, s, dt, thresholds[c], None if wide is None else wide[c])
+        for c, ((ch, unit), s) in enumerate(zip(names, stats, strict=True))
+    )
     return LayoutHealth(name, found, tuple(_problems(name, found, dt)), checked)
 
 

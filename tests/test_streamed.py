@@ -39,6 +39,7 @@ from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, front_end, selection, survey
 from ftaudit.streamed import detection as streamed_detection
 from ftaudit.streamed import fits as streamed_fits
+from ftaudit.streamed import sanity as streamed_sanity
 from ftaudit.streamed.front import DETECTION_KEYS, spill_blocks, spilled_block
 from ftaudit.streamed.spill import Spill, SpilledRows
 from tests.engine import motion, record
@@ -626,8 +627,8 @@ def test_detection_passes_in_blocks(
     held contacts made block by block or from rows read back): the whole-log analysis's
     event mask, number of passes, last noise and parameters, covariance and local scales, the
     reported filter's consistency, the events (extents, forces, link hints, significance), the
-    persistent load, the model fits and plausibility slopes; the valid counts kept every 777
-    rows as well as every 65 536."""
+    persistent load, the model fits, plausibility slopes and sensor sanity; the valid counts
+    kept every 777 rows as well as every 65 536."""
     monkeypatch.setattr(streamed_detection, "COUNT_STEP", count_step)
     cfg = CellConfig()
     whole = analyze(contact_log, cfg)
@@ -651,6 +652,18 @@ def test_detection_passes_in_blocks(
         sigma = {name: got.noise[name].sigma for name in got.noise}
         fits = streamed_fits.model_fits(blocks, got.mask, sigma)
         slopes = streamed_fits.plausibility_slopes(blocks, got.mask, sigma)
+        health = {
+            name: streamed_sanity.layout_health(
+                blocks,
+                name,
+                got.mask,
+                dt,
+                cfg.joints.range if name == "joints" else cfg.base.range,
+                cfg.noise.static_velocity,
+            )  # fmt: skip
+            for name in blocks.layouts
+        }
+    assert health == whole.health
     for name, want in whole.fits.items():
         for part in ("contact_free", "all_samples"):
             a, w = getattr(fits[name], part), getattr(want, part)

@@ -211,16 +211,40 @@ def channel_runs(x: np.ndarray, keep: np.ndarray, limits: np.ndarray) -> np.ndar
     (the sensor-sanity checks, :mod:`ftaudit.sanity`): a (m, 9) float64 array of the count,
     the longest run of one value in consecutive such rows (its length and value), max and its
     count, min and its count, the count with ``|x| >= limits[c]`` (NaN limit: none) and the
-    first such value. Runs, extremes and counts as the stage's numpy reference finds them."""
-    M, m = x.shape
+    first such value. Runs, extremes and counts as the stage's numpy reference finds them.
+    One :func:`channel_runs_step` over the whole log."""
+    out, prev, run, first_at = channel_runs_state(x.shape[1])
+    channel_runs_step(x, keep, limits, out, prev, run, first_at)
+    for c in range(x.shape[1]):
+        out[c, 8] = first_at[c]
+    return out
+
+
+@njit
+def channel_runs_state(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`channel_runs_step`'s state before a log's first row (m columns)."""
     out = np.zeros((m, 9))
-    prev = np.empty(m)
-    run = np.zeros(m, dtype=np.int64)
-    first_at = np.full(m, np.nan)
     for c in range(m):
         out[c, 2] = np.nan
         out[c, 3] = -np.inf
         out[c, 5] = np.inf
+    return out, np.empty(m), np.zeros(m, dtype=np.int64), np.full(m, np.nan)
+
+
+@njit
+def channel_runs_step(
+    x: np.ndarray,
+    keep: np.ndarray,
+    limits: np.ndarray,
+    out: np.ndarray,
+    prev: np.ndarray,
+    run: np.ndarray,
+    first_at: np.ndarray,
+) -> None:
+    """:func:`channel_runs`' pass over rows of a log, its state carried (updated in place) from
+    the rows before: a log given in stretches runs as the whole log does (``out[:, 8]`` is
+    ``first_at`` once every stretch was given)."""
+    M, m = x.shape
     for i in range(M):
         if not keep[i]:
             run[:] = 0  # an excluded sample ends every run
@@ -254,6 +278,3 @@ def channel_runs(x: np.ndarray, keep: np.ndarray, limits: np.ndarray) -> np.ndar
                 if out[c, 7] == 1:
                     first_at[c] = v
             out[c, 0] = n + 1
-    for c in range(m):
-        out[c, 8] = first_at[c]
-    return out

@@ -319,10 +319,10 @@ def spill_blocks(
 
 
 DETECTION_KEYS = frozenset(
-    ["q", "v"]
+    ["q", "v", "speed"]
     + [f"tested.{n}.{f}" for n in ("joints", "base") for f in ("res", "raw", "valid", "meas")]
     + [f"layouts.{n}.{f}" for n in ("joints", "base") for f in ("res", "valid")]
-)  # what the detection passes and the model fits read back (streamed.detection, .fits)
+)  # what the detection passes, the model fits and the sanity checks read back
 
 
 def spilled_block(
