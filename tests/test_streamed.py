@@ -652,17 +652,12 @@ def test_detection_passes_in_blocks(
         sigma = {name: got.noise[name].sigma for name in got.noise}
         fits = streamed_fits.model_fits(blocks, got.mask, sigma)
         slopes = streamed_fits.plausibility_slopes(blocks, got.mask, sigma)
-        health = {
-            name: streamed_sanity.layout_health(
-                blocks,
-                name,
-                got.mask,
-                dt,
-                cfg.joints.range if name == "joints" else cfg.base.range,
-                cfg.noise.static_velocity,
-            )  # fmt: skip
-            for name in blocks.layouts
-        }
+        health = {}
+        for name in blocks.layouts:
+            ranges = cfg.joints.range if name == "joints" else cfg.base.range
+            health[name] = streamed_sanity.layout_health(
+                blocks, name, got.mask, dt, ranges, cfg.noise.static_velocity
+            )
     assert health == whole.health
     for name, want in whole.fits.items():
         for part in ("contact_free", "all_samples"):
