@@ -117,13 +117,16 @@ def _front(
 def _detect(
     path: Path, block_s: float, margin_s: float, imported: float, t: float
 ) -> dict[str, Any]:
-    """The front end's blocks spilled to a scratch folder, then the detection
-    passes on them (``ftaudit.streamed.detection``)."""
+    """The front end's blocks spilled to a scratch folder, then the detection stage on them
+    (``ftaudit.streamed.detection``: passes, reported run, events, load), the model fits,
+    plausibility slopes and sensor sanity (``streamed.fits``, ``streamed.sanity``)."""
     from ftaudit import numerics
     from ftaudit.config import CellConfig
     from ftaudit.streamed import front_end
     from ftaudit.streamed.detection import Blocks, detection_passes, momentum_rows
+    from ftaudit.streamed.fits import model_fits, plausibility_slopes
     from ftaudit.streamed.front import DETECTION_KEYS, spill_blocks
+    from ftaudit.streamed.sanity import layout_health
     from ftaudit.streamed.spill import Spill
 
     cfg = CellConfig()
@@ -149,11 +152,19 @@ def _detect(
         result = detection_passes(
             blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated
         )
+        detected = time.perf_counter() - t
+        sigma = {name: result.noise[name].sigma for name in result.noise}
+        model_fits(blocks, result.mask, sigma)
+        plausibility_slopes(blocks, result.mask, sigma)
+        for name in blocks.layouts:
+            ranges = cfg.joints.range if name == "joints" else cfg.base.range
+            layout_health(blocks, name, result.mask, dt, ranges, cfg.noise.static_velocity)
         size = spill.bytes
     events = [(round(e.t_start_s, 2), round(e.t_end_s - e.t_start_s, 3)) for e in result.events]
     return {
         "wall_s": time.perf_counter() - t,
         "spilled_s": spilled,
+        "detected_s": detected,
         "samples": sv.rows,
         "blocks": len(index),
         "largest_mib": 0.0,
@@ -247,7 +258,8 @@ def main() -> None:
                   f"+- {r['offset_stderr_ms']:.4f}; residual RMS {r['rms']}",
                   flush=True)  # fmt: skip
         if mode == "detect":
-            print(f"    front end and spill {r['spilled_s']:.1f} s ({r['spill_gb']:.2f} GB); "
+            print(f"    front end and spill {r['spilled_s']:.1f} s ({r['spill_gb']:.2f} GB), "
+                  f"detection to {r['detected_s']:.1f} s, fits and sanity after; "
                   f"{r['passes']} passes (converged: {r['converged']}); {r['events']} events "
                   f"(start s, length s: {r['first_events']} ...); {r['event_samples']} "
                   "event samples", flush=True)  # fmt: skip
