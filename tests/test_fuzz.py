@@ -174,8 +174,8 @@ def test_fuzz_table_times(tmp_path_factory: pytest.TempPathFactory, seconds: lis
     path = tmp_path_factory.mktemp("table") / "t.csv"
     rows = "".join(f"{s!r},{k}\n" for k, s in enumerate(seconds))
     path.write_text("time,a_pos\n" + rows, encoding="utf-8")
-    ns = np.array(seconds) * 1e9 if seconds else np.empty(0)
-    with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):  # seconds near the float's limit
+        ns = np.array(seconds) * 1e9 if seconds else np.empty(0)
         ok = np.isfinite(ns) & (ns >= 0) & (ns < 2.0**63)
     if not ok.any():
         with pytest.raises(InputError, match="no row has a usable time"):
