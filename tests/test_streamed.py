@@ -693,3 +693,34 @@ def test_detection_passes_in_blocks(
     for field in ("wrench", "cov", "chi2", "threshold", "significant", "samples", "variation"):
         np.testing.assert_array_equal(getattr(got.static_load, field),
                                       getattr(ev.static_load, field), field)  # fmt: skip
+
+
+def test_a_joints_only_log_in_blocks(tmp_path: Path) -> None:
+    """A log without a base sensor: the front end and the detection stage in blocks, one
+    layout and no fused detector, are the whole log's."""
+    cfg_sim = replace(noisy_config(seed=6, duration_s=9.0), base_present=False)
+    path = tmp_path / "joints.mcap"
+    sim.write_simulation(sim.simulate(cfg_sim), path, LogFormat.ROS2_MCAP, cfg_sim)
+    cfg = CellConfig()
+    _compare(path, cfg, 1.1, 0.4)
+    whole = analyze(path, cfg)
+    fe = front_end(path, cfg, block_s=1.1, margin_s=0.4)
+    sv = fe.joints
+    dt = sv.period_ns * 1e-9
+    accel = numerics.savgol_coeffs(sv.accel_window, cfg.alignment.accel_polyorder, 1, dt)
+    with Spill(tmp_path) as spill:
+        index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
+        rows = [(lo, hi) for _, lo, hi in index]
+        blocks = streamed_detection.Blocks(
+            spill, rows, whole.residuals.layouts(), sv.rows, sv.t0_ns, sv.period_ns
+        )
+        integrated = streamed_detection.momentum_rows(blocks, fe.robot, dt, sv.has_v)
+        got = streamed_detection.detection_passes(
+            blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
+            part=2000,
+        )  # fmt: skip
+    ev = whole.events
+    assert list(blocks.layouts) == ["joints"] and ev.events
+    np.testing.assert_array_equal(got.mask, ev.mask)
+    assert got.passes == ev.passes and got.events == ev.events
+    assert got.consistency == ev.consistency
