@@ -36,7 +36,7 @@ from ftaudit.errors import AnalysisError, ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
 from ftaudit.pipeline import analyze
 from ftaudit.records import LogFormat
-from ftaudit.streamed import FrontBlock, front_end, selection, survey
+from ftaudit.streamed import FrontBlock, FrontEnd, front_end, selection, survey
 from ftaudit.streamed import detection as streamed_detection
 from ftaudit.streamed import fits as streamed_fits
 from ftaudit.streamed import sanity as streamed_sanity
@@ -618,6 +618,28 @@ def test_events_timed_on_spilled_rows(contact_log: Path, tmp_path: Path) -> None
             assert want and got == want
 
 
+def _detection_in_blocks(
+    fe: FrontEnd, whole: Analysis, cfg: CellConfig, spill: Spill, part: int
+) -> tuple[streamed_detection.Blocks, streamed_detection.PassResult]:
+    """The front end's blocks spilled, and the detection stage on them (alarms in parts of
+    ``part`` samples)."""
+    sv = fe.joints
+    dt = sv.period_ns * 1e-9
+    p = cfg.alignment.accel_polyorder
+    accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
+    index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
+    rows = [(lo, hi) for _, lo, hi in index]
+    blocks = streamed_detection.Blocks(
+        spill, rows, whole.residuals.layouts(), sv.rows, sv.t0_ns, sv.period_ns
+    )
+    integrated = streamed_detection.momentum_rows(blocks, fe.robot, dt, sv.has_v)
+    got = streamed_detection.detection_passes(
+        blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
+        part=part,
+    )  # fmt: skip
+    return blocks, got
+
+
 @pytest.mark.parametrize("count_step", [streamed_detection.COUNT_STEP, 777])
 def test_detection_passes_in_blocks(
     contact_log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, count_step: int
@@ -634,21 +656,9 @@ def test_detection_passes_in_blocks(
     whole = analyze(contact_log, cfg)
     ev = whole.events
     fe = front_end(contact_log, cfg, block_s=0.79, margin_s=0.4)
-    sv = fe.joints
-    dt = sv.period_ns * 1e-9
-    p = cfg.alignment.accel_polyorder
-    accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
+    dt = fe.joints.period_ns * 1e-9
     with Spill(tmp_path) as spill:
-        index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
-        rows = [(lo, hi) for _, lo, hi in index]
-        blocks = streamed_detection.Blocks(
-            spill, rows, whole.residuals.layouts(), sv.rows, sv.t0_ns, sv.period_ns
-        )
-        integrated = streamed_detection.momentum_rows(blocks, fe.robot, dt, sv.has_v)
-        got = streamed_detection.detection_passes(
-            blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
-            part=1500,
-        )  # fmt: skip
+        blocks, got = _detection_in_blocks(fe, whole, cfg, spill, 1500)
         sigma = {name: got.noise[name].sigma for name in got.noise}
         fits = streamed_fits.model_fits(blocks, got.mask, sigma)
         slopes = streamed_fits.plausibility_slopes(blocks, got.mask, sigma)
@@ -705,20 +715,8 @@ def test_a_joints_only_log_in_blocks(tmp_path: Path) -> None:
     _compare(path, cfg, 1.1, 0.4)
     whole = analyze(path, cfg)
     fe = front_end(path, cfg, block_s=1.1, margin_s=0.4)
-    sv = fe.joints
-    dt = sv.period_ns * 1e-9
-    accel = numerics.savgol_coeffs(sv.accel_window, cfg.alignment.accel_polyorder, 1, dt)
     with Spill(tmp_path) as spill:
-        index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
-        rows = [(lo, hi) for _, lo, hi in index]
-        blocks = streamed_detection.Blocks(
-            spill, rows, whole.residuals.layouts(), sv.rows, sv.t0_ns, sv.period_ns
-        )
-        integrated = streamed_detection.momentum_rows(blocks, fe.robot, dt, sv.has_v)
-        got = streamed_detection.detection_passes(
-            blocks, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
-            part=2000,
-        )  # fmt: skip
+        blocks, got = _detection_in_blocks(fe, whole, cfg, spill, 2000)
     ev = whole.events
     assert list(blocks.layouts) == ["joints"] and ev.events
     np.testing.assert_array_equal(got.mask, ev.mask)
