@@ -104,8 +104,14 @@ def pose_maps(robot: model.RobotModel, q: np.ndarray) -> PoseMaps:
     per pose for all of them (``dynamics.jacobians_at_points``), and their transport to the
     base sensor."""
     idx = sample_poses(q.shape[0])
+    return pose_maps_at(robot, q[idx], idx)
+
+
+def pose_maps_at(robot: model.RobotModel, q_at: np.ndarray, idx: np.ndarray) -> PoseMaps:
+    """:func:`pose_maps` from the poses q_at (P, dof) at the sampled rows idx (however they
+    were gathered)."""
     links, points = contact_points(robot)
-    J, p = dynamics.jacobians_at_points(robot, q[idx], list(zip(links, points, strict=True)))
+    J, p = dynamics.jacobians_at_points(robot, q_at, list(zip(links, points, strict=True)))
     base = force_transport(p.reshape(-1, 3), robot.sensor_pose).reshape(*p.shape[:2], 6, 3)
     return PoseMaps(idx, links, points, J, p, base)
 

@@ -39,6 +39,7 @@ from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, FrontEnd, front_end, selection, survey
 from ftaudit.streamed import detection as streamed_detection
 from ftaudit.streamed import fits as streamed_fits
+from ftaudit.streamed import poses as streamed_poses
 from ftaudit.streamed import sanity as streamed_sanity
 from ftaudit.streamed.front import DETECTION_KEYS, spill_blocks, spilled_block
 from ftaudit.streamed.spill import Spill, SpilledRows
@@ -722,3 +723,35 @@ def test_a_joints_only_log_in_blocks(tmp_path: Path) -> None:
     np.testing.assert_array_equal(got.mask, ev.mask)
     assert got.passes == ev.passes and got.events == ev.events
     assert got.consistency == ev.consistency
+
+
+def test_pose_studies_in_blocks(contact_log: Path, tmp_path: Path) -> None:
+    """The observability, its blind intervals and the minimum detectable forces from the poses
+    gathered block by block and the detection stage in blocks (the whitening along the pose
+    made for the sampled poses' blocks only): the whole log's."""
+    cfg = CellConfig()
+    whole = analyze(contact_log, cfg)
+    fe = front_end(contact_log, cfg, block_s=0.83, margin_s=0.4)
+    dt = fe.joints.period_ns * 1e-9
+    d = cfg.detection
+    with Spill(tmp_path) as spill:
+        blocks, got = _detection_in_blocks(fe, whole, cfg, spill, 3000)
+        assert got.pose_whitening is not None
+        obs, blind, det, _ = streamed_poses.pose_studies(
+            blocks, fe.robot, got, dt, d.window_s, d.detection_probability
+        )
+    want = whole.observability
+    for field in ("idx", "points", "sigma_min", "blind_dir", "base_sigma_min"):
+        np.testing.assert_array_equal(getattr(obs, field), getattr(want, field), field)
+    assert obs.links == want.links and blind == whole.blind
+    wd = whole.detectability
+    np.testing.assert_array_equal(det.idx, wd.idx)
+    assert set(det.mdf) == set(wd.mdf)
+    for name, x in wd.mdf.items():
+        np.testing.assert_array_equal(det.mdf[name], x)
+    for name, axes in wd.ee_axes.items():
+        for axis, x in axes.items():
+            np.testing.assert_array_equal(det.ee_axes[name][axis], x)
+    for link, per in wd.links.items():
+        for name, x in per.items():
+            np.testing.assert_array_equal(det.links[link][name], x)

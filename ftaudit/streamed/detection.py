@@ -32,6 +32,7 @@ from ftaudit.detect.records import (
     LayoutFilter,
     Noise,
     StaticLoad,
+    Thresholds,
 )
 from ftaudit.detect.timing import finalise_extents
 from ftaudit.residuals import Layout, Residuals
@@ -77,8 +78,10 @@ class GridTimes:
 class PassResult:
     """The passes' outcome: the event mask, the number of passes, whether they converged, the
     reported filter's consistency per layout, the events' extents as timed (with their
-    detections) and described, the persistent load, and the last pass's noise, filter
-    parameters, covariance and groups."""
+    detections) and described, the persistent load, the reported filters (outputs made again
+    from rows read back), the thresholds and the whitening along the pose the covariance's
+    local whiteners come from (None: none), and the last pass's noise, filter parameters,
+    covariance (without its local whiteners) and groups."""
 
     mask: np.ndarray
     passes: int
@@ -87,6 +90,9 @@ class PassResult:
     extents: list[tuple[Extent, list[Detection]]]
     events: tuple[Event, ...]
     static_load: StaticLoad | None
+    filters: dict[str, LayoutFilter]
+    thresholds: Thresholds
+    pose_whitening: whitening.PoseWhitening | None
     noise: dict[str, Noise]
     params: dict[str, kalman.FilterParams]
     cov: WindowCovariance
@@ -273,8 +279,8 @@ def detection_passes(
         for x, g in timed
     )
     load = _static_load(b, st, robot, mask)
-    return PassResult(mask, passes, converged, consistency, timed, described, load, noise, params,
-                      cov, groups, st.scales)  # fmt: skip
+    return PassResult(mask, passes, converged, consistency, timed, described, load, filters,
+                      st.th, pw, noise, params, cov, groups, st.scales)  # fmt: skip
 
 
 def _reported(
