@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftaudit import kalman, kernels
+from ftaudit import kalman, kernels, masks
 from ftaudit.config import FilterConfig, LayoutNoiseConfig
 from ftaudit.detect.records import Noise
 
@@ -175,9 +175,11 @@ class ParamsGather:
     whole: a byte a sample), a chunk of it at a time."""
 
     def __init__(self, valid: np.ndarray, dt: float) -> None:
-        self.first_rows = _first_true(valid, max(1, round(1.0 / dt)))
         count = int(np.count_nonzero(valid))
-        self.sub_rows = _every_true(valid, max(1, count // SPREAD_ROWS))
+        first = np.arange(min(count, max(1, round(1.0 / dt))))
+        every = np.arange(0, count, max(1, count // SPREAD_ROWS))
+        self.first_rows = masks.true_at(valid, first, CHUNK)
+        self.sub_rows = masks.true_at(valid, every, CHUNK)
         self.first: list[np.ndarray] = []
         self.sub: list[np.ndarray] = []
 
@@ -196,32 +198,7 @@ class ParamsGather:
         return params_from(first, sub, dt, noise, fcfg)
 
 
-CHUNK = 1 << 20
-
-
-def _first_true(valid: np.ndarray, n: int) -> np.ndarray:
-    """``np.flatnonzero(valid)[:n]``, a chunk at a time."""
-    out: list[np.ndarray] = []
-    got = 0
-    for c0 in range(0, valid.size, CHUNK):
-        idx = np.flatnonzero(valid[c0 : c0 + CHUNK])[: n - got] + c0
-        out.append(idx)
-        got += idx.size
-        if got >= n:
-            break
-    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
-
-
-def _every_true(valid: np.ndarray, step: int) -> np.ndarray:
-    """``np.flatnonzero(valid)[::step]``, a chunk at a time."""
-    out: list[np.ndarray] = []
-    seen = 0  # true values before the chunk
-    for c0 in range(0, valid.size, CHUNK):
-        idx = np.flatnonzero(valid[c0 : c0 + CHUNK])
-        first = (-seen) % step  # the chunk's first index of a multiple of step
-        out.append(idx[first::step] + c0)
-        seen += idx.size
-    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+CHUNK = masks.CHUNK  # rows of the validity walked at a time
 
 
 class NoiseAccumulator:

@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ftaudit import kalman, kernels, model, momentum, whitening
+from ftaudit import kalman, kernels, masks, model, momentum, whitening
 from ftaudit.config import DetectionConfig, FilterConfig
 from ftaudit.detect import analysis as whole_detection
 from ftaudit.detect import glr
@@ -328,7 +328,7 @@ def _static_load(
     count = int(np.count_nonzero(ok))
     if count < 50:
         return None
-    idx = _true_at(ok, load_ranks(count))
+    idx = masks.true_at(ok, load_ranks(count), COUNT_STEP)
     q: list[np.ndarray] = []
     res: dict[str, list[np.ndarray]] = {n: [] for n in st.names}
     for lo, hi in b.rows:
@@ -344,18 +344,6 @@ def _static_load(
         lay, r = b.layouts[n], np.concatenate(res[n])
         layouts[n] = Layout(lay.channels, lay.units, np.zeros((k, 0)), r, np.ones(k, dtype=bool))
     return static_load_at(layouts, robot, np.concatenate(q), np.arange(k))
-
-
-def _true_at(where: np.ndarray, ranks: np.ndarray) -> np.ndarray:
-    """``np.flatnonzero(where)[ranks]`` (ranks rising), a chunk of ``where`` at a time."""
-    out: list[np.ndarray] = []
-    seen = 0
-    for c0 in range(0, where.size, COUNT_STEP):
-        idx = np.flatnonzero(where[c0 : c0 + COUNT_STEP])
-        i0, i1 = np.searchsorted(ranks, [seen, seen + idx.size])
-        out.append(idx[ranks[i0:i1] - seen] + c0)
-        seen += idx.size
-    return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
 def _rows_of(x: np.ndarray) -> Callable[[int, int], np.ndarray]:
@@ -448,13 +436,8 @@ def _quiet(
     checkpoints: np.ndarray,
 ) -> kalman.OutputWindow:  # fmt: skip
     """The pass's quiet innovations of a layout, made again about each segment asked for."""
-    valid = st.valid[name]
-
-    def valid_rows(lo: int, hi: int) -> np.ndarray:
-        return valid[lo:hi]
-
     z_rows = functools.partial(b.spill.rows, f"tested.{name}.res")
-    track = kalman.RowTrack(z_rows, valid_rows, mask, st.dt, params, checkpoints)
+    track = kalman.RowTrack(z_rows, _rows_of(st.valid[name]), mask, st.dt, params, checkpoints)
     return kalman.OutputWindow(track, ("nu_q", "S_q"))  # type: ignore[arg-type]
 
 
