@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftaudit import numerics
+from ftaudit import kernels, numerics
 from ftaudit.detect import runs
 from ftaudit.residuals import Layout
 
@@ -113,32 +113,117 @@ class SegmentNoise:
     k_errors: list[tuple[float, float]] | None = None  # per channel (stderr, upper) of K
 
 
+class Spread:
+    """The mean and the standard deviation (numpy's: about the mean, divided by the count) of
+    each column of the rows given where ``keep``, in two passes over them in one order:
+    ``add`` every block, ``centre``, ``add`` every block again, ``std``. Sums run row by row
+    (``kernels.moment_sums``, ``kernels.centred_sums``), so that rows given in blocks give the
+    whole's figures, bit for bit."""
+
+    def __init__(self, k: int) -> None:
+        self.sums = np.zeros((3, k))
+        self.acc = np.zeros((5, k))
+        self.n = 0
+        self.means: np.ndarray | None = None
+
+    def add(self, x: np.ndarray, keep: np.ndarray | None = None) -> None:
+        """Rows x (r, k) or (r,), those where ``keep`` (r,) (None: all)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        x = x.reshape(x.shape[0], -1)
+        every = keep is None
+        k = _NONE if keep is None else np.ascontiguousarray(keep, dtype=bool)
+        if self.means is None:
+            self.n += kernels.moment_sums(x, x, k, every, self.sums)
+        else:
+            kernels.centred_sums(x, x, k, every, self.means, self.acc)
+
+    def centre(self) -> None:
+        """The first pass is over."""
+        self.means = self.sums / self.n if self.n else np.full_like(self.sums, np.nan)
+
+    @property
+    def mean(self) -> np.ndarray:
+        assert self.means is not None
+        return np.asarray(self.means[0])
+
+    def std(self) -> np.ndarray:
+        """The columns' standard deviations (NaN without rows)."""
+        if not self.n:
+            return np.full(self.sums.shape[1], np.nan)
+        return np.asarray(np.sqrt(self.acc[0] / self.n))
+
+
+_NONE = np.zeros(0, dtype=bool)
+
+
+class Segment:
+    """:func:`segment_noise` of a contiguous stretch (m columns, every dt) given in blocks, in
+    two passes (``add`` every block, ``centre``, ``add`` every block again, ``result``): the
+    first its mean, the second its spread, the Allan variance's sums
+    (``kernels.overlapping_allan_sums``: the cumulative sums' last 2 n_max + 1 rows held) and
+    the Welch density (a segment's rows held)."""
+
+    def __init__(self, m: int, dt: float) -> None:
+        self.m, self.dt = m, dt
+        self.spread = Spread(m)
+        self.k = 0
+        self.taus_n = np.zeros(0, dtype=np.int64)
+
+    def add(self, y: np.ndarray) -> None:
+        self.spread.add(y)
+        if self.spread.means is None or self.N < 2:
+            return
+        z = np.asarray(y, dtype=np.float64) - self.spread.mean
+        if self.taus_n.size:
+            kernels.overlapping_allan_sums(z, self.k, self.taus_n, self.ring, self.acc)
+            self.welch.add(z)
+        self.k += z.shape[0]
+
+    def centre(self) -> None:
+        self.spread.centre()
+        self.N = N = self.spread.n
+        n_max = N // MIN_BLOCKS
+        if N < 2 or n_max < MIN_TAUS:
+            return
+        self.taus_n = np.unique(np.round(np.logspace(0, np.log10(n_max), 30)).astype(np.int64))
+        span = 2 * int(self.taus_n.max()) + 1
+        self.ring = np.zeros((1 << (span - 1).bit_length(), self.m))
+        self.acc = np.zeros((self.taus_n.size, self.m))
+        self.welch = numerics.Welch(N, self.m, 1 / self.dt, min(N, 4096))
+
+    def result(self) -> SegmentNoise:
+        m, dt = self.m, self.dt
+        empty = np.array([])
+        if self.N < 2:
+            nan = np.full(m, np.nan)
+            return SegmentNoise(
+                nan, [(np.nan,) * 3] * m, empty, np.zeros((0, m)), empty, np.zeros((0, m))
+            )
+        std = self.spread.std()
+        if not self.taus_n.size:
+            return SegmentNoise(std, [(np.nan,) * 3] * m, empty, np.zeros((0, m)), empty,
+                                np.zeros((0, m)))  # fmt: skip
+        taus = self.taus_n * dt
+        counts = (self.N - 2 * self.taus_n + 1).astype(np.float64)
+        adev = np.sqrt(self.acc / counts[:, None] / 2)
+        seg_s = self.N * dt
+        terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
+        k_errors = [random_walk_error(taus, terms[c], seg_s) for c in range(m)]
+        psd_f, psd = self.welch.result()
+        return SegmentNoise(std, terms, taus, adev, psd_f, psd, k_errors)
+
+
 def segment_noise(y: np.ndarray, dt: float) -> SegmentNoise:
     """Std, Allan fit and PSD of a contiguous stretch y (N, m) sampled every dt (its mean
     removed first); the raw-sample noise of a sensor when y is its reading at its own stamps
-    less the model (reusable by any stage that wants a sensor's own noise)."""
-    m = y.shape[1]
-    if y.shape[0] < 2:
-        nan = np.full(m, np.nan)
-        empty = np.array([])
-        return SegmentNoise(
-            nan, [(np.nan,) * 3] * m, empty, np.zeros((0, m)), empty, np.zeros((0, m))
-        )
-    y = y - y.mean(axis=0)
-    taus, adev = np.array([]), np.zeros((0, m))
-    psd_f, psd = np.array([]), np.zeros((0, m))
-    terms = [(np.nan, np.nan, np.nan)] * m
-    n_max = y.shape[0] // MIN_BLOCKS
-    if n_max >= MIN_TAUS:
-        taus_n = np.unique(np.round(np.logspace(0, np.log10(n_max), 30)).astype(int))
-        taus = taus_n * dt
-        adev = allan_deviation(y, dt, taus_n)
-        seg_s = y.shape[0] * dt
-        terms = [fit_noise_terms(taus, adev[:, c], seg_s) for c in range(m)]
-        k_errors = [random_walk_error(taus, terms[c], seg_s) for c in range(m)]
-        psd_f, psd = numerics.welch(y, 1 / dt, min(y.shape[0], 4096))
-        return SegmentNoise(y.std(axis=0), terms, taus, adev, psd_f, psd, k_errors)
-    return SegmentNoise(y.std(axis=0), terms, taus, adev, psd_f, psd)
+    less the model (reusable by any stage that wants a sensor's own noise). One run of
+    :class:`Segment`."""
+    seg = Segment(y.shape[1], dt)
+    for second in (False, True):
+        seg.add(y)
+        if not second:
+            seg.centre()
+    return seg.result()
 
 
 SPEED_CHUNK = 1 << 18  # samples of joint velocities taken at a time by joint_speed
@@ -235,37 +320,195 @@ def random_walk_error(
     return float(se2 / (2 * K)), upper
 
 
+LEVELS_CAP = 1 << 20  # distinct readings at rest kept per channel: with more, continuous
+
+
+class Levels:
+    """A channel's distinct finite readings given in blocks (``add`` in both passes of a
+    :class:`Spread`, ``centre`` between), and their spread: what :func:`quantum` judges. With
+    more than LEVELS_CAP distinct readings the reading is taken as continuous (their set is
+    not kept)."""
+
+    def __init__(self) -> None:
+        self.values = np.zeros(0)
+        self.over = False
+        self.spread = Spread(1)
+
+    def add(self, x: np.ndarray) -> None:
+        x = np.asarray(x, dtype=np.float64)
+        x = x[np.isfinite(x)]
+        first = self.spread.means is None
+        self.spread.add(x)
+        if first and not self.over and x.size:
+            self.values = np.union1d(self.values, x)
+            if self.values.size > LEVELS_CAP:
+                self.over, self.values = True, np.zeros(0)
+
+    def centre(self) -> None:
+        self.spread.centre()
+
+    def quantum(self) -> float | None:
+        """The quantisation step, or None when the reading looks continuous."""
+        u = self.values
+        if self.over or u.size < 3:
+            return None
+        steps = np.diff(u)
+        q = float(steps.min())
+        spread = float(self.spread.std()[0])
+        if q <= 1e-9 * max(spread, 1e-300):
+            return None
+        ratio = steps / q
+        if np.all(np.abs(ratio - np.round(ratio)) < 1e-3) and q < spread:
+            return q
+        return None
+
+
 def quantum(x: np.ndarray) -> float | None:
-    """The quantisation step of a reading, or None when the reading looks continuous."""
-    u = np.unique(x[np.isfinite(x)])
-    if u.size < 3:
-        return None
-    steps = np.diff(u)
-    q = float(steps.min())
-    spread = float(np.std(x[np.isfinite(x)]))
-    if q <= 1e-9 * max(spread, 1e-300):
-        return None
-    ratio = steps / q
-    if np.all(np.abs(ratio - np.round(ratio)) < 1e-3) and q < spread:
-        return q
-    return None
+    """The quantisation step of a reading, or None when the reading looks continuous
+    (:class:`Levels` of its samples)."""
+    levels = Levels()
+    for second in (False, True):
+        levels.add(x)
+        if not second:
+            levels.centre()
+    return levels.quantum()
 
 
-def _static(
-    layout: Layout, speed: np.ndarray, dt: float, event_mask: np.ndarray, v_threshold: float,
-    min_static_s: float, all_static: bool,
-) -> tuple[np.ndarray, tuple[int, int] | None]:  # fmt: skip
-    """The layout's valid samples at rest outside events (M,) bool, and the longest static
-    segment (first, last sample) or None."""
+@dataclass(frozen=True)
+class StudyPlan:
+    """Where a layout's noise study looks (M,) samples: its valid samples at rest outside
+    events (``static``), the longest static segment (first, last sample; None: none), and
+    the valid samples in motion outside events (``moving``)."""
+
+    static: np.ndarray
+    longest: tuple[int, int] | None
+    moving: np.ndarray
+
+
+def study_plan(
+    valid: np.ndarray, still: np.ndarray, event_mask: np.ndarray, dt: float, min_static_s: float,
+    all_static: bool,
+) -> StudyPlan:  # fmt: skip
+    """The plan of a layout of validity ``valid`` (M,), the arm at rest where ``still`` (M,:
+    every joint slower than the static velocity), with the events' mask; ``all_static``: the
+    whole log is at rest."""
+    M = valid.shape[0]
     if all_static:
-        segs = [(0, layout.res.shape[0] - 1)] if layout.valid.any() else []
+        segs = [(0, M - 1)] if valid.any() else []
     else:
-        segs = static_segments(speed, layout.valid & ~event_mask, dt, v_threshold, min_static_s)
-    static = np.zeros(layout.res.shape[0], dtype=bool)
+        n_min = round(min_static_s / dt)
+        segs = [(a, b) for a, b in runs(valid & ~event_mask & still) if b - a + 1 >= n_min]
+    static = np.zeros(M, dtype=bool)
     for a, b in segs:
         static[a : b + 1] = True
-    static &= layout.valid
-    return static, (max(segs, key=lambda s: s[1] - s[0]) if segs else None)
+    static &= valid
+    longest = max(segs, key=lambda s: s[1] - s[0]) if segs else None
+    return StudyPlan(static, longest, valid & ~event_mask & ~static)
+
+
+class LayoutStudy:
+    """A layout's noise study (:func:`study`) of its rows given in blocks, in two passes
+    (``add_grid`` every block of the grid's rows and, with the sensor's own samples of the
+    longest segment, ``add_own`` each block of them; ``centre``; the same again; ``result``):
+    the static and in-motion spreads on the grid, the saturated readings, the readings' levels
+    and the longest segment's :class:`Segment` (of the own samples at ``own_rate_hz``, else of
+    the grid's residual)."""
+
+    def __init__(
+        self, layout: Layout, plan: StudyPlan, ranges: tuple[float, ...] | None, dt: float,
+        own_rate_hz: float | None = None,
+    ) -> None:  # fmt: skip
+        m = len(layout.channels)
+        self.channels, self.units = layout.channels, layout.units
+        self.plan, self.dt = plan, dt
+        self.own = own_rate_hz is not None and plan.longest is not None
+        self.rate = own_rate_hz if self.own and own_rate_hz is not None else 1 / dt
+        self.grid, self.motion = Spread(m), Spread(m)
+        self.levels = [Levels() for _ in range(m)]
+        self.segment = Segment(m, 1 / self.rate) if plan.longest is not None else None
+        limits = [
+            ranges[c] if ranges is not None and len(ranges) == m else (ranges[0] if ranges else 0.0)
+            for c in range(m)
+        ]
+        self.limits = np.asarray([x or 0.0 for x in limits], dtype=np.float64)
+        self.saturated = np.zeros(m, dtype=np.int64)
+        self.first = True
+
+    def add_grid(self, lo: int, res: np.ndarray, meas: np.ndarray) -> None:
+        """The grid's rows lo.. of the layout: residual and reading (r, m)."""
+        hi = lo + res.shape[0]
+        static = self.plan.static[lo:hi]
+        self.grid.add(res, static)
+        self.motion.add(res, self.plan.moving[lo:hi])
+        if self.first:
+            for c, limit in enumerate(self.limits):
+                if limit:
+                    self.saturated[c] += np.count_nonzero(np.abs(meas[:, c]) >= 0.999 * limit)
+        if not self.own and static.any():
+            for c, levels in enumerate(self.levels):
+                levels.add(meas[static, c])
+        if not self.own and self.segment is not None and self.plan.longest is not None:
+            a, b = self.plan.longest
+            i0, i1 = max(a, lo), min(b + 1, hi)
+            if i0 < i1:
+                self.segment.add(res[i0 - lo : i1 - lo])
+
+    def add_own(self, meas: np.ndarray, res: np.ndarray) -> None:
+        """The next of the sensor's own samples in the longest segment: readings and the
+        readings less the model's load at rest (r, m)."""
+        assert self.own and self.segment is not None
+        for c, levels in enumerate(self.levels):
+            levels.add(meas[:, c])
+        self.segment.add(res)
+
+    def centre(self) -> None:
+        """The first pass is over."""
+        self.first = False
+        self.grid.centre()
+        self.motion.centre()
+        for levels in self.levels:
+            levels.centre()
+        if self.segment is not None:
+            self.segment.centre()
+
+    def result(self) -> LayoutNoise:
+        m = len(self.channels)
+        seg = self.segment.result() if self.segment is not None else None
+        any_static = self.grid.n > 0
+        grid_std, s_motion = self.grid.std(), self.motion.std()
+        moving = self.motion.n > 10
+        channels = []
+        for c, (ch, unit) in enumerate(zip(self.channels, self.units, strict=True)):
+            g = float(grid_std[c]) if any_static else float("nan")
+            std = g if seg is None or not self.own else float(seg.std[c])
+            motion = float(s_motion[c]) if moving else None
+            model_err = None
+            if motion is not None and np.isfinite(g):
+                model_err = float(np.sqrt(max(motion**2 - g**2, 0.0)))
+            N, B, K = seg.terms[c] if seg is not None else (np.nan, np.nan, np.nan)
+            k_se, k_up = seg.k_errors[c] if seg is not None and seg.k_errors else (np.nan, np.nan)
+            channels.append(
+                ChannelNoise(
+                    channel=ch, unit=unit, std=std, white_density=N, bias_instability=B,
+                    random_walk=K, quantum=self.levels[c].quantum() if any_static else None,
+                    saturated=int(self.saturated[c]), sigma_motion=motion, model_error=model_err,
+                    grid_std=g, random_walk_stderr=k_se, random_walk_upper=k_up,
+                )
+            )  # fmt: skip
+        return LayoutNoise(
+            channels=tuple(channels),
+            static_s=float(int(np.count_nonzero(self.plan.static)) * self.dt),
+            segment=self.plan.longest,
+            taus=seg.taus if seg is not None else np.array([]),
+            adev=seg.adev if seg is not None else np.zeros((0, m)),
+            psd_f=seg.psd_f if seg is not None else np.array([]),
+            psd=seg.psd if seg is not None else np.zeros((0, m)),
+            rate_hz=self.rate,
+            samples="own" if self.own else "grid",
+        )
+
+
+STUDY_CHUNK = 1 << 16  # grid rows a layout study takes at a time
 
 
 def study(
@@ -281,65 +524,20 @@ def study(
 ) -> LayoutNoise:
     """The noise study of one layout (module docstring); ``speed``: the joint velocities
     (M, dof) or their :func:`joint_speed` (M,), which tells the static segments; ``own``: the
-    sensor's own samples over a static range of the grid (None: the grid's residual)."""
-    m = len(layout.channels)
-    static, longest = _static(layout, speed, dt, event_mask, v_threshold, min_static_s, all_static)
-    rate, kind = 1 / dt, "grid"
-    seg = None
-    meas_static: np.ndarray | None = None
-    if longest is not None:
-        if own is not None:
-            samples = own(*longest)
-            rate, kind = samples.rate_hz, "own"
-            seg = segment_noise(samples.res, 1 / rate)
-            meas_static = samples.meas
-        else:
-            seg = segment_noise(layout.res[longest[0] : longest[1] + 1], dt)
-    moving = layout.valid & ~event_mask & ~static
-    any_static, n_moving = bool(static.any()), int(moving.sum())
-    channels = []
-    for c, (ch, unit) in enumerate(zip(layout.channels, layout.units, strict=True)):
-        # one contiguous copy of the column, then every selection from it (the same values)
-        res_c = np.ascontiguousarray(layout.res[:, c])
-        meas_c = np.ascontiguousarray(layout.meas[:, c])
-        grid_std = float(res_c[static].std()) if any_static else float("nan")
-        std = grid_std if seg is None or kind == "grid" else float(seg.std[c])
-        s_motion = float(res_c[moving].std()) if n_moving > 10 else None
-        model_err = None
-        if s_motion is not None and np.isfinite(grid_std):
-            model_err = float(np.sqrt(max(s_motion**2 - grid_std**2, 0.0)))
-        limit = ranges[c] if ranges is not None and len(ranges) == m else (
-            ranges[0] if ranges else None
-        )  # fmt: skip
-        sat = int(np.count_nonzero(np.abs(meas_c) >= 0.999 * limit)) if limit else 0
-        N, B, K = seg.terms[c] if seg is not None else (np.nan, np.nan, np.nan)
-        k_se, k_up = seg.k_errors[c] if seg is not None and seg.k_errors else (np.nan, np.nan)
-        q_in = meas_static[:, c] if meas_static is not None else meas_c[static]
-        channels.append(
-            ChannelNoise(
-                channel=ch,
-                unit=unit,
-                std=std,
-                white_density=N,
-                bias_instability=B,
-                random_walk=K,
-                quantum=quantum(q_in) if any_static else None,
-                saturated=sat,
-                sigma_motion=s_motion,
-                model_error=model_err,
-                grid_std=grid_std,
-                random_walk_stderr=k_se,
-                random_walk_upper=k_up,
-            )
-        )
-    return LayoutNoise(
-        channels=tuple(channels),
-        static_s=float(static.sum() * dt),
-        segment=longest,
-        taus=seg.taus if seg is not None else np.array([]),
-        adev=seg.adev if seg is not None else np.zeros((0, m)),
-        psd_f=seg.psd_f if seg is not None else np.array([]),
-        psd=seg.psd if seg is not None else np.zeros((0, m)),
-        rate_hz=rate,
-        samples=kind,
-    )
+    sensor's own samples over a static range of the grid (None: the grid's residual). One
+    run of :class:`LayoutStudy`, a chunk of rows at a time."""
+    if speed.ndim == 2:
+        speed = joint_speed(speed)
+    plan = study_plan(layout.valid, speed < v_threshold, event_mask, dt, min_static_s, all_static)
+    samples = own(*plan.longest) if own is not None and plan.longest is not None else None
+    acc = LayoutStudy(layout, plan, ranges, dt, samples.rate_hz if samples is not None else None)
+    M = layout.res.shape[0]
+    for second in (False, True):
+        for lo in range(0, M, STUDY_CHUNK):
+            hi = min(lo + STUDY_CHUNK, M)
+            acc.add_grid(lo, layout.res[lo:hi], layout.meas[lo:hi])
+        if samples is not None:
+            acc.add_own(samples.meas, samples.res)
+        if not second:
+            acc.centre()
+    return acc.result()

@@ -175,23 +175,49 @@ def welch(y: np.ndarray, fs: float, nperseg: int) -> tuple[np.ndarray, np.ndarra
     segments of nperseg samples every nperseg - nperseg // 2, each less its mean and times the
     periodic Hann window, their one-sided periodograms scaled to a density
     (unit^2/Hz: 1 / (fs sum w^2), doubled but at 0 and Nyquist) and averaged. Returns the
-    frequencies (Hz) and the density (nfreq, m)."""
+    frequencies (Hz) and the density (nfreq, m). One run of :class:`Welch`."""
     y = np.asarray(y, dtype=float)
-    N = y.shape[0]
-    nperseg = min(int(nperseg), N)
-    hop = nperseg - nperseg // 2
-    count = (N - nperseg // 2) // hop
-    win = hann_periodic(nperseg)
-    scale = 1.0 / (fs * float((win * win).sum()))
-    freqs = np.fft.rfftfreq(nperseg, 1.0 / fs)
-    total = np.zeros((freqs.size, y.shape[1]))
-    for p in range(count):
-        seg = y[p * hop : p * hop + nperseg]
-        X = np.fft.rfft((seg - seg.mean(axis=0)) * win[:, None], axis=0)
-        total += (X.real**2 + X.imag**2) * scale
-    psd = total / max(count, 1)
-    psd[1 : -1 if nperseg % 2 == 0 else None] *= 2
-    return freqs, psd
+    acc = Welch(y.shape[0], y.shape[1], fs, nperseg)
+    acc.add(y)
+    return acc.result()
+
+
+class Welch:
+    """:func:`welch` of N rows (m columns) given in blocks, in order (``add``): each segment's
+    periodogram is made once its rows are in, from a copy of the same rows, and added in the
+    segments' order, so that the blocks give the whole's density. Holds a segment's rows."""
+
+    def __init__(self, N: int, m: int, fs: float, nperseg: int) -> None:
+        self.nperseg = min(int(nperseg), N)
+        self.hop = self.nperseg - self.nperseg // 2
+        self.count = (N - self.nperseg // 2) // self.hop if self.nperseg > 0 else 0
+        self.win = hann_periodic(self.nperseg)
+        self.scale = 1.0 / (fs * float((self.win * self.win).sum()))
+        self.freqs = np.fft.rfftfreq(self.nperseg, 1.0 / fs)
+        self.total = np.zeros((self.freqs.size, m))
+        self.pending = np.zeros((0, m))  # rows from the next segment's start
+        self.done = 0
+
+    def add(self, rows: np.ndarray) -> None:
+        """The next rows (r, m)."""
+        if self.done >= self.count:
+            return
+        rows = np.asarray(rows, dtype=float)
+        pending = np.concatenate([self.pending, rows]) if self.pending.size else rows
+        at = 0
+        while self.done < self.count and pending.shape[0] - at >= self.nperseg:
+            seg = pending[at : at + self.nperseg]
+            X = np.fft.rfft((seg - seg.mean(axis=0)) * self.win[:, None], axis=0)
+            self.total += (X.real**2 + X.imag**2) * self.scale
+            self.done += 1
+            at += self.hop
+        self.pending = np.array(pending[at:]) if self.done < self.count else pending[:0]
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """The frequencies (Hz) and the density (nfreq, m)."""
+        psd = self.total / max(self.count, 1)
+        psd[1 : -1 if self.nperseg % 2 == 0 else None] *= 2
+        return self.freqs, psd
 
 
 # ------------------------------------------------------------------------------------------

@@ -3,6 +3,7 @@ static segments, the motion split, and the command."""
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -188,3 +189,60 @@ def test_an_unresolved_random_walk_gives_a_bound_not_a_figure():
     unresolved = [(k, up) for k, se, up in got if se == float("inf")]
     assert len(unresolved) >= 30
     assert all(0.001 <= up for _, up in unresolved)
+
+
+def test_the_segment_study_in_chunks_is_the_whole_and_the_reference():
+    """``Segment`` given a stretch in uneven chunks: the one-chunk study's figures exactly;
+    its Allan deviation numpy's :func:`allan_deviation` of the centred stretch, its density
+    SciPy's Welch and its spread numpy's."""
+    import scipy.signal
+
+    rng = np.random.default_rng(3)
+    y = rng.normal(0, 1, (50_000, 3)).cumsum(axis=0) * 1e-3 + rng.normal(0, 1, (50_000, 3))
+    whole = noise.segment_noise(y, DT)
+    seg = noise.Segment(3, DT)
+    cuts = [0, 7, 4096, 4097, 12_000, 33_333, 50_000]
+    for second in (False, True):
+        for a, b in itertools.pairwise(cuts):
+            seg.add(y[a:b])
+        if not second:
+            seg.centre()
+    got = seg.result()
+    for field in ("std", "taus", "adev", "psd_f", "psd"):
+        np.testing.assert_array_equal(getattr(got, field), getattr(whole, field), field)
+    assert got.terms == whole.terms and got.k_errors == whole.k_errors
+    centred = y - y.mean(axis=0)
+    taus_n = np.round(whole.taus / DT).astype(int)
+    np.testing.assert_allclose(whole.adev, noise.allan_deviation(centred, DT, taus_n), rtol=1e-12)
+    f, p = scipy.signal.welch(centred, fs=1 / DT, nperseg=4096, axis=0)
+    np.testing.assert_array_equal(whole.psd_f, f)
+    np.testing.assert_allclose(whole.psd, p, rtol=1e-12)
+    np.testing.assert_allclose(whole.std, centred.std(axis=0), rtol=1e-14)
+
+
+def test_levels_and_spread_in_chunks():
+    """The quantisation step and a masked spread from chunks are the whole's; more distinct
+    readings than LEVELS_CAP read as continuous."""
+    rng = np.random.default_rng(4)
+    x = np.round(rng.normal(0, 1, 20_000) / 0.05) * 0.05
+    x[::97] = np.nan
+    keep = rng.random(x.size) < 0.7
+    spread, levels = noise.Spread(1), noise.Levels()
+    for second in (False, True):
+        for a in range(0, x.size, 3001):
+            spread.add(x[a : a + 3001], keep[a : a + 3001])
+            levels.add(x[a : a + 3001])
+        if not second:
+            spread.centre()
+            levels.centre()
+    assert levels.quantum() == noise.quantum(x) and abs(levels.quantum() - 0.05) < 1e-12
+    np.testing.assert_allclose(spread.std()[0], np.std(x[keep]), rtol=1e-13)  # NaN both
+    finite = keep & np.isfinite(x)
+    one = noise.Spread(1)
+    for second in (False, True):
+        one.add(x, finite)
+        if not second:
+            one.centre()
+    np.testing.assert_allclose(one.std()[0], np.std(x[finite]), rtol=1e-13)
+    many = np.arange(noise.LEVELS_CAP + 5) * 0.5
+    assert noise.quantum(many) is None and noise.quantum(many[:1000]) == 0.5

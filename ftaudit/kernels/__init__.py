@@ -52,6 +52,7 @@ from ftaudit.kernels.noise import (
     allan_step,
     allan_stream,
     finite_rows,
+    overlapping_allan_sums,
 )
 from ftaudit.kernels.observability import smallest_singular
 from ftaudit.kernels.stats import (
@@ -107,6 +108,7 @@ __all__ = [
     "median",
     "moment_sums",
     "njit",
+    "overlapping_allan_sums",
     "partition_costs",
     "point_jacobians",
     "rescale_cumulative",

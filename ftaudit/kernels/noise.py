@@ -164,3 +164,30 @@ def finite_rows(z: np.ndarray) -> np.ndarray:
             ok = ok and np.isfinite(z[k, c])
         out[k] = ok
     return out
+
+
+@njit
+def overlapping_allan_sums(
+    z: np.ndarray, k0: int, ns: np.ndarray, ring: np.ndarray, acc: np.ndarray
+) -> None:
+    """The overlapping Allan variance's sums of a contiguous stretch given in rows: z (r, m) its
+    rows k0.. (the stretch's mean already removed), ``ring`` (L, m) its cumulative sums C (C[k]
+    at row k & (L - 1), C[0] = 0 at row 0 before the first rows; L a power of 2 above
+    2 max(ns)), carried from the rows before; adds to acc (T, m), for each length n of ns,
+    ``d^2`` of every difference of consecutive means of n samples that ends in these rows,
+    ``d = (C[k] - C[k - n]) / n - (C[k - n] - C[k - 2n]) / n``, in the stretch's order."""
+    wrap = ring.shape[0] - 1
+    m = z.shape[1]
+    for r in range(z.shape[0]):
+        k = k0 + r + 1
+        cur, prev = k & wrap, (k - 1) & wrap
+        for c in range(m):
+            ring[cur, c] = ring[prev, c] + z[r, c]
+        for t in range(ns.size):
+            n = ns[t]
+            if k < 2 * n:
+                continue
+            a, b = (k - n) & wrap, (k - 2 * n) & wrap
+            for c in range(m):
+                d = (ring[cur, c] - ring[a, c]) / n - (ring[a, c] - ring[b, c]) / n
+                acc[t, c] += d * d
