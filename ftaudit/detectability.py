@@ -361,6 +361,14 @@ def noise_split(
     return s_sensor, np.sqrt(np.maximum(sigma**2 - s_sensor**2, 0.0)), split
 
 
+def sweep_target(target_mdf_N: float | None) -> tuple[float, str]:
+    """The noise sweep's target force (N) and where it comes from: the cell file's, else the
+    lowest ISO/TS 15066 quasi-static limit."""
+    if target_mdf_N is not None:
+        return target_mdf_N, "cell file"
+    return min(limit for _, limit, _ in ISO_TS_15066), "lowest ISO/TS 15066 quasi-static limit"
+
+
 def noise_sweep(
     robot: model.RobotModel,
     q: np.ndarray,

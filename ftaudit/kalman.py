@@ -519,6 +519,15 @@ class RowTrack:
         out = _run(zf, ev, va, dt, p, state, 0, stop - k0, names, None, None, None, k0, prev)
         return {n: out[j, start - k0 :] for j, n in enumerate(names)}
 
+    def rows(self, start: int, stop: int) -> FilterRun:
+        """Every output of samples start..stop-1 (as :func:`run_filter`'s rows)."""
+        return FilterRun(**self.outputs(_OUTPUTS, start, stop))
+
+    def last(self) -> FilterRun:
+        """Every output of the last sample, (1, m) each (empty when there are no samples)."""
+        M = self.samples
+        return self.rows(max(M - 1, 0), M)
+
 
 def run_filter_reference(
     z: np.ndarray, event: np.ndarray, valid: np.ndarray, dt: float, params: FilterParams

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import shutil
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -23,6 +24,7 @@ from ftaudit import (
     model,
     momentum,
     noise,
+    numerics,
     observability,
     plausibility,
     process,
@@ -36,8 +38,10 @@ from ftaudit import (
 from ftaudit.analysis import Analysis, InputFile
 from ftaudit.config import CellConfig, check_joint_map
 from ftaudit.detect import EventAnalysis
+from ftaudit.detect.analysis import detection_findings
+from ftaudit.detect.load import load_findings
 from ftaudit.detectability import Detectability, NoiseSweep
-from ftaudit.errors import InputError
+from ftaudit.errors import ConfigError, InputError
 from ftaudit.findings import (
     fit_findings,
     lag_finding,
@@ -49,9 +53,29 @@ from ftaudit.observability import BlindInterval, Observability, PoseMaps
 from ftaudit.records import Finding, JointStream, Log, Severity, WrenchStream
 from ftaudit.residuals import ModelFit, Residuals
 from ftaudit.safe_read import sha256_file
+from ftaudit.streamed import FrontEnd, front_end
+from ftaudit.streamed import fits as streamed_fits
+from ftaudit.streamed import noise as streamed_noise
+from ftaudit.streamed import poses as streamed_poses
+from ftaudit.streamed import sanity as streamed_sanity
+from ftaudit.streamed.detection import Blocks, GridTimes, detection_passes, momentum_rows
+from ftaudit.streamed.front import DETECTION_KEYS, spill_blocks
+from ftaudit.streamed.spill import Spill, SpilledRows
 
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
 ANALYZE_STEPS = 7  # the stages analyze() announces (tests/test_cli.py counts them)
+BLOCK_STEPS = 6  # the stages analyze_in_blocks() announces
+BLOCKS_ABOVE_S = 1200.0  # logs longer than this (log time) are analysed in time blocks by default
+SPILL_ROW_BYTES = 8 * (2 * 7 + 1 + 3) + 2  # a grid row's spilled bytes but the layouts' columns
+
+
+def wants_blocks(path: Path) -> bool:
+    """Whether a log is long enough to be analysed in time blocks by default: longer than
+    BLOCKS_ABOVE_S of log time (its index; a table, read whole anyway, never)."""
+    index = ingest.inspect_log(path)
+    if index.format.is_table or index.t0_ns is None or index.t1_ns is None:
+        return False
+    return (index.t1_ns - index.t0_ns) * 1e-9 > BLOCKS_ABOVE_S
 
 
 def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:
@@ -193,6 +217,170 @@ def _analyze(
                     verdicts=verdicts.layout_verdicts(layouts, reasons),
                     findings=tuple(findings), stage_seconds=timer.seconds,
                     robot_estimate=robot_estimate)  # fmt: skip
+
+
+def analyze_in_blocks(
+    path: Path,
+    cfg: CellConfig,
+    spill: Spill,
+    progress: Progress | None = None,
+    *,
+    block_s: float = 60.0,
+    margin_s: float = 1.0,
+) -> Analysis:
+    """:func:`analyze` of a log too long to hold, in time blocks of ``block_s`` seconds (with
+    ``margin_s`` on each side) whose rows go to ``spill`` (``ftaudit.streamed``): the same
+    results, made in passes over the blocks; memory a block's rows and a few bytes a sample.
+    The robot's own estimate is not compared in blocks (a finding says so when the log has
+    one). InputError or ConfigError for what blocks do not take (``streamed.front``)."""
+    timer = _Timer(progress or (lambda _s: None))
+    with timer("read", f"surveying {path} in blocks of {block_s:g} s"):
+        fmt = ingest.detect_format(path)
+        inputs = _hash_inputs(path, fmt.value)
+        fe = front_end(path, cfg, block_s=block_s, margin_s=margin_s)
+    sv = fe.joints
+    dt = sv.period_ns * 1e-9
+    findings: list[Finding] = list(fe.read_findings) + list(fe.findings)
+    layouts = fe.layouts()
+    _check_scratch(spill, sv.rows, layouts)
+    if "joints" not in layouts:
+        findings.append(_no_joint_torques(fe.joint_topic))
+    with timer("residuals", "expected wrenches and residuals, block by block"):
+        index = spill_blocks(fe.blocks(), spill, DETECTION_KEYS)
+        b = Blocks(spill, [(lo, hi) for _, lo, hi in index], layouts, sv.rows, sv.t0_ns,
+                   sv.period_ns)  # fmt: skip
+    with timer("filter", "filtering residuals and detecting events"):
+        p = cfg.alignment.accel_polyorder
+        accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
+        integrated = momentum_rows(b, fe.robot, dt, sv.has_v)
+        result = detection_passes(
+            b, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated
+        )
+        findings += detection_findings(
+            result.consistency, result.events, result.passes, result.converged
+        ) + load_findings(result.static_load)
+        health = {
+            name: streamed_sanity.layout_health(
+                b, name, result.mask, dt, cfg.joints.range if name == "joints" else cfg.base.range,
+                cfg.noise.static_velocity,
+            )
+            for name in layouts
+        }  # fmt: skip
+        sigma = {name: result.noise[name].sigma for name in result.noise}
+        slopes = streamed_fits.plausibility_slopes(b, result.mask, sigma)
+    with timer("model_fit"):
+        fits = streamed_fits.model_fits(b, result.mask, sigma)
+        for name, mf in fits.items():
+            findings += fit_findings(mf, name)
+    with timer("detectability", "observability and detectability"):
+        d = cfg.detection
+        obs, blind, det, maps = streamed_poses.pose_studies(
+            b, fe.robot, result, dt, d.window_s, d.detection_probability
+        )
+        findings += observability_findings(blind, det)
+    with timer("noise", "noise study"):
+        wrench = fe.wrench_samples if fe.ft is not None else None
+        rate = fe.ft.timing.rate_hz if fe.ft is not None else None
+        study = streamed_noise.noise_studies(b, fe.robot, result.mask, cfg, wrench, rate)
+        findings += noise_findings(study, cfg)
+    with timer("sweep", "detectability versus noise"):
+        sweep = streamed_poses.noise_sweeps(result, det, study, dt, d.target_mdf_N, maps)
+        del maps
+    moving, free = _block_counts(b, result.mask, cfg.noise.static_velocity)
+    reasons = _verdict_reasons(
+        layouts, health, result.consistency, float(moving) * dt,
+        {n: float(c) * dt for n, c in free.items()}, fits, slopes, cfg,
+    )  # fmt: skip
+    findings += [r.finding for r in reasons if r.finding not in findings]
+    if fe.estimate_topics:
+        findings.append(_estimate_not_compared(fe.estimate_topics))
+    return Analysis(config=cfg, inputs=inputs, log=Log(fe.index, findings=fe.read_findings),
+                    robot=fe.robot, joint_topic=fe.joint_topic, base_topic=fe.base_topic,
+                    base_frame=fe.base_frame, grid=_spilled_grid(fe, b),
+                    base_grid=_spilled_wrench(fe, b), residuals=_spilled_residuals(b), fits=fits,
+                    events=streamed_poses.event_analysis(result, dt), observability=obs,
+                    blind=blind, detectability=det, noise=study, sweep=sweep, health=health,
+                    verdicts=verdicts.layout_verdicts(layouts, reasons),
+                    findings=tuple(findings), stage_seconds=timer.seconds)  # fmt: skip
+
+
+def _spilled_grid(fe: FrontEnd, b: Blocks) -> align.JointGrid:
+    """The joint grid of a log analysed in blocks: its times made and its positions and
+    efforts read from the spill as they are sliced, its validity held."""
+    sv = fe.joints
+    tau = SpilledRows(b.spill, "tested.joints.meas") if "joints" in b.layouts else None
+    return align.JointGrid(
+        GridTimes(sv.t0_ns, sv.period_ns, sv.rows), SpilledRows(b.spill, "q"), None, None, tau,  # type: ignore[arg-type]
+        sv.valid, not sv.has_v, sv.accel_window, sv.stream.timing, fe.lag,
+    )  # fmt: skip
+
+
+def _spilled_wrench(fe: FrontEnd, b: Blocks) -> align.WrenchGrid | None:
+    """The base wrench on the grid of a log analysed in blocks, read from the spill."""
+    if fe.ft is None or fe.offset is None:
+        return None
+    wrench, valid = SpilledRows(b.spill, "tested.base.meas"), SpilledRows(b.spill, "wrench_valid")
+    return align.WrenchGrid(wrench, valid, fe.ft.timing, fe.offset)  # type: ignore[arg-type]
+
+
+def _spilled_residuals(b: Blocks) -> residuals.Residuals:
+    """The residual layouts of a log analysed in blocks: readings and residuals read from the
+    spill as they are sliced, validity held (a byte a sample)."""
+    out: dict[str, residuals.Layout] = {}
+    for name, lay in b.layouts.items():
+        valid = np.concatenate([b.column(f"layouts.{name}.valid", lo, hi) for lo, hi in b.rows])
+        meas = SpilledRows(b.spill, f"tested.{name}.meas")
+        res = SpilledRows(b.spill, f"layouts.{name}.res")
+        out[name] = residuals.Layout(lay.channels, lay.units, meas, res, valid)  # type: ignore[arg-type]
+    t = GridTimes(b.t0_ns, b.period_ns, b.samples)
+    return residuals.Residuals(t, out.get("joints"), out.get("base"))  # type: ignore[arg-type]
+
+
+def _block_counts(
+    b: Blocks, mask: np.ndarray, static_velocity: float
+) -> tuple[int, dict[str, int]]:
+    """The samples in which the arm moves (a joint faster than ``static_velocity``) and each
+    layout's contact-free valid samples, counted block by block."""
+    moving = 0
+    free = dict.fromkeys(b.layouts, 0)
+    for lo, hi in b.rows:
+        moving += int(np.count_nonzero(b.column("speed", lo, hi) > static_velocity))
+        for name in b.layouts:
+            valid = b.column(f"layouts.{name}.valid", lo, hi)
+            free[name] += int(np.count_nonzero(valid & ~mask[lo:hi]))
+    return moving, free
+
+
+def _check_scratch(spill: Spill, rows: int, layouts: dict[str, residuals.Layout]) -> None:
+    """ConfigError (before the blocks are written) when the scratch folder's disk has not room
+    for the spill: about SPILL_ROW_BYTES and 32 bytes a channel per grid row, a tenth more."""
+    channels = sum(len(lay.channels) for lay in layouts.values())
+    need = int(1.1 * rows * (SPILL_ROW_BYTES + 32 * channels + 2 * len(layouts)))
+    free = shutil.disk_usage(spill.folder).free
+    if need > free:
+        raise ConfigError(
+            f"analysing {rows} grid samples in time blocks needs about {need / 1e9:.3g} GB of "
+            f"scratch space in '{spill.folder}', {free / 1e9:.3g} GB free; give --scratch a "
+            "folder on a larger disk"
+        )
+
+
+def _estimate_not_compared(topics: tuple[str, ...]) -> Finding:
+    return Finding(
+        "vendor_estimate.not_compared",
+        Severity.INFO,
+        f"{', '.join(topics)}: the robot's own external-load estimate is not compared with "
+        "ftaudit's when the log is analysed in time blocks; analyse it whole (--blocks off) "
+        "to compare them",
+    )
+
+
+def _no_joint_torques(joint_topic: str) -> Finding:
+    return Finding(
+        "sensors.no_joint_torques",
+        Severity.INFO,
+        f"{joint_topic} carries no efforts: no joint torque sensor layout",
+    )
 
 
 def _read(
@@ -363,16 +551,7 @@ def _residuals(
     """The residuals, made in the expected wrenches' memory (the layouts keep meas and res; the
     prediction is their difference)."""
     res = residuals.compute_residuals(grid, expected, robot.joint_names, base_grid, overwrite=True)
-    findings = []
-    if res.joints is None:
-        findings.append(
-            Finding(
-                "sensors.no_joint_torques",
-                Severity.INFO,
-                f"{joint_topic} carries no efforts: no joint torque sensor layout",
-            )
-        )
-    return res, findings
+    return res, [] if res.joints is not None else [_no_joint_torques(joint_topic)]
 
 
 def _detection(
@@ -481,11 +660,7 @@ def _noise_sweep(
     """Each layout's minimum detectable force as its noise is scaled, against the target (the
     cell file's, else the lowest ISO/TS 15066 quasi-static limit); from the shared maps, or
     (None) the reference's own."""
-    target = cfg.detection.target_mdf_N
-    source = "cell file"
-    if target is None:
-        target = min(limit for _, limit, _ in detectability.ISO_TS_15066)
-        source = "lowest ISO/TS 15066 quasi-static limit"
+    target, source = detectability.sweep_target(cfg.detection.target_mdf_N)
 
     def sweep_of(name: str, _lay: residuals.Layout) -> NoiseSweep:
         static = np.array([c.grid_std for c in study[name].channels]) if name in study else None
@@ -511,13 +686,28 @@ def _reasons(
 ) -> list[verdicts.Reason]:
     """The rules that may withhold a layout's verdicts (``ftaudit.verdicts``), one line each."""
     dt = grid.period_ns * 1e-9
+    moving_s = float(np.count_nonzero(speed > cfg.noise.static_velocity)) * dt
+    free = {n: float(np.count_nonzero(lay.valid & ~ev.mask)) * dt for n, lay in layouts.items()}
+    return _verdict_reasons(layouts, health, ev.consistency, moving_s, free, fits, slopes, cfg)
+
+
+def _verdict_reasons(
+    layouts: dict[str, residuals.Layout],
+    health: dict[str, sanity.LayoutHealth],
+    consistency: dict[str, detect.Consistency],
+    moving_s: float,
+    free_s: dict[str, float],
+    fits: dict[str, ModelFit],
+    slopes: dict[str, Any],
+    cfg: CellConfig,
+) -> list[verdicts.Reason]:
+    """The reasons of a log whose arm moves during ``moving_s`` seconds, each layout with
+    ``free_s`` seconds of contact-free valid samples."""
     return [
         *verdicts.sensor_reasons(health),
-        *verdicts.filter_reasons(ev.consistency),
-        *verdicts.motion_reasons(layouts, speed, dt, cfg.noise.static_velocity),
-        *verdicts.length_reasons(
-            {n: lay.valid for n, lay in layouts.items()}, ev.mask, dt, max(cfg.detection.windows_s)
-        ),
+        *verdicts.filter_reasons(consistency),
+        *verdicts.no_motion_reasons(layouts, moving_s, cfg.noise.static_velocity),
+        *verdicts.short_reasons(free_s, max(cfg.detection.windows_s)),
         *verdicts.plausibility_reasons(slopes),
         *verdicts.model_fit_reasons(fits),
     ]

@@ -148,6 +148,13 @@ def motion_reasons(
     a joint above ``static_velocity`` rad/s, ``speed`` (M,) the largest joint speed): nothing
     about detection during motion can be concluded, for every layout."""
     moving_s = float(np.count_nonzero(speed > static_velocity)) * dt
+    return no_motion_reasons(layouts, moving_s, static_velocity)
+
+
+def no_motion_reasons(
+    layouts: Iterable[str], moving_s: float, static_velocity: float
+) -> list[Reason]:
+    """:func:`motion_reasons` of a log whose arm moves during ``moving_s`` seconds."""
     if moving_s >= MIN_MOTION_S:
         return []
     out = []
@@ -169,9 +176,14 @@ def length_reasons(
     """A layout with less contact-free valid data (``layouts``: its valid mask (M,)) than the
     longest detection window: that window's threshold and the noise estimate cannot be
     checked on the log."""
+    free = {n: float(np.count_nonzero(valid & ~event_mask)) * dt for n, valid in layouts.items()}
+    return short_reasons(free, longest_window_s)
+
+
+def short_reasons(free: Mapping[str, float], longest_window_s: float) -> list[Reason]:
+    """:func:`length_reasons` of layouts with ``free`` seconds of contact-free valid data."""
     out = []
-    for name, valid in layouts.items():
-        free_s = float(np.count_nonzero(valid & ~event_mask)) * dt
+    for name, free_s in free.items():
         if free_s < longest_window_s:
             f = Finding(
                 f"verdicts.{name}.too_short",

@@ -4,6 +4,7 @@ must be the whole log's, row for row."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 from collections.abc import Iterator
@@ -11,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from ftaudit import (
@@ -20,7 +22,9 @@ from ftaudit import (
     momentum,
     numerics,
     plausibility,
+    report,
     residuals,
+    summary,
     velocity_lag,
     whitening,
 )
@@ -34,7 +38,8 @@ from ftaudit.detect.filter_noise import NoiseAccumulator, estimate_noise, mad_si
 from ftaudit.detect.timing import finalise_extents
 from ftaudit.errors import AnalysisError, ConfigError, InputError
 from ftaudit.ingest import load_log, write_log
-from ftaudit.pipeline import analyze
+from ftaudit.outputs import write_residuals
+from ftaudit.pipeline import analyze, analyze_in_blocks
 from ftaudit.records import LogFormat
 from ftaudit.streamed import FrontBlock, FrontEnd, front_end, selection, survey
 from ftaudit.streamed import detection as streamed_detection
@@ -755,3 +760,97 @@ def test_pose_studies_in_blocks(contact_log: Path, tmp_path: Path) -> None:
     for link, per in wd.links.items():
         for name, x in per.items():
             np.testing.assert_array_equal(det.links[link][name], x)
+
+
+def _same(a: object, b: object, where: str = "") -> None:
+    """a and b equal all the way down (arrays element for element, NaN equal to NaN)."""
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        assert type(a) is type(b), where
+        for f in dataclasses.fields(a):
+            _same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and list(a) == list(b), where
+        for k in a:
+            _same(a[k], b[k], f"{where}[{k!r}]")
+    elif isinstance(a, (tuple, list)):
+        assert isinstance(b, (tuple, list)) and len(a) == len(b), where
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{where}[{k}]")
+    elif isinstance(a, np.ndarray):
+        assert isinstance(b, np.ndarray), where
+        np.testing.assert_array_equal(a, b, err_msg=where)
+    elif isinstance(a, float) and isinstance(b, float) and np.isnan(a):
+        assert np.isnan(b), where
+    else:
+        assert a == b, where
+
+
+def _same_analysis(got: Analysis, want: Analysis, tmp_path: Path) -> None:
+    """Every result of the analysis in blocks is the whole-log analysis's, and so are the
+    outputs made from it: summary.json's content (but the stages' seconds), residuals.parquet's
+    columns and every figure of the report."""
+    names = "fits observability blind detectability noise sweep health verdicts findings inputs"
+    names += " joint_topic base_topic base_frame"
+    for name in names.split():
+        _same(getattr(got, name), getattr(want, name), name)
+    ev, w = got.events, want.events
+    for name in ("events", "mask", "thresholds", "consistency", "passes", "static_load"):
+        _same(getattr(ev, name), getattr(w, name), f"events.{name}")
+    for name, f in w.filters.items():
+        _same(ev.filters[name].noise, f.noise, f"filters.{name}.noise")
+        _same(ev.filters[name].params, f.params, f"filters.{name}.params")
+    assert list(ev.statistic) == list(w.statistic)
+    for name, x in w.statistic.items():
+        np.testing.assert_array_equal(ev.statistic[name][0 : x.size], x)
+    one, two = summary.summary(got), summary.summary(want)
+    assert one.pop("stage_seconds") and two.pop("stage_seconds")
+    assert one == two
+    for a, where in ((got, "blocks"), (want, "whole")):
+        write_residuals(tmp_path / f"{where}.parquet", a.residuals, a.events,
+                        summary.sample_columns(a))  # fmt: skip
+    assert pq.read_table(tmp_path / "blocks.parquet").equals(
+        pq.read_table(tmp_path / "whole.parquet")
+    )
+    drawn, wanted = report.figures(got), report.figures(want)
+    assert list(drawn) == list(wanted) and len(drawn) >= 8
+    for key, svg in wanted.items():
+        assert drawn[key] == svg, key
+
+
+@pytest.mark.parametrize("block_s", [0.83, 2.3])
+def test_the_whole_analysis_in_blocks(engine_log: Path, tmp_path: Path, block_s: float) -> None:
+    """``analyze_in_blocks`` on the engine log with its lag and offset, a static segment
+    across a block edge (the noise study on the joint torques' and the F/T stream's own
+    samples, read again from the log): every result the whole-log ``analyze``'s, from the
+    events to the verdicts and findings."""
+    cfg = CellConfig()
+    cfg = replace(cfg, noise=replace(cfg.noise, min_static_s=0.1))
+    want = analyze(engine_log, cfg)
+    assert all(s.segment is not None and s.samples == "own" for s in want.noise.values())
+    with Spill(tmp_path) as spill:
+        got = analyze_in_blocks(engine_log, cfg, spill, block_s=block_s, margin_s=0.4)
+        _same_analysis(got, want, tmp_path)
+
+
+def test_the_whole_analysis_of_a_contact_log_in_blocks(contact_log: Path, tmp_path: Path) -> None:
+    """``analyze_in_blocks`` on ftaudit's log with contacts: every result the whole log's."""
+    cfg = CellConfig()
+    want = analyze(contact_log, cfg)
+    assert want.events.events
+    with Spill(tmp_path) as spill:
+        got = analyze_in_blocks(contact_log, cfg, spill, block_s=1.3, margin_s=0.4)
+        _same_analysis(got, want, tmp_path)
+
+
+def test_a_static_log_in_blocks(tmp_path: Path) -> None:
+    """An engine log at rest: the noise study's Allan deviation and density over a segment
+    cut by every block edge, the verdicts withheld for want of motion: the whole log's."""
+    sc = record.Scenario(duration_s=12.0, seed=3, motion=motion.Kind.STATIC)
+    path = tmp_path / "static.mcap"
+    record.write(sc, path)
+    cfg = CellConfig()
+    want = analyze(path, cfg)
+    assert all(s.taus.size >= 20 for s in want.noise.values())
+    with Spill(tmp_path) as spill:
+        got = analyze_in_blocks(path, cfg, spill, block_s=0.7, margin_s=0.4)
+        _same_analysis(got, want, tmp_path)

@@ -466,7 +466,7 @@ def analyse_events(
     ea = EventAnalysis(filters=filters, events=events, mask=mask, thresholds=s.th, statistic=p.stat,
                        consistency=consistency, passes=passes, static_load=load, window_cov=cov,
                        scale=s.scales)  # fmt: skip
-    return ea, _findings(consistency, events, passes, converged) + load_findings(load)
+    return ea, detection_findings(consistency, events, passes, converged) + load_findings(load)
 
 
 def _held_contacts(
@@ -490,12 +490,13 @@ def _held_contacts(
     return out
 
 
-def _findings(
+def detection_findings(
     consistency: dict[str, Consistency],
     events: tuple[Event, ...],
     passes: int,
     converged: bool,
 ) -> list[Finding]:
+    """The filters found inconsistent, passes that did not converge, and the events found."""
     out = []
     for name, c in consistency.items():
         if not c.consistent:

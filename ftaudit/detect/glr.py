@@ -361,12 +361,16 @@ class PartSums(Protocol):
 
 
 def alarms_in_parts(
-    sc: _Scan | PartSums, part: int, maxima: bool = True
+    sc: _Scan | PartSums,
+    part: int,
+    maxima: bool = True,
+    sink: Callable[[np.ndarray], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """The kernel's runs, peaks and maxima (D, M) of the sums ``part`` samples at a time: with
     the longest window's rows before each part (from a multiple of the whiteners' blocks) and
     rows after it until every run open at its end has closed. Without ``maxima`` the maxima
-    are not kept (None: a long log's are 8 bytes a sample and detector)."""
+    are not kept (None: a long log's are 8 bytes a sample and detector); ``sink`` is given
+    each part's maxima (D, rows) in turn."""
     M, D = sc.samples, len(sc.names)
     wmax = int(sc.windows.max()) if sc.windows.size else 1
     t_max = np.empty((D, M)) if maxima else None
@@ -386,6 +390,8 @@ def alarms_in_parts(
             extra *= 2  # a run still open where the rows end: more rows after the part
         if t_max is not None:
             t_max[:, s:e] = local[:, s - a : e - a]
+        if sink is not None:
+            sink(local[:, s - a : e - a])
         alarms[:, 2:] += a
         alarms_all.append(alarms)
         peaks_all.append(peaks)

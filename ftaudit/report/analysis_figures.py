@@ -7,10 +7,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from ftaudit.observability import BLIND_SIGMA_M
-from ftaudit.report.decimate import decimate_columns, row_slices
+from ftaudit.report.decimate import Seconds, decimate_columns, row_slices
 from ftaudit.report.drawing import (
     detection_figure,
     draw_fit,
@@ -36,9 +34,9 @@ FIT_TITLES = {"joints": "Joint torques", "base": "Base wrench"}
 LAYOUT_TITLES = {"joints": "Joint torque sensors", "base": "Base F/T sensor"}
 
 
-def _seconds(grid: JointGrid) -> np.ndarray:
+def _seconds(grid: JointGrid) -> Seconds:
     """The grid's times in s from its first sample (the figures' time axis)."""
-    return np.asarray((grid.t_ns - grid.t_ns[0]) * 1e-9)
+    return Seconds(grid.t_ns)
 
 
 def figures(a: Analysis) -> dict[str, str]:

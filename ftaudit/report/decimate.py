@@ -5,6 +5,7 @@ of one sample survives; the invalid samples as NaN (a gap in the line)."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -15,6 +16,28 @@ PLOT_POINTS = plot_width()  # buckets of a full-width plot: one per pixel across
 
 
 PLOT_CHUNK = 1 << 17  # samples of a series made at a time for decimation
+
+
+class Times(Protocol):
+    """A time axis the figures index (an array, or :class:`Seconds`)."""
+
+    @property
+    def size(self) -> int: ...
+
+    def __getitem__(self, idx: Any) -> Any: ...
+
+
+class Seconds:
+    """The grid's times in s from its first sample, ``(t_ns[k] - t_ns[0]) * 1e-9``, made for
+    the samples asked for (``t[k]``, ``t[a:b]``, ``t[rows]``): a long log's axis is never made
+    whole. ``t_ns``: the grid's times (an array, or rows made as they are asked for)."""
+
+    def __init__(self, t_ns: Any) -> None:
+        self.t_ns = t_ns
+        self.size = int(t_ns.size)
+
+    def __getitem__(self, idx: Any) -> Any:
+        return (self.t_ns[idx] - self.t_ns[0]) * 1e-9
 
 
 def decimate_minmax(
@@ -34,7 +57,7 @@ def decimate_minmax(
 
 
 def decimate_columns(
-    t: np.ndarray,
+    t: Times,
     rows: Callable[[int, int], np.ndarray | list[np.ndarray]],
     valid: np.ndarray | None = None,
     buckets: int = PLOT_POINTS,
@@ -53,7 +76,7 @@ def decimate_columns(
         return [np.asarray(p, dtype=np.float64) for p in (y if isinstance(y, list) else [y])]
 
     if n <= 2 * buckets:
-        return t, _masked(np.hstack(parts(0, n)), ok)
+        return np.asarray(t[0:n]), _masked(np.hstack(parts(0, n)), ok)
     edges = np.linspace(0, n, buckets + 1).astype(np.int64)
     step = max(1, buckets * PLOT_CHUNK // n)
     lo: list[np.ndarray] = []

@@ -6,13 +6,14 @@ log or a config through ``text.figure_text``, each figure an SVG data URL (``svg
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ftaudit import kernels
 from ftaudit.detect import LayoutFilter
-from ftaudit.report.decimate import decimate_columns, decimate_minmax, row_slices
+from ftaudit.report.decimate import Times, decimate_columns, decimate_minmax, row_slices
 from ftaudit.report.svg import Figure, Panel, plot_width
 from ftaudit.residuals import Layout
 from ftaudit.text import figure_text
@@ -37,7 +38,7 @@ class FitSeries:
     units: tuple[str, ...]
 
 
-def fit_series(t_s: np.ndarray, layout: Layout) -> FitSeries:
+def fit_series(t_s: Times, layout: Layout) -> FitSeries:
     """The decimated series of a layout's fit figure (its samples outside ``valid`` as NaN),
     a bucket per pixel across its half-width plots."""
     meas, pred, res = (
@@ -116,7 +117,7 @@ def bias_figure(
 
 
 def filter_figures(
-    t_s: np.ndarray,
+    t_s: Times,
     f: LayoutFilter,
     spans: list[tuple[float, float]],
     title: str,
@@ -163,8 +164,13 @@ def _second_means(nis: np.ndarray, mask: np.ndarray, n: int) -> np.ndarray:
         return np.asarray(np.nanmean(x.reshape(-1, n), axis=1))
 
 
+def _column_rows(s: np.ndarray) -> Callable[[int, int], np.ndarray]:
+    """``rows(a, b)`` of a series (M,) (an array, or rows read as they are sliced) as (b - a, 1)."""
+    return lambda a, b: np.asarray(s[a:b])[:, None]
+
+
 def detection_figure(
-    t_s: np.ndarray,
+    t_s: Times,
     statistic: dict[str, np.ndarray],
     nis: dict[str, tuple[np.ndarray, int, int]],
     spans: list[tuple[float, float]],
@@ -174,7 +180,7 @@ def detection_figure(
     ax, ax2 = fig[0, 0], fig[1, 0]
     ax.ylog = True
     for i, (name, s) in enumerate(statistic.items()):
-        tt, yy = decimate_columns(t_s, row_slices(s[:, None]), buckets=fig.plot_width)
+        tt, yy = decimate_columns(t_s, _column_rows(s), buckets=fig.plot_width)
         yy = np.maximum(yy, 1e-3)  # max(min, c) = min(max(x, c)): the same points, clipped
         ax.line(tt, yy[:, 0], i, 0.9, label=figure_text(name))
     ax.hline(1.0, "k", 1.0, "--", label="alarm level")

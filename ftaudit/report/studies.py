@@ -12,6 +12,7 @@ import numpy as np
 from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.noise import LayoutNoise
 from ftaudit.observability import Observability
+from ftaudit.report.decimate import Times
 from ftaudit.report.svg import Figure
 from ftaudit.text import figure_text
 
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
 ISO_LEVELS = ((65.0, "face 65 N"), (140.0, "hand 140 N"), (220.0, "thigh 220 N"))  # ISO/TS 15066
 
 
-def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float) -> str:
+def observability_figure(t_s: Times, obs: Observability, threshold_m: float) -> str:
     """Smallest singular value of the joint-side map per contact point over the log."""
     fig = Figure(1, 1, height=220, ylog=True)
     ax = fig[0, 0]
@@ -36,7 +37,7 @@ def observability_figure(t_s: np.ndarray, obs: Observability, threshold_m: float
     return fig.data_url()
 
 
-def detectability_figure(t_s: np.ndarray, det: Detectability) -> str:
+def detectability_figure(t_s: Times, det: Detectability) -> str:
     """Minimum detectable EE force (worst direction) per layout with ISO/TS 15066 levels."""
     fig = Figure(1, 1, height=220, ylog=True)
     ax = fig[0, 0]

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import overload
 
 import numpy as np
 
@@ -62,16 +63,43 @@ class Blocks:
 
 
 class GridTimes:
-    """The grid's times (int64 ns) as if they were its array: ``t[k]`` and ``t.size``."""
+    """The grid's times (int64 ns) as if they were its array: ``t[k]``, ``t[a:b]``,
+    ``t[rows]`` (an index array), ``t.size``, ``len(t)``, made for the rows asked for."""
+
+    ndim = 1
+    dtype = np.dtype(np.int64)
 
     def __init__(self, t0_ns: int, period_ns: int, rows: int) -> None:
         self.t0, self.period, self.size = t0_ns, period_ns, rows
+        self.shape = (rows,)
 
-    def __getitem__(self, k: int) -> np.int64:
-        k = int(k) + (self.size if k < 0 else 0)
-        if not 0 <= k < self.size:
+    def __len__(self) -> int:
+        return self.size
+
+    @overload
+    def __getitem__(self, k: int | np.integer) -> np.int64: ...
+
+    @overload
+    def __getitem__(self, k: slice | np.ndarray) -> np.ndarray: ...
+
+    def __getitem__(self, k: int | np.integer | slice | np.ndarray) -> np.int64 | np.ndarray:
+        if isinstance(k, slice):
+            a, b, step = k.indices(self.size)
+            return self._at(np.arange(a, b, step, dtype=np.int64))
+        if isinstance(k, np.ndarray):
+            ix = np.asarray(k, dtype=np.int64)
+            ix = np.where(ix < 0, ix + self.size, ix)
+            if ix.size and (ix.min() < 0 or ix.max() >= self.size):
+                raise IndexError(f"grid rows out of 0..{self.size - 1}")
+            return self._at(ix)
+        j = int(k) + (self.size if k < 0 else 0)
+        if not 0 <= j < self.size:
             raise IndexError(f"grid row {k} of {self.size}")
-        return np.int64(self.t0 + k * self.period)
+        return np.int64(self.t0 + j * self.period)
+
+    def _at(self, rows: np.ndarray) -> np.ndarray:
+        out: np.ndarray = rows * np.int64(self.period) + np.int64(self.t0)
+        return out
 
 
 @dataclass(frozen=True)
@@ -81,7 +109,8 @@ class PassResult:
     detections) and described, the persistent load, the reported filters (outputs made again
     from rows read back), the thresholds and the whitening along the pose the covariance's
     local whiteners come from (None: none), and the last pass's noise, filter parameters,
-    covariance (without its local whiteners) and groups."""
+    covariance (without its local whiteners), groups, local scales and statistic (largest
+    T_w / alarm level per sample and detector, read from the spill)."""
 
     mask: np.ndarray
     passes: int
@@ -98,6 +127,7 @@ class PassResult:
     cov: WindowCovariance
     groups: list[Group]
     scales: dict[str, tuple[int, np.ndarray]]
+    statistic: dict[str, SpilledRows]  # the last pass's, per detector (spilled)
 
 
 class _Stage:
@@ -260,6 +290,7 @@ def detection_passes(
         passes = attempt
         p = _one_pass(b, st, mask, cov, pw, attempt > 1, noise, seen, part, attempt)
         noise, params, cov, pw, groups = p.noise, p.params, p.cov, p.pw, p.groups
+        statistic = p.statistic
         if attempt > 1:
             for gs, ge, _ in groups:
                 if not mostly(mask, gs, ge):
@@ -280,7 +311,7 @@ def detection_passes(
     )
     load = _static_load(b, st, robot, mask)
     return PassResult(mask, passes, converged, consistency, timed, described, load, filters,
-                      st.th, pw, noise, params, cov, groups, st.scales)  # fmt: skip
+                      st.th, pw, noise, params, cov, groups, st.scales, statistic)  # fmt: skip
 
 
 def _reported(
@@ -411,7 +442,14 @@ def _one_pass(
         made = whitening.pose_whitening(cov, st.pose, S, scales, quiet_now, dets)
         pw = made if made is not None and made.changes() else None
     sums = _SpilledSums(st, b.spill, key, cov, pw)
-    alarms, peaks, _ = glr.alarms_in_parts(sums, part, maxima=False)
+    stat = [f"statistic{attempt}.{d}" for d in sums.names]
+
+    def keep_statistic(part_max: np.ndarray) -> None:
+        for d, key in enumerate(stat):
+            b.spill.append(key, part_max[d])
+
+    alarms, peaks, _ = glr.alarms_in_parts(sums, part, maxima=False, sink=keep_statistic)
+    b.spill.drop([k for k in b.spill.columns if k.startswith(f"statistic{attempt - 1}.")])
     C = _lazy_sums(st, b.spill, key)
     found = glr.detections_of(sums, C, st.th, alarms, peaks)  # type: ignore[arg-type]
     found = [d for d in found if d.detector not in st.mute]
@@ -419,7 +457,8 @@ def _one_pass(
     keep = functools.partial(frozen_segment_stands, mask, quiet, params, st.th, seen=seen)
     groups = glr.group_events(found, C, st.th, st.margin, keep)
     b.spill.drop([f"{key}.{n}" for n in st.names])
-    return _Pass(noise, params, cov, pw, groups)
+    spilled = {d: SpilledRows(b.spill, k) for d, k in zip(sums.names, stat, strict=True)}
+    return _Pass(noise, params, cov, pw, groups, spilled)
 
 
 @dataclass(frozen=True)
@@ -429,6 +468,7 @@ class _Pass:
     cov: WindowCovariance  # its whiteners along the pose are pw's, made per part
     pw: whitening.PoseWhitening | None
     groups: list[Group]
+    statistic: dict[str, SpilledRows]  # per detector, largest T_w / alarm level per sample
 
 
 def _quiet(

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ftaudit import align, dynamics, noise, residuals, sources, velocity_lag
-from ftaudit.config import CellConfig, check_joint_map
+from ftaudit.config import CellConfig, TimeSource, check_joint_map
 from ftaudit.dynamics import Expected
 from ftaudit.errors import ConfigError, InputError
 from ftaudit.findings import lag_finding, offset_finding
@@ -116,19 +116,39 @@ class FrontEnd:
         """Pass 1: the stamps."""
         acfg = self.cfg.alignment
         surveyor = Surveyor(self.idx, acfg)
+        read: tuple[Finding, ...] = ()
+        estimates: set[str] = set()
         with self._open(self._topics()) as blocks:
+            self.index = blocks.index
             for block in blocks:
                 js, ws = self._block_streams(block.own())
                 surveyor.add(js, ws)
+                read = block.log.findings  # the last block's: the whole read's
+                estimates.update(t for t, e in block.log.estimates.items() if e.log_ns.size)
+        self.estimate_topics = tuple(sorted(estimates))  # the robot's own estimate's
+        self.read_findings = tuple(self.index.findings) + tuple(read)
         self.ends = (surveyor.joint_ends, surveyor.wrench_ends)
         self.joints = surveyor.joints(self.joint_topic)
         self.findings += self.joints.stream.findings
         self.ft: StreamSurvey | None = None
         if self.base_topic is not None:
             self.ft = surveyor.wrench(self.base_topic, self.joints)
+            self.ft_keep = surveyor.wrench_keep
         if not self.joints.has_v:
             self.findings.append(align.velocity_finding(self.joint_topic))
         self._check_margin()
+
+    def layouts(self) -> dict[str, Layout]:
+        """The layouts the blocks carry, by name, with their channels and units (no rows)."""
+        out = {}
+        empty, flags = np.zeros((0, 0)), np.zeros(0, dtype=bool)
+        if self.joints.has_tau:
+            names = self.robot.joint_names
+            out["joints"] = Layout(names, ("N m",) * len(names), empty, empty, flags)
+        if self.ft is not None:
+            out["base"] = Layout(residuals.BASE_CHANNELS, residuals.BASE_UNITS, empty, empty,
+                                 flags)  # fmt: skip
+        return out
 
     @property
     def halo(self) -> int:
@@ -264,6 +284,28 @@ class FrontEnd:
                 {name: _layout_rows(lay, a, b) for name, lay in tested.items()},
             )  # fmt: skip
 
+    def wrench_samples(self, t0_ns: int, t1_ns: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """``align.wrench_samples`` of one span: the F/T stream's usable samples (duplicates
+        and NaN rows out) whose joint-clock time lies in t0_ns..t1_ns (inclusive), read again
+        block by block: each block's (joint-clock times (n,) int64, wrenches (n, 6)), as the
+        cell file corrects them."""
+        assert self.ft is not None and self.base_topic is not None
+        off_ns = round(self.offset.applied_s * 1e9) if self.offset is not None else 0
+        header = self.ft.source is TimeSource.HEADER
+        at = 0
+        with self._open([self.base_topic]) as blocks:
+            for block in blocks:
+                _, ws = self._block_streams(block.own())
+                if ws is None or len(ws) == 0:
+                    continue
+                keep = self.ft_keep[at : at + len(ws)]
+                at += len(ws)
+                t = (ws.header_ns if header else ws.log_ns)[keep] - off_ns
+                inside = (t >= t0_ns) & (t <= t1_ns)
+                if inside.any():
+                    w = np.asarray(ws.wrench[keep][inside], dtype=np.float64)
+                    yield t[inside], w
+
     def _wrench(
         self, rows: BlockRows, ws: WrenchStream | None
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -319,7 +361,7 @@ def spill_blocks(
 
 
 DETECTION_KEYS = frozenset(
-    ["q", "v", "speed"]
+    ["q", "v", "speed", "wrench_valid"]
     + [f"tested.{n}.{f}" for n in ("joints", "base") for f in ("res", "raw", "valid", "meas")]
     + [f"layouts.{n}.{f}" for n in ("joints", "base") for f in ("res", "valid")]
 )  # what the detection passes, the model fits and the sanity checks read back

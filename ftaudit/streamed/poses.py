@@ -10,9 +10,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from ftaudit import detection_limits, model, observability, whitening
+from ftaudit import detectability, detection_limits, model, noise, observability, whitening
 from ftaudit.detect.records import EventAnalysis
-from ftaudit.detectability import Detectability
+from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.observability import BlindInterval, Observability, PoseMaps
 from ftaudit.streamed.detection import Blocks, PassResult
 from ftaudit.streamed.spill import SpilledRows
@@ -56,18 +56,40 @@ def pose_studies(
     obs = observability.observability(robot, np.zeros((0, 0)), maps)
     q = SpilledRows(b.spill, "q")
     blind = tuple(observability.blind_intervals(obs, _Seconds(b.period_ns), q))  # type: ignore[arg-type]
+    ev = event_analysis(result, dt)
+    det = detection_limits.minimum_detectable_forces(ev, dt, window_s, p_detect, maps)
+    return obs, blind, det, maps
+
+
+def event_analysis(result: PassResult, dt: float) -> EventAnalysis:
+    """The detection stage's outcome as the studies and outputs take it (the statistic read
+    from the spill, the window covariance's whiteners along the pose made for the blocks
+    asked for)."""
     cov = result.cov
     if result.pose_whitening is not None:
         local = {d: _PoseTable(result.pose_whitening, d) for d in cov.whiten}
         cov = replace(cov, local=local, local_block=_block(dt))  # type: ignore[arg-type]
-    ev = EventAnalysis(
+    return EventAnalysis(
         filters=result.filters, events=result.events, mask=result.mask,
-        thresholds=result.thresholds, statistic={}, consistency=result.consistency,
+        thresholds=result.thresholds, statistic=result.statistic, consistency=result.consistency,  # type: ignore[arg-type]
         passes=result.passes, static_load=result.static_load, window_cov=cov,
         scale=result.scales,
     )  # fmt: skip
-    det = detection_limits.minimum_detectable_forces(ev, dt, window_s, p_detect, maps)
-    return obs, blind, det, maps
+
+
+def noise_sweeps(
+    result: PassResult, det: Detectability, study: dict[str, noise.LayoutNoise], dt: float,
+    target_mdf_N: float | None, maps: PoseMaps,
+) -> dict[str, NoiseSweep]:  # fmt: skip
+    """Each layout's minimum detectable force as its noise is scaled, against the target
+    (``pipeline._noise_sweep``'s)."""
+    target, source = detectability.sweep_target(target_mdf_N)
+    ev = event_analysis(result, dt)
+    out = {}
+    for name in ev.filters:
+        static = np.array([c.grid_std for c in study[name].channels]) if name in study else None
+        out[name] = detection_limits.noise_sweep(det, ev, name, static, dt, target, source, maps)
+    return out
 
 
 def _block(dt: float) -> int:

@@ -226,12 +226,15 @@ class Surveyor:
         return JointSurvey(s, first, period, rows, has_v, has_tau, window, valid)
 
     def wrench(self, topic: str, grid: JointSurvey) -> StreamSurvey:
-        """The wrench stream's survey, its gaps relative to the joint grid's start."""
+        """The wrench stream's survey, its gaps relative to the joint grid's start; the samples
+        it keeps (``align.analyse_stamps``'s: (n,) bool, in recorded order) are
+        ``wrench_keep``."""
         source = self.cfg.time_source if self._wrench_stamped else TimeSource.LOG
         held, findings = _held(topic, self._wrench, source)
         self._wrench = _Stamps()
         bad = held.flags == 0
-        s, _ = _judge(topic, held, bad, self.cfg, grid.t0_ns, findings)
+        s, keep = _judge(topic, held, bad, self.cfg, grid.t0_ns, findings)
+        self.wrench_keep = keep
         if antialias.needs_lowpass(s.timing.rate_hz, 1e9 / grid.period_ns):
             raise InputError(
                 f"{topic} at {s.timing.rate_hz:.4g} Hz is faster than the joint grid "
