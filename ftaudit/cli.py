@@ -17,6 +17,7 @@ import math
 import shutil
 import signal
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -203,6 +204,14 @@ def init(
     _echo(f"next: edit {out}, then: ftaudit analyze {log} -c {out}")
 
 
+class BlocksMode(enum.StrEnum):
+    """Whether ``analyze`` reads a log in time blocks."""
+
+    AUTO = "auto"
+    ON = "on"
+    OFF = "off"
+
+
 # over 80 lines: 50 of them are the command's options (typer reads them from the signature)
 @app.command()
 @_guard
@@ -256,6 +265,24 @@ def analyze(
         float | None,
         typer.Option(help="Analyse up to END s after the log's first message (log time)"),
     ] = None,
+    blocks: Annotated[
+        BlocksMode,
+        typer.Option(
+            "--blocks",
+            help="Time blocks: 'auto' analyses a log longer than 20 minutes in blocks (memory "
+            "bounded, the same results; scratch files on disk), 'on' always, 'off' never",
+        ),
+    ] = BlocksMode.AUTO,
+    block_s: Annotated[
+        float, typer.Option("--block-s", help="Length of a time block (s)", min=1.0)
+    ] = 60.0,
+    scratch: Annotated[
+        Path | None,
+        typer.Option(
+            help="Folder for the time blocks' scratch files, about 0.6 GB per 1 kHz hour "
+            "(default: the system's temporary folder)"
+        ),
+    ] = None,
 ) -> None:
     """Expected torques and base wrench, residuals (docs/method.md §4), summary.json,
     residuals.parquet and report.html.
@@ -263,6 +290,7 @@ def analyze(
     \b
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     Example: ftaudit analyze datasets/demo.mcap --start 4 --end 9 -o reports/demo-4-9
+    Example: ftaudit analyze shift.mcap --blocks on --scratch /data/tmp -o reports/shift
     """
     from ftaudit import pipeline
     from ftaudit import summary as summaries
@@ -279,20 +307,71 @@ def analyze(
     outputs = OutputSet(out_dir, force)
     report = not no_report
     names = analysis_outputs(report=report, pdf=pdf, export_mcap=export_mcap)
+    in_blocks = _in_blocks(log, blocks, (start, end), export_mcap)
     outputs.check(names)  # before the work
     _announce_compiling(quiet)
-    with _progress(quiet or as_json, pipeline.ANALYZE_STEPS) as say:
-        result = pipeline.analyze(log, cfg, progress=say, span_s=(start, end))
-    summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
-    if model_dir is not None:
-        summary["identified_model"] = _identified_summary(model_dir)
-    write_analysis(outputs, result, summary, report_html=report, pdf=pdf, export_mcap=export_mcap)
+    steps = pipeline.BLOCK_STEPS if in_blocks else pipeline.ANALYZE_STEPS
+    with _progress(quiet or as_json, steps) as say, contextlib.ExitStack() as held:
+        if in_blocks:
+            spill = held.enter_context(_scratch(scratch))
+            result = pipeline.analyze_in_blocks(log, cfg, spill, progress=say, block_s=block_s)
+        else:
+            result = pipeline.analyze(log, cfg, progress=say, span_s=(start, end))
+        summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
+        if model_dir is not None:
+            summary["identified_model"] = _identified_summary(model_dir)
+        write_analysis(outputs, result, summary, report_html=report, pdf=pdf,
+                       export_mcap=export_mcap)  # fmt: skip
     _warn(outputs.warnings)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
     elif not quiet:
         _print_result(summary, out_dir, names)
     _Exit.at_once = True
+
+
+def _in_blocks(
+    log: Path, mode: BlocksMode, span: tuple[float | None, float | None], export_mcap: bool
+) -> bool:
+    """Whether to analyse ``log`` in time blocks: ``on``; ``auto`` for a log longer than
+    ``pipeline.BLOCKS_ABOVE_S`` without --start/--end. ConfigError for what blocks do not
+    take."""
+    from ftaudit import pipeline
+
+    spanned = span != (None, None)
+    if mode is BlocksMode.OFF or (mode is BlocksMode.AUTO and spanned):
+        return False
+    if mode is BlocksMode.AUTO and not pipeline.wants_blocks(log):
+        return False
+    if spanned:
+        raise ConfigError(
+            "--start/--end are not taken in time blocks; give --blocks off (the span is held "
+            "whole) or analyse the whole log in blocks"
+        )
+    if export_mcap:
+        raise ConfigError(
+            f"{log}: results.mcap is not written for a log analysed in time blocks (it would "
+            "hold the whole log); give --blocks off to analyse it whole, or leave out "
+            "--export-mcap"
+        )
+    return True
+
+
+@contextlib.contextmanager
+def _scratch(folder: Path | None) -> Iterator[Any]:
+    """The time blocks' spill in ``folder`` (None: the system's temporary folder), removed
+    after the outputs are written; ConfigError when the folder cannot take it."""
+    from ftaudit.streamed.spill import Spill
+
+    try:
+        spill = Spill(folder)
+    except OSError as err:
+        raise ConfigError(
+            f"cannot make the time blocks' scratch folder in '{folder or tempfile.gettempdir()}': "
+            f"{err.strerror or err}; give --scratch an existing, writable folder"
+        ) from err
+    with spill:
+        yield spill
 
 
 @app.command()

@@ -647,3 +647,46 @@ def test_analyze_a_time_range(demo, tmp_path):
         line = _error_line(r)
         assert words in line and "first message" in line and str(demo) in line
     assert not (tmp_path / "x").exists()
+
+
+def test_analyze_in_blocks_writes_the_same_outputs(demo, tmp_path):
+    """``analyze --blocks on``: the same summary.json (but the command and stages' seconds),
+    the same residuals.parquet, byte for byte, and a report; its scratch folder removed."""
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    whole, blocks = tmp_path / "whole", tmp_path / "blocks"
+    r = runner.invoke(app, ["analyze", str(demo), "-o", str(whole), "-q", "--blocks", "off"])
+    assert r.exit_code == 0, r.output
+    args = ["analyze", str(demo), "-o", str(blocks), "-q", "--blocks", "on", "--block-s", "1.3"]
+    r = runner.invoke(app, [*args, "--scratch", str(scratch)])
+    assert r.exit_code == 0, r.output
+    one, two = (json.loads((d / "summary.json").read_text()) for d in (blocks, whole))
+    for key in ("command", "stage_seconds"):
+        one.pop(key), two.pop(key)
+    assert one == two and one["events"]
+    assert (blocks / "residuals.parquet").read_bytes() == (whole / "residuals.parquet").read_bytes()
+    assert "data:image/svg+xml;base64," in (blocks / "report.html").read_text()
+    assert list(scratch.iterdir()) == []
+
+
+def test_analyze_in_blocks_refuses_what_it_does_not_take(demo, tmp_path):
+    """A span, results.mcap or a scratch folder that is not there: one line, exit 2."""
+    out = str(tmp_path / "o")
+    for extra in (["--start", "1"], ["--export-mcap"], ["--scratch", str(tmp_path / "none")]):
+        r = runner.invoke(app, ["analyze", str(demo), "-o", out, "--blocks", "on", *extra])
+        assert r.exit_code == 2, r.output
+        line = _error_line(r)
+        assert "blocks" in line, line
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_blocks_announce_their_stages(demo, tmp_path):
+    """``analyze_in_blocks`` calls progress once per stage it announces (the bar's steps)."""
+    from ftaudit import pipeline
+    from ftaudit.config import CellConfig
+    from ftaudit.streamed.spill import Spill
+
+    said: list[str] = []
+    with Spill(tmp_path) as spill:
+        pipeline.analyze_in_blocks(demo, CellConfig(), spill, progress=said.append, block_s=2.0)
+    assert len(said) == pipeline.BLOCK_STEPS, said
