@@ -26,6 +26,7 @@ import argparse
 import json
 import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -187,6 +188,34 @@ def run_child(mode: str, path: Path, block_s: float, margin_s: float) -> dict[st
     return {**result, "peak_mib": peak}
 
 
+def command_line(bag: Path, first: Path, hours: float, naive_minutes: float) -> None:
+    """``ftaudit analyze BAG`` (in time blocks by default for a long log; the full report) in
+    a fresh process: wall time, peak RSS, the outputs' sizes, the events; beside the plain
+    pipeline on the first ``naive_minutes`` of the first split, extrapolated to ``hours``."""
+    from bench_sizes import plain_pipeline
+
+    exe = Path(sys.executable).with_name("ftaudit")
+    with tempfile.TemporaryDirectory(prefix="ftaudit-long-") as tmp:
+        out = Path(tmp) / "out"
+        _, wall, peak = run_fresh([str(exe), "analyze", str(bag), "-o", str(out), "--quiet",
+                                   "--force"])  # fmt: skip
+        summary = json.loads((out / "summary.json").read_text())
+        sizes = {p.name: p.stat().st_size for p in out.iterdir() if p.is_file()}
+        plain = plain_pipeline(first, hours * 60, naive_minutes, Path(tmp) / "naive")
+    grid = summary["alignment"]["grid"]
+    seconds = ", ".join(f"{k} {v:.0f}" for k, v in summary["stage_seconds"].items())
+    print(f"ftaudit analyze {bag.name} (full report): {wall:.0f} s, peak RSS {peak:.0f} MiB; "
+          f"{grid['samples']:,} grid samples; stages (s): {seconds}")  # fmt: skip
+    print(f"  outputs: {', '.join(f'{n} {b / 1e9:.2f} GB' for n, b in sorted(sizes.items()))}")
+    print(f"  {len(summary['events'])} events; clock offset "
+          f"{summary['alignment']['clock_offset_s'] * 1e3:+.4f} ms; verdicts: "
+          f"{ {n: v['status'] for n, v in summary['verdicts'].items()} }")  # fmt: skip
+    print(
+        f"plain pipeline (its first {naive_minutes:g} minutes, extrapolated to {hours:g} h): "
+        f"{plain:.0f} s; ratio {plain / wall:.1f}x"
+    )
+
+
 def folder_size(path: Path) -> int:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
@@ -204,6 +233,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--measure-only", action="store_true", help="read an existing --out")
     parser.add_argument("--no-measure", action="store_true", help="write only")
+    parser.add_argument(
+        "--command-line", action="store_true",
+        help="only the command line on the whole bag (ftaudit analyze, in time blocks, full "
+        "report) beside the plain pipeline",
+    )  # fmt: skip
+    parser.add_argument("--naive-minutes", type=float, default=3.0)
     parser.add_argument("--child", nargs=4, metavar=("MODE", "PATH", "BLOCK", "MARGIN"),
                         help=argparse.SUPPRESS)  # fmt: skip
     args = parser.parse_args()
@@ -234,6 +269,9 @@ def main() -> None:
     files = sorted(p for p in out.iterdir() if p.suffix in (".mcap", ".db3"))
     print(f"{out}: {len(files)} storage files, {folder_size(out) / 1e9:.2f} GB")
     first = min(files, key=lambda p: int(p.stem.rsplit("_", 1)[1]))
+    if args.command_line:
+        command_line(out, first, args.hours, args.naive_minutes)
+        return
     runs = [
         (f"blocks of {args.block_s:g} s +- {args.margin_s:g} s, whole bag", "blocks", out),
         (f"blocks of {args.block_s:g} s +- {args.margin_s:g} s, one split", "blocks", first),

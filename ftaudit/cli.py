@@ -25,7 +25,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from ftaudit import __version__
-from ftaudit.errors import ConfigError, FtauditError
+from ftaudit.errors import ConfigError, FtauditError, MarginTooShort, NotInBlocks
 from ftaudit.text import printable
 
 app = typer.Typer(
@@ -269,8 +269,9 @@ def analyze(
         BlocksMode,
         typer.Option(
             "--blocks",
-            help="Time blocks: 'auto' analyses a log longer than 20 minutes in blocks (memory "
-            "bounded, the same results; scratch files on disk), 'on' always, 'off' never",
+            help="Time blocks: 'auto' analyses a log of more than 3.6 M joint-state and wrench "
+            "messages (half an hour at 1 kHz) in blocks (memory bounded, the same results; "
+            "scratch files on disk), 'on' always, 'off' never",
         ),
     ] = BlocksMode.AUTO,
     block_s: Annotated[
@@ -279,7 +280,7 @@ def analyze(
     scratch: Annotated[
         Path | None,
         typer.Option(
-            help="Folder for the time blocks' scratch files, about 0.6 GB per 1 kHz hour "
+            help="Folder for the time blocks' scratch files, about 2 GB per hour of a 1 kHz log "
             "(default: the system's temporary folder)"
         ),
     ] = None,
@@ -314,7 +315,14 @@ def analyze(
     with _progress(quiet or as_json, steps) as say, contextlib.ExitStack() as held:
         if in_blocks:
             spill = held.enter_context(_scratch(scratch))
-            result = pipeline.analyze_in_blocks(log, cfg, spill, progress=say, block_s=block_s)
+            try:
+                result = pipeline.analyze_in_blocks(log, cfg, spill, progress=say,
+                                                    block_s=block_s)  # fmt: skip
+            except (NotInBlocks, MarginTooShort) as err:
+                if blocks is not BlocksMode.AUTO:
+                    raise
+                _warn([f"not analysed in time blocks ({err}); analysing the log whole"])
+                result = pipeline.analyze(log, cfg, progress=say)
         else:
             result = pipeline.analyze(log, cfg, progress=say, span_s=(start, end))
         summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
@@ -333,9 +341,9 @@ def analyze(
 def _in_blocks(
     log: Path, mode: BlocksMode, span: tuple[float | None, float | None], export_mcap: bool
 ) -> bool:
-    """Whether to analyse ``log`` in time blocks: ``on``; ``auto`` for a log longer than
-    ``pipeline.BLOCKS_ABOVE_S`` without --start/--end. ConfigError for what blocks do not
-    take."""
+    """Whether to analyse ``log`` in time blocks: ``on``; ``auto`` for a log of more than
+    ``pipeline.BLOCKS_ABOVE_MESSAGES`` messages it decodes, without --start/--end.
+    ConfigError for the options blocks do not take."""
     from ftaudit import pipeline
 
     spanned = span != (None, None)

@@ -9,6 +9,9 @@
     ├── AnalysisError           exit 5  the data cannot support the analysis (too short, no overlap)
     └── ReportError             exit 6  an output cannot be written
 
+    NotInBlocks (InputError, or ConfigError for a margin too short): what the analysis in time
+    blocks does not take, though the whole-log analysis does.
+
 Library errors (rosbags, mcap, pinocchio) are wrapped at the stage boundary with
 ``raise X(msg) from err``. A message names the thing, what was expected, what was found and what
 to do.
@@ -51,3 +54,11 @@ class ReportError(FtauditError):
     """An output file cannot be written."""
 
     exit_code = 6
+
+
+class NotInBlocks(InputError):
+    """A log the analysis in time blocks does not take (the whole-log analysis does)."""
+
+
+class MarginTooShort(ConfigError):
+    """Time blocks whose margins are too short for the log's stamps."""

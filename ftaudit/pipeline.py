@@ -65,17 +65,21 @@ from ftaudit.streamed.spill import Spill, SpilledRows
 Progress = Callable[[str], None]  # called with the name of each stage as it starts
 ANALYZE_STEPS = 7  # the stages analyze() announces (tests/test_cli.py counts them)
 BLOCK_STEPS = 6  # the stages analyze_in_blocks() announces
-BLOCKS_ABOVE_S = 1200.0  # logs longer than this (log time) are analysed in time blocks by default
+# logs with more messages ftaudit decodes than this are analysed in time blocks by default:
+# half an hour of a 1 kHz joint stream and base sensor, whose analysis held whole peaks near
+# 1.4 GiB (an hour: 2.4 GiB)
+BLOCKS_ABOVE_MESSAGES = 3_600_000
 SPILL_ROW_BYTES = 8 * (2 * 7 + 1 + 3) + 2  # a grid row's spilled bytes but the layouts' columns
 
 
 def wants_blocks(path: Path) -> bool:
-    """Whether a log is long enough to be analysed in time blocks by default: longer than
-    BLOCKS_ABOVE_S of log time (its index; a table, read whole anyway, never)."""
+    """Whether a log is analysed in time blocks by default: more than BLOCKS_ABOVE_MESSAGES
+    messages of the types ftaudit decodes (its index; a table, read whole anyway, never)."""
     index = ingest.inspect_log(path)
-    if index.format.is_table or index.t0_ns is None or index.t1_ns is None:
+    if index.format.is_table:
         return False
-    return (index.t1_ns - index.t0_ns) * 1e-9 > BLOCKS_ABOVE_S
+    decoded = sum(t.count for t in index.topics.values() if ingest.decoded(t.name, t.type))
+    return decoded > BLOCKS_ABOVE_MESSAGES
 
 
 def _hash_inputs(path: Path, fmt: str) -> tuple[InputFile, ...]:

@@ -690,3 +690,23 @@ def test_the_blocks_announce_their_stages(demo, tmp_path):
     with Spill(tmp_path) as spill:
         pipeline.analyze_in_blocks(demo, CellConfig(), spill, progress=said.append, block_s=2.0)
     assert len(said) == pipeline.BLOCK_STEPS, said
+
+
+def test_auto_blocks_fall_back_to_the_whole_log(tmp_path, monkeypatch):
+    """A log the blocks do not take (joints without efforts: the lag would be fitted on the base
+    wrench): with --blocks auto over the threshold it is analysed whole, with a warning line;
+    with --blocks on, one error line, exit 3."""
+    from ftaudit import pipeline
+
+    cfg_sim = replace(noisy_config(seed=2, duration_s=4.0), joints_present=False)
+    path = tmp_path / "base.mcap"
+    sim.write_simulation(sim.simulate(cfg_sim), path, LogFormat.ROS2_MCAP, cfg_sim)
+    monkeypatch.setattr(pipeline, "BLOCKS_ABOVE_MESSAGES", 0)
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["analyze", str(path), "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    warned = [ln for ln in r.stderr.splitlines() if ln.startswith("ftaudit: warning:")]
+    assert len(warned) == 1 and "analysing the log whole" in warned[0], r.stderr
+    assert (out / "summary.json").exists()
+    r = runner.invoke(app, ["analyze", str(path), "-o", str(tmp_path / "p"), "--blocks", "on"])
+    assert r.exit_code == 3 and "velocity_lag_s" in _error_line(r)

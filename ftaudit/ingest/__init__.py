@@ -19,6 +19,7 @@ from pathlib import Path
 from ftaudit.ingest import readers
 from ftaudit.ingest.blocks import LogBlock, LogBlocks, read_blocks
 from ftaudit.ingest.columns import Collectors
+from ftaudit.ingest.columns import wanted as decoded
 from ftaudit.ingest.formats import Span, check_part, check_topics, make_index, parts
 from ftaudit.ingest.readers import detect_format
 from ftaudit.ingest.timerange import within
@@ -28,6 +29,7 @@ from ftaudit.records import Finding, Log, LogFormat, LogIndex
 __all__ = [
     "LogBlock",
     "LogBlocks",
+    "decoded",
     "detect_format",
     "inspect_log",
     "load_log",

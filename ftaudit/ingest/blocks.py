@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from types import TracebackType
 
-from ftaudit.errors import ConfigError, InputError
+from ftaudit.errors import ConfigError, NotInBlocks
 from ftaudit.ingest import readers, rolling
 from ftaudit.ingest.columns import STRING, Collectors, is_description_topic
 from ftaudit.ingest.formats import Span, check_part, check_topics, make_index, parts
@@ -147,7 +147,7 @@ class LogBlocks:
         if split := sorted(
             t for t in names if set(index.topics[t].type.split("|")) & PART_TYPES.keys()
         ):
-            raise InputError(
+            raise NotInBlocks(
                 f"cannot read {str(path)!r} in time blocks: {split} hold a joint state split "
                 "over topics, which is assembled from the whole log; read it with load_log, or "
                 "leave these topics out"
@@ -247,7 +247,7 @@ class LogBlocks:
 
     def _check(self, earliest: int | None, done: int | None) -> None:
         if earliest is not None and done is not None and earliest < done:
-            raise InputError(
+            raise NotInBlocks(
                 f"cannot read {str(self.path)!r} in time blocks: its index puts a message at "
                 f"log time {earliest} ns after the blocks up to {done} ns were read (a damaged "
                 "index); read it with load_log"

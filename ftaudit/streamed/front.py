@@ -23,7 +23,7 @@ import numpy as np
 from ftaudit import align, dynamics, noise, residuals, sources, velocity_lag
 from ftaudit.config import CellConfig, TimeSource, check_joint_map
 from ftaudit.dynamics import Expected
-from ftaudit.errors import ConfigError, InputError
+from ftaudit.errors import MarginTooShort, NotInBlocks
 from ftaudit.findings import lag_finding, offset_finding
 from ftaudit.ingest import LogBlocks
 from ftaudit.records import Finding, JointStream, Log, WrenchStream
@@ -168,7 +168,7 @@ class FrontEnd:
             need += abs(sv.stream.skew_ns - ft.skew_ns) + ft.spread_ns
             need += round(self.cfg.alignment.max_clock_offset_s * 1e9)
         if need > round(self.margin_s * 1e9):
-            raise ConfigError(
+            raise MarginTooShort(
                 f"{self.path.name}: time blocks need margins of at least {need * 1e-9:.3g} s "
                 f"here (the header stamps stray up to {sv.stream.spread_ns * 1e-9:.3g} s from log "
                 f"time), {self.margin_s:g} s given; give a longer margin"
@@ -211,7 +211,7 @@ class FrontEnd:
         period_s = sv.period_ns * 1e-9
         fit_lag = sv.has_tau and acfg.velocity_lag_s is None
         if not sv.has_tau and self.base_topic is not None and acfg.velocity_lag_s is None:
-            raise InputError(
+            raise NotInBlocks(
                 f"{self.joint_topic} carries no efforts: the velocities' lag would be fitted on "
                 "the base wrench, which is not done in time blocks; analyse the log whole, or "
                 "set [alignment] velocity_lag_s"

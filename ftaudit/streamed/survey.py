@@ -21,7 +21,7 @@ import numpy as np
 
 from ftaudit import align, antialias
 from ftaudit.config import AlignmentConfig, TimeSource
-from ftaudit.errors import AnalysisError, InputError
+from ftaudit.errors import AnalysisError, NotInBlocks
 from ftaudit.records import Finding, JointStream, WrenchStream
 from ftaudit.streamed.samples import Ends
 
@@ -236,7 +236,7 @@ class Surveyor:
         s, keep = _judge(topic, held, bad, self.cfg, grid.t0_ns, findings)
         self.wrench_keep = keep
         if antialias.needs_lowpass(s.timing.rate_hz, 1e9 / grid.period_ns):
-            raise InputError(
+            raise NotInBlocks(
                 f"{topic} at {s.timing.rate_hz:.4g} Hz is faster than the joint grid "
                 f"({1e9 / grid.period_ns:.4g} Hz): its low-pass filter is not made in time "
                 "blocks; analyse the log whole"
@@ -273,7 +273,7 @@ def _judge(
     n = held.flags.size
     keep, out_of_order, duplicates = held.kept(bad)
     if out_of_order:
-        raise InputError(
+        raise NotInBlocks(
             f"{topic}: {out_of_order} of its {'header' if held.header else 'log'} stamps come "
             "before the one the log recorded first; it is not analysed in time blocks (analyse "
             'the log whole, or set [alignment] time_source = "log")'
