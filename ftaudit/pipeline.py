@@ -69,7 +69,10 @@ BLOCK_STEPS = 6  # the stages analyze_in_blocks() announces
 # half an hour of a 1 kHz joint stream and base sensor, whose analysis held whole peaks near
 # 1.4 GiB (an hour: 2.4 GiB)
 BLOCKS_ABOVE_MESSAGES = 3_600_000
-SPILL_ROW_BYTES = 8 * (2 * 7 + 1 + 3) + 2  # a grid row's spilled bytes but the layouts' columns
+# a grid row's scratch bytes: q and v per joint, the speed, 5 flags, per channel the readings,
+# both residuals, the tested one and a pass's rescaled sums, and two passes' statistic per
+# detector at once
+SPILL_JOINT, SPILL_ROW, SPILL_CHANNEL, SPILL_DETECTOR = 16, 8 + 5, 40, 16
 
 
 def wants_blocks(path: Path) -> bool:
@@ -246,7 +249,7 @@ def analyze_in_blocks(
     dt = sv.period_ns * 1e-9
     findings: list[Finding] = list(fe.read_findings) + list(fe.findings)
     layouts = fe.layouts()
-    _check_scratch(spill, sv.rows, layouts)
+    _check_scratch(spill, sv.rows, layouts, fe.robot.dof)
     if "joints" not in layouts:
         findings.append(_no_joint_torques(fe.joint_topic))
     with timer("residuals", "expected wrenches and residuals, block by block"):
@@ -355,11 +358,14 @@ def _block_counts(
     return moving, free
 
 
-def _check_scratch(spill: Spill, rows: int, layouts: dict[str, residuals.Layout]) -> None:
+def _check_scratch(spill: Spill, rows: int, layouts: dict[str, residuals.Layout], dof: int) -> None:
     """ConfigError (before the blocks are written) when the scratch folder's disk has not room
-    for the spill: about SPILL_ROW_BYTES and 32 bytes a channel per grid row, a tenth more."""
+    for the spill at its largest (the SPILL_* bytes per grid row, a tenth more)."""
     channels = sum(len(lay.channels) for lay in layouts.values())
-    need = int(1.1 * rows * (SPILL_ROW_BYTES + 32 * channels + 2 * len(layouts)))
+    detectors = len(layouts) + (len(layouts) > 1)
+    per_row = (SPILL_JOINT * dof + SPILL_ROW + SPILL_CHANNEL * channels
+               + SPILL_DETECTOR * detectors)  # fmt: skip
+    need = int(1.1 * rows * per_row)
     free = shutil.disk_usage(spill.folder).free
     if need > free:
         raise ConfigError(

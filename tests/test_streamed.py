@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import itertools
+import shutil
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
@@ -854,3 +855,18 @@ def test_a_static_log_in_blocks(tmp_path: Path) -> None:
     with Spill(tmp_path) as spill:
         got = analyze_in_blocks(path, cfg, spill, block_s=0.7, margin_s=0.4)
         _same_analysis(got, want, tmp_path)
+
+
+def test_too_little_scratch_space_is_refused_first(
+    engine_log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A scratch disk without room for the spill at its largest: ConfigError naming the space
+    needed and free, before any block is written."""
+    from ftaudit import pipeline
+
+    usage = shutil.disk_usage(tmp_path)
+    monkeypatch.setattr(pipeline.shutil, "disk_usage", lambda _p: usage._replace(free=10**6))
+    with Spill(tmp_path) as spill:
+        with pytest.raises(ConfigError, match=r"needs about .* GB of scratch space .* 0.001 GB"):
+            analyze_in_blocks(engine_log, CellConfig(), spill, block_s=2.0, margin_s=0.4)
+        assert spill.columns == {}
