@@ -209,6 +209,28 @@ def per_sample(values: np.ndarray, idx: np.ndarray, M: int) -> np.ndarray:
     return np.repeat(values[: idx.size], counts)
 
 
+class PerSample:
+    """:func:`per_sample`'s column made for the rows asked for (``col[a:b]``): sample j takes
+    the pose whose run holds it, the count of the runs' last samples before j; the log's
+    column is never made whole (an 8-hour log's is 0.23 GB)."""
+
+    def __init__(self, values: np.ndarray, idx: np.ndarray, M: int) -> None:
+        self.values, self.idx, self.size = values, idx, M
+        self.ends = np.clip((idx[:-1] + idx[1:]) // 2, -1, M - 1)
+        self.shape = (M,)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, rows: slice) -> np.ndarray:
+        a, b, step = rows.indices(self.size)
+        j = np.arange(a, b, step, dtype=np.int64)
+        if self.idx.size == 0:
+            return np.full(j.size, np.nan)
+        k = np.searchsorted(self.ends, j, side="left")
+        return np.asarray(self.values[: self.idx.size][k])
+
+
 def per_sample_reference(values: np.ndarray, idx: np.ndarray, M: int) -> np.ndarray:
     """:func:`per_sample` written plainly: each sample's nearest pose by a search."""
     if idx.size == 0:

@@ -177,15 +177,16 @@ def _filter_dict(ev: detect.EventAnalysis, cfg: CellConfig) -> dict[str, Any]:
     return out
 
 
-def sample_columns(a: Analysis) -> dict[str, np.ndarray]:
-    """Per-sample observability and detectability columns of residuals.parquet."""
+def sample_columns(a: Analysis) -> dict[str, observability.PerSample]:
+    """Per-sample observability and detectability columns of residuals.parquet, each made for
+    the rows asked for (``col[a:b]``)."""
     M = a.grid.t_ns.size
     cols = {}
     for layout, mdf in a.detectability.mdf.items():
-        cols[f"mdf_{layout}_N"] = observability.per_sample(mdf, a.detectability.idx, M)
+        cols[f"mdf_{layout}_N"] = observability.PerSample(mdf, a.detectability.idx, M)
     if a.residuals.joints is not None:
         obs = a.observability
-        cols["sigma_min_joints"] = observability.per_sample(obs.sigma_min[:, -1], obs.idx, M)
+        cols["sigma_min_joints"] = observability.PerSample(obs.sigma_min[:, -1], obs.idx, M)
     return cols
 
 

@@ -149,7 +149,7 @@ def test_residuals_parquet_equals_the_pandas_reference(analyses, tmp_path):
             cols[f"{ch}_ext"] = full.e[:, k]
             cols[f"{ch}_bias"] = full.b[:, k]
     cols["event"] = fast.events.mask
-    cols.update(extra)
+    cols.update({name: col[:] for name, col in extra.items()})
     pd.DataFrame(cols).to_parquet(tmp_path / "ref.parquet", index=False)
     got, want = pq.read_table(path), pq.read_table(tmp_path / "ref.parquet")
     assert got.schema.equals(want.schema, check_metadata=True)

@@ -105,6 +105,11 @@ def test_per_sample_equals_the_search(seed):
         plain = observability.per_sample_reference(values, idx, M)
         assert fast.dtype == plain.dtype and fast.shape == (M,)
         np.testing.assert_array_equal(fast, plain)
+        column = observability.PerSample(values, idx, M)  # made for the rows asked for
+        cuts = np.unique(np.concatenate([[0, M], rng.integers(0, M, 4)]))
+        rows = [column[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        np.testing.assert_array_equal(np.concatenate(rows), plain)
+        assert column[:].dtype == plain.dtype
 
 
 @pytest.fixture(scope="module")

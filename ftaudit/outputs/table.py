@@ -20,9 +20,10 @@ import hashlib
 import json
 import os
 import threading
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -51,13 +52,20 @@ def column_compression(names: list[str]) -> dict[str, str]:
     return {n: "none" if n.endswith(PLAIN_SUFFIXES) else "snappy" for n in names}
 
 
+class Column(Protocol):
+    """A per-sample column of the table, sliced a row group at a time (an array, or one made
+    for the rows asked for)."""
+
+    def __getitem__(self, rows: slice) -> np.ndarray: ...
+
+
 ROW_GROUP = 1 << 17  # rows of residuals.parquet made and written at a time (an hour: 28 groups)
 
 
 def residuals_table(
     res: Residuals,
     ev: EventAnalysis,
-    extra: dict[str, np.ndarray] | None = None,
+    extra: Mapping[str, Column] | None = None,
     start: int = 0,
     stop: int | None = None,
 ) -> dict[str, np.ndarray]:
@@ -187,7 +195,7 @@ def pandas_schema(cols: dict[str, np.ndarray]) -> Any:
 
 
 def write_residuals(
-    path: Path, res: Residuals, ev: EventAnalysis, extra: dict[str, np.ndarray] | None = None
+    path: Path, res: Residuals, ev: EventAnalysis, extra: Mapping[str, Column] | None = None
 ) -> str:
     """residuals.parquet (columns in the module docstring).
 
