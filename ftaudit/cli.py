@@ -328,6 +328,10 @@ def analyze(
         summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
         if model_dir is not None:
             summary["identified_model"] = _identified_summary(model_dir)
+        if in_blocks:
+            from ftaudit import process
+
+            process.release_freed()
         write_analysis(outputs, result, summary, report_html=report, pdf=pdf,
                        export_mcap=export_mcap)  # fmt: skip
     _warn(outputs.warnings)

@@ -127,10 +127,10 @@ def analyze(
 
 class _Timer:
     """Seconds per stage: ``with timer("align", "aligning streams"):`` says the message (when
-    given) and adds the block's wall time to ``seconds``."""
+    given) and adds the block's wall time to ``seconds``; ``after`` runs at each stage's end."""
 
-    def __init__(self, say: Progress) -> None:
-        self.say = say
+    def __init__(self, say: Progress, after: Callable[[], None] | None = None) -> None:
+        self.say, self.after = say, after
         self.seconds: dict[str, float] = {}
 
     @contextlib.contextmanager
@@ -141,6 +141,8 @@ class _Timer:
         try:
             yield
         finally:
+            if self.after is not None:
+                self.after()
             self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t
 
 
@@ -240,7 +242,7 @@ def analyze_in_blocks(
     results, made in passes over the blocks; memory a block's rows and a few bytes a sample.
     The robot's own estimate is not compared in blocks (a finding says so when the log has
     one). InputError or ConfigError for what blocks do not take (``streamed.front``)."""
-    timer = _Timer(progress or (lambda _s: None))
+    timer = _Timer(progress or (lambda _s: None), after=process.release_freed)
     with timer("read", f"surveying {path} in blocks of {block_s:g} s"):
         fmt = ingest.detect_format(path)
         inputs = _hash_inputs(path, fmt.value)

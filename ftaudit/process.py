@@ -6,6 +6,8 @@
   page many; an analysis frees and makes again arrays of the log's length in every stage.
   Where no such balloon is found (:func:`free_page_reporting`), numpy's and glibc's defaults
   stand.
+- **Freed memory handed back** (:func:`release_freed`): between the stages of an analysis in
+  time blocks, where a bounded peak matters more than the pages' cost.
 - **No interpreter teardown after analyze** (:func:`exit_at_once`): the teardown frees the
   analysis's arrays one by one, which costs the same on any machine; the outputs are committed
   and closed by then.
@@ -83,6 +85,20 @@ def keep_freed_memory() -> None:
     mallopt(M_ARENA_MAX, 1)
     mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD)  # fixed: glibc's own threshold would grow
     mallopt(M_TRIM_THRESHOLD, 2**31 - 1)
+
+
+def release_freed() -> None:
+    """Hand the memory the process has freed back to the system (glibc's ``malloc_trim``):
+    between the stages of an analysis in time blocks, whose blocks' arrays are freed by the
+    thousand, so that what one stage freed does not stay in the process's peak beside the
+    next stage's. Elsewhere (another allocator) nothing."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return
+    trim = getattr(libc, "malloc_trim", None)
+    if trim is not None:
+        trim(0)
 
 
 def exit_at_once(code: object) -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.stats import chi2
@@ -107,7 +109,7 @@ def test_per_sample_equals_the_search(seed):
         np.testing.assert_array_equal(fast, plain)
         column = observability.PerSample(values, idx, M)  # made for the rows asked for
         cuts = np.unique(np.concatenate([[0, M], rng.integers(0, M, 4)]))
-        rows = [column[a:b] for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+        rows = [column[a:b] for a, b in itertools.pairwise(cuts)]
         np.testing.assert_array_equal(np.concatenate(rows), plain)
         assert column[:].dtype == plain.dtype
 

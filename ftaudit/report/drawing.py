@@ -151,7 +151,10 @@ def filter_figures(
     }
     if nis is None or mask is None:
         return figures, None
-    return figures, (_second_means(nis, mask, n), n, m)
+    step = n * max(1, NIS_CHUNK // n)  # whole seconds at a time: each second's mean is its own
+    means = [_second_means(nis[a : a + step], mask[a : a + step], n)
+             for a in range(0, (nis.size // n) * n, step)]  # fmt: skip
+    return figures, (np.concatenate(means) if means else np.array([]), n, m)
 
 
 def _second_means(nis: np.ndarray, mask: np.ndarray, n: int) -> np.ndarray:

@@ -326,13 +326,18 @@ def _reported(
     out, filters = {}, {}
     for name in st.names:
         stream = kalman.FilterStream(st.dt, params[name], b.samples, (), block=n, checkpoints=True)
-        sums, full = [], []
+        # the NIS block sums (2, M // n, m: 0.3 GB for 8 hours of 7 channels) filled in place
+        blocks = np.empty((2, b.samples // n, st.dof[name]))
+        whole = np.empty((2, b.samples // n), dtype=bool)
+        at = 0
         for lo, hi in b.rows:
             step = stream.run(b.column(f"tested.{name}.raw", lo, hi), mask[lo:hi],
                               st.valid[name][lo:hi])  # fmt: skip
-            sums.append(step.blocks)
-            full.append(step.block_full)
-        blocks, whole = np.concatenate(sums, axis=1), np.concatenate(full, axis=1)
+            k = step.blocks.shape[1]
+            blocks[:, at : at + k] = step.blocks
+            whole[:, at : at + k] = step.block_full
+            at += k
+        assert at == blocks.shape[1], (at, blocks.shape)
         out[name] = consistency_of(functools.partial(_nis, blocks, whole, n), st.dof[name])
         assert stream.checkpoints is not None
         raw = functools.partial(b.spill.rows, f"tested.{name}.raw")
