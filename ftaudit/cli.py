@@ -17,7 +17,6 @@ import math
 import shutil
 import signal
 import sys
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, TypeVar
@@ -25,7 +24,7 @@ from typing import Annotated, Any, TypeVar
 import typer
 
 from ftaudit import __version__
-from ftaudit.errors import ConfigError, FtauditError, MarginTooShort, NotInBlocks
+from ftaudit.errors import ConfigError, FtauditError
 from ftaudit.text import printable
 
 app = typer.Typer(
@@ -280,7 +279,7 @@ def analyze(
     scratch: Annotated[
         Path | None,
         typer.Option(
-            help="Folder for the time blocks' scratch files, about 2 GB per hour of a 1 kHz log "
+            help="Folder for the time blocks' scratch files, up to 2.5 GB per hour of a 1 kHz log "
             "(default: the system's temporary folder)"
         ),
     ] = None,
@@ -312,28 +311,22 @@ def analyze(
     outputs.check(names)  # before the work
     _announce_compiling(quiet)
     steps = pipeline.BLOCK_STEPS if in_blocks else pipeline.ANALYZE_STEPS
-    with _progress(quiet or as_json, steps) as say, contextlib.ExitStack() as held:
+    with _progress(quiet or as_json, steps) as say:
+        made: contextlib.AbstractContextManager[Any]
         if in_blocks:
-            spill = held.enter_context(_scratch(scratch))
-            try:
-                result = pipeline.analyze_in_blocks(log, cfg, spill, progress=say,
-                                                    block_s=block_s)  # fmt: skip
-            except (NotInBlocks, MarginTooShort) as err:
-                if blocks is not BlocksMode.AUTO:
-                    raise
-                _warn([f"not analysed in time blocks ({err}); analysing the log whole"])
-                result = pipeline.analyze(log, cfg, progress=say)
+            made = pipeline.analysis_of(log, cfg, True, fall_back=blocks is BlocksMode.AUTO,
+                                        scratch=scratch, block_s=block_s, progress=say,
+                                        warn=lambda line: _warn([line]))  # fmt: skip
         else:
-            result = pipeline.analyze(log, cfg, progress=say, span_s=(start, end))
-        summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
-        if model_dir is not None:
-            summary["identified_model"] = _identified_summary(model_dir)
-        if in_blocks:
-            from ftaudit import process
-
-            process.release_freed()
-        write_analysis(outputs, result, summary, report_html=report, pdf=pdf,
-                       export_mcap=export_mcap)  # fmt: skip
+            made = contextlib.nullcontext(
+                pipeline.analyze(log, cfg, progress=say, span_s=(start, end))
+            )
+        with made as result:
+            summary = summaries.summary(result, argv=["ftaudit", *sys.argv[1:]])
+            if model_dir is not None:
+                summary["identified_model"] = _identified_summary(model_dir)
+            write_analysis(outputs, result, summary, report_html=report, pdf=pdf,
+                           export_mcap=export_mcap)  # fmt: skip
     _warn(outputs.warnings)
     if as_json:
         typer.echo(json.dumps(summary, indent=2))
@@ -367,23 +360,6 @@ def _in_blocks(
             "--export-mcap"
         )
     return True
-
-
-@contextlib.contextmanager
-def _scratch(folder: Path | None) -> Iterator[Any]:
-    """The time blocks' spill in ``folder`` (None: the system's temporary folder), removed
-    after the outputs are written; ConfigError when the folder cannot take it."""
-    from ftaudit.streamed.spill import Spill
-
-    try:
-        spill = Spill(folder)
-    except OSError as err:
-        raise ConfigError(
-            f"cannot make the time blocks' scratch folder in '{folder or tempfile.gettempdir()}': "
-            f"{err.strerror or err}; give --scratch an existing, writable folder"
-        ) from err
-    with spill:
-        yield spill
 
 
 @app.command()

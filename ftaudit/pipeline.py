@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import shutil
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -41,7 +42,7 @@ from ftaudit.detect import EventAnalysis
 from ftaudit.detect.analysis import detection_findings
 from ftaudit.detect.load import load_findings
 from ftaudit.detectability import Detectability, NoiseSweep
-from ftaudit.errors import ConfigError, InputError
+from ftaudit.errors import ConfigError, InputError, MarginTooShort, NotInBlocks
 from ftaudit.findings import (
     fit_findings,
     lag_finding,
@@ -228,6 +229,47 @@ def _analyze(
                     robot_estimate=robot_estimate)  # fmt: skip
 
 
+@contextlib.contextmanager
+def analysis_of(
+    path: Path,
+    cfg: CellConfig,
+    in_blocks: bool,
+    *,
+    fall_back: bool = True,
+    scratch: Path | None = None,
+    block_s: float = 60.0,
+    progress: Progress | None = None,
+    warn: Callable[[str], None] | None = None,
+) -> Iterator[Analysis]:
+    """The analysis ``ftaudit analyze`` and ``batch`` make: in time blocks when ``in_blocks``
+    (:func:`analyze_in_blocks`, its spill in ``scratch`` or the system's temporary folder,
+    open while the block runs, so that the outputs can be written from it; freed memory
+    handed back before they are), else held whole (:func:`analyze`). A log the blocks do not
+    take is analysed whole when ``fall_back`` (``warn`` is told why), else the error stands."""
+    if not in_blocks:
+        yield analyze(path, cfg, progress)
+        return
+    try:
+        spill = Spill(scratch)
+    except OSError as err:
+        raise ConfigError(
+            f"cannot make the time blocks' scratch folder in "
+            f"'{scratch or tempfile.gettempdir()}': {err.strerror or err}; give --scratch an "
+            "existing, writable folder"
+        ) from err
+    with spill:
+        try:
+            result = analyze_in_blocks(path, cfg, spill, progress, block_s=block_s)
+        except (NotInBlocks, MarginTooShort) as err:
+            if not fall_back:
+                raise
+            if warn is not None:
+                warn(f"not analysed in time blocks ({err}); analysing the log whole")
+            result = analyze(path, cfg, progress)
+        process.release_freed()
+        yield result
+
+
 def analyze_in_blocks(
     path: Path,
     cfg: CellConfig,
@@ -241,12 +283,15 @@ def analyze_in_blocks(
     ``margin_s`` on each side) whose rows go to ``spill`` (``ftaudit.streamed``): the same
     results, made in passes over the blocks; memory a block's rows and a few bytes a sample.
     The robot's own estimate is not compared in blocks (a finding says so when the log has
-    one). InputError or ConfigError for what blocks do not take (``streamed.front``)."""
+    one). ``errors.NotInBlocks`` or ``MarginTooShort`` for what blocks do not take
+    (``streamed.front``)."""
     timer = _Timer(progress or (lambda _s: None), after=process.release_freed)
     with timer("read", f"surveying {path} in blocks of {block_s:g} s"):
         fmt = ingest.detect_format(path)
-        inputs = _hash_inputs(path, fmt.value)
-        fe = front_end(path, cfg, block_s=block_s, margin_s=margin_s)
+        with ThreadPoolExecutor(1) as pool:  # hashlib releases the GIL: beside the passes
+            hashing = pool.submit(_hash_inputs, path, fmt.value)
+            fe = front_end(path, cfg, block_s=block_s, margin_s=margin_s)
+            inputs = hashing.result()
     sv = fe.joints
     dt = sv.period_ns * 1e-9
     findings: list[Finding] = list(fe.read_findings) + list(fe.findings)

@@ -1,8 +1,8 @@
 """Fleet batch: one analysis per log, in parallel on local processes or a Ray cluster, resumable.
 
-Every log goes through the same path as ``ftaudit analyze`` (``pipeline.analyze``,
-``summary.summary`` and ``write_analysis``, which the analyze command calls too) into a folder
-named by the sha256 of its input::
+Every log goes through the same path as ``ftaudit analyze`` (``pipeline.analysis_of``, which
+takes a long log in time blocks; ``summary.summary`` and ``write_analysis``, which the analyze
+command calls too) into a folder named by the sha256 of its input::
 
     fleet-dir/
       logs/<sha256>/           one folder per input
@@ -247,25 +247,28 @@ def run_job(job: Job) -> Outcome:
             from ftaudit import summary as summaries
             from ftaudit.outputs import OutputSet
 
-            result = pipeline.analyze(Path(job.path), cfg)
-            summary = summaries.summary(result, argv=analyze_command(job, folder))
-            info = {
-                "schema": LOG_SCHEMA,
-                "log": job.path,
-                "sha256": sha,
-                "cell": job.cell,
-                "config": job.config,
-            }
+            log = Path(job.path)
+            notes: list[str] = []  # a long log the blocks do not take: analysed whole
             outputs = OutputSet(folder, force=True)  # the folder is the batch's own
-            write_analysis(
-                outputs,
-                result,
-                summary,
-                report_html=job.report,
-                extra={"batch.json": json.dumps(info, indent=2) + "\n"},
-            )
+            with pipeline.analysis_of(log, cfg, pipeline.wants_blocks(log),
+                                      warn=notes.append) as result:  # fmt: skip
+                summary = summaries.summary(result, argv=analyze_command(job, folder))
+                info = {
+                    "schema": LOG_SCHEMA,
+                    "log": job.path,
+                    "sha256": sha,
+                    "cell": job.cell,
+                    "config": job.config,
+                }
+                write_analysis(
+                    outputs,
+                    result,
+                    summary,
+                    report_html=job.report,
+                    extra={"batch.json": json.dumps(info, indent=2) + "\n"},
+                )
             (folder / "error.json").unlink(missing_ok=True)
-            return outcome(Status.ANALYSED, sha, warnings=outputs.warnings)
+            return outcome(Status.ANALYSED, sha, warnings=notes + outputs.warnings)
         except FtauditError as err:
             _record_error(folder, job, sha, str(err), err.exit_code, None)
             return outcome(Status.FAILED, sha, str(err), err.exit_code)
