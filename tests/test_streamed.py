@@ -198,6 +198,7 @@ def test_gaps_nan_and_duplicates_in_a_split_bag(
     js.position[[1500, 8000], 2] = np.nan
     tw = (ws.log_ns - ws.log_ns[0]) * 1e-9
     wrows = np.flatnonzero(~((tw > 7.3) & (tw < 7.42)))
+    wrows = np.sort(np.concatenate([wrows, wrows[[2000, 5000]]]))  # two duplicates
     ws = replace(ws, **{f: getattr(ws, f)[wrows] for f in _WRENCH_FIELDS})
     ws.wrench[[900, 4100], 1] = np.nan
     path = tmp_path / "gappy"
@@ -207,6 +208,16 @@ def test_gaps_nan_and_duplicates_in_a_split_bag(
     )  # fmt: skip
     blocks = _compare(path, CellConfig(), 0.9, 0.45)
     assert not np.concatenate([b.rows.valid for b in blocks]).all()
+    if chunk == survey.CHUNK:
+        # the whole analysis, its noise study over the whole log at rest ([noise] static):
+        # the F/T stream's own samples read again across its gap, NaN rows and duplicates
+        cfg = CellConfig()
+        cfg = replace(cfg, noise=replace(cfg.noise, static=True))
+        want = analyze(path, cfg)
+        assert want.noise["base"].samples == "own" and want.noise["base"].taus.size
+        with Spill(tmp_path) as spill:
+            got = analyze_in_blocks(path, cfg, spill, block_s=0.9, margin_s=0.45)
+            _same_analysis(got, want, tmp_path)
 
 
 _JOINT_FIELDS = ("log_ns", "header_ns", "position", "velocity", "effort")
