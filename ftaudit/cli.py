@@ -290,7 +290,7 @@ def analyze(
     \b
     Example: ftaudit analyze datasets/demo.mcap -o reports/demo
     Example: ftaudit analyze datasets/demo.mcap --start 4 --end 9 -o reports/demo-4-9
-    Example: ftaudit analyze shift.mcap --blocks on --scratch /data/tmp -o reports/shift
+    Example: ftaudit analyze datasets/demo.mcap --blocks on --scratch /tmp -o reports/demo
     """
     from ftaudit import pipeline
     from ftaudit import summary as summaries
