@@ -56,6 +56,12 @@ class Expected:
     base: np.ndarray
 
 
+def load_at_rest(robot: RobotModel, q: np.ndarray) -> Expected:
+    """The joint torques and base wrench of the robot held still at the poses q (v = a = 0):
+    what a sensor reads at rest, less its noise and bias."""
+    return expected_wrenches(robot, q, np.zeros_like(q), np.zeros_like(q))
+
+
 def expected_wrenches(
     robot: RobotModel,
     q: np.ndarray,

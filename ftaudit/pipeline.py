@@ -823,7 +823,7 @@ def _own_samples(
 
     def own(a: int, b: int) -> noise.OwnSamples:
         q = grid.q[a : b + 1]
-        rest = dynamics.expected_wrenches(robot, q, np.zeros_like(q), np.zeros_like(q))
+        rest = dynamics.load_at_rest(robot, q)
         t_grid = grid.t_ns[a : b + 1]
         if name == "joints" or base_grid is None or ft_static is None:
             meas = lay.meas[a : b + 1]

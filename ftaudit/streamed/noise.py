@@ -58,11 +58,6 @@ def noise_studies(
     return out
 
 
-def _rest(robot: model.RobotModel, q: np.ndarray) -> dynamics.Expected:
-    """The model's load at rest (v = a = 0) at the poses q."""
-    return dynamics.expected_wrenches(robot, q, np.zeros_like(q), np.zeros_like(q))
-
-
 def _own_torques(
     b: Blocks, robot: model.RobotModel, a: int, z: int
 ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -70,7 +65,7 @@ def _own_torques(
     for lo in range(a, z + 1, OWN_CHUNK):
         hi = min(lo + OWN_CHUNK, z + 1)
         meas = b.column("tested.joints.meas", lo, hi)
-        yield meas, meas - _rest(robot, b.column("q", lo, hi)).tau
+        yield meas, meas - dynamics.load_at_rest(robot, b.column("q", lo, hi)).tau
 
 
 def _own_wrench(
@@ -83,7 +78,7 @@ def _own_wrench(
     for t, w in wrench(t_a, b.t0_ns + z * b.period_ns):
         r0 = max(a, a + (int(t[0]) - t_a) // period - 1)
         r1 = min(z, a + math.ceil((int(t[-1]) - t_a) / period) + 1)
-        rest = _rest(robot, b.column("q", r0, r1 + 1)).base
+        rest = dynamics.load_at_rest(robot, b.column("q", r0, r1 + 1)).base
         x = (t - t_a).astype(np.float64)
         xp = (np.arange(r0 - a, r1 - a + 1, dtype=np.int64) * period).astype(np.float64)
         pred = np.column_stack([np.interp(x, xp, rest[:, c]) for c in range(6)])
