@@ -274,8 +274,30 @@ def run_filter(
     return _as_run(out)
 
 
+class _Rows:
+    """Every output of some samples, from a run's ``outputs`` (``FilterTrack``, ``RowTrack``)."""
+
+    @property
+    def samples(self) -> int:
+        raise NotImplementedError
+
+    def outputs(
+        self, names: Sequence[str], start: int = 0, stop: int | None = None
+    ) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def rows(self, start: int, stop: int) -> FilterRun:
+        """Every output of samples start..stop-1 (as :func:`run_filter`'s rows)."""
+        return FilterRun(**self.outputs(_OUTPUTS, start, stop))
+
+    def last(self) -> FilterRun:
+        """Every output of the last sample, (1, m) each (empty when there are no samples)."""
+        M = self.samples
+        return self.rows(max(M - 1, 0), M)
+
+
 @dataclass(frozen=True)
-class FilterTrack:
+class FilterTrack(_Rows):
     """A filter run kept compact (module docstring): the validated inputs (by reference), the
     state every CHECKPOINT samples, and optionally the cumulative sums of the normalised quiet
     innovation.
@@ -323,16 +345,6 @@ class FilterTrack:
         k0 = i * CHECKPOINT
         out = _run(self.z, self.event, self.valid, self.dt, p, state, k0, stop, names)
         return {n: out[j, start - k0 :] for j, n in enumerate(names)}
-
-    def rows(self, start: int, stop: int) -> FilterRun:
-        """Every output of samples start..stop-1 (as :func:`run_filter`'s rows)."""
-        out = self.outputs(_OUTPUTS, start, stop)
-        return FilterRun(**out)
-
-    def last(self) -> FilterRun:
-        """Every output of the last sample, (1, m) each (empty when there are no samples)."""
-        M = self.samples
-        return self.rows(max(M - 1, 0), M)
 
 
 class OutputWindow:
@@ -477,7 +489,7 @@ class FilterStream:
         return StreamStep(outputs, cum, b_first, bsum[:, :done], bfull[:, :done])
 
 
-class RowTrack:
+class RowTrack(_Rows):
     """A filter run kept as :class:`FilterTrack` keeps one (its checkpoints), whose inputs are
     read by rows when outputs are asked for (``z_rows(lo, hi)``, ``valid_rows(lo, hi)``; the
     event mask (M,) held): a log not held whole. :meth:`outputs` are FilterTrack's."""
@@ -518,15 +530,6 @@ class RowTrack:
         prev = bool(self.event[k0 - 1]) if k0 else False
         out = _run(zf, ev, va, dt, p, state, 0, stop - k0, names, None, None, None, k0, prev)
         return {n: out[j, start - k0 :] for j, n in enumerate(names)}
-
-    def rows(self, start: int, stop: int) -> FilterRun:
-        """Every output of samples start..stop-1 (as :func:`run_filter`'s rows)."""
-        return FilterRun(**self.outputs(_OUTPUTS, start, stop))
-
-    def last(self) -> FilterRun:
-        """Every output of the last sample, (1, m) each (empty when there are no samples)."""
-        M = self.samples
-        return self.rows(max(M - 1, 0), M)
 
 
 def run_filter_reference(
