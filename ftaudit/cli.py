@@ -71,11 +71,12 @@ def _guard(fn: F) -> F:
 
 
 @contextlib.contextmanager
-def _progress(quiet: bool, steps: int) -> Iterator[Callable[[str], None]]:
-    """A progress bar on stderr over ``steps`` stages, each call starting the next one; it
-    steps aside (a no-op) with --quiet, --json or when stderr is not a terminal."""
+def _progress(quiet: bool, steps: int) -> Iterator[Callable[..., None]]:
+    """A progress bar on stderr over ``steps`` stages, each call starting the next one (with
+    ``advance=False``, a step within the stage, named in its place); it steps aside (a no-op)
+    with --quiet, --json or when stderr is not a terminal."""
     if quiet or not _stderr_is_terminal():
-        yield lambda _msg: None
+        yield lambda _msg, advance=True: None
         return
     from rich.console import Console
     from rich.markup import escape
@@ -92,9 +93,9 @@ def _progress(quiet: bool, steps: int) -> Iterator[Callable[[str], None]]:
     task = bar.add_task("starting", total=steps)
     started = False
 
-    def say(msg: str) -> None:
+    def say(msg: str, advance: bool = True) -> None:
         nonlocal started
-        if started:
+        if started and advance:
             bar.advance(task)
         started = True
         bar.update(task, description=escape(printable(msg)[:44]))  # a name's "[red]" as text
@@ -316,7 +317,8 @@ def analyze(
         if in_blocks:
             made = pipeline.analysis_of(log, cfg, True, fall_back=blocks is BlocksMode.AUTO,
                                         scratch=scratch, block_s=block_s, progress=say,
-                                        warn=lambda line: _warn([line]))  # fmt: skip
+                                        warn=lambda line: _warn([line]),
+                                        detail=lambda m: say(m, advance=False))  # fmt: skip
         else:
             made = contextlib.nullcontext(
                 pipeline.analyze(log, cfg, progress=say, span_s=(start, end))

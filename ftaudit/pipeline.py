@@ -240,12 +240,14 @@ def analysis_of(
     block_s: float = 60.0,
     progress: Progress | None = None,
     warn: Callable[[str], None] | None = None,
+    detail: Progress | None = None,
 ) -> Iterator[Analysis]:
     """The analysis ``ftaudit analyze`` and ``batch`` make: in time blocks when ``in_blocks``
     (:func:`analyze_in_blocks`, its spill in ``scratch`` or the system's temporary folder,
     open while the block runs, so that the outputs can be written from it; freed memory
     handed back before they are), else held whole (:func:`analyze`). A log the blocks do not
-    take is analysed whole when ``fall_back`` (``warn`` is told why), else the error stands."""
+    take is analysed whole when ``fall_back`` (``warn`` is told why), else the error stands;
+    ``detail`` is told the passes within the blocks' stages."""
     if not in_blocks:
         yield analyze(path, cfg, progress)
         return
@@ -259,7 +261,8 @@ def analysis_of(
         ) from err
     with spill:
         try:
-            result = analyze_in_blocks(path, cfg, spill, progress, block_s=block_s)
+            result = analyze_in_blocks(path, cfg, spill, progress, block_s=block_s,
+                                       detail=detail)  # fmt: skip
         except (NotInBlocks, MarginTooShort) as err:
             if not fall_back:
                 raise
@@ -278,19 +281,20 @@ def analyze_in_blocks(
     *,
     block_s: float = 60.0,
     margin_s: float = 1.0,
+    detail: Progress | None = None,
 ) -> Analysis:
     """:func:`analyze` of a log too long to hold, in time blocks of ``block_s`` seconds (with
     ``margin_s`` on each side) whose rows go to ``spill`` (``ftaudit.streamed``): the same
     results, made in passes over the blocks; memory a block's rows and a few bytes a sample.
     The robot's own estimate is not compared in blocks (a finding says so when the log has
-    one). ``errors.NotInBlocks`` or ``MarginTooShort`` for what blocks do not take
-    (``streamed.front``)."""
+    one). ``detail`` is told each pass within a stage. ``errors.NotInBlocks`` or
+    ``MarginTooShort`` for what blocks do not take (``streamed.front``)."""
     timer = _Timer(progress or (lambda _s: None), after=process.release_freed)
     with timer("read", f"surveying {path} in blocks of {block_s:g} s"):
         fmt = ingest.detect_format(path)
         with ThreadPoolExecutor(1) as pool:  # hashlib releases the GIL: beside the passes
             hashing = pool.submit(_hash_inputs, path, fmt.value)
-            fe = front_end(path, cfg, block_s=block_s, margin_s=margin_s)
+            fe = front_end(path, cfg, block_s=block_s, margin_s=margin_s, say=detail)
             inputs = hashing.result()
     sv = fe.joints
     dt = sv.period_ns * 1e-9
@@ -308,8 +312,9 @@ def analyze_in_blocks(
         accel = numerics.savgol_coeffs(sv.accel_window, p, 1 if sv.has_v else 2, dt)
         integrated = momentum_rows(b, fe.robot, dt, sv.has_v)
         result = detection_passes(
-            b, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated
-        )
+            b, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
+            say=detail,
+        )  # fmt: skip
         findings += detection_findings(
             result.consistency, result.events, result.passes, result.converged
         ) + load_findings(result.static_load)

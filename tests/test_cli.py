@@ -687,9 +687,16 @@ def test_the_blocks_announce_their_stages(demo, tmp_path):
     from ftaudit.streamed.spill import Spill
 
     said: list[str] = []
+    passes: list[str] = []
     with Spill(tmp_path) as spill:
-        pipeline.analyze_in_blocks(demo, CellConfig(), spill, progress=said.append, block_s=2.0)
+        got = pipeline.analyze_in_blocks(demo, CellConfig(), spill, progress=said.append,
+                                         block_s=2.0, detail=passes.append)  # fmt: skip
     assert len(said) == pipeline.BLOCK_STEPS, said
+    detections = [p for p in passes if p.startswith("detection pass")]
+    assert passes[:2] == ["surveying the stamps", "fitting the velocities' lag and F/T offset"]
+    assert (
+        len(detections) == got.events.passes and passes[-1] == "the reported filter and the events"
+    )
 
 
 def test_auto_blocks_fall_back_to_the_whole_log(tmp_path, monkeypatch):

@@ -275,9 +275,12 @@ def detection_passes(
     accel_filter: np.ndarray,
     integrated: Callable[[int, int], np.ndarray | None] | None,
     part: int = PART,
+    say: Callable[[str], None] | None = None,
 ) -> PassResult:
     """``detect.analyse_events``'s passes on the spilled blocks: the event mask they settle on
-    and the last pass's noise, parameters, covariance and groups, as the whole log's."""
+    and the last pass's noise, parameters, covariance and groups, as the whole log's; ``say``
+    is told each pass as it starts."""
+    say = say or (lambda _msg: None)
     st = _Stage(b, dt, fcfg, dcfg, lag, robot, accel_filter)
     M, dt = b.samples, st.dt
     cov = whitening.white(st.dof, st.th.windows)
@@ -288,6 +291,7 @@ def detection_passes(
     passes, converged = 0, False
     for attempt in range(1, dcfg.passes + 1):
         passes = attempt
+        say(f"detection pass {attempt} (of at most {dcfg.passes})")
         p = _one_pass(b, st, mask, cov, pw, attempt > 1, noise, seen, part, attempt)
         noise, params, cov, pw, groups = p.noise, p.params, p.cov, p.pw, p.groups
         statistic = p.statistic
@@ -301,6 +305,7 @@ def detection_passes(
         converged = changed <= whole_detection.CONVERGED_FRACTION * max(int(mask.sum()), 1)
         if converged:
             break
+    say("the reported filter and the events")
     consistency, filters = _reported(b, st, mask, noise, params)
     measured = [SpilledRows(b.spill, f"tested.{n}.raw") for n in st.names]
     timed = finalise_extents(groups, integrated, measured, st.th, mask, st.margin, dt)  # type: ignore[arg-type]

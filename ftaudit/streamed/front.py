@@ -14,7 +14,7 @@ for the lag, 50 000 windows of the offset's lags for the offset).
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -70,16 +70,22 @@ class FrontEnd:
     """A log opened for the front end in time blocks (``front_end``): its survey, robot, the
     fitted lag and offset, the findings so far, and :meth:`blocks`."""
 
-    def __init__(self, path: Path, cfg: CellConfig, block_s: float, margin_s: float) -> None:
+    def __init__(
+        self, path: Path, cfg: CellConfig, block_s: float, margin_s: float,
+        say: Callable[[str], None] | None = None,
+    ) -> None:  # fmt: skip
         self.path, self.cfg = Path(path), cfg
         self.block_s, self.margin_s = block_s, margin_s
+        self.say = say or (lambda _msg: None)
         self.findings: list[Finding] = []
         first = self._open()
         try:
             self._streams(next(iter(first)).log)
         finally:
             first.close()
+        self.say("surveying the stamps")
         self._survey()
+        self.say("fitting the velocities' lag and F/T offset")
         self._fit()
 
     def _open(self, topics: list[str] | None = None) -> LogBlocks:
@@ -252,6 +258,7 @@ class FrontEnd:
         else:
             assert gather_off is not None
             if self.lag_s != fixed_lag:
+                self.say("fitting the F/T offset with the lag applied")
                 gather_off = _OffsetGather(self, off_sel)
                 for rows, own, ws, _ in self._passes():
                     gather_off.add(rows, own, self._expected(rows, self.lag_s), ws)
@@ -532,8 +539,10 @@ class _OffsetGather:
 
 
 def front_end(
-    path: Path, cfg: CellConfig, *, block_s: float = 60.0, margin_s: float = 1.0
-) -> FrontEnd:
+    path: Path, cfg: CellConfig, *, block_s: float = 60.0, margin_s: float = 1.0,
+    say: Callable[[str], None] | None = None,
+) -> FrontEnd:  # fmt: skip
     """The log at ``path`` opened for the front end in time blocks of ``block_s`` seconds
-    with ``margin_s`` on each side; its surveys and fits are made on opening."""
-    return FrontEnd(path, cfg, block_s, margin_s)
+    with ``margin_s`` on each side; its surveys and fits are made on opening (``say`` is told
+    each pass as it starts)."""
+    return FrontEnd(path, cfg, block_s, margin_s, say)
