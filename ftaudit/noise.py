@@ -245,7 +245,11 @@ def static_segments(
     ``speed``: the joint velocities (M, dof) or their :func:`joint_speed` (M,)."""
     if speed.ndim == 2:
         speed = joint_speed(speed)
-    still = valid & (speed < v_threshold)
+    return still_segments(valid & (speed < v_threshold), dt, min_s)
+
+
+def still_segments(still: np.ndarray, dt: float, min_s: float) -> list[tuple[int, int]]:
+    """Inclusive sample ranges where ``still`` (M,) holds for ``min_s`` seconds or more."""
     n_min = round(min_s / dt)
     return [(a, b) for a, b in runs(still) if b - a + 1 >= n_min]
 
@@ -396,8 +400,7 @@ def study_plan(
     if all_static:
         segs = [(0, M - 1)] if valid.any() else []
     else:
-        n_min = round(min_static_s / dt)
-        segs = [(a, b) for a, b in runs(valid & ~event_mask & still) if b - a + 1 >= n_min]
+        segs = still_segments(valid & ~event_mask & still, dt, min_static_s)
     static = np.zeros(M, dtype=bool)
     for a, b in segs:
         static[a : b + 1] = True
