@@ -484,10 +484,14 @@ sys.exit(proc.returncode)
 
 def run_fresh(cmd: list[str]) -> tuple[str, float, float]:
     """Run ``cmd`` from a fresh wrapper process: (its stdout, wall s, peak RSS MiB of its
-    largest process, its children included)."""
+    largest process, its children included). Python's bytecode cache is on for it, as an
+    installed package has it (PYTHONDONTWRITEBYTECODE set, an editable install's 120 modules
+    are compiled from source by every process, 0.3 s)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     proc = subprocess.run(
-        [sys.executable, "-c", _WRAPPER, *cmd], check=True, stdout=subprocess.PIPE, text=True
-    )
+        [sys.executable, "-c", _WRAPPER, *cmd], check=True, stdout=subprocess.PIPE, text=True,
+        env=env,
+    )  # fmt: skip
     *lines, last = proc.stdout.strip().splitlines()
     wall, peak = (float(x) for x in last.split())
     return "\n".join(lines), wall, peak

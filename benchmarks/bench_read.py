@@ -23,8 +23,9 @@ from typing import TypeVar
 
 from ftaudit import simulate as sim
 from ftaudit.ingest import inspect_log, load_log
-from ftaudit.ingest.chunks import decompress, ordered_map, workers
+from ftaudit.ingest.chunks import decompress, workers
 from ftaudit.records import LogFormat
+from ftaudit.threads import ordered_map
 
 T = TypeVar("T")
 

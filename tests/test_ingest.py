@@ -389,6 +389,36 @@ def test_a_definition_that_lacks_a_read_field_is_not_decoded():
     assert ok.decodable
 
 
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_the_bulk_types_standard_definitions_are_rosbags_defaults(encoding: str) -> None:
+    """The definitions a log's own are compared with, to decode in bulk, are those of rosbags'
+    default store of the encoding, for every type decoded in bulk and every type inside them;
+    a log's JointState with the ROS 1 Header is standard in a ROS 1 log only."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from ftaudit.ingest.bulk import BULK_TYPES, standard_definition
+    from ftaudit.ingest.typestores import TypeResolver, standard_types
+
+    full = get_typestore(Stores.ROS1_NOETIC if encoding == "ros1" else Stores.LATEST)
+    mine = standard_types(encoding)
+    reached, todo = set(), list(BULK_TYPES)
+    while todo:
+        name = todo.pop()
+        reached.add(name)
+        assert mine.fielddefs[name] == full.fielddefs[name], name
+        todo += [d[1] for _, d in full.fielddefs[name][1] if d[0].name == "NAME"]
+    assert reached >= {"std_msgs/msg/Header", "builtin_interfaces/msg/Time"}
+    for t in BULK_TYPES:
+        assert standard_definition(full, mine, t) and standard_definition(mine, full, t)
+    text = (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+        "float64[] effort\n" + "=" * 80 + "\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\n"
+        "string frame_id\n"
+    )
+    dec = TypeResolver().decoder("sensor_msgs/msg/JointState", encoding, "msg", text)
+    assert dec.decodable and dec.bulk == (encoding == "ros1")
+
+
 # --- inputs that are not regular files, formats by content, YAML and time limits ----------
 
 

@@ -10,6 +10,7 @@ import re
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -211,3 +212,32 @@ def test_report_of_a_log_that_is_one_event(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert {v["status"] for v in s["verdicts"].values()} == {"not_assessable"}
     assert "not assessable" in (out / "report.html").read_text()
+
+
+def test_compiled_templates_are_kept_between_processes(a):
+    """The pages' templates are compiled once per machine: jinja's bytecode cache, its files
+    named for the environment's module, holds the report's template after a render, and an
+    environment that loads it from there writes the same page as one that compiles it."""
+    from jinja2 import Environment
+
+    from ftaudit.report import page
+
+    s, figs = summary(a), report.figures(a)
+    html = page.render_html(s, figs)
+    cache = page._compiled_templates()
+    assert cache is not None
+    assert list(Path(cache.directory).glob(cache.pattern.replace("%s", "*")))
+
+    def made(bytecode_cache: object) -> Environment:
+        env = page.environment()
+        out = Environment(
+            loader=env.loader, autoescape=env.autoescape, finalize=env.finalize,
+            trim_blocks=True, lstrip_blocks=True, bytecode_cache=bytecode_cache,
+        )  # fmt: skip
+        out.filters.update(env.filters)
+        return out
+
+    context = {"s": s, "fig": figs, "plot_points": page.PLOT_POINTS,
+               "topics": page.topic_overview(s)}  # fmt: skip
+    cached = made(page._compiled_templates()).get_template("report.html.j2").render(**context)
+    assert cached == made(None).get_template("report.html.j2").render(**context) == html

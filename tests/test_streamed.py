@@ -9,6 +9,7 @@ import functools
 import itertools
 import shutil
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 
@@ -455,6 +456,38 @@ def test_blocks_spilled_and_read_back(engine_log: Path, tmp_path: Path) -> None:
         with pytest.raises(AnalysisError, match="cannot follow"):
             spill.append("q", np.zeros((3, 2)))
     assert not folder.exists()
+
+
+def test_a_dropped_column_is_written_over(tmp_path: Path) -> None:
+    """A new column takes the largest dropped column's file and reads back only its own rows,
+    shorter or longer than the file's old ones, of another dtype; two threads append at once."""
+    rng = np.random.default_rng(3)
+    with Spill(tmp_path) as spill:
+        big, small = rng.normal(size=(1000, 7)), rng.normal(size=(300, 2))
+        spill.append("big", big)
+        spill.append("small", small)
+        spill.drop(["big", "small"])
+        assert "big" not in spill.columns and len(list(spill.folder.iterdir())) == 2
+        shorter = rng.integers(0, 9, size=(200, 3)).astype(np.int32)
+        spill.append("new", shorter[:150])
+        spill.append("new", shorter[150:])
+        assert spill.columns["new"].path.stat().st_size == big.nbytes  # the big one's file
+        np.testing.assert_array_equal(spill.rows("new", 0, 10**6), shorter)
+        longer = rng.normal(size=(5000, 1))
+        spill.append("other", longer)  # the small one's file, grown
+        np.testing.assert_array_equal(spill.rows("other", 10, 4000), longer[10:4000])
+        assert (
+            len(list(spill.folder.iterdir())) == 2 and spill.bytes == shorter.nbytes + longer.nbytes
+        )
+
+        def fill(name: str) -> None:
+            for k in range(50):
+                spill.append(name, np.full((10, 2), k, dtype=float))
+
+        with ThreadPoolExecutor(2) as pool:
+            list(pool.map(fill, ["a", "b"]))
+        for name in ("a", "b"):
+            np.testing.assert_array_equal(spill.rows(name, 0, 500)[::10, 0], np.arange(50.0))
 
 
 def _stage_of(whole: Analysis, cfg: CellConfig) -> detect_analysis._Stage:

@@ -30,9 +30,11 @@ from ftaudit import kalman, kernels
 from ftaudit.config import DetectionConfig
 from ftaudit.detect.records import Detection, Thresholds
 from ftaudit.numerics import chi2_isf, chi2_ppf
+from ftaudit.threads import ordered_map
 from ftaudit.whitening import WindowCovariance
 
 DETECT_SPLIT = 100_000  # samples from which detection runs in two halves on two threads
+PART_THREADS = 2  # threads of the detection a part at a time
 
 
 def thresholds(
@@ -374,8 +376,8 @@ def alarms_in_parts(
     M, D = sc.samples, len(sc.names)
     wmax = int(sc.windows.max()) if sc.windows.size else 1
     t_max = np.empty((D, M)) if maxima else None
-    alarms_all, peaks_all = [], []
-    for s in range(0, M, part):
+
+    def one(s: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         e = min(s + part, M)
         a = max(0, s - wmax - 1)
         if sc.local:
@@ -388,11 +390,18 @@ def alarms_in_parts(
             if b == M or not np.any(alarms[:, 3] == b - a - 1):
                 break
             extra *= 2  # a run still open where the rows end: more rows after the part
-        if t_max is not None:
-            t_max[:, s:e] = local[:, s - a : e - a]
-        if sink is not None:
-            sink(local[:, s - a : e - a])
         alarms[:, 2:] += a
+        return alarms, peaks, local[:, s - a : e - a]
+
+    alarms_all, peaks_all = [], []
+    # the parts on two threads (the kernel releases the GIL), taken in order
+    for s, (alarms, peaks, part_max) in zip(
+        range(0, M, part), ordered_map(one, range(0, M, part), PART_THREADS), strict=True
+    ):
+        if t_max is not None:
+            t_max[:, s : s + part_max.shape[1]] = part_max
+        if sink is not None:
+            sink(part_max)
         alarms_all.append(alarms)
         peaks_all.append(peaks)
     alarms = np.concatenate(alarms_all) if alarms_all else np.zeros((0, 5), dtype=np.int64)

@@ -38,10 +38,10 @@ from ftaudit.ingest.chunks import (
     Damage,
     LimitExceeded,
     check_size,
-    ordered_map,
     pread,
     workers,
 )
+from ftaudit.threads import ordered_map
 
 _NS = 1_000_000_000
 _ENTRY = np.dtype([("secs", "<u4"), ("nsecs", "<u4"), ("offset", "<u4")])

@@ -17,12 +17,10 @@ import io
 import os
 import struct
 import zlib
-from collections import deque
 from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, TypeVar
+from typing import IO
 
 import numpy as np
 from mcap.exceptions import McapError
@@ -32,6 +30,7 @@ from mcap.summary import Summary
 
 from ftaudit.ingest.bulk import Batch, Block, Feeder
 from ftaudit.records import Finding, Severity
+from ftaudit.threads import ordered_map
 
 _OP_CHUNK = 0x06
 _OP_MESSAGE = 0x05
@@ -62,9 +61,6 @@ def _decompress_errors() -> tuple[type[BaseException], ...]:
 DECOMPRESS_ERRORS = _decompress_errors()  # what a damaged chunk raises while it is read
 RECORD_ERRORS: tuple[type[BaseException], ...] = (*DECOMPRESS_ERRORS, EOFError, McapError)
 
-T = TypeVar("T")
-R = TypeVar("R")
-
 
 def pread(fd: int, length: int, offset: int) -> bytes:
     """``os.pread`` bounded by the file's size: an index that claims more bytes than the file
@@ -82,25 +78,6 @@ def workers() -> int:
     except AttributeError:  # pragma: no cover - not on Linux
         cores = os.cpu_count() or 1
     return max(1, min(4, cores))
-
-
-def ordered_map(job: Callable[[T], R], items: Iterable[T], threads: int) -> Iterator[R]:
-    """``map(job, items)`` on ``threads`` threads, in order, at most 2 x threads ahead."""
-    if threads <= 1:
-        yield from map(job, items)
-        return
-    with ThreadPoolExecutor(threads) as pool:
-        pending: deque[Future[R]] = deque()
-        try:
-            for item in items:
-                pending.append(pool.submit(job, item))
-                if len(pending) >= 2 * threads:
-                    yield pending.popleft().result()
-            while pending:
-                yield pending.popleft().result()
-        finally:
-            for future in pending:
-                future.cancel()
 
 
 class LimitExceeded(ValueError):
@@ -658,7 +635,6 @@ __all__ = [
     "decompress",
     "feed_chunks",
     "message_heads",
-    "ordered_map",
     "read_chunks",
     "walk_mcap",
     "workers",

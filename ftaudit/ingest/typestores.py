@@ -113,7 +113,46 @@ class Decoder:
         return self.deserialize is not None
 
 
+# the types decoded in bulk and the types inside them, as rosbags' default stores define them
+# (ROS 1's Header has its seq): a log's own definitions are compared with these, so that a log
+# that carries its definitions never loads a whole default store (0.1 s)
+_STANDARD_MSGS = {
+    "sensor_msgs/msg/JointState": (
+        "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+        "float64[] effort\n"
+    ),
+    "std_msgs/msg/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
+    "builtin_interfaces/msg/Time": "int32 sec\nuint32 nanosec\n",
+    "geometry_msgs/msg/WrenchStamped": "std_msgs/Header header\ngeometry_msgs/Wrench wrench\n",
+    "geometry_msgs/msg/Wrench": "geometry_msgs/Vector3 force\ngeometry_msgs/Vector3 torque\n",
+    "geometry_msgs/msg/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
+}
+_ROS1_HEADER = "uint32 seq\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+
+
+@dataclass(frozen=True)
+class StandardTypes:
+    """The field definitions of the types decoded in bulk (``fielddefs``, as a typestore's)."""
+
+    fielddefs: dict[str, Any]
+
+
+def standard_types(encoding: str) -> StandardTypes:
+    """The default definitions of the types decoded in bulk and those inside them, for
+    ``encoding``'s store (ROS 1 Noetic for "ros1", else ROS 2 latest)."""
+    with _LOCK:
+        if encoding not in _STANDARD:
+            defs: dict[str, Any] = {}
+            for name, text in _STANDARD_MSGS.items():
+                if encoding == ROS1 and name == "std_msgs/msg/Header":
+                    text = _ROS1_HEADER
+                defs.update(get_types_from_msg(text, name))
+            _STANDARD[encoding] = StandardTypes(defs)
+        return _STANDARD[encoding]
+
+
 _LOCK = threading.Lock()
+_STANDARD: dict[str, StandardTypes] = {}  # per encoding
 _DEFAULTS: dict[tuple[str, bool], Typestore] = {}  # (encoding, with the vendors' types)
 _DEFINED: dict[tuple[str, str, str], Typestore | str] = {}  # (msgtype, fmt, text)
 
@@ -205,7 +244,7 @@ class TypeResolver:
                 msgtype, None, f"the log's definition of {msgtype!r} lacks {', '.join(lacking)}"
             )
         ts = store
-        bulk = msgtype in BULK_TYPES and standard_definition(ts, self._default(encoding), msgtype)
+        bulk = msgtype in BULK_TYPES and standard_definition(ts, standard_types(encoding), msgtype)
         if encoding == ROS1:
             return Decoder(
                 msgtype, _guarded(lambda raw: ts.deserialize_ros1(raw, msgtype)), bulk=bulk

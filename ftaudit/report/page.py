@@ -6,6 +6,7 @@ page shares."""
 from __future__ import annotations
 
 import functools
+import hashlib
 import io
 import json
 import logging
@@ -17,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from jinja2 import Environment, PackageLoader, select_autoescape
+from jinja2 import Environment, FileSystemBytecodeCache, PackageLoader, select_autoescape
 
 from ftaudit.atomic import atomic_write, write_text
 from ftaudit.errors import ReportError
@@ -57,17 +58,32 @@ def _pretty_json(x: Any) -> str:
     return json.dumps(x, indent=2, ensure_ascii=False)
 
 
+def _compiled_templates() -> FileSystemBytecodeCache | None:
+    """jinja's cache of compiled templates in its own private folder of the temporary folder
+    (compiling the report's template takes 0.2 s of each process); the files are named for
+    this module's source, which sets the environment's options (jinja checks each template's
+    source itself), so that an environment made otherwise never reads them. None where jinja
+    cannot make that folder safely."""
+    own = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+    try:
+        return FileSystemBytecodeCache(pattern=f"ftaudit-{own}-%s.cache")
+    except (OSError, RuntimeError):
+        return None
+
+
 @functools.lru_cache(maxsize=1)
 def environment() -> Environment:
     """The jinja environment of ftaudit's pages (the report, the identification report and the
     fleet page): the package's templates, autoescaped, with the ``pretty_json`` filter; one per
-    process, so that each template is compiled once (a fleet batch's worker renders many)."""
+    process, so that each template is compiled once (a fleet batch's worker renders many),
+    and its compiled code kept on disk between processes (:func:`_compiled_templates`)."""
     env = Environment(
         loader=PackageLoader("ftaudit", "templates"),
         autoescape=select_autoescape(["html", "j2"], default=True),
         trim_blocks=True,
         lstrip_blocks=True,
         finalize=shown,
+        bytecode_cache=_compiled_templates(),
     )
     env.filters["pretty_json"] = _pretty_json
     return env

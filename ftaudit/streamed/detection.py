@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import overload
 
@@ -329,7 +330,7 @@ def _reported(
     and the rows read back (``kalman.RowTrack``)."""
     n = max(1, round(NOISE_BLOCK_S / st.dt))
     out, filters = {}, {}
-    for name in st.names:
+    for name in st.names:  # one layout at a time: each holds its NIS block sums
         stream = kalman.FilterStream(st.dt, params[name], b.samples, (), block=n, checkpoints=True)
         # the NIS block sums (2, M // n, m: 0.3 GB for 8 hours of 7 channels) filled in place
         blocks = np.empty((2, b.samples // n, st.dof[name]))
@@ -408,8 +409,9 @@ def _one_pass(
     pass's covariance and whitening along the pose)."""
     M, dt = b.samples, st.dt
     quiet_now = st.quiet_all & ~mask
-    noise, params = {}, {}
-    for name in st.names:
+    key = f"sums{attempt}"
+
+    def noise_of(name: str) -> tuple[Noise, kalman.FilterParams]:
         ok = st.valid[name] & ~mask
         acc = NoiseAccumulator(st.dof[name], M, dt)
         gather = ParamsGather(ok, dt)
@@ -417,13 +419,12 @@ def _one_pass(
             acc.add(b.column(f"tested.{name}.raw", lo, hi), ok[lo:hi])
             gather.add(b.column(f"tested.{name}.res", lo, hi), lo)
         given = getattr(st.fcfg, name)
-        noise[name] = noise_from(acc.result(), given, st.fcfg, previous.get(name))
-        params[name] = gather.params(st.dof[name], dt, noise[name], st.fcfg)
-    key = f"sums{attempt}"
-    widths = [st.dof[n] for n in st.names]
-    gather_cov = whitening.CovarianceGather(M, widths)
-    checkpoints = {}
-    for name in st.names:
+        made = noise_from(acc.result(), given, st.fcfg, previous.get(name))
+        return made, gather.params(st.dof[name], dt, made, st.fcfg)
+
+    def filtered(name: str) -> np.ndarray:
+        """The layout's filter run over the blocks, its rescaled sums spilled; its
+        checkpoints."""
         stream = kalman.FilterStream(dt, params[name], M, (), cumulative=True, checkpoints=True)
         n_s, rho = st.scales[name]
         before = np.zeros(st.dof[name])
@@ -437,7 +438,15 @@ def _one_pass(
             before = out[-1].copy()
             b.spill.append(f"{key}.{name}", out[1:])
         assert stream.checkpoints is not None
-        checkpoints[name] = stream.checkpoints
+        return stream.checkpoints
+
+    with ThreadPoolExecutor(max(1, len(st.names))) as pool:  # the layouts side by side
+        estimated = dict(zip(st.names, pool.map(noise_of, st.names), strict=True))
+        noise = {n: m[0] for n, m in estimated.items()}
+        params = {n: m[1] for n, m in estimated.items()}
+        checkpoints = dict(zip(st.names, pool.map(filtered, st.names), strict=True))
+    widths = [st.dof[n] for n in st.names]
+    gather_cov = whitening.CovarianceGather(M, widths)
     if measure and whole_detection.covariance_measurable(quiet_now, st.lag):
         for lo, hi in b.rows:
             parts = [b.spill.rows(f"{key}.{n}", lo, hi + 1) for n in st.names]

@@ -2,13 +2,18 @@
 folder and read back by rows: a later pass over the log reads its blocks instead of making them
 again. A column is one raw file of fixed-width rows (the array's dtype and row shape, set by its
 first block); reads go through ``np.fromfile`` into arrays of the rows asked for, so that memory
-holds what is read, not the file (a memory map's pages would count as the process's).
+holds what is read, not the file (a memory map's pages would count as the process's). A dropped
+column's file is written over by the next new column: where new pages are dear (a virtual
+machine that reports free memory to its host), writing over cached pages costs a fraction of
+writing new ones.
 """
 
 from __future__ import annotations
 
+import itertools
 import shutil
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
@@ -33,11 +38,15 @@ class _Column:
 class Spill:
     """Columns of per-sample arrays in a scratch folder (made under ``parent``, or the system's
     temporary folder), removed on :meth:`close`. :meth:`append` adds a block's rows to a
-    column; :meth:`rows` reads rows back."""
+    column; :meth:`rows` reads rows back. Columns may be appended to from several threads,
+    each column from one."""
 
     def __init__(self, parent: Path | None = None) -> None:
         self.folder = Path(tempfile.mkdtemp(prefix="ftaudit-spill-", dir=parent))
         self.columns: dict[str, _Column] = {}
+        self._free: list[Path] = []  # dropped columns' files, to be written over
+        self._lock = threading.Lock()
+        self._numbers = itertools.count()  # the files' names
 
     def __enter__(self) -> Spill:
         return self
@@ -51,30 +60,44 @@ class Spill:
         """Remove the folder and its files."""
         shutil.rmtree(self.folder, ignore_errors=True)
         self.columns = {}
+        self._free = []
 
     def append(self, name: str, x: np.ndarray) -> None:
         """The next rows of column ``name`` (its first block sets the dtype and row shape)."""
         x = np.ascontiguousarray(x)
         col = self.columns.get(name)
         if col is None:
-            safe = "".join(ch if ch.isalnum() else "_" for ch in name)
-            col = _Column(self.folder / f"{len(self.columns):03d}_{safe}.bin", x.dtype, x.shape[1:])
-            self.columns[name] = col
+            col = self._new_column(name, x)
         elif x.dtype != col.dtype or x.shape[1:] != col.shape:
             raise AnalysisError(
                 f"spilled column {name!r} holds rows of {col.dtype} {col.shape}; a block of "
                 f"{x.dtype} {x.shape[1:]} cannot follow"
             )
-        with open(col.path, "ab") as f:
+        with open(col.path, "r+b" if col.path.exists() else "wb") as f:
+            f.seek(col.rows * col.row_bytes)  # over a dropped column's bytes, if any
             x.tofile(f)
         col.rows += x.shape[0]
 
+    def _new_column(self, name: str, x: np.ndarray) -> _Column:
+        """A column for ``name`` with ``x``'s dtype and row shape, in the largest dropped
+        column's file (renamed) when there is one, else in a new file."""
+        safe = "".join(ch if ch.isalnum() else "_" for ch in name)
+        with self._lock:
+            path = self.folder / f"{next(self._numbers):03d}_{safe}.bin"
+            if self._free:
+                self._free.sort(key=lambda p: p.stat().st_size)
+                self._free.pop().rename(path)
+            col = _Column(path, x.dtype, x.shape[1:])
+            self.columns[name] = col
+        return col
+
     def drop(self, names: list[str]) -> None:
-        """Remove columns (their files)."""
-        for name in names:
-            col = self.columns.pop(name, None)
-            if col is not None:
-                col.path.unlink(missing_ok=True)
+        """Drop columns: their files are kept for the next new columns to write over."""
+        with self._lock:
+            for name in names:
+                col = self.columns.pop(name, None)
+                if col is not None and col.path.exists():
+                    self._free.append(col.path)
 
     def length(self, name: str) -> int:
         return self.columns[name].rows
