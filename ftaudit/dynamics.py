@@ -233,29 +233,41 @@ def point_jacobians(
     (docs/method.md §3.4); and ``p`` (N, 3) m, the point in ``F_0``. ``point`` is in the local
     coordinates of ``frame``. Columns of joints that do not support the link are zero.
     """
+    R, t, Jv, Jw = frame_motion(robot, q, frame)  # q and frame checked first, as before
+    point = _check_point(point)
+    p = np.einsum("nij,j->ni", R, point) + t
+    # the twist at the F_0 origin moved to p: v_p = v_0 + omega x p
+    J = np.concatenate([Jv + np.cross(Jw, p[:, :, None], axis=1), Jw], axis=1)
+    return J, p
+
+
+def frame_motion(
+    robot: RobotModel, q: np.ndarray, frame: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A link frame's placement and the Jacobian of the link's motion, per sample: ``R`` (N,
+    3, 3) and ``t`` (N, 3) m, the frame's axes and origin in ``F_0``, and ``Jv`` (N, 3, dof),
+    ``Jw`` (N, 3, dof): the link's velocity at the ``F_0`` origin and its angular velocity, so
+    that any point p of the link (in ``F_0``) moves with ``Jv + Jw x p`` (as
+    :func:`point_jacobians` makes it for one point). Columns of joints that do not support the
+    link are zero."""
     q = _check_q(robot, q)
     model = robot.pin_model
     n, dof = q.shape
     fid = _frame_id(model, frame, robot.name)
-    point = _check_point(point)
     jid = model.frames[fid].parentJoint
-    local = model.frames[fid].placement.act(point)
-    J = np.zeros((n, 6, dof))
-    p = np.empty((n, 3))
-    if jid == 0:
-        p[:] = local
-        return J, p
     data = model.createData()
+    R, t = np.empty((n, 3, 3)), np.empty((n, 3))
+    J = np.zeros((n, 6, dof))
     for k in range(n):
         pin.computeJointJacobians(model, data, q[k])  # WORLD Jacobians, refreshes oMi
-        p[k] = data.oMi[jid].act(local)
-        J[k] = data.J
+        placement = pin.updateFramePlacement(model, data, fid)
+        R[k], t[k] = placement.rotation, placement.translation
+        if jid != 0:
+            J[k] = data.J
     for j in range(1, model.njoints):
-        if j not in model.supports[jid]:
+        if jid == 0 or j not in model.supports[jid]:
             J[:, :, model.joints[j].idx_v] = 0.0
-    # WORLD Jacobian gives the twist at the F_0 origin; at p: v_p = v_0 + omega x p.
-    J[:, :3, :] += np.cross(J[:, 3:, :], p[:, :, None], axis=1)
-    return J, p
+    return R, t, np.ascontiguousarray(J[:, :3]), np.ascontiguousarray(J[:, 3:])
 
 
 def jacobians_at_points(

@@ -88,6 +88,7 @@ __all__ = [
     "RobotModel",
     "RobotSpec",
     "builtin_robots",
+    "builtin_urdf_path",
     "effort_limits",
     "load_robot",
     "lwa4d_dh_path",
@@ -209,11 +210,8 @@ def _builtin_joint_sets() -> dict[tuple[str, ...], tuple[str, ...]]:
     """Joint names (model order, nothing locked) of each built-in URDF -> the built-ins with
     those joints, in ``_BUILTINS`` order."""
     out: dict[tuple[str, ...], tuple[str, ...]] = {}
-    for name, b in _BUILTINS.items():
-        if b.urdf.startswith("ftaudit:"):
-            path = _package_file(b.urdf.removeprefix("ftaudit:"))
-        else:
-            path = _erd_robots_dir() / b.urdf
+    for name in _BUILTINS:
+        path = builtin_urdf_path(name)
         m, _ = _model_from_urdf(_read_text(path, "URDF"), path.name)
         joints = tuple(m.names[1:])
         out[joints] = (*out.get(joints, ()), name)
@@ -241,6 +239,15 @@ def lwa4d_urdf_path() -> Path:
 def lwa4d_dh_path() -> Path:
     """The packaged standard-DH table of the SCHUNK LWA 4D, equivalent to its URDF."""
     return _package_file("lwa4d_dh.toml")
+
+
+def builtin_urdf_path(name: str) -> Path:
+    """The URDF file of built-in robot ``name`` (packaged with ftaudit, or in
+    example-robot-data's robots/ folder)."""
+    b = _BUILTINS[name]
+    if b.urdf.startswith("ftaudit:"):
+        return _package_file(b.urdf.removeprefix("ftaudit:"))
+    return _erd_robots_dir() / b.urdf
 
 
 def _package_file(name: str) -> Path:
@@ -298,10 +305,7 @@ def _source_model(spec: RobotSpec) -> _Source:
                 f"unknown robot '{spec.name}'; built-in robots: {list(builtin_robots())}; "
                 "or give a URDF file or a DH table"
             )
-        if builtin.urdf.startswith("ftaudit:"):
-            path = _package_file(builtin.urdf.removeprefix("ftaudit:"))
-        else:
-            path = _erd_robots_dir() / builtin.urdf
+        path = builtin_urdf_path(spec.name)
         urdf = _read_text(path, "URDF")
         model, notes = _model_from_urdf(urdf, path.name)
         name = spec.name

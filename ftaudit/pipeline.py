@@ -40,6 +40,7 @@ from ftaudit.analysis import Analysis, InputFile
 from ftaudit.config import CellConfig, check_joint_map
 from ftaudit.detect import EventAnalysis
 from ftaudit.detect.analysis import detection_findings
+from ftaudit.detect.describe import surface_findings
 from ftaudit.detect.load import load_findings
 from ftaudit.detectability import Detectability, NoiseSweep
 from ftaudit.errors import ConfigError, InputError, MarginTooShort, NotInBlocks
@@ -198,7 +199,7 @@ def _analyze(
         layouts = res.layouts()
     with timer("filter", "filtering residuals and detecting events"):
         ev, health, slopes, f = _detection(res, robot, grid, motion.v, motion.speed, cfg, reference)
-        findings += f
+        findings += f + surface_findings(robot, ev.events)
         motion = replace(motion, v=None)
     with timer("model_fit"):
         fits = model_fits(layouts, ev, reference)
@@ -315,9 +316,11 @@ def analyze_in_blocks(
             b, fe.robot, dt, cfg.filter, cfg.detection, sv.accel_window, accel, integrated,
             say=detail,
         )  # fmt: skip
-        findings += detection_findings(
-            result.consistency, result.events, result.passes, result.converged
-        ) + load_findings(result.static_load)
+        findings += (
+            detection_findings(result.consistency, result.events, result.passes, result.converged)
+            + load_findings(result.static_load)
+            + surface_findings(fe.robot, result.events)
+        )
         health = {
             name: streamed_sanity.layout_health(
                 b, name, result.mask, dt, cfg.joints.range if name == "joints" else cfg.base.range,

@@ -24,6 +24,7 @@ from ftaudit import (
 )
 from ftaudit.analysis import Analysis
 from ftaudit.config import CellConfig
+from ftaudit.contact.locate import ContactEstimate
 from ftaudit.detectability import NoiseSweep
 from ftaudit.records import LogIndex
 from ftaudit.residuals import ChannelFit, ModelFit
@@ -119,6 +120,32 @@ def event_dict(e: detect.Event) -> dict[str, Any]:
         "t_start_uncertainty_s": _finite(e.start_uncertainty_s),
         "t_end_uncertainty_s": _finite(e.end_uncertainty_s),
         "timing": e.timing.value,
+        "contact": {name: _contact_dict(c) for name, c in e.contact.items()},
+    }
+
+
+def _contact_dict(c: ContactEstimate) -> dict[str, Any]:
+    """One layout's contact estimate of an event (m, N, F_0 and link frames)."""
+    return {
+        "isolated": c.isolated,
+        "note": c.note,
+        "samples": c.samples,
+        "misfit_scale": c.misfit_scale,
+        "candidates": [
+            {
+                "link": k.link,
+                "probability": k.probability,
+                "surface": k.surface,
+                "point_link_m": _floats(np.array(k.point_link_m)) if k.point_link_m else None,
+                "point_world_m": _floats(np.array(k.point_world_m)) if k.point_world_m else None,
+                "force_world_N": _floats(np.array(k.force_world_N)) if k.force_world_N else None,
+                "force_N": _finite(float(np.linalg.norm(k.force_world_N)))
+                if k.force_world_N
+                else None,
+                "point_uncertainty_m": _finite(k.point_uncertainty_m),
+            }
+            for k in c.candidates
+        ],
     }
 
 

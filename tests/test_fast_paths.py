@@ -42,6 +42,10 @@ RTOL = 1e-9
 # singular information matrix: rounding-level differences of the expected torques (the compiled
 # RNEA against pin.rnea, ~1e-16) come out of it at ~1e-8
 RTOL_WORST_POSE = 1e-6
+# a contact candidate's probability and spread are exp(-(chi2 - best) / 2 s^2) of misfits summed
+# over the event's samples (~1e5 at a strong push): rounding-level differences of the filters'
+# outputs move their differences by ~0.1, and a probability of 0.9996 by ~1e-5
+RTOL_CONTACT = 1e-4
 
 
 # ------------------------------------------------------------------------------------------
@@ -70,6 +74,8 @@ def _compare(x: Any, y: Any, where: str, out: list[str]) -> None:
             _compare(a, b, f"{where}[{i}]", out)
     elif isinstance(x, float) and isinstance(y, float):
         tol = RTOL_WORST_POSE if where.startswith("summary.detectability") else RTOL
+        if ".contact." in where and where.endswith(("probability", "point_uncertainty_m")):
+            tol = RTOL_CONTACT
         if not math.isclose(x, y, rel_tol=tol, abs_tol=1e-300):
             out.append(f"{where}: {x!r} != {y!r}")
     elif x != y:

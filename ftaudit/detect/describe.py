@@ -1,5 +1,6 @@
 """What each event was: the responding channels, the peak residual, the force that explains
-the joint torques at the EE, the base wrench's line of action and the link hint."""
+the joint torques at the EE, the base wrench's line of action, the link hint, and where it
+touched the robot (``ftaudit.contact``)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,11 @@ from typing import Any
 import numpy as np
 
 from ftaudit import dynamics, model
+from ftaudit.contact.locate import FINE_M, ContactEstimate, locate
+from ftaudit.contact.surfaces import link_surfaces
 from ftaudit.detect.records import Detection, Event, Extent, LayoutFilter, Thresholds, Timing
 from ftaudit.numerics import chi2_sf
+from ftaudit.records import Finding
 
 SIGNIFICANT_Z = 5.0  # a channel responds to an event when its mean innovation is this many sigma
 
@@ -158,6 +162,7 @@ def describe_event(
         detail["base"] = info
         if hint is None:
             hint = info.get("nearest_link")
+    contact = _contact(filters, seg, robot, q, s, e)
     peak = by_layout.get("base", by_layout.get("joints"))
     ratio = max(d.peak_T / th.on[d.detector][th.windows.index(d.window)] for d in group)
     best = max(group, key=lambda d: d.peak_T / th.on[d.detector][th.windows.index(d.window)])
@@ -183,7 +188,29 @@ def describe_event(
         start_uncertainty_s=_seconds(extent.start_uncertainty, t_ns),
         end_uncertainty_s=_seconds(extent.end_uncertainty, t_ns),
         timing=extent.timing,
+        contact=contact,
     )
+
+
+def surface_findings(robot: model.RobotModel, events: tuple[Event, ...]) -> list[Finding]:
+    """What the links' surfaces lack (capsules in place of missing meshes), when an event was
+    placed on them."""
+    if not any(e.contact for e in events):
+        return []
+    return list(link_surfaces(robot).findings)
+
+
+def _contact(
+    filters: dict[str, LayoutFilter], seg: dict[str, dict[str, np.ndarray]],
+    robot: model.RobotModel, q: np.ndarray, s: int, e: int,
+) -> dict[str, ContactEstimate]:  # fmt: skip
+    """Where the event touched the robot, per layout and fused (``ftaudit.contact``), from the
+    filters' estimated external effect over the event."""
+    surfaces, fine = link_surfaces(robot), link_surfaces(robot, FINE_M)
+    residual = {name: seg[name]["e"] for name in filters}
+    sigma = {name: f.noise.sigma for name, f in filters.items()}
+    q_seg = np.asarray(q[s : e + 1])
+    return locate(robot, surfaces.links, q_seg, residual, sigma, fine=fine.links)
 
 
 def _seconds(samples: float | None, t_ns: np.ndarray) -> float | None:

@@ -5,14 +5,17 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ftaudit import kalman
 from ftaudit.residuals import Layout
 from ftaudit.whitening import WindowCovariance
+
+if TYPE_CHECKING:
+    from ftaudit.contact.locate import ContactEstimate
 
 STATIC_LOAD_MIN_VARIATION = 0.01  # share of a direction's effect that changes with the pose
 STATIC_LOAD_MAX_WEIGHTS = 1.0  # a plausible persistent load force is at most the arm's weight
@@ -160,6 +163,7 @@ class Event:
     start_uncertainty_s: float | None = None  # of the onset, about one standard error
     end_uncertainty_s: float | None = None  # of the release
     timing: Timing = Timing.INNOVATIONS
+    contact: dict[str, ContactEstimate] = field(default_factory=dict)  # per layout: where
 
 
 @dataclass(frozen=True)

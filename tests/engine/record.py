@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -188,10 +189,9 @@ def _push_wrench(p: Push, t: float) -> float:
     return min(1.0, s / p.rise_s, (p.duration_s - s) / p.rise_s)
 
 
-def simulate(sc: Scenario) -> Run:
-    """Run the engine; record every step (noise-free)."""
-    step_ns = _step_ns(sc)
-    dt = step_ns * 1e-9
+def planned(sc: Scenario) -> motion.Plan:
+    """The motion the controller tracks, at the engine's step (two steps past the end)."""
+    dt = _step_ns(sc) * 1e-9
     text, locked = scene.urdf_text(sc.robot)
     urdf = scene.read_urdf(text, locked)
     # the joints in the order the engine numbers them (depth-first, as urdf.moving)
@@ -200,8 +200,18 @@ def simulate(sc: Scenario) -> Run:
     hi = np.array([order[n].upper for n in urdf.moving])
     vmax = np.array([order[n].velocity for n in urdf.moving])
     K = round(sc.duration_s / dt) + 1
-    plan = motion.plan(sc.motion, K + 2, dt, lo, hi, vmax * sc.speed, sc.seed)
-    m, _ = build(sc, plan, dt)
+    return motion.plan(sc.motion, K + 2, dt, lo, hi, vmax * sc.speed, sc.seed)
+
+
+def simulate(sc: Scenario, link_forces: bool = False) -> Run:
+    """Run the engine; record every step (noise-free). With ``link_forces`` a push's force is
+    ``force`` in the world at its first step and from then on fixed in its link's frame (a
+    sticking contact: it turns with the link), else fixed in the world."""
+    step_ns = _step_ns(sc)
+    dt = step_ns * 1e-9
+    K = round(sc.duration_s / dt) + 1
+    plan = planned(sc)
+    m, urdf = build(sc, plan, dt)
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     d = mujoco.MjData(m)
     nv = m.nv
@@ -212,6 +222,7 @@ def simulate(sc: Scenario) -> Run:
     fc = np.zeros(K)
     push_bodies = [m.body(scene.BODY + p.link).id for p in sc.pushes]
     push_points = [np.array(p.point) for p in sc.pushes]
+    held: list[np.ndarray | None] = [None] * len(sc.pushes)  # link_forces: in the link frame
     f6 = np.zeros(6)
     Ma = np.zeros(nv)
     for k in range(K):
@@ -222,11 +233,17 @@ def simulate(sc: Scenario) -> Run:
         d.ctrl[:] = Ma + d.qfrc_bias
         total = np.zeros(3)
         d.xfrc_applied[:] = 0.0
-        for p, body, point in zip(sc.pushes, push_bodies, push_points, strict=True):
+        for i, (p, body, point) in enumerate(zip(sc.pushes, push_bodies, push_points, strict=True)):
             s = _push_wrench(p, t)
             if s > 0:
+                R = d.xmat[body].reshape(3, 3)
                 F = s * np.array(p.force)
-                world = d.xpos[body] + d.xmat[body].reshape(3, 3) @ point
+                if link_forces:
+                    f = held[i]
+                    if f is None:
+                        f = held[i] = R.T @ np.array(p.force)
+                    F = s * (R @ f)
+                world = d.xpos[body] + R @ point
                 d.xfrc_applied[body, :3] += F
                 d.xfrc_applied[body, 3:] += np.cross(world - d.xipos[body], F)
                 total += F
@@ -361,9 +378,17 @@ def streams(sc: Scenario, run: Run) -> tuple[JointStream, WrenchStream | None]:
     return js, ws
 
 
-def write(sc: Scenario, path: Path, fmt: LogFormat = LogFormat.ROS2_MCAP) -> Run:
-    """Simulate ``sc`` and write the log to ``path`` and its truth to ``<path>.truth.json``."""
-    run = simulate(sc)
+def write(
+    sc: Scenario,
+    path: Path,
+    fmt: LogFormat = LogFormat.ROS2_MCAP,
+    contacts: Callable[[Run], list[dict[str, object]]] | None = None,
+    link_forces: bool = False,
+) -> Run:
+    """Simulate ``sc`` (``link_forces`` as in ``simulate``) and write the log to ``path`` and
+    its truth to ``<path>.truth.json``; ``contacts``, when given, makes the truth's
+    ``contacts`` from the engine's record."""
+    run = simulate(sc, link_forces)
     js, ws = streams(sc, run)
     text, _ = scene.urdf_text(sc.robot)
     ingest.write_log(
@@ -375,5 +400,7 @@ def write(sc: Scenario, path: Path, fmt: LogFormat = LogFormat.ROS2_MCAP) -> Run
         "events": run.events,
         "clock_offset_s": sc.clock_offset_s,
     }
+    if contacts is not None:
+        truth["contacts"] = contacts(run)
     Path(str(path) + ".truth.json").write_text(json.dumps(truth, indent=1), encoding="utf-8")
     return run
