@@ -131,6 +131,7 @@ def _contact_dict(c: ContactEstimate) -> dict[str, Any]:
         "note": c.note,
         "samples": c.samples,
         "misfit_scale": c.misfit_scale,
+        "at_s": _finite(c.at_s),
         "candidates": [
             {
                 "link": k.link,

@@ -23,7 +23,7 @@ wrench places the force's line of action, and every link that line crosses is a 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -89,7 +89,8 @@ class Candidate:
 class ContactEstimate:
     """A layout's answer for one event: its candidate links, most probable first (their
     probabilities sum to one over every link, not only the listed ones), whether it places a
-    point, and if not why not (one sentence)."""
+    point, and if not why not (one sentence); the candidates' points and forces are those at
+    the strongest sample used."""
 
     layout: str
     candidates: tuple[Candidate, ...]
@@ -97,6 +98,9 @@ class ContactEstimate:
     note: str | None
     samples: int  # the event's samples used
     misfit_scale: float = 1.0  # s^2: the best point's misfit per degree of freedom, at least 1
+    strongest: int | None = None  # the row of the samples given of the strongest one used
+    at_s: float | None = None  # that sample's time (s from the log's start), where known
+    q_rad: tuple[float, ...] | None = None  # the joint positions at that sample, where known
 
     @property
     def best(self) -> Candidate | None:
@@ -164,7 +168,8 @@ def locate(
                   for n, r in readings.items()}  # fmt: skip
         both = ("joints", "base")
         out["fused"] = _search(robot, "fused", both, links, scaled, k, reference)
-    return out
+    strongest = int(ok[k]) if ok.size else None
+    return {n: replace(est, strongest=strongest) for n, est in out.items()}
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ touched the robot (``ftaudit.contact``)."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -162,7 +163,8 @@ def describe_event(
         detail["base"] = info
         if hint is None:
             hint = info.get("nearest_link")
-    contact = _contact(filters, seg, robot, q, s, e)
+    contact = {name: _at_strongest(est, q, t_ns, t0, s)
+               for name, est in _contact(filters, seg, robot, q, s, e).items()}  # fmt: skip
     peak = by_layout.get("base", by_layout.get("joints"))
     ratio = max(d.peak_T / th.on[d.detector][th.windows.index(d.window)] for d in group)
     best = max(group, key=lambda d: d.peak_T / th.on[d.detector][th.windows.index(d.window)])
@@ -211,6 +213,18 @@ def _contact(
     sigma = {name: f.noise.sigma for name, f in filters.items()}
     q_seg = np.asarray(q[s : e + 1])
     return locate(robot, surfaces.links, q_seg, residual, sigma, fine=fine.links)
+
+
+def _at_strongest(
+    est: ContactEstimate, q: np.ndarray, t_ns: np.ndarray, t0: int, s: int
+) -> ContactEstimate:
+    """The estimate with the time (s from the log's start) and the joint positions (rad) of its
+    strongest sample, the event's sample s being the first one it used."""
+    if est.strongest is None:
+        return est
+    k = s + est.strongest
+    at_s = float(t_ns[k] - t0) * 1e-9
+    return replace(est, at_s=at_s, q_rad=tuple(float(v) for v in np.asarray(q[k])))
 
 
 def _seconds(samples: float | None, t_ns: np.ndarray) -> float | None:
