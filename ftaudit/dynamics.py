@@ -32,6 +32,7 @@ from ftaudit.model import RobotModel, _frame_id
 
 __all__ = [
     "Expected",
+    "arm_pose",
     "contact_effect",
     "expected_wrenches",
     "expected_wrenches_reference",
@@ -402,6 +403,25 @@ def frame_positions(
         pin.forwardKinematics(model, data, q[k])
         out[k] = pin.updateFramePlacement(model, data, fid).translation
     return out
+
+
+def arm_pose(
+    robot: RobotModel, q: np.ndarray, frames: Sequence[str]
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The arm at one configuration ``q`` (rad): its skeleton, (S, 2, 3) m in ``F_0``, a segment
+    from each joint's parent joint origin (``F_0``'s origin for the first) to the joint's own
+    origin; and the placement in ``F_0`` of each frame in ``frames`` (4x4, homogeneous)."""
+    q = _check_q(robot, np.asarray(q, dtype=float).reshape(1, -1))[0]
+    model = robot.pin_model
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    origins = [data.oMi[j].translation.copy() for j in range(model.njoints)]
+    skeleton = np.array([[origins[model.parents[j]], origins[j]] for j in range(1, model.njoints)])
+    placements = {}
+    for frame in frames:
+        fid = _frame_id(model, frame, robot.name)
+        placements[frame] = pin.updateFramePlacement(model, data, fid).homogeneous.copy()
+    return skeleton.reshape(-1, 2, 3), placements
 
 
 # --------------------------------------------------------------------------------------------

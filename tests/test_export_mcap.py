@@ -18,11 +18,13 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from ftaudit import ingest, pipeline
+from ftaudit import dynamics, ingest, pipeline
 from ftaudit import simulate as sim
 from ftaudit import summary as summaries
 from ftaudit.analysis import Analysis
 from ftaudit.config import CellConfig
+from ftaudit.contact.arrows import ARROW_M_PER_N, ARROW_MAX_M
+from ftaudit.contact.surfaces import link_surfaces
 from ftaudit.errors import ReportError
 from ftaudit.ingest.typestores import ros2_store
 from ftaudit.outputs import results_encoding as results_mod
@@ -45,7 +47,9 @@ TYPES = {
     "/ftaudit/mdf": "std_msgs/msg/Float64MultiArray",
     "/ftaudit/events": "std_msgs/msg/String",
     "/ftaudit/in_event": "std_msgs/msg/Bool",
+    "/ftaudit/contacts": "visualization_msgs/msg/MarkerArray",
 }
+SPHERE, ARROW, TEXT = 2, 0, 9  # visualization_msgs/Marker types
 
 
 def _cut(stream: Any, t0_s: float, t1_s: float) -> Any:
@@ -111,9 +115,38 @@ def _content(msgtype: str, m: Any, log_ns: int, publish_ns: int | None) -> Msg:
         assert len(m.layout.dim) == 1 and m.layout.data_offset == 0
         label = m.layout.dim[0].label
         values = np.asarray(m.data, dtype=float)
+    elif msgtype == "visualization_msgs/msg/MarkerArray":
+        values = tuple(_marker(k) for k in m.markers)
     else:
         values = m.data
     return Msg(log_ns, publish_ns, stamp, values, frame, label)
+
+
+@dataclass(frozen=True)
+class Marker:
+    frame: str
+    stamp_ns: int
+    type: int
+    id: int
+    position: tuple[float, ...]
+    points: tuple[tuple[float, ...], ...]
+    lifetime_ns: int
+    frame_locked: bool
+    text: str
+
+
+def _marker(k: Any) -> Marker:
+    return Marker(
+        k.header.frame_id,
+        k.header.stamp.sec * 1_000_000_000 + k.header.stamp.nanosec,
+        k.type,
+        k.id,
+        (k.pose.position.x, k.pose.position.y, k.pose.position.z),
+        tuple((p.x, p.y, p.z) for p in k.points),
+        k.lifetime.sec * 1_000_000_000 + k.lifetime.nanosec,
+        bool(k.frame_locked),
+        k.text,
+    )
 
 
 def _read_mcap(path: Path) -> tuple[dict[str, str], dict[str, list[Msg]], dict[str, Any]]:
@@ -192,6 +225,8 @@ def _check_contents(e: Exported, types: dict[str, str], topics: dict[str, list[M
         assert payload.pop("t_end_ns") == t_ns[ev.end]
         assert payload == expected
 
+    _check_contacts(a, topics["/ftaudit/contacts"])
+
     mask = a.events.mask
     flips = topics["/ftaudit/in_event"]
     assert flips[0].log_ns == t_ns[0] and flips[0].values is bool(mask[0])
@@ -200,6 +235,49 @@ def _check_contents(e: Exported, types: dict[str, str], topics: dict[str, list[M
     np.testing.assert_array_equal(t_ns[at], [m.log_ns for m in flips])
     rebuilt = np.repeat([m.values for m in flips], np.diff(np.append(at, t_ns.size)))
     np.testing.assert_array_equal(rebuilt, mask)
+
+
+def _check_contacts(a: Analysis, msgs: list[Msg]) -> None:
+    """One MarkerArray per event whose contact has a point, at that estimate's strongest
+    sample: per placed layout a sphere at the point in the link's frame, the force as an arrow
+    into it (its direction, rotated to F_0 by pinocchio's placement of the frame, the force's),
+    a text; each as long-lived as its event."""
+    t_ns = a.grid.t_ns
+    surfaces = link_surfaces(a.robot)
+    placed = [(n, ev) for n, ev in enumerate(a.events.events, 1)
+              if any(c.best is not None and c.best.point_link_m is not None
+                     for c in ev.contact.values())]  # fmt: skip
+    assert len(placed) >= 1 and len(msgs) == len(placed)
+    for msg, (n, ev) in zip(msgs, placed, strict=True):
+        layouts = {k: c for k, c in ev.contact.items() if c.best and c.best.point_link_m}
+        first = next(iter(layouts.values()))
+        assert first.strongest is not None
+        assert msg.log_ns == t_ns[ev.start + first.strongest]
+        assert t_ns[ev.start] <= msg.log_ns <= t_ns[ev.end]
+        markers = msg.values
+        assert len({m.id for m in markers}) == len(markers)
+        assert {m.lifetime_ns for m in markers} == {int(t_ns[ev.end] - t_ns[ev.start])}
+        assert all(m.frame_locked and m.stamp_ns == msg.log_ns for m in markers)
+        spheres = [m for m in markers if m.type == SPHERE]
+        arrows = [m for m in markers if m.type == ARROW]
+        texts = [m for m in markers if m.type == TEXT]
+        assert len(spheres) == len(texts) == len(layouts)
+        for (name, c), sphere, text in zip(layouts.items(), spheres, texts, strict=True):
+            b = c.best
+            assert b is not None and b.point_link_m is not None
+            frame = surfaces.of(b.link).frame
+            assert sphere.frame == frame and f"event {n} ({name}): {b.link}" in text.text
+            np.testing.assert_allclose(sphere.position, b.point_link_m, atol=1e-12)
+            if b.force_world_N is None:
+                continue
+            arrow = next(m for m in arrows if m.id == sphere.id + 1)
+            tail, tip = np.array(arrow.points)
+            np.testing.assert_allclose(tip, b.point_link_m, atol=1e-12)
+            R = dynamics.frame_motion(a.robot, np.array([c.q_rad]), frame)[0][0]
+            F = np.asarray(b.force_world_N)
+            size = np.linalg.norm(F)
+            expected = min(ARROW_M_PER_N * size, ARROW_MAX_M) * F / size
+            np.testing.assert_allclose(R @ (tip - tail), expected, atol=1e-9)
 
 
 def test_results_read_back_with_mcap_ros2(exported):

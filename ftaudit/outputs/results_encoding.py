@@ -33,6 +33,9 @@ Then:
   (the event as in summary.json, plus ``t_start_ns`` / ``t_end_ns`` on the grid clock).
 - ``/ftaudit/in_event``, ``std_msgs/msg/Bool``: the event mask, at the first sample and at each
   change.
+- ``/ftaudit/contacts``, ``visualization_msgs/msg/MarkerArray``: where each event touched the
+  robot (``contact_markers``), one array per event with a placed point, at the strongest sample
+  of its contact estimate.
 
 The per-sample topics differ between messages only in the stamp and the values, so they are
 encoded in bulk: rosbags serializes one message with sentinel stamp and values, which gives the
@@ -58,6 +61,7 @@ from ftaudit.ingest.columns import JOINT_STATE, STRING, WRENCH_STAMPED
 from ftaudit.ingest.formats import LIBRARY_ERRORS, describe
 from ftaudit.ingest.typestores import ros2_store
 from ftaudit.ingest.write import Encoded, split_stamps, write_mcap
+from ftaudit.outputs.contact_markers import MARKER_ARRAY, ContactMarker, marker_array
 
 FLOAT64_ARRAY = "std_msgs/msg/Float64MultiArray"
 BOOL = "std_msgs/msg/Bool"
@@ -92,7 +96,8 @@ class Results:
     base_frame: the base sensor's frame id. mdf_layouts: (L,) names of the columns of mdf_N;
     mdf_t_ns: (P,) int64 ns and mdf_N: (P, L) N, the poses to publish. event_t_ns: (E,) int64 ns
     (each event's start) and event_json: E JSON texts. in_event: (M,) bool event mask.
-    metadata: written as the MCAP metadata record ``ftaudit``.
+    metadata: written as the MCAP metadata record ``ftaudit``. contact_t_ns: (C,) int64 ns and
+    contacts: C events' markers, one MarkerArray each.
     """
 
     t_ns: np.ndarray
@@ -106,6 +111,8 @@ class Results:
     event_json: tuple[str, ...]
     in_event: np.ndarray
     metadata: Mapping[str, str] = field(default_factory=dict)
+    contact_t_ns: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    contacts: tuple[tuple[ContactMarker, ...], ...] = ()
 
 
 def _find(raw: bytes, pattern: bytes, what: str, msgtype: str) -> int:
@@ -241,7 +248,9 @@ def _check(path: Path, r: Results) -> None:
         problems.append(f"t_ns must be a 1-D int64 array, got {r.t_ns.dtype} {r.t_ns.shape}")
     if len(r.event_json) != r.event_t_ns.shape[0]:
         problems.append(f"{len(r.event_json)} event texts for {r.event_t_ns.shape[0]} times")
-    times = [t for t in (r.t_ns, r.mdf_t_ns, r.event_t_ns) if t.size]
+    if len(r.contacts) != r.contact_t_ns.shape[0]:
+        problems.append(f"{len(r.contacts)} contact markers for {r.contact_t_ns.shape[0]} times")
+    times = [t for t in (r.t_ns, r.mdf_t_ns, r.event_t_ns, r.contact_t_ns) if t.size]
     if times:
         sec, _ = split_stamps(np.concatenate(times))
         if sec.min() < _SEC_RANGE[0] or sec.max() > _SEC_RANGE[1]:
@@ -293,6 +302,12 @@ def results_series(store: Typestore, r: Results, reference: bool = False) -> lis
     bool_t = store.types[BOOL]
     states = [bool_t(data=bool(x)) for x in mask[at].tolist()]
     series.append(Encoded(f"{PREFIX}/in_event", BOOL, r.t_ns[at], _single(store, BOOL, states)))
+    if r.contacts:
+        sec, nsec = split_stamps(r.contact_t_ns)
+        stamped = zip(sec.tolist(), nsec.tolist(), r.contacts, strict=True)
+        arrays = [marker_array(store, s, ns, markers) for s, ns, markers in stamped]
+        payloads = _single(store, MARKER_ARRAY, arrays)
+        series.append(Encoded(f"{PREFIX}/contacts", MARKER_ARRAY, r.contact_t_ns, payloads))
     return series
 
 

@@ -12,7 +12,10 @@ time = the grid time (joint header clock, ns; the F/T clock offset is compensate
 - ``/ftaudit/events``: ``std_msgs/msg/String``, the summary's event as JSON (plus ``t_start_ns``,
   ``t_end_ns``), published at the event's start;
 - ``/ftaudit/in_event``: ``std_msgs/msg/Bool``, the event mask at the first sample and at each
-  change.
+  change;
+- ``/ftaudit/contacts``: ``visualization_msgs/msg/MarkerArray``, per event whose contact has a
+  point, at its strongest sample: per layout a sphere at the point and the force as an arrow,
+  in the touched link's frame (``frame_locked``), and a text; they live as long as the event.
 
 The per-sample topics have one message per valid sample (``valid_joints`` / ``valid_base``);
 invalid samples are not published.
@@ -26,9 +29,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ftaudit import __version__
+from ftaudit import __version__, dynamics
 from ftaudit.atomic import atomic_write
-from ftaudit.detect import EventAnalysis
+from ftaudit.contact.surfaces import link_surfaces
+from ftaudit.detect import Event, EventAnalysis
+from ftaudit.model import RobotModel
+from ftaudit.outputs.contact_markers import ContactMarker
 from ftaudit.outputs.results_encoding import LayoutResults, Results, write_results
 from ftaudit.residuals import Layout
 
@@ -51,6 +57,41 @@ def _layout_results(lay: Layout | None, ev: EventAnalysis, name: str) -> LayoutR
     )
 
 
+def contact_markers(
+    robot: RobotModel, events: tuple[Event, ...], t_ns: np.ndarray
+) -> tuple[np.ndarray, tuple[tuple[ContactMarker, ...], ...]]:
+    """The markers of the events whose contact estimate places a point: their stamps (grid
+    clock, ns: the estimate's strongest sample) and, per event, one marker per layout with a
+    point, the point and the force in the touched link's frame at that sample."""
+    stamps: list[int] = []
+    arrays: list[tuple[ContactMarker, ...]] = []
+    surfaces = link_surfaces(robot) if any(e.contact for e in events) else None
+    for number, e in enumerate(events, 1):
+        placed = {n: est for n, est in e.contact.items()
+                  if est.best is not None and est.best.point_link_m is not None}  # fmt: skip
+        first = next(iter(placed.values()), None)
+        if surfaces is None or first is None or first.strongest is None or first.q_rad is None:
+            continue
+        frames = {n: surfaces.of(est.best.link).frame for n, est in placed.items() if est.best}
+        _, pose = dynamics.arm_pose(robot, np.asarray(first.q_rad), sorted(set(frames.values())))
+        life = int(t_ns[e.end] - t_ns[e.start])
+        markers = []
+        for name, est in placed.items():
+            b = est.best
+            assert b is not None and b.point_link_m is not None
+            frame = frames[name]
+            force = None
+            if b.force_world_N is not None:
+                f = pose[frame][:3, :3].T @ np.asarray(b.force_world_N)
+                force = (float(f[0]), float(f[1]), float(f[2]))
+            size = f"{np.linalg.norm(b.force_world_N):.0f} N" if b.force_world_N else "no force"
+            text = f"event {number} ({name}): {b.link}, {size}"
+            markers.append(ContactMarker(number, name, frame, b.point_link_m, force, life, text))
+        stamps.append(int(t_ns[e.start + first.strongest]))
+        arrays.append(tuple(markers))
+    return np.array(stamps, dtype=np.int64), tuple(arrays)
+
+
 def results_record(a: Analysis) -> Results:
     """The arrays of results.mcap from one analysis (grid clock, channel units)."""
     from ftaudit.summary import event_dict  # at call time: the summary imports the pipeline
@@ -69,6 +110,7 @@ def results_record(a: Analysis) -> Results:
         for e in ev.events
     )
     inputs = {f"input_{k}": f"{i.path} sha256:{i.sha256}" for k, i in enumerate(a.inputs)}
+    contact_t_ns, contacts = contact_markers(a.robot, ev.events, t_ns)
     return Results(
         t_ns=t_ns,
         joints=_layout_results(a.residuals.joints, ev, "joints"),
@@ -87,6 +129,8 @@ def results_record(a: Analysis) -> Results:
             "base_topic": a.base_topic or "",
             "clock": "header stamp = log time = grid time (joint header clock, ns)",
         },
+        contact_t_ns=contact_t_ns,
+        contacts=contacts,
     )
 
 
