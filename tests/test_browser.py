@@ -234,6 +234,7 @@ def test_report_in_headless_chromium(browser: BrowserContext, report: Path) -> N
     for alt, src, complete, width in images:
         assert src == "data:image/svg+xml;base64,", alt
         assert complete and width > 0, alt
+    assert any(alt.endswith(": where the contact was") for alt, *_ in images)
 
     shot = artifact_dir() / "report-browser.png"
     page.screenshot(path=str(shot), full_page=True)

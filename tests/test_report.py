@@ -238,6 +238,7 @@ def test_compiled_templates_are_kept_between_processes(a):
         return out
 
     context = {"s": s, "fig": figs, "plot_points": page.PLOT_POINTS,
+               "arrow_m_per_n": page.ARROW_M_PER_N, "arrow_max_m": page.ARROW_MAX_M,
                "topics": page.topic_overview(s)}  # fmt: skip
     cached = made(page._compiled_templates()).get_template("report.html.j2").render(**context)
     assert cached == made(None).get_template("report.html.j2").render(**context) == html

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from ftaudit.contact.surfaces import link_surfaces
 from ftaudit.observability import BLIND_SIGMA_M
+from ftaudit.report.contact_figures import chosen, contact_picture
 from ftaudit.report.decimate import Seconds, decimate_columns, row_slices
 from ftaudit.report.drawing import (
     detection_figure,
@@ -42,7 +44,8 @@ def _seconds(grid: JointGrid) -> Seconds:
 def figures(a: Analysis) -> dict[str, str]:
     """Every figure of the report as an SVG data URL, by key: motion, joints, base,
     ext_<layout>, bias_<layout>, observability, detectability, sweep, allan_<layout>, vendor,
-    detection (those the analysis has data for)."""
+    detection, contact_<event number> (the largest events' contacts first; those the analysis
+    has data for)."""
     t_s = _seconds(a.grid)
     out = {"motion": draw_motion(*decimate_columns(t_s, row_slices(a.grid.q)),
                                  a.robot.joint_names)}  # fmt: skip
@@ -70,4 +73,9 @@ def figures(a: Analysis) -> dict[str, str]:
         out["vendor"] = vendor_figure(a.robot_estimate, spans)
     if ev.filters:
         out["detection"] = detection_figure(t_s, ev.statistic, nis, spans)
+    drawn_events = chosen(ev.events)
+    if drawn_events:
+        surfaces = link_surfaces(a.robot)
+        for n, e in drawn_events:
+            out[f"contact_{n}"] = contact_picture(a.robot, surfaces, n, e).figure.data_url()
     return out

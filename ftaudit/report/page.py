@@ -21,6 +21,7 @@ import numpy as np
 from jinja2 import Environment, FileSystemBytecodeCache, PackageLoader, select_autoescape
 
 from ftaudit.atomic import atomic_write, write_text
+from ftaudit.contact.arrows import ARROW_M_PER_N, ARROW_MAX_M
 from ftaudit.errors import ReportError
 from ftaudit.report.decimate import PLOT_POINTS
 from ftaudit.report.studies import fit_check_figure, heldout_figure
@@ -129,6 +130,8 @@ def _page(summary: dict[str, Any], figures: dict[str, str], **extra: Any) -> str
             s=summary,
             fig=figures,
             plot_points=PLOT_POINTS,
+            arrow_m_per_n=ARROW_M_PER_N,
+            arrow_max_m=ARROW_MAX_M,
             topics=topic_overview(summary),
             **extra,
         )

@@ -50,6 +50,8 @@ class Panel:
     texts: list[Text] = field(default_factory=list)
     legend_at: str = ""  # "upper right", "upper left", "lower right", "lower left"
     legend_ncol: int = 1
+    xlim: tuple[float, float] | None = None  # the axes' limits, instead of the marks' extent
+    ylim: tuple[float, float] | None = None
     _cycle: int = 0
 
     def _style(self, c: Color, width: float, dash: str = "", opacity: float = 1.0) -> Style:
@@ -201,9 +203,10 @@ class Figure:
             labelled = r == self.rows - 1 or not self.sharex
             for c, p in enumerate(row):
                 x0 = c * (self.width / self.cols) + LEFT
-                xlim = shared if shared is not None else limits(p.extent()[0], p.xlog)
+                xlim = shared or p.xlim or limits(p.extent()[0], p.xlog)
+                ylim = p.ylim or limits(p.extent()[1], p.ylog)
                 sx = Scale(*xlim, x0, x0 + self.plot_width, p.xlog)
-                sy = Scale(*limits(p.extent()[1], p.ylog), y + self.height, y, p.ylog)
+                sy = Scale(*ylim, y + self.height, y, p.ylog)
                 body.append(draw_panel(p, sx, sy, self._xticks(p, sx), labelled, f"c{r}_{c}"))
             y += self.height + (self.bottom if labelled else GAP)
         h = y + 4
