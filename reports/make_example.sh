@@ -24,6 +24,10 @@ for alt, name in wanted.items():
     if m is None:
         raise SystemExit(f"figure '{alt}' not in the report")
     (out / name).write_bytes(base64.b64decode(m.group(1)))
+m = re.search(r'<img alt="event \d+: where the contact was" src="data:image/svg\+xml;base64,([^"]+)"', html)
+if m is None:
+    raise SystemExit("no picture of where a contact was in the report")
+(out / "contact.svg").write_bytes(base64.b64decode(m.group(1)))  # the largest event's
 PYEOF
 profile=$(mktemp -d)
 chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
