@@ -7,6 +7,7 @@ from __future__ import annotations
 import importlib
 import importlib.metadata
 import platform
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,7 @@ from ftaudit.contact.locate import ContactEstimate
 from ftaudit.detectability import NoiseSweep
 from ftaudit.records import LogIndex
 from ftaudit.residuals import ChannelFit, ModelFit
+from ftaudit.verdicts import Verdict, withheld_for
 
 SCHEMA = "ftaudit.summary/1"
 
@@ -103,8 +105,9 @@ def _fit_columns(fit: ChannelFit) -> dict[str, Any]:
     }
 
 
-def event_dict(e: detect.Event) -> dict[str, Any]:
-    """One event of summary.json (times in s from the grid start, forces N)."""
+def event_dict(e: detect.Event, verdicts: Mapping[str, Verdict]) -> dict[str, Any]:
+    """One event of summary.json (times in s from the grid start, forces N); each contact
+    estimate says whether the layouts' verdicts support it."""
     return {
         "t_start_s": e.t_start_s,
         "t_end_s": e.t_end_s,
@@ -120,13 +123,18 @@ def event_dict(e: detect.Event) -> dict[str, Any]:
         "t_start_uncertainty_s": _finite(e.start_uncertainty_s),
         "t_end_uncertainty_s": _finite(e.end_uncertainty_s),
         "timing": e.timing.value,
-        "contact": {name: _contact_dict(c) for name, c in e.contact.items()},
+        "contact": {
+            name: _contact_dict(c, withheld_for(verdicts, name)) for name, c in e.contact.items()
+        },
     }
 
 
-def _contact_dict(c: ContactEstimate) -> dict[str, Any]:
-    """One layout's contact estimate of an event (m, N, F_0 and link frames)."""
+def _contact_dict(c: ContactEstimate, withheld: tuple[str, ...]) -> dict[str, Any]:
+    """One layout's contact estimate of an event (m, N, F_0 and link frames); ``withheld``: the
+    layouts it rests on that are not assessable."""
     return {
+        "supported": not withheld,
+        "not_assessable": list(withheld),
         "isolated": c.isolated,
         "note": c.note,
         "samples": c.samples,
@@ -431,7 +439,7 @@ def summary(a: Analysis, argv: list[str] | None = None) -> dict[str, Any]:
             "joints": _fit_dict(a.fits.get("joints")),
             "base": _fit_dict(a.fits.get("base")),
         },
-        "events": [event_dict(e) for e in a.events.events],
+        "events": [event_dict(e, a.verdicts) for e in a.events.events],
         "filter": _filter_dict(a.events, a.config),
         "noise": {name: _noise_dict(s) for name, s in a.noise.items()},
         "observability": _observability_dict(a),

@@ -97,6 +97,13 @@ def layout_verdicts(layouts: Iterable[str], reasons: Iterable[Reason]) -> dict[s
     return out
 
 
+def withheld_for(verdicts: Mapping[str, Verdict], layout: str) -> tuple[str, ...]:
+    """The layouts not assessable among those a conclusion of ``layout`` rests on (``fused``:
+    every layout present): empty when the log supports it."""
+    used = tuple(verdicts) if layout == "fused" else (layout,)
+    return tuple(n for n in used if n in verdicts and not verdicts[n].assessed)
+
+
 SENSOR_NEXT = "check the sensor, its driver and its cabling, then record the log again"
 
 

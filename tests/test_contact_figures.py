@@ -101,7 +101,11 @@ def test_the_report_shows_a_picture_per_located_event(a):
     keys = [k for k in figs if k.startswith("contact_")]
     expect = [f"contact_{n}" for n, _ in chosen(a.events.events)]
     assert keys == expect and keys
-    html = report.render_html(summary(a), figs)
+    s = summary(a)
+    estimates = [c for e in s["events"] for c in e["contact"].values()]
+    assert estimates and all(c["supported"] and not c["not_assessable"] for c in estimates)
+    html = report.render_html(s, figs)
+    assert "Not supported by this log" not in html and "Untrusted:" not in html
     for n, e in chosen(a.events.events):
         assert f'alt="event {n}: where the contact was"' in html
         assert f"Event {n} at {e.contact['fused'].at_s:.3f} s" in html

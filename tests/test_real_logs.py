@@ -70,6 +70,26 @@ def test_lwr_joint_layout_not_assessable(tmp_path: Path) -> None:
     assert share > 0.2  # the model's error is found as contacts over much of the log
 
 
+def test_lwr_contact_places_are_not_given_as_conclusions(tmp_path: Path) -> None:
+    """On the LWR log the model does not explain the motion, so the events it finds are its
+    own error: every event's contact estimate says the log does not support it, and the
+    report says so above the table and under each picture."""
+    out = tmp_path / "out"
+    log, urdf = str(_file("kuka_lwr_test.bag")), str(_file("kuka_lwr_spoon.urdf"))
+    r = CliRunner().invoke(app, ["analyze", log, "--robot", urdf, "-o", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    s = json.loads((out / "summary.json").read_text())
+    estimates = [c for e in s["events"] for c in e["contact"].values()]
+    assert len(s["events"]) >= 10 and estimates
+    assert {(c["supported"], tuple(c["not_assessable"])) for c in estimates} == {
+        (False, ("joints",))
+    }
+    html = (out / "report.html").read_text()
+    assert "Not supported by this log</b>: joints is not assessable" in html
+    pictures = html.count(": where the contact was")
+    assert pictures >= 1 and html.count("Untrusted: joints not assessable.") == pictures
+
+
 def test_panda_at_rest_not_assessable(tmp_path: Path) -> None:
     """The Panda never moves: no verdict on detection during motion."""
     s = _summary(tmp_path, str(_file("panda_at_rest.bag")), "--robot", "panda")

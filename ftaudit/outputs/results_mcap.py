@@ -24,6 +24,7 @@ invalid samples are not published.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -37,6 +38,7 @@ from ftaudit.model import RobotModel
 from ftaudit.outputs.contact_markers import ContactMarker
 from ftaudit.outputs.results_encoding import LayoutResults, Results, write_results
 from ftaudit.residuals import Layout
+from ftaudit.verdicts import Verdict, withheld_for
 
 if TYPE_CHECKING:
     from ftaudit.analysis import Analysis
@@ -58,11 +60,15 @@ def _layout_results(lay: Layout | None, ev: EventAnalysis, name: str) -> LayoutR
 
 
 def contact_markers(
-    robot: RobotModel, events: tuple[Event, ...], t_ns: np.ndarray
+    robot: RobotModel,
+    events: tuple[Event, ...],
+    t_ns: np.ndarray,
+    verdicts: Mapping[str, Verdict],
 ) -> tuple[np.ndarray, tuple[tuple[ContactMarker, ...], ...]]:
     """The markers of the events whose contact estimate places a point: their stamps (grid
     clock, ns: the estimate's strongest sample) and, per event, one marker per layout with a
-    point, the point and the force in the touched link's frame at that sample."""
+    point, the point and the force in the touched link's frame at that sample; the text says
+    when a layout it rests on is not assessable."""
     stamps: list[int] = []
     arrays: list[tuple[ContactMarker, ...]] = []
     surfaces = link_surfaces(robot) if any(e.contact for e in events) else None
@@ -86,6 +92,9 @@ def contact_markers(
                 force = (float(f[0]), float(f[1]), float(f[2]))
             size = f"{np.linalg.norm(b.force_world_N):.0f} N" if b.force_world_N else "no force"
             text = f"event {number} ({name}): {b.link}, {size}"
+            withheld = withheld_for(verdicts, name)
+            if withheld:
+                text += f" (untrusted: {', '.join(withheld)} not assessable)"
             markers.append(ContactMarker(number, name, frame, b.point_link_m, force, life, text))
         stamps.append(int(t_ns[e.start + first.strongest]))
         arrays.append(tuple(markers))
@@ -104,13 +113,17 @@ def results_record(a: Analysis) -> Results:
     posed = a.grid.valid[det.idx] if layouts else np.zeros(0, dtype=bool)
     texts = tuple(
         json.dumps(
-            {**event_dict(e), "t_start_ns": int(t_ns[e.start]), "t_end_ns": int(t_ns[e.end])},
+            {
+                **event_dict(e, a.verdicts),
+                "t_start_ns": int(t_ns[e.start]),
+                "t_end_ns": int(t_ns[e.end]),
+            },
             allow_nan=False,
         )
         for e in ev.events
     )
     inputs = {f"input_{k}": f"{i.path} sha256:{i.sha256}" for k, i in enumerate(a.inputs)}
-    contact_t_ns, contacts = contact_markers(a.robot, ev.events, t_ns)
+    contact_t_ns, contacts = contact_markers(a.robot, ev.events, t_ns, a.verdicts)
     return Results(
         t_ns=t_ns,
         joints=_layout_results(a.residuals.joints, ev, "joints"),
