@@ -2,12 +2,13 @@
 
 The suite (``tests/engine_locate.py``: panda and ur5 logs from MuJoCo, pushes of 20-150 N at
 points the engine finds on the links' own collision surfaces, forces within 20 degrees of
-the inward normal) is analysed with ``pipeline.analyze``; each push is matched to the event
-that overlaps it, and each layout's estimate (joints, base, fused) is judged: whether it
-isolates the contact (a point placed on a link it gives at least 0.9), whether that link is
-the push's, and the point's distance from the push's in the link's frame.
+the inward normal, and obstacles, compliant spheres the planned motion runs the links into)
+is analysed with ``pipeline.analyze``; each true contact is matched to the event that
+overlaps it, and each layout's estimate (joints, base, fused) is judged: whether it isolates
+the contact (a point placed on a link it gives at least 0.9), whether that link is the
+contact's, and the point's distance from the contact's in the link's frame.
 
-    python benchmarks/engine_locate.py            # the table, per layout and robot
+    python benchmarks/engine_locate.py            # the table, per kind, robot and layout
 """
 
 from __future__ import annotations
@@ -20,10 +21,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.engine_locate import SUITE, Located, localisation, log_for
+from tests.engine_locate import Kind, Located, cases, located
 
 
-def table(rows: list[Located], label: str) -> None:
+def table(rows: list[Located], kind: str, label: str) -> None:
     for layout in ("joints", "base", "fused"):
         rs = [r for r in rows if r.layout == layout]
         found = [r for r in rs if r.found]
@@ -39,22 +40,28 @@ def table(rows: list[Located], label: str) -> None:
             else "    -     -     -"
         )
         within = f"{100 * np.mean(err <= 2 * unc):.0f} %" if err.size else "-"
-        print(f"{label:<6} {layout:<7} {len(rs):>6} {len(found):>6} {len(iso):>9} {share:>11} "
-              f"{errs}   {within:>14}")  # fmt: skip
+        head = f"{kind:<8} {label:<6} {layout:<7} {len(rs):>6} {len(found):>6} {len(iso):>9}"
+        print(f"{head} {share:>11} {errs}   {within:>14}")
 
 
 def main() -> None:
     t = time.perf_counter()
-    rows: list[Located] = []
-    for case in SUITE:
-        rows += localisation(case, log_for(case))
-    print(f"{len(SUITE)} logs analysed in {time.perf_counter() - t:.0f} s")
-    print("robot  layout  pushes events isolated link right  point error cm   error <= 2x")
-    print("                                          (of isolated) median p95  max   uncertainty")
-    for robot in sorted({r.robot for r in rows}):
-        table([r for r in rows if r.robot == robot], robot)
-    table(rows, "all")
-    wrong = [f"{r.log}: {r.layout} {r.link}" for r in rows if r.isolated and not r.link_right]
+    rows = list(located())
+    print(f"{len(cases())} logs analysed in {time.perf_counter() - t:.0f} s")
+    print(
+        "kind     robot  layout  events  found  isolated link right  point error cm   error <= 2x"
+    )
+    print(
+        "                                              (of isolated) median p95  max   uncertainty"
+    )
+    for kind in (*Kind, None):
+        of_kind = [r for r in rows if kind is None or r.kind is kind]
+        for robot in sorted({r.robot for r in of_kind}):
+            table([r for r in of_kind if r.robot == robot], kind or "all", robot)
+        table(of_kind, kind or "all", "all")
+    wrong = [
+        f"{r.log}: {r.kind} {r.layout} {r.link}" for r in rows if r.isolated and not r.link_right
+    ]
     print("isolated on the wrong link:", ", ".join(wrong) or "none")
 
 

@@ -1,5 +1,6 @@
 """The localisation suite's own truth: its pushes act at points on the links' collision surfaces,
-into them, and every one of them reaches the truth beside the log.
+into them, and every one of them reaches the truth beside the log; its obstacles are each
+touched once, by their link, at a point on its surface, pushing into it, and each is an event.
 
 The surface is checked twice: by the engine (a ray cast back along the normal meets the link
 first, at the point) and apart from it, on the URDF's own geometry (the mesh file through trimesh,
@@ -211,3 +212,60 @@ def test_the_truth_holds_every_contact(case: loc.Case) -> None:
             assert math.degrees(math.acos(-(F @ n) / np.linalg.norm(F))) <= loc.CONE_DEG + 0.5
         assert c["cone_deg"] <= loc.CONE_DEG + 0.5
         np.testing.assert_allclose(np.linalg.norm(c["force_link_N"]), c["peak_N"], rtol=1e-12)
+
+
+MU_CONE_DEG = 55.0  # the engine's pyramidal friction cone at friction 1: atan(sqrt(2)) at its edges
+
+
+@pytest.mark.slow
+def test_each_obstacle_contact_is_on_its_link_surface_pushing_into_it() -> None:
+    """Obstacles (built on first use, hence one test): each is touched once, by its link only,
+    at a point on the link's collision surface, with a force into it; the arm goes on after."""
+    suite = loc.obstacle_suite()
+    balls = [b for case in suite for b in case.balls]
+    assert (
+        len(balls) >= 10 and len({(c.scenario.robot, b.link) for c in suite for b in c.balls}) >= 4
+    )
+    for case in suite:
+        path = loc.log_for(case)
+        truth = json.loads(Path(str(path) + ".truth.json").read_text(encoding="utf-8"))
+        assert [e["kind"] for e in truth["events"]] == ["obstacle"] * len(case.balls)
+        assert len(truth["contacts"]) == len(case.balls)
+        m, _ = loc.engine(case.scenario.robot)
+        for i, (c, ball, ev) in enumerate(
+            zip(truth["contacts"], case.balls, truth["events"], strict=True)
+        ):
+            assert c["obstacle"] == f"ball{i}" and c["link"] == ball.link, (
+                c["obstacle"],
+                c["link"],
+            )
+            assert c["links_touched"] == [ball.link] and c["kind"] == "obstacle"
+            assert (c["start_s"], c["end_s"]) == (ev["start_s"], ev["end_s"])
+            assert c["start_s"] <= c["peak_s"] < c["end_s"]
+            # the link frame's pose is the engine's at the peak's posture
+            d = loc._at(m, np.array(c["q_peak"]))
+            body = m.body(scene.BODY + c["link"]).id
+            x, R = d.xpos[body], d.xmat[body].reshape(3, 3)
+            np.testing.assert_allclose(c["link_origin_m"], x, atol=1e-9)
+            np.testing.assert_allclose(c["link_rotation"], R, atol=1e-9)
+            p, n = np.array(c["point_world_m"]), np.array(c["normal_world"])
+            np.testing.assert_allclose(x + R @ np.array(c["point_link_m"]), p, atol=1e-9)
+            # on the link's surface: a ray back along the normal meets the link there (the
+            # point is halfway through the overlap)
+            hit_x, hit, _ = loc.ray(m, d, p + 0.05 * n, -n)
+            assert m.geom_bodyid[hit] == body
+            assert abs(hit_x - 0.05) <= c["depth_m"] / 2 + 0.003, hit_x
+            # the obstacle pushes the link: away from its centre, into the surface, in the cone
+            F = np.array(c["force_world_N"])
+            assert F @ (p - np.array(ball.centre)) > 0 and F @ n < 0
+            assert c["cone_deg"] <= MU_CONE_DEG
+            assert loc.FORCE_N[0] <= c["peak_N"] <= loc.FORCE_N[1], c["peak_N"]
+            assert c["tracking_after_rad"] < 0.01  # not stuck, not thrown off
+
+
+@pytest.mark.slow
+def test_every_obstacle_contact_is_an_event() -> None:
+    obstacles = [r for r in loc.located() if r.kind is loc.Kind.OBSTACLE]
+    assert len({r.log for r in obstacles}) == len(loc.obstacle_suite())
+    assert len(obstacles) == 3 * sum(len(c.balls) for c in loc.obstacle_suite())
+    assert all(r.found for r in obstacles), [(r.log, r.link) for r in obstacles if not r.found]

@@ -140,11 +140,17 @@ def _step_ns(sc: Scenario) -> int:
     return fastest // sc.substeps
 
 
-def build(sc: Scenario, plan: motion.Plan, step_s: float) -> tuple[mujoco.MjModel, scene.Urdf]:
-    """The scene: the robot, the probes and obstacles placed on the planned path."""
+Sphere = tuple[str, tuple[float, ...], float, float]  # name, centre (world), radius, time constant
+
+
+def build(
+    sc: Scenario, plan: motion.Plan, step_s: float, spheres: tuple[Sphere, ...] = ()
+) -> tuple[mujoco.MjModel, scene.Urdf]:
+    """The scene: the robot, the probes and obstacles placed on the planned path; ``spheres``
+    are obstacles fixed in the world that the links' own collision geometry touches."""
     text, locked = scene.urdf_text(sc.robot)
     urdf = scene.read_urdf(text, locked)
-    spheres = []
+    placed = []
     if sc.obstacles:
         bare = mujoco.MjModel.from_xml_string(
             scene.mjcf(urdf, step_s, scene.Extras(sites=_probe_sites(sc)))
@@ -160,13 +166,16 @@ def build(sc: Scenario, plan: motion.Plan, step_s: float) -> tuple[mujoco.MjMode
                 side = np.cross(u, [1.0, 0.0, 0.0])
             side /= np.linalg.norm(side)
             centre = p0 + side * (ob.radius + scene.Extras.probe_radius - ob.depth)
-            spheres.append((i, ob, centre))
+            placed.append((i, ob, centre))
     extras = scene.Extras(
         sites=_probe_sites(sc),
-        probes=tuple((f"probe{i}", ob.link, ob.probe) for i, ob, _ in spheres),
+        probes=tuple((f"probe{i}", ob.link, ob.probe) for i, ob, _ in placed),
         obstacles=tuple(
-            (f"obstacle{i}", tuple(c), ob.radius, ob.timeconst_s) for i, ob, c in spheres
-        ),
+            (f"obstacle{i}", tuple(c), ob.radius, ob.timeconst_s) for i, ob, c in placed
+        )
+        + spheres,
+        link_geoms=bool(spheres),
+        link_contacts=bool(spheres),
     )
     return mujoco.MjModel.from_xml_string(scene.mjcf(urdf, step_s, extras)), urdf
 
@@ -203,15 +212,22 @@ def planned(sc: Scenario) -> motion.Plan:
     return motion.plan(sc.motion, K + 2, dt, lo, hi, vmax * sc.speed, sc.seed)
 
 
-def simulate(sc: Scenario, link_forces: bool = False) -> Run:
+def simulate(
+    sc: Scenario,
+    link_forces: bool = False,
+    spheres: tuple[Sphere, ...] = (),
+    observe: Callable[[int, mujoco.MjModel, mujoco.MjData], None] | None = None,
+) -> Run:
     """Run the engine; record every step (noise-free). With ``link_forces`` a push's force is
     ``force`` in the world at its first step and from then on fixed in its link's frame (a
-    sticking contact: it turns with the link), else fixed in the world."""
+    sticking contact: it turns with the link), else fixed in the world. ``spheres`` are as in
+    ``build``; ``observe(k, m, d)``, when given, sees the engine's data at every step ``k``
+    once its contacts and forces are computed."""
     step_ns = _step_ns(sc)
     dt = step_ns * 1e-9
     K = round(sc.duration_s / dt) + 1
     plan = planned(sc)
-    m, urdf = build(sc, plan, dt)
+    m, urdf = build(sc, plan, dt, spheres)
     m.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
     d = mujoco.MjData(m)
     nv = m.nv
@@ -258,6 +274,8 @@ def simulate(sc: Scenario, link_forces: bool = False) -> Run:
         wrench[k, :3] = -d.sensordata[0:3]
         wrench[k, 3:] = -d.sensordata[3:6]
         fc[k] = np.linalg.norm(total)
+        if observe is not None:
+            observe(k, m, d)
         mujoco.mj_Euler(m, d)
     run = Run(
         t_ns=np.arange(K, dtype=np.int64) * step_ns,
@@ -384,11 +402,13 @@ def write(
     fmt: LogFormat = LogFormat.ROS2_MCAP,
     contacts: Callable[[Run], list[dict[str, object]]] | None = None,
     link_forces: bool = False,
+    spheres: tuple[Sphere, ...] = (),
+    observe: Callable[[int, mujoco.MjModel, mujoco.MjData], None] | None = None,
 ) -> Run:
-    """Simulate ``sc`` (``link_forces`` as in ``simulate``) and write the log to ``path`` and
-    its truth to ``<path>.truth.json``; ``contacts``, when given, makes the truth's
-    ``contacts`` from the engine's record."""
-    run = simulate(sc, link_forces)
+    """Simulate ``sc`` (``link_forces``, ``spheres`` and ``observe`` as in ``simulate``) and
+    write the log to ``path`` and its truth to ``<path>.truth.json``; ``contacts``, when given,
+    makes the truth's ``contacts`` from the engine's record."""
+    run = simulate(sc, link_forces, spheres, observe)
     js, ws = streams(sc, run)
     text, _ = scene.urdf_text(sc.robot)
     ingest.write_log(
