@@ -28,6 +28,7 @@ MARKS = {
     "fused": ("o", "tab:red", 5.0, False),
 }
 SURFACE, TOUCHED = "0.8", "0.45"  # grey levels of the links' dots
+PREFERRED = ("fused", "joints", "base")  # whose link is drawn touched and whose force drawn
 
 
 @dataclass(frozen=True)
@@ -88,7 +89,7 @@ def _pose_of(event: Event) -> tuple[float, tuple[float, ...]] | None:
 def _touched(contact: dict[str, ContactEstimate]) -> str | None:
     """The link drawn as touched: the most probable one of the fused estimate, else of the
     joints', else of the base's."""
-    for name in ("fused", "joints", "base"):
+    for name in PREFERRED:
         est = contact.get(name)
         if est is not None and est.best is not None:
             return est.best.link
@@ -105,7 +106,7 @@ def _arrow(located: dict[str, Candidate]) -> np.ndarray | None:
     """The force arrow as its tail and tip in ``F_0`` ((2, 3) m, ``contact.arrows``): into the
     point of the fused estimate (else the joints', else the base's); None without a point with
     a force."""
-    for name in ("fused", "joints", "base"):
+    for name in PREFERRED:
         b = located.get(name)
         if b is not None and b.force_world_N is not None and b.point_world_m is not None:
             return np.array([arrow_tail(b.point_world_m, b.force_world_N), b.point_world_m])
