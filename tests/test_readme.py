@@ -129,3 +129,16 @@ def test_the_fast_commands_run_as_written(tmp_path, monkeypatch):
             assert r.exit_code == 0, (tokens, r.output)
             ran += 1
     assert ran >= 5
+
+
+@pytest.mark.parametrize("doc", ["README.md", "docs/reference.md"])
+def test_the_cell_file_examples_load(doc, tmp_path):
+    """Every ```toml block of the README and the reference is a cell file the loader takes."""
+    from ftaudit.config import load_config
+
+    blocks = re.findall(r"```toml\n(.*?)```", (ROOT / doc).read_text(encoding="utf-8"), re.S)
+    assert blocks
+    for i, text in enumerate(blocks):
+        path = tmp_path / f"cell{i}.toml"
+        path.write_text(text, encoding="utf-8")
+        assert load_config(path).robot.name == "panda"
