@@ -39,20 +39,19 @@ def table(rows: list[Located], kind: str, label: str) -> None:
             if err.size
             else "    -     -     -"
         )
-        within = f"{100 * np.mean(err <= 2 * unc):.0f} %" if err.size else "-"
+        within = f"{100 * np.mean(err <= unc):.0f} %" if err.size else "-"
+        twice = f"{100 * np.mean(err <= 2 * unc):.0f} %" if err.size else "-"
         head = f"{kind:<8} {label:<6} {layout:<7} {len(rs):>6} {len(found):>6} {len(iso):>9}"
-        print(f"{head} {share:>11} {errs}   {within:>14}")
+        print(f"{head} {share:>11} {errs}   {within:>6} {twice:>7}")
 
 
 def main() -> None:
     t = time.perf_counter()
     rows = list(located())
     print(f"{len(cases())} logs analysed in {time.perf_counter() - t:.0f} s")
+    print("kind     robot  layout  events  found  isolated link right  point error cm   error <=")
     print(
-        "kind     robot  layout  events  found  isolated link right  point error cm   error <= 2x"
-    )
-    print(
-        "                                              (of isolated) median p95  max   uncertainty"
+        "                                              (of isolated) median p95  max  stated  twice"
     )
     for kind in (*Kind, None):
         of_kind = [r for r in rows if kind is None or r.kind is kind]

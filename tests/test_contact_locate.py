@@ -237,3 +237,43 @@ def test_samples_with_gaps_are_left_out_and_none_left_is_said(panda):
     none = located(panda, surf, np.full_like(q, np.nan), res, sig)
     for est in none.values():
         assert not est.isolated and est.samples == 0 and "no sample" in est.note
+
+
+def test_the_point_uncertainty_counts_the_sampling_and_a_sliding_contact(panda):
+    """A 60 N push held at one point is stated to within the fine surface's sampling (at least
+    the RMS distance of a square of the area a point stands for, with its error inside twice
+    it); the same push sliding 3 cm along the surface during the event is stated with at least
+    half the RMS distance of its true points from the estimate."""
+    rng = np.random.default_rng(8)
+    q = motion(panda)
+    surf = surfaces(panda)
+    s = next(x for x in surf if x.link == "panda_hand")
+    start = s.points[137]
+    tangent = np.cross(s.normals[137], [0.0, 0.0, 1.0])
+    tangent /= np.linalg.norm(tangent)
+    R, _, _, _ = dynamics.frame_motion(panda, q, s.frame)
+    fine_area = 4 * np.pi * 0.06**2 / int(4 * np.pi * 0.06**2 / 0.003**2)
+
+    def push(points: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        rows = [residuals_of(panda, s.frame, p, 60.0 * inward(R[k] @ (p / 0.06), 10.0, rng),
+                             q[k : k + 1], rng) for k, p in enumerate(points)]  # fmt: skip
+        return {n: np.concatenate([r[0][n] for r in rows]) for n in rows[0][0]}, rows[0][1]
+
+    held = np.repeat(start[None], q.shape[0], axis=0)
+    t = np.linspace(-0.015, 0.015, q.shape[0])[:, None]
+    path = start + t * tangent
+    path = 0.06 * path / np.linalg.norm(path, axis=1, keepdims=True)
+    for points, sliding in ((held, False), (path, True)):
+        res, sig = push(points)
+        got = located(panda, surf, q, res, sig)["fused"]
+        best = got.best
+        assert best is not None and best.link == "panda_hand" and got.isolated
+        assert best.point_link_m is not None and best.point_uncertainty_m is not None
+        est, unc = np.array(best.point_link_m), best.point_uncertainty_m
+        if sliding:
+            used = strong_samples(np.ones(q.shape[0]))
+            rms = float(np.sqrt(np.mean(np.sum((points[used] - est) ** 2, axis=1))))
+            assert unc >= 0.5 * rms > 0.003, (unc, rms)
+        else:
+            assert unc >= np.sqrt(fine_area / 6) - 1e-12
+            assert np.linalg.norm(est - start) <= 2 * unc, (est - start, unc)

@@ -72,3 +72,17 @@ def test_the_point_of_every_contact_with_both_layouts_within_3_cm_median_6_cm_p9
     err = _errors([r for r in rows if kind is None or r.kind is kind], "fused")
     assert err.size >= 10 and np.median(err) <= MEDIAN_M, np.median(err)
     assert np.percentile(err, 95) <= P95_M, np.percentile(err, 95)
+
+
+COVERED = 0.9  # of a layout's points on the right link, within twice their stated uncertainty
+
+
+@pytest.mark.parametrize("layout", ["joints", "base", "fused"])
+def test_the_stated_uncertainty_covers_the_point_error(rows, layout):
+    """The point's stated uncertainty (an RMS distance: the readings' noise, the surface's
+    sampling and the point's motion over the event) is at least half its error in 90 % of
+    every kind of contact a layout places on the right link."""
+    placed = [r for r in rows if r.layout == layout and r.point_error_m is not None]
+    err = np.array([r.point_error_m for r in placed])
+    unc = np.array([r.point_uncertainty_m for r in placed])
+    assert err.size >= 20 and np.mean(err <= 2 * unc) >= COVERED, np.mean(err <= 2 * unc)

@@ -12,7 +12,10 @@ action, where it leaves the link, or a pull) is not a contact. The candidates' p
 are ``exp(-(misfit - best) / 2 s^2)``, normalised, with s^2 the best candidate's misfit per
 degree of freedom when that is above one (the model's own error, and residuals correlated
 from sample to sample, make the misfits larger than the noise alone would); a link's
-probability is the sum over its points.
+probability is the sum over its points. The point's uncertainty adds, in squares, the spread
+of those probabilities about it (the readings' noise), the sampling of the surface (the RMS
+distance from a point of the area it stands for) and the RMS distance from it of each sample's
+own best point (a contact that slides during the event moves it).
 
 A layout cannot isolate where its equations cannot place a point: the joints see a contact on
 a link only through the joints before it, and with three or fewer of them every point fits
@@ -72,9 +75,11 @@ class Surface(Protocol):
 class Candidate:
     """One candidate link: its most probable point (link frame and ``F_0``, m, at the event's
     strongest sample), the force fitted there (``F_0``, N, exerted on the robot), the link's
-    probability, and the spread of its points' probabilities about that point (m, one
-    standard deviation); point, force and spread are None when the layout places no point on
-    the link (every point fits, each with its own force)."""
+    probability, and the point's uncertainty (m, an RMS distance: the spread of the link's
+    points' probabilities about it, the surface's sampling and the movement of each sample's
+    own best point over the event, added in squares); point, force and uncertainty are None
+    when the layout places no point on the link (every point fits, each with its own
+    force)."""
 
     link: str
     surface: str  # where the link's surface came from (``Surface.source``)
@@ -256,38 +261,39 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 def _fit(eq: _Normal) -> tuple[np.ndarray, np.ndarray]:
     """Per sample and point the least-squares force F (K, N, 3) (nearly the minimum-norm one
-    where the equations do not determine it) and the sum over samples of the squared
-    weighted remainders (N,)."""
+    where the equations do not determine it) and the squared weighted remainder (K, N)."""
     scale = np.trace(eq.AtA, axis1=2, axis2=3)[..., None, None]
     F = np.linalg.solve(eq.AtA + (1e-10 * scale + 1e-300) * np.eye(3), eq.Atb[..., None])[..., 0]
     AF = (eq.AtA @ F[..., None])[..., 0]
     rest = eq.bb[:, None] - 2 * np.einsum("kni,kni->kn", F, eq.Atb)
     rest += np.einsum("kni,kni->kn", F, AF)
-    return F, np.maximum(rest, 0.0).sum(axis=0)
+    return F, np.maximum(rest, 0.0)
 
 
 @dataclass(frozen=True)
 class _Scored:
     """A link's searched points (link frame (n, 3) m, and in ``F_0`` at the strongest
-    sample), their misfits (inf: a pull), forces (K, n, 3) and the area each stands for
-    (m^2)."""
+    sample), their misfits summed over the samples (inf: a pull) and per sample (K, n),
+    forces (K, n, 3) and the area each stands for (m^2)."""
 
     link: _Link
     points: np.ndarray
     world: np.ndarray
     chi2: np.ndarray
+    chi2_k: np.ndarray
     F: np.ndarray
     area: np.ndarray
 
     def without(self, drop: np.ndarray) -> _Scored:
         keep = ~drop
         return _Scored(self.link, self.points[keep], self.world[keep], self.chi2[keep],
-                       self.F[:, keep], self.area[keep])  # fmt: skip
+                       self.chi2_k[:, keep], self.F[:, keep], self.area[keep])  # fmt: skip
 
     def __add__(self, other: _Scored) -> _Scored:
         return _Scored(self.link, np.concatenate([self.points, other.points]),
                        np.concatenate([self.world, other.world]),
                        np.concatenate([self.chi2, other.chi2]),
+                       np.concatenate([self.chi2_k, other.chi2_k], axis=1),
                        np.concatenate([self.F, other.F], axis=1),
                        np.concatenate([self.area, other.area]))  # fmt: skip
 
@@ -305,13 +311,13 @@ def _score(
     eq = _normal(robot, m, parts[0], readings[parts[0]])
     for part in parts[1:]:
         eq = eq + _normal(robot, m, part, readings[part])
-    F, chi2 = _fit(eq)
+    F, chi2_k = _fit(eq)
     f = F[k]
     cos = np.einsum("ni,ni->n", f, m.n[k]) / np.maximum(np.linalg.norm(f, axis=1), 1e-300)
     eig = np.linalg.eigvalsh(eq.AtA[k])  # ascending, per point
     determined = eig[:, 0] > DETERMINED * np.maximum(eig[:, 2], 1e-300)
-    chi2 = np.where(determined & (cos > INWARD_COS), np.inf, chi2)
-    return _Scored(link, points, m.p[k], chi2, F, np.full(points.shape[0], area))
+    chi2 = np.where(determined & (cos > INWARD_COS), np.inf, chi2_k.sum(axis=0))
+    return _Scored(link, points, m.p[k], chi2, chi2_k, F, np.full(points.shape[0], area))
 
 
 def _weights(scored: list[_Scored], dof: int) -> tuple[list[np.ndarray], float] | None:
@@ -374,7 +380,7 @@ def _search(
                 _triple(x.points[j]) if places else None,
                 _triple(x.world[j]) if places else None,
                 _triple(x.F[k, j]) if places else None,
-                _spread(x.points, w, j) if places else None,
+                _uncertainty(x, w, j) if places else None,
             )
         )
     found.sort(key=lambda c: -c.probability)
@@ -437,14 +443,19 @@ def _distance_to(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
     return out
 
 
-def _spread(points: np.ndarray, w: np.ndarray, i: int) -> float:
-    """The probability-weighted RMS distance (m) of a surface's points from its most probable
-    one, at least half the distance to that point's nearest neighbour (the surface's
-    sampling)."""
-    d = np.linalg.norm(points - points[i], axis=1)
-    near = float(np.min(np.where(d > 0, d, np.inf))) if d.size > 1 else 0.0
-    rms = float(np.sqrt(np.sum(w * d**2) / w.sum())) if w.sum() > 0 else 0.0
-    return max(rms, 0.5 * near if np.isfinite(near) else 0.0)
+def _uncertainty(x: _Scored, w: np.ndarray, i: int) -> float:
+    """The point's uncertainty (m, an RMS distance): the root sum of squares of its points'
+    probability-weighted RMS distance from the most probable one ``i`` (the readings' noise),
+    of the RMS distance from a point of the area ``i`` stands for to ``i`` (the surface's
+    sampling: ``sqrt(area / 6)``, a square's), and of the RMS distance from ``i`` of each
+    sample's own best point (a contact that slides during the event)."""
+    d2 = np.sum((x.points - x.points[i]) ** 2, axis=1)
+    spread = float(np.sum(w * d2) / w.sum()) if w.sum() > 0 else 0.0
+    sampling = float(x.area[i]) / 6.0
+    fits = np.flatnonzero(np.isfinite(x.chi2))
+    own = fits[np.argmin(x.chi2_k[:, fits], axis=1)] if fits.size else np.array([i])
+    moved = float(np.mean(d2[own]))
+    return float(np.sqrt(spread + sampling + moved))
 
 
 def _triple(x: np.ndarray) -> tuple[float, float, float]:
